@@ -1,0 +1,1 @@
+//! CSV encodings of `docs/FIXED_POINT.md` ("Text encodings").

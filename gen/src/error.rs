@@ -1,0 +1,136 @@
+//! Errors of the generator, each naming the file, the field and what to do.
+//!
+//! Only the CLI's `main` maps these to exit codes (see [`Error::exit_code`]).
+
+use serde::Serialize;
+use std::fmt;
+use std::path::PathBuf;
+
+/// One located problem in an input file (a spec or a CSV).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Diagnostic {
+    /// The file the problem is in, as the user named it.
+    pub file: String,
+    /// Dotted field path inside the file, e.g. `filter.a[1]` or `input[0].format`;
+    /// empty when the problem is the file as a whole.
+    pub field: String,
+    /// 1-based line, when known.
+    pub line: Option<usize>,
+    /// 1-based column, when known.
+    pub column: Option<usize>,
+    /// What is wrong, in one sentence.
+    pub message: String,
+    /// What to do about it, when there is something to say.
+    pub help: Option<String>,
+}
+
+impl Diagnostic {
+    /// A diagnostic without a location inside the file.
+    pub fn new(file: impl Into<String>, field: impl Into<String>, message: impl Into<String>) -> Self {
+        Diagnostic {
+            file: file.into(),
+            field: field.into(),
+            line: None,
+            column: None,
+            message: message.into(),
+            help: None,
+        }
+    }
+
+    /// Adds a hint on what to do.
+    pub fn with_help(mut self, help: impl Into<String>) -> Self {
+        self.help = Some(help.into());
+        self
+    }
+
+    /// Adds a 1-based line and column.
+    pub fn at(mut self, line: usize, column: usize) -> Self {
+        self.line = Some(line);
+        self.column = Some(column);
+        self
+    }
+}
+
+impl fmt::Display for Diagnostic {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.file)?;
+        if let (Some(l), Some(c)) = (self.line, self.column) {
+            write!(f, ":{l}:{c}")?;
+        }
+        if !self.field.is_empty() {
+            write!(f, ": {}", self.field)?;
+        }
+        write!(f, ": {}", self.message)?;
+        if let Some(h) = &self.help {
+            write!(f, "\n  help: {h}")?;
+        }
+        Ok(())
+    }
+}
+
+/// Everything that can go wrong in `qforge-gen`.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A spec file is malformed or describes a filter that cannot be built.
+    #[error("{0}")]
+    Spec(Diagnostic),
+    /// A data file (CSV) is malformed.
+    #[error("{0}")]
+    Data(Diagnostic),
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The operating-system error.
+        source: std::io::Error,
+    },
+    /// The budget cannot be met by any design the optimizer can build.
+    #[error("impossible budget: {constraint}\n  help: {needed}")]
+    Impossible {
+        /// The constraint that cannot be met, e.g. `budget.output_error_rms = 1e-12`.
+        constraint: String,
+        /// What would be needed instead.
+        needed: String,
+    },
+    /// A design was built but failed its verification (a measured budget violation).
+    #[error("check failed: {0}")]
+    CheckFailed(String),
+    /// An external tool (simulator, compiler) is missing or failed.
+    #[error("{tool}: {message}")]
+    Tool {
+        /// The tool's name.
+        tool: String,
+        /// What went wrong and what to do.
+        message: String,
+    },
+    /// Misuse of the command line or of an API (exit 2).
+    #[error("{0}")]
+    Usage(String),
+}
+
+impl Error {
+    /// Exit code: 1 for a failed check, 2 for bad input, usage or an impossible budget.
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            Error::CheckFailed(_) => 1,
+            _ => 2,
+        }
+    }
+
+    /// Wraps an I/O error with its path.
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
+        Error::Io { path: path.into(), source }
+    }
+
+    /// The diagnostic, if this error has one.
+    pub fn diagnostic(&self) -> Option<&Diagnostic> {
+        match self {
+            Error::Spec(d) | Error::Data(d) => Some(d),
+            _ => None,
+        }
+    }
+}
+
+/// Result alias of this crate.
+pub type Result<T, E = Error> = std::result::Result<T, E>;

@@ -1,0 +1,291 @@
+//! Filter spec files (`docs/SCHEMA.md`, version 1): TOML or JSON by extension.
+//!
+//! [`load`] reads and validates a file into a [`Spec`]: every field checked, unknown fields
+//! rejected, defaults applied. Problems that need the float design (an unstable filter, a
+//! Riccati equation without a stabilizing solution) are found by [`crate::design`], which
+//! reports them against the same file and field through [`Spec::diag`].
+
+use crate::error::{Diagnostic, Error, Result};
+use nalgebra::DMatrix;
+use qforge_model::{Format, Rounding};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// A complex number as the spec writes it, `[re, im]`.
+pub type Complex = nalgebra::Complex<f64>;
+
+/// A validated filter spec.
+#[derive(Debug, Clone)]
+pub struct Spec {
+    /// Schema version (1).
+    pub version: u32,
+    /// Name: HDL entity, C prefix, file stem.
+    pub name: String,
+    /// Free text.
+    pub description: String,
+    /// Rate of the discrete filter.
+    pub sample_rate_hz: f64,
+    /// Input ports, in order.
+    pub inputs: Vec<PortSpec>,
+    /// Output ports, in order.
+    pub outputs: Vec<OutputSpec>,
+    /// The filter description.
+    pub filter: Filter,
+    /// What the quantized implementation must achieve.
+    pub budget: Budget,
+    /// Cost-model and code hints.
+    pub target: Target,
+    /// Where the spec came from, for diagnostics.
+    pub source: SourceInfo,
+}
+
+/// An input port: its name and exact format.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PortSpec {
+    /// Port name.
+    pub name: String,
+    /// Format of the raw codes.
+    pub format: Format,
+}
+
+/// An output port: its name and, optionally, a format (else the optimizer picks it).
+#[derive(Debug, Clone, PartialEq)]
+pub struct OutputSpec {
+    /// Port name.
+    pub name: String,
+    /// Given format, if any.
+    pub format: Option<Format>,
+}
+
+/// Continuous or discrete time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Time {
+    /// `s`-domain; needs a discretization.
+    Continuous,
+    /// `z`-domain at `sample_rate_hz`.
+    Discrete,
+}
+
+/// How a continuous filter becomes discrete.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Discretization {
+    /// Zero-order hold (exact, matrix exponential).
+    Zoh,
+    /// Bilinear transform, optionally prewarped at a frequency in Hz.
+    Tustin {
+        /// Prewarp frequency, Hz.
+        prewarp_hz: Option<f64>,
+    },
+}
+
+/// The filter: its time domain, discretization and description.
+#[derive(Debug, Clone)]
+pub struct Filter {
+    /// `time` (default discrete).
+    pub time: Time,
+    /// Present exactly when `time` is continuous.
+    pub discretization: Option<Discretization>,
+    /// The description by `type`.
+    pub kind: FilterKind,
+}
+
+/// A covariance: a scalar (times identity) or a full matrix.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Covariance {
+    /// `s * I`.
+    Scalar(f64),
+    /// A square symmetric matrix.
+    Matrix(DMatrix<f64>),
+}
+
+impl Covariance {
+    /// As an `n x n` matrix.
+    pub fn to_matrix(&self, n: usize) -> DMatrix<f64> {
+        match self {
+            Covariance::Scalar(s) => DMatrix::identity(n, n) * *s,
+            Covariance::Matrix(m) => m.clone(),
+        }
+    }
+}
+
+/// Noise convention of a Kalman spec.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NoiseConvention {
+    /// `q`, `r` are the discrete covariances (default).
+    Discrete,
+    /// `q`, `r` are continuous intensities, discretized as MATLAB `kalmd` does.
+    Continuous,
+}
+
+/// A steady-state Kalman estimator to design.
+#[derive(Debug, Clone)]
+pub struct KalmanSpec {
+    /// Plant `A` (n x n).
+    pub a: DMatrix<f64>,
+    /// Plant input matrix (n x m); may have zero columns.
+    pub b: DMatrix<f64>,
+    /// Measurement matrix (p x n).
+    pub c: DMatrix<f64>,
+    /// Process-noise input matrix (n x g); default `b`.
+    pub g: DMatrix<f64>,
+    /// Process noise (g x g).
+    pub q: Covariance,
+    /// Measurement noise (p x p).
+    pub r: Covariance,
+    /// Estimated outputs `e x` (outputs x n); default `c`.
+    pub e: DMatrix<f64>,
+    /// Noise convention.
+    pub noise: NoiseConvention,
+}
+
+/// The filter description, by `type`.
+#[derive(Debug, Clone)]
+pub enum FilterKind {
+    /// `x' = A x + B u`, `y = C x + D u`.
+    StateSpace {
+        /// n x n
+        a: DMatrix<f64>,
+        /// n x inputs
+        b: DMatrix<f64>,
+        /// outputs x n
+        c: DMatrix<f64>,
+        /// outputs x inputs
+        d: DMatrix<f64>,
+    },
+    /// SISO, descending powers; proper.
+    TransferFunction {
+        /// Numerator.
+        num: Vec<f64>,
+        /// Denominator (leading coefficient non-zero).
+        den: Vec<f64>,
+    },
+    /// SISO zeros, poles and gain; conjugate pairs complete.
+    Zpk {
+        /// Zeros.
+        zeros: Vec<Complex>,
+        /// Poles.
+        poles: Vec<Complex>,
+        /// Gain.
+        gain: f64,
+    },
+    /// Cascade of second-order sections `[b0, b1, b2, a0, a1, a2]`, normalized to `a0 = 1`.
+    Sos {
+        /// Sections, normalized.
+        sections: Vec<[f64; 6]>,
+    },
+    /// FIR taps.
+    Fir {
+        /// Taps `h[0..]`.
+        taps: Vec<f64>,
+    },
+    /// A Kalman estimator to design.
+    Kalman(KalmanSpec),
+}
+
+impl FilterKind {
+    /// The schema's `type` string.
+    pub fn type_name(&self) -> &'static str {
+        match self {
+            FilterKind::StateSpace { .. } => "state_space",
+            FilterKind::TransferFunction { .. } => "transfer_function",
+            FilterKind::Zpk { .. } => "zpk",
+            FilterKind::Sos { .. } => "sos",
+            FilterKind::Fir { .. } => "fir",
+            FilterKind::Kalman(_) => "kalman",
+        }
+    }
+}
+
+/// Overflow policy of the budget.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum OverflowPolicy {
+    /// Nothing overflows for any input in range (L1 scaling).
+    Never,
+    /// Tighter scaling; overflows saturate and are counted.
+    Saturate,
+}
+
+/// The budget the quantized implementation must meet.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Budget {
+    /// RMS of (bit-true - float) per output, uniform full-range inputs.
+    pub output_error_rms: f64,
+    /// Guaranteed bound on |bit-true - float|, if asked for.
+    pub output_error_max: Option<f64>,
+    /// Quantized poles must lie inside this radius.
+    pub pole_radius_max: Option<f64>,
+    /// Overflow policy.
+    pub overflow: OverflowPolicy,
+}
+
+/// Hints for the cost model and emitted code.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Target {
+    /// DSP multiplier operand widths, sorted ascending (`18x25` -> `(18, 25)`).
+    pub multiplier: (u32, u32),
+    /// Rounding of every quantization.
+    pub rounding: Rounding,
+}
+
+impl Default for Target {
+    fn default() -> Self {
+        Target { multiplier: (18, 25), rounding: Rounding::Nearest }
+    }
+}
+
+/// Where a spec came from: the file name and where each field sits in it.
+#[derive(Debug, Clone, Default)]
+pub struct SourceInfo {
+    /// The path as the user gave it.
+    pub file: PathBuf,
+    /// 1-based (line, column) of each field path that has a known position
+    /// (`filter.a`, `input[1].format`, ...). Empty for JSON and for specs built in code.
+    pub spans: BTreeMap<String, (usize, usize)>,
+}
+
+impl Spec {
+    /// A diagnostic about `field` of this spec, located when the field's position is known
+    /// (falling back to the nearest enclosing field that has one).
+    pub fn diag(&self, field: &str, message: impl Into<String>) -> Diagnostic {
+        let mut d = Diagnostic::new(self.source.file.display().to_string(), field, message);
+        let mut key = field.to_string();
+        loop {
+            if let Some(&(l, c)) = self.source.spans.get(&key) {
+                d = d.at(l, c);
+                break;
+            }
+            match key.rfind(['.', '[']) {
+                Some(i) => key.truncate(i),
+                None => break,
+            }
+        }
+        d
+    }
+
+    /// A spec error about `field`.
+    pub fn error(&self, field: &str, message: impl Into<String>, help: Option<&str>) -> Error {
+        let mut d = self.diag(field, message);
+        if let Some(h) = help {
+            d = d.with_help(h);
+        }
+        Error::Spec(d)
+    }
+
+    /// Sample period `1 / sample_rate_hz`, seconds.
+    pub fn sample_period(&self) -> f64 {
+        1.0 / self.sample_rate_hz
+    }
+}
+
+/// Reads and validates a spec file (`.toml` or `.json`).
+pub fn load(path: &Path) -> Result<Spec> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    parse(&text, path)
+}
+
+/// Parses and validates spec text; `path` names the file in diagnostics and its extension
+/// picks the syntax (`.json` is JSON, anything else TOML).
+pub fn parse(text: &str, path: &Path) -> Result<Spec> {
+    let _ = (text, path);
+    Err(Error::Usage("spec reader not implemented yet".into()))
+}

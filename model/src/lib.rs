@@ -1,0 +1,144 @@
+//! # qforge-model: the meaning of every bit
+//!
+//! The datapath IR of a quantized filter ([`Design`]), the fixed-point formats it is built
+//! from ([`Format`]) and its exact, integer-only execution ([`Simulator`]). The semantics are
+//! `docs/FIXED_POINT.md`; every backend qforge emits computes exactly what this crate computes.
+//!
+//! ```
+//! use qforge_model::{Format, Rounding, Overflow, quantize};
+//! let q = quantize(5, 1, Format::s(4, 0), Rounding::Nearest, Overflow::Wrap);
+//! assert_eq!(q.raw, 3); // 2.5 rounds half up to 3
+//! ```
+
+pub mod format;
+pub mod ir;
+pub mod sim;
+
+pub use format::{quantize, Format, Overflow, Quantized, Rounding};
+pub use ir::{Coefficient, Design, Operand, Port, Register, Sum, Target, Term, FORMAT_VERSION};
+pub use sim::{RunStats, Simulator};
+
+use std::fmt;
+
+/// Errors of the model: small, `Copy`, naming the offending parameter.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ModelError {
+    /// A format string does not match `^[su]\d+\.-?\d+$`.
+    BadFormatString,
+    /// A word length outside `1..=64`.
+    BadWordLength {
+        /// The offending word length.
+        word: u32,
+    },
+    /// A real value is NaN or infinite.
+    NonFinite,
+    /// A sum's accumulator would need more than 128 bits.
+    AccumulatorTooWide {
+        /// Index of the sum in `Design::sums`.
+        sum: usize,
+        /// Bits it would need.
+        bits: u32,
+    },
+    /// A sum's stored accumulator is narrower than its exact bound.
+    AccumulatorTooNarrow {
+        /// Index of the sum.
+        sum: usize,
+        /// Bits stored in the design.
+        stored: u32,
+        /// Bits the interval bound needs.
+        needed: u32,
+    },
+    /// A term's fraction bits are finer than its sum's accumulator LSB.
+    TermFinerThanAccumulator {
+        /// Index of the sum.
+        sum: usize,
+        /// Index of the term.
+        term: usize,
+    },
+    /// An operand, coefficient or target index is out of range.
+    BadIndex {
+        /// Index of the sum.
+        sum: usize,
+    },
+    /// A signal is read before the sum that writes it, or written twice.
+    SignalOrder {
+        /// Index of the sum.
+        sum: usize,
+    },
+    /// An output or state is never written, or written twice.
+    TargetCoverage {
+        /// Index of the output or state (see the message).
+        index: usize,
+        /// `true` for a state, `false` for an output.
+        state: bool,
+    },
+    /// A coefficient's raw code does not fit its format.
+    CoefficientOutOfRange {
+        /// Index of the coefficient.
+        coefficient: usize,
+    },
+    /// An input code does not fit its port's format.
+    InputOutOfRange {
+        /// Index of the input.
+        input: usize,
+    },
+    /// The wrong number of inputs was given to `step`.
+    InputCount {
+        /// Expected number of inputs.
+        expected: usize,
+    },
+    /// The design's `format_version` is not one this crate reads.
+    UnsupportedVersion {
+        /// The version found.
+        found: u32,
+    },
+}
+
+impl fmt::Display for ModelError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            ModelError::BadFormatString => write!(
+                f,
+                "not a format string: expected s<word>.<frac> or u<word>.<frac>, e.g. s16.15"
+            ),
+            ModelError::BadWordLength { word } => {
+                write!(f, "word length {word} is outside 1..=64")
+            }
+            ModelError::NonFinite => write!(f, "value is not finite"),
+            ModelError::AccumulatorTooWide { sum, bits } => {
+                write!(f, "sum {sum} needs a {bits}-bit accumulator; at most 128 bits are supported")
+            }
+            ModelError::AccumulatorTooNarrow { sum, stored, needed } => write!(
+                f,
+                "sum {sum} stores a {stored}-bit accumulator but its exact bound needs {needed} bits"
+            ),
+            ModelError::TermFinerThanAccumulator { sum, term } => write!(
+                f,
+                "term {term} of sum {sum} has more fraction bits than the accumulator"
+            ),
+            ModelError::BadIndex { sum } => write!(f, "sum {sum} refers to a missing port, state, signal or coefficient"),
+            ModelError::SignalOrder { sum } => {
+                write!(f, "sum {sum} reads a signal before it is written, or writes one twice")
+            }
+            ModelError::TargetCoverage { index, state } => write!(
+                f,
+                "{} {index} is not written exactly once",
+                if state { "state" } else { "output" }
+            ),
+            ModelError::CoefficientOutOfRange { coefficient } => {
+                write!(f, "coefficient {coefficient}: raw code does not fit its format")
+            }
+            ModelError::InputOutOfRange { input } => {
+                write!(f, "input {input}: raw code does not fit its format")
+            }
+            ModelError::InputCount { expected } => write!(f, "expected {expected} input codes"),
+            ModelError::UnsupportedVersion { found } => write!(
+                f,
+                "design format_version {found} is not supported (this qforge reads {})",
+                ir::FORMAT_VERSION
+            ),
+        }
+    }
+}
+
+impl std::error::Error for ModelError {}
