@@ -1,5 +1,264 @@
-//! Bit-true execution (stub, being written).
-/// stub
-pub struct Simulator;
-/// stub
-pub struct RunStats;
+//! Bit-true execution of a [`Design`]: integers only, exact.
+//!
+//! The simulator compiles the design once into a flat plan (term lists with pre-aligned
+//! coefficients, one value array for inputs, states and signals) and then steps it. Sums
+//! whose accumulator fits 64 bits run in `i64`; wider ones in `i128`. Either way the result
+//! is exactly FIXED_POINT.md's, since every accumulator is at least as wide as the exact
+//! interval bound of its sum.
+
+use crate::format::{quantize, Format, Overflow, Rounding};
+use crate::ir::{Design, Operand, Target};
+use crate::ModelError;
+
+#[derive(Debug, Clone, Copy)]
+enum Slot {
+    Output(usize),
+    State(usize),
+    Value(usize),
+}
+
+#[derive(Debug, Clone)]
+struct PlanSum {
+    start: usize,
+    end: usize,
+    wide: bool,
+    slot: Slot,
+    /// acc_frac - target frac
+    shift: i32,
+    half: i128,
+    fmt: Format,
+    rounding: Rounding,
+    overflow: Overflow,
+    acc_frac: i32,
+}
+
+/// Counts from a run: samples and overflow (saturation or wrap) events per sum.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct RunStats {
+    /// Samples stepped since the last reset.
+    pub samples: u64,
+    /// Per sum (design order): how often its rounded value left the target format
+    /// (saturated or wrapped, by the sum's overflow mode).
+    pub overflow_events: Vec<u64>,
+}
+
+impl RunStats {
+    /// All overflow events.
+    pub fn total_overflows(&self) -> u64 {
+        self.overflow_events.iter().sum()
+    }
+}
+
+/// Executes a design sample by sample on raw codes.
+#[derive(Debug, Clone)]
+pub struct Simulator {
+    n_in: usize,
+    n_out: usize,
+    n_state: usize,
+    in_fmt: Vec<Format>,
+    sums: Vec<PlanSum>,
+    terms: Vec<(usize, i64)>,
+    wide_terms: Vec<(usize, i128)>,
+    /// inputs | states | signals
+    vals: Vec<i64>,
+    next: Vec<i64>,
+    stats: RunStats,
+}
+
+impl Simulator {
+    /// Compiles a design (validating it first).
+    pub fn new(design: &Design) -> Result<Simulator, ModelError> {
+        design.validate()?;
+        let n_in = design.inputs.len();
+        let n_state = design.states.len();
+        let index = |op: Operand| match op {
+            Operand::Input(i) => i,
+            Operand::State(i) => n_in + i,
+            Operand::Signal(i) => n_in + n_state + i,
+        };
+        let mut sums = Vec::with_capacity(design.sums.len());
+        let mut terms = Vec::new();
+        let mut wide_terms = Vec::new();
+        for (si, s) in design.sums.iter().enumerate() {
+            let wide = s.acc_width > 64;
+            let start = if wide { wide_terms.len() } else { terms.len() };
+            for t in &s.terms {
+                let c: i128 = t.coef.map_or(1, |c| design.coefficients[c].raw as i128);
+                let tf = design
+                    .term_frac(t)
+                    .ok_or(ModelError::BadIndex { sum: si })?;
+                let shift = (s.acc_frac - tf) as u32;
+                // validate() proved |c << shift| * max|operand| fits the accumulator and
+                // every format holds a code of magnitude >= 1, so this cannot overflow.
+                let cs = c << shift;
+                if wide {
+                    wide_terms.push((index(t.operand), cs));
+                } else {
+                    terms.push((index(t.operand), cs as i64));
+                }
+            }
+            let end = if wide { wide_terms.len() } else { terms.len() };
+            let fmt = design
+                .target_format(s.target)
+                .ok_or(ModelError::BadIndex { sum: si })?;
+            let shift = s.acc_frac - fmt.frac;
+            let half = if shift > 0 && s.rounding == Rounding::Nearest {
+                1i128 << (shift - 1)
+            } else {
+                0
+            };
+            let slot = match s.target {
+                Target::Output(i) => Slot::Output(i),
+                Target::State(i) => Slot::State(i),
+                Target::Signal(i) => Slot::Value(n_in + n_state + i),
+            };
+            sums.push(PlanSum {
+                start,
+                end,
+                wide,
+                slot,
+                shift,
+                half,
+                fmt,
+                rounding: s.rounding,
+                overflow: s.overflow,
+                acc_frac: s.acc_frac,
+            });
+        }
+        Ok(Simulator {
+            n_in,
+            n_out: design.outputs.len(),
+            n_state,
+            in_fmt: design.inputs.iter().map(|p| p.format).collect(),
+            stats: RunStats {
+                samples: 0,
+                overflow_events: vec![0; sums.len()],
+            },
+            sums,
+            terms,
+            wide_terms,
+            vals: vec![0; n_in + n_state + design.signals.len()],
+            next: vec![0; n_state],
+        })
+    }
+
+    /// Number of inputs.
+    pub fn n_inputs(&self) -> usize {
+        self.n_in
+    }
+
+    /// Number of outputs.
+    pub fn n_outputs(&self) -> usize {
+        self.n_out
+    }
+
+    /// Back to the zero state; counters cleared.
+    pub fn reset(&mut self) {
+        self.vals.iter_mut().for_each(|v| *v = 0);
+        self.next.iter_mut().for_each(|v| *v = 0);
+        self.stats.samples = 0;
+        self.stats.overflow_events.iter_mut().for_each(|v| *v = 0);
+    }
+
+    /// Current state codes.
+    pub fn state(&self) -> &[i64] {
+        &self.vals[self.n_in..self.n_in + self.n_state]
+    }
+
+    /// Counters since the last reset.
+    pub fn stats(&self) -> &RunStats {
+        &self.stats
+    }
+
+    /// One sample: `inputs` (one raw code per input port) to `outputs` (one per output).
+    pub fn step(&mut self, inputs: &[i64], outputs: &mut [i64]) -> Result<(), ModelError> {
+        if inputs.len() != self.n_in || outputs.len() != self.n_out {
+            return Err(ModelError::InputCount {
+                expected: self.n_in,
+            });
+        }
+        for (i, (&x, f)) in inputs.iter().zip(&self.in_fmt).enumerate() {
+            if !f.contains(x as i128) {
+                return Err(ModelError::InputOutOfRange { input: i });
+            }
+        }
+        self.vals[..self.n_in].copy_from_slice(inputs);
+        self.step_loaded(outputs);
+        Ok(())
+    }
+
+    fn step_loaded(&mut self, outputs: &mut [i64]) {
+        for (si, p) in self.sums.iter().enumerate() {
+            let (v, overflowed) = if p.wide {
+                let mut acc: i128 = 0;
+                for &(src, c) in &self.wide_terms[p.start..p.end] {
+                    acc += c * self.vals[src] as i128;
+                }
+                let q = quantize(acc, p.acc_frac, p.fmt, p.rounding, p.overflow);
+                (q.raw as i64, q.overflowed)
+            } else {
+                let mut acc: i64 = 0;
+                for &(src, c) in &self.terms[p.start..p.end] {
+                    acc += c * self.vals[src];
+                }
+                if p.shift > 0 {
+                    // The accumulator bound includes the rounding constant: no overflow.
+                    // A floor shift of 63 or more bits of an i64 leaves its sign (0 or -1).
+                    let r = (acc + p.half as i64) >> p.shift.min(63);
+                    let (lo, hi) = (p.fmt.min_raw() as i64, p.fmt.max_raw() as i64);
+                    if r >= lo && r <= hi {
+                        (r, false)
+                    } else {
+                        let (v, _) = match p.overflow {
+                            Overflow::Saturate => p.fmt.saturate(r as i128),
+                            Overflow::Wrap => p.fmt.wrap(r as i128),
+                        };
+                        (v as i64, true)
+                    }
+                } else {
+                    let q = quantize(acc as i128, p.acc_frac, p.fmt, p.rounding, p.overflow);
+                    (q.raw as i64, q.overflowed)
+                }
+            };
+            if overflowed {
+                self.stats.overflow_events[si] += 1;
+            }
+            match p.slot {
+                Slot::Output(i) => outputs[i] = v,
+                Slot::State(i) => self.next[i] = v,
+                Slot::Value(i) => self.vals[i] = v,
+            }
+        }
+        let n_in = self.n_in;
+        self.vals[n_in..n_in + self.n_state].copy_from_slice(&self.next);
+        self.stats.samples += 1;
+    }
+
+    /// Runs many samples: `inputs` is row-major (`samples x n_inputs`); returns the
+    /// outputs row-major (`samples x n_outputs`). Every input code is range-checked first.
+    pub fn run(&mut self, inputs: &[i64]) -> Result<Vec<i64>, ModelError> {
+        if self.n_in == 0 || inputs.len() % self.n_in != 0 {
+            return Err(ModelError::InputCount {
+                expected: self.n_in,
+            });
+        }
+        for row in inputs.chunks_exact(self.n_in) {
+            for (i, (&x, f)) in row.iter().zip(&self.in_fmt).enumerate() {
+                if !f.contains(x as i128) {
+                    return Err(ModelError::InputOutOfRange { input: i });
+                }
+            }
+        }
+        let n = inputs.len() / self.n_in;
+        let mut out = vec![0i64; n * self.n_out];
+        let n_out = self.n_out;
+        for (row, orow) in inputs
+            .chunks_exact(self.n_in)
+            .zip(out.chunks_exact_mut(n_out.max(1)))
+        {
+            self.vals[..self.n_in].copy_from_slice(row);
+            self.step_loaded(&mut orow[..n_out]);
+        }
+        Ok(out)
+    }
+}

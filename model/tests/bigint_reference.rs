@@ -1,0 +1,420 @@
+//! The model's quantization and execution against a big-integer reference written
+//! directly from FIXED_POINT.md, on random values, formats and designs (fixed seeds).
+
+use num_bigint::BigInt;
+use num_traits::{One, Signed, Zero};
+use proptest::prelude::*;
+use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
+use qforge_model::ir::{Coefficient, Design, Operand, Port, Register, Sum, Target, Term};
+use qforge_model::{quantize, Format, Overflow, Rounding, Simulator};
+
+/// FIXED_POINT.md "quantize", with unbounded integers and floor division.
+fn reference_quantize(
+    x: &BigInt,
+    fx: i32,
+    to: Format,
+    rounding: Rounding,
+    overflow: Overflow,
+) -> (BigInt, bool) {
+    let s = fx - to.frac;
+    let shifted = if s <= 0 {
+        x * (BigInt::one() << (-s) as usize)
+    } else {
+        let d = BigInt::one() << s as usize;
+        let num = match rounding {
+            Rounding::Floor => x.clone(),
+            Rounding::Nearest => x + (BigInt::one() << (s - 1) as usize),
+        };
+        floor_div(&num, &d)
+    };
+    let (lo, hi) = if to.signed {
+        (
+            -(BigInt::one() << (to.word - 1) as usize),
+            (BigInt::one() << (to.word - 1) as usize) - 1,
+        )
+    } else {
+        (BigInt::zero(), (BigInt::one() << to.word as usize) - 1)
+    };
+    if shifted >= lo && shifted <= hi {
+        return (shifted, false);
+    }
+    let v = match overflow {
+        Overflow::Saturate => {
+            if shifted < lo {
+                lo
+            } else {
+                hi
+            }
+        }
+        Overflow::Wrap => {
+            let m = BigInt::one() << to.word as usize;
+            let mut r = ((&shifted % &m) + &m) % &m;
+            if to.signed && r >= (BigInt::one() << (to.word - 1) as usize) {
+                r -= &m;
+            }
+            r
+        }
+    };
+    (v, true)
+}
+
+fn floor_div(a: &BigInt, d: &BigInt) -> BigInt {
+    let q = a / d;
+    if (a % d).is_zero() || !a.is_negative() {
+        q
+    } else {
+        q - 1
+    }
+}
+
+fn arb_format() -> impl Strategy<Value = Format> {
+    (any::<bool>(), 1u32..=64, -40i32..=100).prop_map(|(s, w, f)| Format {
+        signed: s,
+        word: w,
+        frac: f,
+    })
+}
+
+fn arb_rounding() -> impl Strategy<Value = Rounding> {
+    prop_oneof![Just(Rounding::Floor), Just(Rounding::Nearest)]
+}
+
+fn arb_overflow() -> impl Strategy<Value = Overflow> {
+    prop_oneof![Just(Overflow::Wrap), Just(Overflow::Saturate)]
+}
+
+fn runner(cases: u32) -> TestRunner {
+    TestRunner::new_with_rng(
+        Config {
+            cases,
+            failure_persistence: None,
+            ..Config::default()
+        },
+        TestRng::from_seed(RngAlgorithm::ChaCha, &[7u8; 32]),
+    )
+}
+
+#[test]
+fn quantize_matches_bigint_reference() {
+    // Values up to 125 bits (an accumulator of at most 128 bits leaves room for the
+    // rounding constant), every format, both modes.
+    let strat = (
+        any::<i128>(),
+        0u32..=125,
+        -60i32..=160,
+        arb_format(),
+        arb_rounding(),
+        arb_overflow(),
+    );
+    runner(20_000)
+        .run(&strat, |(x, bits, fx, to, r, o)| {
+            let x = x >> (127 - bits.min(126));
+            let got = quantize(x, fx, to, r, o);
+            let (want, ovf) = reference_quantize(&BigInt::from(x), fx, to, r, o);
+            prop_assert_eq!(
+                BigInt::from(got.raw),
+                want,
+                "x={} fx={} to={} {:?} {:?}",
+                x,
+                fx,
+                to,
+                r,
+                o
+            );
+            prop_assert_eq!(got.overflowed, ovf);
+            Ok(())
+        })
+        .unwrap();
+}
+
+#[test]
+fn from_real_matches_floor_half_up() {
+    let strat = (-1.0e6f64..1.0e6, arb_format());
+    runner(20_000)
+        .run(&strat, |(x, f)| {
+            let (raw, sat) = f.from_real(x).unwrap();
+            // Reference: exact rational x * 2^f + 1/2, floored, then saturated.
+            let scaled = x * 2f64.powi(f.frac); // exact power-of-two scaling in range
+            prop_assume!(scaled.is_finite() && scaled.abs() < 1e300);
+            let want = (scaled + 0.5).floor();
+            let (lo, hi) = (f.min_raw() as f64, f.max_raw() as f64);
+            let want_sat = want < lo || want > hi;
+            let want = want.clamp(lo, hi);
+            if scaled.abs() < 4.0e15 {
+                prop_assert_eq!(raw as f64, want);
+                prop_assert_eq!(sat, want_sat);
+            }
+            Ok(())
+        })
+        .unwrap();
+}
+
+/// A random design: inputs, states and signals, sums with random terms, accumulators at
+/// exactly the required width.
+fn arb_design() -> impl Strategy<Value = Design> {
+    let port_fmt = (any::<bool>(), 2u32..=24, -4i32..=30).prop_map(|(s, w, f)| Format {
+        signed: s,
+        word: w,
+        frac: f,
+    });
+    (
+        prop::collection::vec(port_fmt.clone(), 1..=3),
+        prop::collection::vec(port_fmt.clone(), 1..=2),
+        prop::collection::vec(port_fmt.clone(), 0..=4),
+        prop::collection::vec(port_fmt, 0..=2),
+        prop::collection::vec((any::<i64>(), 2u32..=40, -10i32..=50), 1..=12),
+        any::<u64>(),
+        arb_rounding(),
+        arb_overflow(),
+    )
+        .prop_map(
+            |(ins, outs, states, signals, coefs, seed, rounding, overflow)| {
+                let coefficients: Vec<Coefficient> = coefs
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &(raw, w, f))| {
+                        let fmt = Format::s(w, f);
+                        let raw = fmt.wrap(raw as i128).0 as i64;
+                        Coefficient {
+                            name: format!("c{i}"),
+                            raw,
+                            format: fmt,
+                            value: fmt.to_real(raw),
+                        }
+                    })
+                    .collect();
+                let mut d = Design {
+                    format_version: qforge_model::FORMAT_VERSION,
+                    name: "t".into(),
+                    generator: "test".into(),
+                    sample_rate_hz: 1.0,
+                    realization: "random".into(),
+                    inputs: ins
+                        .iter()
+                        .enumerate()
+                        .map(|(i, &f)| Port {
+                            name: format!("i{i}"),
+                            format: f,
+                        })
+                        .collect(),
+                    outputs: outs
+                        .iter()
+                        .enumerate()
+                        .map(|(i, &f)| Port {
+                            name: format!("o{i}"),
+                            format: f,
+                        })
+                        .collect(),
+                    states: states
+                        .iter()
+                        .enumerate()
+                        .map(|(i, &f)| Register {
+                            name: format!("x{i}"),
+                            format: f,
+                            note: String::new(),
+                        })
+                        .collect(),
+                    signals: signals
+                        .iter()
+                        .enumerate()
+                        .map(|(i, &f)| Register {
+                            name: format!("w{i}"),
+                            format: f,
+                            note: String::new(),
+                        })
+                        .collect(),
+                    coefficients,
+                    sums: vec![],
+                    latency: 1,
+                    clocks_per_sample: 1,
+                };
+                let mut rng = seed;
+                let mut next = || {
+                    rng ^= rng << 13;
+                    rng ^= rng >> 7;
+                    rng ^= rng << 17;
+                    rng
+                };
+                let mut targets: Vec<Target> = (0..signals.len()).map(Target::Signal).collect();
+                targets.extend((0..outs.len()).map(Target::Output));
+                targets.extend((0..states.len()).map(Target::State));
+                let mut written_signals = 0;
+                for t in targets {
+                    let mut ops: Vec<Operand> = (0..ins.len()).map(Operand::Input).collect();
+                    ops.extend((0..states.len()).map(Operand::State));
+                    ops.extend((0..written_signals).map(Operand::Signal));
+                    let n_terms = (next() % 5) as usize;
+                    let terms: Vec<Term> = (0..n_terms)
+                        .map(|_| Term {
+                            coef: if next() % 4 == 0 {
+                                None
+                            } else {
+                                Some((next() % d.coefficients.len() as u64) as usize)
+                            },
+                            operand: ops[(next() % ops.len() as u64) as usize],
+                        })
+                        .collect();
+                    if let Target::Signal(_) = t {
+                        written_signals += 1;
+                    }
+                    let mut s = Sum {
+                        target: t,
+                        terms,
+                        acc_width: 0,
+                        acc_frac: 0,
+                        rounding,
+                        overflow,
+                        note: String::new(),
+                    };
+                    let finest = s
+                        .terms
+                        .iter()
+                        .map(|t| d.term_frac(t).unwrap())
+                        .max()
+                        .unwrap_or(0);
+                    s.acc_frac = finest + (next() % 3) as i32;
+                    s.acc_width = d.required_acc_width(&s).unwrap_or(200);
+                    d.sums.push(s);
+                }
+                d
+            },
+        )
+}
+
+/// Executes a design with big integers, straight from FIXED_POINT.md.
+fn reference_run(d: &Design, inputs: &[Vec<i64>]) -> Vec<Vec<BigInt>> {
+    let mut states: Vec<BigInt> = vec![BigInt::zero(); d.states.len()];
+    let mut outs = Vec::new();
+    for u in inputs {
+        let mut signals: Vec<BigInt> = vec![BigInt::zero(); d.signals.len()];
+        let mut next = states.clone();
+        let mut y = vec![BigInt::zero(); d.outputs.len()];
+        for s in &d.sums {
+            let mut acc = BigInt::zero();
+            for t in &s.terms {
+                let v = match t.operand {
+                    Operand::Input(i) => BigInt::from(u[i]),
+                    Operand::State(i) => states[i].clone(),
+                    Operand::Signal(i) => signals[i].clone(),
+                };
+                let c = t
+                    .coef
+                    .map_or(BigInt::one(), |c| BigInt::from(d.coefficients[c].raw));
+                let shift = s.acc_frac - d.term_frac(t).unwrap();
+                acc += (c * v) << shift as usize;
+            }
+            let f = d.target_format(s.target).unwrap();
+            let (q, _) = reference_quantize(&acc, s.acc_frac, f, s.rounding, s.overflow);
+            match s.target {
+                Target::Output(i) => y[i] = q,
+                Target::State(i) => next[i] = q,
+                Target::Signal(i) => signals[i] = q,
+            }
+        }
+        states = next;
+        outs.push(y);
+    }
+    outs
+}
+
+#[test]
+fn simulator_matches_bigint_reference_on_random_designs() {
+    runner(600)
+        .run(&(arb_design(), any::<u64>()), |(d, seed)| {
+            prop_assume!(d.validate().is_ok());
+            let mut sim = Simulator::new(&d).unwrap();
+            let mut rng = seed | 1;
+            let inputs: Vec<Vec<i64>> = (0..64)
+                .map(|_| {
+                    d.inputs
+                        .iter()
+                        .map(|p| {
+                            rng ^= rng << 13;
+                            rng ^= rng >> 7;
+                            rng ^= rng << 17;
+                            let span = (p.format.max_raw() - p.format.min_raw() + 1) as u128;
+                            (p.format.min_raw() + (rng as u128 % span) as i128) as i64
+                        })
+                        .collect()
+                })
+                .collect();
+            let want = reference_run(&d, &inputs);
+            let flat: Vec<i64> = inputs.concat();
+            let got = sim.run(&flat).unwrap();
+            for (k, w) in want.iter().enumerate() {
+                for (j, wj) in w.iter().enumerate() {
+                    prop_assert_eq!(
+                        &BigInt::from(got[k * d.outputs.len() + j]),
+                        wj,
+                        "sample {} output {}",
+                        k,
+                        j
+                    );
+                }
+            }
+            Ok(())
+        })
+        .unwrap();
+}
+
+#[test]
+fn validate_rejects_narrow_accumulator() {
+    let d = Design {
+        format_version: qforge_model::FORMAT_VERSION,
+        name: "t".into(),
+        generator: "test".into(),
+        sample_rate_hz: 1.0,
+        realization: "x".into(),
+        inputs: vec![Port {
+            name: "u".into(),
+            format: Format::s(16, 15),
+        }],
+        outputs: vec![Port {
+            name: "y".into(),
+            format: Format::s(16, 15),
+        }],
+        states: vec![],
+        signals: vec![],
+        coefficients: vec![Coefficient {
+            name: "k".into(),
+            raw: 3,
+            format: Format::s(4, 1),
+            value: 1.5,
+        }],
+        sums: vec![Sum {
+            target: Target::Output(0),
+            terms: vec![Term {
+                coef: Some(0),
+                operand: Operand::Input(0),
+            }],
+            acc_width: 18,
+            acc_frac: 16,
+            rounding: Rounding::Nearest,
+            overflow: Overflow::Saturate,
+            note: String::new(),
+        }],
+        latency: 1,
+        clocks_per_sample: 1,
+    };
+    // 3 * [-32768, 32767] = [-98304, 98301], + rounding 1 -> needs 18 bits.
+    assert_eq!(d.required_acc_width(&d.sums[0]), Some(18));
+    assert!(d.validate().is_ok());
+    let mut narrow = d.clone();
+    narrow.sums[0].acc_width = 17;
+    assert!(matches!(
+        narrow.validate(),
+        Err(qforge_model::ModelError::AccumulatorTooNarrow {
+            sum: 0,
+            stored: 17,
+            needed: 18
+        })
+    ));
+    let mut sim = Simulator::new(&d).unwrap();
+    let mut y = [0i64];
+    sim.step(&[32767], &mut y).unwrap();
+    assert_eq!(y[0], 32767); // 1.5 * (1 - 2^-15) saturates at s16.15
+    assert_eq!(sim.stats().overflow_events, vec![1]);
+    assert!(sim.step(&[40000], &mut y).is_err());
+    let json = d.to_json();
+    assert_eq!(Design::from_json(&json).unwrap(), d);
+}
