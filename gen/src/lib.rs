@@ -5,6 +5,7 @@
 //! of a design is a [`qforge_model::Design`]; every backend renders that IR.
 
 pub mod csvio;
+pub mod datapath;
 pub mod design;
 pub mod error;
 pub mod linalg;
