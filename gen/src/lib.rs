@@ -4,6 +4,10 @@
 //! [`linalg`]), realizations, analysis, word-length optimization, and emission. The result
 //! of a design is a [`qforge_model::Design`]; every backend renders that IR.
 
+// `Error` carries a located `Diagnostic` by value (~150 bytes); boxing it is an API choice
+// left to the lead, so the size lint is silenced crate-wide for now.
+#![allow(clippy::result_large_err)]
+
 pub mod csvio;
 pub mod design;
 pub mod error;

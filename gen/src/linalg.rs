@@ -128,7 +128,7 @@ const PADE13: [f64; 14] = [
 /// unit roundoff in double precision.
 const THETA: [(usize, f64); 4] = [
     (3, 1.495585217958292e-2),
-    (5, 2.539398330063230e-1),
+    (5, 2.53939833006323e-1),
     (7, 9.504178996162932e-1),
     (9, 2.097847961257068e0),
 ];
@@ -347,7 +347,7 @@ pub fn dlyap(a: &DMatrix<f64>, q: &DMatrix<f64>) -> LinalgResult<DMatrix<f64>> {
         x
     };
     let res = dlyap_residual(a, q, &x);
-    if !(res <= DLYAP_TOL) {
+    if res.is_nan() || res > DLYAP_TOL {
         return Err(LinalgError::Residual {
             what: "discrete Lyapunov equation A X A^T - X + Q = 0".into(),
             residual: res,
@@ -526,7 +526,7 @@ pub fn dare_filter(
     }
     let p = h;
     let residual_rel = dare_filter_residual(a, c, q, r, &p)?;
-    if !(residual_rel <= DARE_TOL) {
+    if residual_rel.is_nan() || residual_rel > DARE_TOL {
         return Err(LinalgError::Residual {
             what: "filter DARE P = A P A^T - A P C^T (C P C^T + R)^-1 C P A^T + Q".into(),
             residual: residual_rel,
@@ -535,7 +535,7 @@ pub fn dare_filter(
     let k = filter_gain(c, r, &p)?;
     let closed = (&id - &k * c) * a;
     let closed_loop_radius = spectral_radius(&closed)?;
-    if !(closed_loop_radius < 1.0) {
+    if closed_loop_radius.is_nan() || closed_loop_radius >= 1.0 {
         return Err(LinalgError::NotStabilizing(format!(
             "closed loop (I - K C) A has spectral radius {closed_loop_radius:.6}"
         )));

@@ -229,7 +229,10 @@ pub struct Target {
 
 impl Default for Target {
     fn default() -> Self {
-        Target { multiplier: (18, 25), rounding: Rounding::Nearest }
+        Target {
+            multiplier: (18, 25),
+            rounding: Rounding::Nearest,
+        }
     }
 }
 

@@ -24,12 +24,20 @@ pub struct Format {
 impl Format {
     /// A signed format; panics never, checks nothing (see [`Format::new`]).
     pub const fn s(word: u32, frac: i32) -> Self {
-        Format { signed: true, word, frac }
+        Format {
+            signed: true,
+            word,
+            frac,
+        }
     }
 
     /// An unsigned format.
     pub const fn u(word: u32, frac: i32) -> Self {
-        Format { signed: false, word, frac }
+        Format {
+            signed: false,
+            word,
+            frac,
+        }
     }
 
     /// A checked format: `1 <= word <= 64`.
@@ -152,7 +160,13 @@ impl Format {
 
 impl fmt::Display for Format {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}{}.{}", if self.signed { 's' } else { 'u' }, self.word, self.frac)
+        write!(
+            f,
+            "{}{}.{}",
+            if self.signed { 's' } else { 'u' },
+            self.word,
+            self.frac
+        )
     }
 }
 
@@ -176,7 +190,9 @@ impl FromStr for Format {
         if fd.is_empty() || !fd.bytes().all(|b| b.is_ascii_digit()) {
             return Err(bad());
         }
-        let word: u32 = w.parse().map_err(|_| ModelError::BadWordLength { word: u32::MAX })?;
+        let word: u32 = w
+            .parse()
+            .map_err(|_| ModelError::BadWordLength { word: u32::MAX })?;
         let frac: i32 = f.parse().map_err(|_| bad())?;
         if !(-4096..=4096).contains(&frac) {
             return Err(bad());
@@ -194,7 +210,8 @@ impl Serialize for Format {
 impl<'de> Deserialize<'de> for Format {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         let s = String::deserialize(d)?;
-        s.parse().map_err(|e: ModelError| serde::de::Error::custom(format!("`{s}`: {e}")))
+        s.parse()
+            .map_err(|e: ModelError| serde::de::Error::custom(format!("`{s}`: {e}")))
     }
 }
 
@@ -287,7 +304,10 @@ mod tests {
             let f: Format = s.parse().unwrap();
             assert_eq!(f.to_string(), s);
         }
-        for bad in ["", "s", "s16", "s16.", "x16.15", "s0.0", "s65.0", "s16.1.5", "s-1.0", "S16.15", "s16.+1", " s16.15"] {
+        for bad in [
+            "", "s", "s16", "s16.", "x16.15", "s0.0", "s65.0", "s16.1.5", "s-1.0", "S16.15",
+            "s16.+1", " s16.15",
+        ] {
             assert!(bad.parse::<Format>().is_err(), "{bad:?} parsed");
         }
     }
@@ -319,7 +339,10 @@ mod tests {
         // 2.5 with one fraction bit = raw 5
         assert_eq!(quantize(5, 1, to, Rounding::Nearest, Overflow::Wrap).raw, 3);
         assert_eq!(quantize(5, 1, to, Rounding::Floor, Overflow::Wrap).raw, 2);
-        assert_eq!(quantize(-5, 1, to, Rounding::Nearest, Overflow::Wrap).raw, -2);
+        assert_eq!(
+            quantize(-5, 1, to, Rounding::Nearest, Overflow::Wrap).raw,
+            -2
+        );
         assert_eq!(quantize(-5, 1, to, Rounding::Floor, Overflow::Wrap).raw, -3);
         // 9 wraps to -7 in s4, saturates to 7
         let q = quantize(9, 0, to, Rounding::Floor, Overflow::Wrap);
@@ -327,6 +350,9 @@ mod tests {
         let q = quantize(9, 0, to, Rounding::Floor, Overflow::Saturate);
         assert_eq!((q.raw, q.overflowed), (7, true));
         // left shift
-        assert_eq!(quantize(3, 0, Format::s(8, 2), Rounding::Floor, Overflow::Wrap).raw, 12);
+        assert_eq!(
+            quantize(3, 0, Format::s(8, 2), Rounding::Floor, Overflow::Wrap).raw,
+            12
+        );
     }
 }
