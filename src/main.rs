@@ -1,1 +1,153 @@
-fn main() {}
+//! `qforge`: float filter designs to bit-exact fixed-point hardware.
+//!
+//! A thin command line over `qforge-gen` and `qforge-model`. Only this file decides exit
+//! codes: 0 success, 1 a failed check, 2 bad input, usage or an impossible budget.
+
+use clap::{Parser, Subcommand};
+use qforge_gen::{Error, Result};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(name = "qforge", version, about = "Float filter designs to bit-exact fixed-point hardware (spec -> quantized datapath -> bit-true model)")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Validate a spec file (TOML or JSON) and its float design; nothing else.
+    Check {
+        /// The spec file.
+        spec: PathBuf,
+        /// Print the result (or the error) as one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Show the discrete float reference: matrices, poles, DC gain, H2 and L1 norms.
+    Inspect {
+        /// The spec file.
+        spec: PathBuf,
+        /// Print one JSON object (keys a, b, c, d, poles, max_pole_radius, dc_gain, h2_norm, l1_norm, ...).
+        #[arg(long)]
+        json: bool,
+    },
+    /// Run the float reference of a spec (--float), or the bit-true model of a design folder, on a CSV.
+    Simulate {
+        /// A spec file (with --float) or a design folder written by `qforge design`.
+        path: PathBuf,
+        /// Run the float reference of the spec.
+        #[arg(long)]
+        float: bool,
+        /// Input CSV: a header row of input port names, one row per sample.
+        #[arg(long)]
+        input: PathBuf,
+        /// Output CSV to write (output port columns in spec order).
+        #[arg(long)]
+        output: PathBuf,
+        /// Raw integer codes instead of real values (inputs; and outputs of the bit-true model).
+        #[arg(long)]
+        raw: bool,
+    },
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let json = matches!(cli.command, Command::Check { json: true, .. } | Command::Inspect { json: true, .. });
+    match run(cli.command) {
+        Ok(code) => code,
+        Err(e) => {
+            if json {
+                println!("{}", error_json(&e));
+            } else {
+                eprintln!("error: {e}");
+            }
+            ExitCode::from(e.exit_code() as u8)
+        }
+    }
+}
+
+fn error_json(e: &Error) -> String {
+    let err = match e.diagnostic() {
+        Some(d) => serde_json::to_value(d).unwrap_or_default(),
+        None => serde_json::json!({ "message": e.to_string() }),
+    };
+    serde_json::json!({ "ok": false, "exit_code": e.exit_code(), "error": err }).to_string()
+}
+
+fn run(cmd: Command) -> Result<ExitCode> {
+    match cmd {
+        Command::Check { spec, json } => {
+            let (s, r) = qforge_gen::load_reference(&spec)?;
+            let radius = r.ss.max_pole_radius().unwrap_or(f64::NAN);
+            if json {
+                let v = serde_json::json!({
+                    "ok": true,
+                    "file": spec.display().to_string(),
+                    "name": s.name,
+                    "filter_type": s.filter.kind.type_name(),
+                    "n_states": r.ss.n_states(),
+                    "max_pole_radius": radius,
+                });
+                println!("{v}");
+            } else {
+                println!(
+                    "{}: ok: `{}` ({}), {} states, {} inputs, {} outputs, max pole radius {:.9}",
+                    spec.display(),
+                    s.name,
+                    s.filter.kind.type_name(),
+                    r.ss.n_states(),
+                    s.inputs.len(),
+                    s.outputs.len(),
+                    radius
+                );
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Inspect { spec, json } => {
+            let (s, r) = qforge_gen::load_reference(&spec)?;
+            let i = qforge_gen::inspect::inspect(&s, &r)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&i).map_err(|e| Error::Usage(e.to_string()))?);
+            } else {
+                print!("{}", qforge_gen::inspect::render_text(&i));
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Simulate { path, float, input, output, raw } => {
+            let summary = if float {
+                if path.is_dir() {
+                    return Err(Error::Usage(format!(
+                        "{}: --float runs the float reference of a spec file; give the spec, or drop --float to run the design's bit-true model",
+                        path.display()
+                    )));
+                }
+                let (s, r) = qforge_gen::load_reference(&path)?;
+                qforge_gen::simulate::float(&s, &r, &input, &output, raw)?
+            } else {
+                if !is_design_dir(&path) {
+                    return Err(Error::Usage(format!(
+                        "{}: not a design folder (no design.json); to run the float reference of a spec pass --float, or create a design with `qforge design SPEC --out DIR`",
+                        path.display()
+                    )));
+                }
+                let d = qforge_gen::simulate::load_design(&path)?;
+                qforge_gen::simulate::bit_true(&d, &input, &output, raw)?
+            };
+            let sat: Vec<String> = summary.saturated_inputs.iter().filter(|(_, n)| *n > 0).map(|(p, n)| format!("{p}: {n}")).collect();
+            eprintln!(
+                "{} samples -> {}; inputs saturated on conversion: {}{}",
+                summary.samples,
+                output.display(),
+                if sat.is_empty() { "none".to_string() } else { sat.join(", ") },
+                if float { String::new() } else { format!("; datapath overflow events: {}", summary.overflow_events) }
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}
+
+fn is_design_dir(p: &Path) -> bool {
+    p.is_dir() && p.join("design.json").is_file() || p.extension().is_some_and(|e| e == "json") && p.is_file() && p.file_name().is_some_and(|n| n == "design.json")
+}

@@ -4,16 +4,23 @@
 //! [`linalg`]), realizations, analysis, word-length optimization, and emission. The result
 //! of a design is a [`qforge_model::Design`]; every backend renders that IR.
 
-// `Error` carries a located `Diagnostic` by value (~150 bytes); boxing it is an API choice
-// left to the lead, so the size lint is silenced crate-wide for now.
-#![allow(clippy::result_large_err)]
-
 pub mod csvio;
 pub mod datapath;
 pub mod design;
 pub mod error;
+pub mod inspect;
 pub mod linalg;
 pub mod lti;
+pub mod simulate;
 pub mod spec;
 
 pub use error::{Diagnostic, Error, Result};
+
+use std::path::Path;
+
+/// Reads a spec and builds its float reference: everything `qforge check` validates.
+pub fn load_reference(path: &Path) -> Result<(spec::Spec, design::FloatReference)> {
+    let spec = spec::load(path)?;
+    let reference = design::float_reference(&spec)?;
+    Ok((spec, reference))
+}
