@@ -9,7 +9,11 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 #[derive(Parser)]
-#[command(name = "qforge", version, about = "Float filter designs to bit-exact fixed-point hardware (spec -> quantized datapath -> bit-true model)")]
+#[command(
+    name = "qforge",
+    version,
+    about = "Float filter designs to bit-exact fixed-point hardware (spec -> quantized datapath -> bit-true model)"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -54,7 +58,10 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let json = matches!(cli.command, Command::Check { json: true, .. } | Command::Inspect { json: true, .. });
+    let json = matches!(
+        cli.command,
+        Command::Check { json: true, .. } | Command::Inspect { json: true, .. }
+    );
     match run(cli.command) {
         Ok(code) => code,
         Err(e) => {
@@ -109,13 +116,22 @@ fn run(cmd: Command) -> Result<ExitCode> {
             let (s, r) = qforge_gen::load_reference(&spec)?;
             let i = qforge_gen::inspect::inspect(&s, &r)?;
             if json {
-                println!("{}", serde_json::to_string_pretty(&i).map_err(|e| Error::Usage(e.to_string()))?);
+                println!(
+                    "{}",
+                    serde_json::to_string_pretty(&i).map_err(|e| Error::Usage(e.to_string()))?
+                );
             } else {
                 print!("{}", qforge_gen::inspect::render_text(&i));
             }
             Ok(ExitCode::SUCCESS)
         }
-        Command::Simulate { path, float, input, output, raw } => {
+        Command::Simulate {
+            path,
+            float,
+            input,
+            output,
+            raw,
+        } => {
             let summary = if float {
                 if path.is_dir() {
                     return Err(Error::Usage(format!(
@@ -135,13 +151,26 @@ fn run(cmd: Command) -> Result<ExitCode> {
                 let d = qforge_gen::simulate::load_design(&path)?;
                 qforge_gen::simulate::bit_true(&d, &input, &output, raw)?
             };
-            let sat: Vec<String> = summary.saturated_inputs.iter().filter(|(_, n)| *n > 0).map(|(p, n)| format!("{p}: {n}")).collect();
+            let sat: Vec<String> = summary
+                .saturated_inputs
+                .iter()
+                .filter(|(_, n)| *n > 0)
+                .map(|(p, n)| format!("{p}: {n}"))
+                .collect();
             eprintln!(
                 "{} samples -> {}; inputs saturated on conversion: {}{}",
                 summary.samples,
                 output.display(),
-                if sat.is_empty() { "none".to_string() } else { sat.join(", ") },
-                if float { String::new() } else { format!("; datapath overflow events: {}", summary.overflow_events) }
+                if sat.is_empty() {
+                    "none".to_string()
+                } else {
+                    sat.join(", ")
+                },
+                if float {
+                    String::new()
+                } else {
+                    format!("; datapath overflow events: {}", summary.overflow_events)
+                }
             );
             Ok(ExitCode::SUCCESS)
         }
@@ -149,5 +178,8 @@ fn run(cmd: Command) -> Result<ExitCode> {
 }
 
 fn is_design_dir(p: &Path) -> bool {
-    p.is_dir() && p.join("design.json").is_file() || p.extension().is_some_and(|e| e == "json") && p.is_file() && p.file_name().is_some_and(|n| n == "design.json")
+    p.is_dir() && p.join("design.json").is_file()
+        || p.extension().is_some_and(|e| e == "json")
+            && p.is_file()
+            && p.file_name().is_some_and(|n| n == "design.json")
 }

@@ -8,9 +8,14 @@ use serde_json::Value;
 #[test]
 fn project_examples_equal_the_shared_ones() {
     for name in example_names() {
-        let ours = std::fs::read_to_string(root().join("examples").join(format!("{name}.toml"))).unwrap();
-        let shared = std::fs::read_to_string(shared_examples().join(format!("{name}.toml"))).unwrap();
-        assert_eq!(ours, shared, "examples/{name}.toml differs from the shared copy");
+        let ours =
+            std::fs::read_to_string(root().join("examples").join(format!("{name}.toml"))).unwrap();
+        let shared =
+            std::fs::read_to_string(shared_examples().join(format!("{name}.toml"))).unwrap();
+        assert_eq!(
+            ours, shared,
+            "examples/{name}.toml differs from the shared copy"
+        );
     }
 }
 
@@ -21,22 +26,51 @@ fn simulate_float_matches_references() {
     for name in example_names() {
         let spec = root().join("examples").join(format!("{name}.toml"));
         for stim in ["step", "chirp", "noise", "sine"] {
-            let input = shared_examples().join("ref").join(&name).join(format!("{stim}.in.csv"));
-            let want = shared_examples().join("ref").join(&name).join(format!("{stim}.out.csv"));
+            let input = shared_examples()
+                .join("ref")
+                .join(&name)
+                .join(format!("{stim}.in.csv"));
+            let want = shared_examples()
+                .join("ref")
+                .join(&name)
+                .join(format!("{stim}.out.csv"));
             let out = dir.path().join(format!("{name}_{stim}.csv"));
-            let o = qforge(&["simulate", spec.to_str().unwrap(), "--float", "--input", input.to_str().unwrap(), "--output", out.to_str().unwrap()]);
-            assert!(o.status.success(), "{name}/{stim}: {}", String::from_utf8_lossy(&o.stderr));
+            let o = qforge(&[
+                "simulate",
+                spec.to_str().unwrap(),
+                "--float",
+                "--input",
+                input.to_str().unwrap(),
+                "--output",
+                out.to_str().unwrap(),
+            ]);
+            assert!(
+                o.status.success(),
+                "{name}/{stim}: {}",
+                String::from_utf8_lossy(&o.stderr)
+            );
             let (h1, got) = read_csv(&out);
             let (h2, exp) = read_csv(&want);
             assert_eq!(h1, h2, "{name}/{stim} header");
             assert_eq!(got.len(), exp.len(), "{name}/{stim} rows");
             let cols = h2.len();
             for c in 0..cols {
-                let peak = exp.iter().map(|r| r[c].abs()).fold(0.0, f64::max).max(f64::MIN_POSITIVE);
-                let err = got.iter().zip(&exp).map(|(g, e)| (g[c] - e[c]).abs()).fold(0.0, f64::max);
+                let peak = exp
+                    .iter()
+                    .map(|r| r[c].abs())
+                    .fold(0.0, f64::max)
+                    .max(f64::MIN_POSITIVE);
+                let err = got
+                    .iter()
+                    .zip(&exp)
+                    .map(|(g, e)| (g[c] - e[c]).abs())
+                    .fold(0.0, f64::max);
                 let rel = err / peak;
                 worst = worst.max(rel);
-                assert!(rel <= 1e-9, "{name}/{stim} column {c}: max error {err:e} = {rel:e} of the peak {peak:e}");
+                assert!(
+                    rel <= 1e-9,
+                    "{name}/{stim} column {c}: max error {err:e} = {rel:e} of the peak {peak:e}"
+                );
             }
         }
     }
@@ -48,7 +82,17 @@ fn close(got: f64, want: f64, tol: f64) -> bool {
 }
 
 fn mat(v: &Value) -> Vec<Vec<f64>> {
-    v.as_array().unwrap().iter().map(|r| r.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect()).collect()
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|r| {
+            r.as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect()
+        })
+        .collect()
 }
 
 #[test]
@@ -56,25 +100,43 @@ fn inspect_json_matches_meta() {
     for name in example_names() {
         let spec = root().join("examples").join(format!("{name}.toml"));
         let o = qforge(&["inspect", spec.to_str().unwrap(), "--json"]);
-        assert!(o.status.success(), "{name}: {}", String::from_utf8_lossy(&o.stderr));
+        assert!(
+            o.status.success(),
+            "{name}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
         let got: Value = serde_json::from_slice(&o.stdout).unwrap();
-        let meta: Value = serde_json::from_str(&std::fs::read_to_string(shared_examples().join("ref").join(&name).join("meta.json")).unwrap()).unwrap();
+        let meta: Value = serde_json::from_str(
+            &std::fs::read_to_string(shared_examples().join("ref").join(&name).join("meta.json"))
+                .unwrap(),
+        )
+        .unwrap();
         // Discrete matrices: 1e-9 relative to each matrix's largest entry.
         for key in ["a", "b", "c", "d"] {
             let g = mat(&got[key]);
             let w = mat(&meta["discrete"][key]);
-            assert_eq!((g.len(), g[0].len()), (w.len(), w[0].len()), "{name}.{key} shape");
+            assert_eq!(
+                (g.len(), g[0].len()),
+                (w.len(), w[0].len()),
+                "{name}.{key} shape"
+            );
             let scale = w.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
             for (gr, wr) in g.iter().zip(&w) {
                 for (gv, wv) in gr.iter().zip(wr) {
                     // Row-relative for badly scaled systems (stm32_kalman6 spans 1e-33..1e27).
                     let tol = 1e-9 * wv.abs().max(scale * 1e-30);
-                    assert!((gv - wv).abs() <= tol.max(1e-9 * wv.abs()), "{name}.{key}: {gv} vs {wv}");
+                    assert!(
+                        (gv - wv).abs() <= tol.max(1e-9 * wv.abs()),
+                        "{name}.{key}: {gv} vs {wv}"
+                    );
                 }
             }
         }
         let r = got["max_pole_radius"].as_f64().unwrap();
-        assert!(close(r, meta["max_pole_radius"].as_f64().unwrap(), 1e-6), "{name} radius {r}");
+        assert!(
+            close(r, meta["max_pole_radius"].as_f64().unwrap(), 1e-6),
+            "{name} radius {r}"
+        );
         for key in ["dc_gain", "h2_norm", "l1_norm"] {
             let g = mat(&got[key]);
             let w = mat(&meta[key]);
@@ -85,8 +147,18 @@ fn inspect_json_matches_meta() {
             }
         }
         // Poles as multisets: greedy nearest matching, 1e-6 relative to the pole radius.
-        let mut want: Vec<[f64; 2]> = meta["poles"].as_array().unwrap().iter().map(|p| [p[0].as_f64().unwrap(), p[1].as_f64().unwrap()]).collect();
-        let gotp: Vec<[f64; 2]> = got["poles"].as_array().unwrap().iter().map(|p| [p[0].as_f64().unwrap(), p[1].as_f64().unwrap()]).collect();
+        let mut want: Vec<[f64; 2]> = meta["poles"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| [p[0].as_f64().unwrap(), p[1].as_f64().unwrap()])
+            .collect();
+        let gotp: Vec<[f64; 2]> = got["poles"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| [p[0].as_f64().unwrap(), p[1].as_f64().unwrap()])
+            .collect();
         assert_eq!(gotp.len(), want.len(), "{name} pole count");
         for p in gotp {
             let (i, d) = want
@@ -96,7 +168,11 @@ fn inspect_json_matches_meta() {
                 .min_by(|a, b| a.1.partial_cmp(&b.1).unwrap())
                 .unwrap();
             let mag = want[i][0].hypot(want[i][1]).max(1e-12);
-            assert!(d <= 1e-6 * mag, "{name}: pole {p:?} has no match within 1e-6 (nearest {:?}, distance {d:e})", want[i]);
+            assert!(
+                d <= 1e-6 * mag,
+                "{name}: pole {p:?} has no match within 1e-6 (nearest {:?}, distance {d:e})",
+                want[i]
+            );
             want.remove(i);
         }
     }

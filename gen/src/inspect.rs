@@ -64,14 +64,27 @@ pub struct KalmanInfo {
 
 /// A matrix as row-major nested vectors.
 pub fn rows(m: &DMatrix<f64>) -> Vec<Vec<f64>> {
-    (0..m.nrows()).map(|i| m.row(i).iter().copied().collect()).collect()
+    (0..m.nrows())
+        .map(|i| m.row(i).iter().copied().collect())
+        .collect()
 }
 
 /// Inspects a spec's float reference.
 pub fn inspect(spec: &Spec, reference: &FloatReference) -> Result<Inspection> {
     let ss: &StateSpace = &reference.ss;
-    let lin = |e: crate::linalg::LinalgError| spec.error("filter", format!("cannot analyse the discrete filter: {e}"), None);
-    let mut poles: Vec<[f64; 2]> = ss.poles().map_err(lin)?.iter().map(|p| [p.re, p.im]).collect();
+    let lin = |e: crate::linalg::LinalgError| {
+        spec.error(
+            "filter",
+            format!("cannot analyse the discrete filter: {e}"),
+            None,
+        )
+    };
+    let mut poles: Vec<[f64; 2]> = ss
+        .poles()
+        .map_err(lin)?
+        .iter()
+        .map(|p| [p.re, p.im])
+        .collect();
     poles.sort_by(|x, y| x.partial_cmp(y).unwrap_or(std::cmp::Ordering::Equal));
     let l1 = ss.l1_norm();
     Ok(Inspection {
@@ -112,18 +125,36 @@ pub fn render_text(i: &Inspection) -> String {
             let _ = writeln!(s, "  [{}]", cells.join(" "));
         }
     };
-    let _ = writeln!(s, "{} ({}), {} states, fs = {} Hz", i.name, i.filter_type, i.n_states, i.sample_rate_hz);
-    let _ = writeln!(s, "inputs: {}; outputs: {}", i.inputs.join(", "), i.outputs.join(", "));
+    let _ = writeln!(
+        s,
+        "{} ({}), {} states, fs = {} Hz",
+        i.name, i.filter_type, i.n_states, i.sample_rate_hz
+    );
+    let _ = writeln!(
+        s,
+        "inputs: {}; outputs: {}",
+        i.inputs.join(", "),
+        i.outputs.join(", ")
+    );
     mat(&mut s, "A", &i.a);
     mat(&mut s, "B", &i.b);
     mat(&mut s, "C", &i.c);
     mat(&mut s, "D", &i.d);
     let _ = writeln!(s, "poles (|z|):");
     for p in &i.poles {
-        let _ = writeln!(s, "  {:+.9e} {:+.9e}i   |z| = {:.9}", p[0], p[1], p[0].hypot(p[1]));
+        let _ = writeln!(
+            s,
+            "  {:+.9e} {:+.9e}i   |z| = {:.9}",
+            p[0],
+            p[1],
+            p[0].hypot(p[1])
+        );
     }
     let _ = writeln!(s, "max pole radius: {:.12}", i.max_pole_radius);
-    let _ = writeln!(s, "per output, per input:   DC gain        H2 norm        L1 norm (worst-case peak gain)");
+    let _ = writeln!(
+        s,
+        "per output, per input:   DC gain        H2 norm        L1 norm (worst-case peak gain)"
+    );
     for (o, on) in i.outputs.iter().enumerate() {
         for (k, inn) in i.inputs.iter().enumerate() {
             let _ = writeln!(
@@ -137,8 +168,16 @@ pub fn render_text(i: &Inspection) -> String {
         let _ = writeln!(s, "warning: the impulse response did not decay within {} samples; L1 norms are lower bounds", i.l1_length_used);
     }
     if let Some(k) = &i.kalman {
-        mat(&mut s, "Kalman gain K (measurement update, MATLAB's M)", &k.k);
-        mat(&mut s, "predictor gain A_d K (what the thesis prints)", &k.predictor_gain);
+        mat(
+            &mut s,
+            "Kalman gain K (measurement update, MATLAB's M)",
+            &k.k,
+        );
+        mat(
+            &mut s,
+            "predictor gain A_d K (what the thesis prints)",
+            &k.predictor_gain,
+        );
         let _ = writeln!(s, "DARE relative residual: {:.3e}", k.dare_residual_rel);
     }
     s

@@ -20,20 +20,37 @@ pub struct SimSummary {
 }
 
 fn columns_of_spec(spec: &Spec) -> Vec<Column> {
-    spec.inputs.iter().map(|p| Column { name: p.name.clone(), format: p.format }).collect()
+    spec.inputs
+        .iter()
+        .map(|p| Column {
+            name: p.name.clone(),
+            format: p.format,
+        })
+        .collect()
 }
 
 /// Runs the float reference: inputs become raw codes (FIXED_POINT.md rounding, saturated,
 /// or raw integers with `raw`), then their exact real values drive the discrete float
 /// filter; outputs are written as real values (`%.17g`).
-pub fn float(spec: &Spec, reference: &FloatReference, input: &Path, output: &Path, raw: bool) -> Result<SimSummary> {
+pub fn float(
+    spec: &Spec,
+    reference: &FloatReference,
+    input: &Path,
+    output: &Path,
+    raw: bool,
+) -> Result<SimSummary> {
     let cols = columns_of_spec(spec);
     let table = csvio::read_inputs(input, &cols, raw)?;
     let m = cols.len();
     let u: Vec<Vec<f64>> = table
         .codes
         .chunks_exact(m)
-        .map(|row| row.iter().zip(&cols).map(|(&c, col)| col.format.to_real(c)).collect())
+        .map(|row| {
+            row.iter()
+                .zip(&cols)
+                .map(|(&c, col)| col.format.to_real(c))
+                .collect()
+        })
         .collect();
     let y = reference.ss.simulate(&u);
     let names: Vec<String> = spec.outputs.iter().map(|o| o.name.clone()).collect();
@@ -41,14 +58,22 @@ pub fn float(spec: &Spec, reference: &FloatReference, input: &Path, output: &Pat
     csvio::write_real(output, &names, &flat)?;
     Ok(SimSummary {
         samples: table.samples,
-        saturated_inputs: cols.iter().map(|c| c.name.clone()).zip(table.saturated).collect(),
+        saturated_inputs: cols
+            .iter()
+            .map(|c| c.name.clone())
+            .zip(table.saturated)
+            .collect(),
         overflow_events: 0,
     })
 }
 
 /// Loads `DIR/design.json`.
 pub fn load_design(dir: &Path) -> Result<Design> {
-    let path = if dir.is_dir() { dir.join("design.json") } else { dir.to_path_buf() };
+    let path = if dir.is_dir() {
+        dir.join("design.json")
+    } else {
+        dir.to_path_buf()
+    };
     Design::load(&path).map_err(|e| match e {
         qforge_model::ir::LoadError::Io(io) => Error::io(&path, io),
         other => Error::Data(
@@ -62,21 +87,39 @@ pub fn load_design(dir: &Path) -> Result<Design> {
 /// codes; otherwise real values (inputs rounded half up and saturated to their formats,
 /// outputs as `code * 2^-frac` in `%.17g`).
 pub fn bit_true(design: &Design, input: &Path, output: &Path, raw: bool) -> Result<SimSummary> {
-    let cols: Vec<Column> = design.inputs.iter().map(|p| Column { name: p.name.clone(), format: p.format }).collect();
+    let cols: Vec<Column> = design
+        .inputs
+        .iter()
+        .map(|p| Column {
+            name: p.name.clone(),
+            format: p.format,
+        })
+        .collect();
     let table = csvio::read_inputs(input, &cols, raw)?;
-    let mut sim = Simulator::new(design).map_err(|e| Error::Usage(format!("invalid design: {e}")))?;
-    let out = sim.run(&table.codes).map_err(|e| Error::Usage(format!("bit-true run failed: {e}")))?;
+    let mut sim =
+        Simulator::new(design).map_err(|e| Error::Usage(format!("invalid design: {e}")))?;
+    let out = sim
+        .run(&table.codes)
+        .map_err(|e| Error::Usage(format!("bit-true run failed: {e}")))?;
     let names: Vec<String> = design.outputs.iter().map(|o| o.name.clone()).collect();
     if raw {
         csvio::write_raw(output, &names, &out)?;
     } else {
         let p = names.len();
-        let vals: Vec<f64> = out.iter().enumerate().map(|(i, &c)| design.outputs[i % p].format.to_real(c)).collect();
+        let vals: Vec<f64> = out
+            .iter()
+            .enumerate()
+            .map(|(i, &c)| design.outputs[i % p].format.to_real(c))
+            .collect();
         csvio::write_real(output, &names, &vals)?;
     }
     Ok(SimSummary {
         samples: table.samples,
-        saturated_inputs: cols.iter().map(|c| c.name.clone()).zip(table.saturated).collect(),
+        saturated_inputs: cols
+            .iter()
+            .map(|c| c.name.clone())
+            .zip(table.saturated)
+            .collect(),
         overflow_events: sim.stats().total_overflows(),
     })
 }

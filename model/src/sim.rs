@@ -1,10 +1,11 @@
 //! Bit-true execution of a [`Design`]: integers only, exact.
 //!
-//! The simulator compiles the design once into a flat plan (term lists with pre-aligned
-//! coefficients, one value array for inputs, states and signals) and then steps it. Sums
-//! whose accumulator fits 64 bits run in `i64`; wider ones in `i128`. Either way the result
-//! is exactly FIXED_POINT.md's, since every accumulator is at least as wide as the exact
-//! interval bound of its sum.
+//! The simulator compiles the design once into a flat plan (aligned coefficients, one value
+//! array for inputs, states and signals) and then steps it. Sums whose accumulator fits 64
+//! bits run in `i64` (dense rows without indices where most operands take part, index
+//! lists otherwise); wider ones in `i128`. Either way the result is exactly
+//! FIXED_POINT.md's, since every accumulator is at least as wide as the exact interval
+//! bound of its sum.
 
 use crate::format::{quantize, Format, Overflow, Rounding};
 use crate::ir::{Design, Operand, Target};
@@ -17,15 +18,29 @@ enum Slot {
     Value(usize),
 }
 
+/// How a sum's terms are stored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Kind {
+    /// `(value index, aligned coefficient)` pairs in `terms[start..end]`.
+    Sparse,
+    /// One aligned coefficient per value slot in `dense[start..end]`: no indices and no
+    /// bounds checks in the loop (dense state-space rows).
+    Dense,
+    /// `i128` pairs in `wide_terms[start..end]` (accumulators wider than 64 bits).
+    Wide,
+}
+
 #[derive(Debug, Clone)]
 struct PlanSum {
     start: usize,
     end: usize,
-    wide: bool,
+    kind: Kind,
     slot: Slot,
     /// acc_frac - target frac
     shift: i32,
-    half: i128,
+    half: i64,
+    lo: i64,
+    hi: i64,
     fmt: Format,
     rounding: Rounding,
     overflow: Overflow,
@@ -58,6 +73,7 @@ pub struct Simulator {
     in_fmt: Vec<Format>,
     sums: Vec<PlanSum>,
     terms: Vec<(usize, i64)>,
+    dense: Vec<i64>,
     wide_terms: Vec<(usize, i128)>,
     /// inputs | states | signals
     vals: Vec<i64>,
@@ -71,6 +87,7 @@ impl Simulator {
         design.validate()?;
         let n_in = design.inputs.len();
         let n_state = design.states.len();
+        let n_vals = n_in + n_state + design.signals.len();
         let index = |op: Operand| match op {
             Operand::Input(i) => i,
             Operand::State(i) => n_in + i,
@@ -78,10 +95,24 @@ impl Simulator {
         };
         let mut sums = Vec::with_capacity(design.sums.len());
         let mut terms = Vec::new();
+        let mut dense = Vec::new();
         let mut wide_terms = Vec::new();
         for (si, s) in design.sums.iter().enumerate() {
-            let wide = s.acc_width > 64;
-            let start = if wide { wide_terms.len() } else { terms.len() };
+            let kind = if s.acc_width > 64 {
+                Kind::Wide
+            } else if 2 * s.terms.len() >= n_vals {
+                Kind::Dense
+            } else {
+                Kind::Sparse
+            };
+            let start = match kind {
+                Kind::Wide => wide_terms.len(),
+                Kind::Sparse => terms.len(),
+                Kind::Dense => {
+                    dense.resize(dense.len() + n_vals, 0i64);
+                    dense.len() - n_vals
+                }
+            };
             for t in &s.terms {
                 let c: i128 = t.coef.map_or(1, |c| design.coefficients[c].raw as i128);
                 let tf = design
@@ -89,21 +120,27 @@ impl Simulator {
                     .ok_or(ModelError::BadIndex { sum: si })?;
                 let shift = (s.acc_frac - tf) as u32;
                 // validate() proved |c << shift| * max|operand| fits the accumulator and
-                // every format holds a code of magnitude >= 1, so this cannot overflow.
+                // every format holds a code of magnitude >= 1, so this cannot overflow;
+                // nor can two terms on one operand merged into a dense row.
                 let cs = c << shift;
-                if wide {
-                    wide_terms.push((index(t.operand), cs));
-                } else {
-                    terms.push((index(t.operand), cs as i64));
+                match kind {
+                    Kind::Wide => wide_terms.push((index(t.operand), cs)),
+                    Kind::Sparse => terms.push((index(t.operand), cs as i64)),
+                    Kind::Dense => dense[start + index(t.operand)] += cs as i64,
                 }
             }
-            let end = if wide { wide_terms.len() } else { terms.len() };
+            let end = match kind {
+                Kind::Wide => wide_terms.len(),
+                Kind::Sparse => terms.len(),
+                Kind::Dense => start + n_vals,
+            };
             let fmt = design
                 .target_format(s.target)
                 .ok_or(ModelError::BadIndex { sum: si })?;
             let shift = s.acc_frac - fmt.frac;
-            let half = if shift > 0 && s.rounding == Rounding::Nearest {
-                1i128 << (shift - 1)
+            // Only used on the i64 path, where the bound (which includes it) fits 64 bits.
+            let half = if shift > 0 && shift < 64 && s.rounding == Rounding::Nearest {
+                1i64 << (shift - 1)
             } else {
                 0
             };
@@ -115,10 +152,12 @@ impl Simulator {
             sums.push(PlanSum {
                 start,
                 end,
-                wide,
+                kind,
                 slot,
                 shift,
                 half,
+                lo: fmt.min_raw() as i64,
+                hi: fmt.max_raw() as i64,
                 fmt,
                 rounding: s.rounding,
                 overflow: s.overflow,
@@ -136,8 +175,9 @@ impl Simulator {
             },
             sums,
             terms,
+            dense,
             wide_terms,
-            vals: vec![0; n_in + n_state + design.signals.len()],
+            vals: vec![0; n_vals],
             next: vec![0; n_state],
         })
     }
@@ -177,46 +217,46 @@ impl Simulator {
                 expected: self.n_in,
             });
         }
-        for (i, (&x, f)) in inputs.iter().zip(&self.in_fmt).enumerate() {
-            if !f.contains(x as i128) {
-                return Err(ModelError::InputOutOfRange { input: i });
-            }
-        }
+        self.check_inputs(inputs)?;
         self.vals[..self.n_in].copy_from_slice(inputs);
         self.step_loaded(outputs);
         Ok(())
     }
 
+    fn check_inputs(&self, row: &[i64]) -> Result<(), ModelError> {
+        for (i, (&x, f)) in row.iter().zip(&self.in_fmt).enumerate() {
+            if !f.contains(x as i128) {
+                return Err(ModelError::InputOutOfRange { input: i });
+            }
+        }
+        Ok(())
+    }
+
+    #[inline]
     fn step_loaded(&mut self, outputs: &mut [i64]) {
         for (si, p) in self.sums.iter().enumerate() {
-            let (v, overflowed) = if p.wide {
-                let mut acc: i128 = 0;
-                for &(src, c) in &self.wide_terms[p.start..p.end] {
-                    acc += c * self.vals[src] as i128;
+            let (v, overflowed) = match p.kind {
+                Kind::Dense => {
+                    let acc: i64 = self.dense[p.start..p.end]
+                        .iter()
+                        .zip(&self.vals)
+                        .map(|(c, v)| c * v)
+                        .sum();
+                    finish64(p, acc)
                 }
-                let q = quantize(acc, p.acc_frac, p.fmt, p.rounding, p.overflow);
-                (q.raw as i64, q.overflowed)
-            } else {
-                let mut acc: i64 = 0;
-                for &(src, c) in &self.terms[p.start..p.end] {
-                    acc += c * self.vals[src];
-                }
-                if p.shift > 0 {
-                    // The accumulator bound includes the rounding constant: no overflow.
-                    // A floor shift of 63 or more bits of an i64 leaves its sign (0 or -1).
-                    let r = (acc + p.half as i64) >> p.shift.min(63);
-                    let (lo, hi) = (p.fmt.min_raw() as i64, p.fmt.max_raw() as i64);
-                    if r >= lo && r <= hi {
-                        (r, false)
-                    } else {
-                        let (v, _) = match p.overflow {
-                            Overflow::Saturate => p.fmt.saturate(r as i128),
-                            Overflow::Wrap => p.fmt.wrap(r as i128),
-                        };
-                        (v as i64, true)
+                Kind::Sparse => {
+                    let mut acc = 0i64;
+                    for &(src, c) in &self.terms[p.start..p.end] {
+                        acc += c * self.vals[src];
                     }
-                } else {
-                    let q = quantize(acc as i128, p.acc_frac, p.fmt, p.rounding, p.overflow);
+                    finish64(p, acc)
+                }
+                Kind::Wide => {
+                    let mut acc: i128 = 0;
+                    for &(src, c) in &self.wide_terms[p.start..p.end] {
+                        acc += c * self.vals[src] as i128;
+                    }
+                    let q = quantize(acc, p.acc_frac, p.fmt, p.rounding, p.overflow);
                     (q.raw as i64, q.overflowed)
                 }
             };
@@ -243,22 +283,96 @@ impl Simulator {
             });
         }
         for row in inputs.chunks_exact(self.n_in) {
-            for (i, (&x, f)) in row.iter().zip(&self.in_fmt).enumerate() {
-                if !f.contains(x as i128) {
-                    return Err(ModelError::InputOutOfRange { input: i });
-                }
-            }
+            self.check_inputs(row)?;
         }
         let n = inputs.len() / self.n_in;
-        let mut out = vec![0i64; n * self.n_out];
         let n_out = self.n_out;
+        let mut out = vec![0i64; n * n_out];
+        if n_out == 0 || n == 0 {
+            return Ok(out);
+        }
+        let all_dense = self.sums.iter().all(|p| p.kind == Kind::Dense);
+        macro_rules! fixed {
+            ($($w:literal)*) => {
+                match self.vals.len() {
+                    $($w if all_dense => self.run_fixed::<$w>(inputs, &mut out),)*
+                    _ => self.run_general(inputs, &mut out),
+                }
+            };
+        }
+        fixed!(1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24);
+        Ok(out)
+    }
+
+    fn run_general(&mut self, inputs: &[i64], out: &mut [i64]) {
         for (row, orow) in inputs
             .chunks_exact(self.n_in)
-            .zip(out.chunks_exact_mut(n_out.max(1)))
+            .zip(out.chunks_exact_mut(self.n_out))
         {
             self.vals[..self.n_in].copy_from_slice(row);
-            self.step_loaded(&mut orow[..n_out]);
+            self.step_loaded(orow);
         }
-        Ok(out)
+    }
+
+    /// The same computation as [`Self::step_loaded`] for designs whose sums are all dense
+    /// rows over `W` values: fixed-size arrays let the compiler unroll the dot products
+    /// (the speed of a loop written by hand for the design).
+    fn run_fixed<const W: usize>(&mut self, inputs: &[i64], out: &mut [i64]) {
+        let rows: Vec<[i64; W]> = self
+            .dense
+            .chunks_exact(W)
+            .map(|c| <[i64; W]>::try_from(c).expect("dense rows have W entries"))
+            .collect();
+        let (n_in, n_state) = (self.n_in, self.n_state);
+        let mut vals = [0i64; W];
+        vals.copy_from_slice(&self.vals);
+        let mut next = [0i64; W];
+        for (row, orow) in inputs
+            .chunks_exact(n_in)
+            .zip(out.chunks_exact_mut(self.n_out))
+        {
+            vals[..n_in].copy_from_slice(row);
+            for (si, (p, r)) in self.sums.iter().zip(&rows).enumerate() {
+                let mut acc = 0i64;
+                for k in 0..W {
+                    acc += r[k] * vals[k];
+                }
+                let (v, overflowed) = finish64(p, acc);
+                if overflowed {
+                    self.stats.overflow_events[si] += 1;
+                }
+                match p.slot {
+                    Slot::Output(i) => orow[i] = v,
+                    Slot::State(i) => next[i] = v,
+                    Slot::Value(i) => vals[i] = v,
+                }
+            }
+            vals[n_in..n_in + n_state].copy_from_slice(&next[..n_state]);
+        }
+        self.stats.samples += (inputs.len() / n_in) as u64;
+        self.vals.copy_from_slice(&vals);
+        self.next.copy_from_slice(&next[..n_state]);
+    }
+}
+
+/// Quantizes a 64-bit exact sum (fast path; falls back to the general rule).
+#[inline(always)]
+fn finish64(p: &PlanSum, acc: i64) -> (i64, bool) {
+    if p.shift > 0 {
+        // The accumulator bound includes the rounding constant: the add cannot overflow.
+        // A floor shift of 63 or more bits leaves the sign (0 or -1).
+        let r = (acc + p.half) >> p.shift.min(63);
+        if r >= p.lo && r <= p.hi {
+            (r, false)
+        } else {
+            let (v, _) = match p.overflow {
+                Overflow::Saturate => p.fmt.saturate(r as i128),
+                Overflow::Wrap => p.fmt.wrap(r as i128),
+            };
+            (v as i64, true)
+        }
+    } else {
+        let q = quantize(acc as i128, p.acc_frac, p.fmt, p.rounding, p.overflow);
+        (q.raw as i64, q.overflowed)
     }
 }

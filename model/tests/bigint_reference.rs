@@ -341,6 +341,18 @@ fn simulator_matches_bigint_reference_on_random_designs() {
             let want = reference_run(&d, &inputs);
             let flat: Vec<i64> = inputs.concat();
             let got = sim.run(&flat).unwrap();
+            // The per-sample path (general plan) agrees with the batch path (which may
+            // take the fixed-width dense kernel).
+            let stats = sim.stats().clone();
+            sim.reset();
+            let mut y = vec![0i64; d.outputs.len()];
+            let mut stepped = Vec::new();
+            for row in &inputs {
+                sim.step(row, &mut y).unwrap();
+                stepped.extend_from_slice(&y);
+            }
+            prop_assert_eq!(&stepped, &got);
+            prop_assert_eq!(sim.stats(), &stats);
             for (k, w) in want.iter().enumerate() {
                 for (j, wj) in w.iter().enumerate() {
                     prop_assert_eq!(

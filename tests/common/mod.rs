@@ -27,21 +27,35 @@ pub fn example_names() -> Vec<String> {
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .collect();
     v.sort();
-    assert!(v.len() >= 10, "expected the 10 shared examples, found {v:?}");
+    assert!(
+        v.len() >= 10,
+        "expected the 10 shared examples, found {v:?}"
+    );
     v
 }
 
 /// Runs the qforge binary.
 pub fn qforge(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_qforge")).args(args).current_dir(root()).output().expect("run qforge")
+    Command::new(env!("CARGO_BIN_EXE_qforge"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .expect("run qforge")
 }
 
 /// Reads a CSV of numbers: header and rows.
 pub fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let mut lines = text.lines();
-    let header = lines.next().unwrap().split(',').map(str::to_string).collect();
-    let rows = lines.map(|l| l.split(',').map(|v| v.parse::<f64>().unwrap()).collect()).collect();
+    let header = lines
+        .next()
+        .unwrap()
+        .split(',')
+        .map(str::to_string)
+        .collect();
+    let rows = lines
+        .map(|l| l.split(',').map(|v| v.parse::<f64>().unwrap()).collect())
+        .collect();
     (header, rows)
 }
 
