@@ -313,7 +313,7 @@ pub fn series(first: &StateSpace, second: &StateSpace) -> StateSpace {
 }
 
 /// A cascade of second-order sections `[b0, b1, b2, a0, a1, a2]` (scipy `sosfilt` layout),
-/// two states per section, sections in series in the given order.
+/// two states per section, sections in series in the given order (no sections: `D = 1`).
 pub fn sos_to_ss(sections: &[[f64; 6]]) -> std::result::Result<StateSpace, String> {
     let mut acc: Option<StateSpace> = None;
     for (i, s) in sections.iter().enumerate() {

@@ -496,6 +496,7 @@ pub fn dare_filter(
     let mut h = symmetrize(q);
     let mut iterations = 0;
     let mut converged = false;
+    let mut last_dh = f64::INFINITY;
     for k in 1..=100 {
         iterations = k;
         let w = &id + &g * &h;
@@ -511,6 +512,7 @@ pub fn dare_filter(
         let f_new = &f * wf;
         check_finite(&h_new, "SDA iterate (no stabilizing solution?)")?;
         let dh = (&h_new - &h).norm();
+        last_dh = dh;
         h = h_new;
         g = g_new;
         f = f_new;
@@ -519,7 +521,9 @@ pub fn dare_filter(
             break;
         }
     }
-    if !converged {
+    // A last step that still moved P by more than 1e-10 relative means no convergence; a
+    // stagnating last digit or two is left to the residual check below.
+    if !converged && (last_dh.is_nan() || last_dh > 1e-10 * h.norm()) {
         return Err(LinalgError::NoConvergence(
             "SDA doubling for the filter DARE (100 steps)".into(),
         ));
