@@ -11,6 +11,10 @@ use qforge_model::{Format, Rounding};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+mod names;
+mod read;
+mod spans;
+
 /// A complex number as the spec writes it, `[re, im]`.
 pub type Complex = nalgebra::Complex<f64>;
 
@@ -286,6 +290,5 @@ pub fn load(path: &Path) -> Result<Spec> {
 /// Parses and validates spec text; `path` names the file in diagnostics and its extension
 /// picks the syntax (`.json` is JSON, anything else TOML).
 pub fn parse(text: &str, path: &Path) -> Result<Spec> {
-    let _ = (text, path);
-    Err(Error::Usage("spec reader not implemented yet".into()))
+    read::parse(text, path)
 }
