@@ -26,7 +26,11 @@ pub struct Diagnostic {
 
 impl Diagnostic {
     /// A diagnostic without a location inside the file.
-    pub fn new(file: impl Into<String>, field: impl Into<String>, message: impl Into<String>) -> Self {
+    pub fn new(
+        file: impl Into<String>,
+        field: impl Into<String>,
+        message: impl Into<String>,
+    ) -> Self {
         Diagnostic {
             file: file.into(),
             field: field.into(),
@@ -120,7 +124,10 @@ impl Error {
 
     /// Wraps an I/O error with its path.
     pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Self {
-        Error::Io { path: path.into(), source }
+        Error::Io {
+            path: path.into(),
+            source,
+        }
     }
 
     /// The diagnostic, if this error has one.

@@ -5,6 +5,10 @@
 //! Riccati equation without a stabilizing solution) are found by [`crate::design`], which
 //! reports them against the same file and field through [`Spec::diag`].
 
+// `Error::Spec(Diagnostic)` is the crate's error shape (large by design); boxing it would
+// change the API every stage uses.
+#![allow(clippy::result_large_err)]
+
 use crate::error::{Diagnostic, Error, Result};
 use nalgebra::DMatrix;
 use qforge_model::{Format, Rounding};
@@ -233,7 +237,10 @@ pub struct Target {
 
 impl Default for Target {
     fn default() -> Self {
-        Target { multiplier: (18, 25), rounding: Rounding::Nearest }
+        Target {
+            multiplier: (18, 25),
+            rounding: Rounding::Nearest,
+        }
     }
 }
 

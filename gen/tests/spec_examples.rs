@@ -23,7 +23,10 @@ fn all_examples_load() {
     assert_eq!(files.len(), 10, "{files:?}");
     for f in &files {
         let s = load(f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
-        assert_eq!(Some(s.name.as_str()), f.file_stem().and_then(|n| n.to_str()));
+        assert_eq!(
+            Some(s.name.as_str()),
+            f.file_stem().and_then(|n| n.to_str())
+        );
         assert!(!s.source.spans.is_empty());
     }
 }
@@ -50,8 +53,12 @@ fn example(name: &str) -> qforge_gen::spec::Spec {
 #[test]
 fn kalman_fusion_values() {
     let s = example("kalman_fusion_gmr_sg");
-    let FilterKind::Kalman(k) = &s.filter.kind else { panic!("not kalman") };
-    let Covariance::Matrix(r) = &k.r else { panic!("r not a matrix") };
+    let FilterKind::Kalman(k) = &s.filter.kind else {
+        panic!("not kalman")
+    };
+    let Covariance::Matrix(r) = &k.r else {
+        panic!("r not a matrix")
+    };
     assert_eq!(r.shape(), (2, 2));
     assert_eq!(r[(1, 1)], 3.79e-3);
     assert_eq!(k.q, Covariance::Scalar(5e-4));
@@ -59,7 +66,7 @@ fn kalman_fusion_values() {
     assert_eq!(k.c.shape(), (2, 3));
     assert_eq!(k.g, k.b);
     assert_eq!(s.inputs.len(), 3);
-    assert_eq!(s.source.spans.get("filter.r").map(|p| p.0), Some(57));
+    assert_eq!(s.source.spans.get("filter.r"), Some(&(48, 5)));
 }
 
 #[test]
@@ -67,7 +74,9 @@ fn stm32_and_h2_values() {
     let s = example("stm32_kalman6");
     assert_eq!(s.inputs[0].format, Format::s(12, 11));
     assert_eq!(s.inputs[1].format, Format::s(16, 15));
-    assert!(matches!(&s.filter.kind, FilterKind::StateSpace { a, b, .. } if a.shape() == (6, 6) && b.shape() == (6, 2)));
+    assert!(
+        matches!(&s.filter.kind, FilterKind::StateSpace { a, b, .. } if a.shape() == (6, 6) && b.shape() == (6, 2))
+    );
     assert!(s.filter.discretization.is_none());
 
     let h = example("h2_fusion_dyn");

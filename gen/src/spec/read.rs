@@ -17,7 +17,14 @@ use std::fmt;
 use std::path::Path;
 
 /// Filter types this version designs.
-const TYPES: &[&str] = &["state_space", "transfer_function", "zpk", "sos", "fir", "kalman"];
+const TYPES: &[&str] = &[
+    "state_space",
+    "transfer_function",
+    "zpk",
+    "sos",
+    "fir",
+    "kalman",
+];
 /// Filter types of the schema that this version does not design yet.
 const FUSION_TYPES: &[&str] = &["h2_fusion", "hinf_fusion", "complementary"];
 
@@ -139,7 +146,10 @@ impl<'de> Deserialize<'de> for RawCov {
             fn visit_u64<E>(self, v: u64) -> std::result::Result<RawCov, E> {
                 Ok(RawCov::Scalar(v as f64))
             }
-            fn visit_seq<A: SeqAccess<'de>>(self, mut s: A) -> std::result::Result<RawCov, A::Error> {
+            fn visit_seq<A: SeqAccess<'de>>(
+                self,
+                mut s: A,
+            ) -> std::result::Result<RawCov, A::Error> {
                 let mut rows = Vec::new();
                 while let Some(r) = s.next_element::<Vec<f64>>()? {
                     rows.push(r);
@@ -185,6 +195,8 @@ struct Ctx<'a> {
     file: String,
     spans: &'a SpanMap,
     pos: BTreeMap<String, (usize, usize)>,
+    /// `filter.type`, when known (to list the fields of that type).
+    kind: Option<String>,
 }
 
 impl Ctx<'_> {
@@ -192,6 +204,9 @@ impl Ctx<'_> {
         let mut d = Diagnostic::new(self.file.clone(), field, message);
         if let Some((l, c)) = locate(&self.pos, field) {
             d = d.at(l, c);
+        } else if !self.pos.is_empty() {
+            // A field the file lacks altogether: point at the document.
+            d = d.at(1, 1);
         }
         d
     }
@@ -202,7 +217,10 @@ impl Ctx<'_> {
 }
 
 /// Position of `field`, or of its nearest enclosing field that has one.
-pub(crate) fn locate(pos: &BTreeMap<String, (usize, usize)>, field: &str) -> Option<(usize, usize)> {
+pub(crate) fn locate(
+    pos: &BTreeMap<String, (usize, usize)>,
+    field: &str,
+) -> Option<(usize, usize)> {
     let mut key = field.to_string();
     loop {
         if let Some(&p) = pos.get(&key) {
@@ -218,9 +236,20 @@ pub(crate) fn locate(pos: &BTreeMap<String, (usize, usize)>, field: &str) -> Opt
 /// Parses and validates; see [`super::parse`].
 pub(crate) fn parse(text: &str, path: &Path) -> Result<Spec> {
     let file = path.display().to_string();
-    let json = path.extension().is_some_and(|e| e.eq_ignore_ascii_case("json"));
-    let (spans, raw) = if json { read_json(text, &file)? } else { read_toml(text, &file)? };
-    let ctx = Ctx { file, spans: &spans, pos: spans.positions() };
+    let json = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("json"));
+    let (spans, raw) = if json {
+        read_json(text, &file)?
+    } else {
+        read_toml(text, &file)?
+    };
+    let ctx = Ctx {
+        file,
+        spans: &spans,
+        pos: spans.positions(),
+        kind: None,
+    };
     validate(raw, &ctx, path)
 }
 
@@ -229,18 +258,34 @@ fn read_toml(text: &str, file: &str) -> Result<(SpanMap, RawSpec)> {
     let spans = toml_spans(text, doc.get_ref());
     if let Some(e) = errors.first() {
         let (field, line_col) = match e.span() {
-            Some(s) => (spans.path_at(s.start).map(|l| l.path.clone()).unwrap_or_default(), Some(spans.line_col(s.start))),
+            Some(s) => (
+                spans
+                    .path_at(s.start)
+                    .map(|l| l.path.clone())
+                    .unwrap_or_default(),
+                Some(spans.line_col(s.start)),
+            ),
             None => (String::new(), None),
         };
-        let mut d = Diagnostic::new(file, field, format!("TOML syntax error: {}", e.message().trim()))
-            .with_help("fix the TOML syntax (https://toml.io); strings need quotes, arrays brackets");
+        let mut d = Diagnostic::new(
+            file,
+            field,
+            format!("TOML syntax error: {}", e.message().trim()),
+        )
+        .with_help("fix the TOML syntax (https://toml.io); strings need quotes, arrays brackets");
         if let Some((l, c)) = line_col {
             d = d.at(l, c);
         }
         return Err(Error::Spec(d));
     }
-    let ctx = Ctx { file: file.to_string(), spans: &spans, pos: spans.positions() };
+    let mut ctx = Ctx {
+        file: file.to_string(),
+        spans: &spans,
+        pos: spans.positions(),
+        kind: None,
+    };
     if let Ok(p) = toml::from_str::<Peek>(text) {
+        ctx.kind = p.filter.as_ref().and_then(|f| f.kind.clone());
         check_type(&ctx, p)?;
     }
     match toml::from_str::<RawSpec>(text) {
@@ -255,22 +300,36 @@ fn read_json(text: &str, file: &str) -> Result<(SpanMap, RawSpec)> {
         if e.line() == 0 {
             return None;
         }
-        let start: usize = text.split_inclusive('\n').take(e.line() - 1).map(str::len).sum();
+        let start: usize = text
+            .split_inclusive('\n')
+            .take(e.line() - 1)
+            .map(str::len)
+            .sum();
         Some(start + e.column().saturating_sub(1))
     };
-    let ctx = Ctx { file: file.to_string(), spans: &spans, pos: spans.positions() };
+    let mut ctx = Ctx {
+        file: file.to_string(),
+        spans: &spans,
+        pos: spans.positions(),
+        kind: None,
+    };
     if let Err(e) = serde_json::from_str::<serde_json::Value>(text) {
-        let field = offset_of(&e).and_then(|o| spans.path_at(o)).map(|l| l.path.clone()).unwrap_or_default();
+        let field = offset_of(&e)
+            .and_then(|o| spans.path_at(o))
+            .map(|l| l.path.clone())
+            .unwrap_or_default();
         let msg = e.to_string();
         let msg = msg.split(" at line ").next().unwrap_or(&msg).to_string();
-        let mut d = Diagnostic::new(file, field, format!("JSON syntax error: {msg}"))
-            .with_help("fix the JSON syntax: keys and strings in double quotes, no trailing commas");
+        let mut d = Diagnostic::new(file, field, format!("JSON syntax error: {msg}")).with_help(
+            "fix the JSON syntax: keys and strings in double quotes, no trailing commas",
+        );
         if e.line() > 0 {
             d = d.at(e.line(), e.column().max(1));
         }
         return Err(Error::Spec(d));
     }
     if let Ok(p) = serde_json::from_str::<Peek>(text) {
+        ctx.kind = p.filter.as_ref().and_then(|f| f.kind.clone());
         check_type(&ctx, p)?;
     }
     match serde_json::from_str::<RawSpec>(text) {
@@ -291,7 +350,9 @@ fn read_json(text: &str, file: &str) -> Result<(SpanMap, RawSpec)> {
 }
 
 fn check_type(ctx: &Ctx<'_>, p: Peek) -> Result<()> {
-    let Some(kind) = p.filter.and_then(|f| f.kind) else { return Ok(()) };
+    let Some(kind) = p.filter.and_then(|f| f.kind) else {
+        return Ok(());
+    };
     if FUSION_TYPES.contains(&kind.as_str()) {
         return Err(ctx.err(
             "filter.type",
@@ -315,17 +376,43 @@ fn check_type(ctx: &Ctx<'_>, p: Peek) -> Result<()> {
 /// Turns a serde message at a byte offset into a located diagnostic.
 fn serde_error(ctx: &Ctx<'_>, msg: &str, offset: Option<usize>) -> Error {
     let msg = msg.trim();
-    let here = offset.and_then(|o| ctx.spans.path_at(o)).map(|l| l.path.clone()).unwrap_or_default();
+    let here = offset
+        .and_then(|o| ctx.spans.path_at(o))
+        .map(|l| l.path.clone())
+        .unwrap_or_default();
     let line_col = offset.map(|o| ctx.spans.line_col(o));
-    let join = |p: &str, k: &str| if p.is_empty() { k.to_string() } else { format!("{p}.{k}") };
+    let join = |p: &str, k: &str| {
+        if p.is_empty() {
+            k.to_string()
+        } else {
+            format!("{p}.{k}")
+        }
+    };
     let (field, message, help) = if let Some(rest) = msg.strip_prefix("unknown field `") {
         let (name, tail) = rest.split_once('`').unwrap_or((rest, ""));
-        let valid: Vec<&str> = tail.split('`').skip(1).step_by(2).collect();
-        let field = if here.rsplit(['.', ']']).next() == Some(name) { here.clone() } else { join(&here, name) };
+        let mut valid: Vec<&str> = tail.split('`').skip(1).step_by(2).collect();
+        let field = if here.rsplit(['.', ']']).next() == Some(name) {
+            here.clone()
+        } else {
+            join(&here, name)
+        };
+        if let Some(kind) = ctx
+            .kind
+            .as_deref()
+            .filter(|_| field == format!("filter.{name}"))
+        {
+            valid = ["type", "time", "discretization", "prewarp_hz"]
+                .into_iter()
+                .chain(fields_of(kind).iter().copied())
+                .collect();
+        }
         let mut help = if valid.is_empty() {
             "remove it".to_string()
         } else {
-            format!("remove it or fix its spelling; valid fields here: {}", valid.join(", "))
+            format!(
+                "remove it or fix its spelling; valid fields here: {}",
+                valid.join(", ")
+            )
         };
         if let Some(s) = closest(name, &valid) {
             help = format!("did you mean `{s}`? {help}");
@@ -334,9 +421,17 @@ fn serde_error(ctx: &Ctx<'_>, msg: &str, offset: Option<usize>) -> Error {
     } else if let Some(rest) = msg.strip_prefix("missing field `") {
         let name = rest.split('`').next().unwrap_or(rest);
         let table = offset.map(|o| ctx.spans.table_at(o)).unwrap_or_default();
-        (join(&table, name), format!("missing required field `{name}`"), format!("add `{name}` (see SCHEMA.md)"))
+        (
+            join(&table, name),
+            format!("missing required field `{name}`"),
+            format!("add `{name}` (see SCHEMA.md)"),
+        )
     } else {
-        (here, msg.to_string(), "see SCHEMA.md for what this field holds".to_string())
+        (
+            here,
+            msg.to_string(),
+            "see SCHEMA.md for what this field holds".to_string(),
+        )
     };
     let mut d = Diagnostic::new(ctx.file.clone(), field.clone(), message).with_help(help);
     if let Some((l, c)) = line_col.or_else(|| locate(&ctx.pos, &field)) {
@@ -379,7 +474,11 @@ fn finite(ctx: &Ctx<'_>, field: &str, x: f64) -> Result<f64> {
     if x.is_finite() {
         Ok(x)
     } else {
-        Err(ctx.err(field, format!("is {x}; every number in a spec must be finite"), "replace it with a finite value"))
+        Err(ctx.err(
+            field,
+            format!("is {x}; every number in a spec must be finite"),
+            "replace it with a finite value",
+        ))
     }
 }
 
@@ -394,7 +493,10 @@ fn positive(ctx: &Ctx<'_>, field: &str, x: f64, help: &str) -> Result<f64> {
 }
 
 fn vector(ctx: &Ctx<'_>, field: &str, v: &[f64]) -> Result<Vec<f64>> {
-    v.iter().enumerate().map(|(i, x)| finite(ctx, &format!("{field}[{i}]"), *x)).collect()
+    v.iter()
+        .enumerate()
+        .map(|(i, x)| finite(ctx, &format!("{field}[{i}]"), *x))
+        .collect()
 }
 
 /// A matrix from rows: equal row lengths, finite entries. No rows is `0 x 0`.
@@ -404,7 +506,11 @@ fn matrix(ctx: &Ctx<'_>, field: &str, rows: &[Vec<f64>]) -> Result<DMatrix<f64>>
         if r.len() != cols {
             return Err(ctx.err(
                 &format!("{field}[{i}]"),
-                format!("row {i} has {} but row 0 has {}", plural(r.len(), "entry", "entries"), cols),
+                format!(
+                    "row {i} has {} but row 0 has {}",
+                    plural(r.len(), "entry", "entries"),
+                    cols
+                ),
                 "every row of a matrix must have the same length",
             ));
         }
@@ -412,7 +518,9 @@ fn matrix(ctx: &Ctx<'_>, field: &str, rows: &[Vec<f64>]) -> Result<DMatrix<f64>>
             finite(ctx, &format!("{field}[{i}][{j}]"), *x)?;
         }
     }
-    Ok(DMatrix::from_fn(rows.len(), cols, |i, j| rows.get(i).and_then(|r| r.get(j)).copied().unwrap_or(0.0)))
+    Ok(DMatrix::from_fn(rows.len(), cols, |i, j| {
+        rows.get(i).and_then(|r| r.get(j)).copied().unwrap_or(0.0)
+    }))
 }
 
 fn require<'a, T>(ctx: &Ctx<'_>, field: &str, v: &'a Option<T>, kind: &str) -> Result<&'a T> {
@@ -421,12 +529,21 @@ fn require<'a, T>(ctx: &Ctx<'_>, field: &str, v: &'a Option<T>, kind: &str) -> R
         ctx.err(
             field,
             format!("missing field `{name}`, required for a `{kind}` filter"),
-            format!("a `{kind}` filter has the fields {}", fields_of(kind).join(", ")),
+            format!(
+                "a `{kind}` filter has the fields {}",
+                fields_of(kind).join(", ")
+            ),
         )
     })
 }
 
-fn check_dims(ctx: &Ctx<'_>, field: &str, m: &DMatrix<f64>, rows: (usize, &str), cols: (usize, &str)) -> Result<()> {
+fn check_dims(
+    ctx: &Ctx<'_>,
+    field: &str,
+    m: &DMatrix<f64>,
+    rows: (usize, &str),
+    cols: (usize, &str),
+) -> Result<()> {
     let name = field.rsplit('.').next().unwrap_or(field);
     if m.nrows() != rows.0 {
         return Err(ctx.err(
@@ -438,7 +555,11 @@ fn check_dims(ctx: &Ctx<'_>, field: &str, m: &DMatrix<f64>, rows: (usize, &str),
     if m.ncols() != cols.0 && m.nrows() > 0 {
         return Err(ctx.err(
             field,
-            format!("has {} but {}", plural(m.ncols(), "column", "columns"), cols.1),
+            format!(
+                "has {} but {}",
+                plural(m.ncols(), "column", "columns"),
+                cols.1
+            ),
             format!("`{name}` must be {} x {}", rows.0, cols.0),
         ));
     }
@@ -449,25 +570,45 @@ fn validate(raw: RawSpec, ctx: &Ctx<'_>, path: &Path) -> Result<Spec> {
     if raw.version != 1 {
         return Err(ctx.err(
             "version",
-            format!("spec version {} is not supported; this qforge reads version 1", raw.version),
+            format!(
+                "spec version {} is not supported; this qforge reads version 1",
+                raw.version
+            ),
             "set version = 1 and check the spec against SCHEMA.md",
         ));
     }
     if let Err((m, h)) = check_name(&raw.name) {
         return Err(ctx.err("name", m, h));
     }
-    let sample_rate_hz = positive(ctx, "sample_rate_hz", raw.sample_rate_hz, "give the sample rate in Hz")?;
+    let sample_rate_hz = positive(
+        ctx,
+        "sample_rate_hz",
+        raw.sample_rate_hz,
+        "give the sample rate in Hz",
+    )?;
 
     if raw.input.is_empty() {
-        return Err(ctx.err("input", "the spec declares no inputs", "add an [[input]] table with name and format"));
+        return Err(ctx.err(
+            "input",
+            "the spec declares no inputs",
+            "add an [[input]] table with name and format",
+        ));
     }
     if raw.output.is_empty() {
-        return Err(ctx.err("output", "the spec declares no outputs", "add an [[output]] table with a name"));
+        return Err(ctx.err(
+            "output",
+            "the spec declares no outputs",
+            "add an [[output]] table with a name",
+        ));
     }
     let mut seen: BTreeMap<String, String> = BTreeMap::new();
     let mut inputs = Vec::new();
     let mut outputs = Vec::new();
-    let ports = raw.input.iter().map(|p| ("input", p)).chain(raw.output.iter().map(|p| ("output", p)));
+    let ports = raw
+        .input
+        .iter()
+        .map(|p| ("input", p))
+        .chain(raw.output.iter().map(|p| ("output", p)));
     let (mut ni, mut no) = (0, 0);
     for (dir, p) in ports {
         let idx = if dir == "input" { &mut ni } else { &mut no };
@@ -502,13 +643,25 @@ fn validate(raw: RawSpec, ctx: &Ctx<'_>, path: &Path) -> Result<Spec> {
                     "inputs are exact in their format: add e.g. format = \"s16.15\"",
                 )
             })?;
-            inputs.push(PortSpec { name: p.name.clone(), format });
+            inputs.push(PortSpec {
+                name: p.name.clone(),
+                format,
+            });
         } else {
-            outputs.push(OutputSpec { name: p.name.clone(), format });
+            outputs.push(OutputSpec {
+                name: p.name.clone(),
+                format,
+            });
         }
     }
 
-    let filter = filter(ctx, &raw.filter, sample_rate_hz, inputs.len(), outputs.len())?;
+    let filter = filter(
+        ctx,
+        &raw.filter,
+        sample_rate_hz,
+        inputs.len(),
+        outputs.len(),
+    )?;
     let budget = budget(ctx, &raw.budget)?;
     let target = target(ctx, raw.target.as_ref())?;
     Ok(Spec {
@@ -521,7 +674,10 @@ fn validate(raw: RawSpec, ctx: &Ctx<'_>, path: &Path) -> Result<Spec> {
         filter,
         budget,
         target,
-        source: SourceInfo { file: path.to_path_buf(), spans: ctx.pos.clone() },
+        source: SourceInfo {
+            file: path.to_path_buf(),
+            spans: ctx.pos.clone(),
+        },
     })
 }
 
@@ -534,7 +690,14 @@ fn budget(ctx: &Ctx<'_>, b: &RawBudget) -> Result<Budget> {
     )?;
     let output_error_max = b
         .output_error_max
-        .map(|x| positive(ctx, "budget.output_error_max", x, "give a positive bound, or omit it"))
+        .map(|x| {
+            positive(
+                ctx,
+                "budget.output_error_max",
+                x,
+                "give a positive bound, or omit it",
+            )
+        })
         .transpose()?;
     let pole_radius_max = match b.pole_radius_max {
         Some(x) => {
@@ -561,7 +724,12 @@ fn budget(ctx: &Ctx<'_>, b: &RawBudget) -> Result<Budget> {
             ))
         }
     };
-    Ok(Budget { output_error_rms, output_error_max, pole_radius_max, overflow })
+    Ok(Budget {
+        output_error_rms,
+        output_error_max,
+        pole_radius_max,
+        overflow,
+    })
 }
 
 fn target(ctx: &Ctx<'_>, t: Option<&RawTarget>) -> Result<Target> {
@@ -621,7 +789,14 @@ fn filter(ctx: &Ctx<'_>, f: &RawFilter, fs: f64, ni: usize, no: usize) -> Result
     let kind = f.kind.as_str();
     // (check_type already ran on the lenient read; repeat for safety.)
     if !TYPES.contains(&kind) {
-        check_type(ctx, Peek { filter: Some(PeekFilter { kind: Some(f.kind.clone()) }) })?;
+        check_type(
+            ctx,
+            Peek {
+                filter: Some(PeekFilter {
+                    kind: Some(f.kind.clone()),
+                }),
+            },
+        )?;
     }
     let own = fields_of(kind);
     if let Some(x) = f.present().into_iter().find(|x| !own.contains(x)) {
@@ -635,17 +810,16 @@ fn filter(ctx: &Ctx<'_>, f: &RawFilter, fs: f64, ni: usize, no: usize) -> Result
         ));
     }
 
-    let time = match f.time.as_deref() {
-        None | Some("discrete") => Time::Discrete,
-        Some("continuous") => Time::Continuous,
-        Some(o) => {
-            return Err(ctx.err(
+    let time =
+        match f.time.as_deref() {
+            None | Some("discrete") => Time::Discrete,
+            Some("continuous") => Time::Continuous,
+            Some(o) => return Err(ctx.err(
                 "filter.time",
                 format!("`{o}` is not a time domain"),
                 "use time = \"continuous\" (coefficients in s) or \"discrete\" (in z, the default)",
-            ))
-        }
-    };
+            )),
+        };
     if time == Time::Continuous && matches!(kind, "sos" | "fir") {
         return Err(ctx.err(
             "filter.time",
@@ -655,13 +829,11 @@ fn filter(ctx: &Ctx<'_>, f: &RawFilter, fs: f64, ni: usize, no: usize) -> Result
     }
     let discretization = match (time, f.discretization.as_deref()) {
         (Time::Discrete, None) => None,
-        (Time::Discrete, Some(d)) => {
-            return Err(ctx.err(
-                "filter.discretization",
-                format!("discretization = \"{d}\" is given but the filter is discrete-time"),
-                "remove `discretization`, or set time = \"continuous\" if the coefficients are in s",
-            ))
-        }
+        (Time::Discrete, Some(d)) => return Err(ctx.err(
+            "filter.discretization",
+            format!("discretization = \"{d}\" is given but the filter is discrete-time"),
+            "remove `discretization`, or set time = \"continuous\" if the coefficients are in s",
+        )),
         (Time::Continuous, None) => {
             return Err(ctx.err(
                 "filter.discretization",
@@ -724,9 +896,17 @@ fn filter(ctx: &Ctx<'_>, f: &RawFilter, fs: f64, ni: usize, no: usize) -> Result
         }
         "fir" => {
             siso(ctx, kind, ni, no)?;
-            let taps = vector(ctx, "filter.taps", require(ctx, "filter.taps", &f.taps, "fir")?)?;
+            let taps = vector(
+                ctx,
+                "filter.taps",
+                require(ctx, "filter.taps", &f.taps, "fir")?,
+            )?;
             if taps.is_empty() {
-                return Err(ctx.err("filter.taps", "has no taps", "give at least one tap, h[0] first"));
+                return Err(ctx.err(
+                    "filter.taps",
+                    "has no taps",
+                    "give at least one tap, h[0] first",
+                ));
             }
             FilterKind::Fir { taps }
         }
@@ -741,7 +921,11 @@ fn filter(ctx: &Ctx<'_>, f: &RawFilter, fs: f64, ni: usize, no: usize) -> Result
             kalman(ctx, f, time, ni, no)?
         }
     };
-    Ok(Filter { time, discretization, kind })
+    Ok(Filter {
+        time,
+        discretization,
+        kind,
+    })
 }
 
 fn state_space(ctx: &Ctx<'_>, f: &RawFilter, ni: usize, no: usize) -> Result<FilterKind> {
@@ -749,23 +933,45 @@ fn state_space(ctx: &Ctx<'_>, f: &RawFilter, ni: usize, no: usize) -> Result<Fil
     let a = matrix(ctx, "filter.a", require(ctx, "filter.a", &f.a, k)?)?;
     let n = a.nrows();
     if n == 0 {
-        return Err(ctx.err("filter.a", "has no rows: a state-space filter needs at least one state", "give a as n x n rows"));
+        return Err(ctx.err(
+            "filter.a",
+            "has no rows: a state-space filter needs at least one state",
+            "give a as n x n rows",
+        ));
     }
-    check_dims(ctx, "filter.a", &a, (n, "a must be square"), (n, &format!("a has {n} rows (a must be square)")))?;
+    check_dims(
+        ctx,
+        "filter.a",
+        &a,
+        (n, "a must be square"),
+        (n, &format!("a has {n} rows (a must be square)")),
+    )?;
     let b = matrix(ctx, "filter.b", require(ctx, "filter.b", &f.b, k)?)?;
     check_dims(
         ctx,
         "filter.b",
         &b,
         (n, &format!("`a` has {}", plural(n, "state", "states"))),
-        (ni, &format!("the spec declares {} ([[input]])", plural(ni, "input", "inputs"))),
+        (
+            ni,
+            &format!(
+                "the spec declares {} ([[input]])",
+                plural(ni, "input", "inputs")
+            ),
+        ),
     )?;
     let c = matrix(ctx, "filter.c", require(ctx, "filter.c", &f.c, k)?)?;
     check_dims(
         ctx,
         "filter.c",
         &c,
-        (no, &format!("the spec declares {} ([[output]])", plural(no, "output", "outputs"))),
+        (
+            no,
+            &format!(
+                "the spec declares {} ([[output]])",
+                plural(no, "output", "outputs")
+            ),
+        ),
         (n, &format!("`a` has {}", plural(n, "state", "states"))),
     )?;
     let d = match &f.d {
@@ -775,8 +981,20 @@ fn state_space(ctx: &Ctx<'_>, f: &RawFilter, ni: usize, no: usize) -> Result<Fil
                 ctx,
                 "filter.d",
                 &d,
-                (no, &format!("the spec declares {} ([[output]])", plural(no, "output", "outputs"))),
-                (ni, &format!("the spec declares {} ([[input]])", plural(ni, "input", "inputs"))),
+                (
+                    no,
+                    &format!(
+                        "the spec declares {} ([[output]])",
+                        plural(no, "output", "outputs")
+                    ),
+                ),
+                (
+                    ni,
+                    &format!(
+                        "the spec declares {} ([[input]])",
+                        plural(ni, "input", "inputs")
+                    ),
+                ),
             )?;
             d
         }
@@ -789,22 +1007,33 @@ fn transfer_function(ctx: &Ctx<'_>, f: &RawFilter) -> Result<FilterKind> {
     let k = "transfer_function";
     let num = vector(ctx, "filter.num", require(ctx, "filter.num", &f.num, k)?)?;
     let den = vector(ctx, "filter.den", require(ctx, "filter.den", &f.den, k)?)?;
-    match den.first() {
-        None => return Err(ctx.err("filter.den", "is empty", "give the denominator coefficients, highest power first")),
-        Some(&d0) if d0 == 0.0 => {
-            return Err(ctx.err(
-                "filter.den[0]",
-                "the leading denominator coefficient is 0",
-                "den is in descending powers: drop the leading zeros",
-            ))
-        }
-        Some(_) => {}
+    let Some(&d0) = den.first() else {
+        return Err(ctx.err(
+            "filter.den",
+            "is empty",
+            "give the denominator coefficients, highest power first",
+        ));
+    };
+    if d0 == 0.0 {
+        return Err(ctx.err(
+            "filter.den[0]",
+            "the leading denominator coefficient is 0",
+            "den is in descending powers: drop the leading zeros",
+        ));
     }
     if num.is_empty() {
-        return Err(ctx.err("filter.num", "is empty", "give the numerator coefficients, highest power first"));
+        return Err(ctx.err(
+            "filter.num",
+            "is empty",
+            "give the numerator coefficients, highest power first",
+        ));
     }
     let Some(first) = num.iter().position(|x| *x != 0.0) else {
-        return Err(ctx.err("filter.num", "is all zeros: the filter output would be identically zero", "give a non-zero numerator"));
+        return Err(ctx.err(
+            "filter.num",
+            "is all zeros: the filter output would be identically zero",
+            "give a non-zero numerator",
+        ));
     };
     let num: Vec<f64> = num.get(first..).unwrap_or_default().to_vec();
     if num.len() > den.len() {
@@ -832,7 +1061,10 @@ fn roots(ctx: &Ctx<'_>, field: &str, raw: &[Vec<f64>]) -> Result<Vec<Complex>> {
                 "write a real root x as [x, 0.0] and a complex one as [re, im] (with its conjugate)",
             )
         })?;
-        out.push(Complex::new(finite(ctx, &format!("{at}[0]"), re)?, finite(ctx, &format!("{at}[1]"), im)?));
+        out.push(Complex::new(
+            finite(ctx, &format!("{at}[0]"), re)?,
+            finite(ctx, &format!("{at}[1]"), im)?,
+        ));
     }
     let mut used = vec![false; out.len()];
     for (i, z) in out.iter().enumerate() {
@@ -843,10 +1075,9 @@ fn roots(ctx: &Ctx<'_>, field: &str, raw: &[Vec<f64>]) -> Result<Vec<Complex>> {
             continue;
         }
         let tol = REL_TOL * z.norm();
-        let partner = out
-            .iter()
-            .enumerate()
-            .position(|(j, w)| j != i && !used.get(j).copied().unwrap_or(true) && (w - z.conj()).norm() <= tol);
+        let partner = out.iter().enumerate().position(|(j, w)| {
+            j != i && !used.get(j).copied().unwrap_or(true) && (w - z.conj()).norm() <= tol
+        });
         match partner {
             Some(j) => {
                 if let Some(u) = used.get_mut(j) {
@@ -873,10 +1104,22 @@ fn zpk(ctx: &Ctx<'_>, f: &RawFilter) -> Result<FilterKind> {
         Some(z) => roots(ctx, "filter.zeros", z)?,
         None => Vec::new(),
     };
-    let poles = roots(ctx, "filter.poles", require(ctx, "filter.poles", &f.poles, "zpk")?)?;
-    let gain = finite(ctx, "filter.gain", *require(ctx, "filter.gain", &f.gain, "zpk")?)?;
+    let poles = roots(
+        ctx,
+        "filter.poles",
+        require(ctx, "filter.poles", &f.poles, "zpk")?,
+    )?;
+    let gain = finite(
+        ctx,
+        "filter.gain",
+        *require(ctx, "filter.gain", &f.gain, "zpk")?,
+    )?;
     if gain == 0.0 {
-        return Err(ctx.err("filter.gain", "is 0: the filter output would be identically zero", "give a non-zero gain"));
+        return Err(ctx.err(
+            "filter.gain",
+            "is 0: the filter output would be identically zero",
+            "give a non-zero gain",
+        ));
     }
     if zeros.len() > poles.len() {
         return Err(ctx.err(
@@ -895,7 +1138,11 @@ fn zpk(ctx: &Ctx<'_>, f: &RawFilter) -> Result<FilterKind> {
 fn sos(ctx: &Ctx<'_>, f: &RawFilter) -> Result<FilterKind> {
     let raw = require(ctx, "filter.sections", &f.sections, "sos")?;
     if raw.is_empty() {
-        return Err(ctx.err("filter.sections", "has no sections", "give at least one [b0, b1, b2, a0, a1, a2]"));
+        return Err(ctx.err(
+            "filter.sections",
+            "has no sections",
+            "give at least one [b0, b1, b2, a0, a1, a2]",
+        ));
     }
     let mut sections = Vec::with_capacity(raw.len());
     for (i, s) in raw.iter().enumerate() {
@@ -903,7 +1150,10 @@ fn sos(ctx: &Ctx<'_>, f: &RawFilter) -> Result<FilterKind> {
         let s = <[f64; 6]>::try_from(s.as_slice()).map_err(|_| {
             ctx.err(
                 &at,
-                format!("has {}; a section is [b0, b1, b2, a0, a1, a2]", plural(s.len(), "number", "numbers")),
+                format!(
+                    "has {}; a section is [b0, b1, b2, a0, a1, a2]",
+                    plural(s.len(), "number", "numbers")
+                ),
                 "write each section with 6 numbers (scipy sosfilt layout)",
             )
         })?;
@@ -932,14 +1182,21 @@ fn covariance(
     why: &str,
     definite: bool,
 ) -> Result<Covariance> {
-    let kind = if definite { "positive definite" } else { "positive semidefinite" };
+    let kind = if definite {
+        "positive definite"
+    } else {
+        "positive semidefinite"
+    };
     match raw {
         RawCov::Scalar(s) => {
             let s = finite(ctx, field, *s)?;
             if s < 0.0 || (definite && s == 0.0) {
                 return Err(ctx.err(
                     field,
-                    format!("is {s}; a scalar covariance (times the identity) must be {}", if definite { "> 0" } else { ">= 0" }),
+                    format!(
+                        "is {s}; a scalar covariance (times the identity) must be {}",
+                        if definite { "> 0" } else { ">= 0" }
+                    ),
                     format!("the covariance must be {kind}"),
                 ));
             }
@@ -950,7 +1207,11 @@ fn covariance(
             if m.nrows() != dim || m.ncols() != dim {
                 return Err(ctx.err(
                     field,
-                    format!("is {} x {} but must be {dim} x {dim} ({why})", m.nrows(), m.ncols()),
+                    format!(
+                        "is {} x {} but must be {dim} x {dim} ({why})",
+                        m.nrows(),
+                        m.ncols()
+                    ),
                     "give a square matrix of that size, or a scalar for a multiple of the identity",
                 ));
             }
@@ -970,7 +1231,10 @@ fn covariance(
                 if d < 0.0 || (definite && d == 0.0) {
                     return Err(ctx.err(
                         &format!("{field}[{i}][{i}]"),
-                        format!("is {d}: a variance on the diagonal must be {}", if definite { "> 0" } else { ">= 0" }),
+                        format!(
+                            "is {d}: a variance on the diagonal must be {}",
+                            if definite { "> 0" } else { ">= 0" }
+                        ),
                         format!("the covariance must be {kind}"),
                     ));
                 }
@@ -1005,9 +1269,19 @@ fn kalman(ctx: &Ctx<'_>, f: &RawFilter, time: Time, ni: usize, no: usize) -> Res
     let a = matrix(ctx, "filter.a", require(ctx, "filter.a", &f.a, k)?)?;
     let n = a.nrows();
     if n == 0 {
-        return Err(ctx.err("filter.a", "has no rows: a Kalman plant needs at least one state", "give a as n x n rows"));
+        return Err(ctx.err(
+            "filter.a",
+            "has no rows: a Kalman plant needs at least one state",
+            "give a as n x n rows",
+        ));
     }
-    check_dims(ctx, "filter.a", &a, (n, "a must be square"), (n, &format!("a has {n} rows (a must be square)")))?;
+    check_dims(
+        ctx,
+        "filter.a",
+        &a,
+        (n, "a must be square"),
+        (n, &format!("a has {n} rows (a must be square)")),
+    )?;
     let states = plural(n, "state", "states");
     let b = matrix(ctx, "filter.b", require(ctx, "filter.b", &f.b, k)?)?;
     if b.nrows() != n {
@@ -1019,9 +1293,19 @@ fn kalman(ctx: &Ctx<'_>, f: &RawFilter, time: Time, ni: usize, no: usize) -> Res
     }
     let c = matrix(ctx, "filter.c", require(ctx, "filter.c", &f.c, k)?)?;
     if c.nrows() == 0 {
-        return Err(ctx.err("filter.c", "has no rows: a Kalman filter needs at least one measurement", "give one row per measurement"));
+        return Err(ctx.err(
+            "filter.c",
+            "has no rows: a Kalman filter needs at least one measurement",
+            "give one row per measurement",
+        ));
     }
-    check_dims(ctx, "filter.c", &c, (c.nrows(), ""), (n, &format!("`a` has {states}")))?;
+    check_dims(
+        ctx,
+        "filter.c",
+        &c,
+        (c.nrows(), ""),
+        (n, &format!("`a` has {states}")),
+    )?;
     let (m, p) = (b.ncols(), c.nrows());
     if m + p != ni {
         return Err(ctx.err(
@@ -1039,7 +1323,10 @@ fn kalman(ctx: &Ctx<'_>, f: &RawFilter, time: Time, ni: usize, no: usize) -> Res
             if g.nrows() != n {
                 return Err(ctx.err(
                     "filter.g",
-                    format!("has {} but `a` has {states}", plural(g.nrows(), "row", "rows")),
+                    format!(
+                        "has {} but `a` has {states}",
+                        plural(g.nrows(), "row", "rows")
+                    ),
                     "g is n x (process-noise inputs)",
                 ));
             }
@@ -1054,7 +1341,13 @@ fn kalman(ctx: &Ctx<'_>, f: &RawFilter, time: Time, ni: usize, no: usize) -> Res
                 ctx,
                 "filter.e",
                 &e,
-                (no, &format!("the spec declares {} ([[output]])", plural(no, "output", "outputs"))),
+                (
+                    no,
+                    &format!(
+                        "the spec declares {} ([[output]])",
+                        plural(no, "output", "outputs")
+                    ),
+                ),
                 (n, &format!("`a` has {states}")),
             )?;
             e
@@ -1075,10 +1368,21 @@ fn kalman(ctx: &Ctx<'_>, f: &RawFilter, time: Time, ni: usize, no: usize) -> Res
         "filter.q",
         require(ctx, "filter.q", &f.q, k)?,
         g.ncols(),
-        &format!("{} has {} columns", if f.g.is_some() { "g" } else { "g = b" }, g.ncols()),
+        &format!(
+            "{} has {} columns",
+            if f.g.is_some() { "g" } else { "g = b" },
+            g.ncols()
+        ),
         false,
     )?;
-    let r = covariance(ctx, "filter.r", require(ctx, "filter.r", &f.r, k)?, p, &format!("c has {p} rows"), true)?;
+    let r = covariance(
+        ctx,
+        "filter.r",
+        require(ctx, "filter.r", &f.r, k)?,
+        p,
+        &format!("c has {p} rows"),
+        true,
+    )?;
     let noise = match f.noise.as_deref() {
         None | Some("discrete") => NoiseConvention::Discrete,
         Some("continuous") => {
@@ -1099,5 +1403,14 @@ fn kalman(ctx: &Ctx<'_>, f: &RawFilter, time: Time, ni: usize, no: usize) -> Res
             ))
         }
     };
-    Ok(FilterKind::Kalman(KalmanSpec { a, b, c, g, q, r, e, noise }))
+    Ok(FilterKind::Kalman(KalmanSpec {
+        a,
+        b,
+        c,
+        g,
+        q,
+        r,
+        e,
+        noise,
+    }))
 }

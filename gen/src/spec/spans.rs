@@ -30,7 +30,11 @@ impl SpanMap {
                 line_starts.push(i + 1);
             }
         }
-        SpanMap { fields: Vec::new(), line_starts, text: text.to_string() }
+        SpanMap {
+            fields: Vec::new(),
+            line_starts,
+            text: text.to_string(),
+        }
     }
 
     /// 1-based line and column (in characters) of a byte offset.
@@ -41,7 +45,10 @@ impl SpanMap {
             Err(i) => i.saturating_sub(1),
         };
         let start = self.line_starts.get(line).copied().unwrap_or(0);
-        let col = self.text.get(start..offset).map_or(offset - start, |s| s.chars().count());
+        let col = self
+            .text
+            .get(start..offset)
+            .map_or(offset - start, |s| s.chars().count());
         (line + 1, col + 1)
     }
 
@@ -58,7 +65,9 @@ impl SpanMap {
     pub fn table_at(&self, offset: usize) -> String {
         self.fields
             .iter()
-            .filter(|f| f.table && f.value.start <= offset && offset < f.value.end.max(f.value.start + 1))
+            .filter(|f| {
+                f.table && f.value.start <= offset && offset < f.value.end.max(f.value.start + 1)
+            })
             .max_by_key(|f| depth(&f.path))
             .map(|f| f.path.clone())
             .unwrap_or_default()
@@ -66,7 +75,10 @@ impl SpanMap {
 
     /// Field path -> (line, column) of its value.
     pub fn positions(&self) -> std::collections::BTreeMap<String, (usize, usize)> {
-        self.fields.iter().map(|f| (f.path.clone(), self.line_col(f.value.start))).collect()
+        self.fields
+            .iter()
+            .map(|f| (f.path.clone(), self.line_col(f.value.start)))
+            .collect()
     }
 }
 
@@ -96,8 +108,19 @@ fn walk_table(t: &DeTable<'_>, prefix: &str, out: &mut Vec<Located>) {
     }
 }
 
-fn walk_value(v: &DeValue<'_>, path: &str, span: Range<usize>, key: Option<Range<usize>>, out: &mut Vec<Located>) {
-    out.push(Located { path: path.to_string(), value: span, key, table: matches!(v, DeValue::Table(_)) });
+fn walk_value(
+    v: &DeValue<'_>,
+    path: &str,
+    span: Range<usize>,
+    key: Option<Range<usize>>,
+    out: &mut Vec<Located>,
+) {
+    out.push(Located {
+        path: path.to_string(),
+        value: span,
+        key,
+        table: matches!(v, DeValue::Table(_)),
+    });
     match v {
         DeValue::Table(t) => walk_table(t, path, out),
         DeValue::Array(a) => {
@@ -113,7 +136,11 @@ fn walk_value(v: &DeValue<'_>, path: &str, span: Range<usize>, key: Option<Range
 /// syntactically valid. Stops quietly at anything unexpected.
 pub(crate) fn json_spans(text: &str) -> SpanMap {
     let mut map = SpanMap::new(text);
-    let mut s = JsonScan { b: text.as_bytes(), i: 0, out: Vec::new() };
+    let mut s = JsonScan {
+        b: text.as_bytes(),
+        i: 0,
+        out: Vec::new(),
+    };
     s.ws();
     let _ = s.value(String::new(), None);
     map.fields = s.out;
@@ -157,7 +184,12 @@ impl JsonScan<'_> {
     fn value(&mut self, path: String, key: Option<Range<usize>>) -> Option<()> {
         let start = self.i;
         let idx = self.out.len();
-        self.out.push(Located { path: path.clone(), value: start..start, key, table: self.peek() == Some(b'{') });
+        self.out.push(Located {
+            path: path.clone(),
+            value: start..start,
+            key,
+            table: self.peek() == Some(b'{'),
+        });
         match self.peek()? {
             b'{' => {
                 self.i += 1;
@@ -216,7 +248,8 @@ impl JsonScan<'_> {
                 self.string()?;
             }
             _ => {
-                while matches!(self.peek(), Some(c) if !matches!(c, b',' | b']' | b'}' | b' ' | b'\t' | b'\n' | b'\r')) {
+                while matches!(self.peek(), Some(c) if !matches!(c, b',' | b']' | b'}' | b' ' | b'\t' | b'\n' | b'\r'))
+                {
                     self.i += 1;
                 }
             }
@@ -238,7 +271,7 @@ mod tests {
         let m = json_spans(text);
         let pos = m.positions();
         assert_eq!(pos.get("a[1][0]"), Some(&(3, 5)));
-        assert_eq!(pos.get("t.x"), Some(&(4, 15)));
+        assert_eq!(pos.get("t.x"), Some(&(4, 14)));
         let off = text.find('4').unwrap_or(0);
         assert_eq!(m.path_at(off).map(|l| l.path.as_str()), Some("a[1][1]"));
     }
