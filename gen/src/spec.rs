@@ -299,3 +299,122 @@ pub fn load(path: &Path) -> Result<Spec> {
 pub fn parse(text: &str, path: &Path) -> Result<Spec> {
     read::parse(text, path)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MIN: &str = r#"
+version = 1
+name = "ss"
+sample_rate_hz = 1000.0
+[[input]]
+name = "u"
+format = "s16.15"
+[[input]]
+name = "v"
+format = "u8.8"
+[[output]]
+name = "y"
+[filter]
+type = "state_space"
+a = [[0.5]]
+b = [[1, 2]]
+c = [[1.0]]
+[budget]
+output_error_rms = 1e-4
+"#;
+
+    fn spec(text: &str) -> Spec {
+        parse(text, Path::new("t.toml")).unwrap_or_else(|e| panic!("{e}"))
+    }
+
+    #[test]
+    fn defaults_are_applied() {
+        let s = spec(MIN);
+        assert_eq!(s.description, "");
+        assert_eq!(s.filter.time, Time::Discrete);
+        assert_eq!(s.filter.discretization, None);
+        assert_eq!(s.budget.overflow, OverflowPolicy::Never);
+        assert_eq!(s.budget.output_error_max, None);
+        assert_eq!(s.target, Target::default());
+        assert_eq!(s.inputs[1].format, Format::u(8, 8));
+        let FilterKind::StateSpace { b, d, .. } = &s.filter.kind else {
+            panic!("kind")
+        };
+        assert_eq!(b[(0, 1)], 2.0, "integers are numbers");
+        assert_eq!(d, &DMatrix::zeros(1, 2));
+    }
+
+    #[test]
+    fn kalman_defaults() {
+        let text = MIN
+            .replace(
+                "type = \"state_space\"",
+                "type = \"kalman\"\nq = 1.0\nr = 2.0",
+            )
+            .replace("b = [[1, 2]]", "b = [[1]]");
+        let s = spec(&text);
+        let FilterKind::Kalman(k) = &s.filter.kind else {
+            panic!("kind")
+        };
+        assert_eq!(k.g, k.b);
+        assert_eq!(k.e, k.c);
+        assert_eq!(k.noise, NoiseConvention::Discrete);
+        assert_eq!(k.r.to_matrix(1)[(0, 0)], 2.0);
+    }
+
+    #[test]
+    fn spans_feed_later_diagnostics() {
+        let s = spec(MIN);
+        assert_eq!(s.source.spans.get("filter.a"), Some(&(15, 5)));
+        let d = s.diag("filter.a[0][0]", "unstable");
+        assert_eq!((d.line, d.column), (Some(15), Some(7)));
+        let d = s.diag("filter.not_there", "x");
+        assert_eq!(d.line, Some(13), "falls back to [filter]");
+        let e = s.error("filter.b", "bad", Some("fix it"));
+        assert!(
+            e.to_string().starts_with("t.toml:16:5: filter.b: bad"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn never_panics_on_truncated_or_garbled_input() {
+        let examples = concat!(env!("CARGO_MANIFEST_DIR"), "/../examples");
+        let mut texts = vec![MIN.to_string()];
+        if let Ok(dir) = std::fs::read_dir(examples) {
+            for e in dir.flatten() {
+                if let Ok(t) = std::fs::read_to_string(e.path()) {
+                    texts.push(t);
+                }
+            }
+        }
+        for t in &texts {
+            for cut in (0..t.len()).step_by(13).filter(|i| t.is_char_boundary(*i)) {
+                let _ = parse(&t[..cut], Path::new("t.toml"));
+                let garbled: String = t
+                    .char_indices()
+                    .map(|(i, c)| if i == cut { ']' } else { c })
+                    .collect();
+                let _ = parse(&garbled, Path::new("t.toml"));
+                let zeroed: String = t
+                    .char_indices()
+                    .map(|(i, c)| {
+                        if i == cut && c.is_ascii_digit() {
+                            '0'
+                        } else {
+                            c
+                        }
+                    })
+                    .collect();
+                let _ = parse(&zeroed, Path::new("t.toml"));
+            }
+        }
+        let json = r#"{"version": 1, "name": "a", "sample_rate_hz": 1, "input": [{"name": "x", "format": "s8.7"}], "output": [{"name": "y"}], "filter": {"type": "fir", "taps": [1]}, "budget": {"output_error_rms": 1}}"#;
+        assert!(parse(json, Path::new("a.json")).is_ok());
+        for cut in 0..json.len() {
+            let _ = parse(&json[..cut], Path::new("a.json"));
+        }
+    }
+}
