@@ -111,8 +111,10 @@ fn inspect_json_matches_meta() {
                 .unwrap(),
         )
         .unwrap();
-        // Discrete matrices: 1e-9 relative to each matrix's largest entry.
-        for key in ["a", "b", "c", "d"] {
+        // Discrete matrices, where the spec fixes the realization (state space and Kalman;
+        // a transfer function's state space is a choice, compared by its invariants below).
+        let fixed = ["state_space", "kalman"].contains(&meta["filter_type"].as_str().unwrap());
+        for key in ["a", "b", "c", "d"].into_iter().filter(|_| fixed) {
             let g = mat(&got[key]);
             let w = mat(&meta["discrete"][key]);
             assert_eq!(
@@ -140,9 +142,12 @@ fn inspect_json_matches_meta() {
         for key in ["dc_gain", "h2_norm", "l1_norm"] {
             let g = mat(&got[key]);
             let w = mat(&meta[key]);
+            // An entry that is zero up to rounding (complementary_1k's DC gain from the
+            // high-passed input) is compared against the matrix's scale instead.
+            let scale = w.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
             for (gr, wr) in g.iter().zip(&w) {
                 for (gv, wv) in gr.iter().zip(wr) {
-                    assert!(close(*gv, *wv, 1e-6), "{name}.{key}: {gv} vs {wv}");
+                    assert!(close(*gv, *wv, 1e-6) || (gv - wv).abs() <= 1e-12 * scale, "{name}.{key}: {gv} vs {wv}");
                 }
             }
         }

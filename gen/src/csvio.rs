@@ -70,18 +70,6 @@ pub fn read_inputs(path: &Path, ports: &[Column], raw: bool) -> Result<InputTabl
                 "each input port appears exactly once in the header",
             ));
         }
-        if !expected.contains(&h) {
-            return Err(data_err(
-                path,
-                format!("column `{h}`"),
-                Some(1),
-                format!(
-                    "unexpected column `{h}`; the inputs are {}",
-                    expected.join(", ")
-                ),
-                "remove the column or rename it to an input port",
-            ));
-        }
     }
     let mut order = Vec::with_capacity(ports.len());
     for p in ports {
@@ -104,6 +92,20 @@ pub fn read_inputs(path: &Path, ports: &[Column], raw: bool) -> Result<InputTabl
     }
     let mut codes = Vec::new();
     let mut saturated = vec![0usize; ports.len()];
+    for h in headers.iter() {
+        if !expected.contains(&h) {
+            return Err(data_err(
+                path,
+                format!("column `{h}`"),
+                Some(1),
+                format!(
+                    "unexpected column `{h}`; the inputs are {}",
+                    expected.join(", ")
+                ),
+                "remove the column or rename it to an input port",
+            ));
+        }
+    }
     let mut samples = 0usize;
     for (r, rec) in rdr.records().enumerate() {
         let line = r + 2;

@@ -277,7 +277,7 @@ impl Simulator {
     /// Runs many samples: `inputs` is row-major (`samples x n_inputs`); returns the
     /// outputs row-major (`samples x n_outputs`). Every input code is range-checked first.
     pub fn run(&mut self, inputs: &[i64]) -> Result<Vec<i64>, ModelError> {
-        if self.n_in == 0 || inputs.len() % self.n_in != 0 {
+        if self.n_in == 0 || !inputs.len().is_multiple_of(self.n_in) {
             return Err(ModelError::InputCount {
                 expected: self.n_in,
             });
