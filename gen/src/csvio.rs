@@ -300,6 +300,8 @@ mod tests {
     use super::*;
 
     #[test]
+    // The literals are C's printf output, digit for digit: their precision is the point.
+    #[allow(clippy::excessive_precision)]
     fn g17_matches_printf() {
         // Values and their C printf("%.17g") text.
         for (x, want) in [

@@ -15,5 +15,6 @@ pub mod error;
 pub mod linalg;
 pub mod lti;
 pub mod spec;
+pub mod verify;
 
 pub use error::{Diagnostic, Error, Result};
