@@ -1285,6 +1285,97 @@ mod tests {
     }
 
     #[test]
+    fn worst_cases_of_a_mimo_system_reach_their_bounds() {
+        // Complex poles and mixed signs: the sign pattern of h is neither constant nor
+        // alternating, so a sequence that is not time-reversed misses the bound.
+        let ss = StateSpace::new(
+            DMatrix::from_row_slice(2, 2, &[0.6, 0.5, -0.5, 0.6]),
+            DMatrix::from_row_slice(2, 2, &[1.0, -0.3, 0.2, 0.7]),
+            DMatrix::from_row_slice(1, 2, &[0.4, -0.9]),
+            DMatrix::from_row_slice(1, 2, &[0.2, -0.1]),
+        )
+        .unwrap();
+        let ns = FloatDatapath::from_state_space(&ss, "t")
+            .node_system()
+            .unwrap();
+        let f = [Format::s(16, 15), Format::s(10, 4)];
+        let (w, trunc) = all_worst_cases(&ns, &f, 1 << 16);
+        assert!(trunc.is_empty());
+        let nodes: Vec<usize> = ns.output_sum.iter().chain(&ns.state_sum).copied().collect();
+        assert_eq!(w.len(), 2 * nodes.len());
+        let sys = ns.node_system();
+        for (k, &node) in nodes.iter().enumerate() {
+            let len = w[2 * k].samples() - WORST_CASE_PAD;
+            // The bound from lti's impulse response, independently of this module.
+            let h = sys.impulse_response(len);
+            let (mut hi, mut lo) = (0.0, 0.0);
+            for hk in &h {
+                for (i, fi) in f.iter().enumerate() {
+                    let v = hk[(node, i)];
+                    let (a, b) = if v > 0.0 {
+                        (v * fi.max_value(), v * fi.min_value())
+                    } else {
+                        (v * fi.min_value(), v * fi.max_value())
+                    };
+                    hi += a;
+                    lo += b;
+                }
+            }
+            // Between L1 times the largest and L1 times the magnitude of the smallest value.
+            let l1 = sys.l1_norm().norm;
+            let (b0, b1) = f.iter().enumerate().fold((0.0, 0.0), |(p, q), (i, fi)| {
+                (
+                    p + l1[(node, i)] * fi.max_value(),
+                    q + l1[(node, i)] * fi.max_abs(),
+                )
+            });
+            assert!(
+                hi >= b0 * (1.0 - 1e-9) && hi <= b1 * (1.0 + 1e-9),
+                "{hi} vs {b0}..{b1}"
+            );
+            for (s, want) in [(&w[2 * k], hi), (&w[2 * k + 1], lo)] {
+                let (v, vhi, vlo) = node_value(&ns, node, &f, s, len - 1);
+                assert!(
+                    ((v - want) / want).abs() < 1e-9,
+                    "{}: {v} vs {want}",
+                    s.name
+                );
+                assert_extreme(v, vhi, vlo);
+            }
+            // Not time-reversed, the same signs give less.
+            let mut fwd = Stimulus::new("fwd", 2, Vec::new());
+            for row in w[2 * k].codes[..len * 2].chunks(2).rev() {
+                fwd.codes.extend_from_slice(row);
+            }
+            let (v, _, _) = node_value(&ns, node, &f, &fwd, len - 1);
+            assert!(v < hi * (1.0 - 1e-6), "{}", w[2 * k].name);
+        }
+    }
+
+    #[test]
+    fn slow_poles_are_reported_truncated_and_shapes_are_checked() {
+        let ss = ss1(0.9999, 1e-4, 1.0, 0.0);
+        let ns = FloatDatapath::from_state_space(&ss, "t")
+            .node_system()
+            .unwrap();
+        let f = [Format::s(16, 15)];
+        let (w, trunc) = all_worst_cases(&ns, &f, 4096);
+        assert_eq!(trunc, ["worst_out0", "worst_x0"]);
+        assert_eq!(w[0].samples(), 4096 + WORST_CASE_PAD);
+        let (len, t) = worst_case_len(&ns, ns.state_sum[0], 1 << 20);
+        assert!(!t && len > 4096, "{len}");
+        // A stimulus with the wrong number of columns, a reference of the wrong shape.
+        let (d, ss, _) = lowpass(Format::s(18, 16));
+        assert!(measure(&d, &ss, &Stimulus::new("two", 2, vec![0; 8])).is_err());
+        let ss2 = ss1(0.5, 1.0, 1.0, 0.0);
+        let wide =
+            StateSpace::new(ss2.a, DMatrix::zeros(1, 2), ss2.c, DMatrix::zeros(1, 2)).unwrap();
+        assert!(measure(&d, &wide, &Stimulus::new("n", 1, vec![0; 4])).is_err());
+        // An out-of-range code is an error, not a silent clamp.
+        assert!(measure(&d, &ss, &Stimulus::new("n", 1, vec![40000])).is_err());
+    }
+
+    #[test]
     fn eight_states_verify_quickly() {
         // A stable 8-state, 2-input, 2-output system; states scaled by their L1 norms.
         let n = 8;
