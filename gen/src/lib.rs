@@ -13,6 +13,7 @@ pub mod linalg;
 pub mod lti;
 pub mod simulate;
 pub mod spec;
+pub mod verify;
 
 pub use error::{Diagnostic, Error, Result};
 
