@@ -147,7 +147,10 @@ fn inspect_json_matches_meta() {
             let scale = w.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
             for (gr, wr) in g.iter().zip(&w) {
                 for (gv, wv) in gr.iter().zip(wr) {
-                    assert!(close(*gv, *wv, 1e-6) || (gv - wv).abs() <= 1e-12 * scale, "{name}.{key}: {gv} vs {wv}");
+                    assert!(
+                        close(*gv, *wv, 1e-6) || (gv - wv).abs() <= 1e-12 * scale,
+                        "{name}.{key}: {gv} vs {wv}"
+                    );
                 }
             }
         }

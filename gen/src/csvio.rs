@@ -35,7 +35,7 @@ fn data_err(path: &Path, field: String, line: Option<usize>, msg: String, help: 
     let mut d = Diagnostic::new(path.display().to_string(), field, msg).with_help(help);
     d.line = line;
     d.column = None;
-    Error::Data(d)
+    Error::Data(Box::new(d))
 }
 
 /// Reads an input CSV. `raw`: decimal integer codes (range-checked, out of range is an

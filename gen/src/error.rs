@@ -77,10 +77,10 @@ impl fmt::Display for Diagnostic {
 pub enum Error {
     /// A spec file is malformed or describes a filter that cannot be built.
     #[error("{0}")]
-    Spec(Diagnostic),
+    Spec(Box<Diagnostic>),
     /// A data file (CSV) is malformed.
     #[error("{0}")]
-    Data(Diagnostic),
+    Data(Box<Diagnostic>),
     /// A file could not be read or written.
     #[error("{path}: {source}")]
     Io {

@@ -76,10 +76,10 @@ pub fn load_design(dir: &Path) -> Result<Design> {
     };
     Design::load(&path).map_err(|e| match e {
         qforge_model::ir::LoadError::Io(io) => Error::io(&path, io),
-        other => Error::Data(
+        other => Error::Data(Box::new(
             crate::Diagnostic::new(path.display().to_string(), "", other.to_string())
                 .with_help("regenerate it with `qforge design SPEC --out DIR`"),
-        ),
+        )),
     })
 }
 

@@ -5,10 +5,6 @@
 //! Riccati equation without a stabilizing solution) are found by [`crate::design`], which
 //! reports them against the same file and field through [`Spec::diag`].
 
-// `Error::Spec(Diagnostic)` is the crate's error shape (large by design); boxing it would
-// change the API every stage uses.
-#![allow(clippy::result_large_err)]
-
 use crate::error::{Diagnostic, Error, Result};
 use nalgebra::DMatrix;
 use qforge_model::{Format, Rounding};
@@ -279,7 +275,7 @@ impl Spec {
         if let Some(h) = help {
             d = d.with_help(h);
         }
-        Error::Spec(d)
+        Error::Spec(Box::new(d))
     }
 
     /// Sample period `1 / sample_rate_hz`, seconds.

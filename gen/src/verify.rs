@@ -431,7 +431,10 @@ fn check_shapes(design: &Design, reference: &StateSpace, stimulus: &Stimulus) ->
         )));
     }
     if stimulus.n_inputs != design.inputs.len()
-        || stimulus.codes.len() % stimulus.n_inputs.max(1) != 0
+        || !stimulus
+            .codes
+            .len()
+            .is_multiple_of(stimulus.n_inputs.max(1))
     {
         return Err(usage(format!(
             "verify: stimulus `{}` has {} columns, the design {} inputs",

@@ -93,7 +93,7 @@ fn replace(base: &str, from: &str, to: &str) -> String {
 fn diag(text: &str, file: &str) -> Diagnostic {
     match parse(text, Path::new(file)) {
         Ok(_) => panic!("spec was accepted:\n{text}"),
-        Err(Error::Spec(d)) => d,
+        Err(Error::Spec(d)) => *d,
         Err(e) => panic!("not a spec error: {e}"),
     }
 }

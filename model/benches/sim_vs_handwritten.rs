@@ -4,6 +4,9 @@
 //!
 //! The target (issue: fixed-point core) is a ratio of at least 0.5.
 
+// The baseline is written the way one writes such a loop by hand: indexed, fixed sizes.
+#![allow(clippy::needless_range_loop, clippy::type_complexity)]
+
 use qforge_model::ir::{Coefficient, Design, Operand, Port, Register, Sum, Target, Term};
 use qforge_model::{Format, Overflow, Rounding, Simulator};
 use std::hint::black_box;

@@ -212,7 +212,7 @@ impl Ctx<'_> {
     }
 
     fn err(&self, field: &str, message: impl Into<String>, help: impl Into<String>) -> Error {
-        Error::Spec(self.located(field, message).with_help(help))
+        Error::Spec(Box::new(self.located(field, message).with_help(help)))
     }
 }
 
@@ -276,7 +276,7 @@ fn read_toml(text: &str, file: &str) -> Result<(SpanMap, RawSpec)> {
         if let Some((l, c)) = line_col {
             d = d.at(l, c);
         }
-        return Err(Error::Spec(d));
+        return Err(Error::Spec(Box::new(d)));
     }
     let mut ctx = Ctx {
         file: file.to_string(),
@@ -326,7 +326,7 @@ fn read_json(text: &str, file: &str) -> Result<(SpanMap, RawSpec)> {
         if e.line() > 0 {
             d = d.at(e.line(), e.column().max(1));
         }
-        return Err(Error::Spec(d));
+        return Err(Error::Spec(Box::new(d)));
     }
     if let Ok(p) = serde_json::from_str::<Peek>(text) {
         ctx.kind = p.filter.as_ref().and_then(|f| f.kind.clone());
@@ -437,7 +437,7 @@ fn serde_error(ctx: &Ctx<'_>, msg: &str, offset: Option<usize>) -> Error {
     if let Some((l, c)) = line_col.or_else(|| locate(&ctx.pos, &field)) {
         d = d.at(l, c);
     }
-    Error::Spec(d)
+    Error::Spec(Box::new(d))
 }
 
 /// The candidate closest to `s` by edit distance, if close enough to be a likely typo.
