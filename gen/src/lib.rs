@@ -14,6 +14,7 @@ pub mod design;
 pub mod error;
 pub mod linalg;
 pub mod lti;
+pub mod realize;
 pub mod spec;
 
 pub use error::{Diagnostic, Error, Result};

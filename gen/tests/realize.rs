@@ -1,0 +1,402 @@
+//! Realization tiers: every registered structure against every system it applies to.
+//!
+//! The shared examples are read from `<QFORGE_REF_DIR or /work/shared/spec/examples/ref>/
+//! <name>/meta.json` (`discrete`: a, b, c, d). A missing file fails the test (never a skip).
+
+use nalgebra::{Complex, DMatrix};
+use qforge_gen::datapath::{FloatDatapath, Operand, Target};
+use qforge_gen::lti::StateSpace;
+use qforge_gen::realize::{self, Context, Mode};
+use qforge_gen::spec::FilterKind;
+
+const EXAMPLES: [&str; 10] = [
+    "compensator_g4",
+    "complementary_1k",
+    "h2_fusion_dyn",
+    "h2_fusion_k1k2",
+    "kalman_act3",
+    "kalman_act3_kalmd",
+    "kalman_fusion_gmr_sg",
+    "sensor_gmr8",
+    "sensor_sg8",
+    "stm32_kalman6",
+];
+
+/// Equivalence tolerance: impulse response to 1e-9 of each path's peak.
+const EQ_TOL: f64 = 1e-9;
+const EQ_SAMPLES: usize = 2000;
+
+fn ref_dir() -> std::path::PathBuf {
+    std::env::var_os("QFORGE_REF_DIR")
+        .map(Into::into)
+        .unwrap_or_else(|| "/work/shared/spec/examples/ref".into())
+}
+
+fn matrix(v: &serde_json::Value) -> DMatrix<f64> {
+    let rows: Vec<Vec<f64>> = serde_json::from_value(v.clone()).unwrap();
+    let (r, c) = (rows.len(), rows.first().map_or(0, |x| x.len()));
+    DMatrix::from_fn(r, c, |i, j| rows[i][j])
+}
+
+fn example(name: &str) -> StateSpace {
+    let p = ref_dir().join(name).join("meta.json");
+    let text = std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    let m: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let d = &m["discrete"];
+    StateSpace::new(
+        matrix(&d["a"]),
+        matrix(&d["b"]),
+        matrix(&d["c"]),
+        matrix(&d["d"]),
+    )
+    .unwrap()
+}
+
+/// Controller canonical form of `num(z^-1) / den(z^-1)` (den[0] = 1, same lengths).
+fn tf_to_ss(num: &[f64], den: &[f64]) -> StateSpace {
+    let n = den.len() - 1;
+    let b0 = num[0];
+    let a = DMatrix::from_fn(n, n, |i, j| {
+        if i == 0 {
+            -den[j + 1]
+        } else if i == j + 1 {
+            1.0
+        } else {
+            0.0
+        }
+    });
+    let b = DMatrix::from_fn(n, 1, |i, _| if i == 0 { 1.0 } else { 0.0 });
+    let c = DMatrix::from_fn(1, n, |_, j| num[j + 1] - b0 * den[j + 1]);
+    StateSpace::new(a, b, c, DMatrix::from_element(1, 1, b0)).unwrap()
+}
+
+fn conv(x: &[f64], y: &[f64]) -> Vec<f64> {
+    let mut o = vec![0.0; x.len() + y.len() - 1];
+    for (i, a) in x.iter().enumerate() {
+        for (j, b) in y.iter().enumerate() {
+            o[i + j] += a * b;
+        }
+    }
+    o
+}
+
+/// A 4th-order elliptic-like lowpass: zeros on the unit circle, two pole pairs.
+fn sos4() -> StateSpace {
+    let sec = |r: f64, phi: f64, th: f64| {
+        (
+            vec![1.0, -2.0 * th.cos(), 1.0],
+            vec![1.0, -2.0 * r * phi.cos(), r * r],
+        )
+    };
+    let (b1, a1) = sec(0.75, 0.35, 1.2);
+    let (b2, a2) = sec(0.95, 0.55, 1.6);
+    let num: Vec<f64> = conv(&b1, &b2).iter().map(|v| 0.05 * v).collect();
+    tf_to_ss(&num, &conv(&a1, &a2))
+}
+
+/// 3rd order, strictly proper (relative degree 1), one real zero: exercises the
+/// first-order section and zeros with `D = 0`.
+fn iir3_strict() -> StateSpace {
+    let den = conv(&[1.0, -0.5], &[1.0, -1.2, 0.72]);
+    tf_to_ss(&[0.0, 0.2, 0.1, 0.0], &den)
+}
+
+fn fir5_taps() -> Vec<f64> {
+    vec![0.1, -0.25, 0.7, 0.33, -0.05]
+}
+
+fn fir5() -> (StateSpace, FilterKind) {
+    let h = fir5_taps();
+    let n = h.len() - 1;
+    let a = DMatrix::from_fn(n, n, |i, j| if i == j + 1 { 1.0 } else { 0.0 });
+    let b = DMatrix::from_fn(n, 1, |i, _| if i == 0 { 1.0 } else { 0.0 });
+    let c = DMatrix::from_fn(1, n, |_, j| h[j + 1]);
+    let ss = StateSpace::new(a, b, c, DMatrix::from_element(1, 1, h[0])).unwrap();
+    (ss, FilterKind::Fir { taps: h })
+}
+
+/// Every test system: name, reference, spec kind.
+fn systems() -> Vec<(String, StateSpace, Option<FilterKind>)> {
+    let mut v: Vec<_> = EXAMPLES
+        .iter()
+        .map(|n| (n.to_string(), example(n), None))
+        .collect();
+    v.push(("sos4_elliptic_like".into(), sos4(), None));
+    v.push(("iir3_strictly_proper".into(), iir3_strict(), None));
+    let (f, k) = fir5();
+    v.push(("fir5".into(), f.clone(), Some(k)));
+    v.push(("fir5_as_state_space".into(), f, None));
+    v
+}
+
+/// Greedy pole matching; the largest distance.
+fn pole_distance(a: &[Complex<f64>], b: &[Complex<f64>]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    let mut left: Vec<Complex<f64>> = b.to_vec();
+    let mut worst = 0.0f64;
+    for p in a {
+        let (i, d) = left
+            .iter()
+            .enumerate()
+            .map(|(i, q)| (i, (p - q).norm()))
+            .min_by(|x, y| x.1.total_cmp(&y.1))
+            .unwrap();
+        worst = worst.max(d);
+        left.remove(i);
+    }
+    worst
+}
+
+fn structure(name: &str) -> &'static realize::Structure {
+    realize::structures()
+        .iter()
+        .find(|s| s.name == name)
+        .unwrap_or_else(|| panic!("no structure {name}"))
+}
+
+/// The equivalence tier of one structure: on every system it applies to, the datapath's
+/// input-output system has the reference impulse response (1e-9 of the peak, 2000
+/// samples) and poles (1e-7; FIR excluded: a nilpotent matrix's computed eigenvalues are
+/// only eps^(1/n) accurate). Returns the systems it was run on.
+fn equivalence_tier(name: &str) -> Vec<String> {
+    let s = structure(name);
+    let mut ran = Vec::new();
+    for (sys_name, ss, kind) in systems() {
+        let ctx = Context {
+            ss: &ss,
+            kind: kind.as_ref(),
+        };
+        if !(s.applies)(&ctx) {
+            continue;
+        }
+        let dp = (s.build)(&ctx).unwrap_or_else(|e| panic!("{name} on {sys_name}: {e}"));
+        assert_eq!(dp.realization, name);
+        let err = realize::equivalence_error(&ss, &dp, EQ_SAMPLES).unwrap();
+        let io = dp.node_system().unwrap().io_system();
+        let fir = matches!(kind, Some(FilterKind::Fir { .. })) || sys_name.starts_with("fir");
+        let pd = if fir || ss.n_states() == 0 {
+            0.0
+        } else {
+            pole_distance(&ss.poles().unwrap(), &io.poles().unwrap())
+        };
+        println!(
+            "{name:>14} {sys_name:>22}: equivalence error {err:.2e}, pole distance {pd:.1e}, \
+             {} multipliers, coefficient span {:.2e}",
+            realize::multiplier_count(&dp),
+            realize::coefficient_span(&dp)
+        );
+        assert!(
+            err <= EQ_TOL,
+            "{name} on {sys_name}: impulse responses differ by {err:e} of the peak"
+        );
+        assert!(pd <= 1e-7, "{name} on {sys_name}: poles moved by {pd:e}");
+        ran.push(sys_name);
+    }
+    assert!(!ran.is_empty(), "{name}: applies to no test system");
+    ran
+}
+
+macro_rules! equivalence_tests {
+    ($($test:ident => $name:literal),* $(,)?) => {
+        $(
+            #[test]
+            fn $test() {
+                equivalence_tier($name);
+            }
+        )*
+        /// Every registered structure has its equivalence test above.
+        #[test]
+        fn every_structure_has_an_equivalence_test() {
+            let tested = [$($name),*];
+            let registered: Vec<&str> = realize::structures().iter().map(|s| s.name).collect();
+            assert_eq!(registered, tested);
+        }
+    };
+}
+
+equivalence_tests! {
+    equivalence_given => "given",
+    equivalence_balanced => "balanced",
+    equivalence_modal => "modal",
+    equivalence_sos_cascade => "sos_cascade",
+    equivalence_fir_direct => "fir_direct",
+    equivalence_fir_transposed => "fir_transposed",
+}
+
+#[test]
+fn structures_apply_where_expected() {
+    let ran = equivalence_tier("sos_cascade");
+    assert_eq!(
+        ran,
+        [
+            "compensator_g4",
+            "sensor_gmr8",
+            "sensor_sg8",
+            "sos4_elliptic_like",
+            "iir3_strictly_proper"
+        ]
+    );
+    assert_eq!(
+        equivalence_tier("fir_direct"),
+        ["fir5", "fir5_as_state_space"]
+    );
+    assert_eq!(equivalence_tier("modal").len(), 12);
+    assert_eq!(equivalence_tier("given").len(), 14);
+    for s in realize::structures() {
+        assert!(!s.doc.is_empty() && !s.doc.contains('\n'), "{}", s.name);
+    }
+}
+
+fn rel_offdiag_and_diag_error(w: &DMatrix<f64>, want: &[f64]) -> f64 {
+    let scale = want.iter().cloned().fold(0.0, f64::max);
+    let mut e = 0.0f64;
+    for i in 0..w.nrows() {
+        for j in 0..w.ncols() {
+            let t = if i == j { want[i] } else { 0.0 };
+            e = e.max((w[(i, j)] - t).abs());
+        }
+    }
+    e / scale
+}
+
+#[test]
+fn balanced_gramians_are_equal_and_diagonal() {
+    for (name, ss, _) in systems() {
+        if name.starts_with("fir") {
+            continue;
+        }
+        let (b, hsv) = realize::balanced_realization(&ss).unwrap();
+        let (wc, wo) = realize::gramians(&b).unwrap();
+        let (ec, eo) = (
+            rel_offdiag_and_diag_error(&wc, &hsv),
+            rel_offdiag_and_diag_error(&wo, &hsv),
+        );
+        println!(
+            "balanced {name:>22}: HSV {:.3e}..{:.3e}, Gramian errors {ec:.1e} {eo:.1e}",
+            hsv[hsv.len() - 1],
+            hsv[0]
+        );
+        assert!(
+            ec <= 1e-6 && eo <= 1e-6,
+            "{name}: Gramians off by {ec:e} / {eo:e}"
+        );
+        assert!(hsv.windows(2).all(|w| w[0] >= w[1]));
+    }
+}
+
+/// The state-to-state coefficient of sum `State(i)` on `State(j)` in the datapath, if any.
+fn a_terms(dp: &FloatDatapath) -> Vec<(usize, usize, f64)> {
+    let mut v = Vec::new();
+    for s in &dp.sums {
+        if let Target::State(i) = s.target {
+            for t in &s.terms {
+                if let Operand::State(j) = t.operand {
+                    v.push((i, j, t.coef));
+                }
+            }
+        }
+    }
+    v
+}
+
+#[test]
+fn modal_is_block_diagonal_in_normal_form_with_unit_state_gains() {
+    for (name, ss, _) in systems() {
+        if name.starts_with("fir") {
+            continue;
+        }
+        let (modes, m) = realize::modal_with_modes(&ss).unwrap();
+        let dp = FloatDatapath::from_state_space(&m, "modal");
+        let mut block = vec![0; m.n_states()];
+        let mut k = 0;
+        for (bi, md) in modes.iter().enumerate() {
+            let size = if matches!(md, Mode::Real(_)) { 1 } else { 2 };
+            for _ in 0..size {
+                block[k] = bi;
+                k += 1;
+            }
+        }
+        assert_eq!(k, m.n_states());
+        for (i, j, _) in a_terms(&dp) {
+            assert_eq!(block[i], block[j], "{name}: term A[{i}][{j}] across blocks");
+        }
+        let mut k = 0;
+        for md in &modes {
+            match *md {
+                Mode::Real(p) => {
+                    assert_eq!(m.a[(k, k)], p);
+                    k += 1;
+                }
+                Mode::Pair { sigma, omega } => {
+                    assert!(omega > 0.0);
+                    assert_eq!(m.a[(k, k)], sigma);
+                    assert_eq!(m.a[(k + 1, k + 1)], sigma);
+                    assert_eq!(m.a[(k, k + 1)], omega);
+                    assert_eq!(m.a[(k + 1, k)], -omega);
+                    k += 2;
+                }
+            }
+        }
+        let (wc, _) = realize::gramians(&m).unwrap();
+        let worst = (0..m.n_states())
+            .map(|i| (wc[(i, i)] - 1.0).abs())
+            .fold(0.0, f64::max);
+        assert!(worst <= 1e-9, "{name}: state L2 gains off 1 by {worst:e}");
+    }
+}
+
+#[test]
+fn stm32_kalman6_coefficient_spans() {
+    let ss = example("stm32_kalman6");
+    let cands = realize::candidates(&ss, None);
+    let dp = |n: &str| {
+        let c = cands.iter().find(|c| c.structure == n).unwrap();
+        c.datapath.as_ref().unwrap().clone()
+    };
+    for n in ["given", "balanced", "modal"] {
+        println!(
+            "stm32_kalman6 {n}: all coefficients span {:.3e}, state-to-state span {:.3e}",
+            realize::coefficient_span(&dp(n)),
+            realize::dynamics_span(&dp(n))
+        );
+    }
+    // Measured: all coefficients 2.8e60 / 5.2e6 / 7.1e4 (the feed-through D, 6.6e-5,
+    // is invariant), state-to-state 7.1e49 / 7.5e2 / 1.9.
+    let all = realize::coefficient_span(&dp("given"));
+    assert!(all > 1e50, "given span {all:e}");
+    let span = |n: &str| realize::dynamics_span(&dp(n));
+    let (g, b, m) = (span("given"), span("balanced"), span("modal"));
+    assert!(g > 1e49, "given state-to-state span {g:e}");
+    assert!(b < 1e4, "balanced span {b:e}");
+    assert!(m < 1e4, "modal span {m:e}");
+}
+
+#[test]
+fn candidates_report_failures_and_counts() {
+    // A repeated pole: modal reports why instead of panicking; the others still build.
+    let a = DMatrix::from_row_slice(2, 2, &[0.5, 1.0, 0.0, 0.5]);
+    let ss = StateSpace::new(
+        a,
+        DMatrix::from_row_slice(2, 1, &[0.0, 1.0]),
+        DMatrix::from_row_slice(1, 2, &[1.0, 0.0]),
+        DMatrix::from_element(1, 1, 0.0),
+    )
+    .unwrap();
+    let c = realize::candidates(&ss, None);
+    let names: Vec<&str> = c.iter().map(|c| c.structure).collect();
+    assert_eq!(names, ["given", "balanced", "modal", "sos_cascade"]);
+    let modal = c.iter().find(|c| c.structure == "modal").unwrap();
+    let err = modal.datapath.as_ref().unwrap_err();
+    assert!(err.contains("repeated pole"), "{err}");
+    assert_eq!(modal.multipliers(), None);
+    // given: 0.5, 1, 0.5, 1, 1: two multipliers... all are powers of two.
+    assert_eq!(c[0].multipliers(), Some(0));
+    assert!(c[1].multipliers().unwrap() > 0);
+    // FIR from the spec taps: 4 non-trivial taps (-0.25 is a shift), delays free.
+    let (f, k) = fir5();
+    let c = realize::candidates(&f, Some(&k));
+    let fd = c.iter().find(|c| c.structure == "fir_direct").unwrap();
+    assert_eq!(fd.multipliers(), Some(4));
+    assert!(realize::is_trivial_coefficient(-0.125));
+    assert!(!realize::is_trivial_coefficient(0.3));
+}
