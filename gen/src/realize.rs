@@ -495,7 +495,7 @@ fn modal_parts(base: &StateSpace) -> Result<(Vec<Mode>, StateSpace), String> {
     let ti = linalg::solve(&t, &DMatrix::identity(n, n), "modal basis")
         .map_err(|e| format!("modal: {e}"))?;
     let cond = linalg::norm1(&t) * linalg::norm1(&ti);
-    if !(cond <= MODAL_COND_MAX) {
+    if cond.is_nan() || cond > MODAL_COND_MAX {
         return Err(format!(
             "modal: the modal basis is ill conditioned (cond_1 {cond:.3e} > {MODAL_COND_MAX:e}; \
              nearly repeated poles)"
@@ -527,7 +527,7 @@ fn modal_parts(base: &StateSpace) -> Result<(Vec<Mode>, StateSpace), String> {
         }
     }
     let resid = (&am - &a).amax();
-    if !(resid <= 1e-9 * base.a.amax().max(1e-300)) {
+    if resid.is_nan() || resid > 1e-9 * base.a.amax().max(1e-300) {
         return Err(format!(
             "modal: T^-1 A T is not block diagonal (residual {resid:.3e})"
         ));
@@ -543,7 +543,7 @@ fn modal_parts(base: &StateSpace) -> Result<(Vec<Mode>, StateSpace), String> {
     for &(k, size) in &blocks {
         if size == 1 {
             let g = wc[(k, k)];
-            if !(g > 0.0) {
+            if g.is_nan() || g <= 0.0 {
                 return Err(format!("modal: mode {k} is not controllable"));
             }
             let sc = g.sqrt();
@@ -554,7 +554,7 @@ fn modal_parts(base: &StateSpace) -> Result<(Vec<Mode>, StateSpace), String> {
             let th = 0.5 * (-(p - r)).atan2(2.0 * q);
             let (sn, cs) = th.sin_cos();
             let g = p * cs * cs + 2.0 * q * cs * sn + r * sn * sn;
-            if !(g > 0.0) {
+            if g.is_nan() || g <= 0.0 {
                 return Err(format!(
                     "modal: mode at states {k}, {} is not controllable",
                     k + 1
@@ -593,6 +593,9 @@ pub struct Section {
     /// Denominator, `order + 1` coefficients, `a[0] = 1`.
     pub a: Vec<f64>,
 }
+
+/// The poles and the zeros of one section.
+pub type SectionRoots = (Vec<Complex<f64>>, Vec<Complex<f64>>);
 
 /// Zeros and gain of a SISO system: `H(z) = k Π(z - z_i) / Π(z - p_i)`.
 ///
@@ -655,7 +658,7 @@ fn closeness_to_circle(p: Complex<f64>) -> f64 {
 pub fn pair_sections(
     poles: &[Complex<f64>],
     zeros: &[Complex<f64>],
-) -> Result<Vec<(Vec<Complex<f64>>, Vec<Complex<f64>>)>, String> {
+) -> Result<Vec<SectionRoots>, String> {
     let upper = |v: &[Complex<f64>]| -> (Vec<Complex<f64>>, Vec<f64>) {
         let mut c: Vec<Complex<f64>> = v.iter().copied().filter(|p| p.im > 0.0).collect();
         let r: Vec<f64> = v.iter().filter(|p| p.im == 0.0).map(|p| p.re).collect();
@@ -747,7 +750,7 @@ pub fn pair_sections(
     if !zc.is_empty() || !zr.is_empty() {
         return Err("sos: could not assign every zero to a section".into());
     }
-    let mut out: Vec<(Vec<Complex<f64>>, Vec<Complex<f64>>)> = groups.into_iter().zip(gz).collect();
+    let mut out: Vec<SectionRoots> = groups.into_iter().zip(gz).collect();
     out.sort_by(|x, y| {
         let r = |g: &Vec<Complex<f64>>| g.iter().map(|p| p.norm()).fold(0.0, f64::max);
         r(&x.0).total_cmp(&r(&y.0))
@@ -873,7 +876,7 @@ pub fn scale_sections(sections: &mut [Section], k: f64) -> Result<(), String> {
             .node_system()?
             .io_system()
             .l1_norm();
-        if !l1.converged || !(l1.norm[(0, 0)] > 0.0) {
+        if !l1.converged || l1.norm[(0, 0)].is_nan() || l1.norm[(0, 0)] <= 0.0 {
             return Err(format!(
                 "sos: L1 norm of the first {} sections did not converge",
                 i + 1
