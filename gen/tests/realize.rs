@@ -400,3 +400,124 @@ fn candidates_report_failures_and_counts() {
     assert!(realize::is_trivial_coefficient(-0.125));
     assert!(!realize::is_trivial_coefficient(0.3));
 }
+
+/// The equivalence tier can fail: one coefficient of every structure's datapath moved by
+/// 1e-6 (relative) is caught on the first system the structure applies to.
+#[test]
+fn sabotaged_coefficient_fails_equivalence() {
+    for s in realize::structures() {
+        let (sys_name, ss, kind) = systems()
+            .into_iter()
+            .find(|(_, ss, k)| {
+                (s.applies)(&Context {
+                    ss,
+                    kind: k.as_ref(),
+                })
+            })
+            .unwrap();
+        let ctx = Context {
+            ss: &ss,
+            kind: kind.as_ref(),
+        };
+        let dp = (s.build)(&ctx).unwrap();
+        // The first coefficient that is not an exact 1 (a wire), else the first.
+        let (si, ti) = dp
+            .sums
+            .iter()
+            .enumerate()
+            .flat_map(|(i, x)| x.terms.iter().enumerate().map(move |(j, t)| (i, j, t.coef)))
+            .find(|&(_, _, c)| c != 1.0)
+            .map(|(i, j, _)| (i, j))
+            .unwrap_or((0, 0));
+        let bad = dp.map_coefficients(|i, j, c| {
+            if (i, j) == (si, ti) {
+                c * (1.0 + 1e-6)
+            } else {
+                c
+            }
+        });
+        let e = realize::equivalence_error(&ss, &bad, EQ_SAMPLES).unwrap();
+        assert!(
+            e > EQ_TOL,
+            "{} on {sys_name}: sabotage not seen ({e:e})",
+            s.name
+        );
+        let c = realize::candidates(&ss, kind.as_ref());
+        assert!(c
+            .iter()
+            .any(|c| c.structure == s.name && c.datapath.is_ok()));
+    }
+}
+
+#[test]
+fn siso_zeros_of_known_systems() {
+    let close = |got: &[Complex<f64>], want: &[Complex<f64>]| pole_distance(got, want);
+    let (z, k) = realize::siso_zeros(&sos4()).unwrap();
+    let want: Vec<Complex<f64>> = [1.2f64, -1.2, 1.6, -1.6]
+        .iter()
+        .map(|&t| Complex::from_polar(1.0, t))
+        .collect();
+    assert!(close(&z, &want) < 1e-9, "{z:?}");
+    assert!((k - 0.05).abs() < 1e-15);
+    // 0.2 z^-1 + 0.1 z^-2: relative degree 1, zeros {0, -0.5} (in z), gain 0.2.
+    let (z, k) = realize::siso_zeros(&iir3_strict()).unwrap();
+    assert!(
+        close(&z, &[Complex::new(0.0, 0.0), Complex::new(-0.5, 0.0)]) < 1e-9,
+        "{z:?}"
+    );
+    assert!((k - 0.2).abs() < 1e-14);
+}
+
+/// Sections come out by increasing pole radius, odd order gives one first-order section,
+/// and every intermediate signal has L1 gain 1 from the input.
+#[test]
+fn sos_cascade_sections_and_scaling() {
+    for (name, ss) in [
+        ("sensor_gmr8", example("sensor_gmr8")),
+        ("sos4_elliptic_like", sos4()),
+        ("iir3_strictly_proper", iir3_strict()),
+    ] {
+        let (secs, _) = realize::sos_sections(&ss).unwrap();
+        let orders: Vec<usize> = secs.iter().map(|s| s.a.len() - 1).collect();
+        assert_eq!(orders.iter().sum::<usize>(), ss.n_states(), "{name}");
+        assert_eq!(
+            orders.iter().filter(|&&o| o == 1).count(),
+            ss.n_states() % 2,
+            "{name}"
+        );
+        let radius = |s: &realize::Section| {
+            let a = &s.a;
+            if a.len() == 2 {
+                a[1].abs()
+            } else if a[1] * a[1] < 4.0 * a[2] {
+                a[2].sqrt()
+            } else {
+                let d = (a[1] * a[1] - 4.0 * a[2]).sqrt();
+                ((-a[1] + d) / 2.0).abs().max(((-a[1] - d) / 2.0).abs())
+            }
+        };
+        assert!(
+            secs.windows(2)
+                .all(|w| radius(&w[0]) <= radius(&w[1]) + 1e-12),
+            "{name}"
+        );
+        let c = realize::candidates(&ss, None);
+        let dp = c
+            .iter()
+            .find(|c| c.structure == "sos_cascade")
+            .unwrap()
+            .datapath
+            .clone()
+            .unwrap();
+        let nodes = dp.node_system().unwrap().node_system();
+        let l1 = nodes.l1_norm();
+        for (j, s) in dp.sums.iter().enumerate() {
+            if let Target::Signal(i) = s.target {
+                if i + 1 < secs.len() {
+                    let g = l1.norm[(j, 0)];
+                    assert!((g - 1.0).abs() < 1e-9, "{name}: signal {i} L1 gain {g}");
+                }
+            }
+        }
+    }
+}
