@@ -378,7 +378,7 @@ pub enum Mode {
     },
 }
 
-/// The modes of `a` (poles, a pair once with `ω > 0`) and the size of each block.
+/// The modes of `a`: its poles, each conjugate pair once (`ω > 0`); repeated poles are an error.
 fn modes_of(a: &DMatrix<f64>) -> Result<Vec<Complex<f64>>, String> {
     let poles = linalg::eigenvalues(a).map_err(|e| format!("modal: eigenvalues: {e}"))?;
     for i in 0..poles.len() {
