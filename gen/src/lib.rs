@@ -11,6 +11,7 @@ pub mod error;
 pub mod inspect;
 pub mod linalg;
 pub mod lti;
+pub mod realize;
 pub mod simulate;
 pub mod spec;
 pub mod verify;
