@@ -176,6 +176,33 @@ impl FloatDatapath {
         }
     }
 
+    /// The datapath a quantized design implements, with its exact (quantized) coefficient
+    /// values: the structure the bit-true model really runs, for worst-case stimuli.
+    pub fn from_design(d: &qforge_model::Design) -> FloatDatapath {
+        FloatDatapath {
+            realization: d.realization.clone(),
+            n_inputs: d.inputs.len(),
+            n_outputs: d.outputs.len(),
+            state_names: d.states.iter().map(|r| r.name.clone()).collect(),
+            signal_names: d.signals.iter().map(|r| r.name.clone()).collect(),
+            sums: d
+                .sums
+                .iter()
+                .map(|s| FSum {
+                    target: s.target,
+                    terms: s
+                        .terms
+                        .iter()
+                        .map(|t| FTerm {
+                            coef: t.coef.map_or(1.0, |c| d.coefficients[c].quantized_value()),
+                            operand: t.operand,
+                        })
+                        .collect(),
+                })
+                .collect(),
+        }
+    }
+
     /// Replaces every coefficient through `f` (e.g. quantization), keeping the structure.
     pub fn map_coefficients(&self, mut f: impl FnMut(usize, usize, f64) -> f64) -> FloatDatapath {
         let mut d = self.clone();
