@@ -8,12 +8,15 @@
 // left to the lead, so the size lint is silenced crate-wide for now.
 #![allow(clippy::result_large_err)]
 
+pub mod analyze;
 pub mod csvio;
 pub mod datapath;
 pub mod design;
 pub mod error;
 pub mod linalg;
+pub mod lower;
 pub mod lti;
+pub mod optimize;
 pub mod spec;
 
 pub use error::{Diagnostic, Error, Result};

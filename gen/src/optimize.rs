@@ -1,0 +1,870 @@
+//! Word-length optimization: every coefficient width and every node (state, signal,
+//! output) LSB, under the budget, minimizing a lexicographic hardware cost.
+//!
+//! 1. **Uniform baseline**: one word length `W` for every coefficient and every free node
+//!    (MSBs from the L1 scaling), the smallest `W` that meets the budget; an open output
+//!    format is then coarsened as far as the budget allows.
+//! 2. **Greedy descent** (marginal analysis) from the baseline: each round evaluates every
+//!    one-bit move (a coefficient or a node LSB), the moves to the DSP operand boundaries
+//!    (18 / 25 bits on an 18x25 DSP) and dropping a coefficient to zero, with the inner-loop
+//!    model of [`StructureGains`] (no simulation, no Lyapunov solve: float-structure noise
+//!    gains, a first-order coefficient-sensitivity Gram matrix, and L1 gains with a
+//!    first-order additive margin for coefficient changes); it accepts the feasible move with
+//!    the largest cost decrease per unit of normalized error increase (poles checked on the
+//!    accepted move).
+//! 3. **Exact check**: [`analyze`] on the final quantization (quantized-coefficient L1
+//!    scaling, H2 noise gains by Lyapunov, the exact difference system); when it misses the
+//!    budget, the descent is redone with a tighter inner margin.
+//!
+//! Everything is serial with stable orderings: the same input gives a byte-identical
+//! design.
+
+use crate::analyze::{
+    acc_fracs, analyze, l2_bound, quantize_coefficient, quantized_datapath, target_name,
+    word_for, Analysis, InputStats, QCoef, QSum, Requirements, RoundingError, StructureGains,
+};
+use crate::datapath::FloatDatapath;
+use crate::error::{Error, Result};
+use crate::linalg;
+use crate::lower::lower;
+use crate::lti::StateSpace;
+use crate::spec::OverflowPolicy;
+use qforge_model::{Design, Format, Operand, Target};
+use serde::Serialize;
+
+/// Optimizer settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Options {
+    /// Predicted RMS must stay below `margin * output_error_rms` (default 0.8); lower it to
+    /// tighten and retry when a measurement misses the budget.
+    pub margin: f64,
+    /// Longest word for coefficients and nodes (default 64).
+    pub max_word: u32,
+    /// Run the greedy descent after the baseline (default true).
+    pub greedy: bool,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            margin: 0.8,
+            max_word: 64,
+            greedy: true,
+        }
+    }
+}
+
+/// Hardware cost, compared lexicographically by [`Cost::key`]:
+/// `(dsp_blocks, adder_bits + register_bits, coefficient_bits)`.
+///
+/// A product of an `a`-bit coefficient and a `b`-bit operand on a `P x Q` DSP costs
+/// `min(ceil(a/P) ceil(b/Q), ceil(a/Q) ceil(b/P))` blocks; `±2^k` coefficients cost none.
+/// Adder bits: `sum over sums of acc_width * (terms - 1)`. Register bits: state words plus
+/// output words (the output register of the parallel design).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct Cost {
+    /// DSP blocks.
+    pub dsp_blocks: u64,
+    /// Non-trivial products.
+    pub multipliers: u64,
+    /// Adder bits.
+    pub adder_bits: u64,
+    /// Register bits (states and outputs).
+    pub register_bits: u64,
+    /// Sum of non-trivial coefficient words.
+    pub coefficient_bits: u64,
+    /// Sum of state words.
+    pub state_bits: u64,
+}
+
+impl Cost {
+    /// The lexicographic comparison key.
+    pub fn key(&self) -> (u64, u64, u64) {
+        (
+            self.dsp_blocks,
+            self.adder_bits + self.register_bits,
+            self.coefficient_bits,
+        )
+    }
+
+    fn scalar(&self) -> f64 {
+        self.dsp_blocks as f64 * 1e9
+            + (self.adder_bits + self.register_bits) as f64 * 1e3
+            + self.coefficient_bits as f64
+    }
+
+    /// DSP blocks of an `a x b` product on a `P x Q` multiplier.
+    pub fn blocks(a: u32, b: u32, (p, q): (u32, u32)) -> u64 {
+        let c = |x: u32, y: u32| x.div_ceil(y) as u64;
+        (c(a, p) * c(b, q)).min(c(a, q) * c(b, p))
+    }
+
+    /// The cost of a design.
+    pub fn of_design(d: &Design, mult: (u32, u32)) -> Cost {
+        let mut c = Cost {
+            dsp_blocks: 0,
+            multipliers: 0,
+            adder_bits: 0,
+            register_bits: 0,
+            coefficient_bits: 0,
+            state_bits: 0,
+        };
+        for s in &d.sums {
+            for t in &s.terms {
+                if let Some(ci) = t.coef {
+                    let k = &d.coefficients[ci];
+                    if k.raw.abs() != 1 && k.raw != 0 {
+                        let b = d.operand_format(t.operand).map_or(1, |f| f.word);
+                        c.dsp_blocks += Cost::blocks(k.format.word, b, mult);
+                        c.multipliers += 1;
+                        c.coefficient_bits += k.format.word as u64;
+                    }
+                }
+            }
+            c.adder_bits += s.acc_width as u64 * s.terms.len().saturating_sub(1) as u64;
+        }
+        c.state_bits = d.states.iter().map(|r| r.format.word as u64).sum();
+        c.register_bits = c.state_bits + d.outputs.iter().map(|p| p.format.word as u64).sum::<u64>();
+        c
+    }
+}
+
+/// The uniform-word-length baseline.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Baseline {
+    /// The word length of every coefficient and free node.
+    pub word_length: u32,
+    /// Its cost.
+    pub cost: Cost,
+    /// Its exact analysis.
+    pub analysis: Analysis,
+}
+
+/// The optimizer's result.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Solution {
+    /// The quantized datapath.
+    #[serde(skip)]
+    pub design: Design,
+    /// Its exact analysis.
+    pub analysis: Analysis,
+    /// Its cost.
+    pub cost: Cost,
+    /// The uniform baseline it started from.
+    pub baseline: Baseline,
+    /// Accepted greedy moves.
+    pub moves: usize,
+    /// Inner margin used in the end (`<= Options::margin`).
+    pub margin_used: f64,
+}
+
+struct Ctx<'a> {
+    dp: &'a FloatDatapath,
+    req: &'a Requirements,
+    g: StructureGains,
+    inputs: Vec<Format>,
+    st: Vec<InputStats>,
+    vars: Vec<(usize, usize)>,
+    term_var: Vec<Vec<Option<usize>>>,
+    fixed: Vec<Vec<Option<QCoef>>>,
+    fixed_word: Vec<Option<u32>>,
+    base_u: Vec<f64>,
+    /// For each sum, the sum writing each term's operand (None for inputs).
+    op_writer: Vec<Vec<Option<usize>>>,
+    m: usize,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+struct Point {
+    cw: Vec<u32>,
+    nf: Vec<i32>,
+}
+
+#[derive(Debug, Clone)]
+struct Ev {
+    qs: Vec<QSum>,
+    words: Vec<u32>,
+    cost: Cost,
+    metric: f64,
+    fail: Option<(String, String)>,
+    structural: bool,
+}
+
+impl<'a> Ctx<'a> {
+    fn new(dp: &'a FloatDatapath, req: &'a Requirements) -> Result<Ctx<'a>> {
+        let mut vars = Vec::new();
+        let mut term_var = Vec::new();
+        let mut fixed = Vec::new();
+        for (si, s) in dp.sums.iter().enumerate() {
+            let mut tv = Vec::new();
+            let mut fx = Vec::new();
+            for (ti, t) in s.terms.iter().enumerate() {
+                let exact = quantize_coefficient(t.coef, 53);
+                match exact {
+                    Some(q) if q.is_trivial() && q.value() == t.coef => {
+                        tv.push(None);
+                        fx.push(Some(q));
+                    }
+                    None if t.coef == 0.0 => {
+                        tv.push(None);
+                        fx.push(None);
+                    }
+                    _ => {
+                        tv.push(Some(vars.len()));
+                        fx.push(None);
+                        vars.push((si, ti));
+                    }
+                }
+            }
+            term_var.push(tv);
+            fixed.push(fx);
+        }
+        let g = StructureGains::new(dp, &vars)?;
+        let inputs: Vec<Format> = req.inputs.iter().map(|p| p.format).collect();
+        if inputs.len() != dp.n_inputs || req.outputs.len() != dp.n_outputs {
+            return Err(Error::Usage(format!(
+                "datapath has {} inputs and {} outputs, the requirements {} and {}",
+                dp.n_inputs,
+                dp.n_outputs,
+                inputs.len(),
+                req.outputs.len()
+            )));
+        }
+        let st: Vec<InputStats> = inputs.iter().map(|f| InputStats::of(*f)).collect();
+        let m = dp.n_inputs;
+        let base_u: Vec<f64> = (0..dp.sums.len())
+            .map(|j| (0..m).map(|i| g.l1[(j, i)] * st[i].max_abs).sum())
+            .collect();
+        let fixed_word = dp
+            .sums
+            .iter()
+            .map(|s| match s.target {
+                Target::Output(i) => req.outputs[i].format.map(|f| f.word),
+                _ => None,
+            })
+            .collect();
+        let wr = |t: Target| dp.sums.iter().position(|s| s.target == t);
+        let op_writer = dp
+            .sums
+            .iter()
+            .map(|s| {
+                s.terms
+                    .iter()
+                    .map(|t| match t.operand {
+                        Operand::Input(_) => None,
+                        Operand::State(i) => wr(Target::State(i)),
+                        Operand::Signal(i) => wr(Target::Signal(i)),
+                    })
+                    .collect()
+            })
+            .collect();
+        for (j, s) in dp.sums.iter().enumerate() {
+            if let Target::Output(i) = s.target {
+                if let (Some(f), OverflowPolicy::Never) = (req.outputs[i].format, req.budget.overflow) {
+                    let b: f64 = base_u[j];
+                    if word_for(b, f.frac).is_none_or(|w| w > f.word) {
+                        return Err(Error::Spec(
+                            crate::error::Diagnostic::new(
+                                req.source_file.clone(),
+                                format!("output[{i}].format"),
+                                format!(
+                                    "format {f} holds [{}, {}] but the worst-case output (overflow = never, L1 scaling) reaches ±{b:.6e}",
+                                    f.min_value(),
+                                    f.max_value()
+                                ),
+                            )
+                            .with_help(format!(
+                                "use at least {} bits at {} fraction bits, or omit the format and let the optimizer choose it",
+                                word_for(b * (1.0 + 1e-6), f.frac).map_or(">64".into(), |w| w.to_string()),
+                                f.frac
+                            )),
+                        ));
+                    }
+                }
+            }
+        }
+        Ok(Ctx {
+            dp,
+            req,
+            g,
+            inputs,
+            st,
+            vars,
+            term_var,
+            fixed,
+            fixed_word,
+            base_u,
+            op_writer,
+            m,
+        })
+    }
+
+    fn given_frac(&self, j: usize) -> Option<i32> {
+        match self.dp.sums[j].target {
+            Target::Output(i) => self.req.outputs[i].format.map(|f| f.frac),
+            _ => None,
+        }
+    }
+
+    fn qsums(&self, p: &Point) -> Vec<QSum> {
+        self.dp
+            .sums
+            .iter()
+            .enumerate()
+            .map(|(j, s)| QSum {
+                coefs: (0..s.terms.len())
+                    .map(|t| match self.term_var[j][t] {
+                        Some(v) => quantize_coefficient(s.terms[t].coef, p.cw[v]),
+                        None => self.fixed[j][t],
+                    })
+                    .collect(),
+                frac: p.nf[j],
+                fixed_word: self.fixed_word[j],
+            })
+            .collect()
+    }
+
+    fn eval(&self, p: &Point, margin: f64) -> Ev {
+        let (m, ns) = (self.m, self.dp.sums.len());
+        let po = self.g.output_sum.len();
+        let rounding = self.req.target.rounding;
+        let qs = self.qsums(p);
+        let accf = acc_fracs(self.dp, &self.inputs, &qs);
+        let errs: Vec<RoundingError> = (0..ns)
+            .map(|j| RoundingError::new(accf[j], p.nf[j], rounding))
+            .collect();
+        let delta: Vec<f64> = self
+            .vars
+            .iter()
+            .map(|&(s, t)| qs[s].coefs[t].map_or(0.0, |c| c.value()) - self.dp.sums[s].terms[t].coef)
+            .collect();
+        let bn: Vec<f64> = (0..ns)
+            .map(|j| {
+                self.base_u[j]
+                    + (0..ns)
+                        .map(|k| self.g.l1[(j, m + k)] * errs[k].max_abs)
+                        .sum::<f64>()
+            })
+            .collect();
+        let opb: Vec<f64> = self
+            .vars
+            .iter()
+            .map(|&(s, t)| match self.op_writer[s][t] {
+                Some(w) => bn[w],
+                None => match self.dp.sums[s].terms[t].operand {
+                    Operand::Input(i) => self.st[i].max_abs,
+                    _ => 0.0,
+                },
+            })
+            .collect();
+        let coef_part = |row: usize| -> f64 {
+            self.vars
+                .iter()
+                .enumerate()
+                .map(|(c, &(s, _))| self.g.l1[(row, m + s)] * delta[c].abs() * opb[c])
+                .sum()
+        };
+        let mut fail: Option<(String, String)> = None;
+        let mut structural = false;
+        let mut words = vec![0u32; ns];
+        let saturate = self.req.budget.overflow == OverflowPolicy::Saturate;
+        for j in 0..ns {
+            let mut b = (bn[j] + coef_part(j)) * (1.0 + 1e-6);
+            let mut sat = false;
+            if saturate {
+                let hu: Vec<f64> = (0..m).map(|i| self.g.h2_un[(j, i)]).collect();
+                let du: Vec<f64> = (0..m).map(|i| self.g.dc_un[(j, i)]).collect();
+                let l2 = l2_bound(&hu, &du, &self.st, errs[j].max_abs) * 1.01;
+                if l2 < b {
+                    b = l2;
+                    sat = true;
+                }
+            }
+            let need = word_for(b, p.nf[j]);
+            match self.fixed_word[j] {
+                Some(w) => {
+                    words[j] = w;
+                    if !sat && need.is_none_or(|n| n > w) && fail.is_none() {
+                        fail = Some((
+                            format!("output format of {}", target_name(self.dp, self.req, j)),
+                            format!("bound {b:e}"),
+                        ));
+                        structural = true;
+                    }
+                }
+                None => match need {
+                    Some(w) if w <= 64 => words[j] = w,
+                    _ => {
+                        words[j] = 64;
+                        structural = true;
+                        if fail.is_none() {
+                            fail = Some((
+                                format!("word length of {}", target_name(self.dp, self.req, j)),
+                                format!("bound {b:e} at {} fraction bits needs more than 64 bits", p.nf[j]),
+                            ));
+                        }
+                    }
+                },
+            }
+        }
+        // Accumulator widths (exact interval, as Design::sum_interval).
+        let opfmt = |op: Operand| -> Format {
+            match op {
+                Operand::Input(i) => self.inputs[i],
+                Operand::State(i) => {
+                    let w = crate::analyze::writer(self.dp, Target::State(i));
+                    Format::s(words[w], p.nf[w])
+                }
+                Operand::Signal(i) => {
+                    let w = crate::analyze::writer(self.dp, Target::Signal(i));
+                    Format::s(words[w], p.nf[w])
+                }
+            }
+        };
+        let mut cost = Cost {
+            dsp_blocks: 0,
+            multipliers: 0,
+            adder_bits: 0,
+            register_bits: 0,
+            coefficient_bits: 0,
+            state_bits: 0,
+        };
+        let mult = self.req.target.multiplier;
+        for (j, s) in self.dp.sums.iter().enumerate() {
+            let mut lo: i128 = 0;
+            let mut hi: i128 = 0;
+            let mut nterms = 0usize;
+            let mut bad = false;
+            for (t, c) in s.terms.iter().zip(&qs[j].coefs) {
+                let Some(c) = c else { continue };
+                nterms += 1;
+                let of = opfmt(t.operand);
+                let (raw, cf) = if c.is_one() { (1i128, 0) } else { (c.raw as i128, c.frac) };
+                if !c.is_trivial() {
+                    cost.dsp_blocks += Cost::blocks(c.word, of.word, mult);
+                    cost.multipliers += 1;
+                    cost.coefficient_bits += c.word as u64;
+                }
+                let sh = accf[j] - cf - of.frac;
+                if !(0..120).contains(&sh) {
+                    bad = true;
+                    break;
+                }
+                let (p1, p2) = (raw * of.min_raw(), raw * of.max_raw());
+                let r = (|| {
+                    let mm = 1i128.checked_shl(sh as u32)?;
+                    Some((p1.min(p2).checked_mul(mm)?, p1.max(p2).checked_mul(mm)?))
+                })();
+                match r.and_then(|(a, b)| Some((lo.checked_add(a)?, hi.checked_add(b)?))) {
+                    Some((a, b)) => {
+                        lo = a;
+                        hi = b;
+                    }
+                    None => {
+                        bad = true;
+                        break;
+                    }
+                }
+            }
+            let s_drop = accf[j] - p.nf[j];
+            if !bad && s_drop > 0 && rounding == qforge_model::Rounding::Nearest {
+                if s_drop > 120 {
+                    bad = true;
+                } else {
+                    hi = hi.saturating_add(1i128 << (s_drop - 1));
+                }
+            }
+            let w = if bad { 129 } else { qforge_model::ir::signed_width(lo, hi) };
+            if w > 128 {
+                structural = true;
+                if fail.is_none() {
+                    fail = Some((
+                        format!(
+                            "accumulator of sum {j} ({}) in the {} realization",
+                            target_name(self.dp, self.req, j),
+                            self.dp.realization
+                        ),
+                        "more than 128 bits: the coefficients span too many octaves for this form; use a better-conditioned realization (modal or balanced)".into(),
+                    ));
+                }
+            }
+            cost.adder_bits += w as u64 * nterms.saturating_sub(1) as u64;
+            match s.target {
+                Target::State(_) => cost.state_bits += words[j] as u64,
+                Target::Output(_) => cost.register_bits += words[j] as u64,
+                Target::Signal(_) => {}
+            }
+        }
+        cost.register_bits += cost.state_bits;
+        // Errors per output.
+        let mut metric = 0.0;
+        let b = &self.req.budget;
+        for o in 0..po {
+            let ro: f64 = (0..ns).map(|k| errs[k].var * self.g.h2_eo[(o, k)].powi(2)).sum();
+            let mut mean: f64 = (0..ns).map(|k| errs[k].mean * self.g.dc_eo[(o, k)]).sum();
+            let mut co = 0.0;
+            for i in 0..m {
+                let gm = &self.g.gram[o][i];
+                let mut qf = 0.0;
+                for (a, da) in delta.iter().enumerate() {
+                    if *da == 0.0 {
+                        continue;
+                    }
+                    let mut r = 0.0;
+                    for (bb, db) in delta.iter().enumerate() {
+                        r += gm[(a, bb)] * db;
+                    }
+                    qf += da * r;
+                }
+                co += qf.max(0.0) * self.st[i].var;
+                let dcs: f64 = self.g.dc_sens[o][i].iter().zip(&delta).map(|(s, d)| s * d).sum();
+                mean += dcs * self.st[i].mean;
+            }
+            let mse = ro + co + mean * mean;
+            let lim = margin * b.output_error_rms;
+            metric += mse / (lim * lim);
+            if mse.sqrt() > lim && fail.is_none() {
+                fail = Some((
+                    format!("budget.output_error_rms = {:e}", b.output_error_rms),
+                    format!(
+                        "output {}: predicted RMS {:.4e} (inner model, margin {margin})",
+                        self.req.outputs[o].name,
+                        mse.sqrt()
+                    ),
+                ));
+            }
+            if let Some(mx) = b.output_error_max {
+                let so = self.g.output_sum[o];
+                let bm = (0..ns)
+                    .map(|k| self.g.l1[(so, m + k)] * errs[k].max_abs)
+                    .sum::<f64>()
+                    + coef_part(so);
+                metric += bm / mx;
+                if bm > mx && fail.is_none() {
+                    fail = Some((
+                        format!("budget.output_error_max = {mx:e}"),
+                        format!(
+                            "output {}: guaranteed bound {bm:.4e} (inner model)",
+                            self.req.outputs[o].name
+                        ),
+                    ));
+                }
+            }
+        }
+        Ev {
+            qs,
+            words,
+            cost,
+            metric,
+            fail,
+            structural,
+        }
+    }
+
+    fn radius(&self, qs: &[QSum]) -> f64 {
+        let q = quantized_datapath(self.dp, qs);
+        q.node_system()
+            .ok()
+            .and_then(|s| linalg::spectral_radius(&s.a).ok())
+            .unwrap_or(f64::INFINITY)
+    }
+
+    fn pole_ok(&self, r: f64) -> bool {
+        r < 1.0 && self.req.budget.pole_radius_max.is_none_or(|mx| r <= mx)
+    }
+
+    /// Fracs that make every free node `w` bits wide.
+    fn uniform_point(&self, w: u32, margin: f64) -> Point {
+        let ns = self.dp.sums.len();
+        let mut p = Point {
+            cw: vec![w; self.vars.len()],
+            nf: (0..ns)
+                .map(|j| {
+                    self.given_frac(j).unwrap_or_else(|| {
+                        let b = self.base_u[j].max(1e-300);
+                        w as i32 - 1 - b.log2().ceil() as i32
+                    })
+                })
+                .collect(),
+        };
+        for _ in 0..4 {
+            let ev = self.eval(&p, margin);
+            let mut changed = false;
+            for j in 0..ns {
+                if self.fixed_word[j].is_none() && ev.words[j] != w {
+                    p.nf[j] += w as i32 - ev.words[j] as i32;
+                    changed = true;
+                }
+            }
+            if !changed {
+                break;
+            }
+        }
+        p
+    }
+
+    fn exact(&self, p: &Point, margin: f64) -> Result<(Analysis, Vec<QSum>)> {
+        let qs = self.qsums(p);
+        let an = analyze(self.dp, self.req, &qs)?;
+        let b = &self.req.budget;
+        for o in &an.outputs {
+            if o.predicted_rms > margin * b.output_error_rms {
+                return Err(Error::Impossible {
+                    constraint: format!("budget.output_error_rms = {:e}", b.output_error_rms),
+                    needed: format!(
+                        "output {}: predicted RMS {:.4e} exceeds {margin} x budget",
+                        o.name, o.predicted_rms
+                    ),
+                });
+            }
+            if let Some(mx) = b.output_error_max {
+                if o.bound_max > mx {
+                    return Err(Error::Impossible {
+                        constraint: format!("budget.output_error_max = {mx:e}"),
+                        needed: format!("output {}: guaranteed bound {:.4e}", o.name, o.bound_max),
+                    });
+                }
+            }
+        }
+        if !self.pole_ok(an.quantized_max_radius) {
+            return Err(Error::Impossible {
+                constraint: format!(
+                    "budget.pole_radius_max = {}",
+                    b.pole_radius_max.map_or("1".into(), |v| v.to_string())
+                ),
+                needed: format!("quantized pole radius {}", an.quantized_max_radius),
+            });
+        }
+        Ok((an, qs))
+    }
+
+    fn baseline(&self, opts: &Options) -> Result<(u32, Point, Analysis, Vec<QSum>)> {
+        let mut last: Option<(String, String)> = None;
+        let mut last_struct: Option<(String, String)> = None;
+        for w in 2..=opts.max_word.min(64) {
+            let mut p = self.uniform_point(w, opts.margin);
+            let ev = self.eval(&p, opts.margin);
+            if let Some(f) = ev.fail.clone() {
+                if ev.structural {
+                    last_struct = Some(f);
+                } else {
+                    last = Some(f);
+                }
+                continue;
+            }
+            let r = self.radius(&ev.qs);
+            if !self.pole_ok(r) {
+                last = Some((
+                    format!(
+                        "budget.pole_radius_max = {}",
+                        self.req.budget.pole_radius_max.map_or("1".into(), |v| v.to_string())
+                    ),
+                    format!(
+                        "quantized pole radius {r} with {w}-bit coefficients (float {})",
+                        self.g.float_radius
+                    ),
+                ));
+                continue;
+            }
+            match self.exact(&p, opts.margin) {
+                Ok(_) => {
+                    // An open output: coarsen its LSB while the budget holds.
+                    for j in 0..self.dp.sums.len() {
+                        if matches!(self.dp.sums[j].target, Target::Output(_))
+                            && self.fixed_word[j].is_none()
+                        {
+                            loop {
+                                let mut t = p.clone();
+                                t.nf[j] -= 1;
+                                let e = self.eval(&t, opts.margin);
+                                if e.fail.is_some() || self.exact(&t, opts.margin).is_err() {
+                                    break;
+                                }
+                                p = t;
+                            }
+                        }
+                    }
+                    let (an, qs) = self.exact(&p, opts.margin)?;
+                    return Ok((w, p, an, qs));
+                }
+                Err(Error::Impossible { constraint, needed }) => {
+                    last = Some((constraint, needed))
+                }
+                Err(e) => return Err(e),
+            }
+        }
+        let (constraint, needed) = last.or(last_struct).unwrap_or_else(|| {
+            ("budget".into(), "no word length up to 64 bits meets it".into())
+        });
+        Err(Error::Impossible {
+            constraint,
+            needed: format!("{needed}; no uniform word length up to {} bits meets the budget", opts.max_word),
+        })
+    }
+
+    fn greedy(&self, start: &Point, margin: f64) -> (Point, usize) {
+        let mut cur = start.clone();
+        let mut ev = self.eval(&cur, margin);
+        let (pm, qm) = self.req.target.multiplier;
+        let mut moves = 0;
+        loop {
+            let mut cands: Vec<(f64, usize, Point)> = Vec::new();
+            let mut push = |p: Point| {
+                let idx = cands.len();
+                cands.push((0.0, idx, p));
+            };
+            for v in 0..self.vars.len() {
+                let (s, t) = self.vars[v];
+                let eff = ev.qs[s].coefs[t].map_or(0, |c| c.word);
+                if eff == 0 {
+                    continue;
+                }
+                let mut targets = vec![0u32];
+                if eff > 2 {
+                    targets.push(eff - 1);
+                }
+                for b in [pm, qm] {
+                    if eff > b + 1 {
+                        targets.push(b);
+                    }
+                }
+                for w in targets {
+                    let mut p = cur.clone();
+                    p.cw[v] = w;
+                    push(p);
+                }
+            }
+            for j in 0..self.dp.sums.len() {
+                if self.given_frac(j).is_some() {
+                    continue;
+                }
+                let w = ev.words[j];
+                let mut steps = vec![1i32];
+                for b in [pm, qm] {
+                    if w > b + 1 {
+                        steps.push((w - b) as i32);
+                    }
+                }
+                for d in steps {
+                    let mut p = cur.clone();
+                    p.nf[j] -= d;
+                    push(p);
+                }
+            }
+            let cur_scalar = ev.cost.scalar();
+            let mut scored: Vec<(f64, usize, Point, Ev)> = Vec::new();
+            for (_, idx, p) in cands {
+                let e = self.eval(&p, margin);
+                if e.fail.is_some() {
+                    continue;
+                }
+                let dc = cur_scalar - e.cost.scalar();
+                if dc <= 0.0 {
+                    continue;
+                }
+                let de = (e.metric - ev.metric).max(1e-9);
+                scored.push((dc / de, idx, p, e));
+            }
+            scored.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+            let mut accepted = false;
+            for (_, _, p, e) in scored {
+                let coef_changed = p.cw != cur.cw;
+                if coef_changed && !self.pole_ok(self.radius(&e.qs)) {
+                    continue;
+                }
+                cur = p;
+                ev = e;
+                moves += 1;
+                accepted = true;
+                break;
+            }
+            if !accepted {
+                break;
+            }
+        }
+        (cur, moves)
+    }
+}
+
+fn check_reference(dp: &FloatDatapath, reference: &StateSpace) -> Result<()> {
+    let sys = dp.node_system().map_err(Error::Usage)?;
+    let io = sys.io_system();
+    let (h1, h2) = (io.impulse_response(64), reference.impulse_response(64));
+    let scale = h2.iter().map(|h| h.amax()).fold(0.0, f64::max).max(1e-300);
+    let err = h1
+        .iter()
+        .zip(&h2)
+        .map(|(a, b)| {
+            if a.shape() == b.shape() {
+                (a - b).amax()
+            } else {
+                f64::INFINITY
+            }
+        })
+        .fold(0.0, f64::max);
+    if err > 1e-7 * scale {
+        return Err(Error::Usage(format!(
+            "the {} datapath does not realize the reference filter (impulse responses differ by {err:e}, relative to {scale:e})",
+            dp.realization
+        )));
+    }
+    Ok(())
+}
+
+/// Optimizes the word lengths of `dp` (which must realize `reference`; the analysis then
+/// measures errors against the float datapath itself, in its own coordinates).
+pub fn optimize(
+    dp: &FloatDatapath,
+    reference: &StateSpace,
+    req: &Requirements,
+    opts: &Options,
+) -> Result<Solution> {
+    check_reference(dp, reference)?;
+    let ctx = Ctx::new(dp, req)?;
+    let mult = req.target.multiplier;
+    let (w, bp, ban, bqs) = ctx.baseline(opts)?;
+    let bdesign = lower(
+        dp,
+        req,
+        &bqs,
+        &ban,
+        &format!("uniform baseline: {w}-bit words"),
+    )?;
+    let baseline = Baseline {
+        word_length: w,
+        cost: Cost::of_design(&bdesign, mult),
+        analysis: ban.clone(),
+    };
+    let mut best = (bdesign, ban, 0usize, opts.margin);
+    if opts.greedy {
+        let mut margin = opts.margin;
+        for _ in 0..6 {
+            let (p, moves) = ctx.greedy(&bp, margin);
+            if let Ok((an, qs)) = ctx.exact(&p, opts.margin) {
+                let d = lower(
+                    dp,
+                    req,
+                    &qs,
+                    &an,
+                    &format!(
+                        "greedy descent from the {w}-bit baseline ({moves} moves, inner margin {margin:.3})"
+                    ),
+                )?;
+                if Cost::of_design(&d, mult).key() <= baseline.cost.key() {
+                    best = (d, an, moves, margin);
+                }
+                break;
+            }
+            margin *= 0.85;
+        }
+    }
+    let (design, analysis, moves, margin_used) = best;
+    Ok(Solution {
+        cost: Cost::of_design(&design, mult),
+        design,
+        analysis,
+        baseline,
+        moves,
+        margin_used,
+    })
+}
