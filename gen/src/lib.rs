@@ -4,13 +4,16 @@
 //! [`linalg`]), realizations, analysis, word-length optimization, and emission. The result
 //! of a design is a [`qforge_model::Design`]; every backend renders that IR.
 
+pub mod analyze;
 pub mod csvio;
 pub mod datapath;
 pub mod design;
 pub mod error;
 pub mod inspect;
 pub mod linalg;
+pub mod lower;
 pub mod lti;
+pub mod optimize;
 pub mod realize;
 pub mod simulate;
 pub mod spec;
