@@ -54,6 +54,28 @@ enum Command {
         #[arg(long)]
         raw: bool,
     },
+    /// Design the quantized datapath of a spec: writes DIR/design.json, report.json, report.md, vectors/.
+    Design {
+        /// The spec file.
+        spec: PathBuf,
+        /// Output folder (replaced as a whole when the design is complete).
+        #[arg(long)]
+        out: PathBuf,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Measure the bit-true model's speed on N samples of full-range noise (no file I/O timed).
+    Bench {
+        /// A design folder written by `qforge design`.
+        dir: PathBuf,
+        /// Samples to run.
+        #[arg(long, default_value_t = 1 << 20)]
+        samples: usize,
+        /// Print `{"samples_per_second": ...}`.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 fn main() -> ExitCode {
@@ -174,7 +196,102 @@ fn run(cmd: Command) -> Result<ExitCode> {
             );
             Ok(ExitCode::SUCCESS)
         }
+        Command::Design { spec, out, quiet } => design(&spec, &out, quiet),
+        Command::Bench { dir, samples, json } => bench(&dir, samples, json),
     }
+}
+
+fn design(spec: &Path, out: &Path, quiet: bool) -> Result<ExitCode> {
+    let (s, r) = qforge_gen::load_reference(spec)?;
+    let bar = if quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(1)
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{spinner} [{elapsed}] {bar:30} {pos}/{len} {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let mut progress = |i: usize, n: usize, msg: &str| {
+        bar.set_length(n as u64);
+        bar.set_position(i as u64);
+        bar.set_message(msg.to_string());
+    };
+    let outcome = qforge_gen::flow::design(&s, &r, &mut progress);
+    bar.finish_and_clear();
+    let outcome = outcome?;
+    let report = qforge_gen::report::build(&s, &outcome);
+    qforge_gen::report::write_dir(out, &s, &outcome, &report)?;
+    let e = &report.error;
+    println!(
+        "{}: {} realization, {} DSP blocks ({} multipliers), {} coefficient bits, {} state bits; uniform {}-bit baseline: {} DSP blocks",
+        report.name,
+        report.realization,
+        report.cost.dsp_blocks,
+        report.cost.multipliers,
+        report.cost.coefficient_bits,
+        report.cost.state_bits,
+        report.baseline_uniform.word_length.unwrap_or(0),
+        report.baseline_uniform.dsp_blocks
+    );
+    for (i, o) in report.outputs.iter().enumerate() {
+        println!(
+            "  {} {}: RMS error predicted {:.3e}, measured {:.3e} (budget {:.3e}); max measured {:.3e}, bound {:.3e}",
+            o.name, o.format, e.predicted_rms[i], e.measured_rms[i], e.budget_rms, e.measured_max[i], e.bound_max[i]
+        );
+    }
+    println!(
+        "  wrote {}/{{design.json, report.json, report.md, vectors/}}",
+        out.display()
+    );
+    if report.verified {
+        Ok(ExitCode::SUCCESS)
+    } else {
+        Err(Error::CheckFailed(format!(
+            "{}: the design misses its budget in bit-true verification (see {}/report.md): {}",
+            spec.display(),
+            out.display(),
+            report.violations.join("; ")
+        )))
+    }
+}
+
+fn bench(dir: &Path, samples: usize, json: bool) -> Result<ExitCode> {
+    let d = qforge_gen::simulate::load_design(dir)?;
+    let formats: Vec<_> = d.inputs.iter().map(|p| p.format).collect();
+    let codes = qforge_gen::verify::uniform_noise(
+        &formats,
+        samples.max(1),
+        qforge_gen::verify::DEFAULT_SEED,
+    );
+    let mut sim = qforge_model::Simulator::new(&d)
+        .map_err(|e| Error::Usage(format!("invalid design: {e}")))?;
+    // One warm-up run, then the best of three timed runs.
+    let _ = sim.run(&codes).map_err(|e| Error::Usage(e.to_string()))?;
+    let mut best = f64::INFINITY;
+    for _ in 0..3 {
+        sim.reset();
+        let t = std::time::Instant::now();
+        let out = sim.run(&codes).map_err(|e| Error::Usage(e.to_string()))?;
+        best = best.min(t.elapsed().as_secs_f64());
+        std::hint::black_box(out);
+    }
+    let sps = samples.max(1) as f64 / best;
+    if json {
+        println!(
+            "{}",
+            serde_json::json!({ "design": d.name, "samples": samples, "seconds": best, "samples_per_second": sps })
+        );
+    } else {
+        println!(
+            "{}: {} samples in {:.3} ms: {:.3e} samples/s",
+            d.name,
+            samples,
+            best * 1e3,
+            sps
+        );
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 fn is_design_dir(p: &Path) -> bool {

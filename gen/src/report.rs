@@ -1,0 +1,507 @@
+//! The design folder: `design.json` (the IR), `report.json`, `report.md`, the spec it came
+//! from, and `vectors/` (co-simulation vectors), written all at once or not at all.
+
+use crate::csvio::write_atomic;
+use crate::error::{Error, Result};
+use crate::flow::{CandidateResult, Outcome};
+use crate::optimize::Cost;
+use crate::spec::Spec;
+use qforge_model::Format;
+use serde::Serialize;
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// Samples per stimulus in `vectors/` (slow HDL simulators replay them).
+pub const VECTOR_SAMPLES: usize = 4096;
+
+/// A port of the report.
+#[derive(Debug, Clone, Serialize)]
+pub struct PortReport {
+    /// Name.
+    pub name: String,
+    /// Format.
+    pub format: Format,
+}
+
+/// A state register or signal of the report.
+#[derive(Debug, Clone, Serialize)]
+pub struct RegisterReport {
+    /// Name.
+    pub name: String,
+    /// Format.
+    pub format: Format,
+    /// Why this format.
+    pub note: String,
+}
+
+/// Cost keys of the report.
+#[derive(Debug, Clone, Serialize)]
+pub struct CostReport {
+    /// Non-trivial multipliers.
+    pub multipliers: u64,
+    /// DSP blocks of the target multiplier size.
+    pub dsp_blocks: u64,
+    /// Sum of coefficient word lengths.
+    pub coefficient_bits: u64,
+    /// Sum of state word lengths.
+    pub state_bits: u64,
+    /// Adder bits.
+    pub adder_bits: u64,
+    /// Register bits (states and outputs).
+    pub register_bits: u64,
+    /// The uniform word length (baseline only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub word_length: Option<u32>,
+}
+
+impl CostReport {
+    fn of(c: &Cost, word_length: Option<u32>) -> Self {
+        CostReport {
+            multipliers: c.multipliers,
+            dsp_blocks: c.dsp_blocks,
+            coefficient_bits: c.coefficient_bits,
+            state_bits: c.state_bits,
+            adder_bits: c.adder_bits,
+            register_bits: c.register_bits,
+            word_length,
+        }
+    }
+}
+
+/// Error figures, one entry per output.
+#[derive(Debug, Clone, Serialize)]
+pub struct ErrorReport {
+    /// Budget RMS.
+    pub budget_rms: f64,
+    /// Budget maximum (when the spec asks for a guarantee).
+    pub budget_max: Option<f64>,
+    /// Predicted RMS (analysis).
+    pub predicted_rms: Vec<f64>,
+    /// Measured RMS (bit-true, uniform full-range noise).
+    pub measured_rms: Vec<f64>,
+    /// Predicted over measured RMS, dB.
+    pub predicted_vs_measured_db: Vec<f64>,
+    /// Largest |bit-true - float| over every verification stimulus.
+    pub measured_max: Vec<f64>,
+    /// Which stimulus gave it.
+    pub measured_max_stimulus: Vec<String>,
+    /// Guaranteed bound on |bit-true - float| for every input in range.
+    pub bound_max: Vec<f64>,
+    /// Predicted mean error (bias, drift in position sensing).
+    pub predicted_mean: Vec<f64>,
+    /// Measured mean error.
+    pub measured_mean: Vec<f64>,
+    /// Roundoff part of the predicted RMS.
+    pub roundoff_rms: Vec<f64>,
+    /// Coefficient-quantization part of the predicted RMS.
+    pub coefficient_rms: Vec<f64>,
+    /// Zero-input limit-cycle / deadband amplitude bound.
+    pub deadband: Vec<f64>,
+    /// Roundoff bias at a constant input.
+    pub drift: Vec<f64>,
+}
+
+/// Pole radii.
+#[derive(Debug, Clone, Serialize)]
+pub struct PolesReport {
+    /// Float reference.
+    pub float_max_radius: f64,
+    /// With quantized coefficients.
+    pub quantized_max_radius: f64,
+    /// Budget limit, if any.
+    pub pole_radius_max: Option<f64>,
+}
+
+/// One verification stimulus.
+#[derive(Debug, Clone, Serialize)]
+pub struct StimulusReport {
+    /// Name.
+    pub name: String,
+    /// Samples.
+    pub samples: usize,
+    /// Max |error| per output.
+    pub max_error: Vec<f64>,
+    /// RMS error per output.
+    pub rms_error: Vec<f64>,
+    /// Overflow events.
+    pub overflow_events: u64,
+}
+
+/// `report.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    /// Spec name.
+    pub name: String,
+    /// Generator.
+    pub generator: String,
+    /// The spec file.
+    pub spec_file: String,
+    /// Whether every budget item held in verification.
+    pub verified: bool,
+    /// Budget violations (empty when verified).
+    pub violations: Vec<String>,
+    /// Chosen structure.
+    pub realization: String,
+    /// Every structure tried, with its cost or why it failed.
+    pub candidates: Vec<CandidateResult>,
+    /// Input ports.
+    pub inputs: Vec<PortReport>,
+    /// Output ports.
+    pub outputs: Vec<PortReport>,
+    /// State registers.
+    pub states: Vec<RegisterReport>,
+    /// Intermediate signals.
+    pub signals: Vec<RegisterReport>,
+    /// Optimized cost.
+    pub cost: CostReport,
+    /// Smallest uniform word length meeting the same budget, and its cost.
+    pub baseline_uniform: CostReport,
+    /// Predicted and measured error.
+    pub error: ErrorReport,
+    /// Pole radii.
+    pub poles: PolesReport,
+    /// Overflow/saturation events in all verification runs.
+    pub saturation_events: u64,
+    /// Clocks from an accepted input to its output.
+    pub latency: u32,
+    /// Fewest clocks between accepted samples.
+    pub clocks_per_sample: u32,
+    /// Optimizer re-runs with a tighter margin that verification required.
+    pub retries: usize,
+    /// Verification stimuli.
+    pub stimuli: Vec<StimulusReport>,
+}
+
+fn db(p: f64, m: f64) -> f64 {
+    20.0 * (p / m).log10()
+}
+
+/// Builds the report of an outcome.
+pub fn build(spec: &Spec, o: &Outcome) -> Report {
+    let d = &o.solution.design;
+    let a = &o.solution.analysis;
+    let s = &o.verification.summary;
+    let per = |f: &dyn Fn(&crate::analyze::OutputAnalysis) -> f64| {
+        a.outputs.iter().map(f).collect::<Vec<f64>>()
+    };
+    Report {
+        name: d.name.clone(),
+        generator: d.generator.clone(),
+        spec_file: spec.source.file.display().to_string(),
+        verified: o.violations.is_empty(),
+        violations: o.violations.clone(),
+        realization: d.realization.clone(),
+        candidates: o.candidates.clone(),
+        inputs: d
+            .inputs
+            .iter()
+            .map(|p| PortReport {
+                name: p.name.clone(),
+                format: p.format,
+            })
+            .collect(),
+        outputs: d
+            .outputs
+            .iter()
+            .map(|p| PortReport {
+                name: p.name.clone(),
+                format: p.format,
+            })
+            .collect(),
+        states: d
+            .states
+            .iter()
+            .map(|r| RegisterReport {
+                name: r.name.clone(),
+                format: r.format,
+                note: r.note.clone(),
+            })
+            .collect(),
+        signals: d
+            .signals
+            .iter()
+            .map(|r| RegisterReport {
+                name: r.name.clone(),
+                format: r.format,
+                note: r.note.clone(),
+            })
+            .collect(),
+        cost: CostReport::of(&o.solution.cost, None),
+        baseline_uniform: CostReport::of(
+            &o.solution.baseline.cost,
+            Some(o.solution.baseline.word_length),
+        ),
+        error: ErrorReport {
+            budget_rms: spec.budget.output_error_rms,
+            budget_max: spec.budget.output_error_max,
+            predicted_rms: per(&|x| x.predicted_rms),
+            measured_rms: s.measured_rms.clone(),
+            predicted_vs_measured_db: a
+                .outputs
+                .iter()
+                .zip(&s.measured_rms)
+                .map(|(x, m)| db(x.predicted_rms, *m))
+                .collect(),
+            measured_max: s.measured_max.clone(),
+            measured_max_stimulus: s.measured_max_stimulus.clone(),
+            bound_max: per(&|x| x.bound_max),
+            predicted_mean: per(&|x| x.predicted_mean),
+            measured_mean: s.measured_mean.clone(),
+            roundoff_rms: per(&|x| x.roundoff_rms),
+            coefficient_rms: per(&|x| x.coefficient_rms),
+            deadband: per(&|x| x.deadband),
+            drift: per(&|x| x.drift),
+        },
+        poles: PolesReport {
+            float_max_radius: a.float_max_radius,
+            quantized_max_radius: a.quantized_max_radius,
+            pole_radius_max: spec.budget.pole_radius_max,
+        },
+        saturation_events: s.saturation_events,
+        latency: d.latency,
+        clocks_per_sample: d.clocks_per_sample,
+        retries: o.retries,
+        stimuli: o
+            .verification
+            .stimuli
+            .iter()
+            .map(|r| StimulusReport {
+                name: r.name.clone(),
+                samples: r.measurement.samples,
+                max_error: r.measurement.outputs.iter().map(|e| e.max_abs).collect(),
+                rms_error: r.measurement.outputs.iter().map(|e| e.rms).collect(),
+                overflow_events: r.measurement.overflow_events,
+            })
+            .collect(),
+    }
+}
+
+fn cost_row(s: &mut String, what: &str, c: &CostReport) {
+    let _ = writeln!(
+        s,
+        "| {what} | {} | {} | {} | {} | {} | {} |",
+        c.dsp_blocks,
+        c.multipliers,
+        c.coefficient_bits,
+        c.state_bits,
+        c.adder_bits,
+        c.register_bits
+    );
+}
+
+/// `report.md`: a readable summary.
+pub fn markdown(r: &Report, o: &Outcome) -> String {
+    let d = &o.solution.design;
+    let mut s = String::new();
+    let _ = writeln!(s, "# qforge design report: `{}`\n", r.name);
+    let _ = writeln!(
+        s,
+        "Generated by {} from `{}`. Verification: **{}**.\n",
+        r.generator,
+        r.spec_file,
+        if r.verified { "budget met" } else { "FAILED" }
+    );
+    for v in &r.violations {
+        let _ = writeln!(s, "- violation: {v}");
+    }
+    let _ = writeln!(s, "## Realization\n\nChosen: **{}** (cheapest structure that meets the budget). Structures tried:\n", r.realization);
+    let _ = writeln!(s, "| structure | float multipliers | DSP blocks | adder+register bits | uniform W | uniform DSP | result |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|");
+    for c in &r.candidates {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | {} | {} |",
+            c.realization,
+            c.float_multipliers.map_or("-".into(), |m| m.to_string()),
+            c.cost.map_or("-".into(), |c| c.dsp_blocks.to_string()),
+            c.cost
+                .map_or("-".into(), |c| (c.adder_bits + c.register_bits).to_string()),
+            c.uniform_word_length.map_or("-".into(), |w| w.to_string()),
+            c.uniform_cost
+                .map_or("-".into(), |c| c.dsp_blocks.to_string()),
+            c.failure
+                .as_deref()
+                .map_or("meets budget".to_string(), |f| f
+                    .lines()
+                    .next()
+                    .unwrap_or("")
+                    .replace('|', "/")),
+        );
+    }
+    let _ = writeln!(s, "\n## Cost\n\n| | DSP blocks | multipliers | coefficient bits | state bits | adder bits | register bits |\n|---|---|---|---|---|---|---|");
+    cost_row(&mut s, "optimized", &r.cost);
+    cost_row(
+        &mut s,
+        &format!(
+            "uniform {}-bit",
+            r.baseline_uniform.word_length.unwrap_or(0)
+        ),
+        &r.baseline_uniform,
+    );
+    let _ = writeln!(
+        s,
+        "\n## Error (output units)\n\nBudget: RMS {:.3e}{}.\n",
+        r.error.budget_rms,
+        r.error
+            .budget_max
+            .map_or(String::new(), |m| format!(", max {m:.3e} (guaranteed)"))
+    );
+    let _ = writeln!(s, "| output | predicted RMS | measured RMS | pred/meas dB | bound max | measured max (stimulus) | predicted mean | measured mean | deadband | drift |\n|---|---|---|---|---|---|---|---|---|---|");
+    for (i, p) in r.outputs.iter().enumerate() {
+        let e = &r.error;
+        let _ = writeln!(
+            s,
+            "| {} | {:.4e} | {:.4e} | {:+.2} | {:.4e} | {:.4e} ({}) | {:.3e} | {:.3e} | {:.3e} | {:.3e} |",
+            p.name,
+            e.predicted_rms[i],
+            e.measured_rms[i],
+            e.predicted_vs_measured_db[i],
+            e.bound_max[i],
+            e.measured_max[i],
+            e.measured_max_stimulus[i],
+            e.predicted_mean[i],
+            e.measured_mean[i],
+            e.deadband[i],
+            e.drift[i]
+        );
+    }
+    let _ = writeln!(s, "\nRMS from uniform full-range inputs over {} samples; maximum over every stimulus below. Saturation/overflow events in verification: {}.", o.verification.summary.noise_samples, r.saturation_events);
+    let _ = writeln!(
+        s,
+        "\n## Poles\n\nLargest radius: float {:.9}, quantized {:.9}{}.",
+        r.poles.float_max_radius,
+        r.poles.quantized_max_radius,
+        r.poles
+            .pole_radius_max
+            .map_or(String::new(), |m| format!(" (limit {m})"))
+    );
+    let _ = writeln!(
+        s,
+        "\n## Formats\n\n| signal | format | why |\n|---|---|---|"
+    );
+    for p in &r.inputs {
+        let _ = writeln!(s, "| input `{}` | {} | spec |", p.name, p.format);
+    }
+    for p in &r.outputs {
+        let _ = writeln!(s, "| output `{}` | {} | |", p.name, p.format);
+    }
+    for x in r.states.iter().chain(&r.signals) {
+        let _ = writeln!(
+            s,
+            "| `{}` | {} | {} |",
+            x.name,
+            x.format,
+            x.note.replace('|', "/")
+        );
+    }
+    let _ = writeln!(s, "\n## Sums\n\n| target | terms | accumulator | rounding | overflow | note |\n|---|---|---|---|---|---|");
+    for sum in &d.sums {
+        let tgt = match sum.target {
+            qforge_model::Target::Output(i) => format!("out `{}`", d.outputs[i].name),
+            qforge_model::Target::State(i) => format!("`{}`", d.states[i].name),
+            qforge_model::Target::Signal(i) => format!("`{}`", d.signals[i].name),
+        };
+        let _ = writeln!(
+            s,
+            "| {tgt} | {} | {} bits, LSB 2^-{} | {:?} | {:?} | {} |",
+            sum.terms.len(),
+            sum.acc_width,
+            sum.acc_frac,
+            sum.rounding,
+            sum.overflow,
+            sum.note.replace('|', "/")
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\n## Coefficients\n\n| name | format | raw | value | float value |\n|---|---|---|---|---|"
+    );
+    for c in &d.coefficients {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {:.10e} | {:.10e} |",
+            c.name,
+            c.format,
+            c.raw,
+            c.quantized_value(),
+            c.value
+        );
+    }
+    let _ = writeln!(s, "\n## Verification stimuli\n\n| stimulus | samples | max error | RMS error | overflow events |\n|---|---|---|---|---|");
+    for st in &r.stimuli {
+        let f = |v: &[f64]| {
+            v.iter()
+                .map(|x| format!("{x:.3e}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} |",
+            st.name,
+            st.samples,
+            f(&st.max_error),
+            f(&st.rms_error),
+            st.overflow_events
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\nLatency {} clock(s), {} clock(s) per sample.",
+        r.latency, r.clocks_per_sample
+    );
+    s
+}
+
+/// Writes the design folder atomically: everything goes to a sibling temporary folder that
+/// replaces `dir` only when complete.
+pub fn write_dir(dir: &Path, spec: &Spec, o: &Outcome, report: &Report) -> Result<()> {
+    let parent = dir
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
+    let name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "design".into());
+    let tmp = parent.join(format!(".{name}.partial-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    let res = (|| -> Result<()> {
+        std::fs::create_dir_all(tmp.join("vectors")).map_err(|e| Error::io(&tmp, e))?;
+        write_atomic(
+            &tmp.join("design.json"),
+            o.solution.design.to_json().as_bytes(),
+        )?;
+        let mut rj = serde_json::to_string_pretty(report)
+            .map_err(|e| Error::Usage(format!("report serialization: {e}")))?;
+        rj.push('\n');
+        write_atomic(&tmp.join("report.json"), rj.as_bytes())?;
+        write_atomic(&tmp.join("report.md"), markdown(report, o).as_bytes())?;
+        if let Ok(text) = std::fs::read(&spec.source.file) {
+            let ext = spec
+                .source
+                .file
+                .extension()
+                .and_then(|e| e.to_str())
+                .unwrap_or("toml");
+            write_atomic(&tmp.join(format!("spec.{ext}")), &text)?;
+        }
+        crate::verify::write_vectors(
+            &tmp.join("vectors"),
+            &o.solution.design,
+            &o.stimuli,
+            VECTOR_SAMPLES,
+        )?;
+        Ok(())
+    })();
+    if let Err(e) = res {
+        let _ = std::fs::remove_dir_all(&tmp);
+        return Err(e);
+    }
+    if dir.exists() {
+        std::fs::remove_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    }
+    std::fs::rename(&tmp, dir).map_err(|e| Error::io(dir, e))?;
+    Ok(())
+}
