@@ -11,8 +11,15 @@ fn f(v: &Value) -> f64 {
 }
 
 fn cost_key(c: &Value) -> (u64, u64, u64) {
-    let u = |k: &str| c[k].as_u64().unwrap_or_else(|| panic!("cost key {k} missing in {c}"));
-    (u("dsp_blocks"), u("adder_bits") + u("register_bits"), u("coefficient_bits"))
+    let u = |k: &str| {
+        c[k].as_u64()
+            .unwrap_or_else(|| panic!("cost key {k} missing in {c}"))
+    };
+    (
+        u("dsp_blocks"),
+        u("adder_bits") + u("register_bits"),
+        u("coefficient_bits"),
+    )
 }
 
 #[test]
@@ -20,18 +27,52 @@ fn every_example_designs_and_meets_its_budget() {
     let dir = tempdir();
     let mut below = 0;
     let names = example_names();
-    eprintln!("{:<22} {:>11} {:>11} {:>11} {:>7} {:>9} {:>9}  realization", "example", "budget", "predicted", "measured", "dB", "DSP opt", "DSP unif");
+    eprintln!(
+        "{:<22} {:>11} {:>11} {:>11} {:>7} {:>9} {:>9}  realization",
+        "example", "budget", "predicted", "measured", "dB", "DSP opt", "DSP unif"
+    );
     for name in &names {
         let spec = root().join("examples").join(format!("{name}.toml"));
         let out = dir.path().join(name);
-        let o = qforge(&["design", spec.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"]);
-        assert!(o.status.success(), "{name}: exit {:?}\n{}\n{}", o.status.code(), String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
-        let r: Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
-        let meta: Value = serde_json::from_str(&std::fs::read_to_string(shared_examples().join("ref").join(name).join("meta.json")).unwrap()).unwrap();
+        let o = qforge(&[
+            "design",
+            spec.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--quiet",
+        ]);
+        assert!(
+            o.status.success(),
+            "{name}: exit {:?}\n{}\n{}",
+            o.status.code(),
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let r: Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap())
+                .unwrap();
+        let meta: Value = serde_json::from_str(
+            &std::fs::read_to_string(shared_examples().join("ref").join(name).join("meta.json"))
+                .unwrap(),
+        )
+        .unwrap();
         let budget = &meta["budget"];
         let rms_budget = f(&budget["output_error_rms"]);
         assert_eq!(r["verified"], true, "{name}: {}", r["violations"]);
-        for key in ["name", "realization", "inputs", "outputs", "states", "cost", "baseline_uniform", "error", "poles", "saturation_events", "latency", "clocks_per_sample"] {
+        for key in [
+            "name",
+            "realization",
+            "inputs",
+            "outputs",
+            "states",
+            "cost",
+            "baseline_uniform",
+            "error",
+            "poles",
+            "saturation_events",
+            "latency",
+            "clocks_per_sample",
+        ] {
             assert!(!r[key].is_null(), "{name}: report.json lacks `{key}`");
         }
         for (i, out_port) in r["outputs"].as_array().unwrap().iter().enumerate() {
@@ -40,13 +81,28 @@ fn every_example_designs_and_meets_its_budget() {
             let meas = f(&r["error"]["measured_rms"][i]);
             let mmax = f(&r["error"]["measured_max"][i]);
             let bound = f(&r["error"]["bound_max"][i]);
-            assert!(meas <= rms_budget, "{name}: measured RMS {meas:e} > budget {rms_budget:e}");
+            assert!(
+                meas <= rms_budget,
+                "{name}: measured RMS {meas:e} > budget {rms_budget:e}"
+            );
             let db = 20.0 * (pred / meas).log10();
-            assert!(db.abs() <= 2.0, "{name}: predicted {pred:e} vs measured {meas:e}: {db:.2} dB");
-            assert!(mmax <= bound, "{name}: a measurement ({mmax:e}) exceeds the guaranteed bound ({bound:e})");
+            assert!(
+                db.abs() <= 2.0,
+                "{name}: predicted {pred:e} vs measured {meas:e}: {db:.2} dB"
+            );
+            assert!(
+                mmax <= bound,
+                "{name}: a measurement ({mmax:e}) exceeds the guaranteed bound ({bound:e})"
+            );
             if let Some(m) = budget["output_error_max"].as_f64() {
-                assert!(bound <= m, "{name}: bound_max {bound:e} > output_error_max {m:e}");
-                assert!(mmax <= m, "{name}: measured max {mmax:e} > output_error_max {m:e}");
+                assert!(
+                    bound <= m,
+                    "{name}: bound_max {bound:e} > output_error_max {m:e}"
+                );
+                assert!(
+                    mmax <= m,
+                    "{name}: measured max {mmax:e} > output_error_max {m:e}"
+                );
             }
             if i == 0 {
                 eprintln!(
@@ -56,26 +112,58 @@ fn every_example_designs_and_meets_its_budget() {
             }
         }
         if budget["overflow"] == "never" {
-            assert_eq!(r["saturation_events"], 0, "{name}: overflow events with overflow = never");
+            assert_eq!(
+                r["saturation_events"], 0,
+                "{name}: overflow events with overflow = never"
+            );
         }
         if let Some(limit) = budget["pole_radius_max"].as_f64() {
-            assert!(f(&r["poles"]["quantized_max_radius"]) <= limit, "{name}: quantized poles outside {limit}");
+            assert!(
+                f(&r["poles"]["quantized_max_radius"]) <= limit,
+                "{name}: quantized poles outside {limit}"
+            );
         }
         let (opt, base) = (cost_key(&r["cost"]), cost_key(&r["baseline_uniform"]));
-        assert!(opt <= base, "{name}: optimized cost {opt:?} above the uniform baseline {base:?}");
+        assert!(
+            opt <= base,
+            "{name}: optimized cost {opt:?} above the uniform baseline {base:?}"
+        );
         assert!(r["baseline_uniform"]["word_length"].as_u64().is_some());
         if opt < base {
             below += 1;
         }
-        assert!(r["candidates"].as_array().unwrap().len() >= 3, "{name}: at least given, balanced and modal are tried");
+        assert!(
+            r["candidates"].as_array().unwrap().len() >= 3,
+            "{name}: at least given, balanced and modal are tried"
+        );
         // The design folder's vectors replay bit-exactly through the CLI's bit-true model.
         let replay = dir.path().join(format!("{name}_noise.csv"));
         let vin = out.join("vectors/noise.in.csv");
-        let o = qforge(&["simulate", out.to_str().unwrap(), "--raw", "--input", vin.to_str().unwrap(), "--output", replay.to_str().unwrap()]);
-        assert!(o.status.success(), "{name}: {}", String::from_utf8_lossy(&o.stderr));
-        assert_eq!(std::fs::read_to_string(&replay).unwrap(), std::fs::read_to_string(out.join("vectors/noise.out.csv")).unwrap(), "{name}: replay differs");
+        let o = qforge(&[
+            "simulate",
+            out.to_str().unwrap(),
+            "--raw",
+            "--input",
+            vin.to_str().unwrap(),
+            "--output",
+            replay.to_str().unwrap(),
+        ]);
+        assert!(
+            o.status.success(),
+            "{name}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert_eq!(
+            std::fs::read_to_string(&replay).unwrap(),
+            std::fs::read_to_string(out.join("vectors/noise.out.csv")).unwrap(),
+            "{name}: replay differs"
+        );
     }
-    assert!(below * 2 > names.len(), "optimized cost below the uniform baseline on only {below} of {} examples", names.len());
+    assert!(
+        below * 2 > names.len(),
+        "optimized cost below the uniform baseline on only {below} of {} examples",
+        names.len()
+    );
 }
 
 #[test]
@@ -85,7 +173,13 @@ fn design_is_deterministic() {
     let mut texts = Vec::new();
     for k in 0..2 {
         let out = dir.path().join(format!("d{k}"));
-        let o = qforge(&["design", spec.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"]);
+        let o = qforge(&[
+            "design",
+            spec.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--quiet",
+        ]);
         assert!(o.status.success());
         texts.push(std::fs::read(out.join("design.json")).unwrap());
     }
@@ -95,26 +189,61 @@ fn design_is_deterministic() {
 #[test]
 fn impossible_budget_exits_2_and_leaves_no_folder() {
     let dir = tempdir();
-    let text = std::fs::read_to_string(root().join("examples/kalman_act3.toml")).unwrap().replace("output_error_rms = 7.6e-06", "output_error_rms = 1e-30");
+    let text = std::fs::read_to_string(root().join("examples/kalman_act3.toml"))
+        .unwrap()
+        .replace("output_error_rms = 7.6e-06", "output_error_rms = 1e-30");
     let spec = dir.path().join("tight.toml");
     std::fs::write(&spec, text).unwrap();
     let out = dir.path().join("tight_design");
-    let o = qforge(&["design", spec.to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"]);
-    assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = qforge(&[
+        "design",
+        spec.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("budget.output_error_rms"), "the error names the constraint: {err}");
+    assert!(
+        err.contains("budget.output_error_rms"),
+        "the error names the constraint: {err}"
+    );
     assert!(!out.exists(), "a failed design left {}", out.display());
-    let leftovers: Vec<_> = std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
-    assert_eq!(leftovers.len(), 1, "temporary files left behind: {leftovers:?}");
+    let leftovers: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(
+        leftovers.len(),
+        1,
+        "temporary files left behind: {leftovers:?}"
+    );
 }
 
 #[test]
 fn bench_reports_samples_per_second() {
     let dir = tempdir();
     let out = dir.path().join("d");
-    let o = qforge(&["design", root().join("examples/kalman_act3.toml").to_str().unwrap(), "--out", out.to_str().unwrap(), "--quiet"]);
+    let o = qforge(&[
+        "design",
+        root().join("examples/kalman_act3.toml").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
     assert!(o.status.success());
-    let o = qforge(&["bench", out.to_str().unwrap(), "--samples", "20000", "--json"]);
+    let o = qforge(&[
+        "bench",
+        out.to_str().unwrap(),
+        "--samples",
+        "20000",
+        "--json",
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(v["samples_per_second"].as_f64().unwrap() > 0.0);

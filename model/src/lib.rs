@@ -13,6 +13,7 @@
 pub mod format;
 pub mod ir;
 pub mod sim;
+pub mod typed;
 
 pub use format::{quantize, Format, Overflow, Quantized, Rounding};
 pub use ir::{Coefficient, Design, Operand, Port, Register, Sum, Target, Term, FORMAT_VERSION};
@@ -87,6 +88,8 @@ pub enum ModelError {
         /// Expected number of inputs.
         expected: usize,
     },
+    /// A `fixed` type's layout (signedness, bits, fraction bits) differs from the format.
+    TypeLayoutMismatch,
     /// The design's `format_version` is not one this crate reads.
     UnsupportedVersion {
         /// The version found.
@@ -130,6 +133,9 @@ impl fmt::Display for ModelError {
             }
             ModelError::InputOutOfRange { input } => {
                 write!(f, "input {input}: raw code does not fit its format")
+            }
+            ModelError::TypeLayoutMismatch => {
+                write!(f, "the fixed-point type's layout differs from the port's format")
             }
             ModelError::InputCount { expected } => write!(f, "expected {expected} input codes"),
             ModelError::UnsupportedVersion { found } => write!(
