@@ -22,6 +22,9 @@
 //! float structure, including a first-order coefficient-sensitivity Gram matrix), for the
 //! optimizer's inner loop; [`analyze`] is the exact analysis of one chosen quantization.
 
+// `Error` carries a `Diagnostic` by value (as in `spec`); boxing it is the lead's call.
+#![allow(clippy::result_large_err)]
+
 use crate::datapath::FloatDatapath;
 use crate::error::{Diagnostic, Error, Result};
 use crate::linalg;
@@ -126,7 +129,11 @@ pub fn quantize_coefficient(c: f64, w: u32) -> Option<QCoef> {
     let mut f = w as i32 - e + 1;
     for _ in 0..8 {
         let x = c * 2f64.powi(f);
-        let r = if x.abs() >= 4.5e15 { x } else { (x + 0.5).floor() };
+        let r = if x.abs() >= 4.5e15 {
+            x
+        } else {
+            (x + 0.5).floor()
+        };
         if r >= -hi && r <= hi - 1.0 {
             if r == 0.0 {
                 return None;
@@ -226,7 +233,12 @@ pub struct QSum {
 }
 
 /// Fraction bits of every operand slot `[inputs | states | signals]` given the sums' fracs.
-pub(crate) fn operand_frac(dp: &FloatDatapath, inputs: &[Format], fracs: &[i32], op: Operand) -> i32 {
+pub(crate) fn operand_frac(
+    dp: &FloatDatapath,
+    inputs: &[Format],
+    fracs: &[i32],
+    op: Operand,
+) -> i32 {
     match op {
         Operand::Input(i) => inputs[i].frac,
         Operand::State(i) => fracs[writer(dp, qforge_model::Target::State(i))],
@@ -489,7 +501,9 @@ pub fn analyze(dp: &FloatDatapath, req: &Requirements, q: &[QSum]) -> Result<Ana
     let mut nodes = Vec::with_capacity(ns);
     for j in 0..ns {
         let mut b: f64 = (0..m).map(|i| l1[(j, i)] * st[i].max_abs).sum();
-        b += (0..ns).map(|k| l1[(j, m + k)] * errs[k].max_abs).sum::<f64>();
+        b += (0..ns)
+            .map(|k| l1[(j, m + k)] * errs[k].max_abs)
+            .sum::<f64>();
         let l1b = b * (1.0 + 1e-9) + 1e-300;
         let mut bound = l1b;
         let mut sat = false;
@@ -505,7 +519,7 @@ pub fn analyze(dp: &FloatDatapath, req: &Requirements, q: &[QSum]) -> Result<Ana
         let word = match q[j].fixed_word {
             Some(w) => {
                 let need = word_for(bound, q[j].frac);
-                if need.is_none_or(|nw| nw > w) && !sat {
+                if need.map_or(true, |nw| nw > w) && !sat {
                     let i = match dp.sums[j].target {
                         qforge_model::Target::Output(i) => i,
                         _ => 0,
@@ -589,6 +603,13 @@ pub fn analyze(dp: &FloatDatapath, req: &Requirements, q: &[QSum]) -> Result<Ana
         float_max_radius: float_r,
     })
 }
+
+/// Transfer matrices at one frequency: noise to outputs, inputs to states, inputs to signals.
+type FreqResponse = (
+    DMatrix<Complex<f64>>,
+    DMatrix<Complex<f64>>,
+    DMatrix<Complex<f64>>,
+);
 
 /// Gains of the float structure that do not change with word lengths, for the
 /// optimizer's inner loop (which never simulates and never solves a Lyapunov equation).
@@ -682,7 +703,7 @@ impl StructureGains {
             }
         }
         // P_c(w) = Ge(o, sum(c))(w) * W(operand(c), i)(w).
-        let eval = |k: usize| -> (DMatrix<Complex<f64>>, DMatrix<Complex<f64>>, DMatrix<Complex<f64>>) {
+        let eval = |k: usize| -> FreqResponse {
             let w = 2.0 * std::f64::consts::PI * k as f64 / grid as f64;
             let z = Complex::new(w.cos(), w.sin());
             let mut zi = -ac.clone();
@@ -692,7 +713,9 @@ impl StructureGains {
             let x = if n == 0 {
                 DMatrix::zeros(0, m + ns)
             } else {
-                zi.lu().solve(&rhs).unwrap_or_else(|| DMatrix::zeros(n, m + ns))
+                zi.lu()
+                    .solve(&rhs)
+                    .unwrap_or_else(|| DMatrix::zeros(n, m + ns))
             };
             // Ge: outputs x sums; Wst: n x m; Wsig: signals x m.
             let ge = DMatrix::from_fn(p, ns, |o, kk| {
@@ -731,10 +754,10 @@ impl StructureGains {
         };
         if nv > 0 {
             let (ge0, wst0, wsig0) = eval(0);
-            for o in 0..p {
-                for i in 0..m {
-                    for c in 0..nv {
-                        dc_sens[o][i][c] = pc(&ge0, &wst0, &wsig0, o, i, c).re;
+            for (o, dso) in dc_sens.iter_mut().enumerate() {
+                for (i, dsi) in dso.iter_mut().enumerate() {
+                    for (c, v) in dsi.iter_mut().enumerate() {
+                        *v = pc(&ge0, &wst0, &wsig0, o, i, c).re;
                     }
                 }
             }

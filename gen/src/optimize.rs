@@ -19,9 +19,12 @@
 //! Everything is serial with stable orderings: the same input gives a byte-identical
 //! design.
 
+// `Error` carries a `Diagnostic` by value (as in `spec`); boxing it is the lead's call.
+#![allow(clippy::result_large_err)]
+
 use crate::analyze::{
-    acc_fracs, analyze, l2_bound, quantize_coefficient, quantized_datapath, target_name,
-    word_for, Analysis, InputStats, QCoef, QSum, Requirements, RoundingError, StructureGains,
+    acc_fracs, analyze, l2_bound, quantize_coefficient, quantized_datapath, target_name, word_for,
+    Analysis, InputStats, QCoef, QSum, Requirements, RoundingError, StructureGains,
 };
 use crate::datapath::FloatDatapath;
 use crate::error::{Error, Result};
@@ -124,7 +127,8 @@ impl Cost {
             c.adder_bits += s.acc_width as u64 * s.terms.len().saturating_sub(1) as u64;
         }
         c.state_bits = d.states.iter().map(|r| r.format.word as u64).sum();
-        c.register_bits = c.state_bits + d.outputs.iter().map(|p| p.format.word as u64).sum::<u64>();
+        c.register_bits =
+            c.state_bits + d.outputs.iter().map(|p| p.format.word as u64).sum::<u64>();
         c
     }
 }
@@ -260,9 +264,11 @@ impl<'a> Ctx<'a> {
             .collect();
         for (j, s) in dp.sums.iter().enumerate() {
             if let Target::Output(i) = s.target {
-                if let (Some(f), OverflowPolicy::Never) = (req.outputs[i].format, req.budget.overflow) {
+                if let (Some(f), OverflowPolicy::Never) =
+                    (req.outputs[i].format, req.budget.overflow)
+                {
                     let b: f64 = base_u[j];
-                    if word_for(b, f.frac).is_none_or(|w| w > f.word) {
+                    if word_for(b, f.frac).map_or(true, |w| w > f.word) {
                         return Err(Error::Spec(
                             crate::error::Diagnostic::new(
                                 req.source_file.clone(),
@@ -336,7 +342,9 @@ impl<'a> Ctx<'a> {
         let delta: Vec<f64> = self
             .vars
             .iter()
-            .map(|&(s, t)| qs[s].coefs[t].map_or(0.0, |c| c.value()) - self.dp.sums[s].terms[t].coef)
+            .map(|&(s, t)| {
+                qs[s].coefs[t].map_or(0.0, |c| c.value()) - self.dp.sums[s].terms[t].coef
+            })
             .collect();
         let bn: Vec<f64> = (0..ns)
             .map(|j| {
@@ -384,7 +392,7 @@ impl<'a> Ctx<'a> {
             match self.fixed_word[j] {
                 Some(w) => {
                     words[j] = w;
-                    if !sat && need.is_none_or(|n| n > w) && fail.is_none() {
+                    if !sat && need.map_or(true, |n| n > w) && fail.is_none() {
                         fail = Some((
                             format!("output format of {}", target_name(self.dp, self.req, j)),
                             format!("bound {b:e}"),
@@ -400,7 +408,10 @@ impl<'a> Ctx<'a> {
                         if fail.is_none() {
                             fail = Some((
                                 format!("word length of {}", target_name(self.dp, self.req, j)),
-                                format!("bound {b:e} at {} fraction bits needs more than 64 bits", p.nf[j]),
+                                format!(
+                                    "bound {b:e} at {} fraction bits needs more than 64 bits",
+                                    p.nf[j]
+                                ),
                             ));
                         }
                     }
@@ -439,7 +450,11 @@ impl<'a> Ctx<'a> {
                 let Some(c) = c else { continue };
                 nterms += 1;
                 let of = opfmt(t.operand);
-                let (raw, cf) = if c.is_one() { (1i128, 0) } else { (c.raw as i128, c.frac) };
+                let (raw, cf) = if c.is_one() {
+                    (1i128, 0)
+                } else {
+                    (c.raw as i128, c.frac)
+                };
                 if !c.is_trivial() {
                     cost.dsp_blocks += Cost::blocks(c.word, of.word, mult);
                     cost.multipliers += 1;
@@ -474,7 +489,11 @@ impl<'a> Ctx<'a> {
                     hi = hi.saturating_add(1i128 << (s_drop - 1));
                 }
             }
-            let w = if bad { 129 } else { qforge_model::ir::signed_width(lo, hi) };
+            let w = if bad {
+                129
+            } else {
+                qforge_model::ir::signed_width(lo, hi)
+            };
             if w > 128 {
                 structural = true;
                 if fail.is_none() {
@@ -500,7 +519,9 @@ impl<'a> Ctx<'a> {
         let mut metric = 0.0;
         let b = &self.req.budget;
         for o in 0..po {
-            let ro: f64 = (0..ns).map(|k| errs[k].var * self.g.h2_eo[(o, k)].powi(2)).sum();
+            let ro: f64 = (0..ns)
+                .map(|k| errs[k].var * self.g.h2_eo[(o, k)].powi(2))
+                .sum();
             let mut mean: f64 = (0..ns).map(|k| errs[k].mean * self.g.dc_eo[(o, k)]).sum();
             let mut co = 0.0;
             for i in 0..m {
@@ -517,7 +538,11 @@ impl<'a> Ctx<'a> {
                     qf += da * r;
                 }
                 co += qf.max(0.0) * self.st[i].var;
-                let dcs: f64 = self.g.dc_sens[o][i].iter().zip(&delta).map(|(s, d)| s * d).sum();
+                let dcs: f64 = self.g.dc_sens[o][i]
+                    .iter()
+                    .zip(&delta)
+                    .map(|(s, d)| s * d)
+                    .sum();
                 mean += dcs * self.st[i].mean;
             }
             let mse = ro + co + mean * mean;
@@ -570,7 +595,7 @@ impl<'a> Ctx<'a> {
     }
 
     fn pole_ok(&self, r: f64) -> bool {
-        r < 1.0 && self.req.budget.pole_radius_max.is_none_or(|mx| r <= mx)
+        r < 1.0 && self.req.budget.pole_radius_max.map_or(true, |mx| r <= mx)
     }
 
     /// Fracs that make every free node `w` bits wide.
@@ -657,7 +682,10 @@ impl<'a> Ctx<'a> {
                 last = Some((
                     format!(
                         "budget.pole_radius_max = {}",
-                        self.req.budget.pole_radius_max.map_or("1".into(), |v| v.to_string())
+                        self.req
+                            .budget
+                            .pole_radius_max
+                            .map_or("1".into(), |v| v.to_string())
                     ),
                     format!(
                         "quantized pole radius {r} with {w}-bit coefficients (float {})",
@@ -687,18 +715,22 @@ impl<'a> Ctx<'a> {
                     let (an, qs) = self.exact(&p, opts.margin)?;
                     return Ok((w, p, an, qs));
                 }
-                Err(Error::Impossible { constraint, needed }) => {
-                    last = Some((constraint, needed))
-                }
+                Err(Error::Impossible { constraint, needed }) => last = Some((constraint, needed)),
                 Err(e) => return Err(e),
             }
         }
         let (constraint, needed) = last.or(last_struct).unwrap_or_else(|| {
-            ("budget".into(), "no word length up to 64 bits meets it".into())
+            (
+                "budget".into(),
+                "no word length up to 64 bits meets it".into(),
+            )
         });
         Err(Error::Impossible {
             constraint,
-            needed: format!("{needed}; no uniform word length up to {} bits meets the budget", opts.max_word),
+            needed: format!(
+                "{needed}; no uniform word length up to {} bits meets the budget",
+                opts.max_word
+            ),
         })
     }
 

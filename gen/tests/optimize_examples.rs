@@ -35,7 +35,13 @@ fn matrix(v: &Value) -> DMatrix<f64> {
         .as_array()
         .unwrap()
         .iter()
-        .map(|r| r.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect())
+        .map(|r| {
+            r.as_array()
+                .unwrap()
+                .iter()
+                .map(|x| x.as_f64().unwrap())
+                .collect()
+        })
         .collect();
     let (r, c) = (rows.len(), rows.first().map_or(0, |r| r.len()));
     DMatrix::from_fn(r, c, |i, j| rows[i][j])
@@ -45,8 +51,13 @@ fn load(name: &str) -> (StateSpace, Requirements) {
     let text = std::fs::read_to_string(ref_dir().join(name).join("meta.json")).unwrap();
     let m: Value = serde_json::from_str(&text).unwrap();
     let d = &m["discrete"];
-    let ss = StateSpace::new(matrix(&d["a"]), matrix(&d["b"]), matrix(&d["c"]), matrix(&d["d"]))
-        .unwrap();
+    let ss = StateSpace::new(
+        matrix(&d["a"]),
+        matrix(&d["b"]),
+        matrix(&d["c"]),
+        matrix(&d["d"]),
+    )
+    .unwrap();
     let inputs = m["inputs"]
         .as_array()
         .unwrap()
@@ -155,11 +166,15 @@ fn worst_case_input(ss: &StateSpace, design: &Design, state: usize, neg: bool) -
         for i in 0..m {
             let f = design.inputs[i].format;
             let pos = (hk[(state, i)] >= 0.0) != neg;
-            raw[k * m + i] = if pos { f.max_raw() as i64 } else { f.min_raw() as i64 };
+            raw[k * m + i] = if pos {
+                f.max_raw() as i64
+            } else {
+                f.min_raw() as i64
+            };
         }
     }
     // one more sample so the peaked state is written
-    raw.extend(std::iter::repeat_n(0, m));
+    raw.extend(std::iter::repeat(0).take(m));
     raw
 }
 
@@ -183,7 +198,9 @@ fn examples_meet_budget_bit_true() {
             Err(e) => {
                 assert_eq!(name, "stm32_kalman6", "{name}: {e}");
                 assert!(matches!(e, Error::Impossible { .. }), "{name}: {e}");
-                rows.push(format!("{name:22} Impossible in the given form ({secs:.2} s): {e}"));
+                rows.push(format!(
+                    "{name:22} Impossible in the given form ({secs:.2} s): {e}"
+                ));
                 continue;
             }
         };
@@ -197,13 +214,26 @@ fn examples_meet_budget_bit_true() {
         assert_eq!(ovf, 0, "{name}: overflow events with overflow = never");
         for (o, out) in sol.analysis.outputs.iter().enumerate() {
             let b = req.budget.output_error_rms;
-            assert!(out.predicted_rms <= b, "{name}: predicted {} > {b}", out.predicted_rms);
+            assert!(
+                out.predicted_rms <= b,
+                "{name}: predicted {} > {b}",
+                out.predicted_rms
+            );
             assert!(meas[o] <= b, "{name}: measured {} > {b}", meas[o]);
             if let Some(mx) = req.budget.output_error_max {
-                assert!(out.bound_max <= mx, "{name}: bound {} > {mx}", out.bound_max);
+                assert!(
+                    out.bound_max <= mx,
+                    "{name}: bound {} > {mx}",
+                    out.bound_max
+                );
             }
             let db = 20.0 * (out.predicted_rms / meas[o]).log10();
-            assert!(db.abs() <= 2.0, "{name}: predicted {} vs measured {} ({db:.2} dB)", out.predicted_rms, meas[o]);
+            assert!(
+                db.abs() <= 2.0,
+                "{name}: predicted {} vs measured {} ({db:.2} dB)",
+                out.predicted_rms,
+                meas[o]
+            );
             if let Some(r) = req.budget.pole_radius_max {
                 assert!(sol.analysis.quantized_max_radius <= r);
             }
@@ -228,8 +258,13 @@ fn examples_meet_budget_bit_true() {
         for st in 0..ss.a.nrows() {
             for neg in [false, true] {
                 let mut sim = Simulator::new(&sol.design).unwrap();
-                sim.run(&worst_case_input(&ss, &sol.design, st, neg)).unwrap();
-                assert_eq!(sim.stats().total_overflows(), 0, "{name}: worst case for x{st}");
+                sim.run(&worst_case_input(&ss, &sol.design, st, neg))
+                    .unwrap();
+                assert_eq!(
+                    sim.stats().total_overflows(),
+                    0,
+                    "{name}: worst case for x{st}"
+                );
             }
         }
     }
@@ -238,7 +273,10 @@ fn examples_meet_budget_bit_true() {
         println!("{r}");
     }
     assert!(solved >= 9);
-    assert!(strictly_better * 2 > solved, "optimized strictly cheaper on only {strictly_better} of {solved}");
+    assert!(
+        strictly_better * 2 > solved,
+        "optimized strictly cheaper on only {strictly_better} of {solved}"
+    );
 }
 
 #[test]
@@ -269,7 +307,10 @@ fn sabotage_one_guard_bit_overflows() {
         peak / sol.design.states[i].format.msb_weight()
     };
     let crit = (0..n).max_by(|&a, &b| util(a).total_cmp(&util(b))).unwrap();
-    assert!(util(crit) > 0.5, "state x{crit} has more than one guard bit");
+    assert!(
+        util(crit) > 0.5,
+        "state x{crit} has more than one guard bit"
+    );
     let mut bad = sol.design.clone();
     bad.states[crit].format.word -= 1;
     bad.validate().unwrap();
@@ -279,7 +320,10 @@ fn sabotage_one_guard_bit_overflows() {
         sim.run(&worst_case_input(&ss, &bad, crit, neg)).unwrap();
         events += sim.stats().total_overflows();
     }
-    println!("sabotaged x{crit} (utilization {:.3}): {events} overflow events", util(crit));
+    println!(
+        "sabotaged x{crit} (utilization {:.3}): {events} overflow events",
+        util(crit)
+    );
     assert!(events > 0, "removing a guard bit of x{crit} went unnoticed");
 }
 
@@ -290,7 +334,10 @@ fn impossible_budget_names_the_constraint() {
     let dp = FloatDatapath::from_state_space(&ss, "given");
     match optimize(&dp, &ss, &req, &Options::default()) {
         Err(Error::Impossible { constraint, needed }) => {
-            assert!(constraint.contains("budget.output_error_rms"), "{constraint}: {needed}");
+            assert!(
+                constraint.contains("budget.output_error_rms"),
+                "{constraint}: {needed}"
+            );
         }
         other => panic!("expected Impossible, got {:?}", other.map(|s| s.cost)),
     }
