@@ -184,6 +184,12 @@ struct Point {
     nf: Vec<i32>,
 }
 
+struct QuadCache {
+    delta: Vec<f64>,
+    gd: Vec<Vec<Vec<f64>>>,
+    quad: Vec<Vec<f64>>,
+}
+
 #[derive(Debug, Clone)]
 struct Ev {
     qs: Vec<QSum>,
@@ -331,6 +337,38 @@ impl<'a> Ctx<'a> {
     }
 
     fn eval(&self, p: &Point, margin: f64) -> Ev {
+        self.eval_with(p, margin, None)
+    }
+
+    /// The Gram quadratic forms `d^T G d` and `G d` at a point, for O(1) updates.
+    fn cache(&self, p: &Point) -> QuadCache {
+        let qs = self.qsums(p);
+        let delta = self.deltas(&qs);
+        let (po, m) = (self.g.output_sum.len(), self.m);
+        let mut gd = vec![vec![vec![0.0; delta.len()]; m]; po];
+        let mut quad = vec![vec![0.0; m]; po];
+        for o in 0..po {
+            for i in 0..m {
+                let gm = &self.g.gram[o][i];
+                for (a, g) in gd[o][i].iter_mut().enumerate() {
+                    *g = (0..delta.len()).map(|b| gm[(a, b)] * delta[b]).sum();
+                }
+                quad[o][i] = gd[o][i].iter().zip(&delta).map(|(g, d)| g * d).sum();
+            }
+        }
+        QuadCache { delta, gd, quad }
+    }
+
+    fn deltas(&self, qs: &[QSum]) -> Vec<f64> {
+        self.vars
+            .iter()
+            .map(|&(s, t)| {
+                qs[s].coefs[t].map_or(0.0, |c| c.value()) - self.dp.sums[s].terms[t].coef
+            })
+            .collect()
+    }
+
+    fn eval_with(&self, p: &Point, margin: f64, cache: Option<&QuadCache>) -> Ev {
         let (m, ns) = (self.m, self.dp.sums.len());
         let po = self.g.output_sum.len();
         let rounding = self.req.target.rounding;
@@ -339,13 +377,13 @@ impl<'a> Ctx<'a> {
         let errs: Vec<RoundingError> = (0..ns)
             .map(|j| RoundingError::new(accf[j], p.nf[j], rounding))
             .collect();
-        let delta: Vec<f64> = self
-            .vars
-            .iter()
-            .map(|&(s, t)| {
-                qs[s].coefs[t].map_or(0.0, |c| c.value()) - self.dp.sums[s].terms[t].coef
-            })
-            .collect();
+        let delta = self.deltas(&qs);
+        let changed: Vec<usize> = match cache {
+            Some(cc) => (0..delta.len())
+                .filter(|&c| delta[c] != cc.delta[c])
+                .collect(),
+            None => Vec::new(),
+        };
         let bn: Vec<f64> = (0..ns)
             .map(|j| {
                 self.base_u[j]
@@ -526,17 +564,30 @@ impl<'a> Ctx<'a> {
             let mut co = 0.0;
             for i in 0..m {
                 let gm = &self.g.gram[o][i];
-                let mut qf = 0.0;
-                for (a, da) in delta.iter().enumerate() {
-                    if *da == 0.0 {
-                        continue;
+                let qf = match cache {
+                    // One coefficient changed from the cached point: O(1) update.
+                    Some(cc) if changed.len() <= 1 => match changed.first() {
+                        None => cc.quad[o][i],
+                        Some(&c) => {
+                            let d = delta[c] - cc.delta[c];
+                            cc.quad[o][i] + 2.0 * d * cc.gd[o][i][c] + d * d * gm[(c, c)]
+                        }
+                    },
+                    _ => {
+                        let mut qf = 0.0;
+                        for (a, da) in delta.iter().enumerate() {
+                            if *da == 0.0 {
+                                continue;
+                            }
+                            let mut r = 0.0;
+                            for (bb, db) in delta.iter().enumerate() {
+                                r += gm[(a, bb)] * db;
+                            }
+                            qf += da * r;
+                        }
+                        qf
                     }
-                    let mut r = 0.0;
-                    for (bb, db) in delta.iter().enumerate() {
-                        r += gm[(a, bb)] * db;
-                    }
-                    qf += da * r;
-                }
+                };
                 co += qf.max(0.0) * self.st[i].var;
                 let dcs: f64 = self.g.dc_sens[o][i]
                     .iter()
@@ -784,9 +835,10 @@ impl<'a> Ctx<'a> {
                 }
             }
             let cur_scalar = ev.cost.scalar();
+            let cache = self.cache(&cur);
             let mut scored: Vec<(f64, usize, Point, Ev)> = Vec::new();
             for (_, idx, p) in cands {
-                let e = self.eval(&p, margin);
+                let e = self.eval_with(&p, margin, Some(&cache));
                 if e.fail.is_some() {
                     continue;
                 }

@@ -352,3 +352,63 @@ fn given_output_format_too_small_is_a_spec_error() {
     let msg = e.to_string();
     assert!(msg.contains("output[0].format"), "{msg}");
 }
+
+#[test]
+fn from_spec_end_to_end() {
+    let path = PathBuf::from("/work/shared/spec/examples/h2_fusion_k1k2.toml");
+    let (spec, fr) = qforge_gen::load_reference(&path).unwrap();
+    let req = Requirements::from(&spec);
+    let dp = FloatDatapath::from_state_space(&fr.ss, "given");
+    let sol = optimize(&dp, &fr.ss, &req, &Options::default()).unwrap();
+    sol.design.validate().unwrap();
+    assert_eq!(sol.design.name, spec.name);
+    assert_eq!(
+        sol.design.generator,
+        concat!("qforge ", env!("CARGO_PKG_VERSION"))
+    );
+    let (meas, ovf) = measure(&sol.design, &fr.ss, 7);
+    assert_eq!(ovf, 0);
+    assert!(meas[0] <= spec.budget.output_error_rms);
+    // The result serializes for the report.
+    let json = serde_json::to_string(&sol).unwrap();
+    assert!(json.contains("predicted_rms"));
+}
+
+/// A 20-state filter (10 resonant modes, radius 0.99, mixed by a dense similarity): the
+/// optimizer must finish well under a minute. Run with `--ignored`.
+#[test]
+#[ignore]
+fn twenty_states_runtime() {
+    let n = 20;
+    let mut a = DMatrix::zeros(n, n);
+    for k in 0..n / 2 {
+        let (r, w) = (0.99 - 0.004 * k as f64, 0.05 + 0.15 * k as f64);
+        a[(2 * k, 2 * k)] = r * w.cos();
+        a[(2 * k, 2 * k + 1)] = -r * w.sin();
+        a[(2 * k + 1, 2 * k)] = r * w.sin();
+        a[(2 * k + 1, 2 * k + 1)] = r * w.cos();
+    }
+    let mut rng = Rng(42);
+    let mut unit = || (rng.next() >> 11) as f64 / (1u64 << 53) as f64 - 0.5;
+    let t = DMatrix::from_fn(n, n, |i, j| if i == j { 1.0 } else { 0.3 * unit() });
+    let b = DMatrix::from_fn(n, 1, |_, _| 0.05 * unit());
+    let c = DMatrix::from_fn(1, n, |_, _| 0.2 * unit());
+    let ss = StateSpace::new(a, b, c, DMatrix::from_element(1, 1, 0.1))
+        .unwrap()
+        .similarity(&t)
+        .unwrap();
+    let (_, mut req) = load("sensor_gmr8");
+    req.budget.pole_radius_max = None;
+    req.budget.output_error_rms = 1e-4;
+    let dp = FloatDatapath::from_state_space(&ss, "given");
+    let t0 = Instant::now();
+    let sol = optimize(&dp, &ss, &req, &Options::default()).unwrap();
+    let secs = t0.elapsed().as_secs_f64();
+    let (meas, ovf) = measure(&sol.design, &ss, 3);
+    println!(
+        "20 states: {secs:.1} s, dsp {} (uniform {}), predicted {:.3e}, measured {:.3e}, overflows {ovf}",
+        sol.cost.dsp_blocks, sol.baseline.cost.dsp_blocks, sol.analysis.outputs[0].predicted_rms, meas[0]
+    );
+    assert!(secs < 60.0);
+    assert!(meas[0] <= 1e-4);
+}
