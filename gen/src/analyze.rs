@@ -22,6 +22,8 @@
 //! float structure, including a first-order coefficient-sensitivity Gram matrix), for the
 //! optimizer's inner loop; [`analyze`] is the exact analysis of one chosen quantization.
 
+// `Error` carries a `Diagnostic` by value (as in `spec`); boxing it is the lead's call.
+
 use crate::datapath::FloatDatapath;
 use crate::error::{Diagnostic, Error, Result};
 use crate::linalg;
@@ -601,6 +603,13 @@ pub fn analyze(dp: &FloatDatapath, req: &Requirements, q: &[QSum]) -> Result<Ana
     })
 }
 
+/// Transfer matrices at one frequency: noise to outputs, inputs to states, inputs to signals.
+type FreqResponse = (
+    DMatrix<Complex<f64>>,
+    DMatrix<Complex<f64>>,
+    DMatrix<Complex<f64>>,
+);
+
 /// Gains of the float structure that do not change with word lengths, for the
 /// optimizer's inner loop (which never simulates and never solves a Lyapunov equation).
 #[derive(Debug, Clone)]
@@ -693,11 +702,7 @@ impl StructureGains {
             }
         }
         // P_c(w) = Ge(o, sum(c))(w) * W(operand(c), i)(w).
-        let eval = |k: usize| -> (
-            DMatrix<Complex<f64>>,
-            DMatrix<Complex<f64>>,
-            DMatrix<Complex<f64>>,
-        ) {
+        let eval = |k: usize| -> FreqResponse {
             let w = 2.0 * std::f64::consts::PI * k as f64 / grid as f64;
             let z = Complex::new(w.cos(), w.sin());
             let mut zi = -ac.clone();
@@ -748,10 +753,10 @@ impl StructureGains {
         };
         if nv > 0 {
             let (ge0, wst0, wsig0) = eval(0);
-            for o in 0..p {
-                for i in 0..m {
-                    for c in 0..nv {
-                        dc_sens[o][i][c] = pc(&ge0, &wst0, &wsig0, o, i, c).re;
+            for (o, dso) in dc_sens.iter_mut().enumerate() {
+                for (i, dsi) in dso.iter_mut().enumerate() {
+                    for (c, v) in dsi.iter_mut().enumerate() {
+                        *v = pc(&ge0, &wst0, &wsig0, o, i, c).re;
                     }
                 }
             }

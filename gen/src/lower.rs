@@ -1,6 +1,8 @@
 //! Lowering: a [`FloatDatapath`] with a chosen quantization ([`QSum`]s) and its exact
 //! [`Analysis`] becomes a [`qforge_model::Design`], every format with its evidence.
 
+// `Error` carries a `Diagnostic` by value (as in `spec`); boxing it is the lead's call.
+
 use crate::analyze::{acc_fracs, Analysis, QSum, Requirements};
 use crate::datapath::FloatDatapath;
 use crate::error::{Error, Result};
