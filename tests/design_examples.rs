@@ -249,3 +249,23 @@ fn bench_reports_samples_per_second() {
     assert!(v["samples_per_second"].as_f64().unwrap() > 0.0);
     assert_eq!(v["samples"], 20000);
 }
+
+#[test]
+fn twenty_state_filter_designs() {
+    let dir = tempdir();
+    let out = dir.path().join("bank20");
+    let o = qforge(&[
+        "design",
+        root().join("tests/data/bank20.toml").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(r["states"].as_array().unwrap().len(), 20);
+    assert!(f(&r["error"]["measured_rms"][0]) <= 1e-4);
+    assert_eq!(r["saturation_events"], 0);
+    assert!(cost_key(&r["cost"]) < cost_key(&r["baseline_uniform"]));
+}

@@ -26,7 +26,7 @@ pub struct CandidateResult {
     pub realization: String,
     /// Non-trivial multipliers of the float structure.
     pub float_multipliers: Option<usize>,
-    /// Optimized cost, when the structure could meet the budget.
+    /// Optimized cost (structures that got the greedy descent).
     pub cost: Option<Cost>,
     /// Smallest uniform word length meeting the budget in this structure.
     pub uniform_word_length: Option<u32>,
@@ -55,6 +55,42 @@ pub struct Outcome {
     pub stimuli: Vec<verify::Stimulus>,
 }
 
+/// How many structures (cheapest uniform baselines first) get the full greedy descent.
+pub const GREEDY_CANDIDATES: usize = 3;
+
+/// A structure also gets the descent only if its baseline needs at most this many times
+/// the DSP blocks of the best baseline (the descent rarely saves more than that).
+pub const GREEDY_DSP_RATIO: f64 = 1.5;
+
+/// `f` over `items` on up to two worker threads (this is a 2-core target), results in
+/// input order.
+fn parallel_map<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> {
+    let workers = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .clamp(1, 4);
+    if workers == 1 || items.len() < 2 {
+        return items.iter().map(&f).collect();
+    }
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let mut out: Vec<Option<R>> = (0..items.len()).map(|_| None).collect();
+    let slots = std::sync::Mutex::new(&mut out);
+    std::thread::scope(|s| {
+        for _ in 0..workers.min(items.len()) {
+            s.spawn(|| loop {
+                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                if i >= items.len() {
+                    break;
+                }
+                let r = f(&items[i]);
+                slots.lock().expect("no worker panicked")[i] = Some(r);
+            });
+        }
+    });
+    out.into_iter()
+        .map(|r| r.expect("every item was mapped"))
+        .collect()
+}
+
 /// Progress reports: `(step, total, message)`.
 pub type Progress<'a> = &'a mut dyn FnMut(usize, usize, &str);
 
@@ -72,16 +108,28 @@ fn verify_options(sol: &Solution) -> VerifyOptions {
 pub fn design(spec: &Spec, reference: &FloatReference, progress: Progress) -> Result<Outcome> {
     let req = Requirements::from(spec);
     let cands = realize::candidates(&reference.ss, Some(&spec.filter.kind));
-    let total = cands.len() + 1;
+    let total = 3;
     let mut results = Vec::new();
-    let mut solved: Vec<(usize, FloatDatapath, Solution)> = Vec::new();
     let mut first_impossible: Option<Error> = None;
-    for (i, c) in cands.iter().enumerate() {
-        progress(
-            i,
-            total,
-            &format!("optimizing word lengths: {}", c.structure),
-        );
+    // Stage 1: the uniform baseline of every structure (cheap), on worker threads; the
+    // results are collected in registry order, so the outcome does not depend on timing.
+    progress(
+        0,
+        total,
+        &format!("uniform baselines of {} structures", cands.len()),
+    );
+    let baseline_opts = Options {
+        greedy: false,
+        ..Options::default()
+    };
+    let baselines: Vec<Option<Result<Solution>>> = parallel_map(&cands, |c| {
+        c.datapath
+            .as_ref()
+            .ok()
+            .map(|dp| optimize::optimize(dp, &reference.ss, &req, &baseline_opts))
+    });
+    let mut feasible: Vec<(usize, Cost)> = Vec::new();
+    for (i, (c, b)) in cands.iter().zip(baselines).enumerate() {
         let mut r = CandidateResult {
             realization: c.structure.to_string(),
             float_multipliers: c.multipliers(),
@@ -90,27 +138,65 @@ pub fn design(spec: &Spec, reference: &FloatReference, progress: Progress) -> Re
             uniform_cost: None,
             failure: None,
         };
-        match &c.datapath {
-            Err(why) => r.failure = Some(format!("structure not built: {why}")),
-            Ok(dp) => match optimize::optimize(dp, &reference.ss, &req, &Options::default()) {
-                Ok(sol) => {
-                    r.cost = Some(sol.cost);
-                    r.uniform_word_length = Some(sol.baseline.word_length);
-                    r.uniform_cost = Some(sol.baseline.cost);
-                    solved.push((i, dp.clone(), sol));
+        match (&c.datapath, b) {
+            (Err(why), _) => r.failure = Some(format!("structure not built: {why}")),
+            (Ok(_), Some(Ok(sol))) => {
+                r.uniform_word_length = Some(sol.baseline.word_length);
+                r.uniform_cost = Some(sol.baseline.cost);
+                feasible.push((i, sol.baseline.cost));
+            }
+            // A located spec error (e.g. a given output format that cannot hold the
+            // worst case) is the spec's fault whatever the structure: report it.
+            (Ok(_), Some(Err(e @ Error::Spec(_)))) => return Err(e),
+            (Ok(_), Some(Err(e))) => {
+                r.failure = Some(e.to_string());
+                if first_impossible.is_none() {
+                    first_impossible = Some(e);
                 }
-                // A located spec error (e.g. a given output format that cannot hold the
-                // worst case) is the spec's fault whatever the structure: report it.
-                Err(e @ Error::Spec(_)) => return Err(e),
-                Err(e) => {
-                    r.failure = Some(e.to_string());
-                    if first_impossible.is_none() {
-                        first_impossible = Some(e);
-                    }
-                }
-            },
+            }
+            (Ok(_), None) => unreachable!("a built structure always gets a baseline"),
         }
         results.push(r);
+    }
+    // Stage 2: the greedy descent on the structures whose uniform baseline is cheapest
+    // (the descent never costs more than its baseline, and the baseline ranks structures
+    // well); the others keep their baseline figures in the report.
+    feasible.sort_by_key(|(i, c)| (c.key(), *i));
+    let best_dsp = feasible.first().map_or(0, |(_, c)| c.dsp_blocks);
+    let chosen: Vec<usize> = feasible
+        .iter()
+        .take(GREEDY_CANDIDATES)
+        .filter(|(_, c)| c.dsp_blocks as f64 <= GREEDY_DSP_RATIO * best_dsp as f64)
+        .map(|(i, _)| *i)
+        .collect();
+    progress(
+        1,
+        total,
+        &format!(
+            "optimizing word lengths: {}",
+            chosen
+                .iter()
+                .map(|&i| cands[i].structure)
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    );
+    let optimized: Vec<Result<Solution>> = parallel_map(&chosen, |&i| {
+        let dp = cands[i]
+            .datapath
+            .as_ref()
+            .expect("feasible structures were built");
+        optimize::optimize(dp, &reference.ss, &req, &Options::default())
+    });
+    let mut solved: Vec<(usize, FloatDatapath, Solution)> = Vec::new();
+    for (&i, sol) in chosen.iter().zip(optimized) {
+        match sol {
+            Ok(sol) => {
+                results[i].cost = Some(sol.cost);
+                solved.push((i, cands[i].datapath.clone().expect("built"), sol));
+            }
+            Err(e) => results[i].failure = Some(format!("greedy descent failed: {e}")),
+        }
     }
     if solved.is_empty() {
         let reasons: Vec<String> = results
@@ -139,7 +225,7 @@ pub fn design(spec: &Spec, reference: &FloatReference, progress: Progress) -> Re
     }
     // Cheapest first; ties keep registry order (deterministic).
     solved.sort_by_key(|(i, _, s)| (s.cost.key(), *i));
-    progress(total - 1, total, "verifying bit-true");
+    progress(2, total, "verifying bit-true");
     let mut fallback: Option<Outcome> = None;
     for (_, dp, sol) in solved {
         let mut sol = sol;
