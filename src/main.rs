@@ -221,7 +221,8 @@ fn design(spec: &Path, out: &Path, quiet: bool) -> Result<ExitCode> {
     bar.finish_and_clear();
     let outcome = outcome?;
     let report = qforge_gen::report::build(&s, &outcome);
-    qforge_gen::report::write_dir(out, &s, &outcome, &report)?;
+    let command = format!("qforge design {} --out {}", spec.display(), out.display());
+    qforge_gen::report::write_dir(out, &s, &outcome, &report, &command)?;
     let e = &report.error;
     println!(
         "{}: {} realization, {} DSP blocks ({} multipliers), {} coefficient bits, {} state bits; uniform {}-bit baseline: {} DSP blocks",

@@ -5,9 +5,11 @@
 //! of a design is a [`qforge_model::Design`]; every backend renders that IR.
 
 pub mod analyze;
+pub mod cosim;
 pub mod csvio;
 pub mod datapath;
 pub mod design;
+pub mod emit;
 pub mod error;
 pub mod flow;
 pub mod inspect;

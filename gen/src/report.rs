@@ -455,7 +455,14 @@ pub fn markdown(r: &Report, o: &Outcome) -> String {
 
 /// Writes the design folder atomically: everything goes to a sibling temporary folder that
 /// replaces `dir` only when complete.
-pub fn write_dir(dir: &Path, spec: &Spec, o: &Outcome, report: &Report) -> Result<()> {
+/// `command` is recorded in the header of every generated source file.
+pub fn write_dir(
+    dir: &Path,
+    spec: &Spec,
+    o: &Outcome,
+    report: &Report,
+    command: &str,
+) -> Result<()> {
     let parent = dir
         .parent()
         .filter(|p| !p.as_os_str().is_empty())

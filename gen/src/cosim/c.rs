@@ -1,0 +1,1 @@
+//! Co-simulation of the c backend (being written).

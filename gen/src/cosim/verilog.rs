@@ -1,0 +1,1 @@
+//! Co-simulation of the verilog backend (being written).

@@ -1,0 +1,1 @@
+//! Co-simulation of the vhdl backend (being written).

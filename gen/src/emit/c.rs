@@ -1,0 +1,11 @@
+//! The c backend (being written).
+
+use super::{Emitted, Header};
+use crate::error::Result;
+use qforge_model::Design;
+
+/// The c files of a design.
+pub fn emit(design: &Design, header: &Header) -> Result<Vec<Emitted>> {
+    let _ = (design, header);
+    Ok(Vec::new())
+}
