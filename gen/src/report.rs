@@ -500,6 +500,7 @@ pub fn write_dir(
             &o.stimuli,
             VECTOR_SAMPLES,
         )?;
+        crate::emit::write(&tmp, &crate::emit::emit_all(&o.solution.design, command)?)?;
         Ok(())
     })();
     if let Err(e) = res {
