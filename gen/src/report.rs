@@ -11,8 +11,40 @@ use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::Path;
 
-/// Samples per stimulus in `vectors/` (slow HDL simulators replay them).
-pub const VECTOR_SAMPLES: usize = 4096;
+/// Samples of the noise and chirp vectors in `vectors/` (slow event-driven HDL simulators
+/// replay every vector; the long verification runs happen in process).
+pub const VECTOR_SAMPLES: usize = 1024;
+/// Samples kept of each worst-case sequence: its tail, which drives the node to its bound.
+pub const WORST_CASE_VECTOR_SAMPLES: usize = 512;
+
+/// The co-simulation vectors: short noise, chirp and step, and the tail of every
+/// worst-case sequence of the verification.
+pub fn vector_stimuli(o: &Outcome) -> Vec<crate::verify::Stimulus> {
+    use crate::verify::{self, Stimulus};
+    let d = &o.solution.design;
+    let formats: Vec<Format> = d.inputs.iter().map(|p| p.format).collect();
+    let m = formats.len();
+    let mut v = vec![
+        Stimulus::new(
+            "noise",
+            m,
+            verify::uniform_noise(&formats, VECTOR_SAMPLES, verify::DEFAULT_SEED),
+        ),
+        Stimulus::new("chirp", m, verify::chirp(&formats, VECTOR_SAMPLES)),
+        Stimulus::new(
+            "step",
+            m,
+            verify::step(&formats, 8, (VECTOR_SAMPLES - 8) / 4),
+        ),
+    ];
+    v.extend(
+        o.stimuli
+            .iter()
+            .filter(|s| s.name.starts_with("worst_"))
+            .map(|s| s.tail(WORST_CASE_VECTOR_SAMPLES)),
+    );
+    v
+}
 
 /// A port of the report.
 #[derive(Debug, Clone, Serialize)]
@@ -497,8 +529,8 @@ pub fn write_dir(
         crate::verify::write_vectors(
             &tmp.join("vectors"),
             &o.solution.design,
-            &o.stimuli,
-            VECTOR_SAMPLES,
+            &vector_stimuli(o),
+            usize::MAX,
         )?;
         crate::emit::write(&tmp, &crate::emit::emit_all(&o.solution.design, command)?)?;
         Ok(())

@@ -143,6 +143,18 @@ impl Stimulus {
         }
     }
 
+    /// The last `max_samples` samples (all of them if shorter): for a worst-case sequence,
+    /// the part that drives its node to the bound (the extreme is at the end).
+    pub fn tail(&self, max_samples: usize) -> Stimulus {
+        let n = self.samples().min(max_samples);
+        let start = (self.samples() - n) * self.n_inputs;
+        Stimulus {
+            name: self.name.clone(),
+            n_inputs: self.n_inputs,
+            codes: self.codes[start..].to_vec(),
+        }
+    }
+
     /// The exact real values `code * 2^-frac`, one row per sample.
     pub fn to_real(&self, formats: &[Format]) -> Vec<Vec<f64>> {
         self.codes
