@@ -4,17 +4,22 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
+# Debian packages the co-simulation, synthesis and report tiers use: command -> package.
 need_apt=()
-for tool in iverilog verilator ghdl yosys; do
-  command -v "$tool" >/dev/null 2>&1 || need_apt+=("$tool")
+for pair in iverilog:iverilog verilator:verilator ghdl:ghdl yosys:yosys gcc:gcc clang:clang \
+            arm-none-eabi-gcc:gcc-arm-none-eabi chromium:chromium; do
+  tool=${pair%%:*}
+  pkg=${pair#*:}
+  command -v "$tool" >/dev/null 2>&1 || need_apt+=("$pkg")
 done
 if [ ${#need_apt[@]} -gt 0 ]; then
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
     echo "== installing ${need_apt[*]} (Debian packages)"
     apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${need_apt[@]}" >/dev/null
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${need_apt[@]}" >/dev/null
   else
-    echo "warning: missing ${need_apt[*]} and cannot apt-get install them (not root?)" >&2
+    echo "error: missing Debian packages ${need_apt[*]}; install them with: sudo apt-get install -y ${need_apt[*]}" >&2
+    exit 2
   fi
 fi
 
