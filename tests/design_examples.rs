@@ -269,3 +269,38 @@ fn twenty_state_filter_designs() {
     assert_eq!(r["saturation_events"], 0);
     assert!(cost_key(&r["cost"]) < cost_key(&r["baseline_uniform"]));
 }
+
+#[test]
+fn saturating_design_counts_saturations_and_meets_its_rms_budget() {
+    let dir = tempdir();
+    let text = std::fs::read_to_string(root().join("examples/sensor_gmr8.toml"))
+        .unwrap()
+        .replace("overflow = \"never\"", "overflow = \"saturate\"");
+    let spec = dir.path().join("sat.toml");
+    std::fs::write(&spec, text).unwrap();
+    let out = dir.path().join("sat");
+    let o = qforge(&[
+        "design",
+        spec.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(r["verified"], true);
+    assert!(f(&r["error"]["measured_rms"][0]) <= 1.2e-4);
+    // L2 scaling: the worst-case inputs do saturate, and the report counts it.
+    assert!(r["saturation_events"].as_u64().unwrap() > 0);
+    let design = std::fs::read_to_string(out.join("design.json")).unwrap();
+    assert!(design.contains("\"saturate\""));
+    // A guaranteed maximum and saturation do not go together.
+    let bad = std::fs::read_to_string(&spec)
+        .unwrap()
+        .replace("[budget]", "[budget]\noutput_error_max = 1e-3");
+    std::fs::write(&spec, bad).unwrap();
+    let o = qforge(&["check", spec.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("budget.output_error_max"));
+}

@@ -10,7 +10,7 @@ use crate::design::FloatReference;
 use crate::error::{Error, Result};
 use crate::optimize::{self, Cost, Options, Solution};
 use crate::realize;
-use crate::spec::Spec;
+use crate::spec::{OverflowPolicy, Spec};
 use crate::verify::{self, VerificationReport, VerifyOptions};
 use serde::Serialize;
 
@@ -95,11 +95,36 @@ fn parallel_map<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Ve
 pub type Progress<'a> = &'a mut dyn FnMut(usize, usize, &str);
 
 /// Verification options for a solution: the analytic bound joins the checks.
-fn verify_options(sol: &Solution) -> VerifyOptions {
+///
+/// Under `overflow = "saturate"` the analytic bound holds only while nothing saturates, so
+/// it is checked on the stimuli that saw no overflow event (see [`saturating_bound_check`]).
+fn verify_options(sol: &Solution, policy: OverflowPolicy) -> VerifyOptions {
+    let bound = sol.analysis.outputs.iter().map(|o| o.bound_max).collect();
     VerifyOptions {
-        bound_max: Some(sol.analysis.outputs.iter().map(|o| o.bound_max).collect()),
+        bound_max: (policy == OverflowPolicy::Never).then_some(bound),
         ..VerifyOptions::default()
     }
+}
+
+/// The bound check of a saturating design: every stimulus run without an overflow event
+/// stays within the analytic bound.
+fn saturating_bound_check(sol: &Solution, report: &VerificationReport) -> Vec<String> {
+    let mut v = Vec::new();
+    for r in report
+        .stimuli
+        .iter()
+        .filter(|r| r.measurement.overflow_events == 0)
+    {
+        for (o, e) in sol.analysis.outputs.iter().zip(&r.measurement.outputs) {
+            if !(e.max_abs <= o.bound_max) {
+                v.push(format!(
+                    "output `{}`: measured error {:.3e} (stimulus `{}`, no saturation) exceeds the analytic bound {:.3e}: the bound is wrong",
+                    o.name, e.max_abs, r.name, o.bound_max
+                ));
+            }
+        }
+    }
+    v
 }
 
 /// Runs the whole design flow. Errors: bad spec (located), or `Error::Impossible` when no
@@ -238,10 +263,13 @@ pub fn design(spec: &Spec, reference: &FloatReference, progress: Progress) -> Re
                         "internal: the lowered design is not a valid datapath: {e}"
                     ))
                 })?;
-            let vo = verify_options(&sol);
+            let vo = verify_options(&sol, spec.budget.overflow);
             let (stimuli, _) = verify::suite(&sol.design, &ns, &vo);
             let report = verify::verify(&sol.design, &reference.ss, &ns, &vo)?;
-            let violations = report.check(&spec.budget);
+            let mut violations = report.check(&spec.budget);
+            if spec.budget.overflow == OverflowPolicy::Saturate {
+                violations.extend(saturating_bound_check(&sol, &report));
+            }
             let outcome = Outcome {
                 datapath: dp.clone(),
                 solution: sol.clone(),

@@ -321,6 +321,14 @@ fn cost_row(s: &mut String, what: &str, c: &CostReport) {
     );
 }
 
+fn spec_saturates(o: &Outcome) -> bool {
+    o.solution
+        .design
+        .sums
+        .iter()
+        .any(|s| s.overflow == qforge_model::Overflow::Saturate)
+}
+
 /// `report.md`: a readable summary.
 pub fn markdown(r: &Report, o: &Outcome) -> String {
     let d = &o.solution.design;
@@ -398,6 +406,12 @@ pub fn markdown(r: &Report, o: &Outcome) -> String {
         );
     }
     let _ = writeln!(s, "\nRMS from uniform full-range inputs over {} samples; maximum over every stimulus below. Saturation/overflow events in verification: {}.", o.verification.summary.noise_samples, r.saturation_events);
+    if spec_saturates(o) {
+        let _ = writeln!(
+            s,
+            "\nThis design saturates (overflow = \"saturate\", L2 scaling): the bound holds for inputs that saturate nothing; the measured maximum includes saturating runs."
+        );
+    }
     let _ = writeln!(
         s,
         "\n## Poles\n\nLargest radius: float {:.9}, quantized {:.9}{}.",

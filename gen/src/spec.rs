@@ -293,7 +293,21 @@ pub fn load(path: &Path) -> Result<Spec> {
 /// Parses and validates spec text; `path` names the file in diagnostics and its extension
 /// picks the syntax (`.json` is JSON, anything else TOML).
 pub fn parse(text: &str, path: &Path) -> Result<Spec> {
-    read::parse(text, path)
+    let spec = read::parse(text, path)?;
+    check_consistency(&spec)?;
+    Ok(spec)
+}
+
+/// Rules that tie several fields together.
+fn check_consistency(spec: &Spec) -> Result<()> {
+    if spec.budget.overflow == OverflowPolicy::Saturate && spec.budget.output_error_max.is_some() {
+        return Err(spec.error(
+            "budget.output_error_max",
+            "a guaranteed maximum error needs overflow = \"never\": the error of a saturating value is not bounded by the analysis",
+            Some("set overflow = \"never\" (L1 scaling, nothing overflows) or drop output_error_max"),
+        ));
+    }
+    Ok(())
 }
 
 #[cfg(test)]
