@@ -65,6 +65,11 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Run every backend (Icarus, Verilator, GHDL, gcc/clang) on every vector of a design folder and compare with the bit-true model.
+    Verify {
+        /// A design folder written by `qforge design`.
+        dir: PathBuf,
+    },
     /// Measure the bit-true model's speed on N samples of full-range noise (no file I/O timed).
     Bench {
         /// A design folder written by `qforge design`.
@@ -198,6 +203,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
         }
         Command::Design { spec, out, quiet } => design(&spec, &out, quiet),
         Command::Bench { dir, samples, json } => bench(&dir, samples, json),
+        Command::Verify { dir } => verify(&dir),
     }
 }
 
@@ -253,6 +259,43 @@ fn design(spec: &Path, out: &Path, quiet: bool) -> Result<ExitCode> {
             spec.display(),
             out.display(),
             report.violations.join("; ")
+        )))
+    }
+}
+
+fn verify(dir: &Path) -> Result<ExitCode> {
+    use qforge_gen::cosim::all;
+    let d = qforge_gen::simulate::load_design(dir)?;
+    let v = all::verify_dir(dir, &d)?;
+    for r in &v.results {
+        println!("{}", all::line(r));
+    }
+    if v.lint_warnings.is_empty() {
+        println!("PASS verilator-lint     -Wall: no warnings");
+    }
+    for w in &v.lint_warnings {
+        println!("FAIL verilator-lint     {w}");
+    }
+    if let Some(s) = &v.synthesis_generic {
+        println!("PASS yosys              synth + check -assert: {} cells, {} multipliers", s.cells, s.multipliers);
+    }
+    if let Some(a) = &v.arm_size {
+        println!("PASS arm-none-eabi-gcc  Cortex-M4 -O2: text {} B, data {} B, bss {} B", a.text, a.data, a.bss);
+    }
+    for n in &v.notes {
+        println!("note: {n}");
+    }
+    all::update_report(dir, &v)?;
+    let failed = v.results.iter().filter(|r| !matches!(r.verdict, qforge_gen::cosim::Verdict::Pass { .. })).count();
+    if v.passed() {
+        println!("{}: every backend matched the bit-true model on every sample ({} runs)", d.name, v.results.len());
+        Ok(ExitCode::SUCCESS)
+    } else {
+        Err(Error::CheckFailed(format!(
+            "{}: {failed} of {} co-simulation runs differ from the bit-true model, {} lint warnings",
+            d.name,
+            v.results.len(),
+            v.lint_warnings.len()
         )))
     }
 }

@@ -6,6 +6,7 @@ use crate::error::{Error, Result};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+pub mod all;
 pub mod c;
 pub mod verilog;
 pub mod vhdl;
