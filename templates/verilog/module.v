@@ -1,0 +1,66 @@
+{% for l in header -%}
+// {{ l }}
+{% endfor -%}
+//
+// Parallel datapath: one input sample per clock (en), outputs and the next state loaded
+// at the accepting edge (latency 1). Every width below is fixed by the design; they are
+// localparams on purpose (a parameter override would break the match with the model).
+`default_nettype none
+
+module {{ name }} (
+{%- for p in ports %}
+    {{ p.decl }}{% if !loop.last %},{% endif %}  // {{ p.comment }}
+{%- endfor %}
+);
+
+    // ---- widths of ports, states and signals ----
+{%- for w in widths %}
+    {{ w.decl }}  // {{ w.comment }}
+{%- endfor %}
+
+    // ---- coefficients (raw codes; value = raw * 2^-frac) ----
+{%- for c in coefs %}
+    {{ c.decl }}  // {{ c.comment }}
+{%- endfor %}
+
+    // ---- state registers ----
+{%- for r in regs %}
+    {{ r.code }}  // {{ r.comment }}
+{%- endfor %}
+{% for s in sums %}
+    // ---- {% for h in s.heading %}{% if !loop.first %}
+    //      {% endif %}{{ h }}{% endfor %}
+{%- for p in s.params %}
+    {{ p.decl }}  // {{ p.comment }}
+{%- endfor %}
+{%- for w in s.wires %}
+    {{ w.code }}  // {{ w.comment }}
+{%- endfor %}
+{% endfor %}
+    // ---- registers: reset, then one sample per accepting edge ----
+    always @(posedge clk) begin
+        if (rst) begin
+{%- for r in resets %}
+            {{ r }}
+{%- endfor %}
+            valid <= 1'b0;
+        end else begin
+            valid <= en;
+            if (en) begin
+{%- for l in loads %}
+                {{ l }}
+{%- endfor %}
+            end
+        end
+    end
+{%- match unused %}{% when Some with (bits) %}
+
+    // Bits the arithmetic discards by design (wrapped high bits, operands no sum reads).
+    // verilator lint_off UNUSEDSIGNAL
+    wire unused = &{{ bits }};
+    // verilator lint_on UNUSEDSIGNAL
+{%- when None %}{% endmatch %}
+
+endmodule
+
+`default_nettype wire

@@ -1,0 +1,138 @@
+{% for l in header -%}
+// {{ l }}
+{% endfor -%}
+//
+// Test bench of {{ name }} for Icarus Verilog and Verilator (--timing).
+// +list=<file>: one stimulus per line, `<in.csv> <out.csv> <mode>` (mode 0: en held high,
+// 1: gaps of 0..3 idle clocks between samples, deterministic). For each: reset, feed every
+// input row (raw codes, header line skipped), write one output row per valid (with the
+// header), and check that valid comes exactly LATENCY clocks after each accepted sample
+// and that the outputs hold between valids. Errors are printed as `TBERR <index> ...`.
+`default_nettype none
+
+module tb_{{ name }};
+    localparam integer LATENCY = {{ latency }};
+    localparam integer N_IN = {{ n_inputs }};
+
+    reg clk = 1'b0;
+    reg rst = 1'b1;
+    reg en = 1'b0;
+{%- for p in ports %}
+    {{ p.decl }}
+{%- endfor %}
+    wire valid;
+
+    {{ name }} dut (
+        .clk(clk), .rst(rst), .en(en),
+{%- for p in ports %}
+        {{ p.conn }},
+{%- endfor %}
+        .valid(valid)
+    );
+
+    always #5 clk = ~clk;
+
+    // ---- monitor: samples on every rising edge (values from before the edge) ----
+    integer fo = 0;
+    integer stim = 0;
+    integer errors = 0;
+    reg armed = 1'b0;
+    reg rst_d = 1'b1;
+    reg [{{ latency_msb }}:0] hist = 0;  // hist[k]: a sample was accepted k+1 edges ago
+    reg [{{ out_bits - 1 }}:0] last_out = 0;
+    always @(posedge clk) begin
+        if (armed) begin
+            if (valid !== hist[LATENCY-1]) begin
+                $display("TBERR %0d valid=%b at edge %0t, expected %b (latency %0d)", stim, valid, $time, hist[LATENCY-1], LATENCY);
+                errors = errors + 1;
+            end
+            if (!valid && !rst_d && {{ out_concat }} !== last_out) begin
+                $display("TBERR %0d outputs changed without valid at %0t", stim, $time);
+                errors = errors + 1;
+            end
+            if (valid) begin
+                $fwrite(fo, "{{ out_format }}", {{ out_args }});
+            end
+        end
+        last_out <= {{ out_concat }};
+        rst_d <= rst;
+        hist <= {hist[LATENCY-1:0], en & ~rst};
+    end
+
+    // ---- driver: changes inputs on falling edges ----
+    reg [8*1024-1:0] list_name;
+    reg [8*1024-1:0] in_name;
+    reg [8*1024-1:0] out_name;
+    reg [8*4096-1:0] line;
+    integer list_fd, in_fd, mode, r, n_rows, gap;
+    reg [31:0] seed;
+{%- for l in reads %}
+    {{ l }}
+{%- endfor %}
+
+    initial begin
+{%- for z in zeros %}
+        {{ z }}
+{%- endfor %}
+        if (!$value$plusargs("list=%s", list_name)) begin
+            $display("TBERR -1 no +list=<file>");
+            $finish;
+        end
+        list_fd = $fopen(list_name, "r");
+        if (list_fd == 0) begin
+            $display("TBERR -1 cannot open the stimulus list");
+            $finish;
+        end
+        r = $fscanf(list_fd, "%s %s %d\n", in_name, out_name, mode);
+        while (r == 3) begin
+            in_fd = $fopen(in_name, "r");
+            fo = $fopen(out_name, "w");
+            if (in_fd == 0 || fo == 0) begin
+                $display("TBERR %0d cannot open the stimulus files", stim);
+                $finish;
+            end
+            $fwrite(fo, "{{ out_header }}");
+            r = $fgets(line, in_fd);
+            seed = 32'h2545f491;
+            @(negedge clk);
+            rst = 1'b1;
+            en = 1'b0;
+            @(negedge clk);
+            @(negedge clk);
+            rst = 1'b0;
+            armed = 1'b1;
+            n_rows = 0;
+            r = $fscanf(in_fd, "{{ row_format }}", {{ row_args }});
+            while (r == N_IN) begin
+                if (mode != 0) begin
+                    seed = seed * 32'd1103515245 + 32'd12345;
+                    en = 1'b0;
+{%- for g in garbles %}
+                    {{ g }}
+{%- endfor %}
+                    gap = {30'd0, seed[17:16]};
+                    repeat (gap) @(negedge clk);
+                end
+{%- for a in applies %}
+                {{ a }}
+{%- endfor %}
+                en = 1'b1;
+                @(negedge clk);
+                n_rows = n_rows + 1;
+                r = $fscanf(in_fd, "{{ row_format }}", {{ row_args }});
+            end
+            en = 1'b0;
+            repeat (LATENCY + 2) @(negedge clk);
+            $fclose(in_fd);
+            $fclose(fo);
+            fo = 0;
+            stim = stim + 1;
+            r = $fscanf(list_fd, "%s %s %d\n", in_name, out_name, mode);
+        end
+        $fclose(list_fd);
+        $display("TBDONE %0d stimuli, %0d errors", stim, errors);
+        $finish;
+    end
+endmodule
+
+`default_nettype wire
