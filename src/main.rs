@@ -277,18 +277,32 @@ fn verify(dir: &Path) -> Result<ExitCode> {
         println!("FAIL verilator-lint     {w}");
     }
     if let Some(s) = &v.synthesis_generic {
-        println!("PASS yosys              synth + check -assert: {} cells, {} multipliers", s.cells, s.multipliers);
+        println!(
+            "PASS yosys              synth + check -assert: {} cells, {} multipliers",
+            s.cells, s.multipliers
+        );
     }
     if let Some(a) = &v.arm_size {
-        println!("PASS arm-none-eabi-gcc  Cortex-M4 -O2: text {} B, data {} B, bss {} B", a.text, a.data, a.bss);
+        println!(
+            "PASS arm-none-eabi-gcc  Cortex-M4 -O2: text {} B, data {} B, bss {} B",
+            a.text, a.data, a.bss
+        );
     }
     for n in &v.notes {
         println!("note: {n}");
     }
     all::update_report(dir, &v)?;
-    let failed = v.results.iter().filter(|r| !matches!(r.verdict, qforge_gen::cosim::Verdict::Pass { .. })).count();
+    let failed = v
+        .results
+        .iter()
+        .filter(|r| !matches!(r.verdict, qforge_gen::cosim::Verdict::Pass { .. }))
+        .count();
     if v.passed() {
-        println!("{}: every backend matched the bit-true model on every sample ({} runs)", d.name, v.results.len());
+        println!(
+            "{}: every backend matched the bit-true model on every sample ({} runs)",
+            d.name,
+            v.results.len()
+        );
         Ok(ExitCode::SUCCESS)
     } else {
         Err(Error::CheckFailed(format!(

@@ -304,7 +304,11 @@ fn corner_designs() -> Vec<Design> {
         let mut d = base(
             "corner_shift",
             vec![port("a", "s12.20")],
-            vec![port("fine", "s16.24"), port("wrapped", "s5.8"), port("flo", "s6.10")],
+            vec![
+                port("fine", "s16.24"),
+                port("wrapped", "s5.8"),
+                port("flo", "s6.10"),
+            ],
             vec![reg("x", "s10.12")],
         );
         d.coefficients = vec![coef("k", -7, "s4.9"), coef("h", 5, "s4.2")];
@@ -332,7 +336,10 @@ fn corner_designs() -> Vec<Design> {
         let flo = sum(
             &d,
             Target::Output(2),
-            vec![term(Some(0), Operand::Input(0)), term(None, Operand::State(0))],
+            vec![
+                term(Some(0), Operand::Input(0)),
+                term(None, Operand::State(0)),
+            ],
             29,
             Rounding::Floor,
             Overflow::Saturate,
@@ -386,7 +393,10 @@ fn corner_designs() -> Vec<Design> {
         let w2 = sum(
             &d,
             Target::Signal(1),
-            vec![term(Some(3), Operand::Signal(0)), term(None, Operand::State(1))],
+            vec![
+                term(Some(3), Operand::Signal(0)),
+                term(None, Operand::State(1)),
+            ],
             8,
             Rounding::Floor,
             Overflow::Saturate,
@@ -413,7 +423,10 @@ fn corner_designs() -> Vec<Design> {
         let x1 = sum(
             &d,
             Target::State(0),
-            vec![term(None, Operand::Signal(1)), term(Some(0), Operand::State(0))],
+            vec![
+                term(None, Operand::Signal(1)),
+                term(Some(0), Operand::State(0)),
+            ],
             22,
             Rounding::Nearest,
             Overflow::Wrap,
@@ -461,7 +474,10 @@ fn corner_designs() -> Vec<Design> {
         let z = sum(
             &d,
             Target::Output(1),
-            vec![term(Some(2), Operand::Input(1)), term(None, Operand::Input(0))],
+            vec![
+                term(Some(2), Operand::Input(1)),
+                term(None, Operand::Input(0)),
+            ],
             70,
             Rounding::Floor,
             Overflow::Saturate,

@@ -26,7 +26,9 @@ pub struct VerifyAll {
 impl VerifyAll {
     /// Whether every backend matched every sample, the lint is clean and synthesis passed.
     pub fn passed(&self) -> bool {
-        self.results.iter().all(|r| matches!(r.verdict, Verdict::Pass { .. }))
+        self.results
+            .iter()
+            .all(|r| matches!(r.verdict, Verdict::Pass { .. }))
             && self.lint_warnings.is_empty()
             && self.synthesis_generic.is_some()
     }
@@ -38,11 +40,19 @@ pub fn stimuli(dir: &Path) -> Result<Vec<String>> {
     let rd = std::fs::read_dir(&vdir).map_err(|e| Error::io(&vdir, e))?;
     let mut v: Vec<String> = rd
         .filter_map(|e| e.ok())
-        .filter_map(|e| e.file_name().to_str().and_then(|n| n.strip_suffix(".in.csv")).map(str::to_string))
+        .filter_map(|e| {
+            e.file_name()
+                .to_str()
+                .and_then(|n| n.strip_suffix(".in.csv"))
+                .map(str::to_string)
+        })
         .collect();
     v.sort();
     if v.is_empty() {
-        return Err(Error::Usage(format!("{}: no vectors (*.in.csv); regenerate the folder with `qforge design SPEC --out DIR`", vdir.display())));
+        return Err(Error::Usage(format!(
+            "{}: no vectors (*.in.csv); regenerate the folder with `qforge design SPEC --out DIR`",
+            vdir.display()
+        )));
     }
     Ok(v)
 }
@@ -67,23 +77,39 @@ pub fn verify_dir(dir: &Path, design: &Design) -> Result<VerifyAll> {
     let lint_warnings = super::verilog::lint_verilator(dir, design)?;
     let synthesis_generic = Some(super::verilog::synth_yosys(dir, design)?);
     let arm_size = super::c::cross_size_arm(dir, design)?;
-    Ok(VerifyAll { results, lint_warnings, synthesis_generic, arm_size, notes: super::c::notes() })
+    Ok(VerifyAll {
+        results,
+        lint_warnings,
+        synthesis_generic,
+        arm_size,
+        notes: super::c::notes(),
+    })
 }
 
 /// Adds the synthesis figures and the ARM code size to `dir/report.json`.
 pub fn update_report(dir: &Path, v: &VerifyAll) -> Result<()> {
     let path = dir.join("report.json");
     let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
-    let mut r: serde_json::Value = serde_json::from_str(&text).map_err(|e| Error::Usage(format!("{}: not JSON: {e}", path.display())))?;
+    let mut r: serde_json::Value = serde_json::from_str(&text)
+        .map_err(|e| Error::Usage(format!("{}: not JSON: {e}", path.display())))?;
     if let Some(obj) = r.as_object_mut() {
         if let Some(s) = &v.synthesis_generic {
-            let synth = obj.entry("synthesis").or_insert_with(|| serde_json::json!({}));
+            let synth = obj
+                .entry("synthesis")
+                .or_insert_with(|| serde_json::json!({}));
             synth["generic"] = serde_json::to_value(s).unwrap_or_default();
         }
         if let Some(a) = &v.arm_size {
-            obj.insert("c_cortex_m4_size".into(), serde_json::to_value(a).unwrap_or_default());
+            obj.insert(
+                "c_cortex_m4_size".into(),
+                serde_json::to_value(a).unwrap_or_default(),
+            );
         }
-        let passed = v.results.iter().filter(|r| matches!(r.verdict, Verdict::Pass { .. })).count();
+        let passed = v
+            .results
+            .iter()
+            .filter(|r| matches!(r.verdict, Verdict::Pass { .. }))
+            .count();
         obj.insert(
             "cosimulation".into(),
             serde_json::json!({ "runs": v.results.len(), "passed": passed, "lint_warnings": v.lint_warnings.len(), "notes": v.notes }),
@@ -97,10 +123,23 @@ pub fn update_report(dir: &Path, v: &VerifyAll) -> Result<()> {
 /// One printable line per result.
 pub fn line(r: &BackendResult) -> String {
     match &r.verdict {
-        Verdict::Pass { samples } => format!("PASS {:<16} {:<28} {samples} samples", r.backend, r.stimulus),
-        Verdict::Mismatch { sample, port, expected, got } => {
-            format!("FAIL {:<16} {:<28} sample {sample}, port {port}: expected {expected}, got {got}", r.backend, r.stimulus)
+        Verdict::Pass { samples } => format!(
+            "PASS {:<16} {:<28} {samples} samples",
+            r.backend, r.stimulus
+        ),
+        Verdict::Mismatch {
+            sample,
+            port,
+            expected,
+            got,
+        } => {
+            format!(
+                "FAIL {:<16} {:<28} sample {sample}, port {port}: expected {expected}, got {got}",
+                r.backend, r.stimulus
+            )
         }
-        Verdict::Failed { message } => format!("FAIL {:<16} {:<28} {message}", r.backend, r.stimulus),
+        Verdict::Failed { message } => {
+            format!("FAIL {:<16} {:<28} {message}", r.backend, r.stimulus)
+        }
     }
 }

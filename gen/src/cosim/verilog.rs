@@ -79,7 +79,13 @@ fn plan(dir: &Path, design: &Design, stimuli: &[String], work: &Path) -> Result<
                 EnMode::Gaps => 1,
             };
             text.push_str(&format!("{local} {out} {m}\n"));
-            runs.push((stim.clone(), mode, expected.clone(), work.join(out), problem.clone()));
+            runs.push((
+                stim.clone(),
+                mode,
+                expected.clone(),
+                work.join(out),
+                problem.clone(),
+            ));
         }
     }
     let list = work.join("stimuli.list");
@@ -231,7 +237,10 @@ pub fn lint_verilator(dir: &Path, design: &Design) -> Result<Vec<String>> {
         .map(str::to_string)
         .collect();
     if warnings.is_empty() && !out.status.success() {
-        warnings.push(format!("verilator --lint-only failed ({}): {text}", out.status));
+        warnings.push(format!(
+            "verilator --lint-only failed ({}): {text}",
+            out.status
+        ));
     }
     Ok(warnings)
 }

@@ -155,9 +155,8 @@ pub fn emit(design: &Design, header: &Header) -> Result<Vec<Emitted>> {
 const C_KEYWORDS: &[&str] = &[
     "auto", "break", "case", "char", "const", "continue", "default", "do", "double", "else",
     "enum", "extern", "float", "for", "goto", "if", "inline", "int", "long", "register",
-    "restrict", "return", "short", "signed", "sizeof", "static", "struct", "switch",
-    "typedef", "union", "unsigned", "void", "volatile", "while", "bool", "true", "false",
-    "in", "out", "s",
+    "restrict", "return", "short", "signed", "sizeof", "static", "struct", "switch", "typedef",
+    "union", "unsigned", "void", "volatile", "while", "bool", "true", "false", "in", "out", "s",
 ];
 
 /// A C identifier from a design name: non-alphanumerics become `_`; a leading digit or a
@@ -560,7 +559,12 @@ fn sum_view(
     signal_ident: &[String],
     flags: &mut Helpers,
 ) -> Result<SumView> {
-    let bad = || Error::Usage(format!("design `{}`: sum {si} has a bad index", design.name));
+    let bad = || {
+        Error::Usage(format!(
+            "design `{}`: sum {si} has a bad index",
+            design.name
+        ))
+    };
     let tf = design.target_format(s.target).ok_or_else(bad)?;
     let (target_desc, dest, acc) = match s.target {
         Target::Output(i) => {
@@ -799,7 +803,10 @@ fn sum_view(
             let pt = format!("{}_port_t", ident(&design.name));
             format!("{dest} = ({pt}){q};")
         }
-        Target::State(i) => format!("const {} {dest} = ({}){q};", states[i].ctype, states[i].ctype),
+        Target::State(i) => format!(
+            "const {} {dest} = ({}){q};",
+            states[i].ctype, states[i].ctype
+        ),
         Target::Signal(i) => {
             let ct = ctype(design.signals[i].format);
             format!("const {ct} {dest} = ({ct}){q};")

@@ -220,14 +220,77 @@ impl Names {
 
 /// Verilog-2001 / SystemVerilog keywords a spec name could plausibly hit.
 const KEYWORDS: &[&str] = &[
-    "always", "and", "assign", "begin", "bit", "buf", "byte", "case", "casex", "casez", "cell",
-    "config", "default", "defparam", "design", "disable", "do", "edge", "else", "end",
-    "endcase", "endfunction", "endgenerate", "endmodule", "endtask", "event", "for", "force",
-    "forever", "fork", "function", "generate", "genvar", "if", "initial", "inout", "input",
-    "int", "integer", "join", "library", "localparam", "logic", "longint", "module", "nand",
-    "negedge", "nor", "not", "or", "output", "parameter", "posedge", "real", "reg", "repeat",
-    "shortint", "signed", "string", "supply0", "supply1", "table", "task", "time", "tri",
-    "unsigned", "wait", "while", "wire", "xnor", "xor",
+    "always",
+    "and",
+    "assign",
+    "begin",
+    "bit",
+    "buf",
+    "byte",
+    "case",
+    "casex",
+    "casez",
+    "cell",
+    "config",
+    "default",
+    "defparam",
+    "design",
+    "disable",
+    "do",
+    "edge",
+    "else",
+    "end",
+    "endcase",
+    "endfunction",
+    "endgenerate",
+    "endmodule",
+    "endtask",
+    "event",
+    "for",
+    "force",
+    "forever",
+    "fork",
+    "function",
+    "generate",
+    "genvar",
+    "if",
+    "initial",
+    "inout",
+    "input",
+    "int",
+    "integer",
+    "join",
+    "library",
+    "localparam",
+    "logic",
+    "longint",
+    "module",
+    "nand",
+    "negedge",
+    "nor",
+    "not",
+    "or",
+    "output",
+    "parameter",
+    "posedge",
+    "real",
+    "reg",
+    "repeat",
+    "shortint",
+    "signed",
+    "string",
+    "supply0",
+    "supply1",
+    "table",
+    "task",
+    "time",
+    "tri",
+    "unsigned",
+    "wait",
+    "while",
+    "wire",
+    "xnor",
+    "xor",
 ];
 
 fn is_identifier(s: &str) -> bool {
@@ -417,7 +480,11 @@ fn module_view(d: &Design, header: &Header) -> Result<ModuleView> {
         let (tag, target_name, kind) = match s.target {
             Target::Output(i) => (out_ids[i].0.clone(), d.outputs[i].name.clone(), "output"),
             Target::State(i) => (d.states[i].name.clone(), d.states[i].name.clone(), "state"),
-            Target::Signal(i) => (d.signals[i].name.clone(), d.signals[i].name.clone(), "signal"),
+            Target::Signal(i) => (
+                d.signals[i].name.clone(),
+                d.signals[i].name.clone(),
+                "signal",
+            ),
         };
         let aw = s.acc_width;
         let w_acc = names.take(format!("W_ACC_{}", up(&tag)))?;
@@ -508,7 +575,11 @@ fn module_view(d: &Design, header: &Header) -> Result<ModuleView> {
                 code: format!("wire signed {} {a} = {expr};", range(&w_acc)),
                 comment: format!(
                     "{what}, frac {term_frac}, {}aligned to the accumulator LSB 2^-{}{}",
-                    if src_signed { "sign-extended, " } else { "zero-extended, " },
+                    if src_signed {
+                        "sign-extended, "
+                    } else {
+                        "zero-extended, "
+                    },
                     s.acc_frac,
                     if lshift > 0 {
                         format!(" (<< {lshift})")
@@ -550,8 +621,7 @@ fn module_view(d: &Design, header: &Header) -> Result<ModuleView> {
                 let rnd = names.take(format!("rnd_{tag}"))?;
                 wires.push(Line {
                     code: format!("wire signed {} {rnd} = {acc} + {half};", range(&w_acc)),
-                    comment: "round half up; the accumulator width includes this constant"
-                        .into(),
+                    comment: "round half up; the accumulator width includes this constant".into(),
                 });
                 rnd
             } else {
@@ -570,7 +640,9 @@ fn module_view(d: &Design, header: &Header) -> Result<ModuleView> {
                     "wire signed [{}:0] {q} = {{{acc}, {{{l}{{1'b0}}}}}};",
                     aw + l - 1
                 ),
-                comment: format!("exact left shift by {l}: the target is finer than the accumulator"),
+                comment: format!(
+                    "exact left shift by {l}: the target is finer than the accumulator"
+                ),
             });
             (q, aw + l)
         } else {
@@ -578,7 +650,10 @@ fn module_view(d: &Design, header: &Header) -> Result<ModuleView> {
         };
         let w = tf.word;
         let (final_id, w_t) = match s.target {
-            Target::Signal(i) => (vals_sig[i].ident.clone(), format!("W_{}", up(&vals_sig[i].ident))),
+            Target::Signal(i) => (
+                vals_sig[i].ident.clone(),
+                format!("W_{}", up(&vals_sig[i].ident)),
+            ),
             Target::State(i) => (
                 names.take(format!("{tag}_next"))?,
                 format!("W_{}", up(&vals_state[i].ident)),
@@ -596,11 +671,20 @@ fn module_view(d: &Design, header: &Header) -> Result<ModuleView> {
                     let qmax = names.take(format!("QMAX_{}", up(&tag)))?;
                     let max = names.take(format!("MAX_{}", up(&tag)))?;
                     params.push(Param {
-                        decl: format!("localparam signed [{}:0] {qmax} = {};", qw - 1, lit(qw, tf.max_raw(), true)),
+                        decl: format!(
+                            "localparam signed [{}:0] {qmax} = {};",
+                            qw - 1,
+                            lit(qw, tf.max_raw(), true)
+                        ),
                         comment: format!("largest {tf} code, at the quantized width"),
                     });
                     params.push(Param {
-                        decl: format!("localparam {}{} {max} = {};", sgn(tf), range(&w_t), lit(w, tf.max_raw(), tf.signed)),
+                        decl: format!(
+                            "localparam {}{} {max} = {};",
+                            sgn(tf),
+                            range(&w_t),
+                            lit(w, tf.max_raw(), tf.signed)
+                        ),
                         comment: format!("largest {tf} code"),
                     });
                     e.push_str(&format!("({q} > {qmax}) ? {max} : "));
@@ -609,11 +693,20 @@ fn module_view(d: &Design, header: &Header) -> Result<ModuleView> {
                     let qmin = names.take(format!("QMIN_{}", up(&tag)))?;
                     let min = names.take(format!("MIN_{}", up(&tag)))?;
                     params.push(Param {
-                        decl: format!("localparam signed [{}:0] {qmin} = {};", qw - 1, lit(qw, tf.min_raw(), true)),
+                        decl: format!(
+                            "localparam signed [{}:0] {qmin} = {};",
+                            qw - 1,
+                            lit(qw, tf.min_raw(), true)
+                        ),
                         comment: format!("smallest {tf} code, at the quantized width"),
                     });
                     params.push(Param {
-                        decl: format!("localparam {}{} {min} = {};", sgn(tf), range(&w_t), lit(w, tf.min_raw(), tf.signed)),
+                        decl: format!(
+                            "localparam {}{} {min} = {};",
+                            sgn(tf),
+                            range(&w_t),
+                            lit(w, tf.min_raw(), tf.signed)
+                        ),
                         comment: format!("smallest {tf} code"),
                     });
                     e.push_str(&format!("({q} < {qmin}) ? {min} : "));
