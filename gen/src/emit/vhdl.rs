@@ -207,7 +207,11 @@ pub fn signed_literal(v: i128, width: u32) -> String {
                 n |= bit(i) << b;
             }
         }
-        hex.push(char::from_digit(n, 16).expect("a hex digit").to_ascii_uppercase());
+        hex.push(
+            char::from_digit(n, 16)
+                .expect("a hex digit")
+                .to_ascii_uppercase(),
+        );
     }
     format!("signed'({width}X\"{hex}\")")
 }
@@ -259,7 +263,11 @@ fn entity_view(d: &Design, header: &Header) -> Result<EntityView> {
     let port = |prefix: &str, p: &qforge_model::Port| PortView {
         name: format!("{prefix}_{}", p.name),
         vtype: vtype(p.format),
-        wconst: format!("W_{}_{}", prefix.to_ascii_uppercase(), p.name.to_ascii_uppercase()),
+        wconst: format!(
+            "W_{}_{}",
+            prefix.to_ascii_uppercase(),
+            p.name.to_ascii_uppercase()
+        ),
         width: p.format.word,
         hi: p.format.word - 1,
         comment: format!("{} `{}`, {} (raw code)", prefix, p.name, p.format),
@@ -706,7 +714,10 @@ mod tests {
     fn literals() {
         assert_eq!(signed_literal(-5, 8), "to_signed(-5, 8)");
         assert_eq!(signed_literal(1 << 40, 42), "signed'(42X\"10000000000\")");
-        assert_eq!(signed_literal(-1i128 << 40, 42), "signed'(42X\"30000000000\")");
+        assert_eq!(
+            signed_literal(-1i128 << 40, 42),
+            "signed'(42X\"30000000000\")"
+        );
         assert_eq!(
             signed_literal(i128::from(i64::MIN), 64),
             "signed'(64X\"8000000000000000\")"
