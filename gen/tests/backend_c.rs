@@ -67,15 +67,14 @@ fn check_arm(what: &str, dir: &Path, design: &Design) {
 
 fn example(name: &str) {
     let t0 = Instant::now();
-    let spec_path = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../examples"))
-        .join(format!("{name}.toml"));
+    let spec_path =
+        Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../examples")).join(format!("{name}.toml"));
     let (spec, reference) = qforge_gen::load_reference(&spec_path).unwrap();
     let outcome = qforge_gen::flow::design(&spec, &reference, &mut |_, _, _| {}).unwrap();
     let report = qforge_gen::report::build(&spec, &outcome);
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join(name);
-    qforge_gen::report::write_dir(&dir, &spec, &outcome, &report, "qforge design (test)")
-        .unwrap();
+    qforge_gen::report::write_dir(&dir, &spec, &outcome, &report, "qforge design (test)").unwrap();
     let t1 = Instant::now();
     let design = &outcome.solution.design;
     let stims = stimuli_of(&dir);
@@ -293,7 +292,14 @@ fn corner_unsigned_negative_frac_frac_beyond_word() {
         Sat,
         0,
     );
-    b.sum(Target::Output(2), &[(None, I(0)), (None, I(0))], None, Floor, Wrap, 0);
+    b.sum(
+        Target::Output(2),
+        &[(None, I(0)), (None, I(0))],
+        None,
+        Floor,
+        Wrap,
+        0,
+    );
     b.sum(
         Target::State(x),
         &[(c2, S(x)), (c2, I(0))],
@@ -303,7 +309,10 @@ fn corner_unsigned_negative_frac_frac_beyond_word() {
         1,
     );
     let ov = check_design(&b.build());
-    assert!(ov[1] > 0 && ov[2] > 0, "saturation and wrap must fire: {ov:?}");
+    assert!(
+        ov[1] > 0 && ov[2] > 0,
+        "saturation and wrap must fire: {ov:?}"
+    );
 }
 
 #[test]
@@ -323,14 +332,38 @@ fn corner_left_shift_quantization() {
         ],
     );
     let c = b.coef(3, Format::s(3, 0));
-    b.sum(Target::Output(0), &[(c, I(0)), (None, I(1))], None, Floor, Sat, 0);
-    b.sum(Target::Output(1), &[(c, I(0)), (None, I(1))], None, Floor, Wrap, 0);
+    b.sum(
+        Target::Output(0),
+        &[(c, I(0)), (None, I(1))],
+        None,
+        Floor,
+        Sat,
+        0,
+    );
+    b.sum(
+        Target::Output(1),
+        &[(c, I(0)), (None, I(1))],
+        None,
+        Floor,
+        Wrap,
+        0,
+    );
     b.sum(Target::Output(2), &[(c, I(0))], None, Nearest, Sat, 0);
     b.sum(Target::Output(3), &[(c, I(0))], None, Floor, Sat, 0);
     b.sum(Target::Output(4), &[(c, I(0))], None, Floor, Wrap, 0);
-    b.sum(Target::Output(5), &[(c, I(0)), (None, I(1))], None, Nearest, Sat, 0);
+    b.sum(
+        Target::Output(5),
+        &[(c, I(0)), (None, I(1))],
+        None,
+        Nearest,
+        Sat,
+        0,
+    );
     let ov = check_design(&b.build());
-    assert!(ov.iter().all(|&n| n > 0), "every sum overflows somewhere: {ov:?}");
+    assert!(
+        ov.iter().all(|&n| n > 0),
+        "every sum overflows somewhere: {ov:?}"
+    );
 }
 
 #[test]
@@ -357,8 +390,22 @@ fn corner_rounding_negative_values_and_cascade() {
     let xs = b.state("xs", Format::s(8, 0));
     b.sum(Target::Output(0), &[(c, I(0))], None, Floor, Sat, 0);
     b.sum(Target::Output(1), &[(c, I(0))], None, Nearest, Sat, 0);
-    b.sum(Target::Signal(w1), &[(c, I(0)), (h, S(xi))], None, Nearest, Sat, 0);
-    b.sum(Target::Signal(w2), &[(h, G(w1)), (None, G(w1))], None, Floor, Sat, 0);
+    b.sum(
+        Target::Signal(w1),
+        &[(c, I(0)), (h, S(xi))],
+        None,
+        Nearest,
+        Sat,
+        0,
+    );
+    b.sum(
+        Target::Signal(w2),
+        &[(h, G(w1)), (None, G(w1))],
+        None,
+        Floor,
+        Sat,
+        0,
+    );
     b.sum(Target::Signal(unused), &[(None, I(0))], None, Floor, Sat, 0);
     b.sum(
         Target::Output(2),
@@ -370,11 +417,28 @@ fn corner_rounding_negative_values_and_cascade() {
     );
     b.sum(Target::Output(3), &[(None, S(xi))], None, Floor, Wrap, 0);
     b.sum(Target::Output(4), &[(None, S(xs))], None, Floor, Sat, 0);
-    b.sum(Target::State(xi), &[(None, S(xi)), (None, I(0))], None, Floor, Wrap, 0);
-    b.sum(Target::State(xs), &[(None, S(xs)), (None, G(w2))], None, Floor, Sat, 0);
+    b.sum(
+        Target::State(xi),
+        &[(None, S(xi)), (None, I(0))],
+        None,
+        Floor,
+        Wrap,
+        0,
+    );
+    b.sum(
+        Target::State(xs),
+        &[(None, S(xs)), (None, G(w2))],
+        None,
+        Floor,
+        Sat,
+        0,
+    );
     let ov = check_design(&b.build());
     assert!(ov[4] > 0, "the signal w_unused saturates: {ov:?}");
-    assert!(ov[8] > 0 && ov[9] > 0, "integrators wrap and saturate: {ov:?}");
+    assert!(
+        ov[8] > 0 && ov[9] > 0,
+        "integrators wrap and saturate: {ov:?}"
+    );
 }
 
 #[test]
@@ -428,7 +492,10 @@ fn corner_wide_accumulator_90_bits() {
         "a ~90-bit accumulator: {widths:?}"
     );
     let ov = check_design(&d);
-    assert!(ov[0] > 0 && ov[2] > 0 && ov[3] > 0, "overflows fire: {ov:?}");
+    assert!(
+        ov[0] > 0 && ov[2] > 0 && ov[3] > 0,
+        "overflows fire: {ov:?}"
+    );
 }
 
 /// A design whose every sum runs in 64 bits (33..64), with nearest on negative values.
@@ -442,9 +509,23 @@ fn corner_64_bit_class() {
     let x = b.state("x", Format::s(30, 28));
     let a = b.coef(-2_000_000_001, Format::s(32, 31));
     let k = b.coef(1_234_567, Format::s(22, 21));
-    b.sum(Target::Output(0), &[(a, S(x)), (k, I(0))], None, Nearest, Sat, 0);
+    b.sum(
+        Target::Output(0),
+        &[(a, S(x)), (k, I(0))],
+        None,
+        Nearest,
+        Sat,
+        0,
+    );
     b.sum(Target::Output(1), &[(a, I(0))], None, Floor, Wrap, 0);
-    b.sum(Target::State(x), &[(a, S(x)), (k, I(0))], None, Nearest, Sat, 0);
+    b.sum(
+        Target::State(x),
+        &[(a, S(x)), (k, I(0))],
+        None,
+        Nearest,
+        Sat,
+        0,
+    );
     let ov = check_design(&b.build());
     eprintln!("corner_mid overflow events {ov:?}");
 }
@@ -461,7 +542,10 @@ fn sabotaged(d: &Design, edit: impl Fn(&str) -> String) -> Vec<BackendResult> {
     let mut files = emit::c::emit(d, &header).unwrap();
     let src = files
         .iter_mut()
-        .find(|f| f.path.extension().is_some_and(|e| e == "c") && !f.path.to_string_lossy().contains("harness"))
+        .find(|f| {
+            f.path.extension().is_some_and(|e| e == "c")
+                && !f.path.to_string_lossy().contains("harness")
+        })
         .unwrap();
     let before = src.contents.clone();
     src.contents = edit(&src.contents);
@@ -472,7 +556,11 @@ fn sabotaged(d: &Design, edit: impl Fn(&str) -> String) -> Vec<BackendResult> {
 }
 
 fn rounding_design() -> Design {
-    let mut b = Builder::new("sabotage", &[("u", Format::s(8, 0))], &[("y", Format::s(8, 0))]);
+    let mut b = Builder::new(
+        "sabotage",
+        &[("u", Format::s(8, 0))],
+        &[("y", Format::s(8, 0))],
+    );
     let c = b.coef(3, Format::s(3, 2));
     b.sum(Target::Output(0), &[(c, I(0))], None, Nearest, Sat, 0);
     b.build()
@@ -482,7 +570,10 @@ fn rounding_design() -> Design {
 fn sabotage_rounding_constant_is_caught() {
     // Drop the round-half-up constant: nearest becomes floor.
     let r = sabotaged(&rounding_design(), |c| {
-        c.replace("= UINT32_C(2); /* + 2^1: round half up */", "= UINT32_C(0);")
+        c.replace(
+            "= UINT32_C(2); /* + 2^1: round half up */",
+            "= UINT32_C(0);",
+        )
     });
     // Noise hits every residue; every build must catch it there.
     let noise: Vec<_> = r.iter().filter(|r| r.stimulus == "noise/held").collect();
@@ -505,7 +596,8 @@ fn sabotage_truncating_shift_is_caught() {
         )
     });
     assert!(
-        r.iter().any(|r| matches!(r.verdict, Verdict::Mismatch { .. })),
+        r.iter()
+            .any(|r| matches!(r.verdict, Verdict::Mismatch { .. })),
         "{r:?}"
     );
 }

@@ -37,6 +37,14 @@ static inline uint64_t qf_mul64(uint64_t a, uint64_t b)
     return (uint64_t)(1u * a * b);
 }
 {%- endif %}
+{%- if v.h.smul32 %}
+
+/* The exact product of two int32_t values (|a * b| <= 2^62: no overflow). */
+static inline int64_t qf_smul32(int32_t a, int32_t b)
+{
+    return (int64_t)a * b;
+}
+{%- endif %}
 {%- if v.h.s64 %}
 
 /* The signed value of a 64-bit two's complement pattern. */
@@ -289,7 +297,7 @@ void {{ v.name }}_step({{ v.name }}_state *s, const {{ v.port_t }} in[{{ v.upper
     const {{ p.ctype }} {{ p.local }} = ({{ p.ctype }})in[{{ p.index }}]; /* {{ p.name }}: {{ p.format }} */
 {%- endfor %}
 {%- for sm in v.sums %}
-
+{{ "" }}
 {%- for c in sm.comment %}
     /* {{ c }} */
 {%- endfor %}

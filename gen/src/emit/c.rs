@@ -155,9 +155,8 @@ pub fn emit(design: &Design, header: &Header) -> Result<Vec<Emitted>> {
 const C_KEYWORDS: &[&str] = &[
     "auto", "break", "case", "char", "const", "continue", "default", "do", "double", "else",
     "enum", "extern", "float", "for", "goto", "if", "inline", "int", "long", "register",
-    "restrict", "return", "short", "signed", "sizeof", "static", "struct", "switch",
-    "typedef", "union", "unsigned", "void", "volatile", "while", "bool", "true", "false",
-    "in", "out", "s",
+    "restrict", "return", "short", "signed", "sizeof", "static", "struct", "switch", "typedef",
+    "union", "unsigned", "void", "volatile", "while", "bool", "true", "false", "in", "out", "s",
 ];
 
 /// A C identifier from a design name: non-alphanumerics become `_`; a leading digit or a
@@ -489,6 +488,7 @@ struct HelperFlags {
     mul32: bool,
     s32: bool,
     mul64: bool,
+    smul32: bool,
     s64: bool,
     asr64: bool,
     sat64: bool,
@@ -514,6 +514,7 @@ impl HelperFlags {
             mul32: h.has("qf_mul32"),
             s32: h.has("qf_s32"),
             mul64: h.has("qf_mul64"),
+            smul32: h.has("qf_smul32"),
             s64: h.has("qf_s64"),
             asr64: h.has("qf_asr64"),
             sat64: h.has("qf_sat64"),
@@ -560,7 +561,12 @@ fn sum_view(
     signal_ident: &[String],
     flags: &mut Helpers,
 ) -> Result<SumView> {
-    let bad = || Error::Usage(format!("design `{}`: sum {si} has a bad index", design.name));
+    let bad = || {
+        Error::Usage(format!(
+            "design `{}`: sum {si} has a bad index",
+            design.name
+        ))
+    };
     let tf = design.target_format(s.target).ok_or_else(bad)?;
     let (target_desc, dest, acc) = match s.target {
         Target::Output(i) => {
@@ -658,7 +664,35 @@ fn sum_view(
             None => (None, "1".to_string()),
         };
         let why = format!("/* {cname} * {opname} ({opf}), << {sh} */");
+        // Both factors in int32_t: their product is exact in int64_t (one SMULL on a
+        // Cortex-M4) instead of a 64 x 64 or two-word multiply.
+        let small = fits_i32(opf)
+            && t.coef.is_none_or(|c| {
+                let r = i128::from(design.coefficients[c].raw);
+                r >= i128::from(i32::MIN) && r <= i128::from(i32::MAX)
+            });
         let line = match class {
+            Class::W64 if small && coef.is_some() => {
+                let k = coef.clone().unwrap_or_default();
+                let p = format!("(uint64_t){}({k}, {opx})", flags.call("qf_smul32"));
+                let p = if sh == 0 { p } else { format!("({p} << {sh})") };
+                format!("{acc} += {p}; {why}")
+            }
+            Class::W128 if small && coef.is_some() => {
+                let k = coef.clone().unwrap_or_default();
+                let p = format!(
+                    "{}({}({k}, {opx}))",
+                    flags.call("qf_i128_from"),
+                    flags.call("qf_smul32")
+                );
+                let p = if sh == 0 {
+                    p
+                } else {
+                    format!("{}({p}, {sh}u)", flags.call("qf_i128_shl"))
+                };
+                let add = flags.call("qf_i128_add");
+                format!("{acc} = {add}({acc}, {p}); {why}")
+            }
             Class::W32 | Class::W64 => {
                 let u = if class == Class::W32 {
                     "uint32_t"
@@ -799,7 +833,10 @@ fn sum_view(
             let pt = format!("{}_port_t", ident(&design.name));
             format!("{dest} = ({pt}){q};")
         }
-        Target::State(i) => format!("const {} {dest} = ({}){q};", states[i].ctype, states[i].ctype),
+        Target::State(i) => format!(
+            "const {} {dest} = ({}){q};",
+            states[i].ctype, states[i].ctype
+        ),
         Target::Signal(i) => {
             let ct = ctype(design.signals[i].format);
             format!("const {ct} {dest} = ({ct}){q};")
