@@ -94,6 +94,7 @@ fn example(name: &str) {
 macro_rules! examples {
     ($($name:ident)*) => {$(
         #[test]
+        #[ignore = "the example tier is tests/verify_examples.rs (qforge verify runs every backend); run with --ignored"]
         fn $name() {
             example(stringify!($name));
         }

@@ -105,6 +105,7 @@ fn check_folder(what: &str, dir: &Path, design: &Design) -> String {
 }
 
 #[test]
+#[ignore = "the example tier is tests/verify_examples.rs (qforge verify runs every backend); run with --ignored"]
 fn every_example_matches_the_model_in_icarus_and_verilator() {
     let tmp = tempfile::tempdir().unwrap();
     let names = example_names();

@@ -88,6 +88,7 @@ macro_rules! examples {
     ($($test:ident => $file:literal,)*) => {
         $(
             #[test]
+        #[ignore = "the example tier is tests/verify_examples.rs (qforge verify runs every backend); run with --ignored"]
             fn $test() {
                 example($file);
             }
