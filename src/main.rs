@@ -65,6 +65,34 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Sweep the RMS budget: cost against bit-true error, optimized vs uniform (DIR/pareto.csv,
+    /// pareto.svg, sensitivity.csv); a folder of specs gives one sub-folder each and a summary.
+    Explore {
+        /// A spec file or a folder of specs; with --merge, the shard folders to join.
+        #[arg(required = true)]
+        paths: Vec<PathBuf>,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Explicit RMS budgets (comma separated) instead of the log-spaced default.
+        #[arg(long, value_delimiter = ',')]
+        budgets: Option<Vec<f64>>,
+        /// Log-spaced budget points from 1/16 to 16 times the spec's budget.
+        #[arg(long, default_value_t = qforge_gen::explore::DEFAULT_POINTS)]
+        points: usize,
+        /// Worker threads (0: one per core); the results do not depend on it.
+        #[arg(long, default_value_t = 0)]
+        jobs: usize,
+        /// Run only every N-th point starting at K (K from 0), e.g. `--shard 1/3`.
+        #[arg(long)]
+        shard: Option<String>,
+        /// Join the shard folders given as PATHS into one sweep in --out.
+        #[arg(long)]
+        merge: bool,
+        /// No progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Measure the bit-true model's speed on N samples of full-range noise (no file I/O timed).
     Bench {
         /// A design folder written by `qforge design`.
@@ -198,6 +226,51 @@ fn run(cmd: Command) -> Result<ExitCode> {
         }
         Command::Design { spec, out, quiet } => design(&spec, &out, quiet),
         Command::Bench { dir, samples, json } => bench(&dir, samples, json),
+        Command::Explore {
+            paths,
+            out,
+            budgets,
+            points,
+            jobs,
+            shard,
+            merge,
+            quiet,
+        } => {
+            if merge {
+                let sweep = qforge_gen::explore::merge(&paths)?;
+                qforge_gen::explore::write_dir(&out, &sweep)?;
+                println!(
+                    "{}: merged {} folders, {} points -> {}/pareto.csv",
+                    sweep.name,
+                    paths.len(),
+                    sweep.budgets.len(),
+                    out.display()
+                );
+                return Ok(ExitCode::SUCCESS);
+            }
+            let [path] = paths.as_slice() else {
+                return Err(Error::Usage(
+                    "explore: give one spec file or one folder of specs (or --merge DIR1 DIR2 ...)"
+                        .into(),
+                ));
+            };
+            let shard = shard
+                .as_deref()
+                .map(qforge_gen::explore::Shard::parse)
+                .transpose()?;
+            let args = ExploreArgs {
+                budgets,
+                points,
+                jobs,
+                shard,
+                quiet,
+            };
+            if path.is_dir() {
+                explore_batch(path, &out, &args)
+            } else {
+                explore_one(path, &out, &args).map(|_| ExitCode::SUCCESS)
+            }
+        }
     }
 }
 
@@ -255,6 +328,104 @@ fn design(spec: &Path, out: &Path, quiet: bool) -> Result<ExitCode> {
             report.violations.join("; ")
         )))
     }
+}
+
+struct ExploreArgs {
+    budgets: Option<Vec<f64>>,
+    points: usize,
+    jobs: usize,
+    shard: Option<qforge_gen::explore::Shard>,
+    quiet: bool,
+}
+
+fn explore_one(
+    spec: &Path,
+    out: &Path,
+    a: &ExploreArgs,
+) -> Result<qforge_gen::explore::Sweep> {
+    use qforge_gen::explore;
+    let (s, r) = qforge_gen::load_reference(spec)?;
+    let budgets = a
+        .budgets
+        .clone()
+        .unwrap_or_else(|| explore::default_budgets(s.budget.output_error_rms, a.points));
+    let bar = if a.quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(1)
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} [{elapsed}] {bar:30} {pos}/{len} points, ETA {eta} {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar.set_message(s.name.clone());
+    let done = |i: usize, n: usize| {
+        bar.set_length(n as u64);
+        bar.set_position(i as u64);
+    };
+    let t = std::time::Instant::now();
+    let sweep = explore::explore(&s, &r, &budgets, a.shard, a.jobs, &done);
+    bar.finish_and_clear();
+    let sweep = sweep?;
+    explore::write_dir(out, &sweep)?;
+    println!(
+        "{}: {} points{} in {:.1} s -> {}/{{pareto.csv, pareto.svg, sensitivity.csv}}",
+        sweep.name,
+        sweep.rows.len() / 2,
+        a.shard
+            .map_or(String::new(), |k| format!(" (shard {}/{})", k.index, k.count)),
+        t.elapsed().as_secs_f64(),
+        out.display()
+    );
+    let o = |v: Option<u64>| v.map_or("-".to_string(), |x| x.to_string());
+    let e = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.3e}"));
+    for row in &sweep.rows {
+        println!(
+            "  budget {:.3e} {:<9} {:<11} {:<12} DSP {:>3} coef bits {:>4} state bits {:>4} predicted {} measured {}",
+            row.budget_rms,
+            row.kind,
+            row.status,
+            row.realization,
+            o(row.dsp_blocks),
+            o(row.coefficient_bits),
+            o(row.state_bits),
+            e(row.predicted_rms),
+            e(row.measured_rms)
+        );
+    }
+    Ok(sweep)
+}
+
+fn explore_batch(dir: &Path, out: &Path, a: &ExploreArgs) -> Result<ExitCode> {
+    let mut specs: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| Error::io(dir, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_file() && p.extension().is_some_and(|e| e == "toml" || e == "json"))
+        .collect();
+    specs.sort();
+    if specs.is_empty() {
+        return Err(Error::Usage(format!(
+            "{}: no spec files (*.toml, *.json) in this folder",
+            dir.display()
+        )));
+    }
+    let mut rows = Vec::new();
+    for spec in &specs {
+        let stem = spec
+            .file_stem()
+            .map_or("spec".into(), |s| s.to_string_lossy().into_owned());
+        let sweep = explore_one(spec, &out.join(stem), a)?;
+        rows.push(qforge_gen::explore::summary(&sweep));
+    }
+    qforge_gen::explore::write_summary(out, &rows)?;
+    println!(
+        "{} specs -> {}/summary.md, summary.csv",
+        rows.len(),
+        out.display()
+    );
+    Ok(ExitCode::SUCCESS)
 }
 
 fn bench(dir: &Path, samples: usize, json: bool) -> Result<ExitCode> {

@@ -951,3 +951,45 @@ pub fn optimize(
         margin_used,
     })
 }
+
+/// The quantization ([`QSum`] per sum of `dp`) that `design` was lowered from: coefficient
+/// words and node LSBs read back from the IR, so a caller can perturb one of them and
+/// re-run [`analyze`] (the sensitivity view of `qforge explore`). `design` must have been
+/// lowered from `dp` (same sums, terms in order; dropped terms are missing in the IR).
+pub fn qsums_of(dp: &FloatDatapath, req: &Requirements, design: &Design) -> Vec<QSum> {
+    dp.sums
+        .iter()
+        .zip(&design.sums)
+        .map(|(fs, ds)| {
+            let mut k = 0;
+            let coefs = fs
+                .terms
+                .iter()
+                .map(|ft| {
+                    let t = ds.terms.get(k).filter(|t| t.operand == ft.operand)?;
+                    k += 1;
+                    Some(match t.coef {
+                        Some(ci) => {
+                            let c = &design.coefficients[ci];
+                            QCoef {
+                                raw: c.raw,
+                                frac: c.format.frac,
+                                word: c.format.word,
+                            }
+                        }
+                        None => quantize_coefficient(1.0, 53).expect("1 is representable"),
+                    })
+                })
+                .collect();
+            let fixed_word = match fs.target {
+                Target::Output(i) => req.outputs[i].format.map(|f| f.word),
+                _ => None,
+            };
+            QSum {
+                coefs,
+                frac: design.target_format(fs.target).map_or(0, |f| f.frac),
+                fixed_word,
+            }
+        })
+        .collect()
+}

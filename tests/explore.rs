@@ -1,0 +1,124 @@
+//! `qforge explore`: on every shared example the optimized designs are never costlier than
+//! the uniform baselines at the same budget; shards merge into the unsharded sweep byte for
+//! byte; the worker count does not change a byte.
+
+mod common;
+use common::*;
+use std::path::Path;
+
+/// Rows of `pareto.csv` as (header -> value) maps.
+fn pareto(dir: &Path) -> Vec<std::collections::HashMap<String, String>> {
+    let text = std::fs::read_to_string(dir.join("pareto.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+    lines
+        .map(|l| {
+            // The `infeasible` column is last and may hold commas (quoted).
+            let v: Vec<String> = l.splitn(header.len(), ',').map(String::from).collect();
+            header.iter().cloned().zip(v).collect()
+        })
+        .collect()
+}
+
+fn run_ok(args: &[&str]) {
+    let o = qforge(args);
+    assert!(
+        o.status.success(),
+        "qforge {args:?}: exit {:?}\n{}\n{}",
+        o.status.code(),
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+fn key(r: &std::collections::HashMap<String, String>) -> (u64, u64, u64) {
+    let u = |k: &str| r[k].parse::<u64>().unwrap_or_else(|_| panic!("{k} in {r:?}"));
+    (u("dsp_blocks"), u("adder_register_bits"), u("coefficient_bits"))
+}
+
+#[test]
+fn optimized_is_never_above_uniform_on_every_example() {
+    let dir = tempdir();
+    for name in example_names() {
+        let spec = shared_examples().join(format!("{name}.toml"));
+        let out = dir.path().join(&name);
+        let t = std::time::Instant::now();
+        run_ok(&[
+            "explore",
+            spec.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--points",
+            "5",
+            "--quiet",
+        ]);
+        let rows = pareto(&out);
+        assert_eq!(rows.len(), 10, "{name}: two rows per point");
+        for f in ["pareto.svg", "sensitivity.csv", "sweep.json"] {
+            assert!(out.join(f).is_file(), "{name}: {f} missing");
+        }
+        let mut compared = 0;
+        for p in 0..5 {
+            let at = |k: &str| {
+                rows.iter()
+                    .find(|r| r["point"] == p.to_string() && r["kind"] == k)
+                    .unwrap_or_else(|| panic!("{name}: point {p} has no {k} row"))
+            };
+            let (o, u) = (at("optimized"), at("uniform"));
+            // Both feasible: both designed and measured within the budget.
+            if o["status"] == "ok" && u["status"] == "ok" {
+                assert!(
+                    key(o) <= key(u),
+                    "{name}, budget {}: optimized cost {:?} above uniform {:?}",
+                    o["budget_rms"],
+                    key(o),
+                    key(u)
+                );
+                compared += 1;
+            }
+            for r in [o, u] {
+                if r["status"] != "ok" {
+                    assert!(!r["infeasible"].is_empty(), "{name}: a {} row gives no reason", r["status"]);
+                }
+            }
+        }
+        assert!(compared >= 3, "{name}: only {compared} points where both are feasible");
+        eprintln!("{name}: {compared}/5 points compared, {:.1} s", t.elapsed().as_secs_f64());
+    }
+}
+
+#[test]
+fn shards_merge_into_the_unsharded_sweep_and_jobs_do_not_matter() {
+    let dir = tempdir();
+    let spec = shared_examples().join("compensator_g4.toml");
+    let spec = spec.to_str().unwrap();
+    let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+    let common = ["--points", "5", "--quiet"];
+    let with = |extra: &[&str]| {
+        let mut v = vec!["explore", spec];
+        v.extend(extra);
+        v.extend(common);
+        run_ok(&v);
+    };
+    with(&["--out", &p("j1"), "--jobs", "1"]);
+    with(&["--out", &p("j2"), "--jobs", "2"]);
+    for k in 0..3 {
+        with(&["--out", &p(&format!("s{k}")), "--shard", &format!("{k}/3")]);
+    }
+    run_ok(&["explore", "--merge", &p("s2"), &p("s0"), &p("s1"), "--out", &p("merged")]);
+    for f in ["pareto.csv", "sensitivity.csv", "pareto.svg", "sweep.json"] {
+        let a = std::fs::read(dir.path().join("j1").join(f)).unwrap();
+        for other in ["j2", "merged"] {
+            let b = std::fs::read(dir.path().join(other).join(f)).unwrap();
+            assert!(a == b, "{f}: {other} differs from the --jobs 1 run");
+        }
+    }
+    // A shard holds only its points.
+    let s1 = pareto(&dir.path().join("s1"));
+    assert!(s1.iter().all(|r| r["point"] == "1" || r["point"] == "4"), "{s1:?}");
+    // A missing shard is named.
+    let o = qforge(&["explore", "--merge", &p("s0"), &p("s1"), "--out", &p("bad")]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("point 2") && err.contains("a shard is missing"), "{err}");
+}
