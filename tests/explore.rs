@@ -36,11 +36,26 @@ fn key(r: &std::collections::HashMap<String, String>) -> (u64, u64, u64) {
     (u("dsp_blocks"), u("adder_register_bits"), u("coefficient_bits"))
 }
 
+/// The examples (the repository's copies of the shared specs, so the test runs in a
+/// worktree without `../shared` beside it too).
+fn examples() -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(root().join("examples"))
+        .unwrap()
+        .filter_map(|e| {
+            let p = e.unwrap().path();
+            (p.extension()? == "toml").then(|| p.file_stem().unwrap().to_string_lossy().into_owned())
+        })
+        .collect();
+    v.sort();
+    assert!(v.len() >= 10, "expected the 10 shared examples in examples/, found {v:?}");
+    v
+}
+
 #[test]
 fn optimized_is_never_above_uniform_on_every_example() {
     let dir = tempdir();
-    for name in example_names() {
-        let spec = shared_examples().join(format!("{name}.toml"));
+    for name in examples() {
+        let spec = root().join("examples").join(format!("{name}.toml"));
         let out = dir.path().join(&name);
         let t = std::time::Instant::now();
         run_ok(&[
@@ -90,7 +105,7 @@ fn optimized_is_never_above_uniform_on_every_example() {
 #[test]
 fn shards_merge_into_the_unsharded_sweep_and_jobs_do_not_matter() {
     let dir = tempdir();
-    let spec = shared_examples().join("compensator_g4.toml");
+    let spec = root().join("examples").join("compensator_g4.toml");
     let spec = spec.to_str().unwrap();
     let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
     let common = ["--points", "5", "--quiet"];
