@@ -227,8 +227,14 @@ fn worst(v: impl Iterator<Item = f64>) -> f64 {
     v.fold(0.0, f64::max)
 }
 
+/// The whole message on one line (a CSV cell).
 fn first_line(e: &Error) -> String {
-    e.to_string().lines().next().unwrap_or("").trim().to_string()
+    e.to_string()
+        .lines()
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect::<Vec<_>>()
+        .join("; ")
 }
 
 /// Fills the cost and the bit-true measurement of `design` into a row.

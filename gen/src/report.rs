@@ -516,7 +516,19 @@ pub fn write_dir(
             .map_err(|e| Error::Usage(format!("report serialization: {e}")))?;
         rj.push('\n');
         write_atomic(&tmp.join("report.json"), rj.as_bytes())?;
-        write_atomic(&tmp.join("report.md"), markdown(report, o).as_bytes())?;
+        // Plots: plots/*.svg, embedded in report.md and inline in report.html.
+        let plots = crate::plots::design_plots(o, spec.budget.pole_radius_max);
+        std::fs::create_dir_all(tmp.join("plots")).map_err(|e| Error::io(&tmp, e))?;
+        for (file, _, svg) in &plots {
+            write_atomic(&tmp.join("plots").join(file), svg.as_bytes())?;
+        }
+        let md = markdown(report, o) + &crate::plots::markdown_section(&plots);
+        write_atomic(&tmp.join("report.md"), md.as_bytes())?;
+        let title = format!("qforge design report: {}", report.name);
+        write_atomic(
+            &tmp.join("report.html"),
+            crate::plots::html(&title, &md, &plots).as_bytes(),
+        )?;
         if let Ok(text) = std::fs::read(&spec.source.file) {
             let ext = spec
                 .source
