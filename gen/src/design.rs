@@ -90,6 +90,9 @@ pub fn float_reference(spec: &Spec) -> Result<FloatReference> {
             let (ss, sol) = kalman_design(spec, k)?;
             (ss, Some(sol))
         }
+        FilterKind::Complementary(c) => (crate::complementary::design(spec, c)?, None),
+        FilterKind::KalmanExt(k) => crate::kalman_variants::design(spec, k)?,
+        FilterKind::Inverse(inv) => (crate::inverse::design(spec, inv)?, None),
     };
     let radius = ss.max_pole_radius().map_err(|e| {
         spec.error(
@@ -119,7 +122,7 @@ fn require_discrete(spec: &Spec, what: &str) -> Result<()> {
     Ok(())
 }
 
-fn discretize_spec(spec: &Spec, ss: StateSpace) -> Result<StateSpace> {
+pub(crate) fn discretize_spec(spec: &Spec, ss: StateSpace) -> Result<StateSpace> {
     match (spec.filter.time, spec.filter.discretization) {
         (Time::Discrete, _) => Ok(ss),
         (Time::Continuous, None) => Err(spec.error(
@@ -411,7 +414,7 @@ pub fn undetectable_mode(
     Ok(None)
 }
 
-fn kalman_design(spec: &Spec, k: &KalmanSpec) -> Result<(StateSpace, KalmanSolution)> {
+pub(crate) fn kalman_design(spec: &Spec, k: &KalmanSpec) -> Result<(StateSpace, KalmanSolution)> {
     let t = spec.sample_period();
     let n = k.a.nrows();
     let (m, ng, p) = (k.b.ncols(), k.g.ncols(), k.c.nrows());

@@ -5,6 +5,7 @@
 //! of a design is a [`qforge_model::Design`]; every backend renders that IR.
 
 pub mod analyze;
+pub mod complementary;
 pub mod cosim;
 pub mod csvio;
 pub mod datapath;
@@ -13,6 +14,8 @@ pub mod emit;
 pub mod error;
 pub mod flow;
 pub mod inspect;
+pub mod inverse;
+pub mod kalman_variants;
 pub mod linalg;
 pub mod lower;
 pub mod lti;

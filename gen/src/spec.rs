@@ -11,9 +11,15 @@ use qforge_model::{Format, Rounding};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+mod fusion_misc;
 mod names;
 mod read;
 mod spans;
+
+pub use fusion_misc::{
+    ComplementaryMethod, ComplementarySpec, InverseDc, InverseSpec, KalmanExtSpec, NoiseModelSpec,
+    RationalSpec,
+};
 
 /// A complex number as the spec writes it, `[re, im]`.
 pub type Complex = nalgebra::Complex<f64>;
@@ -184,6 +190,12 @@ pub enum FilterKind {
     },
     /// A Kalman estimator to design.
     Kalman(KalmanSpec),
+    /// A complementary filter to design (`type = "complementary"`).
+    Complementary(ComplementarySpec),
+    /// A Kalman variant: weighted inputs or colored measurement noise (`type = "kalman"`).
+    KalmanExt(KalmanExtSpec),
+    /// A model-inversion compensator to design (`type = "inverse"`).
+    Inverse(InverseSpec),
 }
 
 impl FilterKind {
@@ -196,6 +208,9 @@ impl FilterKind {
             FilterKind::Sos { .. } => "sos",
             FilterKind::Fir { .. } => "fir",
             FilterKind::Kalman(_) => "kalman",
+            FilterKind::Complementary(_) => "complementary",
+            FilterKind::KalmanExt(_) => "kalman",
+            FilterKind::Inverse(_) => "inverse",
         }
     }
 }

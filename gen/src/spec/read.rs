@@ -16,6 +16,9 @@ use std::collections::BTreeMap;
 use std::fmt;
 use std::path::Path;
 
+mod misc;
+use misc::{RawNoiseModel, RawRational, RawTaps};
+
 /// Filter types this version designs.
 const TYPES: &[&str] = &[
     "state_space",
@@ -24,9 +27,11 @@ const TYPES: &[&str] = &[
     "sos",
     "fir",
     "kalman",
+    "complementary",
+    "inverse",
 ];
 /// Filter types of the schema that this version does not design yet.
-const FUSION_TYPES: &[&str] = &["h2_fusion", "hinf_fusion", "complementary"];
+const FUSION_TYPES: &[&str] = &["h2_fusion", "hinf_fusion"];
 
 /// Relative tolerance of the conjugate-pair and symmetry checks.
 const REL_TOL: f64 = 1e-9;
@@ -82,7 +87,16 @@ struct RawFilter {
     poles: Option<Rows>,
     gain: Option<f64>,
     sections: Option<Rows>,
-    taps: Option<Vec<f64>>,
+    taps: Option<RawTaps>,
+    crossover_hz: Option<f64>,
+    method: Option<String>,
+    order: Option<i64>,
+    transition_hz: Option<f64>,
+    model: Option<RawRational>,
+    bandwidth_hz: Option<f64>,
+    dc: Option<String>,
+    variant: Option<String>,
+    noise_model: Option<Vec<RawNoiseModel>>,
 }
 
 impl RawFilter {
@@ -105,6 +119,15 @@ impl RawFilter {
             ("gain", self.gain.is_some()),
             ("sections", self.sections.is_some()),
             ("taps", self.taps.is_some()),
+            ("crossover_hz", self.crossover_hz.is_some()),
+            ("method", self.method.is_some()),
+            ("order", self.order.is_some()),
+            ("transition_hz", self.transition_hz.is_some()),
+            ("model", self.model.is_some()),
+            ("bandwidth_hz", self.bandwidth_hz.is_some()),
+            ("dc", self.dc.is_some()),
+            ("variant", self.variant.is_some()),
+            ("noise_model", self.noise_model.is_some()),
         ];
         fields.iter().filter(|(_, p)| *p).map(|(n, _)| *n).collect()
     }
@@ -118,7 +141,20 @@ fn fields_of(kind: &str) -> &'static [&'static str] {
         "zpk" => &["zeros", "poles", "gain"],
         "sos" => &["sections"],
         "fir" => &["taps"],
-        "kalman" => &["a", "b", "c", "g", "e", "q", "r", "noise"],
+        "kalman" => &[
+            "a",
+            "b",
+            "c",
+            "g",
+            "e",
+            "q",
+            "r",
+            "noise",
+            "variant",
+            "noise_model",
+        ],
+        "complementary" => &["crossover_hz", "method", "order", "taps", "transition_hz"],
+        "inverse" => &["model", "bandwidth_hz", "dc"],
         _ => &[],
     }
 }
@@ -810,8 +846,12 @@ fn filter(ctx: &Ctx<'_>, f: &RawFilter, fs: f64, ni: usize, no: usize) -> Result
         ));
     }
 
+    if kind == "complementary" {
+        misc::no_time_fields(ctx, f)?;
+    }
     let time =
         match f.time.as_deref() {
+            None if kind == "inverse" => Time::Continuous,
             None | Some("discrete") => Time::Discrete,
             Some("continuous") => Time::Continuous,
             Some(o) => return Err(ctx.err(
@@ -899,7 +939,7 @@ fn filter(ctx: &Ctx<'_>, f: &RawFilter, fs: f64, ni: usize, no: usize) -> Result
             let taps = vector(
                 ctx,
                 "filter.taps",
-                require(ctx, "filter.taps", &f.taps, "fir")?,
+                misc::tap_list(ctx, require(ctx, "filter.taps", &f.taps, "fir")?)?,
             )?;
             if taps.is_empty() {
                 return Err(ctx.err(
@@ -910,6 +950,11 @@ fn filter(ctx: &Ctx<'_>, f: &RawFilter, fs: f64, ni: usize, no: usize) -> Result
             }
             FilterKind::Fir { taps }
         }
+        "complementary" => misc::complementary(ctx, f, fs, ni, no)?,
+        "inverse" => {
+            siso(ctx, kind, ni, no)?;
+            misc::inverse(ctx, f, time)?
+        }
         _ => {
             if discretization.is_some_and(|d| matches!(d, Discretization::Tustin { .. })) {
                 return Err(ctx.err(
@@ -918,7 +963,7 @@ fn filter(ctx: &Ctx<'_>, f: &RawFilter, fs: f64, ni: usize, no: usize) -> Result
                     "use discretization = \"zoh\" (the process-noise input g is discretized like b)",
                 ));
             }
-            kalman(ctx, f, time, ni, no)?
+            misc::kalman_ext(ctx, f, kalman(ctx, f, time, ni, no)?)?
         }
     };
     Ok(Filter {
