@@ -273,6 +273,15 @@ pub fn complementarity_error(ss: &StateSpace, delay: usize) -> f64 {
     worst
 }
 
+/// The complementarity error of a quantized design (its datapath with the quantized
+/// coefficients); `None` if the datapath cannot be evaluated.
+pub fn quantized_error(d: &qforge_model::Design, c: &ComplementarySpec) -> Option<f64> {
+    let ns = crate::datapath::FloatDatapath::from_design(d)
+        .node_system()
+        .ok()?;
+    Some(complementarity_error(&ns.io_system(), target_delay(c)))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

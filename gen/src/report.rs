@@ -202,6 +202,10 @@ pub struct Report {
     pub retries: usize,
     /// Verification stimuli.
     pub stimuli: Vec<StimulusReport>,
+    /// `type = "complementary"`: max over frequency of `|LP_q + HP_q - z^-delay|` of the
+    /// quantized datapath ([`crate::complementary::complementarity_error`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub complementarity_error: Option<f64>,
 }
 
 fn db(p: f64, m: f64) -> f64 {
@@ -305,6 +309,12 @@ pub fn build(spec: &Spec, o: &Outcome) -> Report {
                 overflow_events: r.measurement.overflow_events,
             })
             .collect(),
+        complementarity_error: match &spec.filter.kind {
+            crate::spec::FilterKind::Complementary(c) => {
+                crate::complementary::quantized_error(&o.solution.design, c)
+            }
+            _ => None,
+        },
     }
 }
 
@@ -407,6 +417,12 @@ pub fn markdown(r: &Report, o: &Outcome) -> String {
             .pole_radius_max
             .map_or(String::new(), |m| format!(" (limit {m})"))
     );
+    if let Some(e) = r.complementarity_error {
+        let _ = writeln!(
+            s,
+            "\nComplementarity error of the quantized design: max |LP + HP - delay| = {e:.3e}."
+        );
+    }
     let _ = writeln!(
         s,
         "\n## Formats\n\n| signal | format | why |\n|---|---|---|"
