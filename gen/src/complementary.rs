@@ -142,7 +142,7 @@ pub fn design(spec: &Spec, c: &ComplementarySpec) -> Result<StateSpace> {
             let f_stop = (c.crossover_hz + transition_hz / 2.0) / fs;
             let lp = remez_lowpass(taps, f_pass, f_stop)
                 .map_err(|m| spec.error("filter.taps", m, None))?;
-            if !(lp.ripple <= USABLE_RIPPLE) {
+            if lp.ripple.is_nan() || lp.ripple > USABLE_RIPPLE {
                 let need = match taps_needed(f_pass, f_stop) {
                     Some(n) => format!(
                         "it needs {n} taps (Kaiser estimate {})",

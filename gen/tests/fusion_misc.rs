@@ -199,9 +199,9 @@ fn weighted_kalman_is_inverse_variance_combination() {
     // The SISO filters' predictor gains are the thesis' printed K_GMR, K_SG (3.28), 3 digits.
     let thesis = [[-2.11e-4, 1.74e-4, 3.12e-4], [-1.49e-5, 1.28e-5, 2.58e-5]];
     for (f, t) in w.filters.iter().zip(thesis) {
-        for i in 0..3 {
+        for (i, ti) in t.iter().enumerate() {
             let g = f.predictor_gain[(i, 0)];
-            assert!((g - t[i]).abs() <= 0.01 * t[i].abs(), "{g} vs {}", t[i]);
+            assert!((g - ti).abs() <= 0.01 * ti.abs(), "{g} vs {ti}");
         }
     }
     eprintln!("weights {:?}, variances {:?}", w.weights, w.variances);

@@ -466,9 +466,9 @@ fn version_and_types() {
             "type = \"fir\"",
             "type = \"complementary\"\ncrossover_hz = 1000.0",
         ),
-        "filter.type",
+        "input",
         None,
-        "not supported yet",
+        "a `complementary` filter has two inputs",
     );
     let d = bad(
         &replace(FIR, "type = \"fir\"", "type = \"iir\""),

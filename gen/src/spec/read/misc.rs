@@ -210,7 +210,7 @@ pub(super) fn complementary(
                     ))
                 }
             };
-            if !(taps.fract() == 0.0 && taps >= 3.0 && taps <= 100_001.0 && taps % 2.0 == 1.0) {
+            if !(taps.fract() == 0.0 && (3.0..=100_001.0).contains(&taps) && taps % 2.0 == 1.0) {
                 return Err(ctx.err(
                     "filter.taps",
                     format!("is {taps}; a complementary FIR needs an odd number of taps >= 3"),
