@@ -32,8 +32,15 @@ fn run_ok(args: &[&str]) {
 }
 
 fn key(r: &std::collections::HashMap<String, String>) -> (u64, u64, u64) {
-    let u = |k: &str| r[k].parse::<u64>().unwrap_or_else(|_| panic!("{k} in {r:?}"));
-    (u("dsp_blocks"), u("adder_register_bits"), u("coefficient_bits"))
+    let u = |k: &str| {
+        r[k].parse::<u64>()
+            .unwrap_or_else(|_| panic!("{k} in {r:?}"))
+    };
+    (
+        u("dsp_blocks"),
+        u("adder_register_bits"),
+        u("coefficient_bits"),
+    )
 }
 
 /// The examples (the repository's copies of the shared specs, so the test runs in a
@@ -43,11 +50,15 @@ fn examples() -> Vec<String> {
         .unwrap()
         .filter_map(|e| {
             let p = e.unwrap().path();
-            (p.extension()? == "toml").then(|| p.file_stem().unwrap().to_string_lossy().into_owned())
+            (p.extension()? == "toml")
+                .then(|| p.file_stem().unwrap().to_string_lossy().into_owned())
         })
         .collect();
     v.sort();
-    assert!(v.len() >= 10, "expected the 10 shared examples in examples/, found {v:?}");
+    assert!(
+        v.len() >= 10,
+        "expected the 10 shared examples in examples/, found {v:?}"
+    );
     v
 }
 
@@ -93,12 +104,22 @@ fn optimized_is_never_above_uniform_on_every_example() {
             }
             for r in [o, u] {
                 if r["status"] != "ok" {
-                    assert!(!r["infeasible"].is_empty(), "{name}: a {} row gives no reason", r["status"]);
+                    assert!(
+                        !r["infeasible"].is_empty(),
+                        "{name}: a {} row gives no reason",
+                        r["status"]
+                    );
                 }
             }
         }
-        assert!(compared >= 3, "{name}: only {compared} points where both are feasible");
-        eprintln!("{name}: {compared}/5 points compared, {:.1} s", t.elapsed().as_secs_f64());
+        assert!(
+            compared >= 3,
+            "{name}: only {compared} points where both are feasible"
+        );
+        eprintln!(
+            "{name}: {compared}/5 points compared, {:.1} s",
+            t.elapsed().as_secs_f64()
+        );
     }
 }
 
@@ -120,7 +141,15 @@ fn shards_merge_into_the_unsharded_sweep_and_jobs_do_not_matter() {
     for k in 0..3 {
         with(&["--out", &p(&format!("s{k}")), "--shard", &format!("{k}/3")]);
     }
-    run_ok(&["explore", "--merge", &p("s2"), &p("s0"), &p("s1"), "--out", &p("merged")]);
+    run_ok(&[
+        "explore",
+        "--merge",
+        &p("s2"),
+        &p("s0"),
+        &p("s1"),
+        "--out",
+        &p("merged"),
+    ]);
     for f in ["pareto.csv", "sensitivity.csv", "pareto.svg", "sweep.json"] {
         let a = std::fs::read(dir.path().join("j1").join(f)).unwrap();
         for other in ["j2", "merged"] {
@@ -130,10 +159,16 @@ fn shards_merge_into_the_unsharded_sweep_and_jobs_do_not_matter() {
     }
     // A shard holds only its points.
     let s1 = pareto(&dir.path().join("s1"));
-    assert!(s1.iter().all(|r| r["point"] == "1" || r["point"] == "4"), "{s1:?}");
+    assert!(
+        s1.iter().all(|r| r["point"] == "1" || r["point"] == "4"),
+        "{s1:?}"
+    );
     // A missing shard is named.
     let o = qforge(&["explore", "--merge", &p("s0"), &p("s1"), "--out", &p("bad")]);
     assert_eq!(o.status.code(), Some(2));
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("point 2") && err.contains("a shard is missing"), "{err}");
+    assert!(
+        err.contains("point 2") && err.contains("a shard is missing"),
+        "{err}"
+    );
 }

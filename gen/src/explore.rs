@@ -414,7 +414,11 @@ pub fn sensitivity(
         let d = lower(dp, req, q, &an, "").map_err(|e| first_line(&e))?;
         Ok((rms_of(&an), Cost::of_design(&d, mult)))
     };
-    let row = |item: &str, name: String, format: String, minus: Option<Vec<QSum>>, plus: Option<Vec<QSum>>| {
+    let row = |item: &str,
+               name: String,
+               format: String,
+               minus: Option<Vec<QSum>>,
+               plus: Option<Vec<QSum>>| {
         let mut r = SensitivityRow {
             point,
             budget_rms: req.budget.output_error_rms,
@@ -476,7 +480,13 @@ pub fn sensitivity(
                 .map(|w| quantize_coefficient(t.coef, w))
                 .find(|q1| *q1 != Some(c))
                 .map(with);
-            rows.push(row("coefficient", name, c.format().to_string(), minus, plus));
+            rows.push(row(
+                "coefficient",
+                name,
+                c.format().to_string(),
+                minus,
+                plus,
+            ));
         }
     }
     for (j, s) in dp.sums.iter().enumerate() {
@@ -573,9 +583,8 @@ fn csv_bytes<T: Serialize>(rows: &[T], header: &[&str]) -> Result<Vec<u8>> {
 }
 
 fn read_csv<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<Vec<T>> {
-    let mut r = csv::Reader::from_path(path).map_err(|e| {
-        Error::Usage(format!("{}: {e}", path.display()))
-    })?;
+    let mut r = csv::Reader::from_path(path)
+        .map_err(|e| Error::Usage(format!("{}: {e}", path.display())))?;
     r.deserialize()
         .map(|x| x.map_err(|e| Error::Usage(format!("{}: {e}", path.display()))))
         .collect()
@@ -673,7 +682,11 @@ pub fn merge(dirs: &[PathBuf]) -> Result<Sweep> {
         }
         for r in &p.rows {
             let slot = owner.get_mut(r.point).ok_or_else(|| {
-                Error::Usage(format!("--merge: {}: point {} out of range", d.display(), r.point))
+                Error::Usage(format!(
+                    "--merge: {}: point {} out of range",
+                    d.display(),
+                    r.point
+                ))
             })?;
             match slot {
                 Some(o) if *o != *d => {
@@ -752,7 +765,11 @@ pub fn summary(s: &Sweep) -> SummaryRow {
         })
     };
     let mut saving: Option<i64> = None;
-    for o in s.rows.iter().filter(|r| r.kind == "optimized" && r.status == "ok") {
+    for o in s
+        .rows
+        .iter()
+        .filter(|r| r.kind == "optimized" && r.status == "ok")
+    {
         if let Some(u) = s
             .rows
             .iter()

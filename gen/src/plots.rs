@@ -57,7 +57,9 @@ fn lin_range(v: impl Iterator<Item = f64>) -> (f64, f64) {
     if !lo.is_finite() {
         return (-1.0, 1.0);
     }
-    let pad = ((hi - lo) * 0.08).max(1e-12 * hi.abs().max(1.0)).max(1e-300);
+    let pad = ((hi - lo) * 0.08)
+        .max(1e-12 * hi.abs().max(1.0))
+        .max(1e-300);
     if hi - lo < 1e-300 {
         return (lo - 1.0, hi + 1.0);
     }
@@ -84,7 +86,12 @@ fn pareto_inner(s: &Sweep) -> Result<String, String> {
         v
     };
     let (o, u) = (series("optimized"), series("uniform"));
-    let (x0, x1) = log_range(o.iter().chain(&u).map(|p| p.0).chain(s.budgets.iter().copied()));
+    let (x0, x1) = log_range(
+        o.iter()
+            .chain(&u)
+            .map(|p| p.0)
+            .chain(s.budgets.iter().copied()),
+    );
     let ymax = o.iter().chain(&u).map(|p| p.1).fold(1.0, f64::max) * 1.1;
     let mut out = String::new();
     {
@@ -186,7 +193,10 @@ pub fn bode(
     output: usize,
     title: &str,
 ) -> String {
-    or_note(bode_inner(float, quantized, fs, input, output, title), "bode")
+    or_note(
+        bode_inner(float, quantized, fs, input, output, title),
+        "bode",
+    )
 }
 
 fn bode_inner(
@@ -220,12 +230,16 @@ fn bode_inner(
     {
         let root = SVGBackend::with_string(&mut out, (SIZE.0, SIZE.1 * 2)).into_drawing_area();
         root.fill(&WHITE).map_err(err)?;
-        let root = root
-            .titled(title, ("sans-serif", 20))
-            .map_err(err)?;
+        let root = root.titled(title, ("sans-serif", 20)).map_err(err)?;
         let panels = root.split_evenly((2, 1));
         // Magnitude and the difference share the dB axis.
-        let (y0, y1) = lin_range(mf.iter().chain(&mq).chain(&md).map(|p| p.1).filter(|v| *v > -400.0));
+        let (y0, y1) = lin_range(
+            mf.iter()
+                .chain(&mq)
+                .chain(&md)
+                .map(|p| p.1)
+                .filter(|v| *v > -400.0),
+        );
         let mut ch = ChartBuilder::on(&panels[0])
             .margin(10)
             .x_label_area_size(36)
@@ -328,7 +342,10 @@ pub fn pole_zero(
     pole_radius_max: Option<f64>,
     title: &str,
 ) -> String {
-    or_note(pole_zero_inner(float, quantized, pole_radius_max, title), "pole-zero")
+    or_note(
+        pole_zero_inner(float, quantized, pole_radius_max, title),
+        "pole-zero",
+    )
 }
 
 fn pole_zero_inner(
@@ -347,7 +364,10 @@ fn pole_zero_inner(
         }
         z
     };
-    let (pf, pq) = (pts(float.poles().unwrap_or_default()), pts(quantized.poles().unwrap_or_default()));
+    let (pf, pq) = (
+        pts(float.poles().unwrap_or_default()),
+        pts(quantized.poles().unwrap_or_default()),
+    );
     let (zf, zq) = (pts(allz(float)), pts(allz(quantized)));
     let lim = pf
         .iter()
@@ -361,7 +381,8 @@ fn pole_zero_inner(
         * 1.1;
     let mut out = String::new();
     {
-        let root = SVGBackend::with_string(&mut out, (SIZE.1 + 160, SIZE.1 + 40)).into_drawing_area();
+        let root =
+            SVGBackend::with_string(&mut out, (SIZE.1 + 160, SIZE.1 + 40)).into_drawing_area();
         root.fill(&WHITE).map_err(err)?;
         let mut ch = ChartBuilder::on(&root)
             .caption(title, ("sans-serif", 20))
@@ -375,10 +396,12 @@ fn pole_zero_inner(
             .y_desc("imaginary")
             .draw()
             .map_err(err)?;
-        let circle = |r: f64| (0..=180).map(move |k| {
-            let t = k as f64 / 180.0 * 2.0 * std::f64::consts::PI;
-            (r * t.cos(), r * t.sin())
-        });
+        let circle = |r: f64| {
+            (0..=180).map(move |k| {
+                let t = k as f64 / 180.0 * 2.0 * std::f64::consts::PI;
+                (r * t.cos(), r * t.sin())
+            })
+        };
         ch.draw_series(LineSeries::new(circle(1.0), BLACK.stroke_width(1)))
             .map_err(err)?
             .label("unit circle")
@@ -417,12 +440,19 @@ fn pole_zero_inner(
 }
 
 /// Bit-true minus float output error on the verification noise, per output (`[output][k]`).
-pub fn noise_errors(design: &qforge_model::Design, float: &StateSpace) -> Result<Vec<Vec<f64>>, String> {
+pub fn noise_errors(
+    design: &qforge_model::Design,
+    float: &StateSpace,
+) -> Result<Vec<Vec<f64>>, String> {
     let f: Vec<qforge_model::Format> = design.inputs.iter().map(|p| p.format).collect();
     let st = crate::verify::Stimulus::new(
         "noise",
         f.len(),
-        crate::verify::uniform_noise(&f, crate::verify::DEFAULT_NOISE_SAMPLES, crate::verify::DEFAULT_SEED),
+        crate::verify::uniform_noise(
+            &f,
+            crate::verify::DEFAULT_NOISE_SAMPLES,
+            crate::verify::DEFAULT_SEED,
+        ),
     );
     let mut sim = qforge_model::Simulator::new(design).map_err(|e| e.to_string())?;
     let out = sim.run(&st.codes).map_err(|e| e.to_string())?;
@@ -440,7 +470,10 @@ pub fn noise_errors(design: &qforge_model::Design, float: &StateSpace) -> Result
 /// Histogram of the bit-true error against the predicted distribution (normal with the
 /// predicted mean and RMS).
 pub fn error_histogram(e: &[f64], predicted_rms: f64, predicted_mean: f64, title: &str) -> String {
-    or_note(histogram_inner(e, predicted_rms, predicted_mean, title), "histogram")
+    or_note(
+        histogram_inner(e, predicted_rms, predicted_mean, title),
+        "histogram",
+    )
 }
 
 fn histogram_inner(e: &[f64], rms: f64, mean: f64, title: &str) -> Result<String, String> {
@@ -465,10 +498,18 @@ fn histogram_inner(e: &[f64], rms: f64, mean: f64, title: &str) -> Result<String
         .map(|k| {
             let x = lo + (hi - lo) * k as f64 / 200.0;
             let z = (x - mean) / sd;
-            (x, (-0.5 * z * z).exp() / (sd * (2.0 * std::f64::consts::PI).sqrt()))
+            (
+                x,
+                (-0.5 * z * z).exp() / (sd * (2.0 * std::f64::consts::PI).sqrt()),
+            )
         })
         .collect();
-    let ymax = dens.iter().copied().chain(pdf.iter().map(|p| p.1)).fold(0.0, f64::max) * 1.1;
+    let ymax = dens
+        .iter()
+        .copied()
+        .chain(pdf.iter().map(|p| p.1))
+        .fold(0.0, f64::max)
+        * 1.1;
     let mut out = String::new();
     {
         let root = SVGBackend::with_string(&mut out, SIZE).into_drawing_area();
@@ -545,7 +586,10 @@ pub fn psd(e: &[f64], fs: f64) -> Vec<(f64, f64)> {
     (1..=n / 2)
         .map(|f| {
             let one_sided = if f == n / 2 { 1.0 } else { 2.0 };
-            (f as f64 * fs / n as f64, one_sided * acc[f] / (segs * fs * u))
+            (
+                f as f64 * fs / n as f64,
+                one_sided * acc[f] / (segs * fs * u),
+            )
         })
         .collect()
 }
@@ -557,7 +601,10 @@ pub fn error_psd(e: &[f64], fs: f64, predicted_rms: f64, title: &str) -> String 
 }
 
 fn psd_inner(e: &[f64], fs: f64, rms: f64, title: &str) -> Result<String, String> {
-    let p: Vec<(f64, f64)> = psd(e, fs).into_iter().map(|(f, v)| (f, 10.0 * v.max(1e-300).log10())).collect();
+    let p: Vec<(f64, f64)> = psd(e, fs)
+        .into_iter()
+        .map(|(f, v)| (f, 10.0 * v.max(1e-300).log10()))
+        .collect();
     let floor = 10.0 * (rms * rms / (fs / 2.0)).max(1e-300).log10();
     let (y0, y1) = lin_range(p.iter().map(|x| x.1).chain([floor]));
     let (x0, x1) = (fs / PSD_SEGMENT as f64, fs / 2.0);
@@ -582,10 +629,13 @@ fn psd_inner(e: &[f64], fs: f64, rms: f64, title: &str) -> Result<String, String
             .map_err(err)?
             .label("measured (Welch)")
             .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], OPT.stroke_width(2)));
-        ch.draw_series(LineSeries::new(vec![(x0, floor), (x1, floor)], UNI.stroke_width(2)))
-            .map_err(err)?
-            .label("predicted noise floor (predicted RMS, flat)")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], UNI.stroke_width(2)));
+        ch.draw_series(LineSeries::new(
+            vec![(x0, floor), (x1, floor)],
+            UNI.stroke_width(2),
+        ))
+        .map_err(err)?
+        .label("predicted noise floor (predicted RMS, flat)")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], UNI.stroke_width(2)));
         ch.configure_series_labels()
             .border_style(BLACK)
             .background_style(WHITE.mix(0.9))
@@ -599,7 +649,13 @@ fn psd_inner(e: &[f64], fs: f64, rms: f64, title: &str) -> Result<String, String
 
 fn file_safe(s: &str) -> String {
     s.chars()
-        .map(|c| if c.is_ascii_alphanumeric() || c == '_' || c == '-' { c } else { '_' })
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '_' || c == '-' {
+                c
+            } else {
+                '_'
+            }
+        })
         .collect()
 }
 
@@ -609,7 +665,9 @@ fn file_safe(s: &str) -> String {
 pub fn design_plots(o: &Outcome, pole_radius_max: Option<f64>) -> Vec<(String, String, String)> {
     let d = &o.solution.design;
     let float = o.datapath.node_system().map(|s| s.io_system());
-    let quant = FloatDatapath::from_design(d).node_system().map(|s| s.io_system());
+    let quant = FloatDatapath::from_design(d)
+        .node_system()
+        .map(|s| s.io_system());
     let (Ok(float), Ok(quant)) = (float, quant) else {
         return Vec::new();
     };
@@ -617,7 +675,10 @@ pub fn design_plots(o: &Outcome, pole_radius_max: Option<f64>) -> Vec<(String, S
     let mut v = Vec::new();
     for (oi, op) in d.outputs.iter().enumerate() {
         for (ii, ip) in d.inputs.iter().enumerate() {
-            let t = format!("{} -> {}: float vs quantized coefficients", ip.name, op.name);
+            let t = format!(
+                "{} -> {}: float vs quantized coefficients",
+                ip.name, op.name
+            );
             v.push((
                 format!("bode_{}_{}.svg", file_safe(&ip.name), file_safe(&op.name)),
                 t.clone(),
@@ -626,7 +687,11 @@ pub fn design_plots(o: &Outcome, pole_radius_max: Option<f64>) -> Vec<(String, S
         }
     }
     let t = "poles and zeros: float vs quantized".to_string();
-    v.push(("pole_zero.svg".into(), t.clone(), pole_zero(&float, &quant, pole_radius_max, &t)));
+    v.push((
+        "pole_zero.svg".into(),
+        t.clone(),
+        pole_zero(&float, &quant, pole_radius_max, &t),
+    ));
     if let Ok(errs) = noise_errors(d, &float) {
         for (oi, op) in d.outputs.iter().enumerate() {
             let a = &o.solution.analysis.outputs[oi];
@@ -665,7 +730,10 @@ pub fn html(title: &str, markdown: &str, plots: &[(String, String, String)]) -> 
             None => body,
         };
         s.push_str(body.trim());
-        s.push_str(&format!("\n<figcaption>{}</figcaption>\n</figure>\n", escape(t)));
+        s.push_str(&format!(
+            "\n<figcaption>{}</figcaption>\n</figure>\n",
+            escape(t)
+        ));
     }
     s.push_str("<h2>Report</h2>\n<pre>");
     s.push_str(&escape(markdown));
@@ -675,7 +743,9 @@ pub fn html(title: &str, markdown: &str, plots: &[(String, String, String)]) -> 
 
 /// The `## Plots` section of `report.md`: every plot embedded as an image of `plots/`.
 pub fn markdown_section(plots: &[(String, String, String)]) -> String {
-    let mut s = String::from("\n## Plots\n\nSingle-file version with inline plots: [report.html](report.html).\n\n");
+    let mut s = String::from(
+        "\n## Plots\n\nSingle-file version with inline plots: [report.html](report.html).\n\n",
+    );
     for (name, title, _) in plots {
         s.push_str(&format!("![{title}](plots/{name})\n\n"));
     }
