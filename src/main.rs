@@ -76,6 +76,43 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Noise and resolution of recorded signals: Welch PSD, cumulative noise, RMS and ±3σ
+    /// resolution versus bandwidth, SNR at a tone, variability of a measured transfer function.
+    Analyze {
+        /// CSV with a header row, one numeric column per signal.
+        #[arg(long)]
+        input: PathBuf,
+        /// Sample rate in Hz.
+        #[arg(long)]
+        rate: f64,
+        /// Sensitivity S in signal units per metre (resolution = noise / S).
+        #[arg(long, default_value_t = 1.0)]
+        sensitivity: f64,
+        /// Samples per Welch segment (Hann window).
+        #[arg(long, default_value_t = qforge_gen::resolution::DEFAULT_SEGMENT)]
+        segment: usize,
+        /// Segments averaged (fewer, with a note, when the data is shorter).
+        #[arg(long, default_value_t = qforge_gen::resolution::DEFAULT_AVERAGES)]
+        averages: usize,
+        /// Overlap of consecutive segments, a fraction in [0, 1).
+        #[arg(long, default_value_t = qforge_gen::resolution::DEFAULT_OVERLAP)]
+        overlap: f64,
+        /// Test-tone frequency (Hz) for the SNR.
+        #[arg(long)]
+        tone: Option<f64>,
+        /// A band LO HI (Hz): band resolution, the SNR's noise band, the variability band.
+        #[arg(long, num_args = 2, value_names = ["LO", "HI"])]
+        band: Option<Vec<f64>>,
+        /// Two columns IN OUT of a measured transfer function (H = Pxy/Pxx), for its variability.
+        #[arg(long, num_args = 2, value_names = ["IN", "OUT"])]
+        transfer: Option<Vec<String>>,
+        /// Only these columns (comma separated; default all).
+        #[arg(long, value_delimiter = ',')]
+        columns: Option<Vec<String>>,
+        /// Output folder: psd.csv, resolution.csv, summary.json, SVG plots.
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 fn main() -> ExitCode {
@@ -198,6 +235,37 @@ fn run(cmd: Command) -> Result<ExitCode> {
         }
         Command::Design { spec, out, quiet } => design(&spec, &out, quiet),
         Command::Bench { dir, samples, json } => bench(&dir, samples, json),
+        Command::Analyze {
+            input,
+            rate,
+            sensitivity,
+            segment,
+            averages,
+            overlap,
+            tone,
+            band,
+            transfer,
+            columns,
+            out,
+        } => {
+            use qforge_gen::resolution::{self, AnalyzeOptions, WelchOptions};
+            let opts = AnalyzeOptions {
+                rate,
+                sensitivity,
+                welch: WelchOptions {
+                    segment,
+                    averages,
+                    overlap,
+                },
+                tone,
+                band: band.map(|b| (b[0], b[1])),
+                transfer: transfer.map(|t| (t[0].clone(), t[1].clone())),
+                columns,
+            };
+            let summary = resolution::analyze_file(&input, &opts, &out)?;
+            print!("{}", resolution::render_text(&summary));
+            Ok(ExitCode::SUCCESS)
+        }
     }
 }
 

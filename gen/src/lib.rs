@@ -19,6 +19,7 @@ pub mod lti;
 pub mod optimize;
 pub mod realize;
 pub mod report;
+pub mod resolution;
 pub mod simulate;
 pub mod spec;
 pub mod verify;
