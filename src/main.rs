@@ -113,6 +113,31 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// The thesis' two-sensor fusion end to end: simulated GMR and strain-gauge sensors, the
+    /// fusion filter designed and run bit-true, resolution per sensor and fused.
+    FusionDemo {
+        /// Output folder: table.md, result.json, analysis/, design/.
+        #[arg(long)]
+        out: PathBuf,
+        /// The fusion filter spec (two inputs, one output) [default: examples/h2_fusion_k1k2.toml].
+        #[arg(long)]
+        spec: Option<PathBuf>,
+        /// Samples simulated.
+        #[arg(long, default_value_t = 1 << 20)]
+        samples: usize,
+        /// Seed of the sensor noises.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Sensor model: `ideal` (y = x + N w, plant 3.36) or `dynamic` (y = S x + N w, models 3.47).
+        #[arg(long, default_value = "ideal")]
+        sensors: String,
+        /// Trajectory amplitude in model units.
+        #[arg(long, default_value_t = 0.05)]
+        amplitude: f64,
+        /// Samples per Welch segment of the analysis.
+        #[arg(long, default_value_t = 20_000)]
+        segment: usize,
+    },
 }
 
 fn main() -> ExitCode {
@@ -266,6 +291,39 @@ fn run(cmd: Command) -> Result<ExitCode> {
             print!("{}", resolution::render_text(&summary));
             Ok(ExitCode::SUCCESS)
         }
+        Command::FusionDemo {
+            out,
+            spec,
+            samples,
+            seed,
+            sensors,
+            amplitude,
+            segment,
+        } => {
+            use qforge_gen::fusion_demo::{self, DemoOptions, SensorModel};
+            let spec = spec.unwrap_or_else(default_fusion_spec);
+            let mut o = DemoOptions::new(spec);
+            o.samples = samples;
+            o.seed = seed;
+            o.amplitude = amplitude;
+            o.welch.segment = segment;
+            o.sensors = match sensors.as_str() {
+                "ideal" => SensorModel::Ideal,
+                "dynamic" => SensorModel::Dynamic,
+                other => {
+                    return Err(Error::Usage(format!(
+                        "--sensors {other}: use `ideal` or `dynamic`"
+                    )))
+                }
+            };
+            let r = fusion_demo::run(&o, &out)?;
+            print!("{}", fusion_demo::render_table(&r));
+            println!(
+                "wrote {}/{{table.md, result.json, analysis/, design/}}",
+                out.display()
+            );
+            Ok(ExitCode::SUCCESS)
+        }
     }
 }
 
@@ -361,6 +419,16 @@ fn bench(dir: &Path, samples: usize, json: bool) -> Result<ExitCode> {
         );
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// `examples/h2_fusion_k1k2.toml` of the working directory, else of the source tree.
+fn default_fusion_spec() -> PathBuf {
+    let local = PathBuf::from("examples/h2_fusion_k1k2.toml");
+    if local.is_file() {
+        local
+    } else {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/h2_fusion_k1k2.toml")
+    }
 }
 
 fn is_design_dir(p: &Path) -> bool {

@@ -12,6 +12,7 @@ pub mod design;
 pub mod emit;
 pub mod error;
 pub mod flow;
+pub mod fusion_demo;
 pub mod inspect;
 pub mod linalg;
 pub mod lower;

@@ -181,7 +181,7 @@ pub fn cross_spectrum(
         .iter()
         .enumerate()
         .map(|(i, a)| {
-            let one_sided = if i == 0 || (l % 2 == 0 && i == l / 2) {
+            let one_sided = if i == 0 || (l.is_multiple_of(2) && i == l / 2) {
                 1.0
             } else {
                 2.0
@@ -998,10 +998,10 @@ pub fn svg_loglog(title: &str, xlabel: &str, ylabel: &str, series: &[Series]) ->
         y0 = y0.min(*y);
         y1 = y1.max(*y);
     }
-    if !(x0 < x1) {
+    if x0.partial_cmp(&x1) != Some(std::cmp::Ordering::Less) {
         (x0, x1) = (1.0, 10.0);
     }
-    if !(y0 < y1) {
+    if y0.partial_cmp(&y1) != Some(std::cmp::Ordering::Less) {
         (y0, y1) = (y0.min(1.0) * 0.1, y0.min(1.0) * 10.0);
     }
     let (lx0, lx1) = (x0.log10().floor(), x1.log10().ceil());
