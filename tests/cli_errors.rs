@@ -188,3 +188,32 @@ fn csv_with_wrong_columns_is_an_error_and_leaves_no_output() {
     assert_eq!(rows[0][0], 0.0);
     assert_eq!(rows[1][0], 0.25);
 }
+
+#[test]
+fn analyze_bad_data_exits_2_naming_file_and_column() {
+    let dir = tempdir();
+    let out = dir.path().join("out");
+    let out = out.to_str().unwrap();
+    let bad = write(&dir, "bad.csv", "a,b\n1,x\n");
+    let o = qforge(&["analyze", "--input", &bad, "--rate", "1000", "--out", out]);
+    assert_eq!(o.status.code(), Some(2));
+    let e = String::from_utf8_lossy(&o.stderr);
+    assert!(e.contains("bad.csv") && e.contains("column `b`"), "{e}");
+    let short = write(&dir, "short.csv", "a\n1\n2\n");
+    let o = qforge(&["analyze", "--input", &short, "--rate", "1000", "--out", out]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("too short"));
+    let o = qforge(&[
+        "analyze",
+        "--input",
+        &short,
+        "--rate",
+        "1000",
+        "--columns",
+        "z",
+        "--out",
+        out,
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("missing column `z`"));
+}
