@@ -109,6 +109,68 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Noise and resolution of recorded signals: Welch PSD, cumulative noise, RMS and ±3σ
+    /// resolution versus bandwidth, SNR at a tone, variability of a measured transfer function.
+    Analyze {
+        /// CSV with a header row, one numeric column per signal.
+        #[arg(long)]
+        input: PathBuf,
+        /// Sample rate in Hz.
+        #[arg(long)]
+        rate: f64,
+        /// Sensitivity S in signal units per metre (resolution = noise / S).
+        #[arg(long, default_value_t = 1.0)]
+        sensitivity: f64,
+        /// Samples per Welch segment (Hann window).
+        #[arg(long, default_value_t = qforge_gen::resolution::DEFAULT_SEGMENT)]
+        segment: usize,
+        /// Segments averaged (fewer, with a note, when the data is shorter).
+        #[arg(long, default_value_t = qforge_gen::resolution::DEFAULT_AVERAGES)]
+        averages: usize,
+        /// Overlap of consecutive segments, a fraction in [0, 1).
+        #[arg(long, default_value_t = qforge_gen::resolution::DEFAULT_OVERLAP)]
+        overlap: f64,
+        /// Test-tone frequency (Hz) for the SNR.
+        #[arg(long)]
+        tone: Option<f64>,
+        /// A band LO HI (Hz): band resolution, the SNR's noise band, the variability band.
+        #[arg(long, num_args = 2, value_names = ["LO", "HI"])]
+        band: Option<Vec<f64>>,
+        /// Two columns IN OUT of a measured transfer function (H = Pxy/Pxx), for its variability.
+        #[arg(long, num_args = 2, value_names = ["IN", "OUT"])]
+        transfer: Option<Vec<String>>,
+        /// Only these columns (comma separated; default all).
+        #[arg(long, value_delimiter = ',')]
+        columns: Option<Vec<String>>,
+        /// Output folder: psd.csv, resolution.csv, summary.json, SVG plots.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// The thesis' two-sensor fusion end to end: simulated GMR and strain-gauge sensors, the
+    /// fusion filter designed and run bit-true, resolution per sensor and fused.
+    FusionDemo {
+        /// Output folder: table.md, result.json, analysis/, design/.
+        #[arg(long)]
+        out: PathBuf,
+        /// The fusion filter spec (two inputs, one output) [default: examples/h2_fusion_k1k2.toml].
+        #[arg(long)]
+        spec: Option<PathBuf>,
+        /// Samples simulated.
+        #[arg(long, default_value_t = 1 << 20)]
+        samples: usize,
+        /// Seed of the sensor noises.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Sensor model: `ideal` (y = x + N w, plant 3.36) or `dynamic` (y = S x + N w, models 3.47).
+        #[arg(long, default_value = "ideal")]
+        sensors: String,
+        /// Trajectory amplitude in model units.
+        #[arg(long, default_value_t = 0.05)]
+        amplitude: f64,
+        /// Samples per Welch segment of the analysis.
+        #[arg(long, default_value_t = 20_000)]
+        segment: usize,
+    },
 }
 
 fn main() -> ExitCode {
@@ -276,6 +338,70 @@ fn run(cmd: Command) -> Result<ExitCode> {
             } else {
                 explore_one(path, &out, &args).map(|_| ExitCode::SUCCESS)
             }
+        }
+        Command::Analyze {
+            input,
+            rate,
+            sensitivity,
+            segment,
+            averages,
+            overlap,
+            tone,
+            band,
+            transfer,
+            columns,
+            out,
+        } => {
+            use qforge_gen::resolution::{self, AnalyzeOptions, WelchOptions};
+            let opts = AnalyzeOptions {
+                rate,
+                sensitivity,
+                welch: WelchOptions {
+                    segment,
+                    averages,
+                    overlap,
+                },
+                tone,
+                band: band.map(|b| (b[0], b[1])),
+                transfer: transfer.map(|t| (t[0].clone(), t[1].clone())),
+                columns,
+            };
+            let summary = resolution::analyze_file(&input, &opts, &out)?;
+            print!("{}", resolution::render_text(&summary));
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::FusionDemo {
+            out,
+            spec,
+            samples,
+            seed,
+            sensors,
+            amplitude,
+            segment,
+        } => {
+            use qforge_gen::fusion_demo::{self, DemoOptions, SensorModel};
+            let spec = spec.unwrap_or_else(default_fusion_spec);
+            let mut o = DemoOptions::new(spec);
+            o.samples = samples;
+            o.seed = seed;
+            o.amplitude = amplitude;
+            o.welch.segment = segment;
+            o.sensors = match sensors.as_str() {
+                "ideal" => SensorModel::Ideal,
+                "dynamic" => SensorModel::Dynamic,
+                other => {
+                    return Err(Error::Usage(format!(
+                        "--sensors {other}: use `ideal` or `dynamic`"
+                    )))
+                }
+            };
+            let r = fusion_demo::run(&o, &out)?;
+            print!("{}", fusion_demo::render_table(&r));
+            println!(
+                "wrote {}/{{table.md, result.json, analysis/, design/}}",
+                out.display()
+            );
+            Ok(ExitCode::SUCCESS)
         }
     }
 }
@@ -519,6 +645,16 @@ fn bench(dir: &Path, samples: usize, json: bool) -> Result<ExitCode> {
         );
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// `examples/h2_fusion_k1k2.toml` of the working directory, else of the source tree.
+fn default_fusion_spec() -> PathBuf {
+    let local = PathBuf::from("examples/h2_fusion_k1k2.toml");
+    if local.is_file() {
+        local
+    } else {
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/h2_fusion_k1k2.toml")
+    }
 }
 
 fn is_design_dir(p: &Path) -> bool {
