@@ -90,6 +90,10 @@ pub fn float_reference(spec: &Spec) -> Result<FloatReference> {
             let (ss, sol) = kalman_design(spec, k)?;
             (ss, Some(sol))
         }
+        FilterKind::Fusion(_) => (
+            discretize_spec(spec, crate::fusion::continuous_filter(spec)?)?,
+            None,
+        ),
     };
     let radius = ss.max_pole_radius().map_err(|e| {
         spec.error(

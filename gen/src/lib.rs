@@ -5,6 +5,7 @@
 //! of a design is a [`qforge_model::Design`]; every backend renders that IR.
 
 pub mod analyze;
+pub mod care;
 pub mod cosim;
 pub mod csvio;
 pub mod datapath;
@@ -12,6 +13,7 @@ pub mod design;
 pub mod emit;
 pub mod error;
 pub mod flow;
+pub mod fusion;
 pub mod inspect;
 pub mod linalg;
 pub mod lower;

@@ -11,9 +11,12 @@ use qforge_model::{Format, Rounding};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+mod fusion;
 mod names;
 mod read;
 mod spans;
+
+pub use fusion::{ContinuousTf, FastModes, FusionNorm, FusionSpec, Reduction, SensorModel};
 
 /// A complex number as the spec writes it, `[re, im]`.
 pub type Complex = nalgebra::Complex<f64>;
@@ -184,6 +187,8 @@ pub enum FilterKind {
     },
     /// A Kalman estimator to design.
     Kalman(KalmanSpec),
+    /// An H2- or H∞-optimal fusion filter to design from models (`h2_fusion`, `hinf_fusion`).
+    Fusion(FusionSpec),
 }
 
 impl FilterKind {
@@ -196,6 +201,10 @@ impl FilterKind {
             FilterKind::Sos { .. } => "sos",
             FilterKind::Fir { .. } => "fir",
             FilterKind::Kalman(_) => "kalman",
+            FilterKind::Fusion(f) => match f.norm {
+                FusionNorm::H2 => "h2_fusion",
+                FusionNorm::Hinf => "hinf_fusion",
+            },
         }
     }
 }

@@ -449,17 +449,18 @@ fn version_and_types() {
         Some((1, 11)),
         "invalid type",
     );
-    let d = bad(
+    // h2_fusion is read now (gen/tests/fusion_spec.rs); a fusion spec without its
+    // discretization is a located error.
+    bad(
         &replace(
-            FIR,
+            &replace(FIR, "taps = [0.5, 0.5]\n", ""),
             "type = \"fir\"",
             "type = \"h2_fusion\"\nweight = { num = [1.0], den = [1.0] }",
         ),
-        "filter.type",
-        Some((13, 8)),
-        "`h2_fusion` is not supported yet by this qforge version",
+        "filter.discretization",
+        None,
+        "is missing",
     );
-    assert!(d.help.unwrap_or_default().contains("state_space"));
     bad(
         &replace(
             FIR,

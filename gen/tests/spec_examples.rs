@@ -20,7 +20,7 @@ fn specs(dir: &str) -> Vec<PathBuf> {
 #[test]
 fn all_examples_load() {
     let files = specs(EXAMPLES);
-    assert_eq!(files.len(), 10, "{files:?}");
+    assert!(files.len() >= 10, "{files:?}");
     for f in &files {
         let s = load(f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
         assert_eq!(

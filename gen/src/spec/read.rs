@@ -24,9 +24,11 @@ const TYPES: &[&str] = &[
     "sos",
     "fir",
     "kalman",
+    "h2_fusion",
+    "hinf_fusion",
 ];
 /// Filter types of the schema that this version does not design yet.
-const FUSION_TYPES: &[&str] = &["h2_fusion", "hinf_fusion", "complementary"];
+const FUSION_TYPES: &[&str] = &["complementary"];
 
 /// Relative tolerance of the conjugate-pair and symmetry checks.
 const REL_TOL: f64 = 1e-9;
@@ -83,6 +85,11 @@ struct RawFilter {
     gain: Option<f64>,
     sections: Option<Rows>,
     taps: Option<Vec<f64>>,
+    weight: Option<super::fusion::RawTf>,
+    sensor: Option<Vec<super::fusion::RawSensor>>,
+    order: Option<i64>,
+    hankel_tol: Option<f64>,
+    fast_modes: Option<String>,
 }
 
 impl RawFilter {
@@ -105,6 +112,11 @@ impl RawFilter {
             ("gain", self.gain.is_some()),
             ("sections", self.sections.is_some()),
             ("taps", self.taps.is_some()),
+            ("weight", self.weight.is_some()),
+            ("sensor", self.sensor.is_some()),
+            ("order", self.order.is_some()),
+            ("hankel_tol", self.hankel_tol.is_some()),
+            ("fast_modes", self.fast_modes.is_some()),
         ];
         fields.iter().filter(|(_, p)| *p).map(|(n, _)| *n).collect()
     }
@@ -119,6 +131,7 @@ fn fields_of(kind: &str) -> &'static [&'static str] {
         "sos" => &["sections"],
         "fir" => &["taps"],
         "kalman" => &["a", "b", "c", "g", "e", "q", "r", "noise"],
+        "h2_fusion" | "hinf_fusion" => &["weight", "sensor", "order", "hankel_tol", "fast_modes"],
         _ => &[],
     }
 }
@@ -810,8 +823,17 @@ fn filter(ctx: &Ctx<'_>, f: &RawFilter, fs: f64, ni: usize, no: usize) -> Result
         ));
     }
 
+    let fusion = matches!(kind, "h2_fusion" | "hinf_fusion");
+    if fusion && f.time.as_deref() == Some("discrete") {
+        return Err(ctx.err(
+            "filter.time",
+            format!("a `{kind}` filter is designed from continuous models; time is continuous"),
+            "remove `time` (the sensor, noise and weight models are in s)",
+        ));
+    }
     let time =
         match f.time.as_deref() {
+            None if fusion => Time::Continuous,
             None | Some("discrete") => Time::Discrete,
             Some("continuous") => Time::Continuous,
             Some(o) => return Err(ctx.err(
@@ -894,6 +916,7 @@ fn filter(ctx: &Ctx<'_>, f: &RawFilter, fs: f64, ni: usize, no: usize) -> Result
             siso(ctx, kind, ni, no)?;
             sos(ctx, f)?
         }
+        "h2_fusion" | "hinf_fusion" => fusion_kind(ctx, f, kind, ni, no)?,
         "fir" => {
             siso(ctx, kind, ni, no)?;
             let taps = vector(
@@ -926,6 +949,30 @@ fn filter(ctx: &Ctx<'_>, f: &RawFilter, fs: f64, ni: usize, no: usize) -> Result
         discretization,
         kind,
     })
+}
+
+fn fusion_kind(
+    ctx: &Ctx<'_>,
+    f: &RawFilter,
+    kind: &str,
+    ni: usize,
+    no: usize,
+) -> Result<FilterKind> {
+    use super::fusion::{validate, FusionNorm, RawFusion};
+    let norm = if kind == "h2_fusion" {
+        FusionNorm::H2
+    } else {
+        FusionNorm::Hinf
+    };
+    let raw = RawFusion {
+        weight: f.weight.as_ref(),
+        sensor: f.sensor.as_deref(),
+        order: f.order,
+        hankel_tol: f.hankel_tol,
+        fast_modes: f.fast_modes.as_deref(),
+    };
+    let err = |field: &str, m: String, h: String| ctx.err(field, m, h);
+    Ok(FilterKind::Fusion(validate(norm, raw, ni, no, &err)?))
 }
 
 fn state_space(ctx: &Ctx<'_>, f: &RawFilter, ni: usize, no: usize) -> Result<FilterKind> {
