@@ -181,7 +181,12 @@ pub struct CareSolution {
     pub iterations: usize,
 }
 
-fn care_residual(a: &DMatrix<f64>, g: &DMatrix<f64>, q: &DMatrix<f64>, x: &DMatrix<f64>) -> (DMatrix<f64>, f64) {
+fn care_residual(
+    a: &DMatrix<f64>,
+    g: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+    x: &DMatrix<f64>,
+) -> (DMatrix<f64>, f64) {
     let r = a.transpose() * x + x * a - x * g * x + q;
     let scale = 2.0 * a.norm() * x.norm() + g.norm() * x.norm().powi(2) + q.norm();
     let rel = if scale > 0.0 { r.norm() / scale } else { 0.0 };
@@ -222,17 +227,19 @@ pub fn care(a: &DMatrix<f64>, g: &DMatrix<f64>, q: &DMatrix<f64>) -> LinalgResul
     })?;
     let id = DMatrix::<f64>::identity(n, n);
     let mut lhs = DMatrix::<f64>::zeros(2 * n, n);
-    lhs.view_mut((0, 0), (n, n)).copy_from(&w.view((0, n), (n, n)));
+    lhs.view_mut((0, 0), (n, n))
+        .copy_from(&w.view((0, n), (n, n)));
     lhs.view_mut((n, 0), (n, n))
         .copy_from(&(w.view((n, n), (n, n)) + &id));
     let mut rhs = DMatrix::<f64>::zeros(2 * n, n);
     rhs.view_mut((0, 0), (n, n))
         .copy_from(&(-(w.view((0, 0), (n, n)) + &id)));
-    rhs.view_mut((n, 0), (n, n)).copy_from(&(-w.view((n, 0), (n, n))));
+    rhs.view_mut((n, 0), (n, n))
+        .copy_from(&(-w.view((n, 0), (n, n))));
     let svd = lhs.svd(true, true);
     let smax = svd.singular_values.max();
     let smin = svd.singular_values.min();
-    if !(smin > 1e-12 * smax) {
+    if smin.is_nan() || smin <= 1e-12 * smax {
         return Err(LinalgError::NotStabilizing(format!(
             "the stable invariant subspace is not a graph [I; X] (rank test {:.1e})",
             smin / smax
@@ -254,7 +261,7 @@ pub fn care(a: &DMatrix<f64>, g: &DMatrix<f64>, q: &DMatrix<f64>) -> LinalgResul
         };
         let xn = linalg::symmetrize(&(&x + dx));
         let (rn, reln) = care_residual(a, g, q, &xn);
-        if !(reln < rel) {
+        if reln.is_nan() || reln >= rel {
             break;
         }
         x = xn;
@@ -308,7 +315,11 @@ pub fn h2_norm(ss: &StateSpace) -> LinalgResult<f64> {
 pub fn freq_response(ss: &StateSpace, w: f64) -> DMatrix<Complex<f64>> {
     let n = ss.n_states();
     let m = DMatrix::<Complex<f64>>::from_fn(n, n, |i, j| {
-        let d = if i == j { Complex::new(0.0, w) } else { Complex::new(0.0, 0.0) };
+        let d = if i == j {
+            Complex::new(0.0, w)
+        } else {
+            Complex::new(0.0, 0.0)
+        };
         d - Complex::new(ss.a[(i, j)], 0.0)
     });
     let b = ss.b.map(|v| Complex::new(v, 0.0));
@@ -428,9 +439,8 @@ mod tests {
         let ti = t.clone().try_inverse().unwrap();
         let a = &t * d * &ti;
         let (s, _) = sign(&a).unwrap();
-        let want = &t
-            * DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![-1.0, 1.0, 1.0]))
-            * &ti;
+        let want =
+            &t * DMatrix::from_diagonal(&nalgebra::DVector::from_vec(vec![-1.0, 1.0, 1.0])) * &ti;
         assert!((s - want).norm() < 1e-10);
     }
 
@@ -440,7 +450,10 @@ mod tests {
         for (a, g, q) in [(1.0, 2.0, 3.0), (-5.0, 1e-3, 7.0), (0.0, 1.0, 1.0)] {
             let s = care(&m(&[&[a]]), &m(&[&[g]]), &m(&[&[q]])).unwrap();
             let want = (a + (a * a + g * q).sqrt()) / g;
-            assert!((s.x[(0, 0)] - want).abs() < 1e-12 * want.abs(), "{a} {g} {q}");
+            assert!(
+                (s.x[(0, 0)] - want).abs() < 1e-12 * want.abs(),
+                "{a} {g} {q}"
+            );
         }
     }
 

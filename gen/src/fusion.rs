@@ -156,6 +156,9 @@ pub struct FusionDesign {
     pub fast_modes: String,
     /// Those modes (poles `[re, im]`, rad/s).
     pub fast_poles: Vec<[f64; 2]>,
+    /// Hankel singular values of the full-order filter, descending (fast modes included:
+    /// they are not small, which is why they are handled separately).
+    pub full_hankel_singular_values: Vec<f64>,
     /// Hankel singular values of the slow part (what `order` / `hankel_tol` select from),
     /// descending.
     pub hankel_singular_values: Vec<f64>,
@@ -167,7 +170,7 @@ pub struct FusionDesign {
     pub truncation_error: f64,
     /// Max `|20 log10 |K_i,reduced / K_i,full||` up to Nyquist, per input (all steps).
     pub max_deviation_db: Vec<f64>,
-    /// Same for the fused sum `Σ K_i`.
+    /// Same for the fused response `G_xd = Σ S_i K_i` (displacement to estimate).
     pub fused_max_deviation_db: f64,
     /// Max `|K_i,reduced - K_i,full|` up to Nyquist, per input.
     pub max_abs_error: Vec<f64>,
@@ -330,7 +333,7 @@ fn normalize(p: &Plant) -> std::result::Result<(Plant, f64, DMatrix<f64>), Strin
     let m = p.d21.nrows();
     let smax = s.max();
     let smin = s.iter().copied().take(m).fold(f64::INFINITY, f64::min);
-    if !(smin > 1e-15 * smax) {
+    if smin.is_nan() || smin <= 1e-15 * smax {
         return Err(format!(
             "D21 (measurement feed-through of displacement and noise) is rank deficient (singular values {smax:.3e} .. {smin:.3e}): some measurement has no noise at high frequency"
         ));
@@ -712,7 +715,9 @@ pub fn split_fast(k: &StateSpace, w: f64) -> std::result::Result<(StateSpace, St
     let vf = basis((&id - &s) * 0.5);
     let (ns, nf) = (vs.ncols(), vf.ncols());
     if ns + nf != n {
-        return Err(format!("fast/slow split: subspace dimensions {ns} + {nf} != {n}"));
+        return Err(format!(
+            "fast/slow split: subspace dimensions {ns} + {nf} != {n}"
+        ));
     }
     let mut t = DMatrix::zeros(n, n);
     t.view_mut((0, 0), (n, ns)).copy_from(&vs);
@@ -746,8 +751,10 @@ pub fn balance_continuous(k: &StateSpace) -> std::result::Result<(StateSpace, Ve
     if n == 0 {
         return Ok((k.clone(), Vec::new()));
     }
-    let wc = care::lyap(&k.a, &(&k.b * k.b.transpose())).map_err(|e| format!("controllability Gramian: {e}"))?;
-    let wo = care::lyap(&k.a.transpose(), &(k.c.transpose() * &k.c)).map_err(|e| format!("observability Gramian: {e}"))?;
+    let wc = care::lyap(&k.a, &(&k.b * k.b.transpose()))
+        .map_err(|e| format!("controllability Gramian: {e}"))?;
+    let wo = care::lyap(&k.a.transpose(), &(k.c.transpose() * &k.c))
+        .map_err(|e| format!("observability Gramian: {e}"))?;
     let factor = |x: &DMatrix<f64>| {
         let e = linalg::symmetrize(x).symmetric_eigen();
         let mut l = e.eigenvectors.clone();
@@ -791,6 +798,13 @@ fn truncate(k: &StateSpace, r: usize) -> StateSpace {
     }
 }
 
+/// `t(jw)`.
+fn tf_at(t: &ContinuousTf, w: f64) -> Complex<f64> {
+    let s = Complex::new(0.0, w);
+    let ev = |p: &[f64]| p.iter().fold(Complex::new(0.0, 0.0), |acc, c| acc * s + c);
+    ev(&t.num) / ev(&t.den)
+}
+
 /// Multiplies the dynamics by `w` (`K(s) = K~(s / w)`).
 fn unscale(k: &StateSpace, w: f64) -> StateSpace {
     StateSpace {
@@ -812,7 +826,9 @@ fn grid(k: &StateSpace, top: f64) -> Vec<f64> {
     let lo = (slow * 1e-4).max(1e-3).min(top / 10.0).log10();
     let hi = top.log10();
     let n = ((hi - lo) * GRID_PER_DECADE as f64).ceil().max(2.0) as usize;
-    (0..=n).map(|i| 10f64.powf(lo + (hi - lo) * i as f64 / n as f64)).collect()
+    (0..=n)
+        .map(|i| 10f64.powf(lo + (hi - lo) * i as f64 / n as f64))
+        .collect()
 }
 
 fn poles_of(k: &StateSpace) -> Vec<[f64; 2]> {
@@ -919,9 +935,14 @@ pub fn design(spec: &Spec) -> Result<FusionDesign> {
             }
             o
         }
-        Reduction::HankelTol(t) => hsv.iter().take(avail).filter(|s| **s >= t * hsv[0]).count().max(1),
+        Reduction::HankelTol(t) => hsv
+            .iter()
+            .take(avail)
+            .filter(|s| **s >= t * hsv[0])
+            .count()
+            .max(1),
     };
-    let bound = 2.0 * hsv.iter().skip(r).sum::<f64>();
+    let bound = 2.0 * hsv.iter().skip(r).fold(0.0, |a, v| a + v);
     let reduced_scaled = truncate(&bal, r);
     if r < avail {
         notes.push(format!(
@@ -944,6 +965,7 @@ pub fn design(spec: &Spec) -> Result<FusionDesign> {
     let mut dev_db = vec![0.0f64; m];
     let mut abs_err = vec![0.0f64; m];
     let mut fused_db = 0.0f64;
+    let mut fused_at = 0.0f64;
     let mut trunc_err = 0.0f64;
     for &w in &ws {
         let g0 = care::freq_response(&full, w);
@@ -954,18 +976,24 @@ pub fn design(spec: &Spec) -> Result<FusionDesign> {
             dev_db[i] = dev_db[i].max((20.0 * (b.norm() / a.norm()).log10()).abs());
             abs_err[i] = abs_err[i].max((a - b).norm());
         }
-        let s0: Complex<f64> = g0.iter().sum();
-        let s1: Complex<f64> = g1.iter().sum();
-        fused_db = fused_db.max((20.0 * (s1.norm() / s0.norm()).log10()).abs());
+        let sens: Vec<Complex<f64>> = f.sensors.iter().map(|x| tf_at(&x.model, w)).collect();
+        let s0: Complex<f64> = g0.iter().zip(&sens).map(|(k, s)| k * s).sum();
+        let s1: Complex<f64> = g1.iter().zip(&sens).map(|(k, s)| k * s).sum();
+        let fd = (20.0 * (s1.norm() / s0.norm()).log10()).abs();
+        if fd > fused_db {
+            fused_db = fd;
+            fused_at = w;
+        }
         // One output: the largest singular value of the error row is its 2-norm.
         let e = (&gs - &g1).map(|z| z.norm_sqr()).sum().sqrt();
         trunc_err = trunc_err.max(e);
     }
     notes.push(format!(
-        "cost of the reduction up to Nyquist ({:.4e} rad/s): max |Δ| {} dB per input, {:.3e} dB on the fused sum",
+        "cost of the reduction up to Nyquist ({:.4e} rad/s): max |Δ| {} dB per input, {:.3e} dB on the fused response Σ S_i K_i (largest at {:.4e} Hz)",
         nyq,
         dev_db.iter().map(|v| format!("{v:.3e}")).collect::<Vec<_>>().join(", "),
-        fused_db
+        fused_db,
+        fused_at / (2.0 * std::f64::consts::PI)
     ));
     let row = |g: DMatrix<f64>| g.row(0).iter().copied().collect::<Vec<f64>>();
     Ok(FusionDesign {
@@ -988,6 +1016,7 @@ pub fn design(spec: &Spec) -> Result<FusionDesign> {
         }
         .into(),
         fast_poles,
+        full_hankel_singular_values: balance_continuous(&full_scaled).map_err(fail)?.1,
         hankel_singular_values: hsv,
         states: reduced.n_states(),
         truncation_bound: bound,
@@ -1001,6 +1030,102 @@ pub fn design(spec: &Spec) -> Result<FusionDesign> {
         reduced,
         full,
     })
+}
+
+/// The text `qforge inspect` shows for a fusion design.
+pub fn render_text(f: &FusionDesign) -> String {
+    use std::fmt::Write;
+    let mut s = String::new();
+    let list = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{x:.6e}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let poles = |v: &[[f64; 2]]| {
+        v.iter()
+            .map(|p| format!("{:.6e}{:+.6e}i", p[0], p[1]))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let _ = writeln!(
+        s,
+        "fusion design ({}), frequency scale ω0 = {:.6e} rad/s, plant {} states",
+        f.filter_type, f.omega0, f.plant_states
+    );
+    let _ = writeln!(
+        s,
+        "  full-order continuous filter poles (rad/s): {}",
+        poles(&f.full_poles)
+    );
+    let _ = writeln!(s, "  full-order DC gains: {}", list(&f.full_dc_gain));
+    if let Some(h) = f.h2_claimed {
+        let _ = writeln!(s, "  H2 cost of the strictly proper part: {h:.9e} (Riccati), {:.9e} (closed-loop Gramian)", f.closed_loop_h2);
+    } else {
+        let _ = writeln!(
+            s,
+            "  closed-loop H2 norm (strictly proper part): {:.9e}",
+            f.closed_loop_h2
+        );
+    }
+    if let (Some(g), Some(lo)) = (f.gamma, f.gamma_lower) {
+        let _ = writeln!(
+            s,
+            "  H∞: γ = {g:.6e} (infeasible at {lo:.6e}); achieved {:.9e}",
+            f.closed_loop_hinf
+        );
+    } else {
+        let _ = writeln!(
+            s,
+            "  closed-loop H∞ norm (strictly proper part): {:.9e}",
+            f.closed_loop_hinf
+        );
+    }
+    let _ = writeln!(
+        s,
+        "  feed-through left out of the cost: ||D11|| = {:.6e}",
+        f.feedthrough
+    );
+    let _ = writeln!(
+        s,
+        "  Riccati relative residuals: {:.3e}, {:.3e}",
+        f.riccati_residuals[0], f.riccati_residuals[1]
+    );
+    let _ = writeln!(
+        s,
+        "  fast modes ({}): {}",
+        f.fast_modes,
+        if f.fast_poles.is_empty() {
+            "none".into()
+        } else {
+            poles(&f.fast_poles)
+        }
+    );
+    let _ = writeln!(
+        s,
+        "  Hankel singular values, full filter: {}",
+        list(&f.full_hankel_singular_values)
+    );
+    let _ = writeln!(
+        s,
+        "  Hankel singular values, slow part (order / hankel_tol select from these): {}",
+        list(&f.hankel_singular_values)
+    );
+    let _ = writeln!(
+        s,
+        "  kept {} state(s); truncation bound 2Σσ_dropped = {:.3e}, measured {:.3e}",
+        f.states, f.truncation_bound, f.truncation_error
+    );
+    let _ = writeln!(
+        s,
+        "  max deviation up to Nyquist: {} dB per input, {:.3e} dB on Σ S_i K_i",
+        list(&f.max_deviation_db),
+        f.fused_max_deviation_db
+    );
+    for n in &f.notes {
+        let _ = writeln!(s, "  note: {n}");
+    }
+    s
 }
 
 /// The reduced continuous filter of a fusion spec (what `design::float_reference`
@@ -1060,7 +1185,10 @@ output_error_rms = 1e-4
             let d = design(&static_spec(sigma, "h2_fusion")).unwrap_or_else(|e| panic!("{e}"));
             let want = sigma[1].powi(2) / sigma[0].powi(2);
             let got = d.full_dc_gain[0] / d.full_dc_gain[1];
-            assert!((got / want - 1.0).abs() < 1e-9, "{sigma:?}: K1/K2 = {got} vs {want}");
+            assert!(
+                (got / want - 1.0).abs() < 1e-9,
+                "{sigma:?}: K1/K2 = {got} vs {want}"
+            );
             let rel = (d.h2_claimed.unwrap() / d.closed_loop_h2 - 1.0).abs();
             assert!(rel < 1e-6, "{sigma:?}: claimed vs closed loop: {rel:e}");
         }
@@ -1070,7 +1198,11 @@ output_error_rms = 1e-4
     fn thesis_h2_design_matches_the_printed_poles() {
         let d = design(&thesis()).unwrap_or_else(|e| panic!("{e}"));
         eprintln!("{}", serde_json::to_string(&d).unwrap());
-        let slow = d.full_poles.iter().map(|p| p[0]).fold(f64::NEG_INFINITY, f64::max);
+        let slow = d
+            .full_poles
+            .iter()
+            .map(|p| p[0])
+            .fold(f64::NEG_INFINITY, f64::max);
         assert!((slow / -1.98e3 - 1.0).abs() < 0.05, "slow pole {slow}");
         let fast: Vec<f64> = d.fast_poles.iter().map(|p| p[0]).collect();
         assert_eq!(fast.len(), 2);

@@ -47,6 +47,10 @@ pub struct Inspection {
     /// The Kalman gains, for `type = "kalman"`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub kalman: Option<KalmanInfo>,
+    /// The fusion design (Hankel singular values, norms, reduction), for
+    /// `h2_fusion` / `hinf_fusion`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fusion: Option<crate::fusion::FusionDesign>,
 }
 
 /// Kalman design details.
@@ -111,6 +115,10 @@ pub fn inspect(spec: &Spec, reference: &FloatReference) -> Result<Inspection> {
             p_apriori: rows(&k.p_apriori),
             dare_residual_rel: k.dare_residual_rel,
         }),
+        fusion: match spec.filter.kind {
+            crate::spec::FilterKind::Fusion(_) => Some(crate::fusion::design(spec)?),
+            _ => None,
+        },
     })
 }
 
@@ -179,6 +187,9 @@ pub fn render_text(i: &Inspection) -> String {
             &k.predictor_gain,
         );
         let _ = writeln!(s, "DARE relative residual: {:.3e}", k.dare_residual_rel);
+    }
+    if let Some(f) = &i.fusion {
+        s.push_str(&crate::fusion::render_text(f));
     }
     s
 }

@@ -231,7 +231,7 @@ fn tf<E>(
                 "give the denominator coefficients in descending powers of s".into(),
             ))
         }
-        Some(&d0) if d0 == 0.0 => {
+        Some(&0.0) => {
             return Err(err(
                 &format!("{field}.den[0]"),
                 "the leading denominator coefficient is 0".into(),
