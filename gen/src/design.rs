@@ -93,6 +93,10 @@ pub fn float_reference(spec: &Spec) -> Result<FloatReference> {
         FilterKind::Complementary(c) => (crate::complementary::design(spec, c)?, None),
         FilterKind::KalmanExt(k) => crate::kalman_variants::design(spec, k)?,
         FilterKind::Inverse(inv) => (crate::inverse::design(spec, inv)?, None),
+        FilterKind::Fusion(_) => (
+            discretize_spec(spec, crate::fusion::continuous_filter(spec)?)?,
+            None,
+        ),
     };
     let radius = ss.max_pole_radius().map_err(|e| {
         spec.error(

@@ -5,6 +5,7 @@
 //! of a design is a [`qforge_model::Design`]; every backend renders that IR.
 
 pub mod analyze;
+pub mod care;
 pub mod complementary;
 pub mod cosim;
 pub mod csvio;
@@ -14,6 +15,7 @@ pub mod emit;
 pub mod error;
 pub mod explore;
 pub mod flow;
+pub mod fusion;
 pub mod fusion_demo;
 pub mod inspect;
 pub mod inverse;

@@ -11,11 +11,13 @@ use qforge_model::{Format, Rounding};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+mod fusion;
 mod fusion_misc;
 mod names;
 mod read;
 mod spans;
 
+pub use fusion::{ContinuousTf, FastModes, FusionNorm, FusionSpec, Reduction, SensorModel};
 pub use fusion_misc::{
     ComplementaryMethod, ComplementarySpec, InverseDc, InverseSpec, KalmanExtSpec, NoiseModelSpec,
     RationalSpec,
@@ -196,6 +198,8 @@ pub enum FilterKind {
     KalmanExt(KalmanExtSpec),
     /// A model-inversion compensator to design (`type = "inverse"`).
     Inverse(InverseSpec),
+    /// An H2- or H∞-optimal fusion filter to design from models (`h2_fusion`, `hinf_fusion`).
+    Fusion(FusionSpec),
 }
 
 impl FilterKind {
@@ -211,6 +215,10 @@ impl FilterKind {
             FilterKind::Complementary(_) => "complementary",
             FilterKind::KalmanExt(_) => "kalman",
             FilterKind::Inverse(_) => "inverse",
+            FilterKind::Fusion(f) => match f.norm {
+                FusionNorm::H2 => "h2_fusion",
+                FusionNorm::Hinf => "hinf_fusion",
+            },
         }
     }
 }

@@ -29,9 +29,11 @@ const TYPES: &[&str] = &[
     "kalman",
     "complementary",
     "inverse",
+    "h2_fusion",
+    "hinf_fusion",
 ];
 /// Filter types of the schema that this version does not design yet.
-const FUSION_TYPES: &[&str] = &["h2_fusion", "hinf_fusion"];
+const FUSION_TYPES: &[&str] = &[];
 
 /// Relative tolerance of the conjugate-pair and symmetry checks.
 const REL_TOL: f64 = 1e-9;
@@ -97,6 +99,10 @@ struct RawFilter {
     dc: Option<String>,
     variant: Option<String>,
     noise_model: Option<Vec<RawNoiseModel>>,
+    weight: Option<super::fusion::RawTf>,
+    sensor: Option<Vec<super::fusion::RawSensor>>,
+    hankel_tol: Option<f64>,
+    fast_modes: Option<String>,
 }
 
 impl RawFilter {
@@ -128,6 +134,10 @@ impl RawFilter {
             ("dc", self.dc.is_some()),
             ("variant", self.variant.is_some()),
             ("noise_model", self.noise_model.is_some()),
+            ("weight", self.weight.is_some()),
+            ("sensor", self.sensor.is_some()),
+            ("hankel_tol", self.hankel_tol.is_some()),
+            ("fast_modes", self.fast_modes.is_some()),
         ];
         fields.iter().filter(|(_, p)| *p).map(|(n, _)| *n).collect()
     }
@@ -155,6 +165,7 @@ fn fields_of(kind: &str) -> &'static [&'static str] {
         ],
         "complementary" => &["crossover_hz", "method", "order", "taps", "transition_hz"],
         "inverse" => &["model", "bandwidth_hz", "dc"],
+        "h2_fusion" | "hinf_fusion" => &["weight", "sensor", "order", "hankel_tol", "fast_modes"],
         _ => &[],
     }
 }
@@ -849,9 +860,17 @@ fn filter(ctx: &Ctx<'_>, f: &RawFilter, fs: f64, ni: usize, no: usize) -> Result
     if kind == "complementary" {
         misc::no_time_fields(ctx, f)?;
     }
+    let fusion = matches!(kind, "h2_fusion" | "hinf_fusion");
+    if fusion && f.time.as_deref() == Some("discrete") {
+        return Err(ctx.err(
+            "filter.time",
+            format!("a `{kind}` filter is designed from continuous models; time is continuous"),
+            "remove `time` (the sensor, noise and weight models are in s)",
+        ));
+    }
     let time =
         match f.time.as_deref() {
-            None if kind == "inverse" => Time::Continuous,
+            None if kind == "inverse" || fusion => Time::Continuous,
             None | Some("discrete") => Time::Discrete,
             Some("continuous") => Time::Continuous,
             Some(o) => return Err(ctx.err(
@@ -934,6 +953,7 @@ fn filter(ctx: &Ctx<'_>, f: &RawFilter, fs: f64, ni: usize, no: usize) -> Result
             siso(ctx, kind, ni, no)?;
             sos(ctx, f)?
         }
+        "h2_fusion" | "hinf_fusion" => fusion_kind(ctx, f, kind, ni, no)?,
         "fir" => {
             siso(ctx, kind, ni, no)?;
             let taps = vector(
@@ -971,6 +991,30 @@ fn filter(ctx: &Ctx<'_>, f: &RawFilter, fs: f64, ni: usize, no: usize) -> Result
         discretization,
         kind,
     })
+}
+
+fn fusion_kind(
+    ctx: &Ctx<'_>,
+    f: &RawFilter,
+    kind: &str,
+    ni: usize,
+    no: usize,
+) -> Result<FilterKind> {
+    use super::fusion::{validate, FusionNorm, RawFusion};
+    let norm = if kind == "h2_fusion" {
+        FusionNorm::H2
+    } else {
+        FusionNorm::Hinf
+    };
+    let raw = RawFusion {
+        weight: f.weight.as_ref(),
+        sensor: f.sensor.as_deref(),
+        order: f.order,
+        hankel_tol: f.hankel_tol,
+        fast_modes: f.fast_modes.as_deref(),
+    };
+    let err = |field: &str, m: String, h: String| ctx.err(field, m, h);
+    Ok(FilterKind::Fusion(validate(norm, raw, ni, no, &err)?))
 }
 
 fn state_space(ctx: &Ctx<'_>, f: &RawFilter, ni: usize, no: usize) -> Result<FilterKind> {
