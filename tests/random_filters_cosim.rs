@@ -56,6 +56,7 @@ impl Rng {
     }
 }
 
+#[allow(clippy::needless_range_loop)] // index loops mirror the matrix formulas
 fn spec_text(c: &Case) -> String {
     let n = c.order;
     let mut r = Rng(c.seed | 1);

@@ -116,7 +116,7 @@ fn saturating_bound_check(sol: &Solution, report: &VerificationReport) -> Vec<St
         .filter(|r| r.measurement.overflow_events == 0)
     {
         for (o, e) in sol.analysis.outputs.iter().zip(&r.measurement.outputs) {
-            if !(e.max_abs <= o.bound_max) {
+            if e.max_abs.is_nan() || e.max_abs > o.bound_max {
                 v.push(format!(
                     "output `{}`: measured error {:.3e} (stimulus `{}`, no saturation) exceeds the analytic bound {:.3e}: the bound is wrong",
                     o.name, e.max_abs, r.name, o.bound_max

@@ -123,7 +123,7 @@ struct Val {
 fn lit(width: u32, v: i128, signed: bool) -> String {
     let s = if signed { "s" } else { "" };
     let fits_pos = width >= 2 || !signed;
-    if v >= 0 && v < (1i128 << 62) && fits_pos {
+    if (0..(1i128 << 62)).contains(&v) && fits_pos {
         let limit = if signed { width - 1 } else { width };
         if limit >= 127 || v < (1i128 << limit) {
             return format!("{width}'{s}d{v}");
