@@ -68,6 +68,10 @@ fn optimized_is_never_above_uniform_on_every_example() {
     for name in examples() {
         let spec = root().join("examples").join(format!("{name}.toml"));
         let out = dir.path().join(&name);
+        // The 8-state sensor models are the slow ones (the sensitivity table analyses every
+        // coefficient twice): 3 points there keep the tier inside the CI budget.
+        let points: usize = if name.starts_with("sensor_") { 3 } else { 5 };
+        let points_arg = points.to_string();
         let t = std::time::Instant::now();
         run_ok(&[
             "explore",
@@ -75,16 +79,16 @@ fn optimized_is_never_above_uniform_on_every_example() {
             "--out",
             out.to_str().unwrap(),
             "--points",
-            "5",
+            &points_arg,
             "--quiet",
         ]);
         let rows = pareto(&out);
-        assert_eq!(rows.len(), 10, "{name}: two rows per point");
+        assert_eq!(rows.len(), 2 * points, "{name}: two rows per point");
         for f in ["pareto.svg", "sensitivity.csv", "sweep.json"] {
             assert!(out.join(f).is_file(), "{name}: {f} missing");
         }
         let mut compared = 0;
-        for p in 0..5 {
+        for p in 0..points {
             let at = |k: &str| {
                 rows.iter()
                     .find(|r| r["point"] == p.to_string() && r["kind"] == k)
@@ -113,11 +117,11 @@ fn optimized_is_never_above_uniform_on_every_example() {
             }
         }
         assert!(
-            compared >= 3,
+            compared >= if points >= 5 { 3 } else { 2 },
             "{name}: only {compared} points where both are feasible"
         );
         eprintln!(
-            "{name}: {compared}/5 points compared, {:.1} s",
+            "{name}: {compared}/{points} points compared, {:.1} s",
             t.elapsed().as_secs_f64()
         );
     }
