@@ -43,22 +43,33 @@ fn key(r: &std::collections::HashMap<String, String>) -> (u64, u64, u64) {
     )
 }
 
-/// The examples (the repository's copies of the shared specs, so the test runs in a
-/// worktree without `../shared` beside it too).
+/// The shared examples (the thesis filters with independent references). The project's
+/// own further examples (fusion designs, a 66-state FIR) are designed in their own tests;
+/// sweeping them here would only lengthen CI.
 fn examples() -> Vec<String> {
-    let mut v: Vec<String> = std::fs::read_dir(root().join("examples"))
-        .unwrap()
-        .filter_map(|e| {
-            let p = e.unwrap().path();
-            (p.extension()? == "toml")
-                .then(|| p.file_stem().unwrap().to_string_lossy().into_owned())
-        })
-        .collect();
-    v.sort();
-    assert!(
-        v.len() >= 10,
-        "expected the 10 shared examples in examples/, found {v:?}"
-    );
+    let v: Vec<String> = [
+        "compensator_g4",
+        "complementary_1k",
+        "h2_fusion_dyn",
+        "h2_fusion_k1k2",
+        "kalman_act3",
+        "kalman_act3_kalmd",
+        "kalman_fusion_gmr_sg",
+        "sensor_gmr8",
+        "sensor_sg8",
+        "stm32_kalman6",
+    ]
+    .map(String::from)
+    .to_vec();
+    for name in &v {
+        assert!(
+            root()
+                .join("examples")
+                .join(format!("{name}.toml"))
+                .is_file(),
+            "examples/{name}.toml missing"
+        );
+    }
     v
 }
 
