@@ -20,10 +20,10 @@ static inline int32_t qf_s32(uint32_t u)
     return u <= (uint32_t)INT32_MAX ? (int32_t)u : -(int32_t)(uint32_t)~u - 1;
 }
 
-/* Unsigned product modulo 2^64 (`1u *` keeps it unsigned even where int is wider). */
-static inline uint64_t qf_mul64(uint64_t a, uint64_t b)
+/* The exact product of two int32_t values (|a * b| <= 2^62: no overflow). */
+static inline int64_t qf_smul32(int32_t a, int32_t b)
 {
-    return (uint64_t)(1u * a * b);
+    return (int64_t)a * b;
 }
 
 /* The signed value of a 64-bit two's complement pattern. */
@@ -77,25 +77,29 @@ void compensator_g4_step(compensator_g4_state *s, const compensator_g4_port_t in
         compensator_g4_port_t out[COMPENSATOR_G4_N_OUT])
 {
     const int32_t in_y_sensor = (int32_t)in[0]; /* y_sensor: s16.15 */
+
     /* signal w0 (s19.17) = nearest wrap of 2 term(s), exact in s34 with LSB 2^-32 (uint64_t accumulator); shift 15 */
     /* why: w0: bound 1.000025e0 (L1 worst case), format s19.17 (MSB weight 2^1), acc_frac 32, drops 15 bits (Nearest, error var 4.851e-12, mean 1.164e-10), noise gain H2 [1.795957393572752], accumulator 34 bits */
     uint64_t acc_w0 = UINT64_C(16384); /* + 2^14: round half up */
-    acc_w0 += qf_mul64((uint64_t)k_k0_0, (uint64_t)in_y_sensor); /* k0_0 * y_sensor (s16.15), << 0 */
+    acc_w0 += (uint64_t)qf_smul32(k_k0_0, in_y_sensor); /* k0_0 * y_sensor (s16.15), << 0 */
     acc_w0 += (uint64_t)((uint64_t)s->s0_1 << 14); /* 1 * s0_1 (s19.18), << 14 */
     const int32_t w0 = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_w0), 15u), 19u);
+
     /* next state s0_1 (s19.18) = nearest wrap of 3 term(s), exact in s35 with LSB 2^-32 (uint64_t accumulator); shift 14 */
     /* why: s0_1: bound 9.413278e-1 (L1 worst case), format s19.18 (MSB weight 2^0), acc_frac 32, drops 14 bits (Nearest, error var 1.213e-12, mean 1.164e-10), noise gain H2 [1.795957393572752], accumulator 35 bits */
     uint64_t acc_s0_1_next = UINT64_C(8192); /* + 2^13: round half up */
-    acc_s0_1_next += qf_mul64((uint64_t)k_k1_0, (uint64_t)in_y_sensor); /* k1_0 * y_sensor (s16.15), << 0 */
-    acc_s0_1_next += qf_mul64(((uint64_t)k_k1_1 << 1), (uint64_t)w0); /* k1_1 * w0 (s19.17), << 1 */
+    acc_s0_1_next += (uint64_t)qf_smul32(k_k1_0, in_y_sensor); /* k1_0 * y_sensor (s16.15), << 0 */
+    acc_s0_1_next += ((uint64_t)qf_smul32(k_k1_1, w0) << 1); /* k1_1 * w0 (s19.17), << 1 */
     acc_s0_1_next += (uint64_t)((uint64_t)s->s0_2 << 14); /* 1 * s0_2 (s18.18), << 14 */
     const int32_t s0_1_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_s0_1_next), 14u), 19u);
+
     /* next state s0_2 (s18.18) = nearest wrap of 2 term(s), exact in s35 with LSB 2^-34 (uint64_t accumulator); shift 16 */
     /* why: s0_2: bound 2.941151e-1 (L1 worst case), format s18.18 (MSB weight 2^-1), acc_frac 34, drops 16 bits (Nearest, error var 1.213e-12, mean 2.910e-11), noise gain H2 [1.795957393572752], accumulator 35 bits */
     uint64_t acc_s0_2_next = UINT64_C(32768); /* + 2^15: round half up */
-    acc_s0_2_next += qf_mul64((uint64_t)k_k2_0, (uint64_t)in_y_sensor); /* k2_0 * y_sensor (s16.15), << 0 */
-    acc_s0_2_next += qf_mul64((uint64_t)k_k2_1, (uint64_t)w0); /* k2_1 * w0 (s19.17), << 0 */
+    acc_s0_2_next += (uint64_t)qf_smul32(k_k2_0, in_y_sensor); /* k2_0 * y_sensor (s16.15), << 0 */
+    acc_s0_2_next += (uint64_t)qf_smul32(k_k2_1, w0); /* k2_1 * w0 (s19.17), << 0 */
     const int32_t s0_2_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_s0_2_next), 16u), 18u);
+
     /* output y_comp (s19.17) = nearest wrap of 1 term(s), exact in s19 with LSB 2^-17 (uint32_t accumulator); shift 0 */
     /* why: output y_comp: bound 1.000025e0 (L1 worst case), format s19.17 (MSB weight 2^1), acc_frac 17, drops 0 bits (Nearest, error var 0.000e0, mean 0.000e0), noise gain H2 [1.0], accumulator 19 bits */
     uint32_t acc_out_y_comp = UINT32_C(0);

@@ -26,10 +26,10 @@ static inline int32_t qf_s32(uint32_t u)
     return u <= (uint32_t)INT32_MAX ? (int32_t)u : -(int32_t)(uint32_t)~u - 1;
 }
 
-/* Unsigned product modulo 2^64 (`1u *` keeps it unsigned even where int is wider). */
-static inline uint64_t qf_mul64(uint64_t a, uint64_t b)
+/* The exact product of two int32_t values (|a * b| <= 2^62: no overflow). */
+static inline int64_t qf_smul32(int32_t a, int32_t b)
 {
-    return (uint64_t)(1u * a * b);
+    return (int64_t)a * b;
 }
 
 /* The signed value of a 64-bit two's complement pattern. */
@@ -84,6 +84,7 @@ void complementary_1k_step(complementary_1k_state *s, const complementary_1k_por
 {
     const int32_t in_y_slow = (int32_t)in[0]; /* y_slow: s16.15 */
     const int32_t in_y_fast = (int32_t)in[1]; /* y_fast: s16.15 */
+
     /* output x_hat (s18.15) = nearest wrap of 3 term(s), exact in s32 with LSB 2^-29 (uint32_t accumulator); shift 14 */
     /* why: output x_hat: bound 2.994417e0 (L1 worst case), format s18.15 (MSB weight 2^2), acc_frac 29, drops 14 bits (Nearest, error var 7.761e-11, mean 9.313e-10), noise gain H2 [1.0], accumulator 32 bits */
     uint32_t acc_out_x_hat = UINT32_C(8192); /* + 2^13: round half up */
@@ -91,12 +92,13 @@ void complementary_1k_step(complementary_1k_state *s, const complementary_1k_por
     acc_out_x_hat += qf_mul32((uint32_t)k_d_0_0, (uint32_t)in_y_slow); /* d_0_0 * y_slow (s16.15), << 0 */
     acc_out_x_hat += qf_mul32((uint32_t)k_d_0_1, (uint32_t)in_y_fast); /* d_0_1 * y_fast (s16.15), << 0 */
     out[0] = (complementary_1k_port_t)qf_wrap_s((uint64_t)qf_asr64((int64_t)qf_s32(acc_out_x_hat), 14u), 18u);
+
     /* next state x0 (s20.14) = nearest wrap of 3 term(s), exact in s37 with LSB 2^-31 (uint64_t accumulator); shift 17 */
     /* why: x0: bound 2.523264e1 (L1 worst case), format s20.14 (MSB weight 2^5), acc_frac 31, drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2 [0.7072929988215534], accumulator 37 bits */
     uint64_t acc_x0_next = UINT64_C(65536); /* + 2^16: round half up */
-    acc_x0_next += qf_mul64((uint64_t)k_a_0_0, (uint64_t)s->x0); /* a_0_0 * x0 (s20.14), << 0 */
-    acc_x0_next += qf_mul64(((uint64_t)k_b_0_0 << 1), (uint64_t)in_y_slow); /* b_0_0 * y_slow (s16.15), << 1 */
-    acc_x0_next += qf_mul64(((uint64_t)k_b_0_1 << 1), (uint64_t)in_y_fast); /* b_0_1 * y_fast (s16.15), << 1 */
+    acc_x0_next += (uint64_t)qf_smul32(k_a_0_0, s->x0); /* a_0_0 * x0 (s20.14), << 0 */
+    acc_x0_next += ((uint64_t)qf_smul32(k_b_0_0, in_y_slow) << 1); /* b_0_0 * y_slow (s16.15), << 1 */
+    acc_x0_next += ((uint64_t)qf_smul32(k_b_0_1, in_y_fast) << 1); /* b_0_1 * y_fast (s16.15), << 1 */
     const int32_t x0_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x0_next), 17u), 20u);
 
     /* all states update together, from the old state */

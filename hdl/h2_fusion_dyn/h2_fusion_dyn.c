@@ -26,10 +26,10 @@ static inline int32_t qf_s32(uint32_t u)
     return u <= (uint32_t)INT32_MAX ? (int32_t)u : -(int32_t)(uint32_t)~u - 1;
 }
 
-/* Unsigned product modulo 2^64 (`1u *` keeps it unsigned even where int is wider). */
-static inline uint64_t qf_mul64(uint64_t a, uint64_t b)
+/* The exact product of two int32_t values (|a * b| <= 2^62: no overflow). */
+static inline int64_t qf_smul32(int32_t a, int32_t b)
 {
-    return (uint64_t)(1u * a * b);
+    return (int64_t)a * b;
 }
 
 /* The signed value of a 64-bit two's complement pattern. */
@@ -101,23 +101,26 @@ void h2_fusion_dyn_step(h2_fusion_dyn_state *s, const h2_fusion_dyn_port_t in[H2
 {
     const int32_t in_y_s1 = (int32_t)in[0]; /* y_s1: s16.15 */
     const int32_t in_y_s2 = (int32_t)in[1]; /* y_s2: s16.15 */
+
     /* output x_hat (s17.5) = nearest wrap of 6 term(s), exact in s43 with LSB 2^-25 (uint64_t accumulator); shift 20 */
     /* why: output x_hat: bound 1.325235e3 (L1 worst case), format s17.5 (MSB weight 2^11), acc_frac 25, drops 20 bits (Nearest, error var 8.138e-5, mean 1.490e-8), noise gain H2 [1.0], accumulator 43 bits */
     uint64_t acc_out_x_hat = UINT64_C(524288); /* + 2^19: round half up */
-    acc_out_x_hat += qf_mul64(((uint64_t)k_c_0_0 << 4), (uint64_t)s->x0); /* c_0_0 * x0 (s18.14), << 4 */
-    acc_out_x_hat += qf_mul64(((uint64_t)k_c_0_1 << 8), (uint64_t)s->x1); /* c_0_1 * x1 (s13.9), << 8 */
-    acc_out_x_hat += qf_mul64((uint64_t)k_c_0_2, (uint64_t)s->x2); /* c_0_2 * x2 (s24.20), << 0 */
-    acc_out_x_hat += qf_mul64(((uint64_t)k_c_0_3 << 1), (uint64_t)s->x3); /* c_0_3 * x3 (s24.19), << 1 */
-    acc_out_x_hat += qf_mul64(((uint64_t)k_d_0_0 << 2), (uint64_t)in_y_s1); /* d_0_0 * y_s1 (s16.15), << 2 */
-    acc_out_x_hat += qf_mul64(((uint64_t)k_d_0_1 << 1), (uint64_t)in_y_s2); /* d_0_1 * y_s2 (s16.15), << 1 */
+    acc_out_x_hat += ((uint64_t)qf_smul32(k_c_0_0, s->x0) << 4); /* c_0_0 * x0 (s18.14), << 4 */
+    acc_out_x_hat += ((uint64_t)qf_smul32(k_c_0_1, s->x1) << 8); /* c_0_1 * x1 (s13.9), << 8 */
+    acc_out_x_hat += (uint64_t)qf_smul32(k_c_0_2, s->x2); /* c_0_2 * x2 (s24.20), << 0 */
+    acc_out_x_hat += ((uint64_t)qf_smul32(k_c_0_3, s->x3) << 1); /* c_0_3 * x3 (s24.19), << 1 */
+    acc_out_x_hat += ((uint64_t)qf_smul32(k_d_0_0, in_y_s1) << 2); /* d_0_0 * y_s1 (s16.15), << 2 */
+    acc_out_x_hat += ((uint64_t)qf_smul32(k_d_0_1, in_y_s2) << 1); /* d_0_1 * y_s2 (s16.15), << 1 */
     out[0] = (h2_fusion_dyn_port_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_out_x_hat), 20u), 17u);
+
     /* next state x0 (s18.14) = nearest wrap of 3 term(s), exact in s38 with LSB 2^-34 (uint64_t accumulator); shift 20 */
     /* why: x0: bound 6.231747e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 34, drops 20 bits (Nearest, error var 3.104e-10, mean 2.910e-11), noise gain H2 [142.3074848246585], accumulator 38 bits */
     uint64_t acc_x0_next = UINT64_C(524288); /* + 2^19: round half up */
-    acc_x0_next += qf_mul64(((uint64_t)k_a_0_0 << 3), (uint64_t)s->x0); /* a_0_0 * x0 (s18.14), << 3 */
-    acc_x0_next += qf_mul64(((uint64_t)k_b_0_0 << 12), (uint64_t)in_y_s1); /* b_0_0 * y_s1 (s16.15), << 12 */
-    acc_x0_next += qf_mul64((uint64_t)k_b_0_1, (uint64_t)in_y_s2); /* b_0_1 * y_s2 (s16.15), << 0 */
+    acc_x0_next += ((uint64_t)qf_smul32(k_a_0_0, s->x0) << 3); /* a_0_0 * x0 (s18.14), << 3 */
+    acc_x0_next += ((uint64_t)qf_smul32(k_b_0_0, in_y_s1) << 12); /* b_0_0 * y_s1 (s16.15), << 12 */
+    acc_x0_next += (uint64_t)qf_smul32(k_b_0_1, in_y_s2); /* b_0_1 * y_s2 (s16.15), << 0 */
     const int32_t x0_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x0_next), 20u), 18u);
+
     /* next state x1 (s13.9) = nearest wrap of 3 term(s), exact in s26 with LSB 2^-22 (uint32_t accumulator); shift 13 */
     /* why: x1: bound 4.134884e0 (L1 worst case), format s13.9 (MSB weight 2^3), acc_frac 22, drops 13 bits (Nearest, error var 3.179e-7, mean 1.192e-7), noise gain H2 [2.427641228968748], accumulator 26 bits */
     uint32_t acc_x1_next = UINT32_C(4096); /* + 2^12: round half up */
@@ -125,21 +128,23 @@ void h2_fusion_dyn_step(h2_fusion_dyn_state *s, const h2_fusion_dyn_port_t in[H2
     acc_x1_next += qf_mul32(((uint32_t)k_b_1_0 << 2), (uint32_t)in_y_s1); /* b_1_0 * y_s1 (s16.15), << 2 */
     acc_x1_next += qf_mul32((uint32_t)k_b_1_1, (uint32_t)in_y_s2); /* b_1_1 * y_s2 (s16.15), << 0 */
     const int32_t x1_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64((int64_t)qf_s32(acc_x1_next), 13u), 13u);
+
     /* next state x2 (s24.20) = nearest wrap of 4 term(s), exact in s48 with LSB 2^-43 (uint64_t accumulator); shift 23 */
     /* why: x2: bound 7.875195e0 (L1 worst case), format s24.20 (MSB weight 2^3), acc_frac 43, drops 23 bits (Nearest, error var 7.579e-14, mean 5.684e-14), noise gain H2 [12653.08811876967], accumulator 48 bits */
     uint64_t acc_x2_next = UINT64_C(4194304); /* + 2^22: round half up */
-    acc_x2_next += qf_mul64((uint64_t)k_a_2_2, (uint64_t)s->x2); /* a_2_2 * x2 (s24.20), << 0 */
-    acc_x2_next += qf_mul64((uint64_t)k_a_2_3, (uint64_t)s->x3); /* a_2_3 * x3 (s24.19), << 0 */
-    acc_x2_next += qf_mul64(((uint64_t)k_b_2_0 << 7), (uint64_t)in_y_s1); /* b_2_0 * y_s1 (s16.15), << 7 */
-    acc_x2_next += qf_mul64(((uint64_t)k_b_2_1 << 7), (uint64_t)in_y_s2); /* b_2_1 * y_s2 (s16.15), << 7 */
+    acc_x2_next += (uint64_t)qf_smul32(k_a_2_2, s->x2); /* a_2_2 * x2 (s24.20), << 0 */
+    acc_x2_next += (uint64_t)qf_smul32(k_a_2_3, s->x3); /* a_2_3 * x3 (s24.19), << 0 */
+    acc_x2_next += ((uint64_t)qf_smul32(k_b_2_0, in_y_s1) << 7); /* b_2_0 * y_s1 (s16.15), << 7 */
+    acc_x2_next += ((uint64_t)qf_smul32(k_b_2_1, in_y_s2) << 7); /* b_2_1 * y_s2 (s16.15), << 7 */
     const int32_t x2_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x2_next), 23u), 24u);
+
     /* next state x3 (s24.19) = nearest wrap of 4 term(s), exact in s49 with LSB 2^-44 (uint64_t accumulator); shift 25 */
     /* why: x3: bound 8.063151e0 (L1 worst case), format s24.19 (MSB weight 2^4), acc_frac 44, drops 25 bits (Nearest, error var 3.032e-13, mean 2.842e-14), noise gain H2 [12739.509802757484], accumulator 49 bits */
     uint64_t acc_x3_next = UINT64_C(16777216); /* + 2^24: round half up */
-    acc_x3_next += qf_mul64((uint64_t)k_a_3_2, (uint64_t)s->x2); /* a_3_2 * x2 (s24.20), << 0 */
-    acc_x3_next += qf_mul64(((uint64_t)k_a_3_3 << 2), (uint64_t)s->x3); /* a_3_3 * x3 (s24.19), << 2 */
-    acc_x3_next += qf_mul64(((uint64_t)k_b_3_0 << 7), (uint64_t)in_y_s1); /* b_3_0 * y_s1 (s16.15), << 7 */
-    acc_x3_next += qf_mul64(((uint64_t)k_b_3_1 << 5), (uint64_t)in_y_s2); /* b_3_1 * y_s2 (s16.15), << 5 */
+    acc_x3_next += (uint64_t)qf_smul32(k_a_3_2, s->x2); /* a_3_2 * x2 (s24.20), << 0 */
+    acc_x3_next += ((uint64_t)qf_smul32(k_a_3_3, s->x3) << 2); /* a_3_3 * x3 (s24.19), << 2 */
+    acc_x3_next += ((uint64_t)qf_smul32(k_b_3_0, in_y_s1) << 7); /* b_3_0 * y_s1 (s16.15), << 7 */
+    acc_x3_next += ((uint64_t)qf_smul32(k_b_3_1, in_y_s2) << 5); /* b_3_1 * y_s2 (s16.15), << 5 */
     const int32_t x3_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x3_next), 25u), 24u);
 
     /* all states update together, from the old state */

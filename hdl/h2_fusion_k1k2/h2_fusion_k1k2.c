@@ -14,10 +14,10 @@
 
 /* ---- helpers (static inline: constant arguments fold at -O1 and above) ---- */
 
-/* Unsigned product modulo 2^64 (`1u *` keeps it unsigned even where int is wider). */
-static inline uint64_t qf_mul64(uint64_t a, uint64_t b)
+/* The exact product of two int32_t values (|a * b| <= 2^62: no overflow). */
+static inline int64_t qf_smul32(int32_t a, int32_t b)
 {
-    return (uint64_t)(1u * a * b);
+    return (int64_t)a * b;
 }
 
 /* The signed value of a 64-bit two's complement pattern. */
@@ -82,35 +82,39 @@ void h2_fusion_k1k2_step(h2_fusion_k1k2_state *s, const h2_fusion_k1k2_port_t in
 {
     const int32_t in_y_n1 = (int32_t)in[0]; /* y_n1: s16.15 */
     const int32_t in_y_n2 = (int32_t)in[1]; /* y_n2: s16.15 */
+
     /* output y_f (s17.14) = nearest wrap of 5 term(s), exact in s41 with LSB 2^-37 (uint64_t accumulator); shift 23 */
     /* why: output y_f: bound 3.604608e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 37, drops 23 bits (Nearest, error var 3.104e-10, mean 3.638e-12), noise gain H2 [1.0], accumulator 41 bits */
     uint64_t acc_out_y_f = UINT64_C(4194304); /* + 2^22: round half up */
-    acc_out_y_f += qf_mul64((uint64_t)k_c_0_0, (uint64_t)s->x0); /* c_0_0 * x0 (s22.16), << 0 */
-    acc_out_y_f += qf_mul64((uint64_t)k_c_0_1, (uint64_t)s->x1); /* c_0_1 * x1 (s22.17), << 0 */
-    acc_out_y_f += qf_mul64(((uint64_t)k_c_0_2 << 3), (uint64_t)s->x2); /* c_0_2 * x2 (s19.15), << 3 */
-    acc_out_y_f += qf_mul64(((uint64_t)k_d_0_0 << 3), (uint64_t)in_y_n1); /* d_0_0 * y_n1 (s16.15), << 3 */
-    acc_out_y_f += qf_mul64(((uint64_t)k_d_0_1 << 2), (uint64_t)in_y_n2); /* d_0_1 * y_n2 (s16.15), << 2 */
+    acc_out_y_f += (uint64_t)qf_smul32(k_c_0_0, s->x0); /* c_0_0 * x0 (s22.16), << 0 */
+    acc_out_y_f += (uint64_t)qf_smul32(k_c_0_1, s->x1); /* c_0_1 * x1 (s22.17), << 0 */
+    acc_out_y_f += ((uint64_t)qf_smul32(k_c_0_2, s->x2) << 3); /* c_0_2 * x2 (s19.15), << 3 */
+    acc_out_y_f += ((uint64_t)qf_smul32(k_d_0_0, in_y_n1) << 3); /* d_0_0 * y_n1 (s16.15), << 3 */
+    acc_out_y_f += ((uint64_t)qf_smul32(k_d_0_1, in_y_n2) << 2); /* d_0_1 * y_n2 (s16.15), << 2 */
     out[0] = (h2_fusion_k1k2_port_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_out_y_f), 23u), 17u);
+
     /* next state x0 (s22.16) = nearest wrap of 3 term(s), exact in s43 with LSB 2^-37 (uint64_t accumulator); shift 21 */
     /* why: x0: bound 3.174473e1 (L1 worst case), format s22.16 (MSB weight 2^5), acc_frac 37, drops 21 bits (Nearest, error var 1.940e-11, mean 3.638e-12), noise gain H2 [0.691799015016987], accumulator 43 bits */
     uint64_t acc_x0_next = UINT64_C(1048576); /* + 2^20: round half up */
-    acc_x0_next += qf_mul64((uint64_t)k_a_0_0, (uint64_t)s->x0); /* a_0_0 * x0 (s22.16), << 0 */
-    acc_x0_next += qf_mul64((uint64_t)k_b_0_0, (uint64_t)in_y_n1); /* b_0_0 * y_n1 (s16.15), << 0 */
-    acc_x0_next += qf_mul64((uint64_t)k_b_0_1, (uint64_t)in_y_n2); /* b_0_1 * y_n2 (s16.15), << 0 */
+    acc_x0_next += (uint64_t)qf_smul32(k_a_0_0, s->x0); /* a_0_0 * x0 (s22.16), << 0 */
+    acc_x0_next += (uint64_t)qf_smul32(k_b_0_0, in_y_n1); /* b_0_0 * y_n1 (s16.15), << 0 */
+    acc_x0_next += (uint64_t)qf_smul32(k_b_0_1, in_y_n2); /* b_0_1 * y_n2 (s16.15), << 0 */
     const int32_t x0_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x0_next), 21u), 22u);
+
     /* next state x1 (s22.17) = nearest wrap of 3 term(s), exact in s43 with LSB 2^-38 (uint64_t accumulator); shift 21 */
     /* why: x1: bound 9.833407e0 (L1 worst case), format s22.17 (MSB weight 2^4), acc_frac 38, drops 21 bits (Nearest, error var 4.851e-12, mean 1.819e-12), noise gain H2 [0.3997459591088978], accumulator 43 bits */
     uint64_t acc_x1_next = UINT64_C(1048576); /* + 2^20: round half up */
-    acc_x1_next += qf_mul64((uint64_t)k_a_1_1, (uint64_t)s->x1); /* a_1_1 * x1 (s22.17), << 0 */
-    acc_x1_next += qf_mul64(((uint64_t)k_b_1_0 << 4), (uint64_t)in_y_n1); /* b_1_0 * y_n1 (s16.15), << 4 */
-    acc_x1_next += qf_mul64(((uint64_t)k_b_1_1 << 3), (uint64_t)in_y_n2); /* b_1_1 * y_n2 (s16.15), << 3 */
+    acc_x1_next += (uint64_t)qf_smul32(k_a_1_1, s->x1); /* a_1_1 * x1 (s22.17), << 0 */
+    acc_x1_next += ((uint64_t)qf_smul32(k_b_1_0, in_y_n1) << 4); /* b_1_0 * y_n1 (s16.15), << 4 */
+    acc_x1_next += ((uint64_t)qf_smul32(k_b_1_1, in_y_n2) << 3); /* b_1_1 * y_n2 (s16.15), << 3 */
     const int32_t x1_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x1_next), 21u), 22u);
+
     /* next state x2 (s19.15) = nearest wrap of 3 term(s), exact in s37 with LSB 2^-33 (uint64_t accumulator); shift 18 */
     /* why: x2: bound 6.302116e0 (L1 worst case), format s19.15 (MSB weight 2^3), acc_frac 33, drops 18 bits (Nearest, error var 7.761e-11, mean 5.821e-11), noise gain H2 [0.15380943455871687], accumulator 37 bits */
     uint64_t acc_x2_next = UINT64_C(131072); /* + 2^17: round half up */
-    acc_x2_next += qf_mul64(((uint64_t)k_a_2_2 << 4), (uint64_t)s->x2); /* a_2_2 * x2 (s19.15), << 4 */
-    acc_x2_next += qf_mul64((uint64_t)k_b_2_0, (uint64_t)in_y_n1); /* b_2_0 * y_n1 (s16.15), << 0 */
-    acc_x2_next += qf_mul64((uint64_t)k_b_2_1, (uint64_t)in_y_n2); /* b_2_1 * y_n2 (s16.15), << 0 */
+    acc_x2_next += ((uint64_t)qf_smul32(k_a_2_2, s->x2) << 4); /* a_2_2 * x2 (s19.15), << 4 */
+    acc_x2_next += (uint64_t)qf_smul32(k_b_2_0, in_y_n1); /* b_2_0 * y_n1 (s16.15), << 0 */
+    acc_x2_next += (uint64_t)qf_smul32(k_b_2_1, in_y_n2); /* b_2_1 * y_n2 (s16.15), << 0 */
     const int32_t x2_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x2_next), 18u), 19u);
 
     /* all states update together, from the old state */

@@ -26,10 +26,10 @@ static inline int32_t qf_s32(uint32_t u)
     return u <= (uint32_t)INT32_MAX ? (int32_t)u : -(int32_t)(uint32_t)~u - 1;
 }
 
-/* Unsigned product modulo 2^64 (`1u *` keeps it unsigned even where int is wider). */
-static inline uint64_t qf_mul64(uint64_t a, uint64_t b)
+/* The exact product of two int32_t values (|a * b| <= 2^62: no overflow). */
+static inline int64_t qf_smul32(int32_t a, int32_t b)
 {
-    return (uint64_t)(1u * a * b);
+    return (int64_t)a * b;
 }
 
 /* The signed value of a 64-bit two's complement pattern. */
@@ -96,30 +96,34 @@ void kalman_act3_step(kalman_act3_state *s, const kalman_act3_port_t in[KALMAN_A
 {
     const int32_t in_u = (int32_t)in[0]; /* u: s16.15 */
     const int32_t in_y = (int32_t)in[1]; /* y: s16.15 */
+
     /* output x_hat (s17.16) = nearest wrap of 5 term(s), exact in s35 with LSB 2^-33 (uint64_t accumulator); shift 17 */
     /* why: output x_hat: bound 7.265887e-1 (L1 worst case), format s17.16 (MSB weight 2^0), acc_frac 33, drops 17 bits (Nearest, error var 1.940e-11, mean 5.821e-11), noise gain H2 [1.0], accumulator 35 bits */
     uint64_t acc_out_x_hat = UINT64_C(65536); /* + 2^16: round half up */
-    acc_out_x_hat += qf_mul64((uint64_t)k_c_0_0, (uint64_t)s->x0); /* c_0_0 * x0 (s18.15), << 0 */
-    acc_out_x_hat += qf_mul64((uint64_t)k_c_0_1, (uint64_t)s->x1); /* c_0_1 * x1 (s16.13), << 0 */
-    acc_out_x_hat += qf_mul64((uint64_t)k_c_0_2, (uint64_t)s->x2); /* c_0_2 * x2 (s16.13), << 0 */
-    acc_out_x_hat += qf_mul64(((uint64_t)k_d_0_0 << 6), (uint64_t)in_u); /* d_0_0 * u (s16.15), << 6 */
-    acc_out_x_hat += qf_mul64(((uint64_t)k_d_0_1 << 2), (uint64_t)in_y); /* d_0_1 * y (s16.15), << 2 */
+    acc_out_x_hat += (uint64_t)qf_smul32(k_c_0_0, s->x0); /* c_0_0 * x0 (s18.15), << 0 */
+    acc_out_x_hat += (uint64_t)qf_smul32(k_c_0_1, s->x1); /* c_0_1 * x1 (s16.13), << 0 */
+    acc_out_x_hat += (uint64_t)qf_smul32(k_c_0_2, s->x2); /* c_0_2 * x2 (s16.13), << 0 */
+    acc_out_x_hat += ((uint64_t)qf_smul32(k_d_0_0, in_u) << 6); /* d_0_0 * u (s16.15), << 6 */
+    acc_out_x_hat += ((uint64_t)qf_smul32(k_d_0_1, in_y) << 2); /* d_0_1 * y (s16.15), << 2 */
     out[0] = (kalman_act3_port_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_out_x_hat), 17u), 17u);
+
     /* next state x0 (s18.15) = nearest wrap of 3 term(s), exact in s34 with LSB 2^-31 (uint64_t accumulator); shift 16 */
     /* why: x0: bound 3.199711e0 (L1 worst case), format s18.15 (MSB weight 2^2), acc_frac 31, drops 16 bits (Nearest, error var 7.761e-11, mean 2.328e-10), noise gain H2 [0.23578960780578928], accumulator 34 bits */
     uint64_t acc_x0_next = UINT64_C(32768); /* + 2^15: round half up */
-    acc_x0_next += qf_mul64((uint64_t)k_a_0_0, (uint64_t)s->x0); /* a_0_0 * x0 (s18.15), << 0 */
-    acc_x0_next += qf_mul64(((uint64_t)k_b_0_0 << 1), (uint64_t)in_u); /* b_0_0 * u (s16.15), << 1 */
-    acc_x0_next += qf_mul64((uint64_t)k_b_0_1, (uint64_t)in_y); /* b_0_1 * y (s16.15), << 0 */
+    acc_x0_next += (uint64_t)qf_smul32(k_a_0_0, s->x0); /* a_0_0 * x0 (s18.15), << 0 */
+    acc_x0_next += ((uint64_t)qf_smul32(k_b_0_0, in_u) << 1); /* b_0_0 * u (s16.15), << 1 */
+    acc_x0_next += (uint64_t)qf_smul32(k_b_0_1, in_y); /* b_0_1 * y (s16.15), << 0 */
     const int32_t x0_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x0_next), 16u), 18u);
+
     /* next state x1 (s16.13) = nearest wrap of 4 term(s), exact in s34 with LSB 2^-30 (uint64_t accumulator); shift 17 */
     /* why: x1: bound 2.845261e0 (L1 worst case), format s16.13 (MSB weight 2^2), acc_frac 30, drops 17 bits (Nearest, error var 1.242e-9, mean 4.657e-10), noise gain H2 [0.04534774370968376], accumulator 34 bits */
     uint64_t acc_x1_next = UINT64_C(65536); /* + 2^16: round half up */
-    acc_x1_next += qf_mul64(((uint64_t)k_a_1_1 << 2), (uint64_t)s->x1); /* a_1_1 * x1 (s16.13), << 2 */
-    acc_x1_next += qf_mul64(((uint64_t)k_a_1_2 << 3), (uint64_t)s->x2); /* a_1_2 * x2 (s16.13), << 3 */
-    acc_x1_next += qf_mul64((uint64_t)k_b_1_0, (uint64_t)in_u); /* b_1_0 * u (s16.15), << 0 */
-    acc_x1_next += qf_mul64(((uint64_t)k_b_1_1 << 3), (uint64_t)in_y); /* b_1_1 * y (s16.15), << 3 */
+    acc_x1_next += ((uint64_t)qf_smul32(k_a_1_1, s->x1) << 2); /* a_1_1 * x1 (s16.13), << 2 */
+    acc_x1_next += ((uint64_t)qf_smul32(k_a_1_2, s->x2) << 3); /* a_1_2 * x2 (s16.13), << 3 */
+    acc_x1_next += (uint64_t)qf_smul32(k_b_1_0, in_u); /* b_1_0 * u (s16.15), << 0 */
+    acc_x1_next += ((uint64_t)qf_smul32(k_b_1_1, in_y) << 3); /* b_1_1 * y (s16.15), << 3 */
     const int32_t x1_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x1_next), 17u), 16u);
+
     /* next state x2 (s16.13) = nearest wrap of 4 term(s), exact in s32 with LSB 2^-28 (uint32_t accumulator); shift 15 */
     /* why: x2: bound 2.870088e0 (L1 worst case), format s16.13 (MSB weight 2^2), acc_frac 28, drops 15 bits (Nearest, error var 1.242e-9, mean 1.863e-9), noise gain H2 [0.05524231110063573], accumulator 32 bits */
     uint32_t acc_x2_next = UINT32_C(16384); /* + 2^14: round half up */

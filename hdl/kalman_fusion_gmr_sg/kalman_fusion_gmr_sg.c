@@ -14,10 +14,10 @@
 
 /* ---- helpers (static inline: constant arguments fold at -O1 and above) ---- */
 
-/* Unsigned product modulo 2^64 (`1u *` keeps it unsigned even where int is wider). */
-static inline uint64_t qf_mul64(uint64_t a, uint64_t b)
+/* The exact product of two int32_t values (|a * b| <= 2^62: no overflow). */
+static inline int64_t qf_smul32(int32_t a, int32_t b)
 {
-    return (uint64_t)(1u * a * b);
+    return (int64_t)a * b;
 }
 
 /* The signed value of a 64-bit two's complement pattern. */
@@ -89,41 +89,45 @@ void kalman_fusion_gmr_sg_step(kalman_fusion_gmr_sg_state *s, const kalman_fusio
     const int32_t in_u = (int32_t)in[0]; /* u: s16.15 */
     const int32_t in_y_gmr = (int32_t)in[1]; /* y_gmr: s16.15 */
     const int32_t in_y_sg = (int32_t)in[2]; /* y_sg: s16.15 */
+
     /* output x_hat (s17.16) = nearest wrap of 6 term(s), exact in s36 with LSB 2^-34 (uint64_t accumulator); shift 18 */
     /* why: output x_hat: bound 7.724053e-1 (L1 worst case), format s17.16 (MSB weight 2^0), acc_frac 34, drops 18 bits (Nearest, error var 1.940e-11, mean 2.910e-11), noise gain H2 [1.0], accumulator 36 bits */
     uint64_t acc_out_x_hat = UINT64_C(131072); /* + 2^17: round half up */
-    acc_out_x_hat += qf_mul64(((uint64_t)k_c_0_0 << 3), (uint64_t)s->x0); /* c_0_0 * x0 (s17.14), << 3 */
-    acc_out_x_hat += qf_mul64(((uint64_t)k_c_0_1 << 4), (uint64_t)s->x1); /* c_0_1 * x1 (s17.14), << 4 */
-    acc_out_x_hat += qf_mul64(((uint64_t)k_c_0_2 << 1), (uint64_t)s->x2); /* c_0_2 * x2 (s17.14), << 1 */
-    acc_out_x_hat += qf_mul64(((uint64_t)k_d_0_0 << 4), (uint64_t)in_u); /* d_0_0 * u (s16.15), << 4 */
-    acc_out_x_hat += qf_mul64((uint64_t)k_d_0_1, (uint64_t)in_y_gmr); /* d_0_1 * y_gmr (s16.15), << 0 */
-    acc_out_x_hat += qf_mul64(((uint64_t)k_d_0_2 << 4), (uint64_t)in_y_sg); /* d_0_2 * y_sg (s16.15), << 4 */
+    acc_out_x_hat += ((uint64_t)qf_smul32(k_c_0_0, s->x0) << 3); /* c_0_0 * x0 (s17.14), << 3 */
+    acc_out_x_hat += ((uint64_t)qf_smul32(k_c_0_1, s->x1) << 4); /* c_0_1 * x1 (s17.14), << 4 */
+    acc_out_x_hat += ((uint64_t)qf_smul32(k_c_0_2, s->x2) << 1); /* c_0_2 * x2 (s17.14), << 1 */
+    acc_out_x_hat += ((uint64_t)qf_smul32(k_d_0_0, in_u) << 4); /* d_0_0 * u (s16.15), << 4 */
+    acc_out_x_hat += (uint64_t)qf_smul32(k_d_0_1, in_y_gmr); /* d_0_1 * y_gmr (s16.15), << 0 */
+    acc_out_x_hat += ((uint64_t)qf_smul32(k_d_0_2, in_y_sg) << 4); /* d_0_2 * y_sg (s16.15), << 4 */
     out[0] = (kalman_fusion_gmr_sg_port_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_out_x_hat), 18u), 17u);
+
     /* next state x0 (s17.14) = nearest wrap of 4 term(s), exact in s35 with LSB 2^-32 (uint64_t accumulator); shift 18 */
     /* why: x0: bound 3.323246e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 32, drops 18 bits (Nearest, error var 3.104e-10, mean 1.164e-10), noise gain H2 [0.21743834513393717], accumulator 35 bits */
     uint64_t acc_x0_next = UINT64_C(131072); /* + 2^17: round half up */
-    acc_x0_next += qf_mul64(((uint64_t)k_a_0_0 << 6), (uint64_t)s->x0); /* a_0_0 * x0 (s17.14), << 6 */
-    acc_x0_next += qf_mul64(((uint64_t)k_b_0_0 << 3), (uint64_t)in_u); /* b_0_0 * u (s16.15), << 3 */
-    acc_x0_next += qf_mul64((uint64_t)k_b_0_1, (uint64_t)in_y_gmr); /* b_0_1 * y_gmr (s16.15), << 0 */
-    acc_x0_next += qf_mul64(((uint64_t)k_b_0_2 << 1), (uint64_t)in_y_sg); /* b_0_2 * y_sg (s16.15), << 1 */
+    acc_x0_next += ((uint64_t)qf_smul32(k_a_0_0, s->x0) << 6); /* a_0_0 * x0 (s17.14), << 6 */
+    acc_x0_next += ((uint64_t)qf_smul32(k_b_0_0, in_u) << 3); /* b_0_0 * u (s16.15), << 3 */
+    acc_x0_next += (uint64_t)qf_smul32(k_b_0_1, in_y_gmr); /* b_0_1 * y_gmr (s16.15), << 0 */
+    acc_x0_next += ((uint64_t)qf_smul32(k_b_0_2, in_y_sg) << 1); /* b_0_2 * y_sg (s16.15), << 1 */
     const int32_t x0_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x0_next), 18u), 17u);
+
     /* next state x1 (s17.14) = nearest wrap of 5 term(s), exact in s35 with LSB 2^-31 (uint64_t accumulator); shift 17 */
     /* why: x1: bound 3.109089e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 31, drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2 [0.04374609486435191], accumulator 35 bits */
     uint64_t acc_x1_next = UINT64_C(65536); /* + 2^16: round half up */
-    acc_x1_next += qf_mul64(((uint64_t)k_a_1_1 << 2), (uint64_t)s->x1); /* a_1_1 * x1 (s17.14), << 2 */
-    acc_x1_next += qf_mul64(((uint64_t)k_a_1_2 << 5), (uint64_t)s->x2); /* a_1_2 * x2 (s17.14), << 5 */
-    acc_x1_next += qf_mul64(((uint64_t)k_b_1_0 << 5), (uint64_t)in_u); /* b_1_0 * u (s16.15), << 5 */
-    acc_x1_next += qf_mul64((uint64_t)k_b_1_1, (uint64_t)in_y_gmr); /* b_1_1 * y_gmr (s16.15), << 0 */
-    acc_x1_next += qf_mul64(((uint64_t)k_b_1_2 << 1), (uint64_t)in_y_sg); /* b_1_2 * y_sg (s16.15), << 1 */
+    acc_x1_next += ((uint64_t)qf_smul32(k_a_1_1, s->x1) << 2); /* a_1_1 * x1 (s17.14), << 2 */
+    acc_x1_next += ((uint64_t)qf_smul32(k_a_1_2, s->x2) << 5); /* a_1_2 * x2 (s17.14), << 5 */
+    acc_x1_next += ((uint64_t)qf_smul32(k_b_1_0, in_u) << 5); /* b_1_0 * u (s16.15), << 5 */
+    acc_x1_next += (uint64_t)qf_smul32(k_b_1_1, in_y_gmr); /* b_1_1 * y_gmr (s16.15), << 0 */
+    acc_x1_next += ((uint64_t)qf_smul32(k_b_1_2, in_y_sg) << 1); /* b_1_2 * y_sg (s16.15), << 1 */
     const int32_t x1_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x1_next), 17u), 17u);
+
     /* next state x2 (s17.14) = nearest wrap of 5 term(s), exact in s35 with LSB 2^-31 (uint64_t accumulator); shift 17 */
     /* why: x2: bound 3.083107e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 31, drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2 [0.054278388995703857], accumulator 35 bits */
     uint64_t acc_x2_next = UINT64_C(65536); /* + 2^16: round half up */
-    acc_x2_next += qf_mul64(((uint64_t)k_a_2_1 << 1), (uint64_t)s->x1); /* a_2_1 * x1 (s17.14), << 1 */
-    acc_x2_next += qf_mul64(((uint64_t)k_a_2_2 << 1), (uint64_t)s->x2); /* a_2_2 * x2 (s17.14), << 1 */
-    acc_x2_next += qf_mul64((uint64_t)k_b_2_0, (uint64_t)in_u); /* b_2_0 * u (s16.15), << 0 */
-    acc_x2_next += qf_mul64(((uint64_t)k_b_2_1 << 2), (uint64_t)in_y_gmr); /* b_2_1 * y_gmr (s16.15), << 2 */
-    acc_x2_next += qf_mul64(((uint64_t)k_b_2_2 << 2), (uint64_t)in_y_sg); /* b_2_2 * y_sg (s16.15), << 2 */
+    acc_x2_next += ((uint64_t)qf_smul32(k_a_2_1, s->x1) << 1); /* a_2_1 * x1 (s17.14), << 1 */
+    acc_x2_next += ((uint64_t)qf_smul32(k_a_2_2, s->x2) << 1); /* a_2_2 * x2 (s17.14), << 1 */
+    acc_x2_next += (uint64_t)qf_smul32(k_b_2_0, in_u); /* b_2_0 * u (s16.15), << 0 */
+    acc_x2_next += ((uint64_t)qf_smul32(k_b_2_1, in_y_gmr) << 2); /* b_2_1 * y_gmr (s16.15), << 2 */
+    acc_x2_next += ((uint64_t)qf_smul32(k_b_2_2, in_y_sg) << 2); /* b_2_2 * y_sg (s16.15), << 2 */
     const int32_t x2_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x2_next), 17u), 17u);
 
     /* all states update together, from the old state */

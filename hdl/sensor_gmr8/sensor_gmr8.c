@@ -26,10 +26,10 @@ static inline int32_t qf_s32(uint32_t u)
     return u <= (uint32_t)INT32_MAX ? (int32_t)u : -(int32_t)(uint32_t)~u - 1;
 }
 
-/* Unsigned product modulo 2^64 (`1u *` keeps it unsigned even where int is wider). */
-static inline uint64_t qf_mul64(uint64_t a, uint64_t b)
+/* The exact product of two int32_t values (|a * b| <= 2^62: no overflow). */
+static inline int64_t qf_smul32(int32_t a, int32_t b)
 {
-    return (uint64_t)(1u * a * b);
+    return (int64_t)a * b;
 }
 
 /* The signed value of a 64-bit two's complement pattern. */
@@ -115,72 +115,81 @@ void sensor_gmr8_step(sensor_gmr8_state *s, const sensor_gmr8_port_t in[SENSOR_G
         sensor_gmr8_port_t out[SENSOR_GMR8_N_OUT])
 {
     const int32_t in_x = (int32_t)in[0]; /* x: s16.15 */
+
     /* output y (s17.12) = nearest wrap of 9 term(s), exact in s36 with LSB 2^-30 (uint64_t accumulator); shift 18 */
     /* why: output y: bound 8.801609e0 (L1 worst case), format s17.12 (MSB weight 2^4), acc_frac 30, drops 18 bits (Nearest, error var 4.967e-9, mean 4.657e-10), noise gain H2 [1.0], accumulator 36 bits */
     uint64_t acc_out_y = UINT64_C(131072); /* + 2^17: round half up */
-    acc_out_y += qf_mul64(((uint64_t)k_c_0_0 << 11), (uint64_t)s->x0); /* c_0_0 * x0 (s14.8), << 11 */
-    acc_out_y += qf_mul64(((uint64_t)k_c_0_1 << 2), (uint64_t)s->x1); /* c_0_1 * x1 (s18.14), << 2 */
-    acc_out_y += qf_mul64((uint64_t)k_c_0_2, (uint64_t)s->x2); /* c_0_2 * x2 (s19.15), << 0 */
-    acc_out_y += qf_mul64(((uint64_t)k_c_0_3 << 1), (uint64_t)s->x3); /* c_0_3 * x3 (s19.15), << 1 */
-    acc_out_y += qf_mul64((uint64_t)k_c_0_4, (uint64_t)s->x4); /* c_0_4 * x4 (s18.14), << 0 */
-    acc_out_y += qf_mul64(((uint64_t)k_c_0_5 << 4), (uint64_t)s->x5); /* c_0_5 * x5 (s18.14), << 4 */
-    acc_out_y += qf_mul64(((uint64_t)k_c_0_6 << 1), (uint64_t)s->x6); /* c_0_6 * x6 (s19.15), << 1 */
-    acc_out_y += qf_mul64((uint64_t)k_c_0_7, (uint64_t)s->x7); /* c_0_7 * x7 (s19.15), << 0 */
-    acc_out_y += qf_mul64((uint64_t)k_d_0_0, (uint64_t)in_x); /* d_0_0 * x (s16.15), << 0 */
+    acc_out_y += ((uint64_t)qf_smul32(k_c_0_0, s->x0) << 11); /* c_0_0 * x0 (s14.8), << 11 */
+    acc_out_y += ((uint64_t)qf_smul32(k_c_0_1, s->x1) << 2); /* c_0_1 * x1 (s18.14), << 2 */
+    acc_out_y += (uint64_t)qf_smul32(k_c_0_2, s->x2); /* c_0_2 * x2 (s19.15), << 0 */
+    acc_out_y += ((uint64_t)qf_smul32(k_c_0_3, s->x3) << 1); /* c_0_3 * x3 (s19.15), << 1 */
+    acc_out_y += (uint64_t)qf_smul32(k_c_0_4, s->x4); /* c_0_4 * x4 (s18.14), << 0 */
+    acc_out_y += ((uint64_t)qf_smul32(k_c_0_5, s->x5) << 4); /* c_0_5 * x5 (s18.14), << 4 */
+    acc_out_y += ((uint64_t)qf_smul32(k_c_0_6, s->x6) << 1); /* c_0_6 * x6 (s19.15), << 1 */
+    acc_out_y += (uint64_t)qf_smul32(k_c_0_7, s->x7); /* c_0_7 * x7 (s19.15), << 0 */
+    acc_out_y += (uint64_t)qf_smul32(k_d_0_0, in_x); /* d_0_0 * x (s16.15), << 0 */
     out[0] = (sensor_gmr8_port_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_out_y), 18u), 17u);
+
     /* next state x0 (s14.8) = nearest wrap of 2 term(s), exact in s30 with LSB 2^-24 (uint32_t accumulator); shift 16 */
     /* why: x0: bound 3.031579e1 (L1 worst case), format s14.8 (MSB weight 2^5), acc_frac 24, drops 16 bits (Nearest, error var 1.272e-6, mean 2.980e-8), noise gain H2 [0.0071734022724515715], accumulator 30 bits */
     uint32_t acc_x0_next = UINT32_C(32768); /* + 2^15: round half up */
     acc_x0_next += qf_mul32(((uint32_t)k_a_0_0 << 3), (uint32_t)s->x0); /* a_0_0 * x0 (s14.8), << 3 */
     acc_x0_next += qf_mul32((uint32_t)k_b_0_0, (uint32_t)in_x); /* b_0_0 * x (s16.15), << 0 */
     const int32_t x0_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64((int64_t)qf_s32(acc_x0_next), 16u), 14u);
+
     /* next state x1 (s18.14) = nearest wrap of 2 term(s), exact in s32 with LSB 2^-28 (uint32_t accumulator); shift 14 */
     /* why: x1: bound 4.029721e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 28, drops 14 bits (Nearest, error var 3.104e-10, mean 1.863e-9), noise gain H2 [0.8303995901837027], accumulator 32 bits */
     uint32_t acc_x1_next = UINT32_C(8192); /* + 2^13: round half up */
     acc_x1_next += qf_mul32((uint32_t)k_a_1_1, (uint32_t)s->x1); /* a_1_1 * x1 (s18.14), << 0 */
     acc_x1_next += qf_mul32(((uint32_t)k_b_1_0 << 1), (uint32_t)in_x); /* b_1_0 * x (s16.15), << 1 */
     const int32_t x1_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64((int64_t)qf_s32(acc_x1_next), 14u), 18u);
+
     /* next state x2 (s19.15) = nearest wrap of 3 term(s), exact in s38 with LSB 2^-33 (uint64_t accumulator); shift 18 */
     /* why: x2: bound 7.855814e0 (L1 worst case), format s19.15 (MSB weight 2^3), acc_frac 33, drops 18 bits (Nearest, error var 7.761e-11, mean 5.821e-11), noise gain H2 [3.358735436922236], accumulator 38 bits */
     uint64_t acc_x2_next = UINT64_C(131072); /* + 2^17: round half up */
-    acc_x2_next += qf_mul64((uint64_t)k_a_2_2, (uint64_t)s->x2); /* a_2_2 * x2 (s19.15), << 0 */
-    acc_x2_next += qf_mul64(((uint64_t)k_a_2_3 << 2), (uint64_t)s->x3); /* a_2_3 * x3 (s19.15), << 2 */
-    acc_x2_next += qf_mul64(((uint64_t)k_b_2_0 << 1), (uint64_t)in_x); /* b_2_0 * x (s16.15), << 1 */
+    acc_x2_next += (uint64_t)qf_smul32(k_a_2_2, s->x2); /* a_2_2 * x2 (s19.15), << 0 */
+    acc_x2_next += ((uint64_t)qf_smul32(k_a_2_3, s->x3) << 2); /* a_2_3 * x3 (s19.15), << 2 */
+    acc_x2_next += ((uint64_t)qf_smul32(k_b_2_0, in_x) << 1); /* b_2_0 * x (s16.15), << 1 */
     const int32_t x2_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x2_next), 18u), 19u);
+
     /* next state x3 (s19.15) = nearest wrap of 3 term(s), exact in s37 with LSB 2^-32 (uint64_t accumulator); shift 17 */
     /* why: x3: bound 7.840411e0 (L1 worst case), format s19.15 (MSB weight 2^3), acc_frac 32, drops 17 bits (Nearest, error var 7.761e-11, mean 1.164e-10), noise gain H2 [3.293530548164011], accumulator 37 bits */
     uint64_t acc_x3_next = UINT64_C(65536); /* + 2^16: round half up */
-    acc_x3_next += qf_mul64(((uint64_t)k_a_3_2 << 1), (uint64_t)s->x2); /* a_3_2 * x2 (s19.15), << 1 */
-    acc_x3_next += qf_mul64((uint64_t)k_a_3_3, (uint64_t)s->x3); /* a_3_3 * x3 (s19.15), << 0 */
-    acc_x3_next += qf_mul64(((uint64_t)k_b_3_0 << 1), (uint64_t)in_x); /* b_3_0 * x (s16.15), << 1 */
+    acc_x3_next += ((uint64_t)qf_smul32(k_a_3_2, s->x2) << 1); /* a_3_2 * x2 (s19.15), << 1 */
+    acc_x3_next += (uint64_t)qf_smul32(k_a_3_3, s->x3); /* a_3_3 * x3 (s19.15), << 0 */
+    acc_x3_next += ((uint64_t)qf_smul32(k_b_3_0, in_x) << 1); /* b_3_0 * x (s16.15), << 1 */
     const int32_t x3_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x3_next), 17u), 19u);
+
     /* next state x4 (s18.14) = nearest wrap of 3 term(s), exact in s34 with LSB 2^-29 (uint64_t accumulator); shift 15 */
     /* why: x4: bound 6.347431e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 29, drops 15 bits (Nearest, error var 3.104e-10, mean 9.313e-10), noise gain H2 [0.6945247909485701], accumulator 34 bits */
     uint64_t acc_x4_next = UINT64_C(16384); /* + 2^14: round half up */
-    acc_x4_next += qf_mul64((uint64_t)k_a_4_4, (uint64_t)s->x4); /* a_4_4 * x4 (s18.14), << 0 */
-    acc_x4_next += qf_mul64((uint64_t)k_a_4_5, (uint64_t)s->x5); /* a_4_5 * x5 (s18.14), << 0 */
-    acc_x4_next += qf_mul64(((uint64_t)k_b_4_0 << 3), (uint64_t)in_x); /* b_4_0 * x (s16.15), << 3 */
+    acc_x4_next += (uint64_t)qf_smul32(k_a_4_4, s->x4); /* a_4_4 * x4 (s18.14), << 0 */
+    acc_x4_next += (uint64_t)qf_smul32(k_a_4_5, s->x5); /* a_4_5 * x5 (s18.14), << 0 */
+    acc_x4_next += ((uint64_t)qf_smul32(k_b_4_0, in_x) << 3); /* b_4_0 * x (s16.15), << 3 */
     const int32_t x4_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x4_next), 15u), 18u);
+
     /* next state x5 (s18.14) = nearest wrap of 3 term(s), exact in s34 with LSB 2^-29 (uint64_t accumulator); shift 15 */
     /* why: x5: bound 6.287668e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 29, drops 15 bits (Nearest, error var 3.104e-10, mean 9.313e-10), noise gain H2 [0.6460577932664577], accumulator 34 bits */
     uint64_t acc_x5_next = UINT64_C(16384); /* + 2^14: round half up */
-    acc_x5_next += qf_mul64((uint64_t)k_a_5_4, (uint64_t)s->x4); /* a_5_4 * x4 (s18.14), << 0 */
-    acc_x5_next += qf_mul64((uint64_t)k_a_5_5, (uint64_t)s->x5); /* a_5_5 * x5 (s18.14), << 0 */
-    acc_x5_next += qf_mul64(((uint64_t)k_b_5_0 << 3), (uint64_t)in_x); /* b_5_0 * x (s16.15), << 3 */
+    acc_x5_next += (uint64_t)qf_smul32(k_a_5_4, s->x4); /* a_5_4 * x4 (s18.14), << 0 */
+    acc_x5_next += (uint64_t)qf_smul32(k_a_5_5, s->x5); /* a_5_5 * x5 (s18.14), << 0 */
+    acc_x5_next += ((uint64_t)qf_smul32(k_b_5_0, in_x) << 3); /* b_5_0 * x (s16.15), << 3 */
     const int32_t x5_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x5_next), 15u), 18u);
+
     /* next state x6 (s19.15) = nearest wrap of 3 term(s), exact in s35 with LSB 2^-30 (uint64_t accumulator); shift 15 */
     /* why: x6: bound 5.395605e0 (L1 worst case), format s19.15 (MSB weight 2^3), acc_frac 30, drops 15 bits (Nearest, error var 7.761e-11, mean 4.657e-10), noise gain H2 [1.0981636890443076], accumulator 35 bits */
     uint64_t acc_x6_next = UINT64_C(16384); /* + 2^14: round half up */
-    acc_x6_next += qf_mul64((uint64_t)k_a_6_6, (uint64_t)s->x6); /* a_6_6 * x6 (s19.15), << 0 */
-    acc_x6_next += qf_mul64(((uint64_t)k_a_6_7 << 2), (uint64_t)s->x7); /* a_6_7 * x7 (s19.15), << 2 */
-    acc_x6_next += qf_mul64((uint64_t)k_b_6_0, (uint64_t)in_x); /* b_6_0 * x (s16.15), << 0 */
+    acc_x6_next += (uint64_t)qf_smul32(k_a_6_6, s->x6); /* a_6_6 * x6 (s19.15), << 0 */
+    acc_x6_next += ((uint64_t)qf_smul32(k_a_6_7, s->x7) << 2); /* a_6_7 * x7 (s19.15), << 2 */
+    acc_x6_next += (uint64_t)qf_smul32(k_b_6_0, in_x); /* b_6_0 * x (s16.15), << 0 */
     const int32_t x6_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x6_next), 15u), 19u);
+
     /* next state x7 (s19.15) = nearest wrap of 3 term(s), exact in s35 with LSB 2^-30 (uint64_t accumulator); shift 15 */
     /* why: x7: bound 5.061244e0 (L1 worst case), format s19.15 (MSB weight 2^3), acc_frac 30, drops 15 bits (Nearest, error var 7.761e-11, mean 4.657e-10), noise gain H2 [1.1520812532180849], accumulator 35 bits */
     uint64_t acc_x7_next = UINT64_C(16384); /* + 2^14: round half up */
-    acc_x7_next += qf_mul64(((uint64_t)k_a_7_6 << 2), (uint64_t)s->x6); /* a_7_6 * x6 (s19.15), << 2 */
-    acc_x7_next += qf_mul64((uint64_t)k_a_7_7, (uint64_t)s->x7); /* a_7_7 * x7 (s19.15), << 0 */
-    acc_x7_next += qf_mul64((uint64_t)k_b_7_0, (uint64_t)in_x); /* b_7_0 * x (s16.15), << 0 */
+    acc_x7_next += ((uint64_t)qf_smul32(k_a_7_6, s->x6) << 2); /* a_7_6 * x6 (s19.15), << 2 */
+    acc_x7_next += (uint64_t)qf_smul32(k_a_7_7, s->x7); /* a_7_7 * x7 (s19.15), << 0 */
+    acc_x7_next += (uint64_t)qf_smul32(k_b_7_0, in_x); /* b_7_0 * x (s16.15), << 0 */
     const int32_t x7_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x7_next), 15u), 19u);
 
     /* all states update together, from the old state */

@@ -26,10 +26,10 @@ static inline int32_t qf_s32(uint32_t u)
     return u <= (uint32_t)INT32_MAX ? (int32_t)u : -(int32_t)(uint32_t)~u - 1;
 }
 
-/* Unsigned product modulo 2^64 (`1u *` keeps it unsigned even where int is wider). */
-static inline uint64_t qf_mul64(uint64_t a, uint64_t b)
+/* The exact product of two int32_t values (|a * b| <= 2^62: no overflow). */
+static inline int64_t qf_smul32(int32_t a, int32_t b)
 {
-    return (uint64_t)(1u * a * b);
+    return (int64_t)a * b;
 }
 
 /* The signed value of a 64-bit two's complement pattern. */
@@ -111,6 +111,7 @@ void stm32_kalman6_step(stm32_kalman6_state *s, const stm32_kalman6_port_t in[ST
 {
     const int32_t in_u = (int32_t)in[0]; /* u: s12.11 */
     const int32_t in_y = (int32_t)in[1]; /* y: s16.15 */
+
     /* output est (s16.18) = nearest wrap of 8 term(s), exact in s32 with LSB 2^-32 (uint32_t accumulator); shift 14 */
     /* why: output est: bound 8.625837e-2 (L1 worst case), format s16.18 (MSB weight 2^-3), acc_frac 32, drops 14 bits (Nearest, error var 1.213e-12, mean 1.164e-10), noise gain H2 [1.0], accumulator 32 bits */
     uint32_t acc_out_est = UINT32_C(8192); /* + 2^13: round half up */
@@ -123,6 +124,7 @@ void stm32_kalman6_step(stm32_kalman6_state *s, const stm32_kalman6_port_t in[ST
     acc_out_est += qf_mul32(((uint32_t)k_d_0_0 << 2), (uint32_t)in_u); /* d_0_0 * u (s12.11), << 2 */
     acc_out_est += qf_mul32((uint32_t)k_d_0_1, (uint32_t)in_y); /* d_0_1 * y (s16.15), << 0 */
     out[0] = (stm32_kalman6_port_t)qf_wrap_s((uint64_t)qf_asr64((int64_t)qf_s32(acc_out_est), 14u), 16u);
+
     /* next state x0 (s16.12) = nearest wrap of 3 term(s), exact in s32 with LSB 2^-28 (uint32_t accumulator); shift 16 */
     /* why: x0: bound 4.908349e0 (L1 worst case), format s16.12 (MSB weight 2^3), acc_frac 28, drops 16 bits (Nearest, error var 4.967e-9, mean 1.863e-9), noise gain H2 [0.033483933235514365], accumulator 32 bits */
     uint32_t acc_x0_next = UINT32_C(32768); /* + 2^15: round half up */
@@ -130,6 +132,7 @@ void stm32_kalman6_step(stm32_kalman6_state *s, const stm32_kalman6_port_t in[ST
     acc_x0_next += qf_mul32(((uint32_t)k_b_0_0 << 4), (uint32_t)in_u); /* b_0_0 * u (s12.11), << 4 */
     acc_x0_next += qf_mul32((uint32_t)k_b_0_1, (uint32_t)in_y); /* b_0_1 * y (s16.15), << 0 */
     const int32_t x0_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64((int64_t)qf_s32(acc_x0_next), 16u), 16u);
+
     /* next state x1 (s15.12) = nearest wrap of 3 term(s), exact in s29 with LSB 2^-26 (uint32_t accumulator); shift 14 */
     /* why: x1: bound 2.749481e0 (L1 worst case), format s15.12 (MSB weight 2^2), acc_frac 26, drops 14 bits (Nearest, error var 4.967e-9, mean 7.451e-9), noise gain H2 [0.00869105396613629], accumulator 29 bits */
     uint32_t acc_x1_next = UINT32_C(8192); /* + 2^13: round half up */
@@ -137,6 +140,7 @@ void stm32_kalman6_step(stm32_kalman6_state *s, const stm32_kalman6_port_t in[ST
     acc_x1_next += qf_mul32(((uint32_t)k_b_1_0 << 7), (uint32_t)in_u); /* b_1_0 * u (s12.11), << 7 */
     acc_x1_next += qf_mul32((uint32_t)k_b_1_1, (uint32_t)in_y); /* b_1_1 * y (s16.15), << 0 */
     const int32_t x1_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64((int64_t)qf_s32(acc_x1_next), 14u), 15u);
+
     /* next state x2 (s16.11) = nearest wrap of 4 term(s), exact in s32 with LSB 2^-26 (uint32_t accumulator); shift 15 */
     /* why: x2: bound 9.932248e0 (L1 worst case), format s16.11 (MSB weight 2^4), acc_frac 26, drops 15 bits (Nearest, error var 1.987e-8, mean 7.451e-9), noise gain H2 [0.025564486183691476], accumulator 32 bits */
     uint32_t acc_x2_next = UINT32_C(16384); /* + 2^14: round half up */
@@ -145,14 +149,16 @@ void stm32_kalman6_step(stm32_kalman6_state *s, const stm32_kalman6_port_t in[ST
     acc_x2_next += qf_mul32(((uint32_t)k_b_2_0 << 2), (uint32_t)in_u); /* b_2_0 * u (s12.11), << 2 */
     acc_x2_next += qf_mul32((uint32_t)k_b_2_1, (uint32_t)in_y); /* b_2_1 * y (s16.15), << 0 */
     const int32_t x2_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64((int64_t)qf_s32(acc_x2_next), 15u), 16u);
+
     /* next state x3 (s16.11) = nearest wrap of 4 term(s), exact in s34 with LSB 2^-28 (uint64_t accumulator); shift 17 */
     /* why: x3: bound 9.930835e0 (L1 worst case), format s16.11 (MSB weight 2^4), acc_frac 28, drops 17 bits (Nearest, error var 1.987e-8, mean 1.863e-9), noise gain H2 [0.026262515718052687], accumulator 34 bits */
     uint64_t acc_x3_next = UINT64_C(65536); /* + 2^16: round half up */
-    acc_x3_next += qf_mul64(((uint64_t)k_a_3_2 << 3), (uint64_t)s->x2); /* a_3_2 * x2 (s16.11), << 3 */
-    acc_x3_next += qf_mul64(((uint64_t)k_a_3_3 << 2), (uint64_t)s->x3); /* a_3_3 * x3 (s16.11), << 2 */
-    acc_x3_next += qf_mul64(((uint64_t)k_b_3_0 << 6), (uint64_t)in_u); /* b_3_0 * u (s12.11), << 6 */
-    acc_x3_next += qf_mul64((uint64_t)k_b_3_1, (uint64_t)in_y); /* b_3_1 * y (s16.15), << 0 */
+    acc_x3_next += ((uint64_t)qf_smul32(k_a_3_2, s->x2) << 3); /* a_3_2 * x2 (s16.11), << 3 */
+    acc_x3_next += ((uint64_t)qf_smul32(k_a_3_3, s->x3) << 2); /* a_3_3 * x3 (s16.11), << 2 */
+    acc_x3_next += ((uint64_t)qf_smul32(k_b_3_0, in_u) << 6); /* b_3_0 * u (s12.11), << 6 */
+    acc_x3_next += (uint64_t)qf_smul32(k_b_3_1, in_y); /* b_3_1 * y (s16.15), << 0 */
     const int32_t x3_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x3_next), 17u), 16u);
+
     /* next state x4 (s7.4) = nearest wrap of 3 term(s), exact in s17 with LSB 2^-13 (uint32_t accumulator); shift 9 */
     /* why: x4: bound 2.619843e0 (L1 worst case), format s7.4 (MSB weight 2^2), acc_frac 13, drops 9 bits (Nearest, error var 3.255e-4, mean 6.104e-5), noise gain H2 [3.4396296748316106e-5], accumulator 17 bits */
     uint32_t acc_x4_next = UINT32_C(256); /* + 2^8: round half up */
@@ -160,6 +166,7 @@ void stm32_kalman6_step(stm32_kalman6_state *s, const stm32_kalman6_port_t in[ST
     acc_x4_next += qf_mul32(((uint32_t)k_a_4_5 << 8), (uint32_t)s->x5); /* a_4_5 * x5 (s7.4), << 8 */
     acc_x4_next += qf_mul32((uint32_t)k_b_4_0, (uint32_t)in_u); /* b_4_0 * u (s12.11), << 0 */
     const int32_t x4_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64((int64_t)qf_s32(acc_x4_next), 9u), 7u);
+
     /* next state x5 (s7.4) = nearest wrap of 3 term(s), exact in s18 with LSB 2^-14 (uint32_t accumulator); shift 10 */
     /* why: x5: bound 2.659555e0 (L1 worst case), format s7.4 (MSB weight 2^2), acc_frac 14, drops 10 bits (Nearest, error var 3.255e-4, mean 3.052e-5), noise gain H2 [3.5477870834157016e-5], accumulator 18 bits */
     uint32_t acc_x5_next = UINT32_C(512); /* + 2^9: round half up */
