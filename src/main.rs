@@ -64,6 +64,19 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// The FPGA clock in Hz (sets `target.clock_hz`): with it, `auto` may fold the
+        /// datapath onto shared multiply-accumulate units.
+        #[arg(long)]
+        clock_hz: Option<f64>,
+        /// Device family of the estimate (`ice40`, `xilinx7`; sets `target.device`).
+        #[arg(long)]
+        device: Option<String>,
+        /// `auto` (default), `parallel` or `folded` (sets `target.architecture`).
+        #[arg(long)]
+        architecture: Option<String>,
+        /// The most DSP blocks the design may use (sets `target.dsp_blocks`).
+        #[arg(long)]
+        dsp_blocks: Option<u32>,
     },
     /// Sweep the RMS budget: cost against bit-true error, optimized vs uniform (DIR/pareto.csv,
     /// pareto.svg, sensitivity.csv); a folder of specs gives one sub-folder each and a summary.
@@ -291,7 +304,25 @@ fn run(cmd: Command) -> Result<ExitCode> {
             );
             Ok(ExitCode::SUCCESS)
         }
-        Command::Design { spec, out, quiet } => design(&spec, &out, quiet),
+        Command::Design {
+            spec,
+            out,
+            quiet,
+            clock_hz,
+            device,
+            architecture,
+            dsp_blocks,
+        } => design(
+            &spec,
+            &out,
+            quiet,
+            &TargetArgs {
+                clock_hz,
+                device,
+                architecture,
+                dsp_blocks,
+            },
+        ),
         Command::Bench { dir, samples, json } => bench(&dir, samples, json),
         Command::Verify { dir } => verify(&dir),
         Command::Explore {
@@ -406,8 +437,83 @@ fn run(cmd: Command) -> Result<ExitCode> {
     }
 }
 
-fn design(spec: &Path, out: &Path, quiet: bool) -> Result<ExitCode> {
-    let (s, r) = qforge_gen::load_reference(spec)?;
+/// `qforge design` options that set `[target]` fields from the command line.
+struct TargetArgs {
+    clock_hz: Option<f64>,
+    device: Option<String>,
+    architecture: Option<String>,
+    dsp_blocks: Option<u32>,
+}
+
+impl TargetArgs {
+    /// Applies the options to a spec's target (the command line wins over the spec).
+    fn apply(&self, t: &mut qforge_gen::spec::Target) -> Result<()> {
+        use qforge_gen::spec::{ArchitectureRequest, Device};
+        if let Some(f) = self.clock_hz {
+            if !(f.is_finite() && f > 0.0) {
+                return Err(Error::Usage(format!(
+                    "--clock-hz {f}: give the FPGA clock in Hz as a positive number, e.g. 100e6"
+                )));
+            }
+            t.clock_hz = Some(f);
+        }
+        if let Some(d) = &self.device {
+            let dev = Device::parse(d).ok_or_else(|| {
+                Error::Usage(format!(
+                    "--device {d}: not a supported device family; use ice40 or xilinx7"
+                ))
+            })?;
+            if t.device != Some(dev) {
+                t.multiplier = dev.multiplier();
+            }
+            t.device = Some(dev);
+        }
+        if let Some(a) = &self.architecture {
+            t.architecture = match a.as_str() {
+                "auto" => ArchitectureRequest::Auto,
+                "parallel" => ArchitectureRequest::Parallel,
+                "folded" => ArchitectureRequest::Folded,
+                o => {
+                    return Err(Error::Usage(format!(
+                        "--architecture {o}: use auto, parallel or folded"
+                    )))
+                }
+            };
+        }
+        if let Some(n) = self.dsp_blocks {
+            if n == 0 {
+                return Err(Error::Usage(
+                    "--dsp-blocks 0: give the most DSP blocks the design may use, at least 1"
+                        .into(),
+                ));
+            }
+            t.dsp_blocks = Some(n);
+        }
+        Ok(())
+    }
+
+    /// The options as they were given, for the header of generated files.
+    fn command_line(&self) -> String {
+        let mut s = String::new();
+        if let Some(f) = self.clock_hz {
+            s.push_str(&format!(" --clock-hz {f:e}"));
+        }
+        if let Some(d) = &self.device {
+            s.push_str(&format!(" --device {d}"));
+        }
+        if let Some(a) = &self.architecture {
+            s.push_str(&format!(" --architecture {a}"));
+        }
+        if let Some(n) = self.dsp_blocks {
+            s.push_str(&format!(" --dsp-blocks {n}"));
+        }
+        s
+    }
+}
+
+fn design(spec: &Path, out: &Path, quiet: bool, targs: &TargetArgs) -> Result<ExitCode> {
+    let (mut s, r) = qforge_gen::load_reference(spec)?;
+    targs.apply(&mut s.target)?;
     let bar = if quiet {
         indicatif::ProgressBar::hidden()
     } else {
@@ -426,7 +532,12 @@ fn design(spec: &Path, out: &Path, quiet: bool) -> Result<ExitCode> {
     bar.finish_and_clear();
     let outcome = outcome?;
     let report = qforge_gen::report::build(&s, &outcome);
-    let command = format!("qforge design {} --out {}", spec.display(), out.display());
+    let command = format!(
+        "qforge design {} --out {}{}",
+        spec.display(),
+        out.display(),
+        targs.command_line()
+    );
     qforge_gen::report::write_dir(out, &s, &outcome, &report, &command)?;
     let e = &report.error;
     println!(
@@ -446,6 +557,13 @@ fn design(spec: &Path, out: &Path, quiet: bool) -> Result<ExitCode> {
             o.name, o.format, e.predicted_rms[i], e.measured_rms[i], e.budget_rms, e.measured_max[i], e.bound_max[i]
         );
     }
+    println!(
+        "  architecture {}: {} ({} clock(s) per sample, latency {})",
+        report.architecture,
+        report.architecture_choice.reason,
+        report.clocks_per_sample,
+        report.latency
+    );
     println!(
         "  wrote {}/{{design.json, report.json, report.md, vectors/}}",
         out.display()

@@ -14,6 +14,31 @@ use crate::spec::{OverflowPolicy, Spec};
 use crate::verify::{self, VerificationReport, VerifyOptions};
 use serde::Serialize;
 
+/// Filled in by [`design`] once the parallel datapath is verified.
+fn placeholder_choice() -> crate::fold::ArchChoice {
+    crate::fold::ArchChoice {
+        architecture: "parallel".into(),
+        requested: crate::spec::ArchitectureRequest::Auto,
+        units: 0,
+        clock_hz: None,
+        device: None,
+        schedule_clock_hz: None,
+        clocks_available: None,
+        dsp_limit: None,
+        multiplier: (18, 25),
+        dsp_blocks: 0,
+        multiply_count: crate::fold::MultiplyCount {
+            terms: 0,
+            zero: 0,
+            weight_one: 0,
+            power_of_two: 0,
+            multiplies: 0,
+        },
+        candidates: Vec::new(),
+        reason: String::new(),
+    }
+}
+
 /// How often the optimizer is re-run with a tighter margin when a measurement misses.
 pub const MAX_RETRIES: usize = 4;
 /// Factor applied to the optimizer's RMS margin on each retry.
@@ -53,6 +78,8 @@ pub struct Outcome {
     pub retries: usize,
     /// The stimuli of the verification, for the co-simulation vectors.
     pub stimuli: Vec<verify::Stimulus>,
+    /// The architecture decision (`solution.design` carries its schedule when folded).
+    pub architecture: crate::fold::ArchChoice,
 }
 
 /// How many structures (cheapest uniform baselines first) get the full greedy descent.
@@ -131,6 +158,15 @@ fn saturating_bound_check(sol: &Solution, report: &VerificationReport) -> Vec<St
 /// structure can meet the budget (naming the constraint). A design whose verification
 /// fails after all retries is returned with its `violations` (the caller exits 1).
 pub fn design(spec: &Spec, reference: &FloatReference, progress: Progress) -> Result<Outcome> {
+    let mut o = design_parallel(spec, reference, progress)?;
+    let (d, choice) = crate::fold::choose(&o.solution.design, &spec.target)?;
+    o.solution.design = d;
+    o.architecture = choice;
+    Ok(o)
+}
+
+/// The flow up to the verified parallel datapath.
+fn design_parallel(spec: &Spec, reference: &FloatReference, progress: Progress) -> Result<Outcome> {
     let req = Requirements::from(spec);
     let cands = realize::candidates(&reference.ss, Some(&spec.filter.kind));
     let total = 3;
@@ -278,6 +314,7 @@ pub fn design(spec: &Spec, reference: &FloatReference, progress: Progress) -> Re
                 candidates: results.clone(),
                 retries,
                 stimuli,
+                architecture: placeholder_choice(),
             };
             if outcome.violations.is_empty() {
                 return Ok(outcome);

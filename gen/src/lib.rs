@@ -15,6 +15,7 @@ pub mod emit;
 pub mod error;
 pub mod explore;
 pub mod flow;
+pub mod fold;
 pub mod fusion;
 pub mod fusion_demo;
 pub mod inspect;

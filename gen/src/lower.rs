@@ -163,6 +163,7 @@ pub fn lower(
         sums,
         latency: 1,
         clocks_per_sample: 1,
+        schedule: None,
     };
     for j in 0..design.sums.len() {
         let w = design

@@ -194,6 +194,13 @@ pub struct Report {
     pub poles: PolesReport,
     /// Overflow/saturation events in all verification runs.
     pub saturation_events: u64,
+    /// `parallel` or `folded`.
+    pub architecture: String,
+    /// Why that architecture, what else was considered, and the multiply count.
+    pub architecture_choice: crate::fold::ArchChoice,
+    /// `target.clock_hz` (the FPGA clock), when given.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub clock_hz: Option<f64>,
     /// Clocks from an accepted input to its output.
     pub latency: u32,
     /// Fewest clocks between accepted samples.
@@ -294,6 +301,9 @@ pub fn build(spec: &Spec, o: &Outcome) -> Report {
             pole_radius_max: spec.budget.pole_radius_max,
         },
         saturation_events: s.saturation_events,
+        architecture: d.architecture().to_string(),
+        architecture_choice: o.architecture.clone(),
+        clock_hz: spec.target.clock_hz,
         latency: d.latency,
         clocks_per_sample: d.clocks_per_sample,
         retries: o.retries,
@@ -507,11 +517,39 @@ pub fn markdown(r: &Report, o: &Outcome) -> String {
             st.overflow_events
         );
     }
+    let ac = &r.architecture_choice;
+    let m = &ac.multiply_count;
     let _ = writeln!(
         s,
-        "\nLatency {} clock(s), {} clock(s) per sample.",
-        r.latency, r.clocks_per_sample
+        "\n## Architecture\n\n**{}**: {}.\n\nLatency {} clock(s), {} clock(s) per sample.\n\nTerms: {} ({} exactly zero, left out; {} of weight one; {} by a power of two; {} real multiplies).\n",
+        r.architecture,
+        ac.reason,
+        r.latency,
+        r.clocks_per_sample,
+        m.terms,
+        m.zero,
+        m.weight_one,
+        m.power_of_two,
+        m.multiplies
     );
+    if !ac.candidates.is_empty() {
+        let _ = writeln!(
+            s,
+            "| architecture | units | clocks/sample | DSP blocks ({}x{}) | feasible |\n|---|---|---|---|---|",
+            ac.multiplier.0, ac.multiplier.1
+        );
+        for c in &ac.candidates {
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} | {} |",
+                c.architecture,
+                c.units,
+                c.clocks_per_sample,
+                c.dsp_blocks,
+                c.why_not.as_deref().unwrap_or("yes")
+            );
+        }
+    }
     s
 }
 

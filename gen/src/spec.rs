@@ -8,6 +8,7 @@
 use crate::error::{Diagnostic, Error, Result};
 use nalgebra::DMatrix;
 use qforge_model::{Format, Rounding};
+use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -252,6 +253,14 @@ pub struct Target {
     pub multiplier: (u32, u32),
     /// Rounding of every quantization.
     pub rounding: Rounding,
+    /// The FPGA clock, Hz (`None`: unknown, the parallel datapath is emitted).
+    pub clock_hz: Option<f64>,
+    /// The most DSP blocks the design may use.
+    pub dsp_blocks: Option<u32>,
+    /// The device family of the synthesis estimate.
+    pub device: Option<Device>,
+    /// The architecture asked for.
+    pub architecture: ArchitectureRequest,
 }
 
 impl Default for Target {
@@ -259,8 +268,79 @@ impl Default for Target {
         Target {
             multiplier: (18, 25),
             rounding: Rounding::Nearest,
+            clock_hz: None,
+            dsp_blocks: None,
+            device: None,
+            architecture: ArchitectureRequest::Auto,
         }
     }
+}
+
+/// A device family (`target.device`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Device {
+    /// Lattice iCE40 UltraPlus (UP5K): 8 SB_MAC16 (16x16), 5280 LUT4.
+    Ice40,
+    /// Xilinx 7 series (Artix-7 class): DSP48E1 (25x18), LUT6.
+    Xilinx7,
+}
+
+impl Device {
+    /// Parses `ice40` / `xilinx7`.
+    pub fn parse(s: &str) -> Option<Device> {
+        match s {
+            "ice40" => Some(Device::Ice40),
+            "xilinx7" => Some(Device::Xilinx7),
+            _ => None,
+        }
+    }
+
+    /// The spec spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            Device::Ice40 => "ice40",
+            Device::Xilinx7 => "xilinx7",
+        }
+    }
+
+    /// DSP operand widths of the family, sorted ascending.
+    pub fn multiplier(self) -> (u32, u32) {
+        match self {
+            Device::Ice40 => (16, 16),
+            Device::Xilinx7 => (18, 25),
+        }
+    }
+
+    /// DSP blocks of the reference part (UP5K; XC7A35T).
+    pub fn dsp_blocks(self) -> u32 {
+        match self {
+            Device::Ice40 => 8,
+            Device::Xilinx7 => 90,
+        }
+    }
+
+    /// The clock a folded qforge core reaches on this family after place and route, Hz:
+    /// the planning figure the schedule is sized from when it is below `clock_hz`
+    /// (`qforge synth` measures the real one on iCE40; see the README's table).
+    pub fn planning_fmax_hz(self) -> f64 {
+        match self {
+            Device::Ice40 => 24e6,
+            Device::Xilinx7 => 200e6,
+        }
+    }
+}
+
+/// `target.architecture`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ArchitectureRequest {
+    /// The cheapest architecture that meets the sample rate and the DSP limit.
+    Auto,
+    /// One sample per clock, one multiplier per product.
+    Parallel,
+    /// Products time-multiplexed on shared multiply-accumulate units.
+    Folded,
 }
 
 /// Where a spec came from: the file name and where each field sits in it.

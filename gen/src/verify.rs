@@ -886,6 +886,7 @@ mod tests {
             sums: vec![],
             latency: 1,
             clocks_per_sample: 1,
+            schedule: None,
         };
         for (target, terms) in pending {
             let tf = d.target_format(target).unwrap().frac;

@@ -136,6 +136,7 @@ impl Builder {
                 sums: vec![],
                 latency: 1,
                 clocks_per_sample: 1,
+                schedule: None,
             },
         }
     }

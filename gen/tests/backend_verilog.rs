@@ -208,6 +208,7 @@ fn base(name: &str, inputs: Vec<Port>, outputs: Vec<Port>, states: Vec<Register>
         sums: Vec::new(),
         latency: 1,
         clocks_per_sample: 1,
+        schedule: None,
     }
 }
 

@@ -173,6 +173,7 @@ fn design(
         sums,
         latency: 1,
         clocks_per_sample: 1,
+        schedule: None,
     };
     for i in 0..d.sums.len() {
         let w = d.required_acc_width(&d.sums[i]).unwrap();

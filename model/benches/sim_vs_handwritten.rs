@@ -134,6 +134,7 @@ fn design() -> Design {
         sums,
         latency: 1,
         clocks_per_sample: 1,
+        schedule: None,
     };
     for i in 0..d.sums.len() {
         d.sums[i].acc_width = d.required_acc_width(&d.sums[i]).unwrap();

@@ -156,6 +156,10 @@ pub struct Design {
     pub latency: u32,
     /// Fewest clocks between two accepted samples.
     pub clocks_per_sample: u32,
+    /// The folded architecture's schedule; `None` for the parallel datapath (one sample
+    /// per clock, latency 1).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub schedule: Option<crate::schedule::Schedule>,
 }
 
 /// Signed width (bits) needed to hold every integer in `[lo, hi]`.
@@ -172,6 +176,15 @@ pub fn signed_width(lo: i128, hi: i128) -> u32 {
 }
 
 impl Design {
+    /// The architecture's name: `parallel` or `folded`.
+    pub fn architecture(&self) -> &'static str {
+        if self.schedule.is_some() {
+            "folded"
+        } else {
+            "parallel"
+        }
+    }
+
     /// Reads and validates a `design.json`.
     pub fn load(path: &Path) -> Result<Design, LoadError> {
         let text = std::fs::read_to_string(path).map_err(LoadError::Io)?;
@@ -360,7 +373,19 @@ impl Design {
                 state: true,
             });
         }
-        Ok(())
+        match &self.schedule {
+            None if self.latency != 1 || self.clocks_per_sample != 1 => {
+                Err(ModelError::BadSchedule)
+            }
+            Some(s)
+                if s.validate(self).is_err()
+                    || self.clocks_per_sample != s.cycles
+                    || self.latency != s.cycles + 1 =>
+            {
+                Err(ModelError::BadSchedule)
+            }
+            _ => Ok(()),
+        }
     }
 }
 

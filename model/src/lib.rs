@@ -12,11 +12,13 @@
 
 pub mod format;
 pub mod ir;
+pub mod schedule;
 pub mod sim;
 pub mod typed;
 
 pub use format::{quantize, Format, Overflow, Quantized, Rounding};
 pub use ir::{Coefficient, Design, Operand, Port, Register, Sum, Target, Term, FORMAT_VERSION};
+pub use schedule::{run_folded, MacUnit, Op, Schedule, Write};
 pub use sim::{RunStats, Simulator};
 
 use std::fmt;
@@ -90,6 +92,9 @@ pub enum ModelError {
     },
     /// A `fixed` type's layout (signedness, bits, fraction bits) differs from the format.
     TypeLayoutMismatch,
+    /// The folded schedule does not fit the design (see `Schedule::validate` for why), or
+    /// `latency` / `clocks_per_sample` do not match the architecture.
+    BadSchedule,
     /// The design's `format_version` is not one this crate reads.
     UnsupportedVersion {
         /// The version found.
@@ -137,6 +142,10 @@ impl fmt::Display for ModelError {
             ModelError::TypeLayoutMismatch => {
                 write!(f, "the fixed-point type's layout differs from the port's format")
             }
+            ModelError::BadSchedule => write!(
+                f,
+                "the folded schedule does not fit the design, or latency / clocks_per_sample do not match the architecture"
+            ),
             ModelError::InputCount { expected } => write!(f, "expected {expected} input codes"),
             ModelError::UnsupportedVersion { found } => write!(
                 f,

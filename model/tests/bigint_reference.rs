@@ -227,6 +227,7 @@ fn arb_design() -> impl Strategy<Value = Design> {
                     sums: vec![],
                     latency: 1,
                     clocks_per_sample: 1,
+                    schedule: None,
                 };
                 let mut rng = seed;
                 let mut next = || {
@@ -407,6 +408,7 @@ fn validate_rejects_narrow_accumulator() {
         }],
         latency: 1,
         clocks_per_sample: 1,
+        schedule: None,
     };
     // 3 * [-32768, 32767] = [-98304, 98301], + rounding 1 -> needs 18 bits.
     assert_eq!(d.required_acc_width(&d.sums[0]), Some(18));

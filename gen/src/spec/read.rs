@@ -222,6 +222,10 @@ struct RawBudget {
 struct RawTarget {
     multiplier: Option<String>,
     rounding: Option<String>,
+    clock_hz: Option<f64>,
+    dsp_blocks: Option<i64>,
+    device: Option<String>,
+    architecture: Option<String>,
 }
 
 /// Only `filter.type`, read leniently before the strict pass (so that fusion specs get
@@ -808,6 +812,51 @@ fn target(ctx: &Ctx<'_>, t: Option<&RawTarget>) -> Result<Target> {
                 "target.rounding",
                 format!("`{o}` is not a rounding mode"),
                 "use rounding = \"nearest\" (default, round half up) or \"floor\" (truncate toward -inf)",
+            ))
+        }
+    }
+    if let Some(d) = &t.device {
+        let dev = crate::spec::Device::parse(d).ok_or_else(|| {
+            ctx.err(
+                "target.device",
+                format!("`{d}` is not a supported device family"),
+                "use device = \"ice40\" (iCE40 UltraPlus) or \"xilinx7\" (Xilinx 7 series)",
+            )
+        })?;
+        target.device = Some(dev);
+        if t.multiplier.is_none() {
+            target.multiplier = dev.multiplier();
+        }
+    }
+    if let Some(f) = t.clock_hz {
+        if !(f.is_finite() && f > 0.0) {
+            return Err(ctx.err(
+                "target.clock_hz",
+                format!("{f} is not a clock frequency"),
+                "give the FPGA clock in Hz as a positive number, e.g. clock_hz = 100e6",
+            ));
+        }
+        target.clock_hz = Some(f);
+    }
+    if let Some(n) = t.dsp_blocks {
+        if !(1..=100_000).contains(&n) {
+            return Err(ctx.err(
+                "target.dsp_blocks",
+                format!("{n} is not a DSP block count"),
+                "give the most DSP blocks the design may use, a positive integer",
+            ));
+        }
+        target.dsp_blocks = Some(n as u32);
+    }
+    match t.architecture.as_deref() {
+        None | Some("auto") => {}
+        Some("parallel") => target.architecture = crate::spec::ArchitectureRequest::Parallel,
+        Some("folded") => target.architecture = crate::spec::ArchitectureRequest::Folded,
+        Some(o) => {
+            return Err(ctx.err(
+                "target.architecture",
+                format!("`{o}` is not an architecture"),
+                "use architecture = \"auto\" (default), \"parallel\" or \"folded\"",
             ))
         }
     }
