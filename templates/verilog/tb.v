@@ -8,6 +8,10 @@
 // input row (raw codes, header line skipped), write one output row per valid (with the
 // header), and check that valid comes exactly LATENCY clocks after each accepted sample
 // and that the outputs hold between valids. Errors are printed as `TBERR <index> ...`.
+{%- if folded %}
+// Folded design: a row is applied only where ready is high; while busy, en is held high
+// (mode 0) or random (mode 1) with garbage inputs, which the design must ignore.
+{%- endif %}
 `default_nettype none
 
 module tb_{{ name }};
@@ -21,13 +25,17 @@ module tb_{{ name }};
     {{ p.decl }}
 {%- endfor %}
     wire valid;
+{%- if folded %}
+    wire ready;  // folded: a sample is taken only where en and ready are high
+{%- endif %}
 
     {{ name }} dut (
         .clk(clk), .rst(rst), .en(en),
 {%- for p in ports %}
         {{ p.conn }},
 {%- endfor %}
-        .valid(valid)
+        .valid(valid){% if folded %},
+        .ready(ready){% endif %}
     );
 
     always #5 clk = ~clk;
@@ -56,7 +64,11 @@ module tb_{{ name }};
         end
         last_out <= {{ out_concat }};
         rst_d <= rst;
+{%- if folded %}
+        hist <= {hist[LATENCY-1:0], en & ready & ~rst};
+{%- else %}
         hist <= {hist[LATENCY-1:0], en & ~rst};
+{%- endif %}
     end
 
     // ---- driver: changes inputs on falling edges ----
@@ -104,6 +116,17 @@ module tb_{{ name }};
             n_rows = 0;
             r = $fscanf(in_fd, "{{ row_format }}", {{ row_args }});
             while (r == N_IN) begin
+{%- if folded %}
+                // busy: en ignored; held high (mode 0) or random (mode 1), inputs garbage
+                while (!ready) begin
+                    seed = seed * 32'd1103515245 + 32'd12345;
+                    en = (mode == 0) ? 1'b1 : seed[20];
+{%- for g in garbles %}
+                    {{ g }}
+{%- endfor %}
+                    @(negedge clk);
+                end
+{%- endif %}
                 if (mode != 0) begin
                     seed = seed * 32'd1103515245 + 32'd12345;
                     en = 1'b0;

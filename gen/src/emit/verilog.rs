@@ -21,6 +21,8 @@ use qforge_model::{Design, Format, Operand, Overflow, Rounding, Target};
 use std::collections::HashSet;
 use std::path::PathBuf;
 
+mod folded;
+
 /// A `localparam` line: declaration and the comment that says why.
 #[derive(Debug, Clone)]
 struct Param {
@@ -84,6 +86,8 @@ struct TbView {
     name: String,
     latency: u32,
     latency_msb: u32,
+    /// The design has a `ready` output (folded): samples are applied when it is high.
+    folded: bool,
     ports: Vec<TbPort>,
     /// `reg signed [63:0] v_<name>;` lines.
     reads: Vec<String>,
@@ -305,18 +309,14 @@ pub fn emit(design: &Design, header: &Header) -> Result<Vec<Emitted>> {
     design
         .validate()
         .map_err(|e| Error::Usage(format!("verilog backend: invalid design: {e}")))?;
-    if design.latency != 1 || design.clocks_per_sample != 1 {
-        return Err(Error::Usage(format!(
-            "verilog backend: only the parallel datapath (latency 1, 1 clock per sample) is implemented; `{}` has latency {} and {} clocks per sample",
-            design.name, design.latency, design.clocks_per_sample
-        )));
-    }
-    let module = module_view(design, header)?;
     let tb = tb_view(design, header);
     let render = |r: std::result::Result<String, askama::Error>| {
         r.map_err(|e| Error::Usage(format!("verilog template: {e}")))
     };
-    let mut m = render(module.render())?;
+    let mut m = match &design.schedule {
+        Some(s) => folded::module(design, s, header)?,
+        None => render(module_view(design, header)?.render())?,
+    };
     m.push('\n');
     let mut t = render(tb.render())?;
     t.push('\n');
@@ -600,55 +600,6 @@ fn module_view(d: &Design, header: &Header) -> Result<ModuleView> {
             comment: "exact sum: no term can overflow the accumulator".into(),
         });
 
-        // Quantization: shift (with rounding), then overflow handling.
-        let (q, qw) = if shift > 0 {
-            let sh = names.take(format!("S_{}", up(&tag)))?;
-            params.push(Param {
-                decl: format!("localparam integer {sh} = {shift};"),
-                comment: format!("fraction bits dropped: {} - {}", s.acc_frac, tf.frac),
-            });
-            let q = names.take(format!("q_{tag}"))?;
-            let src = if s.rounding == Rounding::Nearest {
-                let half = names.take(format!("HALF_{}", up(&tag)))?;
-                params.push(Param {
-                    decl: format!(
-                        "localparam signed {} {half} = {};",
-                        range(&w_acc),
-                        lit(aw, 1i128 << (shift - 1), true)
-                    ),
-                    comment: format!("half an output LSB: 2^{}", shift - 1),
-                });
-                let rnd = names.take(format!("rnd_{tag}"))?;
-                wires.push(Line {
-                    code: format!("wire signed {} {rnd} = {acc} + {half};", range(&w_acc)),
-                    comment: "round half up; the accumulator width includes this constant".into(),
-                });
-                rnd
-            } else {
-                acc.clone()
-            };
-            wires.push(Line {
-                code: format!("wire signed {} {q} = {src} >>> {sh};", range(&w_acc)),
-                comment: "arithmetic shift: toward minus infinity".into(),
-            });
-            (q, aw)
-        } else if shift < 0 {
-            let l = (-shift) as u32;
-            let q = names.take(format!("q_{tag}"))?;
-            wires.push(Line {
-                code: format!(
-                    "wire signed [{}:0] {q} = {{{acc}, {{{l}{{1'b0}}}}}};",
-                    aw + l - 1
-                ),
-                comment: format!(
-                    "exact left shift by {l}: the target is finer than the accumulator"
-                ),
-            });
-            (q, aw + l)
-        } else {
-            (acc.clone(), aw)
-        };
-        let w = tf.word;
         let (final_id, w_t) = match s.target {
             Target::Signal(i) => (
                 vals_sig[i].ident.clone(),
@@ -660,68 +611,21 @@ fn module_view(d: &Design, header: &Header) -> Result<ModuleView> {
             ),
             Target::Output(i) => (names.take(format!("{tag}_next"))?, out_ids[i].1.clone()),
         };
-        let expr = match s.overflow {
-            Overflow::Wrap => extend(&q, qw, true, w, &mut dropped),
-            Overflow::Saturate => {
-                let fit = extend(&q, qw, true, w, &mut Vec::new());
-                let need_hi = if tf.signed { qw > w } else { qw > w + 1 };
-                let need_lo = if tf.signed { qw > w } else { true };
-                let mut e = String::new();
-                if need_hi {
-                    let qmax = names.take(format!("QMAX_{}", up(&tag)))?;
-                    let max = names.take(format!("MAX_{}", up(&tag)))?;
-                    params.push(Param {
-                        decl: format!(
-                            "localparam signed [{}:0] {qmax} = {};",
-                            qw - 1,
-                            lit(qw, tf.max_raw(), true)
-                        ),
-                        comment: format!("largest {tf} code, at the quantized width"),
-                    });
-                    params.push(Param {
-                        decl: format!(
-                            "localparam {}{} {max} = {};",
-                            sgn(tf),
-                            range(&w_t),
-                            lit(w, tf.max_raw(), tf.signed)
-                        ),
-                        comment: format!("largest {tf} code"),
-                    });
-                    e.push_str(&format!("({q} > {qmax}) ? {max} : "));
-                }
-                if need_lo {
-                    let qmin = names.take(format!("QMIN_{}", up(&tag)))?;
-                    let min = names.take(format!("MIN_{}", up(&tag)))?;
-                    params.push(Param {
-                        decl: format!(
-                            "localparam signed [{}:0] {qmin} = {};",
-                            qw - 1,
-                            lit(qw, tf.min_raw(), true)
-                        ),
-                        comment: format!("smallest {tf} code, at the quantized width"),
-                    });
-                    params.push(Param {
-                        decl: format!(
-                            "localparam {}{} {min} = {};",
-                            sgn(tf),
-                            range(&w_t),
-                            lit(w, tf.min_raw(), tf.signed)
-                        ),
-                        comment: format!("smallest {tf} code"),
-                    });
-                    e.push_str(&format!("({q} < {qmin}) ? {min} : "));
-                }
-                e.push_str(&fit);
-                e
-            }
-        };
-        wires.push(Line {
-            code: format!("wire {}{} {final_id} = {expr};", sgn(tf), range(&w_t)),
-            comment: match s.overflow {
-                Overflow::Wrap => format!("{tf}: low {w} bits (the design proves the value fits)"),
-                Overflow::Saturate => format!("{tf}: clamped to its range"),
+        quantizer(
+            &mut names,
+            QuantIn {
+                sum: s,
+                tf,
+                tag: &tag,
+                acc: &acc,
+                w_acc: &w_acc,
+                final_id: &final_id,
+                w_t: &w_t,
             },
-        });
+            &mut params,
+            &mut wires,
+            &mut dropped,
+        )?;
         match s.target {
             Target::Output(i) => {
                 let (id, w) = &out_ids[i];
@@ -770,6 +674,150 @@ fn module_view(d: &Design, header: &Header) -> Result<ModuleView> {
         loads,
         unused,
     })
+}
+
+/// What [`quantizer`] needs to know about one sum.
+struct QuantIn<'a> {
+    sum: &'a qforge_model::Sum,
+    tf: Format,
+    tag: &'a str,
+    /// The exact sum, `w_acc` bits.
+    acc: &'a str,
+    w_acc: &'a str,
+    /// The wire to declare with the quantized value.
+    final_id: &'a str,
+    /// Width parameter of the target.
+    w_t: &'a str,
+}
+
+/// The quantization of an exact accumulator to its target's format: the shift with
+/// rounding, then saturation or wrap (FIXED_POINT.md "quantize"), as named wires.
+fn quantizer(
+    names: &mut Names,
+    qi: QuantIn<'_>,
+    params: &mut Vec<Param>,
+    wires: &mut Vec<Line>,
+    dropped: &mut Vec<String>,
+) -> Result<()> {
+    let tf = qi.tf;
+    let acc = qi.acc.to_string();
+    let w_acc = qi.w_acc;
+    let final_id = qi.final_id;
+    let w_t = qi.w_t;
+    let up = |s: &str| s.to_ascii_uppercase();
+    let tag = qi.tag;
+    let shift = qi.sum.acc_frac - tf.frac;
+    let aw = qi.sum.acc_width;
+    // Quantization: shift (with rounding), then overflow handling.
+    let (q, qw) = if shift > 0 {
+        let sh = names.take(format!("S_{}", up(qi.tag)))?;
+        params.push(Param {
+            decl: format!("localparam integer {sh} = {shift};"),
+            comment: format!("fraction bits dropped: {} - {}", qi.sum.acc_frac, tf.frac),
+        });
+        let q = names.take(format!("q_{tag}"))?;
+        let src = if qi.sum.rounding == Rounding::Nearest {
+            let half = names.take(format!("HALF_{}", up(qi.tag)))?;
+            params.push(Param {
+                decl: format!(
+                    "localparam signed {} {half} = {};",
+                    range(w_acc),
+                    lit(aw, 1i128 << (shift - 1), true)
+                ),
+                comment: format!("half an output LSB: 2^{}", shift - 1),
+            });
+            let rnd = names.take(format!("rnd_{tag}"))?;
+            wires.push(Line {
+                code: format!("wire signed {} {rnd} = {acc} + {half};", range(w_acc)),
+                comment: "round half up; the accumulator width includes this constant".into(),
+            });
+            rnd
+        } else {
+            acc.clone()
+        };
+        wires.push(Line {
+            code: format!("wire signed {} {q} = {src} >>> {sh};", range(w_acc)),
+            comment: "arithmetic shift: toward minus infinity".into(),
+        });
+        (q, aw)
+    } else if shift < 0 {
+        let l = (-shift) as u32;
+        let q = names.take(format!("q_{tag}"))?;
+        wires.push(Line {
+            code: format!(
+                "wire signed [{}:0] {q} = {{{acc}, {{{l}{{1'b0}}}}}};",
+                aw + l - 1
+            ),
+            comment: format!("exact left shift by {l}: the target is finer than the accumulator"),
+        });
+        (q, aw + l)
+    } else {
+        (acc.clone(), aw)
+    };
+    let w = tf.word;
+    let expr = match qi.sum.overflow {
+        Overflow::Wrap => extend(&q, qw, true, w, dropped),
+        Overflow::Saturate => {
+            let fit = extend(&q, qw, true, w, &mut Vec::new());
+            let need_hi = if tf.signed { qw > w } else { qw > w + 1 };
+            let need_lo = if tf.signed { qw > w } else { true };
+            let mut e = String::new();
+            if need_hi {
+                let qmax = names.take(format!("QMAX_{}", up(qi.tag)))?;
+                let max = names.take(format!("MAX_{}", up(qi.tag)))?;
+                params.push(Param {
+                    decl: format!(
+                        "localparam signed [{}:0] {qmax} = {};",
+                        qw - 1,
+                        lit(qw, tf.max_raw(), true)
+                    ),
+                    comment: format!("largest {tf} code, at the quantized width"),
+                });
+                params.push(Param {
+                    decl: format!(
+                        "localparam {}{} {max} = {};",
+                        sgn(tf),
+                        range(w_t),
+                        lit(w, tf.max_raw(), tf.signed)
+                    ),
+                    comment: format!("largest {tf} code"),
+                });
+                e.push_str(&format!("({q} > {qmax}) ? {max} : "));
+            }
+            if need_lo {
+                let qmin = names.take(format!("QMIN_{}", up(qi.tag)))?;
+                let min = names.take(format!("MIN_{}", up(qi.tag)))?;
+                params.push(Param {
+                    decl: format!(
+                        "localparam signed [{}:0] {qmin} = {};",
+                        qw - 1,
+                        lit(qw, tf.min_raw(), true)
+                    ),
+                    comment: format!("smallest {tf} code, at the quantized width"),
+                });
+                params.push(Param {
+                    decl: format!(
+                        "localparam {}{} {min} = {};",
+                        sgn(tf),
+                        range(w_t),
+                        lit(w, tf.min_raw(), tf.signed)
+                    ),
+                    comment: format!("smallest {tf} code"),
+                });
+                e.push_str(&format!("({q} < {qmin}) ? {min} : "));
+            }
+            e.push_str(&fit);
+            e
+        }
+    };
+    wires.push(Line {
+        code: format!("wire {}{} {final_id} = {expr};", sgn(tf), range(w_t)),
+        comment: match qi.sum.overflow {
+            Overflow::Wrap => format!("{tf}: low {w} bits (the design proves the value fits)"),
+            Overflow::Saturate => format!("{tf}: clamped to its range"),
+        },
+    });
+    Ok(())
 }
 
 /// A note on one line (comments must not break).
@@ -827,6 +875,7 @@ fn tb_view(d: &Design, header: &Header) -> TbView {
         name: d.name.clone(),
         latency: d.latency,
         latency_msb: d.latency,
+        folded: d.schedule.is_some(),
         ports,
         reads,
         applies,
