@@ -2,6 +2,9 @@
 //! inputs, random input formats and rounding modes) are quantized by the optimizer,
 //! emitted, and co-simulated on Icarus Verilog, GHDL and the C backend (gcc); every output
 //! sample must equal the bit-true model's. proptest shrinks a mismatch to a small case.
+//! A quarter of the cases are emitted as the parallel datapath, the others folded on 1 to
+//! 3 shared multiply-accumulate units (and the schedule's register-level execution is
+//! compared with the model as well).
 //! Cases: `QFORGE_PROP_CASES` per half (default 100, two halves with different fixed seeds
 //! that the test harness runs concurrently: 200 in all).
 
@@ -23,6 +26,8 @@ struct Case {
     seed: u64,
     in_bits: Vec<(u32, i32)>,
     floor: bool,
+    /// 0: the parallel datapath; k > 0: folded on k shared units.
+    fold: u32,
 }
 
 fn case() -> impl Strategy<Value = Case> {
@@ -32,8 +37,9 @@ fn case() -> impl Strategy<Value = Case> {
         any::<u64>(),
         prop::collection::vec((8u32..=20, 0i32..=4), 3),
         any::<bool>(),
+        0u32..=3,
     )
-        .prop_map(|(order, inputs, seed, fmts, floor)| Case {
+        .prop_map(|(order, inputs, seed, fmts, floor, fold)| Case {
             order,
             inputs,
             seed,
@@ -43,6 +49,7 @@ fn case() -> impl Strategy<Value = Case> {
                 .map(|(w, d)| (w, w as i32 - 1 - d))
                 .collect(),
             floor,
+            fold,
         })
 }
 
@@ -168,13 +175,31 @@ fn run_case(c: &Case) -> Result<(), TestCaseError> {
         Err(qforge_gen::Error::Impossible { .. }) => return Ok(()),
         Err(e) => return Err(TestCaseError::fail(format!("optimize: {e}"))),
     };
-    let d = &sol.design;
+    let folded;
+    let d = if c.fold > 0 {
+        folded = qforge_gen::fold::fold(&sol.design, c.fold);
+        &folded
+    } else {
+        &sol.design
+    };
+    d.validate()
+        .map_err(|e| TestCaseError::fail(format!("folded design: {e}")))?;
     let formats: Vec<_> = d.inputs.iter().map(|p| p.format).collect();
     let m = formats.len();
     let stimuli = vec![
         Stimulus::new("noise", m, verify::uniform_noise(&formats, 160, c.seed)),
         Stimulus::new("step", m, verify::step(&formats, 2, 40)),
     ];
+    if let Some(sched) = &d.schedule {
+        // The schedule executed register by register computes the model's integers.
+        let mut sim = qforge_model::Simulator::new(d).unwrap();
+        for st in &stimuli {
+            sim.reset();
+            let want = sim.run(&st.codes).unwrap();
+            let got = qforge_model::run_folded(d, sched, &st.codes);
+            prop_assert!(got == want, "run_folded differs from the model on {}", st.name);
+        }
+    }
     std::fs::create_dir_all(dir.path().join("vectors")).unwrap();
     verify::write_vectors(&dir.path().join("vectors"), d, &stimuli, usize::MAX)
         .map_err(|e| TestCaseError::fail(e.to_string()))?;

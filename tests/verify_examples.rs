@@ -1,4 +1,5 @@
-//! `qforge design` then `qforge verify` on every shared example, with the real tools:
+//! `qforge design --clock-hz 100e6` (architecture `auto`: the folded datapath wherever it
+//! is cheaper at that clock) then `qforge verify` on every shared example, with the real tools:
 //! Icarus Verilog, Verilator (simulation and -Wall lint), GHDL, gcc (and clang), plain and
 //! with the sanitizers, Yosys synthesis and the Cortex-M4 cross build. Every backend must
 //! match the bit-true model on every sample.
@@ -17,6 +18,8 @@ fn design_and_verify(name: &str) {
         "--out",
         out.to_str().unwrap(),
         "--quiet",
+        "--clock-hz",
+        "100e6",
     ]);
     assert!(
         o.status.success(),
@@ -54,8 +57,17 @@ fn design_and_verify(name: &str) {
         "{name}: synthesis figures missing"
     );
     assert!(r["synthesis"]["generic"]["multipliers"].is_u64());
-    assert_eq!(r["latency"], 1);
-    assert_eq!(r["clocks_per_sample"], 1);
+    // At 100 MHz every shared example (0.5 to 2.5 MSPS) folds: one DSP-sized unit or a
+    // few instead of one multiplier per product.
+    assert_eq!(r["architecture"], "folded", "{name}: {}", r["architecture_choice"]);
+    let cps = r["clocks_per_sample"].as_u64().unwrap();
+    assert!(cps > 1);
+    assert_eq!(r["latency"].as_u64().unwrap(), cps + 1);
+    let rate = r["architecture_choice"]["clocks_available"].as_u64().unwrap();
+    assert!(cps <= rate, "{name}: {cps} clocks per sample, {rate} available");
+    let verilog =
+        std::fs::read_to_string(out.join("hdl").join(format!("{name}.v"))).unwrap();
+    assert!(verilog.contains("output wire ready"), "{name}: no ready port");
 }
 
 macro_rules! examples {

@@ -101,6 +101,29 @@ impl Cost {
         (c(a, p) * c(b, q)).min(c(a, q) * c(b, p))
     }
 
+    /// The cost of a design under a cost model: as [`Cost::of_design`], with the DSP
+    /// blocks of `units` shared units when folded.
+    pub fn of_design_model(d: &Design, mult: (u32, u32), model: CostModel) -> Cost {
+        let mut c = Cost::of_design(d, mult);
+        if let CostModel::Folded { units } = model {
+            let mut wc = 0u32;
+            let mut wo = 0u32;
+            for s in &d.sums {
+                for t in &s.terms {
+                    let cw = match t.coef {
+                        Some(ci) if d.coefficients[ci].raw == 0 => continue,
+                        Some(ci) => d.coefficients[ci].format.word,
+                        None => 2,
+                    };
+                    wc = wc.max(cw);
+                    wo = wo.max(d.operand_format(t.operand).map_or(1, |f| f.word));
+                }
+            }
+            c.dsp_blocks = units as u64 * Cost::blocks(wc, wo, mult);
+        }
+        c
+    }
+
     /// The cost of a design.
     pub fn of_design(d: &Design, mult: (u32, u32)) -> Cost {
         let mut c = Cost {
@@ -129,6 +152,49 @@ impl Cost {
         c.register_bits =
             c.state_bits + d.outputs.iter().map(|p| p.format.word as u64).sum::<u64>();
         c
+    }
+}
+
+/// What the DSP-block count of [`Cost`] models.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum CostModel {
+    /// One multiplier per non-trivial product.
+    Parallel,
+    /// `units` shared multiply-accumulate units, each as wide as the widest product it
+    /// computes: only the widest coefficient and operand words count, so the descent is free
+    /// to keep the others long where that lowers the error.
+    Folded {
+        /// Units the sample rate needs at the target clock (estimate).
+        units: u32,
+    },
+}
+
+impl CostModel {
+    /// The model for a spec's target: folded when `target.clock_hz` gives more than a few
+    /// clocks per sample and the architecture is not forced parallel; the unit count is
+    /// the product count over the clocks available (the scheduler's overhead included).
+    pub fn of(req: &Requirements, dp: &FloatDatapath) -> CostModel {
+        use crate::spec::ArchitectureRequest;
+        let t = &req.target;
+        let Some(clock) = t.clock_hz else {
+            return CostModel::Parallel;
+        };
+        if t.architecture == ArchitectureRequest::Parallel {
+            return CostModel::Parallel;
+        }
+        let clock = t
+            .device
+            .map_or(clock, |d| clock.min(d.planning_fmax_hz()));
+        let avail = (clock / req.sample_rate_hz).floor();
+        let overhead = 2.0 + qforge_model::schedule::WRITE_DELAY as f64;
+        if avail < 2.0 * overhead {
+            return CostModel::Parallel;
+        }
+        let terms: usize = dp.sums.iter().map(|s| s.terms.len()).sum();
+        let units = (terms as f64 / (avail - overhead)).ceil().max(1.0) as u32;
+        CostModel::Folded {
+            units: units.min(crate::fold::MAX_UNITS),
+        }
     }
 }
 
@@ -478,6 +544,8 @@ impl<'a> Ctx<'a> {
             state_bits: 0,
         };
         let mult = self.req.target.multiplier;
+        let model = CostModel::of(self.req, self.dp);
+        let (mut widest_c, mut widest_o) = (0u32, 0u32);
         for (j, s) in self.dp.sums.iter().enumerate() {
             let mut lo: i128 = 0;
             let mut hi: i128 = 0;
@@ -497,6 +565,8 @@ impl<'a> Ctx<'a> {
                     cost.multipliers += 1;
                     cost.coefficient_bits += c.word as u64;
                 }
+                widest_c = widest_c.max(if c.is_one() { 2 } else { c.word });
+                widest_o = widest_o.max(of.word);
                 let sh = accf[j] - cf - of.frac;
                 if !(0..120).contains(&sh) {
                     bad = true;
@@ -552,6 +622,9 @@ impl<'a> Ctx<'a> {
             }
         }
         cost.register_bits += cost.state_bits;
+        if let CostModel::Folded { units } = model {
+            cost.dsp_blocks = units as u64 * Cost::blocks(widest_c, widest_o, mult);
+        }
         // Errors per output.
         let mut metric = 0.0;
         let b = &self.req.budget;
@@ -905,6 +978,7 @@ pub fn optimize(
     check_reference(dp, reference)?;
     let ctx = Ctx::new(dp, req)?;
     let mult = req.target.multiplier;
+    let model = CostModel::of(req, dp);
     let (w, bp, ban, bqs) = ctx.baseline(opts)?;
     let bdesign = lower(
         dp,
@@ -915,7 +989,7 @@ pub fn optimize(
     )?;
     let baseline = Baseline {
         word_length: w,
-        cost: Cost::of_design(&bdesign, mult),
+        cost: Cost::of_design_model(&bdesign, mult, model),
         analysis: ban.clone(),
     };
     let mut best = (bdesign, ban, 0usize, opts.margin);
@@ -933,7 +1007,7 @@ pub fn optimize(
                         "greedy descent from the {w}-bit baseline ({moves} moves, inner margin {margin:.3})"
                     ),
                 )?;
-                if Cost::of_design(&d, mult).key() <= baseline.cost.key() {
+                if Cost::of_design_model(&d, mult, model).key() <= baseline.cost.key() {
                     best = (d, an, moves, margin);
                 }
                 break;
@@ -943,7 +1017,7 @@ pub fn optimize(
     }
     let (design, analysis, moves, margin_used) = best;
     Ok(Solution {
-        cost: Cost::of_design(&design, mult),
+        cost: Cost::of_design_model(&design, mult, model),
         design,
         analysis,
         baseline,
