@@ -109,6 +109,19 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Synthesis figures of a design folder's Verilog: Yosys cell counts (iCE40 with and
+    /// without DSPs, Xilinx 7 series), nextpnr-ice40 fmax of the core on an UP5K; writes
+    /// hdl/<name>_ice40_top.v, hdl/<name>.sdc and report.json `synthesis`.
+    Synth {
+        /// A design folder written by `qforge design`.
+        dir: PathBuf,
+        /// Device family: `ice40`, `xilinx7` or `all`.
+        #[arg(long, default_value = "all")]
+        device: String,
+        /// Print the figures as one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
     /// Noise and resolution of recorded signals: Welch PSD, cumulative noise, RMS and ±3σ
     /// resolution versus bandwidth, SNR at a tone, variability of a measured transfer function.
     Analyze {
@@ -294,6 +307,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
         Command::Design { spec, out, quiet } => design(&spec, &out, quiet),
         Command::Bench { dir, samples, json } => bench(&dir, samples, json),
         Command::Verify { dir } => verify(&dir),
+        Command::Synth { dir, device, json } => synth(&dir, &device, json),
         Command::Explore {
             paths,
             out,
@@ -605,6 +619,43 @@ fn verify(dir: &Path) -> Result<ExitCode> {
             d.name,
             v.results.len(),
             v.lint_warnings.len()
+        )))
+    }
+}
+
+fn synth(dir: &Path, device: &str, json: bool) -> Result<ExitCode> {
+    use qforge_gen::synth;
+    let device = synth::Device::parse(device)?;
+    let s = synth::synth_dir(dir, device)?;
+    let written = synth::write_results(dir, &s)?;
+    let problems = s.problems();
+    if json {
+        let v = serde_json::json!({
+            "design": s.name,
+            "clocks_per_sample": s.clocks_per_sample,
+            "sample_rate_hz": s.sample_rate_hz,
+            "folded": s.folded,
+            "clock_hz": s.clock_hz,
+            "synthesis": synth::report_keys(&s),
+            "tool_seconds": s.tool_seconds,
+            "problems": problems,
+        });
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&v).map_err(|e| Error::Usage(e.to_string()))?
+        );
+    } else {
+        print!("{}", synth::render_table(&s));
+        let names: Vec<String> = written.iter().map(|p| p.display().to_string()).collect();
+        println!("  wrote {}", names.join(", "));
+    }
+    if problems.is_empty() {
+        Ok(ExitCode::SUCCESS)
+    } else {
+        Err(Error::CheckFailed(format!(
+            "{}: {}",
+            s.name,
+            problems.join("; ")
         )))
     }
 }

@@ -30,6 +30,7 @@ pub mod report;
 pub mod resolution;
 pub mod simulate;
 pub mod spec;
+pub mod synth;
 pub mod verify;
 
 pub use error::{Diagnostic, Error, Result};
