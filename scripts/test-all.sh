@@ -7,7 +7,8 @@ cd "$(dirname "$0")/.."
 # Debian packages the co-simulation, synthesis and report tiers use: command -> package.
 need_apt=()
 for pair in iverilog:iverilog verilator:verilator ghdl:ghdl yosys:yosys gcc:gcc clang:clang \
-            arm-none-eabi-gcc:gcc-arm-none-eabi chromium:chromium; do
+            arm-none-eabi-gcc:gcc-arm-none-eabi chromium:chromium \
+            nextpnr-ice40:nextpnr-ice40 icepack:fpga-icestorm; do
   tool=${pair%%:*}
   pkg=${pair#*:}
   command -v "$tool" >/dev/null 2>&1 || need_apt+=("$pkg")
