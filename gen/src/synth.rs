@@ -295,11 +295,7 @@ fn cells_by_type(path: &Path, module: &str) -> Result<BTreeMap<String, u64>> {
 }
 
 fn sum_where(cells: &BTreeMap<String, u64>, pred: impl Fn(&str) -> bool) -> u64 {
-    cells
-        .iter()
-        .filter(|(k, _)| pred(k))
-        .map(|(_, n)| *n)
-        .sum()
+    cells.iter().filter(|(k, _)| pred(k)).map(|(_, n)| *n).sum()
 }
 
 /// (LUTs, flip-flops, carries, MACs) of an iCE40 netlist.
@@ -336,12 +332,7 @@ fn ports_of(path: &Path, module: &str) -> Result<Vec<CorePort>> {
         .and_then(|m| m.get(module))
         .and_then(|m| m.get("ports"))
         .and_then(Value::as_object)
-        .ok_or_else(|| {
-            yosys_error(format!(
-                "{}: no ports of module `{module}`",
-                path.display()
-            ))
-        })?;
+        .ok_or_else(|| yosys_error(format!("{}: no ports of module `{module}`", path.display())))?;
     Ok(ports
         .iter()
         .map(|(name, p)| CorePort {
@@ -422,14 +413,18 @@ pub fn wrapper_verilog(name: &str, ports: &[CorePort]) -> Result<String> {
     line(&format!(
         "// {name}_ice40_top: place-and-route wrapper of `{name}` (hdl/{name}.v), written by `qforge synth`."
     ));
-    line("// Not part of the design: it exists only to measure the core's fmax with nextpnr-ice40.");
+    line(
+        "// Not part of the design: it exists only to measure the core's fmax with nextpnr-ice40.",
+    );
     line(&format!(
         "// An iCE40 UP5K in its SG48 package has 39 user I/Os; the core has {pin_bits} port bits. This module"
     ));
     line("// serializes the data ports: a shift register fed by pin `sin` is copied into registers that");
     line("// drive the core's data inputs when `en` is high, and the core's data outputs are loaded into a");
     line("// shift register (when the core's `valid` is high) that shifts out of pin `sout`. `rst`, `en` and");
-    line("// the core's control outputs are registered too. Every core port is driven by or feeds a");
+    line(
+        "// the core's control outputs are registered too. Every core port is driven by or feeds a",
+    );
     line("// register of this module, so the clock's fmax that nextpnr reports is the core's.");
     line(&format!(
         "// Data inputs, most significant first: {} ({w_in} bits).",
@@ -560,7 +555,12 @@ pub fn wrapper_verilog(name: &str, ports: &[CorePort]) -> Result<String> {
     }
     let mut hi = w_out;
     for p in &data_out {
-        conns.push(format!(".{}(core_out[{}:{}])", p.name, hi - 1, hi - p.width));
+        conns.push(format!(
+            ".{}(core_out[{}:{}])",
+            p.name,
+            hi - 1,
+            hi - p.width
+        ));
         hi -= p.width;
     }
     for p in &ctl_out {
@@ -569,10 +569,7 @@ pub fn wrapper_verilog(name: &str, ports: &[CorePort]) -> Result<String> {
     line(&format!("    {name} core ("));
     let n = conns.len();
     for (i, c) in conns.iter().enumerate() {
-        line(&format!(
-            "        {c}{}",
-            if i + 1 < n { "," } else { "" }
-        ));
+        line(&format!("        {c}{}", if i + 1 < n { "," } else { "" }));
     }
     line("    );");
     line("endmodule");
@@ -604,11 +601,7 @@ pub fn sdc(name: &str, clock_hz: f64, clock_source: &str, folded: bool, cps: u32
     s
 }
 
-fn timed<T>(
-    times: &mut Vec<ToolTime>,
-    step: &str,
-    f: impl FnOnce() -> Result<T>,
-) -> Result<T> {
+fn timed<T>(times: &mut Vec<ToolTime>, step: &str, f: impl FnOnce() -> Result<T>) -> Result<T> {
     let t = Instant::now();
     let r = f();
     times.push(ToolTime {
@@ -671,11 +664,13 @@ fn nextpnr(nextpnr: &Path, work: &Path, json: &Path, target_mhz: f64) -> Result<
         )
     });
     if !out.status.success() {
-        let err: Vec<&str> = text
-            .lines()
-            .filter(|l| l.starts_with("ERROR"))
-            .collect();
-        let fit = ["no BELs remaining", "Unable to place", "too many", "Failed to"];
+        let err: Vec<&str> = text.lines().filter(|l| l.starts_with("ERROR")).collect();
+        let fit = [
+            "no BELs remaining",
+            "Unable to place",
+            "too many",
+            "Failed to",
+        ];
         if err.iter().any(|l| fit.iter().any(|f| l.contains(f))) {
             return Ok(Err(format!(
                 "does not fit the {ICE40_DEVICE}: {}",
@@ -775,7 +770,9 @@ pub fn synth_dir(dir: &Path, device: Device) -> Result<Synth> {
     } else {
         "yosys read"
     };
-    timed(&mut times, step, || yosys(&yosys_bin, w, "ice40.ys", &script))?;
+    timed(&mut times, step, || {
+        yosys(&yosys_bin, w, "ice40.ys", &script)
+    })?;
     let ports = order_ports(ports_of(&ports_json, &name)?, &design);
     let folded = ports.iter().any(|p| !p.input && p.name == "ready")
         || design_json.get("architecture").and_then(Value::as_str) == Some("folded");
@@ -912,7 +909,10 @@ pub fn report_keys(s: &Synth) -> serde_json::Map<String, Value> {
         m.insert("ice40".into(), serde_json::to_value(i).unwrap_or_default());
     }
     if let Some(x) = &s.xilinx7 {
-        m.insert("xilinx7".into(), serde_json::to_value(x).unwrap_or_default());
+        m.insert(
+            "xilinx7".into(),
+            serde_json::to_value(x).unwrap_or_default(),
+        );
     }
     m
 }
