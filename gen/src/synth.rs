@@ -713,7 +713,7 @@ fn fmax_from_log(log: &str) -> Option<f64> {
             let rest = rest.split("': ").nth(1)?;
             rest.split_whitespace().next()?.parse::<f64>().ok()
         })
-        .last()
+        .next_back()
 }
 
 /// Runs the tools for `device` on design folder `dir`. Tool failures and bad input are
