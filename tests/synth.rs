@@ -137,3 +137,20 @@ fn synth_without_a_design_folder_is_a_usage_error() {
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("ice40") && err.contains("xilinx7"), "{err}");
 }
+
+#[test]
+fn synth_without_the_tools_names_the_debian_package() {
+    let dir = tempdir();
+    let out = dir.path().join("lp1");
+    design("tests/data/synth_lp1.toml", &out);
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_qforge"))
+        .args(["synth", out.to_str().unwrap()])
+        .current_dir(root())
+        .env("PATH", dir.path())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("yosys") && err.contains("apt-get install"), "{err}");
+    assert!(!out.join("hdl/synth_lp1.sdc").exists(), "nothing written");
+}
