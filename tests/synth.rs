@@ -151,6 +151,9 @@ fn synth_without_the_tools_names_the_debian_package() {
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
-    assert!(err.contains("yosys") && err.contains("apt-get install"), "{err}");
+    assert!(
+        err.contains("yosys") && err.contains("apt-get install"),
+        "{err}"
+    );
     assert!(!out.join("hdl/synth_lp1.sdc").exists(), "nothing written");
 }
