@@ -75,6 +75,11 @@ pub struct Plant {
     /// An orthonormal basis of the null space of `D21` (columns), computed accurately (see
     /// [`null_space_d21`]); unchanged by the normalization `y~ = T y`.
     pub d21_null: DMatrix<f64>,
+    /// `D21^+ C2` ((1 + m) x n), computed from the model feed-throughs with full relative
+    /// accuracy ([`pinv_d21`]); unchanged by the normalization `y~ = T y` (it equals
+    /// `D21~^T C2~` there). The filter Riccati data are formed from it: `A - B1 D21^+ C2`
+    /// and `C2^T (D21 D21^T)^-1 C2 = (D21^+ C2)^T (D21^+ C2)`.
+    pub d21_pinv_c2: DMatrix<f64>,
 }
 
 /// An orthonormal basis of the null space of `D21 = [d_s | diag(d_n)]` (column 0: the
@@ -102,6 +107,43 @@ pub fn null_space_d21(d21: &DMatrix<f64>) -> DMatrix<f64> {
     let e = linalg::symmetrize(&proj).symmetric_eigen();
     let cols: Vec<usize> = (0..=m).filter(|&j| e.eigenvalues[j] > 0.5).collect();
     DMatrix::from_fn(1 + m, cols.len(), |i, j| e.eigenvectors[(i, cols[j])])
+}
+
+/// The pseudo-inverse `D21^+ = D21^T (D21 D21^T)^-1` of `D21 = [d_s | diag(d_n)]`.
+///
+/// With every `d_n,i` non-zero, from the exact right inverse `E = [0; diag(1/d_n)]` and the
+/// null vector `v = [1; -a] / ν` (`a_i = d_s,i / d_n,i`, `ν² = 1 + Σ a_j²`): `D21^+ = (I -
+/// v v^T) E`, whose entries are `a_i / (ν² d_n,i)` (row x), `-a_k a_i / (ν² d_n,i)` (k != i)
+/// and `(1 + Σ_{j != i} a_j²) / (ν² d_n,i)` (k = i): products and sums of positive terms,
+/// each with full relative accuracy. Why: through `(D21 D21^T)^-1` (condition ~4e12 for the
+/// thesis) or the normalization `y~ = T y` the entries that carry the slow sensor's
+/// information cancel to ~1e-5 of their terms, and the filter Riccati solution, hence the
+/// claimed H2 cost, was off by 1.7e-6 relative. Otherwise the SVD pseudo-inverse (absolute
+/// accuracy only).
+pub fn pinv_d21(d21: &DMatrix<f64>) -> DMatrix<f64> {
+    let m = d21.nrows();
+    if (0..m).all(|i| d21[(i, 1 + i)] != 0.0) {
+        let dn: Vec<f64> = (0..m).map(|i| d21[(i, 1 + i)]).collect();
+        let a: Vec<f64> = (0..m).map(|i| d21[(i, 0)] / dn[i]).collect();
+        let a2: Vec<f64> = a.iter().map(|v| v * v).collect();
+        let nu2 = 1.0 + a2.iter().sum::<f64>();
+        let mut p = DMatrix::zeros(1 + m, m);
+        for i in 0..m {
+            p[(0, i)] = a[i] / (nu2 * dn[i]);
+            for k in 0..m {
+                p[(1 + k, i)] = if k == i {
+                    let rest: f64 = (0..m).filter(|&j| j != i).map(|j| a2[j]).sum();
+                    (1.0 + rest) / (nu2 * dn[i])
+                } else {
+                    -a[k] * a[i] / (nu2 * dn[i])
+                };
+            }
+        }
+        return p;
+    }
+    d21.clone()
+        .pseudo_inverse(1e-15 * d21.norm())
+        .unwrap_or_else(|_| DMatrix::zeros(1 + m, m))
 }
 
 /// A continuous filter `u = K y` (states, m inputs, 1 output).
@@ -297,6 +339,7 @@ pub fn plant(f: &FusionSpec, omega0: f64) -> std::result::Result<Plant, Located>
         d21: DMatrix::zeros(m, 1 + m),
         omega0,
         d21_null: DMatrix::zeros(1 + m, 0),
+        d21_pinv_c2: DMatrix::zeros(1 + m, n),
     };
     let mut off = 0;
     for (k, (b, _)) in blocks.iter().enumerate() {
@@ -318,6 +361,7 @@ pub fn plant(f: &FusionSpec, omega0: f64) -> std::result::Result<Plant, Located>
         off += nb;
     }
     p.d21_null = null_space_d21(&p.d21);
+    p.d21_pinv_c2 = matmul2(&pinv_d21(&p.d21), &p.c2);
     Ok(p)
 }
 
@@ -418,6 +462,7 @@ pub fn riccati_balance(q: &Plant) -> std::result::Result<(Plant, Vec<f64>), Stri
         r.b2.row_mut(i).unscale_mut(d[i]);
         r.c1.column_mut(i).scale_mut(d[i]);
         r.c2.column_mut(i).scale_mut(d[i]);
+        r.d21_pinv_c2.column_mut(i).scale_mut(d[i]);
     }
     Ok((r, d))
 }
@@ -442,11 +487,13 @@ fn solve_x(
     Ok((xb, x.residual_rel))
 }
 
-/// The filter Riccati solution on `q` (H2 for `gamma = None`).
+/// The filter Riccati solution on `q` (H2 for `gamma = None`). Its data come from the
+/// accurately computed `M = D21^+ C2` ([`Plant::d21_pinv_c2`]): `A - B1 M`, `M^T M`, with
+/// compensated products.
 fn solve_y(q: &Plant, gamma: Option<f64>) -> std::result::Result<care::CareSolution, String> {
-    let d21t = q.d21.transpose();
-    let ay = &q.a - &q.b1 * &d21t * &q.c2;
-    let mut gy = q.c2.transpose() * &q.c2;
+    let mc = &q.d21_pinv_c2;
+    let ay = &q.a - matmul2(&q.b1, mc);
+    let mut gy = matmul2(&mc.transpose(), mc);
     if let Some(g) = gamma {
         gy -= q.c1.transpose() * &q.c1 / (g * g);
     }
@@ -1207,13 +1254,23 @@ output_error_rms = 1e-4
         let fast: Vec<f64> = d.fast_poles.iter().map(|p| p[0]).collect();
         assert_eq!(fast.len(), 2);
         assert!((fast[0] / -6.28e7 - 1.0).abs() < 0.01 && (fast[1] / -1.99e7 - 1.0).abs() < 0.01);
-        let rel = (d.h2_claimed.unwrap() / d.closed_loop_h2 - 1.0).abs();
-        // See docs/FUSION.md: 1.7e-6 for this plant (the Riccati solution's smallest
-        // entries carry the cost).
-        assert!(rel < 1e-5, "claimed vs closed loop: {rel:e}");
+        let (claimed, gram) = (d.h2_claimed.unwrap(), d.closed_loop_h2);
+        let rel = (claimed / gram - 1.0).abs();
+        // The independent check (docs/FUSION.md): the Riccati-claimed cost against
+        // the closed-loop Gramian; 1.7e-6 apart before the filter Riccati data were formed
+        // from the accurate `D21^+ C2`, ~1e-11 since.
+        assert!(rel <= 1e-6, "claimed {claimed:e} vs closed loop {gram:e}: {rel:e}");
+        // Both against the optimum computed at 60 digits (mpmath: the same models, the
+        // filter ARE from the stable eigenvectors of its Hamiltonian, cost sqrt(C1 Y C1^T)
+        // since X = 0): 1.4739663181580691798e-3.
+        let truth = 1.473_966_318_158_069_2e-3;
+        for v in [claimed, gram] {
+            assert!((v / truth - 1.0).abs() <= 1e-9, "{v:e} vs {truth:e}");
+        }
         assert_eq!(d.states, 1);
         assert!(d.fused_max_deviation_db < 0.01);
         let sum: f64 = d.dc_gain.iter().sum();
         assert!((sum - 0.99).abs() < 0.01, "K1 + K2 at DC = {sum}");
     }
 }
+
