@@ -293,3 +293,98 @@ fn fusion_spec_errors_are_located() {
         "{e}"
     );
 }
+
+/// `C (zI - A)^-1 B + D` of a discrete system at `z = e^{jωT}`, row 0.
+fn discrete_response(ss: &StateSpace, w: f64, fs: f64) -> Vec<nalgebra::Complex<f64>> {
+    use nalgebra::{Complex, DMatrix};
+    let n = ss.n_states();
+    let z = Complex::from_polar(1.0, w / fs);
+    let m = DMatrix::<Complex<f64>>::from_fn(n, n, |i, j| {
+        let d = if i == j { z } else { Complex::new(0.0, 0.0) };
+        d - Complex::new(ss.a[(i, j)], 0.0)
+    });
+    let b = ss.b.map(|v| Complex::new(v, 0.0));
+    let x = m.lu().solve(&b).expect("z on a pole");
+    let g = ss.c.map(|v| Complex::new(v, 0.0)) * x + ss.d.map(|v| Complex::new(v, 0.0));
+    g.row(0).iter().copied().collect()
+}
+
+/// Sensors with dynamics (3.47): their compensation lives in the modes above the sample
+/// rate. Residualizing them costs tens of dB on `Σ S_i K_i` near Nyquist; `fast_modes =
+/// "keep"` costs nothing in the continuous filter, and after Tustin the fused response
+/// stays within a few dB of the continuous design where the residualized one does not.
+#[test]
+fn keeping_the_fast_modes_of_dynamic_sensors() {
+    let resid_text = dynamic_text("");
+    let keep_text = dynamic_text("fast_modes = \"keep\"\n");
+    let (resid, keep) = (design(&resid_text), design(&keep_text));
+    eprintln!("{}", fusion::render_text(&keep));
+    assert_eq!(resid.fast_poles.len(), 3, "{:?}", resid.fast_poles);
+    assert!(keep.fast_poles.is_empty());
+    assert_eq!(keep.states, 5);
+    assert!(
+        resid.fused_max_deviation_db > 10.0,
+        "{}",
+        resid.fused_max_deviation_db
+    );
+    assert!(
+        keep.fused_max_deviation_db < 1e-6,
+        "{}",
+        keep.fused_max_deviation_db
+    );
+    // The discretized filters (the flow's float reference) against the continuous design.
+    let fs = 500e3;
+    let s = parse(&resid_text);
+    let FilterKind::Fusion(f) = &s.filter.kind else {
+        panic!()
+    };
+    let sens = |w: f64| -> Vec<nalgebra::Complex<f64>> {
+        f.sensors
+            .iter()
+            .map(|x| {
+                let jw = nalgebra::Complex::new(0.0, w);
+                let ev = |p: &[f64]| {
+                    p.iter()
+                        .fold(nalgebra::Complex::new(0.0, 0.0), |a, c| a * jw + c)
+                };
+                ev(&x.model.num) / ev(&x.model.den)
+            })
+            .collect()
+    };
+    let dr = float_reference(&parse(&resid_text)).unwrap().ss;
+    let dk = float_reference(&parse(&keep_text)).unwrap().ss;
+    assert_eq!((dr.n_states(), dk.n_states()), (2, 5));
+    eprintln!(
+        "{:>9} {:>10} {:>12} {:>12}",
+        "f Hz", "|ΣSK| dB", "resid Δ dB", "keep Δ dB"
+    );
+    let mut worst = [0.0f64; 2];
+    for fhz in [1e2, 1e3, 1e4, 3e4, 5e4, 1e5, 1.5e5, 2e5, 2.25e5, 2.4e5] {
+        let w = 2.0 * std::f64::consts::PI * fhz;
+        let sv = sens(w);
+        let fused = |k: &[nalgebra::Complex<f64>]| -> f64 {
+            k.iter()
+                .zip(&sv)
+                .map(|(k, s)| k * s)
+                .sum::<nalgebra::Complex<f64>>()
+                .norm()
+        };
+        let g = care::freq_response(&keep.full, w);
+        let c = fused(&g.row(0).iter().copied().collect::<Vec<_>>());
+        let db = |v: f64| 20.0 * (v / c).log10();
+        let (r, k) = (
+            db(fused(&discrete_response(&dr, w, fs))),
+            db(fused(&discrete_response(&dk, w, fs))),
+        );
+        eprintln!("{fhz:>9.0} {:>10.3} {r:>12.3} {k:>12.3}", 20.0 * c.log10());
+        if fhz <= 1e5 {
+            worst[0] = worst[0].max(r.abs());
+            worst[1] = worst[1].max(k.abs());
+        }
+    }
+    eprintln!(
+        "max |Δ| up to 100 kHz: residualized {:.3} dB, kept {:.3} dB",
+        worst[0], worst[1]
+    );
+    assert!(worst[1] < worst[0], "{worst:?}");
+}
