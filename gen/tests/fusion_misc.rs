@@ -229,6 +229,7 @@ fn colored_noise_kalman_augments_the_state() {
 fn every_new_example_designs_and_meets_its_budget() {
     for name in [
         "complementary_iir2",
+        "hinf_fusion_thesis",
         "inverse_g4",
         "kalman_weighted_gmr_sg",
         "kalman_colored",
