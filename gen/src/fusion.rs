@@ -1259,7 +1259,10 @@ output_error_rms = 1e-4
         // The independent check (docs/FUSION.md): the Riccati-claimed cost against
         // the closed-loop Gramian; 1.7e-6 apart before the filter Riccati data were formed
         // from the accurate `D21^+ C2`, ~1e-11 since.
-        assert!(rel <= 1e-6, "claimed {claimed:e} vs closed loop {gram:e}: {rel:e}");
+        assert!(
+            rel <= 1e-6,
+            "claimed {claimed:e} vs closed loop {gram:e}: {rel:e}"
+        );
         // Both against the optimum computed at 60 digits (mpmath: the same models, the
         // filter ARE from the stable eigenvectors of its Hamiltonian, cost sqrt(C1 Y C1^T)
         // since X = 0): 1.4739663181580691798e-3.
@@ -1273,4 +1276,3 @@ output_error_rms = 1e-4
         assert!((sum - 0.99).abs() < 0.01, "K1 + K2 at DC = {sum}");
     }
 }
-
