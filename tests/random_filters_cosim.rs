@@ -197,7 +197,11 @@ fn run_case(c: &Case) -> Result<(), TestCaseError> {
             sim.reset();
             let want = sim.run(&st.codes).unwrap();
             let got = qforge_model::run_folded(d, sched, &st.codes);
-            prop_assert!(got == want, "run_folded differs from the model on {}", st.name);
+            prop_assert!(
+                got == want,
+                "run_folded differs from the model on {}",
+                st.name
+            );
         }
     }
     std::fs::create_dir_all(dir.path().join("vectors")).unwrap();

@@ -59,15 +59,26 @@ fn design_and_verify(name: &str) {
     assert!(r["synthesis"]["generic"]["multipliers"].is_u64());
     // At 100 MHz every shared example (0.5 to 2.5 MSPS) folds: one DSP-sized unit or a
     // few instead of one multiplier per product.
-    assert_eq!(r["architecture"], "folded", "{name}: {}", r["architecture_choice"]);
+    assert_eq!(
+        r["architecture"], "folded",
+        "{name}: {}",
+        r["architecture_choice"]
+    );
     let cps = r["clocks_per_sample"].as_u64().unwrap();
     assert!(cps > 1);
     assert_eq!(r["latency"].as_u64().unwrap(), cps + 1);
-    let rate = r["architecture_choice"]["clocks_available"].as_u64().unwrap();
-    assert!(cps <= rate, "{name}: {cps} clocks per sample, {rate} available");
-    let verilog =
-        std::fs::read_to_string(out.join("hdl").join(format!("{name}.v"))).unwrap();
-    assert!(verilog.contains("output wire ready"), "{name}: no ready port");
+    let rate = r["architecture_choice"]["clocks_available"]
+        .as_u64()
+        .unwrap();
+    assert!(
+        cps <= rate,
+        "{name}: {cps} clocks per sample, {rate} available"
+    );
+    let verilog = std::fs::read_to_string(out.join("hdl").join(format!("{name}.v"))).unwrap();
+    assert!(
+        verilog.contains("output wire ready"),
+        "{name}: no ready port"
+    );
 }
 
 macro_rules! examples {

@@ -182,9 +182,7 @@ impl CostModel {
         if t.architecture == ArchitectureRequest::Parallel {
             return CostModel::Parallel;
         }
-        let clock = t
-            .device
-            .map_or(clock, |d| clock.min(d.planning_fmax_hz()));
+        let clock = t.device.map_or(clock, |d| clock.min(d.planning_fmax_hz()));
         let avail = (clock / req.sample_rate_hz).floor();
         let overhead = 2.0 + qforge_model::schedule::WRITE_DELAY as f64;
         if avail < 2.0 * overhead {

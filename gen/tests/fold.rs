@@ -31,7 +31,12 @@ fn noise(d: &Design, n: usize) -> Vec<i64> {
 
 #[test]
 fn every_schedule_computes_the_models_integers() {
-    for name in ["kalman_act3", "h2_fusion_k1k2", "compensator_g4", "complementary_1k"] {
+    for name in [
+        "kalman_act3",
+        "h2_fusion_k1k2",
+        "compensator_g4",
+        "complementary_1k",
+    ] {
         let (d, _) = parallel(name);
         let input = noise(&d, 3000);
         let mut sim = Simulator::new(&d).unwrap();
@@ -47,11 +52,17 @@ fn every_schedule_computes_the_models_integers() {
             // Every nonzero term is issued exactly once.
             assert_eq!(s.ops.len(), MultiplyCount::of(&d).folded_ops(), "{name}");
             let got = run_folded(&f, s, &input);
-            assert!(got == want, "{name} on {k} unit(s): the schedule differs from the model");
+            assert!(
+                got == want,
+                "{name} on {k} unit(s): the schedule differs from the model"
+            );
             lengths.push(s.cycles);
         }
         // More units never lengthen the schedule.
-        assert!(lengths.windows(2).all(|w| w[1] <= w[0]), "{name}: {lengths:?}");
+        assert!(
+            lengths.windows(2).all(|w| w[1] <= w[0]),
+            "{name}: {lengths:?}"
+        );
     }
 }
 
@@ -98,7 +109,11 @@ fn auto_folds_when_the_clock_allows_and_says_why() {
     let s = f.schedule.as_ref().expect("folded");
     assert_eq!(c.architecture, "folded");
     assert_eq!(c.units, 1);
-    let par = c.candidates.iter().find(|x| x.architecture == "parallel").unwrap();
+    let par = c
+        .candidates
+        .iter()
+        .find(|x| x.architecture == "parallel")
+        .unwrap();
     assert!(c.dsp_blocks < par.dsp_blocks, "{c:?}");
     assert!(s.cycles <= c.clocks_available.unwrap());
     assert!(c.reason.contains("folded on 1 unit"), "{}", c.reason);
