@@ -4,10 +4,12 @@
 
 use qforge_gen::cosim::{self, EnMode, Verdict};
 use qforge_gen::emit::{self, Header};
+use qforge_gen::fold::fold;
 use qforge_gen::verify::{uniform_noise, write_vectors, Stimulus};
+use qforge_model::schedule::WRITE_DELAY;
 use qforge_model::{
-    Coefficient, Design, Format, Operand, Overflow, Port, Register, Rounding, Simulator, Sum,
-    Target, Term,
+    run_folded, Coefficient, Design, Format, Operand, Overflow, Port, Register, Rounding,
+    Simulator, Sum, Target, Term,
 };
 use std::path::Path;
 use std::time::Instant;
@@ -183,13 +185,8 @@ fn design(
     d
 }
 
-/// Emits, writes vectors (full-range noise and the format extremes), checks that the sums
-/// listed in `must_overflow` really overflow on them, and co-simulates both modes.
-fn check(d: &Design, must_overflow: &[usize]) {
-    let tmp = tempfile::tempdir().unwrap();
-    let dir = tmp.path();
-    let files = emit::vhdl::emit(d, &Header::new(d, "test")).unwrap();
-    emit::write(dir, &files).unwrap();
+/// Full-range noise and the format extremes of a design's inputs.
+fn test_stimuli(d: &Design) -> Vec<Stimulus> {
     let formats: Vec<Format> = d.inputs.iter().map(|p| p.format).collect();
     let n_in = formats.len();
     // Extremes: every input at its min or max, in a fixed pattern.
@@ -200,10 +197,20 @@ fn check(d: &Design, must_overflow: &[usize]) {
             ext.push(if hi { f.max_raw() } else { f.min_raw() } as i64);
         }
     }
-    let stims = vec![
+    vec![
         Stimulus::new("noise", n_in, uniform_noise(&formats, 300, 11)),
         Stimulus::new("extremes", n_in, ext),
-    ];
+    ]
+}
+
+/// Emits, writes vectors (full-range noise and the format extremes), checks that the sums
+/// listed in `must_overflow` really overflow on them, and co-simulates both modes.
+fn check(d: &Design, must_overflow: &[usize]) {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let files = emit::vhdl::emit(d, &Header::new(d, "test")).unwrap();
+    emit::write(dir, &files).unwrap();
+    let stims = test_stimuli(d);
     write_vectors(&dir.join("vectors"), d, &stims, usize::MAX).unwrap();
     let mut sim = Simulator::new(d).unwrap();
     let mut events = vec![0u64; d.sums.len()];
@@ -223,9 +230,8 @@ fn check(d: &Design, must_overflow: &[usize]) {
 }
 
 /// Unsigned ports, state and coefficient; saturate and wrap that overflow.
-#[test]
-fn unsigned_ports_saturate_and_wrap() {
-    let d = design(
+fn unsigned_ports_saturate_and_wrap_design() -> Design {
+    design(
         "t_unsigned",
         &[("a", Format::u(8, 0)), ("b", Format::s(6, 1))],
         &[("sat", Format::u(7, 0)), ("wrp", Format::u(5, 1))],
@@ -272,15 +278,19 @@ fn unsigned_ports_saturate_and_wrap() {
                 Overflow::Saturate,
             ),
         ],
-    );
+    )
+}
+
+#[test]
+fn unsigned_ports_saturate_and_wrap() {
+    let d = unsigned_ports_saturate_and_wrap_design();
     check(&d, &[0, 1, 2]);
 }
 
 /// Negative frac, frac > word, s <= 0 (left-shift) quantization with wrap and saturate,
 /// and a left shift far beyond the target word.
-#[test]
-fn negative_frac_and_left_shift_quantization() {
-    let d = design(
+fn negative_frac_and_left_shift_quantization_design() -> Design {
+    design(
         "t_shift",
         &[("u", Format::s(8, -3)), ("v", Format::s(5, 9))],
         &[
@@ -340,15 +350,19 @@ fn negative_frac_and_left_shift_quantization() {
                 Overflow::Wrap,
             ),
         ],
-    );
+    )
+}
+
+#[test]
+fn negative_frac_and_left_shift_quantization() {
+    let d = negative_frac_and_left_shift_quantization_design();
     check(&d, &[0, 1, 3]);
 }
 
 /// Floor and nearest on negative values (round half up), and a signal chain (cascade)
 /// whose state reads the previous sample.
-#[test]
-fn rounding_and_cascade() {
-    let d = design(
+fn rounding_and_cascade_design() -> Design {
+    design(
         "t_cascade",
         &[("u", Format::s(10, 0))],
         &[
@@ -412,15 +426,19 @@ fn rounding_and_cascade() {
                 Overflow::Wrap,
             ),
         ],
-    );
+    )
+}
+
+#[test]
+fn rounding_and_cascade() {
+    let d = rounding_and_cascade_design();
     check(&d, &[]);
 }
 
 /// Ports and coefficients wider than 32 bits, accumulators wider than 64 bits: bit-string
 /// literals, digit-by-digit CSV parsing and writing in the test bench.
-#[test]
-fn wide_ports_coefficients_and_accumulators() {
-    let d = design(
+fn wide_ports_coefficients_and_accumulators_design() -> Design {
+    design(
         "t_wide",
         &[("a", Format::s(40, 20)), ("b", Format::u(36, 0))],
         &[
@@ -476,7 +494,232 @@ fn wide_ports_coefficients_and_accumulators() {
                 Overflow::Saturate,
             ),
         ],
-    );
+    )
+}
+
+#[test]
+fn wide_ports_coefficients_and_accumulators() {
+    let d = wide_ports_coefficients_and_accumulators_design();
     assert!(d.sums.iter().any(|s| s.acc_width > 64));
     check(&d, &[3]);
+}
+
+// ---------------------------------------------------------------------------------------
+// The folded architecture
+
+/// Zero coefficients (mixed with others, and a sum, output and state, with no nonzero term
+/// at all), weight-one terms, an unsigned input, a signal read by a later sum.
+fn zero_terms_design() -> Design {
+    design(
+        "t_zero",
+        &[("u", Format::s(8, 0)), ("w", Format::u(6, 0))],
+        &[
+            ("y0", Format::s(10, 0)),
+            ("y1", Format::s(6, 0)),
+            ("y2", Format::s(12, 2)),
+        ],
+        &[("x0", Format::s(10, 2)), ("x1", Format::s(8, 0))],
+        &[("s0", Format::s(10, 1))],
+        vec![
+            coef("k_zero", 0, Format::s(4, 2)),
+            coef("k1", 5, Format::s(4, 2)), // 1.25
+        ],
+        vec![
+            // y0 = 0 u + 1.25 w + u
+            sum(
+                Target::Output(0),
+                vec![
+                    term(Some(0), Operand::Input(0)),
+                    term(Some(1), Operand::Input(1)),
+                    term(None, Operand::Input(0)),
+                ],
+                2,
+                Rounding::Floor,
+                Overflow::Saturate,
+            ),
+            // y1 = 0 u: no nonzero term
+            sum(
+                Target::Output(1),
+                vec![term(Some(0), Operand::Input(0))],
+                2,
+                Rounding::Floor,
+                Overflow::Wrap,
+            ),
+            // x0 = saturate(1.25 x0 + w), nearest
+            sum(
+                Target::State(0),
+                vec![
+                    term(Some(1), Operand::State(0)),
+                    term(None, Operand::Input(1)),
+                ],
+                4,
+                Rounding::Nearest,
+                Overflow::Saturate,
+            ),
+            // x1 = 0 w: no nonzero term
+            sum(
+                Target::State(1),
+                vec![term(Some(0), Operand::Input(1))],
+                2,
+                Rounding::Floor,
+                Overflow::Wrap,
+            ),
+            // s0 = 1.25 u + x1
+            sum(
+                Target::Signal(0),
+                vec![
+                    term(Some(1), Operand::Input(0)),
+                    term(None, Operand::State(1)),
+                ],
+                2,
+                Rounding::Nearest,
+                Overflow::Saturate,
+            ),
+            // y2 = s0 + 1.25 x0
+            sum(
+                Target::Output(2),
+                vec![
+                    term(None, Operand::Signal(0)),
+                    term(Some(1), Operand::State(0)),
+                ],
+                4,
+                Rounding::Floor,
+                Overflow::Wrap,
+            ),
+        ],
+    )
+}
+
+/// Emits the folded design into `dir` with its vectors; returns the stimulus names and
+/// the number of input rows.
+fn emit_folded(f: &Design, dir: &Path) -> (Vec<String>, usize) {
+    let files = emit::vhdl::emit(f, &Header::new(f, "test")).unwrap();
+    let entity = &files[0].contents;
+    assert!(entity.contains("FOLDED architecture"), "{}", f.name);
+    assert!(entity.contains("ready : out std_logic"), "{}", f.name);
+    emit::write(dir, &files).unwrap();
+    let stims = test_stimuli(f);
+    write_vectors(&dir.join("vectors"), f, &stims, usize::MAX).unwrap();
+    let rows = stims.iter().map(|s| s.codes.len() / s.n_inputs).sum();
+    (stims.iter().map(|s| s.name.clone()).collect(), rows)
+}
+
+/// Folds `d` on 1 and 2 units; checks the model side (`run_folded` == `Simulator`, `==` on
+/// every output code) and co-simulates the folded VHDL with GHDL in both `en` modes.
+fn check_folded(d: &Design) {
+    let stims = test_stimuli(d);
+    let mut sim = Simulator::new(d).unwrap();
+    for k in [1u32, 2] {
+        let f = fold(d, k);
+        f.validate().unwrap();
+        let sched = f.schedule.as_ref().unwrap();
+        assert_eq!(sched.units.len(), k as usize, "{} on {k} units", d.name);
+        assert!(sched.cycles > WRITE_DELAY, "{}", d.name);
+        for s in &stims {
+            sim.reset();
+            let want = sim.run(&s.codes).unwrap();
+            assert_eq!(
+                run_folded(&f, sched, &s.codes),
+                want,
+                "{} on {k} units, {}: run_folded differs from the simulator",
+                d.name,
+                s.name
+            );
+        }
+        let tmp = tempfile::tempdir().unwrap();
+        let (names, rows) = emit_folded(&f, tmp.path());
+        let t = Instant::now();
+        let results = cosim::vhdl::run(tmp.path(), &f, &names).unwrap();
+        println!(
+            "{} folded x{k} ({} cycles/sample): ghdl {rows} samples x 2 modes in {:.1} s",
+            d.name,
+            sched.cycles,
+            t.elapsed().as_secs_f64()
+        );
+        assert_all_pass(&format!("{} folded x{k}", d.name), &results, 4);
+    }
+}
+
+#[test]
+fn folded_unsigned_weight_one() {
+    check_folded(&unsigned_ports_saturate_and_wrap_design());
+}
+
+#[test]
+fn folded_shift_quantization() {
+    check_folded(&negative_frac_and_left_shift_quantization_design());
+}
+
+#[test]
+fn folded_cascade() {
+    check_folded(&rounding_and_cascade_design());
+}
+
+#[test]
+fn folded_zero_terms() {
+    let d = zero_terms_design();
+    let f = fold(&d, 1);
+    let sched = f.schedule.as_ref().unwrap();
+    // y1 and x1 have no nonzero term: never written; k_zero is never issued.
+    assert_eq!(sched.writes.iter().filter(|w| w.unit.is_none()).count(), 2);
+    assert!(sched
+        .ops
+        .iter()
+        .all(|o| d.sums[o.sum as usize].terms[o.term as usize].coef != Some(0)));
+    check_folded(&d);
+}
+
+#[test]
+fn folded_wide() {
+    check_folded(&wide_ports_coefficients_and_accumulators_design());
+}
+
+/// The test bench's monitor catches a wrong latency (here: the test bench told one clock
+/// more than the entity has), and a wrong coefficient is a mismatch: the check can fail.
+#[test]
+fn folded_cosim_detects_errors() {
+    let f = fold(&rounding_and_cascade_design(), 2);
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path();
+    let (names, _) = emit_folded(&f, dir);
+    let tb = dir.join("hdl/tb_t_cascade.vhd");
+    let text = std::fs::read_to_string(&tb).unwrap();
+    let decl = format!("constant LATENCY : positive := {};", f.latency);
+    assert!(text.contains(&decl));
+    let wrong = format!("constant LATENCY : positive := {};", f.latency + 1);
+    std::fs::write(&tb, text.replace(&decl, &wrong)).unwrap();
+    let results = cosim::vhdl::run_modes(dir, &f, &names[..1], &[EnMode::Held]).unwrap();
+    assert!(
+        matches!(&results[0].verdict, Verdict::Failed { message } if message.contains("tb: valid")),
+        "{:?}",
+        results[0].verdict
+    );
+    std::fs::write(&tb, text).unwrap();
+    let ent = dir.join("hdl/t_cascade.vhd");
+    let text = std::fs::read_to_string(&ent).unwrap();
+    let k = "K_B : signed(W_K_B - 1 downto 0) := to_signed(-13, 5)";
+    assert!(text.contains(k));
+    std::fs::write(
+        &ent,
+        text.replace(k, "K_B : signed(W_K_B - 1 downto 0) := to_signed(-12, 5)"),
+    )
+    .unwrap();
+    let results = cosim::vhdl::run_modes(dir, &f, &names[..1], &[EnMode::Held]).unwrap();
+    assert!(
+        matches!(results[0].verdict, Verdict::Mismatch { .. }),
+        "{:?}",
+        results[0].verdict
+    );
+}
+
+/// A parallel design's test bench has no `ready` port (ready is constantly high there).
+#[test]
+fn parallel_has_no_ready_port() {
+    let d = rounding_and_cascade_design();
+    let files = emit::vhdl::emit(&d, &Header::new(&d, "test")).unwrap();
+    assert!(!files[0].contents.contains("ready"));
+    assert!(files[1]
+        .contents
+        .contains("signal ready : std_logic := '1';"));
+    assert!(!files[1].contents.contains("ready => ready"));
 }

@@ -4,9 +4,14 @@
 --
 -- GHDL test bench of {{ name }}: reads a list file (generic LIST, default "list.txt") of
 -- lines `<in.csv> <out.csv> <mode>`; for each line it resets the design, drives every input
--- row (header `{{ in_header }}`, raw decimal codes) with en held high (mode `held`) or with
--- a fixed irregular pattern of 0..3 idle clocks after each sample (mode `gaps`), and writes
--- one row per valid output (header `{{ out_header }}`) to <out.csv>.
+-- row (header `{{ in_header }}`, raw decimal codes) and writes one row per valid output
+-- (header `{{ out_header }}`) to <out.csv>. Mode `held`: en held high, each row applied at
+-- the first clock where ready is high. Mode `gaps`: once ready, a fixed irregular pattern
+-- of 0..3 idle clocks (en low), then the row with en high for one clock. Inputs are
+-- garbage whenever no row is applied{% if folded %} (and while busy, where en is random in mode `gaps`){% endif %},
+-- to show that they are ignored. A monitor checks at every edge that valid comes exactly
+-- LATENCY clocks after each accepting edge (en and ready high) and that the outputs hold
+-- between valids; a violation stops the simulation (severity failure).
 
 library ieee;
 use ieee.std_logic_1164.all;
@@ -22,6 +27,11 @@ architecture sim of tb_{{ name }} is
   signal rst   : std_logic := '1';
   signal en    : std_logic := '0';
   signal valid : std_logic;
+{%- if folded %}
+  signal ready : std_logic;
+{%- else %}
+  signal ready : std_logic := '1';  -- the parallel datapath takes a sample every clock
+{%- endif %}
 {%- for p in inputs %}
   signal {{ p.name }} : {{ p.vtype }} := (others => '0');
 {%- endfor %}
@@ -29,6 +39,8 @@ architecture sim of tb_{{ name }} is
   signal {{ p.name }} : {{ p.vtype }};
 {%- endfor %}
   signal done  : boolean := false;
+
+  constant LATENCY : positive := {{ latency }};  -- clocks from an accepting edge to valid
 
   -- Idle clocks after each accepted sample in mode `gaps` (13 entries, cycled).
   type gap_table is array (0 to 12) of natural;
@@ -110,7 +122,8 @@ begin
 {%- for p in outputs %}
       {{ p.name }} => {{ p.name }},
 {%- endfor %}
-      valid => valid
+      valid => valid{% if folded %},
+      ready => ready{% endif %}
     );
 
   clock : process
@@ -139,11 +152,58 @@ begin
 {%- endfor %}
     variable gaps_mode : boolean;
     variable k, g : natural;
+{%- for p in inputs %}
+    variable r_{{ p.name }} : {{ p.vtype }};  -- the row being applied
+{%- endfor %}
+{%- for p in outputs %}
+    variable last_{{ p.name }} : {{ p.vtype }};  -- before the previous edge
+{%- endfor %}
+    -- hist(k): the edge k + 1 clocks ago accepted a sample.
+    type hist_t is array (0 to LATENCY - 1) of boolean;
+    variable hist : hist_t := (others => false);
+    variable rst_d : boolean := true;  -- rst was high at the previous edge
+    variable seed : natural := 1;  -- garbage generator state
 
-    -- One clock; an output row is written when valid was high at this edge.
+    -- n pseudo-random bits (garbage for inputs that must be ignored).
+    impure function rand_bits(n : positive) return std_logic_vector is
+      variable r : std_logic_vector(n - 1 downto 0);
+    begin
+      for i in 0 to n - 1 loop
+        seed := (seed * 75 + 74) mod 65537;
+        if (seed / 256) mod 2 = 1 then
+          r(i) := '1';
+        else
+          r(i) := '0';
+        end if;
+      end loop;
+      return r;
+    end function rand_bits;
+
+    -- Garbage on every input.
+    procedure garble is
+    begin
+{%- for p in inputs %}
+      {{ p.garble }}
+{%- endfor %}
+    end procedure garble;
+
+    -- One clock. At the edge (values from before it): the monitor's checks, and an output
+    -- row when valid is high. Then 1 ns for the design's registers and ready to settle.
     procedure tick is
+      variable accepted : boolean;
     begin
       wait until rising_edge(clk);
+      accepted := en = '1' and ready = '1' and rst = '0';
+      assert (valid = '1') = hist(LATENCY - 1)
+        report "tb: valid = " & std_logic'image(valid) & " at " & time'image(now)
+          & ", expected " & boolean'image(hist(LATENCY - 1)) & " (latency "
+          & integer'image(LATENCY) & ")"
+        severity failure;
+      if valid /= '1' and rst = '0' and not rst_d then
+        assert {% for p in outputs %}{% if p.comma %} and {% endif %}{{ p.name }} = last_{{ p.name }}{% endfor %}
+          report "tb: outputs changed without valid at " & time'image(now)
+          severity failure;
+      end if;
       if valid = '1' then
 {%- for p in outputs %}
 {%- if p.comma %}
@@ -153,6 +213,15 @@ begin
 {%- endfor %}
         writeline(fout, lo);
       end if;
+      for i in LATENCY - 1 downto 1 loop
+        hist(i) := hist(i - 1);
+      end loop;
+      hist(0) := accepted;
+      rst_d := rst = '1';
+{%- for p in outputs %}
+      last_{{ p.name }} := {{ p.name }};
+{%- endfor %}
+      wait for 1 ns;
     end procedure tick;
   begin
     file_open(flist, LIST, read_mode);
@@ -190,20 +259,35 @@ begin
 {%- endif %}
         {{ p.assign }}
 {%- endfor %}
-        en <= '1';
-        tick;
+        -- Busy: garbage inputs, en held high (held) or random (gaps).
+        while ready /= '1' loop
+          garble;
+          if gaps_mode then
+            en <= rand_bits(1)(0);
+          else
+            en <= '1';
+          end if;
+          tick;
+        end loop;
         if gaps_mode then
           g := GAPS(k mod GAPS'length);
           k := k + 1;
           for i in 1 to g loop
             en <= '0';
+            garble;
             tick;
           end loop;
         end if;
+{%- for p in inputs %}
+        {{ p.name }} <= r_{{ p.name }};
+{%- endfor %}
+        en <= '1';
+        tick;
       end loop;
       en <= '0';
-      tick;
-      tick;
+      for i in 0 to LATENCY loop
+        tick;
+      end loop;
       file_close(fin);
       file_close(fout);
       deallocate(w_in);

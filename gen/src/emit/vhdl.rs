@@ -17,11 +17,21 @@
 //!
 //! Constants wider than a VHDL `integer` are written as sized hex bit-string literals
 //! (`signed'(40X"FFFFFFFFFF")`) computed here.
+//!
+//! A design with a schedule (`design.schedule`) gets the FOLDED architecture instead
+//! (`templates/vhdl/folded.vhd`), following the timing contract of
+//! [`qforge_model::schedule`]: the same ports plus `ready`; a `busy` flag and a `step`
+//! counter; per shared unit an operand and a coefficient register, a product register and
+//! an accumulator, with the op of each cycle decoded from `step`; each sum's quantizer (the
+//! same code as the parallel entity's) reads the low bits of its unit's accumulator in its
+//! write cycle. Everything is in one clocked process (GHDL simulates it fast), the quantizer
+//! values as its variables. The test bench is shared: for a folded design it also drives by
+//! `ready`.
 
 use super::{Emitted, Header};
 use crate::error::{Error, Result};
 use askama::Template;
-use qforge_model::{Design, Format, Operand, Overflow, Rounding, Target};
+use qforge_model::{Design, Format, Op, Operand, Overflow, Rounding, Schedule, Target};
 use std::collections::HashMap;
 use std::path::PathBuf;
 
@@ -116,8 +126,10 @@ struct TbInView {
     var: String,
     /// Wide only: its declaration type.
     var_type: String,
-    /// The assignment of the port from the value read (`iv` or `var`).
+    /// The assignment of the row variable `r_<name>` from the value read (`iv` or `var`).
     assign: String,
+    /// The assignment of garbage to the port.
+    garble: String,
 }
 
 /// An output column of the test bench.
@@ -143,6 +155,9 @@ struct TbView {
     in_header: String,
     out_header: String,
     any_wide: bool,
+    /// Folded: the entity has a `ready` port.
+    folded: bool,
+    latency: u32,
 }
 
 /// The VHDL files of a design: `hdl/<name>.vhd` and `hdl/tb_<name>.vhd`.
@@ -150,7 +165,10 @@ pub fn emit(design: &Design, header: &Header) -> Result<Vec<Emitted>> {
     design
         .validate()
         .map_err(|e| Error::Usage(format!("vhdl: design `{}` is invalid: {e}", design.name)))?;
-    let entity = entity_view(design, header)?;
+    let entity = match &design.schedule {
+        None => entity_view(design, header)?.render(),
+        Some(s) => folded_view(design, s, header)?.render(),
+    };
     let tb = tb_view(design, header);
     let render = |r: std::result::Result<String, askama::Error>| {
         r.map(|mut s| {
@@ -164,7 +182,7 @@ pub fn emit(design: &Design, header: &Header) -> Result<Vec<Emitted>> {
     Ok(vec![
         Emitted {
             path: PathBuf::from(format!("hdl/{}.vhd", design.name)),
-            contents: render(entity.render())?,
+            contents: render(entity)?,
         },
         Emitted {
             path: PathBuf::from(format!("hdl/tb_{}.vhd", design.name)),
@@ -243,23 +261,48 @@ fn target_names(d: &Design, t: Target) -> (String, String, String) {
     }
 }
 
-fn entity_view(d: &Design, header: &Header) -> Result<EntityView> {
-    let mut consts = Vec::new();
-    let mut signals = Vec::new();
-    let mut names: HashMap<String, String> = HashMap::new();
-    let mut claim = |id: &str, what: &str| -> Result<()> {
+/// The identifiers of an architecture, case-insensitively unique (VHDL is).
+struct Names(HashMap<String, String>);
+
+impl Names {
+    fn new(d: &Design) -> Result<Names> {
+        let mut n = Names(HashMap::new());
+        for fixed in ["clk", "rst", "en", "valid", d.name.as_str()] {
+            n.claim(fixed, "a port or the entity")?;
+        }
+        Ok(n)
+    }
+
+    /// Takes `id` for `what`, or says what it collides with.
+    fn claim(&mut self, id: &str, what: &str) -> Result<()> {
         let key = id.to_ascii_lowercase();
-        if let Some(prev) = names.insert(key, what.to_string()) {
+        if let Some(prev) = self.0.insert(key, what.to_string()) {
             return Err(Error::Usage(format!(
                 "vhdl: identifier `{id}` ({what}) collides with {prev} (VHDL is case-insensitive)"
             )));
         }
         Ok(())
-    };
-    for fixed in ["clk", "rst", "en", "valid", d.name.as_str()] {
-        claim(fixed, "a port or the entity")?;
     }
+}
 
+/// What the parallel and the folded entities share: ports, the width constants of ports,
+/// states and signals, the coefficient constants, the state / signal / next-value signals.
+struct Common {
+    inputs: Vec<PortView>,
+    outputs: Vec<PortView>,
+    consts: Vec<ConstView>,
+    signals: Vec<SignalView>,
+    /// Registers loaded from a next value: states, then outputs.
+    regs: Vec<RegView>,
+    /// Per coefficient: constant name and width.
+    coefs: Vec<(String, u32)>,
+}
+
+/// The declarations shared by both architectures. `folded` only changes the comments of
+/// the next-value signals (shadow registers there).
+fn common(d: &Design, names: &mut Names, folded: bool) -> Result<Common> {
+    let mut consts = Vec::new();
+    let mut signals = Vec::new();
     let port = |prefix: &str, p: &qforge_model::Port| PortView {
         name: format!("{prefix}_{}", p.name),
         vtype: vtype(p.format),
@@ -275,8 +318,8 @@ fn entity_view(d: &Design, header: &Header) -> Result<EntityView> {
     let inputs: Vec<PortView> = d.inputs.iter().map(|p| port("in", p)).collect();
     let outputs: Vec<PortView> = d.outputs.iter().map(|p| port("out", p)).collect();
     for p in inputs.iter().chain(&outputs) {
-        claim(&p.name, "a port")?;
-        claim(&p.wconst, "a width constant")?;
+        names.claim(&p.name, "a port")?;
+        names.claim(&p.wconst, "a width constant")?;
         consts.push(ConstView {
             decl: format!("{} : natural := {}", p.wconst, p.width),
             comment: format!("port {}: {}", p.name, p.comment),
@@ -287,9 +330,9 @@ fn entity_view(d: &Design, header: &Header) -> Result<EntityView> {
     let mut regs = Vec::new();
     for r in &d.states {
         let w = format!("W_{}", r.name.to_ascii_uppercase());
-        claim(&w, "a width constant")?;
-        claim(&r.name, "a state register")?;
-        claim(&format!("{}_next", r.name), "a next-state value")?;
+        names.claim(&w, "a width constant")?;
+        names.claim(&r.name, "a state register")?;
+        names.claim(&format!("{}_next", r.name), "a next-state value")?;
         consts.push(ConstView {
             decl: format!("{w} : natural := {}", r.format.word),
             comment: format!("state {} {}: {}", r.name, r.format, r.note),
@@ -302,7 +345,14 @@ fn entity_view(d: &Design, header: &Header) -> Result<EntityView> {
         signals.push(SignalView {
             name: format!("{}_next", r.name),
             vtype: format!("{}({w} - 1 downto 0)", vtype(r.format)),
-            comment: format!("next state, {}", r.format),
+            comment: if folded {
+                format!(
+                    "shadow of {}: written by its sum, loaded into it at the end of the sample, {}",
+                    r.name, r.format
+                )
+            } else {
+                format!("next state, {}", r.format)
+            },
         });
         regs.push(RegView {
             name: r.name.clone(),
@@ -311,8 +361,8 @@ fn entity_view(d: &Design, header: &Header) -> Result<EntityView> {
     }
     for r in &d.signals {
         let w = format!("W_{}", r.name.to_ascii_uppercase());
-        claim(&w, "a width constant")?;
-        claim(&r.name, "a signal")?;
+        names.claim(&w, "a width constant")?;
+        names.claim(&r.name, "a signal")?;
         consts.push(ConstView {
             decl: format!("{w} : natural := {}", r.format.word),
             comment: format!("signal {} {}: {}", r.name, r.format, r.note),
@@ -320,15 +370,29 @@ fn entity_view(d: &Design, header: &Header) -> Result<EntityView> {
         signals.push(SignalView {
             name: r.name.clone(),
             vtype: format!("{}({w} - 1 downto 0)", vtype(r.format)),
-            comment: format!("quantized signal, {}", r.format),
+            comment: if folded {
+                format!(
+                    "quantized signal register (read by later ops), {}",
+                    r.format
+                )
+            } else {
+                format!("quantized signal, {}", r.format)
+            },
         });
     }
     for (p, o) in outputs.iter().zip(&d.outputs) {
-        claim(&format!("{}_next", p.name), "a next-output value")?;
+        names.claim(&format!("{}_next", p.name), "a next-output value")?;
         signals.push(SignalView {
             name: format!("{}_next", p.name),
             vtype: format!("{}({} - 1 downto 0)", p.vtype, p.wconst),
-            comment: format!("output value of the sample being accepted, {}", o.format),
+            comment: if folded {
+                format!(
+                    "shadow of {}: written by its sum, loaded into the port at the end of the sample, {}",
+                    p.name, o.format
+                )
+            } else {
+                format!("output value of the sample being accepted, {}", o.format)
+            },
         });
         regs.push(RegView {
             name: p.name.clone(),
@@ -341,8 +405,8 @@ fn entity_view(d: &Design, header: &Header) -> Result<EntityView> {
     for c in &d.coefficients {
         let cname = c.name.to_ascii_uppercase();
         let w = format!("W_{cname}");
-        claim(&cname, "a coefficient")?;
-        claim(&w, "a width constant")?;
+        names.claim(&cname, "a coefficient")?;
+        names.claim(&w, "a width constant")?;
         let width = c.format.word + u32::from(!c.format.signed);
         let ext = if c.format.signed {
             String::new()
@@ -369,71 +433,285 @@ fn entity_view(d: &Design, header: &Header) -> Result<EntityView> {
         });
         coefs.push((cname, width));
     }
+    Ok(Common {
+        inputs,
+        outputs,
+        consts,
+        signals,
+        regs,
+        coefs,
+    })
+}
 
-    let operand = |op: Operand| -> Val {
-        let (name, fmt) = match op {
-            Operand::Input(i) => (format!("in_{}", d.inputs[i].name), d.inputs[i].format),
-            Operand::State(i) => (d.states[i].name.clone(), d.states[i].format),
-            Operand::Signal(i) => (d.signals[i].name.clone(), d.signals[i].format),
-        };
-        if fmt.signed {
-            Val {
-                expr: name.clone(),
-                width: fmt.word,
-                fmt,
-                label: name,
-            }
+/// The names of a sum's accumulator: (stem, constant stem, next-value signal, acc, W_ACC).
+struct AccNames {
+    stem: String,
+    cstem: String,
+    next: String,
+    acc: String,
+    wacc: String,
+}
+
+/// Claims a sum's accumulator names and declares its width constant.
+fn acc_decl(
+    d: &Design,
+    sum: &qforge_model::Sum,
+    names: &mut Names,
+    consts: &mut Vec<ConstView>,
+) -> Result<AccNames> {
+    let (stem, cstem, next) = target_names(d, sum.target);
+    let acc = format!("acc_{stem}");
+    let wacc = format!("W_ACC_{cstem}");
+    names.claim(&acc, "an accumulator")?;
+    names.claim(&wacc, "a width constant")?;
+    consts.push(ConstView {
+        decl: format!("{wacc} : natural := {}", sum.acc_width),
+        comment: format!(
+            "accumulator of {stem}, LSB 2^-{}: {}",
+            sum.acc_frac, sum.note
+        ),
+    });
+    Ok(AccNames {
+        stem,
+        cstem,
+        next,
+        acc,
+        wacc,
+    })
+}
+
+/// The heading comment lines of a sum.
+fn sum_comments(d: &Design, sum: &qforge_model::Sum, stem: &str) -> Vec<String> {
+    let tf = d.target_format(sum.target).expect("validated");
+    let mut comments = vec![format!(
+        "{stem} ({tf}) = {} of {} term(s), {:?} rounding, {:?} overflow",
+        match sum.target {
+            Target::Output(_) => "output",
+            Target::State(_) => "next state",
+            Target::Signal(_) => "signal",
+        },
+        sum.terms.len(),
+        sum.rounding,
+        sum.overflow
+    )];
+    if !sum.note.is_empty() {
+        comments.push(sum.note.clone());
+    }
+    comments
+}
+
+/// A sum's quantizer, reading `n.acc`: its constants (pushed), the `q_` value (its
+/// declaration and assignment) and the overflow step into `n.next`.
+struct QuantView {
+    /// `q_<stem>` declaration.
+    q_decl: SignalView,
+    /// `q_<stem> <= ...`.
+    q_assign: AssignView,
+    /// `<next> <= ...` (wrap or saturate).
+    out_assign: AssignView,
+}
+
+fn quantizer(
+    d: &Design,
+    sum: &qforge_model::Sum,
+    n: &AccNames,
+    names: &mut Names,
+    consts: &mut Vec<ConstView>,
+) -> Result<QuantView> {
+    let tf = d
+        .target_format(sum.target)
+        .ok_or_else(|| Error::Usage("vhdl: bad target".into()))?;
+    let (stem, cstem, acc, wacc) = (&n.stem, &n.cstem, &n.acc, &n.wacc);
+    // Quantization into q_<stem>, wide enough for the exact shifted value.
+    let q = format!("q_{stem}");
+    let wq = format!("W_Q_{cstem}");
+    names.claim(&q, "a quantized value")?;
+    names.claim(&wq, "a width constant")?;
+    let s = sum.acc_frac - tf.frac;
+    let need = tf.word + 1;
+    let (wq_val, qrhs, why) = if s > 0 {
+        // A floor shift of W_ACC - 1 or more leaves only the sign.
+        let sh = (s as u32).min(sum.acc_width - 1);
+        let wqv = sum.acc_width.max(need);
+        let sum_expr = if sum.rounding == Rounding::Nearest {
+            let half = format!("HALF_{cstem}");
+            names.claim(&half, "a rounding constant")?;
+            consts.push(ConstView {
+                decl: format!(
+                    "{half} : signed({wacc} - 1 downto 0) := {}",
+                    signed_literal(1i128 << (s - 1), sum.acc_width)
+                ),
+                comment: format!(
+                    "2^{}: half an LSB of {stem}, round half up (the bound includes it)",
+                    s - 1
+                ),
+            });
+            format!("{acc} + {half}")
         } else {
-            Val {
-                expr: format!("signed('0' & {name})"),
-                width: fmt.word + 1,
-                fmt,
-                label: name,
-            }
+            acc.clone()
+        };
+        let resized = if wqv > sum.acc_width {
+            format!("resize({sum_expr}, {wq})")
+        } else {
+            sum_expr
+        };
+        (
+            wqv,
+            format!("shift_right({resized}, {sh})"),
+            format!(
+                "drops {s} bit(s) ({:?}): arithmetic shift right{}",
+                sum.rounding,
+                if wqv > sum.acc_width {
+                    ", widened to hold the target word + 1"
+                } else {
+                    ""
+                }
+            ),
+        )
+    } else {
+        let l = (-s) as u32;
+        // Shifting further than word + 1 changes neither the wrapped low bits (zero)
+        // nor the saturation decision (any nonzero value is out of range).
+        let l_eff = l.min(tf.word + 1);
+        let wqv = (sum.acc_width + l_eff).max(need);
+        let rhs = if l_eff == 0 {
+            format!("resize({acc}, {wq})")
+        } else {
+            format!("shift_left(resize({acc}, {wq}), {l_eff})")
+        };
+        (
+            wqv,
+            rhs,
+            format!(
+                "exact left shift by {l}{}",
+                if l_eff < l {
+                    format!(" (by {l_eff}: enough to decide the overflow)")
+                } else {
+                    String::new()
+                }
+            ),
+        )
+    };
+    consts.push(ConstView {
+        decl: format!("{wq} : natural := {wq_val}"),
+        comment: format!("{stem} before overflow handling: {why}"),
+    });
+    let q_decl = SignalView {
+        name: q.clone(),
+        vtype: format!("signed({wq} - 1 downto 0)"),
+        comment: format!("{stem} in LSBs of 2^-{}, before overflow handling", tf.frac),
+    };
+    let q_assign = AssignView {
+        lhs: q.clone(),
+        rhs: qrhs,
+        pre: Vec::new(),
+        post: String::new(),
+    };
+    let tw = tf.word;
+    let low = |e: &str| -> String {
+        if tf.signed {
+            format!("{e}({} downto 0)", tw - 1)
+        } else {
+            format!("unsigned({e}({} downto 0))", tw - 1)
         }
     };
+    let (orhs, opost) = match sum.overflow {
+        Overflow::Wrap => (low(&q), format!("  -- wrap: low {tw} bits")),
+        Overflow::Saturate => {
+            let (mx, mn) = (format!("MAX_{cstem}"), format!("MIN_{cstem}"));
+            names.claim(&mx, "a saturation limit")?;
+            names.claim(&mn, "a saturation limit")?;
+            consts.push(ConstView {
+                decl: format!(
+                    "{mx} : signed({wq} - 1 downto 0) := {}",
+                    signed_literal(tf.max_raw(), wq_val)
+                ),
+                comment: format!("largest code of {tf}"),
+            });
+            consts.push(ConstView {
+                decl: format!(
+                    "{mn} : signed({wq} - 1 downto 0) := {}",
+                    signed_literal(tf.min_raw(), wq_val)
+                ),
+                comment: format!("smallest code of {tf}"),
+            });
+            (
+                format!(
+                    "{} when {q} > {mx} else\n    {} when {q} < {mn} else\n    {}",
+                    low(&mx),
+                    low(&mn),
+                    low(&q)
+                ),
+                format!("  -- saturate to {tf}"),
+            )
+        }
+    };
+    let out_assign = AssignView {
+        lhs: n.next.clone(),
+        rhs: orhs,
+        pre: Vec::new(),
+        post: opost,
+    };
+    Ok(QuantView {
+        q_decl,
+        q_assign,
+        out_assign,
+    })
+}
+
+/// An operand (input port, state or signal register) as a `signed` expression.
+fn operand_val(d: &Design, op: Operand, input_prefix: &str) -> Val {
+    let (name, fmt) = match op {
+        Operand::Input(i) => (
+            format!("{input_prefix}_{}", d.inputs[i].name),
+            d.inputs[i].format,
+        ),
+        Operand::State(i) => (d.states[i].name.clone(), d.states[i].format),
+        Operand::Signal(i) => (d.signals[i].name.clone(), d.signals[i].format),
+    };
+    if fmt.signed {
+        Val {
+            expr: name.clone(),
+            width: fmt.word,
+            fmt,
+            label: name,
+        }
+    } else {
+        Val {
+            expr: format!("signed('0' & {name})"),
+            width: fmt.word + 1,
+            fmt,
+            label: name,
+        }
+    }
+}
+
+fn entity_view(d: &Design, header: &Header) -> Result<EntityView> {
+    let mut names = Names::new(d)?;
+    let Common {
+        inputs,
+        outputs,
+        mut consts,
+        mut signals,
+        regs,
+        coefs,
+    } = common(d, &mut names, false)?;
 
     let mut sums = Vec::new();
     for sum in &d.sums {
-        let tf = d
-            .target_format(sum.target)
-            .ok_or_else(|| Error::Usage("vhdl: bad target".into()))?;
-        let (stem, cstem, next) = target_names(d, sum.target);
-        let acc = format!("acc_{stem}");
-        let wacc = format!("W_ACC_{cstem}");
-        claim(&acc, "an accumulator")?;
-        claim(&wacc, "a width constant")?;
-        consts.push(ConstView {
-            decl: format!("{wacc} : natural := {}", sum.acc_width),
-            comment: format!(
-                "accumulator of {stem}, LSB 2^-{}: {}",
-                sum.acc_frac, sum.note
-            ),
-        });
+        let n = acc_decl(d, sum, &mut names, &mut consts)?;
+        let (stem, acc, wacc) = (&n.stem, &n.acc, &n.wacc);
         signals.push(SignalView {
             name: acc.clone(),
             vtype: format!("signed({wacc} - 1 downto 0)"),
             comment: format!("exact sum, LSB 2^-{}", sum.acc_frac),
         });
-        let mut comments = vec![format!(
-            "{stem} ({tf}) = {} of {} term(s), {:?} rounding, {:?} overflow",
-            match sum.target {
-                Target::Output(_) => "output",
-                Target::State(_) => "next state",
-                Target::Signal(_) => "signal",
-            },
-            sum.terms.len(),
-            sum.rounding,
-            sum.overflow
-        )];
-        if !sum.note.is_empty() {
-            comments.push(sum.note.clone());
-        }
+        let comments = sum_comments(d, sum, stem);
         let mut assigns = Vec::new();
         let mut acc_terms = Vec::new();
         let mut acc_pre = Vec::new();
         for (k, t) in sum.terms.iter().enumerate() {
-            let v = operand(t.operand);
+            let v = operand_val(d, t.operand, "in");
             let term_frac = d.term_frac(t).expect("validated");
             let shift = (sum.acc_frac - term_frac) as u32;
             let (expr, label) = match t.coef {
@@ -441,7 +719,7 @@ fn entity_view(d: &Design, header: &Header) -> Result<EntityView> {
                 Some(ci) => {
                     let (cname, cw) = &coefs[ci];
                     let p = format!("p_{stem}_{k}");
-                    claim(&p, "a product")?;
+                    names.claim(&p, "a product")?;
                     let pw = cw + v.width;
                     signals.push(SignalView {
                         name: p.clone(),
@@ -482,137 +760,10 @@ fn entity_view(d: &Design, header: &Header) -> Result<EntityView> {
             pre: acc_pre,
             post: String::new(),
         });
-
-        // Quantization into q_<stem>, wide enough for the exact shifted value.
-        let q = format!("q_{stem}");
-        let wq = format!("W_Q_{cstem}");
-        claim(&q, "a quantized value")?;
-        claim(&wq, "a width constant")?;
-        let s = sum.acc_frac - tf.frac;
-        let need = tf.word + 1;
-        let (wq_val, qrhs, why) = if s > 0 {
-            // A floor shift of W_ACC - 1 or more leaves only the sign.
-            let sh = (s as u32).min(sum.acc_width - 1);
-            let wqv = sum.acc_width.max(need);
-            let sum_expr = if sum.rounding == Rounding::Nearest {
-                let half = format!("HALF_{cstem}");
-                claim(&half, "a rounding constant")?;
-                consts.push(ConstView {
-                    decl: format!(
-                        "{half} : signed({wacc} - 1 downto 0) := {}",
-                        signed_literal(1i128 << (s - 1), sum.acc_width)
-                    ),
-                    comment: format!(
-                        "2^{}: half an LSB of {stem}, round half up (the bound includes it)",
-                        s - 1
-                    ),
-                });
-                format!("{acc} + {half}")
-            } else {
-                acc.clone()
-            };
-            let resized = if wqv > sum.acc_width {
-                format!("resize({sum_expr}, {wq})")
-            } else {
-                sum_expr
-            };
-            (
-                wqv,
-                format!("shift_right({resized}, {sh})"),
-                format!(
-                    "drops {s} bit(s) ({:?}): arithmetic shift right{}",
-                    sum.rounding,
-                    if wqv > sum.acc_width {
-                        ", widened to hold the target word + 1"
-                    } else {
-                        ""
-                    }
-                ),
-            )
-        } else {
-            let l = (-s) as u32;
-            // Shifting further than word + 1 changes neither the wrapped low bits (zero)
-            // nor the saturation decision (any nonzero value is out of range).
-            let l_eff = l.min(tf.word + 1);
-            let wqv = (sum.acc_width + l_eff).max(need);
-            let rhs = if l_eff == 0 {
-                format!("resize({acc}, {wq})")
-            } else {
-                format!("shift_left(resize({acc}, {wq}), {l_eff})")
-            };
-            (
-                wqv,
-                rhs,
-                format!(
-                    "exact left shift by {l}{}",
-                    if l_eff < l {
-                        format!(" (by {l_eff}: enough to decide the overflow)")
-                    } else {
-                        String::new()
-                    }
-                ),
-            )
-        };
-        consts.push(ConstView {
-            decl: format!("{wq} : natural := {wq_val}"),
-            comment: format!("{stem} before overflow handling: {why}"),
-        });
-        signals.push(SignalView {
-            name: q.clone(),
-            vtype: format!("signed({wq} - 1 downto 0)"),
-            comment: format!("{stem} in LSBs of 2^-{}, before overflow handling", tf.frac),
-        });
-        assigns.push(AssignView {
-            lhs: q.clone(),
-            rhs: qrhs,
-            pre: Vec::new(),
-            post: String::new(),
-        });
-        let tw = tf.word;
-        let low = |e: &str| -> String {
-            if tf.signed {
-                format!("{e}({} downto 0)", tw - 1)
-            } else {
-                format!("unsigned({e}({} downto 0))", tw - 1)
-            }
-        };
-        let (orhs, opost) = match sum.overflow {
-            Overflow::Wrap => (low(&q), format!("  -- wrap: low {tw} bits")),
-            Overflow::Saturate => {
-                let (mx, mn) = (format!("MAX_{cstem}"), format!("MIN_{cstem}"));
-                claim(&mx, "a saturation limit")?;
-                claim(&mn, "a saturation limit")?;
-                consts.push(ConstView {
-                    decl: format!(
-                        "{mx} : signed({wq} - 1 downto 0) := {}",
-                        signed_literal(tf.max_raw(), wq_val)
-                    ),
-                    comment: format!("largest code of {tf}"),
-                });
-                consts.push(ConstView {
-                    decl: format!(
-                        "{mn} : signed({wq} - 1 downto 0) := {}",
-                        signed_literal(tf.min_raw(), wq_val)
-                    ),
-                    comment: format!("smallest code of {tf}"),
-                });
-                (
-                    format!(
-                        "{} when {q} > {mx} else\n    {} when {q} < {mn} else\n    {}",
-                        low(&mx),
-                        low(&mn),
-                        low(&q)
-                    ),
-                    format!("  -- saturate to {tf}"),
-                )
-            }
-        };
-        assigns.push(AssignView {
-            lhs: next,
-            rhs: orhs,
-            pre: Vec::new(),
-            post: opost,
-        });
+        let qv = quantizer(d, sum, &n, &mut names, &mut consts)?;
+        signals.push(qv.q_decl);
+        assigns.push(qv.q_assign);
+        assigns.push(qv.out_assign);
         sums.push(SumView { comments, assigns });
     }
 
@@ -626,6 +777,491 @@ fn entity_view(d: &Design, header: &Header) -> Result<EntityView> {
         sums,
         regs,
         latency: d.latency,
+    })
+}
+
+/// One `when` arm of the folded process's step decode: the ops issued and the sums
+/// written in that cycle.
+struct CycleView {
+    /// The cycle (value of `step`).
+    step: u32,
+    /// Statements, already indented relative to the arm.
+    lines: Vec<String>,
+}
+
+/// The folded entity template.
+#[derive(Template)]
+#[template(path = "vhdl/folded.vhd", escape = "none")]
+struct FoldedView {
+    header: Vec<String>,
+    name: String,
+    inputs: Vec<PortView>,
+    outputs: Vec<PortView>,
+    /// Schedule summary (comment lines).
+    summary: Vec<String>,
+    consts: Vec<ConstView>,
+    signals: Vec<SignalView>,
+    /// Variables of the clocked process.
+    vars: Vec<SignalView>,
+    /// Reset statements.
+    reset: Vec<String>,
+    /// MAC pipeline statements (product and accumulator stages), every clock.
+    pipeline: Vec<String>,
+    /// Defaults before the decode (no issue, valid low).
+    defaults: Vec<String>,
+    /// The step decode.
+    cycles: Vec<CycleView>,
+    /// End of the sample: registers load their shadows.
+    commit: Vec<String>,
+    /// Input registers loaded at an accepting edge.
+    latch: Vec<String>,
+    latency: u32,
+    clocks: u32,
+    n_units: usize,
+}
+
+/// Bits to count `0..n-1` (at least one).
+fn index_bits(n: u32) -> u32 {
+    (32 - n.saturating_sub(1).leading_zeros()).max(1)
+}
+
+/// Pushes a possibly multi-line statement, continuation lines indented by two spaces.
+fn push_stmt(lines: &mut Vec<String>, indent: &str, stmt: &str) {
+    for (i, l) in stmt.lines().enumerate() {
+        if i == 0 {
+            lines.push(format!("{indent}{l}"));
+        } else {
+            lines.push(format!("{indent}  {}", l.trim_start()));
+        }
+    }
+}
+
+/// The names of one shared unit's registers.
+struct UnitNames {
+    a: String,
+    b: String,
+    p: String,
+    acc: String,
+    v1: String,
+    v2: String,
+    f1: String,
+    f2: String,
+    /// Shift-index registers (stage 1, stage 2) when the unit uses several shifts.
+    sh: Option<(String, String)>,
+    t: String,
+    wa: String,
+    wb: String,
+    wacc: String,
+    wsh: String,
+    /// The unit's distinct shifts, ascending.
+    shifts: Vec<u32>,
+}
+
+fn folded_view(d: &Design, sched: &Schedule, header: &Header) -> Result<FoldedView> {
+    let mut names = Names::new(d)?;
+    let Common {
+        inputs,
+        outputs,
+        mut consts,
+        mut signals,
+        regs,
+        coefs,
+    } = common(d, &mut names, true)?;
+    for id in ["ready", "busy", "step", "W_STEP", "LAST", "fold"] {
+        names.claim(
+            id,
+            "a control signal or constant of the folded architecture",
+        )?;
+    }
+    let last = sched.cycles - 1;
+    let wstep = index_bits(sched.cycles);
+    consts.push(ConstView {
+        decl: format!("W_STEP : natural := {wstep}"),
+        comment: format!("step counts the {} cycles of a sample", sched.cycles),
+    });
+    consts.push(ConstView {
+        decl: format!("LAST : unsigned(W_STEP - 1 downto 0) := to_unsigned({last}, W_STEP)"),
+        comment: "the last cycle: commit, ready for the next sample".into(),
+    });
+    let mut ctrl = vec![
+        SignalView {
+            name: "busy".into(),
+            vtype: "std_logic".into(),
+            comment: "a sample is being computed".into(),
+        },
+        SignalView {
+            name: "step".into(),
+            vtype: "unsigned(W_STEP - 1 downto 0)".into(),
+            comment: "its cycle, 0 at the cycle after the accepting edge".into(),
+        },
+    ];
+    let mut reset = vec![
+        "busy <= '0';".to_string(),
+        "step <= (others => '0');".to_string(),
+        "valid <= '0';".to_string(),
+    ];
+    let mut latch = Vec::new();
+    for (p, port) in inputs.iter().zip(&d.inputs) {
+        let r = format!("in_r_{}", port.name);
+        names.claim(&r, "an input register")?;
+        ctrl.push(SignalView {
+            name: r.clone(),
+            vtype: format!("{}({} - 1 downto 0)", p.vtype, p.wconst),
+            comment: format!(
+                "input `{}` of the sample, latched at the accepting edge",
+                port.name
+            ),
+        });
+        reset.push(format!("{r} <= (others => '0');"));
+        latch.push(format!("{r} <= {};", p.name));
+    }
+    for r in &regs {
+        reset.push(format!("{} <= (others => '0');", r.name));
+        reset.push(format!("{} <= (others => '0');", r.next));
+    }
+    for r in &d.signals {
+        reset.push(format!("{} <= (others => '0');", r.name));
+    }
+    let commit: Vec<String> = regs
+        .iter()
+        .map(|r| format!("{} <= {};", r.name, r.next))
+        .collect();
+    signals.splice(0..0, ctrl);
+
+    // Units: registers, widths, pipeline.
+    let mut vars = Vec::new();
+    let mut units = Vec::new();
+    let mut pipeline = Vec::new();
+    let mut defaults = Vec::new();
+    let mut summary = Vec::new();
+    for (u, m) in sched.units.iter().enumerate() {
+        let id = |s: &str| format!("mac{u}_{s}");
+        let cid = |s: &str| format!("W_MAC{u}_{s}");
+        let mut shifts: Vec<u32> = sched
+            .ops
+            .iter()
+            .filter(|o| o.unit as usize == u)
+            .map(|o| o.shift)
+            .collect();
+        shifts.sort_unstable();
+        shifts.dedup();
+        let un = UnitNames {
+            a: id("a"),
+            b: id("b"),
+            p: id("p"),
+            acc: id("acc"),
+            v1: id("v1"),
+            v2: id("v2"),
+            f1: id("first1"),
+            f2: id("first2"),
+            sh: (shifts.len() > 1).then(|| (id("sh1"), id("sh2"))),
+            t: id("t"),
+            wa: cid("A"),
+            wb: cid("B"),
+            wacc: cid("ACC"),
+            wsh: cid("SH"),
+            shifts,
+        };
+        let wp = cid("P");
+        for n in [
+            &un.a, &un.b, &un.p, &un.acc, &un.v1, &un.v2, &un.f1, &un.f2, &un.t,
+        ] {
+            names.claim(n, "a register of a shared unit")?;
+        }
+        for n in [&un.wa, &un.wb, &wp, &un.wacc] {
+            names.claim(n, "a width constant")?;
+        }
+        let ops: Vec<&Op> = sched.ops.iter().filter(|o| o.unit as usize == u).collect();
+        let sums_on: Vec<String> = sched
+            .writes
+            .iter()
+            .filter(|w| w.unit == Some(u as u32))
+            .map(|w| target_names(d, d.sums[w.sum as usize].target).0)
+            .collect();
+        summary.push(format!(
+            "unit {u}: {} op(s) in cycles {}..{}, sums {}",
+            ops.len(),
+            ops.first().map_or(0, |o| o.cycle),
+            ops.last().map_or(0, |o| o.cycle),
+            sums_on.join(", ")
+        ));
+        consts.push(ConstView {
+            decl: format!("{} : natural := {}", un.wa, m.operand_width),
+            comment: format!(
+                "unit {u} operand register: its widest operand, two's complement (an unsigned one +1 bit)"
+            ),
+        });
+        consts.push(ConstView {
+            decl: format!("{} : natural := {}", un.wb, m.coef_width),
+            comment: format!(
+                "unit {u} coefficient register: its widest coefficient, two's complement (weight one: 2 bits)"
+            ),
+        });
+        consts.push(ConstView {
+            decl: format!("{wp} : natural := {}", m.product_width()),
+            comment: format!("unit {u} product a * b: exact, {} + {} bits", un.wa, un.wb),
+        });
+        consts.push(ConstView {
+            decl: format!("{} : natural := {}", un.wacc, m.acc_width),
+            comment: format!(
+                "unit {u} accumulator: its widest sum's accumulator; every partial sum fits, so wrapping is exact"
+            ),
+        });
+        let mut regs_u = vec![
+            (
+                un.a.clone(),
+                format!("signed({} - 1 downto 0)", un.wa),
+                "operand of the op issued last cycle (sign-extended)".to_string(),
+            ),
+            (
+                un.b.clone(),
+                format!("signed({} - 1 downto 0)", un.wb),
+                "its coefficient raw code".to_string(),
+            ),
+            (
+                un.v1.clone(),
+                "std_logic".into(),
+                "a and b hold an op".to_string(),
+            ),
+            (
+                un.f1.clone(),
+                "std_logic".into(),
+                "that op is the first of its sum".to_string(),
+            ),
+        ];
+        if let Some((s1, s2)) = &un.sh {
+            names.claim(s1, "a register of a shared unit")?;
+            names.claim(s2, "a register of a shared unit")?;
+            names.claim(&un.wsh, "a width constant")?;
+            consts.push(ConstView {
+                decl: format!(
+                    "{} : natural := {}",
+                    un.wsh,
+                    index_bits(un.shifts.len() as u32)
+                ),
+                comment: format!(
+                    "unit {u} shift index into its {} distinct shifts ({})",
+                    un.shifts.len(),
+                    un.shifts
+                        .iter()
+                        .map(u32::to_string)
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ),
+            });
+            regs_u.push((
+                s1.clone(),
+                format!("unsigned({} - 1 downto 0)", un.wsh),
+                "its shift (index)".to_string(),
+            ));
+        }
+        regs_u.push((
+            un.p.clone(),
+            format!("signed({wp} - 1 downto 0)"),
+            "product a * b of the op issued two cycles ago".into(),
+        ));
+        regs_u.push((un.v2.clone(), "std_logic".into(), "p holds an op".into()));
+        regs_u.push((
+            un.f2.clone(),
+            "std_logic".into(),
+            "p's op is the first of its sum".into(),
+        ));
+        if let Some((_, s2)) = &un.sh {
+            regs_u.push((
+                s2.clone(),
+                format!("unsigned({} - 1 downto 0)", un.wsh),
+                "p's shift (index)".into(),
+            ));
+        }
+        regs_u.push((
+            un.acc.clone(),
+            format!("signed({} - 1 downto 0)", un.wacc),
+            "accumulator: the sum being computed, at its LSB".into(),
+        ));
+        for (name, vt, comment) in regs_u {
+            reset.push(if vt == "std_logic" {
+                format!("{name} <= '0';")
+            } else {
+                format!("{name} <= (others => '0');")
+            });
+            signals.push(SignalView {
+                name,
+                vtype: vt,
+                comment: format!("unit {u}: {comment}"),
+            });
+        }
+        vars.push(SignalView {
+            name: un.t.clone(),
+            vtype: format!("signed({} - 1 downto 0)", un.wacc),
+            comment: format!("unit {u}: p shifted to its sum's accumulator LSB"),
+        });
+
+        // Pipeline: product stage, then accumulator stage.
+        let shifted = |s: u32| -> String {
+            if s == 0 {
+                format!("{} := resize({}, {});", un.t, un.p, un.wacc)
+            } else {
+                format!(
+                    "{} := shift_left(resize({}, {}), {s});",
+                    un.t, un.p, un.wacc
+                )
+            }
+        };
+        let pl = &mut pipeline;
+        pl.push(format!("-- unit {u}"));
+        pl.push(format!("if {} = '1' then", un.v1));
+        pl.push(format!("  {} <= {} * {};", un.p, un.a, un.b));
+        pl.push("end if;".into());
+        pl.push(format!("{} <= {};", un.v2, un.v1));
+        pl.push(format!("{} <= {};", un.f2, un.f1));
+        if let Some((s1, s2)) = &un.sh {
+            pl.push(format!("{s2} <= {s1};"));
+        }
+        pl.push(format!("if {} = '1' then", un.v2));
+        match &un.sh {
+            None => pl.push(format!(
+                "  {}",
+                shifted(un.shifts.first().copied().unwrap_or(0))
+            )),
+            Some((_, s2)) => {
+                pl.push(format!("  case to_integer({s2}) is"));
+                for (k, &s) in un.shifts.iter().enumerate() {
+                    if k + 1 == un.shifts.len() {
+                        pl.push("    when others =>".into());
+                    } else {
+                        pl.push(format!("    when {k} =>"));
+                    }
+                    pl.push(format!("      {}", shifted(s)));
+                }
+                pl.push("  end case;".into());
+            }
+        }
+        pl.push(format!("  if {} = '1' then", un.f2));
+        pl.push(format!("    {} <= {};  -- first op of a sum", un.acc, un.t));
+        pl.push("  else".into());
+        pl.push(format!("    {} <= {} + {};", un.acc, un.acc, un.t));
+        pl.push("  end if;".into());
+        pl.push("end if;".into());
+        defaults.push(format!("{} <= '0';", un.v1));
+        units.push(un);
+    }
+    defaults.push("valid <= '0';".into());
+
+    // The step decode: ops issued and sums written per cycle.
+    let mut arms: Vec<Vec<String>> = vec![Vec::new(); sched.cycles as usize];
+    for op in &sched.ops {
+        let un = &units[op.unit as usize];
+        let sum = &d.sums[op.sum as usize];
+        let t = &sum.terms[op.term as usize];
+        let v = operand_val(d, t.operand, "in_r");
+        let (coef_expr, coef_label) = match t.coef {
+            Some(ci) => (
+                format!("resize({}, {})", coefs[ci].0, un.wb),
+                format!(
+                    "{} ({})",
+                    d.coefficients[ci].name, d.coefficients[ci].format
+                ),
+            ),
+            None => (format!("to_signed(1, {})", un.wb), "1 (weight one)".into()),
+        };
+        let arm = &mut arms[op.cycle as usize];
+        arm.push(format!(
+            "-- unit {}: term {} of {}: {coef_label} * {} ({}), shift {}{}",
+            op.unit,
+            op.term,
+            target_names(d, sum.target).0,
+            v.label,
+            v.fmt,
+            op.shift,
+            if op.first { ", first" } else { "" }
+        ));
+        arm.push(format!("{} <= resize({}, {});", un.a, v.expr, un.wa));
+        arm.push(format!("{} <= {coef_expr};", un.b));
+        if let Some((s1, _)) = &un.sh {
+            let k = un
+                .shifts
+                .binary_search(&op.shift)
+                .expect("a shift of the unit");
+            arm.push(format!("{s1} <= to_unsigned({k}, {});", un.wsh));
+        }
+        arm.push(format!("{} <= '{}';", un.f1, if op.first { 1 } else { 0 }));
+        arm.push(format!("{} <= '1';", un.v1));
+    }
+    let mut zero = Vec::new();
+    for w in &sched.writes {
+        let sum = &d.sums[w.sum as usize];
+        let Some(u) = w.unit else {
+            let (stem, _, next) = target_names(d, sum.target);
+            zero.push(if next == stem { stem } else { next });
+            continue;
+        };
+        let un = &units[u as usize];
+        let n = acc_decl(d, sum, &mut names, &mut consts)?;
+        let qv = quantizer(d, sum, &n, &mut names, &mut consts)?;
+        vars.push(SignalView {
+            name: n.acc.clone(),
+            vtype: format!("signed({} - 1 downto 0)", n.wacc),
+            comment: format!(
+                "exact sum, LSB 2^-{}: the low bits of {}'s accumulator",
+                sum.acc_frac, un.acc
+            ),
+        });
+        vars.push(qv.q_decl);
+        let arm = &mut arms[w.cycle as usize];
+        for c in sum_comments(d, sum, &n.stem) {
+            arm.push(format!("-- {c}"));
+        }
+        arm.push(format!(
+            "-- written from unit {u}'s accumulator (last op 3 cycles ago)"
+        ));
+        arm.push(format!("{} := {}({} - 1 downto 0);", n.acc, un.acc, n.wacc));
+        push_stmt(
+            arm,
+            "",
+            &format!("{} := {};", qv.q_assign.lhs, qv.q_assign.rhs),
+        );
+        push_stmt(
+            arm,
+            "",
+            &format!(
+                "{} <= {};{}",
+                qv.out_assign.lhs, qv.out_assign.rhs, qv.out_assign.post
+            ),
+        );
+    }
+    if !zero.is_empty() {
+        summary.push(format!(
+            "constant zero (no nonzero term, never written, reset value): {}",
+            zero.join(", ")
+        ));
+    }
+    let cycles = arms
+        .into_iter()
+        .enumerate()
+        .filter(|(_, l)| !l.is_empty())
+        .map(|(c, lines)| CycleView {
+            step: c as u32,
+            lines,
+        })
+        .collect();
+    Ok(FoldedView {
+        header: header.lines(),
+        name: d.name.clone(),
+        inputs,
+        outputs,
+        summary,
+        consts,
+        signals,
+        vars,
+        reset,
+        pipeline,
+        defaults,
+        cycles,
+        commit,
+        latch,
+        latency: d.latency,
+        clocks: sched.cycles,
+        n_units: sched.units.len(),
     })
 }
 
@@ -644,12 +1280,14 @@ fn tb_view(d: &Design, header: &Header) -> TbView {
             let w = p.format.word;
             let wide = !fits_integer(p.format);
             let var = format!("v_{name}");
+            let row = format!("r_{name}");
             let assign = match (wide, p.format.signed) {
-                (false, true) => format!("{name} <= to_signed(iv, {w});"),
-                (false, false) => format!("{name} <= to_unsigned(iv, {w});"),
-                (true, true) => format!("{name} <= {var}({} downto 0);", w - 1),
-                (true, false) => format!("{name} <= unsigned({var}({} downto 0));", w - 1),
+                (false, true) => format!("{row} := to_signed(iv, {w});"),
+                (false, false) => format!("{row} := to_unsigned(iv, {w});"),
+                (true, true) => format!("{row} := {var}({} downto 0);", w - 1),
+                (true, false) => format!("{row} := unsigned({var}({} downto 0));", w - 1),
             };
+            let garble = format!("{name} <= {}(rand_bits({w}));", vtype(p.format));
             TbInView {
                 vtype: format!("{}({} downto 0)", vtype(p.format), w - 1),
                 comma: i > 0,
@@ -657,6 +1295,7 @@ fn tb_view(d: &Design, header: &Header) -> TbView {
                 var_type: format!("signed({w} downto 0)"),
                 var,
                 assign,
+                garble,
                 name,
             }
         })
@@ -703,6 +1342,8 @@ fn tb_view(d: &Design, header: &Header) -> TbView {
         inputs,
         outputs,
         any_wide,
+        folded: d.schedule.is_some(),
+        latency: d.latency,
     }
 }
 
