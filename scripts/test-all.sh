@@ -24,6 +24,22 @@ if [ ${#need_apt[@]} -gt 0 ]; then
   fi
 fi
 
+# clang's sanitizer runtime is a separate Debian package (libclang-rt-<major>-dev).
+probe=$(mktemp -d)
+if command -v clang >/dev/null 2>&1 &&
+   ! echo 'int main(void) { return 0; }' | clang -x c -fsanitize=address,undefined -o "$probe/a" - 2>/dev/null; then
+  rt="libclang-rt-$(clang -dumpversion | cut -d. -f1)-dev"
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+    echo "== installing $rt (clang's sanitizer runtime)"
+    apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "$rt" >/dev/null
+  else
+    echo "error: clang cannot link -fsanitize=address; install it with: sudo apt-get install -y $rt" >&2
+    exit 2
+  fi
+fi
+rm -rf "$probe"
+
 echo "== cargo fmt --check"
 cargo fmt --all -- --check
 echo "== cargo clippy -D warnings"

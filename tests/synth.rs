@@ -157,3 +157,58 @@ fn synth_without_the_tools_names_the_debian_package() {
     );
     assert!(!out.join("hdl/synth_lp1.sdc").exists(), "nothing written");
 }
+
+/// Issue 7's acceptance: the 3rd-order Kalman filter and the H2 fusion filter, designed
+/// for a 100 MHz clock on iCE40 (`auto` folds them), fit an iCE40 UP5K (at most 8
+/// SB_MAC16, under its 5280 LUTs) and meet their sample rates at the fmax nextpnr reports.
+fn fits_the_up5k(name: &str) {
+    let dir = tempdir();
+    let out = dir.path().join(name);
+    let spec = root().join("examples").join(format!("{name}.toml"));
+    let o = qforge(&[
+        "design",
+        spec.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+        "--clock-hz",
+        "100e6",
+        "--device",
+        "ice40",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = qforge(&["synth", out.to_str().unwrap(), "--device", "ice40"]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{name}: {stdout}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let r: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(r["architecture"], "folded");
+    let ice = &r["synthesis"]["ice40"];
+    let macs = num(ice, "sb_mac16");
+    assert!((1.0..=8.0).contains(&macs), "{name}: {ice}");
+    assert!(num(ice, "luts") < 5280.0, "{name}: {ice}");
+    let d: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("design.json")).unwrap()).unwrap();
+    let rate = num(&d, "sample_rate_hz");
+    let max_rate = num(ice, "max_sample_rate_hz");
+    assert!(max_rate >= rate, "{name}: {max_rate} < {rate}: {ice}");
+    assert_eq!(ice["meets_sample_rate"], true);
+    // The schedule was sized for a clock the part reaches.
+    let sched_clock = num(&r["architecture_choice"], "schedule_clock_hz");
+    assert!(num(ice, "fmax_mhz") * 1e6 >= sched_clock, "{name}: {ice}");
+}
+
+#[test]
+fn kalman_act3_fits_an_ice40_up5k() {
+    fits_the_up5k("kalman_act3");
+}
+
+#[test]
+fn h2_fusion_k1k2_fits_an_ice40_up5k() {
+    fits_the_up5k("h2_fusion_k1k2");
+}
