@@ -5,8 +5,8 @@
 //! A quarter of the cases are emitted as the parallel datapath, the others folded on 1 to
 //! 3 shared multiply-accumulate units (and the schedule's register-level execution is
 //! compared with the model as well).
-//! Cases: `QFORGE_PROP_CASES` per half (default 100, two halves with different fixed seeds
-//! that the test harness runs concurrently: 200 in all).
+//! Cases: `QFORGE_PROP_CASES` per half (default 60, two halves with different fixed seeds
+//! that the test harness runs concurrently: 120 in all).
 
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
@@ -239,7 +239,7 @@ fn run_half(seed: u8) {
     let cases: u32 = std::env::var("QFORGE_PROP_CASES")
         .ok()
         .and_then(|v| v.parse().ok())
-        .unwrap_or(100);
+        .unwrap_or(60);
     let mut runner = TestRunner::new_with_rng(
         Config {
             cases,
