@@ -85,6 +85,11 @@ pub fn tool(name: &str, debian_package: &str) -> Result<PathBuf> {
     })
 }
 
+/// `path` made absolute against the current directory (for tools that run elsewhere).
+pub fn absolute(path: &Path) -> Result<PathBuf> {
+    std::path::absolute(path).map_err(|e| Error::io(path, e))
+}
+
 /// Runs a command in `dir`, returning stdout, or an error carrying its output.
 pub fn run(cmd: &mut Command, what: &str) -> Result<String> {
     let out = cmd.output().map_err(|e| Error::Tool {

@@ -24,8 +24,10 @@ pub struct SynthStats {
     pub multipliers: u64,
 }
 
-/// The module and test bench of a design folder.
+/// The module and test bench of a design folder, as absolute paths (the tools run in a
+/// temporary directory, where a relative `dir` would name nothing).
 fn sources(dir: &Path, design: &Design) -> Result<(PathBuf, PathBuf)> {
+    let dir = &super::absolute(dir)?;
     let m = dir.join("hdl").join(format!("{}.v", design.name));
     let t = dir.join("hdl").join(format!("tb_{}.v", design.name));
     for p in [&m, &t] {

@@ -61,7 +61,8 @@ pub fn run_jobs(
             .collect()
     };
     let name = &design.name;
-    let hdl = dir.join("hdl");
+    // GHDL runs in the temporary directory: the sources by absolute path.
+    let hdl = super::absolute(dir)?.join("hdl");
     let sources = [
         hdl.join(format!("{name}.vhd")),
         hdl.join(format!("tb_{name}.vhd")),
