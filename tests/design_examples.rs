@@ -31,26 +31,21 @@ fn every_example_designs_and_meets_its_budget() {
         "{:<22} {:>11} {:>11} {:>11} {:>7} {:>9} {:>9}  realization",
         "example", "budget", "predicted", "measured", "dB", "DSP opt", "DSP unif"
     );
+    // Design the ten in two threads (the cache keeps them for the later tiers), then check.
+    let queue = std::sync::Mutex::new(names.clone());
+    std::thread::scope(|s| {
+        for _ in 0..2 {
+            s.spawn(|| {
+                while let Some(name) = queue.lock().unwrap().pop() {
+                    cached_design(&example_spec(&name), &[]);
+                }
+            });
+        }
+    });
     for name in &names {
-        let spec = root().join("examples").join(format!("{name}.toml"));
-        let out = dir.path().join(name);
-        let o = qforge(&[
-            "design",
-            spec.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--quiet",
-        ]);
-        assert!(
-            o.status.success(),
-            "{name}: exit {:?}\n{}\n{}",
-            o.status.code(),
-            String::from_utf8_lossy(&o.stdout),
-            String::from_utf8_lossy(&o.stderr)
-        );
-        let r: Value =
-            serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap())
-                .unwrap();
+        let d = design_example(name, &[]);
+        let out = &d.dir;
+        let r = d.report();
         let meta: Value = serde_json::from_str(
             &std::fs::read_to_string(shared_examples().join("ref").join(name).join("meta.json"))
                 .unwrap(),
@@ -227,23 +222,8 @@ fn impossible_budget_exits_2_and_leaves_no_folder() {
 
 #[test]
 fn bench_reports_samples_per_second() {
-    let dir = tempdir();
-    let out = dir.path().join("d");
-    let o = qforge(&[
-        "design",
-        root().join("examples/kalman_act3.toml").to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-    ]);
-    assert!(o.status.success());
-    let o = qforge(&[
-        "bench",
-        out.to_str().unwrap(),
-        "--samples",
-        "20000",
-        "--json",
-    ]);
+    let d = design_example("kalman_act3", &[]);
+    let o = qforge(&["bench", d.arg(), "--samples", "20000", "--json"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(v["samples_per_second"].as_f64().unwrap() > 0.0);
@@ -252,18 +232,7 @@ fn bench_reports_samples_per_second() {
 
 #[test]
 fn twenty_state_filter_designs() {
-    let dir = tempdir();
-    let out = dir.path().join("bank20");
-    let o = qforge(&[
-        "design",
-        root().join("tests/data/bank20.toml").to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let r: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let r = design(&root().join("tests/data/bank20.toml"), &[]).report();
     assert_eq!(r["states"].as_array().unwrap().len(), 20);
     assert!(f(&r["error"]["measured_rms"][0]) <= 1e-4);
     assert_eq!(r["saturation_events"], 0);
@@ -278,23 +247,13 @@ fn saturating_design_counts_saturations_and_meets_its_rms_budget() {
         .replace("overflow = \"never\"", "overflow = \"saturate\"");
     let spec = dir.path().join("sat.toml");
     std::fs::write(&spec, text).unwrap();
-    let out = dir.path().join("sat");
-    let o = qforge(&[
-        "design",
-        spec.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let r: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let d = design(&spec, &[]);
+    let r = d.report();
     assert_eq!(r["verified"], true);
     assert!(f(&r["error"]["measured_rms"][0]) <= 1.2e-4);
     // L2 scaling: the worst-case inputs do saturate, and the report counts it.
     assert!(r["saturation_events"].as_u64().unwrap() > 0);
-    let design = std::fs::read_to_string(out.join("design.json")).unwrap();
-    assert!(design.contains("\"saturate\""));
+    assert!(d.read("design.json").contains("\"saturate\""));
     // A guaranteed maximum and saturation do not go together.
     let bad = std::fs::read_to_string(&spec)
         .unwrap()

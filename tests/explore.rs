@@ -47,30 +47,8 @@ fn key(r: &std::collections::HashMap<String, String>) -> (u64, u64, u64) {
 /// own further examples (fusion designs, a 66-state FIR) are designed in their own tests;
 /// sweeping them here would only lengthen CI.
 fn examples() -> Vec<String> {
-    let v: Vec<String> = [
-        "compensator_g4",
-        "complementary_1k",
-        "h2_fusion_dyn",
-        "h2_fusion_k1k2",
-        "kalman_act3",
-        "kalman_act3_kalmd",
-        "kalman_fusion_gmr_sg",
-        "sensor_gmr8",
-        "sensor_sg8",
-        "stm32_kalman6",
-    ]
-    .map(String::from)
-    .to_vec();
-    for name in &v {
-        assert!(
-            root()
-                .join("examples")
-                .join(format!("{name}.toml"))
-                .is_file(),
-            "examples/{name}.toml missing"
-        );
-    }
-    v
+    assert_eq!(example_names(), SHARED.to_vec());
+    SHARED.map(String::from).to_vec()
 }
 
 #[test]

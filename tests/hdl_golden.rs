@@ -1,59 +1,82 @@
-//! `hdl/<example>/` holds the generated Verilog, VHDL and C of every shared example,
-//! committed so that review sees what a change did to the hardware. This test regenerates
-//! them and fails on any difference. To accept a change: `QFORGE_BLESS=1 cargo test --test
-//! hdl_golden`, then review `git diff hdl/`.
+//! `hdl/<example>/` holds the generated Verilog, VHDL and C of every shared example as the
+//! README ships it: the parallel datapath of `qforge design examples/<example>.toml` in
+//! `hdl/<example>/`, and the folded one of `qforge design examples/<example>.toml
+//! --clock-hz 100e6 --device ice40` in `hdl/<example>/folded/`, committed so that review sees
+//! what a change did to the hardware. This test takes the folders `qforge design` writes
+//! (through the design cache of `tests/common`, as the other tiers do) and fails on any
+//! difference. To accept a change: `QFORGE_BLESS=1 cargo test --test hdl_golden`, then
+//! review `git diff hdl/`.
 
 mod common;
 use common::*;
+use std::path::Path;
 
-fn regenerate(name: &str) -> Vec<(String, String)> {
-    let spec_path = root().join("examples").join(format!("{name}.toml"));
-    let (spec, reference) = qforge_gen::load_reference(&spec_path).unwrap();
-    let outcome = qforge_gen::flow::design(&spec, &reference, &mut |_, _, _| {}).unwrap();
-    let command = format!("qforge design examples/{name}.toml --out out/{name}");
-    let files = qforge_gen::emit::emit_all(&outcome.solution.design, &command).unwrap();
-    // The synthesizable sources and the C library; test benches and harnesses are not kept.
-    files
-        .into_iter()
-        .filter_map(|f| {
-            let file = f.path.file_name()?.to_str()?.to_string();
-            let keep = [
-                format!("{name}.v"),
-                format!("{name}.vhd"),
-                format!("{name}.c"),
-                format!("{name}.h"),
-            ];
-            keep.contains(&file).then_some((file, f.contents))
-        })
-        .collect()
+/// The synthesizable sources and the C library of a design folder (test benches and
+/// harnesses are not kept): (file name, contents).
+fn kept_files(name: &str, folder: &Path) -> Vec<(String, String)> {
+    [
+        format!("hdl/{name}.v"),
+        format!("hdl/{name}.vhd"),
+        format!("c/{name}.c"),
+        format!("c/{name}.h"),
+    ]
+    .into_iter()
+    .map(|rel| {
+        let p = folder.join(&rel);
+        let text = std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+        (rel.rsplit('/').next().unwrap().to_string(), text)
+    })
+    .collect()
 }
 
-#[test]
-fn committed_hdl_matches_the_generator() {
+/// Compares (or, blessing, writes) the kept files of `qforge design <example> <flags>`
+/// with `hdl/<example>/<sub>`; returns the stale paths.
+fn check(name: &str, flags: &[&str], sub: &str) -> Vec<String> {
     let bless = std::env::var_os("QFORGE_BLESS").is_some();
+    let folder = cached_design(&example_spec(name), flags);
+    let dir = root().join("hdl").join(name).join(sub);
     let mut stale = Vec::new();
-    for name in example_names() {
-        let files = regenerate(&name);
-        assert_eq!(
-            files.len(),
-            4,
-            "{name}: expected .v, .vhd, .c, .h, got {:?}",
-            files.iter().map(|f| &f.0).collect::<Vec<_>>()
-        );
-        let dir = root().join("hdl").join(&name);
-        for (file, contents) in files {
-            let path = dir.join(&file);
-            if bless {
-                std::fs::create_dir_all(&dir).unwrap();
-                std::fs::write(&path, &contents).unwrap();
-            } else if std::fs::read_to_string(&path).ok().as_deref() != Some(contents.as_str()) {
-                stale.push(path.display().to_string());
-            }
+    for (file, contents) in kept_files(name, &folder) {
+        let path = dir.join(&file);
+        if bless {
+            std::fs::create_dir_all(&dir).unwrap();
+            std::fs::write(&path, &contents).unwrap();
+        } else if std::fs::read_to_string(&path).ok().as_deref() != Some(contents.as_str()) {
+            stale.push(path.display().to_string());
         }
     }
+    stale
+}
+
+fn assert_fresh(stale: Vec<String>) {
     assert!(
         stale.is_empty(),
         "generated code differs from the committed copy (review, then bless with QFORGE_BLESS=1 cargo test --test hdl_golden):\n  {}",
         stale.join("\n  ")
     );
+}
+
+#[test]
+fn committed_hdl_matches_the_generator() {
+    assert_eq!(example_names(), SHARED.to_vec());
+    assert_fresh(SHARED.iter().flat_map(|n| check(n, &[], "")).collect());
+}
+
+#[test]
+fn committed_folded_hdl_matches_the_generator() {
+    let stale: Vec<String> = SHARED
+        .iter()
+        .flat_map(|n| check(n, &FOLDED, "folded"))
+        .collect();
+    assert_fresh(stale);
+    // The folded files are the folded architecture (a ready port), not a copy of the
+    // parallel ones.
+    for n in SHARED {
+        let v = std::fs::read_to_string(root().join(format!("hdl/{n}/folded/{n}.v"))).unwrap();
+        assert!(v.contains("output wire ready"), "hdl/{n}/folded/{n}.v");
+        assert!(
+            v.contains("--clock-hz 1e8 --device ice40"),
+            "hdl/{n}/folded/{n}.v"
+        );
+    }
 }

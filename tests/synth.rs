@@ -3,17 +3,6 @@
 mod common;
 use common::*;
 use serde_json::Value;
-use std::path::Path;
-
-fn design(spec: &str, out: &Path) {
-    let o = qforge(&["design", spec, "--out", out.to_str().unwrap(), "--quiet"]);
-    assert!(
-        o.status.success(),
-        "qforge design {spec}: {}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
-}
 
 fn num(v: &Value, key: &str) -> f64 {
     v.get(key)
@@ -23,9 +12,8 @@ fn num(v: &Value, key: &str) -> f64 {
 
 #[test]
 fn synth_reports_cells_and_fmax_of_a_small_design() {
-    let dir = tempdir();
-    let out = dir.path().join("lp1");
-    design("tests/data/synth_lp1.toml", &out);
+    let d = design(&root().join("tests/data/synth_lp1.toml"), &[]);
+    let out = &d.dir;
     let report_path = out.join("report.json");
     let before: Value =
         serde_json::from_str(&std::fs::read_to_string(&report_path).unwrap()).unwrap();
@@ -141,8 +129,8 @@ fn synth_without_a_design_folder_is_a_usage_error() {
 #[test]
 fn synth_without_the_tools_names_the_debian_package() {
     let dir = tempdir();
-    let out = dir.path().join("lp1");
-    design("tests/data/synth_lp1.toml", &out);
+    let d = design(&root().join("tests/data/synth_lp1.toml"), &[]);
+    let out = &d.dir;
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_qforge"))
         .args(["synth", out.to_str().unwrap()])
         .current_dir(root())
@@ -162,21 +150,8 @@ fn synth_without_the_tools_names_the_debian_package() {
 /// for a 100 MHz clock on iCE40 (`auto` folds them), fit an iCE40 UP5K (at most 8
 /// SB_MAC16, under its 5280 LUTs) and meet their sample rates at the fmax nextpnr reports.
 fn fits_the_up5k(name: &str) {
-    let dir = tempdir();
-    let out = dir.path().join(name);
-    let spec = root().join("examples").join(format!("{name}.toml"));
-    let o = qforge(&[
-        "design",
-        spec.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-        "--clock-hz",
-        "100e6",
-        "--device",
-        "ice40",
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let d = design_example(name, &FOLDED);
+    let out = &d.dir;
     let o = qforge(&["synth", out.to_str().unwrap(), "--device", "ice40"]);
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert_eq!(

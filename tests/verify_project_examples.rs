@@ -1,71 +1,23 @@
 //! `qforge design` then `qforge verify` on the project's own examples, the spec types that
 //! qforge designs from models (`h2_fusion`, `hinf_fusion`, `complementary`, the Kalman
 //! variants, `inverse`), with the real tools: every backend must match the bit-true model on
-//! every sample. The shared examples are in `tests/verify_examples.rs`; this file is separate
-//! so the two lists can change independently.
+//! every sample of every vector. The shared examples are in `tests/verify_examples.rs`; this
+//! file is separate so the two lists can change independently.
 //!
 //! Left out: `complementary_fir` (66 states: its co-simulation alone would take a large part
-//! of the CI time; it designs and meets its budget in `gen/tests/fusion_misc.rs`).
+//! of the CI time; it designs and meets its budget in `gen/tests/fusion_misc.rs`, and
+//! `scripts/soak.sh` co-simulates it).
 
 mod common;
 use common::*;
 
-/// Project examples deliberately not co-simulated (see the module documentation).
+/// Project examples deliberately not co-simulated here (see the module documentation).
 const NOT_VERIFIED: [&str; 1] = ["complementary_fir"];
 
 fn design_and_verify_project(name: &str) {
-    let dir = tempdir();
-    let out = dir.path().join(name);
-    let spec = root().join("examples").join(format!("{name}.toml"));
-    let t = std::time::Instant::now();
-    let o = qforge(&[
-        "design",
-        spec.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-    ]);
-    assert!(
-        o.status.success(),
-        "{name}: design failed: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    let designed = t.elapsed().as_secs_f64();
-    let o = qforge(&["verify", out.to_str().unwrap()]);
-    let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(
-        o.status.success(),
-        "{name}: verify exit {:?}\n{stdout}\n{}",
-        o.status.code(),
-        String::from_utf8_lossy(&o.stderr)
-    );
-    for backend in ["icarus", "verilator", "ghdl", "gcc", "gcc-asan-ubsan"] {
-        assert!(
-            stdout
-                .lines()
-                .any(|l| l.starts_with("PASS") && l.contains(backend)),
-            "{name}: no passing {backend} run:\n{stdout}"
-        );
-    }
-    assert!(
-        !stdout.lines().any(|l| l.starts_with("FAIL")),
-        "{name}:\n{stdout}"
-    );
-    assert!(
-        stdout.contains("/gaps"),
-        "{name}: en pulsed with gaps was not exercised"
-    );
-    let r: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let d = design_example(name, &[]);
+    let r = assert_verify_passes(&d);
     assert_eq!(r["verified"], true, "{name}: {}", r["violations"]);
-    assert!(
-        r["synthesis"]["generic"]["cells"].as_u64().unwrap() > 0,
-        "{name}: synthesis figures missing"
-    );
-    eprintln!(
-        "{name}: design {designed:.1} s, design + verify {:.1} s",
-        t.elapsed().as_secs_f64()
-    );
 }
 
 /// One test per example, and `VERIFIED`: the project examples co-simulated here.
@@ -84,6 +36,13 @@ examples!(
     kalman_colored,
     kalman_weighted_gmr_sg
 );
+
+/// The soak (`scripts/soak.sh`): the 66-state complementary FIR, every backend.
+#[test]
+#[ignore = "soak: 66 states, minutes of co-simulation; scripts/soak.sh runs it"]
+fn complementary_fir() {
+    design_and_verify_project("complementary_fir");
+}
 
 #[test]
 fn every_project_example_is_verified_or_excluded() {
