@@ -5,8 +5,9 @@
 //! A quarter of the cases are emitted as the parallel datapath, the others folded on 1 to
 //! 3 shared multiply-accumulate units (and the schedule's register-level execution is
 //! compared with the model as well).
-//! Cases: `QFORGE_PROP_CASES` per half (default 60, two halves with different fixed seeds
-//! that the test harness runs concurrently: 120 in all).
+//! Cases: `QFORGE_PROP_CASES` per half (default 20 in CI, two halves with different fixed
+//! seeds that the test harness runs concurrently: 40 in all). `scripts/soak.sh` runs 250
+//! per half (500); the counts and times are in README ("Tests and CI").
 
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
@@ -235,11 +236,15 @@ fn run_case(c: &Case) -> Result<(), TestCaseError> {
     Ok(())
 }
 
+/// Cases per half in CI (each case: an optimized design, Icarus, GHDL, gcc and clang plain
+/// and sanitized, a few seconds of CPU); the soak sets `QFORGE_PROP_CASES`.
+const CI_CASES: u32 = 20;
+
 fn run_half(seed: u8) {
     let cases: u32 = std::env::var("QFORGE_PROP_CASES")
         .ok()
         .and_then(|v| v.parse().ok())
-        .unwrap_or(60);
+        .unwrap_or(CI_CASES);
     let mut runner = TestRunner::new_with_rng(
         Config {
             cases,

@@ -1,0 +1,59 @@
+#!/usr/bin/env bash
+# qforge soak: the co-simulation runs too long for CI (scripts/test-all.sh), with their counts.
+# Run it before a release or after a change to a backend, a test bench or the arithmetic:
+#
+#   bash scripts/soak.sh                 # random, fir and parallel
+#   bash scripts/soak.sh random          # one step (random, fir, parallel or backends)
+#
+# 1. random:   tests/random_filters_cosim.rs with QFORGE_PROP_CASES=${QFORGE_PROP_CASES:-250}
+#              cases per half (2 halves, 2 fixed seeds: 500 random filters; CI runs the
+#              first 20 of each half, 40).
+# 2. fir:      the 66-state complementary_fir project example through qforge verify
+#              (every backend, every vector; CI leaves it out).
+# 3. parallel: the parallel designs of the ten shared examples (hdl/<example>/) through
+#              qforge verify, every backend (CI verifies their folded designs).
+# 4. backends: (only when named) the per-backend example tests of gen/tests, the parallel
+#              designs again, one backend at a time, with per-backend timing.
+#
+# Same tools and environment as scripts/test-all.sh (run that once first: it installs them).
+# The measured times are in README ("Tests and CI"). Exit 0 when every step passed.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+what=${1:-all}
+clk_tck=$(getconf CLK_TCK)
+children_cpu() { awk -v t="$clk_tck" '{ printf "%.1f", ($16 + $17) / t }' "/proc/$$/stat"; }
+report=()
+step() { # step NAME COMMAND...
+  local name=$1 w0 c0
+  shift
+  echo "== soak $name: $*"
+  w0=$(date +%s)
+  c0=$(children_cpu)
+  "$@"
+  report+=("$(printf '%-10s wall %6d s  CPU %8.1f s' "$name" $(($(date +%s) - w0)) \
+    "$(awk -v a="$(children_cpu)" -v b="$c0" 'BEGIN { print a - b }')")")
+}
+
+# Verilator's runtime library is the same for every design: ccache compiles it once.
+if command -v ccache >/dev/null 2>&1; then
+  export OBJCACHE=ccache CCACHE_DIR=${CCACHE_DIR:-$PWD/target/ccache}
+fi
+want() { [ "$what" = "$1" ] || { [ "$what" = all ] && [ "$1" != backends ]; }; }
+cargo test --workspace --locked --no-run
+if want random; then
+  QFORGE_PROP_CASES=${QFORGE_PROP_CASES:-250} \
+    step random cargo test --locked --test random_filters_cosim
+fi
+if want fir; then
+  step fir cargo test --locked --test verify_project_examples -- --ignored complementary_fir
+fi
+if want parallel; then
+  step parallel cargo test --locked --test verify_examples -- --ignored parallel::
+fi
+if want backends; then
+  step backends cargo test -p qforge-gen --locked --test backend_c --test backend_verilog \
+    --test backend_vhdl -- --ignored
+fi
+echo
+printf '%s\n' "${report[@]}"
