@@ -118,6 +118,7 @@ tier() { # tier NAME COMMAND...: runs COMMAND, output to the terminal and to the
   c1=$(children_cpu)
   record "$name" "$(minus "$w1" "$w0")" "$(minus "$c1" "$c0")" \
     "$([ "$rc" = 0 ] && echo ok || echo "FAILED (exit $rc)")"
+  echo "== $name: ${states[-1]}, wall ${walls[-1]} s, CPU ${cpus[-1]} s"
   return "$rc"
 }
 
