@@ -141,7 +141,9 @@ for p in json.load(sys.stdin)["packages"]:
   fi
   while read -r pkg test; do
     [ -n "$pkg" ] || continue
-    tier "$test" cargo test -p "$pkg" --locked --test "$test"
+    # --workspace, not -p: the features of the dependencies stay those of the build tier
+    # (with -p, cargo resolves them for that package alone and rebuilds them).
+    tier "$test" cargo test --workspace --locked --test "$test"
   done <<<"$integration"
 fi
 
