@@ -27,7 +27,7 @@
 use crate::datapath::FloatDatapath;
 use crate::error::{Diagnostic, Error, Result};
 use crate::linalg;
-use crate::lti::{StateSpace, IMPULSE_BLOCK, IMPULSE_MAX_LEN, IMPULSE_REL_TOL};
+use crate::lti::{StateSpace, SumsNeeded, IMPULSE_TAIL_REL};
 use crate::spec::{Budget, OutputSpec, OverflowPolicy, PortSpec, Spec, Target};
 use nalgebra::{Complex, DMatrix};
 use qforge_model::{Format, Operand, Rounding};
@@ -284,42 +284,14 @@ pub fn word_for(bound: f64, frac: i32) -> Option<u32> {
     signed_bits_for(bound * 2f64.powi(frac))
 }
 
-/// Impulse-response sums of every path: `(sum h^2, sum |h|, converged)`, truncated as
-/// [`StateSpace::l1_norm`] does (blocks until a block is below `1e-15` of the peak).
+/// Impulse-response sums of every path: `(sum h^2, sum |h|, converged)`, each the sum plus
+/// its rigorous tail bound ([`StateSpace::impulse_sums`], no sample cap); `converged` is
+/// false (and the sums `D` only) when the response does not decay.
 pub fn impulse_sums(s: &StateSpace) -> (DMatrix<f64>, DMatrix<f64>, bool) {
-    let (p, m) = (s.n_outputs(), s.n_inputs());
-    let mut h2 = s.d.map(|v| v * v);
-    let mut l1 = s.d.abs();
-    let mut peak = s.d.abs();
-    let mut done = DMatrix::from_element(p, m, false);
-    let mut x = s.b.clone();
-    let mut len = 1;
-    let mut converged = p * m == 0 || s.n_states() == 0;
-    while !converged && len < IMPULSE_MAX_LEN {
-        let mut block_max = DMatrix::<f64>::zeros(p, m);
-        for _ in 0..IMPULSE_BLOCK {
-            let h = &s.c * &x;
-            for (k, v) in h.iter().enumerate() {
-                let a = v.abs();
-                l1[k] += a;
-                h2[k] += a * a;
-                block_max[k] = block_max[k].max(a);
-                peak[k] = peak[k].max(a);
-            }
-            x = &s.a * x;
-        }
-        len += IMPULSE_BLOCK;
-        if !block_max.iter().all(|v| v.is_finite()) {
-            break;
-        }
-        for k in 0..p * m {
-            if block_max[k] < IMPULSE_REL_TOL * peak[k] || peak[k] == 0.0 {
-                done[k] = true;
-            }
-        }
-        converged = done.iter().all(|&d| d);
+    match s.impulse_sums(SumsNeeded::L1, IMPULSE_TAIL_REL) {
+        Ok(r) => (r.energy(), r.l1(), true),
+        Err(_) => (s.d.map(|v| v * v), s.d.abs(), false),
     }
-    (h2, l1, converged)
 }
 
 /// Maps a linear-algebra failure to an impossible-design error.
@@ -451,7 +423,7 @@ pub fn analyze(dp: &FloatDatapath, req: &Requirements, q: &[QSum]) -> Result<Ana
         return Err(Error::Impossible {
             constraint: "overflow scaling".into(),
             needed: format!(
-                "the impulse responses did not decay within {IMPULSE_MAX_LEN} samples (pole radius {qr}); no rigorous L1 bound"
+                "the impulse responses do not decay (pole radius {qr}): no rigorous L1 bound"
             ),
         });
     }
@@ -674,7 +646,7 @@ impl StructureGains {
             return Err(Error::Impossible {
                 constraint: "overflow scaling".into(),
                 needed: format!(
-                    "impulse responses do not decay within {IMPULSE_MAX_LEN} samples (pole radius {float_radius})"
+                    "impulse responses do not decay (pole radius {float_radius}): no rigorous L1 bound"
                 ),
             });
         }

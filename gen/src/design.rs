@@ -1,15 +1,30 @@
-//! The float reference design: every spec as a discrete state-space `(A, B, C, D)`.
+//! The float reference design: every spec as a discrete state-space `(A, B, C, D)` in a
+//! well-conditioned form, with what is known of its structure.
 //!
 //! [`float_reference`] turns a validated [`Spec`] into the discrete float filter that every
-//! fixed-point design is measured against: continuous descriptions are discretized (exact
-//! ZOH by the matrix exponential, or Tustin with optional prewarp, as scipy's
-//! `cont2discrete` / MATLAB's `c2d`), rational descriptions are realized in controllable
-//! canonical form, and Kalman specs are solved (DARE) and converted to the schema's
-//! estimator form.
+//! fixed-point design is measured against (docs/FLOAT_REFERENCE.md says what it is):
+//!
+//! - `transfer_function` and `zpk` are never multiplied out into a companion form: the roots
+//!   of a tf's polynomials are found in double-double ([`crate::roots`]), a zpk's are used as
+//!   given, and the filter is the cascade of its real first/second-order sections, each in a
+//!   normal form ([`crate::sections`]). Tustin maps every root exactly; ZOH discretizes the
+//!   continuous cascade by the balanced matrix exponential, with the discrete poles known
+//!   exactly as `e^{p T}`.
+//! - `sos` is the cascade of its sections as given (each in the same normal form); `fir`
+//!   (and a tf or zpk whose poles are all at the origin) the delay line of its taps, its
+//!   poles exactly zero.
+//! - `state_space` keeps its coordinates (discretized by ZOH, the balanced matrix
+//!   exponential, or Tustin as scipy's `cont2discrete`); Kalman specs are solved (DARE) and
+//!   converted to the schema's estimator form.
+//!
+//! [`ReferenceStructure`] keeps the poles, zeros, sections and FIR taps that the spec gives
+//! exactly, so that inspection and every realization start from them instead of from
+//! eigenvalues of a matrix. [`cross_check`] computes the reference a second, independent way.
 
 use crate::error::Result;
 use crate::linalg::{self, LinalgError};
 use crate::lti::StateSpace;
+use crate::sections::{self, RootSection, Zpk};
 use crate::spec::{Complex, Discretization, FilterKind, KalmanSpec, NoiseConvention, Spec, Time};
 use nalgebra::DMatrix;
 
@@ -20,6 +35,42 @@ pub struct FloatReference {
     pub ss: StateSpace,
     /// The Kalman design behind `ss`, for `type = "kalman"`.
     pub kalman: Option<KalmanSolution>,
+    /// What is known exactly of the discrete filter (poles, zeros, sections, taps).
+    pub structure: ReferenceStructure,
+}
+
+/// What the spec gives exactly about its discrete filter, beyond the state space.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ReferenceStructure {
+    /// How `ss` was built (one line, for `inspect` and the report).
+    pub form: String,
+    /// The discrete poles when they are known without an eigenvalue computation (roots of
+    /// the spec, `e^{p T}` of the continuous ones, zeros of an FIR), repeated by multiplicity.
+    pub poles: Option<Vec<Complex>>,
+    /// The discrete zeros, poles and gain when known (SISO tf, zpk, sos, Tustin of them).
+    pub zpk: Option<Zpk>,
+    /// The spec's sections, normalized to `a0 = 1` (`sos` specs).
+    pub sos: Option<Vec<[f64; 6]>>,
+    /// The taps of a structurally FIR filter (fir spec, or all poles exactly at the origin,
+    /// or a nilpotent-by-structure `A`).
+    pub fir_taps: Option<Vec<f64>>,
+    /// The continuous zpk and the sample period of a ZOH-discretized tf or zpk (for the
+    /// second reference of [`cross_check`]).
+    pub continuous_zoh: Option<(Zpk, f64)>,
+}
+
+impl ReferenceStructure {
+    fn form(form: impl Into<String>) -> ReferenceStructure {
+        ReferenceStructure {
+            form: form.into(),
+            ..Default::default()
+        }
+    }
+
+    /// Whether the filter is an FIR by structure.
+    pub fn is_fir(&self) -> bool {
+        self.fir_taps.is_some()
+    }
 }
 
 /// A solved steady-state Kalman estimator (schema v1 conventions).
@@ -54,7 +105,7 @@ pub struct KalmanSolution {
 /// (`filter.prewarp_hz`), an improper transfer function (`filter.num`), an unstable
 /// result (`filter`).
 pub fn float_reference(spec: &Spec) -> Result<FloatReference> {
-    let (ss, kalman) = match &spec.filter.kind {
+    let (ss, kalman, structure) = match &spec.filter.kind {
         FilterKind::StateSpace { a, b, c, d } => {
             let ss = StateSpace::new(a.clone(), b.clone(), c.clone(), d.clone()).map_err(|e| {
                 spec.error(
@@ -63,42 +114,60 @@ pub fn float_reference(spec: &Spec) -> Result<FloatReference> {
                     None,
                 )
             })?;
-            (discretize_spec(spec, ss)?, None)
+            let ss = discretize_spec(spec, ss)?;
+            let st = state_space_structure(&ss, "the spec's state space");
+            (ss, None, st)
         }
         FilterKind::TransferFunction { num, den } => {
-            let ss = tf_to_ss(num, den).map_err(|m| spec.error("filter.num", m, None))?;
-            (discretize_spec(spec, ss)?, None)
+            let zpk = Zpk::from_tf(num, den).map_err(|m| spec.error("filter.num", m, None))?;
+            let (ss, st) = rational_reference(spec, zpk, "filter.den", Some((num, den)))?;
+            (ss, None, st)
         }
         FilterKind::Zpk { zeros, poles, gain } => {
-            let (num, den) =
-                zpk_to_tf(zeros, poles, *gain).map_err(|m| spec.error("filter.zeros", m, None))?;
-            let ss = tf_to_ss(&num, &den).map_err(|m| spec.error("filter.zeros", m, None))?;
-            (discretize_spec(spec, ss)?, None)
+            let zpk = Zpk::new(zeros, poles, *gain).map_err(|m| spec.error("filter.zeros", m, None))?;
+            let (ss, st) = rational_reference(spec, zpk, "filter.poles", None)?;
+            (ss, None, st)
         }
         FilterKind::Sos { sections } => {
             require_discrete(spec, "sos")?;
-            (
-                sos_to_ss(sections).map_err(|m| spec.error("filter.sections", m, None))?,
-                None,
-            )
+            let (ss, st) = sos_reference(sections).map_err(|m| spec.error("filter.sections", m, None))?;
+            (ss, None, st)
         }
         FilterKind::Fir { taps } => {
             require_discrete(spec, "fir")?;
-            (fir_to_ss(taps), None)
+            (fir_to_ss(taps), None, fir_structure(taps))
         }
         FilterKind::Kalman(k) => {
             let (ss, sol) = kalman_design(spec, k)?;
-            (ss, Some(sol))
+            let st = state_space_structure(&ss, "the steady-state Kalman estimator");
+            (ss, Some(sol), st)
         }
-        FilterKind::Complementary(c) => (crate::complementary::design(spec, c)?, None),
-        FilterKind::KalmanExt(k) => crate::kalman_variants::design(spec, k)?,
-        FilterKind::Inverse(inv) => (crate::inverse::design(spec, inv)?, None),
-        FilterKind::Fusion(_) => (
-            discretize_spec(spec, crate::fusion::continuous_filter(spec)?)?,
-            None,
-        ),
+        FilterKind::Complementary(c) => {
+            let ss = crate::complementary::design(spec, c)?;
+            let st = state_space_structure(&ss, "the complementary filter pair");
+            (ss, None, st)
+        }
+        FilterKind::KalmanExt(k) => {
+            let (ss, sol) = crate::kalman_variants::design(spec, k)?;
+            let st = state_space_structure(&ss, "the Kalman variant's estimator");
+            (ss, sol, st)
+        }
+        FilterKind::Inverse(inv) => {
+            let ss = crate::inverse::design(spec, inv)?;
+            let st = state_space_structure(&ss, "the model-inversion compensator");
+            (ss, None, st)
+        }
+        FilterKind::Fusion(_) => {
+            let ss = discretize_spec(spec, crate::fusion::continuous_filter(spec)?)?;
+            let st = state_space_structure(&ss, "the fusion filter");
+            (ss, None, st)
+        }
     };
-    let radius = ss.max_pole_radius().map_err(|e| {
+    let radius = match &structure.poles {
+        Some(p) => Ok(p.iter().map(|z| z.norm()).fold(0.0, f64::max)),
+        None => ss.max_pole_radius(),
+    }
+    .map_err(|e| {
         spec.error(
             "filter",
             format!("the poles of the discrete filter cannot be computed: {e}"),
@@ -112,7 +181,258 @@ pub fn float_reference(spec: &Spec) -> Result<FloatReference> {
             Some("qforge implements stable filters only; check the filter coefficients, the sample rate and the discretization"),
         ));
     }
-    Ok(FloatReference { ss, kalman })
+    Ok(FloatReference {
+        ss,
+        kalman,
+        structure,
+    })
+}
+
+/// The structure of a state space: FIR when `A` is nilpotent by its sparsity pattern
+/// (no cycle in the graph of its non-zero entries), else only the form.
+fn state_space_structure(ss: &StateSpace, form: &str) -> ReferenceStructure {
+    let mut st = ReferenceStructure::form(form);
+    if structurally_nilpotent(&ss.a) {
+        st.poles = Some(vec![Complex::new(0.0, 0.0); ss.n_states()]);
+        if ss.n_inputs() == 1 && ss.n_outputs() == 1 {
+            st.fir_taps = Some(
+                ss.impulse_response(ss.n_states() + 1)
+                    .iter()
+                    .map(|m| m[(0, 0)])
+                    .collect(),
+            );
+        }
+    }
+    st
+}
+
+/// `A` is nilpotent by structure: the directed graph with an edge `j -> i` for every
+/// non-zero `a_ij` has no cycle (a permuted strictly triangular matrix), so every
+/// eigenvalue is exactly zero whatever the values.
+pub fn structurally_nilpotent(a: &DMatrix<f64>) -> bool {
+    let n = a.nrows();
+    // Kahn's algorithm on the in-degrees.
+    let mut indeg: Vec<usize> = (0..n)
+        .map(|i| (0..n).filter(|&j| a[(i, j)] != 0.0).count())
+        .collect();
+    let mut ready: Vec<usize> = (0..n).filter(|&i| indeg[i] == 0).collect();
+    let mut seen = 0;
+    while let Some(j) = ready.pop() {
+        seen += 1;
+        for i in 0..n {
+            if a[(i, j)] != 0.0 {
+                indeg[i] -= 1;
+                if indeg[i] == 0 {
+                    ready.push(i);
+                }
+            }
+        }
+    }
+    seen == n
+}
+
+fn fir_structure(taps: &[f64]) -> ReferenceStructure {
+    ReferenceStructure {
+        form: format!("the delay line of the {} taps", taps.len()),
+        poles: Some(vec![Complex::new(0.0, 0.0); taps.len().saturating_sub(1)]),
+        fir_taps: Some(taps.to_vec()),
+        ..Default::default()
+    }
+}
+
+/// The reference of a SISO rational filter given by its roots (`zpk` of a tf or a zpk spec).
+fn rational_reference(
+    spec: &Spec,
+    zpk: Zpk,
+    pole_field: &str,
+    tf: Option<(&Vec<f64>, &Vec<f64>)>,
+) -> Result<(StateSpace, ReferenceStructure)> {
+    let sec_err = |m: String| spec.error(pole_field, m, None);
+    match (spec.filter.time, spec.filter.discretization) {
+        (Time::Discrete, _) => {
+            if zpk.all_poles_at_origin() {
+                // An FIR: H = k Π(z - z_j) / z^n, taps from the given numerator when a tf
+                // gives it (exact), else from the zeros.
+                let n = zpk.poles.len();
+                let taps: Vec<f64> = match tf {
+                    Some((num, den)) => {
+                        let d0 = den.iter().copied().find(|v| *v != 0.0).unwrap_or(1.0);
+                        let num: Vec<f64> = num.iter().copied().skip_while(|v| *v == 0.0).collect();
+                        let mut t = vec![0.0; n + 1 - num.len()];
+                        t.extend(num.iter().map(|v| v / d0));
+                        t
+                    }
+                    None => {
+                        let mut t = vec![0.0; n - zpk.zeros.len()];
+                        t.extend(poly_from_roots(&zpk.zeros).map_err(sec_err)?.iter().map(|v| v * zpk.gain));
+                        t
+                    }
+                };
+                let ss = fir_to_ss(&taps);
+                let mut st = fir_structure(&taps);
+                st.form = format!("the delay line of the {} taps (every pole at the origin)", taps.len());
+                st.zpk = Some(zpk);
+                return Ok((ss, st));
+            }
+            let secs = zpk.sections(true).map_err(sec_err)?;
+            let ss = sections::cascade_state_space(&secs);
+            let st = ReferenceStructure {
+                form: cascade_form(&secs, tf.is_some()),
+                poles: Some(zpk.poles.clone()),
+                zpk: Some(zpk),
+                ..Default::default()
+            };
+            Ok((ss, st))
+        }
+        (Time::Continuous, None) => Err(spec.error(
+            "filter.discretization",
+            "a continuous filter needs a discretization",
+            Some("add `discretization = \"tustin\"` or `\"zoh\"`"),
+        )),
+        (Time::Continuous, Some(Discretization::Tustin { prewarp_hz })) => {
+            let t = tustin_step(spec, prewarp_hz)?;
+            let d = zpk.tustin(t).map_err(|m| {
+                spec.error(
+                    "filter.discretization",
+                    format!("Tustin discretization failed: {m}"),
+                    None,
+                )
+            })?;
+            let secs = d.sections(true).map_err(sec_err)?;
+            let ss = sections::cascade_state_space(&secs);
+            let st = ReferenceStructure {
+                form: format!(
+                    "{} (the bilinear map of every continuous root)",
+                    cascade_form(&secs, tf.is_some())
+                ),
+                poles: Some(d.poles.clone()),
+                zpk: Some(d),
+                ..Default::default()
+            };
+            Ok((ss, st))
+        }
+        (Time::Continuous, Some(Discretization::Zoh)) => {
+            let t = spec.sample_period();
+            let secs = zpk.sections(false).map_err(sec_err)?;
+            let css = sections::cascade_state_space(&secs);
+            let ss = c2d_zoh(&css, t).map_err(|e| {
+                spec.error(
+                    "filter.discretization",
+                    format!("ZOH discretization failed: {e}"),
+                    None,
+                )
+            })?;
+            let poles: Vec<Complex> = zpk.poles.iter().map(|p| (p * t).exp()).collect();
+            let poles = sections::exact_conjugates(&poles, 0.0).unwrap_or(poles);
+            let st = ReferenceStructure {
+                form: format!(
+                    "the ZOH (balanced matrix exponential) of {}; discrete poles e^(p T)",
+                    cascade_form(&secs, tf.is_some())
+                ),
+                poles: Some(poles),
+                continuous_zoh: Some((zpk, t)),
+                ..Default::default()
+            };
+            Ok((ss, st))
+        }
+    }
+}
+
+fn cascade_form(secs: &[RootSection], from_tf: bool) -> String {
+    format!(
+        "a cascade of {} real section(s) in normal form, from the {}",
+        secs.len(),
+        if from_tf {
+            "roots of the tf polynomials (double-double Aberth-Ehrlich)"
+        } else {
+            "given roots"
+        }
+    )
+}
+
+fn tustin_step(spec: &Spec, prewarp_hz: Option<f64>) -> Result<f64> {
+    let t = spec.sample_period();
+    match prewarp_hz {
+        None => Ok(t),
+        Some(f) => prewarp_period(f, t).map_err(|m| {
+            spec.error(
+                "filter.prewarp_hz",
+                m,
+                Some("the prewarp frequency must lie in (0, sample_rate_hz / 2)"),
+            )
+        }),
+    }
+}
+
+/// The reference of an `sos` spec: its sections as given, each in normal form.
+fn sos_reference(sections: &[[f64; 6]]) -> std::result::Result<(StateSpace, ReferenceStructure), String> {
+    let mut norm = Vec::with_capacity(sections.len());
+    let mut secs = Vec::with_capacity(sections.len());
+    let (mut zeros, mut poles, mut gain) = (Vec::new(), Vec::new(), 1.0);
+    for (i, s) in sections.iter().enumerate() {
+        if s[3] == 0.0 {
+            return Err(format!("section {i}: a0 = 0"));
+        }
+        let n: [f64; 6] = [s[0] / s[3], s[1] / s[3], s[2] / s[3], 1.0, s[4] / s[3], s[5] / s[3]];
+        norm.push(n);
+        // A section with a2 = b2 = 0 is first order (its pole and zero at the origin cancel).
+        let first = n[2] == 0.0 && n[5] == 0.0;
+        let (b, a): (&[f64], &[f64]) = if first { (&n[..2], &n[3..5]) } else { (&n[..3], &n[3..]) };
+        let p = crate::roots::poly_roots(a).map_err(|e| format!("section {i}: {e}"))?.flat();
+        let bz: Vec<f64> = b.iter().copied().skip_while(|v| *v == 0.0).collect();
+        let (z, g) = if bz.is_empty() {
+            (vec![], 0.0)
+        } else {
+            (
+                crate::roots::poly_roots(&bz).map_err(|e| format!("section {i}: {e}"))?.flat(),
+                bz[0],
+            )
+        };
+        gain *= g;
+        zeros.extend(z.iter().copied());
+        poles.extend(p.iter().copied());
+        secs.push(RootSection { poles: p, zeros: z, gain: g });
+    }
+    let all_fir = secs.iter().all(|s| s.poles.iter().all(|p| p.norm() == 0.0));
+    let zpk = Zpk { zeros, poles: poles.clone(), gain };
+    if all_fir && !secs.is_empty() {
+        // The product of the numerators in z^-1 (double-double convolution).
+        let mut taps = vec![twofloat::TwoFloat::from(1.0)];
+        for s in &norm {
+            let b = [s[0], s[1], s[2]];
+            let mut t = vec![twofloat::TwoFloat::from(0.0); taps.len() + 2];
+            for (i, x) in taps.iter().enumerate() {
+                for (j, &y) in b.iter().enumerate() {
+                    t[i + j] += *x * y;
+                }
+            }
+            taps = t;
+        }
+        let mut taps: Vec<f64> = taps.iter().map(|v| v.hi() + v.lo()).collect();
+        while taps.len() > 1 && taps[taps.len() - 1] == 0.0 {
+            taps.pop();
+        }
+        let ss = fir_to_ss(&taps);
+        let mut st = fir_structure(&taps);
+        st.form = format!("the delay line of the {} taps of the FIR sections", taps.len());
+        st.sos = Some(norm);
+        st.zpk = Some(zpk);
+        return Ok((ss, st));
+    }
+    let ss = sections::cascade_state_space(&secs);
+    Ok((
+        ss,
+        ReferenceStructure {
+            form: format!(
+                "the cascade of the {} given sections, each in normal form (roots of each section in double-double)",
+                secs.len()
+            ),
+            poles: Some(poles),
+            zpk: Some(zpk),
+            sos: Some(norm),
+            ..Default::default()
+        },
+    ))
 }
 
 fn require_discrete(spec: &Spec, what: &str) -> Result<()> {
@@ -163,6 +483,212 @@ pub(crate) fn discretize_spec(spec: &Spec, ss: StateSpace) -> Result<StateSpace>
             })
         }
     }
+}
+
+/// Largest difference between the reference and its second computation, as a fraction of
+/// the output peak, that [`cross_check`] accepts (both are float64 computations of the same
+/// filter; on well-conditioned forms they agree to ~1e-13).
+pub const CROSS_CHECK_TOL: f64 = 1e-8;
+
+/// Samples of the pseudo-random stimulus [`cross_check`] runs.
+pub const CROSS_CHECK_SAMPLES: usize = 4096;
+
+/// The outcome of [`cross_check`].
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct CrossCheck {
+    /// The second way the reference was computed.
+    pub method: String,
+    /// Largest output difference over the stimulus, relative to the output peak (0 when no
+    /// second computation was possible, see `method`).
+    pub max_rel_difference: f64,
+    /// Samples compared.
+    pub samples: usize,
+}
+
+/// The float reference computed a second, independent way and simulated beside it on a
+/// pseudo-random full-scale stimulus ([`CROSS_CHECK_SAMPLES`] samples):
+///
+/// - a ZOH-discretized tf or zpk: each continuous mode discretized in closed form
+///   (`e^{p T}`, `(e^{p T} - 1)/p` from the partial fractions of the continuous roots),
+///   against the matrix exponential of the cascade;
+/// - a discrete (or Tustin-mapped) tf, zpk or sos: the parallel (partial-fraction, Jordan
+///   chains for repeated poles) form against the cascade;
+/// - any other filter: its modal (else balanced) realization against the state space.
+///
+/// A difference above [`CROSS_CHECK_TOL`] of the output peak is an error "the float reference
+/// is numerically unreliable", located at the spec field that defines the filter.
+pub fn cross_check(spec: &Spec, reference: &FloatReference) -> Result<CrossCheck> {
+    let ss = &reference.ss;
+    let (m, p) = (ss.n_inputs(), ss.n_outputs());
+    let n = CROSS_CHECK_SAMPLES;
+    let mut seed: u64 = 0x9e37_79b9_7f4a_7c15;
+    let u: Vec<Vec<f64>> = (0..n)
+        .map(|_| {
+            (0..m)
+                .map(|_| {
+                    seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                    ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+                })
+                .collect()
+        })
+        .collect();
+    let y = ss.simulate(&u);
+    let st = &reference.structure;
+    let field = match &spec.filter.kind {
+        FilterKind::TransferFunction { .. } => "filter.den",
+        FilterKind::Zpk { .. } => "filter.poles",
+        FilterKind::Sos { .. } => "filter.sections",
+        FilterKind::StateSpace { .. } => "filter.a",
+        _ => "filter",
+    };
+    let second: std::result::Result<(String, Vec<Vec<f64>>), String> = if let Some((zpk, t)) = &st.continuous_zoh {
+        zoh_modes(zpk, *t).map(|sys| {
+            (
+                "each continuous mode discretized in closed form (partial fractions, e^(p T))".to_string(),
+                sys.simulate(&u),
+            )
+        })
+    } else if let (Some(zpk), false) = (&st.zpk, st.is_fir()) {
+        Ok((
+            "the parallel (partial-fraction) form of the same roots".to_string(),
+            ParallelForm::discrete(zpk).simulate(&u),
+        ))
+    } else if st.is_fir() {
+        Err("an FIR delay line is exact (no second computation needed)".to_string())
+    } else {
+        crate::realize::modal_realization(ss)
+            .map(|s| ("the modal realization (eigenvectors)".to_string(), s.simulate(&u)))
+            .or_else(|e1| {
+                crate::realize::balanced_realization(ss)
+                    .map(|(s, _)| ("the balanced realization".to_string(), s.simulate(&u)))
+                    .map_err(|e2| format!("{e1}; {e2}"))
+            })
+    };
+    let (method, y2) = match second {
+        Ok(v) => v,
+        Err(why) => {
+            return Ok(CrossCheck {
+                method: format!("none: {why}"),
+                max_rel_difference: 0.0,
+                samples: 0,
+            })
+        }
+    };
+    let mut peaks = vec![0.0f64; p];
+    let mut errs = vec![0.0f64; p];
+    for (a, b) in y.iter().zip(&y2) {
+        for o in 0..p {
+            peaks[o] = peaks[o].max(a[o].abs());
+            errs[o] = errs[o].max((a[o] - b[o]).abs());
+        }
+    }
+    let overall = peaks.iter().copied().fold(0.0, f64::max);
+    let mut worst = 0.0f64;
+    for o in 0..p {
+        let scale = if peaks[o] > 0.0 { peaks[o] } else { overall };
+        let e = if scale > 0.0 { errs[o] / scale } else { errs[o] };
+        worst = worst.max(if e.is_nan() { f64::INFINITY } else { e });
+    }
+    if worst > CROSS_CHECK_TOL {
+        return Err(spec.error(
+            field,
+            format!(
+                "the float reference is numerically unreliable: {} and {method} differ by {worst:.3e} of the output peak on a {n}-sample full-scale stimulus (float64 computations of one filter agree to {CROSS_CHECK_TOL:e})",
+                reference.structure.form
+            ),
+            Some("give the filter in a better-conditioned form (zpk or sos instead of a high-order tf; a balanced or modal state space), or at a lower sample rate relative to its bandwidth"),
+        ));
+    }
+    Ok(CrossCheck {
+        method,
+        max_rel_difference: worst,
+        samples: n,
+    })
+}
+
+/// `(e^x - 1) / x`, accurate for small `x`.
+fn phi1(x: Complex) -> Complex {
+    if x.norm() < 1e-3 {
+        let one = Complex::new(1.0, 0.0);
+        one + x / 2.0 + x * x / 6.0 + x * x * x / 24.0 + x * x * x * x / 120.0
+    } else {
+        (x.exp() - Complex::new(1.0, 0.0)) / x
+    }
+}
+
+/// A SISO filter in parallel (partial-fraction) form with complex modes, simulated in
+/// complex arithmetic: `y = D u + Σ_modes Re(w_i c_i ξ_i)` (w = 2 for the upper member of a
+/// conjugate pair, 1 for a real pole); each distinct pole a Jordan chain
+/// `ξ_m <- p ξ_m + b u`, `ξ_i <- p ξ_i + ξ_{i+1}`.
+struct ParallelForm {
+    d: f64,
+    chains: Vec<(Complex, Complex, Vec<Complex>, f64)>,
+}
+
+impl ParallelForm {
+    fn discrete(zpk: &Zpk) -> ParallelForm {
+        let (d, terms) = sections::partial_fractions(zpk);
+        ParallelForm {
+            d,
+            chains: terms
+                .into_iter()
+                .map(|t| {
+                    let w = if t.pole.im > 0.0 { 2.0 } else { 1.0 };
+                    // state i (0-based) carries 1/(z - p)^(m - i): coefficient r_(m - i).
+                    let m = t.multiplicity;
+                    let c = (0..m).map(|i| t.coefs[m - i - 1]).collect();
+                    (t.pole, Complex::new(1.0, 0.0), c, w)
+                })
+                .collect(),
+        }
+    }
+
+    fn simulate(&self, u: &[Vec<f64>]) -> Vec<Vec<f64>> {
+        let mut xs: Vec<Vec<Complex>> = self
+            .chains
+            .iter()
+            .map(|c| vec![Complex::new(0.0, 0.0); c.2.len()])
+            .collect();
+        u.iter()
+            .map(|row| {
+                let uk = row[0];
+                let mut y = self.d * uk;
+                for ((p, b, c, w), x) in self.chains.iter().zip(xs.iter_mut()) {
+                    let mut acc = Complex::new(0.0, 0.0);
+                    for (ci, xi) in c.iter().zip(x.iter()) {
+                        acc += ci * xi;
+                    }
+                    y += w * acc.re;
+                    let m = x.len();
+                    for i in 0..m {
+                        let next = if i + 1 < m { x[i + 1] } else { b * uk };
+                        x[i] = p * x[i] + next;
+                    }
+                }
+                vec![y]
+            })
+            .collect()
+    }
+}
+
+/// The exact ZOH of a continuous zpk with simple poles, mode by mode: `H(s) = D + Σ r/(s - p)`
+/// gives the discrete modes `e^{p T}` with input gains `T φ(p T)` (φ(x) = (e^x - 1)/x).
+fn zoh_modes(zpk: &Zpk, t: f64) -> std::result::Result<ParallelForm, String> {
+    let (d, terms) = sections::partial_fractions(zpk);
+    if terms.iter().any(|t| t.multiplicity > 1) {
+        return Err("repeated continuous poles (no closed form per mode here)".into());
+    }
+    Ok(ParallelForm {
+        d,
+        chains: terms
+            .into_iter()
+            .map(|term| {
+                let w = if term.pole.im > 0.0 { 2.0 } else { 1.0 };
+                let x = term.pole * t;
+                (x.exp(), phi1(x) * t, vec![term.coefs[0]], w)
+            })
+            .collect(),
+    })
 }
 
 /// The Tustin step that prewarps at `f_hz`: `T' = 2/w tan(w T/2)`, `w = 2 pi f`

@@ -325,7 +325,7 @@ pub fn run_point(
 ) -> (Vec<ParetoRow>, Vec<SensitivityRow>) {
     let s = point_spec(spec, budget_rms);
     let req = Requirements::from(&s);
-    let cands = realize::candidates(&reference.ss, Some(&s.filter.kind));
+    let cands = realize::candidates_for(reference, Some(&s.filter.kind));
     let mut sens = Vec::new();
     let outcome = flow::design(&s, reference, &mut |_, _, _| {});
     let (opt, uniform_from) = match &outcome {

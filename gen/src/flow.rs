@@ -158,6 +158,7 @@ fn saturating_bound_check(sol: &Solution, report: &VerificationReport) -> Vec<St
 /// structure can meet the budget (naming the constraint). A design whose verification
 /// fails after all retries is returned with its `violations` (the caller exits 1).
 pub fn design(spec: &Spec, reference: &FloatReference, progress: Progress) -> Result<Outcome> {
+    check_float_reference(spec, reference)?;
     let mut o = design_parallel(spec, reference, progress)?;
     let (d, choice) = crate::fold::choose(&o.solution.design, &spec.target)?;
     o.solution.design = d;
@@ -165,10 +166,18 @@ pub fn design(spec: &Spec, reference: &FloatReference, progress: Progress) -> Re
     Ok(o)
 }
 
+/// Never verify against a wrong truth: the float reference is computed a second,
+/// independent way ([`crate::design::cross_check`]) before anything is designed against it;
+/// a disagreement beyond float64 expectations is a located spec error ("the float reference
+/// is numerically unreliable: ..."), exit 2.
+fn check_float_reference(spec: &Spec, reference: &FloatReference) -> Result<()> {
+    crate::design::cross_check(spec, reference).map(|_| ())
+}
+
 /// The flow up to the verified parallel datapath.
 fn design_parallel(spec: &Spec, reference: &FloatReference, progress: Progress) -> Result<Outcome> {
     let req = Requirements::from(spec);
-    let cands = realize::candidates(&reference.ss, Some(&spec.filter.kind));
+    let cands = realize::candidates_for(reference, Some(&spec.filter.kind));
     let total = 3;
     let mut results = Vec::new();
     let mut first_impossible: Option<Error> = None;

@@ -42,8 +42,18 @@ pub struct Inspection {
     pub l1_norm: Vec<Vec<f64>>,
     /// Samples of impulse response summed for the L1 norm.
     pub l1_length_used: usize,
-    /// Whether the L1 sum converged (else it is a lower bound).
+    /// Whether the L1 sum reached its tail bound (always true when inspect succeeds).
     pub l1_converged: bool,
+    /// Largest rigorous tail bound of the L1 sums, relative to the sum (the reported L1 is
+    /// the sum plus this bound).
+    pub l1_tail_rel: f64,
+    /// How the float reference's state space was built.
+    pub reference_form: String,
+    /// Where the poles come from: `roots` (the spec's roots, or maps of them: exact to
+    /// rounding), `structure` (an FIR: exactly zero) or `eigenvalues` (of the balanced `A`).
+    pub poles_source: String,
+    /// The second, independent computation of the reference and its agreement.
+    pub reference_check: crate::design::CrossCheck,
     /// The Kalman gains, for `type = "kalman"`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub kalman: Option<KalmanInfo>,
@@ -83,14 +93,24 @@ pub fn inspect(spec: &Spec, reference: &FloatReference) -> Result<Inspection> {
             None,
         )
     };
-    let mut poles: Vec<[f64; 2]> = ss
-        .poles()
-        .map_err(lin)?
-        .iter()
-        .map(|p| [p.re, p.im])
-        .collect();
+    let st = &reference.structure;
+    let (pole_list, poles_source) = match &st.poles {
+        Some(p) if st.is_fir() => (p.clone(), "structure"),
+        Some(p) => (p.clone(), "roots"),
+        None => (ss.poles().map_err(lin)?, "eigenvalues"),
+    };
+    let mut poles: Vec<[f64; 2]> = pole_list.iter().map(|p| [p.re, p.im]).collect();
     poles.sort_by(|x, y| x.partial_cmp(y).unwrap_or(std::cmp::Ordering::Equal));
+    let max_pole_radius = pole_list.iter().map(|p| p.norm()).fold(0.0, f64::max);
     let l1 = ss.l1_norm();
+    if !l1.converged {
+        return Err(spec.error(
+            "filter",
+            "cannot analyse the discrete filter: its impulse response does not decay (a pole on or within ~1e-12 of the unit circle): no rigorous L1 norm",
+            None,
+        ));
+    }
+    let reference_check = crate::design::cross_check(spec, reference)?;
     Ok(Inspection {
         name: spec.name.clone(),
         filter_type: spec.filter.kind.type_name().to_string(),
@@ -102,13 +122,17 @@ pub fn inspect(spec: &Spec, reference: &FloatReference) -> Result<Inspection> {
         b: rows(&ss.b),
         c: rows(&ss.c),
         d: rows(&ss.d),
-        max_pole_radius: ss.max_pole_radius().map_err(lin)?,
+        max_pole_radius,
         poles,
         dc_gain: rows(&ss.dc_gain().map_err(lin)?),
         h2_norm: rows(&ss.h2_norm().map_err(lin)?),
         l1_norm: rows(&l1.norm),
         l1_length_used: l1.length_used,
         l1_converged: l1.converged,
+        l1_tail_rel: l1.tail_rel,
+        reference_form: st.form.clone(),
+        poles_source: poles_source.to_string(),
+        reference_check,
         kalman: reference.kalman.as_ref().map(|k| KalmanInfo {
             k: rows(&k.k),
             predictor_gain: rows(&k.predictor_gain),
@@ -158,7 +182,13 @@ pub fn render_text(i: &Inspection) -> String {
             p[0].hypot(p[1])
         );
     }
-    let _ = writeln!(s, "max pole radius: {:.12}", i.max_pole_radius);
+    let _ = writeln!(s, "max pole radius: {:.12} (poles from {})", i.max_pole_radius, i.poles_source);
+    let _ = writeln!(s, "float reference: {}", i.reference_form);
+    let _ = writeln!(
+        s,
+        "second computation: {} (max difference {:.1e} of the output peak)",
+        i.reference_check.method, i.reference_check.max_rel_difference
+    );
     let _ = writeln!(
         s,
         "per output, per input:   DC gain        H2 norm        L1 norm (worst-case peak gain)"

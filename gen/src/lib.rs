@@ -29,6 +29,8 @@ pub mod plots;
 pub mod realize;
 pub mod report;
 pub mod resolution;
+pub mod roots;
+pub mod sections;
 pub mod simulate;
 pub mod spec;
 pub mod synth;

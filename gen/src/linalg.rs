@@ -136,7 +136,13 @@ const THETA13: f64 = 5.371920351148152e0;
 
 /// The matrix exponential `e^A` by scaling and squaring with Padé approximants of degree
 /// 3, 5, 7, 9 or 13 (Higham, "The scaling and squaring method for the matrix exponential
-/// revisited", SIAM J. Matrix Anal. Appl. 26(4), 2005, algorithm 2.3).
+/// revisited", SIAM J. Matrix Anal. Appl. 26(4), 2005, algorithm 2.3), with the degree and
+/// the number of squarings chosen from `d_k = ||A^k||_1^(1/k)` instead of `||A||_1`
+/// (Al-Mohy and Higham, "A new scaling and squaring algorithm for the matrix exponential",
+/// SIAM J. Matrix Anal. Appl. 31(3), 2009, algorithm 3.1; the powers' norms are computed
+/// exactly, the `ell` backward-error correction is left out): a non-normal matrix with a
+/// large norm but small powers is not over-scaled, so fewer squarings amplify rounding.
+/// Balance the argument first ([`expm_balanced`]).
 pub fn expm(a: &DMatrix<f64>) -> LinalgResult<DMatrix<f64>> {
     let n = check_square(a, "expm argument")?;
     check_finite(a, "expm argument")?;
@@ -144,10 +150,18 @@ pub fn expm(a: &DMatrix<f64>) -> LinalgResult<DMatrix<f64>> {
     if n == 0 {
         return Ok(id);
     }
-    let a_norm = norm1(a);
     let a2 = a * a;
+    let a4 = &a2 * &a2;
+    let a6 = &a4 * &a2;
+    let d4 = norm1(&a4).powf(0.25);
+    let d6 = norm1(&a6).powf(1.0 / 6.0);
+    let eta1 = d4.max(d6);
+    let a8 = &a4 * &a4;
+    let d8 = norm1(&a8).powf(0.125);
+    let eta3 = d6.max(d8);
     for &(m, theta) in &THETA {
-        if a_norm <= theta {
+        let eta = if m <= 5 { eta1 } else { eta3 };
+        if eta <= theta {
             let b: &[f64] = match m {
                 3 => &PADE3,
                 5 => &PADE5,
@@ -167,9 +181,11 @@ pub fn expm(a: &DMatrix<f64>) -> LinalgResult<DMatrix<f64>> {
             return pade_solve(&u, &v, "expm Padé denominator");
         }
     }
-    // Degree 13 with scaling A / 2^s.
-    let s = if a_norm > THETA13 {
-        (a_norm / THETA13).log2().ceil().max(0.0) as i32
+    // Degree 13 with scaling A / 2^s, s from eta5 = min(eta3, max(d8, d10)).
+    let d10 = norm1(&(&a8 * &a2)).powf(0.1);
+    let eta5 = eta3.min(d8.max(d10));
+    let s = if eta5 > THETA13 {
+        (eta5 / THETA13).log2().ceil().max(0.0) as i32
     } else {
         0
     };
@@ -198,12 +214,34 @@ pub fn expm(a: &DMatrix<f64>) -> LinalgResult<DMatrix<f64>> {
     Ok(r)
 }
 
+/// `e^A` computed on the balanced matrix: `e^A = D e^(D^-1 A D) D^-1` with the exact
+/// power-of-two diagonal `D` of [`balance`] (the balancing step of MATLAB's `expm`), so a
+/// badly scaled `A` (a companion form with entries 1e20) does not inflate the norm that
+/// decides the squarings.
+pub fn expm_balanced(a: &DMatrix<f64>) -> LinalgResult<DMatrix<f64>> {
+    check_square(a, "expm argument")?;
+    check_finite(a, "expm argument")?;
+    let (b, d) = balance(a);
+    // Keep the balancing only when it reduces the norm (it may not for a normal matrix).
+    if norm1(&b) >= norm1(a) {
+        return expm(a);
+    }
+    let mut e = expm(&b)?;
+    for i in 0..e.nrows() {
+        for j in 0..e.ncols() {
+            e[(i, j)] *= d[i] / d[j];
+        }
+    }
+    check_finite(&e, "expm result (overflow)")?;
+    Ok(e)
+}
+
 fn pade_solve(u: &DMatrix<f64>, v: &DMatrix<f64>, what: &str) -> LinalgResult<DMatrix<f64>> {
     solve(&(v - u), &(v + u), what)
 }
 
 /// Zero-order hold of `x' = A x + B u` over `t` seconds: `(A_d, B_d)` from
-/// `expm([[A, B], [0, 0]] t) = [[A_d, B_d], [0, I]]`.
+/// `expm([[A, B], [0, 0]] t) = [[A_d, B_d], [0, I]]` ([`expm_balanced`]).
 pub fn zoh(
     a: &DMatrix<f64>,
     b: &DMatrix<f64>,
@@ -220,7 +258,7 @@ pub fn zoh(
     let mut aug = DMatrix::<f64>::zeros(n + m, n + m);
     aug.view_mut((0, 0), (n, n)).copy_from(&(a * t));
     aug.view_mut((0, n), (n, m)).copy_from(&(b * t));
-    let e = expm(&aug)?;
+    let e = expm_balanced(&aug)?;
     Ok((
         e.view((0, 0), (n, n)).into_owned(),
         e.view((0, n), (n, m)).into_owned(),

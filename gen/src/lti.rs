@@ -17,23 +17,70 @@ pub struct StateSpace {
     pub d: DMatrix<f64>,
 }
 
-/// Block length of the impulse-response truncation rule (the references' rule).
-pub const IMPULSE_BLOCK: usize = 4096;
-/// A block whose samples are all below this fraction of the path's peak ends the response.
-pub const IMPULSE_REL_TOL: f64 = 1e-15;
-/// Longest impulse response [`StateSpace::l1_norm`] computes (2^22 samples).
-pub const IMPULSE_MAX_LEN: usize = 1 << 22;
+/// Samples between two checks of the tail bound in [`StateSpace::impulse_sums`].
+pub const IMPULSE_BLOCK: usize = 1024;
+/// [`StateSpace::l1_norm`] stops when the rigorous tail bound of every path is below this
+/// fraction of the path's sum (so the reported L1, sum plus tail bound, is an upper bound
+/// within 1e-12 of the true value).
+pub const IMPULSE_TAIL_REL: f64 = 1e-12;
+/// Largest decay horizon `K` (`||A^K||_F <= 1/2`) accepted: 2^40 samples, a pole radius
+/// within about 1e-12 of the unit circle. Beyond it the impulse response does not decay
+/// fast enough to be summed in float64 and the norms are an error, never a truncated sum.
+pub const DECAY_HORIZON_MAX: u64 = 1 << 40;
+/// Agreement required between the Gramian H2 norm and the impulse-response energy
+/// (relative, on the squared norm, beyond the tail bound).
+pub const H2_CROSS_CHECK_REL: f64 = 1e-6;
 
 /// The L1 norm (sum of absolute impulse-response samples) per input-output path.
 #[derive(Debug, Clone, PartialEq)]
 pub struct L1Norm {
-    /// outputs x inputs: `sum_k |h_ij[k]|`, `h[0] = D`.
+    /// outputs x inputs: `sum_k |h_ij[k]|`, `h[0] = D`, plus the rigorous bound on the part
+    /// not summed (an upper bound of the true norm, within [`IMPULSE_TAIL_REL`]).
     pub norm: DMatrix<f64>,
-    /// Samples summed, `h[0]` included (1 + a multiple of [`IMPULSE_BLOCK`]).
+    /// Samples summed, `h[0]` included.
     pub length_used: usize,
-    /// Every path ended with a whole block below [`IMPULSE_REL_TOL`] times its peak
-    /// within [`IMPULSE_MAX_LEN`] samples. When false, `norm` is a lower bound only.
+    /// The sum reached its tail bound. When false (the system does not decay within
+    /// [`DECAY_HORIZON_MAX`], or overflows), `norm` is `|D|` only and must not be used.
     pub converged: bool,
+    /// Largest tail bound over the paths, relative to the path's sum.
+    pub tail_rel: f64,
+}
+
+/// Impulse-response sums with rigorous tail bounds ([`StateSpace::impulse_sums`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImpulseSums {
+    /// outputs x inputs: `sum_{k<N} |h[k]|`.
+    pub l1_head: DMatrix<f64>,
+    /// outputs x inputs: bound on `sum_{k>=N} |h[k]|`.
+    pub l1_tail: DMatrix<f64>,
+    /// outputs x inputs: `sum_{k<N} h[k]^2`.
+    pub energy_head: DMatrix<f64>,
+    /// outputs x inputs: bound on `sum_{k>=N} h[k]^2`.
+    pub energy_tail: DMatrix<f64>,
+    /// N, the samples summed (`h[0]` included).
+    pub length: usize,
+    /// The decay horizon K: `||A^K||_F <= q <= 1/2` (1 without states).
+    pub horizon: u64,
+}
+
+impl ImpulseSums {
+    /// `sum |h|` plus its tail bound (an upper bound of the L1 norm).
+    pub fn l1(&self) -> DMatrix<f64> {
+        &self.l1_head + &self.l1_tail
+    }
+    /// `sum h^2` plus its tail bound (an upper bound of the squared H2 norm).
+    pub fn energy(&self) -> DMatrix<f64> {
+        &self.energy_head + &self.energy_tail
+    }
+}
+
+/// Which sums [`StateSpace::impulse_sums`] must bring below its tolerance.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SumsNeeded {
+    /// The L1 sums (and, with them, the energies).
+    L1,
+    /// The energies only (they converge twice as fast).
+    Energy,
 }
 
 impl StateSpace {
@@ -149,7 +196,11 @@ impl StateSpace {
 
     /// H2 norm of every input-output path (outputs x inputs):
     /// `sqrt(d_ij^2 + b_j^T W_i b_j)`, `W_i` the observability Gramian of output i
-    /// (`A^T W A - W + c_i^T c_i = 0`). Needs a stable system.
+    /// (`A^T W A - W + c_i^T c_i = 0`), on the diagonally balanced system. Right or an error:
+    /// the Lyapunov solution must pass its residual check and be positive semidefinite to
+    /// rounding, the squared norm must not be negative (never clamped), and the result must
+    /// agree with the impulse-response energy `sum h^2` (with its rigorous tail bound,
+    /// [`Self::impulse_sums`]) to [`H2_CROSS_CHECK_REL`]. Needs a stable system.
     pub fn h2_norm(&self) -> LinalgResult<DMatrix<f64>> {
         let s = self.balanced();
         if !s.is_stable() {
@@ -158,13 +209,58 @@ impl StateSpace {
             ));
         }
         let mut out = DMatrix::zeros(s.n_outputs(), s.n_inputs());
+        if s.n_states() == 0 {
+            return Ok(s.d.abs());
+        }
+        let sums = s.impulse_sums(SumsNeeded::Energy, 1e-9)?;
         for i in 0..s.n_outputs() {
             let ci = s.c.row(i).into_owned();
             let w = linalg::dlyap_obs(&s.a, &(ci.transpose() * &ci))?;
+            let wn = w.norm();
+            // Positive semidefinite to rounding: the smallest eigenvalue of the symmetric
+            // Gramian may be negative by the solver's error only.
+            let ev = linalg::symmetrize(&w).symmetric_eigenvalues();
+            let emin = ev.iter().copied().fold(f64::INFINITY, f64::min);
+            if emin < -1e-8 * wn {
+                return Err(LinalgError::Residual {
+                    what: format!(
+                        "H2 norm: the observability Gramian of output {i} is indefinite \
+                         (eigenvalue {emin:.3e}, norm {wn:.3e}): the realization is too ill \
+                         conditioned for a Gramian"
+                    ),
+                    residual: -emin / wn,
+                });
+            }
             for j in 0..s.n_inputs() {
                 let bj = s.b.column(j);
                 let v = (bj.transpose() * &w * bj)[(0, 0)];
-                out[(i, j)] = (s.d[(i, j)].powi(2) + v.max(0.0)).sqrt();
+                let h2sq = s.d[(i, j)].powi(2) + v;
+                let scale = s.d[(i, j)].powi(2) + bj.norm_squared() * wn;
+                if h2sq < -1e-12 * scale || h2sq.is_nan() {
+                    return Err(LinalgError::Residual {
+                        what: format!(
+                            "H2 norm of path ({i}, {j}): the Gramian gives a negative square \
+                             ({h2sq:.3e})"
+                        ),
+                        residual: -h2sq / scale.max(f64::MIN_POSITIVE),
+                    });
+                }
+                let h2sq = h2sq.max(0.0);
+                // Cross-check against the impulse-response energy.
+                let (e, t) = (sums.energy_head[(i, j)], sums.energy_tail[(i, j)]);
+                let tol = H2_CROSS_CHECK_REL * e.max(h2sq) + t + 1e-300;
+                if (h2sq - e).abs() > tol + t {
+                    return Err(LinalgError::Residual {
+                        what: format!(
+                            "H2 norm of path ({i}, {j}): the Gramian ({:.9e}) and the \
+                             impulse-response energy ({:.9e}, tail bound {t:.1e}) disagree",
+                            h2sq.sqrt(),
+                            e.sqrt()
+                        ),
+                        residual: (h2sq - e).abs() / e.max(h2sq).max(f64::MIN_POSITIVE),
+                    });
+                }
+                out[(i, j)] = h2sq.sqrt();
             }
         }
         Ok(out)
@@ -186,49 +282,184 @@ impl StateSpace {
         out
     }
 
-    /// L1 norm of every path, `sum_k |h_ij[k]|` with `h[0] = D`. Truncation as the
-    /// references': after `h[0]`, blocks of [`IMPULSE_BLOCK`] samples are added until every
-    /// path has had a block with all `|h[k]| < 1e-15 max_k |h[k]|` (that path's peak so far;
-    /// the block is included). At most [`IMPULSE_MAX_LEN`] samples; see [`L1Norm::converged`].
-    pub fn l1_norm(&self) -> L1Norm {
-        let (p, m) = (self.n_outputs(), self.n_inputs());
-        let mut norm = self.d.abs();
-        let mut peak = self.d.abs();
-        let mut done = DMatrix::from_element(p, m, false);
-        let mut x = self.b.clone();
-        let mut len = 1;
-        let mut converged = p * m == 0;
-        while !converged && len < IMPULSE_MAX_LEN {
-            let mut block_max = DMatrix::<f64>::zeros(p, m);
-            for _ in 0..IMPULSE_BLOCK {
-                let h = &self.c * &x;
-                for (k, v) in h.iter().enumerate() {
-                    let a = v.abs();
-                    norm[k] += a;
-                    if a > block_max[k] {
-                        block_max[k] = a;
+    /// Sums of `|h[k]|` and `h[k]^2` over every path with rigorous bounds on the tails,
+    /// summed until every tail bound is below `rel` of its path's sum (a path that is zero
+    /// is measured against the largest sum of its output row, else of all paths). No sample
+    /// cap: the length follows from the decay.
+    ///
+    /// Tail bound (valid for any realization, normal or not): with `K` a power of two such
+    /// that `q = ||A^K||_F <= 1/2` (found by squaring), and `x = A^(N-1) b` the state after
+    /// N samples, `sum_{k>=N} |h_i[k]| = sum_{j>=0} |c_i A^j x|
+    /// <= (sum_{j<K} ||c_i A^j||) ||x|| / (1 - q)`, and the same with squares and `1 - q^2`
+    /// for the energy. An error when no `K <= DECAY_HORIZON_MAX` exists (a pole on or within
+    /// ~1e-12 of the unit circle) or a value overflows.
+    pub fn impulse_sums(&self, needed: SumsNeeded, rel: f64) -> LinalgResult<ImpulseSums> {
+        let s = self.balanced();
+        let (n, m, p) = (s.n_states(), s.n_inputs(), s.n_outputs());
+        let mut l1 = s.d.abs();
+        let mut en = s.d.map(|v| v * v);
+        let zero = DMatrix::zeros(p, m);
+        if n == 0 || m == 0 || p == 0 {
+            return Ok(ImpulseSums {
+                l1_head: l1,
+                l1_tail: zero.clone(),
+                energy_head: en,
+                energy_tail: zero,
+                length: 1,
+                horizon: 1,
+            });
+        }
+        // Decay horizon.
+        let mut pk = s.a.clone();
+        let mut horizon: u64 = 1;
+        let q = loop {
+            let f = pk.norm();
+            if !f.is_finite() {
+                return Err(LinalgError::NonFinite(
+                    "powers of A overflow: the impulse response does not decay".into(),
+                ));
+            }
+            if f <= 0.5 {
+                break f;
+            }
+            if horizon >= DECAY_HORIZON_MAX {
+                let r = linalg::spectral_radius(&s.a).unwrap_or(f64::NAN);
+                return Err(LinalgError::NoConvergence(format!(
+                    "the impulse response does not decay within 2^40 samples \
+                     (||A^(2^40)|| > 1/2, pole radius {r:.15}): no rigorous sum"
+                )));
+            }
+            pk = &pk * &pk;
+            horizon *= 2;
+        };
+        // Row factors sum_{j<K} ||c_i A^j|| and their squares.
+        let a: Vec<f64> = (0..n * n).map(|k| s.a[(k / n, k % n)]).collect(); // row-major
+        let mut r: Vec<f64> = (0..p * n).map(|k| s.c[(k / n, k % n)]).collect(); // rows of C
+        let mut rn = vec![0.0; p * n];
+        let mut s1 = vec![0.0f64; p];
+        let mut s2 = vec![0.0f64; p];
+        for _ in 0..horizon {
+            for i in 0..p {
+                let row = &r[i * n..(i + 1) * n];
+                let nn: f64 = row.iter().map(|v| v * v).sum();
+                s1[i] += nn.sqrt();
+                s2[i] += nn;
+            }
+            // r <- r A
+            for i in 0..p {
+                for j in 0..n {
+                    let mut acc = 0.0;
+                    for k in 0..n {
+                        acc += r[i * n + k] * a[k * n + j];
                     }
-                    if a > peak[k] {
-                        peak[k] = a;
+                    rn[i * n + j] = acc;
+                }
+            }
+            std::mem::swap(&mut r, &mut rn);
+        }
+        // Rounding of these sums: a generous relative margin keeps the bound an upper bound.
+        let f1 = (1.0 + 1e-6) / (1.0 - q);
+        let f2 = (1.0 + 1e-6) / (1.0 - q * q);
+        let c: Vec<f64> = (0..p * n).map(|k| s.c[(k / n, k % n)]).collect();
+        // States of every input column, column-major: x[col * n + row].
+        let mut x: Vec<f64> = (0..m * n).map(|k| s.b[(k % n, k / n)]).collect();
+        let mut xn = vec![0.0; m * n];
+        let mut len: usize = 1;
+        let mut blk1 = vec![0.0f64; p * m];
+        let mut blk2 = vec![0.0f64; p * m];
+        let mut t1 = DMatrix::<f64>::zeros(p, m);
+        let mut t2 = DMatrix::<f64>::zeros(p, m);
+        loop {
+            blk1.iter_mut().for_each(|v| *v = 0.0);
+            blk2.iter_mut().for_each(|v| *v = 0.0);
+            for _ in 0..IMPULSE_BLOCK {
+                for col in 0..m {
+                    let xc = &x[col * n..(col + 1) * n];
+                    for i in 0..p {
+                        let h: f64 = c[i * n..(i + 1) * n].iter().zip(xc).map(|(a, b)| a * b).sum();
+                        blk1[i + p * col] += h.abs();
+                        blk2[i + p * col] += h * h;
+                    }
+                    let xnc = &mut xn[col * n..(col + 1) * n];
+                    for (row, v) in xnc.iter_mut().enumerate() {
+                        *v = a[row * n..(row + 1) * n].iter().zip(xc).map(|(a, b)| a * b).sum();
                     }
                 }
-                x = &self.a * x;
+                std::mem::swap(&mut x, &mut xn);
             }
             len += IMPULSE_BLOCK;
-            if !block_max.iter().all(|v| v.is_finite()) {
-                break;
-            }
             for k in 0..p * m {
-                if block_max[k] < IMPULSE_REL_TOL * peak[k] || peak[k] == 0.0 {
-                    done[k] = true;
+                l1[k] += blk1[k];
+                en[k] += blk2[k];
+            }
+            if !l1.iter().chain(en.iter()).all(|v| v.is_finite()) {
+                return Err(LinalgError::NonFinite(
+                    "impulse-response sums overflow".into(),
+                ));
+            }
+            // Tail bounds.
+            let mut done = true;
+            let overall1 = l1.iter().copied().fold(0.0, f64::max);
+            let overall2 = en.iter().copied().fold(0.0, f64::max);
+            for i in 0..p {
+                let row1 = (0..m).map(|j| l1[(i, j)]).fold(0.0, f64::max);
+                let row2 = (0..m).map(|j| en[(i, j)]).fold(0.0, f64::max);
+                let ref1 = if row1 > 0.0 { row1 } else { overall1 };
+                let ref2 = if row2 > 0.0 { row2 } else { overall2 };
+                for col in 0..m {
+                    let xs: f64 = x[col * n..(col + 1) * n].iter().map(|v| v * v).sum();
+                    let xnorm = xs.sqrt();
+                    t1[(i, col)] = s1[i] * xnorm * f1;
+                    t2[(i, col)] = s2[i] * xs * f2;
+                    let head1 = l1[(i, col)].max(1e-3 * ref1);
+                    let head2 = en[(i, col)].max(1e-3 * ref2);
+                    let ok = match needed {
+                        SumsNeeded::L1 => t1[(i, col)] <= rel * head1 || t1[(i, col)] == 0.0,
+                        SumsNeeded::Energy => t2[(i, col)] <= rel * head2 || t2[(i, col)] == 0.0,
+                    };
+                    done &= ok;
                 }
             }
-            converged = done.iter().all(|&d| d);
+            if done {
+                break;
+            }
         }
-        L1Norm {
-            norm,
-            length_used: len,
-            converged,
+        Ok(ImpulseSums {
+            l1_head: l1,
+            l1_tail: t1,
+            energy_head: en,
+            energy_tail: t2,
+            length: len,
+            horizon,
+        })
+    }
+
+    /// L1 norm of every path, `sum_k |h_ij[k]|` with `h[0] = D`, as the sum plus its
+    /// rigorous tail bound ([`Self::impulse_sums`] to [`IMPULSE_TAIL_REL`]): an upper bound
+    /// within 1e-12 of the true norm, whatever the pole radius below `1 - ~1e-12`. See
+    /// [`L1Norm::converged`] for the systems it cannot sum.
+    pub fn l1_norm(&self) -> L1Norm {
+        match self.impulse_sums(SumsNeeded::L1, IMPULSE_TAIL_REL) {
+            Ok(s) => {
+                let tail_rel = s
+                    .l1_tail
+                    .iter()
+                    .zip(s.l1_head.iter())
+                    .map(|(t, h)| if *h > 0.0 { t / h } else { 0.0 })
+                    .fold(0.0, f64::max);
+                L1Norm {
+                    norm: s.l1(),
+                    length_used: s.length,
+                    converged: true,
+                    tail_rel,
+                }
+            }
+            Err(_) => L1Norm {
+                norm: self.d.abs(),
+                length_used: 1,
+                converged: false,
+                tail_rel: f64::INFINITY,
+            },
         }
     }
 
@@ -297,7 +528,6 @@ mod tests {
         assert!((s.h2_norm().unwrap()[(0, 0)] - h2).abs() < 1e-15);
         let l1 = s.l1_norm();
         assert!(l1.converged);
-        assert_eq!(l1.length_used, 1 + 2 * IMPULSE_BLOCK);
         assert!((l1.norm[(0, 0)] - (d + c * b / (1.0 - a))).abs() < 1e-14);
         let h = s.impulse_response(4);
         assert_eq!(
@@ -312,10 +542,17 @@ mod tests {
     }
 
     #[test]
-    fn l1_reports_non_convergence() {
-        let l1 = first_order(0.9999999, 1.0, 1.0, 0.0).l1_norm();
-        assert!(!l1.converged);
-        assert_eq!(l1.length_used, 1 + IMPULSE_MAX_LEN);
+    fn l1_of_a_pole_near_the_unit_circle_has_no_sample_cap() {
+        // h[k] = a^(k-1): L1 = 1/(1 - a), 1e7 samples to decay to 1e-12 of the sum.
+        let a = 1.0 - 1e-6;
+        let l1 = first_order(a, 1.0, 1.0, 0.0).l1_norm();
+        assert!(l1.converged);
+        let want = 1.0 / (1.0 - a);
+        assert!((l1.norm[(0, 0)] - want).abs() < 1e-8 * want, "{}", l1.norm[(0, 0)]);
+        assert!(l1.norm[(0, 0)] >= want * (1.0 - 1e-12));
+        assert!(l1.length_used > 1 << 22);
+        // On the unit circle: refused, not truncated.
+        assert!(!first_order(1.0, 1.0, 1.0, 0.0).l1_norm().converged);
     }
 
     #[test]

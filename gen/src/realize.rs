@@ -13,11 +13,21 @@
 //!   `[[σ, ω], [-ω, σ]]`, each state scaled to unit L2 gain from the inputs.
 //! - `sos_cascade`: SISO IIR as a cascade of DF2T second-order sections (and one
 //!   first-order section for odd order), L1-scaled between sections.
+//! - `sos_given`: an `sos` spec's own sections, in the given order and pairing, as DF2T
+//!   sections L1-scaled between sections.
 //! - `fir_direct`, `fir_transposed`: SISO FIR tapped delay lines.
+//!
+//! Every structure starts from the float reference ([`candidates_for`]): its roots when the
+//! spec gives them (tf, zpk, sos, Tustin of those), so that one filter given as tf, zpk or
+//! sos gets the same candidates; the modal form of a zpk comes from its partial fractions
+//! (repeated poles as real Jordan chains), the cascade from its pairing; FIR is recognized by
+//! structure (taps, all poles exactly at the origin, or a nilpotent-by-pattern `A`).
 
 use crate::datapath::{FSum, FTerm, FloatDatapath, Operand, Target};
+use crate::design::{FloatReference, ReferenceStructure};
 use crate::linalg;
 use crate::lti::StateSpace;
+use crate::sections::Zpk;
 use crate::spec::FilterKind;
 use nalgebra::{Complex, DMatrix};
 
@@ -41,6 +51,26 @@ pub struct Context<'a> {
     pub ss: &'a StateSpace,
     /// The spec's filter description, when known (e.g. FIR taps).
     pub kind: Option<&'a FilterKind>,
+    /// What the float reference knows exactly (roots, sections, taps), when known.
+    pub structure: Option<&'a ReferenceStructure>,
+}
+
+impl<'a> Context<'a> {
+    /// A context of a bare state space (no spec, no known structure).
+    pub fn new(ss: &'a StateSpace, kind: Option<&'a FilterKind>) -> Context<'a> {
+        Context {
+            ss,
+            kind,
+            structure: None,
+        }
+    }
+
+    /// The discrete zpk the reference knows (SISO, not FIR).
+    fn zpk(&self) -> Option<&'a Zpk> {
+        self.structure
+            .filter(|s| !s.is_fir())
+            .and_then(|s| s.zpk.as_ref())
+    }
 }
 
 /// One registered structure.
@@ -55,7 +85,7 @@ pub struct Structure {
     pub build: fn(&Context) -> Result<FloatDatapath, String>,
 }
 
-static STRUCTURES: [Structure; 6] = [
+static STRUCTURES: [Structure; 7] = [
     Structure {
         name: "given",
         doc: "the state space (A, B, C, D) as given",
@@ -74,13 +104,28 @@ static STRUCTURES: [Structure; 6] = [
         name: "modal",
         doc: "block-diagonal real modal form, 2x2 normal-form blocks, unit L2 state gains",
         applies: |c| c.ss.n_states() > 0 && !is_fir(c),
-        build: |c| modal_realization(c.ss).map(|s| FloatDatapath::from_state_space(&s, "modal")),
+        build: |c| {
+            match c.zpk() {
+                Some(z) => modal_from_zpk(z).map(|(_, s)| s),
+                None => modal_realization(c.ss),
+            }
+            .map(|s| FloatDatapath::from_state_space(&s, "modal"))
+        },
     },
     Structure {
         name: "sos_cascade",
         doc: "SISO IIR: cascade of DF2T second-order sections, L1-scaled between sections",
         applies: |c| is_siso(c.ss) && c.ss.n_states() > 0 && !is_fir(c),
         build: sos_cascade,
+    },
+    Structure {
+        name: "sos_given",
+        doc: "an sos spec's own sections as given (DF2T), L1-scaled between sections",
+        applies: |c| {
+            !is_fir(c)
+                && c.structure.is_some_and(|s| s.sos.is_some())
+        },
+        build: sos_given,
     },
     Structure {
         name: "fir_direct",
@@ -117,10 +162,25 @@ impl Candidate {
     }
 }
 
-/// Every applicable structure built from `ss`, each verified against it
-/// ([`equivalence_error`] over [`VERIFY_SAMPLES`] samples at most [`VERIFY_TOL`]).
+/// Every applicable structure built from a spec's float reference (its state space and
+/// what it knows exactly), each verified against the reference ([`equivalence_error`] over
+/// [`VERIFY_SAMPLES`] samples at most [`VERIFY_TOL`]).
+pub fn candidates_for(reference: &FloatReference, kind: Option<&FilterKind>) -> Vec<Candidate> {
+    candidates_in(Context {
+        ss: &reference.ss,
+        kind,
+        structure: Some(&reference.structure),
+    })
+}
+
+/// Every applicable structure built from a bare state space `ss` (no known roots), each
+/// verified against it as [`candidates_for`] does.
 pub fn candidates(ss: &StateSpace, kind: Option<&FilterKind>) -> Vec<Candidate> {
-    let ctx = Context { ss, kind };
+    candidates_in(Context::new(ss, kind))
+}
+
+fn candidates_in(ctx: Context) -> Vec<Candidate> {
+    let ss = ctx.ss;
     structures()
         .iter()
         .filter(|s| (s.applies)(&ctx))
@@ -252,7 +312,10 @@ fn is_siso(ss: &StateSpace) -> bool {
     ss.n_inputs() == 1 && ss.n_outputs() == 1
 }
 
-/// FIR: a SISO system given as FIR taps, or whose `A` is nilpotent (`A^n = 0`).
+/// FIR by structure: a SISO system given as FIR taps, whose reference knows it is an FIR
+/// (every pole exactly at the origin), or whose `A` is nilpotent by its sparsity pattern
+/// ([`crate::design::structurally_nilpotent`]). Never a numerical nilpotency test: a
+/// well-damped IIR filter's `A^n` can be tiny without being zero.
 fn is_fir(c: &Context) -> bool {
     if !is_siso(c.ss) {
         return false;
@@ -260,13 +323,10 @@ fn is_fir(c: &Context) -> bool {
     if matches!(c.kind, Some(FilterKind::Fir { .. })) {
         return true;
     }
-    let n = c.ss.n_states();
-    let amax = c.ss.a.amax().max(1.0);
-    let mut p = DMatrix::<f64>::identity(n, n);
-    for _ in 0..n {
-        p = &c.ss.a * p;
+    match c.structure {
+        Some(s) => s.is_fir(),
+        None => crate::design::structurally_nilpotent(&c.ss.a),
     }
-    p.amax() <= 1e-12 * amax.powi(n as i32)
 }
 
 /// `ss` with `A` balanced by an exact power-of-two diagonal similarity, `B`, `C` scaled.
@@ -582,6 +642,152 @@ fn modal_parts(base: &StateSpace) -> Result<(Vec<Mode>, StateSpace), String> {
     Ok((modes, s))
 }
 
+/// The real modal realization of a discrete zpk from its partial fractions
+/// ([`crate::sections::partial_fractions`]), no eigenvector computation: a simple real pole
+/// is one state, a simple pair the normal-form block `[[σ, ω], [-ω, σ]]`, and a pole of
+/// multiplicity m a real Jordan chain (m states with the pole on the diagonal and a coupling
+/// to the next state, or m normal-form blocks coupled by `I_2`), the chain's last state fed
+/// by the input. Real modes first, then pairs, each by decreasing radius; every block is
+/// then rotated and scaled to unit controllability-Gramian diagonal as in
+/// [`modal_realization`].
+pub fn modal_from_zpk(zpk: &Zpk) -> Result<(Vec<Mode>, StateSpace), String> {
+    let (d, mut terms) = crate::sections::partial_fractions(zpk);
+    terms.sort_by(|x, y| {
+        (x.pole.im != 0.0)
+            .cmp(&(y.pole.im != 0.0))
+            .then(y.pole.norm().total_cmp(&x.pole.norm()))
+    });
+    let n: usize = terms
+        .iter()
+        .map(|t| t.multiplicity * if t.pole.im != 0.0 { 2 } else { 1 })
+        .sum();
+    let mut a = DMatrix::<f64>::zeros(n, n);
+    let mut b = DMatrix::<f64>::zeros(n, 1);
+    let mut c = DMatrix::<f64>::zeros(1, n);
+    let mut modes = Vec::with_capacity(n);
+    let mut blocks = Vec::new();
+    let mut k = 0;
+    for t in &terms {
+        let m = t.multiplicity;
+        if t.pole.im == 0.0 {
+            let p = t.pole.re;
+            for i in 0..m {
+                a[(k + i, k + i)] = p;
+                if i + 1 < m {
+                    a[(k + i, k + i + 1)] = 1.0;
+                }
+                // state i carries 1/(z - p)^(m - i): coefficient r_(m - i)
+                c[(0, k + i)] = t.coefs[m - i - 1].re;
+                modes.push(Mode::Real(p));
+                blocks.push((k + i, 1));
+            }
+            b[(k + m - 1, 0)] = 1.0;
+            k += m;
+        } else {
+            let (sg, om) = (t.pole.re, t.pole.im);
+            for i in 0..m {
+                let j = k + 2 * i;
+                a[(j, j)] = sg;
+                a[(j + 1, j + 1)] = sg;
+                a[(j, j + 1)] = om;
+                a[(j + 1, j)] = -om;
+                if i + 1 < m {
+                    a[(j, j + 2)] = 1.0;
+                    a[(j + 1, j + 3)] = 1.0;
+                }
+                let r = t.coefs[m - i - 1];
+                c[(0, j)] = 2.0 * r.re;
+                c[(0, j + 1)] = 2.0 * r.im;
+                modes.push(Mode::Pair {
+                    sigma: sg,
+                    omega: om,
+                });
+                blocks.push((j, 2));
+            }
+            b[(k + 2 * m - 2, 0)] = 1.0;
+            k += 2 * m;
+        }
+    }
+    let s = StateSpace {
+        a,
+        b,
+        c,
+        d: DMatrix::from_element(1, 1, d),
+    };
+    let s = scale_blocks(&s, &blocks)?;
+    Ok((modes, s))
+}
+
+/// Rotates and scales each diagonal block (1x1, or a 2x2 normal-form block) to unit
+/// controllability-Gramian diagonal, by a block-diagonal similarity applied densely (so the
+/// couplings of Jordan chains transform too); diagonal blocks are kept exact.
+fn scale_blocks(s: &StateSpace, blocks: &[(usize, usize)]) -> Result<StateSpace, String> {
+    let n = s.n_states();
+    let (wc, _) = gramians(s).map_err(|e| format!("modal: {e}"))?;
+    let mut t = DMatrix::<f64>::zeros(n, n);
+    let mut ti = DMatrix::<f64>::zeros(n, n);
+    for &(k, size) in blocks {
+        if size == 1 {
+            let g = wc[(k, k)];
+            if g.is_nan() || g <= 0.0 {
+                return Err(format!("modal: mode {k} is not controllable"));
+            }
+            t[(k, k)] = g.sqrt();
+            ti[(k, k)] = 1.0 / g.sqrt();
+        } else {
+            let (p, q, r) = (wc[(k, k)], wc[(k, k + 1)], wc[(k + 1, k + 1)]);
+            let th = 0.5 * (-(p - r)).atan2(2.0 * q);
+            let (sn, cs) = th.sin_cos();
+            let g = p * cs * cs + 2.0 * q * cs * sn + r * sn * sn;
+            if g.is_nan() || g <= 0.0 {
+                return Err(format!(
+                    "modal: mode at states {k}, {} is not controllable",
+                    k + 1
+                ));
+            }
+            let sc = g.sqrt();
+            // x = (sc R) x', R = [[c, -s], [s, c]].
+            t[(k, k)] = sc * cs;
+            t[(k, k + 1)] = -sc * sn;
+            t[(k + 1, k)] = sc * sn;
+            t[(k + 1, k + 1)] = sc * cs;
+            ti[(k, k)] = cs / sc;
+            ti[(k, k + 1)] = sn / sc;
+            ti[(k + 1, k)] = -sn / sc;
+            ti[(k + 1, k + 1)] = cs / sc;
+        }
+    }
+    let mut a = &ti * &s.a * &t;
+    for &(k, size) in blocks {
+        for i in k..k + size {
+            for j in k..k + size {
+                a[(i, j)] = s.a[(i, j)];
+            }
+        }
+    }
+    // Exact zeros outside the blocks and their couplings stay zero.
+    for i in 0..n {
+        for j in 0..n {
+            if a[(i, j)].abs() <= 1e-15 * s.a.amax() && s.a[(i, j)] == 0.0 {
+                a[(i, j)] = 0.0;
+            }
+        }
+    }
+    let mut out = StateSpace {
+        a,
+        b: &ti * &s.b,
+        c: &s.c * &t,
+        d: s.d.clone(),
+    };
+    for &(k, size) in blocks {
+        let coupled = (0..n).any(|j| j != k && out.a[(k, j)] != 0.0 || j != k && out.a[(j, k)] != 0.0);
+        if size == 1 && !coupled && out.c.nrows() > 0 && out.c[(0, k)] < 0.0 {
+            flip_state(&mut out, k);
+        }
+    }
+    Ok(out)
+}
+
 // ---------------------------------------------------------------------------------------
 // Second-order sections.
 
@@ -645,117 +851,13 @@ pub fn siso_zeros(ss: &StateSpace) -> Result<(Vec<Complex<f64>>, f64), String> {
     Ok((z, k))
 }
 
-fn closeness_to_circle(p: Complex<f64>) -> f64 {
-    (1.0 - p.norm()).abs()
-}
-
-/// Groups poles and zeros into sections like scipy `zpk2sos` (`pairing='nearest'`):
-/// complex pole pairs make a section each, real poles are paired in order of closeness to
-/// the unit circle (an odd one out, the farthest, makes a first-order section); sections
-/// take their zeros in order of closeness to the unit circle, each the nearest zeros (a
-/// complex pair or the nearest reals). The sections come out by increasing pole radius.
-/// Every section's numerator and denominator are monic in `z`; the gain is separate.
+/// Groups poles and zeros into sections like scipy `zpk2sos` (`pairing='nearest'`), see
+/// [`crate::sections::pair_sections`] (roots must be exact conjugates, reals exactly real).
 pub fn pair_sections(
     poles: &[Complex<f64>],
     zeros: &[Complex<f64>],
 ) -> Result<Vec<SectionRoots>, String> {
-    let upper = |v: &[Complex<f64>]| -> (Vec<Complex<f64>>, Vec<f64>) {
-        let mut c: Vec<Complex<f64>> = v.iter().copied().filter(|p| p.im > 0.0).collect();
-        let r: Vec<f64> = v.iter().filter(|p| p.im == 0.0).map(|p| p.re).collect();
-        let lower = v.iter().filter(|p| p.im < 0.0).count();
-        if lower != c.len() {
-            c.clear();
-        }
-        (c, r)
-    };
-    let (pc, mut pr) = upper(poles);
-    if poles.iter().filter(|p| p.im < 0.0).count() != pc.len() {
-        return Err("sos: poles do not come in conjugate pairs".into());
-    }
-    let (mut zc, mut zr) = upper(zeros);
-    if zeros.iter().filter(|p| p.im < 0.0).count() != zc.len()
-        || zeros.iter().filter(|p| p.im > 0.0).count() != zc.len()
-    {
-        return Err("sos: zeros do not come in conjugate pairs".into());
-    }
-    pr.sort_by(|x, y| {
-        closeness_to_circle(Complex::new(*x, 0.0))
-            .total_cmp(&closeness_to_circle(Complex::new(*y, 0.0)))
-    });
-    // Pole groups: (poles, key pole closest to the circle).
-    let mut groups: Vec<Vec<Complex<f64>>> = pc.iter().map(|&p| vec![p, p.conj()]).collect();
-    let mut it = pr.chunks(2);
-    for ch in &mut it {
-        groups.push(ch.iter().map(|&x| Complex::new(x, 0.0)).collect());
-    }
-    let key = |g: &Vec<Complex<f64>>| {
-        g.iter()
-            .copied()
-            .min_by(|a, b| closeness_to_circle(*a).total_cmp(&closeness_to_circle(*b)))
-            .unwrap()
-    };
-    let mut gz: Vec<Vec<Complex<f64>>> = vec![vec![]; groups.len()];
-    let nz = zc.len() * 2 + zr.len();
-    let take_real = |zr: &mut Vec<f64>, p: Complex<f64>| -> Option<f64> {
-        let i = (0..zr.len()).min_by(|&i, &j| {
-            (Complex::new(zr[i], 0.0) - p)
-                .norm()
-                .total_cmp(&(Complex::new(zr[j], 0.0) - p).norm())
-        })?;
-        Some(zr.remove(i))
-    };
-    // A first-order section takes a real zero first when the zero count is odd.
-    if nz % 2 == 1 {
-        if let Some(gi) = groups.iter().position(|g| g.len() == 1) {
-            let z = take_real(&mut zr, groups[gi][0])
-                .ok_or("sos: odd zero count without a real zero")?;
-            gz[gi].push(Complex::new(z, 0.0));
-        }
-    }
-    let mut order: Vec<usize> = (0..groups.len()).collect();
-    order.sort_by(|&i, &j| {
-        closeness_to_circle(key(&groups[i])).total_cmp(&closeness_to_circle(key(&groups[j])))
-    });
-    for &gi in &order {
-        let cap = groups[gi].len() - gz[gi].len();
-        if cap == 0 {
-            continue;
-        }
-        let p = key(&groups[gi]);
-        let dc = (0..zc.len()).min_by(|&i, &j| (zc[i] - p).norm().total_cmp(&(zc[j] - p).norm()));
-        let dr = (0..zr.len()).min_by(|&i, &j| {
-            (Complex::new(zr[i], 0.0) - p)
-                .norm()
-                .total_cmp(&(Complex::new(zr[j], 0.0) - p).norm())
-        });
-        let use_pair = match (dc, dr) {
-            (Some(c), Some(r)) => {
-                cap == 2 && (zc[c] - p).norm() < (Complex::new(zr[r], 0.0) - p).norm()
-            }
-            (Some(_), None) => cap == 2,
-            _ => false,
-        };
-        if use_pair {
-            let z = zc.remove(dc.unwrap());
-            gz[gi].push(z);
-            gz[gi].push(z.conj());
-        } else if dr.is_some() {
-            for _ in 0..cap {
-                if let Some(z) = take_real(&mut zr, p) {
-                    gz[gi].push(Complex::new(z, 0.0));
-                }
-            }
-        }
-    }
-    if !zc.is_empty() || !zr.is_empty() {
-        return Err("sos: could not assign every zero to a section".into());
-    }
-    let mut out: Vec<SectionRoots> = groups.into_iter().zip(gz).collect();
-    out.sort_by(|x, y| {
-        let r = |g: &Vec<Complex<f64>>| g.iter().map(|p| p.norm()).fold(0.0, f64::max);
-        r(&x.0).total_cmp(&r(&y.0))
-    });
-    Ok(out)
+    crate::sections::pair_sections(poles, zeros)
 }
 
 /// Real coefficients of `Π (1 - r_i z^-1)` (conjugate pairs complete).
@@ -772,21 +874,23 @@ fn poly_z1(roots: &[Complex<f64>]) -> Vec<f64> {
     p.into_iter().map(|c| c.re).collect()
 }
 
-/// The unscaled sections of a SISO system (each with a unit gain) and the total gain.
+/// The unscaled sections of a SISO system (each with a unit gain) and the total gain,
+/// from the balanced realization's poles and zeros.
 pub fn sos_sections(ss: &StateSpace) -> Result<(Vec<Section>, f64), String> {
     let (base, _) = balanced_realization(ss).map_err(|e| format!("sos: {e}"))?;
     let poles = base.poles().map_err(|e| format!("sos: poles: {e}"))?;
-    let poles: Vec<Complex<f64>> = poles
-        .into_iter()
-        .map(|p| {
-            if p.im.abs() <= 1e-14 {
-                Complex::new(p.re, 0.0)
-            } else {
-                p
-            }
-        })
-        .collect();
     let (zeros, k) = siso_zeros(&base)?;
+    sections_from_roots(&poles, &zeros, k)
+}
+
+/// The unscaled sections of roots and a gain (roots cleaned to exact conjugates first).
+pub fn sections_from_roots(
+    poles: &[Complex<f64>],
+    zeros: &[Complex<f64>],
+    k: f64,
+) -> Result<(Vec<Section>, f64), String> {
+    let poles = crate::sections::exact_conjugates(poles, 1e-12).map_err(|e| format!("sos: poles: {e}"))?;
+    let zeros = crate::sections::exact_conjugates(zeros, 1e-12).map_err(|e| format!("sos: zeros: {e}"))?;
     let groups = pair_sections(&poles, &zeros)?;
     let sections = groups
         .into_iter()
@@ -798,6 +902,20 @@ pub fn sos_sections(ss: &StateSpace) -> Result<(Vec<Section>, f64), String> {
         })
         .collect();
     Ok((sections, k))
+}
+
+/// The sections of a context: from the reference's zpk when it knows one; from its known
+/// poles and zeros of the (well-conditioned) reference state space when only the poles are
+/// known (ZOH); else from the balanced realization.
+fn context_sections(c: &Context) -> Result<(Vec<Section>, f64), String> {
+    if let Some(z) = c.zpk() {
+        return sections_from_roots(&z.poles, &z.zeros, z.gain);
+    }
+    if let Some(poles) = c.structure.and_then(|s| s.poles.as_ref()) {
+        let (zeros, k) = siso_zeros(&diagonally_balanced(c.ss))?;
+        return sections_from_roots(poles, &zeros, k);
+    }
+    sos_sections(c.ss)
 }
 
 /// The DF2T cascade: section `i` writes signal `w_i` (`w_i = b0 in + s1`,
@@ -892,9 +1010,39 @@ pub fn scale_sections(sections: &mut [Section], k: f64) -> Result<(), String> {
 }
 
 fn sos_cascade(c: &Context) -> Result<FloatDatapath, String> {
-    let (mut s, k) = sos_sections(c.ss)?;
+    let (mut s, k) = context_sections(c)?;
     scale_sections(&mut s, k)?;
     Ok(cascade_datapath(&s, "sos_cascade"))
+}
+
+/// An `sos` spec's sections as given (normalized to `a0 = 1`; a section with `a2 = b2 = 0`
+/// is first order), each section's own gain kept, L1-scaled between sections.
+fn sos_given(c: &Context) -> Result<FloatDatapath, String> {
+    let given = c
+        .structure
+        .and_then(|s| s.sos.as_ref())
+        .ok_or("sos_given: the reference has no sections")?;
+    let mut secs: Vec<Section> = given
+        .iter()
+        .map(|n| {
+            if n[2] == 0.0 && n[5] == 0.0 {
+                Section {
+                    b: vec![n[0], n[1]],
+                    a: vec![1.0, n[4]],
+                }
+            } else {
+                Section {
+                    b: vec![n[0], n[1], n[2]],
+                    a: vec![1.0, n[4], n[5]],
+                }
+            }
+        })
+        .collect();
+    if secs.is_empty() {
+        return Err("sos_given: no sections".into());
+    }
+    scale_sections(&mut secs, 1.0)?;
+    Ok(cascade_datapath(&secs, "sos_given"))
 }
 
 // ---------------------------------------------------------------------------------------
@@ -903,8 +1051,9 @@ fn sos_cascade(c: &Context) -> Result<FloatDatapath, String> {
 /// The FIR taps: the spec's, else the first `n + 1` impulse-response samples; trailing
 /// zeros dropped (one tap kept).
 fn fir_taps(c: &Context) -> Result<Vec<f64>, String> {
-    let mut h: Vec<f64> = match c.kind {
-        Some(FilterKind::Fir { taps }) => taps.clone(),
+    let mut h: Vec<f64> = match (c.kind, c.structure.and_then(|s| s.fir_taps.as_ref())) {
+        (Some(FilterKind::Fir { taps }), _) => taps.clone(),
+        (_, Some(taps)) => taps.clone(),
         _ => {
             c.ss.impulse_response(c.ss.n_states() + 1)
                 .iter()
