@@ -179,7 +179,9 @@ pub fn candidates(ss: &StateSpace, kind: Option<&FilterKind>) -> Vec<Candidate> 
     candidates_in(Context::new(ss, kind))
 }
 
-fn candidates_in(ctx: Context) -> Vec<Candidate> {
+/// Every applicable structure of a context, each verified against its state space as
+/// [`candidates_for`] does.
+pub fn candidates_in(ctx: Context) -> Vec<Candidate> {
     let ss = ctx.ss;
     structures()
         .iter()

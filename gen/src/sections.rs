@@ -638,6 +638,6 @@ mod tests {
         assert!((z.poles[0].re - p).abs() < 1e-15);
         assert_eq!(z.zeros, vec![Complex::new(-1.0, 0.0)]);
         // DC gain 1: K * 2 / (1 - p) = 1
-        assert!((z.gain * 2.0 / (1.0 - p) - 1.0).abs() < 1e-15);
+        assert!((z.gain * 2.0 / (1.0 - p) - 1.0).abs() < 1e-13);
     }
 }

@@ -484,11 +484,9 @@ fn measures_match_reference_on_all_examples() {
         );
         let l1 = ss.l1_norm();
         assert!(l1.converged, "{name}: L1 did not converge");
-        assert_eq!(
-            l1.length_used as u64,
-            m["impulse_response"]["length_used"].as_u64().unwrap(),
-            "{name} L1 length"
-        );
+        // The rigorous tail bound (not the references' truncation rule) ends the sum; the
+        // reported norm is the sum plus the bound, within 1e-12 of the true norm.
+        assert!(l1.tail_rel <= 1e-12, "{name} L1 tail {:e}", l1.tail_rel);
         check(
             &format!("{name} L1 norm"),
             rel_elem(&l1.norm, &jmat(&m["l1_norm"])),

@@ -6,6 +6,7 @@
 use nalgebra::{Complex, DMatrix};
 use qforge_gen::datapath::{FloatDatapath, Operand, Target};
 use qforge_gen::lti::StateSpace;
+use qforge_gen::design::ReferenceStructure;
 use qforge_gen::realize::{self, Context, Mode};
 use qforge_gen::spec::FilterKind;
 
@@ -115,18 +116,50 @@ fn fir5() -> (StateSpace, FilterKind) {
     (ss, FilterKind::Fir { taps: h })
 }
 
-/// Every test system: name, reference, spec kind.
-fn systems() -> Vec<(String, StateSpace, Option<FilterKind>)> {
-    let mut v: Vec<_> = EXAMPLES
+/// A system from a spec's `[filter]` table (discrete, SISO), through the float reference:
+/// its state space, kind and known structure.
+fn from_spec(filter: &str) -> (StateSpace, Option<FilterKind>, Option<ReferenceStructure>) {
+    let text = format!(
+        "version = 1\nname = \"t\"\nsample_rate_hz = 1000.0\n[[input]]\nname = \"u\"\nformat = \"s16.15\"\n[[output]]\nname = \"y\"\n[filter]\n{filter}\n[budget]\noutput_error_rms = 1e-5\n"
+    );
+    let spec = qforge_gen::spec::parse(&text, std::path::Path::new("t.toml")).unwrap();
+    let fr = qforge_gen::design::float_reference(&spec).unwrap();
+    (fr.ss, Some(spec.filter.kind), Some(fr.structure))
+}
+
+type System = (String, StateSpace, Option<FilterKind>, Option<ReferenceStructure>);
+
+/// Every test system: name, reference, spec kind, known structure.
+fn systems() -> Vec<System> {
+    let mut v: Vec<System> = EXAMPLES
         .iter()
-        .map(|n| (n.to_string(), example(n), None))
+        .map(|n| (n.to_string(), example(n), None, None))
         .collect();
-    v.push(("sos4_elliptic_like".into(), sos4(), None));
-    v.push(("iir3_strictly_proper".into(), iir3_strict(), None));
+    v.push(("sos4_elliptic_like".into(), sos4(), None, None));
+    v.push(("iir3_strictly_proper".into(), iir3_strict(), None, None));
     let (f, k) = fir5();
-    v.push(("fir5".into(), f.clone(), Some(k)));
-    v.push(("fir5_as_state_space".into(), f, None));
+    v.push(("fir5".into(), f.clone(), Some(k), None));
+    v.push(("fir5_as_state_space".into(), f, None, None));
+    // The same filter given as sos (its own sections), tf and zpk, through the reference.
+    let (ss, k, st) = from_spec(
+        "type = \"sos\"\nsections = [[0.05, -0.0362311, 0.05, 1.0, -1.4121, 0.5625], [1.0, 0.0583961, 1.0, 1.0, -1.6247, 0.9025]]",
+    );
+    v.push(("sos4_spec_sos".into(), ss, k, st));
+    let (ss, k, st) = from_spec(
+        "type = \"zpk\"\nzeros = [[0.4, 0.9], [0.4, -0.9], [-0.5, 0.0]]\npoles = [[0.9, 0.0], [0.9, 0.0], [0.6, 0.3], [0.6, -0.3], [0.6, 0.3], [0.6, -0.3]]\ngain = 0.01",
+    );
+    v.push(("repeated_pole_zpk".into(), ss, k, st));
+    let (ss, k, st) = from_spec("type = \"transfer_function\"\nnum = [0.2, 0.3, 0.1]\nden = [1.0, 0.0, 0.0]");
+    v.push(("fir3_as_tf".into(), ss, k, st));
     v
+}
+
+fn ctx<'a>(s: &'a System) -> Context<'a> {
+    Context {
+        ss: &s.1,
+        kind: s.2.as_ref(),
+        structure: s.3.as_ref(),
+    }
 }
 
 /// Greedy pole matching; the largest distance.
@@ -161,11 +194,9 @@ fn structure(name: &str) -> &'static realize::Structure {
 fn equivalence_tier(name: &str) -> Vec<String> {
     let s = structure(name);
     let mut ran = Vec::new();
-    for (sys_name, ss, kind) in systems() {
-        let ctx = Context {
-            ss: &ss,
-            kind: kind.as_ref(),
-        };
+    for sys in systems() {
+        let ctx = ctx(&sys);
+        let (sys_name, ss, kind) = (sys.0.clone(), &sys.1, &sys.2);
         if !(s.applies)(&ctx) {
             continue;
         }
@@ -173,7 +204,10 @@ fn equivalence_tier(name: &str) -> Vec<String> {
         assert_eq!(dp.realization, name);
         let err = realize::equivalence_error(&ss, &dp, EQ_SAMPLES).unwrap();
         let io = dp.node_system().unwrap().io_system();
-        let fir = matches!(kind, Some(FilterKind::Fir { .. })) || sys_name.starts_with("fir");
+        // Eigenvalues of a nilpotent matrix or a Jordan block are only eps^(1/m) accurate.
+        let fir = matches!(kind, Some(FilterKind::Fir { .. }))
+            || sys_name.starts_with("fir")
+            || sys_name.contains("repeated");
         let pd = if fir || ss.n_states() == 0 {
             0.0
         } else {
@@ -219,6 +253,7 @@ equivalence_tests! {
     equivalence_balanced => "balanced",
     equivalence_modal => "modal",
     equivalence_sos_cascade => "sos_cascade",
+    equivalence_sos_given => "sos_given",
     equivalence_fir_direct => "fir_direct",
     equivalence_fir_transposed => "fir_transposed",
 }
@@ -233,15 +268,19 @@ fn structures_apply_where_expected() {
             "sensor_gmr8",
             "sensor_sg8",
             "sos4_elliptic_like",
-            "iir3_strictly_proper"
+            "iir3_strictly_proper",
+            "sos4_spec_sos",
+            "repeated_pole_zpk"
         ]
     );
+    assert_eq!(equivalence_tier("sos_given"), ["sos4_spec_sos"]);
     assert_eq!(
         equivalence_tier("fir_direct"),
-        ["fir5", "fir5_as_state_space"]
+        ["fir5", "fir5_as_state_space", "fir3_as_tf"]
     );
-    assert_eq!(equivalence_tier("modal").len(), 12);
-    assert_eq!(equivalence_tier("given").len(), 14);
+    // Modal: every IIR system (12 matrices + the sos and repeated-pole specs); given: all 17.
+    assert_eq!(equivalence_tier("modal").len(), 14);
+    assert_eq!(equivalence_tier("given").len(), 17);
     for s in realize::structures() {
         assert!(!s.doc.is_empty() && !s.doc.contains('\n'), "{}", s.name);
     }
@@ -261,7 +300,7 @@ fn rel_offdiag_and_diag_error(w: &DMatrix<f64>, want: &[f64]) -> f64 {
 
 #[test]
 fn balanced_gramians_are_equal_and_diagonal() {
-    for (name, ss, _) in systems() {
+    for (name, ss, _, _) in systems() {
         if name.starts_with("fir") {
             continue;
         }
@@ -301,11 +340,14 @@ fn a_terms(dp: &FloatDatapath) -> Vec<(usize, usize, f64)> {
 
 #[test]
 fn modal_is_block_diagonal_in_normal_form_with_unit_state_gains() {
-    for (name, ss, _) in systems() {
-        if name.starts_with("fir") {
+    for (name, ss, _, st) in systems() {
+        if name.starts_with("fir") || name.contains("repeated") {
             continue;
         }
-        let (modes, m) = realize::modal_with_modes(&ss).unwrap();
+        let (modes, m) = match st.as_ref().and_then(|s| s.zpk.as_ref()) {
+            Some(z) => realize::modal_from_zpk(z).unwrap(),
+            None => realize::modal_with_modes(&ss).unwrap(),
+        };
         let dp = FloatDatapath::from_state_space(&m, "modal");
         let mut block = vec![0; m.n_states()];
         let mut k = 0;
@@ -343,6 +385,28 @@ fn modal_is_block_diagonal_in_normal_form_with_unit_state_gains() {
             .fold(0.0, f64::max);
         assert!(worst <= 1e-9, "{name}: state L2 gains off 1 by {worst:e}");
     }
+}
+
+/// Repeated poles: the modal form of a zpk is real Jordan chains (a double real pole at 0.9
+/// and a double pair), with the reference's impulse response; the eigenvector path refuses.
+#[test]
+fn repeated_poles_give_real_jordan_chains() {
+    let sys = systems().into_iter().find(|s| s.0 == "repeated_pole_zpk").unwrap();
+    let zpk = sys.3.as_ref().unwrap().zpk.as_ref().unwrap();
+    let (modes, m) = realize::modal_from_zpk(zpk).unwrap();
+    assert_eq!(m.n_states(), 6);
+    assert_eq!(modes.iter().filter(|x| matches!(x, Mode::Real(_))).count(), 2);
+    // Real chain: states 0, 1 with 0.9 on the diagonal and a coupling 0 -> 1.
+    assert_eq!((m.a[(0, 0)], m.a[(1, 1)]), (0.9, 0.9));
+    assert!(m.a[(0, 1)] != 0.0 && m.a[(1, 0)] == 0.0);
+    // Pair chain: two normal-form blocks coupled by a 2x2 block above the diagonal.
+    assert_eq!((m.a[(2, 2)], m.a[(2, 3)], m.a[(3, 2)]), (0.6, 0.3, -0.3));
+    assert!(m.a.view((2, 4), (2, 2)).iter().any(|v| *v != 0.0));
+    assert!(m.a.view((4, 2), (2, 2)).iter().all(|v| *v == 0.0));
+    let dp = FloatDatapath::from_state_space(&m, "modal");
+    let e = realize::equivalence_error(&sys.1, &dp, EQ_SAMPLES).unwrap();
+    assert!(e <= 1e-12, "{e:e}");
+    assert!(realize::modal_with_modes(&sys.1).is_err());
 }
 
 #[test]
@@ -406,19 +470,12 @@ fn candidates_report_failures_and_counts() {
 #[test]
 fn sabotaged_coefficient_fails_equivalence() {
     for s in realize::structures() {
-        let (sys_name, ss, kind) = systems()
+        let sys = systems()
             .into_iter()
-            .find(|(_, ss, k)| {
-                (s.applies)(&Context {
-                    ss,
-                    kind: k.as_ref(),
-                })
-            })
+            .find(|sys| (s.applies)(&ctx(sys)))
             .unwrap();
-        let ctx = Context {
-            ss: &ss,
-            kind: kind.as_ref(),
-        };
+        let ctx = ctx(&sys);
+        let (sys_name, ss) = (sys.0.clone(), &sys.1);
         let dp = (s.build)(&ctx).unwrap();
         // The first coefficient that is not an exact 1 (a wire), else the first.
         let (si, ti) = dp
@@ -442,7 +499,7 @@ fn sabotaged_coefficient_fails_equivalence() {
             "{} on {sys_name}: sabotage not seen ({e:e})",
             s.name
         );
-        let c = realize::candidates(&ss, kind.as_ref());
+        let c = realize::candidates_in(ctx);
         assert!(c
             .iter()
             .any(|c| c.structure == s.name && c.datapath.is_ok()));

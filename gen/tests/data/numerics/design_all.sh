@@ -9,7 +9,7 @@ mkdir -p "$out"
 for c in "$@"; do
   /usr/bin/time -f "%U %S" -o "$out/$c.time" timeout 1800 "$exe" design "$here/$c.toml" --out "$out/$c" --quiet > "$out/$c.log" 2>&1
   rc=$?
-  t=$(awk '{printf "%.1f", $1+$2}' "$out/$c.time" 2>/dev/null)
+  t=$(tail -1 "$out/$c.time" | awk "{printf \"%.1f\", \$1+\$2}")
   if [ -f "$out/$c/report.json" ]; then
     info=$(python3 -c "import json,sys; r=json.load(open('$out/$c/report.json')); c=r.get('cost',{}); print(r.get('realization'), 'dsp', c.get('dsp_blocks'), 'mults', c.get('multipliers'), 'max_word', max((n['format']['word'] if isinstance(n.get('format'),dict) else 0) for n in r.get('analysis',{}).get('nodes',[{}])) if r.get('analysis') else '')" 2>/dev/null)
   else
