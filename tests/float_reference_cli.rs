@@ -204,11 +204,16 @@ fn numerics_cases_inspect_and_simulate_match_mpmath() {
     let dir = tempdir();
     for name in names {
         let spec = data.join(format!("{name}.toml"));
-        let r: Value =
-            serde_json::from_str(&std::fs::read_to_string(data.join(format!("{name}.ref.json"))).unwrap())
-                .unwrap();
+        let r: Value = serde_json::from_str(
+            &std::fs::read_to_string(data.join(format!("{name}.ref.json"))).unwrap(),
+        )
+        .unwrap();
         let o = qforge(&["inspect", spec.to_str().unwrap(), "--json"]);
-        assert!(o.status.success(), "{name}: {}", String::from_utf8_lossy(&o.stderr));
+        assert!(
+            o.status.success(),
+            "{name}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
         let got: Value = serde_json::from_slice(&o.stdout).unwrap();
         for key in ["h2_norm", "l1_norm"] {
             let g = got[key][0][0].as_f64().unwrap();
@@ -217,16 +222,26 @@ fn numerics_cases_inspect_and_simulate_match_mpmath() {
         }
         let dc = got["dc_gain"][0][0].as_f64().unwrap();
         let wdc = r["dc_gain"].as_f64().unwrap();
-        assert!((dc - wdc).abs() <= 1e-9 * wdc.abs().max(r["l1_norm"].as_f64().unwrap()), "{name} DC {dc} vs {wdc}");
+        assert!(
+            (dc - wdc).abs() <= 1e-9 * wdc.abs().max(r["l1_norm"].as_f64().unwrap()),
+            "{name} DC {dc} vs {wdc}"
+        );
         let radius = got["max_pole_radius"].as_f64().unwrap();
         let wr = r["max_pole_radius"].as_f64().unwrap();
         if name.starts_with("fir") {
             assert_eq!(radius, 0.0, "{name}");
             assert_eq!(got["poles_source"], "structure");
-            assert!(got["poles"].as_array().unwrap().iter().all(|p| p[0] == 0.0 && p[1] == 0.0));
+            assert!(got["poles"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .all(|p| p[0] == 0.0 && p[1] == 0.0));
         } else if name != "triple_tf" {
             // 1 - r to 1e-9 relative: the notch's 1.05e-6 margin is exact to 1e-15.
-            assert!((radius - wr).abs() <= 1e-15 + 1e-9 * (1.0 - wr), "{name} radius {radius} vs {wr}");
+            assert!(
+                (radius - wr).abs() <= 1e-15 + 1e-9 * (1.0 - wr),
+                "{name} radius {radius} vs {wr}"
+            );
         }
         for stim in ["step", "noise"] {
             let input = data.join(format!("{name}.{stim}.in.csv"));
@@ -240,12 +255,24 @@ fn numerics_cases_inspect_and_simulate_match_mpmath() {
                 "--output",
                 out.to_str().unwrap(),
             ]);
-            assert!(o.status.success(), "{name}: {}", String::from_utf8_lossy(&o.stderr));
+            assert!(
+                o.status.success(),
+                "{name}: {}",
+                String::from_utf8_lossy(&o.stderr)
+            );
             let (_, g) = read_csv(&out);
             let (_, w) = read_csv(&data.join(format!("{name}.{stim}.out.csv")));
             let peak = w.iter().map(|r| r[0].abs()).fold(0.0, f64::max);
-            let err = g.iter().zip(&w).map(|(a, b)| (a[0] - b[0]).abs()).fold(0.0, f64::max);
-            assert!(err <= 1e-9 * peak, "{name}/{stim}: {:e} of the peak", err / peak);
+            let err = g
+                .iter()
+                .zip(&w)
+                .map(|(a, b)| (a[0] - b[0]).abs())
+                .fold(0.0, f64::max);
+            assert!(
+                err <= 1e-9 * peak,
+                "{name}/{stim}: {:e} of the peak",
+                err / peak
+            );
         }
     }
 }

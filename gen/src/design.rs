@@ -124,13 +124,15 @@ pub fn float_reference(spec: &Spec) -> Result<FloatReference> {
             (ss, None, st)
         }
         FilterKind::Zpk { zeros, poles, gain } => {
-            let zpk = Zpk::new(zeros, poles, *gain).map_err(|m| spec.error("filter.zeros", m, None))?;
+            let zpk =
+                Zpk::new(zeros, poles, *gain).map_err(|m| spec.error("filter.zeros", m, None))?;
             let (ss, st) = rational_reference(spec, zpk, "filter.poles", None)?;
             (ss, None, st)
         }
         FilterKind::Sos { sections } => {
             require_discrete(spec, "sos")?;
-            let (ss, st) = sos_reference(sections).map_err(|m| spec.error("filter.sections", m, None))?;
+            let (ss, st) =
+                sos_reference(sections).map_err(|m| spec.error("filter.sections", m, None))?;
             (ss, None, st)
         }
         FilterKind::Fir { taps } => {
@@ -264,13 +266,21 @@ fn rational_reference(
                     }
                     None => {
                         let mut t = vec![0.0; n - zpk.zeros.len()];
-                        t.extend(poly_from_roots(&zpk.zeros).map_err(sec_err)?.iter().map(|v| v * zpk.gain));
+                        t.extend(
+                            poly_from_roots(&zpk.zeros)
+                                .map_err(sec_err)?
+                                .iter()
+                                .map(|v| v * zpk.gain),
+                        );
                         t
                     }
                 };
                 let ss = fir_to_ss(&taps);
                 let mut st = fir_structure(&taps);
-                st.form = format!("the delay line of the {} taps (every pole at the origin)", taps.len());
+                st.form = format!(
+                    "the delay line of the {} taps (every pole at the origin)",
+                    taps.len()
+                );
                 st.zpk = Some(zpk);
                 return Ok((ss, st));
             }
@@ -365,7 +375,9 @@ fn tustin_step(spec: &Spec, prewarp_hz: Option<f64>) -> Result<f64> {
 }
 
 /// The reference of an `sos` spec: its sections as given, each in normal form.
-fn sos_reference(sections: &[[f64; 6]]) -> std::result::Result<(StateSpace, ReferenceStructure), String> {
+fn sos_reference(
+    sections: &[[f64; 6]],
+) -> std::result::Result<(StateSpace, ReferenceStructure), String> {
     let mut norm = Vec::with_capacity(sections.len());
     let mut secs = Vec::with_capacity(sections.len());
     let (mut zeros, mut poles, mut gain) = (Vec::new(), Vec::new(), 1.0);
@@ -373,28 +385,51 @@ fn sos_reference(sections: &[[f64; 6]]) -> std::result::Result<(StateSpace, Refe
         if s[3] == 0.0 {
             return Err(format!("section {i}: a0 = 0"));
         }
-        let n: [f64; 6] = [s[0] / s[3], s[1] / s[3], s[2] / s[3], 1.0, s[4] / s[3], s[5] / s[3]];
+        let n: [f64; 6] = [
+            s[0] / s[3],
+            s[1] / s[3],
+            s[2] / s[3],
+            1.0,
+            s[4] / s[3],
+            s[5] / s[3],
+        ];
         norm.push(n);
         // A section with a2 = b2 = 0 is first order (its pole and zero at the origin cancel).
         let first = n[2] == 0.0 && n[5] == 0.0;
-        let (b, a): (&[f64], &[f64]) = if first { (&n[..2], &n[3..5]) } else { (&n[..3], &n[3..]) };
-        let p = crate::roots::poly_roots(a).map_err(|e| format!("section {i}: {e}"))?.flat();
+        let (b, a): (&[f64], &[f64]) = if first {
+            (&n[..2], &n[3..5])
+        } else {
+            (&n[..3], &n[3..])
+        };
+        let p = crate::roots::poly_roots(a)
+            .map_err(|e| format!("section {i}: {e}"))?
+            .flat();
         let bz: Vec<f64> = b.iter().copied().skip_while(|v| *v == 0.0).collect();
         let (z, g) = if bz.is_empty() {
             (vec![], 0.0)
         } else {
             (
-                crate::roots::poly_roots(&bz).map_err(|e| format!("section {i}: {e}"))?.flat(),
+                crate::roots::poly_roots(&bz)
+                    .map_err(|e| format!("section {i}: {e}"))?
+                    .flat(),
                 bz[0],
             )
         };
         gain *= g;
         zeros.extend(z.iter().copied());
         poles.extend(p.iter().copied());
-        secs.push(RootSection { poles: p, zeros: z, gain: g });
+        secs.push(RootSection {
+            poles: p,
+            zeros: z,
+            gain: g,
+        });
     }
     let all_fir = secs.iter().all(|s| s.poles.iter().all(|p| p.norm() == 0.0));
-    let zpk = Zpk { zeros, poles: poles.clone(), gain };
+    let zpk = Zpk {
+        zeros,
+        poles: poles.clone(),
+        gain,
+    };
     if all_fir && !secs.is_empty() {
         // The product of the numerators in z^-1 (double-double convolution).
         let mut taps = vec![twofloat::TwoFloat::from(1.0)];
@@ -414,7 +449,10 @@ fn sos_reference(sections: &[[f64; 6]]) -> std::result::Result<(StateSpace, Refe
         }
         let ss = fir_to_ss(&taps);
         let mut st = fir_structure(&taps);
-        st.form = format!("the delay line of the {} taps of the FIR sections", taps.len());
+        st.form = format!(
+            "the delay line of the {} taps of the FIR sections",
+            taps.len()
+        );
         st.sos = Some(norm);
         st.zpk = Some(zpk);
         return Ok((ss, st));
@@ -526,7 +564,9 @@ pub fn cross_check(spec: &Spec, reference: &FloatReference) -> Result<CrossCheck
         .map(|_| {
             (0..m)
                 .map(|_| {
-                    seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                    seed = seed
+                        .wrapping_mul(6364136223846793005)
+                        .wrapping_add(1442695040888963407);
                     ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
                 })
                 .collect()
@@ -541,29 +581,36 @@ pub fn cross_check(spec: &Spec, reference: &FloatReference) -> Result<CrossCheck
         FilterKind::StateSpace { .. } => "filter.a",
         _ => "filter",
     };
-    let second: std::result::Result<(String, Vec<Vec<f64>>), String> = if let Some((zpk, t)) = &st.continuous_zoh {
-        zoh_modes(zpk, *t).map(|sys| {
-            (
-                "each continuous mode discretized in closed form (partial fractions, e^(p T))".to_string(),
-                sys.simulate(&u),
-            )
-        })
-    } else if let (Some(zpk), false) = (&st.zpk, st.is_fir()) {
-        Ok((
-            "the parallel (partial-fraction) form of the same roots".to_string(),
-            ParallelForm::discrete(zpk).simulate(&u),
-        ))
-    } else if st.is_fir() {
-        Err("an FIR delay line is exact (no second computation needed)".to_string())
-    } else {
-        crate::realize::modal_realization(ss)
-            .map(|s| ("the modal realization (eigenvectors)".to_string(), s.simulate(&u)))
-            .or_else(|e1| {
-                crate::realize::balanced_realization(ss)
-                    .map(|(s, _)| ("the balanced realization".to_string(), s.simulate(&u)))
-                    .map_err(|e2| format!("{e1}; {e2}"))
+    let second: std::result::Result<(String, Vec<Vec<f64>>), String> =
+        if let Some((zpk, t)) = &st.continuous_zoh {
+            zoh_modes(zpk, *t).map(|sys| {
+                (
+                    "each continuous mode discretized in closed form (partial fractions, e^(p T))"
+                        .to_string(),
+                    sys.simulate(&u),
+                )
             })
-    };
+        } else if let (Some(zpk), false) = (&st.zpk, st.is_fir()) {
+            Ok((
+                "the parallel (partial-fraction) form of the same roots".to_string(),
+                ParallelForm::discrete(zpk).simulate(&u),
+            ))
+        } else if st.is_fir() {
+            Err("an FIR delay line is exact (no second computation needed)".to_string())
+        } else {
+            crate::realize::modal_realization(ss)
+                .map(|s| {
+                    (
+                        "the modal realization (eigenvectors)".to_string(),
+                        s.simulate(&u),
+                    )
+                })
+                .or_else(|e1| {
+                    crate::realize::balanced_realization(ss)
+                        .map(|(s, _)| ("the balanced realization".to_string(), s.simulate(&u)))
+                        .map_err(|e2| format!("{e1}; {e2}"))
+                })
+        };
     let (method, y2) = match second {
         Ok(v) => v,
         Err(why) => {
@@ -586,7 +633,11 @@ pub fn cross_check(spec: &Spec, reference: &FloatReference) -> Result<CrossCheck
     let mut worst = 0.0f64;
     for o in 0..p {
         let scale = if peaks[o] > 0.0 { peaks[o] } else { overall };
-        let e = if scale > 0.0 { errs[o] / scale } else { errs[o] };
+        let e = if scale > 0.0 {
+            errs[o] / scale
+        } else {
+            errs[o]
+        };
         worst = worst.max(if e.is_nan() { f64::INFINITY } else { e });
     }
     if worst > CROSS_CHECK_TOL {

@@ -182,7 +182,11 @@ pub fn render_text(i: &Inspection) -> String {
             p[0].hypot(p[1])
         );
     }
-    let _ = writeln!(s, "max pole radius: {:.12} (poles from {})", i.max_pole_radius, i.poles_source);
+    let _ = writeln!(
+        s,
+        "max pole radius: {:.12} (poles from {})",
+        i.max_pole_radius, i.poles_source
+    );
     let _ = writeln!(s, "float reference: {}", i.reference_form);
     let _ = writeln!(
         s,

@@ -376,13 +376,21 @@ impl StateSpace {
                 for col in 0..m {
                     let xc = &x[col * n..(col + 1) * n];
                     for i in 0..p {
-                        let h: f64 = c[i * n..(i + 1) * n].iter().zip(xc).map(|(a, b)| a * b).sum();
+                        let h: f64 = c[i * n..(i + 1) * n]
+                            .iter()
+                            .zip(xc)
+                            .map(|(a, b)| a * b)
+                            .sum();
                         blk1[i + p * col] += h.abs();
                         blk2[i + p * col] += h * h;
                     }
                     let xnc = &mut xn[col * n..(col + 1) * n];
                     for (row, v) in xnc.iter_mut().enumerate() {
-                        *v = a[row * n..(row + 1) * n].iter().zip(xc).map(|(a, b)| a * b).sum();
+                        *v = a[row * n..(row + 1) * n]
+                            .iter()
+                            .zip(xc)
+                            .map(|(a, b)| a * b)
+                            .sum();
                     }
                 }
                 std::mem::swap(&mut x, &mut xn);
@@ -548,7 +556,11 @@ mod tests {
         let l1 = first_order(a, 1.0, 1.0, 0.0).l1_norm();
         assert!(l1.converged);
         let want = 1.0 / (1.0 - a);
-        assert!((l1.norm[(0, 0)] - want).abs() < 1e-8 * want, "{}", l1.norm[(0, 0)]);
+        assert!(
+            (l1.norm[(0, 0)] - want).abs() < 1e-8 * want,
+            "{}",
+            l1.norm[(0, 0)]
+        );
         assert!(l1.norm[(0, 0)] >= want * (1.0 - 1e-12));
         assert!(l1.length_used > 1 << 22);
         // On the unit circle: refused, not truncated.

@@ -121,10 +121,7 @@ static STRUCTURES: [Structure; 7] = [
     Structure {
         name: "sos_given",
         doc: "an sos spec's own sections as given (DF2T), L1-scaled between sections",
-        applies: |c| {
-            !is_fir(c)
-                && c.structure.is_some_and(|s| s.sos.is_some())
-        },
+        applies: |c| !is_fir(c) && c.structure.is_some_and(|s| s.sos.is_some()),
         build: sos_given,
     },
     Structure {
@@ -782,7 +779,7 @@ fn scale_blocks(s: &StateSpace, blocks: &[(usize, usize)]) -> Result<StateSpace,
         d: s.d.clone(),
     };
     for &(k, size) in blocks {
-        let coupled = (0..n).any(|j| j != k && out.a[(k, j)] != 0.0 || j != k && out.a[(j, k)] != 0.0);
+        let coupled = (0..n).any(|j| j != k && (out.a[(k, j)] != 0.0 || out.a[(j, k)] != 0.0));
         if size == 1 && !coupled && out.c.nrows() > 0 && out.c[(0, k)] < 0.0 {
             flip_state(&mut out, k);
         }
@@ -803,7 +800,7 @@ pub struct Section {
 }
 
 /// The poles and the zeros of one section.
-pub type SectionRoots = (Vec<Complex<f64>>, Vec<Complex<f64>>);
+pub use crate::sections::SectionRoots;
 
 /// Zeros and gain of a SISO system: `H(z) = k Π(z - z_i) / Π(z - p_i)`.
 ///
@@ -891,8 +888,10 @@ pub fn sections_from_roots(
     zeros: &[Complex<f64>],
     k: f64,
 ) -> Result<(Vec<Section>, f64), String> {
-    let poles = crate::sections::exact_conjugates(poles, 1e-12).map_err(|e| format!("sos: poles: {e}"))?;
-    let zeros = crate::sections::exact_conjugates(zeros, 1e-12).map_err(|e| format!("sos: zeros: {e}"))?;
+    let poles =
+        crate::sections::exact_conjugates(poles, 1e-12).map_err(|e| format!("sos: poles: {e}"))?;
+    let zeros =
+        crate::sections::exact_conjugates(zeros, 1e-12).map_err(|e| format!("sos: zeros: {e}"))?;
     let groups = pair_sections(&poles, &zeros)?;
     let sections = groups
         .into_iter()

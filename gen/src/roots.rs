@@ -100,10 +100,7 @@ impl Cdd {
         Cdd::new(TwoFloat::from(0.0), TwoFloat::from(0.0))
     }
     fn to_c(self) -> Complex<f64> {
-        Complex::new(
-            self.re.hi() + self.re.lo(),
-            self.im.hi() + self.im.lo(),
-        )
+        Complex::new(self.re.hi() + self.re.lo(), self.im.hi() + self.im.lo())
     }
     fn add(self, o: Cdd) -> Cdd {
         Cdd::new(self.re + o.re, self.im + o.im)
@@ -129,11 +126,17 @@ impl Cdd {
         if c.abs() >= d.abs() {
             let r = dd_div(d, c);
             let den = c + d * r;
-            Cdd::new(dd_div(self.re + self.im * r, den), dd_div(self.im - self.re * r, den))
+            Cdd::new(
+                dd_div(self.re + self.im * r, den),
+                dd_div(self.im - self.re * r, den),
+            )
         } else {
             let r = dd_div(c, d);
             let den = c * r + d;
-            Cdd::new(dd_div(self.re * r + self.im, den), dd_div(self.im * r - self.re, den))
+            Cdd::new(
+                dd_div(self.re * r + self.im, den),
+                dd_div(self.im * r - self.re, den),
+            )
         }
     }
 }
@@ -191,10 +194,7 @@ pub fn poly_roots(coefs: &[f64]) -> Result<Roots, String> {
     let zeros_at_origin = c.iter().rev().take_while(|&&v| v == 0.0).count();
     let core: Vec<f64> = c[..c.len() - zeros_at_origin].to_vec();
     let mut found: Vec<Complex<f64>> = aberth(&core)?;
-    found.extend(std::iter::repeat_n(
-        Complex::new(0.0, 0.0),
-        zeros_at_origin,
-    ));
+    found.extend(std::iter::repeat_n(Complex::new(0.0, 0.0), zeros_at_origin));
     debug_assert_eq!(found.len(), n);
     let roots = conjugate_clean(&found, &core)?;
     let mut merged = merge_clusters(roots, &c);
@@ -358,10 +358,7 @@ fn poly_dd(roots: &[Complex<f64>]) -> Vec<Cdd> {
 /// coefficients of `prod (z + |r_i|)` (the size of the terms that make up coefficient j).
 pub fn backward_error(roots: &[Complex<f64>], c: &[f64]) -> f64 {
     let p = poly_dd(roots);
-    let abs: Vec<Complex<f64>> = roots
-        .iter()
-        .map(|r| Complex::new(-r.norm(), 0.0))
-        .collect();
+    let abs: Vec<Complex<f64>> = roots.iter().map(|r| Complex::new(-r.norm(), 0.0)).collect();
     let pa = poly_dd(&abs);
     let c0 = c[0];
     let mut worst = 0.0f64;
@@ -429,8 +426,7 @@ fn merge_clusters(r: Vec<Complex<f64>>, c: &[f64]) -> Vec<Root> {
         }
         // Only clusters in the upper half plane or on the real axis are tried; the
         // conjugate cluster follows.
-        let mean: Complex<f64> =
-            g.iter().map(|&i| r[i]).sum::<Complex<f64>>() / g.len() as f64;
+        let mean: Complex<f64> = g.iter().map(|&i| r[i]).sum::<Complex<f64>>() / g.len() as f64;
         if mean.im < 0.0 {
             continue;
         }

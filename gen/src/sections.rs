@@ -38,6 +38,9 @@ pub struct Zpk {
     pub gain: f64,
 }
 
+/// The poles and the zeros of one section.
+pub type SectionRoots = (Vec<Complex<f64>>, Vec<Complex<f64>>);
+
 /// One real section: at most two poles, at most as many zeros, and a gain.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RootSection {
@@ -99,7 +102,12 @@ impl Zpk {
                 poles.len()
             ));
         }
-        if !gain.is_finite() || zeros.iter().chain(poles).any(|z| !z.re.is_finite() || !z.im.is_finite()) {
+        if !gain.is_finite()
+            || zeros
+                .iter()
+                .chain(poles)
+                .any(|z| !z.re.is_finite() || !z.im.is_finite())
+        {
             return Err("a root or the gain is not finite".into());
         }
         let _ = SAME_ROOT_REL;
@@ -168,9 +176,20 @@ impl Zpk {
         for p in &self.poles {
             g /= Complex::new(c, 0.0) - p;
         }
-        let mut zeros: Vec<Complex<f64>> = self.zeros.iter().map(|&z| map(z)).collect::<Result<_, _>>()?;
-        zeros.extend(std::iter::repeat_n(Complex::new(-1.0, 0.0), self.relative_degree()));
-        let poles: Vec<Complex<f64>> = self.poles.iter().map(|&p| map(p)).collect::<Result<_, _>>()?;
+        let mut zeros: Vec<Complex<f64>> = self
+            .zeros
+            .iter()
+            .map(|&z| map(z))
+            .collect::<Result<_, _>>()?;
+        zeros.extend(std::iter::repeat_n(
+            Complex::new(-1.0, 0.0),
+            self.relative_degree(),
+        ));
+        let poles: Vec<Complex<f64>> = self
+            .poles
+            .iter()
+            .map(|&p| map(p))
+            .collect::<Result<_, _>>()?;
         Ok(Zpk {
             zeros: exact_conjugates(&zeros, 1e-13)?,
             poles: exact_conjugates(&poles, 1e-13)?,
@@ -248,7 +267,11 @@ impl RootSection {
     /// The section as a state space in its normal form (see the module docs).
     pub fn state_space(&self) -> StateSpace {
         let np = self.poles.len();
-        let d = if self.zeros.len() == np { self.gain } else { 0.0 };
+        let d = if self.zeros.len() == np {
+            self.gain
+        } else {
+            0.0
+        };
         let m = |r: usize, c: usize, v: &[f64]| DMatrix::from_row_slice(r, c, v);
         match np {
             0 => StateSpace {
@@ -288,10 +311,7 @@ impl RootSection {
                     let (p1, p2) = (self.poles[0].re, self.poles[1].re);
                     let n1 = self.numerator_at_pole(self.poles[0]).re;
                     let beta1 = match self.zeros.len() {
-                        2 => {
-                            self.gain
-                                * ((p1 - self.zeros[0].re) + (p2 - self.zeros[1].re))
-                        }
+                        2 => self.gain * ((p1 - self.zeros[0].re) + (p2 - self.zeros[1].re)),
                         1 => self.gain,
                         _ => 0.0,
                     };
@@ -388,7 +408,11 @@ pub fn partial_fractions(zpk: &Zpk) -> (f64, Vec<PoleTerm>) {
         let mul_lin = |s: &mut Vec<Complex<f64>>, a: Complex<f64>| {
             // s * (a + t)
             for k in (0..s.len()).rev() {
-                let prev = if k > 0 { s[k - 1] } else { Complex::new(0.0, 0.0) };
+                let prev = if k > 0 {
+                    s[k - 1]
+                } else {
+                    Complex::new(0.0, 0.0)
+                };
                 s[k] = s[k] * a + prev;
             }
         };
@@ -432,7 +456,7 @@ pub fn partial_fractions(zpk: &Zpk) -> (f64, Vec<PoleTerm>) {
 pub fn pair_sections(
     poles: &[Complex<f64>],
     zeros: &[Complex<f64>],
-) -> Result<Vec<(Vec<Complex<f64>>, Vec<Complex<f64>>)>, String> {
+) -> Result<Vec<SectionRoots>, String> {
     let closeness = |p: Complex<f64>| (1.0 - p.norm()).abs();
     let upper = |v: &[Complex<f64>]| -> (Vec<Complex<f64>>, Vec<f64>) {
         let c: Vec<Complex<f64>> = v.iter().copied().filter(|p| p.im > 0.0).collect();
@@ -447,7 +471,9 @@ pub fn pair_sections(
     if zeros.iter().filter(|p| p.im < 0.0).count() != zc.len() {
         return Err("sos: zeros do not come in conjugate pairs".into());
     }
-    pr.sort_by(|x, y| closeness(Complex::new(*x, 0.0)).total_cmp(&closeness(Complex::new(*y, 0.0))));
+    pr.sort_by(|x, y| {
+        closeness(Complex::new(*x, 0.0)).total_cmp(&closeness(Complex::new(*y, 0.0)))
+    });
     let mut groups: Vec<Vec<Complex<f64>>> = pc.iter().map(|&p| vec![p, p.conj()]).collect();
     for ch in pr.chunks(2) {
         groups.push(ch.iter().map(|&x| Complex::new(x, 0.0)).collect());
@@ -492,7 +518,8 @@ pub fn pair_sections(
         });
         let use_pair = match (dc, dr) {
             (Some(c), Some(r)) => {
-                cap == 2 && ((zc[c] - p).norm() < (Complex::new(zr[r], 0.0) - p).norm() || zr.len() < 2)
+                cap == 2
+                    && ((zc[c] - p).norm() < (Complex::new(zr[r], 0.0) - p).norm() || zr.len() < 2)
             }
             (Some(_), None) => cap == 2,
             _ => false,
@@ -528,7 +555,7 @@ pub fn pair_sections(
     if !zc.is_empty() || !zr.is_empty() {
         return Err("sos: could not assign every zero to a section".into());
     }
-    let mut out: Vec<(Vec<Complex<f64>>, Vec<Complex<f64>>)> = groups.into_iter().zip(gz).collect();
+    let mut out: Vec<SectionRoots> = groups.into_iter().zip(gz).collect();
     out.sort_by(|x, y| {
         let r = |g: &Vec<Complex<f64>>| g.iter().map(|p| p.norm()).fold(0.0, f64::max);
         r(&x.0).total_cmp(&r(&y.0))
@@ -600,7 +627,12 @@ mod tests {
             }
             let h = impulse(&ss, n);
             for k in 0..n {
-                assert!((h[k] - y[k]).abs() < 1e-14, "{s:?} k={k}: {} vs {}", h[k], y[k]);
+                assert!(
+                    (h[k] - y[k]).abs() < 1e-14,
+                    "{s:?} k={k}: {} vs {}",
+                    h[k],
+                    y[k]
+                );
             }
         }
     }
@@ -619,7 +651,11 @@ mod tests {
         // 0.5 = -1.2/0.09.
         let z = Zpk::new(
             &[Complex::new(-1.0, 0.0)],
-            &[Complex::new(0.5, 0.0), Complex::new(0.5, 0.0), Complex::new(0.2, 0.0)],
+            &[
+                Complex::new(0.5, 0.0),
+                Complex::new(0.5, 0.0),
+                Complex::new(0.2, 0.0),
+            ],
             1.0,
         )
         .unwrap();
@@ -633,7 +669,10 @@ mod tests {
     fn tustin_maps_roots_and_gain() {
         // H(s) = w/(s + w): H(z) = K (z + 1)/(z - p), p = (1 - wT/2)/(1 + wT/2).
         let (w, t) = (1000.0, 1e-4);
-        let z = Zpk::new(&[], &[Complex::new(-w, 0.0)], w).unwrap().tustin(t).unwrap();
+        let z = Zpk::new(&[], &[Complex::new(-w, 0.0)], w)
+            .unwrap()
+            .tustin(t)
+            .unwrap();
         let p = (1.0 - w * t / 2.0) / (1.0 + w * t / 2.0);
         assert!((z.poles[0].re - p).abs() < 1e-15);
         assert_eq!(z.zeros, vec![Complex::new(-1.0, 0.0)]);

@@ -70,7 +70,10 @@ fn float_reference_matches_the_independent_outputs() {
                 .map(|(g, w)| (g[0] - w).abs())
                 .fold(0.0, f64::max);
             println!("{name:>20} {stim:>5}: {:.2e} of the peak", err / peak);
-            assert!(err <= 1e-9 * peak, "{name}/{stim}: {err:e} vs peak {peak:e}");
+            assert!(
+                err <= 1e-9 * peak,
+                "{name}/{stim}: {err:e} vs peak {peak:e}"
+            );
         }
     }
 }
@@ -82,7 +85,10 @@ fn poles_and_norms_match_the_independent_references() {
     for name in cases() {
         let (_, fr) = load(&name);
         let r = reference(&name);
-        let h2 = fr.ss.h2_norm().unwrap_or_else(|e| panic!("{name}: H2: {e}"))[(0, 0)];
+        let h2 = fr
+            .ss
+            .h2_norm()
+            .unwrap_or_else(|e| panic!("{name}: H2: {e}"))[(0, 0)];
         let l1 = fr.ss.l1_norm();
         assert!(l1.converged, "{name}: L1");
         let dc = fr.ss.dc_gain().unwrap()[(0, 0)];
@@ -100,16 +106,33 @@ fn poles_and_norms_match_the_independent_references() {
             (dc - w_dc).abs() / w_dc.abs().max(w_l1)
         );
         assert!(rel(h2, w_h2) <= 1e-6, "{name}: H2 {h2} vs {w_h2}");
-        assert!(rel(l1.norm[(0, 0)], w_l1) <= 1e-6, "{name}: L1 {} vs {w_l1}", l1.norm[(0, 0)]);
+        assert!(
+            rel(l1.norm[(0, 0)], w_l1) <= 1e-6,
+            "{name}: L1 {} vs {w_l1}",
+            l1.norm[(0, 0)]
+        );
         // The reported L1 is an upper bound (sum plus tail bound) up to the rounding of a
         // float64 sum over up to 3e7 samples.
-        assert!(l1.norm[(0, 0)] >= w_l1 * (1.0 - 1e-9), "{name}: L1 below the truth");
-        assert!((dc - w_dc).abs() <= 1e-9 * w_dc.abs().max(w_l1), "{name}: DC {dc} vs {w_dc}");
-        let got = fr.structure.poles.clone().unwrap_or_else(|| fr.ss.poles().unwrap());
+        assert!(
+            l1.norm[(0, 0)] >= w_l1 * (1.0 - 1e-9),
+            "{name}: L1 below the truth"
+        );
+        assert!(
+            (dc - w_dc).abs() <= 1e-9 * w_dc.abs().max(w_l1),
+            "{name}: DC {dc} vs {w_dc}"
+        );
+        let got = fr
+            .structure
+            .poles
+            .clone()
+            .unwrap_or_else(|| fr.ss.poles().unwrap());
         let want = ref_poles(&r);
         assert_eq!(got.len(), want.len(), "{name}: pole count");
         if name.starts_with("fir") {
-            assert!(got.iter().all(|p| p.re == 0.0 && p.im == 0.0), "{name}: {got:?}");
+            assert!(
+                got.iter().all(|p| p.re == 0.0 && p.im == 0.0),
+                "{name}: {got:?}"
+            );
             assert!(fr.structure.is_fir(), "{name}");
             continue;
         }
@@ -117,7 +140,10 @@ fn poles_and_norms_match_the_independent_references() {
             // The exact roots of the rounded polynomial are a cluster ~1e-5 wide; qforge
             // reports the triple root at its centroid.
             let c: Complex<f64> = want.iter().sum::<Complex<f64>>() / 3.0;
-            assert!(got.iter().all(|p| (p - c).norm() < 1e-12), "{name}: {got:?} vs {c}");
+            assert!(
+                got.iter().all(|p| (p - c).norm() < 1e-12),
+                "{name}: {got:?} vs {c}"
+            );
             continue;
         }
         let mut left = want.clone();
@@ -128,7 +154,10 @@ fn poles_and_norms_match_the_independent_references() {
                 .map(|(i, w)| (i, (p - w).norm()))
                 .min_by(|a, b| a.1.total_cmp(&b.1))
                 .unwrap();
-            assert!(d <= 1e-9 * p.norm().max(1.0), "{name}: pole {p} off by {d:e}");
+            assert!(
+                d <= 1e-9 * p.norm().max(1.0),
+                "{name}: pole {p} off by {d:e}"
+            );
             left.remove(i);
         }
     }
@@ -151,11 +180,20 @@ fn every_input_form_gets_the_same_realizations() {
             })
             .collect()
     };
-    for case in ["ellip8_tf", "ellip5_tf", "bessel4_zpk_zoh", "bessel4_tf_zoh", "notch10_tf"] {
+    for case in [
+        "ellip8_tf",
+        "ellip5_tf",
+        "bessel4_zpk_zoh",
+        "bessel4_tf_zoh",
+        "notch10_tf",
+    ] {
         let c = names(case);
         println!("{case}: {c:?}");
         for want in ["given", "balanced", "modal", "sos_cascade"] {
-            let r = c.iter().find(|(n, _)| n == want).unwrap_or_else(|| panic!("{case}: no {want}"));
+            let r = c
+                .iter()
+                .find(|(n, _)| n == want)
+                .unwrap_or_else(|| panic!("{case}: no {want}"));
             assert!(r.1.is_ok(), "{case}: {want} failed: {:?}", r.1);
         }
     }
@@ -165,10 +203,16 @@ fn every_input_form_gets_the_same_realizations() {
     assert!(names("ellip8_sos").iter().all(|c| c.1.is_ok()));
     // FIR given as a tf: the FIR structures, no IIR ones.
     let fir: Vec<String> = names("fir31_tf").into_iter().map(|c| c.0).collect();
-    assert!(fir.contains(&"fir_direct".to_string()) && !fir.contains(&"modal".to_string()), "{fir:?}");
+    assert!(
+        fir.contains(&"fir_direct".to_string()) && !fir.contains(&"modal".to_string()),
+        "{fir:?}"
+    );
     // Repeated poles: the modal form has real Jordan chains instead of failing.
     let rep = names("repeated_zpk");
-    assert!(rep.iter().any(|(n, r)| n == "modal" && r.is_ok()), "{rep:?}");
+    assert!(
+        rep.iter().any(|(n, r)| n == "modal" && r.is_ok()),
+        "{rep:?}"
+    );
 }
 
 /// The second, independent computation agrees on every case, and a wrong reference is
@@ -190,7 +234,8 @@ fn cross_check_agrees_and_refuses_a_wrong_reference() {
     let d = err.diagnostic().unwrap();
     assert_eq!(d.field, "filter.poles");
     assert!(
-        d.message.starts_with("the float reference is numerically unreliable"),
+        d.message
+            .starts_with("the float reference is numerically unreliable"),
         "{}",
         d.message
     );

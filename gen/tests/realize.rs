@@ -5,8 +5,8 @@
 
 use nalgebra::{Complex, DMatrix};
 use qforge_gen::datapath::{FloatDatapath, Operand, Target};
-use qforge_gen::lti::StateSpace;
 use qforge_gen::design::ReferenceStructure;
+use qforge_gen::lti::StateSpace;
 use qforge_gen::realize::{self, Context, Mode};
 use qforge_gen::spec::FilterKind;
 
@@ -127,7 +127,12 @@ fn from_spec(filter: &str) -> (StateSpace, Option<FilterKind>, Option<ReferenceS
     (fr.ss, Some(spec.filter.kind), Some(fr.structure))
 }
 
-type System = (String, StateSpace, Option<FilterKind>, Option<ReferenceStructure>);
+type System = (
+    String,
+    StateSpace,
+    Option<FilterKind>,
+    Option<ReferenceStructure>,
+);
 
 /// Every test system: name, reference, spec kind, known structure.
 fn systems() -> Vec<System> {
@@ -149,7 +154,8 @@ fn systems() -> Vec<System> {
         "type = \"zpk\"\nzeros = [[0.4, 0.9], [0.4, -0.9], [-0.5, 0.0]]\npoles = [[0.9, 0.0], [0.9, 0.0], [0.6, 0.3], [0.6, -0.3], [0.6, 0.3], [0.6, -0.3]]\ngain = 0.01",
     );
     v.push(("repeated_pole_zpk".into(), ss, k, st));
-    let (ss, k, st) = from_spec("type = \"transfer_function\"\nnum = [0.2, 0.3, 0.1]\nden = [1.0, 0.0, 0.0]");
+    let (ss, k, st) =
+        from_spec("type = \"transfer_function\"\nnum = [0.2, 0.3, 0.1]\nden = [1.0, 0.0, 0.0]");
     v.push(("fir3_as_tf".into(), ss, k, st));
     v
 }
@@ -202,7 +208,7 @@ fn equivalence_tier(name: &str) -> Vec<String> {
         }
         let dp = (s.build)(&ctx).unwrap_or_else(|e| panic!("{name} on {sys_name}: {e}"));
         assert_eq!(dp.realization, name);
-        let err = realize::equivalence_error(&ss, &dp, EQ_SAMPLES).unwrap();
+        let err = realize::equivalence_error(ss, &dp, EQ_SAMPLES).unwrap();
         let io = dp.node_system().unwrap().io_system();
         // Eigenvalues of a nilpotent matrix or a Jordan block are only eps^(1/m) accurate.
         let fir = matches!(kind, Some(FilterKind::Fir { .. }))
@@ -391,11 +397,17 @@ fn modal_is_block_diagonal_in_normal_form_with_unit_state_gains() {
 /// and a double pair), with the reference's impulse response; the eigenvector path refuses.
 #[test]
 fn repeated_poles_give_real_jordan_chains() {
-    let sys = systems().into_iter().find(|s| s.0 == "repeated_pole_zpk").unwrap();
+    let sys = systems()
+        .into_iter()
+        .find(|s| s.0 == "repeated_pole_zpk")
+        .unwrap();
     let zpk = sys.3.as_ref().unwrap().zpk.as_ref().unwrap();
     let (modes, m) = realize::modal_from_zpk(zpk).unwrap();
     assert_eq!(m.n_states(), 6);
-    assert_eq!(modes.iter().filter(|x| matches!(x, Mode::Real(_))).count(), 2);
+    assert_eq!(
+        modes.iter().filter(|x| matches!(x, Mode::Real(_))).count(),
+        2
+    );
     // Real chain: states 0, 1 with 0.9 on the diagonal and a coupling 0 -> 1.
     assert_eq!((m.a[(0, 0)], m.a[(1, 1)]), (0.9, 0.9));
     assert!(m.a[(0, 1)] != 0.0 && m.a[(1, 0)] == 0.0);
@@ -493,7 +505,7 @@ fn sabotaged_coefficient_fails_equivalence() {
                 c
             }
         });
-        let e = realize::equivalence_error(&ss, &bad, EQ_SAMPLES).unwrap();
+        let e = realize::equivalence_error(ss, &bad, EQ_SAMPLES).unwrap();
         assert!(
             e > EQ_TOL,
             "{} on {sys_name}: sabotage not seen ({e:e})",
