@@ -276,3 +276,74 @@ fn numerics_cases_inspect_and_simulate_match_mpmath() {
         }
     }
 }
+
+/// Designs of the issue-11 cases measured against the mpmath reference, not qforge's own:
+/// the bit-true output (`qforge simulate DIR`) on the references' full-range noise stays
+/// within the analytic `bound_max` at every sample and its RMS within the budget (10 %
+/// allowance for a 3000-sample estimate). Before the fix, the Bessel ZOH design was
+/// "verified" at ~90x its RMS budget against the true filter, and the notch could not be
+/// designed at all.
+#[test]
+fn numerics_designs_meet_the_budget_against_mpmath() {
+    let data = root().join("gen/tests/data/numerics");
+    let dir = tempdir();
+    for name in [
+        "bessel4_zpk_zoh",
+        "ellip8_tf",
+        "notch10_tf",
+        "repeated_zpk",
+        "fir31_tf",
+    ] {
+        let spec = data.join(format!("{name}.toml"));
+        let out = dir.path().join(name);
+        let o = qforge(&[
+            "design",
+            spec.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--quiet",
+        ]);
+        assert!(
+            o.status.success(),
+            "{name}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let report: Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap())
+                .unwrap();
+        let budget = report["error"]["budget_rms"].as_f64().unwrap();
+        let bound = report["error"]["bound_max"][0].as_f64().unwrap();
+        let sim = dir.path().join(format!("{name}.bit_true.csv"));
+        let input = data.join(format!("{name}.noise.in.csv"));
+        let o = qforge(&[
+            "simulate",
+            out.to_str().unwrap(),
+            "--input",
+            input.to_str().unwrap(),
+            "--output",
+            sim.to_str().unwrap(),
+        ]);
+        assert!(
+            o.status.success(),
+            "{name}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let (_, got) = read_csv(&sim);
+        let (_, want) = read_csv(&data.join(format!("{name}.noise.out.csv")));
+        let e: Vec<f64> = got.iter().zip(&want).map(|(g, w)| g[0] - w[0]).collect();
+        let rms = (e.iter().map(|v| v * v).sum::<f64>() / e.len() as f64).sqrt();
+        let max = e.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        eprintln!(
+            "{name}: {} {} DSP, RMS {rms:.3e} (budget {budget:.3e}), max {max:.3e} (bound {bound:.3e})",
+            report["realization"], report["cost"]["dsp_blocks"]
+        );
+        assert!(
+            rms <= 1.1 * budget,
+            "{name}: RMS {rms:e} against the true filter, budget {budget:e}"
+        );
+        assert!(
+            max <= bound,
+            "{name}: error {max:e} above bound_max {bound:e}"
+        );
+    }
+}

@@ -27,6 +27,18 @@ pub const IMPULSE_TAIL_REL: f64 = 1e-12;
 /// within about 1e-12 of the unit circle. Beyond it the impulse response does not decay
 /// fast enough to be summed in float64 and the norms are an error, never a truncated sum.
 pub const DECAY_HORIZON_MAX: u64 = 1 << 40;
+/// Past this many samples, [`StateSpace::impulse_sums`] accepts a tail bound of
+/// 1e-7 of the sum (L1 or energy): the reported norms stay rigorous upper bounds,
+/// and a resonator 1e-6 from the unit circle needs ~40 % fewer samples.
+pub const LONG_SUM: usize = 1 << 20;
+
+fn rel_long(needed: SumsNeeded) -> f64 {
+    match needed {
+        SumsNeeded::L1 => 1e-7,
+        SumsNeeded::Energy => 1e-7,
+    }
+}
+
 /// Agreement required between the Gramian H2 norm and the impulse-response energy
 /// (relative, on the squared norm, beyond the tail bound).
 pub const H2_CROSS_CHECK_REL: f64 = 1e-6;
@@ -35,7 +47,8 @@ pub const H2_CROSS_CHECK_REL: f64 = 1e-6;
 #[derive(Debug, Clone, PartialEq)]
 pub struct L1Norm {
     /// outputs x inputs: `sum_k |h_ij[k]|`, `h[0] = D`, plus the rigorous bound on the part
-    /// not summed (an upper bound of the true norm, within [`IMPULSE_TAIL_REL`]).
+    /// not summed (an upper bound of the true norm, within [`IMPULSE_TAIL_REL`], or 1e-7
+    /// for sums longer than [`LONG_SUM`] samples).
     pub norm: DMatrix<f64>,
     /// Samples summed, `h[0]` included.
     pub length_used: usize,
@@ -361,64 +374,84 @@ impl StateSpace {
         let f1 = (1.0 + 1e-6) / (1.0 - q);
         let f2 = (1.0 + 1e-6) / (1.0 - q * q);
         let c: Vec<f64> = (0..p * n).map(|k| s.c[(k / n, k % n)]).collect();
-        // States of every input column, column-major: x[col * n + row].
-        let mut x: Vec<f64> = (0..m * n).map(|k| s.b[(k % n, k / n)]).collect();
-        let mut xn = vec![0.0; m * n];
+        // States of every input column, row-major n x m (x[row * m + col]), so that both
+        // products below run contiguous axpy loops over the m columns.
+        let mut x: Vec<f64> = (0..n * m).map(|k| s.b[(k / m, k % m)]).collect();
+        let mut xn = vec![0.0; n * m];
+        let mut h = vec![0.0; p * m];
         let mut len: usize = 1;
         let mut blk1 = vec![0.0f64; p * m];
         let mut blk2 = vec![0.0f64; p * m];
         let mut t1 = DMatrix::<f64>::zeros(p, m);
         let mut t2 = DMatrix::<f64>::zeros(p, m);
+        let axpy = |y: &mut [f64], a: f64, x: &[f64]| {
+            for (yi, xi) in y.iter_mut().zip(x) {
+                *yi += a * xi;
+            }
+        };
         loop {
             blk1.iter_mut().for_each(|v| *v = 0.0);
             blk2.iter_mut().for_each(|v| *v = 0.0);
             for _ in 0..IMPULSE_BLOCK {
-                for col in 0..m {
-                    let xc = &x[col * n..(col + 1) * n];
-                    for i in 0..p {
-                        let h: f64 = c[i * n..(i + 1) * n]
-                            .iter()
-                            .zip(xc)
-                            .map(|(a, b)| a * b)
-                            .sum();
-                        blk1[i + p * col] += h.abs();
-                        blk2[i + p * col] += h * h;
+                // h = C x, x <- A x
+                h.iter_mut().for_each(|v| *v = 0.0);
+                for i in 0..p {
+                    let hi = &mut h[i * m..(i + 1) * m];
+                    for k in 0..n {
+                        let cik = c[i * n + k];
+                        if cik != 0.0 {
+                            axpy(hi, cik, &x[k * m..(k + 1) * m]);
+                        }
                     }
-                    let xnc = &mut xn[col * n..(col + 1) * n];
-                    for (row, v) in xnc.iter_mut().enumerate() {
-                        *v = a[row * n..(row + 1) * n]
-                            .iter()
-                            .zip(xc)
-                            .map(|(a, b)| a * b)
-                            .sum();
+                }
+                for (b1, (b2, v)) in blk1.iter_mut().zip(blk2.iter_mut().zip(&h)) {
+                    *b1 += v.abs();
+                    *b2 += v * v;
+                }
+                xn.iter_mut().for_each(|v| *v = 0.0);
+                for r in 0..n {
+                    let xr = &mut xn[r * m..(r + 1) * m];
+                    for k in 0..n {
+                        let ark = a[r * n + k];
+                        if ark != 0.0 {
+                            axpy(xr, ark, &x[k * m..(k + 1) * m]);
+                        }
                     }
                 }
                 std::mem::swap(&mut x, &mut xn);
             }
             len += IMPULSE_BLOCK;
-            for k in 0..p * m {
-                l1[k] += blk1[k];
-                en[k] += blk2[k];
+            for i in 0..p {
+                for col in 0..m {
+                    l1[(i, col)] += blk1[i * m + col];
+                    en[(i, col)] += blk2[i * m + col];
+                }
             }
             if !l1.iter().chain(en.iter()).all(|v| v.is_finite()) {
                 return Err(LinalgError::NonFinite(
                     "impulse-response sums overflow".into(),
                 ));
             }
-            // Tail bounds.
+            // Tail bounds; past LONG_SUM samples the looser `rel_long` is enough.
+            let rel = if len > LONG_SUM {
+                rel.max(rel_long(needed))
+            } else {
+                rel
+            };
             let mut done = true;
             let overall1 = l1.iter().copied().fold(0.0, f64::max);
             let overall2 = en.iter().copied().fold(0.0, f64::max);
+            let xs: Vec<f64> = (0..m)
+                .map(|col| (0..n).map(|r| x[r * m + col].powi(2)).sum())
+                .collect();
             for i in 0..p {
                 let row1 = (0..m).map(|j| l1[(i, j)]).fold(0.0, f64::max);
                 let row2 = (0..m).map(|j| en[(i, j)]).fold(0.0, f64::max);
                 let ref1 = if row1 > 0.0 { row1 } else { overall1 };
                 let ref2 = if row2 > 0.0 { row2 } else { overall2 };
                 for col in 0..m {
-                    let xs: f64 = x[col * n..(col + 1) * n].iter().map(|v| v * v).sum();
-                    let xnorm = xs.sqrt();
-                    t1[(i, col)] = s1[i] * xnorm * f1;
-                    t2[(i, col)] = s2[i] * xs * f2;
+                    t1[(i, col)] = s1[i] * xs[col].sqrt() * f1;
+                    t2[(i, col)] = s2[i] * xs[col] * f2;
                     let head1 = l1[(i, col)].max(1e-3 * ref1);
                     let head2 = en[(i, col)].max(1e-3 * ref2);
                     let ok = match needed {
@@ -443,8 +476,8 @@ impl StateSpace {
     }
 
     /// L1 norm of every path, `sum_k |h_ij[k]|` with `h[0] = D`, as the sum plus its
-    /// rigorous tail bound ([`Self::impulse_sums`] to [`IMPULSE_TAIL_REL`]): an upper bound
-    /// within 1e-12 of the true norm, whatever the pole radius below `1 - ~1e-12`. See
+    /// rigorous tail bound ([`Self::impulse_sums`] to [`IMPULSE_TAIL_REL`], 1e-7 past
+    /// [`LONG_SUM`] samples): an upper bound within 1e-12 (1e-7) of the true norm, whatever the pole radius below `1 - ~1e-12`. See
     /// [`L1Norm::converged`] for the systems it cannot sum.
     pub fn l1_norm(&self) -> L1Norm {
         match self.impulse_sums(SumsNeeded::L1, IMPULSE_TAIL_REL) {
