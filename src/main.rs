@@ -256,7 +256,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Inspect { spec, json } => {
-            let (s, r) = qforge_gen::load_reference(&spec)?;
+            let (s, r) = qforge_gen::load_float_reference(&spec)?;
             let i = qforge_gen::inspect::inspect(&s, &r)?;
             if json {
                 println!(
@@ -282,7 +282,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
                         path.display()
                     )));
                 }
-                let (s, r) = qforge_gen::load_reference(&path)?;
+                let (s, r) = qforge_gen::load_float_reference(&path)?;
                 qforge_gen::simulate::float(&s, &r, &input, &output, raw)?
             } else {
                 if !is_design_dir(&path) {

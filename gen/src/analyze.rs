@@ -351,6 +351,25 @@ pub struct OutputAnalysis {
     pub drift: f64,
     /// DC gain error (float minus quantized coefficients), per input.
     pub dc_gain_error: Vec<f64>,
+    /// Bound on the steady-state error for any constant input in range, when the quantized
+    /// filter settles to a fixed point: `sum_k |DC(e_k -> y)| max|e_k| + sum_i |DC gain
+    /// error_i| max|u_i|` (`budget.output_error_dc` is checked against it).
+    pub dc_bound: f64,
+}
+
+impl OutputAnalysis {
+    /// The predicted steady-state error for the constant input `u` (one value per input):
+    /// the roundoff bias plus the coefficients' DC gain error times `u`.
+    pub fn predicted_dc(&self, u: &[f64]) -> f64 {
+        // The DC gain error is float minus quantized; the error is quantized minus float.
+        self.drift
+            - self
+                .dc_gain_error
+                .iter()
+                .zip(u)
+                .map(|(g, x)| g * x)
+                .sum::<f64>()
+    }
 }
 
 /// Per-node (per-sum) result of an analysis.
@@ -358,12 +377,16 @@ pub struct OutputAnalysis {
 pub struct NodeAnalysis {
     /// What the sum writes (`x0`, `output y`, ...).
     pub name: String,
-    /// Worst-case magnitude bound of the quantized value (L1 scaling, or L2 under saturate).
+    /// Magnitude bound of the quantized value its MSB holds (L1 worst case, or L2 under
+    /// `saturate_internal`).
     pub bound: f64,
     /// The L1 (never-overflow) bound.
     pub l1_bound: f64,
-    /// Whether the format is from the tighter L2 scaling (the sum saturates).
+    /// Whether the sum saturates: L2-scaled (`saturate_internal`), or an output whose
+    /// given format cannot hold its worst case (`saturate`).
     pub saturates: bool,
+    /// The standard deviations of its L2 scaling, when the format is from it.
+    pub l2_sigma: Option<f64>,
     /// Chosen format.
     pub format: Format,
     /// Accumulator fraction bits.
@@ -399,12 +422,28 @@ pub(crate) fn target_name(dp: &FloatDatapath, req: &Requirements, j: usize) -> S
     }
 }
 
-/// Tighter (L2) bound for the saturate policy: 4.5 sigma of the uniform-input response
-/// plus the mean plus the node's own worst-case noise.
-pub(crate) fn l2_bound(h2_u: &[f64], dc_u: &[f64], st: &[InputStats], noise: f64) -> f64 {
+/// Tighter (L2) bound for `overflow = "saturate_internal"`: `sigma` standard deviations of
+/// the uniform-input response plus the mean plus the node's own worst-case noise.
+pub(crate) fn l2_bound(
+    h2_u: &[f64],
+    dc_u: &[f64],
+    st: &[InputStats],
+    noise: f64,
+    sigma: f64,
+) -> f64 {
     let var: f64 = h2_u.iter().zip(st).map(|(h, s)| h * h * s.var).sum();
     let mean: f64 = dc_u.iter().zip(st).map(|(d, s)| d * s.mean).sum();
-    4.5 * var.sqrt() + mean.abs() + noise
+    sigma * var.sqrt() + mean.abs() + noise
+}
+
+/// The statistical scaling of a budget: `Some(sigma)` exactly for
+/// `overflow = "saturate_internal"` (every node L2-scaled and saturating); `None`: every
+/// internal node L1-scaled (never overflows).
+pub(crate) fn l2_sigma(b: &Budget) -> Option<f64> {
+    match b.overflow {
+        OverflowPolicy::SaturateInternal => Some(b.overflow_sigma.unwrap_or(4.5)),
+        OverflowPolicy::Never | OverflowPolicy::Saturate => None,
+    }
 }
 
 /// Exact analysis of a quantization (no inner-loop approximations): the quantized
@@ -456,8 +495,8 @@ pub fn analyze(dp: &FloatDatapath, req: &Requirements, q: &[QSum]) -> Result<Ana
         });
     }
     let l1 = l1.norm;
-    let saturate = req.budget.overflow == OverflowPolicy::Saturate;
-    let (node_h2, node_dc) = if saturate {
+    let sigma = l2_sigma(&req.budget);
+    let (node_h2, node_dc) = if sigma.is_some() {
         let ns_sys = sys.node_system();
         (
             Some(ns_sys.h2_norm().map_err(lin_err("node H2"))?),
@@ -506,19 +545,27 @@ pub fn analyze(dp: &FloatDatapath, req: &Requirements, q: &[QSum]) -> Result<Ana
         let l1b = b * (1.0 + 1e-9) + 1e-300;
         let mut bound = l1b;
         let mut sat = false;
-        if let (Some(h), Some(d)) = (&node_h2, &node_dc) {
+        let mut l2_scaled = None;
+        if let (Some(h), Some(d), Some(sg)) = (&node_h2, &node_dc, sigma) {
             let hu: Vec<f64> = (0..m).map(|i| h[(j, i)]).collect();
             let du: Vec<f64> = (0..m).map(|i| d[(j, i)]).collect();
-            let l2 = l2_bound(&hu, &du, &st, errs[j].max_abs);
+            let l2 = l2_bound(&hu, &du, &st, errs[j].max_abs, sg);
             if l2 < bound {
                 bound = l2;
                 sat = true;
+                l2_scaled = Some(sg);
             }
         }
+        let is_output = matches!(dp.sums[j].target, qforge_model::Target::Output(_));
         let word = match q[j].fixed_word {
             Some(w) => {
                 let need = word_for(bound, q[j].frac);
-                if need.is_none_or(|nw| nw > w) && !sat {
+                let too_narrow = need.is_none_or(|nw| nw > w);
+                // `saturate`: a given output format narrower than the worst case clamps.
+                if too_narrow && is_output && req.budget.overflow != OverflowPolicy::Never {
+                    sat = true;
+                }
+                if too_narrow && !sat {
                     let i = match dp.sums[j].target {
                         qforge_model::Target::Output(i) => i,
                         _ => 0,
@@ -562,6 +609,7 @@ pub fn analyze(dp: &FloatDatapath, req: &Requirements, q: &[QSum]) -> Result<Ana
             bound,
             l1_bound: l1b,
             saturates: sat,
+            l2_sigma: l2_scaled,
             format: Format::s(word, q[j].frac),
             acc_frac: accf[j],
             error: errs[j],
@@ -580,6 +628,12 @@ pub fn analyze(dp: &FloatDatapath, req: &Requirements, q: &[QSum]) -> Result<Ana
         let mse = ro_var + co_var + mean * mean;
         let deadband: f64 = (0..ns).map(|k| l1[(so, m + k)] * errs[k].max_abs).sum();
         let cb: f64 = (0..m).map(|i| dl1[(o, i)] * st[i].max_abs).sum();
+        let dc_bound = (0..ns)
+            .map(|k| dce[(o, k)].abs() * errs[k].max_abs)
+            .sum::<f64>()
+            + (0..m)
+                .map(|i| ddc[(o, i)].abs() * st[i].max_abs)
+                .sum::<f64>();
         outputs.push(OutputAnalysis {
             name: req
                 .outputs
@@ -593,6 +647,7 @@ pub fn analyze(dp: &FloatDatapath, req: &Requirements, q: &[QSum]) -> Result<Ana
             deadband,
             drift,
             dc_gain_error: (0..m).map(|i| ddc[(o, i)]).collect(),
+            dc_bound: dc_bound * (1.0 + 1e-9),
         });
     }
     Ok(Analysis {

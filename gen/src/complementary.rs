@@ -11,7 +11,7 @@
 //!   `w = 2 pi crossover_hz`, Tustin-discretized prewarped at the crossover.
 //! - FIR: a linear-phase equiripple low-pass by Parks-McClellan (`pm-remez`), pass band
 //!   up to `crossover - transition/2`, stop band from `crossover + transition/2`, equal
-//!   weights; rejected unless its ripple is usable ([`USABLE_RIPPLE`]).
+//!   weights; a ripple above the usual limit ([`USABLE_RIPPLE`]) is built with a warning.
 
 use crate::design::{c2d_tustin, prewarp_period, tf_to_ss};
 use crate::error::Result;
@@ -118,8 +118,10 @@ pub fn taps_needed(f_pass: f64, f_stop: f64) -> Option<usize> {
     }
 }
 
-/// The discrete complementary filter of `spec`: inputs `[y_slow, y_fast]`, one output.
-pub fn design(spec: &Spec, c: &ComplementarySpec) -> Result<StateSpace> {
+/// The discrete complementary filter of `spec`: inputs `[y_slow, y_fast]`, one output; and
+/// the warnings of a choice qforge judges poor but builds (a FIR whose ripple exceeds
+/// [`USABLE_RIPPLE`]: the user asked for these taps).
+pub fn design(spec: &Spec, c: &ComplementarySpec) -> Result<(StateSpace, Vec<String>)> {
     let t = spec.sample_period();
     match c.method {
         ComplementaryMethod::Iir { order } => {
@@ -131,7 +133,7 @@ pub fn design(spec: &Spec, c: &ComplementarySpec) -> Result<StateSpace> {
             let lp = c2d_tustin(&lp, t_eff).map_err(|e| {
                 spec.error("filter", format!("Tustin discretization failed: {e}"), None)
             })?;
-            Ok(fuse(&lp))
+            Ok((fuse(&lp), Vec::new()))
         }
         ComplementaryMethod::Fir {
             taps,
@@ -142,7 +144,15 @@ pub fn design(spec: &Spec, c: &ComplementarySpec) -> Result<StateSpace> {
             let f_stop = (c.crossover_hz + transition_hz / 2.0) / fs;
             let lp = remez_lowpass(taps, f_pass, f_stop)
                 .map_err(|m| spec.error("filter.taps", m, None))?;
-            if lp.ripple.is_nan() || lp.ripple > USABLE_RIPPLE {
+            if lp.ripple.is_nan() {
+                return Err(spec.error(
+                    "filter.taps",
+                    format!("the equiripple design of {taps} taps did not converge"),
+                    Some("change `taps` or `transition_hz`"),
+                ));
+            }
+            let mut warnings = Vec::new();
+            if lp.ripple > USABLE_RIPPLE {
                 let need = match taps_needed(f_pass, f_stop) {
                     Some(n) => format!(
                         "it needs {n} taps (Kaiser estimate {})",
@@ -150,18 +160,14 @@ pub fn design(spec: &Spec, c: &ComplementarySpec) -> Result<StateSpace> {
                     ),
                     None => format!("it needs more than {MAX_SEARCH_TAPS} taps"),
                 };
-                return Err(spec.error(
-                    "filter.taps",
-                    format!(
-                        "{taps} taps cannot reach a usable ripple for a {transition_hz} Hz transition band at {fs} Hz: the equiripple low-pass has ripple {:.3} % ({:.1} dB stop band), the limit is {} % (-40 dB); {need}",
-                        100.0 * lp.ripple,
-                        20.0 * lp.ripple.log10(),
-                        100.0 * USABLE_RIPPLE
-                    ),
-                    Some("raise `taps`, widen `transition_hz`, or lower the sample rate"),
+                warnings.push(format!(
+                    "filter.taps: {taps} taps give the equiripple low-pass a ripple of {:.3} % ({:.1} dB stop band) for a {transition_hz} Hz transition band at {fs} Hz, above the usual {} % (-40 dB); {need}; built as asked (raise `taps`, widen `transition_hz`, or lower the sample rate)",
+                    100.0 * lp.ripple,
+                    20.0 * lp.ripple.log10(),
+                    100.0 * USABLE_RIPPLE
                 ));
             }
-            Ok(fir_fused(&lp.taps))
+            Ok((fir_fused(&lp.taps), warnings))
         }
     }
 }

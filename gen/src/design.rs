@@ -20,6 +20,9 @@ pub struct FloatReference {
     pub ss: StateSpace,
     /// The Kalman design behind `ss`, for `type = "kalman"`.
     pub kalman: Option<KalmanSolution>,
+    /// Choices in the spec that qforge judges poor but builds (each names its field and
+    /// what to do); the design report lists them.
+    pub warnings: Vec<String>,
 }
 
 /// A solved steady-state Kalman estimator (schema v1 conventions).
@@ -54,6 +57,7 @@ pub struct KalmanSolution {
 /// (`filter.prewarp_hz`), an improper transfer function (`filter.num`), an unstable
 /// result (`filter`).
 pub fn float_reference(spec: &Spec) -> Result<FloatReference> {
+    let mut warnings = Vec::new();
     let (ss, kalman) = match &spec.filter.kind {
         FilterKind::StateSpace { a, b, c, d } => {
             let ss = StateSpace::new(a.clone(), b.clone(), c.clone(), d.clone()).map_err(|e| {
@@ -90,7 +94,11 @@ pub fn float_reference(spec: &Spec) -> Result<FloatReference> {
             let (ss, sol) = kalman_design(spec, k)?;
             (ss, Some(sol))
         }
-        FilterKind::Complementary(c) => (crate::complementary::design(spec, c)?, None),
+        FilterKind::Complementary(c) => {
+            let (ss, w) = crate::complementary::design(spec, c)?;
+            warnings = w;
+            (ss, None)
+        }
         FilterKind::KalmanExt(k) => crate::kalman_variants::design(spec, k)?,
         FilterKind::Inverse(inv) => (crate::inverse::design(spec, inv)?, None),
         FilterKind::Fusion(_) => (
@@ -112,7 +120,11 @@ pub fn float_reference(spec: &Spec) -> Result<FloatReference> {
             Some("qforge implements stable filters only; check the filter coefficients, the sample rate and the discretization"),
         ));
     }
-    Ok(FloatReference { ss, kalman })
+    Ok(FloatReference {
+        ss,
+        kalman,
+        warnings,
+    })
 }
 
 fn require_discrete(spec: &Spec, what: &str) -> Result<()> {
@@ -517,9 +529,7 @@ pub(crate) fn kalman_design(spec: &Spec, k: &KalmanSpec) -> Result<(StateSpace, 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::spec::{
-        Budget, Covariance, Filter, OutputSpec, OverflowPolicy, PortSpec, SourceInfo, Target,
-    };
+    use crate::spec::{Budget, Covariance, Filter, OutputSpec, PortSpec, SourceInfo, Target};
     use qforge_model::Format;
 
     fn spec_with(filter: Filter, rate: f64, n_in: usize, n_out: usize) -> Spec {
@@ -541,12 +551,7 @@ mod tests {
                 })
                 .collect(),
             filter,
-            budget: Budget {
-                output_error_rms: 1e-5,
-                output_error_max: None,
-                pole_radius_max: None,
-                overflow: OverflowPolicy::Never,
-            },
+            budget: Budget::rms(1e-5),
             target: Target::default(),
             source: SourceInfo::default(),
         }

@@ -10,7 +10,7 @@ use crate::design::FloatReference;
 use crate::error::{Error, Result};
 use crate::optimize::{self, Cost, Options, Solution};
 use crate::realize;
-use crate::spec::{OverflowPolicy, Spec};
+use crate::spec::Spec;
 use crate::verify::{self, VerificationReport, VerifyOptions};
 use serde::Serialize;
 
@@ -80,6 +80,8 @@ pub struct Outcome {
     pub stimuli: Vec<verify::Stimulus>,
     /// The architecture decision (`solution.design` carries its schedule when folded).
     pub architecture: crate::fold::ArchChoice,
+    /// Choices qforge judges poor but builds (from the float design), for the report.
+    pub warnings: Vec<String>,
 }
 
 /// How many structures (cheapest uniform baselines first) get the full greedy descent.
@@ -121,52 +123,110 @@ fn parallel_map<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Ve
 /// Progress reports: `(step, total, message)`.
 pub type Progress<'a> = &'a mut dyn FnMut(usize, usize, &str);
 
-/// Verification options for a solution: the analytic bound joins the checks.
-///
-/// Under `overflow = "saturate"` the analytic bound holds only while nothing saturates, so
-/// it is checked on the stimuli that saw no overflow event (see [`saturating_bound_check`]).
-fn verify_options(sol: &Solution, policy: OverflowPolicy) -> VerifyOptions {
+/// Verification options for a solution: the analytic bound joins the checks (and gives
+/// the headroom a reference needs to "fit" a saturating output's format). With
+/// `overflow = "saturate_internal"` the bound holds only where nothing saturated, and is
+/// checked only there ([`VerificationReport::violations`]).
+fn verify_options(sol: &Solution) -> VerifyOptions {
     let bound = sol.analysis.outputs.iter().map(|o| o.bound_max).collect();
     VerifyOptions {
-        bound_max: (policy == OverflowPolicy::Never).then_some(bound),
+        bound_max: Some(bound),
         ..VerifyOptions::default()
     }
 }
 
-/// The bound check of a saturating design: every stimulus run without an overflow event
-/// stays within the analytic bound.
-fn saturating_bound_check(sol: &Solution, report: &VerificationReport) -> Vec<String> {
-    let mut v = Vec::new();
-    for r in report
-        .stimuli
-        .iter()
-        .filter(|r| r.measurement.overflow_events == 0)
-    {
-        for (o, e) in sol.analysis.outputs.iter().zip(&r.measurement.outputs) {
-            if e.max_abs.is_nan() || e.max_abs > o.bound_max {
-                v.push(format!(
-                    "output `{}`: measured error {:.3e} (stimulus `{}`, no saturation) exceeds the analytic bound {:.3e}: the bound is wrong",
-                    o.name, e.max_abs, r.name, o.bound_max
-                ));
-            }
+/// The structure-independent floor of the RMS budget: an output port with a given format
+/// rounds, whatever comes before it. One error, naming it, when that alone reaches the
+/// budget.
+fn check_port_rounding(spec: &Spec) -> Result<()> {
+    let b = spec.budget.output_error_rms;
+    for o in &spec.outputs {
+        let Some(f) = o.format else { continue };
+        let r = optimize::port_rounding_rms(f, spec.target.rounding);
+        if r >= b {
+            return Err(Error::Impossible {
+                constraint: format!("budget.output_error_rms = {b:e}"),
+                needed: format!(
+                    "output {}: rounding to its format {f} alone gives an RMS error of {r:.3e} of the {b:.3e} budget; widen the output format (more fraction bits) or raise the budget",
+                    o.name
+                ),
+            });
         }
     }
-    v
+    Ok(())
+}
+
+/// One impossible-budget error for every structure that failed: the first structure's
+/// reason, and the others only where they differ (each structure's first line).
+fn combine_impossible(first: Option<Error>, results: &[CandidateResult]) -> Error {
+    let lines: Vec<(String, String)> = results
+        .iter()
+        .map(|r| {
+            let why = r.failure.clone().unwrap_or_default();
+            (
+                r.realization.clone(),
+                why.lines().next().unwrap_or("").to_string(),
+            )
+        })
+        .collect();
+    let mut groups: Vec<(String, Vec<String>)> = Vec::new();
+    for (name, why) in lines {
+        match groups.iter_mut().find(|(w, _)| *w == why) {
+            Some((_, names)) => names.push(name),
+            None => groups.push((why, vec![name])),
+        }
+    }
+    let tried = if groups.len() == 1 {
+        format!(
+            "structures tried: {} (each the same)",
+            groups[0].1.join(", ")
+        )
+    } else {
+        let g: Vec<String> = groups
+            .iter()
+            .map(|(why, names)| format!("{}: {why}", names.join(", ")))
+            .collect();
+        format!("structures tried:\n    {}", g.join("\n    "))
+    };
+    match first {
+        Some(Error::Impossible { constraint, needed }) => Error::Impossible {
+            constraint,
+            needed: format!("{needed}\n  {tried}"),
+        },
+        _ => Error::Impossible {
+            constraint: "no realization could be built".into(),
+            needed: tried,
+        },
+    }
 }
 
 /// Runs the whole design flow. Errors: bad spec (located), or `Error::Impossible` when no
 /// structure can meet the budget (naming the constraint). A design whose verification
 /// fails after all retries is returned with its `violations` (the caller exits 1).
 pub fn design(spec: &Spec, reference: &FloatReference, progress: Progress) -> Result<Outcome> {
+    spec.budget
+        .require(&spec.source.file.display().to_string())?;
     let mut o = design_parallel(spec, reference, progress)?;
     let (d, choice) = crate::fold::choose(&o.solution.design, &spec.target)?;
     o.solution.design = d;
+    // One set of numbers: the design's DSP blocks are those of the architecture chosen
+    // (the cost model applied to it), and the uniform baseline is costed the same way.
+    let mult = spec.target.multiplier;
+    o.solution.cost.dsp_blocks = choice.dsp_blocks;
+    let b = &o.solution.baseline.design;
+    let b = if choice.architecture == "folded" {
+        crate::fold::fold(b, choice.units)
+    } else {
+        b.clone()
+    };
+    o.solution.baseline.cost.dsp_blocks = Cost::dsp_blocks_of(&b, mult);
     o.architecture = choice;
     Ok(o)
 }
 
 /// The flow up to the verified parallel datapath.
 fn design_parallel(spec: &Spec, reference: &FloatReference, progress: Progress) -> Result<Outcome> {
+    check_port_rounding(spec)?;
     let req = Requirements::from(spec);
     let cands = realize::candidates(&reference.ss, Some(&spec.filter.kind));
     let total = 3;
@@ -260,29 +320,7 @@ fn design_parallel(spec: &Spec, reference: &FloatReference, progress: Progress) 
         }
     }
     if solved.is_empty() {
-        let reasons: Vec<String> = results
-            .iter()
-            .map(|r| {
-                format!(
-                    "{}: {}",
-                    r.realization,
-                    r.failure.clone().unwrap_or_default()
-                )
-            })
-            .collect();
-        return Err(match first_impossible {
-            Some(Error::Impossible { constraint, needed }) => Error::Impossible {
-                constraint,
-                needed: format!(
-                    "{needed}\n  structures tried:\n    {}",
-                    reasons.join("\n    ")
-                ),
-            },
-            _ => Error::Impossible {
-                constraint: "no realization could be built".into(),
-                needed: reasons.join("; "),
-            },
-        });
+        return Err(combine_impossible(first_impossible, &results));
     }
     // Cheapest first; ties keep registry order (deterministic).
     solved.sort_by_key(|(i, _, s)| (s.cost.key(), *i));
@@ -299,33 +337,35 @@ fn design_parallel(spec: &Spec, reference: &FloatReference, progress: Progress) 
                         "internal: the lowered design is not a valid datapath: {e}"
                     ))
                 })?;
-            let vo = verify_options(&sol, spec.budget.overflow);
+            let vo = verify_options(&sol);
             let (stimuli, _) = verify::suite(&sol.design, &ns, &vo);
             let report = verify::verify(&sol.design, &reference.ss, &ns, &vo)?;
-            let mut violations = report.check(&spec.budget);
-            if spec.budget.overflow == OverflowPolicy::Saturate {
-                violations.extend(saturating_bound_check(&sol, &report));
-            }
+            let found = report.violations(&spec.budget);
+            let fixable = found.iter().any(|v| v.kind.tightening_helps());
             let outcome = Outcome {
                 datapath: dp.clone(),
                 solution: sol.clone(),
                 verification: report,
-                violations,
+                violations: found.into_iter().map(|v| v.message).collect(),
                 candidates: results.clone(),
                 retries,
                 stimuli,
                 architecture: placeholder_choice(),
+                warnings: reference.warnings.clone(),
             };
             if outcome.violations.is_empty() {
                 return Ok(outcome);
             }
-            if retries == MAX_RETRIES {
+            if retries == MAX_RETRIES || !fixable {
                 fallback.get_or_insert(outcome);
                 break;
             }
             retries += 1;
+            // Tighter than the design that missed; never below what the widest words
+            // reach (the optimizer then designs between that floor and this margin).
             let opts = Options {
                 margin: sol.margin_used * TIGHTEN,
+                margin_limit: sol.margin,
                 ..Options::default()
             };
             match optimize::optimize(&dp, &reference.ss, &req, &opts) {

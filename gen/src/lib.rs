@@ -44,3 +44,12 @@ pub fn load_reference(path: &Path) -> Result<(spec::Spec, design::FloatReference
     let reference = design::float_reference(&spec)?;
     Ok((spec, reference))
 }
+
+/// Reads a spec for its filter and builds the float reference, the budget unchecked
+/// ([`spec::load_filter`]): `qforge inspect` and `simulate --float` work on any spec whose
+/// filter is valid.
+pub fn load_float_reference(path: &Path) -> Result<(spec::Spec, design::FloatReference)> {
+    let spec = spec::load_filter(path)?;
+    let reference = design::float_reference(&spec)?;
+    Ok((spec, reference))
+}

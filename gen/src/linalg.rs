@@ -278,8 +278,15 @@ pub fn balance(a: &DMatrix<f64>) -> (DMatrix<f64>, DVector<f64>) {
 /// Eigenvalues of a real square matrix: balancing ([`balance`]), then the real Schur form.
 /// Complex eigenvalues come in conjugate pairs.
 pub fn eigenvalues(a: &DMatrix<f64>) -> LinalgResult<Vec<Complex<f64>>> {
-    check_square(a, "eigenvalue argument")?;
+    let n = check_square(a, "eigenvalue argument")?;
     check_finite(a, "eigenvalue argument")?;
+    // A triangular matrix (a FIR's delay line) has its diagonal as eigenvalues, exactly;
+    // the QR iteration may not converge on such nilpotent shift matrices.
+    let lower = (0..n).all(|i| (i + 1..n).all(|j| a[(i, j)] == 0.0));
+    let upper = (0..n).all(|i| (0..i).all(|j| a[(i, j)] == 0.0));
+    if lower || upper {
+        return Ok((0..n).map(|i| Complex::new(a[(i, i)], 0.0)).collect());
+    }
     let (b, _) = balance(a);
     eigenvalues_unbalanced(&b)
 }

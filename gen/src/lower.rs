@@ -87,7 +87,11 @@ pub fn lower(
             "{}: bound {:.6e} ({}), format {} (MSB weight 2^{}), acc_frac {}, drops {} bits ({:?}, error var {:.3e}, mean {:.3e}), noise gain H2 {:?}",
             node.name,
             node.bound,
-            if node.saturates { "L2 4.5 sigma, saturating" } else { "L1 worst case" },
+            match (node.l2_sigma, node.saturates) {
+                (Some(sg), _) => format!("L2 {sg} sigma, saturating"),
+                (None, true) => "L1 worst case, beyond the output format: saturating".to_string(),
+                (None, false) => "L1 worst case".to_string(),
+            },
             node.format,
             node.format.word as i32 - 1 - node.format.frac,
             accf[j],

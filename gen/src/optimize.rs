@@ -16,14 +16,23 @@
 //!    scaling, H2 noise gains by Lyapunov, the exact difference system); when it misses the
 //!    budget, the descent is redone with a tighter inner margin.
 //!
+//! **Margin.** The predicted RMS is held below `margin x output_error_rms` (0.8 by
+//! default), room for the measurement to differ from the prediction. When no word length
+//! meets that margin, the margin is not a reason to give up: the optimizer finds the
+//! *floor* (the predicted RMS at the widest words: port rounding plus what the structure
+//! adds, [`rms_floor`]) and designs halfway between the floor and `margin_limit`; only a
+//! floor at or above `margin_limit` (the budget itself) is impossible, and the message
+//! names the dominant term (e.g. the output rounding). The flow's verification then
+//! tightens toward the floor when a measurement misses.
+//!
 //! Everything is serial with stable orderings: the same input gives a byte-identical
 //! design.
 
 // `Error` carries a `Diagnostic` by value (as in `spec`); boxing it is the lead's call.
 
 use crate::analyze::{
-    acc_fracs, analyze, l2_bound, quantize_coefficient, quantized_datapath, target_name, word_for,
-    Analysis, InputStats, QCoef, QSum, Requirements, RoundingError, StructureGains,
+    acc_fracs, analyze, l2_bound, l2_sigma, quantize_coefficient, quantized_datapath, target_name,
+    word_for, Analysis, InputStats, QCoef, QSum, Requirements, RoundingError, StructureGains,
 };
 use crate::datapath::FloatDatapath;
 use crate::error::{Error, Result};
@@ -40,6 +49,9 @@ pub struct Options {
     /// Predicted RMS must stay below `margin * output_error_rms` (default 0.8); lower it to
     /// tighten and retry when a measurement misses the budget.
     pub margin: f64,
+    /// The loosest margin the optimizer may move to when `margin` cannot be met (default
+    /// 1: the budget itself): it then designs halfway between the RMS floor and this.
+    pub margin_limit: f64,
     /// Longest word for coefficients and nodes (default 64).
     pub max_word: u32,
     /// Run the greedy descent after the baseline (default true).
@@ -50,6 +62,7 @@ impl Default for Options {
     fn default() -> Self {
         Options {
             margin: 0.8,
+            margin_limit: 1.0,
             max_word: 64,
             greedy: true,
         }
@@ -124,7 +137,17 @@ impl Cost {
         c
     }
 
-    /// The cost of a design.
+    /// The DSP blocks of a design as built: one multiplier per non-trivial product for the
+    /// parallel datapath, or the shared units of its schedule when folded
+    /// ([`crate::fold::folded_dsp_blocks`]). The one count the report gives everywhere.
+    pub fn dsp_blocks_of(d: &Design, mult: (u32, u32)) -> u64 {
+        match &d.schedule {
+            Some(s) => crate::fold::folded_dsp_blocks(s, mult),
+            None => Cost::of_design(d, mult).dsp_blocks,
+        }
+    }
+
+    /// The cost of a design (the parallel datapath's DSP blocks).
     pub fn of_design(d: &Design, mult: (u32, u32)) -> Cost {
         let mut c = Cost {
             dsp_blocks: 0,
@@ -205,6 +228,9 @@ pub struct Baseline {
     pub cost: Cost,
     /// Its exact analysis.
     pub analysis: Analysis,
+    /// The lowered baseline (to cost it under the architecture finally chosen).
+    #[serde(skip)]
+    pub design: Design,
 }
 
 /// The optimizer's result.
@@ -221,8 +247,96 @@ pub struct Solution {
     pub baseline: Baseline,
     /// Accepted greedy moves.
     pub moves: usize,
-    /// Inner margin used in the end (`<= Options::margin`).
+    /// Inner margin used in the end (`<= margin`).
     pub margin_used: f64,
+    /// The margin the exact analysis was held to: `Options::margin`, or a looser one
+    /// between the RMS floor and `Options::margin_limit` when that could not be met.
+    pub margin: f64,
+    /// The RMS floor (worst output's predicted RMS at the widest words over its budget),
+    /// when it was computed (only when `Options::margin` could not be met).
+    pub rms_floor: Option<f64>,
+}
+
+/// What limits the RMS error at the widest words (see [`rms_floor`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RmsFloor {
+    /// The worst output's predicted RMS over its budget.
+    pub ratio: f64,
+    /// That output.
+    pub output: String,
+    /// Its predicted RMS.
+    pub rms: f64,
+    /// The uniform word length it was found at.
+    pub word_length: u32,
+    /// The largest of its parts: `(what, RMS)`, e.g. the output rounding.
+    pub dominant: (String, f64),
+}
+
+impl RmsFloor {
+    fn of(an: &Analysis, dp: &FloatDatapath, budget: f64, w: u32) -> Option<RmsFloor> {
+        let (o, out) = an
+            .outputs
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.predicted_rms.total_cmp(&b.1.predicted_rms))?;
+        let j = dp.sums.iter().position(|s| s.target == Target::Output(o))?;
+        let node = &an.nodes[j];
+        let own = (node.error.var * node.noise_gain[o].powi(2)).sqrt();
+        let others = (out.roundoff_rms.powi(2) - own * own).max(0.0).sqrt();
+        let parts = [
+            (
+                format!("rounding to the output format {}", node.format),
+                own,
+            ),
+            (
+                format!("roundoff of the internal nodes at {w}-bit words"),
+                others,
+            ),
+            (
+                format!("coefficient quantization at {w}-bit coefficients"),
+                out.coefficient_rms,
+            ),
+            (
+                "the mean error (bias)".to_string(),
+                out.predicted_mean.abs(),
+            ),
+        ];
+        let dominant = parts
+            .iter()
+            .max_by(|a, b| a.1.total_cmp(&b.1))
+            .cloned()
+            .expect("four parts");
+        Some(RmsFloor {
+            ratio: out.predicted_rms / budget,
+            output: out.name.clone(),
+            rms: out.predicted_rms,
+            word_length: w,
+            dominant,
+        })
+    }
+
+    /// The one message of an impossible RMS budget: the floor and its dominant term.
+    pub fn impossible(&self, budget: f64) -> Error {
+        let help = if self.dominant.0.starts_with("rounding to the output") {
+            "widen the output format (more fraction bits) or raise the budget"
+        } else {
+            "raise the budget, or give the filter in a better-conditioned form"
+        };
+        Error::Impossible {
+            constraint: format!("budget.output_error_rms = {budget:e}"),
+            needed: format!(
+                "output {}: {} alone gives an RMS error of {:.3e} of the {budget:.3e} budget, and the best any word length reaches is {:.3e} ({}-bit words); {help}",
+                self.output, self.dominant.0, self.dominant.1, self.rms, self.word_length
+            ),
+        }
+    }
+}
+
+/// The RMS error an output port's rounding alone gives (the widest datapath before it):
+/// `q^2/12` for round-to-nearest, plus the `q/2` mean of floor rounding.
+pub fn port_rounding_rms(f: Format, rounding: qforge_model::Rounding) -> f64 {
+    let e = RoundingError::new(f.frac.saturating_add(60), f.frac, rounding);
+    (e.var + e.mean * e.mean).sqrt()
 }
 
 struct Ctx<'a> {
@@ -261,6 +375,8 @@ struct Ev {
     metric: f64,
     fail: Option<(String, String)>,
     structural: bool,
+    /// The inner model's predicted RMS per output.
+    rms: Vec<f64>,
 }
 
 impl<'a> Ctx<'a> {
@@ -476,14 +592,16 @@ impl<'a> Ctx<'a> {
         let mut fail: Option<(String, String)> = None;
         let mut structural = false;
         let mut words = vec![0u32; ns];
-        let saturate = self.req.budget.overflow == OverflowPolicy::Saturate;
+        let sigma = l2_sigma(&self.req.budget);
+        let saturating_outputs = self.req.budget.overflow != OverflowPolicy::Never;
         for j in 0..ns {
             let mut b = (bn[j] + coef_part(j)) * (1.0 + 1e-6);
-            let mut sat = false;
-            if saturate {
+            // `saturate`: a given output format narrower than the worst case clamps.
+            let mut sat = saturating_outputs && matches!(self.dp.sums[j].target, Target::Output(_));
+            if let Some(sg) = sigma {
                 let hu: Vec<f64> = (0..m).map(|i| self.g.h2_un[(j, i)]).collect();
                 let du: Vec<f64> = (0..m).map(|i| self.g.dc_un[(j, i)]).collect();
-                let l2 = l2_bound(&hu, &du, &self.st, errs[j].max_abs) * 1.01;
+                let l2 = l2_bound(&hu, &du, &self.st, errs[j].max_abs, sg) * 1.01;
                 if l2 < b {
                     b = l2;
                     sat = true;
@@ -625,6 +743,7 @@ impl<'a> Ctx<'a> {
         }
         // Errors per output.
         let mut metric = 0.0;
+        let mut rms = Vec::with_capacity(po);
         let b = &self.req.budget;
         for o in 0..po {
             let ro: f64 = (0..ns)
@@ -667,6 +786,7 @@ impl<'a> Ctx<'a> {
                 mean += dcs * self.st[i].mean;
             }
             let mse = ro + co + mean * mean;
+            rms.push(mse.sqrt());
             let lim = margin * b.output_error_rms;
             metric += mse / (lim * lim);
             if mse.sqrt() > lim && fail.is_none() {
@@ -696,6 +816,33 @@ impl<'a> Ctx<'a> {
                     ));
                 }
             }
+            if let Some(dx) = b.output_error_dc {
+                // Steady state at a constant input (fixed point): |DC(e_k -> y)| max|e_k|
+                // plus the DC gain error at the largest input.
+                let bd = (0..ns)
+                    .map(|k| self.g.dc_eo[(o, k)].abs() * errs[k].max_abs)
+                    .sum::<f64>()
+                    + (0..m)
+                        .map(|i| {
+                            let g: f64 = self.g.dc_sens[o][i]
+                                .iter()
+                                .zip(&delta)
+                                .map(|(s, d)| s * d)
+                                .sum();
+                            g.abs() * self.st[i].max_abs
+                        })
+                        .sum::<f64>();
+                metric += bd / dx;
+                if bd > dx && fail.is_none() {
+                    fail = Some((
+                        format!("budget.output_error_dc = {dx:e}"),
+                        format!(
+                            "output {}: DC error bound {bd:.4e} (inner model)",
+                            self.req.outputs[o].name
+                        ),
+                    ));
+                }
+            }
         }
         Ev {
             qs,
@@ -704,6 +851,7 @@ impl<'a> Ctx<'a> {
             metric,
             fail,
             structural,
+            rms,
         }
     }
 
@@ -771,6 +919,14 @@ impl<'a> Ctx<'a> {
                     });
                 }
             }
+            if let Some(dx) = b.output_error_dc {
+                if o.dc_bound > dx {
+                    return Err(Error::Impossible {
+                        constraint: format!("budget.output_error_dc = {dx:e}"),
+                        needed: format!("output {}: DC error bound {:.4e}", o.name, o.dc_bound),
+                    });
+                }
+            }
         }
         if !self.pole_ok(an.quantized_max_radius) {
             return Err(Error::Impossible {
@@ -784,12 +940,12 @@ impl<'a> Ctx<'a> {
         Ok((an, qs))
     }
 
-    fn baseline(&self, opts: &Options) -> Result<(u32, Point, Analysis, Vec<QSum>)> {
+    fn baseline(&self, margin: f64, max_word: u32) -> Result<(u32, Point, Analysis, Vec<QSum>)> {
         let mut last: Option<(String, String)> = None;
         let mut last_struct: Option<(String, String)> = None;
-        for w in 2..=opts.max_word.min(64) {
-            let mut p = self.uniform_point(w, opts.margin);
-            let ev = self.eval(&p, opts.margin);
+        for w in 2..=max_word.min(64) {
+            let mut p = self.uniform_point(w, margin);
+            let ev = self.eval(&p, margin);
             if let Some(f) = ev.fail.clone() {
                 if ev.structural {
                     last_struct = Some(f);
@@ -815,7 +971,7 @@ impl<'a> Ctx<'a> {
                 ));
                 continue;
             }
-            match self.exact(&p, opts.margin) {
+            match self.exact(&p, margin) {
                 Ok(_) => {
                     // An open output: coarsen its LSB while the budget holds.
                     for j in 0..self.dp.sums.len() {
@@ -825,15 +981,15 @@ impl<'a> Ctx<'a> {
                             loop {
                                 let mut t = p.clone();
                                 t.nf[j] -= 1;
-                                let e = self.eval(&t, opts.margin);
-                                if e.fail.is_some() || self.exact(&t, opts.margin).is_err() {
+                                let e = self.eval(&t, margin);
+                                if e.fail.is_some() || self.exact(&t, margin).is_err() {
                                     break;
                                 }
                                 p = t;
                             }
                         }
                     }
-                    let (an, qs) = self.exact(&p, opts.margin)?;
+                    let (an, qs) = self.exact(&p, margin)?;
                     return Ok((w, p, an, qs));
                 }
                 Err(Error::Impossible { constraint, needed }) => last = Some((constraint, needed)),
@@ -850,9 +1006,33 @@ impl<'a> Ctx<'a> {
             constraint,
             needed: format!(
                 "{needed}; no uniform word length up to {} bits meets the budget",
-                opts.max_word
+                max_word
             ),
         })
+    }
+
+    /// The RMS floor: the smallest over uniform word lengths (structurally buildable, poles
+    /// inside the limit) of the worst output's predicted RMS over its budget, from the
+    /// inner model, then confirmed by the exact analysis at that word length. `None` when no
+    /// word length can be built.
+    fn rms_floor(&self, max_word: u32) -> Option<RmsFloor> {
+        let b = self.req.budget.output_error_rms;
+        let mut best: Option<(f64, u32, Point)> = None;
+        for w in 2..=max_word.min(64) {
+            // Margin 1: only the structural verdict and the predictions are used.
+            let p = self.uniform_point(w, 1.0);
+            let ev = self.eval(&p, 1.0);
+            if ev.structural || !self.pole_ok(self.radius(&ev.qs)) {
+                continue;
+            }
+            let r = ev.rms.iter().fold(0.0f64, |a, &x| a.max(x / b));
+            if best.as_ref().is_none_or(|(br, _, _)| r < *br) {
+                best = Some((r, w, p));
+            }
+        }
+        let (_, w, p) = best?;
+        let an = analyze(self.dp, self.req, &self.qsums(&p)).ok()?;
+        RmsFloor::of(&an, self.dp, b, w)
     }
 
     fn greedy(&self, start: &Point, margin: f64) -> (Point, usize) {
@@ -977,7 +1157,38 @@ pub fn optimize(
     let ctx = Ctx::new(dp, req)?;
     let mult = req.target.multiplier;
     let model = CostModel::of(req, dp);
-    let (w, bp, ban, bqs) = ctx.baseline(opts)?;
+    let (margin, rms_floor, (w, bp, ban, bqs)) = match ctx.baseline(opts.margin, opts.max_word) {
+        Ok(b) => (opts.margin, None, b),
+        Err(e @ Error::Impossible { .. }) => {
+            // The margin must not make a feasible budget impossible: find the floor and
+            // design between it and the limit.
+            let Some(floor) = ctx.rms_floor(opts.max_word) else {
+                return Err(e);
+            };
+            if floor.ratio <= opts.margin {
+                return Err(e); // the RMS margin is not what binds
+            }
+            if floor.ratio >= opts.margin_limit {
+                return Err(if opts.margin_limit >= 1.0 {
+                    floor.impossible(req.budget.output_error_rms)
+                } else {
+                    Error::Impossible {
+                        constraint: format!(
+                            "budget.output_error_rms = {:e}",
+                            req.budget.output_error_rms
+                        ),
+                        needed: format!(
+                            "a margin tighter than {:.4} x budget: the predicted RMS cannot go below {:.4} x budget (output {})",
+                            opts.margin_limit, floor.ratio, floor.output
+                        ),
+                    }
+                });
+            }
+            let m = 0.5 * (floor.ratio + opts.margin_limit);
+            (m, Some(floor.ratio), ctx.baseline(m, opts.max_word)?)
+        }
+        Err(e) => return Err(e),
+    };
     let bdesign = lower(
         dp,
         req,
@@ -989,28 +1200,29 @@ pub fn optimize(
         word_length: w,
         cost: Cost::of_design_model(&bdesign, mult, model),
         analysis: ban.clone(),
+        design: bdesign.clone(),
     };
-    let mut best = (bdesign, ban, 0usize, opts.margin);
+    let mut best = (bdesign, ban, 0usize, margin);
     if opts.greedy {
-        let mut margin = opts.margin;
+        let mut inner = margin;
         for _ in 0..6 {
-            let (p, moves) = ctx.greedy(&bp, margin);
-            if let Ok((an, qs)) = ctx.exact(&p, opts.margin) {
+            let (p, moves) = ctx.greedy(&bp, inner);
+            if let Ok((an, qs)) = ctx.exact(&p, margin) {
                 let d = lower(
                     dp,
                     req,
                     &qs,
                     &an,
                     &format!(
-                        "greedy descent from the {w}-bit baseline ({moves} moves, inner margin {margin:.3})"
+                        "greedy descent from the {w}-bit baseline ({moves} moves, inner margin {inner:.3})"
                     ),
                 )?;
                 if Cost::of_design_model(&d, mult, model).key() <= baseline.cost.key() {
-                    best = (d, an, moves, margin);
+                    best = (d, an, moves, inner);
                 }
                 break;
             }
-            margin *= 0.85;
+            inner *= 0.85;
         }
     }
     let (design, analysis, moves, margin_used) = best;
@@ -1021,6 +1233,8 @@ pub fn optimize(
         baseline,
         moves,
         margin_used,
+        margin,
+        rms_floor,
     })
 }
 

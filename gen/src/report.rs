@@ -131,6 +131,20 @@ pub struct ErrorReport {
     pub deadband: Vec<f64>,
     /// Roundoff bias at a constant input.
     pub drift: Vec<f64>,
+    /// `budget.output_error_dc`, when given.
+    pub budget_dc: Option<f64>,
+    /// Measured DC error: mean error of the `dc` stimulus (every input at
+    /// [`crate::verify::DC_LEVEL`] of full scale) over its last samples, once settled.
+    pub dc_error: Vec<f64>,
+    /// Predicted DC error at that input (roundoff bias plus the coefficients' DC gain error).
+    pub dc_predicted: Vec<f64>,
+    /// Bound on the DC error for any constant input in range (steady state at a fixed point).
+    pub dc_bound: Vec<f64>,
+    /// `budget.overflow`: `never`, `saturate` or `saturate_internal`.
+    pub overflow: String,
+    /// `budget.overflow_sigma` (with `saturate_internal`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub overflow_sigma: Option<f64>,
 }
 
 /// Pole radii.
@@ -151,12 +165,26 @@ pub struct StimulusReport {
     pub name: String,
     /// Samples.
     pub samples: usize,
-    /// Max |error| per output.
+    /// Max |error| per output (against the clipped reference where the output saturates).
     pub max_error: Vec<f64>,
     /// RMS error per output.
     pub rms_error: Vec<f64>,
-    /// Overflow events.
+    /// The RMS limit of this stimulus (`noise`: the budget; `chirp`, `sine`, `step`: the
+    /// `output_error_rms_*` key or its default), if it has one.
+    pub rms_limit: Option<f64>,
+    /// Mean error per output over the last samples (the DC error of `dc`).
+    pub settled_mean_error: Vec<f64>,
+    /// Largest |float reference| per output.
+    pub reference_peak: Vec<f64>,
+    /// Whether each output's float reference stays inside its format (with the error
+    /// bound as headroom): then the output must not saturate.
+    pub reference_fits: Vec<bool>,
+    /// Overflow events, all sums.
     pub overflow_events: u64,
+    /// Saturation events per output port.
+    pub output_overflow_events: Vec<u64>,
+    /// Overflow events of internal nodes (states, signals).
+    pub internal_overflow_events: u64,
 }
 
 /// `report.json`.
@@ -168,10 +196,12 @@ pub struct Report {
     pub generator: String,
     /// The spec file.
     pub spec_file: String,
-    /// Whether every budget item held in verification.
+    /// Whether every budget item held in verification, on every stimulus ("budget met").
     pub verified: bool,
     /// Budget violations (empty when verified).
     pub violations: Vec<String>,
+    /// Choices qforge judges poor but built as asked.
+    pub warnings: Vec<String>,
     /// Chosen structure.
     pub realization: String,
     /// Every structure tried, with its cost or why it failed.
@@ -233,6 +263,7 @@ pub fn build(spec: &Spec, o: &Outcome) -> Report {
         spec_file: spec.source.file.display().to_string(),
         verified: o.violations.is_empty(),
         violations: o.violations.clone(),
+        warnings: o.warnings.clone(),
         realization: d.realization.clone(),
         candidates: o.candidates.clone(),
         inputs: d
@@ -294,6 +325,19 @@ pub fn build(spec: &Spec, o: &Outcome) -> Report {
             coefficient_rms: per(&|x| x.coefficient_rms),
             deadband: per(&|x| x.deadband),
             drift: per(&|x| x.drift),
+            budget_dc: spec.budget.output_error_dc,
+            dc_error: s.dc_error.clone(),
+            dc_predicted: {
+                let u: Vec<f64> = d
+                    .inputs
+                    .iter()
+                    .map(|p| crate::verify::constant(&[p.format], 1)[0] as f64 * p.format.lsb())
+                    .collect();
+                a.outputs.iter().map(|x| x.predicted_dc(&u)).collect()
+            },
+            dc_bound: per(&|x| x.dc_bound),
+            overflow: spec.budget.overflow.name().to_string(),
+            overflow_sigma: spec.budget.overflow_sigma,
         },
         poles: PolesReport {
             float_max_radius: a.float_max_radius,
@@ -311,12 +355,23 @@ pub fn build(spec: &Spec, o: &Outcome) -> Report {
             .verification
             .stimuli
             .iter()
-            .map(|r| StimulusReport {
-                name: r.name.clone(),
-                samples: r.measurement.samples,
-                max_error: r.measurement.outputs.iter().map(|e| e.max_abs).collect(),
-                rms_error: r.measurement.outputs.iter().map(|e| e.rms).collect(),
-                overflow_events: r.measurement.overflow_events,
+            .map(|r| {
+                let m = &r.measurement;
+                StimulusReport {
+                    name: r.name.clone(),
+                    samples: m.samples,
+                    max_error: m.outputs.iter().map(|e| e.max_abs).collect(),
+                    rms_error: m.outputs.iter().map(|e| e.rms).collect(),
+                    rms_limit: spec.budget.stimulus_rms_limit(&r.name).map(|l| l.0),
+                    settled_mean_error: m.outputs.iter().map(|e| e.settled_mean).collect(),
+                    reference_peak: m.outputs.iter().map(|e| e.reference_peak).collect(),
+                    reference_fits: (0..m.outputs.len())
+                        .map(|i| o.verification.reference_fits(r, i))
+                        .collect(),
+                    overflow_events: m.overflow_events,
+                    output_overflow_events: m.outputs.iter().map(|e| e.overflow_events).collect(),
+                    internal_overflow_events: m.internal_overflow_events,
+                }
             })
             .collect(),
         complementarity_error: match &spec.filter.kind {
@@ -359,10 +414,17 @@ pub fn markdown(r: &Report, o: &Outcome) -> String {
         "Generated by {} from `{}`. Verification: **{}**.\n",
         r.generator,
         r.spec_file,
-        if r.verified { "budget met" } else { "FAILED" }
+        if r.verified {
+            "budget met (on every stimulus)"
+        } else {
+            "budget not met"
+        }
     );
     for v in &r.violations {
         let _ = writeln!(s, "- violation: {v}");
+    }
+    for w in &r.warnings {
+        let _ = writeln!(s, "- warning: {w}");
     }
     let _ = writeln!(s, "## Realization\n\nChosen: **{}** (cheapest structure that meets the budget). Structures tried:\n", r.realization);
     let _ = writeln!(s, "| structure | float multipliers | DSP blocks | adder+register bits | uniform W | uniform DSP | result |");
@@ -400,11 +462,18 @@ pub fn markdown(r: &Report, o: &Outcome) -> String {
     );
     let _ = writeln!(
         s,
-        "\n## Error (output units)\n\nBudget: RMS {:.3e}{}.\n",
+        "\n## Error (output units)\n\nBudget: RMS {:.3e}{}{}; overflow = \"{}\"{}.\n",
         r.error.budget_rms,
         r.error
             .budget_max
-            .map_or(String::new(), |m| format!(", max {m:.3e} (guaranteed)"))
+            .map_or(String::new(), |m| format!(", max {m:.3e} (guaranteed)")),
+        r.error
+            .budget_dc
+            .map_or(String::new(), |m| format!(", DC {m:.3e}")),
+        r.error.overflow,
+        r.error
+            .overflow_sigma
+            .map_or(String::new(), |g| format!(" (L2 scaling at {g} sigma)"))
     );
     let _ = writeln!(s, "| output | predicted RMS | measured RMS | pred/meas dB | bound max | measured max (stimulus) | predicted mean | measured mean | deadband | drift |\n|---|---|---|---|---|---|---|---|---|---|");
     for (i, p) in r.outputs.iter().enumerate() {
@@ -426,10 +495,29 @@ pub fn markdown(r: &Report, o: &Outcome) -> String {
         );
     }
     let _ = writeln!(s, "\nRMS from uniform full-range inputs over {} samples; maximum over every stimulus below. Saturation/overflow events in verification: {}.", o.verification.summary.noise_samples, r.saturation_events);
+    for (i, p) in r.outputs.iter().enumerate() {
+        let e = &r.error;
+        let _ = writeln!(
+            s,
+            "\nDC error of `{}` (every input constant at {} of full scale, mean of the settled last {} samples): measured {:.3e}, predicted {:.3e}, bound for any constant input {:.3e}{}.",
+            p.name,
+            crate::verify::DC_LEVEL,
+            crate::verify::DC_WINDOW,
+            e.dc_error[i],
+            e.dc_predicted[i],
+            e.dc_bound[i],
+            e.budget_dc
+                .map_or(String::new(), |b| format!(" (budget {b:.3e})"))
+        );
+    }
     if spec_saturates(o) {
         let _ = writeln!(
             s,
-            "\nThis design saturates (overflow = \"saturate\", L2 scaling): the bound holds for inputs that saturate nothing; the measured maximum includes saturating runs."
+            "\n{}",
+            match r.error.overflow.as_str() {
+                "saturate_internal" => "This design saturates internally (overflow = \"saturate_internal\", statistical L2 scaling): the analytic bound holds only on runs where nothing saturates; the saturation events of every stimulus are listed below, and a stimulus whose float reference fits the output format must have none.",
+                _ => "Only the outputs saturate (overflow = \"saturate\"): every internal node is L1-scaled and never overflows, so the error against the float reference clipped to the output format stays within the bound (clipping is 1-Lipschitz). An output may saturate only where its float reference leaves the format.",
+            }
         );
     }
     let _ = writeln!(
@@ -499,31 +587,35 @@ pub fn markdown(r: &Report, o: &Outcome) -> String {
             c.value
         );
     }
-    let _ = writeln!(s, "\n## Verification stimuli\n\n| stimulus | samples | max error | RMS error | overflow events |\n|---|---|---|---|---|");
+    let _ = writeln!(s, "\n## Verification stimuli\n\nPer output: RMS and largest error against the float reference (clipped to the output format where the output saturates), the RMS limit, how far the reference went, whether it fits the output format, and the saturation events.\n\n| stimulus | samples | output | RMS error | RMS limit | max error | reference peak | reference fits | output saturations | internal overflows |\n|---|---|---|---|---|---|---|---|---|---|");
     for st in &r.stimuli {
-        let f = |v: &[f64]| {
-            v.iter()
-                .map(|x| format!("{x:.3e}"))
-                .collect::<Vec<_>>()
-                .join(", ")
-        };
-        let _ = writeln!(
-            s,
-            "| {} | {} | {} | {} | {} |",
-            st.name,
-            st.samples,
-            f(&st.max_error),
-            f(&st.rms_error),
-            st.overflow_events
-        );
+        for (i, p) in r.outputs.iter().enumerate() {
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {:.3e} | {} | {:.3e} | {:.4} | {} | {} | {} |",
+                st.name,
+                st.samples,
+                p.name,
+                st.rms_error[i],
+                st.rms_limit.map_or("-".to_string(), |l| format!("{l:.3e}")),
+                st.max_error[i],
+                st.reference_peak[i],
+                if st.reference_fits[i] { "yes" } else { "no" },
+                st.output_overflow_events[i],
+                st.internal_overflow_events
+            );
+        }
     }
     let ac = &r.architecture_choice;
     let m = &ac.multiply_count;
     let _ = writeln!(
         s,
-        "\n## Architecture\n\n**{}**: {}.\n\nLatency {} clock(s), {} clock(s) per sample.\n\nTerms: {} ({} exactly zero, left out; {} of weight one; {} by a power of two; {} real multiplies).\n",
+        "\n## Architecture\n\n**{}**: {}.\n\nDSP blocks ({}x{}, cost model): {}, the count of the headline and the cost table.\n\nLatency {} clock(s), {} clock(s) per sample.\n\nTerms: {} ({} exactly zero, left out; {} of weight one; {} by a power of two; {} real multiplies).\n",
         r.architecture,
         ac.reason,
+        ac.multiplier.0,
+        ac.multiplier.1,
+        r.cost.dsp_blocks,
         r.latency,
         r.clocks_per_sample,
         m.terms,

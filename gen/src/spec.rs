@@ -227,23 +227,119 @@ impl FilterKind {
 /// Overflow policy of the budget.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum OverflowPolicy {
-    /// Nothing overflows for any input in range (L1 scaling).
+    /// Nothing overflows for any input in range (L1 scaling), outputs included.
     Never,
-    /// Tighter scaling; overflows saturate and are counted.
+    /// Every internal node is scaled so that it never overflows (L1, as `Never`); only the
+    /// output ports saturate (clamp to their format). The error against the float reference
+    /// clipped to the output format stays within the analytic bound (clipping is
+    /// 1-Lipschitz).
     Saturate,
+    /// Tighter statistical (L2) scaling of every node at `Budget::overflow_sigma` standard
+    /// deviations of the uniform-noise response; every node saturates where it overflows,
+    /// and the report counts the events on every stimulus. No guaranteed bound.
+    SaturateInternal,
 }
+
+impl OverflowPolicy {
+    /// The spec spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            OverflowPolicy::Never => "never",
+            OverflowPolicy::Saturate => "saturate",
+            OverflowPolicy::SaturateInternal => "saturate_internal",
+        }
+    }
+}
+
+/// Optional RMS limits on the deterministic verification stimuli (`budget.output_error_rms_*`),
+/// in output units, per output, against the float reference (clipped to the output format
+/// where the output saturates).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StimulusRms {
+    /// `output_error_rms_chirp`: the 0.9 full-scale chirp, DC to Nyquist.
+    pub chirp: Option<f64>,
+    /// `output_error_rms_sine`: the 0.9 full-scale sine at the peak-gain frequency.
+    pub sine: Option<f64>,
+    /// `output_error_rms_step`: zero, then the largest, then the smallest code.
+    pub step: Option<f64>,
+}
+
+/// Where the chirp and sine RMS limits of a saturating design (`saturate`,
+/// `saturate_internal`) default to when the spec gives none: this many times
+/// `output_error_rms` (where values clip, a narrow-band signal must not cost much more
+/// than noise). With `never` nothing clips, and they apply only when given.
+pub const DEFAULT_STIMULUS_RMS_FACTOR: f64 = 3.0;
 
 /// The budget the quantized implementation must meet.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Budget {
     /// RMS of (bit-true - float) per output, uniform full-range inputs.
     pub output_error_rms: f64,
-    /// Guaranteed bound on |bit-true - float|, if asked for.
+    /// Guaranteed bound on |bit-true - float| (float clipped to saturating outputs), if asked for.
     pub output_error_max: Option<f64>,
     /// Quantized poles must lie inside this radius.
     pub pole_radius_max: Option<f64>,
     /// Overflow policy.
     pub overflow: OverflowPolicy,
+    /// Standard deviations of the L2 scaling, exactly when `overflow = "saturate_internal"`.
+    pub overflow_sigma: Option<f64>,
+    /// Bound on the steady-state error (drift) for a constant input, if asked for.
+    pub output_error_dc: Option<f64>,
+    /// RMS limits on the chirp, sine and step stimuli.
+    pub stimulus_rms: StimulusRms,
+}
+
+impl Budget {
+    /// A budget with only the RMS error given (every other key at its default).
+    pub fn rms(output_error_rms: f64) -> Budget {
+        Budget {
+            output_error_rms,
+            output_error_max: None,
+            pole_radius_max: None,
+            overflow: OverflowPolicy::Never,
+            overflow_sigma: None,
+            output_error_dc: None,
+            stimulus_rms: StimulusRms::default(),
+        }
+    }
+
+    /// The RMS limit of a named verification stimulus (`noise`, `chirp`, `sine`, `step`),
+    /// and whether the spec gave it (`false`: the default of a saturating design,
+    /// [`DEFAULT_STIMULUS_RMS_FACTOR`] times `output_error_rms` on the chirp and the sine).
+    /// `None`: no RMS limit.
+    pub fn stimulus_rms_limit(&self, stimulus: &str) -> Option<(f64, bool)> {
+        let given = match stimulus {
+            "noise" => return Some((self.output_error_rms, true)),
+            "chirp" => self.stimulus_rms.chirp,
+            "sine" => self.stimulus_rms.sine,
+            "step" => self.stimulus_rms.step,
+            _ => return None,
+        };
+        match (given, stimulus) {
+            (Some(v), _) => Some((v, true)),
+            (None, "chirp" | "sine") if self.overflow != OverflowPolicy::Never => {
+                Some((DEFAULT_STIMULUS_RMS_FACTOR * self.output_error_rms, false))
+            }
+            _ => None,
+        }
+    }
+
+    /// Every error limit multiplied by `k` (the RMS, the maximum, the DC error and the
+    /// per-stimulus RMS limits): a budget point of `qforge explore`.
+    pub fn scaled(&self, k: f64) -> Budget {
+        let s = |v: Option<f64>| v.map(|x| x * k);
+        Budget {
+            output_error_rms: self.output_error_rms * k,
+            output_error_max: s(self.output_error_max),
+            output_error_dc: s(self.output_error_dc),
+            stimulus_rms: StimulusRms {
+                chirp: s(self.stimulus_rms.chirp),
+                sine: s(self.stimulus_rms.sine),
+                step: s(self.stimulus_rms.step),
+            },
+            ..self.clone()
+        }
+    }
 }
 
 /// Hints for the cost model and emitted code.
@@ -387,30 +483,57 @@ impl Spec {
     }
 }
 
-/// Reads and validates a spec file (`.toml` or `.json`).
+/// Reads and validates a spec file (`.toml` or `.json`), its budget included.
 pub fn load(path: &Path) -> Result<Spec> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
     parse(&text, path)
 }
 
+/// Reads a spec file for its filter alone (`qforge inspect`, `simulate --float`): every
+/// field but the budget is validated; a budget with an error (or none) becomes
+/// [`Budget::unset`], which nothing designs from. The float reference never depends on the
+/// budget.
+pub fn load_filter(path: &Path) -> Result<Spec> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    parse_filter(&text, path)
+}
+
 /// Parses and validates spec text; `path` names the file in diagnostics and its extension
 /// picks the syntax (`.json` is JSON, anything else TOML).
 pub fn parse(text: &str, path: &Path) -> Result<Spec> {
-    let spec = read::parse(text, path)?;
-    check_consistency(&spec)?;
+    let (mut spec, budget) = read::parse(text, path)?;
+    spec.budget = budget?;
     Ok(spec)
 }
 
-/// Rules that tie several fields together.
-fn check_consistency(spec: &Spec) -> Result<()> {
-    if spec.budget.overflow == OverflowPolicy::Saturate && spec.budget.output_error_max.is_some() {
-        return Err(spec.error(
-            "budget.output_error_max",
-            "a guaranteed maximum error needs overflow = \"never\": the error of a saturating value is not bounded by the analysis",
-            Some("set overflow = \"never\" (L1 scaling, nothing overflows) or drop output_error_max"),
-        ));
+/// As [`parse`], with the budget unchecked (see [`load_filter`]).
+pub fn parse_filter(text: &str, path: &Path) -> Result<Spec> {
+    let (mut spec, budget) = read::parse(text, path)?;
+    if let Ok(b) = budget {
+        spec.budget = b;
     }
-    Ok(())
+    Ok(spec)
+}
+
+impl Budget {
+    /// The placeholder budget of a spec read by [`load_filter`] whose budget did not
+    /// validate: a NaN RMS that [`Budget::require`] refuses.
+    pub fn unset() -> Budget {
+        Budget::rms(f64::NAN)
+    }
+
+    /// This budget, unless it is [`Budget::unset`] (an error naming the spec's budget: the
+    /// caller read the spec with [`load_filter`] and must read it with [`load`] to design).
+    pub fn require(&self, spec_file: &str) -> Result<&Budget> {
+        if self.output_error_rms.is_finite() {
+            Ok(self)
+        } else {
+            Err(Error::Spec(Box::new(
+                Diagnostic::new(spec_file, "budget", "the spec's budget was not validated")
+                    .with_help("read the spec with spec::load (which checks the budget) before designing from it"),
+            )))
+        }
+    }
 }
 
 #[cfg(test)]

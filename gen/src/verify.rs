@@ -6,7 +6,11 @@
 //! - [`uniform_noise`]: i.i.d. uniform codes over each input's full range, independent
 //!   across inputs: the stimulus of `budget.output_error_rms` (SCHEMA.md);
 //! - [`chirp`]: a linear sweep DC to Nyquist at 0.9 full scale, a different phase per input;
+//! - [`sine`]: a 0.9 full-scale sinusoid at the frequency of the reference's peak gain,
+//!   each input phased so that its paths to the output of the largest gain add up;
 //! - [`step`]: zeros, then every input at its largest code, then at its smallest;
+//! - [`constant`] (`dc`): every input at half full scale until the response has settled,
+//!   then [`DC_WINDOW`] more samples whose mean error is the DC error (drift);
 //! - [`worst_case`] / [`all_worst_cases`]: per output and state register, the sequence that
 //!   drives the node to its L1 (worst-case peak) bound, and its negation.
 //!
@@ -16,8 +20,11 @@
 //! [`VerificationReport::check`] lists budget violations. [`write_vectors`] writes test
 //! vectors (inputs and the bit-true model's outputs) for HDL simulators.
 //!
-//! Only the noise run gives the RMS (the budget's definition); every run contributes to
-//! the maximum error and to the overflow count.
+//! The noise run gives the RMS of the budget's definition; every run contributes to the
+//! maximum error and to the overflow count, and has its own RMS. Where an output saturates
+//! (its sum clamps), its error is measured against the float reference clipped to the
+//! output format: saturating is what the hardware is asked to do there, and clipping is
+//! 1-Lipschitz, so the analytic bound still holds.
 
 use crate::csvio;
 use crate::datapath::NodeSystem;
@@ -40,6 +47,14 @@ pub const WORST_CASE_PAD: usize = 16;
 pub const WORST_CASE_REL_TOL: f64 = 1e-17;
 /// Amplitude of the chirp, as a fraction of full scale.
 pub const CHIRP_AMPLITUDE: f64 = 0.9;
+/// Amplitude of the sine, as a fraction of full scale.
+pub const SINE_AMPLITUDE: f64 = 0.9;
+/// Level of the constant (`dc`) stimulus, as a fraction of full scale.
+pub const DC_LEVEL: f64 = 0.5;
+/// Samples after settling over which the `dc` stimulus' mean error is taken.
+pub const DC_WINDOW: usize = 4096;
+/// Frequencies (DC to Nyquist) searched for the sine's peak-gain frequency.
+pub const SINE_GRID: usize = 4096;
 
 // ---------------------------------------------------------------------------------------
 // PRNG
@@ -213,6 +228,75 @@ pub fn chirp(formats: &[Format], n: usize) -> Vec<i64> {
             let p = phase + std::f64::consts::PI * i as f64 / m;
             out.push(code_at(f, CHIRP_AMPLITUDE * p.sin()));
         }
+    }
+    out
+}
+
+/// The frequency (radians per sample, in `[0, pi]`) where the float system `ss` has its
+/// largest gain, with the phase of each input's path at that frequency: the output with the
+/// largest `sum_i |H_oi|` over [`SINE_GRID`] + 1 frequencies. `None` without states or
+/// when every response is zero.
+pub fn peak_gain_frequency(ss: &StateSpace) -> Option<(f64, Vec<f64>)> {
+    use nalgebra::Complex;
+    let (n, m, p) = (ss.n_states(), ss.n_inputs(), ss.n_outputs());
+    let ac = ss.a.map(|v| Complex::new(v, 0.0));
+    let bc = ss.b.map(|v| Complex::new(v, 0.0));
+    let mut best: Option<(f64, f64, Vec<f64>)> = None;
+    for k in 0..=SINE_GRID {
+        let w = std::f64::consts::PI * k as f64 / SINE_GRID as f64;
+        let z = Complex::new(w.cos(), w.sin());
+        let mut zi = -ac.clone();
+        for d in 0..n {
+            zi[(d, d)] += z;
+        }
+        let x = if n == 0 {
+            nalgebra::DMatrix::zeros(0, m)
+        } else {
+            match zi.lu().solve(&bc) {
+                Some(x) => x,
+                None => continue,
+            }
+        };
+        for o in 0..p {
+            let h: Vec<Complex<f64>> = (0..m)
+                .map(|i| {
+                    let mut v = Complex::new(ss.d[(o, i)], 0.0);
+                    for r in 0..n {
+                        v += x[(r, i)] * ss.c[(o, r)];
+                    }
+                    v
+                })
+                .collect();
+            let g: f64 = h.iter().map(|v| v.norm()).sum();
+            if g.is_finite() && best.as_ref().is_none_or(|b| g > b.1) {
+                best = Some((w, g, h.iter().map(|v| v.arg()).collect()));
+            }
+        }
+    }
+    best.filter(|b| b.1 > 0.0).map(|(w, _, ph)| (w, ph))
+}
+
+/// `n` samples of a sinusoid `cos(w k - phase[i])` of `w` radians per sample at
+/// [`SINE_AMPLITUDE`] of full scale on input `i` (the phases make the paths add up at the
+/// output with the largest gain, [`peak_gain_frequency`]; the cosine phase keeps a peak at
+/// DC a full-amplitude constant). Row-major `n x formats.len()`.
+pub fn sine(formats: &[Format], n: usize, w: f64, phase: &[f64]) -> Vec<i64> {
+    let mut out = Vec::with_capacity(n * formats.len());
+    for k in 0..n {
+        for (i, f) in formats.iter().enumerate() {
+            let ph = phase.get(i).copied().unwrap_or(0.0);
+            out.push(code_at(f, SINE_AMPLITUDE * (w * k as f64 - ph).cos()));
+        }
+    }
+    out
+}
+
+/// `n` samples of every input at [`DC_LEVEL`] of full scale. Row-major.
+pub fn constant(formats: &[Format], n: usize) -> Vec<i64> {
+    let row: Vec<i64> = formats.iter().map(|f| code_at(f, DC_LEVEL)).collect();
+    let mut out = Vec::with_capacity(n * formats.len());
+    for _ in 0..n {
+        out.extend_from_slice(&row);
     }
     out
 }
@@ -407,6 +491,16 @@ pub struct OutputError {
     pub mean: f64,
     /// Largest absolute float reference value (how far the run drove the output).
     pub reference_peak: f64,
+    /// The smallest distance of the float reference from the edges of the output format
+    /// over the run (negative: the reference left the format's range).
+    pub reference_headroom: f64,
+    /// Whether the error is against the float reference clipped to the output format (the
+    /// output saturates).
+    pub clipped_reference: bool,
+    /// Mean error over the last [`DC_WINDOW`] samples (the DC error of the `dc` stimulus).
+    pub settled_mean: f64,
+    /// Overflow (saturation) events of this output's sum.
+    pub overflow_events: u64,
 }
 
 /// The result of one stimulus.
@@ -418,6 +512,8 @@ pub struct Measurement {
     pub outputs: Vec<OutputError>,
     /// All overflow (saturation or wrap) events of the bit-true run.
     pub overflow_events: u64,
+    /// Overflow events of the sums that write states and signals (not outputs).
+    pub internal_overflow_events: u64,
     /// Overflow events per sum, in design order.
     pub overflow_events_per_sum: Vec<u64>,
 }
@@ -480,19 +576,35 @@ fn measure_with(
     let y = reference.simulate(&stimulus.to_real(&in_fmt));
     let p = design.outputs.len();
     let n = stimulus.samples();
+    let stats = sim.stats();
     let mut outputs = Vec::with_capacity(p);
     for (o, port) in design.outputs.iter().enumerate() {
+        let sum_index = design
+            .sums
+            .iter()
+            .position(|s| s.target == qforge_model::Target::Output(o));
+        let clipped =
+            sum_index.is_some_and(|j| design.sums[j].overflow == qforge_model::Overflow::Saturate);
+        let (lo, hi) = (port.format.min_value(), port.format.max_value());
         let (mut sum, mut sq, mut max_abs, mut max_at, mut peak) = (0.0, 0.0, 0.0f64, 0, 0.0f64);
+        let (mut headroom, mut tail) = (f64::INFINITY, 0.0);
+        let tail_from = n.saturating_sub(DC_WINDOW);
         for k in 0..n {
-            let e = port.format.to_real(out[k * p + o]) - y[k][o];
+            let r = y[k][o];
+            let r_seen = if clipped { r.clamp(lo, hi) } else { r };
+            let e = port.format.to_real(out[k * p + o]) - r_seen;
             sum += e;
             sq += e * e;
+            if k >= tail_from {
+                tail += e;
+            }
             // A NaN error is reported as the maximum.
             if exceeds(e.abs(), max_abs) {
                 max_abs = e.abs();
                 max_at = k;
             }
-            peak = peak.max(y[k][o].abs());
+            peak = peak.max(r.abs());
+            headroom = headroom.min((hi - r).min(r - lo));
         }
         let nf = n.max(1) as f64;
         outputs.push(OutputError {
@@ -502,13 +614,24 @@ fn measure_with(
             max_at,
             mean: sum / nf,
             reference_peak: peak,
+            reference_headroom: headroom,
+            clipped_reference: clipped,
+            settled_mean: tail / (n - tail_from).max(1) as f64,
+            overflow_events: sum_index.map_or(0, |j| stats.overflow_events[j]),
         });
     }
-    let stats = sim.stats();
+    let internal_overflow_events = design
+        .sums
+        .iter()
+        .zip(&stats.overflow_events)
+        .filter(|(s, _)| !matches!(s.target, qforge_model::Target::Output(_)))
+        .map(|(_, n)| n)
+        .sum();
     Ok(Measurement {
         samples: n,
         outputs,
         overflow_events: stats.total_overflows(),
+        internal_overflow_events,
         overflow_events_per_sum: stats.overflow_events.clone(),
     })
 }
@@ -538,6 +661,8 @@ pub struct VerifyOptions {
     pub seed: u64,
     /// Samples of the chirp.
     pub chirp_samples: usize,
+    /// Samples of the sine.
+    pub sine_samples: usize,
     /// Zero samples before the step.
     pub step_lead: usize,
     /// Samples at the largest, then at the smallest code.
@@ -545,7 +670,9 @@ pub struct VerifyOptions {
     /// Longest worst-case sequence (before padding).
     pub worst_case_max_len: usize,
     /// The analytic bound on |bit-true - float| per output, when one was computed; a
-    /// measured error above it is a violation (the bound is wrong).
+    /// measured error above it is a violation (the bound is wrong; with
+    /// `overflow = "saturate_internal"` only on stimuli without an overflow event). It is
+    /// also the headroom a reference needs to "fit" its output format.
     pub bound_max: Option<Vec<f64>>,
 }
 
@@ -555,6 +682,7 @@ impl Default for VerifyOptions {
             noise_samples: DEFAULT_NOISE_SAMPLES,
             seed: DEFAULT_SEED,
             chirp_samples: 8192,
+            sine_samples: 8192,
             step_lead: 8,
             step_hold: 4096,
             worst_case_max_len: 1 << 16,
@@ -563,8 +691,12 @@ impl Default for VerifyOptions {
     }
 }
 
-/// Every stimulus of the suite, in order: `noise`, `chirp`, `step`, then the worst cases
-/// of [`all_worst_cases`]. The second value names the truncated worst cases.
+/// Every stimulus of the suite, in order: `noise`, `chirp`, `sine`, `step`, `dc`, then the
+/// worst cases of [`all_worst_cases`]. The second value names the truncated worst cases.
+/// The sine is at the float node system's peak-gain frequency ([`peak_gain_frequency`];
+/// at DC when there is none); the constant input runs until every output's impulse
+/// response has decayed ([`worst_case_len`], at most `worst_case_max_len`), then
+/// [`DC_WINDOW`] samples more.
 pub fn suite(
     design: &Design,
     ns: &NodeSystem,
@@ -572,6 +704,13 @@ pub fn suite(
 ) -> (Vec<Stimulus>, Vec<String>) {
     let f: Vec<Format> = design.inputs.iter().map(|p| p.format).collect();
     let m = f.len();
+    let (w, phase) = peak_gain_frequency(&ns.io_system()).unwrap_or((0.0, vec![0.0; m]));
+    let settle = ns
+        .output_sum
+        .iter()
+        .map(|&o| worst_case_len(ns, o, options.worst_case_max_len).0)
+        .max()
+        .unwrap_or(0);
     let mut s = vec![
         Stimulus::new(
             "noise",
@@ -579,7 +718,9 @@ pub fn suite(
             uniform_noise(&f, options.noise_samples, options.seed),
         ),
         Stimulus::new("chirp", m, chirp(&f, options.chirp_samples)),
+        Stimulus::new("sine", m, sine(&f, options.sine_samples, w, &phase)),
         Stimulus::new("step", m, step(&f, options.step_lead, options.step_hold)),
+        Stimulus::new("dc", m, constant(&f, settle + DC_WINDOW)),
     ];
     let (w, truncated) = all_worst_cases(ns, &f, options.worst_case_max_len);
     s.extend(w);
@@ -609,6 +750,9 @@ pub struct VerificationSummary {
     pub measured_max: Vec<f64>,
     /// The stimulus where each output's largest error occurred.
     pub measured_max_stimulus: Vec<String>,
+    /// DC error per output: the mean error over the last [`DC_WINDOW`] samples of the `dc`
+    /// stimulus (every input constant at [`DC_LEVEL`] of full scale).
+    pub dc_error: Vec<f64>,
     /// Overflow (saturation or wrap) events over every run.
     pub saturation_events: u64,
     /// Overflow events per sum over every run.
@@ -668,10 +812,21 @@ pub fn verify(
         });
     }
     let noise = &results[0].measurement;
+    let dc_error = results
+        .iter()
+        .find(|r| r.name == "dc")
+        .map_or(vec![f64::NAN; p], |r| {
+            r.measurement
+                .outputs
+                .iter()
+                .map(|e| e.settled_mean)
+                .collect()
+        });
     let summary = VerificationSummary {
         outputs: design.outputs.iter().map(|o| o.name.clone()).collect(),
         measured_rms: noise.outputs.iter().map(|e| e.rms).collect(),
         measured_mean: noise.outputs.iter().map(|e| e.mean).collect(),
+        dc_error,
         measured_max,
         measured_max_stimulus: max_stim,
         saturation_events: total,
@@ -686,60 +841,218 @@ pub fn verify(
     })
 }
 
+/// What a budget violation is about (whether a tighter word-length margin can fix it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ViolationKind {
+    /// An RMS error above its limit (noise or another stimulus).
+    Rms,
+    /// A maximum error above `output_error_max`.
+    Max,
+    /// The DC error above `output_error_dc`.
+    Dc,
+    /// A measured error above the analytic bound: the bound is wrong.
+    Bound,
+    /// An overflow the policy does not allow.
+    Overflow,
+}
+
+impl ViolationKind {
+    /// Whether narrower error (longer words) can fix it; an overflow or a wrong bound it
+    /// cannot.
+    pub fn tightening_helps(self) -> bool {
+        matches!(
+            self,
+            ViolationKind::Rms | ViolationKind::Max | ViolationKind::Dc
+        )
+    }
+}
+
+/// One budget violation found in verification.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Violation {
+    /// What it is about.
+    pub kind: ViolationKind,
+    /// The message (output, stimulus, measured value, limit).
+    pub message: String,
+}
+
 impl VerificationReport {
-    /// The budget violations, one message each (empty when the budget is met):
-    /// measured RMS above `output_error_rms`, measured maximum above `output_error_max`
-    /// (when given) or above the analytic bound (when given), and any overflow event with
-    /// `overflow = "never"`. A NaN measurement is a violation.
+    /// Whether output `o`'s float reference stays inside the output format on stimulus
+    /// `r`, with at least the analytic error bound of headroom (when one is known): then
+    /// the bit-true output has no reason to saturate.
+    pub fn reference_fits(&self, r: &StimulusResult, o: usize) -> bool {
+        let headroom = self
+            .summary
+            .bound_max
+            .as_ref()
+            .and_then(|b| b.get(o))
+            .copied()
+            .unwrap_or(0.0);
+        r.measurement.outputs[o].reference_headroom > headroom
+    }
+
+    /// The budget violations, one message each (empty when the budget is met), in
+    /// [`VerificationReport::violations`] order.
     pub fn check(&self, budget: &Budget) -> Vec<String> {
+        self.violations(budget)
+            .into_iter()
+            .map(|v| v.message)
+            .collect()
+    }
+
+    /// The budget violations. "Met" means met on every stimulus:
+    ///
+    /// - the RMS on the noise run within `output_error_rms`, and on the chirp, sine and step
+    ///   within their limits ([`Budget::stimulus_rms_limit`]: given, or 3x the RMS budget on
+    ///   the chirp and the sine);
+    /// - the largest error on every stimulus within `output_error_max` (when given) and
+    ///   within the analytic bound (when given; with `saturate_internal` only where nothing
+    ///   overflowed);
+    /// - the DC error within `output_error_dc` (when given);
+    /// - overflow: none at all with `never`; with `saturate` no internal node overflows and
+    ///   an output saturates only on a stimulus whose float reference leaves its format;
+    ///   with `saturate_internal` no overflow on a stimulus whose every reference fits.
+    ///
+    /// A NaN measurement is a violation.
+    pub fn violations(&self, budget: &Budget) -> Vec<Violation> {
         let s = &self.summary;
         let mut v = Vec::new();
+        let mut push = |kind, message| v.push(Violation { kind, message });
         for (o, name) in s.outputs.iter().enumerate() {
-            let rms = s.measured_rms[o];
-            if exceeds(rms, budget.output_error_rms) {
-                v.push(format!(
-                    "output `{name}`: measured RMS error {rms:.3e} (uniform noise, {} samples) exceeds budget.output_error_rms = {:.3e}",
-                    s.noise_samples, budget.output_error_rms
-                ));
+            for r in &self.stimuli {
+                let Some((lim, given)) = budget.stimulus_rms_limit(&r.name) else {
+                    continue;
+                };
+                let rms = r.measurement.outputs[o].rms;
+                if exceeds(rms, lim) {
+                    let what = if r.name == "noise" {
+                        format!(
+                            "(uniform noise, {} samples) exceeds budget.output_error_rms = {lim:.3e}",
+                            r.measurement.samples
+                        )
+                    } else if given {
+                        format!(
+                            "on stimulus `{}` exceeds budget.output_error_rms_{} = {lim:.3e}",
+                            r.name, r.name
+                        )
+                    } else {
+                        format!(
+                            "on stimulus `{}` exceeds {} x budget.output_error_rms = {lim:.3e} (the default limit of budget.output_error_rms_{})",
+                            r.name,
+                            crate::spec::DEFAULT_STIMULUS_RMS_FACTOR,
+                            r.name
+                        )
+                    };
+                    push(
+                        ViolationKind::Rms,
+                        format!("output `{name}`: measured RMS error {rms:.3e} {what}"),
+                    );
+                }
             }
             let max = s.measured_max[o];
             if let Some(lim) = budget.output_error_max {
                 if exceeds(max, lim) {
-                    v.push(format!(
+                    push(ViolationKind::Max, format!(
                         "output `{name}`: measured error {max:.3e} (stimulus `{}`) exceeds budget.output_error_max = {lim:.3e}",
                         s.measured_max_stimulus[o]
                     ));
                 }
             }
             if let Some(b) = s.bound_max.as_ref().and_then(|b| b.get(o)) {
-                if exceeds(max, *b) {
-                    v.push(format!(
-                        "output `{name}`: measured error {max:.3e} (stimulus `{}`) exceeds the analytic bound {b:.3e}: the bound is wrong",
-                        s.measured_max_stimulus[o]
+                for r in &self.stimuli {
+                    if budget.overflow == OverflowPolicy::SaturateInternal
+                        && r.measurement.overflow_events > 0
+                    {
+                        continue;
+                    }
+                    let e = r.measurement.outputs[o].max_abs;
+                    if exceeds(e, *b) {
+                        push(ViolationKind::Bound, format!(
+                            "output `{name}`: measured error {e:.3e} (stimulus `{}`) exceeds the analytic bound {b:.3e}: the bound is wrong",
+                            r.name
+                        ));
+                        break;
+                    }
+                }
+            }
+            if let Some(lim) = budget.output_error_dc {
+                let dc = s.dc_error.get(o).copied().unwrap_or(f64::NAN);
+                if exceeds(dc.abs(), lim) {
+                    push(ViolationKind::Dc, format!(
+                        "output `{name}`: DC error {dc:.3e} (constant input at {DC_LEVEL} of full scale, mean of the last {DC_WINDOW} samples) exceeds budget.output_error_dc = {lim:.3e}"
                     ));
                 }
             }
         }
-        if budget.overflow == OverflowPolicy::Never && s.saturation_events > 0 {
-            let sums: Vec<String> = s
-                .overflow_events_per_sum
+        let sums: Vec<String> = s
+            .overflow_events_per_sum
+            .iter()
+            .enumerate()
+            .filter(|(_, &n)| n > 0)
+            .map(|(i, n)| format!("sum {i}: {n}"))
+            .collect();
+        let stims = |f: &dyn Fn(&StimulusResult) -> bool| -> Vec<String> {
+            self.stimuli
                 .iter()
-                .enumerate()
-                .filter(|(_, &n)| n > 0)
-                .map(|(i, n)| format!("sum {i}: {n}"))
-                .collect();
-            let stims: Vec<&str> = self
-                .stimuli
-                .iter()
-                .filter(|r| r.measurement.overflow_events > 0)
-                .map(|r| r.name.as_str())
-                .collect();
-            v.push(format!(
-                "{} overflow events with budget.overflow = \"never\" ({}; stimuli {})",
-                s.saturation_events,
-                sums.join(", "),
-                stims.join(", ")
-            ));
+                .filter(|r| f(r))
+                .map(|r| format!("{} ({})", r.name, r.measurement.overflow_events))
+                .collect()
+        };
+        match budget.overflow {
+            OverflowPolicy::Never if s.saturation_events > 0 => push(
+                ViolationKind::Overflow,
+                format!(
+                    "{} overflow events with budget.overflow = \"never\" ({}; stimuli {})",
+                    s.saturation_events,
+                    sums.join(", "),
+                    stims(&|r| r.measurement.overflow_events > 0).join(", ")
+                ),
+            ),
+            OverflowPolicy::Never => {}
+            OverflowPolicy::Saturate => {
+                let internal = stims(&|r| r.measurement.internal_overflow_events > 0);
+                if !internal.is_empty() {
+                    push(ViolationKind::Overflow, format!(
+                        "internal nodes overflowed with budget.overflow = \"saturate\" (internal nodes are scaled never to overflow: the scaling is wrong; {}; stimuli {})",
+                        sums.join(", "),
+                        internal.join(", ")
+                    ));
+                }
+                for (o, name) in s.outputs.iter().enumerate() {
+                    let bad: Vec<String> = self
+                        .stimuli
+                        .iter()
+                        .filter(|r| {
+                            r.measurement.outputs[o].overflow_events > 0
+                                && self.reference_fits(r, o)
+                        })
+                        .map(|r| {
+                            format!("{} ({})", r.name, r.measurement.outputs[o].overflow_events)
+                        })
+                        .collect();
+                    if !bad.is_empty() {
+                        push(ViolationKind::Overflow, format!(
+                            "output `{name}` saturated on stimuli whose float reference stays inside the output format: {}",
+                            bad.join(", ")
+                        ));
+                    }
+                }
+            }
+            OverflowPolicy::SaturateInternal => {
+                let p = s.outputs.len();
+                let bad = stims(&|r| {
+                    r.measurement.overflow_events > 0 && (0..p).all(|o| self.reference_fits(r, o))
+                });
+                if !bad.is_empty() {
+                    push(ViolationKind::Overflow, format!(
+                        "the datapath saturated on stimuli whose float reference stays inside the output format ({}; stimuli {}): the statistical scaling (overflow_sigma = {}) is too tight for them; raise overflow_sigma or use overflow = \"saturate\"",
+                        sums.join(", "),
+                        bad.join(", "),
+                        budget.overflow_sigma.unwrap_or(f64::NAN)
+                    ));
+                }
+            }
         }
         v
     }
@@ -950,10 +1263,10 @@ mod tests {
 
     fn budget(rms: f64, max: Option<f64>, overflow: OverflowPolicy) -> Budget {
         Budget {
-            output_error_rms: rms,
             output_error_max: max,
-            pole_radius_max: None,
             overflow,
+            overflow_sigma: (overflow == OverflowPolicy::SaturateInternal).then_some(4.5),
+            ..Budget::rms(rms)
         }
     }
 
@@ -1150,8 +1463,9 @@ mod tests {
             .check(&budget(0.0, Some(0.0), OverflowPolicy::Never))
             .is_empty());
         let names: Vec<&str> = r.stimuli.iter().map(|s| s.name.as_str()).collect();
-        assert_eq!(&names[..3], &["noise", "chirp", "step"]);
-        assert_eq!(names.len(), 3 + 2 * 3);
+        assert_eq!(&names[..5], &["noise", "chirp", "sine", "step", "dc"]);
+        assert_eq!(names.len(), 5 + 2 * 3);
+        assert_eq!(r.summary.dc_error, vec![0.0, 0.0]);
         // The runs did drive the outputs (a zero error is not a zero signal).
         let chirp = &r.stimuli[1].measurement;
         assert!(chirp.outputs[0].reference_peak > 0.85 && chirp.outputs[1].reference_peak > 0.4);
@@ -1192,14 +1506,24 @@ mod tests {
         let max = r.summary.measured_max[0];
         assert!(max > rms && max <= 0.5 * 2f64.powi(-16) / (1.0 - a) + 1e-12);
         assert_eq!(r.summary.saturation_events, 0);
+        // The low-pass peaks at DC: its "sine" is the constant 0.9 full scale, whose error
+        // is the deterministic steady-state rounding, not noise; give it its own limit.
+        let with_sine = |mut b: Budget| {
+            b.stimulus_rms.sine = Some(max);
+            b
+        };
         assert!(r
-            .check(&budget(1.1 * theory, Some(max), OverflowPolicy::Never))
+            .check(&with_sine(budget(
+                1.1 * theory,
+                Some(max),
+                OverflowPolicy::Never
+            )))
             .is_empty());
-        let v = r.check(&budget(
+        let v = r.check(&with_sine(budget(
             0.5 * theory,
             Some(0.5 * max),
             OverflowPolicy::Never,
-        ));
+        )));
         assert_eq!(v.len(), 2, "{v:?}");
         assert!(v[0].contains("output_error_rms") && v[1].contains("output_error_max"));
         // An analytic bound below the measurement is reported.
@@ -1241,13 +1565,146 @@ mod tests {
             v[0].contains("overflow") && v[0].contains("worst_x0"),
             "{v:?}"
         );
-        assert!(r
-            .check(&budget(1.0, None, OverflowPolicy::Saturate))
-            .is_empty());
+        // `saturate` promises internal nodes that never overflow: the state's overflow is
+        // a violation (the output did not saturate).
+        let v = r.check(&budget(1.0, None, OverflowPolicy::Saturate));
+        assert_eq!(v.len(), 1, "{v:?}");
+        assert!(v[0].contains("internal nodes overflowed"), "{v:?}");
+        // `saturate_internal` allows it only where the reference leaves the output format:
+        // here the reference (at most 2 - 2^-15) fits s18.16 on every stimulus.
+        let v = r.check(&budget(1.0, None, OverflowPolicy::SaturateInternal));
+        assert_eq!(v.len(), 1, "{v:?}");
+        assert!(
+            v[0].contains("whose float reference stays inside")
+                && v[0].contains("step")
+                && v[0].contains("overflow_sigma = 4.5"),
+            "{v:?}"
+        );
         // Serializes (the report's `verification`).
         let j = serde_json::to_value(&r).unwrap();
         assert!(j["summary"]["measured_rms"].is_array());
         assert!(j["stimuli"][0]["outputs"][0]["rms"].is_number());
+    }
+
+    #[test]
+    fn met_means_met_on_every_stimulus() {
+        // A 1-state low-pass (DC gain 2) with a saturating output too narrow for it:
+        // s17.16 holds [-1, 1), the worst case reaches 2.
+        let ss = ss1(0.75, 0.5, 1.0, 0.0);
+        let s16 = Format::s(16, 15);
+        let d = ss_design(&ss, &[s16], &[Format::s(18, 16)], &[Format::s(17, 16)], 17);
+        let ns = FloatDatapath::from_state_space(&ss, "t")
+            .node_system()
+            .unwrap();
+        let r = verify(&d, &ss, &ns, &VerifyOptions::default()).unwrap();
+        let by = |n: &str| r.stimuli.iter().find(|s| s.name == n).unwrap();
+        // The output saturates where its reference leaves [-1, 1): the error is measured
+        // against the clipped reference, so it stays at the rounding level.
+        let step = by("step");
+        assert!(step.measurement.outputs[0].overflow_events > 0);
+        assert!(step.measurement.outputs[0].clipped_reference);
+        assert!(step.measurement.outputs[0].reference_headroom < 0.0);
+        assert!(!r.reference_fits(step, 0));
+        assert!(
+            r.summary.measured_max[0] < 1e-4,
+            "{:?}",
+            r.summary.measured_max
+        );
+        assert_eq!(step.measurement.internal_overflow_events, 0);
+        assert!(r
+            .check(&budget(1e-3, None, OverflowPolicy::Saturate))
+            .is_empty());
+        // The same saturation on a stimulus whose reference fits is a violation.
+        let mut fake = r.clone();
+        let i = fake.stimuli.iter().position(|s| s.name == "step").unwrap();
+        fake.stimuli[i].measurement.outputs[0].reference_headroom = 0.5;
+        let v = fake.check(&budget(1e-3, None, OverflowPolicy::Saturate));
+        assert_eq!(v.len(), 1, "{v:?}");
+        assert!(
+            v[0].contains("saturated on stimuli whose float reference stays inside")
+                && v[0].contains("step ("),
+            "{v:?}"
+        );
+        // Per-stimulus RMS: the default (3 x the budget) on the chirp and the sine, and the
+        // spec's keys, each named.
+        let chirp = by("chirp").measurement.outputs[0].rms;
+        let sine = by("sine").measurement.outputs[0].rms;
+        let noise = by("noise").measurement.outputs[0].rms;
+        let lim = 1.01 * noise.max(chirp / 3.0).max(sine / 3.0);
+        assert!(r
+            .check(&budget(lim, None, OverflowPolicy::Saturate))
+            .is_empty());
+        let mut b = budget(lim, None, OverflowPolicy::Saturate);
+        b.stimulus_rms.chirp = Some(0.5 * chirp);
+        let v = r.check(&b);
+        assert_eq!(v.len(), 1, "{v:?}");
+        assert!(
+            v[0].contains("on stimulus `chirp` exceeds budget.output_error_rms_chirp"),
+            "{v:?}"
+        );
+        let v = r.check(&budget(0.3 * sine, None, OverflowPolicy::Saturate));
+        assert!(
+            v.iter().any(|m| m.contains("stimulus `sine`") && m.contains("3 x budget.output_error_rms")),
+            "{v:?}"
+        );
+        // DC error: measured on the constant input once settled.
+        let dc = r.summary.dc_error[0];
+        let dcm = &by("dc").measurement;
+        assert!(dcm.samples > DC_WINDOW);
+        assert_eq!(dc, dcm.outputs[0].settled_mean);
+        let mut b = budget(1e-3, None, OverflowPolicy::Saturate);
+        b.output_error_dc = Some(dc.abs() * 1.01 + 1e-300);
+        assert!(r.check(&b).is_empty());
+        if dc != 0.0 {
+            b.output_error_dc = Some(dc.abs() * 0.5);
+            let v = r.check(&b);
+            assert!(
+                v.len() == 1 && v[0].contains("budget.output_error_dc"),
+                "{v:?}"
+            );
+        }
+        // Kinds: a tighter margin helps an RMS miss, not an overflow.
+        let k = fake.violations(&budget(1e-3, None, OverflowPolicy::Saturate));
+        assert!(!k[0].kind.tightening_helps());
+    }
+
+    #[test]
+    fn sine_is_at_the_peak_gain_frequency() {
+        // A resonator with poles at radius 0.95, angle 1 rad: peak gain near w = 1.
+        let (rr, th) = (0.95f64, 1.0f64);
+        let ss = StateSpace::new(
+            DMatrix::from_row_slice(
+                2,
+                2,
+                &[rr * th.cos(), -rr * th.sin(), rr * th.sin(), rr * th.cos()],
+            ),
+            DMatrix::from_row_slice(2, 1, &[0.05, 0.0]),
+            DMatrix::from_row_slice(1, 2, &[1.0, 0.0]),
+            DMatrix::zeros(1, 1),
+        )
+        .unwrap();
+        let (w, ph) = peak_gain_frequency(&ss).unwrap();
+        assert!((w - 1.0).abs() < 0.01, "{w}");
+        // Compared with a brute-force evaluation at w +- one grid step.
+        let gain = |w: f64| {
+            let h = ss.simulate(
+                &(0..4000)
+                    .map(|k| vec![(w * k as f64).cos()])
+                    .collect::<Vec<_>>(),
+            );
+            h[3000..].iter().fold(0.0f64, |m, y| m.max(y[0].abs()))
+        };
+        let step = std::f64::consts::PI / SINE_GRID as f64;
+        assert!(gain(w) >= gain(w - 3.0 * step) && gain(w) >= gain(w + 3.0 * step));
+        // The stimulus: 0.9 full scale at that frequency, in phase with the path.
+        let f = [Format::s(16, 15)];
+        let c = sine(&f, 64, w, &ph);
+        assert_eq!(c[0], (0.9 * 32767.0 * (-ph[0]).cos()).round() as i64);
+        assert!(c
+            .iter()
+            .all(|x| x.abs() <= (0.9f64 * 32767.0).round() as i64));
+        // A constant input at half full scale.
+        assert_eq!(constant(&f, 3), vec![16384, 16384, 16384]);
     }
 
     #[test]
@@ -1439,7 +1896,7 @@ mod tests {
             r.summary.measured_rms,
             r.summary.measured_max
         );
-        assert_eq!(r.stimuli.len(), 3 + 2 * 10);
+        assert_eq!(r.stimuli.len(), 5 + 2 * 10);
         assert_eq!(r.summary.saturation_events, 0);
         assert!(r.summary.measured_rms.iter().all(|&e| e > 0.0 && e < 1e-4));
         assert!(dt < 1.0, "verification took {dt} s");

@@ -11,7 +11,7 @@ use qforge_gen::linalg;
 use qforge_gen::lti::StateSpace;
 use qforge_gen::spec::{
     Budget, Covariance, Discretization, Filter, FilterKind, KalmanSpec, NoiseConvention,
-    OutputSpec, OverflowPolicy, PortSpec, SourceInfo, Spec, Target, Time,
+    OutputSpec, PortSpec, SourceInfo, Spec, Target, Time,
 };
 use qforge_model::Format;
 use serde_json::Value as Json;
@@ -184,12 +184,7 @@ fn spec_from_toml(text: &str) -> Spec {
             discretization,
             kind,
         },
-        budget: Budget {
-            output_error_rms: 1e-5,
-            output_error_max: None,
-            pole_radius_max: None,
-            overflow: OverflowPolicy::Never,
-        },
+        budget: Budget::rms(1e-5),
         target: Target::default(),
         source: SourceInfo::default(),
     }

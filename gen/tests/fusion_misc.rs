@@ -143,15 +143,20 @@ fn complementary_fir_is_delay_complementary_and_usable() {
         let fst = 35000.0 + (fs / 2.0 - 35000.0) * i as f64 / 100.0;
         assert!(resp(fst) <= USABLE_RIPPLE * 1.0001, "stop {fst} Hz");
     }
-    // Two taps fewer: rejected, saying how many it needs.
+    // Two taps fewer: the user's explicit choice is built, with a warning saying how many
+    // taps the usual ripple needs.
     let text = std::fs::read_to_string(example("complementary_fir"))
         .unwrap()
         .replace("taps = 45", "taps = 43");
     let s = spec::parse(&text, Path::new("f.toml")).unwrap();
-    let e = qforge_gen::design::float_reference(&s).unwrap_err();
-    let d = e.diagnostic().unwrap();
-    assert_eq!(d.field, "filter.taps");
-    assert!(d.message.contains("it needs 45 taps"), "{}", d.message);
+    let r = qforge_gen::design::float_reference(&s).unwrap();
+    assert_eq!(r.warnings.len(), 1, "{:?}", r.warnings);
+    let w = &r.warnings[0];
+    assert!(
+        w.starts_with("filter.taps: 43 taps") && w.contains("it needs 45 taps"),
+        "{w}"
+    );
+    assert!(load("complementary_fir").1.warnings.is_empty());
 }
 
 #[test]

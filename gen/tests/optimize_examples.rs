@@ -78,13 +78,13 @@ fn load(name: &str) -> (StateSpace, Requirements) {
         .collect();
     let b = &m["budget"];
     let budget = Budget {
-        output_error_rms: b["output_error_rms"].as_f64().unwrap(),
         output_error_max: b["output_error_max"].as_f64(),
         pole_radius_max: b["pole_radius_max"].as_f64(),
         overflow: match b["overflow"].as_str() {
             Some("saturate") => OverflowPolicy::Saturate,
             _ => OverflowPolicy::Never,
         },
+        ..Budget::rms(b["output_error_rms"].as_f64().unwrap())
     };
     let req = Requirements {
         name: name.into(),

@@ -5,7 +5,7 @@ use super::names::check_name;
 use super::spans::{json_spans, toml_spans, SpanMap};
 use super::{
     Budget, Complex, Covariance, Discretization, Filter, FilterKind, KalmanSpec, NoiseConvention,
-    OutputSpec, OverflowPolicy, PortSpec, SourceInfo, Spec, Target, Time,
+    OutputSpec, OverflowPolicy, PortSpec, SourceInfo, Spec, StimulusRms, Target, Time,
 };
 use crate::error::{Diagnostic, Error, Result};
 use nalgebra::DMatrix;
@@ -51,9 +51,19 @@ struct RawSpec {
     #[serde(default)]
     output: Vec<RawPort>,
     filter: RawFilter,
-    budget: RawBudget,
+    /// Read by its own pass ([`read_budget`]): a budget error never stops a reader that
+    /// only needs the filter (`inspect`, `simulate --float`).
+    #[serde(default, rename = "budget")]
+    _budget: Option<serde::de::IgnoredAny>,
     #[serde(default)]
     target: Option<RawTarget>,
+}
+
+/// The `[budget]` table alone (every other top-level key ignored: the strict pass over the
+/// whole document checks them).
+#[derive(Deserialize)]
+struct BudgetPeek {
+    budget: Option<RawBudget>,
 }
 
 #[derive(Deserialize)]
@@ -215,6 +225,11 @@ struct RawBudget {
     output_error_max: Option<f64>,
     pole_radius_max: Option<f64>,
     overflow: Option<String>,
+    overflow_sigma: Option<f64>,
+    output_error_dc: Option<f64>,
+    output_error_rms_chirp: Option<f64>,
+    output_error_rms_sine: Option<f64>,
+    output_error_rms_step: Option<f64>,
 }
 
 #[derive(Deserialize)]
@@ -284,8 +299,10 @@ pub(crate) fn locate(
     }
 }
 
-/// Parses and validates; see [`super::parse`].
-pub(crate) fn parse(text: &str, path: &Path) -> Result<Spec> {
+/// Parses and validates; see [`super::parse`]. The budget is validated by its own pass:
+/// the second value is the validated budget, or the error it has (the spec's budget is
+/// then [`Budget::unset`]).
+pub(crate) fn parse(text: &str, path: &Path) -> Result<(Spec, Result<Budget>)> {
     let file = path.display().to_string();
     let json = path
         .extension()
@@ -301,7 +318,26 @@ pub(crate) fn parse(text: &str, path: &Path) -> Result<Spec> {
         pos: spans.positions(),
         kind: None,
     };
-    validate(raw, &ctx, path)
+    let budget = read_budget(text, json, &ctx).and_then(|b| budget(&ctx, &b));
+    let spec = validate(raw, &ctx, path)?;
+    Ok((spec, budget))
+}
+
+/// The `[budget]` table, deserialized on its own (errors located as the strict pass does).
+fn read_budget(text: &str, json: bool, ctx: &Ctx<'_>) -> Result<RawBudget> {
+    let peek = if json {
+        serde_json::from_str::<BudgetPeek>(text).map_err(|e| json_serde_error(ctx, text, &e))?
+    } else {
+        toml::from_str::<BudgetPeek>(text)
+            .map_err(|e| serde_error(ctx, e.message(), e.span().map(|s| s.start)))?
+    };
+    peek.budget.ok_or_else(|| {
+        ctx.err(
+            "budget",
+            "the spec has no [budget] table",
+            "add [budget] with output_error_rms (the allowed RMS error per output, in output units)",
+        )
+    })
 }
 
 fn read_toml(text: &str, file: &str) -> Result<(SpanMap, RawSpec)> {
@@ -347,17 +383,7 @@ fn read_toml(text: &str, file: &str) -> Result<(SpanMap, RawSpec)> {
 
 fn read_json(text: &str, file: &str) -> Result<(SpanMap, RawSpec)> {
     let spans = json_spans(text);
-    let offset_of = |e: &serde_json::Error| -> Option<usize> {
-        if e.line() == 0 {
-            return None;
-        }
-        let start: usize = text
-            .split_inclusive('\n')
-            .take(e.line() - 1)
-            .map(str::len)
-            .sum();
-        Some(start + e.column().saturating_sub(1))
-    };
+    let offset_of = |e: &serde_json::Error| json_offset(text, e);
     let mut ctx = Ctx {
         file: file.to_string(),
         spans: &spans,
@@ -385,19 +411,35 @@ fn read_json(text: &str, file: &str) -> Result<(SpanMap, RawSpec)> {
     }
     match serde_json::from_str::<RawSpec>(text) {
         Ok(raw) => Ok((spans, raw)),
-        Err(e) => {
-            let msg = e.to_string();
-            let msg = msg.split(" at line ").next().unwrap_or(&msg).to_string();
-            let mut err = serde_error(&ctx, &msg, offset_of(&e).map(|o| o.saturating_sub(1)));
-            if let Error::Spec(d) = &mut err {
-                if e.line() > 0 {
-                    d.line = Some(e.line());
-                    d.column = Some(e.column().max(1));
-                }
-            }
-            Err(err)
+        Err(e) => Err(json_serde_error(&ctx, text, &e)),
+    }
+}
+
+/// Byte offset of a serde_json error position.
+fn json_offset(text: &str, e: &serde_json::Error) -> Option<usize> {
+    if e.line() == 0 {
+        return None;
+    }
+    let start: usize = text
+        .split_inclusive('\n')
+        .take(e.line() - 1)
+        .map(str::len)
+        .sum();
+    Some(start + e.column().saturating_sub(1))
+}
+
+/// A located diagnostic of a serde_json structure error.
+fn json_serde_error(ctx: &Ctx<'_>, text: &str, e: &serde_json::Error) -> Error {
+    let msg = e.to_string();
+    let msg = msg.split(" at line ").next().unwrap_or(&msg).to_string();
+    let mut err = serde_error(ctx, &msg, json_offset(text, e).map(|o| o.saturating_sub(1)));
+    if let Error::Spec(d) = &mut err {
+        if e.line() > 0 {
+            d.line = Some(e.line());
+            d.column = Some(e.column().max(1));
         }
     }
+    err
 }
 
 fn check_type(ctx: &Ctx<'_>, p: Peek) -> Result<()> {
@@ -713,7 +755,6 @@ fn validate(raw: RawSpec, ctx: &Ctx<'_>, path: &Path) -> Result<Spec> {
         inputs.len(),
         outputs.len(),
     )?;
-    let budget = budget(ctx, &raw.budget)?;
     let target = target(ctx, raw.target.as_ref())?;
     Ok(Spec {
         version: 1,
@@ -723,7 +764,7 @@ fn validate(raw: RawSpec, ctx: &Ctx<'_>, path: &Path) -> Result<Spec> {
         inputs,
         outputs,
         filter,
-        budget,
+        budget: Budget::unset(),
         target,
         source: SourceInfo {
             file: path.to_path_buf(),
@@ -767,19 +808,74 @@ fn budget(ctx: &Ctx<'_>, b: &RawBudget) -> Result<Budget> {
     let overflow = match b.overflow.as_deref() {
         None | Some("never") => OverflowPolicy::Never,
         Some("saturate") => OverflowPolicy::Saturate,
+        Some("saturate_internal") => OverflowPolicy::SaturateInternal,
         Some(o) => {
             return Err(ctx.err(
                 "budget.overflow",
                 format!("`{o}` is not an overflow policy"),
-                "use overflow = \"never\" (default) or \"saturate\"",
+                "use overflow = \"never\" (default), \"saturate\" (only the outputs saturate) or \"saturate_internal\" (with overflow_sigma)",
             ))
         }
     };
+    let overflow_sigma = match (overflow, b.overflow_sigma) {
+        (OverflowPolicy::SaturateInternal, Some(x)) => Some(positive(
+            ctx,
+            "budget.overflow_sigma",
+            x,
+            "give the standard deviations of the statistical scaling, e.g. 4.5",
+        )?),
+        (OverflowPolicy::SaturateInternal, None) => {
+            return Err(ctx.err(
+                "budget.overflow_sigma",
+                "overflow = \"saturate_internal\" scales every node statistically and needs the number of standard deviations it holds",
+                "add overflow_sigma = 4.5 (the node holds 4.5 sigma of its uniform-noise response), or use overflow = \"saturate\" (internal nodes never overflow, only the outputs saturate)",
+            ))
+        }
+        (_, Some(_)) => {
+            return Err(ctx.err(
+                "budget.overflow_sigma",
+                format!(
+                    "overflow_sigma is the statistical scaling of overflow = \"saturate_internal\"; this spec has overflow = \"{}\"",
+                    overflow.name()
+                ),
+                "drop overflow_sigma, or set overflow = \"saturate_internal\"",
+            ))
+        }
+        (_, None) => None,
+    };
+    let opt_positive = |field: &str, v: Option<f64>, help: &str| {
+        v.map(|x| positive(ctx, field, x, help)).transpose()
+    };
+    let output_error_dc = opt_positive(
+        "budget.output_error_dc",
+        b.output_error_dc,
+        "give the allowed steady-state error for a constant input, in output units, or omit it",
+    )?;
+    let per = "give the allowed RMS error on this stimulus, in output units, or omit it";
+    let stimulus_rms = StimulusRms {
+        chirp: opt_positive(
+            "budget.output_error_rms_chirp",
+            b.output_error_rms_chirp,
+            per,
+        )?,
+        sine: opt_positive("budget.output_error_rms_sine", b.output_error_rms_sine, per)?,
+        step: opt_positive("budget.output_error_rms_step", b.output_error_rms_step, per)?,
+    };
+    if overflow == OverflowPolicy::SaturateInternal && output_error_max.is_some() {
+        return Err(ctx.err(
+            "budget.output_error_max",
+            "a guaranteed maximum error needs nodes that never overflow: with overflow = \"saturate_internal\" an internal node can saturate and the analysis bounds nothing",
+            "use overflow = \"saturate\" (internal nodes never overflow, only the outputs saturate: the bound holds against the clipped float reference) or \"never\", or drop output_error_max",
+        ));
+    }
     Ok(Budget {
         output_error_rms,
         output_error_max,
         pole_radius_max,
         overflow,
+        overflow_sigma,
+        output_error_dc,
+        stimulus_rms,
     })
 }
 
