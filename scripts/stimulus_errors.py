@@ -6,8 +6,9 @@ Usage: stimulus_errors.py SPEC DESIGN_DIR [QFORGE_BINARY]
 Reads a SISO sos / zpk / tf / fir spec, computes its float reference with scipy in float64
 (sosfilt), runs the design's bit-true model (`qforge simulate DIR --raw`) on uniform noise,
 a 0.9 full-scale chirp (DC to Nyquist), a 0.9 full-scale sinusoid (cosine phase) at the frequency of the
-filter's peak gain, a step (0 -> max code -> min code) and a constant input at half full
-scale, and prints per stimulus: RMS and max of (bit-true - float), the same against the
+filter's peak gain, the worst of 32 such sines across the pass band (|H| >= 0.7 of its
+peak), a step (0 -> max code -> min code) and a constant input at half full scale, and
+prints per stimulus: RMS and max of (bit-true - float), the same against the
 float reference clipped to the output format, the reference peak, and the datapath
 overflow events the model reports. The last lines give the DC error (mean error over the
 last 4096 samples of the constant input). Nothing here uses qforge's own float reference.
@@ -66,19 +67,33 @@ def main():
         "step": np.concatenate([np.zeros(8, int), np.full(4096, hi_i), np.full(4096, lo_i)]),
         "dc": np.full(n, int(np.floor(0.5 * hi_i + 0.5))),
     }
+    passband = w[np.abs(H) >= 0.7 * np.abs(H).max()]
+    sweep = passband[np.linspace(0, len(passband) - 1, 32).astype(int)]
     print(f"# {os.path.basename(spec_path)}: output {fo}, peak gain {np.abs(H).max():.4f} at {w_peak / np.pi:.4f} x Nyquist")
     print(f"{'stimulus':8} {'rms':>10} {'max':>10} {'rms(clip)':>10} {'max(clip)':>10} {'ref peak':>9} {'overflows':>9}")
+    def run(t, codes):
+        fin, fout = os.path.join(t, "in.csv"), os.path.join(t, "out.csv")
+        with open(fin, "w") as fh:
+            fh.write(design["inputs"][0]["name"] + "\n")
+            fh.write("\n".join(str(int(c)) for c in codes) + "\n")
+        r = subprocess.run([exe, "simulate", ddir, "--input", fin, "--output", fout, "--raw"],
+                           capture_output=True, text=True, check=True)
+        ev = int(re.search(r"overflow events: (\d+)", r.stderr).group(1))
+        y = np.loadtxt(fout, skiprows=1) * 2.0 ** -qo
+        ref = sg.sosfilt(sos, codes * 2.0 ** -qi)
+        return y, ref, ev
     with tempfile.TemporaryDirectory() as t:
+        worst = None
+        for wk in sweep:
+            codes = np.round(0.9 * hi_i * np.cos(wk * np.arange(4096))).astype(int)
+            y, ref, ev = run(t, codes)
+            rms = np.sqrt(np.mean((y - np.clip(ref, out_lo, out_hi)) ** 2))
+            if worst is None or rms > worst[0]:
+                worst = (rms, wk, codes)
+        stimuli["sine_worst"] = worst[2]
+        print(f"# worst pass-band sine at {worst[1] / np.pi:.4f} x Nyquist")
         for name, codes in stimuli.items():
-            fin, fout = os.path.join(t, "in.csv"), os.path.join(t, "out.csv")
-            with open(fin, "w") as fh:
-                fh.write(design["inputs"][0]["name"] + "\n")
-                fh.write("\n".join(str(int(c)) for c in codes) + "\n")
-            r = subprocess.run([exe, "simulate", ddir, "--input", fin, "--output", fout, "--raw"],
-                               capture_output=True, text=True, check=True)
-            ev = int(re.search(r"overflow events: (\d+)", r.stderr).group(1))
-            y = np.loadtxt(fout, skiprows=1) * 2.0 ** -qo
-            ref = sg.sosfilt(sos, codes * 2.0 ** -qi)
+            y, ref, ev = run(t, codes)
             e = y - ref
             ec = y - np.clip(ref, out_lo, out_hi)
             print(f"{name:8} {np.sqrt(np.mean(e**2)):10.3e} {np.abs(e).max():10.3e} {np.sqrt(np.mean(ec**2)):10.3e} {np.abs(ec).max():10.3e} {np.abs(ref).max():9.4f} {ev:9d}")

@@ -567,8 +567,8 @@ fn design(spec: &Path, out: &Path, quiet: bool, targs: &TargetArgs) -> Result<Ex
     );
     for (i, o) in report.outputs.iter().enumerate() {
         println!(
-            "  {} {}: RMS error predicted {:.3e}, measured {:.3e} (budget {:.3e}); max measured {:.3e}, bound {:.3e}",
-            o.name, o.format, e.predicted_rms[i], e.measured_rms[i], e.budget_rms, e.measured_max[i], e.bound_max[i]
+            "  {} {}: RMS error predicted {:.3e}, measured {:.3e} (budget {:.3e}); max measured {:.3e}, bound {:.3e}; DC error {:.3e}",
+            o.name, o.format, e.predicted_rms[i], e.measured_rms[i], e.budget_rms, e.measured_max[i], e.bound_max[i], e.dc_error[i]
         );
     }
     println!(
@@ -578,15 +578,19 @@ fn design(spec: &Path, out: &Path, quiet: bool, targs: &TargetArgs) -> Result<Ex
         report.clocks_per_sample,
         report.latency
     );
+    for w in &report.warnings {
+        eprintln!("warning: {w}");
+    }
     println!(
         "  wrote {}/{{design.json, report.json, report.md, vectors/}}",
         out.display()
     );
     if report.verified {
+        println!("  budget met on every stimulus");
         Ok(ExitCode::SUCCESS)
     } else {
         Err(Error::CheckFailed(format!(
-            "{}: the design misses its budget in bit-true verification (see {}/report.md): {}",
+            "{}: budget not met in bit-true verification (see {}/report.md): {}",
             spec.display(),
             out.display(),
             report.violations.join("; ")

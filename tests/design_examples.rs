@@ -277,7 +277,7 @@ fn saturating_design_counts_saturations_and_meets_its_rms_budget() {
         .unwrap()
         .replace("overflow = \"never\"", "overflow = \"saturate\"");
     let spec = dir.path().join("sat.toml");
-    std::fs::write(&spec, text).unwrap();
+    std::fs::write(&spec, &text).unwrap();
     let out = dir.path().join("sat");
     let o = qforge(&[
         "design",
@@ -291,16 +291,47 @@ fn saturating_design_counts_saturations_and_meets_its_rms_budget() {
         serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     assert_eq!(r["verified"], true);
     assert!(f(&r["error"]["measured_rms"][0]) <= 1.2e-4);
-    // L2 scaling: the worst-case inputs do saturate, and the report counts it.
+    // `saturate` scales every internal node by L1 (never overflows); the output format is
+    // open here, so it is L1-scaled too: nothing saturates on any stimulus.
+    assert_eq!(r["saturation_events"], 0);
+    // The old statistical scaling is `saturate_internal` with a stated sigma: the worst-case
+    // inputs do saturate, and the report counts it per stimulus.
+    let si = text.replace(
+        "overflow = \"saturate\"",
+        "overflow = \"saturate_internal\"\noverflow_sigma = 4.5",
+    );
+    std::fs::write(&spec, &si).unwrap();
+    let o = qforge(&[
+        "design",
+        spec.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    let r: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(if r["verified"] == true { 0 } else { 1 })
+    );
     assert!(r["saturation_events"].as_u64().unwrap() > 0);
     let design = std::fs::read_to_string(out.join("design.json")).unwrap();
     assert!(design.contains("\"saturate\""));
-    // A guaranteed maximum and saturation do not go together.
-    let bad = std::fs::read_to_string(&spec)
-        .unwrap()
-        .replace("[budget]", "[budget]\noutput_error_max = 1e-3");
-    std::fs::write(&spec, bad).unwrap();
+    // A guaranteed maximum and internal saturation do not go together; with `saturate` it
+    // is a bound against the clipped reference.
+    std::fs::write(
+        &spec,
+        si.replace("[budget]", "[budget]\noutput_error_max = 1e-3"),
+    )
+    .unwrap();
     let o = qforge(&["check", spec.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("budget.output_error_max"));
+    std::fs::write(
+        &spec,
+        text.replace("[budget]", "[budget]\noutput_error_max = 1e-3"),
+    )
+    .unwrap();
+    let o = qforge(&["check", spec.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }

@@ -582,7 +582,7 @@ pub fn analyze(dp: &FloatDatapath, req: &Requirements, q: &[QSum]) -> Result<Ana
                             ),
                         )
                         .with_help(format!(
-                            "use at least {} bits at {} fraction bits, or omit the format",
+                            "use at least {} bits at {} fraction bits, omit the format, or set budget.overflow = \"saturate\" to clamp the output port (internal nodes still never overflow)",
                             need.map_or(">64".to_string(), |v| v.to_string()),
                             q[j].frac
                         )),

@@ -326,7 +326,7 @@ fn design_parallel(spec: &Spec, reference: &FloatReference, progress: Progress) 
     solved.sort_by_key(|(i, _, s)| (s.cost.key(), *i));
     progress(2, total, "verifying bit-true");
     let mut fallback: Option<Outcome> = None;
-    for (_, dp, sol) in solved {
+    for (i, dp, sol) in solved {
         let mut sol = sol;
         let mut retries = 0;
         loop {
@@ -357,6 +357,12 @@ fn design_parallel(spec: &Spec, reference: &FloatReference, progress: Progress) 
                 return Ok(outcome);
             }
             if retries == MAX_RETRIES || !fixable {
+                let after = match retries {
+                    0 => String::new(),
+                    n => format!(" after {n} tighter designs"),
+                };
+                results[i].failure =
+                    Some(format!("verification{after}: {}", outcome.violations[0]));
                 fallback.get_or_insert(outcome);
                 break;
             }
@@ -370,12 +376,18 @@ fn design_parallel(spec: &Spec, reference: &FloatReference, progress: Progress) 
             };
             match optimize::optimize(&dp, &reference.ss, &req, &opts) {
                 Ok(s) => sol = s,
-                Err(_) => {
+                Err(e) => {
+                    results[i].failure = Some(format!(
+                        "verification: {}; no tighter design: {e}",
+                        outcome.violations[0]
+                    ));
                     fallback.get_or_insert(outcome);
                     break;
                 }
             }
         }
     }
-    Ok(fallback.expect("at least one solved candidate"))
+    let mut f = fallback.expect("at least one solved candidate");
+    f.candidates = results;
+    Ok(f)
 }

@@ -465,7 +465,7 @@ impl<'a> Ctx<'a> {
                                 ),
                             )
                             .with_help(format!(
-                                "use at least {} bits at {} fraction bits, or omit the format and let the optimizer choose it",
+                                "use at least {} bits at {} fraction bits, omit the format and let the optimizer choose it, or set budget.overflow = \"saturate\" to clamp the output port (internal nodes still never overflow)",
                                 word_for(b * (1.0 + 1e-6), f.frac).map_or(">64".into(), |w| w.to_string()),
                                 f.frac
                             )),

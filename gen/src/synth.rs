@@ -78,6 +78,10 @@ impl Device {
 pub struct Ice40 {
     /// `SB_MAC16` DSP blocks (`synth_ice40 -dsp`).
     pub sb_mac16: u64,
+    /// The cost model's DSP blocks of 16x16 for this design
+    /// ([`crate::optimize::Cost::dsp_blocks_of`]), the count `qforge design` reports; Yosys
+    /// may map fewer (a narrow product into LUTs) or more.
+    pub cost_model_dsp_blocks: u64,
     /// `SB_LUT4` cells (`synth_ice40 -dsp`).
     pub luts: u64,
     /// Flip-flops, every `SB_DFF*` cell (`synth_ice40 -dsp`).
@@ -116,6 +120,8 @@ pub struct Ice40 {
 pub struct Xilinx7 {
     /// `DSP48E1` slices.
     pub dsp48: u64,
+    /// The cost model's DSP blocks of 25x18 for this design (as [`Ice40`]'s).
+    pub cost_model_dsp_blocks: u64,
     /// LUT1..LUT6 cells and `INV` (a LUT1 on the part), summed.
     pub luts: u64,
     /// Flip-flops, every `FD*` cell.
@@ -792,6 +798,7 @@ pub fn synth_dir(dir: &Path, device: Device) -> Result<Synth> {
         let (luts, flip_flops, carries, dsp48) = xilinx_counts(&cells_by_type(&stat, &name)?);
         Ok(Some(Xilinx7 {
             dsp48,
+            cost_model_dsp_blocks: crate::optimize::Cost::dsp_blocks_of(&design, (18, 25)),
             luts,
             flip_flops,
             carries,
@@ -839,6 +846,7 @@ pub fn synth_dir(dir: &Path, device: Device) -> Result<Synth> {
         Ok(Some((
             Ice40 {
                 sb_mac16,
+                cost_model_dsp_blocks: crate::optimize::Cost::dsp_blocks_of(&design, (16, 16)),
                 luts,
                 flip_flops,
                 carries,
@@ -964,14 +972,15 @@ pub fn render_table(s: &Synth) -> String {
         s.clock_source
     ));
     t.push_str(&format!(
-        "  {:<24} {:>5} {:>7} {:>7} {:>7} {:>9} {:>14}\n",
-        "device", "DSP", "LUTs", "FFs", "carries", "fmax MHz", "max rate MHz"
+        "  {:<24} {:>5} {:>10} {:>7} {:>7} {:>7} {:>9} {:>14}\n",
+        "device", "DSP", "cost model", "LUTs", "FFs", "carries", "fmax MHz", "max rate MHz"
     ));
     if let Some(i) = &s.ice40 {
         t.push_str(&format!(
-            "  {:<24} {:>5} {:>7} {:>7} {:>7} {:>9} {:>14}\n",
+            "  {:<24} {:>5} {:>10} {:>7} {:>7} {:>7} {:>9} {:>14}\n",
             "iCE40 UP5K (-dsp)",
             i.sb_mac16,
+            i.cost_model_dsp_blocks,
             i.luts,
             i.flip_flops,
             i.carries,
@@ -979,14 +988,28 @@ pub fn render_table(s: &Synth) -> String {
             o(i.max_sample_rate_hz, 1e6)
         ));
         t.push_str(&format!(
-            "  {:<24} {:>5} {:>7} {:>7} {:>7} {:>9} {:>14}\n",
-            "iCE40 UP5K (no DSP)", 0, i.luts_no_dsp, i.flip_flops_no_dsp, i.carries_no_dsp, "", ""
+            "  {:<24} {:>5} {:>10} {:>7} {:>7} {:>7} {:>9} {:>14}\n",
+            "iCE40 UP5K (no DSP)",
+            0,
+            "",
+            i.luts_no_dsp,
+            i.flip_flops_no_dsp,
+            i.carries_no_dsp,
+            "",
+            ""
         ));
     }
     if let Some(x) = &s.xilinx7 {
         t.push_str(&format!(
-            "  {:<24} {:>5} {:>7} {:>7} {:>7} {:>9} {:>14}\n",
-            "Xilinx 7 series", x.dsp48, x.luts, x.flip_flops, x.carries, "", ""
+            "  {:<24} {:>5} {:>10} {:>7} {:>7} {:>7} {:>9} {:>14}\n",
+            "Xilinx 7 series",
+            x.dsp48,
+            x.cost_model_dsp_blocks,
+            x.luts,
+            x.flip_flops,
+            x.carries,
+            "",
+            ""
         ));
     }
     if let Some(i) = &s.ice40 {

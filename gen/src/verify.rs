@@ -233,10 +233,15 @@ pub fn chirp(formats: &[Format], n: usize) -> Vec<i64> {
 }
 
 /// The frequency (radians per sample, in `[0, pi]`) where the float system `ss` has its
-/// largest gain, with the phase of each input's path at that frequency: the output with the
-/// largest `sum_i |H_oi|` over [`SINE_GRID`] + 1 frequencies. `None` without states or
-/// when every response is zero.
-pub fn peak_gain_frequency(ss: &StateSpace) -> Option<(f64, Vec<f64>)> {
+/// largest gain, with the phase of each input's path at that frequency: the output `o`
+/// with the largest `weight[o] sum_i scale[i] |H_oi|` over [`SINE_GRID`] + 1 frequencies
+/// (`scale`: each input's amplitude, `weight`: one over each output's range; empty slices
+/// mean ones). `None` when every response is zero.
+pub fn peak_gain_frequency(
+    ss: &StateSpace,
+    scale: &[f64],
+    weight: &[f64],
+) -> Option<(f64, Vec<f64>)> {
     use nalgebra::Complex;
     let (n, m, p) = (ss.n_states(), ss.n_inputs(), ss.n_outputs());
     let ac = ss.a.map(|v| Complex::new(v, 0.0));
@@ -267,7 +272,12 @@ pub fn peak_gain_frequency(ss: &StateSpace) -> Option<(f64, Vec<f64>)> {
                     v
                 })
                 .collect();
-            let g: f64 = h.iter().map(|v| v.norm()).sum();
+            let g: f64 = h
+                .iter()
+                .enumerate()
+                .map(|(i, v)| v.norm() * scale.get(i).copied().unwrap_or(1.0))
+                .sum::<f64>()
+                * weight.get(o).copied().unwrap_or(1.0);
             if g.is_finite() && best.as_ref().is_none_or(|b| g > b.1) {
                 best = Some((w, g, h.iter().map(|v| v.arg()).collect()));
             }
@@ -691,8 +701,9 @@ impl Default for VerifyOptions {
     }
 }
 
-/// Every stimulus of the suite, in order: `noise`, `chirp`, `sine`, `step`, `dc`, then the
-/// worst cases of [`all_worst_cases`]. The second value names the truncated worst cases.
+/// Every stimulus of the suite, in order: `noise`, `chirp`, `sine` (then `sine_node` when
+/// an internal node saturates), `step`, `dc`, then the worst cases of [`all_worst_cases`].
+/// The second value names the truncated worst cases.
 /// The sine is at the float node system's peak-gain frequency ([`peak_gain_frequency`];
 /// at DC when there is none); the constant input runs until every output's impulse
 /// response has decayed ([`worst_case_len`], at most `worst_case_max_len`), then
@@ -704,7 +715,9 @@ pub fn suite(
 ) -> (Vec<Stimulus>, Vec<String>) {
     let f: Vec<Format> = design.inputs.iter().map(|p| p.format).collect();
     let m = f.len();
-    let (w, phase) = peak_gain_frequency(&ns.io_system()).unwrap_or((0.0, vec![0.0; m]));
+    let scale: Vec<f64> = f.iter().map(|x| x.max_abs()).collect();
+    let (w, phase) =
+        peak_gain_frequency(&ns.io_system(), &scale, &[]).unwrap_or((0.0, vec![0.0; m]));
     let settle = ns
         .output_sum
         .iter()
@@ -722,6 +735,29 @@ pub fn suite(
         Stimulus::new("step", m, step(&f, options.step_lead, options.step_hold)),
         Stimulus::new("dc", m, constant(&f, settle + DC_WINDOW)),
     ];
+    // A design whose internal nodes saturate (`saturate_internal`) also gets the sine that
+    // drives an internal node closest to its format's range: where it overflows first.
+    let weight: Vec<f64> = design
+        .sums
+        .iter()
+        .map(|sum| {
+            let internal = !matches!(sum.target, qforge_model::Target::Output(_));
+            match design.target_format(sum.target) {
+                Some(t) if internal && sum.overflow == qforge_model::Overflow::Saturate => {
+                    1.0 / t.max_abs()
+                }
+                _ => 0.0,
+            }
+        })
+        .collect();
+    if weight.iter().any(|&x| x > 0.0) {
+        if let Some((w, phase)) = peak_gain_frequency(&ns.node_system(), &scale, &weight) {
+            s.insert(
+                3,
+                Stimulus::new("sine_node", m, sine(&f, options.sine_samples, w, &phase)),
+            );
+        }
+    }
     let (w, truncated) = all_worst_cases(ns, &f, options.worst_case_max_len);
     s.extend(w);
     (s, truncated)
@@ -944,9 +980,20 @@ impl VerificationReport {
                             r.name
                         )
                     };
+                    // An error that internal saturation caused is no roundoff: longer
+                    // words do not fix it.
+                    let ovf = r.measurement.internal_overflow_events;
+                    let (kind, cause) = if ovf > 0 {
+                        (
+                            ViolationKind::Overflow,
+                            format!(" ({ovf} internal overflow events on this stimulus)"),
+                        )
+                    } else {
+                        (ViolationKind::Rms, String::new())
+                    };
                     push(
-                        ViolationKind::Rms,
-                        format!("output `{name}`: measured RMS error {rms:.3e} {what}"),
+                        kind,
+                        format!("output `{name}`: measured RMS error {rms:.3e} {what}{cause}"),
                     );
                 }
             }
@@ -1683,7 +1730,7 @@ mod tests {
             DMatrix::zeros(1, 1),
         )
         .unwrap();
-        let (w, ph) = peak_gain_frequency(&ss).unwrap();
+        let (w, ph) = peak_gain_frequency(&ss, &[], &[]).unwrap();
         assert!((w - 1.0).abs() < 0.01, "{w}");
         // Compared with a brute-force evaluation at w +- one grid step.
         let gain = |w: f64| {

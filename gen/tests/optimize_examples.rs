@@ -413,3 +413,79 @@ fn twenty_states_runtime() {
     );
     assert!(meas[0] <= 1e-4);
 }
+
+/// The Q15 biquad of issue 12 (`tests/data/q15_biquad.toml`): its 16-bit output rounding
+/// alone is 88 % of the RMS budget. The fixed 0.8 margin used to make it impossible; now the
+/// optimizer finds the floor and designs between it and the budget.
+#[test]
+fn margin_moves_toward_the_budget_only_as_far_as_needed() {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../tests/data/q15_biquad.toml");
+    let (spec, fr) = qforge_gen::load_reference(&path).unwrap();
+    let req = Requirements::from(&spec);
+    let dp = FloatDatapath::from_state_space(&fr.ss, "given");
+    let sol = optimize(&dp, &fr.ss, &req, &Options::default()).unwrap();
+    let floor = sol
+        .rms_floor
+        .expect("the 0.8 margin could not be met: floor computed");
+    let rounding = 2f64.powi(-15) / 12f64.sqrt() / 1e-5;
+    assert!(
+        floor >= rounding * (1.0 - 1e-9) && floor < rounding * 1.01,
+        "{floor} vs {rounding}"
+    );
+    assert!(
+        (sol.margin - 0.5 * (floor + 1.0)).abs() < 1e-12,
+        "{}",
+        sol.margin
+    );
+    let pred = sol.analysis.outputs[0].predicted_rms;
+    assert!(pred <= sol.margin * 1e-5 && pred >= floor * 1e-5, "{pred}");
+    let (meas, ovf) = measure(&sol.design, &fr.ss, 11);
+    assert_eq!(ovf, 0);
+    assert!(meas[0] <= 1e-5, "{}", meas[0]);
+    // A retry after a missed measurement: tighter than the design that missed, never below
+    // the floor.
+    let retry = Options {
+        margin: sol.margin_used * 0.7,
+        margin_limit: sol.margin,
+        ..Options::default()
+    };
+    let tight = optimize(&dp, &fr.ss, &req, &retry).unwrap();
+    assert!(
+        tight.margin < sol.margin && tight.margin > floor,
+        "{}",
+        tight.margin
+    );
+    assert!(tight.analysis.outputs[0].predicted_rms <= tight.margin * 1e-5);
+    // Nothing between the floor and a limit below it: impossible, saying so.
+    let none = Options {
+        margin: 0.5,
+        margin_limit: floor * 0.99,
+        ..Options::default()
+    };
+    match optimize(&dp, &fr.ss, &req, &none) {
+        Err(Error::Impossible { needed, .. }) => {
+            assert!(needed.contains("cannot go below"), "{needed}")
+        }
+        other => panic!("expected Impossible, got {:?}", other.map(|s| s.margin)),
+    }
+    // A budget below the floor: one message naming the output rounding.
+    let mut tight_req = req.clone();
+    tight_req.budget.output_error_rms = 8.5e-6;
+    match optimize(&dp, &fr.ss, &tight_req, &Options::default()) {
+        Err(Error::Impossible { constraint, needed }) => {
+            assert_eq!(constraint, "budget.output_error_rms = 8.5e-6");
+            assert!(
+                needed.contains(
+                    "rounding to the output format s16.15 alone gives an RMS error of 8.810e-6"
+                ) && needed.contains("widen the output format"),
+                "{needed}"
+            );
+        }
+        other => panic!("expected Impossible, got {:?}", other.map(|s| s.margin)),
+    }
+    // A budget the 0.8 margin meets keeps it (the shared examples' designs do not change).
+    let mut easy = req.clone();
+    easy.budget.output_error_rms = 2e-5;
+    let e = optimize(&dp, &fr.ss, &easy, &Options::default()).unwrap();
+    assert_eq!((e.margin, e.rms_floor), (0.8, None));
+}

@@ -733,3 +733,129 @@ fn no_ports() {
         "declares no inputs",
     );
 }
+
+#[test]
+fn budget_overflow_and_stimulus_keys() {
+    let with = |keys: &str| {
+        replace(
+            FIR,
+            "output_error_rms = 1e-5",
+            &format!("output_error_rms = 1e-5\n{keys}"),
+        )
+    };
+    // saturate_internal needs its sigma, and only it takes one.
+    let d = bad(
+        &with("overflow = \"saturate_internal\""),
+        "budget.overflow_sigma",
+        None,
+        "needs the number of standard deviations",
+    );
+    assert!(d.help.unwrap().contains("overflow_sigma = 4.5"));
+    bad(
+        &with("overflow = \"saturate\"\noverflow_sigma = 4.5"),
+        "budget.overflow_sigma",
+        Some((19, 18)),
+        "this spec has overflow = \"saturate\"",
+    );
+    bad(
+        &with("overflow = \"saturate_internal\"\noverflow_sigma = 0"),
+        "budget.overflow_sigma",
+        Some((19, 18)),
+        "greater than 0",
+    );
+    // A guarantee needs nodes that never overflow: fine with saturate, not with
+    // saturate_internal.
+    let d = bad(
+        &with("overflow = \"saturate_internal\"\noverflow_sigma = 4.5\noutput_error_max = 1e-4"),
+        "budget.output_error_max",
+        Some((20, 20)),
+        "saturate_internal",
+    );
+    assert!(d.help.unwrap().contains("clipped float reference"));
+    let s = parse(
+        &with("overflow = \"saturate\"\noutput_error_max = 1e-4\noutput_error_dc = 2e-5\noutput_error_rms_chirp = 3e-5\noutput_error_rms_step = 4e-5"),
+        Path::new("ok.toml"),
+    )
+    .unwrap();
+    let b = &s.budget;
+    assert_eq!(b.overflow, qforge_gen::spec::OverflowPolicy::Saturate);
+    assert_eq!(
+        (b.output_error_max, b.output_error_dc),
+        (Some(1e-4), Some(2e-5))
+    );
+    assert_eq!(b.stimulus_rms_limit("chirp"), Some((3e-5, true)));
+    assert_eq!(
+        b.stimulus_rms_limit("sine"),
+        Some((3.0 * 1e-5, false)),
+        "3 x the RMS budget"
+    );
+    assert_eq!(b.stimulus_rms_limit("step"), Some((4e-5, true)));
+    assert_eq!(b.stimulus_rms_limit("noise"), Some((1e-5, true)));
+    assert_eq!(b.stimulus_rms_limit("dc"), None);
+    // With overflow = never nothing clips: no default per-stimulus limit.
+    let s = parse(FIR, Path::new("ok.toml")).unwrap();
+    assert_eq!(s.budget.stimulus_rms_limit("sine"), None);
+    assert_eq!(s.budget.overflow_sigma, None);
+    for key in [
+        "output_error_dc",
+        "output_error_rms_chirp",
+        "output_error_rms_sine",
+        "output_error_rms_step",
+    ] {
+        bad(
+            &with(&format!("{key} = -1e-5")),
+            &format!("budget.{key}"),
+            Some((18, key.len() + 4)),
+            "greater than 0",
+        );
+    }
+    let d = bad(
+        &with("overflow = \"clamp\""),
+        "budget.overflow",
+        None,
+        "not an overflow policy",
+    );
+    assert!(d.help.unwrap().contains("saturate_internal"));
+}
+
+#[test]
+fn budget_errors_do_not_stop_the_filter_reader() {
+    use qforge_gen::spec::parse_filter;
+    for text in [
+        replace(FIR, "output_error_rms = 1e-5", "output_error_rms = -1e-5"),
+        replace(
+            FIR,
+            "output_error_rms = 1e-5",
+            "output_error_rms = 1e-5\nsurprise = 2",
+        ),
+        replace(FIR, "[budget]\noutput_error_rms = 1e-5\n", ""),
+        replace(
+            FIR,
+            "output_error_rms = 1e-5",
+            "overflow = \"saturate_internal\"\noutput_error_rms = 1e-5",
+        ),
+    ] {
+        let s = parse_filter(&text, Path::new("f.toml")).unwrap_or_else(|e| panic!("{e}\n{text}"));
+        assert!(s.budget.output_error_rms.is_nan(), "the placeholder budget");
+        assert!(s.budget.require("f.toml").is_err());
+        let d = diag(&text, "f.toml");
+        assert!(d.field.starts_with("budget"), "{d}");
+    }
+    // A missing [budget] names the table.
+    let d = bad(
+        &replace(FIR, "[budget]\noutput_error_rms = 1e-5\n", ""),
+        "budget",
+        Some((1, 1)),
+        "no [budget] table",
+    );
+    assert!(d.help.unwrap().contains("output_error_rms"));
+    // Filter errors still stop it.
+    assert!(parse_filter(
+        &replace(FIR, "taps = [0.5, 0.5]", "taps = []"),
+        Path::new("f.toml")
+    )
+    .is_err());
+    // A valid budget is kept.
+    let s = parse_filter(FIR, Path::new("f.toml")).unwrap();
+    assert_eq!(s.budget.output_error_rms, 1e-5);
+}
