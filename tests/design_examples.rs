@@ -277,18 +277,23 @@ fn saturating_design_counts_saturations_and_meets_its_rms_budget() {
         .unwrap()
         .replace("overflow = \"never\"", "overflow = \"saturate\"");
     let spec = dir.path().join("sat.toml");
-    std::fs::write(&spec, &text).unwrap();
     let out = dir.path().join("sat");
-    let o = qforge(&[
-        "design",
-        spec.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-    ]);
+    let run = |text: &str| {
+        std::fs::write(&spec, text).unwrap();
+        let o = qforge(&[
+            "design",
+            spec.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--quiet",
+        ]);
+        let r: Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap())
+                .unwrap();
+        (o, r)
+    };
+    let (o, r) = run(&text);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let r: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
     assert_eq!(r["verified"], true);
     assert!(f(&r["error"]["measured_rms"][0]) <= 1.2e-4);
     // `saturate` scales every internal node by L1 (never overflows); the output format is
@@ -300,16 +305,7 @@ fn saturating_design_counts_saturations_and_meets_its_rms_budget() {
         "overflow = \"saturate\"",
         "overflow = \"saturate_internal\"\noverflow_sigma = 4.5",
     );
-    std::fs::write(&spec, &si).unwrap();
-    let o = qforge(&[
-        "design",
-        spec.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-    ]);
-    let r: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let (o, r) = run(&si);
     assert_eq!(
         o.status.code(),
         Some(if r["verified"] == true { 0 } else { 1 })

@@ -204,13 +204,14 @@ pub struct Sweep {
     pub sensitivity: Vec<SensitivityRow>,
 }
 
-/// The spec of one budget point: `output_error_rms` replaced, `output_error_max` scaled by
-/// the same factor.
+/// The spec of one budget point: `output_error_rms` replaced, every other error limit
+/// (`output_error_max`, `output_error_dc`, the per-stimulus RMS) scaled by the same factor
+/// ([`crate::spec::Budget::scaled`]).
 pub fn point_spec(spec: &Spec, budget_rms: f64) -> Spec {
     let mut s = spec.clone();
     let k = budget_rms / spec.budget.output_error_rms;
+    s.budget = spec.budget.scaled(k);
     s.budget.output_error_rms = budget_rms;
-    s.budget.output_error_max = spec.budget.output_error_max.map(|m| m * k);
     s
 }
 

@@ -157,37 +157,42 @@ fn check_port_rounding(spec: &Spec) -> Result<()> {
 }
 
 /// One impossible-budget error for every structure that failed: the first structure's
-/// reason, and the others only where they differ (each structure's first line).
+/// reason, then each structure's reason in one line, structures with the same reason on
+/// one line, and "as above" for the first one's.
 fn combine_impossible(first: Option<Error>, results: &[CandidateResult]) -> Error {
-    let lines: Vec<(String, String)> = results
-        .iter()
-        .map(|r| {
-            let why = r.failure.clone().unwrap_or_default();
-            (
-                r.realization.clone(),
-                why.lines().next().unwrap_or("").to_string(),
-            )
-        })
-        .collect();
+    // The help of an impossible budget (its numbers), or the first line of another failure.
+    let line = |why: &str| -> String {
+        why.lines()
+            .map(str::trim)
+            .find_map(|l| l.strip_prefix("help: "))
+            .or_else(|| why.lines().next())
+            .unwrap_or("")
+            .to_string()
+    };
+    let headline = match &first {
+        Some(Error::Impossible { needed, .. }) => Some(needed.clone()),
+        _ => None,
+    };
     let mut groups: Vec<(String, Vec<String>)> = Vec::new();
-    for (name, why) in lines {
+    for r in results {
+        let why = line(r.failure.as_deref().unwrap_or(""));
         match groups.iter_mut().find(|(w, _)| *w == why) {
-            Some((_, names)) => names.push(name),
-            None => groups.push((why, vec![name])),
+            Some((_, names)) => names.push(r.realization.clone()),
+            None => groups.push((why, vec![r.realization.clone()])),
         }
     }
-    let tried = if groups.len() == 1 {
-        format!(
-            "structures tried: {} (each the same)",
-            groups[0].1.join(", ")
-        )
-    } else {
-        let g: Vec<String> = groups
-            .iter()
-            .map(|(why, names)| format!("{}: {why}", names.join(", ")))
-            .collect();
-        format!("structures tried:\n    {}", g.join("\n    "))
-    };
+    let g: Vec<String> = groups
+        .iter()
+        .map(|(why, names)| {
+            let why = if headline.as_deref() == Some(why.as_str()) {
+                "as above"
+            } else {
+                why.as_str()
+            };
+            format!("{}: {why}", names.join(", "))
+        })
+        .collect();
+    let tried = format!("structures tried:\n    {}", g.join("\n    "));
     match first {
         Some(Error::Impossible { constraint, needed }) => Error::Impossible {
             constraint,

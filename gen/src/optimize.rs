@@ -270,10 +270,14 @@ pub struct RmsFloor {
     pub word_length: u32,
     /// The largest of its parts: `(what, RMS)`, e.g. the output rounding.
     pub dominant: (String, f64),
+    /// Whether the spec gives that output's format (else the optimizer chose it, at most
+    /// 64 bits).
+    pub format_given: bool,
 }
 
 impl RmsFloor {
-    fn of(an: &Analysis, dp: &FloatDatapath, budget: f64, w: u32) -> Option<RmsFloor> {
+    fn of(an: &Analysis, dp: &FloatDatapath, req: &Requirements, w: u32) -> Option<RmsFloor> {
+        let budget = req.budget.output_error_rms;
         let (o, out) = an
             .outputs
             .iter()
@@ -312,15 +316,21 @@ impl RmsFloor {
             rms: out.predicted_rms,
             word_length: w,
             dominant,
+            format_given: req.outputs.get(o).is_some_and(|x| x.format.is_some()),
         })
     }
 
     /// The one message of an impossible RMS budget: the floor and its dominant term.
     pub fn impossible(&self, budget: f64) -> Error {
-        let help = if self.dominant.0.starts_with("rounding to the output") {
-            "widen the output format (more fraction bits) or raise the budget"
-        } else {
-            "raise the budget, or give the filter in a better-conditioned form"
+        let help = match (
+            self.dominant.0.starts_with("rounding to the output"),
+            self.format_given,
+        ) {
+            (true, true) => "widen the output format (more fraction bits) or raise the budget",
+            (true, false) => {
+                "the output format is already the widest qforge builds (64 bits): raise the budget"
+            }
+            (false, _) => "raise the budget, or give the filter in a better-conditioned form",
         };
         Error::Impossible {
             constraint: format!("budget.output_error_rms = {budget:e}"),
@@ -1032,7 +1042,7 @@ impl<'a> Ctx<'a> {
         }
         let (_, w, p) = best?;
         let an = analyze(self.dp, self.req, &self.qsums(&p)).ok()?;
-        RmsFloor::of(&an, self.dp, b, w)
+        RmsFloor::of(&an, self.dp, self.req, w)
     }
 
     fn greedy(&self, start: &Point, margin: f64) -> (Point, usize) {

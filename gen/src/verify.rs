@@ -1510,8 +1510,12 @@ mod tests {
             .check(&budget(0.0, Some(0.0), OverflowPolicy::Never))
             .is_empty());
         let names: Vec<&str> = r.stimuli.iter().map(|s| s.name.as_str()).collect();
-        assert_eq!(&names[..5], &["noise", "chirp", "sine", "step", "dc"]);
-        assert_eq!(names.len(), 5 + 2 * 3);
+        // The test designs saturate every sum: the sine of the internal node joins.
+        assert_eq!(
+            &names[..6],
+            &["noise", "chirp", "sine", "sine_node", "step", "dc"]
+        );
+        assert_eq!(names.len(), 6 + 2 * 3);
         assert_eq!(r.summary.dc_error, vec![0.0, 0.0]);
         // The runs did drive the outputs (a zero error is not a zero signal).
         let chirp = &r.stimuli[1].measurement;
@@ -1943,7 +1947,7 @@ mod tests {
             r.summary.measured_rms,
             r.summary.measured_max
         );
-        assert_eq!(r.stimuli.len(), 5 + 2 * 10);
+        assert_eq!(r.stimuli.len(), 6 + 2 * 10);
         assert_eq!(r.summary.saturation_events, 0);
         assert!(r.summary.measured_rms.iter().all(|&e| e > 0.0 && e < 1e-4));
         assert!(dt < 1.0, "verification took {dt} s");
