@@ -464,3 +464,29 @@ fn dsp_blocks_are_counted_once() {
         assert!(md.contains(&format!("| optimized | {n} |")), "{name}");
     }
 }
+
+/// An explicit choice qforge judges poor but can build is built, with a warning in the
+/// report: a complementary FIR of 13 taps (18 % ripple where 1 % is the usual limit).
+#[test]
+fn poor_but_buildable_choice_is_built_with_a_warning() {
+    let tmp = tempdir();
+    let text = std::fs::read_to_string(root().join("examples/complementary_fir.toml"))
+        .unwrap()
+        .replace("taps = 45", "taps = 13");
+    let spec = tmp.path().join("cf13.toml");
+    std::fs::write(&spec, text).unwrap();
+    let out = tmp.path().join("cf13");
+    let (code, _, stderr) = design(&spec, &out, &[]);
+    assert_eq!(code, Some(0), "{stderr}");
+    assert!(stderr.contains("warning: filter.taps: 13 taps"), "{stderr}");
+    let r = json(&out.join("report.json"));
+    let w = r["warnings"].as_array().unwrap();
+    assert_eq!(w.len(), 1);
+    assert!(w[0].as_str().unwrap().contains("it needs 45 taps"), "{w:?}");
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.contains("- warning: filter.taps: 13 taps"));
+    // The shared example (45 taps) has none.
+    assert!(qforge(&["check", "examples/complementary_fir.toml"])
+        .status
+        .success());
+}
