@@ -256,7 +256,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Inspect { spec, json } => {
-            let (s, r) = qforge_gen::load_reference(&spec)?;
+            let (s, r) = qforge_gen::load_float_reference(&spec)?;
             let i = qforge_gen::inspect::inspect(&s, &r)?;
             if json {
                 println!(
@@ -282,7 +282,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
                         path.display()
                     )));
                 }
-                let (s, r) = qforge_gen::load_reference(&path)?;
+                let (s, r) = qforge_gen::load_float_reference(&path)?;
                 qforge_gen::simulate::float(&s, &r, &input, &output, raw)?
             } else {
                 if !is_design_dir(&path) {
@@ -567,8 +567,8 @@ fn design(spec: &Path, out: &Path, quiet: bool, targs: &TargetArgs) -> Result<Ex
     );
     for (i, o) in report.outputs.iter().enumerate() {
         println!(
-            "  {} {}: RMS error predicted {:.3e}, measured {:.3e} (budget {:.3e}); max measured {:.3e}, bound {:.3e}",
-            o.name, o.format, e.predicted_rms[i], e.measured_rms[i], e.budget_rms, e.measured_max[i], e.bound_max[i]
+            "  {} {}: RMS error predicted {:.3e}, measured {:.3e} (budget {:.3e}); max measured {:.3e}, bound {:.3e}; DC error {:.3e}",
+            o.name, o.format, e.predicted_rms[i], e.measured_rms[i], e.budget_rms, e.measured_max[i], e.bound_max[i], e.dc_error[i]
         );
     }
     println!(
@@ -578,15 +578,19 @@ fn design(spec: &Path, out: &Path, quiet: bool, targs: &TargetArgs) -> Result<Ex
         report.clocks_per_sample,
         report.latency
     );
+    for w in &report.warnings {
+        eprintln!("warning: {w}");
+    }
     println!(
         "  wrote {}/{{design.json, report.json, report.md, vectors/}}",
         out.display()
     );
     if report.verified {
+        println!("  budget met on every stimulus");
         Ok(ExitCode::SUCCESS)
     } else {
         Err(Error::CheckFailed(format!(
-            "{}: the design misses its budget in bit-true verification (see {}/report.md): {}",
+            "{}: budget not met in bit-true verification (see {}/report.md): {}",
             spec.display(),
             out.display(),
             report.violations.join("; ")

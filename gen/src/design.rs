@@ -37,6 +37,9 @@ pub struct FloatReference {
     pub kalman: Option<KalmanSolution>,
     /// What is known exactly of the discrete filter (poles, zeros, sections, taps).
     pub structure: ReferenceStructure,
+    /// Choices in the spec that qforge judges poor but builds (each names its field and
+    /// what to do); the design report lists them.
+    pub warnings: Vec<String>,
 }
 
 /// What the spec gives exactly about its discrete filter, beyond the state space.
@@ -105,6 +108,7 @@ pub struct KalmanSolution {
 /// (`filter.prewarp_hz`), an improper transfer function (`filter.num`), an unstable
 /// result (`filter`).
 pub fn float_reference(spec: &Spec) -> Result<FloatReference> {
+    let mut warnings = Vec::new();
     let (ss, kalman, structure) = match &spec.filter.kind {
         FilterKind::StateSpace { a, b, c, d } => {
             let ss = StateSpace::new(a.clone(), b.clone(), c.clone(), d.clone()).map_err(|e| {
@@ -145,7 +149,8 @@ pub fn float_reference(spec: &Spec) -> Result<FloatReference> {
             (ss, Some(sol), st)
         }
         FilterKind::Complementary(c) => {
-            let ss = crate::complementary::design(spec, c)?;
+            let (ss, w) = crate::complementary::design(spec, c)?;
+            warnings = w;
             let st = state_space_structure(&ss, "the complementary filter pair");
             (ss, None, st)
         }
@@ -187,6 +192,7 @@ pub fn float_reference(spec: &Spec) -> Result<FloatReference> {
         ss,
         kalman,
         structure,
+        warnings,
     })
 }
 
@@ -1094,9 +1100,7 @@ pub(crate) fn kalman_design(spec: &Spec, k: &KalmanSpec) -> Result<(StateSpace, 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::spec::{
-        Budget, Covariance, Filter, OutputSpec, OverflowPolicy, PortSpec, SourceInfo, Target,
-    };
+    use crate::spec::{Budget, Covariance, Filter, OutputSpec, PortSpec, SourceInfo, Target};
     use qforge_model::Format;
 
     fn spec_with(filter: Filter, rate: f64, n_in: usize, n_out: usize) -> Spec {
@@ -1118,12 +1122,7 @@ mod tests {
                 })
                 .collect(),
             filter,
-            budget: Budget {
-                output_error_rms: 1e-5,
-                output_error_max: None,
-                pole_radius_max: None,
-                overflow: OverflowPolicy::Never,
-            },
+            budget: Budget::rms(1e-5),
             target: Target::default(),
             source: SourceInfo::default(),
         }

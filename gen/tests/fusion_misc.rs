@@ -143,15 +143,20 @@ fn complementary_fir_is_delay_complementary_and_usable() {
         let fst = 35000.0 + (fs / 2.0 - 35000.0) * i as f64 / 100.0;
         assert!(resp(fst) <= USABLE_RIPPLE * 1.0001, "stop {fst} Hz");
     }
-    // Two taps fewer: rejected, saying how many it needs.
+    // Two taps fewer: the user's explicit choice is built, with a warning saying how many
+    // taps the usual ripple needs.
     let text = std::fs::read_to_string(example("complementary_fir"))
         .unwrap()
         .replace("taps = 45", "taps = 43");
     let s = spec::parse(&text, Path::new("f.toml")).unwrap();
-    let e = qforge_gen::design::float_reference(&s).unwrap_err();
-    let d = e.diagnostic().unwrap();
-    assert_eq!(d.field, "filter.taps");
-    assert!(d.message.contains("it needs 45 taps"), "{}", d.message);
+    let r = qforge_gen::design::float_reference(&s).unwrap();
+    assert_eq!(r.warnings.len(), 1, "{:?}", r.warnings);
+    let w = &r.warnings[0];
+    assert!(
+        w.starts_with("filter.taps: 43 taps") && w.contains("it needs 45 taps"),
+        "{w}"
+    );
+    assert!(load("complementary_fir").1.warnings.is_empty());
 }
 
 #[test]
@@ -163,8 +168,15 @@ fn inverse_g4_reproduces_compensator_g4() {
     for (k, (p, q)) in x.iter().zip(&y).enumerate() {
         assert!((p - q).abs() <= 1e-9 * peak, "sample {k}: {p} vs {q}");
     }
-    for (m1, m2) in [(&a.a, &b.a), (&a.b, &b.b), (&a.c, &b.c), (&a.d, &b.d)] {
-        assert!((m1 - m2).amax() <= 1e-9 * m2.amax(), "{m1} vs {m2}");
+    // The state matrices differ: compensator_g4 is an SOS spec, whose float reference is the
+    // cascade of its sections in normal form; the inverse is built from a transfer function.
+    // The same filter means the same impulse response (above) and the same poles.
+    let (mut pa, mut pb) = (a.poles().unwrap(), b.poles().unwrap());
+    for p in [&mut pa, &mut pb] {
+        p.sort_by(|x, y| (x.re, x.im).partial_cmp(&(y.re, y.im)).unwrap());
+    }
+    for (p, q) in pa.iter().zip(&pb) {
+        assert!((p - q).norm() <= 1e-7, "poles {pa:?} vs {pb:?}");
     }
     // G1 G4 at DC = C/(1 + C).
     let dc = a.dc_gain().unwrap()[(0, 0)] * 1e4;
