@@ -546,6 +546,8 @@ mod tests {
                 output_error_max: None,
                 pole_radius_max: None,
                 overflow: OverflowPolicy::Never,
+                response: Vec::new(),
+                keep_unit_circle_zeros: false,
             },
             target: Target::default(),
             source: SourceInfo::default(),

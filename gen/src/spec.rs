@@ -244,6 +244,59 @@ pub struct Budget {
     pub pole_radius_max: Option<f64>,
     /// Overflow policy.
     pub overflow: OverflowPolicy,
+    /// Frequency-response limits on the quantized filter (`[[budget.response]]`), in spec
+    /// order; empty when the spec gives none.
+    pub response: Vec<ResponseLimit>,
+    /// `keep_unit_circle_zeros`: only structures whose quantization keeps the float
+    /// filter's zeros on the unit circle exactly (through coefficient ties) are candidates.
+    pub keep_unit_circle_zeros: bool,
+}
+
+/// What a `[[budget.response]]` entry limits over its band.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ResponseKind {
+    /// `ripple_db`: pass band: the largest minus the smallest magnitude of the quantized
+    /// response over the band, in dB (peak to peak, as scipy's `rp`), at most this.
+    Ripple(f64),
+    /// `attenuation_db`: stop band: the quantized magnitude stays this many dB below the
+    /// float filter's peak gain (its largest magnitude over all frequencies) on the band.
+    Attenuation(f64),
+    /// `deviation_db`: `|20 log10 |H_q / H_float||` at most this over the band.
+    Deviation(f64),
+}
+
+impl ResponseKind {
+    /// The spec key (`ripple_db`, `attenuation_db`, `deviation_db`).
+    pub fn key(&self) -> &'static str {
+        match self {
+            ResponseKind::Ripple(_) => "ripple_db",
+            ResponseKind::Attenuation(_) => "attenuation_db",
+            ResponseKind::Deviation(_) => "deviation_db",
+        }
+    }
+
+    /// The limit, dB.
+    pub fn limit_db(&self) -> f64 {
+        match *self {
+            ResponseKind::Ripple(x) | ResponseKind::Attenuation(x) | ResponseKind::Deviation(x) => {
+                x
+            }
+        }
+    }
+}
+
+/// One `[[budget.response]]` entry: a limit on the quantized filter's magnitude response
+/// over a frequency band, for one path or for every path.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ResponseLimit {
+    /// The band `[lo, hi]`, Hz, `0 <= lo < hi <= sample_rate_hz / 2`.
+    pub band_hz: (f64, f64),
+    /// What is limited.
+    pub kind: ResponseKind,
+    /// The input of the path (index into the inputs); `None`: every input.
+    pub input: Option<usize>,
+    /// The output of the path (index into the outputs); `None`: every output.
+    pub output: Option<usize>,
 }
 
 /// Hints for the cost model and emitted code.

@@ -954,6 +954,8 @@ mod tests {
             output_error_max: max,
             pole_radius_max: None,
             overflow,
+            response: Vec::new(),
+            keep_unit_circle_zeros: false,
         }
     }
 

@@ -189,6 +189,8 @@ fn spec_from_toml(text: &str) -> Spec {
             output_error_max: None,
             pole_radius_max: None,
             overflow: OverflowPolicy::Never,
+            response: Vec::new(),
+            keep_unit_circle_zeros: false,
         },
         target: Target::default(),
         source: SourceInfo::default(),

@@ -85,6 +85,8 @@ fn load(name: &str) -> (StateSpace, Requirements) {
             Some("saturate") => OverflowPolicy::Saturate,
             _ => OverflowPolicy::Never,
         },
+        response: Vec::new(),
+        keep_unit_circle_zeros: false,
     };
     let req = Requirements {
         name: name.into(),

@@ -5,7 +5,8 @@ use super::names::check_name;
 use super::spans::{json_spans, toml_spans, SpanMap};
 use super::{
     Budget, Complex, Covariance, Discretization, Filter, FilterKind, KalmanSpec, NoiseConvention,
-    OutputSpec, OverflowPolicy, PortSpec, SourceInfo, Spec, Target, Time,
+    OutputSpec, OverflowPolicy, PortSpec, ResponseKind, ResponseLimit, SourceInfo, Spec, Target,
+    Time,
 };
 use crate::error::{Diagnostic, Error, Result};
 use nalgebra::DMatrix;
@@ -215,6 +216,20 @@ struct RawBudget {
     output_error_max: Option<f64>,
     pole_radius_max: Option<f64>,
     overflow: Option<String>,
+    response: Option<Vec<RawResponse>>,
+    keep_unit_circle_zeros: Option<bool>,
+}
+
+/// One `[[budget.response]]` entry as written.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawResponse {
+    band_hz: Vec<f64>,
+    ripple_db: Option<f64>,
+    attenuation_db: Option<f64>,
+    deviation_db: Option<f64>,
+    input: Option<String>,
+    output: Option<String>,
 }
 
 #[derive(Deserialize)]
@@ -713,7 +728,25 @@ fn validate(raw: RawSpec, ctx: &Ctx<'_>, path: &Path) -> Result<Spec> {
         inputs.len(),
         outputs.len(),
     )?;
-    let budget = budget(ctx, &raw.budget)?;
+    let mut budget = budget(ctx, &raw.budget)?;
+    budget.response = response_limits(
+        ctx,
+        raw.budget.response.as_deref().unwrap_or_default(),
+        sample_rate_hz,
+        &inputs,
+        &outputs,
+    )?;
+    if budget.keep_unit_circle_zeros && (inputs.len() != 1 || outputs.len() != 1) {
+        return Err(ctx.err(
+            "budget.keep_unit_circle_zeros",
+            format!(
+                "applies to a SISO filter; this spec has {} inputs and {} outputs",
+                inputs.len(),
+                outputs.len()
+            ),
+            "remove it, or limit the response of each path with [[budget.response]]",
+        ));
+    }
     let target = target(ctx, raw.target.as_ref())?;
     Ok(Spec {
         version: 1,
@@ -780,7 +813,110 @@ fn budget(ctx: &Ctx<'_>, b: &RawBudget) -> Result<Budget> {
         output_error_max,
         pole_radius_max,
         overflow,
+        response: Vec::new(),
+        keep_unit_circle_zeros: b.keep_unit_circle_zeros.unwrap_or(false),
     })
+}
+
+/// `[[budget.response]]`: each entry a band inside `[0, fs/2]`, exactly one limit, and the
+/// path's port names resolved.
+fn response_limits(
+    ctx: &Ctx<'_>,
+    raw: &[RawResponse],
+    fs: f64,
+    inputs: &[PortSpec],
+    outputs: &[OutputSpec],
+) -> Result<Vec<ResponseLimit>> {
+    let mut v = Vec::with_capacity(raw.len());
+    for (k, r) in raw.iter().enumerate() {
+        let at = |f: &str| format!("budget.response[{k}].{f}");
+        if r.band_hz.len() != 2 {
+            return Err(ctx.err(
+                &at("band_hz"),
+                format!(
+                    "has {} values; it must be [low, high] in Hz",
+                    r.band_hz.len()
+                ),
+                "write the band as two frequencies, e.g. band_hz = [0.0, 100e3]",
+            ));
+        }
+        let lo = finite(ctx, &at("band_hz[0]"), r.band_hz[0])?;
+        let hi = finite(ctx, &at("band_hz[1]"), r.band_hz[1])?;
+        let nyq = fs / 2.0;
+        if !(0.0 <= lo && lo < hi && hi <= nyq) {
+            return Err(ctx.err(
+                &at("band_hz"),
+                format!("[{lo}, {hi}] is not a band inside [0, {nyq}] Hz (low < high)"),
+                format!("give 0 <= low < high <= sample_rate_hz / 2 = {nyq}"),
+            ));
+        }
+        let given: Vec<(&str, f64)> = [
+            ("ripple_db", r.ripple_db),
+            ("attenuation_db", r.attenuation_db),
+            ("deviation_db", r.deviation_db),
+        ]
+        .into_iter()
+        .filter_map(|(n, x)| x.map(|x| (n, x)))
+        .collect();
+        let [(key, x)] = given[..] else {
+            return Err(ctx.err(
+                &format!("budget.response[{k}]"),
+                if given.is_empty() {
+                    "gives no limit".to_string()
+                } else {
+                    format!(
+                        "gives {} limits ({}); one entry limits one thing",
+                        given.len(),
+                        given.iter().map(|g| g.0).collect::<Vec<_>>().join(", ")
+                    )
+                },
+                "give exactly one of ripple_db (pass band), attenuation_db (stop band) or \
+                 deviation_db (against the float response); repeat the band in another \
+                 [[budget.response]] for a second limit",
+            ));
+        };
+        let x = positive(
+            ctx,
+            &at(key),
+            x,
+            "a limit in dB is a positive number, e.g. ripple_db = 0.5",
+        )?;
+        let kind = match key {
+            "ripple_db" => ResponseKind::Ripple(x),
+            "attenuation_db" => ResponseKind::Attenuation(x),
+            _ => ResponseKind::Deviation(x),
+        };
+        let port =
+            |field: &str, name: &Option<String>, names: Vec<&str>| -> Result<Option<usize>> {
+                let Some(name) = name else { return Ok(None) };
+                match names.iter().position(|n| n == name) {
+                    Some(i) => Ok(Some(i)),
+                    None => Err(ctx.err(
+                        &at(field),
+                        format!("`{name}` is not an {field} of the spec"),
+                        format!(
+                            "name one of the {field}s: {}; or omit it for every {field}",
+                            names.join(", ")
+                        ),
+                    )),
+                }
+            };
+        v.push(ResponseLimit {
+            band_hz: (lo, hi),
+            kind,
+            input: port(
+                "input",
+                &r.input,
+                inputs.iter().map(|p| p.name.as_str()).collect(),
+            )?,
+            output: port(
+                "output",
+                &r.output,
+                outputs.iter().map(|p| p.name.as_str()).collect(),
+            )?,
+        });
+    }
+    Ok(v)
 }
 
 fn target(ctx: &Ctx<'_>, t: Option<&RawTarget>) -> Result<Target> {
