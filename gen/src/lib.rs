@@ -29,9 +29,11 @@ pub mod plots;
 pub mod realize;
 pub mod report;
 pub mod resolution;
+pub mod response;
 pub mod simulate;
 pub mod spec;
 pub mod synth;
+pub mod ties;
 pub mod verify;
 
 pub use error::{Diagnostic, Error, Result};

@@ -223,6 +223,8 @@ pub struct Solution {
     pub moves: usize,
     /// Inner margin used in the end (`<= Options::margin`).
     pub margin_used: f64,
+    /// `[[budget.response]]` limits on the final design: float, predicted and measured.
+    pub response: Vec<crate::response::ResponseResult>,
 }
 
 struct Ctx<'a> {
@@ -239,6 +241,11 @@ struct Ctx<'a> {
     /// For each sum, the sum writing each term's operand (None for inputs).
     op_writer: Vec<Vec<Option<usize>>>,
     m: usize,
+    /// Structural coefficient ties ([`crate::ties`]) and, per variable, its tie and member.
+    ties: Vec<crate::ties::CoefficientTie>,
+    tie_of: Vec<Option<(usize, usize)>>,
+    /// The `[[budget.response]]` constraints, when the spec has any.
+    resp: Option<crate::response::ResponseModel>,
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -251,6 +258,8 @@ struct QuadCache {
     delta: Vec<f64>,
     gd: Vec<Vec<Vec<f64>>>,
     quad: Vec<Vec<f64>>,
+    /// Predicted responses of the `[[budget.response]]` limits at the cached point.
+    resp: Vec<Vec<nalgebra::Complex<f64>>>,
 }
 
 #[derive(Debug, Clone)]
@@ -293,6 +302,8 @@ impl<'a> Ctx<'a> {
             fixed.push(fx);
         }
         let g = StructureGains::new(dp, &vars)?;
+        let (ties, tie_of) = tie_vars(dp, &term_var, vars.len());
+        let resp = crate::response::ResponseModel::new(dp, req, &vars)?;
         let inputs: Vec<Format> = req.inputs.iter().map(|p| p.format).collect();
         if inputs.len() != dp.n_inputs || req.outputs.len() != dp.n_outputs {
             return Err(Error::Usage(format!(
@@ -358,7 +369,7 @@ impl<'a> Ctx<'a> {
                 }
             }
         }
-        Ok(Ctx {
+        let ctx = Ctx {
             dp,
             req,
             g,
@@ -371,7 +382,89 @@ impl<'a> Ctx<'a> {
             base_u,
             op_writer,
             m,
-        })
+            ties,
+            tie_of,
+            resp,
+        };
+        if req.budget.keep_unit_circle_zeros {
+            // A property of the structure, not of the word lengths: checked at two of them.
+            for w in [12, 20] {
+                let p = Point {
+                    cw: vec![w; ctx.vars.len()],
+                    nf: vec![0; dp.sums.len()],
+                };
+                ctx.unit_circle_check(&ctx.qsums(&p), &format!("with {w}-bit coefficients"))?;
+            }
+        }
+        Ok(ctx)
+    }
+
+    /// `budget.keep_unit_circle_zeros`: the quantized zeros stay on the unit circle.
+    fn unit_circle_check(&self, qs: &[QSum], when: &str) -> Result<()> {
+        if !self.req.budget.keep_unit_circle_zeros {
+            return Ok(());
+        }
+        let f = self.dp.node_system().map_err(Error::Usage)?.io_system();
+        let q = quantized_datapath(self.dp, qs)
+            .node_system()
+            .map_err(Error::Usage)?
+            .io_system();
+        match crate::ties::unit_circle(&f, &q) {
+            Some(u) if !u.kept => Err(Error::Impossible {
+                constraint: "budget.keep_unit_circle_zeros = true".into(),
+                needed: format!(
+                    "the {} structure does not keep the {} zeros on the unit circle: quantized {when} they move up to {:.2e} off it (structures whose coefficients carry the zeros, such as sos_cascade or the FIR forms, keep them through coefficient ties)",
+                    self.dp.realization, u.float_count, u.quantized_max_distance
+                ),
+            }),
+            _ => Ok(()),
+        }
+    }
+
+    /// The quantized coefficient of variable `v` at coefficient word lengths `cw`: its own
+    /// rounding, or, for a tied variable, its group's magnitude rounded at the group
+    /// leader's word ([`crate::ties::member_coefficient`]).
+    fn var_coefficient(&self, v: usize, cw: &[u32]) -> Option<QCoef> {
+        match self.tie_of[v] {
+            Some((g, k)) => {
+                let tie = &self.ties[g];
+                let lead = &tie.members[0];
+                let lv = self.term_var[lead.sum][lead.term].expect("tie members are variables");
+                quantize_coefficient(tie.magnitude, cw[lv])
+                    .map(|q| crate::ties::member_coefficient(q, &tie.members[k]))
+            }
+            None => {
+                let (s, t) = self.vars[v];
+                quantize_coefficient(self.dp.sums[s].terms[t].coef, cw[v])
+            }
+        }
+    }
+
+    /// Whether the descent moves variable `v` itself (not a tie member following its leader).
+    fn is_free(&self, v: usize) -> bool {
+        self.tie_of[v].is_none_or(|(_, k)| k == 0)
+    }
+
+    /// The predicted responses of the response limits at coefficient errors `delta`,
+    /// updated from a cached point when there is one.
+    fn responses(
+        &self,
+        delta: &[f64],
+        cache: Option<&QuadCache>,
+    ) -> Vec<Vec<nalgebra::Complex<f64>>> {
+        let Some(rm) = &self.resp else {
+            return Vec::new();
+        };
+        match cache {
+            Some(cc) if !cc.resp.is_empty() => {
+                let ch: Vec<(usize, f64)> = (0..delta.len())
+                    .filter(|&c| delta[c] != cc.delta[c])
+                    .map(|c| (c, delta[c] - cc.delta[c]))
+                    .collect();
+                rm.update(&cc.resp, &ch)
+            }
+            _ => rm.predict(delta),
+        }
     }
 
     fn given_frac(&self, j: usize) -> Option<i32> {
@@ -389,7 +482,7 @@ impl<'a> Ctx<'a> {
             .map(|(j, s)| QSum {
                 coefs: (0..s.terms.len())
                     .map(|t| match self.term_var[j][t] {
-                        Some(v) => quantize_coefficient(s.terms[t].coef, p.cw[v]),
+                        Some(v) => self.var_coefficient(v, &p.cw),
                         None => self.fixed[j][t],
                     })
                     .collect(),
@@ -419,7 +512,13 @@ impl<'a> Ctx<'a> {
                 quad[o][i] = gd[o][i].iter().zip(&delta).map(|(g, d)| g * d).sum();
             }
         }
-        QuadCache { delta, gd, quad }
+        let resp = self.responses(&delta, None);
+        QuadCache {
+            delta,
+            gd,
+            quad,
+            resp,
+        }
     }
 
     fn deltas(&self, qs: &[QSum]) -> Vec<f64> {
@@ -697,6 +796,7 @@ impl<'a> Ctx<'a> {
                 }
             }
         }
+        self.response_hook(&delta, margin, cache, &mut metric, &mut fail);
         Ev {
             qs,
             words,
@@ -704,6 +804,24 @@ impl<'a> Ctx<'a> {
             metric,
             fail,
             structural,
+        }
+    }
+
+    /// The `[[budget.response]]` constraints in the inner model: the first-order predicted
+    /// responses add their used slack to `metric` and the first miss to `fail`.
+    fn response_hook(
+        &self,
+        delta: &[f64],
+        margin: f64,
+        cache: Option<&QuadCache>,
+        metric: &mut f64,
+        fail: &mut Option<(String, String)>,
+    ) {
+        let Some(rm) = &self.resp else { return };
+        let (add, miss) = rm.inner(&self.responses(delta, cache), margin);
+        *metric += add;
+        if fail.is_none() {
+            *fail = miss;
         }
     }
 
@@ -781,6 +899,10 @@ impl<'a> Ctx<'a> {
                 needed: format!("quantized pole radius {}", an.quantized_max_radius),
             });
         }
+        if let Some(rm) = &self.resp {
+            rm.exact_check(&quantized_datapath(self.dp, &qs))?;
+        }
+        self.unit_circle_check(&qs, "in this design")?;
         Ok((an, qs))
     }
 
@@ -855,6 +977,23 @@ impl<'a> Ctx<'a> {
         })
     }
 
+    /// The response limits on a lowered design: predicted from its coefficient errors by the
+    /// inner model, measured on its exact response.
+    fn response_results(&self, design: &Design) -> Vec<crate::response::ResponseResult> {
+        let Some(rm) = &self.resp else {
+            return Vec::new();
+        };
+        let qs = qsums_of(self.dp, self.req, design);
+        let delta = self.deltas(&qs);
+        rm.results(
+            self.dp,
+            &quantized_datapath(self.dp, &qs),
+            &self.vars,
+            &delta,
+            self.req,
+        )
+    }
+
     fn greedy(&self, start: &Point, margin: f64) -> (Point, usize) {
         let mut cur = start.clone();
         let mut ev = self.eval(&cur, margin);
@@ -867,6 +1006,9 @@ impl<'a> Ctx<'a> {
                 cands.push((0.0, idx, p));
             };
             for v in 0..self.vars.len() {
+                if !self.is_free(v) {
+                    continue;
+                }
                 let (s, t) = self.vars[v];
                 let eff = ev.qs[s].coefs[t].map_or(0, |c| c.word);
                 if eff == 0 {
@@ -938,6 +1080,41 @@ impl<'a> Ctx<'a> {
         }
         (cur, moves)
     }
+}
+
+/// The ties of `dp` restricted to its variable coefficients (`term_var`), and per variable
+/// its `(tie, member)`. A tie left with fewer than two variable members is dropped.
+fn tie_vars(
+    dp: &FloatDatapath,
+    term_var: &[Vec<Option<usize>>],
+    nv: usize,
+) -> (
+    Vec<crate::ties::CoefficientTie>,
+    Vec<Option<(usize, usize)>>,
+) {
+    let mut ties = Vec::new();
+    let mut tie_of = vec![None; nv];
+    for mut t in crate::ties::detect(dp) {
+        t.members.retain(|m| term_var[m.sum][m.term].is_some());
+        if t.members.len() < 2 {
+            continue;
+        }
+        // Shifts relative to the (possibly new) first member.
+        let s0 = t.members[0].shift;
+        if s0 != 0 {
+            t.magnitude *= 2f64.powi(s0);
+            for m in &mut t.members {
+                m.shift -= s0;
+            }
+        }
+        for (k, m) in t.members.iter().enumerate() {
+            if let Some(v) = term_var[m.sum][m.term] {
+                tie_of[v] = Some((ties.len(), k));
+            }
+        }
+        ties.push(t);
+    }
+    (ties, tie_of)
 }
 
 fn check_reference(dp: &FloatDatapath, reference: &StateSpace) -> Result<()> {
@@ -1014,7 +1191,9 @@ pub fn optimize(
         }
     }
     let (design, analysis, moves, margin_used) = best;
+    let response = ctx.response_results(&design);
     Ok(Solution {
+        response,
         cost: Cost::of_design_model(&design, mult, model),
         design,
         analysis,
