@@ -660,7 +660,8 @@ fn file_safe(s: &str) -> String {
 }
 
 /// Every plot of a design folder: `(file name under plots/, title, svg)`, in a fixed order:
-/// per path `bode_<in>_<out>.svg`, then `pole_zero.svg`, then per output
+/// per path `bode_<in>_<out>.svg`, per path with `[[budget.response]]` limits
+/// `response_<in>_<out>.svg`, then `pole_zero.svg`, then per output
 /// `error_hist_<out>.svg` and `error_psd_<out>.svg`.
 pub fn design_plots(o: &Outcome, pole_radius_max: Option<f64>) -> Vec<(String, String, String)> {
     let d = &o.solution.design;
@@ -683,6 +684,32 @@ pub fn design_plots(o: &Outcome, pole_radius_max: Option<f64>) -> Vec<(String, S
                 format!("bode_{}_{}.svg", file_safe(&ip.name), file_safe(&op.name)),
                 t.clone(),
                 bode(&float, &quant, fs, ii, oi, &t),
+            ));
+        }
+    }
+    for (oi, op) in d.outputs.iter().enumerate() {
+        for (ii, ip) in d.inputs.iter().enumerate() {
+            let lim: Vec<&crate::response::ResponseResult> = o
+                .solution
+                .response
+                .iter()
+                .filter(|r| r.input == ip.name && r.output == op.name)
+                .collect();
+            if lim.is_empty() {
+                continue;
+            }
+            let t = format!(
+                "{} -> {}: magnitude response and [[budget.response]] mask",
+                ip.name, op.name
+            );
+            v.push((
+                format!(
+                    "response_{}_{}.svg",
+                    file_safe(&ip.name),
+                    file_safe(&op.name)
+                ),
+                t.clone(),
+                response_mask(&float, &quant, fs, ii, oi, &lim, &t),
             ));
         }
     }
@@ -750,4 +777,188 @@ pub fn markdown_section(plots: &[(String, String, String)]) -> String {
         s.push_str(&format!("![{title}](plots/{name})\n\n"));
     }
     s
+}
+
+/// Mask colour of the frequency-response limits.
+const MASK: RGBColor = RGBColor(0x2c, 0xa0, 0x2c);
+
+/// Points of each panel of the response-mask plot.
+pub const MASK_POINTS: usize = 1500;
+
+/// The mask of one limit over `[lo, hi]` Hz as line segments `(f, dB)`, given the float and
+/// quantized magnitudes `(f, float dB, quantized dB)` sampled on the band.
+fn mask_lines(
+    r: &crate::response::ResponseResult,
+    pts: &[(f64, f64, f64)],
+) -> Vec<Vec<(f64, f64)>> {
+    let (lo, hi) = (r.band_hz[0], r.band_hz[1]);
+    let inband: Vec<&(f64, f64, f64)> = pts.iter().filter(|p| p.0 >= lo && p.0 <= hi).collect();
+    match r.key.as_str() {
+        "ripple_db" => {
+            let top = inband.iter().map(|p| p.2).fold(f64::NEG_INFINITY, f64::max);
+            vec![
+                vec![(lo, top), (hi, top)],
+                vec![(lo, top - r.limit_db), (hi, top - r.limit_db)],
+            ]
+        }
+        "attenuation_db" => {
+            let y = r.reference_gain_db - r.limit_db;
+            vec![vec![(lo, y), (hi, y)]]
+        }
+        _ => vec![
+            inband.iter().map(|p| (p.0, p.1 + r.limit_db)).collect(),
+            inband.iter().map(|p| (p.0, p.1 - r.limit_db)).collect(),
+        ],
+    }
+}
+
+/// `response_<in>_<out>.svg`: the float and quantized-coefficient magnitude responses of one
+/// path with the `[[budget.response]]` masks, over the whole range (linear frequency) and
+/// zoomed on each limited band (up to four), each zoom titled with its limit, measured and
+/// predicted values.
+pub fn response_mask(
+    float: &StateSpace,
+    quantized: &StateSpace,
+    fs: f64,
+    input: usize,
+    output: usize,
+    limits: &[&crate::response::ResponseResult],
+    title: &str,
+) -> String {
+    or_note(
+        response_mask_inner(float, quantized, fs, input, output, limits, title),
+        "response mask",
+    )
+}
+
+fn response_mask_inner(
+    float: &StateSpace,
+    quantized: &StateSpace,
+    fs: f64,
+    i: usize,
+    o: usize,
+    limits: &[&crate::response::ResponseResult],
+    title: &str,
+) -> Result<String, String> {
+    let sample = |lo: f64, hi: f64| -> Vec<(f64, f64, f64)> {
+        (0..MASK_POINTS)
+            .filter_map(|k| {
+                let hz = lo + (hi - lo) * k as f64 / (MASK_POINTS - 1) as f64;
+                let w = 2.0 * std::f64::consts::PI * hz / fs;
+                let (hf, hq) = (response(float, w)?, response(quantized, w)?);
+                Some((hz, db20(hf[(o, i)].norm()), db20(hq[(o, i)].norm())))
+            })
+            .collect()
+    };
+    let zooms: Vec<&&crate::response::ResponseResult> = limits.iter().take(4).collect();
+    let panels_n = 1 + zooms.len();
+    let mut out = String::new();
+    {
+        let root = SVGBackend::with_string(&mut out, (SIZE.0, SIZE.1 * panels_n as u32))
+            .into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        let root = root.titled(title, ("sans-serif", 20)).map_err(err)?;
+        let panels = root.split_evenly((panels_n, 1));
+        let draw = |panel: &DrawingArea<SVGBackend, plotters::coord::Shift>,
+                    lo: f64,
+                    hi: f64,
+                    caption: String,
+                    shown: &[&crate::response::ResponseResult]|
+         -> Result<(), String> {
+            let pts = sample(lo, hi);
+            let masks: Vec<Vec<(f64, f64)>> = shown
+                .iter()
+                .flat_map(|r| mask_lines(r, &sample(r.band_hz[0], r.band_hz[1])))
+                .map(|m| m.into_iter().filter(|p| p.0 >= lo && p.0 <= hi).collect())
+                .collect();
+            let peak = pts
+                .iter()
+                .map(|p| p.1.max(p.2))
+                .fold(f64::NEG_INFINITY, f64::max);
+            let (y0, y1) = lin_range(
+                pts.iter()
+                    .flat_map(|p| [p.1, p.2])
+                    .chain(masks.iter().flatten().map(|p| p.1))
+                    .filter(|v| *v > peak - 160.0),
+            );
+            let mut ch = ChartBuilder::on(panel)
+                .caption(caption, ("sans-serif", 15))
+                .margin(10)
+                .x_label_area_size(36)
+                .y_label_area_size(56)
+                .build_cartesian_2d(lo..hi, y0..y1)
+                .map_err(err)?;
+            ch.configure_mesh()
+                .x_desc("frequency (Hz)")
+                .y_desc("magnitude (dB)")
+                .x_label_formatter(&|x| format!("{x:.4e}"))
+                .draw()
+                .map_err(err)?;
+            let clip = |v: f64| v.max(y0);
+            for (k, color, name) in [
+                (1usize, OPT, "float reference"),
+                (2, UNI, "quantized coefficients"),
+            ] {
+                ch.draw_series(LineSeries::new(
+                    pts.iter()
+                        .map(|p| (p.0, clip(if k == 1 { p.1 } else { p.2 }))),
+                    color.stroke_width(2),
+                ))
+                .map_err(err)?
+                .label(name)
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                });
+            }
+            for (n, m) in masks.iter().enumerate() {
+                let s = ch
+                    .draw_series(LineSeries::new(m.iter().copied(), MASK.stroke_width(3)))
+                    .map_err(err)?;
+                if n == 0 {
+                    s.label("mask ([[budget.response]])").legend(|(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 20, y)], MASK.stroke_width(3))
+                    });
+                }
+            }
+            ch.configure_series_labels()
+                .border_style(BLACK)
+                .background_style(WHITE.mix(0.9))
+                .position(SeriesLabelPosition::LowerLeft)
+                .draw()
+                .map_err(err)?;
+            Ok(())
+        };
+        draw(
+            &panels[0],
+            0.0,
+            fs / 2.0,
+            "whole range".into(),
+            limits,
+        )?;
+        for (p, r) in panels[1..].iter().zip(&zooms) {
+            let (lo, hi) = (r.band_hz[0], r.band_hz[1]);
+            let pad = (hi - lo) * 0.1;
+            let caption = format!(
+                "#{} {} {} dB on [{:.4e}, {:.4e}] Hz: measured {:.4} dB, predicted {:.4}, float {:.4}: {}",
+                r.index,
+                r.key,
+                r.limit_db,
+                lo,
+                hi,
+                r.measured_db,
+                r.predicted_db,
+                r.float_db,
+                if r.met { "met" } else { "NOT met" }
+            );
+            draw(
+                p,
+                (lo - pad).max(0.0),
+                (hi + pad).min(fs / 2.0),
+                caption,
+                &[**r],
+            )?;
+        }
+        root.present().map_err(err)?;
+    }
+    Ok(out)
 }

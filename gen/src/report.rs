@@ -213,6 +213,13 @@ pub struct Report {
     /// quantized datapath ([`crate::complementary::complementarity_error`]).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub complementarity_error: Option<f64>,
+    /// `[[budget.response]]` limits: the float filter's value, the optimizer's first-order
+    /// prediction and the exact response of the quantized coefficients, per limit and path.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub response: Vec<crate::response::ResponseResult>,
+    /// Structural coefficient constraints (ties, zeros on the unit circle, linear phase) and
+    /// whether quantization kept them.
+    pub structural_constraints: crate::ties::StructuralReport,
 }
 
 fn db(p: f64, m: f64) -> f64 {
@@ -224,6 +231,8 @@ pub fn build(spec: &Spec, o: &Outcome) -> Report {
     let d = &o.solution.design;
     let a = &o.solution.analysis;
     let s = &o.verification.summary;
+    let mut violations = o.violations.clone();
+    violations.extend(response_violations(&o.solution.response));
     let per = |f: &dyn Fn(&crate::analyze::OutputAnalysis) -> f64| {
         a.outputs.iter().map(f).collect::<Vec<f64>>()
     };
@@ -231,8 +240,8 @@ pub fn build(spec: &Spec, o: &Outcome) -> Report {
         name: d.name.clone(),
         generator: d.generator.clone(),
         spec_file: spec.source.file.display().to_string(),
-        verified: o.violations.is_empty(),
-        violations: o.violations.clone(),
+        verified: violations.is_empty(),
+        violations,
         realization: d.realization.clone(),
         candidates: o.candidates.clone(),
         inputs: d
@@ -325,7 +334,67 @@ pub fn build(spec: &Spec, o: &Outcome) -> Report {
             }
             _ => None,
         },
+        response: o.solution.response.clone(),
+        structural_constraints: crate::ties::structural_report(
+            &o.datapath,
+            &o.solution.design,
+            &spec.filter.kind,
+        ),
     }
+}
+
+/// A violation per `[[budget.response]]` limit the exact quantized response misses (the
+/// optimizer accepts no such design; this guards the report against a fallback).
+fn response_violations(r: &[crate::response::ResponseResult]) -> Vec<String> {
+    r.iter()
+        .filter(|x| !x.met)
+        .map(|x| {
+            format!(
+                "budget.response[{}].{} = {}: {} -> {} measures {:.4} dB over [{}, {}] Hz",
+                x.index,
+                x.key,
+                x.limit_db,
+                x.input,
+                x.output,
+                x.measured_db,
+                x.band_hz[0],
+                x.band_hz[1]
+            )
+        })
+        .collect()
+}
+
+/// The `## Frequency response` and `## Structural constraints` sections of `report.md`.
+fn response_markdown(s: &mut String, r: &Report) {
+    if !r.response.is_empty() {
+        let _ = writeln!(
+            s,
+            "\n## Frequency response\n\nThe quantized coefficients' magnitude response against `[[budget.response]]`: float filter, optimizer prediction (first-order coefficient sensitivity) and measured (exact response of the quantized coefficients, extrema refined). Attenuation is measured from the float filter's peak gain.\n\n| # | limit | path | band (Hz) | limit dB | float dB | predicted dB | measured dB | worst at (Hz) | met |\n|---|---|---|---|---|---|---|---|---|---|"
+        );
+        for x in &r.response {
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} -> {} | {:.6e} .. {:.6e} | {} | {:.4} | {:.4} | {:.4} | {:.6e} | {} |",
+                x.index,
+                x.key,
+                x.input,
+                x.output,
+                x.band_hz[0],
+                x.band_hz[1],
+                x.limit_db,
+                x.float_db,
+                x.predicted_db,
+                x.measured_db,
+                x.worst_hz,
+                if x.met { "yes" } else { "**no**" }
+            );
+        }
+    }
+    let _ = writeln!(
+        s,
+        "\n## Structural constraints\n\n{}.",
+        r.structural_constraints.summary
+    );
 }
 
 fn cost_row(s: &mut String, what: &str, c: &CostReport) {
@@ -447,6 +516,7 @@ pub fn markdown(r: &Report, o: &Outcome) -> String {
             "\nComplementarity error of the quantized design: max |LP + HP - delay| = {e:.3e}."
         );
     }
+    response_markdown(&mut s, r);
     let _ = writeln!(
         s,
         "\n## Formats\n\n| signal | format | why |\n|---|---|---|"
