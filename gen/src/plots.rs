@@ -928,13 +928,7 @@ fn response_mask_inner(
                 .map_err(err)?;
             Ok(())
         };
-        draw(
-            &panels[0],
-            0.0,
-            fs / 2.0,
-            "whole range".into(),
-            limits,
-        )?;
+        draw(&panels[0], 0.0, fs / 2.0, "whole range".into(), limits)?;
         for (p, r) in panels[1..].iter().zip(&zooms) {
             let (lo, hi) = (r.band_hz[0], r.band_hz[1]);
             let pad = (hi - lo) * 0.1;

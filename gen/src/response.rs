@@ -189,6 +189,24 @@ fn path_point(
     Some((h, s))
 }
 
+/// For `dp`: the sum writing each signal, and per variable coefficient `(sum, term)` its sum
+/// and the operand it multiplies (what [`path_point`] needs).
+fn operands(dp: &FloatDatapath, vars: &[(usize, usize)]) -> (Vec<usize>, Vec<(usize, Operand)>) {
+    let sig_sum = (0..dp.signal_names.len())
+        .map(|k| {
+            dp.sums
+                .iter()
+                .position(|s| s.target == Target::Signal(k))
+                .unwrap_or(0)
+        })
+        .collect();
+    let ops = vars
+        .iter()
+        .map(|&(s, t)| (s, dp.sums[s].terms[t].operand))
+        .collect();
+    (sig_sum, ops)
+}
+
 /// `H(e^{jw})[o, i]` of an input-output system.
 fn io_point(ss: &StateSpace, i: usize, o: usize, w: f64) -> Option<C> {
     crate::plots::response(ss, w).map(|h| h[(o, i)])
@@ -342,18 +360,7 @@ impl ResponseModel {
             .poles()
             .map_err(crate::analyze::lin_err("float poles for the response grid"))?;
         let fs = req.sample_rate_hz;
-        let sig_sum: Vec<usize> = (0..dp.signal_names.len())
-            .map(|k| {
-                dp.sums
-                    .iter()
-                    .position(|s| s.target == Target::Signal(k))
-                    .unwrap_or(0)
-            })
-            .collect();
-        let ops: Vec<(usize, Operand)> = vars
-            .iter()
-            .map(|&(s, t)| (s, dp.sums[s].terms[t].operand))
-            .collect();
+        let (sig_sum, ops) = operands(dp, vars);
         let mut limits = Vec::new();
         for (index, rl) in req.budget.response.iter().enumerate() {
             let ins: Vec<usize> = rl.input.map_or((0..dp.n_inputs).collect(), |i| vec![i]);
@@ -596,18 +603,7 @@ impl ResponseModel {
         };
         let fio = sys.io_system();
         let q = qsys.io_system();
-        let sig_sum: Vec<usize> = (0..dp.signal_names.len())
-            .map(|k| {
-                dp.sums
-                    .iter()
-                    .position(|s| s.target == Target::Signal(k))
-                    .unwrap_or(0)
-            })
-            .collect();
-        let ops: Vec<(usize, Operand)> = vars
-            .iter()
-            .map(|&(s, t)| (s, dp.sums[s].terms[t].operand))
-            .collect();
+        let (sig_sum, ops) = operands(dp, vars);
         let hq = self.predict(delta);
         self.limits
             .iter()

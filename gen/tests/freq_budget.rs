@@ -503,3 +503,53 @@ fn a_limit_the_float_filter_misses_is_a_spec_error() {
         ),
     }
 }
+
+#[test]
+fn mimo_limits_apply_per_path() {
+    use qforge_gen::spec::ResponseLimit;
+    // The shared complementary filter: y_slow low-passed, y_fast high-passed (1 kHz).
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../examples/complementary_1k.toml");
+    let (mut spec, reference) = qforge_gen::load_reference(&path).unwrap();
+    let limit = |band_hz, kind, input| ResponseLimit {
+        band_hz,
+        kind,
+        input,
+        output: None,
+    };
+    spec.budget.response = vec![
+        // The low-pass path passes up to a few hundred Hz.
+        limit((0.0, 200.0), ResponseKind::Deviation(0.01), Some(0)),
+        // and is at least 40 dB down from 200 kHz.
+        limit((200e3, 500e3), ResponseKind::Attenuation(40.0), Some(0)),
+        // Both paths: within 0.05 dB of the float response around 20 kHz.
+        limit((15e3, 25e3), ResponseKind::Deviation(0.05), None),
+    ];
+    let o = design(&spec, &reference);
+    let r = &o.solution.response;
+    let paths: Vec<(usize, &str)> = r.iter().map(|x| (x.index, x.input.as_str())).collect();
+    assert_eq!(
+        paths,
+        vec![(0, "y_slow"), (1, "y_slow"), (2, "y_slow"), (2, "y_fast")]
+    );
+    for x in r {
+        assert!(x.met, "{x:?}");
+        assert_eq!(x.output, "x_hat");
+        println!(
+            "{} #{} {} on {:?}: float {:.4}, predicted {:.4}, measured {:.4}",
+            x.input, x.index, x.key, x.band_hz, x.float_db, x.predicted_db, x.measured_db
+        );
+    }
+    // The high-pass path is not 40 dB down at 200 kHz: the same limit on it is the spec's
+    // error, located at the entry.
+    spec.budget.response[1].input = Some(1);
+    match qforge_gen::flow::design(&spec, &reference, &mut |_, _, _| {}) {
+        Err(Error::Spec(d)) => {
+            assert_eq!(d.field, "budget.response[1].attenuation_db");
+            assert!(d.message.contains("on y_fast -> x_hat"), "{d}");
+        }
+        other => panic!(
+            "expected a spec error, got {:?}",
+            other.map(|o| o.solution.cost)
+        ),
+    }
+}
