@@ -31,9 +31,11 @@ pub mod report;
 pub mod resolution;
 pub mod roots;
 pub mod sections;
+pub mod response;
 pub mod simulate;
 pub mod spec;
 pub mod synth;
+pub mod ties;
 pub mod verify;
 
 pub use error::{Diagnostic, Error, Result};
