@@ -7,7 +7,9 @@
 //! Only the `qforge` command line is exercised. For each filter:
 //! - (a) `inspect --json`: poles, DC gain, H2 and L1 within 1e-6 (relative) of the corpus, and
 //!   `simulate --float` on a step and on full-range noise (2^16 samples each) within 1e-9 of the
-//!   reference's output peak; or a clear refusal (exit 2) naming why float64 cannot hold it.
+//!   reference's output peak (the peak over the run, or the level a slow filter's response is
+//!   heading to if larger: [`scales`]); or a clear refusal (exit 2) naming why float64 cannot
+//!   hold it.
 //!   A filter that is unstable as written must be refused (`inspect` and `design` exit 2).
 //! - (b) `design` with the spec's budget, then the bit-true model (`simulate DIR`) on the same
 //!   noise, measured against the *corpus* reference: RMS within the budget, `predicted_rms`
@@ -39,7 +41,7 @@ use std::sync::Mutex;
 
 /// Samples of each stimulus (qforge's own noise run has the same length).
 const N_RUN: usize = 1 << 16;
-/// (a): `simulate --float` error relative to the reference's output peak.
+/// (a): `simulate --float` error relative to the reference's output peak ([`scales`]).
 const FLOAT_TOL: f64 = 1e-9;
 /// (a): relative tolerance of the `inspect` norms and poles.
 const NORM_TOL: f64 = 1e-6;
@@ -47,6 +49,16 @@ const NORM_TOL: f64 = 1e-6;
 const PRED_DB: f64 = 1.0;
 /// (b): fraction of the designed filters whose prediction must be within [`PRED_DB`].
 const PRED_FRACTION: f64 = 0.95;
+/// The double-double simulation of the committed modal form against the committed mpmath
+/// responses, relative to the peak (both are rounded to doubles: a few ulps).
+const REF_TOL: f64 = 1e-13;
+/// (b): the noise run that measures the bit-true RMS error is at least 300 time constants of
+/// the slowest pole long (the error of a slow filter is correlated over that time, and the
+/// RMS of a shorter run scatters by more than 1 dB), between 2^16 and 2^20 samples.
+const BUDGET_RUN_MIN: usize = 1 << 16;
+const BUDGET_RUN_MAX: usize = 1 << 20;
+/// Batches of the batch-means estimate of the measured RMS's standard error.
+const BATCHES: usize = 16;
 /// (c): largest / smallest DSP-block count of one design's forms.
 const COST_RATIO: f64 = 1.05;
 
@@ -260,6 +272,8 @@ struct Ref {
     noise_seed: u64,
     noise_y: Vec<Vec<f64>>,
     modal_abs_gain: Vec<f64>,
+    /// 1 - the largest pole radius
+    radius_margin: f64,
 }
 
 fn corpus_dir() -> PathBuf {
@@ -347,6 +361,7 @@ fn load(name: &str) -> Ref {
         noise_seed: 0,
         noise_y: Vec::new(),
         modal_abs_gain: Vec::new(),
+        radius_margin: v["radius_margin"].as_f64().unwrap_or(0.0),
     };
     if !stable {
         return r;
@@ -478,24 +493,47 @@ fn simulate_ref(r: &Ref, codes: &[Vec<i64>]) -> Vec<Vec<f64>> {
     y
 }
 
-/// The double-double simulation against the committed mpmath responses: relative to each
-/// response's peak, the largest difference.
+/// The output scale of a response, per output: the larger of the reference's peak over the
+/// run and the level the response settles to (step: |DC u|; noise: its steady-state 3 sigma,
+/// `3 sqrt(sum_j H2_oj^2 umax_j^2 / 3)` for uniform full-range codes). For a filter that settles
+/// within the run this is its peak; for a slow one (fs/fc up to 1e6) it is the peak the
+/// response is heading to, not the first 2^16 samples of its rise.
+fn scales(r: &Ref, y_step: &[Vec<f64>], y_noise: &[Vec<f64>]) -> (Vec<f64>, Vec<f64>) {
+    let peak = |y: &[f64]| y.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    let umax: Vec<f64> = r
+        .inputs
+        .iter()
+        .map(|(_, f)| ((f.word as i32 - 1 - f.frac) as f64).exp2())
+        .collect();
+    let step_u: Vec<f64> = r
+        .inputs
+        .iter()
+        .map(|(_, f)| f.value(f.max_code()))
+        .collect();
+    let mut ss = Vec::new();
+    let mut sn = Vec::new();
+    for o in 0..r.outputs.len() {
+        let dc: f64 = (0..r.inputs.len()).map(|j| r.dc[o][j] * step_u[j]).sum();
+        let var: f64 = (0..r.inputs.len())
+            .map(|j| (r.h2[o][j] * umax[j]).powi(2) / 3.0)
+            .sum();
+        ss.push(peak(&y_step[o]).max(dc.abs()).max(1e-300));
+        sn.push(peak(&y_noise[o]).max(3.0 * var.sqrt()).max(1e-300));
+    }
+    (ss, sn)
+}
+
+/// The double-double simulation against the committed mpmath responses: the largest
+/// difference relative to the output scale ([`scales`]).
 fn validate_ref(r: &Ref, step: &[Vec<f64>], noise: &[Vec<f64>]) -> f64 {
+    let (ss, sn) = scales(r, step, noise);
     let mut worst = 0.0f64;
     for o in 0..r.outputs.len() {
-        let pk = r.step_y[o]
-            .iter()
-            .fold(0.0f64, |a, v| a.max(v.abs()))
-            .max(1e-300);
         for (k, &i) in r.step_index.iter().enumerate() {
-            worst = worst.max((step[o][i] - r.step_y[o][k]).abs() / pk);
+            worst = worst.max((step[o][i] - r.step_y[o][k]).abs() / ss[o]);
         }
-        let pk = r.noise_y[o]
-            .iter()
-            .fold(0.0f64, |a, v| a.max(v.abs()))
-            .max(1e-300);
         for (k, v) in r.noise_y[o].iter().enumerate() {
-            worst = worst.max((noise[o][k] - v).abs() / pk);
+            worst = worst.max((noise[o][k] - v).abs() / sn[o]);
         }
     }
     worst
@@ -622,22 +660,53 @@ fn simulate(spec_or_dir: &Path, float: bool, input: &Path, output: &Path) -> Run
     run(&args)
 }
 
-/// max over outputs of max_k |got - want| / peak(want).
-fn rel_max_error(got: &[Vec<f64>], want: &[Vec<f64>]) -> f64 {
+/// max over outputs of max_k |got - want| / scale (a length mismatch is infinite).
+fn rel_max_error(got: &[Vec<f64>], want: &[Vec<f64>], scale: &[f64]) -> f64 {
     let mut worst = 0.0f64;
-    for (g, w) in got.iter().zip(want) {
-        let pk = w.iter().fold(0.0f64, |a, v| a.max(v.abs())).max(1e-300);
+    for ((g, w), sc) in got.iter().zip(want).zip(scale) {
         let e = g
             .iter()
             .zip(w)
             .fold(0.0f64, |a, (x, y)| a.max((x - y).abs()));
         worst = worst.max(if g.len() == w.len() {
-            e / pk
+            e / sc
         } else {
             f64::INFINITY
         });
     }
+    if got.len() != want.len() {
+        worst = f64::INFINITY;
+    }
     worst
+}
+
+/// RMS of an error signal and the standard error of that estimate in dB, from the scatter
+/// of the mean square over [`BATCHES`] consecutive batches (batch means: a slow filter's error
+/// is correlated, so the samples are not independent).
+fn rms_with_error(err: &[f64]) -> (f64, f64) {
+    let ms = err.iter().map(|x| x * x).sum::<f64>() / err.len() as f64;
+    let len = err.len() / BATCHES;
+    let means: Vec<f64> = (0..BATCHES)
+        .map(|b| {
+            err[b * len..(b + 1) * len]
+                .iter()
+                .map(|x| x * x)
+                .sum::<f64>()
+                / len as f64
+        })
+        .collect();
+    let mean = means.iter().sum::<f64>() / BATCHES as f64;
+    let var = means.iter().map(|m| (m - mean).powi(2)).sum::<f64>() / (BATCHES - 1) as f64;
+    let se_ms = (var / BATCHES as f64).sqrt();
+    // RMS = sqrt(ms): a relative error e of ms is e/2 of the RMS
+    let se_db = 20.0 * (1.0 + se_ms / ms.max(1e-300) / 2.0).log10();
+    (ms.sqrt(), se_db)
+}
+
+/// A prediction outside [`PRED_DB`] whose measurement cannot tell (within 2 standard errors).
+fn unresolved(db: &[f64], se: &[f64]) -> bool {
+    db.iter().any(|d| d.abs() > PRED_DB)
+        && db.iter().zip(se).all(|(d, s)| d.abs() - 2.0 * s <= PRED_DB)
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -668,6 +737,10 @@ struct DesignResult {
     predicted: Vec<f64>,
     measured_qforge: Vec<f64>,
     measured_corpus: Vec<f64>,
+    /// standard error of measured_corpus in dB (batch means)
+    se_db: Vec<f64>,
+    /// samples of the noise run that measured it
+    run: usize,
     max_corpus: Vec<f64>,
     bound: Vec<f64>,
 }
@@ -838,13 +911,18 @@ fn evaluate(name: &str) -> Outcome {
     let y_noise = simulate_ref(&r, &noise);
     let y_step = simulate_ref(&r, &step);
     out.ref_check = validate_ref(&r, &y_step, &y_noise);
-    assert!(
-        out.ref_check <= 1e-13,
-        "{name}: the double-double simulation of the committed modal form differs from the committed \
-         mpmath responses by {:e} of the peak (modal gain sum {:?}): corpus data or test bug",
-        out.ref_check,
-        r.modal_abs_gain
-    );
+    if out.ref_check > REF_TOL {
+        // not qforge's fault: the comparison below would be meaningless
+        out.failed.insert(
+            "reference",
+            format!(
+                "the double-double simulation of the committed modal form differs from the committed \
+                 mpmath responses by {:e} of the output scale (modal gain sum {:?}): corpus data or test bug",
+                out.ref_check, r.modal_abs_gain
+            ),
+        );
+        return out;
+    }
     let noise_csv = w.join("noise.csv");
     let step_csv = w.join("step.csv");
     write_input_csv(&noise_csv, &r, &noise);
@@ -883,13 +961,14 @@ fn evaluate(name: &str) -> Outcome {
     }
     if out.refused.is_none() {
         let mut worst = 0.0f64;
-        for (csv, want, what) in [
-            (&noise_csv, &y_noise, "noise"),
-            (&step_csv, &y_step, "step"),
+        let (ss, sn) = scales(&r, &y_step, &y_noise);
+        for (csv, want, what, sc) in [
+            (&noise_csv, &y_noise, "noise", &sn),
+            (&step_csv, &y_step, "step", &ss),
         ] {
             let o = w.join(format!("float_{what}.csv"));
             match simulate(&r.spec, true, csv, &o) {
-                Run::Ok(_) => worst = worst.max(rel_max_error(&read_columns(&o), want)),
+                Run::Ok(_) => worst = worst.max(rel_max_error(&read_columns(&o), want, sc)),
                 Run::Refused(m) => {
                     out.refused = Some(format!("simulate --float: {m}"));
                     break;
@@ -906,7 +985,7 @@ fn evaluate(name: &str) -> Outcome {
             if worst > FLOAT_TOL {
                 out.failed.insert(
                     "float",
-                    format!("simulate --float: max error {worst:.2e} of the output peak (tolerance {FLOAT_TOL:e})"),
+                    format!("simulate --float: max error {worst:.2e} of the output scale (tolerance {FLOAT_TOL:e})"),
                 );
             }
         }
@@ -943,10 +1022,20 @@ fn evaluate(name: &str) -> Outcome {
         dr.measured_qforge = f64s(&rep["error"]["measured_rms"]);
         dr.bound = f64s(&rep["error"]["bound_max"]);
         let mut maxes = vec![0.0f64; r.outputs.len()];
-        for (csv, want, what) in [
-            (&noise_csv, &y_noise, "noise"),
-            (&step_csv, &y_step, "step"),
-        ] {
+        // the budget's noise run: longer for slow filters (BUDGET_RUN_MIN..BUDGET_RUN_MAX)
+        let tau = 1.0 / r.radius_margin.max(1e-300);
+        dr.run = ((300.0 * tau).min(BUDGET_RUN_MAX as f64) as usize)
+            .next_power_of_two()
+            .clamp(BUDGET_RUN_MIN, BUDGET_RUN_MAX);
+        let (long_csv, y_long) = if dr.run > N_RUN {
+            let codes = noise_codes(&r, dr.run);
+            let p = w.join("noise_long.csv");
+            write_input_csv(&p, &r, &codes);
+            (p, simulate_ref(&r, &codes))
+        } else {
+            (noise_csv.clone(), y_noise.clone())
+        };
+        for (csv, want, what) in [(&long_csv, &y_long, "noise"), (&step_csv, &y_step, "step")] {
             let o = w.join(format!("bt_{what}.csv"));
             match simulate(&ddir, false, csv, &o) {
                 Run::Ok(_) => {
@@ -955,8 +1044,9 @@ fn evaluate(name: &str) -> Outcome {
                         let err: Vec<f64> = g.iter().zip(e).map(|(a, b)| a - b).collect();
                         maxes[oi] = maxes[oi].max(err.iter().fold(0.0f64, |a, x| a.max(x.abs())));
                         if what == "noise" {
-                            let ms = err.iter().map(|x| x * x).sum::<f64>() / err.len() as f64;
-                            dr.measured_corpus.push(ms.sqrt());
+                            let (rms, se_db) = rms_with_error(&err);
+                            dr.measured_corpus.push(rms);
+                            dr.se_db.push(se_db);
                         }
                     }
                 }
@@ -978,10 +1068,12 @@ fn evaluate(name: &str) -> Outcome {
             out.failed.insert(
                 "budget",
                 format!(
-                    "bit-true RMS against the corpus {:.3e} > budget {:.3e} ({:.1}x; qforge measured {:.3e})",
+                    "bit-true RMS against the corpus {:.3e} > budget {:.3e} ({:.2}x, {} samples, standard error {:.2} dB; qforge measured {:.3e})",
                     worst,
                     r.budget,
                     worst / r.budget,
+                    dr.run,
+                    dr.se_db.iter().fold(0.0f64, |a, &x| a.max(x)),
                     dr.measured_qforge.iter().fold(0.0f64, |a, &x| a.max(x))
                 ),
             );
@@ -992,15 +1084,18 @@ fn evaluate(name: &str) -> Outcome {
             .zip(&dr.measured_corpus)
             .map(|(p, m)| 20.0 * (p / m).log10())
             .collect();
-        if db.len() != r.outputs.len() || db.iter().any(|x| !(x.abs() <= PRED_DB)) {
+        if db.len() != r.outputs.len() || db.iter().any(|x| x.is_nan() || x.abs() > PRED_DB) {
             out.failed.insert(
                 "predicted",
                 format!(
-                    "predicted {:.3e} vs measured against the corpus {:.3e}: {:+.2} dB",
+                    "predicted {:.3e} vs measured against the corpus {:.3e} ({} samples): {:+.2} dB (measurement standard error {:.2} dB{})",
                     dr.predicted.first().copied().unwrap_or(f64::NAN),
                     dr.measured_corpus[0],
+                    dr.run,
                     db.iter()
-                        .fold(0.0f64, |a, x| if x.abs() > a.abs() { *x } else { a })
+                        .fold(0.0f64, |a, x| if x.abs() > a.abs() { *x } else { a }),
+                    dr.se_db.iter().fold(0.0f64, |a, &x| a.max(x)),
+                    if unresolved(&db, &dr.se_db) { "; within 2 standard errors of 1 dB" } else { "" }
                 ),
             );
         }
@@ -1119,7 +1214,7 @@ fn detail(outcomes: &[Outcome], groups: &BTreeMap<String, Result<String, String>
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "| filter | norms (rel) | float err / peak | design | realization | DSP | budget | predicted | corpus RMS | qforge RMS | pred/meas | max err / bound_max |"
+        "| filter | norms (rel) | float err / scale | design | realization | DSP | budget | predicted | corpus RMS | qforge RMS | pred/meas ± s.e. (run) | max err / bound_max |"
     );
     let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|---|");
     for o in outcomes {
@@ -1142,8 +1237,18 @@ fn detail(outcomes: &[Outcome], groups: &BTreeMap<String, Result<String, String>
                 d.predicted.first().map_or("-".into(), |x| fmt_e(*x)),
                 d.measured_corpus.first().map_or("-".into(), |x| fmt_e(*x)),
                 d.measured_qforge.first().map_or("-".into(), |x| fmt_e(*x)),
-                match (d.predicted.first(), d.measured_corpus.first()) {
-                    (Some(p), Some(m)) => format!("{:+.2} dB", 20.0 * (p / m).log10()),
+                match (
+                    d.predicted.first(),
+                    d.measured_corpus.first(),
+                    d.se_db.first(),
+                ) {
+                    (Some(p), Some(m), Some(se)) => {
+                        format!(
+                            "{:+.2} ± {se:.2} dB ({}k)",
+                            20.0 * (p / m).log10(),
+                            d.run >> 10
+                        )
+                    }
                     _ => "-".into(),
                 },
                 match (d.max_corpus.first(), d.bound.first()) {
@@ -1200,15 +1305,15 @@ fn summary(outcomes: &[Outcome], groups: &BTreeMap<String, Result<String, String
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "| class | filters | unstable as written: refused | float + norms right | refused | designed | budget met vs corpus | predicted within 1 dB | within bound_max | worst float error | realizations picked |"
+        "| class | filters | unstable as written: refused | float + norms right | refused | designed | budget met vs corpus | predicted within 1 dB (misses within 2 s.e.) | within bound_max | worst float error | realizations picked |"
     );
     let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|");
-    let mut tot = [0usize; 9];
+    let mut tot = [0usize; 10];
     let mut worst_all = 0.0f64;
     let row = |s: &mut String,
                name: &str,
                v: &[&Outcome],
-               tot: &mut [usize; 9],
+               tot: &mut [usize; 10],
                worst_all: &mut f64| {
         let unstable = v.iter().filter(|o| !o.stable).count();
         let unstable_ok = v
@@ -1237,6 +1342,15 @@ fn summary(outcomes: &[Outcome], groups: &BTreeMap<String, Result<String, String
             .iter()
             .filter(|o| !o.failed.contains_key("predicted"))
             .count();
+        // misses whose measurement cannot resolve 1 dB (within 2 standard errors)
+        let unres = designed
+            .iter()
+            .filter(|o| {
+                o.failed
+                    .get("predicted")
+                    .is_some_and(|m| m.contains("within 2 standard errors"))
+            })
+            .count();
         let bound = designed
             .iter()
             .filter(|o| !o.failed.contains_key("bound"))
@@ -1263,13 +1377,14 @@ fn summary(outcomes: &[Outcome], groups: &BTreeMap<String, Result<String, String
             met,
             pred,
             bound,
+            unres,
         ];
         for (t, c) in tot.iter_mut().zip(counts) {
             *t += c;
         }
         let _ = writeln!(
             s,
-            "| {name} | {} | {unstable_ok}/{unstable} | {right}/{} | {refused} | {}/{} | {met} | {pred} | {bound} | {} | {} |",
+            "| {name} | {} | {unstable_ok}/{unstable} | {right}/{} | {refused} | {}/{} | {met} | {pred} ({unres}) | {bound} | {} | {} |",
             v.len(),
             stable.len(),
             designed.len(),
@@ -1284,7 +1399,7 @@ fn summary(outcomes: &[Outcome], groups: &BTreeMap<String, Result<String, String
     let stable_total = tot[0] - tot[1];
     let _ = writeln!(
         s,
-        "| **all** | {} | {}/{} | {}/{} | {} | {}/{} | {} | {} | {} | {} | |",
+        "| **all** | {} | {}/{} | {}/{} | {} | {}/{} | {} | {} ({}) | {} | {} | |",
         tot[0],
         tot[2],
         tot[1],
@@ -1295,6 +1410,7 @@ fn summary(outcomes: &[Outcome], groups: &BTreeMap<String, Result<String, String
         stable_total,
         tot[6],
         tot[7],
+        tot[9],
         tot[8],
         fmt_e(worst_all)
     );
@@ -1463,12 +1579,15 @@ fn committed_data_is_what_the_script_generates() {
     );
 }
 
-/// The test's own machinery: splitmix64 and the double-double simulation reproduce the
-/// committed mpmath responses of every filter in the sample (cheap; no qforge run).
+/// The test's own machinery: splitmix64 and the double-double simulation of the committed
+/// modal form reproduce the committed mpmath step and noise responses of every corpus filter
+/// (no qforge run).
 #[test]
 fn reference_simulation_reproduces_the_committed_responses() {
-    for name in CI_SAMPLE {
-        let r = load(name);
+    let mut worst = (0.0f64, String::new());
+    let mut bad = Vec::new();
+    for name in all_names() {
+        let r = load(&name);
         if !r.stable {
             continue;
         }
@@ -1476,6 +1595,16 @@ fn reference_simulation_reproduces_the_committed_responses() {
         let y_step = simulate_ref(&r, &step_codes(&r, n));
         let y_noise = simulate_ref(&r, &noise_codes(&r, r.noise_y[0].len()));
         let e = validate_ref(&r, &y_step, &y_noise);
-        assert!(e <= 1e-13, "{name}: {e:e}");
+        if e > worst.0 {
+            worst = (e, name.clone());
+        }
+        if e > REF_TOL {
+            bad.push(format!("{name}: {e:e}"));
+        }
     }
+    eprintln!(
+        "worst double-double vs mpmath: {:e} of the output scale ({})",
+        worst.0, worst.1
+    );
+    assert!(bad.is_empty(), "{}", bad.join("\n"));
 }
