@@ -84,30 +84,19 @@ const CI_SAMPLE: &[&str] = &[
 /// `budget`, `predicted`, `bound`, and `same_cost` (keyed by design id). Once the float
 /// reference and norms are fixed, remove the entries that pass: the test reports them.
 const KNOWN_FAILING: &[(&str, &str)] = &[
-    // Bessel low-pass as zpk, ZOH at 200 kHz (the first case), measured on main at
-    // a3019a0: pole error 1.7e-2, H2 7.1e-4, L1 1.3e-3; float reference off by 2.8e-3 of the
-    // peak; designed as "given", bit-true RMS against the corpus 5.3e-4 = 69x the budget
-    // 7.6e-6 (qforge measured 6.1e-6 against its own reference); error 30x bound_max.
-    ("i001_bessel_o4_lp_zoh_zpk", "norms"),
-    ("i001_bessel_o4_lp_zoh_zpk", "float"),
-    ("i001_bessel_o4_lp_zoh_zpk", "budget"),
-    ("i001_bessel_o4_lp_zoh_zpk", "predicted"),
-    ("i001_bessel_o4_lp_zoh_zpk", "bound"),
-    // 8th-order elliptic low-pass, edge 0.01 fs, as tf and as zpk: H2 99 % off (pole error
-    // 1.9e-4 / 3.2e-6), float reference 2.9e-4 / 3.9e-3 of the peak; design misses its budget
-    // (RMS 2.0e-2 vs 1.5e-5, direct form, 93 / 95 DSP), while the sos form designs with 37.
-    ("i002_ellip_o8_lp_d_tf", "norms"),
-    ("i002_ellip_o8_lp_d_tf", "float"),
-    ("i002_ellip_o8_lp_d_tf", "budget"),
-    ("i002_ellip_o8_lp_d_zpk", "norms"),
-    ("i002_ellip_o8_lp_d_zpk", "float"),
-    ("i002_ellip_o8_lp_d_zpk", "budget"),
+    // Before the numerics work (main at a3019a0) this list held 16 entries: the Bessel zpk
+    // ZOH case (norms, float reference 2.8e-3 of the peak off, 69x its budget against the
+    // corpus, 30x bound_max), the 8th-order elliptic tf and zpk (H2 99 % off, budget missed
+    // with the direct form), and the 10 Hz notch (L1 not converged, design refused). All
+    // of them pass now. What remains, measured on main at 08af7d8:
+    //
+    // The 8th-order elliptic low-pass as tf, zpk and sos: the three forms do not design at
+    // the same cost within 5 % (see the `same_cost` table of the report).
     ("i002", "same_cost"),
-    // 10 Hz notch at 1 MSPS as tf: L1 not converged (7e-3 low), float reference 1.3e-8 of the
-    // peak; design refused ("impulse responses do not decay within 4194304 samples").
-    ("i004_notch_o2_bs_d_tf", "norms"),
-    ("i004_notch_o2_bs_d_tf", "float"),
-    ("i004_notch_o2_bs_d_tf", "budget"),
+    // 10 Hz notch at 1 MSPS (poles 1e-6 from z = 1): predicted RMS 4.95e-6, measured
+    // against the corpus 6.10e-6 over 2^20 samples: -1.81 dB, with a measurement standard
+    // error of 0.60 dB (the run is one time constant long). The budget and bound_max hold.
+    ("i004_notch_o2_bs_d_tf", "predicted"),
 ];
 
 // ---------------------------------------------------------------------------------------------
