@@ -1,7 +1,9 @@
 //! # qforge-model: the meaning of every bit
 //!
 //! The datapath IR of a quantized filter ([`Design`]), the fixed-point formats it is built
-//! from ([`Format`]) and its exact, integer-only execution ([`Simulator`]). The semantics are
+//! from ([`Format`]) and its exact, integer-only execution: the [`Simulator`] (the reference,
+//! with overflow counters) and the [`Compiled`] program (the same integers, specialized for
+//! speed, one channel or a [`CompiledBank`] of many). The semantics are
 //! `docs/FIXED_POINT.md`; every backend qforge emits computes exactly what this crate computes.
 //!
 //! ```
@@ -10,12 +12,14 @@
 //! assert_eq!(q.raw, 3); // 2.5 rounds half up to 3
 //! ```
 
+pub mod compiled;
 pub mod format;
 pub mod ir;
 pub mod schedule;
 pub mod sim;
 pub mod typed;
 
+pub use compiled::{Compiled, CompiledBank};
 pub use format::{quantize, Format, Overflow, Quantized, Rounding};
 pub use ir::{Coefficient, Design, Operand, Port, Register, Sum, Target, Term, FORMAT_VERSION};
 pub use schedule::{run_folded, MacUnit, Op, Schedule, Write};
@@ -95,6 +99,19 @@ pub enum ModelError {
     /// The folded schedule does not fit the design (see `Schedule::validate` for why), or
     /// `latency` / `clocks_per_sample` do not match the architecture.
     BadSchedule,
+    /// The wrong number of output slots was given (the frame's samples times the outputs).
+    OutputCount {
+        /// Expected number of output codes.
+        expected: usize,
+    },
+    /// An unsigned 64-bit format: its codes do not fit the `i64` raw codes of the model.
+    UnsignedWord64,
+    /// More value slots (inputs, states, signals, next states, outputs) than the compiled
+    /// model holds ([`compiled::MAX_SLOTS`]).
+    TooManyValues {
+        /// Slots the design needs.
+        values: usize,
+    },
     /// The design's `format_version` is not one this crate reads.
     UnsupportedVersion {
         /// The version found.
@@ -147,6 +164,18 @@ impl fmt::Display for ModelError {
                 "the folded schedule does not fit the design, or latency / clocks_per_sample do not match the architecture"
             ),
             ModelError::InputCount { expected } => write!(f, "expected {expected} input codes"),
+            ModelError::OutputCount { expected } => {
+                write!(f, "expected room for {expected} output codes")
+            }
+            ModelError::UnsignedWord64 => write!(
+                f,
+                "a u64 format: its raw codes do not fit the model's i64 codes (use at most 63 unsigned bits)"
+            ),
+            ModelError::TooManyValues { values } => write!(
+                f,
+                "the design has {values} value slots; the compiled model holds at most {}",
+                compiled::MAX_SLOTS
+            ),
             ModelError::UnsupportedVersion { found } => write!(
                 f,
                 "design format_version {found} is not supported (this qforge reads {})",

@@ -1,11 +1,13 @@
 //! The model's quantization and execution against a big-integer reference written
 //! directly from FIXED_POINT.md, on random values, formats and designs (fixed seeds).
 
+mod common;
+
+use common::{arb_design, arb_overflow, arb_rounding, classic, runner};
 use num_bigint::BigInt;
 use num_traits::{One, Signed, Zero};
 use proptest::prelude::*;
-use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
-use qforge_model::ir::{Coefficient, Design, Operand, Port, Register, Sum, Target, Term};
+use qforge_model::ir::{Coefficient, Design, Operand, Port, Sum, Target, Term};
 use qforge_model::{quantize, Format, Overflow, Rounding, Simulator};
 
 /// FIXED_POINT.md "quantize", with unbounded integers and floor division.
@@ -75,25 +77,6 @@ fn arb_format() -> impl Strategy<Value = Format> {
     })
 }
 
-fn arb_rounding() -> impl Strategy<Value = Rounding> {
-    prop_oneof![Just(Rounding::Floor), Just(Rounding::Nearest)]
-}
-
-fn arb_overflow() -> impl Strategy<Value = Overflow> {
-    prop_oneof![Just(Overflow::Wrap), Just(Overflow::Saturate)]
-}
-
-fn runner(cases: u32) -> TestRunner {
-    TestRunner::new_with_rng(
-        Config {
-            cases,
-            failure_persistence: None,
-            ..Config::default()
-        },
-        TestRng::from_seed(RngAlgorithm::ChaCha, &[7u8; 32]),
-    )
-}
-
 #[test]
 fn quantize_matches_bigint_reference() {
     // Values up to 125 bits (an accumulator of at most 128 bits leaves room for the
@@ -149,139 +132,6 @@ fn from_real_matches_floor_half_up() {
         .unwrap();
 }
 
-/// A random design: inputs, states and signals, sums with random terms, accumulators at
-/// exactly the required width.
-fn arb_design() -> impl Strategy<Value = Design> {
-    let port_fmt = (any::<bool>(), 2u32..=24, -4i32..=30).prop_map(|(s, w, f)| Format {
-        signed: s,
-        word: w,
-        frac: f,
-    });
-    (
-        prop::collection::vec(port_fmt.clone(), 1..=3),
-        prop::collection::vec(port_fmt.clone(), 1..=2),
-        prop::collection::vec(port_fmt.clone(), 0..=4),
-        prop::collection::vec(port_fmt, 0..=2),
-        prop::collection::vec((any::<i64>(), 2u32..=40, -10i32..=50), 1..=12),
-        any::<u64>(),
-        arb_rounding(),
-        arb_overflow(),
-    )
-        .prop_map(
-            |(ins, outs, states, signals, coefs, seed, rounding, overflow)| {
-                let coefficients: Vec<Coefficient> = coefs
-                    .iter()
-                    .enumerate()
-                    .map(|(i, &(raw, w, f))| {
-                        let fmt = Format::s(w, f);
-                        let raw = fmt.wrap(raw as i128).0 as i64;
-                        Coefficient {
-                            name: format!("c{i}"),
-                            raw,
-                            format: fmt,
-                            value: fmt.to_real(raw),
-                        }
-                    })
-                    .collect();
-                let mut d = Design {
-                    format_version: qforge_model::FORMAT_VERSION,
-                    name: "t".into(),
-                    generator: "test".into(),
-                    sample_rate_hz: 1.0,
-                    realization: "random".into(),
-                    inputs: ins
-                        .iter()
-                        .enumerate()
-                        .map(|(i, &f)| Port {
-                            name: format!("i{i}"),
-                            format: f,
-                        })
-                        .collect(),
-                    outputs: outs
-                        .iter()
-                        .enumerate()
-                        .map(|(i, &f)| Port {
-                            name: format!("o{i}"),
-                            format: f,
-                        })
-                        .collect(),
-                    states: states
-                        .iter()
-                        .enumerate()
-                        .map(|(i, &f)| Register {
-                            name: format!("x{i}"),
-                            format: f,
-                            note: String::new(),
-                        })
-                        .collect(),
-                    signals: signals
-                        .iter()
-                        .enumerate()
-                        .map(|(i, &f)| Register {
-                            name: format!("w{i}"),
-                            format: f,
-                            note: String::new(),
-                        })
-                        .collect(),
-                    coefficients,
-                    sums: vec![],
-                    latency: 1,
-                    clocks_per_sample: 1,
-                    schedule: None,
-                };
-                let mut rng = seed;
-                let mut next = || {
-                    rng ^= rng << 13;
-                    rng ^= rng >> 7;
-                    rng ^= rng << 17;
-                    rng
-                };
-                let mut targets: Vec<Target> = (0..signals.len()).map(Target::Signal).collect();
-                targets.extend((0..outs.len()).map(Target::Output));
-                targets.extend((0..states.len()).map(Target::State));
-                let mut written_signals = 0;
-                for t in targets {
-                    let mut ops: Vec<Operand> = (0..ins.len()).map(Operand::Input).collect();
-                    ops.extend((0..states.len()).map(Operand::State));
-                    ops.extend((0..written_signals).map(Operand::Signal));
-                    let n_terms = (next() % 5) as usize;
-                    let terms: Vec<Term> = (0..n_terms)
-                        .map(|_| Term {
-                            coef: if next() % 4 == 0 {
-                                None
-                            } else {
-                                Some((next() % d.coefficients.len() as u64) as usize)
-                            },
-                            operand: ops[(next() % ops.len() as u64) as usize],
-                        })
-                        .collect();
-                    if let Target::Signal(_) = t {
-                        written_signals += 1;
-                    }
-                    let mut s = Sum {
-                        target: t,
-                        terms,
-                        acc_width: 0,
-                        acc_frac: 0,
-                        rounding,
-                        overflow,
-                        note: String::new(),
-                    };
-                    let finest = s
-                        .terms
-                        .iter()
-                        .map(|t| d.term_frac(t).unwrap())
-                        .max()
-                        .unwrap_or(0);
-                    s.acc_frac = finest + (next() % 3) as i32;
-                    s.acc_width = d.required_acc_width(&s).unwrap_or(200);
-                    d.sums.push(s);
-                }
-                d
-            },
-        )
-}
-
 /// Executes a design with big integers, straight from FIXED_POINT.md.
 fn reference_run(d: &Design, inputs: &[Vec<i64>]) -> Vec<Vec<BigInt>> {
     let mut states: Vec<BigInt> = vec![BigInt::zero(); d.states.len()];
@@ -321,7 +171,7 @@ fn reference_run(d: &Design, inputs: &[Vec<i64>]) -> Vec<Vec<BigInt>> {
 #[test]
 fn simulator_matches_bigint_reference_on_random_designs() {
     runner(600)
-        .run(&(arb_design(), any::<u64>()), |(d, seed)| {
+        .run(&(arb_design(classic()), any::<u64>()), |(d, seed)| {
             prop_assume!(d.validate().is_ok());
             let mut sim = Simulator::new(&d).unwrap();
             let mut rng = seed | 1;

@@ -1,0 +1,1045 @@
+//! The compiled bit-true model: a [`Design`] turned once into a specialized program that
+//! computes exactly what [`crate::Simulator`] computes, faster.
+//!
+//! # The program
+//! Compilation ([`Compiled::new`], or [`Design::compile`]) proves, per sum, what the hot loop
+//! may skip, and groups the sums so that nothing is decided per operation at run time:
+//!
+//! * **Terms.** Every sum becomes a flat list of `(coefficient, operand slot)` pairs. The
+//!   term's alignment shift is folded into the coefficient (`c << shift`), and so is a left
+//!   shift of the quantization (a target with more fraction bits than the accumulator):
+//!   both are exact, and the sum's interval bound proves the shifted coefficient and every
+//!   partial sum fit the lane (every term's range contains zero, so every partial sum lies
+//!   inside the bound of the whole sum). Zero coefficients are dropped; terms on one operand
+//!   are merged (their bound is the sum of theirs).
+//! * **Lane.** `i64` when the sum's exact interval (rounding constant and folded left shift
+//!   included) fits 64 bits, `i128` otherwise. The IR's stored `acc_width` may be wider; the
+//!   lane follows the proven bound.
+//! * **Quantization.** `(acc + half) >> shift` for both roundings (`half` is zero for
+//!   `floor`), then one of three overflow kernels: *in range* (the bound proves the rounded
+//!   value fits the target: nothing to do, whatever the design's overflow mode), *saturate*
+//!   (`clamp`) or *wrap* (`((r - min) & mask) + min`).
+//! * **Blocks.** Sums are levelled by their signal dependencies (a sum that reads a signal
+//!   comes after the sum that writes it; states and outputs are never read in the sample
+//!   that writes them), and each level's sums are grouped by class (lane, overflow kernel).
+//!   One block runs one monomorphized kernel over its sums: the only dispatch at run time is
+//!   one `match` per block and sample. An `i64` block whose sums read few distinct values
+//!   (at most [`MAX_DENSE`]) stores dense rows of a fixed width, whose dot products the
+//!   compiler unrolls like a loop written by hand for the design.
+//! * **Values.** Inputs, states, signals, next states and outputs live in one array of
+//!   256 (or 65536) slots indexed by `u8` (`u16`) slots: no bounds check in the hot loop.
+//!
+//! Quantizations the lanes cannot hold (a left shift that takes the value beyond 127 bits)
+//! run the general [`quantize`], in their own block kind.
+//!
+//! # Folded designs
+//! A design's `schedule` only says when and where each term is computed in hardware; the
+//! integers per sample are the IR's (FIXED_POINT.md, "Folded architecture"). The compiled
+//! program ignores the schedule: its outputs are those of the parallel evaluation, which a
+//! test compares with [`crate::run_folded`] (the register-by-register execution) with `==`.
+//!
+//! # Channels
+//! [`CompiledBank`] runs many independent channels of one design: every value slot holds
+//! [`LANES`] channels side by side (channel-minor), so each term is one coefficient times a
+//! vector of channels, the loop the compiler vectorizes.
+//!
+//! The compiled program computes outputs only; [`crate::Simulator`] also counts overflow
+//! events per sum.
+
+use crate::format::{quantize, Format, Overflow, Rounding};
+use crate::ir::{signed_width, Design, Operand, Target};
+use crate::ModelError;
+
+/// Widest dense row (distinct values one block reads) with a fixed-size kernel.
+pub const MAX_DENSE: usize = 16;
+
+/// Channels per lane group in a [`CompiledBank`].
+pub const LANES: usize = 8;
+
+/// Most value slots (inputs, states, signals, next states, outputs) a compiled design may
+/// have.
+pub const MAX_SLOTS: usize = 1 << 16;
+
+/// Overflow kernel of a block.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum Ovf {
+    /// The bound proves the rounded value fits: no operation.
+    InRange,
+    /// Clamp to `[lo, hi]`.
+    Saturate,
+    /// Keep the low bits: `((r - lo) & mask) + lo`.
+    Wrap,
+}
+
+/// Quantization constants of an `i64` sum: `r = (acc + half) >> shift`, then the overflow
+/// kernel with `lo` and `hi` (for [`Ovf::Wrap`], `hi` is the mask `2^word - 1`).
+#[derive(Debug, Clone, Copy)]
+struct Post64 {
+    half: i64,
+    shift: u32,
+    lo: i64,
+    hi: i64,
+}
+
+/// The `i128` counterpart of [`Post64`].
+#[derive(Debug, Clone, Copy)]
+struct Post128 {
+    half: i128,
+    shift: u32,
+    lo: i128,
+    hi: i128,
+}
+
+/// What [`quantize`] needs for a sum of the general kind.
+#[derive(Debug, Clone, Copy)]
+struct PostGeneral {
+    acc_frac: i32,
+    fmt: Format,
+    rounding: Rounding,
+    overflow: Overflow,
+}
+
+/// A run of sums sharing one kernel. `I` is the slot index type.
+#[derive(Debug, Clone)]
+enum Block<I> {
+    /// `i64` terms: `terms[prev end..end]` per sum.
+    Sparse64 {
+        ovf: Ovf,
+        terms: Vec<(i64, I)>,
+        sums: Vec<(u32, Post64, I)>,
+    },
+    /// `i64` dense rows of `width` coefficients over the value slots `0..width`.
+    Dense64 {
+        ovf: Ovf,
+        width: usize,
+        rows: Vec<i64>,
+        sums: Vec<(Post64, I)>,
+    },
+    /// `i128` terms.
+    Wide {
+        ovf: Ovf,
+        terms: Vec<(i128, I)>,
+        sums: Vec<(u32, Post128, I)>,
+    },
+    /// `i128` terms, quantized by [`quantize`].
+    General {
+        terms: Vec<(i128, I)>,
+        sums: Vec<(u32, PostGeneral, I)>,
+    },
+}
+
+impl<I: Copy> Block<I> {
+    fn map<J>(&self, f: impl Fn(I) -> J) -> Block<J> {
+        let t64 = |t: &[(i64, I)]| t.iter().map(|&(c, s)| (c, f(s))).collect();
+        let t128 = |t: &[(i128, I)]| t.iter().map(|&(c, s)| (c, f(s))).collect();
+        match self {
+            Block::Sparse64 { ovf, terms, sums } => Block::Sparse64 {
+                ovf: *ovf,
+                terms: t64(terms),
+                sums: sums.iter().map(|&(e, p, d)| (e, p, f(d))).collect(),
+            },
+            Block::Dense64 {
+                ovf,
+                width,
+                rows,
+                sums,
+            } => Block::Dense64 {
+                ovf: *ovf,
+                width: *width,
+                rows: rows.clone(),
+                sums: sums.iter().map(|&(p, d)| (p, f(d))).collect(),
+            },
+            Block::Wide { ovf, terms, sums } => Block::Wide {
+                ovf: *ovf,
+                terms: t128(terms),
+                sums: sums.iter().map(|&(e, p, d)| (e, p, f(d))).collect(),
+            },
+            Block::General { terms, sums } => Block::General {
+                terms: t128(terms),
+                sums: sums.iter().map(|&(e, p, d)| (e, p, f(d))).collect(),
+            },
+        }
+    }
+
+    fn describe(&self) -> String {
+        let ovf = |o: &Ovf| match o {
+            Ovf::InRange => "in-range",
+            Ovf::Saturate => "saturate",
+            Ovf::Wrap => "wrap",
+        };
+        match self {
+            Block::Sparse64 {
+                ovf: o,
+                terms,
+                sums,
+            } => format!("i64 {} {} sums / {} terms", ovf(o), sums.len(), terms.len()),
+            Block::Dense64 {
+                ovf: o,
+                width,
+                sums,
+                ..
+            } => format!("i64 {} dense {} x {width}", ovf(o), sums.len()),
+            Block::Wide {
+                ovf: o,
+                terms,
+                sums,
+            } => format!(
+                "i128 {} {} sums / {} terms",
+                ovf(o),
+                sums.len(),
+                terms.len()
+            ),
+            Block::General { terms, sums } => {
+                format!("general {} sums / {} terms", sums.len(), terms.len())
+            }
+        }
+    }
+}
+
+/// One sum, analysed: its terms (aligned coefficients, merged per slot), kernel and target.
+#[derive(Debug, Clone)]
+struct SumPlan {
+    level: usize,
+    kind: Kind,
+    terms: Vec<(i128, u32)>,
+    dest: u32,
+    post128: Post128,
+    general: PostGeneral,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+enum Kind {
+    I64(Ovf),
+    I128(Ovf),
+    General,
+}
+
+/// The slot layout and the compiled blocks (slots as `u32`).
+#[derive(Debug, Clone)]
+struct Program {
+    n_in: usize,
+    n_out: usize,
+    n_state: usize,
+    /// First next-state slot.
+    next_base: usize,
+    /// First output slot.
+    out_base: usize,
+    n_slots: usize,
+    /// Raw range of each input.
+    in_range: Vec<(i64, i64)>,
+    blocks: Vec<Block<u32>>,
+}
+
+/// Rejects formats whose codes do not fit the `i64` raw codes of the model's interface.
+fn check_format(f: Format) -> Result<(), ModelError> {
+    if !f.signed && f.word >= 64 {
+        Err(ModelError::UnsignedWord64)
+    } else {
+        Ok(())
+    }
+}
+
+impl Program {
+    fn new(design: &Design, dense: bool) -> Result<Program, ModelError> {
+        design.validate()?;
+        let n_in = design.inputs.len();
+        let n_state = design.states.len();
+        let n_sig = design.signals.len();
+        let n_out = design.outputs.len();
+        let next_base = n_in + n_state + n_sig;
+        let out_base = next_base + n_state;
+        let n_slots = out_base + n_out;
+        if n_slots > MAX_SLOTS {
+            return Err(ModelError::TooManyValues { values: n_slots });
+        }
+        let formats = design
+            .inputs
+            .iter()
+            .chain(&design.outputs)
+            .map(|p| p.format)
+            .chain(
+                design
+                    .states
+                    .iter()
+                    .chain(&design.signals)
+                    .map(|r| r.format),
+            )
+            .chain(design.coefficients.iter().map(|c| c.format));
+        for f in formats {
+            check_format(f)?;
+        }
+        let slot = |op: Operand| -> u32 {
+            (match op {
+                Operand::Input(i) => i,
+                Operand::State(i) => n_in + i,
+                Operand::Signal(i) => n_in + n_state + i,
+            }) as u32
+        };
+        let mut signal_level = vec![0usize; n_sig];
+        let mut plans = Vec::with_capacity(design.sums.len());
+        for (si, s) in design.sums.iter().enumerate() {
+            let bad = ModelError::BadIndex { sum: si };
+            let fmt = design.target_format(s.target).ok_or(bad)?;
+            let (mut lo, mut hi) = design.sum_interval(s).ok_or(bad)?;
+            let shift = s.acc_frac - fmt.frac;
+            // A left shift of the quantization is exact: fold it into the coefficients when
+            // the shifted bound still fits i128 (with room for nothing else: no rounding).
+            let left = if shift < 0 {
+                let l = shift.unsigned_abs();
+                let fits = l < 127
+                    && lo.checked_mul(1i128 << l).is_some()
+                    && hi.checked_mul(1i128 << l).is_some()
+                    && signed_width(lo << l, hi << l) <= 127;
+                if fits {
+                    lo <<= l;
+                    hi <<= l;
+                    Some(l)
+                } else {
+                    None
+                }
+            } else {
+                Some(0)
+            };
+            let mut level = 0;
+            let mut terms: Vec<(i128, u32)> = Vec::with_capacity(s.terms.len());
+            for t in &s.terms {
+                if let Operand::Signal(j) = t.operand {
+                    level = level.max(signal_level[j] + 1);
+                }
+                let c: i128 = t.coef.map_or(1, |c| design.coefficients[c].raw as i128);
+                if c == 0 {
+                    continue;
+                }
+                let tf = design.term_frac(t).ok_or(bad)?;
+                // validate(): 0 <= acc_frac - tf < 127 and |c << sh| * max|operand| fits
+                // the bound (every format holds a code of magnitude 1).
+                let sh = (s.acc_frac - tf) as u32 + left.unwrap_or(0);
+                let cs = c << sh;
+                let sl = slot(t.operand);
+                match terms.iter_mut().find(|(_, x)| *x == sl) {
+                    Some(e) => e.0 += cs,
+                    None => terms.push((cs, sl)),
+                }
+            }
+            terms.retain(|&(c, _)| c != 0);
+            terms.sort_by_key(|&(_, s)| s);
+            let width = signed_width(lo, hi);
+            let (eff_shift, half) = match left {
+                Some(_) if shift > 0 => {
+                    let sh = shift as u32;
+                    let half = if s.rounding == Rounding::Nearest {
+                        1i128 << (sh - 1) // sh <= 126: sum_interval holds it
+                    } else {
+                        0
+                    };
+                    (sh, half)
+                }
+                _ => (0, 0),
+            };
+            // The rounded range: floor is monotonic and `hi` already holds the half.
+            let (rlo, rhi) = if eff_shift >= 127 {
+                (lo >> 127, hi >> 127)
+            } else {
+                (lo >> eff_shift, hi >> eff_shift)
+            };
+            let in_range = rlo >= fmt.min_raw() && rhi <= fmt.max_raw();
+            let ovf = match (in_range, s.overflow) {
+                (true, _) => Ovf::InRange,
+                (false, Overflow::Saturate) => Ovf::Saturate,
+                (false, Overflow::Wrap) => Ovf::Wrap,
+            };
+            let kind = match left {
+                None => Kind::General,
+                Some(_) if width <= 64 => Kind::I64(ovf),
+                Some(_) => Kind::I128(ovf),
+            };
+            let (plo, phi) = match ovf {
+                Ovf::Wrap => (fmt.min_raw(), (1i128 << fmt.word) - 1),
+                _ => (fmt.min_raw(), fmt.max_raw()),
+            };
+            let lane_bits = if kind == Kind::General || width > 64 {
+                127
+            } else {
+                63
+            };
+            let dest = match s.target {
+                Target::Signal(j) => {
+                    signal_level[j] = level;
+                    (n_in + n_state + j) as u32
+                }
+                Target::State(j) => (next_base + j) as u32,
+                Target::Output(j) => (out_base + j) as u32,
+            };
+            if kind == Kind::General {
+                // The general quantizer works on the term alignment alone.
+                debug_assert!(left.is_none());
+            }
+            plans.push(SumPlan {
+                level,
+                kind,
+                terms,
+                dest,
+                post128: Post128 {
+                    half,
+                    shift: eff_shift.min(lane_bits),
+                    lo: plo,
+                    hi: phi,
+                },
+                general: PostGeneral {
+                    acc_frac: s.acc_frac,
+                    fmt,
+                    rounding: s.rounding,
+                    overflow: s.overflow,
+                },
+            });
+        }
+        let mut order: Vec<usize> = (0..plans.len()).collect();
+        order.sort_by_key(|&i| (plans[i].level, plans[i].kind, i));
+        let mut blocks = Vec::new();
+        let mut k = 0;
+        while k < order.len() {
+            let (level, kind) = (plans[order[k]].level, plans[order[k]].kind);
+            let mut e = k;
+            while e < order.len() && (plans[order[e]].level, plans[order[e]].kind) == (level, kind)
+            {
+                e += 1;
+            }
+            let group: Vec<&SumPlan> = order[k..e].iter().map(|&i| &plans[i]).collect();
+            blocks.push(make_block(kind, &group, dense));
+            k = e;
+        }
+        Ok(Program {
+            n_in,
+            n_out,
+            n_state,
+            next_base,
+            out_base,
+            n_slots,
+            in_range: design
+                .inputs
+                .iter()
+                .map(|p| (p.format.min_raw() as i64, p.format.max_raw() as i64))
+                .collect(),
+            blocks,
+        })
+    }
+
+    /// Checks the frame lengths and every input code; returns the number of samples.
+    fn check(&self, inputs: &[i64], outputs: &[i64], channels: usize) -> Result<usize, ModelError> {
+        let row = self.n_in * channels;
+        if row == 0 || !inputs.len().is_multiple_of(row) {
+            return Err(ModelError::InputCount {
+                expected: self.n_in,
+            });
+        }
+        let n = inputs.len() / row;
+        if outputs.len() != n * self.n_out * channels {
+            return Err(ModelError::OutputCount {
+                expected: n * self.n_out * channels,
+            });
+        }
+        for frame in inputs.chunks_exact(row) {
+            for (i, port) in frame.chunks_exact(channels).enumerate() {
+                let (lo, hi) = self.in_range[i];
+                if port.iter().any(|&x| x < lo || x > hi) {
+                    return Err(ModelError::InputOutOfRange { input: i });
+                }
+            }
+        }
+        Ok(n)
+    }
+}
+
+fn post64(p: &Post128) -> Post64 {
+    // Only called for i64 sums: every constant fits (the bound holds the half; the range
+    // and the mask of a format of at most 63 unsigned or 64 signed bits fit i64).
+    Post64 {
+        half: p.half as i64,
+        shift: p.shift,
+        lo: p.lo as i64,
+        hi: p.hi as i64,
+    }
+}
+
+fn make_block(kind: Kind, group: &[&SumPlan], dense: bool) -> Block<u32> {
+    let ends = |group: &[&SumPlan]| -> Vec<u32> {
+        let mut e = 0u32;
+        group
+            .iter()
+            .map(|p| {
+                e += p.terms.len() as u32;
+                e
+            })
+            .collect()
+    };
+    match kind {
+        Kind::I64(ovf) => {
+            let width = group
+                .iter()
+                .flat_map(|p| p.terms.iter().map(|&(_, s)| s as usize + 1))
+                .max()
+                .unwrap_or(1);
+            let nnz: usize = group.iter().map(|p| p.terms.len()).sum();
+            // Dense rows cost `width` multiplies each but no index loads: worth it while
+            // the rows are not mostly zeros.
+            if dense && width <= MAX_DENSE && group.len() * width <= 2 * nnz + group.len() {
+                let mut rows = vec![0i64; group.len() * width];
+                for (r, p) in group.iter().enumerate() {
+                    for &(c, s) in &p.terms {
+                        rows[r * width + s as usize] = c as i64;
+                    }
+                }
+                Block::Dense64 {
+                    ovf,
+                    width,
+                    rows,
+                    sums: group.iter().map(|p| (post64(&p.post128), p.dest)).collect(),
+                }
+            } else {
+                Block::Sparse64 {
+                    ovf,
+                    terms: group
+                        .iter()
+                        .flat_map(|p| p.terms.iter().map(|&(c, s)| (c as i64, s)))
+                        .collect(),
+                    sums: ends(group)
+                        .into_iter()
+                        .zip(group)
+                        .map(|(e, p)| (e, post64(&p.post128), p.dest))
+                        .collect(),
+                }
+            }
+        }
+        Kind::I128(ovf) => Block::Wide {
+            ovf,
+            terms: group.iter().flat_map(|p| p.terms.clone()).collect(),
+            sums: ends(group)
+                .into_iter()
+                .zip(group)
+                .map(|(e, p)| (e, p.post128, p.dest))
+                .collect(),
+        },
+        Kind::General => Block::General {
+            terms: group.iter().flat_map(|p| p.terms.clone()).collect(),
+            sums: ends(group)
+                .into_iter()
+                .zip(group)
+                .map(|(e, p)| (e, p.general, p.dest))
+                .collect(),
+        },
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Overflow kernels
+
+trait Ovf64 {
+    fn apply(r: i64, p: &Post64) -> i64;
+}
+trait Ovf128 {
+    fn apply(r: i128, p: &Post128) -> i128;
+}
+
+struct InRange;
+struct Saturate;
+struct Wrap;
+
+impl Ovf64 for InRange {
+    #[inline(always)]
+    fn apply(r: i64, _: &Post64) -> i64 {
+        r
+    }
+}
+impl Ovf64 for Saturate {
+    #[inline(always)]
+    fn apply(r: i64, p: &Post64) -> i64 {
+        r.max(p.lo).min(p.hi)
+    }
+}
+impl Ovf64 for Wrap {
+    #[inline(always)]
+    fn apply(r: i64, p: &Post64) -> i64 {
+        (r.wrapping_sub(p.lo) & p.hi).wrapping_add(p.lo)
+    }
+}
+impl Ovf128 for InRange {
+    #[inline(always)]
+    fn apply(r: i128, _: &Post128) -> i128 {
+        r
+    }
+}
+impl Ovf128 for Saturate {
+    #[inline(always)]
+    fn apply(r: i128, p: &Post128) -> i128 {
+        r.max(p.lo).min(p.hi)
+    }
+}
+impl Ovf128 for Wrap {
+    #[inline(always)]
+    fn apply(r: i128, p: &Post128) -> i128 {
+        (r.wrapping_sub(p.lo) & p.hi).wrapping_add(p.lo)
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Single channel: value stores with bounds-check-free slots
+
+/// The value array of one channel, indexed by a slot type whose every value is in range.
+trait Store: Clone + std::fmt::Debug {
+    type Idx: Copy + std::fmt::Debug;
+    fn zeroed() -> Self;
+    fn idx(slot: u32) -> Self::Idx;
+    fn get(&self, i: Self::Idx) -> i64;
+    fn set(&mut self, i: Self::Idx, v: i64);
+    fn all(&self) -> &[i64];
+    fn all_mut(&mut self) -> &mut [i64];
+}
+
+#[derive(Debug, Clone)]
+struct Small(Box<[i64; 256]>);
+
+impl Store for Small {
+    type Idx = u8;
+    fn zeroed() -> Self {
+        Small(Box::new([0; 256]))
+    }
+    fn idx(slot: u32) -> u8 {
+        slot as u8
+    }
+    #[inline(always)]
+    fn get(&self, i: u8) -> i64 {
+        self.0[i as usize]
+    }
+    #[inline(always)]
+    fn set(&mut self, i: u8, v: i64) {
+        self.0[i as usize] = v;
+    }
+    #[inline(always)]
+    fn all(&self) -> &[i64] {
+        &self.0[..]
+    }
+    #[inline(always)]
+    fn all_mut(&mut self) -> &mut [i64] {
+        &mut self.0[..]
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Large(Box<[i64; MAX_SLOTS]>);
+
+impl Store for Large {
+    type Idx = u16;
+    fn zeroed() -> Self {
+        Large(
+            vec![0i64; MAX_SLOTS]
+                .into_boxed_slice()
+                .try_into()
+                .expect("MAX_SLOTS values"),
+        )
+    }
+    fn idx(slot: u32) -> u16 {
+        slot as u16
+    }
+    #[inline(always)]
+    fn get(&self, i: u16) -> i64 {
+        self.0[i as usize]
+    }
+    #[inline(always)]
+    fn set(&mut self, i: u16, v: i64) {
+        self.0[i as usize] = v;
+    }
+    #[inline(always)]
+    fn all(&self) -> &[i64] {
+        &self.0[..]
+    }
+    #[inline(always)]
+    fn all_mut(&mut self) -> &mut [i64] {
+        &mut self.0[..]
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Kernel<S: Store> {
+    blocks: Vec<Block<S::Idx>>,
+    vals: S,
+}
+
+#[inline(always)]
+fn sparse64<O: Ovf64, S: Store>(
+    terms: &[(i64, S::Idx)],
+    sums: &[(u32, Post64, S::Idx)],
+    v: &mut S,
+) {
+    let mut start = 0usize;
+    for &(end, p, dest) in sums {
+        let mut acc = 0i64;
+        for &(c, src) in &terms[start..end as usize] {
+            acc += c * v.get(src);
+        }
+        start = end as usize;
+        v.set(dest, O::apply((acc + p.half) >> p.shift, &p));
+    }
+}
+
+#[inline(always)]
+fn dense64<O: Ovf64, S: Store, const W: usize>(rows: &[i64], sums: &[(Post64, S::Idx)], v: &mut S) {
+    // A level's sums read only values written before it: a snapshot is exact.
+    let x: [i64; W] = v.all()[..W].try_into().expect("W <= slots");
+    for (row, &(p, dest)) in rows.chunks_exact(W).zip(sums) {
+        let row: &[i64; W] = row.try_into().expect("chunks of W");
+        let mut acc = 0i64;
+        for k in 0..W {
+            acc += row[k] * x[k];
+        }
+        v.set(dest, O::apply((acc + p.half) >> p.shift, &p));
+    }
+}
+
+fn dense64_dyn<O: Ovf64, S: Store>(
+    width: usize,
+    rows: &[i64],
+    sums: &[(Post64, S::Idx)],
+    v: &mut S,
+) {
+    for (row, &(p, dest)) in rows.chunks_exact(width).zip(sums) {
+        let acc: i64 = row.iter().zip(&v.all()[..width]).map(|(c, x)| c * x).sum();
+        v.set(dest, O::apply((acc + p.half) >> p.shift, &p));
+    }
+}
+
+#[inline(always)]
+fn wide<O: Ovf128, S: Store>(terms: &[(i128, S::Idx)], sums: &[(u32, Post128, S::Idx)], v: &mut S) {
+    let mut start = 0usize;
+    for &(end, p, dest) in sums {
+        let mut acc = 0i128;
+        for &(c, src) in &terms[start..end as usize] {
+            acc += c * v.get(src) as i128;
+        }
+        start = end as usize;
+        v.set(dest, O::apply((acc + p.half) >> p.shift, &p) as i64);
+    }
+}
+
+fn general<S: Store>(terms: &[(i128, S::Idx)], sums: &[(u32, PostGeneral, S::Idx)], v: &mut S) {
+    let mut start = 0usize;
+    for &(end, p, dest) in sums {
+        let mut acc = 0i128;
+        for &(c, src) in &terms[start..end as usize] {
+            acc += c * v.get(src) as i128;
+        }
+        start = end as usize;
+        let q = quantize(acc, p.acc_frac, p.fmt, p.rounding, p.overflow);
+        v.set(dest, q.raw as i64);
+    }
+}
+
+fn dense_dispatch<O: Ovf64, S: Store>(
+    width: usize,
+    rows: &[i64],
+    sums: &[(Post64, S::Idx)],
+    v: &mut S,
+) {
+    macro_rules! fixed {
+        ($($w:literal)*) => {
+            match width {
+                $($w => dense64::<O, S, $w>(rows, sums, v),)*
+                _ => dense64_dyn::<O, S>(width, rows, sums, v),
+            }
+        };
+    }
+    fixed!(1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16);
+}
+
+impl<S: Store> Kernel<S> {
+    fn new(p: &Program) -> Kernel<S> {
+        Kernel {
+            blocks: p.blocks.iter().map(|b| b.map(S::idx)).collect(),
+            vals: S::zeroed(),
+        }
+    }
+
+    #[inline(always)]
+    fn run_blocks(&mut self) {
+        let v = &mut self.vals;
+        for b in &self.blocks {
+            match b {
+                Block::Sparse64 { ovf, terms, sums } => match ovf {
+                    Ovf::InRange => sparse64::<InRange, S>(terms, sums, v),
+                    Ovf::Saturate => sparse64::<Saturate, S>(terms, sums, v),
+                    Ovf::Wrap => sparse64::<Wrap, S>(terms, sums, v),
+                },
+                Block::Dense64 {
+                    ovf,
+                    width,
+                    rows,
+                    sums,
+                } => match ovf {
+                    Ovf::InRange => dense_dispatch::<InRange, S>(*width, rows, sums, v),
+                    Ovf::Saturate => dense_dispatch::<Saturate, S>(*width, rows, sums, v),
+                    Ovf::Wrap => dense_dispatch::<Wrap, S>(*width, rows, sums, v),
+                },
+                Block::Wide { ovf, terms, sums } => match ovf {
+                    Ovf::InRange => wide::<InRange, S>(terms, sums, v),
+                    Ovf::Saturate => wide::<Saturate, S>(terms, sums, v),
+                    Ovf::Wrap => wide::<Wrap, S>(terms, sums, v),
+                },
+                Block::General { terms, sums } => general::<S>(terms, sums, v),
+            }
+        }
+    }
+
+    fn run(&mut self, p: &Program, inputs: &[i64], outputs: &mut [i64], n: usize) {
+        let (n_in, n_out, n_state) = (p.n_in, p.n_out, p.n_state);
+        let (nb, ob) = (p.next_base, p.out_base);
+        for k in 0..n {
+            self.vals.all_mut()[..n_in].copy_from_slice(&inputs[k * n_in..(k + 1) * n_in]);
+            self.run_blocks();
+            let v = self.vals.all_mut();
+            v.copy_within(nb..nb + n_state, n_in);
+            outputs[k * n_out..(k + 1) * n_out].copy_from_slice(&v[ob..ob + n_out]);
+        }
+    }
+
+    fn reset(&mut self) {
+        self.vals.all_mut().iter_mut().for_each(|x| *x = 0);
+    }
+}
+
+#[derive(Debug, Clone)]
+enum Exec {
+    Small(Kernel<Small>),
+    Large(Kernel<Large>),
+}
+
+/// A design compiled into a specialized program for one channel (see the module
+/// documentation). Bit for bit the [`crate::Simulator`]'s outputs.
+#[derive(Debug, Clone)]
+pub struct Compiled {
+    program: Program,
+    exec: Exec,
+}
+
+impl Compiled {
+    /// Validates and compiles a design.
+    pub fn new(design: &Design) -> Result<Compiled, ModelError> {
+        let program = Program::new(design, true)?;
+        let exec = if program.n_slots <= 256 {
+            Exec::Small(Kernel::new(&program))
+        } else {
+            Exec::Large(Kernel::new(&program))
+        };
+        Ok(Compiled { program, exec })
+    }
+
+    /// Number of inputs.
+    pub fn n_inputs(&self) -> usize {
+        self.program.n_in
+    }
+
+    /// Number of outputs.
+    pub fn n_outputs(&self) -> usize {
+        self.program.n_out
+    }
+
+    /// Back to the zero state.
+    pub fn reset(&mut self) {
+        match &mut self.exec {
+            Exec::Small(k) => k.reset(),
+            Exec::Large(k) => k.reset(),
+        }
+    }
+
+    /// Current state codes.
+    pub fn state(&self) -> &[i64] {
+        let v = match &self.exec {
+            Exec::Small(k) => k.vals.all(),
+            Exec::Large(k) => k.vals.all(),
+        };
+        &v[self.program.n_in..self.program.n_in + self.program.n_state]
+    }
+
+    /// One line per block: lane, overflow kernel, sums and terms (for reports and benches).
+    pub fn describe(&self) -> Vec<String> {
+        self.program.blocks.iter().map(Block::describe).collect()
+    }
+
+    /// Runs a frame of samples: `inputs` interleaved by sample (`samples x n_inputs`, raw
+    /// codes), `outputs` the same for the outputs (`samples x n_outputs`). Every input code
+    /// is range-checked before the first sample runs; on an error nothing has changed.
+    pub fn process(&mut self, inputs: &[i64], outputs: &mut [i64]) -> Result<(), ModelError> {
+        let n = self.program.check(inputs, outputs, 1)?;
+        match &mut self.exec {
+            Exec::Small(k) => k.run(&self.program, inputs, outputs, n),
+            Exec::Large(k) => k.run(&self.program, inputs, outputs, n),
+        }
+        Ok(())
+    }
+
+    /// [`Compiled::process`] into a new vector.
+    pub fn run(&mut self, inputs: &[i64]) -> Result<Vec<i64>, ModelError> {
+        let n = inputs.len().checked_div(self.program.n_in).unwrap_or(0);
+        let mut out = vec![0i64; n * self.program.n_out];
+        self.process(inputs, &mut out)?;
+        Ok(out)
+    }
+}
+
+impl Design {
+    /// Compiles the design for fast bit-true execution ([`Compiled`]).
+    pub fn compile(&self) -> Result<Compiled, ModelError> {
+        Compiled::new(self)
+    }
+}
+
+// ---------------------------------------------------------------------------------------
+// Many channels
+
+type Lanes = [i64; LANES];
+
+fn bank_sparse64<O: Ovf64>(terms: &[(i64, u32)], sums: &[(u32, Post64, u32)], v: &mut [Lanes]) {
+    let mut start = 0usize;
+    for &(end, p, dest) in sums {
+        let mut acc = [0i64; LANES];
+        for &(c, src) in &terms[start..end as usize] {
+            let x = &v[src as usize];
+            for l in 0..LANES {
+                acc[l] += c * x[l];
+            }
+        }
+        start = end as usize;
+        let mut r = [0i64; LANES];
+        for l in 0..LANES {
+            r[l] = O::apply((acc[l] + p.half) >> p.shift, &p);
+        }
+        v[dest as usize] = r;
+    }
+}
+
+fn bank_wide<O: Ovf128>(terms: &[(i128, u32)], sums: &[(u32, Post128, u32)], v: &mut [Lanes]) {
+    let mut start = 0usize;
+    for &(end, p, dest) in sums {
+        let mut acc = [0i128; LANES];
+        for &(c, src) in &terms[start..end as usize] {
+            let x = &v[src as usize];
+            for l in 0..LANES {
+                acc[l] += c * x[l] as i128;
+            }
+        }
+        start = end as usize;
+        let mut r = [0i64; LANES];
+        for l in 0..LANES {
+            r[l] = O::apply((acc[l] + p.half) >> p.shift, &p) as i64;
+        }
+        v[dest as usize] = r;
+    }
+}
+
+fn bank_general(terms: &[(i128, u32)], sums: &[(u32, PostGeneral, u32)], v: &mut [Lanes]) {
+    let mut start = 0usize;
+    for &(end, p, dest) in sums {
+        let mut acc = [0i128; LANES];
+        for &(c, src) in &terms[start..end as usize] {
+            let x = &v[src as usize];
+            for l in 0..LANES {
+                acc[l] += c * x[l] as i128;
+            }
+        }
+        start = end as usize;
+        let mut r = [0i64; LANES];
+        for l in 0..LANES {
+            r[l] = quantize(acc[l], p.acc_frac, p.fmt, p.rounding, p.overflow).raw as i64;
+        }
+        v[dest as usize] = r;
+    }
+}
+
+/// Many independent channels of one compiled design: every channel has its own state and
+/// computes exactly what a [`Compiled`] (and the [`crate::Simulator`]) of the design
+/// computes on that channel's samples. Channels are grouped by [`LANES`] in channel-minor
+/// value arrays, so the inner loop over channels vectorizes.
+#[derive(Debug, Clone)]
+pub struct CompiledBank {
+    program: Program,
+    channels: usize,
+    /// Per lane group, `n_slots` lane vectors.
+    vals: Vec<Lanes>,
+}
+
+impl CompiledBank {
+    /// Validates and compiles a design for `channels` channels (at least one).
+    pub fn new(design: &Design, channels: usize) -> Result<CompiledBank, ModelError> {
+        if channels == 0 {
+            return Err(ModelError::InputCount { expected: 1 });
+        }
+        let program = Program::new(design, false)?;
+        let groups = channels.div_ceil(LANES);
+        Ok(CompiledBank {
+            vals: vec![[0; LANES]; groups * program.n_slots],
+            program,
+            channels,
+        })
+    }
+
+    /// Number of channels.
+    pub fn channels(&self) -> usize {
+        self.channels
+    }
+
+    /// Number of inputs per channel.
+    pub fn n_inputs(&self) -> usize {
+        self.program.n_in
+    }
+
+    /// Number of outputs per channel.
+    pub fn n_outputs(&self) -> usize {
+        self.program.n_out
+    }
+
+    /// Every channel back to the zero state.
+    pub fn reset(&mut self) {
+        self.vals.iter_mut().for_each(|x| *x = [0; LANES]);
+    }
+
+    /// Runs a frame: `inputs[(k * n_inputs + i) * channels + ch]` is input `i` of channel
+    /// `ch` at sample `k` (sample-major, then port, channels innermost); `outputs` has the
+    /// same layout with `n_outputs`. Every input code is checked first; on an error
+    /// nothing has changed.
+    pub fn process(&mut self, inputs: &[i64], outputs: &mut [i64]) -> Result<(), ModelError> {
+        let p = &self.program;
+        let c = self.channels;
+        let n = p.check(inputs, outputs, c)?;
+        let (n_in, n_out, n_state) = (p.n_in, p.n_out, p.n_state);
+        for (g, v) in self.vals.chunks_exact_mut(p.n_slots).enumerate() {
+            let ch0 = g * LANES;
+            let m = LANES.min(c - ch0);
+            for k in 0..n {
+                for (i, x) in v[..n_in].iter_mut().enumerate() {
+                    let at = (k * n_in + i) * c + ch0;
+                    x[..m].copy_from_slice(&inputs[at..at + m]);
+                }
+                for b in &p.blocks {
+                    match b {
+                        Block::Sparse64 { ovf, terms, sums } => match ovf {
+                            Ovf::InRange => bank_sparse64::<InRange>(terms, sums, v),
+                            Ovf::Saturate => bank_sparse64::<Saturate>(terms, sums, v),
+                            Ovf::Wrap => bank_sparse64::<Wrap>(terms, sums, v),
+                        },
+                        Block::Wide { ovf, terms, sums } => match ovf {
+                            Ovf::InRange => bank_wide::<InRange>(terms, sums, v),
+                            Ovf::Saturate => bank_wide::<Saturate>(terms, sums, v),
+                            Ovf::Wrap => bank_wide::<Wrap>(terms, sums, v),
+                        },
+                        Block::General { terms, sums } => bank_general(terms, sums, v),
+                        Block::Dense64 { .. } => unreachable!("a bank compiles without dense rows"),
+                    }
+                }
+                v.copy_within(p.next_base..p.next_base + n_state, n_in);
+                for j in 0..n_out {
+                    let at = (k * n_out + j) * c + ch0;
+                    outputs[at..at + m].copy_from_slice(&v[p.out_base + j][..m]);
+                }
+            }
+        }
+        Ok(())
+    }
+}
