@@ -1,8 +1,9 @@
-//! The bit-true simulator against a hand-written i64 loop specialized to the same 6-state,
-//! 2-input design, in one run: prints samples/s of both and their ratio, for 2^14..2^20
-//! samples (linear scaling). Run: `cargo bench -p qforge-model`.
+//! The bit-true simulator and the compiled program against a hand-written i64 loop
+//! specialized to the same 6-state, 2-input design, in one run: prints samples/s of each
+//! and their ratios to the hand-written loop, for 2^14..2^20 samples (linear scaling).
+//! Run: `cargo bench -p qforge-model`.
 //!
-//! The target (issue: fixed-point core) is a ratio of at least 0.5.
+//! Targets: simulator >= 0.5x (issue: fixed-point core), compiled >= 0.9x (issue 14).
 
 // The baseline is written the way one writes such a loop by hand: indexed, fixed sizes.
 #![allow(clippy::needless_range_loop, clippy::type_complexity)]
@@ -213,10 +214,12 @@ fn best_of<F: FnMut()>(reps: usize, mut f: F) -> f64 {
 fn main() {
     let d = design();
     let (a, b, c, dd) = coefficients();
-    println!("bit-true model vs hand-written i64 loop, 6 states, 2 inputs (best of 5)");
+    println!("bit-true simulator and compiled program vs hand-written i64 loop, 6 states, 2 inputs (best of 5)");
+    let compiled = d.compile().unwrap();
+    println!("compiled program: {}", compiled.describe().join("; "));
     println!(
-        "{:>9} {:>16} {:>16} {:>7}",
-        "samples", "model samples/s", "hand samples/s", "ratio"
+        "{:>9} {:>14} {:>14} {:>14} {:>10} {:>10}",
+        "samples", "sim samples/s", "comp samples/s", "hand samples/s", "sim/hand", "comp/hand"
     );
     for log2 in [14u32, 16, 18, 20] {
         let n = 1usize << log2;
@@ -230,6 +233,7 @@ fn main() {
             x: [0; N],
         };
         // Both compute the same thing, bit for bit.
+        let mut comp = compiled.clone();
         let y_model = sim.run(&u).unwrap();
         let mut y_hand = vec![0i64; n];
         hand.run(&u, &mut y_hand);
@@ -237,20 +241,32 @@ fn main() {
             y_model, y_hand,
             "the hand-written loop and the model disagree"
         );
+        let mut y_comp = vec![0i64; n];
+        comp.process(&u, &mut y_comp).unwrap();
+        assert_eq!(
+            y_comp, y_model,
+            "the compiled program and the model disagree"
+        );
         let t_model = best_of(5, || {
             sim.reset();
             black_box(sim.run(black_box(&u)).unwrap());
+        });
+        let t_comp = best_of(5, || {
+            comp.reset();
+            comp.process(black_box(&u), black_box(&mut y_comp)).unwrap();
         });
         let t_hand = best_of(5, || {
             hand.x = [0; N];
             hand.run(black_box(&u), black_box(&mut y_hand));
         });
         println!(
-            "{:>9} {:>16.3e} {:>16.3e} {:>7.3}",
+            "{:>9} {:>14.3e} {:>14.3e} {:>14.3e} {:>10.3} {:>10.3}",
             n,
             n as f64 / t_model,
+            n as f64 / t_comp,
             n as f64 / t_hand,
-            t_hand / t_model
+            t_hand / t_model,
+            t_hand / t_comp
         );
     }
 }

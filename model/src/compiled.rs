@@ -26,6 +26,11 @@
 //!   one `match` per block and sample. An `i64` block whose sums read few distinct values
 //!   (at most [`MAX_DENSE`]) stores dense rows of a fixed width, whose dot products the
 //!   compiler unrolls like a loop written by hand for the design.
+//! * **Fused.** When every sum reads only inputs and states (no signals) in the `i64` lane,
+//!   over at most [`MAX_DENSE`] values (the usual state-space design), the whole sample is
+//!   one matrix of dense rows over a fixed-size local array kept across the frame; the
+//!   quantization constants are hoisted when all rows share them, with the overflow
+//!   kernel chosen once per frame.
 //! * **Values.** Inputs, states, signals, next states and outputs live in one array of
 //!   256 (or 65536) slots indexed by `u8` (`u16`) slots: no bounds check in the hot loop.
 //!
@@ -438,11 +443,23 @@ impl Program {
                 expected: n * self.n_out * channels,
             });
         }
+        // One pass over the frame with a running flag (no early exit: the loop stays
+        // branch-free); the slow search for the offending port only on an error.
+        let mut bad = false;
         for frame in inputs.chunks_exact(row) {
-            for (i, port) in frame.chunks_exact(channels).enumerate() {
-                let (lo, hi) = self.in_range[i];
-                if port.iter().any(|&x| x < lo || x > hi) {
-                    return Err(ModelError::InputOutOfRange { input: i });
+            for (port, &(lo, hi)) in frame.chunks_exact(channels).zip(&self.in_range) {
+                for &x in port {
+                    bad |= x < lo || x > hi;
+                }
+            }
+        }
+        if bad {
+            for frame in inputs.chunks_exact(row) {
+                for (i, port) in frame.chunks_exact(channels).enumerate() {
+                    let (lo, hi) = self.in_range[i];
+                    if port.iter().any(|&x| x < lo || x > hi) {
+                        return Err(ModelError::InputOutOfRange { input: i });
+                    }
                 }
             }
         }
@@ -805,8 +822,214 @@ impl<S: Store> Kernel<S> {
     }
 }
 
+// ---------------------------------------------------------------------------------------
+// Single channel, state-space shape: one fused kernel
+
+/// Most rows (states plus outputs) of a [`Fused`] program.
+const MAX_FUSED_ROWS: usize = 32;
+
+/// The quantization of one fused row, branch-free for every overflow kernel:
+/// `r = (acc + half) >> shift`, clamped to `[slo, shi]`, then `((r - wlo) & mask) + wlo`.
+/// An in-range row clamps to the whole `i64` range and masks with all ones (both no-ops);
+/// a saturating row does not wrap, a wrapping row does not clamp.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct RowPost {
+    half: i64,
+    shift: u32,
+    slo: i64,
+    shi: i64,
+    wlo: i64,
+    mask: i64,
+}
+
+impl RowPost {
+    fn new(ovf: Ovf, p: &Post64) -> RowPost {
+        let (slo, shi, wlo, mask) = match ovf {
+            Ovf::InRange => (i64::MIN, i64::MAX, 0, -1),
+            Ovf::Saturate => (p.lo, p.hi, 0, -1),
+            Ovf::Wrap => (i64::MIN, i64::MAX, p.lo, p.hi),
+        };
+        RowPost {
+            half: p.half,
+            shift: p.shift,
+            slo,
+            shi,
+            wlo,
+            mask,
+        }
+    }
+
+    #[inline(always)]
+    fn apply(&self, acc: i64) -> i64 {
+        let r = ((acc + self.half) >> self.shift).clamp(self.slo, self.shi);
+        (r.wrapping_sub(self.wlo) & self.mask).wrapping_add(self.wlo)
+    }
+}
+
+/// The shape of most filters in state-space form: every sum reads only inputs and states
+/// (no signals), in the `i64` lane, over at most [`MAX_DENSE`] values. The whole sample is
+/// one matrix of dense rows (states first, in state order, then outputs) over the values
+/// `inputs | states`, kept in a fixed-size local array across the samples of a frame: the
+/// loop a hand-written filter has.
+#[derive(Debug, Clone)]
+struct Fused {
+    n_in: usize,
+    n_state: usize,
+    width: usize,
+    /// One row of `MAX_DENSE` coefficients per state, then per output (zeros past `width`).
+    rows: Vec<[i64; MAX_DENSE]>,
+    posts: Vec<RowPost>,
+    /// `inputs | states` (only the states persist between frames).
+    vals: [i64; MAX_DENSE],
+}
+
+impl Fused {
+    /// The fused form of a program, when it has that shape.
+    fn new(p: &Program) -> Option<Fused> {
+        let width = p.n_in + p.n_state;
+        let n_rows = p.n_state + p.n_out;
+        if p.n_out == 0
+            || width > MAX_DENSE
+            || n_rows > MAX_FUSED_ROWS
+            || p.out_base != p.next_base + p.n_state
+        {
+            return None;
+        }
+        let mut rows = vec![[0i64; MAX_DENSE]; n_rows];
+        let mut posts = vec![None; n_rows];
+        let mut place =
+            |dest: u32, ovf: Ovf, post: &Post64, terms: &mut dyn Iterator<Item = (i64, u32)>| {
+                // States write next-state slots, outputs output slots: row = dest - next_base.
+                let r = (dest as usize).checked_sub(p.next_base)?;
+                let row = rows.get_mut(r)?;
+                for (c, s) in terms {
+                    *row.get_mut(s as usize).filter(|_| (s as usize) < width)? = c;
+                }
+                posts[r] = Some(RowPost::new(ovf, post));
+                Some(())
+            };
+        for b in &p.blocks {
+            match b {
+                Block::Dense64 {
+                    ovf,
+                    width: w,
+                    rows: rs,
+                    sums,
+                } => {
+                    for (row, (post, dest)) in rs.chunks_exact(*w).zip(sums) {
+                        let mut it = row
+                            .iter()
+                            .enumerate()
+                            .filter(|(_, &c)| c != 0)
+                            .map(|(s, &c)| (c, s as u32));
+                        place(*dest, *ovf, post, &mut it)?;
+                    }
+                }
+                Block::Sparse64 { ovf, terms, sums } => {
+                    let mut start = 0usize;
+                    for &(end, post, dest) in sums {
+                        let mut it = terms[start..end as usize].iter().copied();
+                        place(dest, *ovf, &post, &mut it)?;
+                        start = end as usize;
+                    }
+                }
+                Block::Wide { .. } | Block::General { .. } => return None,
+            }
+        }
+        Some(Fused {
+            n_in: p.n_in,
+            n_state: p.n_state,
+            width,
+            rows,
+            posts: posts.into_iter().collect::<Option<Vec<_>>>()?,
+            vals: [0; MAX_DENSE],
+        })
+    }
+
+    fn run(&mut self, inputs: &[i64], outputs: &mut [i64]) {
+        // When every row quantizes alike (one accumulator LSB, one target format: the
+        // usual state-space design), the constants live in registers and the overflow
+        // kernel is chosen once, here; otherwise each row reads its own (branch-free).
+        let p0 = self.posts[0];
+        let uniform = self.posts.iter().all(|p| *p == p0);
+        let (full, wrap) = ((i64::MIN, i64::MAX), (0, -1));
+        macro_rules! fixed {
+            ($post:expr, $($w:literal)*) => {
+                match self.width {
+                    $($w => self.run_w::<$w>(inputs, outputs, $post),)*
+                    _ => unreachable!("a fused program has 1..=MAX_DENSE values"),
+                }
+            };
+        }
+        match (uniform, (p0.slo, p0.shi), (p0.wlo, p0.mask)) {
+            (true, s, w) if s == full && w == wrap => fixed!(
+                move |_: &RowPost, acc: i64| (acc + p0.half) >> p0.shift,
+                1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16
+            ),
+            (true, _, w) if w == wrap => fixed!(
+                move |_: &RowPost, acc: i64| ((acc + p0.half) >> p0.shift).clamp(p0.slo, p0.shi),
+                1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16
+            ),
+            (true, s, _) if s == full => fixed!(
+                move |_: &RowPost, acc: i64| {
+                    let r = (acc + p0.half) >> p0.shift;
+                    (r.wrapping_sub(p0.wlo) & p0.mask).wrapping_add(p0.wlo)
+                },
+                1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16
+            ),
+            _ => fixed!(
+                |p: &RowPost, acc: i64| p.apply(acc),
+                1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16
+            ),
+        }
+    }
+
+    #[inline(always)]
+    fn run_w<const W: usize>(
+        &mut self,
+        inputs: &[i64],
+        outputs: &mut [i64],
+        post: impl Fn(&RowPost, i64) -> i64,
+    ) {
+        let (n_in, n_state) = (self.n_in, self.n_state);
+        let n_out = self.rows.len() - n_state;
+        let mut x = [0i64; W];
+        x.copy_from_slice(&self.vals[..W]);
+        let mut res = [0i64; MAX_FUSED_ROWS];
+        let rows = &self.rows[..];
+        let posts = &self.posts[..rows.len()];
+        for (u, y) in inputs
+            .chunks_exact(n_in)
+            .zip(outputs.chunks_exact_mut(n_out))
+        {
+            for k in 0..W {
+                if k < n_in {
+                    x[k] = u[k];
+                }
+            }
+            for ((row, p), r) in rows.iter().zip(posts).zip(res.iter_mut()) {
+                let mut acc = 0i64;
+                for k in 0..W {
+                    acc += row[k] * x[k];
+                }
+                *r = post(p, acc);
+            }
+            for k in 0..W {
+                if k >= n_in {
+                    x[k] = res[k - n_in];
+                }
+            }
+            for (j, yj) in y.iter_mut().enumerate() {
+                *yj = res[n_state + j];
+            }
+        }
+        self.vals[..W].copy_from_slice(&x);
+    }
+}
+
 #[derive(Debug, Clone)]
 enum Exec {
+    Fused(Fused),
     Small(Kernel<Small>),
     Large(Kernel<Large>),
 }
@@ -823,7 +1046,9 @@ impl Compiled {
     /// Validates and compiles a design.
     pub fn new(design: &Design) -> Result<Compiled, ModelError> {
         let program = Program::new(design, true)?;
-        let exec = if program.n_slots <= 256 {
+        let exec = if let Some(f) = Fused::new(&program) {
+            Exec::Fused(f)
+        } else if program.n_slots <= 256 {
             Exec::Small(Kernel::new(&program))
         } else {
             Exec::Large(Kernel::new(&program))
@@ -844,6 +1069,7 @@ impl Compiled {
     /// Back to the zero state.
     pub fn reset(&mut self) {
         match &mut self.exec {
+            Exec::Fused(f) => f.vals = [0; MAX_DENSE],
             Exec::Small(k) => k.reset(),
             Exec::Large(k) => k.reset(),
         }
@@ -852,6 +1078,7 @@ impl Compiled {
     /// Current state codes.
     pub fn state(&self) -> &[i64] {
         let v = match &self.exec {
+            Exec::Fused(f) => &f.vals[..],
             Exec::Small(k) => k.vals.all(),
             Exec::Large(k) => k.vals.all(),
         };
@@ -860,7 +1087,11 @@ impl Compiled {
 
     /// One line per block: lane, overflow kernel, sums and terms (for reports and benches).
     pub fn describe(&self) -> Vec<String> {
-        self.program.blocks.iter().map(Block::describe).collect()
+        let mut v: Vec<String> = self.program.blocks.iter().map(Block::describe).collect();
+        if let Exec::Fused(f) = &self.exec {
+            v.push(format!("fused {} x {}", f.rows.len(), f.width));
+        }
+        v
     }
 
     /// Runs a frame of samples: `inputs` interleaved by sample (`samples x n_inputs`, raw
@@ -869,6 +1100,7 @@ impl Compiled {
     pub fn process(&mut self, inputs: &[i64], outputs: &mut [i64]) -> Result<(), ModelError> {
         let n = self.program.check(inputs, outputs, 1)?;
         match &mut self.exec {
+            Exec::Fused(f) => f.run(inputs, outputs),
             Exec::Small(k) => k.run(&self.program, inputs, outputs, n),
             Exec::Large(k) => k.run(&self.program, inputs, outputs, n),
         }

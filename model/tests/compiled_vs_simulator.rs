@@ -32,7 +32,7 @@ impl Coverage {
                 self.add("i64 sparse", 1);
             }
             for key in [
-                "i64", "i128", "general", "dense", "in-range", "saturate", "wrap",
+                "i64", "i128", "general", "dense", "fused", "in-range", "saturate", "wrap",
             ] {
                 if line.split_whitespace().any(|w| w == key) {
                     self.add(key, 1);
@@ -184,6 +184,7 @@ fn compiled_matches_simulator_classic_designs() {
         "i64",
         "i128",
         "dense",
+        "fused",
         "i64 sparse",
         "in-range",
         "saturate",
