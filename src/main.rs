@@ -111,7 +111,8 @@ enum Command {
         /// A design folder written by `qforge design`.
         dir: PathBuf,
     },
-    /// Measure the bit-true model's speed on N samples of full-range noise (no file I/O timed).
+    /// Measure the bit-true model's speed (the simulator and the compiled program, checked
+    /// equal) on N samples of full-range noise (no file I/O timed).
     Bench {
         /// A design folder written by `qforge design`.
         dir: PathBuf,
@@ -781,36 +782,59 @@ fn synth(dir: &Path, device: &str, json: bool) -> Result<ExitCode> {
 fn bench(dir: &Path, samples: usize, json: bool) -> Result<ExitCode> {
     let d = qforge_gen::simulate::load_design(dir)?;
     let formats: Vec<_> = d.inputs.iter().map(|p| p.format).collect();
-    let codes = qforge_gen::verify::uniform_noise(
-        &formats,
-        samples.max(1),
-        qforge_gen::verify::DEFAULT_SEED,
-    );
-    let mut sim = qforge_model::Simulator::new(&d)
-        .map_err(|e| Error::Usage(format!("invalid design: {e}")))?;
-    // One warm-up run, then the best of three timed runs.
-    let _ = sim.run(&codes).map_err(|e| Error::Usage(e.to_string()))?;
-    let mut best = f64::INFINITY;
+    let n = samples.max(1);
+    let codes = qforge_gen::verify::uniform_noise(&formats, n, qforge_gen::verify::DEFAULT_SEED);
+    let invalid = |e: qforge_model::ModelError| Error::Usage(format!("invalid design: {e}"));
+    let mut sim = qforge_model::Simulator::new(&d).map_err(invalid)?;
+    let mut comp = d.compile().map_err(invalid)?;
+    // The compiled program is the simulator, bit for bit: checked on the timed codes.
+    let want = sim.run(&codes).map_err(|e| Error::Usage(e.to_string()))?;
+    let mut got = vec![0i64; want.len()];
+    comp.process(&codes, &mut got)
+        .map_err(|e| Error::Usage(e.to_string()))?;
+    if got != want {
+        return Err(Error::Usage(format!(
+            "{}: the compiled program and the simulator disagree (a qforge bug: please report it with this design.json)",
+            dir.display()
+        )));
+    }
+    // Warmed up by the check above; the best of three timed runs each, interleaved.
+    let (mut t_sim, mut t_comp) = (f64::INFINITY, f64::INFINITY);
     for _ in 0..3 {
         sim.reset();
         let t = std::time::Instant::now();
         let out = sim.run(&codes).map_err(|e| Error::Usage(e.to_string()))?;
-        best = best.min(t.elapsed().as_secs_f64());
+        t_sim = t_sim.min(t.elapsed().as_secs_f64());
         std::hint::black_box(out);
+        comp.reset();
+        let t = std::time::Instant::now();
+        comp.process(&codes, &mut got)
+            .map_err(|e| Error::Usage(e.to_string()))?;
+        t_comp = t_comp.min(t.elapsed().as_secs_f64());
+        std::hint::black_box(&got);
     }
-    let sps = samples.max(1) as f64 / best;
+    let (sps, cps) = (n as f64 / t_sim, n as f64 / t_comp);
     if json {
         println!(
             "{}",
-            serde_json::json!({ "design": d.name, "samples": samples, "seconds": best, "samples_per_second": sps })
+            serde_json::json!({
+                "design": d.name,
+                "samples": n,
+                "seconds": t_sim,
+                "samples_per_second": sps,
+                "compiled_seconds": t_comp,
+                "compiled_samples_per_second": cps,
+                "compiled_program": comp.describe(),
+            })
         );
     } else {
         println!(
-            "{}: {} samples in {:.3} ms: {:.3e} samples/s",
+            "{}: {n} samples (best of 3)\n  simulator {:>10.3} ms  {sps:.3e} samples/s\n  compiled  {:>10.3} ms  {cps:.3e} samples/s  ({:.2}x the simulator; {})",
             d.name,
-            samples,
-            best * 1e3,
-            sps
+            t_sim * 1e3,
+            t_comp * 1e3,
+            cps / sps,
+            comp.describe().join("; ")
         );
     }
     Ok(ExitCode::SUCCESS)

@@ -227,6 +227,7 @@ fn bench_reports_samples_per_second() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v: Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(v["samples_per_second"].as_f64().unwrap() > 0.0);
+    assert!(v["compiled_samples_per_second"].as_f64().unwrap() > 0.0);
     assert_eq!(v["samples"], 20000);
 }
 
