@@ -91,7 +91,7 @@ enum Command {
         #[arg(long, value_delimiter = ',')]
         budgets: Option<Vec<f64>>,
         /// Log-spaced budget points from 1/16 to 16 times the spec's budget.
-        #[arg(long, default_value_t = qforge_gen::explore::DEFAULT_POINTS)]
+        #[arg(long, default_value_t = qforge_gen::explore::sweep::DEFAULT_POINTS)]
         points: usize,
         /// Worker threads (0: one per core); the results do not depend on it.
         #[arg(long, default_value_t = 0)]
@@ -149,13 +149,13 @@ enum Command {
         #[arg(long, default_value_t = 1.0)]
         sensitivity: f64,
         /// Samples per Welch segment (Hann window).
-        #[arg(long, default_value_t = qforge_gen::resolution::DEFAULT_SEGMENT)]
+        #[arg(long, default_value_t = qforge_gen::lab::psd_analysis::DEFAULT_SEGMENT)]
         segment: usize,
         /// Segments averaged (fewer, with a note, when the data is shorter).
-        #[arg(long, default_value_t = qforge_gen::resolution::DEFAULT_AVERAGES)]
+        #[arg(long, default_value_t = qforge_gen::lab::psd_analysis::DEFAULT_AVERAGES)]
         averages: usize,
         /// Overlap of consecutive segments, a fraction in [0, 1).
-        #[arg(long, default_value_t = qforge_gen::resolution::DEFAULT_OVERLAP)]
+        #[arg(long, default_value_t = qforge_gen::lab::psd_analysis::DEFAULT_OVERLAP)]
         overlap: f64,
         /// Test-tone frequency (Hz) for the SNR.
         #[arg(long)]
@@ -258,14 +258,14 @@ fn run(cmd: Command) -> Result<ExitCode> {
         }
         Command::Inspect { spec, json } => {
             let (s, r) = qforge_gen::load_float_reference(&spec)?;
-            let i = qforge_gen::inspect::inspect(&s, &r)?;
+            let i = qforge_gen::analyze::inspect::inspect(&s, &r)?;
             if json {
                 println!(
                     "{}",
                     serde_json::to_string_pretty(&i).map_err(|e| Error::Usage(e.to_string()))?
                 );
             } else {
-                print!("{}", qforge_gen::inspect::render_text(&i));
+                print!("{}", qforge_gen::analyze::inspect::render_text(&i));
             }
             Ok(ExitCode::SUCCESS)
         }
@@ -284,7 +284,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
                     )));
                 }
                 let (s, r) = qforge_gen::load_float_reference(&path)?;
-                qforge_gen::simulate::float(&s, &r, &input, &output, raw)?
+                qforge_gen::check::simulate::float(&s, &r, &input, &output, raw)?
             } else {
                 if !is_design_dir(&path) {
                     return Err(Error::Usage(format!(
@@ -292,8 +292,8 @@ fn run(cmd: Command) -> Result<ExitCode> {
                         path.display()
                     )));
                 }
-                let d = qforge_gen::simulate::load_design(&path)?;
-                qforge_gen::simulate::bit_true(&d, &input, &output, raw)?
+                let d = qforge_gen::check::simulate::load_design(&path)?;
+                qforge_gen::check::simulate::bit_true(&d, &input, &output, raw)?
             };
             let sat: Vec<String> = summary
                 .saturated_inputs
@@ -351,8 +351,8 @@ fn run(cmd: Command) -> Result<ExitCode> {
             quiet,
         } => {
             if merge {
-                let sweep = qforge_gen::explore::merge(&paths)?;
-                qforge_gen::explore::write_dir(&out, &sweep)?;
+                let sweep = qforge_gen::explore::sweep::merge(&paths)?;
+                qforge_gen::explore::sweep::write_dir(&out, &sweep)?;
                 println!(
                     "{}: merged {} folders, {} points -> {}/pareto.csv",
                     sweep.name,
@@ -370,7 +370,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
             };
             let shard = shard
                 .as_deref()
-                .map(qforge_gen::explore::Shard::parse)
+                .map(qforge_gen::explore::sweep::Shard::parse)
                 .transpose()?;
             let args = ExploreArgs {
                 budgets,
@@ -398,7 +398,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
             columns,
             out,
         } => {
-            use qforge_gen::resolution::{self, AnalyzeOptions, WelchOptions};
+            use qforge_gen::lab::psd_analysis::{self, AnalyzeOptions, WelchOptions};
             let opts = AnalyzeOptions {
                 rate,
                 sensitivity,
@@ -412,8 +412,8 @@ fn run(cmd: Command) -> Result<ExitCode> {
                 transfer: transfer.map(|t| (t[0].clone(), t[1].clone())),
                 columns,
             };
-            let summary = resolution::analyze_file(&input, &opts, &out)?;
-            print!("{}", resolution::render_text(&summary));
+            let summary = psd_analysis::analyze_file(&input, &opts, &out)?;
+            print!("{}", psd_analysis::render_text(&summary));
             Ok(ExitCode::SUCCESS)
         }
         Command::FusionDemo {
@@ -425,7 +425,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
             amplitude,
             segment,
         } => {
-            use qforge_gen::fusion_demo::{self, DemoOptions, SensorModel};
+            use qforge_gen::lab::fusion_demo::{self, DemoOptions, SensorModel};
             let spec = spec.unwrap_or_else(default_fusion_spec);
             let mut o = DemoOptions::new(spec);
             o.samples = samples;
@@ -546,14 +546,14 @@ fn design(spec: &Path, out: &Path, quiet: bool, targs: &TargetArgs) -> Result<Ex
     let outcome = qforge_gen::flow::design(&s, &r, &mut progress);
     bar.finish_and_clear();
     let outcome = outcome?;
-    let report = qforge_gen::report::build(&s, &outcome);
+    let report = qforge_gen::report::design_folder::build(&s, &outcome);
     let command = format!(
         "qforge design {} --out {}{}",
         spec.display(),
         out.display(),
         targs.command_line()
     );
-    qforge_gen::report::write_dir(out, &s, &outcome, &report, &command)?;
+    qforge_gen::report::design_folder::write_dir(out, &s, &outcome, &report, &command)?;
     let e = &report.error;
     println!(
         "{}: {} realization, {} DSP blocks ({} multipliers), {} coefficient bits, {} state bits; uniform {}-bit baseline: {} DSP blocks",
@@ -603,17 +603,21 @@ struct ExploreArgs {
     budgets: Option<Vec<f64>>,
     points: usize,
     jobs: usize,
-    shard: Option<qforge_gen::explore::Shard>,
+    shard: Option<qforge_gen::explore::sweep::Shard>,
     quiet: bool,
 }
 
-fn explore_one(spec: &Path, out: &Path, a: &ExploreArgs) -> Result<qforge_gen::explore::Sweep> {
-    use qforge_gen::explore;
+fn explore_one(
+    spec: &Path,
+    out: &Path,
+    a: &ExploreArgs,
+) -> Result<qforge_gen::explore::sweep::Sweep> {
+    use qforge_gen::explore::sweep;
     let (s, r) = qforge_gen::load_reference(spec)?;
     let budgets = a
         .budgets
         .clone()
-        .unwrap_or_else(|| explore::default_budgets(s.budget.output_error_rms, a.points));
+        .unwrap_or_else(|| sweep::default_budgets(s.budget.output_error_rms, a.points));
     let bar = if a.quiet {
         indicatif::ProgressBar::hidden()
     } else {
@@ -631,10 +635,10 @@ fn explore_one(spec: &Path, out: &Path, a: &ExploreArgs) -> Result<qforge_gen::e
         bar.set_position(i as u64);
     };
     let t = std::time::Instant::now();
-    let sweep = explore::explore(&s, &r, &budgets, a.shard, a.jobs, &done);
+    let sweep = sweep::explore(&s, &r, &budgets, a.shard, a.jobs, &done);
     bar.finish_and_clear();
     let sweep = sweep?;
-    explore::write_dir(out, &sweep)?;
+    sweep::write_dir(out, &sweep)?;
     println!(
         "{}: {} points{} in {:.1} s -> {}/{{pareto.csv, pareto.svg, sensitivity.csv}}",
         sweep.name,
@@ -684,9 +688,9 @@ fn explore_batch(dir: &Path, out: &Path, a: &ExploreArgs) -> Result<ExitCode> {
             .file_stem()
             .map_or("spec".into(), |s| s.to_string_lossy().into_owned());
         let sweep = explore_one(spec, &out.join(stem), a)?;
-        rows.push(qforge_gen::explore::summary(&sweep));
+        rows.push(qforge_gen::explore::sweep::summary(&sweep));
     }
-    qforge_gen::explore::write_summary(out, &rows)?;
+    qforge_gen::explore::sweep::write_summary(out, &rows)?;
     println!(
         "{} specs -> {}/summary.md, summary.csv",
         rows.len(),
@@ -696,8 +700,8 @@ fn explore_batch(dir: &Path, out: &Path, a: &ExploreArgs) -> Result<ExitCode> {
 }
 
 fn verify(dir: &Path) -> Result<ExitCode> {
-    use qforge_gen::cosim::all;
-    let d = qforge_gen::simulate::load_design(dir)?;
+    use qforge_gen::tools::cosim::all;
+    let d = qforge_gen::check::simulate::load_design(dir)?;
     let v = all::verify_dir(dir, &d)?;
     for r in &v.results {
         println!("{}", all::line(r));
@@ -727,7 +731,7 @@ fn verify(dir: &Path) -> Result<ExitCode> {
     let failed = v
         .results
         .iter()
-        .filter(|r| !matches!(r.verdict, qforge_gen::cosim::Verdict::Pass { .. }))
+        .filter(|r| !matches!(r.verdict, qforge_gen::tools::cosim::Verdict::Pass { .. }))
         .count();
     if v.passed() {
         println!(
@@ -747,7 +751,7 @@ fn verify(dir: &Path) -> Result<ExitCode> {
 }
 
 fn synth(dir: &Path, device: &str, json: bool) -> Result<ExitCode> {
-    use qforge_gen::synth;
+    use qforge_gen::tools::synth;
     let device = synth::Device::parse(device)?;
     let s = synth::synth_dir(dir, device)?;
     let written = synth::write_results(dir, &s)?;
@@ -784,10 +788,14 @@ fn synth(dir: &Path, device: &str, json: bool) -> Result<ExitCode> {
 }
 
 fn bench(dir: &Path, samples: usize, json: bool) -> Result<ExitCode> {
-    let d = qforge_gen::simulate::load_design(dir)?;
+    let d = qforge_gen::check::simulate::load_design(dir)?;
     let formats: Vec<_> = d.inputs.iter().map(|p| p.format).collect();
     let n = samples.max(1);
-    let codes = qforge_gen::verify::uniform_noise(&formats, n, qforge_gen::verify::DEFAULT_SEED);
+    let codes = qforge_gen::check::measure::uniform_noise(
+        &formats,
+        n,
+        qforge_gen::check::measure::DEFAULT_SEED,
+    );
     let invalid = |e: qforge_model::ModelError| Error::Usage(format!("invalid design: {e}"));
     let mut sim = qforge_model::Simulator::new(&d).map_err(invalid)?;
     let mut comp = d.compile().map_err(invalid)?;

@@ -11,11 +11,11 @@
 
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
-use qforge_gen::analyze::Requirements;
-use qforge_gen::cosim::{self, EnMode, Verdict};
-use qforge_gen::datapath::FloatDatapath;
-use qforge_gen::optimize::{self, Options};
-use qforge_gen::verify::{self, Stimulus};
+use qforge_gen::analyze::wordlength::Requirements;
+use qforge_gen::check::measure::{self, Stimulus};
+use qforge_gen::optimize::word_lengths::{self, Options};
+use qforge_gen::realize::float_datapath::FloatDatapath;
+use qforge_gen::tools::cosim::{self, EnMode, Verdict};
 use std::path::Path;
 
 /// A random filter: poles inside radius 0.95 as real or complex pairs, mixed by a random
@@ -158,11 +158,11 @@ fn run_case(c: &Case) -> Result<(), TestCaseError> {
     let text = spec_text(c);
     let spec = qforge_gen::spec::parse(&text, Path::new("rnd.toml"))
         .map_err(|e| TestCaseError::fail(format!("spec: {e}\n{text}")))?;
-    let reference = qforge_gen::design::float_reference(&spec)
+    let reference = qforge_gen::reference::float_reference::float_reference(&spec)
         .map_err(|e| TestCaseError::fail(format!("reference: {e}")))?;
     let dp = FloatDatapath::from_state_space(&reference.ss, "given");
     let req = Requirements::from(&spec);
-    let sol = match optimize::optimize(
+    let sol = match word_lengths::optimize(
         &dp,
         &reference.ss,
         &req,
@@ -178,7 +178,7 @@ fn run_case(c: &Case) -> Result<(), TestCaseError> {
     };
     let folded;
     let d = if c.fold > 0 {
-        folded = qforge_gen::fold::fold(&sol.design, c.fold);
+        folded = qforge_gen::arch::fold::fold(&sol.design, c.fold);
         &folded
     } else {
         &sol.design
@@ -188,8 +188,8 @@ fn run_case(c: &Case) -> Result<(), TestCaseError> {
     let formats: Vec<_> = d.inputs.iter().map(|p| p.format).collect();
     let m = formats.len();
     let stimuli = vec![
-        Stimulus::new("noise", m, verify::uniform_noise(&formats, 160, c.seed)),
-        Stimulus::new("step", m, verify::step(&formats, 2, 40)),
+        Stimulus::new("noise", m, measure::uniform_noise(&formats, 160, c.seed)),
+        Stimulus::new("step", m, measure::step(&formats, 2, 40)),
     ];
     if let Some(sched) = &d.schedule {
         // The schedule executed register by register computes the model's integers.
@@ -206,7 +206,7 @@ fn run_case(c: &Case) -> Result<(), TestCaseError> {
         }
     }
     std::fs::create_dir_all(dir.path().join("vectors")).unwrap();
-    verify::write_vectors(&dir.path().join("vectors"), d, &stimuli, usize::MAX)
+    measure::write_vectors(&dir.path().join("vectors"), d, &stimuli, usize::MAX)
         .map_err(|e| TestCaseError::fail(e.to_string()))?;
     qforge_gen::emit::write(
         dir.path(),

@@ -2,7 +2,8 @@
 //! filter: `cargo bench -p qforge-gen`. Prints one table; nothing is asserted (numbers go
 //! into the issue notes and the README).
 
-use qforge_gen::{flow, load_reference, verify};
+use qforge_gen::check::measure;
+use qforge_gen::{flow, load_reference};
 use qforge_model::Simulator;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -28,7 +29,7 @@ fn main() {
         let d = &o.solution.design;
         let formats: Vec<_> = d.inputs.iter().map(|p| p.format).collect();
         let n = 1 << 20;
-        let codes = verify::uniform_noise(&formats, n, 1);
+        let codes = measure::uniform_noise(&formats, n, 1);
         let mut sim = Simulator::new(d).expect("valid");
         let mut best = f64::INFINITY;
         for _ in 0..3 {

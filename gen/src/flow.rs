@@ -4,19 +4,19 @@
 //! One pass list, written once (DESIGN.md): each candidate structure goes through the same
 //! analysis, optimization, lowering and verification.
 
-use crate::analyze::Requirements;
-use crate::datapath::FloatDatapath;
-use crate::design::FloatReference;
+use crate::analyze::wordlength::Requirements;
+use crate::check::measure::{self, VerificationReport, VerifyOptions};
 use crate::error::{Error, Result};
-use crate::optimize::{self, Cost, Options, Solution};
-use crate::realize;
+use crate::optimize::word_lengths::{self, Cost, Options, Solution};
+use crate::realize::float_datapath::FloatDatapath;
+use crate::realize::structures;
+use crate::reference::float_reference::FloatReference;
 use crate::spec::Spec;
-use crate::verify::{self, VerificationReport, VerifyOptions};
 use serde::Serialize;
 
 /// Filled in by [`design`] once the parallel datapath is verified.
-fn placeholder_choice() -> crate::fold::ArchChoice {
-    crate::fold::ArchChoice {
+fn placeholder_choice() -> crate::arch::fold::ArchChoice {
+    crate::arch::fold::ArchChoice {
         architecture: "parallel".into(),
         requested: crate::spec::ArchitectureRequest::Auto,
         units: 0,
@@ -27,7 +27,7 @@ fn placeholder_choice() -> crate::fold::ArchChoice {
         dsp_limit: None,
         multiplier: (18, 25),
         dsp_blocks: 0,
-        multiply_count: crate::fold::MultiplyCount {
+        multiply_count: crate::arch::fold::MultiplyCount {
             terms: 0,
             zero: 0,
             weight_one: 0,
@@ -77,9 +77,9 @@ pub struct Outcome {
     /// Optimizer re-runs with a tighter margin that verification required.
     pub retries: usize,
     /// The stimuli of the verification, for the co-simulation vectors.
-    pub stimuli: Vec<verify::Stimulus>,
+    pub stimuli: Vec<measure::Stimulus>,
     /// The architecture decision (`solution.design` carries its schedule when folded).
-    pub architecture: crate::fold::ArchChoice,
+    pub architecture: crate::arch::fold::ArchChoice,
     /// Choices qforge judges poor but builds (from the float design), for the report.
     pub warnings: Vec<String>,
 }
@@ -142,7 +142,7 @@ fn check_port_rounding(spec: &Spec) -> Result<()> {
     let b = spec.budget.output_error_rms;
     for o in &spec.outputs {
         let Some(f) = o.format else { continue };
-        let r = optimize::port_rounding_rms(f, spec.target.rounding);
+        let r = word_lengths::port_rounding_rms(f, spec.target.rounding);
         if r >= b {
             return Err(Error::Impossible {
                 constraint: format!("budget.output_error_rms = {b:e}"),
@@ -213,7 +213,7 @@ pub fn design(spec: &Spec, reference: &FloatReference, progress: Progress) -> Re
     spec.budget
         .require(&spec.source.file.display().to_string())?;
     let mut o = design_parallel(spec, reference, progress)?;
-    let (d, choice) = crate::fold::choose(&o.solution.design, &spec.target)?;
+    let (d, choice) = crate::arch::fold::choose(&o.solution.design, &spec.target)?;
     o.solution.design = d;
     // One set of numbers: the design's DSP blocks are those of the architecture chosen
     // (the cost model applied to it), and the uniform baseline is costed the same way.
@@ -221,7 +221,7 @@ pub fn design(spec: &Spec, reference: &FloatReference, progress: Progress) -> Re
     o.solution.cost.dsp_blocks = choice.dsp_blocks;
     let b = &o.solution.baseline.design;
     let b = if choice.architecture == "folded" {
-        crate::fold::fold(b, choice.units)
+        crate::arch::fold::fold(b, choice.units)
     } else {
         b.clone()
     };
@@ -231,18 +231,18 @@ pub fn design(spec: &Spec, reference: &FloatReference, progress: Progress) -> Re
 }
 
 /// Never verify against a wrong truth: the float reference is computed a second,
-/// independent way ([`crate::design::cross_check`]) before anything is designed against it;
+/// independent way ([`crate::reference::float_reference::cross_check`]) before anything is designed against it;
 /// a disagreement beyond float64 expectations is a located spec error ("the float reference
 /// is numerically unreliable: ..."), exit 2.
 fn check_float_reference(spec: &Spec, reference: &FloatReference) -> Result<()> {
-    crate::design::cross_check(spec, reference).map(|_| ())
+    crate::reference::float_reference::cross_check(spec, reference).map(|_| ())
 }
 
 /// The flow up to the verified parallel datapath.
 fn design_parallel(spec: &Spec, reference: &FloatReference, progress: Progress) -> Result<Outcome> {
     check_port_rounding(spec)?;
     let req = Requirements::from(spec);
-    let cands = realize::candidates_for(reference, Some(&spec.filter.kind));
+    let cands = structures::candidates_for(reference, Some(&spec.filter.kind));
     let total = 3;
     let mut results = Vec::new();
     let mut first_impossible: Option<Error> = None;
@@ -261,7 +261,7 @@ fn design_parallel(spec: &Spec, reference: &FloatReference, progress: Progress) 
         c.datapath
             .as_ref()
             .ok()
-            .map(|dp| optimize::optimize(dp, &reference.ss, &req, &baseline_opts))
+            .map(|dp| word_lengths::optimize(dp, &reference.ss, &req, &baseline_opts))
     });
     let mut feasible: Vec<(usize, Cost)> = Vec::new();
     for (i, (c, b)) in cands.iter().zip(baselines).enumerate() {
@@ -321,7 +321,7 @@ fn design_parallel(spec: &Spec, reference: &FloatReference, progress: Progress) 
             .datapath
             .as_ref()
             .expect("feasible structures were built");
-        optimize::optimize(dp, &reference.ss, &req, &Options::default())
+        word_lengths::optimize(dp, &reference.ss, &req, &Options::default())
     });
     let mut solved: Vec<(usize, FloatDatapath, Solution)> = Vec::new();
     for (&i, sol) in chosen.iter().zip(optimized) {
@@ -352,8 +352,8 @@ fn design_parallel(spec: &Spec, reference: &FloatReference, progress: Progress) 
                     ))
                 })?;
             let vo = verify_options(&sol);
-            let (stimuli, _) = verify::suite(&sol.design, &ns, &vo);
-            let report = verify::verify(&sol.design, &reference.ss, &ns, &vo)?;
+            let (stimuli, _) = measure::suite(&sol.design, &ns, &vo);
+            let report = measure::verify(&sol.design, &reference.ss, &ns, &vo)?;
             let found = report.violations(&spec.budget);
             let fixable = found.iter().any(|v| v.kind.tightening_helps());
             let outcome = Outcome {
@@ -388,7 +388,7 @@ fn design_parallel(spec: &Spec, reference: &FloatReference, progress: Progress) 
                 margin_limit: sol.margin,
                 ..Options::default()
             };
-            match optimize::optimize(&dp, &reference.ss, &req, &opts) {
+            match word_lengths::optimize(&dp, &reference.ss, &req, &opts) {
                 Ok(s) => sol = s,
                 Err(e) => {
                     results[i].failure = Some(format!(

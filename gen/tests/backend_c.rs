@@ -5,9 +5,9 @@
 //! quantization, saturation and wrap that fire, floor and nearest on negative values, a
 //! signal cascade, a ~90-bit accumulator, 64-bit ports) match too; sabotaged C fails.
 
-use qforge_gen::cosim::{self, c as cc, BackendResult, Verdict};
+use qforge_gen::check::measure::{self, Stimulus};
 use qforge_gen::emit::{self, Header};
-use qforge_gen::verify::{self, Stimulus};
+use qforge_gen::tools::cosim::{self, c as cc, BackendResult, Verdict};
 use qforge_model::{
     Coefficient, Design, Format, Operand, Overflow, Port, Register, Rounding, Simulator, Sum,
     Target, Term,
@@ -71,10 +71,17 @@ fn example(name: &str) {
         Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../examples")).join(format!("{name}.toml"));
     let (spec, reference) = qforge_gen::load_reference(&spec_path).unwrap();
     let outcome = qforge_gen::flow::design(&spec, &reference, &mut |_, _, _| {}).unwrap();
-    let report = qforge_gen::report::build(&spec, &outcome);
+    let report = qforge_gen::report::design_folder::build(&spec, &outcome);
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join(name);
-    qforge_gen::report::write_dir(&dir, &spec, &outcome, &report, "qforge design (test)").unwrap();
+    qforge_gen::report::design_folder::write_dir(
+        &dir,
+        &spec,
+        &outcome,
+        &report,
+        "qforge design (test)",
+    )
+    .unwrap();
     let t1 = Instant::now();
     let design = &outcome.solution.design;
     let stims = stimuli_of(&dir);
@@ -226,11 +233,11 @@ fn corner_stimuli(d: &Design) -> Vec<Stimulus> {
         }
     }
     vec![
-        Stimulus::new("noise", m, verify::uniform_noise(&formats, 2000, 7)),
-        Stimulus::new("noise2", m, verify::uniform_noise(&formats, 2000, 99)),
+        Stimulus::new("noise", m, measure::uniform_noise(&formats, 2000, 7)),
+        Stimulus::new("noise2", m, measure::uniform_noise(&formats, 2000, 99)),
         Stimulus::new("extremes", m, ext),
         Stimulus::new("alternating", m, alt),
-        Stimulus::new("step", m, verify::step(&formats, 4, 100)),
+        Stimulus::new("step", m, measure::step(&formats, 4, 100)),
     ]
 }
 
@@ -240,7 +247,7 @@ fn check_design(d: &Design) -> Vec<u64> {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();
     let stims = corner_stimuli(d);
-    verify::write_vectors(&dir.join("vectors"), d, &stims, usize::MAX).unwrap();
+    measure::write_vectors(&dir.join("vectors"), d, &stims, usize::MAX).unwrap();
     let header = Header::new(d, "backend_c test");
     emit::write(dir, &emit::c::emit(d, &header).unwrap()).unwrap();
     let names: Vec<String> = stims.iter().map(|s| s.name.clone()).collect();
@@ -539,7 +546,7 @@ fn sabotaged(d: &Design, edit: impl Fn(&str) -> String) -> Vec<BackendResult> {
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path();
     let stims = corner_stimuli(d);
-    verify::write_vectors(&dir.join("vectors"), d, &stims, usize::MAX).unwrap();
+    measure::write_vectors(&dir.join("vectors"), d, &stims, usize::MAX).unwrap();
     let header = Header::new(d, "backend_c sabotage");
     let mut files = emit::c::emit(d, &header).unwrap();
     let src = files

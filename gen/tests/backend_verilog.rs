@@ -6,10 +6,10 @@
 //! saturate and wrap that really overflow, floor and nearest on negative values, signal
 //! chains, accumulators wider than 64 bits).
 
-use qforge_gen::cosim::verilog::{lint_verilator, run, synth_yosys};
-use qforge_gen::cosim::{BackendResult, Verdict};
+use qforge_gen::check::measure::{self, Stimulus};
 use qforge_gen::emit::{self, Header};
-use qforge_gen::verify::{self, Stimulus};
+use qforge_gen::tools::cosim::verilog::{lint_verilator, run, synth_yosys};
+use qforge_gen::tools::cosim::{BackendResult, Verdict};
 use qforge_model::{
     Coefficient, Design, Format, Operand, Overflow, Port, Register, Rounding, Sum, Target, Term,
 };
@@ -52,8 +52,15 @@ fn design_example(name: &str, dir: &Path) -> Design {
     let spec_path = examples_dir().join(format!("{name}.toml"));
     let (spec, reference) = qforge_gen::load_reference(&spec_path).unwrap();
     let outcome = qforge_gen::flow::design(&spec, &reference, &mut |_, _, _| {}).unwrap();
-    let report = qforge_gen::report::build(&spec, &outcome);
-    qforge_gen::report::write_dir(dir, &spec, &outcome, &report, "qforge design (test)").unwrap();
+    let report = qforge_gen::report::design_folder::build(&spec, &outcome);
+    qforge_gen::report::design_folder::write_dir(
+        dir,
+        &spec,
+        &outcome,
+        &report,
+        "qforge design (test)",
+    )
+    .unwrap();
     outcome.solution.design.clone()
 }
 
@@ -233,11 +240,11 @@ fn folder(root: &Path, d: &Design) -> PathBuf {
         }
     }
     let stims = vec![
-        Stimulus::new("noise", m, verify::uniform_noise(&formats, 300, 7)),
+        Stimulus::new("noise", m, measure::uniform_noise(&formats, 300, 7)),
         Stimulus::new("extremes", m, extremes),
-        Stimulus::new("chirp", m, verify::chirp(&formats, 200)),
+        Stimulus::new("chirp", m, measure::chirp(&formats, 200)),
     ];
-    verify::write_vectors(&dir.join("vectors"), d, &stims, usize::MAX).unwrap();
+    measure::write_vectors(&dir.join("vectors"), d, &stims, usize::MAX).unwrap();
     dir
 }
 
@@ -543,7 +550,7 @@ fn flipped_rounding_is_caught() {
     let sabotaged = text.replace(" + HALF_", " + 0 * HALF_");
     assert_ne!(text, sabotaged, "no rounding constant found to sabotage");
     std::fs::write(&path, sabotaged).unwrap();
-    let results = qforge_gen::cosim::verilog::run_icarus(&dir, &d, &stimuli(&dir)).unwrap();
+    let results = qforge_gen::tools::cosim::verilog::run_icarus(&dir, &d, &stimuli(&dir)).unwrap();
     let mismatches = results
         .iter()
         .filter(|r| matches!(r.verdict, Verdict::Mismatch { .. }))

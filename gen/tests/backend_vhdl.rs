@@ -2,10 +2,10 @@
 //! every vector, with `en` held high and with gaps, for every shared example and for
 //! hand-built corner-case designs.
 
-use qforge_gen::cosim::{self, EnMode, Verdict};
+use qforge_gen::arch::fold::fold;
+use qforge_gen::check::measure::{uniform_noise, write_vectors, Stimulus};
 use qforge_gen::emit::{self, Header};
-use qforge_gen::fold::fold;
-use qforge_gen::verify::{uniform_noise, write_vectors, Stimulus};
+use qforge_gen::tools::cosim::{self, EnMode, Verdict};
 use qforge_model::schedule::WRITE_DELAY;
 use qforge_model::{
     run_folded, Coefficient, Design, Format, Operand, Overflow, Port, Register, Rounding,
@@ -44,10 +44,17 @@ fn example(name: &str) {
     let path = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../examples")).join(name);
     let (spec, reference) = qforge_gen::load_reference(&path).unwrap();
     let outcome = qforge_gen::flow::design(&spec, &reference, &mut |_, _, _| {}).unwrap();
-    let report = qforge_gen::report::build(&spec, &outcome);
+    let report = qforge_gen::report::design_folder::build(&spec, &outcome);
     let tmp = tempfile::tempdir().unwrap();
     let dir = tmp.path().join("design");
-    qforge_gen::report::write_dir(&dir, &spec, &outcome, &report, "qforge design (test)").unwrap();
+    qforge_gen::report::design_folder::write_dir(
+        &dir,
+        &spec,
+        &outcome,
+        &report,
+        "qforge design (test)",
+    )
+    .unwrap();
     let design = &outcome.solution.design;
     assert!(dir.join(format!("hdl/{}.vhd", design.name)).is_file());
     let stims = stimuli(&dir);

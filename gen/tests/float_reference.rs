@@ -6,9 +6,9 @@
 //! (`toml::Value`) and turned into a `Spec` here.
 
 use nalgebra::{Complex, DMatrix};
-use qforge_gen::design::{float_reference, FloatReference};
-use qforge_gen::linalg;
-use qforge_gen::lti::StateSpace;
+use qforge_gen::math::linalg;
+use qforge_gen::math::lti::StateSpace;
+use qforge_gen::reference::float_reference::{float_reference, FloatReference};
 use qforge_gen::spec::{
     Budget, Covariance, Discretization, Filter, FilterKind, KalmanSpec, NoiseConvention,
     OutputSpec, PortSpec, SourceInfo, Spec, Target, Time,

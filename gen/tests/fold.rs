@@ -3,9 +3,9 @@
 //! architecture that meets the sample rate and the DSP limit, and says why, or fails with
 //! `Impossible` naming what to change.
 
-use qforge_gen::fold::{self, MultiplyCount};
+use qforge_gen::arch::fold::{self, MultiplyCount};
+use qforge_gen::check::measure;
 use qforge_gen::spec::{ArchitectureRequest, Device};
-use qforge_gen::verify;
 use qforge_model::{run_folded, Design, Simulator};
 use std::path::PathBuf;
 
@@ -26,7 +26,7 @@ fn parallel(name: &str) -> (Design, qforge_gen::spec::Target) {
 
 fn noise(d: &Design, n: usize) -> Vec<i64> {
     let formats: Vec<_> = d.inputs.iter().map(|p| p.format).collect();
-    verify::uniform_noise(&formats, n, 7)
+    measure::uniform_noise(&formats, n, 7)
 }
 
 #[test]

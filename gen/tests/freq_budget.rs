@@ -27,11 +27,14 @@ fn data(name: &str) -> PathBuf {
         .join(name)
 }
 
-fn load(name: &str) -> (Spec, qforge_gen::design::FloatReference) {
+fn load(name: &str) -> (Spec, qforge_gen::reference::float_reference::FloatReference) {
     qforge_gen::load_reference(&data(name)).unwrap()
 }
 
-fn design(spec: &Spec, reference: &qforge_gen::design::FloatReference) -> Outcome {
+fn design(
+    spec: &Spec,
+    reference: &qforge_gen::reference::float_reference::FloatReference,
+) -> Outcome {
     let o = qforge_gen::flow::design(spec, reference, &mut |_, _, _| {}).unwrap();
     assert!(o.violations.is_empty(), "{}: {:?}", spec.name, o.violations);
     o
@@ -339,7 +342,7 @@ fn a_notch_keeps_its_zeros_exactly_on_the_unit_circle() {
         "|zero| = {} (b0 {b0:e}, b1 {b1:e}, b2 {b2:e})",
         z.norm()
     );
-    let r = qforge_gen::report::build(spec, o);
+    let r = qforge_gen::report::design_folder::build(spec, o);
     let u = r.structural_constraints.unit_circle_zeros.as_ref().unwrap();
     assert!(u.kept && u.float_count == 2, "{u:?}");
     assert!(r.structural_constraints.ties.iter().all(|t| t.kept));
@@ -359,7 +362,7 @@ fn elliptic_sections_keep_their_zeros_on_the_unit_circle() {
         for (i, [b0, _, b2]) in sections(d).into_iter().enumerate() {
             assert_eq!(b0, b2, "{name}: section {i}: b0 {b0:e} != b2 {b2:e}");
         }
-        let r = qforge_gen::report::build(spec, o);
+        let r = qforge_gen::report::design_folder::build(spec, o);
         let u = r.structural_constraints.unit_circle_zeros.unwrap();
         assert!(u.kept, "{name}: {u:?}");
     }
@@ -391,7 +394,7 @@ fn linear_phase_firs_keep_exact_symmetry() {
                 h[n - 1 - k]
             );
         }
-        let r = qforge_gen::report::build(spec, o);
+        let r = qforge_gen::report::design_folder::build(spec, o);
         let lp = r.structural_constraints.linear_phase.as_ref().unwrap();
         assert!(lp.kept, "{name}: {lp:?}");
         println!(

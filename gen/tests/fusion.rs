@@ -3,10 +3,10 @@
 //! design is compared with the thesis' printed filter (3.42-3.43), and spec errors are
 //! located.
 
-use qforge_gen::care;
-use qforge_gen::design::float_reference;
-use qforge_gen::fusion::{self, FusionDesign};
-use qforge_gen::lti::StateSpace;
+use qforge_gen::math::continuous;
+use qforge_gen::math::lti::StateSpace;
+use qforge_gen::reference::float_reference::float_reference;
+use qforge_gen::reference::fusion::{self, FusionDesign};
 use qforge_gen::spec::{self, FilterKind, Spec};
 use std::path::Path;
 
@@ -79,9 +79,9 @@ fn hinf_norm_agrees_with_a_dense_sweep() {
             k.d.columns(i, 1).into_owned(),
         )
         .unwrap();
-        let (n, _) = care::hinf_norm(&path).unwrap();
-        let f = |lw: f64| care::sigma_max(&path, 10f64.powf(lw));
-        let (mut best, mut at) = (f(-3.0).max(care::sigma_max(&path, 0.0)), -3.0);
+        let (n, _) = continuous::hinf_norm(&path).unwrap();
+        let f = |lw: f64| continuous::sigma_max(&path, 10f64.powf(lw));
+        let (mut best, mut at) = (f(-3.0).max(continuous::sigma_max(&path, 0.0)), -3.0);
         for j in 0..=4000 {
             let lw = -3.0 + 12.0 * j as f64 / 4000.0;
             if f(lw) > best {
@@ -186,7 +186,7 @@ fn printed() -> StateSpace {
 fn compare_with_the_printed_thesis_filter() {
     let d = design(&text());
     let p = printed();
-    let pp = qforge_gen::linalg::eigenvalues(&p.a).unwrap();
+    let pp = qforge_gen::math::linalg::eigenvalues(&p.a).unwrap();
     let pdc = fusion::dc_gain(&p).unwrap();
     eprintln!("poles designed {:?}\npoles printed {:?}", d.full_poles, pp);
     eprintln!("DC designed {:?} printed {}", d.full_dc_gain, pdc);
@@ -196,8 +196,8 @@ fn compare_with_the_printed_thesis_filter() {
     );
     for f in [1.0, 10.0, 100.0, 316.0, 1e3, 1e4, 1e5, 2.5e5] {
         let w = 2.0 * std::f64::consts::PI * f;
-        let g = care::freq_response(&d.full, w);
-        let h = care::freq_response(&p, w);
+        let g = continuous::freq_response(&d.full, w);
+        let h = continuous::freq_response(&p, w);
         eprintln!(
             "{f:>10} {:>12.4e} {:>12.4e} {:>12.4e} {:>12.4e} {:>10.5} {:>10.5}",
             g[(0, 0)].norm(),
@@ -369,7 +369,7 @@ fn keeping_the_fast_modes_of_dynamic_sensors() {
                 .sum::<nalgebra::Complex<f64>>()
                 .norm()
         };
-        let g = care::freq_response(&keep.full, w);
+        let g = continuous::freq_response(&keep.full, w);
         let c = fused(&g.row(0).iter().copied().collect::<Vec<_>>());
         let db = |v: f64| 20.0 * (v / c).log10();
         let (r, k) = (

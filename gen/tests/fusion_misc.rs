@@ -3,11 +3,13 @@
 //! against their defining properties.
 
 use nalgebra::DMatrix;
-use qforge_gen::complementary::{self, iir_highpass, USABLE_RIPPLE};
-use qforge_gen::design::{c2d_tustin, prewarp_period, tf_to_ss};
-use qforge_gen::lti::StateSpace;
+use qforge_gen::math::lti::StateSpace;
+use qforge_gen::reference::complementary::{self, iir_highpass, USABLE_RIPPLE};
+use qforge_gen::reference::float_reference::{c2d_tustin, prewarp_period, tf_to_ss};
+use qforge_gen::reference::kalman_variants;
+use qforge_gen::report::design_folder;
 use qforge_gen::spec::{self, FilterKind, Spec};
-use qforge_gen::{flow, kalman_variants, load_reference, report};
+use qforge_gen::{flow, load_reference};
 use std::path::{Path, PathBuf};
 
 fn example(name: &str) -> PathBuf {
@@ -16,7 +18,7 @@ fn example(name: &str) -> PathBuf {
         .join(format!("{name}.toml"))
 }
 
-fn load(name: &str) -> (Spec, qforge_gen::design::FloatReference) {
+fn load(name: &str) -> (Spec, qforge_gen::reference::float_reference::FloatReference) {
     load_reference(&example(name)).unwrap_or_else(|e| panic!("{name}: {e}"))
 }
 
@@ -34,13 +36,13 @@ fn impulse(ss: &StateSpace, len: usize) -> Vec<f64> {
 }
 
 /// Designs through the normal flow; the budget holds and the report builds.
-fn designs_within_budget(name: &str) -> report::Report {
+fn designs_within_budget(name: &str) -> design_folder::Report {
     let (spec, reference) = load(name);
     let t = std::time::Instant::now();
     let o = flow::design(&spec, &reference, &mut |_, _, _| {})
         .unwrap_or_else(|e| panic!("{name}: {e}"));
     assert!(o.violations.is_empty(), "{name}: {:?}", o.violations);
-    let r = report::build(&spec, &o);
+    let r = design_folder::build(&spec, &o);
     eprintln!(
         "{name}: {} states, {} ({} DSP), RMS measured {:.3e} / budget {:.3e}, complementarity {:?}, {:.1} s",
         reference.ss.n_states(),
@@ -66,7 +68,9 @@ fn complementary_iir_sums_to_one_in_float() {
                 .replace("order = 2", "order = 1");
             spec::parse(&text, Path::new("c1.toml")).unwrap()
         };
-        let ss = qforge_gen::design::float_reference(&spec).unwrap().ss;
+        let ss = qforge_gen::reference::float_reference::float_reference(&spec)
+            .unwrap()
+            .ss;
         assert_eq!(ss.n_states(), order);
         // DC gains of the two paths sum to one; the sum's impulse response is the identity's.
         let dc = ss.dc_gain().unwrap();
@@ -98,10 +102,11 @@ fn complementary_iir_sums_to_one_in_float() {
     let text = std::fs::read_to_string(example("complementary_iir2"))
         .unwrap()
         .replace("order = 2", "order = 1");
-    let c1 =
-        qforge_gen::design::float_reference(&spec::parse(&text, Path::new("c1.toml")).unwrap())
-            .unwrap()
-            .ss;
+    let c1 = qforge_gen::reference::float_reference::float_reference(
+        &spec::parse(&text, Path::new("c1.toml")).unwrap(),
+    )
+    .unwrap()
+    .ss;
     let given = load("complementary_1k").1.ss;
     for j in 0..2 {
         let (x, y) = (
@@ -149,7 +154,7 @@ fn complementary_fir_is_delay_complementary_and_usable() {
         .unwrap()
         .replace("taps = 45", "taps = 43");
     let s = spec::parse(&text, Path::new("f.toml")).unwrap();
-    let r = qforge_gen::design::float_reference(&s).unwrap();
+    let r = qforge_gen::reference::float_reference::float_reference(&s).unwrap();
     assert_eq!(r.warnings.len(), 1, "{:?}", r.warnings);
     let w = &r.warnings[0];
     assert!(
@@ -189,7 +194,7 @@ fn inverse_g4_reproduces_compensator_g4() {
             "num = [-1e3, 394784176043.5743]",
         );
     let s = spec::parse(&text, Path::new("nmp.toml")).unwrap();
-    let d = qforge_gen::design::float_reference(&s).unwrap_err();
+    let d = qforge_gen::reference::float_reference::float_reference(&s).unwrap_err();
     let d = d.diagnostic().unwrap();
     assert_eq!(d.field, "filter.model.num");
     assert!(d.message.contains("not minimum phase"), "{}", d.message);

@@ -4,7 +4,7 @@
 //! exact bilinear map, closed-form norm sums with a rigorous tail bound).
 
 use nalgebra::Complex;
-use qforge_gen::realize;
+use qforge_gen::realize::structures;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 
@@ -30,7 +30,12 @@ fn reference(name: &str) -> Value {
         .unwrap()
 }
 
-fn load(name: &str) -> (qforge_gen::spec::Spec, qforge_gen::design::FloatReference) {
+fn load(
+    name: &str,
+) -> (
+    qforge_gen::spec::Spec,
+    qforge_gen::reference::float_reference::FloatReference,
+) {
     qforge_gen::load_reference(&data().join(format!("{name}.toml")))
         .unwrap_or_else(|e| panic!("{name}: {e}"))
 }
@@ -170,12 +175,12 @@ fn poles_and_norms_match_the_independent_references() {
 fn every_input_form_gets_the_same_realizations() {
     let names = |name: &str| -> Vec<(String, Result<usize, String>)> {
         let (s, fr) = load(name);
-        realize::candidates_for(&fr, Some(&s.filter.kind))
+        structures::candidates_for(&fr, Some(&s.filter.kind))
             .into_iter()
             .map(|c| {
                 (
                     c.structure.to_string(),
-                    c.datapath.map(|d| realize::multiplier_count(&d)),
+                    c.datapath.map(|d| structures::multiplier_count(&d)),
                 )
             })
             .collect()
@@ -222,7 +227,8 @@ fn every_input_form_gets_the_same_realizations() {
 fn cross_check_agrees_and_refuses_a_wrong_reference() {
     for name in cases() {
         let (s, fr) = load(&name);
-        let c = qforge_gen::design::cross_check(&s, &fr).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let c = qforge_gen::reference::float_reference::cross_check(&s, &fr)
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
         println!("{name:>20}: {} {:.1e}", c.method, c.max_rel_difference);
         assert!(c.max_rel_difference <= 1e-11, "{name}: {c:?}");
     }
@@ -230,7 +236,7 @@ fn cross_check_agrees_and_refuses_a_wrong_reference() {
     // form made) is refused.
     let (s, mut fr) = load("bessel4_zpk_zoh");
     fr.ss.a[(0, 0)] *= 1.0 + 1e-6;
-    let err = qforge_gen::design::cross_check(&s, &fr).unwrap_err();
+    let err = qforge_gen::reference::float_reference::cross_check(&s, &fr).unwrap_err();
     let d = err.diagnostic().unwrap();
     assert_eq!(d.field, "filter.poles");
     assert!(

@@ -2,10 +2,10 @@
 //! reference (the given realization from `meta.json`).
 
 use nalgebra::DMatrix;
-use qforge_gen::analyze::Requirements;
-use qforge_gen::datapath::FloatDatapath;
-use qforge_gen::lti::StateSpace;
-use qforge_gen::optimize::{optimize, Options, Solution};
+use qforge_gen::analyze::wordlength::Requirements;
+use qforge_gen::math::lti::StateSpace;
+use qforge_gen::optimize::word_lengths::{optimize, Options, Solution};
+use qforge_gen::realize::float_datapath::FloatDatapath;
 use qforge_gen::spec::{Budget, OutputSpec, OverflowPolicy, PortSpec, Target};
 use qforge_gen::Error;
 use qforge_model::{Design, Format, Simulator};

@@ -4,10 +4,10 @@
 //! <name>/meta.json` (`discrete`: a, b, c, d). A missing file fails the test (never a skip).
 
 use nalgebra::{Complex, DMatrix};
-use qforge_gen::datapath::{FloatDatapath, Operand, Target};
-use qforge_gen::design::ReferenceStructure;
-use qforge_gen::lti::StateSpace;
-use qforge_gen::realize::{self, Context, Mode};
+use qforge_gen::math::lti::StateSpace;
+use qforge_gen::realize::float_datapath::{FloatDatapath, Operand, Target};
+use qforge_gen::realize::structures::{self, Context, Mode};
+use qforge_gen::reference::float_reference::ReferenceStructure;
 use qforge_gen::spec::FilterKind;
 
 const EXAMPLES: [&str; 10] = [
@@ -123,7 +123,7 @@ fn from_spec(filter: &str) -> (StateSpace, Option<FilterKind>, Option<ReferenceS
         "version = 1\nname = \"t\"\nsample_rate_hz = 1000.0\n[[input]]\nname = \"u\"\nformat = \"s16.15\"\n[[output]]\nname = \"y\"\n[filter]\n{filter}\n[budget]\noutput_error_rms = 1e-5\n"
     );
     let spec = qforge_gen::spec::parse(&text, std::path::Path::new("t.toml")).unwrap();
-    let fr = qforge_gen::design::float_reference(&spec).unwrap();
+    let fr = qforge_gen::reference::float_reference::float_reference(&spec).unwrap();
     (fr.ss, Some(spec.filter.kind), Some(fr.structure))
 }
 
@@ -186,8 +186,8 @@ fn pole_distance(a: &[Complex<f64>], b: &[Complex<f64>]) -> f64 {
     worst
 }
 
-fn structure(name: &str) -> &'static realize::Structure {
-    realize::structures()
+fn structure(name: &str) -> &'static structures::Structure {
+    structures::structures()
         .iter()
         .find(|s| s.name == name)
         .unwrap_or_else(|| panic!("no structure {name}"))
@@ -208,7 +208,7 @@ fn equivalence_tier(name: &str) -> Vec<String> {
         }
         let dp = (s.build)(&ctx).unwrap_or_else(|e| panic!("{name} on {sys_name}: {e}"));
         assert_eq!(dp.realization, name);
-        let err = realize::equivalence_error(ss, &dp, EQ_SAMPLES).unwrap();
+        let err = structures::equivalence_error(ss, &dp, EQ_SAMPLES).unwrap();
         let io = dp.node_system().unwrap().io_system();
         // Eigenvalues of a nilpotent matrix or a Jordan block are only eps^(1/m) accurate.
         let fir = matches!(kind, Some(FilterKind::Fir { .. }))
@@ -222,8 +222,8 @@ fn equivalence_tier(name: &str) -> Vec<String> {
         println!(
             "{name:>14} {sys_name:>22}: equivalence error {err:.2e}, pole distance {pd:.1e}, \
              {} multipliers, coefficient span {:.2e}",
-            realize::multiplier_count(&dp),
-            realize::coefficient_span(&dp)
+            structures::multiplier_count(&dp),
+            structures::coefficient_span(&dp)
         );
         assert!(
             err <= EQ_TOL,
@@ -248,7 +248,7 @@ macro_rules! equivalence_tests {
         #[test]
         fn every_structure_has_an_equivalence_test() {
             let tested = [$($name),*];
-            let registered: Vec<&str> = realize::structures().iter().map(|s| s.name).collect();
+            let registered: Vec<&str> = structures::structures().iter().map(|s| s.name).collect();
             assert_eq!(registered, tested);
         }
     };
@@ -287,7 +287,7 @@ fn structures_apply_where_expected() {
     // Modal: every IIR system (12 matrices + the sos and repeated-pole specs); given: all 17.
     assert_eq!(equivalence_tier("modal").len(), 14);
     assert_eq!(equivalence_tier("given").len(), 17);
-    for s in realize::structures() {
+    for s in structures::structures() {
         assert!(!s.doc.is_empty() && !s.doc.contains('\n'), "{}", s.name);
     }
 }
@@ -310,8 +310,8 @@ fn balanced_gramians_are_equal_and_diagonal() {
         if name.starts_with("fir") {
             continue;
         }
-        let (b, hsv) = realize::balanced_realization(&ss).unwrap();
-        let (wc, wo) = realize::gramians(&b).unwrap();
+        let (b, hsv) = structures::balanced_realization(&ss).unwrap();
+        let (wc, wo) = structures::gramians(&b).unwrap();
         let (ec, eo) = (
             rel_offdiag_and_diag_error(&wc, &hsv),
             rel_offdiag_and_diag_error(&wo, &hsv),
@@ -351,8 +351,8 @@ fn modal_is_block_diagonal_in_normal_form_with_unit_state_gains() {
             continue;
         }
         let (modes, m) = match st.as_ref().and_then(|s| s.zpk.as_ref()) {
-            Some(z) => realize::modal_from_zpk(z).unwrap(),
-            None => realize::modal_with_modes(&ss).unwrap(),
+            Some(z) => structures::modal_from_zpk(z).unwrap(),
+            None => structures::modal_with_modes(&ss).unwrap(),
         };
         let dp = FloatDatapath::from_state_space(&m, "modal");
         let mut block = vec![0; m.n_states()];
@@ -385,7 +385,7 @@ fn modal_is_block_diagonal_in_normal_form_with_unit_state_gains() {
                 }
             }
         }
-        let (wc, _) = realize::gramians(&m).unwrap();
+        let (wc, _) = structures::gramians(&m).unwrap();
         let worst = (0..m.n_states())
             .map(|i| (wc[(i, i)] - 1.0).abs())
             .fold(0.0, f64::max);
@@ -402,7 +402,7 @@ fn repeated_poles_give_real_jordan_chains() {
         .find(|s| s.0 == "repeated_pole_zpk")
         .unwrap();
     let zpk = sys.3.as_ref().unwrap().zpk.as_ref().unwrap();
-    let (modes, m) = realize::modal_from_zpk(zpk).unwrap();
+    let (modes, m) = structures::modal_from_zpk(zpk).unwrap();
     assert_eq!(m.n_states(), 6);
     assert_eq!(
         modes.iter().filter(|x| matches!(x, Mode::Real(_))).count(),
@@ -416,15 +416,15 @@ fn repeated_poles_give_real_jordan_chains() {
     assert!(m.a.view((2, 4), (2, 2)).iter().any(|v| *v != 0.0));
     assert!(m.a.view((4, 2), (2, 2)).iter().all(|v| *v == 0.0));
     let dp = FloatDatapath::from_state_space(&m, "modal");
-    let e = realize::equivalence_error(&sys.1, &dp, EQ_SAMPLES).unwrap();
+    let e = structures::equivalence_error(&sys.1, &dp, EQ_SAMPLES).unwrap();
     assert!(e <= 1e-12, "{e:e}");
-    assert!(realize::modal_with_modes(&sys.1).is_err());
+    assert!(structures::modal_with_modes(&sys.1).is_err());
 }
 
 #[test]
 fn stm32_kalman6_coefficient_spans() {
     let ss = example("stm32_kalman6");
-    let cands = realize::candidates(&ss, None);
+    let cands = structures::candidates(&ss, None);
     let dp = |n: &str| {
         let c = cands.iter().find(|c| c.structure == n).unwrap();
         c.datapath.as_ref().unwrap().clone()
@@ -432,15 +432,15 @@ fn stm32_kalman6_coefficient_spans() {
     for n in ["given", "balanced", "modal"] {
         println!(
             "stm32_kalman6 {n}: all coefficients span {:.3e}, state-to-state span {:.3e}",
-            realize::coefficient_span(&dp(n)),
-            realize::dynamics_span(&dp(n))
+            structures::coefficient_span(&dp(n)),
+            structures::dynamics_span(&dp(n))
         );
     }
     // Measured: all coefficients 2.8e60 / 5.2e6 / 7.1e4 (the feed-through D, 6.6e-5,
     // is invariant), state-to-state 7.1e49 / 7.5e2 / 1.9.
-    let all = realize::coefficient_span(&dp("given"));
+    let all = structures::coefficient_span(&dp("given"));
     assert!(all > 1e50, "given span {all:e}");
-    let span = |n: &str| realize::dynamics_span(&dp(n));
+    let span = |n: &str| structures::dynamics_span(&dp(n));
     let (g, b, m) = (span("given"), span("balanced"), span("modal"));
     assert!(g > 1e49, "given state-to-state span {g:e}");
     assert!(b < 1e4, "balanced span {b:e}");
@@ -458,7 +458,7 @@ fn candidates_report_failures_and_counts() {
         DMatrix::from_element(1, 1, 0.0),
     )
     .unwrap();
-    let c = realize::candidates(&ss, None);
+    let c = structures::candidates(&ss, None);
     let names: Vec<&str> = c.iter().map(|c| c.structure).collect();
     assert_eq!(names, ["given", "balanced", "modal", "sos_cascade"]);
     let modal = c.iter().find(|c| c.structure == "modal").unwrap();
@@ -470,18 +470,18 @@ fn candidates_report_failures_and_counts() {
     assert!(c[1].multipliers().unwrap() > 0);
     // FIR from the spec taps: 4 non-trivial taps (-0.25 is a shift), delays free.
     let (f, k) = fir5();
-    let c = realize::candidates(&f, Some(&k));
+    let c = structures::candidates(&f, Some(&k));
     let fd = c.iter().find(|c| c.structure == "fir_direct").unwrap();
     assert_eq!(fd.multipliers(), Some(4));
-    assert!(realize::is_trivial_coefficient(-0.125));
-    assert!(!realize::is_trivial_coefficient(0.3));
+    assert!(structures::is_trivial_coefficient(-0.125));
+    assert!(!structures::is_trivial_coefficient(0.3));
 }
 
 /// The equivalence tier can fail: one coefficient of every structure's datapath moved by
 /// 1e-6 (relative) is caught on the first system the structure applies to.
 #[test]
 fn sabotaged_coefficient_fails_equivalence() {
-    for s in realize::structures() {
+    for s in structures::structures() {
         let sys = systems()
             .into_iter()
             .find(|sys| (s.applies)(&ctx(sys)))
@@ -505,13 +505,13 @@ fn sabotaged_coefficient_fails_equivalence() {
                 c
             }
         });
-        let e = realize::equivalence_error(ss, &bad, EQ_SAMPLES).unwrap();
+        let e = structures::equivalence_error(ss, &bad, EQ_SAMPLES).unwrap();
         assert!(
             e > EQ_TOL,
             "{} on {sys_name}: sabotage not seen ({e:e})",
             s.name
         );
-        let c = realize::candidates_in(ctx);
+        let c = structures::candidates_in(ctx);
         assert!(c
             .iter()
             .any(|c| c.structure == s.name && c.datapath.is_ok()));
@@ -521,7 +521,7 @@ fn sabotaged_coefficient_fails_equivalence() {
 #[test]
 fn siso_zeros_of_known_systems() {
     let close = |got: &[Complex<f64>], want: &[Complex<f64>]| pole_distance(got, want);
-    let (z, k) = realize::siso_zeros(&sos4()).unwrap();
+    let (z, k) = structures::siso_zeros(&sos4()).unwrap();
     let want: Vec<Complex<f64>> = [1.2f64, -1.2, 1.6, -1.6]
         .iter()
         .map(|&t| Complex::from_polar(1.0, t))
@@ -529,7 +529,7 @@ fn siso_zeros_of_known_systems() {
     assert!(close(&z, &want) < 1e-9, "{z:?}");
     assert!((k - 0.05).abs() < 1e-15);
     // 0.2 z^-1 + 0.1 z^-2: relative degree 1, zeros {0, -0.5} (in z), gain 0.2.
-    let (z, k) = realize::siso_zeros(&iir3_strict()).unwrap();
+    let (z, k) = structures::siso_zeros(&iir3_strict()).unwrap();
     assert!(
         close(&z, &[Complex::new(0.0, 0.0), Complex::new(-0.5, 0.0)]) < 1e-9,
         "{z:?}"
@@ -546,7 +546,7 @@ fn sos_cascade_sections_and_scaling() {
         ("sos4_elliptic_like", sos4()),
         ("iir3_strictly_proper", iir3_strict()),
     ] {
-        let (secs, _) = realize::sos_sections(&ss).unwrap();
+        let (secs, _) = structures::sos_sections(&ss).unwrap();
         let orders: Vec<usize> = secs.iter().map(|s| s.a.len() - 1).collect();
         assert_eq!(orders.iter().sum::<usize>(), ss.n_states(), "{name}");
         assert_eq!(
@@ -554,7 +554,7 @@ fn sos_cascade_sections_and_scaling() {
             ss.n_states() % 2,
             "{name}"
         );
-        let radius = |s: &realize::Section| {
+        let radius = |s: &structures::Section| {
             let a = &s.a;
             if a.len() == 2 {
                 a[1].abs()
@@ -570,7 +570,7 @@ fn sos_cascade_sections_and_scaling() {
                 .all(|w| radius(&w[0]) <= radius(&w[1]) + 1e-12),
             "{name}"
         );
-        let c = realize::candidates(&ss, None);
+        let c = structures::candidates(&ss, None);
         let dp = c
             .iter()
             .find(|c| c.structure == "sos_cascade")

@@ -333,7 +333,7 @@ pub fn backends() -> Vec<(&'static str, &'static [&'static str])> {
         ("gcc", C),
         ("gcc-asan-ubsan", C),
     ];
-    if qforge_gen::cosim::tool("clang", "clang").is_ok() {
+    if qforge_gen::tools::cosim::tool("clang", "clang").is_ok() {
         v.push(("clang", C));
         v.push(("clang-asan-ubsan", C));
     }

@@ -92,7 +92,7 @@ pub fn write(dir: &Path, files: &[Emitted]) -> Result<()> {
         if let Some(parent) = p.parent() {
             std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
         }
-        crate::csvio::write_atomic(&p, f.contents.as_bytes())?;
+        crate::util::csvio::write_atomic(&p, f.contents.as_bytes())?;
     }
     Ok(())
 }

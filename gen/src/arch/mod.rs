@@ -1,0 +1,3 @@
+//! Architectures: folding a datapath onto shared multiply-accumulate units (schedules).
+
+pub mod fold;

@@ -1,0 +1,791 @@
+//! The design folder: `design.json` (the IR), `report.json`, `report.md`, the spec it came
+//! from, and `vectors/` (co-simulation vectors), written all at once or not at all.
+
+use crate::error::{Error, Result};
+use crate::flow::{CandidateResult, Outcome};
+use crate::optimize::word_lengths::Cost;
+use crate::spec::Spec;
+use crate::util::csvio::write_atomic;
+use qforge_model::Format;
+use serde::Serialize;
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// Samples of the noise and chirp vectors in `vectors/` (slow event-driven HDL simulators
+/// replay every vector; the long verification runs happen in process).
+pub const VECTOR_SAMPLES: usize = 1024;
+/// Samples kept of each worst-case sequence: its tail, which drives the node to its bound.
+pub const WORST_CASE_VECTOR_SAMPLES: usize = 512;
+
+/// The co-simulation vectors: short noise, chirp and step, and the tail of every
+/// worst-case sequence of the verification.
+pub fn vector_stimuli(o: &Outcome) -> Vec<crate::check::measure::Stimulus> {
+    use crate::check::measure::{self, Stimulus};
+    let d = &o.solution.design;
+    let formats: Vec<Format> = d.inputs.iter().map(|p| p.format).collect();
+    let m = formats.len();
+    let mut v = vec![
+        Stimulus::new(
+            "noise",
+            m,
+            measure::uniform_noise(&formats, VECTOR_SAMPLES, measure::DEFAULT_SEED),
+        ),
+        Stimulus::new("chirp", m, measure::chirp(&formats, VECTOR_SAMPLES)),
+        Stimulus::new(
+            "step",
+            m,
+            measure::step(&formats, 8, (VECTOR_SAMPLES - 8) / 4),
+        ),
+    ];
+    v.extend(
+        o.stimuli
+            .iter()
+            .filter(|s| s.name.starts_with("worst_"))
+            .map(|s| s.tail(WORST_CASE_VECTOR_SAMPLES)),
+    );
+    v
+}
+
+/// A port of the report.
+#[derive(Debug, Clone, Serialize)]
+pub struct PortReport {
+    /// Name.
+    pub name: String,
+    /// Format.
+    pub format: Format,
+}
+
+/// A state register or signal of the report.
+#[derive(Debug, Clone, Serialize)]
+pub struct RegisterReport {
+    /// Name.
+    pub name: String,
+    /// Format.
+    pub format: Format,
+    /// Why this format.
+    pub note: String,
+}
+
+/// Cost keys of the report.
+#[derive(Debug, Clone, Serialize)]
+pub struct CostReport {
+    /// Non-trivial multipliers.
+    pub multipliers: u64,
+    /// DSP blocks of the target multiplier size.
+    pub dsp_blocks: u64,
+    /// Sum of coefficient word lengths.
+    pub coefficient_bits: u64,
+    /// Sum of state word lengths.
+    pub state_bits: u64,
+    /// Adder bits.
+    pub adder_bits: u64,
+    /// Register bits (states and outputs).
+    pub register_bits: u64,
+    /// The uniform word length (baseline only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub word_length: Option<u32>,
+}
+
+impl CostReport {
+    fn of(c: &Cost, word_length: Option<u32>) -> Self {
+        CostReport {
+            multipliers: c.multipliers,
+            dsp_blocks: c.dsp_blocks,
+            coefficient_bits: c.coefficient_bits,
+            state_bits: c.state_bits,
+            adder_bits: c.adder_bits,
+            register_bits: c.register_bits,
+            word_length,
+        }
+    }
+}
+
+/// Error figures, one entry per output.
+#[derive(Debug, Clone, Serialize)]
+pub struct ErrorReport {
+    /// Budget RMS.
+    pub budget_rms: f64,
+    /// Budget maximum (when the spec asks for a guarantee).
+    pub budget_max: Option<f64>,
+    /// Predicted RMS (analysis).
+    pub predicted_rms: Vec<f64>,
+    /// Measured RMS (bit-true, uniform full-range noise).
+    pub measured_rms: Vec<f64>,
+    /// Predicted over measured RMS, dB.
+    pub predicted_vs_measured_db: Vec<f64>,
+    /// Largest |bit-true - float| over every verification stimulus.
+    pub measured_max: Vec<f64>,
+    /// Which stimulus gave it.
+    pub measured_max_stimulus: Vec<String>,
+    /// Guaranteed bound on |bit-true - float| for every input in range.
+    pub bound_max: Vec<f64>,
+    /// Predicted mean error (bias, drift in position sensing).
+    pub predicted_mean: Vec<f64>,
+    /// Measured mean error.
+    pub measured_mean: Vec<f64>,
+    /// Roundoff part of the predicted RMS.
+    pub roundoff_rms: Vec<f64>,
+    /// Coefficient-quantization part of the predicted RMS.
+    pub coefficient_rms: Vec<f64>,
+    /// Zero-input limit-cycle / deadband amplitude bound.
+    pub deadband: Vec<f64>,
+    /// Roundoff bias at a constant input.
+    pub drift: Vec<f64>,
+    /// `budget.output_error_dc`, when given.
+    pub budget_dc: Option<f64>,
+    /// Measured DC error: mean error of the `dc` stimulus (every input at
+    /// [`crate::check::measure::DC_LEVEL`] of full scale) over its last samples, once settled.
+    pub dc_error: Vec<f64>,
+    /// Predicted DC error at that input (roundoff bias plus the coefficients' DC gain error).
+    pub dc_predicted: Vec<f64>,
+    /// Bound on the DC error for any constant input in range (steady state at a fixed point).
+    pub dc_bound: Vec<f64>,
+    /// `budget.overflow`: `never`, `saturate` or `saturate_internal`.
+    pub overflow: String,
+    /// `budget.overflow_sigma` (with `saturate_internal`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub overflow_sigma: Option<f64>,
+}
+
+/// Pole radii.
+#[derive(Debug, Clone, Serialize)]
+pub struct PolesReport {
+    /// Float reference.
+    pub float_max_radius: f64,
+    /// With quantized coefficients.
+    pub quantized_max_radius: f64,
+    /// Budget limit, if any.
+    pub pole_radius_max: Option<f64>,
+}
+
+/// One verification stimulus.
+#[derive(Debug, Clone, Serialize)]
+pub struct StimulusReport {
+    /// Name.
+    pub name: String,
+    /// Samples.
+    pub samples: usize,
+    /// Max |error| per output (against the clipped reference where the output saturates).
+    pub max_error: Vec<f64>,
+    /// RMS error per output.
+    pub rms_error: Vec<f64>,
+    /// The RMS limit of this stimulus (`noise`: the budget; `chirp`, `sine`, `step`: the
+    /// `output_error_rms_*` key or its default), if it has one.
+    pub rms_limit: Option<f64>,
+    /// Mean error per output over the last samples (the DC error of `dc`).
+    pub settled_mean_error: Vec<f64>,
+    /// Largest |float reference| per output.
+    pub reference_peak: Vec<f64>,
+    /// Whether each output's float reference stays inside its format (with the error
+    /// bound as headroom): then the output must not saturate.
+    pub reference_fits: Vec<bool>,
+    /// Overflow events, all sums.
+    pub overflow_events: u64,
+    /// Saturation events per output port.
+    pub output_overflow_events: Vec<u64>,
+    /// Overflow events of internal nodes (states, signals).
+    pub internal_overflow_events: u64,
+}
+
+/// `report.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    /// Spec name.
+    pub name: String,
+    /// Generator.
+    pub generator: String,
+    /// The spec file.
+    pub spec_file: String,
+    /// Whether every budget item held in verification, on every stimulus ("budget met").
+    pub verified: bool,
+    /// Budget violations (empty when verified).
+    pub violations: Vec<String>,
+    /// Choices qforge judges poor but built as asked.
+    pub warnings: Vec<String>,
+    /// Chosen structure.
+    pub realization: String,
+    /// Every structure tried, with its cost or why it failed.
+    pub candidates: Vec<CandidateResult>,
+    /// Input ports.
+    pub inputs: Vec<PortReport>,
+    /// Output ports.
+    pub outputs: Vec<PortReport>,
+    /// State registers.
+    pub states: Vec<RegisterReport>,
+    /// Intermediate signals.
+    pub signals: Vec<RegisterReport>,
+    /// Optimized cost.
+    pub cost: CostReport,
+    /// Smallest uniform word length meeting the same budget, and its cost.
+    pub baseline_uniform: CostReport,
+    /// Predicted and measured error.
+    pub error: ErrorReport,
+    /// Pole radii.
+    pub poles: PolesReport,
+    /// Overflow/saturation events in all verification runs.
+    pub saturation_events: u64,
+    /// `parallel` or `folded`.
+    pub architecture: String,
+    /// Why that architecture, what else was considered, and the multiply count.
+    pub architecture_choice: crate::arch::fold::ArchChoice,
+    /// `target.clock_hz` (the FPGA clock), when given.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub clock_hz: Option<f64>,
+    /// Clocks from an accepted input to its output.
+    pub latency: u32,
+    /// Fewest clocks between accepted samples.
+    pub clocks_per_sample: u32,
+    /// Optimizer re-runs with a tighter margin that verification required.
+    pub retries: usize,
+    /// Verification stimuli.
+    pub stimuli: Vec<StimulusReport>,
+    /// `type = "complementary"`: max over frequency of `|LP_q + HP_q - z^-delay|` of the
+    /// quantized datapath ([`crate::reference::complementary::complementarity_error`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub complementarity_error: Option<f64>,
+    /// `[[budget.response]]` limits: the float filter's value, the optimizer's first-order
+    /// prediction and the exact response of the quantized coefficients, per limit and path.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub response: Vec<crate::analyze::response::ResponseResult>,
+    /// Structural coefficient constraints (ties, zeros on the unit circle, linear phase) and
+    /// whether quantization kept them.
+    pub structural_constraints: crate::optimize::ties::StructuralReport,
+}
+
+fn db(p: f64, m: f64) -> f64 {
+    20.0 * (p / m).log10()
+}
+
+/// Builds the report of an outcome.
+pub fn build(spec: &Spec, o: &Outcome) -> Report {
+    let d = &o.solution.design;
+    let a = &o.solution.analysis;
+    let s = &o.verification.summary;
+    let mut violations = o.violations.clone();
+    violations.extend(response_violations(&o.solution.response));
+    let per = |f: &dyn Fn(&crate::analyze::wordlength::OutputAnalysis) -> f64| {
+        a.outputs.iter().map(f).collect::<Vec<f64>>()
+    };
+    Report {
+        name: d.name.clone(),
+        generator: d.generator.clone(),
+        spec_file: spec.source.file.display().to_string(),
+        verified: violations.is_empty(),
+        violations,
+        warnings: o.warnings.clone(),
+        realization: d.realization.clone(),
+        candidates: o.candidates.clone(),
+        inputs: d
+            .inputs
+            .iter()
+            .map(|p| PortReport {
+                name: p.name.clone(),
+                format: p.format,
+            })
+            .collect(),
+        outputs: d
+            .outputs
+            .iter()
+            .map(|p| PortReport {
+                name: p.name.clone(),
+                format: p.format,
+            })
+            .collect(),
+        states: d
+            .states
+            .iter()
+            .map(|r| RegisterReport {
+                name: r.name.clone(),
+                format: r.format,
+                note: r.note.clone(),
+            })
+            .collect(),
+        signals: d
+            .signals
+            .iter()
+            .map(|r| RegisterReport {
+                name: r.name.clone(),
+                format: r.format,
+                note: r.note.clone(),
+            })
+            .collect(),
+        cost: CostReport::of(&o.solution.cost, None),
+        baseline_uniform: CostReport::of(
+            &o.solution.baseline.cost,
+            Some(o.solution.baseline.word_length),
+        ),
+        error: ErrorReport {
+            budget_rms: spec.budget.output_error_rms,
+            budget_max: spec.budget.output_error_max,
+            predicted_rms: per(&|x| x.predicted_rms),
+            measured_rms: s.measured_rms.clone(),
+            predicted_vs_measured_db: a
+                .outputs
+                .iter()
+                .zip(&s.measured_rms)
+                .map(|(x, m)| db(x.predicted_rms, *m))
+                .collect(),
+            measured_max: s.measured_max.clone(),
+            measured_max_stimulus: s.measured_max_stimulus.clone(),
+            bound_max: per(&|x| x.bound_max),
+            predicted_mean: per(&|x| x.predicted_mean),
+            measured_mean: s.measured_mean.clone(),
+            roundoff_rms: per(&|x| x.roundoff_rms),
+            coefficient_rms: per(&|x| x.coefficient_rms),
+            deadband: per(&|x| x.deadband),
+            drift: per(&|x| x.drift),
+            budget_dc: spec.budget.output_error_dc,
+            dc_error: s.dc_error.clone(),
+            dc_predicted: {
+                let u: Vec<f64> = d
+                    .inputs
+                    .iter()
+                    .map(|p| {
+                        crate::check::measure::constant(&[p.format], 1)[0] as f64 * p.format.lsb()
+                    })
+                    .collect();
+                a.outputs.iter().map(|x| x.predicted_dc(&u)).collect()
+            },
+            dc_bound: per(&|x| x.dc_bound),
+            overflow: spec.budget.overflow.name().to_string(),
+            overflow_sigma: spec.budget.overflow_sigma,
+        },
+        poles: PolesReport {
+            float_max_radius: a.float_max_radius,
+            quantized_max_radius: a.quantized_max_radius,
+            pole_radius_max: spec.budget.pole_radius_max,
+        },
+        saturation_events: s.saturation_events,
+        architecture: d.architecture().to_string(),
+        architecture_choice: o.architecture.clone(),
+        clock_hz: spec.target.clock_hz,
+        latency: d.latency,
+        clocks_per_sample: d.clocks_per_sample,
+        retries: o.retries,
+        stimuli: o
+            .verification
+            .stimuli
+            .iter()
+            .map(|r| {
+                let m = &r.measurement;
+                StimulusReport {
+                    name: r.name.clone(),
+                    samples: m.samples,
+                    max_error: m.outputs.iter().map(|e| e.max_abs).collect(),
+                    rms_error: m.outputs.iter().map(|e| e.rms).collect(),
+                    rms_limit: spec.budget.stimulus_rms_limit(&r.name).map(|l| l.0),
+                    settled_mean_error: m.outputs.iter().map(|e| e.settled_mean).collect(),
+                    reference_peak: m.outputs.iter().map(|e| e.reference_peak).collect(),
+                    reference_fits: (0..m.outputs.len())
+                        .map(|i| o.verification.reference_fits(r, i))
+                        .collect(),
+                    overflow_events: m.overflow_events,
+                    output_overflow_events: m.outputs.iter().map(|e| e.overflow_events).collect(),
+                    internal_overflow_events: m.internal_overflow_events,
+                }
+            })
+            .collect(),
+        complementarity_error: match &spec.filter.kind {
+            crate::spec::FilterKind::Complementary(c) => {
+                crate::reference::complementary::quantized_error(&o.solution.design, c)
+            }
+            _ => None,
+        },
+        response: o.solution.response.clone(),
+        structural_constraints: crate::optimize::ties::structural_report(
+            &o.datapath,
+            &o.solution.design,
+            &spec.filter.kind,
+        ),
+    }
+}
+
+/// A violation per `[[budget.response]]` limit the exact quantized response misses (the
+/// optimizer accepts no such design; this guards the report against a fallback).
+fn response_violations(r: &[crate::analyze::response::ResponseResult]) -> Vec<String> {
+    r.iter()
+        .filter(|x| !x.met)
+        .map(|x| {
+            format!(
+                "budget.response[{}].{} = {}: {} -> {} measures {:.4} dB over [{}, {}] Hz",
+                x.index,
+                x.key,
+                x.limit_db,
+                x.input,
+                x.output,
+                x.measured_db,
+                x.band_hz[0],
+                x.band_hz[1]
+            )
+        })
+        .collect()
+}
+
+/// The `## Frequency response` and `## Structural constraints` sections of `report.md`.
+fn response_markdown(s: &mut String, r: &Report) {
+    if !r.response.is_empty() {
+        let _ = writeln!(
+            s,
+            "\n## Frequency response\n\nThe quantized coefficients' magnitude response against `[[budget.response]]`: float filter, optimizer prediction (first-order coefficient sensitivity) and measured (exact response of the quantized coefficients, extrema refined). Attenuation is measured from the float filter's peak gain.\n\n| # | limit | path | band (Hz) | limit dB | float dB | predicted dB | measured dB | worst at (Hz) | met |\n|---|---|---|---|---|---|---|---|---|---|"
+        );
+        for x in &r.response {
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} -> {} | {:.6e} .. {:.6e} | {} | {:.4} | {:.4} | {:.4} | {:.6e} | {} |",
+                x.index,
+                x.key,
+                x.input,
+                x.output,
+                x.band_hz[0],
+                x.band_hz[1],
+                x.limit_db,
+                x.float_db,
+                x.predicted_db,
+                x.measured_db,
+                x.worst_hz,
+                if x.met { "yes" } else { "**no**" }
+            );
+        }
+    }
+    let _ = writeln!(
+        s,
+        "\n## Structural constraints\n\n{}.",
+        r.structural_constraints.summary
+    );
+}
+
+fn cost_row(s: &mut String, what: &str, c: &CostReport) {
+    let _ = writeln!(
+        s,
+        "| {what} | {} | {} | {} | {} | {} | {} |",
+        c.dsp_blocks,
+        c.multipliers,
+        c.coefficient_bits,
+        c.state_bits,
+        c.adder_bits,
+        c.register_bits
+    );
+}
+
+fn spec_saturates(o: &Outcome) -> bool {
+    o.solution
+        .design
+        .sums
+        .iter()
+        .any(|s| s.overflow == qforge_model::Overflow::Saturate)
+}
+
+/// `report.md`: a readable summary.
+pub fn markdown(r: &Report, o: &Outcome) -> String {
+    let d = &o.solution.design;
+    let mut s = String::new();
+    let _ = writeln!(s, "# qforge design report: `{}`\n", r.name);
+    let _ = writeln!(
+        s,
+        "Generated by {} from `{}`. Verification: **{}**.\n",
+        r.generator,
+        r.spec_file,
+        if r.verified {
+            "budget met (on every stimulus)"
+        } else {
+            "budget not met"
+        }
+    );
+    for v in &r.violations {
+        let _ = writeln!(s, "- violation: {v}");
+    }
+    for w in &r.warnings {
+        let _ = writeln!(s, "- warning: {w}");
+    }
+    let _ = writeln!(s, "## Realization\n\nChosen: **{}** (cheapest structure that meets the budget). Structures tried:\n", r.realization);
+    let _ = writeln!(s, "| structure | float multipliers | DSP blocks | adder+register bits | uniform W | uniform DSP | result |");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|");
+    for c in &r.candidates {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | {} | {} |",
+            c.realization,
+            c.float_multipliers.map_or("-".into(), |m| m.to_string()),
+            c.cost.map_or("-".into(), |c| c.dsp_blocks.to_string()),
+            c.cost
+                .map_or("-".into(), |c| (c.adder_bits + c.register_bits).to_string()),
+            c.uniform_word_length.map_or("-".into(), |w| w.to_string()),
+            c.uniform_cost
+                .map_or("-".into(), |c| c.dsp_blocks.to_string()),
+            c.failure
+                .as_deref()
+                .map_or("meets budget".to_string(), |f| f
+                    .lines()
+                    .next()
+                    .unwrap_or("")
+                    .replace('|', "/")),
+        );
+    }
+    let _ = writeln!(s, "\n## Cost\n\n| | DSP blocks | multipliers | coefficient bits | state bits | adder bits | register bits |\n|---|---|---|---|---|---|---|");
+    cost_row(&mut s, "optimized", &r.cost);
+    cost_row(
+        &mut s,
+        &format!(
+            "uniform {}-bit",
+            r.baseline_uniform.word_length.unwrap_or(0)
+        ),
+        &r.baseline_uniform,
+    );
+    let _ = writeln!(
+        s,
+        "\n## Error (output units)\n\nBudget: RMS {:.3e}{}{}; overflow = \"{}\"{}.\n",
+        r.error.budget_rms,
+        r.error
+            .budget_max
+            .map_or(String::new(), |m| format!(", max {m:.3e} (guaranteed)")),
+        r.error
+            .budget_dc
+            .map_or(String::new(), |m| format!(", DC {m:.3e}")),
+        r.error.overflow,
+        r.error
+            .overflow_sigma
+            .map_or(String::new(), |g| format!(" (L2 scaling at {g} sigma)"))
+    );
+    let _ = writeln!(s, "| output | predicted RMS | measured RMS | pred/meas dB | bound max | measured max (stimulus) | predicted mean | measured mean | deadband | drift |\n|---|---|---|---|---|---|---|---|---|---|");
+    for (i, p) in r.outputs.iter().enumerate() {
+        let e = &r.error;
+        let _ = writeln!(
+            s,
+            "| {} | {:.4e} | {:.4e} | {:+.2} | {:.4e} | {:.4e} ({}) | {:.3e} | {:.3e} | {:.3e} | {:.3e} |",
+            p.name,
+            e.predicted_rms[i],
+            e.measured_rms[i],
+            e.predicted_vs_measured_db[i],
+            e.bound_max[i],
+            e.measured_max[i],
+            e.measured_max_stimulus[i],
+            e.predicted_mean[i],
+            e.measured_mean[i],
+            e.deadband[i],
+            e.drift[i]
+        );
+    }
+    let _ = writeln!(s, "\nRMS from uniform full-range inputs over {} samples; maximum over every stimulus below. Saturation/overflow events in verification: {}.", o.verification.summary.noise_samples, r.saturation_events);
+    for (i, p) in r.outputs.iter().enumerate() {
+        let e = &r.error;
+        let _ = writeln!(
+            s,
+            "\nDC error of `{}` (every input constant at {} of full scale, mean of the settled last {} samples): measured {:.3e}, predicted {:.3e}, bound for any constant input {:.3e}{}.",
+            p.name,
+            crate::check::measure::DC_LEVEL,
+            crate::check::measure::DC_WINDOW,
+            e.dc_error[i],
+            e.dc_predicted[i],
+            e.dc_bound[i],
+            e.budget_dc
+                .map_or(String::new(), |b| format!(" (budget {b:.3e})"))
+        );
+    }
+    if spec_saturates(o) {
+        let _ = writeln!(
+            s,
+            "\n{}",
+            match r.error.overflow.as_str() {
+                "saturate_internal" => "This design saturates internally (overflow = \"saturate_internal\", statistical L2 scaling): the analytic bound holds only on runs where nothing saturates; the saturation events of every stimulus are listed below, and a stimulus whose float reference fits the output format must have none.",
+                _ => "Only the outputs saturate (overflow = \"saturate\"): every internal node is L1-scaled and never overflows, so the error against the float reference clipped to the output format stays within the bound (clipping is 1-Lipschitz). An output may saturate only where its float reference leaves the format.",
+            }
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\n## Poles\n\nLargest radius: float {:.9}, quantized {:.9}{}.",
+        r.poles.float_max_radius,
+        r.poles.quantized_max_radius,
+        r.poles
+            .pole_radius_max
+            .map_or(String::new(), |m| format!(" (limit {m})"))
+    );
+    if let Some(e) = r.complementarity_error {
+        let _ = writeln!(
+            s,
+            "\nComplementarity error of the quantized design: max |LP + HP - delay| = {e:.3e}."
+        );
+    }
+    response_markdown(&mut s, r);
+    let _ = writeln!(
+        s,
+        "\n## Formats\n\n| signal | format | why |\n|---|---|---|"
+    );
+    for p in &r.inputs {
+        let _ = writeln!(s, "| input `{}` | {} | spec |", p.name, p.format);
+    }
+    for p in &r.outputs {
+        let _ = writeln!(s, "| output `{}` | {} | |", p.name, p.format);
+    }
+    for x in r.states.iter().chain(&r.signals) {
+        let _ = writeln!(
+            s,
+            "| `{}` | {} | {} |",
+            x.name,
+            x.format,
+            x.note.replace('|', "/")
+        );
+    }
+    let _ = writeln!(s, "\n## Sums\n\n| target | terms | accumulator | rounding | overflow | note |\n|---|---|---|---|---|---|");
+    for sum in &d.sums {
+        let tgt = match sum.target {
+            qforge_model::Target::Output(i) => format!("out `{}`", d.outputs[i].name),
+            qforge_model::Target::State(i) => format!("`{}`", d.states[i].name),
+            qforge_model::Target::Signal(i) => format!("`{}`", d.signals[i].name),
+        };
+        let _ = writeln!(
+            s,
+            "| {tgt} | {} | {} bits, LSB 2^-{} | {:?} | {:?} | {} |",
+            sum.terms.len(),
+            sum.acc_width,
+            sum.acc_frac,
+            sum.rounding,
+            sum.overflow,
+            sum.note.replace('|', "/")
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\n## Coefficients\n\n| name | format | raw | value | float value |\n|---|---|---|---|---|"
+    );
+    for c in &d.coefficients {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {:.10e} | {:.10e} |",
+            c.name,
+            c.format,
+            c.raw,
+            c.quantized_value(),
+            c.value
+        );
+    }
+    let _ = writeln!(s, "\n## Verification stimuli\n\nPer output: RMS and largest error against the float reference (clipped to the output format where the output saturates), the RMS limit, how far the reference went, whether it fits the output format, and the saturation events.\n\n| stimulus | samples | output | RMS error | RMS limit | max error | reference peak | reference fits | output saturations | internal overflows |\n|---|---|---|---|---|---|---|---|---|---|");
+    for st in &r.stimuli {
+        for (i, p) in r.outputs.iter().enumerate() {
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {:.3e} | {} | {:.3e} | {:.4} | {} | {} | {} |",
+                st.name,
+                st.samples,
+                p.name,
+                st.rms_error[i],
+                st.rms_limit.map_or("-".to_string(), |l| format!("{l:.3e}")),
+                st.max_error[i],
+                st.reference_peak[i],
+                if st.reference_fits[i] { "yes" } else { "no" },
+                st.output_overflow_events[i],
+                st.internal_overflow_events
+            );
+        }
+    }
+    let ac = &r.architecture_choice;
+    let m = &ac.multiply_count;
+    let _ = writeln!(
+        s,
+        "\n## Architecture\n\n**{}**: {}.\n\nDSP blocks ({}x{}, cost model): {}, the count of the headline and the cost table.\n\nLatency {} clock(s), {} clock(s) per sample.\n\nTerms: {} ({} exactly zero, left out; {} of weight one; {} by a power of two; {} real multiplies).\n",
+        r.architecture,
+        ac.reason,
+        ac.multiplier.0,
+        ac.multiplier.1,
+        r.cost.dsp_blocks,
+        r.latency,
+        r.clocks_per_sample,
+        m.terms,
+        m.zero,
+        m.weight_one,
+        m.power_of_two,
+        m.multiplies
+    );
+    if !ac.candidates.is_empty() {
+        let _ = writeln!(
+            s,
+            "| architecture | units | clocks/sample | DSP blocks ({}x{}) | feasible |\n|---|---|---|---|---|",
+            ac.multiplier.0, ac.multiplier.1
+        );
+        for c in &ac.candidates {
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} | {} |",
+                c.architecture,
+                c.units,
+                c.clocks_per_sample,
+                c.dsp_blocks,
+                c.why_not.as_deref().unwrap_or("yes")
+            );
+        }
+    }
+    s
+}
+
+/// Writes the design folder atomically: everything goes to a sibling temporary folder that
+/// replaces `dir` only when complete.
+/// `command` is recorded in the header of every generated source file.
+pub fn write_dir(
+    dir: &Path,
+    spec: &Spec,
+    o: &Outcome,
+    report: &Report,
+    command: &str,
+) -> Result<()> {
+    let parent = dir
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
+    let name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "design".into());
+    let tmp = parent.join(format!(".{name}.partial-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    let res = (|| -> Result<()> {
+        std::fs::create_dir_all(tmp.join("vectors")).map_err(|e| Error::io(&tmp, e))?;
+        write_atomic(
+            &tmp.join("design.json"),
+            o.solution.design.to_json().as_bytes(),
+        )?;
+        let mut rj = serde_json::to_string_pretty(report)
+            .map_err(|e| Error::Usage(format!("report serialization: {e}")))?;
+        rj.push('\n');
+        write_atomic(&tmp.join("report.json"), rj.as_bytes())?;
+        // Plots: plots/*.svg, embedded in report.md and inline in report.html.
+        let plots = crate::report::plots::design_plots(o, spec.budget.pole_radius_max);
+        std::fs::create_dir_all(tmp.join("plots")).map_err(|e| Error::io(&tmp, e))?;
+        for (file, _, svg) in &plots {
+            write_atomic(&tmp.join("plots").join(file), svg.as_bytes())?;
+        }
+        let md = markdown(report, o) + &crate::report::plots::markdown_section(&plots);
+        write_atomic(&tmp.join("report.md"), md.as_bytes())?;
+        let title = format!("qforge design report: {}", report.name);
+        write_atomic(
+            &tmp.join("report.html"),
+            crate::report::plots::html(&title, &md, &plots).as_bytes(),
+        )?;
+        if let Ok(text) = std::fs::read(&spec.source.file) {
+            let ext = spec
+                .source
+                .file
+                .extension()
+                .and_then(|e| e.to_str())
+                .unwrap_or("toml");
+            write_atomic(&tmp.join(format!("spec.{ext}")), &text)?;
+        }
+        crate::check::measure::write_vectors(
+            &tmp.join("vectors"),
+            &o.solution.design,
+            &vector_stimuli(o),
+            usize::MAX,
+        )?;
+        crate::emit::write(&tmp, &crate::emit::emit_all(&o.solution.design, command)?)?;
+        Ok(())
+    })();
+    if let Err(e) = res {
+        let _ = std::fs::remove_dir_all(&tmp);
+        return Err(e);
+    }
+    if dir.exists() {
+        std::fs::remove_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    }
+    std::fs::rename(&tmp, dir).map_err(|e| Error::io(dir, e))?;
+    Ok(())
+}

@@ -1,0 +1,3 @@
+//! Small shared helpers: CSV input and output.
+
+pub mod csvio;
