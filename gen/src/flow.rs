@@ -6,8 +6,9 @@
 
 use crate::analyze::wordlength::Requirements;
 use crate::check::measure::{self, VerificationReport, VerifyOptions};
+use crate::cost::Cost;
 use crate::error::{Error, Result};
-use crate::optimize::word_lengths::{self, Cost, Options, Solution};
+use crate::optimize::word_lengths::{self, Options, Solution};
 use crate::realize::float_datapath::FloatDatapath;
 use crate::realize::structures;
 use crate::reference::float_reference::FloatReference;
@@ -231,11 +232,11 @@ pub fn design(spec: &Spec, reference: &FloatReference, progress: Progress) -> Re
 }
 
 /// Never verify against a wrong truth: the float reference is computed a second,
-/// independent way ([`crate::reference::float_reference::cross_check`]) before anything is designed against it;
+/// independent way ([`crate::realize::cross_check::cross_check`]) before anything is designed against it;
 /// a disagreement beyond float64 expectations is a located spec error ("the float reference
 /// is numerically unreliable: ..."), exit 2.
 fn check_float_reference(spec: &Spec, reference: &FloatReference) -> Result<()> {
-    crate::reference::float_reference::cross_check(spec, reference).map(|_| ())
+    crate::realize::cross_check::cross_check(spec, reference).map(|_| ())
 }
 
 /// The flow up to the verified parallel datapath.

@@ -14,6 +14,7 @@
 pub mod analyze;
 pub mod arch;
 pub mod check;
+pub mod cost;
 pub mod emit;
 pub mod error;
 pub mod explore;
@@ -29,25 +30,4 @@ pub mod tools;
 pub mod util;
 
 pub use error::{Diagnostic, Error, Result};
-
-use std::path::Path;
-
-/// Reads a spec and builds its float reference: everything `qforge check` validates.
-pub fn load_reference(
-    path: &Path,
-) -> Result<(spec::Spec, reference::float_reference::FloatReference)> {
-    let spec = spec::load(path)?;
-    let reference = reference::float_reference::float_reference(&spec)?;
-    Ok((spec, reference))
-}
-
-/// Reads a spec for its filter and builds the float reference, the budget unchecked
-/// ([`spec::load_filter`]): `qforge inspect` and `simulate --float` work on any spec whose
-/// filter is valid.
-pub fn load_float_reference(
-    path: &Path,
-) -> Result<(spec::Spec, reference::float_reference::FloatReference)> {
-    let spec = spec::load_filter(path)?;
-    let reference = reference::float_reference::float_reference(&spec)?;
-    Ok((spec, reference))
-}
+pub use reference::{load_float_reference, load_reference};

@@ -3,9 +3,9 @@
 //! against their defining properties.
 
 use nalgebra::DMatrix;
+use qforge_gen::math::c2d::{c2d_tustin, prewarp_period, tf_to_ss};
 use qforge_gen::math::lti::StateSpace;
 use qforge_gen::reference::complementary::{self, iir_highpass, USABLE_RIPPLE};
-use qforge_gen::reference::float_reference::{c2d_tustin, prewarp_period, tf_to_ss};
 use qforge_gen::reference::kalman_variants;
 use qforge_gen::report::design_folder;
 use qforge_gen::spec::{self, FilterKind, Spec};

@@ -227,7 +227,7 @@ fn every_input_form_gets_the_same_realizations() {
 fn cross_check_agrees_and_refuses_a_wrong_reference() {
     for name in cases() {
         let (s, fr) = load(&name);
-        let c = qforge_gen::reference::float_reference::cross_check(&s, &fr)
+        let c = qforge_gen::realize::cross_check::cross_check(&s, &fr)
             .unwrap_or_else(|e| panic!("{name}: {e}"));
         println!("{name:>20}: {} {:.1e}", c.method, c.max_rel_difference);
         assert!(c.max_rel_difference <= 1e-11, "{name}: {c:?}");
@@ -236,7 +236,7 @@ fn cross_check_agrees_and_refuses_a_wrong_reference() {
     // form made) is refused.
     let (s, mut fr) = load("bessel4_zpk_zoh");
     fr.ss.a[(0, 0)] *= 1.0 + 1e-6;
-    let err = qforge_gen::reference::float_reference::cross_check(&s, &fr).unwrap_err();
+    let err = qforge_gen::realize::cross_check::cross_check(&s, &fr).unwrap_err();
     let d = err.diagnostic().unwrap();
     assert_eq!(d.field, "filter.poles");
     assert!(

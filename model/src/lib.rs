@@ -13,6 +13,7 @@
 //! ```
 
 pub mod compiled;
+pub mod folded;
 pub mod format;
 pub mod ir;
 pub mod schedule;
@@ -20,9 +21,10 @@ pub mod sim;
 pub mod typed;
 
 pub use compiled::{Compiled, CompiledBank};
+pub use folded::run_folded;
 pub use format::{quantize, Format, Overflow, Quantized, Rounding};
 pub use ir::{Coefficient, Design, Operand, Port, Register, Sum, Target, Term, FORMAT_VERSION};
-pub use schedule::{run_folded, MacUnit, Op, Schedule, Write};
+pub use schedule::{MacUnit, Op, Schedule, Write};
 pub use sim::{RunStats, Simulator};
 
 use std::fmt;

@@ -53,7 +53,7 @@ pub struct Inspection {
     /// rounding), `structure` (an FIR: exactly zero) or `eigenvalues` (of the balanced `A`).
     pub poles_source: String,
     /// The second, independent computation of the reference and its agreement.
-    pub reference_check: crate::reference::float_reference::CrossCheck,
+    pub reference_check: crate::realize::cross_check::CrossCheck,
     /// The Kalman gains, for `type = "kalman"`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub kalman: Option<KalmanInfo>,
@@ -110,7 +110,7 @@ pub fn inspect(spec: &Spec, reference: &FloatReference) -> Result<Inspection> {
             None,
         ));
     }
-    let reference_check = crate::reference::float_reference::cross_check(spec, reference)?;
+    let reference_check = crate::realize::cross_check::cross_check(spec, reference)?;
     Ok(Inspection {
         name: spec.name.clone(),
         filter_type: spec.filter.kind.type_name().to_string(),

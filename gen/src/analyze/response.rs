@@ -209,7 +209,7 @@ fn operands(dp: &FloatDatapath, vars: &[(usize, usize)]) -> (Vec<usize>, Vec<(us
 
 /// `H(e^{jw})[o, i]` of an input-output system.
 fn io_point(ss: &StateSpace, i: usize, o: usize, w: f64) -> Option<C> {
-    crate::report::plots::response(ss, w).map(|h| h[(o, i)])
+    ss.frequency_response(w).map(|h| h[(o, i)])
 }
 
 /// The grid of a band `[lo, hi]` (rad/sample) for a system with `poles`.

@@ -12,10 +12,11 @@
 //! the terms changes no bit ([`qforge_model::run_folded`] is compared with the simulator in
 //! the tests).
 
+use crate::cost::{folded_dsp_blocks, Cost, MAX_UNITS};
 use crate::error::{Error, Result};
-use crate::optimize::word_lengths::Cost;
 use crate::spec::{ArchitectureRequest, Device, Target as SpecTarget};
-use qforge_model::schedule::{is_zero_term, signed_bits, WRITE_DELAY};
+use qforge_model::folded::is_zero_term;
+use qforge_model::schedule::{signed_bits, WRITE_DELAY};
 use qforge_model::{Design, MacUnit, Op, Operand, Schedule, Target, Write};
 use serde::Serialize;
 
@@ -223,14 +224,6 @@ pub fn fold(d: &Design, units: u32) -> Design {
     f
 }
 
-/// DSP blocks of a folded design: each unit's widest product on the device multiplier.
-pub fn folded_dsp_blocks(s: &Schedule, mult: (u32, u32)) -> u64 {
-    s.units
-        .iter()
-        .map(|u| Cost::blocks(u.coef_width, u.operand_width, mult))
-        .sum()
-}
-
 /// One architecture considered by `auto`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ArchCandidate {
@@ -279,9 +272,6 @@ pub struct ArchChoice {
     /// Why this one, in a sentence.
     pub reason: String,
 }
-
-/// Largest unit count `auto` tries.
-pub const MAX_UNITS: u32 = 16;
 
 /// Chooses the architecture of a quantized (parallel) design and returns the design to
 /// emit. `Error::Impossible` when nothing meets the sample rate and the DSP limit.

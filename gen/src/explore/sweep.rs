@@ -20,10 +20,11 @@
 
 use crate::analyze::wordlength::{analyze, quantize_coefficient, Analysis, QSum, Requirements};
 use crate::check::measure::{self, Stimulus};
+use crate::cost::Cost;
 use crate::error::{Error, Result};
 use crate::flow;
 use crate::optimize::lower::lower;
-use crate::optimize::word_lengths::{self, qsums_of, Cost, Options};
+use crate::optimize::word_lengths::{self, qsums_of, Options};
 use crate::realize::float_datapath::FloatDatapath;
 use crate::realize::structures;
 use crate::reference::float_reference::FloatReference;
@@ -636,7 +637,7 @@ pub fn write_dir(dir: &Path, sweep: &Sweep) -> Result<()> {
         "sensitivity.csv",
         &csv_bytes(&sweep.sensitivity, SENSITIVITY_HEADER)?,
     )?;
-    w("pareto.svg", crate::report::plots::pareto(sweep).as_bytes())?;
+    w("pareto.svg", pareto(sweep).as_bytes())?;
     let mut j = serde_json::to_string_pretty(sweep)
         .map_err(|e| Error::Usage(format!("sweep.json: {e}")))?;
     j.push('\n');
@@ -814,4 +815,86 @@ pub fn write_summary(dir: &Path, rows: &[SummaryRow]) -> Result<()> {
         ));
     }
     crate::util::csvio::write_atomic(&dir.join("summary.md"), md.as_bytes())
+}
+
+// ---------------------------------------------------------------------------------------
+// pareto.svg (plotters, with the drawing helpers of the design plots)
+
+use crate::report::plots::{err, log_range, or_note, GREY, OPT, SIZE, UNI};
+use plotters::prelude::*;
+
+/// `pareto.svg`: DSP blocks against measured RMS error (log axis), optimized vs uniform,
+/// with the budget of each point as a grey marker; rows without a design are left out of
+/// the plot (they are in `pareto.csv`).
+pub fn pareto(s: &Sweep) -> String {
+    or_note(pareto_inner(s), "pareto")
+}
+
+fn pareto_inner(s: &Sweep) -> Result<String, String> {
+    let series = |k: &str| -> Vec<(f64, f64)> {
+        let mut v: Vec<(f64, f64)> = s
+            .rows
+            .iter()
+            .filter(|r| r.kind == k)
+            .filter_map(|r| Some((r.measured_rms?, r.dsp_blocks? as f64)))
+            .filter(|(x, _)| *x > 0.0)
+            .collect();
+        v.sort_by(|a, b| a.0.total_cmp(&b.0));
+        v
+    };
+    let (o, u) = (series("optimized"), series("uniform"));
+    let (x0, x1) = log_range(
+        o.iter()
+            .chain(&u)
+            .map(|p| p.0)
+            .chain(s.budgets.iter().copied()),
+    );
+    let ymax = o.iter().chain(&u).map(|p| p.1).fold(1.0, f64::max) * 1.1;
+    let mut out = String::new();
+    {
+        let root = SVGBackend::with_string(&mut out, SIZE).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        let mut ch = ChartBuilder::on(&root)
+            .caption(
+                format!("{}: cost against bit-true error", s.name),
+                ("sans-serif", 20),
+            )
+            .margin(12)
+            .x_label_area_size(42)
+            .y_label_area_size(56)
+            .build_cartesian_2d((x0..x1).log_scale(), 0.0..ymax)
+            .map_err(err)?;
+        ch.configure_mesh()
+            .x_desc("measured RMS error (worst output)")
+            .y_desc("DSP blocks")
+            .x_label_formatter(&|x| format!("{x:.0e}"))
+            .draw()
+            .map_err(err)?;
+        for (pts, color, name) in [(&o, OPT, "optimized"), (&u, UNI, "uniform")] {
+            ch.draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(2)))
+                .map_err(err)?
+                .label(name)
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                });
+            ch.draw_series(pts.iter().map(|&p| Circle::new(p, 4, color.filled())))
+                .map_err(err)?;
+        }
+        ch.draw_series(
+            s.budgets
+                .iter()
+                .map(|&b| Cross::new((b, ymax * 0.02), 4, GREY.stroke_width(1))),
+        )
+        .map_err(err)?
+        .label("budget points")
+        .legend(|(x, y)| Cross::new((x + 10, y), 4, GREY.stroke_width(1)));
+        ch.configure_series_labels()
+            .border_style(BLACK)
+            .background_style(WHITE.mix(0.9))
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()
+            .map_err(err)?;
+        root.present().map_err(err)?;
+    }
+    Ok(out)
 }

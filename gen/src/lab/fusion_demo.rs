@@ -20,8 +20,8 @@
 
 use crate::error::{Error, Result};
 use crate::lab::psd_analysis::{self, AnalysisSummary, Columns, Psd, Resolution, WelchOptions};
+use crate::math::c2d::{c2d_tustin, tf_to_ss};
 use crate::math::lti::StateSpace;
-use crate::reference::float_reference::{c2d_tustin, tf_to_ss};
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -199,7 +199,7 @@ pub fn crossover(a: &Psd, b: &Psd) -> Option<f64> {
 /// Runs the demo; writes `out/analysis/` (psd.csv, resolution.csv, SVG plots),
 /// `out/design/` (the designed filter), `out/table.md` and `out/result.json`.
 pub fn run(opts: &DemoOptions, out: &Path) -> Result<DemoResult> {
-    let (spec, reference) = crate::load_reference(&opts.spec)?;
+    let (spec, reference) = crate::reference::load_reference(&opts.spec)?;
     if spec.inputs.len() != 2 || spec.outputs.len() != 1 {
         return Err(Error::Usage(format!(
             "{}: the fusion demo needs a filter with two inputs (GMR, strain gauges) and one output; this one has {} and {}",

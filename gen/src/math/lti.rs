@@ -207,6 +207,22 @@ impl StateSpace {
         Ok(&s.c * x + &s.d)
     }
 
+    /// `H(e^{j w})` of every path, `[output][input]`, at the normalized angular frequency `w`.
+    pub fn frequency_response(&self, w: f64) -> Option<DMatrix<Complex<f64>>> {
+        let n = self.n_states();
+        let z = Complex::new(w.cos(), w.sin());
+        let a = self.a.map(|x| Complex::new(x, 0.0));
+        let b = self.b.map(|x| Complex::new(x, 0.0));
+        let c = self.c.map(|x| Complex::new(x, 0.0));
+        let d = self.d.map(|x| Complex::new(x, 0.0));
+        if n == 0 {
+            return Some(d);
+        }
+        let m = DMatrix::<Complex<f64>>::identity(n, n) * z - a;
+        let x = m.lu().solve(&b)?;
+        Some(c * x + d)
+    }
+
     /// H2 norm of every input-output path (outputs x inputs):
     /// `sqrt(d_ij^2 + b_j^T W_i b_j)`, `W_i` the observability Gramian of output i
     /// (`A^T W A - W + c_i^T c_i = 0`), on the diagonally balanced system. Right or an error:

@@ -2,6 +2,7 @@
 //! roots in double-double, root sections, continuous-time Riccati/Gramian solvers.
 //! Knows no spec and no hardware.
 
+pub mod c2d;
 pub mod continuous;
 pub mod linalg;
 pub mod lti;

@@ -356,7 +356,7 @@ pub fn cascade_state_space(sections: &[RootSection]) -> StateSpace {
         let ss = s.state_space();
         acc = Some(match acc {
             None => ss,
-            Some(prev) => crate::reference::float_reference::series(&prev, &ss),
+            Some(prev) => crate::math::c2d::series(&prev, &ss),
         });
     }
     acc.unwrap_or_else(|| StateSpace {

@@ -14,8 +14,8 @@
 //!   weights; a ripple above the usual limit ([`USABLE_RIPPLE`]) is built with a warning.
 
 use crate::error::Result;
+use crate::math::c2d::{c2d_tustin, prewarp_period, tf_to_ss};
 use crate::math::lti::StateSpace;
-use crate::reference::float_reference::{c2d_tustin, prewarp_period, tf_to_ss};
 use crate::spec::{ComplementaryMethod, ComplementarySpec, Spec};
 use nalgebra::{Complex, DMatrix};
 use std::f64::consts::PI;
@@ -277,15 +277,6 @@ pub fn complementarity_error(ss: &StateSpace, delay: usize) -> f64 {
         worst = worst.max(acc.norm());
     }
     worst
-}
-
-/// The complementarity error of a quantized design (its datapath with the quantized
-/// coefficients); `None` if the datapath cannot be evaluated.
-pub fn quantized_error(d: &qforge_model::Design, c: &ComplementarySpec) -> Option<f64> {
-    let ns = crate::realize::float_datapath::FloatDatapath::from_design(d)
-        .node_system()
-        .ok()?;
-    Some(complementarity_error(&ns.io_system(), target_delay(c)))
 }
 
 #[cfg(test)]

@@ -37,10 +37,10 @@
 //!    deviation in dB per input and of the fused sum `Σ K_i`, and the absolute error).
 
 use crate::error::Result;
+use crate::math::c2d::tf_to_ss;
 use crate::math::continuous;
 use crate::math::linalg::{self, LinalgError};
 use crate::math::lti::StateSpace;
-use crate::reference::float_reference::tf_to_ss;
 use crate::spec::{ContinuousTf, FastModes, FilterKind, FusionNorm, FusionSpec, Reduction, Spec};
 use nalgebra::{Complex, DMatrix};
 use serde::Serialize;

@@ -16,9 +16,10 @@
 //! imaginary axis) has no stable inverse and is rejected at `filter.model.num`.
 
 use crate::error::Result;
+use crate::math::c2d::tf_to_ss;
 use crate::math::linalg;
 use crate::math::lti::StateSpace;
-use crate::reference::float_reference::{discretize_spec, tf_to_ss};
+use crate::reference::discretize::discretize_spec;
 use crate::spec::{InverseDc, InverseSpec, Spec};
 use nalgebra::{Complex, DMatrix};
 use std::f64::consts::PI;

@@ -17,8 +17,9 @@
 //!   state space with all the filters' states.
 
 use crate::error::Result;
+use crate::math::c2d::tf_to_ss;
 use crate::math::lti::StateSpace;
-use crate::reference::float_reference::{kalman_design, tf_to_ss, KalmanSolution};
+use crate::reference::kalman::{kalman_design, KalmanSolution};
 use crate::spec::{Covariance, KalmanExtSpec, KalmanSpec, NoiseModelSpec, Spec};
 use nalgebra::DMatrix;
 

@@ -1,9 +1,9 @@
 //! The design folder: `design.json` (the IR), `report.json`, `report.md`, the spec it came
 //! from, and `vectors/` (co-simulation vectors), written all at once or not at all.
 
+use crate::cost::Cost;
 use crate::error::{Error, Result};
 use crate::flow::{CandidateResult, Outcome};
-use crate::optimize::word_lengths::Cost;
 use crate::spec::Spec;
 use crate::util::csvio::write_atomic;
 use qforge_model::Format;
@@ -387,7 +387,7 @@ pub fn build(spec: &Spec, o: &Outcome) -> Report {
             .collect(),
         complementarity_error: match &spec.filter.kind {
             crate::spec::FilterKind::Complementary(c) => {
-                crate::reference::complementary::quantized_error(&o.solution.design, c)
+                quantized_complementarity_error(&o.solution.design, c)
             }
             _ => None,
         },
@@ -788,4 +788,19 @@ pub fn write_dir(
     }
     std::fs::rename(&tmp, dir).map_err(|e| Error::io(dir, e))?;
     Ok(())
+}
+
+/// The complementarity error of a quantized design (its datapath with the quantized
+/// coefficients); `None` if the datapath cannot be evaluated.
+fn quantized_complementarity_error(
+    d: &qforge_model::Design,
+    c: &crate::spec::ComplementarySpec,
+) -> Option<f64> {
+    let ns = crate::realize::float_datapath::FloatDatapath::from_design(d)
+        .node_system()
+        .ok()?;
+    Some(crate::reference::complementary::complementarity_error(
+        &ns.io_system(),
+        crate::reference::complementary::target_delay(c),
+    ))
 }

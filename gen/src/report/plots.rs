@@ -1,19 +1,19 @@
 //! SVG plots (plotters, SVG backend only: text is SVG `<text>`, no system fonts needed):
-//! the Pareto front of `qforge explore`, and the plots of every design folder.
+//! the plots of every design folder, and the drawing helpers the Pareto front of
+//! `qforge explore` shares.
 
-use crate::explore::sweep::Sweep;
 use plotters::prelude::*;
 
 /// Plot size in pixels.
 pub const SIZE: (u32, u32) = (800, 480);
 
-const OPT: RGBColor = RGBColor(0x1f, 0x77, 0xb4);
-const UNI: RGBColor = RGBColor(0xd6, 0x27, 0x28);
-const GREY: RGBColor = RGBColor(0x80, 0x80, 0x80);
+pub(crate) const OPT: RGBColor = RGBColor(0x1f, 0x77, 0xb4);
+pub(crate) const UNI: RGBColor = RGBColor(0xd6, 0x27, 0x28);
+pub(crate) const GREY: RGBColor = RGBColor(0x80, 0x80, 0x80);
 
 /// A plot that failed to draw (plotters errors only on a broken backend) becomes an SVG
 /// that says so, so a report still renders.
-fn or_note(svg: Result<String, String>, what: &str) -> String {
+pub(crate) fn or_note(svg: Result<String, String>, what: &str) -> String {
     svg.unwrap_or_else(|e| {
         format!(
             "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{}\" height=\"{}\"><text x=\"10\" y=\"20\">{what}: {}</text></svg>\n",
@@ -24,18 +24,18 @@ fn or_note(svg: Result<String, String>, what: &str) -> String {
     })
 }
 
-fn escape(s: &str) -> String {
+pub(crate) fn escape(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")
 }
 
-fn err<E: std::fmt::Debug>(e: E) -> String {
+pub(crate) fn err<E: std::fmt::Debug>(e: E) -> String {
     format!("{e:?}")
 }
 
 /// `[lo, hi]` widened by a log factor, for a log axis holding `v` (positive values only).
-fn log_range(v: impl Iterator<Item = f64>) -> (f64, f64) {
+pub(crate) fn log_range(v: impl Iterator<Item = f64>) -> (f64, f64) {
     let (lo, hi) = v
         .filter(|x| x.is_finite() && *x > 0.0)
         .fold((f64::INFINITY, 0.0f64), |(a, b), x| (a.min(x), b.max(x)));
@@ -48,7 +48,7 @@ fn log_range(v: impl Iterator<Item = f64>) -> (f64, f64) {
     (lo / 1.3, hi * 1.3)
 }
 
-fn lin_range(v: impl Iterator<Item = f64>) -> (f64, f64) {
+pub(crate) fn lin_range(v: impl Iterator<Item = f64>) -> (f64, f64) {
     let (lo, hi) = v
         .filter(|x| x.is_finite())
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
@@ -66,82 +66,6 @@ fn lin_range(v: impl Iterator<Item = f64>) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
-/// `pareto.svg`: DSP blocks against measured RMS error (log axis), optimized vs uniform,
-/// with the budget of each point as a grey marker; rows without a design are left out of
-/// the plot (they are in `pareto.csv`).
-pub fn pareto(s: &Sweep) -> String {
-    or_note(pareto_inner(s), "pareto")
-}
-
-fn pareto_inner(s: &Sweep) -> Result<String, String> {
-    let series = |k: &str| -> Vec<(f64, f64)> {
-        let mut v: Vec<(f64, f64)> = s
-            .rows
-            .iter()
-            .filter(|r| r.kind == k)
-            .filter_map(|r| Some((r.measured_rms?, r.dsp_blocks? as f64)))
-            .filter(|(x, _)| *x > 0.0)
-            .collect();
-        v.sort_by(|a, b| a.0.total_cmp(&b.0));
-        v
-    };
-    let (o, u) = (series("optimized"), series("uniform"));
-    let (x0, x1) = log_range(
-        o.iter()
-            .chain(&u)
-            .map(|p| p.0)
-            .chain(s.budgets.iter().copied()),
-    );
-    let ymax = o.iter().chain(&u).map(|p| p.1).fold(1.0, f64::max) * 1.1;
-    let mut out = String::new();
-    {
-        let root = SVGBackend::with_string(&mut out, SIZE).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
-        let mut ch = ChartBuilder::on(&root)
-            .caption(
-                format!("{}: cost against bit-true error", s.name),
-                ("sans-serif", 20),
-            )
-            .margin(12)
-            .x_label_area_size(42)
-            .y_label_area_size(56)
-            .build_cartesian_2d((x0..x1).log_scale(), 0.0..ymax)
-            .map_err(err)?;
-        ch.configure_mesh()
-            .x_desc("measured RMS error (worst output)")
-            .y_desc("DSP blocks")
-            .x_label_formatter(&|x| format!("{x:.0e}"))
-            .draw()
-            .map_err(err)?;
-        for (pts, color, name) in [(&o, OPT, "optimized"), (&u, UNI, "uniform")] {
-            ch.draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(2)))
-                .map_err(err)?
-                .label(name)
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-                });
-            ch.draw_series(pts.iter().map(|&p| Circle::new(p, 4, color.filled())))
-                .map_err(err)?;
-        }
-        ch.draw_series(
-            s.budgets
-                .iter()
-                .map(|&b| Cross::new((b, ymax * 0.02), 4, GREY.stroke_width(1))),
-        )
-        .map_err(err)?
-        .label("budget points")
-        .legend(|(x, y)| Cross::new((x + 10, y), 4, GREY.stroke_width(1)));
-        ch.configure_series_labels()
-            .border_style(BLACK)
-            .background_style(WHITE.mix(0.9))
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()
-            .map_err(err)?;
-        root.present().map_err(err)?;
-    }
-    Ok(out)
-}
-
 // ---------------------------------------------------------------------------------------
 // Design plots
 
@@ -154,22 +78,6 @@ use nalgebra::{Complex, DMatrix};
 pub const FREQ_POINTS: usize = 240;
 /// Segment length of the error PSD (Welch, Hann window, half overlap).
 pub const PSD_SEGMENT: usize = 256;
-
-/// `H(e^{j w})` of every path, `[output][input]`, at the normalized angular frequency `w`.
-pub fn response(ss: &StateSpace, w: f64) -> Option<DMatrix<Complex<f64>>> {
-    let n = ss.n_states();
-    let z = Complex::new(w.cos(), w.sin());
-    let a = ss.a.map(|x| Complex::new(x, 0.0));
-    let b = ss.b.map(|x| Complex::new(x, 0.0));
-    let c = ss.c.map(|x| Complex::new(x, 0.0));
-    let d = ss.d.map(|x| Complex::new(x, 0.0));
-    if n == 0 {
-        return Some(d);
-    }
-    let m = DMatrix::<Complex<f64>>::identity(n, n) * z - a;
-    let x = m.lu().solve(&b)?;
-    Some(c * x + d)
-}
 
 /// Log-spaced frequencies (Hz) from `fs / 2 * 1e-4` to Nyquist.
 pub fn frequencies(fs: f64, n: usize) -> Vec<f64> {
@@ -215,7 +123,8 @@ fn bode_inner(
     let mut pq = Vec::new();
     for &hz in &f {
         let w = 2.0 * std::f64::consts::PI * hz / fs;
-        let (Some(hf), Some(hq)) = (response(float, w), response(quantized, w)) else {
+        let (Some(hf), Some(hq)) = (float.frequency_response(w), quantized.frequency_response(w))
+        else {
             continue;
         };
         let (a, b) = (hf[(o, i)], hq[(o, i)]);
@@ -310,7 +219,7 @@ pub fn zeros(ss: &StateSpace, input: usize, output: usize) -> Vec<Complex<f64>> 
     let d = ss.d[(output, input)];
     let charpoly = |m: &DMatrix<f64>| -> Option<Vec<f64>> {
         let ev = crate::math::linalg::eigenvalues(m).ok()?;
-        crate::reference::float_reference::poly_from_roots(&ev).ok()
+        crate::math::c2d::poly_from_roots(&ev).ok()
     };
     let (Some(pa), Some(pb)) = (charpoly(&ss.a), charpoly(&(&ss.a - &b * &c))) else {
         return Vec::new();
@@ -845,7 +754,10 @@ fn response_mask_inner(
             .filter_map(|k| {
                 let hz = lo + (hi - lo) * k as f64 / (MASK_POINTS - 1) as f64;
                 let w = 2.0 * std::f64::consts::PI * hz / fs;
-                let (hf, hq) = (response(float, w)?, response(quantized, w)?);
+                let (hf, hq) = (
+                    float.frequency_response(w)?,
+                    quantized.frequency_response(w)?,
+                );
                 Some((hz, db20(hf[(o, i)].norm()), db20(hq[(o, i)].norm())))
             })
             .collect()

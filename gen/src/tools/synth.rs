@@ -79,7 +79,7 @@ pub struct Ice40 {
     /// `SB_MAC16` DSP blocks (`synth_ice40 -dsp`).
     pub sb_mac16: u64,
     /// The cost model's DSP blocks of 16x16 for this design
-    /// ([`crate::optimize::word_lengths::Cost::dsp_blocks_of`]), the count `qforge design` reports; Yosys
+    /// ([`crate::cost::Cost::dsp_blocks_of`]), the count `qforge design` reports; Yosys
     /// may map fewer (a narrow product into LUTs) or more.
     pub cost_model_dsp_blocks: u64,
     /// `SB_LUT4` cells (`synth_ice40 -dsp`).
@@ -798,10 +798,7 @@ pub fn synth_dir(dir: &Path, device: Device) -> Result<Synth> {
         let (luts, flip_flops, carries, dsp48) = xilinx_counts(&cells_by_type(&stat, &name)?);
         Ok(Some(Xilinx7 {
             dsp48,
-            cost_model_dsp_blocks: crate::optimize::word_lengths::Cost::dsp_blocks_of(
-                &design,
-                (18, 25),
-            ),
+            cost_model_dsp_blocks: crate::cost::Cost::dsp_blocks_of(&design, (18, 25)),
             luts,
             flip_flops,
             carries,
@@ -849,10 +846,7 @@ pub fn synth_dir(dir: &Path, device: Device) -> Result<Synth> {
         Ok(Some((
             Ice40 {
                 sb_mac16,
-                cost_model_dsp_blocks: crate::optimize::word_lengths::Cost::dsp_blocks_of(
-                    &design,
-                    (16, 16),
-                ),
+                cost_model_dsp_blocks: crate::cost::Cost::dsp_blocks_of(&design, (16, 16)),
                 luts,
                 flip_flops,
                 carries,
