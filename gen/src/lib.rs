@@ -1,15 +1,16 @@
 //! # qforge-gen: every decision between a spec and a quantized datapath
 //!
-//! Spec reading ([`spec`]), the float reference design ([`reference`], on [`math`]),
-//! realizations ([`realize`]), analysis ([`analyze`]), folding ([`arch`]), word-length
-//! optimization ([`optimize`]), bit-true checks ([`check`]), the design flow ([`flow`]), and
-//! emission ([`emit`]).
+//! Spec reading ([`spec`]), the float reference design ([`reference`](mod@reference), on
+//! [`math`]), realizations ([`realize`]), analysis ([`analyze`]), folding ([`arch`]),
+//! word-length optimization ([`optimize`], on [`cost`]), bit-true checks ([`check`]), the
+//! design flow ([`flow`]), and emission ([`emit`]).
 //!
 //! The folders, in the order of the data flow; a folder uses only folders before it
 //! (`gen/tests/layering.rs` enforces this): [`error`] and [`util`], [`math`], [`spec`],
-//! [`reference`], [`realize`], [`analyze`], [`arch`], [`optimize`], [`check`], [`flow`],
-//! [`emit`], [`tools`], [`report`], [`explore`], [`lab`]. The result
-//! of a design is a [`qforge_model::Design`]; every backend renders that IR.
+//! [`reference`](mod@reference), [`realize`], [`analyze`], [`cost`], [`arch`], [`optimize`],
+//! [`check`], [`flow`], [`emit`], [`tools`], [`report`], [`explore`], [`lab`].
+//!
+//! The result of a design is a [`qforge_model::Design`]; every backend renders that IR.
 
 pub mod analyze;
 pub mod arch;

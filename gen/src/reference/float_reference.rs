@@ -19,7 +19,7 @@
 //!
 //! [`ReferenceStructure`] keeps the poles, zeros, sections and FIR taps that the spec gives
 //! exactly, so that inspection and every realization start from them instead of from
-//! eigenvalues of a matrix. [`cross_check`] computes the reference a second, independent way.
+//! eigenvalues of a matrix. [`cross_check`](crate::realize::cross_check::cross_check) computes the reference a second, independent way.
 
 use crate::error::Result;
 use crate::math::c2d::{c2d_zoh, fir_to_ss, poly_from_roots, prewarp_period};
@@ -60,7 +60,7 @@ pub struct ReferenceStructure {
     /// or a nilpotent-by-structure `A`).
     pub fir_taps: Option<Vec<f64>>,
     /// The continuous zpk and the sample period of a ZOH-discretized tf or zpk (for the
-    /// second reference of [`cross_check`]).
+    /// second reference of [`cross_check`](crate::realize::cross_check::cross_check)).
     pub continuous_zoh: Option<(Zpk, f64)>,
 }
 
