@@ -206,7 +206,11 @@ fn main() -> ExitCode {
         cli.command,
         Command::Check { json: true, .. } | Command::Inspect { json: true, .. }
     );
-    match run(cli.command) {
+    // A panic is a qforge bug: it exits 3 with the internal-error message (the panic's
+    // location is already on stderr from the default hook).
+    let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run(cli.command)))
+        .unwrap_or_else(|payload| Err(Error::Internal(panic_message(payload.as_ref()))));
+    match outcome {
         Ok(code) => code,
         Err(e) => {
             if json {
@@ -216,6 +220,18 @@ fn main() -> ExitCode {
             }
             ExitCode::from(e.exit_code() as u8)
         }
+    }
+}
+
+/// The text of a panic payload (`panic!` with a literal or a formatted message).
+fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
+    match (
+        payload.downcast_ref::<&str>(),
+        payload.downcast_ref::<String>(),
+    ) {
+        (Some(s), _) => format!("panic: {s}"),
+        (_, Some(s)) => format!("panic: {s}"),
+        _ => "panic".to_string(),
     }
 }
 
@@ -262,7 +278,8 @@ fn run(cmd: Command) -> Result<ExitCode> {
             if json {
                 println!(
                     "{}",
-                    serde_json::to_string_pretty(&i).map_err(|e| Error::Usage(e.to_string()))?
+                    serde_json::to_string_pretty(&i)
+                        .map_err(|e| Error::Internal(format!("inspection serialization: {e}")))?
                 );
             } else {
                 print!("{}", qforge_gen::analyze::inspect::render_text(&i));
@@ -769,7 +786,8 @@ fn synth(dir: &Path, device: &str, json: bool) -> Result<ExitCode> {
         });
         println!(
             "{}",
-            serde_json::to_string_pretty(&v).map_err(|e| Error::Usage(e.to_string()))?
+            serde_json::to_string_pretty(&v)
+                .map_err(|e| Error::Internal(format!("synthesis summary serialization: {e}")))?
         );
     } else {
         print!("{}", synth::render_table(&s));
@@ -805,8 +823,8 @@ fn bench(dir: &Path, samples: usize, json: bool) -> Result<ExitCode> {
     comp.process(&codes, &mut got)
         .map_err(|e| Error::Usage(e.to_string()))?;
     if got != want {
-        return Err(Error::Usage(format!(
-            "{}: the compiled program and the simulator disagree (a qforge bug: please report it with this design.json)",
+        return Err(Error::Internal(format!(
+            "{}: the compiled program and the simulator disagree",
             dir.display()
         )));
     }
@@ -867,4 +885,26 @@ fn is_design_dir(p: &Path) -> bool {
         || p.extension().is_some_and(|e| e == "json")
             && p.is_file()
             && p.file_name().is_some_and(|n| n == "design.json")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_panic_becomes_an_internal_error_with_exit_code_3() {
+        let hook = std::panic::take_hook();
+        std::panic::set_hook(Box::new(|_| {}));
+        let formatted = std::panic::catch_unwind(|| panic!("bad width {}", 3)).unwrap_err();
+        let literal = std::panic::catch_unwind(|| panic!("literal")).unwrap_err();
+        std::panic::set_hook(hook);
+        let e = Error::Internal(panic_message(formatted.as_ref()));
+        assert_eq!(e.exit_code(), 3);
+        assert!(
+            e.to_string()
+                .starts_with("internal error: panic: bad width 3\n"),
+            "{e}"
+        );
+        assert_eq!(panic_message(literal.as_ref()), "panic: literal");
+    }
 }

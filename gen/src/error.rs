@@ -111,13 +111,18 @@ pub enum Error {
     /// Misuse of the command line or of an API (exit 2).
     #[error("{0}")]
     Usage(String),
+    /// A bug in qforge: something it built itself does not hold what it must (exit 3).
+    #[error("internal error: {0}\n  help: this is a qforge bug; please report it with the spec or design.json that caused it")]
+    Internal(String),
 }
 
 impl Error {
-    /// Exit code: 1 for a failed check, 2 for bad input, usage or an impossible budget.
+    /// Exit code: 1 for a failed check, 2 for bad input, usage, a missing tool or an
+    /// impossible budget, 3 for an internal error (a qforge bug).
     pub fn exit_code(&self) -> i32 {
         match self {
             Error::CheckFailed(_) => 1,
+            Error::Internal(_) => 3,
             _ => 2,
         }
     }
@@ -141,3 +146,23 @@ impl Error {
 
 /// Result alias of this crate.
 pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exit_codes_tell_a_failed_check_bad_input_and_a_bug_apart() {
+        assert_eq!(Error::CheckFailed("x".into()).exit_code(), 1);
+        assert_eq!(Error::Usage("x".into()).exit_code(), 2);
+        let spec = Error::Spec(Box::new(Diagnostic::new("a.toml", "filter", "bad")));
+        assert_eq!(spec.exit_code(), 2);
+        let bug = Error::Internal("the lowered design is invalid".into());
+        assert_eq!(bug.exit_code(), 3);
+        assert_eq!(
+            bug.to_string(),
+            "internal error: the lowered design is invalid\n  help: this is a qforge bug; \
+             please report it with the spec or design.json that caused it"
+        );
+    }
+}

@@ -348,9 +348,7 @@ fn design_parallel(spec: &Spec, reference: &FloatReference, progress: Progress) 
             let ns = FloatDatapath::from_design(&sol.design)
                 .node_system()
                 .map_err(|e| {
-                    Error::Usage(format!(
-                        "internal: the lowered design is not a valid datapath: {e}"
-                    ))
+                    Error::Internal(format!("the lowered design is not a valid datapath: {e}"))
                 })?;
             let vo = verify_options(&sol);
             let (stimuli, _) = measure::suite(&sol.design, &ns, &vo);

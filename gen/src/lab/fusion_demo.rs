@@ -400,7 +400,8 @@ pub fn run(opts: &DemoOptions, out: &Path) -> Result<DemoResult> {
         analysis,
     };
     crate::util::csvio::write_atomic(&out.join("table.md"), render_table(&result).as_bytes())?;
-    let json = serde_json::to_string_pretty(&result).map_err(|e| Error::Usage(e.to_string()))?;
+    let json = serde_json::to_string_pretty(&result)
+        .map_err(|e| Error::Internal(format!("fusion demo result serialization: {e}")))?;
     crate::util::csvio::write_atomic(&out.join("result.json"), json.as_bytes())?;
     Ok(result)
 }

@@ -902,7 +902,8 @@ pub fn analyze_columns(
         transfer,
         files,
     };
-    let json = serde_json::to_string_pretty(&summary).map_err(|e| Error::Usage(e.to_string()))?;
+    let json = serde_json::to_string_pretty(&summary)
+        .map_err(|e| Error::Internal(format!("analysis summary serialization: {e}")))?;
     write_atomic(&summary_path, json.as_bytes())?;
     Ok(summary)
 }

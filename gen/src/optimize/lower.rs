@@ -184,6 +184,6 @@ pub fn lower(
     }
     design
         .validate()
-        .map_err(|e| Error::Usage(format!("internal: lowered design is invalid: {e}")))?;
+        .map_err(|e| Error::Internal(format!("the lowered design is invalid: {e}")))?;
     Ok(design)
 }

@@ -745,7 +745,7 @@ pub fn write_dir(
             o.solution.design.to_json().as_bytes(),
         )?;
         let mut rj = serde_json::to_string_pretty(report)
-            .map_err(|e| Error::Usage(format!("report serialization: {e}")))?;
+            .map_err(|e| Error::Internal(format!("report serialization: {e}")))?;
         rj.push('\n');
         write_atomic(&tmp.join("report.json"), rj.as_bytes())?;
         // Plots: plots/*.svg, embedded in report.md and inline in report.html.

@@ -951,7 +951,8 @@ pub fn write_results(dir: &Path, s: &Synth) -> Result<Vec<PathBuf>> {
             so.extend(report_keys(s));
         }
     }
-    let mut out = serde_json::to_string_pretty(&r).map_err(|e| Error::Usage(e.to_string()))?;
+    let mut out = serde_json::to_string_pretty(&r)
+        .map_err(|e| Error::Internal(format!("synthesis report serialization: {e}")))?;
     out.push('\n');
     write_atomic(&path, out.as_bytes())?;
     written.push(path);

@@ -115,7 +115,8 @@ pub fn update_report(dir: &Path, v: &VerifyAll) -> Result<()> {
             serde_json::json!({ "runs": v.results.len(), "passed": passed, "lint_warnings": v.lint_warnings.len(), "notes": v.notes }),
         );
     }
-    let mut out = serde_json::to_string_pretty(&r).map_err(|e| Error::Usage(e.to_string()))?;
+    let mut out = serde_json::to_string_pretty(&r)
+        .map_err(|e| Error::Internal(format!("verification report serialization: {e}")))?;
     out.push('\n');
     crate::util::csvio::write_atomic(&path, out.as_bytes())
 }
