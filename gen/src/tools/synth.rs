@@ -16,6 +16,7 @@
 use crate::error::{Error, Result};
 use crate::tools::cosim::{run, tool};
 use crate::util::csvio::write_atomic;
+use crate::util::scratch::scratch_dir;
 use serde::Serialize;
 use serde_json::Value;
 use std::collections::BTreeMap;
@@ -258,13 +259,6 @@ fn clock_of(report: &Value, design_json: &Value) -> Option<(f64, String)> {
             .filter(|f| f.is_finite() && *f > 0.0)
             .map(|f| (f, from.to_string()))
     })
-}
-
-fn temp() -> Result<tempfile::TempDir> {
-    tempfile::Builder::new()
-        .prefix("qforge-synth-")
-        .tempdir()
-        .map_err(|e| Error::io(std::env::temp_dir(), e))
 }
 
 fn yosys_error(message: String) -> Error {
@@ -751,7 +745,7 @@ pub fn synth_dir(dir: &Path, device: Device) -> Result<Synth> {
         "no clock_hz in the design folder: the default".to_string(),
     ));
     let target_mhz = clock.map_or(DEFAULT_PNR_CLOCK_HZ, |c| c.0) / 1e6;
-    let work = temp()?;
+    let work = scratch_dir("synth")?;
     let w = work.path();
     let core_s = core.display().to_string();
 

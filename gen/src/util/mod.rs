@@ -1,3 +1,4 @@
-//! Small shared helpers: CSV input and output.
+//! Small shared helpers: CSV input and output, scratch directories.
 
 pub mod csvio;
+pub mod scratch;

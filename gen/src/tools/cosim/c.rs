@@ -10,6 +10,7 @@
 
 use super::{compare, tool, BackendResult, Verdict};
 use crate::error::{Error, Result};
+use crate::util::scratch::scratch_dir;
 use qforge_model::Design;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -109,7 +110,7 @@ pub fn run(dir: &Path, design: &Design, stimuli: &[String]) -> Result<Vec<Backen
             )));
         }
     }
-    let tmp = tempfile::tempdir().map_err(|e| Error::io(Path::new("(temp dir)"), e))?;
+    let tmp = scratch_dir("c")?;
     let mut results = Vec::new();
     for cc in ccs {
         for sanitized in [false, true] {
@@ -202,7 +203,7 @@ pub fn cross_size_arm(dir: &Path, design: &Design) -> Result<Option<ArmSize>> {
     };
     let name = lib_name(design);
     let src = dir.join("c").join(format!("{name}.c"));
-    let tmp = tempfile::tempdir().map_err(|e| Error::io(Path::new("(temp dir)"), e))?;
+    let tmp = scratch_dir("c")?;
     let obj = tmp.path().join(format!("{name}.o"));
     super::run(
         Command::new(cc)
@@ -254,7 +255,7 @@ pub fn arm_undefined_symbols(dir: &Path, design: &Design) -> Result<Option<Vec<S
     };
     let name = lib_name(design);
     let src = dir.join("c").join(format!("{name}.c"));
-    let tmp = tempfile::tempdir().map_err(|e| Error::io(Path::new("(temp dir)"), e))?;
+    let tmp = scratch_dir("c")?;
     let obj = tmp.path().join(format!("{name}.o"));
     super::run(
         Command::new(cc)

@@ -8,6 +8,7 @@
 
 use super::{compare, tool, BackendResult, EnMode, Verdict};
 use crate::error::{Error, Result};
+use crate::util::scratch::scratch_dir;
 use qforge_model::Design;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -39,13 +40,6 @@ fn sources(dir: &Path, design: &Design) -> Result<(PathBuf, PathBuf)> {
         }
     }
     Ok((m, t))
-}
-
-fn temp() -> Result<tempfile::TempDir> {
-    tempfile::Builder::new()
-        .prefix("qforge-verilog-")
-        .tempdir()
-        .map_err(|e| Error::io(std::env::temp_dir(), e))
 }
 
 /// One planned run: the list file and what each of its lines is.
@@ -145,7 +139,7 @@ pub fn run_icarus(dir: &Path, design: &Design, stimuli: &[String]) -> Result<Vec
     let iverilog = tool("iverilog", "iverilog")?;
     let vvp = tool("vvp", "iverilog")?;
     let (m, t) = sources(dir, design)?;
-    let work = temp()?;
+    let work = scratch_dir("verilog")?;
     let plan = plan(dir, design, stimuli, work.path())?;
     let exe = work.path().join("sim.vvp");
     super::run(
@@ -180,7 +174,7 @@ pub fn run_verilator(
 ) -> Result<Vec<BackendResult>> {
     let verilator = tool("verilator", "verilator")?;
     let (m, t) = sources(dir, design)?;
-    let work = temp()?;
+    let work = scratch_dir("verilog")?;
     let plan = plan(dir, design, stimuli, work.path())?;
     let obj = work.path().join("obj");
     super::run(
@@ -253,7 +247,7 @@ pub fn lint_verilator(dir: &Path, design: &Design) -> Result<Vec<String>> {
 pub fn synth_yosys(dir: &Path, design: &Design) -> Result<SynthStats> {
     let yosys = tool("yosys", "yosys")?;
     let (m, _) = sources(dir, design)?;
-    let work = temp()?;
+    let work = scratch_dir("verilog")?;
     let coarse = work.path().join("coarse.txt");
     let fine = work.path().join("fine.txt");
     let script = format!(

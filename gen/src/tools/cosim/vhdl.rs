@@ -7,6 +7,7 @@
 
 use super::{compare, tool, BackendResult, EnMode, Verdict};
 use crate::error::{Error, Result};
+use crate::util::scratch::scratch_dir;
 use qforge_model::Design;
 use std::path::Path;
 use std::process::Command;
@@ -44,10 +45,7 @@ pub fn run_jobs(
     jobs: &[(String, EnMode)],
 ) -> Result<Vec<BackendResult>> {
     let ghdl = tool("ghdl", "ghdl")?;
-    let tmp = tempfile::Builder::new()
-        .prefix("qforge-ghdl-")
-        .tempdir()
-        .map_err(|e| Error::io(std::env::temp_dir(), e))?;
+    let tmp = scratch_dir("ghdl")?;
     let work = tmp.path();
     let failed = |message: String| -> Vec<BackendResult> {
         jobs.iter()
