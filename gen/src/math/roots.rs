@@ -320,17 +320,38 @@ fn conjugate_clean(r: &[Complex<f64>], c: &[f64]) -> Result<Vec<Complex<f64>>, S
             lower.push(z);
         }
     }
-    if upper.len() != lower.len() {
-        return Err("the roots of a real polynomial did not come in conjugate pairs".into());
+    // A real root inside a cluster of near-multiple roots (e.g. the five zeros of a
+    // Butterworth high-pass at z = 1, which rounding of the coefficients splits apart) is
+    // computed with an error of about eps^(1/m) and may carry an imaginary part far above
+    // the threshold. It has no conjugate partner: when the two half-planes hold different
+    // numbers of roots, the surplus roots nearest the real axis are real.
+    let (more, fewer) = if upper.len() > lower.len() {
+        (&mut upper, lower.len())
+    } else {
+        (&mut lower, upper.len())
+    };
+    if more.len() > fewer {
+        more.sort_by(|a, b| a.im.abs().total_cmp(&b.im.abs()));
+        let surplus = more.len() - fewer;
+        for z in more.drain(..surplus) {
+            out.push(Complex::new(z.re, 0.0));
+        }
     }
     for u in upper {
-        let (i, _) = lower
+        let (i, d) = lower
             .iter()
             .enumerate()
             .map(|(i, l)| (i, (l.conj() - u).norm()))
             .min_by(|a, b| a.1.total_cmp(&b.1))
             .expect("as many lower as upper roots");
         let l = lower.remove(i);
+        if d > 0.5 * u.im.abs().min(l.im.abs()) {
+            // Not each other's conjugates: two real roots of a cluster, one pushed above
+            // and one below the axis.
+            out.push(Complex::new(u.re, 0.0));
+            out.push(Complex::new(l.re, 0.0));
+            continue;
+        }
         let m = Complex::new(0.5 * (u.re + l.re), 0.5 * (u.im - l.im));
         out.push(m);
         out.push(m.conj());
@@ -376,6 +397,43 @@ pub fn backward_error(roots: &[Complex<f64>], c: &[f64]) -> f64 {
         worst = worst.max(e);
     }
     worst
+}
+
+/// The root near `z0` of the `k`-th derivative of `c` (descending coefficients), by Newton
+/// in double-double; `z0` itself when the iteration does not improve on it.
+fn derivative_root(c: &[f64], k: usize, z0: Complex<f64>) -> Complex<f64> {
+    let n = c.len() - 1;
+    if k == 0 || k >= n {
+        return z0;
+    }
+    // d^k/dz^k of c_j z^(n-j) is c_j (n-j)!/(n-j-k)! z^(n-j-k); integer factors are exact.
+    let d: Vec<TwoFloat> = (0..=n - k)
+        .map(|j| {
+            let p = n - j;
+            let f: f64 = (p - k + 1..=p).map(|v| v as f64).product();
+            TwoFloat::from(c[j]) * TwoFloat::from(f)
+        })
+        .collect();
+    let mut z = Cdd::from_c(z0);
+    let start = horner(&d, z).0.norm_f64();
+    for _ in 0..50 {
+        let (p, dp, _) = horner(&d, z);
+        if dp.norm_f64() == 0.0 {
+            break;
+        }
+        let step = p.div(dp);
+        z = z.sub(step);
+        if step.norm_f64() <= 1e-31 * z.norm_f64().max(1e-300) {
+            break;
+        }
+    }
+    let zc = z.to_c();
+    let end = horner(&d, Cdd::from_c(zc)).0.norm_f64();
+    if zc.re.is_finite() && zc.im.is_finite() && end <= start {
+        zc
+    } else {
+        z0
+    }
 }
 
 /// Merges clusters of roots that the rounding of the coefficients cannot separate into one
@@ -431,10 +489,19 @@ fn merge_clusters(r: Vec<Complex<f64>>, c: &[f64]) -> Vec<Root> {
             continue;
         }
         let is_real = mean.im == 0.0 || g.iter().all(|&i| r[i].im == 0.0);
-        let centroid = if is_real {
+        let mean = if is_real {
             Complex::new(mean.re, 0.0)
         } else {
             mean
+        };
+        // The iteration resolves an m-fold root only to about eps_dd^(1/m), and so does
+        // the members' mean; the multiple root is the simple root of the (m-1)-th
+        // derivative near it, which Newton finds to full precision.
+        let centroid = derivative_root(c, g.len() - 1, mean);
+        let centroid = if is_real {
+            Complex::new(centroid.re, 0.0)
+        } else {
+            centroid
         };
         // The conjugate group (complex clusters).
         let conj_group: Vec<usize> = if is_real {
@@ -562,5 +629,24 @@ mod tests {
         let c = poly(&[Complex::new(0.8, 0.0), Complex::new(0.8001, 0.0)]);
         let r = poly_roots(&c).unwrap();
         assert_eq!(r.roots.len(), 2);
+    }
+
+    #[test]
+    fn a_fivefold_root_split_by_rounding_is_resolved() {
+        // 5th-order Butterworth high-pass numerator: k (z - 1)^5 with rounded coefficients
+        // (the corpus' f008 as tf); the pairing used to fail ("not in conjugate pairs").
+        let c = [
+            0.8679016781300763,
+            -4.339508390650382,
+            8.679016781300763,
+            -8.679016781300763,
+            4.339508390650382,
+            -0.8679016781300763,
+        ];
+        let r = poly_roots(&c).expect("roots of k (z-1)^5");
+        assert_eq!(r.degree(), 5);
+        for z in r.flat() {
+            assert!((z - Complex::new(1.0, 0.0)).norm() < 1e-5, "{z}");
+        }
     }
 }

@@ -114,6 +114,18 @@ pub fn cross_check(spec: &Spec, reference: &FloatReference) -> Result<CrossCheck
             errs[o] = errs[o].max((a[o] - b[o]).abs());
         }
     }
+    // The output scale is the larger of the stimulus' output peak and the level a constant
+    // full-scale input settles to (sum of |DC gains|): a filter much slower than the
+    // stimulus has barely started to respond, and its tiny early output would turn float64
+    // rounding of the (correct) states into a large relative difference.
+    if let Ok(dc) = ss.dc_gain() {
+        for (o, peak) in peaks.iter_mut().enumerate() {
+            let settle: f64 = (0..m).map(|i| dc[(o, i)].abs()).sum();
+            if settle.is_finite() {
+                *peak = peak.max(settle);
+            }
+        }
+    }
     let overall = peaks.iter().copied().fold(0.0, f64::max);
     let mut worst = 0.0f64;
     for o in 0..p {
@@ -129,7 +141,7 @@ pub fn cross_check(spec: &Spec, reference: &FloatReference) -> Result<CrossCheck
         return Err(spec.error(
             field,
             format!(
-                "the float reference is numerically unreliable: {} and {method} differ by {worst:.3e} of the output peak on a {n}-sample full-scale stimulus (float64 computations of one filter agree to {CROSS_CHECK_TOL:e})",
+                "the float reference is numerically unreliable: {} and {method} differ by {worst:.3e} of the output scale (the larger of the output peak and the settled level of a full-scale constant input) on a {n}-sample full-scale stimulus (float64 computations of one filter agree to {CROSS_CHECK_TOL:e})",
                 reference.structure.form
             ),
             Some("give the filter in a better-conditioned form (zpk or sos instead of a high-order tf; a balanced or modal state space), or at a lower sample rate relative to its bandwidth"),
