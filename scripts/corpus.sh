@@ -4,7 +4,8 @@
 # filter and every failure with its numbers, to target/corpus-report.md.
 # Exit 0 only when every criterion holds. Takes long (README "Numerical truth: the corpus").
 #   QFORGE_CORPUS_JOBS=N     filters run in parallel (default 1)
-#   QFORGE_CORPUS_FILTER=s   only filters whose name contains s
+#   QFORGE_CORPUS_FILTER=s   only filters whose name contains s (a comma-separated list: any of them)
+#   QFORGE_CORPUS_EVERY=k    a stratified sample: every k-th filter of the sorted list
 #   QFORGE_CORPUS_REPORT=f   where the report goes
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -1506,7 +1506,12 @@ fn ci_sample() {
 fn full_corpus() {
     let mut names = all_names();
     if let Ok(f) = std::env::var("QFORGE_CORPUS_FILTER") {
-        names.retain(|n| n.contains(&f));
+        let parts: Vec<&str> = f.split(',').filter(|p| !p.is_empty()).collect();
+        names.retain(|n| parts.iter().any(|p| n.contains(p)));
+    }
+    if let Ok(k) = std::env::var("QFORGE_CORPUS_EVERY") {
+        let k: usize = k.parse().expect("QFORGE_CORPUS_EVERY: a positive integer");
+        names = names.into_iter().skip(k / 2).step_by(k.max(1)).collect();
     }
     let (outcomes, wall) = run_all(&names);
     let groups = same_cost(&outcomes);
