@@ -38,8 +38,9 @@ pub struct CrossCheck {
 ///   chains for repeated poles) form against the cascade;
 /// - any other filter: its modal (else balanced) realization against the state space.
 ///
-/// A difference above [`CROSS_CHECK_TOL`] of the output scale (the larger of the output peak and the settled level of a full-scale constant input) is an error "the float reference
-/// is numerically unreliable", located at the spec field that defines the filter.
+/// A difference above [`CROSS_CHECK_TOL`] of the output scale (the larger of the output
+/// peak and the settled level of a full-scale constant input) is an error "the float
+/// reference is numerically unreliable", located at the spec field that defines the filter.
 pub fn cross_check(spec: &Spec, reference: &FloatReference) -> Result<CrossCheck> {
     let ss = &reference.ss;
     let (m, p) = (ss.n_inputs(), ss.n_outputs());
