@@ -124,16 +124,7 @@ fn against_scipy(name: &str, dir: &Path, tmp: &Path) -> Vec<(f64, f64)> {
             .collect::<Vec<_>>()
             .join("\n");
         std::fs::write(&fin, text + "\n").unwrap();
-        let o = qforge(&[
-            "simulate",
-            dir.to_str().unwrap(),
-            "--input",
-            fin.to_str().unwrap(),
-            "--output",
-            fout.to_str().unwrap(),
-            "--raw",
-        ]);
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        simulate(dir, &["--raw"], &fin, &fout, "simulate");
         let (_, y) = read_csv(&fout);
         assert_eq!(y.len(), yref.len());
         let (mut sq, mut mx) = (0.0, 0.0f64);
@@ -403,19 +394,12 @@ fn float_reference_works_whatever_the_budget() {
             String::from_utf8_lossy(&o.stderr)
         );
         let y = tmp.path().join(format!("y{i}.csv"));
-        let o = qforge(&[
-            "simulate",
-            s,
-            "--float",
-            "--input",
-            input.to_str().unwrap(),
-            "--output",
-            y.to_str().unwrap(),
-        ]);
-        assert!(
-            o.status.success(),
-            "case {i}: {}",
-            String::from_utf8_lossy(&o.stderr)
+        simulate(
+            std::path::Path::new(s),
+            &["--float"],
+            &input,
+            &y,
+            &format!("case {i}"),
         );
         assert_eq!(read_csv(&y).1.len(), 3);
         for cmd in ["check", "design"] {

@@ -134,20 +134,7 @@ fn every_example_designs_and_meets_its_budget() {
         // The design folder's vectors replay bit-exactly through the CLI's bit-true model.
         let replay = dir.path().join(format!("{name}_noise.csv"));
         let vin = out.join("vectors/noise.in.csv");
-        let o = qforge(&[
-            "simulate",
-            out.to_str().unwrap(),
-            "--raw",
-            "--input",
-            vin.to_str().unwrap(),
-            "--output",
-            replay.to_str().unwrap(),
-        ]);
-        assert!(
-            o.status.success(),
-            "{name}: {}",
-            String::from_utf8_lossy(&o.stderr)
-        );
+        simulate(out, &["--raw"], &vin, &replay, name);
         assert_eq!(
             std::fs::read_to_string(&replay).unwrap(),
             std::fs::read_to_string(out.join("vectors/noise.out.csv")).unwrap(),

@@ -35,20 +35,7 @@ fn simulate_float_matches_references() {
                 .join(&name)
                 .join(format!("{stim}.out.csv"));
             let out = dir.path().join(format!("{name}_{stim}.csv"));
-            let o = qforge(&[
-                "simulate",
-                spec.to_str().unwrap(),
-                "--float",
-                "--input",
-                input.to_str().unwrap(),
-                "--output",
-                out.to_str().unwrap(),
-            ]);
-            assert!(
-                o.status.success(),
-                "{name}/{stim}: {}",
-                String::from_utf8_lossy(&o.stderr)
-            );
+            simulate(&spec, &["--float"], &input, &out, &format!("{name}/{stim}"));
             let (h1, got) = read_csv(&out);
             let (h2, exp) = read_csv(&want);
             assert_eq!(h1, h2, "{name}/{stim} header");
@@ -246,20 +233,7 @@ fn numerics_cases_inspect_and_simulate_match_mpmath() {
         for stim in ["step", "noise"] {
             let input = data.join(format!("{name}.{stim}.in.csv"));
             let out = dir.path().join(format!("{name}_{stim}.csv"));
-            let o = qforge(&[
-                "simulate",
-                spec.to_str().unwrap(),
-                "--float",
-                "--input",
-                input.to_str().unwrap(),
-                "--output",
-                out.to_str().unwrap(),
-            ]);
-            assert!(
-                o.status.success(),
-                "{name}: {}",
-                String::from_utf8_lossy(&o.stderr)
-            );
+            simulate(&spec, &["--float"], &input, &out, &name);
             let (_, g) = read_csv(&out);
             let (_, w) = read_csv(&data.join(format!("{name}.{stim}.out.csv")));
             let peak = w.iter().map(|r| r[0].abs()).fold(0.0, f64::max);
@@ -315,19 +289,7 @@ fn numerics_designs_meet_the_budget_against_mpmath() {
         let bound = report["error"]["bound_max"][0].as_f64().unwrap();
         let sim = dir.path().join(format!("{name}.bit_true.csv"));
         let input = data.join(format!("{name}.noise.in.csv"));
-        let o = qforge(&[
-            "simulate",
-            out.to_str().unwrap(),
-            "--input",
-            input.to_str().unwrap(),
-            "--output",
-            sim.to_str().unwrap(),
-        ]);
-        assert!(
-            o.status.success(),
-            "{name}: {}",
-            String::from_utf8_lossy(&o.stderr)
-        );
+        simulate(&out, &[], &input, &sim, name);
         let (_, got) = read_csv(&sim);
         let (_, want) = read_csv(&data.join(format!("{name}.noise.out.csv")));
         let e: Vec<f64> = got.iter().zip(&want).map(|(g, w)| g[0] - w[0]).collect();

@@ -82,6 +82,27 @@ pub fn qforge(args: &[&str]) -> Output {
         .expect("run qforge")
 }
 
+/// `qforge simulate TARGET FLAGS... --input INPUT --output OUTPUT` (TARGET a spec with
+/// `--float`, or a design folder), asserting success; `what` names the case in the failure
+/// message, with qforge's stderr.
+pub fn simulate(target: &Path, flags: &[&str], input: &Path, output: &Path, what: &str) {
+    let mut args = vec!["simulate", target.to_str().unwrap()];
+    args.extend_from_slice(flags);
+    args.extend([
+        "--input",
+        input.to_str().unwrap(),
+        "--output",
+        output.to_str().unwrap(),
+    ]);
+    let o = qforge(&args);
+    assert!(
+        o.status.success(),
+        "{what}: qforge {}: {}",
+        args.join(" "),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
 /// Reads a CSV of numbers: header and rows.
 pub fn read_csv(path: &Path) -> (Vec<String>, Vec<Vec<f64>>) {
     let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
