@@ -4,7 +4,8 @@
 //! sample must equal the bit-true model's. proptest shrinks a mismatch to a small case.
 //! A quarter of the cases are emitted as the parallel datapath, the others folded on 1 to
 //! 3 shared multiply-accumulate units (and the schedule's register-level execution is
-//! compared with the model as well).
+//! compared with the model as well). Independently, a quarter are built in the
+//! delta-operator form.
 //! Cases: `QFORGE_PROP_CASES` per half (default 20 in CI, two halves with different fixed
 //! seeds that the test harness runs concurrently: 40 in all). `scripts/soak.sh` runs 250
 //! per half (500); the counts and times are in README ("Tests and CI").
@@ -160,7 +161,13 @@ fn run_case(c: &Case) -> Result<(), TestCaseError> {
         .map_err(|e| TestCaseError::fail(format!("spec: {e}\n{text}")))?;
     let reference = qforge_gen::reference::float_reference::float_reference(&spec)
         .map_err(|e| TestCaseError::fail(format!("reference: {e}")))?;
-    let dp = FloatDatapath::from_state_space(&reference.ss, "given");
+    // A quarter of the cases in the delta-operator form (`x + (A - I) x + B u`: a weight-one
+    // self term beside each state's own coefficient), the others as given.
+    let dp = if c.seed % 4 == 1 {
+        FloatDatapath::from_state_space_delta(&reference.ss, "delta_given")
+    } else {
+        FloatDatapath::from_state_space(&reference.ss, "given")
+    };
     let req = Requirements::from(&spec);
     let sol = match word_lengths::optimize(
         &dp,

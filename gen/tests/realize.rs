@@ -119,8 +119,16 @@ fn fir5() -> (StateSpace, FilterKind) {
 /// A system from a spec's `[filter]` table (discrete, SISO), through the float reference:
 /// its state space, kind and known structure.
 fn from_spec(filter: &str) -> (StateSpace, Option<FilterKind>, Option<ReferenceStructure>) {
+    from_spec_at(filter, 1000.0)
+}
+
+/// [`from_spec`] at a sample rate.
+fn from_spec_at(
+    filter: &str,
+    rate: f64,
+) -> (StateSpace, Option<FilterKind>, Option<ReferenceStructure>) {
     let text = format!(
-        "version = 1\nname = \"t\"\nsample_rate_hz = 1000.0\n[[input]]\nname = \"u\"\nformat = \"s16.15\"\n[[output]]\nname = \"y\"\n[filter]\n{filter}\n[budget]\noutput_error_rms = 1e-5\n"
+        "version = 1\nname = \"t\"\nsample_rate_hz = {rate:?}\n[[input]]\nname = \"u\"\nformat = \"s16.15\"\n[[output]]\nname = \"y\"\n[filter]\n{filter}\n[budget]\noutput_error_rms = 1e-5\n"
     );
     let spec = qforge_gen::spec::parse(&text, std::path::Path::new("t.toml")).unwrap();
     let fr = qforge_gen::reference::float_reference::float_reference(&spec).unwrap();
@@ -158,6 +166,16 @@ fn systems() -> Vec<System> {
         from_spec("type = \"transfer_function\"\nnum = [0.2, 0.3, 0.1]\nden = [1.0, 0.0, 0.0]");
     v.push(("fir3_as_tf".into(), ss, k, st));
     v
+}
+
+/// The 5th-order Butterworth low-pass at 0.46 Hz (corpus f003) as a continuous zpk,
+/// ZOH-discretized at 200 kHz: fs/fc 4.3e5, poles within 1.5e-5 of z = 1.
+const BUTTER5_ZOH: &str = "type = \"zpk\"\ntime = \"continuous\"\ndiscretization = \"zoh\"\nzeros = []\npoles = [[-2.8979187924219993, 0.0], [-2.3444655513879233, 1.703353928526864], [-2.3444655513879233, -1.703353928526864], [-0.8955061551769234, 2.756084551227125], [-0.8955061551769234, -2.756084551227125]]\ngain = 204.3765463448957";
+
+/// Highly oversampled systems: the delta-operator structures apply to these only.
+fn oversampled_systems() -> Vec<System> {
+    let (ss, k, st) = from_spec_at(BUTTER5_ZOH, 200000.0);
+    vec![("butter5_zoh_oversampled".into(), ss, k, st)]
 }
 
 fn ctx<'a>(s: &'a System) -> Context<'a> {
@@ -198,9 +216,14 @@ fn structure(name: &str) -> &'static structures::Structure {
 /// samples) and poles (1e-7; FIR excluded: a nilpotent matrix's computed eigenvalues are
 /// only eps^(1/n) accurate). Returns the systems it was run on.
 fn equivalence_tier(name: &str) -> Vec<String> {
+    equivalence_tier_on(name, systems())
+}
+
+/// [`equivalence_tier`] on given systems.
+fn equivalence_tier_on(name: &str, systems: Vec<System>) -> Vec<String> {
     let s = structure(name);
     let mut ran = Vec::new();
-    for sys in systems() {
+    for sys in systems {
         let ctx = ctx(&sys);
         let (sys_name, ss, kind) = (sys.0.clone(), &sys.1, &sys.2);
         if !(s.applies)(&ctx) {
@@ -232,6 +255,19 @@ fn equivalence_tier(name: &str) -> Vec<String> {
         assert!(pd <= 1e-7, "{name} on {sys_name}: poles moved by {pd:e}");
         ran.push(sys_name);
     }
+    ran
+}
+
+/// [`equivalence_tier`] on the ordinary and the oversampled systems; it must apply to one.
+fn equivalence_tier_all(name: &str) -> Vec<String> {
+    let mut ran = equivalence_tier(name);
+    if name.starts_with("delta_") {
+        assert!(
+            ran.is_empty(),
+            "{name} applies to {ran:?}, poles far from z = 1"
+        );
+        ran = equivalence_tier_on(name, oversampled_systems());
+    }
     assert!(!ran.is_empty(), "{name}: applies to no test system");
     ran
 }
@@ -241,7 +277,7 @@ macro_rules! equivalence_tests {
         $(
             #[test]
             fn $test() {
-                equivalence_tier($name);
+                equivalence_tier_all($name);
             }
         )*
         /// Every registered structure has its equivalence test above.
@@ -258,6 +294,8 @@ equivalence_tests! {
     equivalence_given => "given",
     equivalence_balanced => "balanced",
     equivalence_modal => "modal",
+    equivalence_delta_modal => "delta_modal",
+    equivalence_delta_balanced => "delta_balanced",
     equivalence_sos_cascade => "sos_cascade",
     equivalence_sos_given => "sos_given",
     equivalence_fir_direct => "fir_direct",
@@ -484,6 +522,7 @@ fn sabotaged_coefficient_fails_equivalence() {
     for s in structures::structures() {
         let sys = systems()
             .into_iter()
+            .chain(oversampled_systems())
             .find(|sys| (s.applies)(&ctx(sys)))
             .unwrap();
         let ctx = ctx(&sys);
@@ -585,6 +624,76 @@ fn sos_cascade_sections_and_scaling() {
                 if i + 1 < secs.len() {
                     let g = l1.norm[(j, 0)];
                     assert!((g - 1.0).abs() < 1e-9, "{name}: signal {i} L1 gain {g}");
+                }
+            }
+        }
+    }
+}
+
+/// The oversampled ZOH filter (poles 1.5e-5 from z = 1): the modal form is built per mode
+/// from the continuous roots (its DC gain equals the continuous one, `k / Π(-p)`, computed
+/// here directly from the spec's roots, to 1e-9), the balanced and both delta forms are
+/// equivalent to the reference; the delta forms keep a weight-one term on each state and
+/// state coefficients `A - I` below 1e-3 (the shift-operator modal diagonal is within 1e-4
+/// of 1).
+#[test]
+fn oversampled_zoh_modal_and_delta_forms() {
+    let sys = &oversampled_systems()[0];
+    let c = ctx(sys);
+    for name in [
+        "given",
+        "modal",
+        "balanced",
+        "delta_modal",
+        "delta_balanced",
+    ] {
+        assert_eq!(
+            equivalence_tier_on(name, oversampled_systems()),
+            ["butter5_zoh_oversampled"],
+            "{name}"
+        );
+    }
+    // DC gain of the continuous zpk, directly from its roots (ZOH keeps the DC gain).
+    let poles = [
+        Complex::new(-2.8979187924219993, 0.0),
+        Complex::new(-2.3444655513879233, 1.703353928526864),
+        Complex::new(-2.3444655513879233, -1.703353928526864),
+        Complex::new(-0.8955061551769234, 2.756084551227125),
+        Complex::new(-0.8955061551769234, -2.756084551227125),
+    ];
+    let dc_cont = (204.3765463448957 / poles.iter().map(|p| -p).product::<Complex<f64>>()).re;
+    let modal = (structure("modal").build)(&c).unwrap();
+    let dc = modal.node_system().unwrap().io_system().dc_gain().unwrap()[(0, 0)];
+    // `dc_gain` solves with `I - A`, whose entries (1e-5) carry the 1e-16 absolute rounding
+    // of `A`: 1e-11 relative, times the conditioning.
+    assert!(
+        (dc - dc_cont).abs() <= 1e-9 * dc_cont.abs(),
+        "modal DC {dc} vs continuous {dc_cont}"
+    );
+    let diag = a_terms(&modal)
+        .iter()
+        .filter(|(i, j, _)| i == j)
+        .map(|t| (1.0 - t.2).abs())
+        .fold(f64::INFINITY, f64::min);
+    assert!(diag < 1e-4, "modal diagonal within {diag:e} of 1");
+    for name in ["delta_modal", "delta_balanced"] {
+        let dp = (structure(name).build)(&c).unwrap();
+        for sum in &dp.sums {
+            let Target::State(i) = sum.target else {
+                continue;
+            };
+            let ones = sum
+                .terms
+                .iter()
+                .filter(|t| t.operand == Operand::State(i) && t.coef == 1.0)
+                .count();
+            assert_eq!(
+                ones, 1,
+                "{name}: state {i} has {ones} weight-one self terms"
+            );
+            for t in &sum.terms {
+                if matches!(t.operand, Operand::State(_)) && t.coef != 1.0 {
+                    assert!(t.coef.abs() < 1e-3, "{name}: state coefficient {}", t.coef);
                 }
             }
         }

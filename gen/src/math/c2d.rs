@@ -21,6 +21,34 @@ pub fn prewarp_period(f_hz: f64, t: f64) -> std::result::Result<f64, String> {
     Ok(2.0 / w * (w * t / 2.0).tan())
 }
 
+/// `e^x - 1` of a complex `x`, accurate for small `|x|` (no cancellation):
+/// `e^(a + ib) - 1 = expm1(a) cos b - 2 sin^2(b/2) + i e^a sin b`.
+pub fn expm1_complex(x: Complex) -> Complex {
+    let (sb, cb) = x.im.sin_cos();
+    let h = (0.5 * x.im).sin();
+    Complex::new(x.re.exp_m1() * cb - 2.0 * h * h, x.re.exp() * sb)
+}
+
+/// `(e^x - 1) / x` of a complex `x` (1 at `x = 0`), accurate for small `|x|`: the ZOH input
+/// gain of a continuous mode `p` over `T` is `T φ(p T)`.
+pub fn phi1(x: Complex) -> Complex {
+    if x.norm() < 1e-8 {
+        // Taylor: 1 + x/2 + x^2/6 (the next term is below 1e-25).
+        Complex::new(1.0, 0.0) + x / 2.0 + x * x / 6.0
+    } else {
+        expm1_complex(x) / x
+    }
+}
+
+/// The ZOH of a continuous mode `r / (s - p)` over `t` seconds, exactly per mode: the
+/// discrete mode `r T φ(p T) / (z - e^(p T))`; returns `(e^(p T), e^(p T) - 1, r T φ(p T))`,
+/// the second accurate to full relative precision (a pole near z = 1 has it tiny).
+pub fn zoh_mode(p: Complex, r: Complex, t: f64) -> (Complex, Complex, Complex) {
+    let x = p * t;
+    let em1 = expm1_complex(x);
+    (em1 + Complex::new(1.0, 0.0), em1, r * phi1(x) * t)
+}
+
 /// Exact zero-order-hold discretization over `t` seconds (`C`, `D` unchanged).
 pub fn c2d_zoh(ss: &StateSpace, t: f64) -> std::result::Result<StateSpace, LinalgError> {
     let (a, b) = linalg::zoh(&ss.a, &ss.b, t)?;

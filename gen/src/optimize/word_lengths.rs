@@ -1159,24 +1159,13 @@ fn tie_vars(
 }
 
 fn check_reference(dp: &FloatDatapath, reference: &StateSpace) -> Result<()> {
-    let sys = dp.node_system().map_err(Error::Usage)?;
-    let io = sys.io_system();
-    let (h1, h2) = (io.impulse_response(64), reference.impulse_response(64));
-    let scale = h2.iter().map(|h| h.amax()).fold(0.0, f64::max).max(1e-300);
-    let err = h1
-        .iter()
-        .zip(&h2)
-        .map(|(a, b)| {
-            if a.shape() == b.shape() {
-                (a - b).amax()
-            } else {
-                f64::INFINITY
-            }
-        })
-        .fold(0.0, f64::max);
-    if err > 1e-7 * scale {
+    // The same measure as the structure registry's check (summed impulse-response and DC
+    // differences against the reference's scale), over a shorter window.
+    let err =
+        crate::realize::structures::equivalence_error(reference, dp, 64).map_err(Error::Usage)?;
+    if err > 1e-7 {
         return Err(Error::Usage(format!(
-            "the {} datapath does not realize the reference filter (impulse responses differ by {err:e}, relative to {scale:e})",
+            "the {} datapath does not realize the reference filter (impulse response or DC gain differs by {err:.3e} of its scale)",
             dp.realization
         )));
     }

@@ -3,6 +3,7 @@
 //! parallel form of its roots, or the modal / balanced realization) and compares them.
 
 use crate::error::Result;
+use crate::math::c2d::zoh_mode;
 use crate::math::sections::{self, Zpk};
 use crate::realize::structures::{balanced_realization, modal_realization};
 use crate::reference::float_reference::FloatReference;
@@ -155,16 +156,6 @@ pub fn cross_check(spec: &Spec, reference: &FloatReference) -> Result<CrossCheck
     })
 }
 
-/// `(e^x - 1) / x`, accurate for small `x`.
-fn phi1(x: Complex) -> Complex {
-    if x.norm() < 1e-3 {
-        let one = Complex::new(1.0, 0.0);
-        one + x / 2.0 + x * x / 6.0 + x * x * x / 24.0 + x * x * x * x / 120.0
-    } else {
-        (x.exp() - Complex::new(1.0, 0.0)) / x
-    }
-}
-
 /// A SISO filter in parallel (partial-fraction) form with complex modes, simulated in
 /// complex arithmetic: `y = D u + Σ_modes Re(w_i c_i ξ_i)` (w = 2 for the upper member of a
 /// conjugate pair, 1 for a real pole); each distinct pole a Jordan chain
@@ -233,8 +224,8 @@ fn zoh_modes(zpk: &Zpk, t: f64) -> std::result::Result<ParallelForm, String> {
             .into_iter()
             .map(|term| {
                 let w = if term.pole.im > 0.0 { 2.0 } else { 1.0 };
-                let x = term.pole * t;
-                (x.exp(), phi1(x) * t, vec![term.coefs[0]], w)
+                let (pole, _, gain) = zoh_mode(term.pole, Complex::new(1.0, 0.0), t);
+                (pole, gain, vec![term.coefs[0]], w)
             })
             .collect(),
     })

@@ -176,6 +176,39 @@ impl FloatDatapath {
         }
     }
 
+    /// The delta-operator datapath of a state space: each state sum is
+    /// `x_i + Σ_j (A - I)_ij x_j + Σ_j B_ij u_j`, the identity term an exact weight of one
+    /// (an adder, no multiplier). With poles near z = 1 the coefficients `A - I` are small
+    /// and keep their relative precision in a short word, where `A`'s diagonal would need
+    /// as many bits as its distance from 1 is small. Outputs as
+    /// [`Self::from_state_space`].
+    pub fn from_state_space_delta(ss: &StateSpace, realization: &str) -> FloatDatapath {
+        let n = ss.a.nrows();
+        let mut am1 = ss.a.clone();
+        for i in 0..n {
+            am1[(i, i)] -= 1.0;
+        }
+        let delta = StateSpace {
+            a: am1,
+            b: ss.b.clone(),
+            c: ss.c.clone(),
+            d: ss.d.clone(),
+        };
+        let mut dp = FloatDatapath::from_state_space(&delta, realization);
+        for sum in &mut dp.sums {
+            if let Target::State(i) = sum.target {
+                sum.terms.insert(
+                    0,
+                    FTerm {
+                        coef: 1.0,
+                        operand: Operand::State(i),
+                    },
+                );
+            }
+        }
+        dp
+    }
+
     /// The datapath a quantized design implements, with its exact (quantized) coefficient
     /// values: the structure the bit-true model really runs, for worst-case stimuli.
     pub fn from_design(d: &qforge_model::Design) -> FloatDatapath {

@@ -65,6 +65,13 @@ impl<'a> Context<'a> {
         }
     }
 
+    /// The continuous zpk and sample period of a ZOH-discretized reference.
+    fn zoh(&self) -> Option<(&'a Zpk, f64)> {
+        self.structure
+            .and_then(|s| s.continuous_zoh.as_ref())
+            .map(|(z, t)| (z, *t))
+    }
+
     /// The discrete zpk the reference knows (SISO, not FIR).
     fn zpk(&self) -> Option<&'a Zpk> {
         self.structure
@@ -85,7 +92,7 @@ pub struct Structure {
     pub build: fn(&Context) -> Result<FloatDatapath, String>,
 }
 
-static STRUCTURES: [Structure; 7] = [
+static STRUCTURES: [Structure; 9] = [
     Structure {
         name: "given",
         doc: "the state space (A, B, C, D) as given",
@@ -104,12 +111,23 @@ static STRUCTURES: [Structure; 7] = [
         name: "modal",
         doc: "block-diagonal real modal form, 2x2 normal-form blocks, unit L2 state gains",
         applies: |c| c.ss.n_states() > 0 && !is_fir(c),
+        build: |c| modal_state_space(c).map(|s| FloatDatapath::from_state_space(&s, "modal")),
+    },
+    Structure {
+        name: "delta_modal",
+        doc: "delta operator on the modal form: x <- x + (A - I) x + B u, for poles near z = 1",
+        applies: |c| c.ss.n_states() > 0 && !is_fir(c) && oversampled(c),
         build: |c| {
-            match c.zpk() {
-                Some(z) => modal_from_zpk(z).map(|(_, s)| s),
-                None => modal_realization(c.ss),
-            }
-            .map(|s| FloatDatapath::from_state_space(&s, "modal"))
+            modal_state_space(c).map(|s| FloatDatapath::from_state_space_delta(&s, "delta_modal"))
+        },
+    },
+    Structure {
+        name: "delta_balanced",
+        doc: "delta operator on the balanced form: x <- x + (A - I) x + B u, for poles near z = 1",
+        applies: |c| c.ss.n_states() > 0 && !is_fir(c) && oversampled(c),
+        build: |c| {
+            balanced_realization(c.ss)
+                .map(|(s, _)| FloatDatapath::from_state_space_delta(&s, "delta_balanced"))
         },
     },
     Structure {
@@ -137,6 +155,32 @@ static STRUCTURES: [Structure; 7] = [
         build: |c| fir_taps(c).map(|h| fir_transposed(&h)),
     },
 ];
+
+/// The modal state space of a context: from the known discrete roots, else per mode from
+/// the continuous roots of a ZOH reference, else from eigenvectors.
+fn modal_state_space(c: &Context) -> Result<StateSpace, String> {
+    match (c.zpk(), c.zoh()) {
+        (Some(z), _) => modal_from_zpk(z).map(|(_, s)| s),
+        (None, Some((z, t))) => modal_from_zoh(z, t)
+            .map(|(_, s)| s)
+            .or_else(|_| modal_realization(c.ss)),
+        (None, None) => modal_realization(c.ss),
+    }
+}
+
+/// A pole closer than this to z = 1 makes the delta-operator structures applicable.
+pub const DELTA_NEAR_ONE: f64 = 1e-3;
+
+/// Whether some pole lies within [`DELTA_NEAR_ONE`] of z = 1 (a highly oversampled
+/// filter): there the shift-operator coefficients crowd against 1 and the delta operator
+/// `delta = (z - 1)` keeps their distance from 1 as the coefficient instead.
+fn oversampled(c: &Context) -> bool {
+    let near = |p: &Complex<f64>| (p - Complex::new(1.0, 0.0)).norm() < DELTA_NEAR_ONE;
+    match c.structure.and_then(|s| s.poles.as_ref()) {
+        Some(poles) => poles.iter().any(near),
+        None => c.ss.a.complex_eigenvalues().iter().any(near),
+    }
+}
 
 /// Every registered structure, in report order.
 pub fn structures() -> &'static [Structure] {
@@ -191,8 +235,8 @@ pub fn candidates_in(ctx: Context) -> Vec<Candidate> {
                     Ok(dp)
                 } else {
                     Err(format!(
-                        "{}: impulse response differs from the reference by {e:.3e} of its \
-                         peak (limit {VERIFY_TOL:e})",
+                        "{}: impulse response or DC gain differs from the reference by \
+                         {e:.3e} of its scale (limit {VERIFY_TOL:e})",
                         s.name
                     ))
                 }
@@ -201,9 +245,11 @@ pub fn candidates_in(ctx: Context) -> Vec<Candidate> {
         .collect()
 }
 
-/// Largest impulse-response difference between `reference` and the datapath's
-/// input-output system over `len` samples, relative to each path's peak (a path that is
-/// zero in the reference is measured against the largest peak of all paths).
+/// How far the datapath's input-output system is from `reference`: per path, the larger
+/// of the summed impulse-response difference over `len` samples and the DC-gain difference,
+/// relative to the larger of the reference's summed impulse response over those samples
+/// and its |DC gain| (a path that is zero in the reference is measured against the largest
+/// scale of all paths); the worst path.
 pub fn equivalence_error(
     reference: &StateSpace,
     dp: &FloatDatapath,
@@ -223,19 +269,32 @@ pub fn equivalence_error(
     let hr = reference.impulse_response(len);
     let hd = sys.impulse_response(len);
     let (p, m) = (reference.n_outputs(), reference.n_inputs());
-    let mut peak = DMatrix::<f64>::zeros(p, m);
+    // Per path: the summed impulse-response difference over the window and the DC-gain
+    // difference, against the larger of the reference's summed response over the window
+    // and its |DC gain|. A filter much slower than the window has barely started to
+    // respond: its early impulse response is a cancellation of modal terms, and a scale of
+    // the window's peak alone would turn float64 rounding into a large relative error.
+    let mut scale = DMatrix::<f64>::zeros(p, m);
     let mut err = DMatrix::<f64>::zeros(p, m);
     for (r, d) in hr.iter().zip(&hd) {
         for k in 0..p * m {
-            peak[k] = peak[k].max(r[k].abs());
-            err[k] = err[k].max((r[k] - d[k]).abs());
+            scale[k] += r[k].abs();
+            err[k] += (r[k] - d[k]).abs();
         }
     }
-    let overall = peak.iter().cloned().fold(0.0, f64::max);
+    if let (Ok(dr), Ok(dd)) = (reference.dc_gain(), sys.dc_gain()) {
+        for k in 0..p * m {
+            if dr[k].is_finite() && dd[k].is_finite() {
+                scale[k] = scale[k].max(dr[k].abs());
+                err[k] = err[k].max((dr[k] - dd[k]).abs());
+            }
+        }
+    }
+    let overall = scale.iter().cloned().fold(0.0, f64::max);
     let mut worst = 0.0f64;
     for k in 0..p * m {
-        let scale = if peak[k] > 0.0 { peak[k] } else { overall };
-        let e = if scale > 0.0 { err[k] / scale } else { err[k] };
+        let sc = if scale[k] > 0.0 { scale[k] } else { overall };
+        let e = if sc > 0.0 { err[k] / sc } else { err[k] };
         if !e.is_finite() {
             return Err(format!(
                 "{}: impulse response is not finite",
@@ -650,7 +709,52 @@ fn modal_parts(base: &StateSpace) -> Result<(Vec<Mode>, StateSpace), String> {
 /// then rotated and scaled to unit controllability-Gramian diagonal as in
 /// [`modal_realization`].
 pub fn modal_from_zpk(zpk: &Zpk) -> Result<(Vec<Mode>, StateSpace), String> {
-    let (d, mut terms) = crate::math::sections::partial_fractions(zpk);
+    let (d, terms) = crate::math::sections::partial_fractions(zpk);
+    modal_from_terms(d, terms)
+}
+
+/// The real modal realization of the exact ZOH (over `t` seconds) of a continuous zpk,
+/// mode by mode from its continuous partial fractions ([`crate::math::c2d::zoh_mode`]):
+/// `r / (s - p)` becomes `r T φ(p T) / (z - e^(p T))`, no matrix exponential and no
+/// eigenvectors, so poles within 1e-6 of z = 1 keep their full relative accuracy. Repeated
+/// continuous poles have no per-mode closed form here: an error (the caller falls back to
+/// the eigenvector modal form).
+pub fn modal_from_zoh(zpk: &Zpk, t: f64) -> Result<(Vec<Mode>, StateSpace), String> {
+    let (d, terms) = crate::math::sections::partial_fractions(zpk);
+    if terms.iter().any(|x| x.multiplicity > 1) {
+        return Err("modal: repeated continuous poles (no per-mode ZOH closed form)".into());
+    }
+    let terms = terms
+        .into_iter()
+        .map(|x| {
+            let (pole, _, gain) = crate::math::c2d::zoh_mode(x.pole, x.coefs[0], t);
+            // A real continuous pole stays real after e^(p T).
+            let pole = if x.pole.im == 0.0 {
+                Complex::new(pole.re, 0.0)
+            } else {
+                pole
+            };
+            let gain = if x.pole.im == 0.0 {
+                Complex::new(gain.re, 0.0)
+            } else {
+                gain
+            };
+            crate::math::sections::PoleTerm {
+                pole,
+                multiplicity: 1,
+                coefs: vec![gain],
+            }
+        })
+        .collect();
+    modal_from_terms(d, terms)
+}
+
+/// The real modal realization of `D + Σ terms` (discrete partial fractions), as
+/// [`modal_from_zpk`] describes.
+fn modal_from_terms(
+    d: f64,
+    mut terms: Vec<crate::math::sections::PoleTerm>,
+) -> Result<(Vec<Mode>, StateSpace), String> {
     terms.sort_by(|x, y| {
         (x.pole.im != 0.0)
             .cmp(&(y.pole.im != 0.0))
