@@ -68,15 +68,21 @@ enum Command {
         /// datapath onto shared multiply-accumulate units.
         #[arg(long)]
         clock_hz: Option<f64>,
-        /// Device family of the estimate (`ice40`, `xilinx7`; sets `target.device`).
-        #[arg(long)]
-        device: Option<String>,
-        /// `auto` (default), `parallel` or `folded` (sets `target.architecture`).
-        #[arg(long)]
-        architecture: Option<String>,
+        /// Device family of the estimate (sets `target.device`; the schedule is planned
+        /// for the smaller of --clock-hz and the family's measured planning fmax).
+        #[arg(long, value_enum)]
+        device: Option<qforge_gen::spec::Device>,
+        /// The architecture (sets `target.architecture`; default `auto`).
+        #[arg(long, value_enum)]
+        architecture: Option<qforge_gen::spec::ArchitectureRequest>,
         /// The most DSP blocks the design may use (sets `target.dsp_blocks`).
         #[arg(long)]
         dsp_blocks: Option<u32>,
+        /// Then place and route the design (`qforge synth` on the device family) and, when
+        /// the placed fmax differs from the clock it was planned for, re-plan once for the
+        /// measured fmax, design again and place again; the report says so.
+        #[arg(long)]
+        synth: bool,
     },
     /// Sweep the RMS budget: cost against bit-true error, optimized vs uniform (DIR/pareto.csv,
     /// pareto.svg, sensitivity.csv); a folder of specs gives one sub-folder each and a summary.
@@ -129,9 +135,9 @@ enum Command {
     Synth {
         /// A design folder written by `qforge design`.
         dir: PathBuf,
-        /// Device family: `ice40`, `xilinx7` or `all`.
-        #[arg(long, default_value = "all")]
-        device: String,
+        /// Device family, or `all`.
+        #[arg(long, value_enum, default_value = "all")]
+        device: qforge_gen::tools::synth::Devices,
         /// Print the figures as one JSON object.
         #[arg(long)]
         json: bool,
@@ -343,6 +349,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
             device,
             architecture,
             dsp_blocks,
+            synth,
         } => design(
             &spec,
             &out,
@@ -353,10 +360,11 @@ fn run(cmd: Command) -> Result<ExitCode> {
                 architecture,
                 dsp_blocks,
             },
+            synth,
         ),
         Command::Bench { dir, samples, json } => bench(&dir, samples, json),
         Command::Verify { dir } => verify(&dir),
-        Command::Synth { dir, device, json } => synth(&dir, &device, json),
+        Command::Synth { dir, device, json } => synth(&dir, device, json),
         Command::Explore {
             paths,
             out,
@@ -472,15 +480,14 @@ fn run(cmd: Command) -> Result<ExitCode> {
 /// `qforge design` options that set `[target]` fields from the command line.
 struct TargetArgs {
     clock_hz: Option<f64>,
-    device: Option<String>,
-    architecture: Option<String>,
+    device: Option<qforge_gen::spec::Device>,
+    architecture: Option<qforge_gen::spec::ArchitectureRequest>,
     dsp_blocks: Option<u32>,
 }
 
 impl TargetArgs {
     /// Applies the options to a spec's target (the command line wins over the spec).
     fn apply(&self, t: &mut qforge_gen::spec::Target) -> Result<()> {
-        use qforge_gen::spec::{ArchitectureRequest, Device};
         if let Some(f) = self.clock_hz {
             if !(f.is_finite() && f > 0.0) {
                 return Err(Error::Usage(format!(
@@ -489,28 +496,14 @@ impl TargetArgs {
             }
             t.clock_hz = Some(f);
         }
-        if let Some(d) = &self.device {
-            let dev = Device::parse(d).ok_or_else(|| {
-                Error::Usage(format!(
-                    "--device {d}: not a supported device family; use ice40 or xilinx7"
-                ))
-            })?;
+        if let Some(dev) = self.device {
             if t.device != Some(dev) {
                 t.multiplier = dev.multiplier();
             }
             t.device = Some(dev);
         }
-        if let Some(a) = &self.architecture {
-            t.architecture = match a.as_str() {
-                "auto" => ArchitectureRequest::Auto,
-                "parallel" => ArchitectureRequest::Parallel,
-                "folded" => ArchitectureRequest::Folded,
-                o => {
-                    return Err(Error::Usage(format!(
-                        "--architecture {o}: use auto, parallel or folded"
-                    )))
-                }
-            };
+        if let Some(a) = self.architecture {
+            t.architecture = a;
         }
         if let Some(n) = self.dsp_blocks {
             if n == 0 {
@@ -534,7 +527,7 @@ impl TargetArgs {
             s.push_str(&format!(" --device {d}"));
         }
         if let Some(a) = &self.architecture {
-            s.push_str(&format!(" --architecture {a}"));
+            s.push_str(&format!(" --architecture {}", a.name()));
         }
         if let Some(n) = self.dsp_blocks {
             s.push_str(&format!(" --dsp-blocks {n}"));
@@ -543,9 +536,66 @@ impl TargetArgs {
     }
 }
 
-fn design(spec: &Path, out: &Path, quiet: bool, targs: &TargetArgs) -> Result<ExitCode> {
+fn design(
+    spec: &Path,
+    out: &Path,
+    quiet: bool,
+    targs: &TargetArgs,
+    synth: bool,
+) -> Result<ExitCode> {
     let (mut s, r) = qforge_gen::load_reference(spec)?;
     targs.apply(&mut s.target)?;
+    let family = if synth {
+        Some(qforge_gen::tools::synth::placed_family(&s.target)?)
+    } else {
+        None
+    };
+    let mut report = design_once(spec, out, quiet, targs, synth, &s, &r)?;
+    if let Some(family) = family.filter(|_| report.verified) {
+        use qforge_gen::tools::synth::{self as sy, Devices};
+        let placed = synth_and_print(out, Devices::One(family))?;
+        let planned = report.architecture_choice.schedule_clock_hz;
+        match sy::replan(&s.target, planned, &placed) {
+            Some(m) => {
+                println!("  re-planning once: {}", m.source);
+                s.target.measured_fmax = Some(m);
+                report = design_once(spec, out, quiet, targs, synth, &s, &r)?;
+                if report.verified {
+                    let again = synth_and_print(out, Devices::One(family))?;
+                    sy::record_replan(out, planned, &placed, Some(&again))?;
+                    synth_problems(&again)?;
+                }
+            }
+            None => {
+                sy::record_replan(out, planned, &placed, None)?;
+                println!("  {}", sy::no_replan_reason(planned, &placed));
+                synth_problems(&placed)?;
+            }
+        }
+    }
+    if report.verified {
+        println!("  budget met on every stimulus");
+        Ok(ExitCode::SUCCESS)
+    } else {
+        Err(Error::CheckFailed(format!(
+            "{}: budget not met in bit-true verification (see {}/report.md): {}",
+            spec.display(),
+            out.display(),
+            report.violations.join("; ")
+        )))
+    }
+}
+
+/// One design run: designs, writes the folder, prints the summary; returns the report.
+fn design_once(
+    spec: &Path,
+    out: &Path,
+    quiet: bool,
+    targs: &TargetArgs,
+    synth: bool,
+    s: &qforge_gen::spec::Spec,
+    r: &qforge_gen::reference::float_reference::FloatReference,
+) -> Result<qforge_gen::report::design_folder::Report> {
     let bar = if quiet {
         indicatif::ProgressBar::hidden()
     } else {
@@ -560,17 +610,18 @@ fn design(spec: &Path, out: &Path, quiet: bool, targs: &TargetArgs) -> Result<Ex
         bar.set_position(i as u64);
         bar.set_message(msg.to_string());
     };
-    let outcome = qforge_gen::flow::design(&s, &r, &mut progress);
+    let outcome = qforge_gen::flow::design(s, r, &mut progress);
     bar.finish_and_clear();
     let outcome = outcome?;
-    let report = qforge_gen::report::design_folder::build(&s, &outcome);
+    let report = qforge_gen::report::design_folder::build(s, &outcome);
     let command = format!(
-        "qforge design {} --out {}{}",
+        "qforge design {} --out {}{}{}",
         spec.display(),
         out.display(),
-        targs.command_line()
+        targs.command_line(),
+        if synth { " --synth" } else { "" }
     );
-    qforge_gen::report::design_folder::write_dir(out, &s, &outcome, &report, &command)?;
+    qforge_gen::report::design_folder::write_dir(out, s, &outcome, &report, &command)?;
     let e = &report.error;
     println!(
         "{}: {} realization, {} DSP blocks ({} multipliers), {} coefficient bits, {} state bits; uniform {}-bit baseline: {} DSP blocks",
@@ -603,17 +654,7 @@ fn design(spec: &Path, out: &Path, quiet: bool, targs: &TargetArgs) -> Result<Ex
         "  wrote {}/{{design.json, report.json, report.md, vectors/}}",
         out.display()
     );
-    if report.verified {
-        println!("  budget met on every stimulus");
-        Ok(ExitCode::SUCCESS)
-    } else {
-        Err(Error::CheckFailed(format!(
-            "{}: budget not met in bit-true verification (see {}/report.md): {}",
-            spec.display(),
-            out.display(),
-            report.violations.join("; ")
-        )))
-    }
+    Ok(report)
 }
 
 struct ExploreArgs {
@@ -767,35 +808,56 @@ fn verify(dir: &Path) -> Result<ExitCode> {
     }
 }
 
-fn synth(dir: &Path, device: &str, json: bool) -> Result<ExitCode> {
+fn synth(
+    dir: &Path,
+    devices: qforge_gen::tools::synth::Devices,
+    json: bool,
+) -> Result<ExitCode> {
     use qforge_gen::tools::synth;
-    let device = synth::Device::parse(device)?;
-    let s = synth::synth_dir(dir, device)?;
-    let written = synth::write_results(dir, &s)?;
-    let problems = s.problems();
-    if json {
-        let v = serde_json::json!({
-            "design": s.name,
-            "clocks_per_sample": s.clocks_per_sample,
-            "sample_rate_hz": s.sample_rate_hz,
-            "folded": s.folded,
-            "clock_hz": s.clock_hz,
-            "synthesis": synth::report_keys(&s),
-            "tool_seconds": s.tool_seconds,
-            "problems": problems,
-        });
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&v)
-                .map_err(|e| Error::Internal(format!("synthesis summary serialization: {e}")))?
-        );
-    } else {
-        print!("{}", synth::render_table(&s));
-        let names: Vec<String> = written.iter().map(|p| p.display().to_string()).collect();
-        println!("  wrote {}", names.join(", "));
+    if !json {
+        synth_and_print(dir, devices).and_then(|s| synth_problems(&s))?;
+        return Ok(ExitCode::SUCCESS);
     }
+    let s = synth::synth_dir(dir, devices)?;
+    synth::write_results(dir, &s)?;
+    let problems = s.problems();
+    let v = serde_json::json!({
+        "design": s.name,
+        "clocks_per_sample": s.clocks_per_sample,
+        "sample_rate_hz": s.sample_rate_hz,
+        "folded": s.folded,
+        "clock_hz": s.clock_hz,
+        "synthesis": synth::report_keys(&s),
+        "tool_seconds": s.tool_seconds,
+        "problems": problems,
+    });
+    println!(
+        "{}",
+        serde_json::to_string_pretty(&v)
+            .map_err(|e| Error::Internal(format!("synthesis summary serialization: {e}")))?
+    );
+    synth_problems(&s).map(|_| ExitCode::SUCCESS)
+}
+
+/// `qforge synth` on a folder: runs the tools, writes the results, prints the table.
+fn synth_and_print(
+    dir: &Path,
+    devices: qforge_gen::tools::synth::Devices,
+) -> Result<qforge_gen::tools::synth::Synth> {
+    use qforge_gen::tools::synth;
+    let s = synth::synth_dir(dir, devices)?;
+    let written = synth::write_results(dir, &s)?;
+    print!("{}", synth::render_table(&s));
+    let names: Vec<String> = written.iter().map(|p| p.display().to_string()).collect();
+    println!("  wrote {}", names.join(", "));
+    Ok(s)
+}
+
+/// A failed check (exit 1) when the design does not fit, misses its rate or its clock.
+fn synth_problems(s: &qforge_gen::tools::synth::Synth) -> Result<()> {
+    let problems = s.problems();
     if problems.is_empty() {
-        Ok(ExitCode::SUCCESS)
+        Ok(())
     } else {
         Err(Error::CheckFailed(format!(
             "{}: {}",

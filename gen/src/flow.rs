@@ -18,12 +18,13 @@ use serde::Serialize;
 /// Filled in by [`design`] once the parallel datapath is verified.
 fn placeholder_choice() -> crate::arch::fold::ArchChoice {
     crate::arch::fold::ArchChoice {
-        architecture: "parallel".into(),
+        architecture: crate::spec::Architecture::Parallel,
         requested: crate::spec::ArchitectureRequest::Auto,
         units: 0,
         clock_hz: None,
         device: None,
         schedule_clock_hz: None,
+        clock_plan: None,
         clocks_available: None,
         dsp_limit: None,
         multiplier: (18, 25),
@@ -221,7 +222,7 @@ pub fn design(spec: &Spec, reference: &FloatReference, progress: Progress) -> Re
     let mult = spec.target.multiplier;
     o.solution.cost.dsp_blocks = choice.dsp_blocks;
     let b = &o.solution.baseline.design;
-    let b = if choice.architecture == "folded" {
+    let b = if choice.architecture == crate::spec::Architecture::Folded {
         crate::arch::fold::fold(b, choice.units)
     } else {
         b.clone()

@@ -120,7 +120,7 @@ fn auto_folds_when_the_clock_allows_and_says_why() {
     // The device's planning fmax caps the schedule clock.
     t.device = Some(Device::Ice40);
     let (_, c) = fold::choose(&d, &t).unwrap();
-    assert_eq!(c.schedule_clock_hz, Some(Device::Ice40.planning_fmax_hz()));
+    assert_eq!(c.schedule_clock_hz, Some(qforge_gen::cost::fmax::planning(Device::Ice40).hz));
     t.device = None;
     // A clock just fast enough for 1 clock per sample: only the parallel datapath fits.
     t.clock_hz = Some(d.sample_rate_hz * 1.5);

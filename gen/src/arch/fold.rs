@@ -14,7 +14,8 @@
 
 use crate::cost::{folded_dsp_blocks, Cost, MAX_UNITS};
 use crate::error::{Error, Result};
-use crate::spec::{ArchitectureRequest, Device, Target as SpecTarget};
+use crate::cost::fmax::ClockPlan;
+use crate::spec::{Architecture, ArchitectureRequest, Device, Target as SpecTarget};
 use qforge_model::folded::is_zero_term;
 use qforge_model::schedule::{signed_bits, WRITE_DELAY};
 use qforge_model::{Design, MacUnit, Op, Operand, Schedule, Target, Write};
@@ -228,7 +229,7 @@ pub fn fold(d: &Design, units: u32) -> Design {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ArchCandidate {
     /// `parallel` or `folded`.
-    pub architecture: String,
+    pub architecture: Architecture,
     /// Shared units (folded) or multipliers (parallel).
     pub units: u32,
     /// Clocks per sample.
@@ -245,7 +246,7 @@ pub struct ArchCandidate {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ArchChoice {
     /// `parallel` or `folded`.
-    pub architecture: String,
+    pub architecture: Architecture,
     /// What the spec asked for (`auto`, `parallel`, `folded`).
     pub requested: ArchitectureRequest,
     /// Shared multiply-accumulate units (folded; 0 for parallel).
@@ -255,8 +256,11 @@ pub struct ArchChoice {
     /// `target.device`.
     pub device: Option<Device>,
     /// The clock the schedule is sized from: the smaller of `clock_hz` and the device's
-    /// planning fmax.
+    /// planning fmax (or the design's measured fmax on a re-plan); the constraints
+    /// (`hdl/<name>.sdc`) and `qforge synth` use the same clock.
     pub schedule_clock_hz: Option<f64>,
+    /// How `schedule_clock_hz` was chosen and where its fmax limit comes from.
+    pub clock_plan: Option<ClockPlan>,
     /// Clocks available per sample at that clock.
     pub clocks_available: Option<u32>,
     /// `target.dsp_blocks`.
@@ -278,10 +282,8 @@ pub struct ArchChoice {
 pub fn choose(d: &Design, t: &SpecTarget) -> Result<(Design, ArchChoice)> {
     let mult = t.multiplier;
     let count = MultiplyCount::of(d);
-    let sched_clock = t.clock_hz.map(|c| match t.device {
-        Some(dev) => c.min(dev.planning_fmax_hz()),
-        None => c,
-    });
+    let plan = ClockPlan::of(t);
+    let sched_clock = plan.as_ref().map(|p| p.planned_hz);
     let avail = sched_clock.map(|c| (c / d.sample_rate_hz).floor().min(u32::MAX as f64) as u32);
     if let (Some(a), Some(c)) = (avail, sched_clock) {
         if a < 1 {
@@ -314,7 +316,7 @@ pub fn choose(d: &Design, t: &SpecTarget) -> Result<(Design, ArchChoice)> {
     };
     let par_dsp = Cost::of_design(d, mult).dsp_blocks;
     let mut cands = vec![ArchCandidate {
-        architecture: "parallel".into(),
+        architecture: Architecture::Parallel,
         units: count.multiplies as u32,
         clocks_per_sample: 1,
         dsp_blocks: par_dsp,
@@ -336,7 +338,7 @@ pub fn choose(d: &Design, t: &SpecTarget) -> Result<(Design, ArchChoice)> {
             prev_cycles = s.cycles;
             let dsp = folded_dsp_blocks(s, mult);
             cands.push(ArchCandidate {
-                architecture: "folded".into(),
+                architecture: Architecture::Folded,
                 units: k,
                 clocks_per_sample: s.cycles,
                 dsp_blocks: dsp,
@@ -353,10 +355,11 @@ pub fn choose(d: &Design, t: &SpecTarget) -> Result<(Design, ArchChoice)> {
     for c in &mut cands {
         c.feasible = c.why_not.is_none();
     }
-    let allowed = |c: &ArchCandidate| match t.architecture {
-        ArchitectureRequest::Auto => t.clock_hz.is_some() || c.architecture == "parallel",
-        ArchitectureRequest::Parallel => c.architecture == "parallel",
-        ArchitectureRequest::Folded => c.architecture == "folded",
+    let allowed = |c: &ArchCandidate| {
+        t.architecture.allows(c.architecture)
+            && (t.architecture != ArchitectureRequest::Auto
+                || t.clock_hz.is_some()
+                || c.architecture == Architecture::Parallel)
     };
     // Cheapest: fewest DSP blocks; ties to the parallel datapath (latency 1), then fewer
     // clocks per sample.
@@ -398,17 +401,17 @@ pub fn choose(d: &Design, t: &SpecTarget) -> Result<(Design, ArchChoice)> {
         });
     };
     let c = cands[i].clone();
-    let design = if c.architecture == "parallel" {
+    let design = if c.architecture == Architecture::Parallel {
         d.clone()
     } else {
         folded[i - 1].clone()
     };
-    let reason = match (c.architecture.as_str(), t.architecture) {
+    let mut reason = match (c.architecture, t.architecture) {
         (_, ArchitectureRequest::Parallel) => "parallel, as target.architecture asks".to_string(),
-        ("parallel", _) if t.clock_hz.is_none() => {
+        (Architecture::Parallel, _) if t.clock_hz.is_none() => {
             "parallel: no target.clock_hz, so one sample per clock is assumed".to_string()
         }
-        ("parallel", _) => format!(
+        (Architecture::Parallel, _) => format!(
             "parallel: {} DSP blocks, no folded schedule is cheaper at {} clocks per sample",
             c.dsp_blocks,
             avail.unwrap_or(1)
@@ -427,10 +430,16 @@ pub fn choose(d: &Design, t: &SpecTarget) -> Result<(Design, ArchChoice)> {
             sched_clock.unwrap_or(0.0)
         ),
     };
+    if let Some(p) = plan
+        .as_ref()
+        .filter(|p| p.planned_hz < p.clock_hz || t.measured_fmax.is_some())
+    {
+        reason.push_str(&format!("; {}", p.describe()));
+    }
     let choice = ArchChoice {
-        architecture: c.architecture.clone(),
+        architecture: c.architecture,
         requested: t.architecture,
-        units: if c.architecture == "folded" {
+        units: if c.architecture == Architecture::Folded {
             c.units
         } else {
             0
@@ -438,6 +447,7 @@ pub fn choose(d: &Design, t: &SpecTarget) -> Result<(Design, ArchChoice)> {
         clock_hz: t.clock_hz,
         device: t.device,
         schedule_clock_hz: sched_clock,
+        clock_plan: plan,
         clocks_available: avail,
         dsp_limit: limit,
         multiplier: mult,

@@ -1,6 +1,8 @@
 //! The hardware cost a design is optimized for: DSP blocks, adder and register bits,
 //! coefficient bits, under a parallel or a folded cost model.
 
+pub mod fmax;
+
 use crate::analyze::wordlength::Requirements;
 use crate::realize::float_datapath::FloatDatapath;
 use qforge_model::{Design, Schedule};
@@ -136,13 +138,13 @@ impl CostModel {
     pub fn of(req: &Requirements, dp: &FloatDatapath) -> CostModel {
         use crate::spec::ArchitectureRequest;
         let t = &req.target;
-        let Some(clock) = t.clock_hz else {
+        let Some(plan) = fmax::ClockPlan::of(t) else {
             return CostModel::Parallel;
         };
         if t.architecture == ArchitectureRequest::Parallel {
             return CostModel::Parallel;
         }
-        let clock = t.device.map_or(clock, |d| clock.min(d.planning_fmax_hz()));
+        let clock = plan.planned_hz;
         let avail = (clock / req.sample_rate_hz).floor();
         let overhead = 2.0 + qforge_model::schedule::WRITE_DELAY as f64;
         if avail < 2.0 * overhead {

@@ -12,12 +12,14 @@ use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+mod device;
 mod fusion;
 mod fusion_misc;
 mod names;
 mod read;
 mod spans;
 
+pub use device::{Architecture, ArchitectureRequest, Device};
 pub use fusion::{ContinuousTf, FastModes, FusionNorm, FusionSpec, Reduction, SensorModel};
 pub use fusion_misc::{
     ComplementaryMethod, ComplementarySpec, InverseDc, InverseSpec, KalmanExtSpec, NoiseModelSpec,
@@ -412,6 +414,19 @@ pub struct Target {
     pub device: Option<Device>,
     /// The architecture asked for.
     pub architecture: ArchitectureRequest,
+    /// This design's own measured fmax, which replaces the device's planning figure
+    /// (`qforge design --synth` re-plans with it); `None`: the planning table
+    /// (`crate::cost::fmax`).
+    pub measured_fmax: Option<MeasuredFmax>,
+}
+
+/// A placed fmax of the design itself that the schedule is re-planned for.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MeasuredFmax {
+    /// Hz.
+    pub hz: f64,
+    /// What was measured, with which tool, in a sentence.
+    pub source: String,
 }
 
 impl Default for Target {
@@ -423,75 +438,9 @@ impl Default for Target {
             dsp_blocks: None,
             device: None,
             architecture: ArchitectureRequest::Auto,
+            measured_fmax: None,
         }
     }
-}
-
-/// A device family (`target.device`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Device {
-    /// Lattice iCE40 UltraPlus (UP5K): 8 SB_MAC16 (16x16), 5280 LUT4.
-    Ice40,
-    /// Xilinx 7 series (Artix-7 class): DSP48E1 (25x18), LUT6.
-    Xilinx7,
-}
-
-impl Device {
-    /// Parses `ice40` / `xilinx7`.
-    pub fn parse(s: &str) -> Option<Device> {
-        match s {
-            "ice40" => Some(Device::Ice40),
-            "xilinx7" => Some(Device::Xilinx7),
-            _ => None,
-        }
-    }
-
-    /// The spec spelling.
-    pub fn name(self) -> &'static str {
-        match self {
-            Device::Ice40 => "ice40",
-            Device::Xilinx7 => "xilinx7",
-        }
-    }
-
-    /// DSP operand widths of the family, sorted ascending.
-    pub fn multiplier(self) -> (u32, u32) {
-        match self {
-            Device::Ice40 => (16, 16),
-            Device::Xilinx7 => (18, 25),
-        }
-    }
-
-    /// DSP blocks of the reference part (UP5K; XC7A35T).
-    pub fn dsp_blocks(self) -> u32 {
-        match self {
-            Device::Ice40 => 8,
-            Device::Xilinx7 => 90,
-        }
-    }
-
-    /// The clock a folded qforge core reaches on this family after place and route, Hz:
-    /// the planning figure the schedule is sized from when it is below `clock_hz`
-    /// (`qforge synth` measures the real one on iCE40; see the README's table).
-    pub fn planning_fmax_hz(self) -> f64 {
-        match self {
-            Device::Ice40 => 24e6,
-            Device::Xilinx7 => 200e6,
-        }
-    }
-}
-
-/// `target.architecture`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum ArchitectureRequest {
-    /// The cheapest architecture that meets the sample rate and the DSP limit.
-    Auto,
-    /// One sample per clock, one multiplier per product.
-    Parallel,
-    /// Products time-multiplexed on shared multiply-accumulate units.
-    Folded,
 }
 
 /// Where a spec came from: the file name and where each field sits in it.

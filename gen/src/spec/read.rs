@@ -1055,7 +1055,10 @@ fn target(ctx: &Ctx<'_>, t: Option<&RawTarget>) -> Result<Target> {
             ctx.err(
                 "target.device",
                 format!("`{d}` is not a supported device family"),
-                "use device = \"ice40\" (iCE40 UltraPlus) or \"xilinx7\" (Xilinx 7 series)",
+                format!(
+                    "use device = {} (iCE40 UltraPlus, ECP5, Xilinx 7 series)",
+                    crate::spec::Device::allowed()
+                ),
             )
         })?;
         target.device = Some(dev);
@@ -1083,17 +1086,14 @@ fn target(ctx: &Ctx<'_>, t: Option<&RawTarget>) -> Result<Target> {
         }
         target.dsp_blocks = Some(n as u32);
     }
-    match t.architecture.as_deref() {
-        None | Some("auto") => {}
-        Some("parallel") => target.architecture = crate::spec::ArchitectureRequest::Parallel,
-        Some("folded") => target.architecture = crate::spec::ArchitectureRequest::Folded,
-        Some(o) => {
-            return Err(ctx.err(
+    if let Some(a) = t.architecture.as_deref() {
+        target.architecture = crate::spec::ArchitectureRequest::parse(a).ok_or_else(|| {
+            ctx.err(
                 "target.architecture",
-                format!("`{o}` is not an architecture"),
+                format!("`{a}` is not an architecture"),
                 "use architecture = \"auto\" (default), \"parallel\" or \"folded\"",
-            ))
-        }
+            )
+        })?;
     }
     Ok(target)
 }
