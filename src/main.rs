@@ -808,11 +808,7 @@ fn verify(dir: &Path) -> Result<ExitCode> {
     }
 }
 
-fn synth(
-    dir: &Path,
-    devices: qforge_gen::tools::synth::Devices,
-    json: bool,
-) -> Result<ExitCode> {
+fn synth(dir: &Path, devices: qforge_gen::tools::synth::Devices, json: bool) -> Result<ExitCode> {
     use qforge_gen::tools::synth;
     if !json {
         synth_and_print(dir, devices).and_then(|s| synth_problems(&s))?;

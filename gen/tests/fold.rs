@@ -5,7 +5,7 @@
 
 use qforge_gen::arch::fold::{self, MultiplyCount};
 use qforge_gen::check::measure;
-use qforge_gen::spec::{ArchitectureRequest, Device};
+use qforge_gen::spec::{Architecture, ArchitectureRequest, Device};
 use qforge_model::{run_folded, Design, Simulator};
 use std::path::PathBuf;
 
@@ -101,18 +101,18 @@ fn auto_folds_when_the_clock_allows_and_says_why() {
     // No clock: parallel.
     let (p, c) = fold::choose(&d, &t).unwrap();
     assert!(p.schedule.is_none());
-    assert_eq!(c.architecture, "parallel");
+    assert_eq!(c.architecture, Architecture::Parallel);
     assert!(c.reason.contains("no target.clock_hz"), "{}", c.reason);
     // 100 MHz at the spec's sample rate: folded on one unit, far fewer DSP blocks.
     t.clock_hz = Some(100e6);
     let (f, c) = fold::choose(&d, &t).unwrap();
     let s = f.schedule.as_ref().expect("folded");
-    assert_eq!(c.architecture, "folded");
+    assert_eq!(c.architecture, Architecture::Folded);
     assert_eq!(c.units, 1);
     let par = c
         .candidates
         .iter()
-        .find(|x| x.architecture == "parallel")
+        .find(|x| x.architecture == Architecture::Parallel)
         .unwrap();
     assert!(c.dsp_blocks < par.dsp_blocks, "{c:?}");
     assert!(s.cycles <= c.clocks_available.unwrap());
@@ -120,7 +120,10 @@ fn auto_folds_when_the_clock_allows_and_says_why() {
     // The device's planning fmax caps the schedule clock.
     t.device = Some(Device::Ice40);
     let (_, c) = fold::choose(&d, &t).unwrap();
-    assert_eq!(c.schedule_clock_hz, Some(qforge_gen::cost::fmax::planning(Device::Ice40).hz));
+    assert_eq!(
+        c.schedule_clock_hz,
+        Some(qforge_gen::cost::fmax::planning(Device::Ice40).hz)
+    );
     t.device = None;
     // A clock just fast enough for 1 clock per sample: only the parallel datapath fits.
     t.clock_hz = Some(d.sample_rate_hz * 1.5);
@@ -145,7 +148,7 @@ fn the_dsp_limit_and_the_clock_together_choose_the_unit_count() {
     // Half the clocks one unit needs: at least two units.
     t.clock_hz = Some(d.sample_rate_hz * (c1 / 2 + 1) as f64);
     let (f, c) = fold::choose(&d, &t).unwrap();
-    assert_eq!(c.architecture, "folded", "{c:?}");
+    assert_eq!(c.architecture, Architecture::Folded, "{c:?}");
     assert!(c.units >= 2, "{c:?}");
     assert!(f.clocks_per_sample <= c.clocks_available.unwrap());
     // ... and a DSP limit below what those units need makes it impossible (the parallel

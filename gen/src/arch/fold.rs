@@ -12,9 +12,9 @@
 //! the terms changes no bit ([`qforge_model::run_folded`] is compared with the simulator in
 //! the tests).
 
+use crate::cost::fmax::ClockPlan;
 use crate::cost::{folded_dsp_blocks, Cost, MAX_UNITS};
 use crate::error::{Error, Result};
-use crate::cost::fmax::ClockPlan;
 use crate::spec::{Architecture, ArchitectureRequest, Device, Target as SpecTarget};
 use qforge_model::folded::is_zero_term;
 use qforge_model::schedule::{signed_bits, WRITE_DELAY};

@@ -69,7 +69,12 @@ const ECP5_TOOLS: &str =
 const ECP5_CMD: &str = "qforge design examples/NAME.toml --clock-hz 100e6 --device ecp5 --out D && qforge synth D --device ecp5";
 const ECP5_DATE: &str = "2026-12-18";
 
-const fn ecp5(design: &'static str, architecture: &'static str, cps: u32, fmax_mhz: f64) -> Measurement {
+const fn ecp5(
+    design: &'static str,
+    architecture: &'static str,
+    cps: u32,
+    fmax_mhz: f64,
+) -> Measurement {
     Measurement {
         design,
         architecture,
