@@ -86,9 +86,23 @@ const fn ecp5(
     }
 }
 
-/// ECP5 LFE5U-25F CABGA256: shared examples designed for a 100 MHz clock, fmax of the core
-/// inside the serialized-I/O wrapper.
-pub const ECP5_MEASURED: [Measurement; 1] = [ecp5("h2_fusion_k1k2", "parallel", 1, 51.0)];
+/// ECP5 LFE5U-25F CABGA256: every shared example folded for a 100 MHz clock on `ecp5`
+/// (planned then for 40 MHz, a provisional figure; placer target 40 MHz), fmax of the core
+/// inside the serialized-I/O wrapper. The parallel h2_fusion_k1k2 (22 MULT18X18D, 1129
+/// LUT4) placed at 65.2 MHz in the same session; it is not a folded core and not in the
+/// table.
+pub const ECP5_MEASURED: [Measurement; 10] = [
+    ecp5("compensator_g4", "folded x1", 12, 142.1),
+    ecp5("complementary_1k", "folded x1", 10, 111.4),
+    ecp5("h2_fusion_dyn", "folded x1", 34, 100.0),
+    ecp5("h2_fusion_k1k2", "folded x1", 18, 89.3),
+    ecp5("kalman_act3", "folded x1", 20, 134.9),
+    ecp5("kalman_act3_kalmd", "folded x1", 20, 134.5),
+    ecp5("kalman_fusion_gmr_sg", "folded x1", 24, 129.4),
+    ecp5("sensor_gmr8", "folded x1", 37, 85.5),
+    ecp5("sensor_sg8", "folded x1", 37, 83.6),
+    ecp5("stm32_kalman6", "folded x1", 32, 116.6),
+];
 
 /// Where a family's planning fmax comes from.
 #[derive(Debug, Clone, PartialEq, Serialize)]

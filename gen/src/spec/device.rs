@@ -177,4 +177,27 @@ mod tests {
         assert!(ArchitectureRequest::Auto.allows(Architecture::Folded));
         assert!(!ArchitectureRequest::Parallel.allows(Architecture::Folded));
     }
+
+    #[test]
+    fn the_spec_reader_takes_ecp5_and_names_the_allowed_values() {
+        let base = "version = 1\nname = \"s\"\nsample_rate_hz = 1000.0\n[[input]]\nname = \"u\"\nformat = \"s16.15\"\n[[output]]\nname = \"y\"\n[filter]\ntype = \"state_space\"\na = [[0.5]]\nb = [[1.0]]\nc = [[1.0]]\n[budget]\noutput_error_rms = 1e-4\n[target]\n";
+        let p = std::path::Path::new("t.toml");
+        let s = crate::spec::parse(&format!("{base}device = \"ecp5\"\n"), p).unwrap();
+        assert_eq!(s.target.device, Some(Device::Ecp5));
+        assert_eq!(s.target.multiplier, (18, 18), "the MULT18X18D cost model");
+        let e = crate::spec::parse(&format!("{base}device = \"ecp6\"\n"), p)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("target.device") && e.contains("\"ice40\", \"ecp5\" or \"xilinx7\""),
+            "{e}"
+        );
+        let e = crate::spec::parse(&format!("{base}architecture = \"unfolded\"\n"), p)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("target.architecture") && e.contains("folded"),
+            "{e}"
+        );
+    }
 }

@@ -1559,7 +1559,10 @@ mod tests {
 
     #[test]
     fn cells_are_summed_per_family() {
-        let c: BTreeMap<String, u64> = [
+        let map = |v: &[(&str, u64)]| -> BTreeMap<String, u64> {
+            v.iter().map(|(k, n)| (k.to_string(), *n)).collect()
+        };
+        let x = map(&[
             ("LUT1", 1),
             ("LUT6", 4),
             ("LUT6_2", 100),
@@ -1568,17 +1571,16 @@ mod tests {
             ("FDSE", 1),
             ("CARRY4", 2),
             ("DSP48E1", 5),
+        ]);
+        assert_eq!(xilinx_counts(&x), (7, 4, 2, 5));
+        let e = map(&[
             ("LUT4", 7),
             ("TRELLIS_FF", 9),
             ("CCU2C", 4),
             ("MULT18X18D", 3),
             ("PFUMX", 2),
-        ]
-        .into_iter()
-        .map(|(k, v)| (k.to_string(), v))
-        .collect();
-        assert_eq!(xilinx_counts(&c), (7, 4, 2, 5));
-        assert_eq!(ecp5_counts(&c), (7, 9, 4, 3));
+        ]);
+        assert_eq!(ecp5_counts(&e), (7, 9, 4, 3));
     }
 
     #[test]
