@@ -19,8 +19,7 @@ fn synth_reports_cells_and_fmax_of_a_small_design() {
     let d = design(&root().join("tests/data/synth_lp1.toml"), &[]);
     let out = &d.dir;
     let report_path = out.join("report.json");
-    let before: Value =
-        serde_json::from_str(&std::fs::read_to_string(&report_path).unwrap()).unwrap();
+    let before: Value = read_json(&report_path);
 
     let o = qforge(&["synth", out.to_str().unwrap(), "--json"]);
     let stdout = String::from_utf8_lossy(&o.stdout);
@@ -32,8 +31,7 @@ fn synth_reports_cells_and_fmax_of_a_small_design() {
     );
     let printed: Value = serde_json::from_str(&stdout).expect("--json prints one JSON object");
 
-    let report: Value =
-        serde_json::from_str(&std::fs::read_to_string(&report_path).unwrap()).unwrap();
+    let report: Value = read_json(&report_path);
     // Every key of the report is kept.
     for k in before.as_object().unwrap().keys() {
         assert!(report.get(k).is_some(), "report.json lost `{k}`");
@@ -44,8 +42,7 @@ fn synth_reports_cells_and_fmax_of_a_small_design() {
         "--json prints what report.json gets"
     );
 
-    let design: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("design.json")).unwrap()).unwrap();
+    let design: Value = read_json(&out.join("design.json"));
     let cps = num(&design, "clocks_per_sample");
     let rate = num(&design, "sample_rate_hz");
 
@@ -225,15 +222,13 @@ fn fits_the_up5k(name: &str) {
         "{name}: {stdout}{}",
         String::from_utf8_lossy(&o.stderr)
     );
-    let r: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let r: Value = read_json(&out.join("report.json"));
     assert_eq!(r["architecture"], "folded");
     let ice = &r["synthesis"]["ice40"];
     let macs = num(ice, "sb_mac16");
     assert!((1.0..=8.0).contains(&macs), "{name}: {ice}");
     assert!(num(ice, "luts") < 5280.0, "{name}: {ice}");
-    let d: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("design.json")).unwrap()).unwrap();
+    let d: Value = read_json(&out.join("design.json"));
     let rate = num(&d, "sample_rate_hz");
     let max_rate = num(ice, "max_sample_rate_hz");
     assert!(max_rate >= rate, "{name}: {max_rate} < {rate}: {ice}");
@@ -274,8 +269,7 @@ fn synth_fails_below_the_planned_clock() {
         &["--clock-hz", "500e6"],
     );
     let out = &d.dir;
-    let r: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let r: Value = read_json(&out.join("report.json"));
     assert_eq!(num(&r["architecture_choice"], "schedule_clock_hz"), 500e6);
     for (family, part) in [("ice40", "iCE40"), ("ecp5", "ECP5")] {
         let o = qforge(&["synth", out.to_str().unwrap(), "--device", family]);
@@ -290,9 +284,7 @@ fn synth_fails_below_the_planned_clock() {
             "{err}"
         );
         assert!(stdout.contains("BELOW the 500.000 MHz clock"), "{stdout}");
-        let r: Value =
-            serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap())
-                .unwrap();
+        let r: Value = read_json(&out.join("report.json"));
         let p = &r["synthesis"][family];
         assert_eq!(p["meets_planned_clock"], false, "{p}");
         assert_eq!(num(p, "target_mhz"), 500.0, "{p}");
@@ -326,8 +318,7 @@ fn design_synth_replans_once_with_the_measured_fmax() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(0), "{stdout}{err}");
     assert!(stdout.contains("re-planning once"), "{stdout}");
-    let r: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let r: Value = read_json(&out.join("report.json"));
     let rp = &r["synthesis"]["replan"];
     assert_eq!(rp["replanned"], true, "{rp}");
     assert_eq!(num(rp, "first_plan_hz"), 24e6, "{rp}");
@@ -389,8 +380,7 @@ fn kalman_act3_folded_meets_its_planned_clock_on_ecp5() {
         String::from_utf8_lossy(&o.stderr)
     );
     assert!(stdout.contains("ECP5 LFE5U-25F"), "{stdout}");
-    let r: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let r: Value = read_json(&out.join("report.json"));
     assert_eq!(r["architecture"], "folded");
     let e = &r["synthesis"]["ecp5"];
     let m = num(e, "mult18x18d");
@@ -421,8 +411,7 @@ fn h2_fusion_k1k2_parallel_on_ecp5() {
         "{}",
         String::from_utf8_lossy(&o.stderr)
     );
-    let r: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let r: Value = read_json(&out.join("report.json"));
     assert_eq!(r["architecture"], "parallel");
     let e = &r["synthesis"]["ecp5"];
     let m = num(e, "mult18x18d");
