@@ -9,6 +9,8 @@
 //! evaluated as polynomials in `z^-1`. Structural checks read the IR's coefficients and
 //! compare with `==`.
 
+mod common;
+
 use qforge_gen::flow::Outcome;
 use qforge_gen::spec::{FilterKind, ResponseKind, Spec};
 use qforge_gen::{Diagnostic, Error};
@@ -405,10 +407,7 @@ fn linear_phase_firs_keep_exact_symmetry() {
 }
 
 fn spec_error(text: &str) -> Diagnostic {
-    match qforge_gen::spec::parse(text, Path::new("freq.toml")) {
-        Err(Error::Spec(d)) => *d,
-        other => panic!("expected a spec error, got {other:?}"),
-    }
+    common::spec_error(text, "freq.toml")
 }
 
 const BASE: &str = r#"version = 1

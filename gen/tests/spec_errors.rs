@@ -1,8 +1,11 @@
 //! Bad specs: each is rejected with the exact field path, a position (TOML) and a useful
 //! message.
 
+mod common;
+
+use common::spec_error;
 use qforge_gen::spec::parse;
-use qforge_gen::{Diagnostic, Error};
+use qforge_gen::Diagnostic;
 use std::path::Path;
 
 /// A valid SISO spec (FIR) to mutate.
@@ -90,17 +93,9 @@ fn replace(base: &str, from: &str, to: &str) -> String {
     base.replacen(from, to, 1)
 }
 
-fn diag(text: &str, file: &str) -> Diagnostic {
-    match parse(text, Path::new(file)) {
-        Ok(_) => panic!("spec was accepted:\n{text}"),
-        Err(Error::Spec(d)) => *d,
-        Err(e) => panic!("not a spec error: {e}"),
-    }
-}
-
 /// Asserts the field path, a TOML position (exact when given) and a message fragment.
 fn bad(text: &str, field: &str, at: Option<(usize, usize)>, msg: &str) -> Diagnostic {
-    let d = diag(text, "examples/bad.toml");
+    let d = spec_error(text, "examples/bad.toml");
     assert_eq!(d.file, "examples/bad.toml");
     assert_eq!(d.field, field, "{d}");
     assert!(d.line.is_some() && d.column.is_some(), "no position: {d}");
@@ -569,13 +564,13 @@ fn kalman_rules() {
 
 #[test]
 fn toml_syntax_error_has_position() {
-    let d = diag(
+    let d = spec_error(
         &replace(FIR, "taps = [0.5, 0.5]", "taps = [0.5 0.5]"),
         "examples/bad.toml",
     );
     assert_eq!((d.line, d.column), (Some(14), Some(9)), "{d}");
     assert!(d.message.starts_with("TOML syntax error"), "{d}");
-    let d = diag(
+    let d = spec_error(
         &replace(FIR, "name = \"lp\"", "name = lp"),
         "examples/bad.toml",
     );
@@ -595,20 +590,20 @@ fn json_variant() {
     assert_eq!(s.inputs.len(), 1);
     assert_eq!(s.source.spans.get("filter.taps[1]"), Some(&(5, 43)));
 
-    let d = diag(&json.replace("\"taps\"", "\"tapz\""), "lp.json");
+    let d = spec_error(&json.replace("\"taps\"", "\"tapz\""), "lp.json");
     assert_eq!(d.field, "filter.tapz");
     assert!(d.message.contains("unknown field `tapz`"));
     assert_eq!(d.line, Some(5));
 
-    let d = diag(&json.replace("[0.5, 0.5]", "[0.5, \"a\"]"), "lp.json");
+    let d = spec_error(&json.replace("[0.5, 0.5]", "[0.5, \"a\"]"), "lp.json");
     assert_eq!(d.field, "filter.taps[1]");
     assert_eq!(d.line, Some(5));
 
-    let d = diag(&json.replace("[0.5, 0.5]", "[0.5, 0.5"), "lp.json");
+    let d = spec_error(&json.replace("[0.5, 0.5]", "[0.5, 0.5"), "lp.json");
     assert!(d.message.starts_with("JSON syntax error"), "{d}");
     assert_eq!(d.line, Some(5));
 
-    let d = diag(&json.replace("\"s16.15\"", "\"q16\""), "lp.json");
+    let d = spec_error(&json.replace("\"s16.15\"", "\"q16\""), "lp.json");
     assert_eq!(d.field, "input[0].format");
     assert_eq!((d.line, d.column), (Some(3), Some(37)));
     assert_eq!(d.file, "lp.json");
@@ -838,7 +833,7 @@ fn budget_errors_do_not_stop_the_filter_reader() {
         let s = parse_filter(&text, Path::new("f.toml")).unwrap_or_else(|e| panic!("{e}\n{text}"));
         assert!(s.budget.output_error_rms.is_nan(), "the placeholder budget");
         assert!(s.budget.require("f.toml").is_err());
-        let d = diag(&text, "f.toml");
+        let d = spec_error(&text, "f.toml");
         assert!(d.field.starts_with("budget"), "{d}");
     }
     // A missing [budget] names the table.
