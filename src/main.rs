@@ -243,98 +243,18 @@ fn error_json(e: &Error) -> String {
     serde_json::json!({ "ok": false, "exit_code": e.exit_code(), "error": err }).to_string()
 }
 
+/// Runs one command: each arm hands its arguments to the command's function.
 fn run(cmd: Command) -> Result<ExitCode> {
     match cmd {
-        Command::Check { spec, json } => {
-            let (s, r) = qforge_gen::load_reference(&spec)?;
-            let radius = r.ss.max_pole_radius().unwrap_or(f64::NAN);
-            if json {
-                let v = serde_json::json!({
-                    "ok": true,
-                    "file": spec.display().to_string(),
-                    "name": s.name,
-                    "filter_type": s.filter.kind.type_name(),
-                    "n_states": r.ss.n_states(),
-                    "max_pole_radius": radius,
-                });
-                println!("{v}");
-            } else {
-                println!(
-                    "{}: ok: `{}` ({}), {} states, {} inputs, {} outputs, max pole radius {:.9}",
-                    spec.display(),
-                    s.name,
-                    s.filter.kind.type_name(),
-                    r.ss.n_states(),
-                    s.inputs.len(),
-                    s.outputs.len(),
-                    radius
-                );
-            }
-            Ok(ExitCode::SUCCESS)
-        }
-        Command::Inspect { spec, json } => {
-            let (s, r) = qforge_gen::load_float_reference(&spec)?;
-            let i = qforge_gen::analyze::inspect::inspect(&s, &r)?;
-            if json {
-                println!(
-                    "{}",
-                    serde_json::to_string_pretty(&i)
-                        .map_err(|e| Error::Internal(format!("inspection serialization: {e}")))?
-                );
-            } else {
-                print!("{}", qforge_gen::analyze::inspect::render_text(&i));
-            }
-            Ok(ExitCode::SUCCESS)
-        }
+        Command::Check { spec, json } => check(&spec, json),
+        Command::Inspect { spec, json } => inspect(&spec, json),
         Command::Simulate {
             path,
             float,
             input,
             output,
             raw,
-        } => {
-            let summary = if float {
-                if path.is_dir() {
-                    return Err(Error::Usage(format!(
-                        "{}: --float runs the float reference of a spec file; give the spec, or drop --float to run the design's bit-true model",
-                        path.display()
-                    )));
-                }
-                let (s, r) = qforge_gen::load_float_reference(&path)?;
-                qforge_gen::check::simulate::float(&s, &r, &input, &output, raw)?
-            } else {
-                if !is_design_dir(&path) {
-                    return Err(Error::Usage(format!(
-                        "{}: not a design folder (no design.json); to run the float reference of a spec pass --float, or create a design with `qforge design SPEC --out DIR`",
-                        path.display()
-                    )));
-                }
-                let d = qforge_gen::check::simulate::load_design(&path)?;
-                qforge_gen::check::simulate::bit_true(&d, &input, &output, raw)?
-            };
-            let sat: Vec<String> = summary
-                .saturated_inputs
-                .iter()
-                .filter(|(_, n)| *n > 0)
-                .map(|(p, n)| format!("{p}: {n}"))
-                .collect();
-            eprintln!(
-                "{} samples -> {}; inputs saturated on conversion: {}{}",
-                summary.samples,
-                output.display(),
-                if sat.is_empty() {
-                    "none".to_string()
-                } else {
-                    sat.join(", ")
-                },
-                if float {
-                    String::new()
-                } else {
-                    format!("; datapath overflow events: {}", summary.overflow_events)
-                }
-            );
-            Ok(ExitCode::SUCCESS)
-        }
+        } => simulate(&path, float, &input, &output, raw),
         Command::Design {
             spec,
             out,
@@ -366,42 +286,19 @@ fn run(cmd: Command) -> Result<ExitCode> {
             shard,
             merge,
             quiet,
-        } => {
-            if merge {
-                let sweep = qforge_gen::explore::sweep::merge(&paths)?;
-                qforge_gen::explore::sweep::write_dir(&out, &sweep)?;
-                println!(
-                    "{}: merged {} folders, {} points -> {}/pareto.csv",
-                    sweep.name,
-                    paths.len(),
-                    sweep.budgets.len(),
-                    out.display()
-                );
-                return Ok(ExitCode::SUCCESS);
-            }
-            let [path] = paths.as_slice() else {
-                return Err(Error::Usage(
-                    "explore: give one spec file or one folder of specs (or --merge DIR1 DIR2 ...)"
-                        .into(),
-                ));
-            };
-            let shard = shard
-                .as_deref()
-                .map(qforge_gen::explore::sweep::Shard::parse)
-                .transpose()?;
-            let args = ExploreArgs {
+        } => explore(
+            &paths,
+            &out,
+            merge,
+            shard.as_deref(),
+            ExploreArgs {
                 budgets,
                 points,
                 jobs,
-                shard,
+                shard: None,
                 quiet,
-            };
-            if path.is_dir() {
-                explore_batch(path, &out, &args)
-            } else {
-                explore_one(path, &out, &args).map(|_| ExitCode::SUCCESS)
-            }
-        }
+            },
+        ),
         Command::Analyze {
             input,
             rate,
@@ -415,7 +312,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
             columns,
             out,
         } => {
-            use qforge_gen::lab::psd_analysis::{self, AnalyzeOptions, WelchOptions};
+            use qforge_gen::lab::psd_analysis::{AnalyzeOptions, WelchOptions};
             let opts = AnalyzeOptions {
                 rate,
                 sensitivity,
@@ -429,9 +326,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
                 transfer: transfer.map(|t| (t[0].clone(), t[1].clone())),
                 columns,
             };
-            let summary = psd_analysis::analyze_file(&input, &opts, &out)?;
-            print!("{}", psd_analysis::render_text(&summary));
-            Ok(ExitCode::SUCCESS)
+            analyze(&input, &opts, &out)
         }
         Command::FusionDemo {
             out,
@@ -442,31 +337,179 @@ fn run(cmd: Command) -> Result<ExitCode> {
             amplitude,
             segment,
         } => {
-            use qforge_gen::lab::fusion_demo::{self, DemoOptions, SensorModel};
             let spec = spec.unwrap_or_else(default_fusion_spec);
-            let mut o = DemoOptions::new(spec);
+            let mut o = qforge_gen::lab::fusion_demo::DemoOptions::new(spec);
             o.samples = samples;
             o.seed = seed;
             o.amplitude = amplitude;
             o.welch.segment = segment;
-            o.sensors = match sensors.as_str() {
-                "ideal" => SensorModel::Ideal,
-                "dynamic" => SensorModel::Dynamic,
-                other => {
-                    return Err(Error::Usage(format!(
-                        "--sensors {other}: use `ideal` or `dynamic`"
-                    )))
-                }
-            };
-            let r = fusion_demo::run(&o, &out)?;
-            print!("{}", fusion_demo::render_table(&r));
-            println!(
-                "wrote {}/{{table.md, result.json, analysis/, design/}}",
-                out.display()
-            );
-            Ok(ExitCode::SUCCESS)
+            o.sensors = parse_sensors(&sensors)?;
+            fusion_demo(&o, &out)
         }
     }
+}
+
+/// `qforge check`: the spec and its float design, validated.
+fn check(spec: &Path, json: bool) -> Result<ExitCode> {
+    let (s, r) = qforge_gen::load_reference(spec)?;
+    let radius = r.ss.max_pole_radius().unwrap_or(f64::NAN);
+    if json {
+        let v = serde_json::json!({
+            "ok": true,
+            "file": spec.display().to_string(),
+            "name": s.name,
+            "filter_type": s.filter.kind.type_name(),
+            "n_states": r.ss.n_states(),
+            "max_pole_radius": radius,
+        });
+        println!("{v}");
+    } else {
+        println!(
+            "{}: ok: `{}` ({}), {} states, {} inputs, {} outputs, max pole radius {:.9}",
+            spec.display(),
+            s.name,
+            s.filter.kind.type_name(),
+            r.ss.n_states(),
+            s.inputs.len(),
+            s.outputs.len(),
+            radius
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `qforge inspect`: the discrete float reference.
+fn inspect(spec: &Path, json: bool) -> Result<ExitCode> {
+    let (s, r) = qforge_gen::load_float_reference(spec)?;
+    let i = qforge_gen::analyze::inspect::inspect(&s, &r)?;
+    if json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&i)
+                .map_err(|e| Error::Internal(format!("inspection serialization: {e}")))?
+        );
+    } else {
+        print!("{}", qforge_gen::analyze::inspect::render_text(&i));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `qforge simulate`: the float reference of a spec (`--float`) or the bit-true model of
+/// a design folder on a CSV of inputs.
+fn simulate(path: &Path, float: bool, input: &Path, output: &Path, raw: bool) -> Result<ExitCode> {
+    let summary = if float {
+        if path.is_dir() {
+            return Err(Error::Usage(format!(
+                "{}: --float runs the float reference of a spec file; give the spec, or drop --float to run the design's bit-true model",
+                path.display()
+            )));
+        }
+        let (s, r) = qforge_gen::load_float_reference(path)?;
+        qforge_gen::check::simulate::float(&s, &r, input, output, raw)?
+    } else {
+        if !is_design_dir(path) {
+            return Err(Error::Usage(format!(
+                "{}: not a design folder (no design.json); to run the float reference of a spec pass --float, or create a design with `qforge design SPEC --out DIR`",
+                path.display()
+            )));
+        }
+        let d = qforge_gen::check::simulate::load_design(path)?;
+        qforge_gen::check::simulate::bit_true(&d, input, output, raw)?
+    };
+    let sat: Vec<String> = summary
+        .saturated_inputs
+        .iter()
+        .filter(|(_, n)| *n > 0)
+        .map(|(p, n)| format!("{p}: {n}"))
+        .collect();
+    eprintln!(
+        "{} samples -> {}; inputs saturated on conversion: {}{}",
+        summary.samples,
+        output.display(),
+        if sat.is_empty() {
+            "none".to_string()
+        } else {
+            sat.join(", ")
+        },
+        if float {
+            String::new()
+        } else {
+            format!("; datapath overflow events: {}", summary.overflow_events)
+        }
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `qforge explore`: merge shard folders (`--merge`), or sweep one spec or a folder of
+/// specs; `shard` is the unparsed `--shard K/N`.
+fn explore(
+    paths: &[PathBuf],
+    out: &Path,
+    merge: bool,
+    shard: Option<&str>,
+    mut args: ExploreArgs,
+) -> Result<ExitCode> {
+    if merge {
+        let sweep = qforge_gen::explore::sweep::merge(paths)?;
+        qforge_gen::explore::sweep::write_dir(out, &sweep)?;
+        println!(
+            "{}: merged {} folders, {} points -> {}/pareto.csv",
+            sweep.name,
+            paths.len(),
+            sweep.budgets.len(),
+            out.display()
+        );
+        return Ok(ExitCode::SUCCESS);
+    }
+    let [path] = paths else {
+        return Err(Error::Usage(
+            "explore: give one spec file or one folder of specs (or --merge DIR1 DIR2 ...)".into(),
+        ));
+    };
+    args.shard = shard
+        .map(qforge_gen::explore::sweep::Shard::parse)
+        .transpose()?;
+    if path.is_dir() {
+        explore_batch(path, out, &args)
+    } else {
+        explore_one(path, out, &args).map(|_| ExitCode::SUCCESS)
+    }
+}
+
+/// `qforge analyze`: Welch PSD, resolution and transfer-function variability of a CSV.
+fn analyze(
+    input: &Path,
+    opts: &qforge_gen::lab::psd_analysis::AnalyzeOptions,
+    out: &Path,
+) -> Result<ExitCode> {
+    use qforge_gen::lab::psd_analysis;
+    let summary = psd_analysis::analyze_file(input, opts, out)?;
+    print!("{}", psd_analysis::render_text(&summary));
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `--sensors ideal|dynamic`.
+fn parse_sensors(s: &str) -> Result<qforge_gen::lab::fusion_demo::SensorModel> {
+    use qforge_gen::lab::fusion_demo::SensorModel;
+    match s {
+        "ideal" => Ok(SensorModel::Ideal),
+        "dynamic" => Ok(SensorModel::Dynamic),
+        other => Err(Error::Usage(format!(
+            "--sensors {other}: use `ideal` or `dynamic`"
+        ))),
+    }
+}
+
+/// `qforge fusion-demo`: the thesis' two-sensor fusion end to end.
+fn fusion_demo(o: &qforge_gen::lab::fusion_demo::DemoOptions, out: &Path) -> Result<ExitCode> {
+    use qforge_gen::lab::fusion_demo;
+    let r = fusion_demo::run(o, out)?;
+    print!("{}", fusion_demo::render_table(&r));
+    println!(
+        "wrote {}/{{table.md, result.json, analysis/, design/}}",
+        out.display()
+    );
+    Ok(ExitCode::SUCCESS)
 }
 
 /// `qforge design` options that set `[target]` fields from the command line.
@@ -814,14 +857,16 @@ fn bench(dir: &Path, samples: usize, json: bool) -> Result<ExitCode> {
         n,
         qforge_gen::check::measure::DEFAULT_SEED,
     );
-    let invalid = |e: qforge_model::ModelError| Error::Usage(format!("invalid design: {e}"));
+    let invalid = |e: qforge_model::ModelError| Error::Internal(format!("invalid design: {e}"));
     let mut sim = qforge_model::Simulator::new(&d).map_err(invalid)?;
     let mut comp = d.compile().map_err(invalid)?;
     // The compiled program is the simulator, bit for bit: checked on the timed codes.
-    let want = sim.run(&codes).map_err(|e| Error::Usage(e.to_string()))?;
+    let want = sim
+        .run(&codes)
+        .map_err(|e| Error::Internal(e.to_string()))?;
     let mut got = vec![0i64; want.len()];
     comp.process(&codes, &mut got)
-        .map_err(|e| Error::Usage(e.to_string()))?;
+        .map_err(|e| Error::Internal(e.to_string()))?;
     if got != want {
         return Err(Error::Internal(format!(
             "{}: the compiled program and the simulator disagree",
@@ -833,13 +878,15 @@ fn bench(dir: &Path, samples: usize, json: bool) -> Result<ExitCode> {
     for _ in 0..3 {
         sim.reset();
         let t = std::time::Instant::now();
-        let out = sim.run(&codes).map_err(|e| Error::Usage(e.to_string()))?;
+        let out = sim
+            .run(&codes)
+            .map_err(|e| Error::Internal(e.to_string()))?;
         t_sim = t_sim.min(t.elapsed().as_secs_f64());
         std::hint::black_box(out);
         comp.reset();
         let t = std::time::Instant::now();
         comp.process(&codes, &mut got)
-            .map_err(|e| Error::Usage(e.to_string()))?;
+            .map_err(|e| Error::Internal(e.to_string()))?;
         t_comp = t_comp.min(t.elapsed().as_secs_f64());
         std::hint::black_box(&got);
     }

@@ -161,11 +161,13 @@ fn check_port_rounding(spec: &Spec) -> Result<()> {
 /// reason, then each structure's reason in one line, structures with the same reason on
 /// one line, and "as above" for the first one's.
 fn combine_impossible(first: Option<Error>, results: &[CandidateResult]) -> Error {
-    // The help of an impossible budget (its numbers), or the first line of another failure.
+    // The help of an impossible budget (its numbers), or the first line of another failure
+    // (an internal error's help only asks for a report: its first line says what broke).
     let line = |why: &str| -> String {
         why.lines()
             .map(str::trim)
             .find_map(|l| l.strip_prefix("help: "))
+            .filter(|_| !why.starts_with("internal error"))
             .or_else(|| why.lines().next())
             .unwrap_or("")
             .to_string()
@@ -239,6 +241,24 @@ fn check_float_reference(spec: &Spec, reference: &FloatReference) -> Result<()> 
     crate::realize::cross_check::cross_check(spec, reference).map(|_| ())
 }
 
+/// Stage 1 of the flow for one structure: its uniform baseline (the smallest uniform word
+/// length meeting `req`, no greedy descent); `None` when the structure was not built.
+/// `qforge explore` uses it for its uniform rows.
+pub fn uniform_baseline(
+    c: &structures::Candidate,
+    reference: &FloatReference,
+    req: &Requirements,
+) -> Option<Result<Solution>> {
+    let opts = Options {
+        greedy: false,
+        ..Options::default()
+    };
+    c.datapath
+        .as_ref()
+        .ok()
+        .map(|dp| word_lengths::optimize(dp, &reference.ss, req, &opts))
+}
+
 /// The flow up to the verified parallel datapath.
 fn design_parallel(spec: &Spec, reference: &FloatReference, progress: Progress) -> Result<Outcome> {
     check_port_rounding(spec)?;
@@ -254,16 +274,8 @@ fn design_parallel(spec: &Spec, reference: &FloatReference, progress: Progress) 
         total,
         &format!("uniform baselines of {} structures", cands.len()),
     );
-    let baseline_opts = Options {
-        greedy: false,
-        ..Options::default()
-    };
-    let baselines: Vec<Option<Result<Solution>>> = parallel_map(&cands, |c| {
-        c.datapath
-            .as_ref()
-            .ok()
-            .map(|dp| word_lengths::optimize(dp, &reference.ss, &req, &baseline_opts))
-    });
+    let baselines: Vec<Option<Result<Solution>>> =
+        parallel_map(&cands, |c| uniform_baseline(c, reference, &req));
     let mut feasible: Vec<(usize, Cost)> = Vec::new();
     for (i, (c, b)) in cands.iter().zip(baselines).enumerate() {
         let mut r = CandidateResult {

@@ -354,7 +354,7 @@ impl ResponseModel {
         if req.budget.response.is_empty() {
             return Ok(None);
         }
-        let sys = dp.node_system().map_err(Error::Usage)?;
+        let sys = dp.node_system().map_err(Error::Internal)?;
         let io = sys.io_system();
         let poles = io.poles().map_err(crate::analyze::wordlength::lin_err(
             "float poles for the response grid",
@@ -564,7 +564,7 @@ impl ResponseModel {
     /// The exact check of a quantized datapath: every limit against its value on the
     /// quantized coefficients' own response (refined extrema). `Err` names the first miss.
     pub fn exact_check(&self, qdp: &FloatDatapath) -> Result<()> {
-        let q = qdp.node_system().map_err(Error::Usage)?.io_system();
+        let q = qdp.node_system().map_err(Error::Internal)?.io_system();
         for l in &self.limits {
             let (v, at) = l.exact_metric(&q, &self.float);
             if !meets(l.kind, v) || v.is_nan() {

@@ -425,9 +425,9 @@ pub(crate) fn l2_sigma(b: &Budget) -> Option<f64> {
 pub fn analyze(dp: &FloatDatapath, req: &Requirements, q: &[QSum]) -> Result<Analysis> {
     let inputs: Vec<Format> = req.inputs.iter().map(|p| p.format).collect();
     let st: Vec<InputStats> = inputs.iter().map(|f| InputStats::of(*f)).collect();
-    let fsys = dp.node_system().map_err(Error::Usage)?;
+    let fsys = dp.node_system().map_err(Error::Internal)?;
     let qdp = quantized_datapath(dp, q);
-    let sys = qdp.node_system().map_err(Error::Usage)?;
+    let sys = qdp.node_system().map_err(Error::Internal)?;
     let (n, m, ns) = (sys.a.nrows(), sys.b.ncols(), dp.sums.len());
     let p = sys.output_sum.len();
     let float_r = linalg::spectral_radius(&fsys.a).map_err(lin_err("float poles"))?;
@@ -668,7 +668,7 @@ impl StructureGains {
     /// Computes the gains of `dp`'s float structure; `vars` lists the `(sum, term)` of every
     /// coefficient whose quantization error the Gram matrices cover.
     pub fn new(dp: &FloatDatapath, vars: &[(usize, usize)]) -> Result<StructureGains> {
-        let sys = dp.node_system().map_err(Error::Usage)?;
+        let sys = dp.node_system().map_err(Error::Internal)?;
         let (n, m, ns) = (sys.a.nrows(), sys.b.ncols(), dp.sums.len());
         let p = sys.output_sum.len();
         let float_radius = linalg::spectral_radius(&sys.a).map_err(lin_err("float poles"))?;

@@ -533,14 +533,16 @@ fn exceeds(x: f64, limit: f64) -> bool {
     x > limit || x.is_nan()
 }
 
-fn usage(msg: String) -> Error {
-    Error::Usage(msg)
+/// A broken invariant of the verification: the design, its reference and its stimuli are
+/// all built by qforge, so a mismatch between them is a bug, not bad input.
+fn internal(msg: String) -> Error {
+    Error::Internal(msg)
 }
 
 fn check_shapes(design: &Design, reference: &StateSpace, stimulus: &Stimulus) -> Result<()> {
     if reference.n_inputs() != design.inputs.len() || reference.n_outputs() != design.outputs.len()
     {
-        return Err(usage(format!(
+        return Err(internal(format!(
             "verify: the reference has {} inputs and {} outputs, the design {} and {}",
             reference.n_inputs(),
             reference.n_outputs(),
@@ -554,7 +556,7 @@ fn check_shapes(design: &Design, reference: &StateSpace, stimulus: &Stimulus) ->
             .len()
             .is_multiple_of(stimulus.n_inputs.max(1))
     {
-        return Err(usage(format!(
+        return Err(internal(format!(
             "verify: stimulus `{}` has {} columns, the design {} inputs",
             stimulus.name,
             stimulus.n_inputs,
@@ -565,7 +567,7 @@ fn check_shapes(design: &Design, reference: &StateSpace, stimulus: &Stimulus) ->
 }
 
 fn model_err(design: &Design, stimulus: &str, e: qforge_model::ModelError) -> Error {
-    usage(format!(
+    internal(format!(
         "verify: design `{}`, stimulus `{stimulus}`: {e}",
         design.name
     ))
@@ -820,7 +822,7 @@ pub fn verify(
     options: &VerifyOptions,
 ) -> Result<VerificationReport> {
     if options.noise_samples == 0 {
-        return Err(usage("verify: the noise run needs samples".into()));
+        return Err(internal("verify: the noise run needs samples".into()));
     }
     let mut sim = Simulator::new(design).map_err(|e| model_err(design, "(compile)", e))?;
     let (stimuli, truncated) = suite(design, ns, options);
@@ -952,86 +954,102 @@ impl VerificationReport {
     ///
     /// A NaN measurement is a violation.
     pub fn violations(&self, budget: &Budget) -> Vec<Violation> {
-        let s = &self.summary;
         let mut v = Vec::new();
+        for (o, name) in self.summary.outputs.iter().enumerate() {
+            self.output_violations(budget, o, name, &mut v);
+        }
+        self.overflow_violations(budget, &mut v);
+        v
+    }
+
+    /// The error limits of output `o` (`name`): RMS per stimulus, maximum, analytic bound,
+    /// DC error.
+    fn output_violations(&self, budget: &Budget, o: usize, name: &str, v: &mut Vec<Violation>) {
+        let s = &self.summary;
         let mut push = |kind, message| v.push(Violation { kind, message });
-        for (o, name) in s.outputs.iter().enumerate() {
-            for r in &self.stimuli {
-                let Some((lim, given)) = budget.stimulus_rms_limit(&r.name) else {
-                    continue;
+        for r in &self.stimuli {
+            let Some((lim, given)) = budget.stimulus_rms_limit(&r.name) else {
+                continue;
+            };
+            let rms = r.measurement.outputs[o].rms;
+            if exceeds(rms, lim) {
+                let what = if r.name == "noise" {
+                    format!(
+                        "(uniform noise, {} samples) exceeds budget.output_error_rms = {lim:.3e}",
+                        r.measurement.samples
+                    )
+                } else if given {
+                    format!(
+                        "on stimulus `{}` exceeds budget.output_error_rms_{} = {lim:.3e}",
+                        r.name, r.name
+                    )
+                } else {
+                    format!(
+                        "on stimulus `{}` exceeds {} x budget.output_error_rms = {lim:.3e} (the default limit of budget.output_error_rms_{})",
+                        r.name,
+                        crate::spec::DEFAULT_STIMULUS_RMS_FACTOR,
+                        r.name
+                    )
                 };
-                let rms = r.measurement.outputs[o].rms;
-                if exceeds(rms, lim) {
-                    let what = if r.name == "noise" {
-                        format!(
-                            "(uniform noise, {} samples) exceeds budget.output_error_rms = {lim:.3e}",
-                            r.measurement.samples
-                        )
-                    } else if given {
-                        format!(
-                            "on stimulus `{}` exceeds budget.output_error_rms_{} = {lim:.3e}",
-                            r.name, r.name
-                        )
-                    } else {
-                        format!(
-                            "on stimulus `{}` exceeds {} x budget.output_error_rms = {lim:.3e} (the default limit of budget.output_error_rms_{})",
-                            r.name,
-                            crate::spec::DEFAULT_STIMULUS_RMS_FACTOR,
-                            r.name
-                        )
-                    };
-                    // An error that internal saturation caused is no roundoff: longer
-                    // words do not fix it.
-                    let ovf = r.measurement.internal_overflow_events;
-                    let (kind, cause) = if ovf > 0 {
-                        (
-                            ViolationKind::Overflow,
-                            format!(" ({ovf} internal overflow events on this stimulus)"),
-                        )
-                    } else {
-                        (ViolationKind::Rms, String::new())
-                    };
-                    push(
-                        kind,
-                        format!("output `{name}`: measured RMS error {rms:.3e} {what}{cause}"),
-                    );
-                }
+                // An error that internal saturation caused is no roundoff: longer
+                // words do not fix it.
+                let ovf = r.measurement.internal_overflow_events;
+                let (kind, cause) = if ovf > 0 {
+                    (
+                        ViolationKind::Overflow,
+                        format!(" ({ovf} internal overflow events on this stimulus)"),
+                    )
+                } else {
+                    (ViolationKind::Rms, String::new())
+                };
+                push(
+                    kind,
+                    format!("output `{name}`: measured RMS error {rms:.3e} {what}{cause}"),
+                );
             }
-            let max = s.measured_max[o];
-            if let Some(lim) = budget.output_error_max {
-                if exceeds(max, lim) {
-                    push(ViolationKind::Max, format!(
-                        "output `{name}`: measured error {max:.3e} (stimulus `{}`) exceeds budget.output_error_max = {lim:.3e}",
-                        s.measured_max_stimulus[o]
+        }
+        let max = s.measured_max[o];
+        if let Some(lim) = budget.output_error_max {
+            if exceeds(max, lim) {
+                push(ViolationKind::Max, format!(
+                    "output `{name}`: measured error {max:.3e} (stimulus `{}`) exceeds budget.output_error_max = {lim:.3e}",
+                    s.measured_max_stimulus[o]
+                ));
+            }
+        }
+        if let Some(b) = s.bound_max.as_ref().and_then(|b| b.get(o)) {
+            for r in &self.stimuli {
+                if budget.overflow == OverflowPolicy::SaturateInternal
+                    && r.measurement.overflow_events > 0
+                {
+                    continue;
+                }
+                let e = r.measurement.outputs[o].max_abs;
+                if exceeds(e, *b) {
+                    push(ViolationKind::Bound, format!(
+                        "output `{name}`: measured error {e:.3e} (stimulus `{}`) exceeds the analytic bound {b:.3e}: the bound is wrong",
+                        r.name
                     ));
-                }
-            }
-            if let Some(b) = s.bound_max.as_ref().and_then(|b| b.get(o)) {
-                for r in &self.stimuli {
-                    if budget.overflow == OverflowPolicy::SaturateInternal
-                        && r.measurement.overflow_events > 0
-                    {
-                        continue;
-                    }
-                    let e = r.measurement.outputs[o].max_abs;
-                    if exceeds(e, *b) {
-                        push(ViolationKind::Bound, format!(
-                            "output `{name}`: measured error {e:.3e} (stimulus `{}`) exceeds the analytic bound {b:.3e}: the bound is wrong",
-                            r.name
-                        ));
-                        break;
-                    }
-                }
-            }
-            if let Some(lim) = budget.output_error_dc {
-                let dc = s.dc_error.get(o).copied().unwrap_or(f64::NAN);
-                if exceeds(dc.abs(), lim) {
-                    push(ViolationKind::Dc, format!(
-                        "output `{name}`: DC error {dc:.3e} (constant input at {DC_LEVEL} of full scale, mean of the last {DC_WINDOW} samples) exceeds budget.output_error_dc = {lim:.3e}"
-                    ));
+                    break;
                 }
             }
         }
+        if let Some(lim) = budget.output_error_dc {
+            let dc = s.dc_error.get(o).copied().unwrap_or(f64::NAN);
+            if exceeds(dc.abs(), lim) {
+                push(ViolationKind::Dc, format!(
+                    "output `{name}`: DC error {dc:.3e} (constant input at {DC_LEVEL} of full scale, mean of the last {DC_WINDOW} samples) exceeds budget.output_error_dc = {lim:.3e}"
+                ));
+            }
+        }
+    }
+
+    /// The overflow policy: no overflow at all (`never`), no internal overflow and outputs
+    /// saturating only where the reference leaves the format (`saturate`), no overflow where
+    /// every reference fits (`saturate_internal`).
+    fn overflow_violations(&self, budget: &Budget, v: &mut Vec<Violation>) {
+        let s = &self.summary;
+        let mut push = |kind, message| v.push(Violation { kind, message });
         let sums: Vec<String> = s
             .overflow_events_per_sum
             .iter()
@@ -1061,10 +1079,10 @@ impl VerificationReport {
                 let internal = stims(&|r| r.measurement.internal_overflow_events > 0);
                 if !internal.is_empty() {
                     push(ViolationKind::Overflow, format!(
-                        "internal nodes overflowed with budget.overflow = \"saturate\" (internal nodes are scaled never to overflow: the scaling is wrong; {}; stimuli {})",
-                        sums.join(", "),
-                        internal.join(", ")
-                    ));
+                    "internal nodes overflowed with budget.overflow = \"saturate\" (internal nodes are scaled never to overflow: the scaling is wrong; {}; stimuli {})",
+                    sums.join(", "),
+                    internal.join(", ")
+                ));
                 }
                 for (o, name) in s.outputs.iter().enumerate() {
                     let bad: Vec<String> = self
@@ -1080,9 +1098,9 @@ impl VerificationReport {
                         .collect();
                     if !bad.is_empty() {
                         push(ViolationKind::Overflow, format!(
-                            "output `{name}` saturated on stimuli whose float reference stays inside the output format: {}",
-                            bad.join(", ")
-                        ));
+                        "output `{name}` saturated on stimuli whose float reference stays inside the output format: {}",
+                        bad.join(", ")
+                    ));
                     }
                 }
             }
@@ -1093,15 +1111,14 @@ impl VerificationReport {
                 });
                 if !bad.is_empty() {
                     push(ViolationKind::Overflow, format!(
-                        "the datapath saturated on stimuli whose float reference stays inside the output format ({}; stimuli {}): the statistical scaling (overflow_sigma = {}) is too tight for them; raise overflow_sigma or use overflow = \"saturate\"",
-                        sums.join(", "),
-                        bad.join(", "),
-                        budget.overflow_sigma.unwrap_or(f64::NAN)
-                    ));
+                    "the datapath saturated on stimuli whose float reference stays inside the output format ({}; stimuli {}): the statistical scaling (overflow_sigma = {}) is too tight for them; raise overflow_sigma or use overflow = \"saturate\"",
+                    sums.join(", "),
+                    bad.join(", "),
+                    budget.overflow_sigma.unwrap_or(f64::NAN)
+                ));
                 }
             }
         }
-        v
     }
 }
 
@@ -1125,7 +1142,7 @@ pub fn write_vectors(
     let mut files = Vec::with_capacity(2 * stimuli.len());
     for s in stimuli {
         if s.n_inputs != design.inputs.len() {
-            return Err(usage(format!(
+            return Err(internal(format!(
                 "write_vectors: stimulus `{}` has {} columns, the design {} inputs",
                 s.name,
                 s.n_inputs,
@@ -1774,7 +1791,8 @@ mod tests {
             .node_system()
             .unwrap();
         let (stimuli, _) = suite(&d, &ns, &VerifyOptions::default());
-        let dir = std::env::temp_dir().join(format!("qforge-verify-test-{}", std::process::id()));
+        let scratch = crate::util::scratch::scratch_dir("verify-test").unwrap();
+        let dir = scratch.path().to_path_buf();
         let files = write_vectors(&dir, &d, &stimuli, 4096).unwrap();
         assert_eq!(files.len(), 2 * stimuli.len());
         let cols = |ports: &[Port]| -> Vec<csvio::Column> {
@@ -1805,7 +1823,6 @@ mod tests {
             assert!(tout.codes.iter().any(|&c| c != 0), "{}", s.name);
         }
         assert_eq!(stimuli[0].samples(), 1 << 16); // the noise file was truncated
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -19,6 +19,21 @@ pub struct SimSummary {
     pub overflow_events: u64,
 }
 
+impl SimSummary {
+    /// The summary of a run over `table` (read for the ports `cols`).
+    fn of(cols: &[Column], table: csvio::InputTable, overflow_events: u64) -> SimSummary {
+        SimSummary {
+            samples: table.samples,
+            saturated_inputs: cols
+                .iter()
+                .map(|c| c.name.clone())
+                .zip(table.saturated)
+                .collect(),
+            overflow_events,
+        }
+    }
+}
+
 fn columns_of_spec(spec: &Spec) -> Vec<Column> {
     spec.inputs
         .iter()
@@ -56,15 +71,7 @@ pub fn float(
     let names: Vec<String> = spec.outputs.iter().map(|o| o.name.clone()).collect();
     let flat: Vec<f64> = y.into_iter().flatten().collect();
     csvio::write_real(output, &names, &flat)?;
-    Ok(SimSummary {
-        samples: table.samples,
-        saturated_inputs: cols
-            .iter()
-            .map(|c| c.name.clone())
-            .zip(table.saturated)
-            .collect(),
-        overflow_events: 0,
-    })
+    Ok(SimSummary::of(&cols, table, 0))
 }
 
 /// Loads `DIR/design.json`.
@@ -97,10 +104,10 @@ pub fn bit_true(design: &Design, input: &Path, output: &Path, raw: bool) -> Resu
         .collect();
     let table = csvio::read_inputs(input, &cols, raw)?;
     let mut sim =
-        Simulator::new(design).map_err(|e| Error::Usage(format!("invalid design: {e}")))?;
+        Simulator::new(design).map_err(|e| Error::Internal(format!("invalid design: {e}")))?;
     let out = sim
         .run(&table.codes)
-        .map_err(|e| Error::Usage(format!("bit-true run failed: {e}")))?;
+        .map_err(|e| Error::Internal(format!("bit-true run failed: {e}")))?;
     let names: Vec<String> = design.outputs.iter().map(|o| o.name.clone()).collect();
     if raw {
         csvio::write_raw(output, &names, &out)?;
@@ -113,13 +120,5 @@ pub fn bit_true(design: &Design, input: &Path, output: &Path, raw: bool) -> Resu
             .collect();
         csvio::write_real(output, &names, &vals)?;
     }
-    Ok(SimSummary {
-        samples: table.samples,
-        saturated_inputs: cols
-            .iter()
-            .map(|c| c.name.clone())
-            .zip(table.saturated)
-            .collect(),
-        overflow_events: sim.stats().total_overflows(),
-    })
+    Ok(SimSummary::of(&cols, table, sim.stats().total_overflows()))
 }

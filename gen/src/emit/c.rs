@@ -130,7 +130,7 @@ pub fn emit(design: &Design, header: &Header) -> Result<Vec<Emitted>> {
             s.push('\n');
             s
         })
-        .map_err(|e| Error::Usage(format!("C template rendering failed: {e}")))
+        .map_err(|e| Error::Internal(format!("C template rendering failed: {e}")))
     };
     let h = render(HTemplate { v: &v }.render())?;
     let c = render(CTemplate { v: &v }.render())?;
@@ -268,7 +268,7 @@ fn check_format(design: &Design, what: &str, f: Format) -> Result<()> {
 fn view(design: &Design, header: &Header) -> Result<View> {
     design
         .validate()
-        .map_err(|e| Error::Usage(format!("design `{}` is invalid: {e}", design.name)))?;
+        .map_err(|e| Error::Internal(format!("design `{}` is invalid: {e}", design.name)))?;
     if design.inputs.is_empty() || design.outputs.is_empty() {
         return Err(unsupported(
             design,
@@ -562,7 +562,7 @@ fn sum_view(
     flags: &mut Helpers,
 ) -> Result<SumView> {
     let bad = || {
-        Error::Usage(format!(
+        Error::Internal(format!(
             "design `{}`: sum {si} has a bad index",
             design.name
         ))

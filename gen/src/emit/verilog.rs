@@ -308,10 +308,10 @@ fn is_identifier(s: &str) -> bool {
 pub fn emit(design: &Design, header: &Header) -> Result<Vec<Emitted>> {
     design
         .validate()
-        .map_err(|e| Error::Usage(format!("verilog backend: invalid design: {e}")))?;
+        .map_err(|e| Error::Internal(format!("verilog backend: invalid design: {e}")))?;
     let tb = tb_view(design, header);
     let render = |r: std::result::Result<String, askama::Error>| {
-        r.map_err(|e| Error::Usage(format!("verilog template: {e}")))
+        r.map_err(|e| Error::Internal(format!("verilog template: {e}")))
     };
     let mut m = match &design.schedule {
         Some(s) => folded::module(design, s, header)?,

@@ -164,7 +164,7 @@ struct TbView {
 pub fn emit(design: &Design, header: &Header) -> Result<Vec<Emitted>> {
     design
         .validate()
-        .map_err(|e| Error::Usage(format!("vhdl: design `{}` is invalid: {e}", design.name)))?;
+        .map_err(|e| Error::Internal(format!("vhdl: design `{}` is invalid: {e}", design.name)))?;
     let entity = match &design.schedule {
         None => entity_view(design, header)?.render(),
         Some(s) => folded_view(design, s, header)?.render(),
@@ -177,7 +177,7 @@ pub fn emit(design: &Design, header: &Header) -> Result<Vec<Emitted>> {
             }
             s
         })
-        .map_err(|e| Error::Usage(format!("vhdl template: {e}")))
+        .map_err(|e| Error::Internal(format!("vhdl template: {e}")))
     };
     Ok(vec![
         Emitted {
@@ -520,7 +520,7 @@ fn quantizer(
 ) -> Result<QuantView> {
     let tf = d
         .target_format(sum.target)
-        .ok_or_else(|| Error::Usage("vhdl: bad target".into()))?;
+        .ok_or_else(|| Error::Internal("vhdl: bad target".into()))?;
     let (stem, cstem, acc, wacc) = (&n.stem, &n.cstem, &n.acc, &n.wacc);
     // Quantization into q_<stem>, wide enough for the exact shifted value.
     let q = format!("q_{stem}");

@@ -24,7 +24,7 @@ use crate::cost::Cost;
 use crate::error::{Error, Result};
 use crate::flow;
 use crate::optimize::lower::lower;
-use crate::optimize::word_lengths::{self, qsums_of, Options};
+use crate::optimize::word_lengths::{self, qsums_of};
 use crate::realize::float_datapath::FloatDatapath;
 use crate::realize::structures;
 use crate::reference::float_reference::FloatReference;
@@ -281,22 +281,24 @@ fn measured_row(
     r
 }
 
-/// The cheapest uniform baseline over the structures `idx` (registry indices) of `cands`.
+/// The cheapest uniform baseline over the structures `idx` (registry indices) of `cands`:
+/// the flow's stage 1 ([`flow::uniform_baseline`]) on each.
 fn cheapest_uniform(
     cands: &[structures::Candidate],
     idx: &[usize],
     reference: &FloatReference,
     req: &Requirements,
 ) -> std::result::Result<(FloatDatapath, word_lengths::Solution), String> {
-    let opts = Options {
-        greedy: false,
-        ..Options::default()
-    };
     let mut best: Option<(FloatDatapath, word_lengths::Solution)> = None;
     let mut why = Vec::new();
     for &i in idx {
-        let Ok(dp) = &cands[i].datapath else { continue };
-        match word_lengths::optimize(dp, &reference.ss, req, &opts) {
+        let (Ok(dp), Some(sol)) = (
+            &cands[i].datapath,
+            flow::uniform_baseline(&cands[i], reference, req),
+        ) else {
+            continue;
+        };
+        match sol {
             Ok(sol) => {
                 if best
                     .as_ref()
@@ -574,22 +576,14 @@ fn csv_bytes<T: Serialize>(rows: &[T], header: &[&str]) -> Result<Vec<u8>> {
     let mut w = csv::WriterBuilder::new().from_writer(Vec::new());
     if rows.is_empty() {
         w.write_record(header)
-            .map_err(|e| Error::Usage(format!("csv: {e}")))?;
+            .map_err(|e| Error::Internal(format!("csv: {e}")))?;
     }
     for r in rows {
         w.serialize(r)
-            .map_err(|e| Error::Usage(format!("csv: {e}")))?;
+            .map_err(|e| Error::Internal(format!("csv: {e}")))?;
     }
     w.into_inner()
-        .map_err(|e| Error::Usage(format!("csv: {e}")))
-}
-
-fn read_csv<T: for<'de> Deserialize<'de>>(path: &Path) -> Result<Vec<T>> {
-    let mut r = csv::Reader::from_path(path)
-        .map_err(|e| Error::Usage(format!("{}: {e}", path.display())))?;
-    r.deserialize()
-        .map(|x| x.map_err(|e| Error::Usage(format!("{}: {e}", path.display()))))
-        .collect()
+        .map_err(|e| Error::Internal(format!("csv: {e}")))
 }
 
 /// Header of `pareto.csv` (used when a shard has no row).
@@ -639,7 +633,7 @@ pub fn write_dir(dir: &Path, sweep: &Sweep) -> Result<()> {
     )?;
     w("pareto.svg", pareto(sweep).as_bytes())?;
     let mut j = serde_json::to_string_pretty(sweep)
-        .map_err(|e| Error::Usage(format!("sweep.json: {e}")))?;
+        .map_err(|e| Error::Internal(format!("sweep.json: {e}")))?;
     j.push('\n');
     w("sweep.json", j.as_bytes())
 }
@@ -654,8 +648,8 @@ pub fn read_dir(dir: &Path) -> Result<Sweep> {
             p.display()
         ))
     })?;
-    s.rows = read_csv(&dir.join("pareto.csv"))?;
-    s.sensitivity = read_csv(&dir.join("sensitivity.csv"))?;
+    s.rows = crate::util::csvio::read_records(&dir.join("pareto.csv"))?;
+    s.sensitivity = crate::util::csvio::read_records(&dir.join("sensitivity.csv"))?;
     Ok(s)
 }
 
@@ -820,7 +814,9 @@ pub fn write_summary(dir: &Path, rows: &[SummaryRow]) -> Result<()> {
 // ---------------------------------------------------------------------------------------
 // pareto.svg (plotters, with the drawing helpers of the design plots)
 
-use crate::report::plots::{err, log_range, or_note, GREY, OPT, SIZE, UNI};
+use crate::report::plots::{
+    draw_legend, err, legend_line, log_range, or_note, render_svg, GREY, OPT, SIZE, UNI,
+};
 use plotters::prelude::*;
 
 /// `pareto.svg`: DSP blocks against measured RMS error (log axis), optimized vs uniform,
@@ -850,11 +846,8 @@ fn pareto_inner(s: &Sweep) -> Result<String, String> {
             .chain(s.budgets.iter().copied()),
     );
     let ymax = o.iter().chain(&u).map(|p| p.1).fold(1.0, f64::max) * 1.1;
-    let mut out = String::new();
-    {
-        let root = SVGBackend::with_string(&mut out, SIZE).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
-        let mut ch = ChartBuilder::on(&root)
+    render_svg(SIZE, |root| {
+        let mut ch = ChartBuilder::on(root)
             .caption(
                 format!("{}: cost against bit-true error", s.name),
                 ("sans-serif", 20),
@@ -874,9 +867,7 @@ fn pareto_inner(s: &Sweep) -> Result<String, String> {
             ch.draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(2)))
                 .map_err(err)?
                 .label(name)
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-                });
+                .legend(legend_line(color));
             ch.draw_series(pts.iter().map(|&p| Circle::new(p, 4, color.filled())))
                 .map_err(err)?;
         }
@@ -888,13 +879,7 @@ fn pareto_inner(s: &Sweep) -> Result<String, String> {
         .map_err(err)?
         .label("budget points")
         .legend(|(x, y)| Cross::new((x + 10, y), 4, GREY.stroke_width(1)));
-        ch.configure_series_labels()
-            .border_style(BLACK)
-            .background_style(WHITE.mix(0.9))
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()
-            .map_err(err)?;
-        root.present().map_err(err)?;
-    }
-    Ok(out)
+        draw_legend(&mut ch, SeriesLabelPosition::UpperRight)?;
+        Ok(())
+    })
 }

@@ -22,6 +22,8 @@ use crate::error::{Error, Result};
 use crate::lab::psd_analysis::{self, AnalysisSummary, Columns, Psd, Resolution, WelchOptions};
 use crate::math::c2d::{c2d_tustin, tf_to_ss};
 use crate::math::lti::StateSpace;
+use crate::reference::float_reference::FloatReference;
+use crate::spec::Spec;
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
@@ -149,8 +151,8 @@ fn run_siso(ss: &StateSpace, u: &[f64]) -> Vec<f64> {
 }
 
 fn discrete(model: &([f64; 2], [f64; 2]), t: f64, what: &str) -> Result<StateSpace> {
-    let ss = tf_to_ss(&model.0, &model.1).map_err(|e| Error::Usage(format!("{what}: {e}")))?;
-    c2d_tustin(&ss, t).map_err(|e| Error::Usage(format!("{what}: {e}")))
+    let ss = tf_to_ss(&model.0, &model.1).map_err(|e| Error::Internal(format!("{what}: {e}")))?;
+    c2d_tustin(&ss, t).map_err(|e| Error::Internal(format!("{what}: {e}")))
 }
 
 /// The trajectory: a 20 Hz sine of 0.6 `amplitude` plus steps of ±0.4 `amplitude` every
@@ -196,6 +198,200 @@ pub fn crossover(a: &Psd, b: &Psd) -> Option<f64> {
     None
 }
 
+/// The two sensors' readings of the trajectory `x` (position through the sensor model,
+/// plus its coloured noise), and the discrete sensor models.
+fn sensor_readings(
+    opts: &DemoOptions,
+    x: &[f64],
+    t: f64,
+) -> Result<(Vec<Vec<f64>>, [StateSpace; 2])> {
+    let n = x.len();
+    let noise_models = [discrete(&N1, t, "N1")?, discrete(&N2, t, "N2")?];
+    let sensor_models = [discrete(&S1, t, "S1")?, discrete(&S2, t, "S2")?];
+    let mut readings = Vec::new();
+    for i in 0..2 {
+        let w = psd_analysis::gaussian_noise(n, opts.seed.wrapping_mul(2).wrapping_add(i as u64));
+        let v = run_siso(&noise_models[i], &w);
+        let sx = match opts.sensors {
+            SensorModel::Ideal => x.to_vec(),
+            SensorModel::Dynamic => run_siso(&sensor_models[i], x),
+        };
+        readings.push(sx.iter().zip(&v).map(|(a, b)| a + b).collect::<Vec<f64>>());
+    }
+    Ok((readings, sensor_models))
+}
+
+/// The readings scaled by one gain into the input formats and quantized.
+struct QuantizedInputs {
+    /// The gain (input units per position unit).
+    gain: f64,
+    /// Interleaved raw codes, `samples x 2`.
+    codes: Vec<i64>,
+    /// Saturated samples per input.
+    saturated: Vec<usize>,
+    /// Each input's quantized value back in position units.
+    quantized: Vec<Vec<f64>>,
+}
+
+/// One gain for both inputs puts the larger peak at [`INPUT_PEAK_FRACTION`] of the
+/// smaller full scale; the scaled readings rounded to the input formats.
+fn quantize_inputs(spec: &Spec, readings: &[Vec<f64>]) -> Result<QuantizedInputs> {
+    let n = readings[0].len();
+    let peak = readings
+        .iter()
+        .flatten()
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    let full = spec
+        .inputs
+        .iter()
+        .map(|p| p.format.max_value().min(-p.format.min_value()))
+        .fold(f64::INFINITY, f64::min);
+    let gain = INPUT_PEAK_FRACTION * full / peak;
+    let mut codes = vec![0i64; 2 * n];
+    let mut saturated = vec![0usize; 2];
+    let mut quantized = vec![vec![0.0; n]; 2];
+    for i in 0..2 {
+        let f = spec.inputs[i].format;
+        for k in 0..n {
+            let (c, sat) = f
+                .from_real(readings[i][k] * gain)
+                .map_err(|e| Error::Internal(e.to_string()))?;
+            codes[2 * k + i] = c;
+            saturated[i] += sat as usize;
+            quantized[i][k] = f.to_real(c) / gain;
+        }
+    }
+    Ok(QuantizedInputs {
+        gain,
+        codes,
+        saturated,
+        quantized,
+    })
+}
+
+/// The fused path's sensitivity: the least-squares gain from `x` to the fused output, or
+/// with no motion the DC gain of the fused path, `sum_i K_i(1) S_i(0)`.
+fn fused_sensitivity(
+    fused: &[f64],
+    x: &[f64],
+    reference: &FloatReference,
+    sensors: SensorModel,
+) -> Result<f64> {
+    let xx: f64 = x.iter().map(|v| v * v).sum();
+    if xx > 0.0 {
+        return Ok(fused.iter().zip(x).map(|(a, b)| a * b).sum::<f64>() / xx);
+    }
+    let dc = reference
+        .ss
+        .dc_gain()
+        .map_err(|e| Error::Usage(format!("fusion filter DC gain: {e}")))?;
+    let s0 = match sensors {
+        SensorModel::Ideal => [1.0, 1.0],
+        SensorModel::Dynamic => [S1.0[1] / S1.1[1], S2.0[1] / S2.1[1]],
+    };
+    Ok(dc[(0, 0)] * s0[0] + dc[(0, 1)] * s0[1])
+}
+
+/// The position errors analyzed: each sensor's own estimate, the fused output, and the
+/// fused output's noise (its error minus the float filter's tracking error on the
+/// noise-free sensor signals).
+#[allow(clippy::too_many_arguments)]
+fn error_columns(
+    opts: &DemoOptions,
+    x: &[f64],
+    t: f64,
+    inputs: &QuantizedInputs,
+    sensor_models: &[StateSpace; 2],
+    reference: &FloatReference,
+    fused_raw: Vec<f64>,
+    sensitivity: f64,
+) -> Result<Columns> {
+    let gain = inputs.gain;
+    let estimate = |i: usize| -> Result<Vec<f64>> {
+        Ok(match opts.sensors {
+            SensorModel::Ideal => inputs.quantized[i].clone(),
+            SensorModel::Dynamic => {
+                let m = if i == 0 { &S1 } else { &S2 };
+                let inv = discrete(&(m.1, m.0), t, "inverse sensor model")?;
+                run_siso(&inv, &inputs.quantized[i])
+            }
+        })
+    };
+    let err =
+        |e: Vec<f64>, s: f64| -> Vec<f64> { e.iter().zip(x).map(|(a, b)| a / s - b).collect() };
+    let clean: Vec<Vec<f64>> = match opts.sensors {
+        SensorModel::Ideal => vec![x.to_vec(), x.to_vec()],
+        SensorModel::Dynamic => vec![
+            run_siso(&sensor_models[0], x),
+            run_siso(&sensor_models[1], x),
+        ],
+    };
+    let u: Vec<Vec<f64>> = (0..x.len())
+        .map(|k| vec![clean[0][k] * gain, clean[1][k] * gain])
+        .collect();
+    let tracking: Vec<f64> = reference
+        .ss
+        .simulate(&u)
+        .iter()
+        .zip(x)
+        .map(|(y, b)| y[0] / gain / sensitivity - b)
+        .collect();
+    let fused_err = err(fused_raw, sensitivity);
+    let fused_noise: Vec<f64> = fused_err
+        .iter()
+        .zip(&tracking)
+        .map(|(a, b)| a - b)
+        .collect();
+    Ok(Columns {
+        names: vec![
+            "gmr".into(),
+            "strain_gauge".into(),
+            "fused".into(),
+            "fused_noise".into(),
+        ],
+        data: vec![
+            err(estimate(0)?, 1.0),
+            err(estimate(1)?, 1.0),
+            fused_err,
+            fused_noise,
+        ],
+    })
+}
+
+/// The table's rows: the decade around the crossover `fc` (when found), then `df` up to
+/// 1, 10, 30, 100 kHz and Nyquist (those below Nyquist).
+fn band_rows(psd: &[Psd], fc: f64, fs: f64) -> Vec<BandRow> {
+    let df = psd[0].df;
+    let mut bands: Vec<(String, f64, f64)> = Vec::new();
+    if fc.is_finite() {
+        let (lo, hi) = (fc / 10f64.sqrt(), fc * 10f64.sqrt());
+        bands.push((format!("crossover decade {:.0}-{:.0} Hz", lo, hi), lo, hi));
+    }
+    for b in [1e3, 1e4, 3e4, 1e5, fs / 2.0] {
+        if b <= fs / 2.0 {
+            bands.push((format!("{df:.0} Hz-{:.0} kHz", b / 1e3), df, b));
+        }
+    }
+    bands
+        .into_iter()
+        .map(|(label, lo, hi)| {
+            let r: Vec<Resolution> = psd.iter().map(|p| p.band_resolution(lo, hi, 1.0)).collect();
+            BandRow {
+                label,
+                lo_hz: lo,
+                hi_hz: hi,
+                gmr: r[0],
+                strain_gauge: r[1],
+                fused: r[2],
+                fused_noise: r[3],
+                factor_vs_best: r[0].resolution_rms.min(r[1].resolution_rms) / r[2].resolution_rms,
+                noise_factor_vs_best: r[0].resolution_rms.min(r[1].resolution_rms)
+                    / r[3].resolution_rms,
+            }
+        })
+        .collect()
+}
+
 /// Runs the demo; writes `out/analysis/` (psd.csv, resolution.csv, SVG plots),
 /// `out/design/` (the designed filter), `out/table.md` and `out/result.json`.
 pub fn run(opts: &DemoOptions, out: &Path) -> Result<DemoResult> {
@@ -218,43 +414,8 @@ pub fn run(opts: &DemoOptions, out: &Path) -> Result<DemoResult> {
         )));
     }
     let x = trajectory(n, fs, opts.amplitude);
-    let noise_models = [discrete(&N1, t, "N1")?, discrete(&N2, t, "N2")?];
-    let sensor_models = [discrete(&S1, t, "S1")?, discrete(&S2, t, "S2")?];
-    let mut readings = Vec::new();
-    for i in 0..2 {
-        let w = psd_analysis::gaussian_noise(n, opts.seed.wrapping_mul(2).wrapping_add(i as u64));
-        let v = run_siso(&noise_models[i], &w);
-        let sx = match opts.sensors {
-            SensorModel::Ideal => x.clone(),
-            SensorModel::Dynamic => run_siso(&sensor_models[i], &x),
-        };
-        readings.push(sx.iter().zip(&v).map(|(a, b)| a + b).collect::<Vec<f64>>());
-    }
-    // One gain for both inputs into the input range.
-    let peak = readings
-        .iter()
-        .flatten()
-        .fold(0.0f64, |m, v| m.max(v.abs()));
-    let full = spec
-        .inputs
-        .iter()
-        .map(|p| p.format.max_value().min(-p.format.min_value()))
-        .fold(f64::INFINITY, f64::min);
-    let gain = INPUT_PEAK_FRACTION * full / peak;
-    let mut codes = vec![0i64; 2 * n];
-    let mut saturated = vec![0usize; 2];
-    let mut quantized = vec![vec![0.0; n]; 2];
-    for i in 0..2 {
-        let f = spec.inputs[i].format;
-        for k in 0..n {
-            let (c, sat) = f
-                .from_real(readings[i][k] * gain)
-                .map_err(|e| Error::Usage(e.to_string()))?;
-            codes[2 * k + i] = c;
-            saturated[i] += sat as usize;
-            quantized[i][k] = f.to_real(c) / gain;
-        }
-    }
+    let (readings, sensor_models) = sensor_readings(opts, &x, t)?;
+    let inputs = quantize_inputs(&spec, &readings)?;
     // Design and run bit-true.
     let outcome = crate::flow::design(&spec, &reference, &mut |_, _, _| {})?;
     let report = crate::report::design_folder::build(&spec, &outcome);
@@ -269,78 +430,23 @@ pub fn run(opts: &DemoOptions, out: &Path) -> Result<DemoResult> {
     )?;
     let design = &outcome.solution.design;
     let mut sim = qforge_model::Simulator::new(design)
-        .map_err(|e| Error::Usage(format!("invalid design: {e}")))?;
+        .map_err(|e| Error::Internal(format!("invalid design: {e}")))?;
     let y = sim
-        .run(&codes)
-        .map_err(|e| Error::Usage(format!("bit-true run failed: {e}")))?;
+        .run(&inputs.codes)
+        .map_err(|e| Error::Internal(format!("bit-true run failed: {e}")))?;
     let of = design.outputs[0].format;
-    let fused_raw: Vec<f64> = y.iter().map(|&c| of.to_real(c) / gain).collect();
-    let xx: f64 = x.iter().map(|v| v * v).sum();
-    let fused_sensitivity = if xx > 0.0 {
-        fused_raw.iter().zip(&x).map(|(a, b)| a * b).sum::<f64>() / xx
-    } else {
-        // No motion: the DC gain of the fused path, sum_i K_i(1) S_i(0).
-        let dc = reference
-            .ss
-            .dc_gain()
-            .map_err(|e| Error::Usage(format!("fusion filter DC gain: {e}")))?;
-        let s0 = match opts.sensors {
-            SensorModel::Ideal => [1.0, 1.0],
-            SensorModel::Dynamic => [S1.0[1] / S1.1[1], S2.0[1] / S2.1[1]],
-        };
-        dc[(0, 0)] * s0[0] + dc[(0, 1)] * s0[1]
-    };
-    // The sensors' own position estimates.
-    let estimate = |i: usize| -> Result<Vec<f64>> {
-        Ok(match opts.sensors {
-            SensorModel::Ideal => quantized[i].clone(),
-            SensorModel::Dynamic => {
-                let m = if i == 0 { &S1 } else { &S2 };
-                let inv = discrete(&(m.1, m.0), t, "inverse sensor model")?;
-                run_siso(&inv, &quantized[i])
-            }
-        })
-    };
-    let err =
-        |e: Vec<f64>, s: f64| -> Vec<f64> { e.iter().zip(&x).map(|(a, b)| a / s - b).collect() };
-    // The fused path's tracking error: the float filter on the noise-free sensor signals.
-    let clean: Vec<Vec<f64>> = match opts.sensors {
-        SensorModel::Ideal => vec![x.clone(), x.clone()],
-        SensorModel::Dynamic => vec![
-            run_siso(&sensor_models[0], &x),
-            run_siso(&sensor_models[1], &x),
-        ],
-    };
-    let u: Vec<Vec<f64>> = (0..n)
-        .map(|k| vec![clean[0][k] * gain, clean[1][k] * gain])
-        .collect();
-    let tracking: Vec<f64> = reference
-        .ss
-        .simulate(&u)
-        .iter()
-        .zip(&x)
-        .map(|(y, b)| y[0] / gain / fused_sensitivity - b)
-        .collect();
-    let fused_err = err(fused_raw, fused_sensitivity);
-    let fused_noise: Vec<f64> = fused_err
-        .iter()
-        .zip(&tracking)
-        .map(|(a, b)| a - b)
-        .collect();
-    let cols = Columns {
-        names: vec![
-            "gmr".into(),
-            "strain_gauge".into(),
-            "fused".into(),
-            "fused_noise".into(),
-        ],
-        data: vec![
-            err(estimate(0)?, 1.0),
-            err(estimate(1)?, 1.0),
-            fused_err,
-            fused_noise,
-        ],
-    };
+    let fused_raw: Vec<f64> = y.iter().map(|&c| of.to_real(c) / inputs.gain).collect();
+    let sensitivity = fused_sensitivity(&fused_raw, &x, &reference, opts.sensors)?;
+    let cols = error_columns(
+        opts,
+        &x,
+        t,
+        &inputs,
+        &sensor_models,
+        &reference,
+        fused_raw,
+        sensitivity,
+    )?;
     let aopts = psd_analysis::AnalyzeOptions {
         welch: opts.welch,
         ..psd_analysis::AnalyzeOptions::new(fs)
@@ -357,46 +463,17 @@ pub fn run(opts: &DemoOptions, out: &Path) -> Result<DemoResult> {
         .map(|e| psd_analysis::welch(e, fs, &opts.welch).map_err(Error::Usage))
         .collect::<Result<_>>()?;
     let fc = crossover(&psd[0], &psd[1]).unwrap_or(f64::NAN);
-    let df = psd[0].df;
-    let mut bands: Vec<(String, f64, f64)> = Vec::new();
-    if fc.is_finite() {
-        let (lo, hi) = (fc / 10f64.sqrt(), fc * 10f64.sqrt());
-        bands.push((format!("crossover decade {:.0}-{:.0} Hz", lo, hi), lo, hi));
-    }
-    for b in [1e3, 1e4, 3e4, 1e5, fs / 2.0] {
-        if b <= fs / 2.0 {
-            bands.push((format!("{df:.0} Hz-{:.0} kHz", b / 1e3), df, b));
-        }
-    }
-    let rows = bands
-        .into_iter()
-        .map(|(label, lo, hi)| {
-            let r: Vec<Resolution> = psd.iter().map(|p| p.band_resolution(lo, hi, 1.0)).collect();
-            BandRow {
-                label,
-                lo_hz: lo,
-                hi_hz: hi,
-                gmr: r[0],
-                strain_gauge: r[1],
-                fused: r[2],
-                fused_noise: r[3],
-                factor_vs_best: r[0].resolution_rms.min(r[1].resolution_rms) / r[2].resolution_rms,
-                noise_factor_vs_best: r[0].resolution_rms.min(r[1].resolution_rms)
-                    / r[3].resolution_rms,
-            }
-        })
-        .collect();
     let result = DemoResult {
         filter: spec.name.clone(),
         rate_hz: fs,
         samples: n,
         sensors: opts.sensors,
-        input_gain: gain,
-        saturated,
+        input_gain: inputs.gain,
+        saturated: inputs.saturated,
         overflow_events: sim.stats().total_overflows(),
-        fused_sensitivity,
+        fused_sensitivity: sensitivity,
         crossover_hz: fc,
-        rows,
+        rows: band_rows(&psd, fc, fs),
         analysis,
     };
     crate::util::csvio::write_atomic(&out.join("table.md"), render_table(&result).as_bytes())?;
@@ -462,7 +539,7 @@ mod tests {
     fn fused_resolution_beats_both_sensors_where_the_floors_cross() {
         let mut o = DemoOptions::new(spec_path());
         o.samples = 1 << 18;
-        let dir = tempfile::tempdir().unwrap();
+        let dir = crate::util::scratch::scratch_dir("fusion-demo-test").unwrap();
         let r = run(&o, dir.path()).unwrap();
         assert!(
             (150.0..700.0).contains(&r.crossover_hz),

@@ -1,9 +1,10 @@
 //! `qforge analyze`: the measures of the thesis' chapter 1 on recorded or simulated signals.
 //!
-//! - Welch power spectral density: periodic Hann window, one-sided, in units²/Hz, each
-//!   segment's mean removed, normalized by the window power `U = Σ w²` so that
-//!   `Σ_k P_k Δf` equals the window-weighted mean square of the segment (Parseval).
-//!   Defaults as the thesis (fig. 3.26): 1000-sample segments, 40 averages, 50 % overlap.
+//! - Welch power spectral density ([`crate::math::spectrum`], qforge's one Welch): periodic
+//!   Hann window, one-sided, in units²/Hz, each segment's mean removed, normalized by the
+//!   window power `U = Σ w²` so that `Σ_k P_k Δf` equals the window-weighted mean square of
+//!   the segment (Parseval). Defaults as the thesis (fig. 3.26): 1000-sample segments, 40
+//!   averages, 50 % overlap.
 //! - Cumulative noise (1.12-1.15): `p(F) = Σ_{f_i ≤ F} P_i Δf`, the RMS noise `sqrt(p(F))`,
 //!   the resolution `sqrt(p(F)) / S` and the ±3σ resolution `6 sqrt(p(F)) / S`.
 //! - SNR at a test tone (3.53): `10 log10(p_signal / p_noise)`.
@@ -11,205 +12,24 @@
 //!   `Δ(F) = 20 log10(‖G‖∞ ‖G⁻¹‖∞)` on `F`, from the cross-spectral estimate
 //!   `H = P_xy / P_xx`.
 
-use crate::error::{Diagnostic, Error, Result};
-use crate::util::csvio::{format_g17, write_atomic};
+use crate::error::{Error, Result};
+use crate::report::plots::{loglog, Series};
+use crate::util::csvio::{data_err, format_g17, write_atomic};
+pub use crate::util::csvio::{read_columns, Columns};
 use rustfft::num_complex::Complex64;
-use rustfft::FftPlanner;
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-/// Segment length of the thesis' PSD estimates (fig. 3.26).
-pub const DEFAULT_SEGMENT: usize = 1000;
-/// Averages of the thesis' PSD estimates.
-pub const DEFAULT_AVERAGES: usize = 40;
-/// Segment overlap (fraction of a segment).
-pub const DEFAULT_OVERLAP: f64 = 0.5;
 /// Half width in bins of the band counted as a tone (Hann: main lobe ±2 bins, one more
 /// for an off-bin tone). Leakage further out (Hann side lobes, -31 dB and falling) counts
 /// as noise, so the SNR is meaningful up to about 50 dB.
 pub const TONE_HALF_WIDTH_BINS: usize = 3;
 
-/// Welch settings.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct WelchOptions {
-    /// Samples per segment.
-    pub segment: usize,
-    /// Segments averaged (at most; fewer when the data is shorter, with a note).
-    pub averages: usize,
-    /// Overlap of consecutive segments, a fraction in `[0, 1)`.
-    pub overlap: f64,
-}
-
-impl Default for WelchOptions {
-    fn default() -> Self {
-        WelchOptions {
-            segment: DEFAULT_SEGMENT,
-            averages: DEFAULT_AVERAGES,
-            overlap: DEFAULT_OVERLAP,
-        }
-    }
-}
-
-impl WelchOptions {
-    /// Samples between the starts of consecutive segments (at least 1).
-    pub fn step(&self) -> usize {
-        let ov = (self.overlap * self.segment as f64).round() as usize;
-        self.segment.saturating_sub(ov).max(1)
-    }
-
-    /// Segments that fit in `n` samples (0 when `n < segment`).
-    pub fn available(&self, n: usize) -> usize {
-        if n < self.segment || self.segment == 0 {
-            0
-        } else {
-            (n - self.segment) / self.step() + 1
-        }
-    }
-
-    /// Samples needed for `averages` segments.
-    pub fn samples_needed(&self) -> usize {
-        self.segment + (self.averages.max(1) - 1) * self.step()
-    }
-
-    fn validate(&self) -> std::result::Result<(), String> {
-        if self.segment < 4 {
-            return Err(format!(
-                "segment length {} is too short (at least 4 samples)",
-                self.segment
-            ));
-        }
-        if self.averages == 0 {
-            return Err("averages must be at least 1".into());
-        }
-        if !(0.0..1.0).contains(&self.overlap) {
-            return Err(format!(
-                "overlap {} is not a fraction in [0, 1)",
-                self.overlap
-            ));
-        }
-        Ok(())
-    }
-}
-
-/// A one-sided spectrum estimate on the bins `f_k = k fs / L`, `k = 0..=L/2`.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Spectrum<T> {
-    /// Bin frequencies in Hz.
-    pub freq: Vec<f64>,
-    /// The estimate per bin (units²/Hz for a PSD).
-    pub value: Vec<T>,
-    /// Bin spacing `fs / L` in Hz.
-    pub df: f64,
-    /// Segments averaged.
-    pub segments: usize,
-    /// Set when fewer segments than asked for were available.
-    pub note: Option<String>,
-}
-
-/// A real PSD estimate.
-pub type Psd = Spectrum<f64>;
-
-/// The periodic (DFT-even) Hann window of length `n`.
-pub fn hann(n: usize) -> Vec<f64> {
-    (0..n)
-        .map(|i| 0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / n as f64).cos())
-        .collect()
-}
-
-/// Averaged one-sided cross spectrum `P_xy = 2 conj(X) Y / (fs U)` (the DC and Nyquist
-/// bins not doubled) of the mean-removed, Hann-windowed segments. `x == y` gives the PSD.
-pub fn cross_spectrum(
-    x: &[f64],
-    y: &[f64],
-    rate: f64,
-    opt: &WelchOptions,
-) -> std::result::Result<Spectrum<Complex64>, String> {
-    opt.validate()?;
-    if !(rate > 0.0 && rate.is_finite()) {
-        return Err(format!("sample rate {rate} Hz is not positive"));
-    }
-    let n = x.len().min(y.len());
-    let l = opt.segment;
-    let avail = opt.available(n);
-    if avail == 0 {
-        return Err(format!(
-            "{n} samples are too short for one {l}-sample segment"
-        ));
-    }
-    let k = avail.min(opt.averages);
-    let note = (avail < opt.averages).then(|| {
-        format!(
-            "{n} samples hold only {avail} segments of {l} at {:.0} % overlap ({} needed for {}): averaged {avail}",
-            opt.overlap * 100.0,
-            opt.samples_needed(),
-            opt.averages
-        )
-    });
-    let w = hann(l);
-    let u: f64 = w.iter().map(|v| v * v).sum();
-    let fft = FftPlanner::<f64>::new().plan_fft_forward(l);
-    let bins = l / 2 + 1;
-    let mut acc = vec![Complex64::new(0.0, 0.0); bins];
-    let same = std::ptr::eq(x, y);
-    let mut bx = vec![Complex64::new(0.0, 0.0); l];
-    let mut by = vec![Complex64::new(0.0, 0.0); l];
-    let windowed = |s: &[f64], buf: &mut Vec<Complex64>| {
-        let mean = s.iter().sum::<f64>() / l as f64;
-        for (i, b) in buf.iter_mut().enumerate() {
-            *b = Complex64::new((s[i] - mean) * w[i], 0.0);
-        }
-    };
-    for seg in 0..k {
-        let start = seg * opt.step();
-        windowed(&x[start..start + l], &mut bx);
-        fft.process(&mut bx);
-        if same {
-            for (a, v) in acc.iter_mut().zip(&bx) {
-                *a += v.conj() * v;
-            }
-        } else {
-            windowed(&y[start..start + l], &mut by);
-            fft.process(&mut by);
-            for ((a, vx), vy) in acc.iter_mut().zip(&bx).zip(&by) {
-                *a += vx.conj() * vy;
-            }
-        }
-    }
-    let scale = 1.0 / (rate * u * k as f64);
-    let value: Vec<Complex64> = acc
-        .iter()
-        .enumerate()
-        .map(|(i, a)| {
-            let one_sided = if i == 0 || (l.is_multiple_of(2) && i == l / 2) {
-                1.0
-            } else {
-                2.0
-            };
-            a * (scale * one_sided)
-        })
-        .collect();
-    let df = rate / l as f64;
-    Ok(Spectrum {
-        freq: (0..bins).map(|i| i as f64 * df).collect(),
-        value,
-        df,
-        segments: k,
-        note,
-    })
-}
-
-/// Welch PSD of `x` sampled at `rate` Hz, one-sided, units²/Hz.
-pub fn welch(x: &[f64], rate: f64, opt: &WelchOptions) -> std::result::Result<Psd, String> {
-    let s = cross_spectrum(x, x, rate, opt)?;
-    Ok(Spectrum {
-        freq: s.freq,
-        value: s.value.iter().map(|c| c.re).collect(),
-        df: s.df,
-        segments: s.segments,
-        note: s.note,
-    })
-}
+pub use crate::math::spectrum::{
+    cross_spectrum, hann, welch, Psd, Spectrum, WelchOptions, DEFAULT_AVERAGES, DEFAULT_OVERLAP,
+    DEFAULT_SEGMENT,
+};
 
 impl Psd {
     /// Cumulative noise power `p(F_k) = Σ_{i ≤ k} P_i Δf` (1.12, 1.15), per bin.
@@ -525,125 +345,8 @@ pub struct TransferSummary {
     pub min_coherence: f64,
 }
 
-fn data_err(path: &Path, field: String, line: Option<usize>, msg: String, help: &str) -> Error {
-    let mut d = Diagnostic::new(path.display().to_string(), field, msg).with_help(help);
-    d.line = line;
-    Error::Data(Box::new(d))
-}
-
-/// Named numeric columns of a CSV.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Columns {
-    /// Header names.
-    pub names: Vec<String>,
-    /// Column-major values.
-    pub data: Vec<Vec<f64>>,
-}
-
-impl Columns {
-    /// The column named `name`.
-    pub fn get(&self, name: &str) -> Option<&[f64]> {
-        self.names
-            .iter()
-            .position(|n| n == name)
-            .map(|i| self.data[i].as_slice())
-    }
-}
-
-/// Reads a CSV with a header row and numeric columns (errors name the file, the column
-/// and the line).
-pub fn read_columns(path: &Path) -> Result<Columns> {
-    let file = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
-    let mut rdr = csv::ReaderBuilder::new()
-        .has_headers(true)
-        .trim(csv::Trim::All)
-        .from_reader(file);
-    let names: Vec<String> = rdr
-        .headers()
-        .map_err(|e| {
-            data_err(
-                path,
-                String::new(),
-                Some(1),
-                format!("cannot read the header row: {e}"),
-                "the first row names the signals, one column each",
-            )
-        })?
-        .iter()
-        .map(str::to_string)
-        .collect();
-    if names.is_empty() || names.iter().all(|n| n.is_empty()) {
-        return Err(data_err(
-            path,
-            String::new(),
-            Some(1),
-            "no columns in the header row".into(),
-            "the first row names the signals, one column each",
-        ));
-    }
-    for (i, n) in names.iter().enumerate() {
-        if names[..i].contains(n) {
-            return Err(data_err(
-                path,
-                format!("column `{n}`"),
-                Some(1),
-                format!("duplicate column `{n}`"),
-                "name each signal once",
-            ));
-        }
-    }
-    let mut data = vec![Vec::new(); names.len()];
-    for (r, rec) in rdr.records().enumerate() {
-        let line = r + 2;
-        let rec = rec.map_err(|e| {
-            data_err(
-                path,
-                String::new(),
-                Some(line),
-                format!("malformed row: {e}"),
-                "every row has one value per header column",
-            )
-        })?;
-        if rec.len() != names.len() {
-            return Err(data_err(
-                path,
-                String::new(),
-                Some(line),
-                format!("row has {} values, the header {}", rec.len(), names.len()),
-                "every row has one value per header column",
-            ));
-        }
-        for (c, text) in rec.iter().enumerate() {
-            let v: f64 = text
-                .parse()
-                .ok()
-                .filter(|v: &f64| v.is_finite())
-                .ok_or_else(|| {
-                    let d = Diagnostic::new(
-                        path.display().to_string(),
-                        format!("column `{}`", names[c]),
-                        format!("`{text}` is not a finite number"),
-                    )
-                    .with_help("every value is a decimal number")
-                    .at(line, c + 1);
-                    Error::Data(Box::new(d))
-                })?;
-            data[c].push(v);
-        }
-    }
-    Ok(Columns { names, data })
-}
-
-/// Analyzes columns already in memory and writes `DIR/psd.csv`, `DIR/resolution.csv`,
-/// `DIR/summary.json`, the SVG plots and (with a transfer pair) `DIR/transfer.csv`.
-/// `source` names the data in errors.
-pub fn analyze_columns(
-    source: &Path,
-    cols: &Columns,
-    opts: &AnalyzeOptions,
-    out: &Path,
-) -> Result<AnalysisSummary> {
-    let bad = |field: String, msg: String, help: &str| data_err(source, field, None, msg, help);
+/// The command-line settings checked: a usage error names the flag and what it needs.
+fn check_options(opts: &AnalyzeOptions) -> Result<()> {
     if !(opts.sensitivity.is_finite() && opts.sensitivity != 0.0) {
         return Err(Error::Usage(format!(
             "--sensitivity {} must be finite and non-zero",
@@ -665,6 +368,12 @@ pub fn analyze_columns(
             )));
         }
     }
+    Ok(())
+}
+
+/// The columns to analyze (`--columns`, default all), each checked to exist with the
+/// `--transfer` pair, and long enough for one segment.
+fn select_columns(source: &Path, cols: &Columns, opts: &AnalyzeOptions) -> Result<Vec<String>> {
     let selected: Vec<String> = match &opts.columns {
         Some(c) => c.clone(),
         None => cols.names.clone(),
@@ -676,8 +385,10 @@ pub fn analyze_columns(
     }
     for n in &names_needed {
         if cols.get(n).is_none() {
-            return Err(bad(
+            return Err(data_err(
+                source,
                 format!("column `{n}`"),
+                None,
                 format!(
                     "missing column `{n}`; the file has {}",
                     cols.names.join(", ")
@@ -688,8 +399,10 @@ pub fn analyze_columns(
     }
     let n = cols.data.first().map_or(0, Vec::len);
     if opts.welch.available(n) == 0 {
-        return Err(bad(
+        return Err(data_err(
+            source,
             String::new(),
+            None,
             format!(
                 "{n} samples are too short for one segment of {} samples",
                 opts.welch.segment
@@ -697,69 +410,64 @@ pub fn analyze_columns(
             "record more samples or choose a shorter --segment",
         ));
     }
-    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
-    let mut notes = Vec::new();
-    let mut psds = Vec::new();
-    for name in &selected {
-        let x = cols.get(name).expect("checked");
-        let p = welch(x, opts.rate, &opts.welch)
-            .map_err(|m| bad(format!("column `{name}`"), m, "check the data and settings"))?;
-        psds.push(p);
-    }
-    if let Some(note) = psds.first().and_then(|p| p.note.clone()) {
-        notes.push(note);
-    }
-    let segments_used = psds.first().map_or(0, |p| p.segments);
-    let df = opts.rate / opts.welch.segment as f64;
-    let mut signals = Vec::new();
-    for (name, p) in selected.iter().zip(&psds) {
-        let x = cols.get(name).expect("checked");
-        let mean = x.iter().sum::<f64>() / x.len() as f64;
-        let variance = x.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / x.len() as f64;
-        let snr = match opts.tone {
-            Some(t) => Some(
-                p.snr_at(t, opts.band)
-                    .map_err(|m| Error::Usage(format!("--tone: {m}")))?,
-            ),
-            None => None,
-        };
-        signals.push(SignalSummary {
-            name: name.clone(),
-            samples: x.len(),
-            variance,
-            full_band: p.band_resolution(0.0, nyq, opts.sensitivity),
-            band: opts
-                .band
-                .map(|(lo, hi)| p.band_resolution(lo, hi, opts.sensitivity)),
-            snr,
-        });
-    }
-    let mut files = Vec::new();
-    // psd.csv
+    Ok(selected)
+}
+
+/// The summary of one signal from its samples `x` and PSD `p`.
+fn signal_summary(name: &str, x: &[f64], p: &Psd, opts: &AnalyzeOptions) -> Result<SignalSummary> {
+    let mean = x.iter().sum::<f64>() / x.len() as f64;
+    let variance = x.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / x.len() as f64;
+    let snr = match opts.tone {
+        Some(t) => Some(
+            p.snr_at(t, opts.band)
+                .map_err(|m| Error::Usage(format!("--tone: {m}")))?,
+        ),
+        None => None,
+    };
+    Ok(SignalSummary {
+        name: name.to_string(),
+        samples: x.len(),
+        variance,
+        full_band: p.band_resolution(0.0, opts.rate / 2.0, opts.sensitivity),
+        band: opts
+            .band
+            .map(|(lo, hi)| p.band_resolution(lo, hi, opts.sensitivity)),
+        snr,
+    })
+}
+
+/// Writes `out/name` and records it in `files`.
+fn write_file(out: &Path, name: &str, bytes: &[u8], files: &mut Vec<String>) -> Result<()> {
+    let p = out.join(name);
+    write_atomic(&p, bytes)?;
+    files.push(p.display().to_string());
+    Ok(())
+}
+
+/// `psd.csv`: the frequency column, then each signal's PSD.
+fn psd_csv(selected: &[String], psds: &[Psd]) -> String {
     let mut text = String::from("freq_hz");
-    for name in &selected {
+    for name in selected {
         let _ = write!(text, ",{name}");
     }
     text.push('\n');
     let bins = psds.first().map_or(0, |p| p.freq.len());
     for k in 0..bins {
         text.push_str(&format_g17(psds[0].freq[k]));
-        for p in &psds {
+        for p in psds {
             text.push(',');
             text.push_str(&format_g17(p.value[k]));
         }
         text.push('\n');
     }
-    let psd_path = out.join("psd.csv");
-    write_atomic(&psd_path, text.as_bytes())?;
-    files.push(psd_path.display().to_string());
-    // resolution.csv
-    let curves: Vec<Vec<(f64, Resolution)>> = psds
-        .iter()
-        .map(|p| p.resolution_curve(opts.sensitivity))
-        .collect();
+    text
+}
+
+/// `resolution.csv`: the bandwidth column, then each signal's noise RMS, RMS resolution
+/// and ±3σ resolution.
+fn resolution_csv(selected: &[String], curves: &[Vec<(f64, Resolution)>]) -> String {
     let mut text = String::from("bandwidth_hz");
-    for name in &selected {
+    for name in selected {
         let _ = write!(
             text,
             ",{name}_noise_rms,{name}_resolution_rms,{name}_resolution_3sigma"
@@ -768,7 +476,7 @@ pub fn analyze_columns(
     text.push('\n');
     for k in 0..curves.first().map_or(0, Vec::len) {
         text.push_str(&format_g17(curves[0][k].0));
-        for c in &curves {
+        for c in curves {
             let r = c[k].1;
             for v in [r.rms, r.resolution_rms, r.resolution_3sigma] {
                 text.push(',');
@@ -777,13 +485,18 @@ pub fn analyze_columns(
         }
         text.push('\n');
     }
-    let res_path = out.join("resolution.csv");
-    write_atomic(&res_path, text.as_bytes())?;
-    files.push(res_path.display().to_string());
-    // plots
+    text
+}
+
+/// The `psd.svg` and `resolution.svg` plots.
+fn spectrum_plots(
+    selected: &[String],
+    psds: &[Psd],
+    curves: &[Vec<(f64, Resolution)>],
+) -> (String, String) {
     let series: Vec<Series> = selected
         .iter()
-        .zip(&psds)
+        .zip(psds)
         .map(|(name, p)| Series {
             name: name.clone(),
             points: p
@@ -795,98 +508,163 @@ pub fn analyze_columns(
                 .collect(),
         })
         .collect();
-    let svg = svg_loglog(
+    let psd = loglog(
         "Power spectral density (Welch, Hann)",
         "frequency / Hz",
         "PSD / units²/Hz",
         &series,
     );
-    let p = out.join("psd.svg");
-    write_atomic(&p, svg.as_bytes())?;
-    files.push(p.display().to_string());
     let series: Vec<Series> = selected
         .iter()
-        .zip(&curves)
+        .zip(curves)
         .map(|(name, c)| Series {
             name: format!("{name} RMS"),
             points: c.iter().map(|(f, r)| (*f, r.resolution_rms)).collect(),
         })
         .collect();
-    let svg = svg_loglog(
+    let resolution = loglog(
         "Resolution (RMS) versus bandwidth",
         "bandwidth / Hz",
         "resolution RMS / m (signal units / S)",
         &series,
     );
-    let p = out.join("resolution.svg");
-    write_atomic(&p, svg.as_bytes())?;
-    files.push(p.display().to_string());
-    // transfer
-    let transfer = match &opts.transfer {
-        None => None,
-        Some((i, o)) => {
-            let x = cols.get(i).expect("checked");
-            let y = cols.get(o).expect("checked");
-            let t = transfer_estimate(x, y, opts.rate, &opts.welch).map_err(|m| {
-                bad(
-                    format!("columns `{i}`, `{o}`"),
-                    m,
-                    "check the data and settings",
-                )
-            })?;
-            let (lo, hi) = opts.band.unwrap_or((df, nyq));
-            let v = variability_db(&t.freq, &t.h, lo, hi).map_err(Error::Usage)?;
-            let min_coherence = t
+    (psd, resolution)
+}
+
+/// The measured transfer function `i -> o` (`--transfer`): its variability over the band
+/// (or DC+df to Nyquist), written as `transfer.csv` and `transfer.svg`.
+fn transfer_summary(
+    source: &Path,
+    cols: &Columns,
+    (i, o): (&str, &str),
+    opts: &AnalyzeOptions,
+    out: &Path,
+    files: &mut Vec<String>,
+) -> Result<TransferSummary> {
+    let x = cols.get(i).expect("checked");
+    let y = cols.get(o).expect("checked");
+    let t = transfer_estimate(x, y, opts.rate, &opts.welch).map_err(|m| {
+        data_err(
+            source,
+            format!("columns `{i}`, `{o}`"),
+            None,
+            m,
+            "check the data and settings",
+        )
+    })?;
+    let df = opts.rate / opts.welch.segment as f64;
+    let (lo, hi) = opts.band.unwrap_or((df, opts.rate / 2.0));
+    let v = variability_db(&t.freq, &t.h, lo, hi).map_err(Error::Usage)?;
+    let min_coherence = t
+        .freq
+        .iter()
+        .zip(&t.coherence)
+        .filter(|(f, _)| **f >= lo && **f <= hi)
+        .map(|(_, c)| *c)
+        .fold(f64::INFINITY, f64::min);
+    let mut text = String::from("freq_hz,magnitude,magnitude_db,phase_deg,coherence\n");
+    for k in 0..t.freq.len() {
+        let h = t.h[k];
+        let _ = writeln!(
+            text,
+            "{},{},{},{},{}",
+            format_g17(t.freq[k]),
+            format_g17(h.norm()),
+            format_g17(20.0 * h.norm().log10()),
+            format_g17(h.arg().to_degrees()),
+            format_g17(t.coherence[k])
+        );
+    }
+    write_file(out, "transfer.csv", text.as_bytes(), files)?;
+    let svg = loglog(
+        &format!(
+            "|H| = |P_xy / P_xx|, {i} -> {o}; variability {:.2} dB on {lo}..{hi} Hz",
+            v.delta_db
+        ),
+        "frequency / Hz",
+        "|H|",
+        &[Series {
+            name: format!("{i} -> {o}"),
+            points: t
                 .freq
                 .iter()
-                .zip(&t.coherence)
-                .filter(|(f, _)| **f >= lo && **f <= hi)
-                .map(|(_, c)| *c)
-                .fold(f64::INFINITY, f64::min);
-            let mut text = String::from("freq_hz,magnitude,magnitude_db,phase_deg,coherence\n");
-            for k in 0..t.freq.len() {
-                let h = t.h[k];
-                let _ = writeln!(
-                    text,
-                    "{},{},{},{},{}",
-                    format_g17(t.freq[k]),
-                    format_g17(h.norm()),
-                    format_g17(20.0 * h.norm().log10()),
-                    format_g17(h.arg().to_degrees()),
-                    format_g17(t.coherence[k])
-                );
-            }
-            let p = out.join("transfer.csv");
-            write_atomic(&p, text.as_bytes())?;
-            files.push(p.display().to_string());
-            let svg = svg_loglog(
-                &format!(
-                    "|H| = |P_xy / P_xx|, {i} -> {o}; variability {:.2} dB on {lo}..{hi} Hz",
-                    v.delta_db
-                ),
-                "frequency / Hz",
-                "|H|",
-                &[Series {
-                    name: format!("{i} -> {o}"),
-                    points: t
-                        .freq
-                        .iter()
-                        .zip(&t.h)
-                        .skip(1)
-                        .map(|(f, h)| (*f, h.norm()))
-                        .collect(),
-                }],
-            );
-            let p = out.join("transfer.svg");
-            write_atomic(&p, svg.as_bytes())?;
-            files.push(p.display().to_string());
-            Some(TransferSummary {
-                input: i.clone(),
-                output: o.clone(),
-                variability: v,
-                min_coherence,
-            })
-        }
+                .zip(&t.h)
+                .skip(1)
+                .map(|(f, h)| (*f, h.norm()))
+                .collect(),
+        }],
+    );
+    write_file(out, "transfer.svg", svg.as_bytes(), files)?;
+    Ok(TransferSummary {
+        input: i.to_string(),
+        output: o.to_string(),
+        variability: v,
+        min_coherence,
+    })
+}
+
+/// Analyzes columns already in memory and writes `DIR/psd.csv`, `DIR/resolution.csv`,
+/// `DIR/summary.json`, the SVG plots and (with a transfer pair) `DIR/transfer.csv`.
+/// `source` names the data in errors.
+pub fn analyze_columns(
+    source: &Path,
+    cols: &Columns,
+    opts: &AnalyzeOptions,
+    out: &Path,
+) -> Result<AnalysisSummary> {
+    check_options(opts)?;
+    let selected = select_columns(source, cols, opts)?;
+    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    let mut psds = Vec::new();
+    for name in &selected {
+        let x = cols.get(name).expect("checked");
+        let p = welch(x, opts.rate, &opts.welch).map_err(|m| {
+            data_err(
+                source,
+                format!("column `{name}`"),
+                None,
+                m,
+                "check the data and settings",
+            )
+        })?;
+        psds.push(p);
+    }
+    let notes: Vec<String> = psds
+        .first()
+        .and_then(|p| p.note.clone())
+        .into_iter()
+        .collect();
+    let signals = selected
+        .iter()
+        .zip(&psds)
+        .map(|(name, p)| signal_summary(name, cols.get(name).expect("checked"), p, opts))
+        .collect::<Result<Vec<_>>>()?;
+    let mut files = Vec::new();
+    write_file(
+        out,
+        "psd.csv",
+        psd_csv(&selected, &psds).as_bytes(),
+        &mut files,
+    )?;
+    let curves: Vec<Vec<(f64, Resolution)>> = psds
+        .iter()
+        .map(|p| p.resolution_curve(opts.sensitivity))
+        .collect();
+    let text = resolution_csv(&selected, &curves);
+    write_file(out, "resolution.csv", text.as_bytes(), &mut files)?;
+    let (psd_svg, resolution_svg) = spectrum_plots(&selected, &psds, &curves);
+    write_file(out, "psd.svg", psd_svg.as_bytes(), &mut files)?;
+    write_file(out, "resolution.svg", resolution_svg.as_bytes(), &mut files)?;
+    let transfer = match &opts.transfer {
+        None => None,
+        Some((i, o)) => Some(transfer_summary(
+            source,
+            cols,
+            (i, o),
+            opts,
+            out,
+            &mut files,
+        )?),
     };
     let summary_path: PathBuf = out.join("summary.json");
     files.push(summary_path.display().to_string());
@@ -895,8 +673,8 @@ pub fn analyze_columns(
         rate_hz: opts.rate,
         sensitivity: opts.sensitivity,
         welch: opts.welch,
-        segments_used,
-        df_hz: df,
+        segments_used: psds.first().map_or(0, |p| p.segments),
+        df_hz: opts.rate / opts.welch.segment as f64,
         notes,
         signals,
         transfer,
@@ -960,132 +738,6 @@ pub fn render_text(s: &AnalysisSummary) -> String {
     }
     let _ = writeln!(t, "  wrote {}", s.files.join(", "));
     t
-}
-
-// ---------------------------------------------------------------------------------------
-// Minimal SVG
-
-/// One curve of a plot.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Series {
-    /// Legend text.
-    pub name: String,
-    /// `(x, y)` points; non-positive values are skipped on log axes.
-    pub points: Vec<(f64, f64)>,
-}
-
-const COLORS: [&str; 6] = [
-    "#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b",
-];
-
-fn xml_escape(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-}
-
-/// A log-log line plot as a standalone SVG (no fonts embedded; generic `sans-serif`).
-pub fn svg_loglog(title: &str, xlabel: &str, ylabel: &str, series: &[Series]) -> String {
-    let (w, h) = (800.0, 500.0);
-    let (ml, mr, mt, mb) = (80.0, 20.0, 40.0, 60.0);
-    let pts = series
-        .iter()
-        .flat_map(|s| s.points.iter())
-        .filter(|(x, y)| *x > 0.0 && *y > 0.0 && x.is_finite() && y.is_finite());
-    let (mut x0, mut x1, mut y0, mut y1) = (f64::INFINITY, 0.0f64, f64::INFINITY, 0.0f64);
-    for (x, y) in pts {
-        x0 = x0.min(*x);
-        x1 = x1.max(*x);
-        y0 = y0.min(*y);
-        y1 = y1.max(*y);
-    }
-    if x0.partial_cmp(&x1) != Some(std::cmp::Ordering::Less) {
-        (x0, x1) = (1.0, 10.0);
-    }
-    if y0.partial_cmp(&y1) != Some(std::cmp::Ordering::Less) {
-        (y0, y1) = (y0.min(1.0) * 0.1, y0.min(1.0) * 10.0);
-    }
-    let (lx0, lx1) = (x0.log10().floor(), x1.log10().ceil());
-    let (ly0, ly1) = (y0.log10().floor(), y1.log10().ceil());
-    let px = |x: f64| ml + (x.log10() - lx0) / (lx1 - lx0) * (w - ml - mr);
-    let py = |y: f64| h - mb - (y.log10() - ly0) / (ly1 - ly0) * (h - mt - mb);
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="sans-serif" font-size="12">"#
-    );
-    let _ = writeln!(s, r#"<rect width="{w}" height="{h}" fill="white"/>"#);
-    let _ = writeln!(
-        s,
-        r#"<text x="{}" y="22" text-anchor="middle" font-size="14">{}</text>"#,
-        w / 2.0,
-        xml_escape(title)
-    );
-    let dec = |a: f64, b: f64| (a as i32..=b as i32).collect::<Vec<_>>();
-    for e in dec(lx0, lx1) {
-        let x = px(10f64.powi(e));
-        let _ = writeln!(
-            s,
-            r##"<line x1="{x:.1}" y1="{mt}" x2="{x:.1}" y2="{:.1}" stroke="#ddd"/><text x="{x:.1}" y="{:.1}" text-anchor="middle">1e{e}</text>"##,
-            h - mb,
-            h - mb + 16.0
-        );
-    }
-    let ystep = ((ly1 - ly0) / 10.0).ceil().max(1.0) as usize;
-    for e in dec(ly0, ly1).into_iter().step_by(ystep) {
-        let y = py(10f64.powi(e));
-        let _ = writeln!(
-            s,
-            r##"<line x1="{ml}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="#ddd"/><text x="{:.1}" y="{:.1}" text-anchor="end">1e{e}</text>"##,
-            w - mr,
-            ml - 6.0,
-            y + 4.0
-        );
-    }
-    let _ = writeln!(
-        s,
-        r##"<rect x="{ml}" y="{mt}" width="{:.1}" height="{:.1}" fill="none" stroke="#000"/>"##,
-        w - ml - mr,
-        h - mt - mb
-    );
-    let _ = writeln!(
-        s,
-        r#"<text x="{:.1}" y="{:.1}" text-anchor="middle">{}</text>"#,
-        (ml + w - mr) / 2.0,
-        h - 18.0,
-        xml_escape(xlabel)
-    );
-    let _ = writeln!(
-        s,
-        r#"<text x="18" y="{:.1}" text-anchor="middle" transform="rotate(-90 18 {:.1})">{}</text>"#,
-        (mt + h - mb) / 2.0,
-        (mt + h - mb) / 2.0,
-        xml_escape(ylabel)
-    );
-    for (i, ser) in series.iter().enumerate() {
-        let color = COLORS[i % COLORS.len()];
-        let mut d = String::new();
-        for (x, y) in ser.points.iter().filter(|(x, y)| *x > 0.0 && *y > 0.0) {
-            let _ = write!(d, "{:.1},{:.1} ", px(*x), py(*y));
-        }
-        let _ = writeln!(
-            s,
-            r#"<polyline fill="none" stroke="{color}" stroke-width="1.2" points="{}"/>"#,
-            d.trim_end()
-        );
-        let ly = mt + 16.0 + 16.0 * i as f64;
-        let _ = writeln!(
-            s,
-            r#"<line x1="{:.1}" y1="{ly:.1}" x2="{:.1}" y2="{ly:.1}" stroke="{color}" stroke-width="2"/><text x="{:.1}" y="{:.1}">{}</text>"#,
-            w - mr - 200.0,
-            w - mr - 180.0,
-            w - mr - 175.0,
-            ly + 4.0,
-            xml_escape(&ser.name)
-        );
-    }
-    s.push_str("</svg>\n");
-    s
 }
 
 /// Standard normal samples (Box-Muller on the crate's deterministic PRNG).

@@ -196,7 +196,10 @@ pub fn poly_roots(coefs: &[f64]) -> Result<Roots, String> {
     let mut found: Vec<Complex<f64>> = aberth(&core)?;
     found.extend(std::iter::repeat_n(Complex::new(0.0, 0.0), zeros_at_origin));
     debug_assert_eq!(found.len(), n);
-    let roots = conjugate_clean(&found, &core)?;
+    // Double-double accuracy of a simple root is ~1e-30 relative; a real root of a cluster
+    // may pick up a larger spurious imaginary part: 1e-12 relative is far above both and
+    // far below any pair a filter designer would write.
+    let roots = pair_conjugates(&found, 1e-12, Unpaired::MakeReal)?;
     let mut merged = merge_clusters(roots, &c);
     merged.sort_by(|a, b| {
         a.value
@@ -300,19 +303,35 @@ fn aberth(c: &[f64]) -> Result<Vec<Complex<f64>>, String> {
     Ok(z.into_iter().map(|v| v.to_c() * s).collect())
 }
 
-/// Conjugate pairs made exact, real roots exactly real: a root whose imaginary part is
-/// below a rounding-level threshold is real; the others are matched with their conjugates
-/// (an unmatched complex root is an error: the polynomial is real).
-fn conjugate_clean(r: &[Complex<f64>], c: &[f64]) -> Result<Vec<Complex<f64>>, String> {
-    let _ = c;
-    let mut out = Vec::with_capacity(r.len());
+/// What [`pair_conjugates`] does with a complex root that has no conjugate partner.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Unpaired {
+    /// An error, unless a partner lies within `tol` (relative to the root's modulus).
+    Error {
+        /// Relative distance within which a root's conjugate counts as its partner.
+        tol: f64,
+    },
+    /// The roots of a near-multiple real cluster: a surplus root in one half plane, or two
+    /// roots that are not each other's conjugates, become real (their real parts).
+    MakeReal,
+}
+
+/// Conjugate pairs made exact (each pair averaged with its partner's conjugate), real
+/// roots exactly real: a root whose imaginary part is within `real_rel` of its modulus is
+/// real; the others are matched with the nearest conjugate in the other half plane, and an
+/// unmatched one is handled as `unpaired` says. Output: the real roots, then each pair
+/// (upper root first). The one conjugate-pairing routine of qforge (polynomial roots and
+/// the roots of a spec or a discretized zpk).
+pub fn pair_conjugates(
+    v: &[Complex<f64>],
+    real_rel: f64,
+    unpaired: Unpaired,
+) -> Result<Vec<Complex<f64>>, String> {
+    let mut out = Vec::with_capacity(v.len());
     let mut upper: Vec<Complex<f64>> = Vec::new();
     let mut lower: Vec<Complex<f64>> = Vec::new();
-    for &z in r {
-        // Double-double accuracy of a simple root is ~1e-30 relative; a real root of a
-        // cluster may pick up a larger spurious imaginary part: 1e-12 relative is far
-        // above both and far below any pair a filter designer would write.
-        if z.im.abs() <= 1e-12 * z.norm() {
+    for &z in v {
+        if z.im == 0.0 || z.im.abs() <= real_rel * z.norm() {
             out.push(Complex::new(z.re, 0.0));
         } else if z.im > 0.0 {
             upper.push(z);
@@ -320,21 +339,29 @@ fn conjugate_clean(r: &[Complex<f64>], c: &[f64]) -> Result<Vec<Complex<f64>>, S
             lower.push(z);
         }
     }
-    // A real root inside a cluster of near-multiple roots (e.g. the five zeros of a
-    // Butterworth high-pass at z = 1, which rounding of the coefficients splits apart) is
-    // computed with an error of about eps^(1/m) and may carry an imaginary part far above
-    // the threshold. It has no conjugate partner: when the two half-planes hold different
-    // numbers of roots, the surplus roots nearest the real axis are real.
-    let (more, fewer) = if upper.len() > lower.len() {
-        (&mut upper, lower.len())
-    } else {
-        (&mut lower, upper.len())
-    };
-    if more.len() > fewer {
-        more.sort_by(|a, b| a.im.abs().total_cmp(&b.im.abs()));
-        let surplus = more.len() - fewer;
-        for z in more.drain(..surplus) {
-            out.push(Complex::new(z.re, 0.0));
+    match unpaired {
+        Unpaired::Error { .. } if upper.len() != lower.len() => {
+            return Err("complex roots must come with their conjugates".into());
+        }
+        Unpaired::Error { .. } => {}
+        // A real root inside a cluster of near-multiple roots (e.g. the five zeros of a
+        // Butterworth high-pass at z = 1, which rounding of the coefficients splits apart)
+        // is computed with an error of about eps^(1/m) and may carry an imaginary part far
+        // above the threshold. It has no conjugate partner: when the two half-planes hold
+        // different numbers of roots, the surplus roots nearest the real axis are real.
+        Unpaired::MakeReal => {
+            let (more, fewer) = if upper.len() > lower.len() {
+                (&mut upper, lower.len())
+            } else {
+                (&mut lower, upper.len())
+            };
+            if more.len() > fewer {
+                more.sort_by(|a, b| a.im.abs().total_cmp(&b.im.abs()));
+                let surplus = more.len() - fewer;
+                for z in more.drain(..surplus) {
+                    out.push(Complex::new(z.re, 0.0));
+                }
+            }
         }
     }
     for u in upper {
@@ -344,14 +371,24 @@ fn conjugate_clean(r: &[Complex<f64>], c: &[f64]) -> Result<Vec<Complex<f64>>, S
             .map(|(i, l)| (i, (l.conj() - u).norm()))
             .min_by(|a, b| a.1.total_cmp(&b.1))
             .expect("as many lower as upper roots");
-        let l = lower.remove(i);
-        if d > 0.5 * u.im.abs().min(l.im.abs()) {
-            // Not each other's conjugates: two real roots of a cluster, one pushed above
-            // and one below the axis.
-            out.push(Complex::new(u.re, 0.0));
-            out.push(Complex::new(l.re, 0.0));
-            continue;
+        match unpaired {
+            Unpaired::Error { tol } if d > tol * u.norm() => {
+                return Err(format!(
+                    "complex roots must come with their conjugates ({:.6}{:+.6}i has none)",
+                    u.re, u.im
+                ));
+            }
+            Unpaired::MakeReal if d > 0.5 * u.im.abs().min(lower[i].im.abs()) => {
+                // Not each other's conjugates: two real roots of a cluster, one pushed
+                // above and one below the axis.
+                let l = lower.remove(i);
+                out.push(Complex::new(u.re, 0.0));
+                out.push(Complex::new(l.re, 0.0));
+                continue;
+            }
+            _ => {}
         }
+        let l = lower.remove(i);
         let m = Complex::new(0.5 * (u.re + l.re), 0.5 * (u.im - l.im));
         out.push(m);
         out.push(m.conj());
@@ -436,11 +473,11 @@ fn derivative_root(c: &[f64], k: usize, z0: Complex<f64>) -> Complex<f64> {
     }
 }
 
-/// Merges clusters of roots that the rounding of the coefficients cannot separate into one
-/// multiple root at their centroid (see the module docs).
-fn merge_clusters(r: Vec<Complex<f64>>, c: &[f64]) -> Vec<Root> {
+/// Single-linkage clusters of `r` (roots within 1e-2 relative of each other), each a list
+/// of indices, in the order of their first member; the backward-error test of
+/// [`merge_clusters`] decides which become multiple roots.
+fn clusters(r: &[Complex<f64>]) -> Vec<Vec<usize>> {
     let n = r.len();
-    // Single-linkage clusters at a generous distance; the backward-error test decides.
     let mut label: Vec<usize> = (0..n).collect();
     fn find(l: &mut [usize], i: usize) -> usize {
         let mut i = i;
@@ -471,6 +508,14 @@ fn merge_clusters(r: Vec<Complex<f64>>, c: &[f64]) -> Vec<Root> {
             }
         }
     }
+    groups
+}
+
+/// Merges clusters of roots that the rounding of the coefficients cannot separate into one
+/// multiple root at their centroid (see the module docs).
+fn merge_clusters(r: Vec<Complex<f64>>, c: &[f64]) -> Vec<Root> {
+    let n = r.len();
+    let groups = clusters(&r);
     let mut current = r.clone();
     let mut mult: Vec<Option<usize>> = vec![Some(1); n];
     let base = backward_error(&current, c).max(1.0);

@@ -53,42 +53,16 @@ pub struct RootSection {
 }
 
 /// Makes conjugate pairs exact (a root within `rel` of its partner's conjugate is averaged
-/// with it), real roots exactly real; an error when a complex root has no conjugate.
+/// with it), real roots exactly real; an error when a complex root has no conjugate
+/// ([`roots::pair_conjugates`], strict).
 pub fn exact_conjugates(v: &[Complex<f64>], rel: f64) -> Result<Vec<Complex<f64>>, String> {
-    let mut out = Vec::with_capacity(v.len());
-    let mut upper = Vec::new();
-    let mut lower = Vec::new();
-    for &z in v {
-        if z.im == 0.0 || z.im.abs() <= rel * z.norm() {
-            out.push(Complex::new(z.re, 0.0));
-        } else if z.im > 0.0 {
-            upper.push(z);
-        } else {
-            lower.push(z);
-        }
-    }
-    if upper.len() != lower.len() {
-        return Err("complex roots must come with their conjugates".into());
-    }
-    for u in upper {
-        let (i, d) = lower
-            .iter()
-            .enumerate()
-            .map(|(i, l)| (i, (l.conj() - u).norm()))
-            .min_by(|a, b| a.1.total_cmp(&b.1))
-            .expect("as many as upper");
-        if d > rel.max(1e-10) * u.norm() {
-            return Err(format!(
-                "complex roots must come with their conjugates ({:.6}{:+.6}i has none)",
-                u.re, u.im
-            ));
-        }
-        let l = lower.remove(i);
-        let m = Complex::new(0.5 * (u.re + l.re), 0.5 * (u.im - l.im));
-        out.push(m);
-        out.push(m.conj());
-    }
-    Ok(out)
+    roots::pair_conjugates(
+        v,
+        rel,
+        roots::Unpaired::Error {
+            tol: rel.max(1e-10),
+        },
+    )
 }
 
 impl Zpk {

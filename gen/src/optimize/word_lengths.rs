@@ -283,7 +283,7 @@ impl<'a> Ctx<'a> {
         let resp = crate::analyze::response::ResponseModel::new(dp, req, &vars)?;
         let inputs: Vec<Format> = req.inputs.iter().map(|p| p.format).collect();
         if inputs.len() != dp.n_inputs || req.outputs.len() != dp.n_outputs {
-            return Err(Error::Usage(format!(
+            return Err(Error::Internal(format!(
                 "datapath has {} inputs and {} outputs, the requirements {} and {}",
                 dp.n_inputs,
                 dp.n_outputs,
@@ -381,10 +381,10 @@ impl<'a> Ctx<'a> {
         if !self.req.budget.keep_unit_circle_zeros {
             return Ok(());
         }
-        let f = self.dp.node_system().map_err(Error::Usage)?.io_system();
+        let f = self.dp.node_system().map_err(Error::Internal)?.io_system();
         let q = quantized_datapath(self.dp, qs)
             .node_system()
-            .map_err(Error::Usage)?
+            .map_err(Error::Internal)?
             .io_system();
         match crate::optimize::ties::unit_circle(&f, &q) {
             Some(u) if !u.kept => Err(Error::Impossible {
@@ -1159,7 +1159,7 @@ fn tie_vars(
 }
 
 fn check_reference(dp: &FloatDatapath, reference: &StateSpace) -> Result<()> {
-    let sys = dp.node_system().map_err(Error::Usage)?;
+    let sys = dp.node_system().map_err(Error::Internal)?;
     let io = sys.io_system();
     let (h1, h2) = (io.impulse_response(64), reference.impulse_response(64));
     let scale = h2.iter().map(|h| h.amax()).fold(0.0, f64::max).max(1e-300);
@@ -1175,7 +1175,7 @@ fn check_reference(dp: &FloatDatapath, reference: &StateSpace) -> Result<()> {
         })
         .fold(0.0, f64::max);
     if err > 1e-7 * scale {
-        return Err(Error::Usage(format!(
+        return Err(Error::Internal(format!(
             "the {} datapath does not realize the reference filter (impulse responses differ by {err:e}, relative to {scale:e})",
             dp.realization
         )));

@@ -234,21 +234,16 @@ fn lin(e: LinalgError) -> String {
     e.to_string()
 }
 
-/// Roots of a polynomial (descending powers) as companion-matrix eigenvalues.
+/// Roots of a polynomial (descending powers; none for a constant or a polynomial whose
+/// roots cannot be found, which then does not set the frequency scale).
 fn roots(p: &[f64]) -> Vec<Complex<f64>> {
     let p: Vec<f64> = p.iter().copied().skip_while(|v| *v == 0.0).collect();
     if p.len() < 2 {
         return Vec::new();
     }
-    let n = p.len() - 1;
-    let mut c = DMatrix::<f64>::zeros(n, n);
-    for j in 0..n {
-        c[(0, j)] = -p[j + 1] / p[0];
-    }
-    for i in 1..n {
-        c[(i, i - 1)] = 1.0;
-    }
-    linalg::eigenvalues(&c).unwrap_or_default()
+    crate::math::roots::poly_roots(&p)
+        .map(|r| r.flat())
+        .unwrap_or_default()
 }
 
 /// `ω0`: the geometric middle of the span of the non-zero model roots (1 if none).
@@ -889,6 +884,152 @@ fn poles_of(k: &StateSpace) -> Vec<[f64; 2]> {
     p
 }
 
+/// Step 1 of [`design`]: the filter split at the modes faster than the sample rate
+/// (`Re s < -w_fast`, scaled frequency) into `(slow, fast)`, the slow part with the fast
+/// modes residualized (their DC gain in `D`) or truncated, as `mode` says; a note says
+/// what was done.
+fn fast_modes(
+    mode: FastModes,
+    full_scaled: &StateSpace,
+    w_fast: f64,
+    omega0: f64,
+    notes: &mut Vec<String>,
+) -> std::result::Result<(StateSpace, StateSpace), String> {
+    let (slow, fast) = match mode {
+        FastModes::Keep => (
+            full_scaled.clone(),
+            StateSpace {
+                a: DMatrix::zeros(0, 0),
+                b: DMatrix::zeros(0, full_scaled.n_inputs()),
+                c: DMatrix::zeros(1, 0),
+                d: DMatrix::zeros(1, full_scaled.n_inputs()),
+            },
+        ),
+        _ => split_fast(full_scaled, w_fast)?,
+    };
+    let slow = if fast.n_states() == 0 {
+        slow
+    } else {
+        match mode {
+            FastModes::Residualize => {
+                let g = dc_gain(&fast)?;
+                notes.push(format!(
+                    "{} mode(s) faster than the sample rate (Re s < -2 pi fs = {:.4e} rad/s) residualized: their DC gain moved into D",
+                    fast.n_states(),
+                    w_fast * omega0
+                ));
+                StateSpace {
+                    d: &slow.d + g,
+                    ..slow
+                }
+            }
+            _ => {
+                notes.push(format!(
+                    "{} mode(s) faster than the sample rate (Re s < -2 pi fs = {:.4e} rad/s) truncated",
+                    fast.n_states(),
+                    w_fast * omega0
+                ));
+                slow
+            }
+        }
+    };
+    if mode == FastModes::Keep {
+        notes.push("fast modes kept (fast_modes = \"keep\")".into());
+    }
+    Ok((slow, fast))
+}
+
+/// Step 2 of [`design`]: the order of the balanced truncation (`filter.order`, or the
+/// Hankel values above `hankel_tol` of the largest), at most the `avail` minimal slow
+/// states.
+fn reduced_order(
+    spec: &Spec,
+    reduction: Reduction,
+    hsv: &[f64],
+    avail: usize,
+    full_scaled: &StateSpace,
+    fast: &StateSpace,
+) -> Result<usize> {
+    Ok(match reduction {
+        Reduction::None => avail,
+        Reduction::Order(o) => {
+            if o > avail {
+                return Err(spec.error(
+                    "filter.order",
+                    format!(
+                        "order {o} exceeds the {avail} state(s) of the filter's minimal slow part ({} state(s) in the full-order filter, {} fast mode(s) handled)",
+                        full_scaled.n_states(),
+                        fast.n_states()
+                    ),
+                    Some("lower `order`, or omit it to keep every slow state"),
+                ));
+            }
+            o
+        }
+        Reduction::HankelTol(t) => hsv
+            .iter()
+            .take(avail)
+            .filter(|s| **s >= t * hsv[0])
+            .count()
+            .max(1),
+    })
+}
+
+/// What the reduction cost on a grid up to `nyq` rad/s ([`reduction_cost`]).
+struct ReductionCost {
+    /// Largest |20 log10 |K_reduced / K_full|| per input (dB).
+    dev_db: Vec<f64>,
+    /// Largest |K_full - K_reduced| per input.
+    abs_err: Vec<f64>,
+    /// Largest deviation of the fused response `Σ S_i K_i` (dB) and where (rad/s).
+    fused_db: f64,
+    fused_at: f64,
+    /// Largest error of the truncation alone (slow part against reduced).
+    trunc_err: f64,
+}
+
+/// Step 3 of [`design`]: the full, slow and reduced filters compared on a grid up to
+/// `nyq` rad/s.
+fn reduction_cost(
+    f: &FusionSpec,
+    full: &StateSpace,
+    slow_u: &StateSpace,
+    reduced: &StateSpace,
+    nyq: f64,
+) -> ReductionCost {
+    let ws = grid(full, nyq);
+    let m = full.n_inputs();
+    let mut c = ReductionCost {
+        dev_db: vec![0.0f64; m],
+        abs_err: vec![0.0f64; m],
+        fused_db: 0.0,
+        fused_at: 0.0,
+        trunc_err: 0.0,
+    };
+    for &w in &ws {
+        let g0 = continuous::freq_response(full, w);
+        let g1 = continuous::freq_response(reduced, w);
+        let gs = continuous::freq_response(slow_u, w);
+        for i in 0..m {
+            let (a, b) = (g0[(0, i)], g1[(0, i)]);
+            c.dev_db[i] = c.dev_db[i].max((20.0 * (b.norm() / a.norm()).log10()).abs());
+            c.abs_err[i] = c.abs_err[i].max((a - b).norm());
+        }
+        let sens: Vec<Complex<f64>> = f.sensors.iter().map(|x| tf_at(&x.model, w)).collect();
+        let s0: Complex<f64> = g0.iter().zip(&sens).map(|(k, s)| k * s).sum();
+        let s1: Complex<f64> = g1.iter().zip(&sens).map(|(k, s)| k * s).sum();
+        let fd = (20.0 * (s1.norm() / s0.norm()).log10()).abs();
+        if fd > c.fused_db {
+            c.fused_db = fd;
+            c.fused_at = w;
+        }
+        // One output: the largest singular value of the error row is its 2-norm.
+        let e = (&gs - &g1).map(|z| z.norm_sqr()).sum().sqrt();
+        c.trunc_err = c.trunc_err.max(e);
+    }
+    c
+}
+
 /// Designs the fusion filter of `spec` (which must be `h2_fusion` or `hinf_fusion`):
 /// synthesis, the independent closed-loop check, fast-mode handling and balanced
 /// reduction. Errors are located at the spec field concerned.
@@ -922,74 +1063,13 @@ pub fn design(spec: &Spec) -> Result<FusionDesign> {
     let mut notes = Vec::new();
     // 1. Fast modes.
     let w_fast = 2.0 * std::f64::consts::PI * spec.sample_rate_hz / omega0;
-    let (slow, fast) = match f.fast_modes {
-        FastModes::Keep => (
-            full_scaled.clone(),
-            StateSpace {
-                a: DMatrix::zeros(0, 0),
-                b: DMatrix::zeros(0, full_scaled.n_inputs()),
-                c: DMatrix::zeros(1, 0),
-                d: DMatrix::zeros(1, full_scaled.n_inputs()),
-            },
-        ),
-        _ => split_fast(&full_scaled, w_fast).map_err(fail)?,
-    };
+    let (slow, fast) =
+        fast_modes(f.fast_modes, &full_scaled, w_fast, omega0, &mut notes).map_err(fail)?;
     let fast_poles: Vec<[f64; 2]> = poles_of(&unscale(&fast, omega0));
-    let slow = if fast.n_states() == 0 {
-        slow
-    } else {
-        match f.fast_modes {
-            FastModes::Residualize => {
-                let g = dc_gain(&fast).map_err(fail)?;
-                notes.push(format!(
-                    "{} mode(s) faster than the sample rate (Re s < -2 pi fs = {:.4e} rad/s) residualized: their DC gain moved into D",
-                    fast.n_states(),
-                    w_fast * omega0
-                ));
-                StateSpace {
-                    d: &slow.d + g,
-                    ..slow
-                }
-            }
-            _ => {
-                notes.push(format!(
-                    "{} mode(s) faster than the sample rate (Re s < -2 pi fs = {:.4e} rad/s) truncated",
-                    fast.n_states(),
-                    w_fast * omega0
-                ));
-                slow
-            }
-        }
-    };
-    if f.fast_modes == FastModes::Keep {
-        notes.push("fast modes kept (fast_modes = \"keep\")".into());
-    }
     // 2. Balanced reduction of the slow part.
     let (bal, hsv) = balance_continuous(&slow).map_err(fail)?;
     let avail = bal.n_states();
-    let r = match f.reduction {
-        Reduction::None => avail,
-        Reduction::Order(o) => {
-            if o > avail {
-                return Err(spec.error(
-                    "filter.order",
-                    format!(
-                        "order {o} exceeds the {avail} state(s) of the filter's minimal slow part ({} state(s) in the full-order filter, {} fast mode(s) handled)",
-                        full_scaled.n_states(),
-                        fast.n_states()
-                    ),
-                    Some("lower `order`, or omit it to keep every slow state"),
-                ));
-            }
-            o
-        }
-        Reduction::HankelTol(t) => hsv
-            .iter()
-            .take(avail)
-            .filter(|s| **s >= t * hsv[0])
-            .count()
-            .max(1),
-    };
+    let r = reduced_order(spec, f.reduction, &hsv, avail, &full_scaled, &fast)?;
     let bound = 2.0 * hsv.iter().skip(r).fold(0.0, |a, v| a + v);
     let reduced_scaled = truncate(&bal, r);
     if r < avail {
@@ -1008,40 +1088,13 @@ pub fn design(spec: &Spec) -> Result<FusionDesign> {
     let reduced = unscale(&reduced_scaled, omega0);
     // 3. What it cost, up to Nyquist.
     let nyq = std::f64::consts::PI * spec.sample_rate_hz;
-    let ws = grid(&full, nyq);
-    let m = full.n_inputs();
-    let mut dev_db = vec![0.0f64; m];
-    let mut abs_err = vec![0.0f64; m];
-    let mut fused_db = 0.0f64;
-    let mut fused_at = 0.0f64;
-    let mut trunc_err = 0.0f64;
-    for &w in &ws {
-        let g0 = continuous::freq_response(&full, w);
-        let g1 = continuous::freq_response(&reduced, w);
-        let gs = continuous::freq_response(&slow_u, w);
-        for i in 0..m {
-            let (a, b) = (g0[(0, i)], g1[(0, i)]);
-            dev_db[i] = dev_db[i].max((20.0 * (b.norm() / a.norm()).log10()).abs());
-            abs_err[i] = abs_err[i].max((a - b).norm());
-        }
-        let sens: Vec<Complex<f64>> = f.sensors.iter().map(|x| tf_at(&x.model, w)).collect();
-        let s0: Complex<f64> = g0.iter().zip(&sens).map(|(k, s)| k * s).sum();
-        let s1: Complex<f64> = g1.iter().zip(&sens).map(|(k, s)| k * s).sum();
-        let fd = (20.0 * (s1.norm() / s0.norm()).log10()).abs();
-        if fd > fused_db {
-            fused_db = fd;
-            fused_at = w;
-        }
-        // One output: the largest singular value of the error row is its 2-norm.
-        let e = (&gs - &g1).map(|z| z.norm_sqr()).sum().sqrt();
-        trunc_err = trunc_err.max(e);
-    }
+    let cost = reduction_cost(f, &full, &slow_u, &reduced, nyq);
     notes.push(format!(
         "cost of the reduction up to Nyquist ({:.4e} rad/s): max |Δ| {} dB per input, {:.3e} dB on the fused response Σ S_i K_i (largest at {:.4e} Hz)",
         nyq,
-        dev_db.iter().map(|v| format!("{v:.3e}")).collect::<Vec<_>>().join(", "),
-        fused_db,
-        fused_at / (2.0 * std::f64::consts::PI)
+        cost.dev_db.iter().map(|v| format!("{v:.3e}")).collect::<Vec<_>>().join(", "),
+        cost.fused_db,
+        cost.fused_at / (2.0 * std::f64::consts::PI)
     ));
     let row = |g: DMatrix<f64>| g.row(0).iter().copied().collect::<Vec<f64>>();
     Ok(FusionDesign {
@@ -1068,10 +1121,10 @@ pub fn design(spec: &Spec) -> Result<FusionDesign> {
         hankel_singular_values: hsv,
         states: reduced.n_states(),
         truncation_bound: bound,
-        truncation_error: trunc_err,
-        max_deviation_db: dev_db,
-        fused_max_deviation_db: fused_db,
-        max_abs_error: abs_err,
+        truncation_error: cost.trunc_err,
+        max_deviation_db: cost.dev_db,
+        fused_max_deviation_db: cost.fused_db,
+        max_abs_error: cost.abs_err,
         poles: poles_of(&reduced),
         dc_gain: row(dc_gain(&reduced).map_err(fail)?),
         notes,

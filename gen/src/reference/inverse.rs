@@ -17,11 +17,10 @@
 
 use crate::error::Result;
 use crate::math::c2d::tf_to_ss;
-use crate::math::linalg;
 use crate::math::lti::StateSpace;
 use crate::reference::discretize::discretize_spec;
 use crate::spec::{InverseDc, InverseSpec, Spec};
-use nalgebra::{Complex, DMatrix};
+use nalgebra::Complex;
 use std::f64::consts::PI;
 
 /// Product of two polynomials (descending powers).
@@ -35,21 +34,13 @@ pub fn conv(p: &[f64], q: &[f64]) -> Vec<f64> {
     r
 }
 
-/// Roots of a polynomial (descending powers, leading coefficient non-zero), the
-/// eigenvalues of its companion matrix.
+/// Roots of a polynomial (descending powers, leading coefficient non-zero), each as often
+/// as it occurs ([`crate::math::roots::poly_roots`]).
 pub fn roots(p: &[f64]) -> std::result::Result<Vec<Complex<f64>>, String> {
-    let n = p.len().saturating_sub(1);
-    if n == 0 {
+    if p.len() < 2 {
         return Ok(Vec::new());
     }
-    let mut a = DMatrix::zeros(n, n);
-    for j in 0..n {
-        a[(0, j)] = -p[j + 1] / p[0];
-    }
-    for i in 1..n {
-        a[(i, i - 1)] = 1.0;
-    }
-    linalg::eigenvalues(&a).map_err(|e| e.to_string())
+    crate::math::roots::poly_roots(p).map(|r| r.flat())
 }
 
 /// `(s + w)^r`, descending powers.

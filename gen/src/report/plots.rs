@@ -1,6 +1,7 @@
-//! SVG plots (plotters, SVG backend only: text is SVG `<text>`, no system fonts needed):
-//! the plots of every design folder, and the drawing helpers the Pareto front of
-//! `qforge explore` shares.
+//! SVG plots (plotters, SVG backend only: text is SVG `<text>`, no system fonts needed),
+//! the one plotting stack of qforge: the plots of every design folder, the log-log plots of
+//! `qforge analyze` ([`loglog`]), and the drawing helpers the Pareto front of `qforge
+//! explore` shares.
 
 use plotters::prelude::*;
 
@@ -32,6 +33,21 @@ pub(crate) fn escape(s: &str) -> String {
 
 pub(crate) fn err<E: std::fmt::Debug>(e: E) -> String {
     format!("{e:?}")
+}
+
+/// Draws an SVG of `size` pixels: a white canvas handed to `draw`, then the finished text.
+pub(crate) fn render_svg(
+    size: (u32, u32),
+    draw: impl FnOnce(&DrawingArea<SVGBackend<'_>, plotters::coord::Shift>) -> Result<(), String>,
+) -> Result<String, String> {
+    let mut out = String::new();
+    {
+        let root = SVGBackend::with_string(&mut out, size).into_drawing_area();
+        root.fill(&WHITE).map_err(err)?;
+        draw(&root)?;
+        root.present().map_err(err)?;
+    }
+    Ok(out)
 }
 
 /// `[lo, hi]` widened by a log factor, for a log axis holding `v` (positive values only).
@@ -66,11 +82,99 @@ pub(crate) fn lin_range(v: impl Iterator<Item = f64>) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
+/// One curve of a [`loglog`] plot.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Series {
+    /// Legend text.
+    pub name: String,
+    /// `(x, y)` points; non-positive and non-finite values are left out (log axes).
+    pub points: Vec<(f64, f64)>,
+}
+
+/// Line colours of [`loglog`], in series order (then again from the first).
+const PALETTE: [RGBColor; 6] = [
+    OPT,
+    UNI,
+    RGBColor(0x2c, 0xa0, 0x2c),
+    RGBColor(0xff, 0x7f, 0x0e),
+    RGBColor(0x94, 0x67, 0xbd),
+    RGBColor(0x8c, 0x56, 0x4b),
+];
+
+/// A short line in `color`, the legend mark of a line series.
+pub(crate) fn legend_line(color: RGBColor) -> impl Fn((i32, i32)) -> PathElement<(i32, i32)> {
+    move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+}
+
+/// Draws the legend of `ch` (black border, near-white background) at `pos`.
+pub(crate) fn draw_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    ch: &mut ChartContext<'a, DB, CT>,
+    pos: SeriesLabelPosition,
+) -> Result<(), String> {
+    ch.configure_series_labels()
+        .border_style(BLACK)
+        .background_style(WHITE.mix(0.9))
+        .position(pos)
+        .draw()
+        .map_err(err)
+}
+
+/// A log-log line plot (the plots of `qforge analyze`: PSD, resolution, transfer).
+pub fn loglog(title: &str, xlabel: &str, ylabel: &str, series: &[Series]) -> String {
+    or_note(loglog_inner(title, xlabel, ylabel, series), "log-log plot")
+}
+
+fn loglog_inner(
+    title: &str,
+    xlabel: &str,
+    ylabel: &str,
+    series: &[Series],
+) -> Result<String, String> {
+    let shown: Vec<Vec<(f64, f64)>> = series
+        .iter()
+        .map(|s| {
+            s.points
+                .iter()
+                .copied()
+                .filter(|(x, y)| *x > 0.0 && *y > 0.0 && x.is_finite() && y.is_finite())
+                .collect()
+        })
+        .collect();
+    let (x0, x1) = log_range(shown.iter().flatten().map(|p| p.0));
+    let (y0, y1) = log_range(shown.iter().flatten().map(|p| p.1));
+    render_svg(SIZE, |root| {
+        let mut ch = ChartBuilder::on(root)
+            .caption(title, ("sans-serif", 18))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(64)
+            .build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())
+            .map_err(err)?;
+        ch.configure_mesh()
+            .x_desc(xlabel)
+            .y_desc(ylabel)
+            .x_label_formatter(&|x| format!("{x:.0e}"))
+            .y_label_formatter(&|y| format!("{y:.0e}"))
+            .draw()
+            .map_err(err)?;
+        for (i, (s, pts)) in series.iter().zip(&shown).enumerate() {
+            let color = PALETTE[i % PALETTE.len()];
+            ch.draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(1)))
+                .map_err(err)?
+                .label(s.name.as_str())
+                .legend(legend_line(color));
+        }
+        draw_legend(&mut ch, SeriesLabelPosition::UpperRight)?;
+        Ok(())
+    })
+}
+
 // ---------------------------------------------------------------------------------------
 // Design plots
 
 use crate::flow::Outcome;
 use crate::math::lti::StateSpace;
+use crate::math::spectrum::{welch, WelchOptions};
 use crate::realize::float_datapath::FloatDatapath;
 use nalgebra::{Complex, DMatrix};
 
@@ -135,10 +239,7 @@ fn bode_inner(
         pq.push((hz, b.arg().to_degrees()));
     }
     let (x0, x1) = (f[0], fs / 2.0);
-    let mut out = String::new();
-    {
-        let root = SVGBackend::with_string(&mut out, (SIZE.0, SIZE.1 * 2)).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
+    render_svg((SIZE.0, SIZE.1 * 2), |root| {
         let root = root.titled(title, ("sans-serif", 20)).map_err(err)?;
         let panels = root.split_evenly((2, 1));
         // Magnitude and the difference share the dB axis.
@@ -149,65 +250,59 @@ fn bode_inner(
                 .map(|p| p.1)
                 .filter(|v| *v > -400.0),
         );
-        let mut ch = ChartBuilder::on(&panels[0])
-            .margin(10)
-            .x_label_area_size(36)
-            .y_label_area_size(56)
-            .build_cartesian_2d((x0..x1).log_scale(), y0..y1)
-            .map_err(err)?;
-        ch.configure_mesh()
-            .x_desc("frequency (Hz)")
-            .y_desc("magnitude (dB)")
-            .x_label_formatter(&|x| format!("{x:.0e}"))
-            .draw()
-            .map_err(err)?;
-        for (pts, color, name) in [
-            (&mf, OPT, "float reference"),
-            (&mq, UNI, "quantized coefficients"),
-            (&md, GREY, "|quantized - float| (dB)"),
-        ] {
-            ch.draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(2)))
-                .map_err(err)?
-                .label(name)
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-                });
-        }
-        ch.configure_series_labels()
-            .border_style(BLACK)
-            .background_style(WHITE.mix(0.9))
-            .position(SeriesLabelPosition::LowerLeft)
-            .draw()
-            .map_err(err)?;
-        let mut ch = ChartBuilder::on(&panels[1])
-            .margin(10)
-            .x_label_area_size(36)
-            .y_label_area_size(56)
-            .build_cartesian_2d((x0..x1).log_scale(), -180.0..180.0)
-            .map_err(err)?;
-        ch.configure_mesh()
-            .x_desc("frequency (Hz)")
-            .y_desc("phase (degrees)")
-            .x_label_formatter(&|x| format!("{x:.0e}"))
-            .draw()
-            .map_err(err)?;
-        for (pts, color, name) in [(&pf, OPT, "float phase"), (&pq, UNI, "quantized phase")] {
-            ch.draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(2)))
-                .map_err(err)?
-                .label(name)
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-                });
-        }
-        ch.configure_series_labels()
-            .border_style(BLACK)
-            .background_style(WHITE.mix(0.9))
-            .position(SeriesLabelPosition::LowerLeft)
-            .draw()
-            .map_err(err)?;
-        root.present().map_err(err)?;
+        freq_panel(
+            &panels[0],
+            (x0, x1),
+            (y0, y1),
+            "magnitude (dB)",
+            &[
+                (&mf, OPT, "float reference"),
+                (&mq, UNI, "quantized coefficients"),
+                (&md, GREY, "|quantized - float| (dB)"),
+            ],
+        )?;
+        freq_panel(
+            &panels[1],
+            (x0, x1),
+            (-180.0, 180.0),
+            "phase (degrees)",
+            &[(&pf, OPT, "float phase"), (&pq, UNI, "quantized phase")],
+        )?;
+        Ok(())
+    })
+}
+
+/// A curve of a plot panel: its points, colour and legend text.
+type Line<'a> = (&'a [(f64, f64)], RGBColor, &'a str);
+
+/// One Bode panel: `lines` over a log frequency axis `x` (Hz) and a linear axis `y`, with
+/// the legend at the lower left.
+fn freq_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    x: (f64, f64),
+    y: (f64, f64),
+    ylabel: &str,
+    lines: &[Line<'_>],
+) -> Result<(), String> {
+    let mut ch = ChartBuilder::on(area)
+        .margin(10)
+        .x_label_area_size(36)
+        .y_label_area_size(56)
+        .build_cartesian_2d((x.0..x.1).log_scale(), y.0..y.1)
+        .map_err(err)?;
+    ch.configure_mesh()
+        .x_desc("frequency (Hz)")
+        .y_desc(ylabel)
+        .x_label_formatter(&|x| format!("{x:.0e}"))
+        .draw()
+        .map_err(err)?;
+    for &(pts, color, name) in lines {
+        ch.draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(2)))
+            .map_err(err)?
+            .label(name)
+            .legend(legend_line(color));
     }
-    Ok(out)
+    draw_legend(&mut ch, SeriesLabelPosition::LowerLeft)
 }
 
 /// Zeros of the SISO path `input -> output`: the roots of the numerator
@@ -230,18 +325,12 @@ pub fn zeros(ss: &StateSpace, input: usize, output: usize) -> Vec<Complex<f64>> 
     while num.len() > 1 && num[0].abs() <= 1e-9 * scale {
         num.remove(0);
     }
-    let deg = num.len() - 1;
-    if deg == 0 || scale == 0.0 {
+    if num.len() < 2 || scale == 0.0 {
         return Vec::new();
     }
-    let mut comp = DMatrix::<f64>::zeros(deg, deg);
-    for k in 0..deg {
-        comp[(0, k)] = -num[k + 1] / num[0];
-        if k + 1 < deg {
-            comp[(k + 1, k)] = 1.0;
-        }
-    }
-    crate::math::linalg::eigenvalues(&comp).unwrap_or_default()
+    crate::math::roots::poly_roots(&num)
+        .map(|r| r.flat())
+        .unwrap_or_default()
 }
 
 /// Pole-zero map, float vs quantized, with the unit circle and the `pole_radius_max` circle.
@@ -288,12 +377,8 @@ fn pole_zero_inner(
         .fold(1.0f64, f64::max)
         .min(4.0)
         * 1.1;
-    let mut out = String::new();
-    {
-        let root =
-            SVGBackend::with_string(&mut out, (SIZE.1 + 160, SIZE.1 + 40)).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
-        let mut ch = ChartBuilder::on(&root)
+    render_svg((SIZE.1 + 160, SIZE.1 + 40), |root| {
+        let mut ch = ChartBuilder::on(root)
             .caption(title, ("sans-serif", 20))
             .margin(12)
             .x_label_area_size(36)
@@ -337,15 +422,9 @@ fn pole_zero_inner(
             .map_err(err)?
             .label("quantized zeros")
             .legend(|(x, y)| Circle::new((x + 10, y), 4, UNI.stroke_width(1)));
-        ch.configure_series_labels()
-            .border_style(BLACK)
-            .background_style(WHITE.mix(0.9))
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()
-            .map_err(err)?;
-        root.present().map_err(err)?;
-    }
-    Ok(out)
+        draw_legend(&mut ch, SeriesLabelPosition::UpperRight)?;
+        Ok(())
+    })
 }
 
 /// Bit-true minus float output error on the verification noise, per output (`[output][k]`).
@@ -419,11 +498,8 @@ fn histogram_inner(e: &[f64], rms: f64, mean: f64, title: &str) -> Result<String
         .chain(pdf.iter().map(|p| p.1))
         .fold(0.0, f64::max)
         * 1.1;
-    let mut out = String::new();
-    {
-        let root = SVGBackend::with_string(&mut out, SIZE).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
-        let mut ch = ChartBuilder::on(&root)
+    render_svg(SIZE, |root| {
+        let mut ch = ChartBuilder::on(root)
             .caption(title, ("sans-serif", 20))
             .margin(12)
             .x_label_area_size(36)
@@ -447,60 +523,27 @@ fn histogram_inner(e: &[f64], rms: f64, mean: f64, title: &str) -> Result<String
         ch.draw_series(LineSeries::new(pdf, UNI.stroke_width(2)))
             .map_err(err)?
             .label(format!("predicted: mean {mean:.2e}, RMS {rms:.2e}"))
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], UNI.stroke_width(2)));
-        ch.configure_series_labels()
-            .border_style(BLACK)
-            .background_style(WHITE.mix(0.9))
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()
-            .map_err(err)?;
-        root.present().map_err(err)?;
-    }
-    Ok(out)
+            .legend(legend_line(UNI));
+        draw_legend(&mut ch, SeriesLabelPosition::UpperRight)?;
+        Ok(())
+    })
 }
 
-/// One-sided PSD (Welch, Hann window, half overlap, `PSD_SEGMENT` samples) in units^2/Hz,
-/// at the frequencies `k fs / PSD_SEGMENT`, `k = 1 .. PSD_SEGMENT/2`.
+/// One-sided PSD ([`welch`]: Hann window, half overlap, each segment's mean removed, every
+/// full `PSD_SEGMENT`-sample segment averaged) in units^2/Hz, at the frequencies
+/// `k fs / PSD_SEGMENT`, `k = 1 .. PSD_SEGMENT/2` (DC left out: the log axis has no room
+/// for it); empty when `e` is shorter than a segment.
 pub fn psd(e: &[f64], fs: f64) -> Vec<(f64, f64)> {
-    let n = PSD_SEGMENT;
-    let win: Vec<f64> = (0..n)
-        .map(|k| 0.5 - 0.5 * (2.0 * std::f64::consts::PI * k as f64 / n as f64).cos())
-        .collect();
-    let u: f64 = win.iter().map(|w| w * w).sum();
-    let mut acc = vec![0.0; n / 2 + 1];
-    let mut segs = 0usize;
-    let mut start = 0;
-    let (cs, sn): (Vec<f64>, Vec<f64>) = (0..n)
-        .map(|k| {
-            let t = 2.0 * std::f64::consts::PI * k as f64 / n as f64;
-            (t.cos(), t.sin())
-        })
-        .unzip();
-    while start + n <= e.len() {
-        let seg = &e[start..start + n];
-        for (f, a) in acc.iter_mut().enumerate() {
-            let (mut re, mut im) = (0.0, 0.0);
-            for k in 0..n {
-                let x = seg[k] * win[k];
-                let idx = (f * k) % n;
-                re += x * cs[idx];
-                im -= x * sn[idx];
-            }
-            *a += re * re + im * im;
-        }
-        segs += 1;
-        start += n / 2;
+    let mut opt = WelchOptions {
+        segment: PSD_SEGMENT,
+        averages: 1,
+        overlap: 0.5,
+    };
+    opt.averages = opt.available(e.len()).max(1);
+    match welch(e, fs, &opt) {
+        Ok(p) => p.freq.into_iter().zip(p.value).skip(1).collect(),
+        Err(_) => Vec::new(),
     }
-    let segs = segs.max(1) as f64;
-    (1..=n / 2)
-        .map(|f| {
-            let one_sided = if f == n / 2 { 1.0 } else { 2.0 };
-            (
-                f as f64 * fs / n as f64,
-                one_sided * acc[f] / (segs * fs * u),
-            )
-        })
-        .collect()
 }
 
 /// The error PSD against the predicted noise floor (the predicted variance spread flat
@@ -517,11 +560,8 @@ fn psd_inner(e: &[f64], fs: f64, rms: f64, title: &str) -> Result<String, String
     let floor = 10.0 * (rms * rms / (fs / 2.0)).max(1e-300).log10();
     let (y0, y1) = lin_range(p.iter().map(|x| x.1).chain([floor]));
     let (x0, x1) = (fs / PSD_SEGMENT as f64, fs / 2.0);
-    let mut out = String::new();
-    {
-        let root = SVGBackend::with_string(&mut out, SIZE).into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
-        let mut ch = ChartBuilder::on(&root)
+    render_svg(SIZE, |root| {
+        let mut ch = ChartBuilder::on(root)
             .caption(title, ("sans-serif", 20))
             .margin(12)
             .x_label_area_size(36)
@@ -537,23 +577,17 @@ fn psd_inner(e: &[f64], fs: f64, rms: f64, title: &str) -> Result<String, String
         ch.draw_series(LineSeries::new(p, OPT.stroke_width(2)))
             .map_err(err)?
             .label("measured (Welch)")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], OPT.stroke_width(2)));
+            .legend(legend_line(OPT));
         ch.draw_series(LineSeries::new(
             vec![(x0, floor), (x1, floor)],
             UNI.stroke_width(2),
         ))
         .map_err(err)?
         .label("predicted noise floor (predicted RMS, flat)")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], UNI.stroke_width(2)));
-        ch.configure_series_labels()
-            .border_style(BLACK)
-            .background_style(WHITE.mix(0.9))
-            .position(SeriesLabelPosition::LowerRight)
-            .draw()
-            .map_err(err)?;
-        root.present().map_err(err)?;
-    }
-    Ok(out)
+        .legend(legend_line(UNI));
+        draw_legend(&mut ch, SeriesLabelPosition::LowerRight)?;
+        Ok(())
+    })
 }
 
 fn file_safe(s: &str) -> String {
@@ -740,6 +774,100 @@ pub fn response_mask(
     )
 }
 
+/// One path of the response-mask plot: the float and quantized systems, the sample rate
+/// and the path `input i -> output o`.
+struct MaskPath<'a> {
+    float: &'a StateSpace,
+    quantized: &'a StateSpace,
+    fs: f64,
+    i: usize,
+    o: usize,
+}
+
+impl MaskPath<'_> {
+    /// `(f, float dB, quantized dB)` at [`MASK_POINTS`] frequencies over `[lo, hi]` Hz.
+    fn sample(&self, lo: f64, hi: f64) -> Vec<(f64, f64, f64)> {
+        let (i, o) = (self.i, self.o);
+        (0..MASK_POINTS)
+            .filter_map(|k| {
+                let hz = lo + (hi - lo) * k as f64 / (MASK_POINTS - 1) as f64;
+                let w = 2.0 * std::f64::consts::PI * hz / self.fs;
+                let (hf, hq) = (
+                    self.float.frequency_response(w)?,
+                    self.quantized.frequency_response(w)?,
+                );
+                Some((hz, db20(hf[(o, i)].norm()), db20(hq[(o, i)].norm())))
+            })
+            .collect()
+    }
+}
+
+/// One panel of the response-mask plot over `[lo, hi]` Hz (linear axis): the float and
+/// quantized magnitudes and the masks of `shown`.
+fn mask_panel(
+    panel: &DrawingArea<SVGBackend, plotters::coord::Shift>,
+    path: &MaskPath<'_>,
+    lo: f64,
+    hi: f64,
+    caption: String,
+    shown: &[&crate::analyze::response::ResponseResult],
+) -> Result<(), String> {
+    let pts = path.sample(lo, hi);
+    let masks: Vec<Vec<(f64, f64)>> = shown
+        .iter()
+        .flat_map(|r| mask_lines(r, &path.sample(r.band_hz[0], r.band_hz[1])))
+        .map(|m| m.into_iter().filter(|p| p.0 >= lo && p.0 <= hi).collect())
+        .collect();
+    let peak = pts
+        .iter()
+        .map(|p| p.1.max(p.2))
+        .fold(f64::NEG_INFINITY, f64::max);
+    let (y0, y1) = lin_range(
+        pts.iter()
+            .flat_map(|p| [p.1, p.2])
+            .chain(masks.iter().flatten().map(|p| p.1))
+            .filter(|v| *v > peak - 160.0),
+    );
+    let mut ch = ChartBuilder::on(panel)
+        .caption(caption, ("sans-serif", 15))
+        .margin(10)
+        .x_label_area_size(36)
+        .y_label_area_size(56)
+        .build_cartesian_2d(lo..hi, y0..y1)
+        .map_err(err)?;
+    ch.configure_mesh()
+        .x_desc("frequency (Hz)")
+        .y_desc("magnitude (dB)")
+        .x_label_formatter(&|x| format!("{x:.4e}"))
+        .draw()
+        .map_err(err)?;
+    let clip = |v: f64| v.max(y0);
+    for (k, color, name) in [
+        (1usize, OPT, "float reference"),
+        (2, UNI, "quantized coefficients"),
+    ] {
+        ch.draw_series(LineSeries::new(
+            pts.iter()
+                .map(|p| (p.0, clip(if k == 1 { p.1 } else { p.2 }))),
+            color.stroke_width(2),
+        ))
+        .map_err(err)?
+        .label(name)
+        .legend(legend_line(color));
+    }
+    for (n, m) in masks.iter().enumerate() {
+        let s = ch
+            .draw_series(LineSeries::new(m.iter().copied(), MASK.stroke_width(3)))
+            .map_err(err)?;
+        if n == 0 {
+            s.label("mask ([[budget.response]])")
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], MASK.stroke_width(3)));
+        }
+    }
+    draw_legend(&mut ch, SeriesLabelPosition::LowerLeft)?;
+    Ok(())
+}
+
 fn response_mask_inner(
     float: &StateSpace,
     quantized: &StateSpace,
@@ -749,98 +877,26 @@ fn response_mask_inner(
     limits: &[&crate::analyze::response::ResponseResult],
     title: &str,
 ) -> Result<String, String> {
-    let sample = |lo: f64, hi: f64| -> Vec<(f64, f64, f64)> {
-        (0..MASK_POINTS)
-            .filter_map(|k| {
-                let hz = lo + (hi - lo) * k as f64 / (MASK_POINTS - 1) as f64;
-                let w = 2.0 * std::f64::consts::PI * hz / fs;
-                let (hf, hq) = (
-                    float.frequency_response(w)?,
-                    quantized.frequency_response(w)?,
-                );
-                Some((hz, db20(hf[(o, i)].norm()), db20(hq[(o, i)].norm())))
-            })
-            .collect()
+    let path = MaskPath {
+        float,
+        quantized,
+        fs,
+        i,
+        o,
     };
     let zooms: Vec<&&crate::analyze::response::ResponseResult> = limits.iter().take(4).collect();
     let panels_n = 1 + zooms.len();
-    let mut out = String::new();
-    {
-        let root = SVGBackend::with_string(&mut out, (SIZE.0, SIZE.1 * panels_n as u32))
-            .into_drawing_area();
-        root.fill(&WHITE).map_err(err)?;
+    render_svg((SIZE.0, SIZE.1 * panels_n as u32), |root| {
         let root = root.titled(title, ("sans-serif", 20)).map_err(err)?;
         let panels = root.split_evenly((panels_n, 1));
-        let draw = |panel: &DrawingArea<SVGBackend, plotters::coord::Shift>,
-                    lo: f64,
-                    hi: f64,
-                    caption: String,
-                    shown: &[&crate::analyze::response::ResponseResult]|
-         -> Result<(), String> {
-            let pts = sample(lo, hi);
-            let masks: Vec<Vec<(f64, f64)>> = shown
-                .iter()
-                .flat_map(|r| mask_lines(r, &sample(r.band_hz[0], r.band_hz[1])))
-                .map(|m| m.into_iter().filter(|p| p.0 >= lo && p.0 <= hi).collect())
-                .collect();
-            let peak = pts
-                .iter()
-                .map(|p| p.1.max(p.2))
-                .fold(f64::NEG_INFINITY, f64::max);
-            let (y0, y1) = lin_range(
-                pts.iter()
-                    .flat_map(|p| [p.1, p.2])
-                    .chain(masks.iter().flatten().map(|p| p.1))
-                    .filter(|v| *v > peak - 160.0),
-            );
-            let mut ch = ChartBuilder::on(panel)
-                .caption(caption, ("sans-serif", 15))
-                .margin(10)
-                .x_label_area_size(36)
-                .y_label_area_size(56)
-                .build_cartesian_2d(lo..hi, y0..y1)
-                .map_err(err)?;
-            ch.configure_mesh()
-                .x_desc("frequency (Hz)")
-                .y_desc("magnitude (dB)")
-                .x_label_formatter(&|x| format!("{x:.4e}"))
-                .draw()
-                .map_err(err)?;
-            let clip = |v: f64| v.max(y0);
-            for (k, color, name) in [
-                (1usize, OPT, "float reference"),
-                (2, UNI, "quantized coefficients"),
-            ] {
-                ch.draw_series(LineSeries::new(
-                    pts.iter()
-                        .map(|p| (p.0, clip(if k == 1 { p.1 } else { p.2 }))),
-                    color.stroke_width(2),
-                ))
-                .map_err(err)?
-                .label(name)
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-                });
-            }
-            for (n, m) in masks.iter().enumerate() {
-                let s = ch
-                    .draw_series(LineSeries::new(m.iter().copied(), MASK.stroke_width(3)))
-                    .map_err(err)?;
-                if n == 0 {
-                    s.label("mask ([[budget.response]])").legend(|(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 20, y)], MASK.stroke_width(3))
-                    });
-                }
-            }
-            ch.configure_series_labels()
-                .border_style(BLACK)
-                .background_style(WHITE.mix(0.9))
-                .position(SeriesLabelPosition::LowerLeft)
-                .draw()
-                .map_err(err)?;
-            Ok(())
-        };
-        draw(&panels[0], 0.0, fs / 2.0, "whole range".into(), limits)?;
+        mask_panel(
+            &panels[0],
+            &path,
+            0.0,
+            fs / 2.0,
+            "whole range".into(),
+            limits,
+        )?;
         for (p, r) in panels[1..].iter().zip(&zooms) {
             let (lo, hi) = (r.band_hz[0], r.band_hz[1]);
             let pad = (hi - lo) * 0.1;
@@ -856,15 +912,15 @@ fn response_mask_inner(
                 r.float_db,
                 if r.met { "met" } else { "NOT met" }
             );
-            draw(
+            mask_panel(
                 p,
+                &path,
                 (lo - pad).max(0.0),
                 (hi + pad).min(fs / 2.0),
                 caption,
                 &[**r],
             )?;
         }
-        root.present().map_err(err)?;
-    }
-    Ok(out)
+        Ok(())
+    })
 }

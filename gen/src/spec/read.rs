@@ -1116,34 +1116,9 @@ fn siso(ctx: &Ctx<'_>, kind: &str, ni: usize, no: usize) -> Result<()> {
     Ok(())
 }
 
-fn filter(ctx: &Ctx<'_>, f: &RawFilter, fs: f64, ni: usize, no: usize) -> Result<Filter> {
-    let kind = f.kind.as_str();
-    // (check_type already ran on the lenient read; repeat for safety.)
-    if !TYPES.contains(&kind) {
-        check_type(
-            ctx,
-            Peek {
-                filter: Some(PeekFilter {
-                    kind: Some(f.kind.clone()),
-                }),
-            },
-        )?;
-    }
-    let own = fields_of(kind);
-    if let Some(x) = f.present().into_iter().find(|x| !own.contains(x)) {
-        return Err(ctx.err(
-            &format!("filter.{x}"),
-            format!("field `{x}` does not belong to a `{kind}` filter"),
-            format!(
-                "a `{kind}` filter has the fields {} (plus type, time, discretization, prewarp_hz); remove `{x}` or change `type`",
-                own.join(", ")
-            ),
-        ));
-    }
-
-    if kind == "complementary" {
-        misc::no_time_fields(ctx, f)?;
-    }
+/// `filter.time`: continuous for `inverse` and the fusion filters (which must not say
+/// discrete), discrete by default; `sos` and `fir` are discrete only.
+fn filter_time(ctx: &Ctx<'_>, f: &RawFilter, kind: &str) -> Result<Time> {
     let fusion = matches!(kind, "h2_fusion" | "hinf_fusion");
     if fusion && f.time.as_deref() == Some("discrete") {
         return Err(ctx.err(
@@ -1170,6 +1145,17 @@ fn filter(ctx: &Ctx<'_>, f: &RawFilter, fs: f64, ni: usize, no: usize) -> Result
             "remove time = \"continuous\", or write a continuous filter as transfer_function, zpk or state_space",
         ));
     }
+    Ok(time)
+}
+
+/// `filter.discretization` and `filter.prewarp_hz`: required for a continuous filter,
+/// refused for a discrete one; a prewarp only with tustin, below Nyquist.
+fn filter_discretization(
+    ctx: &Ctx<'_>,
+    f: &RawFilter,
+    time: Time,
+    fs: f64,
+) -> Result<Option<Discretization>> {
     let discretization = match (time, f.discretization.as_deref()) {
         (Time::Discrete, None) => None,
         (Time::Discrete, Some(d)) => return Err(ctx.err(
@@ -1223,7 +1209,20 @@ fn filter(ctx: &Ctx<'_>, f: &RawFilter, fs: f64, ni: usize, no: usize) -> Result
         }
     };
 
-    let kind = match kind {
+    Ok(discretization)
+}
+
+/// The filter's own fields, read by its `type`.
+fn filter_kind(
+    ctx: &Ctx<'_>,
+    f: &RawFilter,
+    kind: &str,
+    time: Time,
+    discretization: Option<Discretization>,
+    fs: f64,
+    (ni, no): (usize, usize),
+) -> Result<FilterKind> {
+    Ok(match kind {
         "state_space" => state_space(ctx, f, ni, no)?,
         "transfer_function" => {
             siso(ctx, kind, ni, no)?;
@@ -1269,7 +1268,40 @@ fn filter(ctx: &Ctx<'_>, f: &RawFilter, fs: f64, ni: usize, no: usize) -> Result
             }
             misc::kalman_ext(ctx, f, kalman(ctx, f, time, ni, no)?)?
         }
-    };
+    })
+}
+
+fn filter(ctx: &Ctx<'_>, f: &RawFilter, fs: f64, ni: usize, no: usize) -> Result<Filter> {
+    let kind = f.kind.as_str();
+    // (check_type already ran on the lenient read; repeat for safety.)
+    if !TYPES.contains(&kind) {
+        check_type(
+            ctx,
+            Peek {
+                filter: Some(PeekFilter {
+                    kind: Some(f.kind.clone()),
+                }),
+            },
+        )?;
+    }
+    let own = fields_of(kind);
+    if let Some(x) = f.present().into_iter().find(|x| !own.contains(x)) {
+        return Err(ctx.err(
+            &format!("filter.{x}"),
+            format!("field `{x}` does not belong to a `{kind}` filter"),
+            format!(
+                "a `{kind}` filter has the fields {} (plus type, time, discretization, prewarp_hz); remove `{x}` or change `type`",
+                own.join(", ")
+            ),
+        ));
+    }
+
+    if kind == "complementary" {
+        misc::no_time_fields(ctx, f)?;
+    }
+    let time = filter_time(ctx, f, kind)?;
+    let discretization = filter_discretization(ctx, f, time, fs)?;
+    let kind = filter_kind(ctx, f, kind, time, discretization, fs, (ni, no))?;
     Ok(Filter {
         time,
         discretization,
@@ -1301,14 +1333,15 @@ fn fusion_kind(
     Ok(FilterKind::Fusion(validate(norm, raw, ni, no, &err)?))
 }
 
-fn state_space(ctx: &Ctx<'_>, f: &RawFilter, ni: usize, no: usize) -> Result<FilterKind> {
-    let k = "state_space";
-    let a = matrix(ctx, "filter.a", require(ctx, "filter.a", &f.a, k)?)?;
+/// `filter.a` of a `kind` filter: square with at least one row (`what` names the filter in
+/// the message, e.g. "a Kalman plant").
+fn square_a(ctx: &Ctx<'_>, f: &RawFilter, kind: &str, what: &str) -> Result<DMatrix<f64>> {
+    let a = matrix(ctx, "filter.a", require(ctx, "filter.a", &f.a, kind)?)?;
     let n = a.nrows();
     if n == 0 {
         return Err(ctx.err(
             "filter.a",
-            "has no rows: a state-space filter needs at least one state",
+            format!("has no rows: {what} needs at least one state"),
             "give a as n x n rows",
         ));
     }
@@ -1319,6 +1352,13 @@ fn state_space(ctx: &Ctx<'_>, f: &RawFilter, ni: usize, no: usize) -> Result<Fil
         (n, "a must be square"),
         (n, &format!("a has {n} rows (a must be square)")),
     )?;
+    Ok(a)
+}
+
+fn state_space(ctx: &Ctx<'_>, f: &RawFilter, ni: usize, no: usize) -> Result<FilterKind> {
+    let k = "state_space";
+    let a = square_a(ctx, f, k, "a state-space filter")?;
+    let n = a.nrows();
     let b = matrix(ctx, "filter.b", require(ctx, "filter.b", &f.b, k)?)?;
     check_dims(
         ctx,
@@ -1637,24 +1677,96 @@ fn covariance(
     }
 }
 
+/// `filter.g`, the process-noise input matrix (default `b`), n rows.
+fn kalman_g(ctx: &Ctx<'_>, f: &RawFilter, b: &DMatrix<f64>, states: &str) -> Result<DMatrix<f64>> {
+    let n = b.nrows();
+    Ok(match &f.g {
+        Some(rows) => {
+            let g = matrix(ctx, "filter.g", rows)?;
+            if g.nrows() != n {
+                return Err(ctx.err(
+                    "filter.g",
+                    format!(
+                        "has {} but `a` has {states}",
+                        plural(g.nrows(), "row", "rows")
+                    ),
+                    "g is n x (process-noise inputs)",
+                ));
+            }
+            g
+        }
+        None => b.clone(),
+    })
+}
+
+/// `filter.e`, the estimated outputs `e x` (default `c`), one row per output.
+fn kalman_e(
+    ctx: &Ctx<'_>,
+    f: &RawFilter,
+    c: &DMatrix<f64>,
+    no: usize,
+    states: &str,
+) -> Result<DMatrix<f64>> {
+    let (n, p) = (c.ncols(), c.nrows());
+    Ok(match &f.e {
+        Some(rows) => {
+            let e = matrix(ctx, "filter.e", rows)?;
+            check_dims(
+                ctx,
+                "filter.e",
+                &e,
+                (
+                    no,
+                    &format!(
+                        "the spec declares {} ([[output]])",
+                        plural(no, "output", "outputs")
+                    ),
+                ),
+                (n, &format!("`a` has {states}")),
+            )?;
+            e
+        }
+        None => {
+            if p != no {
+                return Err(ctx.err(
+                    "output",
+                    format!("the estimated outputs default to c x ({p} rows of c) but the spec declares {no} outputs ([[output]])"),
+                    "give `e` (outputs x n) for the estimated outputs e x, or declare one output per row of c",
+                ));
+            }
+            c.clone()
+        }
+    })
+}
+
+/// `filter.noise`: the covariances' convention (continuous only with a continuous plant).
+fn noise_convention(ctx: &Ctx<'_>, f: &RawFilter, time: Time) -> Result<NoiseConvention> {
+    Ok(match f.noise.as_deref() {
+        None | Some("discrete") => NoiseConvention::Discrete,
+        Some("continuous") => {
+            if time != Time::Continuous {
+                return Err(ctx.err(
+                    "filter.noise",
+                    "noise = \"continuous\" needs a continuous plant (time = \"continuous\")",
+                    "for a discrete plant give the discrete covariances and remove `noise`",
+                ));
+            }
+            NoiseConvention::Continuous
+        }
+        Some(o) => {
+            return Err(ctx.err(
+                "filter.noise",
+                format!("`{o}` is not a noise convention"),
+                "use noise = \"discrete\" (default) or \"continuous\"",
+            ))
+        }
+    })
+}
+
 fn kalman(ctx: &Ctx<'_>, f: &RawFilter, time: Time, ni: usize, no: usize) -> Result<FilterKind> {
     let k = "kalman";
-    let a = matrix(ctx, "filter.a", require(ctx, "filter.a", &f.a, k)?)?;
+    let a = square_a(ctx, f, k, "a Kalman plant")?;
     let n = a.nrows();
-    if n == 0 {
-        return Err(ctx.err(
-            "filter.a",
-            "has no rows: a Kalman plant needs at least one state",
-            "give a as n x n rows",
-        ));
-    }
-    check_dims(
-        ctx,
-        "filter.a",
-        &a,
-        (n, "a must be square"),
-        (n, &format!("a has {n} rows (a must be square)")),
-    )?;
     let states = plural(n, "state", "states");
     let b = matrix(ctx, "filter.b", require(ctx, "filter.b", &f.b, k)?)?;
     if b.nrows() != n {
@@ -1690,52 +1802,8 @@ fn kalman(ctx: &Ctx<'_>, f: &RawFilter, time: Time, ni: usize, no: usize) -> Res
             "declare one [[input]] per column of b, then one per row of c",
         ));
     }
-    let g = match &f.g {
-        Some(rows) => {
-            let g = matrix(ctx, "filter.g", rows)?;
-            if g.nrows() != n {
-                return Err(ctx.err(
-                    "filter.g",
-                    format!(
-                        "has {} but `a` has {states}",
-                        plural(g.nrows(), "row", "rows")
-                    ),
-                    "g is n x (process-noise inputs)",
-                ));
-            }
-            g
-        }
-        None => b.clone(),
-    };
-    let e = match &f.e {
-        Some(rows) => {
-            let e = matrix(ctx, "filter.e", rows)?;
-            check_dims(
-                ctx,
-                "filter.e",
-                &e,
-                (
-                    no,
-                    &format!(
-                        "the spec declares {} ([[output]])",
-                        plural(no, "output", "outputs")
-                    ),
-                ),
-                (n, &format!("`a` has {states}")),
-            )?;
-            e
-        }
-        None => {
-            if p != no {
-                return Err(ctx.err(
-                    "output",
-                    format!("the estimated outputs default to c x ({p} rows of c) but the spec declares {no} outputs ([[output]])"),
-                    "give `e` (outputs x n) for the estimated outputs e x, or declare one output per row of c",
-                ));
-            }
-            c.clone()
-        }
-    };
+    let g = kalman_g(ctx, f, &b, &states)?;
+    let e = kalman_e(ctx, f, &c, no, &states)?;
     let q = covariance(
         ctx,
         "filter.q",
@@ -1756,26 +1824,7 @@ fn kalman(ctx: &Ctx<'_>, f: &RawFilter, time: Time, ni: usize, no: usize) -> Res
         &format!("c has {p} rows"),
         true,
     )?;
-    let noise = match f.noise.as_deref() {
-        None | Some("discrete") => NoiseConvention::Discrete,
-        Some("continuous") => {
-            if time != Time::Continuous {
-                return Err(ctx.err(
-                    "filter.noise",
-                    "noise = \"continuous\" needs a continuous plant (time = \"continuous\")",
-                    "for a discrete plant give the discrete covariances and remove `noise`",
-                ));
-            }
-            NoiseConvention::Continuous
-        }
-        Some(o) => {
-            return Err(ctx.err(
-                "filter.noise",
-                format!("`{o}` is not a noise convention"),
-                "use noise = \"discrete\" (default) or \"continuous\"",
-            ))
-        }
-    };
+    let noise = noise_convention(ctx, f, time)?;
     Ok(FilterKind::Kalman(KalmanSpec {
         a,
         b,

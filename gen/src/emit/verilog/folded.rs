@@ -657,5 +657,5 @@ pub(super) fn module(d: &Design, s: &Schedule, header: &Header) -> Result<String
         unused,
     };
     view.render()
-        .map_err(|e| Error::Usage(format!("verilog template: {e}")))
+        .map_err(|e| Error::Internal(format!("verilog template: {e}")))
 }

@@ -3,6 +3,7 @@
 //! with the bit-true model's (`vectors/<stimulus>.out.csv`), with `==`.
 
 use crate::error::{Error, Result};
+use crate::util::csvio::read_raw;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -110,38 +111,10 @@ pub fn run(cmd: &mut Command, what: &str) -> Result<String> {
     Ok(String::from_utf8_lossy(&out.stdout).into_owned())
 }
 
-/// Reads a raw CSV (header, integer rows).
-pub fn read_raw_csv(path: &Path) -> Result<(Vec<String>, Vec<Vec<i64>>)> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-    let mut lines = text.lines();
-    let header: Vec<String> = lines
-        .next()
-        .unwrap_or("")
-        .split(',')
-        .map(|s| s.trim().to_string())
-        .collect();
-    let mut rows = Vec::new();
-    for (i, l) in lines.enumerate() {
-        if l.trim().is_empty() {
-            continue;
-        }
-        let row: std::result::Result<Vec<i64>, _> =
-            l.split(',').map(|v| v.trim().parse::<i64>()).collect();
-        rows.push(row.map_err(|_| {
-            Error::Data(Box::new(crate::Diagnostic::new(
-                path.display().to_string(),
-                format!("row {}", i + 2),
-                format!("not integer codes: `{l}`"),
-            )))
-        })?);
-    }
-    Ok((header, rows))
-}
-
 /// Compares a backend's output CSV with the model's, sample by sample, with `==`.
 pub fn compare(expected: &Path, got: &Path) -> Result<Verdict> {
-    let (he, re) = read_raw_csv(expected)?;
-    let (hg, rg) = match read_raw_csv(got) {
+    let (he, re) = read_raw(expected)?;
+    let (hg, rg) = match read_raw(got) {
         Ok(x) => x,
         Err(e) => {
             return Ok(Verdict::Failed {

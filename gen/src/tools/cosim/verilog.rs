@@ -61,7 +61,7 @@ fn plan(dir: &Path, design: &Design, stimuli: &[String], work: &Path) -> Result<
         let local = format!("s{k}.in.csv");
         std::fs::copy(&src, work.join(&local)).map_err(|e| Error::io(&src, e))?;
         // The test bench takes columns in port order; check the header here.
-        let (header, _) = super::read_raw_csv(&src)?;
+        let (header, _) = crate::util::csvio::read_raw(&src)?;
         let problem = (header != in_names).then(|| {
             format!(
                 "{}: input header {header:?}, the test bench expects {in_names:?}",
