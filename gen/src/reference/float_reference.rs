@@ -625,6 +625,8 @@ mod tests {
         assert!(d.message.contains("pole radius 1.002300"), "{}", d.message);
     }
 
+    // The Kalman tests below spell out their whole KalmanSpec on purpose (each matrix is
+    // the case under test), so `duplicates` lists them as a pair; a builder would hide them.
     #[test]
     fn kalman_undetectable_plant_is_rejected() {
         let a = DMatrix::from_row_slice(2, 2, &[1.01, 0.0, 0.0, 0.5]);
