@@ -283,7 +283,7 @@ impl<'a> Ctx<'a> {
         let resp = crate::analyze::response::ResponseModel::new(dp, req, &vars)?;
         let inputs: Vec<Format> = req.inputs.iter().map(|p| p.format).collect();
         if inputs.len() != dp.n_inputs || req.outputs.len() != dp.n_outputs {
-            return Err(Error::Usage(format!(
+            return Err(Error::Internal(format!(
                 "datapath has {} inputs and {} outputs, the requirements {} and {}",
                 dp.n_inputs,
                 dp.n_outputs,
@@ -381,10 +381,10 @@ impl<'a> Ctx<'a> {
         if !self.req.budget.keep_unit_circle_zeros {
             return Ok(());
         }
-        let f = self.dp.node_system().map_err(Error::Usage)?.io_system();
+        let f = self.dp.node_system().map_err(Error::Internal)?.io_system();
         let q = quantized_datapath(self.dp, qs)
             .node_system()
-            .map_err(Error::Usage)?
+            .map_err(Error::Internal)?
             .io_system();
         match crate::optimize::ties::unit_circle(&f, &q) {
             Some(u) if !u.kept => Err(Error::Impossible {
@@ -1161,10 +1161,10 @@ fn tie_vars(
 fn check_reference(dp: &FloatDatapath, reference: &StateSpace) -> Result<()> {
     // The same measure as the structure registry's check (summed impulse-response and DC
     // differences against the reference's scale), over a shorter window.
-    let err =
-        crate::realize::structures::equivalence_error(reference, dp, 64).map_err(Error::Usage)?;
+    let err = crate::realize::structures::equivalence_error(reference, dp, 64)
+        .map_err(Error::Internal)?;
     if err > 1e-7 {
-        return Err(Error::Usage(format!(
+        return Err(Error::Internal(format!(
             "the {} datapath does not realize the reference filter (impulse response or DC gain differs by {err:.3e} of its scale)",
             dp.realization
         )));
