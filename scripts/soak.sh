@@ -3,16 +3,21 @@
 # Run it before a release or after a change to a backend, a test bench or the arithmetic:
 #
 #   bash scripts/soak.sh                 # random, fir and parallel
-#   bash scripts/soak.sh random          # one step (random, fir, parallel or backends)
+#   bash scripts/soak.sh random          # one step (random, fir, parallel, fuzz or backends)
 #
-# 1. random:   tests/random_filters_cosim.rs with QFORGE_PROP_CASES=${QFORGE_PROP_CASES:-250}
-#              cases per half (2 halves, 2 fixed seeds: 500 random filters; CI runs the
-#              first 20 of each half, 40).
+# 1. random:   tests/random_filters_cosim.rs with QFORGE_PROP_CASES=${QFORGE_PROP_CASES:-5000}
+#              cases per half (2 halves, 2 fixed seeds: 10,000 random designs over the spec
+#              types, realizations, architectures, rounding and overflow modes and formats;
+#              Verilator on every QFORGE_PROP_VERILATOR_EVERY-th case, default 4 here; CI
+#              runs the first 100 of each half, 200, with Verilator on every 8th).
 # 2. fir:      the 66-state complementary_fir project example through qforge verify
 #              (every backend, every vector; CI leaves it out).
 # 3. parallel: the parallel designs of the ten shared examples (hdl/<example>/) through
 #              qforge verify, every backend (CI verifies their folded designs).
-# 4. backends: (only when named) the per-backend example tests of gen/tests, the parallel
+# 4. fuzz:     every reader fuzz target for QFORGE_FUZZ_EXECS=${QFORGE_FUZZ_EXECS:-1000000}
+#              executions and design_flow for QFORGE_FUZZ_FLOW_EXECS=${QFORGE_FUZZ_FLOW_EXECS:-2000}
+#              (README "Fuzzing"; findings in target/fuzz/findings/).
+# 5. backends: (only when named) the per-backend example tests of gen/tests, the parallel
 #              designs again, one backend at a time, with per-backend timing.
 #
 # Same tools and environment as scripts/test-all.sh (run that once first: it installs them).
@@ -31,7 +36,7 @@ step() { # step NAME COMMAND...
   w0=$(date +%s)
   c0=$(children_cpu)
   "$@"
-  report+=("$(printf '%-10s wall %6d s  CPU %8.1f s' "$name" $(($(date +%s) - w0)) \
+  report+=("$(printf '%-20s wall %6d s  CPU %8.1f s' "$name" $(($(date +%s) - w0)) \
     "$(awk -v a="$(children_cpu)" -v b="$c0" 'BEGIN { print a - b }')")")
 }
 
@@ -42,7 +47,8 @@ fi
 want() { [ "$what" = "$1" ] || { [ "$what" = all ] && [ "$1" != backends ]; }; }
 cargo test --workspace --locked --no-run
 if want random; then
-  QFORGE_PROP_CASES=${QFORGE_PROP_CASES:-250} \
+  QFORGE_PROP_CASES=${QFORGE_PROP_CASES:-5000} \
+    QFORGE_PROP_VERILATOR_EVERY=${QFORGE_PROP_VERILATOR_EVERY:-4} \
     step random cargo test --locked --test random_filters_cosim
 fi
 if want fir; then
@@ -50,6 +56,13 @@ if want fir; then
 fi
 if want parallel; then
   step parallel cargo test --locked --test verify_examples -- --ignored parallel::
+fi
+if want fuzz; then
+  cargo build --release --locked -p qforge-fuzz
+  for t in spec_toml spec_json spec_structured csv_real csv_raw design_json; do
+    step "fuzz-$t" target/release/qforge-fuzz run "$t" --execs "${QFORGE_FUZZ_EXECS:-1000000}"
+  done
+  step fuzz-flow target/release/qforge-fuzz run design_flow --execs "${QFORGE_FUZZ_FLOW_EXECS:-2000}"
 fi
 if want backends; then
   step backends cargo test -p qforge-gen --locked --test backend_c --test backend_verilog \

@@ -77,6 +77,9 @@ enum Command {
         /// The most DSP blocks the design may use (sets `target.dsp_blocks`).
         #[arg(long)]
         dsp_blocks: Option<u32>,
+        /// Worker threads (0: one per core, at most 4); the design does not depend on it.
+        #[arg(long, default_value_t = 0)]
+        jobs: usize,
     },
     /// Sweep the RMS budget: cost against bit-true error, optimized vs uniform (DIR/pareto.csv,
     /// pareto.svg, sensitivity.csv); a folder of specs gives one sub-folder each and a summary.
@@ -343,17 +346,21 @@ fn run(cmd: Command) -> Result<ExitCode> {
             device,
             architecture,
             dsp_blocks,
-        } => design(
-            &spec,
-            &out,
-            quiet,
-            &TargetArgs {
-                clock_hz,
-                device,
-                architecture,
-                dsp_blocks,
-            },
-        ),
+            jobs,
+        } => {
+            qforge_gen::flow::set_jobs(jobs);
+            design(
+                &spec,
+                &out,
+                quiet,
+                &TargetArgs {
+                    clock_hz,
+                    device,
+                    architecture,
+                    dsp_blocks,
+                },
+            )
+        }
         Command::Bench { dir, samples, json } => bench(&dir, samples, json),
         Command::Verify { dir } => verify(&dir),
         Command::Synth { dir, device, json } => synth(&dir, &device, json),
@@ -399,7 +406,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
             if path.is_dir() {
                 explore_batch(path, &out, &args)
             } else {
-                explore_one(path, &out, &args).map(|_| ExitCode::SUCCESS)
+                explore_one(path, &out, &out, &args).map(|_| ExitCode::SUCCESS)
             }
         }
         Command::Analyze {
@@ -624,9 +631,11 @@ struct ExploreArgs {
     quiet: bool,
 }
 
+/// Explores one spec into `out` (`shown`: the folder's name once in place).
 fn explore_one(
     spec: &Path,
     out: &Path,
+    shown: &Path,
     a: &ExploreArgs,
 ) -> Result<qforge_gen::explore::sweep::Sweep> {
     use qforge_gen::explore::sweep;
@@ -665,7 +674,7 @@ fn explore_one(
             k.index, k.count
         )),
         t.elapsed().as_secs_f64(),
-        out.display()
+        shown.display()
     );
     let o = |v: Option<u64>| v.map_or("-".to_string(), |x| x.to_string());
     let e = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.3e}"));
@@ -700,14 +709,17 @@ fn explore_batch(dir: &Path, out: &Path, a: &ExploreArgs) -> Result<ExitCode> {
         )));
     }
     let mut rows = Vec::new();
-    for spec in &specs {
-        let stem = spec
-            .file_stem()
-            .map_or("spec".into(), |s| s.to_string_lossy().into_owned());
-        let sweep = explore_one(spec, &out.join(stem), a)?;
-        rows.push(qforge_gen::explore::sweep::summary(&sweep));
-    }
-    qforge_gen::explore::sweep::write_summary(out, &rows)?;
+    // The whole batch is staged and swapped in at the end (no half batch after a failure).
+    qforge_gen::util::outdir::write_folder(out, "summary.md", |tmp| {
+        for spec in &specs {
+            let stem = spec
+                .file_stem()
+                .map_or("spec".into(), |s| s.to_string_lossy().into_owned());
+            let sweep = explore_one(spec, &tmp.join(&stem), &out.join(&stem), a)?;
+            rows.push(qforge_gen::explore::sweep::summary(&sweep));
+        }
+        qforge_gen::explore::sweep::write_summary(tmp, &rows)
+    })?;
     println!(
         "{} specs -> {}/summary.md, summary.csv",
         rows.len(),

@@ -1,13 +1,17 @@
 //! Property test of the whole chain: random stable discrete filters (orders 1 to 8, 1 to 3
-//! inputs, random input formats and rounding modes) are quantized by the optimizer,
-//! emitted, and co-simulated on Icarus Verilog, GHDL and the C backend (gcc); every output
-//! sample must equal the bit-true model's. proptest shrinks a mismatch to a small case.
-//! A quarter of the cases are emitted as the parallel datapath, the others folded on 1 to
-//! 3 shared multiply-accumulate units (and the schedule's register-level execution is
-//! compared with the model as well).
-//! Cases: `QFORGE_PROP_CASES` per half (default 20 in CI, two halves with different fixed
-//! seeds that the test harness runs concurrently: 40 in all). `scripts/soak.sh` runs 250
-//! per half (500); the counts and times are in README ("Tests and CI").
+//! inputs, random input formats) written as every spec type that can hold them (state
+//! space; SISO also transfer function, zpk, SOS and FIR), built in a random one of the
+//! realizations that apply (given, modal, balanced, SOS cascade, FIR forms: the registry of
+//! `realize::structures`), quantized by the optimizer with a random rounding (nearest,
+//! floor) and overflow mode (never; saturate and saturate_internal with a narrow output
+//! format), emitted parallel or folded on 1 to 3 shared multiply-accumulate units, and
+//! co-simulated on Icarus Verilog, GHDL and the C backend (gcc and clang, plain and with the
+//! sanitizers), and on every 8th case (`QFORGE_PROP_VERILATOR_EVERY`) Verilator too; every
+//! output sample must equal the bit-true model's (the folded schedule's register-level
+//! execution as well). proptest shrinks a mismatch to a small case.
+//! Cases: `QFORGE_PROP_CASES` per half (default 100 in CI, two halves with different fixed
+//! seeds that the test harness runs concurrently: 200 in all). `scripts/soak.sh random`
+//! runs more; the counts and times are in README ("Tests and CI").
 
 use proptest::prelude::*;
 use proptest::test_runner::{Config, RngAlgorithm, TestRng, TestRunner};
@@ -19,7 +23,7 @@ use qforge_gen::tools::cosim::{self, EnMode, Verdict};
 use std::path::Path;
 
 /// A random filter: poles inside radius 0.95 as real or complex pairs, mixed by a random
-/// similarity, random B, C, D; written as a discrete state-space spec.
+/// similarity, random B, C, D; written as the spec type `form`.
 #[derive(Debug, Clone)]
 struct Case {
     order: usize,
@@ -29,29 +33,39 @@ struct Case {
     floor: bool,
     /// 0: the parallel datapath; k > 0: folded on k shared units.
     fold: u32,
+    /// 0 state space, 1 transfer function, 2 zpk, 3 SOS, 4 FIR (1..=4 make it SISO).
+    form: u8,
+    /// Which applicable realization (modulo their count).
+    structure: usize,
+    /// 0 never, 1 saturate, 2 saturate_internal (with a narrow output format).
+    overflow: u8,
 }
 
 fn case() -> impl Strategy<Value = Case> {
     (
-        1usize..=8,
-        1usize..=3,
-        any::<u64>(),
+        (1usize..=8, 1usize..=3, any::<u64>()),
         prop::collection::vec((8u32..=20, 0i32..=4), 3),
         any::<bool>(),
         0u32..=3,
+        (0u8..=4, 0usize..8, 0u8..=2),
     )
-        .prop_map(|(order, inputs, seed, fmts, floor, fold)| Case {
-            order,
-            inputs,
-            seed,
-            in_bits: fmts
-                .into_iter()
-                .take(inputs)
-                .map(|(w, d)| (w, w as i32 - 1 - d))
-                .collect(),
-            floor,
-            fold,
-        })
+        .prop_map(
+            |((order, inputs, seed), fmts, floor, fold, (form, structure, overflow))| Case {
+                order,
+                inputs: if form == 0 { inputs } else { 1 },
+                seed,
+                in_bits: fmts
+                    .into_iter()
+                    .take(if form == 0 { inputs } else { 1 })
+                    .map(|(w, d)| (w, w as i32 - 1 - d))
+                    .collect(),
+                floor,
+                fold,
+                form,
+                structure,
+                overflow,
+            },
+        )
 }
 
 struct Rng(u64);
@@ -70,6 +84,8 @@ fn spec_text(c: &Case) -> String {
     let mut r = Rng(c.seed | 1);
     let mut a = vec![vec![0.0f64; n]; n];
     let mut k = 0;
+    // The poles as (re, im >= 0) pairs; complex ones stand for their conjugate pair.
+    let mut poles: Vec<(f64, f64)> = Vec::new();
     while k < n {
         let radius = 0.2 + 0.75 * (r.next() * 0.5 + 0.5);
         if k + 1 < n && r.next() > 0.0 {
@@ -78,11 +94,16 @@ fn spec_text(c: &Case) -> String {
             a[k][k + 1] = radius * w.sin();
             a[k + 1][k] = -radius * w.sin();
             a[k + 1][k + 1] = radius * w.cos();
+            poles.push((radius * w.cos(), radius * w.sin()));
             k += 2;
         } else {
             a[k][k] = radius * if r.next() > 0.0 { 1.0 } else { -1.0 };
+            poles.push((a[k][k], 0.0));
             k += 1;
         }
+    }
+    if c.form > 0 {
+        return siso_spec_text(c, &poles, &mut r);
     }
     // Mix by T = I + 0.3 * upper-triangular random (well conditioned, exactly invertible).
     let mut t = vec![vec![0.0f64; n]; n];
@@ -133,24 +154,143 @@ fn spec_text(c: &Case) -> String {
                 .join(", ")
         )
     };
-    let mut s = String::from("version = 1\nname = \"rnd\"\nsample_rate_hz = 1000.0\n");
-    for (i, (w, f)) in c.in_bits.iter().enumerate() {
-        s += &format!("[[input]]\nname = \"u{i}\"\nformat = \"s{w}.{f}\"\n");
-    }
-    s += "[[output]]\nname = \"y\"\n[filter]\ntype = \"state_space\"\n";
-    s += &format!(
-        "a = {}\nb = {}\nc = {}\nd = {}\n",
+    let filter = format!(
+        "type = \"state_space\"\na = {}\nb = {}\nc = {}\nd = {}\n",
         mat(&am),
         mat(&b),
         mat(&vec![cm]),
         mat(&vec![d])
     );
+    spec_around(c, &filter)
+}
+
+/// Formats a vector as a TOML array.
+fn vec_text(v: &[f64]) -> String {
+    format!(
+        "[{}]",
+        v.iter()
+            .map(|x| format!("{x:e}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    )
+}
+
+/// The spec around a `[filter]` body: ports, budget (with the overflow mode) and target.
+fn spec_around(c: &Case, filter: &str) -> String {
+    let mut s = String::from("version = 1\nname = \"rnd\"\nsample_rate_hz = 1000.0\n");
+    for (i, (w, f)) in c.in_bits.iter().enumerate() {
+        s += &format!("[[input]]\nname = \"u{i}\"\nformat = \"s{w}.{f}\"\n");
+    }
+    s += "[[output]]\nname = \"y\"\n";
+    // A saturating output gets a narrow format (10 to 14 bits, 1 integer bit).
+    let w = 10 + (c.seed % 5) as u32;
+    if c.overflow > 0 {
+        s += &format!("format = \"s{w}.{}\"\n", w - 2);
+    }
+    s += "[filter]\n";
+    s += filter;
     s += "[budget]\noutput_error_rms = 1e-3\n";
+    match c.overflow {
+        1 => s += "overflow = \"saturate\"\n",
+        2 => s += "overflow = \"saturate_internal\"\noverflow_sigma = 4.0\n",
+        _ => {}
+    }
     s += &format!(
         "[target]\nrounding = \"{}\"\n",
         if c.floor { "floor" } else { "nearest" }
     );
     s
+}
+
+/// The SISO forms of the same poles: transfer function (the expanded polynomials), zpk,
+/// SOS (one section per pole pair, real poles paired) and FIR (order + 1 to 3 order + 1
+/// random taps; the poles are not used).
+fn siso_spec_text(c: &Case, poles: &[(f64, f64)], r: &mut Rng) -> String {
+    let n = c.order;
+    // Zeros: real, within +-1.2, one per pole (a proper filter).
+    let zeros: Vec<f64> = (0..n).map(|_| 1.2 * r.next()).collect();
+    let gain = 0.05 + 0.2 * (r.next() * 0.5 + 0.5);
+    let filter = match c.form {
+        1 => {
+            let mut den = vec![1.0];
+            let mul = |p: &mut Vec<f64>, q: &[f64]| {
+                let mut out = vec![0.0; p.len() + q.len() - 1];
+                for (i, a) in p.iter().enumerate() {
+                    for (j, b) in q.iter().enumerate() {
+                        out[i + j] += a * b;
+                    }
+                }
+                *p = out;
+            };
+            for &(re, im) in poles {
+                if im == 0.0 {
+                    mul(&mut den, &[1.0, -re]);
+                } else {
+                    mul(&mut den, &[1.0, -2.0 * re, re * re + im * im]);
+                }
+            }
+            let mut num = vec![gain];
+            for z in &zeros {
+                mul(&mut num, &[1.0, -z]);
+            }
+            format!(
+                "type = \"transfer_function\"\nnum = {}\nden = {}\n",
+                vec_text(&num),
+                vec_text(&den)
+            )
+        }
+        2 => {
+            let mut ps = Vec::new();
+            for &(re, im) in poles {
+                ps.push(format!("[{re:e}, {im:e}]"));
+                if im != 0.0 {
+                    ps.push(format!("[{re:e}, {:e}]", -im));
+                }
+            }
+            let zs: Vec<String> = zeros.iter().map(|z| format!("[{z:e}, 0.0]")).collect();
+            format!(
+                "type = \"zpk\"\nzeros = [{}]\npoles = [{}]\ngain = {gain:e}\n",
+                zs.join(", "),
+                ps.join(", ")
+            )
+        }
+        3 => {
+            // Sections: each complex pair, and real poles two by two; zeros two by two.
+            let mut dens: Vec<[f64; 3]> = Vec::new();
+            let mut pending: Option<f64> = None;
+            for &(re, im) in poles {
+                if im != 0.0 {
+                    dens.push([1.0, -2.0 * re, re * re + im * im]);
+                } else if let Some(p) = pending.take() {
+                    dens.push([1.0, -(p + re), p * re]);
+                } else {
+                    pending = Some(re);
+                }
+            }
+            if let Some(p) = pending {
+                dens.push([1.0, -p, 0.0]);
+            }
+            let mut zi = zeros.iter();
+            let rows: Vec<String> = dens
+                .iter()
+                .enumerate()
+                .map(|(k, d)| {
+                    let z1 = *zi.next().unwrap_or(&0.0);
+                    let z2 = *zi.next().unwrap_or(&0.0);
+                    let g = if k == 0 { gain } else { 1.0 };
+                    vec_text(&[g, -g * (z1 + z2), g * z1 * z2, d[0], d[1], d[2]])
+                })
+                .collect();
+            format!("type = \"sos\"\nsections = [{}]\n", rows.join(", "))
+        }
+        _ => {
+            let taps: Vec<f64> = (0..n + 1 + (c.seed as usize % (2 * n + 1)))
+                .map(|_| 0.3 * r.next())
+                .collect();
+            format!("type = \"fir\"\ntaps = {}\n", vec_text(&taps))
+        }
+    };
+    spec_around(c, &filter)
 }
 
 fn run_case(c: &Case) -> Result<(), TestCaseError> {
@@ -160,7 +300,17 @@ fn run_case(c: &Case) -> Result<(), TestCaseError> {
         .map_err(|e| TestCaseError::fail(format!("spec: {e}\n{text}")))?;
     let reference = qforge_gen::reference::float_reference::float_reference(&spec)
         .map_err(|e| TestCaseError::fail(format!("reference: {e}")))?;
-    let dp = FloatDatapath::from_state_space(&reference.ss, "given");
+    // A random one of the realizations that apply and built (the registry's order).
+    let built: Vec<FloatDatapath> =
+        qforge_gen::realize::structures::candidates_for(&reference, Some(&spec.filter.kind))
+            .into_iter()
+            .filter_map(|c| c.datapath.ok())
+            .collect();
+    let dp = if built.is_empty() {
+        FloatDatapath::from_state_space(&reference.ss, "given")
+    } else {
+        built[c.structure % built.len()].clone()
+    };
     let req = Requirements::from(&spec);
     let sol = match word_lengths::optimize(
         &dp,
@@ -223,6 +373,12 @@ fn run_case(c: &Case) -> Result<(), TestCaseError> {
     results.extend(
         cosim::c::run(dir.path(), d, &names).map_err(|e| TestCaseError::fail(e.to_string()))?,
     );
+    if c.seed % verilator_every() == 0 {
+        results.extend(
+            cosim::verilog::run_verilator(dir.path(), d, &names)
+                .map_err(|e| TestCaseError::fail(e.to_string()))?,
+        );
+    }
     for r in &results {
         prop_assert!(
             matches!(r.verdict, Verdict::Pass { .. }),
@@ -237,8 +393,18 @@ fn run_case(c: &Case) -> Result<(), TestCaseError> {
 }
 
 /// Cases per half in CI (each case: an optimized design, Icarus, GHDL, gcc and clang plain
-/// and sanitized, a few seconds of CPU); the soak sets `QFORGE_PROP_CASES`.
-const CI_CASES: u32 = 20;
+/// and sanitized, about 2 s of CPU); the soak sets `QFORGE_PROP_CASES`.
+const CI_CASES: u32 = 100;
+
+/// Verilator (a C++ build per design, the slowest backend) runs on the cases whose seed is
+/// a multiple of this (`QFORGE_PROP_VERILATOR_EVERY`, default 8; 1: every case).
+fn verilator_every() -> u64 {
+    std::env::var("QFORGE_PROP_VERILATOR_EVERY")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(8u64)
+        .max(1)
+}
 
 fn run_half(seed: u8) {
     let cases: u32 = std::env::var("QFORGE_PROP_CASES")

@@ -92,12 +92,23 @@ pub const GREEDY_CANDIDATES: usize = 3;
 /// the DSP blocks of the best baseline (the descent rarely saves more than that).
 pub const GREEDY_DSP_RATIO: f64 = 1.5;
 
-/// `f` over `items` on up to two worker threads (this is a 2-core target), results in
-/// input order.
+/// Worker threads of [`design`] set by [`set_jobs`] (0: one per core, at most 4).
+static JOBS: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
+
+/// Sets the worker threads of [`design`] (`qforge design --jobs N`; 0: one per core, at
+/// most 4). The design does not depend on it (tests/determinism.rs checks byte equality).
+pub fn set_jobs(n: usize) {
+    JOBS.store(n, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// `f` over `items` on the worker threads ([`set_jobs`]), results in input order.
 fn parallel_map<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> {
-    let workers = std::thread::available_parallelism()
-        .map_or(1, |n| n.get())
-        .clamp(1, 4);
+    let workers = match JOBS.load(std::sync::atomic::Ordering::Relaxed) {
+        0 => std::thread::available_parallelism()
+            .map_or(1, |n| n.get())
+            .clamp(1, 4),
+        n => n,
+    };
     if workers == 1 || items.len() < 2 {
         return items.iter().map(&f).collect();
     }

@@ -630,7 +630,11 @@ pub const SENSITIVITY_HEADER: &[&str] = &[
 /// Writes `dir/pareto.csv`, `dir/sensitivity.csv`, `dir/pareto.svg` and `dir/sweep.json`
 /// (what `--merge` needs to check the shards belong together).
 pub fn write_dir(dir: &Path, sweep: &Sweep) -> Result<()> {
-    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    // Staged and swapped in whole: an interrupted run never leaves half a sweep.
+    crate::util::outdir::write_folder(dir, "sweep.json", |tmp| fill_dir(tmp, sweep))
+}
+
+fn fill_dir(dir: &Path, sweep: &Sweep) -> Result<()> {
     let w = |name: &str, bytes: &[u8]| crate::util::csvio::write_atomic(&dir.join(name), bytes);
     w("pareto.csv", &csv_bytes(&sweep.rows, PARETO_HEADER)?)?;
     w(

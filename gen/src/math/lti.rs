@@ -23,10 +23,13 @@ pub const IMPULSE_BLOCK: usize = 1024;
 /// fraction of the path's sum (so the reported L1, sum plus tail bound, is an upper bound
 /// within 1e-12 of the true value).
 pub const IMPULSE_TAIL_REL: f64 = 1e-12;
-/// Largest decay horizon `K` (`||A^K||_F <= 1/2`) accepted: 2^40 samples, a pole radius
-/// within about 1e-12 of the unit circle. Beyond it the impulse response does not decay
-/// fast enough to be summed in float64 and the norms are an error, never a truncated sum.
-pub const DECAY_HORIZON_MAX: u64 = 1 << 40;
+/// Largest decay horizon `K` (`||A^K||_F <= 1/2`) accepted: 2^22 samples, a pole radius
+/// within about 1.7e-7 of the unit circle (4 times the horizon of the corpus' notch, whose
+/// poles lie within 1e-6 of z = 1). Beyond it the impulse response decays too slowly to be
+/// summed (the sums run tens of horizons: at 2^30, a pole 1e-9 from the circle, one norm
+/// took minutes and `qforge design` did not finish in 10 minutes, found by the design_flow
+/// fuzz target) and the norms are an error, never a truncated sum.
+pub const DECAY_HORIZON_MAX: u64 = 1 << 22;
 /// Past this many samples, [`StateSpace::impulse_sums`] accepts a tail bound of
 /// 1e-7 of the sum (L1 or energy): the reported norms stay rigorous upper bounds,
 /// and a resonator 1e-6 from the unit circle needs ~40 % fewer samples.
@@ -354,8 +357,10 @@ impl StateSpace {
             if horizon >= DECAY_HORIZON_MAX {
                 let r = linalg::spectral_radius(&s.a).unwrap_or(f64::NAN);
                 return Err(LinalgError::NoConvergence(format!(
-                    "the impulse response does not decay within 2^40 samples \
-                     (||A^(2^40)|| > 1/2, pole radius {r:.15}): no rigorous sum"
+                    "the impulse response does not decay within 2^{} samples \
+                     (||A^(2^{})|| > 1/2, pole radius {r:.15}): no rigorous sum",
+                    DECAY_HORIZON_MAX.trailing_zeros(),
+                    DECAY_HORIZON_MAX.trailing_zeros()
                 )));
             }
             pk = &pk * &pk;

@@ -717,8 +717,10 @@ pub fn markdown(r: &Report, o: &Outcome) -> String {
     s
 }
 
-/// Writes the design folder atomically: everything goes to a sibling temporary folder that
-/// replaces `dir` only when complete.
+/// Writes the design folder atomically ([`crate::util::outdir::write_folder`]): everything
+/// goes to a hidden sibling staging folder that replaces `dir` in one step when complete,
+/// so an interrupted or failed run leaves the previous folder (or none), never a half one.
+/// An existing `dir` is replaced only if it is empty or an earlier design (`design.json`).
 /// `command` is recorded in the header of every generated source file.
 pub fn write_dir(
     dir: &Path,
@@ -727,67 +729,52 @@ pub fn write_dir(
     report: &Report,
     command: &str,
 ) -> Result<()> {
-    let parent = dir
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
-    let name = dir
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "design".into());
-    let tmp = parent.join(format!(".{name}.partial-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&tmp);
-    let res = (|| -> Result<()> {
-        std::fs::create_dir_all(tmp.join("vectors")).map_err(|e| Error::io(&tmp, e))?;
-        write_atomic(
-            &tmp.join("design.json"),
-            o.solution.design.to_json().as_bytes(),
-        )?;
-        let mut rj = serde_json::to_string_pretty(report)
-            .map_err(|e| Error::Internal(format!("report serialization: {e}")))?;
-        rj.push('\n');
-        write_atomic(&tmp.join("report.json"), rj.as_bytes())?;
-        // Plots: plots/*.svg, embedded in report.md and inline in report.html.
-        let plots = crate::report::plots::design_plots(o, spec.budget.pole_radius_max);
-        std::fs::create_dir_all(tmp.join("plots")).map_err(|e| Error::io(&tmp, e))?;
-        for (file, _, svg) in &plots {
-            write_atomic(&tmp.join("plots").join(file), svg.as_bytes())?;
-        }
-        let md = markdown(report, o) + &crate::report::plots::markdown_section(&plots);
-        write_atomic(&tmp.join("report.md"), md.as_bytes())?;
-        let title = format!("qforge design report: {}", report.name);
-        write_atomic(
-            &tmp.join("report.html"),
-            crate::report::plots::html(&title, &md, &plots).as_bytes(),
-        )?;
-        if let Ok(text) = std::fs::read(&spec.source.file) {
-            let ext = spec
-                .source
-                .file
-                .extension()
-                .and_then(|e| e.to_str())
-                .unwrap_or("toml");
-            write_atomic(&tmp.join(format!("spec.{ext}")), &text)?;
-        }
-        crate::check::measure::write_vectors(
-            &tmp.join("vectors"),
-            &o.solution.design,
-            &vector_stimuli(o),
-            usize::MAX,
-        )?;
-        crate::emit::write(&tmp, &crate::emit::emit_all(&o.solution.design, command)?)?;
-        Ok(())
-    })();
-    if let Err(e) = res {
-        let _ = std::fs::remove_dir_all(&tmp);
-        return Err(e);
+    crate::util::outdir::write_folder(dir, "design.json", |tmp| {
+        fill_dir(tmp, spec, o, report, command)
+    })
+}
+
+/// Writes every file of the design folder into `tmp`; `design.json` last, so even the
+/// staging folder holds one only when the rest is there.
+fn fill_dir(tmp: &Path, spec: &Spec, o: &Outcome, report: &Report, command: &str) -> Result<()> {
+    std::fs::create_dir_all(tmp.join("vectors")).map_err(|e| Error::io(tmp.join("vectors"), e))?;
+    let mut rj = serde_json::to_string_pretty(report)
+        .map_err(|e| Error::Internal(format!("report serialization: {e}")))?;
+    rj.push('\n');
+    write_atomic(&tmp.join("report.json"), rj.as_bytes())?;
+    // Plots: plots/*.svg, embedded in report.md and inline in report.html.
+    let plots = crate::report::plots::design_plots(o, spec.budget.pole_radius_max);
+    std::fs::create_dir_all(tmp.join("plots")).map_err(|e| Error::io(tmp.join("plots"), e))?;
+    for (file, _, svg) in &plots {
+        write_atomic(&tmp.join("plots").join(file), svg.as_bytes())?;
     }
-    if dir.exists() {
-        std::fs::remove_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let md = markdown(report, o) + &crate::report::plots::markdown_section(&plots);
+    write_atomic(&tmp.join("report.md"), md.as_bytes())?;
+    let title = format!("qforge design report: {}", report.name);
+    write_atomic(
+        &tmp.join("report.html"),
+        crate::report::plots::html(&title, &md, &plots).as_bytes(),
+    )?;
+    if let Ok(text) = std::fs::read(&spec.source.file) {
+        let ext = spec
+            .source
+            .file
+            .extension()
+            .and_then(|e| e.to_str())
+            .unwrap_or("toml");
+        write_atomic(&tmp.join(format!("spec.{ext}")), &text)?;
     }
-    std::fs::rename(&tmp, dir).map_err(|e| Error::io(dir, e))?;
-    Ok(())
+    crate::check::measure::write_vectors(
+        &tmp.join("vectors"),
+        &o.solution.design,
+        &vector_stimuli(o),
+        usize::MAX,
+    )?;
+    crate::emit::write(tmp, &crate::emit::emit_all(&o.solution.design, command)?)?;
+    write_atomic(
+        &tmp.join("design.json"),
+        o.solution.design.to_json().as_bytes(),
+    )
 }
 
 /// The complementarity error of a quantized design (its datapath with the quantized

@@ -1,4 +1,6 @@
-//! Small shared helpers: CSV input and output, scratch directories.
+//! Small shared helpers: CSV input and output, output folders written atomically, scratch
+//! directories.
 
 pub mod csvio;
+pub mod outdir;
 pub mod scratch;
