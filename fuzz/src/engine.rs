@@ -599,7 +599,7 @@ mod tests {
     fn signatures_drop_numbers_and_quoted_values() {
         assert_eq!(
             signature("a.toml:3:5: filter.a[12]: `x` is 2.5"),
-            signature("a.toml:9:1: filter.a[1]: `yy` is 7")
+            signature("a.toml:9:1: filter.a[1]: `yy` is 7.25")
         );
         assert_ne!(signature("filter.a: bad"), signature("filter.b: bad"));
     }
