@@ -373,7 +373,7 @@ fn run_case(c: &Case) -> Result<(), TestCaseError> {
     results.extend(
         cosim::c::run(dir.path(), d, &names).map_err(|e| TestCaseError::fail(e.to_string()))?,
     );
-    if c.seed % verilator_every() == 0 {
+    if c.seed.is_multiple_of(verilator_every()) {
         results.extend(
             cosim::verilog::run_verilator(dir.path(), d, &names)
                 .map_err(|e| TestCaseError::fail(e.to_string()))?,

@@ -327,7 +327,7 @@ fn csv_ports(b: &[u8]) -> Vec<Column> {
         .filter(|s| !s.is_empty())
         .take(8)
         .collect();
-    let names = if names.is_empty() || b.first().is_some_and(|c| c % 5 == 0) {
+    let names = if names.is_empty() || b.first().is_some_and(|c| c.is_multiple_of(5)) {
         vec!["u".to_string(), "y".to_string()]
     } else {
         names
