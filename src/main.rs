@@ -83,6 +83,9 @@ enum Command {
         /// measured fmax, design again and place again; the report says so.
         #[arg(long)]
         synth: bool,
+        /// Worker threads (0: one per core, at most 4); the design does not depend on it.
+        #[arg(long, default_value_t = 0)]
+        jobs: usize,
     },
     /// Sweep the RMS budget: cost against bit-true error, optimized vs uniform (DIR/pareto.csv,
     /// pareto.svg, sensitivity.csv); a folder of specs gives one sub-folder each and a summary.
@@ -270,18 +273,22 @@ fn run(cmd: Command) -> Result<ExitCode> {
             architecture,
             dsp_blocks,
             synth,
-        } => design(
-            &spec,
-            &out,
-            quiet,
-            &TargetArgs {
-                clock_hz,
-                device,
-                architecture,
-                dsp_blocks,
-            },
-            synth,
-        ),
+            jobs,
+        } => {
+            qforge_gen::flow::set_jobs(jobs);
+            design(
+                &spec,
+                &out,
+                quiet,
+                &TargetArgs {
+                    clock_hz,
+                    device,
+                    architecture,
+                    dsp_blocks,
+                },
+                synth,
+            )
+        }
         Command::Bench { dir, samples, json } => bench(&dir, samples, json),
         Command::Verify { dir } => verify(&dir),
         Command::Synth { dir, device, json } => synth(&dir, device, json),
@@ -480,7 +487,7 @@ fn explore(
     if path.is_dir() {
         explore_batch(path, out, &args)
     } else {
-        explore_one(path, out, &args).map(|_| ExitCode::SUCCESS)
+        explore_one(path, out, out, &args).map(|_| ExitCode::SUCCESS)
     }
 }
 
@@ -708,9 +715,11 @@ struct ExploreArgs {
     quiet: bool,
 }
 
+/// Explores one spec into `out` (`shown`: the folder's name once in place).
 fn explore_one(
     spec: &Path,
     out: &Path,
+    shown: &Path,
     a: &ExploreArgs,
 ) -> Result<qforge_gen::explore::sweep::Sweep> {
     use qforge_gen::explore::sweep;
@@ -749,7 +758,7 @@ fn explore_one(
             k.index, k.count
         )),
         t.elapsed().as_secs_f64(),
-        out.display()
+        shown.display()
     );
     let o = |v: Option<u64>| v.map_or("-".to_string(), |x| x.to_string());
     let e = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.3e}"));
@@ -784,14 +793,17 @@ fn explore_batch(dir: &Path, out: &Path, a: &ExploreArgs) -> Result<ExitCode> {
         )));
     }
     let mut rows = Vec::new();
-    for spec in &specs {
-        let stem = spec
-            .file_stem()
-            .map_or("spec".into(), |s| s.to_string_lossy().into_owned());
-        let sweep = explore_one(spec, &out.join(stem), a)?;
-        rows.push(qforge_gen::explore::sweep::summary(&sweep));
-    }
-    qforge_gen::explore::sweep::write_summary(out, &rows)?;
+    // The whole batch is staged and swapped in at the end (no half batch after a failure).
+    qforge_gen::util::outdir::write_folder(out, "summary.md", |tmp| {
+        for spec in &specs {
+            let stem = spec
+                .file_stem()
+                .map_or("spec".into(), |s| s.to_string_lossy().into_owned());
+            let sweep = explore_one(spec, &tmp.join(&stem), &out.join(&stem), a)?;
+            rows.push(qforge_gen::explore::sweep::summary(&sweep));
+        }
+        qforge_gen::explore::sweep::write_summary(tmp, &rows)
+    })?;
     println!(
         "{} specs -> {}/summary.md, summary.csv",
         rows.len(),
