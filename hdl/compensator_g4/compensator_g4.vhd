@@ -75,7 +75,7 @@ architecture rtl of compensator_g4 is
   -- accumulator of out_y_comp, LSB 2^-17: output y_comp: bound 1.000025e0 (L1 worst case), format s19.17 (MSB weight 2^1), acc_frac 17, drops 0 bits (Nearest, error var 0.000e0, mean 0.000e0), noise gain H2 [1.0], accumulator 19 bits
   constant W_ACC_OUT_Y_COMP : natural := 19;
   -- out_y_comp before overflow handling: exact left shift by 0
-  constant W_Q_OUT_Y_COMP : natural := 20;
+  constant W_Q_OUT_Y_COMP : natural := 19;
 
   signal s0_1 : signed(W_S0_1 - 1 downto 0);  -- state register, s19.18
   signal s0_1_next : signed(W_S0_1 - 1 downto 0);  -- next state, s19.18

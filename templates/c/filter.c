@@ -301,11 +301,18 @@ void {{ v.name }}_step({{ v.name }}_state *s, const {{ v.port_t }} in[{{ v.upper
 {%- for c in sm.comment %}
     /* {{ c }} */
 {%- endfor %}
-    {{ sm.acc_decl }}
+    {{ sm.acc_ty }} {{ sm.acc }} = {{ sm.acc_init }};{% match sm.half_note %}{% when Some with (k) %} /* + 2^{{ k }}: round half up */{% when None %}{% endmatch %}
 {%- for t in sm.terms %}
-    {{ t }}
+{%- match t.op %}
+{%- when TermOp::Add with (e) %}
+    {{ sm.acc }} += {{ e }}; /* {{ t.why }} */
+{%- when TermOp::Call with (f, e) %}
+    {{ sm.acc }} = {{ f }}({{ sm.acc }}, {{ e }}); /* {{ t.why }} */
+{%- when TermOp::Zero %}
+    /* {{ t.why }} */
+{%- endmatch %}
 {%- endfor %}
-    {{ sm.store }}
+    {% match sm.store_ty %}{% when Some with (ct) %}const {{ ct }} {% when None %}{% endmatch %}{{ sm.dest }} = ({{ sm.cast }}){{ sm.q }};
 {%- endfor %}
 {%- for l in v.voids %}
     {{ l }}

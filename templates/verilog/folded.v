@@ -14,18 +14,18 @@
 
 module {{ name }} (
 {%- for p in ports %}
-    {{ p.decl }}{% if !loop.last %},{% endif %}  // {{ p.comment }}
+    {{ p.dir }} {{ p.ty }}{{ p.name }}{% if !loop.last %},{% endif %}  // {{ p.comment }}
 {%- endfor %}
 );
 
     // ---- widths of ports, states and signals ----
 {%- for w in widths %}
-    {{ w.decl }}  // {{ w.comment }}
+    localparam {{ w.ty }} {{ w.name }} = {{ w.value }};  // {{ w.comment }}
 {%- endfor %}
 
     // ---- schedule control ----
 {%- for c in control %}
-    {{ c.decl }}  // {{ c.comment }}
+    localparam {{ c.ty }} {{ c.name }} = {{ c.value }};  // {{ c.comment }}
 {%- endfor %}
     reg  busy;  // a sample is being computed
     reg  [W_STEP-1:0] step;  // its cycle, 0 .. LAST_STEP
@@ -35,63 +35,89 @@ module {{ name }} (
 
     // ---- coefficients (raw codes; value = raw * 2^-frac) ----
 {%- for c in coefs %}
-    {{ c.decl }}  // {{ c.comment }}
+    localparam {{ c.ty }} {{ c.name }} = {{ c.value }};  // {{ c.comment }}
 {%- endfor %}
 
     // ---- registers: accepted inputs, states (with their next values), signals, outputs ----
 {%- for r in regs %}
-    {{ r.code }}  // {{ r.comment }}
+    {{ r.kind }} {{ r.ty }}{{ r.name }}{% match r.init %}{% when Some with (e) %} = {{ e }}{% when None %}{% endmatch %};  // {{ r.comment }}
 {%- endfor %}
 {% for u in units %}
     // ---- {{ u.heading }} ----
 {%- for p in u.params %}
-    {{ p.decl }}  // {{ p.comment }}
+    localparam {{ p.ty }} {{ p.name }} = {{ p.value }};  // {{ p.comment }}
 {%- endfor %}
-{%- for r in u.regs %}
-    {{ r.code }}  // {{ r.comment }}
-{%- endfor %}
+    reg  {{ u.issue }};  // an op issues in this cycle
+    reg  signed [{{ u.w_o }}-1:0] {{ u.opnd }};  // its operand, sign-extended (zero-extended when unsigned)
+    reg  signed [{{ u.w_c }}-1:0] {{ u.coef }};  // its coefficient, sign-extended
+    reg  {{ u.first }};  // first op of its sum: load the accumulator instead of adding
+    reg  signed [{{ u.w_o }}-1:0] {{ u.a }};  // multiplier input register (operand)
+    reg  signed [{{ u.w_c }}-1:0] {{ u.b }};  // multiplier input register (coefficient)
+    reg  {{ u.v1 }}, {{ u.f1 }};  // valid and first flags beside the input registers
+    reg  signed [{{ u.w_p }}-1:0] {{ u.pr }};  // product register
+    reg  {{ u.v2 }}, {{ u.f2 }};  // valid and first flags beside the product register
+    reg  signed [{{ u.w_a }}-1:0] {{ u.acc }};  // accumulator: holds a sum's exact value in its write cycle
+{%- match u.mux %}{% when Some with (m) %}
+    reg  [{{ m.hi }}:0] {{ m.sel }}, {{ m.s1 }}, {{ m.s2 }};  // index of the product's shift among {{ m.list }}, at issue, input and product stage
+{%- when None %}{% endmatch %}
 
     // the op this unit issues in each cycle of the schedule
     always @(*) begin
-{%- for l in u.defaults %}
-        {{ l }}
-{%- endfor %}
+        {{ u.issue }} = 1'b0;
+        {{ u.opnd }} = {{ "{" }}{{ u.w_o }}{1'b0}};
+        {{ u.coef }} = {{ "{" }}{{ u.w_c }}{1'b0}};
+        {{ u.first }} = 1'b0;
+{%- match u.mux %}{% when Some with (m) %}
+        {{ m.sel }} = {{ m.zero }};
+{%- when None %}{% endmatch %}
         if (busy) begin
             case (step)
 {%- for c in u.cases %}
-                {{ c.0 }}: begin {{ c.1 }} end  // {{ c.2 }}
+                {{ c.step }}: begin {{ u.issue }} = 1'b1; {{ u.opnd }} = {{ c.oe }}; {{ u.coef }} = {{ c.ce }};{% if c.first %} {{ u.first }} = 1'b1;{% endif %}{% match c.sel %}{% when Some with (k) %}{% match u.mux %}{% when Some with (m) %} {{ m.sel }} = {{ k }};{% when None %}{% endmatch %}{% when None %}{% endmatch %} end  // {{ c.comment }}
 {%- endfor %}
                 default: ;
             endcase
         end
     end
-{%- for w in u.wires %}
-    {{ w.code }}  // {{ w.comment }}
-{%- endfor %}
-{%- match u.shift_mux %}{% when Some with (m) %}
+    wire signed [{{ u.w_p }}-1:0] {{ u.mul }} = $signed({{ u.ae }}) * $signed({{ u.be }});  // exact product of the input registers
+    wire signed [{{ u.w_a }}-1:0] {{ u.pext }} = {{ u.pe }};  // the product at accumulator width (exact: every term fits its sum's accumulator)
+{%- match u.single %}{% when Some with (s) %}
+    wire signed [{{ u.w_a }}-1:0] {{ u.psh }} = {{ s.0 }};  // the product aligned to the accumulator LSB: every op shifts by {{ s.1 }}
+{%- when None %}{% endmatch %}
+{%- match u.mux %}{% when Some with (m) %}
+    reg  signed [{{ u.w_a }}-1:0] {{ u.psh }};  // the product aligned to its sum's accumulator LSB
     always @(*) begin
-        case ({{ m.select }})
+        case ({{ m.s2 }})
 {%- for c in m.cases %}
-            {{ c.0 }}: {{ m.target }} = {{ c.1 }};
+            {{ c.0 }}: {{ u.psh }} = {{ c.1 }};
 {%- endfor %}
-            default: {{ m.target }} = {{ "{" }}{{ m.width }}{1'b0}};
+            default: {{ u.psh }} = {{ "{" }}{{ u.w_a }}{1'b0}};
         endcase
     end
 {%- when None %}{% endmatch %}
     always @(posedge clk) begin
-{%- for l in u.clocked %}
-        {{ l }}
-{%- endfor %}
+        {{ u.a }} <= {{ u.opnd }};
+        {{ u.b }} <= {{ u.coef }};
+        {{ u.v1 }} <= {{ u.issue }} & ~rst;
+        {{ u.f1 }} <= {{ u.first }};
+        {{ u.pr }} <= {{ u.mul }};
+        {{ u.v2 }} <= {{ u.v1 }} & ~rst;
+        {{ u.f2 }} <= {{ u.f1 }};
+{%- match u.mux %}{% when Some with (m) %}
+        {{ m.s1 }} <= {{ m.sel }};
+        {{ m.s2 }} <= {{ m.s1 }};
+{%- when None %}{% endmatch %}
+        if ({{ u.v2 }}) {{ u.acc }} <= {{ u.f2 }} ? {{ u.psh }} : {{ u.acc }} + {{ u.psh }};
     end
 {% endfor %}
 {%- for q in quants %}
     // ---- {% for h in q.heading %}{% if !loop.first %}
     //      {% endif %}{{ h }}{% endfor %}
 {%- for p in q.params %}
-    {{ p.decl }}  // {{ p.comment }}
+    localparam {{ p.ty }} {{ p.name }} = {{ p.value }};  // {{ p.comment }}
 {%- endfor %}
 {%- for w in q.wires %}
-    {{ w.code }}  // {{ w.comment }}
+    {{ w.kind }} {{ w.ty }}{{ w.name }}{% match w.init %}{% when Some with (e) %} = {{ e }}{% when None %}{% endmatch %};  // {{ w.comment }}
 {%- endfor %}
 {% endfor %}
     // ---- control, writes and commit ----
@@ -101,14 +127,14 @@ module {{ name }} (
             step <= {W_STEP{1'b0}};
             valid <= 1'b0;
 {%- for r in resets %}
-            {{ r }}
+            {{ r.lhs }} <= {{ r.rhs }};
 {%- endfor %}
         end else begin
             if (accept) begin
                 busy <= 1'b1;
                 step <= {W_STEP{1'b0}};
 {%- for l in input_loads %}
-                {{ l }}
+                {{ l.lhs }} <= {{ l.rhs }};
 {%- endfor %}
             end else if (last_cycle) begin
                 busy <= 1'b0;
@@ -120,7 +146,7 @@ module {{ name }} (
 {%- for w in writes %}
                     {{ w.0 }}: begin
 {%- for l in w.1 %}
-                        {{ l }}
+                        {{ l.lhs }} <= {{ l.rhs }};
 {%- endfor %}
                     end
 {%- endfor %}
@@ -130,7 +156,7 @@ module {{ name }} (
             valid <= last_cycle;
             if (last_cycle) begin
 {%- for c in commits %}
-                {{ c }}
+                {{ c.lhs }} <= {{ c.rhs }};
 {%- endfor %}
             end
         end

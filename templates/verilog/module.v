@@ -9,46 +9,46 @@
 
 module {{ name }} (
 {%- for p in ports %}
-    {{ p.decl }}{% if !loop.last %},{% endif %}  // {{ p.comment }}
+    {{ p.dir }} {{ p.ty }}{{ p.name }}{% if !loop.last %},{% endif %}  // {{ p.comment }}
 {%- endfor %}
 );
 
     // ---- widths of ports, states and signals ----
 {%- for w in widths %}
-    {{ w.decl }}  // {{ w.comment }}
+    localparam {{ w.ty }} {{ w.name }} = {{ w.value }};  // {{ w.comment }}
 {%- endfor %}
 
     // ---- coefficients (raw codes; value = raw * 2^-frac) ----
 {%- for c in coefs %}
-    {{ c.decl }}  // {{ c.comment }}
+    localparam {{ c.ty }} {{ c.name }} = {{ c.value }};  // {{ c.comment }}
 {%- endfor %}
 
     // ---- state registers ----
 {%- for r in regs %}
-    {{ r.code }}  // {{ r.comment }}
+    {{ r.kind }} {{ r.ty }}{{ r.name }}{% match r.init %}{% when Some with (e) %} = {{ e }}{% when None %}{% endmatch %};  // {{ r.comment }}
 {%- endfor %}
 {% for s in sums %}
     // ---- {% for h in s.heading %}{% if !loop.first %}
     //      {% endif %}{{ h }}{% endfor %}
 {%- for p in s.params %}
-    {{ p.decl }}  // {{ p.comment }}
+    localparam {{ p.ty }} {{ p.name }} = {{ p.value }};  // {{ p.comment }}
 {%- endfor %}
 {%- for w in s.wires %}
-    {{ w.code }}  // {{ w.comment }}
+    {{ w.kind }} {{ w.ty }}{{ w.name }}{% match w.init %}{% when Some with (e) %} = {{ e }}{% when None %}{% endmatch %};  // {{ w.comment }}
 {%- endfor %}
 {% endfor %}
     // ---- registers: reset, then one sample per accepting edge ----
     always @(posedge clk) begin
         if (rst) begin
 {%- for r in resets %}
-            {{ r }}
+            {{ r.lhs }} <= {{ r.rhs }};
 {%- endfor %}
             valid <= 1'b0;
         end else begin
             valid <= en;
             if (en) begin
 {%- for l in loads %}
-                {{ l }}
+                {{ l.lhs }} <= {{ l.rhs }};
 {%- endfor %}
             end
         end

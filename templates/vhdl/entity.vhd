@@ -29,7 +29,7 @@ architecture rtl of {{ name }} is
   -- the bit-exact match with the qforge model.
 {%- for c in consts %}
   -- {{ c.comment }}
-  constant {{ c.decl }};
+  constant {{ c.name }} : {{ c.ty }} := {{ c.value }};
 {%- endfor %}
 {% for s in signals %}
   signal {{ s.name }} : {{ s.vtype }};  -- {{ s.comment }}
@@ -43,7 +43,8 @@ begin
 {%- for c in a.pre %}
   -- {{ c }}
 {%- endfor %}
-  {{ a.lhs }} <= {{ a.rhs }};{{ a.post }}
+  {{ a.lhs }} <= {% for l in a.rhs %}{% if !loop.first %}
+    {% endif %}{{ l }}{% endfor %};{{ a.post }}
 {%- endfor %}
 {%- endfor %}
 

@@ -46,7 +46,7 @@ architecture rtl of {{ name }} is
   -- changing one breaks the bit-exact match with the qforge model.
 {%- for c in consts %}
   -- {{ c.comment }}
-  constant {{ c.decl }};
+  constant {{ c.name }} : {{ c.ty }} := {{ c.value }};
 {%- endfor %}
 {% for s in signals %}
   signal {{ s.name }} : {{ s.vtype }};  -- {{ s.comment }}
@@ -63,25 +63,70 @@ begin
   begin
     if rising_edge(clk) then
       if rst = '1' then
-{%- for l in reset %}
-        {{ l }}
+{%- for r in reset %}
+        {{ r.0 }} <= {% if r.1 %}'0'{% else %}(others => '0'){% endif %};
 {%- endfor %}
       else
         -- MAC pipelines: product stage, accumulator stage.
-{%- for l in pipeline %}
-        {{ l }}
+{%- for u in units %}
+        -- unit {{ u.u }}
+        if {{ u.v1 }} = '1' then
+          {{ u.p }} <= {{ u.a }} * {{ u.b }};
+        end if;
+        {{ u.v2 }} <= {{ u.v1 }};
+        {{ u.f2 }} <= {{ u.f1 }};
+{%- match u.sh %}{% when Some with (sh) %}
+        {{ sh.1 }} <= {{ sh.0 }};
+{%- when None %}{% endmatch %}
+        if {{ u.v2 }} = '1' then
+{%- match u.single %}{% when Some with (s) %}
+          {{ u.t }} := {% match s %}{% when Some with (k) %}shift_left(resize({{ u.p }}, {{ u.wacc }}), {{ k }}){% when None %}resize({{ u.p }}, {{ u.wacc }}){% endmatch %};
+{%- when None %}
+{%- match u.sh %}{% when Some with (sh) %}
+          case to_integer({{ sh.1 }}) is
+{%- for arm in u.shift_arms %}
+            when {{ arm.0 }} =>
+              {{ u.t }} := {% match arm.1 %}{% when Some with (k) %}shift_left(resize({{ u.p }}, {{ u.wacc }}), {{ k }}){% when None %}resize({{ u.p }}, {{ u.wacc }}){% endmatch %};
+{%- endfor %}
+          end case;
+{%- when None %}{% endmatch %}
+{%- endmatch %}
+          if {{ u.f2 }} = '1' then
+            {{ u.acc }} <= {{ u.t }};  -- first op of a sum
+          else
+            {{ u.acc }} <= {{ u.acc }} + {{ u.t }};
+          end if;
+        end if;
 {%- endfor %}
 
         -- Decode of step while busy: ops issued (a, b loaded) and sums written.
-{%- for l in defaults %}
-        {{ l }}
+{%- for u in units %}
+        {{ u.v1 }} <= '0';
 {%- endfor %}
+        valid <= '0';
         if busy = '1' then
           case to_integer(step) is
 {%- for c in cycles %}
             when {{ c.step }} =>
-{%- for l in c.lines %}
-              {{ l }}
+{%- for i in c.issues %}
+              -- {{ i.comment }}
+              {{ i.a }} <= {{ i.a_expr }};
+              {{ i.b }} <= {{ i.b_expr }};
+{%- match i.sel %}{% when Some with (sel) %}
+              {{ sel.0 }} <= to_unsigned({{ sel.1 }}, {{ sel.2 }});
+{%- when None %}{% endmatch %}
+              {{ i.f1 }} <= '{{ i.first }}';
+              {{ i.v1 }} <= '1';
+{%- endfor %}
+{%- for w in c.writes %}
+{%- for l in w.comments %}
+              -- {{ l }}
+{%- endfor %}
+              {{ w.acc }} := {{ w.unit_acc }}({{ w.wacc }} - 1 downto 0);
+              {{ w.q.lhs }} := {% for l in w.q.rhs %}{% if !loop.first %}
+                {% endif %}{{ l }}{% endfor %};
+              {{ w.out.lhs }} <= {% for l in w.out.rhs %}{% if !loop.first %}
+                {% endif %}{{ l }}{% endfor %};{{ w.out.post }}
 {%- endfor %}
 {%- endfor %}
             when others =>
@@ -89,8 +134,8 @@ begin
           end case;
           if step = LAST then
             -- End of the sample: states and outputs load their shadows.
-{%- for l in commit %}
-            {{ l }}
+{%- for r in regs %}
+            {{ r.name }} <= {{ r.next }};
 {%- endfor %}
             valid <= '1';
           end if;
@@ -99,7 +144,7 @@ begin
         -- Control: accept a sample (inputs latched, step 0) or advance step.
         if en = '1' and (busy = '0' or step = LAST) then
 {%- for l in latch %}
-          {{ l }}
+          {{ l.0 }} <= {{ l.1 }};
 {%- endfor %}
           step <= (others => '0');
           busy <= '1';

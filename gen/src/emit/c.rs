@@ -15,10 +15,11 @@
 //! Every width class, shift, constant literal and identifier is decided here, in the view;
 //! the templates (`templates/c/`) only loop and substitute.
 
+use super::plan::{AccClass, OverflowPlan, Plan, QuantStep, SumPlan, TermPlan};
 use super::{Emitted, Header};
 use crate::error::{Error, Result};
 use askama::Template;
-use qforge_model::{Design, Format, Operand, Overflow, Rounding, Sum, Target};
+use qforge_model::{Design, Format, Operand, Overflow, Rounding, Target};
 use std::path::PathBuf;
 
 /// One port, as the header and the harness see it.
@@ -70,9 +71,19 @@ struct CoefView {
 #[derive(Debug, Clone)]
 struct SumView {
     comment: Vec<String>,
-    acc_decl: String,
-    terms: Vec<String>,
-    store: String,
+    /// Accumulator variable and type.
+    acc: String,
+    acc_ty: &'static str,
+    /// Its initial value (the rounding constant).
+    acc_init: String,
+    /// `Some(k)`: the initial value is `2^k`, half an output LSB.
+    half_note: Option<i32>,
+    terms: Vec<TermView>,
+    /// The store: `[const <ty> ]<dest> = (<cast>)<q>;`.
+    store_ty: Option<&'static str>,
+    dest: String,
+    cast: String,
+    q: String,
 }
 
 /// Everything the three templates substitute.
@@ -123,7 +134,15 @@ struct HarnessTemplate<'a> {
 
 /// The c files of a design: `c/<name>.h`, `c/<name>.c`, `c/<name>_harness.c`.
 pub fn emit(design: &Design, header: &Header) -> Result<Vec<Emitted>> {
-    let v = view(design, header)?;
+    design
+        .validate()
+        .map_err(|e| Error::Usage(format!("design `{}` is invalid: {e}", design.name)))?;
+    emit_planned(design, &Plan::new(design)?, header)
+}
+
+/// The C files of a design, from its emit plan.
+pub fn emit_planned(design: &Design, plan: &Plan, header: &Header) -> Result<Vec<Emitted>> {
+    let v = view(design, plan, header)?;
     let render = |r: std::result::Result<String, askama::Error>| {
         r.map(|mut s| {
             // askama drops the template's final newline; C wants one.
@@ -222,32 +241,6 @@ fn lit(ct: &str, v: i128) -> String {
     }
 }
 
-/// `floor(a / 2^l)` for `l >= 0`.
-fn floor_div_pow2(a: i128, l: u32) -> i128 {
-    if l >= 127 {
-        if a < 0 {
-            -1
-        } else {
-            0
-        }
-    } else {
-        a >> l
-    }
-}
-
-/// `ceil(a / 2^l)` for `l >= 0`.
-fn ceil_div_pow2(a: i128, l: u32) -> i128 {
-    -floor_div_pow2(-a, l)
-}
-
-/// The accumulator width class of a sum.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Class {
-    W32,
-    W64,
-    W128,
-}
-
 fn unsupported(design: &Design, what: String) -> Error {
     Error::Usage(format!(
         "design `{}`: the C backend cannot emit {what}",
@@ -265,10 +258,8 @@ fn check_format(design: &Design, what: &str, f: Format) -> Result<()> {
     Ok(())
 }
 
-fn view(design: &Design, header: &Header) -> Result<View> {
-    design
-        .validate()
-        .map_err(|e| Error::Usage(format!("design `{}` is invalid: {e}", design.name)))?;
+/// Refuses what C cannot hold: no inputs or outputs, unsigned 64-bit codes.
+fn check_design(design: &Design) -> Result<()> {
     if design.inputs.is_empty() || design.outputs.is_empty() {
         return Err(unsupported(
             design,
@@ -281,27 +272,65 @@ fn view(design: &Design, header: &Header) -> Result<View> {
     for r in design.states.iter().chain(&design.signals) {
         check_format(design, &format!("register `{}`", r.name), r.format)?;
     }
-    let name = ident(&design.name);
-    let upper = name.to_ascii_uppercase();
+    Ok(())
+}
+
+/// The port storage type and why.
+fn port_type(design: &Design) -> (&'static str, String) {
     let all_i32 = design
         .inputs
         .iter()
         .chain(&design.outputs)
         .all(|p| fits_i32(p.format));
-    let port_ctype = if all_i32 { "int32_t" } else { "int64_t" };
-    let port_why = if all_i32 {
-        "every port code fits int32_t".to_string()
-    } else {
-        let wide: Vec<String> = design
-            .inputs
-            .iter()
-            .chain(&design.outputs)
-            .filter(|p| !fits_i32(p.format))
-            .map(|p| format!("{} is {}", p.name, p.format))
-            .collect();
-        format!("not every port fits int32_t: {}", wide.join(", "))
-    };
-    let port_view = |i: usize, p: &qforge_model::Port| PortView {
+    if all_i32 {
+        return ("int32_t", "every port code fits int32_t".to_string());
+    }
+    let wide: Vec<String> = design
+        .inputs
+        .iter()
+        .chain(&design.outputs)
+        .filter(|p| !fits_i32(p.format))
+        .map(|p| format!("{} is {}", p.name, p.format))
+        .collect();
+    (
+        "int64_t",
+        format!("not every port fits int32_t: {}", wide.join(", ")),
+    )
+}
+
+/// The coefficient constants (those a nonzero term uses) and the comments of the others.
+fn coef_views(design: &Design, plan: &Plan, coef_ident: &[String]) -> (Vec<CoefView>, Vec<String>) {
+    let mut coefs = Vec::new();
+    let mut unused_coefs = Vec::new();
+    for (i, c) in design.coefficients.iter().enumerate() {
+        let comment = format!(
+            "{} = {:.17e} ({}, exactly {:.17e})",
+            c.name,
+            c.value,
+            c.format,
+            c.quantized_value()
+        );
+        if plan.coef_used[i] {
+            let ct = if plan.coef_fits_i32[i] {
+                "int32_t"
+            } else {
+                "int64_t"
+            };
+            coefs.push(CoefView {
+                ident: coef_ident[i].clone(),
+                ctype: ct,
+                literal: lit(ct, i128::from(c.raw)),
+                comment,
+            });
+        } else {
+            unused_coefs.push(format!("{comment}: {}", "no nonzero term uses it"));
+        }
+    }
+    (coefs, unused_coefs)
+}
+
+fn port_view(i: usize, p: &qforge_model::Port) -> PortView {
+    PortView {
         index: i,
         name: p.name.clone(),
         format: p.format.to_string(),
@@ -309,7 +338,14 @@ fn view(design: &Design, header: &Header) -> Result<View> {
         ctype: ctype(p.format),
         min_lit: lit64(p.format.min_raw()),
         max_lit: lit64(p.format.max_raw()),
-    };
+    }
+}
+
+fn view(design: &Design, plan: &Plan, header: &Header) -> Result<View> {
+    check_design(design)?;
+    let name = ident(&design.name);
+    let upper = name.to_ascii_uppercase();
+    let (port_ctype, port_why) = port_type(design);
     let inputs: Vec<PortView> = design
         .inputs
         .iter()
@@ -337,82 +373,32 @@ fn view(design: &Design, header: &Header) -> Result<View> {
         })
         .collect();
     let signal_ident: Vec<String> = design.signals.iter().map(|r| ident(&r.name)).collect();
-
-    // Coefficients referenced by a nonzero term.
-    let mut coef_used = vec![false; design.coefficients.len()];
-    let mut input_used = vec![false; design.inputs.len()];
-    let mut signal_read = vec![false; design.signals.len()];
-    for s in &design.sums {
-        for t in &s.terms {
-            if let Some(c) = t.coef {
-                if design.coefficients[c].raw == 0 {
-                    continue;
-                }
-                coef_used[c] = true;
-            }
-            match t.operand {
-                Operand::Input(i) => input_used[i] = true,
-                Operand::State(_) => {}
-                Operand::Signal(k) => signal_read[k] = true,
-            }
-        }
-    }
     let coef_ident: Vec<String> = design
         .coefficients
         .iter()
         .map(|c| format!("k_{}", ident(&c.name)))
         .collect();
-    let mut coefs = Vec::new();
-    let mut unused_coefs = Vec::new();
-    for (i, c) in design.coefficients.iter().enumerate() {
-        let comment = format!(
-            "{} = {:.17e} ({}, exactly {:.17e})",
-            c.name,
-            c.value,
-            c.format,
-            c.quantized_value()
-        );
-        if coef_used[i] {
-            let ct = if i128::from(c.raw) >= i128::from(i32::MIN)
-                && i128::from(c.raw) <= i128::from(i32::MAX)
-            {
-                "int32_t"
-            } else {
-                "int64_t"
-            };
-            coefs.push(CoefView {
-                ident: coef_ident[i].clone(),
-                ctype: ct,
-                literal: lit(ct, i128::from(c.raw)),
-                comment,
-            });
-        } else {
-            unused_coefs.push(format!("{comment}: {}", "no nonzero term uses it"));
-        }
-    }
-
+    let (coefs, unused_coefs) = coef_views(design, plan, &coef_ident);
     let mut flags = Helpers::default();
-    let mut sums = Vec::with_capacity(design.sums.len());
-    for (si, s) in design.sums.iter().enumerate() {
-        sums.push(sum_view(
-            design,
-            si,
-            s,
-            &coef_ident,
-            &inputs,
-            &states,
-            &signal_ident,
-            &mut flags,
-        )?);
-    }
+    let sn = SumNames {
+        coef_ident: &coef_ident,
+        inputs: &inputs,
+        states: &states,
+        signal_ident: &signal_ident,
+    };
+    let sums = plan
+        .sums
+        .iter()
+        .map(|sp| sum_view(design, sp, &sn, &mut flags))
+        .collect();
     let mut voids = Vec::new();
-    if !input_used.iter().any(|&u| u) {
+    if !plan.reads.inputs.iter().any(|&u| u) {
         voids.push("(void)in; /* no sum reads an input */".to_string());
     }
     if design.states.is_empty() {
         voids.push("(void)s; /* no state */".to_string());
     }
-    for (k, read) in signal_read.iter().enumerate() {
+    for (k, read) in plan.reads.signals.iter().enumerate() {
         if !read {
             voids.push(format!(
                 "(void){}; /* signal written but read by no sum */",
@@ -422,7 +408,7 @@ fn view(design: &Design, header: &Header) -> Result<View> {
     }
     let used_inputs = inputs
         .iter()
-        .zip(&input_used)
+        .zip(&plan.reads.inputs)
         .filter(|(_, &u)| u)
         .map(|(p, _)| p.clone())
         .collect();
@@ -550,302 +536,293 @@ fn overflow_name(o: Overflow) -> &'static str {
     }
 }
 
-#[allow(clippy::too_many_arguments)]
-fn sum_view(
-    design: &Design,
-    si: usize,
-    s: &Sum,
-    coef_ident: &[String],
-    inputs: &[PortView],
-    states: &[StateView],
-    signal_ident: &[String],
-    flags: &mut Helpers,
-) -> Result<SumView> {
-    let bad = || {
-        Error::Usage(format!(
-            "design `{}`: sum {si} has a bad index",
-            design.name
-        ))
+/// One term's statement.
+#[derive(Debug, Clone)]
+enum TermOp {
+    /// `acc += <expr>;` (one-word accumulators).
+    Add(String),
+    /// `acc = <add>(acc, <expr>);` (two-word accumulators).
+    Call(&'static str, String),
+    /// A term left out (zero coefficient).
+    Zero,
+}
+
+/// One term of a sum: its statement and why (`C * x (s16.15), << 3`).
+#[derive(Debug, Clone)]
+struct TermView {
+    op: TermOp,
+    why: String,
+}
+
+/// The names and sources a sum's view needs.
+struct SumNames<'a> {
+    coef_ident: &'a [String],
+    inputs: &'a [PortView],
+    states: &'a [StateView],
+    signal_ident: &'a [String],
+}
+
+/// A sum's accumulator type, the rounding constant and its declaration's initial value.
+fn acc_init(sp: &SumPlan, flags: &mut Helpers) -> (&'static str, String, Option<i32>) {
+    // Rounding constant 2^(s-1) starts the accumulator (its bound includes it).
+    let half: u128 = match sp.quant.step {
+        QuantStep::Right { half: Some(h), .. } => h as u128,
+        _ => 0,
     };
-    let tf = design.target_format(s.target).ok_or_else(bad)?;
-    let (target_desc, dest, acc) = match s.target {
+    let note = (half != 0).then_some(sp.quant.dropped - 1);
+    match sp.class {
+        AccClass::W32 => ("uint32_t", format!("UINT32_C({half})"), note),
+        AccClass::W64 => ("uint64_t", format!("UINT64_C({half})"), note),
+        AccClass::W128 => (
+            "qf_i128",
+            format!(
+                "{}(UINT64_C({}), UINT64_C({}))",
+                flags.call("qf_i128_make"),
+                (half >> 64) as u64,
+                half as u64
+            ),
+            note,
+        ),
+    }
+}
+
+/// The statement adding one (nonzero) term to the accumulator.
+fn term_op(
+    t: &TermPlan,
+    class: AccClass,
+    coef: Option<&str>,
+    opx: &str,
+    flags: &mut Helpers,
+) -> TermOp {
+    let sh = t.align;
+    let shl64 = |e: String| if sh == 0 { e } else { format!("({e} << {sh})") };
+    let shl128 = |flags: &mut Helpers, p: String| {
+        if sh == 0 {
+            p
+        } else {
+            format!("{}({p}, {sh}u)", flags.call("qf_i128_shl"))
+        }
+    };
+    // Both factors in int32_t: their product is exact in int64_t (one SMULL on a
+    // Cortex-M4) instead of a 64 x 64 or two-word multiply.
+    match (class, coef) {
+        (AccClass::W64, Some(k)) if t.small => {
+            let p = format!("(uint64_t){}({k}, {opx})", flags.call("qf_smul32"));
+            TermOp::Add(shl64(p))
+        }
+        (AccClass::W128, Some(k)) if t.small => {
+            let p = format!(
+                "{}({}({k}, {opx}))",
+                flags.call("qf_i128_from"),
+                flags.call("qf_smul32")
+            );
+            let p = shl128(flags, p);
+            TermOp::Call(flags.call("qf_i128_add"), p)
+        }
+        (AccClass::W32 | AccClass::W64, coef) => {
+            let u = if class == AccClass::W32 {
+                "uint32_t"
+            } else {
+                "uint64_t"
+            };
+            match coef {
+                Some(k) => {
+                    let ks = shl64(format!("({u}){k}"));
+                    let mul = flags.call(if class == AccClass::W32 {
+                        "qf_mul32"
+                    } else {
+                        "qf_mul64"
+                    });
+                    TermOp::Add(format!("{mul}({ks}, ({u}){opx})"))
+                }
+                None => TermOp::Add(format!("({u}){}", shl64(format!("({u}){opx}")))),
+            }
+        }
+        (AccClass::W128, coef) => {
+            let p = match coef {
+                Some(k) => format!("{}({k}, {opx})", flags.call("qf_i128_mul")),
+                None => format!("{}({opx})", flags.call("qf_i128_from")),
+            };
+            let p = shl128(flags, p);
+            TermOp::Call(flags.call("qf_i128_add"), p)
+        }
+    }
+}
+
+fn sum_view(design: &Design, sp: &SumPlan, n: &SumNames<'_>, flags: &mut Helpers) -> SumView {
+    let s = &design.sums[sp.index];
+    let tf = sp.target_format;
+    let (target_desc, dest, acc) = match sp.target {
         Target::Output(i) => {
-            let n = &design.outputs[i].name;
+            let name = &design.outputs[i].name;
             (
-                format!("output {n}"),
+                format!("output {name}"),
                 format!("out[{i}]"),
-                format!("acc_out_{}", ident(n)),
+                format!("acc_out_{}", ident(name)),
             )
         }
         Target::State(i) => (
             format!("next state {}", design.states[i].name),
-            states[i].next.clone(),
-            format!("acc_{}", states[i].next),
+            n.states[i].next.clone(),
+            format!("acc_{}", n.states[i].next),
         ),
         Target::Signal(i) => (
             format!("signal {}", design.signals[i].name),
-            signal_ident[i].clone(),
-            format!("acc_{}", signal_ident[i]),
+            n.signal_ident[i].clone(),
+            format!("acc_{}", n.signal_ident[i]),
         ),
     };
-    let class = if s.acc_width <= 32 {
-        Class::W32
-    } else if s.acc_width <= 64 {
-        Class::W64
-    } else {
-        Class::W128
-    };
-    let shift = s.acc_frac - tf.frac;
     let mut comment = vec![format!(
         "{target_desc} ({tf}) = {} {} of {} term(s), exact in s{} with LSB 2^-{} ({} accumulator); shift {}",
         rounding_name(s.rounding),
         overflow_name(s.overflow),
         s.terms.len(),
-        s.acc_width,
-        s.acc_frac,
-        match class {
-            Class::W32 => "uint32_t",
-            Class::W64 => "uint64_t",
-            Class::W128 => "two-word qf_i128",
+        sp.acc_width,
+        sp.acc_frac,
+        match sp.class {
+            AccClass::W32 => "uint32_t",
+            AccClass::W64 => "uint64_t",
+            AccClass::W128 => "two-word qf_i128",
         },
-        shift
+        sp.quant.dropped
     )];
     if !s.note.is_empty() {
         comment.push(format!("why: {}", s.note));
     }
-    // Rounding constant 2^(s-1) starts the accumulator (its bound includes it).
-    let half: u128 = if shift > 0 && s.rounding == Rounding::Nearest {
-        1u128 << (shift - 1) as u32
-    } else {
-        0
-    };
-    let acc_decl = match class {
-        Class::W32 => format!("uint32_t {acc} = UINT32_C({half});"),
-        Class::W64 => format!("uint64_t {acc} = UINT64_C({half});"),
-        Class::W128 => format!(
-            "qf_i128 {acc} = {}(UINT64_C({}), UINT64_C({}));",
-            flags.call("qf_i128_make"),
-            (half >> 64) as u64,
-            half as u64
-        ),
-    };
-    let acc_decl = if half != 0 {
-        format!("{acc_decl} /* + 2^{}: round half up */", shift - 1)
-    } else {
-        acc_decl
-    };
+    let (acc_ty, acc_init, half_note) = acc_init(sp, flags);
     let mut terms = Vec::new();
-    for t in &s.terms {
-        let opf = design.operand_format(t.operand).ok_or_else(bad)?;
-        let term_frac = design.term_frac(t).ok_or_else(bad)?;
-        let sh = (s.acc_frac - term_frac) as u32;
+    for t in &sp.terms {
         let (opx, opname) = match t.operand {
-            Operand::Input(i) => (inputs[i].local.clone(), design.inputs[i].name.clone()),
+            Operand::Input(i) => (n.inputs[i].local.clone(), design.inputs[i].name.clone()),
             Operand::State(i) => (
-                format!("s->{}", states[i].field),
+                format!("s->{}", n.states[i].field),
                 design.states[i].name.clone(),
             ),
-            Operand::Signal(i) => (signal_ident[i].clone(), design.signals[i].name.clone()),
+            Operand::Signal(i) => (n.signal_ident[i].clone(), design.signals[i].name.clone()),
         };
-        let (coef, cname) = match t.coef {
-            Some(c) => {
-                if design.coefficients[c].raw == 0 {
-                    terms.push(format!(
-                        "/* {} * {opname}: zero coefficient, no term */",
-                        design.coefficients[c].name
-                    ));
-                    continue;
-                }
-                (
-                    Some(coef_ident[c].clone()),
-                    design.coefficients[c].name.clone(),
-                )
-            }
-            None => (None, "1".to_string()),
-        };
-        let why = format!("/* {cname} * {opname} ({opf}), << {sh} */");
-        // Both factors in int32_t: their product is exact in int64_t (one SMULL on a
-        // Cortex-M4) instead of a 64 x 64 or two-word multiply.
-        let small = fits_i32(opf)
-            && t.coef.is_none_or(|c| {
-                let r = i128::from(design.coefficients[c].raw);
-                r >= i128::from(i32::MIN) && r <= i128::from(i32::MAX)
+        let cname = t
+            .coef
+            .map_or("1".to_string(), |c| design.coefficients[c].name.clone());
+        if t.zero {
+            terms.push(TermView {
+                op: TermOp::Zero,
+                why: format!("{cname} * {opname}: zero coefficient, no term"),
             });
-        let line = match class {
-            Class::W64 if small && coef.is_some() => {
-                let k = coef.clone().unwrap_or_default();
-                let p = format!("(uint64_t){}({k}, {opx})", flags.call("qf_smul32"));
-                let p = if sh == 0 { p } else { format!("({p} << {sh})") };
-                format!("{acc} += {p}; {why}")
-            }
-            Class::W128 if small && coef.is_some() => {
-                let k = coef.clone().unwrap_or_default();
-                let p = format!(
-                    "{}({}({k}, {opx}))",
-                    flags.call("qf_i128_from"),
-                    flags.call("qf_smul32")
-                );
-                let p = if sh == 0 {
-                    p
-                } else {
-                    format!("{}({p}, {sh}u)", flags.call("qf_i128_shl"))
-                };
-                let add = flags.call("qf_i128_add");
-                format!("{acc} = {add}({acc}, {p}); {why}")
-            }
-            Class::W32 | Class::W64 => {
-                let u = if class == Class::W32 {
-                    "uint32_t"
-                } else {
-                    "uint64_t"
-                };
-                let shl = |e: String| {
-                    if sh == 0 {
-                        e
-                    } else {
-                        format!("({e} << {sh})")
-                    }
-                };
-                match coef {
-                    Some(k) => {
-                        let ks = shl(format!("({u}){k}"));
-                        let mul = flags.call(if class == Class::W32 {
-                            "qf_mul32"
-                        } else {
-                            "qf_mul64"
-                        });
-                        format!("{acc} += {mul}({ks}, ({u}){opx}); {why}")
-                    }
-                    None => {
-                        let xs = shl(format!("({u}){opx}"));
-                        format!("{acc} += ({u}){xs}; {why}")
-                    }
-                }
-            }
-            Class::W128 => {
-                let p = match coef {
-                    Some(k) => format!("{}({k}, {opx})", flags.call("qf_i128_mul")),
-                    None => format!("{}({opx})", flags.call("qf_i128_from")),
-                };
-                let p = if sh == 0 {
-                    p
-                } else {
-                    format!("{}({p}, {sh}u)", flags.call("qf_i128_shl"))
-                };
-                let add = flags.call("qf_i128_add");
-                format!("{acc} = {add}({acc}, {p}); {why}")
-            }
-        };
-        terms.push(line);
+            continue;
+        }
+        let coef = t.coef.map(|c| n.coef_ident[c].as_str());
+        terms.push(TermView {
+            op: term_op(t, sp.class, coef, &opx, flags),
+            why: format!("{cname} * {opname} ({}), << {}", t.operand_format, t.align),
+        });
     }
-    // The exact value as int64_t (narrow classes) and the quantization.
-    let v = match class {
-        Class::W32 => format!("(int64_t){}({acc})", flags.call("qf_s32")),
-        Class::W64 => format!("{}({acc})", flags.call("qf_s64")),
-        Class::W128 => acc.clone(),
+    let q = quantize_expr(sp, &acc, flags);
+    let (store_ty, cast) = match sp.target {
+        Target::Output(_) => (None, format!("{}_port_t", ident(&design.name))),
+        Target::State(i) => (Some(n.states[i].ctype), n.states[i].ctype.to_string()),
+        Target::Signal(i) => {
+            let ct = ctype(design.signals[i].format);
+            (Some(ct), ct.to_string())
+        }
     };
-    let (lo, hi) = (tf.min_raw(), tf.max_raw());
+    SumView {
+        comment,
+        acc,
+        acc_ty,
+        acc_init,
+        half_note,
+        terms,
+        store_ty,
+        dest,
+        cast,
+        q,
+    }
+}
+
+/// The quantization of the exact accumulator `acc` (FIXED_POINT.md "quantize").
+fn quantize_expr(sp: &SumPlan, acc: &str, flags: &mut Helpers) -> String {
+    let tf = sp.target_format;
+    let class = sp.class;
+    // The exact value as int64_t (narrow classes) or qf_i128.
+    let v = match class {
+        AccClass::W32 => format!("(int64_t){}({acc})", flags.call("qf_s32")),
+        AccClass::W64 => format!("{}({acc})", flags.call("qf_s64")),
+        AccClass::W128 => acc.to_string(),
+    };
+    let wide = class == AccClass::W128;
     let wrap = |flags: &mut Helpers, u: String| {
         let f = flags.call(if tf.signed { "qf_wrap_s" } else { "qf_wrap_u" });
         format!("{f}({u}, {}u)", tf.word)
     };
-    let q = match (class, shift.cmp(&0), s.overflow) {
+    // The low word, for wrapping.
+    let low = |flags: &mut Helpers, r: &str| {
+        if wide {
+            format!("{r}.lo")
+        } else {
+            let _ = flags;
+            format!("(uint64_t){r}")
+        }
+    };
+    let sat = |flags: &mut Helpers, r: &str| {
+        format!(
+            "{}({r}, {}, {})",
+            flags.call(if wide { "qf_i128_sat" } else { "qf_sat64" }),
+            lit64(tf.min_raw()),
+            lit64(tf.max_raw())
+        )
+    };
+    let saturate = matches!(sp.quant.overflow, OverflowPlan::Saturate { .. });
+    match sp.quant.step {
         // right shift (floor; nearest already added its constant)
-        (Class::W128, std::cmp::Ordering::Greater, o) => {
-            let r = format!("{}({v}, {shift}u)", flags.call("qf_i128_asr"));
-            match o {
-                Overflow::Saturate => format!(
-                    "{}({r}, {}, {})",
-                    flags.call("qf_i128_sat"),
-                    lit64(lo),
-                    lit64(hi)
-                ),
-                Overflow::Wrap => wrap(flags, format!("{r}.lo")),
+        QuantStep::Right { by, .. } => {
+            let asr = flags.call(if wide { "qf_i128_asr" } else { "qf_asr64" });
+            let r = format!("{asr}({v}, {by}u)");
+            if saturate {
+                sat(flags, &r)
+            } else {
+                let l = low(flags, &r);
+                wrap(flags, l)
             }
         }
-        (_, std::cmp::Ordering::Greater, o) => {
-            let r = format!("{}({v}, {shift}u)", flags.call("qf_asr64"));
-            match o {
-                Overflow::Saturate => format!(
-                    "{}({r}, {}, {})",
-                    flags.call("qf_sat64"),
-                    lit64(lo),
-                    lit64(hi)
-                ),
-                Overflow::Wrap => wrap(flags, format!("(uint64_t){r}")),
+        QuantStep::Exact => {
+            if saturate {
+                sat(flags, &v)
+            } else {
+                let l = low(flags, &v);
+                wrap(flags, l)
             }
         }
-        (Class::W128, std::cmp::Ordering::Equal, o) => match o {
-            Overflow::Saturate => format!(
-                "{}({v}, {}, {})",
-                flags.call("qf_i128_sat"),
-                lit64(lo),
-                lit64(hi)
-            ),
-            Overflow::Wrap => wrap(flags, format!("{v}.lo")),
-        },
-        (_, std::cmp::Ordering::Equal, o) => match o {
-            Overflow::Saturate => format!(
-                "{}({v}, {}, {})",
-                flags.call("qf_sat64"),
-                lit64(lo),
-                lit64(hi)
-            ),
-            Overflow::Wrap => wrap(flags, format!("(uint64_t){v}")),
-        },
-        // left shift by l = -shift: exact, then clamp or keep the low bits
-        (c, std::cmp::Ordering::Less, o) => {
-            let l = (-shift) as u32;
-            match o {
-                Overflow::Saturate => {
-                    let lt = lit64(ceil_div_pow2(lo, l));
-                    let ht = lit64(floor_div_pow2(hi, l));
-                    if c == Class::W128 {
-                        format!(
-                            "{}({v}, {l}u, {lt}, {ht}, {}, {})",
-                            flags.call("qf_i128_shl_sat"),
-                            lit64(lo),
-                            lit64(hi)
-                        )
+        // left shift: exact, then clamp or keep the low bits
+        QuantStep::Left { by, .. } => match sp.quant.overflow {
+            OverflowPlan::Saturate {
+                max,
+                min,
+                pre_shift,
+                ..
+            } => {
+                let (lt, ht) = pre_shift.expect("a left shift plans its pre-shift limits");
+                format!(
+                    "{}({v}, {by}u, {}, {}, {}, {})",
+                    flags.call(if wide {
+                        "qf_i128_shl_sat"
                     } else {
-                        format!(
-                            "{}({v}, {l}u, {lt}, {ht}, {}, {})",
-                            flags.call("qf_shl_sat64"),
-                            lit64(lo),
-                            lit64(hi)
-                        )
-                    }
-                }
-                Overflow::Wrap => {
-                    let low = if c == Class::W128 {
-                        format!("{}({v}.lo)", flags.call("qf_s64"))
-                    } else {
-                        v.clone()
-                    };
-                    let shl = flags.call("qf_shl64");
-                    wrap(flags, format!("{shl}({low}, {l}u)"))
-                }
+                        "qf_shl_sat64"
+                    }),
+                    lit64(lt),
+                    lit64(ht),
+                    lit64(min),
+                    lit64(max)
+                )
             }
-        }
-    };
-    let store = match s.target {
-        Target::Output(_) => {
-            let pt = format!("{}_port_t", ident(&design.name));
-            format!("{dest} = ({pt}){q};")
-        }
-        Target::State(i) => format!(
-            "const {} {dest} = ({}){q};",
-            states[i].ctype, states[i].ctype
-        ),
-        Target::Signal(i) => {
-            let ct = ctype(design.signals[i].format);
-            format!("const {ct} {dest} = ({ct}){q};")
-        }
-    };
-    Ok(SumView {
-        comment,
-        acc_decl,
-        terms,
-        store,
-    })
+            OverflowPlan::Wrap => {
+                let lo = if wide {
+                    format!("{}({v}.lo)", flags.call("qf_s64"))
+                } else {
+                    v.clone()
+                };
+                let shl = flags.call("qf_shl64");
+                wrap(flags, format!("{shl}({lo}, {by}u)"))
+            }
+        },
+    }
 }

@@ -8,6 +8,7 @@ use qforge_model::Design;
 use std::path::{Path, PathBuf};
 
 pub mod c;
+pub mod plan;
 pub mod verilog;
 pub mod vhdl;
 
@@ -78,10 +79,14 @@ pub fn design_hash(design: &Design) -> String {
 /// Every backend's files for a design.
 pub fn emit_all(design: &Design, command: &str) -> Result<Vec<Emitted>> {
     let header = Header::new(design, command);
+    design
+        .validate()
+        .map_err(|e| Error::Usage(format!("design `{}` is invalid: {e}", design.name)))?;
+    let plan = plan::Plan::new(design)?;
     let mut files = Vec::new();
-    files.extend(verilog::emit(design, &header)?);
-    files.extend(vhdl::emit(design, &header)?);
-    files.extend(c::emit(design, &header)?);
+    files.extend(verilog::emit_planned(design, &plan, &header)?);
+    files.extend(vhdl::emit_planned(design, &plan, &header)?);
+    files.extend(c::emit_planned(design, &plan, &header)?);
     Ok(files)
 }
 

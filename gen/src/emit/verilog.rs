@@ -14,6 +14,7 @@
 //! value, say) are collected into one `unused` wire so that `verilator -Wall` stays quiet
 //! without switching any warning off elsewhere.
 
+use super::plan::{OverflowPlan, Plan, QuantStep, Reads, SumPlan, TermPlan};
 use super::{Emitted, Header};
 use crate::error::{Error, Result};
 use askama::Template;
@@ -23,18 +24,92 @@ use std::path::PathBuf;
 
 mod folded;
 
-/// A `localparam` line: declaration and the comment that says why.
+/// A `localparam`: `localparam <ty> <name> = <value>;`, and why.
 #[derive(Debug, Clone)]
 struct Param {
-    decl: String,
+    /// `integer`, `signed [15:0]`, `[W_STEP-1:0]`.
+    ty: String,
+    name: String,
+    value: String,
     comment: String,
 }
 
-/// One declared wire or register with its comment.
+impl Param {
+    fn new(ty: impl Into<String>, name: &str, value: impl ToString, comment: String) -> Param {
+        Param {
+            ty: ty.into(),
+            name: name.to_string(),
+            value: value.to_string(),
+            comment,
+        }
+    }
+
+    /// `localparam integer <name> = <value>;`.
+    fn int(name: &str, value: u32, comment: impl Into<String>) -> Param {
+        Param::new("integer", name, value, comment.into())
+    }
+}
+
+/// A declared wire or register: `<kind> <ty><name>[ = <init>];`, and why.
 #[derive(Debug, Clone)]
-struct Line {
-    code: String,
+struct Decl {
+    /// `wire` or `reg ` (padded so that names line up).
+    kind: &'static str,
+    /// Type prefix with its trailing space (`signed [W_X-1:0] `), or empty.
+    ty: String,
+    /// Identifier (or a comma-separated list of them).
+    name: String,
+    /// Continuous assignment of a wire.
+    init: Option<String>,
     comment: String,
+}
+
+impl Decl {
+    fn wire(ty: String, name: &str, init: String, comment: impl Into<String>) -> Decl {
+        Decl {
+            kind: "wire",
+            ty,
+            name: name.to_string(),
+            init: Some(init),
+            comment: comment.into(),
+        }
+    }
+
+    fn reg(ty: String, name: &str, comment: impl Into<String>) -> Decl {
+        Decl {
+            kind: "reg ",
+            ty,
+            name: name.to_string(),
+            init: None,
+            comment: comment.into(),
+        }
+    }
+}
+
+/// A clocked assignment `<lhs> <= <rhs>;`.
+#[derive(Debug, Clone)]
+struct Assign {
+    lhs: String,
+    rhs: String,
+}
+
+impl Assign {
+    fn new(lhs: &str, rhs: impl Into<String>) -> Assign {
+        Assign {
+            lhs: lhs.to_string(),
+            rhs: rhs.into(),
+        }
+    }
+
+    /// `<lhs> <= {<w>{1'b0}};`.
+    fn zero(lhs: &str, w: &str) -> Assign {
+        Assign::new(lhs, zeros(w))
+    }
+}
+
+/// `{W{1'b0}}`: a zero of a width parameter.
+fn zeros(w: &str) -> String {
+    format!("{{{w}{{1'b0}}}}")
 }
 
 /// One sum of the IR, rendered.
@@ -45,14 +120,29 @@ struct SumView {
     /// Its localparams (accumulator width, shift, rounding constant, limits).
     params: Vec<Param>,
     /// Its wires, in data-flow order.
-    wires: Vec<Line>,
+    wires: Vec<Decl>,
 }
 
-/// A port line of the module.
+/// A port of the module: `<dir> <ty><name>`.
 #[derive(Debug, Clone)]
 struct PortView {
-    decl: String,
+    /// `input  wire`, `output reg `, `output wire`.
+    dir: &'static str,
+    /// Type prefix with its trailing space, or empty.
+    ty: String,
+    name: String,
     comment: String,
+}
+
+impl PortView {
+    fn bit(dir: &'static str, name: &str, comment: impl Into<String>) -> PortView {
+        PortView {
+            dir,
+            ty: String::new(),
+            name: name.to_string(),
+            comment: comment.into(),
+        }
+    }
 }
 
 #[derive(Template)]
@@ -63,10 +153,10 @@ struct ModuleView {
     ports: Vec<PortView>,
     widths: Vec<Param>,
     coefs: Vec<Param>,
-    regs: Vec<Line>,
+    regs: Vec<Decl>,
     sums: Vec<SumView>,
-    resets: Vec<String>,
-    loads: Vec<String>,
+    resets: Vec<Assign>,
+    loads: Vec<Assign>,
     unused: Option<String>,
 }
 
@@ -118,7 +208,55 @@ struct TbView {
 #[derive(Debug, Clone)]
 struct Val {
     ident: String,
+    /// Its width parameter.
+    w: String,
     format: Format,
+}
+
+/// The values of a design by kind (outputs are written, never read).
+struct Vals {
+    inputs: Vec<Val>,
+    outputs: Vec<Val>,
+    states: Vec<Val>,
+    signals: Vec<Val>,
+}
+
+impl Vals {
+    fn operand(&self, op: Operand) -> &Val {
+        match op {
+            Operand::Input(i) => &self.inputs[i],
+            Operand::State(i) => &self.states[i],
+            Operand::Signal(i) => &self.signals[i],
+        }
+    }
+
+    fn target(&self, t: Target) -> &Val {
+        match t {
+            Target::Output(i) => &self.outputs[i],
+            Target::State(i) => &self.states[i],
+            Target::Signal(i) => &self.signals[i],
+        }
+    }
+
+    /// The identifiers of the values `reads` says nothing reads.
+    fn unread(&self, reads: &Reads) -> Vec<String> {
+        let pick = |v: &[Val], r: &[bool]| -> Vec<String> {
+            v.iter()
+                .zip(r)
+                .filter(|(_, &r)| !r)
+                .map(|(v, _)| v.ident.clone())
+                .collect()
+        };
+        let mut out = pick(&self.inputs, &reads.inputs);
+        out.extend(pick(&self.states, &reads.states));
+        out.extend(pick(&self.signals, &reads.signals));
+        out
+    }
+}
+
+/// `signed [W-1:0] ` (or without `signed `): the type prefix of a value of format `f`.
+fn vty(f: Format, w: &str) -> String {
+    format!("{}{} ", sgn(f), range(w))
 }
 
 /// A Verilog sized literal of `width` bits holding `v` (two's complement): decimal when
@@ -162,11 +300,6 @@ fn sgn(f: Format) -> &'static str {
     } else {
         ""
     }
-}
-
-/// Width of a format as a signed two's-complement value (one more bit when unsigned).
-fn signed_bits(f: Format) -> u32 {
-    f.word + u32::from(!f.signed)
 }
 
 /// Extends (or truncates) `src` (`width` bits; `signed` says whether its MSB is a sign
@@ -309,13 +442,18 @@ pub fn emit(design: &Design, header: &Header) -> Result<Vec<Emitted>> {
     design
         .validate()
         .map_err(|e| Error::Usage(format!("verilog backend: invalid design: {e}")))?;
+    emit_planned(design, &Plan::new(design)?, header)
+}
+
+/// The module and test bench of a design, from its emit plan.
+pub fn emit_planned(design: &Design, plan: &Plan, header: &Header) -> Result<Vec<Emitted>> {
     let tb = tb_view(design, header);
     let render = |r: std::result::Result<String, askama::Error>| {
         r.map_err(|e| Error::Usage(format!("verilog template: {e}")))
     };
-    let mut m = match &design.schedule {
-        Some(s) => folded::module(design, s, header)?,
-        None => render(module_view(design, header)?.render())?,
+    let mut m = match &plan.folded {
+        Some(f) => render(folded::module(design, plan, f, header)?.render())?,
+        None => render(module_view(design, plan, header)?.render())?,
     };
     m.push('\n');
     let mut t = render(tb.render())?;
@@ -332,354 +470,380 @@ pub fn emit(design: &Design, header: &Header) -> Result<Vec<Emitted>> {
     ])
 }
 
-fn module_view(d: &Design, header: &Header) -> Result<ModuleView> {
+/// The clock, reset and enable ports.
+fn control_ports(rst: &str, en: &str) -> Vec<PortView> {
+    vec![
+        PortView::bit("input  wire", "clk", "rising-edge clock"),
+        PortView::bit("input  wire", "rst", rst),
+        PortView::bit("input  wire", "en", en),
+    ]
+}
+
+/// Takes a value's identifier and its width parameter `W_<ID>`, declared with `comment`.
+fn value(
+    names: &mut Names,
+    id: String,
+    format: Format,
+    widths: &mut Vec<Param>,
+    comment: String,
+) -> Result<Val> {
+    let ident = names.take(id)?;
+    let w = names.take(format!("W_{}", ident.to_ascii_uppercase()))?;
+    widths.push(Param::int(&w, format.word, comment));
+    Ok(Val { ident, w, format })
+}
+
+/// The ports, registers and signals of the parallel module, with their width parameters.
+fn parallel_values(names: &mut Names, d: &Design, m: &mut ModuleView) -> Result<Vals> {
+    let mut inputs = Vec::new();
+    for p in &d.inputs {
+        let v = value(
+            names,
+            format!("in_{}", p.name),
+            p.format,
+            &mut m.widths,
+            format!("input {} is {}", p.name, p.format),
+        )?;
+        m.ports.push(PortView {
+            dir: "input  wire",
+            ty: vty(p.format, &v.w),
+            name: v.ident.clone(),
+            comment: format!("{} raw code", p.format),
+        });
+        inputs.push(v);
+    }
+    let mut outputs = Vec::new();
+    for p in &d.outputs {
+        let v = value(
+            names,
+            format!("out_{}", p.name),
+            p.format,
+            &mut m.widths,
+            format!("output {} is {}", p.name, p.format),
+        )?;
+        m.ports.push(PortView {
+            dir: "output reg ",
+            ty: vty(p.format, &v.w),
+            name: v.ident.clone(),
+            comment: format!("{} raw code, held until the next valid", p.format),
+        });
+        outputs.push(v);
+    }
+    m.ports.push(PortView::bit(
+        "output reg ",
+        "valid",
+        format!(
+            "high for one clock, {} clock(s) after the accepting edge",
+            d.latency
+        ),
+    ));
+    let mut states = Vec::new();
+    for r in &d.states {
+        let comment = format!("state {} is {}: {}", r.name, r.format, one_line(&r.note));
+        let v = value(names, r.name.clone(), r.format, &mut m.widths, comment)?;
+        m.regs.push(Decl::reg(
+            vty(r.format, &v.w),
+            &v.ident,
+            format!("state {}", r.format),
+        ));
+        states.push(v);
+    }
+    let mut signals = Vec::new();
+    for r in &d.signals {
+        let comment = format!("signal {} is {}: {}", r.name, r.format, one_line(&r.note));
+        signals.push(value(
+            names,
+            r.name.clone(),
+            r.format,
+            &mut m.widths,
+            comment,
+        )?);
+    }
+    Ok(Vals {
+        inputs,
+        outputs,
+        states,
+        signals,
+    })
+}
+
+/// The `localparam` of a coefficient's raw code.
+fn coef_param(names: &mut Names, k: &qforge_model::Coefficient) -> Result<Param> {
+    let id = names.take(k.name.to_ascii_uppercase())?;
+    Ok(Param::new(
+        format!("{}[{}:0]", sgn(k.format), k.format.word - 1),
+        &id,
+        lit(k.format.word, k.raw as i128, k.format.signed),
+        format!(
+            "{} = {:e} (target {:e})",
+            k.format,
+            k.quantized_value(),
+            k.value
+        ),
+    ))
+}
+
+fn module_view(d: &Design, plan: &Plan, header: &Header) -> Result<ModuleView> {
     let mut names = Names(HashSet::new());
     for fixed in ["clk", "rst", "en", "valid", "unused"] {
         names.take(fixed.to_string())?;
     }
-    let name = names.take(d.name.clone())?;
-    let up = |s: &str| s.to_ascii_uppercase();
-
-    let mut ports = vec![
-        PortView {
-            decl: "input  wire clk".into(),
-            comment: "rising-edge clock".into(),
-        },
-        PortView {
-            decl: "input  wire rst".into(),
-            comment: "synchronous, active high: state and outputs to zero, valid low".into(),
-        },
-        PortView {
-            decl: "input  wire en".into(),
-            comment: "a rising edge with en high takes one input sample".into(),
-        },
-    ];
-    let mut widths = Vec::new();
-    let mut vals_in = Vec::new();
-    for p in &d.inputs {
-        let id = names.take(format!("in_{}", p.name))?;
-        let w = names.take(format!("W_{}", up(&id)))?;
-        widths.push(Param {
-            decl: format!("localparam integer {w} = {};", p.format.word),
-            comment: format!("input {} is {}", p.name, p.format),
-        });
-        ports.push(PortView {
-            decl: format!("input  wire {}{} {id}", sgn(p.format), range(&w)),
-            comment: format!("{} raw code", p.format),
-        });
-        vals_in.push(Val {
-            ident: id,
-            format: p.format,
-        });
-    }
-    let mut out_ids = Vec::new();
-    for p in &d.outputs {
-        let id = names.take(format!("out_{}", p.name))?;
-        let w = names.take(format!("W_{}", up(&id)))?;
-        widths.push(Param {
-            decl: format!("localparam integer {w} = {};", p.format.word),
-            comment: format!("output {} is {}", p.name, p.format),
-        });
-        ports.push(PortView {
-            decl: format!("output reg  {}{} {id}", sgn(p.format), range(&w)),
-            comment: format!("{} raw code, held until the next valid", p.format),
-        });
-        out_ids.push((id, w));
-    }
-    ports.push(PortView {
-        decl: "output reg  valid".into(),
-        comment: format!(
-            "high for one clock, {} clock(s) after the accepting edge",
-            d.latency
+    let mut m = ModuleView {
+        header: header.lines(),
+        name: names.take(d.name.clone())?,
+        ports: control_ports(
+            "synchronous, active high: state and outputs to zero, valid low",
+            "a rising edge with en high takes one input sample",
         ),
-    });
-
-    let mut regs = Vec::new();
-    let mut resets = Vec::new();
-    let mut loads = Vec::new();
-    let mut vals_state = Vec::new();
-    for r in &d.states {
-        let id = names.take(r.name.clone())?;
-        let w = names.take(format!("W_{}", up(&id)))?;
-        widths.push(Param {
-            decl: format!("localparam integer {w} = {};", r.format.word),
-            comment: format!("state {} is {}: {}", r.name, r.format, one_line(&r.note)),
-        });
-        regs.push(Line {
-            code: format!("reg  {}{} {id};", sgn(r.format), range(&w)),
-            comment: format!("state {}", r.format),
-        });
-        vals_state.push(Val {
-            ident: id,
-            format: r.format,
-        });
-    }
-    let mut vals_sig = Vec::new();
-    for r in &d.signals {
-        let id = names.take(r.name.clone())?;
-        let w = names.take(format!("W_{}", up(&id)))?;
-        widths.push(Param {
-            decl: format!("localparam integer {w} = {};", r.format.word),
-            comment: format!("signal {} is {}: {}", r.name, r.format, one_line(&r.note)),
-        });
-        vals_sig.push(Val {
-            ident: id,
-            format: r.format,
-        });
-    }
-
+        widths: Vec::new(),
+        coefs: Vec::new(),
+        regs: Vec::new(),
+        sums: Vec::new(),
+        resets: Vec::new(),
+        loads: Vec::new(),
+        unused: None,
+    };
+    let vals = parallel_values(&mut names, d, &mut m)?;
     // Coefficients actually used (a zero coefficient is an exact zero term: left out).
-    let mut coef_used = vec![false; d.coefficients.len()];
-    for s in &d.sums {
-        for t in &s.terms {
-            if let Some(c) = t.coef {
-                if d.coefficients[c].raw != 0 {
-                    coef_used[c] = true;
-                }
-            }
+    let mut coef_ids = vec![String::new(); d.coefficients.len()];
+    for (i, c) in d.coefficients.iter().enumerate() {
+        if plan.coef_used[i] {
+            let p = coef_param(&mut names, c)?;
+            coef_ids[i] = p.name.clone();
+            m.coefs.push(p);
         }
     }
-    let mut coef_ids = vec![String::new(); d.coefficients.len()];
-    let mut coefs = Vec::new();
-    for (i, c) in d.coefficients.iter().enumerate() {
-        if !coef_used[i] {
+    let mut dropped: Vec<String> = Vec::new();
+    for sp in &plan.sums {
+        let sv = sum_view(&mut names, d, sp, &vals, &coef_ids, &mut dropped)?;
+        m.sums.push(sv.0);
+        if let Some((reg, next)) = sv.1 {
+            let t = vals.target(sp.target);
+            debug_assert_eq!(reg, t.ident);
+            m.resets.push(Assign::zero(&t.ident, &t.w));
+            m.loads.push(Assign::new(&t.ident, next));
+        }
+    }
+    dropped.extend(vals.unread(&plan.reads));
+    m.unused = (!dropped.is_empty()).then(|| format!("{{1'b0, {}}}", dropped.join(", ")));
+    Ok(m)
+}
+
+/// A sum's heading: what it computes, and why.
+fn sum_heading(d: &Design, sp: &SumPlan, kind: &str, target_name: &str) -> Vec<String> {
+    let s = &d.sums[sp.index];
+    let shift = sp.quant.dropped;
+    let mut heading =
+        vec![format!(
+        "sum {}: {kind} {target_name} ({}) = quantize(s{}.{} accumulator), {} bits dropped, {}, {}",
+        sp.index,
+        sp.target_format,
+        sp.acc_width,
+        sp.acc_frac,
+        shift,
+        if shift > 0 { rounding_name(s.rounding) } else { "exact (no bits dropped)" },
+        match s.overflow {
+            Overflow::Wrap => "wrap (keep the low bits)",
+            Overflow::Saturate => "saturate (clamp to the format's range)",
+        }
+    )];
+    if !s.note.is_empty() {
+        heading.push(format!("why: {}", one_line(&s.note)));
+    }
+    heading
+}
+
+/// The `W_ACC_<TAG>` parameter of a sum.
+fn acc_param(names: &mut Names, sp: &SumPlan, tag: &str, rounding_note: bool) -> Result<Param> {
+    let w_acc = names.take(format!("W_ACC_{}", tag.to_ascii_uppercase()))?;
+    let half = matches!(sp.quant.step, QuantStep::Right { half: Some(_), .. });
+    Ok(Param::int(
+        &w_acc,
+        sp.acc_width,
+        format!(
+            "accumulator: the exact sum's interval needs {} bits{}",
+            sp.required_width,
+            if rounding_note && half {
+                " (rounding constant included)"
+            } else {
+                ""
+            }
+        ),
+    ))
+}
+
+/// One sum of the parallel module: its view and, for a register target, the register
+/// and its next value.
+fn sum_view(
+    names: &mut Names,
+    d: &Design,
+    sp: &SumPlan,
+    vals: &Vals,
+    coef_ids: &[String],
+    dropped: &mut Vec<String>,
+) -> Result<(SumView, Option<(String, String)>)> {
+    let (tag, target_name, kind) = match sp.target {
+        Target::Output(i) => (
+            vals.outputs[i].ident.clone(),
+            d.outputs[i].name.clone(),
+            "output",
+        ),
+        Target::State(i) => (d.states[i].name.clone(), d.states[i].name.clone(), "state"),
+        Target::Signal(i) => (
+            d.signals[i].name.clone(),
+            d.signals[i].name.clone(),
+            "signal",
+        ),
+    };
+    let mut heading = sum_heading(d, sp, kind, &target_name);
+    let wp = acc_param(names, sp, &tag, true)?;
+    let w_acc = wp.name.clone();
+    let acc = names.take(format!("acc_{tag}"))?;
+    let mut params = vec![wp];
+    let mut wires = Vec::new();
+    let mut addends = Vec::new();
+    for t in &sp.terms {
+        let v = vals.operand(t.operand);
+        if t.zero {
+            let c = &d.coefficients[t.coef.expect("a zero coefficient")];
+            heading.push(format!(
+                "term {}: {} * {} left out: the coefficient is exactly zero",
+                t.index, c.name, v.ident
+            ));
             continue;
         }
-        let id = names.take(up(&c.name))?;
-        coefs.push(Param {
-            decl: format!(
-                "localparam {}[{}:0] {id} = {};",
-                sgn(c.format),
-                c.format.word - 1,
-                lit(c.format.word, c.raw as i128, c.format.signed)
-            ),
-            comment: format!(
-                "{} = {:e} (target {:e})",
-                c.format,
-                c.quantized_value(),
-                c.value
-            ),
-        });
-        coef_ids[i] = id;
+        addends.push(term_wires(
+            names, d, sp, t, v, &tag, &w_acc, coef_ids, &mut wires, dropped,
+        )?);
     }
-
-    let val = |op: Operand| -> &Val {
-        match op {
-            Operand::Input(i) => &vals_in[i],
-            Operand::State(i) => &vals_state[i],
-            Operand::Signal(i) => &vals_sig[i],
-        }
+    let sum_expr = if addends.is_empty() {
+        zeros(&w_acc)
+    } else {
+        addends.join(" + ")
     };
-    let mut read_in = vec![false; d.inputs.len()];
-    let mut read_state = vec![false; d.states.len()];
-    let mut read_sig = vec![false; d.signals.len()];
-    let mut dropped: Vec<String> = Vec::new();
-    let mut sums = Vec::new();
-    for (si, s) in d.sums.iter().enumerate() {
-        let tf = d.target_format(s.target).expect("validated");
-        let (tag, target_name, kind) = match s.target {
-            Target::Output(i) => (out_ids[i].0.clone(), d.outputs[i].name.clone(), "output"),
-            Target::State(i) => (d.states[i].name.clone(), d.states[i].name.clone(), "state"),
-            Target::Signal(i) => (
-                d.signals[i].name.clone(),
-                d.signals[i].name.clone(),
-                "signal",
-            ),
-        };
-        let aw = s.acc_width;
-        let w_acc = names.take(format!("W_ACC_{}", up(&tag)))?;
-        let acc = names.take(format!("acc_{tag}"))?;
-        let shift = s.acc_frac - tf.frac;
-        let mut heading = vec![format!(
-            "sum {si}: {kind} {target_name} ({tf}) = quantize(s{aw}.{} accumulator), {} bits dropped, {}, {}",
-            s.acc_frac,
-            shift,
-            if shift > 0 { rounding_name(s.rounding) } else { "exact (no bits dropped)" },
-            match s.overflow {
-                Overflow::Wrap => "wrap (keep the low bits)",
-                Overflow::Saturate => "saturate (clamp to the format's range)",
-            }
-        )];
-        if !s.note.is_empty() {
-            heading.push(format!("why: {}", one_line(&s.note)));
-        }
-        let mut params = vec![Param {
-            decl: format!("localparam integer {w_acc} = {aw};"),
-            comment: format!(
-                "accumulator: the exact sum's interval needs {} bits{}",
-                d.required_acc_width(s).unwrap_or(aw),
-                if s.rounding == Rounding::Nearest && shift > 0 {
-                    " (rounding constant included)"
-                } else {
-                    ""
-                }
-            ),
-        }];
-        let mut wires = Vec::new();
-        let mut addends = Vec::new();
-        for (k, t) in s.terms.iter().enumerate() {
-            let v = val(t.operand);
-            let term_frac = d.term_frac(t).expect("validated");
-            let lshift = (s.acc_frac - term_frac) as u32;
-            let (src, src_w, src_signed, what) = match t.coef {
-                Some(c) if d.coefficients[c].raw == 0 => {
-                    heading.push(format!(
-                        "term {k}: {} * {} left out: the coefficient is exactly zero",
-                        d.coefficients[c].name, v.ident
-                    ));
-                    continue;
-                }
-                Some(c) => {
-                    let cf = d.coefficients[c].format;
-                    let cw = signed_bits(cf);
-                    let ow = signed_bits(v.format);
-                    let pw = cw + ow;
-                    let p = names.take(format!("p_{tag}_{k}"))?;
-                    let kid = &coef_ids[c];
-                    let mut none = Vec::new();
-                    let ke = extend(kid, cf.word, cf.signed, pw, &mut none);
-                    let oe = extend(&v.ident, v.format.word, v.format.signed, pw, &mut none);
-                    wires.push(Line {
-                        code: format!(
-                            "wire signed [{}:0] {p} = $signed({ke}) * $signed({oe});",
-                            pw - 1
-                        ),
-                        comment: format!(
-                            "{} ({cf}) * {} ({}): exact product, {pw} bits = {cw} + {ow}",
-                            d.coefficients[c].name, v.ident, v.format
-                        ),
-                    });
-                    (p, pw, true, format!("p_{tag}_{k}"))
-                }
-                None => (
-                    v.ident.clone(),
-                    v.format.word,
-                    v.format.signed,
-                    format!("{} (weight one)", v.ident),
-                ),
-            };
-            match t.operand {
-                Operand::Input(i) => read_in[i] = true,
-                Operand::State(i) => read_state[i] = true,
-                Operand::Signal(i) => read_sig[i] = true,
-            }
-            let a = names.take(format!("t_{tag}_{k}"))?;
-            let body_w = aw - lshift;
-            let body = extend(&src, src_w, src_signed, body_w, &mut dropped);
-            let expr = if lshift == 0 {
-                body
-            } else {
-                format!("{{{body}, {{{lshift}{{1'b0}}}}}}")
-            };
-            wires.push(Line {
-                code: format!("wire signed {} {a} = {expr};", range(&w_acc)),
-                comment: format!(
-                    "{what}, frac {term_frac}, {}aligned to the accumulator LSB 2^-{}{}",
-                    if src_signed {
-                        "sign-extended, "
-                    } else {
-                        "zero-extended, "
-                    },
-                    s.acc_frac,
-                    if lshift > 0 {
-                        format!(" (<< {lshift})")
-                    } else {
-                        String::new()
-                    }
-                ),
-            });
-            addends.push(a);
-        }
-        let sum_expr = if addends.is_empty() {
-            format!("{{{w_acc}{{1'b0}}}}")
-        } else {
-            addends.join(" + ")
-        };
-        wires.push(Line {
-            code: format!("wire signed {} {acc} = {sum_expr};", range(&w_acc)),
-            comment: "exact sum: no term can overflow the accumulator".into(),
-        });
-
-        let (final_id, w_t) = match s.target {
-            Target::Signal(i) => (
-                vals_sig[i].ident.clone(),
-                format!("W_{}", up(&vals_sig[i].ident)),
-            ),
-            Target::State(i) => (
-                names.take(format!("{tag}_next"))?,
-                format!("W_{}", up(&vals_state[i].ident)),
-            ),
-            Target::Output(i) => (names.take(format!("{tag}_next"))?, out_ids[i].1.clone()),
-        };
-        quantizer(
-            &mut names,
-            QuantIn {
-                sum: s,
-                tf,
-                tag: &tag,
-                acc: &acc,
-                w_acc: &w_acc,
-                final_id: &final_id,
-                w_t: &w_t,
-            },
-            &mut params,
-            &mut wires,
-            &mut dropped,
-        )?;
-        match s.target {
-            Target::Output(i) => {
-                let (id, w) = &out_ids[i];
-                resets.push(format!("{id} <= {{{w}{{1'b0}}}};"));
-                loads.push(format!("{id} <= {final_id};"));
-            }
-            Target::State(i) => {
-                let id = &vals_state[i].ident;
-                let w = format!("W_{}", up(id));
-                resets.push(format!("{id} <= {{{w}{{1'b0}}}};"));
-                loads.push(format!("{id} <= {final_id};"));
-            }
-            Target::Signal(_) => {}
-        }
-        sums.push(SumView {
+    wires.push(Decl::wire(
+        format!("signed {} ", range(&w_acc)),
+        &acc,
+        sum_expr,
+        "exact sum: no term can overflow the accumulator",
+    ));
+    let target = vals.target(sp.target);
+    let final_id = match sp.target {
+        Target::Signal(_) => target.ident.clone(),
+        _ => names.take(format!("{tag}_next"))?,
+    };
+    quantizer(
+        names,
+        QuantIn {
+            sum: sp,
+            tag: &tag,
+            acc: &acc,
+            w_acc: &w_acc,
+            final_id: &final_id,
+            w_t: &target.w,
+        },
+        &mut params,
+        &mut wires,
+        dropped,
+    )?;
+    let reg = match sp.target {
+        Target::Signal(_) => None,
+        _ => Some((target.ident.clone(), final_id)),
+    };
+    Ok((
+        SumView {
             heading,
             params,
             wires,
-        });
-    }
-    for (i, r) in read_in.iter().enumerate() {
-        if !r {
-            dropped.push(vals_in[i].ident.clone());
+        },
+        reg,
+    ))
+}
+
+/// The product (if any) and the aligned term wire of one term; returns the term's name.
+#[allow(clippy::too_many_arguments)]
+fn term_wires(
+    names: &mut Names,
+    d: &Design,
+    sp: &SumPlan,
+    t: &TermPlan,
+    v: &Val,
+    tag: &str,
+    w_acc: &str,
+    coef_ids: &[String],
+    wires: &mut Vec<Decl>,
+    dropped: &mut Vec<String>,
+) -> Result<String> {
+    let k = t.index;
+    let (src, src_w, src_signed, what) = match (t.coef, t.product) {
+        (Some(c), Some(pp)) => {
+            let cf = d.coefficients[c].format;
+            let p = names.take(format!("p_{tag}_{k}"))?;
+            let mut none = Vec::new();
+            let ke = extend(&coef_ids[c], cf.word, cf.signed, pp.width, &mut none);
+            let oe = extend(
+                &v.ident,
+                v.format.word,
+                v.format.signed,
+                pp.width,
+                &mut none,
+            );
+            wires.push(Decl::wire(
+                format!("signed [{}:0] ", pp.width - 1),
+                &p,
+                format!("$signed({ke}) * $signed({oe})"),
+                format!(
+                    "{} ({cf}) * {} ({}): exact product, {} bits = {} + {}",
+                    d.coefficients[c].name,
+                    v.ident,
+                    v.format,
+                    pp.width,
+                    pp.coef_bits,
+                    pp.operand_bits
+                ),
+            ));
+            (p, pp.width, true, format!("p_{tag}_{k}"))
         }
-    }
-    for (i, r) in read_state.iter().enumerate() {
-        if !r {
-            dropped.push(vals_state[i].ident.clone());
-        }
-    }
-    for (i, r) in read_sig.iter().enumerate() {
-        if !r {
-            dropped.push(vals_sig[i].ident.clone());
-        }
-    }
-    let unused = (!dropped.is_empty()).then(|| format!("{{1'b0, {}}}", dropped.join(", ")));
-    Ok(ModuleView {
-        header: header.lines(),
-        name,
-        ports,
-        widths,
-        coefs,
-        regs,
-        sums,
-        resets,
-        loads,
-        unused,
-    })
+        _ => (
+            v.ident.clone(),
+            v.format.word,
+            v.format.signed,
+            format!("{} (weight one)", v.ident),
+        ),
+    };
+    let a = names.take(format!("t_{tag}_{k}"))?;
+    let body = extend(&src, src_w, src_signed, t.body_width, dropped);
+    let expr = if t.align == 0 {
+        body
+    } else {
+        format!("{{{body}, {{{}{{1'b0}}}}}}", t.align)
+    };
+    wires.push(Decl::wire(
+        format!("signed {} ", range(w_acc)),
+        &a,
+        expr,
+        format!(
+            "{what}, frac {}, {}aligned to the accumulator LSB 2^-{}{}",
+            t.frac,
+            if src_signed {
+                "sign-extended, "
+            } else {
+                "zero-extended, "
+            },
+            sp.acc_frac,
+            if t.align > 0 {
+                format!(" (<< {})", t.align)
+            } else {
+                String::new()
+            }
+        ),
+    ));
+    Ok(a)
 }
 
 /// What [`quantizer`] needs to know about one sum.
 struct QuantIn<'a> {
-    sum: &'a qforge_model::Sum,
-    tf: Format,
+    sum: &'a SumPlan,
     tag: &'a str,
     /// The exact sum, `w_acc` bits.
     acc: &'a str,
@@ -690,133 +854,137 @@ struct QuantIn<'a> {
     w_t: &'a str,
 }
 
+/// The shift step of a quantizer (FIXED_POINT.md "quantize"): returns the shifted value.
+fn quant_shift(
+    names: &mut Names,
+    qi: &QuantIn<'_>,
+    params: &mut Vec<Param>,
+    wires: &mut Vec<Decl>,
+) -> Result<String> {
+    let up = qi.tag.to_ascii_uppercase();
+    let tag = qi.tag;
+    let sp = qi.sum;
+    let acc = qi.acc.to_string();
+    Ok(match sp.quant.step {
+        QuantStep::Right { by, half } => {
+            let sh = names.take(format!("S_{up}"))?;
+            params.push(Param::int(
+                &sh,
+                by,
+                format!(
+                    "fraction bits dropped: {} - {}",
+                    sp.acc_frac, sp.target_format.frac
+                ),
+            ));
+            let q = names.take(format!("q_{tag}"))?;
+            let src = match half {
+                Some(h) => {
+                    let half = names.take(format!("HALF_{up}"))?;
+                    params.push(Param::new(
+                        format!("signed {}", range(qi.w_acc)),
+                        &half,
+                        lit(sp.acc_width, h, true),
+                        format!("half an output LSB: 2^{}", sp.quant.dropped - 1),
+                    ));
+                    let rnd = names.take(format!("rnd_{tag}"))?;
+                    wires.push(Decl::wire(
+                        format!("signed {} ", range(qi.w_acc)),
+                        &rnd,
+                        format!("{acc} + {half}"),
+                        "round half up; the accumulator width includes this constant",
+                    ));
+                    rnd
+                }
+                None => acc,
+            };
+            wires.push(Decl::wire(
+                format!("signed {} ", range(qi.w_acc)),
+                &q,
+                format!("{src} >>> {sh}"),
+                "arithmetic shift: toward minus infinity",
+            ));
+            q
+        }
+        QuantStep::Left { by, exact } => {
+            let q = names.take(format!("q_{tag}"))?;
+            wires.push(Decl::wire(
+                format!("signed [{}:0] ", sp.quant.width - 1),
+                &q,
+                format!("{{{acc}, {{{by}{{1'b0}}}}}}"),
+                format!(
+                    "exact left shift by {exact}: the target is finer than the accumulator{}",
+                    if by < exact {
+                        format!(" (by {by}: enough to decide the overflow)")
+                    } else {
+                        String::new()
+                    }
+                ),
+            ));
+            q
+        }
+        QuantStep::Exact => acc,
+    })
+}
+
 /// The quantization of an exact accumulator to its target's format: the shift with
 /// rounding, then saturation or wrap (FIXED_POINT.md "quantize"), as named wires.
 fn quantizer(
     names: &mut Names,
     qi: QuantIn<'_>,
     params: &mut Vec<Param>,
-    wires: &mut Vec<Line>,
+    wires: &mut Vec<Decl>,
     dropped: &mut Vec<String>,
 ) -> Result<()> {
-    let tf = qi.tf;
-    let acc = qi.acc.to_string();
-    let w_acc = qi.w_acc;
-    let final_id = qi.final_id;
-    let w_t = qi.w_t;
-    let up = |s: &str| s.to_ascii_uppercase();
-    let tag = qi.tag;
-    let shift = qi.sum.acc_frac - tf.frac;
-    let aw = qi.sum.acc_width;
-    // Quantization: shift (with rounding), then overflow handling.
-    let (q, qw) = if shift > 0 {
-        let sh = names.take(format!("S_{}", up(qi.tag)))?;
-        params.push(Param {
-            decl: format!("localparam integer {sh} = {shift};"),
-            comment: format!("fraction bits dropped: {} - {}", qi.sum.acc_frac, tf.frac),
-        });
-        let q = names.take(format!("q_{tag}"))?;
-        let src = if qi.sum.rounding == Rounding::Nearest {
-            let half = names.take(format!("HALF_{}", up(qi.tag)))?;
-            params.push(Param {
-                decl: format!(
-                    "localparam signed {} {half} = {};",
-                    range(w_acc),
-                    lit(aw, 1i128 << (shift - 1), true)
-                ),
-                comment: format!("half an output LSB: 2^{}", shift - 1),
-            });
-            let rnd = names.take(format!("rnd_{tag}"))?;
-            wires.push(Line {
-                code: format!("wire signed {} {rnd} = {acc} + {half};", range(w_acc)),
-                comment: "round half up; the accumulator width includes this constant".into(),
-            });
-            rnd
-        } else {
-            acc.clone()
-        };
-        wires.push(Line {
-            code: format!("wire signed {} {q} = {src} >>> {sh};", range(w_acc)),
-            comment: "arithmetic shift: toward minus infinity".into(),
-        });
-        (q, aw)
-    } else if shift < 0 {
-        let l = (-shift) as u32;
-        let q = names.take(format!("q_{tag}"))?;
-        wires.push(Line {
-            code: format!(
-                "wire signed [{}:0] {q} = {{{acc}, {{{l}{{1'b0}}}}}};",
-                aw + l - 1
-            ),
-            comment: format!("exact left shift by {l}: the target is finer than the accumulator"),
-        });
-        (q, aw + l)
-    } else {
-        (acc.clone(), aw)
-    };
+    let q = quant_shift(names, &qi, params, wires)?;
+    let (tf, qw) = (qi.sum.target_format, qi.sum.quant.width);
+    let up = qi.tag.to_ascii_uppercase();
     let w = tf.word;
-    let expr = match qi.sum.overflow {
-        Overflow::Wrap => extend(&q, qw, true, w, dropped),
-        Overflow::Saturate => {
-            let fit = extend(&q, qw, true, w, &mut Vec::new());
-            let need_hi = if tf.signed { qw > w } else { qw > w + 1 };
-            let need_lo = if tf.signed { qw > w } else { true };
+    let expr = match qi.sum.quant.overflow {
+        OverflowPlan::Wrap => extend(&q, qw, true, w, dropped),
+        OverflowPlan::Saturate {
+            max,
+            min,
+            check_max,
+            check_min,
+            ..
+        } => {
             let mut e = String::new();
-            if need_hi {
-                let qmax = names.take(format!("QMAX_{}", up(qi.tag)))?;
-                let max = names.take(format!("MAX_{}", up(qi.tag)))?;
-                params.push(Param {
-                    decl: format!(
-                        "localparam signed [{}:0] {qmax} = {};",
-                        qw - 1,
-                        lit(qw, tf.max_raw(), true)
-                    ),
-                    comment: format!("largest {tf} code, at the quantized width"),
-                });
-                params.push(Param {
-                    decl: format!(
-                        "localparam {}{} {max} = {};",
-                        sgn(tf),
-                        range(w_t),
-                        lit(w, tf.max_raw(), tf.signed)
-                    ),
-                    comment: format!("largest {tf} code"),
-                });
-                e.push_str(&format!("({q} > {qmax}) ? {max} : "));
+            for (check, lim, big, cmp) in
+                [(check_max, max, "MAX", '>'), (check_min, min, "MIN", '<')]
+            {
+                if !check {
+                    continue;
+                }
+                let ql = names.take(format!("Q{big}_{up}"))?;
+                let tl = names.take(format!("{big}_{up}"))?;
+                let what = if big == "MAX" { "largest" } else { "smallest" };
+                params.push(Param::new(
+                    format!("signed [{}:0]", qw - 1),
+                    &ql,
+                    lit(qw, lim, true),
+                    format!("{what} {tf} code, at the quantized width"),
+                ));
+                params.push(Param::new(
+                    format!("{}{}", sgn(tf), range(qi.w_t)),
+                    &tl,
+                    lit(w, lim, tf.signed),
+                    format!("{what} {tf} code"),
+                ));
+                e.push_str(&format!("({q} {cmp} {ql}) ? {tl} : "));
             }
-            if need_lo {
-                let qmin = names.take(format!("QMIN_{}", up(qi.tag)))?;
-                let min = names.take(format!("MIN_{}", up(qi.tag)))?;
-                params.push(Param {
-                    decl: format!(
-                        "localparam signed [{}:0] {qmin} = {};",
-                        qw - 1,
-                        lit(qw, tf.min_raw(), true)
-                    ),
-                    comment: format!("smallest {tf} code, at the quantized width"),
-                });
-                params.push(Param {
-                    decl: format!(
-                        "localparam {}{} {min} = {};",
-                        sgn(tf),
-                        range(w_t),
-                        lit(w, tf.min_raw(), tf.signed)
-                    ),
-                    comment: format!("smallest {tf} code"),
-                });
-                e.push_str(&format!("({q} < {qmin}) ? {min} : "));
-            }
-            e.push_str(&fit);
+            e.push_str(&extend(&q, qw, true, w, &mut Vec::new()));
             e
         }
     };
-    wires.push(Line {
-        code: format!("wire {}{} {final_id} = {expr};", sgn(tf), range(w_t)),
-        comment: match qi.sum.overflow {
-            Overflow::Wrap => format!("{tf}: low {w} bits (the design proves the value fits)"),
-            Overflow::Saturate => format!("{tf}: clamped to its range"),
+    wires.push(Decl::wire(
+        vty(tf, qi.w_t),
+        qi.final_id,
+        expr,
+        match qi.sum.quant.overflow {
+            OverflowPlan::Wrap => format!("{tf}: low {w} bits (the design proves the value fits)"),
+            OverflowPlan::Saturate { .. } => format!("{tf}: clamped to its range"),
         },
-    });
+    ));
     Ok(())
 }
 

@@ -28,10 +28,13 @@
 //! values as its variables. The test bench is shared: for a folded design it also drives by
 //! `ready`.
 
+use super::plan::{
+    Fit, FoldPlan, OpPlan, OverflowPlan, Plan, QuantStep, SumPlan, UnitPlan, WritePlan,
+};
 use super::{Emitted, Header};
 use crate::error::{Error, Result};
 use askama::Template;
-use qforge_model::{Design, Format, Op, Operand, Overflow, Rounding, Schedule, Target};
+use qforge_model::{Design, Format, Operand, Target};
 use std::collections::HashMap;
 use std::path::PathBuf;
 
@@ -53,10 +56,30 @@ struct PortView {
 
 /// A width, shift or value constant of the architecture.
 struct ConstView {
-    /// Declaration, e.g. `W_X0 : natural := 18`.
-    decl: String,
+    /// Identifier, e.g. `W_X0`.
+    name: String,
+    /// Type, e.g. `natural`.
+    ty: String,
+    /// Value, e.g. `18`.
+    value: String,
     /// Why.
     comment: String,
+}
+
+impl ConstView {
+    fn new(name: &str, ty: impl Into<String>, value: impl ToString, comment: String) -> Self {
+        ConstView {
+            name: name.to_string(),
+            ty: ty.into(),
+            value: value.to_string(),
+            comment,
+        }
+    }
+
+    /// `constant <name> : natural := <value>;`.
+    fn natural(name: &str, value: u32, comment: String) -> Self {
+        ConstView::new(name, "natural", value, comment)
+    }
 }
 
 /// A signal of the architecture.
@@ -73,8 +96,9 @@ struct SignalView {
 struct AssignView {
     /// Left-hand side.
     lhs: String,
-    /// Right-hand side (already one expression; continuation lines indented).
-    rhs: String,
+    /// Right-hand side, one expression over one or more lines (the template indents the
+    /// continuation lines).
+    rhs: Vec<String>,
     /// Comment lines above the statement.
     pre: Vec<String>,
     /// Trailing comment (after the `;`), with its `  -- ` or empty.
@@ -165,9 +189,14 @@ pub fn emit(design: &Design, header: &Header) -> Result<Vec<Emitted>> {
     design
         .validate()
         .map_err(|e| Error::Usage(format!("vhdl: design `{}` is invalid: {e}", design.name)))?;
-    let entity = match &design.schedule {
-        None => entity_view(design, header)?.render(),
-        Some(s) => folded_view(design, s, header)?.render(),
+    emit_planned(design, &Plan::new(design)?, header)
+}
+
+/// The VHDL files of a design, from its emit plan.
+pub fn emit_planned(design: &Design, plan: &Plan, header: &Header) -> Result<Vec<Emitted>> {
+    let entity = match &plan.folded {
+        None => entity_view(design, plan, header)?.render(),
+        Some(f) => folded_view(design, plan, f, header)?.render(),
     };
     let tb = tb_view(design, header);
     let render = |r: std::result::Result<String, askama::Error>| {
@@ -237,7 +266,6 @@ pub fn signed_literal(v: i128, width: u32) -> String {
 /// An operand as a `signed` expression, with its width.
 struct Val {
     expr: String,
-    width: u32,
     fmt: Format,
     label: String,
 }
@@ -300,7 +328,7 @@ struct Common {
 
 /// The declarations shared by both architectures. `folded` only changes the comments of
 /// the next-value signals (shadow registers there).
-fn common(d: &Design, names: &mut Names, folded: bool) -> Result<Common> {
+fn common(d: &Design, plan: &Plan, names: &mut Names, folded: bool) -> Result<Common> {
     let mut consts = Vec::new();
     let mut signals = Vec::new();
     let port = |prefix: &str, p: &qforge_model::Port| PortView {
@@ -320,10 +348,11 @@ fn common(d: &Design, names: &mut Names, folded: bool) -> Result<Common> {
     for p in inputs.iter().chain(&outputs) {
         names.claim(&p.name, "a port")?;
         names.claim(&p.wconst, "a width constant")?;
-        consts.push(ConstView {
-            decl: format!("{} : natural := {}", p.wconst, p.width),
-            comment: format!("port {}: {}", p.name, p.comment),
-        });
+        consts.push(ConstView::natural(
+            &p.wconst,
+            p.width,
+            format!("port {}: {}", p.name, p.comment),
+        ));
     }
 
     // State registers and signals.
@@ -333,10 +362,11 @@ fn common(d: &Design, names: &mut Names, folded: bool) -> Result<Common> {
         names.claim(&w, "a width constant")?;
         names.claim(&r.name, "a state register")?;
         names.claim(&format!("{}_next", r.name), "a next-state value")?;
-        consts.push(ConstView {
-            decl: format!("{w} : natural := {}", r.format.word),
-            comment: format!("state {} {}: {}", r.name, r.format, r.note),
-        });
+        consts.push(ConstView::natural(
+            &w,
+            r.format.word,
+            format!("state {} {}: {}", r.name, r.format, r.note),
+        ));
         signals.push(SignalView {
             name: r.name.clone(),
             vtype: format!("{}({w} - 1 downto 0)", vtype(r.format)),
@@ -363,10 +393,11 @@ fn common(d: &Design, names: &mut Names, folded: bool) -> Result<Common> {
         let w = format!("W_{}", r.name.to_ascii_uppercase());
         names.claim(&w, "a width constant")?;
         names.claim(&r.name, "a signal")?;
-        consts.push(ConstView {
-            decl: format!("{w} : natural := {}", r.format.word),
-            comment: format!("signal {} {}: {}", r.name, r.format, r.note),
-        });
+        consts.push(ConstView::natural(
+            &w,
+            r.format.word,
+            format!("signal {} {}: {}", r.name, r.format, r.note),
+        ));
         signals.push(SignalView {
             name: r.name.clone(),
             vtype: format!("{}({w} - 1 downto 0)", vtype(r.format)),
@@ -400,39 +431,7 @@ fn common(d: &Design, names: &mut Names, folded: bool) -> Result<Common> {
         });
     }
 
-    // Coefficients: signed constants (an unsigned coefficient gets one zero bit on top).
-    let mut coefs = Vec::new();
-    for c in &d.coefficients {
-        let cname = c.name.to_ascii_uppercase();
-        let w = format!("W_{cname}");
-        names.claim(&cname, "a coefficient")?;
-        names.claim(&w, "a width constant")?;
-        let width = c.format.word + u32::from(!c.format.signed);
-        let ext = if c.format.signed {
-            String::new()
-        } else {
-            " (+1 zero bit: unsigned)".to_string()
-        };
-        consts.push(ConstView {
-            decl: format!("{w} : natural := {width}"),
-            comment: format!("coefficient {} {}{ext}", c.name, c.format),
-        });
-        consts.push(ConstView {
-            decl: format!(
-                "{cname} : signed({w} - 1 downto 0) := {}",
-                signed_literal(i128::from(c.raw), width)
-            ),
-            comment: format!(
-                "{} = {} * 2^{} = {:e} (wanted {:e})",
-                c.name,
-                c.raw,
-                -c.format.frac,
-                c.quantized_value(),
-                c.value
-            ),
-        });
-        coefs.push((cname, width));
-    }
+    let coefs = coef_consts(d, plan, names, &mut consts)?;
     Ok(Common {
         inputs,
         outputs,
@@ -441,6 +440,48 @@ fn common(d: &Design, names: &mut Names, folded: bool) -> Result<Common> {
         regs,
         coefs,
     })
+}
+
+/// The coefficient constants: signed (an unsigned coefficient gets one zero bit on top).
+/// Returns each one's name and width.
+fn coef_consts(
+    d: &Design,
+    plan: &Plan,
+    names: &mut Names,
+    consts: &mut Vec<ConstView>,
+) -> Result<Vec<(String, u32)>> {
+    let mut coefs = Vec::new();
+    for (c, &width) in d.coefficients.iter().zip(&plan.coef_bits) {
+        let cname = c.name.to_ascii_uppercase();
+        let w = format!("W_{cname}");
+        names.claim(&cname, "a coefficient")?;
+        names.claim(&w, "a width constant")?;
+        let ext = if c.format.signed {
+            String::new()
+        } else {
+            " (+1 zero bit: unsigned)".to_string()
+        };
+        consts.push(ConstView::natural(
+            &w,
+            width,
+            format!("coefficient {} {}{ext}", c.name, c.format),
+        ));
+        consts.push(ConstView::new(
+            &cname,
+            format!("signed({w} - 1 downto 0)"),
+            signed_literal(i128::from(c.raw), width),
+            format!(
+                "{} = {} * 2^{} = {:e} (wanted {:e})",
+                c.name,
+                c.raw,
+                -c.format.frac,
+                c.quantized_value(),
+                c.value
+            ),
+        ));
+        coefs.push((cname, width));
+    }
+    Ok(coefs)
 }
 
 /// The names of a sum's accumulator: (stem, constant stem, next-value signal, acc, W_ACC).
@@ -455,22 +496,23 @@ struct AccNames {
 /// Claims a sum's accumulator names and declares its width constant.
 fn acc_decl(
     d: &Design,
-    sum: &qforge_model::Sum,
+    sp: &SumPlan,
     names: &mut Names,
     consts: &mut Vec<ConstView>,
 ) -> Result<AccNames> {
-    let (stem, cstem, next) = target_names(d, sum.target);
+    let (stem, cstem, next) = target_names(d, sp.target);
     let acc = format!("acc_{stem}");
     let wacc = format!("W_ACC_{cstem}");
     names.claim(&acc, "an accumulator")?;
     names.claim(&wacc, "a width constant")?;
-    consts.push(ConstView {
-        decl: format!("{wacc} : natural := {}", sum.acc_width),
-        comment: format!(
+    consts.push(ConstView::natural(
+        &wacc,
+        sp.acc_width,
+        format!(
             "accumulator of {stem}, LSB 2^-{}: {}",
-            sum.acc_frac, sum.note
+            sp.acc_frac, d.sums[sp.index].note
         ),
-    });
+    ));
     Ok(AccNames {
         stem,
         cstem,
@@ -481,10 +523,11 @@ fn acc_decl(
 }
 
 /// The heading comment lines of a sum.
-fn sum_comments(d: &Design, sum: &qforge_model::Sum, stem: &str) -> Vec<String> {
-    let tf = d.target_format(sum.target).expect("validated");
+fn sum_comments(d: &Design, sp: &SumPlan, stem: &str) -> Vec<String> {
+    let sum = &d.sums[sp.index];
     let mut comments = vec![format!(
-        "{stem} ({tf}) = {} of {} term(s), {:?} rounding, {:?} overflow",
+        "{stem} ({}) = {} of {} term(s), {:?} rounding, {:?} overflow",
+        sp.target_format,
         match sum.target {
             Target::Output(_) => "output",
             Target::State(_) => "next state",
@@ -511,91 +554,82 @@ struct QuantView {
     out_assign: AssignView,
 }
 
-fn quantizer(
+/// The shift step of a quantizer: the `q_` value's right-hand side and why.
+fn quant_shift(
     d: &Design,
-    sum: &qforge_model::Sum,
+    sp: &SumPlan,
     n: &AccNames,
+    wq: &str,
     names: &mut Names,
     consts: &mut Vec<ConstView>,
-) -> Result<QuantView> {
-    let tf = d
-        .target_format(sum.target)
-        .ok_or_else(|| Error::Usage("vhdl: bad target".into()))?;
+) -> Result<(String, String)> {
     let (stem, cstem, acc, wacc) = (&n.stem, &n.cstem, &n.acc, &n.wacc);
-    // Quantization into q_<stem>, wide enough for the exact shifted value.
-    let q = format!("q_{stem}");
-    let wq = format!("W_Q_{cstem}");
-    names.claim(&q, "a quantized value")?;
-    names.claim(&wq, "a width constant")?;
-    let s = sum.acc_frac - tf.frac;
-    let need = tf.word + 1;
-    let (wq_val, qrhs, why) = if s > 0 {
-        // A floor shift of W_ACC - 1 or more leaves only the sign.
-        let sh = (s as u32).min(sum.acc_width - 1);
-        let wqv = sum.acc_width.max(need);
-        let sum_expr = if sum.rounding == Rounding::Nearest {
-            let half = format!("HALF_{cstem}");
-            names.claim(&half, "a rounding constant")?;
-            consts.push(ConstView {
-                decl: format!(
-                    "{half} : signed({wacc} - 1 downto 0) := {}",
-                    signed_literal(1i128 << (s - 1), sum.acc_width)
-                ),
-                comment: format!(
-                    "2^{}: half an LSB of {stem}, round half up (the bound includes it)",
-                    s - 1
-                ),
-            });
-            format!("{acc} + {half}")
-        } else {
-            acc.clone()
-        };
-        let resized = if wqv > sum.acc_width {
-            format!("resize({sum_expr}, {wq})")
-        } else {
-            sum_expr
-        };
-        (
-            wqv,
-            format!("shift_right({resized}, {sh})"),
-            format!(
-                "drops {s} bit(s) ({:?}): arithmetic shift right{}",
-                sum.rounding,
-                if wqv > sum.acc_width {
-                    ", widened to hold the target word + 1"
-                } else {
-                    ""
+    let dropped = sp.quant.dropped;
+    Ok(match sp.quant.step {
+        QuantStep::Right { by, half } => {
+            let sum_expr = match half {
+                Some(h) => {
+                    let half = format!("HALF_{cstem}");
+                    names.claim(&half, "a rounding constant")?;
+                    consts.push(ConstView::new(
+                        &half,
+                        format!("signed({wacc} - 1 downto 0)"),
+                        signed_literal(h, sp.acc_width),
+                        format!(
+                            "2^{}: half an LSB of {stem}, round half up (the bound includes it)",
+                            dropped - 1
+                        ),
+                    ));
+                    format!("{acc} + {half}")
                 }
-            ),
-        )
-    } else {
-        let l = (-s) as u32;
-        // Shifting further than word + 1 changes neither the wrapped low bits (zero)
-        // nor the saturation decision (any nonzero value is out of range).
-        let l_eff = l.min(tf.word + 1);
-        let wqv = (sum.acc_width + l_eff).max(need);
-        let rhs = if l_eff == 0 {
-            format!("resize({acc}, {wq})")
-        } else {
-            format!("shift_left(resize({acc}, {wq}), {l_eff})")
-        };
-        (
-            wqv,
-            rhs,
+                None => acc.clone(),
+            };
+            (
+                format!("shift_right({sum_expr}, {by})"),
+                format!(
+                    "drops {dropped} bit(s) ({:?}): arithmetic shift right",
+                    d.sums[sp.index].rounding
+                ),
+            )
+        }
+        QuantStep::Left { by, exact } => (
+            format!("shift_left(resize({acc}, {wq}), {by})"),
             format!(
-                "exact left shift by {l}{}",
-                if l_eff < l {
-                    format!(" (by {l_eff}: enough to decide the overflow)")
+                "exact left shift by {exact}{}",
+                if by < exact {
+                    format!(" (by {by}: enough to decide the overflow)")
                 } else {
                     String::new()
                 }
             ),
-        )
-    };
-    consts.push(ConstView {
-        decl: format!("{wq} : natural := {wq_val}"),
-        comment: format!("{stem} before overflow handling: {why}"),
-    });
+        ),
+        QuantStep::Exact => (
+            format!("resize({acc}, {wq})"),
+            "exact left shift by 0".to_string(),
+        ),
+    })
+}
+
+fn quantizer(
+    d: &Design,
+    sp: &SumPlan,
+    n: &AccNames,
+    names: &mut Names,
+    consts: &mut Vec<ConstView>,
+) -> Result<QuantView> {
+    let tf = sp.target_format;
+    let (stem, cstem) = (&n.stem, &n.cstem);
+    let q = format!("q_{stem}");
+    let wq = format!("W_Q_{cstem}");
+    names.claim(&q, "a quantized value")?;
+    names.claim(&wq, "a width constant")?;
+    let (qrhs, why) = quant_shift(d, sp, n, &wq, names, consts)?;
+    let wq_val = sp.quant.width;
+    consts.push(ConstView::natural(
+        &wq,
+        wq_val,
+        format!("{stem} before overflow handling: {why}"),
+    ));
     let q_decl = SignalView {
         name: q.clone(),
         vtype: format!("signed({wq} - 1 downto 0)"),
@@ -603,47 +637,52 @@ fn quantizer(
     };
     let q_assign = AssignView {
         lhs: q.clone(),
-        rhs: qrhs,
+        rhs: vec![qrhs],
         pre: Vec::new(),
         post: String::new(),
     };
     let tw = tf.word;
+    // The target word of a `W_Q`-bit value: its low bits, or sign-extended when narrower.
     let low = |e: &str| -> String {
+        let bits = match sp.quant.fit {
+            Fit::Extend { to, .. } => format!("resize({e}, {to})"),
+            Fit::Same | Fit::Truncate { .. } => format!("{e}({} downto 0)", tw - 1),
+        };
         if tf.signed {
-            format!("{e}({} downto 0)", tw - 1)
+            bits
         } else {
-            format!("unsigned({e}({} downto 0))", tw - 1)
+            format!("unsigned({bits})")
         }
     };
-    let (orhs, opost) = match sum.overflow {
-        Overflow::Wrap => (low(&q), format!("  -- wrap: low {tw} bits")),
-        Overflow::Saturate => {
-            let (mx, mn) = (format!("MAX_{cstem}"), format!("MIN_{cstem}"));
-            names.claim(&mx, "a saturation limit")?;
-            names.claim(&mn, "a saturation limit")?;
-            consts.push(ConstView {
-                decl: format!(
-                    "{mx} : signed({wq} - 1 downto 0) := {}",
-                    signed_literal(tf.max_raw(), wq_val)
-                ),
-                comment: format!("largest code of {tf}"),
-            });
-            consts.push(ConstView {
-                decl: format!(
-                    "{mn} : signed({wq} - 1 downto 0) := {}",
-                    signed_literal(tf.min_raw(), wq_val)
-                ),
-                comment: format!("smallest code of {tf}"),
-            });
-            (
-                format!(
-                    "{} when {q} > {mx} else\n    {} when {q} < {mn} else\n    {}",
-                    low(&mx),
-                    low(&mn),
-                    low(&q)
-                ),
-                format!("  -- saturate to {tf}"),
-            )
+    let (orhs, opost) = match sp.quant.overflow {
+        OverflowPlan::Wrap => (vec![low(&q)], format!("  -- wrap: low {tw} bits")),
+        OverflowPlan::Saturate {
+            max,
+            min,
+            check_max,
+            check_min,
+            ..
+        } => {
+            let mut lines = Vec::new();
+            for (check, lim, big, cmp, what) in [
+                (check_max, max, "MAX", '>', "largest"),
+                (check_min, min, "MIN", '<', "smallest"),
+            ] {
+                if !check {
+                    continue;
+                }
+                let c = format!("{big}_{cstem}");
+                names.claim(&c, "a saturation limit")?;
+                consts.push(ConstView::new(
+                    &c,
+                    format!("signed({wq} - 1 downto 0)"),
+                    signed_literal(lim, wq_val),
+                    format!("{what} code of {tf}"),
+                ));
+                lines.push(format!("{} when {q} {cmp} {c} else", low(&c)));
+            }
+            lines.push(low(&q));
+            (lines, format!("  -- saturate to {tf}"))
         }
     };
     let out_assign = AssignView {
@@ -669,24 +708,18 @@ fn operand_val(d: &Design, op: Operand, input_prefix: &str) -> Val {
         Operand::State(i) => (d.states[i].name.clone(), d.states[i].format),
         Operand::Signal(i) => (d.signals[i].name.clone(), d.signals[i].format),
     };
-    if fmt.signed {
-        Val {
-            expr: name.clone(),
-            width: fmt.word,
-            fmt,
-            label: name,
-        }
-    } else {
-        Val {
-            expr: format!("signed('0' & {name})"),
-            width: fmt.word + 1,
-            fmt,
-            label: name,
-        }
+    Val {
+        expr: if fmt.signed {
+            name.clone()
+        } else {
+            format!("signed('0' & {name})")
+        },
+        fmt,
+        label: name,
     }
 }
 
-fn entity_view(d: &Design, header: &Header) -> Result<EntityView> {
+fn entity_view(d: &Design, plan: &Plan, header: &Header) -> Result<EntityView> {
     let mut names = Names::new(d)?;
     let Common {
         inputs,
@@ -695,78 +728,25 @@ fn entity_view(d: &Design, header: &Header) -> Result<EntityView> {
         mut signals,
         regs,
         coefs,
-    } = common(d, &mut names, false)?;
-
+    } = common(d, plan, &mut names, false)?;
     let mut sums = Vec::new();
-    for sum in &d.sums {
-        let n = acc_decl(d, sum, &mut names, &mut consts)?;
-        let (stem, acc, wacc) = (&n.stem, &n.acc, &n.wacc);
+    for sp in &plan.sums {
+        let n = acc_decl(d, sp, &mut names, &mut consts)?;
         signals.push(SignalView {
-            name: acc.clone(),
-            vtype: format!("signed({wacc} - 1 downto 0)"),
-            comment: format!("exact sum, LSB 2^-{}", sum.acc_frac),
+            name: n.acc.clone(),
+            vtype: format!("signed({} - 1 downto 0)", n.wacc),
+            comment: format!("exact sum, LSB 2^-{}", sp.acc_frac),
         });
-        let comments = sum_comments(d, sum, stem);
+        let comments = sum_comments(d, sp, &n.stem);
         let mut assigns = Vec::new();
-        let mut acc_terms = Vec::new();
-        let mut acc_pre = Vec::new();
-        for (k, t) in sum.terms.iter().enumerate() {
-            let v = operand_val(d, t.operand, "in");
-            let term_frac = d.term_frac(t).expect("validated");
-            let shift = (sum.acc_frac - term_frac) as u32;
-            let (expr, label) = match t.coef {
-                None => (v.expr.clone(), format!("{} (weight 1)", v.label)),
-                Some(ci) => {
-                    let (cname, cw) = &coefs[ci];
-                    let p = format!("p_{stem}_{k}");
-                    names.claim(&p, "a product")?;
-                    let pw = cw + v.width;
-                    signals.push(SignalView {
-                        name: p.clone(),
-                        vtype: format!("signed({} downto 0)", pw - 1),
-                        comment: format!(
-                            "{} ({}) * {} ({}): exact, {pw} bits, LSB 2^-{term_frac}",
-                            d.coefficients[ci].name, d.coefficients[ci].format, v.label, v.fmt
-                        ),
-                    });
-                    assigns.push(AssignView {
-                        lhs: p.clone(),
-                        rhs: format!("{cname} * {}", v.expr),
-                        pre: Vec::new(),
-                        post: String::new(),
-                    });
-                    (p.clone(), p)
-                }
-            };
-            let resized = format!("resize({expr}, {wacc})");
-            if shift == 0 {
-                acc_terms.push(resized);
-            } else {
-                acc_pre.push(format!(
-                    "{label}: LSB 2^-{term_frac}, shifted left by {shift} to 2^-{}",
-                    sum.acc_frac
-                ));
-                acc_terms.push(format!("shift_left({resized}, {shift})"));
-            }
-        }
-        let rhs = if acc_terms.is_empty() {
-            "(others => '0')".to_string()
-        } else {
-            acc_terms.join("\n      + ")
-        };
-        assigns.push(AssignView {
-            lhs: acc.clone(),
-            rhs,
-            pre: acc_pre,
-            post: String::new(),
-        });
-        let qv = quantizer(d, sum, &n, &mut names, &mut consts)?;
+        let acc = acc_assign(d, sp, &n, &coefs, &mut names, &mut signals, &mut assigns)?;
+        assigns.push(acc);
+        let qv = quantizer(d, sp, &n, &mut names, &mut consts)?;
         signals.push(qv.q_decl);
         assigns.push(qv.q_assign);
         assigns.push(qv.out_assign);
         sums.push(SumView { comments, assigns });
     }
-
     Ok(EntityView {
         header: header.lines(),
         name: d.name.clone(),
@@ -780,13 +760,115 @@ fn entity_view(d: &Design, header: &Header) -> Result<EntityView> {
     })
 }
 
+/// The products of a sum (declared, assigned) and its accumulator's assignment.
+fn acc_assign(
+    d: &Design,
+    sp: &SumPlan,
+    n: &AccNames,
+    coefs: &[(String, u32)],
+    names: &mut Names,
+    signals: &mut Vec<SignalView>,
+    assigns: &mut Vec<AssignView>,
+) -> Result<AssignView> {
+    let mut acc_terms = Vec::new();
+    let mut acc_pre = Vec::new();
+    for t in &sp.terms {
+        let v = operand_val(d, t.operand, "in");
+        let (expr, label) = match (t.coef, t.product) {
+            (Some(ci), pp) => {
+                let pp = pp.expect("a term with a coefficient has a product");
+                let p = format!("p_{}_{}", n.stem, t.index);
+                names.claim(&p, "a product")?;
+                signals.push(SignalView {
+                    name: p.clone(),
+                    vtype: format!("signed({} downto 0)", pp.width - 1),
+                    comment: format!(
+                        "{} ({}) * {} ({}): exact, {} bits, LSB 2^-{}",
+                        d.coefficients[ci].name,
+                        d.coefficients[ci].format,
+                        v.label,
+                        v.fmt,
+                        pp.width,
+                        t.frac
+                    ),
+                });
+                assigns.push(AssignView {
+                    lhs: p.clone(),
+                    rhs: vec![format!("{} * {}", coefs[ci].0, v.expr)],
+                    pre: Vec::new(),
+                    post: String::new(),
+                });
+                (p.clone(), p)
+            }
+            (None, _) => (v.expr.clone(), format!("{} (weight 1)", v.label)),
+        };
+        let resized = format!("resize({expr}, {})", n.wacc);
+        if t.align == 0 {
+            acc_terms.push(resized);
+        } else {
+            acc_pre.push(format!(
+                "{label}: LSB 2^-{}, shifted left by {} to 2^-{}",
+                t.frac, t.align, sp.acc_frac
+            ));
+            acc_terms.push(format!("shift_left({resized}, {})", t.align));
+        }
+    }
+    let rhs = if acc_terms.is_empty() {
+        vec!["(others => '0')".to_string()]
+    } else {
+        acc_terms
+            .into_iter()
+            .enumerate()
+            .map(|(i, t)| if i == 0 { t } else { format!("  + {t}") })
+            .collect()
+    };
+    Ok(AssignView {
+        lhs: n.acc.clone(),
+        rhs,
+        pre: acc_pre,
+        post: String::new(),
+    })
+}
+
+/// One op issued in a cycle: operand and coefficient loaded into its unit's registers.
+struct IssueView {
+    /// Comment line.
+    comment: String,
+    /// Unit register names.
+    a: String,
+    b: String,
+    f1: String,
+    v1: String,
+    /// `resize(<operand>, W_MACu_A)`.
+    a_expr: String,
+    /// The coefficient at register width.
+    b_expr: String,
+    /// Shift index register, index and width constant (several shifts).
+    sel: Option<(String, usize, String)>,
+    /// `'1'` or `'0'`.
+    first: char,
+}
+
+/// One sum written in a cycle: read from its unit's accumulator, quantized, stored.
+struct WriteView {
+    /// Comment lines.
+    comments: Vec<String>,
+    /// The sum's accumulator variable, the unit's accumulator and the width constant.
+    acc: String,
+    unit_acc: String,
+    wacc: String,
+    /// The quantizer's `q_` variable assignment and the overflow step.
+    q: AssignView,
+    out: AssignView,
+}
+
 /// One `when` arm of the folded process's step decode: the ops issued and the sums
 /// written in that cycle.
 struct CycleView {
     /// The cycle (value of `step`).
     step: u32,
-    /// Statements, already indented relative to the arm.
-    lines: Vec<String>,
+    issues: Vec<IssueView>,
+    writes: Vec<WriteView>,
 }
 
 /// The folded entity template.
@@ -803,41 +885,24 @@ struct FoldedView {
     signals: Vec<SignalView>,
     /// Variables of the clocked process.
     vars: Vec<SignalView>,
-    /// Reset statements.
-    reset: Vec<String>,
-    /// MAC pipeline statements (product and accumulator stages), every clock.
-    pipeline: Vec<String>,
-    /// Defaults before the decode (no issue, valid low).
-    defaults: Vec<String>,
+    /// Registers reset to zero: `(name, is a single bit)`.
+    reset: Vec<(String, bool)>,
+    /// The shared units (their pipeline statements are in the template).
+    units: Vec<UnitNames>,
     /// The step decode.
     cycles: Vec<CycleView>,
-    /// End of the sample: registers load their shadows.
-    commit: Vec<String>,
-    /// Input registers loaded at an accepting edge.
-    latch: Vec<String>,
+    /// Registers loaded from their shadows at the end of the sample.
+    regs: Vec<RegView>,
+    /// Input registers loaded at an accepting edge: `(register, port)`.
+    latch: Vec<(String, String)>,
     latency: u32,
     clocks: u32,
     n_units: usize,
 }
 
-/// Bits to count `0..n-1` (at least one).
-fn index_bits(n: u32) -> u32 {
-    (32 - n.saturating_sub(1).leading_zeros()).max(1)
-}
-
-/// Pushes a possibly multi-line statement, continuation lines indented by two spaces.
-fn push_stmt(lines: &mut Vec<String>, indent: &str, stmt: &str) {
-    for (i, l) in stmt.lines().enumerate() {
-        if i == 0 {
-            lines.push(format!("{indent}{l}"));
-        } else {
-            lines.push(format!("{indent}  {}", l.trim_start()));
-        }
-    }
-}
-
-/// The names of one shared unit's registers.
+/// The names of one shared unit's registers and its shifts.
 struct UnitNames {
+    u: usize,
     a: String,
     b: String,
     p: String,
@@ -853,36 +918,40 @@ struct UnitNames {
     wb: String,
     wacc: String,
     wsh: String,
-    /// The unit's distinct shifts, ascending.
-    shifts: Vec<u32>,
+    /// One shift: `Some(None)` when it is zero, `Some(Some(s))` otherwise.
+    single: Option<Option<u32>>,
+    /// `(when label, shift or None when zero)` of the shift case (several shifts).
+    shift_arms: Vec<(String, Option<u32>)>,
 }
 
-fn folded_view(d: &Design, sched: &Schedule, header: &Header) -> Result<FoldedView> {
-    let mut names = Names::new(d)?;
-    let Common {
-        inputs,
-        outputs,
-        mut consts,
-        mut signals,
-        regs,
-        coefs,
-    } = common(d, &mut names, true)?;
+/// Registers reset to zero: `(name, is a single bit)`.
+type Resets = Vec<(String, bool)>;
+
+/// The control constants and signals, the input registers, the reset list and the latch
+/// of the folded architecture.
+fn folded_control(
+    d: &Design,
+    f: &FoldPlan,
+    names: &mut Names,
+    c: &mut Common,
+) -> Result<(Resets, Vec<(String, String)>)> {
     for id in ["ready", "busy", "step", "W_STEP", "LAST", "fold"] {
         names.claim(
             id,
             "a control signal or constant of the folded architecture",
         )?;
     }
-    let last = sched.cycles - 1;
-    let wstep = index_bits(sched.cycles);
-    consts.push(ConstView {
-        decl: format!("W_STEP : natural := {wstep}"),
-        comment: format!("step counts the {} cycles of a sample", sched.cycles),
-    });
-    consts.push(ConstView {
-        decl: format!("LAST : unsigned(W_STEP - 1 downto 0) := to_unsigned({last}, W_STEP)"),
-        comment: "the last cycle: commit, ready for the next sample".into(),
-    });
+    c.consts.push(ConstView::natural(
+        "W_STEP",
+        f.step_bits,
+        format!("step counts the {} cycles of a sample", f.cycles),
+    ));
+    c.consts.push(ConstView::new(
+        "LAST",
+        "unsigned(W_STEP - 1 downto 0)",
+        format!("to_unsigned({}, W_STEP)", f.cycles - 1),
+        "the last cycle: commit, ready for the next sample".into(),
+    ));
     let mut ctrl = vec![
         SignalView {
             name: "busy".into(),
@@ -896,12 +965,12 @@ fn folded_view(d: &Design, sched: &Schedule, header: &Header) -> Result<FoldedVi
         },
     ];
     let mut reset = vec![
-        "busy <= '0';".to_string(),
-        "step <= (others => '0');".to_string(),
-        "valid <= '0';".to_string(),
+        ("busy".to_string(), true),
+        ("step".to_string(), false),
+        ("valid".to_string(), true),
     ];
     let mut latch = Vec::new();
-    for (p, port) in inputs.iter().zip(&d.inputs) {
+    for (p, port) in c.inputs.iter().zip(&d.inputs) {
         let r = format!("in_r_{}", port.name);
         names.claim(&r, "an input register")?;
         ctrl.push(SignalView {
@@ -912,356 +981,343 @@ fn folded_view(d: &Design, sched: &Schedule, header: &Header) -> Result<FoldedVi
                 port.name
             ),
         });
-        reset.push(format!("{r} <= (others => '0');"));
-        latch.push(format!("{r} <= {};", p.name));
+        reset.push((r.clone(), false));
+        latch.push((r, p.name.clone()));
     }
-    for r in &regs {
-        reset.push(format!("{} <= (others => '0');", r.name));
-        reset.push(format!("{} <= (others => '0');", r.next));
+    for r in &c.regs {
+        reset.push((r.name.clone(), false));
+        reset.push((r.next.clone(), false));
     }
     for r in &d.signals {
-        reset.push(format!("{} <= (others => '0');", r.name));
+        reset.push((r.name.clone(), false));
     }
-    let commit: Vec<String> = regs
-        .iter()
-        .map(|r| format!("{} <= {};", r.name, r.next))
-        .collect();
-    signals.splice(0..0, ctrl);
+    c.signals.splice(0..0, ctrl);
+    Ok((reset, latch))
+}
 
-    // Units: registers, widths, pipeline.
-    let mut vars = Vec::new();
-    let mut units = Vec::new();
-    let mut pipeline = Vec::new();
-    let mut defaults = Vec::new();
-    let mut summary = Vec::new();
-    for (u, m) in sched.units.iter().enumerate() {
-        let id = |s: &str| format!("mac{u}_{s}");
-        let cid = |s: &str| format!("W_MAC{u}_{s}");
-        let mut shifts: Vec<u32> = sched
-            .ops
+/// Claims a unit's names, declares its constants, registers and variable.
+fn unit_names(
+    m: &UnitPlan,
+    names: &mut Names,
+    c: &mut Common,
+    vars: &mut Vec<SignalView>,
+    reset: &mut Vec<(String, bool)>,
+) -> Result<UnitNames> {
+    let u = m.index;
+    let id = |s: &str| format!("mac{u}_{s}");
+    let cid = |s: &str| format!("W_MAC{u}_{s}");
+    let multi = m.shifts.len() > 1;
+    let un = UnitNames {
+        u,
+        a: id("a"),
+        b: id("b"),
+        p: id("p"),
+        acc: id("acc"),
+        v1: id("v1"),
+        v2: id("v2"),
+        f1: id("first1"),
+        f2: id("first2"),
+        sh: multi.then(|| (id("sh1"), id("sh2"))),
+        t: id("t"),
+        wa: cid("A"),
+        wb: cid("B"),
+        wacc: cid("ACC"),
+        wsh: cid("SH"),
+        single: (!multi).then(|| m.shifts.first().copied().filter(|&s| s > 0)),
+        shift_arms: m
+            .shifts
             .iter()
-            .filter(|o| o.unit as usize == u)
-            .map(|o| o.shift)
-            .collect();
-        shifts.sort_unstable();
-        shifts.dedup();
-        let un = UnitNames {
-            a: id("a"),
-            b: id("b"),
-            p: id("p"),
-            acc: id("acc"),
-            v1: id("v1"),
-            v2: id("v2"),
-            f1: id("first1"),
-            f2: id("first2"),
-            sh: (shifts.len() > 1).then(|| (id("sh1"), id("sh2"))),
-            t: id("t"),
-            wa: cid("A"),
-            wb: cid("B"),
-            wacc: cid("ACC"),
-            wsh: cid("SH"),
-            shifts,
-        };
-        let wp = cid("P");
-        for n in [
-            &un.a, &un.b, &un.p, &un.acc, &un.v1, &un.v2, &un.f1, &un.f2, &un.t,
-        ] {
-            names.claim(n, "a register of a shared unit")?;
-        }
-        for n in [&un.wa, &un.wb, &wp, &un.wacc] {
-            names.claim(n, "a width constant")?;
-        }
-        let ops: Vec<&Op> = sched.ops.iter().filter(|o| o.unit as usize == u).collect();
-        let sums_on: Vec<String> = sched
-            .writes
-            .iter()
-            .filter(|w| w.unit == Some(u as u32))
-            .map(|w| target_names(d, d.sums[w.sum as usize].target).0)
-            .collect();
-        summary.push(format!(
-            "unit {u}: {} op(s) in cycles {}..{}, sums {}",
-            ops.len(),
-            ops.first().map_or(0, |o| o.cycle),
-            ops.last().map_or(0, |o| o.cycle),
-            sums_on.join(", ")
-        ));
-        consts.push(ConstView {
-            decl: format!("{} : natural := {}", un.wa, m.operand_width),
-            comment: format!(
-                "unit {u} operand register: its widest operand, two's complement (an unsigned one +1 bit)"
-            ),
-        });
-        consts.push(ConstView {
-            decl: format!("{} : natural := {}", un.wb, m.coef_width),
-            comment: format!(
-                "unit {u} coefficient register: its widest coefficient, two's complement (weight one: 2 bits)"
-            ),
-        });
-        consts.push(ConstView {
-            decl: format!("{wp} : natural := {}", m.product_width()),
-            comment: format!("unit {u} product a * b: exact, {} + {} bits", un.wa, un.wb),
-        });
-        consts.push(ConstView {
-            decl: format!("{} : natural := {}", un.wacc, m.acc_width),
-            comment: format!(
-                "unit {u} accumulator: its widest sum's accumulator; every partial sum fits, so wrapping is exact"
-            ),
-        });
-        let mut regs_u = vec![
-            (
-                un.a.clone(),
-                format!("signed({} - 1 downto 0)", un.wa),
-                "operand of the op issued last cycle (sign-extended)".to_string(),
-            ),
-            (
-                un.b.clone(),
-                format!("signed({} - 1 downto 0)", un.wb),
-                "its coefficient raw code".to_string(),
-            ),
-            (
-                un.v1.clone(),
-                "std_logic".into(),
-                "a and b hold an op".to_string(),
-            ),
-            (
-                un.f1.clone(),
-                "std_logic".into(),
-                "that op is the first of its sum".to_string(),
-            ),
-        ];
-        if let Some((s1, s2)) = &un.sh {
-            names.claim(s1, "a register of a shared unit")?;
-            names.claim(s2, "a register of a shared unit")?;
-            names.claim(&un.wsh, "a width constant")?;
-            consts.push(ConstView {
-                decl: format!(
-                    "{} : natural := {}",
-                    un.wsh,
-                    index_bits(un.shifts.len() as u32)
-                ),
-                comment: format!(
-                    "unit {u} shift index into its {} distinct shifts ({})",
-                    un.shifts.len(),
-                    un.shifts
-                        .iter()
-                        .map(u32::to_string)
-                        .collect::<Vec<_>>()
-                        .join(", ")
-                ),
-            });
-            regs_u.push((
-                s1.clone(),
-                format!("unsigned({} - 1 downto 0)", un.wsh),
-                "its shift (index)".to_string(),
-            ));
-        }
-        regs_u.push((
-            un.p.clone(),
-            format!("signed({wp} - 1 downto 0)"),
-            "product a * b of the op issued two cycles ago".into(),
-        ));
-        regs_u.push((un.v2.clone(), "std_logic".into(), "p holds an op".into()));
-        regs_u.push((
-            un.f2.clone(),
-            "std_logic".into(),
-            "p's op is the first of its sum".into(),
-        ));
-        if let Some((_, s2)) = &un.sh {
-            regs_u.push((
-                s2.clone(),
-                format!("unsigned({} - 1 downto 0)", un.wsh),
-                "p's shift (index)".into(),
-            ));
-        }
-        regs_u.push((
-            un.acc.clone(),
-            format!("signed({} - 1 downto 0)", un.wacc),
-            "accumulator: the sum being computed, at its LSB".into(),
-        ));
-        for (name, vt, comment) in regs_u {
-            reset.push(if vt == "std_logic" {
-                format!("{name} <= '0';")
-            } else {
-                format!("{name} <= (others => '0');")
-            });
-            signals.push(SignalView {
-                name,
-                vtype: vt,
-                comment: format!("unit {u}: {comment}"),
-            });
-        }
-        vars.push(SignalView {
-            name: un.t.clone(),
-            vtype: format!("signed({} - 1 downto 0)", un.wacc),
-            comment: format!("unit {u}: p shifted to its sum's accumulator LSB"),
-        });
-
-        // Pipeline: product stage, then accumulator stage.
-        let shifted = |s: u32| -> String {
-            if s == 0 {
-                format!("{} := resize({}, {});", un.t, un.p, un.wacc)
-            } else {
-                format!(
-                    "{} := shift_left(resize({}, {}), {s});",
-                    un.t, un.p, un.wacc
-                )
-            }
-        };
-        let pl = &mut pipeline;
-        pl.push(format!("-- unit {u}"));
-        pl.push(format!("if {} = '1' then", un.v1));
-        pl.push(format!("  {} <= {} * {};", un.p, un.a, un.b));
-        pl.push("end if;".into());
-        pl.push(format!("{} <= {};", un.v2, un.v1));
-        pl.push(format!("{} <= {};", un.f2, un.f1));
-        if let Some((s1, s2)) = &un.sh {
-            pl.push(format!("{s2} <= {s1};"));
-        }
-        pl.push(format!("if {} = '1' then", un.v2));
-        match &un.sh {
-            None => pl.push(format!(
-                "  {}",
-                shifted(un.shifts.first().copied().unwrap_or(0))
-            )),
-            Some((_, s2)) => {
-                pl.push(format!("  case to_integer({s2}) is"));
-                for (k, &s) in un.shifts.iter().enumerate() {
-                    if k + 1 == un.shifts.len() {
-                        pl.push("    when others =>".into());
-                    } else {
-                        pl.push(format!("    when {k} =>"));
-                    }
-                    pl.push(format!("      {}", shifted(s)));
-                }
-                pl.push("  end case;".into());
-            }
-        }
-        pl.push(format!("  if {} = '1' then", un.f2));
-        pl.push(format!("    {} <= {};  -- first op of a sum", un.acc, un.t));
-        pl.push("  else".into());
-        pl.push(format!("    {} <= {} + {};", un.acc, un.acc, un.t));
-        pl.push("  end if;".into());
-        pl.push("end if;".into());
-        defaults.push(format!("{} <= '0';", un.v1));
-        units.push(un);
+            .enumerate()
+            .map(|(k, &s)| {
+                let label = if k + 1 == m.shifts.len() {
+                    "others".to_string()
+                } else {
+                    k.to_string()
+                };
+                (label, (s > 0).then_some(s))
+            })
+            .collect(),
+    };
+    let wp = cid("P");
+    for n in [
+        &un.a, &un.b, &un.p, &un.acc, &un.v1, &un.v2, &un.f1, &un.f2, &un.t,
+    ] {
+        names.claim(n, "a register of a shared unit")?;
     }
-    defaults.push("valid <= '0';".into());
-
-    // The step decode: ops issued and sums written per cycle.
-    let mut arms: Vec<Vec<String>> = vec![Vec::new(); sched.cycles as usize];
-    for op in &sched.ops {
-        let un = &units[op.unit as usize];
-        let sum = &d.sums[op.sum as usize];
-        let t = &sum.terms[op.term as usize];
-        let v = operand_val(d, t.operand, "in_r");
-        let (coef_expr, coef_label) = match t.coef {
-            Some(ci) => (
-                format!("resize({}, {})", coefs[ci].0, un.wb),
-                format!(
-                    "{} ({})",
-                    d.coefficients[ci].name, d.coefficients[ci].format
-                ),
+    for n in [&un.wa, &un.wb, &wp, &un.wacc] {
+        names.claim(n, "a width constant")?;
+    }
+    unit_consts(m, &un, &wp, &mut c.consts);
+    if let Some((s1, s2)) = &un.sh {
+        names.claim(s1, "a register of a shared unit")?;
+        names.claim(s2, "a register of a shared unit")?;
+        names.claim(&un.wsh, "a width constant")?;
+        c.consts.push(ConstView::natural(
+            &un.wsh,
+            m.shift_bits,
+            format!(
+                "unit {u} shift index into its {} distinct shifts ({})",
+                m.shifts.len(),
+                m.shifts
+                    .iter()
+                    .map(u32::to_string)
+                    .collect::<Vec<_>>()
+                    .join(", ")
             ),
-            None => (format!("to_signed(1, {})", un.wb), "1 (weight one)".into()),
-        };
-        let arm = &mut arms[op.cycle as usize];
-        arm.push(format!(
-            "-- unit {}: term {} of {}: {coef_label} * {} ({}), shift {}{}",
-            op.unit,
+        ));
+    }
+    for (name, vt, comment) in unit_registers(&un, &wp) {
+        reset.push((name.clone(), vt == "std_logic"));
+        c.signals.push(SignalView {
+            name,
+            vtype: vt,
+            comment: format!("unit {u}: {comment}"),
+        });
+    }
+    vars.push(SignalView {
+        name: un.t.clone(),
+        vtype: format!("signed({} - 1 downto 0)", un.wacc),
+        comment: format!("unit {u}: p shifted to its sum's accumulator LSB"),
+    });
+    Ok(un)
+}
+
+/// The width constants of a unit.
+fn unit_consts(m: &UnitPlan, un: &UnitNames, wp: &str, consts: &mut Vec<ConstView>) {
+    let u = m.index;
+    consts.push(ConstView::natural(
+        &un.wa,
+        m.operand_width,
+        format!(
+            "unit {u} operand register: its widest operand, two's complement (an unsigned one +1 bit)"
+        ),
+    ));
+    consts.push(ConstView::natural(
+        &un.wb,
+        m.coef_width,
+        format!(
+            "unit {u} coefficient register: its widest coefficient, two's complement (weight one: 2 bits)"
+        ),
+    ));
+    consts.push(ConstView::natural(
+        wp,
+        m.product_width,
+        format!("unit {u} product a * b: exact, {} + {} bits", un.wa, un.wb),
+    ));
+    consts.push(ConstView::natural(
+        &un.wacc,
+        m.acc_width,
+        format!(
+            "unit {u} accumulator: its widest sum's accumulator; every partial sum fits, so wrapping is exact"
+        ),
+    ));
+}
+
+/// A unit's registers: (name, type, comment).
+fn unit_registers(un: &UnitNames, wp: &str) -> Vec<(String, String, String)> {
+    let bit = || "std_logic".to_string();
+    let mut regs = vec![
+        (
+            un.a.clone(),
+            format!("signed({} - 1 downto 0)", un.wa),
+            "operand of the op issued last cycle (sign-extended)".to_string(),
+        ),
+        (
+            un.b.clone(),
+            format!("signed({} - 1 downto 0)", un.wb),
+            "its coefficient raw code".to_string(),
+        ),
+        (un.v1.clone(), bit(), "a and b hold an op".to_string()),
+        (
+            un.f1.clone(),
+            bit(),
+            "that op is the first of its sum".to_string(),
+        ),
+    ];
+    let sh_type = format!("unsigned({} - 1 downto 0)", un.wsh);
+    if let Some((s1, _)) = &un.sh {
+        regs.push((s1.clone(), sh_type.clone(), "its shift (index)".to_string()));
+    }
+    regs.push((
+        un.p.clone(),
+        format!("signed({wp} - 1 downto 0)"),
+        "product a * b of the op issued two cycles ago".into(),
+    ));
+    regs.push((un.v2.clone(), bit(), "p holds an op".into()));
+    regs.push((
+        un.f2.clone(),
+        bit(),
+        "p's op is the first of its sum".into(),
+    ));
+    if let Some((_, s2)) = &un.sh {
+        regs.push((s2.clone(), sh_type, "p's shift (index)".into()));
+    }
+    regs.push((
+        un.acc.clone(),
+        format!("signed({} - 1 downto 0)", un.wacc),
+        "accumulator: the sum being computed, at its LSB".into(),
+    ));
+    regs
+}
+
+/// The decode of one op.
+fn issue_view(d: &Design, op: &OpPlan, un: &UnitNames, coefs: &[(String, u32)]) -> IssueView {
+    let sum = &d.sums[op.sum];
+    let v = operand_val(d, op.operand, "in_r");
+    let (b_expr, coef_label) = match op.coef {
+        Some(ci) => (
+            format!("resize({}, {})", coefs[ci].0, un.wb),
+            format!(
+                "{} ({})",
+                d.coefficients[ci].name, d.coefficients[ci].format
+            ),
+        ),
+        None => (format!("to_signed(1, {})", un.wb), "1 (weight one)".into()),
+    };
+    IssueView {
+        comment: format!(
+            "unit {}: term {} of {}: {coef_label} * {} ({}), shift {}{}",
+            un.u,
             op.term,
             target_names(d, sum.target).0,
             v.label,
             v.fmt,
             op.shift,
             if op.first { ", first" } else { "" }
-        ));
-        arm.push(format!("{} <= resize({}, {});", un.a, v.expr, un.wa));
-        arm.push(format!("{} <= {coef_expr};", un.b));
-        if let Some((s1, _)) = &un.sh {
-            let k = un
-                .shifts
-                .binary_search(&op.shift)
-                .expect("a shift of the unit");
-            arm.push(format!("{s1} <= to_unsigned({k}, {});", un.wsh));
-        }
-        arm.push(format!("{} <= '{}';", un.f1, if op.first { 1 } else { 0 }));
-        arm.push(format!("{} <= '1';", un.v1));
+        ),
+        a: un.a.clone(),
+        b: un.b.clone(),
+        f1: un.f1.clone(),
+        v1: un.v1.clone(),
+        a_expr: format!("resize({}, {})", v.expr, un.wa),
+        b_expr,
+        sel: un
+            .sh
+            .as_ref()
+            .map(|(s1, _)| (s1.clone(), op.shift_index, un.wsh.clone())),
+        first: if op.first { '1' } else { '0' },
     }
-    let mut zero = Vec::new();
-    for w in &sched.writes {
-        let sum = &d.sums[w.sum as usize];
-        let Some(u) = w.unit else {
-            let (stem, _, next) = target_names(d, sum.target);
-            zero.push(if next == stem { stem } else { next });
-            continue;
-        };
-        let un = &units[u as usize];
-        let n = acc_decl(d, sum, &mut names, &mut consts)?;
-        let qv = quantizer(d, sum, &n, &mut names, &mut consts)?;
-        vars.push(SignalView {
-            name: n.acc.clone(),
-            vtype: format!("signed({} - 1 downto 0)", n.wacc),
-            comment: format!(
-                "exact sum, LSB 2^-{}: the low bits of {}'s accumulator",
-                sum.acc_frac, un.acc
-            ),
-        });
-        vars.push(qv.q_decl);
-        let arm = &mut arms[w.cycle as usize];
-        for c in sum_comments(d, sum, &n.stem) {
-            arm.push(format!("-- {c}"));
-        }
-        arm.push(format!(
-            "-- written from unit {u}'s accumulator (last op 3 cycles ago)"
+}
+
+/// The write of one sum: its accumulator constant and variable, its quantizer.
+fn write_view(
+    d: &Design,
+    plan: &Plan,
+    w: &WritePlan,
+    un: &UnitNames,
+    names: &mut Names,
+    consts: &mut Vec<ConstView>,
+    vars: &mut Vec<SignalView>,
+) -> Result<WriteView> {
+    let sp = &plan.sums[w.sum];
+    let n = acc_decl(d, sp, names, consts)?;
+    let qv = quantizer(d, sp, &n, names, consts)?;
+    vars.push(SignalView {
+        name: n.acc.clone(),
+        vtype: format!("signed({} - 1 downto 0)", n.wacc),
+        comment: format!(
+            "exact sum, LSB 2^-{}: the low bits of {}'s accumulator",
+            sp.acc_frac, un.acc
+        ),
+    });
+    vars.push(qv.q_decl);
+    let mut comments = sum_comments(d, sp, &n.stem);
+    comments.push(format!(
+        "written from unit {}'s accumulator (last op 3 cycles ago)",
+        w.unit
+    ));
+    Ok(WriteView {
+        comments,
+        acc: n.acc,
+        unit_acc: un.acc.clone(),
+        wacc: n.wacc,
+        q: qv.q_assign,
+        out: qv.out_assign,
+    })
+}
+
+fn folded_view(d: &Design, plan: &Plan, f: &FoldPlan, header: &Header) -> Result<FoldedView> {
+    let mut names = Names::new(d)?;
+    let mut c = common(d, plan, &mut names, true)?;
+    let (mut reset, latch) = folded_control(d, f, &mut names, &mut c)?;
+    let mut vars = Vec::new();
+    let mut units = Vec::new();
+    let mut summary = Vec::new();
+    for m in &f.units {
+        let un = unit_names(m, &mut names, &mut c, &mut vars, &mut reset)?;
+        let sums_on: Vec<String> = m
+            .sums
+            .iter()
+            .map(|&s| target_names(d, d.sums[s].target).0)
+            .collect();
+        summary.push(format!(
+            "unit {}: {} op(s) in cycles {}..{}, sums {}",
+            m.index,
+            m.ops.len(),
+            m.ops.first().map_or(0, |o| o.cycle),
+            m.ops.last().map_or(0, |o| o.cycle),
+            sums_on.join(", ")
         ));
-        arm.push(format!("{} := {}({} - 1 downto 0);", n.acc, un.acc, n.wacc));
-        push_stmt(
-            arm,
-            "",
-            &format!("{} := {};", qv.q_assign.lhs, qv.q_assign.rhs),
-        );
-        push_stmt(
-            arm,
-            "",
-            &format!(
-                "{} <= {};{}",
-                qv.out_assign.lhs, qv.out_assign.rhs, qv.out_assign.post
-            ),
-        );
+        units.push(un);
     }
-    if !zero.is_empty() {
+    let mut arms: Vec<CycleView> = (0..f.cycles)
+        .map(|step| CycleView {
+            step,
+            issues: Vec::new(),
+            writes: Vec::new(),
+        })
+        .collect();
+    let mut ops: Vec<&OpPlan> = f.units.iter().flat_map(|u| &u.ops).collect();
+    ops.sort_by_key(|o| o.order);
+    for op in ops {
+        let un = &units[op.unit];
+        arms[op.cycle as usize]
+            .issues
+            .push(issue_view(d, op, un, &c.coefs));
+    }
+    for w in &f.writes {
+        let un = &units[w.unit];
+        let wv = write_view(d, plan, w, un, &mut names, &mut c.consts, &mut vars)?;
+        arms[w.cycle as usize].writes.push(wv);
+    }
+    if !f.zero_sums.is_empty() {
+        let zero: Vec<String> = f
+            .zero_sums
+            .iter()
+            .map(|&s| {
+                let (stem, _, next) = target_names(d, d.sums[s].target);
+                if next == stem {
+                    stem
+                } else {
+                    next
+                }
+            })
+            .collect();
         summary.push(format!(
             "constant zero (no nonzero term, never written, reset value): {}",
             zero.join(", ")
         ));
     }
-    let cycles = arms
-        .into_iter()
-        .enumerate()
-        .filter(|(_, l)| !l.is_empty())
-        .map(|(c, lines)| CycleView {
-            step: c as u32,
-            lines,
-        })
-        .collect();
     Ok(FoldedView {
         header: header.lines(),
         name: d.name.clone(),
-        inputs,
-        outputs,
+        inputs: c.inputs,
+        outputs: c.outputs,
         summary,
-        consts,
-        signals,
+        consts: c.consts,
+        signals: c.signals,
         vars,
         reset,
-        pipeline,
-        defaults,
-        cycles,
-        commit,
+        units,
+        cycles: arms
+            .into_iter()
+            .filter(|a| !a.issues.is_empty() || !a.writes.is_empty())
+            .collect(),
+        regs: c.regs,
         latch,
         latency: d.latency,
-        clocks: sched.cycles,
-        n_units: sched.units.len(),
+        clocks: f.cycles,
+        n_units: f.units.len(),
     })
 }
 

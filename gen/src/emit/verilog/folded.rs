@@ -1,5 +1,6 @@
 //! The folded Verilog module: the design's products time-multiplexed on the shared
-//! multiply-accumulate units of its [`Schedule`] (timing: `qforge_model::schedule`).
+//! multiply-accumulate units of its schedule (timing: `qforge_model::schedule`; every
+//! width and shift: the [`FoldPlan`]).
 //!
 //! Per unit: a combinational decode of the step counter selects the operand and the
 //! coefficient of the op issued in this cycle; operand/coefficient, product and accumulator
@@ -11,52 +12,93 @@
 //! coefficient, product, accumulator) are not reset: after reset none is read before it is
 //! written (their valid flags are reset), so the outputs are those of a full reset.
 
-use super::{extend, lit, one_line, quantizer, range, sgn, Line, Names, Param, PortView, QuantIn};
+use super::{
+    control_ports, extend, lit, one_line, quantizer, range, value, vty, Assign, Decl, Names, Param,
+    PortView, QuantIn, Val, Vals,
+};
+use crate::emit::plan::{Fit, FoldPlan, OpPlan, Plan, UnitPlan, WritePlan};
 use crate::emit::Header;
-use crate::error::{Error, Result};
+use crate::error::Result;
 use askama::Template;
-use qforge_model::{Design, Operand, Schedule, Target};
+use qforge_model::{Design, Target};
 use std::collections::{BTreeMap, HashSet};
 
-/// One shared unit, rendered.
+/// The registers and wires of one shared unit (the template writes their statements).
 struct UnitView {
     /// Heading comment.
     heading: String,
     /// Width localparams.
     params: Vec<Param>,
-    /// Register declarations.
-    regs: Vec<Line>,
-    /// Defaults of the decode block.
-    defaults: Vec<String>,
-    /// `(step literal, assignments, comment)` of the decode case.
-    cases: Vec<(String, String, String)>,
-    /// Product and shift wires.
-    wires: Vec<Line>,
-    /// The shift mux (`None` when the unit has one shift).
-    shift_mux: Option<ShiftMux>,
-    /// Clocked statements (pipeline and accumulator).
-    clocked: Vec<String>,
+    w_o: String,
+    w_c: String,
+    w_p: String,
+    w_a: String,
+    issue: String,
+    opnd: String,
+    coef: String,
+    first: String,
+    a: String,
+    b: String,
+    v1: String,
+    f1: String,
+    pr: String,
+    v2: String,
+    f2: String,
+    acc: String,
+    mul: String,
+    pext: String,
+    psh: String,
+    /// The multiplier inputs at product width.
+    ae: String,
+    be: String,
+    /// The product register at accumulator width.
+    pe: String,
+    /// One shift: the aligned product and its shift.
+    single: Option<(String, u32)>,
+    /// Several shifts: the index registers and the mux.
+    mux: Option<ShiftMux>,
+    /// The decode case.
+    cases: Vec<CaseView>,
 }
 
 /// The mux of a unit's distinct shifts.
 struct ShiftMux {
-    target: String,
-    select: String,
-    width: String,
+    /// Index registers at issue, input and product stage.
+    sel: String,
+    s1: String,
+    s2: String,
+    /// MSB index of the index registers.
+    hi: u32,
+    /// Index zero, as a literal.
+    zero: String,
+    /// The shifts, e.g. `[0, 3]`.
+    list: String,
     /// `(select literal, expression)`.
     cases: Vec<(String, String)>,
+}
+
+/// One arm of a unit's decode: the op issued in a cycle.
+struct CaseView {
+    step: String,
+    /// Operand and coefficient at register width.
+    oe: String,
+    ce: String,
+    first: bool,
+    /// Shift index literal (several shifts).
+    sel: Option<String>,
+    comment: String,
 }
 
 /// A sum's quantizer.
 struct QuantView {
     heading: Vec<String>,
     params: Vec<Param>,
-    wires: Vec<Line>,
+    wires: Vec<Decl>,
 }
 
 #[derive(Template)]
 #[template(path = "verilog/folded.v", escape = "none")]
-struct FoldedView {
+pub(super) struct FoldedView {
     header: Vec<String>,
     name: String,
     cycles: u32,
@@ -66,24 +108,151 @@ struct FoldedView {
     widths: Vec<Param>,
     control: Vec<Param>,
     coefs: Vec<Param>,
-    regs: Vec<Line>,
+    regs: Vec<Decl>,
     units: Vec<UnitView>,
     quants: Vec<QuantView>,
-    resets: Vec<String>,
-    input_loads: Vec<String>,
+    resets: Vec<Assign>,
+    input_loads: Vec<Assign>,
     /// `(step literal, statements)` of the write case.
-    writes: Vec<(String, Vec<String>)>,
-    commits: Vec<String>,
+    writes: Vec<(String, Vec<Assign>)>,
+    commits: Vec<Assign>,
     unused: Option<String>,
 }
 
-/// Bits of a counter that holds `0..n-1` (at least one).
-fn counter_bits(n: u32) -> u32 {
-    (32 - n.saturating_sub(1).leading_zeros()).max(1)
+/// The values of the folded module: input registers, outputs and states with their
+/// shadows, signal registers. Returns the values and the shadows (outputs, then states).
+fn folded_values(
+    names: &mut Names,
+    d: &Design,
+    v: &mut FoldedView,
+) -> Result<(Vals, Vec<String>, Vec<String>)> {
+    let mut inputs = Vec::new();
+    for p in &d.inputs {
+        let port = value(
+            names,
+            format!("in_{}", p.name),
+            p.format,
+            &mut v.widths,
+            format!("input {} is {}", p.name, p.format),
+        )?;
+        let r = names.take(format!("{}_r", port.ident))?;
+        v.ports.push(PortView {
+            dir: "input  wire",
+            ty: vty(p.format, &port.w),
+            name: port.ident.clone(),
+            comment: format!("{} raw code, taken at the accepting edge", p.format),
+        });
+        v.regs.push(Decl::reg(
+            vty(p.format, &port.w),
+            &r,
+            "the accepted sample, held for the whole schedule",
+        ));
+        v.resets.push(Assign::zero(&r, &port.w));
+        v.input_loads.push(Assign::new(&r, port.ident));
+        inputs.push(Val {
+            ident: r,
+            w: port.w,
+            format: p.format,
+        });
+    }
+    let mut outputs = Vec::new();
+    let mut out_shadows = Vec::new();
+    for p in &d.outputs {
+        let o = value(
+            names,
+            format!("out_{}", p.name),
+            p.format,
+            &mut v.widths,
+            format!("output {} is {}", p.name, p.format),
+        )?;
+        let sh = names.take(format!("{}_nx", o.ident))?;
+        v.ports.push(PortView {
+            dir: "output reg ",
+            ty: vty(p.format, &o.w),
+            name: o.ident.clone(),
+            comment: format!("{} raw code, held until the next valid", p.format),
+        });
+        v.regs.push(Decl::reg(
+            vty(p.format, &o.w),
+            &sh,
+            format!(
+                "shadow of {}: loaded in its write cycle, committed at the end",
+                o.ident
+            ),
+        ));
+        v.resets.push(Assign::zero(&o.ident, &o.w));
+        v.resets.push(Assign::zero(&sh, &o.w));
+        out_shadows.push(sh);
+        outputs.push(o);
+    }
+    v.ports.push(PortView::bit(
+        "output reg ",
+        "valid",
+        format!(
+            "high for one clock, {} clocks after the accepting edge",
+            d.latency
+        ),
+    ));
+    v.ports.push(PortView::bit(
+        "output wire",
+        "ready",
+        "high when the next en is accepted (idle, or the schedule's last cycle)",
+    ));
+    let (states, state_shadows) = folded_registers(names, d, v)?;
+    Ok((
+        Vals {
+            inputs,
+            outputs,
+            states: states.0,
+            signals: states.1,
+        },
+        out_shadows,
+        state_shadows,
+    ))
+}
+
+type Registers = ((Vec<Val>, Vec<Val>), Vec<String>);
+
+/// The state registers (with their shadows) and the signal registers.
+fn folded_registers(names: &mut Names, d: &Design, v: &mut FoldedView) -> Result<Registers> {
+    let mut states = Vec::new();
+    let mut shadows = Vec::new();
+    for r in &d.states {
+        let comment = format!("state {} is {}: {}", r.name, r.format, one_line(&r.note));
+        let s = value(names, r.name.clone(), r.format, &mut v.widths, comment)?;
+        let sh = names.take(format!("{}_nx", s.ident))?;
+        v.regs.push(Decl::reg(
+            vty(r.format, &s.w),
+            &s.ident,
+            format!("state {} (this sample's value)", r.format),
+        ));
+        v.regs.push(Decl::reg(
+            vty(r.format, &s.w),
+            &sh,
+            "its next value, committed at the end of the sample",
+        ));
+        v.resets.push(Assign::zero(&s.ident, &s.w));
+        v.resets.push(Assign::zero(&sh, &s.w));
+        shadows.push(sh);
+        states.push(s);
+    }
+    let mut signals = Vec::new();
+    for r in &d.signals {
+        let comment = format!("signal {} is {}: {}", r.name, r.format, one_line(&r.note));
+        let s = value(names, r.name.clone(), r.format, &mut v.widths, comment)?;
+        v.regs.push(Decl::reg(
+            vty(r.format, &s.w),
+            &s.ident,
+            "written in its sum's write cycle, read by later ops",
+        ));
+        v.resets.push(Assign::zero(&s.ident, &s.w));
+        signals.push(s);
+    }
+    Ok(((states, signals), shadows))
 }
 
 /// Renders the folded module of a design with a schedule.
-pub(super) fn module(d: &Design, s: &Schedule, header: &Header) -> Result<String> {
+pub(super) fn module(d: &Design, plan: &Plan, f: &FoldPlan, header: &Header) -> Result<FoldedView> {
     let mut names = Names(HashSet::new());
     for fixed in [
         "clk",
@@ -102,560 +271,332 @@ pub(super) fn module(d: &Design, s: &Schedule, header: &Header) -> Result<String
     ] {
         names.take(fixed.to_string())?;
     }
-    let name = names.take(d.name.clone())?;
-    let up = |s: &str| s.to_ascii_uppercase();
-    let w_step = counter_bits(s.cycles);
-    let step_lit = |c: u32| lit(w_step, c as i128, false);
-
-    let mut ports = vec![
-        PortView {
-            decl: "input  wire clk".into(),
-            comment: "rising-edge clock".into(),
-        },
-        PortView {
-            decl: "input  wire rst".into(),
-            comment: "synchronous, active high: state and outputs to zero, valid low, idle".into(),
-        },
-        PortView {
-            decl: "input  wire en".into(),
-            comment: "a rising edge with en and ready high takes one input sample".into(),
-        },
-    ];
-    let mut widths = Vec::new();
-    let mut regs = Vec::new();
-    let mut resets = Vec::new();
-    let mut input_loads = Vec::new();
-    let mut in_regs = Vec::new();
-    for p in &d.inputs {
-        let id = names.take(format!("in_{}", p.name))?;
-        let w = names.take(format!("W_{}", up(&id)))?;
-        let r = names.take(format!("{id}_r"))?;
-        widths.push(Param {
-            decl: format!("localparam integer {w} = {};", p.format.word),
-            comment: format!("input {} is {}", p.name, p.format),
-        });
-        ports.push(PortView {
-            decl: format!("input  wire {}{} {id}", sgn(p.format), range(&w)),
-            comment: format!("{} raw code, taken at the accepting edge", p.format),
-        });
-        regs.push(Line {
-            code: format!("reg  {}{} {r};", sgn(p.format), range(&w)),
-            comment: "the accepted sample, held for the whole schedule".into(),
-        });
-        resets.push(format!("{r} <= {{{w}{{1'b0}}}};"));
-        input_loads.push(format!("{r} <= {id};"));
-        in_regs.push((r, p.format));
-    }
-    let mut out_regs = Vec::new();
-    for p in &d.outputs {
-        let id = names.take(format!("out_{}", p.name))?;
-        let w = names.take(format!("W_{}", up(&id)))?;
-        let sh = names.take(format!("{id}_nx"))?;
-        widths.push(Param {
-            decl: format!("localparam integer {w} = {};", p.format.word),
-            comment: format!("output {} is {}", p.name, p.format),
-        });
-        ports.push(PortView {
-            decl: format!("output reg  {}{} {id}", sgn(p.format), range(&w)),
-            comment: format!("{} raw code, held until the next valid", p.format),
-        });
-        regs.push(Line {
-            code: format!("reg  {}{} {sh};", sgn(p.format), range(&w)),
-            comment: format!("shadow of {id}: loaded in its write cycle, committed at the end"),
-        });
-        resets.push(format!("{id} <= {{{w}{{1'b0}}}};"));
-        resets.push(format!("{sh} <= {{{w}{{1'b0}}}};"));
-        out_regs.push((id, w, sh));
-    }
-    ports.push(PortView {
-        decl: "output reg  valid".into(),
-        comment: format!(
-            "high for one clock, {} clocks after the accepting edge",
-            d.latency
+    let step_lit = |c: u32| lit(f.step_bits, c as i128, false);
+    let mut v = FoldedView {
+        header: header.lines(),
+        name: names.take(d.name.clone())?,
+        cycles: f.cycles,
+        units_n: f.units.len(),
+        ops_n: f.units.iter().map(|u| u.ops.len()).sum(),
+        ports: control_ports(
+            "synchronous, active high: state and outputs to zero, valid low, idle",
+            "a rising edge with en and ready high takes one input sample",
         ),
-    });
-    ports.push(PortView {
-        decl: "output wire ready".into(),
-        comment: "high when the next en is accepted (idle, or the schedule's last cycle)".into(),
-    });
-    let mut state_regs = Vec::new();
-    for r in &d.states {
-        let id = names.take(r.name.clone())?;
-        let w = names.take(format!("W_{}", up(&id)))?;
-        let sh = names.take(format!("{id}_nx"))?;
-        widths.push(Param {
-            decl: format!("localparam integer {w} = {};", r.format.word),
-            comment: format!("state {} is {}: {}", r.name, r.format, one_line(&r.note)),
-        });
-        regs.push(Line {
-            code: format!("reg  {}{} {id};", sgn(r.format), range(&w)),
-            comment: format!("state {} (this sample's value)", r.format),
-        });
-        regs.push(Line {
-            code: format!("reg  {}{} {sh};", sgn(r.format), range(&w)),
-            comment: "its next value, committed at the end of the sample".into(),
-        });
-        resets.push(format!("{id} <= {{{w}{{1'b0}}}};"));
-        resets.push(format!("{sh} <= {{{w}{{1'b0}}}};"));
-        state_regs.push((id, w, sh, r.format));
-    }
-    let mut sig_regs = Vec::new();
-    for r in &d.signals {
-        let id = names.take(r.name.clone())?;
-        let w = names.take(format!("W_{}", up(&id)))?;
-        widths.push(Param {
-            decl: format!("localparam integer {w} = {};", r.format.word),
-            comment: format!("signal {} is {}: {}", r.name, r.format, one_line(&r.note)),
-        });
-        regs.push(Line {
-            code: format!("reg  {}{} {id};", sgn(r.format), range(&w)),
-            comment: "written in its sum's write cycle, read by later ops".into(),
-        });
-        resets.push(format!("{id} <= {{{w}{{1'b0}}}};"));
-        sig_regs.push((id, w, r.format));
-    }
-    let control = vec![
-        Param {
-            decl: format!("localparam integer W_STEP = {w_step};"),
-            comment: format!("step counter bits: 0..{}", s.cycles - 1),
-        },
-        Param {
-            decl: format!(
-                "localparam [W_STEP-1:0] LAST_STEP = {};",
-                step_lit(s.cycles - 1)
+        widths: Vec::new(),
+        control: vec![
+            Param::int(
+                "W_STEP",
+                f.step_bits,
+                format!("step counter bits: 0..{}", f.cycles - 1),
             ),
-            comment: "the cycle that commits states and outputs".into(),
-        },
-        Param {
-            decl: format!("localparam [W_STEP-1:0] STEP_ONE = {};", step_lit(1)),
-            comment: "counter increment".into(),
-        },
-    ];
+            Param::new(
+                "[W_STEP-1:0]",
+                "LAST_STEP",
+                step_lit(f.cycles - 1),
+                "the cycle that commits states and outputs".into(),
+            ),
+            Param::new(
+                "[W_STEP-1:0]",
+                "STEP_ONE",
+                step_lit(1),
+                "counter increment".into(),
+            ),
+        ],
+        coefs: Vec::new(),
+        regs: Vec::new(),
+        units: Vec::new(),
+        quants: Vec::new(),
+        resets: Vec::new(),
+        input_loads: Vec::new(),
+        writes: Vec::new(),
+        commits: Vec::new(),
+        unused: None,
+    };
+    let (vals, out_shadows, state_shadows) = folded_values(&mut names, d, &mut v)?;
+    let shadows = (out_shadows, state_shadows);
 
     // Coefficients the schedule uses.
     let mut coef_ids: BTreeMap<usize, String> = BTreeMap::new();
-    let mut coefs = Vec::new();
-    for op in &s.ops {
-        if let Some(c) = d.sums[op.sum as usize].terms[op.term as usize].coef {
-            if coef_ids.contains_key(&c) {
-                continue;
-            }
-            let k = &d.coefficients[c];
-            let id = names.take(up(&k.name))?;
-            coefs.push(Param {
-                decl: format!(
-                    "localparam {}[{}:0] {id} = {};",
-                    sgn(k.format),
-                    k.format.word - 1,
-                    lit(k.format.word, k.raw as i128, k.format.signed)
-                ),
-                comment: format!(
-                    "{} = {:e} (target {:e})",
-                    k.format,
-                    k.quantized_value(),
-                    k.value
-                ),
-            });
-            coef_ids.insert(c, id);
-        }
+    for &c in &f.coefs {
+        let p = super::coef_param(&mut names, &d.coefficients[c])?;
+        coef_ids.insert(c, p.name.clone());
+        v.coefs.push(p);
     }
-    coefs.sort_by(|a, b| a.decl.cmp(&b.decl).then(a.comment.cmp(&b.comment)));
+    let key = |p: &Param| format!("localparam {} {} = {};", p.ty, p.name, p.value);
+    v.coefs
+        .sort_by(|a, b| key(a).cmp(&key(b)).then(a.comment.cmp(&b.comment)));
 
     let mut dropped: Vec<String> = Vec::new();
-    let mut read_in = vec![false; d.inputs.len()];
-    let mut read_state = vec![false; d.states.len()];
-    let mut read_sig = vec![false; d.signals.len()];
-    let mut units = Vec::new();
-    for (u, unit) in s.units.iter().enumerate() {
-        let p = format!("u{u}");
-        let (ow, cw, pw, aw) = (
-            unit.operand_width,
-            unit.coef_width,
-            unit.product_width(),
-            unit.acc_width,
-        );
-        let w_o = names.take(format!("W_U{u}_OPND"))?;
-        let w_c = names.take(format!("W_U{u}_COEF"))?;
-        let w_p = names.take(format!("W_U{u}_PROD"))?;
-        let w_a = names.take(format!("W_U{u}_ACC"))?;
-        let ops: Vec<_> = s.ops.iter().filter(|o| o.unit as usize == u).collect();
-        let mut shifts: Vec<u32> = ops.iter().map(|o| o.shift).collect();
-        shifts.sort_unstable();
-        shifts.dedup();
-        let params = vec![
-            Param {
-                decl: format!("localparam integer {w_o} = {ow};"),
-                comment: "the widest operand it multiplies, as a signed value".into(),
-            },
-            Param {
-                decl: format!("localparam integer {w_c} = {cw};"),
-                comment: "the widest coefficient it multiplies by".into(),
-            },
-            Param {
-                decl: format!("localparam integer {w_p} = {pw};"),
-                comment: format!("exact product: {ow} + {cw}"),
-            },
-            Param {
-                decl: format!("localparam integer {w_a} = {aw};"),
-                comment: "the widest accumulator among its sums".into(),
-            },
-        ];
-        let id = |n: &str| format!("{p}_{n}");
-        let mut take = |n: &str| names.take(id(n));
-        let (issue, opnd, coef, first) =
-            (take("issue")?, take("opnd")?, take("coef")?, take("first")?);
-        let (a, b, v1, f1) = (take("a")?, take("b")?, take("v1")?, take("f1")?);
-        let (pr, v2, f2, acc) = (take("p")?, take("v2")?, take("f2")?, take("acc")?);
-        let (mul, pext, psh) = (take("mul")?, take("pext")?, take("psh")?);
-        let sh_bits = counter_bits(shifts.len() as u32);
-        let multi = shifts.len() > 1;
-        let mut regs_u = vec![
-            Line {
-                code: format!("reg  {issue};"),
-                comment: "an op issues in this cycle".into(),
-            },
-            Line {
-                code: format!("reg  signed {} {opnd};", range(&w_o)),
-                comment: "its operand, sign-extended (zero-extended when unsigned)".into(),
-            },
-            Line {
-                code: format!("reg  signed {} {coef};", range(&w_c)),
-                comment: "its coefficient, sign-extended".into(),
-            },
-            Line {
-                code: format!("reg  {first};"),
-                comment: "first op of its sum: load the accumulator instead of adding".into(),
-            },
-            Line {
-                code: format!("reg  signed {} {a};", range(&w_o)),
-                comment: "multiplier input register (operand)".into(),
-            },
-            Line {
-                code: format!("reg  signed {} {b};", range(&w_c)),
-                comment: "multiplier input register (coefficient)".into(),
-            },
-            Line {
-                code: format!("reg  {v1}, {f1};"),
-                comment: "valid and first flags beside the input registers".into(),
-            },
-            Line {
-                code: format!("reg  signed {} {pr};", range(&w_p)),
-                comment: "product register".into(),
-            },
-            Line {
-                code: format!("reg  {v2}, {f2};"),
-                comment: "valid and first flags beside the product register".into(),
-            },
-            Line {
-                code: format!("reg  signed {} {acc};", range(&w_a)),
-                comment: "accumulator: holds a sum's exact value in its write cycle".into(),
-            },
-        ];
-        let mut defaults = vec![
-            format!("{issue} = 1'b0;"),
-            format!("{opnd} = {{{w_o}{{1'b0}}}};"),
-            format!("{coef} = {{{w_c}{{1'b0}}}};"),
-            format!("{first} = 1'b0;"),
-        ];
-        let (ssel, s1, s2) = if multi {
-            let (a0, a1, a2) = (take("shsel")?, take("sh1")?, take("sh2")?);
-            regs_u.push(Line {
-                code: format!("reg  [{}:0] {a0}, {a1}, {a2};", sh_bits - 1),
-                comment: format!(
-                    "index of the product's shift among {:?}, at issue, input and product stage",
-                    shifts
-                ),
-            });
-            defaults.push(format!("{a0} = {};", lit(sh_bits, 0, false)));
-            (a0, a1, a2)
-        } else {
-            (String::new(), String::new(), String::new())
-        };
-        let mut cases = Vec::new();
-        for op in &ops {
-            let sum = &d.sums[op.sum as usize];
-            let term = &sum.terms[op.term as usize];
-            let (src, fmt) = match term.operand {
-                Operand::Input(i) => {
-                    read_in[i] = true;
-                    (in_regs[i].0.clone(), in_regs[i].1)
-                }
-                Operand::State(i) => {
-                    read_state[i] = true;
-                    (state_regs[i].0.clone(), state_regs[i].3)
-                }
-                Operand::Signal(i) => {
-                    read_sig[i] = true;
-                    (sig_regs[i].0.clone(), sig_regs[i].2)
-                }
-            };
-            let mut none = Vec::new();
-            let oe = if fmt.signed {
-                extend(&src, fmt.word, true, ow, &mut none)
-            } else {
-                extend(
-                    &format!("{{1'b0, {src}}}"),
-                    fmt.word + 1,
-                    true,
-                    ow,
-                    &mut none,
-                )
-            };
-            let (ce, what) = match term.coef {
-                Some(c) => {
-                    let k = &d.coefficients[c];
-                    let cid = &coef_ids[&c];
-                    let e = if k.format.signed {
-                        extend(cid, k.format.word, true, cw, &mut none)
-                    } else {
-                        extend(
-                            &format!("{{1'b0, {cid}}}"),
-                            k.format.word + 1,
-                            true,
-                            cw,
-                            &mut none,
-                        )
-                    };
-                    (e, format!("{} * {src}", k.name))
-                }
-                None => (lit(cw, 1, true), format!("{src} (weight one)")),
-            };
-            let mut asg = format!("{issue} = 1'b1; {opnd} = {oe}; {coef} = {ce};");
-            if op.first {
-                asg.push_str(&format!(" {first} = 1'b1;"));
-            }
-            if multi {
-                let k = shifts.iter().position(|&x| x == op.shift).expect("listed");
-                asg.push_str(&format!(" {ssel} = {};", lit(sh_bits, k as i128, false)));
-            }
-            let target = match sum.target {
-                Target::Output(i) => d.outputs[i].name.clone(),
-                Target::State(i) => d.states[i].name.clone(),
-                Target::Signal(i) => d.signals[i].name.clone(),
-            };
-            cases.push((
-                step_lit(op.cycle),
-                asg,
-                format!(
-                    "sum {} ({target}) term {}: {what}, << {}{}",
-                    op.sum,
-                    op.term,
-                    op.shift,
-                    if op.first { ", first" } else { "" }
-                ),
-            ));
-        }
-        let mut none = Vec::new();
-        let ae = extend(&a, ow, true, pw, &mut none);
-        let be = extend(&b, cw, true, pw, &mut none);
-        let mut wires = vec![Line {
-            code: format!(
-                "wire signed {} {mul} = $signed({ae}) * $signed({be});",
-                range(&w_p)
-            ),
-            comment: "exact product of the input registers".into(),
-        }];
-        let pe = extend(&pr, pw, true, aw, &mut dropped);
-        wires.push(Line {
-            code: format!("wire signed {} {pext} = {pe};", range(&w_a)),
-            comment:
-                "the product at accumulator width (exact: every term fits its sum's accumulator)"
-                    .into(),
-        });
-        let shift_mux = if multi {
-            wires.push(Line {
-                code: format!("reg  signed {} {psh};", range(&w_a)),
-                comment: "the product aligned to its sum's accumulator LSB".into(),
-            });
-            Some(ShiftMux {
-                target: psh.clone(),
-                select: s2.clone(),
-                width: w_a.clone(),
-                cases: shifts
-                    .iter()
-                    .enumerate()
-                    .map(|(k, &sh)| {
-                        (
-                            lit(sh_bits, k as i128, false),
-                            if sh == 0 {
-                                pext.clone()
-                            } else {
-                                format!("{pext} << {sh}")
-                            },
-                        )
-                    })
-                    .collect(),
-            })
-        } else {
-            let sh = shifts.first().copied().unwrap_or(0);
-            wires.push(Line {
-                code: format!(
-                    "wire signed {} {psh} = {};",
-                    range(&w_a),
-                    if sh == 0 {
-                        pext.clone()
-                    } else {
-                        format!("{pext} << {sh}")
-                    }
-                ),
-                comment: format!(
-                    "the product aligned to the accumulator LSB: every op shifts by {sh}"
-                ),
-            });
-            None
-        };
-        let mut clocked = vec![
-            format!("{a} <= {opnd};"),
-            format!("{b} <= {coef};"),
-            format!("{v1} <= {issue} & ~rst;"),
-            format!("{f1} <= {first};"),
-            format!("{pr} <= {mul};"),
-            format!("{v2} <= {v1} & ~rst;"),
-            format!("{f2} <= {f1};"),
-        ];
-        if multi {
-            clocked.push(format!("{s1} <= {ssel};"));
-            clocked.push(format!("{s2} <= {s1};"));
-        }
-        clocked.push(format!("if ({v2}) {acc} <= {f2} ? {psh} : {acc} + {psh};"));
-        units.push(UnitView {
-            heading: format!(
-                "unit {u}: shared multiply-accumulate, {} ops per sample, a {ow} x {cw} product",
-                ops.len()
-            ),
-            params,
-            regs: regs_u,
-            defaults,
-            cases,
-            wires,
-            shift_mux,
-            clocked,
-        });
+    for u in &f.units {
+        let uv = unit_view(&mut names, d, u, &vals, &coef_ids, &step_lit, &mut dropped)?;
+        v.units.push(uv);
     }
+    let mut writes: BTreeMap<u32, Vec<Assign>> = BTreeMap::new();
+    for w in &f.writes {
+        let (qv, write) = quant_view(&mut names, d, plan, w, &vals, &shadows, &mut dropped)?;
+        v.quants.push(qv);
+        writes.entry(w.cycle).or_default().push(write);
+    }
+    v.writes = writes.into_iter().map(|(c, a)| (step_lit(c), a)).collect();
+    for (s, sh) in vals.states.iter().zip(&shadows.1) {
+        v.commits.push(Assign::new(&s.ident, sh.clone()));
+    }
+    for (o, sh) in vals.outputs.iter().zip(&shadows.0) {
+        v.commits.push(Assign::new(&o.ident, sh.clone()));
+    }
+    dropped.extend(vals.unread(&f.reads));
+    v.unused = (!dropped.is_empty()).then(|| format!("{{1'b0, {}}}", dropped.join(", ")));
+    Ok(v)
+}
 
-    // Quantizers and writes.
-    let mut quants = Vec::new();
-    let mut writes: BTreeMap<u32, Vec<String>> = BTreeMap::new();
-    for w in &s.writes {
-        let si = w.sum as usize;
-        let sum = &d.sums[si];
-        let Some(u) = w.unit else { continue };
-        let tf = d.target_format(sum.target).expect("validated");
-        let (tag, dest, w_t) = match sum.target {
-            Target::Output(i) => (
-                out_regs[i].0.clone(),
-                out_regs[i].2.clone(),
-                out_regs[i].1.clone(),
-            ),
-            Target::State(i) => (
-                state_regs[i].0.clone(),
-                state_regs[i].2.clone(),
-                state_regs[i].1.clone(),
-            ),
-            Target::Signal(i) => (
-                sig_regs[i].0.clone(),
-                sig_regs[i].0.clone(),
-                sig_regs[i].1.clone(),
-            ),
-        };
-        let w_acc = names.take(format!("W_ACC_{}", up(&tag)))?;
-        let accw = names.take(format!("acc_{tag}"))?;
-        let qid = names.take(format!("{tag}_q"))?;
-        let mut params = vec![Param {
-            decl: format!("localparam integer {w_acc} = {};", sum.acc_width),
-            comment: format!(
-                "accumulator: the exact sum's interval needs {} bits",
-                d.required_acc_width(sum).unwrap_or(sum.acc_width)
-            ),
-        }];
-        let src = format!("u{u}_acc");
-        let e = extend(
-            &src,
-            s.units[u as usize].acc_width,
-            true,
-            sum.acc_width,
-            &mut dropped,
-        );
-        let mut wires = vec![Line {
-            code: format!("wire signed {} {accw} = {e};", range(&w_acc)),
-            comment: format!("unit {u}'s accumulator in cycle {}: the exact sum", w.cycle),
-        }];
-        quantizer(
-            &mut names,
-            QuantIn {
-                sum,
-                tf,
-                tag: &tag,
-                acc: &accw,
-                w_acc: &w_acc,
-                final_id: &qid,
-                w_t: &w_t,
-            },
-            &mut params,
-            &mut wires,
-            &mut dropped,
-        )?;
-        let mut heading = vec![format!(
-            "sum {si}: {tag} ({tf}) from unit {u}, written in cycle {}",
-            w.cycle
-        )];
-        if !sum.note.is_empty() {
-            heading.push(format!("why: {}", one_line(&sum.note)));
-        }
-        quants.push(QuantView {
+/// The quantizer of a sum written from its unit's accumulator, and its write.
+fn quant_view(
+    names: &mut Names,
+    d: &Design,
+    plan: &Plan,
+    w: &WritePlan,
+    vals: &Vals,
+    shadows: &(Vec<String>, Vec<String>),
+    dropped: &mut Vec<String>,
+) -> Result<(QuantView, Assign)> {
+    let sp = &plan.sums[w.sum];
+    let t = vals.target(sp.target);
+    let dest = match sp.target {
+        Target::Output(i) => shadows.0[i].clone(),
+        Target::State(i) => shadows.1[i].clone(),
+        Target::Signal(_) => t.ident.clone(),
+    };
+    let tag = t.ident.clone();
+    let wp = super::acc_param(names, sp, &tag, false)?;
+    let w_acc = wp.name.clone();
+    let accw = names.take(format!("acc_{tag}"))?;
+    let qid = names.take(format!("{tag}_q"))?;
+    let mut params = vec![wp];
+    let e = fit(&format!("u{}_acc", w.unit), w.acc_fit, dropped);
+    let mut wires = vec![Decl::wire(
+        format!("signed {} ", range(&w_acc)),
+        &accw,
+        e,
+        format!(
+            "unit {}'s accumulator in cycle {}: the exact sum",
+            w.unit, w.cycle
+        ),
+    )];
+    let qi = QuantIn {
+        sum: sp,
+        tag: &tag,
+        acc: &accw,
+        w_acc: &w_acc,
+        final_id: &qid,
+        w_t: &t.w,
+    };
+    quantizer(names, qi, &mut params, &mut wires, dropped)?;
+    let s = &d.sums[w.sum];
+    let mut heading = vec![format!(
+        "sum {}: {tag} ({}) from unit {}, written in cycle {}",
+        w.sum, sp.target_format, w.unit, w.cycle
+    )];
+    if !s.note.is_empty() {
+        heading.push(format!("why: {}", one_line(&s.note)));
+    }
+    Ok((
+        QuantView {
             heading,
             params,
             wires,
-        });
-        writes
-            .entry(w.cycle)
-            .or_default()
-            .push(format!("{dest} <= {qid};"));
-    }
-    let writes: Vec<(String, Vec<String>)> =
-        writes.into_iter().map(|(c, v)| (step_lit(c), v)).collect();
-    let mut commits = Vec::new();
-    for (id, _, sh, _) in &state_regs {
-        commits.push(format!("{id} <= {sh};"));
-    }
-    for (id, _, sh) in &out_regs {
-        commits.push(format!("{id} <= {sh};"));
-    }
-    for (i, r) in read_in.iter().enumerate() {
-        if !r {
-            dropped.push(in_regs[i].0.clone());
+        },
+        Assign::new(&dest, qid),
+    ))
+}
+
+/// A signed value of `from` bits at another width (a [`Fit`] of the plan).
+fn fit(src: &str, f: Fit, dropped: &mut Vec<String>) -> String {
+    match f {
+        Fit::Same => src.to_string(),
+        Fit::Extend { from, to } | Fit::Truncate { from, to } => {
+            extend(src, from, true, to, dropped)
         }
     }
-    for (i, r) in read_state.iter().enumerate() {
-        if !r {
-            dropped.push(state_regs[i].0.clone());
-        }
+}
+
+/// A value as a two's-complement expression (an unsigned one gets a zero bit on top),
+/// fitted to a register.
+fn signed_fit(src: &str, signed: bool, f: Fit) -> String {
+    let mut none = Vec::new();
+    if signed {
+        fit(src, f, &mut none)
+    } else {
+        fit(&format!("{{1'b0, {src}}}"), f, &mut none)
     }
-    for (i, r) in read_sig.iter().enumerate() {
-        if !r {
-            dropped.push(sig_regs[i].0.clone());
-        }
-    }
-    let unused = (!dropped.is_empty()).then(|| format!("{{1'b0, {}}}", dropped.join(", ")));
-    let view = FoldedView {
-        header: header.lines(),
-        name,
-        cycles: s.cycles,
-        units_n: s.units.len(),
-        ops_n: s.ops.len(),
-        ports,
-        widths,
-        control,
-        coefs,
-        regs,
-        units,
-        quants,
-        resets,
-        input_loads,
-        writes,
-        commits,
-        unused,
+}
+
+/// The width parameters of a unit (operand, coefficient, product, accumulator).
+fn unit_params(u: &UnitPlan, [w_o, w_c, w_p, w_a]: [&str; 4]) -> Vec<Param> {
+    vec![
+        Param::int(
+            w_o,
+            u.operand_width,
+            "the widest operand it multiplies, as a signed value",
+        ),
+        Param::int(w_c, u.coef_width, "the widest coefficient it multiplies by"),
+        Param::int(
+            w_p,
+            u.product_width,
+            format!("exact product: {} + {}", u.operand_width, u.coef_width),
+        ),
+        Param::int(w_a, u.acc_width, "the widest accumulator among its sums"),
+    ]
+}
+
+/// The names, decode and shift mux of one shared unit.
+fn unit_view(
+    names: &mut Names,
+    d: &Design,
+    u: &UnitPlan,
+    vals: &Vals,
+    coef_ids: &BTreeMap<usize, String>,
+    step_lit: &dyn Fn(u32) -> String,
+    dropped: &mut Vec<String>,
+) -> Result<UnitView> {
+    let i = u.index;
+    let (w_o, w_c, w_p, w_a) = (
+        names.take(format!("W_U{i}_OPND"))?,
+        names.take(format!("W_U{i}_COEF"))?,
+        names.take(format!("W_U{i}_PROD"))?,
+        names.take(format!("W_U{i}_ACC"))?,
+    );
+    let mut take = |n: &str| names.take(format!("u{i}_{n}"));
+    let (issue, opnd, coef, first) = (take("issue")?, take("opnd")?, take("coef")?, take("first")?);
+    let (a, b, v1, f1) = (take("a")?, take("b")?, take("v1")?, take("f1")?);
+    let (pr, v2, f2, acc) = (take("p")?, take("v2")?, take("f2")?, take("acc")?);
+    let (mul, pext, psh) = (take("mul")?, take("pext")?, take("psh")?);
+    let multi = u.shifts.len() > 1;
+    let sel = if multi {
+        Some((take("shsel")?, take("sh1")?, take("sh2")?))
+    } else {
+        None
     };
-    view.render()
-        .map_err(|e| Error::Usage(format!("verilog template: {e}")))
+    let params = unit_params(u, [&w_o, &w_c, &w_p, &w_a]);
+    let sel_lit = |k: usize| lit(u.shift_bits, k as i128, false);
+    let cases = u
+        .ops
+        .iter()
+        .map(|op| {
+            case_view(
+                d,
+                u,
+                op,
+                vals,
+                coef_ids,
+                step_lit(op.cycle),
+                multi.then(|| sel_lit(op.shift_index)),
+            )
+        })
+        .collect();
+    let shift_expr = |sh: u32| {
+        if sh == 0 {
+            pext.clone()
+        } else {
+            format!("{pext} << {sh}")
+        }
+    };
+    let mut none = Vec::new();
+    let ae = extend(&a, u.operand_width, true, u.product_width, &mut none);
+    let be = extend(&b, u.coef_width, true, u.product_width, &mut none);
+    let pe = fit(&pr, u.product_fit, dropped);
+    let mux = sel.map(|(sel, s1, s2)| ShiftMux {
+        sel,
+        s1,
+        s2,
+        hi: u.shift_bits - 1,
+        zero: sel_lit(0),
+        list: format!("{:?}", u.shifts),
+        cases: u
+            .shifts
+            .iter()
+            .enumerate()
+            .map(|(k, &sh)| (sel_lit(k), shift_expr(sh)))
+            .collect(),
+    });
+    let single = (!multi).then(|| {
+        let sh = u.shifts.first().copied().unwrap_or(0);
+        (shift_expr(sh), sh)
+    });
+    Ok(UnitView {
+        heading: format!(
+            "unit {i}: shared multiply-accumulate, {} ops per sample, a {} x {} product",
+            u.ops.len(),
+            u.operand_width,
+            u.coef_width
+        ),
+        params,
+        w_o,
+        w_c,
+        w_p,
+        w_a,
+        issue,
+        opnd,
+        coef,
+        first,
+        a,
+        b,
+        v1,
+        f1,
+        pr,
+        v2,
+        f2,
+        acc,
+        mul,
+        pext,
+        psh,
+        ae,
+        be,
+        pe,
+        single,
+        mux,
+        cases,
+    })
+}
+
+/// The decode arm of one op.
+fn case_view(
+    d: &Design,
+    u: &UnitPlan,
+    op: &OpPlan,
+    vals: &Vals,
+    coef_ids: &BTreeMap<usize, String>,
+    step: String,
+    sel: Option<String>,
+) -> CaseView {
+    let src = &vals.operand(op.operand).ident;
+    let oe = signed_fit(src, op.operand_format.signed, op.operand_fit);
+    let (ce, what) = match op.coef {
+        Some(c) => {
+            let k = &d.coefficients[c];
+            (
+                signed_fit(&coef_ids[&c], k.format.signed, op.coef_fit),
+                format!("{} * {src}", k.name),
+            )
+        }
+        None => (lit(u.coef_width, 1, true), format!("{src} (weight one)")),
+    };
+    let target = match d.sums[op.sum].target {
+        Target::Output(i) => d.outputs[i].name.clone(),
+        Target::State(i) => d.states[i].name.clone(),
+        Target::Signal(i) => d.signals[i].name.clone(),
+    };
+    CaseView {
+        step,
+        oe,
+        ce,
+        first: op.first,
+        sel,
+        comment: format!(
+            "sum {} ({target}) term {}: {what}, << {}{}",
+            op.sum,
+            op.term,
+            op.shift,
+            if op.first { ", first" } else { "" }
+        ),
+    }
 }
