@@ -314,8 +314,14 @@ void {{ v.name }}_step({{ v.name }}_state *s, const {{ v.port_t }} in[{{ v.upper
 {%- endfor %}
     {% match sm.store_ty %}{% when Some with (ct) %}const {{ ct }} {% when None %}{% endmatch %}{{ sm.dest }} = ({{ sm.cast }}){{ sm.q }};
 {%- endfor %}
-{%- for l in v.voids %}
-    {{ l }}
+{%- if v.void_in %}
+    (void)in; /* no sum reads an input */
+{%- endif %}
+{%- if v.no_state %}
+    (void)s; /* no state */
+{%- endif %}
+{%- for l in v.unread_signals %}
+    (void){{ l }}; /* signal written but read by no sum */
 {%- endfor %}
 
     /* all states update together, from the old state */

@@ -22,7 +22,7 @@ module tb_{{ name }};
     reg rst = 1'b1;
     reg en = 1'b0;
 {%- for p in ports %}
-    {{ p.decl }}
+    {{ p.kind }} {{ p.ty }}{{ p.id }};
 {%- endfor %}
     wire valid;
 {%- if folded %}
@@ -32,7 +32,7 @@ module tb_{{ name }};
     {{ name }} dut (
         .clk(clk), .rst(rst), .en(en),
 {%- for p in ports %}
-        {{ p.conn }},
+        .{{ p.id }}({{ p.id }}),
 {%- endfor %}
         .valid(valid){% if folded %},
         .ready(ready){% endif %}
@@ -47,7 +47,7 @@ module tb_{{ name }};
     reg armed = 1'b0;
     reg rst_d = 1'b1;
     reg [{{ latency_msb }}:0] hist = 0;  // hist[k]: a sample was accepted k+1 edges ago
-    reg [{{ out_bits - 1 }}:0] last_out = 0;
+    reg [{{ out_msb }}:0] last_out = 0;
     always @(posedge clk) begin
         if (armed) begin
             if (valid !== hist[LATENCY-1]) begin
@@ -78,13 +78,13 @@ module tb_{{ name }};
     reg [8*4096-1:0] line;
     integer list_fd, in_fd, mode, r, n_rows, gap;
     reg [31:0] seed;
-{%- for l in reads %}
-    {{ l }}
+{%- for i in inputs %}
+    reg signed [63:0] {{ i.var }};
 {%- endfor %}
 
     initial begin
-{%- for z in zeros %}
-        {{ z }}
+{%- for i in inputs %}
+        {{ i.id }} = {{ i.zero }};
 {%- endfor %}
         if (!$value$plusargs("list=%s", list_name)) begin
             $display("TBERR -1 no +list=<file>");
@@ -121,8 +121,8 @@ module tb_{{ name }};
                 while (!ready) begin
                     seed = seed * 32'd1103515245 + 32'd12345;
                     en = (mode == 0) ? 1'b1 : seed[20];
-{%- for g in garbles %}
-                    {{ g }}
+{%- for i in inputs %}
+                    {{ i.id }} = ~{{ i.var }}[{{ i.msb }}:0];
 {%- endfor %}
                     @(negedge clk);
                 end
@@ -130,14 +130,14 @@ module tb_{{ name }};
                 if (mode != 0) begin
                     seed = seed * 32'd1103515245 + 32'd12345;
                     en = 1'b0;
-{%- for g in garbles %}
-                    {{ g }}
+{%- for i in inputs %}
+                    {{ i.id }} = ~{{ i.var }}[{{ i.msb }}:0];
 {%- endfor %}
                     gap = {30'd0, seed[17:16]};
                     repeat (gap) @(negedge clk);
                 end
-{%- for a in applies %}
-                {{ a }}
+{%- for i in inputs %}
+                {{ i.id }} = {{ i.var }}[{{ i.msb }}:0];
 {%- endfor %}
                 en = 1'b1;
                 @(negedge clk);

@@ -183,7 +183,7 @@ begin
     procedure garble is
     begin
 {%- for p in inputs %}
-      {{ p.garble }}
+      {{ p.name }} <= {{ p.base }}(rand_bits({{ p.width }}));
 {%- endfor %}
     end procedure garble;
 
@@ -209,7 +209,13 @@ begin
 {%- if p.comma %}
         write(lo, character'(','));
 {%- endif %}
-        {{ p.write }}
+{%- if p.fits %}
+        write(lo, to_integer({{ p.name }}));
+{%- else if p.signed %}
+        write_dec(lo, {{ p.name }});
+{%- else %}
+        write_dec(lo, signed('0' & {{ p.name }}));
+{%- endif %}
 {%- endfor %}
         writeline(fout, lo);
       end if;
@@ -257,7 +263,11 @@ begin
 {%- else %}
         read(l, iv);
 {%- endif %}
-        {{ p.assign }}
+{%- if p.wide %}
+        r_{{ p.name }} := {% if p.signed %}{{ p.var }}({{ p.msb }} downto 0){% else %}unsigned({{ p.var }}({{ p.msb }} downto 0)){% endif %};
+{%- else %}
+        r_{{ p.name }} := {% if p.signed %}to_signed{% else %}to_unsigned{% endif %}(iv, {{ p.width }});
+{%- endif %}
 {%- endfor %}
         -- Busy: garbage inputs, en held high (held) or random (gaps).
         while ready /= '1' loop

@@ -107,8 +107,10 @@ struct View {
     /// Input locals read by some sum.
     used_inputs: Vec<PortView>,
     sums: Vec<SumView>,
-    /// `(void)x;` lines for parameters or signals nothing reads.
-    voids: Vec<String>,
+    /// No sum reads an input: `(void)in;`.
+    void_in: bool,
+    /// Signals no sum reads: `(void)x;`.
+    unread_signals: Vec<String>,
     /// Helpers to emit.
     h: HelperFlags,
     realization: String,
@@ -391,21 +393,12 @@ fn view(design: &Design, plan: &Plan, header: &Header) -> Result<View> {
         .iter()
         .map(|sp| sum_view(design, sp, &sn, &mut flags))
         .collect();
-    let mut voids = Vec::new();
-    if !plan.reads.inputs.iter().any(|&u| u) {
-        voids.push("(void)in; /* no sum reads an input */".to_string());
-    }
-    if design.states.is_empty() {
-        voids.push("(void)s; /* no state */".to_string());
-    }
-    for (k, read) in plan.reads.signals.iter().enumerate() {
-        if !read {
-            voids.push(format!(
-                "(void){}; /* signal written but read by no sum */",
-                signal_ident[k]
-            ));
-        }
-    }
+    let unread_signals = signal_ident
+        .iter()
+        .zip(&plan.reads.signals)
+        .filter(|(_, &read)| !read)
+        .map(|(id, _)| id.clone())
+        .collect();
     let used_inputs = inputs
         .iter()
         .zip(&plan.reads.inputs)
@@ -429,7 +422,8 @@ fn view(design: &Design, plan: &Plan, header: &Header) -> Result<View> {
         unused_coefs,
         used_inputs,
         sums,
-        voids,
+        void_in: !plan.reads.inputs.iter().any(|&u| u),
+        unread_signals,
         h: HelperFlags::from(&flags),
         realization: design.realization.clone(),
     })

@@ -160,13 +160,27 @@ struct ModuleView {
     unused: Option<String>,
 }
 
-/// An input or output of the test bench.
+/// A port of the design under test, as the test bench declares and connects it.
 #[derive(Debug, Clone)]
 struct TbPort {
-    /// `reg`/`wire` declaration.
-    decl: String,
-    /// Port connection, `.in_u(in_u)`.
-    conn: String,
+    /// `reg ` (driven by the bench) or `wire`.
+    kind: &'static str,
+    /// Type prefix with its trailing space, e.g. `signed [15:0] `.
+    ty: String,
+    /// Port name.
+    id: String,
+}
+
+/// An input of the test bench: the port and the 64-bit value read from the CSV.
+#[derive(Debug, Clone)]
+struct TbInput {
+    id: String,
+    /// `v_<name>`.
+    var: String,
+    /// MSB index of the port.
+    msb: u32,
+    /// Zero at the port's width, as a literal.
+    zero: String,
 }
 
 #[derive(Template)]
@@ -179,14 +193,7 @@ struct TbView {
     /// The design has a `ready` output (folded): samples are applied when it is high.
     folded: bool,
     ports: Vec<TbPort>,
-    /// `reg signed [63:0] v_<name>;` lines.
-    reads: Vec<String>,
-    /// `in_x = v_x[15:0];` lines.
-    applies: Vec<String>,
-    /// `in_x = ~v_x[15:0];` lines (garbage while `en` is low).
-    garbles: Vec<String>,
-    /// `in_x = 16'sd0;` lines.
-    zeros: Vec<String>,
+    inputs: Vec<TbInput>,
     /// `$fscanf` format of one row, e.g. `%d,%d\n` (escaped for a Verilog string).
     row_format: String,
     /// `v_a, v_b`.
@@ -198,8 +205,8 @@ struct TbView {
     out_format: String,
     /// `out_a, out_b`.
     out_args: String,
-    /// Width of the concatenated outputs (hold check).
-    out_bits: u32,
+    /// MSB index of the concatenated outputs (hold check).
+    out_msb: u32,
     /// `{out_a, out_b}`.
     out_concat: String,
 }
@@ -995,29 +1002,30 @@ fn one_line(s: &str) -> String {
 
 fn tb_view(d: &Design, header: &Header) -> TbView {
     let mut ports = Vec::new();
-    let mut reads = Vec::new();
-    let mut applies = Vec::new();
-    let mut garbles = Vec::new();
-    let mut zeros = Vec::new();
+    let mut inputs = Vec::new();
     for p in &d.inputs {
         let id = format!("in_{}", p.name);
-        let w = p.format.word;
+        let msb = p.format.word - 1;
         ports.push(TbPort {
-            decl: format!("reg  {}[{}:0] {id};", sgn(p.format), w - 1),
-            conn: format!(".{id}({id})"),
+            kind: "reg ",
+            ty: format!("{}[{msb}:0] ", sgn(p.format)),
+            id: id.clone(),
         });
-        reads.push(format!("reg signed [63:0] v_{};", p.name));
-        applies.push(format!("{id} = v_{}[{}:0];", p.name, w - 1));
-        garbles.push(format!("{id} = ~v_{}[{}:0];", p.name, w - 1));
-        zeros.push(format!("{id} = {};", lit(w, 0, p.format.signed)));
+        inputs.push(TbInput {
+            id,
+            var: format!("v_{}", p.name),
+            msb,
+            zero: lit(p.format.word, 0, p.format.signed),
+        });
     }
     let mut out_bits = 0;
     let mut outs = Vec::new();
     for p in &d.outputs {
         let id = format!("out_{}", p.name);
         ports.push(TbPort {
-            decl: format!("wire {}[{}:0] {id};", sgn(p.format), p.format.word - 1),
-            conn: format!(".{id}({id})"),
+            kind: "wire",
+            ty: format!("{}[{}:0] ", sgn(p.format), p.format.word - 1),
+            id: id.clone(),
         });
         out_bits += p.format.word;
         outs.push(id);
@@ -1045,17 +1053,14 @@ fn tb_view(d: &Design, header: &Header) -> TbView {
         latency_msb: d.latency,
         folded: d.schedule.is_some(),
         ports,
-        reads,
-        applies,
-        garbles,
-        zeros,
+        inputs,
         row_format,
         row_args,
         n_inputs: n,
         out_header,
         out_format,
         out_args: outs.join(", "),
-        out_bits,
+        out_msb: out_bits.saturating_sub(1),
         out_concat: format!("{{{}}}", outs.join(", ")),
     }
 }

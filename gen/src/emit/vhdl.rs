@@ -150,10 +150,13 @@ struct TbInView {
     var: String,
     /// Wide only: its declaration type.
     var_type: String,
-    /// The assignment of the row variable `r_<name>` from the value read (`iv` or `var`).
-    assign: String,
-    /// The assignment of garbage to the port.
-    garble: String,
+    /// `signed` or `unsigned`.
+    base: &'static str,
+    /// Signed port.
+    signed: bool,
+    /// Port width and MSB index.
+    width: u32,
+    msb: u32,
 }
 
 /// An output column of the test bench.
@@ -164,8 +167,10 @@ struct TbOutView {
     vtype: String,
     /// Not the first column.
     comma: bool,
-    /// The statement writing the value to line `lo`.
-    write: String,
+    /// Its codes fit a VHDL integer (written with `to_integer`).
+    fits: bool,
+    /// Signed port.
+    signed: bool,
 }
 
 /// The test bench template.
@@ -1336,22 +1341,16 @@ fn tb_view(d: &Design, header: &Header) -> TbView {
             let w = p.format.word;
             let wide = !fits_integer(p.format);
             let var = format!("v_{name}");
-            let row = format!("r_{name}");
-            let assign = match (wide, p.format.signed) {
-                (false, true) => format!("{row} := to_signed(iv, {w});"),
-                (false, false) => format!("{row} := to_unsigned(iv, {w});"),
-                (true, true) => format!("{row} := {var}({} downto 0);", w - 1),
-                (true, false) => format!("{row} := unsigned({var}({} downto 0));", w - 1),
-            };
-            let garble = format!("{name} <= {}(rand_bits({w}));", vtype(p.format));
             TbInView {
                 vtype: format!("{}({} downto 0)", vtype(p.format), w - 1),
                 comma: i > 0,
                 wide,
                 var_type: format!("signed({w} downto 0)"),
                 var,
-                assign,
-                garble,
+                base: vtype(p.format),
+                signed: p.format.signed,
+                width: w,
+                msb: w - 1,
                 name,
             }
         })
@@ -1362,15 +1361,11 @@ fn tb_view(d: &Design, header: &Header) -> TbView {
         .enumerate()
         .map(|(i, p)| {
             let name = format!("out_{}", p.name);
-            let write = match (fits_integer(p.format), p.format.signed) {
-                (true, _) => format!("write(lo, to_integer({name}));"),
-                (false, true) => format!("write_dec(lo, {name});"),
-                (false, false) => format!("write_dec(lo, signed('0' & {name}));"),
-            };
             TbOutView {
                 vtype: format!("{}({} downto 0)", vtype(p.format), p.format.word - 1),
                 comma: i > 0,
-                write,
+                fits: fits_integer(p.format),
+                signed: p.format.signed,
                 name,
             }
         })
