@@ -230,6 +230,52 @@ pub struct QuantPlan {
     pub overflow: OverflowPlan,
 }
 
+impl QuantPlan {
+    /// The quantizer of an `aw`-bit accumulator with LSB `2^-acc_frac` into `tf` (see the
+    /// module documentation).
+    pub fn new(aw: u32, acc_frac: i32, tf: Format, r: Rounding, o: Overflow) -> QuantPlan {
+        let dropped = acc_frac - tf.frac;
+        let (step, width) = if dropped > 0 {
+            let half = (r == Rounding::Nearest).then(|| 1i128 << (dropped - 1));
+            let by = (dropped as u32).min(aw - 1);
+            (QuantStep::Right { by, half }, aw)
+        } else if dropped < 0 {
+            let exact = (-dropped) as u32;
+            let by = exact.min(tf.word + 1);
+            (QuantStep::Left { by, exact }, aw + by)
+        } else {
+            (QuantStep::Exact, aw)
+        };
+        let w = tf.word;
+        let overflow = match o {
+            Overflow::Wrap => OverflowPlan::Wrap,
+            Overflow::Saturate => {
+                let pre_shift = match step {
+                    QuantStep::Left { by, .. } => Some((
+                        -floor_div_pow2(-tf.min_raw(), by),
+                        floor_div_pow2(tf.max_raw(), by),
+                    )),
+                    _ => None,
+                };
+                OverflowPlan::Saturate {
+                    max: tf.max_raw(),
+                    min: tf.min_raw(),
+                    check_max: if tf.signed { width > w } else { width > w + 1 },
+                    check_min: !tf.signed || width > w,
+                    pre_shift,
+                }
+            }
+        };
+        QuantPlan {
+            dropped,
+            step,
+            width,
+            fit: Fit::new(width, w),
+            overflow,
+        }
+    }
+}
+
 /// The folded datapath of a design with a schedule.
 #[derive(Debug, Clone)]
 pub struct FoldPlan {
@@ -436,52 +482,9 @@ fn sum_plan(d: &Design, si: usize, coef_bits: &[u32]) -> Result<SumPlan> {
         acc_frac: s.acc_frac,
         required_width: d.required_acc_width(s).unwrap_or(aw),
         terms,
-        quant: quant_plan(aw, s.acc_frac, tf, s.rounding, s.overflow),
+        quant: QuantPlan::new(aw, s.acc_frac, tf, s.rounding, s.overflow),
         class,
     })
-}
-
-/// The quantizer of an `aw`-bit accumulator with LSB `2^-acc_frac` into `tf`.
-fn quant_plan(aw: u32, acc_frac: i32, tf: Format, r: Rounding, o: Overflow) -> QuantPlan {
-    let dropped = acc_frac - tf.frac;
-    let (step, width) = if dropped > 0 {
-        let half = (r == Rounding::Nearest).then(|| 1i128 << (dropped - 1));
-        let by = (dropped as u32).min(aw - 1);
-        (QuantStep::Right { by, half }, aw)
-    } else if dropped < 0 {
-        let exact = (-dropped) as u32;
-        let by = exact.min(tf.word + 1);
-        (QuantStep::Left { by, exact }, aw + by)
-    } else {
-        (QuantStep::Exact, aw)
-    };
-    let w = tf.word;
-    let overflow = match o {
-        Overflow::Wrap => OverflowPlan::Wrap,
-        Overflow::Saturate => {
-            let pre_shift = match step {
-                QuantStep::Left { by, .. } => Some((
-                    -floor_div_pow2(-tf.min_raw(), by),
-                    floor_div_pow2(tf.max_raw(), by),
-                )),
-                _ => None,
-            };
-            OverflowPlan::Saturate {
-                max: tf.max_raw(),
-                min: tf.min_raw(),
-                check_max: if tf.signed { width > w } else { width > w + 1 },
-                check_min: !tf.signed || width > w,
-                pre_shift,
-            }
-        }
-    };
-    QuantPlan {
-        dropped,
-        step,
-        width,
-        fit: Fit::new(width, w),
-        overflow,
-    }
 }
 
 fn fold_plan(d: &Design, s: &Schedule, sums: &[SumPlan], coef_bits: &[u32]) -> Result<FoldPlan> {

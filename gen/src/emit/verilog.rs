@@ -500,41 +500,54 @@ fn value(
     Ok(Val { ident, w, format })
 }
 
+/// Declares the port `in_<name>` (`input`) or `out_<name>` and its width parameter;
+/// `what` follows the format in the port's comment.
+fn port(
+    names: &mut Names,
+    p: &qforge_model::Port,
+    input: bool,
+    widths: &mut Vec<Param>,
+    ports: &mut Vec<PortView>,
+    what: &str,
+) -> Result<Val> {
+    let (prefix, dir, kind) = if input {
+        ("in", "input  wire", "input")
+    } else {
+        ("out", "output reg ", "output")
+    };
+    let v = value(
+        names,
+        format!("{prefix}_{}", p.name),
+        p.format,
+        widths,
+        format!("{kind} {} is {}", p.name, p.format),
+    )?;
+    ports.push(PortView {
+        dir,
+        ty: vty(p.format, &v.w),
+        name: v.ident.clone(),
+        comment: format!("{} {what}", p.format),
+    });
+    Ok(v)
+}
+
 /// The ports, registers and signals of the parallel module, with their width parameters.
 fn parallel_values(names: &mut Names, d: &Design, m: &mut ModuleView) -> Result<Vals> {
     let mut inputs = Vec::new();
     for p in &d.inputs {
-        let v = value(
+        inputs.push(port(
             names,
-            format!("in_{}", p.name),
-            p.format,
+            p,
+            true,
             &mut m.widths,
-            format!("input {} is {}", p.name, p.format),
-        )?;
-        m.ports.push(PortView {
-            dir: "input  wire",
-            ty: vty(p.format, &v.w),
-            name: v.ident.clone(),
-            comment: format!("{} raw code", p.format),
-        });
-        inputs.push(v);
+            &mut m.ports,
+            "raw code",
+        )?);
     }
     let mut outputs = Vec::new();
     for p in &d.outputs {
-        let v = value(
-            names,
-            format!("out_{}", p.name),
-            p.format,
-            &mut m.widths,
-            format!("output {} is {}", p.name, p.format),
-        )?;
-        m.ports.push(PortView {
-            dir: "output reg ",
-            ty: vty(p.format, &v.w),
-            name: v.ident.clone(),
-            comment: format!("{} raw code, held until the next valid", p.format),
-        });
-        outputs.push(v);
+        let what = "raw code, held until the next valid";
+        outputs.push(port(names, p, false, &mut m.widths, &mut m.ports, what)?);
     }
     m.ports.push(PortView::bit(
         "output reg ",

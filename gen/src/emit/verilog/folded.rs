@@ -128,20 +128,9 @@ fn folded_values(
 ) -> Result<(Vals, Vec<String>, Vec<String>)> {
     let mut inputs = Vec::new();
     for p in &d.inputs {
-        let port = value(
-            names,
-            format!("in_{}", p.name),
-            p.format,
-            &mut v.widths,
-            format!("input {} is {}", p.name, p.format),
-        )?;
+        let what = "raw code, taken at the accepting edge";
+        let port = super::port(names, p, true, &mut v.widths, &mut v.ports, what)?;
         let r = names.take(format!("{}_r", port.ident))?;
-        v.ports.push(PortView {
-            dir: "input  wire",
-            ty: vty(p.format, &port.w),
-            name: port.ident.clone(),
-            comment: format!("{} raw code, taken at the accepting edge", p.format),
-        });
         v.regs.push(Decl::reg(
             vty(p.format, &port.w),
             &r,
@@ -158,20 +147,9 @@ fn folded_values(
     let mut outputs = Vec::new();
     let mut out_shadows = Vec::new();
     for p in &d.outputs {
-        let o = value(
-            names,
-            format!("out_{}", p.name),
-            p.format,
-            &mut v.widths,
-            format!("output {} is {}", p.name, p.format),
-        )?;
+        let what = "raw code, held until the next valid";
+        let o = super::port(names, p, false, &mut v.widths, &mut v.ports, what)?;
         let sh = names.take(format!("{}_nx", o.ident))?;
-        v.ports.push(PortView {
-            dir: "output reg ",
-            ty: vty(p.format, &o.w),
-            name: o.ident.clone(),
-            comment: format!("{} raw code, held until the next valid", p.format),
-        });
         v.regs.push(Decl::reg(
             vty(p.format, &o.w),
             &sh,
