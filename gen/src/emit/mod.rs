@@ -1,7 +1,9 @@
 //! Code emission: every backend renders the IR ([`qforge_model::Design`]) through an askama
-//! template in `templates/`. A backend builds a view with every width, shift, constant and
-//! identifier precomputed from the IR; templates only loop and substitute. No backend
-//! decides arithmetic.
+//! template in `templates/`. [`plan::Plan`] decides, once per design, every width,
+//! alignment, rounding constant, shift, overflow bound and folded-unit register; a
+//! backend's view only names the plan's items its language's way (identifiers, literal
+//! syntax), and its templates write the declarations and statements. No backend decides
+//! arithmetic; adding one means a template and a small view.
 
 use crate::error::{Error, Result};
 use qforge_model::Design;
