@@ -749,11 +749,10 @@ fn quantize_expr(sp: &SumPlan, acc: &str, flags: &mut Helpers) -> String {
         format!("{f}({u}, {}u)", tf.word)
     };
     // The low word, for wrapping.
-    let low = |flags: &mut Helpers, r: &str| {
+    let low = |r: &str| {
         if wide {
             format!("{r}.lo")
         } else {
-            let _ = flags;
             format!("(uint64_t){r}")
         }
     };
@@ -774,7 +773,7 @@ fn quantize_expr(sp: &SumPlan, acc: &str, flags: &mut Helpers) -> String {
             if saturate {
                 sat(flags, &r)
             } else {
-                let l = low(flags, &r);
+                let l = low(&r);
                 wrap(flags, l)
             }
         }
@@ -782,7 +781,7 @@ fn quantize_expr(sp: &SumPlan, acc: &str, flags: &mut Helpers) -> String {
             if saturate {
                 sat(flags, &v)
             } else {
-                let l = low(flags, &v);
+                let l = low(&v);
                 wrap(flags, l)
             }
         }

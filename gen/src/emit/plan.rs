@@ -161,6 +161,18 @@ pub enum QuantStep {
     },
 }
 
+impl QuantStep {
+    /// Why a left shift is shorter than the exact one (empty otherwise), for a comment.
+    pub fn cap_note(&self) -> String {
+        match *self {
+            QuantStep::Left { by, exact } if by < exact => {
+                format!(" (by {by}: enough to decide the overflow)")
+            }
+            _ => String::new(),
+        }
+    }
+}
+
 /// How a value of one width becomes another.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Fit {

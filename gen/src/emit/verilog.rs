@@ -933,11 +933,7 @@ fn quant_shift(
                 format!("{{{acc}, {{{by}{{1'b0}}}}}}"),
                 format!(
                     "exact left shift by {exact}: the target is finer than the accumulator{}",
-                    if by < exact {
-                        format!(" (by {by}: enough to decide the overflow)")
-                    } else {
-                        String::new()
-                    }
+                    sp.quant.step.cap_note()
                 ),
             ));
             q

@@ -599,14 +599,7 @@ fn quant_shift(
         }
         QuantStep::Left { by, exact } => (
             format!("shift_left(resize({acc}, {wq}), {by})"),
-            format!(
-                "exact left shift by {exact}{}",
-                if by < exact {
-                    format!(" (by {by}: enough to decide the overflow)")
-                } else {
-                    String::new()
-                }
-            ),
+            format!("exact left shift by {exact}{}", sp.quant.step.cap_note()),
         ),
         QuantStep::Exact => (
             format!("resize({acc}, {wq})"),
