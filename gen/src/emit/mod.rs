@@ -1,13 +1,16 @@
 //! Code emission: every backend renders the IR ([`qforge_model::Design`]) through an askama
-//! template in `templates/`. A backend builds a view with every width, shift, constant and
-//! identifier precomputed from the IR; templates only loop and substitute. No backend
-//! decides arithmetic.
+//! template in `templates/`. [`plan::Plan`] decides, once per design, every width,
+//! alignment, rounding constant, shift, overflow bound and folded-unit register; a
+//! backend's view only names the plan's items its language's way (identifiers, literal
+//! syntax), and its templates write the declarations and statements. No backend decides
+//! arithmetic; adding one means a template and a small view.
 
 use crate::error::{Error, Result};
 use qforge_model::Design;
 use std::path::{Path, PathBuf};
 
 pub mod c;
+pub mod plan;
 pub mod verilog;
 pub mod vhdl;
 
@@ -78,10 +81,14 @@ pub fn design_hash(design: &Design) -> String {
 /// Every backend's files for a design.
 pub fn emit_all(design: &Design, command: &str) -> Result<Vec<Emitted>> {
     let header = Header::new(design, command);
+    design
+        .validate()
+        .map_err(|e| Error::Internal(format!("design `{}` is invalid: {e}", design.name)))?;
+    let plan = plan::Plan::new(design)?;
     let mut files = Vec::new();
-    files.extend(verilog::emit(design, &header)?);
-    files.extend(vhdl::emit(design, &header)?);
-    files.extend(c::emit(design, &header)?);
+    files.extend(verilog::emit_planned(design, &plan, &header)?);
+    files.extend(vhdl::emit_planned(design, &plan, &header)?);
+    files.extend(c::emit_planned(design, &plan, &header)?);
     Ok(files)
 }
 
