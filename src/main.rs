@@ -64,6 +64,9 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Print the time of each design phase to stderr (never written to the folder).
+        #[arg(long)]
+        timings: bool,
         /// The FPGA clock in Hz (sets `target.clock_hz`): with it, `auto` may fold the
         /// datapath onto shared multiply-accumulate units.
         #[arg(long)]
@@ -339,6 +342,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
             spec,
             out,
             quiet,
+            timings,
             clock_hz,
             device,
             architecture,
@@ -347,6 +351,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
             &spec,
             &out,
             quiet,
+            timings,
             &TargetArgs {
                 clock_hz,
                 device,
@@ -543,8 +548,16 @@ impl TargetArgs {
     }
 }
 
-fn design(spec: &Path, out: &Path, quiet: bool, targs: &TargetArgs) -> Result<ExitCode> {
+fn design(
+    spec: &Path,
+    out: &Path,
+    quiet: bool,
+    timings: bool,
+    targs: &TargetArgs,
+) -> Result<ExitCode> {
+    let mut clock = qforge_gen::flow::Clock::new();
     let (mut s, r) = qforge_gen::load_reference(spec)?;
+    clock.lap("float reference (read, discretize)");
     targs.apply(&mut s.target)?;
     let bar = if quiet {
         indicatif::ProgressBar::hidden()
@@ -560,9 +573,11 @@ fn design(spec: &Path, out: &Path, quiet: bool, targs: &TargetArgs) -> Result<Ex
         bar.set_position(i as u64);
         bar.set_message(msg.to_string());
     };
+    clock.restart();
     let outcome = qforge_gen::flow::design(&s, &r, &mut progress);
     bar.finish_and_clear();
     let outcome = outcome?;
+    clock.restart(); // flow::design timed its own phases
     let report = qforge_gen::report::design_folder::build(&s, &outcome);
     let command = format!(
         "qforge design {} --out {}{}",
@@ -571,6 +586,17 @@ fn design(spec: &Path, out: &Path, quiet: bool, targs: &TargetArgs) -> Result<Ex
         targs.command_line()
     );
     qforge_gen::report::design_folder::write_dir(out, &s, &outcome, &report, &command)?;
+    clock.lap("emission (report, plots, vectors, HDL, C)");
+    if timings {
+        print_timings(
+            clock
+                .phases
+                .iter()
+                .take(1)
+                .chain(&outcome.timings)
+                .chain(clock.phases.iter().skip(1)),
+        );
+    }
     let e = &report.error;
     println!(
         "{}: {} realization, {} DSP blocks ({} multipliers), {} coefficient bits, {} state bits; uniform {}-bit baseline: {} DSP blocks",
@@ -614,6 +640,20 @@ fn design(spec: &Path, out: &Path, quiet: bool, targs: &TargetArgs) -> Result<Ex
             report.violations.join("; ")
         )))
     }
+}
+
+/// `qforge design --timings`: one line per phase on stderr, then the total.
+fn print_timings<'a>(phases: impl Iterator<Item = &'a qforge_gen::flow::PhaseTime>) {
+    let (mut wall, mut cpu) = (0.0, Some(0.0));
+    eprintln!("design phases: wall s, CPU s (user + system, all threads)");
+    for p in phases {
+        wall += p.wall_s;
+        cpu = cpu.zip(p.cpu_s).map(|(a, b)| a + b);
+        let c = p.cpu_s.map_or("-".to_string(), |c| format!("{c:.2}"));
+        eprintln!("  {:<48} {:>8.3} {:>8}", p.phase, p.wall_s, c);
+    }
+    let c = cpu.map_or("-".to_string(), |c| format!("{c:.2}"));
+    eprintln!("  {:<48} {:>8.3} {:>8}", "total", wall, c);
 }
 
 struct ExploreArgs {

@@ -8,7 +8,7 @@ use crate::analyze::wordlength::Requirements;
 use crate::check::measure::{self, VerificationReport, VerifyOptions};
 use crate::cost::Cost;
 use crate::error::{Error, Result};
-use crate::optimize::word_lengths::{self, Options, Solution};
+use crate::optimize::word_lengths::{self, Optimizer, Options, Solution};
 use crate::realize::float_datapath::FloatDatapath;
 use crate::realize::structures;
 use crate::reference::float_reference::FloatReference;
@@ -83,6 +83,78 @@ pub struct Outcome {
     pub architecture: crate::arch::fold::ArchChoice,
     /// Choices qforge judges poor but builds (from the float design), for the report.
     pub warnings: Vec<String>,
+    /// Time of each design phase, in order (`qforge design --timings`). Never written to
+    /// `design.json` or `report.json`: those stay byte-identical across runs.
+    pub timings: Vec<PhaseTime>,
+}
+
+/// The time one design phase took.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PhaseTime {
+    /// The phase, e.g. `"analysis (uniform baselines)"`.
+    pub phase: String,
+    /// Wall-clock seconds.
+    pub wall_s: f64,
+    /// CPU seconds (user + system) of the whole process, every thread, over the phase;
+    /// `None` where the operating system does not say (only Linux' `/proc` is read).
+    pub cpu_s: Option<f64>,
+}
+
+/// User + system CPU seconds of this process so far (all threads), from `/proc/self/stat`
+/// (Linux; `None` elsewhere). Clock ticks are taken as 100 per second, the `USER_HZ` of
+/// every Linux port.
+pub fn process_cpu_seconds() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let rest = s.get(s.rfind(')')? + 2..)?;
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    // utime and stime are fields 14 and 15 of stat(5); `rest` starts at field 3.
+    let t = |i: usize| f.get(i - 3)?.parse::<f64>().ok();
+    Some((t(14)? + t(15)?) / 100.0)
+}
+
+/// Measures consecutive phases: [`Clock::lap`] closes the current phase.
+#[derive(Debug)]
+pub struct Clock {
+    wall: std::time::Instant,
+    cpu: Option<f64>,
+    /// The phases closed so far.
+    pub phases: Vec<PhaseTime>,
+}
+
+impl Default for Clock {
+    fn default() -> Self {
+        Clock::new()
+    }
+}
+
+impl Clock {
+    /// Starts the first phase now.
+    pub fn new() -> Clock {
+        Clock {
+            wall: std::time::Instant::now(),
+            cpu: process_cpu_seconds(),
+            phases: Vec::new(),
+        }
+    }
+
+    /// Starts the next phase now without recording the current one (it was measured
+    /// elsewhere, e.g. by [`design`]'s own clock).
+    pub fn restart(&mut self) {
+        self.wall = std::time::Instant::now();
+        self.cpu = process_cpu_seconds();
+    }
+
+    /// Ends the current phase as `phase` and starts the next one.
+    pub fn lap(&mut self, phase: &str) {
+        let cpu = process_cpu_seconds();
+        self.phases.push(PhaseTime {
+            phase: phase.to_string(),
+            wall_s: self.wall.elapsed().as_secs_f64(),
+            cpu_s: cpu.zip(self.cpu).map(|(a, b)| a - b),
+        });
+        self.wall = std::time::Instant::now();
+        self.cpu = cpu;
+    }
 }
 
 /// How many structures (cheapest uniform baselines first) get the full greedy descent.
@@ -210,10 +282,12 @@ fn combine_impossible(first: Option<Error>, results: &[CandidateResult]) -> Erro
 /// structure can meet the budget (naming the constraint). A design whose verification
 /// fails after all retries is returned with its `violations` (the caller exits 1).
 pub fn design(spec: &Spec, reference: &FloatReference, progress: Progress) -> Result<Outcome> {
+    let mut clock = Clock::new();
     check_float_reference(spec, reference)?;
     spec.budget
         .require(&spec.source.file.display().to_string())?;
-    let mut o = design_parallel(spec, reference, progress)?;
+    clock.lap("float reference cross-check");
+    let mut o = design_parallel(spec, reference, progress, &mut clock)?;
     let (d, choice) = crate::arch::fold::choose(&o.solution.design, &spec.target)?;
     o.solution.design = d;
     // One set of numbers: the design's DSP blocks are those of the architecture chosen
@@ -228,6 +302,8 @@ pub fn design(spec: &Spec, reference: &FloatReference, progress: Progress) -> Re
     };
     o.solution.baseline.cost.dsp_blocks = Cost::dsp_blocks_of(&b, mult);
     o.architecture = choice;
+    clock.lap("architecture");
+    o.timings = clock.phases;
     Ok(o)
 }
 
@@ -240,10 +316,16 @@ fn check_float_reference(spec: &Spec, reference: &FloatReference) -> Result<()> 
 }
 
 /// The flow up to the verified parallel datapath.
-fn design_parallel(spec: &Spec, reference: &FloatReference, progress: Progress) -> Result<Outcome> {
+fn design_parallel(
+    spec: &Spec,
+    reference: &FloatReference,
+    progress: Progress,
+    clock: &mut Clock,
+) -> Result<Outcome> {
     check_port_rounding(spec)?;
     let req = Requirements::from(spec);
     let cands = structures::candidates_for(reference, Some(&spec.filter.kind));
+    clock.lap("realizations");
     let total = 3;
     let mut results = Vec::new();
     let mut first_impossible: Option<Error> = None;
@@ -258,12 +340,36 @@ fn design_parallel(spec: &Spec, reference: &FloatReference, progress: Progress) 
         greedy: false,
         ..Options::default()
     };
-    let baselines: Vec<Option<Result<Solution>>> = parallel_map(&cands, |c| {
-        c.datapath
-            .as_ref()
-            .ok()
-            .map(|dp| word_lengths::optimize(dp, &reference.ss, &req, &baseline_opts))
-    });
+    // Each structure's optimizer is kept: the descent and the retries below reuse its gains
+    // and every exact analysis it made.
+    let all: Vec<usize> = (0..cands.len()).collect();
+    let stage1: Vec<Option<(Option<Optimizer>, Result<Solution>)>> =
+        parallel_map(&all, |&i| {
+            cands[i].datapath.as_ref().ok().map(|dp| {
+                match Optimizer::new(dp, &reference.ss, &req) {
+                    Ok(opt) => {
+                        let r = opt.run(&baseline_opts);
+                        (Some(opt), r)
+                    }
+                    Err(e) => (None, Err(e)),
+                }
+            })
+        });
+    let mut optimizers: Vec<Option<Optimizer>> = Vec::with_capacity(cands.len());
+    let mut baselines: Vec<Option<Result<Solution>>> = Vec::with_capacity(cands.len());
+    for r in stage1 {
+        match r {
+            Some((o, b)) => {
+                optimizers.push(o);
+                baselines.push(Some(b));
+            }
+            None => {
+                optimizers.push(None);
+                baselines.push(None);
+            }
+        }
+    }
+    clock.lap("analysis (uniform baselines of every structure)");
     let mut feasible: Vec<(usize, Cost)> = Vec::new();
     for (i, (c, b)) in cands.iter().zip(baselines).enumerate() {
         let mut r = CandidateResult {
@@ -318,12 +424,12 @@ fn design_parallel(spec: &Spec, reference: &FloatReference, progress: Progress) 
         ),
     );
     let optimized: Vec<Result<Solution>> = parallel_map(&chosen, |&i| {
-        let dp = cands[i]
-            .datapath
+        optimizers[i]
             .as_ref()
-            .expect("feasible structures were built");
-        word_lengths::optimize(dp, &reference.ss, &req, &Options::default())
+            .expect("feasible structures have an optimizer")
+            .run(&Options::default())
     });
+    clock.lap("optimization (greedy descent)");
     let mut solved: Vec<(usize, FloatDatapath, Solution)> = Vec::new();
     for (&i, sol) in chosen.iter().zip(optimized) {
         match sol {
@@ -355,7 +461,9 @@ fn design_parallel(spec: &Spec, reference: &FloatReference, progress: Progress) 
             let report = measure::verify(&sol.design, &reference.ss, &ns, &vo)?;
             let found = report.violations(&spec.budget);
             let fixable = found.iter().any(|v| v.kind.tightening_helps());
+            clock.lap("confirmation (bit-true simulation)");
             let outcome = Outcome {
+                timings: Vec::new(),
                 datapath: dp.clone(),
                 solution: sol.clone(),
                 verification: report,
@@ -387,7 +495,12 @@ fn design_parallel(spec: &Spec, reference: &FloatReference, progress: Progress) 
                 margin_limit: sol.margin,
                 ..Options::default()
             };
-            match word_lengths::optimize(&dp, &reference.ss, &req, &opts) {
+            let retried = optimizers[i]
+                .as_ref()
+                .expect("solved structures have an optimizer")
+                .run(&opts);
+            clock.lap("optimization (tighter retry)");
+            match retried {
                 Ok(s) => sol = s,
                 Err(e) => {
                     results[i].failure = Some(format!(

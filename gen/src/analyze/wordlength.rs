@@ -68,7 +68,7 @@ impl From<&Spec> for Requirements {
 
 /// A quantized coefficient `raw * 2^-frac`, canonical: `raw` odd (no trailing zero bits)
 /// and `word` the fewest signed bits holding it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
 pub struct QCoef {
     /// Raw code (odd).
     pub raw: i64,
@@ -220,7 +220,7 @@ impl RoundingError {
 }
 
 /// One sum's quantization: its coefficients and the LSB (and maybe word) of its target.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
 pub struct QSum {
     /// Per term of the float sum: the quantized coefficient, `None` when it is dropped
     /// (quantized to zero).
@@ -457,28 +457,41 @@ pub fn analyze(dp: &FloatDatapath, req: &Requirements, q: &[QSum]) -> Result<Ana
         c: sys.cn.clone(),
         d: dcat,
     };
-    let l1 = aug.l1_norm();
-    if !l1.converged {
+    // One impulse pass gives the nodes' L1 sums and the energies that cross-check the
+    // Gramian noise gains below (the same `A`, paths that are columns of `[u | e] -> z`).
+    let aug_sums = aug.impulse_sums(SumsNeeded::L1, IMPULSE_TAIL_REL).ok();
+    let Some(aug_sums) = aug_sums else {
         return Err(Error::Impossible {
             constraint: "overflow scaling".into(),
             needed: format!(
                 "the impulse responses do not decay (pole radius {qr}): no rigorous L1 bound"
             ),
         });
-    }
-    let l1 = l1.norm;
+    };
+    let l1 = aug_sums.l1();
+    let node_rows: Vec<usize> = (0..ns).collect();
+    let input_cols: Vec<usize> = (0..m).collect();
+    let noise_cols: Vec<usize> = (m..m + ns).collect();
     let sigma = l2_sigma(&req.budget);
     let (node_h2, node_dc) = if sigma.is_some() {
         let ns_sys = sys.node_system();
+        let (eh, et) = aug_sums.energy_block(&node_rows, &input_cols);
         (
-            Some(ns_sys.h2_norm().map_err(lin_err("node H2"))?),
+            Some(
+                ns_sys
+                    .h2_norm_checked_by(Some((&eh, &et)))
+                    .map_err(lin_err("node H2"))?,
+            ),
             Some(ns_sys.dc_gain().map_err(lin_err("node DC gain"))?),
         )
     } else {
         (None, None)
     };
     let nto = sys.noise_to_outputs();
-    let h2e = nto.h2_norm().map_err(lin_err("noise gains"))?;
+    let (eh, et) = aug_sums.energy_block(&sys.output_sum, &noise_cols);
+    let h2e = nto
+        .h2_norm_checked_by(Some((&eh, &et)))
+        .map_err(lin_err("noise gains"))?;
     let dce = nto.dc_gain().map_err(lin_err("noise DC gains"))?;
     // Difference system in shared coordinates: [x_f; xi = x_f - x_q].
     let fio = fsys.io_system();
@@ -678,25 +691,54 @@ impl StructureGains {
                 needed: format!("the float filter has a pole of radius {float_radius} (>= 1)"),
             });
         }
-        let nto = sys.noise_to_outputs();
-        let h2_eo = nto.h2_norm().map_err(lin_err("noise gains"))?;
-        let dc_eo = nto.dc_gain().map_err(lin_err("noise DC gains"))?;
-        let nsys = sys.node_system();
-        let h2_un = nsys.h2_norm().map_err(lin_err("node H2"))?;
-        let dc_un = nsys.dc_gain().map_err(lin_err("node DC"))?;
         let mut bcat = DMatrix::zeros(n, m + ns);
         bcat.columns_mut(0, m).copy_from(&sys.b);
         bcat.columns_mut(m, ns).copy_from(&sys.be);
         let mut dcat = DMatrix::zeros(ns, m + ns);
         dcat.columns_mut(0, m).copy_from(&sys.dn);
         dcat.columns_mut(m, ns).copy_from(&sys.den);
-        let l1n = StateSpace {
+        // One impulse pass of `[u | e] -> z`: the L1 gains, and the energies that
+        // cross-check the Gramian H2 gains (subsets of its paths). When it does not
+        // converge, the H2 gains sum on their own, so their errors come first as before.
+        let aug_sums = StateSpace {
             a: sys.a.clone(),
             b: bcat,
             c: sys.cn.clone(),
             d: dcat,
         }
-        .l1_norm();
+        .impulse_sums(SumsNeeded::L1, IMPULSE_TAIL_REL)
+        .ok();
+        let noise_cols: Vec<usize> = (m..m + ns).collect();
+        let node_rows: Vec<usize> = (0..ns).collect();
+        let input_cols: Vec<usize> = (0..m).collect();
+        let energy =
+            |rows: &[usize], cols: &[usize]| aug_sums.as_ref().map(|a| a.energy_block(rows, cols));
+        let nto = sys.noise_to_outputs();
+        let e = energy(&sys.output_sum, &noise_cols);
+        let h2_eo = nto
+            .h2_norm_checked_by(e.as_ref().map(|(h, t)| (h, t)))
+            .map_err(lin_err("noise gains"))?;
+        let dc_eo = nto.dc_gain().map_err(lin_err("noise DC gains"))?;
+        let nsys = sys.node_system();
+        let e = energy(&node_rows, &input_cols);
+        let h2_un = nsys
+            .h2_norm_checked_by(e.as_ref().map(|(h, t)| (h, t)))
+            .map_err(lin_err("node H2"))?;
+        let dc_un = nsys.dc_gain().map_err(lin_err("node DC"))?;
+        let l1n = match &aug_sums {
+            Some(a) => crate::math::lti::L1Norm {
+                norm: a.l1(),
+                length_used: a.length,
+                converged: true,
+                tail_rel: 0.0,
+            },
+            None => crate::math::lti::L1Norm {
+                norm: DMatrix::zeros(0, 0),
+                length_used: 1,
+                converged: false,
+                tail_rel: f64::INFINITY,
+            },
+        };
         if !l1n.converged {
             return Err(Error::Impossible {
                 constraint: "overflow scaling".into(),

@@ -77,6 +77,15 @@ pub struct ImpulseSums {
 }
 
 impl ImpulseSums {
+    /// The energies `(sum h^2, tail bound)` of the paths `rows x cols` (for
+    /// [`StateSpace::h2_norm_checked_by`] of a subsystem).
+    pub fn energy_block(&self, rows: &[usize], cols: &[usize]) -> (DMatrix<f64>, DMatrix<f64>) {
+        let pick = |m: &DMatrix<f64>| {
+            DMatrix::from_fn(rows.len(), cols.len(), |i, j| m[(rows[i], cols[j])])
+        };
+        (pick(&self.energy_head), pick(&self.energy_tail))
+    }
+
     /// `sum |h|` plus its tail bound (an upper bound of the L1 norm).
     pub fn l1(&self) -> DMatrix<f64> {
         &self.l1_head + &self.l1_tail
@@ -231,6 +240,18 @@ impl StateSpace {
     /// agree with the impulse-response energy `sum h^2` (with its rigorous tail bound,
     /// [`Self::impulse_sums`]) to [`H2_CROSS_CHECK_REL`]. Needs a stable system.
     pub fn h2_norm(&self) -> LinalgResult<DMatrix<f64>> {
+        self.h2_norm_checked_by(None)
+    }
+
+    /// [`Self::h2_norm`], cross-checked against impulse-response energies the caller already
+    /// has (`(sum h^2, its tail bound)`, outputs x inputs, from [`Self::impulse_sums`] of
+    /// this system or of a larger one with the same `A` whose paths include these, e.g. the
+    /// node system `[u | e] -> z` whose L1 sums the scaling needs), instead of a second
+    /// impulse pass; `None` sums them here. The check is the same.
+    pub fn h2_norm_checked_by(
+        &self,
+        energy: Option<(&DMatrix<f64>, &DMatrix<f64>)>,
+    ) -> LinalgResult<DMatrix<f64>> {
         let s = self.balanced();
         if !s.is_stable() {
             return Err(LinalgError::NotStabilizing(
@@ -241,7 +262,25 @@ impl StateSpace {
         if s.n_states() == 0 {
             return Ok(s.d.abs());
         }
-        let sums = s.impulse_sums(SumsNeeded::Energy, 1e-9)?;
+        let own;
+        let (energy_head, energy_tail) = match energy {
+            Some((h, t)) => {
+                if h.shape() != out.shape() || t.shape() != out.shape() {
+                    return Err(LinalgError::Dimension(format!(
+                        "H2 cross-check: energies {}x{} for a {}x{} system",
+                        h.nrows(),
+                        h.ncols(),
+                        out.nrows(),
+                        out.ncols()
+                    )));
+                }
+                (h, t)
+            }
+            None => {
+                own = s.impulse_sums(SumsNeeded::Energy, 1e-9)?;
+                (&own.energy_head, &own.energy_tail)
+            }
+        };
         for i in 0..s.n_outputs() {
             let ci = s.c.row(i).into_owned();
             let w = linalg::dlyap_obs(&s.a, &(ci.transpose() * &ci))?;
@@ -276,7 +315,7 @@ impl StateSpace {
                 }
                 let h2sq = h2sq.max(0.0);
                 // Cross-check against the impulse-response energy.
-                let (e, t) = (sums.energy_head[(i, j)], sums.energy_tail[(i, j)]);
+                let (e, t) = (energy_head[(i, j)], energy_tail[(i, j)]);
                 let tol = H2_CROSS_CHECK_REL * e.max(h2sq) + t + 1e-300;
                 if (h2sq - e).abs() > tol + t {
                     return Err(LinalgError::Residual {
@@ -389,58 +428,64 @@ impl StateSpace {
         // Rounding of these sums: a generous relative margin keeps the bound an upper bound.
         let f1 = (1.0 + 1e-6) / (1.0 - q);
         let f2 = (1.0 + 1e-6) / (1.0 - q * q);
-        let c: Vec<f64> = (0..p * n).map(|k| s.c[(k / n, k % n)]).collect();
-        // States of every input column, row-major n x m (x[row * m + col]), so that both
-        // products below run contiguous axpy loops over the m columns.
-        let mut x: Vec<f64> = (0..n * m).map(|k| s.b[(k / m, k % m)]).collect();
-        let mut xn = vec![0.0; n * m];
-        let mut h = vec![0.0; p * m];
+        // The nonzeros of each row of C and of A, `(column, value)` in column order: the
+        // products below add them in that order from 0.0, the order (and so the rounding)
+        // of a dense row times a vector that skips zero entries.
+        let sparse_rows = |mat: &DMatrix<f64>| -> Vec<Vec<(usize, f64)>> {
+            (0..mat.nrows())
+                .map(|i| {
+                    (0..mat.ncols())
+                        .filter(|&k| mat[(i, k)] != 0.0)
+                        .map(|k| (k, mat[(i, k)]))
+                        .collect()
+                })
+                .collect()
+        };
+        let c_rows = sparse_rows(&s.c);
+        let a_rows = sparse_rows(&s.a);
+        // States of every input column, column-major (x[col * n + row]): each column's
+        // impulse response runs on its own contiguous state vector.
+        let mut x: Vec<f64> = (0..n * m).map(|k| s.b[(k % n, k / n)]).collect();
         let mut len: usize = 1;
         let mut blk1 = vec![0.0f64; p * m];
         let mut blk2 = vec![0.0f64; p * m];
         let mut t1 = DMatrix::<f64>::zeros(p, m);
         let mut t2 = DMatrix::<f64>::zeros(p, m);
-        let axpy = |y: &mut [f64], a: f64, x: &[f64]| {
-            for (yi, xi) in y.iter_mut().zip(x) {
-                *yi += a * xi;
+        let dot = |row: &[(usize, f64)], x: &[f64]| -> f64 {
+            let mut acc = 0.0;
+            for &(k, v) in row {
+                acc += v * x[k];
             }
+            acc
         };
         loop {
             blk1.iter_mut().for_each(|v| *v = 0.0);
             blk2.iter_mut().for_each(|v| *v = 0.0);
-            for _ in 0..IMPULSE_BLOCK {
-                // h = C x, x <- A x
-                h.iter_mut().for_each(|v| *v = 0.0);
-                for i in 0..p {
-                    let hi = &mut h[i * m..(i + 1) * m];
-                    for k in 0..n {
-                        let cik = c[i * n + k];
-                        if cik != 0.0 {
-                            axpy(hi, cik, &x[k * m..(k + 1) * m]);
-                        }
+            for col in 0..m {
+                let (b1, b2) = (
+                    &mut blk1[col * p..(col + 1) * p],
+                    &mut blk2[col * p..(col + 1) * p],
+                );
+                let (mut xc, mut xnc) = (x[col * n..(col + 1) * n].to_vec(), vec![0.0; n]);
+                for _ in 0..IMPULSE_BLOCK {
+                    // h = C x, x <- A x
+                    for (i, row) in c_rows.iter().enumerate() {
+                        let v = dot(row, &xc);
+                        b1[i] += v.abs();
+                        b2[i] += v * v;
                     }
-                }
-                for (b1, (b2, v)) in blk1.iter_mut().zip(blk2.iter_mut().zip(&h)) {
-                    *b1 += v.abs();
-                    *b2 += v * v;
-                }
-                xn.iter_mut().for_each(|v| *v = 0.0);
-                for r in 0..n {
-                    let xr = &mut xn[r * m..(r + 1) * m];
-                    for k in 0..n {
-                        let ark = a[r * n + k];
-                        if ark != 0.0 {
-                            axpy(xr, ark, &x[k * m..(k + 1) * m]);
-                        }
+                    for (r, row) in a_rows.iter().enumerate() {
+                        xnc[r] = dot(row, &xc);
                     }
+                    std::mem::swap(&mut xc, &mut xnc);
                 }
-                std::mem::swap(&mut x, &mut xn);
+                x[col * n..(col + 1) * n].copy_from_slice(&xc);
             }
             len += IMPULSE_BLOCK;
             for i in 0..p {
                 for col in 0..m {
-                    l1[(i, col)] += blk1[i * m + col];
-                    en[(i, col)] += blk2[i * m + col];
+                    l1[(i, col)] += blk1[col * p + i];
+                    en[(i, col)] += blk2[col * p + i];
                 }
             }
             if !l1.iter().chain(en.iter()).all(|v| v.is_finite()) {
@@ -458,7 +503,7 @@ impl StateSpace {
             let overall1 = l1.iter().copied().fold(0.0, f64::max);
             let overall2 = en.iter().copied().fold(0.0, f64::max);
             let xs: Vec<f64> = (0..m)
-                .map(|col| (0..n).map(|r| x[r * m + col].powi(2)).sum())
+                .map(|col| (0..n).map(|r| x[col * n + r].powi(2)).sum())
                 .collect();
             for i in 0..p {
                 let row1 = (0..m).map(|j| l1[(i, j)]).fold(0.0, f64::max);

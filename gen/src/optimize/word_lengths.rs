@@ -31,8 +31,8 @@
 // `Error` carries a `Diagnostic` by value (as in `spec`); boxing it is the lead's call.
 
 use crate::analyze::wordlength::{
-    acc_fracs, analyze, l2_bound, l2_sigma, quantize_coefficient, quantized_datapath, target_name,
-    word_for, Analysis, InputStats, QCoef, QSum, Requirements, RoundingError, StructureGains,
+    analyze, l2_bound, l2_sigma, quantize_coefficient, quantized_datapath, target_name, word_for,
+    Analysis, InputStats, QCoef, QSum, Requirements, RoundingError, StructureGains,
 };
 use crate::cost::{Cost, CostModel};
 use crate::error::{Error, Result};
@@ -215,12 +215,34 @@ struct Ctx<'a> {
     base_u: Vec<f64>,
     /// For each sum, the sum writing each term's operand (None for inputs).
     op_writer: Vec<Vec<Option<usize>>>,
+    /// Per variable, its quantized coefficient at each word length 0..=64 (of its tie's
+    /// leader for a tied variable): [`Ctx::var_coefficient`] without the rounding work.
+    qtab: Vec<Vec<Option<QCoef>>>,
+    /// Per node j, the nonzero L1 gains `(k, L1(e_k -> z_j))` of the noise sources.
+    noise_l1: Vec<Vec<(usize, f64)>>,
+    /// Per node j, `(variable c, L1(e_sum(c) -> z_j))` where that gain is nonzero.
+    coef_l1: Vec<Vec<(usize, f64)>>,
+    /// The sum writing each state, and each signal.
+    state_writer: Vec<usize>,
+    signal_writer: Vec<usize>,
     m: usize,
     /// Structural coefficient ties ([`crate::optimize::ties`]) and, per variable, its tie and member.
     ties: Vec<crate::optimize::ties::CoefficientTie>,
     tie_of: Vec<Option<(usize, usize)>>,
     /// The `[[budget.response]]` constraints, when the spec has any.
     resp: Option<crate::analyze::response::ResponseModel>,
+    /// Exact analyses already made, by quantization ([`Ctx::analyze_memo`]): the baseline
+    /// search, the output coarsening, the descent's final check and the flow's retries ask
+    /// for the same points again, and an exact analysis of a filter with poles near z = 1
+    /// costs seconds.
+    memo: std::sync::Mutex<std::collections::HashMap<Vec<QSum>, Memo>>,
+}
+
+/// A memoized [`analyze`] result: the analysis, or the impossible-design error it gave.
+#[derive(Clone)]
+enum Memo {
+    Ok(Box<Analysis>),
+    Impossible { constraint: String, needed: String },
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -346,7 +368,36 @@ impl<'a> Ctx<'a> {
                 }
             }
         }
-        let ctx = Ctx {
+        let state_writer = (0..dp.n_states())
+            .map(|i| crate::analyze::wordlength::writer(dp, Target::State(i)))
+            .collect();
+        let signal_writer = (0..dp.signal_names.len())
+            .map(|i| crate::analyze::wordlength::writer(dp, Target::Signal(i)))
+            .collect();
+        let ns = dp.sums.len();
+        let noise_l1 = (0..ns)
+            .map(|j| {
+                (0..ns)
+                    .map(|k| (k, g.l1[(j, m + k)]))
+                    .filter(|&(_, v)| v != 0.0)
+                    .collect()
+            })
+            .collect();
+        let coef_l1 = (0..ns)
+            .map(|j| {
+                vars.iter()
+                    .enumerate()
+                    .map(|(c, &(s, _))| (c, g.l1[(j, m + s)]))
+                    .filter(|&(_, v)| v != 0.0)
+                    .collect()
+            })
+            .collect();
+        let mut ctx = Ctx {
+            qtab: Vec::new(),
+            noise_l1,
+            coef_l1,
+            state_writer,
+            signal_writer,
             dp,
             req,
             g,
@@ -362,7 +413,19 @@ impl<'a> Ctx<'a> {
             ties,
             tie_of,
             resp,
+            memo: std::sync::Mutex::new(std::collections::HashMap::new()),
         };
+        ctx.qtab = (0..ctx.vars.len())
+            .map(|v| {
+                (0..=64u32)
+                    .map(|w| {
+                        // Every variable at word w: the leader's word is what counts.
+                        let cw = vec![w; ctx.vars.len()];
+                        ctx.var_coefficient_at(v, &cw)
+                    })
+                    .collect()
+            })
+            .collect();
         if req.budget.keep_unit_circle_zeros {
             // A property of the structure, not of the word lengths: checked at two of them.
             for w in [12, 20] {
@@ -402,6 +465,21 @@ impl<'a> Ctx<'a> {
     /// rounding, or, for a tied variable, its group's magnitude rounded at the group
     /// leader's word ([`crate::optimize::ties::member_coefficient`]).
     fn var_coefficient(&self, v: usize, cw: &[u32]) -> Option<QCoef> {
+        let word = match self.tie_of[v] {
+            Some((g, _)) => {
+                let lead = &self.ties[g].members[0];
+                cw[self.term_var[lead.sum][lead.term].expect("tie members are variables")]
+            }
+            None => cw[v],
+        };
+        match self.qtab.get(v).and_then(|t| t.get(word as usize)) {
+            Some(q) => *q,
+            None => self.var_coefficient_at(v, cw),
+        }
+    }
+
+    /// [`Ctx::var_coefficient`] computed (the table `qtab` holds it for words up to 64).
+    fn var_coefficient_at(&self, v: usize, cw: &[u32]) -> Option<QCoef> {
         match self.tie_of[v] {
             Some((g, k)) => {
                 let tie = &self.ties[g];
@@ -469,6 +547,31 @@ impl<'a> Ctx<'a> {
             .collect()
     }
 
+    /// [`crate::analyze::wordlength::acc_fracs`] with the operands' writers looked up once ([`Ctx::op_writer`]).
+    fn acc_fracs(&self, q: &[QSum]) -> Vec<i32> {
+        self.dp
+            .sums
+            .iter()
+            .enumerate()
+            .map(|(j, s)| {
+                let mut best: Option<i32> = None;
+                for (t, (term, c)) in s.terms.iter().zip(&q[j].coefs).enumerate() {
+                    if let Some(c) = c {
+                        let cf = if c.is_one() { 0 } else { c.frac };
+                        let of = match (term.operand, self.op_writer[j][t]) {
+                            (Operand::Input(i), _) => self.inputs[i].frac,
+                            (_, Some(w)) => q[w].frac,
+                            (_, None) => unreachable!("a validated datapath writes every operand"),
+                        };
+                        let f = cf + of;
+                        best = Some(best.map_or(f, |b: i32| b.max(f)));
+                    }
+                }
+                best.unwrap_or(q[j].frac)
+            })
+            .collect()
+    }
+
     fn eval(&self, p: &Point, margin: f64) -> Ev {
         self.eval_with(p, margin, None)
     }
@@ -512,7 +615,7 @@ impl<'a> Ctx<'a> {
         let po = self.g.output_sum.len();
         let rounding = self.req.target.rounding;
         let qs = self.qsums(p);
-        let accf = acc_fracs(self.dp, &self.inputs, &qs);
+        let accf = self.acc_fracs(&qs);
         let errs: Vec<RoundingError> = (0..ns)
             .map(|j| RoundingError::new(accf[j], p.nf[j], rounding))
             .collect();
@@ -523,11 +626,14 @@ impl<'a> Ctx<'a> {
                 .collect(),
             None => Vec::new(),
         };
+        // The inner sums skip the exact zeros of the L1 gains (a term `0 * x` adds nothing):
+        // on a delay line most nodes see no noise source and no coefficient error.
         let bn: Vec<f64> = (0..ns)
             .map(|j| {
                 self.base_u[j]
-                    + (0..ns)
-                        .map(|k| self.g.l1[(j, m + k)] * errs[k].max_abs)
+                    + self.noise_l1[j]
+                        .iter()
+                        .map(|&(k, g)| g * errs[k].max_abs)
                         .sum::<f64>()
             })
             .collect();
@@ -543,10 +649,9 @@ impl<'a> Ctx<'a> {
             })
             .collect();
         let coef_part = |row: usize| -> f64 {
-            self.vars
+            self.coef_l1[row]
                 .iter()
-                .enumerate()
-                .map(|(c, &(s, _))| self.g.l1[(row, m + s)] * delta[c].abs() * opb[c])
+                .map(|&(c, g)| g * delta[c].abs() * opb[c])
                 .sum()
         };
         let mut fail: Option<(String, String)> = None;
@@ -602,11 +707,11 @@ impl<'a> Ctx<'a> {
             match op {
                 Operand::Input(i) => self.inputs[i],
                 Operand::State(i) => {
-                    let w = crate::analyze::wordlength::writer(self.dp, Target::State(i));
+                    let w = self.state_writer[i];
                     Format::s(words[w], p.nf[w])
                 }
                 Operand::Signal(i) => {
-                    let w = crate::analyze::wordlength::writer(self.dp, Target::Signal(i));
+                    let w = self.signal_writer[i];
                     Format::s(words[w], p.nf[w])
                 }
             }
@@ -761,8 +866,9 @@ impl<'a> Ctx<'a> {
             }
             if let Some(mx) = b.output_error_max {
                 let so = self.g.output_sum[o];
-                let bm = (0..ns)
-                    .map(|k| self.g.l1[(so, m + k)] * errs[k].max_abs)
+                let bm = self.noise_l1[so]
+                    .iter()
+                    .map(|&(k, g)| g * errs[k].max_abs)
                     .sum::<f64>()
                     + coef_part(so);
                 metric += bm / mx;
@@ -876,9 +982,34 @@ impl<'a> Ctx<'a> {
         p
     }
 
+    /// [`analyze`] of a quantization, computed once per quantization (the result is a pure
+    /// function of `qs`; other errors than an impossible design are not kept).
+    fn analyze_memo(&self, qs: &[QSum]) -> Result<Analysis> {
+        let hit = self.memo.lock().expect("no panic").get(qs).cloned();
+        let r = match hit {
+            Some(Memo::Ok(a)) => return Ok(*a),
+            Some(Memo::Impossible { constraint, needed }) => {
+                return Err(Error::Impossible { constraint, needed })
+            }
+            None => analyze(self.dp, self.req, qs),
+        };
+        let keep = match &r {
+            Ok(a) => Some(Memo::Ok(Box::new(a.clone()))),
+            Err(Error::Impossible { constraint, needed }) => Some(Memo::Impossible {
+                constraint: constraint.clone(),
+                needed: needed.clone(),
+            }),
+            Err(_) => None,
+        };
+        if let Some(k) = keep {
+            self.memo.lock().expect("no panic").insert(qs.to_vec(), k);
+        }
+        r
+    }
+
     fn exact(&self, p: &Point, margin: f64) -> Result<(Analysis, Vec<QSum>)> {
         let qs = self.qsums(p);
-        let an = analyze(self.dp, self.req, &qs)?;
+        let an = self.analyze_memo(&qs)?;
         let b = &self.req.budget;
         for o in &an.outputs {
             if o.predicted_rms > margin * b.output_error_rms {
@@ -956,20 +1087,43 @@ impl<'a> Ctx<'a> {
             }
             match self.exact(&p, margin) {
                 Ok(_) => {
-                    // An open output: coarsen its LSB while the budget holds.
+                    // An open output: coarsen its LSB while the budget holds. Each error
+                    // grows with the output's LSB, so the steps that pass the inner model,
+                    // then the exact analysis, are a prefix: the inner model finds its last
+                    // step (cheap), the exact analysis is bisected below it (a few exact
+                    // analyses instead of one per bit; the same step as one bit at a time).
                     for j in 0..self.dp.sums.len() {
                         if matches!(self.dp.sums[j].target, Target::Output(_))
                             && self.fixed_word[j].is_none()
                         {
-                            loop {
+                            let step = |k: i32| {
                                 let mut t = p.clone();
-                                t.nf[j] -= 1;
-                                let e = self.eval(&t, margin);
-                                if e.fail.is_some() || self.exact(&t, margin).is_err() {
-                                    break;
-                                }
-                                p = t;
+                                t.nf[j] -= k;
+                                t
+                            };
+                            let mut inner = 0;
+                            while inner < 128 && self.eval(&step(inner + 1), margin).fail.is_none()
+                            {
+                                inner += 1;
                             }
+                            let ok = |k: i32| self.exact(&step(k), margin).is_ok();
+                            let k = if inner == 0 || ok(inner) {
+                                inner
+                            } else {
+                                // ok(lo), !ok(hi)
+                                let (mut lo, mut hi) = (0, inner);
+                                while hi - lo > 1 {
+                                    let mid = (lo + hi) / 2;
+                                    if ok(mid) {
+                                        lo = mid;
+                                    } else {
+                                        hi = mid;
+                                    }
+                                }
+                                lo
+                            };
+                            let coarsest = step(k);
+                            p = coarsest;
                         }
                     }
                     let (an, qs) = self.exact(&p, margin)?;
@@ -1014,7 +1168,7 @@ impl<'a> Ctx<'a> {
             }
         }
         let (_, w, p) = best?;
-        let an = analyze(self.dp, self.req, &self.qsums(&p)).ok()?;
+        let an = self.analyze_memo(&self.qsums(&p)).ok()?;
         RmsFloor::of(&an, self.dp, self.req, w)
     }
 
@@ -1185,32 +1339,87 @@ fn check_reference(dp: &FloatDatapath, reference: &StateSpace) -> Result<()> {
 
 /// Optimizes the word lengths of `dp` (which must realize `reference`; the analysis then
 /// measures errors against the float datapath itself, in its own coordinates).
+/// [`Optimizer`] keeps the structure's gains and analyses for more runs.
 pub fn optimize(
     dp: &FloatDatapath,
     reference: &StateSpace,
     req: &Requirements,
     opts: &Options,
 ) -> Result<Solution> {
-    check_reference(dp, reference)?;
-    let ctx = Ctx::new(dp, req)?;
-    let mult = req.target.multiplier;
-    let model = CostModel::of(req, dp);
-    let (margin, rms_floor, (w, bp, ban, bqs)) = match ctx.baseline(opts.margin, opts.max_word) {
-        Ok(b) => (opts.margin, None, b),
-        Err(e @ Error::Impossible { .. }) => {
-            // The margin must not make a feasible budget impossible: find the floor and
-            // design between it and the limit.
-            let Some(floor) = ctx.rms_floor(opts.max_word) else {
-                return Err(e);
-            };
-            if floor.ratio <= opts.margin {
-                return Err(e); // the RMS margin is not what binds
+    Optimizer::new(dp, reference, req)?.run(opts)
+}
+
+/// A uniform baseline: word length, point, exact analysis and quantization.
+type BaselineFound = (u32, Point, Analysis, Vec<QSum>);
+
+/// The word-length optimizer of one structure, reusable across runs with different
+/// [`Options`] (the flow's uniform baseline, greedy descent and tighter retries): the
+/// structure's gains are computed once, and every exact analysis and uniform baseline is
+/// kept, so a later run repeats none of them. Every run gives what [`optimize`] gives.
+pub struct Optimizer<'a> {
+    ctx: Ctx<'a>,
+    /// Uniform baselines by `(margin bits, max_word)`: found, or the impossible error.
+    baselines: std::sync::Mutex<
+        std::collections::HashMap<(u64, u32), std::result::Result<BaselineFound, (String, String)>>,
+    >,
+}
+
+impl<'a> Optimizer<'a> {
+    /// Checks that `dp` realizes `reference` and computes the structure's gains.
+    pub fn new(
+        dp: &'a FloatDatapath,
+        reference: &StateSpace,
+        req: &'a Requirements,
+    ) -> Result<Optimizer<'a>> {
+        check_reference(dp, reference)?;
+        Ok(Optimizer {
+            ctx: Ctx::new(dp, req)?,
+            baselines: std::sync::Mutex::new(std::collections::HashMap::new()),
+        })
+    }
+
+    fn baseline(&self, margin: f64, max_word: u32) -> Result<BaselineFound> {
+        let key = (margin.to_bits(), max_word);
+        if let Some(r) = self.baselines.lock().expect("no panic").get(&key).cloned() {
+            return r.map_err(|(constraint, needed)| Error::Impossible { constraint, needed });
+        }
+        let r = self.ctx.baseline(margin, max_word);
+        let keep = match &r {
+            Ok(b) => Some(Ok(b.clone())),
+            Err(Error::Impossible { constraint, needed }) => {
+                Some(Err((constraint.clone(), needed.clone())))
             }
-            if floor.ratio >= opts.margin_limit {
-                return Err(if opts.margin_limit >= 1.0 {
-                    floor.impossible(req.budget.output_error_rms)
-                } else {
-                    Error::Impossible {
+            Err(_) => None,
+        };
+        if let Some(k) = keep {
+            self.baselines.lock().expect("no panic").insert(key, k);
+        }
+        r
+    }
+
+    /// One optimization run (see the module documentation).
+    pub fn run(&self, opts: &Options) -> Result<Solution> {
+        let ctx = &self.ctx;
+        let (dp, req) = (ctx.dp, ctx.req);
+        let mult = req.target.multiplier;
+        let model = CostModel::of(req, dp);
+        let (margin, rms_floor, (w, bp, ban, bqs)) = match self.baseline(opts.margin, opts.max_word)
+        {
+            Ok(b) => (opts.margin, None, b),
+            Err(e @ Error::Impossible { .. }) => {
+                // The margin must not make a feasible budget impossible: find the floor and
+                // design between it and the limit.
+                let Some(floor) = ctx.rms_floor(opts.max_word) else {
+                    return Err(e);
+                };
+                if floor.ratio <= opts.margin {
+                    return Err(e); // the RMS margin is not what binds
+                }
+                if floor.ratio >= opts.margin_limit {
+                    return Err(if opts.margin_limit >= 1.0 {
+                        floor.impossible(req.budget.output_error_rms)
+                    } else {
+                        Error::Impossible {
                         constraint: format!(
                             "budget.output_error_rms = {:e}",
                             req.budget.output_error_rms
@@ -1220,33 +1429,33 @@ pub fn optimize(
                             opts.margin_limit, floor.ratio, floor.output
                         ),
                     }
-                });
+                    });
+                }
+                let m = 0.5 * (floor.ratio + opts.margin_limit);
+                (m, Some(floor.ratio), self.baseline(m, opts.max_word)?)
             }
-            let m = 0.5 * (floor.ratio + opts.margin_limit);
-            (m, Some(floor.ratio), ctx.baseline(m, opts.max_word)?)
-        }
-        Err(e) => return Err(e),
-    };
-    let bdesign = lower(
-        dp,
-        req,
-        &bqs,
-        &ban,
-        &format!("uniform baseline: {w}-bit words"),
-    )?;
-    let baseline = Baseline {
-        word_length: w,
-        cost: Cost::of_design_model(&bdesign, mult, model),
-        analysis: ban.clone(),
-        design: bdesign.clone(),
-    };
-    let mut best = (bdesign, ban, 0usize, margin);
-    if opts.greedy {
-        let mut inner = margin;
-        for _ in 0..6 {
-            let (p, moves) = ctx.greedy(&bp, inner);
-            if let Ok((an, qs)) = ctx.exact(&p, margin) {
-                let d = lower(
+            Err(e) => return Err(e),
+        };
+        let bdesign = lower(
+            dp,
+            req,
+            &bqs,
+            &ban,
+            &format!("uniform baseline: {w}-bit words"),
+        )?;
+        let baseline = Baseline {
+            word_length: w,
+            cost: Cost::of_design_model(&bdesign, mult, model),
+            analysis: ban.clone(),
+            design: bdesign.clone(),
+        };
+        let mut best = (bdesign, ban, 0usize, margin);
+        if opts.greedy {
+            let mut inner = margin;
+            for _ in 0..6 {
+                let (p, moves) = ctx.greedy(&bp, inner);
+                if let Ok((an, qs)) = ctx.exact(&p, margin) {
+                    let d = lower(
                     dp,
                     req,
                     &qs,
@@ -1255,27 +1464,28 @@ pub fn optimize(
                         "greedy descent from the {w}-bit baseline ({moves} moves, inner margin {inner:.3})"
                     ),
                 )?;
-                if Cost::of_design_model(&d, mult, model).key() <= baseline.cost.key() {
-                    best = (d, an, moves, inner);
+                    if Cost::of_design_model(&d, mult, model).key() <= baseline.cost.key() {
+                        best = (d, an, moves, inner);
+                    }
+                    break;
                 }
-                break;
+                inner *= 0.85;
             }
-            inner *= 0.85;
         }
+        let (design, analysis, moves, margin_used) = best;
+        let response = ctx.response_results(&design);
+        Ok(Solution {
+            response,
+            cost: Cost::of_design_model(&design, mult, model),
+            design,
+            analysis,
+            baseline,
+            moves,
+            margin_used,
+            margin,
+            rms_floor,
+        })
     }
-    let (design, analysis, moves, margin_used) = best;
-    let response = ctx.response_results(&design);
-    Ok(Solution {
-        response,
-        cost: Cost::of_design_model(&design, mult, model),
-        design,
-        analysis,
-        baseline,
-        moves,
-        margin_used,
-        margin,
-        rms_floor,
-    })
 }
 
 /// The quantization ([`QSum`] per sum of `dp`) that `design` was lowered from: coefficient
