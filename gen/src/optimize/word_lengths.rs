@@ -1352,6 +1352,11 @@ pub fn optimize(
 /// A uniform baseline: word length, point, exact analysis and quantization.
 type BaselineFound = (u32, Point, Analysis, Vec<QSum>);
 
+/// Uniform baselines by `(margin bits, max_word)`: found, or the impossible error's
+/// constraint and help.
+type BaselineMemo =
+    std::collections::HashMap<(u64, u32), std::result::Result<BaselineFound, (String, String)>>;
+
 /// The word-length optimizer of one structure, reusable across runs with different
 /// [`Options`] (the flow's uniform baseline, greedy descent and tighter retries): the
 /// structure's gains are computed once, and every exact analysis and uniform baseline is
@@ -1359,9 +1364,7 @@ type BaselineFound = (u32, Point, Analysis, Vec<QSum>);
 pub struct Optimizer<'a> {
     ctx: Ctx<'a>,
     /// Uniform baselines by `(margin bits, max_word)`: found, or the impossible error.
-    baselines: std::sync::Mutex<
-        std::collections::HashMap<(u64, u32), std::result::Result<BaselineFound, (String, String)>>,
-    >,
+    baselines: std::sync::Mutex<BaselineMemo>,
 }
 
 impl<'a> Optimizer<'a> {
