@@ -64,6 +64,9 @@ enum Command {
         /// No progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Print the time of each design phase to stderr (never written to the folder).
+        #[arg(long)]
+        timings: bool,
         /// The FPGA clock in Hz (sets `target.clock_hz`): with it, `auto` may fold the
         /// datapath onto shared multiply-accumulate units.
         #[arg(long)]
@@ -268,6 +271,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
             spec,
             out,
             quiet,
+            timings,
             clock_hz,
             device,
             architecture,
@@ -280,6 +284,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
                 &spec,
                 &out,
                 quiet,
+                timings,
                 &TargetArgs {
                     clock_hz,
                     device,
@@ -590,17 +595,29 @@ fn design(
     spec: &Path,
     out: &Path,
     quiet: bool,
+    timings: bool,
     targs: &TargetArgs,
     synth: bool,
 ) -> Result<ExitCode> {
+    let mut clock = qforge_gen::flow::Clock::new();
     let (mut s, r) = qforge_gen::load_reference(spec)?;
+    clock.lap("float reference (read, discretize)");
     targs.apply(&mut s.target)?;
     let family = if synth {
         Some(qforge_gen::tools::synth::placed_family(&s.target)?)
     } else {
         None
     };
-    let mut report = design_once(spec, out, quiet, targs, synth, &s, &r)?;
+    let mut report = design_once(
+        spec,
+        out,
+        quiet,
+        (timings, &mut clock),
+        targs,
+        synth,
+        &s,
+        &r,
+    )?;
     if let Some(family) = family.filter(|_| report.verified) {
         use qforge_gen::tools::synth::{self as sy, Devices};
         let placed = synth_and_print(out, Devices::One(family))?;
@@ -609,7 +626,16 @@ fn design(
             Some(m) => {
                 println!("  re-planning once: {}", m.source);
                 s.target.measured_fmax = Some(m);
-                report = design_once(spec, out, quiet, targs, synth, &s, &r)?;
+                report = design_once(
+                    spec,
+                    out,
+                    quiet,
+                    (timings, &mut clock),
+                    targs,
+                    synth,
+                    &s,
+                    &r,
+                )?;
                 if report.verified {
                     let again = synth_and_print(out, Devices::One(family))?;
                     sy::record_replan(out, planned, &placed, Some(&again))?;
@@ -637,10 +663,12 @@ fn design(
 }
 
 /// One design run: designs, writes the folder, prints the summary; returns the report.
+#[allow(clippy::too_many_arguments)]
 fn design_once(
     spec: &Path,
     out: &Path,
     quiet: bool,
+    (timings, clock): (bool, &mut qforge_gen::flow::Clock),
     targs: &TargetArgs,
     synth: bool,
     s: &qforge_gen::spec::Spec,
@@ -660,9 +688,11 @@ fn design_once(
         bar.set_position(i as u64);
         bar.set_message(msg.to_string());
     };
+    clock.restart();
     let outcome = qforge_gen::flow::design(s, r, &mut progress);
     bar.finish_and_clear();
     let outcome = outcome?;
+    clock.restart(); // flow::design timed its own phases
     let report = qforge_gen::report::design_folder::build(s, &outcome);
     let command = format!(
         "qforge design {} --out {}{}{}",
@@ -672,6 +702,19 @@ fn design_once(
         if synth { " --synth" } else { "" }
     );
     qforge_gen::report::design_folder::write_dir(out, s, &outcome, &report, &command)?;
+    clock.lap("emission (report, plots, vectors, HDL, C)");
+    if timings {
+        print_timings(
+            clock
+                .phases
+                .iter()
+                .take(1)
+                .chain(&outcome.timings)
+                .chain(clock.phases.iter().skip(1)),
+        );
+    }
+    // Keep only the float reference's phase for a second (re-planned) run.
+    clock.phases.truncate(1);
     let e = &report.error;
     println!(
         "{}: {} realization, {} DSP blocks ({} multipliers), {} coefficient bits, {} state bits; uniform {}-bit baseline: {} DSP blocks",
@@ -705,6 +748,20 @@ fn design_once(
         out.display()
     );
     Ok(report)
+}
+
+/// `qforge design --timings`: one line per phase on stderr, then the total.
+fn print_timings<'a>(phases: impl Iterator<Item = &'a qforge_gen::flow::PhaseTime>) {
+    let (mut wall, mut cpu) = (0.0, Some(0.0));
+    eprintln!("design phases: wall s, CPU s (user + system, all threads)");
+    for p in phases {
+        wall += p.wall_s;
+        cpu = cpu.zip(p.cpu_s).map(|(a, b)| a + b);
+        let c = p.cpu_s.map_or("-".to_string(), |c| format!("{c:.2}"));
+        eprintln!("  {:<48} {:>8.3} {:>8}", p.phase, p.wall_s, c);
+    }
+    let c = cpu.map_or("-".to_string(), |c| format!("{c:.2}"));
+    eprintln!("  {:<48} {:>8.3} {:>8}", "total", wall, c);
 }
 
 struct ExploreArgs {
