@@ -160,17 +160,16 @@ fn a_killed_explore_leaves_no_folder_and_a_finished_one_is_whole() {
         "--out",
         out.to_str().unwrap(),
         "--points",
-        "5",
+        "40",
         "--quiet",
     ];
+    // Killed the moment it starts writing (its staging folder appears), or mid-sweep after
+    // 2 s; no fixed sleep, which a faster design turns into a finished run.
     let mut c = spawn(&args);
-    std::thread::sleep(Duration::from_millis(300));
     assert!(
-        c.try_wait().unwrap().is_none(),
-        "explore finished within 300 ms"
+        kill_when_staging(&mut c, &out, Duration::from_secs(2)),
+        "explore finished before it could be killed"
     );
-    c.kill().unwrap();
-    c.wait().unwrap();
     assert!(!out.exists(), "a killed explore left {}", out.display());
     // A batch (a folder of specs) is staged whole as well.
     let specs = t.path().join("specs");
