@@ -185,19 +185,18 @@ fn a_killed_explore_leaves_no_folder_and_a_finished_one_is_whole() {
         "--out",
         batch.to_str().unwrap(),
         "--points",
-        "2",
+        "20",
         "--quiet",
     ];
     let mut c = spawn(&bargs);
-    // Kill once the first spec's sweep is in the staging folder.
+    // Kill once the first spec's sweep (either spec: the batch's order is its own) is in
+    // the staging folder, while the second is still sweeping.
     let t0 = Instant::now();
     while t0.elapsed() < Duration::from_secs(120) && c.try_wait().unwrap().is_none() {
         let first_done = staging(&batch).iter().any(|s| {
-            t.path()
-                .join(s)
-                .join("synth_lp1")
-                .join("sweep.json")
-                .is_file()
+            ["synth_lp1", "q15_biquad"]
+                .iter()
+                .any(|n| t.path().join(s).join(n).join("sweep.json").is_file())
         });
         if first_done {
             break;
