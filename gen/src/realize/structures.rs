@@ -245,11 +245,11 @@ pub fn candidates_in(ctx: Context) -> Vec<Candidate> {
         .collect()
 }
 
-/// How far the datapath's input-output system is from `reference`: per path, the larger
-/// of the summed impulse-response difference over `len` samples and the DC-gain difference,
-/// relative to the larger of the reference's summed impulse response over those samples
-/// and its |DC gain| (a path that is zero in the reference is measured against the largest
-/// scale of all paths); the worst path.
+/// How far the datapath's input-output system is from `reference`, the smaller of two
+/// measures (worst path of each; a path that is zero in the reference is measured against
+/// the largest scale of all paths): the largest impulse-response difference over `len`
+/// samples relative to the path's peak there, and the larger of the summed difference and
+/// the DC-gain difference relative to the larger of the summed response and |DC gain|.
 pub fn equivalence_error(
     reference: &StateSpace,
     dp: &FloatDatapath,
@@ -276,12 +276,17 @@ pub fn equivalence_error(
     // the window's peak alone would turn float64 rounding into a large relative error.
     let mut scale = DMatrix::<f64>::zeros(p, m);
     let mut err = DMatrix::<f64>::zeros(p, m);
+    let mut peak = DMatrix::<f64>::zeros(p, m);
+    let mut err_peak = DMatrix::<f64>::zeros(p, m);
     for (r, d) in hr.iter().zip(&hd) {
         for k in 0..p * m {
             scale[k] += r[k].abs();
             err[k] += (r[k] - d[k]).abs();
+            peak[k] = peak[k].max(r[k].abs());
+            err_peak[k] = err_peak[k].max((r[k] - d[k]).abs());
         }
     }
+    let by_peak = worst_relative(&err_peak, &peak, &dp.realization)?;
     if let (Ok(dr), Ok(dd)) = (reference.dc_gain(), sys.dc_gain()) {
         for k in 0..p * m {
             if dr[k].is_finite() && dd[k].is_finite() {
@@ -290,16 +295,23 @@ pub fn equivalence_error(
             }
         }
     }
+    let by_scale = worst_relative(&err, &scale, &dp.realization)?;
+    // Either measure passing is agreement: the peak measure (the largest sample difference
+    // against the window's peak) misjudges a filter much slower than the window, the scale
+    // measure's DC gain, solved with `I - A`, misjudges a form that is ill conditioned at
+    // z = 1 (a DF2T notch 1e-6 from it); a wrong coefficient fails both.
+    Ok(by_peak.min(by_scale))
+}
+
+/// The worst path's `err / scale` (a zero-scale path against the largest scale of all).
+fn worst_relative(err: &DMatrix<f64>, scale: &DMatrix<f64>, what: &str) -> Result<f64, String> {
     let overall = scale.iter().cloned().fold(0.0, f64::max);
     let mut worst = 0.0f64;
-    for k in 0..p * m {
+    for k in 0..err.len() {
         let sc = if scale[k] > 0.0 { scale[k] } else { overall };
         let e = if sc > 0.0 { err[k] / sc } else { err[k] };
         if !e.is_finite() {
-            return Err(format!(
-                "{}: impulse response is not finite",
-                dp.realization
-            ));
+            return Err(format!("{what}: impulse response is not finite"));
         }
         worst = worst.max(e);
     }
