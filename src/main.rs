@@ -608,16 +608,10 @@ fn design(
     } else {
         None
     };
-    let mut report = design_once(
-        spec,
-        out,
-        quiet,
-        (timings, &mut clock),
-        targs,
-        synth,
-        &s,
-        &r,
-    )?;
+    let once = |s: &qforge_gen::spec::Spec, clock: &mut qforge_gen::flow::Clock| {
+        design_once(spec, out, quiet, (timings, clock), targs, synth, s, &r)
+    };
+    let mut report = once(&s, &mut clock)?;
     if let Some(family) = family.filter(|_| report.verified) {
         use qforge_gen::tools::synth::{self as sy, Devices};
         let placed = synth_and_print(out, Devices::One(family))?;
@@ -626,16 +620,7 @@ fn design(
             Some(m) => {
                 println!("  re-planning once: {}", m.source);
                 s.target.measured_fmax = Some(m);
-                report = design_once(
-                    spec,
-                    out,
-                    quiet,
-                    (timings, &mut clock),
-                    targs,
-                    synth,
-                    &s,
-                    &r,
-                )?;
+                report = once(&s, &mut clock)?;
                 if report.verified {
                     let again = synth_and_print(out, Devices::One(family))?;
                     sy::record_replan(out, planned, &placed, Some(&again))?;
