@@ -303,13 +303,34 @@ pub fn symmetrize(x: &DMatrix<f64>) -> DMatrix<f64> {
 /// Parlett-Reinsch balancing (nalgebra's 2-norm variant, powers of two, so exact):
 /// returns `(D^-1 A D, d)` with `D = diag(d)`. The eigenvalues are unchanged; their
 /// computed accuracy improves a lot for badly scaled matrices.
+///
+/// nalgebra's loop never ends when a squared row or column norm overflows (an entry above
+/// ~1e154: `inf >= 2 inf` holds forever; a fuzzed spec with a 1e300 coefficient hung
+/// `qforge design` here). Its decisions depend only on ratios of norms, so a matrix with an
+/// entry beyond `2^±500` is balanced scaled by a power of two (exact) that brings its
+/// largest entry to about 1, which gives the same `D`, and scaled back; every other matrix
+/// is balanced as it is.
 pub fn balance(a: &DMatrix<f64>) -> (DMatrix<f64>, DVector<f64>) {
     let mut m = a.clone();
     if m.nrows() == 0 || !m.iter().all(|v| v.is_finite()) {
         let n = m.nrows();
         return (m, DVector::from_element(n, 1.0));
     }
+    let amax = m.amax();
+    let scale = if amax > 2f64.powi(500) || (amax > 0.0 && amax < 2f64.powi(-500)) {
+        // 2^-e with 2^(e-1) <= amax < 2^e (e clamped so that 2^-e is a normal double).
+        let e = (amax.log2().floor() as i32 + 1).clamp(-1000, 1000);
+        Some(2f64.powi(-e))
+    } else {
+        None
+    };
+    if let Some(s) = scale {
+        m *= s;
+    }
     let d = nalgebra::linalg::balancing::balance_parlett_reinsch(&mut m);
+    if let Some(s) = scale {
+        m /= s;
+    }
     (m, d)
 }
 
@@ -633,6 +654,33 @@ pub fn dare_filter_residual(
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn balance_ends_on_entries_whose_squares_overflow() {
+        // The companion matrix of a fuzzed spec (a 1e300 coefficient): nalgebra's balancing
+        // alone never returned.
+        for big in [1e300, -1e200, 1.7e308, 1e-300, 4e-320] {
+            let a = nalgebra::DMatrix::from_row_slice(
+                3,
+                3,
+                &[
+                    0.5, big, 0.0, //
+                    1.0, 0.0, 0.0, //
+                    0.0, 1.0, -0.25,
+                ],
+            );
+            let (b, d) = super::balance(&a);
+            assert!(b.iter().all(|v| v.is_finite()), "{big:e}: {b}");
+            // D^-1 A D, entry by entry (powers of two: exact).
+            for i in 0..3 {
+                for j in 0..3 {
+                    assert_eq!(b[(i, j)], a[(i, j)] * d[j] / d[i], "{big:e} ({i},{j})");
+                }
+            }
+            // Returns (a value or an error: the point is that it returns).
+            let _ = super::eigenvalues(&a);
+        }
+    }
+
     use super::*;
 
     fn rel(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
