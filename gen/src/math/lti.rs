@@ -433,64 +433,69 @@ impl StateSpace {
         // Rounding of these sums: a generous relative margin keeps the bound an upper bound.
         let f1 = (1.0 + 1e-6) / (1.0 - q);
         let f2 = (1.0 + 1e-6) / (1.0 - q * q);
-        // The nonzeros of each row of C and of A, `(column, value)` in column order: the
-        // products below add them in that order from 0.0, the order (and so the rounding)
-        // of a dense row times a vector that skips zero entries.
-        let sparse_rows = |mat: &DMatrix<f64>| -> Vec<Vec<(usize, f64)>> {
-            (0..mat.nrows())
-                .map(|i| {
-                    (0..mat.ncols())
-                        .filter(|&k| mat[(i, k)] != 0.0)
-                        .map(|k| (k, mat[(i, k)]))
-                        .collect()
-                })
-                .collect()
-        };
-        let c_rows = sparse_rows(&s.c);
-        let a_rows = sparse_rows(&s.a);
-        // States of every input column, column-major (x[col * n + row]): each column's
-        // impulse response runs on its own contiguous state vector.
-        let mut x: Vec<f64> = (0..n * m).map(|k| s.b[(k % n, k / n)]).collect();
+        // Dense row-major copies of C and A, and the states of every input column in lanes
+        // of `LANES` columns (`x[(g * n + row)][lane]`, column `g * LANES + lane`; padding
+        // columns stay zero), so each product below runs over a whole lane array at once,
+        // the loop the compiler vectorizes. Each column's dot product still adds
+        // `c[i][0] x[0], c[i][1] x[1], ...` in order from 0.0, so every column rounds exactly
+        // as a dot product of its own (a zero entry adds an exact +-0.0 to a sum that
+        // started at +0.0: no change).
+        const LANES: usize = 4;
+        let groups = m.div_ceil(LANES);
+        let cm: Vec<f64> = (0..p * n).map(|k| s.c[(k / n, k % n)]).collect();
+        let mut x = vec![[0.0f64; LANES]; groups * n];
+        for col in 0..m {
+            for r in 0..n {
+                x[(col / LANES) * n + r][col % LANES] = s.b[(r, col)];
+            }
+        }
+        let mut xn = x.clone();
         let mut len: usize = 1;
-        let mut blk1 = vec![0.0f64; p * m];
-        let mut blk2 = vec![0.0f64; p * m];
+        // Per-block sums (`blk[g * p + i][lane]`).
+        let mut blk1 = vec![[0.0f64; LANES]; groups * p];
+        let mut blk2 = vec![[0.0f64; LANES]; groups * p];
         let mut t1 = DMatrix::<f64>::zeros(p, m);
         let mut t2 = DMatrix::<f64>::zeros(p, m);
-        let dot = |row: &[(usize, f64)], x: &[f64]| -> f64 {
-            let mut acc = 0.0;
-            for &(k, v) in row {
-                acc += v * x[k];
-            }
-            acc
-        };
         loop {
-            blk1.iter_mut().for_each(|v| *v = 0.0);
-            blk2.iter_mut().for_each(|v| *v = 0.0);
-            for col in 0..m {
-                let (b1, b2) = (
-                    &mut blk1[col * p..(col + 1) * p],
-                    &mut blk2[col * p..(col + 1) * p],
-                );
-                let (mut xc, mut xnc) = (x[col * n..(col + 1) * n].to_vec(), vec![0.0; n]);
+            blk1.iter_mut().for_each(|v| *v = [0.0; LANES]);
+            blk2.iter_mut().for_each(|v| *v = [0.0; LANES]);
+            for g in 0..groups {
+                let (xg, xng) = (&mut x[g * n..(g + 1) * n], &mut xn[g * n..(g + 1) * n]);
+                let (b1, b2) = (&mut blk1[g * p..(g + 1) * p], &mut blk2[g * p..(g + 1) * p]);
                 for _ in 0..IMPULSE_BLOCK {
-                    // h = C x, x <- A x
-                    for (i, row) in c_rows.iter().enumerate() {
-                        let v = dot(row, &xc);
-                        b1[i] += v.abs();
-                        b2[i] += v * v;
+                    // h = C x
+                    for (i, (s1v, s2v)) in b1.iter_mut().zip(b2.iter_mut()).enumerate() {
+                        let mut hv = [0.0f64; LANES];
+                        for (k, xk) in xg.iter().enumerate() {
+                            let c = cm[i * n + k];
+                            for l in 0..LANES {
+                                hv[l] += c * xk[l];
+                            }
+                        }
+                        for l in 0..LANES {
+                            s1v[l] += hv[l].abs();
+                            s2v[l] += hv[l] * hv[l];
+                        }
                     }
-                    for (r, row) in a_rows.iter().enumerate() {
-                        xnc[r] = dot(row, &xc);
+                    // x <- A x
+                    for (r, out) in xng.iter_mut().enumerate() {
+                        let mut acc = [0.0f64; LANES];
+                        for (k, xk) in xg.iter().enumerate() {
+                            let av = a[r * n + k];
+                            for l in 0..LANES {
+                                acc[l] += av * xk[l];
+                            }
+                        }
+                        *out = acc;
                     }
-                    std::mem::swap(&mut xc, &mut xnc);
+                    xg.swap_with_slice(xng);
                 }
-                x[col * n..(col + 1) * n].copy_from_slice(&xc);
             }
             len += IMPULSE_BLOCK;
             for i in 0..p {
                 for col in 0..m {
-                    l1[(i, col)] += blk1[col * p + i];
-                    en[(i, col)] += blk2[col * p + i];
+                    l1[(i, col)] += blk1[(col / LANES) * p + i][col % LANES];
+                    en[(i, col)] += blk2[(col / LANES) * p + i][col % LANES];
                 }
             }
             if !l1.iter().chain(en.iter()).all(|v| v.is_finite()) {
@@ -508,7 +513,11 @@ impl StateSpace {
             let overall1 = l1.iter().copied().fold(0.0, f64::max);
             let overall2 = en.iter().copied().fold(0.0, f64::max);
             let xs: Vec<f64> = (0..m)
-                .map(|col| (0..n).map(|r| x[col * n + r].powi(2)).sum())
+                .map(|col| {
+                    (0..n)
+                        .map(|r| x[(col / LANES) * n + r][col % LANES].powi(2))
+                        .sum()
+                })
                 .collect();
             for i in 0..p {
                 let row1 = (0..m).map(|j| l1[(i, j)]).fold(0.0, f64::max);
