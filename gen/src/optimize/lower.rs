@@ -123,11 +123,11 @@ pub fn lower(
             name: name.to_string(),
             format: fmt(j),
             note: format!(
-                "bound {:.6e}, MSB 2^{}, {:.2} bits of headroom over the bound, LSB 2^-{}; {why}",
+                "bound {:.6e}, MSB 2^{}, {:.2} bits of headroom over the bound, LSB 2^{}; {why}",
                 node.bound,
                 node.format.word as i32 - 1 - node.format.frac,
                 guard,
-                node.format.frac
+                -node.format.frac
             ),
         }
     };
