@@ -64,6 +64,14 @@ pub fn all() -> Vec<Target> {
             timeout: Duration::from_secs(5),
         },
         Target {
+            name: "design_values",
+            about: "design.json edited value by value (a seed design parsed, leaves replaced, arrays shortened or grown, keys dropped), so nearly every input is JSON of a design's shape",
+            seeds: random_seeds,
+            dictionary: no_dictionary,
+            exec: exec_design_values,
+            timeout: Duration::from_secs(5),
+        },
+        Target {
             name: "design_flow",
             about: "the whole `qforge design` flow (float reference, every realization, word lengths, verification, report, emission) on strange but valid specs; slow, so run with a small count",
             seeds: random_seeds,
@@ -503,6 +511,186 @@ fn run_design(d: &Design) -> Result<(), String> {
         Err(e) if e.exit_code() != 2 => Err(format!("emit: exit code {}: {e}", e.exit_code())),
         _ => Ok(()),
     }
+}
+
+/// Values a mutated leaf may take: limits of the IR's integer fields and of `i64`/`f64`, and
+/// the shapes an editor leaves behind.
+fn extreme_value(pick: u8) -> serde_json::Value {
+    use serde_json::json;
+    match pick % 16 {
+        0 => json!(0),
+        1 => json!(-1),
+        2 => json!(1),
+        3 => json!(63),
+        4 => json!(64),
+        5 => json!(127),
+        6 => json!(128),
+        7 => json!(u32::MAX),
+        8 => json!(i64::MAX),
+        9 => json!(i64::MIN),
+        10 => json!(1.5),
+        11 => json!(-1e300),
+        12 => json!(null),
+        13 => json!(""),
+        14 => json!([]),
+        _ => json!({}),
+    }
+}
+
+/// The leaves and containers of `v`, as JSON pointers, in document order.
+fn json_paths(v: &serde_json::Value, at: String, out: &mut Vec<String>) {
+    match v {
+        serde_json::Value::Object(m) => {
+            for (k, x) in m {
+                let p = format!("{at}/{}", k.replace('~', "~0").replace('/', "~1"));
+                out.push(p.clone());
+                json_paths(x, p, out);
+            }
+        }
+        serde_json::Value::Array(a) => {
+            for (i, x) in a.iter().enumerate() {
+                let p = format!("{at}/{i}");
+                out.push(p.clone());
+                json_paths(x, p, out);
+            }
+        }
+        _ => {}
+    }
+}
+
+/// A number of the same kind as `v` (integers stay integers): the limits of the IR's integer
+/// fields, of `i64` and of `f64`.
+fn extreme_number(v: &serde_json::Value, pick: u8) -> serde_json::Value {
+    use serde_json::json;
+    if v.is_f64() {
+        return [
+            json!(0.0),
+            json!(-0.0),
+            json!(1e-300),
+            json!(-1e300),
+            json!(0.5),
+        ][usize::from(pick) % 5]
+            .clone();
+    }
+    [
+        json!(0),
+        json!(-1),
+        json!(1),
+        json!(31),
+        json!(32),
+        json!(63),
+        json!(64),
+        json!(127),
+        json!(128),
+        json!(255),
+        json!(256),
+        json!(65535),
+        json!(u32::MAX),
+        json!(i64::MAX),
+        json!(i64::MIN),
+    ][usize::from(pick) % 15]
+        .clone()
+}
+
+/// One edit of the value at `path`, chosen by `op` and `arg`. Most edits keep the value's
+/// type (a number stays a number, a string becomes another string of the document), so the
+/// edited text still deserializes and reaches validation; one in eight changes its type.
+fn edit_value(doc: &mut serde_json::Value, path: &str, op: u8, arg: u8) {
+    use serde_json::Value;
+    // A value of the same type found elsewhere in the document (a wrong but well-formed
+    // reference, name, format or sum).
+    let same_type = |doc: &Value, v: &Value| -> Option<Value> {
+        let mut all = Vec::new();
+        json_paths(doc, String::new(), &mut all);
+        // Objects of the same keys (a port for a port, a term for a term), arrays whose
+        // first elements are of one type, scalars of one type.
+        let shape = |x: &Value| -> String {
+            match x {
+                Value::Object(m) => m.keys().cloned().collect::<Vec<_>>().join(","),
+                Value::Array(a) => format!("[{:?}", a.first().map(std::mem::discriminant)),
+                _ => format!("{:?}", std::mem::discriminant(x)),
+            }
+        };
+        let want = shape(v);
+        let cands: Vec<&Value> = all
+            .iter()
+            .filter_map(|p| doc.pointer(p))
+            .filter(|x| *x != v && std::mem::discriminant(*x) == std::mem::discriminant(v))
+            .filter(|x| shape(x) == want)
+            .collect();
+        (!cands.is_empty()).then(|| cands[usize::from(arg) * 7 % cands.len()].clone())
+    };
+    let Some(cur) = doc.pointer(path).cloned() else {
+        return;
+    };
+    let new = match (op % 8, &cur) {
+        // A small step of an integer (the off-by-one an editor makes).
+        (0..=2, Value::Number(n)) if n.is_i64() || n.is_u64() => {
+            let i = n.as_i64().unwrap_or(i64::MAX);
+            Some(Value::from(i.saturating_add(i64::from(arg % 5) - 2)))
+        }
+        (0..=3, Value::Number(_)) => Some(extreme_number(&cur, arg)),
+        (0..=3, Value::Bool(b)) => Some(Value::Bool(!b)),
+        (0..=3, _) => same_type(doc, &cur),
+        // Arrays: drop, duplicate or swap elements; objects: drop a key.
+        (4, Value::Array(a)) if !a.is_empty() => {
+            let mut a = a.clone();
+            a.remove(usize::from(arg) % a.len());
+            Some(Value::Array(a))
+        }
+        (5, Value::Array(a)) if !a.is_empty() => {
+            let mut a = a.clone();
+            a.push(a[usize::from(arg) % a.len()].clone());
+            Some(Value::Array(a))
+        }
+        (6, Value::Array(a)) if a.len() > 1 => {
+            let mut a = a.clone();
+            let n = a.len();
+            let i = usize::from(arg) % n;
+            a.swap(i, (i + 1) % n);
+            Some(Value::Array(a))
+        }
+        (6, Value::Object(m)) if !m.is_empty() => {
+            let mut m = m.clone();
+            let k = m.keys().nth(usize::from(arg) % m.len()).cloned();
+            if let Some(k) = k {
+                m.remove(&k);
+            }
+            Some(Value::Object(m))
+        }
+        (4..=6, _) => same_type(doc, &cur),
+        _ => Some(extreme_value(arg)),
+    };
+    if let (Some(new), Some(v)) = (new, doc.pointer_mut(path)) {
+        *v = new;
+    }
+}
+
+/// `design.json` edited at the value level: the first byte picks a seed design and the
+/// number of edits, each following group of four bytes one edit (where, which, with what), so the input stays JSON
+/// of a design's shape and reaches validation and the models instead of the JSON parser.
+fn exec_design_values(b: &[u8]) -> ExecResult {
+    let seeds = design_seeds_cached(&crate::repo_root());
+    if seeds.is_empty() || b.is_empty() {
+        return Ok("no-seed".into());
+    }
+    // The low six bits pick the seed, the high two the number of edits (1 to 4: each edit
+    // has a fair chance to make the design invalid, so few edits reach the models more).
+    let seed = &seeds[usize::from(b[0] & 63) % seeds.len()];
+    let edits = 1 + usize::from(b[0] >> 6);
+    let Ok(mut doc) = serde_json::from_slice::<serde_json::Value>(seed) else {
+        return Err("a seed design is not JSON".into());
+    };
+    for e in b[1..].chunks_exact(4).take(edits) {
+        let mut paths = Vec::new();
+        json_paths(&doc, String::new(), &mut paths);
+        if paths.is_empty() {
+            break;
+        }
+        let at = (usize::from(e[0]) << 8 | usize::from(e[1])) % paths.len();
+        edit_value(&mut doc, &paths[at], e[2], e[3]);
+    }
+    exec_design_json(doc.to_string().as_bytes())
 }
 
 fn exec_design_flow(b: &[u8]) -> ExecResult {

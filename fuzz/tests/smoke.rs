@@ -62,12 +62,16 @@ fn design_json_smoke() {
     smoke("design_json", 20_000);
 }
 
-/// The whole design flow is slow (0.01 to seconds per spec): 100 strange specs.
-/// Ignored for now: this seed reaches a spec the flow does not finish within the 60 s
-/// watchdog (an open finding, `fuzz/open/design_flow/`, README "Fuzzing"); run it with
-/// `--ignored` once that is fixed.
 #[test]
-#[ignore = "open design_flow hang: fuzz/open/design_flow/"]
+fn design_values_smoke() {
+    smoke("design_values", 5_000);
+}
+
+/// The whole design flow is slow (0.01 to seconds per spec): 100 strange specs (the seed
+/// once reached two hangs, nalgebra's balancing on a 1e300 coefficient and the impulse sums
+/// of poles 1e-6 from the circle, and a design.json float that did not round-trip; all
+/// fixed, their inputs are in `fuzz/regressions/design_flow/`).
+#[test]
 fn design_flow_smoke() {
     smoke("design_flow", 100);
 }
