@@ -7,8 +7,7 @@ use crate::flow::{CandidateResult, Outcome};
 use crate::spec::Spec;
 use crate::util::csvio::write_atomic;
 use qforge_model::Format;
-use serde::Serialize;
-use std::fmt::Write as _;
+use serde::{Deserialize, Serialize};
 use std::path::Path;
 
 /// Samples of the noise and chirp vectors in `vectors/` (slow event-driven HDL simulators
@@ -47,7 +46,7 @@ pub fn vector_stimuli(o: &Outcome) -> Vec<crate::check::measure::Stimulus> {
 }
 
 /// A port of the report.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct PortReport {
     /// Name.
     pub name: String,
@@ -56,7 +55,7 @@ pub struct PortReport {
 }
 
 /// A state register or signal of the report.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct RegisterReport {
     /// Name.
     pub name: String,
@@ -67,7 +66,7 @@ pub struct RegisterReport {
 }
 
 /// Cost keys of the report.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct CostReport {
     /// Non-trivial multipliers.
     pub multipliers: u64,
@@ -82,7 +81,7 @@ pub struct CostReport {
     /// Register bits (states and outputs).
     pub register_bits: u64,
     /// The uniform word length (baseline only).
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub word_length: Option<u32>,
 }
 
@@ -101,7 +100,7 @@ impl CostReport {
 }
 
 /// Error figures, one entry per output.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ErrorReport {
     /// Budget RMS.
     pub budget_rms: f64,
@@ -148,7 +147,7 @@ pub struct ErrorReport {
 }
 
 /// Pole radii.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct PolesReport {
     /// Float reference.
     pub float_max_radius: f64,
@@ -159,7 +158,7 @@ pub struct PolesReport {
 }
 
 /// One verification stimulus.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct StimulusReport {
     /// Name.
     pub name: String,
@@ -224,6 +223,8 @@ pub struct Report {
     pub poles: PolesReport,
     /// Overflow/saturation events in all verification runs.
     pub saturation_events: u64,
+    /// Samples of the uniform-noise RMS measurement.
+    pub noise_samples: usize,
     /// `parallel` or `folded`.
     pub architecture: String,
     /// Why that architecture, what else was considered, and the multiply count.
@@ -250,6 +251,8 @@ pub struct Report {
     /// Structural coefficient constraints (ties, zeros on the unit circle, linear phase) and
     /// whether quantization kept them.
     pub structural_constraints: crate::optimize::ties::StructuralReport,
+    /// The plots of `plots/` (set when the folder is written).
+    pub plots: Vec<crate::report::render::PlotRef>,
 }
 
 fn db(p: f64, m: f64) -> f64 {
@@ -356,6 +359,7 @@ pub fn build(spec: &Spec, o: &Outcome) -> Report {
             pole_radius_max: spec.budget.pole_radius_max,
         },
         saturation_events: s.saturation_events,
+        noise_samples: s.noise_samples,
         architecture: d.architecture().to_string(),
         architecture_choice: o.architecture.clone(),
         clock_hz: spec.target.clock_hz,
@@ -397,6 +401,7 @@ pub fn build(spec: &Spec, o: &Outcome) -> Report {
             &o.solution.design,
             &spec.filter.kind,
         ),
+        plots: Vec::new(),
     }
 }
 
@@ -421,300 +426,10 @@ fn response_violations(r: &[crate::analyze::response::ResponseResult]) -> Vec<St
         .collect()
 }
 
-/// The `## Frequency response` and `## Structural constraints` sections of `report.md`.
-fn response_markdown(s: &mut String, r: &Report) {
-    if !r.response.is_empty() {
-        let _ = writeln!(
-            s,
-            "\n## Frequency response\n\nThe quantized coefficients' magnitude response against `[[budget.response]]`: float filter, optimizer prediction (first-order coefficient sensitivity) and measured (exact response of the quantized coefficients, extrema refined). Attenuation is measured from the float filter's peak gain.\n\n| # | limit | path | band (Hz) | limit dB | float dB | predicted dB | measured dB | worst at (Hz) | met |\n|---|---|---|---|---|---|---|---|---|---|"
-        );
-        for x in &r.response {
-            let _ = writeln!(
-                s,
-                "| {} | {} | {} -> {} | {:.6e} .. {:.6e} | {} | {:.4} | {:.4} | {:.4} | {:.6e} | {} |",
-                x.index,
-                x.key,
-                x.input,
-                x.output,
-                x.band_hz[0],
-                x.band_hz[1],
-                x.limit_db,
-                x.float_db,
-                x.predicted_db,
-                x.measured_db,
-                x.worst_hz,
-                if x.met { "yes" } else { "**no**" }
-            );
-        }
-    }
-    let _ = writeln!(
-        s,
-        "\n## Structural constraints\n\n{}.",
-        r.structural_constraints.summary
-    );
-}
-
-fn cost_row(s: &mut String, what: &str, c: &CostReport) {
-    let _ = writeln!(
-        s,
-        "| {what} | {} | {} | {} | {} | {} | {} |",
-        c.dsp_blocks,
-        c.multipliers,
-        c.coefficient_bits,
-        c.state_bits,
-        c.adder_bits,
-        c.register_bits
-    );
-}
-
-fn spec_saturates(o: &Outcome) -> bool {
-    o.solution
-        .design
-        .sums
-        .iter()
-        .any(|s| s.overflow == qforge_model::Overflow::Saturate)
-}
-
-/// `report.md`: a readable summary.
-pub fn markdown(r: &Report, o: &Outcome) -> String {
-    let d = &o.solution.design;
-    let mut s = String::new();
-    let _ = writeln!(s, "# qforge design report: `{}`\n", r.name);
-    let _ = writeln!(
-        s,
-        "Generated by {} from `{}`. Verification: **{}**.\n",
-        r.generator,
-        r.spec_file,
-        if r.verified {
-            "budget met (on every stimulus)"
-        } else {
-            "budget not met"
-        }
-    );
-    for v in &r.violations {
-        let _ = writeln!(s, "- violation: {v}");
-    }
-    for w in &r.warnings {
-        let _ = writeln!(s, "- warning: {w}");
-    }
-    let _ = writeln!(s, "## Realization\n\nChosen: **{}** (cheapest structure that meets the budget). Structures tried:\n", r.realization);
-    let _ = writeln!(s, "| structure | float multipliers | DSP blocks | adder+register bits | uniform W | uniform DSP | result |");
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|");
-    for c in &r.candidates {
-        let _ = writeln!(
-            s,
-            "| {} | {} | {} | {} | {} | {} | {} |",
-            c.realization,
-            c.float_multipliers.map_or("-".into(), |m| m.to_string()),
-            c.cost.map_or("-".into(), |c| c.dsp_blocks.to_string()),
-            c.cost
-                .map_or("-".into(), |c| (c.adder_bits + c.register_bits).to_string()),
-            c.uniform_word_length.map_or("-".into(), |w| w.to_string()),
-            c.uniform_cost
-                .map_or("-".into(), |c| c.dsp_blocks.to_string()),
-            c.failure
-                .as_deref()
-                .map_or("meets budget".to_string(), |f| f
-                    .lines()
-                    .next()
-                    .unwrap_or("")
-                    .replace('|', "/")),
-        );
-    }
-    let _ = writeln!(s, "\n## Cost\n\n| | DSP blocks | multipliers | coefficient bits | state bits | adder bits | register bits |\n|---|---|---|---|---|---|---|");
-    cost_row(&mut s, "optimized", &r.cost);
-    cost_row(
-        &mut s,
-        &format!(
-            "uniform {}-bit",
-            r.baseline_uniform.word_length.unwrap_or(0)
-        ),
-        &r.baseline_uniform,
-    );
-    let _ = writeln!(
-        s,
-        "\n## Error (output units)\n\nBudget: RMS {:.3e}{}{}; overflow = \"{}\"{}.\n",
-        r.error.budget_rms,
-        r.error
-            .budget_max
-            .map_or(String::new(), |m| format!(", max {m:.3e} (guaranteed)")),
-        r.error
-            .budget_dc
-            .map_or(String::new(), |m| format!(", DC {m:.3e}")),
-        r.error.overflow,
-        r.error
-            .overflow_sigma
-            .map_or(String::new(), |g| format!(" (L2 scaling at {g} sigma)"))
-    );
-    let _ = writeln!(s, "| output | predicted RMS | measured RMS | pred/meas dB | bound max | measured max (stimulus) | predicted mean | measured mean | deadband | drift |\n|---|---|---|---|---|---|---|---|---|---|");
-    for (i, p) in r.outputs.iter().enumerate() {
-        let e = &r.error;
-        let _ = writeln!(
-            s,
-            "| {} | {:.4e} | {:.4e} | {:+.2} | {:.4e} | {:.4e} ({}) | {:.3e} | {:.3e} | {:.3e} | {:.3e} |",
-            p.name,
-            e.predicted_rms[i],
-            e.measured_rms[i],
-            e.predicted_vs_measured_db[i],
-            e.bound_max[i],
-            e.measured_max[i],
-            e.measured_max_stimulus[i],
-            e.predicted_mean[i],
-            e.measured_mean[i],
-            e.deadband[i],
-            e.drift[i]
-        );
-    }
-    let _ = writeln!(s, "\nRMS from uniform full-range inputs over {} samples; maximum over every stimulus below. Saturation/overflow events in verification: {}.", o.verification.summary.noise_samples, r.saturation_events);
-    for (i, p) in r.outputs.iter().enumerate() {
-        let e = &r.error;
-        let _ = writeln!(
-            s,
-            "\nDC error of `{}` (every input constant at {} of full scale, mean of the settled last {} samples): measured {:.3e}, predicted {:.3e}, bound for any constant input {:.3e}{}.",
-            p.name,
-            crate::check::measure::DC_LEVEL,
-            crate::check::measure::DC_WINDOW,
-            e.dc_error[i],
-            e.dc_predicted[i],
-            e.dc_bound[i],
-            e.budget_dc
-                .map_or(String::new(), |b| format!(" (budget {b:.3e})"))
-        );
-    }
-    if spec_saturates(o) {
-        let _ = writeln!(
-            s,
-            "\n{}",
-            match r.error.overflow.as_str() {
-                "saturate_internal" => "This design saturates internally (overflow = \"saturate_internal\", statistical L2 scaling): the analytic bound holds only on runs where nothing saturates; the saturation events of every stimulus are listed below, and a stimulus whose float reference fits the output format must have none.",
-                _ => "Only the outputs saturate (overflow = \"saturate\"): every internal node is L1-scaled and never overflows, so the error against the float reference clipped to the output format stays within the bound (clipping is 1-Lipschitz). An output may saturate only where its float reference leaves the format.",
-            }
-        );
-    }
-    let _ = writeln!(
-        s,
-        "\n## Poles\n\nLargest radius: float {:.9}, quantized {:.9}{}.",
-        r.poles.float_max_radius,
-        r.poles.quantized_max_radius,
-        r.poles
-            .pole_radius_max
-            .map_or(String::new(), |m| format!(" (limit {m})"))
-    );
-    if let Some(e) = r.complementarity_error {
-        let _ = writeln!(
-            s,
-            "\nComplementarity error of the quantized design: max |LP + HP - delay| = {e:.3e}."
-        );
-    }
-    response_markdown(&mut s, r);
-    let _ = writeln!(
-        s,
-        "\n## Formats\n\n| signal | format | why |\n|---|---|---|"
-    );
-    for p in &r.inputs {
-        let _ = writeln!(s, "| input `{}` | {} | spec |", p.name, p.format);
-    }
-    for p in &r.outputs {
-        let _ = writeln!(s, "| output `{}` | {} | |", p.name, p.format);
-    }
-    for x in r.states.iter().chain(&r.signals) {
-        let _ = writeln!(
-            s,
-            "| `{}` | {} | {} |",
-            x.name,
-            x.format,
-            x.note.replace('|', "/")
-        );
-    }
-    let _ = writeln!(s, "\n## Sums\n\n| target | terms | accumulator | rounding | overflow | note |\n|---|---|---|---|---|---|");
-    for sum in &d.sums {
-        let tgt = match sum.target {
-            qforge_model::Target::Output(i) => format!("out `{}`", d.outputs[i].name),
-            qforge_model::Target::State(i) => format!("`{}`", d.states[i].name),
-            qforge_model::Target::Signal(i) => format!("`{}`", d.signals[i].name),
-        };
-        let _ = writeln!(
-            s,
-            "| {tgt} | {} | {} bits, LSB 2^-{} | {:?} | {:?} | {} |",
-            sum.terms.len(),
-            sum.acc_width,
-            sum.acc_frac,
-            sum.rounding,
-            sum.overflow,
-            sum.note.replace('|', "/")
-        );
-    }
-    let _ = writeln!(
-        s,
-        "\n## Coefficients\n\n| name | format | raw | value | float value |\n|---|---|---|---|---|"
-    );
-    for c in &d.coefficients {
-        let _ = writeln!(
-            s,
-            "| {} | {} | {} | {:.10e} | {:.10e} |",
-            c.name,
-            c.format,
-            c.raw,
-            c.quantized_value(),
-            c.value
-        );
-    }
-    let _ = writeln!(s, "\n## Verification stimuli\n\nPer output: RMS and largest error against the float reference (clipped to the output format where the output saturates), the RMS limit, how far the reference went, whether it fits the output format, and the saturation events.\n\n| stimulus | samples | output | RMS error | RMS limit | max error | reference peak | reference fits | output saturations | internal overflows |\n|---|---|---|---|---|---|---|---|---|---|");
-    for st in &r.stimuli {
-        for (i, p) in r.outputs.iter().enumerate() {
-            let _ = writeln!(
-                s,
-                "| {} | {} | {} | {:.3e} | {} | {:.3e} | {:.4} | {} | {} | {} |",
-                st.name,
-                st.samples,
-                p.name,
-                st.rms_error[i],
-                st.rms_limit.map_or("-".to_string(), |l| format!("{l:.3e}")),
-                st.max_error[i],
-                st.reference_peak[i],
-                if st.reference_fits[i] { "yes" } else { "no" },
-                st.output_overflow_events[i],
-                st.internal_overflow_events
-            );
-        }
-    }
-    let ac = &r.architecture_choice;
-    let m = &ac.multiply_count;
-    let _ = writeln!(
-        s,
-        "\n## Architecture\n\n**{}**: {}.\n\nDSP blocks ({}x{}, cost model): {}, the count of the headline and the cost table.\n\nLatency {} clock(s), {} clock(s) per sample.\n\nTerms: {} ({} exactly zero, left out; {} of weight one; {} by a power of two; {} real multiplies).\n",
-        r.architecture,
-        ac.reason,
-        ac.multiplier.0,
-        ac.multiplier.1,
-        r.cost.dsp_blocks,
-        r.latency,
-        r.clocks_per_sample,
-        m.terms,
-        m.zero,
-        m.weight_one,
-        m.power_of_two,
-        m.multiplies
-    );
-    if !ac.candidates.is_empty() {
-        let _ = writeln!(
-            s,
-            "| architecture | units | clocks/sample | DSP blocks ({}x{}) | feasible |\n|---|---|---|---|---|",
-            ac.multiplier.0, ac.multiplier.1
-        );
-        for c in &ac.candidates {
-            let _ = writeln!(
-                s,
-                "| {} | {} | {} | {} | {} |",
-                c.architecture,
-                c.units,
-                c.clocks_per_sample,
-                c.dsp_blocks,
-                c.why_not.as_deref().unwrap_or("yes")
-            );
-        }
-    }
-    s
+/// `report.md` of a report and its outcome (the view of [`crate::report::render`]).
+pub fn markdown(r: &Report, o: &Outcome) -> Result<String> {
+    let doc = crate::report::render::ReportDoc::of(r)?;
+    Ok(crate::report::render::markdown(&doc, &o.solution.design))
 }
 
 /// Writes the design folder atomically ([`crate::util::outdir::write_folder`]): everything
@@ -738,22 +453,30 @@ pub fn write_dir(
 /// staging folder holds one only when the rest is there.
 fn fill_dir(tmp: &Path, spec: &Spec, o: &Outcome, report: &Report, command: &str) -> Result<()> {
     std::fs::create_dir_all(tmp.join("vectors")).map_err(|e| Error::io(tmp.join("vectors"), e))?;
-    let mut rj = serde_json::to_string_pretty(report)
-        .map_err(|e| Error::Internal(format!("report serialization: {e}")))?;
-    rj.push('\n');
-    write_atomic(&tmp.join("report.json"), rj.as_bytes())?;
     // Plots: plots/*.svg, embedded in report.md and inline in report.html.
     let plots = crate::report::plots::design_plots(o, spec.budget.pole_radius_max);
     std::fs::create_dir_all(tmp.join("plots")).map_err(|e| Error::io(tmp.join("plots"), e))?;
     for (file, _, svg) in &plots {
         write_atomic(&tmp.join("plots").join(file), svg.as_bytes())?;
     }
-    let md = markdown(report, o) + &crate::report::plots::markdown_section(&plots);
+    let mut report = report.clone();
+    report.plots = plots
+        .iter()
+        .map(|(file, title, _)| crate::report::render::PlotRef {
+            file: file.clone(),
+            title: title.clone(),
+        })
+        .collect();
+    let mut rj = serde_json::to_string_pretty(&report)
+        .map_err(|e| Error::Internal(format!("report serialization: {e}")))?;
+    rj.push('\n');
+    write_atomic(&tmp.join("report.json"), rj.as_bytes())?;
+    let doc = crate::report::render::ReportDoc::of(&report)?;
+    let md = crate::report::render::markdown(&doc, &o.solution.design);
     write_atomic(&tmp.join("report.md"), md.as_bytes())?;
-    let title = format!("qforge design report: {}", report.name);
     write_atomic(
         &tmp.join("report.html"),
-        crate::report::plots::html(&title, &md, &plots).as_bytes(),
+        crate::report::render::html(&doc, &o.solution.design, &plots)?.as_bytes(),
     )?;
     if let Ok(text) = std::fs::read(&spec.source.file) {
         let ext = spec

@@ -2,3 +2,4 @@
 
 pub mod design_folder;
 pub mod plots;
+pub mod render;

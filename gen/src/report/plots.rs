@@ -682,46 +682,6 @@ pub fn design_plots(o: &Outcome, pole_radius_max: Option<f64>) -> Vec<(String, S
     v
 }
 
-/// A single-file HTML report: the markdown report as preformatted text and every plot as
-/// inline SVG (no external assets).
-pub fn html(title: &str, markdown: &str, plots: &[(String, String, String)]) -> String {
-    let mut s = format!(
-        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>{}</title>\n<style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}}pre{{white-space:pre-wrap;font-size:12px;background:#f6f6f6;padding:1em}}figure{{margin:1.5em 0}}</style>\n</head>\n<body>\n<h1>{}</h1>\n",
-        escape(title),
-        escape(title)
-    );
-    s.push_str("<h2>Plots</h2>\n");
-    for (name, t, svg) in plots {
-        s.push_str(&format!("<figure id=\"{}\">\n", escape(name)));
-        // The plot's own XML declaration is not allowed inside HTML.
-        let body = svg.trim_start();
-        let body = match body.strip_prefix("<?xml") {
-            Some(r) => r.split_once("?>").map_or(body, |(_, rest)| rest),
-            None => body,
-        };
-        s.push_str(body.trim());
-        s.push_str(&format!(
-            "\n<figcaption>{}</figcaption>\n</figure>\n",
-            escape(t)
-        ));
-    }
-    s.push_str("<h2>Report</h2>\n<pre>");
-    s.push_str(&escape(markdown));
-    s.push_str("</pre>\n</body>\n</html>\n");
-    s
-}
-
-/// The `## Plots` section of `report.md`: every plot embedded as an image of `plots/`.
-pub fn markdown_section(plots: &[(String, String, String)]) -> String {
-    let mut s = String::from(
-        "\n## Plots\n\nSingle-file version with inline plots: [report.html](report.html).\n\n",
-    );
-    for (name, title, _) in plots {
-        s.push_str(&format!("![{title}](plots/{name})\n\n"));
-    }
-    s
-}
-
 /// Mask colour of the frequency-response limits.
 const MASK: RGBColor = RGBColor(0x2c, 0xa0, 0x2c);
 
