@@ -819,71 +819,110 @@ pub fn write_summary(dir: &Path, rows: &[SummaryRow]) -> Result<()> {
 // pareto.svg (plotters, with the drawing helpers of the design plots)
 
 use crate::report::plots::{
-    draw_legend, err, legend_line, log_range, or_note, render_svg, GREY, OPT, SIZE, UNI,
+    draw_legend, err, legend_line, log_range, or_note, render_svg, tick, GREY, OPT, TICKS, UNI,
 };
 use plotters::prelude::*;
 
-/// `pareto.svg`: DSP blocks against measured RMS error (log axis), optimized vs uniform,
-/// with the budget of each point as a grey marker; rows without a design are left out of
-/// the plot (they are in `pareto.csv`).
+/// `pareto.svg`: every cost column of `pareto.csv` (DSP blocks, multipliers, coefficient
+/// bits, state bits, adder + register bits), one panel each, against the measured RMS
+/// error (log axis), optimized vs uniform, with the budget of each point as a grey marker;
+/// rows without a design are left out of the plot (they are in `pareto.csv`).
 pub fn pareto(s: &Sweep) -> String {
     or_note(pareto_inner(s), "pareto")
 }
 
-fn pareto_inner(s: &Sweep) -> Result<String, String> {
-    let series = |k: &str| -> Vec<(f64, f64)> {
-        let mut v: Vec<(f64, f64)> = s
-            .rows
-            .iter()
-            .filter(|r| r.kind == k)
-            .filter_map(|r| Some((r.measured_rms?, r.dsp_blocks? as f64)))
-            .filter(|(x, _)| *x > 0.0)
-            .collect();
-        v.sort_by(|a, b| a.0.total_cmp(&b.0));
-        v
-    };
-    let (o, u) = (series("optimized"), series("uniform"));
-    let (x0, x1) = log_range(
-        o.iter()
-            .chain(&u)
-            .map(|p| p.0)
-            .chain(s.budgets.iter().copied()),
+/// The cost columns of [`pareto`]: axis label and value.
+type CostColumn = (&'static str, fn(&ParetoRow) -> Option<u64>);
+
+const COST_COLUMNS: [CostColumn; 5] = [
+    ("DSP blocks", |r| r.dsp_blocks),
+    ("multipliers", |r| r.multipliers),
+    ("coefficient bits", |r| r.coefficient_bits),
+    ("state bits", |r| r.state_bits),
+    ("adder + register bits", |r| r.adder_register_bits),
+];
+
+/// `(measured RMS, cost)` of the rows of `kind`, sorted by error.
+fn pareto_series(s: &Sweep, kind: &str, cost: fn(&ParetoRow) -> Option<u64>) -> Vec<(f64, f64)> {
+    let mut v: Vec<(f64, f64)> = s
+        .rows
+        .iter()
+        .filter(|r| r.kind == kind)
+        .filter_map(|r| Some((r.measured_rms?, cost(r)? as f64)))
+        .filter(|(x, _)| *x > 0.0)
+        .collect();
+    v.sort_by(|a, b| a.0.total_cmp(&b.0));
+    v
+}
+
+/// One panel of `pareto.svg`: one cost column against the error on the shared `x` range.
+fn pareto_panel<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    s: &Sweep,
+    x: (f64, f64),
+    (label, cost): CostColumn,
+    legend: bool,
+) -> Result<(), String> {
+    let (o, u) = (
+        pareto_series(s, "optimized", cost),
+        pareto_series(s, "uniform", cost),
     );
     let ymax = o.iter().chain(&u).map(|p| p.1).fold(1.0, f64::max) * 1.1;
-    render_svg(SIZE, |root| {
-        let mut ch = ChartBuilder::on(root)
-            .caption(
-                format!("{}: cost against bit-true error", s.name),
+    let mut ch = ChartBuilder::on(area)
+        .margin(10)
+        .x_label_area_size(40)
+        .y_label_area_size(60)
+        .build_cartesian_2d((x.0..x.1).log_scale(), 0.0..ymax)
+        .map_err(err)?;
+    ch.configure_mesh()
+        .x_desc("measured RMS error (worst output)")
+        .y_desc(label)
+        .x_labels(TICKS)
+        .x_label_formatter(&tick)
+        .y_labels(TICKS)
+        .y_label_formatter(&tick)
+        .draw()
+        .map_err(err)?;
+    for (pts, color, name) in [(&o, OPT, "optimized"), (&u, UNI, "uniform")] {
+        ch.draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(2)))
+            .map_err(err)?
+            .label(name)
+            .legend(legend_line(color));
+        ch.draw_series(pts.iter().map(|&p| Circle::new(p, 3, color.filled())))
+            .map_err(err)?;
+    }
+    ch.draw_series(
+        s.budgets
+            .iter()
+            .map(|&b| Cross::new((b, ymax * 0.03), 4, GREY.stroke_width(1))),
+    )
+    .map_err(err)?
+    .label("budget points")
+    .legend(|(x, y)| Cross::new((x + 10, y), 4, GREY.stroke_width(1)));
+    if legend {
+        draw_legend(&mut ch, SeriesLabelPosition::UpperRight)?;
+    }
+    Ok(())
+}
+
+fn pareto_inner(s: &Sweep) -> Result<String, String> {
+    let x = log_range(
+        s.rows
+            .iter()
+            .filter_map(|r| r.measured_rms)
+            .chain(s.budgets.iter().copied()),
+    );
+    render_svg((1000, 1020), |root| {
+        let root = root
+            .titled(
+                &format!("{}: cost against bit-true error", s.name),
                 ("sans-serif", 20),
             )
-            .margin(12)
-            .x_label_area_size(42)
-            .y_label_area_size(56)
-            .build_cartesian_2d((x0..x1).log_scale(), 0.0..ymax)
             .map_err(err)?;
-        ch.configure_mesh()
-            .x_desc("measured RMS error (worst output)")
-            .y_desc("DSP blocks")
-            .x_label_formatter(&|x| format!("{x:.0e}"))
-            .draw()
-            .map_err(err)?;
-        for (pts, color, name) in [(&o, OPT, "optimized"), (&u, UNI, "uniform")] {
-            ch.draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(2)))
-                .map_err(err)?
-                .label(name)
-                .legend(legend_line(color));
-            ch.draw_series(pts.iter().map(|&p| Circle::new(p, 4, color.filled())))
-                .map_err(err)?;
+        let panels = root.split_evenly((3, 2));
+        for (i, (area, column)) in panels.iter().zip(COST_COLUMNS).enumerate() {
+            pareto_panel(area, s, x, column, i == 0)?;
         }
-        ch.draw_series(
-            s.budgets
-                .iter()
-                .map(|&b| Cross::new((b, ymax * 0.02), 4, GREY.stroke_width(1))),
-        )
-        .map_err(err)?
-        .label("budget points")
-        .legend(|(x, y)| Cross::new((x + 10, y), 4, GREY.stroke_width(1)));
-        draw_legend(&mut ch, SeriesLabelPosition::UpperRight)?;
         Ok(())
     })
 }

@@ -31,6 +31,36 @@ pub(crate) fn escape(s: &str) -> String {
         .replace('>', "&gt;")
 }
 
+/// A tick label: at most three significant digits, trailing zeros dropped, plain from 1e-3
+/// to 1e3 and in `e` notation outside (`0`, `0.025`, `50`, `1.5e5`, `2e-6`), so labels stay
+/// short and neighbours never print alike.
+pub(crate) fn tick(x: &f64) -> String {
+    let x = *x;
+    if x == 0.0 || !x.is_finite() {
+        return if x == 0.0 { "0".into() } else { x.to_string() };
+    }
+    let trim = |m: &str| -> String {
+        if m.contains('.') {
+            m.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            m.to_string()
+        }
+    };
+    let a = x.abs();
+    if (1e-3..1e3).contains(&a) {
+        let decimals = (2 - a.log10().floor() as i32).max(0) as usize;
+        return trim(&format!("{x:.decimals$}"));
+    }
+    let e = format!("{x:.2e}");
+    match e.split_once('e') {
+        Some((m, p)) => format!("{}e{p}", trim(m)),
+        None => e,
+    }
+}
+
+/// Tick labels per axis: few enough that the widest labels of [`tick`] never touch.
+pub(crate) const TICKS: usize = 6;
+
 pub(crate) fn err<E: std::fmt::Debug>(e: E) -> String {
     format!("{e:?}")
 }
@@ -153,8 +183,10 @@ fn loglog_inner(
         ch.configure_mesh()
             .x_desc(xlabel)
             .y_desc(ylabel)
-            .x_label_formatter(&|x| format!("{x:.0e}"))
-            .y_label_formatter(&|y| format!("{y:.0e}"))
+            .x_labels(TICKS)
+            .x_label_formatter(&tick)
+            .y_labels(TICKS)
+            .y_label_formatter(&tick)
             .draw()
             .map_err(err)?;
         for (i, (s, pts)) in series.iter().zip(&shown).enumerate() {
@@ -293,7 +325,8 @@ fn freq_panel<DB: DrawingBackend>(
     ch.configure_mesh()
         .x_desc("frequency (Hz)")
         .y_desc(ylabel)
-        .x_label_formatter(&|x| format!("{x:.0e}"))
+        .x_labels(TICKS)
+        .x_label_formatter(&tick)
         .draw()
         .map_err(err)?;
     for &(pts, color, name) in lines {
@@ -509,8 +542,10 @@ fn histogram_inner(e: &[f64], rms: f64, mean: f64, title: &str) -> Result<String
         ch.configure_mesh()
             .x_desc("bit-true minus float")
             .y_desc("probability density")
-            .x_label_formatter(&|x| format!("{x:.1e}"))
-            .y_label_formatter(&|y| format!("{y:.1e}"))
+            .x_labels(TICKS)
+            .x_label_formatter(&tick)
+            .y_labels(TICKS)
+            .y_label_formatter(&tick)
             .draw()
             .map_err(err)?;
         ch.draw_series(dens.iter().enumerate().map(|(k, d)| {
@@ -571,7 +606,8 @@ fn psd_inner(e: &[f64], fs: f64, rms: f64, title: &str) -> Result<String, String
         ch.configure_mesh()
             .x_desc("frequency (Hz)")
             .y_desc("error PSD (dB re 1 unit^2/Hz)")
-            .x_label_formatter(&|x| format!("{x:.0e}"))
+            .x_labels(TICKS)
+            .x_label_formatter(&tick)
             .draw()
             .map_err(err)?;
         ch.draw_series(LineSeries::new(p, OPT.stroke_width(2)))
@@ -798,7 +834,8 @@ fn mask_panel(
     ch.configure_mesh()
         .x_desc("frequency (Hz)")
         .y_desc("magnitude (dB)")
-        .x_label_formatter(&|x| format!("{x:.4e}"))
+        .x_labels(TICKS)
+        .x_label_formatter(&tick)
         .draw()
         .map_err(err)?;
     let clip = |v: f64| v.max(y0);
@@ -883,4 +920,31 @@ fn response_mask_inner(
         }
         Ok(())
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::tick;
+
+    #[test]
+    fn tick_labels_are_short_and_distinct() {
+        let cases = [
+            (0.0, "0"),
+            (0.025, "0.025"),
+            (50.0, "50"),
+            (-20.0, "-20"),
+            (150000.0, "1.5e5"),
+            (2e-6, "2e-6"),
+            (1234.5, "1.23e3"),
+            (999.0, "999"),
+            (0.0011, "0.0011"),
+        ];
+        for (x, want) in cases {
+            assert_eq!(tick(&x), want, "{x}");
+        }
+        let labels: Vec<String> = (0..11).map(|k| tick(&(k as f64 * 5e4))).collect();
+        for w in labels.windows(2) {
+            assert_ne!(w[0], w[1]);
+        }
+    }
 }

@@ -731,6 +731,14 @@ fn cosimulation_section(r: &ReportDoc) -> Option<Section> {
         }
         s.table(t);
     }
+    if let Some(g) = r.synthesis.as_ref().and_then(|s| s.get("generic")) {
+        let n = |k: &str| g.get(k).and_then(Value::as_u64).unwrap_or(0);
+        s.para(format!(
+            "Yosys generic synthesis (`check -assert`): {} cells, {} multipliers.",
+            n("cells"),
+            n("multipliers")
+        ));
+    }
     if let Some(a) = &r.c_cortex_m4_size {
         let n = |k: &str| a.get(k).and_then(Value::as_u64).unwrap_or(0);
         s.para(format!(
@@ -762,7 +770,8 @@ fn synthesized(r: &ReportDoc) -> Vec<Synthesized> {
     let family = |key: &str, device: &'static str, dsp: &str, luts: &str| {
         let v = s.get(key)?;
         let n = |k: &str| v.get(k).and_then(Value::as_u64);
-        let p = v.get("placement");
+        // The placement keys are flattened into the family's object.
+        let p = Some(v.get("placement").unwrap_or(v));
         let f = |k: &str| p.and_then(|p| p.get(k)).and_then(Value::as_f64);
         Some(Synthesized {
             device,
@@ -1126,14 +1135,9 @@ fn timing_facts(r: &ReportDoc) -> Vec<Fact> {
         fact(
             "Architecture",
             format!(
-                "{} ({} multiply{})",
+                "{} ({} real multiplies)",
                 escape(&r.architecture),
-                r.architecture_choice.multiply_count.multiplies,
-                if r.architecture_choice.multiply_count.multiplies == 1 {
-                    ""
-                } else {
-                    "s"
-                }
+                r.architecture_choice.multiply_count.multiplies
             ),
         ),
         fact(

@@ -112,13 +112,31 @@ pub fn update_report(dir: &Path, v: &VerifyAll) -> Result<()> {
             .count();
         obj.insert(
             "cosimulation".into(),
-            serde_json::json!({ "runs": v.results.len(), "passed": passed, "lint_warnings": v.lint_warnings.len(), "notes": v.notes }),
+            serde_json::json!({ "runs": v.results.len(), "passed": passed, "lint_warnings": v.lint_warnings.len(), "notes": v.notes, "backends": backends(v) }),
         );
     }
     let mut out = serde_json::to_string_pretty(&r)
         .map_err(|e| Error::Internal(format!("verification report serialization: {e}")))?;
     out.push('\n');
     crate::util::csvio::write_atomic(&path, out.as_bytes())
+}
+
+/// Per backend: runs, passed, and the first failure's line (`report.json`
+/// `cosimulation.backends`, which the report's summary shows).
+fn backends(v: &VerifyAll) -> serde_json::Map<String, serde_json::Value> {
+    let mut m = serde_json::Map::new();
+    for r in &v.results {
+        let e = m
+            .entry(r.backend.clone())
+            .or_insert_with(|| serde_json::json!({ "runs": 0, "passed": 0 }));
+        e["runs"] = (e["runs"].as_u64().unwrap_or(0) + 1).into();
+        if matches!(r.verdict, Verdict::Pass { .. }) {
+            e["passed"] = (e["passed"].as_u64().unwrap_or(0) + 1).into();
+        } else if e.get("first_failure").is_none() {
+            e["first_failure"] = line(r).into();
+        }
+    }
+    m
 }
 
 /// One printable line per result.
