@@ -608,8 +608,16 @@ fn design(
     } else {
         None
     };
+    let run = DesignRun {
+        spec,
+        out,
+        quiet,
+        timings,
+        targs,
+        synth,
+    };
     let once = |s: &qforge_gen::spec::Spec, clock: &mut qforge_gen::flow::Clock| {
-        design_once(spec, out, quiet, (timings, clock), targs, synth, s, &r)
+        design_once(&run, clock, s, &r)
     };
     let mut report = once(&s, &mut clock)?;
     if let Some(family) = family.filter(|_| report.verified) {
@@ -649,16 +657,30 @@ fn design(
 
 /// One design run: designs, writes the folder, prints the summary; returns the report.
 #[allow(clippy::too_many_arguments)]
-fn design_once(
-    spec: &Path,
-    out: &Path,
+/// The options of one `qforge design` run (both passes of `--synth` share them).
+struct DesignRun<'a> {
+    spec: &'a Path,
+    out: &'a Path,
     quiet: bool,
-    (timings, clock): (bool, &mut qforge_gen::flow::Clock),
-    targs: &TargetArgs,
+    timings: bool,
+    targs: &'a TargetArgs,
     synth: bool,
+}
+
+fn design_once(
+    run: &DesignRun<'_>,
+    clock: &mut qforge_gen::flow::Clock,
     s: &qforge_gen::spec::Spec,
     r: &qforge_gen::reference::float_reference::FloatReference,
 ) -> Result<qforge_gen::report::design_folder::Report> {
+    let DesignRun {
+        spec,
+        out,
+        quiet,
+        timings,
+        targs,
+        synth,
+    } = *run;
     let bar = if quiet {
         indicatif::ProgressBar::hidden()
     } else {
@@ -883,6 +905,7 @@ fn verify(dir: &Path) -> Result<ExitCode> {
         println!("note: {n}");
     }
     all::update_report(dir, &v)?;
+    qforge_gen::report::render::rewrite(dir)?;
     let failed = v
         .results
         .iter()
@@ -913,6 +936,7 @@ fn synth(dir: &Path, devices: qforge_gen::tools::synth::Devices, json: bool) -> 
     }
     let s = synth::synth_dir(dir, devices)?;
     synth::write_results(dir, &s)?;
+    qforge_gen::report::render::rewrite(dir)?;
     let problems = s.problems();
     let v = serde_json::json!({
         "design": s.name,
@@ -940,6 +964,7 @@ fn synth_and_print(
     use qforge_gen::tools::synth;
     let s = synth::synth_dir(dir, devices)?;
     let written = synth::write_results(dir, &s)?;
+    qforge_gen::report::render::rewrite(dir)?;
     print!("{}", synth::render_table(&s));
     let names: Vec<String> = written.iter().map(|p| p.display().to_string()).collect();
     println!("  wrote {}", names.join(", "));

@@ -155,13 +155,7 @@ fn design_is_deterministic() {
     let mut texts = Vec::new();
     for k in 0..2 {
         let out = dir.path().join(format!("d{k}"));
-        let o = qforge(&[
-            "design",
-            spec.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--quiet",
-        ]);
+        let o = design_into(&spec, &out, &["--quiet"]);
         assert!(o.status.success());
         texts.push(std::fs::read(out.join("design.json")).unwrap());
     }
@@ -177,13 +171,7 @@ fn impossible_budget_exits_2_and_leaves_no_folder() {
     let spec = dir.path().join("tight.toml");
     std::fs::write(&spec, text).unwrap();
     let out = dir.path().join("tight_design");
-    let o = qforge(&[
-        "design",
-        spec.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-    ]);
+    let o = design_into(&spec, &out, &["--quiet"]);
     assert_eq!(
         o.status.code(),
         Some(2),
@@ -237,16 +225,8 @@ fn saturating_design_counts_saturations_and_meets_its_rms_budget() {
     let out = dir.path().join("sat");
     let run = |text: &str| {
         std::fs::write(&spec, text).unwrap();
-        let o = qforge(&[
-            "design",
-            spec.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--quiet",
-        ]);
-        let r: Value =
-            serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap())
-                .unwrap();
+        let o = design_into(&spec, &out, &["--quiet"]);
+        let r: Value = read_json(&out.join("report.json"));
         (o, r)
     };
     let (o, r) = run(&text);

@@ -270,21 +270,13 @@ fn numerics_designs_meet_the_budget_against_mpmath() {
     ] {
         let spec = data.join(format!("{name}.toml"));
         let out = dir.path().join(name);
-        let o = qforge(&[
-            "design",
-            spec.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--quiet",
-        ]);
+        let o = design_into(&spec, &out, &["--quiet"]);
         assert!(
             o.status.success(),
             "{name}: {}",
             String::from_utf8_lossy(&o.stderr)
         );
-        let report: Value =
-            serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap())
-                .unwrap();
+        let report: Value = read_json(&out.join("report.json"));
         let budget = report["error"]["budget_rms"].as_f64().unwrap();
         let bound = report["error"]["bound_max"][0].as_f64().unwrap();
         let sim = dir.path().join(format!("{name}.bit_true.csv"));

@@ -172,14 +172,11 @@ fn synth_without_a_design_folder_is_a_usage_error() {
         assert!(err.contains(v), "{v} missing: {err}");
     }
     let spec = root().join("tests/data/synth_lp1.toml");
-    let o = qforge(&[
-        "design",
-        spec.to_str().unwrap(),
-        "--out",
-        dir.path().join("x").to_str().unwrap(),
-        "--architecture",
-        "unfolded",
-    ]);
+    let o = design_into(
+        &spec,
+        &dir.path().join("x"),
+        &["--architecture", "unfolded"],
+    );
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     for v in ["auto", "parallel", "folded"] {
@@ -302,18 +299,18 @@ fn design_synth_replans_once_with_the_measured_fmax() {
     let dir = tempdir();
     let out = dir.path().join("lp1");
     let spec = root().join("tests/data/synth_lp1.toml");
-    let o = qforge(&[
-        "design",
-        spec.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-        "--clock-hz",
-        "500e6",
-        "--device",
-        "ice40",
-        "--synth",
-    ]);
+    let o = design_into(
+        &spec,
+        &out,
+        &[
+            "--quiet",
+            "--clock-hz",
+            "500e6",
+            "--device",
+            "ice40",
+            "--synth",
+        ],
+    );
     let stdout = String::from_utf8_lossy(&o.stdout);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(0), "{stdout}{err}");
@@ -349,13 +346,7 @@ fn design_synth_replans_once_with_the_measured_fmax() {
 
     // Without a placed family there is nothing to close the loop on: a usage error, nothing
     // written.
-    let o = qforge(&[
-        "design",
-        spec.to_str().unwrap(),
-        "--out",
-        dir.path().join("none").to_str().unwrap(),
-        "--synth",
-    ]);
+    let o = design_into(&spec, &dir.path().join("none"), &["--synth"]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(

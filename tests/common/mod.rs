@@ -82,6 +82,15 @@ pub fn qforge(args: &[&str]) -> Output {
         .expect("run qforge")
 }
 
+/// `qforge design SPEC --out OUT FLAGS...`, run afresh (not from the design cache): for
+/// the tests of the design command itself (errors, determinism, modified specs).
+pub fn design_into(spec: &Path, out: &Path, flags: &[&str]) -> Output {
+    let (spec, out) = (spec.to_str().unwrap(), out.to_str().unwrap());
+    let mut args = vec!["design", spec, "--out", out];
+    args.extend_from_slice(flags);
+    qforge(&args)
+}
+
 /// `qforge simulate TARGET FLAGS... --input INPUT --output OUTPUT` (TARGET a spec with
 /// `--float`, or a design folder), asserting success; `what` names the case in the failure
 /// message, with qforge's stderr.

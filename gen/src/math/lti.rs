@@ -109,6 +109,26 @@ pub enum SumsNeeded {
 }
 
 impl StateSpace {
+    /// The same system with `A` balanced by an exact power-of-two diagonal similarity
+    /// ([`linalg::balance`]), `B` and `C` scaled to match: the transfer function is
+    /// unchanged bit for bit in exact arithmetic, and badly scaled realizations (entries
+    /// over many decades) give usable Gramians and roots.
+    pub fn diagonally_balanced(&self) -> StateSpace {
+        let (a, d) = linalg::balance(&self.a);
+        let mut b = self.b.clone();
+        let mut c = self.c.clone();
+        for i in 0..d.len() {
+            b.row_mut(i).unscale_mut(d[i]);
+            c.column_mut(i).scale_mut(d[i]);
+        }
+        StateSpace {
+            a,
+            b,
+            c,
+            d: self.d.clone(),
+        }
+    }
+
     /// A system from its matrices, checking that the shapes fit.
     pub fn new(
         a: DMatrix<f64>,

@@ -399,23 +399,6 @@ fn is_fir(c: &Context) -> bool {
     }
 }
 
-/// `ss` with `A` balanced by an exact power-of-two diagonal similarity, `B`, `C` scaled.
-fn diagonally_balanced(ss: &StateSpace) -> StateSpace {
-    let (a, d) = linalg::balance(&ss.a);
-    let mut b = ss.b.clone();
-    let mut c = ss.c.clone();
-    for i in 0..d.len() {
-        b.row_mut(i).unscale_mut(d[i]);
-        c.column_mut(i).scale_mut(d[i]);
-    }
-    StateSpace {
-        a,
-        b,
-        c,
-        d: ss.d.clone(),
-    }
-}
-
 /// `L` with `X = L L^T` for a symmetric positive semidefinite `X` (symmetric eigen;
 /// negative round-off eigenvalues clamped to zero).
 fn psd_factor(x: &DMatrix<f64>) -> DMatrix<f64> {
@@ -449,7 +432,7 @@ pub fn balanced_realization(ss: &StateSpace) -> Result<(StateSpace, Vec<f64>), S
     if !ss.is_stable() {
         return Err("balanced: the system is not stable (Gramians need |poles| < 1)".into());
     }
-    let s0 = diagonally_balanced(ss);
+    let s0 = ss.diagonally_balanced();
     let (wc, wo) = gramians(&s0)?;
     let lc = psd_factor(&wc);
     let lo = psd_factor(&wo);
@@ -1029,7 +1012,7 @@ fn context_sections(c: &Context) -> Result<(Vec<Section>, f64), String> {
         return sections_from_roots(&z.poles, &z.zeros, z.gain);
     }
     if let Some(poles) = c.structure.and_then(|s| s.poles.as_ref()) {
-        let (zeros, k) = siso_zeros(&diagonally_balanced(c.ss))?;
+        let (zeros, k) = siso_zeros(&c.ss.diagonally_balanced())?;
         return sections_from_roots(poles, &zeros, k);
     }
     sos_sections(c.ss)

@@ -284,17 +284,7 @@ fn realize_scaled(t: &ContinuousTf, omega0: f64) -> std::result::Result<StateSpa
     let num: Vec<f64> = num.iter().map(|v| v / lead).collect();
     let den: Vec<f64> = den.iter().map(|v| v / lead).collect();
     let ss = tf_to_ss(&num, &den)?;
-    // The same diagonal balancing as `realize::structures::diagonally_balanced`, which this
-    // folder may not import (realize comes after reference); its one home would be
-    // math/lti.rs, left to that file's owner in this step (duplicates: one known pair).
-    let (a, d) = linalg::balance(&ss.a);
-    let mut b = ss.b.clone();
-    let mut c = ss.c.clone();
-    for i in 0..d.len() {
-        b.row_mut(i).unscale_mut(d[i]);
-        c.column_mut(i).scale_mut(d[i]);
-    }
-    Ok(StateSpace { a, b, c, d: ss.d })
+    Ok(ss.diagonally_balanced())
 }
 
 /// Where a model lives in the spec, for errors: `(field, what)`.
