@@ -4,6 +4,7 @@
 //! located.
 
 use qforge_gen::math::continuous;
+use qforge_gen::math::continuous::ContinuousSs;
 use qforge_gen::math::lti::StateSpace;
 use qforge_gen::reference::float_reference::float_reference;
 use qforge_gen::reference::fusion::{self, FusionDesign};
@@ -72,13 +73,15 @@ fn hinf_norm_agrees_with_a_dense_sweep() {
     let d = fusion::design(&s).unwrap();
     let k = &d.full;
     for i in 0..2 {
-        let path = StateSpace::new(
-            k.a.clone(),
-            k.b.columns(i, 1).into_owned(),
-            k.c.clone(),
-            k.d.columns(i, 1).into_owned(),
-        )
-        .unwrap();
+        let path = ContinuousSs::from_matrices(
+            StateSpace::new(
+                k.a.clone(),
+                k.b.columns(i, 1).into_owned(),
+                k.c.clone(),
+                k.d.columns(i, 1).into_owned(),
+            )
+            .unwrap(),
+        );
         let (n, _) = continuous::hinf_norm(&path).unwrap();
         let f = |lw: f64| continuous::sigma_max(&path, 10f64.powf(lw));
         let (mut best, mut at) = (f(-3.0).max(continuous::sigma_max(&path, 0.0)), -3.0);
@@ -174,12 +177,13 @@ fn fast_mode_treatments() {
         .any(|(a, b)| (a - b).abs() > 1e-3));
 }
 
-fn printed() -> StateSpace {
+/// The thesis' printed filter (a continuous state space).
+fn printed() -> ContinuousSs {
     let s = spec::load(Path::new(PRINTED)).unwrap();
     let FilterKind::StateSpace { a, b, c, d } = s.filter.kind else {
         panic!()
     };
-    StateSpace::new(a, b, c, d).unwrap()
+    ContinuousSs::from_matrices(StateSpace::new(a, b, c, d).unwrap())
 }
 
 #[test]

@@ -4,6 +4,7 @@
 
 use nalgebra::DMatrix;
 use qforge_gen::math::c2d::{c2d_tustin, prewarp_period, tf_to_ss};
+use qforge_gen::math::continuous::ContinuousSs;
 use qforge_gen::math::lti::StateSpace;
 use qforge_gen::reference::complementary::{self, iir_highpass, USABLE_RIPPLE};
 use qforge_gen::reference::kalman_variants;
@@ -92,7 +93,8 @@ fn complementary_iir_sums_to_one_in_float() {
         let w = 2.0 * std::f64::consts::PI * 1000.0;
         let (num, den) = iir_highpass(order as u32, w);
         let t = prewarp_period(1000.0, spec.sample_period()).unwrap();
-        let hp = c2d_tustin(&tf_to_ss(&num, &den).unwrap(), t).unwrap();
+        let hp_s = ContinuousSs::from_matrices(tf_to_ss(&num, &den).unwrap());
+        let hp = c2d_tustin(&hp_s, t).unwrap();
         let (a, b) = (impulse(&column(&ss, 1), 3000), impulse(&hp, 3000));
         for (k, (x, y)) in a.iter().zip(&b).enumerate() {
             assert!((x - y).abs() < 1e-12, "HP sample {k}: {x} vs {y}");

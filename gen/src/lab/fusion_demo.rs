@@ -152,7 +152,8 @@ fn run_siso(ss: &StateSpace, u: &[f64]) -> Vec<f64> {
 
 fn discrete(model: &([f64; 2], [f64; 2]), t: f64, what: &str) -> Result<StateSpace> {
     let ss = tf_to_ss(&model.0, &model.1).map_err(|e| Error::Internal(format!("{what}: {e}")))?;
-    c2d_tustin(&ss, t).map_err(|e| Error::Internal(format!("{what}: {e}")))
+    c2d_tustin(&crate::math::continuous::ContinuousSs::from_matrices(ss), t)
+        .map_err(|e| Error::Internal(format!("{what}: {e}")))
 }
 
 /// The trajectory: a 20 Hz sine of 0.6 `amplitude` plus steps of ±0.4 `amplitude` every

@@ -2,6 +2,7 @@
 //! (with prewarping), transfer function / zpk / SOS / FIR to state space, and series
 //! connection. Inputs are plain polynomials, roots and matrices, never a spec.
 
+use crate::math::continuous::ContinuousSs;
 use crate::math::linalg::{self, LinalgError};
 use crate::math::lti::StateSpace;
 use nalgebra::DMatrix;
@@ -50,7 +51,7 @@ pub fn zoh_mode(p: Complex, r: Complex, t: f64) -> (Complex, Complex, Complex) {
 }
 
 /// Exact zero-order-hold discretization over `t` seconds (`C`, `D` unchanged).
-pub fn c2d_zoh(ss: &StateSpace, t: f64) -> std::result::Result<StateSpace, LinalgError> {
+pub fn c2d_zoh(ss: &ContinuousSs, t: f64) -> std::result::Result<StateSpace, LinalgError> {
     let (a, b) = linalg::zoh(&ss.a, &ss.b, t)?;
     Ok(StateSpace {
         a,
@@ -63,7 +64,7 @@ pub fn c2d_zoh(ss: &StateSpace, t: f64) -> std::result::Result<StateSpace, Linal
 /// Bilinear (Tustin) discretization with step `t`, scipy `cont2discrete(..., 'bilinear')`
 /// (alpha = 1/2): with `M = I - A t/2`, `A_d = M^-1 (I + A t/2)`, `B_d = M^-1 B t`,
 /// `C_d = C M^-1`, `D_d = D + C B_d / 2`. For prewarping pass [`prewarp_period`] as `t`.
-pub fn c2d_tustin(ss: &StateSpace, t: f64) -> std::result::Result<StateSpace, LinalgError> {
+pub fn c2d_tustin(ss: &ContinuousSs, t: f64) -> std::result::Result<StateSpace, LinalgError> {
     let n = ss.n_states();
     let id = DMatrix::<f64>::identity(n, n);
     let ima = &id - &ss.a * (t / 2.0);

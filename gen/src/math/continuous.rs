@@ -9,11 +9,71 @@
 //! steps, and accepts the result only after a relative residual check. Systems are
 //! expected frequency-scaled (poles near 1 rad/s) by the caller.
 //!
-//! Continuous systems reuse [`StateSpace`] as a container: `x' = A x + B u`, `y = C x + D u`.
+//! Continuous systems are [`ContinuousSs`], a type of their own: `x' = A x + B u`,
+//! `y = C x + D u`. The discrete [`StateSpace`] and its norms, responses and simulations do
+//! not accept one (and the continuous norms here do not accept a discrete system); the
+//! matrices cross over only by name ([`ContinuousSs::from_matrices`],
+//! [`ContinuousSs::into_matrices`]) or by a discretization ([`crate::math::c2d`]).
 
 use crate::math::linalg::{self, LinalgError, LinalgResult};
 use crate::math::lti::StateSpace;
 use nalgebra::{Complex, DMatrix};
+
+/// A continuous-time system `x' = A x + B u`, `y = C x + D u`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ContinuousSs {
+    /// State matrix, n x n.
+    pub a: DMatrix<f64>,
+    /// Input matrix, n x m.
+    pub b: DMatrix<f64>,
+    /// Output matrix, p x n.
+    pub c: DMatrix<f64>,
+    /// Feedthrough, p x m.
+    pub d: DMatrix<f64>,
+}
+
+impl ContinuousSs {
+    /// The matrices of `ss` read as a continuous system (the caller says so: a spec with
+    /// `time = "continuous"`, a continuous transfer function's realization).
+    pub fn from_matrices(ss: StateSpace) -> ContinuousSs {
+        let StateSpace { a, b, c, d } = ss;
+        ContinuousSs { a, b, c, d }
+    }
+
+    /// The matrices in the container the form conversions use (no discretization: the
+    /// result is still continuous in meaning).
+    pub fn into_matrices(self) -> StateSpace {
+        let ContinuousSs { a, b, c, d } = self;
+        StateSpace { a, b, c, d }
+    }
+
+    /// States.
+    pub fn n_states(&self) -> usize {
+        self.a.nrows()
+    }
+
+    /// Inputs.
+    pub fn n_inputs(&self) -> usize {
+        self.b.ncols()
+    }
+
+    /// Outputs.
+    pub fn n_outputs(&self) -> usize {
+        self.c.nrows()
+    }
+
+    /// [`StateSpace::similarity`]: a change of state coordinates keeps the time domain.
+    pub fn similarity(&self, t: &DMatrix<f64>) -> LinalgResult<ContinuousSs> {
+        Ok(ContinuousSs::from_matrices(
+            self.clone().into_matrices().similarity(t)?,
+        ))
+    }
+
+    /// [`StateSpace::diagonally_balanced`]: a diagonal similarity keeps the time domain.
+    pub fn diagonally_balanced(&self) -> ContinuousSs {
+        ContinuousSs::from_matrices(self.clone().into_matrices().diagonally_balanced())
+    }
+}
 
 /// Relative residual accepted by [`care`].
 pub const CARE_TOL: f64 = 1e-9;
@@ -301,7 +361,7 @@ pub fn abscissa(a: &DMatrix<f64>) -> LinalgResult<f64> {
 
 /// H2 norm of the strictly proper part of a stable continuous system (`D` left out):
 /// `sqrt(trace(B^T Wo B))`, `A^T Wo + Wo A + C^T C = 0` (thesis 3.31-3.32).
-pub fn h2_norm(ss: &StateSpace) -> LinalgResult<f64> {
+pub fn h2_norm(ss: &ContinuousSs) -> LinalgResult<f64> {
     if abscissa(&ss.a)? >= 0.0 {
         return Err(LinalgError::NotStabilizing(
             "H2 norm of an unstable system is infinite".into(),
@@ -312,7 +372,7 @@ pub fn h2_norm(ss: &StateSpace) -> LinalgResult<f64> {
 }
 
 /// Frequency response `C (jω I - A)^-1 B + D` (outputs x inputs).
-pub fn freq_response(ss: &StateSpace, w: f64) -> DMatrix<Complex<f64>> {
+pub fn freq_response(ss: &ContinuousSs, w: f64) -> DMatrix<Complex<f64>> {
     let n = ss.n_states();
     let m = DMatrix::<Complex<f64>>::from_fn(n, n, |i, j| {
         let d = if i == j {
@@ -334,7 +394,7 @@ pub fn freq_response(ss: &StateSpace, w: f64) -> DMatrix<Complex<f64>> {
 }
 
 /// Largest singular value of the frequency response at `w`.
-pub fn sigma_max(ss: &StateSpace, w: f64) -> f64 {
+pub fn sigma_max(ss: &ContinuousSs, w: f64) -> f64 {
     let g = freq_response(ss, w);
     if g.iter().any(|z| !z.re.is_finite() || !z.im.is_finite()) {
         return f64::INFINITY;
@@ -349,13 +409,13 @@ pub fn sigma_max(ss: &StateSpace, w: f64) -> f64 {
 /// bracket the frequencies where `σ_max > γ`; their midpoints raise the lower bound, until
 /// no such eigenvalue remains (the norm is then within `2e-10` relative, plus the accuracy
 /// of the imaginary-axis test).
-pub fn hinf_norm(ss: &StateSpace) -> LinalgResult<(f64, f64)> {
+pub fn hinf_norm(ss: &ContinuousSs) -> LinalgResult<(f64, f64)> {
     if abscissa(&ss.a)? >= 0.0 {
         return Err(LinalgError::NotStabilizing(
             "H∞ norm of an unstable system is infinite".into(),
         ));
     }
-    let sp = StateSpace {
+    let sp = ContinuousSs {
         d: DMatrix::zeros(ss.n_outputs(), ss.n_inputs()),
         ..ss.clone()
     };
@@ -488,7 +548,9 @@ mod tests {
     #[test]
     fn norms_of_a_first_order_lag() {
         // 1/(s + 2): H2 = sqrt(1/4), H∞ = 1/2 at ω = 0.
-        let ss = StateSpace::new(m(&[&[-2.0]]), m(&[&[1.0]]), m(&[&[1.0]]), m(&[&[5.0]])).unwrap();
+        let ss = ContinuousSs::from_matrices(
+            StateSpace::new(m(&[&[-2.0]]), m(&[&[1.0]]), m(&[&[1.0]]), m(&[&[5.0]])).unwrap(),
+        );
         assert!((h2_norm(&ss).unwrap() - 0.5).abs() < 1e-14);
         let (n, w) = hinf_norm(&ss).unwrap();
         assert!((n - 0.5).abs() < 1e-12 && w == 0.0);
@@ -498,13 +560,15 @@ mod tests {
     fn hinf_of_a_resonance() {
         // w0^2 / (s^2 + 2 ζ w0 s + w0^2), peak 1/(2 ζ sqrt(1 - ζ^2)) at w0 sqrt(1 - 2 ζ^2).
         let (w0, z) = (3.0, 0.05);
-        let ss = StateSpace::new(
-            m(&[&[0.0, 1.0], &[-w0 * w0, -2.0 * z * w0]]),
-            m(&[&[0.0], &[w0 * w0]]),
-            m(&[&[1.0, 0.0]]),
-            m(&[&[0.0]]),
-        )
-        .unwrap();
+        let ss = ContinuousSs::from_matrices(
+            StateSpace::new(
+                m(&[&[0.0, 1.0], &[-w0 * w0, -2.0 * z * w0]]),
+                m(&[&[0.0], &[w0 * w0]]),
+                m(&[&[1.0, 0.0]]),
+                m(&[&[0.0]]),
+            )
+            .unwrap(),
+        );
         let (n, w) = hinf_norm(&ss).unwrap();
         let want = 1.0 / (2.0 * z * (1.0 - z * z).sqrt());
         assert!((n - want).abs() < 1e-8 * want, "{n} vs {want}");

@@ -128,6 +128,7 @@ pub fn design(spec: &Spec, c: &ComplementarySpec) -> Result<(StateSpace, Vec<Str
             let w = 2.0 * PI * c.crossover_hz;
             let (num, den) = iir_lowpass(order, w);
             let lp = tf_to_ss(&num, &den).map_err(|m| spec.error("filter", m, None))?;
+            let lp = crate::math::continuous::ContinuousSs::from_matrices(lp);
             let t_eff = prewarp_period(c.crossover_hz, t)
                 .map_err(|m| spec.error("filter.crossover_hz", m, None))?;
             let lp = c2d_tustin(&lp, t_eff).map_err(|e| {

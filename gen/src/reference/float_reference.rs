@@ -23,6 +23,7 @@
 
 use crate::error::Result;
 use crate::math::c2d::{c2d_zoh, fir_to_ss, poly_from_roots, prewarp_period};
+use crate::math::continuous::ContinuousSs;
 use crate::math::lti::StateSpace;
 use crate::math::sections::{self, RootSection, Zpk};
 use crate::reference::discretize::discretize_spec;
@@ -142,7 +143,8 @@ pub fn float_reference(spec: &Spec) -> Result<FloatReference> {
             (ss, None, st)
         }
         FilterKind::Fusion(_) => {
-            let ss = discretize_spec(spec, crate::reference::fusion::continuous_filter(spec)?)?;
+            let k = crate::reference::fusion::continuous_filter(spec)?;
+            let ss = crate::reference::discretize::continuous_to_discrete(spec, &k)?;
             let st = state_space_structure(&ss, "the fusion filter");
             (ss, None, st)
         }
@@ -307,7 +309,8 @@ fn rational_reference(
         (Time::Continuous, Some(Discretization::Zoh)) => {
             let t = spec.sample_period();
             let secs = zpk.sections(false).map_err(sec_err)?;
-            let css = sections::cascade_state_space(&secs);
+            // The sections of a continuous zpk: a continuous system.
+            let css = ContinuousSs::from_matrices(sections::cascade_state_space(&secs));
             let ss = c2d_zoh(&css, t).map_err(|e| {
                 spec.error(
                     "filter.discretization",

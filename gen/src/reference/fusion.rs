@@ -39,8 +39,8 @@
 use crate::error::Result;
 use crate::math::c2d::tf_to_ss;
 use crate::math::continuous;
+use crate::math::continuous::ContinuousSs;
 use crate::math::linalg::{self, LinalgError};
-use crate::math::lti::StateSpace;
 use crate::spec::{ContinuousTf, FastModes, FilterKind, FusionNorm, FusionSpec, Reduction, Spec};
 use nalgebra::{Complex, DMatrix};
 use serde::Serialize;
@@ -150,7 +150,7 @@ pub fn pinv_d21(d21: &DMatrix<f64>) -> DMatrix<f64> {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Synthesis {
     /// The filter in the scaled frequency `s~`.
-    pub k: StateSpace,
+    pub k: ContinuousSs,
     /// H2: the optimal cost of the strictly proper part that the Riccati solutions give,
     /// `sqrt(trace(B1^T X B1) + trace(F2 Y F2^T))`, in the scaled frequency.
     pub h2_claimed: Option<f64>,
@@ -164,7 +164,7 @@ pub struct Synthesis {
     /// normalized plant and filter (`y~ = T y`, `u~ = D12 u`: the same system, but without
     /// the cancellation `B_K D21` suffers in the original coordinates, where the two
     /// columns of `B_K` are ~1e6 and of opposite sign). Scaled frequency.
-    pub closed_loop: StateSpace,
+    pub closed_loop: ContinuousSs,
 }
 
 /// Everything a fusion design produced, in rad/s.
@@ -224,10 +224,10 @@ pub struct FusionDesign {
     pub notes: Vec<String>,
     /// The reduced continuous filter (rad/s), before discretization.
     #[serde(skip)]
-    pub reduced: StateSpace,
+    pub reduced: ContinuousSs,
     /// The full-order continuous filter (rad/s).
     #[serde(skip)]
-    pub full: StateSpace,
+    pub full: ContinuousSs,
 }
 
 fn lin(e: LinalgError) -> String {
@@ -271,7 +271,7 @@ pub fn frequency_scale(f: &FusionSpec) -> f64 {
 }
 
 /// `t(s)` realized in the scaled frequency `s~ = s / ω0`, diagonally balanced.
-fn realize_scaled(t: &ContinuousTf, omega0: f64) -> std::result::Result<StateSpace, String> {
+fn realize_scaled(t: &ContinuousTf, omega0: f64) -> std::result::Result<ContinuousSs, String> {
     let scale = |p: &[f64]| -> Vec<f64> {
         let n = p.len();
         p.iter()
@@ -283,7 +283,7 @@ fn realize_scaled(t: &ContinuousTf, omega0: f64) -> std::result::Result<StateSpa
     let lead = den[0];
     let num: Vec<f64> = num.iter().map(|v| v / lead).collect();
     let den: Vec<f64> = den.iter().map(|v| v / lead).collect();
-    let ss = tf_to_ss(&num, &den)?;
+    let ss = ContinuousSs::from_matrices(tf_to_ss(&num, &den)?);
     Ok(ss.diagonally_balanced())
 }
 
@@ -293,7 +293,7 @@ type Located = (String, String);
 /// Builds the generalized plant in the scaled frequency. Errors name the model field.
 pub fn plant(f: &FusionSpec, omega0: f64) -> std::result::Result<Plant, Located> {
     let m = f.sensors.len();
-    let mut blocks: Vec<(StateSpace, String)> = Vec::new();
+    let mut blocks: Vec<(ContinuousSs, String)> = Vec::new();
     for (i, s) in f.sensors.iter().enumerate() {
         for (t, name) in [(&s.model, "model"), (&s.noise, "noise")] {
             let field = format!("filter.sensor[{i}].{name}");
@@ -395,8 +395,8 @@ fn normalize(p: &Plant) -> std::result::Result<(Plant, f64, DMatrix<f64>), Strin
 }
 
 /// Undo [`normalize`] on a filter of the normalized plant.
-fn denormalize(k: &StateSpace, delta: f64, t: &DMatrix<f64>) -> StateSpace {
-    StateSpace {
+fn denormalize(k: &ContinuousSs, delta: f64, t: &DMatrix<f64>) -> ContinuousSs {
+    ContinuousSs {
         a: k.a.clone(),
         b: &k.b * t,
         c: &k.c / delta,
@@ -498,12 +498,12 @@ fn h2_core(
     q: &Plant,
     qb: &Plant,
     d: &[f64],
-) -> std::result::Result<(StateSpace, f64, [f64; 2]), String> {
+) -> std::result::Result<(ContinuousSs, f64, [f64; 2]), String> {
     let (x, rx) = solve_x(q, d, None)?;
     let y = solve_y(qb, None)?;
     let f2 = -(qb.b2.transpose() * &x + &qb.c1);
     let l2 = -(&y.x * qb.c2.transpose() + &qb.b1 * qb.d21.transpose());
-    let kt = StateSpace {
+    let kt = ContinuousSs {
         a: &qb.a + &qb.b2 * &f2 + &l2 * &qb.c2,
         b: -&l2,
         c: f2.clone(),
@@ -519,7 +519,7 @@ fn hinf_central(
     qb: &Plant,
     d: &[f64],
     gamma: f64,
-) -> std::result::Result<(StateSpace, [f64; 2]), String> {
+) -> std::result::Result<(ContinuousSs, [f64; 2]), String> {
     let n = q.a.nrows();
     let g2 = gamma.powi(-2);
     let (x, rx) = solve_x(q, d, Some(gamma)).map_err(|e| format!("X: {e}"))?;
@@ -547,7 +547,7 @@ fn hinf_central(
         + &q.b2 * &f2
         + &zl * (&q.c2 + &q.d21 * q.b1.transpose() * &x * g2);
     Ok((
-        StateSpace {
+        ContinuousSs {
             a,
             b: -zl,
             c: f2,
@@ -565,7 +565,7 @@ fn hinf_central(
 /// signals (the weighted displacement and its estimate; the thesis' optimum has
 /// `||z||_2^2 ~ 1e-12` of them), so a Gramian in `(x_p, x_K)` loses ~12 digits to
 /// cancellation; in `(x_p, e)` the observability Gramian holds only small entries.
-pub fn closed_loop(p: &Plant, k: &StateSpace) -> StateSpace {
+pub fn closed_loop(p: &Plant, k: &ContinuousSs) -> ContinuousSs {
     let (n, nk) = (p.a.nrows(), k.n_states());
     if n != nk {
         return closed_loop_plain(p, k);
@@ -606,7 +606,7 @@ pub fn closed_loop(p: &Plant, k: &StateSpace) -> StateSpace {
         c[(0, j)] = dot2(std::iter::once((p.c1[(0, j)], 1.0)).chain(dck()));
         c[(0, n + j)] = -dot2(dck());
     }
-    StateSpace {
+    ContinuousSs {
         a,
         b,
         c,
@@ -639,7 +639,7 @@ pub fn dot2(terms: impl Iterator<Item = (f64, f64)>) -> f64 {
 }
 
 /// [`closed_loop`] in the states `(x_p, x_K)`.
-pub fn closed_loop_plain(p: &Plant, k: &StateSpace) -> StateSpace {
+pub fn closed_loop_plain(p: &Plant, k: &ContinuousSs) -> ContinuousSs {
     let (n, nk) = (p.a.nrows(), k.n_states());
     let mut a = DMatrix::zeros(n + nk, n + nk);
     a.view_mut((0, 0), (n, n)).copy_from(&p.a);
@@ -653,7 +653,7 @@ pub fn closed_loop_plain(p: &Plant, k: &StateSpace) -> StateSpace {
     let mut c = DMatrix::zeros(1, n + nk);
     c.view_mut((0, 0), (1, n)).copy_from(&p.c1);
     c.view_mut((0, n), (1, nk)).copy_from(&(&p.d12 * &k.c));
-    StateSpace {
+    ContinuousSs {
         a,
         b,
         c,
@@ -730,7 +730,10 @@ pub fn synthesize(f: &FusionSpec, p: &Plant) -> std::result::Result<Synthesis, S
 
 /// `(slow, fast)` parts of `k` split at `Re s = -w`: block-diagonalized by the spectral
 /// projector `(I - sign(A + w I)) / 2` onto the fast invariant subspace.
-pub fn split_fast(k: &StateSpace, w: f64) -> std::result::Result<(StateSpace, StateSpace), String> {
+pub fn split_fast(
+    k: &ContinuousSs,
+    w: f64,
+) -> std::result::Result<(ContinuousSs, ContinuousSs), String> {
     let n = k.n_states();
     let id = DMatrix::<f64>::identity(n, n);
     let mut shift = w;
@@ -759,7 +762,7 @@ pub fn split_fast(k: &StateSpace, w: f64) -> std::result::Result<(StateSpace, St
     t.view_mut((0, 0), (n, ns)).copy_from(&vs);
     t.view_mut((0, ns), (n, nf)).copy_from(&vf);
     let kt = k.similarity(&t).map_err(lin)?;
-    let part = |o: usize, m: usize, d: DMatrix<f64>| StateSpace {
+    let part = |o: usize, m: usize, d: DMatrix<f64>| ContinuousSs {
         a: kt.a.view((o, o), (m, m)).into_owned(),
         b: kt.b.view((o, 0), (m, kt.n_inputs())).into_owned(),
         c: kt.c.view((0, o), (kt.n_outputs(), m)).into_owned(),
@@ -772,7 +775,7 @@ pub fn split_fast(k: &StateSpace, w: f64) -> std::result::Result<(StateSpace, St
 }
 
 /// Static gain `D - C A^-1 B` of a continuous system.
-pub fn dc_gain(k: &StateSpace) -> std::result::Result<DMatrix<f64>, String> {
+pub fn dc_gain(k: &ContinuousSs) -> std::result::Result<DMatrix<f64>, String> {
     if k.n_states() == 0 {
         return Ok(k.d.clone());
     }
@@ -782,7 +785,9 @@ pub fn dc_gain(k: &StateSpace) -> std::result::Result<DMatrix<f64>, String> {
 /// Continuous balanced realization (square-root method) and Hankel singular values,
 /// descending. States whose Hankel value is below `1e-13` of the largest (non-minimal
 /// parts) are dropped right away.
-pub fn balance_continuous(k: &StateSpace) -> std::result::Result<(StateSpace, Vec<f64>), String> {
+pub fn balance_continuous(
+    k: &ContinuousSs,
+) -> std::result::Result<(ContinuousSs, Vec<f64>), String> {
     let n = k.n_states();
     if n == 0 {
         return Ok((k.clone(), Vec::new()));
@@ -814,7 +819,7 @@ pub fn balance_continuous(k: &StateSpace) -> std::result::Result<(StateSpace, Ve
         ti.set_row(c, &((u.column(i).transpose() * lo.transpose()) / s));
     }
     Ok((
-        StateSpace {
+        ContinuousSs {
             a: &ti * &k.a * &t,
             b: &ti * &k.b,
             c: &k.c * &t,
@@ -825,8 +830,8 @@ pub fn balance_continuous(k: &StateSpace) -> std::result::Result<(StateSpace, Ve
 }
 
 /// The first `r` states of a (balanced) system.
-fn truncate(k: &StateSpace, r: usize) -> StateSpace {
-    StateSpace {
+fn truncate(k: &ContinuousSs, r: usize) -> ContinuousSs {
+    ContinuousSs {
         a: k.a.view((0, 0), (r, r)).into_owned(),
         b: k.b.view((0, 0), (r, k.n_inputs())).into_owned(),
         c: k.c.view((0, 0), (k.n_outputs(), r)).into_owned(),
@@ -842,8 +847,8 @@ fn tf_at(t: &ContinuousTf, w: f64) -> Complex<f64> {
 }
 
 /// Multiplies the dynamics by `w` (`K(s) = K~(s / w)`).
-fn unscale(k: &StateSpace, w: f64) -> StateSpace {
-    StateSpace {
+fn unscale(k: &ContinuousSs, w: f64) -> ContinuousSs {
+    ContinuousSs {
         a: &k.a * w,
         b: &k.b * w,
         c: k.c.clone(),
@@ -852,7 +857,7 @@ fn unscale(k: &StateSpace, w: f64) -> StateSpace {
 }
 
 /// Log grid from 1e-4 of the slowest pole (at most 1 rad/s... at least 1e-3 rad/s) to `top`.
-fn grid(k: &StateSpace, top: f64) -> Vec<f64> {
+fn grid(k: &ContinuousSs, top: f64) -> Vec<f64> {
     let slow = linalg::eigenvalues(&k.a)
         .unwrap_or_default()
         .iter()
@@ -867,7 +872,7 @@ fn grid(k: &StateSpace, top: f64) -> Vec<f64> {
         .collect()
 }
 
-fn poles_of(k: &StateSpace) -> Vec<[f64; 2]> {
+fn poles_of(k: &ContinuousSs) -> Vec<[f64; 2]> {
     let mut p: Vec<[f64; 2]> = linalg::eigenvalues(&k.a)
         .unwrap_or_default()
         .iter()
@@ -883,15 +888,15 @@ fn poles_of(k: &StateSpace) -> Vec<[f64; 2]> {
 /// what was done.
 fn fast_modes(
     mode: FastModes,
-    full_scaled: &StateSpace,
+    full_scaled: &ContinuousSs,
     w_fast: f64,
     omega0: f64,
     notes: &mut Vec<String>,
-) -> std::result::Result<(StateSpace, StateSpace), String> {
+) -> std::result::Result<(ContinuousSs, ContinuousSs), String> {
     let (slow, fast) = match mode {
         FastModes::Keep => (
             full_scaled.clone(),
-            StateSpace {
+            ContinuousSs {
                 a: DMatrix::zeros(0, 0),
                 b: DMatrix::zeros(0, full_scaled.n_inputs()),
                 c: DMatrix::zeros(1, 0),
@@ -911,7 +916,7 @@ fn fast_modes(
                     fast.n_states(),
                     w_fast * omega0
                 ));
-                StateSpace {
+                ContinuousSs {
                     d: &slow.d + g,
                     ..slow
                 }
@@ -940,8 +945,8 @@ fn reduced_order(
     reduction: Reduction,
     hsv: &[f64],
     avail: usize,
-    full_scaled: &StateSpace,
-    fast: &StateSpace,
+    full_scaled: &ContinuousSs,
+    fast: &ContinuousSs,
 ) -> Result<usize> {
     Ok(match reduction {
         Reduction::None => avail,
@@ -985,9 +990,9 @@ struct ReductionCost {
 /// `nyq` rad/s.
 fn reduction_cost(
     f: &FusionSpec,
-    full: &StateSpace,
-    slow_u: &StateSpace,
-    reduced: &StateSpace,
+    full: &ContinuousSs,
+    slow_u: &ContinuousSs,
+    reduced: &ContinuousSs,
     nyq: f64,
 ) -> ReductionCost {
     let ws = grid(full, nyq);
@@ -1224,7 +1229,7 @@ pub fn render_text(f: &FusionDesign) -> String {
 
 /// The reduced continuous filter of a fusion spec (what `design::float_reference`
 /// discretizes).
-pub fn continuous_filter(spec: &Spec) -> Result<StateSpace> {
+pub fn continuous_filter(spec: &Spec) -> Result<ContinuousSs> {
     Ok(design(spec)?.reduced)
 }
 
