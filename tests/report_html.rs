@@ -176,10 +176,12 @@ fn verify_and_synth_results_reach_the_report() {
     let html = std::fs::read_to_string(d.dir.join("report.html")).unwrap();
     let summary = &html[html.find("id=\"summary\"").unwrap()..html.find("</section>").unwrap()];
     assert!(
-        summary.contains("<dt>verify ghdl</dt><dd>FAIL 0 of 1 runs</dd>"),
+        summary.contains(
+            "<div class=\"bad\"><dt>Co-simulation</dt><dd>FAIL 2 of 3 runs: \
+             <strong>ghdl 0/1</strong>, icarus 2/2</dd>"
+        ),
         "{summary}"
     );
-    assert!(summary.contains("<dt>verify icarus</dt><dd>PASS 2 of 2 runs</dd>"));
     assert!(summary.contains("<dt>iCE40 LUTs / FFs</dt><dd>210 / 57 (7 DSP)</dd>"));
     assert!(summary.contains("28.87 MHz placed on iCE40 UP5K SG48; sample rate 28.8700 MHz"));
 }

@@ -1174,6 +1174,7 @@ fn timing_facts(r: &ReportDoc) -> Vec<Fact> {
     v
 }
 
+/// One fact for `qforge verify`: every backend's passed/runs, failures in bold.
 fn verify_facts(r: &ReportDoc) -> Vec<Fact> {
     let b = backends(r);
     if b.is_empty() {
@@ -1189,16 +1190,29 @@ fn verify_facts(r: &ReportDoc) -> Vec<Fact> {
         };
         return vec![fact("Co-simulation", value)];
     }
-    b.into_iter()
-        .map(|(name, runs, passed, _)| Fact {
-            value: format!(
-                "{} {passed} of {runs} runs",
-                if passed == runs { "PASS" } else { "FAIL" }
-            ),
-            label: format!("verify {name}"),
-            bad: passed != runs,
+    let (runs, passed) = b.iter().fold((0, 0), |(r, p), (_, runs, passed, _)| {
+        (r + runs, p + passed)
+    });
+    let each: Vec<String> = b
+        .iter()
+        .map(|(name, runs, passed, _)| {
+            let t = format!("{} {passed}/{runs}", escape(name));
+            if passed == runs {
+                t
+            } else {
+                format!("<strong>{t}</strong>")
+            }
         })
-        .collect()
+        .collect();
+    vec![Fact {
+        label: "Co-simulation".into(),
+        value: format!(
+            "{} {passed} of {runs} runs: {}",
+            if passed == runs { "PASS" } else { "FAIL" },
+            each.join(", ")
+        ),
+        bad: passed != runs,
+    }]
 }
 
 /// The glossary of the HTML report.
