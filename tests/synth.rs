@@ -193,6 +193,8 @@ fn synth_without_the_tools_names_the_debian_package() {
     let dir = tempdir();
     let d = design(&root().join("tests/data/synth_lp1.toml"), &[]);
     let out = &d.dir;
+    // `qforge design` writes the constraints at the planned clock; a failed synth leaves them.
+    let sdc_before = std::fs::read(out.join("hdl/synth_lp1.sdc")).unwrap();
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_qforge"))
         .args(["synth", out.to_str().unwrap()])
         .current_dir(root())
@@ -205,7 +207,15 @@ fn synth_without_the_tools_names_the_debian_package() {
         err.contains("yosys") && err.contains("apt-get install"),
         "{err}"
     );
-    assert!(!out.join("hdl/synth_lp1.sdc").exists(), "nothing written");
+    assert_eq!(
+        std::fs::read(out.join("hdl/synth_lp1.sdc")).unwrap(),
+        sdc_before,
+        "nothing written"
+    );
+    assert!(
+        !out.join("hdl/synth_lp1_ice40_top.v").exists(),
+        "nothing written"
+    );
 }
 
 /// Issue 7's acceptance: the 3rd-order Kalman filter and the H2 fusion filter, designed

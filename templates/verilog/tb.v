@@ -8,6 +8,11 @@
 // input row (raw codes, header line skipped), write one output row per valid (with the
 // header), and check that valid comes exactly LATENCY clocks after each accepted sample
 // and that the outputs hold between valids. Errors are printed as `TBERR <index> ...`.
+// Standalone (self-checking): with +expect, the second file of each line is the expected
+// output (the design folder's vectors/<stim>.out.csv) and is compared (==) with every valid
+// output instead of being written; the bench ends with `PASS ...` (exit 0) or `FAIL ...`
+// ($fatal, exit status 1), e.g. from the design folder:
+//   iverilog -g2005 -o tb hdl/{{ name }}.v hdl/tb_{{ name }}.v && vvp tb +list=vectors/check.list +expect
 {%- if folded %}
 // Folded design: a row is applied only where ready is high; while busy, en is held high
 // (mode 0) or random (mode 1) with garbage inputs, which the design must ignore.
@@ -42,6 +47,14 @@ module tb_{{ name }};
 
     // ---- monitor: samples on every rising edge (values from before the edge) ----
     integer fo = 0;
+    integer fe = 0;
+    integer re = 0;
+    integer n_valid = 0;
+    integer n_expected = 0;
+    reg expect_mode = 1'b0;
+{%- for o in outs %}
+    reg {{ o.ty }}e_{{ o.id }};  // expected
+{%- endfor %}
     integer stim = 0;
     integer errors = 0;
     reg armed = 1'b0;
@@ -58,7 +71,17 @@ module tb_{{ name }};
                 $display("TBERR %0d outputs changed without valid at %0t", stim, $time);
                 errors = errors + 1;
             end
-            if (valid) begin
+            if (valid && expect_mode) begin
+                re = $fscanf(fe, "{{ expect_format }}", {{ expect_args }});
+                if (re != {{ outs.len() }}) begin
+                    $display("FAIL %0d: output %0d was not expected", stim, n_valid);
+                    errors = errors + 1;
+                end else if ({{ out_concat }} !== {{ expect_concat }}) begin
+                    $display("FAIL %0d: sample %0d: got {{ out_format_sp }} expected {{ out_format_sp }}", stim, n_valid, {{ out_args }}, {{ expect_args }});
+                    errors = errors + 1;
+                end
+                n_valid = n_valid + 1;
+            end else if (valid) begin
                 $fwrite(fo, "{{ out_format }}", {{ out_args }});
             end
         end
@@ -88,8 +111,10 @@ module tb_{{ name }};
 {%- endfor %}
         if (!$value$plusargs("list=%s", list_name)) begin
             $display("TBERR -1 no +list=<file>");
+            $display("FAIL no +list=<file>");
             $finish;
         end
+        expect_mode = $test$plusargs("expect");
         list_fd = $fopen(list_name, "r");
         if (list_fd == 0) begin
             $display("TBERR -1 cannot open the stimulus list");
@@ -98,12 +123,19 @@ module tb_{{ name }};
         r = $fscanf(list_fd, "%s %s %d\n", in_name, out_name, mode);
         while (r == 3) begin
             in_fd = $fopen(in_name, "r");
-            fo = $fopen(out_name, "w");
+            if (expect_mode) begin
+                fe = $fopen(out_name, "r");
+                fo = fe;
+                if (fe != 0) r = $fgets(line, fe);
+            end else begin
+                fo = $fopen(out_name, "w");
+            end
             if (in_fd == 0 || fo == 0) begin
                 $display("TBERR %0d cannot open the stimulus files", stim);
                 $finish;
             end
-            $fwrite(fo, "{{ out_header }}");
+            if (!expect_mode) $fwrite(fo, "{{ out_header }}");
+            n_valid = 0;
             r = $fgets(line, in_fd);
             seed = 32'h2545f491;
             @(negedge clk);
@@ -146,6 +178,18 @@ module tb_{{ name }};
             end
             en = 1'b0;
             repeat (LATENCY + 2) @(negedge clk);
+            if (expect_mode) begin
+                if (n_valid != n_rows) begin
+                    $display("FAIL %0d: %0d samples in, %0d valid outputs", stim, n_rows, n_valid);
+                    errors = errors + 1;
+                end
+                re = $fscanf(fe, "{{ expect_format }}", {{ expect_args }});
+                if (re == {{ outs.len() }}) begin
+                    $display("FAIL %0d: more expected rows than inputs (%0d)", stim, n_rows);
+                    errors = errors + 1;
+                end
+                n_expected = n_expected + n_rows;
+            end
             $fclose(in_fd);
             $fclose(fo);
             fo = 0;
@@ -154,6 +198,14 @@ module tb_{{ name }};
         end
         $fclose(list_fd);
         $display("TBDONE %0d stimuli, %0d errors", stim, errors);
+        if (expect_mode) begin
+            if (errors == 0 && n_expected > 0) begin
+                $display("PASS {{ name }}: %0d stimuli, %0d samples bit-exact", stim, n_expected);
+            end else begin
+                $display("FAIL {{ name }}: %0d stimuli, %0d samples, %0d errors", stim, n_expected, errors);
+                $fatal(1, "mismatch");
+            end
+        end
         $finish;
     end
 endmodule

@@ -12,6 +12,13 @@
 -- to show that they are ignored. A monitor checks at every edge that valid comes exactly
 -- LATENCY clocks after each accepting edge (en and ready high) and that the outputs hold
 -- between valids; a violation stops the simulation (severity failure).
+-- Standalone (self-checking): with the generic EXPECT = true, the second file of each line
+-- is the expected output (the design folder's vectors/<stim>.out.csv) and is compared (=)
+-- with every valid output instead of being written; modes may also be written 0 (held) and
+-- 1 (gaps). The bench ends with `PASS ...` (exit 0) or `FAIL ...` (severity failure,
+-- nonzero exit status), e.g. from the design folder:
+--   ghdl -a --std=08 hdl/{{ name }}.vhd hdl/tb_{{ name }}.vhd && ghdl -e --std=08 tb_{{ name }}
+--   ghdl -r --std=08 tb_{{ name }} -gLIST=vectors/check.list -gEXPECT=true
 
 library ieee;
 use ieee.std_logic_1164.all;
@@ -19,7 +26,7 @@ use ieee.numeric_std.all;
 use std.textio.all;
 
 entity tb_{{ name }} is
-  generic (LIST : string := "list.txt");
+  generic (LIST : string := "list.txt"; EXPECT : boolean := false);
 end entity tb_{{ name }};
 
 architecture sim of tb_{{ name }} is
@@ -110,6 +117,36 @@ architecture sim of tb_{{ name }} is
     end loop;
   end procedure write_dec;
 {%- endif %}
+
+  -- A decimal number of the expected file (any width; blanks and commas before it skipped).
+  procedure read_exp(l : inout line; v : out signed) is
+    variable acc : signed(v'length - 1 downto 0) := (others => '0');
+    variable c : character;
+    variable neg : boolean := false;
+  begin
+    while l'length > 0 and (l(l'left) = ' ' or l(l'left) = ',') loop
+      read(l, c);
+    end loop;
+    if l'length > 0 and l(l'left) = '-' then
+      neg := true;
+      read(l, c);
+    end if;
+    while l'length > 0 and l(l'left) >= '0' and l(l'left) <= '9' loop
+      read(l, c);
+      acc := resize(acc * 10, acc'length) + (character'pos(c) - character'pos('0'));
+    end loop;
+    if neg then
+      acc := -acc;
+    end if;
+    v := acc;
+  end procedure read_exp;
+
+  procedure read_exp(l : inout line; v : out unsigned) is
+    variable t : signed(v'length downto 0);
+  begin
+    read_exp(l, t);
+    v := unsigned(t(v'length - 1 downto 0));
+  end procedure read_exp;
 begin
   dut : entity work.{{ name }}
     port map (
@@ -163,6 +200,11 @@ begin
     variable hist : hist_t := (others => false);
     variable rst_d : boolean := true;  -- rst was high at the previous edge
     variable seed : natural := 1;  -- garbage generator state
+    variable le : line;  -- an expected row (EXPECT)
+    variable n_valid, n_rows, n_total, errors, stims : natural := 0;
+{%- for p in outputs %}
+    variable e_{{ p.name }} : {{ p.vtype }};  -- expected (EXPECT)
+{%- endfor %}
 
     -- n pseudo-random bits (garbage for inputs that must be ignored).
     impure function rand_bits(n : positive) return std_logic_vector is
@@ -204,7 +246,23 @@ begin
           report "tb: outputs changed without valid at " & time'image(now)
           severity failure;
       end if;
-      if valid = '1' then
+      if valid = '1' and EXPECT then
+        if endfile(fout) then
+          report "FAIL: output " & integer'image(n_valid) & " was not expected";
+          errors := errors + 1;
+        else
+          readline(fout, le);
+{%- for p in outputs %}
+          read_exp(le, e_{{ p.name }});
+          if {{ p.name }} /= e_{{ p.name }} then
+            report "FAIL: sample " & integer'image(n_valid) & ": {{ p.name }} = "
+              & to_hstring({{ p.name }}) & ", expected " & to_hstring(e_{{ p.name }});
+            errors := errors + 1;
+          end if;
+{%- endfor %}
+        end if;
+        n_valid := n_valid + 1;
+      elsif valid = '1' then
 {%- for p in outputs %}
 {%- if p.comma %}
         write(lo, character'(','));
@@ -237,13 +295,20 @@ begin
       get_word(ll, w_out);
       get_word(ll, w_mode);
       next when w_in'length = 0;
-      assert w_mode.all = "held" or w_mode.all = "gaps"
+      assert w_mode.all = "held" or w_mode.all = "gaps" or w_mode.all = "0" or w_mode.all = "1"
         report "list: mode must be held or gaps, not " & w_mode.all severity failure;
-      gaps_mode := w_mode.all = "gaps";
+      gaps_mode := w_mode.all = "gaps" or w_mode.all = "1";
       file_open(fin, w_in.all, read_mode);
-      file_open(fout, w_out.all, write_mode);
-      write(lo, string'("{{ out_header }}"));
-      writeline(fout, lo);
+      if EXPECT then
+        file_open(fout, w_out.all, read_mode);
+        readline(fout, le);  -- header
+      else
+        file_open(fout, w_out.all, write_mode);
+        write(lo, string'("{{ out_header }}"));
+        writeline(fout, lo);
+      end if;
+      n_valid := 0;
+      n_rows := 0;
       readline(fin, l);  -- input header: {{ in_header }}
       rst <= '1';
       en <= '0';
@@ -293,11 +358,28 @@ begin
 {%- endfor %}
         en <= '1';
         tick;
+        n_rows := n_rows + 1;
       end loop;
       en <= '0';
       for i in 0 to LATENCY loop
         tick;
       end loop;
+      if EXPECT then
+        if n_valid /= n_rows then
+          report "FAIL " & w_out.all & ": " & integer'image(n_rows) & " samples in, "
+            & integer'image(n_valid) & " valid outputs";
+          errors := errors + 1;
+        end if;
+        if not endfile(fout) then
+          readline(fout, le);
+          if le'length > 0 then
+            report "FAIL " & w_out.all & ": more expected rows than inputs";
+            errors := errors + 1;
+          end if;
+        end if;
+        n_total := n_total + n_rows;
+        stims := stims + 1;
+      end if;
       file_close(fin);
       file_close(fout);
       deallocate(w_in);
@@ -306,6 +388,16 @@ begin
     end loop;
     file_close(flist);
     done <= true;
+    if EXPECT then
+      if errors = 0 and n_total > 0 then
+        report "PASS {{ name }}: " & integer'image(stims) & " stimuli, " & integer'image(n_total)
+          & " samples bit-exact";
+      else
+        report "FAIL {{ name }}: " & integer'image(stims) & " stimuli, " & integer'image(n_total)
+          & " samples, " & integer'image(errors) & " errors"
+          severity failure;
+      end if;
+    end if;
     std.env.finish;
   end process stimulus;
 end architecture sim;

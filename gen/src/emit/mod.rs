@@ -9,7 +9,9 @@ use crate::error::{Error, Result};
 use qforge_model::Design;
 use std::path::{Path, PathBuf};
 
+pub mod axis;
 pub mod c;
+pub mod package;
 pub mod plan;
 pub mod verilog;
 pub mod vhdl;
@@ -89,6 +91,7 @@ pub fn emit_all(design: &Design, command: &str) -> Result<Vec<Emitted>> {
     files.extend(verilog::emit_planned(design, &plan, &header)?);
     files.extend(vhdl::emit_planned(design, &plan, &header)?);
     files.extend(c::emit_planned(design, &plan, &header)?);
+    files.extend(axis::emit(design, &header)?);
     Ok(files)
 }
 

@@ -209,6 +209,16 @@ struct TbView {
     out_msb: u32,
     /// `{out_a, out_b}`.
     out_concat: String,
+    /// The outputs (standalone mode: one expected register `e_<id>` each).
+    outs: Vec<TbPort>,
+    /// `e_out_a, e_out_b`.
+    expect_args: String,
+    /// `{e_out_a, e_out_b}`.
+    expect_concat: String,
+    /// `%0d %0d` (a message's values).
+    out_format_sp: String,
+    /// `$fscanf` format of an expected row, `%d,%d\n`.
+    expect_format: String,
 }
 
 /// A value the datapath reads: an input port, a state register or a signal wire.
@@ -1029,6 +1039,7 @@ fn tb_view(d: &Design, header: &Header) -> TbView {
     }
     let mut out_bits = 0;
     let mut outs = Vec::new();
+    let mut out_ports = Vec::new();
     for p in &d.outputs {
         let id = format!("out_{}", p.name);
         ports.push(TbPort {
@@ -1037,6 +1048,11 @@ fn tb_view(d: &Design, header: &Header) -> TbView {
             id: id.clone(),
         });
         out_bits += p.format.word;
+        out_ports.push(TbPort {
+            kind: "reg ",
+            ty: format!("{}[{}:0] ", sgn(p.format), p.format.word - 1),
+            id: id.clone(),
+        });
         outs.push(id);
     }
     let n = d.inputs.len();
@@ -1055,6 +1071,7 @@ fn tb_view(d: &Design, header: &Header) -> TbView {
         .join(",")
         + "\\n";
     let out_format = vec!["%0d"; d.outputs.len()].join(",") + "\\n";
+    let expects: Vec<String> = outs.iter().map(|o| format!("e_{o}")).collect();
     TbView {
         header: header.lines(),
         name: d.name.clone(),
@@ -1071,6 +1088,11 @@ fn tb_view(d: &Design, header: &Header) -> TbView {
         out_args: outs.join(", "),
         out_msb: out_bits.saturating_sub(1),
         out_concat: format!("{{{}}}", outs.join(", ")),
+        expect_args: expects.join(", "),
+        expect_concat: format!("{{{}}}", expects.join(", ")),
+        out_format_sp: vec!["%0d"; d.outputs.len()].join(" "),
+        expect_format: vec!["%d"; d.outputs.len()].join(",") + "\\n",
+        outs: out_ports,
     }
 }
 

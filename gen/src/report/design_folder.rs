@@ -771,6 +771,15 @@ fn fill_dir(tmp: &Path, spec: &Spec, o: &Outcome, report: &Report, command: &str
         usize::MAX,
     )?;
     crate::emit::write(tmp, &crate::emit::emit_all(&o.solution.design, command)?)?;
+    // Packaging (constraints, FuseSoC core, check list, cocotb test): emit/package.rs.
+    let report_value: serde_json::Value = serde_json::from_str(&rj)
+        .map_err(|e| Error::Internal(format!("report serialization: {e}")))?;
+    let header = crate::emit::Header::new(&o.solution.design, command);
+    let stimuli = crate::emit::package::stimuli(&tmp.join("vectors"))?;
+    crate::emit::write(
+        tmp,
+        &crate::emit::package::emit(&o.solution.design, &header, &report_value, &stimuli)?,
+    )?;
     write_atomic(
         &tmp.join("design.json"),
         o.solution.design.to_json().as_bytes(),

@@ -25,6 +25,8 @@
 //! and atomically.
 
 use crate::cost::Cost;
+use crate::emit::package::planned_clock;
+pub use crate::emit::package::sdc;
 use crate::error::{Error, Result};
 use crate::spec::Device;
 use crate::tools::cosim::{run, tool};
@@ -309,41 +311,6 @@ fn fits(v: &mut Vec<String>, part: &str, what: &str, used: u64, has: u64) {
     }
 }
 
-/// The clock the design was planned for, Hz, where it came from, and whether it is one
-/// (`false`: the folder names no clock, and the slowest clock that meets the sample rate is
-/// used). Read from report.json `architecture_choice.schedule_clock_hz`, else
-/// `clock_hz` (folders of older versions).
-fn planned_clock(report: &Value, sample_rate_hz: f64, cps: u32) -> (f64, String, bool) {
-    let pos = |v: Option<&Value>| {
-        v.and_then(Value::as_f64)
-            .filter(|f| f.is_finite() && *f > 0.0)
-    };
-    let ac = report.get("architecture_choice");
-    if let Some(c) = pos(ac.and_then(|a| a.get("schedule_clock_hz"))) {
-        let target = pos(report.get("clock_hz"));
-        let why = match target {
-            Some(t) if t > c => format!(
-                "the clock the design was planned for, report.json architecture_choice.schedule_clock_hz \
-                 (target.clock_hz {:.3} MHz limited by the fmax of architecture_choice.clock_plan)",
-                t / 1e6
-            ),
-            _ => "the clock the design was planned for, report.json architecture_choice.schedule_clock_hz"
-                .to_string(),
-        };
-        return (c, why, true);
-    }
-    if let Some(c) = pos(report.get("clock_hz")) {
-        return (c, "report.json clock_hz".to_string(), true);
-    }
-    (
-        sample_rate_hz * f64::from(cps),
-        format!(
-            "no clock_hz in the design folder: the slowest clock that meets the sample rate ({sample_rate_hz:.4e} Hz x {cps} clock(s) per sample)"
-        ),
-        false,
-    )
-}
-
 /// One port of the core as Yosys elaborates it.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct CorePort {
@@ -488,31 +455,6 @@ fn order_ports(ports: Vec<CorePort>, design: &qforge_model::Design) -> Vec<CoreP
         ka.cmp(&kb).then_with(|| a.name.cmp(&b.name))
     });
     ports
-}
-
-/// The timing constraints of core `name` (`hdl/<name>.sdc`): the clock, and why there are no
-/// multicycle paths.
-pub fn sdc(name: &str, clock_hz: f64, clock_source: &str, folded: bool, cps: u32) -> String {
-    let period_ns = 1e9 / clock_hz;
-    let mut s = format!(
-        "# {name}.sdc: timing constraints of `{name}` (hdl/{name}.v), written by `qforge synth`.\n\
-         # Clock: {:.6} MHz, from {clock_source}.\n\
-         create_clock -name clk -period {period_ns:.3} [get_ports clk]\n",
-        clock_hz / 1e6
-    );
-    s.push_str(if folded {
-        "# Multicycle paths: none. The folded datapath registers every multiplier input, product\n\
-         # and accumulator, and each step of its schedule takes one clock, so every path is one\n\
-         # clock and needs no multicycle exception.\n"
-    } else if cps <= 1 {
-        "# Multicycle paths: none. The parallel datapath takes one sample per clock (en may stay\n\
-         # high), so every register-to-register path must close in one clock period.\n"
-    } else {
-        "# Multicycle paths: none declared. `en` is pulsed at most once every clocks_per_sample\n\
-         # clocks, so paths between en-gated registers would allow a multicycle exception; it is\n\
-         # left out (conservative: every path must close in one clock period).\n"
-    });
-    s
 }
 
 fn timed<T>(times: &mut Vec<ToolTime>, step: &str, f: impl FnOnce() -> Result<T>) -> Result<T> {
@@ -1360,6 +1302,10 @@ pub fn write_results(dir: &Path, s: &Synth) -> Result<Vec<PathBuf>> {
     }
     let p = hdl.join(format!("{}.sdc", s.name));
     write_atomic(&p, s.sdc.as_bytes())?;
+    written.push(p);
+    let p = hdl.join(format!("{}.xdc", s.name));
+    let xdc = crate::emit::package::xdc(&s.name, s.clock_hz, &s.clock_source);
+    write_atomic(&p, xdc.as_bytes())?;
     written.push(p);
     let path = dir.join("report.json");
     let mut r = read_json(&path)?;

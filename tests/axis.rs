@@ -1,0 +1,205 @@
+//! The AXI4-Stream wrappers (`hdl/<name>_axis.{v,vhd}`) of every shared example, parallel
+//! and folded, under random `tvalid`/`tready` on both sides: their self-checking benches
+//! (`hdl/tb_<name>_axis.{v,vhd}`) compare every `m_axis` transfer with the design folder's
+//! expected vectors (`==` on every bit) and end with PASS (exit 0) or FAIL (nonzero). Icarus
+//! and GHDL run the benches; Verilator `-Wall` lints the Verilog wrapper; Yosys synthesizes
+//! one. A corrupted expected vector must make both benches fail. The design folders come
+//! from the shared cache of `tests/common`, so this tier only simulates.
+
+mod common;
+use common::*;
+use std::path::Path;
+use std::process::Command;
+
+/// The list files of the benches: `<in> <expected> <mode>` lines (modes: 0 full rate,
+/// 1 random both sides, 2 heavy backpressure). CI: a subset of the folder's vectors to keep
+/// the tier short (Icarus: noise in every mode, the chirp and the step under random
+/// handshakes; GHDL, slower: noise under backpressure, the step random). The soak
+/// (`QFORGE_AXIS_FULL=1`, scripts/soak.sh axis): every vector in every mode, both HDLs.
+fn write_lists(dir: &Path, work: &Path) -> (std::path::PathBuf, std::path::PathBuf) {
+    let v = dir.join("vectors");
+    let line = |stim: &str, mode: u32| {
+        let i = v.join(format!("{stim}.in.csv"));
+        assert!(i.is_file(), "{}", i.display());
+        let o = v.join(format!("{stim}.out.csv"));
+        format!("{} {} {mode}\n", i.display(), o.display())
+    };
+    let (verilog, vhdl): (String, String) = if std::env::var_os("QFORGE_AXIS_FULL").is_some() {
+        let all: String = stimuli(dir)
+            .iter()
+            .flat_map(|s| (0..3).map(move |m| (s.clone(), m)))
+            .map(|(s, m)| line(&s, m))
+            .collect();
+        (all.clone(), all)
+    } else {
+        (
+            [
+                ("noise", 0),
+                ("noise", 1),
+                ("noise", 2),
+                ("chirp", 2),
+                ("step", 1),
+            ]
+            .iter()
+            .map(|(s, m)| line(s, *m))
+            .collect(),
+            [("noise", 2), ("step", 1)]
+                .iter()
+                .map(|(s, m)| line(s, *m))
+                .collect(),
+        )
+    };
+    let (lv, lh) = (work.join("list_v.txt"), work.join("list_vhdl.txt"));
+    std::fs::write(&lv, verilog).unwrap();
+    std::fs::write(&lh, vhdl).unwrap();
+    (lv, lh)
+}
+
+fn run(cmd: &mut Command, what: &str) -> (bool, String) {
+    let o = cmd
+        .output()
+        .unwrap_or_else(|e| panic!("{what}: cannot run: {e}"));
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    (o.status.success(), text)
+}
+
+/// Runs the Verilog bench of `dir` on `list` in `work`: (exit success, output).
+fn icarus(dir: &Path, name: &str, list: &Path, work: &Path) -> (bool, String) {
+    let hdl = dir.join("hdl");
+    let exe = work.join("axis.vvp");
+    let (ok, text) = run(
+        Command::new("iverilog")
+            .args(["-g2005", "-o"])
+            .arg(&exe)
+            .arg(hdl.join(format!("{name}.v")))
+            .arg(hdl.join(format!("{name}_axis.v")))
+            .arg(hdl.join(format!("tb_{name}_axis.v"))),
+        "iverilog",
+    );
+    assert!(ok, "{name}: iverilog failed:\n{text}");
+    run(
+        Command::new("vvp")
+            .arg(&exe)
+            .arg(format!("+list={}", list.display()))
+            .current_dir(work),
+        "vvp",
+    )
+}
+
+/// Runs the VHDL bench of `dir` on `list` in `work`: (exit success, output).
+fn ghdl(dir: &Path, name: &str, list: &Path, work: &Path) -> (bool, String) {
+    let hdl = dir.join("hdl");
+    let (ok, text) = run(
+        Command::new("ghdl")
+            .args(["-a", "--std=08"])
+            .arg(hdl.join(format!("{name}.vhd")))
+            .arg(hdl.join(format!("{name}_axis.vhd")))
+            .arg(hdl.join(format!("tb_{name}_axis.vhd")))
+            .current_dir(work),
+        "ghdl -a",
+    );
+    assert!(ok, "{name}: ghdl -a failed:\n{text}");
+    let (ok, text) = run(
+        Command::new("ghdl")
+            .args(["-e", "--std=08", &format!("tb_{name}_axis")])
+            .current_dir(work),
+        "ghdl -e",
+    );
+    assert!(ok, "{name}: ghdl -e failed:\n{text}");
+    run(
+        Command::new("ghdl")
+            .args(["-r", "--std=08", &format!("tb_{name}_axis")])
+            .arg(format!("-gLIST={}", list.display()))
+            .current_dir(work),
+        "ghdl -r",
+    )
+}
+
+/// Both benches pass on `dir`, and Verilator lints the wrapper clean.
+fn check_example(name: &str, flags: &[&str]) {
+    let dir = cached_design(&example_spec(name), flags);
+    let work = tempdir();
+    let (list_v, list_vhdl) = write_lists(&dir, work.path());
+    let what = format!("{name} {}", flags.join(" "));
+    let (ok, text) = icarus(&dir, name, &list_v, work.path());
+    assert!(
+        ok && text.contains(&format!("PASS {name}_axis")),
+        "{what}: Verilog AXI bench:\n{text}"
+    );
+    let (ok, text) = ghdl(&dir, name, &list_vhdl, work.path());
+    assert!(
+        ok && text.contains(&format!("PASS {name}_axis")),
+        "{what}: VHDL AXI bench:\n{text}"
+    );
+    let hdl = dir.join("hdl");
+    let (ok, text) = run(
+        Command::new("verilator")
+            .args(["--lint-only", "-Wall", "--top-module"])
+            .arg(format!("{name}_axis"))
+            .arg(hdl.join(format!("{name}.v")))
+            .arg(hdl.join(format!("{name}_axis.v")))
+            .current_dir(work.path()),
+        "verilator",
+    );
+    assert!(ok, "{what}: verilator --lint-only -Wall:\n{text}");
+}
+
+#[test]
+fn axis_wrappers_pass_random_backpressure_on_every_parallel_example() {
+    for name in SHARED {
+        check_example(name, &[]);
+    }
+}
+
+#[test]
+fn axis_wrappers_pass_random_backpressure_on_every_folded_example() {
+    for name in SHARED {
+        check_example(name, &FOLDED);
+    }
+}
+
+/// One wrong expected sample: both benches print FAIL and exit nonzero.
+#[test]
+fn axis_benches_fail_on_a_corrupted_expected_vector() {
+    let name = "compensator_g4";
+    let d = design_example(name, &[]);
+    let path = d.dir.join("vectors/step.out.csv");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    let v: i64 = lines[20].parse().unwrap();
+    lines[20] = (v + 1).to_string();
+    std::fs::write(&path, lines.join("\n") + "\n").unwrap();
+    let work = tempdir();
+    let (list_v, list_vhdl) = write_lists(&d.dir, work.path());
+    for (hdl, (ok, text)) in [
+        ("Verilog", icarus(&d.dir, name, &list_v, work.path())),
+        ("VHDL", ghdl(&d.dir, name, &list_vhdl, work.path())),
+    ] {
+        assert!(!ok, "{hdl}: the bench passed a corrupted vector:\n{text}");
+        assert!(
+            text.contains("FAIL") && text.contains("sample 19") && !text.contains("PASS"),
+            "{hdl}: {text}"
+        );
+    }
+}
+
+/// Yosys synthesizes the wrapper of a parallel and a folded core.
+#[test]
+fn axis_wrapper_synthesizes_with_yosys() {
+    let name = "compensator_g4";
+    for flags in [&[][..], &FOLDED[..]] {
+        let dir = cached_design(&example_spec(name), flags);
+        let hdl = dir.join("hdl");
+        let script = format!(
+            "read_verilog {} {}; synth -top {name}_axis; check -assert",
+            hdl.join(format!("{name}.v")).display(),
+            hdl.join(format!("{name}_axis.v")).display()
+        );
+        let (ok, text) = run(Command::new("yosys").args(["-q", "-p", &script]), "yosys");
+        assert!(ok, "{name} {flags:?}: yosys:\n{text}");
+    }
+}
