@@ -13,8 +13,8 @@ use std::process::Command;
 
 /// The list files of the benches: `<in> <expected> <mode>` lines (modes: 0 full rate,
 /// 1 random both sides, 2 heavy backpressure). CI: a subset of the folder's vectors to keep
-/// the tier short (Icarus: noise in every mode, the chirp and the step under random
-/// handshakes; GHDL, slower: noise under backpressure, the step random). The soak
+/// the tier short (Icarus: noise at full rate and under heavy backpressure, the step under
+/// random handshakes; GHDL, slower: noise random, the step at full rate). The soak
 /// (`QFORGE_AXIS_FULL=1`, scripts/soak.sh axis): every vector in every mode, both HDLs.
 fn write_lists(dir: &Path, work: &Path) -> (std::path::PathBuf, std::path::PathBuf) {
     let v = dir.join("vectors");
@@ -33,17 +33,11 @@ fn write_lists(dir: &Path, work: &Path) -> (std::path::PathBuf, std::path::PathB
         (all.clone(), all)
     } else {
         (
-            [
-                ("noise", 0),
-                ("noise", 1),
-                ("noise", 2),
-                ("chirp", 2),
-                ("step", 1),
-            ]
-            .iter()
-            .map(|(s, m)| line(s, *m))
-            .collect(),
-            [("noise", 2), ("step", 1)]
+            [("noise", 0), ("noise", 2), ("step", 1)]
+                .iter()
+                .map(|(s, m)| line(s, *m))
+                .collect(),
+            [("noise", 1), ("step", 0)]
                 .iter()
                 .map(|(s, m)| line(s, *m))
                 .collect(),
