@@ -51,12 +51,14 @@ pub fn planned_clock(report: &Value, sample_rate_hz: f64, cps: u32) -> (f64, Str
 /// multicycle paths.
 pub fn sdc(name: &str, clock_hz: f64, clock_source: &str, folded: bool, cps: u32) -> String {
     let period_ns = 1e9 / clock_hz;
-    let mut s = format!(
-        "# {name}.sdc: timing constraints of `{name}` (hdl/{name}.v), written by `qforge synth`.\n\
-         # Clock: {:.6} MHz, from {clock_source}.\n\
-         create_clock -name clk -period {period_ns:.3} [get_ports clk]\n",
+    let mut s = comment(&format!(
+        "{name}.sdc: timing constraints of `{name}` (hdl/{name}.v), written by `qforge design` \
+         and `qforge synth`. Clock: {:.6} MHz, from {clock_source}.",
         clock_hz / 1e6
-    );
+    ));
+    s.push_str(&format!(
+        "create_clock -name clk -period {period_ns:.3} [get_ports clk]\n"
+    ));
     s.push_str(if folded {
         "# Multicycle paths: none. The folded datapath registers every multiplier input, product\n\
          # and accumulator, and each step of its schedule takes one clock, so every path is one\n\
@@ -75,15 +77,17 @@ pub fn sdc(name: &str, clock_hz: f64, clock_source: &str, folded: bool, cps: u32
 /// The Xilinx (Vivado) constraints of core `name` (`hdl/<name>.xdc`): the same clock as the
 /// `.sdc`.
 pub fn xdc(name: &str, clock_hz: f64, clock_source: &str) -> String {
-    format!(
-        "# {name}.xdc: Vivado timing constraints of `{name}` (hdl/{name}.v),\n\
-         # the same clock as {name}.sdc. Clock: {:.6} MHz, from\n\
-         # {clock_source}.\n\
-         # Every path is one clock (see {name}.sdc); pins and I/O standards belong to the board.\n\
-         create_clock -name clk -period {:.3} [get_ports clk]\n",
-        clock_hz / 1e6,
+    let mut s = comment(&format!(
+        "{name}.xdc: Vivado timing constraints of `{name}` (hdl/{name}.v), the same clock as \
+         {name}.sdc. Clock: {:.6} MHz, from {clock_source}. Every path is one clock (see \
+         {name}.sdc); pins and I/O standards belong to the board.",
+        clock_hz / 1e6
+    ));
+    s.push_str(&format!(
+        "create_clock -name clk -period {:.3} [get_ports clk]\n",
         1e9 / clock_hz
-    )
+    ));
+    s
 }
 
 /// The stimuli of a vectors folder: the stems of its `*.in.csv`, sorted.
@@ -102,6 +106,24 @@ pub fn stimuli(vectors: &std::path::Path) -> Result<Vec<String>> {
     }
     v.sort();
     Ok(v)
+}
+
+/// `text` as `# ` comment lines of at most 100 columns (broken at blanks).
+fn comment(text: &str) -> String {
+    let mut out = String::new();
+    let mut line = String::from("#");
+    for w in text.split_whitespace() {
+        if line.len() > 1 && line.len() + 1 + w.len() > 100 {
+            out.push_str(&line);
+            out.push('\n');
+            line = String::from("#");
+        }
+        line.push(' ');
+        line.push_str(w);
+    }
+    out.push_str(&line);
+    out.push('\n');
+    out
 }
 
 /// A stimulus of the check list: its vectors and the bench mode.
