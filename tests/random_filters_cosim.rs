@@ -6,7 +6,8 @@
 //! floor) and overflow mode (never; saturate and saturate_internal with a narrow output
 //! format), emitted parallel or folded on 1 to 3 shared multiply-accumulate units, and
 //! co-simulated on Icarus Verilog, GHDL and the C backend (gcc and clang, plain and with the
-//! sanitizers), and on every 8th case (`QFORGE_PROP_VERILATOR_EVERY`) Verilator too; every
+//! sanitizers), on every 2nd case (`QFORGE_PROP_RUST_EVERY`) the Rust backend (rustc, with
+//! overflow checks), and on every 8th case (`QFORGE_PROP_VERILATOR_EVERY`) Verilator too; every
 //! output sample must equal the bit-true model's (the folded schedule's register-level
 //! execution as well). A quarter of the cases (by seed) are built in the delta-operator
 //! form instead (`x + (A - I) x + B u`; the registry offers it only for poles near z = 1,
@@ -377,6 +378,12 @@ fn run_case(c: &Case) -> Result<(), TestCaseError> {
     results.extend(
         cosim::c::run(dir.path(), d, &names).map_err(|e| TestCaseError::fail(e.to_string()))?,
     );
+    if c.seed.is_multiple_of(rust_every()) {
+        results.extend(
+            cosim::rust::run_builds(dir.path(), d, &names, &[true])
+                .map_err(|e| TestCaseError::fail(e.to_string()))?,
+        );
+    }
     if c.seed.is_multiple_of(verilator_every()) {
         results.extend(
             cosim::verilog::run_verilator(dir.path(), d, &names)
@@ -407,6 +414,18 @@ fn verilator_every() -> u64 {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(8u64)
+        .max(1)
+}
+
+/// The Rust backend (one rustc build per design, about 0.5 s of CPU; the checked build
+/// only: overflow checks and debug assertions on, so a too-narrow accumulator panics) runs
+/// on the cases whose seed is a multiple of this (`QFORGE_PROP_RUST_EVERY`, default 2; 1:
+/// every case).
+fn rust_every() -> u64 {
+    std::env::var("QFORGE_PROP_RUST_EVERY")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(2u64)
         .max(1)
 }
 

@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 
 pub mod c;
 pub mod plan;
+pub mod rust;
 pub mod verilog;
 pub mod vhdl;
 
@@ -89,6 +90,7 @@ pub fn emit_all(design: &Design, command: &str) -> Result<Vec<Emitted>> {
     files.extend(verilog::emit_planned(design, &plan, &header)?);
     files.extend(vhdl::emit_planned(design, &plan, &header)?);
     files.extend(c::emit_planned(design, &plan, &header)?);
+    files.extend(rust::emit_planned(design, &plan, &header)?);
     Ok(files)
 }
 

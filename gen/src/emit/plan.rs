@@ -595,3 +595,94 @@ fn fold_plan(d: &Design, s: &Schedule, sums: &[SumPlan], coef_bits: &[u32]) -> R
         reads,
     })
 }
+
+/// A signed machine integer a software backend stores or computes a value in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Lane {
+    /// 8 bits.
+    I8,
+    /// 16 bits.
+    I16,
+    /// 32 bits.
+    I32,
+    /// 64 bits.
+    I64,
+    /// 128 bits.
+    I128,
+}
+
+impl Lane {
+    /// The narrowest lane of at least `bits` bits (`None` above 128).
+    pub fn for_bits(bits: u32) -> Option<Lane> {
+        Some(match bits {
+            0..=8 => Lane::I8,
+            9..=16 => Lane::I16,
+            17..=32 => Lane::I32,
+            33..=64 => Lane::I64,
+            65..=128 => Lane::I128,
+            _ => return None,
+        })
+    }
+
+    /// The narrowest lane holding every code of `f` (`None` above 128 bits).
+    pub fn of_format(f: Format) -> Option<Lane> {
+        Lane::for_bits(signed_bits(f))
+    }
+
+    /// The narrowest lane holding the integer `v`.
+    pub fn of_value(v: i128) -> Lane {
+        Lane::for_bits(qforge_model::ir::signed_width(v, v)).unwrap_or(Lane::I128)
+    }
+
+    /// Its width in bits.
+    pub fn bits(self) -> u32 {
+        match self {
+            Lane::I8 => 8,
+            Lane::I16 => 16,
+            Lane::I32 => 32,
+            Lane::I64 => 64,
+            Lane::I128 => 128,
+        }
+    }
+}
+
+impl AccClass {
+    /// The signed lane of this word class.
+    pub fn lane(self) -> Lane {
+        match self {
+            AccClass::W32 => Lane::I32,
+            AccClass::W64 => Lane::I64,
+            AccClass::W128 => Lane::I128,
+        }
+    }
+}
+
+impl QuantPlan {
+    /// The lane of the shifted value before overflow handling: the narrowest of 32, 64 or
+    /// 128 bits holding `width` bits (a left shift widens the accumulator by `by`).
+    pub fn lane(&self) -> Lane {
+        Lane::for_bits(self.width)
+            .unwrap_or(Lane::I128)
+            .max(Lane::I32)
+    }
+}
+
+/// The lane of a design's raw port codes in software: 32 bits when every port's code fits
+/// it, else 64 bits; and why, for a comment. `None` when a port needs more than 64 bits.
+pub fn port_lane(d: &Design) -> Option<(Lane, String)> {
+    let ports = || d.inputs.iter().chain(&d.outputs);
+    let wide: Vec<String> = ports()
+        .filter(|p| signed_bits(p.format) > 32)
+        .map(|p| format!("{} is {}", p.name, p.format))
+        .collect();
+    if wide.is_empty() {
+        return Some((Lane::I32, "every port code fits 32 bits".to_string()));
+    }
+    if ports().any(|p| signed_bits(p.format) > 64) {
+        return None;
+    }
+    Some((
+        Lane::I64,
+        format!("not every port fits 32 bits: {}", wide.join(", ")),
+    ))
+}

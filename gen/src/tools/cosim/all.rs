@@ -60,7 +60,7 @@ pub fn stimuli(dir: &Path) -> Result<Vec<String>> {
 /// Runs every backend. Missing required tools are `Error::Tool` (exit 2); mismatches are
 /// in the result (the caller exits 1).
 pub fn verify_dir(dir: &Path, design: &Design) -> Result<VerifyAll> {
-    for sub in ["hdl", "c"] {
+    for sub in ["hdl", "c", "rust"] {
         if !dir.join(sub).is_dir() {
             return Err(Error::Usage(format!(
                 "{}: no generated code ({sub}/ missing); regenerate the folder with `qforge design SPEC --out DIR`",
@@ -74,6 +74,7 @@ pub fn verify_dir(dir: &Path, design: &Design) -> Result<VerifyAll> {
     results.extend(super::verilog::run_verilator(dir, design, &stim)?);
     results.extend(super::vhdl::run(dir, design, &stim)?);
     results.extend(super::c::run(dir, design, &stim)?);
+    results.extend(super::rust::run(dir, design, &stim)?);
     let lint_warnings = super::verilog::lint_verilator(dir, design)?;
     let synthesis_generic = Some(super::verilog::synth_yosys(dir, design)?);
     let arm_size = super::c::cross_size_arm(dir, design)?;

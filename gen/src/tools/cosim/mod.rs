@@ -9,6 +9,7 @@ use std::process::Command;
 
 pub mod all;
 pub mod c;
+pub mod rust;
 pub mod verilog;
 pub mod vhdl;
 
