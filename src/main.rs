@@ -134,6 +134,11 @@ enum Command {
         /// Print `{"samples_per_second": ...}`.
         #[arg(long)]
         json: bool,
+        /// Also time, in the same run, the emitted Rust (built with `rustc -O`), Verilator
+        /// (parallel designs, when installed) and the hand-written i64 loop (the benchmark
+        /// design `bench6` only), as ratios to the compiled program.
+        #[arg(long)]
+        compare: bool,
     },
     /// Synthesis figures of a design folder's Verilog: Yosys cell counts (iCE40 with and
     /// without DSPs, Xilinx 7 series), nextpnr-ice40 fmax of the core on an UP5K; writes
@@ -294,7 +299,12 @@ fn run(cmd: Command) -> Result<ExitCode> {
                 synth,
             )
         }
-        Command::Bench { dir, samples, json } => bench(&dir, samples, json),
+        Command::Bench {
+            dir,
+            samples,
+            json,
+            compare,
+        } => bench(&dir, samples, json, compare),
         Command::Verify { dir } => verify(&dir),
         Command::Synth { dir, device, json } => synth(&dir, device, json),
         Command::Explore {
@@ -960,7 +970,7 @@ fn synth_problems(s: &qforge_gen::tools::synth::Synth) -> Result<()> {
     }
 }
 
-fn bench(dir: &Path, samples: usize, json: bool) -> Result<ExitCode> {
+fn bench(dir: &Path, samples: usize, json: bool, compare: bool) -> Result<ExitCode> {
     let d = qforge_gen::check::simulate::load_design(dir)?;
     let formats: Vec<_> = d.inputs.iter().map(|p| p.format).collect();
     let n = samples.max(1);
@@ -1003,6 +1013,11 @@ fn bench(dir: &Path, samples: usize, json: bool) -> Result<ExitCode> {
         std::hint::black_box(&got);
     }
     let (sps, cps) = (n as f64 / t_sim, n as f64 / t_comp);
+    let others = if compare {
+        qforge_gen::tools::throughput::compare(&d, &codes)?
+    } else {
+        Vec::new()
+    };
     if json {
         println!(
             "{}",
@@ -1014,6 +1029,11 @@ fn bench(dir: &Path, samples: usize, json: bool) -> Result<ExitCode> {
                 "compiled_seconds": t_comp,
                 "compiled_samples_per_second": cps,
                 "compiled_program": comp.describe(),
+                "compare": others.iter().map(|o| serde_json::json!({
+                    "what": o.what,
+                    "samples_per_second": o.samples_per_second,
+                    "note": o.note,
+                })).collect::<Vec<_>>(),
             })
         );
     } else {
@@ -1025,6 +1045,17 @@ fn bench(dir: &Path, samples: usize, json: bool) -> Result<ExitCode> {
             cps / sps,
             comp.describe().join("; ")
         );
+        for o in &others {
+            match o.samples_per_second {
+                Some(r) => println!(
+                    "  {:<26} {r:.3e} samples/s  (compiled / this = {:.2}){}",
+                    o.what,
+                    cps / r,
+                    o.note
+                ),
+                None => println!("  {:<26} not measured: {}", o.what, o.note),
+            }
+        }
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -12,6 +12,7 @@
 //! assert_eq!(q.raw, 3); // 2.5 rounds half up to 3
 //! ```
 
+pub mod bench6;
 pub mod compiled;
 pub mod folded;
 pub mod format;

@@ -96,7 +96,10 @@ impl Filter {
     #[inline]
     pub fn step(&mut self, inputs: &[Port; N_IN]) -> [Port; N_OUT] {
 {%- for p in v.inputs %}
-        debug_assert!((INPUT_MIN[{{ p.index }}]..=INPUT_MAX[{{ p.index }}]).contains(&(inputs[{{ p.index }}] as i64)), "input {{ p.name }} outside {{ p.format }}");
+        debug_assert!(
+            (INPUT_MIN[{{ p.index }}]..=INPUT_MAX[{{ p.index }}]).contains(&(inputs[{{ p.index }}] as i64)),
+            "input {{ p.name }} outside {{ p.format }}"
+        );
 {%- endfor %}
 {%- for p in v.used_inputs %}
         let {{ p.local }}: {{ p.ty }} = inputs[{{ p.index }}] as {{ p.ty }}; // {{ p.name }}: {{ p.format }}
@@ -116,7 +119,7 @@ impl Filter {
 {%- for t in sm.terms %}
 {%- match t.kind %}
 {%- when TermKind::Product with (k, x, sh) %}
-            {% if !t.lead %}+ {% endif %}{% if sh.clone() > 0 %}({{ sm.acc_ty }}::from({{ k }}) * {{ sm.acc_ty }}::from({{ x }}) << {{ sh }}){% else %}{{ sm.acc_ty }}::from({{ k }}) * {{ sm.acc_ty }}::from({{ x }}){% endif %} // {{ t.why }}
+            {% if !t.lead %}+ {% endif %}{% if sh.clone() > 0 %}(({{ sm.acc_ty }}::from({{ k }}) * {{ sm.acc_ty }}::from({{ x }})) << {{ sh }}){% else %}{{ sm.acc_ty }}::from({{ k }}) * {{ sm.acc_ty }}::from({{ x }}){% endif %} // {{ t.why }}
 {%- when TermKind::Product64 with (k, x, sh) %}
             {% if !t.lead %}+ {% endif %}{% if sh.clone() > 0 %}(i128::from(i64::from({{ k }}) * i64::from({{ x }})) << {{ sh }}){% else %}i128::from(i64::from({{ k }}) * i64::from({{ x }})){% endif %} // {{ t.why }}
 {%- when TermKind::Plain with (x, sh) %}
@@ -173,10 +176,10 @@ pub mod typed {
     use fixed::{ {%- for t in v.fixed_types %}{{ t }}{% if !loop.last %}, {% endif %}{% endfor -%} };
 
     /// The inputs as `fixed` numbers, spec order.
-    pub type Inputs = ({% for p in v.inputs %}{{ p.fixed.as_deref().unwrap_or("") }},{% if !loop.last %} {% endif %}{% endfor %});
+    pub type Inputs = ({% for p in v.inputs %}{{ p.fixed.as_deref().unwrap_or("") }}{% if !loop.last %}, {% else if loop.index == 1 %},{% endif %}{% endfor %});
 
     /// The outputs as `fixed` numbers, spec order.
-    pub type Outputs = ({% for p in v.outputs %}{{ p.fixed.as_deref().unwrap_or("") }},{% if !loop.last %} {% endif %}{% endfor %});
+    pub type Outputs = ({% for p in v.outputs %}{{ p.fixed.as_deref().unwrap_or("") }}{% if !loop.last %}, {% else if loop.index == 1 %},{% endif %}{% endfor %});
 
     /// The raw input codes of `x`; `None` when a value lies outside its port's format.
     pub fn to_raw(x: Inputs) -> Option<[super::Port; super::N_IN]> {
@@ -193,7 +196,7 @@ pub mod typed {
 
     /// The outputs of raw output codes.
     pub fn from_raw(y: &[super::Port; super::N_OUT]) -> Outputs {
-        ({% for p in v.outputs %}<{{ p.fixed.as_deref().unwrap_or("") }}>::from_bits(y[{{ p.index }}] as _),{% if !loop.last %} {% endif %}{% endfor %})
+        ({% for p in v.outputs %}<{{ p.fixed.as_deref().unwrap_or("") }}>::from_bits(y[{{ p.index }}] as _){% if !loop.last %}, {% else if loop.index == 1 %},{% endif %}{% endfor %})
     }
 
     impl super::Filter {

@@ -20,7 +20,9 @@ fn run(in_path: &str, out_path: &str) -> Result<(), String> {
     let text =
         std::fs::read_to_string(in_path).map_err(|e| format!("{in_path}: cannot read: {e}"))?;
     let mut lines = text.lines();
-    let header = lines.next().ok_or_else(|| format!("{in_path}: no header"))?;
+    let header = lines
+        .next()
+        .ok_or_else(|| format!("{in_path}: no header"))?;
     let mut col_port: Vec<usize> = Vec::new();
     for tok in header.trim_end_matches('\r').split(',') {
         let tok = tok.trim();
@@ -46,7 +48,11 @@ fn run(in_path: &str, out_path: &str) -> Result<(), String> {
         let mut inputs: [Port; N_IN] = [0; N_IN];
         let toks: Vec<&str> = line.split(',').collect();
         if toks.len() != N_IN {
-            return Err(format!("{in_path}: row {}: {} values, expected {N_IN}", row + 2, toks.len()));
+            return Err(format!(
+                "{in_path}: row {}: {} values, expected {N_IN}",
+                row + 2,
+                toks.len()
+            ));
         }
         for (k, t) in toks.iter().enumerate() {
             let p = col_port[k];
@@ -108,7 +114,10 @@ fn main() {
         }
     }
     if args.len() < 3 || args.len() % 2 != 1 {
-        eprintln!("usage: {} <in.csv> <out.csv> [<in.csv> <out.csv> ...] | --bench N", args[0]);
+        eprintln!(
+            "usage: {} <in.csv> <out.csv> [<in.csv> <out.csv> ...] | --bench N",
+            args[0]
+        );
         std::process::exit(2);
     }
     for pair in args[1..].chunks(2) {

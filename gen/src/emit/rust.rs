@@ -661,3 +661,117 @@ fn sum_view(design: &Design, sp: &SumPlan, n: &Names<'_>) -> Result<SumView> {
         store_ty,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    fn bench6_module() -> String {
+        let d = qforge_model::bench6::design();
+        let header = Header::new(
+            &d,
+            "cargo test -p qforge-gen --lib bench6_emitted (QFORGE_BLESS=1 rewrites it)",
+        );
+        let files = emit_planned(&d, &Plan::new(&d).unwrap(), &header).unwrap();
+        files[0].contents.clone()
+    }
+
+    /// `model/benches/emitted/bench6.rs`, which `cargo bench -p qforge-model` times beside
+    /// the hand-written loop, is this backend's output for the benchmark design.
+    #[test]
+    fn bench6_emitted_is_fresh() {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../model/benches/emitted/bench6.rs");
+        let text = bench6_module();
+        if std::env::var_os("QFORGE_BLESS").is_some() {
+            std::fs::write(&path, &text).unwrap();
+        }
+        assert!(
+            std::fs::read_to_string(&path).ok().as_deref() == Some(text.as_str()),
+            "{} is stale: QFORGE_BLESS=1 cargo test -p qforge-gen --lib bench6_emitted",
+            path.display()
+        );
+    }
+
+    /// The `fixed` conversions compile (with the workspace's own build of the crate, next
+    /// to this test binary) and `step_fixed` computes what `step` does on raw codes.
+    #[test]
+    fn fixed_conversions_compile_and_agree_with_step() {
+        let deps = std::env::current_exe()
+            .unwrap()
+            .parent()
+            .unwrap()
+            .to_path_buf();
+        let rlibs: Vec<PathBuf> = std::fs::read_dir(&deps)
+            .unwrap()
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| {
+                p.file_name()
+                    .and_then(|n| n.to_str())
+                    .is_some_and(|n| n.starts_with("libfixed-") && n.ends_with(".rlib"))
+            })
+            .collect();
+        assert!(
+            !rlibs.is_empty(),
+            "no libfixed-*.rlib in {}",
+            deps.display()
+        );
+        let tmp = tempfile::tempdir().unwrap();
+        std::fs::write(tmp.path().join("bench6.rs"), bench6_module()).unwrap();
+        std::fs::write(
+            tmp.path().join("main.rs"),
+            r#"#[allow(dead_code)]
+mod bench6;
+use fixed::types::extra::{U15};
+use fixed::FixedI16;
+fn main() {
+    let (mut a, mut b) = (bench6::Filter::new(), bench6::Filter::new());
+    let mut s: u32 = 1;
+    for _ in 0..10000 {
+        s ^= s << 13; s ^= s >> 17; s ^= s << 5;
+        let u = [(s & 0xffff) as i16 as i32, (s >> 16) as i16 as i32];
+        let y = a.step(&u);
+        let x = (FixedI16::<U15>::from_bits(u[0] as i16), FixedI16::<U15>::from_bits(u[1] as i16));
+        let z = b.step_fixed(x).expect("in range");
+        assert_eq!(z.0.to_bits(), y[0]);
+    }
+    assert!(bench6::typed::to_raw((FixedI16::<U15>::MIN, FixedI16::<U15>::MAX)).is_some());
+    println!("ok");
+}
+"#,
+        )
+        .unwrap();
+        let exe = tmp.path().join("main");
+        let mut errors = Vec::new();
+        for rlib in &rlibs {
+            let out = std::process::Command::new("rustc")
+                .args([
+                    "--edition",
+                    "2021",
+                    "-Dwarnings",
+                    "--cfg",
+                    "feature=\"fixed\"",
+                ])
+                .arg("-L")
+                .arg(format!("dependency={}", deps.display()))
+                .arg("--extern")
+                .arg(format!("fixed={}", rlib.display()))
+                .arg(tmp.path().join("main.rs"))
+                .arg("-o")
+                .arg(&exe)
+                .output()
+                .expect("rustc runs");
+            if out.status.success() {
+                let run = std::process::Command::new(&exe).output().unwrap();
+                assert!(
+                    run.status.success() && String::from_utf8_lossy(&run.stdout).trim() == "ok",
+                    "{}",
+                    String::from_utf8_lossy(&run.stderr)
+                );
+                return;
+            }
+            errors.push(String::from_utf8_lossy(&out.stderr).into_owned());
+        }
+        panic!("no build with the fixed feature:\n{}", errors.join("\n"));
+    }
+}

@@ -3,3 +3,4 @@
 
 pub mod cosim;
 pub mod synth;
+pub mod throughput;

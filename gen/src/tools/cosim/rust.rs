@@ -133,12 +133,19 @@ pub fn run_builds(
     Ok(results)
 }
 
-/// Samples per second of the emitted Rust built with `-C opt-level=2` (`rustc -O`), from
-/// the harness's `--bench N` on full-range noise.
-pub fn bench(dir: &Path, design: &Design, samples: u64) -> Result<f64> {
+/// Samples per second of the emitted Rust of `design` (emitted afresh into a scratch
+/// folder) built with `-C opt-level=2` (`rustc -O`), from the harness's `--bench N` on
+/// full-range noise.
+pub fn bench(design: &Design, samples: u64) -> Result<f64> {
     let tmp = scratch_dir("rust")?;
+    let plan = crate::emit::plan::Plan::new(design)?;
+    let header = crate::emit::Header::new(design, "qforge bench --compare");
+    crate::emit::write(
+        tmp.path(),
+        &crate::emit::rust::emit_planned(design, &plan, &header)?,
+    )?;
     let exe = tmp.path().join("harness");
-    build(dir, design, &exe, false)?;
+    build(tmp.path(), design, &exe, false)?;
     let text = super::run(
         Command::new(&exe).arg("--bench").arg(samples.to_string()),
         "rust harness --bench",
