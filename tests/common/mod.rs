@@ -353,6 +353,8 @@ pub fn backends() -> Vec<(&'static str, &'static [&'static str])> {
         ("ghdl", HDL),
         ("gcc", C),
         ("gcc-asan-ubsan", C),
+        ("rustc", C),
+        ("rustc-checked", C),
     ];
     if qforge_gen::tools::cosim::tool("clang", "clang").is_ok() {
         v.push(("clang", C));
