@@ -13,6 +13,7 @@ pub mod axis;
 pub mod c;
 pub mod package;
 pub mod plan;
+pub mod rust;
 pub mod verilog;
 pub mod vhdl;
 
@@ -92,6 +93,7 @@ pub fn emit_all(design: &Design, command: &str) -> Result<Vec<Emitted>> {
     files.extend(vhdl::emit_planned(design, &plan, &header)?);
     files.extend(c::emit_planned(design, &plan, &header)?);
     files.extend(axis::emit(design, &header)?);
+    files.extend(rust::emit_planned(design, &plan, &header)?);
     Ok(files)
 }
 
