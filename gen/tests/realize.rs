@@ -108,12 +108,16 @@ fn fir5_taps() -> Vec<f64> {
 
 fn fir5() -> (StateSpace, FilterKind) {
     let h = fir5_taps();
+    (fir_state_space(&h), FilterKind::Fir { taps: h })
+}
+
+/// The controllable delay-line state space of FIR taps `h`.
+fn fir_state_space(h: &[f64]) -> StateSpace {
     let n = h.len() - 1;
     let a = DMatrix::from_fn(n, n, |i, j| if i == j + 1 { 1.0 } else { 0.0 });
     let b = DMatrix::from_fn(n, 1, |i, _| if i == 0 { 1.0 } else { 0.0 });
     let c = DMatrix::from_fn(1, n, |_, j| h[j + 1]);
-    let ss = StateSpace::new(a, b, c, DMatrix::from_element(1, 1, h[0])).unwrap();
-    (ss, FilterKind::Fir { taps: h })
+    StateSpace::new(a, b, c, DMatrix::from_element(1, 1, h[0])).unwrap()
 }
 
 /// A system from a spec's `[filter]` table (discrete, SISO), through the float reference:
@@ -165,6 +169,22 @@ fn systems() -> Vec<System> {
     let (ss, k, st) =
         from_spec("type = \"transfer_function\"\nnum = [0.2, 0.3, 0.1]\nden = [1.0, 0.0, 0.0]");
     v.push(("fir3_as_tf".into(), ss, k, st));
+    // Linear-phase FIRs (fir_symmetric applies to these only): type I (odd, symmetric) and
+    // type IV (even, antisymmetric).
+    for (name, h) in [
+        (
+            "fir7_symmetric",
+            vec![0.05, -0.2, 0.3, 0.7, 0.3, -0.2, 0.05],
+        ),
+        ("fir6_antisymmetric", vec![0.1, -0.4, 0.6, -0.6, 0.4, -0.1]),
+    ] {
+        v.push((
+            name.into(),
+            fir_state_space(&h),
+            Some(FilterKind::Fir { taps: h }),
+            None,
+        ));
+    }
     v
 }
 
@@ -300,6 +320,7 @@ equivalence_tests! {
     equivalence_sos_given => "sos_given",
     equivalence_fir_direct => "fir_direct",
     equivalence_fir_transposed => "fir_transposed",
+    equivalence_fir_symmetric => "fir_symmetric",
 }
 
 #[test]
@@ -320,11 +341,21 @@ fn structures_apply_where_expected() {
     assert_eq!(equivalence_tier("sos_given"), ["sos4_spec_sos"]);
     assert_eq!(
         equivalence_tier("fir_direct"),
-        ["fir5", "fir5_as_state_space", "fir3_as_tf"]
+        [
+            "fir5",
+            "fir5_as_state_space",
+            "fir3_as_tf",
+            "fir7_symmetric",
+            "fir6_antisymmetric"
+        ]
     );
-    // Modal: every IIR system (12 matrices + the sos and repeated-pole specs); given: all 17.
+    assert_eq!(
+        equivalence_tier("fir_symmetric"),
+        ["fir7_symmetric", "fir6_antisymmetric"]
+    );
+    // Modal: every IIR system (12 matrices + the sos and repeated-pole specs); given: all 19.
     assert_eq!(equivalence_tier("modal").len(), 14);
-    assert_eq!(equivalence_tier("given").len(), 17);
+    assert_eq!(equivalence_tier("given").len(), 19);
     for s in structures::structures() {
         assert!(!s.doc.is_empty() && !s.doc.contains('\n'), "{}", s.name);
     }

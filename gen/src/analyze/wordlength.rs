@@ -681,6 +681,16 @@ impl StructureGains {
     /// Computes the gains of `dp`'s float structure; `vars` lists the `(sum, term)` of every
     /// coefficient whose quantization error the Gram matrices cover.
     pub fn new(dp: &FloatDatapath, vars: &[(usize, usize)]) -> Result<StructureGains> {
+        StructureGains::new_with(dp, vars, true)
+    }
+
+    /// [`StructureGains::new`]; `time_domain` allows the FIR path of the sensitivities
+    /// ([`fir_sensitivities`]), `false` forces the frequency grid (tests compare the two).
+    fn new_with(
+        dp: &FloatDatapath,
+        vars: &[(usize, usize)],
+        time_domain: bool,
+    ) -> Result<StructureGains> {
         let sys = dp.node_system().map_err(Error::Internal)?;
         let (n, m, ns) = (sys.a.nrows(), sys.b.ncols(), dp.sums.len());
         let p = sys.output_sum.len();
@@ -820,7 +830,14 @@ impl StructureGains {
             };
             ge[(o, s)] * w
         };
-        if nv > 0 {
+        // A structurally nilpotent `A` (every FIR form) has polynomial transfer functions of
+        // degree at most n, so every P_c has at most 2n + 1 impulse-response samples: when
+        // they fit the grid the grid sum below is exactly their time-domain inner product
+        // (Parseval, no aliasing), computed here without a solve per frequency.
+        let nilpotent = crate::reference::float_reference::structurally_nilpotent(&sys.a);
+        if nv > 0 && time_domain && nilpotent && 2 * n < grid {
+            fir_sensitivities(&sys, &ops, &sig_sum, &mut gram, &mut dc_sens);
+        } else if nv > 0 {
             let (ge0, wst0, wsig0) = eval(0);
             for (o, dso) in dc_sens.iter_mut().enumerate() {
                 for (i, dsi) in dso.iter_mut().enumerate() {
@@ -875,9 +892,153 @@ impl StructureGains {
     }
 }
 
+/// The Gram matrices and DC sensitivities of [`StructureGains::new`] for a structurally
+/// nilpotent `A` (an FIR structure), in the time domain: `P_c = Ge(o, sum(c)) W(operand(c), i)`
+/// is the convolution of two impulse responses of at most `n + 1` samples each (`A^n = 0`),
+/// the Gram matrix their inner products and the DC sensitivity their sums. The same numbers
+/// as the frequency grid (Parseval; the caller checks `2n + 1 <= grid`) at `O(n^2)` per
+/// coefficient instead of one `n x n` complex solve per grid point.
+fn fir_sensitivities(
+    sys: &crate::realize::float_datapath::NodeSystem,
+    ops: &[(usize, Operand)],
+    sig_sum: &[usize],
+    gram: &mut [Vec<DMatrix<f64>>],
+    dc_sens: &mut [Vec<Vec<f64>>],
+) {
+    let (n, m, ns) = (sys.a.nrows(), sys.b.ncols(), sys.den.ncols());
+    let p = sys.output_sum.len();
+    let a_rows: Vec<Vec<(usize, f64)>> = (0..n)
+        .map(|r| {
+            (0..n)
+                .filter(|&k| sys.a[(r, k)] != 0.0)
+                .map(|k| (k, sys.a[(r, k)]))
+                .collect()
+        })
+        .collect();
+    let row_dot = |j: usize, x: &DMatrix<f64>, col: usize| -> f64 {
+        (0..n).map(|r| sys.cn[(j, r)] * x[(r, col)]).sum()
+    };
+    // ge[o][s][t]: noise e_s -> output o; wst[a][i][t]: input i -> state a; wsig likewise.
+    let len = n + 1;
+    let mut ge = vec![vec![vec![0.0; len]; ns]; p];
+    let mut wst = vec![vec![vec![0.0; len]; m]; n];
+    let mut wsig = vec![vec![vec![0.0; len]; m]; sig_sum.len()];
+    for o in 0..p {
+        for s in 0..ns {
+            ge[o][s][0] = sys.den[(sys.output_sum[o], s)];
+        }
+    }
+    for (k, &j) in sig_sum.iter().enumerate() {
+        for i in 0..m {
+            wsig[k][i][0] = sys.dn[(j, i)];
+        }
+    }
+    // x = A^(t-1) [B | Be], t = 1..=n.
+    let mut x = DMatrix::zeros(n, m + ns);
+    x.columns_mut(0, m).copy_from(&sys.b);
+    x.columns_mut(m, ns).copy_from(&sys.be);
+    for t in 1..len {
+        for o in 0..p {
+            for s in 0..ns {
+                ge[o][s][t] = row_dot(sys.output_sum[o], &x, m + s);
+            }
+        }
+        for (a, w) in wst.iter_mut().enumerate() {
+            for (i, wi) in w.iter_mut().enumerate() {
+                wi[t] = x[(a, i)];
+            }
+        }
+        for (k, &j) in sig_sum.iter().enumerate() {
+            for i in 0..m {
+                wsig[k][i][t] = row_dot(j, &x, i);
+            }
+        }
+        let mut next = DMatrix::zeros(n, m + ns);
+        for (r, row) in a_rows.iter().enumerate() {
+            for col in 0..m + ns {
+                next[(r, col)] = row.iter().map(|&(k, v)| v * x[(k, col)]).sum();
+            }
+        }
+        x = next;
+    }
+    let delta: Vec<f64> = (0..len).map(|t| if t == 0 { 1.0 } else { 0.0 }).collect();
+    for o in 0..p {
+        for i in 0..m {
+            let pc: Vec<Vec<f64>> = ops
+                .iter()
+                .map(|&(s, op)| {
+                    let w: &[f64] = match op {
+                        Operand::Input(a) if a == i => &delta,
+                        Operand::Input(_) => &[],
+                        Operand::State(a) => &wst[a][i],
+                        Operand::Signal(a) => &wsig[a][i],
+                    };
+                    let g = &ge[o][s];
+                    let mut c = vec![0.0; 2 * len - 1];
+                    for (ta, &va) in g.iter().enumerate() {
+                        if va == 0.0 {
+                            continue;
+                        }
+                        for (tb, &vb) in w.iter().enumerate() {
+                            c[ta + tb] += va * vb;
+                        }
+                    }
+                    c
+                })
+                .collect();
+            for (c, v) in dc_sens[o][i].iter_mut().enumerate() {
+                *v = pc[c].iter().sum();
+            }
+            let g = &mut gram[o][i];
+            for c in 0..pc.len() {
+                for d in 0..=c {
+                    let v: f64 = pc[c].iter().zip(&pc[d]).map(|(a, b)| a * b).sum();
+                    g[(c, d)] = v;
+                    g[(d, c)] = v;
+                }
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The FIR sensitivities in the time domain equal the frequency grid's, on a
+    /// pre-adder (signals) and a transposed (noise through states) FIR datapath.
+    #[test]
+    fn fir_sensitivities_match_the_frequency_grid() {
+        use crate::realize::structures;
+        let h = [0.05, -0.2, 0.3, 0.7, 0.3, -0.2, 0.05];
+        for dp in [
+            structures::fir_symmetric(&h, structures::FirSymmetry::Symmetric),
+            structures::fir_transposed(&h),
+        ] {
+            let vars: Vec<(usize, usize)> = dp
+                .sums
+                .iter()
+                .enumerate()
+                .flat_map(|(s, x)| (0..x.terms.len()).map(move |t| (s, t)))
+                .filter(|&(s, t)| !structures::is_trivial_coefficient(dp.sums[s].terms[t].coef))
+                .collect();
+            assert!(vars.len() >= 4, "{}", dp.realization);
+            let fast = StructureGains::new_with(&dp, &vars, true).unwrap();
+            let grid = StructureGains::new_with(&dp, &vars, false).unwrap();
+            let g = &fast.gram[0][0];
+            let scale = g.amax();
+            assert!(scale > 0.1, "{}", dp.realization);
+            let err = (g - &grid.gram[0][0]).amax();
+            assert!(
+                err < 1e-12 * scale,
+                "{}: gram differs by {err:e}",
+                dp.realization
+            );
+            for (a, b) in fast.dc_sens[0][0].iter().zip(&grid.dc_sens[0][0]) {
+                assert!((a - b).abs() < 1e-12, "{}: dc {a} vs {b}", dp.realization);
+            }
+        }
+    }
 
     #[test]
     fn coefficient_quantization_round_half_up() {

@@ -246,17 +246,21 @@ pub fn peak_gain_frequency(
     let (n, m, p) = (ss.n_states(), ss.n_inputs(), ss.n_outputs());
     let ac = ss.a.map(|v| Complex::new(v, 0.0));
     let bc = ss.b.map(|v| Complex::new(v, 0.0));
+    // An FIR (structurally nilpotent A): H(z) = sum_t h[t] z^-t over its n + 1 impulse
+    // samples, evaluated directly instead of one n x n solve per frequency.
+    let fir = (n > 0 && crate::reference::float_reference::structurally_nilpotent(&ss.a))
+        .then(|| ss.impulse_response(n + 1));
     let mut best: Option<(f64, f64, Vec<f64>)> = None;
     for k in 0..=SINE_GRID {
         let w = std::f64::consts::PI * k as f64 / SINE_GRID as f64;
         let z = Complex::new(w.cos(), w.sin());
-        let mut zi = -ac.clone();
-        for d in 0..n {
-            zi[(d, d)] += z;
-        }
-        let x = if n == 0 {
+        let x = if n == 0 || fir.is_some() {
             nalgebra::DMatrix::zeros(0, m)
         } else {
+            let mut zi = -ac.clone();
+            for d in 0..n {
+                zi[(d, d)] += z;
+            }
             match zi.lu().solve(&bc) {
                 Some(x) => x,
                 None => continue,
@@ -265,8 +269,15 @@ pub fn peak_gain_frequency(
         for o in 0..p {
             let h: Vec<Complex<f64>> = (0..m)
                 .map(|i| {
+                    if let Some(imp) = &fir {
+                        let mut v = Complex::new(0.0, 0.0);
+                        for (t, ht) in imp.iter().enumerate() {
+                            v += Complex::from_polar(ht[(o, i)], -w * t as f64);
+                        }
+                        return v;
+                    }
                     let mut v = Complex::new(ss.d[(o, i)], 0.0);
-                    for r in 0..n {
+                    for r in 0..x.nrows() {
                         v += x[(r, i)] * ss.c[(o, r)];
                     }
                     v
@@ -348,7 +359,16 @@ fn node_impulse(
 ) -> (Vec<Vec<f64>>, bool) {
     let n = ns.a.nrows();
     let m = ns.b.ncols();
-    let a: Vec<f64> = (0..n * n).map(|k| ns.a[(k / n, k % n)]).collect();
+    // The nonzeros of each row of A (the products add them in column order from zero, as
+    // a dense row that skips zeros would): an FIR's delay line has one per row.
+    let a: Vec<Vec<(usize, f64)>> = (0..n)
+        .map(|r| {
+            (0..n)
+                .filter(|&k| ns.a[(r, k)] != 0.0)
+                .map(|k| (k, ns.a[(r, k)]))
+                .collect()
+        })
+        .collect();
     let c: Vec<f64> = (0..n).map(|j| ns.cn[(node, j)]).collect();
     let mut out = Vec::with_capacity(m);
     let mut xn = vec![0.0; n];
@@ -374,13 +394,18 @@ fn node_impulse(
                 block_max = 0.0;
             }
             for (r, v) in xn.iter_mut().enumerate() {
-                *v = a[r * n..(r + 1) * n]
-                    .iter()
-                    .zip(&x)
-                    .map(|(p, q)| p * q)
-                    .sum();
+                *v = a[r].iter().map(|&(j, p)| p * x[j]).sum();
             }
             std::mem::swap(&mut x, &mut xn);
+            if x.iter().all(|v| *v == 0.0) {
+                // The state vanished (an FIR, after at most n samples): every later sample
+                // is exactly zero.
+                if !early_stop {
+                    h.resize(len, 0.0);
+                }
+                decayed = true;
+                break;
+            }
         }
         // Ran to `len`: decayed if the last (partial) block is below the tolerance.
         decayed |= len > 1 && block_max <= WORST_CASE_REL_TOL * peak;

@@ -265,6 +265,30 @@ impl StateSpace {
         if s.n_states() == 0 {
             return Ok(s.d.abs());
         }
+        if crate::reference::float_reference::structurally_nilpotent(&s.a) {
+            // An FIR (every path a polynomial in z^-1 of degree at most n): the H2 norm is
+            // the square root of the sum of the squared impulse-response samples, which
+            // [`Self::impulse_sums`] gives exactly (its state vanishes after n samples, so
+            // its tail bound is zero). The closed form, no Gramian to check it against.
+            let exact = |t: &DMatrix<f64>| t.iter().all(|v| *v == 0.0);
+            let own;
+            let e = match energy {
+                Some((h, t)) if h.shape() == out.shape() && exact(t) => h,
+                _ => {
+                    own = s.impulse_sums(SumsNeeded::Energy, 1e-9)?;
+                    if !exact(&own.energy_tail) {
+                        return Err(LinalgError::Residual {
+                            what: "H2 norm of a structurally nilpotent system: the impulse \
+                                   response did not vanish after n samples"
+                                .into(),
+                            residual: own.energy_tail.amax(),
+                        });
+                    }
+                    &own.energy_head
+                }
+            };
+            return Ok(e.map(f64::sqrt));
+        }
         let own;
         let (energy_head, energy_tail) = match energy {
             Some((h, t)) => {

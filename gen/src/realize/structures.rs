@@ -16,6 +16,8 @@
 //! - `sos_given`: an `sos` spec's own sections, in the given order and pairing, as DF2T
 //!   sections L1-scaled between sections.
 //! - `fir_direct`, `fir_transposed`: SISO FIR tapped delay lines.
+//! - `fir_symmetric`: a linear-phase (symmetric or antisymmetric) FIR as a direct form with
+//!   pre-adders: `y = Σ c_k (u[k-i] ± u[k-(N-1-i)])`, one multiplier per tap pair.
 //!
 //! Every structure starts from the float reference ([`candidates_for`]): its roots when the
 //! spec gives them (tf, zpk, sos, Tustin of those), so that one filter given as tf, zpk or
@@ -92,7 +94,7 @@ pub struct Structure {
     pub build: fn(&Context) -> Result<FloatDatapath, String>,
 }
 
-static STRUCTURES: [Structure; 9] = [
+static STRUCTURES: [Structure; 10] = [
     Structure {
         name: "given",
         doc: "the state space (A, B, C, D) as given",
@@ -102,7 +104,10 @@ static STRUCTURES: [Structure; 9] = [
     Structure {
         name: "balanced",
         doc: "internally balanced: both Gramians equal diag(Hankel singular values)",
-        applies: |c| c.ss.n_states() > 0,
+        // Not for an FIR: its balanced form is a dense n x n `A` (n^2 + 2n + 1 products
+        // against the n + 1 taps of the delay line), never the cheaper one, and its
+        // analysis alone took most of an FIR's design time.
+        applies: |c| c.ss.n_states() > 0 && !is_fir(c),
         build: |c| {
             balanced_realization(c.ss).map(|(s, _)| FloatDatapath::from_state_space(&s, "balanced"))
         },
@@ -153,6 +158,17 @@ static STRUCTURES: [Structure; 9] = [
         doc: "SISO FIR: transposed form (a chain of adders fed by h_i u)",
         applies: is_fir,
         build: |c| fir_taps(c).map(|h| fir_transposed(&h)),
+    },
+    Structure {
+        name: "fir_symmetric",
+        doc: "SISO linear-phase FIR: direct form with pre-adders, one multiplier per tap pair",
+        applies: |c| is_fir(c) && fir_taps(c).is_ok_and(|h| fir_symmetry(&h).is_some()),
+        build: |c| {
+            fir_taps(c).and_then(|h| match fir_symmetry(&h) {
+                Some(s) => Ok(fir_symmetric(&h, s)),
+                None => Err("fir_symmetric: the taps are not (anti)symmetric".into()),
+            })
+        },
     },
 ];
 
@@ -1275,4 +1291,113 @@ pub fn fir_transposed(h: &[f64]) -> FloatDatapath {
         });
     }
     fir_frame(h, "fir_transposed", sums)
+}
+
+/// Largest `|h_i ∓ h_(N-1-i)|`, relative to the largest `|h|`, that [`fir_symmetry`] accepts
+/// as (anti)symmetric: the float noise of a design tool's linear-phase taps (scipy's `firwin`
+/// and `remez` are symmetric to 1e-16), far below any coefficient LSB qforge builds (a 30-bit
+/// coefficient's LSB is 1e-9 of its range). The realization uses one coefficient per pair,
+/// their mean, so the quantized taps are exactly symmetric by construction; the candidate
+/// check ([`equivalence_error`], [`VERIFY_TOL`]) then confirms the mean is the filter.
+pub const SYMMETRY_REL_TOL: f64 = 1e-9;
+
+/// The symmetry of a linear-phase FIR.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FirSymmetry {
+    /// `h_i = h_(N-1-i)` (types I and II).
+    Symmetric,
+    /// `h_i = -h_(N-1-i)`, a zero centre tap when `N` is odd (types III and IV).
+    Antisymmetric,
+}
+
+/// Whether taps are symmetric or antisymmetric within [`SYMMETRY_REL_TOL`] of the largest
+/// tap (at least two taps, not all zero). Symmetric wins when both hold (only the zero
+/// filter's taps are both).
+pub fn fir_symmetry(h: &[f64]) -> Option<FirSymmetry> {
+    let n = h.len();
+    let peak = h.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    if n < 2 || peak == 0.0 || !peak.is_finite() {
+        return None;
+    }
+    let tol = SYMMETRY_REL_TOL * peak;
+    let holds = |sign: f64| (0..n.div_ceil(2)).all(|i| (h[i] - sign * h[n - 1 - i]).abs() <= tol);
+    if holds(1.0) {
+        Some(FirSymmetry::Symmetric)
+    } else if holds(-1.0) {
+        Some(FirSymmetry::Antisymmetric)
+    } else {
+        None
+    }
+}
+
+/// Linear-phase FIR with pre-adders: the delay line of [`fir_direct`] (`x_0 <- u`,
+/// `x_i <- x_(i-1)`, tap `i` reads `u` for `i = 0`, else `x_(i-1)`), one signal per tap pair
+/// `p_i = tap_i ± tap_(N-1-i)` (weight-one terms: an exact pre-adder, the second negated for
+/// an antisymmetric filter), and `y = Σ c_i p_i + h_c tap_c`, `c_i` the mean of the pair
+/// (`(h_i ± h_(N-1-i)) / 2`) and `h_c` the centre tap of a symmetric filter of odd length.
+/// Pairs whose coefficient is zero get no pre-adder.
+pub fn fir_symmetric(h: &[f64], sym: FirSymmetry) -> FloatDatapath {
+    let n = h.len();
+    let sign = match sym {
+        FirSymmetry::Symmetric => 1.0,
+        FirSymmetry::Antisymmetric => -1.0,
+    };
+    let tap = |i: usize| {
+        if i == 0 {
+            Operand::Input(0)
+        } else {
+            Operand::State(i - 1)
+        }
+    };
+    let mut sums = Vec::new();
+    let mut signal_names = Vec::new();
+    let mut y = Vec::new();
+    for i in 0..n / 2 {
+        let c = 0.5 * (h[i] + sign * h[n - 1 - i]);
+        if c == 0.0 {
+            continue;
+        }
+        let k = signal_names.len();
+        signal_names.push(format!("pre{i}"));
+        sums.push(FSum {
+            target: Target::Signal(k),
+            terms: vec![
+                FTerm {
+                    coef: 1.0,
+                    operand: tap(i),
+                },
+                FTerm {
+                    coef: sign,
+                    operand: tap(n - 1 - i),
+                },
+            ],
+        });
+        y.push(FTerm {
+            coef: c,
+            operand: Operand::Signal(k),
+        });
+    }
+    if n % 2 == 1 && sym == FirSymmetry::Symmetric && h[n / 2] != 0.0 {
+        y.push(FTerm {
+            coef: h[n / 2],
+            operand: tap(n / 2),
+        });
+    }
+    sums.push(FSum {
+        target: Target::Output(0),
+        terms: y,
+    });
+    for i in 0..n - 1 {
+        sums.push(FSum {
+            target: Target::State(i),
+            terms: vec![FTerm {
+                coef: 1.0,
+                operand: tap(i),
+            }],
+        });
+    }
+    FloatDatapath {
+        signal_names,
+        ..fir_frame(h, "fir_symmetric", sums)
+    }
 }
