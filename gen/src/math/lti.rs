@@ -404,10 +404,16 @@ impl StateSpace {
                 horizon: 1,
             });
         }
+        // A structurally nilpotent A (an FIR): the state is exactly zero after at most n
+        // samples, so the tail is zero once it is and unbounded before; no decay horizon.
+        let nilpotent = crate::reference::float_reference::structurally_nilpotent(&s.a);
         // Decay horizon.
         let mut pk = s.a.clone();
         let mut horizon: u64 = 1;
         let q = loop {
+            if nilpotent {
+                break 0.0;
+            }
             let f = pk.norm();
             if !f.is_finite() {
                 return Err(LinalgError::NonFinite(
@@ -435,7 +441,7 @@ impl StateSpace {
         let mut rn = vec![0.0; p * n];
         let mut s1 = vec![0.0f64; p];
         let mut s2 = vec![0.0f64; p];
-        for _ in 0..horizon {
+        for _ in 0..if nilpotent { 0 } else { horizon } {
             for i in 0..p {
                 let row = &r[i * n..(i + 1) * n];
                 let nn: f64 = row.iter().map(|v| v * v).sum();
@@ -507,6 +513,10 @@ impl StateSpace {
                         xnc[r] = dot(row, &xc);
                     }
                     std::mem::swap(&mut xc, &mut xnc);
+                    if nilpotent && xc.iter().all(|v| *v == 0.0) {
+                        // Every later sample of this column is exactly zero.
+                        break;
+                    }
                 }
                 x[col * n..(col + 1) * n].copy_from_slice(&xc);
             }
@@ -540,8 +550,14 @@ impl StateSpace {
                 let ref1 = if row1 > 0.0 { row1 } else { overall1 };
                 let ref2 = if row2 > 0.0 { row2 } else { overall2 };
                 for col in 0..m {
-                    t1[(i, col)] = s1[i] * xs[col].sqrt() * f1;
-                    t2[(i, col)] = s2[i] * xs[col] * f2;
+                    if nilpotent {
+                        let t = if xs[col] == 0.0 { 0.0 } else { f64::INFINITY };
+                        t1[(i, col)] = t;
+                        t2[(i, col)] = t;
+                    } else {
+                        t1[(i, col)] = s1[i] * xs[col].sqrt() * f1;
+                        t2[(i, col)] = s2[i] * xs[col] * f2;
+                    }
                     let head1 = l1[(i, col)].max(1e-3 * ref1);
                     let head2 = en[(i, col)].max(1e-3 * ref2);
                     let ok = match needed {
@@ -604,6 +620,19 @@ impl StateSpace {
         let mut x = DVector::<f64>::zeros(n);
         let mut xn = DVector::<f64>::zeros(n);
         let mut out = Vec::with_capacity(u.len());
+        // The nonzeros of each row of A and C, in column order: the sums below skip the
+        // zero products only (an FIR's delay line has one nonzero per row of A).
+        let nz = |mat: &DMatrix<f64>| -> Vec<Vec<(usize, f64)>> {
+            (0..mat.nrows())
+                .map(|i| {
+                    (0..mat.ncols())
+                        .filter(|&j| mat[(i, j)] != 0.0)
+                        .map(|j| (j, mat[(i, j)]))
+                        .collect()
+                })
+                .collect()
+        };
+        let (a_rows, c_rows) = (nz(&self.a), nz(&self.c));
         for row in u {
             assert_eq!(
                 row.len(),
@@ -614,8 +643,8 @@ impl StateSpace {
             let mut y = vec![0.0; p];
             for (i, yi) in y.iter_mut().enumerate() {
                 let mut s = 0.0;
-                for j in 0..n {
-                    s += self.c[(i, j)] * x[j];
+                for &(j, v) in &c_rows[i] {
+                    s += v * x[j];
                 }
                 for (j, uj) in row.iter().enumerate() {
                     s += self.d[(i, j)] * uj;
@@ -624,8 +653,8 @@ impl StateSpace {
             }
             for i in 0..n {
                 let mut s = 0.0;
-                for j in 0..n {
-                    s += self.a[(i, j)] * x[j];
+                for &(j, v) in &a_rows[i] {
+                    s += v * x[j];
                 }
                 for (j, uj) in row.iter().enumerate() {
                     s += self.b[(i, j)] * uj;
