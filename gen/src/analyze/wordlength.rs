@@ -923,14 +923,14 @@ fn fir_sensitivities(
     let mut ge = vec![vec![vec![0.0; len]; ns]; p];
     let mut wst = vec![vec![vec![0.0; len]; m]; n];
     let mut wsig = vec![vec![vec![0.0; len]; m]; sig_sum.len()];
-    for o in 0..p {
-        for s in 0..ns {
-            ge[o][s][0] = sys.den[(sys.output_sum[o], s)];
+    for (go, &j) in ge.iter_mut().zip(&sys.output_sum) {
+        for (s, g) in go.iter_mut().enumerate() {
+            g[0] = sys.den[(j, s)];
         }
     }
-    for (k, &j) in sig_sum.iter().enumerate() {
-        for i in 0..m {
-            wsig[k][i][0] = sys.dn[(j, i)];
+    for (wk, &j) in wsig.iter_mut().zip(sig_sum) {
+        for (i, w) in wk.iter_mut().enumerate() {
+            w[0] = sys.dn[(j, i)];
         }
     }
     // x = A^(t-1) [B | Be], t = 1..=n.
@@ -938,9 +938,9 @@ fn fir_sensitivities(
     x.columns_mut(0, m).copy_from(&sys.b);
     x.columns_mut(m, ns).copy_from(&sys.be);
     for t in 1..len {
-        for o in 0..p {
-            for s in 0..ns {
-                ge[o][s][t] = row_dot(sys.output_sum[o], &x, m + s);
+        for (go, &j) in ge.iter_mut().zip(&sys.output_sum) {
+            for (s, g) in go.iter_mut().enumerate() {
+                g[t] = row_dot(j, &x, m + s);
             }
         }
         for (a, w) in wst.iter_mut().enumerate() {
@@ -948,9 +948,9 @@ fn fir_sensitivities(
                 wi[t] = x[(a, i)];
             }
         }
-        for (k, &j) in sig_sum.iter().enumerate() {
-            for i in 0..m {
-                wsig[k][i][t] = row_dot(j, &x, i);
+        for (wk, &j) in wsig.iter_mut().zip(sig_sum) {
+            for (i, w) in wk.iter_mut().enumerate() {
+                w[t] = row_dot(j, &x, i);
             }
         }
         let mut next = DMatrix::zeros(n, m + ns);
