@@ -285,6 +285,30 @@ impl StateSpace {
         if s.n_states() == 0 {
             return Ok(s.d.abs());
         }
+        if crate::reference::float_reference::structurally_nilpotent(&s.a) {
+            // An FIR (every path a polynomial in z^-1 of degree at most n): the H2 norm is
+            // the square root of the sum of the squared impulse-response samples, which
+            // [`Self::impulse_sums`] gives exactly (its state vanishes after n samples, so
+            // its tail bound is zero). The closed form, no Gramian to check it against.
+            let exact = |t: &DMatrix<f64>| t.iter().all(|v| *v == 0.0);
+            let own;
+            let e = match energy {
+                Some((h, t)) if h.shape() == out.shape() && exact(t) => h,
+                _ => {
+                    own = s.impulse_sums(SumsNeeded::Energy, 1e-9)?;
+                    if !exact(&own.energy_tail) {
+                        return Err(LinalgError::Residual {
+                            what: "H2 norm of a structurally nilpotent system: the impulse \
+                                   response did not vanish after n samples"
+                                .into(),
+                            residual: own.energy_tail.amax(),
+                        });
+                    }
+                    &own.energy_head
+                }
+            };
+            return Ok(e.map(f64::sqrt));
+        }
         let own;
         let (energy_head, energy_tail) = match energy {
             Some((h, t)) => {
@@ -400,10 +424,16 @@ impl StateSpace {
                 horizon: 1,
             });
         }
+        // A structurally nilpotent A (an FIR): the state is exactly zero after at most n
+        // samples, so the tail is zero once it is and unbounded before; no decay horizon.
+        let nilpotent = crate::reference::float_reference::structurally_nilpotent(&s.a);
         // Decay horizon.
         let mut pk = s.a.clone();
         let mut horizon: u64 = 1;
         let q = loop {
+            if nilpotent {
+                break 0.0;
+            }
             let f = pk.norm();
             if !f.is_finite() {
                 return Err(LinalgError::NonFinite(
@@ -431,7 +461,7 @@ impl StateSpace {
         let mut rn = vec![0.0; p * n];
         let mut s1 = vec![0.0f64; p];
         let mut s2 = vec![0.0f64; p];
-        for _ in 0..horizon {
+        for _ in 0..if nilpotent { 0 } else { horizon } {
             for i in 0..p {
                 let row = &r[i * n..(i + 1) * n];
                 let nn: f64 = row.iter().map(|v| v * v).sum();
@@ -509,6 +539,10 @@ impl StateSpace {
                         *out = acc;
                     }
                     xg.swap_with_slice(xng);
+                    if nilpotent && xg.iter().all(|v| v.iter().all(|x| *x == 0.0)) {
+                        // Every later sample of these columns is exactly zero.
+                        break;
+                    }
                 }
             }
             len += IMPULSE_BLOCK;
@@ -545,8 +579,14 @@ impl StateSpace {
                 let ref1 = if row1 > 0.0 { row1 } else { overall1 };
                 let ref2 = if row2 > 0.0 { row2 } else { overall2 };
                 for col in 0..m {
-                    t1[(i, col)] = s1[i] * xs[col].sqrt() * f1;
-                    t2[(i, col)] = s2[i] * xs[col] * f2;
+                    if nilpotent {
+                        let t = if xs[col] == 0.0 { 0.0 } else { f64::INFINITY };
+                        t1[(i, col)] = t;
+                        t2[(i, col)] = t;
+                    } else {
+                        t1[(i, col)] = s1[i] * xs[col].sqrt() * f1;
+                        t2[(i, col)] = s2[i] * xs[col] * f2;
+                    }
                     let head1 = l1[(i, col)].max(1e-3 * ref1);
                     let head2 = en[(i, col)].max(1e-3 * ref2);
                     let ok = match needed {
@@ -609,6 +649,19 @@ impl StateSpace {
         let mut x = DVector::<f64>::zeros(n);
         let mut xn = DVector::<f64>::zeros(n);
         let mut out = Vec::with_capacity(u.len());
+        // The nonzeros of each row of A and C, in column order: the sums below skip the
+        // zero products only (an FIR's delay line has one nonzero per row of A).
+        let nz = |mat: &DMatrix<f64>| -> Vec<Vec<(usize, f64)>> {
+            (0..mat.nrows())
+                .map(|i| {
+                    (0..mat.ncols())
+                        .filter(|&j| mat[(i, j)] != 0.0)
+                        .map(|j| (j, mat[(i, j)]))
+                        .collect()
+                })
+                .collect()
+        };
+        let (a_rows, c_rows) = (nz(&self.a), nz(&self.c));
         for row in u {
             assert_eq!(
                 row.len(),
@@ -619,8 +672,8 @@ impl StateSpace {
             let mut y = vec![0.0; p];
             for (i, yi) in y.iter_mut().enumerate() {
                 let mut s = 0.0;
-                for j in 0..n {
-                    s += self.c[(i, j)] * x[j];
+                for &(j, v) in &c_rows[i] {
+                    s += v * x[j];
                 }
                 for (j, uj) in row.iter().enumerate() {
                     s += self.d[(i, j)] * uj;
@@ -629,8 +682,8 @@ impl StateSpace {
             }
             for i in 0..n {
                 let mut s = 0.0;
-                for j in 0..n {
-                    s += self.a[(i, j)] * x[j];
+                for &(j, v) in &a_rows[i] {
+                    s += v * x[j];
                 }
                 for (j, uj) in row.iter().enumerate() {
                     s += self.b[(i, j)] * uj;
