@@ -70,7 +70,7 @@ if want axis; then
 fi
 if want fuzz; then
   cargo build --release --locked -p qforge-fuzz
-  for t in spec_toml spec_json spec_structured csv_real csv_raw design_json; do
+  for t in spec_toml spec_json spec_structured csv_real csv_raw design_json design_values; do
     step "fuzz-$t" target/release/qforge-fuzz run "$t" --execs "${QFORGE_FUZZ_EXECS:-1000000}"
   done
   step fuzz-flow target/release/qforge-fuzz run design_flow --execs "${QFORGE_FUZZ_FLOW_EXECS:-2000}"
