@@ -122,6 +122,41 @@ enum Command {
     Verify {
         /// A design folder written by `qforge design`.
         dir: PathBuf,
+        /// Your own Verilog files instead of the generated code: the module (same ports as
+        /// the generated core, docs/FIXED_POINT.md) runs in the design's test bench on one
+        /// simulator, every vector, both `en` modes; exit 1 on a mismatch.
+        #[arg(long, num_args = 1.., value_name = "FILE")]
+        rtl: Vec<PathBuf>,
+        /// The top module of --rtl [default: the design's name].
+        #[arg(long, requires = "rtl")]
+        top: Option<String>,
+        /// The simulator of --rtl.
+        #[arg(long, value_enum, default_value = "icarus", requires = "rtl")]
+        simulator: qforge_gen::tools::cosim::verilog::Simulator,
+        /// The vectors of --rtl (`*.in.csv` with `*.out.csv`, e.g. from `qforge vectors`)
+        /// [default: DIR/vectors].
+        #[arg(long, requires = "rtl")]
+        vectors: Option<PathBuf>,
+    },
+    /// Write raw test vectors of one stimulus and any length (inputs and the bit-true
+    /// model's expected outputs, the format the generated benches read).
+    Vectors {
+        /// A design folder written by `qforge design`.
+        dir: PathBuf,
+        /// noise, chirp, sine (at the peak gain), step, worst (every sign-matched worst
+        /// case), or a CSV of inputs (real values; raw codes with --raw).
+        #[arg(long, default_value = "noise")]
+        stimulus: String,
+        /// Samples [default: 5 of the design's slowest time constants, at least 1024, at
+        /// most 2^20].
+        #[arg(long)]
+        samples: Option<usize>,
+        /// The input CSV of `--stimulus FILE` holds raw integer codes.
+        #[arg(long)]
+        raw: bool,
+        /// Output folder (created; files of the same names replaced).
+        #[arg(long)]
+        out: PathBuf,
     },
     /// Measure the bit-true model's speed (the simulator and the compiled program, checked
     /// equal) on N samples of full-range noise (no file I/O timed).
@@ -295,7 +330,29 @@ fn run(cmd: Command) -> Result<ExitCode> {
             )
         }
         Command::Bench { dir, samples, json } => bench(&dir, samples, json),
-        Command::Verify { dir } => verify(&dir),
+        Command::Verify {
+            dir,
+            rtl,
+            top,
+            simulator,
+            vectors,
+        } if !rtl.is_empty() => verify_rtl(
+            &dir,
+            &qforge_gen::tools::cosim::verilog::Rtl {
+                files: rtl,
+                top,
+                vectors,
+            },
+            simulator,
+        ),
+        Command::Verify { dir, .. } => verify(&dir),
+        Command::Vectors {
+            dir,
+            stimulus,
+            samples,
+            raw,
+            out,
+        } => vectors(&dir, &stimulus, samples, raw, &out),
         Command::Synth { dir, device, json } => synth(&dir, device, json),
         Command::Explore {
             paths,
@@ -903,6 +960,91 @@ fn verify(dir: &Path) -> Result<ExitCode> {
             v.lint_warnings.len()
         )))
     }
+}
+
+/// `qforge verify DIR --rtl FILE...`: the user's Verilog against the model.
+fn verify_rtl(
+    dir: &Path,
+    rtl: &qforge_gen::tools::cosim::verilog::Rtl,
+    sim: qforge_gen::tools::cosim::verilog::Simulator,
+) -> Result<ExitCode> {
+    use qforge_gen::tools::cosim::{all, Verdict};
+    let d = qforge_gen::check::simulate::load_design(dir)?;
+    let results = all::verify_rtl(dir, &d, rtl, sim)?;
+    for r in &results {
+        println!("{}", all::line(r));
+    }
+    let top = rtl.top.as_deref().unwrap_or(&d.name);
+    match results
+        .iter()
+        .find(|r| !matches!(r.verdict, Verdict::Pass { .. }))
+    {
+        None => {
+            println!(
+                "{top}: matched the bit-true model of {} on every sample ({} runs on {})",
+                d.name,
+                results.len(),
+                sim.name()
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        Some(r) => Err(Error::CheckFailed(match &r.verdict {
+            Verdict::Mismatch {
+                sample,
+                port,
+                expected,
+                got,
+            } => format!(
+                "{top} differs from the bit-true model of {} ({}, {}): first at sample {sample}, port {port}: expected {expected}, got {got}",
+                d.name, sim.name(), r.stimulus
+            ),
+            Verdict::Failed { message } => format!("{top} ({}, {}): {message}", sim.name(), r.stimulus),
+            Verdict::Pass { .. } => unreachable!("filtered above"),
+        })),
+    }
+}
+
+/// `qforge vectors`: raw vectors of one stimulus for the user's own bench.
+fn vectors(
+    dir: &Path,
+    stimulus: &str,
+    samples: Option<usize>,
+    raw: bool,
+    out: &Path,
+) -> Result<ExitCode> {
+    use qforge_gen::tools::cosim::vectors as v;
+    let d = qforge_gen::check::simulate::load_design(dir)?;
+    let kind = v::Kind::parse(stimulus, raw);
+    let n = match samples {
+        Some(0) => {
+            return Err(Error::Usage(
+                "--samples 0: give the number of samples, at least 1".into(),
+            ))
+        }
+        Some(n) => n,
+        None => {
+            let (n, capped) = v::default_samples(&d);
+            let tau = v::slowest_time_constant(&d)
+                .map_or("no decay".to_string(), |t| format!("{t:.3} samples"));
+            match capped {
+                Some(w) => eprintln!(
+                    "note: slowest time constant {tau}: {} of them need {w:.0} samples, capped at {n} (give --samples to go longer)",
+                    v::TIME_CONSTANTS
+                ),
+                None => eprintln!(
+                    "{n} samples: {} slowest time constants ({tau}), at least {}",
+                    v::TIME_CONSTANTS,
+                    v::DEFAULT_MIN
+                ),
+            }
+            n
+        }
+    };
+    let files = v::write(&d, &kind, n, out)?;
+    for f in &files {
+        println!("wrote {}", f.display());
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 fn synth(dir: &Path, devices: qforge_gen::tools::synth::Devices, json: bool) -> Result<ExitCode> {

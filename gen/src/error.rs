@@ -100,12 +100,21 @@ pub enum Error {
     /// A design was built but failed its verification (a measured budget violation).
     #[error("check failed: {0}")]
     CheckFailed(String),
-    /// An external tool (simulator, compiler) is missing or failed.
+    /// An external tool (simulator, compiler) is missing or cannot be started (exit 2).
     #[error("{tool}: {message}")]
     Tool {
         /// The tool's name.
         tool: String,
         /// What went wrong and what to do.
+        message: String,
+    },
+    /// An external tool ran and failed on the files it was given (exit 1: the check it
+    /// stands for failed; the message carries the tool's own output).
+    #[error("{tool} failed: {message}")]
+    ToolFailed {
+        /// The tool's name.
+        tool: String,
+        /// Its exit status and output.
         message: String,
     },
     /// Misuse of the command line or of an API (exit 2).
@@ -117,11 +126,12 @@ pub enum Error {
 }
 
 impl Error {
-    /// Exit code: 1 for a failed check, 2 for bad input, usage, a missing tool or an
-    /// impossible budget, 3 for an internal error (a qforge bug).
+    /// Exit code: 1 for a failed check (a tool that ran and failed included), 2 for bad
+    /// input, usage, a missing tool or an impossible budget, 3 for an internal error (a
+    /// qforge bug).
     pub fn exit_code(&self) -> i32 {
         match self {
-            Error::CheckFailed(_) => 1,
+            Error::CheckFailed(_) | Error::ToolFailed { .. } => 1,
             Error::Internal(_) => 3,
             _ => 2,
         }

@@ -34,7 +34,12 @@ pub fn vector_stimuli(o: &Outcome) -> Vec<crate::check::measure::Stimulus> {
         Stimulus::new(
             "step",
             m,
-            measure::step(&formats, 8, (VECTOR_SAMPLES - 8) / 4),
+            // Each level covers 3 time constants, capped (tools::cosim::vectors).
+            measure::step(
+                &formats,
+                8,
+                crate::tools::cosim::vectors::folder_step_hold(d, (VECTOR_SAMPLES - 8) / 4),
+            ),
         ),
     ];
     v.extend(

@@ -387,7 +387,7 @@ fn read_json(path: &Path) -> Result<Value> {
 }
 
 fn yosys_error(message: String) -> Error {
-    Error::Tool {
+    Error::ToolFailed {
         tool: "yosys".into(),
         message,
     }
@@ -806,9 +806,9 @@ fn place(p: &Placer<'_>, work: &Path, json: &str, target_mhz: f64) -> Result<Pnr
                 err.join("; ")
             )));
         }
-        return Err(Error::Tool {
+        return Err(Error::ToolFailed {
             tool: p.tool.into(),
-            message: format!("failed ({}):\n{text}", out.status),
+            message: format!("{}:\n{text}", out.status),
         });
     }
     let rep = read_json(&work.join(&report)).ok();
@@ -827,7 +827,7 @@ fn place(p: &Placer<'_>, work: &Path, json: &str, target_mhz: f64) -> Result<Pnr
     });
     match fmax {
         Some(f) if f > 0.0 => Ok(Ok((f, cells))),
-        _ => Err(Error::Tool {
+        _ => Err(Error::ToolFailed {
             tool: p.tool.into(),
             message: format!("no `Max frequency for clock` in its report or log:\n{text}"),
         }),

@@ -36,7 +36,12 @@ impl VerifyAll {
 
 /// The stimuli of a design folder: the stems of `vectors/*.in.csv`, sorted.
 pub fn stimuli(dir: &Path) -> Result<Vec<String>> {
-    let vdir = dir.join("vectors");
+    stimuli_in(&dir.join("vectors"))
+}
+
+/// The stems of `vdir/*.in.csv`, sorted (each must have its `.out.csv`).
+pub fn stimuli_in(vdir: &Path) -> Result<Vec<String>> {
+    let vdir = vdir.to_path_buf();
     let rd = std::fs::read_dir(&vdir).map_err(|e| Error::io(&vdir, e))?;
     let mut v: Vec<String> = rd
         .filter_map(|e| e.ok())
@@ -54,7 +59,32 @@ pub fn stimuli(dir: &Path) -> Result<Vec<String>> {
             vdir.display()
         )));
     }
+    for stim in &v {
+        let out = vdir.join(format!("{stim}.out.csv"));
+        if !out.is_file() {
+            return Err(Error::Usage(format!(
+                "{}: missing (the model's expected outputs of {stim}.in.csv); write vectors with `qforge vectors DIR --out {}`",
+                out.display(),
+                vdir.display()
+            )));
+        }
+    }
     Ok(v)
+}
+
+/// `qforge verify DIR --rtl FILE...`: the user's Verilog (`rtl`) in the design's test
+/// bench on one simulator, every vector of `rtl.vectors` (default `DIR/vectors`) in both
+/// `en` modes, compared with the model's outputs. Missing tools and bad paths are errors;
+/// mismatches and tool failures on the user's files are in the results.
+pub fn verify_rtl(
+    dir: &Path,
+    design: &Design,
+    rtl: &super::verilog::Rtl,
+    sim: super::verilog::Simulator,
+) -> Result<Vec<BackendResult>> {
+    let vdir = rtl.vectors.clone().unwrap_or_else(|| dir.join("vectors"));
+    let stim = stimuli_in(&vdir)?;
+    super::verilog::run_rtl(dir, design, &stim, rtl, sim)
 }
 
 /// Runs every backend. Missing required tools are `Error::Tool` (exit 2); mismatches are

@@ -237,7 +237,7 @@ pub fn cross_size_arm(dir: &Path, design: &Design) -> Result<Option<ArmSize>> {
         .collect();
     match nums[..] {
         [text, data, bss] => Ok(Some(ArmSize { text, data, bss })),
-        _ => Err(Error::Tool {
+        _ => Err(Error::ToolFailed {
             tool: "arm-none-eabi-size".into(),
             message: format!("unexpected output:\n{text}"),
         }),

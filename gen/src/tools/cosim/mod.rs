@@ -9,6 +9,7 @@ use std::process::Command;
 
 pub mod all;
 pub mod c;
+pub mod vectors;
 pub mod verilog;
 pub mod vhdl;
 
@@ -91,17 +92,18 @@ pub fn absolute(path: &Path) -> Result<PathBuf> {
     std::path::absolute(path).map_err(|e| Error::io(path, e))
 }
 
-/// Runs a command in `dir`, returning stdout, or an error carrying its output.
+/// Runs a command, returning stdout. A tool that cannot be started is `Error::Tool`
+/// (missing, exit 2); one that ran and failed is `Error::ToolFailed` carrying its output.
 pub fn run(cmd: &mut Command, what: &str) -> Result<String> {
     let out = cmd.output().map_err(|e| Error::Tool {
         tool: what.to_string(),
         message: format!("cannot start: {e}"),
     })?;
     if !out.status.success() {
-        return Err(Error::Tool {
+        return Err(Error::ToolFailed {
             tool: what.to_string(),
             message: format!(
-                "failed ({}):\n{}{}",
+                "{}:\n{}{}",
                 out.status,
                 String::from_utf8_lossy(&out.stdout),
                 String::from_utf8_lossy(&out.stderr)

@@ -51,13 +51,13 @@ struct Plan {
 
 /// Copies the input vectors into `work` (simple relative names for the test bench) and
 /// writes the list file.
-fn plan(dir: &Path, design: &Design, stimuli: &[String], work: &Path) -> Result<Plan> {
+fn plan(vdir: &Path, design: &Design, stimuli: &[String], work: &Path) -> Result<Plan> {
     let mut text = String::new();
     let mut runs = Vec::new();
     let in_names: Vec<String> = design.inputs.iter().map(|p| p.name.clone()).collect();
     for (k, stim) in stimuli.iter().enumerate() {
-        let src = dir.join("vectors").join(format!("{stim}.in.csv"));
-        let expected = dir.join("vectors").join(format!("{stim}.out.csv"));
+        let src = vdir.join(format!("{stim}.in.csv"));
+        let expected = vdir.join(format!("{stim}.out.csv"));
         let local = format!("s{k}.in.csv");
         std::fs::copy(&src, work.join(&local)).map_err(|e| Error::io(&src, e))?;
         // The test bench takes columns in port order; check the header here.
@@ -133,36 +133,164 @@ fn verdicts(backend: &str, plan: &Plan, stdout: &str) -> Result<Vec<BackendResul
     Ok(out)
 }
 
+/// The Verilog under test: the module `qforge design` wrote, or the user's own files.
+#[derive(Debug, Clone, Default)]
+pub struct Rtl {
+    /// The user's Verilog files (`qforge verify --rtl`); empty: the generated module.
+    pub files: Vec<PathBuf>,
+    /// The user's top module (`--top`); `None`: the design's name.
+    pub top: Option<String>,
+    /// The vectors folder (`*.in.csv`, `*.out.csv`); `None`: `DIR/vectors`.
+    pub vectors: Option<PathBuf>,
+}
+
+/// Which Verilog simulator `qforge verify --rtl` runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Simulator {
+    /// Icarus Verilog (`iverilog -g2005`, `vvp`).
+    Icarus,
+    /// Verilator (`--binary --timing`).
+    Verilator,
+}
+
+impl Simulator {
+    /// The backend name in results.
+    pub fn name(self) -> &'static str {
+        match self {
+            Simulator::Icarus => "icarus",
+            Simulator::Verilator => "verilator",
+        }
+    }
+}
+
+/// The files to compile (module files, then the test bench) for `rtl`, absolute. With a
+/// user top other than the design's name, the generated bench is copied into `work` with
+/// its one instantiation (`    <name> dut (`) renamed.
+fn rtl_sources(dir: &Path, design: &Design, rtl: &Rtl, work: &Path) -> Result<Vec<PathBuf>> {
+    let (m, t) = sources(dir, design)?;
+    if rtl.files.is_empty() {
+        return Ok(vec![m, t]);
+    }
+    let mut files = Vec::with_capacity(rtl.files.len() + 1);
+    for f in &rtl.files {
+        if !f.is_file() {
+            return Err(Error::Usage(format!(
+                "--rtl {}: no such file; give the Verilog files of your module",
+                f.display()
+            )));
+        }
+        files.push(super::absolute(f)?);
+    }
+    match rtl.top.as_deref().filter(|t| *t != design.name) {
+        None => files.push(t),
+        Some(top) => {
+            let text = std::fs::read_to_string(&t).map_err(|e| Error::io(&t, e))?;
+            let from = format!("    {} dut (", design.name);
+            if text.matches(&from).count() != 1 {
+                return Err(Error::Usage(format!(
+                    "{}: not the bench qforge writes (no single `{}` line); regenerate the folder with `qforge design SPEC --out DIR`",
+                    t.display(),
+                    from.trim()
+                )));
+            }
+            let bench = work.join(format!("tb_{}.v", design.name));
+            let text = text.replace(&from, &format!("    {top} dut ("));
+            std::fs::write(&bench, text).map_err(|e| Error::io(&bench, e))?;
+            files.push(bench);
+        }
+    }
+    Ok(files)
+}
+
+/// Every run of `plan` failed with the same message (the tool rejected the sources).
+fn all_failed(backend: &str, plan: &Plan, message: &str) -> Vec<BackendResult> {
+    plan.runs
+        .iter()
+        .map(|(stim, mode, ..)| BackendResult {
+            backend: backend.to_string(),
+            stimulus: format!("{stim}/{}", mode.name()),
+            verdict: Verdict::Failed {
+                message: message.to_string(),
+            },
+        })
+        .collect()
+}
+
+/// Builds and runs one simulator on every stimulus in both `en` modes: verdicts per run. A
+/// missing tool is an error (exit 2); a tool that fails on the sources gives `Failed`
+/// verdicts naming it and its output.
+pub fn run_rtl(
+    dir: &Path,
+    design: &Design,
+    stimuli: &[String],
+    rtl: &Rtl,
+    sim: Simulator,
+) -> Result<Vec<BackendResult>> {
+    let work = scratch_dir("verilog")?;
+    let vdir = rtl.vectors.clone().unwrap_or_else(|| dir.join("vectors"));
+    let plan = plan(&vdir, design, stimuli, work.path())?;
+    let files = rtl_sources(dir, design, rtl, work.path())?;
+    let tb = format!("tb_{}", design.name);
+    let mut sim_cmd = match sim {
+        Simulator::Icarus => {
+            let iverilog = tool("iverilog", "iverilog")?;
+            let vvp = tool("vvp", "iverilog")?;
+            let exe = work.path().join("sim.vvp");
+            let mut build = Command::new(iverilog);
+            build
+                .arg("-g2005")
+                .arg("-Wall")
+                .arg("-s")
+                .arg(&tb)
+                .arg("-o");
+            build.arg(&exe).args(&files);
+            if let Err(e) = super::run(&mut build, "iverilog") {
+                return failed_or(e, sim, &plan);
+            }
+            let mut c = Command::new(vvp);
+            c.arg("-n").arg(&exe);
+            c
+        }
+        Simulator::Verilator => {
+            let verilator = tool("verilator", "verilator")?;
+            let obj = work.path().join("obj");
+            let mut build = Command::new(verilator);
+            build
+                .current_dir(work.path())
+                .args(["--binary", "--timing", "--timescale", "1ns/1ps", "-O2"])
+                .args(["-j", "2", "--top-module"])
+                .arg(&tb)
+                .arg("--Mdir")
+                .arg(&obj)
+                .args(["-o", "sim"])
+                .args(&files);
+            if let Err(e) = super::run(&mut build, "verilator") {
+                return failed_or(e, sim, &plan);
+            }
+            Command::new(obj.join("sim"))
+        }
+    };
+    sim_cmd
+        .current_dir(work.path())
+        .arg(format!("+list={}", plan.list.display()));
+    match super::run(&mut sim_cmd, &format!("{} simulation", sim.name())) {
+        Ok(stdout) => verdicts(sim.name(), &plan, &stdout),
+        Err(e) => failed_or(e, sim, &plan),
+    }
+}
+
+/// A tool failure as `Failed` verdicts of every run; any other error as it is.
+fn failed_or(e: Error, sim: Simulator, plan: &Plan) -> Result<Vec<BackendResult>> {
+    match e {
+        Error::ToolFailed { .. } => Ok(all_failed(sim.name(), plan, &e.to_string())),
+        e => Err(e),
+    }
+}
+
 /// Compiles the module and test bench with Icarus Verilog (`iverilog -g2005`) and replays
 /// every stimulus in both `en` modes in one `vvp` run.
 pub fn run_icarus(dir: &Path, design: &Design, stimuli: &[String]) -> Result<Vec<BackendResult>> {
-    let iverilog = tool("iverilog", "iverilog")?;
-    let vvp = tool("vvp", "iverilog")?;
-    let (m, t) = sources(dir, design)?;
-    let work = scratch_dir("verilog")?;
-    let plan = plan(dir, design, stimuli, work.path())?;
-    let exe = work.path().join("sim.vvp");
-    super::run(
-        Command::new(iverilog)
-            .arg("-g2005")
-            .arg("-Wall")
-            .arg("-s")
-            .arg(format!("tb_{}", design.name))
-            .arg("-o")
-            .arg(&exe)
-            .arg(&m)
-            .arg(&t),
-        "iverilog",
-    )?;
-    let stdout = super::run(
-        Command::new(vvp)
-            .current_dir(work.path())
-            .arg("-n")
-            .arg(&exe)
-            .arg(format!("+list={}", plan.list.display())),
-        "vvp",
-    )?;
-    verdicts("icarus", &plan, &stdout)
+    run_rtl(dir, design, stimuli, &Rtl::default(), Simulator::Icarus)
 }
 
 /// Builds the module and test bench with Verilator (`--binary --timing`) and replays every
@@ -172,38 +300,7 @@ pub fn run_verilator(
     design: &Design,
     stimuli: &[String],
 ) -> Result<Vec<BackendResult>> {
-    let verilator = tool("verilator", "verilator")?;
-    let (m, t) = sources(dir, design)?;
-    let work = scratch_dir("verilog")?;
-    let plan = plan(dir, design, stimuli, work.path())?;
-    let obj = work.path().join("obj");
-    super::run(
-        Command::new(verilator)
-            .current_dir(work.path())
-            .arg("--binary")
-            .arg("--timing")
-            .arg("--timescale")
-            .arg("1ns/1ps")
-            .arg("-O2")
-            .arg("-j")
-            .arg("2")
-            .arg("--top-module")
-            .arg(format!("tb_{}", design.name))
-            .arg("--Mdir")
-            .arg(&obj)
-            .arg("-o")
-            .arg("sim")
-            .arg(&m)
-            .arg(&t),
-        "verilator",
-    )?;
-    let stdout = super::run(
-        Command::new(obj.join("sim"))
-            .current_dir(work.path())
-            .arg(format!("+list={}", plan.list.display())),
-        "verilator simulation",
-    )?;
-    verdicts("verilator", &plan, &stdout)
+    run_rtl(dir, design, stimuli, &Rtl::default(), Simulator::Verilator)
 }
 
 /// `verilator --lint-only -Wall` on the module alone; returns every warning (the emitted
@@ -269,7 +366,7 @@ pub fn synth_yosys(dir: &Path, design: &Design) -> Result<SynthStats> {
     )?;
     let read = |p: &Path| std::fs::read_to_string(p).map_err(|e| Error::io(p, e));
     let (c, f) = (read(&coarse)?, read(&fine)?);
-    let cells = stat_count(&f, "Number of cells:").ok_or_else(|| Error::Tool {
+    let cells = stat_count(&f, "Number of cells:").ok_or_else(|| Error::ToolFailed {
         tool: "yosys".into(),
         message: format!("no cell count in `stat`:\n{f}"),
     })?;
