@@ -165,3 +165,73 @@ fn shards_merge_into_the_unsharded_sweep_and_jobs_do_not_matter() {
         "{err}"
     );
 }
+
+#[test]
+fn auto_shards_read_the_scheduler_index_and_merge_into_the_sweep() {
+    let dir = tempdir();
+    let spec = root().join("tests/data/synth_lp1.toml");
+    let spec = spec.to_str().unwrap();
+    let p = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+    // The child sees only the variables set here (CI may itself run in an array job).
+    let run = |out: &str, shard: Option<&str>, vars: &[(&str, &str)]| {
+        let mut c = std::process::Command::new(env!("CARGO_BIN_EXE_qforge"));
+        c.args(["explore", spec, "--points", "3", "--quiet", "--out", out]);
+        if let Some(s) = shard {
+            c.args(["--shard", s]);
+        }
+        for v in qforge_gen::explore::sweep::SHARD_INDEX_VARS
+            .iter()
+            .chain(&["SLURM_ARRAY_TASK_MIN", "SLURM_ARRAY_TASK_COUNT"])
+        {
+            c.env_remove(v);
+        }
+        c.envs(vars.iter().copied());
+        c.output().unwrap()
+    };
+    let ok = |o: std::process::Output| {
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    ok(run(&p("whole"), None, &[]));
+    // Slurm (--array=1-3), a Kubernetes Indexed Job, a GitHub Actions matrix.
+    ok(run(
+        &p("s0"),
+        Some("auto/3"),
+        &[("SLURM_ARRAY_TASK_ID", "1"), ("SLURM_ARRAY_TASK_MIN", "1")],
+    ));
+    ok(run(
+        &p("s1"),
+        Some("auto/3"),
+        &[("JOB_COMPLETION_INDEX", "1")],
+    ));
+    ok(run(
+        &p("s2"),
+        Some("auto/3"),
+        &[("QFORGE_SHARD_INDEX", "2")],
+    ));
+    let o = qforge(&[
+        "explore",
+        "--merge",
+        &p("s0"),
+        &p("s1"),
+        &p("s2"),
+        "--out",
+        &p("merged"),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in ["pareto.csv", "sensitivity.csv", "sweep.json"] {
+        let a = std::fs::read(dir.path().join("whole").join(f)).unwrap();
+        let b = std::fs::read(dir.path().join("merged").join(f)).unwrap();
+        assert!(
+            a == b,
+            "{f}: the merged auto shards differ from the whole sweep"
+        );
+    }
+    let s1 = pareto(&dir.path().join("s1"));
+    assert!(s1.iter().all(|r| r["point"] == "1"), "{s1:?}");
+    // No scheduler variable: bad usage, naming the variables.
+    let o = run(&p("none"), Some("auto/3"), &[]);
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("JOB_COMPLETION_INDEX"), "{err}");
+    assert!(!dir.path().join("none").exists());
+}

@@ -63,21 +63,92 @@ pub struct Shard {
     pub count: usize,
 }
 
+/// The environment variables `--shard auto/N` reads the index from, in this order: a
+/// Slurm job array (`SLURM_ARRAY_TASK_ID`, minus `SLURM_ARRAY_TASK_MIN` when set, so
+/// `--array=1-N` works too), a Kubernetes Indexed Job (`JOB_COMPLETION_INDEX`), and
+/// `QFORGE_SHARD_INDEX` for anything else (a GitHub Actions matrix has no index variable of
+/// its own: the workflow sets `QFORGE_SHARD_INDEX: ${{ matrix.shard }}`).
+pub const SHARD_INDEX_VARS: [&str; 3] = [
+    "SLURM_ARRAY_TASK_ID",
+    "JOB_COMPLETION_INDEX",
+    "QFORGE_SHARD_INDEX",
+];
+
 impl Shard {
-    /// Parses `K/N` (`0 <= K < N`).
+    /// Parses `K/N` (`0 <= K < N`), or `auto/N` with `K` from the scheduler's environment
+    /// ([`SHARD_INDEX_VARS`]).
     pub fn parse(s: &str) -> Result<Shard> {
+        Shard::parse_env(s, |k| std::env::var(k).ok())
+    }
+
+    /// As [`Shard::parse`], reading the environment through `env`.
+    pub fn parse_env(s: &str, env: impl Fn(&str) -> Option<String>) -> Result<Shard> {
         let bad = || {
             Error::Usage(format!(
-                "--shard {s}: expected K/N with 0 <= K < N (e.g. 0/3, 1/3, 2/3)"
+                "--shard {s}: expected K/N with 0 <= K < N (e.g. 0/3, 1/3, 2/3), or auto/N"
             ))
         };
         let (k, n) = s.split_once('/').ok_or_else(bad)?;
-        let index: usize = k.trim().parse().map_err(|_| bad())?;
         let count: usize = n.trim().parse().map_err(|_| bad())?;
+        let index: usize = if k.trim() == "auto" {
+            Shard::index_from_env(s, count, &env)?
+        } else {
+            k.trim().parse().map_err(|_| bad())?
+        };
         if count == 0 || index >= count {
             return Err(bad());
         }
         Ok(Shard { index, count })
+    }
+
+    /// The shard index of `auto/N` from the first of [`SHARD_INDEX_VARS`] that is set.
+    fn index_from_env(
+        s: &str,
+        count: usize,
+        env: &dyn Fn(&str) -> Option<String>,
+    ) -> Result<usize> {
+        let Some((var, text)) = SHARD_INDEX_VARS
+            .iter()
+            .find_map(|v| env(v).map(|t| (*v, t)))
+        else {
+            return Err(Error::Usage(format!(
+                "--shard {s}: none of {} is set; run it as an array job (Slurm --array, a Kubernetes Indexed Job) or set QFORGE_SHARD_INDEX, or give the index (--shard K/N)",
+                SHARD_INDEX_VARS.join(", ")
+            )));
+        };
+        let num = |name: &str, t: &str| {
+            t.trim().parse::<usize>().map_err(|_| {
+                Error::Usage(format!(
+                    "--shard {s}: {name}={t:?} is not a shard index (a whole number from 0)"
+                ))
+            })
+        };
+        let mut index = num(var, &text)?;
+        if var == "SLURM_ARRAY_TASK_ID" {
+            if let Some(min) = env("SLURM_ARRAY_TASK_MIN") {
+                let min = num("SLURM_ARRAY_TASK_MIN", &min)?;
+                index = index.checked_sub(min).ok_or_else(|| {
+                    Error::Usage(format!(
+                        "--shard {s}: SLURM_ARRAY_TASK_ID {index} is below SLURM_ARRAY_TASK_MIN {min}"
+                    ))
+                })?;
+            }
+            if let Some(c) = env("SLURM_ARRAY_TASK_COUNT") {
+                if num("SLURM_ARRAY_TASK_COUNT", &c)? != count {
+                    return Err(Error::Usage(format!(
+                        "--shard {s}: the Slurm array has {c} tasks but the sweep is cut into {count} shards; use --array=0-{} or --shard auto/{c}",
+                        count.saturating_sub(1)
+                    )));
+                }
+            }
+        }
+        if index >= count {
+            return Err(Error::Usage(format!(
+                "--shard {s}: {var} = {index} is not below N = {count}; give as many array tasks as shards (indices 0..{})",
+                count.saturating_sub(1)
+            )));
+        }
+        Ok(index)
     }
 
     /// Whether point `i` belongs to this shard.
@@ -886,4 +957,57 @@ fn pareto_inner(s: &Sweep) -> Result<String, String> {
         draw_legend(&mut ch, SeriesLabelPosition::UpperRight)?;
         Ok(())
     })
+}
+
+#[cfg(test)]
+mod shard_tests {
+    use super::*;
+
+    fn env<'a>(vars: &'a [(&'a str, &'a str)]) -> impl Fn(&str) -> Option<String> + 'a {
+        move |k| {
+            vars.iter()
+                .find(|(n, _)| *n == k)
+                .map(|(_, v)| v.to_string())
+        }
+    }
+
+    #[test]
+    fn auto_reads_slurm_kubernetes_and_the_qforge_variable() {
+        let p = |s: &str, vars: &[(&str, &str)]| Shard::parse_env(s, env(vars));
+        assert_eq!(p("1/3", &[]).unwrap(), Shard { index: 1, count: 3 });
+        let slurm = p("auto/4", &[("SLURM_ARRAY_TASK_ID", "2")]).unwrap();
+        assert_eq!(slurm, Shard { index: 2, count: 4 });
+        // --array=1-4: the index counts from the array's first task.
+        let one_based = [
+            ("SLURM_ARRAY_TASK_ID", "1"),
+            ("SLURM_ARRAY_TASK_MIN", "1"),
+            ("SLURM_ARRAY_TASK_COUNT", "4"),
+        ];
+        assert_eq!(p("auto/4", &one_based).unwrap().index, 0);
+        let k8s = p("auto/4", &[("JOB_COMPLETION_INDEX", "3")]).unwrap();
+        assert_eq!(k8s.index, 3);
+        assert_eq!(
+            p("auto/4", &[("QFORGE_SHARD_INDEX", "1")]).unwrap().index,
+            1
+        );
+        // Slurm first when several are set.
+        let both = [("JOB_COMPLETION_INDEX", "3"), ("SLURM_ARRAY_TASK_ID", "0")];
+        assert_eq!(p("auto/4", &both).unwrap().index, 0);
+        for (vars, needle) in [
+            (&[][..], "none of SLURM_ARRAY_TASK_ID"),
+            (&[("JOB_COMPLETION_INDEX", "4")][..], "not below N = 4"),
+            (&[("QFORGE_SHARD_INDEX", "x")][..], "not a shard index"),
+            (
+                &[
+                    ("SLURM_ARRAY_TASK_ID", "0"),
+                    ("SLURM_ARRAY_TASK_COUNT", "3"),
+                ][..],
+                "the Slurm array has 3 tasks",
+            ),
+        ] {
+            let e = p("auto/4", vars).unwrap_err();
+            assert_eq!(e.exit_code(), 2);
+            assert!(e.to_string().contains(needle), "{vars:?}: {e}");
+        }
+    }
 }
