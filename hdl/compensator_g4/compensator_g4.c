@@ -61,11 +61,16 @@ static inline int64_t qf_wrap_s(uint64_t u, unsigned w)
 }
 
 /* ---- coefficients: raw codes (value = raw * 2^-frac) ---- */
-static const int32_t k_k0_0 = INT32_C(7693); /* k0_0 = 5.86908719600082660e-2 (s14.17, exactly 5.86929321289062500e-2) */
-static const int32_t k_k1_0 = INT32_C(-15259); /* k1_0 = -1.16419116182872637e-1 (s15.17, exactly -1.16416931152343750e-1) */
-static const int32_t k_k1_1 = INT32_C(-16949); /* k1_1 = -1.03448459123182968e0 (s16.14, exactly -1.03448486328125000e0) */
-static const int32_t k_k2_0 = INT32_C(30387); /* k2_0 = 5.79584249643473118e-2 (s16.19, exactly 5.79586029052734375e-2) */
-static const int32_t k_k2_1 = INT32_C(-35069); /* k2_1 = -2.67553004339057765e-1 (s17.17, exactly -2.67555236816406250e-1) */
+/* sos0_b0 = 5.86908719600082660e-2 (s14.17, exactly 5.86929321289062500e-2) */
+static const int32_t k_sos0_b0 = INT32_C(7693);
+/* sos0_b1 = -1.16419116182872637e-1 (s15.17, exactly -1.16416931152343750e-1) */
+static const int32_t k_sos0_b1 = INT32_C(-15259);
+/* sos0_a1 = -1.03448459123182968e0 (s16.14, exactly -1.03448486328125000e0) */
+static const int32_t k_sos0_a1 = INT32_C(-16949);
+/* sos0_b2 = 5.79584249643473118e-2 (s16.19, exactly 5.79586029052734375e-2) */
+static const int32_t k_sos0_b2 = INT32_C(30387);
+/* sos0_a2 = -2.67553004339057765e-1 (s17.17, exactly -2.67555236816406250e-1) */
+static const int32_t k_sos0_a2 = INT32_C(-35069);
 
 void compensator_g4_init(compensator_g4_state *s)
 {
@@ -78,30 +83,52 @@ void compensator_g4_step(compensator_g4_state *s, const compensator_g4_port_t in
 {
     const int32_t in_y_sensor = (int32_t)in[0]; /* y_sensor: s16.15 */
 
-    /* signal w0 (s19.17) = nearest wrap of 2 term(s), exact in s34 with LSB 2^-32 (uint64_t accumulator); shift 15 */
-    /* why: w0: bound 1.000025e0 (L1 worst case), format s19.17 (MSB weight 2^1), acc_frac 32, drops 15 bits (Nearest, error var 4.851e-12, mean 1.164e-10), noise gain H2 [1.795957393572752], accumulator 34 bits */
+    /* signal w0 (s19.17) = nearest wrap of 2 term(s), exact in s34 with LSB 2^-32 (uint64_t
+     * accumulator); shift 15
+     */
+    /* why: w0: bound 1.000025e0 (L1 worst case), format s19.17 (MSB weight 2^1), acc_frac 32,
+     * drops 15 bits (Nearest, error var 4.851e-12, mean 1.164e-10), noise gain H2
+     * [1.795957393572752], accumulator 34 bits
+     */
     uint64_t acc_w0 = UINT64_C(16384); /* + 2^14: round half up */
-    acc_w0 += (uint64_t)qf_smul32(k_k0_0, in_y_sensor); /* k0_0 * y_sensor (s16.15), << 0 */
+    acc_w0 += (uint64_t)qf_smul32(k_sos0_b0, in_y_sensor); /* sos0_b0 * y_sensor (s16.15), << 0 */
     acc_w0 += (uint64_t)((uint64_t)s->s0_1 << 14); /* 1 * s0_1 (s19.18), << 14 */
     const int32_t w0 = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_w0), 15u), 19u);
 
-    /* next state s0_1 (s19.18) = nearest wrap of 3 term(s), exact in s35 with LSB 2^-32 (uint64_t accumulator); shift 14 */
-    /* why: s0_1: bound 9.413278e-1 (L1 worst case), format s19.18 (MSB weight 2^0), acc_frac 32, drops 14 bits (Nearest, error var 1.213e-12, mean 1.164e-10), noise gain H2 [1.795957393572752], accumulator 35 bits */
+    /* next state s0_1 (s19.18) = nearest wrap of 3 term(s), exact in s35 with LSB 2^-32
+     * (uint64_t accumulator); shift 14
+     */
+    /* why: s0_1: bound 9.413278e-1 (L1 worst case), format s19.18 (MSB weight 2^0), acc_frac 32,
+     * drops 14 bits (Nearest, error var 1.213e-12, mean 1.164e-10), noise gain H2
+     * [1.795957393572752], accumulator 35 bits
+     */
     uint64_t acc_s0_1_next = UINT64_C(8192); /* + 2^13: round half up */
-    acc_s0_1_next += (uint64_t)qf_smul32(k_k1_0, in_y_sensor); /* k1_0 * y_sensor (s16.15), << 0 */
-    acc_s0_1_next += ((uint64_t)qf_smul32(k_k1_1, w0) << 1); /* k1_1 * w0 (s19.17), << 1 */
+    /* sos0_b1 * y_sensor (s16.15), << 0 */
+    acc_s0_1_next += (uint64_t)qf_smul32(k_sos0_b1, in_y_sensor);
+    acc_s0_1_next += ((uint64_t)qf_smul32(k_sos0_a1, w0) << 1); /* sos0_a1 * w0 (s19.17), << 1 */
     acc_s0_1_next += (uint64_t)((uint64_t)s->s0_2 << 14); /* 1 * s0_2 (s18.18), << 14 */
     const int32_t s0_1_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_s0_1_next), 14u), 19u);
 
-    /* next state s0_2 (s18.18) = nearest wrap of 2 term(s), exact in s35 with LSB 2^-34 (uint64_t accumulator); shift 16 */
-    /* why: s0_2: bound 2.941151e-1 (L1 worst case), format s18.18 (MSB weight 2^-1), acc_frac 34, drops 16 bits (Nearest, error var 1.213e-12, mean 2.910e-11), noise gain H2 [1.795957393572752], accumulator 35 bits */
+    /* next state s0_2 (s18.18) = nearest wrap of 2 term(s), exact in s35 with LSB 2^-34
+     * (uint64_t accumulator); shift 16
+     */
+    /* why: s0_2: bound 2.941151e-1 (L1 worst case), format s18.18 (MSB weight 2^-1), acc_frac
+     * 34, drops 16 bits (Nearest, error var 1.213e-12, mean 2.910e-11), noise gain H2
+     * [1.795957393572752], accumulator 35 bits
+     */
     uint64_t acc_s0_2_next = UINT64_C(32768); /* + 2^15: round half up */
-    acc_s0_2_next += (uint64_t)qf_smul32(k_k2_0, in_y_sensor); /* k2_0 * y_sensor (s16.15), << 0 */
-    acc_s0_2_next += (uint64_t)qf_smul32(k_k2_1, w0); /* k2_1 * w0 (s19.17), << 0 */
+    /* sos0_b2 * y_sensor (s16.15), << 0 */
+    acc_s0_2_next += (uint64_t)qf_smul32(k_sos0_b2, in_y_sensor);
+    acc_s0_2_next += (uint64_t)qf_smul32(k_sos0_a2, w0); /* sos0_a2 * w0 (s19.17), << 0 */
     const int32_t s0_2_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_s0_2_next), 16u), 18u);
 
-    /* output y_comp (s19.17) = nearest wrap of 1 term(s), exact in s19 with LSB 2^-17 (uint32_t accumulator); shift 0 */
-    /* why: output y_comp: bound 1.000025e0 (L1 worst case), format s19.17 (MSB weight 2^1), acc_frac 17, drops 0 bits (Nearest, error var 0.000e0, mean 0.000e0), noise gain H2 [1.0], accumulator 19 bits */
+    /* output y_comp (s19.17) = nearest wrap of 1 term(s), exact in s19 with LSB 2^-17 (uint32_t
+     * accumulator); shift 0
+     */
+    /* why: output y_comp: bound 1.000025e0 (L1 worst case), format s19.17 (MSB weight 2^1),
+     * acc_frac 17, drops 0 bits (Nearest, error var 0.000e0, mean 0.000e0), noise gain H2 [1.0],
+     * accumulator 19 bits
+     */
     uint32_t acc_out_y_comp = UINT32_C(0);
     acc_out_y_comp += (uint32_t)(uint32_t)w0; /* 1 * w0 (s19.17), << 0 */
     out[0] = (compensator_g4_port_t)qf_wrap_s((uint64_t)(int64_t)qf_s32(acc_out_y_comp), 19u);

@@ -31,8 +31,14 @@ typedef int32_t compensator_g4_port_t;
 
 /* Filter state: the raw code of every state register. */
 typedef struct {
-    int32_t s0_1; /* s19.18: bound 9.413278e-1, MSB 2^0, 0.09 bits of headroom over the bound, LSB 2^-18; greedy descent from the 19-bit baseline (10 moves, inner margin 0.800) */
-    int32_t s0_2; /* s18.18: bound 2.941151e-1, MSB 2^-1, 0.77 bits of headroom over the bound, LSB 2^-18; greedy descent from the 19-bit baseline (10 moves, inner margin 0.800) */
+    /* s19.18: bound 9.413278e-1, MSB 2^0, 0.09 bits of headroom over the bound, LSB 2^-18;
+     * greedy descent from the 19-bit baseline (10 moves, inner margin 0.800)
+     */
+    int32_t s0_1;
+    /* s18.18: bound 2.941151e-1, MSB 2^-1, 0.77 bits of headroom over the bound, LSB 2^-18;
+     * greedy descent from the 19-bit baseline (10 moves, inner margin 0.800)
+     */
+    int32_t s0_2;
 } compensator_g4_state;
 
 /* Zero state (the model's initial state). */

@@ -20,69 +20,122 @@ module compensator_g4 (
     // ---- widths of ports, states and signals ----
     localparam integer W_IN_Y_SENSOR = 16;  // input y_sensor is s16.15
     localparam integer W_OUT_Y_COMP = 19;  // output y_comp is s19.17
-    localparam integer W_S0_1 = 19;  // state s0_1 is s19.18: bound 9.413278e-1, MSB 2^0, 0.09 bits of headroom over the bound, LSB 2^-18; greedy descent from the 19-bit baseline (10 moves, inner margin 0.800)
-    localparam integer W_S0_2 = 18;  // state s0_2 is s18.18: bound 2.941151e-1, MSB 2^-1, 0.77 bits of headroom over the bound, LSB 2^-18; greedy descent from the 19-bit baseline (10 moves, inner margin 0.800)
-    localparam integer W_W0 = 19;  // signal w0 is s19.17: bound 1.000025e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB 2^-17; greedy descent from the 19-bit baseline (10 moves, inner margin 0.800)
+    // state s0_1 is s19.18: bound 9.413278e-1, MSB 2^0, 0.09 bits of headroom over the bound, LSB
+    // 2^-18; greedy descent from the 19-bit baseline (10 moves, inner margin 0.800)
+    localparam integer W_S0_1 = 19;
+    // state s0_2 is s18.18: bound 2.941151e-1, MSB 2^-1, 0.77 bits of headroom over the bound, LSB
+    // 2^-18; greedy descent from the 19-bit baseline (10 moves, inner margin 0.800)
+    localparam integer W_S0_2 = 18;
+    // signal w0 is s19.17: bound 1.000025e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB
+    // 2^-17; greedy descent from the 19-bit baseline (10 moves, inner margin 0.800)
+    localparam integer W_W0 = 19;
 
     // ---- coefficients (raw codes; value = raw * 2^-frac) ----
-    localparam signed [13:0] K0_0 = 14'sd7693;  // s14.17 = 5.869293212890625e-2 (target 5.8690871960008266e-2)
-    localparam signed [14:0] K1_0 = 15'sh4465;  // s15.17 = -1.1641693115234375e-1 (target -1.1641911618287264e-1)
-    localparam signed [15:0] K1_1 = 16'shbdcb;  // s16.14 = -1.03448486328125e0 (target -1.0344845912318297e0)
-    localparam signed [15:0] K2_0 = 16'sd30387;  // s16.19 = 5.795860290527344e-2 (target 5.795842496434731e-2)
-    localparam signed [16:0] K2_1 = 17'sh17703;  // s17.17 = -2.6755523681640625e-1 (target -2.6755300433905777e-1)
+    // s14.17 = 5.869293212890625e-2 (target 5.8690871960008266e-2)
+    localparam signed [13:0] SOS0_B0 = 14'sd7693;
+    // s15.17 = -1.1641693115234375e-1 (target -1.1641911618287264e-1)
+    localparam signed [14:0] SOS0_B1 = 15'sh4465;
+    // s16.14 = -1.03448486328125e0 (target -1.0344845912318297e0)
+    localparam signed [15:0] SOS0_A1 = 16'shbdcb;
+    // s16.19 = 5.795860290527344e-2 (target 5.795842496434731e-2)
+    localparam signed [15:0] SOS0_B2 = 16'sd30387;
+    // s17.17 = -2.6755523681640625e-1 (target -2.6755300433905777e-1)
+    localparam signed [16:0] SOS0_A2 = 17'sh17703;
 
     // ---- state registers ----
     reg  signed [W_S0_1-1:0] s0_1;  // state s19.18
     reg  signed [W_S0_2-1:0] s0_2;  // state s18.18
 
-    // ---- sum 0: signal w0 (s19.17) = quantize(s34.32 accumulator), 15 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: w0: bound 1.000025e0 (L1 worst case), format s19.17 (MSB weight 2^1), acc_frac 32, drops 15 bits (Nearest, error var 4.851e-12, mean 1.164e-10), noise gain H2 [1.795957393572752], accumulator 34 bits
-    localparam integer W_ACC_W0 = 34;  // accumulator: the exact sum's interval needs 34 bits (rounding constant included)
+    // ---- sum 0: signal w0 (s19.17) = quantize(s34.32 accumulator), 15 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: w0: bound 1.000025e0 (L1 worst case), format s19.17 (MSB weight 2^1), acc_frac 32, drops
+    // 15 bits (Nearest, error var 4.851e-12, mean 1.164e-10), noise gain H2 [1.795957393572752],
+    // accumulator 34 bits
+    // accumulator: the exact sum's interval needs 34 bits (rounding constant included)
+    localparam integer W_ACC_W0 = 34;
     localparam integer S_W0 = 15;  // fraction bits dropped: 32 - 17
     localparam signed [W_ACC_W0-1:0] HALF_W0 = 34'sd16384;  // half an output LSB: 2^14
-    wire signed [29:0] p_w0_0 = $signed({{16{K0_0[13]}}, K0_0}) * $signed({{14{in_y_sensor[15]}}, in_y_sensor});  // k0_0 (s14.17) * in_y_sensor (s16.15): exact product, 30 bits = 14 + 16
-    wire signed [W_ACC_W0-1:0] t_w0_0 = {{4{p_w0_0[29]}}, p_w0_0};  // p_w0_0, frac 32, sign-extended, aligned to the accumulator LSB 2^-32
-    wire signed [W_ACC_W0-1:0] t_w0_1 = {{{1{s0_1[18]}}, s0_1}, {14{1'b0}}};  // s0_1 (weight one), frac 18, sign-extended, aligned to the accumulator LSB 2^-32 (<< 14)
-    wire signed [W_ACC_W0-1:0] acc_w0 = t_w0_0 + t_w0_1;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_W0-1:0] rnd_w0 = acc_w0 + HALF_W0;  // round half up; the accumulator width includes this constant
+    // sos0_b0 (s14.17) * in_y_sensor (s16.15): exact product, 30 bits = 14 + 16
+    wire signed [29:0] p_w0_0 = $signed({{16{SOS0_B0[13]}}, SOS0_B0}) * $signed({{14{in_y_sensor[15]}}, in_y_sensor});
+    // p_w0_0, frac 32, sign-extended, aligned to the accumulator LSB 2^-32
+    wire signed [W_ACC_W0-1:0] t_w0_0 = {{4{p_w0_0[29]}}, p_w0_0};
+    // s0_1 (weight one), frac 18, sign-extended, aligned to the accumulator LSB 2^-32 (<< 14)
+    wire signed [W_ACC_W0-1:0] t_w0_1 = {{{1{s0_1[18]}}, s0_1}, {14{1'b0}}};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_W0-1:0] acc_w0 = t_w0_0 + t_w0_1;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_W0-1:0] rnd_w0 = acc_w0 + HALF_W0;
     wire signed [W_ACC_W0-1:0] q_w0 = rnd_w0 >>> S_W0;  // arithmetic shift: toward minus infinity
-    wire signed [W_W0-1:0] w0 = q_w0[18:0];  // s19.17: low 19 bits (the design proves the value fits)
+    // s19.17: low 19 bits (the design proves the value fits)
+    wire signed [W_W0-1:0] w0 = q_w0[18:0];
 
-    // ---- sum 1: state s0_1 (s19.18) = quantize(s35.32 accumulator), 14 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: s0_1: bound 9.413278e-1 (L1 worst case), format s19.18 (MSB weight 2^0), acc_frac 32, drops 14 bits (Nearest, error var 1.213e-12, mean 1.164e-10), noise gain H2 [1.795957393572752], accumulator 35 bits
-    localparam integer W_ACC_S0_1 = 35;  // accumulator: the exact sum's interval needs 35 bits (rounding constant included)
+    // ---- sum 1: state s0_1 (s19.18) = quantize(s35.32 accumulator), 14 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: s0_1: bound 9.413278e-1 (L1 worst case), format s19.18 (MSB weight 2^0), acc_frac 32,
+    // drops 14 bits (Nearest, error var 1.213e-12, mean 1.164e-10), noise gain H2
+    // [1.795957393572752], accumulator 35 bits
+    // accumulator: the exact sum's interval needs 35 bits (rounding constant included)
+    localparam integer W_ACC_S0_1 = 35;
     localparam integer S_S0_1 = 14;  // fraction bits dropped: 32 - 18
     localparam signed [W_ACC_S0_1-1:0] HALF_S0_1 = 35'sd8192;  // half an output LSB: 2^13
-    wire signed [30:0] p_s0_1_0 = $signed({{16{K1_0[14]}}, K1_0}) * $signed({{15{in_y_sensor[15]}}, in_y_sensor});  // k1_0 (s15.17) * in_y_sensor (s16.15): exact product, 31 bits = 15 + 16
-    wire signed [W_ACC_S0_1-1:0] t_s0_1_0 = {{4{p_s0_1_0[30]}}, p_s0_1_0};  // p_s0_1_0, frac 32, sign-extended, aligned to the accumulator LSB 2^-32
-    wire signed [34:0] p_s0_1_1 = $signed({{19{K1_1[15]}}, K1_1}) * $signed({{16{w0[18]}}, w0});  // k1_1 (s16.14) * w0 (s19.17): exact product, 35 bits = 16 + 19
-    wire signed [W_ACC_S0_1-1:0] t_s0_1_1 = {p_s0_1_1[33:0], {1{1'b0}}};  // p_s0_1_1, frac 31, sign-extended, aligned to the accumulator LSB 2^-32 (<< 1)
-    wire signed [W_ACC_S0_1-1:0] t_s0_1_2 = {{{3{s0_2[17]}}, s0_2}, {14{1'b0}}};  // s0_2 (weight one), frac 18, sign-extended, aligned to the accumulator LSB 2^-32 (<< 14)
-    wire signed [W_ACC_S0_1-1:0] acc_s0_1 = t_s0_1_0 + t_s0_1_1 + t_s0_1_2;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_S0_1-1:0] rnd_s0_1 = acc_s0_1 + HALF_S0_1;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_S0_1-1:0] q_s0_1 = rnd_s0_1 >>> S_S0_1;  // arithmetic shift: toward minus infinity
-    wire signed [W_S0_1-1:0] s0_1_next = q_s0_1[18:0];  // s19.18: low 19 bits (the design proves the value fits)
+    // sos0_b1 (s15.17) * in_y_sensor (s16.15): exact product, 31 bits = 15 + 16
+    wire signed [30:0] p_s0_1_0 = $signed({{16{SOS0_B1[14]}}, SOS0_B1}) * $signed({{15{in_y_sensor[15]}}, in_y_sensor});
+    // p_s0_1_0, frac 32, sign-extended, aligned to the accumulator LSB 2^-32
+    wire signed [W_ACC_S0_1-1:0] t_s0_1_0 = {{4{p_s0_1_0[30]}}, p_s0_1_0};
+    // sos0_a1 (s16.14) * w0 (s19.17): exact product, 35 bits = 16 + 19
+    wire signed [34:0] p_s0_1_1 = $signed({{19{SOS0_A1[15]}}, SOS0_A1}) * $signed({{16{w0[18]}}, w0});
+    // p_s0_1_1, frac 31, sign-extended, aligned to the accumulator LSB 2^-32 (<< 1)
+    wire signed [W_ACC_S0_1-1:0] t_s0_1_1 = {p_s0_1_1[33:0], {1{1'b0}}};
+    // s0_2 (weight one), frac 18, sign-extended, aligned to the accumulator LSB 2^-32 (<< 14)
+    wire signed [W_ACC_S0_1-1:0] t_s0_1_2 = {{{3{s0_2[17]}}, s0_2}, {14{1'b0}}};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_S0_1-1:0] acc_s0_1 = t_s0_1_0 + t_s0_1_1 + t_s0_1_2;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_S0_1-1:0] rnd_s0_1 = acc_s0_1 + HALF_S0_1;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_S0_1-1:0] q_s0_1 = rnd_s0_1 >>> S_S0_1;
+    // s19.18: low 19 bits (the design proves the value fits)
+    wire signed [W_S0_1-1:0] s0_1_next = q_s0_1[18:0];
 
-    // ---- sum 2: state s0_2 (s18.18) = quantize(s35.34 accumulator), 16 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: s0_2: bound 2.941151e-1 (L1 worst case), format s18.18 (MSB weight 2^-1), acc_frac 34, drops 16 bits (Nearest, error var 1.213e-12, mean 2.910e-11), noise gain H2 [1.795957393572752], accumulator 35 bits
-    localparam integer W_ACC_S0_2 = 35;  // accumulator: the exact sum's interval needs 35 bits (rounding constant included)
+    // ---- sum 2: state s0_2 (s18.18) = quantize(s35.34 accumulator), 16 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: s0_2: bound 2.941151e-1 (L1 worst case), format s18.18 (MSB weight 2^-1), acc_frac 34,
+    // drops 16 bits (Nearest, error var 1.213e-12, mean 2.910e-11), noise gain H2
+    // [1.795957393572752], accumulator 35 bits
+    // accumulator: the exact sum's interval needs 35 bits (rounding constant included)
+    localparam integer W_ACC_S0_2 = 35;
     localparam integer S_S0_2 = 16;  // fraction bits dropped: 34 - 18
     localparam signed [W_ACC_S0_2-1:0] HALF_S0_2 = 35'sd32768;  // half an output LSB: 2^15
-    wire signed [31:0] p_s0_2_0 = $signed({{16{K2_0[15]}}, K2_0}) * $signed({{16{in_y_sensor[15]}}, in_y_sensor});  // k2_0 (s16.19) * in_y_sensor (s16.15): exact product, 32 bits = 16 + 16
-    wire signed [W_ACC_S0_2-1:0] t_s0_2_0 = {{3{p_s0_2_0[31]}}, p_s0_2_0};  // p_s0_2_0, frac 34, sign-extended, aligned to the accumulator LSB 2^-34
-    wire signed [35:0] p_s0_2_1 = $signed({{19{K2_1[16]}}, K2_1}) * $signed({{17{w0[18]}}, w0});  // k2_1 (s17.17) * w0 (s19.17): exact product, 36 bits = 17 + 19
-    wire signed [W_ACC_S0_2-1:0] t_s0_2_1 = p_s0_2_1[34:0];  // p_s0_2_1, frac 34, sign-extended, aligned to the accumulator LSB 2^-34
-    wire signed [W_ACC_S0_2-1:0] acc_s0_2 = t_s0_2_0 + t_s0_2_1;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_S0_2-1:0] rnd_s0_2 = acc_s0_2 + HALF_S0_2;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_S0_2-1:0] q_s0_2 = rnd_s0_2 >>> S_S0_2;  // arithmetic shift: toward minus infinity
-    wire signed [W_S0_2-1:0] s0_2_next = q_s0_2[17:0];  // s18.18: low 18 bits (the design proves the value fits)
+    // sos0_b2 (s16.19) * in_y_sensor (s16.15): exact product, 32 bits = 16 + 16
+    wire signed [31:0] p_s0_2_0 = $signed({{16{SOS0_B2[15]}}, SOS0_B2}) * $signed({{16{in_y_sensor[15]}}, in_y_sensor});
+    // p_s0_2_0, frac 34, sign-extended, aligned to the accumulator LSB 2^-34
+    wire signed [W_ACC_S0_2-1:0] t_s0_2_0 = {{3{p_s0_2_0[31]}}, p_s0_2_0};
+    // sos0_a2 (s17.17) * w0 (s19.17): exact product, 36 bits = 17 + 19
+    wire signed [35:0] p_s0_2_1 = $signed({{19{SOS0_A2[16]}}, SOS0_A2}) * $signed({{17{w0[18]}}, w0});
+    // p_s0_2_1, frac 34, sign-extended, aligned to the accumulator LSB 2^-34
+    wire signed [W_ACC_S0_2-1:0] t_s0_2_1 = p_s0_2_1[34:0];
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_S0_2-1:0] acc_s0_2 = t_s0_2_0 + t_s0_2_1;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_S0_2-1:0] rnd_s0_2 = acc_s0_2 + HALF_S0_2;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_S0_2-1:0] q_s0_2 = rnd_s0_2 >>> S_S0_2;
+    // s18.18: low 18 bits (the design proves the value fits)
+    wire signed [W_S0_2-1:0] s0_2_next = q_s0_2[17:0];
 
-    // ---- sum 3: output y_comp (s19.17) = quantize(s19.17 accumulator), 0 bits dropped, exact (no bits dropped), wrap (keep the low bits)
-    //      why: output y_comp: bound 1.000025e0 (L1 worst case), format s19.17 (MSB weight 2^1), acc_frac 17, drops 0 bits (Nearest, error var 0.000e0, mean 0.000e0), noise gain H2 [1.0], accumulator 19 bits
-    localparam integer W_ACC_OUT_Y_COMP = 19;  // accumulator: the exact sum's interval needs 19 bits
-    wire signed [W_ACC_OUT_Y_COMP-1:0] t_out_y_comp_0 = w0;  // w0 (weight one), frac 17, sign-extended, aligned to the accumulator LSB 2^-17
-    wire signed [W_ACC_OUT_Y_COMP-1:0] acc_out_y_comp = t_out_y_comp_0;  // exact sum: no term can overflow the accumulator
-    wire signed [W_OUT_Y_COMP-1:0] out_y_comp_next = acc_out_y_comp;  // s19.17: low 19 bits (the design proves the value fits)
+    // ---- sum 3: output y_comp (s19.17) = quantize(s19.17 accumulator), 0 bits dropped, exact (no
+    // bits dropped), wrap (keep the low bits)
+    // why: output y_comp: bound 1.000025e0 (L1 worst case), format s19.17 (MSB weight 2^1),
+    // acc_frac 17, drops 0 bits (Nearest, error var 0.000e0, mean 0.000e0), noise gain H2 [1.0],
+    // accumulator 19 bits
+    // accumulator: the exact sum's interval needs 19 bits
+    localparam integer W_ACC_OUT_Y_COMP = 19;
+    // w0 (weight one), frac 17, sign-extended, aligned to the accumulator LSB 2^-17
+    wire signed [W_ACC_OUT_Y_COMP-1:0] t_out_y_comp_0 = w0;
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_OUT_Y_COMP-1:0] acc_out_y_comp = t_out_y_comp_0;
+    // s19.17: low 19 bits (the design proves the value fits)
+    wire signed [W_OUT_Y_COMP-1:0] out_y_comp_next = acc_out_y_comp;
 
     // ---- registers: reset, then one sample per accepting edge ----
     always @(posedge clk) begin

@@ -28,51 +28,62 @@ architecture rtl of compensator_g4 is
   constant W_IN_Y_SENSOR : natural := 16;
   -- port out_y_comp: out `y_comp`, s19.17 (raw code)
   constant W_OUT_Y_COMP : natural := 19;
-  -- state s0_1 s19.18: bound 9.413278e-1, MSB 2^0, 0.09 bits of headroom over the bound, LSB 2^-18; greedy descent from the 19-bit baseline (10 moves, inner margin 0.800)
+  -- state s0_1 s19.18: bound 9.413278e-1, MSB 2^0, 0.09 bits of headroom over the bound, LSB 2^-18;
+  -- greedy descent from the 19-bit baseline (10 moves, inner margin 0.800)
   constant W_S0_1 : natural := 19;
-  -- state s0_2 s18.18: bound 2.941151e-1, MSB 2^-1, 0.77 bits of headroom over the bound, LSB 2^-18; greedy descent from the 19-bit baseline (10 moves, inner margin 0.800)
+  -- state s0_2 s18.18: bound 2.941151e-1, MSB 2^-1, 0.77 bits of headroom over the bound, LSB
+  -- 2^-18; greedy descent from the 19-bit baseline (10 moves, inner margin 0.800)
   constant W_S0_2 : natural := 18;
-  -- signal w0 s19.17: bound 1.000025e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB 2^-17; greedy descent from the 19-bit baseline (10 moves, inner margin 0.800)
+  -- signal w0 s19.17: bound 1.000025e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB 2^-17;
+  -- greedy descent from the 19-bit baseline (10 moves, inner margin 0.800)
   constant W_W0 : natural := 19;
-  -- coefficient k0_0 s14.17
-  constant W_K0_0 : natural := 14;
-  -- k0_0 = 7693 * 2^-17 = 5.869293212890625e-2 (wanted 5.8690871960008266e-2)
-  constant K0_0 : signed(W_K0_0 - 1 downto 0) := to_signed(7693, 14);
-  -- coefficient k1_0 s15.17
-  constant W_K1_0 : natural := 15;
-  -- k1_0 = -15259 * 2^-17 = -1.1641693115234375e-1 (wanted -1.1641911618287264e-1)
-  constant K1_0 : signed(W_K1_0 - 1 downto 0) := to_signed(-15259, 15);
-  -- coefficient k1_1 s16.14
-  constant W_K1_1 : natural := 16;
-  -- k1_1 = -16949 * 2^-14 = -1.03448486328125e0 (wanted -1.0344845912318297e0)
-  constant K1_1 : signed(W_K1_1 - 1 downto 0) := to_signed(-16949, 16);
-  -- coefficient k2_0 s16.19
-  constant W_K2_0 : natural := 16;
-  -- k2_0 = 30387 * 2^-19 = 5.795860290527344e-2 (wanted 5.795842496434731e-2)
-  constant K2_0 : signed(W_K2_0 - 1 downto 0) := to_signed(30387, 16);
-  -- coefficient k2_1 s17.17
-  constant W_K2_1 : natural := 17;
-  -- k2_1 = -35069 * 2^-17 = -2.6755523681640625e-1 (wanted -2.6755300433905777e-1)
-  constant K2_1 : signed(W_K2_1 - 1 downto 0) := to_signed(-35069, 17);
-  -- accumulator of w0, LSB 2^-32: w0: bound 1.000025e0 (L1 worst case), format s19.17 (MSB weight 2^1), acc_frac 32, drops 15 bits (Nearest, error var 4.851e-12, mean 1.164e-10), noise gain H2 [1.795957393572752], accumulator 34 bits
+  -- coefficient sos0_b0 s14.17
+  constant W_SOS0_B0 : natural := 14;
+  -- sos0_b0 = 7693 * 2^-17 = 5.869293212890625e-2 (wanted 5.8690871960008266e-2)
+  constant SOS0_B0 : signed(W_SOS0_B0 - 1 downto 0) := to_signed(7693, 14);
+  -- coefficient sos0_b1 s15.17
+  constant W_SOS0_B1 : natural := 15;
+  -- sos0_b1 = -15259 * 2^-17 = -1.1641693115234375e-1 (wanted -1.1641911618287264e-1)
+  constant SOS0_B1 : signed(W_SOS0_B1 - 1 downto 0) := to_signed(-15259, 15);
+  -- coefficient sos0_a1 s16.14
+  constant W_SOS0_A1 : natural := 16;
+  -- sos0_a1 = -16949 * 2^-14 = -1.03448486328125e0 (wanted -1.0344845912318297e0)
+  constant SOS0_A1 : signed(W_SOS0_A1 - 1 downto 0) := to_signed(-16949, 16);
+  -- coefficient sos0_b2 s16.19
+  constant W_SOS0_B2 : natural := 16;
+  -- sos0_b2 = 30387 * 2^-19 = 5.795860290527344e-2 (wanted 5.795842496434731e-2)
+  constant SOS0_B2 : signed(W_SOS0_B2 - 1 downto 0) := to_signed(30387, 16);
+  -- coefficient sos0_a2 s17.17
+  constant W_SOS0_A2 : natural := 17;
+  -- sos0_a2 = -35069 * 2^-17 = -2.6755523681640625e-1 (wanted -2.6755300433905777e-1)
+  constant SOS0_A2 : signed(W_SOS0_A2 - 1 downto 0) := to_signed(-35069, 17);
+  -- accumulator of w0, LSB 2^-32: w0: bound 1.000025e0 (L1 worst case), format s19.17 (MSB weight
+  -- 2^1), acc_frac 32, drops 15 bits (Nearest, error var 4.851e-12, mean 1.164e-10), noise gain H2
+  -- [1.795957393572752], accumulator 34 bits
   constant W_ACC_W0 : natural := 34;
   -- 2^14: half an LSB of w0, round half up (the bound includes it)
   constant HALF_W0 : signed(W_ACC_W0 - 1 downto 0) := to_signed(16384, 34);
   -- w0 before overflow handling: drops 15 bit(s) (Nearest): arithmetic shift right
   constant W_Q_W0 : natural := 34;
-  -- accumulator of s0_1, LSB 2^-32: s0_1: bound 9.413278e-1 (L1 worst case), format s19.18 (MSB weight 2^0), acc_frac 32, drops 14 bits (Nearest, error var 1.213e-12, mean 1.164e-10), noise gain H2 [1.795957393572752], accumulator 35 bits
+  -- accumulator of s0_1, LSB 2^-32: s0_1: bound 9.413278e-1 (L1 worst case), format s19.18 (MSB
+  -- weight 2^0), acc_frac 32, drops 14 bits (Nearest, error var 1.213e-12, mean 1.164e-10), noise
+  -- gain H2 [1.795957393572752], accumulator 35 bits
   constant W_ACC_S0_1 : natural := 35;
   -- 2^13: half an LSB of s0_1, round half up (the bound includes it)
   constant HALF_S0_1 : signed(W_ACC_S0_1 - 1 downto 0) := to_signed(8192, 35);
   -- s0_1 before overflow handling: drops 14 bit(s) (Nearest): arithmetic shift right
   constant W_Q_S0_1 : natural := 35;
-  -- accumulator of s0_2, LSB 2^-34: s0_2: bound 2.941151e-1 (L1 worst case), format s18.18 (MSB weight 2^-1), acc_frac 34, drops 16 bits (Nearest, error var 1.213e-12, mean 2.910e-11), noise gain H2 [1.795957393572752], accumulator 35 bits
+  -- accumulator of s0_2, LSB 2^-34: s0_2: bound 2.941151e-1 (L1 worst case), format s18.18 (MSB
+  -- weight 2^-1), acc_frac 34, drops 16 bits (Nearest, error var 1.213e-12, mean 2.910e-11), noise
+  -- gain H2 [1.795957393572752], accumulator 35 bits
   constant W_ACC_S0_2 : natural := 35;
   -- 2^15: half an LSB of s0_2, round half up (the bound includes it)
   constant HALF_S0_2 : signed(W_ACC_S0_2 - 1 downto 0) := to_signed(32768, 35);
   -- s0_2 before overflow handling: drops 16 bit(s) (Nearest): arithmetic shift right
   constant W_Q_S0_2 : natural := 35;
-  -- accumulator of out_y_comp, LSB 2^-17: output y_comp: bound 1.000025e0 (L1 worst case), format s19.17 (MSB weight 2^1), acc_frac 17, drops 0 bits (Nearest, error var 0.000e0, mean 0.000e0), noise gain H2 [1.0], accumulator 19 bits
+  -- accumulator of out_y_comp, LSB 2^-17: output y_comp: bound 1.000025e0 (L1 worst case), format
+  -- s19.17 (MSB weight 2^1), acc_frac 17, drops 0 bits (Nearest, error var 0.000e0, mean 0.000e0),
+  -- noise gain H2 [1.0], accumulator 19 bits
   constant W_ACC_OUT_Y_COMP : natural := 19;
   -- out_y_comp before overflow handling: exact left shift by 0
   constant W_Q_OUT_Y_COMP : natural := 19;
@@ -82,25 +93,34 @@ architecture rtl of compensator_g4 is
   signal s0_2 : signed(W_S0_2 - 1 downto 0);  -- state register, s18.18
   signal s0_2_next : signed(W_S0_2 - 1 downto 0);  -- next state, s18.18
   signal w0 : signed(W_W0 - 1 downto 0);  -- quantized signal, s19.17
-  signal out_y_comp_next : signed(W_OUT_Y_COMP - 1 downto 0);  -- output value of the sample being accepted, s19.17
+  -- output value of the sample being accepted, s19.17
+  signal out_y_comp_next : signed(W_OUT_Y_COMP - 1 downto 0);
   signal acc_w0 : signed(W_ACC_W0 - 1 downto 0);  -- exact sum, LSB 2^-32
-  signal p_w0_0 : signed(29 downto 0);  -- k0_0 (s14.17) * in_y_sensor (s16.15): exact, 30 bits, LSB 2^-32
+  -- sos0_b0 (s14.17) * in_y_sensor (s16.15): exact, 30 bits, LSB 2^-32
+  signal p_w0_0 : signed(29 downto 0);
   signal q_w0 : signed(W_Q_W0 - 1 downto 0);  -- w0 in LSBs of 2^-17, before overflow handling
   signal acc_s0_1 : signed(W_ACC_S0_1 - 1 downto 0);  -- exact sum, LSB 2^-32
-  signal p_s0_1_0 : signed(30 downto 0);  -- k1_0 (s15.17) * in_y_sensor (s16.15): exact, 31 bits, LSB 2^-32
-  signal p_s0_1_1 : signed(34 downto 0);  -- k1_1 (s16.14) * w0 (s19.17): exact, 35 bits, LSB 2^-31
+  -- sos0_b1 (s15.17) * in_y_sensor (s16.15): exact, 31 bits, LSB 2^-32
+  signal p_s0_1_0 : signed(30 downto 0);
+  -- sos0_a1 (s16.14) * w0 (s19.17): exact, 35 bits, LSB 2^-31
+  signal p_s0_1_1 : signed(34 downto 0);
   signal q_s0_1 : signed(W_Q_S0_1 - 1 downto 0);  -- s0_1 in LSBs of 2^-18, before overflow handling
   signal acc_s0_2 : signed(W_ACC_S0_2 - 1 downto 0);  -- exact sum, LSB 2^-34
-  signal p_s0_2_0 : signed(31 downto 0);  -- k2_0 (s16.19) * in_y_sensor (s16.15): exact, 32 bits, LSB 2^-34
-  signal p_s0_2_1 : signed(35 downto 0);  -- k2_1 (s17.17) * w0 (s19.17): exact, 36 bits, LSB 2^-34
+  -- sos0_b2 (s16.19) * in_y_sensor (s16.15): exact, 32 bits, LSB 2^-34
+  signal p_s0_2_0 : signed(31 downto 0);
+  -- sos0_a2 (s17.17) * w0 (s19.17): exact, 36 bits, LSB 2^-34
+  signal p_s0_2_1 : signed(35 downto 0);
   signal q_s0_2 : signed(W_Q_S0_2 - 1 downto 0);  -- s0_2 in LSBs of 2^-18, before overflow handling
   signal acc_out_y_comp : signed(W_ACC_OUT_Y_COMP - 1 downto 0);  -- exact sum, LSB 2^-17
-  signal q_out_y_comp : signed(W_Q_OUT_Y_COMP - 1 downto 0);  -- out_y_comp in LSBs of 2^-17, before overflow handling
+  -- out_y_comp in LSBs of 2^-17, before overflow handling
+  signal q_out_y_comp : signed(W_Q_OUT_Y_COMP - 1 downto 0);
 begin
 
   -- w0 (s19.17) = signal of 2 term(s), Nearest rounding, Wrap overflow
-  -- w0: bound 1.000025e0 (L1 worst case), format s19.17 (MSB weight 2^1), acc_frac 32, drops 15 bits (Nearest, error var 4.851e-12, mean 1.164e-10), noise gain H2 [1.795957393572752], accumulator 34 bits
-  p_w0_0 <= K0_0 * in_y_sensor;
+  -- w0: bound 1.000025e0 (L1 worst case), format s19.17 (MSB weight 2^1), acc_frac 32, drops 15
+  -- bits (Nearest, error var 4.851e-12, mean 1.164e-10), noise gain H2 [1.795957393572752],
+  -- accumulator 34 bits
+  p_w0_0 <= SOS0_B0 * in_y_sensor;
   -- s0_1 (weight 1): LSB 2^-18, shifted left by 14 to 2^-32
   acc_w0 <= resize(p_w0_0, W_ACC_W0)
       + shift_left(resize(s0_1, W_ACC_W0), 14);
@@ -108,9 +128,11 @@ begin
   w0 <= q_w0(18 downto 0);  -- wrap: low 19 bits
 
   -- s0_1 (s19.18) = next state of 3 term(s), Nearest rounding, Wrap overflow
-  -- s0_1: bound 9.413278e-1 (L1 worst case), format s19.18 (MSB weight 2^0), acc_frac 32, drops 14 bits (Nearest, error var 1.213e-12, mean 1.164e-10), noise gain H2 [1.795957393572752], accumulator 35 bits
-  p_s0_1_0 <= K1_0 * in_y_sensor;
-  p_s0_1_1 <= K1_1 * w0;
+  -- s0_1: bound 9.413278e-1 (L1 worst case), format s19.18 (MSB weight 2^0), acc_frac 32, drops 14
+  -- bits (Nearest, error var 1.213e-12, mean 1.164e-10), noise gain H2 [1.795957393572752],
+  -- accumulator 35 bits
+  p_s0_1_0 <= SOS0_B1 * in_y_sensor;
+  p_s0_1_1 <= SOS0_A1 * w0;
   -- p_s0_1_1: LSB 2^-31, shifted left by 1 to 2^-32
   -- s0_2 (weight 1): LSB 2^-18, shifted left by 14 to 2^-32
   acc_s0_1 <= resize(p_s0_1_0, W_ACC_S0_1)
@@ -120,16 +142,20 @@ begin
   s0_1_next <= q_s0_1(18 downto 0);  -- wrap: low 19 bits
 
   -- s0_2 (s18.18) = next state of 2 term(s), Nearest rounding, Wrap overflow
-  -- s0_2: bound 2.941151e-1 (L1 worst case), format s18.18 (MSB weight 2^-1), acc_frac 34, drops 16 bits (Nearest, error var 1.213e-12, mean 2.910e-11), noise gain H2 [1.795957393572752], accumulator 35 bits
-  p_s0_2_0 <= K2_0 * in_y_sensor;
-  p_s0_2_1 <= K2_1 * w0;
+  -- s0_2: bound 2.941151e-1 (L1 worst case), format s18.18 (MSB weight 2^-1), acc_frac 34, drops 16
+  -- bits (Nearest, error var 1.213e-12, mean 2.910e-11), noise gain H2 [1.795957393572752],
+  -- accumulator 35 bits
+  p_s0_2_0 <= SOS0_B2 * in_y_sensor;
+  p_s0_2_1 <= SOS0_A2 * w0;
   acc_s0_2 <= resize(p_s0_2_0, W_ACC_S0_2)
       + resize(p_s0_2_1, W_ACC_S0_2);
   q_s0_2 <= shift_right(acc_s0_2 + HALF_S0_2, 16);
   s0_2_next <= q_s0_2(17 downto 0);  -- wrap: low 18 bits
 
   -- out_y_comp (s19.17) = output of 1 term(s), Nearest rounding, Wrap overflow
-  -- output y_comp: bound 1.000025e0 (L1 worst case), format s19.17 (MSB weight 2^1), acc_frac 17, drops 0 bits (Nearest, error var 0.000e0, mean 0.000e0), noise gain H2 [1.0], accumulator 19 bits
+  -- output y_comp: bound 1.000025e0 (L1 worst case), format s19.17 (MSB weight 2^1), acc_frac 17,
+  -- drops 0 bits (Nearest, error var 0.000e0, mean 0.000e0), noise gain H2 [1.0], accumulator 19
+  -- bits
   acc_out_y_comp <= resize(w0, W_ACC_OUT_Y_COMP);
   q_out_y_comp <= resize(acc_out_y_comp, W_Q_OUT_Y_COMP);
   out_y_comp_next <= q_out_y_comp(18 downto 0);  -- wrap: low 19 bits

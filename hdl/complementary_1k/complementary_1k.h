@@ -32,7 +32,10 @@ typedef int32_t complementary_1k_port_t;
 
 /* Filter state: the raw code of every state register. */
 typedef struct {
-    int32_t x0; /* s20.14: bound 2.524239e1, MSB 2^5, 0.34 bits of headroom over the bound, LSB 2^-14; greedy descent from the 20-bit baseline (18 moves, inner margin 0.800) */
+    /* s20.14: bound 2.524239e1, MSB 2^5, 0.34 bits of headroom over the bound, LSB 2^-14; greedy
+     * descent from the 20-bit baseline (18 moves, inner margin 0.800)
+     */
+    int32_t x0;
 } complementary_1k_state;
 
 /* Zero state (the model's initial state). */

@@ -22,50 +22,85 @@ module complementary_1k (
     localparam integer W_IN_Y_SLOW = 16;  // input y_slow is s16.15
     localparam integer W_IN_Y_FAST = 16;  // input y_fast is s16.15
     localparam integer W_OUT_X_HAT = 18;  // output x_hat is s18.15
-    localparam integer W_X0 = 20;  // state x0 is s20.14: bound 2.524239e1, MSB 2^5, 0.34 bits of headroom over the bound, LSB 2^-14; greedy descent from the 20-bit baseline (18 moves, inner margin 0.800)
+    // state x0 is s20.14: bound 2.524239e1, MSB 2^5, 0.34 bits of headroom over the bound, LSB
+    // 2^-14; greedy descent from the 20-bit baseline (18 moves, inner margin 0.800)
+    localparam integer W_X0 = 20;
 
     // ---- coefficients (raw codes; value = raw * 2^-frac) ----
-    localparam signed [12:0] C_0_0 = 13'sd2589;  // s13.15 = 7.9010009765625e-2 (target 7.901843179923781e-2)
-    localparam signed [6:0] D_0_0 = 7'sd51;  // s7.14 = 3.11279296875e-3 (target 3.1317642291927056e-3)
-    localparam signed [14:0] D_0_1 = 15'sd16333;  // s15.14 = 9.9688720703125e-1 (target 9.968682357708073e-1)
-    localparam signed [17:0] A_0_0 = 18'sd130251;  // s18.17 = 9.937362670898438e-1 (target 9.937364715416145e-1)
-    localparam signed [11:0] B_0_0 = 12'sd1295;  // s12.14 = 7.904052734375e-2 (target 7.901843179923923e-2)
-    localparam signed [11:0] B_0_1 = 12'shaf1;  // s12.14 = -7.904052734375e-2 (target -7.901843179923923e-2)
+    // s13.15 = 7.9010009765625e-2 (target 7.901843179923781e-2)
+    localparam signed [12:0] C_0_0 = 13'sd2589;
+    // s7.14 = 3.11279296875e-3 (target 3.1317642291927056e-3)
+    localparam signed [6:0] D_0_0 = 7'sd51;
+    // s15.14 = 9.9688720703125e-1 (target 9.968682357708073e-1)
+    localparam signed [14:0] D_0_1 = 15'sd16333;
+    // s18.17 = 9.937362670898438e-1 (target 9.937364715416145e-1)
+    localparam signed [17:0] A_0_0 = 18'sd130251;
+    // s12.14 = 7.904052734375e-2 (target 7.901843179923923e-2)
+    localparam signed [11:0] B_0_0 = 12'sd1295;
+    // s12.14 = -7.904052734375e-2 (target -7.901843179923923e-2)
+    localparam signed [11:0] B_0_1 = 12'shaf1;
 
     // ---- state registers ----
     reg  signed [W_X0-1:0] x0;  // state s20.14
 
-    // ---- sum 0: output x_hat (s18.15) = quantize(s32.29 accumulator), 14 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: output x_hat: bound 2.994417e0 (L1 worst case), format s18.15 (MSB weight 2^2), acc_frac 29, drops 14 bits (Nearest, error var 7.761e-11, mean 9.313e-10), noise gain H2 [1.0], accumulator 32 bits
-    localparam integer W_ACC_OUT_X_HAT = 32;  // accumulator: the exact sum's interval needs 32 bits (rounding constant included)
+    // ---- sum 0: output x_hat (s18.15) = quantize(s32.29 accumulator), 14 bits dropped, nearest
+    // (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: output x_hat: bound 2.994417e0 (L1 worst case), format s18.15 (MSB weight 2^2), acc_frac
+    // 29, drops 14 bits (Nearest, error var 7.761e-11, mean 9.313e-10), noise gain H2 [1.0],
+    // accumulator 32 bits
+    // accumulator: the exact sum's interval needs 32 bits (rounding constant included)
+    localparam integer W_ACC_OUT_X_HAT = 32;
     localparam integer S_OUT_X_HAT = 14;  // fraction bits dropped: 29 - 15
     localparam signed [W_ACC_OUT_X_HAT-1:0] HALF_OUT_X_HAT = 32'sd8192;  // half an output LSB: 2^13
-    wire signed [32:0] p_out_x_hat_0 = $signed({{20{C_0_0[12]}}, C_0_0}) * $signed({{13{x0[19]}}, x0});  // c_0_0 (s13.15) * x0 (s20.14): exact product, 33 bits = 13 + 20
-    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_0 = p_out_x_hat_0[31:0];  // p_out_x_hat_0, frac 29, sign-extended, aligned to the accumulator LSB 2^-29
-    wire signed [22:0] p_out_x_hat_1 = $signed({{16{D_0_0[6]}}, D_0_0}) * $signed({{7{in_y_slow[15]}}, in_y_slow});  // d_0_0 (s7.14) * in_y_slow (s16.15): exact product, 23 bits = 7 + 16
-    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_1 = {{9{p_out_x_hat_1[22]}}, p_out_x_hat_1};  // p_out_x_hat_1, frac 29, sign-extended, aligned to the accumulator LSB 2^-29
-    wire signed [30:0] p_out_x_hat_2 = $signed({{16{D_0_1[14]}}, D_0_1}) * $signed({{15{in_y_fast[15]}}, in_y_fast});  // d_0_1 (s15.14) * in_y_fast (s16.15): exact product, 31 bits = 15 + 16
-    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_2 = {{1{p_out_x_hat_2[30]}}, p_out_x_hat_2};  // p_out_x_hat_2, frac 29, sign-extended, aligned to the accumulator LSB 2^-29
-    wire signed [W_ACC_OUT_X_HAT-1:0] acc_out_x_hat = t_out_x_hat_0 + t_out_x_hat_1 + t_out_x_hat_2;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_OUT_X_HAT-1:0] rnd_out_x_hat = acc_out_x_hat + HALF_OUT_X_HAT;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_OUT_X_HAT-1:0] q_out_x_hat = rnd_out_x_hat >>> S_OUT_X_HAT;  // arithmetic shift: toward minus infinity
-    wire signed [W_OUT_X_HAT-1:0] out_x_hat_next = q_out_x_hat[17:0];  // s18.15: low 18 bits (the design proves the value fits)
+    // c_0_0 (s13.15) * x0 (s20.14): exact product, 33 bits = 13 + 20
+    wire signed [32:0] p_out_x_hat_0 = $signed({{20{C_0_0[12]}}, C_0_0}) * $signed({{13{x0[19]}}, x0});
+    // p_out_x_hat_0, frac 29, sign-extended, aligned to the accumulator LSB 2^-29
+    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_0 = p_out_x_hat_0[31:0];
+    // d_0_0 (s7.14) * in_y_slow (s16.15): exact product, 23 bits = 7 + 16
+    wire signed [22:0] p_out_x_hat_1 = $signed({{16{D_0_0[6]}}, D_0_0}) * $signed({{7{in_y_slow[15]}}, in_y_slow});
+    // p_out_x_hat_1, frac 29, sign-extended, aligned to the accumulator LSB 2^-29
+    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_1 = {{9{p_out_x_hat_1[22]}}, p_out_x_hat_1};
+    // d_0_1 (s15.14) * in_y_fast (s16.15): exact product, 31 bits = 15 + 16
+    wire signed [30:0] p_out_x_hat_2 = $signed({{16{D_0_1[14]}}, D_0_1}) * $signed({{15{in_y_fast[15]}}, in_y_fast});
+    // p_out_x_hat_2, frac 29, sign-extended, aligned to the accumulator LSB 2^-29
+    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_2 = {{1{p_out_x_hat_2[30]}}, p_out_x_hat_2};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_OUT_X_HAT-1:0] acc_out_x_hat = t_out_x_hat_0 + t_out_x_hat_1 + t_out_x_hat_2;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_OUT_X_HAT-1:0] rnd_out_x_hat = acc_out_x_hat + HALF_OUT_X_HAT;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_OUT_X_HAT-1:0] q_out_x_hat = rnd_out_x_hat >>> S_OUT_X_HAT;
+    // s18.15: low 18 bits (the design proves the value fits)
+    wire signed [W_OUT_X_HAT-1:0] out_x_hat_next = q_out_x_hat[17:0];
 
-    // ---- sum 1: state x0 (s20.14) = quantize(s37.31 accumulator), 17 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: x0: bound 2.524239e1 (L1 worst case), format s20.14 (MSB weight 2^5), acc_frac 31, drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2 [0.7070199127216222], accumulator 37 bits
-    localparam integer W_ACC_X0 = 37;  // accumulator: the exact sum's interval needs 37 bits (rounding constant included)
+    // ---- sum 1: state x0 (s20.14) = quantize(s37.31 accumulator), 17 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: x0: bound 2.524239e1 (L1 worst case), format s20.14 (MSB weight 2^5), acc_frac 31, drops
+    // 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2 [0.7070199127216222],
+    // accumulator 37 bits
+    // accumulator: the exact sum's interval needs 37 bits (rounding constant included)
+    localparam integer W_ACC_X0 = 37;
     localparam integer S_X0 = 17;  // fraction bits dropped: 31 - 14
     localparam signed [W_ACC_X0-1:0] HALF_X0 = 37'sd65536;  // half an output LSB: 2^16
-    wire signed [37:0] p_x0_0 = $signed({{20{A_0_0[17]}}, A_0_0}) * $signed({{18{x0[19]}}, x0});  // a_0_0 (s18.17) * x0 (s20.14): exact product, 38 bits = 18 + 20
-    wire signed [W_ACC_X0-1:0] t_x0_0 = p_x0_0[36:0];  // p_x0_0, frac 31, sign-extended, aligned to the accumulator LSB 2^-31
-    wire signed [27:0] p_x0_1 = $signed({{16{B_0_0[11]}}, B_0_0}) * $signed({{12{in_y_slow[15]}}, in_y_slow});  // b_0_0 (s12.14) * in_y_slow (s16.15): exact product, 28 bits = 12 + 16
-    wire signed [W_ACC_X0-1:0] t_x0_1 = {{{7{p_x0_1[27]}}, p_x0_1}, {2{1'b0}}};  // p_x0_1, frac 29, sign-extended, aligned to the accumulator LSB 2^-31 (<< 2)
-    wire signed [27:0] p_x0_2 = $signed({{16{B_0_1[11]}}, B_0_1}) * $signed({{12{in_y_fast[15]}}, in_y_fast});  // b_0_1 (s12.14) * in_y_fast (s16.15): exact product, 28 bits = 12 + 16
-    wire signed [W_ACC_X0-1:0] t_x0_2 = {{{7{p_x0_2[27]}}, p_x0_2}, {2{1'b0}}};  // p_x0_2, frac 29, sign-extended, aligned to the accumulator LSB 2^-31 (<< 2)
-    wire signed [W_ACC_X0-1:0] acc_x0 = t_x0_0 + t_x0_1 + t_x0_2;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_X0-1:0] rnd_x0 = acc_x0 + HALF_X0;  // round half up; the accumulator width includes this constant
+    // a_0_0 (s18.17) * x0 (s20.14): exact product, 38 bits = 18 + 20
+    wire signed [37:0] p_x0_0 = $signed({{20{A_0_0[17]}}, A_0_0}) * $signed({{18{x0[19]}}, x0});
+    // p_x0_0, frac 31, sign-extended, aligned to the accumulator LSB 2^-31
+    wire signed [W_ACC_X0-1:0] t_x0_0 = p_x0_0[36:0];
+    // b_0_0 (s12.14) * in_y_slow (s16.15): exact product, 28 bits = 12 + 16
+    wire signed [27:0] p_x0_1 = $signed({{16{B_0_0[11]}}, B_0_0}) * $signed({{12{in_y_slow[15]}}, in_y_slow});
+    // p_x0_1, frac 29, sign-extended, aligned to the accumulator LSB 2^-31 (<< 2)
+    wire signed [W_ACC_X0-1:0] t_x0_1 = {{{7{p_x0_1[27]}}, p_x0_1}, {2{1'b0}}};
+    // b_0_1 (s12.14) * in_y_fast (s16.15): exact product, 28 bits = 12 + 16
+    wire signed [27:0] p_x0_2 = $signed({{16{B_0_1[11]}}, B_0_1}) * $signed({{12{in_y_fast[15]}}, in_y_fast});
+    // p_x0_2, frac 29, sign-extended, aligned to the accumulator LSB 2^-31 (<< 2)
+    wire signed [W_ACC_X0-1:0] t_x0_2 = {{{7{p_x0_2[27]}}, p_x0_2}, {2{1'b0}}};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_X0-1:0] acc_x0 = t_x0_0 + t_x0_1 + t_x0_2;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X0-1:0] rnd_x0 = acc_x0 + HALF_X0;
     wire signed [W_ACC_X0-1:0] q_x0 = rnd_x0 >>> S_X0;  // arithmetic shift: toward minus infinity
-    wire signed [W_X0-1:0] x0_next = q_x0[19:0];  // s20.14: low 20 bits (the design proves the value fits)
+    // s20.14: low 20 bits (the design proves the value fits)
+    wire signed [W_X0-1:0] x0_next = q_x0[19:0];
 
     // ---- registers: reset, then one sample per accepting edge ----
     always @(posedge clk) begin

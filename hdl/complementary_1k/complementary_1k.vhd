@@ -31,7 +31,8 @@ architecture rtl of complementary_1k is
   constant W_IN_Y_FAST : natural := 16;
   -- port out_x_hat: out `x_hat`, s18.15 (raw code)
   constant W_OUT_X_HAT : natural := 18;
-  -- state x0 s20.14: bound 2.524239e1, MSB 2^5, 0.34 bits of headroom over the bound, LSB 2^-14; greedy descent from the 20-bit baseline (18 moves, inner margin 0.800)
+  -- state x0 s20.14: bound 2.524239e1, MSB 2^5, 0.34 bits of headroom over the bound, LSB 2^-14;
+  -- greedy descent from the 20-bit baseline (18 moves, inner margin 0.800)
   constant W_X0 : natural := 20;
   -- coefficient c_0_0 s13.15
   constant W_C_0_0 : natural := 13;
@@ -57,13 +58,17 @@ architecture rtl of complementary_1k is
   constant W_B_0_1 : natural := 12;
   -- b_0_1 = -1295 * 2^-14 = -7.904052734375e-2 (wanted -7.901843179923923e-2)
   constant B_0_1 : signed(W_B_0_1 - 1 downto 0) := to_signed(-1295, 12);
-  -- accumulator of out_x_hat, LSB 2^-29: output x_hat: bound 2.994417e0 (L1 worst case), format s18.15 (MSB weight 2^2), acc_frac 29, drops 14 bits (Nearest, error var 7.761e-11, mean 9.313e-10), noise gain H2 [1.0], accumulator 32 bits
+  -- accumulator of out_x_hat, LSB 2^-29: output x_hat: bound 2.994417e0 (L1 worst case), format
+  -- s18.15 (MSB weight 2^2), acc_frac 29, drops 14 bits (Nearest, error var 7.761e-11, mean
+  -- 9.313e-10), noise gain H2 [1.0], accumulator 32 bits
   constant W_ACC_OUT_X_HAT : natural := 32;
   -- 2^13: half an LSB of out_x_hat, round half up (the bound includes it)
   constant HALF_OUT_X_HAT : signed(W_ACC_OUT_X_HAT - 1 downto 0) := to_signed(8192, 32);
   -- out_x_hat before overflow handling: drops 14 bit(s) (Nearest): arithmetic shift right
   constant W_Q_OUT_X_HAT : natural := 32;
-  -- accumulator of x0, LSB 2^-31: x0: bound 2.524239e1 (L1 worst case), format s20.14 (MSB weight 2^5), acc_frac 31, drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2 [0.7070199127216222], accumulator 37 bits
+  -- accumulator of x0, LSB 2^-31: x0: bound 2.524239e1 (L1 worst case), format s20.14 (MSB weight
+  -- 2^5), acc_frac 31, drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2
+  -- [0.7070199127216222], accumulator 37 bits
   constant W_ACC_X0 : natural := 37;
   -- 2^16: half an LSB of x0, round half up (the bound includes it)
   constant HALF_X0 : signed(W_ACC_X0 - 1 downto 0) := to_signed(65536, 37);
@@ -72,21 +77,30 @@ architecture rtl of complementary_1k is
 
   signal x0 : signed(W_X0 - 1 downto 0);  -- state register, s20.14
   signal x0_next : signed(W_X0 - 1 downto 0);  -- next state, s20.14
-  signal out_x_hat_next : signed(W_OUT_X_HAT - 1 downto 0);  -- output value of the sample being accepted, s18.15
+  -- output value of the sample being accepted, s18.15
+  signal out_x_hat_next : signed(W_OUT_X_HAT - 1 downto 0);
   signal acc_out_x_hat : signed(W_ACC_OUT_X_HAT - 1 downto 0);  -- exact sum, LSB 2^-29
-  signal p_out_x_hat_0 : signed(32 downto 0);  -- c_0_0 (s13.15) * x0 (s20.14): exact, 33 bits, LSB 2^-29
-  signal p_out_x_hat_1 : signed(22 downto 0);  -- d_0_0 (s7.14) * in_y_slow (s16.15): exact, 23 bits, LSB 2^-29
-  signal p_out_x_hat_2 : signed(30 downto 0);  -- d_0_1 (s15.14) * in_y_fast (s16.15): exact, 31 bits, LSB 2^-29
-  signal q_out_x_hat : signed(W_Q_OUT_X_HAT - 1 downto 0);  -- out_x_hat in LSBs of 2^-15, before overflow handling
+  -- c_0_0 (s13.15) * x0 (s20.14): exact, 33 bits, LSB 2^-29
+  signal p_out_x_hat_0 : signed(32 downto 0);
+  -- d_0_0 (s7.14) * in_y_slow (s16.15): exact, 23 bits, LSB 2^-29
+  signal p_out_x_hat_1 : signed(22 downto 0);
+  -- d_0_1 (s15.14) * in_y_fast (s16.15): exact, 31 bits, LSB 2^-29
+  signal p_out_x_hat_2 : signed(30 downto 0);
+  -- out_x_hat in LSBs of 2^-15, before overflow handling
+  signal q_out_x_hat : signed(W_Q_OUT_X_HAT - 1 downto 0);
   signal acc_x0 : signed(W_ACC_X0 - 1 downto 0);  -- exact sum, LSB 2^-31
   signal p_x0_0 : signed(37 downto 0);  -- a_0_0 (s18.17) * x0 (s20.14): exact, 38 bits, LSB 2^-31
-  signal p_x0_1 : signed(27 downto 0);  -- b_0_0 (s12.14) * in_y_slow (s16.15): exact, 28 bits, LSB 2^-29
-  signal p_x0_2 : signed(27 downto 0);  -- b_0_1 (s12.14) * in_y_fast (s16.15): exact, 28 bits, LSB 2^-29
+  -- b_0_0 (s12.14) * in_y_slow (s16.15): exact, 28 bits, LSB 2^-29
+  signal p_x0_1 : signed(27 downto 0);
+  -- b_0_1 (s12.14) * in_y_fast (s16.15): exact, 28 bits, LSB 2^-29
+  signal p_x0_2 : signed(27 downto 0);
   signal q_x0 : signed(W_Q_X0 - 1 downto 0);  -- x0 in LSBs of 2^-14, before overflow handling
 begin
 
   -- out_x_hat (s18.15) = output of 3 term(s), Nearest rounding, Wrap overflow
-  -- output x_hat: bound 2.994417e0 (L1 worst case), format s18.15 (MSB weight 2^2), acc_frac 29, drops 14 bits (Nearest, error var 7.761e-11, mean 9.313e-10), noise gain H2 [1.0], accumulator 32 bits
+  -- output x_hat: bound 2.994417e0 (L1 worst case), format s18.15 (MSB weight 2^2), acc_frac 29,
+  -- drops 14 bits (Nearest, error var 7.761e-11, mean 9.313e-10), noise gain H2 [1.0], accumulator
+  -- 32 bits
   p_out_x_hat_0 <= C_0_0 * x0;
   p_out_x_hat_1 <= D_0_0 * in_y_slow;
   p_out_x_hat_2 <= D_0_1 * in_y_fast;
@@ -97,7 +111,9 @@ begin
   out_x_hat_next <= q_out_x_hat(17 downto 0);  -- wrap: low 18 bits
 
   -- x0 (s20.14) = next state of 3 term(s), Nearest rounding, Wrap overflow
-  -- x0: bound 2.524239e1 (L1 worst case), format s20.14 (MSB weight 2^5), acc_frac 31, drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2 [0.7070199127216222], accumulator 37 bits
+  -- x0: bound 2.524239e1 (L1 worst case), format s20.14 (MSB weight 2^5), acc_frac 31, drops 17
+  -- bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2 [0.7070199127216222],
+  -- accumulator 37 bits
   p_x0_0 <= A_0_0 * x0;
   p_x0_1 <= B_0_0 * in_y_slow;
   p_x0_2 <= B_0_1 * in_y_fast;

@@ -67,26 +67,46 @@ static inline int64_t qf_wrap_s(uint64_t u, unsigned w)
 }
 
 /* ---- coefficients: raw codes (value = raw * 2^-frac) ---- */
-static const int32_t k_c_0_0 = INT32_C(7817); /* c_0_0 = 6.10696259605441512e1 (s14.7, exactly 6.10703125000000000e1) */
-static const int32_t k_c_0_1 = INT32_C(381); /* c_0_1 = 1.48846010205079149e0 (s10.8, exactly 1.48828125000000000e0) */
-static const int32_t k_c_0_2 = INT32_C(-101761); /* c_0_2 = -3.18002554504225373e3 (s18.5, exactly -3.18003125000000000e3) */
-static const int32_t k_c_0_3 = INT32_C(99771); /* c_0_3 = 3.11783103347334418e3 (s18.5, exactly 3.11784375000000000e3) */
-static const int32_t k_d_0_0 = INT32_C(3013); /* d_0_0 = 1.17701847063493243e1 (s13.8, exactly 1.17695312500000000e1) */
-static const int32_t k_d_0_1 = INT32_C(12165); /* d_0_1 = 2.37600228453457873e1 (s15.9, exactly 2.37597656250000000e1) */
-static const int32_t k_a_0_0 = INT32_C(-118389); /* a_0_0 = -9.03234425575694333e-1 (s18.17, exactly -9.03236389160156250e-1) */
-static const int32_t k_b_0_0 = INT32_C(-43); /* b_0_0 = -3.35944101853463128e-1 (s7.7, exactly -3.35937500000000000e-1) */
-static const int32_t k_b_0_1 = INT32_C(-140005); /* b_0_1 = -2.67037699369986947e-1 (s19.19, exactly -2.67038345336914062e-1) */
-static const int32_t k_a_1_1 = INT32_C(809); /* a_1_1 = 7.89964415757252403e-1 (s11.10, exactly 7.90039062500000000e-1) */
-static const int32_t k_b_1_0 = INT32_C(-13); /* b_1_0 = -4.06145629863177204e-1 (s5.5, exactly -4.06250000000000000e-1) */
-static const int32_t k_b_1_1 = INT32_C(59); /* b_1_1 = 4.59349484793817930e-1 (s7.7, exactly 4.60937500000000000e-1) */
-static const int32_t k_a_2_2 = INT32_C(-8126479); /* a_2_2 = -9.68751794691397716e-1 (s24.23, exactly -9.68751788139343262e-1) */
-static const int32_t k_a_2_3 = INT32_C(14151); /* a_2_3 = 8.43476231290852261e-4 (s15.24, exactly 8.43465328216552734e-4) */
-static const int32_t k_b_2_0 = INT32_C(-3259); /* b_2_0 = -1.55402410565997880e-3 (s13.21, exactly -1.55401229858398438e-3) */
-static const int32_t k_b_2_1 = INT32_C(527009); /* b_2_1 = 2.51297417539980417e-1 (s21.21, exactly 2.51297473907470703e-1) */
-static const int32_t k_a_3_2 = INT32_C(-14151); /* a_3_2 = -8.43476231290852261e-4 (s15.24, exactly -8.43465328216552734e-4) */
-static const int32_t k_a_3_3 = INT32_C(-8126479); /* a_3_3 = -9.68751794691397716e-1 (s24.23, exactly -9.68751788139343262e-1) */
-static const int32_t k_b_3_0 = INT32_C(2877); /* b_3_0 = 6.85952284991351137e-4 (s13.22, exactly 6.85930252075195312e-4) */
-static const int32_t k_b_3_1 = INT32_C(4105629); /* b_3_1 = 2.44714568582184960e-1 (s23.24, exactly 2.44714558124542236e-1) */
+/* c_0_0 = 6.10696259605441512e1 (s14.7, exactly 6.10703125000000000e1) */
+static const int32_t k_c_0_0 = INT32_C(7817);
+/* c_0_1 = 1.48846010205079149e0 (s10.8, exactly 1.48828125000000000e0) */
+static const int32_t k_c_0_1 = INT32_C(381);
+/* c_0_2 = -3.18002554504225373e3 (s18.5, exactly -3.18003125000000000e3) */
+static const int32_t k_c_0_2 = INT32_C(-101761);
+/* c_0_3 = 3.11783103347334418e3 (s18.5, exactly 3.11784375000000000e3) */
+static const int32_t k_c_0_3 = INT32_C(99771);
+/* d_0_0 = 1.17701847063493243e1 (s13.8, exactly 1.17695312500000000e1) */
+static const int32_t k_d_0_0 = INT32_C(3013);
+/* d_0_1 = 2.37600228453457873e1 (s15.9, exactly 2.37597656250000000e1) */
+static const int32_t k_d_0_1 = INT32_C(12165);
+/* a_0_0 = -9.03234425575694333e-1 (s18.17, exactly -9.03236389160156250e-1) */
+static const int32_t k_a_0_0 = INT32_C(-118389);
+/* b_0_0 = -3.35944101853463128e-1 (s7.7, exactly -3.35937500000000000e-1) */
+static const int32_t k_b_0_0 = INT32_C(-43);
+/* b_0_1 = -2.67037699369986947e-1 (s19.19, exactly -2.67038345336914062e-1) */
+static const int32_t k_b_0_1 = INT32_C(-140005);
+/* a_1_1 = 7.89964415757252403e-1 (s11.10, exactly 7.90039062500000000e-1) */
+static const int32_t k_a_1_1 = INT32_C(809);
+/* b_1_0 = -4.06145629863177204e-1 (s5.5, exactly -4.06250000000000000e-1) */
+static const int32_t k_b_1_0 = INT32_C(-13);
+/* b_1_1 = 4.59349484793817930e-1 (s7.7, exactly 4.60937500000000000e-1) */
+static const int32_t k_b_1_1 = INT32_C(59);
+/* a_2_2 = -9.68751794691397716e-1 (s24.23, exactly -9.68751788139343262e-1) */
+static const int32_t k_a_2_2 = INT32_C(-8126479);
+/* a_2_3 = 8.43476231290852261e-4 (s15.24, exactly 8.43465328216552734e-4) */
+static const int32_t k_a_2_3 = INT32_C(14151);
+/* b_2_0 = -1.55402410565997880e-3 (s13.21, exactly -1.55401229858398438e-3) */
+static const int32_t k_b_2_0 = INT32_C(-3259);
+/* b_2_1 = 2.51297417539980417e-1 (s21.21, exactly 2.51297473907470703e-1) */
+static const int32_t k_b_2_1 = INT32_C(527009);
+/* a_3_2 = -8.43476231290852261e-4 (s15.24, exactly -8.43465328216552734e-4) */
+static const int32_t k_a_3_2 = INT32_C(-14151);
+/* a_3_3 = -9.68751794691397716e-1 (s24.23, exactly -9.68751788139343262e-1) */
+static const int32_t k_a_3_3 = INT32_C(-8126479);
+/* b_3_0 = 6.85952284991351137e-4 (s13.22, exactly 6.85930252075195312e-4) */
+static const int32_t k_b_3_0 = INT32_C(2877);
+/* b_3_1 = 2.44714568582184960e-1 (s23.24, exactly 2.44714558124542236e-1) */
+static const int32_t k_b_3_1 = INT32_C(4105629);
 
 void h2_fusion_dyn_init(h2_fusion_dyn_state *s)
 {
@@ -102,8 +122,13 @@ void h2_fusion_dyn_step(h2_fusion_dyn_state *s, const h2_fusion_dyn_port_t in[H2
     const int32_t in_y_s1 = (int32_t)in[0]; /* y_s1: s16.15 */
     const int32_t in_y_s2 = (int32_t)in[1]; /* y_s2: s16.15 */
 
-    /* output x_hat (s17.5) = nearest wrap of 6 term(s), exact in s43 with LSB 2^-25 (uint64_t accumulator); shift 20 */
-    /* why: output x_hat: bound 1.325235e3 (L1 worst case), format s17.5 (MSB weight 2^11), acc_frac 25, drops 20 bits (Nearest, error var 8.138e-5, mean 1.490e-8), noise gain H2 [1.0], accumulator 43 bits */
+    /* output x_hat (s17.5) = nearest wrap of 6 term(s), exact in s43 with LSB 2^-25 (uint64_t
+     * accumulator); shift 20
+     */
+    /* why: output x_hat: bound 1.325235e3 (L1 worst case), format s17.5 (MSB weight 2^11),
+     * acc_frac 25, drops 20 bits (Nearest, error var 8.138e-5, mean 1.490e-8), noise gain H2
+     * [1.0], accumulator 43 bits
+     */
     uint64_t acc_out_x_hat = UINT64_C(524288); /* + 2^19: round half up */
     acc_out_x_hat += ((uint64_t)qf_smul32(k_c_0_0, s->x0) << 4); /* c_0_0 * x0 (s18.14), << 4 */
     acc_out_x_hat += ((uint64_t)qf_smul32(k_c_0_1, s->x1) << 8); /* c_0_1 * x1 (s13.9), << 8 */
@@ -113,24 +138,41 @@ void h2_fusion_dyn_step(h2_fusion_dyn_state *s, const h2_fusion_dyn_port_t in[H2
     acc_out_x_hat += ((uint64_t)qf_smul32(k_d_0_1, in_y_s2) << 1); /* d_0_1 * y_s2 (s16.15), << 1 */
     out[0] = (h2_fusion_dyn_port_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_out_x_hat), 20u), 17u);
 
-    /* next state x0 (s18.14) = nearest wrap of 3 term(s), exact in s38 with LSB 2^-34 (uint64_t accumulator); shift 20 */
-    /* why: x0: bound 6.231747e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 34, drops 20 bits (Nearest, error var 3.104e-10, mean 2.910e-11), noise gain H2 [142.3074848246585], accumulator 38 bits */
+    /* next state x0 (s18.14) = nearest wrap of 3 term(s), exact in s38 with LSB 2^-34 (uint64_t
+     * accumulator); shift 20
+     */
+    /* why: x0: bound 6.231747e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 34,
+     * drops 20 bits (Nearest, error var 3.104e-10, mean 2.910e-11), noise gain H2
+     * [142.3074848246585], accumulator 38 bits
+     */
     uint64_t acc_x0_next = UINT64_C(524288); /* + 2^19: round half up */
     acc_x0_next += ((uint64_t)qf_smul32(k_a_0_0, s->x0) << 3); /* a_0_0 * x0 (s18.14), << 3 */
     acc_x0_next += ((uint64_t)qf_smul32(k_b_0_0, in_y_s1) << 12); /* b_0_0 * y_s1 (s16.15), << 12 */
     acc_x0_next += (uint64_t)qf_smul32(k_b_0_1, in_y_s2); /* b_0_1 * y_s2 (s16.15), << 0 */
     const int32_t x0_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x0_next), 20u), 18u);
 
-    /* next state x1 (s13.9) = nearest wrap of 3 term(s), exact in s26 with LSB 2^-22 (uint32_t accumulator); shift 13 */
-    /* why: x1: bound 4.134884e0 (L1 worst case), format s13.9 (MSB weight 2^3), acc_frac 22, drops 13 bits (Nearest, error var 3.179e-7, mean 1.192e-7), noise gain H2 [2.427641228968748], accumulator 26 bits */
+    /* next state x1 (s13.9) = nearest wrap of 3 term(s), exact in s26 with LSB 2^-22 (uint32_t
+     * accumulator); shift 13
+     */
+    /* why: x1: bound 4.134884e0 (L1 worst case), format s13.9 (MSB weight 2^3), acc_frac 22,
+     * drops 13 bits (Nearest, error var 3.179e-7, mean 1.192e-7), noise gain H2
+     * [2.427641228968748], accumulator 26 bits
+     */
     uint32_t acc_x1_next = UINT32_C(4096); /* + 2^12: round half up */
-    acc_x1_next += qf_mul32(((uint32_t)k_a_1_1 << 3), (uint32_t)s->x1); /* a_1_1 * x1 (s13.9), << 3 */
-    acc_x1_next += qf_mul32(((uint32_t)k_b_1_0 << 2), (uint32_t)in_y_s1); /* b_1_0 * y_s1 (s16.15), << 2 */
+    /* a_1_1 * x1 (s13.9), << 3 */
+    acc_x1_next += qf_mul32(((uint32_t)k_a_1_1 << 3), (uint32_t)s->x1);
+    /* b_1_0 * y_s1 (s16.15), << 2 */
+    acc_x1_next += qf_mul32(((uint32_t)k_b_1_0 << 2), (uint32_t)in_y_s1);
     acc_x1_next += qf_mul32((uint32_t)k_b_1_1, (uint32_t)in_y_s2); /* b_1_1 * y_s2 (s16.15), << 0 */
     const int32_t x1_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64((int64_t)qf_s32(acc_x1_next), 13u), 13u);
 
-    /* next state x2 (s24.20) = nearest wrap of 4 term(s), exact in s48 with LSB 2^-43 (uint64_t accumulator); shift 23 */
-    /* why: x2: bound 7.875195e0 (L1 worst case), format s24.20 (MSB weight 2^3), acc_frac 43, drops 23 bits (Nearest, error var 7.579e-14, mean 5.684e-14), noise gain H2 [12653.08811876967], accumulator 48 bits */
+    /* next state x2 (s24.20) = nearest wrap of 4 term(s), exact in s48 with LSB 2^-43 (uint64_t
+     * accumulator); shift 23
+     */
+    /* why: x2: bound 7.875195e0 (L1 worst case), format s24.20 (MSB weight 2^3), acc_frac 43,
+     * drops 23 bits (Nearest, error var 7.579e-14, mean 5.684e-14), noise gain H2
+     * [12653.08811876967], accumulator 48 bits
+     */
     uint64_t acc_x2_next = UINT64_C(4194304); /* + 2^22: round half up */
     acc_x2_next += (uint64_t)qf_smul32(k_a_2_2, s->x2); /* a_2_2 * x2 (s24.20), << 0 */
     acc_x2_next += (uint64_t)qf_smul32(k_a_2_3, s->x3); /* a_2_3 * x3 (s24.19), << 0 */
@@ -138,8 +180,13 @@ void h2_fusion_dyn_step(h2_fusion_dyn_state *s, const h2_fusion_dyn_port_t in[H2
     acc_x2_next += ((uint64_t)qf_smul32(k_b_2_1, in_y_s2) << 7); /* b_2_1 * y_s2 (s16.15), << 7 */
     const int32_t x2_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x2_next), 23u), 24u);
 
-    /* next state x3 (s24.19) = nearest wrap of 4 term(s), exact in s49 with LSB 2^-44 (uint64_t accumulator); shift 25 */
-    /* why: x3: bound 8.063151e0 (L1 worst case), format s24.19 (MSB weight 2^4), acc_frac 44, drops 25 bits (Nearest, error var 3.032e-13, mean 2.842e-14), noise gain H2 [12739.509802757484], accumulator 49 bits */
+    /* next state x3 (s24.19) = nearest wrap of 4 term(s), exact in s49 with LSB 2^-44 (uint64_t
+     * accumulator); shift 25
+     */
+    /* why: x3: bound 8.063151e0 (L1 worst case), format s24.19 (MSB weight 2^4), acc_frac 44,
+     * drops 25 bits (Nearest, error var 3.032e-13, mean 2.842e-14), noise gain H2
+     * [12739.509802757484], accumulator 49 bits
+     */
     uint64_t acc_x3_next = UINT64_C(16777216); /* + 2^24: round half up */
     acc_x3_next += (uint64_t)qf_smul32(k_a_3_2, s->x2); /* a_3_2 * x2 (s24.20), << 0 */
     acc_x3_next += ((uint64_t)qf_smul32(k_a_3_3, s->x3) << 2); /* a_3_3 * x3 (s24.19), << 2 */

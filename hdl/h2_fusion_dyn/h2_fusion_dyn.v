@@ -22,32 +22,56 @@ module h2_fusion_dyn (
     localparam integer W_IN_Y_S1 = 16;  // input y_s1 is s16.15
     localparam integer W_IN_Y_S2 = 16;  // input y_s2 is s16.15
     localparam integer W_OUT_X_HAT = 17;  // output x_hat is s17.5
-    localparam integer W_X0 = 18;  // state x0 is s18.14: bound 6.231747e0, MSB 2^3, 0.36 bits of headroom over the bound, LSB 2^-14; greedy descent from the 24-bit baseline (80 moves, inner margin 0.800)
-    localparam integer W_X1 = 13;  // state x1 is s13.9: bound 4.134884e0, MSB 2^3, 0.95 bits of headroom over the bound, LSB 2^-9; greedy descent from the 24-bit baseline (80 moves, inner margin 0.800)
-    localparam integer W_X2 = 24;  // state x2 is s24.20: bound 7.875195e0, MSB 2^3, 0.02 bits of headroom over the bound, LSB 2^-20; greedy descent from the 24-bit baseline (80 moves, inner margin 0.800)
-    localparam integer W_X3 = 24;  // state x3 is s24.19: bound 8.063151e0, MSB 2^4, 0.99 bits of headroom over the bound, LSB 2^-19; greedy descent from the 24-bit baseline (80 moves, inner margin 0.800)
+    // state x0 is s18.14: bound 6.231747e0, MSB 2^3, 0.36 bits of headroom over the bound, LSB
+    // 2^-14; greedy descent from the 24-bit baseline (80 moves, inner margin 0.800)
+    localparam integer W_X0 = 18;
+    // state x1 is s13.9: bound 4.134884e0, MSB 2^3, 0.95 bits of headroom over the bound, LSB 2^-9;
+    // greedy descent from the 24-bit baseline (80 moves, inner margin 0.800)
+    localparam integer W_X1 = 13;
+    // state x2 is s24.20: bound 7.875195e0, MSB 2^3, 0.02 bits of headroom over the bound, LSB
+    // 2^-20; greedy descent from the 24-bit baseline (80 moves, inner margin 0.800)
+    localparam integer W_X2 = 24;
+    // state x3 is s24.19: bound 8.063151e0, MSB 2^4, 0.99 bits of headroom over the bound, LSB
+    // 2^-19; greedy descent from the 24-bit baseline (80 moves, inner margin 0.800)
+    localparam integer W_X3 = 24;
 
     // ---- coefficients (raw codes; value = raw * 2^-frac) ----
-    localparam signed [13:0] C_0_0 = 14'sd7817;  // s14.7 = 6.10703125e1 (target 6.106962596054415e1)
+    // s14.7 = 6.10703125e1 (target 6.106962596054415e1)
+    localparam signed [13:0] C_0_0 = 14'sd7817;
     localparam signed [9:0] C_0_1 = 10'sd381;  // s10.8 = 1.48828125e0 (target 1.4884601020507915e0)
-    localparam signed [17:0] C_0_2 = 18'sh2727f;  // s18.5 = -3.18003125e3 (target -3.1800255450422537e3)
-    localparam signed [17:0] C_0_3 = 18'sd99771;  // s18.5 = 3.11784375e3 (target 3.117831033473344e3)
-    localparam signed [12:0] D_0_0 = 13'sd3013;  // s13.8 = 1.176953125e1 (target 1.1770184706349324e1)
-    localparam signed [14:0] D_0_1 = 15'sd12165;  // s15.9 = 2.3759765625e1 (target 2.3760022845345787e1)
-    localparam signed [17:0] A_0_0 = 18'sh2318b;  // s18.17 = -9.032363891601563e-1 (target -9.032344255756943e-1)
+    // s18.5 = -3.18003125e3 (target -3.1800255450422537e3)
+    localparam signed [17:0] C_0_2 = 18'sh2727f;
+    // s18.5 = 3.11784375e3 (target 3.117831033473344e3)
+    localparam signed [17:0] C_0_3 = 18'sd99771;
+    // s13.8 = 1.176953125e1 (target 1.1770184706349324e1)
+    localparam signed [12:0] D_0_0 = 13'sd3013;
+    // s15.9 = 2.3759765625e1 (target 2.3760022845345787e1)
+    localparam signed [14:0] D_0_1 = 15'sd12165;
+    // s18.17 = -9.032363891601563e-1 (target -9.032344255756943e-1)
+    localparam signed [17:0] A_0_0 = 18'sh2318b;
     localparam signed [6:0] B_0_0 = 7'sh55;  // s7.7 = -3.359375e-1 (target -3.3594410185346313e-1)
-    localparam signed [18:0] B_0_1 = 19'sh5dd1b;  // s19.19 = -2.6703834533691406e-1 (target -2.6703769936998695e-1)
-    localparam signed [10:0] A_1_1 = 11'sd809;  // s11.10 = 7.900390625e-1 (target 7.899644157572524e-1)
+    // s19.19 = -2.6703834533691406e-1 (target -2.6703769936998695e-1)
+    localparam signed [18:0] B_0_1 = 19'sh5dd1b;
+    // s11.10 = 7.900390625e-1 (target 7.899644157572524e-1)
+    localparam signed [10:0] A_1_1 = 11'sd809;
     localparam signed [4:0] B_1_0 = 5'sh13;  // s5.5 = -4.0625e-1 (target -4.061456298631772e-1)
     localparam signed [6:0] B_1_1 = 7'sd59;  // s7.7 = 4.609375e-1 (target 4.5934948479381793e-1)
-    localparam signed [23:0] A_2_2 = 24'sh83fff1;  // s24.23 = -9.687517881393433e-1 (target -9.687517946913977e-1)
-    localparam signed [14:0] A_2_3 = 15'sd14151;  // s15.24 = 8.434653282165527e-4 (target 8.434762312908523e-4)
-    localparam signed [12:0] B_2_0 = 13'sh1345;  // s13.21 = -1.5540122985839844e-3 (target -1.5540241056599788e-3)
-    localparam signed [20:0] B_2_1 = 21'sd527009;  // s21.21 = 2.512974739074707e-1 (target 2.512974175399804e-1)
-    localparam signed [14:0] A_3_2 = 15'sh48b9;  // s15.24 = -8.434653282165527e-4 (target -8.434762312908523e-4)
-    localparam signed [23:0] A_3_3 = 24'sh83fff1;  // s24.23 = -9.687517881393433e-1 (target -9.687517946913977e-1)
-    localparam signed [12:0] B_3_0 = 13'sd2877;  // s13.22 = 6.859302520751953e-4 (target 6.859522849913511e-4)
-    localparam signed [22:0] B_3_1 = 23'sd4105629;  // s23.24 = 2.4471455812454224e-1 (target 2.4471456858218496e-1)
+    // s24.23 = -9.687517881393433e-1 (target -9.687517946913977e-1)
+    localparam signed [23:0] A_2_2 = 24'sh83fff1;
+    // s15.24 = 8.434653282165527e-4 (target 8.434762312908523e-4)
+    localparam signed [14:0] A_2_3 = 15'sd14151;
+    // s13.21 = -1.5540122985839844e-3 (target -1.5540241056599788e-3)
+    localparam signed [12:0] B_2_0 = 13'sh1345;
+    // s21.21 = 2.512974739074707e-1 (target 2.512974175399804e-1)
+    localparam signed [20:0] B_2_1 = 21'sd527009;
+    // s15.24 = -8.434653282165527e-4 (target -8.434762312908523e-4)
+    localparam signed [14:0] A_3_2 = 15'sh48b9;
+    // s24.23 = -9.687517881393433e-1 (target -9.687517946913977e-1)
+    localparam signed [23:0] A_3_3 = 24'sh83fff1;
+    // s13.22 = 6.859302520751953e-4 (target 6.859522849913511e-4)
+    localparam signed [12:0] B_3_0 = 13'sd2877;
+    // s23.24 = 2.4471455812454224e-1 (target 2.4471456858218496e-1)
+    localparam signed [22:0] B_3_1 = 23'sd4105629;
 
     // ---- state registers ----
     reg  signed [W_X0-1:0] x0;  // state s18.14
@@ -55,95 +79,172 @@ module h2_fusion_dyn (
     reg  signed [W_X2-1:0] x2;  // state s24.20
     reg  signed [W_X3-1:0] x3;  // state s24.19
 
-    // ---- sum 0: output x_hat (s17.5) = quantize(s43.25 accumulator), 20 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: output x_hat: bound 1.325235e3 (L1 worst case), format s17.5 (MSB weight 2^11), acc_frac 25, drops 20 bits (Nearest, error var 8.138e-5, mean 1.490e-8), noise gain H2 [1.0], accumulator 43 bits
-    localparam integer W_ACC_OUT_X_HAT = 43;  // accumulator: the exact sum's interval needs 43 bits (rounding constant included)
+    // ---- sum 0: output x_hat (s17.5) = quantize(s43.25 accumulator), 20 bits dropped, nearest
+    // (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: output x_hat: bound 1.325235e3 (L1 worst case), format s17.5 (MSB weight 2^11), acc_frac
+    // 25, drops 20 bits (Nearest, error var 8.138e-5, mean 1.490e-8), noise gain H2 [1.0],
+    // accumulator 43 bits
+    // accumulator: the exact sum's interval needs 43 bits (rounding constant included)
+    localparam integer W_ACC_OUT_X_HAT = 43;
     localparam integer S_OUT_X_HAT = 20;  // fraction bits dropped: 25 - 5
-    localparam signed [W_ACC_OUT_X_HAT-1:0] HALF_OUT_X_HAT = 43'sd524288;  // half an output LSB: 2^19
-    wire signed [31:0] p_out_x_hat_0 = $signed({{18{C_0_0[13]}}, C_0_0}) * $signed({{14{x0[17]}}, x0});  // c_0_0 (s14.7) * x0 (s18.14): exact product, 32 bits = 14 + 18
-    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_0 = {{{7{p_out_x_hat_0[31]}}, p_out_x_hat_0}, {4{1'b0}}};  // p_out_x_hat_0, frac 21, sign-extended, aligned to the accumulator LSB 2^-25 (<< 4)
-    wire signed [22:0] p_out_x_hat_1 = $signed({{13{C_0_1[9]}}, C_0_1}) * $signed({{10{x1[12]}}, x1});  // c_0_1 (s10.8) * x1 (s13.9): exact product, 23 bits = 10 + 13
-    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_1 = {{{12{p_out_x_hat_1[22]}}, p_out_x_hat_1}, {8{1'b0}}};  // p_out_x_hat_1, frac 17, sign-extended, aligned to the accumulator LSB 2^-25 (<< 8)
-    wire signed [41:0] p_out_x_hat_2 = $signed({{24{C_0_2[17]}}, C_0_2}) * $signed({{18{x2[23]}}, x2});  // c_0_2 (s18.5) * x2 (s24.20): exact product, 42 bits = 18 + 24
-    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_2 = {{1{p_out_x_hat_2[41]}}, p_out_x_hat_2};  // p_out_x_hat_2, frac 25, sign-extended, aligned to the accumulator LSB 2^-25
-    wire signed [41:0] p_out_x_hat_3 = $signed({{24{C_0_3[17]}}, C_0_3}) * $signed({{18{x3[23]}}, x3});  // c_0_3 (s18.5) * x3 (s24.19): exact product, 42 bits = 18 + 24
-    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_3 = {p_out_x_hat_3, {1{1'b0}}};  // p_out_x_hat_3, frac 24, sign-extended, aligned to the accumulator LSB 2^-25 (<< 1)
-    wire signed [28:0] p_out_x_hat_4 = $signed({{16{D_0_0[12]}}, D_0_0}) * $signed({{13{in_y_s1[15]}}, in_y_s1});  // d_0_0 (s13.8) * in_y_s1 (s16.15): exact product, 29 bits = 13 + 16
-    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_4 = {{{12{p_out_x_hat_4[28]}}, p_out_x_hat_4}, {2{1'b0}}};  // p_out_x_hat_4, frac 23, sign-extended, aligned to the accumulator LSB 2^-25 (<< 2)
-    wire signed [30:0] p_out_x_hat_5 = $signed({{16{D_0_1[14]}}, D_0_1}) * $signed({{15{in_y_s2[15]}}, in_y_s2});  // d_0_1 (s15.9) * in_y_s2 (s16.15): exact product, 31 bits = 15 + 16
-    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_5 = {{{11{p_out_x_hat_5[30]}}, p_out_x_hat_5}, {1{1'b0}}};  // p_out_x_hat_5, frac 24, sign-extended, aligned to the accumulator LSB 2^-25 (<< 1)
-    wire signed [W_ACC_OUT_X_HAT-1:0] acc_out_x_hat = t_out_x_hat_0 + t_out_x_hat_1 + t_out_x_hat_2 + t_out_x_hat_3 + t_out_x_hat_4 + t_out_x_hat_5;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_OUT_X_HAT-1:0] rnd_out_x_hat = acc_out_x_hat + HALF_OUT_X_HAT;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_OUT_X_HAT-1:0] q_out_x_hat = rnd_out_x_hat >>> S_OUT_X_HAT;  // arithmetic shift: toward minus infinity
-    wire signed [W_OUT_X_HAT-1:0] out_x_hat_next = q_out_x_hat[16:0];  // s17.5: low 17 bits (the design proves the value fits)
+    // half an output LSB: 2^19
+    localparam signed [W_ACC_OUT_X_HAT-1:0] HALF_OUT_X_HAT = 43'sd524288;
+    // c_0_0 (s14.7) * x0 (s18.14): exact product, 32 bits = 14 + 18
+    wire signed [31:0] p_out_x_hat_0 = $signed({{18{C_0_0[13]}}, C_0_0}) * $signed({{14{x0[17]}}, x0});
+    // p_out_x_hat_0, frac 21, sign-extended, aligned to the accumulator LSB 2^-25 (<< 4)
+    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_0 = {{{7{p_out_x_hat_0[31]}}, p_out_x_hat_0}, {4{1'b0}}};
+    // c_0_1 (s10.8) * x1 (s13.9): exact product, 23 bits = 10 + 13
+    wire signed [22:0] p_out_x_hat_1 = $signed({{13{C_0_1[9]}}, C_0_1}) * $signed({{10{x1[12]}}, x1});
+    // p_out_x_hat_1, frac 17, sign-extended, aligned to the accumulator LSB 2^-25 (<< 8)
+    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_1 = {{{12{p_out_x_hat_1[22]}}, p_out_x_hat_1}, {8{1'b0}}};
+    // c_0_2 (s18.5) * x2 (s24.20): exact product, 42 bits = 18 + 24
+    wire signed [41:0] p_out_x_hat_2 = $signed({{24{C_0_2[17]}}, C_0_2}) * $signed({{18{x2[23]}}, x2});
+    // p_out_x_hat_2, frac 25, sign-extended, aligned to the accumulator LSB 2^-25
+    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_2 = {{1{p_out_x_hat_2[41]}}, p_out_x_hat_2};
+    // c_0_3 (s18.5) * x3 (s24.19): exact product, 42 bits = 18 + 24
+    wire signed [41:0] p_out_x_hat_3 = $signed({{24{C_0_3[17]}}, C_0_3}) * $signed({{18{x3[23]}}, x3});
+    // p_out_x_hat_3, frac 24, sign-extended, aligned to the accumulator LSB 2^-25 (<< 1)
+    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_3 = {p_out_x_hat_3, {1{1'b0}}};
+    // d_0_0 (s13.8) * in_y_s1 (s16.15): exact product, 29 bits = 13 + 16
+    wire signed [28:0] p_out_x_hat_4 = $signed({{16{D_0_0[12]}}, D_0_0}) * $signed({{13{in_y_s1[15]}}, in_y_s1});
+    // p_out_x_hat_4, frac 23, sign-extended, aligned to the accumulator LSB 2^-25 (<< 2)
+    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_4 = {{{12{p_out_x_hat_4[28]}}, p_out_x_hat_4}, {2{1'b0}}};
+    // d_0_1 (s15.9) * in_y_s2 (s16.15): exact product, 31 bits = 15 + 16
+    wire signed [30:0] p_out_x_hat_5 = $signed({{16{D_0_1[14]}}, D_0_1}) * $signed({{15{in_y_s2[15]}}, in_y_s2});
+    // p_out_x_hat_5, frac 24, sign-extended, aligned to the accumulator LSB 2^-25 (<< 1)
+    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_5 = {{{11{p_out_x_hat_5[30]}}, p_out_x_hat_5}, {1{1'b0}}};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_OUT_X_HAT-1:0] acc_out_x_hat = t_out_x_hat_0 + t_out_x_hat_1 + t_out_x_hat_2 + t_out_x_hat_3 + t_out_x_hat_4 + t_out_x_hat_5;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_OUT_X_HAT-1:0] rnd_out_x_hat = acc_out_x_hat + HALF_OUT_X_HAT;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_OUT_X_HAT-1:0] q_out_x_hat = rnd_out_x_hat >>> S_OUT_X_HAT;
+    // s17.5: low 17 bits (the design proves the value fits)
+    wire signed [W_OUT_X_HAT-1:0] out_x_hat_next = q_out_x_hat[16:0];
 
-    // ---- sum 1: state x0 (s18.14) = quantize(s38.34 accumulator), 20 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: x0: bound 6.231747e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 34, drops 20 bits (Nearest, error var 3.104e-10, mean 2.910e-11), noise gain H2 [142.3074848246585], accumulator 38 bits
-    localparam integer W_ACC_X0 = 38;  // accumulator: the exact sum's interval needs 38 bits (rounding constant included)
+    // ---- sum 1: state x0 (s18.14) = quantize(s38.34 accumulator), 20 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: x0: bound 6.231747e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 34, drops
+    // 20 bits (Nearest, error var 3.104e-10, mean 2.910e-11), noise gain H2 [142.3074848246585],
+    // accumulator 38 bits
+    // accumulator: the exact sum's interval needs 38 bits (rounding constant included)
+    localparam integer W_ACC_X0 = 38;
     localparam integer S_X0 = 20;  // fraction bits dropped: 34 - 14
     localparam signed [W_ACC_X0-1:0] HALF_X0 = 38'sd524288;  // half an output LSB: 2^19
-    wire signed [35:0] p_x0_0 = $signed({{18{A_0_0[17]}}, A_0_0}) * $signed({{18{x0[17]}}, x0});  // a_0_0 (s18.17) * x0 (s18.14): exact product, 36 bits = 18 + 18
-    wire signed [W_ACC_X0-1:0] t_x0_0 = {p_x0_0[34:0], {3{1'b0}}};  // p_x0_0, frac 31, sign-extended, aligned to the accumulator LSB 2^-34 (<< 3)
-    wire signed [22:0] p_x0_1 = $signed({{16{B_0_0[6]}}, B_0_0}) * $signed({{7{in_y_s1[15]}}, in_y_s1});  // b_0_0 (s7.7) * in_y_s1 (s16.15): exact product, 23 bits = 7 + 16
-    wire signed [W_ACC_X0-1:0] t_x0_1 = {{{3{p_x0_1[22]}}, p_x0_1}, {12{1'b0}}};  // p_x0_1, frac 22, sign-extended, aligned to the accumulator LSB 2^-34 (<< 12)
-    wire signed [34:0] p_x0_2 = $signed({{16{B_0_1[18]}}, B_0_1}) * $signed({{19{in_y_s2[15]}}, in_y_s2});  // b_0_1 (s19.19) * in_y_s2 (s16.15): exact product, 35 bits = 19 + 16
-    wire signed [W_ACC_X0-1:0] t_x0_2 = {{3{p_x0_2[34]}}, p_x0_2};  // p_x0_2, frac 34, sign-extended, aligned to the accumulator LSB 2^-34
-    wire signed [W_ACC_X0-1:0] acc_x0 = t_x0_0 + t_x0_1 + t_x0_2;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_X0-1:0] rnd_x0 = acc_x0 + HALF_X0;  // round half up; the accumulator width includes this constant
+    // a_0_0 (s18.17) * x0 (s18.14): exact product, 36 bits = 18 + 18
+    wire signed [35:0] p_x0_0 = $signed({{18{A_0_0[17]}}, A_0_0}) * $signed({{18{x0[17]}}, x0});
+    // p_x0_0, frac 31, sign-extended, aligned to the accumulator LSB 2^-34 (<< 3)
+    wire signed [W_ACC_X0-1:0] t_x0_0 = {p_x0_0[34:0], {3{1'b0}}};
+    // b_0_0 (s7.7) * in_y_s1 (s16.15): exact product, 23 bits = 7 + 16
+    wire signed [22:0] p_x0_1 = $signed({{16{B_0_0[6]}}, B_0_0}) * $signed({{7{in_y_s1[15]}}, in_y_s1});
+    // p_x0_1, frac 22, sign-extended, aligned to the accumulator LSB 2^-34 (<< 12)
+    wire signed [W_ACC_X0-1:0] t_x0_1 = {{{3{p_x0_1[22]}}, p_x0_1}, {12{1'b0}}};
+    // b_0_1 (s19.19) * in_y_s2 (s16.15): exact product, 35 bits = 19 + 16
+    wire signed [34:0] p_x0_2 = $signed({{16{B_0_1[18]}}, B_0_1}) * $signed({{19{in_y_s2[15]}}, in_y_s2});
+    // p_x0_2, frac 34, sign-extended, aligned to the accumulator LSB 2^-34
+    wire signed [W_ACC_X0-1:0] t_x0_2 = {{3{p_x0_2[34]}}, p_x0_2};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_X0-1:0] acc_x0 = t_x0_0 + t_x0_1 + t_x0_2;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X0-1:0] rnd_x0 = acc_x0 + HALF_X0;
     wire signed [W_ACC_X0-1:0] q_x0 = rnd_x0 >>> S_X0;  // arithmetic shift: toward minus infinity
-    wire signed [W_X0-1:0] x0_next = q_x0[17:0];  // s18.14: low 18 bits (the design proves the value fits)
+    // s18.14: low 18 bits (the design proves the value fits)
+    wire signed [W_X0-1:0] x0_next = q_x0[17:0];
 
-    // ---- sum 2: state x1 (s13.9) = quantize(s26.22 accumulator), 13 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: x1: bound 4.134884e0 (L1 worst case), format s13.9 (MSB weight 2^3), acc_frac 22, drops 13 bits (Nearest, error var 3.179e-7, mean 1.192e-7), noise gain H2 [2.427641228968748], accumulator 26 bits
-    localparam integer W_ACC_X1 = 26;  // accumulator: the exact sum's interval needs 26 bits (rounding constant included)
+    // ---- sum 2: state x1 (s13.9) = quantize(s26.22 accumulator), 13 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: x1: bound 4.134884e0 (L1 worst case), format s13.9 (MSB weight 2^3), acc_frac 22, drops
+    // 13 bits (Nearest, error var 3.179e-7, mean 1.192e-7), noise gain H2 [2.427641228968748],
+    // accumulator 26 bits
+    // accumulator: the exact sum's interval needs 26 bits (rounding constant included)
+    localparam integer W_ACC_X1 = 26;
     localparam integer S_X1 = 13;  // fraction bits dropped: 22 - 9
     localparam signed [W_ACC_X1-1:0] HALF_X1 = 26'sd4096;  // half an output LSB: 2^12
-    wire signed [23:0] p_x1_0 = $signed({{13{A_1_1[10]}}, A_1_1}) * $signed({{11{x1[12]}}, x1});  // a_1_1 (s11.10) * x1 (s13.9): exact product, 24 bits = 11 + 13
-    wire signed [W_ACC_X1-1:0] t_x1_0 = {p_x1_0[22:0], {3{1'b0}}};  // p_x1_0, frac 19, sign-extended, aligned to the accumulator LSB 2^-22 (<< 3)
-    wire signed [20:0] p_x1_1 = $signed({{16{B_1_0[4]}}, B_1_0}) * $signed({{5{in_y_s1[15]}}, in_y_s1});  // b_1_0 (s5.5) * in_y_s1 (s16.15): exact product, 21 bits = 5 + 16
-    wire signed [W_ACC_X1-1:0] t_x1_1 = {{{3{p_x1_1[20]}}, p_x1_1}, {2{1'b0}}};  // p_x1_1, frac 20, sign-extended, aligned to the accumulator LSB 2^-22 (<< 2)
-    wire signed [22:0] p_x1_2 = $signed({{16{B_1_1[6]}}, B_1_1}) * $signed({{7{in_y_s2[15]}}, in_y_s2});  // b_1_1 (s7.7) * in_y_s2 (s16.15): exact product, 23 bits = 7 + 16
-    wire signed [W_ACC_X1-1:0] t_x1_2 = {{3{p_x1_2[22]}}, p_x1_2};  // p_x1_2, frac 22, sign-extended, aligned to the accumulator LSB 2^-22
-    wire signed [W_ACC_X1-1:0] acc_x1 = t_x1_0 + t_x1_1 + t_x1_2;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_X1-1:0] rnd_x1 = acc_x1 + HALF_X1;  // round half up; the accumulator width includes this constant
+    // a_1_1 (s11.10) * x1 (s13.9): exact product, 24 bits = 11 + 13
+    wire signed [23:0] p_x1_0 = $signed({{13{A_1_1[10]}}, A_1_1}) * $signed({{11{x1[12]}}, x1});
+    // p_x1_0, frac 19, sign-extended, aligned to the accumulator LSB 2^-22 (<< 3)
+    wire signed [W_ACC_X1-1:0] t_x1_0 = {p_x1_0[22:0], {3{1'b0}}};
+    // b_1_0 (s5.5) * in_y_s1 (s16.15): exact product, 21 bits = 5 + 16
+    wire signed [20:0] p_x1_1 = $signed({{16{B_1_0[4]}}, B_1_0}) * $signed({{5{in_y_s1[15]}}, in_y_s1});
+    // p_x1_1, frac 20, sign-extended, aligned to the accumulator LSB 2^-22 (<< 2)
+    wire signed [W_ACC_X1-1:0] t_x1_1 = {{{3{p_x1_1[20]}}, p_x1_1}, {2{1'b0}}};
+    // b_1_1 (s7.7) * in_y_s2 (s16.15): exact product, 23 bits = 7 + 16
+    wire signed [22:0] p_x1_2 = $signed({{16{B_1_1[6]}}, B_1_1}) * $signed({{7{in_y_s2[15]}}, in_y_s2});
+    // p_x1_2, frac 22, sign-extended, aligned to the accumulator LSB 2^-22
+    wire signed [W_ACC_X1-1:0] t_x1_2 = {{3{p_x1_2[22]}}, p_x1_2};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_X1-1:0] acc_x1 = t_x1_0 + t_x1_1 + t_x1_2;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X1-1:0] rnd_x1 = acc_x1 + HALF_X1;
     wire signed [W_ACC_X1-1:0] q_x1 = rnd_x1 >>> S_X1;  // arithmetic shift: toward minus infinity
-    wire signed [W_X1-1:0] x1_next = q_x1[12:0];  // s13.9: low 13 bits (the design proves the value fits)
+    // s13.9: low 13 bits (the design proves the value fits)
+    wire signed [W_X1-1:0] x1_next = q_x1[12:0];
 
-    // ---- sum 3: state x2 (s24.20) = quantize(s48.43 accumulator), 23 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: x2: bound 7.875195e0 (L1 worst case), format s24.20 (MSB weight 2^3), acc_frac 43, drops 23 bits (Nearest, error var 7.579e-14, mean 5.684e-14), noise gain H2 [12653.08811876967], accumulator 48 bits
-    localparam integer W_ACC_X2 = 48;  // accumulator: the exact sum's interval needs 48 bits (rounding constant included)
+    // ---- sum 3: state x2 (s24.20) = quantize(s48.43 accumulator), 23 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: x2: bound 7.875195e0 (L1 worst case), format s24.20 (MSB weight 2^3), acc_frac 43, drops
+    // 23 bits (Nearest, error var 7.579e-14, mean 5.684e-14), noise gain H2 [12653.08811876967],
+    // accumulator 48 bits
+    // accumulator: the exact sum's interval needs 48 bits (rounding constant included)
+    localparam integer W_ACC_X2 = 48;
     localparam integer S_X2 = 23;  // fraction bits dropped: 43 - 20
     localparam signed [W_ACC_X2-1:0] HALF_X2 = 48'sd4194304;  // half an output LSB: 2^22
-    wire signed [47:0] p_x2_0 = $signed({{24{A_2_2[23]}}, A_2_2}) * $signed({{24{x2[23]}}, x2});  // a_2_2 (s24.23) * x2 (s24.20): exact product, 48 bits = 24 + 24
-    wire signed [W_ACC_X2-1:0] t_x2_0 = p_x2_0;  // p_x2_0, frac 43, sign-extended, aligned to the accumulator LSB 2^-43
-    wire signed [38:0] p_x2_1 = $signed({{24{A_2_3[14]}}, A_2_3}) * $signed({{15{x3[23]}}, x3});  // a_2_3 (s15.24) * x3 (s24.19): exact product, 39 bits = 15 + 24
-    wire signed [W_ACC_X2-1:0] t_x2_1 = {{9{p_x2_1[38]}}, p_x2_1};  // p_x2_1, frac 43, sign-extended, aligned to the accumulator LSB 2^-43
-    wire signed [28:0] p_x2_2 = $signed({{16{B_2_0[12]}}, B_2_0}) * $signed({{13{in_y_s1[15]}}, in_y_s1});  // b_2_0 (s13.21) * in_y_s1 (s16.15): exact product, 29 bits = 13 + 16
-    wire signed [W_ACC_X2-1:0] t_x2_2 = {{{12{p_x2_2[28]}}, p_x2_2}, {7{1'b0}}};  // p_x2_2, frac 36, sign-extended, aligned to the accumulator LSB 2^-43 (<< 7)
-    wire signed [36:0] p_x2_3 = $signed({{16{B_2_1[20]}}, B_2_1}) * $signed({{21{in_y_s2[15]}}, in_y_s2});  // b_2_1 (s21.21) * in_y_s2 (s16.15): exact product, 37 bits = 21 + 16
-    wire signed [W_ACC_X2-1:0] t_x2_3 = {{{4{p_x2_3[36]}}, p_x2_3}, {7{1'b0}}};  // p_x2_3, frac 36, sign-extended, aligned to the accumulator LSB 2^-43 (<< 7)
-    wire signed [W_ACC_X2-1:0] acc_x2 = t_x2_0 + t_x2_1 + t_x2_2 + t_x2_3;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_X2-1:0] rnd_x2 = acc_x2 + HALF_X2;  // round half up; the accumulator width includes this constant
+    // a_2_2 (s24.23) * x2 (s24.20): exact product, 48 bits = 24 + 24
+    wire signed [47:0] p_x2_0 = $signed({{24{A_2_2[23]}}, A_2_2}) * $signed({{24{x2[23]}}, x2});
+    // p_x2_0, frac 43, sign-extended, aligned to the accumulator LSB 2^-43
+    wire signed [W_ACC_X2-1:0] t_x2_0 = p_x2_0;
+    // a_2_3 (s15.24) * x3 (s24.19): exact product, 39 bits = 15 + 24
+    wire signed [38:0] p_x2_1 = $signed({{24{A_2_3[14]}}, A_2_3}) * $signed({{15{x3[23]}}, x3});
+    // p_x2_1, frac 43, sign-extended, aligned to the accumulator LSB 2^-43
+    wire signed [W_ACC_X2-1:0] t_x2_1 = {{9{p_x2_1[38]}}, p_x2_1};
+    // b_2_0 (s13.21) * in_y_s1 (s16.15): exact product, 29 bits = 13 + 16
+    wire signed [28:0] p_x2_2 = $signed({{16{B_2_0[12]}}, B_2_0}) * $signed({{13{in_y_s1[15]}}, in_y_s1});
+    // p_x2_2, frac 36, sign-extended, aligned to the accumulator LSB 2^-43 (<< 7)
+    wire signed [W_ACC_X2-1:0] t_x2_2 = {{{12{p_x2_2[28]}}, p_x2_2}, {7{1'b0}}};
+    // b_2_1 (s21.21) * in_y_s2 (s16.15): exact product, 37 bits = 21 + 16
+    wire signed [36:0] p_x2_3 = $signed({{16{B_2_1[20]}}, B_2_1}) * $signed({{21{in_y_s2[15]}}, in_y_s2});
+    // p_x2_3, frac 36, sign-extended, aligned to the accumulator LSB 2^-43 (<< 7)
+    wire signed [W_ACC_X2-1:0] t_x2_3 = {{{4{p_x2_3[36]}}, p_x2_3}, {7{1'b0}}};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_X2-1:0] acc_x2 = t_x2_0 + t_x2_1 + t_x2_2 + t_x2_3;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X2-1:0] rnd_x2 = acc_x2 + HALF_X2;
     wire signed [W_ACC_X2-1:0] q_x2 = rnd_x2 >>> S_X2;  // arithmetic shift: toward minus infinity
-    wire signed [W_X2-1:0] x2_next = q_x2[23:0];  // s24.20: low 24 bits (the design proves the value fits)
+    // s24.20: low 24 bits (the design proves the value fits)
+    wire signed [W_X2-1:0] x2_next = q_x2[23:0];
 
-    // ---- sum 4: state x3 (s24.19) = quantize(s49.44 accumulator), 25 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: x3: bound 8.063151e0 (L1 worst case), format s24.19 (MSB weight 2^4), acc_frac 44, drops 25 bits (Nearest, error var 3.032e-13, mean 2.842e-14), noise gain H2 [12739.509802757484], accumulator 49 bits
-    localparam integer W_ACC_X3 = 49;  // accumulator: the exact sum's interval needs 49 bits (rounding constant included)
+    // ---- sum 4: state x3 (s24.19) = quantize(s49.44 accumulator), 25 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: x3: bound 8.063151e0 (L1 worst case), format s24.19 (MSB weight 2^4), acc_frac 44, drops
+    // 25 bits (Nearest, error var 3.032e-13, mean 2.842e-14), noise gain H2 [12739.509802757484],
+    // accumulator 49 bits
+    // accumulator: the exact sum's interval needs 49 bits (rounding constant included)
+    localparam integer W_ACC_X3 = 49;
     localparam integer S_X3 = 25;  // fraction bits dropped: 44 - 19
     localparam signed [W_ACC_X3-1:0] HALF_X3 = 49'sd16777216;  // half an output LSB: 2^24
-    wire signed [38:0] p_x3_0 = $signed({{24{A_3_2[14]}}, A_3_2}) * $signed({{15{x2[23]}}, x2});  // a_3_2 (s15.24) * x2 (s24.20): exact product, 39 bits = 15 + 24
-    wire signed [W_ACC_X3-1:0] t_x3_0 = {{10{p_x3_0[38]}}, p_x3_0};  // p_x3_0, frac 44, sign-extended, aligned to the accumulator LSB 2^-44
-    wire signed [47:0] p_x3_1 = $signed({{24{A_3_3[23]}}, A_3_3}) * $signed({{24{x3[23]}}, x3});  // a_3_3 (s24.23) * x3 (s24.19): exact product, 48 bits = 24 + 24
-    wire signed [W_ACC_X3-1:0] t_x3_1 = {p_x3_1[46:0], {2{1'b0}}};  // p_x3_1, frac 42, sign-extended, aligned to the accumulator LSB 2^-44 (<< 2)
-    wire signed [28:0] p_x3_2 = $signed({{16{B_3_0[12]}}, B_3_0}) * $signed({{13{in_y_s1[15]}}, in_y_s1});  // b_3_0 (s13.22) * in_y_s1 (s16.15): exact product, 29 bits = 13 + 16
-    wire signed [W_ACC_X3-1:0] t_x3_2 = {{{13{p_x3_2[28]}}, p_x3_2}, {7{1'b0}}};  // p_x3_2, frac 37, sign-extended, aligned to the accumulator LSB 2^-44 (<< 7)
-    wire signed [38:0] p_x3_3 = $signed({{16{B_3_1[22]}}, B_3_1}) * $signed({{23{in_y_s2[15]}}, in_y_s2});  // b_3_1 (s23.24) * in_y_s2 (s16.15): exact product, 39 bits = 23 + 16
-    wire signed [W_ACC_X3-1:0] t_x3_3 = {{{5{p_x3_3[38]}}, p_x3_3}, {5{1'b0}}};  // p_x3_3, frac 39, sign-extended, aligned to the accumulator LSB 2^-44 (<< 5)
-    wire signed [W_ACC_X3-1:0] acc_x3 = t_x3_0 + t_x3_1 + t_x3_2 + t_x3_3;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_X3-1:0] rnd_x3 = acc_x3 + HALF_X3;  // round half up; the accumulator width includes this constant
+    // a_3_2 (s15.24) * x2 (s24.20): exact product, 39 bits = 15 + 24
+    wire signed [38:0] p_x3_0 = $signed({{24{A_3_2[14]}}, A_3_2}) * $signed({{15{x2[23]}}, x2});
+    // p_x3_0, frac 44, sign-extended, aligned to the accumulator LSB 2^-44
+    wire signed [W_ACC_X3-1:0] t_x3_0 = {{10{p_x3_0[38]}}, p_x3_0};
+    // a_3_3 (s24.23) * x3 (s24.19): exact product, 48 bits = 24 + 24
+    wire signed [47:0] p_x3_1 = $signed({{24{A_3_3[23]}}, A_3_3}) * $signed({{24{x3[23]}}, x3});
+    // p_x3_1, frac 42, sign-extended, aligned to the accumulator LSB 2^-44 (<< 2)
+    wire signed [W_ACC_X3-1:0] t_x3_1 = {p_x3_1[46:0], {2{1'b0}}};
+    // b_3_0 (s13.22) * in_y_s1 (s16.15): exact product, 29 bits = 13 + 16
+    wire signed [28:0] p_x3_2 = $signed({{16{B_3_0[12]}}, B_3_0}) * $signed({{13{in_y_s1[15]}}, in_y_s1});
+    // p_x3_2, frac 37, sign-extended, aligned to the accumulator LSB 2^-44 (<< 7)
+    wire signed [W_ACC_X3-1:0] t_x3_2 = {{{13{p_x3_2[28]}}, p_x3_2}, {7{1'b0}}};
+    // b_3_1 (s23.24) * in_y_s2 (s16.15): exact product, 39 bits = 23 + 16
+    wire signed [38:0] p_x3_3 = $signed({{16{B_3_1[22]}}, B_3_1}) * $signed({{23{in_y_s2[15]}}, in_y_s2});
+    // p_x3_3, frac 39, sign-extended, aligned to the accumulator LSB 2^-44 (<< 5)
+    wire signed [W_ACC_X3-1:0] t_x3_3 = {{{5{p_x3_3[38]}}, p_x3_3}, {5{1'b0}}};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_X3-1:0] acc_x3 = t_x3_0 + t_x3_1 + t_x3_2 + t_x3_3;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X3-1:0] rnd_x3 = acc_x3 + HALF_X3;
     wire signed [W_ACC_X3-1:0] q_x3 = rnd_x3 >>> S_X3;  // arithmetic shift: toward minus infinity
-    wire signed [W_X3-1:0] x3_next = q_x3[23:0];  // s24.19: low 24 bits (the design proves the value fits)
+    // s24.19: low 24 bits (the design proves the value fits)
+    wire signed [W_X3-1:0] x3_next = q_x3[23:0];
 
     // ---- registers: reset, then one sample per accepting edge ----
     always @(posedge clk) begin

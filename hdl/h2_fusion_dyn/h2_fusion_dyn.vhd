@@ -31,13 +31,17 @@ architecture rtl of h2_fusion_dyn is
   constant W_IN_Y_S2 : natural := 16;
   -- port out_x_hat: out `x_hat`, s17.5 (raw code)
   constant W_OUT_X_HAT : natural := 17;
-  -- state x0 s18.14: bound 6.231747e0, MSB 2^3, 0.36 bits of headroom over the bound, LSB 2^-14; greedy descent from the 24-bit baseline (80 moves, inner margin 0.800)
+  -- state x0 s18.14: bound 6.231747e0, MSB 2^3, 0.36 bits of headroom over the bound, LSB 2^-14;
+  -- greedy descent from the 24-bit baseline (80 moves, inner margin 0.800)
   constant W_X0 : natural := 18;
-  -- state x1 s13.9: bound 4.134884e0, MSB 2^3, 0.95 bits of headroom over the bound, LSB 2^-9; greedy descent from the 24-bit baseline (80 moves, inner margin 0.800)
+  -- state x1 s13.9: bound 4.134884e0, MSB 2^3, 0.95 bits of headroom over the bound, LSB 2^-9;
+  -- greedy descent from the 24-bit baseline (80 moves, inner margin 0.800)
   constant W_X1 : natural := 13;
-  -- state x2 s24.20: bound 7.875195e0, MSB 2^3, 0.02 bits of headroom over the bound, LSB 2^-20; greedy descent from the 24-bit baseline (80 moves, inner margin 0.800)
+  -- state x2 s24.20: bound 7.875195e0, MSB 2^3, 0.02 bits of headroom over the bound, LSB 2^-20;
+  -- greedy descent from the 24-bit baseline (80 moves, inner margin 0.800)
   constant W_X2 : natural := 24;
-  -- state x3 s24.19: bound 8.063151e0, MSB 2^4, 0.99 bits of headroom over the bound, LSB 2^-19; greedy descent from the 24-bit baseline (80 moves, inner margin 0.800)
+  -- state x3 s24.19: bound 8.063151e0, MSB 2^4, 0.99 bits of headroom over the bound, LSB 2^-19;
+  -- greedy descent from the 24-bit baseline (80 moves, inner margin 0.800)
   constant W_X3 : natural := 24;
   -- coefficient c_0_0 s14.7
   constant W_C_0_0 : natural := 14;
@@ -119,31 +123,41 @@ architecture rtl of h2_fusion_dyn is
   constant W_B_3_1 : natural := 23;
   -- b_3_1 = 4105629 * 2^-24 = 2.4471455812454224e-1 (wanted 2.4471456858218496e-1)
   constant B_3_1 : signed(W_B_3_1 - 1 downto 0) := to_signed(4105629, 23);
-  -- accumulator of out_x_hat, LSB 2^-25: output x_hat: bound 1.325235e3 (L1 worst case), format s17.5 (MSB weight 2^11), acc_frac 25, drops 20 bits (Nearest, error var 8.138e-5, mean 1.490e-8), noise gain H2 [1.0], accumulator 43 bits
+  -- accumulator of out_x_hat, LSB 2^-25: output x_hat: bound 1.325235e3 (L1 worst case), format
+  -- s17.5 (MSB weight 2^11), acc_frac 25, drops 20 bits (Nearest, error var 8.138e-5, mean
+  -- 1.490e-8), noise gain H2 [1.0], accumulator 43 bits
   constant W_ACC_OUT_X_HAT : natural := 43;
   -- 2^19: half an LSB of out_x_hat, round half up (the bound includes it)
   constant HALF_OUT_X_HAT : signed(W_ACC_OUT_X_HAT - 1 downto 0) := to_signed(524288, 43);
   -- out_x_hat before overflow handling: drops 20 bit(s) (Nearest): arithmetic shift right
   constant W_Q_OUT_X_HAT : natural := 43;
-  -- accumulator of x0, LSB 2^-34: x0: bound 6.231747e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 34, drops 20 bits (Nearest, error var 3.104e-10, mean 2.910e-11), noise gain H2 [142.3074848246585], accumulator 38 bits
+  -- accumulator of x0, LSB 2^-34: x0: bound 6.231747e0 (L1 worst case), format s18.14 (MSB weight
+  -- 2^3), acc_frac 34, drops 20 bits (Nearest, error var 3.104e-10, mean 2.910e-11), noise gain H2
+  -- [142.3074848246585], accumulator 38 bits
   constant W_ACC_X0 : natural := 38;
   -- 2^19: half an LSB of x0, round half up (the bound includes it)
   constant HALF_X0 : signed(W_ACC_X0 - 1 downto 0) := to_signed(524288, 38);
   -- x0 before overflow handling: drops 20 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X0 : natural := 38;
-  -- accumulator of x1, LSB 2^-22: x1: bound 4.134884e0 (L1 worst case), format s13.9 (MSB weight 2^3), acc_frac 22, drops 13 bits (Nearest, error var 3.179e-7, mean 1.192e-7), noise gain H2 [2.427641228968748], accumulator 26 bits
+  -- accumulator of x1, LSB 2^-22: x1: bound 4.134884e0 (L1 worst case), format s13.9 (MSB weight
+  -- 2^3), acc_frac 22, drops 13 bits (Nearest, error var 3.179e-7, mean 1.192e-7), noise gain H2
+  -- [2.427641228968748], accumulator 26 bits
   constant W_ACC_X1 : natural := 26;
   -- 2^12: half an LSB of x1, round half up (the bound includes it)
   constant HALF_X1 : signed(W_ACC_X1 - 1 downto 0) := to_signed(4096, 26);
   -- x1 before overflow handling: drops 13 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X1 : natural := 26;
-  -- accumulator of x2, LSB 2^-43: x2: bound 7.875195e0 (L1 worst case), format s24.20 (MSB weight 2^3), acc_frac 43, drops 23 bits (Nearest, error var 7.579e-14, mean 5.684e-14), noise gain H2 [12653.08811876967], accumulator 48 bits
+  -- accumulator of x2, LSB 2^-43: x2: bound 7.875195e0 (L1 worst case), format s24.20 (MSB weight
+  -- 2^3), acc_frac 43, drops 23 bits (Nearest, error var 7.579e-14, mean 5.684e-14), noise gain H2
+  -- [12653.08811876967], accumulator 48 bits
   constant W_ACC_X2 : natural := 48;
   -- 2^22: half an LSB of x2, round half up (the bound includes it)
   constant HALF_X2 : signed(W_ACC_X2 - 1 downto 0) := to_signed(4194304, 48);
   -- x2 before overflow handling: drops 23 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X2 : natural := 48;
-  -- accumulator of x3, LSB 2^-44: x3: bound 8.063151e0 (L1 worst case), format s24.19 (MSB weight 2^4), acc_frac 44, drops 25 bits (Nearest, error var 3.032e-13, mean 2.842e-14), noise gain H2 [12739.509802757484], accumulator 49 bits
+  -- accumulator of x3, LSB 2^-44: x3: bound 8.063151e0 (L1 worst case), format s24.19 (MSB weight
+  -- 2^4), acc_frac 44, drops 25 bits (Nearest, error var 3.032e-13, mean 2.842e-14), noise gain H2
+  -- [12739.509802757484], accumulator 49 bits
   constant W_ACC_X3 : natural := 49;
   -- 2^24: half an LSB of x3, round half up (the bound includes it)
   constant HALF_X3 : signed(W_ACC_X3 - 1 downto 0) := to_signed(16777216, 49);
@@ -158,41 +172,59 @@ architecture rtl of h2_fusion_dyn is
   signal x2_next : signed(W_X2 - 1 downto 0);  -- next state, s24.20
   signal x3 : signed(W_X3 - 1 downto 0);  -- state register, s24.19
   signal x3_next : signed(W_X3 - 1 downto 0);  -- next state, s24.19
-  signal out_x_hat_next : signed(W_OUT_X_HAT - 1 downto 0);  -- output value of the sample being accepted, s17.5
+  -- output value of the sample being accepted, s17.5
+  signal out_x_hat_next : signed(W_OUT_X_HAT - 1 downto 0);
   signal acc_out_x_hat : signed(W_ACC_OUT_X_HAT - 1 downto 0);  -- exact sum, LSB 2^-25
-  signal p_out_x_hat_0 : signed(31 downto 0);  -- c_0_0 (s14.7) * x0 (s18.14): exact, 32 bits, LSB 2^-21
-  signal p_out_x_hat_1 : signed(22 downto 0);  -- c_0_1 (s10.8) * x1 (s13.9): exact, 23 bits, LSB 2^-17
-  signal p_out_x_hat_2 : signed(41 downto 0);  -- c_0_2 (s18.5) * x2 (s24.20): exact, 42 bits, LSB 2^-25
-  signal p_out_x_hat_3 : signed(41 downto 0);  -- c_0_3 (s18.5) * x3 (s24.19): exact, 42 bits, LSB 2^-24
-  signal p_out_x_hat_4 : signed(28 downto 0);  -- d_0_0 (s13.8) * in_y_s1 (s16.15): exact, 29 bits, LSB 2^-23
-  signal p_out_x_hat_5 : signed(30 downto 0);  -- d_0_1 (s15.9) * in_y_s2 (s16.15): exact, 31 bits, LSB 2^-24
-  signal q_out_x_hat : signed(W_Q_OUT_X_HAT - 1 downto 0);  -- out_x_hat in LSBs of 2^-5, before overflow handling
+  -- c_0_0 (s14.7) * x0 (s18.14): exact, 32 bits, LSB 2^-21
+  signal p_out_x_hat_0 : signed(31 downto 0);
+  -- c_0_1 (s10.8) * x1 (s13.9): exact, 23 bits, LSB 2^-17
+  signal p_out_x_hat_1 : signed(22 downto 0);
+  -- c_0_2 (s18.5) * x2 (s24.20): exact, 42 bits, LSB 2^-25
+  signal p_out_x_hat_2 : signed(41 downto 0);
+  -- c_0_3 (s18.5) * x3 (s24.19): exact, 42 bits, LSB 2^-24
+  signal p_out_x_hat_3 : signed(41 downto 0);
+  -- d_0_0 (s13.8) * in_y_s1 (s16.15): exact, 29 bits, LSB 2^-23
+  signal p_out_x_hat_4 : signed(28 downto 0);
+  -- d_0_1 (s15.9) * in_y_s2 (s16.15): exact, 31 bits, LSB 2^-24
+  signal p_out_x_hat_5 : signed(30 downto 0);
+  -- out_x_hat in LSBs of 2^-5, before overflow handling
+  signal q_out_x_hat : signed(W_Q_OUT_X_HAT - 1 downto 0);
   signal acc_x0 : signed(W_ACC_X0 - 1 downto 0);  -- exact sum, LSB 2^-34
   signal p_x0_0 : signed(35 downto 0);  -- a_0_0 (s18.17) * x0 (s18.14): exact, 36 bits, LSB 2^-31
-  signal p_x0_1 : signed(22 downto 0);  -- b_0_0 (s7.7) * in_y_s1 (s16.15): exact, 23 bits, LSB 2^-22
-  signal p_x0_2 : signed(34 downto 0);  -- b_0_1 (s19.19) * in_y_s2 (s16.15): exact, 35 bits, LSB 2^-34
+  -- b_0_0 (s7.7) * in_y_s1 (s16.15): exact, 23 bits, LSB 2^-22
+  signal p_x0_1 : signed(22 downto 0);
+  -- b_0_1 (s19.19) * in_y_s2 (s16.15): exact, 35 bits, LSB 2^-34
+  signal p_x0_2 : signed(34 downto 0);
   signal q_x0 : signed(W_Q_X0 - 1 downto 0);  -- x0 in LSBs of 2^-14, before overflow handling
   signal acc_x1 : signed(W_ACC_X1 - 1 downto 0);  -- exact sum, LSB 2^-22
   signal p_x1_0 : signed(23 downto 0);  -- a_1_1 (s11.10) * x1 (s13.9): exact, 24 bits, LSB 2^-19
-  signal p_x1_1 : signed(20 downto 0);  -- b_1_0 (s5.5) * in_y_s1 (s16.15): exact, 21 bits, LSB 2^-20
-  signal p_x1_2 : signed(22 downto 0);  -- b_1_1 (s7.7) * in_y_s2 (s16.15): exact, 23 bits, LSB 2^-22
+  -- b_1_0 (s5.5) * in_y_s1 (s16.15): exact, 21 bits, LSB 2^-20
+  signal p_x1_1 : signed(20 downto 0);
+  -- b_1_1 (s7.7) * in_y_s2 (s16.15): exact, 23 bits, LSB 2^-22
+  signal p_x1_2 : signed(22 downto 0);
   signal q_x1 : signed(W_Q_X1 - 1 downto 0);  -- x1 in LSBs of 2^-9, before overflow handling
   signal acc_x2 : signed(W_ACC_X2 - 1 downto 0);  -- exact sum, LSB 2^-43
   signal p_x2_0 : signed(47 downto 0);  -- a_2_2 (s24.23) * x2 (s24.20): exact, 48 bits, LSB 2^-43
   signal p_x2_1 : signed(38 downto 0);  -- a_2_3 (s15.24) * x3 (s24.19): exact, 39 bits, LSB 2^-43
-  signal p_x2_2 : signed(28 downto 0);  -- b_2_0 (s13.21) * in_y_s1 (s16.15): exact, 29 bits, LSB 2^-36
-  signal p_x2_3 : signed(36 downto 0);  -- b_2_1 (s21.21) * in_y_s2 (s16.15): exact, 37 bits, LSB 2^-36
+  -- b_2_0 (s13.21) * in_y_s1 (s16.15): exact, 29 bits, LSB 2^-36
+  signal p_x2_2 : signed(28 downto 0);
+  -- b_2_1 (s21.21) * in_y_s2 (s16.15): exact, 37 bits, LSB 2^-36
+  signal p_x2_3 : signed(36 downto 0);
   signal q_x2 : signed(W_Q_X2 - 1 downto 0);  -- x2 in LSBs of 2^-20, before overflow handling
   signal acc_x3 : signed(W_ACC_X3 - 1 downto 0);  -- exact sum, LSB 2^-44
   signal p_x3_0 : signed(38 downto 0);  -- a_3_2 (s15.24) * x2 (s24.20): exact, 39 bits, LSB 2^-44
   signal p_x3_1 : signed(47 downto 0);  -- a_3_3 (s24.23) * x3 (s24.19): exact, 48 bits, LSB 2^-42
-  signal p_x3_2 : signed(28 downto 0);  -- b_3_0 (s13.22) * in_y_s1 (s16.15): exact, 29 bits, LSB 2^-37
-  signal p_x3_3 : signed(38 downto 0);  -- b_3_1 (s23.24) * in_y_s2 (s16.15): exact, 39 bits, LSB 2^-39
+  -- b_3_0 (s13.22) * in_y_s1 (s16.15): exact, 29 bits, LSB 2^-37
+  signal p_x3_2 : signed(28 downto 0);
+  -- b_3_1 (s23.24) * in_y_s2 (s16.15): exact, 39 bits, LSB 2^-39
+  signal p_x3_3 : signed(38 downto 0);
   signal q_x3 : signed(W_Q_X3 - 1 downto 0);  -- x3 in LSBs of 2^-19, before overflow handling
 begin
 
   -- out_x_hat (s17.5) = output of 6 term(s), Nearest rounding, Wrap overflow
-  -- output x_hat: bound 1.325235e3 (L1 worst case), format s17.5 (MSB weight 2^11), acc_frac 25, drops 20 bits (Nearest, error var 8.138e-5, mean 1.490e-8), noise gain H2 [1.0], accumulator 43 bits
+  -- output x_hat: bound 1.325235e3 (L1 worst case), format s17.5 (MSB weight 2^11), acc_frac 25,
+  -- drops 20 bits (Nearest, error var 8.138e-5, mean 1.490e-8), noise gain H2 [1.0], accumulator 43
+  -- bits
   p_out_x_hat_0 <= C_0_0 * x0;
   p_out_x_hat_1 <= C_0_1 * x1;
   p_out_x_hat_2 <= C_0_2 * x2;
@@ -214,7 +246,9 @@ begin
   out_x_hat_next <= q_out_x_hat(16 downto 0);  -- wrap: low 17 bits
 
   -- x0 (s18.14) = next state of 3 term(s), Nearest rounding, Wrap overflow
-  -- x0: bound 6.231747e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 34, drops 20 bits (Nearest, error var 3.104e-10, mean 2.910e-11), noise gain H2 [142.3074848246585], accumulator 38 bits
+  -- x0: bound 6.231747e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 34, drops 20
+  -- bits (Nearest, error var 3.104e-10, mean 2.910e-11), noise gain H2 [142.3074848246585],
+  -- accumulator 38 bits
   p_x0_0 <= A_0_0 * x0;
   p_x0_1 <= B_0_0 * in_y_s1;
   p_x0_2 <= B_0_1 * in_y_s2;
@@ -227,7 +261,9 @@ begin
   x0_next <= q_x0(17 downto 0);  -- wrap: low 18 bits
 
   -- x1 (s13.9) = next state of 3 term(s), Nearest rounding, Wrap overflow
-  -- x1: bound 4.134884e0 (L1 worst case), format s13.9 (MSB weight 2^3), acc_frac 22, drops 13 bits (Nearest, error var 3.179e-7, mean 1.192e-7), noise gain H2 [2.427641228968748], accumulator 26 bits
+  -- x1: bound 4.134884e0 (L1 worst case), format s13.9 (MSB weight 2^3), acc_frac 22, drops 13 bits
+  -- (Nearest, error var 3.179e-7, mean 1.192e-7), noise gain H2 [2.427641228968748], accumulator 26
+  -- bits
   p_x1_0 <= A_1_1 * x1;
   p_x1_1 <= B_1_0 * in_y_s1;
   p_x1_2 <= B_1_1 * in_y_s2;
@@ -240,7 +276,9 @@ begin
   x1_next <= q_x1(12 downto 0);  -- wrap: low 13 bits
 
   -- x2 (s24.20) = next state of 4 term(s), Nearest rounding, Wrap overflow
-  -- x2: bound 7.875195e0 (L1 worst case), format s24.20 (MSB weight 2^3), acc_frac 43, drops 23 bits (Nearest, error var 7.579e-14, mean 5.684e-14), noise gain H2 [12653.08811876967], accumulator 48 bits
+  -- x2: bound 7.875195e0 (L1 worst case), format s24.20 (MSB weight 2^3), acc_frac 43, drops 23
+  -- bits (Nearest, error var 7.579e-14, mean 5.684e-14), noise gain H2 [12653.08811876967],
+  -- accumulator 48 bits
   p_x2_0 <= A_2_2 * x2;
   p_x2_1 <= A_2_3 * x3;
   p_x2_2 <= B_2_0 * in_y_s1;
@@ -255,7 +293,9 @@ begin
   x2_next <= q_x2(23 downto 0);  -- wrap: low 24 bits
 
   -- x3 (s24.19) = next state of 4 term(s), Nearest rounding, Wrap overflow
-  -- x3: bound 8.063151e0 (L1 worst case), format s24.19 (MSB weight 2^4), acc_frac 44, drops 25 bits (Nearest, error var 3.032e-13, mean 2.842e-14), noise gain H2 [12739.509802757484], accumulator 49 bits
+  -- x3: bound 8.063151e0 (L1 worst case), format s24.19 (MSB weight 2^4), acc_frac 44, drops 25
+  -- bits (Nearest, error var 3.032e-13, mean 2.842e-14), noise gain H2 [12739.509802757484],
+  -- accumulator 49 bits
   p_x3_0 <= A_3_2 * x2;
   p_x3_1 <= A_3_3 * x3;
   p_x3_2 <= B_3_0 * in_y_s1;

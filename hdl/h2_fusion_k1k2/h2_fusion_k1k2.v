@@ -22,98 +22,175 @@ module h2_fusion_k1k2 (
     localparam integer W_IN_Y_N1 = 16;  // input y_n1 is s16.15
     localparam integer W_IN_Y_N2 = 16;  // input y_n2 is s16.15
     localparam integer W_OUT_Y_F = 17;  // output y_f is s17.14
-    localparam integer W_X0 = 22;  // state x0 is s22.16: bound 3.174473e1, MSB 2^5, 0.01 bits of headroom over the bound, LSB 2^-16; greedy descent from the 22-bit baseline (16 moves, inner margin 0.800)
-    localparam integer W_X1 = 22;  // state x1 is s22.17: bound 9.833407e0, MSB 2^4, 0.70 bits of headroom over the bound, LSB 2^-17; greedy descent from the 22-bit baseline (16 moves, inner margin 0.800)
-    localparam integer W_X2 = 20;  // state x2 is s20.16: bound 6.302116e0, MSB 2^3, 0.34 bits of headroom over the bound, LSB 2^-16; greedy descent from the 22-bit baseline (16 moves, inner margin 0.800)
+    // state x0 is s22.16: bound 3.174473e1, MSB 2^5, 0.01 bits of headroom over the bound, LSB
+    // 2^-16; greedy descent from the 22-bit baseline (16 moves, inner margin 0.800)
+    localparam integer W_X0 = 22;
+    // state x1 is s22.17: bound 9.833407e0, MSB 2^4, 0.70 bits of headroom over the bound, LSB
+    // 2^-17; greedy descent from the 22-bit baseline (16 moves, inner margin 0.800)
+    localparam integer W_X1 = 22;
+    // state x2 is s20.16: bound 6.302116e0, MSB 2^3, 0.34 bits of headroom over the bound, LSB
+    // 2^-16; greedy descent from the 22-bit baseline (16 moves, inner margin 0.800)
+    localparam integer W_X2 = 20;
 
     // ---- coefficients (raw codes; value = raw * 2^-frac) ----
-    localparam signed [17:0] C_0_0 = 18'sd129019;  // s18.21 = 6.1521053314208984e-2 (target 6.1521068815968846e-2)
-    localparam signed [17:0] C_0_1 = 18'sd104129;  // s18.20 = 9.93051528930664e-2 (target 9.930514776990376e-2)
-    localparam signed [16:0] C_0_2 = 17'sd34457;  // s17.19 = 6.572151184082031e-2 (target 6.572111220910305e-2)
-    localparam signed [14:0] D_0_0 = 15'sd8455;  // s15.19 = 1.6126632690429688e-2 (target 1.612646466387002e-2)
-    localparam signed [20:0] D_0_1 = 21'sd1007013;  // s21.20 = 9.60362434387207e-1 (target 9.603625635492962e-1)
-    localparam signed [21:0] A_0_0 = 22'sd2088843;  // s22.21 = 9.960379600524902e-1 (target 9.960378594485058e-1)
-    localparam signed [19:0] B_0_0 = 20'sd263751;  // s20.22 = 6.288313865661621e-2 (target 6.288315571454228e-2)
-    localparam signed [19:0] B_0_1 = 20'shbf9b9;  // s20.22 = -6.288313865661621e-2 (target -6.288315571454227e-2)
-    localparam signed [21:0] A_1_1 = 22'sh2100cd;  // s22.21 = -9.686522483825684e-1 (target -9.686520376175554e-1)
-    localparam signed [16:0] B_1_0 = 17'sd36623;  // s17.19 = 6.985282897949219e-2 (target 6.985289047596209e-2)
-    localparam signed [18:0] B_1_1 = 19'sd249979;  // s19.20 = 2.3839855194091797e-1 (target 2.383984138192018e-1)
-    localparam signed [14:0] A_2_2 = 15'sh4623;  // s15.14 = -9.0411376953125e-1 (target -9.041177357374813e-1)
-    localparam signed [15:0] B_2_0 = 16'shb2a7;  // s16.16 = -3.021392822265625e-1 (target -3.0213500287531264e-1)
-    localparam signed [15:0] B_2_1 = 16'sd19801;  // s16.16 = 3.021392822265625e-1 (target 3.021350028753119e-1)
+    // s18.21 = 6.1521053314208984e-2 (target 6.1521068815968846e-2)
+    localparam signed [17:0] C_0_0 = 18'sd129019;
+    // s18.20 = 9.93051528930664e-2 (target 9.930514776990376e-2)
+    localparam signed [17:0] C_0_1 = 18'sd104129;
+    // s17.19 = 6.572151184082031e-2 (target 6.572111220910305e-2)
+    localparam signed [16:0] C_0_2 = 17'sd34457;
+    // s15.19 = 1.6126632690429688e-2 (target 1.612646466387002e-2)
+    localparam signed [14:0] D_0_0 = 15'sd8455;
+    // s21.20 = 9.60362434387207e-1 (target 9.603625635492962e-1)
+    localparam signed [20:0] D_0_1 = 21'sd1007013;
+    // s22.21 = 9.960379600524902e-1 (target 9.960378594485058e-1)
+    localparam signed [21:0] A_0_0 = 22'sd2088843;
+    // s20.22 = 6.288313865661621e-2 (target 6.288315571454228e-2)
+    localparam signed [19:0] B_0_0 = 20'sd263751;
+    // s20.22 = -6.288313865661621e-2 (target -6.288315571454227e-2)
+    localparam signed [19:0] B_0_1 = 20'shbf9b9;
+    // s22.21 = -9.686522483825684e-1 (target -9.686520376175554e-1)
+    localparam signed [21:0] A_1_1 = 22'sh2100cd;
+    // s17.19 = 6.985282897949219e-2 (target 6.985289047596209e-2)
+    localparam signed [16:0] B_1_0 = 17'sd36623;
+    // s19.20 = 2.3839855194091797e-1 (target 2.383984138192018e-1)
+    localparam signed [18:0] B_1_1 = 19'sd249979;
+    // s15.14 = -9.0411376953125e-1 (target -9.041177357374813e-1)
+    localparam signed [14:0] A_2_2 = 15'sh4623;
+    // s16.16 = -3.021392822265625e-1 (target -3.0213500287531264e-1)
+    localparam signed [15:0] B_2_0 = 16'shb2a7;
+    // s16.16 = 3.021392822265625e-1 (target 3.021350028753119e-1)
+    localparam signed [15:0] B_2_1 = 16'sd19801;
 
     // ---- state registers ----
     reg  signed [W_X0-1:0] x0;  // state s22.16
     reg  signed [W_X1-1:0] x1;  // state s22.17
     reg  signed [W_X2-1:0] x2;  // state s20.16
 
-    // ---- sum 0: output y_f (s17.14) = quantize(s41.37 accumulator), 23 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: output y_f: bound 3.604607e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 37, drops 23 bits (Nearest, error var 3.104e-10, mean 3.638e-12), noise gain H2 [1.0], accumulator 41 bits
-    localparam integer W_ACC_OUT_Y_F = 41;  // accumulator: the exact sum's interval needs 41 bits (rounding constant included)
+    // ---- sum 0: output y_f (s17.14) = quantize(s41.37 accumulator), 23 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: output y_f: bound 3.604607e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac
+    // 37, drops 23 bits (Nearest, error var 3.104e-10, mean 3.638e-12), noise gain H2 [1.0],
+    // accumulator 41 bits
+    // accumulator: the exact sum's interval needs 41 bits (rounding constant included)
+    localparam integer W_ACC_OUT_Y_F = 41;
     localparam integer S_OUT_Y_F = 23;  // fraction bits dropped: 37 - 14
     localparam signed [W_ACC_OUT_Y_F-1:0] HALF_OUT_Y_F = 41'sd4194304;  // half an output LSB: 2^22
-    wire signed [39:0] p_out_y_f_0 = $signed({{22{C_0_0[17]}}, C_0_0}) * $signed({{18{x0[21]}}, x0});  // c_0_0 (s18.21) * x0 (s22.16): exact product, 40 bits = 18 + 22
-    wire signed [W_ACC_OUT_Y_F-1:0] t_out_y_f_0 = {{1{p_out_y_f_0[39]}}, p_out_y_f_0};  // p_out_y_f_0, frac 37, sign-extended, aligned to the accumulator LSB 2^-37
-    wire signed [39:0] p_out_y_f_1 = $signed({{22{C_0_1[17]}}, C_0_1}) * $signed({{18{x1[21]}}, x1});  // c_0_1 (s18.20) * x1 (s22.17): exact product, 40 bits = 18 + 22
-    wire signed [W_ACC_OUT_Y_F-1:0] t_out_y_f_1 = {{1{p_out_y_f_1[39]}}, p_out_y_f_1};  // p_out_y_f_1, frac 37, sign-extended, aligned to the accumulator LSB 2^-37
-    wire signed [36:0] p_out_y_f_2 = $signed({{20{C_0_2[16]}}, C_0_2}) * $signed({{17{x2[19]}}, x2});  // c_0_2 (s17.19) * x2 (s20.16): exact product, 37 bits = 17 + 20
-    wire signed [W_ACC_OUT_Y_F-1:0] t_out_y_f_2 = {{{2{p_out_y_f_2[36]}}, p_out_y_f_2}, {2{1'b0}}};  // p_out_y_f_2, frac 35, sign-extended, aligned to the accumulator LSB 2^-37 (<< 2)
-    wire signed [30:0] p_out_y_f_3 = $signed({{16{D_0_0[14]}}, D_0_0}) * $signed({{15{in_y_n1[15]}}, in_y_n1});  // d_0_0 (s15.19) * in_y_n1 (s16.15): exact product, 31 bits = 15 + 16
-    wire signed [W_ACC_OUT_Y_F-1:0] t_out_y_f_3 = {{{7{p_out_y_f_3[30]}}, p_out_y_f_3}, {3{1'b0}}};  // p_out_y_f_3, frac 34, sign-extended, aligned to the accumulator LSB 2^-37 (<< 3)
-    wire signed [36:0] p_out_y_f_4 = $signed({{16{D_0_1[20]}}, D_0_1}) * $signed({{21{in_y_n2[15]}}, in_y_n2});  // d_0_1 (s21.20) * in_y_n2 (s16.15): exact product, 37 bits = 21 + 16
-    wire signed [W_ACC_OUT_Y_F-1:0] t_out_y_f_4 = {{{2{p_out_y_f_4[36]}}, p_out_y_f_4}, {2{1'b0}}};  // p_out_y_f_4, frac 35, sign-extended, aligned to the accumulator LSB 2^-37 (<< 2)
-    wire signed [W_ACC_OUT_Y_F-1:0] acc_out_y_f = t_out_y_f_0 + t_out_y_f_1 + t_out_y_f_2 + t_out_y_f_3 + t_out_y_f_4;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_OUT_Y_F-1:0] rnd_out_y_f = acc_out_y_f + HALF_OUT_Y_F;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_OUT_Y_F-1:0] q_out_y_f = rnd_out_y_f >>> S_OUT_Y_F;  // arithmetic shift: toward minus infinity
-    wire signed [W_OUT_Y_F-1:0] out_y_f_next = q_out_y_f[16:0];  // s17.14: low 17 bits (the design proves the value fits)
+    // c_0_0 (s18.21) * x0 (s22.16): exact product, 40 bits = 18 + 22
+    wire signed [39:0] p_out_y_f_0 = $signed({{22{C_0_0[17]}}, C_0_0}) * $signed({{18{x0[21]}}, x0});
+    // p_out_y_f_0, frac 37, sign-extended, aligned to the accumulator LSB 2^-37
+    wire signed [W_ACC_OUT_Y_F-1:0] t_out_y_f_0 = {{1{p_out_y_f_0[39]}}, p_out_y_f_0};
+    // c_0_1 (s18.20) * x1 (s22.17): exact product, 40 bits = 18 + 22
+    wire signed [39:0] p_out_y_f_1 = $signed({{22{C_0_1[17]}}, C_0_1}) * $signed({{18{x1[21]}}, x1});
+    // p_out_y_f_1, frac 37, sign-extended, aligned to the accumulator LSB 2^-37
+    wire signed [W_ACC_OUT_Y_F-1:0] t_out_y_f_1 = {{1{p_out_y_f_1[39]}}, p_out_y_f_1};
+    // c_0_2 (s17.19) * x2 (s20.16): exact product, 37 bits = 17 + 20
+    wire signed [36:0] p_out_y_f_2 = $signed({{20{C_0_2[16]}}, C_0_2}) * $signed({{17{x2[19]}}, x2});
+    // p_out_y_f_2, frac 35, sign-extended, aligned to the accumulator LSB 2^-37 (<< 2)
+    wire signed [W_ACC_OUT_Y_F-1:0] t_out_y_f_2 = {{{2{p_out_y_f_2[36]}}, p_out_y_f_2}, {2{1'b0}}};
+    // d_0_0 (s15.19) * in_y_n1 (s16.15): exact product, 31 bits = 15 + 16
+    wire signed [30:0] p_out_y_f_3 = $signed({{16{D_0_0[14]}}, D_0_0}) * $signed({{15{in_y_n1[15]}}, in_y_n1});
+    // p_out_y_f_3, frac 34, sign-extended, aligned to the accumulator LSB 2^-37 (<< 3)
+    wire signed [W_ACC_OUT_Y_F-1:0] t_out_y_f_3 = {{{7{p_out_y_f_3[30]}}, p_out_y_f_3}, {3{1'b0}}};
+    // d_0_1 (s21.20) * in_y_n2 (s16.15): exact product, 37 bits = 21 + 16
+    wire signed [36:0] p_out_y_f_4 = $signed({{16{D_0_1[20]}}, D_0_1}) * $signed({{21{in_y_n2[15]}}, in_y_n2});
+    // p_out_y_f_4, frac 35, sign-extended, aligned to the accumulator LSB 2^-37 (<< 2)
+    wire signed [W_ACC_OUT_Y_F-1:0] t_out_y_f_4 = {{{2{p_out_y_f_4[36]}}, p_out_y_f_4}, {2{1'b0}}};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_OUT_Y_F-1:0] acc_out_y_f = t_out_y_f_0 + t_out_y_f_1 + t_out_y_f_2 + t_out_y_f_3 + t_out_y_f_4;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_OUT_Y_F-1:0] rnd_out_y_f = acc_out_y_f + HALF_OUT_Y_F;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_OUT_Y_F-1:0] q_out_y_f = rnd_out_y_f >>> S_OUT_Y_F;
+    // s17.14: low 17 bits (the design proves the value fits)
+    wire signed [W_OUT_Y_F-1:0] out_y_f_next = q_out_y_f[16:0];
 
-    // ---- sum 1: state x0 (s22.16) = quantize(s43.37 accumulator), 21 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: x0: bound 3.174473e1 (L1 worst case), format s22.16 (MSB weight 2^5), acc_frac 37, drops 21 bits (Nearest, error var 1.940e-11, mean 3.638e-12), noise gain H2 [0.691799015016987], accumulator 43 bits
-    localparam integer W_ACC_X0 = 43;  // accumulator: the exact sum's interval needs 43 bits (rounding constant included)
+    // ---- sum 1: state x0 (s22.16) = quantize(s43.37 accumulator), 21 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: x0: bound 3.174473e1 (L1 worst case), format s22.16 (MSB weight 2^5), acc_frac 37, drops
+    // 21 bits (Nearest, error var 1.940e-11, mean 3.638e-12), noise gain H2 [0.691799015016987],
+    // accumulator 43 bits
+    // accumulator: the exact sum's interval needs 43 bits (rounding constant included)
+    localparam integer W_ACC_X0 = 43;
     localparam integer S_X0 = 21;  // fraction bits dropped: 37 - 16
     localparam signed [W_ACC_X0-1:0] HALF_X0 = 43'sd1048576;  // half an output LSB: 2^20
-    wire signed [43:0] p_x0_0 = $signed({{22{A_0_0[21]}}, A_0_0}) * $signed({{22{x0[21]}}, x0});  // a_0_0 (s22.21) * x0 (s22.16): exact product, 44 bits = 22 + 22
-    wire signed [W_ACC_X0-1:0] t_x0_0 = p_x0_0[42:0];  // p_x0_0, frac 37, sign-extended, aligned to the accumulator LSB 2^-37
-    wire signed [35:0] p_x0_1 = $signed({{16{B_0_0[19]}}, B_0_0}) * $signed({{20{in_y_n1[15]}}, in_y_n1});  // b_0_0 (s20.22) * in_y_n1 (s16.15): exact product, 36 bits = 20 + 16
-    wire signed [W_ACC_X0-1:0] t_x0_1 = {{7{p_x0_1[35]}}, p_x0_1};  // p_x0_1, frac 37, sign-extended, aligned to the accumulator LSB 2^-37
-    wire signed [35:0] p_x0_2 = $signed({{16{B_0_1[19]}}, B_0_1}) * $signed({{20{in_y_n2[15]}}, in_y_n2});  // b_0_1 (s20.22) * in_y_n2 (s16.15): exact product, 36 bits = 20 + 16
-    wire signed [W_ACC_X0-1:0] t_x0_2 = {{7{p_x0_2[35]}}, p_x0_2};  // p_x0_2, frac 37, sign-extended, aligned to the accumulator LSB 2^-37
-    wire signed [W_ACC_X0-1:0] acc_x0 = t_x0_0 + t_x0_1 + t_x0_2;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_X0-1:0] rnd_x0 = acc_x0 + HALF_X0;  // round half up; the accumulator width includes this constant
+    // a_0_0 (s22.21) * x0 (s22.16): exact product, 44 bits = 22 + 22
+    wire signed [43:0] p_x0_0 = $signed({{22{A_0_0[21]}}, A_0_0}) * $signed({{22{x0[21]}}, x0});
+    // p_x0_0, frac 37, sign-extended, aligned to the accumulator LSB 2^-37
+    wire signed [W_ACC_X0-1:0] t_x0_0 = p_x0_0[42:0];
+    // b_0_0 (s20.22) * in_y_n1 (s16.15): exact product, 36 bits = 20 + 16
+    wire signed [35:0] p_x0_1 = $signed({{16{B_0_0[19]}}, B_0_0}) * $signed({{20{in_y_n1[15]}}, in_y_n1});
+    // p_x0_1, frac 37, sign-extended, aligned to the accumulator LSB 2^-37
+    wire signed [W_ACC_X0-1:0] t_x0_1 = {{7{p_x0_1[35]}}, p_x0_1};
+    // b_0_1 (s20.22) * in_y_n2 (s16.15): exact product, 36 bits = 20 + 16
+    wire signed [35:0] p_x0_2 = $signed({{16{B_0_1[19]}}, B_0_1}) * $signed({{20{in_y_n2[15]}}, in_y_n2});
+    // p_x0_2, frac 37, sign-extended, aligned to the accumulator LSB 2^-37
+    wire signed [W_ACC_X0-1:0] t_x0_2 = {{7{p_x0_2[35]}}, p_x0_2};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_X0-1:0] acc_x0 = t_x0_0 + t_x0_1 + t_x0_2;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X0-1:0] rnd_x0 = acc_x0 + HALF_X0;
     wire signed [W_ACC_X0-1:0] q_x0 = rnd_x0 >>> S_X0;  // arithmetic shift: toward minus infinity
-    wire signed [W_X0-1:0] x0_next = q_x0[21:0];  // s22.16: low 22 bits (the design proves the value fits)
+    // s22.16: low 22 bits (the design proves the value fits)
+    wire signed [W_X0-1:0] x0_next = q_x0[21:0];
 
-    // ---- sum 2: state x1 (s22.17) = quantize(s43.38 accumulator), 21 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: x1: bound 9.833407e0 (L1 worst case), format s22.17 (MSB weight 2^4), acc_frac 38, drops 21 bits (Nearest, error var 4.851e-12, mean 1.819e-12), noise gain H2 [0.3997459591088978], accumulator 43 bits
-    localparam integer W_ACC_X1 = 43;  // accumulator: the exact sum's interval needs 43 bits (rounding constant included)
+    // ---- sum 2: state x1 (s22.17) = quantize(s43.38 accumulator), 21 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: x1: bound 9.833407e0 (L1 worst case), format s22.17 (MSB weight 2^4), acc_frac 38, drops
+    // 21 bits (Nearest, error var 4.851e-12, mean 1.819e-12), noise gain H2 [0.3997459591088978],
+    // accumulator 43 bits
+    // accumulator: the exact sum's interval needs 43 bits (rounding constant included)
+    localparam integer W_ACC_X1 = 43;
     localparam integer S_X1 = 21;  // fraction bits dropped: 38 - 17
     localparam signed [W_ACC_X1-1:0] HALF_X1 = 43'sd1048576;  // half an output LSB: 2^20
-    wire signed [43:0] p_x1_0 = $signed({{22{A_1_1[21]}}, A_1_1}) * $signed({{22{x1[21]}}, x1});  // a_1_1 (s22.21) * x1 (s22.17): exact product, 44 bits = 22 + 22
-    wire signed [W_ACC_X1-1:0] t_x1_0 = p_x1_0[42:0];  // p_x1_0, frac 38, sign-extended, aligned to the accumulator LSB 2^-38
-    wire signed [32:0] p_x1_1 = $signed({{16{B_1_0[16]}}, B_1_0}) * $signed({{17{in_y_n1[15]}}, in_y_n1});  // b_1_0 (s17.19) * in_y_n1 (s16.15): exact product, 33 bits = 17 + 16
-    wire signed [W_ACC_X1-1:0] t_x1_1 = {{{6{p_x1_1[32]}}, p_x1_1}, {4{1'b0}}};  // p_x1_1, frac 34, sign-extended, aligned to the accumulator LSB 2^-38 (<< 4)
-    wire signed [34:0] p_x1_2 = $signed({{16{B_1_1[18]}}, B_1_1}) * $signed({{19{in_y_n2[15]}}, in_y_n2});  // b_1_1 (s19.20) * in_y_n2 (s16.15): exact product, 35 bits = 19 + 16
-    wire signed [W_ACC_X1-1:0] t_x1_2 = {{{5{p_x1_2[34]}}, p_x1_2}, {3{1'b0}}};  // p_x1_2, frac 35, sign-extended, aligned to the accumulator LSB 2^-38 (<< 3)
-    wire signed [W_ACC_X1-1:0] acc_x1 = t_x1_0 + t_x1_1 + t_x1_2;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_X1-1:0] rnd_x1 = acc_x1 + HALF_X1;  // round half up; the accumulator width includes this constant
+    // a_1_1 (s22.21) * x1 (s22.17): exact product, 44 bits = 22 + 22
+    wire signed [43:0] p_x1_0 = $signed({{22{A_1_1[21]}}, A_1_1}) * $signed({{22{x1[21]}}, x1});
+    // p_x1_0, frac 38, sign-extended, aligned to the accumulator LSB 2^-38
+    wire signed [W_ACC_X1-1:0] t_x1_0 = p_x1_0[42:0];
+    // b_1_0 (s17.19) * in_y_n1 (s16.15): exact product, 33 bits = 17 + 16
+    wire signed [32:0] p_x1_1 = $signed({{16{B_1_0[16]}}, B_1_0}) * $signed({{17{in_y_n1[15]}}, in_y_n1});
+    // p_x1_1, frac 34, sign-extended, aligned to the accumulator LSB 2^-38 (<< 4)
+    wire signed [W_ACC_X1-1:0] t_x1_1 = {{{6{p_x1_1[32]}}, p_x1_1}, {4{1'b0}}};
+    // b_1_1 (s19.20) * in_y_n2 (s16.15): exact product, 35 bits = 19 + 16
+    wire signed [34:0] p_x1_2 = $signed({{16{B_1_1[18]}}, B_1_1}) * $signed({{19{in_y_n2[15]}}, in_y_n2});
+    // p_x1_2, frac 35, sign-extended, aligned to the accumulator LSB 2^-38 (<< 3)
+    wire signed [W_ACC_X1-1:0] t_x1_2 = {{{5{p_x1_2[34]}}, p_x1_2}, {3{1'b0}}};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_X1-1:0] acc_x1 = t_x1_0 + t_x1_1 + t_x1_2;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X1-1:0] rnd_x1 = acc_x1 + HALF_X1;
     wire signed [W_ACC_X1-1:0] q_x1 = rnd_x1 >>> S_X1;  // arithmetic shift: toward minus infinity
-    wire signed [W_X1-1:0] x1_next = q_x1[21:0];  // s22.17: low 22 bits (the design proves the value fits)
+    // s22.17: low 22 bits (the design proves the value fits)
+    wire signed [W_X1-1:0] x1_next = q_x1[21:0];
 
-    // ---- sum 3: state x2 (s20.16) = quantize(s35.31 accumulator), 15 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: x2: bound 6.302116e0 (L1 worst case), format s20.16 (MSB weight 2^3), acc_frac 31, drops 15 bits (Nearest, error var 1.940e-11, mean 2.328e-10), noise gain H2 [0.15380943455871687], accumulator 35 bits
-    localparam integer W_ACC_X2 = 35;  // accumulator: the exact sum's interval needs 35 bits (rounding constant included)
+    // ---- sum 3: state x2 (s20.16) = quantize(s35.31 accumulator), 15 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: x2: bound 6.302116e0 (L1 worst case), format s20.16 (MSB weight 2^3), acc_frac 31, drops
+    // 15 bits (Nearest, error var 1.940e-11, mean 2.328e-10), noise gain H2 [0.15380943455871687],
+    // accumulator 35 bits
+    // accumulator: the exact sum's interval needs 35 bits (rounding constant included)
+    localparam integer W_ACC_X2 = 35;
     localparam integer S_X2 = 15;  // fraction bits dropped: 31 - 16
     localparam signed [W_ACC_X2-1:0] HALF_X2 = 35'sd16384;  // half an output LSB: 2^14
-    wire signed [34:0] p_x2_0 = $signed({{20{A_2_2[14]}}, A_2_2}) * $signed({{15{x2[19]}}, x2});  // a_2_2 (s15.14) * x2 (s20.16): exact product, 35 bits = 15 + 20
-    wire signed [W_ACC_X2-1:0] t_x2_0 = {p_x2_0[33:0], {1{1'b0}}};  // p_x2_0, frac 30, sign-extended, aligned to the accumulator LSB 2^-31 (<< 1)
-    wire signed [31:0] p_x2_1 = $signed({{16{B_2_0[15]}}, B_2_0}) * $signed({{16{in_y_n1[15]}}, in_y_n1});  // b_2_0 (s16.16) * in_y_n1 (s16.15): exact product, 32 bits = 16 + 16
-    wire signed [W_ACC_X2-1:0] t_x2_1 = {{3{p_x2_1[31]}}, p_x2_1};  // p_x2_1, frac 31, sign-extended, aligned to the accumulator LSB 2^-31
-    wire signed [31:0] p_x2_2 = $signed({{16{B_2_1[15]}}, B_2_1}) * $signed({{16{in_y_n2[15]}}, in_y_n2});  // b_2_1 (s16.16) * in_y_n2 (s16.15): exact product, 32 bits = 16 + 16
-    wire signed [W_ACC_X2-1:0] t_x2_2 = {{3{p_x2_2[31]}}, p_x2_2};  // p_x2_2, frac 31, sign-extended, aligned to the accumulator LSB 2^-31
-    wire signed [W_ACC_X2-1:0] acc_x2 = t_x2_0 + t_x2_1 + t_x2_2;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_X2-1:0] rnd_x2 = acc_x2 + HALF_X2;  // round half up; the accumulator width includes this constant
+    // a_2_2 (s15.14) * x2 (s20.16): exact product, 35 bits = 15 + 20
+    wire signed [34:0] p_x2_0 = $signed({{20{A_2_2[14]}}, A_2_2}) * $signed({{15{x2[19]}}, x2});
+    // p_x2_0, frac 30, sign-extended, aligned to the accumulator LSB 2^-31 (<< 1)
+    wire signed [W_ACC_X2-1:0] t_x2_0 = {p_x2_0[33:0], {1{1'b0}}};
+    // b_2_0 (s16.16) * in_y_n1 (s16.15): exact product, 32 bits = 16 + 16
+    wire signed [31:0] p_x2_1 = $signed({{16{B_2_0[15]}}, B_2_0}) * $signed({{16{in_y_n1[15]}}, in_y_n1});
+    // p_x2_1, frac 31, sign-extended, aligned to the accumulator LSB 2^-31
+    wire signed [W_ACC_X2-1:0] t_x2_1 = {{3{p_x2_1[31]}}, p_x2_1};
+    // b_2_1 (s16.16) * in_y_n2 (s16.15): exact product, 32 bits = 16 + 16
+    wire signed [31:0] p_x2_2 = $signed({{16{B_2_1[15]}}, B_2_1}) * $signed({{16{in_y_n2[15]}}, in_y_n2});
+    // p_x2_2, frac 31, sign-extended, aligned to the accumulator LSB 2^-31
+    wire signed [W_ACC_X2-1:0] t_x2_2 = {{3{p_x2_2[31]}}, p_x2_2};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_X2-1:0] acc_x2 = t_x2_0 + t_x2_1 + t_x2_2;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X2-1:0] rnd_x2 = acc_x2 + HALF_X2;
     wire signed [W_ACC_X2-1:0] q_x2 = rnd_x2 >>> S_X2;  // arithmetic shift: toward minus infinity
-    wire signed [W_X2-1:0] x2_next = q_x2[19:0];  // s20.16: low 20 bits (the design proves the value fits)
+    // s20.16: low 20 bits (the design proves the value fits)
+    wire signed [W_X2-1:0] x2_next = q_x2[19:0];
 
     // ---- registers: reset, then one sample per accepting edge ----
     always @(posedge clk) begin

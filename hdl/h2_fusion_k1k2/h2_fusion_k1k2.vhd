@@ -31,11 +31,14 @@ architecture rtl of h2_fusion_k1k2 is
   constant W_IN_Y_N2 : natural := 16;
   -- port out_y_f: out `y_f`, s17.14 (raw code)
   constant W_OUT_Y_F : natural := 17;
-  -- state x0 s22.16: bound 3.174473e1, MSB 2^5, 0.01 bits of headroom over the bound, LSB 2^-16; greedy descent from the 22-bit baseline (16 moves, inner margin 0.800)
+  -- state x0 s22.16: bound 3.174473e1, MSB 2^5, 0.01 bits of headroom over the bound, LSB 2^-16;
+  -- greedy descent from the 22-bit baseline (16 moves, inner margin 0.800)
   constant W_X0 : natural := 22;
-  -- state x1 s22.17: bound 9.833407e0, MSB 2^4, 0.70 bits of headroom over the bound, LSB 2^-17; greedy descent from the 22-bit baseline (16 moves, inner margin 0.800)
+  -- state x1 s22.17: bound 9.833407e0, MSB 2^4, 0.70 bits of headroom over the bound, LSB 2^-17;
+  -- greedy descent from the 22-bit baseline (16 moves, inner margin 0.800)
   constant W_X1 : natural := 22;
-  -- state x2 s20.16: bound 6.302116e0, MSB 2^3, 0.34 bits of headroom over the bound, LSB 2^-16; greedy descent from the 22-bit baseline (16 moves, inner margin 0.800)
+  -- state x2 s20.16: bound 6.302116e0, MSB 2^3, 0.34 bits of headroom over the bound, LSB 2^-16;
+  -- greedy descent from the 22-bit baseline (16 moves, inner margin 0.800)
   constant W_X2 : natural := 20;
   -- coefficient c_0_0 s18.21
   constant W_C_0_0 : natural := 18;
@@ -93,25 +96,33 @@ architecture rtl of h2_fusion_k1k2 is
   constant W_B_2_1 : natural := 16;
   -- b_2_1 = 19801 * 2^-16 = 3.021392822265625e-1 (wanted 3.021350028753119e-1)
   constant B_2_1 : signed(W_B_2_1 - 1 downto 0) := to_signed(19801, 16);
-  -- accumulator of out_y_f, LSB 2^-37: output y_f: bound 3.604607e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 37, drops 23 bits (Nearest, error var 3.104e-10, mean 3.638e-12), noise gain H2 [1.0], accumulator 41 bits
+  -- accumulator of out_y_f, LSB 2^-37: output y_f: bound 3.604607e0 (L1 worst case), format s17.14
+  -- (MSB weight 2^2), acc_frac 37, drops 23 bits (Nearest, error var 3.104e-10, mean 3.638e-12),
+  -- noise gain H2 [1.0], accumulator 41 bits
   constant W_ACC_OUT_Y_F : natural := 41;
   -- 2^22: half an LSB of out_y_f, round half up (the bound includes it)
   constant HALF_OUT_Y_F : signed(W_ACC_OUT_Y_F - 1 downto 0) := to_signed(4194304, 41);
   -- out_y_f before overflow handling: drops 23 bit(s) (Nearest): arithmetic shift right
   constant W_Q_OUT_Y_F : natural := 41;
-  -- accumulator of x0, LSB 2^-37: x0: bound 3.174473e1 (L1 worst case), format s22.16 (MSB weight 2^5), acc_frac 37, drops 21 bits (Nearest, error var 1.940e-11, mean 3.638e-12), noise gain H2 [0.691799015016987], accumulator 43 bits
+  -- accumulator of x0, LSB 2^-37: x0: bound 3.174473e1 (L1 worst case), format s22.16 (MSB weight
+  -- 2^5), acc_frac 37, drops 21 bits (Nearest, error var 1.940e-11, mean 3.638e-12), noise gain H2
+  -- [0.691799015016987], accumulator 43 bits
   constant W_ACC_X0 : natural := 43;
   -- 2^20: half an LSB of x0, round half up (the bound includes it)
   constant HALF_X0 : signed(W_ACC_X0 - 1 downto 0) := to_signed(1048576, 43);
   -- x0 before overflow handling: drops 21 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X0 : natural := 43;
-  -- accumulator of x1, LSB 2^-38: x1: bound 9.833407e0 (L1 worst case), format s22.17 (MSB weight 2^4), acc_frac 38, drops 21 bits (Nearest, error var 4.851e-12, mean 1.819e-12), noise gain H2 [0.3997459591088978], accumulator 43 bits
+  -- accumulator of x1, LSB 2^-38: x1: bound 9.833407e0 (L1 worst case), format s22.17 (MSB weight
+  -- 2^4), acc_frac 38, drops 21 bits (Nearest, error var 4.851e-12, mean 1.819e-12), noise gain H2
+  -- [0.3997459591088978], accumulator 43 bits
   constant W_ACC_X1 : natural := 43;
   -- 2^20: half an LSB of x1, round half up (the bound includes it)
   constant HALF_X1 : signed(W_ACC_X1 - 1 downto 0) := to_signed(1048576, 43);
   -- x1 before overflow handling: drops 21 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X1 : natural := 43;
-  -- accumulator of x2, LSB 2^-31: x2: bound 6.302116e0 (L1 worst case), format s20.16 (MSB weight 2^3), acc_frac 31, drops 15 bits (Nearest, error var 1.940e-11, mean 2.328e-10), noise gain H2 [0.15380943455871687], accumulator 35 bits
+  -- accumulator of x2, LSB 2^-31: x2: bound 6.302116e0 (L1 worst case), format s20.16 (MSB weight
+  -- 2^3), acc_frac 31, drops 15 bits (Nearest, error var 1.940e-11, mean 2.328e-10), noise gain H2
+  -- [0.15380943455871687], accumulator 35 bits
   constant W_ACC_X2 : natural := 35;
   -- 2^14: half an LSB of x2, round half up (the bound includes it)
   constant HALF_X2 : signed(W_ACC_X2 - 1 downto 0) := to_signed(16384, 35);
@@ -124,33 +135,48 @@ architecture rtl of h2_fusion_k1k2 is
   signal x1_next : signed(W_X1 - 1 downto 0);  -- next state, s22.17
   signal x2 : signed(W_X2 - 1 downto 0);  -- state register, s20.16
   signal x2_next : signed(W_X2 - 1 downto 0);  -- next state, s20.16
-  signal out_y_f_next : signed(W_OUT_Y_F - 1 downto 0);  -- output value of the sample being accepted, s17.14
+  -- output value of the sample being accepted, s17.14
+  signal out_y_f_next : signed(W_OUT_Y_F - 1 downto 0);
   signal acc_out_y_f : signed(W_ACC_OUT_Y_F - 1 downto 0);  -- exact sum, LSB 2^-37
-  signal p_out_y_f_0 : signed(39 downto 0);  -- c_0_0 (s18.21) * x0 (s22.16): exact, 40 bits, LSB 2^-37
-  signal p_out_y_f_1 : signed(39 downto 0);  -- c_0_1 (s18.20) * x1 (s22.17): exact, 40 bits, LSB 2^-37
-  signal p_out_y_f_2 : signed(36 downto 0);  -- c_0_2 (s17.19) * x2 (s20.16): exact, 37 bits, LSB 2^-35
-  signal p_out_y_f_3 : signed(30 downto 0);  -- d_0_0 (s15.19) * in_y_n1 (s16.15): exact, 31 bits, LSB 2^-34
-  signal p_out_y_f_4 : signed(36 downto 0);  -- d_0_1 (s21.20) * in_y_n2 (s16.15): exact, 37 bits, LSB 2^-35
-  signal q_out_y_f : signed(W_Q_OUT_Y_F - 1 downto 0);  -- out_y_f in LSBs of 2^-14, before overflow handling
+  -- c_0_0 (s18.21) * x0 (s22.16): exact, 40 bits, LSB 2^-37
+  signal p_out_y_f_0 : signed(39 downto 0);
+  -- c_0_1 (s18.20) * x1 (s22.17): exact, 40 bits, LSB 2^-37
+  signal p_out_y_f_1 : signed(39 downto 0);
+  -- c_0_2 (s17.19) * x2 (s20.16): exact, 37 bits, LSB 2^-35
+  signal p_out_y_f_2 : signed(36 downto 0);
+  -- d_0_0 (s15.19) * in_y_n1 (s16.15): exact, 31 bits, LSB 2^-34
+  signal p_out_y_f_3 : signed(30 downto 0);
+  -- d_0_1 (s21.20) * in_y_n2 (s16.15): exact, 37 bits, LSB 2^-35
+  signal p_out_y_f_4 : signed(36 downto 0);
+  -- out_y_f in LSBs of 2^-14, before overflow handling
+  signal q_out_y_f : signed(W_Q_OUT_Y_F - 1 downto 0);
   signal acc_x0 : signed(W_ACC_X0 - 1 downto 0);  -- exact sum, LSB 2^-37
   signal p_x0_0 : signed(43 downto 0);  -- a_0_0 (s22.21) * x0 (s22.16): exact, 44 bits, LSB 2^-37
-  signal p_x0_1 : signed(35 downto 0);  -- b_0_0 (s20.22) * in_y_n1 (s16.15): exact, 36 bits, LSB 2^-37
-  signal p_x0_2 : signed(35 downto 0);  -- b_0_1 (s20.22) * in_y_n2 (s16.15): exact, 36 bits, LSB 2^-37
+  -- b_0_0 (s20.22) * in_y_n1 (s16.15): exact, 36 bits, LSB 2^-37
+  signal p_x0_1 : signed(35 downto 0);
+  -- b_0_1 (s20.22) * in_y_n2 (s16.15): exact, 36 bits, LSB 2^-37
+  signal p_x0_2 : signed(35 downto 0);
   signal q_x0 : signed(W_Q_X0 - 1 downto 0);  -- x0 in LSBs of 2^-16, before overflow handling
   signal acc_x1 : signed(W_ACC_X1 - 1 downto 0);  -- exact sum, LSB 2^-38
   signal p_x1_0 : signed(43 downto 0);  -- a_1_1 (s22.21) * x1 (s22.17): exact, 44 bits, LSB 2^-38
-  signal p_x1_1 : signed(32 downto 0);  -- b_1_0 (s17.19) * in_y_n1 (s16.15): exact, 33 bits, LSB 2^-34
-  signal p_x1_2 : signed(34 downto 0);  -- b_1_1 (s19.20) * in_y_n2 (s16.15): exact, 35 bits, LSB 2^-35
+  -- b_1_0 (s17.19) * in_y_n1 (s16.15): exact, 33 bits, LSB 2^-34
+  signal p_x1_1 : signed(32 downto 0);
+  -- b_1_1 (s19.20) * in_y_n2 (s16.15): exact, 35 bits, LSB 2^-35
+  signal p_x1_2 : signed(34 downto 0);
   signal q_x1 : signed(W_Q_X1 - 1 downto 0);  -- x1 in LSBs of 2^-17, before overflow handling
   signal acc_x2 : signed(W_ACC_X2 - 1 downto 0);  -- exact sum, LSB 2^-31
   signal p_x2_0 : signed(34 downto 0);  -- a_2_2 (s15.14) * x2 (s20.16): exact, 35 bits, LSB 2^-30
-  signal p_x2_1 : signed(31 downto 0);  -- b_2_0 (s16.16) * in_y_n1 (s16.15): exact, 32 bits, LSB 2^-31
-  signal p_x2_2 : signed(31 downto 0);  -- b_2_1 (s16.16) * in_y_n2 (s16.15): exact, 32 bits, LSB 2^-31
+  -- b_2_0 (s16.16) * in_y_n1 (s16.15): exact, 32 bits, LSB 2^-31
+  signal p_x2_1 : signed(31 downto 0);
+  -- b_2_1 (s16.16) * in_y_n2 (s16.15): exact, 32 bits, LSB 2^-31
+  signal p_x2_2 : signed(31 downto 0);
   signal q_x2 : signed(W_Q_X2 - 1 downto 0);  -- x2 in LSBs of 2^-16, before overflow handling
 begin
 
   -- out_y_f (s17.14) = output of 5 term(s), Nearest rounding, Wrap overflow
-  -- output y_f: bound 3.604607e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 37, drops 23 bits (Nearest, error var 3.104e-10, mean 3.638e-12), noise gain H2 [1.0], accumulator 41 bits
+  -- output y_f: bound 3.604607e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 37,
+  -- drops 23 bits (Nearest, error var 3.104e-10, mean 3.638e-12), noise gain H2 [1.0], accumulator
+  -- 41 bits
   p_out_y_f_0 <= C_0_0 * x0;
   p_out_y_f_1 <= C_0_1 * x1;
   p_out_y_f_2 <= C_0_2 * x2;
@@ -168,7 +194,9 @@ begin
   out_y_f_next <= q_out_y_f(16 downto 0);  -- wrap: low 17 bits
 
   -- x0 (s22.16) = next state of 3 term(s), Nearest rounding, Wrap overflow
-  -- x0: bound 3.174473e1 (L1 worst case), format s22.16 (MSB weight 2^5), acc_frac 37, drops 21 bits (Nearest, error var 1.940e-11, mean 3.638e-12), noise gain H2 [0.691799015016987], accumulator 43 bits
+  -- x0: bound 3.174473e1 (L1 worst case), format s22.16 (MSB weight 2^5), acc_frac 37, drops 21
+  -- bits (Nearest, error var 1.940e-11, mean 3.638e-12), noise gain H2 [0.691799015016987],
+  -- accumulator 43 bits
   p_x0_0 <= A_0_0 * x0;
   p_x0_1 <= B_0_0 * in_y_n1;
   p_x0_2 <= B_0_1 * in_y_n2;
@@ -179,7 +207,9 @@ begin
   x0_next <= q_x0(21 downto 0);  -- wrap: low 22 bits
 
   -- x1 (s22.17) = next state of 3 term(s), Nearest rounding, Wrap overflow
-  -- x1: bound 9.833407e0 (L1 worst case), format s22.17 (MSB weight 2^4), acc_frac 38, drops 21 bits (Nearest, error var 4.851e-12, mean 1.819e-12), noise gain H2 [0.3997459591088978], accumulator 43 bits
+  -- x1: bound 9.833407e0 (L1 worst case), format s22.17 (MSB weight 2^4), acc_frac 38, drops 21
+  -- bits (Nearest, error var 4.851e-12, mean 1.819e-12), noise gain H2 [0.3997459591088978],
+  -- accumulator 43 bits
   p_x1_0 <= A_1_1 * x1;
   p_x1_1 <= B_1_0 * in_y_n1;
   p_x1_2 <= B_1_1 * in_y_n2;
@@ -192,7 +222,9 @@ begin
   x1_next <= q_x1(21 downto 0);  -- wrap: low 22 bits
 
   -- x2 (s20.16) = next state of 3 term(s), Nearest rounding, Wrap overflow
-  -- x2: bound 6.302116e0 (L1 worst case), format s20.16 (MSB weight 2^3), acc_frac 31, drops 15 bits (Nearest, error var 1.940e-11, mean 2.328e-10), noise gain H2 [0.15380943455871687], accumulator 35 bits
+  -- x2: bound 6.302116e0 (L1 worst case), format s20.16 (MSB weight 2^3), acc_frac 31, drops 15
+  -- bits (Nearest, error var 1.940e-11, mean 2.328e-10), noise gain H2 [0.15380943455871687],
+  -- accumulator 35 bits
   p_x2_0 <= A_2_2 * x2;
   p_x2_1 <= B_2_0 * in_y_n1;
   p_x2_2 <= B_2_1 * in_y_n2;

@@ -67,22 +67,38 @@ static inline int64_t qf_wrap_s(uint64_t u, unsigned w)
 }
 
 /* ---- coefficients: raw codes (value = raw * 2^-frac) ---- */
-static const int32_t k_c_0_0 = INT32_C(42531); /* c_0_0 = 1.62242763784891303e-1 (s17.18, exactly 1.62242889404296875e-1) */
-static const int32_t k_c_0_1 = INT32_C(9879); /* c_0_1 = 9.42132859762597440e-3 (s15.20, exactly 9.42134857177734375e-3) */
-static const int32_t k_c_0_2 = INT32_C(45945); /* c_0_2 = 4.38166839479047221e-2 (s17.20, exactly 4.38165664672851562e-2) */
-static const int32_t k_d_0_0 = INT32_C(589); /* d_0_0 = 1.43799226438000471e-1 (s11.12, exactly 1.43798828125000000e-1) */
-static const int32_t k_d_0_1 = INT32_C(3589); /* d_0_1 = 5.47612607002765997e-2 (s13.16, exactly 5.47637939453125000e-2) */
-static const int32_t k_a_0_0 = INT32_C(47555); /* a_0_0 = 7.25636669320612770e-1 (s17.16, exactly 7.25631713867187500e-1) */
-static const int32_t k_b_0_0 = INT32_C(21261); /* b_0_0 = 6.48835748369122389e-1 (s16.15, exactly 6.48834228515625000e-1) */
-static const int32_t k_b_0_1 = INT32_C(15011); /* b_0_1 = 2.29049330441214005e-1 (s15.16, exactly 2.29049682617187500e-1) */
-static const int32_t k_a_1_1 = INT32_C(-19857); /* a_1_1 = -6.05984588675322788e-1 (s16.15, exactly -6.05987548828125000e-1) */
-static const int32_t k_a_1_2 = INT32_C(8019); /* a_1_2 = 4.89437202938666716e-1 (s14.14, exactly 4.89440917968750000e-1) */
-static const int32_t k_b_1_0 = INT32_C(25453); /* b_1_0 = 7.76762442498927563e-1 (s16.15, exactly 7.76763916015625000e-1) */
-static const int32_t k_b_1_1 = INT32_C(383); /* b_1_1 = 9.34881690954911665e-2 (s10.12, exactly 9.35058593750000000e-2) */
-static const int32_t k_a_2_1 = INT32_C(-8019); /* a_2_1 = -4.89437202938666716e-1 (s14.14, exactly -4.89440917968750000e-1) */
-static const int32_t k_a_2_2 = INT32_C(-19857); /* a_2_2 = -6.05984588675322788e-1 (s16.15, exactly -6.05987548828125000e-1) */
-static const int32_t k_b_2_0 = INT32_C(427); /* b_2_0 = 4.16999644647825796e-1 (s10.10, exactly 4.16992187500000000e-1) */
-static const int32_t k_b_2_1 = INT32_C(-179); /* b_2_1 = -2.18899945410836322e-2 (s9.13, exactly -2.18505859375000000e-2) */
+/* c_0_0 = 1.62242763784891303e-1 (s17.18, exactly 1.62242889404296875e-1) */
+static const int32_t k_c_0_0 = INT32_C(42531);
+/* c_0_1 = 9.42132859762597440e-3 (s15.20, exactly 9.42134857177734375e-3) */
+static const int32_t k_c_0_1 = INT32_C(9879);
+/* c_0_2 = 4.38166839479047221e-2 (s17.20, exactly 4.38165664672851562e-2) */
+static const int32_t k_c_0_2 = INT32_C(45945);
+/* d_0_0 = 1.43799226438000471e-1 (s11.12, exactly 1.43798828125000000e-1) */
+static const int32_t k_d_0_0 = INT32_C(589);
+/* d_0_1 = 5.47612607002765997e-2 (s13.16, exactly 5.47637939453125000e-2) */
+static const int32_t k_d_0_1 = INT32_C(3589);
+/* a_0_0 = 7.25636669320612770e-1 (s17.16, exactly 7.25631713867187500e-1) */
+static const int32_t k_a_0_0 = INT32_C(47555);
+/* b_0_0 = 6.48835748369122389e-1 (s16.15, exactly 6.48834228515625000e-1) */
+static const int32_t k_b_0_0 = INT32_C(21261);
+/* b_0_1 = 2.29049330441214005e-1 (s15.16, exactly 2.29049682617187500e-1) */
+static const int32_t k_b_0_1 = INT32_C(15011);
+/* a_1_1 = -6.05984588675322788e-1 (s16.15, exactly -6.05987548828125000e-1) */
+static const int32_t k_a_1_1 = INT32_C(-19857);
+/* a_1_2 = 4.89437202938666716e-1 (s14.14, exactly 4.89440917968750000e-1) */
+static const int32_t k_a_1_2 = INT32_C(8019);
+/* b_1_0 = 7.76762442498927563e-1 (s16.15, exactly 7.76763916015625000e-1) */
+static const int32_t k_b_1_0 = INT32_C(25453);
+/* b_1_1 = 9.34881690954911665e-2 (s10.12, exactly 9.35058593750000000e-2) */
+static const int32_t k_b_1_1 = INT32_C(383);
+/* a_2_1 = -4.89437202938666716e-1 (s14.14, exactly -4.89440917968750000e-1) */
+static const int32_t k_a_2_1 = INT32_C(-8019);
+/* a_2_2 = -6.05984588675322788e-1 (s16.15, exactly -6.05987548828125000e-1) */
+static const int32_t k_a_2_2 = INT32_C(-19857);
+/* b_2_0 = 4.16999644647825796e-1 (s10.10, exactly 4.16992187500000000e-1) */
+static const int32_t k_b_2_0 = INT32_C(427);
+/* b_2_1 = -2.18899945410836322e-2 (s9.13, exactly -2.18505859375000000e-2) */
+static const int32_t k_b_2_1 = INT32_C(-179);
 
 void kalman_act3_init(kalman_act3_state *s)
 {
@@ -97,8 +113,13 @@ void kalman_act3_step(kalman_act3_state *s, const kalman_act3_port_t in[KALMAN_A
     const int32_t in_u = (int32_t)in[0]; /* u: s16.15 */
     const int32_t in_y = (int32_t)in[1]; /* y: s16.15 */
 
-    /* output x_hat (s17.16) = nearest wrap of 5 term(s), exact in s35 with LSB 2^-33 (uint64_t accumulator); shift 17 */
-    /* why: output x_hat: bound 7.265887e-1 (L1 worst case), format s17.16 (MSB weight 2^0), acc_frac 33, drops 17 bits (Nearest, error var 1.940e-11, mean 5.821e-11), noise gain H2 [1.0], accumulator 35 bits */
+    /* output x_hat (s17.16) = nearest wrap of 5 term(s), exact in s35 with LSB 2^-33 (uint64_t
+     * accumulator); shift 17
+     */
+    /* why: output x_hat: bound 7.265887e-1 (L1 worst case), format s17.16 (MSB weight 2^0),
+     * acc_frac 33, drops 17 bits (Nearest, error var 1.940e-11, mean 5.821e-11), noise gain H2
+     * [1.0], accumulator 35 bits
+     */
     uint64_t acc_out_x_hat = UINT64_C(65536); /* + 2^16: round half up */
     acc_out_x_hat += (uint64_t)qf_smul32(k_c_0_0, s->x0); /* c_0_0 * x0 (s18.15), << 0 */
     acc_out_x_hat += (uint64_t)qf_smul32(k_c_0_1, s->x1); /* c_0_1 * x1 (s16.13), << 0 */
@@ -107,16 +128,26 @@ void kalman_act3_step(kalman_act3_state *s, const kalman_act3_port_t in[KALMAN_A
     acc_out_x_hat += ((uint64_t)qf_smul32(k_d_0_1, in_y) << 2); /* d_0_1 * y (s16.15), << 2 */
     out[0] = (kalman_act3_port_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_out_x_hat), 17u), 17u);
 
-    /* next state x0 (s18.15) = nearest wrap of 3 term(s), exact in s34 with LSB 2^-31 (uint64_t accumulator); shift 16 */
-    /* why: x0: bound 3.199711e0 (L1 worst case), format s18.15 (MSB weight 2^2), acc_frac 31, drops 16 bits (Nearest, error var 7.761e-11, mean 2.328e-10), noise gain H2 [0.23578960780578928], accumulator 34 bits */
+    /* next state x0 (s18.15) = nearest wrap of 3 term(s), exact in s34 with LSB 2^-31 (uint64_t
+     * accumulator); shift 16
+     */
+    /* why: x0: bound 3.199711e0 (L1 worst case), format s18.15 (MSB weight 2^2), acc_frac 31,
+     * drops 16 bits (Nearest, error var 7.761e-11, mean 2.328e-10), noise gain H2
+     * [0.23578960780578928], accumulator 34 bits
+     */
     uint64_t acc_x0_next = UINT64_C(32768); /* + 2^15: round half up */
     acc_x0_next += (uint64_t)qf_smul32(k_a_0_0, s->x0); /* a_0_0 * x0 (s18.15), << 0 */
     acc_x0_next += ((uint64_t)qf_smul32(k_b_0_0, in_u) << 1); /* b_0_0 * u (s16.15), << 1 */
     acc_x0_next += (uint64_t)qf_smul32(k_b_0_1, in_y); /* b_0_1 * y (s16.15), << 0 */
     const int32_t x0_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x0_next), 16u), 18u);
 
-    /* next state x1 (s16.13) = nearest wrap of 4 term(s), exact in s34 with LSB 2^-30 (uint64_t accumulator); shift 17 */
-    /* why: x1: bound 2.845261e0 (L1 worst case), format s16.13 (MSB weight 2^2), acc_frac 30, drops 17 bits (Nearest, error var 1.242e-9, mean 4.657e-10), noise gain H2 [0.04534774370968376], accumulator 34 bits */
+    /* next state x1 (s16.13) = nearest wrap of 4 term(s), exact in s34 with LSB 2^-30 (uint64_t
+     * accumulator); shift 17
+     */
+    /* why: x1: bound 2.845261e0 (L1 worst case), format s16.13 (MSB weight 2^2), acc_frac 30,
+     * drops 17 bits (Nearest, error var 1.242e-9, mean 4.657e-10), noise gain H2
+     * [0.04534774370968376], accumulator 34 bits
+     */
     uint64_t acc_x1_next = UINT64_C(65536); /* + 2^16: round half up */
     acc_x1_next += ((uint64_t)qf_smul32(k_a_1_1, s->x1) << 2); /* a_1_1 * x1 (s16.13), << 2 */
     acc_x1_next += ((uint64_t)qf_smul32(k_a_1_2, s->x2) << 3); /* a_1_2 * x2 (s16.13), << 3 */
@@ -124,12 +155,19 @@ void kalman_act3_step(kalman_act3_state *s, const kalman_act3_port_t in[KALMAN_A
     acc_x1_next += ((uint64_t)qf_smul32(k_b_1_1, in_y) << 3); /* b_1_1 * y (s16.15), << 3 */
     const int32_t x1_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x1_next), 17u), 16u);
 
-    /* next state x2 (s16.13) = nearest wrap of 4 term(s), exact in s32 with LSB 2^-28 (uint32_t accumulator); shift 15 */
-    /* why: x2: bound 2.870088e0 (L1 worst case), format s16.13 (MSB weight 2^2), acc_frac 28, drops 15 bits (Nearest, error var 1.242e-9, mean 1.863e-9), noise gain H2 [0.05524231110063573], accumulator 32 bits */
+    /* next state x2 (s16.13) = nearest wrap of 4 term(s), exact in s32 with LSB 2^-28 (uint32_t
+     * accumulator); shift 15
+     */
+    /* why: x2: bound 2.870088e0 (L1 worst case), format s16.13 (MSB weight 2^2), acc_frac 28,
+     * drops 15 bits (Nearest, error var 1.242e-9, mean 1.863e-9), noise gain H2
+     * [0.05524231110063573], accumulator 32 bits
+     */
     uint32_t acc_x2_next = UINT32_C(16384); /* + 2^14: round half up */
-    acc_x2_next += qf_mul32(((uint32_t)k_a_2_1 << 1), (uint32_t)s->x1); /* a_2_1 * x1 (s16.13), << 1 */
+    /* a_2_1 * x1 (s16.13), << 1 */
+    acc_x2_next += qf_mul32(((uint32_t)k_a_2_1 << 1), (uint32_t)s->x1);
     acc_x2_next += qf_mul32((uint32_t)k_a_2_2, (uint32_t)s->x2); /* a_2_2 * x2 (s16.13), << 0 */
-    acc_x2_next += qf_mul32(((uint32_t)k_b_2_0 << 3), (uint32_t)in_u); /* b_2_0 * u (s16.15), << 3 */
+    /* b_2_0 * u (s16.15), << 3 */
+    acc_x2_next += qf_mul32(((uint32_t)k_b_2_0 << 3), (uint32_t)in_u);
     acc_x2_next += qf_mul32((uint32_t)k_b_2_1, (uint32_t)in_y); /* b_2_1 * y (s16.15), << 0 */
     const int32_t x2_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64((int64_t)qf_s32(acc_x2_next), 15u), 16u);
 

@@ -32,9 +32,18 @@ typedef int32_t kalman_act3_port_t;
 
 /* Filter state: the raw code of every state register. */
 typedef struct {
-    int32_t x0; /* s18.15: bound 3.199711e0, MSB 2^2, 0.32 bits of headroom over the bound, LSB 2^-15; greedy descent from the 18-bit baseline (25 moves, inner margin 0.800) */
-    int32_t x1; /* s16.13: bound 2.845261e0, MSB 2^2, 0.49 bits of headroom over the bound, LSB 2^-13; greedy descent from the 18-bit baseline (25 moves, inner margin 0.800) */
-    int32_t x2; /* s16.13: bound 2.870088e0, MSB 2^2, 0.48 bits of headroom over the bound, LSB 2^-13; greedy descent from the 18-bit baseline (25 moves, inner margin 0.800) */
+    /* s18.15: bound 3.199711e0, MSB 2^2, 0.32 bits of headroom over the bound, LSB 2^-15; greedy
+     * descent from the 18-bit baseline (25 moves, inner margin 0.800)
+     */
+    int32_t x0;
+    /* s16.13: bound 2.845261e0, MSB 2^2, 0.49 bits of headroom over the bound, LSB 2^-13; greedy
+     * descent from the 18-bit baseline (25 moves, inner margin 0.800)
+     */
+    int32_t x1;
+    /* s16.13: bound 2.870088e0, MSB 2^2, 0.48 bits of headroom over the bound, LSB 2^-13; greedy
+     * descent from the 18-bit baseline (25 moves, inner margin 0.800)
+     */
+    int32_t x2;
 } kalman_act3_state;
 
 /* Zero state (the model's initial state). */

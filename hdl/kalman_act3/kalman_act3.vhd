@@ -31,11 +31,14 @@ architecture rtl of kalman_act3 is
   constant W_IN_Y : natural := 16;
   -- port out_x_hat: out `x_hat`, s17.16 (raw code)
   constant W_OUT_X_HAT : natural := 17;
-  -- state x0 s18.15: bound 3.199711e0, MSB 2^2, 0.32 bits of headroom over the bound, LSB 2^-15; greedy descent from the 18-bit baseline (25 moves, inner margin 0.800)
+  -- state x0 s18.15: bound 3.199711e0, MSB 2^2, 0.32 bits of headroom over the bound, LSB 2^-15;
+  -- greedy descent from the 18-bit baseline (25 moves, inner margin 0.800)
   constant W_X0 : natural := 18;
-  -- state x1 s16.13: bound 2.845261e0, MSB 2^2, 0.49 bits of headroom over the bound, LSB 2^-13; greedy descent from the 18-bit baseline (25 moves, inner margin 0.800)
+  -- state x1 s16.13: bound 2.845261e0, MSB 2^2, 0.49 bits of headroom over the bound, LSB 2^-13;
+  -- greedy descent from the 18-bit baseline (25 moves, inner margin 0.800)
   constant W_X1 : natural := 16;
-  -- state x2 s16.13: bound 2.870088e0, MSB 2^2, 0.48 bits of headroom over the bound, LSB 2^-13; greedy descent from the 18-bit baseline (25 moves, inner margin 0.800)
+  -- state x2 s16.13: bound 2.870088e0, MSB 2^2, 0.48 bits of headroom over the bound, LSB 2^-13;
+  -- greedy descent from the 18-bit baseline (25 moves, inner margin 0.800)
   constant W_X2 : natural := 16;
   -- coefficient c_0_0 s17.18
   constant W_C_0_0 : natural := 17;
@@ -101,25 +104,33 @@ architecture rtl of kalman_act3 is
   constant W_B_2_1 : natural := 9;
   -- b_2_1 = -179 * 2^-13 = -2.18505859375e-2 (wanted -2.1889994541083632e-2)
   constant B_2_1 : signed(W_B_2_1 - 1 downto 0) := to_signed(-179, 9);
-  -- accumulator of out_x_hat, LSB 2^-33: output x_hat: bound 7.265887e-1 (L1 worst case), format s17.16 (MSB weight 2^0), acc_frac 33, drops 17 bits (Nearest, error var 1.940e-11, mean 5.821e-11), noise gain H2 [1.0], accumulator 35 bits
+  -- accumulator of out_x_hat, LSB 2^-33: output x_hat: bound 7.265887e-1 (L1 worst case), format
+  -- s17.16 (MSB weight 2^0), acc_frac 33, drops 17 bits (Nearest, error var 1.940e-11, mean
+  -- 5.821e-11), noise gain H2 [1.0], accumulator 35 bits
   constant W_ACC_OUT_X_HAT : natural := 35;
   -- 2^16: half an LSB of out_x_hat, round half up (the bound includes it)
   constant HALF_OUT_X_HAT : signed(W_ACC_OUT_X_HAT - 1 downto 0) := to_signed(65536, 35);
   -- out_x_hat before overflow handling: drops 17 bit(s) (Nearest): arithmetic shift right
   constant W_Q_OUT_X_HAT : natural := 35;
-  -- accumulator of x0, LSB 2^-31: x0: bound 3.199711e0 (L1 worst case), format s18.15 (MSB weight 2^2), acc_frac 31, drops 16 bits (Nearest, error var 7.761e-11, mean 2.328e-10), noise gain H2 [0.23578960780578928], accumulator 34 bits
+  -- accumulator of x0, LSB 2^-31: x0: bound 3.199711e0 (L1 worst case), format s18.15 (MSB weight
+  -- 2^2), acc_frac 31, drops 16 bits (Nearest, error var 7.761e-11, mean 2.328e-10), noise gain H2
+  -- [0.23578960780578928], accumulator 34 bits
   constant W_ACC_X0 : natural := 34;
   -- 2^15: half an LSB of x0, round half up (the bound includes it)
   constant HALF_X0 : signed(W_ACC_X0 - 1 downto 0) := to_signed(32768, 34);
   -- x0 before overflow handling: drops 16 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X0 : natural := 34;
-  -- accumulator of x1, LSB 2^-30: x1: bound 2.845261e0 (L1 worst case), format s16.13 (MSB weight 2^2), acc_frac 30, drops 17 bits (Nearest, error var 1.242e-9, mean 4.657e-10), noise gain H2 [0.04534774370968376], accumulator 34 bits
+  -- accumulator of x1, LSB 2^-30: x1: bound 2.845261e0 (L1 worst case), format s16.13 (MSB weight
+  -- 2^2), acc_frac 30, drops 17 bits (Nearest, error var 1.242e-9, mean 4.657e-10), noise gain H2
+  -- [0.04534774370968376], accumulator 34 bits
   constant W_ACC_X1 : natural := 34;
   -- 2^16: half an LSB of x1, round half up (the bound includes it)
   constant HALF_X1 : signed(W_ACC_X1 - 1 downto 0) := to_signed(65536, 34);
   -- x1 before overflow handling: drops 17 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X1 : natural := 34;
-  -- accumulator of x2, LSB 2^-28: x2: bound 2.870088e0 (L1 worst case), format s16.13 (MSB weight 2^2), acc_frac 28, drops 15 bits (Nearest, error var 1.242e-9, mean 1.863e-9), noise gain H2 [0.05524231110063573], accumulator 32 bits
+  -- accumulator of x2, LSB 2^-28: x2: bound 2.870088e0 (L1 worst case), format s16.13 (MSB weight
+  -- 2^2), acc_frac 28, drops 15 bits (Nearest, error var 1.242e-9, mean 1.863e-9), noise gain H2
+  -- [0.05524231110063573], accumulator 32 bits
   constant W_ACC_X2 : natural := 32;
   -- 2^14: half an LSB of x2, round half up (the bound includes it)
   constant HALF_X2 : signed(W_ACC_X2 - 1 downto 0) := to_signed(16384, 32);
@@ -132,14 +143,21 @@ architecture rtl of kalman_act3 is
   signal x1_next : signed(W_X1 - 1 downto 0);  -- next state, s16.13
   signal x2 : signed(W_X2 - 1 downto 0);  -- state register, s16.13
   signal x2_next : signed(W_X2 - 1 downto 0);  -- next state, s16.13
-  signal out_x_hat_next : signed(W_OUT_X_HAT - 1 downto 0);  -- output value of the sample being accepted, s17.16
+  -- output value of the sample being accepted, s17.16
+  signal out_x_hat_next : signed(W_OUT_X_HAT - 1 downto 0);
   signal acc_out_x_hat : signed(W_ACC_OUT_X_HAT - 1 downto 0);  -- exact sum, LSB 2^-33
-  signal p_out_x_hat_0 : signed(34 downto 0);  -- c_0_0 (s17.18) * x0 (s18.15): exact, 35 bits, LSB 2^-33
-  signal p_out_x_hat_1 : signed(30 downto 0);  -- c_0_1 (s15.20) * x1 (s16.13): exact, 31 bits, LSB 2^-33
-  signal p_out_x_hat_2 : signed(32 downto 0);  -- c_0_2 (s17.20) * x2 (s16.13): exact, 33 bits, LSB 2^-33
-  signal p_out_x_hat_3 : signed(26 downto 0);  -- d_0_0 (s11.12) * in_u (s16.15): exact, 27 bits, LSB 2^-27
-  signal p_out_x_hat_4 : signed(28 downto 0);  -- d_0_1 (s13.16) * in_y (s16.15): exact, 29 bits, LSB 2^-31
-  signal q_out_x_hat : signed(W_Q_OUT_X_HAT - 1 downto 0);  -- out_x_hat in LSBs of 2^-16, before overflow handling
+  -- c_0_0 (s17.18) * x0 (s18.15): exact, 35 bits, LSB 2^-33
+  signal p_out_x_hat_0 : signed(34 downto 0);
+  -- c_0_1 (s15.20) * x1 (s16.13): exact, 31 bits, LSB 2^-33
+  signal p_out_x_hat_1 : signed(30 downto 0);
+  -- c_0_2 (s17.20) * x2 (s16.13): exact, 33 bits, LSB 2^-33
+  signal p_out_x_hat_2 : signed(32 downto 0);
+  -- d_0_0 (s11.12) * in_u (s16.15): exact, 27 bits, LSB 2^-27
+  signal p_out_x_hat_3 : signed(26 downto 0);
+  -- d_0_1 (s13.16) * in_y (s16.15): exact, 29 bits, LSB 2^-31
+  signal p_out_x_hat_4 : signed(28 downto 0);
+  -- out_x_hat in LSBs of 2^-16, before overflow handling
+  signal q_out_x_hat : signed(W_Q_OUT_X_HAT - 1 downto 0);
   signal acc_x0 : signed(W_ACC_X0 - 1 downto 0);  -- exact sum, LSB 2^-31
   signal p_x0_0 : signed(34 downto 0);  -- a_0_0 (s17.16) * x0 (s18.15): exact, 35 bits, LSB 2^-31
   signal p_x0_1 : signed(31 downto 0);  -- b_0_0 (s16.15) * in_u (s16.15): exact, 32 bits, LSB 2^-30
@@ -160,7 +178,9 @@ architecture rtl of kalman_act3 is
 begin
 
   -- out_x_hat (s17.16) = output of 5 term(s), Nearest rounding, Wrap overflow
-  -- output x_hat: bound 7.265887e-1 (L1 worst case), format s17.16 (MSB weight 2^0), acc_frac 33, drops 17 bits (Nearest, error var 1.940e-11, mean 5.821e-11), noise gain H2 [1.0], accumulator 35 bits
+  -- output x_hat: bound 7.265887e-1 (L1 worst case), format s17.16 (MSB weight 2^0), acc_frac 33,
+  -- drops 17 bits (Nearest, error var 1.940e-11, mean 5.821e-11), noise gain H2 [1.0], accumulator
+  -- 35 bits
   p_out_x_hat_0 <= C_0_0 * x0;
   p_out_x_hat_1 <= C_0_1 * x1;
   p_out_x_hat_2 <= C_0_2 * x2;
@@ -177,7 +197,9 @@ begin
   out_x_hat_next <= q_out_x_hat(16 downto 0);  -- wrap: low 17 bits
 
   -- x0 (s18.15) = next state of 3 term(s), Nearest rounding, Wrap overflow
-  -- x0: bound 3.199711e0 (L1 worst case), format s18.15 (MSB weight 2^2), acc_frac 31, drops 16 bits (Nearest, error var 7.761e-11, mean 2.328e-10), noise gain H2 [0.23578960780578928], accumulator 34 bits
+  -- x0: bound 3.199711e0 (L1 worst case), format s18.15 (MSB weight 2^2), acc_frac 31, drops 16
+  -- bits (Nearest, error var 7.761e-11, mean 2.328e-10), noise gain H2 [0.23578960780578928],
+  -- accumulator 34 bits
   p_x0_0 <= A_0_0 * x0;
   p_x0_1 <= B_0_0 * in_u;
   p_x0_2 <= B_0_1 * in_y;
@@ -189,7 +211,9 @@ begin
   x0_next <= q_x0(17 downto 0);  -- wrap: low 18 bits
 
   -- x1 (s16.13) = next state of 4 term(s), Nearest rounding, Wrap overflow
-  -- x1: bound 2.845261e0 (L1 worst case), format s16.13 (MSB weight 2^2), acc_frac 30, drops 17 bits (Nearest, error var 1.242e-9, mean 4.657e-10), noise gain H2 [0.04534774370968376], accumulator 34 bits
+  -- x1: bound 2.845261e0 (L1 worst case), format s16.13 (MSB weight 2^2), acc_frac 30, drops 17
+  -- bits (Nearest, error var 1.242e-9, mean 4.657e-10), noise gain H2 [0.04534774370968376],
+  -- accumulator 34 bits
   p_x1_0 <= A_1_1 * x1;
   p_x1_1 <= A_1_2 * x2;
   p_x1_2 <= B_1_0 * in_u;
@@ -205,7 +229,9 @@ begin
   x1_next <= q_x1(15 downto 0);  -- wrap: low 16 bits
 
   -- x2 (s16.13) = next state of 4 term(s), Nearest rounding, Wrap overflow
-  -- x2: bound 2.870088e0 (L1 worst case), format s16.13 (MSB weight 2^2), acc_frac 28, drops 15 bits (Nearest, error var 1.242e-9, mean 1.863e-9), noise gain H2 [0.05524231110063573], accumulator 32 bits
+  -- x2: bound 2.870088e0 (L1 worst case), format s16.13 (MSB weight 2^2), acc_frac 28, drops 15
+  -- bits (Nearest, error var 1.242e-9, mean 1.863e-9), noise gain H2 [0.05524231110063573],
+  -- accumulator 32 bits
   p_x2_0 <= A_2_1 * x1;
   p_x2_1 <= A_2_2 * x2;
   p_x2_2 <= B_2_0 * in_u;

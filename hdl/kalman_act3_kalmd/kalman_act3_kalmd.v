@@ -22,104 +22,188 @@ module kalman_act3_kalmd (
     localparam integer W_IN_U = 16;  // input u is s16.15
     localparam integer W_IN_Y = 16;  // input y is s16.15
     localparam integer W_OUT_X_HAT = 17;  // output x_hat is s17.16
-    localparam integer W_X0 = 18;  // state x0 is s18.15: bound 3.199711e0, MSB 2^2, 0.32 bits of headroom over the bound, LSB 2^-15; greedy descent from the 18-bit baseline (33 moves, inner margin 0.800)
-    localparam integer W_X1 = 16;  // state x1 is s16.13: bound 2.940050e0, MSB 2^2, 0.44 bits of headroom over the bound, LSB 2^-13; greedy descent from the 18-bit baseline (33 moves, inner margin 0.800)
-    localparam integer W_X2 = 16;  // state x2 is s16.13: bound 2.957303e0, MSB 2^2, 0.44 bits of headroom over the bound, LSB 2^-13; greedy descent from the 18-bit baseline (33 moves, inner margin 0.800)
+    // state x0 is s18.15: bound 3.199711e0, MSB 2^2, 0.32 bits of headroom over the bound, LSB
+    // 2^-15; greedy descent from the 18-bit baseline (33 moves, inner margin 0.800)
+    localparam integer W_X0 = 18;
+    // state x1 is s16.13: bound 2.940050e0, MSB 2^2, 0.44 bits of headroom over the bound, LSB
+    // 2^-13; greedy descent from the 18-bit baseline (33 moves, inner margin 0.800)
+    localparam integer W_X1 = 16;
+    // state x2 is s16.13: bound 2.957303e0, MSB 2^2, 0.44 bits of headroom over the bound, LSB
+    // 2^-13; greedy descent from the 18-bit baseline (33 moves, inner margin 0.800)
+    localparam integer W_X2 = 16;
 
     // ---- coefficients (raw codes; value = raw * 2^-frac) ----
-    localparam signed [16:0] C_0_0 = 17'sd42471;  // s17.18 = 1.6201400756835938e-1 (target 1.6201262963833266e-1)
-    localparam signed [11:0] C_0_1 = 12'sd1221;  // s12.17 = 9.31549072265625e-3 (target 9.31522376391081e-3)
-    localparam signed [13:0] C_0_2 = 14'sd5741;  // s14.17 = 4.380035400390625e-2 (target 4.380004995796049e-2)
-    localparam signed [15:0] D_0_0 = 16'sd18795;  // s16.17 = 1.4339447021484375e-1 (target 1.4339651297264483e-1)
-    localparam signed [13:0] D_0_1 = 14'sd7525;  // s14.17 = 5.741119384765625e-2 (target 5.740842631945943e-2)
-    localparam signed [16:0] A_0_0 = 17'sd47555;  // s17.16 = 7.256317138671875e-1 (target 7.256371662490896e-1)
-    localparam signed [15:0] B_0_0 = 16'sd21261;  // s16.15 = 6.48834228515625e-1 (target 6.48836216099205e-1)
-    localparam signed [14:0] B_0_1 = 15'sd15011;  // s15.16 = 2.290496826171875e-1 (target 2.2904643117948104e-1)
-    localparam signed [12:0] A_1_1 = 13'sh1651;  // s13.12 = -6.05224609375e-1 (target -6.052362466395719e-1)
-    localparam signed [12:0] A_1_2 = 13'sd4003;  // s13.13 = 4.886474609375e-1 (target 4.8862613982929654e-1)
-    localparam signed [9:0] B_1_0 = 10'sd395;  // s10.9 = 7.71484375e-1 (target 7.714180377376317e-1)
-    localparam signed [10:0] B_1_1 = 11'sd989;  // s11.13 = 1.207275390625e-1 (target 1.2074654943640976e-1)
-    localparam signed [14:0] A_2_1 = 15'sh4175;  // s15.15 = -4.88616943359375e-1 (target -4.8862613982929654e-1)
-    localparam signed [12:0] A_2_2 = 13'sh1651;  // s13.12 = -6.05224609375e-1 (target -6.052362466395719e-1)
-    localparam signed [13:0] B_2_0 = 14'sd6883;  // s14.14 = 4.2010498046875e-1 (target 4.2011836506135575e-1)
-    localparam signed [10:0] B_2_1 = 11'sh41b;  // s11.14 = -6.085205078125e-2 (target -6.0845736487643874e-2)
+    // s17.18 = 1.6201400756835938e-1 (target 1.6201262963833266e-1)
+    localparam signed [16:0] C_0_0 = 17'sd42471;
+    // s12.17 = 9.31549072265625e-3 (target 9.31522376391081e-3)
+    localparam signed [11:0] C_0_1 = 12'sd1221;
+    // s14.17 = 4.380035400390625e-2 (target 4.380004995796049e-2)
+    localparam signed [13:0] C_0_2 = 14'sd5741;
+    // s16.17 = 1.4339447021484375e-1 (target 1.4339651297264483e-1)
+    localparam signed [15:0] D_0_0 = 16'sd18795;
+    // s14.17 = 5.741119384765625e-2 (target 5.740842631945943e-2)
+    localparam signed [13:0] D_0_1 = 14'sd7525;
+    // s17.16 = 7.256317138671875e-1 (target 7.256371662490896e-1)
+    localparam signed [16:0] A_0_0 = 17'sd47555;
+    // s16.15 = 6.48834228515625e-1 (target 6.48836216099205e-1)
+    localparam signed [15:0] B_0_0 = 16'sd21261;
+    // s15.16 = 2.290496826171875e-1 (target 2.2904643117948104e-1)
+    localparam signed [14:0] B_0_1 = 15'sd15011;
+    // s13.12 = -6.05224609375e-1 (target -6.052362466395719e-1)
+    localparam signed [12:0] A_1_1 = 13'sh1651;
+    // s13.13 = 4.886474609375e-1 (target 4.8862613982929654e-1)
+    localparam signed [12:0] A_1_2 = 13'sd4003;
+    // s10.9 = 7.71484375e-1 (target 7.714180377376317e-1)
+    localparam signed [9:0] B_1_0 = 10'sd395;
+    // s11.13 = 1.207275390625e-1 (target 1.2074654943640976e-1)
+    localparam signed [10:0] B_1_1 = 11'sd989;
+    // s15.15 = -4.88616943359375e-1 (target -4.8862613982929654e-1)
+    localparam signed [14:0] A_2_1 = 15'sh4175;
+    // s13.12 = -6.05224609375e-1 (target -6.052362466395719e-1)
+    localparam signed [12:0] A_2_2 = 13'sh1651;
+    // s14.14 = 4.2010498046875e-1 (target 4.2011836506135575e-1)
+    localparam signed [13:0] B_2_0 = 14'sd6883;
+    // s11.14 = -6.085205078125e-2 (target -6.0845736487643874e-2)
+    localparam signed [10:0] B_2_1 = 11'sh41b;
 
     // ---- state registers ----
     reg  signed [W_X0-1:0] x0;  // state s18.15
     reg  signed [W_X1-1:0] x1;  // state s16.13
     reg  signed [W_X2-1:0] x2;  // state s16.13
 
-    // ---- sum 0: output x_hat (s17.16) = quantize(s35.33 accumulator), 17 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: output x_hat: bound 7.270086e-1 (L1 worst case), format s17.16 (MSB weight 2^0), acc_frac 33, drops 17 bits (Nearest, error var 1.940e-11, mean 5.821e-11), noise gain H2 [1.0], accumulator 35 bits
-    localparam integer W_ACC_OUT_X_HAT = 35;  // accumulator: the exact sum's interval needs 35 bits (rounding constant included)
+    // ---- sum 0: output x_hat (s17.16) = quantize(s35.33 accumulator), 17 bits dropped, nearest
+    // (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: output x_hat: bound 7.270086e-1 (L1 worst case), format s17.16 (MSB weight 2^0),
+    // acc_frac 33, drops 17 bits (Nearest, error var 1.940e-11, mean 5.821e-11), noise gain H2
+    // [1.0], accumulator 35 bits
+    // accumulator: the exact sum's interval needs 35 bits (rounding constant included)
+    localparam integer W_ACC_OUT_X_HAT = 35;
     localparam integer S_OUT_X_HAT = 17;  // fraction bits dropped: 33 - 16
-    localparam signed [W_ACC_OUT_X_HAT-1:0] HALF_OUT_X_HAT = 35'sd65536;  // half an output LSB: 2^16
-    wire signed [34:0] p_out_x_hat_0 = $signed({{18{C_0_0[16]}}, C_0_0}) * $signed({{17{x0[17]}}, x0});  // c_0_0 (s17.18) * x0 (s18.15): exact product, 35 bits = 17 + 18
-    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_0 = p_out_x_hat_0;  // p_out_x_hat_0, frac 33, sign-extended, aligned to the accumulator LSB 2^-33
-    wire signed [27:0] p_out_x_hat_1 = $signed({{16{C_0_1[11]}}, C_0_1}) * $signed({{12{x1[15]}}, x1});  // c_0_1 (s12.17) * x1 (s16.13): exact product, 28 bits = 12 + 16
-    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_1 = {{{4{p_out_x_hat_1[27]}}, p_out_x_hat_1}, {3{1'b0}}};  // p_out_x_hat_1, frac 30, sign-extended, aligned to the accumulator LSB 2^-33 (<< 3)
-    wire signed [29:0] p_out_x_hat_2 = $signed({{16{C_0_2[13]}}, C_0_2}) * $signed({{14{x2[15]}}, x2});  // c_0_2 (s14.17) * x2 (s16.13): exact product, 30 bits = 14 + 16
-    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_2 = {{{2{p_out_x_hat_2[29]}}, p_out_x_hat_2}, {3{1'b0}}};  // p_out_x_hat_2, frac 30, sign-extended, aligned to the accumulator LSB 2^-33 (<< 3)
-    wire signed [31:0] p_out_x_hat_3 = $signed({{16{D_0_0[15]}}, D_0_0}) * $signed({{16{in_u[15]}}, in_u});  // d_0_0 (s16.17) * in_u (s16.15): exact product, 32 bits = 16 + 16
-    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_3 = {{{2{p_out_x_hat_3[31]}}, p_out_x_hat_3}, {1{1'b0}}};  // p_out_x_hat_3, frac 32, sign-extended, aligned to the accumulator LSB 2^-33 (<< 1)
-    wire signed [29:0] p_out_x_hat_4 = $signed({{16{D_0_1[13]}}, D_0_1}) * $signed({{14{in_y[15]}}, in_y});  // d_0_1 (s14.17) * in_y (s16.15): exact product, 30 bits = 14 + 16
-    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_4 = {{{4{p_out_x_hat_4[29]}}, p_out_x_hat_4}, {1{1'b0}}};  // p_out_x_hat_4, frac 32, sign-extended, aligned to the accumulator LSB 2^-33 (<< 1)
-    wire signed [W_ACC_OUT_X_HAT-1:0] acc_out_x_hat = t_out_x_hat_0 + t_out_x_hat_1 + t_out_x_hat_2 + t_out_x_hat_3 + t_out_x_hat_4;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_OUT_X_HAT-1:0] rnd_out_x_hat = acc_out_x_hat + HALF_OUT_X_HAT;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_OUT_X_HAT-1:0] q_out_x_hat = rnd_out_x_hat >>> S_OUT_X_HAT;  // arithmetic shift: toward minus infinity
-    wire signed [W_OUT_X_HAT-1:0] out_x_hat_next = q_out_x_hat[16:0];  // s17.16: low 17 bits (the design proves the value fits)
+    // half an output LSB: 2^16
+    localparam signed [W_ACC_OUT_X_HAT-1:0] HALF_OUT_X_HAT = 35'sd65536;
+    // c_0_0 (s17.18) * x0 (s18.15): exact product, 35 bits = 17 + 18
+    wire signed [34:0] p_out_x_hat_0 = $signed({{18{C_0_0[16]}}, C_0_0}) * $signed({{17{x0[17]}}, x0});
+    // p_out_x_hat_0, frac 33, sign-extended, aligned to the accumulator LSB 2^-33
+    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_0 = p_out_x_hat_0;
+    // c_0_1 (s12.17) * x1 (s16.13): exact product, 28 bits = 12 + 16
+    wire signed [27:0] p_out_x_hat_1 = $signed({{16{C_0_1[11]}}, C_0_1}) * $signed({{12{x1[15]}}, x1});
+    // p_out_x_hat_1, frac 30, sign-extended, aligned to the accumulator LSB 2^-33 (<< 3)
+    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_1 = {{{4{p_out_x_hat_1[27]}}, p_out_x_hat_1}, {3{1'b0}}};
+    // c_0_2 (s14.17) * x2 (s16.13): exact product, 30 bits = 14 + 16
+    wire signed [29:0] p_out_x_hat_2 = $signed({{16{C_0_2[13]}}, C_0_2}) * $signed({{14{x2[15]}}, x2});
+    // p_out_x_hat_2, frac 30, sign-extended, aligned to the accumulator LSB 2^-33 (<< 3)
+    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_2 = {{{2{p_out_x_hat_2[29]}}, p_out_x_hat_2}, {3{1'b0}}};
+    // d_0_0 (s16.17) * in_u (s16.15): exact product, 32 bits = 16 + 16
+    wire signed [31:0] p_out_x_hat_3 = $signed({{16{D_0_0[15]}}, D_0_0}) * $signed({{16{in_u[15]}}, in_u});
+    // p_out_x_hat_3, frac 32, sign-extended, aligned to the accumulator LSB 2^-33 (<< 1)
+    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_3 = {{{2{p_out_x_hat_3[31]}}, p_out_x_hat_3}, {1{1'b0}}};
+    // d_0_1 (s14.17) * in_y (s16.15): exact product, 30 bits = 14 + 16
+    wire signed [29:0] p_out_x_hat_4 = $signed({{16{D_0_1[13]}}, D_0_1}) * $signed({{14{in_y[15]}}, in_y});
+    // p_out_x_hat_4, frac 32, sign-extended, aligned to the accumulator LSB 2^-33 (<< 1)
+    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_4 = {{{4{p_out_x_hat_4[29]}}, p_out_x_hat_4}, {1{1'b0}}};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_OUT_X_HAT-1:0] acc_out_x_hat = t_out_x_hat_0 + t_out_x_hat_1 + t_out_x_hat_2 + t_out_x_hat_3 + t_out_x_hat_4;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_OUT_X_HAT-1:0] rnd_out_x_hat = acc_out_x_hat + HALF_OUT_X_HAT;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_OUT_X_HAT-1:0] q_out_x_hat = rnd_out_x_hat >>> S_OUT_X_HAT;
+    // s17.16: low 17 bits (the design proves the value fits)
+    wire signed [W_OUT_X_HAT-1:0] out_x_hat_next = q_out_x_hat[16:0];
 
-    // ---- sum 1: state x0 (s18.15) = quantize(s34.31 accumulator), 16 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: x0: bound 3.199711e0 (L1 worst case), format s18.15 (MSB weight 2^2), acc_frac 31, drops 16 bits (Nearest, error var 7.761e-11, mean 2.328e-10), noise gain H2 [0.235456970988683], accumulator 34 bits
-    localparam integer W_ACC_X0 = 34;  // accumulator: the exact sum's interval needs 34 bits (rounding constant included)
+    // ---- sum 1: state x0 (s18.15) = quantize(s34.31 accumulator), 16 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: x0: bound 3.199711e0 (L1 worst case), format s18.15 (MSB weight 2^2), acc_frac 31, drops
+    // 16 bits (Nearest, error var 7.761e-11, mean 2.328e-10), noise gain H2 [0.235456970988683],
+    // accumulator 34 bits
+    // accumulator: the exact sum's interval needs 34 bits (rounding constant included)
+    localparam integer W_ACC_X0 = 34;
     localparam integer S_X0 = 16;  // fraction bits dropped: 31 - 15
     localparam signed [W_ACC_X0-1:0] HALF_X0 = 34'sd32768;  // half an output LSB: 2^15
-    wire signed [34:0] p_x0_0 = $signed({{18{A_0_0[16]}}, A_0_0}) * $signed({{17{x0[17]}}, x0});  // a_0_0 (s17.16) * x0 (s18.15): exact product, 35 bits = 17 + 18
-    wire signed [W_ACC_X0-1:0] t_x0_0 = p_x0_0[33:0];  // p_x0_0, frac 31, sign-extended, aligned to the accumulator LSB 2^-31
-    wire signed [31:0] p_x0_1 = $signed({{16{B_0_0[15]}}, B_0_0}) * $signed({{16{in_u[15]}}, in_u});  // b_0_0 (s16.15) * in_u (s16.15): exact product, 32 bits = 16 + 16
-    wire signed [W_ACC_X0-1:0] t_x0_1 = {{{1{p_x0_1[31]}}, p_x0_1}, {1{1'b0}}};  // p_x0_1, frac 30, sign-extended, aligned to the accumulator LSB 2^-31 (<< 1)
-    wire signed [30:0] p_x0_2 = $signed({{16{B_0_1[14]}}, B_0_1}) * $signed({{15{in_y[15]}}, in_y});  // b_0_1 (s15.16) * in_y (s16.15): exact product, 31 bits = 15 + 16
-    wire signed [W_ACC_X0-1:0] t_x0_2 = {{3{p_x0_2[30]}}, p_x0_2};  // p_x0_2, frac 31, sign-extended, aligned to the accumulator LSB 2^-31
-    wire signed [W_ACC_X0-1:0] acc_x0 = t_x0_0 + t_x0_1 + t_x0_2;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_X0-1:0] rnd_x0 = acc_x0 + HALF_X0;  // round half up; the accumulator width includes this constant
+    // a_0_0 (s17.16) * x0 (s18.15): exact product, 35 bits = 17 + 18
+    wire signed [34:0] p_x0_0 = $signed({{18{A_0_0[16]}}, A_0_0}) * $signed({{17{x0[17]}}, x0});
+    // p_x0_0, frac 31, sign-extended, aligned to the accumulator LSB 2^-31
+    wire signed [W_ACC_X0-1:0] t_x0_0 = p_x0_0[33:0];
+    // b_0_0 (s16.15) * in_u (s16.15): exact product, 32 bits = 16 + 16
+    wire signed [31:0] p_x0_1 = $signed({{16{B_0_0[15]}}, B_0_0}) * $signed({{16{in_u[15]}}, in_u});
+    // p_x0_1, frac 30, sign-extended, aligned to the accumulator LSB 2^-31 (<< 1)
+    wire signed [W_ACC_X0-1:0] t_x0_1 = {{{1{p_x0_1[31]}}, p_x0_1}, {1{1'b0}}};
+    // b_0_1 (s15.16) * in_y (s16.15): exact product, 31 bits = 15 + 16
+    wire signed [30:0] p_x0_2 = $signed({{16{B_0_1[14]}}, B_0_1}) * $signed({{15{in_y[15]}}, in_y});
+    // p_x0_2, frac 31, sign-extended, aligned to the accumulator LSB 2^-31
+    wire signed [W_ACC_X0-1:0] t_x0_2 = {{3{p_x0_2[30]}}, p_x0_2};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_X0-1:0] acc_x0 = t_x0_0 + t_x0_1 + t_x0_2;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X0-1:0] rnd_x0 = acc_x0 + HALF_X0;
     wire signed [W_ACC_X0-1:0] q_x0 = rnd_x0 >>> S_X0;  // arithmetic shift: toward minus infinity
-    wire signed [W_X0-1:0] x0_next = q_x0[17:0];  // s18.15: low 18 bits (the design proves the value fits)
+    // s18.15: low 18 bits (the design proves the value fits)
+    wire signed [W_X0-1:0] x0_next = q_x0[17:0];
 
-    // ---- sum 2: state x1 (s16.13) = quantize(s32.28 accumulator), 15 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: x1: bound 2.940050e0 (L1 worst case), format s16.13 (MSB weight 2^2), acc_frac 28, drops 15 bits (Nearest, error var 1.242e-9, mean 1.863e-9), noise gain H2 [0.045128400223750545], accumulator 32 bits
-    localparam integer W_ACC_X1 = 32;  // accumulator: the exact sum's interval needs 32 bits (rounding constant included)
+    // ---- sum 2: state x1 (s16.13) = quantize(s32.28 accumulator), 15 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: x1: bound 2.940050e0 (L1 worst case), format s16.13 (MSB weight 2^2), acc_frac 28, drops
+    // 15 bits (Nearest, error var 1.242e-9, mean 1.863e-9), noise gain H2 [0.045128400223750545],
+    // accumulator 32 bits
+    // accumulator: the exact sum's interval needs 32 bits (rounding constant included)
+    localparam integer W_ACC_X1 = 32;
     localparam integer S_X1 = 15;  // fraction bits dropped: 28 - 13
     localparam signed [W_ACC_X1-1:0] HALF_X1 = 32'sd16384;  // half an output LSB: 2^14
-    wire signed [28:0] p_x1_0 = $signed({{16{A_1_1[12]}}, A_1_1}) * $signed({{13{x1[15]}}, x1});  // a_1_1 (s13.12) * x1 (s16.13): exact product, 29 bits = 13 + 16
-    wire signed [W_ACC_X1-1:0] t_x1_0 = {p_x1_0, {3{1'b0}}};  // p_x1_0, frac 25, sign-extended, aligned to the accumulator LSB 2^-28 (<< 3)
-    wire signed [28:0] p_x1_1 = $signed({{16{A_1_2[12]}}, A_1_2}) * $signed({{13{x2[15]}}, x2});  // a_1_2 (s13.13) * x2 (s16.13): exact product, 29 bits = 13 + 16
-    wire signed [W_ACC_X1-1:0] t_x1_1 = {{{1{p_x1_1[28]}}, p_x1_1}, {2{1'b0}}};  // p_x1_1, frac 26, sign-extended, aligned to the accumulator LSB 2^-28 (<< 2)
-    wire signed [25:0] p_x1_2 = $signed({{16{B_1_0[9]}}, B_1_0}) * $signed({{10{in_u[15]}}, in_u});  // b_1_0 (s10.9) * in_u (s16.15): exact product, 26 bits = 10 + 16
-    wire signed [W_ACC_X1-1:0] t_x1_2 = {{{2{p_x1_2[25]}}, p_x1_2}, {4{1'b0}}};  // p_x1_2, frac 24, sign-extended, aligned to the accumulator LSB 2^-28 (<< 4)
-    wire signed [26:0] p_x1_3 = $signed({{16{B_1_1[10]}}, B_1_1}) * $signed({{11{in_y[15]}}, in_y});  // b_1_1 (s11.13) * in_y (s16.15): exact product, 27 bits = 11 + 16
-    wire signed [W_ACC_X1-1:0] t_x1_3 = {{5{p_x1_3[26]}}, p_x1_3};  // p_x1_3, frac 28, sign-extended, aligned to the accumulator LSB 2^-28
-    wire signed [W_ACC_X1-1:0] acc_x1 = t_x1_0 + t_x1_1 + t_x1_2 + t_x1_3;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_X1-1:0] rnd_x1 = acc_x1 + HALF_X1;  // round half up; the accumulator width includes this constant
+    // a_1_1 (s13.12) * x1 (s16.13): exact product, 29 bits = 13 + 16
+    wire signed [28:0] p_x1_0 = $signed({{16{A_1_1[12]}}, A_1_1}) * $signed({{13{x1[15]}}, x1});
+    // p_x1_0, frac 25, sign-extended, aligned to the accumulator LSB 2^-28 (<< 3)
+    wire signed [W_ACC_X1-1:0] t_x1_0 = {p_x1_0, {3{1'b0}}};
+    // a_1_2 (s13.13) * x2 (s16.13): exact product, 29 bits = 13 + 16
+    wire signed [28:0] p_x1_1 = $signed({{16{A_1_2[12]}}, A_1_2}) * $signed({{13{x2[15]}}, x2});
+    // p_x1_1, frac 26, sign-extended, aligned to the accumulator LSB 2^-28 (<< 2)
+    wire signed [W_ACC_X1-1:0] t_x1_1 = {{{1{p_x1_1[28]}}, p_x1_1}, {2{1'b0}}};
+    // b_1_0 (s10.9) * in_u (s16.15): exact product, 26 bits = 10 + 16
+    wire signed [25:0] p_x1_2 = $signed({{16{B_1_0[9]}}, B_1_0}) * $signed({{10{in_u[15]}}, in_u});
+    // p_x1_2, frac 24, sign-extended, aligned to the accumulator LSB 2^-28 (<< 4)
+    wire signed [W_ACC_X1-1:0] t_x1_2 = {{{2{p_x1_2[25]}}, p_x1_2}, {4{1'b0}}};
+    // b_1_1 (s11.13) * in_y (s16.15): exact product, 27 bits = 11 + 16
+    wire signed [26:0] p_x1_3 = $signed({{16{B_1_1[10]}}, B_1_1}) * $signed({{11{in_y[15]}}, in_y});
+    // p_x1_3, frac 28, sign-extended, aligned to the accumulator LSB 2^-28
+    wire signed [W_ACC_X1-1:0] t_x1_3 = {{5{p_x1_3[26]}}, p_x1_3};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_X1-1:0] acc_x1 = t_x1_0 + t_x1_1 + t_x1_2 + t_x1_3;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X1-1:0] rnd_x1 = acc_x1 + HALF_X1;
     wire signed [W_ACC_X1-1:0] q_x1 = rnd_x1 >>> S_X1;  // arithmetic shift: toward minus infinity
-    wire signed [W_X1-1:0] x1_next = q_x1[15:0];  // s16.13: low 16 bits (the design proves the value fits)
+    // s16.13: low 16 bits (the design proves the value fits)
+    wire signed [W_X1-1:0] x1_next = q_x1[15:0];
 
-    // ---- sum 3: state x2 (s16.13) = quantize(s33.29 accumulator), 16 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: x2: bound 2.957303e0 (L1 worst case), format s16.13 (MSB weight 2^2), acc_frac 29, drops 16 bits (Nearest, error var 1.242e-9, mean 9.313e-10), noise gain H2 [0.05514203072245288], accumulator 33 bits
-    localparam integer W_ACC_X2 = 33;  // accumulator: the exact sum's interval needs 33 bits (rounding constant included)
+    // ---- sum 3: state x2 (s16.13) = quantize(s33.29 accumulator), 16 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: x2: bound 2.957303e0 (L1 worst case), format s16.13 (MSB weight 2^2), acc_frac 29, drops
+    // 16 bits (Nearest, error var 1.242e-9, mean 9.313e-10), noise gain H2 [0.05514203072245288],
+    // accumulator 33 bits
+    // accumulator: the exact sum's interval needs 33 bits (rounding constant included)
+    localparam integer W_ACC_X2 = 33;
     localparam integer S_X2 = 16;  // fraction bits dropped: 29 - 13
     localparam signed [W_ACC_X2-1:0] HALF_X2 = 33'sd32768;  // half an output LSB: 2^15
-    wire signed [30:0] p_x2_0 = $signed({{16{A_2_1[14]}}, A_2_1}) * $signed({{15{x1[15]}}, x1});  // a_2_1 (s15.15) * x1 (s16.13): exact product, 31 bits = 15 + 16
-    wire signed [W_ACC_X2-1:0] t_x2_0 = {{{1{p_x2_0[30]}}, p_x2_0}, {1{1'b0}}};  // p_x2_0, frac 28, sign-extended, aligned to the accumulator LSB 2^-29 (<< 1)
-    wire signed [28:0] p_x2_1 = $signed({{16{A_2_2[12]}}, A_2_2}) * $signed({{13{x2[15]}}, x2});  // a_2_2 (s13.12) * x2 (s16.13): exact product, 29 bits = 13 + 16
-    wire signed [W_ACC_X2-1:0] t_x2_1 = {p_x2_1, {4{1'b0}}};  // p_x2_1, frac 25, sign-extended, aligned to the accumulator LSB 2^-29 (<< 4)
-    wire signed [29:0] p_x2_2 = $signed({{16{B_2_0[13]}}, B_2_0}) * $signed({{14{in_u[15]}}, in_u});  // b_2_0 (s14.14) * in_u (s16.15): exact product, 30 bits = 14 + 16
-    wire signed [W_ACC_X2-1:0] t_x2_2 = {{3{p_x2_2[29]}}, p_x2_2};  // p_x2_2, frac 29, sign-extended, aligned to the accumulator LSB 2^-29
-    wire signed [26:0] p_x2_3 = $signed({{16{B_2_1[10]}}, B_2_1}) * $signed({{11{in_y[15]}}, in_y});  // b_2_1 (s11.14) * in_y (s16.15): exact product, 27 bits = 11 + 16
-    wire signed [W_ACC_X2-1:0] t_x2_3 = {{6{p_x2_3[26]}}, p_x2_3};  // p_x2_3, frac 29, sign-extended, aligned to the accumulator LSB 2^-29
-    wire signed [W_ACC_X2-1:0] acc_x2 = t_x2_0 + t_x2_1 + t_x2_2 + t_x2_3;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_X2-1:0] rnd_x2 = acc_x2 + HALF_X2;  // round half up; the accumulator width includes this constant
+    // a_2_1 (s15.15) * x1 (s16.13): exact product, 31 bits = 15 + 16
+    wire signed [30:0] p_x2_0 = $signed({{16{A_2_1[14]}}, A_2_1}) * $signed({{15{x1[15]}}, x1});
+    // p_x2_0, frac 28, sign-extended, aligned to the accumulator LSB 2^-29 (<< 1)
+    wire signed [W_ACC_X2-1:0] t_x2_0 = {{{1{p_x2_0[30]}}, p_x2_0}, {1{1'b0}}};
+    // a_2_2 (s13.12) * x2 (s16.13): exact product, 29 bits = 13 + 16
+    wire signed [28:0] p_x2_1 = $signed({{16{A_2_2[12]}}, A_2_2}) * $signed({{13{x2[15]}}, x2});
+    // p_x2_1, frac 25, sign-extended, aligned to the accumulator LSB 2^-29 (<< 4)
+    wire signed [W_ACC_X2-1:0] t_x2_1 = {p_x2_1, {4{1'b0}}};
+    // b_2_0 (s14.14) * in_u (s16.15): exact product, 30 bits = 14 + 16
+    wire signed [29:0] p_x2_2 = $signed({{16{B_2_0[13]}}, B_2_0}) * $signed({{14{in_u[15]}}, in_u});
+    // p_x2_2, frac 29, sign-extended, aligned to the accumulator LSB 2^-29
+    wire signed [W_ACC_X2-1:0] t_x2_2 = {{3{p_x2_2[29]}}, p_x2_2};
+    // b_2_1 (s11.14) * in_y (s16.15): exact product, 27 bits = 11 + 16
+    wire signed [26:0] p_x2_3 = $signed({{16{B_2_1[10]}}, B_2_1}) * $signed({{11{in_y[15]}}, in_y});
+    // p_x2_3, frac 29, sign-extended, aligned to the accumulator LSB 2^-29
+    wire signed [W_ACC_X2-1:0] t_x2_3 = {{6{p_x2_3[26]}}, p_x2_3};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_X2-1:0] acc_x2 = t_x2_0 + t_x2_1 + t_x2_2 + t_x2_3;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X2-1:0] rnd_x2 = acc_x2 + HALF_X2;
     wire signed [W_ACC_X2-1:0] q_x2 = rnd_x2 >>> S_X2;  // arithmetic shift: toward minus infinity
-    wire signed [W_X2-1:0] x2_next = q_x2[15:0];  // s16.13: low 16 bits (the design proves the value fits)
+    // s16.13: low 16 bits (the design proves the value fits)
+    wire signed [W_X2-1:0] x2_next = q_x2[15:0];
 
     // ---- registers: reset, then one sample per accepting edge ----
     always @(posedge clk) begin

@@ -55,26 +55,46 @@ static inline int64_t qf_wrap_s(uint64_t u, unsigned w)
 }
 
 /* ---- coefficients: raw codes (value = raw * 2^-frac) ---- */
-static const int32_t k_c_0_0 = INT32_C(20597); /* c_0_0 = 1.57144275528437322e-1 (s16.17, exactly 1.57142639160156250e-1) */
-static const int32_t k_c_0_1 = INT32_C(535); /* c_0_1 = 8.16275912250172091e-3 (s11.16, exactly 8.16345214843750000e-3) */
-static const int32_t k_c_0_2 = INT32_C(22585); /* c_0_2 = 4.30770283297733439e-2 (s16.19, exactly 4.30774688720703125e-2) */
-static const int32_t k_d_0_0 = INT32_C(4471); /* d_0_0 = 1.36444054994724229e-1 (s14.15, exactly 1.36444091796875000e-1) */
-static const int32_t k_d_0_1 = INT32_C(50651); /* d_0_1 = 9.66090930333411840e-2 (s17.19, exactly 9.66091156005859375e-2) */
-static const int32_t k_d_0_2 = INT32_C(213); /* d_0_2 = 6.50008409591081807e-3 (s9.15, exactly 6.50024414062500000e-3) */
-static const int32_t k_a_0_0 = INT32_C(2831); /* a_0_0 = 6.91165082784400253e-1 (s13.12, exactly 6.91162109375000000e-1) */
-static const int32_t k_b_0_0 = INT32_C(9903); /* b_0_0 = 6.04427855904266731e-1 (s15.14, exactly 6.04431152343750000e-1) */
-static const int32_t k_b_0_1 = INT32_C(51811); /* b_0_1 = 3.95285293718238173e-1 (s17.17, exactly 3.95286560058593750e-1) */
-static const int32_t k_b_0_2 = INT32_C(1743); /* b_0_2 = 2.65957123741822551e-2 (s12.16, exactly 2.65960693359375000e-2) */
-static const int32_t k_a_1_1 = INT32_C(-19857); /* a_1_1 = -6.05974224757119595e-1 (s16.15, exactly -6.05987548828125000e-1) */
-static const int32_t k_a_1_2 = INT32_C(1995); /* a_1_2 = 4.87073159267797040e-1 (s12.12, exactly 4.87060546875000000e-1) */
-static const int32_t k_b_1_0 = INT32_C(1555); /* b_1_0 = 7.59290304704651087e-1 (s12.11, exactly 7.59277343750000000e-1) */
-static const int32_t k_b_1_1 = INT32_C(11861); /* b_1_1 = 1.80985822782451566e-1 (s15.16, exactly 1.80984497070312500e-1) */
-static const int32_t k_b_1_2 = INT32_C(399); /* b_1_2 = 1.21771463877375086e-2 (s10.15, exactly 1.21765136718750000e-2) */
-static const int32_t k_a_2_1 = INT32_C(-31921); /* a_2_1 = -4.87073159267797040e-1 (s16.16, exactly -4.87075805664062500e-1) */
-static const int32_t k_a_2_2 = INT32_C(-39713); /* a_2_2 = -6.05974224757119595e-1 (s17.16, exactly -6.05972290039062500e-1) */
-static const int32_t k_b_2_0 = INT32_C(27817); /* b_2_0 = 4.24458548747373154e-1 (s16.16, exactly 4.24453735351562500e-1) */
-static const int32_t k_b_2_1 = INT32_C(-637); /* b_2_1 = -3.88861190830221554e-2 (s11.14, exactly -3.88793945312500000e-2) */
-static const int32_t k_b_2_2 = INT32_C(-43); /* b_2_2 = -2.61634838157536950e-3 (s7.14, exactly -2.62451171875000000e-3) */
+/* c_0_0 = 1.57144275528437322e-1 (s16.17, exactly 1.57142639160156250e-1) */
+static const int32_t k_c_0_0 = INT32_C(20597);
+/* c_0_1 = 8.16275912250172091e-3 (s11.16, exactly 8.16345214843750000e-3) */
+static const int32_t k_c_0_1 = INT32_C(535);
+/* c_0_2 = 4.30770283297733439e-2 (s16.19, exactly 4.30774688720703125e-2) */
+static const int32_t k_c_0_2 = INT32_C(22585);
+/* d_0_0 = 1.36444054994724229e-1 (s14.15, exactly 1.36444091796875000e-1) */
+static const int32_t k_d_0_0 = INT32_C(4471);
+/* d_0_1 = 9.66090930333411840e-2 (s17.19, exactly 9.66091156005859375e-2) */
+static const int32_t k_d_0_1 = INT32_C(50651);
+/* d_0_2 = 6.50008409591081807e-3 (s9.15, exactly 6.50024414062500000e-3) */
+static const int32_t k_d_0_2 = INT32_C(213);
+/* a_0_0 = 6.91165082784400253e-1 (s13.12, exactly 6.91162109375000000e-1) */
+static const int32_t k_a_0_0 = INT32_C(2831);
+/* b_0_0 = 6.04427855904266731e-1 (s15.14, exactly 6.04431152343750000e-1) */
+static const int32_t k_b_0_0 = INT32_C(9903);
+/* b_0_1 = 3.95285293718238173e-1 (s17.17, exactly 3.95286560058593750e-1) */
+static const int32_t k_b_0_1 = INT32_C(51811);
+/* b_0_2 = 2.65957123741822551e-2 (s12.16, exactly 2.65960693359375000e-2) */
+static const int32_t k_b_0_2 = INT32_C(1743);
+/* a_1_1 = -6.05974224757119595e-1 (s16.15, exactly -6.05987548828125000e-1) */
+static const int32_t k_a_1_1 = INT32_C(-19857);
+/* a_1_2 = 4.87073159267797040e-1 (s12.12, exactly 4.87060546875000000e-1) */
+static const int32_t k_a_1_2 = INT32_C(1995);
+/* b_1_0 = 7.59290304704651087e-1 (s12.11, exactly 7.59277343750000000e-1) */
+static const int32_t k_b_1_0 = INT32_C(1555);
+/* b_1_1 = 1.80985822782451566e-1 (s15.16, exactly 1.80984497070312500e-1) */
+static const int32_t k_b_1_1 = INT32_C(11861);
+/* b_1_2 = 1.21771463877375086e-2 (s10.15, exactly 1.21765136718750000e-2) */
+static const int32_t k_b_1_2 = INT32_C(399);
+/* a_2_1 = -4.87073159267797040e-1 (s16.16, exactly -4.87075805664062500e-1) */
+static const int32_t k_a_2_1 = INT32_C(-31921);
+/* a_2_2 = -6.05974224757119595e-1 (s17.16, exactly -6.05972290039062500e-1) */
+static const int32_t k_a_2_2 = INT32_C(-39713);
+/* b_2_0 = 4.24458548747373154e-1 (s16.16, exactly 4.24453735351562500e-1) */
+static const int32_t k_b_2_0 = INT32_C(27817);
+/* b_2_1 = -3.88861190830221554e-2 (s11.14, exactly -3.88793945312500000e-2) */
+static const int32_t k_b_2_1 = INT32_C(-637);
+/* b_2_2 = -2.61634838157536950e-3 (s7.14, exactly -2.62451171875000000e-3) */
+static const int32_t k_b_2_2 = INT32_C(-43);
 
 void kalman_fusion_gmr_sg_init(kalman_fusion_gmr_sg_state *s)
 {
@@ -90,8 +110,13 @@ void kalman_fusion_gmr_sg_step(kalman_fusion_gmr_sg_state *s, const kalman_fusio
     const int32_t in_y_gmr = (int32_t)in[1]; /* y_gmr: s16.15 */
     const int32_t in_y_sg = (int32_t)in[2]; /* y_sg: s16.15 */
 
-    /* output x_hat (s17.16) = nearest wrap of 6 term(s), exact in s36 with LSB 2^-34 (uint64_t accumulator); shift 18 */
-    /* why: output x_hat: bound 7.724053e-1 (L1 worst case), format s17.16 (MSB weight 2^0), acc_frac 34, drops 18 bits (Nearest, error var 1.940e-11, mean 2.910e-11), noise gain H2 [1.0], accumulator 36 bits */
+    /* output x_hat (s17.16) = nearest wrap of 6 term(s), exact in s36 with LSB 2^-34 (uint64_t
+     * accumulator); shift 18
+     */
+    /* why: output x_hat: bound 7.724053e-1 (L1 worst case), format s17.16 (MSB weight 2^0),
+     * acc_frac 34, drops 18 bits (Nearest, error var 1.940e-11, mean 2.910e-11), noise gain H2
+     * [1.0], accumulator 36 bits
+     */
     uint64_t acc_out_x_hat = UINT64_C(131072); /* + 2^17: round half up */
     acc_out_x_hat += ((uint64_t)qf_smul32(k_c_0_0, s->x0) << 3); /* c_0_0 * x0 (s17.14), << 3 */
     acc_out_x_hat += ((uint64_t)qf_smul32(k_c_0_1, s->x1) << 4); /* c_0_1 * x1 (s17.14), << 4 */
@@ -101,8 +126,13 @@ void kalman_fusion_gmr_sg_step(kalman_fusion_gmr_sg_state *s, const kalman_fusio
     acc_out_x_hat += ((uint64_t)qf_smul32(k_d_0_2, in_y_sg) << 4); /* d_0_2 * y_sg (s16.15), << 4 */
     out[0] = (kalman_fusion_gmr_sg_port_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_out_x_hat), 18u), 17u);
 
-    /* next state x0 (s17.14) = nearest wrap of 4 term(s), exact in s35 with LSB 2^-32 (uint64_t accumulator); shift 18 */
-    /* why: x0: bound 3.323246e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 32, drops 18 bits (Nearest, error var 3.104e-10, mean 1.164e-10), noise gain H2 [0.21743834513393717], accumulator 35 bits */
+    /* next state x0 (s17.14) = nearest wrap of 4 term(s), exact in s35 with LSB 2^-32 (uint64_t
+     * accumulator); shift 18
+     */
+    /* why: x0: bound 3.323246e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 32,
+     * drops 18 bits (Nearest, error var 3.104e-10, mean 1.164e-10), noise gain H2
+     * [0.21743834513393717], accumulator 35 bits
+     */
     uint64_t acc_x0_next = UINT64_C(131072); /* + 2^17: round half up */
     acc_x0_next += ((uint64_t)qf_smul32(k_a_0_0, s->x0) << 6); /* a_0_0 * x0 (s17.14), << 6 */
     acc_x0_next += ((uint64_t)qf_smul32(k_b_0_0, in_u) << 3); /* b_0_0 * u (s16.15), << 3 */
@@ -110,8 +140,13 @@ void kalman_fusion_gmr_sg_step(kalman_fusion_gmr_sg_state *s, const kalman_fusio
     acc_x0_next += ((uint64_t)qf_smul32(k_b_0_2, in_y_sg) << 1); /* b_0_2 * y_sg (s16.15), << 1 */
     const int32_t x0_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x0_next), 18u), 17u);
 
-    /* next state x1 (s17.14) = nearest wrap of 5 term(s), exact in s35 with LSB 2^-31 (uint64_t accumulator); shift 17 */
-    /* why: x1: bound 3.109089e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 31, drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2 [0.04374609486435191], accumulator 35 bits */
+    /* next state x1 (s17.14) = nearest wrap of 5 term(s), exact in s35 with LSB 2^-31 (uint64_t
+     * accumulator); shift 17
+     */
+    /* why: x1: bound 3.109089e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 31,
+     * drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2
+     * [0.04374609486435191], accumulator 35 bits
+     */
     uint64_t acc_x1_next = UINT64_C(65536); /* + 2^16: round half up */
     acc_x1_next += ((uint64_t)qf_smul32(k_a_1_1, s->x1) << 2); /* a_1_1 * x1 (s17.14), << 2 */
     acc_x1_next += ((uint64_t)qf_smul32(k_a_1_2, s->x2) << 5); /* a_1_2 * x2 (s17.14), << 5 */
@@ -120,8 +155,13 @@ void kalman_fusion_gmr_sg_step(kalman_fusion_gmr_sg_state *s, const kalman_fusio
     acc_x1_next += ((uint64_t)qf_smul32(k_b_1_2, in_y_sg) << 1); /* b_1_2 * y_sg (s16.15), << 1 */
     const int32_t x1_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x1_next), 17u), 17u);
 
-    /* next state x2 (s17.14) = nearest wrap of 5 term(s), exact in s35 with LSB 2^-31 (uint64_t accumulator); shift 17 */
-    /* why: x2: bound 3.083107e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 31, drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2 [0.054278388995703857], accumulator 35 bits */
+    /* next state x2 (s17.14) = nearest wrap of 5 term(s), exact in s35 with LSB 2^-31 (uint64_t
+     * accumulator); shift 17
+     */
+    /* why: x2: bound 3.083107e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 31,
+     * drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2
+     * [0.054278388995703857], accumulator 35 bits
+     */
     uint64_t acc_x2_next = UINT64_C(65536); /* + 2^16: round half up */
     acc_x2_next += ((uint64_t)qf_smul32(k_a_2_1, s->x1) << 1); /* a_2_1 * x1 (s17.14), << 1 */
     acc_x2_next += ((uint64_t)qf_smul32(k_a_2_2, s->x2) << 1); /* a_2_2 * x2 (s17.14), << 1 */

@@ -24,116 +24,212 @@ module kalman_fusion_gmr_sg (
     localparam integer W_IN_Y_GMR = 16;  // input y_gmr is s16.15
     localparam integer W_IN_Y_SG = 16;  // input y_sg is s16.15
     localparam integer W_OUT_X_HAT = 17;  // output x_hat is s17.16
-    localparam integer W_X0 = 17;  // state x0 is s17.14: bound 3.323246e0, MSB 2^2, 0.27 bits of headroom over the bound, LSB 2^-14; greedy descent from the 17-bit baseline (20 moves, inner margin 0.800)
-    localparam integer W_X1 = 17;  // state x1 is s17.14: bound 3.109089e0, MSB 2^2, 0.36 bits of headroom over the bound, LSB 2^-14; greedy descent from the 17-bit baseline (20 moves, inner margin 0.800)
-    localparam integer W_X2 = 17;  // state x2 is s17.14: bound 3.083107e0, MSB 2^2, 0.38 bits of headroom over the bound, LSB 2^-14; greedy descent from the 17-bit baseline (20 moves, inner margin 0.800)
+    // state x0 is s17.14: bound 3.323246e0, MSB 2^2, 0.27 bits of headroom over the bound, LSB
+    // 2^-14; greedy descent from the 17-bit baseline (20 moves, inner margin 0.800)
+    localparam integer W_X0 = 17;
+    // state x1 is s17.14: bound 3.109089e0, MSB 2^2, 0.36 bits of headroom over the bound, LSB
+    // 2^-14; greedy descent from the 17-bit baseline (20 moves, inner margin 0.800)
+    localparam integer W_X1 = 17;
+    // state x2 is s17.14: bound 3.083107e0, MSB 2^2, 0.38 bits of headroom over the bound, LSB
+    // 2^-14; greedy descent from the 17-bit baseline (20 moves, inner margin 0.800)
+    localparam integer W_X2 = 17;
 
     // ---- coefficients (raw codes; value = raw * 2^-frac) ----
-    localparam signed [15:0] C_0_0 = 16'sd20597;  // s16.17 = 1.5714263916015625e-1 (target 1.5714427552843732e-1)
-    localparam signed [10:0] C_0_1 = 11'sd535;  // s11.16 = 8.1634521484375e-3 (target 8.162759122501721e-3)
-    localparam signed [15:0] C_0_2 = 16'sd22585;  // s16.19 = 4.307746887207031e-2 (target 4.3077028329773344e-2)
-    localparam signed [13:0] D_0_0 = 14'sd4471;  // s14.15 = 1.36444091796875e-1 (target 1.3644405499472423e-1)
-    localparam signed [16:0] D_0_1 = 17'sd50651;  // s17.19 = 9.660911560058594e-2 (target 9.660909303334118e-2)
-    localparam signed [8:0] D_0_2 = 9'sd213;  // s9.15 = 6.500244140625e-3 (target 6.500084095910818e-3)
-    localparam signed [12:0] A_0_0 = 13'sd2831;  // s13.12 = 6.91162109375e-1 (target 6.911650827844003e-1)
-    localparam signed [14:0] B_0_0 = 15'sd9903;  // s15.14 = 6.0443115234375e-1 (target 6.044278559042667e-1)
-    localparam signed [16:0] B_0_1 = 17'sd51811;  // s17.17 = 3.9528656005859375e-1 (target 3.952852937182382e-1)
-    localparam signed [11:0] B_0_2 = 12'sd1743;  // s12.16 = 2.65960693359375e-2 (target 2.6595712374182255e-2)
-    localparam signed [15:0] A_1_1 = 16'shb26f;  // s16.15 = -6.05987548828125e-1 (target -6.059742247571196e-1)
-    localparam signed [11:0] A_1_2 = 12'sd1995;  // s12.12 = 4.87060546875e-1 (target 4.8707315926779704e-1)
-    localparam signed [11:0] B_1_0 = 12'sd1555;  // s12.11 = 7.5927734375e-1 (target 7.592903047046511e-1)
-    localparam signed [14:0] B_1_1 = 15'sd11861;  // s15.16 = 1.809844970703125e-1 (target 1.8098582278245157e-1)
-    localparam signed [9:0] B_1_2 = 10'sd399;  // s10.15 = 1.2176513671875e-2 (target 1.2177146387737509e-2)
-    localparam signed [15:0] A_2_1 = 16'sh834f;  // s16.16 = -4.870758056640625e-1 (target -4.8707315926779704e-1)
-    localparam signed [16:0] A_2_2 = 17'sh164df;  // s17.16 = -6.059722900390625e-1 (target -6.059742247571196e-1)
-    localparam signed [15:0] B_2_0 = 16'sd27817;  // s16.16 = 4.244537353515625e-1 (target 4.2445854874737315e-1)
-    localparam signed [10:0] B_2_1 = 11'sh583;  // s11.14 = -3.887939453125e-2 (target -3.8886119083022155e-2)
-    localparam signed [6:0] B_2_2 = 7'sh55;  // s7.14 = -2.62451171875e-3 (target -2.6163483815753695e-3)
+    // s16.17 = 1.5714263916015625e-1 (target 1.5714427552843732e-1)
+    localparam signed [15:0] C_0_0 = 16'sd20597;
+    // s11.16 = 8.1634521484375e-3 (target 8.162759122501721e-3)
+    localparam signed [10:0] C_0_1 = 11'sd535;
+    // s16.19 = 4.307746887207031e-2 (target 4.3077028329773344e-2)
+    localparam signed [15:0] C_0_2 = 16'sd22585;
+    // s14.15 = 1.36444091796875e-1 (target 1.3644405499472423e-1)
+    localparam signed [13:0] D_0_0 = 14'sd4471;
+    // s17.19 = 9.660911560058594e-2 (target 9.660909303334118e-2)
+    localparam signed [16:0] D_0_1 = 17'sd50651;
+    // s9.15 = 6.500244140625e-3 (target 6.500084095910818e-3)
+    localparam signed [8:0] D_0_2 = 9'sd213;
+    // s13.12 = 6.91162109375e-1 (target 6.911650827844003e-1)
+    localparam signed [12:0] A_0_0 = 13'sd2831;
+    // s15.14 = 6.0443115234375e-1 (target 6.044278559042667e-1)
+    localparam signed [14:0] B_0_0 = 15'sd9903;
+    // s17.17 = 3.9528656005859375e-1 (target 3.952852937182382e-1)
+    localparam signed [16:0] B_0_1 = 17'sd51811;
+    // s12.16 = 2.65960693359375e-2 (target 2.6595712374182255e-2)
+    localparam signed [11:0] B_0_2 = 12'sd1743;
+    // s16.15 = -6.05987548828125e-1 (target -6.059742247571196e-1)
+    localparam signed [15:0] A_1_1 = 16'shb26f;
+    // s12.12 = 4.87060546875e-1 (target 4.8707315926779704e-1)
+    localparam signed [11:0] A_1_2 = 12'sd1995;
+    // s12.11 = 7.5927734375e-1 (target 7.592903047046511e-1)
+    localparam signed [11:0] B_1_0 = 12'sd1555;
+    // s15.16 = 1.809844970703125e-1 (target 1.8098582278245157e-1)
+    localparam signed [14:0] B_1_1 = 15'sd11861;
+    // s10.15 = 1.2176513671875e-2 (target 1.2177146387737509e-2)
+    localparam signed [9:0] B_1_2 = 10'sd399;
+    // s16.16 = -4.870758056640625e-1 (target -4.8707315926779704e-1)
+    localparam signed [15:0] A_2_1 = 16'sh834f;
+    // s17.16 = -6.059722900390625e-1 (target -6.059742247571196e-1)
+    localparam signed [16:0] A_2_2 = 17'sh164df;
+    // s16.16 = 4.244537353515625e-1 (target 4.2445854874737315e-1)
+    localparam signed [15:0] B_2_0 = 16'sd27817;
+    // s11.14 = -3.887939453125e-2 (target -3.8886119083022155e-2)
+    localparam signed [10:0] B_2_1 = 11'sh583;
+    // s7.14 = -2.62451171875e-3 (target -2.6163483815753695e-3)
+    localparam signed [6:0] B_2_2 = 7'sh55;
 
     // ---- state registers ----
     reg  signed [W_X0-1:0] x0;  // state s17.14
     reg  signed [W_X1-1:0] x1;  // state s17.14
     reg  signed [W_X2-1:0] x2;  // state s17.14
 
-    // ---- sum 0: output x_hat (s17.16) = quantize(s36.34 accumulator), 18 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: output x_hat: bound 7.724053e-1 (L1 worst case), format s17.16 (MSB weight 2^0), acc_frac 34, drops 18 bits (Nearest, error var 1.940e-11, mean 2.910e-11), noise gain H2 [1.0], accumulator 36 bits
-    localparam integer W_ACC_OUT_X_HAT = 36;  // accumulator: the exact sum's interval needs 36 bits (rounding constant included)
+    // ---- sum 0: output x_hat (s17.16) = quantize(s36.34 accumulator), 18 bits dropped, nearest
+    // (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: output x_hat: bound 7.724053e-1 (L1 worst case), format s17.16 (MSB weight 2^0),
+    // acc_frac 34, drops 18 bits (Nearest, error var 1.940e-11, mean 2.910e-11), noise gain H2
+    // [1.0], accumulator 36 bits
+    // accumulator: the exact sum's interval needs 36 bits (rounding constant included)
+    localparam integer W_ACC_OUT_X_HAT = 36;
     localparam integer S_OUT_X_HAT = 18;  // fraction bits dropped: 34 - 16
-    localparam signed [W_ACC_OUT_X_HAT-1:0] HALF_OUT_X_HAT = 36'sd131072;  // half an output LSB: 2^17
-    wire signed [32:0] p_out_x_hat_0 = $signed({{17{C_0_0[15]}}, C_0_0}) * $signed({{16{x0[16]}}, x0});  // c_0_0 (s16.17) * x0 (s17.14): exact product, 33 bits = 16 + 17
-    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_0 = {p_out_x_hat_0, {3{1'b0}}};  // p_out_x_hat_0, frac 31, sign-extended, aligned to the accumulator LSB 2^-34 (<< 3)
-    wire signed [27:0] p_out_x_hat_1 = $signed({{17{C_0_1[10]}}, C_0_1}) * $signed({{11{x1[16]}}, x1});  // c_0_1 (s11.16) * x1 (s17.14): exact product, 28 bits = 11 + 17
-    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_1 = {{{4{p_out_x_hat_1[27]}}, p_out_x_hat_1}, {4{1'b0}}};  // p_out_x_hat_1, frac 30, sign-extended, aligned to the accumulator LSB 2^-34 (<< 4)
-    wire signed [32:0] p_out_x_hat_2 = $signed({{17{C_0_2[15]}}, C_0_2}) * $signed({{16{x2[16]}}, x2});  // c_0_2 (s16.19) * x2 (s17.14): exact product, 33 bits = 16 + 17
-    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_2 = {{{2{p_out_x_hat_2[32]}}, p_out_x_hat_2}, {1{1'b0}}};  // p_out_x_hat_2, frac 33, sign-extended, aligned to the accumulator LSB 2^-34 (<< 1)
-    wire signed [29:0] p_out_x_hat_3 = $signed({{16{D_0_0[13]}}, D_0_0}) * $signed({{14{in_u[15]}}, in_u});  // d_0_0 (s14.15) * in_u (s16.15): exact product, 30 bits = 14 + 16
-    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_3 = {{{2{p_out_x_hat_3[29]}}, p_out_x_hat_3}, {4{1'b0}}};  // p_out_x_hat_3, frac 30, sign-extended, aligned to the accumulator LSB 2^-34 (<< 4)
-    wire signed [32:0] p_out_x_hat_4 = $signed({{16{D_0_1[16]}}, D_0_1}) * $signed({{17{in_y_gmr[15]}}, in_y_gmr});  // d_0_1 (s17.19) * in_y_gmr (s16.15): exact product, 33 bits = 17 + 16
-    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_4 = {{3{p_out_x_hat_4[32]}}, p_out_x_hat_4};  // p_out_x_hat_4, frac 34, sign-extended, aligned to the accumulator LSB 2^-34
-    wire signed [24:0] p_out_x_hat_5 = $signed({{16{D_0_2[8]}}, D_0_2}) * $signed({{9{in_y_sg[15]}}, in_y_sg});  // d_0_2 (s9.15) * in_y_sg (s16.15): exact product, 25 bits = 9 + 16
-    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_5 = {{{7{p_out_x_hat_5[24]}}, p_out_x_hat_5}, {4{1'b0}}};  // p_out_x_hat_5, frac 30, sign-extended, aligned to the accumulator LSB 2^-34 (<< 4)
-    wire signed [W_ACC_OUT_X_HAT-1:0] acc_out_x_hat = t_out_x_hat_0 + t_out_x_hat_1 + t_out_x_hat_2 + t_out_x_hat_3 + t_out_x_hat_4 + t_out_x_hat_5;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_OUT_X_HAT-1:0] rnd_out_x_hat = acc_out_x_hat + HALF_OUT_X_HAT;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_OUT_X_HAT-1:0] q_out_x_hat = rnd_out_x_hat >>> S_OUT_X_HAT;  // arithmetic shift: toward minus infinity
-    wire signed [W_OUT_X_HAT-1:0] out_x_hat_next = q_out_x_hat[16:0];  // s17.16: low 17 bits (the design proves the value fits)
+    // half an output LSB: 2^17
+    localparam signed [W_ACC_OUT_X_HAT-1:0] HALF_OUT_X_HAT = 36'sd131072;
+    // c_0_0 (s16.17) * x0 (s17.14): exact product, 33 bits = 16 + 17
+    wire signed [32:0] p_out_x_hat_0 = $signed({{17{C_0_0[15]}}, C_0_0}) * $signed({{16{x0[16]}}, x0});
+    // p_out_x_hat_0, frac 31, sign-extended, aligned to the accumulator LSB 2^-34 (<< 3)
+    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_0 = {p_out_x_hat_0, {3{1'b0}}};
+    // c_0_1 (s11.16) * x1 (s17.14): exact product, 28 bits = 11 + 17
+    wire signed [27:0] p_out_x_hat_1 = $signed({{17{C_0_1[10]}}, C_0_1}) * $signed({{11{x1[16]}}, x1});
+    // p_out_x_hat_1, frac 30, sign-extended, aligned to the accumulator LSB 2^-34 (<< 4)
+    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_1 = {{{4{p_out_x_hat_1[27]}}, p_out_x_hat_1}, {4{1'b0}}};
+    // c_0_2 (s16.19) * x2 (s17.14): exact product, 33 bits = 16 + 17
+    wire signed [32:0] p_out_x_hat_2 = $signed({{17{C_0_2[15]}}, C_0_2}) * $signed({{16{x2[16]}}, x2});
+    // p_out_x_hat_2, frac 33, sign-extended, aligned to the accumulator LSB 2^-34 (<< 1)
+    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_2 = {{{2{p_out_x_hat_2[32]}}, p_out_x_hat_2}, {1{1'b0}}};
+    // d_0_0 (s14.15) * in_u (s16.15): exact product, 30 bits = 14 + 16
+    wire signed [29:0] p_out_x_hat_3 = $signed({{16{D_0_0[13]}}, D_0_0}) * $signed({{14{in_u[15]}}, in_u});
+    // p_out_x_hat_3, frac 30, sign-extended, aligned to the accumulator LSB 2^-34 (<< 4)
+    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_3 = {{{2{p_out_x_hat_3[29]}}, p_out_x_hat_3}, {4{1'b0}}};
+    // d_0_1 (s17.19) * in_y_gmr (s16.15): exact product, 33 bits = 17 + 16
+    wire signed [32:0] p_out_x_hat_4 = $signed({{16{D_0_1[16]}}, D_0_1}) * $signed({{17{in_y_gmr[15]}}, in_y_gmr});
+    // p_out_x_hat_4, frac 34, sign-extended, aligned to the accumulator LSB 2^-34
+    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_4 = {{3{p_out_x_hat_4[32]}}, p_out_x_hat_4};
+    // d_0_2 (s9.15) * in_y_sg (s16.15): exact product, 25 bits = 9 + 16
+    wire signed [24:0] p_out_x_hat_5 = $signed({{16{D_0_2[8]}}, D_0_2}) * $signed({{9{in_y_sg[15]}}, in_y_sg});
+    // p_out_x_hat_5, frac 30, sign-extended, aligned to the accumulator LSB 2^-34 (<< 4)
+    wire signed [W_ACC_OUT_X_HAT-1:0] t_out_x_hat_5 = {{{7{p_out_x_hat_5[24]}}, p_out_x_hat_5}, {4{1'b0}}};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_OUT_X_HAT-1:0] acc_out_x_hat = t_out_x_hat_0 + t_out_x_hat_1 + t_out_x_hat_2 + t_out_x_hat_3 + t_out_x_hat_4 + t_out_x_hat_5;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_OUT_X_HAT-1:0] rnd_out_x_hat = acc_out_x_hat + HALF_OUT_X_HAT;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_OUT_X_HAT-1:0] q_out_x_hat = rnd_out_x_hat >>> S_OUT_X_HAT;
+    // s17.16: low 17 bits (the design proves the value fits)
+    wire signed [W_OUT_X_HAT-1:0] out_x_hat_next = q_out_x_hat[16:0];
 
-    // ---- sum 1: state x0 (s17.14) = quantize(s35.32 accumulator), 18 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: x0: bound 3.323246e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 32, drops 18 bits (Nearest, error var 3.104e-10, mean 1.164e-10), noise gain H2 [0.21743834513393717], accumulator 35 bits
-    localparam integer W_ACC_X0 = 35;  // accumulator: the exact sum's interval needs 35 bits (rounding constant included)
+    // ---- sum 1: state x0 (s17.14) = quantize(s35.32 accumulator), 18 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: x0: bound 3.323246e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 32, drops
+    // 18 bits (Nearest, error var 3.104e-10, mean 1.164e-10), noise gain H2 [0.21743834513393717],
+    // accumulator 35 bits
+    // accumulator: the exact sum's interval needs 35 bits (rounding constant included)
+    localparam integer W_ACC_X0 = 35;
     localparam integer S_X0 = 18;  // fraction bits dropped: 32 - 14
     localparam signed [W_ACC_X0-1:0] HALF_X0 = 35'sd131072;  // half an output LSB: 2^17
-    wire signed [29:0] p_x0_0 = $signed({{17{A_0_0[12]}}, A_0_0}) * $signed({{13{x0[16]}}, x0});  // a_0_0 (s13.12) * x0 (s17.14): exact product, 30 bits = 13 + 17
-    wire signed [W_ACC_X0-1:0] t_x0_0 = {p_x0_0[28:0], {6{1'b0}}};  // p_x0_0, frac 26, sign-extended, aligned to the accumulator LSB 2^-32 (<< 6)
-    wire signed [30:0] p_x0_1 = $signed({{16{B_0_0[14]}}, B_0_0}) * $signed({{15{in_u[15]}}, in_u});  // b_0_0 (s15.14) * in_u (s16.15): exact product, 31 bits = 15 + 16
-    wire signed [W_ACC_X0-1:0] t_x0_1 = {{{1{p_x0_1[30]}}, p_x0_1}, {3{1'b0}}};  // p_x0_1, frac 29, sign-extended, aligned to the accumulator LSB 2^-32 (<< 3)
-    wire signed [32:0] p_x0_2 = $signed({{16{B_0_1[16]}}, B_0_1}) * $signed({{17{in_y_gmr[15]}}, in_y_gmr});  // b_0_1 (s17.17) * in_y_gmr (s16.15): exact product, 33 bits = 17 + 16
-    wire signed [W_ACC_X0-1:0] t_x0_2 = {{2{p_x0_2[32]}}, p_x0_2};  // p_x0_2, frac 32, sign-extended, aligned to the accumulator LSB 2^-32
-    wire signed [27:0] p_x0_3 = $signed({{16{B_0_2[11]}}, B_0_2}) * $signed({{12{in_y_sg[15]}}, in_y_sg});  // b_0_2 (s12.16) * in_y_sg (s16.15): exact product, 28 bits = 12 + 16
-    wire signed [W_ACC_X0-1:0] t_x0_3 = {{{6{p_x0_3[27]}}, p_x0_3}, {1{1'b0}}};  // p_x0_3, frac 31, sign-extended, aligned to the accumulator LSB 2^-32 (<< 1)
-    wire signed [W_ACC_X0-1:0] acc_x0 = t_x0_0 + t_x0_1 + t_x0_2 + t_x0_3;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_X0-1:0] rnd_x0 = acc_x0 + HALF_X0;  // round half up; the accumulator width includes this constant
+    // a_0_0 (s13.12) * x0 (s17.14): exact product, 30 bits = 13 + 17
+    wire signed [29:0] p_x0_0 = $signed({{17{A_0_0[12]}}, A_0_0}) * $signed({{13{x0[16]}}, x0});
+    // p_x0_0, frac 26, sign-extended, aligned to the accumulator LSB 2^-32 (<< 6)
+    wire signed [W_ACC_X0-1:0] t_x0_0 = {p_x0_0[28:0], {6{1'b0}}};
+    // b_0_0 (s15.14) * in_u (s16.15): exact product, 31 bits = 15 + 16
+    wire signed [30:0] p_x0_1 = $signed({{16{B_0_0[14]}}, B_0_0}) * $signed({{15{in_u[15]}}, in_u});
+    // p_x0_1, frac 29, sign-extended, aligned to the accumulator LSB 2^-32 (<< 3)
+    wire signed [W_ACC_X0-1:0] t_x0_1 = {{{1{p_x0_1[30]}}, p_x0_1}, {3{1'b0}}};
+    // b_0_1 (s17.17) * in_y_gmr (s16.15): exact product, 33 bits = 17 + 16
+    wire signed [32:0] p_x0_2 = $signed({{16{B_0_1[16]}}, B_0_1}) * $signed({{17{in_y_gmr[15]}}, in_y_gmr});
+    // p_x0_2, frac 32, sign-extended, aligned to the accumulator LSB 2^-32
+    wire signed [W_ACC_X0-1:0] t_x0_2 = {{2{p_x0_2[32]}}, p_x0_2};
+    // b_0_2 (s12.16) * in_y_sg (s16.15): exact product, 28 bits = 12 + 16
+    wire signed [27:0] p_x0_3 = $signed({{16{B_0_2[11]}}, B_0_2}) * $signed({{12{in_y_sg[15]}}, in_y_sg});
+    // p_x0_3, frac 31, sign-extended, aligned to the accumulator LSB 2^-32 (<< 1)
+    wire signed [W_ACC_X0-1:0] t_x0_3 = {{{6{p_x0_3[27]}}, p_x0_3}, {1{1'b0}}};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_X0-1:0] acc_x0 = t_x0_0 + t_x0_1 + t_x0_2 + t_x0_3;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X0-1:0] rnd_x0 = acc_x0 + HALF_X0;
     wire signed [W_ACC_X0-1:0] q_x0 = rnd_x0 >>> S_X0;  // arithmetic shift: toward minus infinity
-    wire signed [W_X0-1:0] x0_next = q_x0[16:0];  // s17.14: low 17 bits (the design proves the value fits)
+    // s17.14: low 17 bits (the design proves the value fits)
+    wire signed [W_X0-1:0] x0_next = q_x0[16:0];
 
-    // ---- sum 2: state x1 (s17.14) = quantize(s35.31 accumulator), 17 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: x1: bound 3.109089e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 31, drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2 [0.04374609486435191], accumulator 35 bits
-    localparam integer W_ACC_X1 = 35;  // accumulator: the exact sum's interval needs 35 bits (rounding constant included)
+    // ---- sum 2: state x1 (s17.14) = quantize(s35.31 accumulator), 17 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: x1: bound 3.109089e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 31, drops
+    // 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2 [0.04374609486435191],
+    // accumulator 35 bits
+    // accumulator: the exact sum's interval needs 35 bits (rounding constant included)
+    localparam integer W_ACC_X1 = 35;
     localparam integer S_X1 = 17;  // fraction bits dropped: 31 - 14
     localparam signed [W_ACC_X1-1:0] HALF_X1 = 35'sd65536;  // half an output LSB: 2^16
-    wire signed [32:0] p_x1_0 = $signed({{17{A_1_1[15]}}, A_1_1}) * $signed({{16{x1[16]}}, x1});  // a_1_1 (s16.15) * x1 (s17.14): exact product, 33 bits = 16 + 17
-    wire signed [W_ACC_X1-1:0] t_x1_0 = {p_x1_0, {2{1'b0}}};  // p_x1_0, frac 29, sign-extended, aligned to the accumulator LSB 2^-31 (<< 2)
-    wire signed [28:0] p_x1_1 = $signed({{17{A_1_2[11]}}, A_1_2}) * $signed({{12{x2[16]}}, x2});  // a_1_2 (s12.12) * x2 (s17.14): exact product, 29 bits = 12 + 17
-    wire signed [W_ACC_X1-1:0] t_x1_1 = {{{1{p_x1_1[28]}}, p_x1_1}, {5{1'b0}}};  // p_x1_1, frac 26, sign-extended, aligned to the accumulator LSB 2^-31 (<< 5)
-    wire signed [27:0] p_x1_2 = $signed({{16{B_1_0[11]}}, B_1_0}) * $signed({{12{in_u[15]}}, in_u});  // b_1_0 (s12.11) * in_u (s16.15): exact product, 28 bits = 12 + 16
-    wire signed [W_ACC_X1-1:0] t_x1_2 = {{{2{p_x1_2[27]}}, p_x1_2}, {5{1'b0}}};  // p_x1_2, frac 26, sign-extended, aligned to the accumulator LSB 2^-31 (<< 5)
-    wire signed [30:0] p_x1_3 = $signed({{16{B_1_1[14]}}, B_1_1}) * $signed({{15{in_y_gmr[15]}}, in_y_gmr});  // b_1_1 (s15.16) * in_y_gmr (s16.15): exact product, 31 bits = 15 + 16
-    wire signed [W_ACC_X1-1:0] t_x1_3 = {{4{p_x1_3[30]}}, p_x1_3};  // p_x1_3, frac 31, sign-extended, aligned to the accumulator LSB 2^-31
-    wire signed [25:0] p_x1_4 = $signed({{16{B_1_2[9]}}, B_1_2}) * $signed({{10{in_y_sg[15]}}, in_y_sg});  // b_1_2 (s10.15) * in_y_sg (s16.15): exact product, 26 bits = 10 + 16
-    wire signed [W_ACC_X1-1:0] t_x1_4 = {{{8{p_x1_4[25]}}, p_x1_4}, {1{1'b0}}};  // p_x1_4, frac 30, sign-extended, aligned to the accumulator LSB 2^-31 (<< 1)
-    wire signed [W_ACC_X1-1:0] acc_x1 = t_x1_0 + t_x1_1 + t_x1_2 + t_x1_3 + t_x1_4;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_X1-1:0] rnd_x1 = acc_x1 + HALF_X1;  // round half up; the accumulator width includes this constant
+    // a_1_1 (s16.15) * x1 (s17.14): exact product, 33 bits = 16 + 17
+    wire signed [32:0] p_x1_0 = $signed({{17{A_1_1[15]}}, A_1_1}) * $signed({{16{x1[16]}}, x1});
+    // p_x1_0, frac 29, sign-extended, aligned to the accumulator LSB 2^-31 (<< 2)
+    wire signed [W_ACC_X1-1:0] t_x1_0 = {p_x1_0, {2{1'b0}}};
+    // a_1_2 (s12.12) * x2 (s17.14): exact product, 29 bits = 12 + 17
+    wire signed [28:0] p_x1_1 = $signed({{17{A_1_2[11]}}, A_1_2}) * $signed({{12{x2[16]}}, x2});
+    // p_x1_1, frac 26, sign-extended, aligned to the accumulator LSB 2^-31 (<< 5)
+    wire signed [W_ACC_X1-1:0] t_x1_1 = {{{1{p_x1_1[28]}}, p_x1_1}, {5{1'b0}}};
+    // b_1_0 (s12.11) * in_u (s16.15): exact product, 28 bits = 12 + 16
+    wire signed [27:0] p_x1_2 = $signed({{16{B_1_0[11]}}, B_1_0}) * $signed({{12{in_u[15]}}, in_u});
+    // p_x1_2, frac 26, sign-extended, aligned to the accumulator LSB 2^-31 (<< 5)
+    wire signed [W_ACC_X1-1:0] t_x1_2 = {{{2{p_x1_2[27]}}, p_x1_2}, {5{1'b0}}};
+    // b_1_1 (s15.16) * in_y_gmr (s16.15): exact product, 31 bits = 15 + 16
+    wire signed [30:0] p_x1_3 = $signed({{16{B_1_1[14]}}, B_1_1}) * $signed({{15{in_y_gmr[15]}}, in_y_gmr});
+    // p_x1_3, frac 31, sign-extended, aligned to the accumulator LSB 2^-31
+    wire signed [W_ACC_X1-1:0] t_x1_3 = {{4{p_x1_3[30]}}, p_x1_3};
+    // b_1_2 (s10.15) * in_y_sg (s16.15): exact product, 26 bits = 10 + 16
+    wire signed [25:0] p_x1_4 = $signed({{16{B_1_2[9]}}, B_1_2}) * $signed({{10{in_y_sg[15]}}, in_y_sg});
+    // p_x1_4, frac 30, sign-extended, aligned to the accumulator LSB 2^-31 (<< 1)
+    wire signed [W_ACC_X1-1:0] t_x1_4 = {{{8{p_x1_4[25]}}, p_x1_4}, {1{1'b0}}};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_X1-1:0] acc_x1 = t_x1_0 + t_x1_1 + t_x1_2 + t_x1_3 + t_x1_4;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X1-1:0] rnd_x1 = acc_x1 + HALF_X1;
     wire signed [W_ACC_X1-1:0] q_x1 = rnd_x1 >>> S_X1;  // arithmetic shift: toward minus infinity
-    wire signed [W_X1-1:0] x1_next = q_x1[16:0];  // s17.14: low 17 bits (the design proves the value fits)
+    // s17.14: low 17 bits (the design proves the value fits)
+    wire signed [W_X1-1:0] x1_next = q_x1[16:0];
 
-    // ---- sum 3: state x2 (s17.14) = quantize(s35.31 accumulator), 17 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: x2: bound 3.083107e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 31, drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2 [0.054278388995703857], accumulator 35 bits
-    localparam integer W_ACC_X2 = 35;  // accumulator: the exact sum's interval needs 35 bits (rounding constant included)
+    // ---- sum 3: state x2 (s17.14) = quantize(s35.31 accumulator), 17 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: x2: bound 3.083107e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 31, drops
+    // 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2 [0.054278388995703857],
+    // accumulator 35 bits
+    // accumulator: the exact sum's interval needs 35 bits (rounding constant included)
+    localparam integer W_ACC_X2 = 35;
     localparam integer S_X2 = 17;  // fraction bits dropped: 31 - 14
     localparam signed [W_ACC_X2-1:0] HALF_X2 = 35'sd65536;  // half an output LSB: 2^16
-    wire signed [32:0] p_x2_0 = $signed({{17{A_2_1[15]}}, A_2_1}) * $signed({{16{x1[16]}}, x1});  // a_2_1 (s16.16) * x1 (s17.14): exact product, 33 bits = 16 + 17
-    wire signed [W_ACC_X2-1:0] t_x2_0 = {{{1{p_x2_0[32]}}, p_x2_0}, {1{1'b0}}};  // p_x2_0, frac 30, sign-extended, aligned to the accumulator LSB 2^-31 (<< 1)
-    wire signed [33:0] p_x2_1 = $signed({{17{A_2_2[16]}}, A_2_2}) * $signed({{17{x2[16]}}, x2});  // a_2_2 (s17.16) * x2 (s17.14): exact product, 34 bits = 17 + 17
-    wire signed [W_ACC_X2-1:0] t_x2_1 = {p_x2_1, {1{1'b0}}};  // p_x2_1, frac 30, sign-extended, aligned to the accumulator LSB 2^-31 (<< 1)
-    wire signed [31:0] p_x2_2 = $signed({{16{B_2_0[15]}}, B_2_0}) * $signed({{16{in_u[15]}}, in_u});  // b_2_0 (s16.16) * in_u (s16.15): exact product, 32 bits = 16 + 16
-    wire signed [W_ACC_X2-1:0] t_x2_2 = {{3{p_x2_2[31]}}, p_x2_2};  // p_x2_2, frac 31, sign-extended, aligned to the accumulator LSB 2^-31
-    wire signed [26:0] p_x2_3 = $signed({{16{B_2_1[10]}}, B_2_1}) * $signed({{11{in_y_gmr[15]}}, in_y_gmr});  // b_2_1 (s11.14) * in_y_gmr (s16.15): exact product, 27 bits = 11 + 16
-    wire signed [W_ACC_X2-1:0] t_x2_3 = {{{6{p_x2_3[26]}}, p_x2_3}, {2{1'b0}}};  // p_x2_3, frac 29, sign-extended, aligned to the accumulator LSB 2^-31 (<< 2)
-    wire signed [22:0] p_x2_4 = $signed({{16{B_2_2[6]}}, B_2_2}) * $signed({{7{in_y_sg[15]}}, in_y_sg});  // b_2_2 (s7.14) * in_y_sg (s16.15): exact product, 23 bits = 7 + 16
-    wire signed [W_ACC_X2-1:0] t_x2_4 = {{{10{p_x2_4[22]}}, p_x2_4}, {2{1'b0}}};  // p_x2_4, frac 29, sign-extended, aligned to the accumulator LSB 2^-31 (<< 2)
-    wire signed [W_ACC_X2-1:0] acc_x2 = t_x2_0 + t_x2_1 + t_x2_2 + t_x2_3 + t_x2_4;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_X2-1:0] rnd_x2 = acc_x2 + HALF_X2;  // round half up; the accumulator width includes this constant
+    // a_2_1 (s16.16) * x1 (s17.14): exact product, 33 bits = 16 + 17
+    wire signed [32:0] p_x2_0 = $signed({{17{A_2_1[15]}}, A_2_1}) * $signed({{16{x1[16]}}, x1});
+    // p_x2_0, frac 30, sign-extended, aligned to the accumulator LSB 2^-31 (<< 1)
+    wire signed [W_ACC_X2-1:0] t_x2_0 = {{{1{p_x2_0[32]}}, p_x2_0}, {1{1'b0}}};
+    // a_2_2 (s17.16) * x2 (s17.14): exact product, 34 bits = 17 + 17
+    wire signed [33:0] p_x2_1 = $signed({{17{A_2_2[16]}}, A_2_2}) * $signed({{17{x2[16]}}, x2});
+    // p_x2_1, frac 30, sign-extended, aligned to the accumulator LSB 2^-31 (<< 1)
+    wire signed [W_ACC_X2-1:0] t_x2_1 = {p_x2_1, {1{1'b0}}};
+    // b_2_0 (s16.16) * in_u (s16.15): exact product, 32 bits = 16 + 16
+    wire signed [31:0] p_x2_2 = $signed({{16{B_2_0[15]}}, B_2_0}) * $signed({{16{in_u[15]}}, in_u});
+    // p_x2_2, frac 31, sign-extended, aligned to the accumulator LSB 2^-31
+    wire signed [W_ACC_X2-1:0] t_x2_2 = {{3{p_x2_2[31]}}, p_x2_2};
+    // b_2_1 (s11.14) * in_y_gmr (s16.15): exact product, 27 bits = 11 + 16
+    wire signed [26:0] p_x2_3 = $signed({{16{B_2_1[10]}}, B_2_1}) * $signed({{11{in_y_gmr[15]}}, in_y_gmr});
+    // p_x2_3, frac 29, sign-extended, aligned to the accumulator LSB 2^-31 (<< 2)
+    wire signed [W_ACC_X2-1:0] t_x2_3 = {{{6{p_x2_3[26]}}, p_x2_3}, {2{1'b0}}};
+    // b_2_2 (s7.14) * in_y_sg (s16.15): exact product, 23 bits = 7 + 16
+    wire signed [22:0] p_x2_4 = $signed({{16{B_2_2[6]}}, B_2_2}) * $signed({{7{in_y_sg[15]}}, in_y_sg});
+    // p_x2_4, frac 29, sign-extended, aligned to the accumulator LSB 2^-31 (<< 2)
+    wire signed [W_ACC_X2-1:0] t_x2_4 = {{{10{p_x2_4[22]}}, p_x2_4}, {2{1'b0}}};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_X2-1:0] acc_x2 = t_x2_0 + t_x2_1 + t_x2_2 + t_x2_3 + t_x2_4;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X2-1:0] rnd_x2 = acc_x2 + HALF_X2;
     wire signed [W_ACC_X2-1:0] q_x2 = rnd_x2 >>> S_X2;  // arithmetic shift: toward minus infinity
-    wire signed [W_X2-1:0] x2_next = q_x2[16:0];  // s17.14: low 17 bits (the design proves the value fits)
+    // s17.14: low 17 bits (the design proves the value fits)
+    wire signed [W_X2-1:0] x2_next = q_x2[16:0];
 
     // ---- registers: reset, then one sample per accepting edge ----
     always @(posedge clk) begin

@@ -34,11 +34,14 @@ architecture rtl of kalman_fusion_gmr_sg is
   constant W_IN_Y_SG : natural := 16;
   -- port out_x_hat: out `x_hat`, s17.16 (raw code)
   constant W_OUT_X_HAT : natural := 17;
-  -- state x0 s17.14: bound 3.323246e0, MSB 2^2, 0.27 bits of headroom over the bound, LSB 2^-14; greedy descent from the 17-bit baseline (20 moves, inner margin 0.800)
+  -- state x0 s17.14: bound 3.323246e0, MSB 2^2, 0.27 bits of headroom over the bound, LSB 2^-14;
+  -- greedy descent from the 17-bit baseline (20 moves, inner margin 0.800)
   constant W_X0 : natural := 17;
-  -- state x1 s17.14: bound 3.109089e0, MSB 2^2, 0.36 bits of headroom over the bound, LSB 2^-14; greedy descent from the 17-bit baseline (20 moves, inner margin 0.800)
+  -- state x1 s17.14: bound 3.109089e0, MSB 2^2, 0.36 bits of headroom over the bound, LSB 2^-14;
+  -- greedy descent from the 17-bit baseline (20 moves, inner margin 0.800)
   constant W_X1 : natural := 17;
-  -- state x2 s17.14: bound 3.083107e0, MSB 2^2, 0.38 bits of headroom over the bound, LSB 2^-14; greedy descent from the 17-bit baseline (20 moves, inner margin 0.800)
+  -- state x2 s17.14: bound 3.083107e0, MSB 2^2, 0.38 bits of headroom over the bound, LSB 2^-14;
+  -- greedy descent from the 17-bit baseline (20 moves, inner margin 0.800)
   constant W_X2 : natural := 17;
   -- coefficient c_0_0 s16.17
   constant W_C_0_0 : natural := 16;
@@ -120,25 +123,33 @@ architecture rtl of kalman_fusion_gmr_sg is
   constant W_B_2_2 : natural := 7;
   -- b_2_2 = -43 * 2^-14 = -2.62451171875e-3 (wanted -2.6163483815753695e-3)
   constant B_2_2 : signed(W_B_2_2 - 1 downto 0) := to_signed(-43, 7);
-  -- accumulator of out_x_hat, LSB 2^-34: output x_hat: bound 7.724053e-1 (L1 worst case), format s17.16 (MSB weight 2^0), acc_frac 34, drops 18 bits (Nearest, error var 1.940e-11, mean 2.910e-11), noise gain H2 [1.0], accumulator 36 bits
+  -- accumulator of out_x_hat, LSB 2^-34: output x_hat: bound 7.724053e-1 (L1 worst case), format
+  -- s17.16 (MSB weight 2^0), acc_frac 34, drops 18 bits (Nearest, error var 1.940e-11, mean
+  -- 2.910e-11), noise gain H2 [1.0], accumulator 36 bits
   constant W_ACC_OUT_X_HAT : natural := 36;
   -- 2^17: half an LSB of out_x_hat, round half up (the bound includes it)
   constant HALF_OUT_X_HAT : signed(W_ACC_OUT_X_HAT - 1 downto 0) := to_signed(131072, 36);
   -- out_x_hat before overflow handling: drops 18 bit(s) (Nearest): arithmetic shift right
   constant W_Q_OUT_X_HAT : natural := 36;
-  -- accumulator of x0, LSB 2^-32: x0: bound 3.323246e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 32, drops 18 bits (Nearest, error var 3.104e-10, mean 1.164e-10), noise gain H2 [0.21743834513393717], accumulator 35 bits
+  -- accumulator of x0, LSB 2^-32: x0: bound 3.323246e0 (L1 worst case), format s17.14 (MSB weight
+  -- 2^2), acc_frac 32, drops 18 bits (Nearest, error var 3.104e-10, mean 1.164e-10), noise gain H2
+  -- [0.21743834513393717], accumulator 35 bits
   constant W_ACC_X0 : natural := 35;
   -- 2^17: half an LSB of x0, round half up (the bound includes it)
   constant HALF_X0 : signed(W_ACC_X0 - 1 downto 0) := to_signed(131072, 35);
   -- x0 before overflow handling: drops 18 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X0 : natural := 35;
-  -- accumulator of x1, LSB 2^-31: x1: bound 3.109089e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 31, drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2 [0.04374609486435191], accumulator 35 bits
+  -- accumulator of x1, LSB 2^-31: x1: bound 3.109089e0 (L1 worst case), format s17.14 (MSB weight
+  -- 2^2), acc_frac 31, drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2
+  -- [0.04374609486435191], accumulator 35 bits
   constant W_ACC_X1 : natural := 35;
   -- 2^16: half an LSB of x1, round half up (the bound includes it)
   constant HALF_X1 : signed(W_ACC_X1 - 1 downto 0) := to_signed(65536, 35);
   -- x1 before overflow handling: drops 17 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X1 : natural := 35;
-  -- accumulator of x2, LSB 2^-31: x2: bound 3.083107e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 31, drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2 [0.054278388995703857], accumulator 35 bits
+  -- accumulator of x2, LSB 2^-31: x2: bound 3.083107e0 (L1 worst case), format s17.14 (MSB weight
+  -- 2^2), acc_frac 31, drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2
+  -- [0.054278388995703857], accumulator 35 bits
   constant W_ACC_X2 : natural := 35;
   -- 2^16: half an LSB of x2, round half up (the bound includes it)
   constant HALF_X2 : signed(W_ACC_X2 - 1 downto 0) := to_signed(65536, 35);
@@ -151,39 +162,55 @@ architecture rtl of kalman_fusion_gmr_sg is
   signal x1_next : signed(W_X1 - 1 downto 0);  -- next state, s17.14
   signal x2 : signed(W_X2 - 1 downto 0);  -- state register, s17.14
   signal x2_next : signed(W_X2 - 1 downto 0);  -- next state, s17.14
-  signal out_x_hat_next : signed(W_OUT_X_HAT - 1 downto 0);  -- output value of the sample being accepted, s17.16
+  -- output value of the sample being accepted, s17.16
+  signal out_x_hat_next : signed(W_OUT_X_HAT - 1 downto 0);
   signal acc_out_x_hat : signed(W_ACC_OUT_X_HAT - 1 downto 0);  -- exact sum, LSB 2^-34
-  signal p_out_x_hat_0 : signed(32 downto 0);  -- c_0_0 (s16.17) * x0 (s17.14): exact, 33 bits, LSB 2^-31
-  signal p_out_x_hat_1 : signed(27 downto 0);  -- c_0_1 (s11.16) * x1 (s17.14): exact, 28 bits, LSB 2^-30
-  signal p_out_x_hat_2 : signed(32 downto 0);  -- c_0_2 (s16.19) * x2 (s17.14): exact, 33 bits, LSB 2^-33
-  signal p_out_x_hat_3 : signed(29 downto 0);  -- d_0_0 (s14.15) * in_u (s16.15): exact, 30 bits, LSB 2^-30
-  signal p_out_x_hat_4 : signed(32 downto 0);  -- d_0_1 (s17.19) * in_y_gmr (s16.15): exact, 33 bits, LSB 2^-34
-  signal p_out_x_hat_5 : signed(24 downto 0);  -- d_0_2 (s9.15) * in_y_sg (s16.15): exact, 25 bits, LSB 2^-30
-  signal q_out_x_hat : signed(W_Q_OUT_X_HAT - 1 downto 0);  -- out_x_hat in LSBs of 2^-16, before overflow handling
+  -- c_0_0 (s16.17) * x0 (s17.14): exact, 33 bits, LSB 2^-31
+  signal p_out_x_hat_0 : signed(32 downto 0);
+  -- c_0_1 (s11.16) * x1 (s17.14): exact, 28 bits, LSB 2^-30
+  signal p_out_x_hat_1 : signed(27 downto 0);
+  -- c_0_2 (s16.19) * x2 (s17.14): exact, 33 bits, LSB 2^-33
+  signal p_out_x_hat_2 : signed(32 downto 0);
+  -- d_0_0 (s14.15) * in_u (s16.15): exact, 30 bits, LSB 2^-30
+  signal p_out_x_hat_3 : signed(29 downto 0);
+  -- d_0_1 (s17.19) * in_y_gmr (s16.15): exact, 33 bits, LSB 2^-34
+  signal p_out_x_hat_4 : signed(32 downto 0);
+  -- d_0_2 (s9.15) * in_y_sg (s16.15): exact, 25 bits, LSB 2^-30
+  signal p_out_x_hat_5 : signed(24 downto 0);
+  -- out_x_hat in LSBs of 2^-16, before overflow handling
+  signal q_out_x_hat : signed(W_Q_OUT_X_HAT - 1 downto 0);
   signal acc_x0 : signed(W_ACC_X0 - 1 downto 0);  -- exact sum, LSB 2^-32
   signal p_x0_0 : signed(29 downto 0);  -- a_0_0 (s13.12) * x0 (s17.14): exact, 30 bits, LSB 2^-26
   signal p_x0_1 : signed(30 downto 0);  -- b_0_0 (s15.14) * in_u (s16.15): exact, 31 bits, LSB 2^-29
-  signal p_x0_2 : signed(32 downto 0);  -- b_0_1 (s17.17) * in_y_gmr (s16.15): exact, 33 bits, LSB 2^-32
-  signal p_x0_3 : signed(27 downto 0);  -- b_0_2 (s12.16) * in_y_sg (s16.15): exact, 28 bits, LSB 2^-31
+  -- b_0_1 (s17.17) * in_y_gmr (s16.15): exact, 33 bits, LSB 2^-32
+  signal p_x0_2 : signed(32 downto 0);
+  -- b_0_2 (s12.16) * in_y_sg (s16.15): exact, 28 bits, LSB 2^-31
+  signal p_x0_3 : signed(27 downto 0);
   signal q_x0 : signed(W_Q_X0 - 1 downto 0);  -- x0 in LSBs of 2^-14, before overflow handling
   signal acc_x1 : signed(W_ACC_X1 - 1 downto 0);  -- exact sum, LSB 2^-31
   signal p_x1_0 : signed(32 downto 0);  -- a_1_1 (s16.15) * x1 (s17.14): exact, 33 bits, LSB 2^-29
   signal p_x1_1 : signed(28 downto 0);  -- a_1_2 (s12.12) * x2 (s17.14): exact, 29 bits, LSB 2^-26
   signal p_x1_2 : signed(27 downto 0);  -- b_1_0 (s12.11) * in_u (s16.15): exact, 28 bits, LSB 2^-26
-  signal p_x1_3 : signed(30 downto 0);  -- b_1_1 (s15.16) * in_y_gmr (s16.15): exact, 31 bits, LSB 2^-31
-  signal p_x1_4 : signed(25 downto 0);  -- b_1_2 (s10.15) * in_y_sg (s16.15): exact, 26 bits, LSB 2^-30
+  -- b_1_1 (s15.16) * in_y_gmr (s16.15): exact, 31 bits, LSB 2^-31
+  signal p_x1_3 : signed(30 downto 0);
+  -- b_1_2 (s10.15) * in_y_sg (s16.15): exact, 26 bits, LSB 2^-30
+  signal p_x1_4 : signed(25 downto 0);
   signal q_x1 : signed(W_Q_X1 - 1 downto 0);  -- x1 in LSBs of 2^-14, before overflow handling
   signal acc_x2 : signed(W_ACC_X2 - 1 downto 0);  -- exact sum, LSB 2^-31
   signal p_x2_0 : signed(32 downto 0);  -- a_2_1 (s16.16) * x1 (s17.14): exact, 33 bits, LSB 2^-30
   signal p_x2_1 : signed(33 downto 0);  -- a_2_2 (s17.16) * x2 (s17.14): exact, 34 bits, LSB 2^-30
   signal p_x2_2 : signed(31 downto 0);  -- b_2_0 (s16.16) * in_u (s16.15): exact, 32 bits, LSB 2^-31
-  signal p_x2_3 : signed(26 downto 0);  -- b_2_1 (s11.14) * in_y_gmr (s16.15): exact, 27 bits, LSB 2^-29
-  signal p_x2_4 : signed(22 downto 0);  -- b_2_2 (s7.14) * in_y_sg (s16.15): exact, 23 bits, LSB 2^-29
+  -- b_2_1 (s11.14) * in_y_gmr (s16.15): exact, 27 bits, LSB 2^-29
+  signal p_x2_3 : signed(26 downto 0);
+  -- b_2_2 (s7.14) * in_y_sg (s16.15): exact, 23 bits, LSB 2^-29
+  signal p_x2_4 : signed(22 downto 0);
   signal q_x2 : signed(W_Q_X2 - 1 downto 0);  -- x2 in LSBs of 2^-14, before overflow handling
 begin
 
   -- out_x_hat (s17.16) = output of 6 term(s), Nearest rounding, Wrap overflow
-  -- output x_hat: bound 7.724053e-1 (L1 worst case), format s17.16 (MSB weight 2^0), acc_frac 34, drops 18 bits (Nearest, error var 1.940e-11, mean 2.910e-11), noise gain H2 [1.0], accumulator 36 bits
+  -- output x_hat: bound 7.724053e-1 (L1 worst case), format s17.16 (MSB weight 2^0), acc_frac 34,
+  -- drops 18 bits (Nearest, error var 1.940e-11, mean 2.910e-11), noise gain H2 [1.0], accumulator
+  -- 36 bits
   p_out_x_hat_0 <= C_0_0 * x0;
   p_out_x_hat_1 <= C_0_1 * x1;
   p_out_x_hat_2 <= C_0_2 * x2;
@@ -205,7 +232,9 @@ begin
   out_x_hat_next <= q_out_x_hat(16 downto 0);  -- wrap: low 17 bits
 
   -- x0 (s17.14) = next state of 4 term(s), Nearest rounding, Wrap overflow
-  -- x0: bound 3.323246e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 32, drops 18 bits (Nearest, error var 3.104e-10, mean 1.164e-10), noise gain H2 [0.21743834513393717], accumulator 35 bits
+  -- x0: bound 3.323246e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 32, drops 18
+  -- bits (Nearest, error var 3.104e-10, mean 1.164e-10), noise gain H2 [0.21743834513393717],
+  -- accumulator 35 bits
   p_x0_0 <= A_0_0 * x0;
   p_x0_1 <= B_0_0 * in_u;
   p_x0_2 <= B_0_1 * in_y_gmr;
@@ -221,7 +250,9 @@ begin
   x0_next <= q_x0(16 downto 0);  -- wrap: low 17 bits
 
   -- x1 (s17.14) = next state of 5 term(s), Nearest rounding, Wrap overflow
-  -- x1: bound 3.109089e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 31, drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2 [0.04374609486435191], accumulator 35 bits
+  -- x1: bound 3.109089e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 31, drops 17
+  -- bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2 [0.04374609486435191],
+  -- accumulator 35 bits
   p_x1_0 <= A_1_1 * x1;
   p_x1_1 <= A_1_2 * x2;
   p_x1_2 <= B_1_0 * in_u;
@@ -240,7 +271,9 @@ begin
   x1_next <= q_x1(16 downto 0);  -- wrap: low 17 bits
 
   -- x2 (s17.14) = next state of 5 term(s), Nearest rounding, Wrap overflow
-  -- x2: bound 3.083107e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 31, drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2 [0.054278388995703857], accumulator 35 bits
+  -- x2: bound 3.083107e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 31, drops 17
+  -- bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2 [0.054278388995703857],
+  -- accumulator 35 bits
   p_x2_0 <= A_2_1 * x1;
   p_x2_1 <= A_2_2 * x2;
   p_x2_2 <= B_2_0 * in_u;

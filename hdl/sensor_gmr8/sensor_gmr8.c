@@ -67,37 +67,68 @@ static inline int64_t qf_wrap_s(uint64_t u, unsigned w)
 }
 
 /* ---- coefficients: raw codes (value = raw * 2^-frac) ---- */
-static const int32_t k_c_0_0 = INT32_C(1); /* c_0_0 = 5.45558562647624479e-4 (s2.11, exactly 4.88281250000000000e-4) */
-static const int32_t k_c_0_1 = INT32_C(6361); /* c_0_1 = 3.88259252395512955e-1 (s14.14, exactly 3.88244628906250000e-1) */
-static const int32_t k_c_0_2 = INT32_C(-12711); /* c_0_2 = -3.87918145893347555e-1 (s15.15, exactly -3.87908935546875000e-1) */
-static const int32_t k_c_0_3 = INT32_C(16359); /* c_0_3 = 9.98454196008798478e-1 (s15.14, exactly 9.98474121093750000e-1) */
-static const int32_t k_c_0_4 = INT32_C(-17311); /* c_0_4 = -2.64139615845367048e-1 (s16.16, exactly -2.64144897460937500e-1) */
-static const int32_t k_c_0_5 = INT32_C(101); /* c_0_5 = 2.46473405984694721e-2 (s8.12, exactly 2.46582031250000000e-2) */
-static const int32_t k_c_0_6 = INT32_C(-8333); /* c_0_6 = -5.08630805219765558e-1 (s15.14, exactly -5.08605957031250000e-1) */
-static const int32_t k_c_0_7 = INT32_C(-5779); /* c_0_7 = -1.76351113394385139e-1 (s14.15, exactly -1.76361083984375000e-1) */
-static const int32_t k_d_0_0 = INT32_C(91); /* d_0_0 = 2.77970655117114676e-3 (s8.15, exactly 2.77709960937500000e-3) */
-static const int32_t k_a_0_0 = INT32_C(8173); /* a_0_0 = 9.97664082478023406e-1 (s14.13, exactly 9.97680664062500000e-1) */
-static const int32_t k_b_0_0 = INT32_C(-35); /* b_0_0 = -6.83108961534224512e-2 (s7.9, exactly -6.83593750000000000e-2) */
-static const int32_t k_a_1_1 = INT32_C(14483); /* a_1_1 = 8.83980982285294314e-1 (s15.14, exactly 8.83972167968750000e-1) */
-static const int32_t k_b_1_0 = INT32_C(1915); /* b_1_0 = 4.67522858219709070e-1 (s12.12, exactly 4.67529296875000000e-1) */
-static const int32_t k_a_2_2 = INT32_C(235959); /* a_2_2 = 9.00111668764984940e-1 (s19.18, exactly 9.00112152099609375e-1) */
-static const int32_t k_a_2_3 = INT32_C(24341); /* a_2_3 = 3.71414004012168952e-1 (s16.16, exactly 3.71414184570312500e-1) */
-static const int32_t k_b_2_0 = INT32_C(-9535); /* b_2_0 = -7.27499550993117028e-2 (s15.17, exactly -7.27462768554687500e-2) */
-static const int32_t k_a_3_2 = INT32_C(-24341); /* a_3_2 = -3.71414004012168952e-1 (s16.16, exactly -3.71414184570312500e-1) */
-static const int32_t k_a_3_3 = INT32_C(117979); /* a_3_3 = 9.00111668764984940e-1 (s18.17, exactly 9.00108337402343750e-1) */
-static const int32_t k_b_3_0 = INT32_C(-20559); /* b_3_0 = -3.13701588753664551e-1 (s16.16, exactly -3.13705444335937500e-1) */
-static const int32_t k_a_4_4 = INT32_C(29639); /* a_4_4 = 9.04514769580676004e-1 (s16.15, exactly 9.04510498046875000e-1) */
-static const int32_t k_a_4_5 = INT32_C(10549); /* a_4_5 = 3.21932037122437897e-1 (s15.15, exactly 3.21929931640625000e-1) */
-static const int32_t k_b_4_0 = INT32_C(183); /* b_4_0 = 8.93555405163515559e-2 (s9.11, exactly 8.93554687500000000e-2) */
-static const int32_t k_a_5_4 = INT32_C(-10549); /* a_5_4 = -3.21932037122437897e-1 (s15.15, exactly -3.21929931640625000e-1) */
-static const int32_t k_a_5_5 = INT32_C(29639); /* a_5_5 = 9.04514769580676004e-1 (s16.15, exactly 9.04510498046875000e-1) */
-static const int32_t k_b_5_0 = INT32_C(789); /* b_5_0 = 3.85280647772838936e-1 (s11.11, exactly 3.85253906250000000e-1) */
-static const int32_t k_a_6_6 = INT32_C(30539); /* a_6_6 = 9.31972414778894143e-1 (s16.15, exactly 9.31976318359375000e-1) */
-static const int32_t k_a_6_7 = INT32_C(1069); /* a_6_7 = 1.30499956865309547e-1 (s12.13, exactly 1.30493164062500000e-1) */
-static const int32_t k_b_6_0 = INT32_C(-4241); /* b_6_0 = -1.29421346782675889e-1 (s14.15, exactly -1.29425048828125000e-1) */
-static const int32_t k_a_7_6 = INT32_C(-1069); /* a_7_6 = -1.30499956865309547e-1 (s12.13, exactly -1.30493164062500000e-1) */
-static const int32_t k_a_7_7 = INT32_C(30539); /* a_7_7 = 9.31972414778894143e-1 (s16.15, exactly 9.31976318359375000e-1) */
-static const int32_t k_b_7_0 = INT32_C(-15089); /* b_7_0 = -4.60482870143566481e-1 (s15.15, exactly -4.60479736328125000e-1) */
+/* c_0_0 = 5.45558562647624479e-4 (s2.11, exactly 4.88281250000000000e-4) */
+static const int32_t k_c_0_0 = INT32_C(1);
+/* c_0_1 = 3.88259252395512955e-1 (s14.14, exactly 3.88244628906250000e-1) */
+static const int32_t k_c_0_1 = INT32_C(6361);
+/* c_0_2 = -3.87918145893347555e-1 (s15.15, exactly -3.87908935546875000e-1) */
+static const int32_t k_c_0_2 = INT32_C(-12711);
+/* c_0_3 = 9.98454196008798478e-1 (s15.14, exactly 9.98474121093750000e-1) */
+static const int32_t k_c_0_3 = INT32_C(16359);
+/* c_0_4 = -2.64139615845367048e-1 (s16.16, exactly -2.64144897460937500e-1) */
+static const int32_t k_c_0_4 = INT32_C(-17311);
+/* c_0_5 = 2.46473405984694721e-2 (s8.12, exactly 2.46582031250000000e-2) */
+static const int32_t k_c_0_5 = INT32_C(101);
+/* c_0_6 = -5.08630805219765558e-1 (s15.14, exactly -5.08605957031250000e-1) */
+static const int32_t k_c_0_6 = INT32_C(-8333);
+/* c_0_7 = -1.76351113394385139e-1 (s14.15, exactly -1.76361083984375000e-1) */
+static const int32_t k_c_0_7 = INT32_C(-5779);
+/* d_0_0 = 2.77970655117114676e-3 (s8.15, exactly 2.77709960937500000e-3) */
+static const int32_t k_d_0_0 = INT32_C(91);
+/* a_0_0 = 9.97664082478023406e-1 (s14.13, exactly 9.97680664062500000e-1) */
+static const int32_t k_a_0_0 = INT32_C(8173);
+/* b_0_0 = -6.83108961534224512e-2 (s7.9, exactly -6.83593750000000000e-2) */
+static const int32_t k_b_0_0 = INT32_C(-35);
+/* a_1_1 = 8.83980982285294314e-1 (s15.14, exactly 8.83972167968750000e-1) */
+static const int32_t k_a_1_1 = INT32_C(14483);
+/* b_1_0 = 4.67522858219709070e-1 (s12.12, exactly 4.67529296875000000e-1) */
+static const int32_t k_b_1_0 = INT32_C(1915);
+/* a_2_2 = 9.00111668764984940e-1 (s19.18, exactly 9.00112152099609375e-1) */
+static const int32_t k_a_2_2 = INT32_C(235959);
+/* a_2_3 = 3.71414004012168952e-1 (s16.16, exactly 3.71414184570312500e-1) */
+static const int32_t k_a_2_3 = INT32_C(24341);
+/* b_2_0 = -7.27499550993117028e-2 (s15.17, exactly -7.27462768554687500e-2) */
+static const int32_t k_b_2_0 = INT32_C(-9535);
+/* a_3_2 = -3.71414004012168952e-1 (s16.16, exactly -3.71414184570312500e-1) */
+static const int32_t k_a_3_2 = INT32_C(-24341);
+/* a_3_3 = 9.00111668764984940e-1 (s18.17, exactly 9.00108337402343750e-1) */
+static const int32_t k_a_3_3 = INT32_C(117979);
+/* b_3_0 = -3.13701588753664551e-1 (s16.16, exactly -3.13705444335937500e-1) */
+static const int32_t k_b_3_0 = INT32_C(-20559);
+/* a_4_4 = 9.04514769580676004e-1 (s16.15, exactly 9.04510498046875000e-1) */
+static const int32_t k_a_4_4 = INT32_C(29639);
+/* a_4_5 = 3.21932037122437897e-1 (s15.15, exactly 3.21929931640625000e-1) */
+static const int32_t k_a_4_5 = INT32_C(10549);
+/* b_4_0 = 8.93555405163515559e-2 (s9.11, exactly 8.93554687500000000e-2) */
+static const int32_t k_b_4_0 = INT32_C(183);
+/* a_5_4 = -3.21932037122437897e-1 (s15.15, exactly -3.21929931640625000e-1) */
+static const int32_t k_a_5_4 = INT32_C(-10549);
+/* a_5_5 = 9.04514769580676004e-1 (s16.15, exactly 9.04510498046875000e-1) */
+static const int32_t k_a_5_5 = INT32_C(29639);
+/* b_5_0 = 3.85280647772838936e-1 (s11.11, exactly 3.85253906250000000e-1) */
+static const int32_t k_b_5_0 = INT32_C(789);
+/* a_6_6 = 9.31972414778894143e-1 (s16.15, exactly 9.31976318359375000e-1) */
+static const int32_t k_a_6_6 = INT32_C(30539);
+/* a_6_7 = 1.30499956865309547e-1 (s12.13, exactly 1.30493164062500000e-1) */
+static const int32_t k_a_6_7 = INT32_C(1069);
+/* b_6_0 = -1.29421346782675889e-1 (s14.15, exactly -1.29425048828125000e-1) */
+static const int32_t k_b_6_0 = INT32_C(-4241);
+/* a_7_6 = -1.30499956865309547e-1 (s12.13, exactly -1.30493164062500000e-1) */
+static const int32_t k_a_7_6 = INT32_C(-1069);
+/* a_7_7 = 9.31972414778894143e-1 (s16.15, exactly 9.31976318359375000e-1) */
+static const int32_t k_a_7_7 = INT32_C(30539);
+/* b_7_0 = -4.60482870143566481e-1 (s15.15, exactly -4.60479736328125000e-1) */
+static const int32_t k_b_7_0 = INT32_C(-15089);
 
 void sensor_gmr8_init(sensor_gmr8_state *s)
 {
@@ -116,8 +147,13 @@ void sensor_gmr8_step(sensor_gmr8_state *s, const sensor_gmr8_port_t in[SENSOR_G
 {
     const int32_t in_x = (int32_t)in[0]; /* x: s16.15 */
 
-    /* output y (s17.12) = nearest wrap of 9 term(s), exact in s36 with LSB 2^-30 (uint64_t accumulator); shift 18 */
-    /* why: output y: bound 8.801609e0 (L1 worst case), format s17.12 (MSB weight 2^4), acc_frac 30, drops 18 bits (Nearest, error var 4.967e-9, mean 4.657e-10), noise gain H2 [1.0], accumulator 36 bits */
+    /* output y (s17.12) = nearest wrap of 9 term(s), exact in s36 with LSB 2^-30 (uint64_t
+     * accumulator); shift 18
+     */
+    /* why: output y: bound 8.801609e0 (L1 worst case), format s17.12 (MSB weight 2^4), acc_frac
+     * 30, drops 18 bits (Nearest, error var 4.967e-9, mean 4.657e-10), noise gain H2 [1.0],
+     * accumulator 36 bits
+     */
     uint64_t acc_out_y = UINT64_C(131072); /* + 2^17: round half up */
     acc_out_y += ((uint64_t)qf_smul32(k_c_0_0, s->x0) << 11); /* c_0_0 * x0 (s14.8), << 11 */
     acc_out_y += ((uint64_t)qf_smul32(k_c_0_1, s->x1) << 2); /* c_0_1 * x1 (s18.14), << 2 */
@@ -130,62 +166,104 @@ void sensor_gmr8_step(sensor_gmr8_state *s, const sensor_gmr8_port_t in[SENSOR_G
     acc_out_y += (uint64_t)qf_smul32(k_d_0_0, in_x); /* d_0_0 * x (s16.15), << 0 */
     out[0] = (sensor_gmr8_port_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_out_y), 18u), 17u);
 
-    /* next state x0 (s14.8) = nearest wrap of 2 term(s), exact in s30 with LSB 2^-24 (uint32_t accumulator); shift 16 */
-    /* why: x0: bound 3.031579e1 (L1 worst case), format s14.8 (MSB weight 2^5), acc_frac 24, drops 16 bits (Nearest, error var 1.272e-6, mean 2.980e-8), noise gain H2 [0.0071734022724515715], accumulator 30 bits */
+    /* next state x0 (s14.8) = nearest wrap of 2 term(s), exact in s30 with LSB 2^-24 (uint32_t
+     * accumulator); shift 16
+     */
+    /* why: x0: bound 3.031579e1 (L1 worst case), format s14.8 (MSB weight 2^5), acc_frac 24,
+     * drops 16 bits (Nearest, error var 1.272e-6, mean 2.980e-8), noise gain H2
+     * [0.0071734022724515715], accumulator 30 bits
+     */
     uint32_t acc_x0_next = UINT32_C(32768); /* + 2^15: round half up */
-    acc_x0_next += qf_mul32(((uint32_t)k_a_0_0 << 3), (uint32_t)s->x0); /* a_0_0 * x0 (s14.8), << 3 */
+    /* a_0_0 * x0 (s14.8), << 3 */
+    acc_x0_next += qf_mul32(((uint32_t)k_a_0_0 << 3), (uint32_t)s->x0);
     acc_x0_next += qf_mul32((uint32_t)k_b_0_0, (uint32_t)in_x); /* b_0_0 * x (s16.15), << 0 */
     const int32_t x0_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64((int64_t)qf_s32(acc_x0_next), 16u), 14u);
 
-    /* next state x1 (s18.14) = nearest wrap of 2 term(s), exact in s32 with LSB 2^-28 (uint32_t accumulator); shift 14 */
-    /* why: x1: bound 4.029721e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 28, drops 14 bits (Nearest, error var 3.104e-10, mean 1.863e-9), noise gain H2 [0.8303995901837027], accumulator 32 bits */
+    /* next state x1 (s18.14) = nearest wrap of 2 term(s), exact in s32 with LSB 2^-28 (uint32_t
+     * accumulator); shift 14
+     */
+    /* why: x1: bound 4.029721e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 28,
+     * drops 14 bits (Nearest, error var 3.104e-10, mean 1.863e-9), noise gain H2
+     * [0.8303995901837027], accumulator 32 bits
+     */
     uint32_t acc_x1_next = UINT32_C(8192); /* + 2^13: round half up */
     acc_x1_next += qf_mul32((uint32_t)k_a_1_1, (uint32_t)s->x1); /* a_1_1 * x1 (s18.14), << 0 */
-    acc_x1_next += qf_mul32(((uint32_t)k_b_1_0 << 1), (uint32_t)in_x); /* b_1_0 * x (s16.15), << 1 */
+    /* b_1_0 * x (s16.15), << 1 */
+    acc_x1_next += qf_mul32(((uint32_t)k_b_1_0 << 1), (uint32_t)in_x);
     const int32_t x1_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64((int64_t)qf_s32(acc_x1_next), 14u), 18u);
 
-    /* next state x2 (s19.15) = nearest wrap of 3 term(s), exact in s38 with LSB 2^-33 (uint64_t accumulator); shift 18 */
-    /* why: x2: bound 7.855814e0 (L1 worst case), format s19.15 (MSB weight 2^3), acc_frac 33, drops 18 bits (Nearest, error var 7.761e-11, mean 5.821e-11), noise gain H2 [3.358735436922236], accumulator 38 bits */
+    /* next state x2 (s19.15) = nearest wrap of 3 term(s), exact in s38 with LSB 2^-33 (uint64_t
+     * accumulator); shift 18
+     */
+    /* why: x2: bound 7.855814e0 (L1 worst case), format s19.15 (MSB weight 2^3), acc_frac 33,
+     * drops 18 bits (Nearest, error var 7.761e-11, mean 5.821e-11), noise gain H2
+     * [3.358735436922236], accumulator 38 bits
+     */
     uint64_t acc_x2_next = UINT64_C(131072); /* + 2^17: round half up */
     acc_x2_next += (uint64_t)qf_smul32(k_a_2_2, s->x2); /* a_2_2 * x2 (s19.15), << 0 */
     acc_x2_next += ((uint64_t)qf_smul32(k_a_2_3, s->x3) << 2); /* a_2_3 * x3 (s19.15), << 2 */
     acc_x2_next += ((uint64_t)qf_smul32(k_b_2_0, in_x) << 1); /* b_2_0 * x (s16.15), << 1 */
     const int32_t x2_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x2_next), 18u), 19u);
 
-    /* next state x3 (s19.15) = nearest wrap of 3 term(s), exact in s37 with LSB 2^-32 (uint64_t accumulator); shift 17 */
-    /* why: x3: bound 7.840411e0 (L1 worst case), format s19.15 (MSB weight 2^3), acc_frac 32, drops 17 bits (Nearest, error var 7.761e-11, mean 1.164e-10), noise gain H2 [3.293530548164011], accumulator 37 bits */
+    /* next state x3 (s19.15) = nearest wrap of 3 term(s), exact in s37 with LSB 2^-32 (uint64_t
+     * accumulator); shift 17
+     */
+    /* why: x3: bound 7.840411e0 (L1 worst case), format s19.15 (MSB weight 2^3), acc_frac 32,
+     * drops 17 bits (Nearest, error var 7.761e-11, mean 1.164e-10), noise gain H2
+     * [3.293530548164011], accumulator 37 bits
+     */
     uint64_t acc_x3_next = UINT64_C(65536); /* + 2^16: round half up */
     acc_x3_next += ((uint64_t)qf_smul32(k_a_3_2, s->x2) << 1); /* a_3_2 * x2 (s19.15), << 1 */
     acc_x3_next += (uint64_t)qf_smul32(k_a_3_3, s->x3); /* a_3_3 * x3 (s19.15), << 0 */
     acc_x3_next += ((uint64_t)qf_smul32(k_b_3_0, in_x) << 1); /* b_3_0 * x (s16.15), << 1 */
     const int32_t x3_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x3_next), 17u), 19u);
 
-    /* next state x4 (s18.14) = nearest wrap of 3 term(s), exact in s34 with LSB 2^-29 (uint64_t accumulator); shift 15 */
-    /* why: x4: bound 6.347431e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 29, drops 15 bits (Nearest, error var 3.104e-10, mean 9.313e-10), noise gain H2 [0.6945247909485701], accumulator 34 bits */
+    /* next state x4 (s18.14) = nearest wrap of 3 term(s), exact in s34 with LSB 2^-29 (uint64_t
+     * accumulator); shift 15
+     */
+    /* why: x4: bound 6.347431e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 29,
+     * drops 15 bits (Nearest, error var 3.104e-10, mean 9.313e-10), noise gain H2
+     * [0.6945247909485701], accumulator 34 bits
+     */
     uint64_t acc_x4_next = UINT64_C(16384); /* + 2^14: round half up */
     acc_x4_next += (uint64_t)qf_smul32(k_a_4_4, s->x4); /* a_4_4 * x4 (s18.14), << 0 */
     acc_x4_next += (uint64_t)qf_smul32(k_a_4_5, s->x5); /* a_4_5 * x5 (s18.14), << 0 */
     acc_x4_next += ((uint64_t)qf_smul32(k_b_4_0, in_x) << 3); /* b_4_0 * x (s16.15), << 3 */
     const int32_t x4_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x4_next), 15u), 18u);
 
-    /* next state x5 (s18.14) = nearest wrap of 3 term(s), exact in s34 with LSB 2^-29 (uint64_t accumulator); shift 15 */
-    /* why: x5: bound 6.287668e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 29, drops 15 bits (Nearest, error var 3.104e-10, mean 9.313e-10), noise gain H2 [0.6460577932664577], accumulator 34 bits */
+    /* next state x5 (s18.14) = nearest wrap of 3 term(s), exact in s34 with LSB 2^-29 (uint64_t
+     * accumulator); shift 15
+     */
+    /* why: x5: bound 6.287668e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 29,
+     * drops 15 bits (Nearest, error var 3.104e-10, mean 9.313e-10), noise gain H2
+     * [0.6460577932664577], accumulator 34 bits
+     */
     uint64_t acc_x5_next = UINT64_C(16384); /* + 2^14: round half up */
     acc_x5_next += (uint64_t)qf_smul32(k_a_5_4, s->x4); /* a_5_4 * x4 (s18.14), << 0 */
     acc_x5_next += (uint64_t)qf_smul32(k_a_5_5, s->x5); /* a_5_5 * x5 (s18.14), << 0 */
     acc_x5_next += ((uint64_t)qf_smul32(k_b_5_0, in_x) << 3); /* b_5_0 * x (s16.15), << 3 */
     const int32_t x5_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x5_next), 15u), 18u);
 
-    /* next state x6 (s19.15) = nearest wrap of 3 term(s), exact in s35 with LSB 2^-30 (uint64_t accumulator); shift 15 */
-    /* why: x6: bound 5.395605e0 (L1 worst case), format s19.15 (MSB weight 2^3), acc_frac 30, drops 15 bits (Nearest, error var 7.761e-11, mean 4.657e-10), noise gain H2 [1.0981636890443076], accumulator 35 bits */
+    /* next state x6 (s19.15) = nearest wrap of 3 term(s), exact in s35 with LSB 2^-30 (uint64_t
+     * accumulator); shift 15
+     */
+    /* why: x6: bound 5.395605e0 (L1 worst case), format s19.15 (MSB weight 2^3), acc_frac 30,
+     * drops 15 bits (Nearest, error var 7.761e-11, mean 4.657e-10), noise gain H2
+     * [1.0981636890443076], accumulator 35 bits
+     */
     uint64_t acc_x6_next = UINT64_C(16384); /* + 2^14: round half up */
     acc_x6_next += (uint64_t)qf_smul32(k_a_6_6, s->x6); /* a_6_6 * x6 (s19.15), << 0 */
     acc_x6_next += ((uint64_t)qf_smul32(k_a_6_7, s->x7) << 2); /* a_6_7 * x7 (s19.15), << 2 */
     acc_x6_next += (uint64_t)qf_smul32(k_b_6_0, in_x); /* b_6_0 * x (s16.15), << 0 */
     const int32_t x6_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x6_next), 15u), 19u);
 
-    /* next state x7 (s19.15) = nearest wrap of 3 term(s), exact in s35 with LSB 2^-30 (uint64_t accumulator); shift 15 */
-    /* why: x7: bound 5.061244e0 (L1 worst case), format s19.15 (MSB weight 2^3), acc_frac 30, drops 15 bits (Nearest, error var 7.761e-11, mean 4.657e-10), noise gain H2 [1.1520812532180849], accumulator 35 bits */
+    /* next state x7 (s19.15) = nearest wrap of 3 term(s), exact in s35 with LSB 2^-30 (uint64_t
+     * accumulator); shift 15
+     */
+    /* why: x7: bound 5.061244e0 (L1 worst case), format s19.15 (MSB weight 2^3), acc_frac 30,
+     * drops 15 bits (Nearest, error var 7.761e-11, mean 4.657e-10), noise gain H2
+     * [1.1520812532180849], accumulator 35 bits
+     */
     uint64_t acc_x7_next = UINT64_C(16384); /* + 2^14: round half up */
     acc_x7_next += ((uint64_t)qf_smul32(k_a_7_6, s->x6) << 2); /* a_7_6 * x6 (s19.15), << 2 */
     acc_x7_next += (uint64_t)qf_smul32(k_a_7_7, s->x7); /* a_7_7 * x7 (s19.15), << 0 */

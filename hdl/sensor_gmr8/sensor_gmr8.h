@@ -31,14 +31,38 @@ typedef int32_t sensor_gmr8_port_t;
 
 /* Filter state: the raw code of every state register. */
 typedef struct {
-    int32_t x0; /* s14.8: bound 3.031579e1, MSB 2^5, 0.08 bits of headroom over the bound, LSB 2^-8; greedy descent from the 19-bit baseline (78 moves, inner margin 0.800) */
-    int32_t x1; /* s18.14: bound 4.029721e0, MSB 2^3, 0.99 bits of headroom over the bound, LSB 2^-14; greedy descent from the 19-bit baseline (78 moves, inner margin 0.800) */
-    int32_t x2; /* s19.15: bound 7.855814e0, MSB 2^3, 0.03 bits of headroom over the bound, LSB 2^-15; greedy descent from the 19-bit baseline (78 moves, inner margin 0.800) */
-    int32_t x3; /* s19.15: bound 7.840411e0, MSB 2^3, 0.03 bits of headroom over the bound, LSB 2^-15; greedy descent from the 19-bit baseline (78 moves, inner margin 0.800) */
-    int32_t x4; /* s18.14: bound 6.347431e0, MSB 2^3, 0.33 bits of headroom over the bound, LSB 2^-14; greedy descent from the 19-bit baseline (78 moves, inner margin 0.800) */
-    int32_t x5; /* s18.14: bound 6.287668e0, MSB 2^3, 0.35 bits of headroom over the bound, LSB 2^-14; greedy descent from the 19-bit baseline (78 moves, inner margin 0.800) */
-    int32_t x6; /* s19.15: bound 5.395605e0, MSB 2^3, 0.57 bits of headroom over the bound, LSB 2^-15; greedy descent from the 19-bit baseline (78 moves, inner margin 0.800) */
-    int32_t x7; /* s19.15: bound 5.061244e0, MSB 2^3, 0.66 bits of headroom over the bound, LSB 2^-15; greedy descent from the 19-bit baseline (78 moves, inner margin 0.800) */
+    /* s14.8: bound 3.031579e1, MSB 2^5, 0.08 bits of headroom over the bound, LSB 2^-8; greedy
+     * descent from the 19-bit baseline (78 moves, inner margin 0.800)
+     */
+    int32_t x0;
+    /* s18.14: bound 4.029721e0, MSB 2^3, 0.99 bits of headroom over the bound, LSB 2^-14; greedy
+     * descent from the 19-bit baseline (78 moves, inner margin 0.800)
+     */
+    int32_t x1;
+    /* s19.15: bound 7.855814e0, MSB 2^3, 0.03 bits of headroom over the bound, LSB 2^-15; greedy
+     * descent from the 19-bit baseline (78 moves, inner margin 0.800)
+     */
+    int32_t x2;
+    /* s19.15: bound 7.840411e0, MSB 2^3, 0.03 bits of headroom over the bound, LSB 2^-15; greedy
+     * descent from the 19-bit baseline (78 moves, inner margin 0.800)
+     */
+    int32_t x3;
+    /* s18.14: bound 6.347431e0, MSB 2^3, 0.33 bits of headroom over the bound, LSB 2^-14; greedy
+     * descent from the 19-bit baseline (78 moves, inner margin 0.800)
+     */
+    int32_t x4;
+    /* s18.14: bound 6.287668e0, MSB 2^3, 0.35 bits of headroom over the bound, LSB 2^-14; greedy
+     * descent from the 19-bit baseline (78 moves, inner margin 0.800)
+     */
+    int32_t x5;
+    /* s19.15: bound 5.395605e0, MSB 2^3, 0.57 bits of headroom over the bound, LSB 2^-15; greedy
+     * descent from the 19-bit baseline (78 moves, inner margin 0.800)
+     */
+    int32_t x6;
+    /* s19.15: bound 5.061244e0, MSB 2^3, 0.66 bits of headroom over the bound, LSB 2^-15; greedy
+     * descent from the 19-bit baseline (78 moves, inner margin 0.800)
+     */
+    int32_t x7;
 } sensor_gmr8_state;
 
 /* Zero state (the model's initial state). */

@@ -20,47 +20,92 @@ module sensor_gmr8 (
     // ---- widths of ports, states and signals ----
     localparam integer W_IN_X = 16;  // input x is s16.15
     localparam integer W_OUT_Y = 17;  // output y is s17.12
-    localparam integer W_X0 = 14;  // state x0 is s14.8: bound 3.031579e1, MSB 2^5, 0.08 bits of headroom over the bound, LSB 2^-8; greedy descent from the 19-bit baseline (78 moves, inner margin 0.800)
-    localparam integer W_X1 = 18;  // state x1 is s18.14: bound 4.029721e0, MSB 2^3, 0.99 bits of headroom over the bound, LSB 2^-14; greedy descent from the 19-bit baseline (78 moves, inner margin 0.800)
-    localparam integer W_X2 = 19;  // state x2 is s19.15: bound 7.855814e0, MSB 2^3, 0.03 bits of headroom over the bound, LSB 2^-15; greedy descent from the 19-bit baseline (78 moves, inner margin 0.800)
-    localparam integer W_X3 = 19;  // state x3 is s19.15: bound 7.840411e0, MSB 2^3, 0.03 bits of headroom over the bound, LSB 2^-15; greedy descent from the 19-bit baseline (78 moves, inner margin 0.800)
-    localparam integer W_X4 = 18;  // state x4 is s18.14: bound 6.347431e0, MSB 2^3, 0.33 bits of headroom over the bound, LSB 2^-14; greedy descent from the 19-bit baseline (78 moves, inner margin 0.800)
-    localparam integer W_X5 = 18;  // state x5 is s18.14: bound 6.287668e0, MSB 2^3, 0.35 bits of headroom over the bound, LSB 2^-14; greedy descent from the 19-bit baseline (78 moves, inner margin 0.800)
-    localparam integer W_X6 = 19;  // state x6 is s19.15: bound 5.395605e0, MSB 2^3, 0.57 bits of headroom over the bound, LSB 2^-15; greedy descent from the 19-bit baseline (78 moves, inner margin 0.800)
-    localparam integer W_X7 = 19;  // state x7 is s19.15: bound 5.061244e0, MSB 2^3, 0.66 bits of headroom over the bound, LSB 2^-15; greedy descent from the 19-bit baseline (78 moves, inner margin 0.800)
+    // state x0 is s14.8: bound 3.031579e1, MSB 2^5, 0.08 bits of headroom over the bound, LSB 2^-8;
+    // greedy descent from the 19-bit baseline (78 moves, inner margin 0.800)
+    localparam integer W_X0 = 14;
+    // state x1 is s18.14: bound 4.029721e0, MSB 2^3, 0.99 bits of headroom over the bound, LSB
+    // 2^-14; greedy descent from the 19-bit baseline (78 moves, inner margin 0.800)
+    localparam integer W_X1 = 18;
+    // state x2 is s19.15: bound 7.855814e0, MSB 2^3, 0.03 bits of headroom over the bound, LSB
+    // 2^-15; greedy descent from the 19-bit baseline (78 moves, inner margin 0.800)
+    localparam integer W_X2 = 19;
+    // state x3 is s19.15: bound 7.840411e0, MSB 2^3, 0.03 bits of headroom over the bound, LSB
+    // 2^-15; greedy descent from the 19-bit baseline (78 moves, inner margin 0.800)
+    localparam integer W_X3 = 19;
+    // state x4 is s18.14: bound 6.347431e0, MSB 2^3, 0.33 bits of headroom over the bound, LSB
+    // 2^-14; greedy descent from the 19-bit baseline (78 moves, inner margin 0.800)
+    localparam integer W_X4 = 18;
+    // state x5 is s18.14: bound 6.287668e0, MSB 2^3, 0.35 bits of headroom over the bound, LSB
+    // 2^-14; greedy descent from the 19-bit baseline (78 moves, inner margin 0.800)
+    localparam integer W_X5 = 18;
+    // state x6 is s19.15: bound 5.395605e0, MSB 2^3, 0.57 bits of headroom over the bound, LSB
+    // 2^-15; greedy descent from the 19-bit baseline (78 moves, inner margin 0.800)
+    localparam integer W_X6 = 19;
+    // state x7 is s19.15: bound 5.061244e0, MSB 2^3, 0.66 bits of headroom over the bound, LSB
+    // 2^-15; greedy descent from the 19-bit baseline (78 moves, inner margin 0.800)
+    localparam integer W_X7 = 19;
 
     // ---- coefficients (raw codes; value = raw * 2^-frac) ----
     localparam signed [1:0] C_0_0 = 2'sd1;  // s2.11 = 4.8828125e-4 (target 5.455585626476245e-4)
-    localparam signed [13:0] C_0_1 = 14'sd6361;  // s14.14 = 3.8824462890625e-1 (target 3.8825925239551295e-1)
-    localparam signed [14:0] C_0_2 = 15'sh4e59;  // s15.15 = -3.87908935546875e-1 (target -3.8791814589334755e-1)
-    localparam signed [14:0] C_0_3 = 15'sd16359;  // s15.14 = 9.9847412109375e-1 (target 9.984541960087985e-1)
-    localparam signed [15:0] C_0_4 = 16'shbc61;  // s16.16 = -2.641448974609375e-1 (target -2.6413961584536705e-1)
-    localparam signed [7:0] C_0_5 = 8'sd101;  // s8.12 = 2.4658203125e-2 (target 2.4647340598469472e-2)
-    localparam signed [14:0] C_0_6 = 15'sh5f73;  // s15.14 = -5.0860595703125e-1 (target -5.086308052197656e-1)
-    localparam signed [13:0] C_0_7 = 14'sh296d;  // s14.15 = -1.76361083984375e-1 (target -1.7635111339438514e-1)
-    localparam signed [7:0] D_0_0 = 8'sd91;  // s8.15 = 2.777099609375e-3 (target 2.7797065511711468e-3)
-    localparam signed [13:0] A_0_0 = 14'sd8173;  // s14.13 = 9.976806640625e-1 (target 9.976640824780234e-1)
+    // s14.14 = 3.8824462890625e-1 (target 3.8825925239551295e-1)
+    localparam signed [13:0] C_0_1 = 14'sd6361;
+    // s15.15 = -3.87908935546875e-1 (target -3.8791814589334755e-1)
+    localparam signed [14:0] C_0_2 = 15'sh4e59;
+    // s15.14 = 9.9847412109375e-1 (target 9.984541960087985e-1)
+    localparam signed [14:0] C_0_3 = 15'sd16359;
+    // s16.16 = -2.641448974609375e-1 (target -2.6413961584536705e-1)
+    localparam signed [15:0] C_0_4 = 16'shbc61;
+    // s8.12 = 2.4658203125e-2 (target 2.4647340598469472e-2)
+    localparam signed [7:0] C_0_5 = 8'sd101;
+    // s15.14 = -5.0860595703125e-1 (target -5.086308052197656e-1)
+    localparam signed [14:0] C_0_6 = 15'sh5f73;
+    // s14.15 = -1.76361083984375e-1 (target -1.7635111339438514e-1)
+    localparam signed [13:0] C_0_7 = 14'sh296d;
+    // s8.15 = 2.777099609375e-3 (target 2.7797065511711468e-3)
+    localparam signed [7:0] D_0_0 = 8'sd91;
+    // s14.13 = 9.976806640625e-1 (target 9.976640824780234e-1)
+    localparam signed [13:0] A_0_0 = 14'sd8173;
     localparam signed [6:0] B_0_0 = 7'sh5d;  // s7.9 = -6.8359375e-2 (target -6.831089615342245e-2)
-    localparam signed [14:0] A_1_1 = 15'sd14483;  // s15.14 = 8.8397216796875e-1 (target 8.839809822852943e-1)
-    localparam signed [11:0] B_1_0 = 12'sd1915;  // s12.12 = 4.67529296875e-1 (target 4.6752285821970907e-1)
-    localparam signed [18:0] A_2_2 = 19'sd235959;  // s19.18 = 9.001121520996094e-1 (target 9.001116687649849e-1)
-    localparam signed [15:0] A_2_3 = 16'sd24341;  // s16.16 = 3.714141845703125e-1 (target 3.7141400401216895e-1)
-    localparam signed [14:0] B_2_0 = 15'sh5ac1;  // s15.17 = -7.274627685546875e-2 (target -7.27499550993117e-2)
-    localparam signed [15:0] A_3_2 = 16'sha0eb;  // s16.16 = -3.714141845703125e-1 (target -3.7141400401216895e-1)
-    localparam signed [17:0] A_3_3 = 18'sd117979;  // s18.17 = 9.001083374023438e-1 (target 9.001116687649849e-1)
-    localparam signed [15:0] B_3_0 = 16'shafb1;  // s16.16 = -3.137054443359375e-1 (target -3.1370158875366455e-1)
-    localparam signed [15:0] A_4_4 = 16'sd29639;  // s16.15 = 9.04510498046875e-1 (target 9.04514769580676e-1)
-    localparam signed [14:0] A_4_5 = 15'sd10549;  // s15.15 = 3.21929931640625e-1 (target 3.219320371224379e-1)
-    localparam signed [8:0] B_4_0 = 9'sd183;  // s9.11 = 8.935546875e-2 (target 8.935554051635156e-2)
-    localparam signed [14:0] A_5_4 = 15'sh56cb;  // s15.15 = -3.21929931640625e-1 (target -3.219320371224379e-1)
-    localparam signed [15:0] A_5_5 = 16'sd29639;  // s16.15 = 9.04510498046875e-1 (target 9.04514769580676e-1)
-    localparam signed [10:0] B_5_0 = 11'sd789;  // s11.11 = 3.8525390625e-1 (target 3.8528064777283894e-1)
-    localparam signed [15:0] A_6_6 = 16'sd30539;  // s16.15 = 9.31976318359375e-1 (target 9.319724147788941e-1)
-    localparam signed [11:0] A_6_7 = 12'sd1069;  // s12.13 = 1.304931640625e-1 (target 1.3049995686530955e-1)
-    localparam signed [13:0] B_6_0 = 14'sh2f6f;  // s14.15 = -1.29425048828125e-1 (target -1.294213467826759e-1)
-    localparam signed [11:0] A_7_6 = 12'shbd3;  // s12.13 = -1.304931640625e-1 (target -1.3049995686530955e-1)
-    localparam signed [15:0] A_7_7 = 16'sd30539;  // s16.15 = 9.31976318359375e-1 (target 9.319724147788941e-1)
-    localparam signed [14:0] B_7_0 = 15'sh450f;  // s15.15 = -4.60479736328125e-1 (target -4.604828701435665e-1)
+    // s15.14 = 8.8397216796875e-1 (target 8.839809822852943e-1)
+    localparam signed [14:0] A_1_1 = 15'sd14483;
+    // s12.12 = 4.67529296875e-1 (target 4.6752285821970907e-1)
+    localparam signed [11:0] B_1_0 = 12'sd1915;
+    // s19.18 = 9.001121520996094e-1 (target 9.001116687649849e-1)
+    localparam signed [18:0] A_2_2 = 19'sd235959;
+    // s16.16 = 3.714141845703125e-1 (target 3.7141400401216895e-1)
+    localparam signed [15:0] A_2_3 = 16'sd24341;
+    // s15.17 = -7.274627685546875e-2 (target -7.27499550993117e-2)
+    localparam signed [14:0] B_2_0 = 15'sh5ac1;
+    // s16.16 = -3.714141845703125e-1 (target -3.7141400401216895e-1)
+    localparam signed [15:0] A_3_2 = 16'sha0eb;
+    // s18.17 = 9.001083374023438e-1 (target 9.001116687649849e-1)
+    localparam signed [17:0] A_3_3 = 18'sd117979;
+    // s16.16 = -3.137054443359375e-1 (target -3.1370158875366455e-1)
+    localparam signed [15:0] B_3_0 = 16'shafb1;
+    // s16.15 = 9.04510498046875e-1 (target 9.04514769580676e-1)
+    localparam signed [15:0] A_4_4 = 16'sd29639;
+    // s15.15 = 3.21929931640625e-1 (target 3.219320371224379e-1)
+    localparam signed [14:0] A_4_5 = 15'sd10549;
+    // s9.11 = 8.935546875e-2 (target 8.935554051635156e-2)
+    localparam signed [8:0] B_4_0 = 9'sd183;
+    // s15.15 = -3.21929931640625e-1 (target -3.219320371224379e-1)
+    localparam signed [14:0] A_5_4 = 15'sh56cb;
+    // s16.15 = 9.04510498046875e-1 (target 9.04514769580676e-1)
+    localparam signed [15:0] A_5_5 = 16'sd29639;
+    // s11.11 = 3.8525390625e-1 (target 3.8528064777283894e-1)
+    localparam signed [10:0] B_5_0 = 11'sd789;
+    // s16.15 = 9.31976318359375e-1 (target 9.319724147788941e-1)
+    localparam signed [15:0] A_6_6 = 16'sd30539;
+    // s12.13 = 1.304931640625e-1 (target 1.3049995686530955e-1)
+    localparam signed [11:0] A_6_7 = 12'sd1069;
+    // s14.15 = -1.29425048828125e-1 (target -1.294213467826759e-1)
+    localparam signed [13:0] B_6_0 = 14'sh2f6f;
+    // s12.13 = -1.304931640625e-1 (target -1.3049995686530955e-1)
+    localparam signed [11:0] A_7_6 = 12'shbd3;
+    // s16.15 = 9.31976318359375e-1 (target 9.319724147788941e-1)
+    localparam signed [15:0] A_7_7 = 16'sd30539;
+    // s15.15 = -4.60479736328125e-1 (target -4.604828701435665e-1)
+    localparam signed [14:0] B_7_0 = 15'sh450f;
 
     // ---- state registers ----
     reg  signed [W_X0-1:0] x0;  // state s14.8
@@ -72,157 +117,283 @@ module sensor_gmr8 (
     reg  signed [W_X6-1:0] x6;  // state s19.15
     reg  signed [W_X7-1:0] x7;  // state s19.15
 
-    // ---- sum 0: output y (s17.12) = quantize(s36.30 accumulator), 18 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: output y: bound 8.801609e0 (L1 worst case), format s17.12 (MSB weight 2^4), acc_frac 30, drops 18 bits (Nearest, error var 4.967e-9, mean 4.657e-10), noise gain H2 [1.0], accumulator 36 bits
-    localparam integer W_ACC_OUT_Y = 36;  // accumulator: the exact sum's interval needs 36 bits (rounding constant included)
+    // ---- sum 0: output y (s17.12) = quantize(s36.30 accumulator), 18 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: output y: bound 8.801609e0 (L1 worst case), format s17.12 (MSB weight 2^4), acc_frac 30,
+    // drops 18 bits (Nearest, error var 4.967e-9, mean 4.657e-10), noise gain H2 [1.0], accumulator
+    // 36 bits
+    // accumulator: the exact sum's interval needs 36 bits (rounding constant included)
+    localparam integer W_ACC_OUT_Y = 36;
     localparam integer S_OUT_Y = 18;  // fraction bits dropped: 30 - 12
     localparam signed [W_ACC_OUT_Y-1:0] HALF_OUT_Y = 36'sd131072;  // half an output LSB: 2^17
-    wire signed [15:0] p_out_y_0 = $signed({{14{C_0_0[1]}}, C_0_0}) * $signed({{2{x0[13]}}, x0});  // c_0_0 (s2.11) * x0 (s14.8): exact product, 16 bits = 2 + 14
-    wire signed [W_ACC_OUT_Y-1:0] t_out_y_0 = {{{9{p_out_y_0[15]}}, p_out_y_0}, {11{1'b0}}};  // p_out_y_0, frac 19, sign-extended, aligned to the accumulator LSB 2^-30 (<< 11)
-    wire signed [31:0] p_out_y_1 = $signed({{18{C_0_1[13]}}, C_0_1}) * $signed({{14{x1[17]}}, x1});  // c_0_1 (s14.14) * x1 (s18.14): exact product, 32 bits = 14 + 18
-    wire signed [W_ACC_OUT_Y-1:0] t_out_y_1 = {{{2{p_out_y_1[31]}}, p_out_y_1}, {2{1'b0}}};  // p_out_y_1, frac 28, sign-extended, aligned to the accumulator LSB 2^-30 (<< 2)
-    wire signed [33:0] p_out_y_2 = $signed({{19{C_0_2[14]}}, C_0_2}) * $signed({{15{x2[18]}}, x2});  // c_0_2 (s15.15) * x2 (s19.15): exact product, 34 bits = 15 + 19
-    wire signed [W_ACC_OUT_Y-1:0] t_out_y_2 = {{2{p_out_y_2[33]}}, p_out_y_2};  // p_out_y_2, frac 30, sign-extended, aligned to the accumulator LSB 2^-30
-    wire signed [33:0] p_out_y_3 = $signed({{19{C_0_3[14]}}, C_0_3}) * $signed({{15{x3[18]}}, x3});  // c_0_3 (s15.14) * x3 (s19.15): exact product, 34 bits = 15 + 19
-    wire signed [W_ACC_OUT_Y-1:0] t_out_y_3 = {{{1{p_out_y_3[33]}}, p_out_y_3}, {1{1'b0}}};  // p_out_y_3, frac 29, sign-extended, aligned to the accumulator LSB 2^-30 (<< 1)
-    wire signed [33:0] p_out_y_4 = $signed({{18{C_0_4[15]}}, C_0_4}) * $signed({{16{x4[17]}}, x4});  // c_0_4 (s16.16) * x4 (s18.14): exact product, 34 bits = 16 + 18
-    wire signed [W_ACC_OUT_Y-1:0] t_out_y_4 = {{2{p_out_y_4[33]}}, p_out_y_4};  // p_out_y_4, frac 30, sign-extended, aligned to the accumulator LSB 2^-30
-    wire signed [25:0] p_out_y_5 = $signed({{18{C_0_5[7]}}, C_0_5}) * $signed({{8{x5[17]}}, x5});  // c_0_5 (s8.12) * x5 (s18.14): exact product, 26 bits = 8 + 18
-    wire signed [W_ACC_OUT_Y-1:0] t_out_y_5 = {{{6{p_out_y_5[25]}}, p_out_y_5}, {4{1'b0}}};  // p_out_y_5, frac 26, sign-extended, aligned to the accumulator LSB 2^-30 (<< 4)
-    wire signed [33:0] p_out_y_6 = $signed({{19{C_0_6[14]}}, C_0_6}) * $signed({{15{x6[18]}}, x6});  // c_0_6 (s15.14) * x6 (s19.15): exact product, 34 bits = 15 + 19
-    wire signed [W_ACC_OUT_Y-1:0] t_out_y_6 = {{{1{p_out_y_6[33]}}, p_out_y_6}, {1{1'b0}}};  // p_out_y_6, frac 29, sign-extended, aligned to the accumulator LSB 2^-30 (<< 1)
-    wire signed [32:0] p_out_y_7 = $signed({{19{C_0_7[13]}}, C_0_7}) * $signed({{14{x7[18]}}, x7});  // c_0_7 (s14.15) * x7 (s19.15): exact product, 33 bits = 14 + 19
-    wire signed [W_ACC_OUT_Y-1:0] t_out_y_7 = {{3{p_out_y_7[32]}}, p_out_y_7};  // p_out_y_7, frac 30, sign-extended, aligned to the accumulator LSB 2^-30
-    wire signed [23:0] p_out_y_8 = $signed({{16{D_0_0[7]}}, D_0_0}) * $signed({{8{in_x[15]}}, in_x});  // d_0_0 (s8.15) * in_x (s16.15): exact product, 24 bits = 8 + 16
-    wire signed [W_ACC_OUT_Y-1:0] t_out_y_8 = {{12{p_out_y_8[23]}}, p_out_y_8};  // p_out_y_8, frac 30, sign-extended, aligned to the accumulator LSB 2^-30
-    wire signed [W_ACC_OUT_Y-1:0] acc_out_y = t_out_y_0 + t_out_y_1 + t_out_y_2 + t_out_y_3 + t_out_y_4 + t_out_y_5 + t_out_y_6 + t_out_y_7 + t_out_y_8;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_OUT_Y-1:0] rnd_out_y = acc_out_y + HALF_OUT_Y;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_OUT_Y-1:0] q_out_y = rnd_out_y >>> S_OUT_Y;  // arithmetic shift: toward minus infinity
-    wire signed [W_OUT_Y-1:0] out_y_next = q_out_y[16:0];  // s17.12: low 17 bits (the design proves the value fits)
+    // c_0_0 (s2.11) * x0 (s14.8): exact product, 16 bits = 2 + 14
+    wire signed [15:0] p_out_y_0 = $signed({{14{C_0_0[1]}}, C_0_0}) * $signed({{2{x0[13]}}, x0});
+    // p_out_y_0, frac 19, sign-extended, aligned to the accumulator LSB 2^-30 (<< 11)
+    wire signed [W_ACC_OUT_Y-1:0] t_out_y_0 = {{{9{p_out_y_0[15]}}, p_out_y_0}, {11{1'b0}}};
+    // c_0_1 (s14.14) * x1 (s18.14): exact product, 32 bits = 14 + 18
+    wire signed [31:0] p_out_y_1 = $signed({{18{C_0_1[13]}}, C_0_1}) * $signed({{14{x1[17]}}, x1});
+    // p_out_y_1, frac 28, sign-extended, aligned to the accumulator LSB 2^-30 (<< 2)
+    wire signed [W_ACC_OUT_Y-1:0] t_out_y_1 = {{{2{p_out_y_1[31]}}, p_out_y_1}, {2{1'b0}}};
+    // c_0_2 (s15.15) * x2 (s19.15): exact product, 34 bits = 15 + 19
+    wire signed [33:0] p_out_y_2 = $signed({{19{C_0_2[14]}}, C_0_2}) * $signed({{15{x2[18]}}, x2});
+    // p_out_y_2, frac 30, sign-extended, aligned to the accumulator LSB 2^-30
+    wire signed [W_ACC_OUT_Y-1:0] t_out_y_2 = {{2{p_out_y_2[33]}}, p_out_y_2};
+    // c_0_3 (s15.14) * x3 (s19.15): exact product, 34 bits = 15 + 19
+    wire signed [33:0] p_out_y_3 = $signed({{19{C_0_3[14]}}, C_0_3}) * $signed({{15{x3[18]}}, x3});
+    // p_out_y_3, frac 29, sign-extended, aligned to the accumulator LSB 2^-30 (<< 1)
+    wire signed [W_ACC_OUT_Y-1:0] t_out_y_3 = {{{1{p_out_y_3[33]}}, p_out_y_3}, {1{1'b0}}};
+    // c_0_4 (s16.16) * x4 (s18.14): exact product, 34 bits = 16 + 18
+    wire signed [33:0] p_out_y_4 = $signed({{18{C_0_4[15]}}, C_0_4}) * $signed({{16{x4[17]}}, x4});
+    // p_out_y_4, frac 30, sign-extended, aligned to the accumulator LSB 2^-30
+    wire signed [W_ACC_OUT_Y-1:0] t_out_y_4 = {{2{p_out_y_4[33]}}, p_out_y_4};
+    // c_0_5 (s8.12) * x5 (s18.14): exact product, 26 bits = 8 + 18
+    wire signed [25:0] p_out_y_5 = $signed({{18{C_0_5[7]}}, C_0_5}) * $signed({{8{x5[17]}}, x5});
+    // p_out_y_5, frac 26, sign-extended, aligned to the accumulator LSB 2^-30 (<< 4)
+    wire signed [W_ACC_OUT_Y-1:0] t_out_y_5 = {{{6{p_out_y_5[25]}}, p_out_y_5}, {4{1'b0}}};
+    // c_0_6 (s15.14) * x6 (s19.15): exact product, 34 bits = 15 + 19
+    wire signed [33:0] p_out_y_6 = $signed({{19{C_0_6[14]}}, C_0_6}) * $signed({{15{x6[18]}}, x6});
+    // p_out_y_6, frac 29, sign-extended, aligned to the accumulator LSB 2^-30 (<< 1)
+    wire signed [W_ACC_OUT_Y-1:0] t_out_y_6 = {{{1{p_out_y_6[33]}}, p_out_y_6}, {1{1'b0}}};
+    // c_0_7 (s14.15) * x7 (s19.15): exact product, 33 bits = 14 + 19
+    wire signed [32:0] p_out_y_7 = $signed({{19{C_0_7[13]}}, C_0_7}) * $signed({{14{x7[18]}}, x7});
+    // p_out_y_7, frac 30, sign-extended, aligned to the accumulator LSB 2^-30
+    wire signed [W_ACC_OUT_Y-1:0] t_out_y_7 = {{3{p_out_y_7[32]}}, p_out_y_7};
+    // d_0_0 (s8.15) * in_x (s16.15): exact product, 24 bits = 8 + 16
+    wire signed [23:0] p_out_y_8 = $signed({{16{D_0_0[7]}}, D_0_0}) * $signed({{8{in_x[15]}}, in_x});
+    // p_out_y_8, frac 30, sign-extended, aligned to the accumulator LSB 2^-30
+    wire signed [W_ACC_OUT_Y-1:0] t_out_y_8 = {{12{p_out_y_8[23]}}, p_out_y_8};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_OUT_Y-1:0] acc_out_y = t_out_y_0 + t_out_y_1 + t_out_y_2 + t_out_y_3 + t_out_y_4 + t_out_y_5 + t_out_y_6 + t_out_y_7 + t_out_y_8;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_OUT_Y-1:0] rnd_out_y = acc_out_y + HALF_OUT_Y;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_OUT_Y-1:0] q_out_y = rnd_out_y >>> S_OUT_Y;
+    // s17.12: low 17 bits (the design proves the value fits)
+    wire signed [W_OUT_Y-1:0] out_y_next = q_out_y[16:0];
 
-    // ---- sum 1: state x0 (s14.8) = quantize(s30.24 accumulator), 16 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: x0: bound 3.031579e1 (L1 worst case), format s14.8 (MSB weight 2^5), acc_frac 24, drops 16 bits (Nearest, error var 1.272e-6, mean 2.980e-8), noise gain H2 [0.0071734022724515715], accumulator 30 bits
-    localparam integer W_ACC_X0 = 30;  // accumulator: the exact sum's interval needs 30 bits (rounding constant included)
+    // ---- sum 1: state x0 (s14.8) = quantize(s30.24 accumulator), 16 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: x0: bound 3.031579e1 (L1 worst case), format s14.8 (MSB weight 2^5), acc_frac 24, drops
+    // 16 bits (Nearest, error var 1.272e-6, mean 2.980e-8), noise gain H2 [0.0071734022724515715],
+    // accumulator 30 bits
+    // accumulator: the exact sum's interval needs 30 bits (rounding constant included)
+    localparam integer W_ACC_X0 = 30;
     localparam integer S_X0 = 16;  // fraction bits dropped: 24 - 8
     localparam signed [W_ACC_X0-1:0] HALF_X0 = 30'sd32768;  // half an output LSB: 2^15
-    wire signed [27:0] p_x0_0 = $signed({{14{A_0_0[13]}}, A_0_0}) * $signed({{14{x0[13]}}, x0});  // a_0_0 (s14.13) * x0 (s14.8): exact product, 28 bits = 14 + 14
-    wire signed [W_ACC_X0-1:0] t_x0_0 = {p_x0_0[26:0], {3{1'b0}}};  // p_x0_0, frac 21, sign-extended, aligned to the accumulator LSB 2^-24 (<< 3)
-    wire signed [22:0] p_x0_1 = $signed({{16{B_0_0[6]}}, B_0_0}) * $signed({{7{in_x[15]}}, in_x});  // b_0_0 (s7.9) * in_x (s16.15): exact product, 23 bits = 7 + 16
-    wire signed [W_ACC_X0-1:0] t_x0_1 = {{7{p_x0_1[22]}}, p_x0_1};  // p_x0_1, frac 24, sign-extended, aligned to the accumulator LSB 2^-24
-    wire signed [W_ACC_X0-1:0] acc_x0 = t_x0_0 + t_x0_1;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_X0-1:0] rnd_x0 = acc_x0 + HALF_X0;  // round half up; the accumulator width includes this constant
+    // a_0_0 (s14.13) * x0 (s14.8): exact product, 28 bits = 14 + 14
+    wire signed [27:0] p_x0_0 = $signed({{14{A_0_0[13]}}, A_0_0}) * $signed({{14{x0[13]}}, x0});
+    // p_x0_0, frac 21, sign-extended, aligned to the accumulator LSB 2^-24 (<< 3)
+    wire signed [W_ACC_X0-1:0] t_x0_0 = {p_x0_0[26:0], {3{1'b0}}};
+    // b_0_0 (s7.9) * in_x (s16.15): exact product, 23 bits = 7 + 16
+    wire signed [22:0] p_x0_1 = $signed({{16{B_0_0[6]}}, B_0_0}) * $signed({{7{in_x[15]}}, in_x});
+    // p_x0_1, frac 24, sign-extended, aligned to the accumulator LSB 2^-24
+    wire signed [W_ACC_X0-1:0] t_x0_1 = {{7{p_x0_1[22]}}, p_x0_1};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_X0-1:0] acc_x0 = t_x0_0 + t_x0_1;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X0-1:0] rnd_x0 = acc_x0 + HALF_X0;
     wire signed [W_ACC_X0-1:0] q_x0 = rnd_x0 >>> S_X0;  // arithmetic shift: toward minus infinity
-    wire signed [W_X0-1:0] x0_next = q_x0[13:0];  // s14.8: low 14 bits (the design proves the value fits)
+    // s14.8: low 14 bits (the design proves the value fits)
+    wire signed [W_X0-1:0] x0_next = q_x0[13:0];
 
-    // ---- sum 2: state x1 (s18.14) = quantize(s32.28 accumulator), 14 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: x1: bound 4.029721e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 28, drops 14 bits (Nearest, error var 3.104e-10, mean 1.863e-9), noise gain H2 [0.8303995901837027], accumulator 32 bits
-    localparam integer W_ACC_X1 = 32;  // accumulator: the exact sum's interval needs 32 bits (rounding constant included)
+    // ---- sum 2: state x1 (s18.14) = quantize(s32.28 accumulator), 14 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: x1: bound 4.029721e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 28, drops
+    // 14 bits (Nearest, error var 3.104e-10, mean 1.863e-9), noise gain H2 [0.8303995901837027],
+    // accumulator 32 bits
+    // accumulator: the exact sum's interval needs 32 bits (rounding constant included)
+    localparam integer W_ACC_X1 = 32;
     localparam integer S_X1 = 14;  // fraction bits dropped: 28 - 14
     localparam signed [W_ACC_X1-1:0] HALF_X1 = 32'sd8192;  // half an output LSB: 2^13
-    wire signed [32:0] p_x1_0 = $signed({{18{A_1_1[14]}}, A_1_1}) * $signed({{15{x1[17]}}, x1});  // a_1_1 (s15.14) * x1 (s18.14): exact product, 33 bits = 15 + 18
-    wire signed [W_ACC_X1-1:0] t_x1_0 = p_x1_0[31:0];  // p_x1_0, frac 28, sign-extended, aligned to the accumulator LSB 2^-28
-    wire signed [27:0] p_x1_1 = $signed({{16{B_1_0[11]}}, B_1_0}) * $signed({{12{in_x[15]}}, in_x});  // b_1_0 (s12.12) * in_x (s16.15): exact product, 28 bits = 12 + 16
-    wire signed [W_ACC_X1-1:0] t_x1_1 = {{{3{p_x1_1[27]}}, p_x1_1}, {1{1'b0}}};  // p_x1_1, frac 27, sign-extended, aligned to the accumulator LSB 2^-28 (<< 1)
-    wire signed [W_ACC_X1-1:0] acc_x1 = t_x1_0 + t_x1_1;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_X1-1:0] rnd_x1 = acc_x1 + HALF_X1;  // round half up; the accumulator width includes this constant
+    // a_1_1 (s15.14) * x1 (s18.14): exact product, 33 bits = 15 + 18
+    wire signed [32:0] p_x1_0 = $signed({{18{A_1_1[14]}}, A_1_1}) * $signed({{15{x1[17]}}, x1});
+    // p_x1_0, frac 28, sign-extended, aligned to the accumulator LSB 2^-28
+    wire signed [W_ACC_X1-1:0] t_x1_0 = p_x1_0[31:0];
+    // b_1_0 (s12.12) * in_x (s16.15): exact product, 28 bits = 12 + 16
+    wire signed [27:0] p_x1_1 = $signed({{16{B_1_0[11]}}, B_1_0}) * $signed({{12{in_x[15]}}, in_x});
+    // p_x1_1, frac 27, sign-extended, aligned to the accumulator LSB 2^-28 (<< 1)
+    wire signed [W_ACC_X1-1:0] t_x1_1 = {{{3{p_x1_1[27]}}, p_x1_1}, {1{1'b0}}};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_X1-1:0] acc_x1 = t_x1_0 + t_x1_1;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X1-1:0] rnd_x1 = acc_x1 + HALF_X1;
     wire signed [W_ACC_X1-1:0] q_x1 = rnd_x1 >>> S_X1;  // arithmetic shift: toward minus infinity
-    wire signed [W_X1-1:0] x1_next = q_x1[17:0];  // s18.14: low 18 bits (the design proves the value fits)
+    // s18.14: low 18 bits (the design proves the value fits)
+    wire signed [W_X1-1:0] x1_next = q_x1[17:0];
 
-    // ---- sum 3: state x2 (s19.15) = quantize(s38.33 accumulator), 18 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: x2: bound 7.855814e0 (L1 worst case), format s19.15 (MSB weight 2^3), acc_frac 33, drops 18 bits (Nearest, error var 7.761e-11, mean 5.821e-11), noise gain H2 [3.358735436922236], accumulator 38 bits
-    localparam integer W_ACC_X2 = 38;  // accumulator: the exact sum's interval needs 38 bits (rounding constant included)
+    // ---- sum 3: state x2 (s19.15) = quantize(s38.33 accumulator), 18 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: x2: bound 7.855814e0 (L1 worst case), format s19.15 (MSB weight 2^3), acc_frac 33, drops
+    // 18 bits (Nearest, error var 7.761e-11, mean 5.821e-11), noise gain H2 [3.358735436922236],
+    // accumulator 38 bits
+    // accumulator: the exact sum's interval needs 38 bits (rounding constant included)
+    localparam integer W_ACC_X2 = 38;
     localparam integer S_X2 = 18;  // fraction bits dropped: 33 - 15
     localparam signed [W_ACC_X2-1:0] HALF_X2 = 38'sd131072;  // half an output LSB: 2^17
-    wire signed [37:0] p_x2_0 = $signed({{19{A_2_2[18]}}, A_2_2}) * $signed({{19{x2[18]}}, x2});  // a_2_2 (s19.18) * x2 (s19.15): exact product, 38 bits = 19 + 19
-    wire signed [W_ACC_X2-1:0] t_x2_0 = p_x2_0;  // p_x2_0, frac 33, sign-extended, aligned to the accumulator LSB 2^-33
-    wire signed [34:0] p_x2_1 = $signed({{19{A_2_3[15]}}, A_2_3}) * $signed({{16{x3[18]}}, x3});  // a_2_3 (s16.16) * x3 (s19.15): exact product, 35 bits = 16 + 19
-    wire signed [W_ACC_X2-1:0] t_x2_1 = {{{1{p_x2_1[34]}}, p_x2_1}, {2{1'b0}}};  // p_x2_1, frac 31, sign-extended, aligned to the accumulator LSB 2^-33 (<< 2)
-    wire signed [30:0] p_x2_2 = $signed({{16{B_2_0[14]}}, B_2_0}) * $signed({{15{in_x[15]}}, in_x});  // b_2_0 (s15.17) * in_x (s16.15): exact product, 31 bits = 15 + 16
-    wire signed [W_ACC_X2-1:0] t_x2_2 = {{{6{p_x2_2[30]}}, p_x2_2}, {1{1'b0}}};  // p_x2_2, frac 32, sign-extended, aligned to the accumulator LSB 2^-33 (<< 1)
-    wire signed [W_ACC_X2-1:0] acc_x2 = t_x2_0 + t_x2_1 + t_x2_2;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_X2-1:0] rnd_x2 = acc_x2 + HALF_X2;  // round half up; the accumulator width includes this constant
+    // a_2_2 (s19.18) * x2 (s19.15): exact product, 38 bits = 19 + 19
+    wire signed [37:0] p_x2_0 = $signed({{19{A_2_2[18]}}, A_2_2}) * $signed({{19{x2[18]}}, x2});
+    // p_x2_0, frac 33, sign-extended, aligned to the accumulator LSB 2^-33
+    wire signed [W_ACC_X2-1:0] t_x2_0 = p_x2_0;
+    // a_2_3 (s16.16) * x3 (s19.15): exact product, 35 bits = 16 + 19
+    wire signed [34:0] p_x2_1 = $signed({{19{A_2_3[15]}}, A_2_3}) * $signed({{16{x3[18]}}, x3});
+    // p_x2_1, frac 31, sign-extended, aligned to the accumulator LSB 2^-33 (<< 2)
+    wire signed [W_ACC_X2-1:0] t_x2_1 = {{{1{p_x2_1[34]}}, p_x2_1}, {2{1'b0}}};
+    // b_2_0 (s15.17) * in_x (s16.15): exact product, 31 bits = 15 + 16
+    wire signed [30:0] p_x2_2 = $signed({{16{B_2_0[14]}}, B_2_0}) * $signed({{15{in_x[15]}}, in_x});
+    // p_x2_2, frac 32, sign-extended, aligned to the accumulator LSB 2^-33 (<< 1)
+    wire signed [W_ACC_X2-1:0] t_x2_2 = {{{6{p_x2_2[30]}}, p_x2_2}, {1{1'b0}}};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_X2-1:0] acc_x2 = t_x2_0 + t_x2_1 + t_x2_2;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X2-1:0] rnd_x2 = acc_x2 + HALF_X2;
     wire signed [W_ACC_X2-1:0] q_x2 = rnd_x2 >>> S_X2;  // arithmetic shift: toward minus infinity
-    wire signed [W_X2-1:0] x2_next = q_x2[18:0];  // s19.15: low 19 bits (the design proves the value fits)
+    // s19.15: low 19 bits (the design proves the value fits)
+    wire signed [W_X2-1:0] x2_next = q_x2[18:0];
 
-    // ---- sum 4: state x3 (s19.15) = quantize(s37.32 accumulator), 17 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: x3: bound 7.840411e0 (L1 worst case), format s19.15 (MSB weight 2^3), acc_frac 32, drops 17 bits (Nearest, error var 7.761e-11, mean 1.164e-10), noise gain H2 [3.293530548164011], accumulator 37 bits
-    localparam integer W_ACC_X3 = 37;  // accumulator: the exact sum's interval needs 37 bits (rounding constant included)
+    // ---- sum 4: state x3 (s19.15) = quantize(s37.32 accumulator), 17 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: x3: bound 7.840411e0 (L1 worst case), format s19.15 (MSB weight 2^3), acc_frac 32, drops
+    // 17 bits (Nearest, error var 7.761e-11, mean 1.164e-10), noise gain H2 [3.293530548164011],
+    // accumulator 37 bits
+    // accumulator: the exact sum's interval needs 37 bits (rounding constant included)
+    localparam integer W_ACC_X3 = 37;
     localparam integer S_X3 = 17;  // fraction bits dropped: 32 - 15
     localparam signed [W_ACC_X3-1:0] HALF_X3 = 37'sd65536;  // half an output LSB: 2^16
-    wire signed [34:0] p_x3_0 = $signed({{19{A_3_2[15]}}, A_3_2}) * $signed({{16{x2[18]}}, x2});  // a_3_2 (s16.16) * x2 (s19.15): exact product, 35 bits = 16 + 19
-    wire signed [W_ACC_X3-1:0] t_x3_0 = {{{1{p_x3_0[34]}}, p_x3_0}, {1{1'b0}}};  // p_x3_0, frac 31, sign-extended, aligned to the accumulator LSB 2^-32 (<< 1)
-    wire signed [36:0] p_x3_1 = $signed({{19{A_3_3[17]}}, A_3_3}) * $signed({{18{x3[18]}}, x3});  // a_3_3 (s18.17) * x3 (s19.15): exact product, 37 bits = 18 + 19
-    wire signed [W_ACC_X3-1:0] t_x3_1 = p_x3_1;  // p_x3_1, frac 32, sign-extended, aligned to the accumulator LSB 2^-32
-    wire signed [31:0] p_x3_2 = $signed({{16{B_3_0[15]}}, B_3_0}) * $signed({{16{in_x[15]}}, in_x});  // b_3_0 (s16.16) * in_x (s16.15): exact product, 32 bits = 16 + 16
-    wire signed [W_ACC_X3-1:0] t_x3_2 = {{{4{p_x3_2[31]}}, p_x3_2}, {1{1'b0}}};  // p_x3_2, frac 31, sign-extended, aligned to the accumulator LSB 2^-32 (<< 1)
-    wire signed [W_ACC_X3-1:0] acc_x3 = t_x3_0 + t_x3_1 + t_x3_2;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_X3-1:0] rnd_x3 = acc_x3 + HALF_X3;  // round half up; the accumulator width includes this constant
+    // a_3_2 (s16.16) * x2 (s19.15): exact product, 35 bits = 16 + 19
+    wire signed [34:0] p_x3_0 = $signed({{19{A_3_2[15]}}, A_3_2}) * $signed({{16{x2[18]}}, x2});
+    // p_x3_0, frac 31, sign-extended, aligned to the accumulator LSB 2^-32 (<< 1)
+    wire signed [W_ACC_X3-1:0] t_x3_0 = {{{1{p_x3_0[34]}}, p_x3_0}, {1{1'b0}}};
+    // a_3_3 (s18.17) * x3 (s19.15): exact product, 37 bits = 18 + 19
+    wire signed [36:0] p_x3_1 = $signed({{19{A_3_3[17]}}, A_3_3}) * $signed({{18{x3[18]}}, x3});
+    // p_x3_1, frac 32, sign-extended, aligned to the accumulator LSB 2^-32
+    wire signed [W_ACC_X3-1:0] t_x3_1 = p_x3_1;
+    // b_3_0 (s16.16) * in_x (s16.15): exact product, 32 bits = 16 + 16
+    wire signed [31:0] p_x3_2 = $signed({{16{B_3_0[15]}}, B_3_0}) * $signed({{16{in_x[15]}}, in_x});
+    // p_x3_2, frac 31, sign-extended, aligned to the accumulator LSB 2^-32 (<< 1)
+    wire signed [W_ACC_X3-1:0] t_x3_2 = {{{4{p_x3_2[31]}}, p_x3_2}, {1{1'b0}}};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_X3-1:0] acc_x3 = t_x3_0 + t_x3_1 + t_x3_2;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X3-1:0] rnd_x3 = acc_x3 + HALF_X3;
     wire signed [W_ACC_X3-1:0] q_x3 = rnd_x3 >>> S_X3;  // arithmetic shift: toward minus infinity
-    wire signed [W_X3-1:0] x3_next = q_x3[18:0];  // s19.15: low 19 bits (the design proves the value fits)
+    // s19.15: low 19 bits (the design proves the value fits)
+    wire signed [W_X3-1:0] x3_next = q_x3[18:0];
 
-    // ---- sum 5: state x4 (s18.14) = quantize(s34.29 accumulator), 15 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: x4: bound 6.347431e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 29, drops 15 bits (Nearest, error var 3.104e-10, mean 9.313e-10), noise gain H2 [0.6945247909485701], accumulator 34 bits
-    localparam integer W_ACC_X4 = 34;  // accumulator: the exact sum's interval needs 34 bits (rounding constant included)
+    // ---- sum 5: state x4 (s18.14) = quantize(s34.29 accumulator), 15 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: x4: bound 6.347431e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 29, drops
+    // 15 bits (Nearest, error var 3.104e-10, mean 9.313e-10), noise gain H2 [0.6945247909485701],
+    // accumulator 34 bits
+    // accumulator: the exact sum's interval needs 34 bits (rounding constant included)
+    localparam integer W_ACC_X4 = 34;
     localparam integer S_X4 = 15;  // fraction bits dropped: 29 - 14
     localparam signed [W_ACC_X4-1:0] HALF_X4 = 34'sd16384;  // half an output LSB: 2^14
-    wire signed [33:0] p_x4_0 = $signed({{18{A_4_4[15]}}, A_4_4}) * $signed({{16{x4[17]}}, x4});  // a_4_4 (s16.15) * x4 (s18.14): exact product, 34 bits = 16 + 18
-    wire signed [W_ACC_X4-1:0] t_x4_0 = p_x4_0;  // p_x4_0, frac 29, sign-extended, aligned to the accumulator LSB 2^-29
-    wire signed [32:0] p_x4_1 = $signed({{18{A_4_5[14]}}, A_4_5}) * $signed({{15{x5[17]}}, x5});  // a_4_5 (s15.15) * x5 (s18.14): exact product, 33 bits = 15 + 18
-    wire signed [W_ACC_X4-1:0] t_x4_1 = {{1{p_x4_1[32]}}, p_x4_1};  // p_x4_1, frac 29, sign-extended, aligned to the accumulator LSB 2^-29
-    wire signed [24:0] p_x4_2 = $signed({{16{B_4_0[8]}}, B_4_0}) * $signed({{9{in_x[15]}}, in_x});  // b_4_0 (s9.11) * in_x (s16.15): exact product, 25 bits = 9 + 16
-    wire signed [W_ACC_X4-1:0] t_x4_2 = {{{6{p_x4_2[24]}}, p_x4_2}, {3{1'b0}}};  // p_x4_2, frac 26, sign-extended, aligned to the accumulator LSB 2^-29 (<< 3)
-    wire signed [W_ACC_X4-1:0] acc_x4 = t_x4_0 + t_x4_1 + t_x4_2;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_X4-1:0] rnd_x4 = acc_x4 + HALF_X4;  // round half up; the accumulator width includes this constant
+    // a_4_4 (s16.15) * x4 (s18.14): exact product, 34 bits = 16 + 18
+    wire signed [33:0] p_x4_0 = $signed({{18{A_4_4[15]}}, A_4_4}) * $signed({{16{x4[17]}}, x4});
+    // p_x4_0, frac 29, sign-extended, aligned to the accumulator LSB 2^-29
+    wire signed [W_ACC_X4-1:0] t_x4_0 = p_x4_0;
+    // a_4_5 (s15.15) * x5 (s18.14): exact product, 33 bits = 15 + 18
+    wire signed [32:0] p_x4_1 = $signed({{18{A_4_5[14]}}, A_4_5}) * $signed({{15{x5[17]}}, x5});
+    // p_x4_1, frac 29, sign-extended, aligned to the accumulator LSB 2^-29
+    wire signed [W_ACC_X4-1:0] t_x4_1 = {{1{p_x4_1[32]}}, p_x4_1};
+    // b_4_0 (s9.11) * in_x (s16.15): exact product, 25 bits = 9 + 16
+    wire signed [24:0] p_x4_2 = $signed({{16{B_4_0[8]}}, B_4_0}) * $signed({{9{in_x[15]}}, in_x});
+    // p_x4_2, frac 26, sign-extended, aligned to the accumulator LSB 2^-29 (<< 3)
+    wire signed [W_ACC_X4-1:0] t_x4_2 = {{{6{p_x4_2[24]}}, p_x4_2}, {3{1'b0}}};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_X4-1:0] acc_x4 = t_x4_0 + t_x4_1 + t_x4_2;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X4-1:0] rnd_x4 = acc_x4 + HALF_X4;
     wire signed [W_ACC_X4-1:0] q_x4 = rnd_x4 >>> S_X4;  // arithmetic shift: toward minus infinity
-    wire signed [W_X4-1:0] x4_next = q_x4[17:0];  // s18.14: low 18 bits (the design proves the value fits)
+    // s18.14: low 18 bits (the design proves the value fits)
+    wire signed [W_X4-1:0] x4_next = q_x4[17:0];
 
-    // ---- sum 6: state x5 (s18.14) = quantize(s34.29 accumulator), 15 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: x5: bound 6.287668e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 29, drops 15 bits (Nearest, error var 3.104e-10, mean 9.313e-10), noise gain H2 [0.6460577932664577], accumulator 34 bits
-    localparam integer W_ACC_X5 = 34;  // accumulator: the exact sum's interval needs 34 bits (rounding constant included)
+    // ---- sum 6: state x5 (s18.14) = quantize(s34.29 accumulator), 15 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: x5: bound 6.287668e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 29, drops
+    // 15 bits (Nearest, error var 3.104e-10, mean 9.313e-10), noise gain H2 [0.6460577932664577],
+    // accumulator 34 bits
+    // accumulator: the exact sum's interval needs 34 bits (rounding constant included)
+    localparam integer W_ACC_X5 = 34;
     localparam integer S_X5 = 15;  // fraction bits dropped: 29 - 14
     localparam signed [W_ACC_X5-1:0] HALF_X5 = 34'sd16384;  // half an output LSB: 2^14
-    wire signed [32:0] p_x5_0 = $signed({{18{A_5_4[14]}}, A_5_4}) * $signed({{15{x4[17]}}, x4});  // a_5_4 (s15.15) * x4 (s18.14): exact product, 33 bits = 15 + 18
-    wire signed [W_ACC_X5-1:0] t_x5_0 = {{1{p_x5_0[32]}}, p_x5_0};  // p_x5_0, frac 29, sign-extended, aligned to the accumulator LSB 2^-29
-    wire signed [33:0] p_x5_1 = $signed({{18{A_5_5[15]}}, A_5_5}) * $signed({{16{x5[17]}}, x5});  // a_5_5 (s16.15) * x5 (s18.14): exact product, 34 bits = 16 + 18
-    wire signed [W_ACC_X5-1:0] t_x5_1 = p_x5_1;  // p_x5_1, frac 29, sign-extended, aligned to the accumulator LSB 2^-29
-    wire signed [26:0] p_x5_2 = $signed({{16{B_5_0[10]}}, B_5_0}) * $signed({{11{in_x[15]}}, in_x});  // b_5_0 (s11.11) * in_x (s16.15): exact product, 27 bits = 11 + 16
-    wire signed [W_ACC_X5-1:0] t_x5_2 = {{{4{p_x5_2[26]}}, p_x5_2}, {3{1'b0}}};  // p_x5_2, frac 26, sign-extended, aligned to the accumulator LSB 2^-29 (<< 3)
-    wire signed [W_ACC_X5-1:0] acc_x5 = t_x5_0 + t_x5_1 + t_x5_2;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_X5-1:0] rnd_x5 = acc_x5 + HALF_X5;  // round half up; the accumulator width includes this constant
+    // a_5_4 (s15.15) * x4 (s18.14): exact product, 33 bits = 15 + 18
+    wire signed [32:0] p_x5_0 = $signed({{18{A_5_4[14]}}, A_5_4}) * $signed({{15{x4[17]}}, x4});
+    // p_x5_0, frac 29, sign-extended, aligned to the accumulator LSB 2^-29
+    wire signed [W_ACC_X5-1:0] t_x5_0 = {{1{p_x5_0[32]}}, p_x5_0};
+    // a_5_5 (s16.15) * x5 (s18.14): exact product, 34 bits = 16 + 18
+    wire signed [33:0] p_x5_1 = $signed({{18{A_5_5[15]}}, A_5_5}) * $signed({{16{x5[17]}}, x5});
+    // p_x5_1, frac 29, sign-extended, aligned to the accumulator LSB 2^-29
+    wire signed [W_ACC_X5-1:0] t_x5_1 = p_x5_1;
+    // b_5_0 (s11.11) * in_x (s16.15): exact product, 27 bits = 11 + 16
+    wire signed [26:0] p_x5_2 = $signed({{16{B_5_0[10]}}, B_5_0}) * $signed({{11{in_x[15]}}, in_x});
+    // p_x5_2, frac 26, sign-extended, aligned to the accumulator LSB 2^-29 (<< 3)
+    wire signed [W_ACC_X5-1:0] t_x5_2 = {{{4{p_x5_2[26]}}, p_x5_2}, {3{1'b0}}};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_X5-1:0] acc_x5 = t_x5_0 + t_x5_1 + t_x5_2;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X5-1:0] rnd_x5 = acc_x5 + HALF_X5;
     wire signed [W_ACC_X5-1:0] q_x5 = rnd_x5 >>> S_X5;  // arithmetic shift: toward minus infinity
-    wire signed [W_X5-1:0] x5_next = q_x5[17:0];  // s18.14: low 18 bits (the design proves the value fits)
+    // s18.14: low 18 bits (the design proves the value fits)
+    wire signed [W_X5-1:0] x5_next = q_x5[17:0];
 
-    // ---- sum 7: state x6 (s19.15) = quantize(s35.30 accumulator), 15 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: x6: bound 5.395605e0 (L1 worst case), format s19.15 (MSB weight 2^3), acc_frac 30, drops 15 bits (Nearest, error var 7.761e-11, mean 4.657e-10), noise gain H2 [1.0981636890443076], accumulator 35 bits
-    localparam integer W_ACC_X6 = 35;  // accumulator: the exact sum's interval needs 35 bits (rounding constant included)
+    // ---- sum 7: state x6 (s19.15) = quantize(s35.30 accumulator), 15 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: x6: bound 5.395605e0 (L1 worst case), format s19.15 (MSB weight 2^3), acc_frac 30, drops
+    // 15 bits (Nearest, error var 7.761e-11, mean 4.657e-10), noise gain H2 [1.0981636890443076],
+    // accumulator 35 bits
+    // accumulator: the exact sum's interval needs 35 bits (rounding constant included)
+    localparam integer W_ACC_X6 = 35;
     localparam integer S_X6 = 15;  // fraction bits dropped: 30 - 15
     localparam signed [W_ACC_X6-1:0] HALF_X6 = 35'sd16384;  // half an output LSB: 2^14
-    wire signed [34:0] p_x6_0 = $signed({{19{A_6_6[15]}}, A_6_6}) * $signed({{16{x6[18]}}, x6});  // a_6_6 (s16.15) * x6 (s19.15): exact product, 35 bits = 16 + 19
-    wire signed [W_ACC_X6-1:0] t_x6_0 = p_x6_0;  // p_x6_0, frac 30, sign-extended, aligned to the accumulator LSB 2^-30
-    wire signed [30:0] p_x6_1 = $signed({{19{A_6_7[11]}}, A_6_7}) * $signed({{12{x7[18]}}, x7});  // a_6_7 (s12.13) * x7 (s19.15): exact product, 31 bits = 12 + 19
-    wire signed [W_ACC_X6-1:0] t_x6_1 = {{{2{p_x6_1[30]}}, p_x6_1}, {2{1'b0}}};  // p_x6_1, frac 28, sign-extended, aligned to the accumulator LSB 2^-30 (<< 2)
-    wire signed [29:0] p_x6_2 = $signed({{16{B_6_0[13]}}, B_6_0}) * $signed({{14{in_x[15]}}, in_x});  // b_6_0 (s14.15) * in_x (s16.15): exact product, 30 bits = 14 + 16
-    wire signed [W_ACC_X6-1:0] t_x6_2 = {{5{p_x6_2[29]}}, p_x6_2};  // p_x6_2, frac 30, sign-extended, aligned to the accumulator LSB 2^-30
-    wire signed [W_ACC_X6-1:0] acc_x6 = t_x6_0 + t_x6_1 + t_x6_2;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_X6-1:0] rnd_x6 = acc_x6 + HALF_X6;  // round half up; the accumulator width includes this constant
+    // a_6_6 (s16.15) * x6 (s19.15): exact product, 35 bits = 16 + 19
+    wire signed [34:0] p_x6_0 = $signed({{19{A_6_6[15]}}, A_6_6}) * $signed({{16{x6[18]}}, x6});
+    // p_x6_0, frac 30, sign-extended, aligned to the accumulator LSB 2^-30
+    wire signed [W_ACC_X6-1:0] t_x6_0 = p_x6_0;
+    // a_6_7 (s12.13) * x7 (s19.15): exact product, 31 bits = 12 + 19
+    wire signed [30:0] p_x6_1 = $signed({{19{A_6_7[11]}}, A_6_7}) * $signed({{12{x7[18]}}, x7});
+    // p_x6_1, frac 28, sign-extended, aligned to the accumulator LSB 2^-30 (<< 2)
+    wire signed [W_ACC_X6-1:0] t_x6_1 = {{{2{p_x6_1[30]}}, p_x6_1}, {2{1'b0}}};
+    // b_6_0 (s14.15) * in_x (s16.15): exact product, 30 bits = 14 + 16
+    wire signed [29:0] p_x6_2 = $signed({{16{B_6_0[13]}}, B_6_0}) * $signed({{14{in_x[15]}}, in_x});
+    // p_x6_2, frac 30, sign-extended, aligned to the accumulator LSB 2^-30
+    wire signed [W_ACC_X6-1:0] t_x6_2 = {{5{p_x6_2[29]}}, p_x6_2};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_X6-1:0] acc_x6 = t_x6_0 + t_x6_1 + t_x6_2;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X6-1:0] rnd_x6 = acc_x6 + HALF_X6;
     wire signed [W_ACC_X6-1:0] q_x6 = rnd_x6 >>> S_X6;  // arithmetic shift: toward minus infinity
-    wire signed [W_X6-1:0] x6_next = q_x6[18:0];  // s19.15: low 19 bits (the design proves the value fits)
+    // s19.15: low 19 bits (the design proves the value fits)
+    wire signed [W_X6-1:0] x6_next = q_x6[18:0];
 
-    // ---- sum 8: state x7 (s19.15) = quantize(s35.30 accumulator), 15 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: x7: bound 5.061244e0 (L1 worst case), format s19.15 (MSB weight 2^3), acc_frac 30, drops 15 bits (Nearest, error var 7.761e-11, mean 4.657e-10), noise gain H2 [1.1520812532180849], accumulator 35 bits
-    localparam integer W_ACC_X7 = 35;  // accumulator: the exact sum's interval needs 35 bits (rounding constant included)
+    // ---- sum 8: state x7 (s19.15) = quantize(s35.30 accumulator), 15 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: x7: bound 5.061244e0 (L1 worst case), format s19.15 (MSB weight 2^3), acc_frac 30, drops
+    // 15 bits (Nearest, error var 7.761e-11, mean 4.657e-10), noise gain H2 [1.1520812532180849],
+    // accumulator 35 bits
+    // accumulator: the exact sum's interval needs 35 bits (rounding constant included)
+    localparam integer W_ACC_X7 = 35;
     localparam integer S_X7 = 15;  // fraction bits dropped: 30 - 15
     localparam signed [W_ACC_X7-1:0] HALF_X7 = 35'sd16384;  // half an output LSB: 2^14
-    wire signed [30:0] p_x7_0 = $signed({{19{A_7_6[11]}}, A_7_6}) * $signed({{12{x6[18]}}, x6});  // a_7_6 (s12.13) * x6 (s19.15): exact product, 31 bits = 12 + 19
-    wire signed [W_ACC_X7-1:0] t_x7_0 = {{{2{p_x7_0[30]}}, p_x7_0}, {2{1'b0}}};  // p_x7_0, frac 28, sign-extended, aligned to the accumulator LSB 2^-30 (<< 2)
-    wire signed [34:0] p_x7_1 = $signed({{19{A_7_7[15]}}, A_7_7}) * $signed({{16{x7[18]}}, x7});  // a_7_7 (s16.15) * x7 (s19.15): exact product, 35 bits = 16 + 19
-    wire signed [W_ACC_X7-1:0] t_x7_1 = p_x7_1;  // p_x7_1, frac 30, sign-extended, aligned to the accumulator LSB 2^-30
-    wire signed [30:0] p_x7_2 = $signed({{16{B_7_0[14]}}, B_7_0}) * $signed({{15{in_x[15]}}, in_x});  // b_7_0 (s15.15) * in_x (s16.15): exact product, 31 bits = 15 + 16
-    wire signed [W_ACC_X7-1:0] t_x7_2 = {{4{p_x7_2[30]}}, p_x7_2};  // p_x7_2, frac 30, sign-extended, aligned to the accumulator LSB 2^-30
-    wire signed [W_ACC_X7-1:0] acc_x7 = t_x7_0 + t_x7_1 + t_x7_2;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_X7-1:0] rnd_x7 = acc_x7 + HALF_X7;  // round half up; the accumulator width includes this constant
+    // a_7_6 (s12.13) * x6 (s19.15): exact product, 31 bits = 12 + 19
+    wire signed [30:0] p_x7_0 = $signed({{19{A_7_6[11]}}, A_7_6}) * $signed({{12{x6[18]}}, x6});
+    // p_x7_0, frac 28, sign-extended, aligned to the accumulator LSB 2^-30 (<< 2)
+    wire signed [W_ACC_X7-1:0] t_x7_0 = {{{2{p_x7_0[30]}}, p_x7_0}, {2{1'b0}}};
+    // a_7_7 (s16.15) * x7 (s19.15): exact product, 35 bits = 16 + 19
+    wire signed [34:0] p_x7_1 = $signed({{19{A_7_7[15]}}, A_7_7}) * $signed({{16{x7[18]}}, x7});
+    // p_x7_1, frac 30, sign-extended, aligned to the accumulator LSB 2^-30
+    wire signed [W_ACC_X7-1:0] t_x7_1 = p_x7_1;
+    // b_7_0 (s15.15) * in_x (s16.15): exact product, 31 bits = 15 + 16
+    wire signed [30:0] p_x7_2 = $signed({{16{B_7_0[14]}}, B_7_0}) * $signed({{15{in_x[15]}}, in_x});
+    // p_x7_2, frac 30, sign-extended, aligned to the accumulator LSB 2^-30
+    wire signed [W_ACC_X7-1:0] t_x7_2 = {{4{p_x7_2[30]}}, p_x7_2};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_X7-1:0] acc_x7 = t_x7_0 + t_x7_1 + t_x7_2;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X7-1:0] rnd_x7 = acc_x7 + HALF_X7;
     wire signed [W_ACC_X7-1:0] q_x7 = rnd_x7 >>> S_X7;  // arithmetic shift: toward minus infinity
-    wire signed [W_X7-1:0] x7_next = q_x7[18:0];  // s19.15: low 19 bits (the design proves the value fits)
+    // s19.15: low 19 bits (the design proves the value fits)
+    wire signed [W_X7-1:0] x7_next = q_x7[18:0];
 
     // ---- registers: reset, then one sample per accepting edge ----
     always @(posedge clk) begin

@@ -28,21 +28,29 @@ architecture rtl of sensor_gmr8 is
   constant W_IN_X : natural := 16;
   -- port out_y: out `y`, s17.12 (raw code)
   constant W_OUT_Y : natural := 17;
-  -- state x0 s14.8: bound 3.031579e1, MSB 2^5, 0.08 bits of headroom over the bound, LSB 2^-8; greedy descent from the 19-bit baseline (78 moves, inner margin 0.800)
+  -- state x0 s14.8: bound 3.031579e1, MSB 2^5, 0.08 bits of headroom over the bound, LSB 2^-8;
+  -- greedy descent from the 19-bit baseline (78 moves, inner margin 0.800)
   constant W_X0 : natural := 14;
-  -- state x1 s18.14: bound 4.029721e0, MSB 2^3, 0.99 bits of headroom over the bound, LSB 2^-14; greedy descent from the 19-bit baseline (78 moves, inner margin 0.800)
+  -- state x1 s18.14: bound 4.029721e0, MSB 2^3, 0.99 bits of headroom over the bound, LSB 2^-14;
+  -- greedy descent from the 19-bit baseline (78 moves, inner margin 0.800)
   constant W_X1 : natural := 18;
-  -- state x2 s19.15: bound 7.855814e0, MSB 2^3, 0.03 bits of headroom over the bound, LSB 2^-15; greedy descent from the 19-bit baseline (78 moves, inner margin 0.800)
+  -- state x2 s19.15: bound 7.855814e0, MSB 2^3, 0.03 bits of headroom over the bound, LSB 2^-15;
+  -- greedy descent from the 19-bit baseline (78 moves, inner margin 0.800)
   constant W_X2 : natural := 19;
-  -- state x3 s19.15: bound 7.840411e0, MSB 2^3, 0.03 bits of headroom over the bound, LSB 2^-15; greedy descent from the 19-bit baseline (78 moves, inner margin 0.800)
+  -- state x3 s19.15: bound 7.840411e0, MSB 2^3, 0.03 bits of headroom over the bound, LSB 2^-15;
+  -- greedy descent from the 19-bit baseline (78 moves, inner margin 0.800)
   constant W_X3 : natural := 19;
-  -- state x4 s18.14: bound 6.347431e0, MSB 2^3, 0.33 bits of headroom over the bound, LSB 2^-14; greedy descent from the 19-bit baseline (78 moves, inner margin 0.800)
+  -- state x4 s18.14: bound 6.347431e0, MSB 2^3, 0.33 bits of headroom over the bound, LSB 2^-14;
+  -- greedy descent from the 19-bit baseline (78 moves, inner margin 0.800)
   constant W_X4 : natural := 18;
-  -- state x5 s18.14: bound 6.287668e0, MSB 2^3, 0.35 bits of headroom over the bound, LSB 2^-14; greedy descent from the 19-bit baseline (78 moves, inner margin 0.800)
+  -- state x5 s18.14: bound 6.287668e0, MSB 2^3, 0.35 bits of headroom over the bound, LSB 2^-14;
+  -- greedy descent from the 19-bit baseline (78 moves, inner margin 0.800)
   constant W_X5 : natural := 18;
-  -- state x6 s19.15: bound 5.395605e0, MSB 2^3, 0.57 bits of headroom over the bound, LSB 2^-15; greedy descent from the 19-bit baseline (78 moves, inner margin 0.800)
+  -- state x6 s19.15: bound 5.395605e0, MSB 2^3, 0.57 bits of headroom over the bound, LSB 2^-15;
+  -- greedy descent from the 19-bit baseline (78 moves, inner margin 0.800)
   constant W_X6 : natural := 19;
-  -- state x7 s19.15: bound 5.061244e0, MSB 2^3, 0.66 bits of headroom over the bound, LSB 2^-15; greedy descent from the 19-bit baseline (78 moves, inner margin 0.800)
+  -- state x7 s19.15: bound 5.061244e0, MSB 2^3, 0.66 bits of headroom over the bound, LSB 2^-15;
+  -- greedy descent from the 19-bit baseline (78 moves, inner margin 0.800)
   constant W_X7 : natural := 19;
   -- coefficient c_0_0 s2.11
   constant W_C_0_0 : natural := 2;
@@ -168,55 +176,73 @@ architecture rtl of sensor_gmr8 is
   constant W_B_7_0 : natural := 15;
   -- b_7_0 = -15089 * 2^-15 = -4.60479736328125e-1 (wanted -4.604828701435665e-1)
   constant B_7_0 : signed(W_B_7_0 - 1 downto 0) := to_signed(-15089, 15);
-  -- accumulator of out_y, LSB 2^-30: output y: bound 8.801609e0 (L1 worst case), format s17.12 (MSB weight 2^4), acc_frac 30, drops 18 bits (Nearest, error var 4.967e-9, mean 4.657e-10), noise gain H2 [1.0], accumulator 36 bits
+  -- accumulator of out_y, LSB 2^-30: output y: bound 8.801609e0 (L1 worst case), format s17.12 (MSB
+  -- weight 2^4), acc_frac 30, drops 18 bits (Nearest, error var 4.967e-9, mean 4.657e-10), noise
+  -- gain H2 [1.0], accumulator 36 bits
   constant W_ACC_OUT_Y : natural := 36;
   -- 2^17: half an LSB of out_y, round half up (the bound includes it)
   constant HALF_OUT_Y : signed(W_ACC_OUT_Y - 1 downto 0) := to_signed(131072, 36);
   -- out_y before overflow handling: drops 18 bit(s) (Nearest): arithmetic shift right
   constant W_Q_OUT_Y : natural := 36;
-  -- accumulator of x0, LSB 2^-24: x0: bound 3.031579e1 (L1 worst case), format s14.8 (MSB weight 2^5), acc_frac 24, drops 16 bits (Nearest, error var 1.272e-6, mean 2.980e-8), noise gain H2 [0.0071734022724515715], accumulator 30 bits
+  -- accumulator of x0, LSB 2^-24: x0: bound 3.031579e1 (L1 worst case), format s14.8 (MSB weight
+  -- 2^5), acc_frac 24, drops 16 bits (Nearest, error var 1.272e-6, mean 2.980e-8), noise gain H2
+  -- [0.0071734022724515715], accumulator 30 bits
   constant W_ACC_X0 : natural := 30;
   -- 2^15: half an LSB of x0, round half up (the bound includes it)
   constant HALF_X0 : signed(W_ACC_X0 - 1 downto 0) := to_signed(32768, 30);
   -- x0 before overflow handling: drops 16 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X0 : natural := 30;
-  -- accumulator of x1, LSB 2^-28: x1: bound 4.029721e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 28, drops 14 bits (Nearest, error var 3.104e-10, mean 1.863e-9), noise gain H2 [0.8303995901837027], accumulator 32 bits
+  -- accumulator of x1, LSB 2^-28: x1: bound 4.029721e0 (L1 worst case), format s18.14 (MSB weight
+  -- 2^3), acc_frac 28, drops 14 bits (Nearest, error var 3.104e-10, mean 1.863e-9), noise gain H2
+  -- [0.8303995901837027], accumulator 32 bits
   constant W_ACC_X1 : natural := 32;
   -- 2^13: half an LSB of x1, round half up (the bound includes it)
   constant HALF_X1 : signed(W_ACC_X1 - 1 downto 0) := to_signed(8192, 32);
   -- x1 before overflow handling: drops 14 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X1 : natural := 32;
-  -- accumulator of x2, LSB 2^-33: x2: bound 7.855814e0 (L1 worst case), format s19.15 (MSB weight 2^3), acc_frac 33, drops 18 bits (Nearest, error var 7.761e-11, mean 5.821e-11), noise gain H2 [3.358735436922236], accumulator 38 bits
+  -- accumulator of x2, LSB 2^-33: x2: bound 7.855814e0 (L1 worst case), format s19.15 (MSB weight
+  -- 2^3), acc_frac 33, drops 18 bits (Nearest, error var 7.761e-11, mean 5.821e-11), noise gain H2
+  -- [3.358735436922236], accumulator 38 bits
   constant W_ACC_X2 : natural := 38;
   -- 2^17: half an LSB of x2, round half up (the bound includes it)
   constant HALF_X2 : signed(W_ACC_X2 - 1 downto 0) := to_signed(131072, 38);
   -- x2 before overflow handling: drops 18 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X2 : natural := 38;
-  -- accumulator of x3, LSB 2^-32: x3: bound 7.840411e0 (L1 worst case), format s19.15 (MSB weight 2^3), acc_frac 32, drops 17 bits (Nearest, error var 7.761e-11, mean 1.164e-10), noise gain H2 [3.293530548164011], accumulator 37 bits
+  -- accumulator of x3, LSB 2^-32: x3: bound 7.840411e0 (L1 worst case), format s19.15 (MSB weight
+  -- 2^3), acc_frac 32, drops 17 bits (Nearest, error var 7.761e-11, mean 1.164e-10), noise gain H2
+  -- [3.293530548164011], accumulator 37 bits
   constant W_ACC_X3 : natural := 37;
   -- 2^16: half an LSB of x3, round half up (the bound includes it)
   constant HALF_X3 : signed(W_ACC_X3 - 1 downto 0) := to_signed(65536, 37);
   -- x3 before overflow handling: drops 17 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X3 : natural := 37;
-  -- accumulator of x4, LSB 2^-29: x4: bound 6.347431e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 29, drops 15 bits (Nearest, error var 3.104e-10, mean 9.313e-10), noise gain H2 [0.6945247909485701], accumulator 34 bits
+  -- accumulator of x4, LSB 2^-29: x4: bound 6.347431e0 (L1 worst case), format s18.14 (MSB weight
+  -- 2^3), acc_frac 29, drops 15 bits (Nearest, error var 3.104e-10, mean 9.313e-10), noise gain H2
+  -- [0.6945247909485701], accumulator 34 bits
   constant W_ACC_X4 : natural := 34;
   -- 2^14: half an LSB of x4, round half up (the bound includes it)
   constant HALF_X4 : signed(W_ACC_X4 - 1 downto 0) := to_signed(16384, 34);
   -- x4 before overflow handling: drops 15 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X4 : natural := 34;
-  -- accumulator of x5, LSB 2^-29: x5: bound 6.287668e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 29, drops 15 bits (Nearest, error var 3.104e-10, mean 9.313e-10), noise gain H2 [0.6460577932664577], accumulator 34 bits
+  -- accumulator of x5, LSB 2^-29: x5: bound 6.287668e0 (L1 worst case), format s18.14 (MSB weight
+  -- 2^3), acc_frac 29, drops 15 bits (Nearest, error var 3.104e-10, mean 9.313e-10), noise gain H2
+  -- [0.6460577932664577], accumulator 34 bits
   constant W_ACC_X5 : natural := 34;
   -- 2^14: half an LSB of x5, round half up (the bound includes it)
   constant HALF_X5 : signed(W_ACC_X5 - 1 downto 0) := to_signed(16384, 34);
   -- x5 before overflow handling: drops 15 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X5 : natural := 34;
-  -- accumulator of x6, LSB 2^-30: x6: bound 5.395605e0 (L1 worst case), format s19.15 (MSB weight 2^3), acc_frac 30, drops 15 bits (Nearest, error var 7.761e-11, mean 4.657e-10), noise gain H2 [1.0981636890443076], accumulator 35 bits
+  -- accumulator of x6, LSB 2^-30: x6: bound 5.395605e0 (L1 worst case), format s19.15 (MSB weight
+  -- 2^3), acc_frac 30, drops 15 bits (Nearest, error var 7.761e-11, mean 4.657e-10), noise gain H2
+  -- [1.0981636890443076], accumulator 35 bits
   constant W_ACC_X6 : natural := 35;
   -- 2^14: half an LSB of x6, round half up (the bound includes it)
   constant HALF_X6 : signed(W_ACC_X6 - 1 downto 0) := to_signed(16384, 35);
   -- x6 before overflow handling: drops 15 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X6 : natural := 35;
-  -- accumulator of x7, LSB 2^-30: x7: bound 5.061244e0 (L1 worst case), format s19.15 (MSB weight 2^3), acc_frac 30, drops 15 bits (Nearest, error var 7.761e-11, mean 4.657e-10), noise gain H2 [1.1520812532180849], accumulator 35 bits
+  -- accumulator of x7, LSB 2^-30: x7: bound 5.061244e0 (L1 worst case), format s19.15 (MSB weight
+  -- 2^3), acc_frac 30, drops 15 bits (Nearest, error var 7.761e-11, mean 4.657e-10), noise gain H2
+  -- [1.1520812532180849], accumulator 35 bits
   constant W_ACC_X7 : natural := 35;
   -- 2^14: half an LSB of x7, round half up (the bound includes it)
   constant HALF_X7 : signed(W_ACC_X7 - 1 downto 0) := to_signed(16384, 35);
@@ -239,18 +265,27 @@ architecture rtl of sensor_gmr8 is
   signal x6_next : signed(W_X6 - 1 downto 0);  -- next state, s19.15
   signal x7 : signed(W_X7 - 1 downto 0);  -- state register, s19.15
   signal x7_next : signed(W_X7 - 1 downto 0);  -- next state, s19.15
-  signal out_y_next : signed(W_OUT_Y - 1 downto 0);  -- output value of the sample being accepted, s17.12
+  -- output value of the sample being accepted, s17.12
+  signal out_y_next : signed(W_OUT_Y - 1 downto 0);
   signal acc_out_y : signed(W_ACC_OUT_Y - 1 downto 0);  -- exact sum, LSB 2^-30
   signal p_out_y_0 : signed(15 downto 0);  -- c_0_0 (s2.11) * x0 (s14.8): exact, 16 bits, LSB 2^-19
-  signal p_out_y_1 : signed(31 downto 0);  -- c_0_1 (s14.14) * x1 (s18.14): exact, 32 bits, LSB 2^-28
-  signal p_out_y_2 : signed(33 downto 0);  -- c_0_2 (s15.15) * x2 (s19.15): exact, 34 bits, LSB 2^-30
-  signal p_out_y_3 : signed(33 downto 0);  -- c_0_3 (s15.14) * x3 (s19.15): exact, 34 bits, LSB 2^-29
-  signal p_out_y_4 : signed(33 downto 0);  -- c_0_4 (s16.16) * x4 (s18.14): exact, 34 bits, LSB 2^-30
+  -- c_0_1 (s14.14) * x1 (s18.14): exact, 32 bits, LSB 2^-28
+  signal p_out_y_1 : signed(31 downto 0);
+  -- c_0_2 (s15.15) * x2 (s19.15): exact, 34 bits, LSB 2^-30
+  signal p_out_y_2 : signed(33 downto 0);
+  -- c_0_3 (s15.14) * x3 (s19.15): exact, 34 bits, LSB 2^-29
+  signal p_out_y_3 : signed(33 downto 0);
+  -- c_0_4 (s16.16) * x4 (s18.14): exact, 34 bits, LSB 2^-30
+  signal p_out_y_4 : signed(33 downto 0);
   signal p_out_y_5 : signed(25 downto 0);  -- c_0_5 (s8.12) * x5 (s18.14): exact, 26 bits, LSB 2^-26
-  signal p_out_y_6 : signed(33 downto 0);  -- c_0_6 (s15.14) * x6 (s19.15): exact, 34 bits, LSB 2^-29
-  signal p_out_y_7 : signed(32 downto 0);  -- c_0_7 (s14.15) * x7 (s19.15): exact, 33 bits, LSB 2^-30
-  signal p_out_y_8 : signed(23 downto 0);  -- d_0_0 (s8.15) * in_x (s16.15): exact, 24 bits, LSB 2^-30
-  signal q_out_y : signed(W_Q_OUT_Y - 1 downto 0);  -- out_y in LSBs of 2^-12, before overflow handling
+  -- c_0_6 (s15.14) * x6 (s19.15): exact, 34 bits, LSB 2^-29
+  signal p_out_y_6 : signed(33 downto 0);
+  -- c_0_7 (s14.15) * x7 (s19.15): exact, 33 bits, LSB 2^-30
+  signal p_out_y_7 : signed(32 downto 0);
+  -- d_0_0 (s8.15) * in_x (s16.15): exact, 24 bits, LSB 2^-30
+  signal p_out_y_8 : signed(23 downto 0);
+  -- out_y in LSBs of 2^-12, before overflow handling
+  signal q_out_y : signed(W_Q_OUT_Y - 1 downto 0);
   signal acc_x0 : signed(W_ACC_X0 - 1 downto 0);  -- exact sum, LSB 2^-24
   signal p_x0_0 : signed(27 downto 0);  -- a_0_0 (s14.13) * x0 (s14.8): exact, 28 bits, LSB 2^-21
   signal p_x0_1 : signed(22 downto 0);  -- b_0_0 (s7.9) * in_x (s16.15): exact, 23 bits, LSB 2^-24
@@ -292,7 +327,8 @@ architecture rtl of sensor_gmr8 is
 begin
 
   -- out_y (s17.12) = output of 9 term(s), Nearest rounding, Wrap overflow
-  -- output y: bound 8.801609e0 (L1 worst case), format s17.12 (MSB weight 2^4), acc_frac 30, drops 18 bits (Nearest, error var 4.967e-9, mean 4.657e-10), noise gain H2 [1.0], accumulator 36 bits
+  -- output y: bound 8.801609e0 (L1 worst case), format s17.12 (MSB weight 2^4), acc_frac 30, drops
+  -- 18 bits (Nearest, error var 4.967e-9, mean 4.657e-10), noise gain H2 [1.0], accumulator 36 bits
   p_out_y_0 <= C_0_0 * x0;
   p_out_y_1 <= C_0_1 * x1;
   p_out_y_2 <= C_0_2 * x2;
@@ -320,7 +356,9 @@ begin
   out_y_next <= q_out_y(16 downto 0);  -- wrap: low 17 bits
 
   -- x0 (s14.8) = next state of 2 term(s), Nearest rounding, Wrap overflow
-  -- x0: bound 3.031579e1 (L1 worst case), format s14.8 (MSB weight 2^5), acc_frac 24, drops 16 bits (Nearest, error var 1.272e-6, mean 2.980e-8), noise gain H2 [0.0071734022724515715], accumulator 30 bits
+  -- x0: bound 3.031579e1 (L1 worst case), format s14.8 (MSB weight 2^5), acc_frac 24, drops 16 bits
+  -- (Nearest, error var 1.272e-6, mean 2.980e-8), noise gain H2 [0.0071734022724515715],
+  -- accumulator 30 bits
   p_x0_0 <= A_0_0 * x0;
   p_x0_1 <= B_0_0 * in_x;
   -- p_x0_0: LSB 2^-21, shifted left by 3 to 2^-24
@@ -330,7 +368,9 @@ begin
   x0_next <= q_x0(13 downto 0);  -- wrap: low 14 bits
 
   -- x1 (s18.14) = next state of 2 term(s), Nearest rounding, Wrap overflow
-  -- x1: bound 4.029721e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 28, drops 14 bits (Nearest, error var 3.104e-10, mean 1.863e-9), noise gain H2 [0.8303995901837027], accumulator 32 bits
+  -- x1: bound 4.029721e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 28, drops 14
+  -- bits (Nearest, error var 3.104e-10, mean 1.863e-9), noise gain H2 [0.8303995901837027],
+  -- accumulator 32 bits
   p_x1_0 <= A_1_1 * x1;
   p_x1_1 <= B_1_0 * in_x;
   -- p_x1_1: LSB 2^-27, shifted left by 1 to 2^-28
@@ -340,7 +380,9 @@ begin
   x1_next <= q_x1(17 downto 0);  -- wrap: low 18 bits
 
   -- x2 (s19.15) = next state of 3 term(s), Nearest rounding, Wrap overflow
-  -- x2: bound 7.855814e0 (L1 worst case), format s19.15 (MSB weight 2^3), acc_frac 33, drops 18 bits (Nearest, error var 7.761e-11, mean 5.821e-11), noise gain H2 [3.358735436922236], accumulator 38 bits
+  -- x2: bound 7.855814e0 (L1 worst case), format s19.15 (MSB weight 2^3), acc_frac 33, drops 18
+  -- bits (Nearest, error var 7.761e-11, mean 5.821e-11), noise gain H2 [3.358735436922236],
+  -- accumulator 38 bits
   p_x2_0 <= A_2_2 * x2;
   p_x2_1 <= A_2_3 * x3;
   p_x2_2 <= B_2_0 * in_x;
@@ -353,7 +395,9 @@ begin
   x2_next <= q_x2(18 downto 0);  -- wrap: low 19 bits
 
   -- x3 (s19.15) = next state of 3 term(s), Nearest rounding, Wrap overflow
-  -- x3: bound 7.840411e0 (L1 worst case), format s19.15 (MSB weight 2^3), acc_frac 32, drops 17 bits (Nearest, error var 7.761e-11, mean 1.164e-10), noise gain H2 [3.293530548164011], accumulator 37 bits
+  -- x3: bound 7.840411e0 (L1 worst case), format s19.15 (MSB weight 2^3), acc_frac 32, drops 17
+  -- bits (Nearest, error var 7.761e-11, mean 1.164e-10), noise gain H2 [3.293530548164011],
+  -- accumulator 37 bits
   p_x3_0 <= A_3_2 * x2;
   p_x3_1 <= A_3_3 * x3;
   p_x3_2 <= B_3_0 * in_x;
@@ -366,7 +410,9 @@ begin
   x3_next <= q_x3(18 downto 0);  -- wrap: low 19 bits
 
   -- x4 (s18.14) = next state of 3 term(s), Nearest rounding, Wrap overflow
-  -- x4: bound 6.347431e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 29, drops 15 bits (Nearest, error var 3.104e-10, mean 9.313e-10), noise gain H2 [0.6945247909485701], accumulator 34 bits
+  -- x4: bound 6.347431e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 29, drops 15
+  -- bits (Nearest, error var 3.104e-10, mean 9.313e-10), noise gain H2 [0.6945247909485701],
+  -- accumulator 34 bits
   p_x4_0 <= A_4_4 * x4;
   p_x4_1 <= A_4_5 * x5;
   p_x4_2 <= B_4_0 * in_x;
@@ -378,7 +424,9 @@ begin
   x4_next <= q_x4(17 downto 0);  -- wrap: low 18 bits
 
   -- x5 (s18.14) = next state of 3 term(s), Nearest rounding, Wrap overflow
-  -- x5: bound 6.287668e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 29, drops 15 bits (Nearest, error var 3.104e-10, mean 9.313e-10), noise gain H2 [0.6460577932664577], accumulator 34 bits
+  -- x5: bound 6.287668e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 29, drops 15
+  -- bits (Nearest, error var 3.104e-10, mean 9.313e-10), noise gain H2 [0.6460577932664577],
+  -- accumulator 34 bits
   p_x5_0 <= A_5_4 * x4;
   p_x5_1 <= A_5_5 * x5;
   p_x5_2 <= B_5_0 * in_x;
@@ -390,7 +438,9 @@ begin
   x5_next <= q_x5(17 downto 0);  -- wrap: low 18 bits
 
   -- x6 (s19.15) = next state of 3 term(s), Nearest rounding, Wrap overflow
-  -- x6: bound 5.395605e0 (L1 worst case), format s19.15 (MSB weight 2^3), acc_frac 30, drops 15 bits (Nearest, error var 7.761e-11, mean 4.657e-10), noise gain H2 [1.0981636890443076], accumulator 35 bits
+  -- x6: bound 5.395605e0 (L1 worst case), format s19.15 (MSB weight 2^3), acc_frac 30, drops 15
+  -- bits (Nearest, error var 7.761e-11, mean 4.657e-10), noise gain H2 [1.0981636890443076],
+  -- accumulator 35 bits
   p_x6_0 <= A_6_6 * x6;
   p_x6_1 <= A_6_7 * x7;
   p_x6_2 <= B_6_0 * in_x;
@@ -402,7 +452,9 @@ begin
   x6_next <= q_x6(18 downto 0);  -- wrap: low 19 bits
 
   -- x7 (s19.15) = next state of 3 term(s), Nearest rounding, Wrap overflow
-  -- x7: bound 5.061244e0 (L1 worst case), format s19.15 (MSB weight 2^3), acc_frac 30, drops 15 bits (Nearest, error var 7.761e-11, mean 4.657e-10), noise gain H2 [1.1520812532180849], accumulator 35 bits
+  -- x7: bound 5.061244e0 (L1 worst case), format s19.15 (MSB weight 2^3), acc_frac 30, drops 15
+  -- bits (Nearest, error var 7.761e-11, mean 4.657e-10), noise gain H2 [1.1520812532180849],
+  -- accumulator 35 bits
   p_x7_0 <= A_7_6 * x6;
   p_x7_1 <= A_7_7 * x7;
   p_x7_2 <= B_7_0 * in_x;

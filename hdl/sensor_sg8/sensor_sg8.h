@@ -31,14 +31,38 @@ typedef int32_t sensor_sg8_port_t;
 
 /* Filter state: the raw code of every state register. */
 typedef struct {
-    int32_t s0_1; /* s23.22: bound 9.905302e-1, MSB 2^0, 0.01 bits of headroom over the bound, LSB 2^-22; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800) */
-    int32_t s0_2; /* s24.23: bound 9.634244e-1, MSB 2^0, 0.05 bits of headroom over the bound, LSB 2^-23; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800) */
-    int32_t s1_1; /* s22.21: bound 6.341682e-1, MSB 2^0, 0.66 bits of headroom over the bound, LSB 2^-21; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800) */
-    int32_t s1_2; /* s22.21: bound 5.700394e-1, MSB 2^0, 0.81 bits of headroom over the bound, LSB 2^-21; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800) */
-    int32_t s2_1; /* s24.23: bound 9.004069e-1, MSB 2^0, 0.15 bits of headroom over the bound, LSB 2^-23; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800) */
-    int32_t s2_2; /* s24.23: bound 8.604104e-1, MSB 2^0, 0.22 bits of headroom over the bound, LSB 2^-23; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800) */
-    int32_t s3_1; /* s25.22: bound 3.190870e0, MSB 2^2, 0.33 bits of headroom over the bound, LSB 2^-22; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800) */
-    int32_t s3_2; /* s25.22: bound 3.156895e0, MSB 2^2, 0.34 bits of headroom over the bound, LSB 2^-22; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800) */
+    /* s23.22: bound 9.905302e-1, MSB 2^0, 0.01 bits of headroom over the bound, LSB 2^-22;
+     * greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
+     */
+    int32_t s0_1;
+    /* s24.23: bound 9.634244e-1, MSB 2^0, 0.05 bits of headroom over the bound, LSB 2^-23;
+     * greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
+     */
+    int32_t s0_2;
+    /* s22.21: bound 6.341682e-1, MSB 2^0, 0.66 bits of headroom over the bound, LSB 2^-21;
+     * greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
+     */
+    int32_t s1_1;
+    /* s22.21: bound 5.700394e-1, MSB 2^0, 0.81 bits of headroom over the bound, LSB 2^-21;
+     * greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
+     */
+    int32_t s1_2;
+    /* s24.23: bound 9.004069e-1, MSB 2^0, 0.15 bits of headroom over the bound, LSB 2^-23;
+     * greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
+     */
+    int32_t s2_1;
+    /* s24.23: bound 8.604104e-1, MSB 2^0, 0.22 bits of headroom over the bound, LSB 2^-23;
+     * greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
+     */
+    int32_t s2_2;
+    /* s25.22: bound 3.190870e0, MSB 2^2, 0.33 bits of headroom over the bound, LSB 2^-22; greedy
+     * descent from the 25-bit baseline (40 moves, inner margin 0.800)
+     */
+    int32_t s3_1;
+    /* s25.22: bound 3.156895e0, MSB 2^2, 0.34 bits of headroom over the bound, LSB 2^-22; greedy
+     * descent from the 25-bit baseline (40 moves, inner margin 0.800)
+     */
+    int32_t s3_2;
 } sensor_sg8_state;
 
 /* Zero state (the model's initial state). */

@@ -20,40 +20,84 @@ module sensor_sg8 (
     // ---- widths of ports, states and signals ----
     localparam integer W_IN_X = 16;  // input x is s16.15
     localparam integer W_OUT_Y = 18;  // output y is s18.14
-    localparam integer W_S0_1 = 23;  // state s0_1 is s23.22: bound 9.905302e-1, MSB 2^0, 0.01 bits of headroom over the bound, LSB 2^-22; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
-    localparam integer W_S0_2 = 24;  // state s0_2 is s24.23: bound 9.634244e-1, MSB 2^0, 0.05 bits of headroom over the bound, LSB 2^-23; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
-    localparam integer W_S1_1 = 22;  // state s1_1 is s22.21: bound 6.341682e-1, MSB 2^0, 0.66 bits of headroom over the bound, LSB 2^-21; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
-    localparam integer W_S1_2 = 22;  // state s1_2 is s22.21: bound 5.700394e-1, MSB 2^0, 0.81 bits of headroom over the bound, LSB 2^-21; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
-    localparam integer W_S2_1 = 24;  // state s2_1 is s24.23: bound 9.004069e-1, MSB 2^0, 0.15 bits of headroom over the bound, LSB 2^-23; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
-    localparam integer W_S2_2 = 24;  // state s2_2 is s24.23: bound 8.604104e-1, MSB 2^0, 0.22 bits of headroom over the bound, LSB 2^-23; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
-    localparam integer W_S3_1 = 25;  // state s3_1 is s25.22: bound 3.190870e0, MSB 2^2, 0.33 bits of headroom over the bound, LSB 2^-22; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
-    localparam integer W_S3_2 = 25;  // state s3_2 is s25.22: bound 3.156895e0, MSB 2^2, 0.34 bits of headroom over the bound, LSB 2^-22; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
-    localparam integer W_W0 = 23;  // signal w0 is s23.21: bound 1.000016e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB 2^-21; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
-    localparam integer W_W1 = 23;  // signal w1 is s23.21: bound 1.000081e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB 2^-21; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
-    localparam integer W_W2 = 24;  // signal w2 is s24.22: bound 1.000136e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB 2^-22; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
-    localparam integer W_W3 = 25;  // signal w3 is s25.21: bound 6.449030e0, MSB 2^3, 0.31 bits of headroom over the bound, LSB 2^-21; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
+    // state s0_1 is s23.22: bound 9.905302e-1, MSB 2^0, 0.01 bits of headroom over the bound, LSB
+    // 2^-22; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
+    localparam integer W_S0_1 = 23;
+    // state s0_2 is s24.23: bound 9.634244e-1, MSB 2^0, 0.05 bits of headroom over the bound, LSB
+    // 2^-23; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
+    localparam integer W_S0_2 = 24;
+    // state s1_1 is s22.21: bound 6.341682e-1, MSB 2^0, 0.66 bits of headroom over the bound, LSB
+    // 2^-21; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
+    localparam integer W_S1_1 = 22;
+    // state s1_2 is s22.21: bound 5.700394e-1, MSB 2^0, 0.81 bits of headroom over the bound, LSB
+    // 2^-21; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
+    localparam integer W_S1_2 = 22;
+    // state s2_1 is s24.23: bound 9.004069e-1, MSB 2^0, 0.15 bits of headroom over the bound, LSB
+    // 2^-23; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
+    localparam integer W_S2_1 = 24;
+    // state s2_2 is s24.23: bound 8.604104e-1, MSB 2^0, 0.22 bits of headroom over the bound, LSB
+    // 2^-23; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
+    localparam integer W_S2_2 = 24;
+    // state s3_1 is s25.22: bound 3.190870e0, MSB 2^2, 0.33 bits of headroom over the bound, LSB
+    // 2^-22; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
+    localparam integer W_S3_1 = 25;
+    // state s3_2 is s25.22: bound 3.156895e0, MSB 2^2, 0.34 bits of headroom over the bound, LSB
+    // 2^-22; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
+    localparam integer W_S3_2 = 25;
+    // signal w0 is s23.21: bound 1.000016e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB
+    // 2^-21; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
+    localparam integer W_W0 = 23;
+    // signal w1 is s23.21: bound 1.000081e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB
+    // 2^-21; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
+    localparam integer W_W1 = 23;
+    // signal w2 is s24.22: bound 1.000136e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB
+    // 2^-22; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
+    localparam integer W_W2 = 24;
+    // signal w3 is s25.21: bound 6.449030e0, MSB 2^3, 0.31 bits of headroom over the bound, LSB
+    // 2^-21; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
+    localparam integer W_W3 = 25;
 
     // ---- coefficients (raw codes; value = raw * 2^-frac) ----
-    localparam signed [13:0] K0_0 = 14'sd4973;  // s14.19 = 9.485244750976563e-3 (target 9.485037332809093e-3)
-    localparam signed [14:0] K1_0 = 15'sh46a7;  // s15.22 = -3.500223159790039e-3 (target -3.500212483666995e-3)
-    localparam signed [20:0] K1_1 = 21'sd996551;  // s21.19 = 1.9007701873779297e0 (target 1.900770447738866e0)
-    localparam signed [10:0] K2_0 = 11'sh4ad;  // s11.16 = -1.29852294921875e-2 (target -1.2985249816476332e-2)
-    localparam signed [16:0] K2_1 = 17'sh10cb1;  // s17.16 = -9.504241943359375e-1 (target -9.504251865540188e-1)
-    localparam signed [16:0] K3_0 = 17'sd63557;  // s17.17 = 4.8490142822265625e-1 (target 4.849007882006257e-1)
-    localparam signed [16:0] K4_0 = 17'sh10d23;  // s17.16 = -9.486846923828125e-1 (target -9.486842111940097e-1)
-    localparam signed [18:0] K4_1 = 19'sd237853;  // s19.17 = 1.8146743774414063e0 (target 1.814674847221167e0)
-    localparam signed [16:0] K5_0 = 17'sd37647;  // s17.16 = 5.744476318359375e-1 (target 5.744465011717548e-1)
-    localparam signed [11:0] K5_1 = 12'sh861;  // s12.11 = -9.5263671875e-1 (target -9.526374247640561e-1)
-    localparam signed [16:0] K6_0 = 17'sd51079;  // s17.16 = 7.794036865234375e-1 (target 7.794048199799838e-1)
-    localparam signed [17:0] K7_0 = 18'sh28a93;  // s18.16 = -1.4586944580078125e0 (target -1.4586956000950735e0)
-    localparam signed [21:0] K7_1 = 22'sd2029619;  // s22.20 = 1.9355955123901367e0 (target 1.9355954861229643e0)
-    localparam signed [16:0] K8_0 = 17'sd46691;  // s17.16 = 7.124481201171875e-1 (target 7.124484011307087e-1)
-    localparam signed [22:0] K8_1 = 23'sh427c3b;  // s23.22 = -9.61167573928833e-1 (target -9.611675653710278e-1)
-    localparam signed [22:0] K9_0 = 23'sh5bdad7;  // s23.19 = -4.518144607543945e0 (target -4.518145395063436e0)
-    localparam signed [22:0] K10_0 = 23'sd2126443;  // s23.18 = 8.111736297607422e0 (target 8.11173590010055e0)
-    localparam signed [22:0] K10_1 = 23'sd4010971;  // s23.21 = 1.9125800132751465e0 (target 1.9125799650927053e0)
-    localparam signed [24:0] K11_0 = 25'sh119e655;  // s25.22 = -3.5953166484832764e0 (target -3.5953165891943213e0)
-    localparam signed [24:0] K11_1 = 25'sh11658df;  // s25.24 = -9.127064347267151e-1 (target -9.127064404063935e-1)
+    // s14.19 = 9.485244750976563e-3 (target 9.485037332809093e-3)
+    localparam signed [13:0] SOS0_B0 = 14'sd4973;
+    // s15.22 = -3.500223159790039e-3 (target -3.500212483666995e-3)
+    localparam signed [14:0] SOS0_B1 = 15'sh46a7;
+    // s21.19 = 1.9007701873779297e0 (target 1.900770447738866e0)
+    localparam signed [20:0] SOS0_A1 = 21'sd996551;
+    // s11.16 = -1.29852294921875e-2 (target -1.2985249816476332e-2)
+    localparam signed [10:0] SOS0_B2 = 11'sh4ad;
+    // s17.16 = -9.504241943359375e-1 (target -9.504251865540188e-1)
+    localparam signed [16:0] SOS0_A2 = 17'sh10cb1;
+    // s17.17 = 4.8490142822265625e-1 (target 4.849007882006257e-1)
+    localparam signed [16:0] SOS1_B0 = 17'sd63557;
+    // s17.16 = -9.486846923828125e-1 (target -9.486842111940097e-1)
+    localparam signed [16:0] SOS1_B1 = 17'sh10d23;
+    // s19.17 = 1.8146743774414063e0 (target 1.814674847221167e0)
+    localparam signed [18:0] SOS1_A1 = 19'sd237853;
+    // s17.16 = 5.744476318359375e-1 (target 5.744465011717548e-1)
+    localparam signed [16:0] SOS1_B2 = 17'sd37647;
+    // s12.11 = -9.5263671875e-1 (target -9.526374247640561e-1)
+    localparam signed [11:0] SOS1_A2 = 12'sh861;
+    // s17.16 = 7.794036865234375e-1 (target 7.794048199799838e-1)
+    localparam signed [16:0] SOS2_B0 = 17'sd51079;
+    // s18.16 = -1.4586944580078125e0 (target -1.4586956000950735e0)
+    localparam signed [17:0] SOS2_B1 = 18'sh28a93;
+    // s22.20 = 1.9355955123901367e0 (target 1.9355954861229643e0)
+    localparam signed [21:0] SOS2_A1 = 22'sd2029619;
+    // s17.16 = 7.124481201171875e-1 (target 7.124484011307087e-1)
+    localparam signed [16:0] SOS2_B2 = 17'sd46691;
+    // s23.22 = -9.61167573928833e-1 (target -9.611675653710278e-1)
+    localparam signed [22:0] SOS2_A2 = 23'sh427c3b;
+    // s23.19 = -4.518144607543945e0 (target -4.518145395063436e0)
+    localparam signed [22:0] SOS3_B0 = 23'sh5bdad7;
+    // s23.18 = 8.111736297607422e0 (target 8.11173590010055e0)
+    localparam signed [22:0] SOS3_B1 = 23'sd2126443;
+    // s23.21 = 1.9125800132751465e0 (target 1.9125799650927053e0)
+    localparam signed [22:0] SOS3_A1 = 23'sd4010971;
+    // s25.22 = -3.5953166484832764e0 (target -3.5953165891943213e0)
+    localparam signed [24:0] SOS3_B2 = 25'sh119e655;
+    // s25.24 = -9.127064347267151e-1 (target -9.127064404063935e-1)
+    localparam signed [24:0] SOS3_A2 = 25'sh11658df;
 
     // ---- state registers ----
     reg  signed [W_S0_1-1:0] s0_1;  // state s23.22
@@ -65,184 +109,333 @@ module sensor_sg8 (
     reg  signed [W_S3_1-1:0] s3_1;  // state s25.22
     reg  signed [W_S3_2-1:0] s3_2;  // state s25.22
 
-    // ---- sum 0: signal w0 (s23.21) = quantize(s36.34 accumulator), 13 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: w0: bound 1.000016e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 34, drops 13 bits (Nearest, error var 1.895e-14, mean 2.910e-11), noise gain H2 [98.09723158081141], accumulator 36 bits
-    localparam integer W_ACC_W0 = 36;  // accumulator: the exact sum's interval needs 36 bits (rounding constant included)
+    // ---- sum 0: signal w0 (s23.21) = quantize(s36.34 accumulator), 13 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: w0: bound 1.000016e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 34, drops
+    // 13 bits (Nearest, error var 1.895e-14, mean 2.910e-11), noise gain H2 [98.09723158081141],
+    // accumulator 36 bits
+    // accumulator: the exact sum's interval needs 36 bits (rounding constant included)
+    localparam integer W_ACC_W0 = 36;
     localparam integer S_W0 = 13;  // fraction bits dropped: 34 - 21
     localparam signed [W_ACC_W0-1:0] HALF_W0 = 36'sd4096;  // half an output LSB: 2^12
-    wire signed [29:0] p_w0_0 = $signed({{16{K0_0[13]}}, K0_0}) * $signed({{14{in_x[15]}}, in_x});  // k0_0 (s14.19) * in_x (s16.15): exact product, 30 bits = 14 + 16
-    wire signed [W_ACC_W0-1:0] t_w0_0 = {{6{p_w0_0[29]}}, p_w0_0};  // p_w0_0, frac 34, sign-extended, aligned to the accumulator LSB 2^-34
-    wire signed [W_ACC_W0-1:0] t_w0_1 = {{{1{s0_1[22]}}, s0_1}, {12{1'b0}}};  // s0_1 (weight one), frac 22, sign-extended, aligned to the accumulator LSB 2^-34 (<< 12)
-    wire signed [W_ACC_W0-1:0] acc_w0 = t_w0_0 + t_w0_1;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_W0-1:0] rnd_w0 = acc_w0 + HALF_W0;  // round half up; the accumulator width includes this constant
+    // sos0_b0 (s14.19) * in_x (s16.15): exact product, 30 bits = 14 + 16
+    wire signed [29:0] p_w0_0 = $signed({{16{SOS0_B0[13]}}, SOS0_B0}) * $signed({{14{in_x[15]}}, in_x});
+    // p_w0_0, frac 34, sign-extended, aligned to the accumulator LSB 2^-34
+    wire signed [W_ACC_W0-1:0] t_w0_0 = {{6{p_w0_0[29]}}, p_w0_0};
+    // s0_1 (weight one), frac 22, sign-extended, aligned to the accumulator LSB 2^-34 (<< 12)
+    wire signed [W_ACC_W0-1:0] t_w0_1 = {{{1{s0_1[22]}}, s0_1}, {12{1'b0}}};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_W0-1:0] acc_w0 = t_w0_0 + t_w0_1;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_W0-1:0] rnd_w0 = acc_w0 + HALF_W0;
     wire signed [W_ACC_W0-1:0] q_w0 = rnd_w0 >>> S_W0;  // arithmetic shift: toward minus infinity
-    wire signed [W_W0-1:0] w0 = q_w0[22:0];  // s23.21: low 23 bits (the design proves the value fits)
+    // s23.21: low 23 bits (the design proves the value fits)
+    wire signed [W_W0-1:0] w0 = q_w0[22:0];
 
-    // ---- sum 1: state s0_1 (s23.22) = quantize(s44.40 accumulator), 18 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: s0_1: bound 9.905302e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 40, drops 18 bits (Nearest, error var 4.737e-15, mean 4.547e-13), noise gain H2 [98.09723158081141], accumulator 44 bits
-    localparam integer W_ACC_S0_1 = 44;  // accumulator: the exact sum's interval needs 44 bits (rounding constant included)
+    // ---- sum 1: state s0_1 (s23.22) = quantize(s44.40 accumulator), 18 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: s0_1: bound 9.905302e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 40,
+    // drops 18 bits (Nearest, error var 4.737e-15, mean 4.547e-13), noise gain H2
+    // [98.09723158081141], accumulator 44 bits
+    // accumulator: the exact sum's interval needs 44 bits (rounding constant included)
+    localparam integer W_ACC_S0_1 = 44;
     localparam integer S_S0_1 = 18;  // fraction bits dropped: 40 - 22
     localparam signed [W_ACC_S0_1-1:0] HALF_S0_1 = 44'sd131072;  // half an output LSB: 2^17
-    wire signed [30:0] p_s0_1_0 = $signed({{16{K1_0[14]}}, K1_0}) * $signed({{15{in_x[15]}}, in_x});  // k1_0 (s15.22) * in_x (s16.15): exact product, 31 bits = 15 + 16
-    wire signed [W_ACC_S0_1-1:0] t_s0_1_0 = {{{10{p_s0_1_0[30]}}, p_s0_1_0}, {3{1'b0}}};  // p_s0_1_0, frac 37, sign-extended, aligned to the accumulator LSB 2^-40 (<< 3)
-    wire signed [43:0] p_s0_1_1 = $signed({{23{K1_1[20]}}, K1_1}) * $signed({{21{w0[22]}}, w0});  // k1_1 (s21.19) * w0 (s23.21): exact product, 44 bits = 21 + 23
-    wire signed [W_ACC_S0_1-1:0] t_s0_1_1 = p_s0_1_1;  // p_s0_1_1, frac 40, sign-extended, aligned to the accumulator LSB 2^-40
-    wire signed [W_ACC_S0_1-1:0] t_s0_1_2 = {{{3{s0_2[23]}}, s0_2}, {17{1'b0}}};  // s0_2 (weight one), frac 23, sign-extended, aligned to the accumulator LSB 2^-40 (<< 17)
-    wire signed [W_ACC_S0_1-1:0] acc_s0_1 = t_s0_1_0 + t_s0_1_1 + t_s0_1_2;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_S0_1-1:0] rnd_s0_1 = acc_s0_1 + HALF_S0_1;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_S0_1-1:0] q_s0_1 = rnd_s0_1 >>> S_S0_1;  // arithmetic shift: toward minus infinity
-    wire signed [W_S0_1-1:0] s0_1_next = q_s0_1[22:0];  // s23.22: low 23 bits (the design proves the value fits)
+    // sos0_b1 (s15.22) * in_x (s16.15): exact product, 31 bits = 15 + 16
+    wire signed [30:0] p_s0_1_0 = $signed({{16{SOS0_B1[14]}}, SOS0_B1}) * $signed({{15{in_x[15]}}, in_x});
+    // p_s0_1_0, frac 37, sign-extended, aligned to the accumulator LSB 2^-40 (<< 3)
+    wire signed [W_ACC_S0_1-1:0] t_s0_1_0 = {{{10{p_s0_1_0[30]}}, p_s0_1_0}, {3{1'b0}}};
+    // sos0_a1 (s21.19) * w0 (s23.21): exact product, 44 bits = 21 + 23
+    wire signed [43:0] p_s0_1_1 = $signed({{23{SOS0_A1[20]}}, SOS0_A1}) * $signed({{21{w0[22]}}, w0});
+    // p_s0_1_1, frac 40, sign-extended, aligned to the accumulator LSB 2^-40
+    wire signed [W_ACC_S0_1-1:0] t_s0_1_1 = p_s0_1_1;
+    // s0_2 (weight one), frac 23, sign-extended, aligned to the accumulator LSB 2^-40 (<< 17)
+    wire signed [W_ACC_S0_1-1:0] t_s0_1_2 = {{{3{s0_2[23]}}, s0_2}, {17{1'b0}}};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_S0_1-1:0] acc_s0_1 = t_s0_1_0 + t_s0_1_1 + t_s0_1_2;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_S0_1-1:0] rnd_s0_1 = acc_s0_1 + HALF_S0_1;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_S0_1-1:0] q_s0_1 = rnd_s0_1 >>> S_S0_1;
+    // s23.22: low 23 bits (the design proves the value fits)
+    wire signed [W_S0_1-1:0] s0_1_next = q_s0_1[22:0];
 
-    // ---- sum 2: state s0_2 (s24.23) = quantize(s39.37 accumulator), 14 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: s0_2: bound 9.634244e-1 (L1 worst case), format s24.23 (MSB weight 2^0), acc_frac 37, drops 14 bits (Nearest, error var 1.184e-15, mean 3.638e-12), noise gain H2 [98.09723158081141], accumulator 39 bits
-    localparam integer W_ACC_S0_2 = 39;  // accumulator: the exact sum's interval needs 39 bits (rounding constant included)
+    // ---- sum 2: state s0_2 (s24.23) = quantize(s39.37 accumulator), 14 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: s0_2: bound 9.634244e-1 (L1 worst case), format s24.23 (MSB weight 2^0), acc_frac 37,
+    // drops 14 bits (Nearest, error var 1.184e-15, mean 3.638e-12), noise gain H2
+    // [98.09723158081141], accumulator 39 bits
+    // accumulator: the exact sum's interval needs 39 bits (rounding constant included)
+    localparam integer W_ACC_S0_2 = 39;
     localparam integer S_S0_2 = 14;  // fraction bits dropped: 37 - 23
     localparam signed [W_ACC_S0_2-1:0] HALF_S0_2 = 39'sd8192;  // half an output LSB: 2^13
-    wire signed [26:0] p_s0_2_0 = $signed({{16{K2_0[10]}}, K2_0}) * $signed({{11{in_x[15]}}, in_x});  // k2_0 (s11.16) * in_x (s16.15): exact product, 27 bits = 11 + 16
-    wire signed [W_ACC_S0_2-1:0] t_s0_2_0 = {{{6{p_s0_2_0[26]}}, p_s0_2_0}, {6{1'b0}}};  // p_s0_2_0, frac 31, sign-extended, aligned to the accumulator LSB 2^-37 (<< 6)
-    wire signed [39:0] p_s0_2_1 = $signed({{23{K2_1[16]}}, K2_1}) * $signed({{17{w0[22]}}, w0});  // k2_1 (s17.16) * w0 (s23.21): exact product, 40 bits = 17 + 23
-    wire signed [W_ACC_S0_2-1:0] t_s0_2_1 = p_s0_2_1[38:0];  // p_s0_2_1, frac 37, sign-extended, aligned to the accumulator LSB 2^-37
-    wire signed [W_ACC_S0_2-1:0] acc_s0_2 = t_s0_2_0 + t_s0_2_1;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_S0_2-1:0] rnd_s0_2 = acc_s0_2 + HALF_S0_2;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_S0_2-1:0] q_s0_2 = rnd_s0_2 >>> S_S0_2;  // arithmetic shift: toward minus infinity
-    wire signed [W_S0_2-1:0] s0_2_next = q_s0_2[23:0];  // s24.23: low 24 bits (the design proves the value fits)
+    // sos0_b2 (s11.16) * in_x (s16.15): exact product, 27 bits = 11 + 16
+    wire signed [26:0] p_s0_2_0 = $signed({{16{SOS0_B2[10]}}, SOS0_B2}) * $signed({{11{in_x[15]}}, in_x});
+    // p_s0_2_0, frac 31, sign-extended, aligned to the accumulator LSB 2^-37 (<< 6)
+    wire signed [W_ACC_S0_2-1:0] t_s0_2_0 = {{{6{p_s0_2_0[26]}}, p_s0_2_0}, {6{1'b0}}};
+    // sos0_a2 (s17.16) * w0 (s23.21): exact product, 40 bits = 17 + 23
+    wire signed [39:0] p_s0_2_1 = $signed({{23{SOS0_A2[16]}}, SOS0_A2}) * $signed({{17{w0[22]}}, w0});
+    // p_s0_2_1, frac 37, sign-extended, aligned to the accumulator LSB 2^-37
+    wire signed [W_ACC_S0_2-1:0] t_s0_2_1 = p_s0_2_1[38:0];
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_S0_2-1:0] acc_s0_2 = t_s0_2_0 + t_s0_2_1;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_S0_2-1:0] rnd_s0_2 = acc_s0_2 + HALF_S0_2;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_S0_2-1:0] q_s0_2 = rnd_s0_2 >>> S_S0_2;
+    // s24.23: low 24 bits (the design proves the value fits)
+    wire signed [W_S0_2-1:0] s0_2_next = q_s0_2[23:0];
 
-    // ---- sum 3: signal w1 (s23.21) = quantize(s40.38 accumulator), 17 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: w1: bound 1.000081e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 38, drops 17 bits (Nearest, error var 1.895e-14, mean 1.819e-12), noise gain H2 [39.30963261370385], accumulator 40 bits
-    localparam integer W_ACC_W1 = 40;  // accumulator: the exact sum's interval needs 40 bits (rounding constant included)
+    // ---- sum 3: signal w1 (s23.21) = quantize(s40.38 accumulator), 17 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: w1: bound 1.000081e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 38, drops
+    // 17 bits (Nearest, error var 1.895e-14, mean 1.819e-12), noise gain H2 [39.30963261370385],
+    // accumulator 40 bits
+    // accumulator: the exact sum's interval needs 40 bits (rounding constant included)
+    localparam integer W_ACC_W1 = 40;
     localparam integer S_W1 = 17;  // fraction bits dropped: 38 - 21
     localparam signed [W_ACC_W1-1:0] HALF_W1 = 40'sd65536;  // half an output LSB: 2^16
-    wire signed [39:0] p_w1_0 = $signed({{23{K3_0[16]}}, K3_0}) * $signed({{17{w0[22]}}, w0});  // k3_0 (s17.17) * w0 (s23.21): exact product, 40 bits = 17 + 23
-    wire signed [W_ACC_W1-1:0] t_w1_0 = p_w1_0;  // p_w1_0, frac 38, sign-extended, aligned to the accumulator LSB 2^-38
-    wire signed [W_ACC_W1-1:0] t_w1_1 = {{{1{s1_1[21]}}, s1_1}, {17{1'b0}}};  // s1_1 (weight one), frac 21, sign-extended, aligned to the accumulator LSB 2^-38 (<< 17)
-    wire signed [W_ACC_W1-1:0] acc_w1 = t_w1_0 + t_w1_1;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_W1-1:0] rnd_w1 = acc_w1 + HALF_W1;  // round half up; the accumulator width includes this constant
+    // sos1_b0 (s17.17) * w0 (s23.21): exact product, 40 bits = 17 + 23
+    wire signed [39:0] p_w1_0 = $signed({{23{SOS1_B0[16]}}, SOS1_B0}) * $signed({{17{w0[22]}}, w0});
+    // p_w1_0, frac 38, sign-extended, aligned to the accumulator LSB 2^-38
+    wire signed [W_ACC_W1-1:0] t_w1_0 = p_w1_0;
+    // s1_1 (weight one), frac 21, sign-extended, aligned to the accumulator LSB 2^-38 (<< 17)
+    wire signed [W_ACC_W1-1:0] t_w1_1 = {{{1{s1_1[21]}}, s1_1}, {17{1'b0}}};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_W1-1:0] acc_w1 = t_w1_0 + t_w1_1;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_W1-1:0] rnd_w1 = acc_w1 + HALF_W1;
     wire signed [W_ACC_W1-1:0] q_w1 = rnd_w1 >>> S_W1;  // arithmetic shift: toward minus infinity
-    wire signed [W_W1-1:0] w1 = q_w1[22:0];  // s23.21: low 23 bits (the design proves the value fits)
+    // s23.21: low 23 bits (the design proves the value fits)
+    wire signed [W_W1-1:0] w1 = q_w1[22:0];
 
-    // ---- sum 4: state s1_1 (s22.21) = quantize(s42.38 accumulator), 17 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: s1_1: bound 6.341682e-1 (L1 worst case), format s22.21 (MSB weight 2^0), acc_frac 38, drops 17 bits (Nearest, error var 1.895e-14, mean 1.819e-12), noise gain H2 [39.309632613703876], accumulator 42 bits
-    localparam integer W_ACC_S1_1 = 42;  // accumulator: the exact sum's interval needs 42 bits (rounding constant included)
+    // ---- sum 4: state s1_1 (s22.21) = quantize(s42.38 accumulator), 17 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: s1_1: bound 6.341682e-1 (L1 worst case), format s22.21 (MSB weight 2^0), acc_frac 38,
+    // drops 17 bits (Nearest, error var 1.895e-14, mean 1.819e-12), noise gain H2
+    // [39.309632613703876], accumulator 42 bits
+    // accumulator: the exact sum's interval needs 42 bits (rounding constant included)
+    localparam integer W_ACC_S1_1 = 42;
     localparam integer S_S1_1 = 17;  // fraction bits dropped: 38 - 21
     localparam signed [W_ACC_S1_1-1:0] HALF_S1_1 = 42'sd65536;  // half an output LSB: 2^16
-    wire signed [39:0] p_s1_1_0 = $signed({{23{K4_0[16]}}, K4_0}) * $signed({{17{w0[22]}}, w0});  // k4_0 (s17.16) * w0 (s23.21): exact product, 40 bits = 17 + 23
-    wire signed [W_ACC_S1_1-1:0] t_s1_1_0 = {{{1{p_s1_1_0[39]}}, p_s1_1_0}, {1{1'b0}}};  // p_s1_1_0, frac 37, sign-extended, aligned to the accumulator LSB 2^-38 (<< 1)
-    wire signed [41:0] p_s1_1_1 = $signed({{23{K4_1[18]}}, K4_1}) * $signed({{19{w1[22]}}, w1});  // k4_1 (s19.17) * w1 (s23.21): exact product, 42 bits = 19 + 23
-    wire signed [W_ACC_S1_1-1:0] t_s1_1_1 = p_s1_1_1;  // p_s1_1_1, frac 38, sign-extended, aligned to the accumulator LSB 2^-38
-    wire signed [W_ACC_S1_1-1:0] t_s1_1_2 = {{{3{s1_2[21]}}, s1_2}, {17{1'b0}}};  // s1_2 (weight one), frac 21, sign-extended, aligned to the accumulator LSB 2^-38 (<< 17)
-    wire signed [W_ACC_S1_1-1:0] acc_s1_1 = t_s1_1_0 + t_s1_1_1 + t_s1_1_2;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_S1_1-1:0] rnd_s1_1 = acc_s1_1 + HALF_S1_1;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_S1_1-1:0] q_s1_1 = rnd_s1_1 >>> S_S1_1;  // arithmetic shift: toward minus infinity
-    wire signed [W_S1_1-1:0] s1_1_next = q_s1_1[21:0];  // s22.21: low 22 bits (the design proves the value fits)
+    // sos1_b1 (s17.16) * w0 (s23.21): exact product, 40 bits = 17 + 23
+    wire signed [39:0] p_s1_1_0 = $signed({{23{SOS1_B1[16]}}, SOS1_B1}) * $signed({{17{w0[22]}}, w0});
+    // p_s1_1_0, frac 37, sign-extended, aligned to the accumulator LSB 2^-38 (<< 1)
+    wire signed [W_ACC_S1_1-1:0] t_s1_1_0 = {{{1{p_s1_1_0[39]}}, p_s1_1_0}, {1{1'b0}}};
+    // sos1_a1 (s19.17) * w1 (s23.21): exact product, 42 bits = 19 + 23
+    wire signed [41:0] p_s1_1_1 = $signed({{23{SOS1_A1[18]}}, SOS1_A1}) * $signed({{19{w1[22]}}, w1});
+    // p_s1_1_1, frac 38, sign-extended, aligned to the accumulator LSB 2^-38
+    wire signed [W_ACC_S1_1-1:0] t_s1_1_1 = p_s1_1_1;
+    // s1_2 (weight one), frac 21, sign-extended, aligned to the accumulator LSB 2^-38 (<< 17)
+    wire signed [W_ACC_S1_1-1:0] t_s1_1_2 = {{{3{s1_2[21]}}, s1_2}, {17{1'b0}}};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_S1_1-1:0] acc_s1_1 = t_s1_1_0 + t_s1_1_1 + t_s1_1_2;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_S1_1-1:0] rnd_s1_1 = acc_s1_1 + HALF_S1_1;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_S1_1-1:0] q_s1_1 = rnd_s1_1 >>> S_S1_1;
+    // s22.21: low 22 bits (the design proves the value fits)
+    wire signed [W_S1_1-1:0] s1_1_next = q_s1_1[21:0];
 
-    // ---- sum 5: state s1_2 (s22.21) = quantize(s40.37 accumulator), 16 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: s1_2: bound 5.700394e-1 (L1 worst case), format s22.21 (MSB weight 2^0), acc_frac 37, drops 16 bits (Nearest, error var 1.895e-14, mean 3.638e-12), noise gain H2 [39.309632613703876], accumulator 40 bits
-    localparam integer W_ACC_S1_2 = 40;  // accumulator: the exact sum's interval needs 40 bits (rounding constant included)
+    // ---- sum 5: state s1_2 (s22.21) = quantize(s40.37 accumulator), 16 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: s1_2: bound 5.700394e-1 (L1 worst case), format s22.21 (MSB weight 2^0), acc_frac 37,
+    // drops 16 bits (Nearest, error var 1.895e-14, mean 3.638e-12), noise gain H2
+    // [39.309632613703876], accumulator 40 bits
+    // accumulator: the exact sum's interval needs 40 bits (rounding constant included)
+    localparam integer W_ACC_S1_2 = 40;
     localparam integer S_S1_2 = 16;  // fraction bits dropped: 37 - 21
     localparam signed [W_ACC_S1_2-1:0] HALF_S1_2 = 40'sd32768;  // half an output LSB: 2^15
-    wire signed [39:0] p_s1_2_0 = $signed({{23{K5_0[16]}}, K5_0}) * $signed({{17{w0[22]}}, w0});  // k5_0 (s17.16) * w0 (s23.21): exact product, 40 bits = 17 + 23
-    wire signed [W_ACC_S1_2-1:0] t_s1_2_0 = p_s1_2_0;  // p_s1_2_0, frac 37, sign-extended, aligned to the accumulator LSB 2^-37
-    wire signed [34:0] p_s1_2_1 = $signed({{23{K5_1[11]}}, K5_1}) * $signed({{12{w1[22]}}, w1});  // k5_1 (s12.11) * w1 (s23.21): exact product, 35 bits = 12 + 23
-    wire signed [W_ACC_S1_2-1:0] t_s1_2_1 = {p_s1_2_1, {5{1'b0}}};  // p_s1_2_1, frac 32, sign-extended, aligned to the accumulator LSB 2^-37 (<< 5)
-    wire signed [W_ACC_S1_2-1:0] acc_s1_2 = t_s1_2_0 + t_s1_2_1;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_S1_2-1:0] rnd_s1_2 = acc_s1_2 + HALF_S1_2;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_S1_2-1:0] q_s1_2 = rnd_s1_2 >>> S_S1_2;  // arithmetic shift: toward minus infinity
-    wire signed [W_S1_2-1:0] s1_2_next = q_s1_2[21:0];  // s22.21: low 22 bits (the design proves the value fits)
+    // sos1_b2 (s17.16) * w0 (s23.21): exact product, 40 bits = 17 + 23
+    wire signed [39:0] p_s1_2_0 = $signed({{23{SOS1_B2[16]}}, SOS1_B2}) * $signed({{17{w0[22]}}, w0});
+    // p_s1_2_0, frac 37, sign-extended, aligned to the accumulator LSB 2^-37
+    wire signed [W_ACC_S1_2-1:0] t_s1_2_0 = p_s1_2_0;
+    // sos1_a2 (s12.11) * w1 (s23.21): exact product, 35 bits = 12 + 23
+    wire signed [34:0] p_s1_2_1 = $signed({{23{SOS1_A2[11]}}, SOS1_A2}) * $signed({{12{w1[22]}}, w1});
+    // p_s1_2_1, frac 32, sign-extended, aligned to the accumulator LSB 2^-37 (<< 5)
+    wire signed [W_ACC_S1_2-1:0] t_s1_2_1 = {p_s1_2_1, {5{1'b0}}};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_S1_2-1:0] acc_s1_2 = t_s1_2_0 + t_s1_2_1;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_S1_2-1:0] rnd_s1_2 = acc_s1_2 + HALF_S1_2;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_S1_2-1:0] q_s1_2 = rnd_s1_2 >>> S_S1_2;
+    // s22.21: low 22 bits (the design proves the value fits)
+    wire signed [W_S1_2-1:0] s1_2_next = q_s1_2[21:0];
 
-    // ---- sum 6: signal w2 (s24.22) = quantize(s40.37 accumulator), 15 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: w2: bound 1.000136e0 (L1 worst case), format s24.22 (MSB weight 2^1), acc_frac 37, drops 15 bits (Nearest, error var 4.737e-15, mean 3.638e-12), noise gain H2 [155.0899580148027], accumulator 40 bits
-    localparam integer W_ACC_W2 = 40;  // accumulator: the exact sum's interval needs 40 bits (rounding constant included)
+    // ---- sum 6: signal w2 (s24.22) = quantize(s40.37 accumulator), 15 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: w2: bound 1.000136e0 (L1 worst case), format s24.22 (MSB weight 2^1), acc_frac 37, drops
+    // 15 bits (Nearest, error var 4.737e-15, mean 3.638e-12), noise gain H2 [155.0899580148027],
+    // accumulator 40 bits
+    // accumulator: the exact sum's interval needs 40 bits (rounding constant included)
+    localparam integer W_ACC_W2 = 40;
     localparam integer S_W2 = 15;  // fraction bits dropped: 37 - 22
     localparam signed [W_ACC_W2-1:0] HALF_W2 = 40'sd16384;  // half an output LSB: 2^14
-    wire signed [39:0] p_w2_0 = $signed({{23{K6_0[16]}}, K6_0}) * $signed({{17{w1[22]}}, w1});  // k6_0 (s17.16) * w1 (s23.21): exact product, 40 bits = 17 + 23
-    wire signed [W_ACC_W2-1:0] t_w2_0 = p_w2_0;  // p_w2_0, frac 37, sign-extended, aligned to the accumulator LSB 2^-37
-    wire signed [W_ACC_W2-1:0] t_w2_1 = {{{2{s2_1[23]}}, s2_1}, {14{1'b0}}};  // s2_1 (weight one), frac 23, sign-extended, aligned to the accumulator LSB 2^-37 (<< 14)
-    wire signed [W_ACC_W2-1:0] acc_w2 = t_w2_0 + t_w2_1;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_W2-1:0] rnd_w2 = acc_w2 + HALF_W2;  // round half up; the accumulator width includes this constant
+    // sos2_b0 (s17.16) * w1 (s23.21): exact product, 40 bits = 17 + 23
+    wire signed [39:0] p_w2_0 = $signed({{23{SOS2_B0[16]}}, SOS2_B0}) * $signed({{17{w1[22]}}, w1});
+    // p_w2_0, frac 37, sign-extended, aligned to the accumulator LSB 2^-37
+    wire signed [W_ACC_W2-1:0] t_w2_0 = p_w2_0;
+    // s2_1 (weight one), frac 23, sign-extended, aligned to the accumulator LSB 2^-37 (<< 14)
+    wire signed [W_ACC_W2-1:0] t_w2_1 = {{{2{s2_1[23]}}, s2_1}, {14{1'b0}}};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_W2-1:0] acc_w2 = t_w2_0 + t_w2_1;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_W2-1:0] rnd_w2 = acc_w2 + HALF_W2;
     wire signed [W_ACC_W2-1:0] q_w2 = rnd_w2 >>> S_W2;  // arithmetic shift: toward minus infinity
-    wire signed [W_W2-1:0] w2 = q_w2[23:0];  // s24.22: low 24 bits (the design proves the value fits)
+    // s24.22: low 24 bits (the design proves the value fits)
+    wire signed [W_W2-1:0] w2 = q_w2[23:0];
 
-    // ---- sum 7: state s2_1 (s24.23) = quantize(s46.42 accumulator), 19 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: s2_1: bound 9.004069e-1 (L1 worst case), format s24.23 (MSB weight 2^0), acc_frac 42, drops 19 bits (Nearest, error var 1.184e-15, mean 1.137e-13), noise gain H2 [155.08995801480273], accumulator 46 bits
-    localparam integer W_ACC_S2_1 = 46;  // accumulator: the exact sum's interval needs 46 bits (rounding constant included)
+    // ---- sum 7: state s2_1 (s24.23) = quantize(s46.42 accumulator), 19 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: s2_1: bound 9.004069e-1 (L1 worst case), format s24.23 (MSB weight 2^0), acc_frac 42,
+    // drops 19 bits (Nearest, error var 1.184e-15, mean 1.137e-13), noise gain H2
+    // [155.08995801480273], accumulator 46 bits
+    // accumulator: the exact sum's interval needs 46 bits (rounding constant included)
+    localparam integer W_ACC_S2_1 = 46;
     localparam integer S_S2_1 = 19;  // fraction bits dropped: 42 - 23
     localparam signed [W_ACC_S2_1-1:0] HALF_S2_1 = 46'sd262144;  // half an output LSB: 2^18
-    wire signed [40:0] p_s2_1_0 = $signed({{23{K7_0[17]}}, K7_0}) * $signed({{18{w1[22]}}, w1});  // k7_0 (s18.16) * w1 (s23.21): exact product, 41 bits = 18 + 23
-    wire signed [W_ACC_S2_1-1:0] t_s2_1_0 = {p_s2_1_0, {5{1'b0}}};  // p_s2_1_0, frac 37, sign-extended, aligned to the accumulator LSB 2^-42 (<< 5)
-    wire signed [45:0] p_s2_1_1 = $signed({{24{K7_1[21]}}, K7_1}) * $signed({{22{w2[23]}}, w2});  // k7_1 (s22.20) * w2 (s24.22): exact product, 46 bits = 22 + 24
-    wire signed [W_ACC_S2_1-1:0] t_s2_1_1 = p_s2_1_1;  // p_s2_1_1, frac 42, sign-extended, aligned to the accumulator LSB 2^-42
-    wire signed [W_ACC_S2_1-1:0] t_s2_1_2 = {{{3{s2_2[23]}}, s2_2}, {19{1'b0}}};  // s2_2 (weight one), frac 23, sign-extended, aligned to the accumulator LSB 2^-42 (<< 19)
-    wire signed [W_ACC_S2_1-1:0] acc_s2_1 = t_s2_1_0 + t_s2_1_1 + t_s2_1_2;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_S2_1-1:0] rnd_s2_1 = acc_s2_1 + HALF_S2_1;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_S2_1-1:0] q_s2_1 = rnd_s2_1 >>> S_S2_1;  // arithmetic shift: toward minus infinity
-    wire signed [W_S2_1-1:0] s2_1_next = q_s2_1[23:0];  // s24.23: low 24 bits (the design proves the value fits)
+    // sos2_b1 (s18.16) * w1 (s23.21): exact product, 41 bits = 18 + 23
+    wire signed [40:0] p_s2_1_0 = $signed({{23{SOS2_B1[17]}}, SOS2_B1}) * $signed({{18{w1[22]}}, w1});
+    // p_s2_1_0, frac 37, sign-extended, aligned to the accumulator LSB 2^-42 (<< 5)
+    wire signed [W_ACC_S2_1-1:0] t_s2_1_0 = {p_s2_1_0, {5{1'b0}}};
+    // sos2_a1 (s22.20) * w2 (s24.22): exact product, 46 bits = 22 + 24
+    wire signed [45:0] p_s2_1_1 = $signed({{24{SOS2_A1[21]}}, SOS2_A1}) * $signed({{22{w2[23]}}, w2});
+    // p_s2_1_1, frac 42, sign-extended, aligned to the accumulator LSB 2^-42
+    wire signed [W_ACC_S2_1-1:0] t_s2_1_1 = p_s2_1_1;
+    // s2_2 (weight one), frac 23, sign-extended, aligned to the accumulator LSB 2^-42 (<< 19)
+    wire signed [W_ACC_S2_1-1:0] t_s2_1_2 = {{{3{s2_2[23]}}, s2_2}, {19{1'b0}}};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_S2_1-1:0] acc_s2_1 = t_s2_1_0 + t_s2_1_1 + t_s2_1_2;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_S2_1-1:0] rnd_s2_1 = acc_s2_1 + HALF_S2_1;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_S2_1-1:0] q_s2_1 = rnd_s2_1 >>> S_S2_1;
+    // s24.23: low 24 bits (the design proves the value fits)
+    wire signed [W_S2_1-1:0] s2_1_next = q_s2_1[23:0];
 
-    // ---- sum 8: state s2_2 (s24.23) = quantize(s47.44 accumulator), 21 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: s2_2: bound 8.604104e-1 (L1 worst case), format s24.23 (MSB weight 2^0), acc_frac 44, drops 21 bits (Nearest, error var 1.184e-15, mean 2.842e-14), noise gain H2 [155.08995801480273], accumulator 47 bits
-    localparam integer W_ACC_S2_2 = 47;  // accumulator: the exact sum's interval needs 47 bits (rounding constant included)
+    // ---- sum 8: state s2_2 (s24.23) = quantize(s47.44 accumulator), 21 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: s2_2: bound 8.604104e-1 (L1 worst case), format s24.23 (MSB weight 2^0), acc_frac 44,
+    // drops 21 bits (Nearest, error var 1.184e-15, mean 2.842e-14), noise gain H2
+    // [155.08995801480273], accumulator 47 bits
+    // accumulator: the exact sum's interval needs 47 bits (rounding constant included)
+    localparam integer W_ACC_S2_2 = 47;
     localparam integer S_S2_2 = 21;  // fraction bits dropped: 44 - 23
     localparam signed [W_ACC_S2_2-1:0] HALF_S2_2 = 47'sd1048576;  // half an output LSB: 2^20
-    wire signed [39:0] p_s2_2_0 = $signed({{23{K8_0[16]}}, K8_0}) * $signed({{17{w1[22]}}, w1});  // k8_0 (s17.16) * w1 (s23.21): exact product, 40 bits = 17 + 23
-    wire signed [W_ACC_S2_2-1:0] t_s2_2_0 = {p_s2_2_0, {7{1'b0}}};  // p_s2_2_0, frac 37, sign-extended, aligned to the accumulator LSB 2^-44 (<< 7)
-    wire signed [46:0] p_s2_2_1 = $signed({{24{K8_1[22]}}, K8_1}) * $signed({{23{w2[23]}}, w2});  // k8_1 (s23.22) * w2 (s24.22): exact product, 47 bits = 23 + 24
-    wire signed [W_ACC_S2_2-1:0] t_s2_2_1 = p_s2_2_1;  // p_s2_2_1, frac 44, sign-extended, aligned to the accumulator LSB 2^-44
-    wire signed [W_ACC_S2_2-1:0] acc_s2_2 = t_s2_2_0 + t_s2_2_1;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_S2_2-1:0] rnd_s2_2 = acc_s2_2 + HALF_S2_2;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_S2_2-1:0] q_s2_2 = rnd_s2_2 >>> S_S2_2;  // arithmetic shift: toward minus infinity
-    wire signed [W_S2_2-1:0] s2_2_next = q_s2_2[23:0];  // s24.23: low 24 bits (the design proves the value fits)
+    // sos2_b2 (s17.16) * w1 (s23.21): exact product, 40 bits = 17 + 23
+    wire signed [39:0] p_s2_2_0 = $signed({{23{SOS2_B2[16]}}, SOS2_B2}) * $signed({{17{w1[22]}}, w1});
+    // p_s2_2_0, frac 37, sign-extended, aligned to the accumulator LSB 2^-44 (<< 7)
+    wire signed [W_ACC_S2_2-1:0] t_s2_2_0 = {p_s2_2_0, {7{1'b0}}};
+    // sos2_a2 (s23.22) * w2 (s24.22): exact product, 47 bits = 23 + 24
+    wire signed [46:0] p_s2_2_1 = $signed({{24{SOS2_A2[22]}}, SOS2_A2}) * $signed({{23{w2[23]}}, w2});
+    // p_s2_2_1, frac 44, sign-extended, aligned to the accumulator LSB 2^-44
+    wire signed [W_ACC_S2_2-1:0] t_s2_2_1 = p_s2_2_1;
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_S2_2-1:0] acc_s2_2 = t_s2_2_0 + t_s2_2_1;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_S2_2-1:0] rnd_s2_2 = acc_s2_2 + HALF_S2_2;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_S2_2-1:0] q_s2_2 = rnd_s2_2 >>> S_S2_2;
+    // s24.23: low 24 bits (the design proves the value fits)
+    wire signed [W_S2_2-1:0] s2_2_next = q_s2_2[23:0];
 
-    // ---- sum 9: signal w3 (s25.21) = quantize(s46.41 accumulator), 20 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: w3: bound 6.449030e0 (L1 worst case), format s25.21 (MSB weight 2^3), acc_frac 41, drops 20 bits (Nearest, error var 1.895e-14, mean 2.274e-13), noise gain H2 [212.85834272980466], accumulator 46 bits
-    localparam integer W_ACC_W3 = 46;  // accumulator: the exact sum's interval needs 46 bits (rounding constant included)
+    // ---- sum 9: signal w3 (s25.21) = quantize(s46.41 accumulator), 20 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: w3: bound 6.449030e0 (L1 worst case), format s25.21 (MSB weight 2^3), acc_frac 41, drops
+    // 20 bits (Nearest, error var 1.895e-14, mean 2.274e-13), noise gain H2 [212.85834272980466],
+    // accumulator 46 bits
+    // accumulator: the exact sum's interval needs 46 bits (rounding constant included)
+    localparam integer W_ACC_W3 = 46;
     localparam integer S_W3 = 20;  // fraction bits dropped: 41 - 21
     localparam signed [W_ACC_W3-1:0] HALF_W3 = 46'sd524288;  // half an output LSB: 2^19
-    wire signed [46:0] p_w3_0 = $signed({{24{K9_0[22]}}, K9_0}) * $signed({{23{w2[23]}}, w2});  // k9_0 (s23.19) * w2 (s24.22): exact product, 47 bits = 23 + 24
-    wire signed [W_ACC_W3-1:0] t_w3_0 = p_w3_0[45:0];  // p_w3_0, frac 41, sign-extended, aligned to the accumulator LSB 2^-41
-    wire signed [W_ACC_W3-1:0] t_w3_1 = {{{2{s3_1[24]}}, s3_1}, {19{1'b0}}};  // s3_1 (weight one), frac 22, sign-extended, aligned to the accumulator LSB 2^-41 (<< 19)
-    wire signed [W_ACC_W3-1:0] acc_w3 = t_w3_0 + t_w3_1;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_W3-1:0] rnd_w3 = acc_w3 + HALF_W3;  // round half up; the accumulator width includes this constant
+    // sos3_b0 (s23.19) * w2 (s24.22): exact product, 47 bits = 23 + 24
+    wire signed [46:0] p_w3_0 = $signed({{24{SOS3_B0[22]}}, SOS3_B0}) * $signed({{23{w2[23]}}, w2});
+    // p_w3_0, frac 41, sign-extended, aligned to the accumulator LSB 2^-41
+    wire signed [W_ACC_W3-1:0] t_w3_0 = p_w3_0[45:0];
+    // s3_1 (weight one), frac 22, sign-extended, aligned to the accumulator LSB 2^-41 (<< 19)
+    wire signed [W_ACC_W3-1:0] t_w3_1 = {{{2{s3_1[24]}}, s3_1}, {19{1'b0}}};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_W3-1:0] acc_w3 = t_w3_0 + t_w3_1;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_W3-1:0] rnd_w3 = acc_w3 + HALF_W3;
     wire signed [W_ACC_W3-1:0] q_w3 = rnd_w3 >>> S_W3;  // arithmetic shift: toward minus infinity
-    wire signed [W_W3-1:0] w3 = q_w3[24:0];  // s25.21: low 25 bits (the design proves the value fits)
+    // s25.21: low 25 bits (the design proves the value fits)
+    wire signed [W_W3-1:0] w3 = q_w3[24:0];
 
-    // ---- sum 10: state s3_1 (s25.22) = quantize(s49.42 accumulator), 20 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: s3_1: bound 3.190870e0 (L1 worst case), format s25.22 (MSB weight 2^2), acc_frac 42, drops 20 bits (Nearest, error var 4.737e-15, mean 1.137e-13), noise gain H2 [212.85834272980472], accumulator 49 bits
-    localparam integer W_ACC_S3_1 = 49;  // accumulator: the exact sum's interval needs 49 bits (rounding constant included)
+    // ---- sum 10: state s3_1 (s25.22) = quantize(s49.42 accumulator), 20 bits dropped, nearest
+    // (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: s3_1: bound 3.190870e0 (L1 worst case), format s25.22 (MSB weight 2^2), acc_frac 42,
+    // drops 20 bits (Nearest, error var 4.737e-15, mean 1.137e-13), noise gain H2
+    // [212.85834272980472], accumulator 49 bits
+    // accumulator: the exact sum's interval needs 49 bits (rounding constant included)
+    localparam integer W_ACC_S3_1 = 49;
     localparam integer S_S3_1 = 20;  // fraction bits dropped: 42 - 22
     localparam signed [W_ACC_S3_1-1:0] HALF_S3_1 = 49'sd524288;  // half an output LSB: 2^19
-    wire signed [46:0] p_s3_1_0 = $signed({{24{K10_0[22]}}, K10_0}) * $signed({{23{w2[23]}}, w2});  // k10_0 (s23.18) * w2 (s24.22): exact product, 47 bits = 23 + 24
-    wire signed [W_ACC_S3_1-1:0] t_s3_1_0 = {p_s3_1_0, {2{1'b0}}};  // p_s3_1_0, frac 40, sign-extended, aligned to the accumulator LSB 2^-42 (<< 2)
-    wire signed [47:0] p_s3_1_1 = $signed({{25{K10_1[22]}}, K10_1}) * $signed({{23{w3[24]}}, w3});  // k10_1 (s23.21) * w3 (s25.21): exact product, 48 bits = 23 + 25
-    wire signed [W_ACC_S3_1-1:0] t_s3_1_1 = {{1{p_s3_1_1[47]}}, p_s3_1_1};  // p_s3_1_1, frac 42, sign-extended, aligned to the accumulator LSB 2^-42
-    wire signed [W_ACC_S3_1-1:0] t_s3_1_2 = {{{4{s3_2[24]}}, s3_2}, {20{1'b0}}};  // s3_2 (weight one), frac 22, sign-extended, aligned to the accumulator LSB 2^-42 (<< 20)
-    wire signed [W_ACC_S3_1-1:0] acc_s3_1 = t_s3_1_0 + t_s3_1_1 + t_s3_1_2;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_S3_1-1:0] rnd_s3_1 = acc_s3_1 + HALF_S3_1;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_S3_1-1:0] q_s3_1 = rnd_s3_1 >>> S_S3_1;  // arithmetic shift: toward minus infinity
-    wire signed [W_S3_1-1:0] s3_1_next = q_s3_1[24:0];  // s25.22: low 25 bits (the design proves the value fits)
+    // sos3_b1 (s23.18) * w2 (s24.22): exact product, 47 bits = 23 + 24
+    wire signed [46:0] p_s3_1_0 = $signed({{24{SOS3_B1[22]}}, SOS3_B1}) * $signed({{23{w2[23]}}, w2});
+    // p_s3_1_0, frac 40, sign-extended, aligned to the accumulator LSB 2^-42 (<< 2)
+    wire signed [W_ACC_S3_1-1:0] t_s3_1_0 = {p_s3_1_0, {2{1'b0}}};
+    // sos3_a1 (s23.21) * w3 (s25.21): exact product, 48 bits = 23 + 25
+    wire signed [47:0] p_s3_1_1 = $signed({{25{SOS3_A1[22]}}, SOS3_A1}) * $signed({{23{w3[24]}}, w3});
+    // p_s3_1_1, frac 42, sign-extended, aligned to the accumulator LSB 2^-42
+    wire signed [W_ACC_S3_1-1:0] t_s3_1_1 = {{1{p_s3_1_1[47]}}, p_s3_1_1};
+    // s3_2 (weight one), frac 22, sign-extended, aligned to the accumulator LSB 2^-42 (<< 20)
+    wire signed [W_ACC_S3_1-1:0] t_s3_1_2 = {{{4{s3_2[24]}}, s3_2}, {20{1'b0}}};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_S3_1-1:0] acc_s3_1 = t_s3_1_0 + t_s3_1_1 + t_s3_1_2;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_S3_1-1:0] rnd_s3_1 = acc_s3_1 + HALF_S3_1;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_S3_1-1:0] q_s3_1 = rnd_s3_1 >>> S_S3_1;
+    // s25.22: low 25 bits (the design proves the value fits)
+    wire signed [W_S3_1-1:0] s3_1_next = q_s3_1[24:0];
 
-    // ---- sum 11: state s3_2 (s25.22) = quantize(s50.45 accumulator), 23 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: s3_2: bound 3.156895e0 (L1 worst case), format s25.22 (MSB weight 2^2), acc_frac 45, drops 23 bits (Nearest, error var 4.737e-15, mean 1.421e-14), noise gain H2 [212.85834272980472], accumulator 50 bits
-    localparam integer W_ACC_S3_2 = 50;  // accumulator: the exact sum's interval needs 50 bits (rounding constant included)
+    // ---- sum 11: state s3_2 (s25.22) = quantize(s50.45 accumulator), 23 bits dropped, nearest
+    // (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: s3_2: bound 3.156895e0 (L1 worst case), format s25.22 (MSB weight 2^2), acc_frac 45,
+    // drops 23 bits (Nearest, error var 4.737e-15, mean 1.421e-14), noise gain H2
+    // [212.85834272980472], accumulator 50 bits
+    // accumulator: the exact sum's interval needs 50 bits (rounding constant included)
+    localparam integer W_ACC_S3_2 = 50;
     localparam integer S_S3_2 = 23;  // fraction bits dropped: 45 - 22
     localparam signed [W_ACC_S3_2-1:0] HALF_S3_2 = 50'sd4194304;  // half an output LSB: 2^22
-    wire signed [48:0] p_s3_2_0 = $signed({{24{K11_0[24]}}, K11_0}) * $signed({{25{w2[23]}}, w2});  // k11_0 (s25.22) * w2 (s24.22): exact product, 49 bits = 25 + 24
-    wire signed [W_ACC_S3_2-1:0] t_s3_2_0 = {p_s3_2_0, {1{1'b0}}};  // p_s3_2_0, frac 44, sign-extended, aligned to the accumulator LSB 2^-45 (<< 1)
-    wire signed [49:0] p_s3_2_1 = $signed({{25{K11_1[24]}}, K11_1}) * $signed({{25{w3[24]}}, w3});  // k11_1 (s25.24) * w3 (s25.21): exact product, 50 bits = 25 + 25
-    wire signed [W_ACC_S3_2-1:0] t_s3_2_1 = p_s3_2_1;  // p_s3_2_1, frac 45, sign-extended, aligned to the accumulator LSB 2^-45
-    wire signed [W_ACC_S3_2-1:0] acc_s3_2 = t_s3_2_0 + t_s3_2_1;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_S3_2-1:0] rnd_s3_2 = acc_s3_2 + HALF_S3_2;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_S3_2-1:0] q_s3_2 = rnd_s3_2 >>> S_S3_2;  // arithmetic shift: toward minus infinity
-    wire signed [W_S3_2-1:0] s3_2_next = q_s3_2[24:0];  // s25.22: low 25 bits (the design proves the value fits)
+    // sos3_b2 (s25.22) * w2 (s24.22): exact product, 49 bits = 25 + 24
+    wire signed [48:0] p_s3_2_0 = $signed({{24{SOS3_B2[24]}}, SOS3_B2}) * $signed({{25{w2[23]}}, w2});
+    // p_s3_2_0, frac 44, sign-extended, aligned to the accumulator LSB 2^-45 (<< 1)
+    wire signed [W_ACC_S3_2-1:0] t_s3_2_0 = {p_s3_2_0, {1{1'b0}}};
+    // sos3_a2 (s25.24) * w3 (s25.21): exact product, 50 bits = 25 + 25
+    wire signed [49:0] p_s3_2_1 = $signed({{25{SOS3_A2[24]}}, SOS3_A2}) * $signed({{25{w3[24]}}, w3});
+    // p_s3_2_1, frac 45, sign-extended, aligned to the accumulator LSB 2^-45
+    wire signed [W_ACC_S3_2-1:0] t_s3_2_1 = p_s3_2_1;
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_S3_2-1:0] acc_s3_2 = t_s3_2_0 + t_s3_2_1;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_S3_2-1:0] rnd_s3_2 = acc_s3_2 + HALF_S3_2;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_S3_2-1:0] q_s3_2 = rnd_s3_2 >>> S_S3_2;
+    // s25.22: low 25 bits (the design proves the value fits)
+    wire signed [W_S3_2-1:0] s3_2_next = q_s3_2[24:0];
 
-    // ---- sum 12: output y (s18.14) = quantize(s26.21 accumulator), 7 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: output y: bound 6.449060e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 21, drops 7 bits (Nearest, error var 3.104e-10, mean 2.384e-7), noise gain H2 [1.0], accumulator 26 bits
-    localparam integer W_ACC_OUT_Y = 26;  // accumulator: the exact sum's interval needs 26 bits (rounding constant included)
+    // ---- sum 12: output y (s18.14) = quantize(s26.21 accumulator), 7 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: output y: bound 6.449060e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 21,
+    // drops 7 bits (Nearest, error var 3.104e-10, mean 2.384e-7), noise gain H2 [1.0], accumulator
+    // 26 bits
+    // accumulator: the exact sum's interval needs 26 bits (rounding constant included)
+    localparam integer W_ACC_OUT_Y = 26;
     localparam integer S_OUT_Y = 7;  // fraction bits dropped: 21 - 14
     localparam signed [W_ACC_OUT_Y-1:0] HALF_OUT_Y = 26'sd64;  // half an output LSB: 2^6
-    wire signed [W_ACC_OUT_Y-1:0] t_out_y_0 = {{1{w3[24]}}, w3};  // w3 (weight one), frac 21, sign-extended, aligned to the accumulator LSB 2^-21
-    wire signed [W_ACC_OUT_Y-1:0] acc_out_y = t_out_y_0;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_OUT_Y-1:0] rnd_out_y = acc_out_y + HALF_OUT_Y;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_OUT_Y-1:0] q_out_y = rnd_out_y >>> S_OUT_Y;  // arithmetic shift: toward minus infinity
-    wire signed [W_OUT_Y-1:0] out_y_next = q_out_y[17:0];  // s18.14: low 18 bits (the design proves the value fits)
+    // w3 (weight one), frac 21, sign-extended, aligned to the accumulator LSB 2^-21
+    wire signed [W_ACC_OUT_Y-1:0] t_out_y_0 = {{1{w3[24]}}, w3};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_OUT_Y-1:0] acc_out_y = t_out_y_0;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_OUT_Y-1:0] rnd_out_y = acc_out_y + HALF_OUT_Y;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_OUT_Y-1:0] q_out_y = rnd_out_y >>> S_OUT_Y;
+    // s18.14: low 18 bits (the design proves the value fits)
+    wire signed [W_OUT_Y-1:0] out_y_next = q_out_y[17:0];
 
     // ---- registers: reset, then one sample per accepting edge ----
     always @(posedge clk) begin

@@ -28,183 +28,221 @@ architecture rtl of sensor_sg8 is
   constant W_IN_X : natural := 16;
   -- port out_y: out `y`, s18.14 (raw code)
   constant W_OUT_Y : natural := 18;
-  -- state s0_1 s23.22: bound 9.905302e-1, MSB 2^0, 0.01 bits of headroom over the bound, LSB 2^-22; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
+  -- state s0_1 s23.22: bound 9.905302e-1, MSB 2^0, 0.01 bits of headroom over the bound, LSB 2^-22;
+  -- greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
   constant W_S0_1 : natural := 23;
-  -- state s0_2 s24.23: bound 9.634244e-1, MSB 2^0, 0.05 bits of headroom over the bound, LSB 2^-23; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
+  -- state s0_2 s24.23: bound 9.634244e-1, MSB 2^0, 0.05 bits of headroom over the bound, LSB 2^-23;
+  -- greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
   constant W_S0_2 : natural := 24;
-  -- state s1_1 s22.21: bound 6.341682e-1, MSB 2^0, 0.66 bits of headroom over the bound, LSB 2^-21; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
+  -- state s1_1 s22.21: bound 6.341682e-1, MSB 2^0, 0.66 bits of headroom over the bound, LSB 2^-21;
+  -- greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
   constant W_S1_1 : natural := 22;
-  -- state s1_2 s22.21: bound 5.700394e-1, MSB 2^0, 0.81 bits of headroom over the bound, LSB 2^-21; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
+  -- state s1_2 s22.21: bound 5.700394e-1, MSB 2^0, 0.81 bits of headroom over the bound, LSB 2^-21;
+  -- greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
   constant W_S1_2 : natural := 22;
-  -- state s2_1 s24.23: bound 9.004069e-1, MSB 2^0, 0.15 bits of headroom over the bound, LSB 2^-23; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
+  -- state s2_1 s24.23: bound 9.004069e-1, MSB 2^0, 0.15 bits of headroom over the bound, LSB 2^-23;
+  -- greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
   constant W_S2_1 : natural := 24;
-  -- state s2_2 s24.23: bound 8.604104e-1, MSB 2^0, 0.22 bits of headroom over the bound, LSB 2^-23; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
+  -- state s2_2 s24.23: bound 8.604104e-1, MSB 2^0, 0.22 bits of headroom over the bound, LSB 2^-23;
+  -- greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
   constant W_S2_2 : natural := 24;
-  -- state s3_1 s25.22: bound 3.190870e0, MSB 2^2, 0.33 bits of headroom over the bound, LSB 2^-22; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
+  -- state s3_1 s25.22: bound 3.190870e0, MSB 2^2, 0.33 bits of headroom over the bound, LSB 2^-22;
+  -- greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
   constant W_S3_1 : natural := 25;
-  -- state s3_2 s25.22: bound 3.156895e0, MSB 2^2, 0.34 bits of headroom over the bound, LSB 2^-22; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
+  -- state s3_2 s25.22: bound 3.156895e0, MSB 2^2, 0.34 bits of headroom over the bound, LSB 2^-22;
+  -- greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
   constant W_S3_2 : natural := 25;
-  -- signal w0 s23.21: bound 1.000016e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB 2^-21; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
+  -- signal w0 s23.21: bound 1.000016e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB 2^-21;
+  -- greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
   constant W_W0 : natural := 23;
-  -- signal w1 s23.21: bound 1.000081e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB 2^-21; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
+  -- signal w1 s23.21: bound 1.000081e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB 2^-21;
+  -- greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
   constant W_W1 : natural := 23;
-  -- signal w2 s24.22: bound 1.000136e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB 2^-22; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
+  -- signal w2 s24.22: bound 1.000136e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB 2^-22;
+  -- greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
   constant W_W2 : natural := 24;
-  -- signal w3 s25.21: bound 6.449030e0, MSB 2^3, 0.31 bits of headroom over the bound, LSB 2^-21; greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
+  -- signal w3 s25.21: bound 6.449030e0, MSB 2^3, 0.31 bits of headroom over the bound, LSB 2^-21;
+  -- greedy descent from the 25-bit baseline (40 moves, inner margin 0.800)
   constant W_W3 : natural := 25;
-  -- coefficient k0_0 s14.19
-  constant W_K0_0 : natural := 14;
-  -- k0_0 = 4973 * 2^-19 = 9.485244750976563e-3 (wanted 9.485037332809093e-3)
-  constant K0_0 : signed(W_K0_0 - 1 downto 0) := to_signed(4973, 14);
-  -- coefficient k1_0 s15.22
-  constant W_K1_0 : natural := 15;
-  -- k1_0 = -14681 * 2^-22 = -3.500223159790039e-3 (wanted -3.500212483666995e-3)
-  constant K1_0 : signed(W_K1_0 - 1 downto 0) := to_signed(-14681, 15);
-  -- coefficient k1_1 s21.19
-  constant W_K1_1 : natural := 21;
-  -- k1_1 = 996551 * 2^-19 = 1.9007701873779297e0 (wanted 1.900770447738866e0)
-  constant K1_1 : signed(W_K1_1 - 1 downto 0) := to_signed(996551, 21);
-  -- coefficient k2_0 s11.16
-  constant W_K2_0 : natural := 11;
-  -- k2_0 = -851 * 2^-16 = -1.29852294921875e-2 (wanted -1.2985249816476332e-2)
-  constant K2_0 : signed(W_K2_0 - 1 downto 0) := to_signed(-851, 11);
-  -- coefficient k2_1 s17.16
-  constant W_K2_1 : natural := 17;
-  -- k2_1 = -62287 * 2^-16 = -9.504241943359375e-1 (wanted -9.504251865540188e-1)
-  constant K2_1 : signed(W_K2_1 - 1 downto 0) := to_signed(-62287, 17);
-  -- coefficient k3_0 s17.17
-  constant W_K3_0 : natural := 17;
-  -- k3_0 = 63557 * 2^-17 = 4.8490142822265625e-1 (wanted 4.849007882006257e-1)
-  constant K3_0 : signed(W_K3_0 - 1 downto 0) := to_signed(63557, 17);
-  -- coefficient k4_0 s17.16
-  constant W_K4_0 : natural := 17;
-  -- k4_0 = -62173 * 2^-16 = -9.486846923828125e-1 (wanted -9.486842111940097e-1)
-  constant K4_0 : signed(W_K4_0 - 1 downto 0) := to_signed(-62173, 17);
-  -- coefficient k4_1 s19.17
-  constant W_K4_1 : natural := 19;
-  -- k4_1 = 237853 * 2^-17 = 1.8146743774414063e0 (wanted 1.814674847221167e0)
-  constant K4_1 : signed(W_K4_1 - 1 downto 0) := to_signed(237853, 19);
-  -- coefficient k5_0 s17.16
-  constant W_K5_0 : natural := 17;
-  -- k5_0 = 37647 * 2^-16 = 5.744476318359375e-1 (wanted 5.744465011717548e-1)
-  constant K5_0 : signed(W_K5_0 - 1 downto 0) := to_signed(37647, 17);
-  -- coefficient k5_1 s12.11
-  constant W_K5_1 : natural := 12;
-  -- k5_1 = -1951 * 2^-11 = -9.5263671875e-1 (wanted -9.526374247640561e-1)
-  constant K5_1 : signed(W_K5_1 - 1 downto 0) := to_signed(-1951, 12);
-  -- coefficient k6_0 s17.16
-  constant W_K6_0 : natural := 17;
-  -- k6_0 = 51079 * 2^-16 = 7.794036865234375e-1 (wanted 7.794048199799838e-1)
-  constant K6_0 : signed(W_K6_0 - 1 downto 0) := to_signed(51079, 17);
-  -- coefficient k7_0 s18.16
-  constant W_K7_0 : natural := 18;
-  -- k7_0 = -95597 * 2^-16 = -1.4586944580078125e0 (wanted -1.4586956000950735e0)
-  constant K7_0 : signed(W_K7_0 - 1 downto 0) := to_signed(-95597, 18);
-  -- coefficient k7_1 s22.20
-  constant W_K7_1 : natural := 22;
-  -- k7_1 = 2029619 * 2^-20 = 1.9355955123901367e0 (wanted 1.9355954861229643e0)
-  constant K7_1 : signed(W_K7_1 - 1 downto 0) := to_signed(2029619, 22);
-  -- coefficient k8_0 s17.16
-  constant W_K8_0 : natural := 17;
-  -- k8_0 = 46691 * 2^-16 = 7.124481201171875e-1 (wanted 7.124484011307087e-1)
-  constant K8_0 : signed(W_K8_0 - 1 downto 0) := to_signed(46691, 17);
-  -- coefficient k8_1 s23.22
-  constant W_K8_1 : natural := 23;
-  -- k8_1 = -4031429 * 2^-22 = -9.61167573928833e-1 (wanted -9.611675653710278e-1)
-  constant K8_1 : signed(W_K8_1 - 1 downto 0) := to_signed(-4031429, 23);
-  -- coefficient k9_0 s23.19
-  constant W_K9_0 : natural := 23;
-  -- k9_0 = -2368809 * 2^-19 = -4.518144607543945e0 (wanted -4.518145395063436e0)
-  constant K9_0 : signed(W_K9_0 - 1 downto 0) := to_signed(-2368809, 23);
-  -- coefficient k10_0 s23.18
-  constant W_K10_0 : natural := 23;
-  -- k10_0 = 2126443 * 2^-18 = 8.111736297607422e0 (wanted 8.11173590010055e0)
-  constant K10_0 : signed(W_K10_0 - 1 downto 0) := to_signed(2126443, 23);
-  -- coefficient k10_1 s23.21
-  constant W_K10_1 : natural := 23;
-  -- k10_1 = 4010971 * 2^-21 = 1.9125800132751465e0 (wanted 1.9125799650927053e0)
-  constant K10_1 : signed(W_K10_1 - 1 downto 0) := to_signed(4010971, 23);
-  -- coefficient k11_0 s25.22
-  constant W_K11_0 : natural := 25;
-  -- k11_0 = -15079851 * 2^-22 = -3.5953166484832764e0 (wanted -3.5953165891943213e0)
-  constant K11_0 : signed(W_K11_0 - 1 downto 0) := to_signed(-15079851, 25);
-  -- coefficient k11_1 s25.24
-  constant W_K11_1 : natural := 25;
-  -- k11_1 = -15312673 * 2^-24 = -9.127064347267151e-1 (wanted -9.127064404063935e-1)
-  constant K11_1 : signed(W_K11_1 - 1 downto 0) := to_signed(-15312673, 25);
-  -- accumulator of w0, LSB 2^-34: w0: bound 1.000016e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 34, drops 13 bits (Nearest, error var 1.895e-14, mean 2.910e-11), noise gain H2 [98.09723158081141], accumulator 36 bits
+  -- coefficient sos0_b0 s14.19
+  constant W_SOS0_B0 : natural := 14;
+  -- sos0_b0 = 4973 * 2^-19 = 9.485244750976563e-3 (wanted 9.485037332809093e-3)
+  constant SOS0_B0 : signed(W_SOS0_B0 - 1 downto 0) := to_signed(4973, 14);
+  -- coefficient sos0_b1 s15.22
+  constant W_SOS0_B1 : natural := 15;
+  -- sos0_b1 = -14681 * 2^-22 = -3.500223159790039e-3 (wanted -3.500212483666995e-3)
+  constant SOS0_B1 : signed(W_SOS0_B1 - 1 downto 0) := to_signed(-14681, 15);
+  -- coefficient sos0_a1 s21.19
+  constant W_SOS0_A1 : natural := 21;
+  -- sos0_a1 = 996551 * 2^-19 = 1.9007701873779297e0 (wanted 1.900770447738866e0)
+  constant SOS0_A1 : signed(W_SOS0_A1 - 1 downto 0) := to_signed(996551, 21);
+  -- coefficient sos0_b2 s11.16
+  constant W_SOS0_B2 : natural := 11;
+  -- sos0_b2 = -851 * 2^-16 = -1.29852294921875e-2 (wanted -1.2985249816476332e-2)
+  constant SOS0_B2 : signed(W_SOS0_B2 - 1 downto 0) := to_signed(-851, 11);
+  -- coefficient sos0_a2 s17.16
+  constant W_SOS0_A2 : natural := 17;
+  -- sos0_a2 = -62287 * 2^-16 = -9.504241943359375e-1 (wanted -9.504251865540188e-1)
+  constant SOS0_A2 : signed(W_SOS0_A2 - 1 downto 0) := to_signed(-62287, 17);
+  -- coefficient sos1_b0 s17.17
+  constant W_SOS1_B0 : natural := 17;
+  -- sos1_b0 = 63557 * 2^-17 = 4.8490142822265625e-1 (wanted 4.849007882006257e-1)
+  constant SOS1_B0 : signed(W_SOS1_B0 - 1 downto 0) := to_signed(63557, 17);
+  -- coefficient sos1_b1 s17.16
+  constant W_SOS1_B1 : natural := 17;
+  -- sos1_b1 = -62173 * 2^-16 = -9.486846923828125e-1 (wanted -9.486842111940097e-1)
+  constant SOS1_B1 : signed(W_SOS1_B1 - 1 downto 0) := to_signed(-62173, 17);
+  -- coefficient sos1_a1 s19.17
+  constant W_SOS1_A1 : natural := 19;
+  -- sos1_a1 = 237853 * 2^-17 = 1.8146743774414063e0 (wanted 1.814674847221167e0)
+  constant SOS1_A1 : signed(W_SOS1_A1 - 1 downto 0) := to_signed(237853, 19);
+  -- coefficient sos1_b2 s17.16
+  constant W_SOS1_B2 : natural := 17;
+  -- sos1_b2 = 37647 * 2^-16 = 5.744476318359375e-1 (wanted 5.744465011717548e-1)
+  constant SOS1_B2 : signed(W_SOS1_B2 - 1 downto 0) := to_signed(37647, 17);
+  -- coefficient sos1_a2 s12.11
+  constant W_SOS1_A2 : natural := 12;
+  -- sos1_a2 = -1951 * 2^-11 = -9.5263671875e-1 (wanted -9.526374247640561e-1)
+  constant SOS1_A2 : signed(W_SOS1_A2 - 1 downto 0) := to_signed(-1951, 12);
+  -- coefficient sos2_b0 s17.16
+  constant W_SOS2_B0 : natural := 17;
+  -- sos2_b0 = 51079 * 2^-16 = 7.794036865234375e-1 (wanted 7.794048199799838e-1)
+  constant SOS2_B0 : signed(W_SOS2_B0 - 1 downto 0) := to_signed(51079, 17);
+  -- coefficient sos2_b1 s18.16
+  constant W_SOS2_B1 : natural := 18;
+  -- sos2_b1 = -95597 * 2^-16 = -1.4586944580078125e0 (wanted -1.4586956000950735e0)
+  constant SOS2_B1 : signed(W_SOS2_B1 - 1 downto 0) := to_signed(-95597, 18);
+  -- coefficient sos2_a1 s22.20
+  constant W_SOS2_A1 : natural := 22;
+  -- sos2_a1 = 2029619 * 2^-20 = 1.9355955123901367e0 (wanted 1.9355954861229643e0)
+  constant SOS2_A1 : signed(W_SOS2_A1 - 1 downto 0) := to_signed(2029619, 22);
+  -- coefficient sos2_b2 s17.16
+  constant W_SOS2_B2 : natural := 17;
+  -- sos2_b2 = 46691 * 2^-16 = 7.124481201171875e-1 (wanted 7.124484011307087e-1)
+  constant SOS2_B2 : signed(W_SOS2_B2 - 1 downto 0) := to_signed(46691, 17);
+  -- coefficient sos2_a2 s23.22
+  constant W_SOS2_A2 : natural := 23;
+  -- sos2_a2 = -4031429 * 2^-22 = -9.61167573928833e-1 (wanted -9.611675653710278e-1)
+  constant SOS2_A2 : signed(W_SOS2_A2 - 1 downto 0) := to_signed(-4031429, 23);
+  -- coefficient sos3_b0 s23.19
+  constant W_SOS3_B0 : natural := 23;
+  -- sos3_b0 = -2368809 * 2^-19 = -4.518144607543945e0 (wanted -4.518145395063436e0)
+  constant SOS3_B0 : signed(W_SOS3_B0 - 1 downto 0) := to_signed(-2368809, 23);
+  -- coefficient sos3_b1 s23.18
+  constant W_SOS3_B1 : natural := 23;
+  -- sos3_b1 = 2126443 * 2^-18 = 8.111736297607422e0 (wanted 8.11173590010055e0)
+  constant SOS3_B1 : signed(W_SOS3_B1 - 1 downto 0) := to_signed(2126443, 23);
+  -- coefficient sos3_a1 s23.21
+  constant W_SOS3_A1 : natural := 23;
+  -- sos3_a1 = 4010971 * 2^-21 = 1.9125800132751465e0 (wanted 1.9125799650927053e0)
+  constant SOS3_A1 : signed(W_SOS3_A1 - 1 downto 0) := to_signed(4010971, 23);
+  -- coefficient sos3_b2 s25.22
+  constant W_SOS3_B2 : natural := 25;
+  -- sos3_b2 = -15079851 * 2^-22 = -3.5953166484832764e0 (wanted -3.5953165891943213e0)
+  constant SOS3_B2 : signed(W_SOS3_B2 - 1 downto 0) := to_signed(-15079851, 25);
+  -- coefficient sos3_a2 s25.24
+  constant W_SOS3_A2 : natural := 25;
+  -- sos3_a2 = -15312673 * 2^-24 = -9.127064347267151e-1 (wanted -9.127064404063935e-1)
+  constant SOS3_A2 : signed(W_SOS3_A2 - 1 downto 0) := to_signed(-15312673, 25);
+  -- accumulator of w0, LSB 2^-34: w0: bound 1.000016e0 (L1 worst case), format s23.21 (MSB weight
+  -- 2^1), acc_frac 34, drops 13 bits (Nearest, error var 1.895e-14, mean 2.910e-11), noise gain H2
+  -- [98.09723158081141], accumulator 36 bits
   constant W_ACC_W0 : natural := 36;
   -- 2^12: half an LSB of w0, round half up (the bound includes it)
   constant HALF_W0 : signed(W_ACC_W0 - 1 downto 0) := to_signed(4096, 36);
   -- w0 before overflow handling: drops 13 bit(s) (Nearest): arithmetic shift right
   constant W_Q_W0 : natural := 36;
-  -- accumulator of s0_1, LSB 2^-40: s0_1: bound 9.905302e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 40, drops 18 bits (Nearest, error var 4.737e-15, mean 4.547e-13), noise gain H2 [98.09723158081141], accumulator 44 bits
+  -- accumulator of s0_1, LSB 2^-40: s0_1: bound 9.905302e-1 (L1 worst case), format s23.22 (MSB
+  -- weight 2^0), acc_frac 40, drops 18 bits (Nearest, error var 4.737e-15, mean 4.547e-13), noise
+  -- gain H2 [98.09723158081141], accumulator 44 bits
   constant W_ACC_S0_1 : natural := 44;
   -- 2^17: half an LSB of s0_1, round half up (the bound includes it)
   constant HALF_S0_1 : signed(W_ACC_S0_1 - 1 downto 0) := to_signed(131072, 44);
   -- s0_1 before overflow handling: drops 18 bit(s) (Nearest): arithmetic shift right
   constant W_Q_S0_1 : natural := 44;
-  -- accumulator of s0_2, LSB 2^-37: s0_2: bound 9.634244e-1 (L1 worst case), format s24.23 (MSB weight 2^0), acc_frac 37, drops 14 bits (Nearest, error var 1.184e-15, mean 3.638e-12), noise gain H2 [98.09723158081141], accumulator 39 bits
+  -- accumulator of s0_2, LSB 2^-37: s0_2: bound 9.634244e-1 (L1 worst case), format s24.23 (MSB
+  -- weight 2^0), acc_frac 37, drops 14 bits (Nearest, error var 1.184e-15, mean 3.638e-12), noise
+  -- gain H2 [98.09723158081141], accumulator 39 bits
   constant W_ACC_S0_2 : natural := 39;
   -- 2^13: half an LSB of s0_2, round half up (the bound includes it)
   constant HALF_S0_2 : signed(W_ACC_S0_2 - 1 downto 0) := to_signed(8192, 39);
   -- s0_2 before overflow handling: drops 14 bit(s) (Nearest): arithmetic shift right
   constant W_Q_S0_2 : natural := 39;
-  -- accumulator of w1, LSB 2^-38: w1: bound 1.000081e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 38, drops 17 bits (Nearest, error var 1.895e-14, mean 1.819e-12), noise gain H2 [39.30963261370385], accumulator 40 bits
+  -- accumulator of w1, LSB 2^-38: w1: bound 1.000081e0 (L1 worst case), format s23.21 (MSB weight
+  -- 2^1), acc_frac 38, drops 17 bits (Nearest, error var 1.895e-14, mean 1.819e-12), noise gain H2
+  -- [39.30963261370385], accumulator 40 bits
   constant W_ACC_W1 : natural := 40;
   -- 2^16: half an LSB of w1, round half up (the bound includes it)
   constant HALF_W1 : signed(W_ACC_W1 - 1 downto 0) := to_signed(65536, 40);
   -- w1 before overflow handling: drops 17 bit(s) (Nearest): arithmetic shift right
   constant W_Q_W1 : natural := 40;
-  -- accumulator of s1_1, LSB 2^-38: s1_1: bound 6.341682e-1 (L1 worst case), format s22.21 (MSB weight 2^0), acc_frac 38, drops 17 bits (Nearest, error var 1.895e-14, mean 1.819e-12), noise gain H2 [39.309632613703876], accumulator 42 bits
+  -- accumulator of s1_1, LSB 2^-38: s1_1: bound 6.341682e-1 (L1 worst case), format s22.21 (MSB
+  -- weight 2^0), acc_frac 38, drops 17 bits (Nearest, error var 1.895e-14, mean 1.819e-12), noise
+  -- gain H2 [39.309632613703876], accumulator 42 bits
   constant W_ACC_S1_1 : natural := 42;
   -- 2^16: half an LSB of s1_1, round half up (the bound includes it)
   constant HALF_S1_1 : signed(W_ACC_S1_1 - 1 downto 0) := to_signed(65536, 42);
   -- s1_1 before overflow handling: drops 17 bit(s) (Nearest): arithmetic shift right
   constant W_Q_S1_1 : natural := 42;
-  -- accumulator of s1_2, LSB 2^-37: s1_2: bound 5.700394e-1 (L1 worst case), format s22.21 (MSB weight 2^0), acc_frac 37, drops 16 bits (Nearest, error var 1.895e-14, mean 3.638e-12), noise gain H2 [39.309632613703876], accumulator 40 bits
+  -- accumulator of s1_2, LSB 2^-37: s1_2: bound 5.700394e-1 (L1 worst case), format s22.21 (MSB
+  -- weight 2^0), acc_frac 37, drops 16 bits (Nearest, error var 1.895e-14, mean 3.638e-12), noise
+  -- gain H2 [39.309632613703876], accumulator 40 bits
   constant W_ACC_S1_2 : natural := 40;
   -- 2^15: half an LSB of s1_2, round half up (the bound includes it)
   constant HALF_S1_2 : signed(W_ACC_S1_2 - 1 downto 0) := to_signed(32768, 40);
   -- s1_2 before overflow handling: drops 16 bit(s) (Nearest): arithmetic shift right
   constant W_Q_S1_2 : natural := 40;
-  -- accumulator of w2, LSB 2^-37: w2: bound 1.000136e0 (L1 worst case), format s24.22 (MSB weight 2^1), acc_frac 37, drops 15 bits (Nearest, error var 4.737e-15, mean 3.638e-12), noise gain H2 [155.0899580148027], accumulator 40 bits
+  -- accumulator of w2, LSB 2^-37: w2: bound 1.000136e0 (L1 worst case), format s24.22 (MSB weight
+  -- 2^1), acc_frac 37, drops 15 bits (Nearest, error var 4.737e-15, mean 3.638e-12), noise gain H2
+  -- [155.0899580148027], accumulator 40 bits
   constant W_ACC_W2 : natural := 40;
   -- 2^14: half an LSB of w2, round half up (the bound includes it)
   constant HALF_W2 : signed(W_ACC_W2 - 1 downto 0) := to_signed(16384, 40);
   -- w2 before overflow handling: drops 15 bit(s) (Nearest): arithmetic shift right
   constant W_Q_W2 : natural := 40;
-  -- accumulator of s2_1, LSB 2^-42: s2_1: bound 9.004069e-1 (L1 worst case), format s24.23 (MSB weight 2^0), acc_frac 42, drops 19 bits (Nearest, error var 1.184e-15, mean 1.137e-13), noise gain H2 [155.08995801480273], accumulator 46 bits
+  -- accumulator of s2_1, LSB 2^-42: s2_1: bound 9.004069e-1 (L1 worst case), format s24.23 (MSB
+  -- weight 2^0), acc_frac 42, drops 19 bits (Nearest, error var 1.184e-15, mean 1.137e-13), noise
+  -- gain H2 [155.08995801480273], accumulator 46 bits
   constant W_ACC_S2_1 : natural := 46;
   -- 2^18: half an LSB of s2_1, round half up (the bound includes it)
   constant HALF_S2_1 : signed(W_ACC_S2_1 - 1 downto 0) := to_signed(262144, 46);
   -- s2_1 before overflow handling: drops 19 bit(s) (Nearest): arithmetic shift right
   constant W_Q_S2_1 : natural := 46;
-  -- accumulator of s2_2, LSB 2^-44: s2_2: bound 8.604104e-1 (L1 worst case), format s24.23 (MSB weight 2^0), acc_frac 44, drops 21 bits (Nearest, error var 1.184e-15, mean 2.842e-14), noise gain H2 [155.08995801480273], accumulator 47 bits
+  -- accumulator of s2_2, LSB 2^-44: s2_2: bound 8.604104e-1 (L1 worst case), format s24.23 (MSB
+  -- weight 2^0), acc_frac 44, drops 21 bits (Nearest, error var 1.184e-15, mean 2.842e-14), noise
+  -- gain H2 [155.08995801480273], accumulator 47 bits
   constant W_ACC_S2_2 : natural := 47;
   -- 2^20: half an LSB of s2_2, round half up (the bound includes it)
   constant HALF_S2_2 : signed(W_ACC_S2_2 - 1 downto 0) := to_signed(1048576, 47);
   -- s2_2 before overflow handling: drops 21 bit(s) (Nearest): arithmetic shift right
   constant W_Q_S2_2 : natural := 47;
-  -- accumulator of w3, LSB 2^-41: w3: bound 6.449030e0 (L1 worst case), format s25.21 (MSB weight 2^3), acc_frac 41, drops 20 bits (Nearest, error var 1.895e-14, mean 2.274e-13), noise gain H2 [212.85834272980466], accumulator 46 bits
+  -- accumulator of w3, LSB 2^-41: w3: bound 6.449030e0 (L1 worst case), format s25.21 (MSB weight
+  -- 2^3), acc_frac 41, drops 20 bits (Nearest, error var 1.895e-14, mean 2.274e-13), noise gain H2
+  -- [212.85834272980466], accumulator 46 bits
   constant W_ACC_W3 : natural := 46;
   -- 2^19: half an LSB of w3, round half up (the bound includes it)
   constant HALF_W3 : signed(W_ACC_W3 - 1 downto 0) := to_signed(524288, 46);
   -- w3 before overflow handling: drops 20 bit(s) (Nearest): arithmetic shift right
   constant W_Q_W3 : natural := 46;
-  -- accumulator of s3_1, LSB 2^-42: s3_1: bound 3.190870e0 (L1 worst case), format s25.22 (MSB weight 2^2), acc_frac 42, drops 20 bits (Nearest, error var 4.737e-15, mean 1.137e-13), noise gain H2 [212.85834272980472], accumulator 49 bits
+  -- accumulator of s3_1, LSB 2^-42: s3_1: bound 3.190870e0 (L1 worst case), format s25.22 (MSB
+  -- weight 2^2), acc_frac 42, drops 20 bits (Nearest, error var 4.737e-15, mean 1.137e-13), noise
+  -- gain H2 [212.85834272980472], accumulator 49 bits
   constant W_ACC_S3_1 : natural := 49;
   -- 2^19: half an LSB of s3_1, round half up (the bound includes it)
   constant HALF_S3_1 : signed(W_ACC_S3_1 - 1 downto 0) := to_signed(524288, 49);
   -- s3_1 before overflow handling: drops 20 bit(s) (Nearest): arithmetic shift right
   constant W_Q_S3_1 : natural := 49;
-  -- accumulator of s3_2, LSB 2^-45: s3_2: bound 3.156895e0 (L1 worst case), format s25.22 (MSB weight 2^2), acc_frac 45, drops 23 bits (Nearest, error var 4.737e-15, mean 1.421e-14), noise gain H2 [212.85834272980472], accumulator 50 bits
+  -- accumulator of s3_2, LSB 2^-45: s3_2: bound 3.156895e0 (L1 worst case), format s25.22 (MSB
+  -- weight 2^2), acc_frac 45, drops 23 bits (Nearest, error var 4.737e-15, mean 1.421e-14), noise
+  -- gain H2 [212.85834272980472], accumulator 50 bits
   constant W_ACC_S3_2 : natural := 50;
   -- 2^22: half an LSB of s3_2, round half up (the bound includes it)
   constant HALF_S3_2 : signed(W_ACC_S3_2 - 1 downto 0) := to_signed(4194304, 50);
   -- s3_2 before overflow handling: drops 23 bit(s) (Nearest): arithmetic shift right
   constant W_Q_S3_2 : natural := 50;
-  -- accumulator of out_y, LSB 2^-21: output y: bound 6.449060e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 21, drops 7 bits (Nearest, error var 3.104e-10, mean 2.384e-7), noise gain H2 [1.0], accumulator 26 bits
+  -- accumulator of out_y, LSB 2^-21: output y: bound 6.449060e0 (L1 worst case), format s18.14 (MSB
+  -- weight 2^3), acc_frac 21, drops 7 bits (Nearest, error var 3.104e-10, mean 2.384e-7), noise
+  -- gain H2 [1.0], accumulator 26 bits
   constant W_ACC_OUT_Y : natural := 26;
   -- 2^6: half an LSB of out_y, round half up (the bound includes it)
   constant HALF_OUT_Y : signed(W_ACC_OUT_Y - 1 downto 0) := to_signed(64, 26);
@@ -231,58 +269,79 @@ architecture rtl of sensor_sg8 is
   signal w1 : signed(W_W1 - 1 downto 0);  -- quantized signal, s23.21
   signal w2 : signed(W_W2 - 1 downto 0);  -- quantized signal, s24.22
   signal w3 : signed(W_W3 - 1 downto 0);  -- quantized signal, s25.21
-  signal out_y_next : signed(W_OUT_Y - 1 downto 0);  -- output value of the sample being accepted, s18.14
+  -- output value of the sample being accepted, s18.14
+  signal out_y_next : signed(W_OUT_Y - 1 downto 0);
   signal acc_w0 : signed(W_ACC_W0 - 1 downto 0);  -- exact sum, LSB 2^-34
-  signal p_w0_0 : signed(29 downto 0);  -- k0_0 (s14.19) * in_x (s16.15): exact, 30 bits, LSB 2^-34
+  -- sos0_b0 (s14.19) * in_x (s16.15): exact, 30 bits, LSB 2^-34
+  signal p_w0_0 : signed(29 downto 0);
   signal q_w0 : signed(W_Q_W0 - 1 downto 0);  -- w0 in LSBs of 2^-21, before overflow handling
   signal acc_s0_1 : signed(W_ACC_S0_1 - 1 downto 0);  -- exact sum, LSB 2^-40
-  signal p_s0_1_0 : signed(30 downto 0);  -- k1_0 (s15.22) * in_x (s16.15): exact, 31 bits, LSB 2^-37
-  signal p_s0_1_1 : signed(43 downto 0);  -- k1_1 (s21.19) * w0 (s23.21): exact, 44 bits, LSB 2^-40
+  -- sos0_b1 (s15.22) * in_x (s16.15): exact, 31 bits, LSB 2^-37
+  signal p_s0_1_0 : signed(30 downto 0);
+  -- sos0_a1 (s21.19) * w0 (s23.21): exact, 44 bits, LSB 2^-40
+  signal p_s0_1_1 : signed(43 downto 0);
   signal q_s0_1 : signed(W_Q_S0_1 - 1 downto 0);  -- s0_1 in LSBs of 2^-22, before overflow handling
   signal acc_s0_2 : signed(W_ACC_S0_2 - 1 downto 0);  -- exact sum, LSB 2^-37
-  signal p_s0_2_0 : signed(26 downto 0);  -- k2_0 (s11.16) * in_x (s16.15): exact, 27 bits, LSB 2^-31
-  signal p_s0_2_1 : signed(39 downto 0);  -- k2_1 (s17.16) * w0 (s23.21): exact, 40 bits, LSB 2^-37
+  -- sos0_b2 (s11.16) * in_x (s16.15): exact, 27 bits, LSB 2^-31
+  signal p_s0_2_0 : signed(26 downto 0);
+  -- sos0_a2 (s17.16) * w0 (s23.21): exact, 40 bits, LSB 2^-37
+  signal p_s0_2_1 : signed(39 downto 0);
   signal q_s0_2 : signed(W_Q_S0_2 - 1 downto 0);  -- s0_2 in LSBs of 2^-23, before overflow handling
   signal acc_w1 : signed(W_ACC_W1 - 1 downto 0);  -- exact sum, LSB 2^-38
-  signal p_w1_0 : signed(39 downto 0);  -- k3_0 (s17.17) * w0 (s23.21): exact, 40 bits, LSB 2^-38
+  signal p_w1_0 : signed(39 downto 0);  -- sos1_b0 (s17.17) * w0 (s23.21): exact, 40 bits, LSB 2^-38
   signal q_w1 : signed(W_Q_W1 - 1 downto 0);  -- w1 in LSBs of 2^-21, before overflow handling
   signal acc_s1_1 : signed(W_ACC_S1_1 - 1 downto 0);  -- exact sum, LSB 2^-38
-  signal p_s1_1_0 : signed(39 downto 0);  -- k4_0 (s17.16) * w0 (s23.21): exact, 40 bits, LSB 2^-37
-  signal p_s1_1_1 : signed(41 downto 0);  -- k4_1 (s19.17) * w1 (s23.21): exact, 42 bits, LSB 2^-38
+  -- sos1_b1 (s17.16) * w0 (s23.21): exact, 40 bits, LSB 2^-37
+  signal p_s1_1_0 : signed(39 downto 0);
+  -- sos1_a1 (s19.17) * w1 (s23.21): exact, 42 bits, LSB 2^-38
+  signal p_s1_1_1 : signed(41 downto 0);
   signal q_s1_1 : signed(W_Q_S1_1 - 1 downto 0);  -- s1_1 in LSBs of 2^-21, before overflow handling
   signal acc_s1_2 : signed(W_ACC_S1_2 - 1 downto 0);  -- exact sum, LSB 2^-37
-  signal p_s1_2_0 : signed(39 downto 0);  -- k5_0 (s17.16) * w0 (s23.21): exact, 40 bits, LSB 2^-37
-  signal p_s1_2_1 : signed(34 downto 0);  -- k5_1 (s12.11) * w1 (s23.21): exact, 35 bits, LSB 2^-32
+  -- sos1_b2 (s17.16) * w0 (s23.21): exact, 40 bits, LSB 2^-37
+  signal p_s1_2_0 : signed(39 downto 0);
+  -- sos1_a2 (s12.11) * w1 (s23.21): exact, 35 bits, LSB 2^-32
+  signal p_s1_2_1 : signed(34 downto 0);
   signal q_s1_2 : signed(W_Q_S1_2 - 1 downto 0);  -- s1_2 in LSBs of 2^-21, before overflow handling
   signal acc_w2 : signed(W_ACC_W2 - 1 downto 0);  -- exact sum, LSB 2^-37
-  signal p_w2_0 : signed(39 downto 0);  -- k6_0 (s17.16) * w1 (s23.21): exact, 40 bits, LSB 2^-37
+  signal p_w2_0 : signed(39 downto 0);  -- sos2_b0 (s17.16) * w1 (s23.21): exact, 40 bits, LSB 2^-37
   signal q_w2 : signed(W_Q_W2 - 1 downto 0);  -- w2 in LSBs of 2^-22, before overflow handling
   signal acc_s2_1 : signed(W_ACC_S2_1 - 1 downto 0);  -- exact sum, LSB 2^-42
-  signal p_s2_1_0 : signed(40 downto 0);  -- k7_0 (s18.16) * w1 (s23.21): exact, 41 bits, LSB 2^-37
-  signal p_s2_1_1 : signed(45 downto 0);  -- k7_1 (s22.20) * w2 (s24.22): exact, 46 bits, LSB 2^-42
+  -- sos2_b1 (s18.16) * w1 (s23.21): exact, 41 bits, LSB 2^-37
+  signal p_s2_1_0 : signed(40 downto 0);
+  -- sos2_a1 (s22.20) * w2 (s24.22): exact, 46 bits, LSB 2^-42
+  signal p_s2_1_1 : signed(45 downto 0);
   signal q_s2_1 : signed(W_Q_S2_1 - 1 downto 0);  -- s2_1 in LSBs of 2^-23, before overflow handling
   signal acc_s2_2 : signed(W_ACC_S2_2 - 1 downto 0);  -- exact sum, LSB 2^-44
-  signal p_s2_2_0 : signed(39 downto 0);  -- k8_0 (s17.16) * w1 (s23.21): exact, 40 bits, LSB 2^-37
-  signal p_s2_2_1 : signed(46 downto 0);  -- k8_1 (s23.22) * w2 (s24.22): exact, 47 bits, LSB 2^-44
+  -- sos2_b2 (s17.16) * w1 (s23.21): exact, 40 bits, LSB 2^-37
+  signal p_s2_2_0 : signed(39 downto 0);
+  -- sos2_a2 (s23.22) * w2 (s24.22): exact, 47 bits, LSB 2^-44
+  signal p_s2_2_1 : signed(46 downto 0);
   signal q_s2_2 : signed(W_Q_S2_2 - 1 downto 0);  -- s2_2 in LSBs of 2^-23, before overflow handling
   signal acc_w3 : signed(W_ACC_W3 - 1 downto 0);  -- exact sum, LSB 2^-41
-  signal p_w3_0 : signed(46 downto 0);  -- k9_0 (s23.19) * w2 (s24.22): exact, 47 bits, LSB 2^-41
+  signal p_w3_0 : signed(46 downto 0);  -- sos3_b0 (s23.19) * w2 (s24.22): exact, 47 bits, LSB 2^-41
   signal q_w3 : signed(W_Q_W3 - 1 downto 0);  -- w3 in LSBs of 2^-21, before overflow handling
   signal acc_s3_1 : signed(W_ACC_S3_1 - 1 downto 0);  -- exact sum, LSB 2^-42
-  signal p_s3_1_0 : signed(46 downto 0);  -- k10_0 (s23.18) * w2 (s24.22): exact, 47 bits, LSB 2^-40
-  signal p_s3_1_1 : signed(47 downto 0);  -- k10_1 (s23.21) * w3 (s25.21): exact, 48 bits, LSB 2^-42
+  -- sos3_b1 (s23.18) * w2 (s24.22): exact, 47 bits, LSB 2^-40
+  signal p_s3_1_0 : signed(46 downto 0);
+  -- sos3_a1 (s23.21) * w3 (s25.21): exact, 48 bits, LSB 2^-42
+  signal p_s3_1_1 : signed(47 downto 0);
   signal q_s3_1 : signed(W_Q_S3_1 - 1 downto 0);  -- s3_1 in LSBs of 2^-22, before overflow handling
   signal acc_s3_2 : signed(W_ACC_S3_2 - 1 downto 0);  -- exact sum, LSB 2^-45
-  signal p_s3_2_0 : signed(48 downto 0);  -- k11_0 (s25.22) * w2 (s24.22): exact, 49 bits, LSB 2^-44
-  signal p_s3_2_1 : signed(49 downto 0);  -- k11_1 (s25.24) * w3 (s25.21): exact, 50 bits, LSB 2^-45
+  -- sos3_b2 (s25.22) * w2 (s24.22): exact, 49 bits, LSB 2^-44
+  signal p_s3_2_0 : signed(48 downto 0);
+  -- sos3_a2 (s25.24) * w3 (s25.21): exact, 50 bits, LSB 2^-45
+  signal p_s3_2_1 : signed(49 downto 0);
   signal q_s3_2 : signed(W_Q_S3_2 - 1 downto 0);  -- s3_2 in LSBs of 2^-22, before overflow handling
   signal acc_out_y : signed(W_ACC_OUT_Y - 1 downto 0);  -- exact sum, LSB 2^-21
-  signal q_out_y : signed(W_Q_OUT_Y - 1 downto 0);  -- out_y in LSBs of 2^-14, before overflow handling
+  -- out_y in LSBs of 2^-14, before overflow handling
+  signal q_out_y : signed(W_Q_OUT_Y - 1 downto 0);
 begin
 
   -- w0 (s23.21) = signal of 2 term(s), Nearest rounding, Wrap overflow
-  -- w0: bound 1.000016e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 34, drops 13 bits (Nearest, error var 1.895e-14, mean 2.910e-11), noise gain H2 [98.09723158081141], accumulator 36 bits
-  p_w0_0 <= K0_0 * in_x;
+  -- w0: bound 1.000016e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 34, drops 13
+  -- bits (Nearest, error var 1.895e-14, mean 2.910e-11), noise gain H2 [98.09723158081141],
+  -- accumulator 36 bits
+  p_w0_0 <= SOS0_B0 * in_x;
   -- s0_1 (weight 1): LSB 2^-22, shifted left by 12 to 2^-34
   acc_w0 <= resize(p_w0_0, W_ACC_W0)
       + shift_left(resize(s0_1, W_ACC_W0), 12);
@@ -290,9 +349,11 @@ begin
   w0 <= q_w0(22 downto 0);  -- wrap: low 23 bits
 
   -- s0_1 (s23.22) = next state of 3 term(s), Nearest rounding, Wrap overflow
-  -- s0_1: bound 9.905302e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 40, drops 18 bits (Nearest, error var 4.737e-15, mean 4.547e-13), noise gain H2 [98.09723158081141], accumulator 44 bits
-  p_s0_1_0 <= K1_0 * in_x;
-  p_s0_1_1 <= K1_1 * w0;
+  -- s0_1: bound 9.905302e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 40, drops 18
+  -- bits (Nearest, error var 4.737e-15, mean 4.547e-13), noise gain H2 [98.09723158081141],
+  -- accumulator 44 bits
+  p_s0_1_0 <= SOS0_B1 * in_x;
+  p_s0_1_1 <= SOS0_A1 * w0;
   -- p_s0_1_0: LSB 2^-37, shifted left by 3 to 2^-40
   -- s0_2 (weight 1): LSB 2^-23, shifted left by 17 to 2^-40
   acc_s0_1 <= shift_left(resize(p_s0_1_0, W_ACC_S0_1), 3)
@@ -302,9 +363,11 @@ begin
   s0_1_next <= q_s0_1(22 downto 0);  -- wrap: low 23 bits
 
   -- s0_2 (s24.23) = next state of 2 term(s), Nearest rounding, Wrap overflow
-  -- s0_2: bound 9.634244e-1 (L1 worst case), format s24.23 (MSB weight 2^0), acc_frac 37, drops 14 bits (Nearest, error var 1.184e-15, mean 3.638e-12), noise gain H2 [98.09723158081141], accumulator 39 bits
-  p_s0_2_0 <= K2_0 * in_x;
-  p_s0_2_1 <= K2_1 * w0;
+  -- s0_2: bound 9.634244e-1 (L1 worst case), format s24.23 (MSB weight 2^0), acc_frac 37, drops 14
+  -- bits (Nearest, error var 1.184e-15, mean 3.638e-12), noise gain H2 [98.09723158081141],
+  -- accumulator 39 bits
+  p_s0_2_0 <= SOS0_B2 * in_x;
+  p_s0_2_1 <= SOS0_A2 * w0;
   -- p_s0_2_0: LSB 2^-31, shifted left by 6 to 2^-37
   acc_s0_2 <= shift_left(resize(p_s0_2_0, W_ACC_S0_2), 6)
       + resize(p_s0_2_1, W_ACC_S0_2);
@@ -312,8 +375,10 @@ begin
   s0_2_next <= q_s0_2(23 downto 0);  -- wrap: low 24 bits
 
   -- w1 (s23.21) = signal of 2 term(s), Nearest rounding, Wrap overflow
-  -- w1: bound 1.000081e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 38, drops 17 bits (Nearest, error var 1.895e-14, mean 1.819e-12), noise gain H2 [39.30963261370385], accumulator 40 bits
-  p_w1_0 <= K3_0 * w0;
+  -- w1: bound 1.000081e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 38, drops 17
+  -- bits (Nearest, error var 1.895e-14, mean 1.819e-12), noise gain H2 [39.30963261370385],
+  -- accumulator 40 bits
+  p_w1_0 <= SOS1_B0 * w0;
   -- s1_1 (weight 1): LSB 2^-21, shifted left by 17 to 2^-38
   acc_w1 <= resize(p_w1_0, W_ACC_W1)
       + shift_left(resize(s1_1, W_ACC_W1), 17);
@@ -321,9 +386,11 @@ begin
   w1 <= q_w1(22 downto 0);  -- wrap: low 23 bits
 
   -- s1_1 (s22.21) = next state of 3 term(s), Nearest rounding, Wrap overflow
-  -- s1_1: bound 6.341682e-1 (L1 worst case), format s22.21 (MSB weight 2^0), acc_frac 38, drops 17 bits (Nearest, error var 1.895e-14, mean 1.819e-12), noise gain H2 [39.309632613703876], accumulator 42 bits
-  p_s1_1_0 <= K4_0 * w0;
-  p_s1_1_1 <= K4_1 * w1;
+  -- s1_1: bound 6.341682e-1 (L1 worst case), format s22.21 (MSB weight 2^0), acc_frac 38, drops 17
+  -- bits (Nearest, error var 1.895e-14, mean 1.819e-12), noise gain H2 [39.309632613703876],
+  -- accumulator 42 bits
+  p_s1_1_0 <= SOS1_B1 * w0;
+  p_s1_1_1 <= SOS1_A1 * w1;
   -- p_s1_1_0: LSB 2^-37, shifted left by 1 to 2^-38
   -- s1_2 (weight 1): LSB 2^-21, shifted left by 17 to 2^-38
   acc_s1_1 <= shift_left(resize(p_s1_1_0, W_ACC_S1_1), 1)
@@ -333,9 +400,11 @@ begin
   s1_1_next <= q_s1_1(21 downto 0);  -- wrap: low 22 bits
 
   -- s1_2 (s22.21) = next state of 2 term(s), Nearest rounding, Wrap overflow
-  -- s1_2: bound 5.700394e-1 (L1 worst case), format s22.21 (MSB weight 2^0), acc_frac 37, drops 16 bits (Nearest, error var 1.895e-14, mean 3.638e-12), noise gain H2 [39.309632613703876], accumulator 40 bits
-  p_s1_2_0 <= K5_0 * w0;
-  p_s1_2_1 <= K5_1 * w1;
+  -- s1_2: bound 5.700394e-1 (L1 worst case), format s22.21 (MSB weight 2^0), acc_frac 37, drops 16
+  -- bits (Nearest, error var 1.895e-14, mean 3.638e-12), noise gain H2 [39.309632613703876],
+  -- accumulator 40 bits
+  p_s1_2_0 <= SOS1_B2 * w0;
+  p_s1_2_1 <= SOS1_A2 * w1;
   -- p_s1_2_1: LSB 2^-32, shifted left by 5 to 2^-37
   acc_s1_2 <= resize(p_s1_2_0, W_ACC_S1_2)
       + shift_left(resize(p_s1_2_1, W_ACC_S1_2), 5);
@@ -343,8 +412,10 @@ begin
   s1_2_next <= q_s1_2(21 downto 0);  -- wrap: low 22 bits
 
   -- w2 (s24.22) = signal of 2 term(s), Nearest rounding, Wrap overflow
-  -- w2: bound 1.000136e0 (L1 worst case), format s24.22 (MSB weight 2^1), acc_frac 37, drops 15 bits (Nearest, error var 4.737e-15, mean 3.638e-12), noise gain H2 [155.0899580148027], accumulator 40 bits
-  p_w2_0 <= K6_0 * w1;
+  -- w2: bound 1.000136e0 (L1 worst case), format s24.22 (MSB weight 2^1), acc_frac 37, drops 15
+  -- bits (Nearest, error var 4.737e-15, mean 3.638e-12), noise gain H2 [155.0899580148027],
+  -- accumulator 40 bits
+  p_w2_0 <= SOS2_B0 * w1;
   -- s2_1 (weight 1): LSB 2^-23, shifted left by 14 to 2^-37
   acc_w2 <= resize(p_w2_0, W_ACC_W2)
       + shift_left(resize(s2_1, W_ACC_W2), 14);
@@ -352,9 +423,11 @@ begin
   w2 <= q_w2(23 downto 0);  -- wrap: low 24 bits
 
   -- s2_1 (s24.23) = next state of 3 term(s), Nearest rounding, Wrap overflow
-  -- s2_1: bound 9.004069e-1 (L1 worst case), format s24.23 (MSB weight 2^0), acc_frac 42, drops 19 bits (Nearest, error var 1.184e-15, mean 1.137e-13), noise gain H2 [155.08995801480273], accumulator 46 bits
-  p_s2_1_0 <= K7_0 * w1;
-  p_s2_1_1 <= K7_1 * w2;
+  -- s2_1: bound 9.004069e-1 (L1 worst case), format s24.23 (MSB weight 2^0), acc_frac 42, drops 19
+  -- bits (Nearest, error var 1.184e-15, mean 1.137e-13), noise gain H2 [155.08995801480273],
+  -- accumulator 46 bits
+  p_s2_1_0 <= SOS2_B1 * w1;
+  p_s2_1_1 <= SOS2_A1 * w2;
   -- p_s2_1_0: LSB 2^-37, shifted left by 5 to 2^-42
   -- s2_2 (weight 1): LSB 2^-23, shifted left by 19 to 2^-42
   acc_s2_1 <= shift_left(resize(p_s2_1_0, W_ACC_S2_1), 5)
@@ -364,9 +437,11 @@ begin
   s2_1_next <= q_s2_1(23 downto 0);  -- wrap: low 24 bits
 
   -- s2_2 (s24.23) = next state of 2 term(s), Nearest rounding, Wrap overflow
-  -- s2_2: bound 8.604104e-1 (L1 worst case), format s24.23 (MSB weight 2^0), acc_frac 44, drops 21 bits (Nearest, error var 1.184e-15, mean 2.842e-14), noise gain H2 [155.08995801480273], accumulator 47 bits
-  p_s2_2_0 <= K8_0 * w1;
-  p_s2_2_1 <= K8_1 * w2;
+  -- s2_2: bound 8.604104e-1 (L1 worst case), format s24.23 (MSB weight 2^0), acc_frac 44, drops 21
+  -- bits (Nearest, error var 1.184e-15, mean 2.842e-14), noise gain H2 [155.08995801480273],
+  -- accumulator 47 bits
+  p_s2_2_0 <= SOS2_B2 * w1;
+  p_s2_2_1 <= SOS2_A2 * w2;
   -- p_s2_2_0: LSB 2^-37, shifted left by 7 to 2^-44
   acc_s2_2 <= shift_left(resize(p_s2_2_0, W_ACC_S2_2), 7)
       + resize(p_s2_2_1, W_ACC_S2_2);
@@ -374,8 +449,10 @@ begin
   s2_2_next <= q_s2_2(23 downto 0);  -- wrap: low 24 bits
 
   -- w3 (s25.21) = signal of 2 term(s), Nearest rounding, Wrap overflow
-  -- w3: bound 6.449030e0 (L1 worst case), format s25.21 (MSB weight 2^3), acc_frac 41, drops 20 bits (Nearest, error var 1.895e-14, mean 2.274e-13), noise gain H2 [212.85834272980466], accumulator 46 bits
-  p_w3_0 <= K9_0 * w2;
+  -- w3: bound 6.449030e0 (L1 worst case), format s25.21 (MSB weight 2^3), acc_frac 41, drops 20
+  -- bits (Nearest, error var 1.895e-14, mean 2.274e-13), noise gain H2 [212.85834272980466],
+  -- accumulator 46 bits
+  p_w3_0 <= SOS3_B0 * w2;
   -- s3_1 (weight 1): LSB 2^-22, shifted left by 19 to 2^-41
   acc_w3 <= resize(p_w3_0, W_ACC_W3)
       + shift_left(resize(s3_1, W_ACC_W3), 19);
@@ -383,9 +460,11 @@ begin
   w3 <= q_w3(24 downto 0);  -- wrap: low 25 bits
 
   -- s3_1 (s25.22) = next state of 3 term(s), Nearest rounding, Wrap overflow
-  -- s3_1: bound 3.190870e0 (L1 worst case), format s25.22 (MSB weight 2^2), acc_frac 42, drops 20 bits (Nearest, error var 4.737e-15, mean 1.137e-13), noise gain H2 [212.85834272980472], accumulator 49 bits
-  p_s3_1_0 <= K10_0 * w2;
-  p_s3_1_1 <= K10_1 * w3;
+  -- s3_1: bound 3.190870e0 (L1 worst case), format s25.22 (MSB weight 2^2), acc_frac 42, drops 20
+  -- bits (Nearest, error var 4.737e-15, mean 1.137e-13), noise gain H2 [212.85834272980472],
+  -- accumulator 49 bits
+  p_s3_1_0 <= SOS3_B1 * w2;
+  p_s3_1_1 <= SOS3_A1 * w3;
   -- p_s3_1_0: LSB 2^-40, shifted left by 2 to 2^-42
   -- s3_2 (weight 1): LSB 2^-22, shifted left by 20 to 2^-42
   acc_s3_1 <= shift_left(resize(p_s3_1_0, W_ACC_S3_1), 2)
@@ -395,9 +474,11 @@ begin
   s3_1_next <= q_s3_1(24 downto 0);  -- wrap: low 25 bits
 
   -- s3_2 (s25.22) = next state of 2 term(s), Nearest rounding, Wrap overflow
-  -- s3_2: bound 3.156895e0 (L1 worst case), format s25.22 (MSB weight 2^2), acc_frac 45, drops 23 bits (Nearest, error var 4.737e-15, mean 1.421e-14), noise gain H2 [212.85834272980472], accumulator 50 bits
-  p_s3_2_0 <= K11_0 * w2;
-  p_s3_2_1 <= K11_1 * w3;
+  -- s3_2: bound 3.156895e0 (L1 worst case), format s25.22 (MSB weight 2^2), acc_frac 45, drops 23
+  -- bits (Nearest, error var 4.737e-15, mean 1.421e-14), noise gain H2 [212.85834272980472],
+  -- accumulator 50 bits
+  p_s3_2_0 <= SOS3_B2 * w2;
+  p_s3_2_1 <= SOS3_A2 * w3;
   -- p_s3_2_0: LSB 2^-44, shifted left by 1 to 2^-45
   acc_s3_2 <= shift_left(resize(p_s3_2_0, W_ACC_S3_2), 1)
       + resize(p_s3_2_1, W_ACC_S3_2);
@@ -405,7 +486,8 @@ begin
   s3_2_next <= q_s3_2(24 downto 0);  -- wrap: low 25 bits
 
   -- out_y (s18.14) = output of 1 term(s), Nearest rounding, Wrap overflow
-  -- output y: bound 6.449060e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 21, drops 7 bits (Nearest, error var 3.104e-10, mean 2.384e-7), noise gain H2 [1.0], accumulator 26 bits
+  -- output y: bound 6.449060e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 21, drops
+  -- 7 bits (Nearest, error var 3.104e-10, mean 2.384e-7), noise gain H2 [1.0], accumulator 26 bits
   acc_out_y <= resize(w3, W_ACC_OUT_Y);
   q_out_y <= shift_right(acc_out_y + HALF_OUT_Y, 7);
   out_y_next <= q_out_y(17 downto 0);  -- wrap: low 18 bits

@@ -67,34 +67,62 @@ static inline int64_t qf_wrap_s(uint64_t u, unsigned w)
 }
 
 /* ---- coefficients: raw codes (value = raw * 2^-frac) ---- */
-static const int32_t k_c_0_0 = INT32_C(1743); /* c_0_0 = 1.32977048728588863e-2 (s12.17, exactly 1.32980346679687500e-2) */
-static const int32_t k_c_0_1 = INT32_C(5873); /* c_0_1 = 5.60121012623623644e-3 (s14.20, exactly 5.60092926025390625e-3) */
-static const int32_t k_c_0_2 = INT32_C(-1901); /* c_0_2 = -3.62514272356055569e-3 (s12.19, exactly -3.62586975097656250e-3) */
-static const int32_t k_c_0_3 = INT32_C(-5997); /* c_0_3 = -5.71943566014677419e-3 (s14.20, exactly -5.71918487548828125e-3) */
-static const int32_t k_c_0_4 = INT32_C(7); /* c_0_4 = 2.63667687942296406e-5 (s4.18, exactly 2.67028808593750000e-5) */
-static const int32_t k_c_0_5 = INT32_C(-1); /* c_0_5 = -1.56820285985661659e-5 (s1.16, exactly -1.52587890625000000e-5) */
-static const int32_t k_d_0_0 = INT32_C(35); /* d_0_0 = 6.61632198092601184e-5 (s7.19, exactly 6.67572021484375000e-5) */
-static const int32_t k_d_0_1 = INT32_C(15); /* d_0_1 = 1.14391524612440006e-4 (s5.17, exactly 1.14440917968750000e-4) */
-static const int32_t k_a_0_0 = INT32_C(30073); /* a_0_0 = 9.17754766139216582e-1 (s16.15, exactly 9.17755126953125000e-1) */
-static const int32_t k_b_0_0 = INT32_C(-3253); /* b_0_0 = -3.97093960954952863e-1 (s13.13, exactly -3.97094726562500000e-1) */
-static const int32_t k_b_0_1 = INT32_C(53); /* b_0_1 = 6.52498290099679055e-3 (s7.13, exactly 6.46972656250000000e-3) */
-static const int32_t k_a_1_1 = INT32_C(783); /* a_1_1 = 7.64625086280355526e-1 (s11.10, exactly 7.64648437500000000e-1) */
-static const int32_t k_b_1_0 = INT32_C(165); /* b_1_0 = 6.44470508409890619e-1 (s9.8, exactly 6.44531250000000000e-1) */
-static const int32_t k_b_1_1 = INT32_C(-5); /* b_1_1 = -2.49824351414900487e-3 (s4.11, exactly -2.44140625000000000e-3) */
-static const int32_t k_a_2_2 = INT32_C(25169); /* a_2_2 = 7.68097451157669475e-1 (s16.15, exactly 7.68096923828125000e-1) */
-static const int32_t k_a_2_3 = INT32_C(10045); /* a_2_3 = 6.13096591309423733e-1 (s15.14, exactly 6.13098144531250000e-1) */
-static const int32_t k_b_2_0 = INT32_C(-729); /* b_2_0 = -8.89888322206412730e-2 (s11.13, exactly -8.89892578125000000e-2) */
-static const int32_t k_b_2_1 = INT32_C(-13); /* b_2_1 = -6.39231184386613097e-3 (s5.11, exactly -6.34765625000000000e-3) */
-static const int32_t k_a_3_2 = INT32_C(-10045); /* a_3_2 = -6.13096591309423733e-1 (s15.14, exactly -6.13098144531250000e-1) */
-static const int32_t k_a_3_3 = INT32_C(25169); /* a_3_3 = 7.68097451157669475e-1 (s16.15, exactly 7.68096923828125000e-1) */
-static const int32_t k_b_3_0 = INT32_C(-503); /* b_3_0 = -2.45592079117510326e-1 (s10.11, exactly -2.45605468750000000e-1) */
-static const int32_t k_b_3_1 = INT32_C(13); /* b_3_1 = 1.55153593252019295e-3 (s5.13, exactly 1.58691406250000000e-3) */
-static const int32_t k_a_4_4 = INT32_C(-19); /* a_4_4 = -6.06776918503145968e-1 (s6.5, exactly -5.93750000000000000e-1) */
-static const int32_t k_a_4_5 = INT32_C(1); /* a_4_5 = 4.90870366999721752e-1 (s2.1, exactly 5.00000000000000000e-1) */
-static const int32_t k_b_4_0 = INT32_C(3); /* b_4_0 = 7.81802926781448027e-1 (s3.2, exactly 7.50000000000000000e-1) */
-static const int32_t k_a_5_4 = INT32_C(-63); /* a_5_4 = -4.90870366999721752e-1 (s7.7, exactly -4.92187500000000000e-1) */
-static const int32_t k_a_5_5 = INT32_C(-39); /* a_5_5 = -6.06776918503145968e-1 (s7.6, exactly -6.09375000000000000e-1) */
-static const int32_t k_b_5_0 = INT32_C(3); /* b_5_0 = 4.12941024881010199e-1 (s3.3, exactly 3.75000000000000000e-1) */
+/* c_0_0 = 1.32977048728588863e-2 (s12.17, exactly 1.32980346679687500e-2) */
+static const int32_t k_c_0_0 = INT32_C(1743);
+/* c_0_1 = 5.60121012623623644e-3 (s14.20, exactly 5.60092926025390625e-3) */
+static const int32_t k_c_0_1 = INT32_C(5873);
+/* c_0_2 = -3.62514272356055569e-3 (s12.19, exactly -3.62586975097656250e-3) */
+static const int32_t k_c_0_2 = INT32_C(-1901);
+/* c_0_3 = -5.71943566014677419e-3 (s14.20, exactly -5.71918487548828125e-3) */
+static const int32_t k_c_0_3 = INT32_C(-5997);
+/* c_0_4 = 2.63667687942296406e-5 (s4.18, exactly 2.67028808593750000e-5) */
+static const int32_t k_c_0_4 = INT32_C(7);
+/* c_0_5 = -1.56820285985661659e-5 (s1.16, exactly -1.52587890625000000e-5) */
+static const int32_t k_c_0_5 = INT32_C(-1);
+/* d_0_0 = 6.61632198092601184e-5 (s7.19, exactly 6.67572021484375000e-5) */
+static const int32_t k_d_0_0 = INT32_C(35);
+/* d_0_1 = 1.14391524612440006e-4 (s5.17, exactly 1.14440917968750000e-4) */
+static const int32_t k_d_0_1 = INT32_C(15);
+/* a_0_0 = 9.17754766139216582e-1 (s16.15, exactly 9.17755126953125000e-1) */
+static const int32_t k_a_0_0 = INT32_C(30073);
+/* b_0_0 = -3.97093960954952863e-1 (s13.13, exactly -3.97094726562500000e-1) */
+static const int32_t k_b_0_0 = INT32_C(-3253);
+/* b_0_1 = 6.52498290099679055e-3 (s7.13, exactly 6.46972656250000000e-3) */
+static const int32_t k_b_0_1 = INT32_C(53);
+/* a_1_1 = 7.64625086280355526e-1 (s11.10, exactly 7.64648437500000000e-1) */
+static const int32_t k_a_1_1 = INT32_C(783);
+/* b_1_0 = 6.44470508409890619e-1 (s9.8, exactly 6.44531250000000000e-1) */
+static const int32_t k_b_1_0 = INT32_C(165);
+/* b_1_1 = -2.49824351414900487e-3 (s4.11, exactly -2.44140625000000000e-3) */
+static const int32_t k_b_1_1 = INT32_C(-5);
+/* a_2_2 = 7.68097451157669475e-1 (s16.15, exactly 7.68096923828125000e-1) */
+static const int32_t k_a_2_2 = INT32_C(25169);
+/* a_2_3 = 6.13096591309423733e-1 (s15.14, exactly 6.13098144531250000e-1) */
+static const int32_t k_a_2_3 = INT32_C(10045);
+/* b_2_0 = -8.89888322206412730e-2 (s11.13, exactly -8.89892578125000000e-2) */
+static const int32_t k_b_2_0 = INT32_C(-729);
+/* b_2_1 = -6.39231184386613097e-3 (s5.11, exactly -6.34765625000000000e-3) */
+static const int32_t k_b_2_1 = INT32_C(-13);
+/* a_3_2 = -6.13096591309423733e-1 (s15.14, exactly -6.13098144531250000e-1) */
+static const int32_t k_a_3_2 = INT32_C(-10045);
+/* a_3_3 = 7.68097451157669475e-1 (s16.15, exactly 7.68096923828125000e-1) */
+static const int32_t k_a_3_3 = INT32_C(25169);
+/* b_3_0 = -2.45592079117510326e-1 (s10.11, exactly -2.45605468750000000e-1) */
+static const int32_t k_b_3_0 = INT32_C(-503);
+/* b_3_1 = 1.55153593252019295e-3 (s5.13, exactly 1.58691406250000000e-3) */
+static const int32_t k_b_3_1 = INT32_C(13);
+/* a_4_4 = -6.06776918503145968e-1 (s6.5, exactly -5.93750000000000000e-1) */
+static const int32_t k_a_4_4 = INT32_C(-19);
+/* a_4_5 = 4.90870366999721752e-1 (s2.1, exactly 5.00000000000000000e-1) */
+static const int32_t k_a_4_5 = INT32_C(1);
+/* b_4_0 = 7.81802926781448027e-1 (s3.2, exactly 7.50000000000000000e-1) */
+static const int32_t k_b_4_0 = INT32_C(3);
+/* a_5_4 = -4.90870366999721752e-1 (s7.7, exactly -4.92187500000000000e-1) */
+static const int32_t k_a_5_4 = INT32_C(-63);
+/* a_5_5 = -6.06776918503145968e-1 (s7.6, exactly -6.09375000000000000e-1) */
+static const int32_t k_a_5_5 = INT32_C(-39);
+/* b_5_0 = 4.12941024881010199e-1 (s3.3, exactly 3.75000000000000000e-1) */
+static const int32_t k_b_5_0 = INT32_C(3);
 
 void stm32_kalman6_init(stm32_kalman6_state *s)
 {
@@ -112,46 +140,83 @@ void stm32_kalman6_step(stm32_kalman6_state *s, const stm32_kalman6_port_t in[ST
     const int32_t in_u = (int32_t)in[0]; /* u: s12.11 */
     const int32_t in_y = (int32_t)in[1]; /* y: s16.15 */
 
-    /* output est (s16.18) = nearest wrap of 8 term(s), exact in s32 with LSB 2^-32 (uint32_t accumulator); shift 14 */
-    /* why: output est: bound 8.625837e-2 (L1 worst case), format s16.18 (MSB weight 2^-3), acc_frac 32, drops 14 bits (Nearest, error var 1.213e-12, mean 1.164e-10), noise gain H2 [1.0], accumulator 32 bits */
+    /* output est (s16.18) = nearest wrap of 8 term(s), exact in s32 with LSB 2^-32 (uint32_t
+     * accumulator); shift 14
+     */
+    /* why: output est: bound 8.625837e-2 (L1 worst case), format s16.18 (MSB weight 2^-3),
+     * acc_frac 32, drops 14 bits (Nearest, error var 1.213e-12, mean 1.164e-10), noise gain H2
+     * [1.0], accumulator 32 bits
+     */
     uint32_t acc_out_est = UINT32_C(8192); /* + 2^13: round half up */
-    acc_out_est += qf_mul32(((uint32_t)k_c_0_0 << 3), (uint32_t)s->x0); /* c_0_0 * x0 (s16.12), << 3 */
+    /* c_0_0 * x0 (s16.12), << 3 */
+    acc_out_est += qf_mul32(((uint32_t)k_c_0_0 << 3), (uint32_t)s->x0);
     acc_out_est += qf_mul32((uint32_t)k_c_0_1, (uint32_t)s->x1); /* c_0_1 * x1 (s15.12), << 0 */
-    acc_out_est += qf_mul32(((uint32_t)k_c_0_2 << 2), (uint32_t)s->x2); /* c_0_2 * x2 (s16.11), << 2 */
-    acc_out_est += qf_mul32(((uint32_t)k_c_0_3 << 1), (uint32_t)s->x3); /* c_0_3 * x3 (s16.11), << 1 */
-    acc_out_est += qf_mul32(((uint32_t)k_c_0_4 << 10), (uint32_t)s->x4); /* c_0_4 * x4 (s7.4), << 10 */
-    acc_out_est += qf_mul32(((uint32_t)k_c_0_5 << 12), (uint32_t)s->x5); /* c_0_5 * x5 (s7.4), << 12 */
-    acc_out_est += qf_mul32(((uint32_t)k_d_0_0 << 2), (uint32_t)in_u); /* d_0_0 * u (s12.11), << 2 */
+    /* c_0_2 * x2 (s16.11), << 2 */
+    acc_out_est += qf_mul32(((uint32_t)k_c_0_2 << 2), (uint32_t)s->x2);
+    /* c_0_3 * x3 (s16.11), << 1 */
+    acc_out_est += qf_mul32(((uint32_t)k_c_0_3 << 1), (uint32_t)s->x3);
+    /* c_0_4 * x4 (s7.4), << 10 */
+    acc_out_est += qf_mul32(((uint32_t)k_c_0_4 << 10), (uint32_t)s->x4);
+    /* c_0_5 * x5 (s7.4), << 12 */
+    acc_out_est += qf_mul32(((uint32_t)k_c_0_5 << 12), (uint32_t)s->x5);
+    /* d_0_0 * u (s12.11), << 2 */
+    acc_out_est += qf_mul32(((uint32_t)k_d_0_0 << 2), (uint32_t)in_u);
     acc_out_est += qf_mul32((uint32_t)k_d_0_1, (uint32_t)in_y); /* d_0_1 * y (s16.15), << 0 */
     out[0] = (stm32_kalman6_port_t)qf_wrap_s((uint64_t)qf_asr64((int64_t)qf_s32(acc_out_est), 14u), 16u);
 
-    /* next state x0 (s16.12) = nearest wrap of 3 term(s), exact in s32 with LSB 2^-28 (uint32_t accumulator); shift 16 */
-    /* why: x0: bound 4.908349e0 (L1 worst case), format s16.12 (MSB weight 2^3), acc_frac 28, drops 16 bits (Nearest, error var 4.967e-9, mean 1.863e-9), noise gain H2 [0.033483933235514365], accumulator 32 bits */
+    /* next state x0 (s16.12) = nearest wrap of 3 term(s), exact in s32 with LSB 2^-28 (uint32_t
+     * accumulator); shift 16
+     */
+    /* why: x0: bound 4.908349e0 (L1 worst case), format s16.12 (MSB weight 2^3), acc_frac 28,
+     * drops 16 bits (Nearest, error var 4.967e-9, mean 1.863e-9), noise gain H2
+     * [0.033483933235514365], accumulator 32 bits
+     */
     uint32_t acc_x0_next = UINT32_C(32768); /* + 2^15: round half up */
-    acc_x0_next += qf_mul32(((uint32_t)k_a_0_0 << 1), (uint32_t)s->x0); /* a_0_0 * x0 (s16.12), << 1 */
-    acc_x0_next += qf_mul32(((uint32_t)k_b_0_0 << 4), (uint32_t)in_u); /* b_0_0 * u (s12.11), << 4 */
+    /* a_0_0 * x0 (s16.12), << 1 */
+    acc_x0_next += qf_mul32(((uint32_t)k_a_0_0 << 1), (uint32_t)s->x0);
+    /* b_0_0 * u (s12.11), << 4 */
+    acc_x0_next += qf_mul32(((uint32_t)k_b_0_0 << 4), (uint32_t)in_u);
     acc_x0_next += qf_mul32((uint32_t)k_b_0_1, (uint32_t)in_y); /* b_0_1 * y (s16.15), << 0 */
     const int32_t x0_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64((int64_t)qf_s32(acc_x0_next), 16u), 16u);
 
-    /* next state x1 (s15.12) = nearest wrap of 3 term(s), exact in s29 with LSB 2^-26 (uint32_t accumulator); shift 14 */
-    /* why: x1: bound 2.749481e0 (L1 worst case), format s15.12 (MSB weight 2^2), acc_frac 26, drops 14 bits (Nearest, error var 4.967e-9, mean 7.451e-9), noise gain H2 [0.00869105396613629], accumulator 29 bits */
+    /* next state x1 (s15.12) = nearest wrap of 3 term(s), exact in s29 with LSB 2^-26 (uint32_t
+     * accumulator); shift 14
+     */
+    /* why: x1: bound 2.749481e0 (L1 worst case), format s15.12 (MSB weight 2^2), acc_frac 26,
+     * drops 14 bits (Nearest, error var 4.967e-9, mean 7.451e-9), noise gain H2
+     * [0.00869105396613629], accumulator 29 bits
+     */
     uint32_t acc_x1_next = UINT32_C(8192); /* + 2^13: round half up */
-    acc_x1_next += qf_mul32(((uint32_t)k_a_1_1 << 4), (uint32_t)s->x1); /* a_1_1 * x1 (s15.12), << 4 */
-    acc_x1_next += qf_mul32(((uint32_t)k_b_1_0 << 7), (uint32_t)in_u); /* b_1_0 * u (s12.11), << 7 */
+    /* a_1_1 * x1 (s15.12), << 4 */
+    acc_x1_next += qf_mul32(((uint32_t)k_a_1_1 << 4), (uint32_t)s->x1);
+    /* b_1_0 * u (s12.11), << 7 */
+    acc_x1_next += qf_mul32(((uint32_t)k_b_1_0 << 7), (uint32_t)in_u);
     acc_x1_next += qf_mul32((uint32_t)k_b_1_1, (uint32_t)in_y); /* b_1_1 * y (s16.15), << 0 */
     const int32_t x1_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64((int64_t)qf_s32(acc_x1_next), 14u), 15u);
 
-    /* next state x2 (s16.11) = nearest wrap of 4 term(s), exact in s32 with LSB 2^-26 (uint32_t accumulator); shift 15 */
-    /* why: x2: bound 9.932248e0 (L1 worst case), format s16.11 (MSB weight 2^4), acc_frac 26, drops 15 bits (Nearest, error var 1.987e-8, mean 7.451e-9), noise gain H2 [0.025564486183691476], accumulator 32 bits */
+    /* next state x2 (s16.11) = nearest wrap of 4 term(s), exact in s32 with LSB 2^-26 (uint32_t
+     * accumulator); shift 15
+     */
+    /* why: x2: bound 9.932248e0 (L1 worst case), format s16.11 (MSB weight 2^4), acc_frac 26,
+     * drops 15 bits (Nearest, error var 1.987e-8, mean 7.451e-9), noise gain H2
+     * [0.025564486183691476], accumulator 32 bits
+     */
     uint32_t acc_x2_next = UINT32_C(16384); /* + 2^14: round half up */
     acc_x2_next += qf_mul32((uint32_t)k_a_2_2, (uint32_t)s->x2); /* a_2_2 * x2 (s16.11), << 0 */
-    acc_x2_next += qf_mul32(((uint32_t)k_a_2_3 << 1), (uint32_t)s->x3); /* a_2_3 * x3 (s16.11), << 1 */
-    acc_x2_next += qf_mul32(((uint32_t)k_b_2_0 << 2), (uint32_t)in_u); /* b_2_0 * u (s12.11), << 2 */
+    /* a_2_3 * x3 (s16.11), << 1 */
+    acc_x2_next += qf_mul32(((uint32_t)k_a_2_3 << 1), (uint32_t)s->x3);
+    /* b_2_0 * u (s12.11), << 2 */
+    acc_x2_next += qf_mul32(((uint32_t)k_b_2_0 << 2), (uint32_t)in_u);
     acc_x2_next += qf_mul32((uint32_t)k_b_2_1, (uint32_t)in_y); /* b_2_1 * y (s16.15), << 0 */
     const int32_t x2_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64((int64_t)qf_s32(acc_x2_next), 15u), 16u);
 
-    /* next state x3 (s16.11) = nearest wrap of 4 term(s), exact in s34 with LSB 2^-28 (uint64_t accumulator); shift 17 */
-    /* why: x3: bound 9.930835e0 (L1 worst case), format s16.11 (MSB weight 2^4), acc_frac 28, drops 17 bits (Nearest, error var 1.987e-8, mean 1.863e-9), noise gain H2 [0.026262515718052687], accumulator 34 bits */
+    /* next state x3 (s16.11) = nearest wrap of 4 term(s), exact in s34 with LSB 2^-28 (uint64_t
+     * accumulator); shift 17
+     */
+    /* why: x3: bound 9.930835e0 (L1 worst case), format s16.11 (MSB weight 2^4), acc_frac 28,
+     * drops 17 bits (Nearest, error var 1.987e-8, mean 1.863e-9), noise gain H2
+     * [0.026262515718052687], accumulator 34 bits
+     */
     uint64_t acc_x3_next = UINT64_C(65536); /* + 2^16: round half up */
     acc_x3_next += ((uint64_t)qf_smul32(k_a_3_2, s->x2) << 3); /* a_3_2 * x2 (s16.11), << 3 */
     acc_x3_next += ((uint64_t)qf_smul32(k_a_3_3, s->x3) << 2); /* a_3_3 * x3 (s16.11), << 2 */
@@ -159,19 +224,33 @@ void stm32_kalman6_step(stm32_kalman6_state *s, const stm32_kalman6_port_t in[ST
     acc_x3_next += (uint64_t)qf_smul32(k_b_3_1, in_y); /* b_3_1 * y (s16.15), << 0 */
     const int32_t x3_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x3_next), 17u), 16u);
 
-    /* next state x4 (s7.4) = nearest wrap of 3 term(s), exact in s17 with LSB 2^-13 (uint32_t accumulator); shift 9 */
-    /* why: x4: bound 2.619843e0 (L1 worst case), format s7.4 (MSB weight 2^2), acc_frac 13, drops 9 bits (Nearest, error var 3.255e-4, mean 6.104e-5), noise gain H2 [3.4396296748316106e-5], accumulator 17 bits */
+    /* next state x4 (s7.4) = nearest wrap of 3 term(s), exact in s17 with LSB 2^-13 (uint32_t
+     * accumulator); shift 9
+     */
+    /* why: x4: bound 2.619843e0 (L1 worst case), format s7.4 (MSB weight 2^2), acc_frac 13,
+     * drops 9 bits (Nearest, error var 3.255e-4, mean 6.104e-5), noise gain H2
+     * [3.4396296748316106e-5], accumulator 17 bits
+     */
     uint32_t acc_x4_next = UINT32_C(256); /* + 2^8: round half up */
-    acc_x4_next += qf_mul32(((uint32_t)k_a_4_4 << 4), (uint32_t)s->x4); /* a_4_4 * x4 (s7.4), << 4 */
-    acc_x4_next += qf_mul32(((uint32_t)k_a_4_5 << 8), (uint32_t)s->x5); /* a_4_5 * x5 (s7.4), << 8 */
+    /* a_4_4 * x4 (s7.4), << 4 */
+    acc_x4_next += qf_mul32(((uint32_t)k_a_4_4 << 4), (uint32_t)s->x4);
+    /* a_4_5 * x5 (s7.4), << 8 */
+    acc_x4_next += qf_mul32(((uint32_t)k_a_4_5 << 8), (uint32_t)s->x5);
     acc_x4_next += qf_mul32((uint32_t)k_b_4_0, (uint32_t)in_u); /* b_4_0 * u (s12.11), << 0 */
     const int32_t x4_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64((int64_t)qf_s32(acc_x4_next), 9u), 7u);
 
-    /* next state x5 (s7.4) = nearest wrap of 3 term(s), exact in s18 with LSB 2^-14 (uint32_t accumulator); shift 10 */
-    /* why: x5: bound 2.659555e0 (L1 worst case), format s7.4 (MSB weight 2^2), acc_frac 14, drops 10 bits (Nearest, error var 3.255e-4, mean 3.052e-5), noise gain H2 [3.5477870834157016e-5], accumulator 18 bits */
+    /* next state x5 (s7.4) = nearest wrap of 3 term(s), exact in s18 with LSB 2^-14 (uint32_t
+     * accumulator); shift 10
+     */
+    /* why: x5: bound 2.659555e0 (L1 worst case), format s7.4 (MSB weight 2^2), acc_frac 14,
+     * drops 10 bits (Nearest, error var 3.255e-4, mean 3.052e-5), noise gain H2
+     * [3.5477870834157016e-5], accumulator 18 bits
+     */
     uint32_t acc_x5_next = UINT32_C(512); /* + 2^9: round half up */
-    acc_x5_next += qf_mul32(((uint32_t)k_a_5_4 << 3), (uint32_t)s->x4); /* a_5_4 * x4 (s7.4), << 3 */
-    acc_x5_next += qf_mul32(((uint32_t)k_a_5_5 << 4), (uint32_t)s->x5); /* a_5_5 * x5 (s7.4), << 4 */
+    /* a_5_4 * x4 (s7.4), << 3 */
+    acc_x5_next += qf_mul32(((uint32_t)k_a_5_4 << 3), (uint32_t)s->x4);
+    /* a_5_5 * x5 (s7.4), << 4 */
+    acc_x5_next += qf_mul32(((uint32_t)k_a_5_5 << 4), (uint32_t)s->x5);
     acc_x5_next += qf_mul32((uint32_t)k_b_5_0, (uint32_t)in_u); /* b_5_0 * u (s12.11), << 0 */
     const int32_t x5_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64((int64_t)qf_s32(acc_x5_next), 10u), 7u);
 

@@ -22,36 +22,68 @@ module stm32_kalman6 (
     localparam integer W_IN_U = 12;  // input u is s12.11
     localparam integer W_IN_Y = 16;  // input y is s16.15
     localparam integer W_OUT_EST = 16;  // output est is s16.18
-    localparam integer W_X0 = 16;  // state x0 is s16.12: bound 4.908349e0, MSB 2^3, 0.70 bits of headroom over the bound, LSB 2^-12; greedy descent from the 16-bit baseline (117 moves, inner margin 0.800)
-    localparam integer W_X1 = 15;  // state x1 is s15.12: bound 2.749481e0, MSB 2^2, 0.54 bits of headroom over the bound, LSB 2^-12; greedy descent from the 16-bit baseline (117 moves, inner margin 0.800)
-    localparam integer W_X2 = 16;  // state x2 is s16.11: bound 9.932248e0, MSB 2^4, 0.69 bits of headroom over the bound, LSB 2^-11; greedy descent from the 16-bit baseline (117 moves, inner margin 0.800)
-    localparam integer W_X3 = 16;  // state x3 is s16.11: bound 9.930835e0, MSB 2^4, 0.69 bits of headroom over the bound, LSB 2^-11; greedy descent from the 16-bit baseline (117 moves, inner margin 0.800)
-    localparam integer W_X4 = 7;  // state x4 is s7.4: bound 2.619843e0, MSB 2^2, 0.61 bits of headroom over the bound, LSB 2^-4; greedy descent from the 16-bit baseline (117 moves, inner margin 0.800)
-    localparam integer W_X5 = 7;  // state x5 is s7.4: bound 2.659555e0, MSB 2^2, 0.59 bits of headroom over the bound, LSB 2^-4; greedy descent from the 16-bit baseline (117 moves, inner margin 0.800)
+    // state x0 is s16.12: bound 4.908349e0, MSB 2^3, 0.70 bits of headroom over the bound, LSB
+    // 2^-12; greedy descent from the 16-bit baseline (117 moves, inner margin 0.800)
+    localparam integer W_X0 = 16;
+    // state x1 is s15.12: bound 2.749481e0, MSB 2^2, 0.54 bits of headroom over the bound, LSB
+    // 2^-12; greedy descent from the 16-bit baseline (117 moves, inner margin 0.800)
+    localparam integer W_X1 = 15;
+    // state x2 is s16.11: bound 9.932248e0, MSB 2^4, 0.69 bits of headroom over the bound, LSB
+    // 2^-11; greedy descent from the 16-bit baseline (117 moves, inner margin 0.800)
+    localparam integer W_X2 = 16;
+    // state x3 is s16.11: bound 9.930835e0, MSB 2^4, 0.69 bits of headroom over the bound, LSB
+    // 2^-11; greedy descent from the 16-bit baseline (117 moves, inner margin 0.800)
+    localparam integer W_X3 = 16;
+    // state x4 is s7.4: bound 2.619843e0, MSB 2^2, 0.61 bits of headroom over the bound, LSB 2^-4;
+    // greedy descent from the 16-bit baseline (117 moves, inner margin 0.800)
+    localparam integer W_X4 = 7;
+    // state x5 is s7.4: bound 2.659555e0, MSB 2^2, 0.59 bits of headroom over the bound, LSB 2^-4;
+    // greedy descent from the 16-bit baseline (117 moves, inner margin 0.800)
+    localparam integer W_X5 = 7;
 
     // ---- coefficients (raw codes; value = raw * 2^-frac) ----
-    localparam signed [11:0] C_0_0 = 12'sd1743;  // s12.17 = 1.329803466796875e-2 (target 1.3297704872858886e-2)
-    localparam signed [13:0] C_0_1 = 14'sd5873;  // s14.20 = 5.600929260253906e-3 (target 5.6012101262362364e-3)
-    localparam signed [11:0] C_0_2 = 12'sh893;  // s12.19 = -3.6258697509765625e-3 (target -3.6251427235605557e-3)
-    localparam signed [13:0] C_0_3 = 14'sh2893;  // s14.20 = -5.719184875488281e-3 (target -5.719435660146774e-3)
-    localparam signed [3:0] C_0_4 = 4'sd7;  // s4.18 = 2.6702880859375e-5 (target 2.636676879422964e-5)
-    localparam signed [0:0] C_0_5 = 1'sh1;  // s1.16 = -1.52587890625e-5 (target -1.5682028598566166e-5)
-    localparam signed [6:0] D_0_0 = 7'sd35;  // s7.19 = 6.67572021484375e-5 (target 6.616321980926012e-5)
-    localparam signed [4:0] D_0_1 = 5'sd15;  // s5.17 = 1.1444091796875e-4 (target 1.1439152461244e-4)
-    localparam signed [15:0] A_0_0 = 16'sd30073;  // s16.15 = 9.17755126953125e-1 (target 9.177547661392166e-1)
-    localparam signed [12:0] B_0_0 = 13'sh134b;  // s13.13 = -3.970947265625e-1 (target -3.9709396095495286e-1)
-    localparam signed [6:0] B_0_1 = 7'sd53;  // s7.13 = 6.4697265625e-3 (target 6.5249829009967905e-3)
-    localparam signed [10:0] A_1_1 = 11'sd783;  // s11.10 = 7.646484375e-1 (target 7.646250862803555e-1)
+    // s12.17 = 1.329803466796875e-2 (target 1.3297704872858886e-2)
+    localparam signed [11:0] C_0_0 = 12'sd1743;
+    // s14.20 = 5.600929260253906e-3 (target 5.6012101262362364e-3)
+    localparam signed [13:0] C_0_1 = 14'sd5873;
+    // s12.19 = -3.6258697509765625e-3 (target -3.6251427235605557e-3)
+    localparam signed [11:0] C_0_2 = 12'sh893;
+    // s14.20 = -5.719184875488281e-3 (target -5.719435660146774e-3)
+    localparam signed [13:0] C_0_3 = 14'sh2893;
+    // s4.18 = 2.6702880859375e-5 (target 2.636676879422964e-5)
+    localparam signed [3:0] C_0_4 = 4'sd7;
+    // s1.16 = -1.52587890625e-5 (target -1.5682028598566166e-5)
+    localparam signed [0:0] C_0_5 = 1'sh1;
+    // s7.19 = 6.67572021484375e-5 (target 6.616321980926012e-5)
+    localparam signed [6:0] D_0_0 = 7'sd35;
+    // s5.17 = 1.1444091796875e-4 (target 1.1439152461244e-4)
+    localparam signed [4:0] D_0_1 = 5'sd15;
+    // s16.15 = 9.17755126953125e-1 (target 9.177547661392166e-1)
+    localparam signed [15:0] A_0_0 = 16'sd30073;
+    // s13.13 = -3.970947265625e-1 (target -3.9709396095495286e-1)
+    localparam signed [12:0] B_0_0 = 13'sh134b;
+    // s7.13 = 6.4697265625e-3 (target 6.5249829009967905e-3)
+    localparam signed [6:0] B_0_1 = 7'sd53;
+    // s11.10 = 7.646484375e-1 (target 7.646250862803555e-1)
+    localparam signed [10:0] A_1_1 = 11'sd783;
     localparam signed [8:0] B_1_0 = 9'sd165;  // s9.8 = 6.4453125e-1 (target 6.444705084098906e-1)
     localparam signed [3:0] B_1_1 = 4'shb;  // s4.11 = -2.44140625e-3 (target -2.498243514149005e-3)
-    localparam signed [15:0] A_2_2 = 16'sd25169;  // s16.15 = 7.68096923828125e-1 (target 7.680974511576695e-1)
-    localparam signed [14:0] A_2_3 = 15'sd10045;  // s15.14 = 6.1309814453125e-1 (target 6.130965913094237e-1)
-    localparam signed [10:0] B_2_0 = 11'sh527;  // s11.13 = -8.89892578125e-2 (target -8.898883222064127e-2)
-    localparam signed [4:0] B_2_1 = 5'sh13;  // s5.11 = -6.34765625e-3 (target -6.392311843866131e-3)
-    localparam signed [14:0] A_3_2 = 15'sh58c3;  // s15.14 = -6.1309814453125e-1 (target -6.130965913094237e-1)
-    localparam signed [15:0] A_3_3 = 16'sd25169;  // s16.15 = 7.68096923828125e-1 (target 7.680974511576695e-1)
-    localparam signed [9:0] B_3_0 = 10'sh209;  // s10.11 = -2.4560546875e-1 (target -2.4559207911751033e-1)
-    localparam signed [4:0] B_3_1 = 5'sd13;  // s5.13 = 1.5869140625e-3 (target 1.551535932520193e-3)
+    // s16.15 = 7.68096923828125e-1 (target 7.680974511576695e-1)
+    localparam signed [15:0] A_2_2 = 16'sd25169;
+    // s15.14 = 6.1309814453125e-1 (target 6.130965913094237e-1)
+    localparam signed [14:0] A_2_3 = 15'sd10045;
+    // s11.13 = -8.89892578125e-2 (target -8.898883222064127e-2)
+    localparam signed [10:0] B_2_0 = 11'sh527;
+    // s5.11 = -6.34765625e-3 (target -6.392311843866131e-3)
+    localparam signed [4:0] B_2_1 = 5'sh13;
+    // s15.14 = -6.1309814453125e-1 (target -6.130965913094237e-1)
+    localparam signed [14:0] A_3_2 = 15'sh58c3;
+    // s16.15 = 7.68096923828125e-1 (target 7.680974511576695e-1)
+    localparam signed [15:0] A_3_3 = 16'sd25169;
+    // s10.11 = -2.4560546875e-1 (target -2.4559207911751033e-1)
+    localparam signed [9:0] B_3_0 = 10'sh209;
+    // s5.13 = 1.5869140625e-3 (target 1.551535932520193e-3)
+    localparam signed [4:0] B_3_1 = 5'sd13;
     localparam signed [5:0] A_4_4 = 6'sh2d;  // s6.5 = -5.9375e-1 (target -6.06776918503146e-1)
     localparam signed [1:0] A_4_5 = 2'sd1;  // s2.1 = 5e-1 (target 4.9087036699972175e-1)
     localparam signed [2:0] B_4_0 = 3'sd3;  // s3.2 = 7.5e-1 (target 7.81802926781448e-1)
@@ -67,131 +99,237 @@ module stm32_kalman6 (
     reg  signed [W_X4-1:0] x4;  // state s7.4
     reg  signed [W_X5-1:0] x5;  // state s7.4
 
-    // ---- sum 0: output est (s16.18) = quantize(s32.32 accumulator), 14 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: output est: bound 8.625837e-2 (L1 worst case), format s16.18 (MSB weight 2^-3), acc_frac 32, drops 14 bits (Nearest, error var 1.213e-12, mean 1.164e-10), noise gain H2 [1.0], accumulator 32 bits
-    localparam integer W_ACC_OUT_EST = 32;  // accumulator: the exact sum's interval needs 32 bits (rounding constant included)
+    // ---- sum 0: output est (s16.18) = quantize(s32.32 accumulator), 14 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: output est: bound 8.625837e-2 (L1 worst case), format s16.18 (MSB weight 2^-3), acc_frac
+    // 32, drops 14 bits (Nearest, error var 1.213e-12, mean 1.164e-10), noise gain H2 [1.0],
+    // accumulator 32 bits
+    // accumulator: the exact sum's interval needs 32 bits (rounding constant included)
+    localparam integer W_ACC_OUT_EST = 32;
     localparam integer S_OUT_EST = 14;  // fraction bits dropped: 32 - 18
     localparam signed [W_ACC_OUT_EST-1:0] HALF_OUT_EST = 32'sd8192;  // half an output LSB: 2^13
-    wire signed [27:0] p_out_est_0 = $signed({{16{C_0_0[11]}}, C_0_0}) * $signed({{12{x0[15]}}, x0});  // c_0_0 (s12.17) * x0 (s16.12): exact product, 28 bits = 12 + 16
-    wire signed [W_ACC_OUT_EST-1:0] t_out_est_0 = {{{1{p_out_est_0[27]}}, p_out_est_0}, {3{1'b0}}};  // p_out_est_0, frac 29, sign-extended, aligned to the accumulator LSB 2^-32 (<< 3)
-    wire signed [28:0] p_out_est_1 = $signed({{15{C_0_1[13]}}, C_0_1}) * $signed({{14{x1[14]}}, x1});  // c_0_1 (s14.20) * x1 (s15.12): exact product, 29 bits = 14 + 15
-    wire signed [W_ACC_OUT_EST-1:0] t_out_est_1 = {{3{p_out_est_1[28]}}, p_out_est_1};  // p_out_est_1, frac 32, sign-extended, aligned to the accumulator LSB 2^-32
-    wire signed [27:0] p_out_est_2 = $signed({{16{C_0_2[11]}}, C_0_2}) * $signed({{12{x2[15]}}, x2});  // c_0_2 (s12.19) * x2 (s16.11): exact product, 28 bits = 12 + 16
-    wire signed [W_ACC_OUT_EST-1:0] t_out_est_2 = {{{2{p_out_est_2[27]}}, p_out_est_2}, {2{1'b0}}};  // p_out_est_2, frac 30, sign-extended, aligned to the accumulator LSB 2^-32 (<< 2)
-    wire signed [29:0] p_out_est_3 = $signed({{16{C_0_3[13]}}, C_0_3}) * $signed({{14{x3[15]}}, x3});  // c_0_3 (s14.20) * x3 (s16.11): exact product, 30 bits = 14 + 16
-    wire signed [W_ACC_OUT_EST-1:0] t_out_est_3 = {{{1{p_out_est_3[29]}}, p_out_est_3}, {1{1'b0}}};  // p_out_est_3, frac 31, sign-extended, aligned to the accumulator LSB 2^-32 (<< 1)
-    wire signed [10:0] p_out_est_4 = $signed({{7{C_0_4[3]}}, C_0_4}) * $signed({{4{x4[6]}}, x4});  // c_0_4 (s4.18) * x4 (s7.4): exact product, 11 bits = 4 + 7
-    wire signed [W_ACC_OUT_EST-1:0] t_out_est_4 = {{{11{p_out_est_4[10]}}, p_out_est_4}, {10{1'b0}}};  // p_out_est_4, frac 22, sign-extended, aligned to the accumulator LSB 2^-32 (<< 10)
-    wire signed [7:0] p_out_est_5 = $signed({{7{C_0_5[0]}}, C_0_5}) * $signed({{1{x5[6]}}, x5});  // c_0_5 (s1.16) * x5 (s7.4): exact product, 8 bits = 1 + 7
-    wire signed [W_ACC_OUT_EST-1:0] t_out_est_5 = {{{12{p_out_est_5[7]}}, p_out_est_5}, {12{1'b0}}};  // p_out_est_5, frac 20, sign-extended, aligned to the accumulator LSB 2^-32 (<< 12)
-    wire signed [18:0] p_out_est_6 = $signed({{12{D_0_0[6]}}, D_0_0}) * $signed({{7{in_u[11]}}, in_u});  // d_0_0 (s7.19) * in_u (s12.11): exact product, 19 bits = 7 + 12
-    wire signed [W_ACC_OUT_EST-1:0] t_out_est_6 = {{{11{p_out_est_6[18]}}, p_out_est_6}, {2{1'b0}}};  // p_out_est_6, frac 30, sign-extended, aligned to the accumulator LSB 2^-32 (<< 2)
-    wire signed [20:0] p_out_est_7 = $signed({{16{D_0_1[4]}}, D_0_1}) * $signed({{5{in_y[15]}}, in_y});  // d_0_1 (s5.17) * in_y (s16.15): exact product, 21 bits = 5 + 16
-    wire signed [W_ACC_OUT_EST-1:0] t_out_est_7 = {{11{p_out_est_7[20]}}, p_out_est_7};  // p_out_est_7, frac 32, sign-extended, aligned to the accumulator LSB 2^-32
-    wire signed [W_ACC_OUT_EST-1:0] acc_out_est = t_out_est_0 + t_out_est_1 + t_out_est_2 + t_out_est_3 + t_out_est_4 + t_out_est_5 + t_out_est_6 + t_out_est_7;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_OUT_EST-1:0] rnd_out_est = acc_out_est + HALF_OUT_EST;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_OUT_EST-1:0] q_out_est = rnd_out_est >>> S_OUT_EST;  // arithmetic shift: toward minus infinity
-    wire signed [W_OUT_EST-1:0] out_est_next = q_out_est[15:0];  // s16.18: low 16 bits (the design proves the value fits)
+    // c_0_0 (s12.17) * x0 (s16.12): exact product, 28 bits = 12 + 16
+    wire signed [27:0] p_out_est_0 = $signed({{16{C_0_0[11]}}, C_0_0}) * $signed({{12{x0[15]}}, x0});
+    // p_out_est_0, frac 29, sign-extended, aligned to the accumulator LSB 2^-32 (<< 3)
+    wire signed [W_ACC_OUT_EST-1:0] t_out_est_0 = {{{1{p_out_est_0[27]}}, p_out_est_0}, {3{1'b0}}};
+    // c_0_1 (s14.20) * x1 (s15.12): exact product, 29 bits = 14 + 15
+    wire signed [28:0] p_out_est_1 = $signed({{15{C_0_1[13]}}, C_0_1}) * $signed({{14{x1[14]}}, x1});
+    // p_out_est_1, frac 32, sign-extended, aligned to the accumulator LSB 2^-32
+    wire signed [W_ACC_OUT_EST-1:0] t_out_est_1 = {{3{p_out_est_1[28]}}, p_out_est_1};
+    // c_0_2 (s12.19) * x2 (s16.11): exact product, 28 bits = 12 + 16
+    wire signed [27:0] p_out_est_2 = $signed({{16{C_0_2[11]}}, C_0_2}) * $signed({{12{x2[15]}}, x2});
+    // p_out_est_2, frac 30, sign-extended, aligned to the accumulator LSB 2^-32 (<< 2)
+    wire signed [W_ACC_OUT_EST-1:0] t_out_est_2 = {{{2{p_out_est_2[27]}}, p_out_est_2}, {2{1'b0}}};
+    // c_0_3 (s14.20) * x3 (s16.11): exact product, 30 bits = 14 + 16
+    wire signed [29:0] p_out_est_3 = $signed({{16{C_0_3[13]}}, C_0_3}) * $signed({{14{x3[15]}}, x3});
+    // p_out_est_3, frac 31, sign-extended, aligned to the accumulator LSB 2^-32 (<< 1)
+    wire signed [W_ACC_OUT_EST-1:0] t_out_est_3 = {{{1{p_out_est_3[29]}}, p_out_est_3}, {1{1'b0}}};
+    // c_0_4 (s4.18) * x4 (s7.4): exact product, 11 bits = 4 + 7
+    wire signed [10:0] p_out_est_4 = $signed({{7{C_0_4[3]}}, C_0_4}) * $signed({{4{x4[6]}}, x4});
+    // p_out_est_4, frac 22, sign-extended, aligned to the accumulator LSB 2^-32 (<< 10)
+    wire signed [W_ACC_OUT_EST-1:0] t_out_est_4 = {{{11{p_out_est_4[10]}}, p_out_est_4}, {10{1'b0}}};
+    // c_0_5 (s1.16) * x5 (s7.4): exact product, 8 bits = 1 + 7
+    wire signed [7:0] p_out_est_5 = $signed({{7{C_0_5[0]}}, C_0_5}) * $signed({{1{x5[6]}}, x5});
+    // p_out_est_5, frac 20, sign-extended, aligned to the accumulator LSB 2^-32 (<< 12)
+    wire signed [W_ACC_OUT_EST-1:0] t_out_est_5 = {{{12{p_out_est_5[7]}}, p_out_est_5}, {12{1'b0}}};
+    // d_0_0 (s7.19) * in_u (s12.11): exact product, 19 bits = 7 + 12
+    wire signed [18:0] p_out_est_6 = $signed({{12{D_0_0[6]}}, D_0_0}) * $signed({{7{in_u[11]}}, in_u});
+    // p_out_est_6, frac 30, sign-extended, aligned to the accumulator LSB 2^-32 (<< 2)
+    wire signed [W_ACC_OUT_EST-1:0] t_out_est_6 = {{{11{p_out_est_6[18]}}, p_out_est_6}, {2{1'b0}}};
+    // d_0_1 (s5.17) * in_y (s16.15): exact product, 21 bits = 5 + 16
+    wire signed [20:0] p_out_est_7 = $signed({{16{D_0_1[4]}}, D_0_1}) * $signed({{5{in_y[15]}}, in_y});
+    // p_out_est_7, frac 32, sign-extended, aligned to the accumulator LSB 2^-32
+    wire signed [W_ACC_OUT_EST-1:0] t_out_est_7 = {{11{p_out_est_7[20]}}, p_out_est_7};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_OUT_EST-1:0] acc_out_est = t_out_est_0 + t_out_est_1 + t_out_est_2 + t_out_est_3 + t_out_est_4 + t_out_est_5 + t_out_est_6 + t_out_est_7;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_OUT_EST-1:0] rnd_out_est = acc_out_est + HALF_OUT_EST;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_OUT_EST-1:0] q_out_est = rnd_out_est >>> S_OUT_EST;
+    // s16.18: low 16 bits (the design proves the value fits)
+    wire signed [W_OUT_EST-1:0] out_est_next = q_out_est[15:0];
 
-    // ---- sum 1: state x0 (s16.12) = quantize(s32.28 accumulator), 16 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: x0: bound 4.908349e0 (L1 worst case), format s16.12 (MSB weight 2^3), acc_frac 28, drops 16 bits (Nearest, error var 4.967e-9, mean 1.863e-9), noise gain H2 [0.033483933235514365], accumulator 32 bits
-    localparam integer W_ACC_X0 = 32;  // accumulator: the exact sum's interval needs 32 bits (rounding constant included)
+    // ---- sum 1: state x0 (s16.12) = quantize(s32.28 accumulator), 16 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: x0: bound 4.908349e0 (L1 worst case), format s16.12 (MSB weight 2^3), acc_frac 28, drops
+    // 16 bits (Nearest, error var 4.967e-9, mean 1.863e-9), noise gain H2 [0.033483933235514365],
+    // accumulator 32 bits
+    // accumulator: the exact sum's interval needs 32 bits (rounding constant included)
+    localparam integer W_ACC_X0 = 32;
     localparam integer S_X0 = 16;  // fraction bits dropped: 28 - 12
     localparam signed [W_ACC_X0-1:0] HALF_X0 = 32'sd32768;  // half an output LSB: 2^15
-    wire signed [31:0] p_x0_0 = $signed({{16{A_0_0[15]}}, A_0_0}) * $signed({{16{x0[15]}}, x0});  // a_0_0 (s16.15) * x0 (s16.12): exact product, 32 bits = 16 + 16
-    wire signed [W_ACC_X0-1:0] t_x0_0 = {p_x0_0[30:0], {1{1'b0}}};  // p_x0_0, frac 27, sign-extended, aligned to the accumulator LSB 2^-28 (<< 1)
-    wire signed [24:0] p_x0_1 = $signed({{12{B_0_0[12]}}, B_0_0}) * $signed({{13{in_u[11]}}, in_u});  // b_0_0 (s13.13) * in_u (s12.11): exact product, 25 bits = 13 + 12
-    wire signed [W_ACC_X0-1:0] t_x0_1 = {{{3{p_x0_1[24]}}, p_x0_1}, {4{1'b0}}};  // p_x0_1, frac 24, sign-extended, aligned to the accumulator LSB 2^-28 (<< 4)
-    wire signed [22:0] p_x0_2 = $signed({{16{B_0_1[6]}}, B_0_1}) * $signed({{7{in_y[15]}}, in_y});  // b_0_1 (s7.13) * in_y (s16.15): exact product, 23 bits = 7 + 16
-    wire signed [W_ACC_X0-1:0] t_x0_2 = {{9{p_x0_2[22]}}, p_x0_2};  // p_x0_2, frac 28, sign-extended, aligned to the accumulator LSB 2^-28
-    wire signed [W_ACC_X0-1:0] acc_x0 = t_x0_0 + t_x0_1 + t_x0_2;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_X0-1:0] rnd_x0 = acc_x0 + HALF_X0;  // round half up; the accumulator width includes this constant
+    // a_0_0 (s16.15) * x0 (s16.12): exact product, 32 bits = 16 + 16
+    wire signed [31:0] p_x0_0 = $signed({{16{A_0_0[15]}}, A_0_0}) * $signed({{16{x0[15]}}, x0});
+    // p_x0_0, frac 27, sign-extended, aligned to the accumulator LSB 2^-28 (<< 1)
+    wire signed [W_ACC_X0-1:0] t_x0_0 = {p_x0_0[30:0], {1{1'b0}}};
+    // b_0_0 (s13.13) * in_u (s12.11): exact product, 25 bits = 13 + 12
+    wire signed [24:0] p_x0_1 = $signed({{12{B_0_0[12]}}, B_0_0}) * $signed({{13{in_u[11]}}, in_u});
+    // p_x0_1, frac 24, sign-extended, aligned to the accumulator LSB 2^-28 (<< 4)
+    wire signed [W_ACC_X0-1:0] t_x0_1 = {{{3{p_x0_1[24]}}, p_x0_1}, {4{1'b0}}};
+    // b_0_1 (s7.13) * in_y (s16.15): exact product, 23 bits = 7 + 16
+    wire signed [22:0] p_x0_2 = $signed({{16{B_0_1[6]}}, B_0_1}) * $signed({{7{in_y[15]}}, in_y});
+    // p_x0_2, frac 28, sign-extended, aligned to the accumulator LSB 2^-28
+    wire signed [W_ACC_X0-1:0] t_x0_2 = {{9{p_x0_2[22]}}, p_x0_2};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_X0-1:0] acc_x0 = t_x0_0 + t_x0_1 + t_x0_2;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X0-1:0] rnd_x0 = acc_x0 + HALF_X0;
     wire signed [W_ACC_X0-1:0] q_x0 = rnd_x0 >>> S_X0;  // arithmetic shift: toward minus infinity
-    wire signed [W_X0-1:0] x0_next = q_x0[15:0];  // s16.12: low 16 bits (the design proves the value fits)
+    // s16.12: low 16 bits (the design proves the value fits)
+    wire signed [W_X0-1:0] x0_next = q_x0[15:0];
 
-    // ---- sum 2: state x1 (s15.12) = quantize(s29.26 accumulator), 14 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: x1: bound 2.749481e0 (L1 worst case), format s15.12 (MSB weight 2^2), acc_frac 26, drops 14 bits (Nearest, error var 4.967e-9, mean 7.451e-9), noise gain H2 [0.00869105396613629], accumulator 29 bits
-    localparam integer W_ACC_X1 = 29;  // accumulator: the exact sum's interval needs 29 bits (rounding constant included)
+    // ---- sum 2: state x1 (s15.12) = quantize(s29.26 accumulator), 14 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: x1: bound 2.749481e0 (L1 worst case), format s15.12 (MSB weight 2^2), acc_frac 26, drops
+    // 14 bits (Nearest, error var 4.967e-9, mean 7.451e-9), noise gain H2 [0.00869105396613629],
+    // accumulator 29 bits
+    // accumulator: the exact sum's interval needs 29 bits (rounding constant included)
+    localparam integer W_ACC_X1 = 29;
     localparam integer S_X1 = 14;  // fraction bits dropped: 26 - 12
     localparam signed [W_ACC_X1-1:0] HALF_X1 = 29'sd8192;  // half an output LSB: 2^13
-    wire signed [25:0] p_x1_0 = $signed({{15{A_1_1[10]}}, A_1_1}) * $signed({{11{x1[14]}}, x1});  // a_1_1 (s11.10) * x1 (s15.12): exact product, 26 bits = 11 + 15
-    wire signed [W_ACC_X1-1:0] t_x1_0 = {p_x1_0[24:0], {4{1'b0}}};  // p_x1_0, frac 22, sign-extended, aligned to the accumulator LSB 2^-26 (<< 4)
-    wire signed [20:0] p_x1_1 = $signed({{12{B_1_0[8]}}, B_1_0}) * $signed({{9{in_u[11]}}, in_u});  // b_1_0 (s9.8) * in_u (s12.11): exact product, 21 bits = 9 + 12
-    wire signed [W_ACC_X1-1:0] t_x1_1 = {{{1{p_x1_1[20]}}, p_x1_1}, {7{1'b0}}};  // p_x1_1, frac 19, sign-extended, aligned to the accumulator LSB 2^-26 (<< 7)
-    wire signed [19:0] p_x1_2 = $signed({{16{B_1_1[3]}}, B_1_1}) * $signed({{4{in_y[15]}}, in_y});  // b_1_1 (s4.11) * in_y (s16.15): exact product, 20 bits = 4 + 16
-    wire signed [W_ACC_X1-1:0] t_x1_2 = {{9{p_x1_2[19]}}, p_x1_2};  // p_x1_2, frac 26, sign-extended, aligned to the accumulator LSB 2^-26
-    wire signed [W_ACC_X1-1:0] acc_x1 = t_x1_0 + t_x1_1 + t_x1_2;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_X1-1:0] rnd_x1 = acc_x1 + HALF_X1;  // round half up; the accumulator width includes this constant
+    // a_1_1 (s11.10) * x1 (s15.12): exact product, 26 bits = 11 + 15
+    wire signed [25:0] p_x1_0 = $signed({{15{A_1_1[10]}}, A_1_1}) * $signed({{11{x1[14]}}, x1});
+    // p_x1_0, frac 22, sign-extended, aligned to the accumulator LSB 2^-26 (<< 4)
+    wire signed [W_ACC_X1-1:0] t_x1_0 = {p_x1_0[24:0], {4{1'b0}}};
+    // b_1_0 (s9.8) * in_u (s12.11): exact product, 21 bits = 9 + 12
+    wire signed [20:0] p_x1_1 = $signed({{12{B_1_0[8]}}, B_1_0}) * $signed({{9{in_u[11]}}, in_u});
+    // p_x1_1, frac 19, sign-extended, aligned to the accumulator LSB 2^-26 (<< 7)
+    wire signed [W_ACC_X1-1:0] t_x1_1 = {{{1{p_x1_1[20]}}, p_x1_1}, {7{1'b0}}};
+    // b_1_1 (s4.11) * in_y (s16.15): exact product, 20 bits = 4 + 16
+    wire signed [19:0] p_x1_2 = $signed({{16{B_1_1[3]}}, B_1_1}) * $signed({{4{in_y[15]}}, in_y});
+    // p_x1_2, frac 26, sign-extended, aligned to the accumulator LSB 2^-26
+    wire signed [W_ACC_X1-1:0] t_x1_2 = {{9{p_x1_2[19]}}, p_x1_2};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_X1-1:0] acc_x1 = t_x1_0 + t_x1_1 + t_x1_2;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X1-1:0] rnd_x1 = acc_x1 + HALF_X1;
     wire signed [W_ACC_X1-1:0] q_x1 = rnd_x1 >>> S_X1;  // arithmetic shift: toward minus infinity
-    wire signed [W_X1-1:0] x1_next = q_x1[14:0];  // s15.12: low 15 bits (the design proves the value fits)
+    // s15.12: low 15 bits (the design proves the value fits)
+    wire signed [W_X1-1:0] x1_next = q_x1[14:0];
 
-    // ---- sum 3: state x2 (s16.11) = quantize(s32.26 accumulator), 15 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: x2: bound 9.932248e0 (L1 worst case), format s16.11 (MSB weight 2^4), acc_frac 26, drops 15 bits (Nearest, error var 1.987e-8, mean 7.451e-9), noise gain H2 [0.025564486183691476], accumulator 32 bits
-    localparam integer W_ACC_X2 = 32;  // accumulator: the exact sum's interval needs 32 bits (rounding constant included)
+    // ---- sum 3: state x2 (s16.11) = quantize(s32.26 accumulator), 15 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: x2: bound 9.932248e0 (L1 worst case), format s16.11 (MSB weight 2^4), acc_frac 26, drops
+    // 15 bits (Nearest, error var 1.987e-8, mean 7.451e-9), noise gain H2 [0.025564486183691476],
+    // accumulator 32 bits
+    // accumulator: the exact sum's interval needs 32 bits (rounding constant included)
+    localparam integer W_ACC_X2 = 32;
     localparam integer S_X2 = 15;  // fraction bits dropped: 26 - 11
     localparam signed [W_ACC_X2-1:0] HALF_X2 = 32'sd16384;  // half an output LSB: 2^14
-    wire signed [31:0] p_x2_0 = $signed({{16{A_2_2[15]}}, A_2_2}) * $signed({{16{x2[15]}}, x2});  // a_2_2 (s16.15) * x2 (s16.11): exact product, 32 bits = 16 + 16
-    wire signed [W_ACC_X2-1:0] t_x2_0 = p_x2_0;  // p_x2_0, frac 26, sign-extended, aligned to the accumulator LSB 2^-26
-    wire signed [30:0] p_x2_1 = $signed({{16{A_2_3[14]}}, A_2_3}) * $signed({{15{x3[15]}}, x3});  // a_2_3 (s15.14) * x3 (s16.11): exact product, 31 bits = 15 + 16
-    wire signed [W_ACC_X2-1:0] t_x2_1 = {p_x2_1, {1{1'b0}}};  // p_x2_1, frac 25, sign-extended, aligned to the accumulator LSB 2^-26 (<< 1)
-    wire signed [22:0] p_x2_2 = $signed({{12{B_2_0[10]}}, B_2_0}) * $signed({{11{in_u[11]}}, in_u});  // b_2_0 (s11.13) * in_u (s12.11): exact product, 23 bits = 11 + 12
-    wire signed [W_ACC_X2-1:0] t_x2_2 = {{{7{p_x2_2[22]}}, p_x2_2}, {2{1'b0}}};  // p_x2_2, frac 24, sign-extended, aligned to the accumulator LSB 2^-26 (<< 2)
-    wire signed [20:0] p_x2_3 = $signed({{16{B_2_1[4]}}, B_2_1}) * $signed({{5{in_y[15]}}, in_y});  // b_2_1 (s5.11) * in_y (s16.15): exact product, 21 bits = 5 + 16
-    wire signed [W_ACC_X2-1:0] t_x2_3 = {{11{p_x2_3[20]}}, p_x2_3};  // p_x2_3, frac 26, sign-extended, aligned to the accumulator LSB 2^-26
-    wire signed [W_ACC_X2-1:0] acc_x2 = t_x2_0 + t_x2_1 + t_x2_2 + t_x2_3;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_X2-1:0] rnd_x2 = acc_x2 + HALF_X2;  // round half up; the accumulator width includes this constant
+    // a_2_2 (s16.15) * x2 (s16.11): exact product, 32 bits = 16 + 16
+    wire signed [31:0] p_x2_0 = $signed({{16{A_2_2[15]}}, A_2_2}) * $signed({{16{x2[15]}}, x2});
+    // p_x2_0, frac 26, sign-extended, aligned to the accumulator LSB 2^-26
+    wire signed [W_ACC_X2-1:0] t_x2_0 = p_x2_0;
+    // a_2_3 (s15.14) * x3 (s16.11): exact product, 31 bits = 15 + 16
+    wire signed [30:0] p_x2_1 = $signed({{16{A_2_3[14]}}, A_2_3}) * $signed({{15{x3[15]}}, x3});
+    // p_x2_1, frac 25, sign-extended, aligned to the accumulator LSB 2^-26 (<< 1)
+    wire signed [W_ACC_X2-1:0] t_x2_1 = {p_x2_1, {1{1'b0}}};
+    // b_2_0 (s11.13) * in_u (s12.11): exact product, 23 bits = 11 + 12
+    wire signed [22:0] p_x2_2 = $signed({{12{B_2_0[10]}}, B_2_0}) * $signed({{11{in_u[11]}}, in_u});
+    // p_x2_2, frac 24, sign-extended, aligned to the accumulator LSB 2^-26 (<< 2)
+    wire signed [W_ACC_X2-1:0] t_x2_2 = {{{7{p_x2_2[22]}}, p_x2_2}, {2{1'b0}}};
+    // b_2_1 (s5.11) * in_y (s16.15): exact product, 21 bits = 5 + 16
+    wire signed [20:0] p_x2_3 = $signed({{16{B_2_1[4]}}, B_2_1}) * $signed({{5{in_y[15]}}, in_y});
+    // p_x2_3, frac 26, sign-extended, aligned to the accumulator LSB 2^-26
+    wire signed [W_ACC_X2-1:0] t_x2_3 = {{11{p_x2_3[20]}}, p_x2_3};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_X2-1:0] acc_x2 = t_x2_0 + t_x2_1 + t_x2_2 + t_x2_3;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X2-1:0] rnd_x2 = acc_x2 + HALF_X2;
     wire signed [W_ACC_X2-1:0] q_x2 = rnd_x2 >>> S_X2;  // arithmetic shift: toward minus infinity
-    wire signed [W_X2-1:0] x2_next = q_x2[15:0];  // s16.11: low 16 bits (the design proves the value fits)
+    // s16.11: low 16 bits (the design proves the value fits)
+    wire signed [W_X2-1:0] x2_next = q_x2[15:0];
 
-    // ---- sum 4: state x3 (s16.11) = quantize(s34.28 accumulator), 17 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: x3: bound 9.930835e0 (L1 worst case), format s16.11 (MSB weight 2^4), acc_frac 28, drops 17 bits (Nearest, error var 1.987e-8, mean 1.863e-9), noise gain H2 [0.026262515718052687], accumulator 34 bits
-    localparam integer W_ACC_X3 = 34;  // accumulator: the exact sum's interval needs 34 bits (rounding constant included)
+    // ---- sum 4: state x3 (s16.11) = quantize(s34.28 accumulator), 17 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: x3: bound 9.930835e0 (L1 worst case), format s16.11 (MSB weight 2^4), acc_frac 28, drops
+    // 17 bits (Nearest, error var 1.987e-8, mean 1.863e-9), noise gain H2 [0.026262515718052687],
+    // accumulator 34 bits
+    // accumulator: the exact sum's interval needs 34 bits (rounding constant included)
+    localparam integer W_ACC_X3 = 34;
     localparam integer S_X3 = 17;  // fraction bits dropped: 28 - 11
     localparam signed [W_ACC_X3-1:0] HALF_X3 = 34'sd65536;  // half an output LSB: 2^16
-    wire signed [30:0] p_x3_0 = $signed({{16{A_3_2[14]}}, A_3_2}) * $signed({{15{x2[15]}}, x2});  // a_3_2 (s15.14) * x2 (s16.11): exact product, 31 bits = 15 + 16
-    wire signed [W_ACC_X3-1:0] t_x3_0 = {p_x3_0, {3{1'b0}}};  // p_x3_0, frac 25, sign-extended, aligned to the accumulator LSB 2^-28 (<< 3)
-    wire signed [31:0] p_x3_1 = $signed({{16{A_3_3[15]}}, A_3_3}) * $signed({{16{x3[15]}}, x3});  // a_3_3 (s16.15) * x3 (s16.11): exact product, 32 bits = 16 + 16
-    wire signed [W_ACC_X3-1:0] t_x3_1 = {p_x3_1, {2{1'b0}}};  // p_x3_1, frac 26, sign-extended, aligned to the accumulator LSB 2^-28 (<< 2)
-    wire signed [21:0] p_x3_2 = $signed({{12{B_3_0[9]}}, B_3_0}) * $signed({{10{in_u[11]}}, in_u});  // b_3_0 (s10.11) * in_u (s12.11): exact product, 22 bits = 10 + 12
-    wire signed [W_ACC_X3-1:0] t_x3_2 = {{{6{p_x3_2[21]}}, p_x3_2}, {6{1'b0}}};  // p_x3_2, frac 22, sign-extended, aligned to the accumulator LSB 2^-28 (<< 6)
-    wire signed [20:0] p_x3_3 = $signed({{16{B_3_1[4]}}, B_3_1}) * $signed({{5{in_y[15]}}, in_y});  // b_3_1 (s5.13) * in_y (s16.15): exact product, 21 bits = 5 + 16
-    wire signed [W_ACC_X3-1:0] t_x3_3 = {{13{p_x3_3[20]}}, p_x3_3};  // p_x3_3, frac 28, sign-extended, aligned to the accumulator LSB 2^-28
-    wire signed [W_ACC_X3-1:0] acc_x3 = t_x3_0 + t_x3_1 + t_x3_2 + t_x3_3;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_X3-1:0] rnd_x3 = acc_x3 + HALF_X3;  // round half up; the accumulator width includes this constant
+    // a_3_2 (s15.14) * x2 (s16.11): exact product, 31 bits = 15 + 16
+    wire signed [30:0] p_x3_0 = $signed({{16{A_3_2[14]}}, A_3_2}) * $signed({{15{x2[15]}}, x2});
+    // p_x3_0, frac 25, sign-extended, aligned to the accumulator LSB 2^-28 (<< 3)
+    wire signed [W_ACC_X3-1:0] t_x3_0 = {p_x3_0, {3{1'b0}}};
+    // a_3_3 (s16.15) * x3 (s16.11): exact product, 32 bits = 16 + 16
+    wire signed [31:0] p_x3_1 = $signed({{16{A_3_3[15]}}, A_3_3}) * $signed({{16{x3[15]}}, x3});
+    // p_x3_1, frac 26, sign-extended, aligned to the accumulator LSB 2^-28 (<< 2)
+    wire signed [W_ACC_X3-1:0] t_x3_1 = {p_x3_1, {2{1'b0}}};
+    // b_3_0 (s10.11) * in_u (s12.11): exact product, 22 bits = 10 + 12
+    wire signed [21:0] p_x3_2 = $signed({{12{B_3_0[9]}}, B_3_0}) * $signed({{10{in_u[11]}}, in_u});
+    // p_x3_2, frac 22, sign-extended, aligned to the accumulator LSB 2^-28 (<< 6)
+    wire signed [W_ACC_X3-1:0] t_x3_2 = {{{6{p_x3_2[21]}}, p_x3_2}, {6{1'b0}}};
+    // b_3_1 (s5.13) * in_y (s16.15): exact product, 21 bits = 5 + 16
+    wire signed [20:0] p_x3_3 = $signed({{16{B_3_1[4]}}, B_3_1}) * $signed({{5{in_y[15]}}, in_y});
+    // p_x3_3, frac 28, sign-extended, aligned to the accumulator LSB 2^-28
+    wire signed [W_ACC_X3-1:0] t_x3_3 = {{13{p_x3_3[20]}}, p_x3_3};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_X3-1:0] acc_x3 = t_x3_0 + t_x3_1 + t_x3_2 + t_x3_3;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X3-1:0] rnd_x3 = acc_x3 + HALF_X3;
     wire signed [W_ACC_X3-1:0] q_x3 = rnd_x3 >>> S_X3;  // arithmetic shift: toward minus infinity
-    wire signed [W_X3-1:0] x3_next = q_x3[15:0];  // s16.11: low 16 bits (the design proves the value fits)
+    // s16.11: low 16 bits (the design proves the value fits)
+    wire signed [W_X3-1:0] x3_next = q_x3[15:0];
 
-    // ---- sum 5: state x4 (s7.4) = quantize(s17.13 accumulator), 9 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: x4: bound 2.619843e0 (L1 worst case), format s7.4 (MSB weight 2^2), acc_frac 13, drops 9 bits (Nearest, error var 3.255e-4, mean 6.104e-5), noise gain H2 [3.4396296748316106e-5], accumulator 17 bits
-    localparam integer W_ACC_X4 = 17;  // accumulator: the exact sum's interval needs 17 bits (rounding constant included)
+    // ---- sum 5: state x4 (s7.4) = quantize(s17.13 accumulator), 9 bits dropped, nearest (add half
+    // an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: x4: bound 2.619843e0 (L1 worst case), format s7.4 (MSB weight 2^2), acc_frac 13, drops 9
+    // bits (Nearest, error var 3.255e-4, mean 6.104e-5), noise gain H2 [3.4396296748316106e-5],
+    // accumulator 17 bits
+    // accumulator: the exact sum's interval needs 17 bits (rounding constant included)
+    localparam integer W_ACC_X4 = 17;
     localparam integer S_X4 = 9;  // fraction bits dropped: 13 - 4
     localparam signed [W_ACC_X4-1:0] HALF_X4 = 17'sd256;  // half an output LSB: 2^8
-    wire signed [12:0] p_x4_0 = $signed({{7{A_4_4[5]}}, A_4_4}) * $signed({{6{x4[6]}}, x4});  // a_4_4 (s6.5) * x4 (s7.4): exact product, 13 bits = 6 + 7
-    wire signed [W_ACC_X4-1:0] t_x4_0 = {p_x4_0, {4{1'b0}}};  // p_x4_0, frac 9, sign-extended, aligned to the accumulator LSB 2^-13 (<< 4)
-    wire signed [8:0] p_x4_1 = $signed({{7{A_4_5[1]}}, A_4_5}) * $signed({{2{x5[6]}}, x5});  // a_4_5 (s2.1) * x5 (s7.4): exact product, 9 bits = 2 + 7
-    wire signed [W_ACC_X4-1:0] t_x4_1 = {p_x4_1, {8{1'b0}}};  // p_x4_1, frac 5, sign-extended, aligned to the accumulator LSB 2^-13 (<< 8)
-    wire signed [14:0] p_x4_2 = $signed({{12{B_4_0[2]}}, B_4_0}) * $signed({{3{in_u[11]}}, in_u});  // b_4_0 (s3.2) * in_u (s12.11): exact product, 15 bits = 3 + 12
-    wire signed [W_ACC_X4-1:0] t_x4_2 = {{2{p_x4_2[14]}}, p_x4_2};  // p_x4_2, frac 13, sign-extended, aligned to the accumulator LSB 2^-13
-    wire signed [W_ACC_X4-1:0] acc_x4 = t_x4_0 + t_x4_1 + t_x4_2;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_X4-1:0] rnd_x4 = acc_x4 + HALF_X4;  // round half up; the accumulator width includes this constant
+    // a_4_4 (s6.5) * x4 (s7.4): exact product, 13 bits = 6 + 7
+    wire signed [12:0] p_x4_0 = $signed({{7{A_4_4[5]}}, A_4_4}) * $signed({{6{x4[6]}}, x4});
+    // p_x4_0, frac 9, sign-extended, aligned to the accumulator LSB 2^-13 (<< 4)
+    wire signed [W_ACC_X4-1:0] t_x4_0 = {p_x4_0, {4{1'b0}}};
+    // a_4_5 (s2.1) * x5 (s7.4): exact product, 9 bits = 2 + 7
+    wire signed [8:0] p_x4_1 = $signed({{7{A_4_5[1]}}, A_4_5}) * $signed({{2{x5[6]}}, x5});
+    // p_x4_1, frac 5, sign-extended, aligned to the accumulator LSB 2^-13 (<< 8)
+    wire signed [W_ACC_X4-1:0] t_x4_1 = {p_x4_1, {8{1'b0}}};
+    // b_4_0 (s3.2) * in_u (s12.11): exact product, 15 bits = 3 + 12
+    wire signed [14:0] p_x4_2 = $signed({{12{B_4_0[2]}}, B_4_0}) * $signed({{3{in_u[11]}}, in_u});
+    // p_x4_2, frac 13, sign-extended, aligned to the accumulator LSB 2^-13
+    wire signed [W_ACC_X4-1:0] t_x4_2 = {{2{p_x4_2[14]}}, p_x4_2};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_X4-1:0] acc_x4 = t_x4_0 + t_x4_1 + t_x4_2;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X4-1:0] rnd_x4 = acc_x4 + HALF_X4;
     wire signed [W_ACC_X4-1:0] q_x4 = rnd_x4 >>> S_X4;  // arithmetic shift: toward minus infinity
-    wire signed [W_X4-1:0] x4_next = q_x4[6:0];  // s7.4: low 7 bits (the design proves the value fits)
+    // s7.4: low 7 bits (the design proves the value fits)
+    wire signed [W_X4-1:0] x4_next = q_x4[6:0];
 
-    // ---- sum 6: state x5 (s7.4) = quantize(s18.14 accumulator), 10 bits dropped, nearest (add half an LSB, then arithmetic shift right), wrap (keep the low bits)
-    //      why: x5: bound 2.659555e0 (L1 worst case), format s7.4 (MSB weight 2^2), acc_frac 14, drops 10 bits (Nearest, error var 3.255e-4, mean 3.052e-5), noise gain H2 [3.5477870834157016e-5], accumulator 18 bits
-    localparam integer W_ACC_X5 = 18;  // accumulator: the exact sum's interval needs 18 bits (rounding constant included)
+    // ---- sum 6: state x5 (s7.4) = quantize(s18.14 accumulator), 10 bits dropped, nearest (add
+    // half an LSB, then arithmetic shift right), wrap (keep the low bits)
+    // why: x5: bound 2.659555e0 (L1 worst case), format s7.4 (MSB weight 2^2), acc_frac 14, drops
+    // 10 bits (Nearest, error var 3.255e-4, mean 3.052e-5), noise gain H2 [3.5477870834157016e-5],
+    // accumulator 18 bits
+    // accumulator: the exact sum's interval needs 18 bits (rounding constant included)
+    localparam integer W_ACC_X5 = 18;
     localparam integer S_X5 = 10;  // fraction bits dropped: 14 - 4
     localparam signed [W_ACC_X5-1:0] HALF_X5 = 18'sd512;  // half an output LSB: 2^9
-    wire signed [13:0] p_x5_0 = $signed({{7{A_5_4[6]}}, A_5_4}) * $signed({{7{x4[6]}}, x4});  // a_5_4 (s7.7) * x4 (s7.4): exact product, 14 bits = 7 + 7
-    wire signed [W_ACC_X5-1:0] t_x5_0 = {{{1{p_x5_0[13]}}, p_x5_0}, {3{1'b0}}};  // p_x5_0, frac 11, sign-extended, aligned to the accumulator LSB 2^-14 (<< 3)
-    wire signed [13:0] p_x5_1 = $signed({{7{A_5_5[6]}}, A_5_5}) * $signed({{7{x5[6]}}, x5});  // a_5_5 (s7.6) * x5 (s7.4): exact product, 14 bits = 7 + 7
-    wire signed [W_ACC_X5-1:0] t_x5_1 = {p_x5_1, {4{1'b0}}};  // p_x5_1, frac 10, sign-extended, aligned to the accumulator LSB 2^-14 (<< 4)
-    wire signed [14:0] p_x5_2 = $signed({{12{B_5_0[2]}}, B_5_0}) * $signed({{3{in_u[11]}}, in_u});  // b_5_0 (s3.3) * in_u (s12.11): exact product, 15 bits = 3 + 12
-    wire signed [W_ACC_X5-1:0] t_x5_2 = {{3{p_x5_2[14]}}, p_x5_2};  // p_x5_2, frac 14, sign-extended, aligned to the accumulator LSB 2^-14
-    wire signed [W_ACC_X5-1:0] acc_x5 = t_x5_0 + t_x5_1 + t_x5_2;  // exact sum: no term can overflow the accumulator
-    wire signed [W_ACC_X5-1:0] rnd_x5 = acc_x5 + HALF_X5;  // round half up; the accumulator width includes this constant
+    // a_5_4 (s7.7) * x4 (s7.4): exact product, 14 bits = 7 + 7
+    wire signed [13:0] p_x5_0 = $signed({{7{A_5_4[6]}}, A_5_4}) * $signed({{7{x4[6]}}, x4});
+    // p_x5_0, frac 11, sign-extended, aligned to the accumulator LSB 2^-14 (<< 3)
+    wire signed [W_ACC_X5-1:0] t_x5_0 = {{{1{p_x5_0[13]}}, p_x5_0}, {3{1'b0}}};
+    // a_5_5 (s7.6) * x5 (s7.4): exact product, 14 bits = 7 + 7
+    wire signed [13:0] p_x5_1 = $signed({{7{A_5_5[6]}}, A_5_5}) * $signed({{7{x5[6]}}, x5});
+    // p_x5_1, frac 10, sign-extended, aligned to the accumulator LSB 2^-14 (<< 4)
+    wire signed [W_ACC_X5-1:0] t_x5_1 = {p_x5_1, {4{1'b0}}};
+    // b_5_0 (s3.3) * in_u (s12.11): exact product, 15 bits = 3 + 12
+    wire signed [14:0] p_x5_2 = $signed({{12{B_5_0[2]}}, B_5_0}) * $signed({{3{in_u[11]}}, in_u});
+    // p_x5_2, frac 14, sign-extended, aligned to the accumulator LSB 2^-14
+    wire signed [W_ACC_X5-1:0] t_x5_2 = {{3{p_x5_2[14]}}, p_x5_2};
+    // exact sum: no term can overflow the accumulator
+    wire signed [W_ACC_X5-1:0] acc_x5 = t_x5_0 + t_x5_1 + t_x5_2;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X5-1:0] rnd_x5 = acc_x5 + HALF_X5;
     wire signed [W_ACC_X5-1:0] q_x5 = rnd_x5 >>> S_X5;  // arithmetic shift: toward minus infinity
-    wire signed [W_X5-1:0] x5_next = q_x5[6:0];  // s7.4: low 7 bits (the design proves the value fits)
+    // s7.4: low 7 bits (the design proves the value fits)
+    wire signed [W_X5-1:0] x5_next = q_x5[6:0];
 
     // ---- registers: reset, then one sample per accepting edge ----
     always @(posedge clk) begin

@@ -31,17 +31,23 @@ architecture rtl of stm32_kalman6 is
   constant W_IN_Y : natural := 16;
   -- port out_est: out `est`, s16.18 (raw code)
   constant W_OUT_EST : natural := 16;
-  -- state x0 s16.12: bound 4.908349e0, MSB 2^3, 0.70 bits of headroom over the bound, LSB 2^-12; greedy descent from the 16-bit baseline (117 moves, inner margin 0.800)
+  -- state x0 s16.12: bound 4.908349e0, MSB 2^3, 0.70 bits of headroom over the bound, LSB 2^-12;
+  -- greedy descent from the 16-bit baseline (117 moves, inner margin 0.800)
   constant W_X0 : natural := 16;
-  -- state x1 s15.12: bound 2.749481e0, MSB 2^2, 0.54 bits of headroom over the bound, LSB 2^-12; greedy descent from the 16-bit baseline (117 moves, inner margin 0.800)
+  -- state x1 s15.12: bound 2.749481e0, MSB 2^2, 0.54 bits of headroom over the bound, LSB 2^-12;
+  -- greedy descent from the 16-bit baseline (117 moves, inner margin 0.800)
   constant W_X1 : natural := 15;
-  -- state x2 s16.11: bound 9.932248e0, MSB 2^4, 0.69 bits of headroom over the bound, LSB 2^-11; greedy descent from the 16-bit baseline (117 moves, inner margin 0.800)
+  -- state x2 s16.11: bound 9.932248e0, MSB 2^4, 0.69 bits of headroom over the bound, LSB 2^-11;
+  -- greedy descent from the 16-bit baseline (117 moves, inner margin 0.800)
   constant W_X2 : natural := 16;
-  -- state x3 s16.11: bound 9.930835e0, MSB 2^4, 0.69 bits of headroom over the bound, LSB 2^-11; greedy descent from the 16-bit baseline (117 moves, inner margin 0.800)
+  -- state x3 s16.11: bound 9.930835e0, MSB 2^4, 0.69 bits of headroom over the bound, LSB 2^-11;
+  -- greedy descent from the 16-bit baseline (117 moves, inner margin 0.800)
   constant W_X3 : natural := 16;
-  -- state x4 s7.4: bound 2.619843e0, MSB 2^2, 0.61 bits of headroom over the bound, LSB 2^-4; greedy descent from the 16-bit baseline (117 moves, inner margin 0.800)
+  -- state x4 s7.4: bound 2.619843e0, MSB 2^2, 0.61 bits of headroom over the bound, LSB 2^-4;
+  -- greedy descent from the 16-bit baseline (117 moves, inner margin 0.800)
   constant W_X4 : natural := 7;
-  -- state x5 s7.4: bound 2.659555e0, MSB 2^2, 0.59 bits of headroom over the bound, LSB 2^-4; greedy descent from the 16-bit baseline (117 moves, inner margin 0.800)
+  -- state x5 s7.4: bound 2.659555e0, MSB 2^2, 0.59 bits of headroom over the bound, LSB 2^-4;
+  -- greedy descent from the 16-bit baseline (117 moves, inner margin 0.800)
   constant W_X5 : natural := 7;
   -- coefficient c_0_0 s12.17
   constant W_C_0_0 : natural := 12;
@@ -155,43 +161,57 @@ architecture rtl of stm32_kalman6 is
   constant W_B_5_0 : natural := 3;
   -- b_5_0 = 3 * 2^-3 = 3.75e-1 (wanted 4.129410248810102e-1)
   constant B_5_0 : signed(W_B_5_0 - 1 downto 0) := to_signed(3, 3);
-  -- accumulator of out_est, LSB 2^-32: output est: bound 8.625837e-2 (L1 worst case), format s16.18 (MSB weight 2^-3), acc_frac 32, drops 14 bits (Nearest, error var 1.213e-12, mean 1.164e-10), noise gain H2 [1.0], accumulator 32 bits
+  -- accumulator of out_est, LSB 2^-32: output est: bound 8.625837e-2 (L1 worst case), format s16.18
+  -- (MSB weight 2^-3), acc_frac 32, drops 14 bits (Nearest, error var 1.213e-12, mean 1.164e-10),
+  -- noise gain H2 [1.0], accumulator 32 bits
   constant W_ACC_OUT_EST : natural := 32;
   -- 2^13: half an LSB of out_est, round half up (the bound includes it)
   constant HALF_OUT_EST : signed(W_ACC_OUT_EST - 1 downto 0) := to_signed(8192, 32);
   -- out_est before overflow handling: drops 14 bit(s) (Nearest): arithmetic shift right
   constant W_Q_OUT_EST : natural := 32;
-  -- accumulator of x0, LSB 2^-28: x0: bound 4.908349e0 (L1 worst case), format s16.12 (MSB weight 2^3), acc_frac 28, drops 16 bits (Nearest, error var 4.967e-9, mean 1.863e-9), noise gain H2 [0.033483933235514365], accumulator 32 bits
+  -- accumulator of x0, LSB 2^-28: x0: bound 4.908349e0 (L1 worst case), format s16.12 (MSB weight
+  -- 2^3), acc_frac 28, drops 16 bits (Nearest, error var 4.967e-9, mean 1.863e-9), noise gain H2
+  -- [0.033483933235514365], accumulator 32 bits
   constant W_ACC_X0 : natural := 32;
   -- 2^15: half an LSB of x0, round half up (the bound includes it)
   constant HALF_X0 : signed(W_ACC_X0 - 1 downto 0) := to_signed(32768, 32);
   -- x0 before overflow handling: drops 16 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X0 : natural := 32;
-  -- accumulator of x1, LSB 2^-26: x1: bound 2.749481e0 (L1 worst case), format s15.12 (MSB weight 2^2), acc_frac 26, drops 14 bits (Nearest, error var 4.967e-9, mean 7.451e-9), noise gain H2 [0.00869105396613629], accumulator 29 bits
+  -- accumulator of x1, LSB 2^-26: x1: bound 2.749481e0 (L1 worst case), format s15.12 (MSB weight
+  -- 2^2), acc_frac 26, drops 14 bits (Nearest, error var 4.967e-9, mean 7.451e-9), noise gain H2
+  -- [0.00869105396613629], accumulator 29 bits
   constant W_ACC_X1 : natural := 29;
   -- 2^13: half an LSB of x1, round half up (the bound includes it)
   constant HALF_X1 : signed(W_ACC_X1 - 1 downto 0) := to_signed(8192, 29);
   -- x1 before overflow handling: drops 14 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X1 : natural := 29;
-  -- accumulator of x2, LSB 2^-26: x2: bound 9.932248e0 (L1 worst case), format s16.11 (MSB weight 2^4), acc_frac 26, drops 15 bits (Nearest, error var 1.987e-8, mean 7.451e-9), noise gain H2 [0.025564486183691476], accumulator 32 bits
+  -- accumulator of x2, LSB 2^-26: x2: bound 9.932248e0 (L1 worst case), format s16.11 (MSB weight
+  -- 2^4), acc_frac 26, drops 15 bits (Nearest, error var 1.987e-8, mean 7.451e-9), noise gain H2
+  -- [0.025564486183691476], accumulator 32 bits
   constant W_ACC_X2 : natural := 32;
   -- 2^14: half an LSB of x2, round half up (the bound includes it)
   constant HALF_X2 : signed(W_ACC_X2 - 1 downto 0) := to_signed(16384, 32);
   -- x2 before overflow handling: drops 15 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X2 : natural := 32;
-  -- accumulator of x3, LSB 2^-28: x3: bound 9.930835e0 (L1 worst case), format s16.11 (MSB weight 2^4), acc_frac 28, drops 17 bits (Nearest, error var 1.987e-8, mean 1.863e-9), noise gain H2 [0.026262515718052687], accumulator 34 bits
+  -- accumulator of x3, LSB 2^-28: x3: bound 9.930835e0 (L1 worst case), format s16.11 (MSB weight
+  -- 2^4), acc_frac 28, drops 17 bits (Nearest, error var 1.987e-8, mean 1.863e-9), noise gain H2
+  -- [0.026262515718052687], accumulator 34 bits
   constant W_ACC_X3 : natural := 34;
   -- 2^16: half an LSB of x3, round half up (the bound includes it)
   constant HALF_X3 : signed(W_ACC_X3 - 1 downto 0) := to_signed(65536, 34);
   -- x3 before overflow handling: drops 17 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X3 : natural := 34;
-  -- accumulator of x4, LSB 2^-13: x4: bound 2.619843e0 (L1 worst case), format s7.4 (MSB weight 2^2), acc_frac 13, drops 9 bits (Nearest, error var 3.255e-4, mean 6.104e-5), noise gain H2 [3.4396296748316106e-5], accumulator 17 bits
+  -- accumulator of x4, LSB 2^-13: x4: bound 2.619843e0 (L1 worst case), format s7.4 (MSB weight
+  -- 2^2), acc_frac 13, drops 9 bits (Nearest, error var 3.255e-4, mean 6.104e-5), noise gain H2
+  -- [3.4396296748316106e-5], accumulator 17 bits
   constant W_ACC_X4 : natural := 17;
   -- 2^8: half an LSB of x4, round half up (the bound includes it)
   constant HALF_X4 : signed(W_ACC_X4 - 1 downto 0) := to_signed(256, 17);
   -- x4 before overflow handling: drops 9 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X4 : natural := 17;
-  -- accumulator of x5, LSB 2^-14: x5: bound 2.659555e0 (L1 worst case), format s7.4 (MSB weight 2^2), acc_frac 14, drops 10 bits (Nearest, error var 3.255e-4, mean 3.052e-5), noise gain H2 [3.5477870834157016e-5], accumulator 18 bits
+  -- accumulator of x5, LSB 2^-14: x5: bound 2.659555e0 (L1 worst case), format s7.4 (MSB weight
+  -- 2^2), acc_frac 14, drops 10 bits (Nearest, error var 3.255e-4, mean 3.052e-5), noise gain H2
+  -- [3.5477870834157016e-5], accumulator 18 bits
   constant W_ACC_X5 : natural := 18;
   -- 2^9: half an LSB of x5, round half up (the bound includes it)
   constant HALF_X5 : signed(W_ACC_X5 - 1 downto 0) := to_signed(512, 18);
@@ -210,17 +230,25 @@ architecture rtl of stm32_kalman6 is
   signal x4_next : signed(W_X4 - 1 downto 0);  -- next state, s7.4
   signal x5 : signed(W_X5 - 1 downto 0);  -- state register, s7.4
   signal x5_next : signed(W_X5 - 1 downto 0);  -- next state, s7.4
-  signal out_est_next : signed(W_OUT_EST - 1 downto 0);  -- output value of the sample being accepted, s16.18
+  -- output value of the sample being accepted, s16.18
+  signal out_est_next : signed(W_OUT_EST - 1 downto 0);
   signal acc_out_est : signed(W_ACC_OUT_EST - 1 downto 0);  -- exact sum, LSB 2^-32
-  signal p_out_est_0 : signed(27 downto 0);  -- c_0_0 (s12.17) * x0 (s16.12): exact, 28 bits, LSB 2^-29
-  signal p_out_est_1 : signed(28 downto 0);  -- c_0_1 (s14.20) * x1 (s15.12): exact, 29 bits, LSB 2^-32
-  signal p_out_est_2 : signed(27 downto 0);  -- c_0_2 (s12.19) * x2 (s16.11): exact, 28 bits, LSB 2^-30
-  signal p_out_est_3 : signed(29 downto 0);  -- c_0_3 (s14.20) * x3 (s16.11): exact, 30 bits, LSB 2^-31
+  -- c_0_0 (s12.17) * x0 (s16.12): exact, 28 bits, LSB 2^-29
+  signal p_out_est_0 : signed(27 downto 0);
+  -- c_0_1 (s14.20) * x1 (s15.12): exact, 29 bits, LSB 2^-32
+  signal p_out_est_1 : signed(28 downto 0);
+  -- c_0_2 (s12.19) * x2 (s16.11): exact, 28 bits, LSB 2^-30
+  signal p_out_est_2 : signed(27 downto 0);
+  -- c_0_3 (s14.20) * x3 (s16.11): exact, 30 bits, LSB 2^-31
+  signal p_out_est_3 : signed(29 downto 0);
   signal p_out_est_4 : signed(10 downto 0);  -- c_0_4 (s4.18) * x4 (s7.4): exact, 11 bits, LSB 2^-22
   signal p_out_est_5 : signed(7 downto 0);  -- c_0_5 (s1.16) * x5 (s7.4): exact, 8 bits, LSB 2^-20
-  signal p_out_est_6 : signed(18 downto 0);  -- d_0_0 (s7.19) * in_u (s12.11): exact, 19 bits, LSB 2^-30
-  signal p_out_est_7 : signed(20 downto 0);  -- d_0_1 (s5.17) * in_y (s16.15): exact, 21 bits, LSB 2^-32
-  signal q_out_est : signed(W_Q_OUT_EST - 1 downto 0);  -- out_est in LSBs of 2^-18, before overflow handling
+  -- d_0_0 (s7.19) * in_u (s12.11): exact, 19 bits, LSB 2^-30
+  signal p_out_est_6 : signed(18 downto 0);
+  -- d_0_1 (s5.17) * in_y (s16.15): exact, 21 bits, LSB 2^-32
+  signal p_out_est_7 : signed(20 downto 0);
+  -- out_est in LSBs of 2^-18, before overflow handling
+  signal q_out_est : signed(W_Q_OUT_EST - 1 downto 0);
   signal acc_x0 : signed(W_ACC_X0 - 1 downto 0);  -- exact sum, LSB 2^-28
   signal p_x0_0 : signed(31 downto 0);  -- a_0_0 (s16.15) * x0 (s16.12): exact, 32 bits, LSB 2^-27
   signal p_x0_1 : signed(24 downto 0);  -- b_0_0 (s13.13) * in_u (s12.11): exact, 25 bits, LSB 2^-24
@@ -256,7 +284,9 @@ architecture rtl of stm32_kalman6 is
 begin
 
   -- out_est (s16.18) = output of 8 term(s), Nearest rounding, Wrap overflow
-  -- output est: bound 8.625837e-2 (L1 worst case), format s16.18 (MSB weight 2^-3), acc_frac 32, drops 14 bits (Nearest, error var 1.213e-12, mean 1.164e-10), noise gain H2 [1.0], accumulator 32 bits
+  -- output est: bound 8.625837e-2 (L1 worst case), format s16.18 (MSB weight 2^-3), acc_frac 32,
+  -- drops 14 bits (Nearest, error var 1.213e-12, mean 1.164e-10), noise gain H2 [1.0], accumulator
+  -- 32 bits
   p_out_est_0 <= C_0_0 * x0;
   p_out_est_1 <= C_0_1 * x1;
   p_out_est_2 <= C_0_2 * x2;
@@ -283,7 +313,9 @@ begin
   out_est_next <= q_out_est(15 downto 0);  -- wrap: low 16 bits
 
   -- x0 (s16.12) = next state of 3 term(s), Nearest rounding, Wrap overflow
-  -- x0: bound 4.908349e0 (L1 worst case), format s16.12 (MSB weight 2^3), acc_frac 28, drops 16 bits (Nearest, error var 4.967e-9, mean 1.863e-9), noise gain H2 [0.033483933235514365], accumulator 32 bits
+  -- x0: bound 4.908349e0 (L1 worst case), format s16.12 (MSB weight 2^3), acc_frac 28, drops 16
+  -- bits (Nearest, error var 4.967e-9, mean 1.863e-9), noise gain H2 [0.033483933235514365],
+  -- accumulator 32 bits
   p_x0_0 <= A_0_0 * x0;
   p_x0_1 <= B_0_0 * in_u;
   p_x0_2 <= B_0_1 * in_y;
@@ -296,7 +328,9 @@ begin
   x0_next <= q_x0(15 downto 0);  -- wrap: low 16 bits
 
   -- x1 (s15.12) = next state of 3 term(s), Nearest rounding, Wrap overflow
-  -- x1: bound 2.749481e0 (L1 worst case), format s15.12 (MSB weight 2^2), acc_frac 26, drops 14 bits (Nearest, error var 4.967e-9, mean 7.451e-9), noise gain H2 [0.00869105396613629], accumulator 29 bits
+  -- x1: bound 2.749481e0 (L1 worst case), format s15.12 (MSB weight 2^2), acc_frac 26, drops 14
+  -- bits (Nearest, error var 4.967e-9, mean 7.451e-9), noise gain H2 [0.00869105396613629],
+  -- accumulator 29 bits
   p_x1_0 <= A_1_1 * x1;
   p_x1_1 <= B_1_0 * in_u;
   p_x1_2 <= B_1_1 * in_y;
@@ -309,7 +343,9 @@ begin
   x1_next <= q_x1(14 downto 0);  -- wrap: low 15 bits
 
   -- x2 (s16.11) = next state of 4 term(s), Nearest rounding, Wrap overflow
-  -- x2: bound 9.932248e0 (L1 worst case), format s16.11 (MSB weight 2^4), acc_frac 26, drops 15 bits (Nearest, error var 1.987e-8, mean 7.451e-9), noise gain H2 [0.025564486183691476], accumulator 32 bits
+  -- x2: bound 9.932248e0 (L1 worst case), format s16.11 (MSB weight 2^4), acc_frac 26, drops 15
+  -- bits (Nearest, error var 1.987e-8, mean 7.451e-9), noise gain H2 [0.025564486183691476],
+  -- accumulator 32 bits
   p_x2_0 <= A_2_2 * x2;
   p_x2_1 <= A_2_3 * x3;
   p_x2_2 <= B_2_0 * in_u;
@@ -324,7 +360,9 @@ begin
   x2_next <= q_x2(15 downto 0);  -- wrap: low 16 bits
 
   -- x3 (s16.11) = next state of 4 term(s), Nearest rounding, Wrap overflow
-  -- x3: bound 9.930835e0 (L1 worst case), format s16.11 (MSB weight 2^4), acc_frac 28, drops 17 bits (Nearest, error var 1.987e-8, mean 1.863e-9), noise gain H2 [0.026262515718052687], accumulator 34 bits
+  -- x3: bound 9.930835e0 (L1 worst case), format s16.11 (MSB weight 2^4), acc_frac 28, drops 17
+  -- bits (Nearest, error var 1.987e-8, mean 1.863e-9), noise gain H2 [0.026262515718052687],
+  -- accumulator 34 bits
   p_x3_0 <= A_3_2 * x2;
   p_x3_1 <= A_3_3 * x3;
   p_x3_2 <= B_3_0 * in_u;
@@ -340,7 +378,9 @@ begin
   x3_next <= q_x3(15 downto 0);  -- wrap: low 16 bits
 
   -- x4 (s7.4) = next state of 3 term(s), Nearest rounding, Wrap overflow
-  -- x4: bound 2.619843e0 (L1 worst case), format s7.4 (MSB weight 2^2), acc_frac 13, drops 9 bits (Nearest, error var 3.255e-4, mean 6.104e-5), noise gain H2 [3.4396296748316106e-5], accumulator 17 bits
+  -- x4: bound 2.619843e0 (L1 worst case), format s7.4 (MSB weight 2^2), acc_frac 13, drops 9 bits
+  -- (Nearest, error var 3.255e-4, mean 6.104e-5), noise gain H2 [3.4396296748316106e-5],
+  -- accumulator 17 bits
   p_x4_0 <= A_4_4 * x4;
   p_x4_1 <= A_4_5 * x5;
   p_x4_2 <= B_4_0 * in_u;
@@ -353,7 +393,9 @@ begin
   x4_next <= q_x4(6 downto 0);  -- wrap: low 7 bits
 
   -- x5 (s7.4) = next state of 3 term(s), Nearest rounding, Wrap overflow
-  -- x5: bound 2.659555e0 (L1 worst case), format s7.4 (MSB weight 2^2), acc_frac 14, drops 10 bits (Nearest, error var 3.255e-4, mean 3.052e-5), noise gain H2 [3.5477870834157016e-5], accumulator 18 bits
+  -- x5: bound 2.659555e0 (L1 worst case), format s7.4 (MSB weight 2^2), acc_frac 14, drops 10 bits
+  -- (Nearest, error var 3.255e-4, mean 3.052e-5), noise gain H2 [3.5477870834157016e-5],
+  -- accumulator 18 bits
   p_x5_0 <= A_5_4 * x4;
   p_x5_1 <= A_5_5 * x5;
   p_x5_2 <= B_5_0 * in_u;

@@ -28,7 +28,7 @@ use ieee.numeric_std.all;
 entity {{ name }} is
   port (
     clk   : in  std_logic;  -- rising edge
-    rst   : in  std_logic;  -- synchronous, active high: every register to zero, valid low
+    rst   : in  std_logic;  -- synchronous, active high: state, outputs, control to zero, valid low
     en    : in  std_logic;  -- a sample is taken at a rising edge where en = '1' and ready = '1'
 {%- for p in inputs %}
     {{ p.name }} : in  {{ p.vtype }}({{ p.hi }} downto 0);  -- {{ p.comment }}

@@ -144,6 +144,7 @@ pub fn emit(design: &Design, header: &Header) -> Result<Vec<Emitted>> {
 
 /// The C files of a design, from its emit plan.
 pub fn emit_planned(design: &Design, plan: &Plan, header: &Header) -> Result<Vec<Emitted>> {
+    let design = &plan.named(design); // coefficient names from the plan
     let v = view(design, plan, header)?;
     let render = |r: std::result::Result<String, askama::Error>| {
         r.map(|mut s| {

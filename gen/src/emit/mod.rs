@@ -13,6 +13,7 @@ pub mod c;
 pub mod plan;
 pub mod verilog;
 pub mod vhdl;
+pub mod wrap;
 
 /// One generated file, relative to the design folder.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -89,6 +90,11 @@ pub fn emit_all(design: &Design, command: &str) -> Result<Vec<Emitted>> {
     files.extend(verilog::emit_planned(design, &plan, &header)?);
     files.extend(vhdl::emit_planned(design, &plan, &header)?);
     files.extend(c::emit_planned(design, &plan, &header)?);
+    for f in &mut files {
+        if let Some(syntax) = wrap::Syntax::of(&f.path) {
+            f.contents = wrap::comments(&f.contents, syntax);
+        }
+    }
     Ok(files)
 }
 

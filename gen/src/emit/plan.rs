@@ -35,6 +35,9 @@ pub struct Plan {
     pub coef_bits: Vec<u32>,
     /// Per coefficient: its raw code fits `int32_t` (software backends store it so).
     pub coef_fits_i32: Vec<bool>,
+    /// Per coefficient: the name every backend gives it, saying where it belongs
+    /// ([`coefficient_names`]).
+    pub coef_names: Vec<String>,
     /// What the nonzero terms read.
     pub reads: Reads,
     /// The folded datapath, when the design has a schedule.
@@ -439,10 +442,116 @@ impl Plan {
                 .map(|c| fits_i32(c.raw.into()))
                 .collect(),
             coef_bits,
+            coef_names: coefficient_names(d),
             reads,
             folded,
         })
     }
+}
+
+impl Plan {
+    /// The design with its coefficients named as the plan names them ([`coefficient_names`]),
+    /// the one every backend renders, so that all of them agree.
+    pub fn named(&self, d: &Design) -> Design {
+        let mut d = d.clone();
+        for (c, n) in d.coefficients.iter_mut().zip(&self.coef_names) {
+            c.name.clone_from(n);
+        }
+        d
+    }
+}
+
+/// The name of an operand in coefficient names: a register's name, `in_<port>`.
+fn operand_name(d: &Design, op: Operand) -> Option<String> {
+    Some(match op {
+        Operand::Input(i) => format!("in_{}", d.inputs.get(i)?.name),
+        Operand::State(i) => d.states.get(i)?.name.clone(),
+        Operand::Signal(i) => d.signals.get(i)?.name.clone(),
+    })
+}
+
+/// `(section, k)` of a DF2T cascade register name: `w<s>` is `(s, 0)`, `s<s>_<k>` is
+/// `(s, k)` (the names `realize::structures::cascade_datapath` gives).
+fn cascade_slot(name: &str) -> Option<(usize, usize)> {
+    let num = |t: &str| t.parse::<usize>().ok().filter(|_| !t.starts_with('+'));
+    if let Some(sec) = name.strip_prefix('w') {
+        return Some((num(sec)?, 0));
+    }
+    let (sec, k) = name.strip_prefix('s')?.split_once('_')?;
+    Some((num(sec)?, num(k)?))
+}
+
+/// Whether `name` is a matrix entry name of the IR (`a_1_2`: matrix `a`, row 1, column 2).
+fn is_matrix_entry(name: &str) -> bool {
+    let mut it = name.split('_');
+    matches!(it.next(), Some("a" | "b" | "c" | "d"))
+        && it.clone().count() == 2
+        && it.all(|t| !t.is_empty() && t.bytes().all(|b| b.is_ascii_digit()))
+}
+
+/// The names of the coefficients, saying where each belongs (the same in every backend):
+/// - a state-space entry keeps its IR name, matrix and entry (`a_1_2`: row 1, column 2 of
+///   `A`);
+/// - a DF2T cascade coefficient (registers `w<s>`, `s<s>_<k>`) is `sos<s>_b<k>` (the
+///   section's numerator, on the section's input) or `sos<s>_a<k>` (on the section's own
+///   output; its value is `-a<k>`, the DF2T sign);
+/// - any other is `k_<target>_<operand>`: the coefficient of `<operand>` in the sum that
+///   writes `<target>` (register names; ports as `in_<name>` and `out_<name>`).
+///
+/// A coefficient is named after its first use; a name that would repeat gets `_<index>`.
+pub fn coefficient_names(d: &Design) -> Vec<String> {
+    let mut first_use: Vec<Option<(Target, Operand)>> = vec![None; d.coefficients.len()];
+    for sum in &d.sums {
+        for t in &sum.terms {
+            if let Some(c) = t.coef.filter(|&c| c < first_use.len()) {
+                first_use[c].get_or_insert((sum.target, t.operand));
+            }
+        }
+    }
+    let target_name = |t: Target| -> Option<String> {
+        Some(match t {
+            Target::Output(i) => format!("out_{}", d.outputs.get(i)?.name),
+            Target::State(i) => d.states.get(i)?.name.clone(),
+            Target::Signal(i) => d.signals.get(i)?.name.clone(),
+        })
+    };
+    let derive = |c: usize| -> Option<String> {
+        let ir = &d.coefficients[c].name;
+        if is_matrix_entry(ir) {
+            return Some(ir.clone());
+        }
+        let (target, op) = first_use[c]?;
+        let (tn, on) = (target_name(target)?, operand_name(d, op)?);
+        if let (Some((sec, k)), Target::State(_) | Target::Signal(_)) = (cascade_slot(&tn), target)
+        {
+            let own = format!("w{sec}");
+            let input = if sec == 0 {
+                matches!(op, Operand::Input(0))
+            } else {
+                on == format!("w{}", sec - 1)
+            };
+            if on == own && k > 0 {
+                return Some(format!("sos{sec}_a{k}"));
+            }
+            if input {
+                return Some(format!("sos{sec}_b{k}"));
+            }
+        }
+        Some(format!("k_{tn}_{on}"))
+    };
+    let mut names: Vec<String> = (0..d.coefficients.len())
+        .map(|c| derive(c).unwrap_or_else(|| d.coefficients[c].name.clone()))
+        .collect();
+    let mut seen = std::collections::HashMap::new();
+    for n in &names {
+        *seen.entry(n.clone()).or_insert(0usize) += 1;
+    }
+    for (c, n) in names.iter_mut().enumerate() {
+        if seen[n.as_str()] > 1 {
+            *n = format!("{n}_{c}");
+        }
+    }
+    names
 }
 
 fn sum_plan(d: &Design, si: usize, coef_bits: &[u32]) -> Result<SumPlan> {

@@ -454,6 +454,7 @@ pub fn emit(design: &Design, header: &Header) -> Result<Vec<Emitted>> {
 
 /// The module and test bench of a design, from its emit plan.
 pub fn emit_planned(design: &Design, plan: &Plan, header: &Header) -> Result<Vec<Emitted>> {
+    let design = &plan.named(design); // coefficient names from the plan
     let tb = tb_view(design, header);
     let render = |r: std::result::Result<String, askama::Error>| {
         r.map_err(|e| Error::Internal(format!("verilog template: {e}")))

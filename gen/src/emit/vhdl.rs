@@ -199,6 +199,7 @@ pub fn emit(design: &Design, header: &Header) -> Result<Vec<Emitted>> {
 
 /// The VHDL files of a design, from its emit plan.
 pub fn emit_planned(design: &Design, plan: &Plan, header: &Header) -> Result<Vec<Emitted>> {
+    let design = &plan.named(design); // coefficient names from the plan
     let entity = match &plan.folded {
         None => entity_view(design, plan, header)?.render(),
         Some(f) => folded_view(design, plan, f, header)?.render(),
@@ -1065,7 +1066,11 @@ fn unit_names(
         ));
     }
     for (name, vt, comment) in unit_registers(&un, &wp) {
-        reset.push((name.clone(), vt == "std_logic"));
+        // Reset policy (docs/FIXED_POINT.md, the same in Verilog): only the valid flags of
+        // a unit's pipeline are reset; its data registers are read only behind them.
+        if name == un.v1 || name == un.v2 {
+            reset.push((name.clone(), true));
+        }
         c.signals.push(SignalView {
             name,
             vtype: vt,

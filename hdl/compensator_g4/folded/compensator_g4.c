@@ -55,14 +55,22 @@ static inline int64_t qf_wrap_s(uint64_t u, unsigned w)
 }
 
 /* ---- coefficients: raw codes (value = raw * 2^-frac) ---- */
-static const int32_t k_c_0_0 = INT32_C(-15); /* c_0_0 = -2.92967772724719855e-2 (s5.9, exactly -2.92968750000000000e-2) */
-static const int32_t k_c_0_1 = INT32_C(-24765); /* c_0_1 = -6.04612028707944749e0 (s16.12, exactly -6.04614257812500000e0) */
-static const int32_t k_d_0_0 = INT32_C(7693); /* d_0_0 = 5.86908719600082660e-2 (s14.17, exactly 5.86929321289062500e-2) */
-static const int32_t k_a_0_0 = INT32_C(-16949); /* a_0_0 = -5.17242295615914838e-1 (s16.15, exactly -5.17242431640625000e-1) */
-static const int32_t k_a_0_1 = INT32_C(1); /* a_0_1 = 3.66223497830624623e-3 (s2.8, exactly 3.90625000000000000e-3) */
-static const int32_t k_b_0_0 = INT32_C(24765); /* b_0_0 = 6.04619126616022751e0 (s16.12, exactly 6.04614257812500000e0) */
-static const int32_t k_a_1_0 = INT32_C(-30721); /* a_1_0 = -3.66223497830624623e-3 (s16.23, exactly -3.66222858428955078e-3) */
-static const int32_t k_a_1_1 = INT32_C(-16949); /* a_1_1 = -5.17242295615914838e-1 (s16.15, exactly -5.17242431640625000e-1) */
+/* c_0_0 = -2.92967772724719855e-2 (s5.9, exactly -2.92968750000000000e-2) */
+static const int32_t k_c_0_0 = INT32_C(-15);
+/* c_0_1 = -6.04612028707944749e0 (s16.12, exactly -6.04614257812500000e0) */
+static const int32_t k_c_0_1 = INT32_C(-24765);
+/* d_0_0 = 5.86908719600082660e-2 (s14.17, exactly 5.86929321289062500e-2) */
+static const int32_t k_d_0_0 = INT32_C(7693);
+/* a_0_0 = -5.17242295615914838e-1 (s16.15, exactly -5.17242431640625000e-1) */
+static const int32_t k_a_0_0 = INT32_C(-16949);
+/* a_0_1 = 3.66223497830624623e-3 (s2.8, exactly 3.90625000000000000e-3) */
+static const int32_t k_a_0_1 = INT32_C(1);
+/* b_0_0 = 6.04619126616022751e0 (s16.12, exactly 6.04614257812500000e0) */
+static const int32_t k_b_0_0 = INT32_C(24765);
+/* a_1_0 = -3.66223497830624623e-3 (s16.23, exactly -3.66222858428955078e-3) */
+static const int32_t k_a_1_0 = INT32_C(-30721);
+/* a_1_1 = -5.17242295615914838e-1 (s16.15, exactly -5.17242431640625000e-1) */
+static const int32_t k_a_1_1 = INT32_C(-16949);
 
 void compensator_g4_init(compensator_g4_state *s)
 {
@@ -75,24 +83,41 @@ void compensator_g4_step(compensator_g4_state *s, const compensator_g4_port_t in
 {
     const int32_t in_y_sensor = (int32_t)in[0]; /* y_sensor: s16.15 */
 
-    /* output y_comp (s18.16) = nearest wrap of 3 term(s), exact in s34 with LSB 2^-32 (uint64_t accumulator); shift 16 */
-    /* why: output y_comp: bound 1.000017e0 (L1 worst case), format s18.16 (MSB weight 2^1), acc_frac 32, drops 16 bits (Nearest, error var 1.940e-11, mean 1.164e-10), noise gain H2 [1.0], accumulator 34 bits */
+    /* output y_comp (s18.16) = nearest wrap of 3 term(s), exact in s34 with LSB 2^-32 (uint64_t
+     * accumulator); shift 16
+     */
+    /* why: output y_comp: bound 1.000017e0 (L1 worst case), format s18.16 (MSB weight 2^1),
+     * acc_frac 32, drops 16 bits (Nearest, error var 1.940e-11, mean 1.164e-10), noise gain H2
+     * [1.0], accumulator 34 bits
+     */
     uint64_t acc_out_y_comp = UINT64_C(32768); /* + 2^15: round half up */
     acc_out_y_comp += ((uint64_t)qf_smul32(k_c_0_0, s->x0) << 10); /* c_0_0 * x0 (s18.13), << 10 */
     acc_out_y_comp += (uint64_t)qf_smul32(k_c_0_1, s->x1); /* c_0_1 * x1 (s18.20), << 0 */
-    acc_out_y_comp += (uint64_t)qf_smul32(k_d_0_0, in_y_sensor); /* d_0_0 * y_sensor (s16.15), << 0 */
+    /* d_0_0 * y_sensor (s16.15), << 0 */
+    acc_out_y_comp += (uint64_t)qf_smul32(k_d_0_0, in_y_sensor);
     out[0] = (compensator_g4_port_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_out_y_comp), 16u), 18u);
 
-    /* next state x0 (s18.13) = nearest wrap of 3 term(s), exact in s33 with LSB 2^-28 (uint64_t accumulator); shift 15 */
-    /* why: x0: bound 1.252354e1 (L1 worst case), format s18.13 (MSB weight 2^4), acc_frac 28, drops 15 bits (Nearest, error var 1.242e-9, mean 1.863e-9), noise gain H2 [0.06327675750576921], accumulator 33 bits */
+    /* next state x0 (s18.13) = nearest wrap of 3 term(s), exact in s33 with LSB 2^-28 (uint64_t
+     * accumulator); shift 15
+     */
+    /* why: x0: bound 1.252354e1 (L1 worst case), format s18.13 (MSB weight 2^4), acc_frac 28,
+     * drops 15 bits (Nearest, error var 1.242e-9, mean 1.863e-9), noise gain H2
+     * [0.06327675750576921], accumulator 33 bits
+     */
     uint64_t acc_x0_next = UINT64_C(16384); /* + 2^14: round half up */
     acc_x0_next += (uint64_t)qf_smul32(k_a_0_0, s->x0); /* a_0_0 * x0 (s18.13), << 0 */
     acc_x0_next += (uint64_t)qf_smul32(k_a_0_1, s->x1); /* a_0_1 * x1 (s18.20), << 0 */
-    acc_x0_next += ((uint64_t)qf_smul32(k_b_0_0, in_y_sensor) << 1); /* b_0_0 * y_sensor (s16.15), << 1 */
+    /* b_0_0 * y_sensor (s16.15), << 1 */
+    acc_x0_next += ((uint64_t)qf_smul32(k_b_0_0, in_y_sensor) << 1);
     const int32_t x0_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x0_next), 15u), 18u);
 
-    /* next state x1 (s18.20) = nearest wrap of 2 term(s), exact in s34 with LSB 2^-36 (uint64_t accumulator); shift 16 */
-    /* why: x1: bound 9.500531e-2 (L1 worst case), format s18.20 (MSB weight 2^-3), acc_frac 36, drops 16 bits (Nearest, error var 7.579e-14, mean 7.276e-12), noise gain H2 [7.064435211122693], accumulator 34 bits */
+    /* next state x1 (s18.20) = nearest wrap of 2 term(s), exact in s34 with LSB 2^-36 (uint64_t
+     * accumulator); shift 16
+     */
+    /* why: x1: bound 9.500531e-2 (L1 worst case), format s18.20 (MSB weight 2^-3), acc_frac 36,
+     * drops 16 bits (Nearest, error var 7.579e-14, mean 7.276e-12), noise gain H2
+     * [7.064435211122693], accumulator 34 bits
+     */
     uint64_t acc_x1_next = UINT64_C(32768); /* + 2^15: round half up */
     acc_x1_next += (uint64_t)qf_smul32(k_a_1_0, s->x0); /* a_1_0 * x0 (s18.13), << 0 */
     acc_x1_next += ((uint64_t)qf_smul32(k_a_1_1, s->x1) << 1); /* a_1_1 * x1 (s18.20), << 1 */

@@ -31,8 +31,14 @@ typedef int32_t compensator_g4_port_t;
 
 /* Filter state: the raw code of every state register. */
 typedef struct {
-    int32_t x0; /* s18.13: bound 1.252354e1, MSB 2^4, 0.35 bits of headroom over the bound, LSB 2^-13; greedy descent from the 18-bit baseline (6 moves, inner margin 0.800) */
-    int32_t x1; /* s18.20: bound 9.500531e-2, MSB 2^-3, 0.40 bits of headroom over the bound, LSB 2^-20; greedy descent from the 18-bit baseline (6 moves, inner margin 0.800) */
+    /* s18.13: bound 1.252354e1, MSB 2^4, 0.35 bits of headroom over the bound, LSB 2^-13; greedy
+     * descent from the 18-bit baseline (6 moves, inner margin 0.800)
+     */
+    int32_t x0;
+    /* s18.20: bound 9.500531e-2, MSB 2^-3, 0.40 bits of headroom over the bound, LSB 2^-20;
+     * greedy descent from the 18-bit baseline (6 moves, inner margin 0.800)
+     */
+    int32_t x1;
 } compensator_g4_state;
 
 /* Zero state (the model's initial state). */

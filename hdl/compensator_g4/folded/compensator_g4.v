@@ -17,7 +17,8 @@ module compensator_g4 (
     input  wire clk,  // rising-edge clock
     input  wire rst,  // synchronous, active high: state and outputs to zero, valid low, idle
     input  wire en,  // a rising edge with en and ready high takes one input sample
-    input  wire signed [W_IN_Y_SENSOR-1:0] in_y_sensor,  // s16.15 raw code, taken at the accepting edge
+    // s16.15 raw code, taken at the accepting edge
+    input  wire signed [W_IN_Y_SENSOR-1:0] in_y_sensor,
     output reg  signed [W_OUT_Y_COMP-1:0] out_y_comp,  // s18.16 raw code, held until the next valid
     output reg  valid,  // high for one clock, 13 clocks after the accepting edge
     output wire ready  // high when the next en is accepted (idle, or the schedule's last cycle)
@@ -26,8 +27,12 @@ module compensator_g4 (
     // ---- widths of ports, states and signals ----
     localparam integer W_IN_Y_SENSOR = 16;  // input y_sensor is s16.15
     localparam integer W_OUT_Y_COMP = 18;  // output y_comp is s18.16
-    localparam integer W_X0 = 18;  // state x0 is s18.13: bound 1.252354e1, MSB 2^4, 0.35 bits of headroom over the bound, LSB 2^-13; greedy descent from the 18-bit baseline (6 moves, inner margin 0.800)
-    localparam integer W_X1 = 18;  // state x1 is s18.20: bound 9.500531e-2, MSB 2^-3, 0.40 bits of headroom over the bound, LSB 2^-20; greedy descent from the 18-bit baseline (6 moves, inner margin 0.800)
+    // state x0 is s18.13: bound 1.252354e1, MSB 2^4, 0.35 bits of headroom over the bound, LSB
+    // 2^-13; greedy descent from the 18-bit baseline (6 moves, inner margin 0.800)
+    localparam integer W_X0 = 18;
+    // state x1 is s18.20: bound 9.500531e-2, MSB 2^-3, 0.40 bits of headroom over the bound, LSB
+    // 2^-20; greedy descent from the 18-bit baseline (6 moves, inner margin 0.800)
+    localparam integer W_X1 = 18;
 
     // ---- schedule control ----
     localparam integer W_STEP = 4;  // step counter bits: 0..11
@@ -40,18 +45,26 @@ module compensator_g4 (
     wire accept = en & ready;
 
     // ---- coefficients (raw codes; value = raw * 2^-frac) ----
-    localparam signed [13:0] D_0_0 = 14'sd7693;  // s14.17 = 5.869293212890625e-2 (target 5.8690871960008266e-2)
-    localparam signed [15:0] A_0_0 = 16'shbdcb;  // s16.15 = -5.17242431640625e-1 (target -5.172422956159148e-1)
-    localparam signed [15:0] A_1_0 = 16'sh87ff;  // s16.23 = -3.6622285842895508e-3 (target -3.6622349783062462e-3)
-    localparam signed [15:0] A_1_1 = 16'shbdcb;  // s16.15 = -5.17242431640625e-1 (target -5.172422956159148e-1)
-    localparam signed [15:0] B_0_0 = 16'sd24765;  // s16.12 = 6.046142578125e0 (target 6.0461912661602275e0)
-    localparam signed [15:0] C_0_1 = 16'sh9f43;  // s16.12 = -6.046142578125e0 (target -6.0461202870794475e0)
+    // s14.17 = 5.869293212890625e-2 (target 5.8690871960008266e-2)
+    localparam signed [13:0] D_0_0 = 14'sd7693;
+    // s16.15 = -5.17242431640625e-1 (target -5.172422956159148e-1)
+    localparam signed [15:0] A_0_0 = 16'shbdcb;
+    // s16.23 = -3.6622285842895508e-3 (target -3.6622349783062462e-3)
+    localparam signed [15:0] A_1_0 = 16'sh87ff;
+    // s16.15 = -5.17242431640625e-1 (target -5.172422956159148e-1)
+    localparam signed [15:0] A_1_1 = 16'shbdcb;
+    // s16.12 = 6.046142578125e0 (target 6.0461912661602275e0)
+    localparam signed [15:0] B_0_0 = 16'sd24765;
+    // s16.12 = -6.046142578125e0 (target -6.0461202870794475e0)
+    localparam signed [15:0] C_0_1 = 16'sh9f43;
     localparam signed [1:0] A_0_1 = 2'sd1;  // s2.8 = 3.90625e-3 (target 3.6622349783062462e-3)
     localparam signed [4:0] C_0_0 = 5'sh11;  // s5.9 = -2.9296875e-2 (target -2.9296777272471985e-2)
 
     // ---- registers: accepted inputs, states (with their next values), signals, outputs ----
-    reg  signed [W_IN_Y_SENSOR-1:0] in_y_sensor_r;  // the accepted sample, held for the whole schedule
-    reg  signed [W_OUT_Y_COMP-1:0] out_y_comp_nx;  // shadow of out_y_comp: loaded in its write cycle, committed at the end
+    // the accepted sample, held for the whole schedule
+    reg  signed [W_IN_Y_SENSOR-1:0] in_y_sensor_r;
+    // shadow of out_y_comp: loaded in its write cycle, committed at the end
+    reg  signed [W_OUT_Y_COMP-1:0] out_y_comp_nx;
     reg  signed [W_X0-1:0] x0;  // state s18.13 (this sample's value)
     reg  signed [W_X0-1:0] x0_nx;  // its next value, committed at the end of the sample
     reg  signed [W_X1-1:0] x1;  // state s18.20 (this sample's value)
@@ -63,7 +76,8 @@ module compensator_g4 (
     localparam integer W_U0_PROD = 34;  // exact product: 18 + 16
     localparam integer W_U0_ACC = 34;  // the widest accumulator among its sums
     reg  u0_issue;  // an op issues in this cycle
-    reg  signed [W_U0_OPND-1:0] u0_opnd;  // its operand, sign-extended (zero-extended when unsigned)
+    // its operand, sign-extended (zero-extended when unsigned)
+    reg  signed [W_U0_OPND-1:0] u0_opnd;
     reg  signed [W_U0_COEF-1:0] u0_coef;  // its coefficient, sign-extended
     reg  u0_first;  // first op of its sum: load the accumulator instead of adding
     reg  signed [W_U0_OPND-1:0] u0_a;  // multiplier input register (operand)
@@ -72,7 +86,8 @@ module compensator_g4 (
     reg  signed [W_U0_PROD-1:0] u0_p;  // product register
     reg  u0_v2, u0_f2;  // valid and first flags beside the product register
     reg  signed [W_U0_ACC-1:0] u0_acc;  // accumulator: holds a sum's exact value in its write cycle
-    reg  [1:0] u0_shsel, u0_sh1, u0_sh2;  // index of the product's shift among [0, 1, 10], at issue, input and product stage
+    // index of the product's shift among [0, 1, 10], at issue, input and product stage
+    reg  [1:0] u0_shsel, u0_sh1, u0_sh2;
 
     // the op this unit issues in each cycle of the schedule
     always @(*) begin
@@ -83,20 +98,30 @@ module compensator_g4 (
         u0_shsel = 2'd0;
         if (busy) begin
             case (step)
-                4'd0: begin u0_issue = 1'b1; u0_opnd = x0; u0_coef = {{11{C_0_0[4]}}, C_0_0}; u0_first = 1'b1; u0_shsel = 2'd2; end  // sum 0 (y_comp) term 0: c_0_0 * x0, << 10, first
-                4'd1: begin u0_issue = 1'b1; u0_opnd = x1; u0_coef = C_0_1; u0_shsel = 2'd0; end  // sum 0 (y_comp) term 1: c_0_1 * x1, << 0
-                4'd2: begin u0_issue = 1'b1; u0_opnd = {{2{in_y_sensor_r[15]}}, in_y_sensor_r}; u0_coef = {{2{D_0_0[13]}}, D_0_0}; u0_shsel = 2'd0; end  // sum 0 (y_comp) term 2: d_0_0 * in_y_sensor_r, << 0
-                4'd3: begin u0_issue = 1'b1; u0_opnd = x0; u0_coef = A_0_0; u0_first = 1'b1; u0_shsel = 2'd0; end  // sum 1 (x0) term 0: a_0_0 * x0, << 0, first
-                4'd4: begin u0_issue = 1'b1; u0_opnd = x1; u0_coef = {{14{A_0_1[1]}}, A_0_1}; u0_shsel = 2'd0; end  // sum 1 (x0) term 1: a_0_1 * x1, << 0
-                4'd5: begin u0_issue = 1'b1; u0_opnd = {{2{in_y_sensor_r[15]}}, in_y_sensor_r}; u0_coef = B_0_0; u0_shsel = 2'd1; end  // sum 1 (x0) term 2: b_0_0 * in_y_sensor_r, << 1
-                4'd6: begin u0_issue = 1'b1; u0_opnd = x0; u0_coef = A_1_0; u0_first = 1'b1; u0_shsel = 2'd0; end  // sum 2 (x1) term 0: a_1_0 * x0, << 0, first
-                4'd7: begin u0_issue = 1'b1; u0_opnd = x1; u0_coef = A_1_1; u0_shsel = 2'd1; end  // sum 2 (x1) term 1: a_1_1 * x1, << 1
+                // sum 0 (y_comp) term 0: c_0_0 * x0, << 10, first
+                4'd0: begin u0_issue = 1'b1; u0_opnd = x0; u0_coef = {{11{C_0_0[4]}}, C_0_0}; u0_first = 1'b1; u0_shsel = 2'd2; end
+                // sum 0 (y_comp) term 1: c_0_1 * x1, << 0
+                4'd1: begin u0_issue = 1'b1; u0_opnd = x1; u0_coef = C_0_1; u0_shsel = 2'd0; end
+                // sum 0 (y_comp) term 2: d_0_0 * in_y_sensor_r, << 0
+                4'd2: begin u0_issue = 1'b1; u0_opnd = {{2{in_y_sensor_r[15]}}, in_y_sensor_r}; u0_coef = {{2{D_0_0[13]}}, D_0_0}; u0_shsel = 2'd0; end
+                // sum 1 (x0) term 0: a_0_0 * x0, << 0, first
+                4'd3: begin u0_issue = 1'b1; u0_opnd = x0; u0_coef = A_0_0; u0_first = 1'b1; u0_shsel = 2'd0; end
+                // sum 1 (x0) term 1: a_0_1 * x1, << 0
+                4'd4: begin u0_issue = 1'b1; u0_opnd = x1; u0_coef = {{14{A_0_1[1]}}, A_0_1}; u0_shsel = 2'd0; end
+                // sum 1 (x0) term 2: b_0_0 * in_y_sensor_r, << 1
+                4'd5: begin u0_issue = 1'b1; u0_opnd = {{2{in_y_sensor_r[15]}}, in_y_sensor_r}; u0_coef = B_0_0; u0_shsel = 2'd1; end
+                // sum 2 (x1) term 0: a_1_0 * x0, << 0, first
+                4'd6: begin u0_issue = 1'b1; u0_opnd = x0; u0_coef = A_1_0; u0_first = 1'b1; u0_shsel = 2'd0; end
+                // sum 2 (x1) term 1: a_1_1 * x1, << 1
+                4'd7: begin u0_issue = 1'b1; u0_opnd = x1; u0_coef = A_1_1; u0_shsel = 2'd1; end
                 default: ;
             endcase
         end
     end
-    wire signed [W_U0_PROD-1:0] u0_mul = $signed({{16{u0_a[17]}}, u0_a}) * $signed({{18{u0_b[15]}}, u0_b});  // exact product of the input registers
-    wire signed [W_U0_ACC-1:0] u0_pext = u0_p;  // the product at accumulator width (exact: every term fits its sum's accumulator)
+    // exact product of the input registers
+    wire signed [W_U0_PROD-1:0] u0_mul = $signed({{16{u0_a[17]}}, u0_a}) * $signed({{18{u0_b[15]}}, u0_b});
+    // the product at accumulator width (exact: every term fits its sum's accumulator)
+    wire signed [W_U0_ACC-1:0] u0_pext = u0_p;
     reg  signed [W_U0_ACC-1:0] u0_psh;  // the product aligned to its sum's accumulator LSB
     always @(*) begin
         case (u0_sh2)
@@ -120,34 +145,51 @@ module compensator_g4 (
     end
 
     // ---- sum 0: out_y_comp (s18.16) from unit 0, written in cycle 5
-    //      why: output y_comp: bound 1.000017e0 (L1 worst case), format s18.16 (MSB weight 2^1), acc_frac 32, drops 16 bits (Nearest, error var 1.940e-11, mean 1.164e-10), noise gain H2 [1.0], accumulator 34 bits
-    localparam integer W_ACC_OUT_Y_COMP = 34;  // accumulator: the exact sum's interval needs 34 bits
+    // why: output y_comp: bound 1.000017e0 (L1 worst case), format s18.16 (MSB weight 2^1),
+    // acc_frac 32, drops 16 bits (Nearest, error var 1.940e-11, mean 1.164e-10), noise gain H2
+    // [1.0], accumulator 34 bits
+    // accumulator: the exact sum's interval needs 34 bits
+    localparam integer W_ACC_OUT_Y_COMP = 34;
     localparam integer S_OUT_Y_COMP = 16;  // fraction bits dropped: 32 - 16
-    localparam signed [W_ACC_OUT_Y_COMP-1:0] HALF_OUT_Y_COMP = 34'sd32768;  // half an output LSB: 2^15
-    wire signed [W_ACC_OUT_Y_COMP-1:0] acc_out_y_comp = u0_acc;  // unit 0's accumulator in cycle 5: the exact sum
-    wire signed [W_ACC_OUT_Y_COMP-1:0] rnd_out_y_comp = acc_out_y_comp + HALF_OUT_Y_COMP;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_OUT_Y_COMP-1:0] q_out_y_comp = rnd_out_y_comp >>> S_OUT_Y_COMP;  // arithmetic shift: toward minus infinity
-    wire signed [W_OUT_Y_COMP-1:0] out_y_comp_q = q_out_y_comp[17:0];  // s18.16: low 18 bits (the design proves the value fits)
+    // half an output LSB: 2^15
+    localparam signed [W_ACC_OUT_Y_COMP-1:0] HALF_OUT_Y_COMP = 34'sd32768;
+    // unit 0's accumulator in cycle 5: the exact sum
+    wire signed [W_ACC_OUT_Y_COMP-1:0] acc_out_y_comp = u0_acc;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_OUT_Y_COMP-1:0] rnd_out_y_comp = acc_out_y_comp + HALF_OUT_Y_COMP;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_OUT_Y_COMP-1:0] q_out_y_comp = rnd_out_y_comp >>> S_OUT_Y_COMP;
+    // s18.16: low 18 bits (the design proves the value fits)
+    wire signed [W_OUT_Y_COMP-1:0] out_y_comp_q = q_out_y_comp[17:0];
 
     // ---- sum 1: x0 (s18.13) from unit 0, written in cycle 8
-    //      why: x0: bound 1.252354e1 (L1 worst case), format s18.13 (MSB weight 2^4), acc_frac 28, drops 15 bits (Nearest, error var 1.242e-9, mean 1.863e-9), noise gain H2 [0.06327675750576921], accumulator 33 bits
+    // why: x0: bound 1.252354e1 (L1 worst case), format s18.13 (MSB weight 2^4), acc_frac 28, drops
+    // 15 bits (Nearest, error var 1.242e-9, mean 1.863e-9), noise gain H2 [0.06327675750576921],
+    // accumulator 33 bits
     localparam integer W_ACC_X0 = 33;  // accumulator: the exact sum's interval needs 33 bits
     localparam integer S_X0 = 15;  // fraction bits dropped: 28 - 13
     localparam signed [W_ACC_X0-1:0] HALF_X0 = 33'sd16384;  // half an output LSB: 2^14
-    wire signed [W_ACC_X0-1:0] acc_x0 = u0_acc[32:0];  // unit 0's accumulator in cycle 8: the exact sum
-    wire signed [W_ACC_X0-1:0] rnd_x0 = acc_x0 + HALF_X0;  // round half up; the accumulator width includes this constant
+    // unit 0's accumulator in cycle 8: the exact sum
+    wire signed [W_ACC_X0-1:0] acc_x0 = u0_acc[32:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X0-1:0] rnd_x0 = acc_x0 + HALF_X0;
     wire signed [W_ACC_X0-1:0] q_x0 = rnd_x0 >>> S_X0;  // arithmetic shift: toward minus infinity
-    wire signed [W_X0-1:0] x0_q = q_x0[17:0];  // s18.13: low 18 bits (the design proves the value fits)
+    // s18.13: low 18 bits (the design proves the value fits)
+    wire signed [W_X0-1:0] x0_q = q_x0[17:0];
 
     // ---- sum 2: x1 (s18.20) from unit 0, written in cycle 10
-    //      why: x1: bound 9.500531e-2 (L1 worst case), format s18.20 (MSB weight 2^-3), acc_frac 36, drops 16 bits (Nearest, error var 7.579e-14, mean 7.276e-12), noise gain H2 [7.064435211122693], accumulator 34 bits
+    // why: x1: bound 9.500531e-2 (L1 worst case), format s18.20 (MSB weight 2^-3), acc_frac 36,
+    // drops 16 bits (Nearest, error var 7.579e-14, mean 7.276e-12), noise gain H2
+    // [7.064435211122693], accumulator 34 bits
     localparam integer W_ACC_X1 = 34;  // accumulator: the exact sum's interval needs 34 bits
     localparam integer S_X1 = 16;  // fraction bits dropped: 36 - 20
     localparam signed [W_ACC_X1-1:0] HALF_X1 = 34'sd32768;  // half an output LSB: 2^15
     wire signed [W_ACC_X1-1:0] acc_x1 = u0_acc;  // unit 0's accumulator in cycle 10: the exact sum
-    wire signed [W_ACC_X1-1:0] rnd_x1 = acc_x1 + HALF_X1;  // round half up; the accumulator width includes this constant
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X1-1:0] rnd_x1 = acc_x1 + HALF_X1;
     wire signed [W_ACC_X1-1:0] q_x1 = rnd_x1 >>> S_X1;  // arithmetic shift: toward minus infinity
-    wire signed [W_X1-1:0] x1_q = q_x1[17:0];  // s18.20: low 18 bits (the design proves the value fits)
+    // s18.20: low 18 bits (the design proves the value fits)
+    wire signed [W_X1-1:0] x1_q = q_x1[17:0];
 
     // ---- control, writes and commit ----
     always @(posedge clk) begin

@@ -27,7 +27,7 @@ use ieee.numeric_std.all;
 entity compensator_g4 is
   port (
     clk   : in  std_logic;  -- rising edge
-    rst   : in  std_logic;  -- synchronous, active high: every register to zero, valid low
+    rst   : in  std_logic;  -- synchronous, active high: state, outputs, control to zero, valid low
     en    : in  std_logic;  -- a sample is taken at a rising edge where en = '1' and ready = '1'
     in_y_sensor : in  signed(15 downto 0);  -- in `y_sensor`, s16.15 (raw code)
     out_y_comp : out signed(17 downto 0);  -- out `y_comp`, s18.16 (raw code)
@@ -43,9 +43,11 @@ architecture rtl of compensator_g4 is
   constant W_IN_Y_SENSOR : natural := 16;
   -- port out_y_comp: out `y_comp`, s18.16 (raw code)
   constant W_OUT_Y_COMP : natural := 18;
-  -- state x0 s18.13: bound 1.252354e1, MSB 2^4, 0.35 bits of headroom over the bound, LSB 2^-13; greedy descent from the 18-bit baseline (6 moves, inner margin 0.800)
+  -- state x0 s18.13: bound 1.252354e1, MSB 2^4, 0.35 bits of headroom over the bound, LSB 2^-13;
+  -- greedy descent from the 18-bit baseline (6 moves, inner margin 0.800)
   constant W_X0 : natural := 18;
-  -- state x1 s18.20: bound 9.500531e-2, MSB 2^-3, 0.40 bits of headroom over the bound, LSB 2^-20; greedy descent from the 18-bit baseline (6 moves, inner margin 0.800)
+  -- state x1 s18.20: bound 9.500531e-2, MSB 2^-3, 0.40 bits of headroom over the bound, LSB 2^-20;
+  -- greedy descent from the 18-bit baseline (6 moves, inner margin 0.800)
   constant W_X1 : natural := 18;
   -- coefficient c_0_0 s5.9
   constant W_C_0_0 : natural := 5;
@@ -93,19 +95,25 @@ architecture rtl of compensator_g4 is
   constant W_MAC0_ACC : natural := 34;
   -- unit 0 shift index into its 3 distinct shifts (0, 1, 10)
   constant W_MAC0_SH : natural := 2;
-  -- accumulator of out_y_comp, LSB 2^-32: output y_comp: bound 1.000017e0 (L1 worst case), format s18.16 (MSB weight 2^1), acc_frac 32, drops 16 bits (Nearest, error var 1.940e-11, mean 1.164e-10), noise gain H2 [1.0], accumulator 34 bits
+  -- accumulator of out_y_comp, LSB 2^-32: output y_comp: bound 1.000017e0 (L1 worst case), format
+  -- s18.16 (MSB weight 2^1), acc_frac 32, drops 16 bits (Nearest, error var 1.940e-11, mean
+  -- 1.164e-10), noise gain H2 [1.0], accumulator 34 bits
   constant W_ACC_OUT_Y_COMP : natural := 34;
   -- 2^15: half an LSB of out_y_comp, round half up (the bound includes it)
   constant HALF_OUT_Y_COMP : signed(W_ACC_OUT_Y_COMP - 1 downto 0) := to_signed(32768, 34);
   -- out_y_comp before overflow handling: drops 16 bit(s) (Nearest): arithmetic shift right
   constant W_Q_OUT_Y_COMP : natural := 34;
-  -- accumulator of x0, LSB 2^-28: x0: bound 1.252354e1 (L1 worst case), format s18.13 (MSB weight 2^4), acc_frac 28, drops 15 bits (Nearest, error var 1.242e-9, mean 1.863e-9), noise gain H2 [0.06327675750576921], accumulator 33 bits
+  -- accumulator of x0, LSB 2^-28: x0: bound 1.252354e1 (L1 worst case), format s18.13 (MSB weight
+  -- 2^4), acc_frac 28, drops 15 bits (Nearest, error var 1.242e-9, mean 1.863e-9), noise gain H2
+  -- [0.06327675750576921], accumulator 33 bits
   constant W_ACC_X0 : natural := 33;
   -- 2^14: half an LSB of x0, round half up (the bound includes it)
   constant HALF_X0 : signed(W_ACC_X0 - 1 downto 0) := to_signed(16384, 33);
   -- x0 before overflow handling: drops 15 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X0 : natural := 33;
-  -- accumulator of x1, LSB 2^-36: x1: bound 9.500531e-2 (L1 worst case), format s18.20 (MSB weight 2^-3), acc_frac 36, drops 16 bits (Nearest, error var 7.579e-14, mean 7.276e-12), noise gain H2 [7.064435211122693], accumulator 34 bits
+  -- accumulator of x1, LSB 2^-36: x1: bound 9.500531e-2 (L1 worst case), format s18.20 (MSB weight
+  -- 2^-3), acc_frac 36, drops 16 bits (Nearest, error var 7.579e-14, mean 7.276e-12), noise gain H2
+  -- [7.064435211122693], accumulator 34 bits
   constant W_ACC_X1 : natural := 34;
   -- 2^15: half an LSB of x1, round half up (the bound includes it)
   constant HALF_X1 : signed(W_ACC_X1 - 1 downto 0) := to_signed(32768, 34);
@@ -113,35 +121,48 @@ architecture rtl of compensator_g4 is
   constant W_Q_X1 : natural := 34;
 
   signal busy : std_logic;  -- a sample is being computed
-  signal step : unsigned(W_STEP - 1 downto 0);  -- its cycle, 0 at the cycle after the accepting edge
-  signal in_r_y_sensor : signed(W_IN_Y_SENSOR - 1 downto 0);  -- input `y_sensor` of the sample, latched at the accepting edge
+  -- its cycle, 0 at the cycle after the accepting edge
+  signal step : unsigned(W_STEP - 1 downto 0);
+  -- input `y_sensor` of the sample, latched at the accepting edge
+  signal in_r_y_sensor : signed(W_IN_Y_SENSOR - 1 downto 0);
   signal x0 : signed(W_X0 - 1 downto 0);  -- state register, s18.13
-  signal x0_next : signed(W_X0 - 1 downto 0);  -- shadow of x0: written by its sum, loaded into it at the end of the sample, s18.13
+  -- shadow of x0: written by its sum, loaded into it at the end of the sample, s18.13
+  signal x0_next : signed(W_X0 - 1 downto 0);
   signal x1 : signed(W_X1 - 1 downto 0);  -- state register, s18.20
-  signal x1_next : signed(W_X1 - 1 downto 0);  -- shadow of x1: written by its sum, loaded into it at the end of the sample, s18.20
-  signal out_y_comp_next : signed(W_OUT_Y_COMP - 1 downto 0);  -- shadow of out_y_comp: written by its sum, loaded into the port at the end of the sample, s18.16
-  signal mac0_a : signed(W_MAC0_A - 1 downto 0);  -- unit 0: operand of the op issued last cycle (sign-extended)
+  -- shadow of x1: written by its sum, loaded into it at the end of the sample, s18.20
+  signal x1_next : signed(W_X1 - 1 downto 0);
+  -- shadow of out_y_comp: written by its sum, loaded into the port at the end of the sample, s18.16
+  signal out_y_comp_next : signed(W_OUT_Y_COMP - 1 downto 0);
+  -- unit 0: operand of the op issued last cycle (sign-extended)
+  signal mac0_a : signed(W_MAC0_A - 1 downto 0);
   signal mac0_b : signed(W_MAC0_B - 1 downto 0);  -- unit 0: its coefficient raw code
   signal mac0_v1 : std_logic;  -- unit 0: a and b hold an op
   signal mac0_first1 : std_logic;  -- unit 0: that op is the first of its sum
   signal mac0_sh1 : unsigned(W_MAC0_SH - 1 downto 0);  -- unit 0: its shift (index)
-  signal mac0_p : signed(W_MAC0_P - 1 downto 0);  -- unit 0: product a * b of the op issued two cycles ago
+  -- unit 0: product a * b of the op issued two cycles ago
+  signal mac0_p : signed(W_MAC0_P - 1 downto 0);
   signal mac0_v2 : std_logic;  -- unit 0: p holds an op
   signal mac0_first2 : std_logic;  -- unit 0: p's op is the first of its sum
   signal mac0_sh2 : unsigned(W_MAC0_SH - 1 downto 0);  -- unit 0: p's shift (index)
-  signal mac0_acc : signed(W_MAC0_ACC - 1 downto 0);  -- unit 0: accumulator: the sum being computed, at its LSB
+  -- unit 0: accumulator: the sum being computed, at its LSB
+  signal mac0_acc : signed(W_MAC0_ACC - 1 downto 0);
 begin
   ready <= '1' when busy = '0' or step = LAST else '0';
 
   -- One clocked process (fast to simulate): the MAC pipelines, the decode of step into
   -- the ops issued and the sums written in each cycle, the commit and the control.
   fold : process (clk)
-    variable mac0_t : signed(W_MAC0_ACC - 1 downto 0);  -- unit 0: p shifted to its sum's accumulator LSB
-    variable acc_out_y_comp : signed(W_ACC_OUT_Y_COMP - 1 downto 0);  -- exact sum, LSB 2^-32: the low bits of mac0_acc's accumulator
-    variable q_out_y_comp : signed(W_Q_OUT_Y_COMP - 1 downto 0);  -- out_y_comp in LSBs of 2^-16, before overflow handling
-    variable acc_x0 : signed(W_ACC_X0 - 1 downto 0);  -- exact sum, LSB 2^-28: the low bits of mac0_acc's accumulator
+    -- unit 0: p shifted to its sum's accumulator LSB
+    variable mac0_t : signed(W_MAC0_ACC - 1 downto 0);
+    -- exact sum, LSB 2^-32: the low bits of mac0_acc's accumulator
+    variable acc_out_y_comp : signed(W_ACC_OUT_Y_COMP - 1 downto 0);
+    -- out_y_comp in LSBs of 2^-16, before overflow handling
+    variable q_out_y_comp : signed(W_Q_OUT_Y_COMP - 1 downto 0);
+    -- exact sum, LSB 2^-28: the low bits of mac0_acc's accumulator
+    variable acc_x0 : signed(W_ACC_X0 - 1 downto 0);
     variable q_x0 : signed(W_Q_X0 - 1 downto 0);  -- x0 in LSBs of 2^-13, before overflow handling
-    variable acc_x1 : signed(W_ACC_X1 - 1 downto 0);  -- exact sum, LSB 2^-36: the low bits of mac0_acc's accumulator
+    -- exact sum, LSB 2^-36: the low bits of mac0_acc's accumulator
+    variable acc_x1 : signed(W_ACC_X1 - 1 downto 0);
     variable q_x1 : signed(W_Q_X1 - 1 downto 0);  -- x1 in LSBs of 2^-20, before overflow handling
   begin
     if rising_edge(clk) then
@@ -156,16 +177,8 @@ begin
         x1_next <= (others => '0');
         out_y_comp <= (others => '0');
         out_y_comp_next <= (others => '0');
-        mac0_a <= (others => '0');
-        mac0_b <= (others => '0');
         mac0_v1 <= '0';
-        mac0_first1 <= '0';
-        mac0_sh1 <= (others => '0');
-        mac0_p <= (others => '0');
         mac0_v2 <= '0';
-        mac0_first2 <= '0';
-        mac0_sh2 <= (others => '0');
-        mac0_acc <= (others => '0');
       else
         -- MAC pipelines: product stage, accumulator stage.
         -- unit 0
@@ -239,7 +252,9 @@ begin
               mac0_first1 <= '0';
               mac0_v1 <= '1';
               -- out_y_comp (s18.16) = output of 3 term(s), Nearest rounding, Wrap overflow
-              -- output y_comp: bound 1.000017e0 (L1 worst case), format s18.16 (MSB weight 2^1), acc_frac 32, drops 16 bits (Nearest, error var 1.940e-11, mean 1.164e-10), noise gain H2 [1.0], accumulator 34 bits
+              -- output y_comp: bound 1.000017e0 (L1 worst case), format s18.16 (MSB weight 2^1),
+              -- acc_frac 32, drops 16 bits (Nearest, error var 1.940e-11, mean 1.164e-10), noise
+              -- gain H2 [1.0], accumulator 34 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_out_y_comp := mac0_acc(W_ACC_OUT_Y_COMP - 1 downto 0);
               q_out_y_comp := shift_right(acc_out_y_comp + HALF_OUT_Y_COMP, 16);
@@ -260,14 +275,18 @@ begin
               mac0_v1 <= '1';
             when 8 =>
               -- x0 (s18.13) = next state of 3 term(s), Nearest rounding, Wrap overflow
-              -- x0: bound 1.252354e1 (L1 worst case), format s18.13 (MSB weight 2^4), acc_frac 28, drops 15 bits (Nearest, error var 1.242e-9, mean 1.863e-9), noise gain H2 [0.06327675750576921], accumulator 33 bits
+              -- x0: bound 1.252354e1 (L1 worst case), format s18.13 (MSB weight 2^4), acc_frac 28,
+              -- drops 15 bits (Nearest, error var 1.242e-9, mean 1.863e-9), noise gain H2
+              -- [0.06327675750576921], accumulator 33 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_x0 := mac0_acc(W_ACC_X0 - 1 downto 0);
               q_x0 := shift_right(acc_x0 + HALF_X0, 15);
               x0_next <= q_x0(17 downto 0);  -- wrap: low 18 bits
             when 10 =>
               -- x1 (s18.20) = next state of 2 term(s), Nearest rounding, Wrap overflow
-              -- x1: bound 9.500531e-2 (L1 worst case), format s18.20 (MSB weight 2^-3), acc_frac 36, drops 16 bits (Nearest, error var 7.579e-14, mean 7.276e-12), noise gain H2 [7.064435211122693], accumulator 34 bits
+              -- x1: bound 9.500531e-2 (L1 worst case), format s18.20 (MSB weight 2^-3), acc_frac
+              -- 36, drops 16 bits (Nearest, error var 7.579e-14, mean 7.276e-12), noise gain H2
+              -- [7.064435211122693], accumulator 34 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_x1 := mac0_acc(W_ACC_X1 - 1 downto 0);
               q_x1 := shift_right(acc_x1 + HALF_X1, 16);

@@ -67,12 +67,18 @@ static inline int64_t qf_wrap_s(uint64_t u, unsigned w)
 }
 
 /* ---- coefficients: raw codes (value = raw * 2^-frac) ---- */
-static const int32_t k_c_0_0 = INT32_C(2589); /* c_0_0 = 7.90184317992378149e-2 (s13.15, exactly 7.90100097656250000e-2) */
-static const int32_t k_d_0_0 = INT32_C(51); /* d_0_0 = 3.13176422919270560e-3 (s7.14, exactly 3.11279296875000000e-3) */
-static const int32_t k_d_0_1 = INT32_C(16333); /* d_0_1 = 9.96868235770807298e-1 (s15.14, exactly 9.96887207031250000e-1) */
-static const int32_t k_a_0_0 = INT32_C(130251); /* a_0_0 = 9.93736471541614486e-1 (s18.17, exactly 9.93736267089843750e-1) */
-static const int32_t k_b_0_0 = INT32_C(1295); /* b_0_0 = 7.90184317992392304e-2 (s12.14, exactly 7.90405273437500000e-2) */
-static const int32_t k_b_0_1 = INT32_C(-1295); /* b_0_1 = -7.90184317992392304e-2 (s12.14, exactly -7.90405273437500000e-2) */
+/* c_0_0 = 7.90184317992378149e-2 (s13.15, exactly 7.90100097656250000e-2) */
+static const int32_t k_c_0_0 = INT32_C(2589);
+/* d_0_0 = 3.13176422919270560e-3 (s7.14, exactly 3.11279296875000000e-3) */
+static const int32_t k_d_0_0 = INT32_C(51);
+/* d_0_1 = 9.96868235770807298e-1 (s15.14, exactly 9.96887207031250000e-1) */
+static const int32_t k_d_0_1 = INT32_C(16333);
+/* a_0_0 = 9.93736471541614486e-1 (s18.17, exactly 9.93736267089843750e-1) */
+static const int32_t k_a_0_0 = INT32_C(130251);
+/* b_0_0 = 7.90184317992392304e-2 (s12.14, exactly 7.90405273437500000e-2) */
+static const int32_t k_b_0_0 = INT32_C(1295);
+/* b_0_1 = -7.90184317992392304e-2 (s12.14, exactly -7.90405273437500000e-2) */
+static const int32_t k_b_0_1 = INT32_C(-1295);
 
 void complementary_1k_init(complementary_1k_state *s)
 {
@@ -85,20 +91,34 @@ void complementary_1k_step(complementary_1k_state *s, const complementary_1k_por
     const int32_t in_y_slow = (int32_t)in[0]; /* y_slow: s16.15 */
     const int32_t in_y_fast = (int32_t)in[1]; /* y_fast: s16.15 */
 
-    /* output x_hat (s18.15) = nearest wrap of 3 term(s), exact in s32 with LSB 2^-29 (uint32_t accumulator); shift 14 */
-    /* why: output x_hat: bound 2.994417e0 (L1 worst case), format s18.15 (MSB weight 2^2), acc_frac 29, drops 14 bits (Nearest, error var 7.761e-11, mean 9.313e-10), noise gain H2 [1.0], accumulator 32 bits */
+    /* output x_hat (s18.15) = nearest wrap of 3 term(s), exact in s32 with LSB 2^-29 (uint32_t
+     * accumulator); shift 14
+     */
+    /* why: output x_hat: bound 2.994417e0 (L1 worst case), format s18.15 (MSB weight 2^2),
+     * acc_frac 29, drops 14 bits (Nearest, error var 7.761e-11, mean 9.313e-10), noise gain H2
+     * [1.0], accumulator 32 bits
+     */
     uint32_t acc_out_x_hat = UINT32_C(8192); /* + 2^13: round half up */
     acc_out_x_hat += qf_mul32((uint32_t)k_c_0_0, (uint32_t)s->x0); /* c_0_0 * x0 (s20.14), << 0 */
-    acc_out_x_hat += qf_mul32((uint32_t)k_d_0_0, (uint32_t)in_y_slow); /* d_0_0 * y_slow (s16.15), << 0 */
-    acc_out_x_hat += qf_mul32((uint32_t)k_d_0_1, (uint32_t)in_y_fast); /* d_0_1 * y_fast (s16.15), << 0 */
+    /* d_0_0 * y_slow (s16.15), << 0 */
+    acc_out_x_hat += qf_mul32((uint32_t)k_d_0_0, (uint32_t)in_y_slow);
+    /* d_0_1 * y_fast (s16.15), << 0 */
+    acc_out_x_hat += qf_mul32((uint32_t)k_d_0_1, (uint32_t)in_y_fast);
     out[0] = (complementary_1k_port_t)qf_wrap_s((uint64_t)qf_asr64((int64_t)qf_s32(acc_out_x_hat), 14u), 18u);
 
-    /* next state x0 (s20.14) = nearest wrap of 3 term(s), exact in s37 with LSB 2^-31 (uint64_t accumulator); shift 17 */
-    /* why: x0: bound 2.524239e1 (L1 worst case), format s20.14 (MSB weight 2^5), acc_frac 31, drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2 [0.7070199127216222], accumulator 37 bits */
+    /* next state x0 (s20.14) = nearest wrap of 3 term(s), exact in s37 with LSB 2^-31 (uint64_t
+     * accumulator); shift 17
+     */
+    /* why: x0: bound 2.524239e1 (L1 worst case), format s20.14 (MSB weight 2^5), acc_frac 31,
+     * drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2
+     * [0.7070199127216222], accumulator 37 bits
+     */
     uint64_t acc_x0_next = UINT64_C(65536); /* + 2^16: round half up */
     acc_x0_next += (uint64_t)qf_smul32(k_a_0_0, s->x0); /* a_0_0 * x0 (s20.14), << 0 */
-    acc_x0_next += ((uint64_t)qf_smul32(k_b_0_0, in_y_slow) << 2); /* b_0_0 * y_slow (s16.15), << 2 */
-    acc_x0_next += ((uint64_t)qf_smul32(k_b_0_1, in_y_fast) << 2); /* b_0_1 * y_fast (s16.15), << 2 */
+    /* b_0_0 * y_slow (s16.15), << 2 */
+    acc_x0_next += ((uint64_t)qf_smul32(k_b_0_0, in_y_slow) << 2);
+    /* b_0_1 * y_fast (s16.15), << 2 */
+    acc_x0_next += ((uint64_t)qf_smul32(k_b_0_1, in_y_fast) << 2);
     const int32_t x0_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x0_next), 17u), 20u);
 
     /* all states update together, from the old state */

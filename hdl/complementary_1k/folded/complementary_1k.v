@@ -28,7 +28,9 @@ module complementary_1k (
     localparam integer W_IN_Y_SLOW = 16;  // input y_slow is s16.15
     localparam integer W_IN_Y_FAST = 16;  // input y_fast is s16.15
     localparam integer W_OUT_X_HAT = 18;  // output x_hat is s18.15
-    localparam integer W_X0 = 20;  // state x0 is s20.14: bound 2.524239e1, MSB 2^5, 0.34 bits of headroom over the bound, LSB 2^-14; greedy descent from the 20-bit baseline (17 moves, inner margin 0.800)
+    // state x0 is s20.14: bound 2.524239e1, MSB 2^5, 0.34 bits of headroom over the bound, LSB
+    // 2^-14; greedy descent from the 20-bit baseline (17 moves, inner margin 0.800)
+    localparam integer W_X0 = 20;
 
     // ---- schedule control ----
     localparam integer W_STEP = 4;  // step counter bits: 0..9
@@ -41,17 +43,24 @@ module complementary_1k (
     wire accept = en & ready;
 
     // ---- coefficients (raw codes; value = raw * 2^-frac) ----
-    localparam signed [11:0] B_0_0 = 12'sd1295;  // s12.14 = 7.904052734375e-2 (target 7.901843179923923e-2)
-    localparam signed [11:0] B_0_1 = 12'shaf1;  // s12.14 = -7.904052734375e-2 (target -7.901843179923923e-2)
-    localparam signed [12:0] C_0_0 = 13'sd2589;  // s13.15 = 7.9010009765625e-2 (target 7.901843179923781e-2)
-    localparam signed [14:0] D_0_1 = 15'sd16333;  // s15.14 = 9.9688720703125e-1 (target 9.968682357708073e-1)
-    localparam signed [17:0] A_0_0 = 18'sd130251;  // s18.17 = 9.937362670898438e-1 (target 9.937364715416145e-1)
-    localparam signed [6:0] D_0_0 = 7'sd51;  // s7.14 = 3.11279296875e-3 (target 3.1317642291927056e-3)
+    // s12.14 = 7.904052734375e-2 (target 7.901843179923923e-2)
+    localparam signed [11:0] B_0_0 = 12'sd1295;
+    // s12.14 = -7.904052734375e-2 (target -7.901843179923923e-2)
+    localparam signed [11:0] B_0_1 = 12'shaf1;
+    // s13.15 = 7.9010009765625e-2 (target 7.901843179923781e-2)
+    localparam signed [12:0] C_0_0 = 13'sd2589;
+    // s15.14 = 9.9688720703125e-1 (target 9.968682357708073e-1)
+    localparam signed [14:0] D_0_1 = 15'sd16333;
+    // s18.17 = 9.937362670898438e-1 (target 9.937364715416145e-1)
+    localparam signed [17:0] A_0_0 = 18'sd130251;
+    // s7.14 = 3.11279296875e-3 (target 3.1317642291927056e-3)
+    localparam signed [6:0] D_0_0 = 7'sd51;
 
     // ---- registers: accepted inputs, states (with their next values), signals, outputs ----
     reg  signed [W_IN_Y_SLOW-1:0] in_y_slow_r;  // the accepted sample, held for the whole schedule
     reg  signed [W_IN_Y_FAST-1:0] in_y_fast_r;  // the accepted sample, held for the whole schedule
-    reg  signed [W_OUT_X_HAT-1:0] out_x_hat_nx;  // shadow of out_x_hat: loaded in its write cycle, committed at the end
+    // shadow of out_x_hat: loaded in its write cycle, committed at the end
+    reg  signed [W_OUT_X_HAT-1:0] out_x_hat_nx;
     reg  signed [W_X0-1:0] x0;  // state s20.14 (this sample's value)
     reg  signed [W_X0-1:0] x0_nx;  // its next value, committed at the end of the sample
 
@@ -61,7 +70,8 @@ module complementary_1k (
     localparam integer W_U0_PROD = 38;  // exact product: 20 + 18
     localparam integer W_U0_ACC = 37;  // the widest accumulator among its sums
     reg  u0_issue;  // an op issues in this cycle
-    reg  signed [W_U0_OPND-1:0] u0_opnd;  // its operand, sign-extended (zero-extended when unsigned)
+    // its operand, sign-extended (zero-extended when unsigned)
+    reg  signed [W_U0_OPND-1:0] u0_opnd;
     reg  signed [W_U0_COEF-1:0] u0_coef;  // its coefficient, sign-extended
     reg  u0_first;  // first op of its sum: load the accumulator instead of adding
     reg  signed [W_U0_OPND-1:0] u0_a;  // multiplier input register (operand)
@@ -70,7 +80,8 @@ module complementary_1k (
     reg  signed [W_U0_PROD-1:0] u0_p;  // product register
     reg  u0_v2, u0_f2;  // valid and first flags beside the product register
     reg  signed [W_U0_ACC-1:0] u0_acc;  // accumulator: holds a sum's exact value in its write cycle
-    reg  [0:0] u0_shsel, u0_sh1, u0_sh2;  // index of the product's shift among [0, 2], at issue, input and product stage
+    // index of the product's shift among [0, 2], at issue, input and product stage
+    reg  [0:0] u0_shsel, u0_sh1, u0_sh2;
 
     // the op this unit issues in each cycle of the schedule
     always @(*) begin
@@ -81,18 +92,26 @@ module complementary_1k (
         u0_shsel = 1'd0;
         if (busy) begin
             case (step)
-                4'd0: begin u0_issue = 1'b1; u0_opnd = x0; u0_coef = {{5{C_0_0[12]}}, C_0_0}; u0_first = 1'b1; u0_shsel = 1'd0; end  // sum 0 (x_hat) term 0: c_0_0 * x0, << 0, first
-                4'd1: begin u0_issue = 1'b1; u0_opnd = {{4{in_y_slow_r[15]}}, in_y_slow_r}; u0_coef = {{11{D_0_0[6]}}, D_0_0}; u0_shsel = 1'd0; end  // sum 0 (x_hat) term 1: d_0_0 * in_y_slow_r, << 0
-                4'd2: begin u0_issue = 1'b1; u0_opnd = {{4{in_y_fast_r[15]}}, in_y_fast_r}; u0_coef = {{3{D_0_1[14]}}, D_0_1}; u0_shsel = 1'd0; end  // sum 0 (x_hat) term 2: d_0_1 * in_y_fast_r, << 0
-                4'd3: begin u0_issue = 1'b1; u0_opnd = x0; u0_coef = A_0_0; u0_first = 1'b1; u0_shsel = 1'd0; end  // sum 1 (x0) term 0: a_0_0 * x0, << 0, first
-                4'd4: begin u0_issue = 1'b1; u0_opnd = {{4{in_y_slow_r[15]}}, in_y_slow_r}; u0_coef = {{6{B_0_0[11]}}, B_0_0}; u0_shsel = 1'd1; end  // sum 1 (x0) term 1: b_0_0 * in_y_slow_r, << 2
-                4'd5: begin u0_issue = 1'b1; u0_opnd = {{4{in_y_fast_r[15]}}, in_y_fast_r}; u0_coef = {{6{B_0_1[11]}}, B_0_1}; u0_shsel = 1'd1; end  // sum 1 (x0) term 2: b_0_1 * in_y_fast_r, << 2
+                // sum 0 (x_hat) term 0: c_0_0 * x0, << 0, first
+                4'd0: begin u0_issue = 1'b1; u0_opnd = x0; u0_coef = {{5{C_0_0[12]}}, C_0_0}; u0_first = 1'b1; u0_shsel = 1'd0; end
+                // sum 0 (x_hat) term 1: d_0_0 * in_y_slow_r, << 0
+                4'd1: begin u0_issue = 1'b1; u0_opnd = {{4{in_y_slow_r[15]}}, in_y_slow_r}; u0_coef = {{11{D_0_0[6]}}, D_0_0}; u0_shsel = 1'd0; end
+                // sum 0 (x_hat) term 2: d_0_1 * in_y_fast_r, << 0
+                4'd2: begin u0_issue = 1'b1; u0_opnd = {{4{in_y_fast_r[15]}}, in_y_fast_r}; u0_coef = {{3{D_0_1[14]}}, D_0_1}; u0_shsel = 1'd0; end
+                // sum 1 (x0) term 0: a_0_0 * x0, << 0, first
+                4'd3: begin u0_issue = 1'b1; u0_opnd = x0; u0_coef = A_0_0; u0_first = 1'b1; u0_shsel = 1'd0; end
+                // sum 1 (x0) term 1: b_0_0 * in_y_slow_r, << 2
+                4'd4: begin u0_issue = 1'b1; u0_opnd = {{4{in_y_slow_r[15]}}, in_y_slow_r}; u0_coef = {{6{B_0_0[11]}}, B_0_0}; u0_shsel = 1'd1; end
+                // sum 1 (x0) term 2: b_0_1 * in_y_fast_r, << 2
+                4'd5: begin u0_issue = 1'b1; u0_opnd = {{4{in_y_fast_r[15]}}, in_y_fast_r}; u0_coef = {{6{B_0_1[11]}}, B_0_1}; u0_shsel = 1'd1; end
                 default: ;
             endcase
         end
     end
-    wire signed [W_U0_PROD-1:0] u0_mul = $signed({{18{u0_a[19]}}, u0_a}) * $signed({{20{u0_b[17]}}, u0_b});  // exact product of the input registers
-    wire signed [W_U0_ACC-1:0] u0_pext = u0_p[36:0];  // the product at accumulator width (exact: every term fits its sum's accumulator)
+    // exact product of the input registers
+    wire signed [W_U0_PROD-1:0] u0_mul = $signed({{18{u0_a[19]}}, u0_a}) * $signed({{20{u0_b[17]}}, u0_b});
+    // the product at accumulator width (exact: every term fits its sum's accumulator)
+    wire signed [W_U0_ACC-1:0] u0_pext = u0_p[36:0];
     reg  signed [W_U0_ACC-1:0] u0_psh;  // the product aligned to its sum's accumulator LSB
     always @(*) begin
         case (u0_sh2)
@@ -115,24 +134,34 @@ module complementary_1k (
     end
 
     // ---- sum 0: out_x_hat (s18.15) from unit 0, written in cycle 5
-    //      why: output x_hat: bound 2.994417e0 (L1 worst case), format s18.15 (MSB weight 2^2), acc_frac 29, drops 14 bits (Nearest, error var 7.761e-11, mean 9.313e-10), noise gain H2 [1.0], accumulator 32 bits
+    // why: output x_hat: bound 2.994417e0 (L1 worst case), format s18.15 (MSB weight 2^2), acc_frac
+    // 29, drops 14 bits (Nearest, error var 7.761e-11, mean 9.313e-10), noise gain H2 [1.0],
+    // accumulator 32 bits
     localparam integer W_ACC_OUT_X_HAT = 32;  // accumulator: the exact sum's interval needs 32 bits
     localparam integer S_OUT_X_HAT = 14;  // fraction bits dropped: 29 - 15
     localparam signed [W_ACC_OUT_X_HAT-1:0] HALF_OUT_X_HAT = 32'sd8192;  // half an output LSB: 2^13
-    wire signed [W_ACC_OUT_X_HAT-1:0] acc_out_x_hat = u0_acc[31:0];  // unit 0's accumulator in cycle 5: the exact sum
-    wire signed [W_ACC_OUT_X_HAT-1:0] rnd_out_x_hat = acc_out_x_hat + HALF_OUT_X_HAT;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_OUT_X_HAT-1:0] q_out_x_hat = rnd_out_x_hat >>> S_OUT_X_HAT;  // arithmetic shift: toward minus infinity
-    wire signed [W_OUT_X_HAT-1:0] out_x_hat_q = q_out_x_hat[17:0];  // s18.15: low 18 bits (the design proves the value fits)
+    // unit 0's accumulator in cycle 5: the exact sum
+    wire signed [W_ACC_OUT_X_HAT-1:0] acc_out_x_hat = u0_acc[31:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_OUT_X_HAT-1:0] rnd_out_x_hat = acc_out_x_hat + HALF_OUT_X_HAT;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_OUT_X_HAT-1:0] q_out_x_hat = rnd_out_x_hat >>> S_OUT_X_HAT;
+    // s18.15: low 18 bits (the design proves the value fits)
+    wire signed [W_OUT_X_HAT-1:0] out_x_hat_q = q_out_x_hat[17:0];
 
     // ---- sum 1: x0 (s20.14) from unit 0, written in cycle 8
-    //      why: x0: bound 2.524239e1 (L1 worst case), format s20.14 (MSB weight 2^5), acc_frac 31, drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2 [0.7070199127216222], accumulator 37 bits
+    // why: x0: bound 2.524239e1 (L1 worst case), format s20.14 (MSB weight 2^5), acc_frac 31, drops
+    // 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2 [0.7070199127216222],
+    // accumulator 37 bits
     localparam integer W_ACC_X0 = 37;  // accumulator: the exact sum's interval needs 37 bits
     localparam integer S_X0 = 17;  // fraction bits dropped: 31 - 14
     localparam signed [W_ACC_X0-1:0] HALF_X0 = 37'sd65536;  // half an output LSB: 2^16
     wire signed [W_ACC_X0-1:0] acc_x0 = u0_acc;  // unit 0's accumulator in cycle 8: the exact sum
-    wire signed [W_ACC_X0-1:0] rnd_x0 = acc_x0 + HALF_X0;  // round half up; the accumulator width includes this constant
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X0-1:0] rnd_x0 = acc_x0 + HALF_X0;
     wire signed [W_ACC_X0-1:0] q_x0 = rnd_x0 >>> S_X0;  // arithmetic shift: toward minus infinity
-    wire signed [W_X0-1:0] x0_q = q_x0[19:0];  // s20.14: low 20 bits (the design proves the value fits)
+    // s20.14: low 20 bits (the design proves the value fits)
+    wire signed [W_X0-1:0] x0_q = q_x0[19:0];
 
     // ---- control, writes and commit ----
     always @(posedge clk) begin

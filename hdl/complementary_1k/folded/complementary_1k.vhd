@@ -27,7 +27,7 @@ use ieee.numeric_std.all;
 entity complementary_1k is
   port (
     clk   : in  std_logic;  -- rising edge
-    rst   : in  std_logic;  -- synchronous, active high: every register to zero, valid low
+    rst   : in  std_logic;  -- synchronous, active high: state, outputs, control to zero, valid low
     en    : in  std_logic;  -- a sample is taken at a rising edge where en = '1' and ready = '1'
     in_y_slow : in  signed(15 downto 0);  -- in `y_slow`, s16.15 (raw code)
     in_y_fast : in  signed(15 downto 0);  -- in `y_fast`, s16.15 (raw code)
@@ -46,7 +46,8 @@ architecture rtl of complementary_1k is
   constant W_IN_Y_FAST : natural := 16;
   -- port out_x_hat: out `x_hat`, s18.15 (raw code)
   constant W_OUT_X_HAT : natural := 18;
-  -- state x0 s20.14: bound 2.524239e1, MSB 2^5, 0.34 bits of headroom over the bound, LSB 2^-14; greedy descent from the 20-bit baseline (17 moves, inner margin 0.800)
+  -- state x0 s20.14: bound 2.524239e1, MSB 2^5, 0.34 bits of headroom over the bound, LSB 2^-14;
+  -- greedy descent from the 20-bit baseline (17 moves, inner margin 0.800)
   constant W_X0 : natural := 20;
   -- coefficient c_0_0 s13.15
   constant W_C_0_0 : natural := 13;
@@ -86,13 +87,17 @@ architecture rtl of complementary_1k is
   constant W_MAC0_ACC : natural := 37;
   -- unit 0 shift index into its 2 distinct shifts (0, 2)
   constant W_MAC0_SH : natural := 1;
-  -- accumulator of out_x_hat, LSB 2^-29: output x_hat: bound 2.994417e0 (L1 worst case), format s18.15 (MSB weight 2^2), acc_frac 29, drops 14 bits (Nearest, error var 7.761e-11, mean 9.313e-10), noise gain H2 [1.0], accumulator 32 bits
+  -- accumulator of out_x_hat, LSB 2^-29: output x_hat: bound 2.994417e0 (L1 worst case), format
+  -- s18.15 (MSB weight 2^2), acc_frac 29, drops 14 bits (Nearest, error var 7.761e-11, mean
+  -- 9.313e-10), noise gain H2 [1.0], accumulator 32 bits
   constant W_ACC_OUT_X_HAT : natural := 32;
   -- 2^13: half an LSB of out_x_hat, round half up (the bound includes it)
   constant HALF_OUT_X_HAT : signed(W_ACC_OUT_X_HAT - 1 downto 0) := to_signed(8192, 32);
   -- out_x_hat before overflow handling: drops 14 bit(s) (Nearest): arithmetic shift right
   constant W_Q_OUT_X_HAT : natural := 32;
-  -- accumulator of x0, LSB 2^-31: x0: bound 2.524239e1 (L1 worst case), format s20.14 (MSB weight 2^5), acc_frac 31, drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2 [0.7070199127216222], accumulator 37 bits
+  -- accumulator of x0, LSB 2^-31: x0: bound 2.524239e1 (L1 worst case), format s20.14 (MSB weight
+  -- 2^5), acc_frac 31, drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2
+  -- [0.7070199127216222], accumulator 37 bits
   constant W_ACC_X0 : natural := 37;
   -- 2^16: half an LSB of x0, round half up (the bound includes it)
   constant HALF_X0 : signed(W_ACC_X0 - 1 downto 0) := to_signed(65536, 37);
@@ -100,32 +105,44 @@ architecture rtl of complementary_1k is
   constant W_Q_X0 : natural := 37;
 
   signal busy : std_logic;  -- a sample is being computed
-  signal step : unsigned(W_STEP - 1 downto 0);  -- its cycle, 0 at the cycle after the accepting edge
-  signal in_r_y_slow : signed(W_IN_Y_SLOW - 1 downto 0);  -- input `y_slow` of the sample, latched at the accepting edge
-  signal in_r_y_fast : signed(W_IN_Y_FAST - 1 downto 0);  -- input `y_fast` of the sample, latched at the accepting edge
+  -- its cycle, 0 at the cycle after the accepting edge
+  signal step : unsigned(W_STEP - 1 downto 0);
+  -- input `y_slow` of the sample, latched at the accepting edge
+  signal in_r_y_slow : signed(W_IN_Y_SLOW - 1 downto 0);
+  -- input `y_fast` of the sample, latched at the accepting edge
+  signal in_r_y_fast : signed(W_IN_Y_FAST - 1 downto 0);
   signal x0 : signed(W_X0 - 1 downto 0);  -- state register, s20.14
-  signal x0_next : signed(W_X0 - 1 downto 0);  -- shadow of x0: written by its sum, loaded into it at the end of the sample, s20.14
-  signal out_x_hat_next : signed(W_OUT_X_HAT - 1 downto 0);  -- shadow of out_x_hat: written by its sum, loaded into the port at the end of the sample, s18.15
-  signal mac0_a : signed(W_MAC0_A - 1 downto 0);  -- unit 0: operand of the op issued last cycle (sign-extended)
+  -- shadow of x0: written by its sum, loaded into it at the end of the sample, s20.14
+  signal x0_next : signed(W_X0 - 1 downto 0);
+  -- shadow of out_x_hat: written by its sum, loaded into the port at the end of the sample, s18.15
+  signal out_x_hat_next : signed(W_OUT_X_HAT - 1 downto 0);
+  -- unit 0: operand of the op issued last cycle (sign-extended)
+  signal mac0_a : signed(W_MAC0_A - 1 downto 0);
   signal mac0_b : signed(W_MAC0_B - 1 downto 0);  -- unit 0: its coefficient raw code
   signal mac0_v1 : std_logic;  -- unit 0: a and b hold an op
   signal mac0_first1 : std_logic;  -- unit 0: that op is the first of its sum
   signal mac0_sh1 : unsigned(W_MAC0_SH - 1 downto 0);  -- unit 0: its shift (index)
-  signal mac0_p : signed(W_MAC0_P - 1 downto 0);  -- unit 0: product a * b of the op issued two cycles ago
+  -- unit 0: product a * b of the op issued two cycles ago
+  signal mac0_p : signed(W_MAC0_P - 1 downto 0);
   signal mac0_v2 : std_logic;  -- unit 0: p holds an op
   signal mac0_first2 : std_logic;  -- unit 0: p's op is the first of its sum
   signal mac0_sh2 : unsigned(W_MAC0_SH - 1 downto 0);  -- unit 0: p's shift (index)
-  signal mac0_acc : signed(W_MAC0_ACC - 1 downto 0);  -- unit 0: accumulator: the sum being computed, at its LSB
+  -- unit 0: accumulator: the sum being computed, at its LSB
+  signal mac0_acc : signed(W_MAC0_ACC - 1 downto 0);
 begin
   ready <= '1' when busy = '0' or step = LAST else '0';
 
   -- One clocked process (fast to simulate): the MAC pipelines, the decode of step into
   -- the ops issued and the sums written in each cycle, the commit and the control.
   fold : process (clk)
-    variable mac0_t : signed(W_MAC0_ACC - 1 downto 0);  -- unit 0: p shifted to its sum's accumulator LSB
-    variable acc_out_x_hat : signed(W_ACC_OUT_X_HAT - 1 downto 0);  -- exact sum, LSB 2^-29: the low bits of mac0_acc's accumulator
-    variable q_out_x_hat : signed(W_Q_OUT_X_HAT - 1 downto 0);  -- out_x_hat in LSBs of 2^-15, before overflow handling
-    variable acc_x0 : signed(W_ACC_X0 - 1 downto 0);  -- exact sum, LSB 2^-31: the low bits of mac0_acc's accumulator
+    -- unit 0: p shifted to its sum's accumulator LSB
+    variable mac0_t : signed(W_MAC0_ACC - 1 downto 0);
+    -- exact sum, LSB 2^-29: the low bits of mac0_acc's accumulator
+    variable acc_out_x_hat : signed(W_ACC_OUT_X_HAT - 1 downto 0);
+    -- out_x_hat in LSBs of 2^-15, before overflow handling
+    variable q_out_x_hat : signed(W_Q_OUT_X_HAT - 1 downto 0);
+    -- exact sum, LSB 2^-31: the low bits of mac0_acc's accumulator
+    variable acc_x0 : signed(W_ACC_X0 - 1 downto 0);
     variable q_x0 : signed(W_Q_X0 - 1 downto 0);  -- x0 in LSBs of 2^-14, before overflow handling
   begin
     if rising_edge(clk) then
@@ -139,16 +156,8 @@ begin
         x0_next <= (others => '0');
         out_x_hat <= (others => '0');
         out_x_hat_next <= (others => '0');
-        mac0_a <= (others => '0');
-        mac0_b <= (others => '0');
         mac0_v1 <= '0';
-        mac0_first1 <= '0';
-        mac0_sh1 <= (others => '0');
-        mac0_p <= (others => '0');
         mac0_v2 <= '0';
-        mac0_first2 <= '0';
-        mac0_sh2 <= (others => '0');
-        mac0_acc <= (others => '0');
       else
         -- MAC pipelines: product stage, accumulator stage.
         -- unit 0
@@ -220,14 +229,18 @@ begin
               mac0_first1 <= '0';
               mac0_v1 <= '1';
               -- out_x_hat (s18.15) = output of 3 term(s), Nearest rounding, Wrap overflow
-              -- output x_hat: bound 2.994417e0 (L1 worst case), format s18.15 (MSB weight 2^2), acc_frac 29, drops 14 bits (Nearest, error var 7.761e-11, mean 9.313e-10), noise gain H2 [1.0], accumulator 32 bits
+              -- output x_hat: bound 2.994417e0 (L1 worst case), format s18.15 (MSB weight 2^2),
+              -- acc_frac 29, drops 14 bits (Nearest, error var 7.761e-11, mean 9.313e-10), noise
+              -- gain H2 [1.0], accumulator 32 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_out_x_hat := mac0_acc(W_ACC_OUT_X_HAT - 1 downto 0);
               q_out_x_hat := shift_right(acc_out_x_hat + HALF_OUT_X_HAT, 14);
               out_x_hat_next <= q_out_x_hat(17 downto 0);  -- wrap: low 18 bits
             when 8 =>
               -- x0 (s20.14) = next state of 3 term(s), Nearest rounding, Wrap overflow
-              -- x0: bound 2.524239e1 (L1 worst case), format s20.14 (MSB weight 2^5), acc_frac 31, drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2 [0.7070199127216222], accumulator 37 bits
+              -- x0: bound 2.524239e1 (L1 worst case), format s20.14 (MSB weight 2^5), acc_frac 31,
+              -- drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2
+              -- [0.7070199127216222], accumulator 37 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_x0 := mac0_acc(W_ACC_X0 - 1 downto 0);
               q_x0 := shift_right(acc_x0 + HALF_X0, 17);

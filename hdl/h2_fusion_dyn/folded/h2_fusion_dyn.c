@@ -67,26 +67,46 @@ static inline int64_t qf_wrap_s(uint64_t u, unsigned w)
 }
 
 /* ---- coefficients: raw codes (value = raw * 2^-frac) ---- */
-static const int32_t k_c_0_0 = INT32_C(7817); /* c_0_0 = 6.10696259605441512e1 (s14.7, exactly 6.10703125000000000e1) */
-static const int32_t k_c_0_1 = INT32_C(381); /* c_0_1 = 1.48846010205079149e0 (s10.8, exactly 1.48828125000000000e0) */
-static const int32_t k_c_0_2 = INT32_C(-814087); /* c_0_2 = -3.18002554504225373e3 (s21.8, exactly -3.18002734375000000e3) */
-static const int32_t k_c_0_3 = INT32_C(1596329); /* c_0_3 = 3.11783103347334418e3 (s22.9, exactly 3.11783007812500000e3) */
-static const int32_t k_d_0_0 = INT32_C(3013); /* d_0_0 = 1.17701847063493243e1 (s13.8, exactly 1.17695312500000000e1) */
-static const int32_t k_d_0_1 = INT32_C(12165); /* d_0_1 = 2.37600228453457873e1 (s15.9, exactly 2.37597656250000000e1) */
-static const int32_t k_a_0_0 = INT32_C(-29597); /* a_0_0 = -9.03234425575694333e-1 (s16.15, exactly -9.03228759765625000e-1) */
-static const int32_t k_b_0_0 = INT32_C(-43); /* b_0_0 = -3.35944101853463128e-1 (s7.7, exactly -3.35937500000000000e-1) */
-static const int32_t k_b_0_1 = INT32_C(-4375); /* b_0_1 = -2.67037699369986947e-1 (s14.14, exactly -2.67028808593750000e-1) */
-static const int32_t k_a_1_1 = INT32_C(809); /* a_1_1 = 7.89964415757252403e-1 (s11.10, exactly 7.90039062500000000e-1) */
-static const int32_t k_b_1_0 = INT32_C(-13); /* b_1_0 = -4.06145629863177204e-1 (s5.5, exactly -4.06250000000000000e-1) */
-static const int32_t k_b_1_1 = INT32_C(59); /* b_1_1 = 4.59349484793817930e-1 (s7.7, exactly 4.60937500000000000e-1) */
-static const int32_t k_a_2_2 = INT32_C(-8126479); /* a_2_2 = -9.68751794691397716e-1 (s24.23, exactly -9.68751788139343262e-1) */
-static const int32_t k_a_2_3 = INT32_C(14151); /* a_2_3 = 8.43476231290852261e-4 (s15.24, exactly 8.43465328216552734e-4) */
-static const int32_t k_b_2_0 = INT32_C(-3259); /* b_2_0 = -1.55402410565997880e-3 (s13.21, exactly -1.55401229858398438e-3) */
-static const int32_t k_b_2_1 = INT32_C(527009); /* b_2_1 = 2.51297417539980417e-1 (s21.21, exactly 2.51297473907470703e-1) */
-static const int32_t k_a_3_2 = INT32_C(-1769); /* a_3_2 = -8.43476231290852261e-4 (s12.21, exactly -8.43524932861328125e-4) */
-static const int32_t k_a_3_3 = INT32_C(-8126479); /* a_3_3 = -9.68751794691397716e-1 (s24.23, exactly -9.68751788139343262e-1) */
-static const int32_t k_b_3_0 = INT32_C(2877); /* b_3_0 = 6.85952284991351137e-4 (s13.22, exactly 6.85930252075195312e-4) */
-static const int32_t k_b_3_1 = INT32_C(1026407); /* b_3_1 = 2.44714568582184960e-1 (s21.22, exactly 2.44714498519897461e-1) */
+/* c_0_0 = 6.10696259605441512e1 (s14.7, exactly 6.10703125000000000e1) */
+static const int32_t k_c_0_0 = INT32_C(7817);
+/* c_0_1 = 1.48846010205079149e0 (s10.8, exactly 1.48828125000000000e0) */
+static const int32_t k_c_0_1 = INT32_C(381);
+/* c_0_2 = -3.18002554504225373e3 (s21.8, exactly -3.18002734375000000e3) */
+static const int32_t k_c_0_2 = INT32_C(-814087);
+/* c_0_3 = 3.11783103347334418e3 (s22.9, exactly 3.11783007812500000e3) */
+static const int32_t k_c_0_3 = INT32_C(1596329);
+/* d_0_0 = 1.17701847063493243e1 (s13.8, exactly 1.17695312500000000e1) */
+static const int32_t k_d_0_0 = INT32_C(3013);
+/* d_0_1 = 2.37600228453457873e1 (s15.9, exactly 2.37597656250000000e1) */
+static const int32_t k_d_0_1 = INT32_C(12165);
+/* a_0_0 = -9.03234425575694333e-1 (s16.15, exactly -9.03228759765625000e-1) */
+static const int32_t k_a_0_0 = INT32_C(-29597);
+/* b_0_0 = -3.35944101853463128e-1 (s7.7, exactly -3.35937500000000000e-1) */
+static const int32_t k_b_0_0 = INT32_C(-43);
+/* b_0_1 = -2.67037699369986947e-1 (s14.14, exactly -2.67028808593750000e-1) */
+static const int32_t k_b_0_1 = INT32_C(-4375);
+/* a_1_1 = 7.89964415757252403e-1 (s11.10, exactly 7.90039062500000000e-1) */
+static const int32_t k_a_1_1 = INT32_C(809);
+/* b_1_0 = -4.06145629863177204e-1 (s5.5, exactly -4.06250000000000000e-1) */
+static const int32_t k_b_1_0 = INT32_C(-13);
+/* b_1_1 = 4.59349484793817930e-1 (s7.7, exactly 4.60937500000000000e-1) */
+static const int32_t k_b_1_1 = INT32_C(59);
+/* a_2_2 = -9.68751794691397716e-1 (s24.23, exactly -9.68751788139343262e-1) */
+static const int32_t k_a_2_2 = INT32_C(-8126479);
+/* a_2_3 = 8.43476231290852261e-4 (s15.24, exactly 8.43465328216552734e-4) */
+static const int32_t k_a_2_3 = INT32_C(14151);
+/* b_2_0 = -1.55402410565997880e-3 (s13.21, exactly -1.55401229858398438e-3) */
+static const int32_t k_b_2_0 = INT32_C(-3259);
+/* b_2_1 = 2.51297417539980417e-1 (s21.21, exactly 2.51297473907470703e-1) */
+static const int32_t k_b_2_1 = INT32_C(527009);
+/* a_3_2 = -8.43476231290852261e-4 (s12.21, exactly -8.43524932861328125e-4) */
+static const int32_t k_a_3_2 = INT32_C(-1769);
+/* a_3_3 = -9.68751794691397716e-1 (s24.23, exactly -9.68751788139343262e-1) */
+static const int32_t k_a_3_3 = INT32_C(-8126479);
+/* b_3_0 = 6.85952284991351137e-4 (s13.22, exactly 6.85930252075195312e-4) */
+static const int32_t k_b_3_0 = INT32_C(2877);
+/* b_3_1 = 2.44714568582184960e-1 (s21.22, exactly 2.44714498519897461e-1) */
+static const int32_t k_b_3_1 = INT32_C(1026407);
 
 void h2_fusion_dyn_init(h2_fusion_dyn_state *s)
 {
@@ -102,8 +122,13 @@ void h2_fusion_dyn_step(h2_fusion_dyn_state *s, const h2_fusion_dyn_port_t in[H2
     const int32_t in_y_s1 = (int32_t)in[0]; /* y_s1: s16.15 */
     const int32_t in_y_s2 = (int32_t)in[1]; /* y_s2: s16.15 */
 
-    /* output x_hat (s17.5) = nearest wrap of 6 term(s), exact in s46 with LSB 2^-28 (uint64_t accumulator); shift 23 */
-    /* why: output x_hat: bound 1.325270e3 (L1 worst case), format s17.5 (MSB weight 2^11), acc_frac 28, drops 23 bits (Nearest, error var 8.138e-5, mean 1.863e-9), noise gain H2 [1.0], accumulator 46 bits */
+    /* output x_hat (s17.5) = nearest wrap of 6 term(s), exact in s46 with LSB 2^-28 (uint64_t
+     * accumulator); shift 23
+     */
+    /* why: output x_hat: bound 1.325270e3 (L1 worst case), format s17.5 (MSB weight 2^11),
+     * acc_frac 28, drops 23 bits (Nearest, error var 8.138e-5, mean 1.863e-9), noise gain H2
+     * [1.0], accumulator 46 bits
+     */
     uint64_t acc_out_x_hat = UINT64_C(4194304); /* + 2^22: round half up */
     acc_out_x_hat += ((uint64_t)qf_smul32(k_c_0_0, s->x0) << 7); /* c_0_0 * x0 (s18.14), << 7 */
     acc_out_x_hat += ((uint64_t)qf_smul32(k_c_0_1, s->x1) << 12); /* c_0_1 * x1 (s12.8), << 12 */
@@ -113,24 +138,41 @@ void h2_fusion_dyn_step(h2_fusion_dyn_state *s, const h2_fusion_dyn_port_t in[H2
     acc_out_x_hat += ((uint64_t)qf_smul32(k_d_0_1, in_y_s2) << 4); /* d_0_1 * y_s2 (s16.15), << 4 */
     out[0] = (h2_fusion_dyn_port_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_out_x_hat), 23u), 17u);
 
-    /* next state x0 (s18.14) = nearest wrap of 3 term(s), exact in s33 with LSB 2^-29 (uint64_t accumulator); shift 15 */
-    /* why: x0: bound 6.231157e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 29, drops 15 bits (Nearest, error var 3.104e-10, mean 9.313e-10), noise gain H2 [142.30216020937416], accumulator 33 bits */
+    /* next state x0 (s18.14) = nearest wrap of 3 term(s), exact in s33 with LSB 2^-29 (uint64_t
+     * accumulator); shift 15
+     */
+    /* why: x0: bound 6.231157e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 29,
+     * drops 15 bits (Nearest, error var 3.104e-10, mean 9.313e-10), noise gain H2
+     * [142.30216020937416], accumulator 33 bits
+     */
     uint64_t acc_x0_next = UINT64_C(16384); /* + 2^14: round half up */
     acc_x0_next += (uint64_t)qf_smul32(k_a_0_0, s->x0); /* a_0_0 * x0 (s18.14), << 0 */
     acc_x0_next += ((uint64_t)qf_smul32(k_b_0_0, in_y_s1) << 7); /* b_0_0 * y_s1 (s16.15), << 7 */
     acc_x0_next += (uint64_t)qf_smul32(k_b_0_1, in_y_s2); /* b_0_1 * y_s2 (s16.15), << 0 */
     const int32_t x0_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x0_next), 15u), 18u);
 
-    /* next state x1 (s12.8) = nearest wrap of 3 term(s), exact in s26 with LSB 2^-22 (uint32_t accumulator); shift 14 */
-    /* why: x1: bound 4.139535e0 (L1 worst case), format s12.8 (MSB weight 2^3), acc_frac 22, drops 14 bits (Nearest, error var 1.272e-6, mean 1.192e-7), noise gain H2 [2.427641228968748], accumulator 26 bits */
+    /* next state x1 (s12.8) = nearest wrap of 3 term(s), exact in s26 with LSB 2^-22 (uint32_t
+     * accumulator); shift 14
+     */
+    /* why: x1: bound 4.139535e0 (L1 worst case), format s12.8 (MSB weight 2^3), acc_frac 22,
+     * drops 14 bits (Nearest, error var 1.272e-6, mean 1.192e-7), noise gain H2
+     * [2.427641228968748], accumulator 26 bits
+     */
     uint32_t acc_x1_next = UINT32_C(8192); /* + 2^13: round half up */
-    acc_x1_next += qf_mul32(((uint32_t)k_a_1_1 << 4), (uint32_t)s->x1); /* a_1_1 * x1 (s12.8), << 4 */
-    acc_x1_next += qf_mul32(((uint32_t)k_b_1_0 << 2), (uint32_t)in_y_s1); /* b_1_0 * y_s1 (s16.15), << 2 */
+    /* a_1_1 * x1 (s12.8), << 4 */
+    acc_x1_next += qf_mul32(((uint32_t)k_a_1_1 << 4), (uint32_t)s->x1);
+    /* b_1_0 * y_s1 (s16.15), << 2 */
+    acc_x1_next += qf_mul32(((uint32_t)k_b_1_0 << 2), (uint32_t)in_y_s1);
     acc_x1_next += qf_mul32((uint32_t)k_b_1_1, (uint32_t)in_y_s2); /* b_1_1 * y_s2 (s16.15), << 0 */
     const int32_t x1_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64((int64_t)qf_s32(acc_x1_next), 14u), 12u);
 
-    /* next state x2 (s24.20) = nearest wrap of 4 term(s), exact in s48 with LSB 2^-43 (uint64_t accumulator); shift 23 */
-    /* why: x2: bound 7.875195e0 (L1 worst case), format s24.20 (MSB weight 2^3), acc_frac 43, drops 23 bits (Nearest, error var 7.579e-14, mean 5.684e-14), noise gain H2 [12653.061317375772], accumulator 48 bits */
+    /* next state x2 (s24.20) = nearest wrap of 4 term(s), exact in s48 with LSB 2^-43 (uint64_t
+     * accumulator); shift 23
+     */
+    /* why: x2: bound 7.875195e0 (L1 worst case), format s24.20 (MSB weight 2^3), acc_frac 43,
+     * drops 23 bits (Nearest, error var 7.579e-14, mean 5.684e-14), noise gain H2
+     * [12653.061317375772], accumulator 48 bits
+     */
     uint64_t acc_x2_next = UINT64_C(4194304); /* + 2^22: round half up */
     acc_x2_next += (uint64_t)qf_smul32(k_a_2_2, s->x2); /* a_2_2 * x2 (s24.20), << 0 */
     acc_x2_next += (uint64_t)qf_smul32(k_a_2_3, s->x3); /* a_2_3 * x3 (s24.19), << 0 */
@@ -138,8 +180,13 @@ void h2_fusion_dyn_step(h2_fusion_dyn_state *s, const h2_fusion_dyn_port_t in[H2
     acc_x2_next += ((uint64_t)qf_smul32(k_b_2_1, in_y_s2) << 7); /* b_2_1 * y_s2 (s16.15), << 7 */
     const int32_t x2_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x2_next), 23u), 24u);
 
-    /* next state x3 (s24.19) = nearest wrap of 4 term(s), exact in s47 with LSB 2^-42 (uint64_t accumulator); shift 23 */
-    /* why: x3: bound 8.063164e0 (L1 worst case), format s24.19 (MSB weight 2^4), acc_frac 42, drops 23 bits (Nearest, error var 3.032e-13, mean 1.137e-13), noise gain H2 [12739.454321172914], accumulator 47 bits */
+    /* next state x3 (s24.19) = nearest wrap of 4 term(s), exact in s47 with LSB 2^-42 (uint64_t
+     * accumulator); shift 23
+     */
+    /* why: x3: bound 8.063164e0 (L1 worst case), format s24.19 (MSB weight 2^4), acc_frac 42,
+     * drops 23 bits (Nearest, error var 3.032e-13, mean 1.137e-13), noise gain H2
+     * [12739.454321172914], accumulator 47 bits
+     */
     uint64_t acc_x3_next = UINT64_C(4194304); /* + 2^22: round half up */
     acc_x3_next += ((uint64_t)qf_smul32(k_a_3_2, s->x2) << 1); /* a_3_2 * x2 (s24.20), << 1 */
     acc_x3_next += (uint64_t)qf_smul32(k_a_3_3, s->x3); /* a_3_3 * x3 (s24.19), << 0 */

@@ -32,10 +32,22 @@ typedef int32_t h2_fusion_dyn_port_t;
 
 /* Filter state: the raw code of every state register. */
 typedef struct {
-    int32_t x0; /* s18.14: bound 6.231157e0, MSB 2^3, 0.36 bits of headroom over the bound, LSB 2^-14; greedy descent from the 24-bit baseline (101 moves, inner margin 0.800) */
-    int32_t x1; /* s12.8: bound 4.139535e0, MSB 2^3, 0.95 bits of headroom over the bound, LSB 2^-8; greedy descent from the 24-bit baseline (101 moves, inner margin 0.800) */
-    int32_t x2; /* s24.20: bound 7.875195e0, MSB 2^3, 0.02 bits of headroom over the bound, LSB 2^-20; greedy descent from the 24-bit baseline (101 moves, inner margin 0.800) */
-    int32_t x3; /* s24.19: bound 8.063164e0, MSB 2^4, 0.99 bits of headroom over the bound, LSB 2^-19; greedy descent from the 24-bit baseline (101 moves, inner margin 0.800) */
+    /* s18.14: bound 6.231157e0, MSB 2^3, 0.36 bits of headroom over the bound, LSB 2^-14; greedy
+     * descent from the 24-bit baseline (101 moves, inner margin 0.800)
+     */
+    int32_t x0;
+    /* s12.8: bound 4.139535e0, MSB 2^3, 0.95 bits of headroom over the bound, LSB 2^-8; greedy
+     * descent from the 24-bit baseline (101 moves, inner margin 0.800)
+     */
+    int32_t x1;
+    /* s24.20: bound 7.875195e0, MSB 2^3, 0.02 bits of headroom over the bound, LSB 2^-20; greedy
+     * descent from the 24-bit baseline (101 moves, inner margin 0.800)
+     */
+    int32_t x2;
+    /* s24.19: bound 8.063164e0, MSB 2^4, 0.99 bits of headroom over the bound, LSB 2^-19; greedy
+     * descent from the 24-bit baseline (101 moves, inner margin 0.800)
+     */
+    int32_t x3;
 } h2_fusion_dyn_state;
 
 /* Zero state (the model's initial state). */

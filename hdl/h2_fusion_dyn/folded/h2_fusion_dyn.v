@@ -28,10 +28,18 @@ module h2_fusion_dyn (
     localparam integer W_IN_Y_S1 = 16;  // input y_s1 is s16.15
     localparam integer W_IN_Y_S2 = 16;  // input y_s2 is s16.15
     localparam integer W_OUT_X_HAT = 17;  // output x_hat is s17.5
-    localparam integer W_X0 = 18;  // state x0 is s18.14: bound 6.231157e0, MSB 2^3, 0.36 bits of headroom over the bound, LSB 2^-14; greedy descent from the 24-bit baseline (101 moves, inner margin 0.800)
-    localparam integer W_X1 = 12;  // state x1 is s12.8: bound 4.139535e0, MSB 2^3, 0.95 bits of headroom over the bound, LSB 2^-8; greedy descent from the 24-bit baseline (101 moves, inner margin 0.800)
-    localparam integer W_X2 = 24;  // state x2 is s24.20: bound 7.875195e0, MSB 2^3, 0.02 bits of headroom over the bound, LSB 2^-20; greedy descent from the 24-bit baseline (101 moves, inner margin 0.800)
-    localparam integer W_X3 = 24;  // state x3 is s24.19: bound 8.063164e0, MSB 2^4, 0.99 bits of headroom over the bound, LSB 2^-19; greedy descent from the 24-bit baseline (101 moves, inner margin 0.800)
+    // state x0 is s18.14: bound 6.231157e0, MSB 2^3, 0.36 bits of headroom over the bound, LSB
+    // 2^-14; greedy descent from the 24-bit baseline (101 moves, inner margin 0.800)
+    localparam integer W_X0 = 18;
+    // state x1 is s12.8: bound 4.139535e0, MSB 2^3, 0.95 bits of headroom over the bound, LSB 2^-8;
+    // greedy descent from the 24-bit baseline (101 moves, inner margin 0.800)
+    localparam integer W_X1 = 12;
+    // state x2 is s24.20: bound 7.875195e0, MSB 2^3, 0.02 bits of headroom over the bound, LSB
+    // 2^-20; greedy descent from the 24-bit baseline (101 moves, inner margin 0.800)
+    localparam integer W_X2 = 24;
+    // state x3 is s24.19: bound 8.063164e0, MSB 2^4, 0.99 bits of headroom over the bound, LSB
+    // 2^-19; greedy descent from the 24-bit baseline (101 moves, inner margin 0.800)
+    localparam integer W_X3 = 24;
 
     // ---- schedule control ----
     localparam integer W_STEP = 5;  // step counter bits: 0..23
@@ -44,22 +52,38 @@ module h2_fusion_dyn (
     wire accept = en & ready;
 
     // ---- coefficients (raw codes; value = raw * 2^-frac) ----
-    localparam signed [10:0] A_1_1 = 11'sd809;  // s11.10 = 7.900390625e-1 (target 7.899644157572524e-1)
-    localparam signed [11:0] A_3_2 = 12'sh917;  // s12.21 = -8.435249328613281e-4 (target -8.434762312908523e-4)
-    localparam signed [12:0] B_2_0 = 13'sh1345;  // s13.21 = -1.5540122985839844e-3 (target -1.5540241056599788e-3)
-    localparam signed [12:0] B_3_0 = 13'sd2877;  // s13.22 = 6.859302520751953e-4 (target 6.859522849913511e-4)
-    localparam signed [12:0] D_0_0 = 13'sd3013;  // s13.8 = 1.176953125e1 (target 1.1770184706349324e1)
-    localparam signed [13:0] B_0_1 = 14'sh2ee9;  // s14.14 = -2.6702880859375e-1 (target -2.6703769936998695e-1)
-    localparam signed [13:0] C_0_0 = 14'sd7817;  // s14.7 = 6.10703125e1 (target 6.106962596054415e1)
-    localparam signed [14:0] A_2_3 = 15'sd14151;  // s15.24 = 8.434653282165527e-4 (target 8.434762312908523e-4)
-    localparam signed [14:0] D_0_1 = 15'sd12165;  // s15.9 = 2.3759765625e1 (target 2.3760022845345787e1)
-    localparam signed [15:0] A_0_0 = 16'sh8c63;  // s16.15 = -9.03228759765625e-1 (target -9.032344255756943e-1)
-    localparam signed [20:0] B_2_1 = 21'sd527009;  // s21.21 = 2.512974739074707e-1 (target 2.512974175399804e-1)
-    localparam signed [20:0] B_3_1 = 21'sd1026407;  // s21.22 = 2.4471449851989746e-1 (target 2.4471456858218496e-1)
-    localparam signed [20:0] C_0_2 = 21'sh1393f9;  // s21.8 = -3.18002734375e3 (target -3.1800255450422537e3)
-    localparam signed [21:0] C_0_3 = 22'sd1596329;  // s22.9 = 3.117830078125e3 (target 3.117831033473344e3)
-    localparam signed [23:0] A_2_2 = 24'sh83fff1;  // s24.23 = -9.687517881393433e-1 (target -9.687517946913977e-1)
-    localparam signed [23:0] A_3_3 = 24'sh83fff1;  // s24.23 = -9.687517881393433e-1 (target -9.687517946913977e-1)
+    // s11.10 = 7.900390625e-1 (target 7.899644157572524e-1)
+    localparam signed [10:0] A_1_1 = 11'sd809;
+    // s12.21 = -8.435249328613281e-4 (target -8.434762312908523e-4)
+    localparam signed [11:0] A_3_2 = 12'sh917;
+    // s13.21 = -1.5540122985839844e-3 (target -1.5540241056599788e-3)
+    localparam signed [12:0] B_2_0 = 13'sh1345;
+    // s13.22 = 6.859302520751953e-4 (target 6.859522849913511e-4)
+    localparam signed [12:0] B_3_0 = 13'sd2877;
+    // s13.8 = 1.176953125e1 (target 1.1770184706349324e1)
+    localparam signed [12:0] D_0_0 = 13'sd3013;
+    // s14.14 = -2.6702880859375e-1 (target -2.6703769936998695e-1)
+    localparam signed [13:0] B_0_1 = 14'sh2ee9;
+    // s14.7 = 6.10703125e1 (target 6.106962596054415e1)
+    localparam signed [13:0] C_0_0 = 14'sd7817;
+    // s15.24 = 8.434653282165527e-4 (target 8.434762312908523e-4)
+    localparam signed [14:0] A_2_3 = 15'sd14151;
+    // s15.9 = 2.3759765625e1 (target 2.3760022845345787e1)
+    localparam signed [14:0] D_0_1 = 15'sd12165;
+    // s16.15 = -9.03228759765625e-1 (target -9.032344255756943e-1)
+    localparam signed [15:0] A_0_0 = 16'sh8c63;
+    // s21.21 = 2.512974739074707e-1 (target 2.512974175399804e-1)
+    localparam signed [20:0] B_2_1 = 21'sd527009;
+    // s21.22 = 2.4471449851989746e-1 (target 2.4471456858218496e-1)
+    localparam signed [20:0] B_3_1 = 21'sd1026407;
+    // s21.8 = -3.18002734375e3 (target -3.1800255450422537e3)
+    localparam signed [20:0] C_0_2 = 21'sh1393f9;
+    // s22.9 = 3.117830078125e3 (target 3.117831033473344e3)
+    localparam signed [21:0] C_0_3 = 22'sd1596329;
+    // s24.23 = -9.687517881393433e-1 (target -9.687517946913977e-1)
+    localparam signed [23:0] A_2_2 = 24'sh83fff1;
+    // s24.23 = -9.687517881393433e-1 (target -9.687517946913977e-1)
+    localparam signed [23:0] A_3_3 = 24'sh83fff1;
     localparam signed [4:0] B_1_0 = 5'sh13;  // s5.5 = -4.0625e-1 (target -4.061456298631772e-1)
     localparam signed [6:0] B_0_0 = 7'sh55;  // s7.7 = -3.359375e-1 (target -3.3594410185346313e-1)
     localparam signed [6:0] B_1_1 = 7'sd59;  // s7.7 = 4.609375e-1 (target 4.5934948479381793e-1)
@@ -68,7 +92,8 @@ module h2_fusion_dyn (
     // ---- registers: accepted inputs, states (with their next values), signals, outputs ----
     reg  signed [W_IN_Y_S1-1:0] in_y_s1_r;  // the accepted sample, held for the whole schedule
     reg  signed [W_IN_Y_S2-1:0] in_y_s2_r;  // the accepted sample, held for the whole schedule
-    reg  signed [W_OUT_X_HAT-1:0] out_x_hat_nx;  // shadow of out_x_hat: loaded in its write cycle, committed at the end
+    // shadow of out_x_hat: loaded in its write cycle, committed at the end
+    reg  signed [W_OUT_X_HAT-1:0] out_x_hat_nx;
     reg  signed [W_X0-1:0] x0;  // state s18.14 (this sample's value)
     reg  signed [W_X0-1:0] x0_nx;  // its next value, committed at the end of the sample
     reg  signed [W_X1-1:0] x1;  // state s12.8 (this sample's value)
@@ -84,7 +109,8 @@ module h2_fusion_dyn (
     localparam integer W_U0_PROD = 48;  // exact product: 24 + 24
     localparam integer W_U0_ACC = 48;  // the widest accumulator among its sums
     reg  u0_issue;  // an op issues in this cycle
-    reg  signed [W_U0_OPND-1:0] u0_opnd;  // its operand, sign-extended (zero-extended when unsigned)
+    // its operand, sign-extended (zero-extended when unsigned)
+    reg  signed [W_U0_OPND-1:0] u0_opnd;
     reg  signed [W_U0_COEF-1:0] u0_coef;  // its coefficient, sign-extended
     reg  u0_first;  // first op of its sum: load the accumulator instead of adding
     reg  signed [W_U0_OPND-1:0] u0_a;  // multiplier input register (operand)
@@ -93,7 +119,8 @@ module h2_fusion_dyn (
     reg  signed [W_U0_PROD-1:0] u0_p;  // product register
     reg  u0_v2, u0_f2;  // valid and first flags beside the product register
     reg  signed [W_U0_ACC-1:0] u0_acc;  // accumulator: holds a sum's exact value in its write cycle
-    reg  [2:0] u0_shsel, u0_sh1, u0_sh2;  // index of the product's shift among [0, 1, 2, 4, 5, 7, 12], at issue, input and product stage
+    // index of the product's shift among [0, 1, 2, 4, 5, 7, 12], at issue, input and product stage
+    reg  [2:0] u0_shsel, u0_sh1, u0_sh2;
 
     // the op this unit issues in each cycle of the schedule
     always @(*) begin
@@ -104,32 +131,54 @@ module h2_fusion_dyn (
         u0_shsel = 3'd0;
         if (busy) begin
             case (step)
-                5'd0: begin u0_issue = 1'b1; u0_opnd = {{6{x0[17]}}, x0}; u0_coef = {{10{C_0_0[13]}}, C_0_0}; u0_first = 1'b1; u0_shsel = 3'd5; end  // sum 0 (x_hat) term 0: c_0_0 * x0, << 7, first
-                5'd1: begin u0_issue = 1'b1; u0_opnd = {{12{x1[11]}}, x1}; u0_coef = {{14{C_0_1[9]}}, C_0_1}; u0_shsel = 3'd6; end  // sum 0 (x_hat) term 1: c_0_1 * x1, << 12
-                5'd2: begin u0_issue = 1'b1; u0_opnd = x2; u0_coef = {{3{C_0_2[20]}}, C_0_2}; u0_shsel = 3'd0; end  // sum 0 (x_hat) term 2: c_0_2 * x2, << 0
-                5'd3: begin u0_issue = 1'b1; u0_opnd = x3; u0_coef = {{2{C_0_3[21]}}, C_0_3}; u0_shsel = 3'd0; end  // sum 0 (x_hat) term 3: c_0_3 * x3, << 0
-                5'd4: begin u0_issue = 1'b1; u0_opnd = {{8{in_y_s1_r[15]}}, in_y_s1_r}; u0_coef = {{11{D_0_0[12]}}, D_0_0}; u0_shsel = 3'd4; end  // sum 0 (x_hat) term 4: d_0_0 * in_y_s1_r, << 5
-                5'd5: begin u0_issue = 1'b1; u0_opnd = {{8{in_y_s2_r[15]}}, in_y_s2_r}; u0_coef = {{9{D_0_1[14]}}, D_0_1}; u0_shsel = 3'd3; end  // sum 0 (x_hat) term 5: d_0_1 * in_y_s2_r, << 4
-                5'd6: begin u0_issue = 1'b1; u0_opnd = {{6{x0[17]}}, x0}; u0_coef = {{8{A_0_0[15]}}, A_0_0}; u0_first = 1'b1; u0_shsel = 3'd0; end  // sum 1 (x0) term 0: a_0_0 * x0, << 0, first
-                5'd7: begin u0_issue = 1'b1; u0_opnd = {{8{in_y_s1_r[15]}}, in_y_s1_r}; u0_coef = {{17{B_0_0[6]}}, B_0_0}; u0_shsel = 3'd5; end  // sum 1 (x0) term 1: b_0_0 * in_y_s1_r, << 7
-                5'd8: begin u0_issue = 1'b1; u0_opnd = {{8{in_y_s2_r[15]}}, in_y_s2_r}; u0_coef = {{10{B_0_1[13]}}, B_0_1}; u0_shsel = 3'd0; end  // sum 1 (x0) term 2: b_0_1 * in_y_s2_r, << 0
-                5'd9: begin u0_issue = 1'b1; u0_opnd = {{12{x1[11]}}, x1}; u0_coef = {{13{A_1_1[10]}}, A_1_1}; u0_first = 1'b1; u0_shsel = 3'd3; end  // sum 2 (x1) term 0: a_1_1 * x1, << 4, first
-                5'd10: begin u0_issue = 1'b1; u0_opnd = {{8{in_y_s1_r[15]}}, in_y_s1_r}; u0_coef = {{19{B_1_0[4]}}, B_1_0}; u0_shsel = 3'd2; end  // sum 2 (x1) term 1: b_1_0 * in_y_s1_r, << 2
-                5'd11: begin u0_issue = 1'b1; u0_opnd = {{8{in_y_s2_r[15]}}, in_y_s2_r}; u0_coef = {{17{B_1_1[6]}}, B_1_1}; u0_shsel = 3'd0; end  // sum 2 (x1) term 2: b_1_1 * in_y_s2_r, << 0
-                5'd12: begin u0_issue = 1'b1; u0_opnd = x2; u0_coef = A_2_2; u0_first = 1'b1; u0_shsel = 3'd0; end  // sum 3 (x2) term 0: a_2_2 * x2, << 0, first
-                5'd13: begin u0_issue = 1'b1; u0_opnd = x3; u0_coef = {{9{A_2_3[14]}}, A_2_3}; u0_shsel = 3'd0; end  // sum 3 (x2) term 1: a_2_3 * x3, << 0
-                5'd14: begin u0_issue = 1'b1; u0_opnd = {{8{in_y_s1_r[15]}}, in_y_s1_r}; u0_coef = {{11{B_2_0[12]}}, B_2_0}; u0_shsel = 3'd5; end  // sum 3 (x2) term 2: b_2_0 * in_y_s1_r, << 7
-                5'd15: begin u0_issue = 1'b1; u0_opnd = {{8{in_y_s2_r[15]}}, in_y_s2_r}; u0_coef = {{3{B_2_1[20]}}, B_2_1}; u0_shsel = 3'd5; end  // sum 3 (x2) term 3: b_2_1 * in_y_s2_r, << 7
-                5'd16: begin u0_issue = 1'b1; u0_opnd = x2; u0_coef = {{12{A_3_2[11]}}, A_3_2}; u0_first = 1'b1; u0_shsel = 3'd1; end  // sum 4 (x3) term 0: a_3_2 * x2, << 1, first
-                5'd17: begin u0_issue = 1'b1; u0_opnd = x3; u0_coef = A_3_3; u0_shsel = 3'd0; end  // sum 4 (x3) term 1: a_3_3 * x3, << 0
-                5'd18: begin u0_issue = 1'b1; u0_opnd = {{8{in_y_s1_r[15]}}, in_y_s1_r}; u0_coef = {{11{B_3_0[12]}}, B_3_0}; u0_shsel = 3'd4; end  // sum 4 (x3) term 2: b_3_0 * in_y_s1_r, << 5
-                5'd19: begin u0_issue = 1'b1; u0_opnd = {{8{in_y_s2_r[15]}}, in_y_s2_r}; u0_coef = {{3{B_3_1[20]}}, B_3_1}; u0_shsel = 3'd4; end  // sum 4 (x3) term 3: b_3_1 * in_y_s2_r, << 5
+                // sum 0 (x_hat) term 0: c_0_0 * x0, << 7, first
+                5'd0: begin u0_issue = 1'b1; u0_opnd = {{6{x0[17]}}, x0}; u0_coef = {{10{C_0_0[13]}}, C_0_0}; u0_first = 1'b1; u0_shsel = 3'd5; end
+                // sum 0 (x_hat) term 1: c_0_1 * x1, << 12
+                5'd1: begin u0_issue = 1'b1; u0_opnd = {{12{x1[11]}}, x1}; u0_coef = {{14{C_0_1[9]}}, C_0_1}; u0_shsel = 3'd6; end
+                // sum 0 (x_hat) term 2: c_0_2 * x2, << 0
+                5'd2: begin u0_issue = 1'b1; u0_opnd = x2; u0_coef = {{3{C_0_2[20]}}, C_0_2}; u0_shsel = 3'd0; end
+                // sum 0 (x_hat) term 3: c_0_3 * x3, << 0
+                5'd3: begin u0_issue = 1'b1; u0_opnd = x3; u0_coef = {{2{C_0_3[21]}}, C_0_3}; u0_shsel = 3'd0; end
+                // sum 0 (x_hat) term 4: d_0_0 * in_y_s1_r, << 5
+                5'd4: begin u0_issue = 1'b1; u0_opnd = {{8{in_y_s1_r[15]}}, in_y_s1_r}; u0_coef = {{11{D_0_0[12]}}, D_0_0}; u0_shsel = 3'd4; end
+                // sum 0 (x_hat) term 5: d_0_1 * in_y_s2_r, << 4
+                5'd5: begin u0_issue = 1'b1; u0_opnd = {{8{in_y_s2_r[15]}}, in_y_s2_r}; u0_coef = {{9{D_0_1[14]}}, D_0_1}; u0_shsel = 3'd3; end
+                // sum 1 (x0) term 0: a_0_0 * x0, << 0, first
+                5'd6: begin u0_issue = 1'b1; u0_opnd = {{6{x0[17]}}, x0}; u0_coef = {{8{A_0_0[15]}}, A_0_0}; u0_first = 1'b1; u0_shsel = 3'd0; end
+                // sum 1 (x0) term 1: b_0_0 * in_y_s1_r, << 7
+                5'd7: begin u0_issue = 1'b1; u0_opnd = {{8{in_y_s1_r[15]}}, in_y_s1_r}; u0_coef = {{17{B_0_0[6]}}, B_0_0}; u0_shsel = 3'd5; end
+                // sum 1 (x0) term 2: b_0_1 * in_y_s2_r, << 0
+                5'd8: begin u0_issue = 1'b1; u0_opnd = {{8{in_y_s2_r[15]}}, in_y_s2_r}; u0_coef = {{10{B_0_1[13]}}, B_0_1}; u0_shsel = 3'd0; end
+                // sum 2 (x1) term 0: a_1_1 * x1, << 4, first
+                5'd9: begin u0_issue = 1'b1; u0_opnd = {{12{x1[11]}}, x1}; u0_coef = {{13{A_1_1[10]}}, A_1_1}; u0_first = 1'b1; u0_shsel = 3'd3; end
+                // sum 2 (x1) term 1: b_1_0 * in_y_s1_r, << 2
+                5'd10: begin u0_issue = 1'b1; u0_opnd = {{8{in_y_s1_r[15]}}, in_y_s1_r}; u0_coef = {{19{B_1_0[4]}}, B_1_0}; u0_shsel = 3'd2; end
+                // sum 2 (x1) term 2: b_1_1 * in_y_s2_r, << 0
+                5'd11: begin u0_issue = 1'b1; u0_opnd = {{8{in_y_s2_r[15]}}, in_y_s2_r}; u0_coef = {{17{B_1_1[6]}}, B_1_1}; u0_shsel = 3'd0; end
+                // sum 3 (x2) term 0: a_2_2 * x2, << 0, first
+                5'd12: begin u0_issue = 1'b1; u0_opnd = x2; u0_coef = A_2_2; u0_first = 1'b1; u0_shsel = 3'd0; end
+                // sum 3 (x2) term 1: a_2_3 * x3, << 0
+                5'd13: begin u0_issue = 1'b1; u0_opnd = x3; u0_coef = {{9{A_2_3[14]}}, A_2_3}; u0_shsel = 3'd0; end
+                // sum 3 (x2) term 2: b_2_0 * in_y_s1_r, << 7
+                5'd14: begin u0_issue = 1'b1; u0_opnd = {{8{in_y_s1_r[15]}}, in_y_s1_r}; u0_coef = {{11{B_2_0[12]}}, B_2_0}; u0_shsel = 3'd5; end
+                // sum 3 (x2) term 3: b_2_1 * in_y_s2_r, << 7
+                5'd15: begin u0_issue = 1'b1; u0_opnd = {{8{in_y_s2_r[15]}}, in_y_s2_r}; u0_coef = {{3{B_2_1[20]}}, B_2_1}; u0_shsel = 3'd5; end
+                // sum 4 (x3) term 0: a_3_2 * x2, << 1, first
+                5'd16: begin u0_issue = 1'b1; u0_opnd = x2; u0_coef = {{12{A_3_2[11]}}, A_3_2}; u0_first = 1'b1; u0_shsel = 3'd1; end
+                // sum 4 (x3) term 1: a_3_3 * x3, << 0
+                5'd17: begin u0_issue = 1'b1; u0_opnd = x3; u0_coef = A_3_3; u0_shsel = 3'd0; end
+                // sum 4 (x3) term 2: b_3_0 * in_y_s1_r, << 5
+                5'd18: begin u0_issue = 1'b1; u0_opnd = {{8{in_y_s1_r[15]}}, in_y_s1_r}; u0_coef = {{11{B_3_0[12]}}, B_3_0}; u0_shsel = 3'd4; end
+                // sum 4 (x3) term 3: b_3_1 * in_y_s2_r, << 5
+                5'd19: begin u0_issue = 1'b1; u0_opnd = {{8{in_y_s2_r[15]}}, in_y_s2_r}; u0_coef = {{3{B_3_1[20]}}, B_3_1}; u0_shsel = 3'd4; end
                 default: ;
             endcase
         end
     end
-    wire signed [W_U0_PROD-1:0] u0_mul = $signed({{24{u0_a[23]}}, u0_a}) * $signed({{24{u0_b[23]}}, u0_b});  // exact product of the input registers
-    wire signed [W_U0_ACC-1:0] u0_pext = u0_p;  // the product at accumulator width (exact: every term fits its sum's accumulator)
+    // exact product of the input registers
+    wire signed [W_U0_PROD-1:0] u0_mul = $signed({{24{u0_a[23]}}, u0_a}) * $signed({{24{u0_b[23]}}, u0_b});
+    // the product at accumulator width (exact: every term fits its sum's accumulator)
+    wire signed [W_U0_ACC-1:0] u0_pext = u0_p;
     reg  signed [W_U0_ACC-1:0] u0_psh;  // the product aligned to its sum's accumulator LSB
     always @(*) begin
         case (u0_sh2)
@@ -157,54 +206,80 @@ module h2_fusion_dyn (
     end
 
     // ---- sum 0: out_x_hat (s17.5) from unit 0, written in cycle 8
-    //      why: output x_hat: bound 1.325270e3 (L1 worst case), format s17.5 (MSB weight 2^11), acc_frac 28, drops 23 bits (Nearest, error var 8.138e-5, mean 1.863e-9), noise gain H2 [1.0], accumulator 46 bits
+    // why: output x_hat: bound 1.325270e3 (L1 worst case), format s17.5 (MSB weight 2^11), acc_frac
+    // 28, drops 23 bits (Nearest, error var 8.138e-5, mean 1.863e-9), noise gain H2 [1.0],
+    // accumulator 46 bits
     localparam integer W_ACC_OUT_X_HAT = 46;  // accumulator: the exact sum's interval needs 46 bits
     localparam integer S_OUT_X_HAT = 23;  // fraction bits dropped: 28 - 5
-    localparam signed [W_ACC_OUT_X_HAT-1:0] HALF_OUT_X_HAT = 46'sd4194304;  // half an output LSB: 2^22
-    wire signed [W_ACC_OUT_X_HAT-1:0] acc_out_x_hat = u0_acc[45:0];  // unit 0's accumulator in cycle 8: the exact sum
-    wire signed [W_ACC_OUT_X_HAT-1:0] rnd_out_x_hat = acc_out_x_hat + HALF_OUT_X_HAT;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_OUT_X_HAT-1:0] q_out_x_hat = rnd_out_x_hat >>> S_OUT_X_HAT;  // arithmetic shift: toward minus infinity
-    wire signed [W_OUT_X_HAT-1:0] out_x_hat_q = q_out_x_hat[16:0];  // s17.5: low 17 bits (the design proves the value fits)
+    // half an output LSB: 2^22
+    localparam signed [W_ACC_OUT_X_HAT-1:0] HALF_OUT_X_HAT = 46'sd4194304;
+    // unit 0's accumulator in cycle 8: the exact sum
+    wire signed [W_ACC_OUT_X_HAT-1:0] acc_out_x_hat = u0_acc[45:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_OUT_X_HAT-1:0] rnd_out_x_hat = acc_out_x_hat + HALF_OUT_X_HAT;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_OUT_X_HAT-1:0] q_out_x_hat = rnd_out_x_hat >>> S_OUT_X_HAT;
+    // s17.5: low 17 bits (the design proves the value fits)
+    wire signed [W_OUT_X_HAT-1:0] out_x_hat_q = q_out_x_hat[16:0];
 
     // ---- sum 1: x0 (s18.14) from unit 0, written in cycle 11
-    //      why: x0: bound 6.231157e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 29, drops 15 bits (Nearest, error var 3.104e-10, mean 9.313e-10), noise gain H2 [142.30216020937416], accumulator 33 bits
+    // why: x0: bound 6.231157e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 29, drops
+    // 15 bits (Nearest, error var 3.104e-10, mean 9.313e-10), noise gain H2 [142.30216020937416],
+    // accumulator 33 bits
     localparam integer W_ACC_X0 = 33;  // accumulator: the exact sum's interval needs 33 bits
     localparam integer S_X0 = 15;  // fraction bits dropped: 29 - 14
     localparam signed [W_ACC_X0-1:0] HALF_X0 = 33'sd16384;  // half an output LSB: 2^14
-    wire signed [W_ACC_X0-1:0] acc_x0 = u0_acc[32:0];  // unit 0's accumulator in cycle 11: the exact sum
-    wire signed [W_ACC_X0-1:0] rnd_x0 = acc_x0 + HALF_X0;  // round half up; the accumulator width includes this constant
+    // unit 0's accumulator in cycle 11: the exact sum
+    wire signed [W_ACC_X0-1:0] acc_x0 = u0_acc[32:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X0-1:0] rnd_x0 = acc_x0 + HALF_X0;
     wire signed [W_ACC_X0-1:0] q_x0 = rnd_x0 >>> S_X0;  // arithmetic shift: toward minus infinity
-    wire signed [W_X0-1:0] x0_q = q_x0[17:0];  // s18.14: low 18 bits (the design proves the value fits)
+    // s18.14: low 18 bits (the design proves the value fits)
+    wire signed [W_X0-1:0] x0_q = q_x0[17:0];
 
     // ---- sum 2: x1 (s12.8) from unit 0, written in cycle 14
-    //      why: x1: bound 4.139535e0 (L1 worst case), format s12.8 (MSB weight 2^3), acc_frac 22, drops 14 bits (Nearest, error var 1.272e-6, mean 1.192e-7), noise gain H2 [2.427641228968748], accumulator 26 bits
+    // why: x1: bound 4.139535e0 (L1 worst case), format s12.8 (MSB weight 2^3), acc_frac 22, drops
+    // 14 bits (Nearest, error var 1.272e-6, mean 1.192e-7), noise gain H2 [2.427641228968748],
+    // accumulator 26 bits
     localparam integer W_ACC_X1 = 26;  // accumulator: the exact sum's interval needs 26 bits
     localparam integer S_X1 = 14;  // fraction bits dropped: 22 - 8
     localparam signed [W_ACC_X1-1:0] HALF_X1 = 26'sd8192;  // half an output LSB: 2^13
-    wire signed [W_ACC_X1-1:0] acc_x1 = u0_acc[25:0];  // unit 0's accumulator in cycle 14: the exact sum
-    wire signed [W_ACC_X1-1:0] rnd_x1 = acc_x1 + HALF_X1;  // round half up; the accumulator width includes this constant
+    // unit 0's accumulator in cycle 14: the exact sum
+    wire signed [W_ACC_X1-1:0] acc_x1 = u0_acc[25:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X1-1:0] rnd_x1 = acc_x1 + HALF_X1;
     wire signed [W_ACC_X1-1:0] q_x1 = rnd_x1 >>> S_X1;  // arithmetic shift: toward minus infinity
-    wire signed [W_X1-1:0] x1_q = q_x1[11:0];  // s12.8: low 12 bits (the design proves the value fits)
+    // s12.8: low 12 bits (the design proves the value fits)
+    wire signed [W_X1-1:0] x1_q = q_x1[11:0];
 
     // ---- sum 3: x2 (s24.20) from unit 0, written in cycle 18
-    //      why: x2: bound 7.875195e0 (L1 worst case), format s24.20 (MSB weight 2^3), acc_frac 43, drops 23 bits (Nearest, error var 7.579e-14, mean 5.684e-14), noise gain H2 [12653.061317375772], accumulator 48 bits
+    // why: x2: bound 7.875195e0 (L1 worst case), format s24.20 (MSB weight 2^3), acc_frac 43, drops
+    // 23 bits (Nearest, error var 7.579e-14, mean 5.684e-14), noise gain H2 [12653.061317375772],
+    // accumulator 48 bits
     localparam integer W_ACC_X2 = 48;  // accumulator: the exact sum's interval needs 48 bits
     localparam integer S_X2 = 23;  // fraction bits dropped: 43 - 20
     localparam signed [W_ACC_X2-1:0] HALF_X2 = 48'sd4194304;  // half an output LSB: 2^22
     wire signed [W_ACC_X2-1:0] acc_x2 = u0_acc;  // unit 0's accumulator in cycle 18: the exact sum
-    wire signed [W_ACC_X2-1:0] rnd_x2 = acc_x2 + HALF_X2;  // round half up; the accumulator width includes this constant
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X2-1:0] rnd_x2 = acc_x2 + HALF_X2;
     wire signed [W_ACC_X2-1:0] q_x2 = rnd_x2 >>> S_X2;  // arithmetic shift: toward minus infinity
-    wire signed [W_X2-1:0] x2_q = q_x2[23:0];  // s24.20: low 24 bits (the design proves the value fits)
+    // s24.20: low 24 bits (the design proves the value fits)
+    wire signed [W_X2-1:0] x2_q = q_x2[23:0];
 
     // ---- sum 4: x3 (s24.19) from unit 0, written in cycle 22
-    //      why: x3: bound 8.063164e0 (L1 worst case), format s24.19 (MSB weight 2^4), acc_frac 42, drops 23 bits (Nearest, error var 3.032e-13, mean 1.137e-13), noise gain H2 [12739.454321172914], accumulator 47 bits
+    // why: x3: bound 8.063164e0 (L1 worst case), format s24.19 (MSB weight 2^4), acc_frac 42, drops
+    // 23 bits (Nearest, error var 3.032e-13, mean 1.137e-13), noise gain H2 [12739.454321172914],
+    // accumulator 47 bits
     localparam integer W_ACC_X3 = 47;  // accumulator: the exact sum's interval needs 47 bits
     localparam integer S_X3 = 23;  // fraction bits dropped: 42 - 19
     localparam signed [W_ACC_X3-1:0] HALF_X3 = 47'sd4194304;  // half an output LSB: 2^22
-    wire signed [W_ACC_X3-1:0] acc_x3 = u0_acc[46:0];  // unit 0's accumulator in cycle 22: the exact sum
-    wire signed [W_ACC_X3-1:0] rnd_x3 = acc_x3 + HALF_X3;  // round half up; the accumulator width includes this constant
+    // unit 0's accumulator in cycle 22: the exact sum
+    wire signed [W_ACC_X3-1:0] acc_x3 = u0_acc[46:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X3-1:0] rnd_x3 = acc_x3 + HALF_X3;
     wire signed [W_ACC_X3-1:0] q_x3 = rnd_x3 >>> S_X3;  // arithmetic shift: toward minus infinity
-    wire signed [W_X3-1:0] x3_q = q_x3[23:0];  // s24.19: low 24 bits (the design proves the value fits)
+    // s24.19: low 24 bits (the design proves the value fits)
+    wire signed [W_X3-1:0] x3_q = q_x3[23:0];
 
     // ---- control, writes and commit ----
     always @(posedge clk) begin

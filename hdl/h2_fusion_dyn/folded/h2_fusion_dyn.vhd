@@ -27,7 +27,7 @@ use ieee.numeric_std.all;
 entity h2_fusion_dyn is
   port (
     clk   : in  std_logic;  -- rising edge
-    rst   : in  std_logic;  -- synchronous, active high: every register to zero, valid low
+    rst   : in  std_logic;  -- synchronous, active high: state, outputs, control to zero, valid low
     en    : in  std_logic;  -- a sample is taken at a rising edge where en = '1' and ready = '1'
     in_y_s1 : in  signed(15 downto 0);  -- in `y_s1`, s16.15 (raw code)
     in_y_s2 : in  signed(15 downto 0);  -- in `y_s2`, s16.15 (raw code)
@@ -46,13 +46,17 @@ architecture rtl of h2_fusion_dyn is
   constant W_IN_Y_S2 : natural := 16;
   -- port out_x_hat: out `x_hat`, s17.5 (raw code)
   constant W_OUT_X_HAT : natural := 17;
-  -- state x0 s18.14: bound 6.231157e0, MSB 2^3, 0.36 bits of headroom over the bound, LSB 2^-14; greedy descent from the 24-bit baseline (101 moves, inner margin 0.800)
+  -- state x0 s18.14: bound 6.231157e0, MSB 2^3, 0.36 bits of headroom over the bound, LSB 2^-14;
+  -- greedy descent from the 24-bit baseline (101 moves, inner margin 0.800)
   constant W_X0 : natural := 18;
-  -- state x1 s12.8: bound 4.139535e0, MSB 2^3, 0.95 bits of headroom over the bound, LSB 2^-8; greedy descent from the 24-bit baseline (101 moves, inner margin 0.800)
+  -- state x1 s12.8: bound 4.139535e0, MSB 2^3, 0.95 bits of headroom over the bound, LSB 2^-8;
+  -- greedy descent from the 24-bit baseline (101 moves, inner margin 0.800)
   constant W_X1 : natural := 12;
-  -- state x2 s24.20: bound 7.875195e0, MSB 2^3, 0.02 bits of headroom over the bound, LSB 2^-20; greedy descent from the 24-bit baseline (101 moves, inner margin 0.800)
+  -- state x2 s24.20: bound 7.875195e0, MSB 2^3, 0.02 bits of headroom over the bound, LSB 2^-20;
+  -- greedy descent from the 24-bit baseline (101 moves, inner margin 0.800)
   constant W_X2 : natural := 24;
-  -- state x3 s24.19: bound 8.063164e0, MSB 2^4, 0.99 bits of headroom over the bound, LSB 2^-19; greedy descent from the 24-bit baseline (101 moves, inner margin 0.800)
+  -- state x3 s24.19: bound 8.063164e0, MSB 2^4, 0.99 bits of headroom over the bound, LSB 2^-19;
+  -- greedy descent from the 24-bit baseline (101 moves, inner margin 0.800)
   constant W_X3 : natural := 24;
   -- coefficient c_0_0 s14.7
   constant W_C_0_0 : natural := 14;
@@ -148,31 +152,41 @@ architecture rtl of h2_fusion_dyn is
   constant W_MAC0_ACC : natural := 48;
   -- unit 0 shift index into its 7 distinct shifts (0, 1, 2, 4, 5, 7, 12)
   constant W_MAC0_SH : natural := 3;
-  -- accumulator of out_x_hat, LSB 2^-28: output x_hat: bound 1.325270e3 (L1 worst case), format s17.5 (MSB weight 2^11), acc_frac 28, drops 23 bits (Nearest, error var 8.138e-5, mean 1.863e-9), noise gain H2 [1.0], accumulator 46 bits
+  -- accumulator of out_x_hat, LSB 2^-28: output x_hat: bound 1.325270e3 (L1 worst case), format
+  -- s17.5 (MSB weight 2^11), acc_frac 28, drops 23 bits (Nearest, error var 8.138e-5, mean
+  -- 1.863e-9), noise gain H2 [1.0], accumulator 46 bits
   constant W_ACC_OUT_X_HAT : natural := 46;
   -- 2^22: half an LSB of out_x_hat, round half up (the bound includes it)
   constant HALF_OUT_X_HAT : signed(W_ACC_OUT_X_HAT - 1 downto 0) := to_signed(4194304, 46);
   -- out_x_hat before overflow handling: drops 23 bit(s) (Nearest): arithmetic shift right
   constant W_Q_OUT_X_HAT : natural := 46;
-  -- accumulator of x0, LSB 2^-29: x0: bound 6.231157e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 29, drops 15 bits (Nearest, error var 3.104e-10, mean 9.313e-10), noise gain H2 [142.30216020937416], accumulator 33 bits
+  -- accumulator of x0, LSB 2^-29: x0: bound 6.231157e0 (L1 worst case), format s18.14 (MSB weight
+  -- 2^3), acc_frac 29, drops 15 bits (Nearest, error var 3.104e-10, mean 9.313e-10), noise gain H2
+  -- [142.30216020937416], accumulator 33 bits
   constant W_ACC_X0 : natural := 33;
   -- 2^14: half an LSB of x0, round half up (the bound includes it)
   constant HALF_X0 : signed(W_ACC_X0 - 1 downto 0) := to_signed(16384, 33);
   -- x0 before overflow handling: drops 15 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X0 : natural := 33;
-  -- accumulator of x1, LSB 2^-22: x1: bound 4.139535e0 (L1 worst case), format s12.8 (MSB weight 2^3), acc_frac 22, drops 14 bits (Nearest, error var 1.272e-6, mean 1.192e-7), noise gain H2 [2.427641228968748], accumulator 26 bits
+  -- accumulator of x1, LSB 2^-22: x1: bound 4.139535e0 (L1 worst case), format s12.8 (MSB weight
+  -- 2^3), acc_frac 22, drops 14 bits (Nearest, error var 1.272e-6, mean 1.192e-7), noise gain H2
+  -- [2.427641228968748], accumulator 26 bits
   constant W_ACC_X1 : natural := 26;
   -- 2^13: half an LSB of x1, round half up (the bound includes it)
   constant HALF_X1 : signed(W_ACC_X1 - 1 downto 0) := to_signed(8192, 26);
   -- x1 before overflow handling: drops 14 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X1 : natural := 26;
-  -- accumulator of x2, LSB 2^-43: x2: bound 7.875195e0 (L1 worst case), format s24.20 (MSB weight 2^3), acc_frac 43, drops 23 bits (Nearest, error var 7.579e-14, mean 5.684e-14), noise gain H2 [12653.061317375772], accumulator 48 bits
+  -- accumulator of x2, LSB 2^-43: x2: bound 7.875195e0 (L1 worst case), format s24.20 (MSB weight
+  -- 2^3), acc_frac 43, drops 23 bits (Nearest, error var 7.579e-14, mean 5.684e-14), noise gain H2
+  -- [12653.061317375772], accumulator 48 bits
   constant W_ACC_X2 : natural := 48;
   -- 2^22: half an LSB of x2, round half up (the bound includes it)
   constant HALF_X2 : signed(W_ACC_X2 - 1 downto 0) := to_signed(4194304, 48);
   -- x2 before overflow handling: drops 23 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X2 : natural := 48;
-  -- accumulator of x3, LSB 2^-42: x3: bound 8.063164e0 (L1 worst case), format s24.19 (MSB weight 2^4), acc_frac 42, drops 23 bits (Nearest, error var 3.032e-13, mean 1.137e-13), noise gain H2 [12739.454321172914], accumulator 47 bits
+  -- accumulator of x3, LSB 2^-42: x3: bound 8.063164e0 (L1 worst case), format s24.19 (MSB weight
+  -- 2^4), acc_frac 42, drops 23 bits (Nearest, error var 3.032e-13, mean 1.137e-13), noise gain H2
+  -- [12739.454321172914], accumulator 47 bits
   constant W_ACC_X3 : natural := 47;
   -- 2^22: half an LSB of x3, round half up (the bound includes it)
   constant HALF_X3 : signed(W_ACC_X3 - 1 downto 0) := to_signed(4194304, 47);
@@ -180,44 +194,62 @@ architecture rtl of h2_fusion_dyn is
   constant W_Q_X3 : natural := 47;
 
   signal busy : std_logic;  -- a sample is being computed
-  signal step : unsigned(W_STEP - 1 downto 0);  -- its cycle, 0 at the cycle after the accepting edge
-  signal in_r_y_s1 : signed(W_IN_Y_S1 - 1 downto 0);  -- input `y_s1` of the sample, latched at the accepting edge
-  signal in_r_y_s2 : signed(W_IN_Y_S2 - 1 downto 0);  -- input `y_s2` of the sample, latched at the accepting edge
+  -- its cycle, 0 at the cycle after the accepting edge
+  signal step : unsigned(W_STEP - 1 downto 0);
+  -- input `y_s1` of the sample, latched at the accepting edge
+  signal in_r_y_s1 : signed(W_IN_Y_S1 - 1 downto 0);
+  -- input `y_s2` of the sample, latched at the accepting edge
+  signal in_r_y_s2 : signed(W_IN_Y_S2 - 1 downto 0);
   signal x0 : signed(W_X0 - 1 downto 0);  -- state register, s18.14
-  signal x0_next : signed(W_X0 - 1 downto 0);  -- shadow of x0: written by its sum, loaded into it at the end of the sample, s18.14
+  -- shadow of x0: written by its sum, loaded into it at the end of the sample, s18.14
+  signal x0_next : signed(W_X0 - 1 downto 0);
   signal x1 : signed(W_X1 - 1 downto 0);  -- state register, s12.8
-  signal x1_next : signed(W_X1 - 1 downto 0);  -- shadow of x1: written by its sum, loaded into it at the end of the sample, s12.8
+  -- shadow of x1: written by its sum, loaded into it at the end of the sample, s12.8
+  signal x1_next : signed(W_X1 - 1 downto 0);
   signal x2 : signed(W_X2 - 1 downto 0);  -- state register, s24.20
-  signal x2_next : signed(W_X2 - 1 downto 0);  -- shadow of x2: written by its sum, loaded into it at the end of the sample, s24.20
+  -- shadow of x2: written by its sum, loaded into it at the end of the sample, s24.20
+  signal x2_next : signed(W_X2 - 1 downto 0);
   signal x3 : signed(W_X3 - 1 downto 0);  -- state register, s24.19
-  signal x3_next : signed(W_X3 - 1 downto 0);  -- shadow of x3: written by its sum, loaded into it at the end of the sample, s24.19
-  signal out_x_hat_next : signed(W_OUT_X_HAT - 1 downto 0);  -- shadow of out_x_hat: written by its sum, loaded into the port at the end of the sample, s17.5
-  signal mac0_a : signed(W_MAC0_A - 1 downto 0);  -- unit 0: operand of the op issued last cycle (sign-extended)
+  -- shadow of x3: written by its sum, loaded into it at the end of the sample, s24.19
+  signal x3_next : signed(W_X3 - 1 downto 0);
+  -- shadow of out_x_hat: written by its sum, loaded into the port at the end of the sample, s17.5
+  signal out_x_hat_next : signed(W_OUT_X_HAT - 1 downto 0);
+  -- unit 0: operand of the op issued last cycle (sign-extended)
+  signal mac0_a : signed(W_MAC0_A - 1 downto 0);
   signal mac0_b : signed(W_MAC0_B - 1 downto 0);  -- unit 0: its coefficient raw code
   signal mac0_v1 : std_logic;  -- unit 0: a and b hold an op
   signal mac0_first1 : std_logic;  -- unit 0: that op is the first of its sum
   signal mac0_sh1 : unsigned(W_MAC0_SH - 1 downto 0);  -- unit 0: its shift (index)
-  signal mac0_p : signed(W_MAC0_P - 1 downto 0);  -- unit 0: product a * b of the op issued two cycles ago
+  -- unit 0: product a * b of the op issued two cycles ago
+  signal mac0_p : signed(W_MAC0_P - 1 downto 0);
   signal mac0_v2 : std_logic;  -- unit 0: p holds an op
   signal mac0_first2 : std_logic;  -- unit 0: p's op is the first of its sum
   signal mac0_sh2 : unsigned(W_MAC0_SH - 1 downto 0);  -- unit 0: p's shift (index)
-  signal mac0_acc : signed(W_MAC0_ACC - 1 downto 0);  -- unit 0: accumulator: the sum being computed, at its LSB
+  -- unit 0: accumulator: the sum being computed, at its LSB
+  signal mac0_acc : signed(W_MAC0_ACC - 1 downto 0);
 begin
   ready <= '1' when busy = '0' or step = LAST else '0';
 
   -- One clocked process (fast to simulate): the MAC pipelines, the decode of step into
   -- the ops issued and the sums written in each cycle, the commit and the control.
   fold : process (clk)
-    variable mac0_t : signed(W_MAC0_ACC - 1 downto 0);  -- unit 0: p shifted to its sum's accumulator LSB
-    variable acc_out_x_hat : signed(W_ACC_OUT_X_HAT - 1 downto 0);  -- exact sum, LSB 2^-28: the low bits of mac0_acc's accumulator
-    variable q_out_x_hat : signed(W_Q_OUT_X_HAT - 1 downto 0);  -- out_x_hat in LSBs of 2^-5, before overflow handling
-    variable acc_x0 : signed(W_ACC_X0 - 1 downto 0);  -- exact sum, LSB 2^-29: the low bits of mac0_acc's accumulator
+    -- unit 0: p shifted to its sum's accumulator LSB
+    variable mac0_t : signed(W_MAC0_ACC - 1 downto 0);
+    -- exact sum, LSB 2^-28: the low bits of mac0_acc's accumulator
+    variable acc_out_x_hat : signed(W_ACC_OUT_X_HAT - 1 downto 0);
+    -- out_x_hat in LSBs of 2^-5, before overflow handling
+    variable q_out_x_hat : signed(W_Q_OUT_X_HAT - 1 downto 0);
+    -- exact sum, LSB 2^-29: the low bits of mac0_acc's accumulator
+    variable acc_x0 : signed(W_ACC_X0 - 1 downto 0);
     variable q_x0 : signed(W_Q_X0 - 1 downto 0);  -- x0 in LSBs of 2^-14, before overflow handling
-    variable acc_x1 : signed(W_ACC_X1 - 1 downto 0);  -- exact sum, LSB 2^-22: the low bits of mac0_acc's accumulator
+    -- exact sum, LSB 2^-22: the low bits of mac0_acc's accumulator
+    variable acc_x1 : signed(W_ACC_X1 - 1 downto 0);
     variable q_x1 : signed(W_Q_X1 - 1 downto 0);  -- x1 in LSBs of 2^-8, before overflow handling
-    variable acc_x2 : signed(W_ACC_X2 - 1 downto 0);  -- exact sum, LSB 2^-43: the low bits of mac0_acc's accumulator
+    -- exact sum, LSB 2^-43: the low bits of mac0_acc's accumulator
+    variable acc_x2 : signed(W_ACC_X2 - 1 downto 0);
     variable q_x2 : signed(W_Q_X2 - 1 downto 0);  -- x2 in LSBs of 2^-20, before overflow handling
-    variable acc_x3 : signed(W_ACC_X3 - 1 downto 0);  -- exact sum, LSB 2^-42: the low bits of mac0_acc's accumulator
+    -- exact sum, LSB 2^-42: the low bits of mac0_acc's accumulator
+    variable acc_x3 : signed(W_ACC_X3 - 1 downto 0);
     variable q_x3 : signed(W_Q_X3 - 1 downto 0);  -- x3 in LSBs of 2^-19, before overflow handling
   begin
     if rising_edge(clk) then
@@ -237,16 +269,8 @@ begin
         x3_next <= (others => '0');
         out_x_hat <= (others => '0');
         out_x_hat_next <= (others => '0');
-        mac0_a <= (others => '0');
-        mac0_b <= (others => '0');
         mac0_v1 <= '0';
-        mac0_first1 <= '0';
-        mac0_sh1 <= (others => '0');
-        mac0_p <= (others => '0');
         mac0_v2 <= '0';
-        mac0_first2 <= '0';
-        mac0_sh2 <= (others => '0');
-        mac0_acc <= (others => '0');
       else
         -- MAC pipelines: product stage, accumulator stage.
         -- unit 0
@@ -349,7 +373,9 @@ begin
               mac0_first1 <= '0';
               mac0_v1 <= '1';
               -- out_x_hat (s17.5) = output of 6 term(s), Nearest rounding, Wrap overflow
-              -- output x_hat: bound 1.325270e3 (L1 worst case), format s17.5 (MSB weight 2^11), acc_frac 28, drops 23 bits (Nearest, error var 8.138e-5, mean 1.863e-9), noise gain H2 [1.0], accumulator 46 bits
+              -- output x_hat: bound 1.325270e3 (L1 worst case), format s17.5 (MSB weight 2^11),
+              -- acc_frac 28, drops 23 bits (Nearest, error var 8.138e-5, mean 1.863e-9), noise gain
+              -- H2 [1.0], accumulator 46 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_out_x_hat := mac0_acc(W_ACC_OUT_X_HAT - 1 downto 0);
               q_out_x_hat := shift_right(acc_out_x_hat + HALF_OUT_X_HAT, 23);
@@ -376,7 +402,9 @@ begin
               mac0_first1 <= '0';
               mac0_v1 <= '1';
               -- x0 (s18.14) = next state of 3 term(s), Nearest rounding, Wrap overflow
-              -- x0: bound 6.231157e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 29, drops 15 bits (Nearest, error var 3.104e-10, mean 9.313e-10), noise gain H2 [142.30216020937416], accumulator 33 bits
+              -- x0: bound 6.231157e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 29,
+              -- drops 15 bits (Nearest, error var 3.104e-10, mean 9.313e-10), noise gain H2
+              -- [142.30216020937416], accumulator 33 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_x0 := mac0_acc(W_ACC_X0 - 1 downto 0);
               q_x0 := shift_right(acc_x0 + HALF_X0, 15);
@@ -403,7 +431,9 @@ begin
               mac0_first1 <= '0';
               mac0_v1 <= '1';
               -- x1 (s12.8) = next state of 3 term(s), Nearest rounding, Wrap overflow
-              -- x1: bound 4.139535e0 (L1 worst case), format s12.8 (MSB weight 2^3), acc_frac 22, drops 14 bits (Nearest, error var 1.272e-6, mean 1.192e-7), noise gain H2 [2.427641228968748], accumulator 26 bits
+              -- x1: bound 4.139535e0 (L1 worst case), format s12.8 (MSB weight 2^3), acc_frac 22,
+              -- drops 14 bits (Nearest, error var 1.272e-6, mean 1.192e-7), noise gain H2
+              -- [2.427641228968748], accumulator 26 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_x1 := mac0_acc(W_ACC_X1 - 1 downto 0);
               q_x1 := shift_right(acc_x1 + HALF_X1, 14);
@@ -437,7 +467,9 @@ begin
               mac0_first1 <= '0';
               mac0_v1 <= '1';
               -- x2 (s24.20) = next state of 4 term(s), Nearest rounding, Wrap overflow
-              -- x2: bound 7.875195e0 (L1 worst case), format s24.20 (MSB weight 2^3), acc_frac 43, drops 23 bits (Nearest, error var 7.579e-14, mean 5.684e-14), noise gain H2 [12653.061317375772], accumulator 48 bits
+              -- x2: bound 7.875195e0 (L1 worst case), format s24.20 (MSB weight 2^3), acc_frac 43,
+              -- drops 23 bits (Nearest, error var 7.579e-14, mean 5.684e-14), noise gain H2
+              -- [12653.061317375772], accumulator 48 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_x2 := mac0_acc(W_ACC_X2 - 1 downto 0);
               q_x2 := shift_right(acc_x2 + HALF_X2, 23);
@@ -451,7 +483,9 @@ begin
               mac0_v1 <= '1';
             when 22 =>
               -- x3 (s24.19) = next state of 4 term(s), Nearest rounding, Wrap overflow
-              -- x3: bound 8.063164e0 (L1 worst case), format s24.19 (MSB weight 2^4), acc_frac 42, drops 23 bits (Nearest, error var 3.032e-13, mean 1.137e-13), noise gain H2 [12739.454321172914], accumulator 47 bits
+              -- x3: bound 8.063164e0 (L1 worst case), format s24.19 (MSB weight 2^4), acc_frac 42,
+              -- drops 23 bits (Nearest, error var 3.032e-13, mean 1.137e-13), noise gain H2
+              -- [12739.454321172914], accumulator 47 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_x3 := mac0_acc(W_ACC_X3 - 1 downto 0);
               q_x3 := shift_right(acc_x3 + HALF_X3, 23);

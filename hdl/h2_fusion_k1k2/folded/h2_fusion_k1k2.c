@@ -55,20 +55,34 @@ static inline int64_t qf_wrap_s(uint64_t u, unsigned w)
 }
 
 /* ---- coefficients: raw codes (value = raw * 2^-frac) ---- */
-static const int32_t k_c_0_0 = INT32_C(129019); /* c_0_0 = 6.15210688159688462e-2 (s18.21, exactly 6.15210533142089844e-2) */
-static const int32_t k_c_0_1 = INT32_C(104129); /* c_0_1 = 9.93051477699037621e-2 (s18.20, exactly 9.93051528930664062e-2) */
-static const int32_t k_c_0_2 = INT32_C(137827); /* c_0_2 = 6.57211122091030525e-2 (s19.21, exactly 6.57210350036621094e-2) */
-static const int32_t k_d_0_0 = INT32_C(8455); /* d_0_0 = 1.61264646638700215e-2 (s15.19, exactly 1.61266326904296875e-2) */
-static const int32_t k_d_0_1 = INT32_C(251753); /* d_0_1 = 9.60362563549296167e-1 (s19.18, exactly 9.60361480712890625e-1) */
-static const int32_t k_a_0_0 = INT32_C(2088843); /* a_0_0 = 9.96037859448505758e-1 (s22.21, exactly 9.96037960052490234e-1) */
-static const int32_t k_b_0_0 = INT32_C(263751); /* b_0_0 = 6.28831557145422826e-2 (s20.22, exactly 6.28831386566162109e-2) */
-static const int32_t k_b_0_1 = INT32_C(-263751); /* b_0_1 = -6.28831557145422687e-2 (s20.22, exactly -6.28831386566162109e-2) */
-static const int32_t k_a_1_1 = INT32_C(-1015705); /* a_1_1 = -9.68652037617555361e-1 (s21.20, exactly -9.68651771545410156e-1) */
-static const int32_t k_b_1_0 = INT32_C(36623); /* b_1_0 = 6.98528904759620900e-2 (s17.19, exactly 6.98528289794921875e-2) */
-static const int32_t k_b_1_1 = INT32_C(249979); /* b_1_1 = 2.38398413819201793e-1 (s19.20, exactly 2.38398551940917969e-1) */
-static const int32_t k_a_2_2 = INT32_C(-237009); /* a_2_2 = -9.04117735737481332e-1 (s19.18, exactly -9.04117584228515625e-1) */
-static const int32_t k_b_2_0 = INT32_C(-19801); /* b_2_0 = -3.02135002875312642e-1 (s16.16, exactly -3.02139282226562500e-1) */
-static const int32_t k_b_2_1 = INT32_C(19801); /* b_2_1 = 3.02135002875311920e-1 (s16.16, exactly 3.02139282226562500e-1) */
+/* c_0_0 = 6.15210688159688462e-2 (s18.21, exactly 6.15210533142089844e-2) */
+static const int32_t k_c_0_0 = INT32_C(129019);
+/* c_0_1 = 9.93051477699037621e-2 (s18.20, exactly 9.93051528930664062e-2) */
+static const int32_t k_c_0_1 = INT32_C(104129);
+/* c_0_2 = 6.57211122091030525e-2 (s19.21, exactly 6.57210350036621094e-2) */
+static const int32_t k_c_0_2 = INT32_C(137827);
+/* d_0_0 = 1.61264646638700215e-2 (s15.19, exactly 1.61266326904296875e-2) */
+static const int32_t k_d_0_0 = INT32_C(8455);
+/* d_0_1 = 9.60362563549296167e-1 (s19.18, exactly 9.60361480712890625e-1) */
+static const int32_t k_d_0_1 = INT32_C(251753);
+/* a_0_0 = 9.96037859448505758e-1 (s22.21, exactly 9.96037960052490234e-1) */
+static const int32_t k_a_0_0 = INT32_C(2088843);
+/* b_0_0 = 6.28831557145422826e-2 (s20.22, exactly 6.28831386566162109e-2) */
+static const int32_t k_b_0_0 = INT32_C(263751);
+/* b_0_1 = -6.28831557145422687e-2 (s20.22, exactly -6.28831386566162109e-2) */
+static const int32_t k_b_0_1 = INT32_C(-263751);
+/* a_1_1 = -9.68652037617555361e-1 (s21.20, exactly -9.68651771545410156e-1) */
+static const int32_t k_a_1_1 = INT32_C(-1015705);
+/* b_1_0 = 6.98528904759620900e-2 (s17.19, exactly 6.98528289794921875e-2) */
+static const int32_t k_b_1_0 = INT32_C(36623);
+/* b_1_1 = 2.38398413819201793e-1 (s19.20, exactly 2.38398551940917969e-1) */
+static const int32_t k_b_1_1 = INT32_C(249979);
+/* a_2_2 = -9.04117735737481332e-1 (s19.18, exactly -9.04117584228515625e-1) */
+static const int32_t k_a_2_2 = INT32_C(-237009);
+/* b_2_0 = -3.02135002875312642e-1 (s16.16, exactly -3.02139282226562500e-1) */
+static const int32_t k_b_2_0 = INT32_C(-19801);
+/* b_2_1 = 3.02135002875311920e-1 (s16.16, exactly 3.02139282226562500e-1) */
+static const int32_t k_b_2_1 = INT32_C(19801);
 
 void h2_fusion_k1k2_init(h2_fusion_k1k2_state *s)
 {
@@ -83,8 +97,13 @@ void h2_fusion_k1k2_step(h2_fusion_k1k2_state *s, const h2_fusion_k1k2_port_t in
     const int32_t in_y_n1 = (int32_t)in[0]; /* y_n1: s16.15 */
     const int32_t in_y_n2 = (int32_t)in[1]; /* y_n2: s16.15 */
 
-    /* output y_f (s17.14) = nearest wrap of 5 term(s), exact in s41 with LSB 2^-37 (uint64_t accumulator); shift 23 */
-    /* why: output y_f: bound 3.604622e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 37, drops 23 bits (Nearest, error var 3.104e-10, mean 3.638e-12), noise gain H2 [1.0], accumulator 41 bits */
+    /* output y_f (s17.14) = nearest wrap of 5 term(s), exact in s41 with LSB 2^-37 (uint64_t
+     * accumulator); shift 23
+     */
+    /* why: output y_f: bound 3.604622e0 (L1 worst case), format s17.14 (MSB weight 2^2),
+     * acc_frac 37, drops 23 bits (Nearest, error var 3.104e-10, mean 3.638e-12), noise gain H2
+     * [1.0], accumulator 41 bits
+     */
     uint64_t acc_out_y_f = UINT64_C(4194304); /* + 2^22: round half up */
     acc_out_y_f += (uint64_t)qf_smul32(k_c_0_0, s->x0); /* c_0_0 * x0 (s22.16), << 0 */
     acc_out_y_f += (uint64_t)qf_smul32(k_c_0_1, s->x1); /* c_0_1 * x1 (s22.17), << 0 */
@@ -93,24 +112,39 @@ void h2_fusion_k1k2_step(h2_fusion_k1k2_state *s, const h2_fusion_k1k2_port_t in
     acc_out_y_f += ((uint64_t)qf_smul32(k_d_0_1, in_y_n2) << 4); /* d_0_1 * y_n2 (s16.15), << 4 */
     out[0] = (h2_fusion_k1k2_port_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_out_y_f), 23u), 17u);
 
-    /* next state x0 (s22.16) = nearest wrap of 3 term(s), exact in s43 with LSB 2^-37 (uint64_t accumulator); shift 21 */
-    /* why: x0: bound 3.174473e1 (L1 worst case), format s22.16 (MSB weight 2^5), acc_frac 37, drops 21 bits (Nearest, error var 1.940e-11, mean 3.638e-12), noise gain H2 [0.691799015016987], accumulator 43 bits */
+    /* next state x0 (s22.16) = nearest wrap of 3 term(s), exact in s43 with LSB 2^-37 (uint64_t
+     * accumulator); shift 21
+     */
+    /* why: x0: bound 3.174473e1 (L1 worst case), format s22.16 (MSB weight 2^5), acc_frac 37,
+     * drops 21 bits (Nearest, error var 1.940e-11, mean 3.638e-12), noise gain H2
+     * [0.691799015016987], accumulator 43 bits
+     */
     uint64_t acc_x0_next = UINT64_C(1048576); /* + 2^20: round half up */
     acc_x0_next += (uint64_t)qf_smul32(k_a_0_0, s->x0); /* a_0_0 * x0 (s22.16), << 0 */
     acc_x0_next += (uint64_t)qf_smul32(k_b_0_0, in_y_n1); /* b_0_0 * y_n1 (s16.15), << 0 */
     acc_x0_next += (uint64_t)qf_smul32(k_b_0_1, in_y_n2); /* b_0_1 * y_n2 (s16.15), << 0 */
     const int32_t x0_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x0_next), 21u), 22u);
 
-    /* next state x1 (s22.17) = nearest wrap of 3 term(s), exact in s42 with LSB 2^-37 (uint64_t accumulator); shift 20 */
-    /* why: x1: bound 9.833257e0 (L1 worst case), format s22.17 (MSB weight 2^4), acc_frac 37, drops 20 bits (Nearest, error var 4.851e-12, mean 3.638e-12), noise gain H2 [0.3997429672460731], accumulator 42 bits */
+    /* next state x1 (s22.17) = nearest wrap of 3 term(s), exact in s42 with LSB 2^-37 (uint64_t
+     * accumulator); shift 20
+     */
+    /* why: x1: bound 9.833257e0 (L1 worst case), format s22.17 (MSB weight 2^4), acc_frac 37,
+     * drops 20 bits (Nearest, error var 4.851e-12, mean 3.638e-12), noise gain H2
+     * [0.3997429672460731], accumulator 42 bits
+     */
     uint64_t acc_x1_next = UINT64_C(524288); /* + 2^19: round half up */
     acc_x1_next += (uint64_t)qf_smul32(k_a_1_1, s->x1); /* a_1_1 * x1 (s22.17), << 0 */
     acc_x1_next += ((uint64_t)qf_smul32(k_b_1_0, in_y_n1) << 3); /* b_1_0 * y_n1 (s16.15), << 3 */
     acc_x1_next += ((uint64_t)qf_smul32(k_b_1_1, in_y_n2) << 2); /* b_1_1 * y_n2 (s16.15), << 2 */
     const int32_t x1_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x1_next), 20u), 22u);
 
-    /* next state x2 (s18.14) = nearest wrap of 3 term(s), exact in s36 with LSB 2^-32 (uint64_t accumulator); shift 18 */
-    /* why: x2: bound 6.302606e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 32, drops 18 bits (Nearest, error var 3.104e-10, mean 1.164e-10), noise gain H2 [0.1538112241481076], accumulator 36 bits */
+    /* next state x2 (s18.14) = nearest wrap of 3 term(s), exact in s36 with LSB 2^-32 (uint64_t
+     * accumulator); shift 18
+     */
+    /* why: x2: bound 6.302606e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 32,
+     * drops 18 bits (Nearest, error var 3.104e-10, mean 1.164e-10), noise gain H2
+     * [0.1538112241481076], accumulator 36 bits
+     */
     uint64_t acc_x2_next = UINT64_C(131072); /* + 2^17: round half up */
     acc_x2_next += (uint64_t)qf_smul32(k_a_2_2, s->x2); /* a_2_2 * x2 (s18.14), << 0 */
     acc_x2_next += ((uint64_t)qf_smul32(k_b_2_0, in_y_n1) << 1); /* b_2_0 * y_n1 (s16.15), << 1 */

@@ -32,9 +32,18 @@ typedef int32_t h2_fusion_k1k2_port_t;
 
 /* Filter state: the raw code of every state register. */
 typedef struct {
-    int32_t x0; /* s22.16: bound 3.174473e1, MSB 2^5, 0.01 bits of headroom over the bound, LSB 2^-16; greedy descent from the 22-bit baseline (21 moves, inner margin 0.800) */
-    int32_t x1; /* s22.17: bound 9.833257e0, MSB 2^4, 0.70 bits of headroom over the bound, LSB 2^-17; greedy descent from the 22-bit baseline (21 moves, inner margin 0.800) */
-    int32_t x2; /* s18.14: bound 6.302606e0, MSB 2^3, 0.34 bits of headroom over the bound, LSB 2^-14; greedy descent from the 22-bit baseline (21 moves, inner margin 0.800) */
+    /* s22.16: bound 3.174473e1, MSB 2^5, 0.01 bits of headroom over the bound, LSB 2^-16; greedy
+     * descent from the 22-bit baseline (21 moves, inner margin 0.800)
+     */
+    int32_t x0;
+    /* s22.17: bound 9.833257e0, MSB 2^4, 0.70 bits of headroom over the bound, LSB 2^-17; greedy
+     * descent from the 22-bit baseline (21 moves, inner margin 0.800)
+     */
+    int32_t x1;
+    /* s18.14: bound 6.302606e0, MSB 2^3, 0.34 bits of headroom over the bound, LSB 2^-14; greedy
+     * descent from the 22-bit baseline (21 moves, inner margin 0.800)
+     */
+    int32_t x2;
 } h2_fusion_k1k2_state;
 
 /* Zero state (the model's initial state). */

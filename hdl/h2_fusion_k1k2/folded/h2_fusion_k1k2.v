@@ -28,9 +28,15 @@ module h2_fusion_k1k2 (
     localparam integer W_IN_Y_N1 = 16;  // input y_n1 is s16.15
     localparam integer W_IN_Y_N2 = 16;  // input y_n2 is s16.15
     localparam integer W_OUT_Y_F = 17;  // output y_f is s17.14
-    localparam integer W_X0 = 22;  // state x0 is s22.16: bound 3.174473e1, MSB 2^5, 0.01 bits of headroom over the bound, LSB 2^-16; greedy descent from the 22-bit baseline (21 moves, inner margin 0.800)
-    localparam integer W_X1 = 22;  // state x1 is s22.17: bound 9.833257e0, MSB 2^4, 0.70 bits of headroom over the bound, LSB 2^-17; greedy descent from the 22-bit baseline (21 moves, inner margin 0.800)
-    localparam integer W_X2 = 18;  // state x2 is s18.14: bound 6.302606e0, MSB 2^3, 0.34 bits of headroom over the bound, LSB 2^-14; greedy descent from the 22-bit baseline (21 moves, inner margin 0.800)
+    // state x0 is s22.16: bound 3.174473e1, MSB 2^5, 0.01 bits of headroom over the bound, LSB
+    // 2^-16; greedy descent from the 22-bit baseline (21 moves, inner margin 0.800)
+    localparam integer W_X0 = 22;
+    // state x1 is s22.17: bound 9.833257e0, MSB 2^4, 0.70 bits of headroom over the bound, LSB
+    // 2^-17; greedy descent from the 22-bit baseline (21 moves, inner margin 0.800)
+    localparam integer W_X1 = 22;
+    // state x2 is s18.14: bound 6.302606e0, MSB 2^3, 0.34 bits of headroom over the bound, LSB
+    // 2^-14; greedy descent from the 22-bit baseline (21 moves, inner margin 0.800)
+    localparam integer W_X2 = 18;
 
     // ---- schedule control ----
     localparam integer W_STEP = 5;  // step counter bits: 0..17
@@ -43,25 +49,40 @@ module h2_fusion_k1k2 (
     wire accept = en & ready;
 
     // ---- coefficients (raw codes; value = raw * 2^-frac) ----
-    localparam signed [14:0] D_0_0 = 15'sd8455;  // s15.19 = 1.6126632690429688e-2 (target 1.612646466387002e-2)
-    localparam signed [15:0] B_2_0 = 16'shb2a7;  // s16.16 = -3.021392822265625e-1 (target -3.0213500287531264e-1)
-    localparam signed [15:0] B_2_1 = 16'sd19801;  // s16.16 = 3.021392822265625e-1 (target 3.021350028753119e-1)
-    localparam signed [16:0] B_1_0 = 17'sd36623;  // s17.19 = 6.985282897949219e-2 (target 6.985289047596209e-2)
-    localparam signed [17:0] C_0_0 = 18'sd129019;  // s18.21 = 6.1521053314208984e-2 (target 6.1521068815968846e-2)
-    localparam signed [17:0] C_0_1 = 18'sd104129;  // s18.20 = 9.93051528930664e-2 (target 9.930514776990376e-2)
-    localparam signed [18:0] A_2_2 = 19'sh4622f;  // s19.18 = -9.041175842285156e-1 (target -9.041177357374813e-1)
-    localparam signed [18:0] B_1_1 = 19'sd249979;  // s19.20 = 2.3839855194091797e-1 (target 2.383984138192018e-1)
-    localparam signed [18:0] C_0_2 = 19'sd137827;  // s19.21 = 6.572103500366211e-2 (target 6.572111220910305e-2)
-    localparam signed [18:0] D_0_1 = 19'sd251753;  // s19.18 = 9.603614807128906e-1 (target 9.603625635492962e-1)
-    localparam signed [19:0] B_0_0 = 20'sd263751;  // s20.22 = 6.288313865661621e-2 (target 6.288315571454228e-2)
-    localparam signed [19:0] B_0_1 = 20'shbf9b9;  // s20.22 = -6.288313865661621e-2 (target -6.288315571454227e-2)
-    localparam signed [20:0] A_1_1 = 21'sh108067;  // s21.20 = -9.686517715454102e-1 (target -9.686520376175554e-1)
-    localparam signed [21:0] A_0_0 = 22'sd2088843;  // s22.21 = 9.960379600524902e-1 (target 9.960378594485058e-1)
+    // s15.19 = 1.6126632690429688e-2 (target 1.612646466387002e-2)
+    localparam signed [14:0] D_0_0 = 15'sd8455;
+    // s16.16 = -3.021392822265625e-1 (target -3.0213500287531264e-1)
+    localparam signed [15:0] B_2_0 = 16'shb2a7;
+    // s16.16 = 3.021392822265625e-1 (target 3.021350028753119e-1)
+    localparam signed [15:0] B_2_1 = 16'sd19801;
+    // s17.19 = 6.985282897949219e-2 (target 6.985289047596209e-2)
+    localparam signed [16:0] B_1_0 = 17'sd36623;
+    // s18.21 = 6.1521053314208984e-2 (target 6.1521068815968846e-2)
+    localparam signed [17:0] C_0_0 = 18'sd129019;
+    // s18.20 = 9.93051528930664e-2 (target 9.930514776990376e-2)
+    localparam signed [17:0] C_0_1 = 18'sd104129;
+    // s19.18 = -9.041175842285156e-1 (target -9.041177357374813e-1)
+    localparam signed [18:0] A_2_2 = 19'sh4622f;
+    // s19.20 = 2.3839855194091797e-1 (target 2.383984138192018e-1)
+    localparam signed [18:0] B_1_1 = 19'sd249979;
+    // s19.21 = 6.572103500366211e-2 (target 6.572111220910305e-2)
+    localparam signed [18:0] C_0_2 = 19'sd137827;
+    // s19.18 = 9.603614807128906e-1 (target 9.603625635492962e-1)
+    localparam signed [18:0] D_0_1 = 19'sd251753;
+    // s20.22 = 6.288313865661621e-2 (target 6.288315571454228e-2)
+    localparam signed [19:0] B_0_0 = 20'sd263751;
+    // s20.22 = -6.288313865661621e-2 (target -6.288315571454227e-2)
+    localparam signed [19:0] B_0_1 = 20'shbf9b9;
+    // s21.20 = -9.686517715454102e-1 (target -9.686520376175554e-1)
+    localparam signed [20:0] A_1_1 = 21'sh108067;
+    // s22.21 = 9.960379600524902e-1 (target 9.960378594485058e-1)
+    localparam signed [21:0] A_0_0 = 22'sd2088843;
 
     // ---- registers: accepted inputs, states (with their next values), signals, outputs ----
     reg  signed [W_IN_Y_N1-1:0] in_y_n1_r;  // the accepted sample, held for the whole schedule
     reg  signed [W_IN_Y_N2-1:0] in_y_n2_r;  // the accepted sample, held for the whole schedule
-    reg  signed [W_OUT_Y_F-1:0] out_y_f_nx;  // shadow of out_y_f: loaded in its write cycle, committed at the end
+    // shadow of out_y_f: loaded in its write cycle, committed at the end
+    reg  signed [W_OUT_Y_F-1:0] out_y_f_nx;
     reg  signed [W_X0-1:0] x0;  // state s22.16 (this sample's value)
     reg  signed [W_X0-1:0] x0_nx;  // its next value, committed at the end of the sample
     reg  signed [W_X1-1:0] x1;  // state s22.17 (this sample's value)
@@ -75,7 +96,8 @@ module h2_fusion_k1k2 (
     localparam integer W_U0_PROD = 44;  // exact product: 22 + 22
     localparam integer W_U0_ACC = 43;  // the widest accumulator among its sums
     reg  u0_issue;  // an op issues in this cycle
-    reg  signed [W_U0_OPND-1:0] u0_opnd;  // its operand, sign-extended (zero-extended when unsigned)
+    // its operand, sign-extended (zero-extended when unsigned)
+    reg  signed [W_U0_OPND-1:0] u0_opnd;
     reg  signed [W_U0_COEF-1:0] u0_coef;  // its coefficient, sign-extended
     reg  u0_first;  // first op of its sum: load the accumulator instead of adding
     reg  signed [W_U0_OPND-1:0] u0_a;  // multiplier input register (operand)
@@ -84,7 +106,8 @@ module h2_fusion_k1k2 (
     reg  signed [W_U0_PROD-1:0] u0_p;  // product register
     reg  u0_v2, u0_f2;  // valid and first flags beside the product register
     reg  signed [W_U0_ACC-1:0] u0_acc;  // accumulator: holds a sum's exact value in its write cycle
-    reg  [2:0] u0_shsel, u0_sh1, u0_sh2;  // index of the product's shift among [0, 1, 2, 3, 4], at issue, input and product stage
+    // index of the product's shift among [0, 1, 2, 3, 4], at issue, input and product stage
+    reg  [2:0] u0_shsel, u0_sh1, u0_sh2;
 
     // the op this unit issues in each cycle of the schedule
     always @(*) begin
@@ -95,26 +118,42 @@ module h2_fusion_k1k2 (
         u0_shsel = 3'd0;
         if (busy) begin
             case (step)
-                5'd0: begin u0_issue = 1'b1; u0_opnd = x0; u0_coef = {{4{C_0_0[17]}}, C_0_0}; u0_first = 1'b1; u0_shsel = 3'd0; end  // sum 0 (y_f) term 0: c_0_0 * x0, << 0, first
-                5'd1: begin u0_issue = 1'b1; u0_opnd = x1; u0_coef = {{4{C_0_1[17]}}, C_0_1}; u0_shsel = 3'd0; end  // sum 0 (y_f) term 1: c_0_1 * x1, << 0
-                5'd2: begin u0_issue = 1'b1; u0_opnd = {{4{x2[17]}}, x2}; u0_coef = {{3{C_0_2[18]}}, C_0_2}; u0_shsel = 3'd2; end  // sum 0 (y_f) term 2: c_0_2 * x2, << 2
-                5'd3: begin u0_issue = 1'b1; u0_opnd = {{6{in_y_n1_r[15]}}, in_y_n1_r}; u0_coef = {{7{D_0_0[14]}}, D_0_0}; u0_shsel = 3'd3; end  // sum 0 (y_f) term 3: d_0_0 * in_y_n1_r, << 3
-                5'd4: begin u0_issue = 1'b1; u0_opnd = {{6{in_y_n2_r[15]}}, in_y_n2_r}; u0_coef = {{3{D_0_1[18]}}, D_0_1}; u0_shsel = 3'd4; end  // sum 0 (y_f) term 4: d_0_1 * in_y_n2_r, << 4
-                5'd5: begin u0_issue = 1'b1; u0_opnd = x0; u0_coef = A_0_0; u0_first = 1'b1; u0_shsel = 3'd0; end  // sum 1 (x0) term 0: a_0_0 * x0, << 0, first
-                5'd6: begin u0_issue = 1'b1; u0_opnd = {{6{in_y_n1_r[15]}}, in_y_n1_r}; u0_coef = {{2{B_0_0[19]}}, B_0_0}; u0_shsel = 3'd0; end  // sum 1 (x0) term 1: b_0_0 * in_y_n1_r, << 0
-                5'd7: begin u0_issue = 1'b1; u0_opnd = {{6{in_y_n2_r[15]}}, in_y_n2_r}; u0_coef = {{2{B_0_1[19]}}, B_0_1}; u0_shsel = 3'd0; end  // sum 1 (x0) term 2: b_0_1 * in_y_n2_r, << 0
-                5'd8: begin u0_issue = 1'b1; u0_opnd = x1; u0_coef = {{1{A_1_1[20]}}, A_1_1}; u0_first = 1'b1; u0_shsel = 3'd0; end  // sum 2 (x1) term 0: a_1_1 * x1, << 0, first
-                5'd9: begin u0_issue = 1'b1; u0_opnd = {{6{in_y_n1_r[15]}}, in_y_n1_r}; u0_coef = {{5{B_1_0[16]}}, B_1_0}; u0_shsel = 3'd3; end  // sum 2 (x1) term 1: b_1_0 * in_y_n1_r, << 3
-                5'd10: begin u0_issue = 1'b1; u0_opnd = {{6{in_y_n2_r[15]}}, in_y_n2_r}; u0_coef = {{3{B_1_1[18]}}, B_1_1}; u0_shsel = 3'd2; end  // sum 2 (x1) term 2: b_1_1 * in_y_n2_r, << 2
-                5'd11: begin u0_issue = 1'b1; u0_opnd = {{4{x2[17]}}, x2}; u0_coef = {{3{A_2_2[18]}}, A_2_2}; u0_first = 1'b1; u0_shsel = 3'd0; end  // sum 3 (x2) term 0: a_2_2 * x2, << 0, first
-                5'd12: begin u0_issue = 1'b1; u0_opnd = {{6{in_y_n1_r[15]}}, in_y_n1_r}; u0_coef = {{6{B_2_0[15]}}, B_2_0}; u0_shsel = 3'd1; end  // sum 3 (x2) term 1: b_2_0 * in_y_n1_r, << 1
-                5'd13: begin u0_issue = 1'b1; u0_opnd = {{6{in_y_n2_r[15]}}, in_y_n2_r}; u0_coef = {{6{B_2_1[15]}}, B_2_1}; u0_shsel = 3'd1; end  // sum 3 (x2) term 2: b_2_1 * in_y_n2_r, << 1
+                // sum 0 (y_f) term 0: c_0_0 * x0, << 0, first
+                5'd0: begin u0_issue = 1'b1; u0_opnd = x0; u0_coef = {{4{C_0_0[17]}}, C_0_0}; u0_first = 1'b1; u0_shsel = 3'd0; end
+                // sum 0 (y_f) term 1: c_0_1 * x1, << 0
+                5'd1: begin u0_issue = 1'b1; u0_opnd = x1; u0_coef = {{4{C_0_1[17]}}, C_0_1}; u0_shsel = 3'd0; end
+                // sum 0 (y_f) term 2: c_0_2 * x2, << 2
+                5'd2: begin u0_issue = 1'b1; u0_opnd = {{4{x2[17]}}, x2}; u0_coef = {{3{C_0_2[18]}}, C_0_2}; u0_shsel = 3'd2; end
+                // sum 0 (y_f) term 3: d_0_0 * in_y_n1_r, << 3
+                5'd3: begin u0_issue = 1'b1; u0_opnd = {{6{in_y_n1_r[15]}}, in_y_n1_r}; u0_coef = {{7{D_0_0[14]}}, D_0_0}; u0_shsel = 3'd3; end
+                // sum 0 (y_f) term 4: d_0_1 * in_y_n2_r, << 4
+                5'd4: begin u0_issue = 1'b1; u0_opnd = {{6{in_y_n2_r[15]}}, in_y_n2_r}; u0_coef = {{3{D_0_1[18]}}, D_0_1}; u0_shsel = 3'd4; end
+                // sum 1 (x0) term 0: a_0_0 * x0, << 0, first
+                5'd5: begin u0_issue = 1'b1; u0_opnd = x0; u0_coef = A_0_0; u0_first = 1'b1; u0_shsel = 3'd0; end
+                // sum 1 (x0) term 1: b_0_0 * in_y_n1_r, << 0
+                5'd6: begin u0_issue = 1'b1; u0_opnd = {{6{in_y_n1_r[15]}}, in_y_n1_r}; u0_coef = {{2{B_0_0[19]}}, B_0_0}; u0_shsel = 3'd0; end
+                // sum 1 (x0) term 2: b_0_1 * in_y_n2_r, << 0
+                5'd7: begin u0_issue = 1'b1; u0_opnd = {{6{in_y_n2_r[15]}}, in_y_n2_r}; u0_coef = {{2{B_0_1[19]}}, B_0_1}; u0_shsel = 3'd0; end
+                // sum 2 (x1) term 0: a_1_1 * x1, << 0, first
+                5'd8: begin u0_issue = 1'b1; u0_opnd = x1; u0_coef = {{1{A_1_1[20]}}, A_1_1}; u0_first = 1'b1; u0_shsel = 3'd0; end
+                // sum 2 (x1) term 1: b_1_0 * in_y_n1_r, << 3
+                5'd9: begin u0_issue = 1'b1; u0_opnd = {{6{in_y_n1_r[15]}}, in_y_n1_r}; u0_coef = {{5{B_1_0[16]}}, B_1_0}; u0_shsel = 3'd3; end
+                // sum 2 (x1) term 2: b_1_1 * in_y_n2_r, << 2
+                5'd10: begin u0_issue = 1'b1; u0_opnd = {{6{in_y_n2_r[15]}}, in_y_n2_r}; u0_coef = {{3{B_1_1[18]}}, B_1_1}; u0_shsel = 3'd2; end
+                // sum 3 (x2) term 0: a_2_2 * x2, << 0, first
+                5'd11: begin u0_issue = 1'b1; u0_opnd = {{4{x2[17]}}, x2}; u0_coef = {{3{A_2_2[18]}}, A_2_2}; u0_first = 1'b1; u0_shsel = 3'd0; end
+                // sum 3 (x2) term 1: b_2_0 * in_y_n1_r, << 1
+                5'd12: begin u0_issue = 1'b1; u0_opnd = {{6{in_y_n1_r[15]}}, in_y_n1_r}; u0_coef = {{6{B_2_0[15]}}, B_2_0}; u0_shsel = 3'd1; end
+                // sum 3 (x2) term 2: b_2_1 * in_y_n2_r, << 1
+                5'd13: begin u0_issue = 1'b1; u0_opnd = {{6{in_y_n2_r[15]}}, in_y_n2_r}; u0_coef = {{6{B_2_1[15]}}, B_2_1}; u0_shsel = 3'd1; end
                 default: ;
             endcase
         end
     end
-    wire signed [W_U0_PROD-1:0] u0_mul = $signed({{22{u0_a[21]}}, u0_a}) * $signed({{22{u0_b[21]}}, u0_b});  // exact product of the input registers
-    wire signed [W_U0_ACC-1:0] u0_pext = u0_p[42:0];  // the product at accumulator width (exact: every term fits its sum's accumulator)
+    // exact product of the input registers
+    wire signed [W_U0_PROD-1:0] u0_mul = $signed({{22{u0_a[21]}}, u0_a}) * $signed({{22{u0_b[21]}}, u0_b});
+    // the product at accumulator width (exact: every term fits its sum's accumulator)
+    wire signed [W_U0_ACC-1:0] u0_pext = u0_p[42:0];
     reg  signed [W_U0_ACC-1:0] u0_psh;  // the product aligned to its sum's accumulator LSB
     always @(*) begin
         case (u0_sh2)
@@ -140,44 +179,64 @@ module h2_fusion_k1k2 (
     end
 
     // ---- sum 0: out_y_f (s17.14) from unit 0, written in cycle 7
-    //      why: output y_f: bound 3.604622e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 37, drops 23 bits (Nearest, error var 3.104e-10, mean 3.638e-12), noise gain H2 [1.0], accumulator 41 bits
+    // why: output y_f: bound 3.604622e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac
+    // 37, drops 23 bits (Nearest, error var 3.104e-10, mean 3.638e-12), noise gain H2 [1.0],
+    // accumulator 41 bits
     localparam integer W_ACC_OUT_Y_F = 41;  // accumulator: the exact sum's interval needs 41 bits
     localparam integer S_OUT_Y_F = 23;  // fraction bits dropped: 37 - 14
     localparam signed [W_ACC_OUT_Y_F-1:0] HALF_OUT_Y_F = 41'sd4194304;  // half an output LSB: 2^22
-    wire signed [W_ACC_OUT_Y_F-1:0] acc_out_y_f = u0_acc[40:0];  // unit 0's accumulator in cycle 7: the exact sum
-    wire signed [W_ACC_OUT_Y_F-1:0] rnd_out_y_f = acc_out_y_f + HALF_OUT_Y_F;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_OUT_Y_F-1:0] q_out_y_f = rnd_out_y_f >>> S_OUT_Y_F;  // arithmetic shift: toward minus infinity
-    wire signed [W_OUT_Y_F-1:0] out_y_f_q = q_out_y_f[16:0];  // s17.14: low 17 bits (the design proves the value fits)
+    // unit 0's accumulator in cycle 7: the exact sum
+    wire signed [W_ACC_OUT_Y_F-1:0] acc_out_y_f = u0_acc[40:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_OUT_Y_F-1:0] rnd_out_y_f = acc_out_y_f + HALF_OUT_Y_F;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_OUT_Y_F-1:0] q_out_y_f = rnd_out_y_f >>> S_OUT_Y_F;
+    // s17.14: low 17 bits (the design proves the value fits)
+    wire signed [W_OUT_Y_F-1:0] out_y_f_q = q_out_y_f[16:0];
 
     // ---- sum 1: x0 (s22.16) from unit 0, written in cycle 10
-    //      why: x0: bound 3.174473e1 (L1 worst case), format s22.16 (MSB weight 2^5), acc_frac 37, drops 21 bits (Nearest, error var 1.940e-11, mean 3.638e-12), noise gain H2 [0.691799015016987], accumulator 43 bits
+    // why: x0: bound 3.174473e1 (L1 worst case), format s22.16 (MSB weight 2^5), acc_frac 37, drops
+    // 21 bits (Nearest, error var 1.940e-11, mean 3.638e-12), noise gain H2 [0.691799015016987],
+    // accumulator 43 bits
     localparam integer W_ACC_X0 = 43;  // accumulator: the exact sum's interval needs 43 bits
     localparam integer S_X0 = 21;  // fraction bits dropped: 37 - 16
     localparam signed [W_ACC_X0-1:0] HALF_X0 = 43'sd1048576;  // half an output LSB: 2^20
     wire signed [W_ACC_X0-1:0] acc_x0 = u0_acc;  // unit 0's accumulator in cycle 10: the exact sum
-    wire signed [W_ACC_X0-1:0] rnd_x0 = acc_x0 + HALF_X0;  // round half up; the accumulator width includes this constant
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X0-1:0] rnd_x0 = acc_x0 + HALF_X0;
     wire signed [W_ACC_X0-1:0] q_x0 = rnd_x0 >>> S_X0;  // arithmetic shift: toward minus infinity
-    wire signed [W_X0-1:0] x0_q = q_x0[21:0];  // s22.16: low 22 bits (the design proves the value fits)
+    // s22.16: low 22 bits (the design proves the value fits)
+    wire signed [W_X0-1:0] x0_q = q_x0[21:0];
 
     // ---- sum 2: x1 (s22.17) from unit 0, written in cycle 13
-    //      why: x1: bound 9.833257e0 (L1 worst case), format s22.17 (MSB weight 2^4), acc_frac 37, drops 20 bits (Nearest, error var 4.851e-12, mean 3.638e-12), noise gain H2 [0.3997429672460731], accumulator 42 bits
+    // why: x1: bound 9.833257e0 (L1 worst case), format s22.17 (MSB weight 2^4), acc_frac 37, drops
+    // 20 bits (Nearest, error var 4.851e-12, mean 3.638e-12), noise gain H2 [0.3997429672460731],
+    // accumulator 42 bits
     localparam integer W_ACC_X1 = 42;  // accumulator: the exact sum's interval needs 42 bits
     localparam integer S_X1 = 20;  // fraction bits dropped: 37 - 17
     localparam signed [W_ACC_X1-1:0] HALF_X1 = 42'sd524288;  // half an output LSB: 2^19
-    wire signed [W_ACC_X1-1:0] acc_x1 = u0_acc[41:0];  // unit 0's accumulator in cycle 13: the exact sum
-    wire signed [W_ACC_X1-1:0] rnd_x1 = acc_x1 + HALF_X1;  // round half up; the accumulator width includes this constant
+    // unit 0's accumulator in cycle 13: the exact sum
+    wire signed [W_ACC_X1-1:0] acc_x1 = u0_acc[41:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X1-1:0] rnd_x1 = acc_x1 + HALF_X1;
     wire signed [W_ACC_X1-1:0] q_x1 = rnd_x1 >>> S_X1;  // arithmetic shift: toward minus infinity
-    wire signed [W_X1-1:0] x1_q = q_x1[21:0];  // s22.17: low 22 bits (the design proves the value fits)
+    // s22.17: low 22 bits (the design proves the value fits)
+    wire signed [W_X1-1:0] x1_q = q_x1[21:0];
 
     // ---- sum 3: x2 (s18.14) from unit 0, written in cycle 16
-    //      why: x2: bound 6.302606e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 32, drops 18 bits (Nearest, error var 3.104e-10, mean 1.164e-10), noise gain H2 [0.1538112241481076], accumulator 36 bits
+    // why: x2: bound 6.302606e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 32, drops
+    // 18 bits (Nearest, error var 3.104e-10, mean 1.164e-10), noise gain H2 [0.1538112241481076],
+    // accumulator 36 bits
     localparam integer W_ACC_X2 = 36;  // accumulator: the exact sum's interval needs 36 bits
     localparam integer S_X2 = 18;  // fraction bits dropped: 32 - 14
     localparam signed [W_ACC_X2-1:0] HALF_X2 = 36'sd131072;  // half an output LSB: 2^17
-    wire signed [W_ACC_X2-1:0] acc_x2 = u0_acc[35:0];  // unit 0's accumulator in cycle 16: the exact sum
-    wire signed [W_ACC_X2-1:0] rnd_x2 = acc_x2 + HALF_X2;  // round half up; the accumulator width includes this constant
+    // unit 0's accumulator in cycle 16: the exact sum
+    wire signed [W_ACC_X2-1:0] acc_x2 = u0_acc[35:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X2-1:0] rnd_x2 = acc_x2 + HALF_X2;
     wire signed [W_ACC_X2-1:0] q_x2 = rnd_x2 >>> S_X2;  // arithmetic shift: toward minus infinity
-    wire signed [W_X2-1:0] x2_q = q_x2[17:0];  // s18.14: low 18 bits (the design proves the value fits)
+    // s18.14: low 18 bits (the design proves the value fits)
+    wire signed [W_X2-1:0] x2_q = q_x2[17:0];
 
     // ---- control, writes and commit ----
     always @(posedge clk) begin

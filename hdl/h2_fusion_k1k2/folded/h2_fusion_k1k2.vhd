@@ -27,7 +27,7 @@ use ieee.numeric_std.all;
 entity h2_fusion_k1k2 is
   port (
     clk   : in  std_logic;  -- rising edge
-    rst   : in  std_logic;  -- synchronous, active high: every register to zero, valid low
+    rst   : in  std_logic;  -- synchronous, active high: state, outputs, control to zero, valid low
     en    : in  std_logic;  -- a sample is taken at a rising edge where en = '1' and ready = '1'
     in_y_n1 : in  signed(15 downto 0);  -- in `y_n1`, s16.15 (raw code)
     in_y_n2 : in  signed(15 downto 0);  -- in `y_n2`, s16.15 (raw code)
@@ -46,11 +46,14 @@ architecture rtl of h2_fusion_k1k2 is
   constant W_IN_Y_N2 : natural := 16;
   -- port out_y_f: out `y_f`, s17.14 (raw code)
   constant W_OUT_Y_F : natural := 17;
-  -- state x0 s22.16: bound 3.174473e1, MSB 2^5, 0.01 bits of headroom over the bound, LSB 2^-16; greedy descent from the 22-bit baseline (21 moves, inner margin 0.800)
+  -- state x0 s22.16: bound 3.174473e1, MSB 2^5, 0.01 bits of headroom over the bound, LSB 2^-16;
+  -- greedy descent from the 22-bit baseline (21 moves, inner margin 0.800)
   constant W_X0 : natural := 22;
-  -- state x1 s22.17: bound 9.833257e0, MSB 2^4, 0.70 bits of headroom over the bound, LSB 2^-17; greedy descent from the 22-bit baseline (21 moves, inner margin 0.800)
+  -- state x1 s22.17: bound 9.833257e0, MSB 2^4, 0.70 bits of headroom over the bound, LSB 2^-17;
+  -- greedy descent from the 22-bit baseline (21 moves, inner margin 0.800)
   constant W_X1 : natural := 22;
-  -- state x2 s18.14: bound 6.302606e0, MSB 2^3, 0.34 bits of headroom over the bound, LSB 2^-14; greedy descent from the 22-bit baseline (21 moves, inner margin 0.800)
+  -- state x2 s18.14: bound 6.302606e0, MSB 2^3, 0.34 bits of headroom over the bound, LSB 2^-14;
+  -- greedy descent from the 22-bit baseline (21 moves, inner margin 0.800)
   constant W_X2 : natural := 18;
   -- coefficient c_0_0 s18.21
   constant W_C_0_0 : natural := 18;
@@ -122,25 +125,33 @@ architecture rtl of h2_fusion_k1k2 is
   constant W_MAC0_ACC : natural := 43;
   -- unit 0 shift index into its 5 distinct shifts (0, 1, 2, 3, 4)
   constant W_MAC0_SH : natural := 3;
-  -- accumulator of out_y_f, LSB 2^-37: output y_f: bound 3.604622e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 37, drops 23 bits (Nearest, error var 3.104e-10, mean 3.638e-12), noise gain H2 [1.0], accumulator 41 bits
+  -- accumulator of out_y_f, LSB 2^-37: output y_f: bound 3.604622e0 (L1 worst case), format s17.14
+  -- (MSB weight 2^2), acc_frac 37, drops 23 bits (Nearest, error var 3.104e-10, mean 3.638e-12),
+  -- noise gain H2 [1.0], accumulator 41 bits
   constant W_ACC_OUT_Y_F : natural := 41;
   -- 2^22: half an LSB of out_y_f, round half up (the bound includes it)
   constant HALF_OUT_Y_F : signed(W_ACC_OUT_Y_F - 1 downto 0) := to_signed(4194304, 41);
   -- out_y_f before overflow handling: drops 23 bit(s) (Nearest): arithmetic shift right
   constant W_Q_OUT_Y_F : natural := 41;
-  -- accumulator of x0, LSB 2^-37: x0: bound 3.174473e1 (L1 worst case), format s22.16 (MSB weight 2^5), acc_frac 37, drops 21 bits (Nearest, error var 1.940e-11, mean 3.638e-12), noise gain H2 [0.691799015016987], accumulator 43 bits
+  -- accumulator of x0, LSB 2^-37: x0: bound 3.174473e1 (L1 worst case), format s22.16 (MSB weight
+  -- 2^5), acc_frac 37, drops 21 bits (Nearest, error var 1.940e-11, mean 3.638e-12), noise gain H2
+  -- [0.691799015016987], accumulator 43 bits
   constant W_ACC_X0 : natural := 43;
   -- 2^20: half an LSB of x0, round half up (the bound includes it)
   constant HALF_X0 : signed(W_ACC_X0 - 1 downto 0) := to_signed(1048576, 43);
   -- x0 before overflow handling: drops 21 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X0 : natural := 43;
-  -- accumulator of x1, LSB 2^-37: x1: bound 9.833257e0 (L1 worst case), format s22.17 (MSB weight 2^4), acc_frac 37, drops 20 bits (Nearest, error var 4.851e-12, mean 3.638e-12), noise gain H2 [0.3997429672460731], accumulator 42 bits
+  -- accumulator of x1, LSB 2^-37: x1: bound 9.833257e0 (L1 worst case), format s22.17 (MSB weight
+  -- 2^4), acc_frac 37, drops 20 bits (Nearest, error var 4.851e-12, mean 3.638e-12), noise gain H2
+  -- [0.3997429672460731], accumulator 42 bits
   constant W_ACC_X1 : natural := 42;
   -- 2^19: half an LSB of x1, round half up (the bound includes it)
   constant HALF_X1 : signed(W_ACC_X1 - 1 downto 0) := to_signed(524288, 42);
   -- x1 before overflow handling: drops 20 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X1 : natural := 42;
-  -- accumulator of x2, LSB 2^-32: x2: bound 6.302606e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 32, drops 18 bits (Nearest, error var 3.104e-10, mean 1.164e-10), noise gain H2 [0.1538112241481076], accumulator 36 bits
+  -- accumulator of x2, LSB 2^-32: x2: bound 6.302606e0 (L1 worst case), format s18.14 (MSB weight
+  -- 2^3), acc_frac 32, drops 18 bits (Nearest, error var 3.104e-10, mean 1.164e-10), noise gain H2
+  -- [0.1538112241481076], accumulator 36 bits
   constant W_ACC_X2 : natural := 36;
   -- 2^17: half an LSB of x2, round half up (the bound includes it)
   constant HALF_X2 : signed(W_ACC_X2 - 1 downto 0) := to_signed(131072, 36);
@@ -148,40 +159,56 @@ architecture rtl of h2_fusion_k1k2 is
   constant W_Q_X2 : natural := 36;
 
   signal busy : std_logic;  -- a sample is being computed
-  signal step : unsigned(W_STEP - 1 downto 0);  -- its cycle, 0 at the cycle after the accepting edge
-  signal in_r_y_n1 : signed(W_IN_Y_N1 - 1 downto 0);  -- input `y_n1` of the sample, latched at the accepting edge
-  signal in_r_y_n2 : signed(W_IN_Y_N2 - 1 downto 0);  -- input `y_n2` of the sample, latched at the accepting edge
+  -- its cycle, 0 at the cycle after the accepting edge
+  signal step : unsigned(W_STEP - 1 downto 0);
+  -- input `y_n1` of the sample, latched at the accepting edge
+  signal in_r_y_n1 : signed(W_IN_Y_N1 - 1 downto 0);
+  -- input `y_n2` of the sample, latched at the accepting edge
+  signal in_r_y_n2 : signed(W_IN_Y_N2 - 1 downto 0);
   signal x0 : signed(W_X0 - 1 downto 0);  -- state register, s22.16
-  signal x0_next : signed(W_X0 - 1 downto 0);  -- shadow of x0: written by its sum, loaded into it at the end of the sample, s22.16
+  -- shadow of x0: written by its sum, loaded into it at the end of the sample, s22.16
+  signal x0_next : signed(W_X0 - 1 downto 0);
   signal x1 : signed(W_X1 - 1 downto 0);  -- state register, s22.17
-  signal x1_next : signed(W_X1 - 1 downto 0);  -- shadow of x1: written by its sum, loaded into it at the end of the sample, s22.17
+  -- shadow of x1: written by its sum, loaded into it at the end of the sample, s22.17
+  signal x1_next : signed(W_X1 - 1 downto 0);
   signal x2 : signed(W_X2 - 1 downto 0);  -- state register, s18.14
-  signal x2_next : signed(W_X2 - 1 downto 0);  -- shadow of x2: written by its sum, loaded into it at the end of the sample, s18.14
-  signal out_y_f_next : signed(W_OUT_Y_F - 1 downto 0);  -- shadow of out_y_f: written by its sum, loaded into the port at the end of the sample, s17.14
-  signal mac0_a : signed(W_MAC0_A - 1 downto 0);  -- unit 0: operand of the op issued last cycle (sign-extended)
+  -- shadow of x2: written by its sum, loaded into it at the end of the sample, s18.14
+  signal x2_next : signed(W_X2 - 1 downto 0);
+  -- shadow of out_y_f: written by its sum, loaded into the port at the end of the sample, s17.14
+  signal out_y_f_next : signed(W_OUT_Y_F - 1 downto 0);
+  -- unit 0: operand of the op issued last cycle (sign-extended)
+  signal mac0_a : signed(W_MAC0_A - 1 downto 0);
   signal mac0_b : signed(W_MAC0_B - 1 downto 0);  -- unit 0: its coefficient raw code
   signal mac0_v1 : std_logic;  -- unit 0: a and b hold an op
   signal mac0_first1 : std_logic;  -- unit 0: that op is the first of its sum
   signal mac0_sh1 : unsigned(W_MAC0_SH - 1 downto 0);  -- unit 0: its shift (index)
-  signal mac0_p : signed(W_MAC0_P - 1 downto 0);  -- unit 0: product a * b of the op issued two cycles ago
+  -- unit 0: product a * b of the op issued two cycles ago
+  signal mac0_p : signed(W_MAC0_P - 1 downto 0);
   signal mac0_v2 : std_logic;  -- unit 0: p holds an op
   signal mac0_first2 : std_logic;  -- unit 0: p's op is the first of its sum
   signal mac0_sh2 : unsigned(W_MAC0_SH - 1 downto 0);  -- unit 0: p's shift (index)
-  signal mac0_acc : signed(W_MAC0_ACC - 1 downto 0);  -- unit 0: accumulator: the sum being computed, at its LSB
+  -- unit 0: accumulator: the sum being computed, at its LSB
+  signal mac0_acc : signed(W_MAC0_ACC - 1 downto 0);
 begin
   ready <= '1' when busy = '0' or step = LAST else '0';
 
   -- One clocked process (fast to simulate): the MAC pipelines, the decode of step into
   -- the ops issued and the sums written in each cycle, the commit and the control.
   fold : process (clk)
-    variable mac0_t : signed(W_MAC0_ACC - 1 downto 0);  -- unit 0: p shifted to its sum's accumulator LSB
-    variable acc_out_y_f : signed(W_ACC_OUT_Y_F - 1 downto 0);  -- exact sum, LSB 2^-37: the low bits of mac0_acc's accumulator
-    variable q_out_y_f : signed(W_Q_OUT_Y_F - 1 downto 0);  -- out_y_f in LSBs of 2^-14, before overflow handling
-    variable acc_x0 : signed(W_ACC_X0 - 1 downto 0);  -- exact sum, LSB 2^-37: the low bits of mac0_acc's accumulator
+    -- unit 0: p shifted to its sum's accumulator LSB
+    variable mac0_t : signed(W_MAC0_ACC - 1 downto 0);
+    -- exact sum, LSB 2^-37: the low bits of mac0_acc's accumulator
+    variable acc_out_y_f : signed(W_ACC_OUT_Y_F - 1 downto 0);
+    -- out_y_f in LSBs of 2^-14, before overflow handling
+    variable q_out_y_f : signed(W_Q_OUT_Y_F - 1 downto 0);
+    -- exact sum, LSB 2^-37: the low bits of mac0_acc's accumulator
+    variable acc_x0 : signed(W_ACC_X0 - 1 downto 0);
     variable q_x0 : signed(W_Q_X0 - 1 downto 0);  -- x0 in LSBs of 2^-16, before overflow handling
-    variable acc_x1 : signed(W_ACC_X1 - 1 downto 0);  -- exact sum, LSB 2^-37: the low bits of mac0_acc's accumulator
+    -- exact sum, LSB 2^-37: the low bits of mac0_acc's accumulator
+    variable acc_x1 : signed(W_ACC_X1 - 1 downto 0);
     variable q_x1 : signed(W_Q_X1 - 1 downto 0);  -- x1 in LSBs of 2^-17, before overflow handling
-    variable acc_x2 : signed(W_ACC_X2 - 1 downto 0);  -- exact sum, LSB 2^-32: the low bits of mac0_acc's accumulator
+    -- exact sum, LSB 2^-32: the low bits of mac0_acc's accumulator
+    variable acc_x2 : signed(W_ACC_X2 - 1 downto 0);
     variable q_x2 : signed(W_Q_X2 - 1 downto 0);  -- x2 in LSBs of 2^-14, before overflow handling
   begin
     if rising_edge(clk) then
@@ -199,16 +226,8 @@ begin
         x2_next <= (others => '0');
         out_y_f <= (others => '0');
         out_y_f_next <= (others => '0');
-        mac0_a <= (others => '0');
-        mac0_b <= (others => '0');
         mac0_v1 <= '0';
-        mac0_first1 <= '0';
-        mac0_sh1 <= (others => '0');
-        mac0_p <= (others => '0');
         mac0_v2 <= '0';
-        mac0_first2 <= '0';
-        mac0_sh2 <= (others => '0');
-        mac0_acc <= (others => '0');
       else
         -- MAC pipelines: product stage, accumulator stage.
         -- unit 0
@@ -300,7 +319,9 @@ begin
               mac0_first1 <= '0';
               mac0_v1 <= '1';
               -- out_y_f (s17.14) = output of 5 term(s), Nearest rounding, Wrap overflow
-              -- output y_f: bound 3.604622e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 37, drops 23 bits (Nearest, error var 3.104e-10, mean 3.638e-12), noise gain H2 [1.0], accumulator 41 bits
+              -- output y_f: bound 3.604622e0 (L1 worst case), format s17.14 (MSB weight 2^2),
+              -- acc_frac 37, drops 23 bits (Nearest, error var 3.104e-10, mean 3.638e-12), noise
+              -- gain H2 [1.0], accumulator 41 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_out_y_f := mac0_acc(W_ACC_OUT_Y_F - 1 downto 0);
               q_out_y_f := shift_right(acc_out_y_f + HALF_OUT_Y_F, 23);
@@ -327,7 +348,9 @@ begin
               mac0_first1 <= '0';
               mac0_v1 <= '1';
               -- x0 (s22.16) = next state of 3 term(s), Nearest rounding, Wrap overflow
-              -- x0: bound 3.174473e1 (L1 worst case), format s22.16 (MSB weight 2^5), acc_frac 37, drops 21 bits (Nearest, error var 1.940e-11, mean 3.638e-12), noise gain H2 [0.691799015016987], accumulator 43 bits
+              -- x0: bound 3.174473e1 (L1 worst case), format s22.16 (MSB weight 2^5), acc_frac 37,
+              -- drops 21 bits (Nearest, error var 1.940e-11, mean 3.638e-12), noise gain H2
+              -- [0.691799015016987], accumulator 43 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_x0 := mac0_acc(W_ACC_X0 - 1 downto 0);
               q_x0 := shift_right(acc_x0 + HALF_X0, 21);
@@ -354,14 +377,18 @@ begin
               mac0_first1 <= '0';
               mac0_v1 <= '1';
               -- x1 (s22.17) = next state of 3 term(s), Nearest rounding, Wrap overflow
-              -- x1: bound 9.833257e0 (L1 worst case), format s22.17 (MSB weight 2^4), acc_frac 37, drops 20 bits (Nearest, error var 4.851e-12, mean 3.638e-12), noise gain H2 [0.3997429672460731], accumulator 42 bits
+              -- x1: bound 9.833257e0 (L1 worst case), format s22.17 (MSB weight 2^4), acc_frac 37,
+              -- drops 20 bits (Nearest, error var 4.851e-12, mean 3.638e-12), noise gain H2
+              -- [0.3997429672460731], accumulator 42 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_x1 := mac0_acc(W_ACC_X1 - 1 downto 0);
               q_x1 := shift_right(acc_x1 + HALF_X1, 20);
               x1_next <= q_x1(21 downto 0);  -- wrap: low 22 bits
             when 16 =>
               -- x2 (s18.14) = next state of 3 term(s), Nearest rounding, Wrap overflow
-              -- x2: bound 6.302606e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 32, drops 18 bits (Nearest, error var 3.104e-10, mean 1.164e-10), noise gain H2 [0.1538112241481076], accumulator 36 bits
+              -- x2: bound 6.302606e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 32,
+              -- drops 18 bits (Nearest, error var 3.104e-10, mean 1.164e-10), noise gain H2
+              -- [0.1538112241481076], accumulator 36 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_x2 := mac0_acc(W_ACC_X2 - 1 downto 0);
               q_x2 := shift_right(acc_x2 + HALF_X2, 18);

@@ -28,9 +28,15 @@ module kalman_act3 (
     localparam integer W_IN_U = 16;  // input u is s16.15
     localparam integer W_IN_Y = 16;  // input y is s16.15
     localparam integer W_OUT_X_HAT = 17;  // output x_hat is s17.16
-    localparam integer W_X0 = 18;  // state x0 is s18.15: bound 3.199711e0, MSB 2^2, 0.32 bits of headroom over the bound, LSB 2^-15; greedy descent from the 18-bit baseline (25 moves, inner margin 0.800)
-    localparam integer W_X1 = 16;  // state x1 is s16.13: bound 2.845261e0, MSB 2^2, 0.49 bits of headroom over the bound, LSB 2^-13; greedy descent from the 18-bit baseline (25 moves, inner margin 0.800)
-    localparam integer W_X2 = 16;  // state x2 is s16.13: bound 2.870088e0, MSB 2^2, 0.48 bits of headroom over the bound, LSB 2^-13; greedy descent from the 18-bit baseline (25 moves, inner margin 0.800)
+    // state x0 is s18.15: bound 3.199711e0, MSB 2^2, 0.32 bits of headroom over the bound, LSB
+    // 2^-15; greedy descent from the 18-bit baseline (25 moves, inner margin 0.800)
+    localparam integer W_X0 = 18;
+    // state x1 is s16.13: bound 2.845261e0, MSB 2^2, 0.49 bits of headroom over the bound, LSB
+    // 2^-13; greedy descent from the 18-bit baseline (25 moves, inner margin 0.800)
+    localparam integer W_X1 = 16;
+    // state x2 is s16.13: bound 2.870088e0, MSB 2^2, 0.48 bits of headroom over the bound, LSB
+    // 2^-13; greedy descent from the 18-bit baseline (25 moves, inner margin 0.800)
+    localparam integer W_X2 = 16;
 
     // ---- schedule control ----
     localparam integer W_STEP = 5;  // step counter bits: 0..19
@@ -43,27 +49,44 @@ module kalman_act3 (
     wire accept = en & ready;
 
     // ---- coefficients (raw codes; value = raw * 2^-frac) ----
-    localparam signed [10:0] D_0_0 = 11'sd589;  // s11.12 = 1.43798828125e-1 (target 1.4379922643800047e-1)
-    localparam signed [12:0] D_0_1 = 13'sd3589;  // s13.16 = 5.47637939453125e-2 (target 5.47612607002766e-2)
-    localparam signed [13:0] A_1_2 = 14'sd8019;  // s14.14 = 4.8944091796875e-1 (target 4.894372029386667e-1)
-    localparam signed [13:0] A_2_1 = 14'sh20ad;  // s14.14 = -4.8944091796875e-1 (target -4.894372029386667e-1)
-    localparam signed [14:0] B_0_1 = 15'sd15011;  // s15.16 = 2.290496826171875e-1 (target 2.29049330441214e-1)
-    localparam signed [14:0] C_0_1 = 15'sd9879;  // s15.20 = 9.421348571777344e-3 (target 9.421328597625974e-3)
-    localparam signed [15:0] A_1_1 = 16'shb26f;  // s16.15 = -6.05987548828125e-1 (target -6.059845886753228e-1)
-    localparam signed [15:0] A_2_2 = 16'shb26f;  // s16.15 = -6.05987548828125e-1 (target -6.059845886753228e-1)
-    localparam signed [15:0] B_0_0 = 16'sd21261;  // s16.15 = 6.48834228515625e-1 (target 6.488357483691224e-1)
-    localparam signed [15:0] B_1_0 = 16'sd25453;  // s16.15 = 7.76763916015625e-1 (target 7.767624424989276e-1)
-    localparam signed [16:0] A_0_0 = 17'sd47555;  // s17.16 = 7.256317138671875e-1 (target 7.256366693206128e-1)
-    localparam signed [16:0] C_0_0 = 17'sd42531;  // s17.18 = 1.6224288940429688e-1 (target 1.622427637848913e-1)
-    localparam signed [16:0] C_0_2 = 17'sd45945;  // s17.20 = 4.3816566467285156e-2 (target 4.381668394790472e-2)
-    localparam signed [8:0] B_2_1 = 9'sh14d;  // s9.13 = -2.18505859375e-2 (target -2.1889994541083632e-2)
-    localparam signed [9:0] B_1_1 = 10'sd383;  // s10.12 = 9.3505859375e-2 (target 9.348816909549117e-2)
-    localparam signed [9:0] B_2_0 = 10'sd427;  // s10.10 = 4.169921875e-1 (target 4.169996446478258e-1)
+    // s11.12 = 1.43798828125e-1 (target 1.4379922643800047e-1)
+    localparam signed [10:0] D_0_0 = 11'sd589;
+    // s13.16 = 5.47637939453125e-2 (target 5.47612607002766e-2)
+    localparam signed [12:0] D_0_1 = 13'sd3589;
+    // s14.14 = 4.8944091796875e-1 (target 4.894372029386667e-1)
+    localparam signed [13:0] A_1_2 = 14'sd8019;
+    // s14.14 = -4.8944091796875e-1 (target -4.894372029386667e-1)
+    localparam signed [13:0] A_2_1 = 14'sh20ad;
+    // s15.16 = 2.290496826171875e-1 (target 2.29049330441214e-1)
+    localparam signed [14:0] B_0_1 = 15'sd15011;
+    // s15.20 = 9.421348571777344e-3 (target 9.421328597625974e-3)
+    localparam signed [14:0] C_0_1 = 15'sd9879;
+    // s16.15 = -6.05987548828125e-1 (target -6.059845886753228e-1)
+    localparam signed [15:0] A_1_1 = 16'shb26f;
+    // s16.15 = -6.05987548828125e-1 (target -6.059845886753228e-1)
+    localparam signed [15:0] A_2_2 = 16'shb26f;
+    // s16.15 = 6.48834228515625e-1 (target 6.488357483691224e-1)
+    localparam signed [15:0] B_0_0 = 16'sd21261;
+    // s16.15 = 7.76763916015625e-1 (target 7.767624424989276e-1)
+    localparam signed [15:0] B_1_0 = 16'sd25453;
+    // s17.16 = 7.256317138671875e-1 (target 7.256366693206128e-1)
+    localparam signed [16:0] A_0_0 = 17'sd47555;
+    // s17.18 = 1.6224288940429688e-1 (target 1.622427637848913e-1)
+    localparam signed [16:0] C_0_0 = 17'sd42531;
+    // s17.20 = 4.3816566467285156e-2 (target 4.381668394790472e-2)
+    localparam signed [16:0] C_0_2 = 17'sd45945;
+    // s9.13 = -2.18505859375e-2 (target -2.1889994541083632e-2)
+    localparam signed [8:0] B_2_1 = 9'sh14d;
+    // s10.12 = 9.3505859375e-2 (target 9.348816909549117e-2)
+    localparam signed [9:0] B_1_1 = 10'sd383;
+    // s10.10 = 4.169921875e-1 (target 4.169996446478258e-1)
+    localparam signed [9:0] B_2_0 = 10'sd427;
 
     // ---- registers: accepted inputs, states (with their next values), signals, outputs ----
     reg  signed [W_IN_U-1:0] in_u_r;  // the accepted sample, held for the whole schedule
     reg  signed [W_IN_Y-1:0] in_y_r;  // the accepted sample, held for the whole schedule
-    reg  signed [W_OUT_X_HAT-1:0] out_x_hat_nx;  // shadow of out_x_hat: loaded in its write cycle, committed at the end
+    // shadow of out_x_hat: loaded in its write cycle, committed at the end
+    reg  signed [W_OUT_X_HAT-1:0] out_x_hat_nx;
     reg  signed [W_X0-1:0] x0;  // state s18.15 (this sample's value)
     reg  signed [W_X0-1:0] x0_nx;  // its next value, committed at the end of the sample
     reg  signed [W_X1-1:0] x1;  // state s16.13 (this sample's value)
@@ -77,7 +100,8 @@ module kalman_act3 (
     localparam integer W_U0_PROD = 35;  // exact product: 18 + 17
     localparam integer W_U0_ACC = 35;  // the widest accumulator among its sums
     reg  u0_issue;  // an op issues in this cycle
-    reg  signed [W_U0_OPND-1:0] u0_opnd;  // its operand, sign-extended (zero-extended when unsigned)
+    // its operand, sign-extended (zero-extended when unsigned)
+    reg  signed [W_U0_OPND-1:0] u0_opnd;
     reg  signed [W_U0_COEF-1:0] u0_coef;  // its coefficient, sign-extended
     reg  u0_first;  // first op of its sum: load the accumulator instead of adding
     reg  signed [W_U0_OPND-1:0] u0_a;  // multiplier input register (operand)
@@ -86,7 +110,8 @@ module kalman_act3 (
     reg  signed [W_U0_PROD-1:0] u0_p;  // product register
     reg  u0_v2, u0_f2;  // valid and first flags beside the product register
     reg  signed [W_U0_ACC-1:0] u0_acc;  // accumulator: holds a sum's exact value in its write cycle
-    reg  [2:0] u0_shsel, u0_sh1, u0_sh2;  // index of the product's shift among [0, 1, 2, 3, 6], at issue, input and product stage
+    // index of the product's shift among [0, 1, 2, 3, 6], at issue, input and product stage
+    reg  [2:0] u0_shsel, u0_sh1, u0_sh2;
 
     // the op this unit issues in each cycle of the schedule
     always @(*) begin
@@ -97,28 +122,46 @@ module kalman_act3 (
         u0_shsel = 3'd0;
         if (busy) begin
             case (step)
-                5'd0: begin u0_issue = 1'b1; u0_opnd = x0; u0_coef = C_0_0; u0_first = 1'b1; u0_shsel = 3'd0; end  // sum 0 (x_hat) term 0: c_0_0 * x0, << 0, first
-                5'd1: begin u0_issue = 1'b1; u0_opnd = {{2{x1[15]}}, x1}; u0_coef = {{2{C_0_1[14]}}, C_0_1}; u0_shsel = 3'd0; end  // sum 0 (x_hat) term 1: c_0_1 * x1, << 0
-                5'd2: begin u0_issue = 1'b1; u0_opnd = {{2{x2[15]}}, x2}; u0_coef = C_0_2; u0_shsel = 3'd0; end  // sum 0 (x_hat) term 2: c_0_2 * x2, << 0
-                5'd3: begin u0_issue = 1'b1; u0_opnd = {{2{in_u_r[15]}}, in_u_r}; u0_coef = {{6{D_0_0[10]}}, D_0_0}; u0_shsel = 3'd4; end  // sum 0 (x_hat) term 3: d_0_0 * in_u_r, << 6
-                5'd4: begin u0_issue = 1'b1; u0_opnd = {{2{in_y_r[15]}}, in_y_r}; u0_coef = {{4{D_0_1[12]}}, D_0_1}; u0_shsel = 3'd2; end  // sum 0 (x_hat) term 4: d_0_1 * in_y_r, << 2
-                5'd5: begin u0_issue = 1'b1; u0_opnd = x0; u0_coef = A_0_0; u0_first = 1'b1; u0_shsel = 3'd0; end  // sum 1 (x0) term 0: a_0_0 * x0, << 0, first
-                5'd6: begin u0_issue = 1'b1; u0_opnd = {{2{in_u_r[15]}}, in_u_r}; u0_coef = {{1{B_0_0[15]}}, B_0_0}; u0_shsel = 3'd1; end  // sum 1 (x0) term 1: b_0_0 * in_u_r, << 1
-                5'd7: begin u0_issue = 1'b1; u0_opnd = {{2{in_y_r[15]}}, in_y_r}; u0_coef = {{2{B_0_1[14]}}, B_0_1}; u0_shsel = 3'd0; end  // sum 1 (x0) term 2: b_0_1 * in_y_r, << 0
-                5'd8: begin u0_issue = 1'b1; u0_opnd = {{2{x1[15]}}, x1}; u0_coef = {{1{A_1_1[15]}}, A_1_1}; u0_first = 1'b1; u0_shsel = 3'd2; end  // sum 2 (x1) term 0: a_1_1 * x1, << 2, first
-                5'd9: begin u0_issue = 1'b1; u0_opnd = {{2{x2[15]}}, x2}; u0_coef = {{3{A_1_2[13]}}, A_1_2}; u0_shsel = 3'd3; end  // sum 2 (x1) term 1: a_1_2 * x2, << 3
-                5'd10: begin u0_issue = 1'b1; u0_opnd = {{2{in_u_r[15]}}, in_u_r}; u0_coef = {{1{B_1_0[15]}}, B_1_0}; u0_shsel = 3'd0; end  // sum 2 (x1) term 2: b_1_0 * in_u_r, << 0
-                5'd11: begin u0_issue = 1'b1; u0_opnd = {{2{in_y_r[15]}}, in_y_r}; u0_coef = {{7{B_1_1[9]}}, B_1_1}; u0_shsel = 3'd3; end  // sum 2 (x1) term 3: b_1_1 * in_y_r, << 3
-                5'd12: begin u0_issue = 1'b1; u0_opnd = {{2{x1[15]}}, x1}; u0_coef = {{3{A_2_1[13]}}, A_2_1}; u0_first = 1'b1; u0_shsel = 3'd1; end  // sum 3 (x2) term 0: a_2_1 * x1, << 1, first
-                5'd13: begin u0_issue = 1'b1; u0_opnd = {{2{x2[15]}}, x2}; u0_coef = {{1{A_2_2[15]}}, A_2_2}; u0_shsel = 3'd0; end  // sum 3 (x2) term 1: a_2_2 * x2, << 0
-                5'd14: begin u0_issue = 1'b1; u0_opnd = {{2{in_u_r[15]}}, in_u_r}; u0_coef = {{7{B_2_0[9]}}, B_2_0}; u0_shsel = 3'd3; end  // sum 3 (x2) term 2: b_2_0 * in_u_r, << 3
-                5'd15: begin u0_issue = 1'b1; u0_opnd = {{2{in_y_r[15]}}, in_y_r}; u0_coef = {{8{B_2_1[8]}}, B_2_1}; u0_shsel = 3'd0; end  // sum 3 (x2) term 3: b_2_1 * in_y_r, << 0
+                // sum 0 (x_hat) term 0: c_0_0 * x0, << 0, first
+                5'd0: begin u0_issue = 1'b1; u0_opnd = x0; u0_coef = C_0_0; u0_first = 1'b1; u0_shsel = 3'd0; end
+                // sum 0 (x_hat) term 1: c_0_1 * x1, << 0
+                5'd1: begin u0_issue = 1'b1; u0_opnd = {{2{x1[15]}}, x1}; u0_coef = {{2{C_0_1[14]}}, C_0_1}; u0_shsel = 3'd0; end
+                // sum 0 (x_hat) term 2: c_0_2 * x2, << 0
+                5'd2: begin u0_issue = 1'b1; u0_opnd = {{2{x2[15]}}, x2}; u0_coef = C_0_2; u0_shsel = 3'd0; end
+                // sum 0 (x_hat) term 3: d_0_0 * in_u_r, << 6
+                5'd3: begin u0_issue = 1'b1; u0_opnd = {{2{in_u_r[15]}}, in_u_r}; u0_coef = {{6{D_0_0[10]}}, D_0_0}; u0_shsel = 3'd4; end
+                // sum 0 (x_hat) term 4: d_0_1 * in_y_r, << 2
+                5'd4: begin u0_issue = 1'b1; u0_opnd = {{2{in_y_r[15]}}, in_y_r}; u0_coef = {{4{D_0_1[12]}}, D_0_1}; u0_shsel = 3'd2; end
+                // sum 1 (x0) term 0: a_0_0 * x0, << 0, first
+                5'd5: begin u0_issue = 1'b1; u0_opnd = x0; u0_coef = A_0_0; u0_first = 1'b1; u0_shsel = 3'd0; end
+                // sum 1 (x0) term 1: b_0_0 * in_u_r, << 1
+                5'd6: begin u0_issue = 1'b1; u0_opnd = {{2{in_u_r[15]}}, in_u_r}; u0_coef = {{1{B_0_0[15]}}, B_0_0}; u0_shsel = 3'd1; end
+                // sum 1 (x0) term 2: b_0_1 * in_y_r, << 0
+                5'd7: begin u0_issue = 1'b1; u0_opnd = {{2{in_y_r[15]}}, in_y_r}; u0_coef = {{2{B_0_1[14]}}, B_0_1}; u0_shsel = 3'd0; end
+                // sum 2 (x1) term 0: a_1_1 * x1, << 2, first
+                5'd8: begin u0_issue = 1'b1; u0_opnd = {{2{x1[15]}}, x1}; u0_coef = {{1{A_1_1[15]}}, A_1_1}; u0_first = 1'b1; u0_shsel = 3'd2; end
+                // sum 2 (x1) term 1: a_1_2 * x2, << 3
+                5'd9: begin u0_issue = 1'b1; u0_opnd = {{2{x2[15]}}, x2}; u0_coef = {{3{A_1_2[13]}}, A_1_2}; u0_shsel = 3'd3; end
+                // sum 2 (x1) term 2: b_1_0 * in_u_r, << 0
+                5'd10: begin u0_issue = 1'b1; u0_opnd = {{2{in_u_r[15]}}, in_u_r}; u0_coef = {{1{B_1_0[15]}}, B_1_0}; u0_shsel = 3'd0; end
+                // sum 2 (x1) term 3: b_1_1 * in_y_r, << 3
+                5'd11: begin u0_issue = 1'b1; u0_opnd = {{2{in_y_r[15]}}, in_y_r}; u0_coef = {{7{B_1_1[9]}}, B_1_1}; u0_shsel = 3'd3; end
+                // sum 3 (x2) term 0: a_2_1 * x1, << 1, first
+                5'd12: begin u0_issue = 1'b1; u0_opnd = {{2{x1[15]}}, x1}; u0_coef = {{3{A_2_1[13]}}, A_2_1}; u0_first = 1'b1; u0_shsel = 3'd1; end
+                // sum 3 (x2) term 1: a_2_2 * x2, << 0
+                5'd13: begin u0_issue = 1'b1; u0_opnd = {{2{x2[15]}}, x2}; u0_coef = {{1{A_2_2[15]}}, A_2_2}; u0_shsel = 3'd0; end
+                // sum 3 (x2) term 2: b_2_0 * in_u_r, << 3
+                5'd14: begin u0_issue = 1'b1; u0_opnd = {{2{in_u_r[15]}}, in_u_r}; u0_coef = {{7{B_2_0[9]}}, B_2_0}; u0_shsel = 3'd3; end
+                // sum 3 (x2) term 3: b_2_1 * in_y_r, << 0
+                5'd15: begin u0_issue = 1'b1; u0_opnd = {{2{in_y_r[15]}}, in_y_r}; u0_coef = {{8{B_2_1[8]}}, B_2_1}; u0_shsel = 3'd0; end
                 default: ;
             endcase
         end
     end
-    wire signed [W_U0_PROD-1:0] u0_mul = $signed({{17{u0_a[17]}}, u0_a}) * $signed({{18{u0_b[16]}}, u0_b});  // exact product of the input registers
-    wire signed [W_U0_ACC-1:0] u0_pext = u0_p;  // the product at accumulator width (exact: every term fits its sum's accumulator)
+    // exact product of the input registers
+    wire signed [W_U0_PROD-1:0] u0_mul = $signed({{17{u0_a[17]}}, u0_a}) * $signed({{18{u0_b[16]}}, u0_b});
+    // the product at accumulator width (exact: every term fits its sum's accumulator)
+    wire signed [W_U0_ACC-1:0] u0_pext = u0_p;
     reg  signed [W_U0_ACC-1:0] u0_psh;  // the product aligned to its sum's accumulator LSB
     always @(*) begin
         case (u0_sh2)
@@ -144,44 +187,66 @@ module kalman_act3 (
     end
 
     // ---- sum 0: out_x_hat (s17.16) from unit 0, written in cycle 7
-    //      why: output x_hat: bound 7.265887e-1 (L1 worst case), format s17.16 (MSB weight 2^0), acc_frac 33, drops 17 bits (Nearest, error var 1.940e-11, mean 5.821e-11), noise gain H2 [1.0], accumulator 35 bits
+    // why: output x_hat: bound 7.265887e-1 (L1 worst case), format s17.16 (MSB weight 2^0),
+    // acc_frac 33, drops 17 bits (Nearest, error var 1.940e-11, mean 5.821e-11), noise gain H2
+    // [1.0], accumulator 35 bits
     localparam integer W_ACC_OUT_X_HAT = 35;  // accumulator: the exact sum's interval needs 35 bits
     localparam integer S_OUT_X_HAT = 17;  // fraction bits dropped: 33 - 16
-    localparam signed [W_ACC_OUT_X_HAT-1:0] HALF_OUT_X_HAT = 35'sd65536;  // half an output LSB: 2^16
-    wire signed [W_ACC_OUT_X_HAT-1:0] acc_out_x_hat = u0_acc;  // unit 0's accumulator in cycle 7: the exact sum
-    wire signed [W_ACC_OUT_X_HAT-1:0] rnd_out_x_hat = acc_out_x_hat + HALF_OUT_X_HAT;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_OUT_X_HAT-1:0] q_out_x_hat = rnd_out_x_hat >>> S_OUT_X_HAT;  // arithmetic shift: toward minus infinity
-    wire signed [W_OUT_X_HAT-1:0] out_x_hat_q = q_out_x_hat[16:0];  // s17.16: low 17 bits (the design proves the value fits)
+    // half an output LSB: 2^16
+    localparam signed [W_ACC_OUT_X_HAT-1:0] HALF_OUT_X_HAT = 35'sd65536;
+    // unit 0's accumulator in cycle 7: the exact sum
+    wire signed [W_ACC_OUT_X_HAT-1:0] acc_out_x_hat = u0_acc;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_OUT_X_HAT-1:0] rnd_out_x_hat = acc_out_x_hat + HALF_OUT_X_HAT;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_OUT_X_HAT-1:0] q_out_x_hat = rnd_out_x_hat >>> S_OUT_X_HAT;
+    // s17.16: low 17 bits (the design proves the value fits)
+    wire signed [W_OUT_X_HAT-1:0] out_x_hat_q = q_out_x_hat[16:0];
 
     // ---- sum 1: x0 (s18.15) from unit 0, written in cycle 10
-    //      why: x0: bound 3.199711e0 (L1 worst case), format s18.15 (MSB weight 2^2), acc_frac 31, drops 16 bits (Nearest, error var 7.761e-11, mean 2.328e-10), noise gain H2 [0.23578960780578928], accumulator 34 bits
+    // why: x0: bound 3.199711e0 (L1 worst case), format s18.15 (MSB weight 2^2), acc_frac 31, drops
+    // 16 bits (Nearest, error var 7.761e-11, mean 2.328e-10), noise gain H2 [0.23578960780578928],
+    // accumulator 34 bits
     localparam integer W_ACC_X0 = 34;  // accumulator: the exact sum's interval needs 34 bits
     localparam integer S_X0 = 16;  // fraction bits dropped: 31 - 15
     localparam signed [W_ACC_X0-1:0] HALF_X0 = 34'sd32768;  // half an output LSB: 2^15
-    wire signed [W_ACC_X0-1:0] acc_x0 = u0_acc[33:0];  // unit 0's accumulator in cycle 10: the exact sum
-    wire signed [W_ACC_X0-1:0] rnd_x0 = acc_x0 + HALF_X0;  // round half up; the accumulator width includes this constant
+    // unit 0's accumulator in cycle 10: the exact sum
+    wire signed [W_ACC_X0-1:0] acc_x0 = u0_acc[33:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X0-1:0] rnd_x0 = acc_x0 + HALF_X0;
     wire signed [W_ACC_X0-1:0] q_x0 = rnd_x0 >>> S_X0;  // arithmetic shift: toward minus infinity
-    wire signed [W_X0-1:0] x0_q = q_x0[17:0];  // s18.15: low 18 bits (the design proves the value fits)
+    // s18.15: low 18 bits (the design proves the value fits)
+    wire signed [W_X0-1:0] x0_q = q_x0[17:0];
 
     // ---- sum 2: x1 (s16.13) from unit 0, written in cycle 14
-    //      why: x1: bound 2.845261e0 (L1 worst case), format s16.13 (MSB weight 2^2), acc_frac 30, drops 17 bits (Nearest, error var 1.242e-9, mean 4.657e-10), noise gain H2 [0.04534774370968376], accumulator 34 bits
+    // why: x1: bound 2.845261e0 (L1 worst case), format s16.13 (MSB weight 2^2), acc_frac 30, drops
+    // 17 bits (Nearest, error var 1.242e-9, mean 4.657e-10), noise gain H2 [0.04534774370968376],
+    // accumulator 34 bits
     localparam integer W_ACC_X1 = 34;  // accumulator: the exact sum's interval needs 34 bits
     localparam integer S_X1 = 17;  // fraction bits dropped: 30 - 13
     localparam signed [W_ACC_X1-1:0] HALF_X1 = 34'sd65536;  // half an output LSB: 2^16
-    wire signed [W_ACC_X1-1:0] acc_x1 = u0_acc[33:0];  // unit 0's accumulator in cycle 14: the exact sum
-    wire signed [W_ACC_X1-1:0] rnd_x1 = acc_x1 + HALF_X1;  // round half up; the accumulator width includes this constant
+    // unit 0's accumulator in cycle 14: the exact sum
+    wire signed [W_ACC_X1-1:0] acc_x1 = u0_acc[33:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X1-1:0] rnd_x1 = acc_x1 + HALF_X1;
     wire signed [W_ACC_X1-1:0] q_x1 = rnd_x1 >>> S_X1;  // arithmetic shift: toward minus infinity
-    wire signed [W_X1-1:0] x1_q = q_x1[15:0];  // s16.13: low 16 bits (the design proves the value fits)
+    // s16.13: low 16 bits (the design proves the value fits)
+    wire signed [W_X1-1:0] x1_q = q_x1[15:0];
 
     // ---- sum 3: x2 (s16.13) from unit 0, written in cycle 18
-    //      why: x2: bound 2.870088e0 (L1 worst case), format s16.13 (MSB weight 2^2), acc_frac 28, drops 15 bits (Nearest, error var 1.242e-9, mean 1.863e-9), noise gain H2 [0.05524231110063573], accumulator 32 bits
+    // why: x2: bound 2.870088e0 (L1 worst case), format s16.13 (MSB weight 2^2), acc_frac 28, drops
+    // 15 bits (Nearest, error var 1.242e-9, mean 1.863e-9), noise gain H2 [0.05524231110063573],
+    // accumulator 32 bits
     localparam integer W_ACC_X2 = 32;  // accumulator: the exact sum's interval needs 32 bits
     localparam integer S_X2 = 15;  // fraction bits dropped: 28 - 13
     localparam signed [W_ACC_X2-1:0] HALF_X2 = 32'sd16384;  // half an output LSB: 2^14
-    wire signed [W_ACC_X2-1:0] acc_x2 = u0_acc[31:0];  // unit 0's accumulator in cycle 18: the exact sum
-    wire signed [W_ACC_X2-1:0] rnd_x2 = acc_x2 + HALF_X2;  // round half up; the accumulator width includes this constant
+    // unit 0's accumulator in cycle 18: the exact sum
+    wire signed [W_ACC_X2-1:0] acc_x2 = u0_acc[31:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X2-1:0] rnd_x2 = acc_x2 + HALF_X2;
     wire signed [W_ACC_X2-1:0] q_x2 = rnd_x2 >>> S_X2;  // arithmetic shift: toward minus infinity
-    wire signed [W_X2-1:0] x2_q = q_x2[15:0];  // s16.13: low 16 bits (the design proves the value fits)
+    // s16.13: low 16 bits (the design proves the value fits)
+    wire signed [W_X2-1:0] x2_q = q_x2[15:0];
 
     // ---- control, writes and commit ----
     always @(posedge clk) begin

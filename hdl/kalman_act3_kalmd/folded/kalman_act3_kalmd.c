@@ -67,22 +67,38 @@ static inline int64_t qf_wrap_s(uint64_t u, unsigned w)
 }
 
 /* ---- coefficients: raw codes (value = raw * 2^-frac) ---- */
-static const int32_t k_c_0_0 = INT32_C(42471); /* c_0_0 = 1.62012629638332656e-1 (s17.18, exactly 1.62014007568359375e-1) */
-static const int32_t k_c_0_1 = INT32_C(1221); /* c_0_1 = 9.31522376391081056e-3 (s12.17, exactly 9.31549072265625000e-3) */
-static const int32_t k_c_0_2 = INT32_C(5741); /* c_0_2 = 4.38000499579604893e-2 (s14.17, exactly 4.38003540039062500e-2) */
-static const int32_t k_d_0_0 = INT32_C(18795); /* d_0_0 = 1.43396512972644830e-1 (s16.17, exactly 1.43394470214843750e-1) */
-static const int32_t k_d_0_1 = INT32_C(7525); /* d_0_1 = 5.74084263194594296e-2 (s14.17, exactly 5.74111938476562500e-2) */
-static const int32_t k_a_0_0 = INT32_C(47555); /* a_0_0 = 7.25637166249089582e-1 (s17.16, exactly 7.25631713867187500e-1) */
-static const int32_t k_b_0_0 = INT32_C(21261); /* b_0_0 = 6.48836216099205054e-1 (s16.15, exactly 6.48834228515625000e-1) */
-static const int32_t k_b_0_1 = INT32_C(15011); /* b_0_1 = 2.29046431179481036e-1 (s15.16, exactly 2.29049682617187500e-1) */
-static const int32_t k_a_1_1 = INT32_C(-2479); /* a_1_1 = -6.05236246639571873e-1 (s13.12, exactly -6.05224609375000000e-1) */
-static const int32_t k_a_1_2 = INT32_C(4003); /* a_1_2 = 4.88626139829296535e-1 (s13.13, exactly 4.88647460937500000e-1) */
-static const int32_t k_b_1_0 = INT32_C(395); /* b_1_0 = 7.71418037737631734e-1 (s10.9, exactly 7.71484375000000000e-1) */
-static const int32_t k_b_1_1 = INT32_C(989); /* b_1_1 = 1.20746549436409764e-1 (s11.13, exactly 1.20727539062500000e-1) */
-static const int32_t k_a_2_1 = INT32_C(-16011); /* a_2_1 = -4.88626139829296535e-1 (s15.15, exactly -4.88616943359375000e-1) */
-static const int32_t k_a_2_2 = INT32_C(-2479); /* a_2_2 = -6.05236246639571873e-1 (s13.12, exactly -6.05224609375000000e-1) */
-static const int32_t k_b_2_0 = INT32_C(6883); /* b_2_0 = 4.20118365061355747e-1 (s14.14, exactly 4.20104980468750000e-1) */
-static const int32_t k_b_2_1 = INT32_C(-997); /* b_2_1 = -6.08457364876438742e-2 (s11.14, exactly -6.08520507812500000e-2) */
+/* c_0_0 = 1.62012629638332656e-1 (s17.18, exactly 1.62014007568359375e-1) */
+static const int32_t k_c_0_0 = INT32_C(42471);
+/* c_0_1 = 9.31522376391081056e-3 (s12.17, exactly 9.31549072265625000e-3) */
+static const int32_t k_c_0_1 = INT32_C(1221);
+/* c_0_2 = 4.38000499579604893e-2 (s14.17, exactly 4.38003540039062500e-2) */
+static const int32_t k_c_0_2 = INT32_C(5741);
+/* d_0_0 = 1.43396512972644830e-1 (s16.17, exactly 1.43394470214843750e-1) */
+static const int32_t k_d_0_0 = INT32_C(18795);
+/* d_0_1 = 5.74084263194594296e-2 (s14.17, exactly 5.74111938476562500e-2) */
+static const int32_t k_d_0_1 = INT32_C(7525);
+/* a_0_0 = 7.25637166249089582e-1 (s17.16, exactly 7.25631713867187500e-1) */
+static const int32_t k_a_0_0 = INT32_C(47555);
+/* b_0_0 = 6.48836216099205054e-1 (s16.15, exactly 6.48834228515625000e-1) */
+static const int32_t k_b_0_0 = INT32_C(21261);
+/* b_0_1 = 2.29046431179481036e-1 (s15.16, exactly 2.29049682617187500e-1) */
+static const int32_t k_b_0_1 = INT32_C(15011);
+/* a_1_1 = -6.05236246639571873e-1 (s13.12, exactly -6.05224609375000000e-1) */
+static const int32_t k_a_1_1 = INT32_C(-2479);
+/* a_1_2 = 4.88626139829296535e-1 (s13.13, exactly 4.88647460937500000e-1) */
+static const int32_t k_a_1_2 = INT32_C(4003);
+/* b_1_0 = 7.71418037737631734e-1 (s10.9, exactly 7.71484375000000000e-1) */
+static const int32_t k_b_1_0 = INT32_C(395);
+/* b_1_1 = 1.20746549436409764e-1 (s11.13, exactly 1.20727539062500000e-1) */
+static const int32_t k_b_1_1 = INT32_C(989);
+/* a_2_1 = -4.88626139829296535e-1 (s15.15, exactly -4.88616943359375000e-1) */
+static const int32_t k_a_2_1 = INT32_C(-16011);
+/* a_2_2 = -6.05236246639571873e-1 (s13.12, exactly -6.05224609375000000e-1) */
+static const int32_t k_a_2_2 = INT32_C(-2479);
+/* b_2_0 = 4.20118365061355747e-1 (s14.14, exactly 4.20104980468750000e-1) */
+static const int32_t k_b_2_0 = INT32_C(6883);
+/* b_2_1 = -6.08457364876438742e-2 (s11.14, exactly -6.08520507812500000e-2) */
+static const int32_t k_b_2_1 = INT32_C(-997);
 
 void kalman_act3_kalmd_init(kalman_act3_kalmd_state *s)
 {
@@ -97,8 +113,13 @@ void kalman_act3_kalmd_step(kalman_act3_kalmd_state *s, const kalman_act3_kalmd_
     const int32_t in_u = (int32_t)in[0]; /* u: s16.15 */
     const int32_t in_y = (int32_t)in[1]; /* y: s16.15 */
 
-    /* output x_hat (s17.16) = nearest wrap of 5 term(s), exact in s35 with LSB 2^-33 (uint64_t accumulator); shift 17 */
-    /* why: output x_hat: bound 7.270086e-1 (L1 worst case), format s17.16 (MSB weight 2^0), acc_frac 33, drops 17 bits (Nearest, error var 1.940e-11, mean 5.821e-11), noise gain H2 [1.0], accumulator 35 bits */
+    /* output x_hat (s17.16) = nearest wrap of 5 term(s), exact in s35 with LSB 2^-33 (uint64_t
+     * accumulator); shift 17
+     */
+    /* why: output x_hat: bound 7.270086e-1 (L1 worst case), format s17.16 (MSB weight 2^0),
+     * acc_frac 33, drops 17 bits (Nearest, error var 1.940e-11, mean 5.821e-11), noise gain H2
+     * [1.0], accumulator 35 bits
+     */
     uint64_t acc_out_x_hat = UINT64_C(65536); /* + 2^16: round half up */
     acc_out_x_hat += (uint64_t)qf_smul32(k_c_0_0, s->x0); /* c_0_0 * x0 (s18.15), << 0 */
     acc_out_x_hat += ((uint64_t)qf_smul32(k_c_0_1, s->x1) << 3); /* c_0_1 * x1 (s16.13), << 3 */
@@ -107,25 +128,43 @@ void kalman_act3_kalmd_step(kalman_act3_kalmd_state *s, const kalman_act3_kalmd_
     acc_out_x_hat += ((uint64_t)qf_smul32(k_d_0_1, in_y) << 1); /* d_0_1 * y (s16.15), << 1 */
     out[0] = (kalman_act3_kalmd_port_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_out_x_hat), 17u), 17u);
 
-    /* next state x0 (s18.15) = nearest wrap of 3 term(s), exact in s34 with LSB 2^-31 (uint64_t accumulator); shift 16 */
-    /* why: x0: bound 3.199711e0 (L1 worst case), format s18.15 (MSB weight 2^2), acc_frac 31, drops 16 bits (Nearest, error var 7.761e-11, mean 2.328e-10), noise gain H2 [0.235456970988683], accumulator 34 bits */
+    /* next state x0 (s18.15) = nearest wrap of 3 term(s), exact in s34 with LSB 2^-31 (uint64_t
+     * accumulator); shift 16
+     */
+    /* why: x0: bound 3.199711e0 (L1 worst case), format s18.15 (MSB weight 2^2), acc_frac 31,
+     * drops 16 bits (Nearest, error var 7.761e-11, mean 2.328e-10), noise gain H2
+     * [0.235456970988683], accumulator 34 bits
+     */
     uint64_t acc_x0_next = UINT64_C(32768); /* + 2^15: round half up */
     acc_x0_next += (uint64_t)qf_smul32(k_a_0_0, s->x0); /* a_0_0 * x0 (s18.15), << 0 */
     acc_x0_next += ((uint64_t)qf_smul32(k_b_0_0, in_u) << 1); /* b_0_0 * u (s16.15), << 1 */
     acc_x0_next += (uint64_t)qf_smul32(k_b_0_1, in_y); /* b_0_1 * y (s16.15), << 0 */
     const int32_t x0_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_x0_next), 16u), 18u);
 
-    /* next state x1 (s16.13) = nearest wrap of 4 term(s), exact in s32 with LSB 2^-28 (uint32_t accumulator); shift 15 */
-    /* why: x1: bound 2.940050e0 (L1 worst case), format s16.13 (MSB weight 2^2), acc_frac 28, drops 15 bits (Nearest, error var 1.242e-9, mean 1.863e-9), noise gain H2 [0.045128400223750545], accumulator 32 bits */
+    /* next state x1 (s16.13) = nearest wrap of 4 term(s), exact in s32 with LSB 2^-28 (uint32_t
+     * accumulator); shift 15
+     */
+    /* why: x1: bound 2.940050e0 (L1 worst case), format s16.13 (MSB weight 2^2), acc_frac 28,
+     * drops 15 bits (Nearest, error var 1.242e-9, mean 1.863e-9), noise gain H2
+     * [0.045128400223750545], accumulator 32 bits
+     */
     uint32_t acc_x1_next = UINT32_C(16384); /* + 2^14: round half up */
-    acc_x1_next += qf_mul32(((uint32_t)k_a_1_1 << 3), (uint32_t)s->x1); /* a_1_1 * x1 (s16.13), << 3 */
-    acc_x1_next += qf_mul32(((uint32_t)k_a_1_2 << 2), (uint32_t)s->x2); /* a_1_2 * x2 (s16.13), << 2 */
-    acc_x1_next += qf_mul32(((uint32_t)k_b_1_0 << 4), (uint32_t)in_u); /* b_1_0 * u (s16.15), << 4 */
+    /* a_1_1 * x1 (s16.13), << 3 */
+    acc_x1_next += qf_mul32(((uint32_t)k_a_1_1 << 3), (uint32_t)s->x1);
+    /* a_1_2 * x2 (s16.13), << 2 */
+    acc_x1_next += qf_mul32(((uint32_t)k_a_1_2 << 2), (uint32_t)s->x2);
+    /* b_1_0 * u (s16.15), << 4 */
+    acc_x1_next += qf_mul32(((uint32_t)k_b_1_0 << 4), (uint32_t)in_u);
     acc_x1_next += qf_mul32((uint32_t)k_b_1_1, (uint32_t)in_y); /* b_1_1 * y (s16.15), << 0 */
     const int32_t x1_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64((int64_t)qf_s32(acc_x1_next), 15u), 16u);
 
-    /* next state x2 (s16.13) = nearest wrap of 4 term(s), exact in s33 with LSB 2^-29 (uint64_t accumulator); shift 16 */
-    /* why: x2: bound 2.957303e0 (L1 worst case), format s16.13 (MSB weight 2^2), acc_frac 29, drops 16 bits (Nearest, error var 1.242e-9, mean 9.313e-10), noise gain H2 [0.05514203072245288], accumulator 33 bits */
+    /* next state x2 (s16.13) = nearest wrap of 4 term(s), exact in s33 with LSB 2^-29 (uint64_t
+     * accumulator); shift 16
+     */
+    /* why: x2: bound 2.957303e0 (L1 worst case), format s16.13 (MSB weight 2^2), acc_frac 29,
+     * drops 16 bits (Nearest, error var 1.242e-9, mean 9.313e-10), noise gain H2
+     * [0.05514203072245288], accumulator 33 bits
+     */
     uint64_t acc_x2_next = UINT64_C(32768); /* + 2^15: round half up */
     acc_x2_next += ((uint64_t)qf_smul32(k_a_2_1, s->x1) << 1); /* a_2_1 * x1 (s16.13), << 1 */
     acc_x2_next += ((uint64_t)qf_smul32(k_a_2_2, s->x2) << 4); /* a_2_2 * x2 (s16.13), << 4 */

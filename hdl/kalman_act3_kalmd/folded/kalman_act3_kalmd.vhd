@@ -27,7 +27,7 @@ use ieee.numeric_std.all;
 entity kalman_act3_kalmd is
   port (
     clk   : in  std_logic;  -- rising edge
-    rst   : in  std_logic;  -- synchronous, active high: every register to zero, valid low
+    rst   : in  std_logic;  -- synchronous, active high: state, outputs, control to zero, valid low
     en    : in  std_logic;  -- a sample is taken at a rising edge where en = '1' and ready = '1'
     in_u : in  signed(15 downto 0);  -- in `u`, s16.15 (raw code)
     in_y : in  signed(15 downto 0);  -- in `y`, s16.15 (raw code)
@@ -46,11 +46,14 @@ architecture rtl of kalman_act3_kalmd is
   constant W_IN_Y : natural := 16;
   -- port out_x_hat: out `x_hat`, s17.16 (raw code)
   constant W_OUT_X_HAT : natural := 17;
-  -- state x0 s18.15: bound 3.199711e0, MSB 2^2, 0.32 bits of headroom over the bound, LSB 2^-15; greedy descent from the 18-bit baseline (33 moves, inner margin 0.800)
+  -- state x0 s18.15: bound 3.199711e0, MSB 2^2, 0.32 bits of headroom over the bound, LSB 2^-15;
+  -- greedy descent from the 18-bit baseline (33 moves, inner margin 0.800)
   constant W_X0 : natural := 18;
-  -- state x1 s16.13: bound 2.940050e0, MSB 2^2, 0.44 bits of headroom over the bound, LSB 2^-13; greedy descent from the 18-bit baseline (33 moves, inner margin 0.800)
+  -- state x1 s16.13: bound 2.940050e0, MSB 2^2, 0.44 bits of headroom over the bound, LSB 2^-13;
+  -- greedy descent from the 18-bit baseline (33 moves, inner margin 0.800)
   constant W_X1 : natural := 16;
-  -- state x2 s16.13: bound 2.957303e0, MSB 2^2, 0.44 bits of headroom over the bound, LSB 2^-13; greedy descent from the 18-bit baseline (33 moves, inner margin 0.800)
+  -- state x2 s16.13: bound 2.957303e0, MSB 2^2, 0.44 bits of headroom over the bound, LSB 2^-13;
+  -- greedy descent from the 18-bit baseline (33 moves, inner margin 0.800)
   constant W_X2 : natural := 16;
   -- coefficient c_0_0 s17.18
   constant W_C_0_0 : natural := 17;
@@ -130,25 +133,33 @@ architecture rtl of kalman_act3_kalmd is
   constant W_MAC0_ACC : natural := 35;
   -- unit 0 shift index into its 5 distinct shifts (0, 1, 2, 3, 4)
   constant W_MAC0_SH : natural := 3;
-  -- accumulator of out_x_hat, LSB 2^-33: output x_hat: bound 7.270086e-1 (L1 worst case), format s17.16 (MSB weight 2^0), acc_frac 33, drops 17 bits (Nearest, error var 1.940e-11, mean 5.821e-11), noise gain H2 [1.0], accumulator 35 bits
+  -- accumulator of out_x_hat, LSB 2^-33: output x_hat: bound 7.270086e-1 (L1 worst case), format
+  -- s17.16 (MSB weight 2^0), acc_frac 33, drops 17 bits (Nearest, error var 1.940e-11, mean
+  -- 5.821e-11), noise gain H2 [1.0], accumulator 35 bits
   constant W_ACC_OUT_X_HAT : natural := 35;
   -- 2^16: half an LSB of out_x_hat, round half up (the bound includes it)
   constant HALF_OUT_X_HAT : signed(W_ACC_OUT_X_HAT - 1 downto 0) := to_signed(65536, 35);
   -- out_x_hat before overflow handling: drops 17 bit(s) (Nearest): arithmetic shift right
   constant W_Q_OUT_X_HAT : natural := 35;
-  -- accumulator of x0, LSB 2^-31: x0: bound 3.199711e0 (L1 worst case), format s18.15 (MSB weight 2^2), acc_frac 31, drops 16 bits (Nearest, error var 7.761e-11, mean 2.328e-10), noise gain H2 [0.235456970988683], accumulator 34 bits
+  -- accumulator of x0, LSB 2^-31: x0: bound 3.199711e0 (L1 worst case), format s18.15 (MSB weight
+  -- 2^2), acc_frac 31, drops 16 bits (Nearest, error var 7.761e-11, mean 2.328e-10), noise gain H2
+  -- [0.235456970988683], accumulator 34 bits
   constant W_ACC_X0 : natural := 34;
   -- 2^15: half an LSB of x0, round half up (the bound includes it)
   constant HALF_X0 : signed(W_ACC_X0 - 1 downto 0) := to_signed(32768, 34);
   -- x0 before overflow handling: drops 16 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X0 : natural := 34;
-  -- accumulator of x1, LSB 2^-28: x1: bound 2.940050e0 (L1 worst case), format s16.13 (MSB weight 2^2), acc_frac 28, drops 15 bits (Nearest, error var 1.242e-9, mean 1.863e-9), noise gain H2 [0.045128400223750545], accumulator 32 bits
+  -- accumulator of x1, LSB 2^-28: x1: bound 2.940050e0 (L1 worst case), format s16.13 (MSB weight
+  -- 2^2), acc_frac 28, drops 15 bits (Nearest, error var 1.242e-9, mean 1.863e-9), noise gain H2
+  -- [0.045128400223750545], accumulator 32 bits
   constant W_ACC_X1 : natural := 32;
   -- 2^14: half an LSB of x1, round half up (the bound includes it)
   constant HALF_X1 : signed(W_ACC_X1 - 1 downto 0) := to_signed(16384, 32);
   -- x1 before overflow handling: drops 15 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X1 : natural := 32;
-  -- accumulator of x2, LSB 2^-29: x2: bound 2.957303e0 (L1 worst case), format s16.13 (MSB weight 2^2), acc_frac 29, drops 16 bits (Nearest, error var 1.242e-9, mean 9.313e-10), noise gain H2 [0.05514203072245288], accumulator 33 bits
+  -- accumulator of x2, LSB 2^-29: x2: bound 2.957303e0 (L1 worst case), format s16.13 (MSB weight
+  -- 2^2), acc_frac 29, drops 16 bits (Nearest, error var 1.242e-9, mean 9.313e-10), noise gain H2
+  -- [0.05514203072245288], accumulator 33 bits
   constant W_ACC_X2 : natural := 33;
   -- 2^15: half an LSB of x2, round half up (the bound includes it)
   constant HALF_X2 : signed(W_ACC_X2 - 1 downto 0) := to_signed(32768, 33);
@@ -156,40 +167,56 @@ architecture rtl of kalman_act3_kalmd is
   constant W_Q_X2 : natural := 33;
 
   signal busy : std_logic;  -- a sample is being computed
-  signal step : unsigned(W_STEP - 1 downto 0);  -- its cycle, 0 at the cycle after the accepting edge
-  signal in_r_u : signed(W_IN_U - 1 downto 0);  -- input `u` of the sample, latched at the accepting edge
-  signal in_r_y : signed(W_IN_Y - 1 downto 0);  -- input `y` of the sample, latched at the accepting edge
+  -- its cycle, 0 at the cycle after the accepting edge
+  signal step : unsigned(W_STEP - 1 downto 0);
+  -- input `u` of the sample, latched at the accepting edge
+  signal in_r_u : signed(W_IN_U - 1 downto 0);
+  -- input `y` of the sample, latched at the accepting edge
+  signal in_r_y : signed(W_IN_Y - 1 downto 0);
   signal x0 : signed(W_X0 - 1 downto 0);  -- state register, s18.15
-  signal x0_next : signed(W_X0 - 1 downto 0);  -- shadow of x0: written by its sum, loaded into it at the end of the sample, s18.15
+  -- shadow of x0: written by its sum, loaded into it at the end of the sample, s18.15
+  signal x0_next : signed(W_X0 - 1 downto 0);
   signal x1 : signed(W_X1 - 1 downto 0);  -- state register, s16.13
-  signal x1_next : signed(W_X1 - 1 downto 0);  -- shadow of x1: written by its sum, loaded into it at the end of the sample, s16.13
+  -- shadow of x1: written by its sum, loaded into it at the end of the sample, s16.13
+  signal x1_next : signed(W_X1 - 1 downto 0);
   signal x2 : signed(W_X2 - 1 downto 0);  -- state register, s16.13
-  signal x2_next : signed(W_X2 - 1 downto 0);  -- shadow of x2: written by its sum, loaded into it at the end of the sample, s16.13
-  signal out_x_hat_next : signed(W_OUT_X_HAT - 1 downto 0);  -- shadow of out_x_hat: written by its sum, loaded into the port at the end of the sample, s17.16
-  signal mac0_a : signed(W_MAC0_A - 1 downto 0);  -- unit 0: operand of the op issued last cycle (sign-extended)
+  -- shadow of x2: written by its sum, loaded into it at the end of the sample, s16.13
+  signal x2_next : signed(W_X2 - 1 downto 0);
+  -- shadow of out_x_hat: written by its sum, loaded into the port at the end of the sample, s17.16
+  signal out_x_hat_next : signed(W_OUT_X_HAT - 1 downto 0);
+  -- unit 0: operand of the op issued last cycle (sign-extended)
+  signal mac0_a : signed(W_MAC0_A - 1 downto 0);
   signal mac0_b : signed(W_MAC0_B - 1 downto 0);  -- unit 0: its coefficient raw code
   signal mac0_v1 : std_logic;  -- unit 0: a and b hold an op
   signal mac0_first1 : std_logic;  -- unit 0: that op is the first of its sum
   signal mac0_sh1 : unsigned(W_MAC0_SH - 1 downto 0);  -- unit 0: its shift (index)
-  signal mac0_p : signed(W_MAC0_P - 1 downto 0);  -- unit 0: product a * b of the op issued two cycles ago
+  -- unit 0: product a * b of the op issued two cycles ago
+  signal mac0_p : signed(W_MAC0_P - 1 downto 0);
   signal mac0_v2 : std_logic;  -- unit 0: p holds an op
   signal mac0_first2 : std_logic;  -- unit 0: p's op is the first of its sum
   signal mac0_sh2 : unsigned(W_MAC0_SH - 1 downto 0);  -- unit 0: p's shift (index)
-  signal mac0_acc : signed(W_MAC0_ACC - 1 downto 0);  -- unit 0: accumulator: the sum being computed, at its LSB
+  -- unit 0: accumulator: the sum being computed, at its LSB
+  signal mac0_acc : signed(W_MAC0_ACC - 1 downto 0);
 begin
   ready <= '1' when busy = '0' or step = LAST else '0';
 
   -- One clocked process (fast to simulate): the MAC pipelines, the decode of step into
   -- the ops issued and the sums written in each cycle, the commit and the control.
   fold : process (clk)
-    variable mac0_t : signed(W_MAC0_ACC - 1 downto 0);  -- unit 0: p shifted to its sum's accumulator LSB
-    variable acc_out_x_hat : signed(W_ACC_OUT_X_HAT - 1 downto 0);  -- exact sum, LSB 2^-33: the low bits of mac0_acc's accumulator
-    variable q_out_x_hat : signed(W_Q_OUT_X_HAT - 1 downto 0);  -- out_x_hat in LSBs of 2^-16, before overflow handling
-    variable acc_x0 : signed(W_ACC_X0 - 1 downto 0);  -- exact sum, LSB 2^-31: the low bits of mac0_acc's accumulator
+    -- unit 0: p shifted to its sum's accumulator LSB
+    variable mac0_t : signed(W_MAC0_ACC - 1 downto 0);
+    -- exact sum, LSB 2^-33: the low bits of mac0_acc's accumulator
+    variable acc_out_x_hat : signed(W_ACC_OUT_X_HAT - 1 downto 0);
+    -- out_x_hat in LSBs of 2^-16, before overflow handling
+    variable q_out_x_hat : signed(W_Q_OUT_X_HAT - 1 downto 0);
+    -- exact sum, LSB 2^-31: the low bits of mac0_acc's accumulator
+    variable acc_x0 : signed(W_ACC_X0 - 1 downto 0);
     variable q_x0 : signed(W_Q_X0 - 1 downto 0);  -- x0 in LSBs of 2^-15, before overflow handling
-    variable acc_x1 : signed(W_ACC_X1 - 1 downto 0);  -- exact sum, LSB 2^-28: the low bits of mac0_acc's accumulator
+    -- exact sum, LSB 2^-28: the low bits of mac0_acc's accumulator
+    variable acc_x1 : signed(W_ACC_X1 - 1 downto 0);
     variable q_x1 : signed(W_Q_X1 - 1 downto 0);  -- x1 in LSBs of 2^-13, before overflow handling
-    variable acc_x2 : signed(W_ACC_X2 - 1 downto 0);  -- exact sum, LSB 2^-29: the low bits of mac0_acc's accumulator
+    -- exact sum, LSB 2^-29: the low bits of mac0_acc's accumulator
+    variable acc_x2 : signed(W_ACC_X2 - 1 downto 0);
     variable q_x2 : signed(W_Q_X2 - 1 downto 0);  -- x2 in LSBs of 2^-13, before overflow handling
   begin
     if rising_edge(clk) then
@@ -207,16 +234,8 @@ begin
         x2_next <= (others => '0');
         out_x_hat <= (others => '0');
         out_x_hat_next <= (others => '0');
-        mac0_a <= (others => '0');
-        mac0_b <= (others => '0');
         mac0_v1 <= '0';
-        mac0_first1 <= '0';
-        mac0_sh1 <= (others => '0');
-        mac0_p <= (others => '0');
         mac0_v2 <= '0';
-        mac0_first2 <= '0';
-        mac0_sh2 <= (others => '0');
-        mac0_acc <= (others => '0');
       else
         -- MAC pipelines: product stage, accumulator stage.
         -- unit 0
@@ -308,7 +327,9 @@ begin
               mac0_first1 <= '0';
               mac0_v1 <= '1';
               -- out_x_hat (s17.16) = output of 5 term(s), Nearest rounding, Wrap overflow
-              -- output x_hat: bound 7.270086e-1 (L1 worst case), format s17.16 (MSB weight 2^0), acc_frac 33, drops 17 bits (Nearest, error var 1.940e-11, mean 5.821e-11), noise gain H2 [1.0], accumulator 35 bits
+              -- output x_hat: bound 7.270086e-1 (L1 worst case), format s17.16 (MSB weight 2^0),
+              -- acc_frac 33, drops 17 bits (Nearest, error var 1.940e-11, mean 5.821e-11), noise
+              -- gain H2 [1.0], accumulator 35 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_out_x_hat := mac0_acc(W_ACC_OUT_X_HAT - 1 downto 0);
               q_out_x_hat := shift_right(acc_out_x_hat + HALF_OUT_X_HAT, 17);
@@ -335,7 +356,9 @@ begin
               mac0_first1 <= '0';
               mac0_v1 <= '1';
               -- x0 (s18.15) = next state of 3 term(s), Nearest rounding, Wrap overflow
-              -- x0: bound 3.199711e0 (L1 worst case), format s18.15 (MSB weight 2^2), acc_frac 31, drops 16 bits (Nearest, error var 7.761e-11, mean 2.328e-10), noise gain H2 [0.235456970988683], accumulator 34 bits
+              -- x0: bound 3.199711e0 (L1 worst case), format s18.15 (MSB weight 2^2), acc_frac 31,
+              -- drops 16 bits (Nearest, error var 7.761e-11, mean 2.328e-10), noise gain H2
+              -- [0.235456970988683], accumulator 34 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_x0 := mac0_acc(W_ACC_X0 - 1 downto 0);
               q_x0 := shift_right(acc_x0 + HALF_X0, 16);
@@ -369,7 +392,9 @@ begin
               mac0_first1 <= '0';
               mac0_v1 <= '1';
               -- x1 (s16.13) = next state of 4 term(s), Nearest rounding, Wrap overflow
-              -- x1: bound 2.940050e0 (L1 worst case), format s16.13 (MSB weight 2^2), acc_frac 28, drops 15 bits (Nearest, error var 1.242e-9, mean 1.863e-9), noise gain H2 [0.045128400223750545], accumulator 32 bits
+              -- x1: bound 2.940050e0 (L1 worst case), format s16.13 (MSB weight 2^2), acc_frac 28,
+              -- drops 15 bits (Nearest, error var 1.242e-9, mean 1.863e-9), noise gain H2
+              -- [0.045128400223750545], accumulator 32 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_x1 := mac0_acc(W_ACC_X1 - 1 downto 0);
               q_x1 := shift_right(acc_x1 + HALF_X1, 15);
@@ -383,7 +408,9 @@ begin
               mac0_v1 <= '1';
             when 18 =>
               -- x2 (s16.13) = next state of 4 term(s), Nearest rounding, Wrap overflow
-              -- x2: bound 2.957303e0 (L1 worst case), format s16.13 (MSB weight 2^2), acc_frac 29, drops 16 bits (Nearest, error var 1.242e-9, mean 9.313e-10), noise gain H2 [0.05514203072245288], accumulator 33 bits
+              -- x2: bound 2.957303e0 (L1 worst case), format s16.13 (MSB weight 2^2), acc_frac 29,
+              -- drops 16 bits (Nearest, error var 1.242e-9, mean 9.313e-10), noise gain H2
+              -- [0.05514203072245288], accumulator 33 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_x2 := mac0_acc(W_ACC_X2 - 1 downto 0);
               q_x2 := shift_right(acc_x2 + HALF_X2, 16);

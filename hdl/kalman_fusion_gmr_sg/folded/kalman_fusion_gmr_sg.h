@@ -33,9 +33,18 @@ typedef int32_t kalman_fusion_gmr_sg_port_t;
 
 /* Filter state: the raw code of every state register. */
 typedef struct {
-    int32_t x0; /* s17.14: bound 3.323246e0, MSB 2^2, 0.27 bits of headroom over the bound, LSB 2^-14; greedy descent from the 17-bit baseline (20 moves, inner margin 0.800) */
-    int32_t x1; /* s17.14: bound 3.109089e0, MSB 2^2, 0.36 bits of headroom over the bound, LSB 2^-14; greedy descent from the 17-bit baseline (20 moves, inner margin 0.800) */
-    int32_t x2; /* s17.14: bound 3.083107e0, MSB 2^2, 0.38 bits of headroom over the bound, LSB 2^-14; greedy descent from the 17-bit baseline (20 moves, inner margin 0.800) */
+    /* s17.14: bound 3.323246e0, MSB 2^2, 0.27 bits of headroom over the bound, LSB 2^-14; greedy
+     * descent from the 17-bit baseline (20 moves, inner margin 0.800)
+     */
+    int32_t x0;
+    /* s17.14: bound 3.109089e0, MSB 2^2, 0.36 bits of headroom over the bound, LSB 2^-14; greedy
+     * descent from the 17-bit baseline (20 moves, inner margin 0.800)
+     */
+    int32_t x1;
+    /* s17.14: bound 3.083107e0, MSB 2^2, 0.38 bits of headroom over the bound, LSB 2^-14; greedy
+     * descent from the 17-bit baseline (20 moves, inner margin 0.800)
+     */
+    int32_t x2;
 } kalman_fusion_gmr_sg_state;
 
 /* Zero state (the model's initial state). */

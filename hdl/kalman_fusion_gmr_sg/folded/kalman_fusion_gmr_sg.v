@@ -30,9 +30,15 @@ module kalman_fusion_gmr_sg (
     localparam integer W_IN_Y_GMR = 16;  // input y_gmr is s16.15
     localparam integer W_IN_Y_SG = 16;  // input y_sg is s16.15
     localparam integer W_OUT_X_HAT = 17;  // output x_hat is s17.16
-    localparam integer W_X0 = 17;  // state x0 is s17.14: bound 3.323246e0, MSB 2^2, 0.27 bits of headroom over the bound, LSB 2^-14; greedy descent from the 17-bit baseline (20 moves, inner margin 0.800)
-    localparam integer W_X1 = 17;  // state x1 is s17.14: bound 3.109089e0, MSB 2^2, 0.36 bits of headroom over the bound, LSB 2^-14; greedy descent from the 17-bit baseline (20 moves, inner margin 0.800)
-    localparam integer W_X2 = 17;  // state x2 is s17.14: bound 3.083107e0, MSB 2^2, 0.38 bits of headroom over the bound, LSB 2^-14; greedy descent from the 17-bit baseline (20 moves, inner margin 0.800)
+    // state x0 is s17.14: bound 3.323246e0, MSB 2^2, 0.27 bits of headroom over the bound, LSB
+    // 2^-14; greedy descent from the 17-bit baseline (20 moves, inner margin 0.800)
+    localparam integer W_X0 = 17;
+    // state x1 is s17.14: bound 3.109089e0, MSB 2^2, 0.36 bits of headroom over the bound, LSB
+    // 2^-14; greedy descent from the 17-bit baseline (20 moves, inner margin 0.800)
+    localparam integer W_X1 = 17;
+    // state x2 is s17.14: bound 3.083107e0, MSB 2^2, 0.38 bits of headroom over the bound, LSB
+    // 2^-14; greedy descent from the 17-bit baseline (20 moves, inner margin 0.800)
+    localparam integer W_X2 = 17;
 
     // ---- schedule control ----
     localparam integer W_STEP = 5;  // step counter bits: 0..23
@@ -45,32 +51,53 @@ module kalman_fusion_gmr_sg (
     wire accept = en & ready;
 
     // ---- coefficients (raw codes; value = raw * 2^-frac) ----
-    localparam signed [10:0] B_2_1 = 11'sh583;  // s11.14 = -3.887939453125e-2 (target -3.8886119083022155e-2)
-    localparam signed [10:0] C_0_1 = 11'sd535;  // s11.16 = 8.1634521484375e-3 (target 8.162759122501721e-3)
-    localparam signed [11:0] A_1_2 = 12'sd1995;  // s12.12 = 4.87060546875e-1 (target 4.8707315926779704e-1)
-    localparam signed [11:0] B_0_2 = 12'sd1743;  // s12.16 = 2.65960693359375e-2 (target 2.6595712374182255e-2)
-    localparam signed [11:0] B_1_0 = 12'sd1555;  // s12.11 = 7.5927734375e-1 (target 7.592903047046511e-1)
-    localparam signed [12:0] A_0_0 = 13'sd2831;  // s13.12 = 6.91162109375e-1 (target 6.911650827844003e-1)
-    localparam signed [13:0] D_0_0 = 14'sd4471;  // s14.15 = 1.36444091796875e-1 (target 1.3644405499472423e-1)
-    localparam signed [14:0] B_0_0 = 15'sd9903;  // s15.14 = 6.0443115234375e-1 (target 6.044278559042667e-1)
-    localparam signed [14:0] B_1_1 = 15'sd11861;  // s15.16 = 1.809844970703125e-1 (target 1.8098582278245157e-1)
-    localparam signed [15:0] A_1_1 = 16'shb26f;  // s16.15 = -6.05987548828125e-1 (target -6.059742247571196e-1)
-    localparam signed [15:0] A_2_1 = 16'sh834f;  // s16.16 = -4.870758056640625e-1 (target -4.8707315926779704e-1)
-    localparam signed [15:0] B_2_0 = 16'sd27817;  // s16.16 = 4.244537353515625e-1 (target 4.2445854874737315e-1)
-    localparam signed [15:0] C_0_0 = 16'sd20597;  // s16.17 = 1.5714263916015625e-1 (target 1.5714427552843732e-1)
-    localparam signed [15:0] C_0_2 = 16'sd22585;  // s16.19 = 4.307746887207031e-2 (target 4.3077028329773344e-2)
-    localparam signed [16:0] A_2_2 = 17'sh164df;  // s17.16 = -6.059722900390625e-1 (target -6.059742247571196e-1)
-    localparam signed [16:0] B_0_1 = 17'sd51811;  // s17.17 = 3.9528656005859375e-1 (target 3.952852937182382e-1)
-    localparam signed [16:0] D_0_1 = 17'sd50651;  // s17.19 = 9.660911560058594e-2 (target 9.660909303334118e-2)
-    localparam signed [6:0] B_2_2 = 7'sh55;  // s7.14 = -2.62451171875e-3 (target -2.6163483815753695e-3)
-    localparam signed [8:0] D_0_2 = 9'sd213;  // s9.15 = 6.500244140625e-3 (target 6.500084095910818e-3)
-    localparam signed [9:0] B_1_2 = 10'sd399;  // s10.15 = 1.2176513671875e-2 (target 1.2177146387737509e-2)
+    // s11.14 = -3.887939453125e-2 (target -3.8886119083022155e-2)
+    localparam signed [10:0] B_2_1 = 11'sh583;
+    // s11.16 = 8.1634521484375e-3 (target 8.162759122501721e-3)
+    localparam signed [10:0] C_0_1 = 11'sd535;
+    // s12.12 = 4.87060546875e-1 (target 4.8707315926779704e-1)
+    localparam signed [11:0] A_1_2 = 12'sd1995;
+    // s12.16 = 2.65960693359375e-2 (target 2.6595712374182255e-2)
+    localparam signed [11:0] B_0_2 = 12'sd1743;
+    // s12.11 = 7.5927734375e-1 (target 7.592903047046511e-1)
+    localparam signed [11:0] B_1_0 = 12'sd1555;
+    // s13.12 = 6.91162109375e-1 (target 6.911650827844003e-1)
+    localparam signed [12:0] A_0_0 = 13'sd2831;
+    // s14.15 = 1.36444091796875e-1 (target 1.3644405499472423e-1)
+    localparam signed [13:0] D_0_0 = 14'sd4471;
+    // s15.14 = 6.0443115234375e-1 (target 6.044278559042667e-1)
+    localparam signed [14:0] B_0_0 = 15'sd9903;
+    // s15.16 = 1.809844970703125e-1 (target 1.8098582278245157e-1)
+    localparam signed [14:0] B_1_1 = 15'sd11861;
+    // s16.15 = -6.05987548828125e-1 (target -6.059742247571196e-1)
+    localparam signed [15:0] A_1_1 = 16'shb26f;
+    // s16.16 = -4.870758056640625e-1 (target -4.8707315926779704e-1)
+    localparam signed [15:0] A_2_1 = 16'sh834f;
+    // s16.16 = 4.244537353515625e-1 (target 4.2445854874737315e-1)
+    localparam signed [15:0] B_2_0 = 16'sd27817;
+    // s16.17 = 1.5714263916015625e-1 (target 1.5714427552843732e-1)
+    localparam signed [15:0] C_0_0 = 16'sd20597;
+    // s16.19 = 4.307746887207031e-2 (target 4.3077028329773344e-2)
+    localparam signed [15:0] C_0_2 = 16'sd22585;
+    // s17.16 = -6.059722900390625e-1 (target -6.059742247571196e-1)
+    localparam signed [16:0] A_2_2 = 17'sh164df;
+    // s17.17 = 3.9528656005859375e-1 (target 3.952852937182382e-1)
+    localparam signed [16:0] B_0_1 = 17'sd51811;
+    // s17.19 = 9.660911560058594e-2 (target 9.660909303334118e-2)
+    localparam signed [16:0] D_0_1 = 17'sd50651;
+    // s7.14 = -2.62451171875e-3 (target -2.6163483815753695e-3)
+    localparam signed [6:0] B_2_2 = 7'sh55;
+    // s9.15 = 6.500244140625e-3 (target 6.500084095910818e-3)
+    localparam signed [8:0] D_0_2 = 9'sd213;
+    // s10.15 = 1.2176513671875e-2 (target 1.2177146387737509e-2)
+    localparam signed [9:0] B_1_2 = 10'sd399;
 
     // ---- registers: accepted inputs, states (with their next values), signals, outputs ----
     reg  signed [W_IN_U-1:0] in_u_r;  // the accepted sample, held for the whole schedule
     reg  signed [W_IN_Y_GMR-1:0] in_y_gmr_r;  // the accepted sample, held for the whole schedule
     reg  signed [W_IN_Y_SG-1:0] in_y_sg_r;  // the accepted sample, held for the whole schedule
-    reg  signed [W_OUT_X_HAT-1:0] out_x_hat_nx;  // shadow of out_x_hat: loaded in its write cycle, committed at the end
+    // shadow of out_x_hat: loaded in its write cycle, committed at the end
+    reg  signed [W_OUT_X_HAT-1:0] out_x_hat_nx;
     reg  signed [W_X0-1:0] x0;  // state s17.14 (this sample's value)
     reg  signed [W_X0-1:0] x0_nx;  // its next value, committed at the end of the sample
     reg  signed [W_X1-1:0] x1;  // state s17.14 (this sample's value)
@@ -84,7 +111,8 @@ module kalman_fusion_gmr_sg (
     localparam integer W_U0_PROD = 34;  // exact product: 17 + 17
     localparam integer W_U0_ACC = 36;  // the widest accumulator among its sums
     reg  u0_issue;  // an op issues in this cycle
-    reg  signed [W_U0_OPND-1:0] u0_opnd;  // its operand, sign-extended (zero-extended when unsigned)
+    // its operand, sign-extended (zero-extended when unsigned)
+    reg  signed [W_U0_OPND-1:0] u0_opnd;
     reg  signed [W_U0_COEF-1:0] u0_coef;  // its coefficient, sign-extended
     reg  u0_first;  // first op of its sum: load the accumulator instead of adding
     reg  signed [W_U0_OPND-1:0] u0_a;  // multiplier input register (operand)
@@ -93,7 +121,8 @@ module kalman_fusion_gmr_sg (
     reg  signed [W_U0_PROD-1:0] u0_p;  // product register
     reg  u0_v2, u0_f2;  // valid and first flags beside the product register
     reg  signed [W_U0_ACC-1:0] u0_acc;  // accumulator: holds a sum's exact value in its write cycle
-    reg  [2:0] u0_shsel, u0_sh1, u0_sh2;  // index of the product's shift among [0, 1, 2, 3, 4, 5, 6], at issue, input and product stage
+    // index of the product's shift among [0, 1, 2, 3, 4, 5, 6], at issue, input and product stage
+    reg  [2:0] u0_shsel, u0_sh1, u0_sh2;
 
     // the op this unit issues in each cycle of the schedule
     always @(*) begin
@@ -104,32 +133,54 @@ module kalman_fusion_gmr_sg (
         u0_shsel = 3'd0;
         if (busy) begin
             case (step)
-                5'd0: begin u0_issue = 1'b1; u0_opnd = x0; u0_coef = {{1{C_0_0[15]}}, C_0_0}; u0_first = 1'b1; u0_shsel = 3'd3; end  // sum 0 (x_hat) term 0: c_0_0 * x0, << 3, first
-                5'd1: begin u0_issue = 1'b1; u0_opnd = x1; u0_coef = {{6{C_0_1[10]}}, C_0_1}; u0_shsel = 3'd4; end  // sum 0 (x_hat) term 1: c_0_1 * x1, << 4
-                5'd2: begin u0_issue = 1'b1; u0_opnd = x2; u0_coef = {{1{C_0_2[15]}}, C_0_2}; u0_shsel = 3'd1; end  // sum 0 (x_hat) term 2: c_0_2 * x2, << 1
-                5'd3: begin u0_issue = 1'b1; u0_opnd = {{1{in_u_r[15]}}, in_u_r}; u0_coef = {{3{D_0_0[13]}}, D_0_0}; u0_shsel = 3'd4; end  // sum 0 (x_hat) term 3: d_0_0 * in_u_r, << 4
-                5'd4: begin u0_issue = 1'b1; u0_opnd = {{1{in_y_gmr_r[15]}}, in_y_gmr_r}; u0_coef = D_0_1; u0_shsel = 3'd0; end  // sum 0 (x_hat) term 4: d_0_1 * in_y_gmr_r, << 0
-                5'd5: begin u0_issue = 1'b1; u0_opnd = {{1{in_y_sg_r[15]}}, in_y_sg_r}; u0_coef = {{8{D_0_2[8]}}, D_0_2}; u0_shsel = 3'd4; end  // sum 0 (x_hat) term 5: d_0_2 * in_y_sg_r, << 4
-                5'd6: begin u0_issue = 1'b1; u0_opnd = x0; u0_coef = {{4{A_0_0[12]}}, A_0_0}; u0_first = 1'b1; u0_shsel = 3'd6; end  // sum 1 (x0) term 0: a_0_0 * x0, << 6, first
-                5'd7: begin u0_issue = 1'b1; u0_opnd = {{1{in_u_r[15]}}, in_u_r}; u0_coef = {{2{B_0_0[14]}}, B_0_0}; u0_shsel = 3'd3; end  // sum 1 (x0) term 1: b_0_0 * in_u_r, << 3
-                5'd8: begin u0_issue = 1'b1; u0_opnd = {{1{in_y_gmr_r[15]}}, in_y_gmr_r}; u0_coef = B_0_1; u0_shsel = 3'd0; end  // sum 1 (x0) term 2: b_0_1 * in_y_gmr_r, << 0
-                5'd9: begin u0_issue = 1'b1; u0_opnd = {{1{in_y_sg_r[15]}}, in_y_sg_r}; u0_coef = {{5{B_0_2[11]}}, B_0_2}; u0_shsel = 3'd1; end  // sum 1 (x0) term 3: b_0_2 * in_y_sg_r, << 1
-                5'd10: begin u0_issue = 1'b1; u0_opnd = x1; u0_coef = {{1{A_1_1[15]}}, A_1_1}; u0_first = 1'b1; u0_shsel = 3'd2; end  // sum 2 (x1) term 0: a_1_1 * x1, << 2, first
-                5'd11: begin u0_issue = 1'b1; u0_opnd = x2; u0_coef = {{5{A_1_2[11]}}, A_1_2}; u0_shsel = 3'd5; end  // sum 2 (x1) term 1: a_1_2 * x2, << 5
-                5'd12: begin u0_issue = 1'b1; u0_opnd = {{1{in_u_r[15]}}, in_u_r}; u0_coef = {{5{B_1_0[11]}}, B_1_0}; u0_shsel = 3'd5; end  // sum 2 (x1) term 2: b_1_0 * in_u_r, << 5
-                5'd13: begin u0_issue = 1'b1; u0_opnd = {{1{in_y_gmr_r[15]}}, in_y_gmr_r}; u0_coef = {{2{B_1_1[14]}}, B_1_1}; u0_shsel = 3'd0; end  // sum 2 (x1) term 3: b_1_1 * in_y_gmr_r, << 0
-                5'd14: begin u0_issue = 1'b1; u0_opnd = {{1{in_y_sg_r[15]}}, in_y_sg_r}; u0_coef = {{7{B_1_2[9]}}, B_1_2}; u0_shsel = 3'd1; end  // sum 2 (x1) term 4: b_1_2 * in_y_sg_r, << 1
-                5'd15: begin u0_issue = 1'b1; u0_opnd = x1; u0_coef = {{1{A_2_1[15]}}, A_2_1}; u0_first = 1'b1; u0_shsel = 3'd1; end  // sum 3 (x2) term 0: a_2_1 * x1, << 1, first
-                5'd16: begin u0_issue = 1'b1; u0_opnd = x2; u0_coef = A_2_2; u0_shsel = 3'd1; end  // sum 3 (x2) term 1: a_2_2 * x2, << 1
-                5'd17: begin u0_issue = 1'b1; u0_opnd = {{1{in_u_r[15]}}, in_u_r}; u0_coef = {{1{B_2_0[15]}}, B_2_0}; u0_shsel = 3'd0; end  // sum 3 (x2) term 2: b_2_0 * in_u_r, << 0
-                5'd18: begin u0_issue = 1'b1; u0_opnd = {{1{in_y_gmr_r[15]}}, in_y_gmr_r}; u0_coef = {{6{B_2_1[10]}}, B_2_1}; u0_shsel = 3'd2; end  // sum 3 (x2) term 3: b_2_1 * in_y_gmr_r, << 2
-                5'd19: begin u0_issue = 1'b1; u0_opnd = {{1{in_y_sg_r[15]}}, in_y_sg_r}; u0_coef = {{10{B_2_2[6]}}, B_2_2}; u0_shsel = 3'd2; end  // sum 3 (x2) term 4: b_2_2 * in_y_sg_r, << 2
+                // sum 0 (x_hat) term 0: c_0_0 * x0, << 3, first
+                5'd0: begin u0_issue = 1'b1; u0_opnd = x0; u0_coef = {{1{C_0_0[15]}}, C_0_0}; u0_first = 1'b1; u0_shsel = 3'd3; end
+                // sum 0 (x_hat) term 1: c_0_1 * x1, << 4
+                5'd1: begin u0_issue = 1'b1; u0_opnd = x1; u0_coef = {{6{C_0_1[10]}}, C_0_1}; u0_shsel = 3'd4; end
+                // sum 0 (x_hat) term 2: c_0_2 * x2, << 1
+                5'd2: begin u0_issue = 1'b1; u0_opnd = x2; u0_coef = {{1{C_0_2[15]}}, C_0_2}; u0_shsel = 3'd1; end
+                // sum 0 (x_hat) term 3: d_0_0 * in_u_r, << 4
+                5'd3: begin u0_issue = 1'b1; u0_opnd = {{1{in_u_r[15]}}, in_u_r}; u0_coef = {{3{D_0_0[13]}}, D_0_0}; u0_shsel = 3'd4; end
+                // sum 0 (x_hat) term 4: d_0_1 * in_y_gmr_r, << 0
+                5'd4: begin u0_issue = 1'b1; u0_opnd = {{1{in_y_gmr_r[15]}}, in_y_gmr_r}; u0_coef = D_0_1; u0_shsel = 3'd0; end
+                // sum 0 (x_hat) term 5: d_0_2 * in_y_sg_r, << 4
+                5'd5: begin u0_issue = 1'b1; u0_opnd = {{1{in_y_sg_r[15]}}, in_y_sg_r}; u0_coef = {{8{D_0_2[8]}}, D_0_2}; u0_shsel = 3'd4; end
+                // sum 1 (x0) term 0: a_0_0 * x0, << 6, first
+                5'd6: begin u0_issue = 1'b1; u0_opnd = x0; u0_coef = {{4{A_0_0[12]}}, A_0_0}; u0_first = 1'b1; u0_shsel = 3'd6; end
+                // sum 1 (x0) term 1: b_0_0 * in_u_r, << 3
+                5'd7: begin u0_issue = 1'b1; u0_opnd = {{1{in_u_r[15]}}, in_u_r}; u0_coef = {{2{B_0_0[14]}}, B_0_0}; u0_shsel = 3'd3; end
+                // sum 1 (x0) term 2: b_0_1 * in_y_gmr_r, << 0
+                5'd8: begin u0_issue = 1'b1; u0_opnd = {{1{in_y_gmr_r[15]}}, in_y_gmr_r}; u0_coef = B_0_1; u0_shsel = 3'd0; end
+                // sum 1 (x0) term 3: b_0_2 * in_y_sg_r, << 1
+                5'd9: begin u0_issue = 1'b1; u0_opnd = {{1{in_y_sg_r[15]}}, in_y_sg_r}; u0_coef = {{5{B_0_2[11]}}, B_0_2}; u0_shsel = 3'd1; end
+                // sum 2 (x1) term 0: a_1_1 * x1, << 2, first
+                5'd10: begin u0_issue = 1'b1; u0_opnd = x1; u0_coef = {{1{A_1_1[15]}}, A_1_1}; u0_first = 1'b1; u0_shsel = 3'd2; end
+                // sum 2 (x1) term 1: a_1_2 * x2, << 5
+                5'd11: begin u0_issue = 1'b1; u0_opnd = x2; u0_coef = {{5{A_1_2[11]}}, A_1_2}; u0_shsel = 3'd5; end
+                // sum 2 (x1) term 2: b_1_0 * in_u_r, << 5
+                5'd12: begin u0_issue = 1'b1; u0_opnd = {{1{in_u_r[15]}}, in_u_r}; u0_coef = {{5{B_1_0[11]}}, B_1_0}; u0_shsel = 3'd5; end
+                // sum 2 (x1) term 3: b_1_1 * in_y_gmr_r, << 0
+                5'd13: begin u0_issue = 1'b1; u0_opnd = {{1{in_y_gmr_r[15]}}, in_y_gmr_r}; u0_coef = {{2{B_1_1[14]}}, B_1_1}; u0_shsel = 3'd0; end
+                // sum 2 (x1) term 4: b_1_2 * in_y_sg_r, << 1
+                5'd14: begin u0_issue = 1'b1; u0_opnd = {{1{in_y_sg_r[15]}}, in_y_sg_r}; u0_coef = {{7{B_1_2[9]}}, B_1_2}; u0_shsel = 3'd1; end
+                // sum 3 (x2) term 0: a_2_1 * x1, << 1, first
+                5'd15: begin u0_issue = 1'b1; u0_opnd = x1; u0_coef = {{1{A_2_1[15]}}, A_2_1}; u0_first = 1'b1; u0_shsel = 3'd1; end
+                // sum 3 (x2) term 1: a_2_2 * x2, << 1
+                5'd16: begin u0_issue = 1'b1; u0_opnd = x2; u0_coef = A_2_2; u0_shsel = 3'd1; end
+                // sum 3 (x2) term 2: b_2_0 * in_u_r, << 0
+                5'd17: begin u0_issue = 1'b1; u0_opnd = {{1{in_u_r[15]}}, in_u_r}; u0_coef = {{1{B_2_0[15]}}, B_2_0}; u0_shsel = 3'd0; end
+                // sum 3 (x2) term 3: b_2_1 * in_y_gmr_r, << 2
+                5'd18: begin u0_issue = 1'b1; u0_opnd = {{1{in_y_gmr_r[15]}}, in_y_gmr_r}; u0_coef = {{6{B_2_1[10]}}, B_2_1}; u0_shsel = 3'd2; end
+                // sum 3 (x2) term 4: b_2_2 * in_y_sg_r, << 2
+                5'd19: begin u0_issue = 1'b1; u0_opnd = {{1{in_y_sg_r[15]}}, in_y_sg_r}; u0_coef = {{10{B_2_2[6]}}, B_2_2}; u0_shsel = 3'd2; end
                 default: ;
             endcase
         end
     end
-    wire signed [W_U0_PROD-1:0] u0_mul = $signed({{17{u0_a[16]}}, u0_a}) * $signed({{17{u0_b[16]}}, u0_b});  // exact product of the input registers
-    wire signed [W_U0_ACC-1:0] u0_pext = {{2{u0_p[33]}}, u0_p};  // the product at accumulator width (exact: every term fits its sum's accumulator)
+    // exact product of the input registers
+    wire signed [W_U0_PROD-1:0] u0_mul = $signed({{17{u0_a[16]}}, u0_a}) * $signed({{17{u0_b[16]}}, u0_b});
+    // the product at accumulator width (exact: every term fits its sum's accumulator)
+    wire signed [W_U0_ACC-1:0] u0_pext = {{2{u0_p[33]}}, u0_p};
     reg  signed [W_U0_ACC-1:0] u0_psh;  // the product aligned to its sum's accumulator LSB
     always @(*) begin
         case (u0_sh2)
@@ -157,44 +208,66 @@ module kalman_fusion_gmr_sg (
     end
 
     // ---- sum 0: out_x_hat (s17.16) from unit 0, written in cycle 8
-    //      why: output x_hat: bound 7.724053e-1 (L1 worst case), format s17.16 (MSB weight 2^0), acc_frac 34, drops 18 bits (Nearest, error var 1.940e-11, mean 2.910e-11), noise gain H2 [1.0], accumulator 36 bits
+    // why: output x_hat: bound 7.724053e-1 (L1 worst case), format s17.16 (MSB weight 2^0),
+    // acc_frac 34, drops 18 bits (Nearest, error var 1.940e-11, mean 2.910e-11), noise gain H2
+    // [1.0], accumulator 36 bits
     localparam integer W_ACC_OUT_X_HAT = 36;  // accumulator: the exact sum's interval needs 36 bits
     localparam integer S_OUT_X_HAT = 18;  // fraction bits dropped: 34 - 16
-    localparam signed [W_ACC_OUT_X_HAT-1:0] HALF_OUT_X_HAT = 36'sd131072;  // half an output LSB: 2^17
-    wire signed [W_ACC_OUT_X_HAT-1:0] acc_out_x_hat = u0_acc;  // unit 0's accumulator in cycle 8: the exact sum
-    wire signed [W_ACC_OUT_X_HAT-1:0] rnd_out_x_hat = acc_out_x_hat + HALF_OUT_X_HAT;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_OUT_X_HAT-1:0] q_out_x_hat = rnd_out_x_hat >>> S_OUT_X_HAT;  // arithmetic shift: toward minus infinity
-    wire signed [W_OUT_X_HAT-1:0] out_x_hat_q = q_out_x_hat[16:0];  // s17.16: low 17 bits (the design proves the value fits)
+    // half an output LSB: 2^17
+    localparam signed [W_ACC_OUT_X_HAT-1:0] HALF_OUT_X_HAT = 36'sd131072;
+    // unit 0's accumulator in cycle 8: the exact sum
+    wire signed [W_ACC_OUT_X_HAT-1:0] acc_out_x_hat = u0_acc;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_OUT_X_HAT-1:0] rnd_out_x_hat = acc_out_x_hat + HALF_OUT_X_HAT;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_OUT_X_HAT-1:0] q_out_x_hat = rnd_out_x_hat >>> S_OUT_X_HAT;
+    // s17.16: low 17 bits (the design proves the value fits)
+    wire signed [W_OUT_X_HAT-1:0] out_x_hat_q = q_out_x_hat[16:0];
 
     // ---- sum 1: x0 (s17.14) from unit 0, written in cycle 12
-    //      why: x0: bound 3.323246e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 32, drops 18 bits (Nearest, error var 3.104e-10, mean 1.164e-10), noise gain H2 [0.21743834513393717], accumulator 35 bits
+    // why: x0: bound 3.323246e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 32, drops
+    // 18 bits (Nearest, error var 3.104e-10, mean 1.164e-10), noise gain H2 [0.21743834513393717],
+    // accumulator 35 bits
     localparam integer W_ACC_X0 = 35;  // accumulator: the exact sum's interval needs 35 bits
     localparam integer S_X0 = 18;  // fraction bits dropped: 32 - 14
     localparam signed [W_ACC_X0-1:0] HALF_X0 = 35'sd131072;  // half an output LSB: 2^17
-    wire signed [W_ACC_X0-1:0] acc_x0 = u0_acc[34:0];  // unit 0's accumulator in cycle 12: the exact sum
-    wire signed [W_ACC_X0-1:0] rnd_x0 = acc_x0 + HALF_X0;  // round half up; the accumulator width includes this constant
+    // unit 0's accumulator in cycle 12: the exact sum
+    wire signed [W_ACC_X0-1:0] acc_x0 = u0_acc[34:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X0-1:0] rnd_x0 = acc_x0 + HALF_X0;
     wire signed [W_ACC_X0-1:0] q_x0 = rnd_x0 >>> S_X0;  // arithmetic shift: toward minus infinity
-    wire signed [W_X0-1:0] x0_q = q_x0[16:0];  // s17.14: low 17 bits (the design proves the value fits)
+    // s17.14: low 17 bits (the design proves the value fits)
+    wire signed [W_X0-1:0] x0_q = q_x0[16:0];
 
     // ---- sum 2: x1 (s17.14) from unit 0, written in cycle 17
-    //      why: x1: bound 3.109089e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 31, drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2 [0.04374609486435191], accumulator 35 bits
+    // why: x1: bound 3.109089e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 31, drops
+    // 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2 [0.04374609486435191],
+    // accumulator 35 bits
     localparam integer W_ACC_X1 = 35;  // accumulator: the exact sum's interval needs 35 bits
     localparam integer S_X1 = 17;  // fraction bits dropped: 31 - 14
     localparam signed [W_ACC_X1-1:0] HALF_X1 = 35'sd65536;  // half an output LSB: 2^16
-    wire signed [W_ACC_X1-1:0] acc_x1 = u0_acc[34:0];  // unit 0's accumulator in cycle 17: the exact sum
-    wire signed [W_ACC_X1-1:0] rnd_x1 = acc_x1 + HALF_X1;  // round half up; the accumulator width includes this constant
+    // unit 0's accumulator in cycle 17: the exact sum
+    wire signed [W_ACC_X1-1:0] acc_x1 = u0_acc[34:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X1-1:0] rnd_x1 = acc_x1 + HALF_X1;
     wire signed [W_ACC_X1-1:0] q_x1 = rnd_x1 >>> S_X1;  // arithmetic shift: toward minus infinity
-    wire signed [W_X1-1:0] x1_q = q_x1[16:0];  // s17.14: low 17 bits (the design proves the value fits)
+    // s17.14: low 17 bits (the design proves the value fits)
+    wire signed [W_X1-1:0] x1_q = q_x1[16:0];
 
     // ---- sum 3: x2 (s17.14) from unit 0, written in cycle 22
-    //      why: x2: bound 3.083107e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 31, drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2 [0.054278388995703857], accumulator 35 bits
+    // why: x2: bound 3.083107e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 31, drops
+    // 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2 [0.054278388995703857],
+    // accumulator 35 bits
     localparam integer W_ACC_X2 = 35;  // accumulator: the exact sum's interval needs 35 bits
     localparam integer S_X2 = 17;  // fraction bits dropped: 31 - 14
     localparam signed [W_ACC_X2-1:0] HALF_X2 = 35'sd65536;  // half an output LSB: 2^16
-    wire signed [W_ACC_X2-1:0] acc_x2 = u0_acc[34:0];  // unit 0's accumulator in cycle 22: the exact sum
-    wire signed [W_ACC_X2-1:0] rnd_x2 = acc_x2 + HALF_X2;  // round half up; the accumulator width includes this constant
+    // unit 0's accumulator in cycle 22: the exact sum
+    wire signed [W_ACC_X2-1:0] acc_x2 = u0_acc[34:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X2-1:0] rnd_x2 = acc_x2 + HALF_X2;
     wire signed [W_ACC_X2-1:0] q_x2 = rnd_x2 >>> S_X2;  // arithmetic shift: toward minus infinity
-    wire signed [W_X2-1:0] x2_q = q_x2[16:0];  // s17.14: low 17 bits (the design proves the value fits)
+    // s17.14: low 17 bits (the design proves the value fits)
+    wire signed [W_X2-1:0] x2_q = q_x2[16:0];
 
     // ---- control, writes and commit ----
     always @(posedge clk) begin

@@ -27,7 +27,7 @@ use ieee.numeric_std.all;
 entity kalman_fusion_gmr_sg is
   port (
     clk   : in  std_logic;  -- rising edge
-    rst   : in  std_logic;  -- synchronous, active high: every register to zero, valid low
+    rst   : in  std_logic;  -- synchronous, active high: state, outputs, control to zero, valid low
     en    : in  std_logic;  -- a sample is taken at a rising edge where en = '1' and ready = '1'
     in_u : in  signed(15 downto 0);  -- in `u`, s16.15 (raw code)
     in_y_gmr : in  signed(15 downto 0);  -- in `y_gmr`, s16.15 (raw code)
@@ -49,11 +49,14 @@ architecture rtl of kalman_fusion_gmr_sg is
   constant W_IN_Y_SG : natural := 16;
   -- port out_x_hat: out `x_hat`, s17.16 (raw code)
   constant W_OUT_X_HAT : natural := 17;
-  -- state x0 s17.14: bound 3.323246e0, MSB 2^2, 0.27 bits of headroom over the bound, LSB 2^-14; greedy descent from the 17-bit baseline (20 moves, inner margin 0.800)
+  -- state x0 s17.14: bound 3.323246e0, MSB 2^2, 0.27 bits of headroom over the bound, LSB 2^-14;
+  -- greedy descent from the 17-bit baseline (20 moves, inner margin 0.800)
   constant W_X0 : natural := 17;
-  -- state x1 s17.14: bound 3.109089e0, MSB 2^2, 0.36 bits of headroom over the bound, LSB 2^-14; greedy descent from the 17-bit baseline (20 moves, inner margin 0.800)
+  -- state x1 s17.14: bound 3.109089e0, MSB 2^2, 0.36 bits of headroom over the bound, LSB 2^-14;
+  -- greedy descent from the 17-bit baseline (20 moves, inner margin 0.800)
   constant W_X1 : natural := 17;
-  -- state x2 s17.14: bound 3.083107e0, MSB 2^2, 0.38 bits of headroom over the bound, LSB 2^-14; greedy descent from the 17-bit baseline (20 moves, inner margin 0.800)
+  -- state x2 s17.14: bound 3.083107e0, MSB 2^2, 0.38 bits of headroom over the bound, LSB 2^-14;
+  -- greedy descent from the 17-bit baseline (20 moves, inner margin 0.800)
   constant W_X2 : natural := 17;
   -- coefficient c_0_0 s16.17
   constant W_C_0_0 : natural := 16;
@@ -149,25 +152,33 @@ architecture rtl of kalman_fusion_gmr_sg is
   constant W_MAC0_ACC : natural := 36;
   -- unit 0 shift index into its 7 distinct shifts (0, 1, 2, 3, 4, 5, 6)
   constant W_MAC0_SH : natural := 3;
-  -- accumulator of out_x_hat, LSB 2^-34: output x_hat: bound 7.724053e-1 (L1 worst case), format s17.16 (MSB weight 2^0), acc_frac 34, drops 18 bits (Nearest, error var 1.940e-11, mean 2.910e-11), noise gain H2 [1.0], accumulator 36 bits
+  -- accumulator of out_x_hat, LSB 2^-34: output x_hat: bound 7.724053e-1 (L1 worst case), format
+  -- s17.16 (MSB weight 2^0), acc_frac 34, drops 18 bits (Nearest, error var 1.940e-11, mean
+  -- 2.910e-11), noise gain H2 [1.0], accumulator 36 bits
   constant W_ACC_OUT_X_HAT : natural := 36;
   -- 2^17: half an LSB of out_x_hat, round half up (the bound includes it)
   constant HALF_OUT_X_HAT : signed(W_ACC_OUT_X_HAT - 1 downto 0) := to_signed(131072, 36);
   -- out_x_hat before overflow handling: drops 18 bit(s) (Nearest): arithmetic shift right
   constant W_Q_OUT_X_HAT : natural := 36;
-  -- accumulator of x0, LSB 2^-32: x0: bound 3.323246e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 32, drops 18 bits (Nearest, error var 3.104e-10, mean 1.164e-10), noise gain H2 [0.21743834513393717], accumulator 35 bits
+  -- accumulator of x0, LSB 2^-32: x0: bound 3.323246e0 (L1 worst case), format s17.14 (MSB weight
+  -- 2^2), acc_frac 32, drops 18 bits (Nearest, error var 3.104e-10, mean 1.164e-10), noise gain H2
+  -- [0.21743834513393717], accumulator 35 bits
   constant W_ACC_X0 : natural := 35;
   -- 2^17: half an LSB of x0, round half up (the bound includes it)
   constant HALF_X0 : signed(W_ACC_X0 - 1 downto 0) := to_signed(131072, 35);
   -- x0 before overflow handling: drops 18 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X0 : natural := 35;
-  -- accumulator of x1, LSB 2^-31: x1: bound 3.109089e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 31, drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2 [0.04374609486435191], accumulator 35 bits
+  -- accumulator of x1, LSB 2^-31: x1: bound 3.109089e0 (L1 worst case), format s17.14 (MSB weight
+  -- 2^2), acc_frac 31, drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2
+  -- [0.04374609486435191], accumulator 35 bits
   constant W_ACC_X1 : natural := 35;
   -- 2^16: half an LSB of x1, round half up (the bound includes it)
   constant HALF_X1 : signed(W_ACC_X1 - 1 downto 0) := to_signed(65536, 35);
   -- x1 before overflow handling: drops 17 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X1 : natural := 35;
-  -- accumulator of x2, LSB 2^-31: x2: bound 3.083107e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 31, drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2 [0.054278388995703857], accumulator 35 bits
+  -- accumulator of x2, LSB 2^-31: x2: bound 3.083107e0 (L1 worst case), format s17.14 (MSB weight
+  -- 2^2), acc_frac 31, drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2
+  -- [0.054278388995703857], accumulator 35 bits
   constant W_ACC_X2 : natural := 35;
   -- 2^16: half an LSB of x2, round half up (the bound includes it)
   constant HALF_X2 : signed(W_ACC_X2 - 1 downto 0) := to_signed(65536, 35);
@@ -175,41 +186,58 @@ architecture rtl of kalman_fusion_gmr_sg is
   constant W_Q_X2 : natural := 35;
 
   signal busy : std_logic;  -- a sample is being computed
-  signal step : unsigned(W_STEP - 1 downto 0);  -- its cycle, 0 at the cycle after the accepting edge
-  signal in_r_u : signed(W_IN_U - 1 downto 0);  -- input `u` of the sample, latched at the accepting edge
-  signal in_r_y_gmr : signed(W_IN_Y_GMR - 1 downto 0);  -- input `y_gmr` of the sample, latched at the accepting edge
-  signal in_r_y_sg : signed(W_IN_Y_SG - 1 downto 0);  -- input `y_sg` of the sample, latched at the accepting edge
+  -- its cycle, 0 at the cycle after the accepting edge
+  signal step : unsigned(W_STEP - 1 downto 0);
+  -- input `u` of the sample, latched at the accepting edge
+  signal in_r_u : signed(W_IN_U - 1 downto 0);
+  -- input `y_gmr` of the sample, latched at the accepting edge
+  signal in_r_y_gmr : signed(W_IN_Y_GMR - 1 downto 0);
+  -- input `y_sg` of the sample, latched at the accepting edge
+  signal in_r_y_sg : signed(W_IN_Y_SG - 1 downto 0);
   signal x0 : signed(W_X0 - 1 downto 0);  -- state register, s17.14
-  signal x0_next : signed(W_X0 - 1 downto 0);  -- shadow of x0: written by its sum, loaded into it at the end of the sample, s17.14
+  -- shadow of x0: written by its sum, loaded into it at the end of the sample, s17.14
+  signal x0_next : signed(W_X0 - 1 downto 0);
   signal x1 : signed(W_X1 - 1 downto 0);  -- state register, s17.14
-  signal x1_next : signed(W_X1 - 1 downto 0);  -- shadow of x1: written by its sum, loaded into it at the end of the sample, s17.14
+  -- shadow of x1: written by its sum, loaded into it at the end of the sample, s17.14
+  signal x1_next : signed(W_X1 - 1 downto 0);
   signal x2 : signed(W_X2 - 1 downto 0);  -- state register, s17.14
-  signal x2_next : signed(W_X2 - 1 downto 0);  -- shadow of x2: written by its sum, loaded into it at the end of the sample, s17.14
-  signal out_x_hat_next : signed(W_OUT_X_HAT - 1 downto 0);  -- shadow of out_x_hat: written by its sum, loaded into the port at the end of the sample, s17.16
-  signal mac0_a : signed(W_MAC0_A - 1 downto 0);  -- unit 0: operand of the op issued last cycle (sign-extended)
+  -- shadow of x2: written by its sum, loaded into it at the end of the sample, s17.14
+  signal x2_next : signed(W_X2 - 1 downto 0);
+  -- shadow of out_x_hat: written by its sum, loaded into the port at the end of the sample, s17.16
+  signal out_x_hat_next : signed(W_OUT_X_HAT - 1 downto 0);
+  -- unit 0: operand of the op issued last cycle (sign-extended)
+  signal mac0_a : signed(W_MAC0_A - 1 downto 0);
   signal mac0_b : signed(W_MAC0_B - 1 downto 0);  -- unit 0: its coefficient raw code
   signal mac0_v1 : std_logic;  -- unit 0: a and b hold an op
   signal mac0_first1 : std_logic;  -- unit 0: that op is the first of its sum
   signal mac0_sh1 : unsigned(W_MAC0_SH - 1 downto 0);  -- unit 0: its shift (index)
-  signal mac0_p : signed(W_MAC0_P - 1 downto 0);  -- unit 0: product a * b of the op issued two cycles ago
+  -- unit 0: product a * b of the op issued two cycles ago
+  signal mac0_p : signed(W_MAC0_P - 1 downto 0);
   signal mac0_v2 : std_logic;  -- unit 0: p holds an op
   signal mac0_first2 : std_logic;  -- unit 0: p's op is the first of its sum
   signal mac0_sh2 : unsigned(W_MAC0_SH - 1 downto 0);  -- unit 0: p's shift (index)
-  signal mac0_acc : signed(W_MAC0_ACC - 1 downto 0);  -- unit 0: accumulator: the sum being computed, at its LSB
+  -- unit 0: accumulator: the sum being computed, at its LSB
+  signal mac0_acc : signed(W_MAC0_ACC - 1 downto 0);
 begin
   ready <= '1' when busy = '0' or step = LAST else '0';
 
   -- One clocked process (fast to simulate): the MAC pipelines, the decode of step into
   -- the ops issued and the sums written in each cycle, the commit and the control.
   fold : process (clk)
-    variable mac0_t : signed(W_MAC0_ACC - 1 downto 0);  -- unit 0: p shifted to its sum's accumulator LSB
-    variable acc_out_x_hat : signed(W_ACC_OUT_X_HAT - 1 downto 0);  -- exact sum, LSB 2^-34: the low bits of mac0_acc's accumulator
-    variable q_out_x_hat : signed(W_Q_OUT_X_HAT - 1 downto 0);  -- out_x_hat in LSBs of 2^-16, before overflow handling
-    variable acc_x0 : signed(W_ACC_X0 - 1 downto 0);  -- exact sum, LSB 2^-32: the low bits of mac0_acc's accumulator
+    -- unit 0: p shifted to its sum's accumulator LSB
+    variable mac0_t : signed(W_MAC0_ACC - 1 downto 0);
+    -- exact sum, LSB 2^-34: the low bits of mac0_acc's accumulator
+    variable acc_out_x_hat : signed(W_ACC_OUT_X_HAT - 1 downto 0);
+    -- out_x_hat in LSBs of 2^-16, before overflow handling
+    variable q_out_x_hat : signed(W_Q_OUT_X_HAT - 1 downto 0);
+    -- exact sum, LSB 2^-32: the low bits of mac0_acc's accumulator
+    variable acc_x0 : signed(W_ACC_X0 - 1 downto 0);
     variable q_x0 : signed(W_Q_X0 - 1 downto 0);  -- x0 in LSBs of 2^-14, before overflow handling
-    variable acc_x1 : signed(W_ACC_X1 - 1 downto 0);  -- exact sum, LSB 2^-31: the low bits of mac0_acc's accumulator
+    -- exact sum, LSB 2^-31: the low bits of mac0_acc's accumulator
+    variable acc_x1 : signed(W_ACC_X1 - 1 downto 0);
     variable q_x1 : signed(W_Q_X1 - 1 downto 0);  -- x1 in LSBs of 2^-14, before overflow handling
-    variable acc_x2 : signed(W_ACC_X2 - 1 downto 0);  -- exact sum, LSB 2^-31: the low bits of mac0_acc's accumulator
+    -- exact sum, LSB 2^-31: the low bits of mac0_acc's accumulator
+    variable acc_x2 : signed(W_ACC_X2 - 1 downto 0);
     variable q_x2 : signed(W_Q_X2 - 1 downto 0);  -- x2 in LSBs of 2^-14, before overflow handling
   begin
     if rising_edge(clk) then
@@ -228,16 +256,8 @@ begin
         x2_next <= (others => '0');
         out_x_hat <= (others => '0');
         out_x_hat_next <= (others => '0');
-        mac0_a <= (others => '0');
-        mac0_b <= (others => '0');
         mac0_v1 <= '0';
-        mac0_first1 <= '0';
-        mac0_sh1 <= (others => '0');
-        mac0_p <= (others => '0');
         mac0_v2 <= '0';
-        mac0_first2 <= '0';
-        mac0_sh2 <= (others => '0');
-        mac0_acc <= (others => '0');
       else
         -- MAC pipelines: product stage, accumulator stage.
         -- unit 0
@@ -340,7 +360,9 @@ begin
               mac0_first1 <= '0';
               mac0_v1 <= '1';
               -- out_x_hat (s17.16) = output of 6 term(s), Nearest rounding, Wrap overflow
-              -- output x_hat: bound 7.724053e-1 (L1 worst case), format s17.16 (MSB weight 2^0), acc_frac 34, drops 18 bits (Nearest, error var 1.940e-11, mean 2.910e-11), noise gain H2 [1.0], accumulator 36 bits
+              -- output x_hat: bound 7.724053e-1 (L1 worst case), format s17.16 (MSB weight 2^0),
+              -- acc_frac 34, drops 18 bits (Nearest, error var 1.940e-11, mean 2.910e-11), noise
+              -- gain H2 [1.0], accumulator 36 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_out_x_hat := mac0_acc(W_ACC_OUT_X_HAT - 1 downto 0);
               q_out_x_hat := shift_right(acc_out_x_hat + HALF_OUT_X_HAT, 18);
@@ -374,7 +396,9 @@ begin
               mac0_first1 <= '0';
               mac0_v1 <= '1';
               -- x0 (s17.14) = next state of 4 term(s), Nearest rounding, Wrap overflow
-              -- x0: bound 3.323246e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 32, drops 18 bits (Nearest, error var 3.104e-10, mean 1.164e-10), noise gain H2 [0.21743834513393717], accumulator 35 bits
+              -- x0: bound 3.323246e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 32,
+              -- drops 18 bits (Nearest, error var 3.104e-10, mean 1.164e-10), noise gain H2
+              -- [0.21743834513393717], accumulator 35 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_x0 := mac0_acc(W_ACC_X0 - 1 downto 0);
               q_x0 := shift_right(acc_x0 + HALF_X0, 18);
@@ -415,7 +439,9 @@ begin
               mac0_first1 <= '0';
               mac0_v1 <= '1';
               -- x1 (s17.14) = next state of 5 term(s), Nearest rounding, Wrap overflow
-              -- x1: bound 3.109089e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 31, drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2 [0.04374609486435191], accumulator 35 bits
+              -- x1: bound 3.109089e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 31,
+              -- drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2
+              -- [0.04374609486435191], accumulator 35 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_x1 := mac0_acc(W_ACC_X1 - 1 downto 0);
               q_x1 := shift_right(acc_x1 + HALF_X1, 17);
@@ -436,7 +462,9 @@ begin
               mac0_v1 <= '1';
             when 22 =>
               -- x2 (s17.14) = next state of 5 term(s), Nearest rounding, Wrap overflow
-              -- x2: bound 3.083107e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 31, drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2 [0.054278388995703857], accumulator 35 bits
+              -- x2: bound 3.083107e0 (L1 worst case), format s17.14 (MSB weight 2^2), acc_frac 31,
+              -- drops 17 bits (Nearest, error var 3.104e-10, mean 2.328e-10), noise gain H2
+              -- [0.054278388995703857], accumulator 35 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_x2 := mac0_acc(W_ACC_X2 - 1 downto 0);
               q_x2 := shift_right(acc_x2 + HALF_X2, 17);

@@ -61,26 +61,46 @@ static inline int64_t qf_wrap_s(uint64_t u, unsigned w)
 }
 
 /* ---- coefficients: raw codes (value = raw * 2^-frac) ---- */
-static const int32_t k_k0_0 = INT32_C(3503); /* k0_0 = 8.35296202794238562e-4 (s13.22, exactly 8.35180282592773438e-4) */
-static const int32_t k_k1_0 = INT32_C(27075); /* k1_0 = 6.45511855532204717e-3 (s16.22, exactly 6.45518302917480469e-3) */
-static const int32_t k_k1_1 = INT32_C(244311); /* k1_1 = 1.86394482955779273e0 (s19.17, exactly 1.86394500732421875e0) */
-static const int32_t k_k2_0 = INT32_C(23571); /* k2_0 = 5.61982235253776722e-3 (s16.22, exactly 5.61976432800292969e-3) */
-static const int32_t k_k2_1 = INT32_C(-464311); /* k2_1 = -8.85602820650654987e-1 (s20.19, exactly -8.85602951049804688e-1) */
-static const int32_t k_k3_0 = INT32_C(376009); /* k3_0 = 1.43436026819622153e0 (s20.18, exactly 1.43436050415039062e0) */
-static const int32_t k_k4_0 = INT32_C(-1324591); /* k4_0 = -2.52645680990366106e0 (s22.19, exactly -2.52645683288574219e0) */
-static const int32_t k_k4_1 = INT32_C(1896905); /* k4_1 = 1.80902953916135889e0 (s22.20, exactly 1.80902957916259766e0) */
-static const int32_t k_k5_0 = INT32_C(296291); /* k5_0 = 1.13026086828013517e0 (s20.18, exactly 1.13026046752929688e0) */
-static const int32_t k_k5_1 = INT32_C(-241641); /* k5_1 = -9.21787204915393232e-1 (s19.18, exactly -9.21787261962890625e-1) */
-static const int32_t k_k6_0 = INT32_C(882403); /* k6_0 = 8.41525102628177479e-1 (s21.20, exactly 8.41525077819824219e-1) */
-static const int32_t k_k7_0 = INT32_C(-101193); /* k7_0 = -1.54408310570419172e0 (s18.16, exactly -1.54408264160156250e0) */
-static const int32_t k_k7_1 = INT32_C(1887671); /* k7_1 = 1.80022333752997366e0 (s22.20, exactly 1.80022335052490234e0) */
-static const int32_t k_k8_0 = INT32_C(104253); /* k8_0 = 7.95387660266527519e-1 (s18.17, exactly 7.95387268066406250e-1) */
-static const int32_t k_k8_1 = INT32_C(-994207); /* k8_1 = -9.48149378623241224e-1 (s21.20, exactly -9.48149681091308594e-1) */
-static const int32_t k_k9_0 = INT32_C(722725); /* k9_0 = 2.75697686173946321e0 (s21.18, exactly 2.75697708129882812e0) */
-static const int32_t k_k10_0 = INT32_C(-5228877); /* k10_0 = -2.49332288046669914e0 (s24.21, exactly -2.49332284927368164e0) */
-static const int32_t k_k10_1 = INT32_C(7892191); /* k10_1 = 1.88164506476331916e0 (s24.22, exactly 1.88164496421813965e0) */
-static const int32_t k_k11_0 = INT32_C(-538227); /* k11_0 = -2.56646687572002707e-1 (s21.21, exactly -2.56646633148193359e-1) */
-static const int32_t k_k11_1 = INT32_C(-231189); /* k11_1 = -8.81916075619681439e-1 (s19.18, exactly -8.81916046142578125e-1) */
+/* sos0_b0 = 8.35296202794238562e-4 (s13.22, exactly 8.35180282592773438e-4) */
+static const int32_t k_sos0_b0 = INT32_C(3503);
+/* sos0_b1 = 6.45511855532204717e-3 (s16.22, exactly 6.45518302917480469e-3) */
+static const int32_t k_sos0_b1 = INT32_C(27075);
+/* sos0_a1 = 1.86394482955779273e0 (s19.17, exactly 1.86394500732421875e0) */
+static const int32_t k_sos0_a1 = INT32_C(244311);
+/* sos0_b2 = 5.61982235253776722e-3 (s16.22, exactly 5.61976432800292969e-3) */
+static const int32_t k_sos0_b2 = INT32_C(23571);
+/* sos0_a2 = -8.85602820650654987e-1 (s20.19, exactly -8.85602951049804688e-1) */
+static const int32_t k_sos0_a2 = INT32_C(-464311);
+/* sos1_b0 = 1.43436026819622153e0 (s20.18, exactly 1.43436050415039062e0) */
+static const int32_t k_sos1_b0 = INT32_C(376009);
+/* sos1_b1 = -2.52645680990366106e0 (s22.19, exactly -2.52645683288574219e0) */
+static const int32_t k_sos1_b1 = INT32_C(-1324591);
+/* sos1_a1 = 1.80902953916135889e0 (s22.20, exactly 1.80902957916259766e0) */
+static const int32_t k_sos1_a1 = INT32_C(1896905);
+/* sos1_b2 = 1.13026086828013517e0 (s20.18, exactly 1.13026046752929688e0) */
+static const int32_t k_sos1_b2 = INT32_C(296291);
+/* sos1_a2 = -9.21787204915393232e-1 (s19.18, exactly -9.21787261962890625e-1) */
+static const int32_t k_sos1_a2 = INT32_C(-241641);
+/* sos2_b0 = 8.41525102628177479e-1 (s21.20, exactly 8.41525077819824219e-1) */
+static const int32_t k_sos2_b0 = INT32_C(882403);
+/* sos2_b1 = -1.54408310570419172e0 (s18.16, exactly -1.54408264160156250e0) */
+static const int32_t k_sos2_b1 = INT32_C(-101193);
+/* sos2_a1 = 1.80022333752997366e0 (s22.20, exactly 1.80022335052490234e0) */
+static const int32_t k_sos2_a1 = INT32_C(1887671);
+/* sos2_b2 = 7.95387660266527519e-1 (s18.17, exactly 7.95387268066406250e-1) */
+static const int32_t k_sos2_b2 = INT32_C(104253);
+/* sos2_a2 = -9.48149378623241224e-1 (s21.20, exactly -9.48149681091308594e-1) */
+static const int32_t k_sos2_a2 = INT32_C(-994207);
+/* sos3_b0 = 2.75697686173946321e0 (s21.18, exactly 2.75697708129882812e0) */
+static const int32_t k_sos3_b0 = INT32_C(722725);
+/* sos3_b1 = -2.49332288046669914e0 (s24.21, exactly -2.49332284927368164e0) */
+static const int32_t k_sos3_b1 = INT32_C(-5228877);
+/* sos3_a1 = 1.88164506476331916e0 (s24.22, exactly 1.88164496421813965e0) */
+static const int32_t k_sos3_a1 = INT32_C(7892191);
+/* sos3_b2 = -2.56646687572002707e-1 (s21.21, exactly -2.56646633148193359e-1) */
+static const int32_t k_sos3_b2 = INT32_C(-538227);
+/* sos3_a2 = -8.81916075619681439e-1 (s19.18, exactly -8.81916046142578125e-1) */
+static const int32_t k_sos3_a2 = INT32_C(-231189);
 
 void sensor_gmr8_init(sensor_gmr8_state *s)
 {
@@ -99,96 +119,161 @@ void sensor_gmr8_step(sensor_gmr8_state *s, const sensor_gmr8_port_t in[SENSOR_G
 {
     const int32_t in_x = (int32_t)in[0]; /* x: s16.15 */
 
-    /* signal w0 (s23.21) = nearest wrap of 2 term(s), exact in s39 with LSB 2^-37 (uint64_t accumulator); shift 16 */
-    /* why: w0: bound 1.000031e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 37, drops 16 bits (Nearest, error var 1.895e-14, mean 3.638e-12), noise gain H2 [103.1817217995425], accumulator 39 bits */
+    /* signal w0 (s23.21) = nearest wrap of 2 term(s), exact in s39 with LSB 2^-37 (uint64_t
+     * accumulator); shift 16
+     */
+    /* why: w0: bound 1.000031e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 37,
+     * drops 16 bits (Nearest, error var 1.895e-14, mean 3.638e-12), noise gain H2
+     * [103.1817217995425], accumulator 39 bits
+     */
     uint64_t acc_w0 = UINT64_C(32768); /* + 2^15: round half up */
-    acc_w0 += (uint64_t)qf_smul32(k_k0_0, in_x); /* k0_0 * x (s16.15), << 0 */
+    acc_w0 += (uint64_t)qf_smul32(k_sos0_b0, in_x); /* sos0_b0 * x (s16.15), << 0 */
     acc_w0 += (uint64_t)((uint64_t)s->s0_1 << 15); /* 1 * s0_1 (s23.22), << 15 */
     const int32_t w0 = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_w0), 16u), 23u);
 
-    /* next state s0_1 (s23.22) = nearest wrap of 3 term(s), exact in s42 with LSB 2^-38 (uint64_t accumulator); shift 16 */
-    /* why: s0_1: bound 9.991954e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 38, drops 16 bits (Nearest, error var 4.737e-15, mean 1.819e-12), noise gain H2 [103.18172179954227], accumulator 42 bits */
+    /* next state s0_1 (s23.22) = nearest wrap of 3 term(s), exact in s42 with LSB 2^-38
+     * (uint64_t accumulator); shift 16
+     */
+    /* why: s0_1: bound 9.991954e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 38,
+     * drops 16 bits (Nearest, error var 4.737e-15, mean 1.819e-12), noise gain H2
+     * [103.18172179954227], accumulator 42 bits
+     */
     uint64_t acc_s0_1_next = UINT64_C(32768); /* + 2^15: round half up */
-    acc_s0_1_next += ((uint64_t)qf_smul32(k_k1_0, in_x) << 1); /* k1_0 * x (s16.15), << 1 */
-    acc_s0_1_next += (uint64_t)qf_smul32(k_k1_1, w0); /* k1_1 * w0 (s23.21), << 0 */
+    acc_s0_1_next += ((uint64_t)qf_smul32(k_sos0_b1, in_x) << 1); /* sos0_b1 * x (s16.15), << 1 */
+    acc_s0_1_next += (uint64_t)qf_smul32(k_sos0_a1, w0); /* sos0_a1 * w0 (s23.21), << 0 */
     acc_s0_1_next += (uint64_t)((uint64_t)s->s0_2 << 16); /* 1 * s0_2 (s23.22), << 16 */
     const int32_t s0_1_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_s0_1_next), 16u), 23u);
 
-    /* next state s0_2 (s23.22) = nearest wrap of 2 term(s), exact in s42 with LSB 2^-40 (uint64_t accumulator); shift 18 */
-    /* why: s0_2: bound 8.897708e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 40, drops 18 bits (Nearest, error var 4.737e-15, mean 4.547e-13), noise gain H2 [103.18172179954227], accumulator 42 bits */
+    /* next state s0_2 (s23.22) = nearest wrap of 2 term(s), exact in s42 with LSB 2^-40
+     * (uint64_t accumulator); shift 18
+     */
+    /* why: s0_2: bound 8.897708e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 40,
+     * drops 18 bits (Nearest, error var 4.737e-15, mean 4.547e-13), noise gain H2
+     * [103.18172179954227], accumulator 42 bits
+     */
     uint64_t acc_s0_2_next = UINT64_C(131072); /* + 2^17: round half up */
-    acc_s0_2_next += ((uint64_t)qf_smul32(k_k2_0, in_x) << 3); /* k2_0 * x (s16.15), << 3 */
-    acc_s0_2_next += (uint64_t)qf_smul32(k_k2_1, w0); /* k2_1 * w0 (s23.21), << 0 */
+    acc_s0_2_next += ((uint64_t)qf_smul32(k_sos0_b2, in_x) << 3); /* sos0_b2 * x (s16.15), << 3 */
+    acc_s0_2_next += (uint64_t)qf_smul32(k_sos0_a2, w0); /* sos0_a2 * w0 (s23.21), << 0 */
     const int32_t s0_2_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_s0_2_next), 18u), 23u);
 
-    /* signal w1 (s23.21) = nearest wrap of 2 term(s), exact in s43 with LSB 2^-39 (uint64_t accumulator); shift 18 */
-    /* why: w1: bound 1.000061e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 39, drops 18 bits (Nearest, error var 1.895e-14, mean 9.095e-13), noise gain H2 [58.39521278578372], accumulator 43 bits */
+    /* signal w1 (s23.21) = nearest wrap of 2 term(s), exact in s43 with LSB 2^-39 (uint64_t
+     * accumulator); shift 18
+     */
+    /* why: w1: bound 1.000061e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 39,
+     * drops 18 bits (Nearest, error var 1.895e-14, mean 9.095e-13), noise gain H2
+     * [58.39521278578372], accumulator 43 bits
+     */
     uint64_t acc_w1 = UINT64_C(131072); /* + 2^17: round half up */
-    acc_w1 += (uint64_t)qf_smul32(k_k3_0, w0); /* k3_0 * w0 (s23.21), << 0 */
+    acc_w1 += (uint64_t)qf_smul32(k_sos1_b0, w0); /* sos1_b0 * w0 (s23.21), << 0 */
     acc_w1 += (uint64_t)((uint64_t)s->s1_1 << 18); /* 1 * s1_1 (s23.21), << 18 */
     const int32_t w1 = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_w1), 18u), 23u);
 
-    /* next state s1_1 (s23.21) = nearest wrap of 3 term(s), exact in s46 with LSB 2^-41 (uint64_t accumulator); shift 20 */
-    /* why: s1_1: bound 1.405501e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 41, drops 20 bits (Nearest, error var 1.895e-14, mean 2.274e-13), noise gain H2 [58.39521278578369], accumulator 46 bits */
+    /* next state s1_1 (s23.21) = nearest wrap of 3 term(s), exact in s46 with LSB 2^-41
+     * (uint64_t accumulator); shift 20
+     */
+    /* why: s1_1: bound 1.405501e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 41,
+     * drops 20 bits (Nearest, error var 1.895e-14, mean 2.274e-13), noise gain H2
+     * [58.39521278578369], accumulator 46 bits
+     */
     uint64_t acc_s1_1_next = UINT64_C(524288); /* + 2^19: round half up */
-    acc_s1_1_next += ((uint64_t)qf_smul32(k_k4_0, w0) << 1); /* k4_0 * w0 (s23.21), << 1 */
-    acc_s1_1_next += (uint64_t)qf_smul32(k_k4_1, w1); /* k4_1 * w1 (s23.21), << 0 */
+    acc_s1_1_next += ((uint64_t)qf_smul32(k_sos1_b1, w0) << 1); /* sos1_b1 * w0 (s23.21), << 1 */
+    acc_s1_1_next += (uint64_t)qf_smul32(k_sos1_a1, w1); /* sos1_a1 * w1 (s23.21), << 0 */
     acc_s1_1_next += (uint64_t)((uint64_t)s->s1_2 << 19); /* 1 * s1_2 (s24.22), << 19 */
     const int32_t s1_1_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_s1_1_next), 20u), 23u);
 
-    /* next state s1_2 (s24.22) = nearest wrap of 2 term(s), exact in s43 with LSB 2^-39 (uint64_t accumulator); shift 17 */
-    /* why: s1_2: bound 1.154114e0 (L1 worst case), format s24.22 (MSB weight 2^1), acc_frac 39, drops 17 bits (Nearest, error var 4.737e-15, mean 9.095e-13), noise gain H2 [58.39521278578369], accumulator 43 bits */
+    /* next state s1_2 (s24.22) = nearest wrap of 2 term(s), exact in s43 with LSB 2^-39
+     * (uint64_t accumulator); shift 17
+     */
+    /* why: s1_2: bound 1.154114e0 (L1 worst case), format s24.22 (MSB weight 2^1), acc_frac 39,
+     * drops 17 bits (Nearest, error var 4.737e-15, mean 9.095e-13), noise gain H2
+     * [58.39521278578369], accumulator 43 bits
+     */
     uint64_t acc_s1_2_next = UINT64_C(65536); /* + 2^16: round half up */
-    acc_s1_2_next += (uint64_t)qf_smul32(k_k5_0, w0); /* k5_0 * w0 (s23.21), << 0 */
-    acc_s1_2_next += (uint64_t)qf_smul32(k_k5_1, w1); /* k5_1 * w1 (s23.21), << 0 */
+    acc_s1_2_next += (uint64_t)qf_smul32(k_sos1_b2, w0); /* sos1_b2 * w0 (s23.21), << 0 */
+    acc_s1_2_next += (uint64_t)qf_smul32(k_sos1_a2, w1); /* sos1_a2 * w1 (s23.21), << 0 */
     const int32_t s1_2_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_s1_2_next), 17u), 24u);
 
-    /* signal w2 (s23.21) = nearest wrap of 2 term(s), exact in s44 with LSB 2^-41 (uint64_t accumulator); shift 20 */
-    /* why: w2: bound 1.000099e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 41, drops 20 bits (Nearest, error var 1.895e-14, mean 2.274e-13), noise gain H2 [75.03245666365825], accumulator 44 bits */
+    /* signal w2 (s23.21) = nearest wrap of 2 term(s), exact in s44 with LSB 2^-41 (uint64_t
+     * accumulator); shift 20
+     */
+    /* why: w2: bound 1.000099e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 41,
+     * drops 20 bits (Nearest, error var 1.895e-14, mean 2.274e-13), noise gain H2
+     * [75.03245666365825], accumulator 44 bits
+     */
     uint64_t acc_w2 = UINT64_C(524288); /* + 2^19: round half up */
-    acc_w2 += (uint64_t)qf_smul32(k_k6_0, w1); /* k6_0 * w1 (s23.21), << 0 */
+    acc_w2 += (uint64_t)qf_smul32(k_sos2_b0, w1); /* sos2_b0 * w1 (s23.21), << 0 */
     acc_w2 += (uint64_t)((uint64_t)s->s2_1 << 19); /* 1 * s2_1 (s24.22), << 19 */
     const int32_t w2 = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_w2), 20u), 23u);
 
-    /* next state s2_1 (s24.22) = nearest wrap of 3 term(s), exact in s45 with LSB 2^-41 (uint64_t accumulator); shift 19 */
-    /* why: s2_1: bound 1.033035e0 (L1 worst case), format s24.22 (MSB weight 2^1), acc_frac 41, drops 19 bits (Nearest, error var 4.737e-15, mean 2.274e-13), noise gain H2 [75.03245666365832], accumulator 45 bits */
+    /* next state s2_1 (s24.22) = nearest wrap of 3 term(s), exact in s45 with LSB 2^-41
+     * (uint64_t accumulator); shift 19
+     */
+    /* why: s2_1: bound 1.033035e0 (L1 worst case), format s24.22 (MSB weight 2^1), acc_frac 41,
+     * drops 19 bits (Nearest, error var 4.737e-15, mean 2.274e-13), noise gain H2
+     * [75.03245666365832], accumulator 45 bits
+     */
     uint64_t acc_s2_1_next = UINT64_C(262144); /* + 2^18: round half up */
-    acc_s2_1_next += ((uint64_t)qf_smul32(k_k7_0, w1) << 4); /* k7_0 * w1 (s23.21), << 4 */
-    acc_s2_1_next += (uint64_t)qf_smul32(k_k7_1, w2); /* k7_1 * w2 (s23.21), << 0 */
+    acc_s2_1_next += ((uint64_t)qf_smul32(k_sos2_b1, w1) << 4); /* sos2_b1 * w1 (s23.21), << 4 */
+    acc_s2_1_next += (uint64_t)qf_smul32(k_sos2_a1, w2); /* sos2_a1 * w2 (s23.21), << 0 */
     acc_s2_1_next += (uint64_t)((uint64_t)s->s2_2 << 19); /* 1 * s2_2 (s23.22), << 19 */
     const int32_t s2_1_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_s2_1_next), 19u), 24u);
 
-    /* next state s2_2 (s23.22) = nearest wrap of 2 term(s), exact in s44 with LSB 2^-41 (uint64_t accumulator); shift 19 */
-    /* why: s2_2: bound 9.774779e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 41, drops 19 bits (Nearest, error var 4.737e-15, mean 2.274e-13), noise gain H2 [75.03245666365832], accumulator 44 bits */
+    /* next state s2_2 (s23.22) = nearest wrap of 2 term(s), exact in s44 with LSB 2^-41
+     * (uint64_t accumulator); shift 19
+     */
+    /* why: s2_2: bound 9.774779e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 41,
+     * drops 19 bits (Nearest, error var 4.737e-15, mean 2.274e-13), noise gain H2
+     * [75.03245666365832], accumulator 44 bits
+     */
     uint64_t acc_s2_2_next = UINT64_C(262144); /* + 2^18: round half up */
-    acc_s2_2_next += ((uint64_t)qf_smul32(k_k8_0, w1) << 3); /* k8_0 * w1 (s23.21), << 3 */
-    acc_s2_2_next += (uint64_t)qf_smul32(k_k8_1, w2); /* k8_1 * w2 (s23.21), << 0 */
+    acc_s2_2_next += ((uint64_t)qf_smul32(k_sos2_b2, w1) << 3); /* sos2_b2 * w1 (s23.21), << 3 */
+    acc_s2_2_next += (uint64_t)qf_smul32(k_sos2_a2, w2); /* sos2_a2 * w2 (s23.21), << 0 */
     const int32_t s2_2_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_s2_2_next), 19u), 23u);
 
-    /* signal w3 (s24.19) = nearest wrap of 2 term(s), exact in s44 with LSB 2^-39 (uint64_t accumulator); shift 20 */
-    /* why: w3: bound 8.808779e0 (L1 worst case), format s24.19 (MSB weight 2^4), acc_frac 39, drops 20 bits (Nearest, error var 3.032e-13, mean 9.095e-13), noise gain H2 [124.98414369171086], accumulator 44 bits */
+    /* signal w3 (s24.19) = nearest wrap of 2 term(s), exact in s44 with LSB 2^-39 (uint64_t
+     * accumulator); shift 20
+     */
+    /* why: w3: bound 8.808779e0 (L1 worst case), format s24.19 (MSB weight 2^4), acc_frac 39,
+     * drops 20 bits (Nearest, error var 3.032e-13, mean 9.095e-13), noise gain H2
+     * [124.98414369171086], accumulator 44 bits
+     */
     uint64_t acc_w3 = UINT64_C(524288); /* + 2^19: round half up */
-    acc_w3 += (uint64_t)qf_smul32(k_k9_0, w2); /* k9_0 * w2 (s23.21), << 0 */
+    acc_w3 += (uint64_t)qf_smul32(k_sos3_b0, w2); /* sos3_b0 * w2 (s23.21), << 0 */
     acc_w3 += (uint64_t)((uint64_t)s->s3_1 << 19); /* 1 * s3_1 (s24.20), << 19 */
     const int32_t w3 = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_w3), 20u), 24u);
 
-    /* next state s3_1 (s24.20) = nearest wrap of 3 term(s), exact in s49 with LSB 2^-42 (uint64_t accumulator); shift 22 */
-    /* why: s3_1: bound 7.915274e0 (L1 worst case), format s24.20 (MSB weight 2^3), acc_frac 42, drops 22 bits (Nearest, error var 7.579e-14, mean 1.137e-13), noise gain H2 [124.98414369171086], accumulator 49 bits */
+    /* next state s3_1 (s24.20) = nearest wrap of 3 term(s), exact in s49 with LSB 2^-42
+     * (uint64_t accumulator); shift 22
+     */
+    /* why: s3_1: bound 7.915274e0 (L1 worst case), format s24.20 (MSB weight 2^3), acc_frac 42,
+     * drops 22 bits (Nearest, error var 7.579e-14, mean 1.137e-13), noise gain H2
+     * [124.98414369171086], accumulator 49 bits
+     */
     uint64_t acc_s3_1_next = UINT64_C(2097152); /* + 2^21: round half up */
-    acc_s3_1_next += (uint64_t)qf_smul32(k_k10_0, w2); /* k10_0 * w2 (s23.21), << 0 */
-    acc_s3_1_next += ((uint64_t)qf_smul32(k_k10_1, w3) << 1); /* k10_1 * w3 (s24.19), << 1 */
+    acc_s3_1_next += (uint64_t)qf_smul32(k_sos3_b1, w2); /* sos3_b1 * w2 (s23.21), << 0 */
+    acc_s3_1_next += ((uint64_t)qf_smul32(k_sos3_a1, w3) << 1); /* sos3_a1 * w3 (s24.19), << 1 */
     acc_s3_1_next += (uint64_t)((uint64_t)s->s3_2 << 22); /* 1 * s3_2 (s24.20), << 22 */
     const int32_t s3_1_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_s3_1_next), 22u), 24u);
 
-    /* next state s3_2 (s24.20) = nearest wrap of 2 term(s), exact in s47 with LSB 2^-42 (uint64_t accumulator); shift 22 */
-    /* why: s3_2: bound 7.895239e0 (L1 worst case), format s24.20 (MSB weight 2^3), acc_frac 42, drops 22 bits (Nearest, error var 7.579e-14, mean 1.137e-13), noise gain H2 [124.98414369171086], accumulator 47 bits */
+    /* next state s3_2 (s24.20) = nearest wrap of 2 term(s), exact in s47 with LSB 2^-42
+     * (uint64_t accumulator); shift 22
+     */
+    /* why: s3_2: bound 7.895239e0 (L1 worst case), format s24.20 (MSB weight 2^3), acc_frac 42,
+     * drops 22 bits (Nearest, error var 7.579e-14, mean 1.137e-13), noise gain H2
+     * [124.98414369171086], accumulator 47 bits
+     */
     uint64_t acc_s3_2_next = UINT64_C(2097152); /* + 2^21: round half up */
-    acc_s3_2_next += (uint64_t)qf_smul32(k_k11_0, w2); /* k11_0 * w2 (s23.21), << 0 */
-    acc_s3_2_next += ((uint64_t)qf_smul32(k_k11_1, w3) << 5); /* k11_1 * w3 (s24.19), << 5 */
+    acc_s3_2_next += (uint64_t)qf_smul32(k_sos3_b2, w2); /* sos3_b2 * w2 (s23.21), << 0 */
+    acc_s3_2_next += ((uint64_t)qf_smul32(k_sos3_a2, w3) << 5); /* sos3_a2 * w3 (s24.19), << 5 */
     const int32_t s3_2_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_s3_2_next), 22u), 24u);
 
-    /* output y (s18.13) = nearest wrap of 1 term(s), exact in s25 with LSB 2^-19 (uint32_t accumulator); shift 6 */
-    /* why: output y: bound 8.808840e0 (L1 worst case), format s18.13 (MSB weight 2^4), acc_frac 19, drops 6 bits (Nearest, error var 1.241e-9, mean 9.537e-7), noise gain H2 [1.0], accumulator 25 bits */
+    /* output y (s18.13) = nearest wrap of 1 term(s), exact in s25 with LSB 2^-19 (uint32_t
+     * accumulator); shift 6
+     */
+    /* why: output y: bound 8.808840e0 (L1 worst case), format s18.13 (MSB weight 2^4), acc_frac
+     * 19, drops 6 bits (Nearest, error var 1.241e-9, mean 9.537e-7), noise gain H2 [1.0],
+     * accumulator 25 bits
+     */
     uint32_t acc_out_y = UINT32_C(32); /* + 2^5: round half up */
     acc_out_y += (uint32_t)(uint32_t)w3; /* 1 * w3 (s24.19), << 0 */
     out[0] = (sensor_gmr8_port_t)qf_wrap_s((uint64_t)qf_asr64((int64_t)qf_s32(acc_out_y), 6u), 18u);

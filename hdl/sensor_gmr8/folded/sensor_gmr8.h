@@ -31,14 +31,38 @@ typedef int32_t sensor_gmr8_port_t;
 
 /* Filter state: the raw code of every state register. */
 typedef struct {
-    int32_t s0_1; /* s23.22: bound 9.991954e-1, MSB 2^0, 0.00 bits of headroom over the bound, LSB 2^-22; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800) */
-    int32_t s0_2; /* s23.22: bound 8.897708e-1, MSB 2^0, 0.17 bits of headroom over the bound, LSB 2^-22; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800) */
-    int32_t s1_1; /* s23.21: bound 1.405501e0, MSB 2^1, 0.51 bits of headroom over the bound, LSB 2^-21; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800) */
-    int32_t s1_2; /* s24.22: bound 1.154114e0, MSB 2^1, 0.79 bits of headroom over the bound, LSB 2^-22; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800) */
-    int32_t s2_1; /* s24.22: bound 1.033035e0, MSB 2^1, 0.95 bits of headroom over the bound, LSB 2^-22; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800) */
-    int32_t s2_2; /* s23.22: bound 9.774779e-1, MSB 2^0, 0.03 bits of headroom over the bound, LSB 2^-22; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800) */
-    int32_t s3_1; /* s24.20: bound 7.915274e0, MSB 2^3, 0.02 bits of headroom over the bound, LSB 2^-20; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800) */
-    int32_t s3_2; /* s24.20: bound 7.895239e0, MSB 2^3, 0.02 bits of headroom over the bound, LSB 2^-20; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800) */
+    /* s23.22: bound 9.991954e-1, MSB 2^0, 0.00 bits of headroom over the bound, LSB 2^-22;
+     * greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
+     */
+    int32_t s0_1;
+    /* s23.22: bound 8.897708e-1, MSB 2^0, 0.17 bits of headroom over the bound, LSB 2^-22;
+     * greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
+     */
+    int32_t s0_2;
+    /* s23.21: bound 1.405501e0, MSB 2^1, 0.51 bits of headroom over the bound, LSB 2^-21; greedy
+     * descent from the 24-bit baseline (29 moves, inner margin 0.800)
+     */
+    int32_t s1_1;
+    /* s24.22: bound 1.154114e0, MSB 2^1, 0.79 bits of headroom over the bound, LSB 2^-22; greedy
+     * descent from the 24-bit baseline (29 moves, inner margin 0.800)
+     */
+    int32_t s1_2;
+    /* s24.22: bound 1.033035e0, MSB 2^1, 0.95 bits of headroom over the bound, LSB 2^-22; greedy
+     * descent from the 24-bit baseline (29 moves, inner margin 0.800)
+     */
+    int32_t s2_1;
+    /* s23.22: bound 9.774779e-1, MSB 2^0, 0.03 bits of headroom over the bound, LSB 2^-22;
+     * greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
+     */
+    int32_t s2_2;
+    /* s24.20: bound 7.915274e0, MSB 2^3, 0.02 bits of headroom over the bound, LSB 2^-20; greedy
+     * descent from the 24-bit baseline (29 moves, inner margin 0.800)
+     */
+    int32_t s3_1;
+    /* s24.20: bound 7.895239e0, MSB 2^3, 0.02 bits of headroom over the bound, LSB 2^-20; greedy
+     * descent from the 24-bit baseline (29 moves, inner margin 0.800)
+     */
+    int32_t s3_2;
 } sensor_gmr8_state;
 
 /* Zero state (the model's initial state). */

@@ -26,18 +26,42 @@ module sensor_gmr8 (
     // ---- widths of ports, states and signals ----
     localparam integer W_IN_X = 16;  // input x is s16.15
     localparam integer W_OUT_Y = 18;  // output y is s18.13
-    localparam integer W_S0_1 = 23;  // state s0_1 is s23.22: bound 9.991954e-1, MSB 2^0, 0.00 bits of headroom over the bound, LSB 2^-22; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
-    localparam integer W_S0_2 = 23;  // state s0_2 is s23.22: bound 8.897708e-1, MSB 2^0, 0.17 bits of headroom over the bound, LSB 2^-22; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
-    localparam integer W_S1_1 = 23;  // state s1_1 is s23.21: bound 1.405501e0, MSB 2^1, 0.51 bits of headroom over the bound, LSB 2^-21; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
-    localparam integer W_S1_2 = 24;  // state s1_2 is s24.22: bound 1.154114e0, MSB 2^1, 0.79 bits of headroom over the bound, LSB 2^-22; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
-    localparam integer W_S2_1 = 24;  // state s2_1 is s24.22: bound 1.033035e0, MSB 2^1, 0.95 bits of headroom over the bound, LSB 2^-22; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
-    localparam integer W_S2_2 = 23;  // state s2_2 is s23.22: bound 9.774779e-1, MSB 2^0, 0.03 bits of headroom over the bound, LSB 2^-22; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
-    localparam integer W_S3_1 = 24;  // state s3_1 is s24.20: bound 7.915274e0, MSB 2^3, 0.02 bits of headroom over the bound, LSB 2^-20; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
-    localparam integer W_S3_2 = 24;  // state s3_2 is s24.20: bound 7.895239e0, MSB 2^3, 0.02 bits of headroom over the bound, LSB 2^-20; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
-    localparam integer W_W0 = 23;  // signal w0 is s23.21: bound 1.000031e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB 2^-21; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
-    localparam integer W_W1 = 23;  // signal w1 is s23.21: bound 1.000061e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB 2^-21; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
-    localparam integer W_W2 = 23;  // signal w2 is s23.21: bound 1.000099e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB 2^-21; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
-    localparam integer W_W3 = 24;  // signal w3 is s24.19: bound 8.808779e0, MSB 2^4, 0.86 bits of headroom over the bound, LSB 2^-19; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
+    // state s0_1 is s23.22: bound 9.991954e-1, MSB 2^0, 0.00 bits of headroom over the bound, LSB
+    // 2^-22; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
+    localparam integer W_S0_1 = 23;
+    // state s0_2 is s23.22: bound 8.897708e-1, MSB 2^0, 0.17 bits of headroom over the bound, LSB
+    // 2^-22; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
+    localparam integer W_S0_2 = 23;
+    // state s1_1 is s23.21: bound 1.405501e0, MSB 2^1, 0.51 bits of headroom over the bound, LSB
+    // 2^-21; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
+    localparam integer W_S1_1 = 23;
+    // state s1_2 is s24.22: bound 1.154114e0, MSB 2^1, 0.79 bits of headroom over the bound, LSB
+    // 2^-22; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
+    localparam integer W_S1_2 = 24;
+    // state s2_1 is s24.22: bound 1.033035e0, MSB 2^1, 0.95 bits of headroom over the bound, LSB
+    // 2^-22; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
+    localparam integer W_S2_1 = 24;
+    // state s2_2 is s23.22: bound 9.774779e-1, MSB 2^0, 0.03 bits of headroom over the bound, LSB
+    // 2^-22; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
+    localparam integer W_S2_2 = 23;
+    // state s3_1 is s24.20: bound 7.915274e0, MSB 2^3, 0.02 bits of headroom over the bound, LSB
+    // 2^-20; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
+    localparam integer W_S3_1 = 24;
+    // state s3_2 is s24.20: bound 7.895239e0, MSB 2^3, 0.02 bits of headroom over the bound, LSB
+    // 2^-20; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
+    localparam integer W_S3_2 = 24;
+    // signal w0 is s23.21: bound 1.000031e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB
+    // 2^-21; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
+    localparam integer W_W0 = 23;
+    // signal w1 is s23.21: bound 1.000061e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB
+    // 2^-21; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
+    localparam integer W_W1 = 23;
+    // signal w2 is s23.21: bound 1.000099e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB
+    // 2^-21; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
+    localparam integer W_W2 = 23;
+    // signal w3 is s24.19: bound 8.808779e0, MSB 2^4, 0.86 bits of headroom over the bound, LSB
+    // 2^-19; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
+    localparam integer W_W3 = 24;
 
     // ---- schedule control ----
     localparam integer W_STEP = 6;  // step counter bits: 0..36
@@ -50,30 +74,51 @@ module sensor_gmr8 (
     wire accept = en & ready;
 
     // ---- coefficients (raw codes; value = raw * 2^-frac) ----
-    localparam signed [12:0] K0_0 = 13'sd3503;  // s13.22 = 8.351802825927734e-4 (target 8.352962027942386e-4)
-    localparam signed [15:0] K1_0 = 16'sd27075;  // s16.22 = 6.455183029174805e-3 (target 6.455118555322047e-3)
-    localparam signed [15:0] K2_0 = 16'sd23571;  // s16.22 = 5.61976432800293e-3 (target 5.619822352537767e-3)
-    localparam signed [17:0] K7_0 = 18'sh274b7;  // s18.16 = -1.5440826416015625e0 (target -1.5440831057041917e0)
-    localparam signed [17:0] K8_0 = 18'sd104253;  // s18.17 = 7.953872680664063e-1 (target 7.953876602665275e-1)
-    localparam signed [18:0] K11_1 = 19'sh478eb;  // s19.18 = -8.819160461425781e-1 (target -8.819160756196814e-1)
-    localparam signed [18:0] K1_1 = 19'sd244311;  // s19.17 = 1.8639450073242188e0 (target 1.8639448295577927e0)
-    localparam signed [18:0] K5_1 = 19'sh45017;  // s19.18 = -9.217872619628906e-1 (target -9.217872049153932e-1)
-    localparam signed [19:0] K2_1 = 20'sh8ea49;  // s20.19 = -8.856029510498047e-1 (target -8.85602820650655e-1)
-    localparam signed [19:0] K3_0 = 20'sd376009;  // s20.18 = 1.4343605041503906e0 (target 1.4343602681962215e0)
-    localparam signed [19:0] K5_0 = 20'sd296291;  // s20.18 = 1.1302604675292969e0 (target 1.1302608682801352e0)
-    localparam signed [20:0] K11_0 = 21'sh17c98d;  // s21.21 = -2.5664663314819336e-1 (target -2.566466875720027e-1)
-    localparam signed [20:0] K6_0 = 21'sd882403;  // s21.20 = 8.415250778198242e-1 (target 8.415251026281775e-1)
-    localparam signed [20:0] K8_1 = 21'sh10d461;  // s21.20 = -9.481496810913086e-1 (target -9.481493786232412e-1)
-    localparam signed [20:0] K9_0 = 21'sd722725;  // s21.18 = 2.756977081298828e0 (target 2.756976861739463e0)
-    localparam signed [21:0] K4_0 = 22'sh2bc9d1;  // s22.19 = -2.526456832885742e0 (target -2.526456809903661e0)
-    localparam signed [21:0] K4_1 = 22'sd1896905;  // s22.20 = 1.8090295791625977e0 (target 1.809029539161359e0)
-    localparam signed [21:0] K7_1 = 22'sd1887671;  // s22.20 = 1.8002233505249023e0 (target 1.8002233375299737e0)
-    localparam signed [23:0] K10_0 = 24'shb036b3;  // s24.21 = -2.4933228492736816e0 (target -2.493322880466699e0)
-    localparam signed [23:0] K10_1 = 24'sd7892191;  // s24.22 = 1.8816449642181396e0 (target 1.8816450647633192e0)
+    // s13.22 = 8.351802825927734e-4 (target 8.352962027942386e-4)
+    localparam signed [12:0] SOS0_B0 = 13'sd3503;
+    // s16.22 = 6.455183029174805e-3 (target 6.455118555322047e-3)
+    localparam signed [15:0] SOS0_B1 = 16'sd27075;
+    // s16.22 = 5.61976432800293e-3 (target 5.619822352537767e-3)
+    localparam signed [15:0] SOS0_B2 = 16'sd23571;
+    // s18.16 = -1.5440826416015625e0 (target -1.5440831057041917e0)
+    localparam signed [17:0] SOS2_B1 = 18'sh274b7;
+    // s18.17 = 7.953872680664063e-1 (target 7.953876602665275e-1)
+    localparam signed [17:0] SOS2_B2 = 18'sd104253;
+    // s19.17 = 1.8639450073242188e0 (target 1.8639448295577927e0)
+    localparam signed [18:0] SOS0_A1 = 19'sd244311;
+    // s19.18 = -9.217872619628906e-1 (target -9.217872049153932e-1)
+    localparam signed [18:0] SOS1_A2 = 19'sh45017;
+    // s19.18 = -8.819160461425781e-1 (target -8.819160756196814e-1)
+    localparam signed [18:0] SOS3_A2 = 19'sh478eb;
+    // s20.19 = -8.856029510498047e-1 (target -8.85602820650655e-1)
+    localparam signed [19:0] SOS0_A2 = 20'sh8ea49;
+    // s20.18 = 1.4343605041503906e0 (target 1.4343602681962215e0)
+    localparam signed [19:0] SOS1_B0 = 20'sd376009;
+    // s20.18 = 1.1302604675292969e0 (target 1.1302608682801352e0)
+    localparam signed [19:0] SOS1_B2 = 20'sd296291;
+    // s21.20 = -9.481496810913086e-1 (target -9.481493786232412e-1)
+    localparam signed [20:0] SOS2_A2 = 21'sh10d461;
+    // s21.20 = 8.415250778198242e-1 (target 8.415251026281775e-1)
+    localparam signed [20:0] SOS2_B0 = 21'sd882403;
+    // s21.18 = 2.756977081298828e0 (target 2.756976861739463e0)
+    localparam signed [20:0] SOS3_B0 = 21'sd722725;
+    // s21.21 = -2.5664663314819336e-1 (target -2.566466875720027e-1)
+    localparam signed [20:0] SOS3_B2 = 21'sh17c98d;
+    // s22.20 = 1.8090295791625977e0 (target 1.809029539161359e0)
+    localparam signed [21:0] SOS1_A1 = 22'sd1896905;
+    // s22.19 = -2.526456832885742e0 (target -2.526456809903661e0)
+    localparam signed [21:0] SOS1_B1 = 22'sh2bc9d1;
+    // s22.20 = 1.8002233505249023e0 (target 1.8002233375299737e0)
+    localparam signed [21:0] SOS2_A1 = 22'sd1887671;
+    // s24.22 = 1.8816449642181396e0 (target 1.8816450647633192e0)
+    localparam signed [23:0] SOS3_A1 = 24'sd7892191;
+    // s24.21 = -2.4933228492736816e0 (target -2.493322880466699e0)
+    localparam signed [23:0] SOS3_B1 = 24'shb036b3;
 
     // ---- registers: accepted inputs, states (with their next values), signals, outputs ----
     reg  signed [W_IN_X-1:0] in_x_r;  // the accepted sample, held for the whole schedule
-    reg  signed [W_OUT_Y-1:0] out_y_nx;  // shadow of out_y: loaded in its write cycle, committed at the end
+    // shadow of out_y: loaded in its write cycle, committed at the end
+    reg  signed [W_OUT_Y-1:0] out_y_nx;
     reg  signed [W_S0_1-1:0] s0_1;  // state s23.22 (this sample's value)
     reg  signed [W_S0_1-1:0] s0_1_nx;  // its next value, committed at the end of the sample
     reg  signed [W_S0_2-1:0] s0_2;  // state s23.22 (this sample's value)
@@ -101,7 +146,8 @@ module sensor_gmr8 (
     localparam integer W_U0_PROD = 48;  // exact product: 24 + 24
     localparam integer W_U0_ACC = 49;  // the widest accumulator among its sums
     reg  u0_issue;  // an op issues in this cycle
-    reg  signed [W_U0_OPND-1:0] u0_opnd;  // its operand, sign-extended (zero-extended when unsigned)
+    // its operand, sign-extended (zero-extended when unsigned)
+    reg  signed [W_U0_OPND-1:0] u0_opnd;
     reg  signed [W_U0_COEF-1:0] u0_coef;  // its coefficient, sign-extended
     reg  u0_first;  // first op of its sum: load the accumulator instead of adding
     reg  signed [W_U0_OPND-1:0] u0_a;  // multiplier input register (operand)
@@ -110,7 +156,9 @@ module sensor_gmr8 (
     reg  signed [W_U0_PROD-1:0] u0_p;  // product register
     reg  u0_v2, u0_f2;  // valid and first flags beside the product register
     reg  signed [W_U0_ACC-1:0] u0_acc;  // accumulator: holds a sum's exact value in its write cycle
-    reg  [3:0] u0_shsel, u0_sh1, u0_sh2;  // index of the product's shift among [0, 1, 3, 4, 5, 15, 16, 18, 19, 22], at issue, input and product stage
+    // index of the product's shift among [0, 1, 3, 4, 5, 15, 16, 18, 19, 22], at issue, input and
+    // product stage
+    reg  [3:0] u0_shsel, u0_sh1, u0_sh2;
 
     // the op this unit issues in each cycle of the schedule
     always @(*) begin
@@ -121,41 +169,72 @@ module sensor_gmr8 (
         u0_shsel = 4'd0;
         if (busy) begin
             case (step)
-                6'd0: begin u0_issue = 1'b1; u0_opnd = {{8{in_x_r[15]}}, in_x_r}; u0_coef = {{11{K0_0[12]}}, K0_0}; u0_first = 1'b1; u0_shsel = 4'd0; end  // sum 0 (w0) term 0: k0_0 * in_x_r, << 0, first
-                6'd1: begin u0_issue = 1'b1; u0_opnd = {{1{s0_1[22]}}, s0_1}; u0_coef = 24'sd1; u0_shsel = 4'd5; end  // sum 0 (w0) term 1: s0_1 (weight one), << 15
-                6'd2: begin u0_issue = 1'b1; u0_opnd = {{8{in_x_r[15]}}, in_x_r}; u0_coef = {{8{K1_0[15]}}, K1_0}; u0_first = 1'b1; u0_shsel = 4'd1; end  // sum 1 (s0_1) term 0: k1_0 * in_x_r, << 1, first
-                6'd3: begin u0_issue = 1'b1; u0_opnd = {{1{s0_2[22]}}, s0_2}; u0_coef = 24'sd1; u0_shsel = 4'd6; end  // sum 1 (s0_1) term 2: s0_2 (weight one), << 16
-                6'd5: begin u0_issue = 1'b1; u0_opnd = {{1{w0[22]}}, w0}; u0_coef = {{5{K1_1[18]}}, K1_1}; u0_shsel = 4'd0; end  // sum 1 (s0_1) term 1: k1_1 * w0, << 0
-                6'd6: begin u0_issue = 1'b1; u0_opnd = {{8{in_x_r[15]}}, in_x_r}; u0_coef = {{8{K2_0[15]}}, K2_0}; u0_first = 1'b1; u0_shsel = 4'd2; end  // sum 2 (s0_2) term 0: k2_0 * in_x_r, << 3, first
-                6'd7: begin u0_issue = 1'b1; u0_opnd = {{1{w0[22]}}, w0}; u0_coef = {{4{K2_1[19]}}, K2_1}; u0_shsel = 4'd0; end  // sum 2 (s0_2) term 1: k2_1 * w0, << 0
-                6'd8: begin u0_issue = 1'b1; u0_opnd = {{1{s1_1[22]}}, s1_1}; u0_coef = 24'sd1; u0_first = 1'b1; u0_shsel = 4'd7; end  // sum 3 (w1) term 1: s1_1 (weight one), << 18, first
-                6'd9: begin u0_issue = 1'b1; u0_opnd = {{1{w0[22]}}, w0}; u0_coef = {{4{K3_0[19]}}, K3_0}; u0_shsel = 4'd0; end  // sum 3 (w1) term 0: k3_0 * w0, << 0
-                6'd10: begin u0_issue = 1'b1; u0_opnd = s1_2; u0_coef = 24'sd1; u0_first = 1'b1; u0_shsel = 4'd8; end  // sum 4 (s1_1) term 2: s1_2 (weight one), << 19, first
-                6'd11: begin u0_issue = 1'b1; u0_opnd = {{1{w0[22]}}, w0}; u0_coef = {{2{K4_0[21]}}, K4_0}; u0_shsel = 4'd1; end  // sum 4 (s1_1) term 0: k4_0 * w0, << 1
-                6'd13: begin u0_issue = 1'b1; u0_opnd = {{1{w1[22]}}, w1}; u0_coef = {{2{K4_1[21]}}, K4_1}; u0_shsel = 4'd0; end  // sum 4 (s1_1) term 1: k4_1 * w1, << 0
-                6'd14: begin u0_issue = 1'b1; u0_opnd = {{1{w0[22]}}, w0}; u0_coef = {{4{K5_0[19]}}, K5_0}; u0_first = 1'b1; u0_shsel = 4'd0; end  // sum 5 (s1_2) term 0: k5_0 * w0, << 0, first
-                6'd15: begin u0_issue = 1'b1; u0_opnd = {{1{w1[22]}}, w1}; u0_coef = {{5{K5_1[18]}}, K5_1}; u0_shsel = 4'd0; end  // sum 5 (s1_2) term 1: k5_1 * w1, << 0
-                6'd16: begin u0_issue = 1'b1; u0_opnd = s2_1; u0_coef = 24'sd1; u0_first = 1'b1; u0_shsel = 4'd8; end  // sum 6 (w2) term 1: s2_1 (weight one), << 19, first
-                6'd17: begin u0_issue = 1'b1; u0_opnd = {{1{w1[22]}}, w1}; u0_coef = {{3{K6_0[20]}}, K6_0}; u0_shsel = 4'd0; end  // sum 6 (w2) term 0: k6_0 * w1, << 0
-                6'd18: begin u0_issue = 1'b1; u0_opnd = {{1{s2_2[22]}}, s2_2}; u0_coef = 24'sd1; u0_first = 1'b1; u0_shsel = 4'd8; end  // sum 7 (s2_1) term 2: s2_2 (weight one), << 19, first
-                6'd19: begin u0_issue = 1'b1; u0_opnd = {{1{w1[22]}}, w1}; u0_coef = {{6{K7_0[17]}}, K7_0}; u0_shsel = 4'd3; end  // sum 7 (s2_1) term 0: k7_0 * w1, << 4
-                6'd21: begin u0_issue = 1'b1; u0_opnd = {{1{w2[22]}}, w2}; u0_coef = {{2{K7_1[21]}}, K7_1}; u0_shsel = 4'd0; end  // sum 7 (s2_1) term 1: k7_1 * w2, << 0
-                6'd22: begin u0_issue = 1'b1; u0_opnd = {{1{w1[22]}}, w1}; u0_coef = {{6{K8_0[17]}}, K8_0}; u0_first = 1'b1; u0_shsel = 4'd2; end  // sum 8 (s2_2) term 0: k8_0 * w1, << 3, first
-                6'd23: begin u0_issue = 1'b1; u0_opnd = {{1{w2[22]}}, w2}; u0_coef = {{3{K8_1[20]}}, K8_1}; u0_shsel = 4'd0; end  // sum 8 (s2_2) term 1: k8_1 * w2, << 0
-                6'd24: begin u0_issue = 1'b1; u0_opnd = s3_1; u0_coef = 24'sd1; u0_first = 1'b1; u0_shsel = 4'd8; end  // sum 9 (w3) term 1: s3_1 (weight one), << 19, first
-                6'd25: begin u0_issue = 1'b1; u0_opnd = {{1{w2[22]}}, w2}; u0_coef = {{3{K9_0[20]}}, K9_0}; u0_shsel = 4'd0; end  // sum 9 (w3) term 0: k9_0 * w2, << 0
-                6'd26: begin u0_issue = 1'b1; u0_opnd = s3_2; u0_coef = 24'sd1; u0_first = 1'b1; u0_shsel = 4'd9; end  // sum 10 (s3_1) term 2: s3_2 (weight one), << 22, first
-                6'd27: begin u0_issue = 1'b1; u0_opnd = {{1{w2[22]}}, w2}; u0_coef = K10_0; u0_shsel = 4'd0; end  // sum 10 (s3_1) term 0: k10_0 * w2, << 0
-                6'd29: begin u0_issue = 1'b1; u0_opnd = w3; u0_coef = K10_1; u0_shsel = 4'd1; end  // sum 10 (s3_1) term 1: k10_1 * w3, << 1
-                6'd30: begin u0_issue = 1'b1; u0_opnd = {{1{w2[22]}}, w2}; u0_coef = {{3{K11_0[20]}}, K11_0}; u0_first = 1'b1; u0_shsel = 4'd0; end  // sum 11 (s3_2) term 0: k11_0 * w2, << 0, first
-                6'd31: begin u0_issue = 1'b1; u0_opnd = w3; u0_coef = {{5{K11_1[18]}}, K11_1}; u0_shsel = 4'd4; end  // sum 11 (s3_2) term 1: k11_1 * w3, << 5
-                6'd32: begin u0_issue = 1'b1; u0_opnd = w3; u0_coef = 24'sd1; u0_first = 1'b1; u0_shsel = 4'd0; end  // sum 12 (y) term 0: w3 (weight one), << 0, first
+                // sum 0 (w0) term 0: sos0_b0 * in_x_r, << 0, first
+                6'd0: begin u0_issue = 1'b1; u0_opnd = {{8{in_x_r[15]}}, in_x_r}; u0_coef = {{11{SOS0_B0[12]}}, SOS0_B0}; u0_first = 1'b1; u0_shsel = 4'd0; end
+                // sum 0 (w0) term 1: s0_1 (weight one), << 15
+                6'd1: begin u0_issue = 1'b1; u0_opnd = {{1{s0_1[22]}}, s0_1}; u0_coef = 24'sd1; u0_shsel = 4'd5; end
+                // sum 1 (s0_1) term 0: sos0_b1 * in_x_r, << 1, first
+                6'd2: begin u0_issue = 1'b1; u0_opnd = {{8{in_x_r[15]}}, in_x_r}; u0_coef = {{8{SOS0_B1[15]}}, SOS0_B1}; u0_first = 1'b1; u0_shsel = 4'd1; end
+                // sum 1 (s0_1) term 2: s0_2 (weight one), << 16
+                6'd3: begin u0_issue = 1'b1; u0_opnd = {{1{s0_2[22]}}, s0_2}; u0_coef = 24'sd1; u0_shsel = 4'd6; end
+                // sum 1 (s0_1) term 1: sos0_a1 * w0, << 0
+                6'd5: begin u0_issue = 1'b1; u0_opnd = {{1{w0[22]}}, w0}; u0_coef = {{5{SOS0_A1[18]}}, SOS0_A1}; u0_shsel = 4'd0; end
+                // sum 2 (s0_2) term 0: sos0_b2 * in_x_r, << 3, first
+                6'd6: begin u0_issue = 1'b1; u0_opnd = {{8{in_x_r[15]}}, in_x_r}; u0_coef = {{8{SOS0_B2[15]}}, SOS0_B2}; u0_first = 1'b1; u0_shsel = 4'd2; end
+                // sum 2 (s0_2) term 1: sos0_a2 * w0, << 0
+                6'd7: begin u0_issue = 1'b1; u0_opnd = {{1{w0[22]}}, w0}; u0_coef = {{4{SOS0_A2[19]}}, SOS0_A2}; u0_shsel = 4'd0; end
+                // sum 3 (w1) term 1: s1_1 (weight one), << 18, first
+                6'd8: begin u0_issue = 1'b1; u0_opnd = {{1{s1_1[22]}}, s1_1}; u0_coef = 24'sd1; u0_first = 1'b1; u0_shsel = 4'd7; end
+                // sum 3 (w1) term 0: sos1_b0 * w0, << 0
+                6'd9: begin u0_issue = 1'b1; u0_opnd = {{1{w0[22]}}, w0}; u0_coef = {{4{SOS1_B0[19]}}, SOS1_B0}; u0_shsel = 4'd0; end
+                // sum 4 (s1_1) term 2: s1_2 (weight one), << 19, first
+                6'd10: begin u0_issue = 1'b1; u0_opnd = s1_2; u0_coef = 24'sd1; u0_first = 1'b1; u0_shsel = 4'd8; end
+                // sum 4 (s1_1) term 0: sos1_b1 * w0, << 1
+                6'd11: begin u0_issue = 1'b1; u0_opnd = {{1{w0[22]}}, w0}; u0_coef = {{2{SOS1_B1[21]}}, SOS1_B1}; u0_shsel = 4'd1; end
+                // sum 4 (s1_1) term 1: sos1_a1 * w1, << 0
+                6'd13: begin u0_issue = 1'b1; u0_opnd = {{1{w1[22]}}, w1}; u0_coef = {{2{SOS1_A1[21]}}, SOS1_A1}; u0_shsel = 4'd0; end
+                // sum 5 (s1_2) term 0: sos1_b2 * w0, << 0, first
+                6'd14: begin u0_issue = 1'b1; u0_opnd = {{1{w0[22]}}, w0}; u0_coef = {{4{SOS1_B2[19]}}, SOS1_B2}; u0_first = 1'b1; u0_shsel = 4'd0; end
+                // sum 5 (s1_2) term 1: sos1_a2 * w1, << 0
+                6'd15: begin u0_issue = 1'b1; u0_opnd = {{1{w1[22]}}, w1}; u0_coef = {{5{SOS1_A2[18]}}, SOS1_A2}; u0_shsel = 4'd0; end
+                // sum 6 (w2) term 1: s2_1 (weight one), << 19, first
+                6'd16: begin u0_issue = 1'b1; u0_opnd = s2_1; u0_coef = 24'sd1; u0_first = 1'b1; u0_shsel = 4'd8; end
+                // sum 6 (w2) term 0: sos2_b0 * w1, << 0
+                6'd17: begin u0_issue = 1'b1; u0_opnd = {{1{w1[22]}}, w1}; u0_coef = {{3{SOS2_B0[20]}}, SOS2_B0}; u0_shsel = 4'd0; end
+                // sum 7 (s2_1) term 2: s2_2 (weight one), << 19, first
+                6'd18: begin u0_issue = 1'b1; u0_opnd = {{1{s2_2[22]}}, s2_2}; u0_coef = 24'sd1; u0_first = 1'b1; u0_shsel = 4'd8; end
+                // sum 7 (s2_1) term 0: sos2_b1 * w1, << 4
+                6'd19: begin u0_issue = 1'b1; u0_opnd = {{1{w1[22]}}, w1}; u0_coef = {{6{SOS2_B1[17]}}, SOS2_B1}; u0_shsel = 4'd3; end
+                // sum 7 (s2_1) term 1: sos2_a1 * w2, << 0
+                6'd21: begin u0_issue = 1'b1; u0_opnd = {{1{w2[22]}}, w2}; u0_coef = {{2{SOS2_A1[21]}}, SOS2_A1}; u0_shsel = 4'd0; end
+                // sum 8 (s2_2) term 0: sos2_b2 * w1, << 3, first
+                6'd22: begin u0_issue = 1'b1; u0_opnd = {{1{w1[22]}}, w1}; u0_coef = {{6{SOS2_B2[17]}}, SOS2_B2}; u0_first = 1'b1; u0_shsel = 4'd2; end
+                // sum 8 (s2_2) term 1: sos2_a2 * w2, << 0
+                6'd23: begin u0_issue = 1'b1; u0_opnd = {{1{w2[22]}}, w2}; u0_coef = {{3{SOS2_A2[20]}}, SOS2_A2}; u0_shsel = 4'd0; end
+                // sum 9 (w3) term 1: s3_1 (weight one), << 19, first
+                6'd24: begin u0_issue = 1'b1; u0_opnd = s3_1; u0_coef = 24'sd1; u0_first = 1'b1; u0_shsel = 4'd8; end
+                // sum 9 (w3) term 0: sos3_b0 * w2, << 0
+                6'd25: begin u0_issue = 1'b1; u0_opnd = {{1{w2[22]}}, w2}; u0_coef = {{3{SOS3_B0[20]}}, SOS3_B0}; u0_shsel = 4'd0; end
+                // sum 10 (s3_1) term 2: s3_2 (weight one), << 22, first
+                6'd26: begin u0_issue = 1'b1; u0_opnd = s3_2; u0_coef = 24'sd1; u0_first = 1'b1; u0_shsel = 4'd9; end
+                // sum 10 (s3_1) term 0: sos3_b1 * w2, << 0
+                6'd27: begin u0_issue = 1'b1; u0_opnd = {{1{w2[22]}}, w2}; u0_coef = SOS3_B1; u0_shsel = 4'd0; end
+                // sum 10 (s3_1) term 1: sos3_a1 * w3, << 1
+                6'd29: begin u0_issue = 1'b1; u0_opnd = w3; u0_coef = SOS3_A1; u0_shsel = 4'd1; end
+                // sum 11 (s3_2) term 0: sos3_b2 * w2, << 0, first
+                6'd30: begin u0_issue = 1'b1; u0_opnd = {{1{w2[22]}}, w2}; u0_coef = {{3{SOS3_B2[20]}}, SOS3_B2}; u0_first = 1'b1; u0_shsel = 4'd0; end
+                // sum 11 (s3_2) term 1: sos3_a2 * w3, << 5
+                6'd31: begin u0_issue = 1'b1; u0_opnd = w3; u0_coef = {{5{SOS3_A2[18]}}, SOS3_A2}; u0_shsel = 4'd4; end
+                // sum 12 (y) term 0: w3 (weight one), << 0, first
+                6'd32: begin u0_issue = 1'b1; u0_opnd = w3; u0_coef = 24'sd1; u0_first = 1'b1; u0_shsel = 4'd0; end
                 default: ;
             endcase
         end
     end
-    wire signed [W_U0_PROD-1:0] u0_mul = $signed({{24{u0_a[23]}}, u0_a}) * $signed({{24{u0_b[23]}}, u0_b});  // exact product of the input registers
-    wire signed [W_U0_ACC-1:0] u0_pext = {{1{u0_p[47]}}, u0_p};  // the product at accumulator width (exact: every term fits its sum's accumulator)
+    // exact product of the input registers
+    wire signed [W_U0_PROD-1:0] u0_mul = $signed({{24{u0_a[23]}}, u0_a}) * $signed({{24{u0_b[23]}}, u0_b});
+    // the product at accumulator width (exact: every term fits its sum's accumulator)
+    wire signed [W_U0_ACC-1:0] u0_pext = {{1{u0_p[47]}}, u0_p};
     reg  signed [W_U0_ACC-1:0] u0_psh;  // the product aligned to its sum's accumulator LSB
     always @(*) begin
         case (u0_sh2)
@@ -186,134 +265,208 @@ module sensor_gmr8 (
     end
 
     // ---- sum 0: w0 (s23.21) from unit 0, written in cycle 4
-    //      why: w0: bound 1.000031e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 37, drops 16 bits (Nearest, error var 1.895e-14, mean 3.638e-12), noise gain H2 [103.1817217995425], accumulator 39 bits
+    // why: w0: bound 1.000031e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 37, drops
+    // 16 bits (Nearest, error var 1.895e-14, mean 3.638e-12), noise gain H2 [103.1817217995425],
+    // accumulator 39 bits
     localparam integer W_ACC_W0 = 39;  // accumulator: the exact sum's interval needs 39 bits
     localparam integer S_W0 = 16;  // fraction bits dropped: 37 - 21
     localparam signed [W_ACC_W0-1:0] HALF_W0 = 39'sd32768;  // half an output LSB: 2^15
-    wire signed [W_ACC_W0-1:0] acc_w0 = u0_acc[38:0];  // unit 0's accumulator in cycle 4: the exact sum
-    wire signed [W_ACC_W0-1:0] rnd_w0 = acc_w0 + HALF_W0;  // round half up; the accumulator width includes this constant
+    // unit 0's accumulator in cycle 4: the exact sum
+    wire signed [W_ACC_W0-1:0] acc_w0 = u0_acc[38:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_W0-1:0] rnd_w0 = acc_w0 + HALF_W0;
     wire signed [W_ACC_W0-1:0] q_w0 = rnd_w0 >>> S_W0;  // arithmetic shift: toward minus infinity
-    wire signed [W_W0-1:0] w0_q = q_w0[22:0];  // s23.21: low 23 bits (the design proves the value fits)
+    // s23.21: low 23 bits (the design proves the value fits)
+    wire signed [W_W0-1:0] w0_q = q_w0[22:0];
 
     // ---- sum 1: s0_1 (s23.22) from unit 0, written in cycle 8
-    //      why: s0_1: bound 9.991954e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 38, drops 16 bits (Nearest, error var 4.737e-15, mean 1.819e-12), noise gain H2 [103.18172179954227], accumulator 42 bits
+    // why: s0_1: bound 9.991954e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 38,
+    // drops 16 bits (Nearest, error var 4.737e-15, mean 1.819e-12), noise gain H2
+    // [103.18172179954227], accumulator 42 bits
     localparam integer W_ACC_S0_1 = 42;  // accumulator: the exact sum's interval needs 42 bits
     localparam integer S_S0_1 = 16;  // fraction bits dropped: 38 - 22
     localparam signed [W_ACC_S0_1-1:0] HALF_S0_1 = 42'sd32768;  // half an output LSB: 2^15
-    wire signed [W_ACC_S0_1-1:0] acc_s0_1 = u0_acc[41:0];  // unit 0's accumulator in cycle 8: the exact sum
-    wire signed [W_ACC_S0_1-1:0] rnd_s0_1 = acc_s0_1 + HALF_S0_1;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_S0_1-1:0] q_s0_1 = rnd_s0_1 >>> S_S0_1;  // arithmetic shift: toward minus infinity
-    wire signed [W_S0_1-1:0] s0_1_q = q_s0_1[22:0];  // s23.22: low 23 bits (the design proves the value fits)
+    // unit 0's accumulator in cycle 8: the exact sum
+    wire signed [W_ACC_S0_1-1:0] acc_s0_1 = u0_acc[41:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_S0_1-1:0] rnd_s0_1 = acc_s0_1 + HALF_S0_1;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_S0_1-1:0] q_s0_1 = rnd_s0_1 >>> S_S0_1;
+    // s23.22: low 23 bits (the design proves the value fits)
+    wire signed [W_S0_1-1:0] s0_1_q = q_s0_1[22:0];
 
     // ---- sum 2: s0_2 (s23.22) from unit 0, written in cycle 10
-    //      why: s0_2: bound 8.897708e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 40, drops 18 bits (Nearest, error var 4.737e-15, mean 4.547e-13), noise gain H2 [103.18172179954227], accumulator 42 bits
+    // why: s0_2: bound 8.897708e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 40,
+    // drops 18 bits (Nearest, error var 4.737e-15, mean 4.547e-13), noise gain H2
+    // [103.18172179954227], accumulator 42 bits
     localparam integer W_ACC_S0_2 = 42;  // accumulator: the exact sum's interval needs 42 bits
     localparam integer S_S0_2 = 18;  // fraction bits dropped: 40 - 22
     localparam signed [W_ACC_S0_2-1:0] HALF_S0_2 = 42'sd131072;  // half an output LSB: 2^17
-    wire signed [W_ACC_S0_2-1:0] acc_s0_2 = u0_acc[41:0];  // unit 0's accumulator in cycle 10: the exact sum
-    wire signed [W_ACC_S0_2-1:0] rnd_s0_2 = acc_s0_2 + HALF_S0_2;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_S0_2-1:0] q_s0_2 = rnd_s0_2 >>> S_S0_2;  // arithmetic shift: toward minus infinity
-    wire signed [W_S0_2-1:0] s0_2_q = q_s0_2[22:0];  // s23.22: low 23 bits (the design proves the value fits)
+    // unit 0's accumulator in cycle 10: the exact sum
+    wire signed [W_ACC_S0_2-1:0] acc_s0_2 = u0_acc[41:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_S0_2-1:0] rnd_s0_2 = acc_s0_2 + HALF_S0_2;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_S0_2-1:0] q_s0_2 = rnd_s0_2 >>> S_S0_2;
+    // s23.22: low 23 bits (the design proves the value fits)
+    wire signed [W_S0_2-1:0] s0_2_q = q_s0_2[22:0];
 
     // ---- sum 3: w1 (s23.21) from unit 0, written in cycle 12
-    //      why: w1: bound 1.000061e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 39, drops 18 bits (Nearest, error var 1.895e-14, mean 9.095e-13), noise gain H2 [58.39521278578372], accumulator 43 bits
+    // why: w1: bound 1.000061e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 39, drops
+    // 18 bits (Nearest, error var 1.895e-14, mean 9.095e-13), noise gain H2 [58.39521278578372],
+    // accumulator 43 bits
     localparam integer W_ACC_W1 = 43;  // accumulator: the exact sum's interval needs 43 bits
     localparam integer S_W1 = 18;  // fraction bits dropped: 39 - 21
     localparam signed [W_ACC_W1-1:0] HALF_W1 = 43'sd131072;  // half an output LSB: 2^17
-    wire signed [W_ACC_W1-1:0] acc_w1 = u0_acc[42:0];  // unit 0's accumulator in cycle 12: the exact sum
-    wire signed [W_ACC_W1-1:0] rnd_w1 = acc_w1 + HALF_W1;  // round half up; the accumulator width includes this constant
+    // unit 0's accumulator in cycle 12: the exact sum
+    wire signed [W_ACC_W1-1:0] acc_w1 = u0_acc[42:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_W1-1:0] rnd_w1 = acc_w1 + HALF_W1;
     wire signed [W_ACC_W1-1:0] q_w1 = rnd_w1 >>> S_W1;  // arithmetic shift: toward minus infinity
-    wire signed [W_W1-1:0] w1_q = q_w1[22:0];  // s23.21: low 23 bits (the design proves the value fits)
+    // s23.21: low 23 bits (the design proves the value fits)
+    wire signed [W_W1-1:0] w1_q = q_w1[22:0];
 
     // ---- sum 4: s1_1 (s23.21) from unit 0, written in cycle 16
-    //      why: s1_1: bound 1.405501e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 41, drops 20 bits (Nearest, error var 1.895e-14, mean 2.274e-13), noise gain H2 [58.39521278578369], accumulator 46 bits
+    // why: s1_1: bound 1.405501e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 41,
+    // drops 20 bits (Nearest, error var 1.895e-14, mean 2.274e-13), noise gain H2
+    // [58.39521278578369], accumulator 46 bits
     localparam integer W_ACC_S1_1 = 46;  // accumulator: the exact sum's interval needs 46 bits
     localparam integer S_S1_1 = 20;  // fraction bits dropped: 41 - 21
     localparam signed [W_ACC_S1_1-1:0] HALF_S1_1 = 46'sd524288;  // half an output LSB: 2^19
-    wire signed [W_ACC_S1_1-1:0] acc_s1_1 = u0_acc[45:0];  // unit 0's accumulator in cycle 16: the exact sum
-    wire signed [W_ACC_S1_1-1:0] rnd_s1_1 = acc_s1_1 + HALF_S1_1;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_S1_1-1:0] q_s1_1 = rnd_s1_1 >>> S_S1_1;  // arithmetic shift: toward minus infinity
-    wire signed [W_S1_1-1:0] s1_1_q = q_s1_1[22:0];  // s23.21: low 23 bits (the design proves the value fits)
+    // unit 0's accumulator in cycle 16: the exact sum
+    wire signed [W_ACC_S1_1-1:0] acc_s1_1 = u0_acc[45:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_S1_1-1:0] rnd_s1_1 = acc_s1_1 + HALF_S1_1;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_S1_1-1:0] q_s1_1 = rnd_s1_1 >>> S_S1_1;
+    // s23.21: low 23 bits (the design proves the value fits)
+    wire signed [W_S1_1-1:0] s1_1_q = q_s1_1[22:0];
 
     // ---- sum 5: s1_2 (s24.22) from unit 0, written in cycle 18
-    //      why: s1_2: bound 1.154114e0 (L1 worst case), format s24.22 (MSB weight 2^1), acc_frac 39, drops 17 bits (Nearest, error var 4.737e-15, mean 9.095e-13), noise gain H2 [58.39521278578369], accumulator 43 bits
+    // why: s1_2: bound 1.154114e0 (L1 worst case), format s24.22 (MSB weight 2^1), acc_frac 39,
+    // drops 17 bits (Nearest, error var 4.737e-15, mean 9.095e-13), noise gain H2
+    // [58.39521278578369], accumulator 43 bits
     localparam integer W_ACC_S1_2 = 43;  // accumulator: the exact sum's interval needs 43 bits
     localparam integer S_S1_2 = 17;  // fraction bits dropped: 39 - 22
     localparam signed [W_ACC_S1_2-1:0] HALF_S1_2 = 43'sd65536;  // half an output LSB: 2^16
-    wire signed [W_ACC_S1_2-1:0] acc_s1_2 = u0_acc[42:0];  // unit 0's accumulator in cycle 18: the exact sum
-    wire signed [W_ACC_S1_2-1:0] rnd_s1_2 = acc_s1_2 + HALF_S1_2;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_S1_2-1:0] q_s1_2 = rnd_s1_2 >>> S_S1_2;  // arithmetic shift: toward minus infinity
-    wire signed [W_S1_2-1:0] s1_2_q = q_s1_2[23:0];  // s24.22: low 24 bits (the design proves the value fits)
+    // unit 0's accumulator in cycle 18: the exact sum
+    wire signed [W_ACC_S1_2-1:0] acc_s1_2 = u0_acc[42:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_S1_2-1:0] rnd_s1_2 = acc_s1_2 + HALF_S1_2;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_S1_2-1:0] q_s1_2 = rnd_s1_2 >>> S_S1_2;
+    // s24.22: low 24 bits (the design proves the value fits)
+    wire signed [W_S1_2-1:0] s1_2_q = q_s1_2[23:0];
 
     // ---- sum 6: w2 (s23.21) from unit 0, written in cycle 20
-    //      why: w2: bound 1.000099e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 41, drops 20 bits (Nearest, error var 1.895e-14, mean 2.274e-13), noise gain H2 [75.03245666365825], accumulator 44 bits
+    // why: w2: bound 1.000099e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 41, drops
+    // 20 bits (Nearest, error var 1.895e-14, mean 2.274e-13), noise gain H2 [75.03245666365825],
+    // accumulator 44 bits
     localparam integer W_ACC_W2 = 44;  // accumulator: the exact sum's interval needs 44 bits
     localparam integer S_W2 = 20;  // fraction bits dropped: 41 - 21
     localparam signed [W_ACC_W2-1:0] HALF_W2 = 44'sd524288;  // half an output LSB: 2^19
-    wire signed [W_ACC_W2-1:0] acc_w2 = u0_acc[43:0];  // unit 0's accumulator in cycle 20: the exact sum
-    wire signed [W_ACC_W2-1:0] rnd_w2 = acc_w2 + HALF_W2;  // round half up; the accumulator width includes this constant
+    // unit 0's accumulator in cycle 20: the exact sum
+    wire signed [W_ACC_W2-1:0] acc_w2 = u0_acc[43:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_W2-1:0] rnd_w2 = acc_w2 + HALF_W2;
     wire signed [W_ACC_W2-1:0] q_w2 = rnd_w2 >>> S_W2;  // arithmetic shift: toward minus infinity
-    wire signed [W_W2-1:0] w2_q = q_w2[22:0];  // s23.21: low 23 bits (the design proves the value fits)
+    // s23.21: low 23 bits (the design proves the value fits)
+    wire signed [W_W2-1:0] w2_q = q_w2[22:0];
 
     // ---- sum 7: s2_1 (s24.22) from unit 0, written in cycle 24
-    //      why: s2_1: bound 1.033035e0 (L1 worst case), format s24.22 (MSB weight 2^1), acc_frac 41, drops 19 bits (Nearest, error var 4.737e-15, mean 2.274e-13), noise gain H2 [75.03245666365832], accumulator 45 bits
+    // why: s2_1: bound 1.033035e0 (L1 worst case), format s24.22 (MSB weight 2^1), acc_frac 41,
+    // drops 19 bits (Nearest, error var 4.737e-15, mean 2.274e-13), noise gain H2
+    // [75.03245666365832], accumulator 45 bits
     localparam integer W_ACC_S2_1 = 45;  // accumulator: the exact sum's interval needs 45 bits
     localparam integer S_S2_1 = 19;  // fraction bits dropped: 41 - 22
     localparam signed [W_ACC_S2_1-1:0] HALF_S2_1 = 45'sd262144;  // half an output LSB: 2^18
-    wire signed [W_ACC_S2_1-1:0] acc_s2_1 = u0_acc[44:0];  // unit 0's accumulator in cycle 24: the exact sum
-    wire signed [W_ACC_S2_1-1:0] rnd_s2_1 = acc_s2_1 + HALF_S2_1;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_S2_1-1:0] q_s2_1 = rnd_s2_1 >>> S_S2_1;  // arithmetic shift: toward minus infinity
-    wire signed [W_S2_1-1:0] s2_1_q = q_s2_1[23:0];  // s24.22: low 24 bits (the design proves the value fits)
+    // unit 0's accumulator in cycle 24: the exact sum
+    wire signed [W_ACC_S2_1-1:0] acc_s2_1 = u0_acc[44:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_S2_1-1:0] rnd_s2_1 = acc_s2_1 + HALF_S2_1;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_S2_1-1:0] q_s2_1 = rnd_s2_1 >>> S_S2_1;
+    // s24.22: low 24 bits (the design proves the value fits)
+    wire signed [W_S2_1-1:0] s2_1_q = q_s2_1[23:0];
 
     // ---- sum 8: s2_2 (s23.22) from unit 0, written in cycle 26
-    //      why: s2_2: bound 9.774779e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 41, drops 19 bits (Nearest, error var 4.737e-15, mean 2.274e-13), noise gain H2 [75.03245666365832], accumulator 44 bits
+    // why: s2_2: bound 9.774779e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 41,
+    // drops 19 bits (Nearest, error var 4.737e-15, mean 2.274e-13), noise gain H2
+    // [75.03245666365832], accumulator 44 bits
     localparam integer W_ACC_S2_2 = 44;  // accumulator: the exact sum's interval needs 44 bits
     localparam integer S_S2_2 = 19;  // fraction bits dropped: 41 - 22
     localparam signed [W_ACC_S2_2-1:0] HALF_S2_2 = 44'sd262144;  // half an output LSB: 2^18
-    wire signed [W_ACC_S2_2-1:0] acc_s2_2 = u0_acc[43:0];  // unit 0's accumulator in cycle 26: the exact sum
-    wire signed [W_ACC_S2_2-1:0] rnd_s2_2 = acc_s2_2 + HALF_S2_2;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_S2_2-1:0] q_s2_2 = rnd_s2_2 >>> S_S2_2;  // arithmetic shift: toward minus infinity
-    wire signed [W_S2_2-1:0] s2_2_q = q_s2_2[22:0];  // s23.22: low 23 bits (the design proves the value fits)
+    // unit 0's accumulator in cycle 26: the exact sum
+    wire signed [W_ACC_S2_2-1:0] acc_s2_2 = u0_acc[43:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_S2_2-1:0] rnd_s2_2 = acc_s2_2 + HALF_S2_2;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_S2_2-1:0] q_s2_2 = rnd_s2_2 >>> S_S2_2;
+    // s23.22: low 23 bits (the design proves the value fits)
+    wire signed [W_S2_2-1:0] s2_2_q = q_s2_2[22:0];
 
     // ---- sum 9: w3 (s24.19) from unit 0, written in cycle 28
-    //      why: w3: bound 8.808779e0 (L1 worst case), format s24.19 (MSB weight 2^4), acc_frac 39, drops 20 bits (Nearest, error var 3.032e-13, mean 9.095e-13), noise gain H2 [124.98414369171086], accumulator 44 bits
+    // why: w3: bound 8.808779e0 (L1 worst case), format s24.19 (MSB weight 2^4), acc_frac 39, drops
+    // 20 bits (Nearest, error var 3.032e-13, mean 9.095e-13), noise gain H2 [124.98414369171086],
+    // accumulator 44 bits
     localparam integer W_ACC_W3 = 44;  // accumulator: the exact sum's interval needs 44 bits
     localparam integer S_W3 = 20;  // fraction bits dropped: 39 - 19
     localparam signed [W_ACC_W3-1:0] HALF_W3 = 44'sd524288;  // half an output LSB: 2^19
-    wire signed [W_ACC_W3-1:0] acc_w3 = u0_acc[43:0];  // unit 0's accumulator in cycle 28: the exact sum
-    wire signed [W_ACC_W3-1:0] rnd_w3 = acc_w3 + HALF_W3;  // round half up; the accumulator width includes this constant
+    // unit 0's accumulator in cycle 28: the exact sum
+    wire signed [W_ACC_W3-1:0] acc_w3 = u0_acc[43:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_W3-1:0] rnd_w3 = acc_w3 + HALF_W3;
     wire signed [W_ACC_W3-1:0] q_w3 = rnd_w3 >>> S_W3;  // arithmetic shift: toward minus infinity
-    wire signed [W_W3-1:0] w3_q = q_w3[23:0];  // s24.19: low 24 bits (the design proves the value fits)
+    // s24.19: low 24 bits (the design proves the value fits)
+    wire signed [W_W3-1:0] w3_q = q_w3[23:0];
 
     // ---- sum 10: s3_1 (s24.20) from unit 0, written in cycle 32
-    //      why: s3_1: bound 7.915274e0 (L1 worst case), format s24.20 (MSB weight 2^3), acc_frac 42, drops 22 bits (Nearest, error var 7.579e-14, mean 1.137e-13), noise gain H2 [124.98414369171086], accumulator 49 bits
+    // why: s3_1: bound 7.915274e0 (L1 worst case), format s24.20 (MSB weight 2^3), acc_frac 42,
+    // drops 22 bits (Nearest, error var 7.579e-14, mean 1.137e-13), noise gain H2
+    // [124.98414369171086], accumulator 49 bits
     localparam integer W_ACC_S3_1 = 49;  // accumulator: the exact sum's interval needs 49 bits
     localparam integer S_S3_1 = 22;  // fraction bits dropped: 42 - 20
     localparam signed [W_ACC_S3_1-1:0] HALF_S3_1 = 49'sd2097152;  // half an output LSB: 2^21
-    wire signed [W_ACC_S3_1-1:0] acc_s3_1 = u0_acc;  // unit 0's accumulator in cycle 32: the exact sum
-    wire signed [W_ACC_S3_1-1:0] rnd_s3_1 = acc_s3_1 + HALF_S3_1;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_S3_1-1:0] q_s3_1 = rnd_s3_1 >>> S_S3_1;  // arithmetic shift: toward minus infinity
-    wire signed [W_S3_1-1:0] s3_1_q = q_s3_1[23:0];  // s24.20: low 24 bits (the design proves the value fits)
+    // unit 0's accumulator in cycle 32: the exact sum
+    wire signed [W_ACC_S3_1-1:0] acc_s3_1 = u0_acc;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_S3_1-1:0] rnd_s3_1 = acc_s3_1 + HALF_S3_1;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_S3_1-1:0] q_s3_1 = rnd_s3_1 >>> S_S3_1;
+    // s24.20: low 24 bits (the design proves the value fits)
+    wire signed [W_S3_1-1:0] s3_1_q = q_s3_1[23:0];
 
     // ---- sum 11: s3_2 (s24.20) from unit 0, written in cycle 34
-    //      why: s3_2: bound 7.895239e0 (L1 worst case), format s24.20 (MSB weight 2^3), acc_frac 42, drops 22 bits (Nearest, error var 7.579e-14, mean 1.137e-13), noise gain H2 [124.98414369171086], accumulator 47 bits
+    // why: s3_2: bound 7.895239e0 (L1 worst case), format s24.20 (MSB weight 2^3), acc_frac 42,
+    // drops 22 bits (Nearest, error var 7.579e-14, mean 1.137e-13), noise gain H2
+    // [124.98414369171086], accumulator 47 bits
     localparam integer W_ACC_S3_2 = 47;  // accumulator: the exact sum's interval needs 47 bits
     localparam integer S_S3_2 = 22;  // fraction bits dropped: 42 - 20
     localparam signed [W_ACC_S3_2-1:0] HALF_S3_2 = 47'sd2097152;  // half an output LSB: 2^21
-    wire signed [W_ACC_S3_2-1:0] acc_s3_2 = u0_acc[46:0];  // unit 0's accumulator in cycle 34: the exact sum
-    wire signed [W_ACC_S3_2-1:0] rnd_s3_2 = acc_s3_2 + HALF_S3_2;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_S3_2-1:0] q_s3_2 = rnd_s3_2 >>> S_S3_2;  // arithmetic shift: toward minus infinity
-    wire signed [W_S3_2-1:0] s3_2_q = q_s3_2[23:0];  // s24.20: low 24 bits (the design proves the value fits)
+    // unit 0's accumulator in cycle 34: the exact sum
+    wire signed [W_ACC_S3_2-1:0] acc_s3_2 = u0_acc[46:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_S3_2-1:0] rnd_s3_2 = acc_s3_2 + HALF_S3_2;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_S3_2-1:0] q_s3_2 = rnd_s3_2 >>> S_S3_2;
+    // s24.20: low 24 bits (the design proves the value fits)
+    wire signed [W_S3_2-1:0] s3_2_q = q_s3_2[23:0];
 
     // ---- sum 12: out_y (s18.13) from unit 0, written in cycle 35
-    //      why: output y: bound 8.808840e0 (L1 worst case), format s18.13 (MSB weight 2^4), acc_frac 19, drops 6 bits (Nearest, error var 1.241e-9, mean 9.537e-7), noise gain H2 [1.0], accumulator 25 bits
+    // why: output y: bound 8.808840e0 (L1 worst case), format s18.13 (MSB weight 2^4), acc_frac 19,
+    // drops 6 bits (Nearest, error var 1.241e-9, mean 9.537e-7), noise gain H2 [1.0], accumulator
+    // 25 bits
     localparam integer W_ACC_OUT_Y = 25;  // accumulator: the exact sum's interval needs 25 bits
     localparam integer S_OUT_Y = 6;  // fraction bits dropped: 19 - 13
     localparam signed [W_ACC_OUT_Y-1:0] HALF_OUT_Y = 25'sd32;  // half an output LSB: 2^5
-    wire signed [W_ACC_OUT_Y-1:0] acc_out_y = u0_acc[24:0];  // unit 0's accumulator in cycle 35: the exact sum
-    wire signed [W_ACC_OUT_Y-1:0] rnd_out_y = acc_out_y + HALF_OUT_Y;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_OUT_Y-1:0] q_out_y = rnd_out_y >>> S_OUT_Y;  // arithmetic shift: toward minus infinity
-    wire signed [W_OUT_Y-1:0] out_y_q = q_out_y[17:0];  // s18.13: low 18 bits (the design proves the value fits)
+    // unit 0's accumulator in cycle 35: the exact sum
+    wire signed [W_ACC_OUT_Y-1:0] acc_out_y = u0_acc[24:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_OUT_Y-1:0] rnd_out_y = acc_out_y + HALF_OUT_Y;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_OUT_Y-1:0] q_out_y = rnd_out_y >>> S_OUT_Y;
+    // s18.13: low 18 bits (the design proves the value fits)
+    wire signed [W_OUT_Y-1:0] out_y_q = q_out_y[17:0];
 
     // ---- control, writes and commit ----
     always @(posedge clk) begin

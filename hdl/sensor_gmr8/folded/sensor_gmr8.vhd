@@ -18,7 +18,8 @@
 -- quantized from its unit's accumulator in its write cycle (its last op + 3) and its target
 -- register loads it at the end of that cycle: a signal register, or the shadow of a state
 -- or an output, which load at the end of the last cycle.
---   unit 0: 29 op(s) in cycles 0..32, sums w0, s0_1, s0_2, w1, s1_1, s1_2, w2, s2_1, s2_2, w3, s3_1, s3_2, out_y
+-- unit 0: 29 op(s) in cycles 0..32, sums w0, s0_1, s0_2, w1, s1_1, s1_2, w2, s2_1, s2_2, w3, s3_1,
+-- s3_2, out_y
 
 library ieee;
 use ieee.std_logic_1164.all;
@@ -27,7 +28,7 @@ use ieee.numeric_std.all;
 entity sensor_gmr8 is
   port (
     clk   : in  std_logic;  -- rising edge
-    rst   : in  std_logic;  -- synchronous, active high: every register to zero, valid low
+    rst   : in  std_logic;  -- synchronous, active high: state, outputs, control to zero, valid low
     en    : in  std_logic;  -- a sample is taken at a rising edge where en = '1' and ready = '1'
     in_x : in  signed(15 downto 0);  -- in `x`, s16.15 (raw code)
     out_y : out signed(17 downto 0);  -- out `y`, s18.13 (raw code)
@@ -43,110 +44,122 @@ architecture rtl of sensor_gmr8 is
   constant W_IN_X : natural := 16;
   -- port out_y: out `y`, s18.13 (raw code)
   constant W_OUT_Y : natural := 18;
-  -- state s0_1 s23.22: bound 9.991954e-1, MSB 2^0, 0.00 bits of headroom over the bound, LSB 2^-22; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
+  -- state s0_1 s23.22: bound 9.991954e-1, MSB 2^0, 0.00 bits of headroom over the bound, LSB 2^-22;
+  -- greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
   constant W_S0_1 : natural := 23;
-  -- state s0_2 s23.22: bound 8.897708e-1, MSB 2^0, 0.17 bits of headroom over the bound, LSB 2^-22; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
+  -- state s0_2 s23.22: bound 8.897708e-1, MSB 2^0, 0.17 bits of headroom over the bound, LSB 2^-22;
+  -- greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
   constant W_S0_2 : natural := 23;
-  -- state s1_1 s23.21: bound 1.405501e0, MSB 2^1, 0.51 bits of headroom over the bound, LSB 2^-21; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
+  -- state s1_1 s23.21: bound 1.405501e0, MSB 2^1, 0.51 bits of headroom over the bound, LSB 2^-21;
+  -- greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
   constant W_S1_1 : natural := 23;
-  -- state s1_2 s24.22: bound 1.154114e0, MSB 2^1, 0.79 bits of headroom over the bound, LSB 2^-22; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
+  -- state s1_2 s24.22: bound 1.154114e0, MSB 2^1, 0.79 bits of headroom over the bound, LSB 2^-22;
+  -- greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
   constant W_S1_2 : natural := 24;
-  -- state s2_1 s24.22: bound 1.033035e0, MSB 2^1, 0.95 bits of headroom over the bound, LSB 2^-22; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
+  -- state s2_1 s24.22: bound 1.033035e0, MSB 2^1, 0.95 bits of headroom over the bound, LSB 2^-22;
+  -- greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
   constant W_S2_1 : natural := 24;
-  -- state s2_2 s23.22: bound 9.774779e-1, MSB 2^0, 0.03 bits of headroom over the bound, LSB 2^-22; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
+  -- state s2_2 s23.22: bound 9.774779e-1, MSB 2^0, 0.03 bits of headroom over the bound, LSB 2^-22;
+  -- greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
   constant W_S2_2 : natural := 23;
-  -- state s3_1 s24.20: bound 7.915274e0, MSB 2^3, 0.02 bits of headroom over the bound, LSB 2^-20; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
+  -- state s3_1 s24.20: bound 7.915274e0, MSB 2^3, 0.02 bits of headroom over the bound, LSB 2^-20;
+  -- greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
   constant W_S3_1 : natural := 24;
-  -- state s3_2 s24.20: bound 7.895239e0, MSB 2^3, 0.02 bits of headroom over the bound, LSB 2^-20; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
+  -- state s3_2 s24.20: bound 7.895239e0, MSB 2^3, 0.02 bits of headroom over the bound, LSB 2^-20;
+  -- greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
   constant W_S3_2 : natural := 24;
-  -- signal w0 s23.21: bound 1.000031e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB 2^-21; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
+  -- signal w0 s23.21: bound 1.000031e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB 2^-21;
+  -- greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
   constant W_W0 : natural := 23;
-  -- signal w1 s23.21: bound 1.000061e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB 2^-21; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
+  -- signal w1 s23.21: bound 1.000061e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB 2^-21;
+  -- greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
   constant W_W1 : natural := 23;
-  -- signal w2 s23.21: bound 1.000099e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB 2^-21; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
+  -- signal w2 s23.21: bound 1.000099e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB 2^-21;
+  -- greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
   constant W_W2 : natural := 23;
-  -- signal w3 s24.19: bound 8.808779e0, MSB 2^4, 0.86 bits of headroom over the bound, LSB 2^-19; greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
+  -- signal w3 s24.19: bound 8.808779e0, MSB 2^4, 0.86 bits of headroom over the bound, LSB 2^-19;
+  -- greedy descent from the 24-bit baseline (29 moves, inner margin 0.800)
   constant W_W3 : natural := 24;
-  -- coefficient k0_0 s13.22
-  constant W_K0_0 : natural := 13;
-  -- k0_0 = 3503 * 2^-22 = 8.351802825927734e-4 (wanted 8.352962027942386e-4)
-  constant K0_0 : signed(W_K0_0 - 1 downto 0) := to_signed(3503, 13);
-  -- coefficient k1_0 s16.22
-  constant W_K1_0 : natural := 16;
-  -- k1_0 = 27075 * 2^-22 = 6.455183029174805e-3 (wanted 6.455118555322047e-3)
-  constant K1_0 : signed(W_K1_0 - 1 downto 0) := to_signed(27075, 16);
-  -- coefficient k1_1 s19.17
-  constant W_K1_1 : natural := 19;
-  -- k1_1 = 244311 * 2^-17 = 1.8639450073242188e0 (wanted 1.8639448295577927e0)
-  constant K1_1 : signed(W_K1_1 - 1 downto 0) := to_signed(244311, 19);
-  -- coefficient k2_0 s16.22
-  constant W_K2_0 : natural := 16;
-  -- k2_0 = 23571 * 2^-22 = 5.61976432800293e-3 (wanted 5.619822352537767e-3)
-  constant K2_0 : signed(W_K2_0 - 1 downto 0) := to_signed(23571, 16);
-  -- coefficient k2_1 s20.19
-  constant W_K2_1 : natural := 20;
-  -- k2_1 = -464311 * 2^-19 = -8.856029510498047e-1 (wanted -8.85602820650655e-1)
-  constant K2_1 : signed(W_K2_1 - 1 downto 0) := to_signed(-464311, 20);
-  -- coefficient k3_0 s20.18
-  constant W_K3_0 : natural := 20;
-  -- k3_0 = 376009 * 2^-18 = 1.4343605041503906e0 (wanted 1.4343602681962215e0)
-  constant K3_0 : signed(W_K3_0 - 1 downto 0) := to_signed(376009, 20);
-  -- coefficient k4_0 s22.19
-  constant W_K4_0 : natural := 22;
-  -- k4_0 = -1324591 * 2^-19 = -2.526456832885742e0 (wanted -2.526456809903661e0)
-  constant K4_0 : signed(W_K4_0 - 1 downto 0) := to_signed(-1324591, 22);
-  -- coefficient k4_1 s22.20
-  constant W_K4_1 : natural := 22;
-  -- k4_1 = 1896905 * 2^-20 = 1.8090295791625977e0 (wanted 1.809029539161359e0)
-  constant K4_1 : signed(W_K4_1 - 1 downto 0) := to_signed(1896905, 22);
-  -- coefficient k5_0 s20.18
-  constant W_K5_0 : natural := 20;
-  -- k5_0 = 296291 * 2^-18 = 1.1302604675292969e0 (wanted 1.1302608682801352e0)
-  constant K5_0 : signed(W_K5_0 - 1 downto 0) := to_signed(296291, 20);
-  -- coefficient k5_1 s19.18
-  constant W_K5_1 : natural := 19;
-  -- k5_1 = -241641 * 2^-18 = -9.217872619628906e-1 (wanted -9.217872049153932e-1)
-  constant K5_1 : signed(W_K5_1 - 1 downto 0) := to_signed(-241641, 19);
-  -- coefficient k6_0 s21.20
-  constant W_K6_0 : natural := 21;
-  -- k6_0 = 882403 * 2^-20 = 8.415250778198242e-1 (wanted 8.415251026281775e-1)
-  constant K6_0 : signed(W_K6_0 - 1 downto 0) := to_signed(882403, 21);
-  -- coefficient k7_0 s18.16
-  constant W_K7_0 : natural := 18;
-  -- k7_0 = -101193 * 2^-16 = -1.5440826416015625e0 (wanted -1.5440831057041917e0)
-  constant K7_0 : signed(W_K7_0 - 1 downto 0) := to_signed(-101193, 18);
-  -- coefficient k7_1 s22.20
-  constant W_K7_1 : natural := 22;
-  -- k7_1 = 1887671 * 2^-20 = 1.8002233505249023e0 (wanted 1.8002233375299737e0)
-  constant K7_1 : signed(W_K7_1 - 1 downto 0) := to_signed(1887671, 22);
-  -- coefficient k8_0 s18.17
-  constant W_K8_0 : natural := 18;
-  -- k8_0 = 104253 * 2^-17 = 7.953872680664063e-1 (wanted 7.953876602665275e-1)
-  constant K8_0 : signed(W_K8_0 - 1 downto 0) := to_signed(104253, 18);
-  -- coefficient k8_1 s21.20
-  constant W_K8_1 : natural := 21;
-  -- k8_1 = -994207 * 2^-20 = -9.481496810913086e-1 (wanted -9.481493786232412e-1)
-  constant K8_1 : signed(W_K8_1 - 1 downto 0) := to_signed(-994207, 21);
-  -- coefficient k9_0 s21.18
-  constant W_K9_0 : natural := 21;
-  -- k9_0 = 722725 * 2^-18 = 2.756977081298828e0 (wanted 2.756976861739463e0)
-  constant K9_0 : signed(W_K9_0 - 1 downto 0) := to_signed(722725, 21);
-  -- coefficient k10_0 s24.21
-  constant W_K10_0 : natural := 24;
-  -- k10_0 = -5228877 * 2^-21 = -2.4933228492736816e0 (wanted -2.493322880466699e0)
-  constant K10_0 : signed(W_K10_0 - 1 downto 0) := to_signed(-5228877, 24);
-  -- coefficient k10_1 s24.22
-  constant W_K10_1 : natural := 24;
-  -- k10_1 = 7892191 * 2^-22 = 1.8816449642181396e0 (wanted 1.8816450647633192e0)
-  constant K10_1 : signed(W_K10_1 - 1 downto 0) := to_signed(7892191, 24);
-  -- coefficient k11_0 s21.21
-  constant W_K11_0 : natural := 21;
-  -- k11_0 = -538227 * 2^-21 = -2.5664663314819336e-1 (wanted -2.566466875720027e-1)
-  constant K11_0 : signed(W_K11_0 - 1 downto 0) := to_signed(-538227, 21);
-  -- coefficient k11_1 s19.18
-  constant W_K11_1 : natural := 19;
-  -- k11_1 = -231189 * 2^-18 = -8.819160461425781e-1 (wanted -8.819160756196814e-1)
-  constant K11_1 : signed(W_K11_1 - 1 downto 0) := to_signed(-231189, 19);
+  -- coefficient sos0_b0 s13.22
+  constant W_SOS0_B0 : natural := 13;
+  -- sos0_b0 = 3503 * 2^-22 = 8.351802825927734e-4 (wanted 8.352962027942386e-4)
+  constant SOS0_B0 : signed(W_SOS0_B0 - 1 downto 0) := to_signed(3503, 13);
+  -- coefficient sos0_b1 s16.22
+  constant W_SOS0_B1 : natural := 16;
+  -- sos0_b1 = 27075 * 2^-22 = 6.455183029174805e-3 (wanted 6.455118555322047e-3)
+  constant SOS0_B1 : signed(W_SOS0_B1 - 1 downto 0) := to_signed(27075, 16);
+  -- coefficient sos0_a1 s19.17
+  constant W_SOS0_A1 : natural := 19;
+  -- sos0_a1 = 244311 * 2^-17 = 1.8639450073242188e0 (wanted 1.8639448295577927e0)
+  constant SOS0_A1 : signed(W_SOS0_A1 - 1 downto 0) := to_signed(244311, 19);
+  -- coefficient sos0_b2 s16.22
+  constant W_SOS0_B2 : natural := 16;
+  -- sos0_b2 = 23571 * 2^-22 = 5.61976432800293e-3 (wanted 5.619822352537767e-3)
+  constant SOS0_B2 : signed(W_SOS0_B2 - 1 downto 0) := to_signed(23571, 16);
+  -- coefficient sos0_a2 s20.19
+  constant W_SOS0_A2 : natural := 20;
+  -- sos0_a2 = -464311 * 2^-19 = -8.856029510498047e-1 (wanted -8.85602820650655e-1)
+  constant SOS0_A2 : signed(W_SOS0_A2 - 1 downto 0) := to_signed(-464311, 20);
+  -- coefficient sos1_b0 s20.18
+  constant W_SOS1_B0 : natural := 20;
+  -- sos1_b0 = 376009 * 2^-18 = 1.4343605041503906e0 (wanted 1.4343602681962215e0)
+  constant SOS1_B0 : signed(W_SOS1_B0 - 1 downto 0) := to_signed(376009, 20);
+  -- coefficient sos1_b1 s22.19
+  constant W_SOS1_B1 : natural := 22;
+  -- sos1_b1 = -1324591 * 2^-19 = -2.526456832885742e0 (wanted -2.526456809903661e0)
+  constant SOS1_B1 : signed(W_SOS1_B1 - 1 downto 0) := to_signed(-1324591, 22);
+  -- coefficient sos1_a1 s22.20
+  constant W_SOS1_A1 : natural := 22;
+  -- sos1_a1 = 1896905 * 2^-20 = 1.8090295791625977e0 (wanted 1.809029539161359e0)
+  constant SOS1_A1 : signed(W_SOS1_A1 - 1 downto 0) := to_signed(1896905, 22);
+  -- coefficient sos1_b2 s20.18
+  constant W_SOS1_B2 : natural := 20;
+  -- sos1_b2 = 296291 * 2^-18 = 1.1302604675292969e0 (wanted 1.1302608682801352e0)
+  constant SOS1_B2 : signed(W_SOS1_B2 - 1 downto 0) := to_signed(296291, 20);
+  -- coefficient sos1_a2 s19.18
+  constant W_SOS1_A2 : natural := 19;
+  -- sos1_a2 = -241641 * 2^-18 = -9.217872619628906e-1 (wanted -9.217872049153932e-1)
+  constant SOS1_A2 : signed(W_SOS1_A2 - 1 downto 0) := to_signed(-241641, 19);
+  -- coefficient sos2_b0 s21.20
+  constant W_SOS2_B0 : natural := 21;
+  -- sos2_b0 = 882403 * 2^-20 = 8.415250778198242e-1 (wanted 8.415251026281775e-1)
+  constant SOS2_B0 : signed(W_SOS2_B0 - 1 downto 0) := to_signed(882403, 21);
+  -- coefficient sos2_b1 s18.16
+  constant W_SOS2_B1 : natural := 18;
+  -- sos2_b1 = -101193 * 2^-16 = -1.5440826416015625e0 (wanted -1.5440831057041917e0)
+  constant SOS2_B1 : signed(W_SOS2_B1 - 1 downto 0) := to_signed(-101193, 18);
+  -- coefficient sos2_a1 s22.20
+  constant W_SOS2_A1 : natural := 22;
+  -- sos2_a1 = 1887671 * 2^-20 = 1.8002233505249023e0 (wanted 1.8002233375299737e0)
+  constant SOS2_A1 : signed(W_SOS2_A1 - 1 downto 0) := to_signed(1887671, 22);
+  -- coefficient sos2_b2 s18.17
+  constant W_SOS2_B2 : natural := 18;
+  -- sos2_b2 = 104253 * 2^-17 = 7.953872680664063e-1 (wanted 7.953876602665275e-1)
+  constant SOS2_B2 : signed(W_SOS2_B2 - 1 downto 0) := to_signed(104253, 18);
+  -- coefficient sos2_a2 s21.20
+  constant W_SOS2_A2 : natural := 21;
+  -- sos2_a2 = -994207 * 2^-20 = -9.481496810913086e-1 (wanted -9.481493786232412e-1)
+  constant SOS2_A2 : signed(W_SOS2_A2 - 1 downto 0) := to_signed(-994207, 21);
+  -- coefficient sos3_b0 s21.18
+  constant W_SOS3_B0 : natural := 21;
+  -- sos3_b0 = 722725 * 2^-18 = 2.756977081298828e0 (wanted 2.756976861739463e0)
+  constant SOS3_B0 : signed(W_SOS3_B0 - 1 downto 0) := to_signed(722725, 21);
+  -- coefficient sos3_b1 s24.21
+  constant W_SOS3_B1 : natural := 24;
+  -- sos3_b1 = -5228877 * 2^-21 = -2.4933228492736816e0 (wanted -2.493322880466699e0)
+  constant SOS3_B1 : signed(W_SOS3_B1 - 1 downto 0) := to_signed(-5228877, 24);
+  -- coefficient sos3_a1 s24.22
+  constant W_SOS3_A1 : natural := 24;
+  -- sos3_a1 = 7892191 * 2^-22 = 1.8816449642181396e0 (wanted 1.8816450647633192e0)
+  constant SOS3_A1 : signed(W_SOS3_A1 - 1 downto 0) := to_signed(7892191, 24);
+  -- coefficient sos3_b2 s21.21
+  constant W_SOS3_B2 : natural := 21;
+  -- sos3_b2 = -538227 * 2^-21 = -2.5664663314819336e-1 (wanted -2.566466875720027e-1)
+  constant SOS3_B2 : signed(W_SOS3_B2 - 1 downto 0) := to_signed(-538227, 21);
+  -- coefficient sos3_a2 s19.18
+  constant W_SOS3_A2 : natural := 19;
+  -- sos3_a2 = -231189 * 2^-18 = -8.819160461425781e-1 (wanted -8.819160756196814e-1)
+  constant SOS3_A2 : signed(W_SOS3_A2 - 1 downto 0) := to_signed(-231189, 19);
   -- step counts the 37 cycles of a sample
   constant W_STEP : natural := 6;
   -- the last cycle: commit, ready for the next sample
@@ -161,79 +174,105 @@ architecture rtl of sensor_gmr8 is
   constant W_MAC0_ACC : natural := 49;
   -- unit 0 shift index into its 10 distinct shifts (0, 1, 3, 4, 5, 15, 16, 18, 19, 22)
   constant W_MAC0_SH : natural := 4;
-  -- accumulator of w0, LSB 2^-37: w0: bound 1.000031e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 37, drops 16 bits (Nearest, error var 1.895e-14, mean 3.638e-12), noise gain H2 [103.1817217995425], accumulator 39 bits
+  -- accumulator of w0, LSB 2^-37: w0: bound 1.000031e0 (L1 worst case), format s23.21 (MSB weight
+  -- 2^1), acc_frac 37, drops 16 bits (Nearest, error var 1.895e-14, mean 3.638e-12), noise gain H2
+  -- [103.1817217995425], accumulator 39 bits
   constant W_ACC_W0 : natural := 39;
   -- 2^15: half an LSB of w0, round half up (the bound includes it)
   constant HALF_W0 : signed(W_ACC_W0 - 1 downto 0) := to_signed(32768, 39);
   -- w0 before overflow handling: drops 16 bit(s) (Nearest): arithmetic shift right
   constant W_Q_W0 : natural := 39;
-  -- accumulator of s0_1, LSB 2^-38: s0_1: bound 9.991954e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 38, drops 16 bits (Nearest, error var 4.737e-15, mean 1.819e-12), noise gain H2 [103.18172179954227], accumulator 42 bits
+  -- accumulator of s0_1, LSB 2^-38: s0_1: bound 9.991954e-1 (L1 worst case), format s23.22 (MSB
+  -- weight 2^0), acc_frac 38, drops 16 bits (Nearest, error var 4.737e-15, mean 1.819e-12), noise
+  -- gain H2 [103.18172179954227], accumulator 42 bits
   constant W_ACC_S0_1 : natural := 42;
   -- 2^15: half an LSB of s0_1, round half up (the bound includes it)
   constant HALF_S0_1 : signed(W_ACC_S0_1 - 1 downto 0) := to_signed(32768, 42);
   -- s0_1 before overflow handling: drops 16 bit(s) (Nearest): arithmetic shift right
   constant W_Q_S0_1 : natural := 42;
-  -- accumulator of s0_2, LSB 2^-40: s0_2: bound 8.897708e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 40, drops 18 bits (Nearest, error var 4.737e-15, mean 4.547e-13), noise gain H2 [103.18172179954227], accumulator 42 bits
+  -- accumulator of s0_2, LSB 2^-40: s0_2: bound 8.897708e-1 (L1 worst case), format s23.22 (MSB
+  -- weight 2^0), acc_frac 40, drops 18 bits (Nearest, error var 4.737e-15, mean 4.547e-13), noise
+  -- gain H2 [103.18172179954227], accumulator 42 bits
   constant W_ACC_S0_2 : natural := 42;
   -- 2^17: half an LSB of s0_2, round half up (the bound includes it)
   constant HALF_S0_2 : signed(W_ACC_S0_2 - 1 downto 0) := to_signed(131072, 42);
   -- s0_2 before overflow handling: drops 18 bit(s) (Nearest): arithmetic shift right
   constant W_Q_S0_2 : natural := 42;
-  -- accumulator of w1, LSB 2^-39: w1: bound 1.000061e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 39, drops 18 bits (Nearest, error var 1.895e-14, mean 9.095e-13), noise gain H2 [58.39521278578372], accumulator 43 bits
+  -- accumulator of w1, LSB 2^-39: w1: bound 1.000061e0 (L1 worst case), format s23.21 (MSB weight
+  -- 2^1), acc_frac 39, drops 18 bits (Nearest, error var 1.895e-14, mean 9.095e-13), noise gain H2
+  -- [58.39521278578372], accumulator 43 bits
   constant W_ACC_W1 : natural := 43;
   -- 2^17: half an LSB of w1, round half up (the bound includes it)
   constant HALF_W1 : signed(W_ACC_W1 - 1 downto 0) := to_signed(131072, 43);
   -- w1 before overflow handling: drops 18 bit(s) (Nearest): arithmetic shift right
   constant W_Q_W1 : natural := 43;
-  -- accumulator of s1_1, LSB 2^-41: s1_1: bound 1.405501e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 41, drops 20 bits (Nearest, error var 1.895e-14, mean 2.274e-13), noise gain H2 [58.39521278578369], accumulator 46 bits
+  -- accumulator of s1_1, LSB 2^-41: s1_1: bound 1.405501e0 (L1 worst case), format s23.21 (MSB
+  -- weight 2^1), acc_frac 41, drops 20 bits (Nearest, error var 1.895e-14, mean 2.274e-13), noise
+  -- gain H2 [58.39521278578369], accumulator 46 bits
   constant W_ACC_S1_1 : natural := 46;
   -- 2^19: half an LSB of s1_1, round half up (the bound includes it)
   constant HALF_S1_1 : signed(W_ACC_S1_1 - 1 downto 0) := to_signed(524288, 46);
   -- s1_1 before overflow handling: drops 20 bit(s) (Nearest): arithmetic shift right
   constant W_Q_S1_1 : natural := 46;
-  -- accumulator of s1_2, LSB 2^-39: s1_2: bound 1.154114e0 (L1 worst case), format s24.22 (MSB weight 2^1), acc_frac 39, drops 17 bits (Nearest, error var 4.737e-15, mean 9.095e-13), noise gain H2 [58.39521278578369], accumulator 43 bits
+  -- accumulator of s1_2, LSB 2^-39: s1_2: bound 1.154114e0 (L1 worst case), format s24.22 (MSB
+  -- weight 2^1), acc_frac 39, drops 17 bits (Nearest, error var 4.737e-15, mean 9.095e-13), noise
+  -- gain H2 [58.39521278578369], accumulator 43 bits
   constant W_ACC_S1_2 : natural := 43;
   -- 2^16: half an LSB of s1_2, round half up (the bound includes it)
   constant HALF_S1_2 : signed(W_ACC_S1_2 - 1 downto 0) := to_signed(65536, 43);
   -- s1_2 before overflow handling: drops 17 bit(s) (Nearest): arithmetic shift right
   constant W_Q_S1_2 : natural := 43;
-  -- accumulator of w2, LSB 2^-41: w2: bound 1.000099e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 41, drops 20 bits (Nearest, error var 1.895e-14, mean 2.274e-13), noise gain H2 [75.03245666365825], accumulator 44 bits
+  -- accumulator of w2, LSB 2^-41: w2: bound 1.000099e0 (L1 worst case), format s23.21 (MSB weight
+  -- 2^1), acc_frac 41, drops 20 bits (Nearest, error var 1.895e-14, mean 2.274e-13), noise gain H2
+  -- [75.03245666365825], accumulator 44 bits
   constant W_ACC_W2 : natural := 44;
   -- 2^19: half an LSB of w2, round half up (the bound includes it)
   constant HALF_W2 : signed(W_ACC_W2 - 1 downto 0) := to_signed(524288, 44);
   -- w2 before overflow handling: drops 20 bit(s) (Nearest): arithmetic shift right
   constant W_Q_W2 : natural := 44;
-  -- accumulator of s2_1, LSB 2^-41: s2_1: bound 1.033035e0 (L1 worst case), format s24.22 (MSB weight 2^1), acc_frac 41, drops 19 bits (Nearest, error var 4.737e-15, mean 2.274e-13), noise gain H2 [75.03245666365832], accumulator 45 bits
+  -- accumulator of s2_1, LSB 2^-41: s2_1: bound 1.033035e0 (L1 worst case), format s24.22 (MSB
+  -- weight 2^1), acc_frac 41, drops 19 bits (Nearest, error var 4.737e-15, mean 2.274e-13), noise
+  -- gain H2 [75.03245666365832], accumulator 45 bits
   constant W_ACC_S2_1 : natural := 45;
   -- 2^18: half an LSB of s2_1, round half up (the bound includes it)
   constant HALF_S2_1 : signed(W_ACC_S2_1 - 1 downto 0) := to_signed(262144, 45);
   -- s2_1 before overflow handling: drops 19 bit(s) (Nearest): arithmetic shift right
   constant W_Q_S2_1 : natural := 45;
-  -- accumulator of s2_2, LSB 2^-41: s2_2: bound 9.774779e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 41, drops 19 bits (Nearest, error var 4.737e-15, mean 2.274e-13), noise gain H2 [75.03245666365832], accumulator 44 bits
+  -- accumulator of s2_2, LSB 2^-41: s2_2: bound 9.774779e-1 (L1 worst case), format s23.22 (MSB
+  -- weight 2^0), acc_frac 41, drops 19 bits (Nearest, error var 4.737e-15, mean 2.274e-13), noise
+  -- gain H2 [75.03245666365832], accumulator 44 bits
   constant W_ACC_S2_2 : natural := 44;
   -- 2^18: half an LSB of s2_2, round half up (the bound includes it)
   constant HALF_S2_2 : signed(W_ACC_S2_2 - 1 downto 0) := to_signed(262144, 44);
   -- s2_2 before overflow handling: drops 19 bit(s) (Nearest): arithmetic shift right
   constant W_Q_S2_2 : natural := 44;
-  -- accumulator of w3, LSB 2^-39: w3: bound 8.808779e0 (L1 worst case), format s24.19 (MSB weight 2^4), acc_frac 39, drops 20 bits (Nearest, error var 3.032e-13, mean 9.095e-13), noise gain H2 [124.98414369171086], accumulator 44 bits
+  -- accumulator of w3, LSB 2^-39: w3: bound 8.808779e0 (L1 worst case), format s24.19 (MSB weight
+  -- 2^4), acc_frac 39, drops 20 bits (Nearest, error var 3.032e-13, mean 9.095e-13), noise gain H2
+  -- [124.98414369171086], accumulator 44 bits
   constant W_ACC_W3 : natural := 44;
   -- 2^19: half an LSB of w3, round half up (the bound includes it)
   constant HALF_W3 : signed(W_ACC_W3 - 1 downto 0) := to_signed(524288, 44);
   -- w3 before overflow handling: drops 20 bit(s) (Nearest): arithmetic shift right
   constant W_Q_W3 : natural := 44;
-  -- accumulator of s3_1, LSB 2^-42: s3_1: bound 7.915274e0 (L1 worst case), format s24.20 (MSB weight 2^3), acc_frac 42, drops 22 bits (Nearest, error var 7.579e-14, mean 1.137e-13), noise gain H2 [124.98414369171086], accumulator 49 bits
+  -- accumulator of s3_1, LSB 2^-42: s3_1: bound 7.915274e0 (L1 worst case), format s24.20 (MSB
+  -- weight 2^3), acc_frac 42, drops 22 bits (Nearest, error var 7.579e-14, mean 1.137e-13), noise
+  -- gain H2 [124.98414369171086], accumulator 49 bits
   constant W_ACC_S3_1 : natural := 49;
   -- 2^21: half an LSB of s3_1, round half up (the bound includes it)
   constant HALF_S3_1 : signed(W_ACC_S3_1 - 1 downto 0) := to_signed(2097152, 49);
   -- s3_1 before overflow handling: drops 22 bit(s) (Nearest): arithmetic shift right
   constant W_Q_S3_1 : natural := 49;
-  -- accumulator of s3_2, LSB 2^-42: s3_2: bound 7.895239e0 (L1 worst case), format s24.20 (MSB weight 2^3), acc_frac 42, drops 22 bits (Nearest, error var 7.579e-14, mean 1.137e-13), noise gain H2 [124.98414369171086], accumulator 47 bits
+  -- accumulator of s3_2, LSB 2^-42: s3_2: bound 7.895239e0 (L1 worst case), format s24.20 (MSB
+  -- weight 2^3), acc_frac 42, drops 22 bits (Nearest, error var 7.579e-14, mean 1.137e-13), noise
+  -- gain H2 [124.98414369171086], accumulator 47 bits
   constant W_ACC_S3_2 : natural := 47;
   -- 2^21: half an LSB of s3_2, round half up (the bound includes it)
   constant HALF_S3_2 : signed(W_ACC_S3_2 - 1 downto 0) := to_signed(2097152, 47);
   -- s3_2 before overflow handling: drops 22 bit(s) (Nearest): arithmetic shift right
   constant W_Q_S3_2 : natural := 47;
-  -- accumulator of out_y, LSB 2^-19: output y: bound 8.808840e0 (L1 worst case), format s18.13 (MSB weight 2^4), acc_frac 19, drops 6 bits (Nearest, error var 1.241e-9, mean 9.537e-7), noise gain H2 [1.0], accumulator 25 bits
+  -- accumulator of out_y, LSB 2^-19: output y: bound 8.808840e0 (L1 worst case), format s18.13 (MSB
+  -- weight 2^4), acc_frac 19, drops 6 bits (Nearest, error var 1.241e-9, mean 9.537e-7), noise gain
+  -- H2 [1.0], accumulator 25 bits
   constant W_ACC_OUT_Y : natural := 25;
   -- 2^5: half an LSB of out_y, round half up (the bound includes it)
   constant HALF_OUT_Y : signed(W_ACC_OUT_Y - 1 downto 0) := to_signed(32, 25);
@@ -241,72 +280,109 @@ architecture rtl of sensor_gmr8 is
   constant W_Q_OUT_Y : natural := 25;
 
   signal busy : std_logic;  -- a sample is being computed
-  signal step : unsigned(W_STEP - 1 downto 0);  -- its cycle, 0 at the cycle after the accepting edge
-  signal in_r_x : signed(W_IN_X - 1 downto 0);  -- input `x` of the sample, latched at the accepting edge
+  -- its cycle, 0 at the cycle after the accepting edge
+  signal step : unsigned(W_STEP - 1 downto 0);
+  -- input `x` of the sample, latched at the accepting edge
+  signal in_r_x : signed(W_IN_X - 1 downto 0);
   signal s0_1 : signed(W_S0_1 - 1 downto 0);  -- state register, s23.22
-  signal s0_1_next : signed(W_S0_1 - 1 downto 0);  -- shadow of s0_1: written by its sum, loaded into it at the end of the sample, s23.22
+  -- shadow of s0_1: written by its sum, loaded into it at the end of the sample, s23.22
+  signal s0_1_next : signed(W_S0_1 - 1 downto 0);
   signal s0_2 : signed(W_S0_2 - 1 downto 0);  -- state register, s23.22
-  signal s0_2_next : signed(W_S0_2 - 1 downto 0);  -- shadow of s0_2: written by its sum, loaded into it at the end of the sample, s23.22
+  -- shadow of s0_2: written by its sum, loaded into it at the end of the sample, s23.22
+  signal s0_2_next : signed(W_S0_2 - 1 downto 0);
   signal s1_1 : signed(W_S1_1 - 1 downto 0);  -- state register, s23.21
-  signal s1_1_next : signed(W_S1_1 - 1 downto 0);  -- shadow of s1_1: written by its sum, loaded into it at the end of the sample, s23.21
+  -- shadow of s1_1: written by its sum, loaded into it at the end of the sample, s23.21
+  signal s1_1_next : signed(W_S1_1 - 1 downto 0);
   signal s1_2 : signed(W_S1_2 - 1 downto 0);  -- state register, s24.22
-  signal s1_2_next : signed(W_S1_2 - 1 downto 0);  -- shadow of s1_2: written by its sum, loaded into it at the end of the sample, s24.22
+  -- shadow of s1_2: written by its sum, loaded into it at the end of the sample, s24.22
+  signal s1_2_next : signed(W_S1_2 - 1 downto 0);
   signal s2_1 : signed(W_S2_1 - 1 downto 0);  -- state register, s24.22
-  signal s2_1_next : signed(W_S2_1 - 1 downto 0);  -- shadow of s2_1: written by its sum, loaded into it at the end of the sample, s24.22
+  -- shadow of s2_1: written by its sum, loaded into it at the end of the sample, s24.22
+  signal s2_1_next : signed(W_S2_1 - 1 downto 0);
   signal s2_2 : signed(W_S2_2 - 1 downto 0);  -- state register, s23.22
-  signal s2_2_next : signed(W_S2_2 - 1 downto 0);  -- shadow of s2_2: written by its sum, loaded into it at the end of the sample, s23.22
+  -- shadow of s2_2: written by its sum, loaded into it at the end of the sample, s23.22
+  signal s2_2_next : signed(W_S2_2 - 1 downto 0);
   signal s3_1 : signed(W_S3_1 - 1 downto 0);  -- state register, s24.20
-  signal s3_1_next : signed(W_S3_1 - 1 downto 0);  -- shadow of s3_1: written by its sum, loaded into it at the end of the sample, s24.20
+  -- shadow of s3_1: written by its sum, loaded into it at the end of the sample, s24.20
+  signal s3_1_next : signed(W_S3_1 - 1 downto 0);
   signal s3_2 : signed(W_S3_2 - 1 downto 0);  -- state register, s24.20
-  signal s3_2_next : signed(W_S3_2 - 1 downto 0);  -- shadow of s3_2: written by its sum, loaded into it at the end of the sample, s24.20
+  -- shadow of s3_2: written by its sum, loaded into it at the end of the sample, s24.20
+  signal s3_2_next : signed(W_S3_2 - 1 downto 0);
   signal w0 : signed(W_W0 - 1 downto 0);  -- quantized signal register (read by later ops), s23.21
   signal w1 : signed(W_W1 - 1 downto 0);  -- quantized signal register (read by later ops), s23.21
   signal w2 : signed(W_W2 - 1 downto 0);  -- quantized signal register (read by later ops), s23.21
   signal w3 : signed(W_W3 - 1 downto 0);  -- quantized signal register (read by later ops), s24.19
-  signal out_y_next : signed(W_OUT_Y - 1 downto 0);  -- shadow of out_y: written by its sum, loaded into the port at the end of the sample, s18.13
-  signal mac0_a : signed(W_MAC0_A - 1 downto 0);  -- unit 0: operand of the op issued last cycle (sign-extended)
+  -- shadow of out_y: written by its sum, loaded into the port at the end of the sample, s18.13
+  signal out_y_next : signed(W_OUT_Y - 1 downto 0);
+  -- unit 0: operand of the op issued last cycle (sign-extended)
+  signal mac0_a : signed(W_MAC0_A - 1 downto 0);
   signal mac0_b : signed(W_MAC0_B - 1 downto 0);  -- unit 0: its coefficient raw code
   signal mac0_v1 : std_logic;  -- unit 0: a and b hold an op
   signal mac0_first1 : std_logic;  -- unit 0: that op is the first of its sum
   signal mac0_sh1 : unsigned(W_MAC0_SH - 1 downto 0);  -- unit 0: its shift (index)
-  signal mac0_p : signed(W_MAC0_P - 1 downto 0);  -- unit 0: product a * b of the op issued two cycles ago
+  -- unit 0: product a * b of the op issued two cycles ago
+  signal mac0_p : signed(W_MAC0_P - 1 downto 0);
   signal mac0_v2 : std_logic;  -- unit 0: p holds an op
   signal mac0_first2 : std_logic;  -- unit 0: p's op is the first of its sum
   signal mac0_sh2 : unsigned(W_MAC0_SH - 1 downto 0);  -- unit 0: p's shift (index)
-  signal mac0_acc : signed(W_MAC0_ACC - 1 downto 0);  -- unit 0: accumulator: the sum being computed, at its LSB
+  -- unit 0: accumulator: the sum being computed, at its LSB
+  signal mac0_acc : signed(W_MAC0_ACC - 1 downto 0);
 begin
   ready <= '1' when busy = '0' or step = LAST else '0';
 
   -- One clocked process (fast to simulate): the MAC pipelines, the decode of step into
   -- the ops issued and the sums written in each cycle, the commit and the control.
   fold : process (clk)
-    variable mac0_t : signed(W_MAC0_ACC - 1 downto 0);  -- unit 0: p shifted to its sum's accumulator LSB
-    variable acc_w0 : signed(W_ACC_W0 - 1 downto 0);  -- exact sum, LSB 2^-37: the low bits of mac0_acc's accumulator
+    -- unit 0: p shifted to its sum's accumulator LSB
+    variable mac0_t : signed(W_MAC0_ACC - 1 downto 0);
+    -- exact sum, LSB 2^-37: the low bits of mac0_acc's accumulator
+    variable acc_w0 : signed(W_ACC_W0 - 1 downto 0);
     variable q_w0 : signed(W_Q_W0 - 1 downto 0);  -- w0 in LSBs of 2^-21, before overflow handling
-    variable acc_s0_1 : signed(W_ACC_S0_1 - 1 downto 0);  -- exact sum, LSB 2^-38: the low bits of mac0_acc's accumulator
-    variable q_s0_1 : signed(W_Q_S0_1 - 1 downto 0);  -- s0_1 in LSBs of 2^-22, before overflow handling
-    variable acc_s0_2 : signed(W_ACC_S0_2 - 1 downto 0);  -- exact sum, LSB 2^-40: the low bits of mac0_acc's accumulator
-    variable q_s0_2 : signed(W_Q_S0_2 - 1 downto 0);  -- s0_2 in LSBs of 2^-22, before overflow handling
-    variable acc_w1 : signed(W_ACC_W1 - 1 downto 0);  -- exact sum, LSB 2^-39: the low bits of mac0_acc's accumulator
+    -- exact sum, LSB 2^-38: the low bits of mac0_acc's accumulator
+    variable acc_s0_1 : signed(W_ACC_S0_1 - 1 downto 0);
+    -- s0_1 in LSBs of 2^-22, before overflow handling
+    variable q_s0_1 : signed(W_Q_S0_1 - 1 downto 0);
+    -- exact sum, LSB 2^-40: the low bits of mac0_acc's accumulator
+    variable acc_s0_2 : signed(W_ACC_S0_2 - 1 downto 0);
+    -- s0_2 in LSBs of 2^-22, before overflow handling
+    variable q_s0_2 : signed(W_Q_S0_2 - 1 downto 0);
+    -- exact sum, LSB 2^-39: the low bits of mac0_acc's accumulator
+    variable acc_w1 : signed(W_ACC_W1 - 1 downto 0);
     variable q_w1 : signed(W_Q_W1 - 1 downto 0);  -- w1 in LSBs of 2^-21, before overflow handling
-    variable acc_s1_1 : signed(W_ACC_S1_1 - 1 downto 0);  -- exact sum, LSB 2^-41: the low bits of mac0_acc's accumulator
-    variable q_s1_1 : signed(W_Q_S1_1 - 1 downto 0);  -- s1_1 in LSBs of 2^-21, before overflow handling
-    variable acc_s1_2 : signed(W_ACC_S1_2 - 1 downto 0);  -- exact sum, LSB 2^-39: the low bits of mac0_acc's accumulator
-    variable q_s1_2 : signed(W_Q_S1_2 - 1 downto 0);  -- s1_2 in LSBs of 2^-22, before overflow handling
-    variable acc_w2 : signed(W_ACC_W2 - 1 downto 0);  -- exact sum, LSB 2^-41: the low bits of mac0_acc's accumulator
+    -- exact sum, LSB 2^-41: the low bits of mac0_acc's accumulator
+    variable acc_s1_1 : signed(W_ACC_S1_1 - 1 downto 0);
+    -- s1_1 in LSBs of 2^-21, before overflow handling
+    variable q_s1_1 : signed(W_Q_S1_1 - 1 downto 0);
+    -- exact sum, LSB 2^-39: the low bits of mac0_acc's accumulator
+    variable acc_s1_2 : signed(W_ACC_S1_2 - 1 downto 0);
+    -- s1_2 in LSBs of 2^-22, before overflow handling
+    variable q_s1_2 : signed(W_Q_S1_2 - 1 downto 0);
+    -- exact sum, LSB 2^-41: the low bits of mac0_acc's accumulator
+    variable acc_w2 : signed(W_ACC_W2 - 1 downto 0);
     variable q_w2 : signed(W_Q_W2 - 1 downto 0);  -- w2 in LSBs of 2^-21, before overflow handling
-    variable acc_s2_1 : signed(W_ACC_S2_1 - 1 downto 0);  -- exact sum, LSB 2^-41: the low bits of mac0_acc's accumulator
-    variable q_s2_1 : signed(W_Q_S2_1 - 1 downto 0);  -- s2_1 in LSBs of 2^-22, before overflow handling
-    variable acc_s2_2 : signed(W_ACC_S2_2 - 1 downto 0);  -- exact sum, LSB 2^-41: the low bits of mac0_acc's accumulator
-    variable q_s2_2 : signed(W_Q_S2_2 - 1 downto 0);  -- s2_2 in LSBs of 2^-22, before overflow handling
-    variable acc_w3 : signed(W_ACC_W3 - 1 downto 0);  -- exact sum, LSB 2^-39: the low bits of mac0_acc's accumulator
+    -- exact sum, LSB 2^-41: the low bits of mac0_acc's accumulator
+    variable acc_s2_1 : signed(W_ACC_S2_1 - 1 downto 0);
+    -- s2_1 in LSBs of 2^-22, before overflow handling
+    variable q_s2_1 : signed(W_Q_S2_1 - 1 downto 0);
+    -- exact sum, LSB 2^-41: the low bits of mac0_acc's accumulator
+    variable acc_s2_2 : signed(W_ACC_S2_2 - 1 downto 0);
+    -- s2_2 in LSBs of 2^-22, before overflow handling
+    variable q_s2_2 : signed(W_Q_S2_2 - 1 downto 0);
+    -- exact sum, LSB 2^-39: the low bits of mac0_acc's accumulator
+    variable acc_w3 : signed(W_ACC_W3 - 1 downto 0);
     variable q_w3 : signed(W_Q_W3 - 1 downto 0);  -- w3 in LSBs of 2^-19, before overflow handling
-    variable acc_s3_1 : signed(W_ACC_S3_1 - 1 downto 0);  -- exact sum, LSB 2^-42: the low bits of mac0_acc's accumulator
-    variable q_s3_1 : signed(W_Q_S3_1 - 1 downto 0);  -- s3_1 in LSBs of 2^-20, before overflow handling
-    variable acc_s3_2 : signed(W_ACC_S3_2 - 1 downto 0);  -- exact sum, LSB 2^-42: the low bits of mac0_acc's accumulator
-    variable q_s3_2 : signed(W_Q_S3_2 - 1 downto 0);  -- s3_2 in LSBs of 2^-20, before overflow handling
-    variable acc_out_y : signed(W_ACC_OUT_Y - 1 downto 0);  -- exact sum, LSB 2^-19: the low bits of mac0_acc's accumulator
-    variable q_out_y : signed(W_Q_OUT_Y - 1 downto 0);  -- out_y in LSBs of 2^-13, before overflow handling
+    -- exact sum, LSB 2^-42: the low bits of mac0_acc's accumulator
+    variable acc_s3_1 : signed(W_ACC_S3_1 - 1 downto 0);
+    -- s3_1 in LSBs of 2^-20, before overflow handling
+    variable q_s3_1 : signed(W_Q_S3_1 - 1 downto 0);
+    -- exact sum, LSB 2^-42: the low bits of mac0_acc's accumulator
+    variable acc_s3_2 : signed(W_ACC_S3_2 - 1 downto 0);
+    -- s3_2 in LSBs of 2^-20, before overflow handling
+    variable q_s3_2 : signed(W_Q_S3_2 - 1 downto 0);
+    -- exact sum, LSB 2^-19: the low bits of mac0_acc's accumulator
+    variable acc_out_y : signed(W_ACC_OUT_Y - 1 downto 0);
+    -- out_y in LSBs of 2^-13, before overflow handling
+    variable q_out_y : signed(W_Q_OUT_Y - 1 downto 0);
   begin
     if rising_edge(clk) then
       if rst = '1' then
@@ -336,16 +412,8 @@ begin
         w1 <= (others => '0');
         w2 <= (others => '0');
         w3 <= (others => '0');
-        mac0_a <= (others => '0');
-        mac0_b <= (others => '0');
         mac0_v1 <= '0';
-        mac0_first1 <= '0';
-        mac0_sh1 <= (others => '0');
-        mac0_p <= (others => '0');
         mac0_v2 <= '0';
-        mac0_first2 <= '0';
-        mac0_sh2 <= (others => '0');
-        mac0_acc <= (others => '0');
       else
         -- MAC pipelines: product stage, accumulator stage.
         -- unit 0
@@ -391,9 +459,9 @@ begin
         if busy = '1' then
           case to_integer(step) is
             when 0 =>
-              -- unit 0: term 0 of w0: k0_0 (s13.22) * in_r_x (s16.15), shift 0, first
+              -- unit 0: term 0 of w0: sos0_b0 (s13.22) * in_r_x (s16.15), shift 0, first
               mac0_a <= resize(in_r_x, W_MAC0_A);
-              mac0_b <= resize(K0_0, W_MAC0_B);
+              mac0_b <= resize(SOS0_B0, W_MAC0_B);
               mac0_sh1 <= to_unsigned(0, W_MAC0_SH);
               mac0_first1 <= '1';
               mac0_v1 <= '1';
@@ -405,9 +473,9 @@ begin
               mac0_first1 <= '0';
               mac0_v1 <= '1';
             when 2 =>
-              -- unit 0: term 0 of s0_1: k1_0 (s16.22) * in_r_x (s16.15), shift 1, first
+              -- unit 0: term 0 of s0_1: sos0_b1 (s16.22) * in_r_x (s16.15), shift 1, first
               mac0_a <= resize(in_r_x, W_MAC0_A);
-              mac0_b <= resize(K1_0, W_MAC0_B);
+              mac0_b <= resize(SOS0_B1, W_MAC0_B);
               mac0_sh1 <= to_unsigned(1, W_MAC0_SH);
               mac0_first1 <= '1';
               mac0_v1 <= '1';
@@ -420,29 +488,31 @@ begin
               mac0_v1 <= '1';
             when 4 =>
               -- w0 (s23.21) = signal of 2 term(s), Nearest rounding, Wrap overflow
-              -- w0: bound 1.000031e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 37, drops 16 bits (Nearest, error var 1.895e-14, mean 3.638e-12), noise gain H2 [103.1817217995425], accumulator 39 bits
+              -- w0: bound 1.000031e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 37,
+              -- drops 16 bits (Nearest, error var 1.895e-14, mean 3.638e-12), noise gain H2
+              -- [103.1817217995425], accumulator 39 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_w0 := mac0_acc(W_ACC_W0 - 1 downto 0);
               q_w0 := shift_right(acc_w0 + HALF_W0, 16);
               w0 <= q_w0(22 downto 0);  -- wrap: low 23 bits
             when 5 =>
-              -- unit 0: term 1 of s0_1: k1_1 (s19.17) * w0 (s23.21), shift 0
+              -- unit 0: term 1 of s0_1: sos0_a1 (s19.17) * w0 (s23.21), shift 0
               mac0_a <= resize(w0, W_MAC0_A);
-              mac0_b <= resize(K1_1, W_MAC0_B);
+              mac0_b <= resize(SOS0_A1, W_MAC0_B);
               mac0_sh1 <= to_unsigned(0, W_MAC0_SH);
               mac0_first1 <= '0';
               mac0_v1 <= '1';
             when 6 =>
-              -- unit 0: term 0 of s0_2: k2_0 (s16.22) * in_r_x (s16.15), shift 3, first
+              -- unit 0: term 0 of s0_2: sos0_b2 (s16.22) * in_r_x (s16.15), shift 3, first
               mac0_a <= resize(in_r_x, W_MAC0_A);
-              mac0_b <= resize(K2_0, W_MAC0_B);
+              mac0_b <= resize(SOS0_B2, W_MAC0_B);
               mac0_sh1 <= to_unsigned(2, W_MAC0_SH);
               mac0_first1 <= '1';
               mac0_v1 <= '1';
             when 7 =>
-              -- unit 0: term 1 of s0_2: k2_1 (s20.19) * w0 (s23.21), shift 0
+              -- unit 0: term 1 of s0_2: sos0_a2 (s20.19) * w0 (s23.21), shift 0
               mac0_a <= resize(w0, W_MAC0_A);
-              mac0_b <= resize(K2_1, W_MAC0_B);
+              mac0_b <= resize(SOS0_A2, W_MAC0_B);
               mac0_sh1 <= to_unsigned(0, W_MAC0_SH);
               mac0_first1 <= '0';
               mac0_v1 <= '1';
@@ -454,15 +524,17 @@ begin
               mac0_first1 <= '1';
               mac0_v1 <= '1';
               -- s0_1 (s23.22) = next state of 3 term(s), Nearest rounding, Wrap overflow
-              -- s0_1: bound 9.991954e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 38, drops 16 bits (Nearest, error var 4.737e-15, mean 1.819e-12), noise gain H2 [103.18172179954227], accumulator 42 bits
+              -- s0_1: bound 9.991954e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac
+              -- 38, drops 16 bits (Nearest, error var 4.737e-15, mean 1.819e-12), noise gain H2
+              -- [103.18172179954227], accumulator 42 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_s0_1 := mac0_acc(W_ACC_S0_1 - 1 downto 0);
               q_s0_1 := shift_right(acc_s0_1 + HALF_S0_1, 16);
               s0_1_next <= q_s0_1(22 downto 0);  -- wrap: low 23 bits
             when 9 =>
-              -- unit 0: term 0 of w1: k3_0 (s20.18) * w0 (s23.21), shift 0
+              -- unit 0: term 0 of w1: sos1_b0 (s20.18) * w0 (s23.21), shift 0
               mac0_a <= resize(w0, W_MAC0_A);
-              mac0_b <= resize(K3_0, W_MAC0_B);
+              mac0_b <= resize(SOS1_B0, W_MAC0_B);
               mac0_sh1 <= to_unsigned(0, W_MAC0_SH);
               mac0_first1 <= '0';
               mac0_v1 <= '1';
@@ -474,43 +546,47 @@ begin
               mac0_first1 <= '1';
               mac0_v1 <= '1';
               -- s0_2 (s23.22) = next state of 2 term(s), Nearest rounding, Wrap overflow
-              -- s0_2: bound 8.897708e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 40, drops 18 bits (Nearest, error var 4.737e-15, mean 4.547e-13), noise gain H2 [103.18172179954227], accumulator 42 bits
+              -- s0_2: bound 8.897708e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac
+              -- 40, drops 18 bits (Nearest, error var 4.737e-15, mean 4.547e-13), noise gain H2
+              -- [103.18172179954227], accumulator 42 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_s0_2 := mac0_acc(W_ACC_S0_2 - 1 downto 0);
               q_s0_2 := shift_right(acc_s0_2 + HALF_S0_2, 18);
               s0_2_next <= q_s0_2(22 downto 0);  -- wrap: low 23 bits
             when 11 =>
-              -- unit 0: term 0 of s1_1: k4_0 (s22.19) * w0 (s23.21), shift 1
+              -- unit 0: term 0 of s1_1: sos1_b1 (s22.19) * w0 (s23.21), shift 1
               mac0_a <= resize(w0, W_MAC0_A);
-              mac0_b <= resize(K4_0, W_MAC0_B);
+              mac0_b <= resize(SOS1_B1, W_MAC0_B);
               mac0_sh1 <= to_unsigned(1, W_MAC0_SH);
               mac0_first1 <= '0';
               mac0_v1 <= '1';
             when 12 =>
               -- w1 (s23.21) = signal of 2 term(s), Nearest rounding, Wrap overflow
-              -- w1: bound 1.000061e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 39, drops 18 bits (Nearest, error var 1.895e-14, mean 9.095e-13), noise gain H2 [58.39521278578372], accumulator 43 bits
+              -- w1: bound 1.000061e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 39,
+              -- drops 18 bits (Nearest, error var 1.895e-14, mean 9.095e-13), noise gain H2
+              -- [58.39521278578372], accumulator 43 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_w1 := mac0_acc(W_ACC_W1 - 1 downto 0);
               q_w1 := shift_right(acc_w1 + HALF_W1, 18);
               w1 <= q_w1(22 downto 0);  -- wrap: low 23 bits
             when 13 =>
-              -- unit 0: term 1 of s1_1: k4_1 (s22.20) * w1 (s23.21), shift 0
+              -- unit 0: term 1 of s1_1: sos1_a1 (s22.20) * w1 (s23.21), shift 0
               mac0_a <= resize(w1, W_MAC0_A);
-              mac0_b <= resize(K4_1, W_MAC0_B);
+              mac0_b <= resize(SOS1_A1, W_MAC0_B);
               mac0_sh1 <= to_unsigned(0, W_MAC0_SH);
               mac0_first1 <= '0';
               mac0_v1 <= '1';
             when 14 =>
-              -- unit 0: term 0 of s1_2: k5_0 (s20.18) * w0 (s23.21), shift 0, first
+              -- unit 0: term 0 of s1_2: sos1_b2 (s20.18) * w0 (s23.21), shift 0, first
               mac0_a <= resize(w0, W_MAC0_A);
-              mac0_b <= resize(K5_0, W_MAC0_B);
+              mac0_b <= resize(SOS1_B2, W_MAC0_B);
               mac0_sh1 <= to_unsigned(0, W_MAC0_SH);
               mac0_first1 <= '1';
               mac0_v1 <= '1';
             when 15 =>
-              -- unit 0: term 1 of s1_2: k5_1 (s19.18) * w1 (s23.21), shift 0
+              -- unit 0: term 1 of s1_2: sos1_a2 (s19.18) * w1 (s23.21), shift 0
               mac0_a <= resize(w1, W_MAC0_A);
-              mac0_b <= resize(K5_1, W_MAC0_B);
+              mac0_b <= resize(SOS1_A2, W_MAC0_B);
               mac0_sh1 <= to_unsigned(0, W_MAC0_SH);
               mac0_first1 <= '0';
               mac0_v1 <= '1';
@@ -522,15 +598,17 @@ begin
               mac0_first1 <= '1';
               mac0_v1 <= '1';
               -- s1_1 (s23.21) = next state of 3 term(s), Nearest rounding, Wrap overflow
-              -- s1_1: bound 1.405501e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 41, drops 20 bits (Nearest, error var 1.895e-14, mean 2.274e-13), noise gain H2 [58.39521278578369], accumulator 46 bits
+              -- s1_1: bound 1.405501e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac
+              -- 41, drops 20 bits (Nearest, error var 1.895e-14, mean 2.274e-13), noise gain H2
+              -- [58.39521278578369], accumulator 46 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_s1_1 := mac0_acc(W_ACC_S1_1 - 1 downto 0);
               q_s1_1 := shift_right(acc_s1_1 + HALF_S1_1, 20);
               s1_1_next <= q_s1_1(22 downto 0);  -- wrap: low 23 bits
             when 17 =>
-              -- unit 0: term 0 of w2: k6_0 (s21.20) * w1 (s23.21), shift 0
+              -- unit 0: term 0 of w2: sos2_b0 (s21.20) * w1 (s23.21), shift 0
               mac0_a <= resize(w1, W_MAC0_A);
-              mac0_b <= resize(K6_0, W_MAC0_B);
+              mac0_b <= resize(SOS2_B0, W_MAC0_B);
               mac0_sh1 <= to_unsigned(0, W_MAC0_SH);
               mac0_first1 <= '0';
               mac0_v1 <= '1';
@@ -542,43 +620,47 @@ begin
               mac0_first1 <= '1';
               mac0_v1 <= '1';
               -- s1_2 (s24.22) = next state of 2 term(s), Nearest rounding, Wrap overflow
-              -- s1_2: bound 1.154114e0 (L1 worst case), format s24.22 (MSB weight 2^1), acc_frac 39, drops 17 bits (Nearest, error var 4.737e-15, mean 9.095e-13), noise gain H2 [58.39521278578369], accumulator 43 bits
+              -- s1_2: bound 1.154114e0 (L1 worst case), format s24.22 (MSB weight 2^1), acc_frac
+              -- 39, drops 17 bits (Nearest, error var 4.737e-15, mean 9.095e-13), noise gain H2
+              -- [58.39521278578369], accumulator 43 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_s1_2 := mac0_acc(W_ACC_S1_2 - 1 downto 0);
               q_s1_2 := shift_right(acc_s1_2 + HALF_S1_2, 17);
               s1_2_next <= q_s1_2(23 downto 0);  -- wrap: low 24 bits
             when 19 =>
-              -- unit 0: term 0 of s2_1: k7_0 (s18.16) * w1 (s23.21), shift 4
+              -- unit 0: term 0 of s2_1: sos2_b1 (s18.16) * w1 (s23.21), shift 4
               mac0_a <= resize(w1, W_MAC0_A);
-              mac0_b <= resize(K7_0, W_MAC0_B);
+              mac0_b <= resize(SOS2_B1, W_MAC0_B);
               mac0_sh1 <= to_unsigned(3, W_MAC0_SH);
               mac0_first1 <= '0';
               mac0_v1 <= '1';
             when 20 =>
               -- w2 (s23.21) = signal of 2 term(s), Nearest rounding, Wrap overflow
-              -- w2: bound 1.000099e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 41, drops 20 bits (Nearest, error var 1.895e-14, mean 2.274e-13), noise gain H2 [75.03245666365825], accumulator 44 bits
+              -- w2: bound 1.000099e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 41,
+              -- drops 20 bits (Nearest, error var 1.895e-14, mean 2.274e-13), noise gain H2
+              -- [75.03245666365825], accumulator 44 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_w2 := mac0_acc(W_ACC_W2 - 1 downto 0);
               q_w2 := shift_right(acc_w2 + HALF_W2, 20);
               w2 <= q_w2(22 downto 0);  -- wrap: low 23 bits
             when 21 =>
-              -- unit 0: term 1 of s2_1: k7_1 (s22.20) * w2 (s23.21), shift 0
+              -- unit 0: term 1 of s2_1: sos2_a1 (s22.20) * w2 (s23.21), shift 0
               mac0_a <= resize(w2, W_MAC0_A);
-              mac0_b <= resize(K7_1, W_MAC0_B);
+              mac0_b <= resize(SOS2_A1, W_MAC0_B);
               mac0_sh1 <= to_unsigned(0, W_MAC0_SH);
               mac0_first1 <= '0';
               mac0_v1 <= '1';
             when 22 =>
-              -- unit 0: term 0 of s2_2: k8_0 (s18.17) * w1 (s23.21), shift 3, first
+              -- unit 0: term 0 of s2_2: sos2_b2 (s18.17) * w1 (s23.21), shift 3, first
               mac0_a <= resize(w1, W_MAC0_A);
-              mac0_b <= resize(K8_0, W_MAC0_B);
+              mac0_b <= resize(SOS2_B2, W_MAC0_B);
               mac0_sh1 <= to_unsigned(2, W_MAC0_SH);
               mac0_first1 <= '1';
               mac0_v1 <= '1';
             when 23 =>
-              -- unit 0: term 1 of s2_2: k8_1 (s21.20) * w2 (s23.21), shift 0
+              -- unit 0: term 1 of s2_2: sos2_a2 (s21.20) * w2 (s23.21), shift 0
               mac0_a <= resize(w2, W_MAC0_A);
-              mac0_b <= resize(K8_1, W_MAC0_B);
+              mac0_b <= resize(SOS2_A2, W_MAC0_B);
               mac0_sh1 <= to_unsigned(0, W_MAC0_SH);
               mac0_first1 <= '0';
               mac0_v1 <= '1';
@@ -590,15 +672,17 @@ begin
               mac0_first1 <= '1';
               mac0_v1 <= '1';
               -- s2_1 (s24.22) = next state of 3 term(s), Nearest rounding, Wrap overflow
-              -- s2_1: bound 1.033035e0 (L1 worst case), format s24.22 (MSB weight 2^1), acc_frac 41, drops 19 bits (Nearest, error var 4.737e-15, mean 2.274e-13), noise gain H2 [75.03245666365832], accumulator 45 bits
+              -- s2_1: bound 1.033035e0 (L1 worst case), format s24.22 (MSB weight 2^1), acc_frac
+              -- 41, drops 19 bits (Nearest, error var 4.737e-15, mean 2.274e-13), noise gain H2
+              -- [75.03245666365832], accumulator 45 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_s2_1 := mac0_acc(W_ACC_S2_1 - 1 downto 0);
               q_s2_1 := shift_right(acc_s2_1 + HALF_S2_1, 19);
               s2_1_next <= q_s2_1(23 downto 0);  -- wrap: low 24 bits
             when 25 =>
-              -- unit 0: term 0 of w3: k9_0 (s21.18) * w2 (s23.21), shift 0
+              -- unit 0: term 0 of w3: sos3_b0 (s21.18) * w2 (s23.21), shift 0
               mac0_a <= resize(w2, W_MAC0_A);
-              mac0_b <= resize(K9_0, W_MAC0_B);
+              mac0_b <= resize(SOS3_B0, W_MAC0_B);
               mac0_sh1 <= to_unsigned(0, W_MAC0_SH);
               mac0_first1 <= '0';
               mac0_v1 <= '1';
@@ -610,43 +694,47 @@ begin
               mac0_first1 <= '1';
               mac0_v1 <= '1';
               -- s2_2 (s23.22) = next state of 2 term(s), Nearest rounding, Wrap overflow
-              -- s2_2: bound 9.774779e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 41, drops 19 bits (Nearest, error var 4.737e-15, mean 2.274e-13), noise gain H2 [75.03245666365832], accumulator 44 bits
+              -- s2_2: bound 9.774779e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac
+              -- 41, drops 19 bits (Nearest, error var 4.737e-15, mean 2.274e-13), noise gain H2
+              -- [75.03245666365832], accumulator 44 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_s2_2 := mac0_acc(W_ACC_S2_2 - 1 downto 0);
               q_s2_2 := shift_right(acc_s2_2 + HALF_S2_2, 19);
               s2_2_next <= q_s2_2(22 downto 0);  -- wrap: low 23 bits
             when 27 =>
-              -- unit 0: term 0 of s3_1: k10_0 (s24.21) * w2 (s23.21), shift 0
+              -- unit 0: term 0 of s3_1: sos3_b1 (s24.21) * w2 (s23.21), shift 0
               mac0_a <= resize(w2, W_MAC0_A);
-              mac0_b <= resize(K10_0, W_MAC0_B);
+              mac0_b <= resize(SOS3_B1, W_MAC0_B);
               mac0_sh1 <= to_unsigned(0, W_MAC0_SH);
               mac0_first1 <= '0';
               mac0_v1 <= '1';
             when 28 =>
               -- w3 (s24.19) = signal of 2 term(s), Nearest rounding, Wrap overflow
-              -- w3: bound 8.808779e0 (L1 worst case), format s24.19 (MSB weight 2^4), acc_frac 39, drops 20 bits (Nearest, error var 3.032e-13, mean 9.095e-13), noise gain H2 [124.98414369171086], accumulator 44 bits
+              -- w3: bound 8.808779e0 (L1 worst case), format s24.19 (MSB weight 2^4), acc_frac 39,
+              -- drops 20 bits (Nearest, error var 3.032e-13, mean 9.095e-13), noise gain H2
+              -- [124.98414369171086], accumulator 44 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_w3 := mac0_acc(W_ACC_W3 - 1 downto 0);
               q_w3 := shift_right(acc_w3 + HALF_W3, 20);
               w3 <= q_w3(23 downto 0);  -- wrap: low 24 bits
             when 29 =>
-              -- unit 0: term 1 of s3_1: k10_1 (s24.22) * w3 (s24.19), shift 1
+              -- unit 0: term 1 of s3_1: sos3_a1 (s24.22) * w3 (s24.19), shift 1
               mac0_a <= resize(w3, W_MAC0_A);
-              mac0_b <= resize(K10_1, W_MAC0_B);
+              mac0_b <= resize(SOS3_A1, W_MAC0_B);
               mac0_sh1 <= to_unsigned(1, W_MAC0_SH);
               mac0_first1 <= '0';
               mac0_v1 <= '1';
             when 30 =>
-              -- unit 0: term 0 of s3_2: k11_0 (s21.21) * w2 (s23.21), shift 0, first
+              -- unit 0: term 0 of s3_2: sos3_b2 (s21.21) * w2 (s23.21), shift 0, first
               mac0_a <= resize(w2, W_MAC0_A);
-              mac0_b <= resize(K11_0, W_MAC0_B);
+              mac0_b <= resize(SOS3_B2, W_MAC0_B);
               mac0_sh1 <= to_unsigned(0, W_MAC0_SH);
               mac0_first1 <= '1';
               mac0_v1 <= '1';
             when 31 =>
-              -- unit 0: term 1 of s3_2: k11_1 (s19.18) * w3 (s24.19), shift 5
+              -- unit 0: term 1 of s3_2: sos3_a2 (s19.18) * w3 (s24.19), shift 5
               mac0_a <= resize(w3, W_MAC0_A);
-              mac0_b <= resize(K11_1, W_MAC0_B);
+              mac0_b <= resize(SOS3_A2, W_MAC0_B);
               mac0_sh1 <= to_unsigned(4, W_MAC0_SH);
               mac0_first1 <= '0';
               mac0_v1 <= '1';
@@ -658,21 +746,27 @@ begin
               mac0_first1 <= '1';
               mac0_v1 <= '1';
               -- s3_1 (s24.20) = next state of 3 term(s), Nearest rounding, Wrap overflow
-              -- s3_1: bound 7.915274e0 (L1 worst case), format s24.20 (MSB weight 2^3), acc_frac 42, drops 22 bits (Nearest, error var 7.579e-14, mean 1.137e-13), noise gain H2 [124.98414369171086], accumulator 49 bits
+              -- s3_1: bound 7.915274e0 (L1 worst case), format s24.20 (MSB weight 2^3), acc_frac
+              -- 42, drops 22 bits (Nearest, error var 7.579e-14, mean 1.137e-13), noise gain H2
+              -- [124.98414369171086], accumulator 49 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_s3_1 := mac0_acc(W_ACC_S3_1 - 1 downto 0);
               q_s3_1 := shift_right(acc_s3_1 + HALF_S3_1, 22);
               s3_1_next <= q_s3_1(23 downto 0);  -- wrap: low 24 bits
             when 34 =>
               -- s3_2 (s24.20) = next state of 2 term(s), Nearest rounding, Wrap overflow
-              -- s3_2: bound 7.895239e0 (L1 worst case), format s24.20 (MSB weight 2^3), acc_frac 42, drops 22 bits (Nearest, error var 7.579e-14, mean 1.137e-13), noise gain H2 [124.98414369171086], accumulator 47 bits
+              -- s3_2: bound 7.895239e0 (L1 worst case), format s24.20 (MSB weight 2^3), acc_frac
+              -- 42, drops 22 bits (Nearest, error var 7.579e-14, mean 1.137e-13), noise gain H2
+              -- [124.98414369171086], accumulator 47 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_s3_2 := mac0_acc(W_ACC_S3_2 - 1 downto 0);
               q_s3_2 := shift_right(acc_s3_2 + HALF_S3_2, 22);
               s3_2_next <= q_s3_2(23 downto 0);  -- wrap: low 24 bits
             when 35 =>
               -- out_y (s18.13) = output of 1 term(s), Nearest rounding, Wrap overflow
-              -- output y: bound 8.808840e0 (L1 worst case), format s18.13 (MSB weight 2^4), acc_frac 19, drops 6 bits (Nearest, error var 1.241e-9, mean 9.537e-7), noise gain H2 [1.0], accumulator 25 bits
+              -- output y: bound 8.808840e0 (L1 worst case), format s18.13 (MSB weight 2^4),
+              -- acc_frac 19, drops 6 bits (Nearest, error var 1.241e-9, mean 9.537e-7), noise gain
+              -- H2 [1.0], accumulator 25 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_out_y := mac0_acc(W_ACC_OUT_Y - 1 downto 0);
               q_out_y := shift_right(acc_out_y + HALF_OUT_Y, 6);

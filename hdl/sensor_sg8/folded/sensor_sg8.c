@@ -61,26 +61,46 @@ static inline int64_t qf_wrap_s(uint64_t u, unsigned w)
 }
 
 /* ---- coefficients: raw codes (value = raw * 2^-frac) ---- */
-static const int32_t k_k0_0 = INT32_C(4973); /* k0_0 = 9.48503733280909277e-3 (s14.19, exactly 9.48524475097656250e-3) */
-static const int32_t k_k1_0 = INT32_C(-14681); /* k1_0 = -3.50021248366699485e-3 (s15.22, exactly -3.50022315979003906e-3) */
-static const int32_t k_k1_1 = INT32_C(996551); /* k1_1 = 1.90077044773886605e0 (s21.19, exactly 1.90077018737792969e0) */
-static const int32_t k_k2_0 = INT32_C(-851); /* k2_0 = -1.29852498164763318e-2 (s11.16, exactly -1.29852294921875000e-2) */
-static const int32_t k_k2_1 = INT32_C(-996593); /* k2_1 = -9.50425186554018753e-1 (s21.20, exactly -9.50425148010253906e-1) */
-static const int32_t k_k3_0 = INT32_C(63557); /* k3_0 = 4.84900788200625710e-1 (s17.17, exactly 4.84901428222656250e-1) */
-static const int32_t k_k4_0 = INT32_C(-62173); /* k4_0 = -9.48684211194009697e-1 (s17.16, exactly -9.48684692382812500e-1) */
-static const int32_t k_k4_1 = INT32_C(237853); /* k4_1 = 1.81467484722116690e0 (s19.17, exactly 1.81467437744140625e0) */
-static const int32_t k_k5_0 = INT32_C(37647); /* k5_0 = 5.74446501171754775e-1 (s17.16, exactly 5.74447631835937500e-1) */
-static const int32_t k_k5_1 = INT32_C(-1951); /* k5_1 = -9.52637424764056107e-1 (s12.11, exactly -9.52636718750000000e-1) */
-static const int32_t k_k6_0 = INT32_C(817265); /* k6_0 = 7.79404819979983787e-1 (s21.20, exactly 7.79404640197753906e-1) */
-static const int32_t k_k7_0 = INT32_C(-1529553); /* k7_0 = -1.45869560009507349e0 (s22.20, exactly -1.45869541168212891e0) */
-static const int32_t k_k7_1 = INT32_C(2029619); /* k7_1 = 1.93559548612296428e0 (s22.20, exactly 1.93559551239013672e0) */
-static const int32_t k_k8_0 = INT32_C(46691); /* k8_0 = 7.12448401130708731e-1 (s17.16, exactly 7.12448120117187500e-1) */
-static const int32_t k_k8_1 = INT32_C(-4031429); /* k8_1 = -9.61167565371027766e-1 (s23.22, exactly -9.61167573928833008e-1) */
-static const int32_t k_k9_0 = INT32_C(-4737619); /* k9_0 = -4.51814539506343582e0 (s24.20, exactly -4.51814556121826172e0) */
-static const int32_t k_k10_0 = INT32_C(2126443); /* k10_0 = 8.11173590010055001e0 (s23.18, exactly 8.11173629760742188e0) */
-static const int32_t k_k10_1 = INT32_C(4010971); /* k10_1 = 1.91257996509270534e0 (s23.21, exactly 1.91258001327514648e0) */
-static const int32_t k_k11_0 = INT32_C(-7539925); /* k11_0 = -3.59531658919432129e0 (s24.21, exactly -3.59531641006469727e0) */
-static const int32_t k_k11_1 = INT32_C(-15312673); /* k11_1 = -9.12706440406393482e-1 (s25.24, exactly -9.12706434726715088e-1) */
+/* sos0_b0 = 9.48503733280909277e-3 (s14.19, exactly 9.48524475097656250e-3) */
+static const int32_t k_sos0_b0 = INT32_C(4973);
+/* sos0_b1 = -3.50021248366699485e-3 (s15.22, exactly -3.50022315979003906e-3) */
+static const int32_t k_sos0_b1 = INT32_C(-14681);
+/* sos0_a1 = 1.90077044773886605e0 (s21.19, exactly 1.90077018737792969e0) */
+static const int32_t k_sos0_a1 = INT32_C(996551);
+/* sos0_b2 = -1.29852498164763318e-2 (s11.16, exactly -1.29852294921875000e-2) */
+static const int32_t k_sos0_b2 = INT32_C(-851);
+/* sos0_a2 = -9.50425186554018753e-1 (s21.20, exactly -9.50425148010253906e-1) */
+static const int32_t k_sos0_a2 = INT32_C(-996593);
+/* sos1_b0 = 4.84900788200625710e-1 (s17.17, exactly 4.84901428222656250e-1) */
+static const int32_t k_sos1_b0 = INT32_C(63557);
+/* sos1_b1 = -9.48684211194009697e-1 (s17.16, exactly -9.48684692382812500e-1) */
+static const int32_t k_sos1_b1 = INT32_C(-62173);
+/* sos1_a1 = 1.81467484722116690e0 (s19.17, exactly 1.81467437744140625e0) */
+static const int32_t k_sos1_a1 = INT32_C(237853);
+/* sos1_b2 = 5.74446501171754775e-1 (s17.16, exactly 5.74447631835937500e-1) */
+static const int32_t k_sos1_b2 = INT32_C(37647);
+/* sos1_a2 = -9.52637424764056107e-1 (s12.11, exactly -9.52636718750000000e-1) */
+static const int32_t k_sos1_a2 = INT32_C(-1951);
+/* sos2_b0 = 7.79404819979983787e-1 (s21.20, exactly 7.79404640197753906e-1) */
+static const int32_t k_sos2_b0 = INT32_C(817265);
+/* sos2_b1 = -1.45869560009507349e0 (s22.20, exactly -1.45869541168212891e0) */
+static const int32_t k_sos2_b1 = INT32_C(-1529553);
+/* sos2_a1 = 1.93559548612296428e0 (s22.20, exactly 1.93559551239013672e0) */
+static const int32_t k_sos2_a1 = INT32_C(2029619);
+/* sos2_b2 = 7.12448401130708731e-1 (s17.16, exactly 7.12448120117187500e-1) */
+static const int32_t k_sos2_b2 = INT32_C(46691);
+/* sos2_a2 = -9.61167565371027766e-1 (s23.22, exactly -9.61167573928833008e-1) */
+static const int32_t k_sos2_a2 = INT32_C(-4031429);
+/* sos3_b0 = -4.51814539506343582e0 (s24.20, exactly -4.51814556121826172e0) */
+static const int32_t k_sos3_b0 = INT32_C(-4737619);
+/* sos3_b1 = 8.11173590010055001e0 (s23.18, exactly 8.11173629760742188e0) */
+static const int32_t k_sos3_b1 = INT32_C(2126443);
+/* sos3_a1 = 1.91257996509270534e0 (s23.21, exactly 1.91258001327514648e0) */
+static const int32_t k_sos3_a1 = INT32_C(4010971);
+/* sos3_b2 = -3.59531658919432129e0 (s24.21, exactly -3.59531641006469727e0) */
+static const int32_t k_sos3_b2 = INT32_C(-7539925);
+/* sos3_a2 = -9.12706440406393482e-1 (s25.24, exactly -9.12706434726715088e-1) */
+static const int32_t k_sos3_a2 = INT32_C(-15312673);
 
 void sensor_sg8_init(sensor_sg8_state *s)
 {
@@ -99,96 +119,161 @@ void sensor_sg8_step(sensor_sg8_state *s, const sensor_sg8_port_t in[SENSOR_SG8_
 {
     const int32_t in_x = (int32_t)in[0]; /* x: s16.15 */
 
-    /* signal w0 (s23.21) = nearest wrap of 2 term(s), exact in s36 with LSB 2^-34 (uint64_t accumulator); shift 13 */
-    /* why: w0: bound 1.000035e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 34, drops 13 bits (Nearest, error var 1.895e-14, mean 2.910e-11), noise gain H2 [98.09571772912444], accumulator 36 bits */
+    /* signal w0 (s23.21) = nearest wrap of 2 term(s), exact in s36 with LSB 2^-34 (uint64_t
+     * accumulator); shift 13
+     */
+    /* why: w0: bound 1.000035e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 34,
+     * drops 13 bits (Nearest, error var 1.895e-14, mean 2.910e-11), noise gain H2
+     * [98.09571772912444], accumulator 36 bits
+     */
     uint64_t acc_w0 = UINT64_C(4096); /* + 2^12: round half up */
-    acc_w0 += (uint64_t)qf_smul32(k_k0_0, in_x); /* k0_0 * x (s16.15), << 0 */
+    acc_w0 += (uint64_t)qf_smul32(k_sos0_b0, in_x); /* sos0_b0 * x (s16.15), << 0 */
     acc_w0 += (uint64_t)((uint64_t)s->s0_1 << 12); /* 1 * s0_1 (s23.22), << 12 */
     const int32_t w0 = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_w0), 13u), 23u);
 
-    /* next state s0_1 (s23.22) = nearest wrap of 3 term(s), exact in s44 with LSB 2^-40 (uint64_t accumulator); shift 18 */
-    /* why: s0_1: bound 9.905500e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 40, drops 18 bits (Nearest, error var 4.737e-15, mean 4.547e-13), noise gain H2 [98.09571772912439], accumulator 44 bits */
+    /* next state s0_1 (s23.22) = nearest wrap of 3 term(s), exact in s44 with LSB 2^-40
+     * (uint64_t accumulator); shift 18
+     */
+    /* why: s0_1: bound 9.905500e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 40,
+     * drops 18 bits (Nearest, error var 4.737e-15, mean 4.547e-13), noise gain H2
+     * [98.09571772912439], accumulator 44 bits
+     */
     uint64_t acc_s0_1_next = UINT64_C(131072); /* + 2^17: round half up */
-    acc_s0_1_next += ((uint64_t)qf_smul32(k_k1_0, in_x) << 3); /* k1_0 * x (s16.15), << 3 */
-    acc_s0_1_next += (uint64_t)qf_smul32(k_k1_1, w0); /* k1_1 * w0 (s23.21), << 0 */
+    acc_s0_1_next += ((uint64_t)qf_smul32(k_sos0_b1, in_x) << 3); /* sos0_b1 * x (s16.15), << 3 */
+    acc_s0_1_next += (uint64_t)qf_smul32(k_sos0_a1, w0); /* sos0_a1 * w0 (s23.21), << 0 */
     acc_s0_1_next += (uint64_t)((uint64_t)s->s0_2 << 18); /* 1 * s0_2 (s23.22), << 18 */
     const int32_t s0_1_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_s0_1_next), 18u), 23u);
 
-    /* next state s0_2 (s23.22) = nearest wrap of 2 term(s), exact in s43 with LSB 2^-41 (uint64_t accumulator); shift 19 */
-    /* why: s0_2: bound 9.634442e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 41, drops 19 bits (Nearest, error var 4.737e-15, mean 2.274e-13), noise gain H2 [98.09571772912439], accumulator 43 bits */
+    /* next state s0_2 (s23.22) = nearest wrap of 2 term(s), exact in s43 with LSB 2^-41
+     * (uint64_t accumulator); shift 19
+     */
+    /* why: s0_2: bound 9.634442e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 41,
+     * drops 19 bits (Nearest, error var 4.737e-15, mean 2.274e-13), noise gain H2
+     * [98.09571772912439], accumulator 43 bits
+     */
     uint64_t acc_s0_2_next = UINT64_C(262144); /* + 2^18: round half up */
-    acc_s0_2_next += ((uint64_t)qf_smul32(k_k2_0, in_x) << 10); /* k2_0 * x (s16.15), << 10 */
-    acc_s0_2_next += (uint64_t)qf_smul32(k_k2_1, w0); /* k2_1 * w0 (s23.21), << 0 */
+    acc_s0_2_next += ((uint64_t)qf_smul32(k_sos0_b2, in_x) << 10); /* sos0_b2 * x (s16.15), << 10 */
+    acc_s0_2_next += (uint64_t)qf_smul32(k_sos0_a2, w0); /* sos0_a2 * w0 (s23.21), << 0 */
     const int32_t s0_2_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_s0_2_next), 19u), 23u);
 
-    /* signal w1 (s22.20) = nearest wrap of 2 term(s), exact in s40 with LSB 2^-38 (uint64_t accumulator); shift 18 */
-    /* why: w1: bound 1.000122e0 (L1 worst case), format s22.20 (MSB weight 2^1), acc_frac 38, drops 18 bits (Nearest, error var 7.579e-14, mean 1.819e-12), noise gain H2 [39.30982043187955], accumulator 40 bits */
+    /* signal w1 (s22.20) = nearest wrap of 2 term(s), exact in s40 with LSB 2^-38 (uint64_t
+     * accumulator); shift 18
+     */
+    /* why: w1: bound 1.000122e0 (L1 worst case), format s22.20 (MSB weight 2^1), acc_frac 38,
+     * drops 18 bits (Nearest, error var 7.579e-14, mean 1.819e-12), noise gain H2
+     * [39.30982043187955], accumulator 40 bits
+     */
     uint64_t acc_w1 = UINT64_C(131072); /* + 2^17: round half up */
-    acc_w1 += (uint64_t)qf_smul32(k_k3_0, w0); /* k3_0 * w0 (s23.21), << 0 */
+    acc_w1 += (uint64_t)qf_smul32(k_sos1_b0, w0); /* sos1_b0 * w0 (s23.21), << 0 */
     acc_w1 += (uint64_t)((uint64_t)s->s1_1 << 17); /* 1 * s1_1 (s22.21), << 17 */
     const int32_t w1 = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_w1), 18u), 22u);
 
-    /* next state s1_1 (s22.21) = nearest wrap of 3 term(s), exact in s41 with LSB 2^-37 (uint64_t accumulator); shift 16 */
-    /* why: s1_1: bound 6.341977e-1 (L1 worst case), format s22.21 (MSB weight 2^0), acc_frac 37, drops 16 bits (Nearest, error var 1.895e-14, mean 3.638e-12), noise gain H2 [39.30982043187955], accumulator 41 bits */
+    /* next state s1_1 (s22.21) = nearest wrap of 3 term(s), exact in s41 with LSB 2^-37
+     * (uint64_t accumulator); shift 16
+     */
+    /* why: s1_1: bound 6.341977e-1 (L1 worst case), format s22.21 (MSB weight 2^0), acc_frac 37,
+     * drops 16 bits (Nearest, error var 1.895e-14, mean 3.638e-12), noise gain H2
+     * [39.30982043187955], accumulator 41 bits
+     */
     uint64_t acc_s1_1_next = UINT64_C(32768); /* + 2^15: round half up */
-    acc_s1_1_next += (uint64_t)qf_smul32(k_k4_0, w0); /* k4_0 * w0 (s23.21), << 0 */
-    acc_s1_1_next += (uint64_t)qf_smul32(k_k4_1, w1); /* k4_1 * w1 (s22.20), << 0 */
+    acc_s1_1_next += (uint64_t)qf_smul32(k_sos1_b1, w0); /* sos1_b1 * w0 (s23.21), << 0 */
+    acc_s1_1_next += (uint64_t)qf_smul32(k_sos1_a1, w1); /* sos1_a1 * w1 (s22.20), << 0 */
     acc_s1_1_next += (uint64_t)((uint64_t)s->s1_2 << 16); /* 1 * s1_2 (s22.21), << 16 */
     const int32_t s1_1_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_s1_1_next), 16u), 22u);
 
-    /* next state s1_2 (s22.21) = nearest wrap of 2 term(s), exact in s40 with LSB 2^-37 (uint64_t accumulator); shift 16 */
-    /* why: s1_2: bound 5.700684e-1 (L1 worst case), format s22.21 (MSB weight 2^0), acc_frac 37, drops 16 bits (Nearest, error var 1.895e-14, mean 3.638e-12), noise gain H2 [39.30982043187955], accumulator 40 bits */
+    /* next state s1_2 (s22.21) = nearest wrap of 2 term(s), exact in s40 with LSB 2^-37
+     * (uint64_t accumulator); shift 16
+     */
+    /* why: s1_2: bound 5.700684e-1 (L1 worst case), format s22.21 (MSB weight 2^0), acc_frac 37,
+     * drops 16 bits (Nearest, error var 1.895e-14, mean 3.638e-12), noise gain H2
+     * [39.30982043187955], accumulator 40 bits
+     */
     uint64_t acc_s1_2_next = UINT64_C(32768); /* + 2^15: round half up */
-    acc_s1_2_next += (uint64_t)qf_smul32(k_k5_0, w0); /* k5_0 * w0 (s23.21), << 0 */
-    acc_s1_2_next += ((uint64_t)qf_smul32(k_k5_1, w1) << 6); /* k5_1 * w1 (s22.20), << 6 */
+    acc_s1_2_next += (uint64_t)qf_smul32(k_sos1_b2, w0); /* sos1_b2 * w0 (s23.21), << 0 */
+    acc_s1_2_next += ((uint64_t)qf_smul32(k_sos1_a2, w1) << 6); /* sos1_a2 * w1 (s22.20), << 6 */
     const int32_t s1_2_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_s1_2_next), 16u), 22u);
 
-    /* signal w2 (s24.22) = nearest wrap of 2 term(s), exact in s43 with LSB 2^-40 (uint64_t accumulator); shift 18 */
-    /* why: w2: bound 1.000134e0 (L1 worst case), format s24.22 (MSB weight 2^1), acc_frac 40, drops 18 bits (Nearest, error var 4.737e-15, mean 4.547e-13), noise gain H2 [155.09027598101187], accumulator 43 bits */
+    /* signal w2 (s24.22) = nearest wrap of 2 term(s), exact in s43 with LSB 2^-40 (uint64_t
+     * accumulator); shift 18
+     */
+    /* why: w2: bound 1.000134e0 (L1 worst case), format s24.22 (MSB weight 2^1), acc_frac 40,
+     * drops 18 bits (Nearest, error var 4.737e-15, mean 4.547e-13), noise gain H2
+     * [155.09027598101187], accumulator 43 bits
+     */
     uint64_t acc_w2 = UINT64_C(131072); /* + 2^17: round half up */
-    acc_w2 += (uint64_t)qf_smul32(k_k6_0, w1); /* k6_0 * w1 (s22.20), << 0 */
+    acc_w2 += (uint64_t)qf_smul32(k_sos2_b0, w1); /* sos2_b0 * w1 (s22.20), << 0 */
     acc_w2 += (uint64_t)((uint64_t)s->s2_1 << 17); /* 1 * s2_1 (s24.23), << 17 */
     const int32_t w2 = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_w2), 18u), 24u);
 
-    /* next state s2_1 (s24.23) = nearest wrap of 3 term(s), exact in s46 with LSB 2^-42 (uint64_t accumulator); shift 19 */
-    /* why: s2_1: bound 9.003955e-1 (L1 worst case), format s24.23 (MSB weight 2^0), acc_frac 42, drops 19 bits (Nearest, error var 1.184e-15, mean 1.137e-13), noise gain H2 [155.09027598101184], accumulator 46 bits */
+    /* next state s2_1 (s24.23) = nearest wrap of 3 term(s), exact in s46 with LSB 2^-42
+     * (uint64_t accumulator); shift 19
+     */
+    /* why: s2_1: bound 9.003955e-1 (L1 worst case), format s24.23 (MSB weight 2^0), acc_frac 42,
+     * drops 19 bits (Nearest, error var 1.184e-15, mean 1.137e-13), noise gain H2
+     * [155.09027598101184], accumulator 46 bits
+     */
     uint64_t acc_s2_1_next = UINT64_C(262144); /* + 2^18: round half up */
-    acc_s2_1_next += ((uint64_t)qf_smul32(k_k7_0, w1) << 2); /* k7_0 * w1 (s22.20), << 2 */
-    acc_s2_1_next += (uint64_t)qf_smul32(k_k7_1, w2); /* k7_1 * w2 (s24.22), << 0 */
+    acc_s2_1_next += ((uint64_t)qf_smul32(k_sos2_b1, w1) << 2); /* sos2_b1 * w1 (s22.20), << 2 */
+    acc_s2_1_next += (uint64_t)qf_smul32(k_sos2_a1, w2); /* sos2_a1 * w2 (s24.22), << 0 */
     acc_s2_1_next += (uint64_t)((uint64_t)s->s2_2 << 19); /* 1 * s2_2 (s24.23), << 19 */
     const int32_t s2_1_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_s2_1_next), 19u), 24u);
 
-    /* next state s2_2 (s24.23) = nearest wrap of 2 term(s), exact in s47 with LSB 2^-44 (uint64_t accumulator); shift 21 */
-    /* why: s2_2: bound 8.604004e-1 (L1 worst case), format s24.23 (MSB weight 2^0), acc_frac 44, drops 21 bits (Nearest, error var 1.184e-15, mean 2.842e-14), noise gain H2 [155.09027598101184], accumulator 47 bits */
+    /* next state s2_2 (s24.23) = nearest wrap of 2 term(s), exact in s47 with LSB 2^-44
+     * (uint64_t accumulator); shift 21
+     */
+    /* why: s2_2: bound 8.604004e-1 (L1 worst case), format s24.23 (MSB weight 2^0), acc_frac 44,
+     * drops 21 bits (Nearest, error var 1.184e-15, mean 2.842e-14), noise gain H2
+     * [155.09027598101184], accumulator 47 bits
+     */
     uint64_t acc_s2_2_next = UINT64_C(1048576); /* + 2^20: round half up */
-    acc_s2_2_next += ((uint64_t)qf_smul32(k_k8_0, w1) << 8); /* k8_0 * w1 (s22.20), << 8 */
-    acc_s2_2_next += (uint64_t)qf_smul32(k_k8_1, w2); /* k8_1 * w2 (s24.22), << 0 */
+    acc_s2_2_next += ((uint64_t)qf_smul32(k_sos2_b2, w1) << 8); /* sos2_b2 * w1 (s22.20), << 8 */
+    acc_s2_2_next += (uint64_t)qf_smul32(k_sos2_a2, w2); /* sos2_a2 * w2 (s24.22), << 0 */
     const int32_t s2_2_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_s2_2_next), 21u), 24u);
 
-    /* signal w3 (s25.21) = nearest wrap of 2 term(s), exact in s47 with LSB 2^-42 (uint64_t accumulator); shift 21 */
-    /* why: w3: bound 6.449543e0 (L1 worst case), format s25.21 (MSB weight 2^3), acc_frac 42, drops 21 bits (Nearest, error var 1.895e-14, mean 1.137e-13), noise gain H2 [212.85834272980466], accumulator 47 bits */
+    /* signal w3 (s25.21) = nearest wrap of 2 term(s), exact in s47 with LSB 2^-42 (uint64_t
+     * accumulator); shift 21
+     */
+    /* why: w3: bound 6.449543e0 (L1 worst case), format s25.21 (MSB weight 2^3), acc_frac 42,
+     * drops 21 bits (Nearest, error var 1.895e-14, mean 1.137e-13), noise gain H2
+     * [212.85834272980466], accumulator 47 bits
+     */
     uint64_t acc_w3 = UINT64_C(1048576); /* + 2^20: round half up */
-    acc_w3 += (uint64_t)qf_smul32(k_k9_0, w2); /* k9_0 * w2 (s24.22), << 0 */
+    acc_w3 += (uint64_t)qf_smul32(k_sos3_b0, w2); /* sos3_b0 * w2 (s24.22), << 0 */
     acc_w3 += (uint64_t)((uint64_t)s->s3_1 << 20); /* 1 * s3_1 (s25.22), << 20 */
     const int32_t w3 = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_w3), 21u), 25u);
 
-    /* next state s3_1 (s25.22) = nearest wrap of 3 term(s), exact in s49 with LSB 2^-42 (uint64_t accumulator); shift 20 */
-    /* why: s3_1: bound 3.191462e0 (L1 worst case), format s25.22 (MSB weight 2^2), acc_frac 42, drops 20 bits (Nearest, error var 4.737e-15, mean 1.137e-13), noise gain H2 [212.85834272980472], accumulator 49 bits */
+    /* next state s3_1 (s25.22) = nearest wrap of 3 term(s), exact in s49 with LSB 2^-42
+     * (uint64_t accumulator); shift 20
+     */
+    /* why: s3_1: bound 3.191462e0 (L1 worst case), format s25.22 (MSB weight 2^2), acc_frac 42,
+     * drops 20 bits (Nearest, error var 4.737e-15, mean 1.137e-13), noise gain H2
+     * [212.85834272980472], accumulator 49 bits
+     */
     uint64_t acc_s3_1_next = UINT64_C(524288); /* + 2^19: round half up */
-    acc_s3_1_next += ((uint64_t)qf_smul32(k_k10_0, w2) << 2); /* k10_0 * w2 (s24.22), << 2 */
-    acc_s3_1_next += (uint64_t)qf_smul32(k_k10_1, w3); /* k10_1 * w3 (s25.21), << 0 */
+    acc_s3_1_next += ((uint64_t)qf_smul32(k_sos3_b1, w2) << 2); /* sos3_b1 * w2 (s24.22), << 2 */
+    acc_s3_1_next += (uint64_t)qf_smul32(k_sos3_a1, w3); /* sos3_a1 * w3 (s25.21), << 0 */
     acc_s3_1_next += (uint64_t)((uint64_t)s->s3_2 << 20); /* 1 * s3_2 (s25.22), << 20 */
     const int32_t s3_1_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_s3_1_next), 20u), 25u);
 
-    /* next state s3_2 (s25.22) = nearest wrap of 2 term(s), exact in s50 with LSB 2^-45 (uint64_t accumulator); shift 23 */
-    /* why: s3_2: bound 3.157427e0 (L1 worst case), format s25.22 (MSB weight 2^2), acc_frac 45, drops 23 bits (Nearest, error var 4.737e-15, mean 1.421e-14), noise gain H2 [212.85834272980472], accumulator 50 bits */
+    /* next state s3_2 (s25.22) = nearest wrap of 2 term(s), exact in s50 with LSB 2^-45
+     * (uint64_t accumulator); shift 23
+     */
+    /* why: s3_2: bound 3.157427e0 (L1 worst case), format s25.22 (MSB weight 2^2), acc_frac 45,
+     * drops 23 bits (Nearest, error var 4.737e-15, mean 1.421e-14), noise gain H2
+     * [212.85834272980472], accumulator 50 bits
+     */
     uint64_t acc_s3_2_next = UINT64_C(4194304); /* + 2^22: round half up */
-    acc_s3_2_next += ((uint64_t)qf_smul32(k_k11_0, w2) << 2); /* k11_0 * w2 (s24.22), << 2 */
-    acc_s3_2_next += (uint64_t)qf_smul32(k_k11_1, w3); /* k11_1 * w3 (s25.21), << 0 */
+    acc_s3_2_next += ((uint64_t)qf_smul32(k_sos3_b2, w2) << 2); /* sos3_b2 * w2 (s24.22), << 2 */
+    acc_s3_2_next += (uint64_t)qf_smul32(k_sos3_a2, w3); /* sos3_a2 * w3 (s25.21), << 0 */
     const int32_t s3_2_next = (int32_t)qf_wrap_s((uint64_t)qf_asr64(qf_s64(acc_s3_2_next), 23u), 25u);
 
-    /* output y (s18.14) = nearest wrap of 1 term(s), exact in s26 with LSB 2^-21 (uint32_t accumulator); shift 7 */
-    /* why: output y: bound 6.449573e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 21, drops 7 bits (Nearest, error var 3.104e-10, mean 2.384e-7), noise gain H2 [1.0], accumulator 26 bits */
+    /* output y (s18.14) = nearest wrap of 1 term(s), exact in s26 with LSB 2^-21 (uint32_t
+     * accumulator); shift 7
+     */
+    /* why: output y: bound 6.449573e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac
+     * 21, drops 7 bits (Nearest, error var 3.104e-10, mean 2.384e-7), noise gain H2 [1.0],
+     * accumulator 26 bits
+     */
     uint32_t acc_out_y = UINT32_C(64); /* + 2^6: round half up */
     acc_out_y += (uint32_t)(uint32_t)w3; /* 1 * w3 (s25.21), << 0 */
     out[0] = (sensor_sg8_port_t)qf_wrap_s((uint64_t)qf_asr64((int64_t)qf_s32(acc_out_y), 7u), 18u);

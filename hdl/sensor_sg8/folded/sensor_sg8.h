@@ -31,14 +31,38 @@ typedef int32_t sensor_sg8_port_t;
 
 /* Filter state: the raw code of every state register. */
 typedef struct {
-    int32_t s0_1; /* s23.22: bound 9.905500e-1, MSB 2^0, 0.01 bits of headroom over the bound, LSB 2^-22; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800) */
-    int32_t s0_2; /* s23.22: bound 9.634442e-1, MSB 2^0, 0.05 bits of headroom over the bound, LSB 2^-22; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800) */
-    int32_t s1_1; /* s22.21: bound 6.341977e-1, MSB 2^0, 0.66 bits of headroom over the bound, LSB 2^-21; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800) */
-    int32_t s1_2; /* s22.21: bound 5.700684e-1, MSB 2^0, 0.81 bits of headroom over the bound, LSB 2^-21; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800) */
-    int32_t s2_1; /* s24.23: bound 9.003955e-1, MSB 2^0, 0.15 bits of headroom over the bound, LSB 2^-23; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800) */
-    int32_t s2_2; /* s24.23: bound 8.604004e-1, MSB 2^0, 0.22 bits of headroom over the bound, LSB 2^-23; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800) */
-    int32_t s3_1; /* s25.22: bound 3.191462e0, MSB 2^2, 0.33 bits of headroom over the bound, LSB 2^-22; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800) */
-    int32_t s3_2; /* s25.22: bound 3.157427e0, MSB 2^2, 0.34 bits of headroom over the bound, LSB 2^-22; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800) */
+    /* s23.22: bound 9.905500e-1, MSB 2^0, 0.01 bits of headroom over the bound, LSB 2^-22;
+     * greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
+     */
+    int32_t s0_1;
+    /* s23.22: bound 9.634442e-1, MSB 2^0, 0.05 bits of headroom over the bound, LSB 2^-22;
+     * greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
+     */
+    int32_t s0_2;
+    /* s22.21: bound 6.341977e-1, MSB 2^0, 0.66 bits of headroom over the bound, LSB 2^-21;
+     * greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
+     */
+    int32_t s1_1;
+    /* s22.21: bound 5.700684e-1, MSB 2^0, 0.81 bits of headroom over the bound, LSB 2^-21;
+     * greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
+     */
+    int32_t s1_2;
+    /* s24.23: bound 9.003955e-1, MSB 2^0, 0.15 bits of headroom over the bound, LSB 2^-23;
+     * greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
+     */
+    int32_t s2_1;
+    /* s24.23: bound 8.604004e-1, MSB 2^0, 0.22 bits of headroom over the bound, LSB 2^-23;
+     * greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
+     */
+    int32_t s2_2;
+    /* s25.22: bound 3.191462e0, MSB 2^2, 0.33 bits of headroom over the bound, LSB 2^-22; greedy
+     * descent from the 25-bit baseline (55 moves, inner margin 0.800)
+     */
+    int32_t s3_1;
+    /* s25.22: bound 3.157427e0, MSB 2^2, 0.34 bits of headroom over the bound, LSB 2^-22; greedy
+     * descent from the 25-bit baseline (55 moves, inner margin 0.800)
+     */
+    int32_t s3_2;
 } sensor_sg8_state;
 
 /* Zero state (the model's initial state). */

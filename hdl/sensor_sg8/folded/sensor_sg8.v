@@ -26,18 +26,42 @@ module sensor_sg8 (
     // ---- widths of ports, states and signals ----
     localparam integer W_IN_X = 16;  // input x is s16.15
     localparam integer W_OUT_Y = 18;  // output y is s18.14
-    localparam integer W_S0_1 = 23;  // state s0_1 is s23.22: bound 9.905500e-1, MSB 2^0, 0.01 bits of headroom over the bound, LSB 2^-22; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
-    localparam integer W_S0_2 = 23;  // state s0_2 is s23.22: bound 9.634442e-1, MSB 2^0, 0.05 bits of headroom over the bound, LSB 2^-22; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
-    localparam integer W_S1_1 = 22;  // state s1_1 is s22.21: bound 6.341977e-1, MSB 2^0, 0.66 bits of headroom over the bound, LSB 2^-21; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
-    localparam integer W_S1_2 = 22;  // state s1_2 is s22.21: bound 5.700684e-1, MSB 2^0, 0.81 bits of headroom over the bound, LSB 2^-21; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
-    localparam integer W_S2_1 = 24;  // state s2_1 is s24.23: bound 9.003955e-1, MSB 2^0, 0.15 bits of headroom over the bound, LSB 2^-23; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
-    localparam integer W_S2_2 = 24;  // state s2_2 is s24.23: bound 8.604004e-1, MSB 2^0, 0.22 bits of headroom over the bound, LSB 2^-23; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
-    localparam integer W_S3_1 = 25;  // state s3_1 is s25.22: bound 3.191462e0, MSB 2^2, 0.33 bits of headroom over the bound, LSB 2^-22; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
-    localparam integer W_S3_2 = 25;  // state s3_2 is s25.22: bound 3.157427e0, MSB 2^2, 0.34 bits of headroom over the bound, LSB 2^-22; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
-    localparam integer W_W0 = 23;  // signal w0 is s23.21: bound 1.000035e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB 2^-21; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
-    localparam integer W_W1 = 22;  // signal w1 is s22.20: bound 1.000122e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB 2^-20; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
-    localparam integer W_W2 = 24;  // signal w2 is s24.22: bound 1.000134e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB 2^-22; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
-    localparam integer W_W3 = 25;  // signal w3 is s25.21: bound 6.449543e0, MSB 2^3, 0.31 bits of headroom over the bound, LSB 2^-21; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
+    // state s0_1 is s23.22: bound 9.905500e-1, MSB 2^0, 0.01 bits of headroom over the bound, LSB
+    // 2^-22; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
+    localparam integer W_S0_1 = 23;
+    // state s0_2 is s23.22: bound 9.634442e-1, MSB 2^0, 0.05 bits of headroom over the bound, LSB
+    // 2^-22; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
+    localparam integer W_S0_2 = 23;
+    // state s1_1 is s22.21: bound 6.341977e-1, MSB 2^0, 0.66 bits of headroom over the bound, LSB
+    // 2^-21; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
+    localparam integer W_S1_1 = 22;
+    // state s1_2 is s22.21: bound 5.700684e-1, MSB 2^0, 0.81 bits of headroom over the bound, LSB
+    // 2^-21; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
+    localparam integer W_S1_2 = 22;
+    // state s2_1 is s24.23: bound 9.003955e-1, MSB 2^0, 0.15 bits of headroom over the bound, LSB
+    // 2^-23; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
+    localparam integer W_S2_1 = 24;
+    // state s2_2 is s24.23: bound 8.604004e-1, MSB 2^0, 0.22 bits of headroom over the bound, LSB
+    // 2^-23; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
+    localparam integer W_S2_2 = 24;
+    // state s3_1 is s25.22: bound 3.191462e0, MSB 2^2, 0.33 bits of headroom over the bound, LSB
+    // 2^-22; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
+    localparam integer W_S3_1 = 25;
+    // state s3_2 is s25.22: bound 3.157427e0, MSB 2^2, 0.34 bits of headroom over the bound, LSB
+    // 2^-22; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
+    localparam integer W_S3_2 = 25;
+    // signal w0 is s23.21: bound 1.000035e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB
+    // 2^-21; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
+    localparam integer W_W0 = 23;
+    // signal w1 is s22.20: bound 1.000122e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB
+    // 2^-20; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
+    localparam integer W_W1 = 22;
+    // signal w2 is s24.22: bound 1.000134e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB
+    // 2^-22; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
+    localparam integer W_W2 = 24;
+    // signal w3 is s25.21: bound 6.449543e0, MSB 2^3, 0.31 bits of headroom over the bound, LSB
+    // 2^-21; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
+    localparam integer W_W3 = 25;
 
     // ---- schedule control ----
     localparam integer W_STEP = 6;  // step counter bits: 0..36
@@ -50,30 +74,51 @@ module sensor_sg8 (
     wire accept = en & ready;
 
     // ---- coefficients (raw codes; value = raw * 2^-frac) ----
-    localparam signed [10:0] K2_0 = 11'sh4ad;  // s11.16 = -1.29852294921875e-2 (target -1.2985249816476332e-2)
-    localparam signed [11:0] K5_1 = 12'sh861;  // s12.11 = -9.5263671875e-1 (target -9.526374247640561e-1)
-    localparam signed [13:0] K0_0 = 14'sd4973;  // s14.19 = 9.485244750976563e-3 (target 9.485037332809093e-3)
-    localparam signed [14:0] K1_0 = 15'sh46a7;  // s15.22 = -3.500223159790039e-3 (target -3.500212483666995e-3)
-    localparam signed [16:0] K3_0 = 17'sd63557;  // s17.17 = 4.8490142822265625e-1 (target 4.849007882006257e-1)
-    localparam signed [16:0] K4_0 = 17'sh10d23;  // s17.16 = -9.486846923828125e-1 (target -9.486842111940097e-1)
-    localparam signed [16:0] K5_0 = 17'sd37647;  // s17.16 = 5.744476318359375e-1 (target 5.744465011717548e-1)
-    localparam signed [16:0] K8_0 = 17'sd46691;  // s17.16 = 7.124481201171875e-1 (target 7.124484011307087e-1)
-    localparam signed [18:0] K4_1 = 19'sd237853;  // s19.17 = 1.8146743774414063e0 (target 1.814674847221167e0)
-    localparam signed [20:0] K1_1 = 21'sd996551;  // s21.19 = 1.9007701873779297e0 (target 1.900770447738866e0)
-    localparam signed [20:0] K2_1 = 21'sh10cb0f;  // s21.20 = -9.504251480102539e-1 (target -9.504251865540188e-1)
-    localparam signed [20:0] K6_0 = 21'sd817265;  // s21.20 = 7.794046401977539e-1 (target 7.794048199799838e-1)
-    localparam signed [21:0] K7_0 = 22'sh28a92f;  // s22.20 = -1.458695411682129e0 (target -1.4586956000950735e0)
-    localparam signed [21:0] K7_1 = 22'sd2029619;  // s22.20 = 1.9355955123901367e0 (target 1.9355954861229643e0)
-    localparam signed [22:0] K10_0 = 23'sd2126443;  // s23.18 = 8.111736297607422e0 (target 8.11173590010055e0)
-    localparam signed [22:0] K10_1 = 23'sd4010971;  // s23.21 = 1.9125800132751465e0 (target 1.9125799650927053e0)
-    localparam signed [22:0] K8_1 = 23'sh427c3b;  // s23.22 = -9.61167573928833e-1 (target -9.611675653710278e-1)
-    localparam signed [23:0] K11_0 = 24'sh8cf32b;  // s24.21 = -3.5953164100646973e0 (target -3.5953165891943213e0)
-    localparam signed [23:0] K9_0 = 24'shb7b5ad;  // s24.20 = -4.518145561218262e0 (target -4.518145395063436e0)
-    localparam signed [24:0] K11_1 = 25'sh11658df;  // s25.24 = -9.127064347267151e-1 (target -9.127064404063935e-1)
+    // s11.16 = -1.29852294921875e-2 (target -1.2985249816476332e-2)
+    localparam signed [10:0] SOS0_B2 = 11'sh4ad;
+    // s12.11 = -9.5263671875e-1 (target -9.526374247640561e-1)
+    localparam signed [11:0] SOS1_A2 = 12'sh861;
+    // s14.19 = 9.485244750976563e-3 (target 9.485037332809093e-3)
+    localparam signed [13:0] SOS0_B0 = 14'sd4973;
+    // s15.22 = -3.500223159790039e-3 (target -3.500212483666995e-3)
+    localparam signed [14:0] SOS0_B1 = 15'sh46a7;
+    // s17.17 = 4.8490142822265625e-1 (target 4.849007882006257e-1)
+    localparam signed [16:0] SOS1_B0 = 17'sd63557;
+    // s17.16 = -9.486846923828125e-1 (target -9.486842111940097e-1)
+    localparam signed [16:0] SOS1_B1 = 17'sh10d23;
+    // s17.16 = 5.744476318359375e-1 (target 5.744465011717548e-1)
+    localparam signed [16:0] SOS1_B2 = 17'sd37647;
+    // s17.16 = 7.124481201171875e-1 (target 7.124484011307087e-1)
+    localparam signed [16:0] SOS2_B2 = 17'sd46691;
+    // s19.17 = 1.8146743774414063e0 (target 1.814674847221167e0)
+    localparam signed [18:0] SOS1_A1 = 19'sd237853;
+    // s21.19 = 1.9007701873779297e0 (target 1.900770447738866e0)
+    localparam signed [20:0] SOS0_A1 = 21'sd996551;
+    // s21.20 = -9.504251480102539e-1 (target -9.504251865540188e-1)
+    localparam signed [20:0] SOS0_A2 = 21'sh10cb0f;
+    // s21.20 = 7.794046401977539e-1 (target 7.794048199799838e-1)
+    localparam signed [20:0] SOS2_B0 = 21'sd817265;
+    // s22.20 = 1.9355955123901367e0 (target 1.9355954861229643e0)
+    localparam signed [21:0] SOS2_A1 = 22'sd2029619;
+    // s22.20 = -1.458695411682129e0 (target -1.4586956000950735e0)
+    localparam signed [21:0] SOS2_B1 = 22'sh28a92f;
+    // s23.22 = -9.61167573928833e-1 (target -9.611675653710278e-1)
+    localparam signed [22:0] SOS2_A2 = 23'sh427c3b;
+    // s23.21 = 1.9125800132751465e0 (target 1.9125799650927053e0)
+    localparam signed [22:0] SOS3_A1 = 23'sd4010971;
+    // s23.18 = 8.111736297607422e0 (target 8.11173590010055e0)
+    localparam signed [22:0] SOS3_B1 = 23'sd2126443;
+    // s24.20 = -4.518145561218262e0 (target -4.518145395063436e0)
+    localparam signed [23:0] SOS3_B0 = 24'shb7b5ad;
+    // s24.21 = -3.5953164100646973e0 (target -3.5953165891943213e0)
+    localparam signed [23:0] SOS3_B2 = 24'sh8cf32b;
+    // s25.24 = -9.127064347267151e-1 (target -9.127064404063935e-1)
+    localparam signed [24:0] SOS3_A2 = 25'sh11658df;
 
     // ---- registers: accepted inputs, states (with their next values), signals, outputs ----
     reg  signed [W_IN_X-1:0] in_x_r;  // the accepted sample, held for the whole schedule
-    reg  signed [W_OUT_Y-1:0] out_y_nx;  // shadow of out_y: loaded in its write cycle, committed at the end
+    // shadow of out_y: loaded in its write cycle, committed at the end
+    reg  signed [W_OUT_Y-1:0] out_y_nx;
     reg  signed [W_S0_1-1:0] s0_1;  // state s23.22 (this sample's value)
     reg  signed [W_S0_1-1:0] s0_1_nx;  // its next value, committed at the end of the sample
     reg  signed [W_S0_2-1:0] s0_2;  // state s23.22 (this sample's value)
@@ -101,7 +146,8 @@ module sensor_sg8 (
     localparam integer W_U0_PROD = 50;  // exact product: 25 + 25
     localparam integer W_U0_ACC = 50;  // the widest accumulator among its sums
     reg  u0_issue;  // an op issues in this cycle
-    reg  signed [W_U0_OPND-1:0] u0_opnd;  // its operand, sign-extended (zero-extended when unsigned)
+    // its operand, sign-extended (zero-extended when unsigned)
+    reg  signed [W_U0_OPND-1:0] u0_opnd;
     reg  signed [W_U0_COEF-1:0] u0_coef;  // its coefficient, sign-extended
     reg  u0_first;  // first op of its sum: load the accumulator instead of adding
     reg  signed [W_U0_OPND-1:0] u0_a;  // multiplier input register (operand)
@@ -110,7 +156,9 @@ module sensor_sg8 (
     reg  signed [W_U0_PROD-1:0] u0_p;  // product register
     reg  u0_v2, u0_f2;  // valid and first flags beside the product register
     reg  signed [W_U0_ACC-1:0] u0_acc;  // accumulator: holds a sum's exact value in its write cycle
-    reg  [3:0] u0_shsel, u0_sh1, u0_sh2;  // index of the product's shift among [0, 2, 3, 6, 8, 10, 12, 16, 17, 18, 19, 20], at issue, input and product stage
+    // index of the product's shift among [0, 2, 3, 6, 8, 10, 12, 16, 17, 18, 19, 20], at issue,
+    // input and product stage
+    reg  [3:0] u0_shsel, u0_sh1, u0_sh2;
 
     // the op this unit issues in each cycle of the schedule
     always @(*) begin
@@ -121,41 +169,72 @@ module sensor_sg8 (
         u0_shsel = 4'd0;
         if (busy) begin
             case (step)
-                6'd0: begin u0_issue = 1'b1; u0_opnd = {{9{in_x_r[15]}}, in_x_r}; u0_coef = {{11{K0_0[13]}}, K0_0}; u0_first = 1'b1; u0_shsel = 4'd0; end  // sum 0 (w0) term 0: k0_0 * in_x_r, << 0, first
-                6'd1: begin u0_issue = 1'b1; u0_opnd = {{2{s0_1[22]}}, s0_1}; u0_coef = 25'sd1; u0_shsel = 4'd6; end  // sum 0 (w0) term 1: s0_1 (weight one), << 12
-                6'd2: begin u0_issue = 1'b1; u0_opnd = {{9{in_x_r[15]}}, in_x_r}; u0_coef = {{10{K1_0[14]}}, K1_0}; u0_first = 1'b1; u0_shsel = 4'd2; end  // sum 1 (s0_1) term 0: k1_0 * in_x_r, << 3, first
-                6'd3: begin u0_issue = 1'b1; u0_opnd = {{2{s0_2[22]}}, s0_2}; u0_coef = 25'sd1; u0_shsel = 4'd9; end  // sum 1 (s0_1) term 2: s0_2 (weight one), << 18
-                6'd5: begin u0_issue = 1'b1; u0_opnd = {{2{w0[22]}}, w0}; u0_coef = {{4{K1_1[20]}}, K1_1}; u0_shsel = 4'd0; end  // sum 1 (s0_1) term 1: k1_1 * w0, << 0
-                6'd6: begin u0_issue = 1'b1; u0_opnd = {{9{in_x_r[15]}}, in_x_r}; u0_coef = {{14{K2_0[10]}}, K2_0}; u0_first = 1'b1; u0_shsel = 4'd5; end  // sum 2 (s0_2) term 0: k2_0 * in_x_r, << 10, first
-                6'd7: begin u0_issue = 1'b1; u0_opnd = {{2{w0[22]}}, w0}; u0_coef = {{4{K2_1[20]}}, K2_1}; u0_shsel = 4'd0; end  // sum 2 (s0_2) term 1: k2_1 * w0, << 0
-                6'd8: begin u0_issue = 1'b1; u0_opnd = {{3{s1_1[21]}}, s1_1}; u0_coef = 25'sd1; u0_first = 1'b1; u0_shsel = 4'd8; end  // sum 3 (w1) term 1: s1_1 (weight one), << 17, first
-                6'd9: begin u0_issue = 1'b1; u0_opnd = {{2{w0[22]}}, w0}; u0_coef = {{8{K3_0[16]}}, K3_0}; u0_shsel = 4'd0; end  // sum 3 (w1) term 0: k3_0 * w0, << 0
-                6'd10: begin u0_issue = 1'b1; u0_opnd = {{3{s1_2[21]}}, s1_2}; u0_coef = 25'sd1; u0_first = 1'b1; u0_shsel = 4'd7; end  // sum 4 (s1_1) term 2: s1_2 (weight one), << 16, first
-                6'd11: begin u0_issue = 1'b1; u0_opnd = {{2{w0[22]}}, w0}; u0_coef = {{8{K4_0[16]}}, K4_0}; u0_shsel = 4'd0; end  // sum 4 (s1_1) term 0: k4_0 * w0, << 0
-                6'd13: begin u0_issue = 1'b1; u0_opnd = {{3{w1[21]}}, w1}; u0_coef = {{6{K4_1[18]}}, K4_1}; u0_shsel = 4'd0; end  // sum 4 (s1_1) term 1: k4_1 * w1, << 0
-                6'd14: begin u0_issue = 1'b1; u0_opnd = {{2{w0[22]}}, w0}; u0_coef = {{8{K5_0[16]}}, K5_0}; u0_first = 1'b1; u0_shsel = 4'd0; end  // sum 5 (s1_2) term 0: k5_0 * w0, << 0, first
-                6'd15: begin u0_issue = 1'b1; u0_opnd = {{3{w1[21]}}, w1}; u0_coef = {{13{K5_1[11]}}, K5_1}; u0_shsel = 4'd3; end  // sum 5 (s1_2) term 1: k5_1 * w1, << 6
-                6'd16: begin u0_issue = 1'b1; u0_opnd = {{1{s2_1[23]}}, s2_1}; u0_coef = 25'sd1; u0_first = 1'b1; u0_shsel = 4'd8; end  // sum 6 (w2) term 1: s2_1 (weight one), << 17, first
-                6'd17: begin u0_issue = 1'b1; u0_opnd = {{3{w1[21]}}, w1}; u0_coef = {{4{K6_0[20]}}, K6_0}; u0_shsel = 4'd0; end  // sum 6 (w2) term 0: k6_0 * w1, << 0
-                6'd18: begin u0_issue = 1'b1; u0_opnd = {{1{s2_2[23]}}, s2_2}; u0_coef = 25'sd1; u0_first = 1'b1; u0_shsel = 4'd10; end  // sum 7 (s2_1) term 2: s2_2 (weight one), << 19, first
-                6'd19: begin u0_issue = 1'b1; u0_opnd = {{3{w1[21]}}, w1}; u0_coef = {{3{K7_0[21]}}, K7_0}; u0_shsel = 4'd1; end  // sum 7 (s2_1) term 0: k7_0 * w1, << 2
-                6'd21: begin u0_issue = 1'b1; u0_opnd = {{1{w2[23]}}, w2}; u0_coef = {{3{K7_1[21]}}, K7_1}; u0_shsel = 4'd0; end  // sum 7 (s2_1) term 1: k7_1 * w2, << 0
-                6'd22: begin u0_issue = 1'b1; u0_opnd = {{3{w1[21]}}, w1}; u0_coef = {{8{K8_0[16]}}, K8_0}; u0_first = 1'b1; u0_shsel = 4'd4; end  // sum 8 (s2_2) term 0: k8_0 * w1, << 8, first
-                6'd23: begin u0_issue = 1'b1; u0_opnd = {{1{w2[23]}}, w2}; u0_coef = {{2{K8_1[22]}}, K8_1}; u0_shsel = 4'd0; end  // sum 8 (s2_2) term 1: k8_1 * w2, << 0
-                6'd24: begin u0_issue = 1'b1; u0_opnd = s3_1; u0_coef = 25'sd1; u0_first = 1'b1; u0_shsel = 4'd11; end  // sum 9 (w3) term 1: s3_1 (weight one), << 20, first
-                6'd25: begin u0_issue = 1'b1; u0_opnd = {{1{w2[23]}}, w2}; u0_coef = {{1{K9_0[23]}}, K9_0}; u0_shsel = 4'd0; end  // sum 9 (w3) term 0: k9_0 * w2, << 0
-                6'd26: begin u0_issue = 1'b1; u0_opnd = s3_2; u0_coef = 25'sd1; u0_first = 1'b1; u0_shsel = 4'd11; end  // sum 10 (s3_1) term 2: s3_2 (weight one), << 20, first
-                6'd27: begin u0_issue = 1'b1; u0_opnd = {{1{w2[23]}}, w2}; u0_coef = {{2{K10_0[22]}}, K10_0}; u0_shsel = 4'd1; end  // sum 10 (s3_1) term 0: k10_0 * w2, << 2
-                6'd29: begin u0_issue = 1'b1; u0_opnd = w3; u0_coef = {{2{K10_1[22]}}, K10_1}; u0_shsel = 4'd0; end  // sum 10 (s3_1) term 1: k10_1 * w3, << 0
-                6'd30: begin u0_issue = 1'b1; u0_opnd = {{1{w2[23]}}, w2}; u0_coef = {{1{K11_0[23]}}, K11_0}; u0_first = 1'b1; u0_shsel = 4'd1; end  // sum 11 (s3_2) term 0: k11_0 * w2, << 2, first
-                6'd31: begin u0_issue = 1'b1; u0_opnd = w3; u0_coef = K11_1; u0_shsel = 4'd0; end  // sum 11 (s3_2) term 1: k11_1 * w3, << 0
-                6'd32: begin u0_issue = 1'b1; u0_opnd = w3; u0_coef = 25'sd1; u0_first = 1'b1; u0_shsel = 4'd0; end  // sum 12 (y) term 0: w3 (weight one), << 0, first
+                // sum 0 (w0) term 0: sos0_b0 * in_x_r, << 0, first
+                6'd0: begin u0_issue = 1'b1; u0_opnd = {{9{in_x_r[15]}}, in_x_r}; u0_coef = {{11{SOS0_B0[13]}}, SOS0_B0}; u0_first = 1'b1; u0_shsel = 4'd0; end
+                // sum 0 (w0) term 1: s0_1 (weight one), << 12
+                6'd1: begin u0_issue = 1'b1; u0_opnd = {{2{s0_1[22]}}, s0_1}; u0_coef = 25'sd1; u0_shsel = 4'd6; end
+                // sum 1 (s0_1) term 0: sos0_b1 * in_x_r, << 3, first
+                6'd2: begin u0_issue = 1'b1; u0_opnd = {{9{in_x_r[15]}}, in_x_r}; u0_coef = {{10{SOS0_B1[14]}}, SOS0_B1}; u0_first = 1'b1; u0_shsel = 4'd2; end
+                // sum 1 (s0_1) term 2: s0_2 (weight one), << 18
+                6'd3: begin u0_issue = 1'b1; u0_opnd = {{2{s0_2[22]}}, s0_2}; u0_coef = 25'sd1; u0_shsel = 4'd9; end
+                // sum 1 (s0_1) term 1: sos0_a1 * w0, << 0
+                6'd5: begin u0_issue = 1'b1; u0_opnd = {{2{w0[22]}}, w0}; u0_coef = {{4{SOS0_A1[20]}}, SOS0_A1}; u0_shsel = 4'd0; end
+                // sum 2 (s0_2) term 0: sos0_b2 * in_x_r, << 10, first
+                6'd6: begin u0_issue = 1'b1; u0_opnd = {{9{in_x_r[15]}}, in_x_r}; u0_coef = {{14{SOS0_B2[10]}}, SOS0_B2}; u0_first = 1'b1; u0_shsel = 4'd5; end
+                // sum 2 (s0_2) term 1: sos0_a2 * w0, << 0
+                6'd7: begin u0_issue = 1'b1; u0_opnd = {{2{w0[22]}}, w0}; u0_coef = {{4{SOS0_A2[20]}}, SOS0_A2}; u0_shsel = 4'd0; end
+                // sum 3 (w1) term 1: s1_1 (weight one), << 17, first
+                6'd8: begin u0_issue = 1'b1; u0_opnd = {{3{s1_1[21]}}, s1_1}; u0_coef = 25'sd1; u0_first = 1'b1; u0_shsel = 4'd8; end
+                // sum 3 (w1) term 0: sos1_b0 * w0, << 0
+                6'd9: begin u0_issue = 1'b1; u0_opnd = {{2{w0[22]}}, w0}; u0_coef = {{8{SOS1_B0[16]}}, SOS1_B0}; u0_shsel = 4'd0; end
+                // sum 4 (s1_1) term 2: s1_2 (weight one), << 16, first
+                6'd10: begin u0_issue = 1'b1; u0_opnd = {{3{s1_2[21]}}, s1_2}; u0_coef = 25'sd1; u0_first = 1'b1; u0_shsel = 4'd7; end
+                // sum 4 (s1_1) term 0: sos1_b1 * w0, << 0
+                6'd11: begin u0_issue = 1'b1; u0_opnd = {{2{w0[22]}}, w0}; u0_coef = {{8{SOS1_B1[16]}}, SOS1_B1}; u0_shsel = 4'd0; end
+                // sum 4 (s1_1) term 1: sos1_a1 * w1, << 0
+                6'd13: begin u0_issue = 1'b1; u0_opnd = {{3{w1[21]}}, w1}; u0_coef = {{6{SOS1_A1[18]}}, SOS1_A1}; u0_shsel = 4'd0; end
+                // sum 5 (s1_2) term 0: sos1_b2 * w0, << 0, first
+                6'd14: begin u0_issue = 1'b1; u0_opnd = {{2{w0[22]}}, w0}; u0_coef = {{8{SOS1_B2[16]}}, SOS1_B2}; u0_first = 1'b1; u0_shsel = 4'd0; end
+                // sum 5 (s1_2) term 1: sos1_a2 * w1, << 6
+                6'd15: begin u0_issue = 1'b1; u0_opnd = {{3{w1[21]}}, w1}; u0_coef = {{13{SOS1_A2[11]}}, SOS1_A2}; u0_shsel = 4'd3; end
+                // sum 6 (w2) term 1: s2_1 (weight one), << 17, first
+                6'd16: begin u0_issue = 1'b1; u0_opnd = {{1{s2_1[23]}}, s2_1}; u0_coef = 25'sd1; u0_first = 1'b1; u0_shsel = 4'd8; end
+                // sum 6 (w2) term 0: sos2_b0 * w1, << 0
+                6'd17: begin u0_issue = 1'b1; u0_opnd = {{3{w1[21]}}, w1}; u0_coef = {{4{SOS2_B0[20]}}, SOS2_B0}; u0_shsel = 4'd0; end
+                // sum 7 (s2_1) term 2: s2_2 (weight one), << 19, first
+                6'd18: begin u0_issue = 1'b1; u0_opnd = {{1{s2_2[23]}}, s2_2}; u0_coef = 25'sd1; u0_first = 1'b1; u0_shsel = 4'd10; end
+                // sum 7 (s2_1) term 0: sos2_b1 * w1, << 2
+                6'd19: begin u0_issue = 1'b1; u0_opnd = {{3{w1[21]}}, w1}; u0_coef = {{3{SOS2_B1[21]}}, SOS2_B1}; u0_shsel = 4'd1; end
+                // sum 7 (s2_1) term 1: sos2_a1 * w2, << 0
+                6'd21: begin u0_issue = 1'b1; u0_opnd = {{1{w2[23]}}, w2}; u0_coef = {{3{SOS2_A1[21]}}, SOS2_A1}; u0_shsel = 4'd0; end
+                // sum 8 (s2_2) term 0: sos2_b2 * w1, << 8, first
+                6'd22: begin u0_issue = 1'b1; u0_opnd = {{3{w1[21]}}, w1}; u0_coef = {{8{SOS2_B2[16]}}, SOS2_B2}; u0_first = 1'b1; u0_shsel = 4'd4; end
+                // sum 8 (s2_2) term 1: sos2_a2 * w2, << 0
+                6'd23: begin u0_issue = 1'b1; u0_opnd = {{1{w2[23]}}, w2}; u0_coef = {{2{SOS2_A2[22]}}, SOS2_A2}; u0_shsel = 4'd0; end
+                // sum 9 (w3) term 1: s3_1 (weight one), << 20, first
+                6'd24: begin u0_issue = 1'b1; u0_opnd = s3_1; u0_coef = 25'sd1; u0_first = 1'b1; u0_shsel = 4'd11; end
+                // sum 9 (w3) term 0: sos3_b0 * w2, << 0
+                6'd25: begin u0_issue = 1'b1; u0_opnd = {{1{w2[23]}}, w2}; u0_coef = {{1{SOS3_B0[23]}}, SOS3_B0}; u0_shsel = 4'd0; end
+                // sum 10 (s3_1) term 2: s3_2 (weight one), << 20, first
+                6'd26: begin u0_issue = 1'b1; u0_opnd = s3_2; u0_coef = 25'sd1; u0_first = 1'b1; u0_shsel = 4'd11; end
+                // sum 10 (s3_1) term 0: sos3_b1 * w2, << 2
+                6'd27: begin u0_issue = 1'b1; u0_opnd = {{1{w2[23]}}, w2}; u0_coef = {{2{SOS3_B1[22]}}, SOS3_B1}; u0_shsel = 4'd1; end
+                // sum 10 (s3_1) term 1: sos3_a1 * w3, << 0
+                6'd29: begin u0_issue = 1'b1; u0_opnd = w3; u0_coef = {{2{SOS3_A1[22]}}, SOS3_A1}; u0_shsel = 4'd0; end
+                // sum 11 (s3_2) term 0: sos3_b2 * w2, << 2, first
+                6'd30: begin u0_issue = 1'b1; u0_opnd = {{1{w2[23]}}, w2}; u0_coef = {{1{SOS3_B2[23]}}, SOS3_B2}; u0_first = 1'b1; u0_shsel = 4'd1; end
+                // sum 11 (s3_2) term 1: sos3_a2 * w3, << 0
+                6'd31: begin u0_issue = 1'b1; u0_opnd = w3; u0_coef = SOS3_A2; u0_shsel = 4'd0; end
+                // sum 12 (y) term 0: w3 (weight one), << 0, first
+                6'd32: begin u0_issue = 1'b1; u0_opnd = w3; u0_coef = 25'sd1; u0_first = 1'b1; u0_shsel = 4'd0; end
                 default: ;
             endcase
         end
     end
-    wire signed [W_U0_PROD-1:0] u0_mul = $signed({{25{u0_a[24]}}, u0_a}) * $signed({{25{u0_b[24]}}, u0_b});  // exact product of the input registers
-    wire signed [W_U0_ACC-1:0] u0_pext = u0_p;  // the product at accumulator width (exact: every term fits its sum's accumulator)
+    // exact product of the input registers
+    wire signed [W_U0_PROD-1:0] u0_mul = $signed({{25{u0_a[24]}}, u0_a}) * $signed({{25{u0_b[24]}}, u0_b});
+    // the product at accumulator width (exact: every term fits its sum's accumulator)
+    wire signed [W_U0_ACC-1:0] u0_pext = u0_p;
     reg  signed [W_U0_ACC-1:0] u0_psh;  // the product aligned to its sum's accumulator LSB
     always @(*) begin
         case (u0_sh2)
@@ -188,134 +267,208 @@ module sensor_sg8 (
     end
 
     // ---- sum 0: w0 (s23.21) from unit 0, written in cycle 4
-    //      why: w0: bound 1.000035e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 34, drops 13 bits (Nearest, error var 1.895e-14, mean 2.910e-11), noise gain H2 [98.09571772912444], accumulator 36 bits
+    // why: w0: bound 1.000035e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 34, drops
+    // 13 bits (Nearest, error var 1.895e-14, mean 2.910e-11), noise gain H2 [98.09571772912444],
+    // accumulator 36 bits
     localparam integer W_ACC_W0 = 36;  // accumulator: the exact sum's interval needs 36 bits
     localparam integer S_W0 = 13;  // fraction bits dropped: 34 - 21
     localparam signed [W_ACC_W0-1:0] HALF_W0 = 36'sd4096;  // half an output LSB: 2^12
-    wire signed [W_ACC_W0-1:0] acc_w0 = u0_acc[35:0];  // unit 0's accumulator in cycle 4: the exact sum
-    wire signed [W_ACC_W0-1:0] rnd_w0 = acc_w0 + HALF_W0;  // round half up; the accumulator width includes this constant
+    // unit 0's accumulator in cycle 4: the exact sum
+    wire signed [W_ACC_W0-1:0] acc_w0 = u0_acc[35:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_W0-1:0] rnd_w0 = acc_w0 + HALF_W0;
     wire signed [W_ACC_W0-1:0] q_w0 = rnd_w0 >>> S_W0;  // arithmetic shift: toward minus infinity
-    wire signed [W_W0-1:0] w0_q = q_w0[22:0];  // s23.21: low 23 bits (the design proves the value fits)
+    // s23.21: low 23 bits (the design proves the value fits)
+    wire signed [W_W0-1:0] w0_q = q_w0[22:0];
 
     // ---- sum 1: s0_1 (s23.22) from unit 0, written in cycle 8
-    //      why: s0_1: bound 9.905500e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 40, drops 18 bits (Nearest, error var 4.737e-15, mean 4.547e-13), noise gain H2 [98.09571772912439], accumulator 44 bits
+    // why: s0_1: bound 9.905500e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 40,
+    // drops 18 bits (Nearest, error var 4.737e-15, mean 4.547e-13), noise gain H2
+    // [98.09571772912439], accumulator 44 bits
     localparam integer W_ACC_S0_1 = 44;  // accumulator: the exact sum's interval needs 44 bits
     localparam integer S_S0_1 = 18;  // fraction bits dropped: 40 - 22
     localparam signed [W_ACC_S0_1-1:0] HALF_S0_1 = 44'sd131072;  // half an output LSB: 2^17
-    wire signed [W_ACC_S0_1-1:0] acc_s0_1 = u0_acc[43:0];  // unit 0's accumulator in cycle 8: the exact sum
-    wire signed [W_ACC_S0_1-1:0] rnd_s0_1 = acc_s0_1 + HALF_S0_1;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_S0_1-1:0] q_s0_1 = rnd_s0_1 >>> S_S0_1;  // arithmetic shift: toward minus infinity
-    wire signed [W_S0_1-1:0] s0_1_q = q_s0_1[22:0];  // s23.22: low 23 bits (the design proves the value fits)
+    // unit 0's accumulator in cycle 8: the exact sum
+    wire signed [W_ACC_S0_1-1:0] acc_s0_1 = u0_acc[43:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_S0_1-1:0] rnd_s0_1 = acc_s0_1 + HALF_S0_1;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_S0_1-1:0] q_s0_1 = rnd_s0_1 >>> S_S0_1;
+    // s23.22: low 23 bits (the design proves the value fits)
+    wire signed [W_S0_1-1:0] s0_1_q = q_s0_1[22:0];
 
     // ---- sum 2: s0_2 (s23.22) from unit 0, written in cycle 10
-    //      why: s0_2: bound 9.634442e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 41, drops 19 bits (Nearest, error var 4.737e-15, mean 2.274e-13), noise gain H2 [98.09571772912439], accumulator 43 bits
+    // why: s0_2: bound 9.634442e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 41,
+    // drops 19 bits (Nearest, error var 4.737e-15, mean 2.274e-13), noise gain H2
+    // [98.09571772912439], accumulator 43 bits
     localparam integer W_ACC_S0_2 = 43;  // accumulator: the exact sum's interval needs 43 bits
     localparam integer S_S0_2 = 19;  // fraction bits dropped: 41 - 22
     localparam signed [W_ACC_S0_2-1:0] HALF_S0_2 = 43'sd262144;  // half an output LSB: 2^18
-    wire signed [W_ACC_S0_2-1:0] acc_s0_2 = u0_acc[42:0];  // unit 0's accumulator in cycle 10: the exact sum
-    wire signed [W_ACC_S0_2-1:0] rnd_s0_2 = acc_s0_2 + HALF_S0_2;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_S0_2-1:0] q_s0_2 = rnd_s0_2 >>> S_S0_2;  // arithmetic shift: toward minus infinity
-    wire signed [W_S0_2-1:0] s0_2_q = q_s0_2[22:0];  // s23.22: low 23 bits (the design proves the value fits)
+    // unit 0's accumulator in cycle 10: the exact sum
+    wire signed [W_ACC_S0_2-1:0] acc_s0_2 = u0_acc[42:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_S0_2-1:0] rnd_s0_2 = acc_s0_2 + HALF_S0_2;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_S0_2-1:0] q_s0_2 = rnd_s0_2 >>> S_S0_2;
+    // s23.22: low 23 bits (the design proves the value fits)
+    wire signed [W_S0_2-1:0] s0_2_q = q_s0_2[22:0];
 
     // ---- sum 3: w1 (s22.20) from unit 0, written in cycle 12
-    //      why: w1: bound 1.000122e0 (L1 worst case), format s22.20 (MSB weight 2^1), acc_frac 38, drops 18 bits (Nearest, error var 7.579e-14, mean 1.819e-12), noise gain H2 [39.30982043187955], accumulator 40 bits
+    // why: w1: bound 1.000122e0 (L1 worst case), format s22.20 (MSB weight 2^1), acc_frac 38, drops
+    // 18 bits (Nearest, error var 7.579e-14, mean 1.819e-12), noise gain H2 [39.30982043187955],
+    // accumulator 40 bits
     localparam integer W_ACC_W1 = 40;  // accumulator: the exact sum's interval needs 40 bits
     localparam integer S_W1 = 18;  // fraction bits dropped: 38 - 20
     localparam signed [W_ACC_W1-1:0] HALF_W1 = 40'sd131072;  // half an output LSB: 2^17
-    wire signed [W_ACC_W1-1:0] acc_w1 = u0_acc[39:0];  // unit 0's accumulator in cycle 12: the exact sum
-    wire signed [W_ACC_W1-1:0] rnd_w1 = acc_w1 + HALF_W1;  // round half up; the accumulator width includes this constant
+    // unit 0's accumulator in cycle 12: the exact sum
+    wire signed [W_ACC_W1-1:0] acc_w1 = u0_acc[39:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_W1-1:0] rnd_w1 = acc_w1 + HALF_W1;
     wire signed [W_ACC_W1-1:0] q_w1 = rnd_w1 >>> S_W1;  // arithmetic shift: toward minus infinity
-    wire signed [W_W1-1:0] w1_q = q_w1[21:0];  // s22.20: low 22 bits (the design proves the value fits)
+    // s22.20: low 22 bits (the design proves the value fits)
+    wire signed [W_W1-1:0] w1_q = q_w1[21:0];
 
     // ---- sum 4: s1_1 (s22.21) from unit 0, written in cycle 16
-    //      why: s1_1: bound 6.341977e-1 (L1 worst case), format s22.21 (MSB weight 2^0), acc_frac 37, drops 16 bits (Nearest, error var 1.895e-14, mean 3.638e-12), noise gain H2 [39.30982043187955], accumulator 41 bits
+    // why: s1_1: bound 6.341977e-1 (L1 worst case), format s22.21 (MSB weight 2^0), acc_frac 37,
+    // drops 16 bits (Nearest, error var 1.895e-14, mean 3.638e-12), noise gain H2
+    // [39.30982043187955], accumulator 41 bits
     localparam integer W_ACC_S1_1 = 41;  // accumulator: the exact sum's interval needs 41 bits
     localparam integer S_S1_1 = 16;  // fraction bits dropped: 37 - 21
     localparam signed [W_ACC_S1_1-1:0] HALF_S1_1 = 41'sd32768;  // half an output LSB: 2^15
-    wire signed [W_ACC_S1_1-1:0] acc_s1_1 = u0_acc[40:0];  // unit 0's accumulator in cycle 16: the exact sum
-    wire signed [W_ACC_S1_1-1:0] rnd_s1_1 = acc_s1_1 + HALF_S1_1;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_S1_1-1:0] q_s1_1 = rnd_s1_1 >>> S_S1_1;  // arithmetic shift: toward minus infinity
-    wire signed [W_S1_1-1:0] s1_1_q = q_s1_1[21:0];  // s22.21: low 22 bits (the design proves the value fits)
+    // unit 0's accumulator in cycle 16: the exact sum
+    wire signed [W_ACC_S1_1-1:0] acc_s1_1 = u0_acc[40:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_S1_1-1:0] rnd_s1_1 = acc_s1_1 + HALF_S1_1;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_S1_1-1:0] q_s1_1 = rnd_s1_1 >>> S_S1_1;
+    // s22.21: low 22 bits (the design proves the value fits)
+    wire signed [W_S1_1-1:0] s1_1_q = q_s1_1[21:0];
 
     // ---- sum 5: s1_2 (s22.21) from unit 0, written in cycle 18
-    //      why: s1_2: bound 5.700684e-1 (L1 worst case), format s22.21 (MSB weight 2^0), acc_frac 37, drops 16 bits (Nearest, error var 1.895e-14, mean 3.638e-12), noise gain H2 [39.30982043187955], accumulator 40 bits
+    // why: s1_2: bound 5.700684e-1 (L1 worst case), format s22.21 (MSB weight 2^0), acc_frac 37,
+    // drops 16 bits (Nearest, error var 1.895e-14, mean 3.638e-12), noise gain H2
+    // [39.30982043187955], accumulator 40 bits
     localparam integer W_ACC_S1_2 = 40;  // accumulator: the exact sum's interval needs 40 bits
     localparam integer S_S1_2 = 16;  // fraction bits dropped: 37 - 21
     localparam signed [W_ACC_S1_2-1:0] HALF_S1_2 = 40'sd32768;  // half an output LSB: 2^15
-    wire signed [W_ACC_S1_2-1:0] acc_s1_2 = u0_acc[39:0];  // unit 0's accumulator in cycle 18: the exact sum
-    wire signed [W_ACC_S1_2-1:0] rnd_s1_2 = acc_s1_2 + HALF_S1_2;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_S1_2-1:0] q_s1_2 = rnd_s1_2 >>> S_S1_2;  // arithmetic shift: toward minus infinity
-    wire signed [W_S1_2-1:0] s1_2_q = q_s1_2[21:0];  // s22.21: low 22 bits (the design proves the value fits)
+    // unit 0's accumulator in cycle 18: the exact sum
+    wire signed [W_ACC_S1_2-1:0] acc_s1_2 = u0_acc[39:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_S1_2-1:0] rnd_s1_2 = acc_s1_2 + HALF_S1_2;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_S1_2-1:0] q_s1_2 = rnd_s1_2 >>> S_S1_2;
+    // s22.21: low 22 bits (the design proves the value fits)
+    wire signed [W_S1_2-1:0] s1_2_q = q_s1_2[21:0];
 
     // ---- sum 6: w2 (s24.22) from unit 0, written in cycle 20
-    //      why: w2: bound 1.000134e0 (L1 worst case), format s24.22 (MSB weight 2^1), acc_frac 40, drops 18 bits (Nearest, error var 4.737e-15, mean 4.547e-13), noise gain H2 [155.09027598101187], accumulator 43 bits
+    // why: w2: bound 1.000134e0 (L1 worst case), format s24.22 (MSB weight 2^1), acc_frac 40, drops
+    // 18 bits (Nearest, error var 4.737e-15, mean 4.547e-13), noise gain H2 [155.09027598101187],
+    // accumulator 43 bits
     localparam integer W_ACC_W2 = 43;  // accumulator: the exact sum's interval needs 43 bits
     localparam integer S_W2 = 18;  // fraction bits dropped: 40 - 22
     localparam signed [W_ACC_W2-1:0] HALF_W2 = 43'sd131072;  // half an output LSB: 2^17
-    wire signed [W_ACC_W2-1:0] acc_w2 = u0_acc[42:0];  // unit 0's accumulator in cycle 20: the exact sum
-    wire signed [W_ACC_W2-1:0] rnd_w2 = acc_w2 + HALF_W2;  // round half up; the accumulator width includes this constant
+    // unit 0's accumulator in cycle 20: the exact sum
+    wire signed [W_ACC_W2-1:0] acc_w2 = u0_acc[42:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_W2-1:0] rnd_w2 = acc_w2 + HALF_W2;
     wire signed [W_ACC_W2-1:0] q_w2 = rnd_w2 >>> S_W2;  // arithmetic shift: toward minus infinity
-    wire signed [W_W2-1:0] w2_q = q_w2[23:0];  // s24.22: low 24 bits (the design proves the value fits)
+    // s24.22: low 24 bits (the design proves the value fits)
+    wire signed [W_W2-1:0] w2_q = q_w2[23:0];
 
     // ---- sum 7: s2_1 (s24.23) from unit 0, written in cycle 24
-    //      why: s2_1: bound 9.003955e-1 (L1 worst case), format s24.23 (MSB weight 2^0), acc_frac 42, drops 19 bits (Nearest, error var 1.184e-15, mean 1.137e-13), noise gain H2 [155.09027598101184], accumulator 46 bits
+    // why: s2_1: bound 9.003955e-1 (L1 worst case), format s24.23 (MSB weight 2^0), acc_frac 42,
+    // drops 19 bits (Nearest, error var 1.184e-15, mean 1.137e-13), noise gain H2
+    // [155.09027598101184], accumulator 46 bits
     localparam integer W_ACC_S2_1 = 46;  // accumulator: the exact sum's interval needs 46 bits
     localparam integer S_S2_1 = 19;  // fraction bits dropped: 42 - 23
     localparam signed [W_ACC_S2_1-1:0] HALF_S2_1 = 46'sd262144;  // half an output LSB: 2^18
-    wire signed [W_ACC_S2_1-1:0] acc_s2_1 = u0_acc[45:0];  // unit 0's accumulator in cycle 24: the exact sum
-    wire signed [W_ACC_S2_1-1:0] rnd_s2_1 = acc_s2_1 + HALF_S2_1;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_S2_1-1:0] q_s2_1 = rnd_s2_1 >>> S_S2_1;  // arithmetic shift: toward minus infinity
-    wire signed [W_S2_1-1:0] s2_1_q = q_s2_1[23:0];  // s24.23: low 24 bits (the design proves the value fits)
+    // unit 0's accumulator in cycle 24: the exact sum
+    wire signed [W_ACC_S2_1-1:0] acc_s2_1 = u0_acc[45:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_S2_1-1:0] rnd_s2_1 = acc_s2_1 + HALF_S2_1;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_S2_1-1:0] q_s2_1 = rnd_s2_1 >>> S_S2_1;
+    // s24.23: low 24 bits (the design proves the value fits)
+    wire signed [W_S2_1-1:0] s2_1_q = q_s2_1[23:0];
 
     // ---- sum 8: s2_2 (s24.23) from unit 0, written in cycle 26
-    //      why: s2_2: bound 8.604004e-1 (L1 worst case), format s24.23 (MSB weight 2^0), acc_frac 44, drops 21 bits (Nearest, error var 1.184e-15, mean 2.842e-14), noise gain H2 [155.09027598101184], accumulator 47 bits
+    // why: s2_2: bound 8.604004e-1 (L1 worst case), format s24.23 (MSB weight 2^0), acc_frac 44,
+    // drops 21 bits (Nearest, error var 1.184e-15, mean 2.842e-14), noise gain H2
+    // [155.09027598101184], accumulator 47 bits
     localparam integer W_ACC_S2_2 = 47;  // accumulator: the exact sum's interval needs 47 bits
     localparam integer S_S2_2 = 21;  // fraction bits dropped: 44 - 23
     localparam signed [W_ACC_S2_2-1:0] HALF_S2_2 = 47'sd1048576;  // half an output LSB: 2^20
-    wire signed [W_ACC_S2_2-1:0] acc_s2_2 = u0_acc[46:0];  // unit 0's accumulator in cycle 26: the exact sum
-    wire signed [W_ACC_S2_2-1:0] rnd_s2_2 = acc_s2_2 + HALF_S2_2;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_S2_2-1:0] q_s2_2 = rnd_s2_2 >>> S_S2_2;  // arithmetic shift: toward minus infinity
-    wire signed [W_S2_2-1:0] s2_2_q = q_s2_2[23:0];  // s24.23: low 24 bits (the design proves the value fits)
+    // unit 0's accumulator in cycle 26: the exact sum
+    wire signed [W_ACC_S2_2-1:0] acc_s2_2 = u0_acc[46:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_S2_2-1:0] rnd_s2_2 = acc_s2_2 + HALF_S2_2;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_S2_2-1:0] q_s2_2 = rnd_s2_2 >>> S_S2_2;
+    // s24.23: low 24 bits (the design proves the value fits)
+    wire signed [W_S2_2-1:0] s2_2_q = q_s2_2[23:0];
 
     // ---- sum 9: w3 (s25.21) from unit 0, written in cycle 28
-    //      why: w3: bound 6.449543e0 (L1 worst case), format s25.21 (MSB weight 2^3), acc_frac 42, drops 21 bits (Nearest, error var 1.895e-14, mean 1.137e-13), noise gain H2 [212.85834272980466], accumulator 47 bits
+    // why: w3: bound 6.449543e0 (L1 worst case), format s25.21 (MSB weight 2^3), acc_frac 42, drops
+    // 21 bits (Nearest, error var 1.895e-14, mean 1.137e-13), noise gain H2 [212.85834272980466],
+    // accumulator 47 bits
     localparam integer W_ACC_W3 = 47;  // accumulator: the exact sum's interval needs 47 bits
     localparam integer S_W3 = 21;  // fraction bits dropped: 42 - 21
     localparam signed [W_ACC_W3-1:0] HALF_W3 = 47'sd1048576;  // half an output LSB: 2^20
-    wire signed [W_ACC_W3-1:0] acc_w3 = u0_acc[46:0];  // unit 0's accumulator in cycle 28: the exact sum
-    wire signed [W_ACC_W3-1:0] rnd_w3 = acc_w3 + HALF_W3;  // round half up; the accumulator width includes this constant
+    // unit 0's accumulator in cycle 28: the exact sum
+    wire signed [W_ACC_W3-1:0] acc_w3 = u0_acc[46:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_W3-1:0] rnd_w3 = acc_w3 + HALF_W3;
     wire signed [W_ACC_W3-1:0] q_w3 = rnd_w3 >>> S_W3;  // arithmetic shift: toward minus infinity
-    wire signed [W_W3-1:0] w3_q = q_w3[24:0];  // s25.21: low 25 bits (the design proves the value fits)
+    // s25.21: low 25 bits (the design proves the value fits)
+    wire signed [W_W3-1:0] w3_q = q_w3[24:0];
 
     // ---- sum 10: s3_1 (s25.22) from unit 0, written in cycle 32
-    //      why: s3_1: bound 3.191462e0 (L1 worst case), format s25.22 (MSB weight 2^2), acc_frac 42, drops 20 bits (Nearest, error var 4.737e-15, mean 1.137e-13), noise gain H2 [212.85834272980472], accumulator 49 bits
+    // why: s3_1: bound 3.191462e0 (L1 worst case), format s25.22 (MSB weight 2^2), acc_frac 42,
+    // drops 20 bits (Nearest, error var 4.737e-15, mean 1.137e-13), noise gain H2
+    // [212.85834272980472], accumulator 49 bits
     localparam integer W_ACC_S3_1 = 49;  // accumulator: the exact sum's interval needs 49 bits
     localparam integer S_S3_1 = 20;  // fraction bits dropped: 42 - 22
     localparam signed [W_ACC_S3_1-1:0] HALF_S3_1 = 49'sd524288;  // half an output LSB: 2^19
-    wire signed [W_ACC_S3_1-1:0] acc_s3_1 = u0_acc[48:0];  // unit 0's accumulator in cycle 32: the exact sum
-    wire signed [W_ACC_S3_1-1:0] rnd_s3_1 = acc_s3_1 + HALF_S3_1;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_S3_1-1:0] q_s3_1 = rnd_s3_1 >>> S_S3_1;  // arithmetic shift: toward minus infinity
-    wire signed [W_S3_1-1:0] s3_1_q = q_s3_1[24:0];  // s25.22: low 25 bits (the design proves the value fits)
+    // unit 0's accumulator in cycle 32: the exact sum
+    wire signed [W_ACC_S3_1-1:0] acc_s3_1 = u0_acc[48:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_S3_1-1:0] rnd_s3_1 = acc_s3_1 + HALF_S3_1;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_S3_1-1:0] q_s3_1 = rnd_s3_1 >>> S_S3_1;
+    // s25.22: low 25 bits (the design proves the value fits)
+    wire signed [W_S3_1-1:0] s3_1_q = q_s3_1[24:0];
 
     // ---- sum 11: s3_2 (s25.22) from unit 0, written in cycle 34
-    //      why: s3_2: bound 3.157427e0 (L1 worst case), format s25.22 (MSB weight 2^2), acc_frac 45, drops 23 bits (Nearest, error var 4.737e-15, mean 1.421e-14), noise gain H2 [212.85834272980472], accumulator 50 bits
+    // why: s3_2: bound 3.157427e0 (L1 worst case), format s25.22 (MSB weight 2^2), acc_frac 45,
+    // drops 23 bits (Nearest, error var 4.737e-15, mean 1.421e-14), noise gain H2
+    // [212.85834272980472], accumulator 50 bits
     localparam integer W_ACC_S3_2 = 50;  // accumulator: the exact sum's interval needs 50 bits
     localparam integer S_S3_2 = 23;  // fraction bits dropped: 45 - 22
     localparam signed [W_ACC_S3_2-1:0] HALF_S3_2 = 50'sd4194304;  // half an output LSB: 2^22
-    wire signed [W_ACC_S3_2-1:0] acc_s3_2 = u0_acc;  // unit 0's accumulator in cycle 34: the exact sum
-    wire signed [W_ACC_S3_2-1:0] rnd_s3_2 = acc_s3_2 + HALF_S3_2;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_S3_2-1:0] q_s3_2 = rnd_s3_2 >>> S_S3_2;  // arithmetic shift: toward minus infinity
-    wire signed [W_S3_2-1:0] s3_2_q = q_s3_2[24:0];  // s25.22: low 25 bits (the design proves the value fits)
+    // unit 0's accumulator in cycle 34: the exact sum
+    wire signed [W_ACC_S3_2-1:0] acc_s3_2 = u0_acc;
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_S3_2-1:0] rnd_s3_2 = acc_s3_2 + HALF_S3_2;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_S3_2-1:0] q_s3_2 = rnd_s3_2 >>> S_S3_2;
+    // s25.22: low 25 bits (the design proves the value fits)
+    wire signed [W_S3_2-1:0] s3_2_q = q_s3_2[24:0];
 
     // ---- sum 12: out_y (s18.14) from unit 0, written in cycle 35
-    //      why: output y: bound 6.449573e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 21, drops 7 bits (Nearest, error var 3.104e-10, mean 2.384e-7), noise gain H2 [1.0], accumulator 26 bits
+    // why: output y: bound 6.449573e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 21,
+    // drops 7 bits (Nearest, error var 3.104e-10, mean 2.384e-7), noise gain H2 [1.0], accumulator
+    // 26 bits
     localparam integer W_ACC_OUT_Y = 26;  // accumulator: the exact sum's interval needs 26 bits
     localparam integer S_OUT_Y = 7;  // fraction bits dropped: 21 - 14
     localparam signed [W_ACC_OUT_Y-1:0] HALF_OUT_Y = 26'sd64;  // half an output LSB: 2^6
-    wire signed [W_ACC_OUT_Y-1:0] acc_out_y = u0_acc[25:0];  // unit 0's accumulator in cycle 35: the exact sum
-    wire signed [W_ACC_OUT_Y-1:0] rnd_out_y = acc_out_y + HALF_OUT_Y;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_OUT_Y-1:0] q_out_y = rnd_out_y >>> S_OUT_Y;  // arithmetic shift: toward minus infinity
-    wire signed [W_OUT_Y-1:0] out_y_q = q_out_y[17:0];  // s18.14: low 18 bits (the design proves the value fits)
+    // unit 0's accumulator in cycle 35: the exact sum
+    wire signed [W_ACC_OUT_Y-1:0] acc_out_y = u0_acc[25:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_OUT_Y-1:0] rnd_out_y = acc_out_y + HALF_OUT_Y;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_OUT_Y-1:0] q_out_y = rnd_out_y >>> S_OUT_Y;
+    // s18.14: low 18 bits (the design proves the value fits)
+    wire signed [W_OUT_Y-1:0] out_y_q = q_out_y[17:0];
 
     // ---- control, writes and commit ----
     always @(posedge clk) begin

@@ -18,7 +18,8 @@
 -- quantized from its unit's accumulator in its write cycle (its last op + 3) and its target
 -- register loads it at the end of that cycle: a signal register, or the shadow of a state
 -- or an output, which load at the end of the last cycle.
---   unit 0: 29 op(s) in cycles 0..32, sums w0, s0_1, s0_2, w1, s1_1, s1_2, w2, s2_1, s2_2, w3, s3_1, s3_2, out_y
+-- unit 0: 29 op(s) in cycles 0..32, sums w0, s0_1, s0_2, w1, s1_1, s1_2, w2, s2_1, s2_2, w3, s3_1,
+-- s3_2, out_y
 
 library ieee;
 use ieee.std_logic_1164.all;
@@ -27,7 +28,7 @@ use ieee.numeric_std.all;
 entity sensor_sg8 is
   port (
     clk   : in  std_logic;  -- rising edge
-    rst   : in  std_logic;  -- synchronous, active high: every register to zero, valid low
+    rst   : in  std_logic;  -- synchronous, active high: state, outputs, control to zero, valid low
     en    : in  std_logic;  -- a sample is taken at a rising edge where en = '1' and ready = '1'
     in_x : in  signed(15 downto 0);  -- in `x`, s16.15 (raw code)
     out_y : out signed(17 downto 0);  -- out `y`, s18.14 (raw code)
@@ -43,110 +44,122 @@ architecture rtl of sensor_sg8 is
   constant W_IN_X : natural := 16;
   -- port out_y: out `y`, s18.14 (raw code)
   constant W_OUT_Y : natural := 18;
-  -- state s0_1 s23.22: bound 9.905500e-1, MSB 2^0, 0.01 bits of headroom over the bound, LSB 2^-22; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
+  -- state s0_1 s23.22: bound 9.905500e-1, MSB 2^0, 0.01 bits of headroom over the bound, LSB 2^-22;
+  -- greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
   constant W_S0_1 : natural := 23;
-  -- state s0_2 s23.22: bound 9.634442e-1, MSB 2^0, 0.05 bits of headroom over the bound, LSB 2^-22; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
+  -- state s0_2 s23.22: bound 9.634442e-1, MSB 2^0, 0.05 bits of headroom over the bound, LSB 2^-22;
+  -- greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
   constant W_S0_2 : natural := 23;
-  -- state s1_1 s22.21: bound 6.341977e-1, MSB 2^0, 0.66 bits of headroom over the bound, LSB 2^-21; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
+  -- state s1_1 s22.21: bound 6.341977e-1, MSB 2^0, 0.66 bits of headroom over the bound, LSB 2^-21;
+  -- greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
   constant W_S1_1 : natural := 22;
-  -- state s1_2 s22.21: bound 5.700684e-1, MSB 2^0, 0.81 bits of headroom over the bound, LSB 2^-21; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
+  -- state s1_2 s22.21: bound 5.700684e-1, MSB 2^0, 0.81 bits of headroom over the bound, LSB 2^-21;
+  -- greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
   constant W_S1_2 : natural := 22;
-  -- state s2_1 s24.23: bound 9.003955e-1, MSB 2^0, 0.15 bits of headroom over the bound, LSB 2^-23; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
+  -- state s2_1 s24.23: bound 9.003955e-1, MSB 2^0, 0.15 bits of headroom over the bound, LSB 2^-23;
+  -- greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
   constant W_S2_1 : natural := 24;
-  -- state s2_2 s24.23: bound 8.604004e-1, MSB 2^0, 0.22 bits of headroom over the bound, LSB 2^-23; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
+  -- state s2_2 s24.23: bound 8.604004e-1, MSB 2^0, 0.22 bits of headroom over the bound, LSB 2^-23;
+  -- greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
   constant W_S2_2 : natural := 24;
-  -- state s3_1 s25.22: bound 3.191462e0, MSB 2^2, 0.33 bits of headroom over the bound, LSB 2^-22; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
+  -- state s3_1 s25.22: bound 3.191462e0, MSB 2^2, 0.33 bits of headroom over the bound, LSB 2^-22;
+  -- greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
   constant W_S3_1 : natural := 25;
-  -- state s3_2 s25.22: bound 3.157427e0, MSB 2^2, 0.34 bits of headroom over the bound, LSB 2^-22; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
+  -- state s3_2 s25.22: bound 3.157427e0, MSB 2^2, 0.34 bits of headroom over the bound, LSB 2^-22;
+  -- greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
   constant W_S3_2 : natural := 25;
-  -- signal w0 s23.21: bound 1.000035e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB 2^-21; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
+  -- signal w0 s23.21: bound 1.000035e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB 2^-21;
+  -- greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
   constant W_W0 : natural := 23;
-  -- signal w1 s22.20: bound 1.000122e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB 2^-20; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
+  -- signal w1 s22.20: bound 1.000122e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB 2^-20;
+  -- greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
   constant W_W1 : natural := 22;
-  -- signal w2 s24.22: bound 1.000134e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB 2^-22; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
+  -- signal w2 s24.22: bound 1.000134e0, MSB 2^1, 1.00 bits of headroom over the bound, LSB 2^-22;
+  -- greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
   constant W_W2 : natural := 24;
-  -- signal w3 s25.21: bound 6.449543e0, MSB 2^3, 0.31 bits of headroom over the bound, LSB 2^-21; greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
+  -- signal w3 s25.21: bound 6.449543e0, MSB 2^3, 0.31 bits of headroom over the bound, LSB 2^-21;
+  -- greedy descent from the 25-bit baseline (55 moves, inner margin 0.800)
   constant W_W3 : natural := 25;
-  -- coefficient k0_0 s14.19
-  constant W_K0_0 : natural := 14;
-  -- k0_0 = 4973 * 2^-19 = 9.485244750976563e-3 (wanted 9.485037332809093e-3)
-  constant K0_0 : signed(W_K0_0 - 1 downto 0) := to_signed(4973, 14);
-  -- coefficient k1_0 s15.22
-  constant W_K1_0 : natural := 15;
-  -- k1_0 = -14681 * 2^-22 = -3.500223159790039e-3 (wanted -3.500212483666995e-3)
-  constant K1_0 : signed(W_K1_0 - 1 downto 0) := to_signed(-14681, 15);
-  -- coefficient k1_1 s21.19
-  constant W_K1_1 : natural := 21;
-  -- k1_1 = 996551 * 2^-19 = 1.9007701873779297e0 (wanted 1.900770447738866e0)
-  constant K1_1 : signed(W_K1_1 - 1 downto 0) := to_signed(996551, 21);
-  -- coefficient k2_0 s11.16
-  constant W_K2_0 : natural := 11;
-  -- k2_0 = -851 * 2^-16 = -1.29852294921875e-2 (wanted -1.2985249816476332e-2)
-  constant K2_0 : signed(W_K2_0 - 1 downto 0) := to_signed(-851, 11);
-  -- coefficient k2_1 s21.20
-  constant W_K2_1 : natural := 21;
-  -- k2_1 = -996593 * 2^-20 = -9.504251480102539e-1 (wanted -9.504251865540188e-1)
-  constant K2_1 : signed(W_K2_1 - 1 downto 0) := to_signed(-996593, 21);
-  -- coefficient k3_0 s17.17
-  constant W_K3_0 : natural := 17;
-  -- k3_0 = 63557 * 2^-17 = 4.8490142822265625e-1 (wanted 4.849007882006257e-1)
-  constant K3_0 : signed(W_K3_0 - 1 downto 0) := to_signed(63557, 17);
-  -- coefficient k4_0 s17.16
-  constant W_K4_0 : natural := 17;
-  -- k4_0 = -62173 * 2^-16 = -9.486846923828125e-1 (wanted -9.486842111940097e-1)
-  constant K4_0 : signed(W_K4_0 - 1 downto 0) := to_signed(-62173, 17);
-  -- coefficient k4_1 s19.17
-  constant W_K4_1 : natural := 19;
-  -- k4_1 = 237853 * 2^-17 = 1.8146743774414063e0 (wanted 1.814674847221167e0)
-  constant K4_1 : signed(W_K4_1 - 1 downto 0) := to_signed(237853, 19);
-  -- coefficient k5_0 s17.16
-  constant W_K5_0 : natural := 17;
-  -- k5_0 = 37647 * 2^-16 = 5.744476318359375e-1 (wanted 5.744465011717548e-1)
-  constant K5_0 : signed(W_K5_0 - 1 downto 0) := to_signed(37647, 17);
-  -- coefficient k5_1 s12.11
-  constant W_K5_1 : natural := 12;
-  -- k5_1 = -1951 * 2^-11 = -9.5263671875e-1 (wanted -9.526374247640561e-1)
-  constant K5_1 : signed(W_K5_1 - 1 downto 0) := to_signed(-1951, 12);
-  -- coefficient k6_0 s21.20
-  constant W_K6_0 : natural := 21;
-  -- k6_0 = 817265 * 2^-20 = 7.794046401977539e-1 (wanted 7.794048199799838e-1)
-  constant K6_0 : signed(W_K6_0 - 1 downto 0) := to_signed(817265, 21);
-  -- coefficient k7_0 s22.20
-  constant W_K7_0 : natural := 22;
-  -- k7_0 = -1529553 * 2^-20 = -1.458695411682129e0 (wanted -1.4586956000950735e0)
-  constant K7_0 : signed(W_K7_0 - 1 downto 0) := to_signed(-1529553, 22);
-  -- coefficient k7_1 s22.20
-  constant W_K7_1 : natural := 22;
-  -- k7_1 = 2029619 * 2^-20 = 1.9355955123901367e0 (wanted 1.9355954861229643e0)
-  constant K7_1 : signed(W_K7_1 - 1 downto 0) := to_signed(2029619, 22);
-  -- coefficient k8_0 s17.16
-  constant W_K8_0 : natural := 17;
-  -- k8_0 = 46691 * 2^-16 = 7.124481201171875e-1 (wanted 7.124484011307087e-1)
-  constant K8_0 : signed(W_K8_0 - 1 downto 0) := to_signed(46691, 17);
-  -- coefficient k8_1 s23.22
-  constant W_K8_1 : natural := 23;
-  -- k8_1 = -4031429 * 2^-22 = -9.61167573928833e-1 (wanted -9.611675653710278e-1)
-  constant K8_1 : signed(W_K8_1 - 1 downto 0) := to_signed(-4031429, 23);
-  -- coefficient k9_0 s24.20
-  constant W_K9_0 : natural := 24;
-  -- k9_0 = -4737619 * 2^-20 = -4.518145561218262e0 (wanted -4.518145395063436e0)
-  constant K9_0 : signed(W_K9_0 - 1 downto 0) := to_signed(-4737619, 24);
-  -- coefficient k10_0 s23.18
-  constant W_K10_0 : natural := 23;
-  -- k10_0 = 2126443 * 2^-18 = 8.111736297607422e0 (wanted 8.11173590010055e0)
-  constant K10_0 : signed(W_K10_0 - 1 downto 0) := to_signed(2126443, 23);
-  -- coefficient k10_1 s23.21
-  constant W_K10_1 : natural := 23;
-  -- k10_1 = 4010971 * 2^-21 = 1.9125800132751465e0 (wanted 1.9125799650927053e0)
-  constant K10_1 : signed(W_K10_1 - 1 downto 0) := to_signed(4010971, 23);
-  -- coefficient k11_0 s24.21
-  constant W_K11_0 : natural := 24;
-  -- k11_0 = -7539925 * 2^-21 = -3.5953164100646973e0 (wanted -3.5953165891943213e0)
-  constant K11_0 : signed(W_K11_0 - 1 downto 0) := to_signed(-7539925, 24);
-  -- coefficient k11_1 s25.24
-  constant W_K11_1 : natural := 25;
-  -- k11_1 = -15312673 * 2^-24 = -9.127064347267151e-1 (wanted -9.127064404063935e-1)
-  constant K11_1 : signed(W_K11_1 - 1 downto 0) := to_signed(-15312673, 25);
+  -- coefficient sos0_b0 s14.19
+  constant W_SOS0_B0 : natural := 14;
+  -- sos0_b0 = 4973 * 2^-19 = 9.485244750976563e-3 (wanted 9.485037332809093e-3)
+  constant SOS0_B0 : signed(W_SOS0_B0 - 1 downto 0) := to_signed(4973, 14);
+  -- coefficient sos0_b1 s15.22
+  constant W_SOS0_B1 : natural := 15;
+  -- sos0_b1 = -14681 * 2^-22 = -3.500223159790039e-3 (wanted -3.500212483666995e-3)
+  constant SOS0_B1 : signed(W_SOS0_B1 - 1 downto 0) := to_signed(-14681, 15);
+  -- coefficient sos0_a1 s21.19
+  constant W_SOS0_A1 : natural := 21;
+  -- sos0_a1 = 996551 * 2^-19 = 1.9007701873779297e0 (wanted 1.900770447738866e0)
+  constant SOS0_A1 : signed(W_SOS0_A1 - 1 downto 0) := to_signed(996551, 21);
+  -- coefficient sos0_b2 s11.16
+  constant W_SOS0_B2 : natural := 11;
+  -- sos0_b2 = -851 * 2^-16 = -1.29852294921875e-2 (wanted -1.2985249816476332e-2)
+  constant SOS0_B2 : signed(W_SOS0_B2 - 1 downto 0) := to_signed(-851, 11);
+  -- coefficient sos0_a2 s21.20
+  constant W_SOS0_A2 : natural := 21;
+  -- sos0_a2 = -996593 * 2^-20 = -9.504251480102539e-1 (wanted -9.504251865540188e-1)
+  constant SOS0_A2 : signed(W_SOS0_A2 - 1 downto 0) := to_signed(-996593, 21);
+  -- coefficient sos1_b0 s17.17
+  constant W_SOS1_B0 : natural := 17;
+  -- sos1_b0 = 63557 * 2^-17 = 4.8490142822265625e-1 (wanted 4.849007882006257e-1)
+  constant SOS1_B0 : signed(W_SOS1_B0 - 1 downto 0) := to_signed(63557, 17);
+  -- coefficient sos1_b1 s17.16
+  constant W_SOS1_B1 : natural := 17;
+  -- sos1_b1 = -62173 * 2^-16 = -9.486846923828125e-1 (wanted -9.486842111940097e-1)
+  constant SOS1_B1 : signed(W_SOS1_B1 - 1 downto 0) := to_signed(-62173, 17);
+  -- coefficient sos1_a1 s19.17
+  constant W_SOS1_A1 : natural := 19;
+  -- sos1_a1 = 237853 * 2^-17 = 1.8146743774414063e0 (wanted 1.814674847221167e0)
+  constant SOS1_A1 : signed(W_SOS1_A1 - 1 downto 0) := to_signed(237853, 19);
+  -- coefficient sos1_b2 s17.16
+  constant W_SOS1_B2 : natural := 17;
+  -- sos1_b2 = 37647 * 2^-16 = 5.744476318359375e-1 (wanted 5.744465011717548e-1)
+  constant SOS1_B2 : signed(W_SOS1_B2 - 1 downto 0) := to_signed(37647, 17);
+  -- coefficient sos1_a2 s12.11
+  constant W_SOS1_A2 : natural := 12;
+  -- sos1_a2 = -1951 * 2^-11 = -9.5263671875e-1 (wanted -9.526374247640561e-1)
+  constant SOS1_A2 : signed(W_SOS1_A2 - 1 downto 0) := to_signed(-1951, 12);
+  -- coefficient sos2_b0 s21.20
+  constant W_SOS2_B0 : natural := 21;
+  -- sos2_b0 = 817265 * 2^-20 = 7.794046401977539e-1 (wanted 7.794048199799838e-1)
+  constant SOS2_B0 : signed(W_SOS2_B0 - 1 downto 0) := to_signed(817265, 21);
+  -- coefficient sos2_b1 s22.20
+  constant W_SOS2_B1 : natural := 22;
+  -- sos2_b1 = -1529553 * 2^-20 = -1.458695411682129e0 (wanted -1.4586956000950735e0)
+  constant SOS2_B1 : signed(W_SOS2_B1 - 1 downto 0) := to_signed(-1529553, 22);
+  -- coefficient sos2_a1 s22.20
+  constant W_SOS2_A1 : natural := 22;
+  -- sos2_a1 = 2029619 * 2^-20 = 1.9355955123901367e0 (wanted 1.9355954861229643e0)
+  constant SOS2_A1 : signed(W_SOS2_A1 - 1 downto 0) := to_signed(2029619, 22);
+  -- coefficient sos2_b2 s17.16
+  constant W_SOS2_B2 : natural := 17;
+  -- sos2_b2 = 46691 * 2^-16 = 7.124481201171875e-1 (wanted 7.124484011307087e-1)
+  constant SOS2_B2 : signed(W_SOS2_B2 - 1 downto 0) := to_signed(46691, 17);
+  -- coefficient sos2_a2 s23.22
+  constant W_SOS2_A2 : natural := 23;
+  -- sos2_a2 = -4031429 * 2^-22 = -9.61167573928833e-1 (wanted -9.611675653710278e-1)
+  constant SOS2_A2 : signed(W_SOS2_A2 - 1 downto 0) := to_signed(-4031429, 23);
+  -- coefficient sos3_b0 s24.20
+  constant W_SOS3_B0 : natural := 24;
+  -- sos3_b0 = -4737619 * 2^-20 = -4.518145561218262e0 (wanted -4.518145395063436e0)
+  constant SOS3_B0 : signed(W_SOS3_B0 - 1 downto 0) := to_signed(-4737619, 24);
+  -- coefficient sos3_b1 s23.18
+  constant W_SOS3_B1 : natural := 23;
+  -- sos3_b1 = 2126443 * 2^-18 = 8.111736297607422e0 (wanted 8.11173590010055e0)
+  constant SOS3_B1 : signed(W_SOS3_B1 - 1 downto 0) := to_signed(2126443, 23);
+  -- coefficient sos3_a1 s23.21
+  constant W_SOS3_A1 : natural := 23;
+  -- sos3_a1 = 4010971 * 2^-21 = 1.9125800132751465e0 (wanted 1.9125799650927053e0)
+  constant SOS3_A1 : signed(W_SOS3_A1 - 1 downto 0) := to_signed(4010971, 23);
+  -- coefficient sos3_b2 s24.21
+  constant W_SOS3_B2 : natural := 24;
+  -- sos3_b2 = -7539925 * 2^-21 = -3.5953164100646973e0 (wanted -3.5953165891943213e0)
+  constant SOS3_B2 : signed(W_SOS3_B2 - 1 downto 0) := to_signed(-7539925, 24);
+  -- coefficient sos3_a2 s25.24
+  constant W_SOS3_A2 : natural := 25;
+  -- sos3_a2 = -15312673 * 2^-24 = -9.127064347267151e-1 (wanted -9.127064404063935e-1)
+  constant SOS3_A2 : signed(W_SOS3_A2 - 1 downto 0) := to_signed(-15312673, 25);
   -- step counts the 37 cycles of a sample
   constant W_STEP : natural := 6;
   -- the last cycle: commit, ready for the next sample
@@ -161,79 +174,105 @@ architecture rtl of sensor_sg8 is
   constant W_MAC0_ACC : natural := 50;
   -- unit 0 shift index into its 12 distinct shifts (0, 2, 3, 6, 8, 10, 12, 16, 17, 18, 19, 20)
   constant W_MAC0_SH : natural := 4;
-  -- accumulator of w0, LSB 2^-34: w0: bound 1.000035e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 34, drops 13 bits (Nearest, error var 1.895e-14, mean 2.910e-11), noise gain H2 [98.09571772912444], accumulator 36 bits
+  -- accumulator of w0, LSB 2^-34: w0: bound 1.000035e0 (L1 worst case), format s23.21 (MSB weight
+  -- 2^1), acc_frac 34, drops 13 bits (Nearest, error var 1.895e-14, mean 2.910e-11), noise gain H2
+  -- [98.09571772912444], accumulator 36 bits
   constant W_ACC_W0 : natural := 36;
   -- 2^12: half an LSB of w0, round half up (the bound includes it)
   constant HALF_W0 : signed(W_ACC_W0 - 1 downto 0) := to_signed(4096, 36);
   -- w0 before overflow handling: drops 13 bit(s) (Nearest): arithmetic shift right
   constant W_Q_W0 : natural := 36;
-  -- accumulator of s0_1, LSB 2^-40: s0_1: bound 9.905500e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 40, drops 18 bits (Nearest, error var 4.737e-15, mean 4.547e-13), noise gain H2 [98.09571772912439], accumulator 44 bits
+  -- accumulator of s0_1, LSB 2^-40: s0_1: bound 9.905500e-1 (L1 worst case), format s23.22 (MSB
+  -- weight 2^0), acc_frac 40, drops 18 bits (Nearest, error var 4.737e-15, mean 4.547e-13), noise
+  -- gain H2 [98.09571772912439], accumulator 44 bits
   constant W_ACC_S0_1 : natural := 44;
   -- 2^17: half an LSB of s0_1, round half up (the bound includes it)
   constant HALF_S0_1 : signed(W_ACC_S0_1 - 1 downto 0) := to_signed(131072, 44);
   -- s0_1 before overflow handling: drops 18 bit(s) (Nearest): arithmetic shift right
   constant W_Q_S0_1 : natural := 44;
-  -- accumulator of s0_2, LSB 2^-41: s0_2: bound 9.634442e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 41, drops 19 bits (Nearest, error var 4.737e-15, mean 2.274e-13), noise gain H2 [98.09571772912439], accumulator 43 bits
+  -- accumulator of s0_2, LSB 2^-41: s0_2: bound 9.634442e-1 (L1 worst case), format s23.22 (MSB
+  -- weight 2^0), acc_frac 41, drops 19 bits (Nearest, error var 4.737e-15, mean 2.274e-13), noise
+  -- gain H2 [98.09571772912439], accumulator 43 bits
   constant W_ACC_S0_2 : natural := 43;
   -- 2^18: half an LSB of s0_2, round half up (the bound includes it)
   constant HALF_S0_2 : signed(W_ACC_S0_2 - 1 downto 0) := to_signed(262144, 43);
   -- s0_2 before overflow handling: drops 19 bit(s) (Nearest): arithmetic shift right
   constant W_Q_S0_2 : natural := 43;
-  -- accumulator of w1, LSB 2^-38: w1: bound 1.000122e0 (L1 worst case), format s22.20 (MSB weight 2^1), acc_frac 38, drops 18 bits (Nearest, error var 7.579e-14, mean 1.819e-12), noise gain H2 [39.30982043187955], accumulator 40 bits
+  -- accumulator of w1, LSB 2^-38: w1: bound 1.000122e0 (L1 worst case), format s22.20 (MSB weight
+  -- 2^1), acc_frac 38, drops 18 bits (Nearest, error var 7.579e-14, mean 1.819e-12), noise gain H2
+  -- [39.30982043187955], accumulator 40 bits
   constant W_ACC_W1 : natural := 40;
   -- 2^17: half an LSB of w1, round half up (the bound includes it)
   constant HALF_W1 : signed(W_ACC_W1 - 1 downto 0) := to_signed(131072, 40);
   -- w1 before overflow handling: drops 18 bit(s) (Nearest): arithmetic shift right
   constant W_Q_W1 : natural := 40;
-  -- accumulator of s1_1, LSB 2^-37: s1_1: bound 6.341977e-1 (L1 worst case), format s22.21 (MSB weight 2^0), acc_frac 37, drops 16 bits (Nearest, error var 1.895e-14, mean 3.638e-12), noise gain H2 [39.30982043187955], accumulator 41 bits
+  -- accumulator of s1_1, LSB 2^-37: s1_1: bound 6.341977e-1 (L1 worst case), format s22.21 (MSB
+  -- weight 2^0), acc_frac 37, drops 16 bits (Nearest, error var 1.895e-14, mean 3.638e-12), noise
+  -- gain H2 [39.30982043187955], accumulator 41 bits
   constant W_ACC_S1_1 : natural := 41;
   -- 2^15: half an LSB of s1_1, round half up (the bound includes it)
   constant HALF_S1_1 : signed(W_ACC_S1_1 - 1 downto 0) := to_signed(32768, 41);
   -- s1_1 before overflow handling: drops 16 bit(s) (Nearest): arithmetic shift right
   constant W_Q_S1_1 : natural := 41;
-  -- accumulator of s1_2, LSB 2^-37: s1_2: bound 5.700684e-1 (L1 worst case), format s22.21 (MSB weight 2^0), acc_frac 37, drops 16 bits (Nearest, error var 1.895e-14, mean 3.638e-12), noise gain H2 [39.30982043187955], accumulator 40 bits
+  -- accumulator of s1_2, LSB 2^-37: s1_2: bound 5.700684e-1 (L1 worst case), format s22.21 (MSB
+  -- weight 2^0), acc_frac 37, drops 16 bits (Nearest, error var 1.895e-14, mean 3.638e-12), noise
+  -- gain H2 [39.30982043187955], accumulator 40 bits
   constant W_ACC_S1_2 : natural := 40;
   -- 2^15: half an LSB of s1_2, round half up (the bound includes it)
   constant HALF_S1_2 : signed(W_ACC_S1_2 - 1 downto 0) := to_signed(32768, 40);
   -- s1_2 before overflow handling: drops 16 bit(s) (Nearest): arithmetic shift right
   constant W_Q_S1_2 : natural := 40;
-  -- accumulator of w2, LSB 2^-40: w2: bound 1.000134e0 (L1 worst case), format s24.22 (MSB weight 2^1), acc_frac 40, drops 18 bits (Nearest, error var 4.737e-15, mean 4.547e-13), noise gain H2 [155.09027598101187], accumulator 43 bits
+  -- accumulator of w2, LSB 2^-40: w2: bound 1.000134e0 (L1 worst case), format s24.22 (MSB weight
+  -- 2^1), acc_frac 40, drops 18 bits (Nearest, error var 4.737e-15, mean 4.547e-13), noise gain H2
+  -- [155.09027598101187], accumulator 43 bits
   constant W_ACC_W2 : natural := 43;
   -- 2^17: half an LSB of w2, round half up (the bound includes it)
   constant HALF_W2 : signed(W_ACC_W2 - 1 downto 0) := to_signed(131072, 43);
   -- w2 before overflow handling: drops 18 bit(s) (Nearest): arithmetic shift right
   constant W_Q_W2 : natural := 43;
-  -- accumulator of s2_1, LSB 2^-42: s2_1: bound 9.003955e-1 (L1 worst case), format s24.23 (MSB weight 2^0), acc_frac 42, drops 19 bits (Nearest, error var 1.184e-15, mean 1.137e-13), noise gain H2 [155.09027598101184], accumulator 46 bits
+  -- accumulator of s2_1, LSB 2^-42: s2_1: bound 9.003955e-1 (L1 worst case), format s24.23 (MSB
+  -- weight 2^0), acc_frac 42, drops 19 bits (Nearest, error var 1.184e-15, mean 1.137e-13), noise
+  -- gain H2 [155.09027598101184], accumulator 46 bits
   constant W_ACC_S2_1 : natural := 46;
   -- 2^18: half an LSB of s2_1, round half up (the bound includes it)
   constant HALF_S2_1 : signed(W_ACC_S2_1 - 1 downto 0) := to_signed(262144, 46);
   -- s2_1 before overflow handling: drops 19 bit(s) (Nearest): arithmetic shift right
   constant W_Q_S2_1 : natural := 46;
-  -- accumulator of s2_2, LSB 2^-44: s2_2: bound 8.604004e-1 (L1 worst case), format s24.23 (MSB weight 2^0), acc_frac 44, drops 21 bits (Nearest, error var 1.184e-15, mean 2.842e-14), noise gain H2 [155.09027598101184], accumulator 47 bits
+  -- accumulator of s2_2, LSB 2^-44: s2_2: bound 8.604004e-1 (L1 worst case), format s24.23 (MSB
+  -- weight 2^0), acc_frac 44, drops 21 bits (Nearest, error var 1.184e-15, mean 2.842e-14), noise
+  -- gain H2 [155.09027598101184], accumulator 47 bits
   constant W_ACC_S2_2 : natural := 47;
   -- 2^20: half an LSB of s2_2, round half up (the bound includes it)
   constant HALF_S2_2 : signed(W_ACC_S2_2 - 1 downto 0) := to_signed(1048576, 47);
   -- s2_2 before overflow handling: drops 21 bit(s) (Nearest): arithmetic shift right
   constant W_Q_S2_2 : natural := 47;
-  -- accumulator of w3, LSB 2^-42: w3: bound 6.449543e0 (L1 worst case), format s25.21 (MSB weight 2^3), acc_frac 42, drops 21 bits (Nearest, error var 1.895e-14, mean 1.137e-13), noise gain H2 [212.85834272980466], accumulator 47 bits
+  -- accumulator of w3, LSB 2^-42: w3: bound 6.449543e0 (L1 worst case), format s25.21 (MSB weight
+  -- 2^3), acc_frac 42, drops 21 bits (Nearest, error var 1.895e-14, mean 1.137e-13), noise gain H2
+  -- [212.85834272980466], accumulator 47 bits
   constant W_ACC_W3 : natural := 47;
   -- 2^20: half an LSB of w3, round half up (the bound includes it)
   constant HALF_W3 : signed(W_ACC_W3 - 1 downto 0) := to_signed(1048576, 47);
   -- w3 before overflow handling: drops 21 bit(s) (Nearest): arithmetic shift right
   constant W_Q_W3 : natural := 47;
-  -- accumulator of s3_1, LSB 2^-42: s3_1: bound 3.191462e0 (L1 worst case), format s25.22 (MSB weight 2^2), acc_frac 42, drops 20 bits (Nearest, error var 4.737e-15, mean 1.137e-13), noise gain H2 [212.85834272980472], accumulator 49 bits
+  -- accumulator of s3_1, LSB 2^-42: s3_1: bound 3.191462e0 (L1 worst case), format s25.22 (MSB
+  -- weight 2^2), acc_frac 42, drops 20 bits (Nearest, error var 4.737e-15, mean 1.137e-13), noise
+  -- gain H2 [212.85834272980472], accumulator 49 bits
   constant W_ACC_S3_1 : natural := 49;
   -- 2^19: half an LSB of s3_1, round half up (the bound includes it)
   constant HALF_S3_1 : signed(W_ACC_S3_1 - 1 downto 0) := to_signed(524288, 49);
   -- s3_1 before overflow handling: drops 20 bit(s) (Nearest): arithmetic shift right
   constant W_Q_S3_1 : natural := 49;
-  -- accumulator of s3_2, LSB 2^-45: s3_2: bound 3.157427e0 (L1 worst case), format s25.22 (MSB weight 2^2), acc_frac 45, drops 23 bits (Nearest, error var 4.737e-15, mean 1.421e-14), noise gain H2 [212.85834272980472], accumulator 50 bits
+  -- accumulator of s3_2, LSB 2^-45: s3_2: bound 3.157427e0 (L1 worst case), format s25.22 (MSB
+  -- weight 2^2), acc_frac 45, drops 23 bits (Nearest, error var 4.737e-15, mean 1.421e-14), noise
+  -- gain H2 [212.85834272980472], accumulator 50 bits
   constant W_ACC_S3_2 : natural := 50;
   -- 2^22: half an LSB of s3_2, round half up (the bound includes it)
   constant HALF_S3_2 : signed(W_ACC_S3_2 - 1 downto 0) := to_signed(4194304, 50);
   -- s3_2 before overflow handling: drops 23 bit(s) (Nearest): arithmetic shift right
   constant W_Q_S3_2 : natural := 50;
-  -- accumulator of out_y, LSB 2^-21: output y: bound 6.449573e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 21, drops 7 bits (Nearest, error var 3.104e-10, mean 2.384e-7), noise gain H2 [1.0], accumulator 26 bits
+  -- accumulator of out_y, LSB 2^-21: output y: bound 6.449573e0 (L1 worst case), format s18.14 (MSB
+  -- weight 2^3), acc_frac 21, drops 7 bits (Nearest, error var 3.104e-10, mean 2.384e-7), noise
+  -- gain H2 [1.0], accumulator 26 bits
   constant W_ACC_OUT_Y : natural := 26;
   -- 2^6: half an LSB of out_y, round half up (the bound includes it)
   constant HALF_OUT_Y : signed(W_ACC_OUT_Y - 1 downto 0) := to_signed(64, 26);
@@ -241,72 +280,109 @@ architecture rtl of sensor_sg8 is
   constant W_Q_OUT_Y : natural := 26;
 
   signal busy : std_logic;  -- a sample is being computed
-  signal step : unsigned(W_STEP - 1 downto 0);  -- its cycle, 0 at the cycle after the accepting edge
-  signal in_r_x : signed(W_IN_X - 1 downto 0);  -- input `x` of the sample, latched at the accepting edge
+  -- its cycle, 0 at the cycle after the accepting edge
+  signal step : unsigned(W_STEP - 1 downto 0);
+  -- input `x` of the sample, latched at the accepting edge
+  signal in_r_x : signed(W_IN_X - 1 downto 0);
   signal s0_1 : signed(W_S0_1 - 1 downto 0);  -- state register, s23.22
-  signal s0_1_next : signed(W_S0_1 - 1 downto 0);  -- shadow of s0_1: written by its sum, loaded into it at the end of the sample, s23.22
+  -- shadow of s0_1: written by its sum, loaded into it at the end of the sample, s23.22
+  signal s0_1_next : signed(W_S0_1 - 1 downto 0);
   signal s0_2 : signed(W_S0_2 - 1 downto 0);  -- state register, s23.22
-  signal s0_2_next : signed(W_S0_2 - 1 downto 0);  -- shadow of s0_2: written by its sum, loaded into it at the end of the sample, s23.22
+  -- shadow of s0_2: written by its sum, loaded into it at the end of the sample, s23.22
+  signal s0_2_next : signed(W_S0_2 - 1 downto 0);
   signal s1_1 : signed(W_S1_1 - 1 downto 0);  -- state register, s22.21
-  signal s1_1_next : signed(W_S1_1 - 1 downto 0);  -- shadow of s1_1: written by its sum, loaded into it at the end of the sample, s22.21
+  -- shadow of s1_1: written by its sum, loaded into it at the end of the sample, s22.21
+  signal s1_1_next : signed(W_S1_1 - 1 downto 0);
   signal s1_2 : signed(W_S1_2 - 1 downto 0);  -- state register, s22.21
-  signal s1_2_next : signed(W_S1_2 - 1 downto 0);  -- shadow of s1_2: written by its sum, loaded into it at the end of the sample, s22.21
+  -- shadow of s1_2: written by its sum, loaded into it at the end of the sample, s22.21
+  signal s1_2_next : signed(W_S1_2 - 1 downto 0);
   signal s2_1 : signed(W_S2_1 - 1 downto 0);  -- state register, s24.23
-  signal s2_1_next : signed(W_S2_1 - 1 downto 0);  -- shadow of s2_1: written by its sum, loaded into it at the end of the sample, s24.23
+  -- shadow of s2_1: written by its sum, loaded into it at the end of the sample, s24.23
+  signal s2_1_next : signed(W_S2_1 - 1 downto 0);
   signal s2_2 : signed(W_S2_2 - 1 downto 0);  -- state register, s24.23
-  signal s2_2_next : signed(W_S2_2 - 1 downto 0);  -- shadow of s2_2: written by its sum, loaded into it at the end of the sample, s24.23
+  -- shadow of s2_2: written by its sum, loaded into it at the end of the sample, s24.23
+  signal s2_2_next : signed(W_S2_2 - 1 downto 0);
   signal s3_1 : signed(W_S3_1 - 1 downto 0);  -- state register, s25.22
-  signal s3_1_next : signed(W_S3_1 - 1 downto 0);  -- shadow of s3_1: written by its sum, loaded into it at the end of the sample, s25.22
+  -- shadow of s3_1: written by its sum, loaded into it at the end of the sample, s25.22
+  signal s3_1_next : signed(W_S3_1 - 1 downto 0);
   signal s3_2 : signed(W_S3_2 - 1 downto 0);  -- state register, s25.22
-  signal s3_2_next : signed(W_S3_2 - 1 downto 0);  -- shadow of s3_2: written by its sum, loaded into it at the end of the sample, s25.22
+  -- shadow of s3_2: written by its sum, loaded into it at the end of the sample, s25.22
+  signal s3_2_next : signed(W_S3_2 - 1 downto 0);
   signal w0 : signed(W_W0 - 1 downto 0);  -- quantized signal register (read by later ops), s23.21
   signal w1 : signed(W_W1 - 1 downto 0);  -- quantized signal register (read by later ops), s22.20
   signal w2 : signed(W_W2 - 1 downto 0);  -- quantized signal register (read by later ops), s24.22
   signal w3 : signed(W_W3 - 1 downto 0);  -- quantized signal register (read by later ops), s25.21
-  signal out_y_next : signed(W_OUT_Y - 1 downto 0);  -- shadow of out_y: written by its sum, loaded into the port at the end of the sample, s18.14
-  signal mac0_a : signed(W_MAC0_A - 1 downto 0);  -- unit 0: operand of the op issued last cycle (sign-extended)
+  -- shadow of out_y: written by its sum, loaded into the port at the end of the sample, s18.14
+  signal out_y_next : signed(W_OUT_Y - 1 downto 0);
+  -- unit 0: operand of the op issued last cycle (sign-extended)
+  signal mac0_a : signed(W_MAC0_A - 1 downto 0);
   signal mac0_b : signed(W_MAC0_B - 1 downto 0);  -- unit 0: its coefficient raw code
   signal mac0_v1 : std_logic;  -- unit 0: a and b hold an op
   signal mac0_first1 : std_logic;  -- unit 0: that op is the first of its sum
   signal mac0_sh1 : unsigned(W_MAC0_SH - 1 downto 0);  -- unit 0: its shift (index)
-  signal mac0_p : signed(W_MAC0_P - 1 downto 0);  -- unit 0: product a * b of the op issued two cycles ago
+  -- unit 0: product a * b of the op issued two cycles ago
+  signal mac0_p : signed(W_MAC0_P - 1 downto 0);
   signal mac0_v2 : std_logic;  -- unit 0: p holds an op
   signal mac0_first2 : std_logic;  -- unit 0: p's op is the first of its sum
   signal mac0_sh2 : unsigned(W_MAC0_SH - 1 downto 0);  -- unit 0: p's shift (index)
-  signal mac0_acc : signed(W_MAC0_ACC - 1 downto 0);  -- unit 0: accumulator: the sum being computed, at its LSB
+  -- unit 0: accumulator: the sum being computed, at its LSB
+  signal mac0_acc : signed(W_MAC0_ACC - 1 downto 0);
 begin
   ready <= '1' when busy = '0' or step = LAST else '0';
 
   -- One clocked process (fast to simulate): the MAC pipelines, the decode of step into
   -- the ops issued and the sums written in each cycle, the commit and the control.
   fold : process (clk)
-    variable mac0_t : signed(W_MAC0_ACC - 1 downto 0);  -- unit 0: p shifted to its sum's accumulator LSB
-    variable acc_w0 : signed(W_ACC_W0 - 1 downto 0);  -- exact sum, LSB 2^-34: the low bits of mac0_acc's accumulator
+    -- unit 0: p shifted to its sum's accumulator LSB
+    variable mac0_t : signed(W_MAC0_ACC - 1 downto 0);
+    -- exact sum, LSB 2^-34: the low bits of mac0_acc's accumulator
+    variable acc_w0 : signed(W_ACC_W0 - 1 downto 0);
     variable q_w0 : signed(W_Q_W0 - 1 downto 0);  -- w0 in LSBs of 2^-21, before overflow handling
-    variable acc_s0_1 : signed(W_ACC_S0_1 - 1 downto 0);  -- exact sum, LSB 2^-40: the low bits of mac0_acc's accumulator
-    variable q_s0_1 : signed(W_Q_S0_1 - 1 downto 0);  -- s0_1 in LSBs of 2^-22, before overflow handling
-    variable acc_s0_2 : signed(W_ACC_S0_2 - 1 downto 0);  -- exact sum, LSB 2^-41: the low bits of mac0_acc's accumulator
-    variable q_s0_2 : signed(W_Q_S0_2 - 1 downto 0);  -- s0_2 in LSBs of 2^-22, before overflow handling
-    variable acc_w1 : signed(W_ACC_W1 - 1 downto 0);  -- exact sum, LSB 2^-38: the low bits of mac0_acc's accumulator
+    -- exact sum, LSB 2^-40: the low bits of mac0_acc's accumulator
+    variable acc_s0_1 : signed(W_ACC_S0_1 - 1 downto 0);
+    -- s0_1 in LSBs of 2^-22, before overflow handling
+    variable q_s0_1 : signed(W_Q_S0_1 - 1 downto 0);
+    -- exact sum, LSB 2^-41: the low bits of mac0_acc's accumulator
+    variable acc_s0_2 : signed(W_ACC_S0_2 - 1 downto 0);
+    -- s0_2 in LSBs of 2^-22, before overflow handling
+    variable q_s0_2 : signed(W_Q_S0_2 - 1 downto 0);
+    -- exact sum, LSB 2^-38: the low bits of mac0_acc's accumulator
+    variable acc_w1 : signed(W_ACC_W1 - 1 downto 0);
     variable q_w1 : signed(W_Q_W1 - 1 downto 0);  -- w1 in LSBs of 2^-20, before overflow handling
-    variable acc_s1_1 : signed(W_ACC_S1_1 - 1 downto 0);  -- exact sum, LSB 2^-37: the low bits of mac0_acc's accumulator
-    variable q_s1_1 : signed(W_Q_S1_1 - 1 downto 0);  -- s1_1 in LSBs of 2^-21, before overflow handling
-    variable acc_s1_2 : signed(W_ACC_S1_2 - 1 downto 0);  -- exact sum, LSB 2^-37: the low bits of mac0_acc's accumulator
-    variable q_s1_2 : signed(W_Q_S1_2 - 1 downto 0);  -- s1_2 in LSBs of 2^-21, before overflow handling
-    variable acc_w2 : signed(W_ACC_W2 - 1 downto 0);  -- exact sum, LSB 2^-40: the low bits of mac0_acc's accumulator
+    -- exact sum, LSB 2^-37: the low bits of mac0_acc's accumulator
+    variable acc_s1_1 : signed(W_ACC_S1_1 - 1 downto 0);
+    -- s1_1 in LSBs of 2^-21, before overflow handling
+    variable q_s1_1 : signed(W_Q_S1_1 - 1 downto 0);
+    -- exact sum, LSB 2^-37: the low bits of mac0_acc's accumulator
+    variable acc_s1_2 : signed(W_ACC_S1_2 - 1 downto 0);
+    -- s1_2 in LSBs of 2^-21, before overflow handling
+    variable q_s1_2 : signed(W_Q_S1_2 - 1 downto 0);
+    -- exact sum, LSB 2^-40: the low bits of mac0_acc's accumulator
+    variable acc_w2 : signed(W_ACC_W2 - 1 downto 0);
     variable q_w2 : signed(W_Q_W2 - 1 downto 0);  -- w2 in LSBs of 2^-22, before overflow handling
-    variable acc_s2_1 : signed(W_ACC_S2_1 - 1 downto 0);  -- exact sum, LSB 2^-42: the low bits of mac0_acc's accumulator
-    variable q_s2_1 : signed(W_Q_S2_1 - 1 downto 0);  -- s2_1 in LSBs of 2^-23, before overflow handling
-    variable acc_s2_2 : signed(W_ACC_S2_2 - 1 downto 0);  -- exact sum, LSB 2^-44: the low bits of mac0_acc's accumulator
-    variable q_s2_2 : signed(W_Q_S2_2 - 1 downto 0);  -- s2_2 in LSBs of 2^-23, before overflow handling
-    variable acc_w3 : signed(W_ACC_W3 - 1 downto 0);  -- exact sum, LSB 2^-42: the low bits of mac0_acc's accumulator
+    -- exact sum, LSB 2^-42: the low bits of mac0_acc's accumulator
+    variable acc_s2_1 : signed(W_ACC_S2_1 - 1 downto 0);
+    -- s2_1 in LSBs of 2^-23, before overflow handling
+    variable q_s2_1 : signed(W_Q_S2_1 - 1 downto 0);
+    -- exact sum, LSB 2^-44: the low bits of mac0_acc's accumulator
+    variable acc_s2_2 : signed(W_ACC_S2_2 - 1 downto 0);
+    -- s2_2 in LSBs of 2^-23, before overflow handling
+    variable q_s2_2 : signed(W_Q_S2_2 - 1 downto 0);
+    -- exact sum, LSB 2^-42: the low bits of mac0_acc's accumulator
+    variable acc_w3 : signed(W_ACC_W3 - 1 downto 0);
     variable q_w3 : signed(W_Q_W3 - 1 downto 0);  -- w3 in LSBs of 2^-21, before overflow handling
-    variable acc_s3_1 : signed(W_ACC_S3_1 - 1 downto 0);  -- exact sum, LSB 2^-42: the low bits of mac0_acc's accumulator
-    variable q_s3_1 : signed(W_Q_S3_1 - 1 downto 0);  -- s3_1 in LSBs of 2^-22, before overflow handling
-    variable acc_s3_2 : signed(W_ACC_S3_2 - 1 downto 0);  -- exact sum, LSB 2^-45: the low bits of mac0_acc's accumulator
-    variable q_s3_2 : signed(W_Q_S3_2 - 1 downto 0);  -- s3_2 in LSBs of 2^-22, before overflow handling
-    variable acc_out_y : signed(W_ACC_OUT_Y - 1 downto 0);  -- exact sum, LSB 2^-21: the low bits of mac0_acc's accumulator
-    variable q_out_y : signed(W_Q_OUT_Y - 1 downto 0);  -- out_y in LSBs of 2^-14, before overflow handling
+    -- exact sum, LSB 2^-42: the low bits of mac0_acc's accumulator
+    variable acc_s3_1 : signed(W_ACC_S3_1 - 1 downto 0);
+    -- s3_1 in LSBs of 2^-22, before overflow handling
+    variable q_s3_1 : signed(W_Q_S3_1 - 1 downto 0);
+    -- exact sum, LSB 2^-45: the low bits of mac0_acc's accumulator
+    variable acc_s3_2 : signed(W_ACC_S3_2 - 1 downto 0);
+    -- s3_2 in LSBs of 2^-22, before overflow handling
+    variable q_s3_2 : signed(W_Q_S3_2 - 1 downto 0);
+    -- exact sum, LSB 2^-21: the low bits of mac0_acc's accumulator
+    variable acc_out_y : signed(W_ACC_OUT_Y - 1 downto 0);
+    -- out_y in LSBs of 2^-14, before overflow handling
+    variable q_out_y : signed(W_Q_OUT_Y - 1 downto 0);
   begin
     if rising_edge(clk) then
       if rst = '1' then
@@ -336,16 +412,8 @@ begin
         w1 <= (others => '0');
         w2 <= (others => '0');
         w3 <= (others => '0');
-        mac0_a <= (others => '0');
-        mac0_b <= (others => '0');
         mac0_v1 <= '0';
-        mac0_first1 <= '0';
-        mac0_sh1 <= (others => '0');
-        mac0_p <= (others => '0');
         mac0_v2 <= '0';
-        mac0_first2 <= '0';
-        mac0_sh2 <= (others => '0');
-        mac0_acc <= (others => '0');
       else
         -- MAC pipelines: product stage, accumulator stage.
         -- unit 0
@@ -395,9 +463,9 @@ begin
         if busy = '1' then
           case to_integer(step) is
             when 0 =>
-              -- unit 0: term 0 of w0: k0_0 (s14.19) * in_r_x (s16.15), shift 0, first
+              -- unit 0: term 0 of w0: sos0_b0 (s14.19) * in_r_x (s16.15), shift 0, first
               mac0_a <= resize(in_r_x, W_MAC0_A);
-              mac0_b <= resize(K0_0, W_MAC0_B);
+              mac0_b <= resize(SOS0_B0, W_MAC0_B);
               mac0_sh1 <= to_unsigned(0, W_MAC0_SH);
               mac0_first1 <= '1';
               mac0_v1 <= '1';
@@ -409,9 +477,9 @@ begin
               mac0_first1 <= '0';
               mac0_v1 <= '1';
             when 2 =>
-              -- unit 0: term 0 of s0_1: k1_0 (s15.22) * in_r_x (s16.15), shift 3, first
+              -- unit 0: term 0 of s0_1: sos0_b1 (s15.22) * in_r_x (s16.15), shift 3, first
               mac0_a <= resize(in_r_x, W_MAC0_A);
-              mac0_b <= resize(K1_0, W_MAC0_B);
+              mac0_b <= resize(SOS0_B1, W_MAC0_B);
               mac0_sh1 <= to_unsigned(2, W_MAC0_SH);
               mac0_first1 <= '1';
               mac0_v1 <= '1';
@@ -424,29 +492,31 @@ begin
               mac0_v1 <= '1';
             when 4 =>
               -- w0 (s23.21) = signal of 2 term(s), Nearest rounding, Wrap overflow
-              -- w0: bound 1.000035e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 34, drops 13 bits (Nearest, error var 1.895e-14, mean 2.910e-11), noise gain H2 [98.09571772912444], accumulator 36 bits
+              -- w0: bound 1.000035e0 (L1 worst case), format s23.21 (MSB weight 2^1), acc_frac 34,
+              -- drops 13 bits (Nearest, error var 1.895e-14, mean 2.910e-11), noise gain H2
+              -- [98.09571772912444], accumulator 36 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_w0 := mac0_acc(W_ACC_W0 - 1 downto 0);
               q_w0 := shift_right(acc_w0 + HALF_W0, 13);
               w0 <= q_w0(22 downto 0);  -- wrap: low 23 bits
             when 5 =>
-              -- unit 0: term 1 of s0_1: k1_1 (s21.19) * w0 (s23.21), shift 0
+              -- unit 0: term 1 of s0_1: sos0_a1 (s21.19) * w0 (s23.21), shift 0
               mac0_a <= resize(w0, W_MAC0_A);
-              mac0_b <= resize(K1_1, W_MAC0_B);
+              mac0_b <= resize(SOS0_A1, W_MAC0_B);
               mac0_sh1 <= to_unsigned(0, W_MAC0_SH);
               mac0_first1 <= '0';
               mac0_v1 <= '1';
             when 6 =>
-              -- unit 0: term 0 of s0_2: k2_0 (s11.16) * in_r_x (s16.15), shift 10, first
+              -- unit 0: term 0 of s0_2: sos0_b2 (s11.16) * in_r_x (s16.15), shift 10, first
               mac0_a <= resize(in_r_x, W_MAC0_A);
-              mac0_b <= resize(K2_0, W_MAC0_B);
+              mac0_b <= resize(SOS0_B2, W_MAC0_B);
               mac0_sh1 <= to_unsigned(5, W_MAC0_SH);
               mac0_first1 <= '1';
               mac0_v1 <= '1';
             when 7 =>
-              -- unit 0: term 1 of s0_2: k2_1 (s21.20) * w0 (s23.21), shift 0
+              -- unit 0: term 1 of s0_2: sos0_a2 (s21.20) * w0 (s23.21), shift 0
               mac0_a <= resize(w0, W_MAC0_A);
-              mac0_b <= resize(K2_1, W_MAC0_B);
+              mac0_b <= resize(SOS0_A2, W_MAC0_B);
               mac0_sh1 <= to_unsigned(0, W_MAC0_SH);
               mac0_first1 <= '0';
               mac0_v1 <= '1';
@@ -458,15 +528,17 @@ begin
               mac0_first1 <= '1';
               mac0_v1 <= '1';
               -- s0_1 (s23.22) = next state of 3 term(s), Nearest rounding, Wrap overflow
-              -- s0_1: bound 9.905500e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 40, drops 18 bits (Nearest, error var 4.737e-15, mean 4.547e-13), noise gain H2 [98.09571772912439], accumulator 44 bits
+              -- s0_1: bound 9.905500e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac
+              -- 40, drops 18 bits (Nearest, error var 4.737e-15, mean 4.547e-13), noise gain H2
+              -- [98.09571772912439], accumulator 44 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_s0_1 := mac0_acc(W_ACC_S0_1 - 1 downto 0);
               q_s0_1 := shift_right(acc_s0_1 + HALF_S0_1, 18);
               s0_1_next <= q_s0_1(22 downto 0);  -- wrap: low 23 bits
             when 9 =>
-              -- unit 0: term 0 of w1: k3_0 (s17.17) * w0 (s23.21), shift 0
+              -- unit 0: term 0 of w1: sos1_b0 (s17.17) * w0 (s23.21), shift 0
               mac0_a <= resize(w0, W_MAC0_A);
-              mac0_b <= resize(K3_0, W_MAC0_B);
+              mac0_b <= resize(SOS1_B0, W_MAC0_B);
               mac0_sh1 <= to_unsigned(0, W_MAC0_SH);
               mac0_first1 <= '0';
               mac0_v1 <= '1';
@@ -478,43 +550,47 @@ begin
               mac0_first1 <= '1';
               mac0_v1 <= '1';
               -- s0_2 (s23.22) = next state of 2 term(s), Nearest rounding, Wrap overflow
-              -- s0_2: bound 9.634442e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac 41, drops 19 bits (Nearest, error var 4.737e-15, mean 2.274e-13), noise gain H2 [98.09571772912439], accumulator 43 bits
+              -- s0_2: bound 9.634442e-1 (L1 worst case), format s23.22 (MSB weight 2^0), acc_frac
+              -- 41, drops 19 bits (Nearest, error var 4.737e-15, mean 2.274e-13), noise gain H2
+              -- [98.09571772912439], accumulator 43 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_s0_2 := mac0_acc(W_ACC_S0_2 - 1 downto 0);
               q_s0_2 := shift_right(acc_s0_2 + HALF_S0_2, 19);
               s0_2_next <= q_s0_2(22 downto 0);  -- wrap: low 23 bits
             when 11 =>
-              -- unit 0: term 0 of s1_1: k4_0 (s17.16) * w0 (s23.21), shift 0
+              -- unit 0: term 0 of s1_1: sos1_b1 (s17.16) * w0 (s23.21), shift 0
               mac0_a <= resize(w0, W_MAC0_A);
-              mac0_b <= resize(K4_0, W_MAC0_B);
+              mac0_b <= resize(SOS1_B1, W_MAC0_B);
               mac0_sh1 <= to_unsigned(0, W_MAC0_SH);
               mac0_first1 <= '0';
               mac0_v1 <= '1';
             when 12 =>
               -- w1 (s22.20) = signal of 2 term(s), Nearest rounding, Wrap overflow
-              -- w1: bound 1.000122e0 (L1 worst case), format s22.20 (MSB weight 2^1), acc_frac 38, drops 18 bits (Nearest, error var 7.579e-14, mean 1.819e-12), noise gain H2 [39.30982043187955], accumulator 40 bits
+              -- w1: bound 1.000122e0 (L1 worst case), format s22.20 (MSB weight 2^1), acc_frac 38,
+              -- drops 18 bits (Nearest, error var 7.579e-14, mean 1.819e-12), noise gain H2
+              -- [39.30982043187955], accumulator 40 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_w1 := mac0_acc(W_ACC_W1 - 1 downto 0);
               q_w1 := shift_right(acc_w1 + HALF_W1, 18);
               w1 <= q_w1(21 downto 0);  -- wrap: low 22 bits
             when 13 =>
-              -- unit 0: term 1 of s1_1: k4_1 (s19.17) * w1 (s22.20), shift 0
+              -- unit 0: term 1 of s1_1: sos1_a1 (s19.17) * w1 (s22.20), shift 0
               mac0_a <= resize(w1, W_MAC0_A);
-              mac0_b <= resize(K4_1, W_MAC0_B);
+              mac0_b <= resize(SOS1_A1, W_MAC0_B);
               mac0_sh1 <= to_unsigned(0, W_MAC0_SH);
               mac0_first1 <= '0';
               mac0_v1 <= '1';
             when 14 =>
-              -- unit 0: term 0 of s1_2: k5_0 (s17.16) * w0 (s23.21), shift 0, first
+              -- unit 0: term 0 of s1_2: sos1_b2 (s17.16) * w0 (s23.21), shift 0, first
               mac0_a <= resize(w0, W_MAC0_A);
-              mac0_b <= resize(K5_0, W_MAC0_B);
+              mac0_b <= resize(SOS1_B2, W_MAC0_B);
               mac0_sh1 <= to_unsigned(0, W_MAC0_SH);
               mac0_first1 <= '1';
               mac0_v1 <= '1';
             when 15 =>
-              -- unit 0: term 1 of s1_2: k5_1 (s12.11) * w1 (s22.20), shift 6
+              -- unit 0: term 1 of s1_2: sos1_a2 (s12.11) * w1 (s22.20), shift 6
               mac0_a <= resize(w1, W_MAC0_A);
-              mac0_b <= resize(K5_1, W_MAC0_B);
+              mac0_b <= resize(SOS1_A2, W_MAC0_B);
               mac0_sh1 <= to_unsigned(3, W_MAC0_SH);
               mac0_first1 <= '0';
               mac0_v1 <= '1';
@@ -526,15 +602,17 @@ begin
               mac0_first1 <= '1';
               mac0_v1 <= '1';
               -- s1_1 (s22.21) = next state of 3 term(s), Nearest rounding, Wrap overflow
-              -- s1_1: bound 6.341977e-1 (L1 worst case), format s22.21 (MSB weight 2^0), acc_frac 37, drops 16 bits (Nearest, error var 1.895e-14, mean 3.638e-12), noise gain H2 [39.30982043187955], accumulator 41 bits
+              -- s1_1: bound 6.341977e-1 (L1 worst case), format s22.21 (MSB weight 2^0), acc_frac
+              -- 37, drops 16 bits (Nearest, error var 1.895e-14, mean 3.638e-12), noise gain H2
+              -- [39.30982043187955], accumulator 41 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_s1_1 := mac0_acc(W_ACC_S1_1 - 1 downto 0);
               q_s1_1 := shift_right(acc_s1_1 + HALF_S1_1, 16);
               s1_1_next <= q_s1_1(21 downto 0);  -- wrap: low 22 bits
             when 17 =>
-              -- unit 0: term 0 of w2: k6_0 (s21.20) * w1 (s22.20), shift 0
+              -- unit 0: term 0 of w2: sos2_b0 (s21.20) * w1 (s22.20), shift 0
               mac0_a <= resize(w1, W_MAC0_A);
-              mac0_b <= resize(K6_0, W_MAC0_B);
+              mac0_b <= resize(SOS2_B0, W_MAC0_B);
               mac0_sh1 <= to_unsigned(0, W_MAC0_SH);
               mac0_first1 <= '0';
               mac0_v1 <= '1';
@@ -546,43 +624,47 @@ begin
               mac0_first1 <= '1';
               mac0_v1 <= '1';
               -- s1_2 (s22.21) = next state of 2 term(s), Nearest rounding, Wrap overflow
-              -- s1_2: bound 5.700684e-1 (L1 worst case), format s22.21 (MSB weight 2^0), acc_frac 37, drops 16 bits (Nearest, error var 1.895e-14, mean 3.638e-12), noise gain H2 [39.30982043187955], accumulator 40 bits
+              -- s1_2: bound 5.700684e-1 (L1 worst case), format s22.21 (MSB weight 2^0), acc_frac
+              -- 37, drops 16 bits (Nearest, error var 1.895e-14, mean 3.638e-12), noise gain H2
+              -- [39.30982043187955], accumulator 40 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_s1_2 := mac0_acc(W_ACC_S1_2 - 1 downto 0);
               q_s1_2 := shift_right(acc_s1_2 + HALF_S1_2, 16);
               s1_2_next <= q_s1_2(21 downto 0);  -- wrap: low 22 bits
             when 19 =>
-              -- unit 0: term 0 of s2_1: k7_0 (s22.20) * w1 (s22.20), shift 2
+              -- unit 0: term 0 of s2_1: sos2_b1 (s22.20) * w1 (s22.20), shift 2
               mac0_a <= resize(w1, W_MAC0_A);
-              mac0_b <= resize(K7_0, W_MAC0_B);
+              mac0_b <= resize(SOS2_B1, W_MAC0_B);
               mac0_sh1 <= to_unsigned(1, W_MAC0_SH);
               mac0_first1 <= '0';
               mac0_v1 <= '1';
             when 20 =>
               -- w2 (s24.22) = signal of 2 term(s), Nearest rounding, Wrap overflow
-              -- w2: bound 1.000134e0 (L1 worst case), format s24.22 (MSB weight 2^1), acc_frac 40, drops 18 bits (Nearest, error var 4.737e-15, mean 4.547e-13), noise gain H2 [155.09027598101187], accumulator 43 bits
+              -- w2: bound 1.000134e0 (L1 worst case), format s24.22 (MSB weight 2^1), acc_frac 40,
+              -- drops 18 bits (Nearest, error var 4.737e-15, mean 4.547e-13), noise gain H2
+              -- [155.09027598101187], accumulator 43 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_w2 := mac0_acc(W_ACC_W2 - 1 downto 0);
               q_w2 := shift_right(acc_w2 + HALF_W2, 18);
               w2 <= q_w2(23 downto 0);  -- wrap: low 24 bits
             when 21 =>
-              -- unit 0: term 1 of s2_1: k7_1 (s22.20) * w2 (s24.22), shift 0
+              -- unit 0: term 1 of s2_1: sos2_a1 (s22.20) * w2 (s24.22), shift 0
               mac0_a <= resize(w2, W_MAC0_A);
-              mac0_b <= resize(K7_1, W_MAC0_B);
+              mac0_b <= resize(SOS2_A1, W_MAC0_B);
               mac0_sh1 <= to_unsigned(0, W_MAC0_SH);
               mac0_first1 <= '0';
               mac0_v1 <= '1';
             when 22 =>
-              -- unit 0: term 0 of s2_2: k8_0 (s17.16) * w1 (s22.20), shift 8, first
+              -- unit 0: term 0 of s2_2: sos2_b2 (s17.16) * w1 (s22.20), shift 8, first
               mac0_a <= resize(w1, W_MAC0_A);
-              mac0_b <= resize(K8_0, W_MAC0_B);
+              mac0_b <= resize(SOS2_B2, W_MAC0_B);
               mac0_sh1 <= to_unsigned(4, W_MAC0_SH);
               mac0_first1 <= '1';
               mac0_v1 <= '1';
             when 23 =>
-              -- unit 0: term 1 of s2_2: k8_1 (s23.22) * w2 (s24.22), shift 0
+              -- unit 0: term 1 of s2_2: sos2_a2 (s23.22) * w2 (s24.22), shift 0
               mac0_a <= resize(w2, W_MAC0_A);
-              mac0_b <= resize(K8_1, W_MAC0_B);
+              mac0_b <= resize(SOS2_A2, W_MAC0_B);
               mac0_sh1 <= to_unsigned(0, W_MAC0_SH);
               mac0_first1 <= '0';
               mac0_v1 <= '1';
@@ -594,15 +676,17 @@ begin
               mac0_first1 <= '1';
               mac0_v1 <= '1';
               -- s2_1 (s24.23) = next state of 3 term(s), Nearest rounding, Wrap overflow
-              -- s2_1: bound 9.003955e-1 (L1 worst case), format s24.23 (MSB weight 2^0), acc_frac 42, drops 19 bits (Nearest, error var 1.184e-15, mean 1.137e-13), noise gain H2 [155.09027598101184], accumulator 46 bits
+              -- s2_1: bound 9.003955e-1 (L1 worst case), format s24.23 (MSB weight 2^0), acc_frac
+              -- 42, drops 19 bits (Nearest, error var 1.184e-15, mean 1.137e-13), noise gain H2
+              -- [155.09027598101184], accumulator 46 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_s2_1 := mac0_acc(W_ACC_S2_1 - 1 downto 0);
               q_s2_1 := shift_right(acc_s2_1 + HALF_S2_1, 19);
               s2_1_next <= q_s2_1(23 downto 0);  -- wrap: low 24 bits
             when 25 =>
-              -- unit 0: term 0 of w3: k9_0 (s24.20) * w2 (s24.22), shift 0
+              -- unit 0: term 0 of w3: sos3_b0 (s24.20) * w2 (s24.22), shift 0
               mac0_a <= resize(w2, W_MAC0_A);
-              mac0_b <= resize(K9_0, W_MAC0_B);
+              mac0_b <= resize(SOS3_B0, W_MAC0_B);
               mac0_sh1 <= to_unsigned(0, W_MAC0_SH);
               mac0_first1 <= '0';
               mac0_v1 <= '1';
@@ -614,43 +698,47 @@ begin
               mac0_first1 <= '1';
               mac0_v1 <= '1';
               -- s2_2 (s24.23) = next state of 2 term(s), Nearest rounding, Wrap overflow
-              -- s2_2: bound 8.604004e-1 (L1 worst case), format s24.23 (MSB weight 2^0), acc_frac 44, drops 21 bits (Nearest, error var 1.184e-15, mean 2.842e-14), noise gain H2 [155.09027598101184], accumulator 47 bits
+              -- s2_2: bound 8.604004e-1 (L1 worst case), format s24.23 (MSB weight 2^0), acc_frac
+              -- 44, drops 21 bits (Nearest, error var 1.184e-15, mean 2.842e-14), noise gain H2
+              -- [155.09027598101184], accumulator 47 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_s2_2 := mac0_acc(W_ACC_S2_2 - 1 downto 0);
               q_s2_2 := shift_right(acc_s2_2 + HALF_S2_2, 21);
               s2_2_next <= q_s2_2(23 downto 0);  -- wrap: low 24 bits
             when 27 =>
-              -- unit 0: term 0 of s3_1: k10_0 (s23.18) * w2 (s24.22), shift 2
+              -- unit 0: term 0 of s3_1: sos3_b1 (s23.18) * w2 (s24.22), shift 2
               mac0_a <= resize(w2, W_MAC0_A);
-              mac0_b <= resize(K10_0, W_MAC0_B);
+              mac0_b <= resize(SOS3_B1, W_MAC0_B);
               mac0_sh1 <= to_unsigned(1, W_MAC0_SH);
               mac0_first1 <= '0';
               mac0_v1 <= '1';
             when 28 =>
               -- w3 (s25.21) = signal of 2 term(s), Nearest rounding, Wrap overflow
-              -- w3: bound 6.449543e0 (L1 worst case), format s25.21 (MSB weight 2^3), acc_frac 42, drops 21 bits (Nearest, error var 1.895e-14, mean 1.137e-13), noise gain H2 [212.85834272980466], accumulator 47 bits
+              -- w3: bound 6.449543e0 (L1 worst case), format s25.21 (MSB weight 2^3), acc_frac 42,
+              -- drops 21 bits (Nearest, error var 1.895e-14, mean 1.137e-13), noise gain H2
+              -- [212.85834272980466], accumulator 47 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_w3 := mac0_acc(W_ACC_W3 - 1 downto 0);
               q_w3 := shift_right(acc_w3 + HALF_W3, 21);
               w3 <= q_w3(24 downto 0);  -- wrap: low 25 bits
             when 29 =>
-              -- unit 0: term 1 of s3_1: k10_1 (s23.21) * w3 (s25.21), shift 0
+              -- unit 0: term 1 of s3_1: sos3_a1 (s23.21) * w3 (s25.21), shift 0
               mac0_a <= resize(w3, W_MAC0_A);
-              mac0_b <= resize(K10_1, W_MAC0_B);
+              mac0_b <= resize(SOS3_A1, W_MAC0_B);
               mac0_sh1 <= to_unsigned(0, W_MAC0_SH);
               mac0_first1 <= '0';
               mac0_v1 <= '1';
             when 30 =>
-              -- unit 0: term 0 of s3_2: k11_0 (s24.21) * w2 (s24.22), shift 2, first
+              -- unit 0: term 0 of s3_2: sos3_b2 (s24.21) * w2 (s24.22), shift 2, first
               mac0_a <= resize(w2, W_MAC0_A);
-              mac0_b <= resize(K11_0, W_MAC0_B);
+              mac0_b <= resize(SOS3_B2, W_MAC0_B);
               mac0_sh1 <= to_unsigned(1, W_MAC0_SH);
               mac0_first1 <= '1';
               mac0_v1 <= '1';
             when 31 =>
-              -- unit 0: term 1 of s3_2: k11_1 (s25.24) * w3 (s25.21), shift 0
+              -- unit 0: term 1 of s3_2: sos3_a2 (s25.24) * w3 (s25.21), shift 0
               mac0_a <= resize(w3, W_MAC0_A);
-              mac0_b <= resize(K11_1, W_MAC0_B);
+              mac0_b <= resize(SOS3_A2, W_MAC0_B);
               mac0_sh1 <= to_unsigned(0, W_MAC0_SH);
               mac0_first1 <= '0';
               mac0_v1 <= '1';
@@ -662,21 +750,27 @@ begin
               mac0_first1 <= '1';
               mac0_v1 <= '1';
               -- s3_1 (s25.22) = next state of 3 term(s), Nearest rounding, Wrap overflow
-              -- s3_1: bound 3.191462e0 (L1 worst case), format s25.22 (MSB weight 2^2), acc_frac 42, drops 20 bits (Nearest, error var 4.737e-15, mean 1.137e-13), noise gain H2 [212.85834272980472], accumulator 49 bits
+              -- s3_1: bound 3.191462e0 (L1 worst case), format s25.22 (MSB weight 2^2), acc_frac
+              -- 42, drops 20 bits (Nearest, error var 4.737e-15, mean 1.137e-13), noise gain H2
+              -- [212.85834272980472], accumulator 49 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_s3_1 := mac0_acc(W_ACC_S3_1 - 1 downto 0);
               q_s3_1 := shift_right(acc_s3_1 + HALF_S3_1, 20);
               s3_1_next <= q_s3_1(24 downto 0);  -- wrap: low 25 bits
             when 34 =>
               -- s3_2 (s25.22) = next state of 2 term(s), Nearest rounding, Wrap overflow
-              -- s3_2: bound 3.157427e0 (L1 worst case), format s25.22 (MSB weight 2^2), acc_frac 45, drops 23 bits (Nearest, error var 4.737e-15, mean 1.421e-14), noise gain H2 [212.85834272980472], accumulator 50 bits
+              -- s3_2: bound 3.157427e0 (L1 worst case), format s25.22 (MSB weight 2^2), acc_frac
+              -- 45, drops 23 bits (Nearest, error var 4.737e-15, mean 1.421e-14), noise gain H2
+              -- [212.85834272980472], accumulator 50 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_s3_2 := mac0_acc(W_ACC_S3_2 - 1 downto 0);
               q_s3_2 := shift_right(acc_s3_2 + HALF_S3_2, 23);
               s3_2_next <= q_s3_2(24 downto 0);  -- wrap: low 25 bits
             when 35 =>
               -- out_y (s18.14) = output of 1 term(s), Nearest rounding, Wrap overflow
-              -- output y: bound 6.449573e0 (L1 worst case), format s18.14 (MSB weight 2^3), acc_frac 21, drops 7 bits (Nearest, error var 3.104e-10, mean 2.384e-7), noise gain H2 [1.0], accumulator 26 bits
+              -- output y: bound 6.449573e0 (L1 worst case), format s18.14 (MSB weight 2^3),
+              -- acc_frac 21, drops 7 bits (Nearest, error var 3.104e-10, mean 2.384e-7), noise gain
+              -- H2 [1.0], accumulator 26 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_out_y := mac0_acc(W_ACC_OUT_Y - 1 downto 0);
               q_out_y := shift_right(acc_out_y + HALF_OUT_Y, 7);

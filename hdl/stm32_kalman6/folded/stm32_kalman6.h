@@ -32,12 +32,30 @@ typedef int32_t stm32_kalman6_port_t;
 
 /* Filter state: the raw code of every state register. */
 typedef struct {
-    int32_t x0; /* s16.12: bound 4.908349e0, MSB 2^3, 0.70 bits of headroom over the bound, LSB 2^-12; greedy descent from the 16-bit baseline (125 moves, inner margin 0.800) */
-    int32_t x1; /* s15.12: bound 2.749481e0, MSB 2^2, 0.54 bits of headroom over the bound, LSB 2^-12; greedy descent from the 16-bit baseline (125 moves, inner margin 0.800) */
-    int32_t x2; /* s16.11: bound 9.932248e0, MSB 2^4, 0.69 bits of headroom over the bound, LSB 2^-11; greedy descent from the 16-bit baseline (125 moves, inner margin 0.800) */
-    int32_t x3; /* s16.11: bound 9.930835e0, MSB 2^4, 0.69 bits of headroom over the bound, LSB 2^-11; greedy descent from the 16-bit baseline (125 moves, inner margin 0.800) */
-    int32_t x4; /* s7.4: bound 2.743498e0, MSB 2^2, 0.54 bits of headroom over the bound, LSB 2^-4; greedy descent from the 16-bit baseline (125 moves, inner margin 0.800) */
-    int32_t x5; /* s7.4: bound 2.885222e0, MSB 2^2, 0.47 bits of headroom over the bound, LSB 2^-4; greedy descent from the 16-bit baseline (125 moves, inner margin 0.800) */
+    /* s16.12: bound 4.908349e0, MSB 2^3, 0.70 bits of headroom over the bound, LSB 2^-12; greedy
+     * descent from the 16-bit baseline (125 moves, inner margin 0.800)
+     */
+    int32_t x0;
+    /* s15.12: bound 2.749481e0, MSB 2^2, 0.54 bits of headroom over the bound, LSB 2^-12; greedy
+     * descent from the 16-bit baseline (125 moves, inner margin 0.800)
+     */
+    int32_t x1;
+    /* s16.11: bound 9.932248e0, MSB 2^4, 0.69 bits of headroom over the bound, LSB 2^-11; greedy
+     * descent from the 16-bit baseline (125 moves, inner margin 0.800)
+     */
+    int32_t x2;
+    /* s16.11: bound 9.930835e0, MSB 2^4, 0.69 bits of headroom over the bound, LSB 2^-11; greedy
+     * descent from the 16-bit baseline (125 moves, inner margin 0.800)
+     */
+    int32_t x3;
+    /* s7.4: bound 2.743498e0, MSB 2^2, 0.54 bits of headroom over the bound, LSB 2^-4; greedy
+     * descent from the 16-bit baseline (125 moves, inner margin 0.800)
+     */
+    int32_t x4;
+    /* s7.4: bound 2.885222e0, MSB 2^2, 0.47 bits of headroom over the bound, LSB 2^-4; greedy
+     * descent from the 16-bit baseline (125 moves, inner margin 0.800)
+     */
+    int32_t x5;
 } stm32_kalman6_state;
 
 /* Zero state (the model's initial state). */

@@ -28,12 +28,24 @@ module stm32_kalman6 (
     localparam integer W_IN_U = 12;  // input u is s12.11
     localparam integer W_IN_Y = 16;  // input y is s16.15
     localparam integer W_OUT_EST = 16;  // output est is s16.18
-    localparam integer W_X0 = 16;  // state x0 is s16.12: bound 4.908349e0, MSB 2^3, 0.70 bits of headroom over the bound, LSB 2^-12; greedy descent from the 16-bit baseline (125 moves, inner margin 0.800)
-    localparam integer W_X1 = 15;  // state x1 is s15.12: bound 2.749481e0, MSB 2^2, 0.54 bits of headroom over the bound, LSB 2^-12; greedy descent from the 16-bit baseline (125 moves, inner margin 0.800)
-    localparam integer W_X2 = 16;  // state x2 is s16.11: bound 9.932248e0, MSB 2^4, 0.69 bits of headroom over the bound, LSB 2^-11; greedy descent from the 16-bit baseline (125 moves, inner margin 0.800)
-    localparam integer W_X3 = 16;  // state x3 is s16.11: bound 9.930835e0, MSB 2^4, 0.69 bits of headroom over the bound, LSB 2^-11; greedy descent from the 16-bit baseline (125 moves, inner margin 0.800)
-    localparam integer W_X4 = 7;  // state x4 is s7.4: bound 2.743498e0, MSB 2^2, 0.54 bits of headroom over the bound, LSB 2^-4; greedy descent from the 16-bit baseline (125 moves, inner margin 0.800)
-    localparam integer W_X5 = 7;  // state x5 is s7.4: bound 2.885222e0, MSB 2^2, 0.47 bits of headroom over the bound, LSB 2^-4; greedy descent from the 16-bit baseline (125 moves, inner margin 0.800)
+    // state x0 is s16.12: bound 4.908349e0, MSB 2^3, 0.70 bits of headroom over the bound, LSB
+    // 2^-12; greedy descent from the 16-bit baseline (125 moves, inner margin 0.800)
+    localparam integer W_X0 = 16;
+    // state x1 is s15.12: bound 2.749481e0, MSB 2^2, 0.54 bits of headroom over the bound, LSB
+    // 2^-12; greedy descent from the 16-bit baseline (125 moves, inner margin 0.800)
+    localparam integer W_X1 = 15;
+    // state x2 is s16.11: bound 9.932248e0, MSB 2^4, 0.69 bits of headroom over the bound, LSB
+    // 2^-11; greedy descent from the 16-bit baseline (125 moves, inner margin 0.800)
+    localparam integer W_X2 = 16;
+    // state x3 is s16.11: bound 9.930835e0, MSB 2^4, 0.69 bits of headroom over the bound, LSB
+    // 2^-11; greedy descent from the 16-bit baseline (125 moves, inner margin 0.800)
+    localparam integer W_X3 = 16;
+    // state x4 is s7.4: bound 2.743498e0, MSB 2^2, 0.54 bits of headroom over the bound, LSB 2^-4;
+    // greedy descent from the 16-bit baseline (125 moves, inner margin 0.800)
+    localparam integer W_X4 = 7;
+    // state x5 is s7.4: bound 2.885222e0, MSB 2^2, 0.47 bits of headroom over the bound, LSB 2^-4;
+    // greedy descent from the 16-bit baseline (125 moves, inner margin 0.800)
+    localparam integer W_X5 = 7;
 
     // ---- schedule control ----
     localparam integer W_STEP = 5;  // step counter bits: 0..31
@@ -47,38 +59,59 @@ module stm32_kalman6 (
 
     // ---- coefficients (raw codes; value = raw * 2^-frac) ----
     localparam signed [0:0] A_5_4 = 1'sh1;  // s1.1 = -5e-1 (target -4.9087036699972175e-1)
-    localparam signed [0:0] C_0_5 = 1'sh1;  // s1.16 = -1.52587890625e-5 (target -1.5682028598566166e-5)
-    localparam signed [10:0] A_1_1 = 11'sd783;  // s11.10 = 7.646484375e-1 (target 7.646250862803555e-1)
-    localparam signed [10:0] B_2_0 = 11'sh527;  // s11.13 = -8.89892578125e-2 (target -8.898883222064127e-2)
-    localparam signed [11:0] C_0_0 = 12'sd1743;  // s12.17 = 1.329803466796875e-2 (target 1.3297704872858886e-2)
-    localparam signed [12:0] B_0_0 = 13'sh134b;  // s13.13 = -3.970947265625e-1 (target -3.9709396095495286e-1)
-    localparam signed [12:0] C_0_1 = 13'sd2937;  // s13.19 = 5.6018829345703125e-3 (target 5.6012101262362364e-3)
-    localparam signed [12:0] C_0_2 = 13'sh1127;  // s13.20 = -3.6249160766601563e-3 (target -3.6251427235605557e-3)
-    localparam signed [13:0] C_0_3 = 14'sh2893;  // s14.20 = -5.719184875488281e-3 (target -5.719435660146774e-3)
-    localparam signed [14:0] A_2_3 = 15'sd10045;  // s15.14 = 6.1309814453125e-1 (target 6.130965913094237e-1)
-    localparam signed [14:0] A_3_2 = 15'sh58c3;  // s15.14 = -6.1309814453125e-1 (target -6.130965913094237e-1)
-    localparam signed [15:0] A_0_0 = 16'sd30073;  // s16.15 = 9.17755126953125e-1 (target 9.177547661392166e-1)
-    localparam signed [15:0] A_2_2 = 16'sd25169;  // s16.15 = 7.68096923828125e-1 (target 7.680974511576695e-1)
-    localparam signed [15:0] A_3_3 = 16'sd25169;  // s16.15 = 7.68096923828125e-1 (target 7.680974511576695e-1)
+    // s1.16 = -1.52587890625e-5 (target -1.5682028598566166e-5)
+    localparam signed [0:0] C_0_5 = 1'sh1;
+    // s11.10 = 7.646484375e-1 (target 7.646250862803555e-1)
+    localparam signed [10:0] A_1_1 = 11'sd783;
+    // s11.13 = -8.89892578125e-2 (target -8.898883222064127e-2)
+    localparam signed [10:0] B_2_0 = 11'sh527;
+    // s12.17 = 1.329803466796875e-2 (target 1.3297704872858886e-2)
+    localparam signed [11:0] C_0_0 = 12'sd1743;
+    // s13.13 = -3.970947265625e-1 (target -3.9709396095495286e-1)
+    localparam signed [12:0] B_0_0 = 13'sh134b;
+    // s13.19 = 5.6018829345703125e-3 (target 5.6012101262362364e-3)
+    localparam signed [12:0] C_0_1 = 13'sd2937;
+    // s13.20 = -3.6249160766601563e-3 (target -3.6251427235605557e-3)
+    localparam signed [12:0] C_0_2 = 13'sh1127;
+    // s14.20 = -5.719184875488281e-3 (target -5.719435660146774e-3)
+    localparam signed [13:0] C_0_3 = 14'sh2893;
+    // s15.14 = 6.1309814453125e-1 (target 6.130965913094237e-1)
+    localparam signed [14:0] A_2_3 = 15'sd10045;
+    // s15.14 = -6.1309814453125e-1 (target -6.130965913094237e-1)
+    localparam signed [14:0] A_3_2 = 15'sh58c3;
+    // s16.15 = 9.17755126953125e-1 (target 9.177547661392166e-1)
+    localparam signed [15:0] A_0_0 = 16'sd30073;
+    // s16.15 = 7.68096923828125e-1 (target 7.680974511576695e-1)
+    localparam signed [15:0] A_2_2 = 16'sd25169;
+    // s16.15 = 7.68096923828125e-1 (target 7.680974511576695e-1)
+    localparam signed [15:0] A_3_3 = 16'sd25169;
     localparam signed [1:0] A_4_5 = 2'sd1;  // s2.1 = 5e-1 (target 4.9087036699972175e-1)
     localparam signed [2:0] B_4_0 = 3'sd3;  // s3.2 = 7.5e-1 (target 7.81802926781448e-1)
     localparam signed [3:0] A_4_4 = 4'shb;  // s4.3 = -6.25e-1 (target -6.06776918503146e-1)
     localparam signed [3:0] B_1_1 = 4'shb;  // s4.11 = -2.44140625e-3 (target -2.498243514149005e-3)
     localparam signed [3:0] B_5_0 = 4'sd7;  // s4.4 = 4.375e-1 (target 4.129410248810102e-1)
-    localparam signed [3:0] C_0_4 = 4'sd7;  // s4.18 = 2.6702880859375e-5 (target 2.636676879422964e-5)
-    localparam signed [4:0] B_2_1 = 5'sh13;  // s5.11 = -6.34765625e-3 (target -6.392311843866131e-3)
-    localparam signed [4:0] B_3_1 = 5'sd13;  // s5.13 = 1.5869140625e-3 (target 1.551535932520193e-3)
-    localparam signed [4:0] D_0_1 = 5'sd15;  // s5.17 = 1.1444091796875e-4 (target 1.1439152461244e-4)
+    // s4.18 = 2.6702880859375e-5 (target 2.636676879422964e-5)
+    localparam signed [3:0] C_0_4 = 4'sd7;
+    // s5.11 = -6.34765625e-3 (target -6.392311843866131e-3)
+    localparam signed [4:0] B_2_1 = 5'sh13;
+    // s5.13 = 1.5869140625e-3 (target 1.551535932520193e-3)
+    localparam signed [4:0] B_3_1 = 5'sd13;
+    // s5.17 = 1.1444091796875e-4 (target 1.1439152461244e-4)
+    localparam signed [4:0] D_0_1 = 5'sd15;
     localparam signed [5:0] A_5_5 = 6'sh2d;  // s6.5 = -5.9375e-1 (target -6.06776918503146e-1)
-    localparam signed [6:0] B_0_1 = 7'sd53;  // s7.13 = 6.4697265625e-3 (target 6.5249829009967905e-3)
-    localparam signed [6:0] D_0_0 = 7'sd35;  // s7.19 = 6.67572021484375e-5 (target 6.616321980926012e-5)
+    // s7.13 = 6.4697265625e-3 (target 6.5249829009967905e-3)
+    localparam signed [6:0] B_0_1 = 7'sd53;
+    // s7.19 = 6.67572021484375e-5 (target 6.616321980926012e-5)
+    localparam signed [6:0] D_0_0 = 7'sd35;
     localparam signed [8:0] B_1_0 = 9'sd165;  // s9.8 = 6.4453125e-1 (target 6.444705084098906e-1)
-    localparam signed [9:0] B_3_0 = 10'sh209;  // s10.11 = -2.4560546875e-1 (target -2.4559207911751033e-1)
+    // s10.11 = -2.4560546875e-1 (target -2.4559207911751033e-1)
+    localparam signed [9:0] B_3_0 = 10'sh209;
 
     // ---- registers: accepted inputs, states (with their next values), signals, outputs ----
     reg  signed [W_IN_U-1:0] in_u_r;  // the accepted sample, held for the whole schedule
     reg  signed [W_IN_Y-1:0] in_y_r;  // the accepted sample, held for the whole schedule
-    reg  signed [W_OUT_EST-1:0] out_est_nx;  // shadow of out_est: loaded in its write cycle, committed at the end
+    // shadow of out_est: loaded in its write cycle, committed at the end
+    reg  signed [W_OUT_EST-1:0] out_est_nx;
     reg  signed [W_X0-1:0] x0;  // state s16.12 (this sample's value)
     reg  signed [W_X0-1:0] x0_nx;  // its next value, committed at the end of the sample
     reg  signed [W_X1-1:0] x1;  // state s15.12 (this sample's value)
@@ -98,7 +131,8 @@ module stm32_kalman6 (
     localparam integer W_U0_PROD = 32;  // exact product: 16 + 16
     localparam integer W_U0_ACC = 34;  // the widest accumulator among its sums
     reg  u0_issue;  // an op issues in this cycle
-    reg  signed [W_U0_OPND-1:0] u0_opnd;  // its operand, sign-extended (zero-extended when unsigned)
+    // its operand, sign-extended (zero-extended when unsigned)
+    reg  signed [W_U0_OPND-1:0] u0_opnd;
     reg  signed [W_U0_COEF-1:0] u0_coef;  // its coefficient, sign-extended
     reg  u0_first;  // first op of its sum: load the accumulator instead of adding
     reg  signed [W_U0_OPND-1:0] u0_a;  // multiplier input register (operand)
@@ -107,7 +141,9 @@ module stm32_kalman6 (
     reg  signed [W_U0_PROD-1:0] u0_p;  // product register
     reg  u0_v2, u0_f2;  // valid and first flags beside the product register
     reg  signed [W_U0_ACC-1:0] u0_acc;  // accumulator: holds a sum's exact value in its write cycle
-    reg  [3:0] u0_shsel, u0_sh1, u0_sh2;  // index of the product's shift among [0, 1, 2, 3, 4, 6, 7, 8, 10, 12], at issue, input and product stage
+    // index of the product's shift among [0, 1, 2, 3, 4, 6, 7, 8, 10, 12], at issue, input and
+    // product stage
+    reg  [3:0] u0_shsel, u0_sh1, u0_sh2;
 
     // the op this unit issues in each cycle of the schedule
     always @(*) begin
@@ -118,40 +154,70 @@ module stm32_kalman6 (
         u0_shsel = 4'd0;
         if (busy) begin
             case (step)
-                5'd0: begin u0_issue = 1'b1; u0_opnd = x0; u0_coef = {{4{C_0_0[11]}}, C_0_0}; u0_first = 1'b1; u0_shsel = 4'd3; end  // sum 0 (est) term 0: c_0_0 * x0, << 3, first
-                5'd1: begin u0_issue = 1'b1; u0_opnd = {{1{x1[14]}}, x1}; u0_coef = {{3{C_0_1[12]}}, C_0_1}; u0_shsel = 4'd1; end  // sum 0 (est) term 1: c_0_1 * x1, << 1
-                5'd2: begin u0_issue = 1'b1; u0_opnd = x2; u0_coef = {{3{C_0_2[12]}}, C_0_2}; u0_shsel = 4'd1; end  // sum 0 (est) term 2: c_0_2 * x2, << 1
-                5'd3: begin u0_issue = 1'b1; u0_opnd = x3; u0_coef = {{2{C_0_3[13]}}, C_0_3}; u0_shsel = 4'd1; end  // sum 0 (est) term 3: c_0_3 * x3, << 1
-                5'd4: begin u0_issue = 1'b1; u0_opnd = {{9{x4[6]}}, x4}; u0_coef = {{12{C_0_4[3]}}, C_0_4}; u0_shsel = 4'd8; end  // sum 0 (est) term 4: c_0_4 * x4, << 10
-                5'd5: begin u0_issue = 1'b1; u0_opnd = {{9{x5[6]}}, x5}; u0_coef = {{15{C_0_5[0]}}, C_0_5}; u0_shsel = 4'd9; end  // sum 0 (est) term 5: c_0_5 * x5, << 12
-                5'd6: begin u0_issue = 1'b1; u0_opnd = {{4{in_u_r[11]}}, in_u_r}; u0_coef = {{9{D_0_0[6]}}, D_0_0}; u0_shsel = 4'd2; end  // sum 0 (est) term 6: d_0_0 * in_u_r, << 2
-                5'd7: begin u0_issue = 1'b1; u0_opnd = in_y_r; u0_coef = {{11{D_0_1[4]}}, D_0_1}; u0_shsel = 4'd0; end  // sum 0 (est) term 7: d_0_1 * in_y_r, << 0
-                5'd8: begin u0_issue = 1'b1; u0_opnd = x0; u0_coef = A_0_0; u0_first = 1'b1; u0_shsel = 4'd1; end  // sum 1 (x0) term 0: a_0_0 * x0, << 1, first
-                5'd9: begin u0_issue = 1'b1; u0_opnd = {{4{in_u_r[11]}}, in_u_r}; u0_coef = {{3{B_0_0[12]}}, B_0_0}; u0_shsel = 4'd4; end  // sum 1 (x0) term 1: b_0_0 * in_u_r, << 4
-                5'd10: begin u0_issue = 1'b1; u0_opnd = in_y_r; u0_coef = {{9{B_0_1[6]}}, B_0_1}; u0_shsel = 4'd0; end  // sum 1 (x0) term 2: b_0_1 * in_y_r, << 0
-                5'd11: begin u0_issue = 1'b1; u0_opnd = {{1{x1[14]}}, x1}; u0_coef = {{5{A_1_1[10]}}, A_1_1}; u0_first = 1'b1; u0_shsel = 4'd4; end  // sum 2 (x1) term 0: a_1_1 * x1, << 4, first
-                5'd12: begin u0_issue = 1'b1; u0_opnd = {{4{in_u_r[11]}}, in_u_r}; u0_coef = {{7{B_1_0[8]}}, B_1_0}; u0_shsel = 4'd6; end  // sum 2 (x1) term 1: b_1_0 * in_u_r, << 7
-                5'd13: begin u0_issue = 1'b1; u0_opnd = in_y_r; u0_coef = {{12{B_1_1[3]}}, B_1_1}; u0_shsel = 4'd0; end  // sum 2 (x1) term 2: b_1_1 * in_y_r, << 0
-                5'd14: begin u0_issue = 1'b1; u0_opnd = x2; u0_coef = A_2_2; u0_first = 1'b1; u0_shsel = 4'd0; end  // sum 3 (x2) term 0: a_2_2 * x2, << 0, first
-                5'd15: begin u0_issue = 1'b1; u0_opnd = x3; u0_coef = {{1{A_2_3[14]}}, A_2_3}; u0_shsel = 4'd1; end  // sum 3 (x2) term 1: a_2_3 * x3, << 1
-                5'd16: begin u0_issue = 1'b1; u0_opnd = {{4{in_u_r[11]}}, in_u_r}; u0_coef = {{5{B_2_0[10]}}, B_2_0}; u0_shsel = 4'd2; end  // sum 3 (x2) term 2: b_2_0 * in_u_r, << 2
-                5'd17: begin u0_issue = 1'b1; u0_opnd = in_y_r; u0_coef = {{11{B_2_1[4]}}, B_2_1}; u0_shsel = 4'd0; end  // sum 3 (x2) term 3: b_2_1 * in_y_r, << 0
-                5'd18: begin u0_issue = 1'b1; u0_opnd = x2; u0_coef = {{1{A_3_2[14]}}, A_3_2}; u0_first = 1'b1; u0_shsel = 4'd3; end  // sum 4 (x3) term 0: a_3_2 * x2, << 3, first
-                5'd19: begin u0_issue = 1'b1; u0_opnd = x3; u0_coef = A_3_3; u0_shsel = 4'd2; end  // sum 4 (x3) term 1: a_3_3 * x3, << 2
-                5'd20: begin u0_issue = 1'b1; u0_opnd = {{4{in_u_r[11]}}, in_u_r}; u0_coef = {{6{B_3_0[9]}}, B_3_0}; u0_shsel = 4'd5; end  // sum 4 (x3) term 2: b_3_0 * in_u_r, << 6
-                5'd21: begin u0_issue = 1'b1; u0_opnd = in_y_r; u0_coef = {{11{B_3_1[4]}}, B_3_1}; u0_shsel = 4'd0; end  // sum 4 (x3) term 3: b_3_1 * in_y_r, << 0
-                5'd22: begin u0_issue = 1'b1; u0_opnd = {{9{x4[6]}}, x4}; u0_coef = {{12{A_4_4[3]}}, A_4_4}; u0_first = 1'b1; u0_shsel = 4'd5; end  // sum 5 (x4) term 0: a_4_4 * x4, << 6, first
-                5'd23: begin u0_issue = 1'b1; u0_opnd = {{9{x5[6]}}, x5}; u0_coef = {{14{A_4_5[1]}}, A_4_5}; u0_shsel = 4'd7; end  // sum 5 (x4) term 1: a_4_5 * x5, << 8
-                5'd24: begin u0_issue = 1'b1; u0_opnd = {{4{in_u_r[11]}}, in_u_r}; u0_coef = {{13{B_4_0[2]}}, B_4_0}; u0_shsel = 4'd0; end  // sum 5 (x4) term 2: b_4_0 * in_u_r, << 0
-                5'd25: begin u0_issue = 1'b1; u0_opnd = {{9{x4[6]}}, x4}; u0_coef = {{15{A_5_4[0]}}, A_5_4}; u0_first = 1'b1; u0_shsel = 4'd8; end  // sum 6 (x5) term 0: a_5_4 * x4, << 10, first
-                5'd26: begin u0_issue = 1'b1; u0_opnd = {{9{x5[6]}}, x5}; u0_coef = {{10{A_5_5[5]}}, A_5_5}; u0_shsel = 4'd5; end  // sum 6 (x5) term 1: a_5_5 * x5, << 6
-                5'd27: begin u0_issue = 1'b1; u0_opnd = {{4{in_u_r[11]}}, in_u_r}; u0_coef = {{12{B_5_0[3]}}, B_5_0}; u0_shsel = 4'd0; end  // sum 6 (x5) term 2: b_5_0 * in_u_r, << 0
+                // sum 0 (est) term 0: c_0_0 * x0, << 3, first
+                5'd0: begin u0_issue = 1'b1; u0_opnd = x0; u0_coef = {{4{C_0_0[11]}}, C_0_0}; u0_first = 1'b1; u0_shsel = 4'd3; end
+                // sum 0 (est) term 1: c_0_1 * x1, << 1
+                5'd1: begin u0_issue = 1'b1; u0_opnd = {{1{x1[14]}}, x1}; u0_coef = {{3{C_0_1[12]}}, C_0_1}; u0_shsel = 4'd1; end
+                // sum 0 (est) term 2: c_0_2 * x2, << 1
+                5'd2: begin u0_issue = 1'b1; u0_opnd = x2; u0_coef = {{3{C_0_2[12]}}, C_0_2}; u0_shsel = 4'd1; end
+                // sum 0 (est) term 3: c_0_3 * x3, << 1
+                5'd3: begin u0_issue = 1'b1; u0_opnd = x3; u0_coef = {{2{C_0_3[13]}}, C_0_3}; u0_shsel = 4'd1; end
+                // sum 0 (est) term 4: c_0_4 * x4, << 10
+                5'd4: begin u0_issue = 1'b1; u0_opnd = {{9{x4[6]}}, x4}; u0_coef = {{12{C_0_4[3]}}, C_0_4}; u0_shsel = 4'd8; end
+                // sum 0 (est) term 5: c_0_5 * x5, << 12
+                5'd5: begin u0_issue = 1'b1; u0_opnd = {{9{x5[6]}}, x5}; u0_coef = {{15{C_0_5[0]}}, C_0_5}; u0_shsel = 4'd9; end
+                // sum 0 (est) term 6: d_0_0 * in_u_r, << 2
+                5'd6: begin u0_issue = 1'b1; u0_opnd = {{4{in_u_r[11]}}, in_u_r}; u0_coef = {{9{D_0_0[6]}}, D_0_0}; u0_shsel = 4'd2; end
+                // sum 0 (est) term 7: d_0_1 * in_y_r, << 0
+                5'd7: begin u0_issue = 1'b1; u0_opnd = in_y_r; u0_coef = {{11{D_0_1[4]}}, D_0_1}; u0_shsel = 4'd0; end
+                // sum 1 (x0) term 0: a_0_0 * x0, << 1, first
+                5'd8: begin u0_issue = 1'b1; u0_opnd = x0; u0_coef = A_0_0; u0_first = 1'b1; u0_shsel = 4'd1; end
+                // sum 1 (x0) term 1: b_0_0 * in_u_r, << 4
+                5'd9: begin u0_issue = 1'b1; u0_opnd = {{4{in_u_r[11]}}, in_u_r}; u0_coef = {{3{B_0_0[12]}}, B_0_0}; u0_shsel = 4'd4; end
+                // sum 1 (x0) term 2: b_0_1 * in_y_r, << 0
+                5'd10: begin u0_issue = 1'b1; u0_opnd = in_y_r; u0_coef = {{9{B_0_1[6]}}, B_0_1}; u0_shsel = 4'd0; end
+                // sum 2 (x1) term 0: a_1_1 * x1, << 4, first
+                5'd11: begin u0_issue = 1'b1; u0_opnd = {{1{x1[14]}}, x1}; u0_coef = {{5{A_1_1[10]}}, A_1_1}; u0_first = 1'b1; u0_shsel = 4'd4; end
+                // sum 2 (x1) term 1: b_1_0 * in_u_r, << 7
+                5'd12: begin u0_issue = 1'b1; u0_opnd = {{4{in_u_r[11]}}, in_u_r}; u0_coef = {{7{B_1_0[8]}}, B_1_0}; u0_shsel = 4'd6; end
+                // sum 2 (x1) term 2: b_1_1 * in_y_r, << 0
+                5'd13: begin u0_issue = 1'b1; u0_opnd = in_y_r; u0_coef = {{12{B_1_1[3]}}, B_1_1}; u0_shsel = 4'd0; end
+                // sum 3 (x2) term 0: a_2_2 * x2, << 0, first
+                5'd14: begin u0_issue = 1'b1; u0_opnd = x2; u0_coef = A_2_2; u0_first = 1'b1; u0_shsel = 4'd0; end
+                // sum 3 (x2) term 1: a_2_3 * x3, << 1
+                5'd15: begin u0_issue = 1'b1; u0_opnd = x3; u0_coef = {{1{A_2_3[14]}}, A_2_3}; u0_shsel = 4'd1; end
+                // sum 3 (x2) term 2: b_2_0 * in_u_r, << 2
+                5'd16: begin u0_issue = 1'b1; u0_opnd = {{4{in_u_r[11]}}, in_u_r}; u0_coef = {{5{B_2_0[10]}}, B_2_0}; u0_shsel = 4'd2; end
+                // sum 3 (x2) term 3: b_2_1 * in_y_r, << 0
+                5'd17: begin u0_issue = 1'b1; u0_opnd = in_y_r; u0_coef = {{11{B_2_1[4]}}, B_2_1}; u0_shsel = 4'd0; end
+                // sum 4 (x3) term 0: a_3_2 * x2, << 3, first
+                5'd18: begin u0_issue = 1'b1; u0_opnd = x2; u0_coef = {{1{A_3_2[14]}}, A_3_2}; u0_first = 1'b1; u0_shsel = 4'd3; end
+                // sum 4 (x3) term 1: a_3_3 * x3, << 2
+                5'd19: begin u0_issue = 1'b1; u0_opnd = x3; u0_coef = A_3_3; u0_shsel = 4'd2; end
+                // sum 4 (x3) term 2: b_3_0 * in_u_r, << 6
+                5'd20: begin u0_issue = 1'b1; u0_opnd = {{4{in_u_r[11]}}, in_u_r}; u0_coef = {{6{B_3_0[9]}}, B_3_0}; u0_shsel = 4'd5; end
+                // sum 4 (x3) term 3: b_3_1 * in_y_r, << 0
+                5'd21: begin u0_issue = 1'b1; u0_opnd = in_y_r; u0_coef = {{11{B_3_1[4]}}, B_3_1}; u0_shsel = 4'd0; end
+                // sum 5 (x4) term 0: a_4_4 * x4, << 6, first
+                5'd22: begin u0_issue = 1'b1; u0_opnd = {{9{x4[6]}}, x4}; u0_coef = {{12{A_4_4[3]}}, A_4_4}; u0_first = 1'b1; u0_shsel = 4'd5; end
+                // sum 5 (x4) term 1: a_4_5 * x5, << 8
+                5'd23: begin u0_issue = 1'b1; u0_opnd = {{9{x5[6]}}, x5}; u0_coef = {{14{A_4_5[1]}}, A_4_5}; u0_shsel = 4'd7; end
+                // sum 5 (x4) term 2: b_4_0 * in_u_r, << 0
+                5'd24: begin u0_issue = 1'b1; u0_opnd = {{4{in_u_r[11]}}, in_u_r}; u0_coef = {{13{B_4_0[2]}}, B_4_0}; u0_shsel = 4'd0; end
+                // sum 6 (x5) term 0: a_5_4 * x4, << 10, first
+                5'd25: begin u0_issue = 1'b1; u0_opnd = {{9{x4[6]}}, x4}; u0_coef = {{15{A_5_4[0]}}, A_5_4}; u0_first = 1'b1; u0_shsel = 4'd8; end
+                // sum 6 (x5) term 1: a_5_5 * x5, << 6
+                5'd26: begin u0_issue = 1'b1; u0_opnd = {{9{x5[6]}}, x5}; u0_coef = {{10{A_5_5[5]}}, A_5_5}; u0_shsel = 4'd5; end
+                // sum 6 (x5) term 2: b_5_0 * in_u_r, << 0
+                5'd27: begin u0_issue = 1'b1; u0_opnd = {{4{in_u_r[11]}}, in_u_r}; u0_coef = {{12{B_5_0[3]}}, B_5_0}; u0_shsel = 4'd0; end
                 default: ;
             endcase
         end
     end
-    wire signed [W_U0_PROD-1:0] u0_mul = $signed({{16{u0_a[15]}}, u0_a}) * $signed({{16{u0_b[15]}}, u0_b});  // exact product of the input registers
-    wire signed [W_U0_ACC-1:0] u0_pext = {{2{u0_p[31]}}, u0_p};  // the product at accumulator width (exact: every term fits its sum's accumulator)
+    // exact product of the input registers
+    wire signed [W_U0_PROD-1:0] u0_mul = $signed({{16{u0_a[15]}}, u0_a}) * $signed({{16{u0_b[15]}}, u0_b});
+    // the product at accumulator width (exact: every term fits its sum's accumulator)
+    wire signed [W_U0_ACC-1:0] u0_pext = {{2{u0_p[31]}}, u0_p};
     reg  signed [W_U0_ACC-1:0] u0_psh;  // the product aligned to its sum's accumulator LSB
     always @(*) begin
         case (u0_sh2)
@@ -182,72 +248,105 @@ module stm32_kalman6 (
     end
 
     // ---- sum 0: out_est (s16.18) from unit 0, written in cycle 10
-    //      why: output est: bound 8.625212e-2 (L1 worst case), format s16.18 (MSB weight 2^-3), acc_frac 32, drops 14 bits (Nearest, error var 1.213e-12, mean 1.164e-10), noise gain H2 [1.0], accumulator 32 bits
+    // why: output est: bound 8.625212e-2 (L1 worst case), format s16.18 (MSB weight 2^-3), acc_frac
+    // 32, drops 14 bits (Nearest, error var 1.213e-12, mean 1.164e-10), noise gain H2 [1.0],
+    // accumulator 32 bits
     localparam integer W_ACC_OUT_EST = 32;  // accumulator: the exact sum's interval needs 32 bits
     localparam integer S_OUT_EST = 14;  // fraction bits dropped: 32 - 18
     localparam signed [W_ACC_OUT_EST-1:0] HALF_OUT_EST = 32'sd8192;  // half an output LSB: 2^13
-    wire signed [W_ACC_OUT_EST-1:0] acc_out_est = u0_acc[31:0];  // unit 0's accumulator in cycle 10: the exact sum
-    wire signed [W_ACC_OUT_EST-1:0] rnd_out_est = acc_out_est + HALF_OUT_EST;  // round half up; the accumulator width includes this constant
-    wire signed [W_ACC_OUT_EST-1:0] q_out_est = rnd_out_est >>> S_OUT_EST;  // arithmetic shift: toward minus infinity
-    wire signed [W_OUT_EST-1:0] out_est_q = q_out_est[15:0];  // s16.18: low 16 bits (the design proves the value fits)
+    // unit 0's accumulator in cycle 10: the exact sum
+    wire signed [W_ACC_OUT_EST-1:0] acc_out_est = u0_acc[31:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_OUT_EST-1:0] rnd_out_est = acc_out_est + HALF_OUT_EST;
+    // arithmetic shift: toward minus infinity
+    wire signed [W_ACC_OUT_EST-1:0] q_out_est = rnd_out_est >>> S_OUT_EST;
+    // s16.18: low 16 bits (the design proves the value fits)
+    wire signed [W_OUT_EST-1:0] out_est_q = q_out_est[15:0];
 
     // ---- sum 1: x0 (s16.12) from unit 0, written in cycle 13
-    //      why: x0: bound 4.908349e0 (L1 worst case), format s16.12 (MSB weight 2^3), acc_frac 28, drops 16 bits (Nearest, error var 4.967e-9, mean 1.863e-9), noise gain H2 [0.033483933235514365], accumulator 32 bits
+    // why: x0: bound 4.908349e0 (L1 worst case), format s16.12 (MSB weight 2^3), acc_frac 28, drops
+    // 16 bits (Nearest, error var 4.967e-9, mean 1.863e-9), noise gain H2 [0.033483933235514365],
+    // accumulator 32 bits
     localparam integer W_ACC_X0 = 32;  // accumulator: the exact sum's interval needs 32 bits
     localparam integer S_X0 = 16;  // fraction bits dropped: 28 - 12
     localparam signed [W_ACC_X0-1:0] HALF_X0 = 32'sd32768;  // half an output LSB: 2^15
-    wire signed [W_ACC_X0-1:0] acc_x0 = u0_acc[31:0];  // unit 0's accumulator in cycle 13: the exact sum
-    wire signed [W_ACC_X0-1:0] rnd_x0 = acc_x0 + HALF_X0;  // round half up; the accumulator width includes this constant
+    // unit 0's accumulator in cycle 13: the exact sum
+    wire signed [W_ACC_X0-1:0] acc_x0 = u0_acc[31:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X0-1:0] rnd_x0 = acc_x0 + HALF_X0;
     wire signed [W_ACC_X0-1:0] q_x0 = rnd_x0 >>> S_X0;  // arithmetic shift: toward minus infinity
-    wire signed [W_X0-1:0] x0_q = q_x0[15:0];  // s16.12: low 16 bits (the design proves the value fits)
+    // s16.12: low 16 bits (the design proves the value fits)
+    wire signed [W_X0-1:0] x0_q = q_x0[15:0];
 
     // ---- sum 2: x1 (s15.12) from unit 0, written in cycle 16
-    //      why: x1: bound 2.749481e0 (L1 worst case), format s15.12 (MSB weight 2^2), acc_frac 26, drops 14 bits (Nearest, error var 4.967e-9, mean 7.451e-9), noise gain H2 [0.008692533798243583], accumulator 29 bits
+    // why: x1: bound 2.749481e0 (L1 worst case), format s15.12 (MSB weight 2^2), acc_frac 26, drops
+    // 14 bits (Nearest, error var 4.967e-9, mean 7.451e-9), noise gain H2 [0.008692533798243583],
+    // accumulator 29 bits
     localparam integer W_ACC_X1 = 29;  // accumulator: the exact sum's interval needs 29 bits
     localparam integer S_X1 = 14;  // fraction bits dropped: 26 - 12
     localparam signed [W_ACC_X1-1:0] HALF_X1 = 29'sd8192;  // half an output LSB: 2^13
-    wire signed [W_ACC_X1-1:0] acc_x1 = u0_acc[28:0];  // unit 0's accumulator in cycle 16: the exact sum
-    wire signed [W_ACC_X1-1:0] rnd_x1 = acc_x1 + HALF_X1;  // round half up; the accumulator width includes this constant
+    // unit 0's accumulator in cycle 16: the exact sum
+    wire signed [W_ACC_X1-1:0] acc_x1 = u0_acc[28:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X1-1:0] rnd_x1 = acc_x1 + HALF_X1;
     wire signed [W_ACC_X1-1:0] q_x1 = rnd_x1 >>> S_X1;  // arithmetic shift: toward minus infinity
-    wire signed [W_X1-1:0] x1_q = q_x1[14:0];  // s15.12: low 15 bits (the design proves the value fits)
+    // s15.12: low 15 bits (the design proves the value fits)
+    wire signed [W_X1-1:0] x1_q = q_x1[14:0];
 
     // ---- sum 3: x2 (s16.11) from unit 0, written in cycle 20
-    //      why: x2: bound 9.932248e0 (L1 worst case), format s16.11 (MSB weight 2^4), acc_frac 26, drops 15 bits (Nearest, error var 1.987e-8, mean 7.451e-9), noise gain H2 [0.025562536705604478], accumulator 32 bits
+    // why: x2: bound 9.932248e0 (L1 worst case), format s16.11 (MSB weight 2^4), acc_frac 26, drops
+    // 15 bits (Nearest, error var 1.987e-8, mean 7.451e-9), noise gain H2 [0.025562536705604478],
+    // accumulator 32 bits
     localparam integer W_ACC_X2 = 32;  // accumulator: the exact sum's interval needs 32 bits
     localparam integer S_X2 = 15;  // fraction bits dropped: 26 - 11
     localparam signed [W_ACC_X2-1:0] HALF_X2 = 32'sd16384;  // half an output LSB: 2^14
-    wire signed [W_ACC_X2-1:0] acc_x2 = u0_acc[31:0];  // unit 0's accumulator in cycle 20: the exact sum
-    wire signed [W_ACC_X2-1:0] rnd_x2 = acc_x2 + HALF_X2;  // round half up; the accumulator width includes this constant
+    // unit 0's accumulator in cycle 20: the exact sum
+    wire signed [W_ACC_X2-1:0] acc_x2 = u0_acc[31:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X2-1:0] rnd_x2 = acc_x2 + HALF_X2;
     wire signed [W_ACC_X2-1:0] q_x2 = rnd_x2 >>> S_X2;  // arithmetic shift: toward minus infinity
-    wire signed [W_X2-1:0] x2_q = q_x2[15:0];  // s16.11: low 16 bits (the design proves the value fits)
+    // s16.11: low 16 bits (the design proves the value fits)
+    wire signed [W_X2-1:0] x2_q = q_x2[15:0];
 
     // ---- sum 4: x3 (s16.11) from unit 0, written in cycle 24
-    //      why: x3: bound 9.930835e0 (L1 worst case), format s16.11 (MSB weight 2^4), acc_frac 28, drops 17 bits (Nearest, error var 1.987e-8, mean 1.863e-9), noise gain H2 [0.026260556822515487], accumulator 34 bits
+    // why: x3: bound 9.930835e0 (L1 worst case), format s16.11 (MSB weight 2^4), acc_frac 28, drops
+    // 17 bits (Nearest, error var 1.987e-8, mean 1.863e-9), noise gain H2 [0.026260556822515487],
+    // accumulator 34 bits
     localparam integer W_ACC_X3 = 34;  // accumulator: the exact sum's interval needs 34 bits
     localparam integer S_X3 = 17;  // fraction bits dropped: 28 - 11
     localparam signed [W_ACC_X3-1:0] HALF_X3 = 34'sd65536;  // half an output LSB: 2^16
     wire signed [W_ACC_X3-1:0] acc_x3 = u0_acc;  // unit 0's accumulator in cycle 24: the exact sum
-    wire signed [W_ACC_X3-1:0] rnd_x3 = acc_x3 + HALF_X3;  // round half up; the accumulator width includes this constant
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X3-1:0] rnd_x3 = acc_x3 + HALF_X3;
     wire signed [W_ACC_X3-1:0] q_x3 = rnd_x3 >>> S_X3;  // arithmetic shift: toward minus infinity
-    wire signed [W_X3-1:0] x3_q = q_x3[15:0];  // s16.11: low 16 bits (the design proves the value fits)
+    // s16.11: low 16 bits (the design proves the value fits)
+    wire signed [W_X3-1:0] x3_q = q_x3[15:0];
 
     // ---- sum 5: x4 (s7.4) from unit 0, written in cycle 27
-    //      why: x4: bound 2.743498e0 (L1 worst case), format s7.4 (MSB weight 2^2), acc_frac 13, drops 9 bits (Nearest, error var 3.255e-4, mean 6.104e-5), noise gain H2 [3.470390124607039e-5], accumulator 17 bits
+    // why: x4: bound 2.743498e0 (L1 worst case), format s7.4 (MSB weight 2^2), acc_frac 13, drops 9
+    // bits (Nearest, error var 3.255e-4, mean 6.104e-5), noise gain H2 [3.470390124607039e-5],
+    // accumulator 17 bits
     localparam integer W_ACC_X4 = 17;  // accumulator: the exact sum's interval needs 17 bits
     localparam integer S_X4 = 9;  // fraction bits dropped: 13 - 4
     localparam signed [W_ACC_X4-1:0] HALF_X4 = 17'sd256;  // half an output LSB: 2^8
-    wire signed [W_ACC_X4-1:0] acc_x4 = u0_acc[16:0];  // unit 0's accumulator in cycle 27: the exact sum
-    wire signed [W_ACC_X4-1:0] rnd_x4 = acc_x4 + HALF_X4;  // round half up; the accumulator width includes this constant
+    // unit 0's accumulator in cycle 27: the exact sum
+    wire signed [W_ACC_X4-1:0] acc_x4 = u0_acc[16:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X4-1:0] rnd_x4 = acc_x4 + HALF_X4;
     wire signed [W_ACC_X4-1:0] q_x4 = rnd_x4 >>> S_X4;  // arithmetic shift: toward minus infinity
     wire signed [W_X4-1:0] x4_q = q_x4[6:0];  // s7.4: low 7 bits (the design proves the value fits)
 
     // ---- sum 6: x5 (s7.4) from unit 0, written in cycle 30
-    //      why: x5: bound 2.885222e0 (L1 worst case), format s7.4 (MSB weight 2^2), acc_frac 15, drops 11 bits (Nearest, error var 3.255e-4, mean 1.526e-5), noise gain H2 [3.541218961406583e-5], accumulator 19 bits
+    // why: x5: bound 2.885222e0 (L1 worst case), format s7.4 (MSB weight 2^2), acc_frac 15, drops
+    // 11 bits (Nearest, error var 3.255e-4, mean 1.526e-5), noise gain H2 [3.541218961406583e-5],
+    // accumulator 19 bits
     localparam integer W_ACC_X5 = 19;  // accumulator: the exact sum's interval needs 19 bits
     localparam integer S_X5 = 11;  // fraction bits dropped: 15 - 4
     localparam signed [W_ACC_X5-1:0] HALF_X5 = 19'sd1024;  // half an output LSB: 2^10
-    wire signed [W_ACC_X5-1:0] acc_x5 = u0_acc[18:0];  // unit 0's accumulator in cycle 30: the exact sum
-    wire signed [W_ACC_X5-1:0] rnd_x5 = acc_x5 + HALF_X5;  // round half up; the accumulator width includes this constant
+    // unit 0's accumulator in cycle 30: the exact sum
+    wire signed [W_ACC_X5-1:0] acc_x5 = u0_acc[18:0];
+    // round half up; the accumulator width includes this constant
+    wire signed [W_ACC_X5-1:0] rnd_x5 = acc_x5 + HALF_X5;
     wire signed [W_ACC_X5-1:0] q_x5 = rnd_x5 >>> S_X5;  // arithmetic shift: toward minus infinity
     wire signed [W_X5-1:0] x5_q = q_x5[6:0];  // s7.4: low 7 bits (the design proves the value fits)
 

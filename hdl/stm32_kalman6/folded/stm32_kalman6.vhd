@@ -27,7 +27,7 @@ use ieee.numeric_std.all;
 entity stm32_kalman6 is
   port (
     clk   : in  std_logic;  -- rising edge
-    rst   : in  std_logic;  -- synchronous, active high: every register to zero, valid low
+    rst   : in  std_logic;  -- synchronous, active high: state, outputs, control to zero, valid low
     en    : in  std_logic;  -- a sample is taken at a rising edge where en = '1' and ready = '1'
     in_u : in  signed(11 downto 0);  -- in `u`, s12.11 (raw code)
     in_y : in  signed(15 downto 0);  -- in `y`, s16.15 (raw code)
@@ -46,17 +46,23 @@ architecture rtl of stm32_kalman6 is
   constant W_IN_Y : natural := 16;
   -- port out_est: out `est`, s16.18 (raw code)
   constant W_OUT_EST : natural := 16;
-  -- state x0 s16.12: bound 4.908349e0, MSB 2^3, 0.70 bits of headroom over the bound, LSB 2^-12; greedy descent from the 16-bit baseline (125 moves, inner margin 0.800)
+  -- state x0 s16.12: bound 4.908349e0, MSB 2^3, 0.70 bits of headroom over the bound, LSB 2^-12;
+  -- greedy descent from the 16-bit baseline (125 moves, inner margin 0.800)
   constant W_X0 : natural := 16;
-  -- state x1 s15.12: bound 2.749481e0, MSB 2^2, 0.54 bits of headroom over the bound, LSB 2^-12; greedy descent from the 16-bit baseline (125 moves, inner margin 0.800)
+  -- state x1 s15.12: bound 2.749481e0, MSB 2^2, 0.54 bits of headroom over the bound, LSB 2^-12;
+  -- greedy descent from the 16-bit baseline (125 moves, inner margin 0.800)
   constant W_X1 : natural := 15;
-  -- state x2 s16.11: bound 9.932248e0, MSB 2^4, 0.69 bits of headroom over the bound, LSB 2^-11; greedy descent from the 16-bit baseline (125 moves, inner margin 0.800)
+  -- state x2 s16.11: bound 9.932248e0, MSB 2^4, 0.69 bits of headroom over the bound, LSB 2^-11;
+  -- greedy descent from the 16-bit baseline (125 moves, inner margin 0.800)
   constant W_X2 : natural := 16;
-  -- state x3 s16.11: bound 9.930835e0, MSB 2^4, 0.69 bits of headroom over the bound, LSB 2^-11; greedy descent from the 16-bit baseline (125 moves, inner margin 0.800)
+  -- state x3 s16.11: bound 9.930835e0, MSB 2^4, 0.69 bits of headroom over the bound, LSB 2^-11;
+  -- greedy descent from the 16-bit baseline (125 moves, inner margin 0.800)
   constant W_X3 : natural := 16;
-  -- state x4 s7.4: bound 2.743498e0, MSB 2^2, 0.54 bits of headroom over the bound, LSB 2^-4; greedy descent from the 16-bit baseline (125 moves, inner margin 0.800)
+  -- state x4 s7.4: bound 2.743498e0, MSB 2^2, 0.54 bits of headroom over the bound, LSB 2^-4;
+  -- greedy descent from the 16-bit baseline (125 moves, inner margin 0.800)
   constant W_X4 : natural := 7;
-  -- state x5 s7.4: bound 2.885222e0, MSB 2^2, 0.47 bits of headroom over the bound, LSB 2^-4; greedy descent from the 16-bit baseline (125 moves, inner margin 0.800)
+  -- state x5 s7.4: bound 2.885222e0, MSB 2^2, 0.47 bits of headroom over the bound, LSB 2^-4;
+  -- greedy descent from the 16-bit baseline (125 moves, inner margin 0.800)
   constant W_X5 : natural := 7;
   -- coefficient c_0_0 s12.17
   constant W_C_0_0 : natural := 12;
@@ -184,43 +190,57 @@ architecture rtl of stm32_kalman6 is
   constant W_MAC0_ACC : natural := 34;
   -- unit 0 shift index into its 10 distinct shifts (0, 1, 2, 3, 4, 6, 7, 8, 10, 12)
   constant W_MAC0_SH : natural := 4;
-  -- accumulator of out_est, LSB 2^-32: output est: bound 8.625212e-2 (L1 worst case), format s16.18 (MSB weight 2^-3), acc_frac 32, drops 14 bits (Nearest, error var 1.213e-12, mean 1.164e-10), noise gain H2 [1.0], accumulator 32 bits
+  -- accumulator of out_est, LSB 2^-32: output est: bound 8.625212e-2 (L1 worst case), format s16.18
+  -- (MSB weight 2^-3), acc_frac 32, drops 14 bits (Nearest, error var 1.213e-12, mean 1.164e-10),
+  -- noise gain H2 [1.0], accumulator 32 bits
   constant W_ACC_OUT_EST : natural := 32;
   -- 2^13: half an LSB of out_est, round half up (the bound includes it)
   constant HALF_OUT_EST : signed(W_ACC_OUT_EST - 1 downto 0) := to_signed(8192, 32);
   -- out_est before overflow handling: drops 14 bit(s) (Nearest): arithmetic shift right
   constant W_Q_OUT_EST : natural := 32;
-  -- accumulator of x0, LSB 2^-28: x0: bound 4.908349e0 (L1 worst case), format s16.12 (MSB weight 2^3), acc_frac 28, drops 16 bits (Nearest, error var 4.967e-9, mean 1.863e-9), noise gain H2 [0.033483933235514365], accumulator 32 bits
+  -- accumulator of x0, LSB 2^-28: x0: bound 4.908349e0 (L1 worst case), format s16.12 (MSB weight
+  -- 2^3), acc_frac 28, drops 16 bits (Nearest, error var 4.967e-9, mean 1.863e-9), noise gain H2
+  -- [0.033483933235514365], accumulator 32 bits
   constant W_ACC_X0 : natural := 32;
   -- 2^15: half an LSB of x0, round half up (the bound includes it)
   constant HALF_X0 : signed(W_ACC_X0 - 1 downto 0) := to_signed(32768, 32);
   -- x0 before overflow handling: drops 16 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X0 : natural := 32;
-  -- accumulator of x1, LSB 2^-26: x1: bound 2.749481e0 (L1 worst case), format s15.12 (MSB weight 2^2), acc_frac 26, drops 14 bits (Nearest, error var 4.967e-9, mean 7.451e-9), noise gain H2 [0.008692533798243583], accumulator 29 bits
+  -- accumulator of x1, LSB 2^-26: x1: bound 2.749481e0 (L1 worst case), format s15.12 (MSB weight
+  -- 2^2), acc_frac 26, drops 14 bits (Nearest, error var 4.967e-9, mean 7.451e-9), noise gain H2
+  -- [0.008692533798243583], accumulator 29 bits
   constant W_ACC_X1 : natural := 29;
   -- 2^13: half an LSB of x1, round half up (the bound includes it)
   constant HALF_X1 : signed(W_ACC_X1 - 1 downto 0) := to_signed(8192, 29);
   -- x1 before overflow handling: drops 14 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X1 : natural := 29;
-  -- accumulator of x2, LSB 2^-26: x2: bound 9.932248e0 (L1 worst case), format s16.11 (MSB weight 2^4), acc_frac 26, drops 15 bits (Nearest, error var 1.987e-8, mean 7.451e-9), noise gain H2 [0.025562536705604478], accumulator 32 bits
+  -- accumulator of x2, LSB 2^-26: x2: bound 9.932248e0 (L1 worst case), format s16.11 (MSB weight
+  -- 2^4), acc_frac 26, drops 15 bits (Nearest, error var 1.987e-8, mean 7.451e-9), noise gain H2
+  -- [0.025562536705604478], accumulator 32 bits
   constant W_ACC_X2 : natural := 32;
   -- 2^14: half an LSB of x2, round half up (the bound includes it)
   constant HALF_X2 : signed(W_ACC_X2 - 1 downto 0) := to_signed(16384, 32);
   -- x2 before overflow handling: drops 15 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X2 : natural := 32;
-  -- accumulator of x3, LSB 2^-28: x3: bound 9.930835e0 (L1 worst case), format s16.11 (MSB weight 2^4), acc_frac 28, drops 17 bits (Nearest, error var 1.987e-8, mean 1.863e-9), noise gain H2 [0.026260556822515487], accumulator 34 bits
+  -- accumulator of x3, LSB 2^-28: x3: bound 9.930835e0 (L1 worst case), format s16.11 (MSB weight
+  -- 2^4), acc_frac 28, drops 17 bits (Nearest, error var 1.987e-8, mean 1.863e-9), noise gain H2
+  -- [0.026260556822515487], accumulator 34 bits
   constant W_ACC_X3 : natural := 34;
   -- 2^16: half an LSB of x3, round half up (the bound includes it)
   constant HALF_X3 : signed(W_ACC_X3 - 1 downto 0) := to_signed(65536, 34);
   -- x3 before overflow handling: drops 17 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X3 : natural := 34;
-  -- accumulator of x4, LSB 2^-13: x4: bound 2.743498e0 (L1 worst case), format s7.4 (MSB weight 2^2), acc_frac 13, drops 9 bits (Nearest, error var 3.255e-4, mean 6.104e-5), noise gain H2 [3.470390124607039e-5], accumulator 17 bits
+  -- accumulator of x4, LSB 2^-13: x4: bound 2.743498e0 (L1 worst case), format s7.4 (MSB weight
+  -- 2^2), acc_frac 13, drops 9 bits (Nearest, error var 3.255e-4, mean 6.104e-5), noise gain H2
+  -- [3.470390124607039e-5], accumulator 17 bits
   constant W_ACC_X4 : natural := 17;
   -- 2^8: half an LSB of x4, round half up (the bound includes it)
   constant HALF_X4 : signed(W_ACC_X4 - 1 downto 0) := to_signed(256, 17);
   -- x4 before overflow handling: drops 9 bit(s) (Nearest): arithmetic shift right
   constant W_Q_X4 : natural := 17;
-  -- accumulator of x5, LSB 2^-15: x5: bound 2.885222e0 (L1 worst case), format s7.4 (MSB weight 2^2), acc_frac 15, drops 11 bits (Nearest, error var 3.255e-4, mean 1.526e-5), noise gain H2 [3.541218961406583e-5], accumulator 19 bits
+  -- accumulator of x5, LSB 2^-15: x5: bound 2.885222e0 (L1 worst case), format s7.4 (MSB weight
+  -- 2^2), acc_frac 15, drops 11 bits (Nearest, error var 3.255e-4, mean 1.526e-5), noise gain H2
+  -- [3.541218961406583e-5], accumulator 19 bits
   constant W_ACC_X5 : natural := 19;
   -- 2^10: half an LSB of x5, round half up (the bound includes it)
   constant HALF_X5 : signed(W_ACC_X5 - 1 downto 0) := to_signed(1024, 19);
@@ -228,52 +248,74 @@ architecture rtl of stm32_kalman6 is
   constant W_Q_X5 : natural := 19;
 
   signal busy : std_logic;  -- a sample is being computed
-  signal step : unsigned(W_STEP - 1 downto 0);  -- its cycle, 0 at the cycle after the accepting edge
-  signal in_r_u : signed(W_IN_U - 1 downto 0);  -- input `u` of the sample, latched at the accepting edge
-  signal in_r_y : signed(W_IN_Y - 1 downto 0);  -- input `y` of the sample, latched at the accepting edge
+  -- its cycle, 0 at the cycle after the accepting edge
+  signal step : unsigned(W_STEP - 1 downto 0);
+  -- input `u` of the sample, latched at the accepting edge
+  signal in_r_u : signed(W_IN_U - 1 downto 0);
+  -- input `y` of the sample, latched at the accepting edge
+  signal in_r_y : signed(W_IN_Y - 1 downto 0);
   signal x0 : signed(W_X0 - 1 downto 0);  -- state register, s16.12
-  signal x0_next : signed(W_X0 - 1 downto 0);  -- shadow of x0: written by its sum, loaded into it at the end of the sample, s16.12
+  -- shadow of x0: written by its sum, loaded into it at the end of the sample, s16.12
+  signal x0_next : signed(W_X0 - 1 downto 0);
   signal x1 : signed(W_X1 - 1 downto 0);  -- state register, s15.12
-  signal x1_next : signed(W_X1 - 1 downto 0);  -- shadow of x1: written by its sum, loaded into it at the end of the sample, s15.12
+  -- shadow of x1: written by its sum, loaded into it at the end of the sample, s15.12
+  signal x1_next : signed(W_X1 - 1 downto 0);
   signal x2 : signed(W_X2 - 1 downto 0);  -- state register, s16.11
-  signal x2_next : signed(W_X2 - 1 downto 0);  -- shadow of x2: written by its sum, loaded into it at the end of the sample, s16.11
+  -- shadow of x2: written by its sum, loaded into it at the end of the sample, s16.11
+  signal x2_next : signed(W_X2 - 1 downto 0);
   signal x3 : signed(W_X3 - 1 downto 0);  -- state register, s16.11
-  signal x3_next : signed(W_X3 - 1 downto 0);  -- shadow of x3: written by its sum, loaded into it at the end of the sample, s16.11
+  -- shadow of x3: written by its sum, loaded into it at the end of the sample, s16.11
+  signal x3_next : signed(W_X3 - 1 downto 0);
   signal x4 : signed(W_X4 - 1 downto 0);  -- state register, s7.4
-  signal x4_next : signed(W_X4 - 1 downto 0);  -- shadow of x4: written by its sum, loaded into it at the end of the sample, s7.4
+  -- shadow of x4: written by its sum, loaded into it at the end of the sample, s7.4
+  signal x4_next : signed(W_X4 - 1 downto 0);
   signal x5 : signed(W_X5 - 1 downto 0);  -- state register, s7.4
-  signal x5_next : signed(W_X5 - 1 downto 0);  -- shadow of x5: written by its sum, loaded into it at the end of the sample, s7.4
-  signal out_est_next : signed(W_OUT_EST - 1 downto 0);  -- shadow of out_est: written by its sum, loaded into the port at the end of the sample, s16.18
-  signal mac0_a : signed(W_MAC0_A - 1 downto 0);  -- unit 0: operand of the op issued last cycle (sign-extended)
+  -- shadow of x5: written by its sum, loaded into it at the end of the sample, s7.4
+  signal x5_next : signed(W_X5 - 1 downto 0);
+  -- shadow of out_est: written by its sum, loaded into the port at the end of the sample, s16.18
+  signal out_est_next : signed(W_OUT_EST - 1 downto 0);
+  -- unit 0: operand of the op issued last cycle (sign-extended)
+  signal mac0_a : signed(W_MAC0_A - 1 downto 0);
   signal mac0_b : signed(W_MAC0_B - 1 downto 0);  -- unit 0: its coefficient raw code
   signal mac0_v1 : std_logic;  -- unit 0: a and b hold an op
   signal mac0_first1 : std_logic;  -- unit 0: that op is the first of its sum
   signal mac0_sh1 : unsigned(W_MAC0_SH - 1 downto 0);  -- unit 0: its shift (index)
-  signal mac0_p : signed(W_MAC0_P - 1 downto 0);  -- unit 0: product a * b of the op issued two cycles ago
+  -- unit 0: product a * b of the op issued two cycles ago
+  signal mac0_p : signed(W_MAC0_P - 1 downto 0);
   signal mac0_v2 : std_logic;  -- unit 0: p holds an op
   signal mac0_first2 : std_logic;  -- unit 0: p's op is the first of its sum
   signal mac0_sh2 : unsigned(W_MAC0_SH - 1 downto 0);  -- unit 0: p's shift (index)
-  signal mac0_acc : signed(W_MAC0_ACC - 1 downto 0);  -- unit 0: accumulator: the sum being computed, at its LSB
+  -- unit 0: accumulator: the sum being computed, at its LSB
+  signal mac0_acc : signed(W_MAC0_ACC - 1 downto 0);
 begin
   ready <= '1' when busy = '0' or step = LAST else '0';
 
   -- One clocked process (fast to simulate): the MAC pipelines, the decode of step into
   -- the ops issued and the sums written in each cycle, the commit and the control.
   fold : process (clk)
-    variable mac0_t : signed(W_MAC0_ACC - 1 downto 0);  -- unit 0: p shifted to its sum's accumulator LSB
-    variable acc_out_est : signed(W_ACC_OUT_EST - 1 downto 0);  -- exact sum, LSB 2^-32: the low bits of mac0_acc's accumulator
-    variable q_out_est : signed(W_Q_OUT_EST - 1 downto 0);  -- out_est in LSBs of 2^-18, before overflow handling
-    variable acc_x0 : signed(W_ACC_X0 - 1 downto 0);  -- exact sum, LSB 2^-28: the low bits of mac0_acc's accumulator
+    -- unit 0: p shifted to its sum's accumulator LSB
+    variable mac0_t : signed(W_MAC0_ACC - 1 downto 0);
+    -- exact sum, LSB 2^-32: the low bits of mac0_acc's accumulator
+    variable acc_out_est : signed(W_ACC_OUT_EST - 1 downto 0);
+    -- out_est in LSBs of 2^-18, before overflow handling
+    variable q_out_est : signed(W_Q_OUT_EST - 1 downto 0);
+    -- exact sum, LSB 2^-28: the low bits of mac0_acc's accumulator
+    variable acc_x0 : signed(W_ACC_X0 - 1 downto 0);
     variable q_x0 : signed(W_Q_X0 - 1 downto 0);  -- x0 in LSBs of 2^-12, before overflow handling
-    variable acc_x1 : signed(W_ACC_X1 - 1 downto 0);  -- exact sum, LSB 2^-26: the low bits of mac0_acc's accumulator
+    -- exact sum, LSB 2^-26: the low bits of mac0_acc's accumulator
+    variable acc_x1 : signed(W_ACC_X1 - 1 downto 0);
     variable q_x1 : signed(W_Q_X1 - 1 downto 0);  -- x1 in LSBs of 2^-12, before overflow handling
-    variable acc_x2 : signed(W_ACC_X2 - 1 downto 0);  -- exact sum, LSB 2^-26: the low bits of mac0_acc's accumulator
+    -- exact sum, LSB 2^-26: the low bits of mac0_acc's accumulator
+    variable acc_x2 : signed(W_ACC_X2 - 1 downto 0);
     variable q_x2 : signed(W_Q_X2 - 1 downto 0);  -- x2 in LSBs of 2^-11, before overflow handling
-    variable acc_x3 : signed(W_ACC_X3 - 1 downto 0);  -- exact sum, LSB 2^-28: the low bits of mac0_acc's accumulator
+    -- exact sum, LSB 2^-28: the low bits of mac0_acc's accumulator
+    variable acc_x3 : signed(W_ACC_X3 - 1 downto 0);
     variable q_x3 : signed(W_Q_X3 - 1 downto 0);  -- x3 in LSBs of 2^-11, before overflow handling
-    variable acc_x4 : signed(W_ACC_X4 - 1 downto 0);  -- exact sum, LSB 2^-13: the low bits of mac0_acc's accumulator
+    -- exact sum, LSB 2^-13: the low bits of mac0_acc's accumulator
+    variable acc_x4 : signed(W_ACC_X4 - 1 downto 0);
     variable q_x4 : signed(W_Q_X4 - 1 downto 0);  -- x4 in LSBs of 2^-4, before overflow handling
-    variable acc_x5 : signed(W_ACC_X5 - 1 downto 0);  -- exact sum, LSB 2^-15: the low bits of mac0_acc's accumulator
+    -- exact sum, LSB 2^-15: the low bits of mac0_acc's accumulator
+    variable acc_x5 : signed(W_ACC_X5 - 1 downto 0);
     variable q_x5 : signed(W_Q_X5 - 1 downto 0);  -- x5 in LSBs of 2^-4, before overflow handling
   begin
     if rising_edge(clk) then
@@ -297,16 +339,8 @@ begin
         x5_next <= (others => '0');
         out_est <= (others => '0');
         out_est_next <= (others => '0');
-        mac0_a <= (others => '0');
-        mac0_b <= (others => '0');
         mac0_v1 <= '0';
-        mac0_first1 <= '0';
-        mac0_sh1 <= (others => '0');
-        mac0_p <= (others => '0');
         mac0_v2 <= '0';
-        mac0_first2 <= '0';
-        mac0_sh2 <= (others => '0');
-        mac0_acc <= (others => '0');
       else
         -- MAC pipelines: product stage, accumulator stage.
         -- unit 0
@@ -429,7 +463,9 @@ begin
               mac0_first1 <= '0';
               mac0_v1 <= '1';
               -- out_est (s16.18) = output of 8 term(s), Nearest rounding, Wrap overflow
-              -- output est: bound 8.625212e-2 (L1 worst case), format s16.18 (MSB weight 2^-3), acc_frac 32, drops 14 bits (Nearest, error var 1.213e-12, mean 1.164e-10), noise gain H2 [1.0], accumulator 32 bits
+              -- output est: bound 8.625212e-2 (L1 worst case), format s16.18 (MSB weight 2^-3),
+              -- acc_frac 32, drops 14 bits (Nearest, error var 1.213e-12, mean 1.164e-10), noise
+              -- gain H2 [1.0], accumulator 32 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_out_est := mac0_acc(W_ACC_OUT_EST - 1 downto 0);
               q_out_est := shift_right(acc_out_est + HALF_OUT_EST, 14);
@@ -456,7 +492,9 @@ begin
               mac0_first1 <= '0';
               mac0_v1 <= '1';
               -- x0 (s16.12) = next state of 3 term(s), Nearest rounding, Wrap overflow
-              -- x0: bound 4.908349e0 (L1 worst case), format s16.12 (MSB weight 2^3), acc_frac 28, drops 16 bits (Nearest, error var 4.967e-9, mean 1.863e-9), noise gain H2 [0.033483933235514365], accumulator 32 bits
+              -- x0: bound 4.908349e0 (L1 worst case), format s16.12 (MSB weight 2^3), acc_frac 28,
+              -- drops 16 bits (Nearest, error var 4.967e-9, mean 1.863e-9), noise gain H2
+              -- [0.033483933235514365], accumulator 32 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_x0 := mac0_acc(W_ACC_X0 - 1 downto 0);
               q_x0 := shift_right(acc_x0 + HALF_X0, 16);
@@ -483,7 +521,9 @@ begin
               mac0_first1 <= '0';
               mac0_v1 <= '1';
               -- x1 (s15.12) = next state of 3 term(s), Nearest rounding, Wrap overflow
-              -- x1: bound 2.749481e0 (L1 worst case), format s15.12 (MSB weight 2^2), acc_frac 26, drops 14 bits (Nearest, error var 4.967e-9, mean 7.451e-9), noise gain H2 [0.008692533798243583], accumulator 29 bits
+              -- x1: bound 2.749481e0 (L1 worst case), format s15.12 (MSB weight 2^2), acc_frac 26,
+              -- drops 14 bits (Nearest, error var 4.967e-9, mean 7.451e-9), noise gain H2
+              -- [0.008692533798243583], accumulator 29 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_x1 := mac0_acc(W_ACC_X1 - 1 downto 0);
               q_x1 := shift_right(acc_x1 + HALF_X1, 14);
@@ -517,7 +557,9 @@ begin
               mac0_first1 <= '0';
               mac0_v1 <= '1';
               -- x2 (s16.11) = next state of 4 term(s), Nearest rounding, Wrap overflow
-              -- x2: bound 9.932248e0 (L1 worst case), format s16.11 (MSB weight 2^4), acc_frac 26, drops 15 bits (Nearest, error var 1.987e-8, mean 7.451e-9), noise gain H2 [0.025562536705604478], accumulator 32 bits
+              -- x2: bound 9.932248e0 (L1 worst case), format s16.11 (MSB weight 2^4), acc_frac 26,
+              -- drops 15 bits (Nearest, error var 1.987e-8, mean 7.451e-9), noise gain H2
+              -- [0.025562536705604478], accumulator 32 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_x2 := mac0_acc(W_ACC_X2 - 1 downto 0);
               q_x2 := shift_right(acc_x2 + HALF_X2, 15);
@@ -551,7 +593,9 @@ begin
               mac0_first1 <= '0';
               mac0_v1 <= '1';
               -- x3 (s16.11) = next state of 4 term(s), Nearest rounding, Wrap overflow
-              -- x3: bound 9.930835e0 (L1 worst case), format s16.11 (MSB weight 2^4), acc_frac 28, drops 17 bits (Nearest, error var 1.987e-8, mean 1.863e-9), noise gain H2 [0.026260556822515487], accumulator 34 bits
+              -- x3: bound 9.930835e0 (L1 worst case), format s16.11 (MSB weight 2^4), acc_frac 28,
+              -- drops 17 bits (Nearest, error var 1.987e-8, mean 1.863e-9), noise gain H2
+              -- [0.026260556822515487], accumulator 34 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_x3 := mac0_acc(W_ACC_X3 - 1 downto 0);
               q_x3 := shift_right(acc_x3 + HALF_X3, 17);
@@ -578,14 +622,18 @@ begin
               mac0_first1 <= '0';
               mac0_v1 <= '1';
               -- x4 (s7.4) = next state of 3 term(s), Nearest rounding, Wrap overflow
-              -- x4: bound 2.743498e0 (L1 worst case), format s7.4 (MSB weight 2^2), acc_frac 13, drops 9 bits (Nearest, error var 3.255e-4, mean 6.104e-5), noise gain H2 [3.470390124607039e-5], accumulator 17 bits
+              -- x4: bound 2.743498e0 (L1 worst case), format s7.4 (MSB weight 2^2), acc_frac 13,
+              -- drops 9 bits (Nearest, error var 3.255e-4, mean 6.104e-5), noise gain H2
+              -- [3.470390124607039e-5], accumulator 17 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_x4 := mac0_acc(W_ACC_X4 - 1 downto 0);
               q_x4 := shift_right(acc_x4 + HALF_X4, 9);
               x4_next <= q_x4(6 downto 0);  -- wrap: low 7 bits
             when 30 =>
               -- x5 (s7.4) = next state of 3 term(s), Nearest rounding, Wrap overflow
-              -- x5: bound 2.885222e0 (L1 worst case), format s7.4 (MSB weight 2^2), acc_frac 15, drops 11 bits (Nearest, error var 3.255e-4, mean 1.526e-5), noise gain H2 [3.541218961406583e-5], accumulator 19 bits
+              -- x5: bound 2.885222e0 (L1 worst case), format s7.4 (MSB weight 2^2), acc_frac 15,
+              -- drops 11 bits (Nearest, error var 3.255e-4, mean 1.526e-5), noise gain H2
+              -- [3.541218961406583e-5], accumulator 19 bits
               -- written from unit 0's accumulator (last op 3 cycles ago)
               acc_x5 := mac0_acc(W_ACC_X5 - 1 downto 0);
               q_x5 := shift_right(acc_x5 + HALF_X5, 11);
