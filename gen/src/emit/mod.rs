@@ -16,6 +16,7 @@ pub mod plan;
 pub mod rust;
 pub mod verilog;
 pub mod vhdl;
+pub mod wrap;
 
 /// One generated file, relative to the design folder.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -94,6 +95,11 @@ pub fn emit_all(design: &Design, command: &str) -> Result<Vec<Emitted>> {
     files.extend(c::emit_planned(design, &plan, &header)?);
     files.extend(axis::emit(design, &header)?);
     files.extend(rust::emit_planned(design, &plan, &header)?);
+    for f in &mut files {
+        if let Some(syntax) = wrap::Syntax::of(&f.path) {
+            f.contents = wrap::comments(&f.contents, syntax);
+        }
+    }
     Ok(files)
 }
 
