@@ -378,7 +378,7 @@ fn run_case(c: &Case) -> Result<(), TestCaseError> {
     results.extend(
         cosim::c::run(dir.path(), d, &names).map_err(|e| TestCaseError::fail(e.to_string()))?,
     );
-    if c.seed.is_multiple_of(rust_every()) {
+    if c.seed % rust_every() == 1 % rust_every() {
         results.extend(
             cosim::rust::run_builds(dir.path(), d, &names, &[true])
                 .map_err(|e| TestCaseError::fail(e.to_string()))?,
@@ -419,8 +419,8 @@ fn verilator_every() -> u64 {
 
 /// The Rust backend (one rustc build per design, about 0.5 s of CPU; the checked build
 /// only: overflow checks and debug assertions on, so a too-narrow accumulator panics) runs
-/// on the cases whose seed is a multiple of this (`QFORGE_PROP_RUST_EVERY`, default 2; 1:
-/// every case).
+/// on the cases whose seed is 1 modulo this (`QFORGE_PROP_RUST_EVERY`, default 2: the odd
+/// seeds, which include every delta-form case, `seed % 4 == 1`; 1: every case).
 fn rust_every() -> u64 {
     std::env::var("QFORGE_PROP_RUST_EVERY")
         .ok()

@@ -46,6 +46,9 @@ enum Cmd {
     Spec {
         /// Input file.
         file: PathBuf,
+        /// Print the design.json a `design_values` input stands for instead.
+        #[arg(long)]
+        design_values: bool,
     },
     /// Run inputs (files) through a target once each and print what happened.
     Replay {
@@ -136,7 +139,28 @@ fn main() -> ExitCode {
                 ExitCode::SUCCESS
             }
         }
-        Cmd::Spec { file } => match std::fs::read(&file) {
+        Cmd::Spec {
+            file,
+            design_values: true,
+        } => match std::fs::read(&file).map(|b| targets::design_values_text(&b)) {
+            Ok(Ok(Some(text))) => {
+                println!("{text}");
+                ExitCode::SUCCESS
+            }
+            Ok(Ok(None)) => {
+                eprintln!("error: {}: no seed design", file.display());
+                ExitCode::from(2)
+            }
+            Ok(Err(e)) => {
+                eprintln!("error: {}: {e}", file.display());
+                ExitCode::from(1)
+            }
+            Err(e) => {
+                eprintln!("error: {}: {e}", file.display());
+                ExitCode::from(2)
+            }
+        },
+        Cmd::Spec { file, .. } => match std::fs::read(&file) {
             Ok(b) => {
                 let (text, json) = qforge_fuzz::strange::spec_from_bytes(&b);
                 eprintln!("({})", if json { "JSON" } else { "TOML" });

@@ -670,9 +670,17 @@ fn edit_value(doc: &mut serde_json::Value, path: &str, op: u8, arg: u8) {
 /// number of edits, each following group of four bytes one edit (where, which, with what), so the input stays JSON
 /// of a design's shape and reaches validation and the models instead of the JSON parser.
 fn exec_design_values(b: &[u8]) -> ExecResult {
+    match design_values_text(b)? {
+        Some(text) => exec_design_json(text.as_bytes()),
+        None => Ok("no-seed".into()),
+    }
+}
+
+/// The design.json text a `design_values` input stands for (`None`: no seed design).
+pub fn design_values_text(b: &[u8]) -> Result<Option<String>, String> {
     let seeds = design_seeds_cached(&crate::repo_root());
     if seeds.is_empty() || b.is_empty() {
-        return Ok("no-seed".into());
+        return Ok(None);
     }
     // The low six bits pick the seed, the high two the number of edits (1 to 4: each edit
     // has a fair chance to make the design invalid, so few edits reach the models more).
@@ -690,7 +698,7 @@ fn exec_design_values(b: &[u8]) -> ExecResult {
         let at = (usize::from(e[0]) << 8 | usize::from(e[1])) % paths.len();
         edit_value(&mut doc, &paths[at], e[2], e[3]);
     }
-    exec_design_json(doc.to_string().as_bytes())
+    Ok(Some(doc.to_string()))
 }
 
 fn exec_design_flow(b: &[u8]) -> ExecResult {

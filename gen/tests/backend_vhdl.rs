@@ -704,11 +704,15 @@ fn folded_cosim_detects_errors() {
     std::fs::write(&tb, text).unwrap();
     let ent = dir.join("hdl/t_cascade.vhd");
     let text = std::fs::read_to_string(&ent).unwrap();
-    let k = "K_B : signed(W_K_B - 1 downto 0) := to_signed(-13, 5)";
-    assert!(text.contains(k));
+    // The coefficient -13 (s5): its constant, whatever the plan names it.
+    let k = text
+        .lines()
+        .find(|l| l.contains(": signed(") && l.contains(":= to_signed(-13, 5)"))
+        .expect("the coefficient -13 in s5 is declared")
+        .to_string();
     std::fs::write(
         &ent,
-        text.replace(k, "K_B : signed(W_K_B - 1 downto 0) := to_signed(-12, 5)"),
+        text.replace(&k, &k.replace("to_signed(-13, 5)", "to_signed(-12, 5)")),
     )
     .unwrap();
     let results = cosim::vhdl::run_modes(dir, &f, &names[..1], &[EnMode::Held]).unwrap();

@@ -34,6 +34,26 @@ impl Schedule {
                 d.sums.len()
             ));
         }
+        // Register widths the hardware (and `run_folded`'s 128-bit registers) can hold: a
+        // width beyond them would wrap the product width (found by the design_values fuzz
+        // target: a coefficient register of 2^32 - 1 bits).
+        for (u, unit) in self.units.iter().enumerate() {
+            let ok = |w: u32| (1..=crate::ir::MAX_ACC_WIDTH).contains(&w);
+            if !ok(unit.operand_width)
+                || !ok(unit.coef_width)
+                || !ok(unit.acc_width)
+                || unit.operand_width + unit.coef_width > crate::ir::MAX_ACC_WIDTH
+            {
+                return err(format!(
+                    "unit {u}: register widths {} x {} -> {} outside 1..={} bits (product \
+                     included)",
+                    unit.operand_width,
+                    unit.coef_width,
+                    unit.acc_width,
+                    crate::ir::MAX_ACC_WIDTH
+                ));
+            }
+        }
         let mut seen: Vec<Vec<bool>> = d.sums.iter().map(|s| vec![false; s.terms.len()]).collect();
         let mut busy = std::collections::HashSet::new();
         let mut per_sum: Vec<Vec<&Op>> = vec![Vec::new(); d.sums.len()];

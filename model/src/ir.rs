@@ -282,6 +282,9 @@ impl Design {
                 found: self.format_version,
             });
         }
+        if self.inputs.is_empty() || self.outputs.is_empty() {
+            return Err(ModelError::NoPorts);
+        }
         for (i, c) in self.coefficients.iter().enumerate() {
             if !c.format.contains(c.raw as i128) {
                 return Err(ModelError::CoefficientOutOfRange { coefficient: i });

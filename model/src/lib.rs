@@ -115,6 +115,9 @@ pub enum ModelError {
         /// Slots the design needs.
         values: usize,
     },
+    /// A design without inputs or without outputs (nothing to compute, and no backend can
+    /// emit a port list that is empty).
+    NoPorts,
     /// The design's `format_version` is not one this crate reads.
     UnsupportedVersion {
         /// The version found.
@@ -178,6 +181,10 @@ impl fmt::Display for ModelError {
                 f,
                 "the design has {values} value slots; the compiled model holds at most {}",
                 compiled::MAX_SLOTS
+            ),
+            ModelError::NoPorts => write!(
+                f,
+                "a design needs at least one input and one output port"
             ),
             ModelError::UnsupportedVersion { found } => write!(
                 f,

@@ -285,7 +285,7 @@ impl StateSpace {
         if s.n_states() == 0 {
             return Ok(s.d.abs());
         }
-        if crate::reference::float_reference::structurally_nilpotent(&s.a) {
+        if crate::math::linalg::structurally_nilpotent(&s.a) {
             // An FIR (every path a polynomial in z^-1 of degree at most n): the H2 norm is
             // the square root of the sum of the squared impulse-response samples, which
             // [`Self::impulse_sums`] gives exactly (its state vanishes after n samples, so
@@ -426,7 +426,7 @@ impl StateSpace {
         }
         // A structurally nilpotent A (an FIR): the state is exactly zero after at most n
         // samples, so the tail is zero once it is and unbounded before; no decay horizon.
-        let nilpotent = crate::reference::float_reference::structurally_nilpotent(&s.a);
+        let nilpotent = crate::math::linalg::structurally_nilpotent(&s.a);
         // Decay horizon.
         let mut pk = s.a.clone();
         let mut horizon: u64 = 1;

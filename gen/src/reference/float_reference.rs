@@ -193,30 +193,7 @@ fn state_space_structure(ss: &StateSpace, form: &str) -> ReferenceStructure {
     st
 }
 
-/// `A` is nilpotent by structure: the directed graph with an edge `j -> i` for every
-/// non-zero `a_ij` has no cycle (a permuted strictly triangular matrix), so every
-/// eigenvalue is exactly zero whatever the values.
-pub fn structurally_nilpotent(a: &DMatrix<f64>) -> bool {
-    let n = a.nrows();
-    // Kahn's algorithm on the in-degrees.
-    let mut indeg: Vec<usize> = (0..n)
-        .map(|i| (0..n).filter(|&j| a[(i, j)] != 0.0).count())
-        .collect();
-    let mut ready: Vec<usize> = (0..n).filter(|&i| indeg[i] == 0).collect();
-    let mut seen = 0;
-    while let Some(j) = ready.pop() {
-        seen += 1;
-        for i in 0..n {
-            if a[(i, j)] != 0.0 {
-                indeg[i] -= 1;
-                if indeg[i] == 0 {
-                    ready.push(i);
-                }
-            }
-        }
-    }
-    seen == n
-}
+pub use crate::math::linalg::structurally_nilpotent;
 
 fn fir_structure(taps: &[f64]) -> ReferenceStructure {
     ReferenceStructure {
