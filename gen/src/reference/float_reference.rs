@@ -29,7 +29,6 @@ use crate::math::sections::{self, RootSection, Zpk};
 use crate::reference::discretize::discretize_spec;
 use crate::reference::kalman::{kalman_design, KalmanSolution};
 use crate::spec::{Complex, Discretization, FilterKind, Spec, Time};
-use nalgebra::DMatrix;
 
 /// The float reference of a spec.
 #[derive(Debug, Clone, PartialEq)]
@@ -454,6 +453,7 @@ mod tests {
         Budget, Covariance, Filter, KalmanSpec, NoiseConvention, OutputSpec, PortSpec, SourceInfo,
         Target,
     };
+    use nalgebra::DMatrix;
     use qforge_model::Format;
 
     fn spec_with(filter: Filter, rate: f64, n_in: usize, n_out: usize) -> Spec {
