@@ -8,7 +8,7 @@
 //! [`cross_size_arm`] builds the library for a Cortex-M4 (Thumb-2, no FPU use) with
 //! `arm-none-eabi-gcc` and reports its section sizes.
 
-use super::{compare, tool, BackendResult, Verdict};
+use super::{compare, tool, BackendResult};
 use crate::error::{Error, Result};
 use crate::util::scratch::scratch_dir;
 use qforge_model::Design;
@@ -77,19 +77,6 @@ fn lib_name(design: &Design) -> String {
         .collect()
 }
 
-fn fail_all(backend: &str, stimuli: &[String], message: &str) -> Vec<BackendResult> {
-    stimuli
-        .iter()
-        .map(|s| BackendResult {
-            backend: backend.to_string(),
-            stimulus: format!("{s}/held"),
-            verdict: Verdict::Failed {
-                message: message.to_string(),
-            },
-        })
-        .collect()
-}
-
 /// Compiles and runs the emitted C of the design folder `dir` on `dir/vectors/<stim>.in.csv`
 /// for every stimulus, with every installed compiler, plain and sanitized. Backends:
 /// `gcc`, `gcc-asan-ubsan`, `clang`, `clang-asan-ubsan`. A build or run failure is a
@@ -134,7 +121,7 @@ pub fn run(dir: &Path, design: &Design, stimuli: &[String]) -> Result<Vec<Backen
                 .arg("-o")
                 .arg(&exe);
             if let Err(e) = super::run(&mut cmd, &format!("{backend} build")) {
-                results.extend(fail_all(&backend, stimuli, &e.to_string()));
+                results.extend(super::fail_all(&backend, stimuli, &e.to_string()));
                 continue;
             }
             let outs: Vec<PathBuf> = stimuli
@@ -159,7 +146,7 @@ pub fn run(dir: &Path, design: &Design, stimuli: &[String]) -> Result<Vec<Backen
             })?;
             let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
             if !out.status.success() || !stderr.trim().is_empty() {
-                results.extend(fail_all(
+                results.extend(super::fail_all(
                     &backend,
                     stimuli,
                     &format!("harness {} ({}):\n{stderr}", out.status, exe.display()),

@@ -154,3 +154,18 @@ pub fn compare(expected: &Path, got: &Path) -> Result<Verdict> {
     }
     Ok(Verdict::Pass { samples: re.len() })
 }
+
+/// A `Failed` verdict with `message` for every stimulus of a backend that could not be
+/// built or run (`<stimulus>/held`: the C and Rust backends run `en` held only).
+pub(crate) fn fail_all(backend: &str, stimuli: &[String], message: &str) -> Vec<BackendResult> {
+    stimuli
+        .iter()
+        .map(|s| BackendResult {
+            backend: backend.to_string(),
+            stimulus: format!("{s}/held"),
+            verdict: Verdict::Failed {
+                message: message.to_string(),
+            },
+        })
+        .collect()
+}

@@ -5,7 +5,7 @@
 //! format, panics), runs each binary once on every stimulus and compares with the model's
 //! vectors. Like the C harness it has no `en`: each stimulus is reported as `<stim>/held`.
 
-use super::{compare, tool, BackendResult, Verdict};
+use super::{compare, tool, BackendResult};
 use crate::error::{Error, Result};
 use crate::util::scratch::scratch_dir;
 use qforge_model::Design;
@@ -56,19 +56,6 @@ pub fn build(dir: &Path, design: &Design, exe: &Path, checked: bool) -> Result<(
     .map(|_| ())
 }
 
-fn fail_all(backend: &str, stimuli: &[String], message: &str) -> Vec<BackendResult> {
-    stimuli
-        .iter()
-        .map(|s| BackendResult {
-            backend: backend.to_string(),
-            stimulus: format!("{s}/held"),
-            verdict: Verdict::Failed {
-                message: message.to_string(),
-            },
-        })
-        .collect()
-}
-
 /// Builds and runs the emitted Rust of `dir` on `dir/vectors/<stim>.in.csv` for every
 /// stimulus, plain and checked. Backends `rustc`, `rustc-checked`. A build or run failure
 /// (a panic included) is a `Failed` verdict; no `rustc` is an error.
@@ -96,7 +83,7 @@ pub fn run_builds(
             if matches!(e, Error::Usage(_)) {
                 return Err(e);
             }
-            results.extend(fail_all(backend, stimuli, &e.to_string()));
+            results.extend(super::fail_all(backend, stimuli, &e.to_string()));
             continue;
         }
         let outs: Vec<PathBuf> = stimuli
@@ -114,7 +101,7 @@ pub fn run_builds(
         })?;
         let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
         if !out.status.success() || !stderr.trim().is_empty() {
-            results.extend(fail_all(
+            results.extend(super::fail_all(
                 backend,
                 stimuli,
                 &format!("harness {} ({}):\n{stderr}", out.status, exe.display()),
