@@ -146,14 +146,7 @@ pub fn emit(design: &Design, header: &Header) -> Result<Vec<Emitted>> {
 pub fn emit_planned(design: &Design, plan: &Plan, header: &Header) -> Result<Vec<Emitted>> {
     let design = &plan.named(design); // coefficient names from the plan
     let v = view(design, plan, header)?;
-    let render = |r: std::result::Result<String, askama::Error>| {
-        r.map(|mut s| {
-            // askama drops the template's final newline; C wants one.
-            s.push('\n');
-            s
-        })
-        .map_err(|e| Error::Internal(format!("C template rendering failed: {e}")))
-    };
+    let render = |r| super::rendered_with_newline(r, "C");
     let h = render(HTemplate { v: &v }.render())?;
     let c = render(CTemplate { v: &v }.render())?;
     let t = render(HarnessTemplate { v: &v }.render())?;

@@ -114,3 +114,16 @@ pub fn write(dir: &Path, files: &[Emitted]) -> Result<()> {
     }
     Ok(())
 }
+
+/// A rendered template with its final newline (askama drops the template's last one; C and
+/// Rust sources end with one), or an internal error naming the backend.
+pub(crate) fn rendered_with_newline(
+    r: std::result::Result<String, askama::Error>,
+    backend: &str,
+) -> Result<String> {
+    r.map(|mut s| {
+        s.push('\n');
+        s
+    })
+    .map_err(|e| Error::Internal(format!("{backend} template rendering failed: {e}")))
+}

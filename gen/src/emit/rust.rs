@@ -179,13 +179,7 @@ struct HarnessTemplate<'a> {
 /// `rust/<name>_harness.rs`.
 pub fn emit_planned(design: &Design, plan: &Plan, header: &Header) -> Result<Vec<Emitted>> {
     let v = view(design, plan, header)?;
-    let render = |r: std::result::Result<String, askama::Error>| {
-        r.map(|mut s| {
-            s.push('\n');
-            s
-        })
-        .map_err(|e| Error::Internal(format!("Rust template rendering failed: {e}")))
-    };
+    let render = |r| super::rendered_with_newline(r, "Rust");
     let m = render(ModuleTemplate { v: &v }.render())?;
     let h = render(HarnessTemplate { v: &v }.render())?;
     Ok(vec![
