@@ -15,7 +15,10 @@
 //! Every width class, shift, constant literal and identifier is decided here, in the view;
 //! the templates (`templates/c/`) only loop and substitute.
 
-use super::plan::{AccClass, OverflowPlan, Plan, QuantStep, SumPlan, TermPlan};
+use super::plan::{
+    coef_symbol, port_lane, word_lane, AccClass, Lane, OverflowPlan, Plan, QuantStep, SumPlan,
+    TermPlan,
+};
 use super::{Emitted, Header};
 use crate::error::{Error, Result};
 use askama::Template;
@@ -196,18 +199,19 @@ fn ident(name: &str) -> String {
     s
 }
 
-/// Whether every code of the format fits `int32_t`.
-fn fits_i32(f: Format) -> bool {
-    f.min_raw() >= i128::from(i32::MIN) && f.max_raw() <= i128::from(i32::MAX)
-}
-
-/// Narrowest signed storage type holding the format.
-fn ctype(f: Format) -> &'static str {
-    if fits_i32(f) {
+/// The C name of a 32- or 64-bit lane.
+fn lane_ctype(l: Lane) -> &'static str {
+    if l == Lane::I32 {
         "int32_t"
     } else {
         "int64_t"
     }
+}
+
+/// Narrowest signed storage type holding the format (the plan's [`word_lane`]; formats
+/// it refuses, unsigned 64-bit, were refused by [`check_design`] before).
+fn ctype(f: Format) -> &'static str {
+    lane_ctype(word_lane(f).unwrap_or(Lane::I64))
 }
 
 /// An `int64_t` literal.
@@ -271,27 +275,15 @@ fn check_design(design: &Design) -> Result<()> {
     Ok(())
 }
 
-/// The port storage type and why.
-fn port_type(design: &Design) -> (&'static str, String) {
-    let all_i32 = design
-        .inputs
-        .iter()
-        .chain(&design.outputs)
-        .all(|p| fits_i32(p.format));
-    if all_i32 {
-        return ("int32_t", "every port code fits int32_t".to_string());
-    }
-    let wide: Vec<String> = design
-        .inputs
-        .iter()
-        .chain(&design.outputs)
-        .filter(|p| !fits_i32(p.format))
-        .map(|p| format!("{} is {}", p.name, p.format))
-        .collect();
-    (
-        "int64_t",
-        format!("not every port fits int32_t: {}", wide.join(", ")),
-    )
+/// The port storage type and why (the plan's [`port_lane`]).
+fn port_type(design: &Design) -> Result<(&'static str, String)> {
+    let p = port_lane(design).ok_or_else(|| {
+        unsupported(
+            design,
+            "ports wider than 64 bits (the model's codes are i64)".into(),
+        )
+    })?;
+    Ok((lane_ctype(p.lane), p.why("int32_t")))
 }
 
 /// The coefficient constants (those a nonzero term uses) and the comments of the others.
@@ -341,7 +333,7 @@ fn view(design: &Design, plan: &Plan, header: &Header) -> Result<View> {
     check_design(design)?;
     let name = ident(&design.name);
     let upper = name.to_ascii_uppercase();
-    let (port_ctype, port_why) = port_type(design);
+    let (port_ctype, port_why) = port_type(design)?;
     let inputs: Vec<PortView> = design
         .inputs
         .iter()
@@ -372,7 +364,7 @@ fn view(design: &Design, plan: &Plan, header: &Header) -> Result<View> {
     let coef_ident: Vec<String> = design
         .coefficients
         .iter()
-        .map(|c| format!("k_{}", ident(&c.name)))
+        .map(|c| ident(&coef_symbol(&c.name)))
         .collect();
     let (coefs, unused_coefs) = coef_views(design, plan, &coef_ident);
     let mut flags = Helpers::default();

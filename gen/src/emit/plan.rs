@@ -461,6 +461,17 @@ impl Plan {
     }
 }
 
+/// The symbol of a coefficient in software backends: its name with a `k_` prefix (so that
+/// a matrix entry `a_1_2` does not read as a variable), unless the name has one already
+/// (`k_<target>_<operand>`, [`coefficient_names`]).
+pub fn coef_symbol(name: &str) -> String {
+    if name.starts_with("k_") {
+        name.to_string()
+    } else {
+        format!("k_{name}")
+    }
+}
+
 /// The name of an operand in coefficient names: a register's name, `in_<port>`.
 fn operand_name(d: &Design, op: Operand) -> Option<String> {
     Some(match op {
@@ -776,22 +787,52 @@ impl QuantPlan {
     }
 }
 
+/// The lane of a design's raw port codes in software ([`port_lane`]): 32 bits when every
+/// port's code fits it, else 64 bits, with the ports that do not fit 32 bits.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct PortLane {
+    /// The lane every port code is stored in.
+    pub lane: Lane,
+    /// `"<port> is <format>"` for each port wider than 32 bits (empty: all fit).
+    pub wide: Vec<String>,
+}
+
+impl PortLane {
+    /// Why the lane was chosen, for a comment, with `narrow` naming the 32-bit type in the
+    /// backend's terms (`int32_t`, `32 bits`).
+    pub fn why(&self, narrow: &str) -> String {
+        if self.wide.is_empty() {
+            format!("every port code fits {narrow}")
+        } else {
+            format!("not every port fits {narrow}: {}", self.wide.join(", "))
+        }
+    }
+}
+
 /// The lane of a design's raw port codes in software: 32 bits when every port's code fits
-/// it, else 64 bits; and why, for a comment. `None` when a port needs more than 64 bits.
-pub fn port_lane(d: &Design) -> Option<(Lane, String)> {
+/// it, else 64 bits. `None` when a port needs more than 64 bits.
+pub fn port_lane(d: &Design) -> Option<PortLane> {
     let ports = || d.inputs.iter().chain(&d.outputs);
+    if ports().any(|p| signed_bits(p.format) > 64) {
+        return None;
+    }
     let wide: Vec<String> = ports()
         .filter(|p| signed_bits(p.format) > 32)
         .map(|p| format!("{} is {}", p.name, p.format))
         .collect();
-    if wide.is_empty() {
-        return Some((Lane::I32, "every port code fits 32 bits".to_string()));
-    }
-    if ports().any(|p| signed_bits(p.format) > 64) {
-        return None;
-    }
-    Some((
-        Lane::I64,
-        format!("not every port fits 32 bits: {}", wide.join(", ")),
-    ))
+    let lane = if wide.is_empty() {
+        Lane::I32
+    } else {
+        Lane::I64
+    };
+    Some(PortLane { lane, wide })
+}
+
+/// The lane C-like backends store a register or port code in: the narrowest of 32 and 64
+/// bits holding every code of `f` (narrower C types are promoted to `int` in every
+/// expression anyway). `None` above 64 bits.
+pub fn word_lane(f: Format) -> Option<Lane> {
+    Lane::of_format(f)
+        .map(|l| l.max(Lane::I32))
+        .filter(|&l| l <= Lane::I64)
 }

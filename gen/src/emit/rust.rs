@@ -19,7 +19,9 @@
 //! Every lane, shift and limit comes from the emit plan ([`Plan`]); this view only names
 //! them the Rust way, and the templates (`templates/rust/`) loop and substitute.
 
-use super::plan::{port_lane, Fit, Lane, OverflowPlan, Plan, QuantStep, SumPlan, TermPlan};
+use super::plan::{
+    coef_symbol, port_lane, Fit, Lane, OverflowPlan, Plan, QuantStep, SumPlan, TermPlan,
+};
 use super::{Emitted, Header};
 use crate::error::{Error, Result};
 use askama::Template;
@@ -178,6 +180,7 @@ struct HarnessTemplate<'a> {
 /// The Rust files of a design, from its emit plan: `rust/<name>.rs` and
 /// `rust/<name>_harness.rs`.
 pub fn emit_planned(design: &Design, plan: &Plan, header: &Header) -> Result<Vec<Emitted>> {
+    let design = &plan.named(design); // coefficient names from the plan
     let v = view(design, plan, header)?;
     let render = |r| super::rendered_with_newline(r, "Rust");
     let m = render(ModuleTemplate { v: &v }.render())?;
@@ -304,12 +307,13 @@ fn view(design: &Design, plan: &Plan, header: &Header) -> Result<View> {
             "a design without inputs or outputs (the harness reads and writes CSV columns)".into(),
         ));
     }
-    let (port, port_why) = port_lane(design).ok_or_else(|| {
+    let ports_lane = port_lane(design).ok_or_else(|| {
         unsupported(
             design,
             "ports wider than 64 bits (the model's codes are i64)".into(),
         )
     })?;
+    let (port, port_why) = (ports_lane.lane, ports_lane.why("32 bits"));
     let ports = |v: &[qforge_model::Port]| -> Result<Vec<PortView>> {
         v.iter()
             .enumerate()
@@ -345,7 +349,7 @@ fn view(design: &Design, plan: &Plan, header: &Header) -> Result<View> {
         )?));
     }
     let coef_ident = idents(design.coefficients.iter().map(|c| c.name.as_str()), |n| {
-        format!("K_{}", ident(n).to_ascii_uppercase())
+        ident(&coef_symbol(n)).to_ascii_uppercase()
     });
     let mut coefs = Vec::new();
     let mut unused_coefs = Vec::new();

@@ -40,173 +40,173 @@ pub const INPUT_MAX: [i64; N_IN] = [32767, 32767];
 
 // ---- coefficients: raw codes (value = raw * 2^-frac) ----
 
-/// c0 = 6.58584594726562500e-1 (s18.17, exactly 6.58584594726562500e-1)
-pub const K_C0: i32 = 86322;
+/// k_out_y_x0 = 6.58584594726562500e-1 (s18.17, exactly 6.58584594726562500e-1)
+pub const K_OUT_Y_X0: i32 = 86322;
 
-/// c1 = 2.47383117675781250e-1 (s18.17, exactly 2.47383117675781250e-1)
-pub const K_C1: i16 = 32425;
+/// k_out_y_x1 = 2.47383117675781250e-1 (s18.17, exactly 2.47383117675781250e-1)
+pub const K_OUT_Y_X1: i16 = 32425;
 
-/// c2 = 6.50573730468750000e-1 (s18.17, exactly 6.50573730468750000e-1)
-pub const K_C2: i32 = 85272;
+/// k_out_y_x2 = 6.50573730468750000e-1 (s18.17, exactly 6.50573730468750000e-1)
+pub const K_OUT_Y_X2: i32 = 85272;
 
-/// c3 = -5.20668029785156250e-1 (s18.17, exactly -5.20668029785156250e-1)
-pub const K_C3: i32 = -68245;
+/// k_out_y_x3 = -5.20668029785156250e-1 (s18.17, exactly -5.20668029785156250e-1)
+pub const K_OUT_Y_X3: i32 = -68245;
 
-/// c4 = -8.10119628906250000e-1 (s18.17, exactly -8.10119628906250000e-1)
-pub const K_C4: i32 = -106184;
+/// k_out_y_x4 = -8.10119628906250000e-1 (s18.17, exactly -8.10119628906250000e-1)
+pub const K_OUT_Y_X4: i32 = -106184;
 
-/// c5 = -5.74958801269531250e-1 (s18.17, exactly -5.74958801269531250e-1)
-pub const K_C5: i32 = -75361;
+/// k_out_y_x5 = -5.74958801269531250e-1 (s18.17, exactly -5.74958801269531250e-1)
+pub const K_OUT_Y_X5: i32 = -75361;
 
-/// d0 = 2.18902587890625000e-1 (s18.17, exactly 2.18902587890625000e-1)
-pub const K_D0: i16 = 28692;
+/// k_out_y_in_u0 = 2.18902587890625000e-1 (s18.17, exactly 2.18902587890625000e-1)
+pub const K_OUT_Y_IN_U0: i16 = 28692;
 
-/// d1 = -2.26051330566406250e-1 (s18.17, exactly -2.26051330566406250e-1)
-pub const K_D1: i16 = -29629;
+/// k_out_y_in_u1 = -2.26051330566406250e-1 (s18.17, exactly -2.26051330566406250e-1)
+pub const K_OUT_Y_IN_U1: i16 = -29629;
 
-/// a0_0 = 1.07940673828125000e-1 (s18.17, exactly 1.07940673828125000e-1)
-pub const K_A0_0: i16 = 14148;
+/// k_x0_x0 = 1.07940673828125000e-1 (s18.17, exactly 1.07940673828125000e-1)
+pub const K_X0_X0: i16 = 14148;
 
-/// a0_1 = -3.17077636718750000e-2 (s18.17, exactly -3.17077636718750000e-2)
-pub const K_A0_1: i16 = -4156;
+/// k_x0_x1 = -3.17077636718750000e-2 (s18.17, exactly -3.17077636718750000e-2)
+pub const K_X0_X1: i16 = -4156;
 
-/// a0_2 = -5.82122802734375000e-3 (s18.17, exactly -5.82122802734375000e-3)
-pub const K_A0_2: i16 = -763;
+/// k_x0_x2 = -5.82122802734375000e-3 (s18.17, exactly -5.82122802734375000e-3)
+pub const K_X0_X2: i16 = -763;
 
-/// a0_3 = -9.33151245117187500e-2 (s18.17, exactly -9.33151245117187500e-2)
-pub const K_A0_3: i16 = -12231;
+/// k_x0_x3 = -9.33151245117187500e-2 (s18.17, exactly -9.33151245117187500e-2)
+pub const K_X0_X3: i16 = -12231;
 
-/// a0_4 = -9.73587036132812500e-2 (s18.17, exactly -9.73587036132812500e-2)
-pub const K_A0_4: i16 = -12761;
+/// k_x0_x4 = -9.73587036132812500e-2 (s18.17, exactly -9.73587036132812500e-2)
+pub const K_X0_X4: i16 = -12761;
 
-/// a0_5 = 2.70233154296875000e-2 (s18.17, exactly 2.70233154296875000e-2)
-pub const K_A0_5: i16 = 3542;
+/// k_x0_x5 = 2.70233154296875000e-2 (s18.17, exactly 2.70233154296875000e-2)
+pub const K_X0_X5: i16 = 3542;
 
-/// b0_0 = 1.04782104492187500e-1 (s18.17, exactly 1.04782104492187500e-1)
-pub const K_B0_0: i16 = 13734;
+/// k_x0_in_u0 = 1.04782104492187500e-1 (s18.17, exactly 1.04782104492187500e-1)
+pub const K_X0_IN_U0: i16 = 13734;
 
-/// b0_1 = 3.50257873535156250e-1 (s18.17, exactly 3.50257873535156250e-1)
-pub const K_B0_1: i32 = 45909;
+/// k_x0_in_u1 = 3.50257873535156250e-1 (s18.17, exactly 3.50257873535156250e-1)
+pub const K_X0_IN_U1: i32 = 45909;
 
-/// a1_0 = 1.82342529296875000e-2 (s18.17, exactly 1.82342529296875000e-2)
-pub const K_A1_0: i16 = 2390;
+/// k_x1_x0 = 1.82342529296875000e-2 (s18.17, exactly 1.82342529296875000e-2)
+pub const K_X1_X0: i16 = 2390;
 
-/// a1_1 = -1.39503479003906250e-1 (s18.17, exactly -1.39503479003906250e-1)
-pub const K_A1_1: i16 = -18285;
+/// k_x1_x1 = -1.39503479003906250e-1 (s18.17, exactly -1.39503479003906250e-1)
+pub const K_X1_X1: i16 = -18285;
 
-/// a1_2 = -9.52987670898437500e-2 (s18.17, exactly -9.52987670898437500e-2)
-pub const K_A1_2: i16 = -12491;
+/// k_x1_x2 = -9.52987670898437500e-2 (s18.17, exactly -9.52987670898437500e-2)
+pub const K_X1_X2: i16 = -12491;
 
-/// a1_3 = -4.95300292968750000e-2 (s18.17, exactly -4.95300292968750000e-2)
-pub const K_A1_3: i16 = -6492;
+/// k_x1_x3 = -4.95300292968750000e-2 (s18.17, exactly -4.95300292968750000e-2)
+pub const K_X1_X3: i16 = -6492;
 
-/// a1_4 = -1.33445739746093750e-1 (s18.17, exactly -1.33445739746093750e-1)
-pub const K_A1_4: i16 = -17491;
+/// k_x1_x4 = -1.33445739746093750e-1 (s18.17, exactly -1.33445739746093750e-1)
+pub const K_X1_X4: i16 = -17491;
 
-/// a1_5 = 6.69479370117187500e-2 (s18.17, exactly 6.69479370117187500e-2)
-pub const K_A1_5: i16 = 8775;
+/// k_x1_x5 = 6.69479370117187500e-2 (s18.17, exactly 6.69479370117187500e-2)
+pub const K_X1_X5: i16 = 8775;
 
-/// b1_0 = 2.71339416503906250e-1 (s18.17, exactly 2.71339416503906250e-1)
-pub const K_B1_0: i32 = 35565;
+/// k_x1_in_u0 = 2.71339416503906250e-1 (s18.17, exactly 2.71339416503906250e-1)
+pub const K_X1_IN_U0: i32 = 35565;
 
-/// b1_1 = -2.92037963867187500e-1 (s18.17, exactly -2.92037963867187500e-1)
-pub const K_B1_1: i32 = -38278;
+/// k_x1_in_u1 = -2.92037963867187500e-1 (s18.17, exactly -2.92037963867187500e-1)
+pub const K_X1_IN_U1: i32 = -38278;
 
-/// a2_0 = 1.45706176757812500e-1 (s18.17, exactly 1.45706176757812500e-1)
-pub const K_A2_0: i16 = 19098;
+/// k_x2_x0 = 1.45706176757812500e-1 (s18.17, exactly 1.45706176757812500e-1)
+pub const K_X2_X0: i16 = 19098;
 
-/// a2_1 = 2.22473144531250000e-2 (s18.17, exactly 2.22473144531250000e-2)
-pub const K_A2_1: i16 = 2916;
+/// k_x2_x1 = 2.22473144531250000e-2 (s18.17, exactly 2.22473144531250000e-2)
+pub const K_X2_X1: i16 = 2916;
 
-/// a2_2 = -5.12161254882812500e-2 (s18.17, exactly -5.12161254882812500e-2)
-pub const K_A2_2: i16 = -6713;
+/// k_x2_x2 = -5.12161254882812500e-2 (s18.17, exactly -5.12161254882812500e-2)
+pub const K_X2_X2: i16 = -6713;
 
-/// a2_3 = 7.11746215820312500e-2 (s18.17, exactly 7.11746215820312500e-2)
-pub const K_A2_3: i16 = 9329;
+/// k_x2_x3 = 7.11746215820312500e-2 (s18.17, exactly 7.11746215820312500e-2)
+pub const K_X2_X3: i16 = 9329;
 
-/// a2_4 = -1.32301330566406250e-1 (s18.17, exactly -1.32301330566406250e-1)
-pub const K_A2_4: i16 = -17341;
+/// k_x2_x4 = -1.32301330566406250e-1 (s18.17, exactly -1.32301330566406250e-1)
+pub const K_X2_X4: i16 = -17341;
 
-/// a2_5 = 7.93457031250000000e-4 (s18.17, exactly 7.93457031250000000e-4)
-pub const K_A2_5: i8 = 104;
+/// k_x2_x5 = 7.93457031250000000e-4 (s18.17, exactly 7.93457031250000000e-4)
+pub const K_X2_X5: i8 = 104;
 
-/// b2_0 = -4.44839477539062500e-1 (s18.17, exactly -4.44839477539062500e-1)
-pub const K_B2_0: i32 = -58306;
+/// k_x2_in_u0 = -4.44839477539062500e-1 (s18.17, exactly -4.44839477539062500e-1)
+pub const K_X2_IN_U0: i32 = -58306;
 
-/// b2_1 = -4.49073791503906250e-1 (s18.17, exactly -4.49073791503906250e-1)
-pub const K_B2_1: i32 = -58861;
+/// k_x2_in_u1 = -4.49073791503906250e-1 (s18.17, exactly -4.49073791503906250e-1)
+pub const K_X2_IN_U1: i32 = -58861;
 
-/// a3_0 = -2.22244262695312500e-2 (s18.17, exactly -2.22244262695312500e-2)
-pub const K_A3_0: i16 = -2913;
+/// k_x3_x0 = -2.22244262695312500e-2 (s18.17, exactly -2.22244262695312500e-2)
+pub const K_X3_X0: i16 = -2913;
 
-/// a3_1 = -8.61206054687500000e-2 (s18.17, exactly -8.61206054687500000e-2)
-pub const K_A3_1: i16 = -11288;
+/// k_x3_x1 = -8.61206054687500000e-2 (s18.17, exactly -8.61206054687500000e-2)
+pub const K_X3_X1: i16 = -11288;
 
-/// a3_2 = -4.26864624023437500e-2 (s18.17, exactly -4.26864624023437500e-2)
-pub const K_A3_2: i16 = -5595;
+/// k_x3_x2 = -4.26864624023437500e-2 (s18.17, exactly -4.26864624023437500e-2)
+pub const K_X3_X2: i16 = -5595;
 
-/// a3_3 = -2.29187011718750000e-2 (s18.17, exactly -2.29187011718750000e-2)
-pub const K_A3_3: i16 = -3004;
+/// k_x3_x3 = -2.29187011718750000e-2 (s18.17, exactly -2.29187011718750000e-2)
+pub const K_X3_X3: i16 = -3004;
 
-/// a3_4 = 8.99047851562500000e-2 (s18.17, exactly 8.99047851562500000e-2)
-pub const K_A3_4: i16 = 11784;
+/// k_x3_x4 = 8.99047851562500000e-2 (s18.17, exactly 8.99047851562500000e-2)
+pub const K_X3_X4: i16 = 11784;
 
-/// a3_5 = 3.63616943359375000e-2 (s18.17, exactly 3.63616943359375000e-2)
-pub const K_A3_5: i16 = 4766;
+/// k_x3_x5 = 3.63616943359375000e-2 (s18.17, exactly 3.63616943359375000e-2)
+pub const K_X3_X5: i16 = 4766;
 
-/// b3_0 = 1.90345764160156250e-1 (s18.17, exactly 1.90345764160156250e-1)
-pub const K_B3_0: i16 = 24949;
+/// k_x3_in_u0 = 1.90345764160156250e-1 (s18.17, exactly 1.90345764160156250e-1)
+pub const K_X3_IN_U0: i16 = 24949;
 
-/// b3_1 = 2.78007507324218750e-1 (s18.17, exactly 2.78007507324218750e-1)
-pub const K_B3_1: i32 = 36439;
+/// k_x3_in_u1 = 2.78007507324218750e-1 (s18.17, exactly 2.78007507324218750e-1)
+pub const K_X3_IN_U1: i32 = 36439;
 
-/// a4_0 = -6.11877441406250000e-3 (s18.17, exactly -6.11877441406250000e-3)
-pub const K_A4_0: i16 = -802;
+/// k_x4_x0 = -6.11877441406250000e-3 (s18.17, exactly -6.11877441406250000e-3)
+pub const K_X4_X0: i16 = -802;
 
-/// a4_1 = 1.66702270507812500e-2 (s18.17, exactly 1.66702270507812500e-2)
-pub const K_A4_1: i16 = 2185;
+/// k_x4_x1 = 1.66702270507812500e-2 (s18.17, exactly 1.66702270507812500e-2)
+pub const K_X4_X1: i16 = 2185;
 
-/// a4_2 = -4.49371337890625000e-2 (s18.17, exactly -4.49371337890625000e-2)
-pub const K_A4_2: i16 = -5890;
+/// k_x4_x2 = -4.49371337890625000e-2 (s18.17, exactly -4.49371337890625000e-2)
+pub const K_X4_X2: i16 = -5890;
 
-/// a4_3 = 7.47604370117187500e-2 (s18.17, exactly 7.47604370117187500e-2)
-pub const K_A4_3: i16 = 9799;
+/// k_x4_x3 = 7.47604370117187500e-2 (s18.17, exactly 7.47604370117187500e-2)
+pub const K_X4_X3: i16 = 9799;
 
-/// a4_4 = -9.71298217773437500e-2 (s18.17, exactly -9.71298217773437500e-2)
-pub const K_A4_4: i16 = -12731;
+/// k_x4_x4 = -9.71298217773437500e-2 (s18.17, exactly -9.71298217773437500e-2)
+pub const K_X4_X4: i16 = -12731;
 
-/// a4_5 = -4.78515625000000000e-2 (s18.17, exactly -4.78515625000000000e-2)
-pub const K_A4_5: i16 = -6272;
+/// k_x4_x5 = -4.78515625000000000e-2 (s18.17, exactly -4.78515625000000000e-2)
+pub const K_X4_X5: i16 = -6272;
 
-/// b4_0 = -3.01864624023437500e-1 (s18.17, exactly -3.01864624023437500e-1)
-pub const K_B4_0: i32 = -39566;
+/// k_x4_in_u0 = -3.01864624023437500e-1 (s18.17, exactly -3.01864624023437500e-1)
+pub const K_X4_IN_U0: i32 = -39566;
 
-/// b4_1 = -4.07577514648437500e-1 (s18.17, exactly -4.07577514648437500e-1)
-pub const K_B4_1: i32 = -53422;
+/// k_x4_in_u1 = -4.07577514648437500e-1 (s18.17, exactly -4.07577514648437500e-1)
+pub const K_X4_IN_U1: i32 = -53422;
 
-/// a5_0 = 7.05795288085937500e-2 (s18.17, exactly 7.05795288085937500e-2)
-pub const K_A5_0: i16 = 9251;
+/// k_x5_x0 = 7.05795288085937500e-2 (s18.17, exactly 7.05795288085937500e-2)
+pub const K_X5_X0: i16 = 9251;
 
-/// a5_1 = -1.98516845703125000e-2 (s18.17, exactly -1.98516845703125000e-2)
-pub const K_A5_1: i16 = -2602;
+/// k_x5_x1 = -1.98516845703125000e-2 (s18.17, exactly -1.98516845703125000e-2)
+pub const K_X5_X1: i16 = -2602;
 
-/// a5_2 = 1.20826721191406250e-1 (s18.17, exactly 1.20826721191406250e-1)
-pub const K_A5_2: i16 = 15837;
+/// k_x5_x2 = 1.20826721191406250e-1 (s18.17, exactly 1.20826721191406250e-1)
+pub const K_X5_X2: i16 = 15837;
 
-/// a5_3 = -3.35083007812500000e-2 (s18.17, exactly -3.35083007812500000e-2)
-pub const K_A5_3: i16 = -4392;
+/// k_x5_x3 = -3.35083007812500000e-2 (s18.17, exactly -3.35083007812500000e-2)
+pub const K_X5_X3: i16 = -4392;
 
-/// a5_4 = 1.16554260253906250e-1 (s18.17, exactly 1.16554260253906250e-1)
-pub const K_A5_4: i16 = 15277;
+/// k_x5_x4 = 1.16554260253906250e-1 (s18.17, exactly 1.16554260253906250e-1)
+pub const K_X5_X4: i16 = 15277;
 
-/// a5_5 = -4.73937988281250000e-2 (s18.17, exactly -4.73937988281250000e-2)
-pub const K_A5_5: i16 = -6212;
+/// k_x5_x5 = -4.73937988281250000e-2 (s18.17, exactly -4.73937988281250000e-2)
+pub const K_X5_X5: i16 = -6212;
 
-/// b5_0 = -1.91490173339843750e-1 (s18.17, exactly -1.91490173339843750e-1)
-pub const K_B5_0: i16 = -25099;
+/// k_x5_in_u0 = -1.91490173339843750e-1 (s18.17, exactly -1.91490173339843750e-1)
+pub const K_X5_IN_U0: i16 = -25099;
 
-/// b5_1 = 4.51957702636718750e-1 (s18.17, exactly 4.51957702636718750e-1)
-pub const K_B5_1: i32 = 59239;
+/// k_x5_in_u1 = 4.51957702636718750e-1 (s18.17, exactly 4.51957702636718750e-1)
+pub const K_X5_IN_U1: i32 = 59239;
 
 /// The filter state: the raw code of every state register.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
@@ -262,14 +262,14 @@ impl Filter {
 
         // output y (s24.20) = nearest saturate of 8 term(s), exact in s43 with LSB 2^-37 (i64); shift 17
         let acc_out_y: i64 = 65536 // + 2^16: round half up
-            + i64::from(K_C0) * i64::from(self.x0) // c0 * x0 (s24.20), << 0
-            + i64::from(K_C1) * i64::from(self.x1) // c1 * x1 (s24.20), << 0
-            + i64::from(K_C2) * i64::from(self.x2) // c2 * x2 (s24.20), << 0
-            + i64::from(K_C3) * i64::from(self.x3) // c3 * x3 (s24.20), << 0
-            + i64::from(K_C4) * i64::from(self.x4) // c4 * x4 (s24.20), << 0
-            + i64::from(K_C5) * i64::from(self.x5) // c5 * x5 (s24.20), << 0
-            + ((i64::from(K_D0) * i64::from(in_u0)) << 5) // d0 * u0 (s16.15), << 5
-            + ((i64::from(K_D1) * i64::from(in_u1)) << 5) // d1 * u1 (s16.15), << 5
+            + i64::from(K_OUT_Y_X0) * i64::from(self.x0) // k_out_y_x0 * x0 (s24.20), << 0
+            + i64::from(K_OUT_Y_X1) * i64::from(self.x1) // k_out_y_x1 * x1 (s24.20), << 0
+            + i64::from(K_OUT_Y_X2) * i64::from(self.x2) // k_out_y_x2 * x2 (s24.20), << 0
+            + i64::from(K_OUT_Y_X3) * i64::from(self.x3) // k_out_y_x3 * x3 (s24.20), << 0
+            + i64::from(K_OUT_Y_X4) * i64::from(self.x4) // k_out_y_x4 * x4 (s24.20), << 0
+            + i64::from(K_OUT_Y_X5) * i64::from(self.x5) // k_out_y_x5 * x5 (s24.20), << 0
+            + ((i64::from(K_OUT_Y_IN_U0) * i64::from(in_u0)) << 5) // k_out_y_in_u0 * u0 (s16.15), << 5
+            + ((i64::from(K_OUT_Y_IN_U1) * i64::from(in_u1)) << 5) // k_out_y_in_u1 * u1 (s16.15), << 5
         ;
         let q_out0: i64 = acc_out_y >> 17; // drop 17 fraction bit(s): floor after adding half (round half up)
         out[0] = if q_out0 < -8388608 {
@@ -282,14 +282,14 @@ impl Filter {
 
         // next state x0 (s24.20) = nearest saturate of 8 term(s), exact in s40 with LSB 2^-37 (i64); shift 17
         let acc_x0_next: i64 = 65536 // + 2^16: round half up
-            + i64::from(K_A0_0) * i64::from(self.x0) // a0_0 * x0 (s24.20), << 0
-            + i64::from(K_A0_1) * i64::from(self.x1) // a0_1 * x1 (s24.20), << 0
-            + i64::from(K_A0_2) * i64::from(self.x2) // a0_2 * x2 (s24.20), << 0
-            + i64::from(K_A0_3) * i64::from(self.x3) // a0_3 * x3 (s24.20), << 0
-            + i64::from(K_A0_4) * i64::from(self.x4) // a0_4 * x4 (s24.20), << 0
-            + i64::from(K_A0_5) * i64::from(self.x5) // a0_5 * x5 (s24.20), << 0
-            + ((i64::from(K_B0_0) * i64::from(in_u0)) << 5) // b0_0 * u0 (s16.15), << 5
-            + ((i64::from(K_B0_1) * i64::from(in_u1)) << 5) // b0_1 * u1 (s16.15), << 5
+            + i64::from(K_X0_X0) * i64::from(self.x0) // k_x0_x0 * x0 (s24.20), << 0
+            + i64::from(K_X0_X1) * i64::from(self.x1) // k_x0_x1 * x1 (s24.20), << 0
+            + i64::from(K_X0_X2) * i64::from(self.x2) // k_x0_x2 * x2 (s24.20), << 0
+            + i64::from(K_X0_X3) * i64::from(self.x3) // k_x0_x3 * x3 (s24.20), << 0
+            + i64::from(K_X0_X4) * i64::from(self.x4) // k_x0_x4 * x4 (s24.20), << 0
+            + i64::from(K_X0_X5) * i64::from(self.x5) // k_x0_x5 * x5 (s24.20), << 0
+            + ((i64::from(K_X0_IN_U0) * i64::from(in_u0)) << 5) // k_x0_in_u0 * u0 (s16.15), << 5
+            + ((i64::from(K_X0_IN_U1) * i64::from(in_u1)) << 5) // k_x0_in_u1 * u1 (s16.15), << 5
         ;
         let q_x0_next: i64 = acc_x0_next >> 17; // drop 17 fraction bit(s): floor after adding half (round half up)
         let x0_next: i32 = if q_x0_next < -8388608 {
@@ -302,14 +302,14 @@ impl Filter {
 
         // next state x1 (s24.20) = nearest saturate of 8 term(s), exact in s41 with LSB 2^-37 (i64); shift 17
         let acc_x1_next: i64 = 65536 // + 2^16: round half up
-            + i64::from(K_A1_0) * i64::from(self.x0) // a1_0 * x0 (s24.20), << 0
-            + i64::from(K_A1_1) * i64::from(self.x1) // a1_1 * x1 (s24.20), << 0
-            + i64::from(K_A1_2) * i64::from(self.x2) // a1_2 * x2 (s24.20), << 0
-            + i64::from(K_A1_3) * i64::from(self.x3) // a1_3 * x3 (s24.20), << 0
-            + i64::from(K_A1_4) * i64::from(self.x4) // a1_4 * x4 (s24.20), << 0
-            + i64::from(K_A1_5) * i64::from(self.x5) // a1_5 * x5 (s24.20), << 0
-            + ((i64::from(K_B1_0) * i64::from(in_u0)) << 5) // b1_0 * u0 (s16.15), << 5
-            + ((i64::from(K_B1_1) * i64::from(in_u1)) << 5) // b1_1 * u1 (s16.15), << 5
+            + i64::from(K_X1_X0) * i64::from(self.x0) // k_x1_x0 * x0 (s24.20), << 0
+            + i64::from(K_X1_X1) * i64::from(self.x1) // k_x1_x1 * x1 (s24.20), << 0
+            + i64::from(K_X1_X2) * i64::from(self.x2) // k_x1_x2 * x2 (s24.20), << 0
+            + i64::from(K_X1_X3) * i64::from(self.x3) // k_x1_x3 * x3 (s24.20), << 0
+            + i64::from(K_X1_X4) * i64::from(self.x4) // k_x1_x4 * x4 (s24.20), << 0
+            + i64::from(K_X1_X5) * i64::from(self.x5) // k_x1_x5 * x5 (s24.20), << 0
+            + ((i64::from(K_X1_IN_U0) * i64::from(in_u0)) << 5) // k_x1_in_u0 * u0 (s16.15), << 5
+            + ((i64::from(K_X1_IN_U1) * i64::from(in_u1)) << 5) // k_x1_in_u1 * u1 (s16.15), << 5
         ;
         let q_x1_next: i64 = acc_x1_next >> 17; // drop 17 fraction bit(s): floor after adding half (round half up)
         let x1_next: i32 = if q_x1_next < -8388608 {
@@ -322,14 +322,14 @@ impl Filter {
 
         // next state x2 (s24.20) = nearest saturate of 8 term(s), exact in s41 with LSB 2^-37 (i64); shift 17
         let acc_x2_next: i64 = 65536 // + 2^16: round half up
-            + i64::from(K_A2_0) * i64::from(self.x0) // a2_0 * x0 (s24.20), << 0
-            + i64::from(K_A2_1) * i64::from(self.x1) // a2_1 * x1 (s24.20), << 0
-            + i64::from(K_A2_2) * i64::from(self.x2) // a2_2 * x2 (s24.20), << 0
-            + i64::from(K_A2_3) * i64::from(self.x3) // a2_3 * x3 (s24.20), << 0
-            + i64::from(K_A2_4) * i64::from(self.x4) // a2_4 * x4 (s24.20), << 0
-            + i64::from(K_A2_5) * i64::from(self.x5) // a2_5 * x5 (s24.20), << 0
-            + ((i64::from(K_B2_0) * i64::from(in_u0)) << 5) // b2_0 * u0 (s16.15), << 5
-            + ((i64::from(K_B2_1) * i64::from(in_u1)) << 5) // b2_1 * u1 (s16.15), << 5
+            + i64::from(K_X2_X0) * i64::from(self.x0) // k_x2_x0 * x0 (s24.20), << 0
+            + i64::from(K_X2_X1) * i64::from(self.x1) // k_x2_x1 * x1 (s24.20), << 0
+            + i64::from(K_X2_X2) * i64::from(self.x2) // k_x2_x2 * x2 (s24.20), << 0
+            + i64::from(K_X2_X3) * i64::from(self.x3) // k_x2_x3 * x3 (s24.20), << 0
+            + i64::from(K_X2_X4) * i64::from(self.x4) // k_x2_x4 * x4 (s24.20), << 0
+            + i64::from(K_X2_X5) * i64::from(self.x5) // k_x2_x5 * x5 (s24.20), << 0
+            + ((i64::from(K_X2_IN_U0) * i64::from(in_u0)) << 5) // k_x2_in_u0 * u0 (s16.15), << 5
+            + ((i64::from(K_X2_IN_U1) * i64::from(in_u1)) << 5) // k_x2_in_u1 * u1 (s16.15), << 5
         ;
         let q_x2_next: i64 = acc_x2_next >> 17; // drop 17 fraction bit(s): floor after adding half (round half up)
         let x2_next: i32 = if q_x2_next < -8388608 {
@@ -342,14 +342,14 @@ impl Filter {
 
         // next state x3 (s24.20) = nearest saturate of 8 term(s), exact in s40 with LSB 2^-37 (i64); shift 17
         let acc_x3_next: i64 = 65536 // + 2^16: round half up
-            + i64::from(K_A3_0) * i64::from(self.x0) // a3_0 * x0 (s24.20), << 0
-            + i64::from(K_A3_1) * i64::from(self.x1) // a3_1 * x1 (s24.20), << 0
-            + i64::from(K_A3_2) * i64::from(self.x2) // a3_2 * x2 (s24.20), << 0
-            + i64::from(K_A3_3) * i64::from(self.x3) // a3_3 * x3 (s24.20), << 0
-            + i64::from(K_A3_4) * i64::from(self.x4) // a3_4 * x4 (s24.20), << 0
-            + i64::from(K_A3_5) * i64::from(self.x5) // a3_5 * x5 (s24.20), << 0
-            + ((i64::from(K_B3_0) * i64::from(in_u0)) << 5) // b3_0 * u0 (s16.15), << 5
-            + ((i64::from(K_B3_1) * i64::from(in_u1)) << 5) // b3_1 * u1 (s16.15), << 5
+            + i64::from(K_X3_X0) * i64::from(self.x0) // k_x3_x0 * x0 (s24.20), << 0
+            + i64::from(K_X3_X1) * i64::from(self.x1) // k_x3_x1 * x1 (s24.20), << 0
+            + i64::from(K_X3_X2) * i64::from(self.x2) // k_x3_x2 * x2 (s24.20), << 0
+            + i64::from(K_X3_X3) * i64::from(self.x3) // k_x3_x3 * x3 (s24.20), << 0
+            + i64::from(K_X3_X4) * i64::from(self.x4) // k_x3_x4 * x4 (s24.20), << 0
+            + i64::from(K_X3_X5) * i64::from(self.x5) // k_x3_x5 * x5 (s24.20), << 0
+            + ((i64::from(K_X3_IN_U0) * i64::from(in_u0)) << 5) // k_x3_in_u0 * u0 (s16.15), << 5
+            + ((i64::from(K_X3_IN_U1) * i64::from(in_u1)) << 5) // k_x3_in_u1 * u1 (s16.15), << 5
         ;
         let q_x3_next: i64 = acc_x3_next >> 17; // drop 17 fraction bit(s): floor after adding half (round half up)
         let x3_next: i32 = if q_x3_next < -8388608 {
@@ -362,14 +362,14 @@ impl Filter {
 
         // next state x4 (s24.20) = nearest saturate of 8 term(s), exact in s40 with LSB 2^-37 (i64); shift 17
         let acc_x4_next: i64 = 65536 // + 2^16: round half up
-            + i64::from(K_A4_0) * i64::from(self.x0) // a4_0 * x0 (s24.20), << 0
-            + i64::from(K_A4_1) * i64::from(self.x1) // a4_1 * x1 (s24.20), << 0
-            + i64::from(K_A4_2) * i64::from(self.x2) // a4_2 * x2 (s24.20), << 0
-            + i64::from(K_A4_3) * i64::from(self.x3) // a4_3 * x3 (s24.20), << 0
-            + i64::from(K_A4_4) * i64::from(self.x4) // a4_4 * x4 (s24.20), << 0
-            + i64::from(K_A4_5) * i64::from(self.x5) // a4_5 * x5 (s24.20), << 0
-            + ((i64::from(K_B4_0) * i64::from(in_u0)) << 5) // b4_0 * u0 (s16.15), << 5
-            + ((i64::from(K_B4_1) * i64::from(in_u1)) << 5) // b4_1 * u1 (s16.15), << 5
+            + i64::from(K_X4_X0) * i64::from(self.x0) // k_x4_x0 * x0 (s24.20), << 0
+            + i64::from(K_X4_X1) * i64::from(self.x1) // k_x4_x1 * x1 (s24.20), << 0
+            + i64::from(K_X4_X2) * i64::from(self.x2) // k_x4_x2 * x2 (s24.20), << 0
+            + i64::from(K_X4_X3) * i64::from(self.x3) // k_x4_x3 * x3 (s24.20), << 0
+            + i64::from(K_X4_X4) * i64::from(self.x4) // k_x4_x4 * x4 (s24.20), << 0
+            + i64::from(K_X4_X5) * i64::from(self.x5) // k_x4_x5 * x5 (s24.20), << 0
+            + ((i64::from(K_X4_IN_U0) * i64::from(in_u0)) << 5) // k_x4_in_u0 * u0 (s16.15), << 5
+            + ((i64::from(K_X4_IN_U1) * i64::from(in_u1)) << 5) // k_x4_in_u1 * u1 (s16.15), << 5
         ;
         let q_x4_next: i64 = acc_x4_next >> 17; // drop 17 fraction bit(s): floor after adding half (round half up)
         let x4_next: i32 = if q_x4_next < -8388608 {
@@ -382,14 +382,14 @@ impl Filter {
 
         // next state x5 (s24.20) = nearest saturate of 8 term(s), exact in s40 with LSB 2^-37 (i64); shift 17
         let acc_x5_next: i64 = 65536 // + 2^16: round half up
-            + i64::from(K_A5_0) * i64::from(self.x0) // a5_0 * x0 (s24.20), << 0
-            + i64::from(K_A5_1) * i64::from(self.x1) // a5_1 * x1 (s24.20), << 0
-            + i64::from(K_A5_2) * i64::from(self.x2) // a5_2 * x2 (s24.20), << 0
-            + i64::from(K_A5_3) * i64::from(self.x3) // a5_3 * x3 (s24.20), << 0
-            + i64::from(K_A5_4) * i64::from(self.x4) // a5_4 * x4 (s24.20), << 0
-            + i64::from(K_A5_5) * i64::from(self.x5) // a5_5 * x5 (s24.20), << 0
-            + ((i64::from(K_B5_0) * i64::from(in_u0)) << 5) // b5_0 * u0 (s16.15), << 5
-            + ((i64::from(K_B5_1) * i64::from(in_u1)) << 5) // b5_1 * u1 (s16.15), << 5
+            + i64::from(K_X5_X0) * i64::from(self.x0) // k_x5_x0 * x0 (s24.20), << 0
+            + i64::from(K_X5_X1) * i64::from(self.x1) // k_x5_x1 * x1 (s24.20), << 0
+            + i64::from(K_X5_X2) * i64::from(self.x2) // k_x5_x2 * x2 (s24.20), << 0
+            + i64::from(K_X5_X3) * i64::from(self.x3) // k_x5_x3 * x3 (s24.20), << 0
+            + i64::from(K_X5_X4) * i64::from(self.x4) // k_x5_x4 * x4 (s24.20), << 0
+            + i64::from(K_X5_X5) * i64::from(self.x5) // k_x5_x5 * x5 (s24.20), << 0
+            + ((i64::from(K_X5_IN_U0) * i64::from(in_u0)) << 5) // k_x5_in_u0 * u0 (s16.15), << 5
+            + ((i64::from(K_X5_IN_U1) * i64::from(in_u1)) << 5) // k_x5_in_u1 * u1 (s16.15), << 5
         ;
         let q_x5_next: i64 = acc_x5_next >> 17; // drop 17 fraction bit(s): floor after adding half (round half up)
         let x5_next: i32 = if q_x5_next < -8388608 {
