@@ -10,6 +10,9 @@
 #              types, realizations, architectures, rounding and overflow modes and formats;
 #              Verilator on every QFORGE_PROP_VERILATOR_EVERY-th case, default 4 here; CI
 #              runs the first 100 of each half, 200, with Verilator on every 8th).
+#              QFORGE_PROP_SEED=S runs other cases (chunks with different S add up);
+#              QFORGE_PROP_RUST_EVERY=1 and QFORGE_PROP_VERILATOR_EVERY=1 put every case on
+#              every backend. Passed cases: target/soak/random-<S>.log, one line each.
 # 2. fir:      the 66-state complementary_fir project example through qforge verify
 #              (every backend, every vector; CI leaves it out).
 # 3. parallel: the parallel designs of the ten shared examples (hdl/<example>/) through
@@ -52,9 +55,18 @@ fi
 want() { [ "$what" = "$1" ] || { [ "$what" = all ] && [ "$1" != backends ]; }; }
 cargo test --workspace --locked --no-run
 if want random; then
+  # One line per passed case in target/soak/random-<seed>.log (QFORGE_PROP_SEED: which
+  # cases; unset, CI's two fixed seeds), so a run stopped early still counts its cases and
+  # chunks with different seeds add up.
+  mkdir -p target/soak
+  random_log=target/soak/random-${QFORGE_PROP_SEED:-ci}.log
   QFORGE_PROP_CASES=${QFORGE_PROP_CASES:-5000} \
     QFORGE_PROP_VERILATOR_EVERY=${QFORGE_PROP_VERILATOR_EVERY:-4} \
+    QFORGE_PROP_LOG=$PWD/$random_log \
     step random cargo test --locked --test random_filters_cosim
+  count() { grep -c "$1" "$random_log" 2>/dev/null || true; }
+  echo "random: $(count '^pass') cases passed (Verilator on $(count 'verilator=true')," \
+    "Rust on $(count 'rust=true'); $random_log)"
 fi
 if want fir; then
   step fir cargo test --locked --test verify_project_examples -- --ignored complementary_fir

@@ -378,13 +378,13 @@ fn run_case(c: &Case) -> Result<(), TestCaseError> {
     results.extend(
         cosim::c::run(dir.path(), d, &names).map_err(|e| TestCaseError::fail(e.to_string()))?,
     );
-    if c.seed % rust_every() == 1 % rust_every() {
+    if runs_rust(c) {
         results.extend(
             cosim::rust::run_builds(dir.path(), d, &names, &[true])
                 .map_err(|e| TestCaseError::fail(e.to_string()))?,
         );
     }
-    if c.seed.is_multiple_of(verilator_every()) {
+    if runs_verilator(c) {
         results.extend(
             cosim::verilog::run_verilator(dir.path(), d, &names)
                 .map_err(|e| TestCaseError::fail(e.to_string()))?,
@@ -429,7 +429,64 @@ fn rust_every() -> u64 {
         .max(1)
 }
 
-fn run_half(seed: u8) {
+/// The generator seed of half `half` (0 or 1): `[42 + half; 32]` (CI's fixed cases), or,
+/// with `QFORGE_PROP_SEED=S`, one derived from `S` and the half, so that soak chunks with
+/// different `S` run different cases (`scripts/soak.sh random`).
+fn half_seed(half: u8) -> [u8; 32] {
+    match std::env::var("QFORGE_PROP_SEED")
+        .ok()
+        .and_then(|v| v.parse::<u64>().ok())
+    {
+        None => [42 + half; 32],
+        Some(s) => {
+            let mut b = [0x5a; 32];
+            b[..8].copy_from_slice(&s.to_le_bytes());
+            b[8] = half;
+            b
+        }
+    }
+}
+
+/// With `QFORGE_PROP_LOG=FILE`, appends one line per passed case (the soak counts them,
+/// also when a long run is stopped before its end).
+fn log_pass(half: u8, c: &Case) {
+    let Some(path) = std::env::var_os("QFORGE_PROP_LOG") else {
+        return;
+    };
+    use std::io::Write;
+    let line = format!(
+        "pass half={half} seed={} order={} inputs={} form={} structure={} fold={} overflow={} floor={} verilator={} rust={}\n",
+        c.seed,
+        c.order,
+        c.inputs,
+        c.form,
+        c.structure,
+        c.fold,
+        c.overflow,
+        c.floor,
+        runs_verilator(c),
+        runs_rust(c),
+    );
+    let f = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&path);
+    if let Ok(mut f) = f {
+        let _ = f.write_all(line.as_bytes());
+    }
+}
+
+/// Whether case `c` also runs on Verilator ([`verilator_every`]).
+fn runs_verilator(c: &Case) -> bool {
+    c.seed.is_multiple_of(verilator_every())
+}
+
+/// Whether case `c` also runs the Rust backend ([`rust_every`]).
+fn runs_rust(c: &Case) -> bool {
+    c.seed % rust_every() == 1 % rust_every()
+}
+
+fn run_half(half: u8) {
     let cases: u32 = std::env::var("QFORGE_PROP_CASES")
         .ok()
         .and_then(|v| v.parse().ok())
@@ -441,17 +498,23 @@ fn run_half(seed: u8) {
             max_shrink_iters: 64,
             ..Config::default()
         },
-        TestRng::from_seed(RngAlgorithm::ChaCha, &[seed; 32]),
+        TestRng::from_seed(RngAlgorithm::ChaCha, &half_seed(half)),
     );
-    runner.run(&case(), |c| run_case(&c)).unwrap();
+    runner
+        .run(&case(), |c| {
+            run_case(&c)?;
+            log_pass(half, &c);
+            Ok(())
+        })
+        .unwrap();
 }
 
 #[test]
 fn random_filters_match_on_icarus_ghdl_and_c_first_half() {
-    run_half(42);
+    run_half(0);
 }
 
 #[test]
 fn random_filters_match_on_icarus_ghdl_and_c_second_half() {
-    run_half(43);
+    run_half(1);
 }
