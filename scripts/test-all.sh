@@ -16,7 +16,7 @@ install_started=$(date +%s.%N)
 
 # Debian packages the co-simulation, synthesis and report tiers use: command -> package.
 need_apt=()
-for pair in iverilog:iverilog verilator:verilator ghdl:ghdl yosys:yosys gcc:gcc clang:clang \
+for pair in iverilog:iverilog verilator:verilator ghdl:ghdl ghdl-llvm:ghdl-llvm yosys:yosys gcc:gcc clang:clang \
             arm-none-eabi-gcc:gcc-arm-none-eabi chromium:chromium \
             nextpnr-ice40:nextpnr-ice40 icepack:fpga-icestorm python3:python3 ccache:ccache; do
   tool=${pair%%:*}
@@ -96,6 +96,13 @@ pip_install 'command -v fusesoc && python3 -c "import cocotb, cocotb_tools.runne
 # about 5 s of CPU per build, the same for every design): ccache (Verilator's documented
 # OBJCACHE) compiles it once per run. The design's own C++ is compiled as before.
 export OBJCACHE=ccache CCACHE_DIR=${CCACHE_DIR:-$PWD/target/ccache}
+# GHDL's LLVM code generator (Debian's ghdl-llvm; Debian's `ghdl` picks it by GHDL_BACKEND):
+# the benches compile to native code, 2.8 to 3x less CPU than the default mcode backend on
+# `qforge verify` of kalman_act3 (10.7 s -> 3.8 s) and compensator_g4 (5.7 s -> 1.9 s),
+# analysis and linking included. The results are the same bits (the VHDL is the same).
+if command -v ghdl-llvm >/dev/null 2>&1; then
+  export GHDL_BACKEND=${GHDL_BACKEND:-llvm}
+fi
 
 # ---- the tiers ----
 set +e
