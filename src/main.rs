@@ -81,6 +81,10 @@ enum Command {
         /// The most DSP blocks the design may use (sets `target.dsp_blocks`).
         #[arg(long)]
         dsp_blocks: Option<u32>,
+        /// Channels of the AXI4-Stream wrapper (sets `target.channels`): one parallel core
+        /// serves C independent filters, the channel id in `tuser` (TDM).
+        #[arg(long)]
+        channels: Option<u32>,
         /// Then place and route the design (`qforge synth` on the device family) and, when
         /// the placed fmax differs from the clock it was planned for, re-plan once for the
         /// measured fmax, design again and place again; the report says so.
@@ -316,6 +320,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
             device,
             architecture,
             dsp_blocks,
+            channels,
             synth,
             jobs,
         } => {
@@ -330,6 +335,7 @@ fn run(cmd: Command) -> Result<ExitCode> {
                     device,
                     architecture,
                     dsp_blocks,
+                    channels,
                 },
                 synth,
             )
@@ -605,6 +611,7 @@ struct TargetArgs {
     device: Option<qforge_gen::spec::Device>,
     architecture: Option<qforge_gen::spec::ArchitectureRequest>,
     dsp_blocks: Option<u32>,
+    channels: Option<u32>,
 }
 
 impl TargetArgs {
@@ -636,6 +643,15 @@ impl TargetArgs {
             }
             t.dsp_blocks = Some(n);
         }
+        if let Some(c) = self.channels {
+            if !(1..=qforge_gen::spec::MAX_CHANNELS).contains(&c) {
+                return Err(Error::Usage(format!(
+                    "--channels {c}: give the channels one core serves (TDM), 1 to {}",
+                    qforge_gen::spec::MAX_CHANNELS
+                )));
+            }
+            t.channels = c;
+        }
         Ok(())
     }
 
@@ -653,6 +669,9 @@ impl TargetArgs {
         }
         if let Some(n) = self.dsp_blocks {
             s.push_str(&format!(" --dsp-blocks {n}"));
+        }
+        if let Some(c) = self.channels {
+            s.push_str(&format!(" --channels {c}"));
         }
         s
     }

@@ -181,6 +181,191 @@ fn axis_benches_fail_on_a_corrupted_expected_vector() {
     }
 }
 
+/// The TDM wrapper of `name` designed with `--channels C`: channel `k` replays the stimulus
+/// `stims[k % len]` (the design folder's vectors; the expected rows are the model run on
+/// that channel alone, C independent filters), the rows interleaved in a random order
+/// (`qforge_gen::emit::axis::interleave`, not round-robin: runs of one channel, every
+/// transition). CI: `limit` rows per channel, Icarus under random handshakes on both sides
+/// (modes 1 and 2) and at full rate, GHDL under random handshakes; Verilator `-Wall` lints
+/// the TDM core and wrapper. `QFORGE_AXIS_FULL`: every row, every mode, both HDLs.
+fn check_tdm(name: &str, channels: u32, stims: &[&str], limit: usize) {
+    let c = channels.to_string();
+    let dir = cached_design(&example_spec(name), &["--channels", &c]);
+    let full = std::env::var_os("QFORGE_AXIS_FULL").is_some();
+    let limit = if full { usize::MAX } else { limit };
+    let v = dir.join("vectors");
+    let ch: Vec<_> = (0..channels as usize)
+        .map(|k| {
+            let s = stims[k % stims.len()];
+            let read =
+                |ext: &str| std::fs::read_to_string(v.join(format!("{s}.{ext}.csv"))).unwrap();
+            qforge_gen::emit::axis::ChannelVectors {
+                inputs: read("in"),
+                outputs: read("out"),
+            }
+        })
+        .collect();
+    let work = tempdir();
+    let (i, o) =
+        qforge_gen::emit::axis::interleave(&ch, limit, 0x5eed + u64::from(channels)).unwrap();
+    let (fi, fo) = (
+        work.path().join("tdm.in.csv"),
+        work.path().join("tdm.out.csv"),
+    );
+    std::fs::write(&fi, &i).unwrap();
+    std::fs::write(&fo, &o).unwrap();
+    let line = |m: u32| format!("{} {} {m}\n", fi.display(), fo.display());
+    let modes_v: &[u32] = if full { &[0, 1, 2] } else { &[1, 2, 0] };
+    let modes_h: &[u32] = if full { &[0, 1, 2] } else { &[1] };
+    let (lv, lh) = (
+        work.path().join("list_v.txt"),
+        work.path().join("list_vhdl.txt"),
+    );
+    std::fs::write(&lv, modes_v.iter().map(|&m| line(m)).collect::<String>()).unwrap();
+    std::fs::write(&lh, modes_h.iter().map(|&m| line(m)).collect::<String>()).unwrap();
+    let what = format!("{name} --channels {channels}");
+    let (ok, text) = icarus_tdm(&dir, name, &lv, work.path());
+    assert!(
+        ok && text.contains(&format!("PASS {name}_axis")),
+        "{what}: Verilog TDM bench:\n{text}"
+    );
+    let (ok, text) = ghdl_tdm(&dir, name, &lh, work.path());
+    assert!(
+        ok && text.contains(&format!("PASS {name}_axis")),
+        "{what}: VHDL TDM bench:\n{text}"
+    );
+    let hdl = dir.join("hdl");
+    let (ok, text) = run(
+        Command::new("verilator")
+            .args(["--lint-only", "-Wall", "--top-module"])
+            .arg(format!("{name}_axis"))
+            .arg(hdl.join(format!("{name}_tdm.v")))
+            .arg(hdl.join(format!("{name}_axis.v")))
+            .current_dir(work.path()),
+        "verilator",
+    );
+    assert!(ok, "{what}: verilator --lint-only -Wall:\n{text}");
+    // A bench that cannot tell the channels apart would pass this too: swap two channels'
+    // labels in the expected rows only, and both must fail.
+    let swapped: String = o
+        .lines()
+        .map(|r| match r.split_once(',') {
+            Some(("0", rest)) => format!("1,{rest}\n"),
+            Some(("1", rest)) => format!("0,{rest}\n"),
+            _ => format!("{r}\n"),
+        })
+        .collect();
+    std::fs::write(&fo, swapped).unwrap();
+    let bad = work.path().join("list_bad.txt");
+    std::fs::write(&bad, line(1)).unwrap();
+    for (hdl, (ok, text)) in [
+        ("Verilog", icarus_tdm(&dir, name, &bad, work.path())),
+        ("VHDL", ghdl_tdm(&dir, name, &bad, work.path())),
+    ] {
+        assert!(
+            !ok && text.contains("FAIL") && text.contains("tuser"),
+            "{what}: {hdl} bench passed swapped channels:\n{text}"
+        );
+    }
+}
+
+/// The Verilog bench of a TDM design (the TDM core, not the single-channel one).
+fn icarus_tdm(dir: &Path, name: &str, list: &Path, work: &Path) -> (bool, String) {
+    let hdl = dir.join("hdl");
+    let exe = work.join("axis_tdm.vvp");
+    let (ok, text) = run(
+        Command::new("iverilog")
+            .args(["-g2005", "-o"])
+            .arg(&exe)
+            .arg(hdl.join(format!("{name}_tdm.v")))
+            .arg(hdl.join(format!("{name}_axis.v")))
+            .arg(hdl.join(format!("tb_{name}_axis.v"))),
+        "iverilog",
+    );
+    assert!(ok, "{name}: iverilog failed:\n{text}");
+    run(
+        Command::new("vvp")
+            .arg(&exe)
+            .arg(format!("+list={}", list.display()))
+            .current_dir(work),
+        "vvp",
+    )
+}
+
+/// The VHDL bench of a TDM design.
+fn ghdl_tdm(dir: &Path, name: &str, list: &Path, work: &Path) -> (bool, String) {
+    let hdl = dir.join("hdl");
+    let (ok, text) = run(
+        Command::new("ghdl")
+            .args(["-a", "--std=08"])
+            .arg(hdl.join(format!("{name}_tdm.vhd")))
+            .arg(hdl.join(format!("{name}_axis.vhd")))
+            .arg(hdl.join(format!("tb_{name}_axis.vhd")))
+            .current_dir(work),
+        "ghdl -a",
+    );
+    assert!(ok, "{name}: ghdl -a failed:\n{text}");
+    let (ok, text) = run(
+        Command::new("ghdl")
+            .args(["-e", "--std=08", &format!("tb_{name}_axis")])
+            .current_dir(work),
+        "ghdl -e",
+    );
+    assert!(ok, "{name}: ghdl -e failed:\n{text}");
+    run(
+        Command::new("ghdl")
+            .args(["-r", "--std=08", &format!("tb_{name}_axis")])
+            .arg(format!("-gLIST={}", list.display()))
+            .current_dir(work),
+        "ghdl -r",
+    )
+}
+
+/// TDM: one parallel core serving C channels, channels interleaved at random, every output
+/// `==` the model run per channel (a SISO example with 3 channels, a two-input one with 2).
+#[test]
+fn tdm_wrappers_serve_interleaved_channels_bit_exact() {
+    check_tdm("compensator_g4", 3, &["noise", "step", "chirp"], 120);
+    check_tdm("complementary_1k", 2, &["noise", "step"], 80);
+}
+
+/// TDM asks for the parallel core: a folded request is refused before anything is designed,
+/// with exit 2 and no folder.
+#[test]
+fn tdm_with_the_folded_architecture_is_refused() {
+    let work = tempdir();
+    let out = work.path().join("d");
+    let spec = example_spec("compensator_g4");
+    let o = qforge(&[
+        "design",
+        spec.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--channels",
+        "2",
+        "--architecture",
+        "folded",
+        "--quiet",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("target.channels = 2") && err.contains("folded"),
+        "{err}"
+    );
+    assert!(!out.exists());
+    let o = qforge(&[
+        "design",
+        spec.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--channels",
+        "0",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--channels 0"));
+}
+
 /// Yosys synthesizes the wrapper of a parallel and a folded core.
 #[test]
 fn axis_wrapper_synthesizes_with_yosys() {
@@ -196,4 +381,14 @@ fn axis_wrapper_synthesizes_with_yosys() {
         let (ok, text) = run(Command::new("yosys").args(["-q", "-p", &script]), "yosys");
         assert!(ok, "{name} {flags:?}: yosys:\n{text}");
     }
+    // The TDM core and wrapper: the channel memories synthesize.
+    let dir = cached_design(&example_spec(name), &["--channels", "3"]);
+    let hdl = dir.join("hdl");
+    let script = format!(
+        "read_verilog {} {}; synth -top {name}_axis; check -assert",
+        hdl.join(format!("{name}_tdm.v")).display(),
+        hdl.join(format!("{name}_axis.v")).display()
+    );
+    let (ok, text) = run(Command::new("yosys").args(["-q", "-p", &script]), "yosys");
+    assert!(ok, "{name} --channels 3: yosys:\n{text}");
 }

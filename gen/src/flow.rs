@@ -301,8 +301,9 @@ pub fn design(spec: &Spec, reference: &FloatReference, progress: Progress) -> Re
     spec.budget
         .require(&spec.source.file.display().to_string())?;
     clock.lap("float reference cross-check");
+    let tdm_target = tdm_target(&spec.target)?;
     let mut o = design_parallel(spec, reference, progress, &mut clock)?;
-    let (d, choice) = crate::arch::fold::choose(&o.solution.design, &spec.target)?;
+    let (d, choice) = crate::arch::fold::choose(&o.solution.design, &tdm_target)?;
     o.solution.design = d;
     // One set of numbers: the design's DSP blocks are those of the architecture chosen
     // (the cost model applied to it), and the uniform baseline is costed the same way.
@@ -319,6 +320,29 @@ pub fn design(spec: &Spec, reference: &FloatReference, progress: Progress) -> Re
     clock.lap("architecture");
     o.timings = clock.phases;
     Ok(o)
+}
+
+/// The target the architecture is chosen for: with TDM (`target.channels` > 1) the core is
+/// parallel (one sample of some channel per clock; `auto` picks it), and an explicit
+/// `folded` is refused before anything is designed (the folded TDM core is not built).
+fn tdm_target(t: &crate::spec::Target) -> Result<crate::spec::Target> {
+    use crate::spec::ArchitectureRequest as A;
+    if t.channels <= 1 {
+        return Ok(t.clone());
+    }
+    if t.architecture == A::Folded {
+        return Err(Error::Usage(format!(
+            "target.channels = {}: the TDM wrapper serves its channels from the parallel core \
+             only; the folded architecture (target.architecture = \"folded\" or --architecture \
+             folded) is not supported with TDM\n  help: use architecture = \"parallel\" or \
+             \"auto\" with channels, or one folded core per channel (channels = 1)",
+            t.channels
+        )));
+    }
+    Ok(crate::spec::Target {
+        architecture: A::Parallel,
+        ..t.clone()
+    })
 }
 
 /// Never verify against a wrong truth: the float reference is computed a second,

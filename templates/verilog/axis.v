@@ -17,6 +17,14 @@
 // takes a sample every {% if folded %}{{ cps }} clocks (the core's rate){% else %}clock{% endif %}. s_axis_tlast is stored with the sample's
 // entry and leaves on m_axis_tlast with its output (tie it low when unused).
 // rst: synchronous, active high; clears the core and the buffer (samples in it are dropped).
+{%- if p.tdm() %}
+// TDM: C = {{ p.channels }} channels, one parallel core {{ name }}_tdm (the same arithmetic, one copy of
+// every state per channel). Each sample's channel id 0 .. {{ p.channels - 1 }} comes on s_axis_tuser, in any
+// order; it is stored with the sample's entry and leaves on m_axis_tuser with its outputs
+// (and tlast). Channel c's outputs are those of an independent filter fed channel c's
+// samples only. After rst the core zeroes its C state copies (C clocks, s_axis_tready low).
+// s_axis_tuser must be below C (an id >= C is outside the contract).
+{%- endif %}
 `default_nettype none
 
 module {{ name }}_axis (
@@ -26,10 +34,14 @@ module {{ name }}_axis (
     input  wire s_axis_tvalid,
     output wire s_axis_tready,
     input  wire s_axis_tlast,  // passed through with the sample
+{%- if p.tdm() %}
+    input  wire [{{ p.ch_w - 1 }}:0] s_axis_tuser,  // the sample's channel, 0 .. {{ p.channels - 1 }}
+{%- endif %}
     output wire [{{ p.m_width - 1 }}:0] m_axis_tdata,  // output lanes (header)
     output wire m_axis_tvalid,
     input  wire m_axis_tready,
-    output wire m_axis_tlast
+    output wire m_axis_tlast{% if p.tdm() %},
+    output wire [{{ p.ch_w - 1 }}:0] m_axis_tuser  // the channel of the outputs{% endif %}
 );
 
     localparam integer DEPTH = {{ p.depth }};  // output buffer: {{ p.in_flight }} in flight + 1 on m_axis + 1
@@ -53,32 +65,44 @@ module {{ name }}_axis (
     reg [{{ p.ptr_w - 1 }}:0] rd_ptr = {{ p.ptr_w }}'d0;  // entry on m_axis
     reg [{{ p.m_width - 1 }}:0] buf_data [0:DEPTH-1];
     reg buf_last [0:DEPTH-1];
+{%- if p.tdm() %}
+    reg [{{ p.ch_w - 1 }}:0] buf_user [0:DEPTH-1];  // channel of the entry's sample
+{%- endif %}
 
     assign s_axis_tready = ~rst & core_ready & (reserved != FULL);
     assign m_axis_tvalid = filled != {{ p.cnt_w }}'d0;
     assign m_axis_tdata = buf_data[rd_ptr];
     assign m_axis_tlast = buf_last[rd_ptr];
-{%- if !folded %}
+{%- if p.tdm() %}
+    assign m_axis_tuser = buf_user[rd_ptr];
+{%- endif %}
+{%- if !folded && !p.tdm() %}
     assign core_ready = 1'b1;  // the parallel core takes a sample every clock
 {%- endif %}
 
-    {{ name }} core (
+    {{ name }}{% if p.tdm() %}_tdm{% endif %} core (
         .clk(clk),
         .rst(rst),
         .en(accept),
+{%- if p.tdm() %}
+        .ch(s_axis_tuser),
+{%- endif %}
 {%- for l in p.inputs %}
         .{{ l.port }}(s_axis_tdata[{{ l.hi }}:{{ l.lo }}]),
 {%- endfor %}
 {%- for l in p.outputs %}
         .{{ l.port }}(core_{{ l.port }}),
 {%- endfor %}
-        .valid(core_valid){% if folded %},
+        .valid(core_valid){% if folded || p.tdm() %},
         .ready(core_ready){% endif %}
     );
 
     always @(posedge clk) begin
         if (accept) begin
             buf_last[rsv_ptr] <= s_axis_tlast;
+{%- if p.tdm() %}
+            buf_user[rsv_ptr] <= s_axis_tuser;
+{%- endif %}
         end
         if (core_valid) begin
             buf_data[wr_ptr] <= {{ m_concat }};

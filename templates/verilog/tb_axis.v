@@ -11,6 +11,11 @@
 // sample and must come back with the same samples. Every m_axis transfer is compared (==,
 // every bit of every lane) with the next expected row; a missing, extra or different sample
 // is an error. Ends with `PASS ...` (exit 0) or `FAIL ...` ($fatal, exit status 1).
+{%- if p.tdm() %}
+// TDM ({{ p.channels }} channels): every input row starts with the sample's channel (s_axis_tuser),
+// every expected row with the channel its outputs must come back with (m_axis_tuser); the
+// rows interleave independent per-channel runs of the model in any order.
+{%- endif %}
 // tdata packing:
 {%- for l in packing %}
 //{{ l }}
@@ -18,8 +23,8 @@
 `default_nettype none
 
 module tb_{{ name }}_axis;
-    localparam integer N_IN = {{ p.inputs.len() }};
-    localparam integer N_OUT = {{ p.outputs.len() }};
+    localparam integer N_IN = {{ p.inputs.len() }}{% if p.tdm() %} + 1;  // the inputs and the channel{% else %};{% endif %}
+    localparam integer N_OUT = {{ p.outputs.len() }}{% if p.tdm() %} + 1;  // the outputs and the channel{% else %};{% endif %}
 
     reg clk = 1'b0;
     reg rst = 1'b1;
@@ -31,13 +36,19 @@ module tb_{{ name }}_axis;
     wire m_tvalid;
     reg m_tready = 1'b0;
     wire m_tlast;
+{%- if p.tdm() %}
+    reg [{{ p.ch_w - 1 }}:0] s_tuser = {{ p.ch_w }}'d0;
+    wire [{{ p.ch_w - 1 }}:0] m_tuser;
+    integer ch_in, ch_exp;  // channel columns of the rows
+{%- endif %}
 
     {{ name }}_axis dut (
         .clk(clk), .rst(rst),
         .s_axis_tdata(s_tdata), .s_axis_tvalid(s_tvalid), .s_axis_tready(s_tready),
         .s_axis_tlast(s_tlast),
         .m_axis_tdata(m_tdata), .m_axis_tvalid(m_tvalid), .m_axis_tready(m_tready),
-        .m_axis_tlast(m_tlast)
+        .m_axis_tlast(m_tlast){% if p.tdm() %},
+        .s_axis_tuser(s_tuser), .m_axis_tuser(m_tuser){% endif %}
     );
 
     always #5 clk = ~clk;
@@ -71,7 +82,7 @@ module tb_{{ name }}_axis;
     // ---- sink: compares every m_axis transfer (values from before the edge) ----
     always @(posedge clk) begin
         if (running && m_tvalid && m_tready) begin
-            re = $fscanf(exp_fd, "{{ out_format }}"{% for l in p.outputs %}, e_{{ loop.index0 }}{% endfor %});
+            re = $fscanf(exp_fd, "{{ out_format }}"{% if p.tdm() %}, ch_exp{% endif %}{% for l in p.outputs %}, e_{{ loop.index0 }}{% endfor %});
             if (re != N_OUT) begin
                 $display("FAIL %0s: output %0d was not expected (the vectors have %0d)", exp_name, n_out, n_out);
                 errors = errors + 1;
@@ -81,6 +92,12 @@ module tb_{{ name }}_axis;
                     $display("FAIL %0s: sample %0d: m_axis_tdata %h, expected %h", exp_name, n_out, m_tdata, expected);
                     errors = errors + 1;
                 end
+{%- if p.tdm() %}
+                if (m_tuser !== ch_exp[{{ p.ch_w - 1 }}:0]) begin
+                    $display("FAIL %0s: sample %0d: m_axis_tuser %0d, expected %0d", exp_name, n_out, m_tuser, ch_exp);
+                    errors = errors + 1;
+                end
+{%- endif %}
                 if (m_tlast !== (n_out % 5 == 4)) begin
                     $display("FAIL %0s: sample %0d: m_axis_tlast %b, expected %b", exp_name, n_out, m_tlast, n_out % 5 == 4);
                     errors = errors + 1;
@@ -137,7 +154,7 @@ module tb_{{ name }}_axis;
             n_out = 0;
             first_accept = -1;
             last_accept = -1;
-            r = $fscanf(in_fd, "{{ in_format }}"{% for l in p.inputs %}, v_{{ loop.index0 }}{% endfor %});
+            r = $fscanf(in_fd, "{{ in_format }}"{% if p.tdm() %}, ch_in{% endif %}{% for l in p.inputs %}, v_{{ loop.index0 }}{% endfor %});
             while (r == N_IN) begin
                 if (mode != 0) begin
                     seed_s = seed_s * 32'd1103515245 + 32'd12345;
@@ -153,6 +170,9 @@ module tb_{{ name }}_axis;
                 s_tdata[{{ l.hi }}:{{ l.lo }}] = v_{{ loop.index0 }}[{{ l.word_msb }}:0];
 {%- endfor %}
                 s_tlast = (n_in % 5 == 4);
+{%- if p.tdm() %}
+                s_tuser = ch_in[{{ p.ch_w - 1 }}:0];
+{%- endif %}
                 s_tvalid = 1'b1;
                 @(posedge clk);
                 while (!s_tready) @(posedge clk);
@@ -160,7 +180,7 @@ module tb_{{ name }}_axis;
                 last_accept = cycle;
                 @(negedge clk);
                 n_in = n_in + 1;
-                r = $fscanf(in_fd, "{{ in_format }}"{% for l in p.inputs %}, v_{{ loop.index0 }}{% endfor %});
+                r = $fscanf(in_fd, "{{ in_format }}"{% if p.tdm() %}, ch_in{% endif %}{% for l in p.inputs %}, v_{{ loop.index0 }}{% endfor %});
             end
             s_tvalid = 1'b0;
             garble;
@@ -175,7 +195,7 @@ module tb_{{ name }}_axis;
                 $display("FAIL %0s: %0d samples in, %0d out", exp_name, n_in, n_out);
                 errors = errors + 1;
             end
-            re = $fscanf(exp_fd, "{{ out_format }}"{% for l in p.outputs %}, e_{{ loop.index0 }}{% endfor %});
+            re = $fscanf(exp_fd, "{{ out_format }}"{% if p.tdm() %}, ch_exp{% endif %}{% for l in p.outputs %}, e_{{ loop.index0 }}{% endfor %});
             if (re == N_OUT) begin
                 $display("FAIL %0s: more expected rows than inputs (%0d)", exp_name, n_in);
                 errors = errors + 1;

@@ -17,6 +17,14 @@
 -- takes a sample every {% if folded %}{{ cps }} clocks (the core's rate){% else %}clock{% endif %}. s_axis_tlast is stored with the sample's
 -- entry and leaves on m_axis_tlast with its output (tie it low when unused).
 -- rst: synchronous, active high; clears the core and the buffer (samples in it are dropped).
+{%- if p.tdm() %}
+-- TDM: C = {{ p.channels }} channels, one parallel core {{ name }}_tdm (the same arithmetic, one copy of
+-- every state per channel). Each sample's channel id 0 .. {{ p.channels - 1 }} comes on s_axis_tuser, in any
+-- order; it is stored with the sample's entry and leaves on m_axis_tuser with its outputs
+-- (and tlast). Channel c's outputs are those of an independent filter fed channel c's
+-- samples only. After rst the core zeroes its C state copies (C clocks, s_axis_tready low).
+-- s_axis_tuser must be below C (an id >= C is outside the contract).
+{%- endif %}
 
 library ieee;
 use ieee.std_logic_1164.all;
@@ -30,10 +38,14 @@ entity {{ name }}_axis is
     s_axis_tvalid : in  std_logic;
     s_axis_tready : out std_logic;
     s_axis_tlast  : in  std_logic;  -- passed through with the sample
+{%- if p.tdm() %}
+    s_axis_tuser  : in  std_logic_vector({{ p.ch_w - 1 }} downto 0);  -- the sample's channel, 0 .. {{ p.channels - 1 }}
+{%- endif %}
     m_axis_tdata  : out std_logic_vector({{ p.m_width - 1 }} downto 0);  -- output lanes (header)
     m_axis_tvalid : out std_logic;
     m_axis_tready : in  std_logic;
-    m_axis_tlast  : out std_logic
+    m_axis_tlast  : out std_logic{% if p.tdm() %};
+    m_axis_tuser  : out std_logic_vector({{ p.ch_w - 1 }} downto 0)  -- the channel of the outputs{% endif %}
   );
 end entity {{ name }}_axis;
 
@@ -43,6 +55,10 @@ architecture rtl of {{ name }}_axis is
   type last_t is array (0 to DEPTH - 1) of std_logic;
   signal buf_data : data_t;
   signal buf_last : last_t;
+{%- if p.tdm() %}
+  type user_t is array (0 to DEPTH - 1) of std_logic_vector({{ p.ch_w - 1 }} downto 0);
+  signal buf_user : user_t;  -- channel of the entry's sample
+{%- endif %}
   signal reserved : natural range 0 to DEPTH := 0;  -- entries taken: in the core or in the buffer
   signal filled   : natural range 0 to DEPTH := 0;  -- entries holding an output
   signal rsv_ptr  : natural range 0 to DEPTH - 1 := 0;  -- entry of the next accepted sample
@@ -74,25 +90,31 @@ begin
   pop <= tvalid and m_axis_tready;
   m_axis_tdata <= buf_data(rd_ptr);
   m_axis_tlast <= buf_last(rd_ptr);
-{%- if !folded %}
+{%- if p.tdm() %}
+  m_axis_tuser <= buf_user(rd_ptr);
+{%- endif %}
+{%- if !folded && !p.tdm() %}
   core_ready <= '1';  -- the parallel core takes a sample every clock
 {%- endif %}
 {%- for l in p.inputs %}
   core_{{ l.port }} <= {% if l.signed %}signed{% else %}unsigned{% endif %}(s_axis_tdata({{ l.hi }} downto {{ l.lo }}));
 {%- endfor %}
 
-  core : entity work.{{ name }}
+  core : entity work.{{ name }}{% if p.tdm() %}_tdm{% endif %}
     port map (
       clk => clk,
       rst => rst,
       en => accept,
+{%- if p.tdm() %}
+      ch => unsigned(s_axis_tuser),
+{%- endif %}
 {%- for l in p.inputs %}
       {{ l.port }} => core_{{ l.port }},
 {%- endfor %}
 {%- for l in p.outputs %}
       {{ l.port }} => core_{{ l.port }},
 {%- endfor %}
-      valid => core_valid{% if folded %},
+      valid => core_valid{% if folded || p.tdm() %},
       ready => core_ready{% endif %}
     );
 
@@ -101,6 +123,9 @@ begin
     if rising_edge(clk) then
       if accept = '1' then
         buf_last(rsv_ptr) <= s_axis_tlast;
+{%- if p.tdm() %}
+        buf_user(rsv_ptr) <= s_axis_tuser;
+{%- endif %}
       end if;
       if core_valid = '1' then
 {%- for l in p.outputs %}

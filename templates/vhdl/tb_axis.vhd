@@ -11,6 +11,11 @@
 -- back with the same samples. Every m_axis transfer is compared (=, every bit of every lane)
 -- with the next expected row; a missing, extra or different sample is an error. Ends with
 -- `PASS ...` (exit 0) or `FAIL ...` (severity failure, nonzero exit status).
+{%- if p.tdm() %}
+-- TDM ({{ p.channels }} channels): every input row starts with the sample's channel (s_axis_tuser),
+-- every expected row with the channel its outputs must come back with (m_axis_tuser); the
+-- rows interleave independent per-channel runs of the model in any order.
+{%- endif %}
 -- tdata packing:
 {%- for l in packing %}
 --{{ l }}
@@ -38,6 +43,10 @@ architecture sim of tb_{{ name }}_axis is
   signal m_tvalid : std_logic;
   signal m_tready : std_logic := '0';
   signal m_tlast  : std_logic;
+{%- if p.tdm() %}
+  signal s_tuser  : std_logic_vector({{ p.ch_w - 1 }} downto 0) := (others => '0');
+  signal m_tuser  : std_logic_vector({{ p.ch_w - 1 }} downto 0);
+{%- endif %}
   signal done     : boolean := false;
 
   -- The next blank-separated word of l.
@@ -86,7 +95,8 @@ begin
       s_axis_tdata => s_tdata, s_axis_tvalid => s_tvalid, s_axis_tready => s_tready,
       s_axis_tlast => s_tlast,
       m_axis_tdata => m_tdata, m_axis_tvalid => m_tvalid, m_axis_tready => m_tready,
-      m_axis_tlast => m_tlast
+      m_axis_tlast => m_tlast{% if p.tdm() %},
+      s_axis_tuser => s_tuser, m_axis_tuser => m_tuser{% endif %}
     );
 
   clock : process
@@ -113,6 +123,11 @@ begin
     variable cur : std_logic_vector({{ p.s_width - 1 }} downto 0);
     variable got : std_logic_vector({{ p.m_width - 1 }} downto 0);  -- m_axis_tdata at the edge
     variable got_last : std_logic;  -- m_axis_tlast at the edge
+{%- if p.tdm() %}
+    variable got_user : std_logic_vector({{ p.ch_w - 1 }} downto 0);  -- m_axis_tuser at the edge
+    variable ch_in, ch_exp : signed(31 downto 0);  -- the channel columns of the rows
+    variable cur_user : std_logic_vector({{ p.ch_w - 1 }} downto 0);
+{%- endif %}
     variable presenting, src_done, s_hs, m_hs : boolean;
     variable n_in, n_out, errors, total, stims, cycle, waited : natural := 0;
     variable first_accept, last_accept : integer;
@@ -150,6 +165,9 @@ begin
       m_hs := m_tvalid = '1' and m_tready = '1';
       got := m_tdata;
       got_last := m_tlast;
+{%- if p.tdm() %}
+      got_user := m_tuser;
+{%- endif %}
       cycle := cycle + 1;
       wait for 1 ns;
     end procedure tick;
@@ -188,6 +206,10 @@ begin
             if l'length = 0 then
               src_done := true;
             else
+{%- if p.tdm() %}
+              read_dec(l, ch_in);
+              cur_user := std_logic_vector(ch_in({{ p.ch_w - 1 }} downto 0));
+{%- endif %}
 {%- for l in p.inputs %}
               read_dec(l, v_{{ loop.index0 }});
 {%- endfor %}
@@ -202,6 +224,9 @@ begin
         if presenting then
           s_tdata <= cur;
           s_tvalid <= '1';
+{%- if p.tdm() %}
+          s_tuser <= cur_user;
+{%- endif %}
           if n_in mod 5 = 4 then
             s_tlast <= '1';
           else
@@ -231,6 +256,14 @@ begin
             errors := errors + 1;
           else
             readline(fexp, le);
+{%- if p.tdm() %}
+            read_dec(le, ch_exp);
+            if got_user /= std_logic_vector(ch_exp({{ p.ch_w - 1 }} downto 0)) then
+              report "FAIL " & w_exp.all & ": sample " & integer'image(n_out) & ": m_axis_tuser "
+                & to_hstring(got_user) & ", expected channel " & integer'image(to_integer(ch_exp));
+              errors := errors + 1;
+            end if;
+{%- endif %}
 {%- for l in p.outputs %}
             read_dec(le, e_{{ loop.index0 }});
             if got({{ l.lane_hi }} downto {{ l.lo }}) /= std_logic_vector(e_{{ loop.index0 }}) then

@@ -84,6 +84,12 @@ pub fn design_hash(design: &Design) -> String {
 
 /// Every backend's files for a design.
 pub fn emit_all(design: &Design, command: &str) -> Result<Vec<Emitted>> {
+    emit_all_channels(design, command, 1)
+}
+
+/// Every backend's files for a design whose AXI4-Stream wrapper serves `channels` channels
+/// (`target.channels`; more than one: the TDM wrapper and cores too).
+pub fn emit_all_channels(design: &Design, command: &str, channels: u32) -> Result<Vec<Emitted>> {
     let header = Header::new(design, command);
     design
         .validate()
@@ -93,7 +99,7 @@ pub fn emit_all(design: &Design, command: &str) -> Result<Vec<Emitted>> {
     files.extend(verilog::emit_planned(design, &plan, &header)?);
     files.extend(vhdl::emit_planned(design, &plan, &header)?);
     files.extend(c::emit_planned(design, &plan, &header)?);
-    files.extend(axis::emit(design, &header)?);
+    files.extend(axis::emit(design, &plan, &header, channels)?);
     files.extend(rust::emit_planned(design, &plan, &header)?);
     for f in &mut files {
         if let Some(syntax) = wrap::Syntax::of(&f.path) {

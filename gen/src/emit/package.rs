@@ -139,6 +139,8 @@ struct CoreView<'a> {
     name: &'a str,
     realization: &'a str,
     stimuli: &'a [String],
+    /// A TDM design: the TDM cores and `vectors/tdm/` too, `sim_axis` on them.
+    tdm: bool,
 }
 
 /// A port as the cocotb test drives or reads it.
@@ -160,12 +162,14 @@ struct CocotbView<'a> {
 
 /// The package files of `d`: constraints at the clock `report` (the folder's report.json)
 /// plans for, the core file, `vectors/check.list` over `stimuli` (stems of
-/// `vectors/*.in.csv`) and the cocotb test.
+/// `vectors/*.in.csv`) and the cocotb test; `channels` > 1: a TDM design (its TDM cores and
+/// `vectors/tdm/` in the core file, `sim_axis` on the interleaved channels).
 pub fn emit(
     d: &Design,
     header: &Header,
     report: &Value,
     stimuli: &[String],
+    channels: u32,
 ) -> Result<Vec<Emitted>> {
     let name = d.name.as_str();
     let cps = d.clocks_per_sample.max(1);
@@ -211,6 +215,7 @@ pub fn emit(
         name,
         realization: &d.realization,
         stimuli,
+        tdm: channels > 1,
     };
     let py = |ports: &[qforge_model::Port], prefix: &str| {
         ports

@@ -158,6 +158,29 @@ struct ModuleView {
     resets: Vec<Assign>,
     loads: Vec<Assign>,
     unused: Option<String>,
+    /// The TDM core's channel memories (`None`: the single-channel core).
+    tdm: Option<TdmView>,
+    /// The accepting condition of the registers: `en`, or `take` in the TDM core.
+    take: &'static str,
+}
+
+/// The TDM core (`<name>_tdm`): the same sums, with every state register replaced by a
+/// memory of `channels` entries read and written at the sample's channel `ch`.
+#[derive(Debug, Clone)]
+struct TdmView {
+    /// C, the channels served.
+    channels: u32,
+    /// Bits of a channel id (`ch`, `tuser`).
+    ch_w: u32,
+    /// Per state: `<state>_mem[ch] <= <next>` at an accepting edge.
+    writes: Vec<Assign>,
+    /// Per state: `<state>_mem[clr_ch] <= 0` while clearing.
+    clears: Vec<Assign>,
+}
+
+/// Bits of a channel id `0..channels` (at least 1).
+pub(crate) fn channel_bits(channels: u32) -> u32 {
+    (u32::BITS - channels.saturating_sub(1).leading_zeros()).max(1)
 }
 
 /// A port of the design under test, as the test bench declares and connects it.
@@ -471,7 +494,7 @@ pub fn emit_planned(design: &Design, plan: &Plan, header: &Header) -> Result<Vec
     };
     let mut m = match &plan.folded {
         Some(f) => render(folded::module(design, plan, f, header)?.render())?,
-        None => render(module_view(design, plan, header)?.render())?,
+        None => render(module_view(design, plan, header, 1)?.render())?,
     };
     m.push('\n');
     let mut t = render(tb.render())?;
@@ -486,6 +509,27 @@ pub fn emit_planned(design: &Design, plan: &Plan, header: &Header) -> Result<Vec
             contents: t,
         },
     ])
+}
+
+/// The TDM core `hdl/<name>_tdm.v` of a parallel design: one datapath, `channels` copies
+/// of the state (see [`TdmView`]). The arithmetic is the single-channel module's, sum for
+/// sum; only where the state lives changes.
+pub fn emit_tdm(design: &Design, plan: &Plan, header: &Header, channels: u32) -> Result<Emitted> {
+    if plan.folded.is_some() || channels < 2 {
+        return Err(Error::Internal(format!(
+            "verilog backend: a TDM core needs a parallel design and at least 2 channels \
+             ({channels} asked)"
+        )));
+    }
+    let design = &plan.named(design);
+    let mut m = module_view(design, plan, header, channels)?
+        .render()
+        .map_err(|e| Error::Internal(format!("verilog template: {e}")))?;
+    m.push('\n');
+    Ok(Emitted {
+        path: PathBuf::from(format!("hdl/{}_tdm.v", design.name)),
+        contents: m,
+    })
 }
 
 /// The clock, reset and enable ports.
@@ -614,14 +658,27 @@ fn coef_param(names: &mut Names, k: &qforge_model::Coefficient) -> Result<Param>
     ))
 }
 
-fn module_view(d: &Design, plan: &Plan, header: &Header) -> Result<ModuleView> {
+fn module_view(d: &Design, plan: &Plan, header: &Header, channels: u32) -> Result<ModuleView> {
     let mut names = Names(HashSet::new());
     for fixed in ["clk", "rst", "en", "valid", "unused"] {
         names.take(fixed.to_string())?;
     }
+    let tdm = channels > 1;
+    if tdm {
+        for fixed in [
+            "ch", "ready", "take", "clearing", "clr_ch", "CHANNELS", "CH_W", "LAST_CH", "CH_ONE",
+        ] {
+            names.take(fixed.to_string())?;
+        }
+    }
+    let name = if tdm {
+        names.take(format!("{}_tdm", d.name))?
+    } else {
+        names.take(d.name.clone())?
+    };
     let mut m = ModuleView {
         header: header.lines(),
-        name: names.take(d.name.clone())?,
+        name,
         ports: control_ports(
             "synchronous, active high: state and outputs to zero, valid low",
             "a rising edge with en high takes one input sample",
@@ -633,8 +690,54 @@ fn module_view(d: &Design, plan: &Plan, header: &Header) -> Result<ModuleView> {
         resets: Vec::new(),
         loads: Vec::new(),
         unused: None,
+        tdm: None,
+        take: if tdm { "take" } else { "en" },
     };
     let vals = parallel_values(&mut names, d, &mut m)?;
+    let mut tv = TdmView {
+        channels,
+        ch_w: channel_bits(channels),
+        writes: Vec::new(),
+        clears: Vec::new(),
+    };
+    if tdm {
+        m.ports.insert(
+            3,
+            PortView {
+                dir: "input  wire",
+                ty: "[CH_W-1:0] ".into(),
+                name: "ch".into(),
+                comment: format!(
+                    "channel of the sample taken at this edge, 0 .. {}",
+                    channels - 1
+                ),
+            },
+        );
+        m.ports.push(PortView::bit(
+            "output wire",
+            "ready",
+            format!("low while the {channels} state copies are cleared (rst, power-up)"),
+        ));
+        // Every state register becomes a memory of C entries, read at the sample's channel.
+        let mut regs = Vec::new();
+        for (r, v) in m.regs.iter().zip(&vals.states) {
+            let mem = names.take(format!("{}_mem", v.ident))?;
+            regs.push(Decl::reg(
+                r.ty.clone(),
+                &format!("{mem} [0:CHANNELS-1]"),
+                format!("{}, one per channel", r.comment),
+            ));
+            regs.push(Decl::wire(
+                r.ty.clone(),
+                &v.ident,
+                format!("{mem}[ch]"),
+                "the state of the sample's channel",
+            ));
+            tv.clears
+                .push(Assign::new(&format!("{mem}[clr_ch]"), zeros(&v.w)));
+        }
+        m.regs = regs;
+    }
     // Coefficients actually used (a zero coefficient is an exact zero term: left out).
     let mut coef_ids = vec![String::new(); d.coefficients.len()];
     for (i, c) in d.coefficients.iter().enumerate() {
@@ -651,12 +754,20 @@ fn module_view(d: &Design, plan: &Plan, header: &Header) -> Result<ModuleView> {
         if let Some((reg, next)) = sv.1 {
             let t = vals.target(sp.target);
             debug_assert_eq!(reg, t.ident);
-            m.resets.push(Assign::zero(&t.ident, &t.w));
-            m.loads.push(Assign::new(&t.ident, next));
+            if tdm && matches!(sp.target, Target::State(_)) {
+                tv.writes
+                    .push(Assign::new(&format!("{}_mem[ch]", t.ident), next));
+            } else {
+                m.resets.push(Assign::zero(&t.ident, &t.w));
+                m.loads.push(Assign::new(&t.ident, next));
+            }
         }
     }
     dropped.extend(vals.unread(&plan.reads));
     m.unused = (!dropped.is_empty()).then(|| format!("{{1'b0, {}}}", dropped.join(", ")));
+    if tdm {
+        m.tdm = Some(tv);
+    }
     Ok(m)
 }
 

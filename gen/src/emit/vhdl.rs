@@ -134,6 +134,31 @@ struct EntityView {
     sums: Vec<SumView>,
     regs: Vec<RegView>,
     latency: u32,
+    /// The TDM entity's channel memories (`None`: the single-channel entity).
+    tdm: Option<TdmView>,
+}
+
+/// The TDM entity (`<name>_tdm`): the same sums, every state register replaced by a memory
+/// of `channels` entries read and written at the sample's channel `ch`.
+struct TdmView {
+    /// C, the channels served.
+    channels: u32,
+    /// Bits of a channel id (`ch`).
+    ch_w: u32,
+    /// The states' memories.
+    mems: Vec<MemView>,
+}
+
+/// One state's memory in the TDM entity.
+struct MemView {
+    /// The state signal (read at `ch`).
+    state: String,
+    /// The memory signal, `<state>_mem`, of type `<state>_mem_t`.
+    mem: String,
+    /// Element type, e.g. `signed(W_X0 - 1 downto 0)`.
+    vtype: String,
+    /// Its next value (written at `ch` at an accepting edge).
+    next: String,
 }
 
 /// An input column of the test bench.
@@ -201,7 +226,7 @@ pub fn emit(design: &Design, header: &Header) -> Result<Vec<Emitted>> {
 pub fn emit_planned(design: &Design, plan: &Plan, header: &Header) -> Result<Vec<Emitted>> {
     let design = &plan.named(design); // coefficient names from the plan
     let entity = match &plan.folded {
-        None => entity_view(design, plan, header)?.render(),
+        None => entity_view(design, plan, header, 1)?.render(),
         Some(f) => folded_view(design, plan, f, header)?.render(),
     };
     let tb = tb_view(design, header);
@@ -224,6 +249,28 @@ pub fn emit_planned(design: &Design, plan: &Plan, header: &Header) -> Result<Vec
             contents: render(tb.render())?,
         },
     ])
+}
+
+/// The TDM entity `hdl/<name>_tdm.vhd` of a parallel design: one datapath, `channels`
+/// copies of the state (see [`TdmView`]); the arithmetic is the single-channel entity's.
+pub fn emit_tdm(design: &Design, plan: &Plan, header: &Header, channels: u32) -> Result<Emitted> {
+    if plan.folded.is_some() || channels < 2 {
+        return Err(Error::Internal(format!(
+            "vhdl backend: a TDM entity needs a parallel design and at least 2 channels \
+             ({channels} asked)"
+        )));
+    }
+    let design = &plan.named(design);
+    let mut e = entity_view(design, plan, header, channels)?
+        .render()
+        .map_err(|e| Error::Internal(format!("vhdl template: {e}")))?;
+    if !e.ends_with('\n') {
+        e.push('\n');
+    }
+    Ok(Emitted {
+        path: PathBuf::from(format!("hdl/{}_tdm.vhd", design.name)),
+        contents: e,
+    })
 }
 
 /// `signed` or `unsigned`.
@@ -718,16 +765,45 @@ fn operand_val(d: &Design, op: Operand, input_prefix: &str) -> Val {
     }
 }
 
-fn entity_view(d: &Design, plan: &Plan, header: &Header) -> Result<EntityView> {
+fn entity_view(d: &Design, plan: &Plan, header: &Header, channels: u32) -> Result<EntityView> {
     let mut names = Names::new(d)?;
     let Common {
         inputs,
         outputs,
         mut consts,
         mut signals,
-        regs,
+        mut regs,
         coefs,
     } = common(d, plan, &mut names, false)?;
+    let tdm = if channels > 1 {
+        for fixed in ["ch", "ready", "take", "clearing", "clr_ch", "CHANNELS"] {
+            names.claim(fixed, "a TDM signal")?;
+        }
+        let mut mems = Vec::new();
+        for r in &d.states {
+            let mem = format!("{}_mem", r.name);
+            names.claim(&mem, "a TDM state memory")?;
+            names.claim(&format!("{mem}_t"), "a TDM memory type")?;
+            mems.push(MemView {
+                state: r.name.clone(),
+                vtype: format!(
+                    "{}(W_{} - 1 downto 0)",
+                    vtype(r.format),
+                    r.name.to_ascii_uppercase()
+                ),
+                next: format!("{}_next", r.name),
+                mem,
+            });
+        }
+        regs.drain(..d.states.len()); // the states live in the memories
+        Some(TdmView {
+            channels,
+            ch_w: super::verilog::channel_bits(channels),
+            mems,
+        })
+    } else {
+        None
+    };
     let mut sums = Vec::new();
     for sp in &plan.sums {
         let n = acc_decl(d, sp, &mut names, &mut consts)?;
@@ -748,7 +824,11 @@ fn entity_view(d: &Design, plan: &Plan, header: &Header) -> Result<EntityView> {
     }
     Ok(EntityView {
         header: header.lines(),
-        name: d.name.clone(),
+        name: if tdm.is_some() {
+            format!("{}_tdm", d.name)
+        } else {
+            d.name.clone()
+        },
         inputs,
         outputs,
         consts,
@@ -756,6 +836,7 @@ fn entity_view(d: &Design, plan: &Plan, header: &Header) -> Result<EntityView> {
         sums,
         regs,
         latency: d.latency,
+        tdm,
     })
 }
 

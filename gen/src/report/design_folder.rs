@@ -498,15 +498,30 @@ fn fill_dir(tmp: &Path, spec: &Spec, o: &Outcome, report: &Report, command: &str
         &vector_stimuli(o),
         usize::MAX,
     )?;
-    crate::emit::write(tmp, &crate::emit::emit_all(&o.solution.design, command)?)?;
+    crate::emit::write(
+        tmp,
+        &crate::emit::emit_all_channels(&o.solution.design, command, spec.target.channels)?,
+    )?;
     // Packaging (constraints, FuseSoC core, check list, cocotb test): emit/package.rs.
     let report_value: serde_json::Value = serde_json::from_str(&rj)
         .map_err(|e| Error::Internal(format!("report serialization: {e}")))?;
     let header = crate::emit::Header::new(&o.solution.design, command);
     let stimuli = crate::emit::package::stimuli(&tmp.join("vectors"))?;
+    if spec.target.channels > 1 {
+        crate::emit::write(
+            tmp,
+            &crate::emit::axis::tdm_vectors(&tmp.join("vectors"), &stimuli, spec.target.channels)?,
+        )?;
+    }
     crate::emit::write(
         tmp,
-        &crate::emit::package::emit(&o.solution.design, &header, &report_value, &stimuli)?,
+        &crate::emit::package::emit(
+            &o.solution.design,
+            &header,
+            &report_value,
+            &stimuli,
+            spec.target.channels,
+        )?,
     )?;
     write_atomic(
         &tmp.join("design.json"),

@@ -266,6 +266,10 @@ pub struct StimulusRms {
     pub step: Option<f64>,
 }
 
+/// The most channels a TDM wrapper may serve (`target.channels`): the states live in
+/// register arrays / distributed RAM indexed by the channel.
+pub const MAX_CHANNELS: u32 = 4096;
+
 /// Where the chirp and sine RMS limits of a saturating design (`saturate`,
 /// `saturate_internal`) default to when the spec gives none: this many times
 /// `output_error_rms` (where values clip, a narrow-band signal must not cost much more
@@ -414,6 +418,9 @@ pub struct Target {
     pub device: Option<Device>,
     /// The architecture asked for.
     pub architecture: ArchitectureRequest,
+    /// Channels of the AXI4-Stream wrapper (time-division multiplexing, TDM): one
+    /// parallel core serves this many independent filters, one state copy each (1: no TDM).
+    pub channels: u32,
     /// This design's own measured fmax, which replaces the device's planning figure
     /// (`qforge design --synth` re-plans with it); `None`: the planning table
     /// (`crate::cost::fmax`).
@@ -438,6 +445,7 @@ impl Default for Target {
             dsp_blocks: None,
             device: None,
             architecture: ArchitectureRequest::Auto,
+            channels: 1,
             measured_fmax: None,
         }
     }

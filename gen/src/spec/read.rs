@@ -256,6 +256,7 @@ struct RawTarget {
     dsp_blocks: Option<i64>,
     device: Option<String>,
     architecture: Option<String>,
+    channels: Option<i64>,
 }
 
 /// Only `filter.type`, read leniently before the strict pass (so that fusion specs get
@@ -1094,6 +1095,19 @@ fn target(ctx: &Ctx<'_>, t: Option<&RawTarget>) -> Result<Target> {
                 "use architecture = \"auto\" (default), \"parallel\" or \"folded\"",
             )
         })?;
+    }
+    if let Some(c) = t.channels {
+        if !(1..=crate::spec::MAX_CHANNELS as i64).contains(&c) {
+            return Err(ctx.err(
+                "target.channels",
+                format!("{c} is not a channel count"),
+                format!(
+                    "give the channels one core serves (TDM), 1 to {}",
+                    crate::spec::MAX_CHANNELS
+                ),
+            ));
+        }
+        target.channels = c as u32;
     }
     Ok(target)
 }
