@@ -128,7 +128,9 @@ enum Command {
         dir: PathBuf,
         /// Your own Verilog files instead of the generated code: the module (same ports as
         /// the generated core, docs/FIXED_POINT.md) runs in the design's test bench on one
-        /// simulator, every vector, both `en` modes; exit 1 on a mismatch.
+        /// simulator, every vector, both `en` modes; a top with the AXI4-Stream wrapper's
+        /// ports (`--top <name>_axis`, docs/PACKAGING.md) runs in the AXI bench under random
+        /// tvalid/tready instead; exit 1 on a mismatch.
         #[arg(long, num_args = 1.., value_name = "FILE")]
         rtl: Vec<PathBuf>,
         /// The top module of --rtl [default: the design's name].

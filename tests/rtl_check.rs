@@ -135,6 +135,79 @@ fn verify_rtl_passes_the_generated_module_and_names_the_first_mismatch_of_an_edi
     );
 }
 
+/// The user's module is the AXI4-Stream wrapper (told by its ports): it runs in the AXI
+/// bench under random `tvalid`/`tready` on every vector; the unedited wrapper and core pass,
+/// a core with one coefficient changed exits 1 naming the first differing sample, the output
+/// port decoded from `m_axis_tdata`'s lanes, the model's code and the module's.
+#[test]
+fn verify_rtl_drives_an_axi_stream_wrapper_through_the_axi_bench() {
+    let name = "compensator_g4";
+    let d = design_example(name, &[]);
+    let work = scratch();
+    let v = d.read(&format!("hdl/{name}.v"));
+    let w = work.path();
+    std::fs::write(w.join("core.v"), &v).unwrap();
+    std::fs::write(w.join("edited.v"), edit_one_coefficient(&v)).unwrap();
+    std::fs::write(w.join("axis.v"), d.read(&format!("hdl/{name}_axis.v"))).unwrap();
+    let top = format!("{name}_axis");
+    let rel_dir = pathdiff(&d.dir, w);
+    let o = qforge_in(
+        w,
+        &[
+            "verify", &rel_dir, "--rtl", "core.v", "axis.v", "--top", &top,
+        ],
+        &[],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(
+        out.lines()
+            .filter(|l| l.starts_with("PASS icarus") && l.contains("/axis"))
+            .count(),
+        stimuli(&d.dir).len(),
+        "{out}"
+    );
+    let o = qforge_in(
+        w,
+        &[
+            "verify", &rel_dir, "--rtl", "edited.v", "axis.v", "--top", &top,
+        ],
+        &[],
+    );
+    assert_eq!(o.status.code(), Some(1), "{}", text(&o));
+    let err = String::from_utf8_lossy(&o.stderr);
+    let at = err
+        .split_once("first at sample ")
+        .unwrap_or_else(|| panic!("{err}"))
+        .1;
+    let (k, rest) = at.split_once(", port ").unwrap();
+    let (port, rest) = rest.split_once(": expected ").unwrap();
+    let (e, rest) = rest.split_once(", got ").unwrap();
+    let g: i64 = rest.split_whitespace().next().unwrap().parse().unwrap();
+    let (k, e): (usize, i64) = (k.parse().unwrap(), e.parse().unwrap());
+    assert_ne!(e, g);
+    let stim = err
+        .split_once("(icarus, ")
+        .unwrap()
+        .1
+        .split('/')
+        .next()
+        .unwrap();
+    let (h, rows) = read_csv(&d.dir.join("vectors").join(format!("{stim}.out.csv")));
+    let j = h.iter().position(|n| n == port).unwrap();
+    assert_eq!(rows[k][j] as i64, e, "{err}");
+    // Every sample before k matched in that stimulus: the core bench (the other path of
+    // --rtl) names the same first sample on the same edit.
+    let o = qforge_in(w, &["verify", &rel_dir, "--rtl", "edited.v"], &[]);
+    let core_err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        core_err.contains(&format!(
+            "first at sample {k}, port {port}: expected {e}, got {g}"
+        )),
+        "AXI: {err}\ncore: {core_err}"
+    );
+}
+
 #[test]
 fn verify_rtl_with_another_top_name_on_verilator_and_bad_rtl_as_failed_not_missing() {
     let d = design_example("compensator_g4", &[]);

@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 pub mod all;
+pub mod axis_rtl;
 pub mod c;
 pub mod rust;
 pub mod vectors;

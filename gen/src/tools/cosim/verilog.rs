@@ -226,57 +226,77 @@ pub fn run_rtl(
     rtl: &Rtl,
     sim: Simulator,
 ) -> Result<Vec<BackendResult>> {
+    if !rtl.files.is_empty() {
+        for f in &rtl.files {
+            if !f.is_file() {
+                return Err(Error::Usage(format!(
+                    "--rtl {}: no such file; give the Verilog files of your module",
+                    f.display()
+                )));
+            }
+        }
+        let top = rtl.top.as_deref().unwrap_or(&design.name);
+        if super::axis_rtl::is_axis_top(&rtl.files, top)? {
+            return super::axis_rtl::run(dir, design, stimuli, rtl, sim);
+        }
+    }
     let work = scratch_dir("verilog")?;
     let vdir = rtl.vectors.clone().unwrap_or_else(|| dir.join("vectors"));
     let plan = plan(&vdir, design, stimuli, work.path())?;
     let files = rtl_sources(dir, design, rtl, work.path())?;
     let tb = format!("tb_{}", design.name);
-    let mut sim_cmd = match sim {
+    match build_and_run(sim, work.path(), &tb, &files, &plan.list, &[]) {
+        Ok(stdout) => verdicts(sim.name(), &plan, &stdout),
+        Err(e) => failed_or(e, sim, &plan),
+    }
+}
+
+/// Builds `files` (top `tb`) with `sim` in `work` and runs the bench once with
+/// `+list=<list>`: its stdout, or the tool's failure (its output in the message).
+/// `verilator_flags` go to Verilator's build only.
+pub(crate) fn build_and_run(
+    sim: Simulator,
+    work: &Path,
+    tb: &str,
+    files: &[PathBuf],
+    list: &Path,
+    verilator_flags: &[&str],
+) -> Result<String> {
+    let mut c = match sim {
         Simulator::Icarus => {
             let iverilog = tool("iverilog", "iverilog")?;
             let vvp = tool("vvp", "iverilog")?;
-            let exe = work.path().join("sim.vvp");
-            let mut build = Command::new(iverilog);
-            build
-                .arg("-g2005")
-                .arg("-Wall")
-                .arg("-s")
-                .arg(&tb)
-                .arg("-o");
-            build.arg(&exe).args(&files);
-            if let Err(e) = super::run(&mut build, "iverilog") {
-                return failed_or(e, sim, &plan);
-            }
+            let exe = work.join("sim.vvp");
+            super::run(
+                Command::new(iverilog)
+                    .args(["-g2005", "-Wall", "-s", tb, "-o"])
+                    .arg(&exe)
+                    .args(files),
+                "iverilog",
+            )?;
             let mut c = Command::new(vvp);
             c.arg("-n").arg(&exe);
             c
         }
         Simulator::Verilator => {
             let verilator = tool("verilator", "verilator")?;
-            let obj = work.path().join("obj");
-            let mut build = Command::new(verilator);
-            build
-                .current_dir(work.path())
-                .args(["--binary", "--timing", "--timescale", "1ns/1ps", "-O2"])
-                .args(["-j", "2", "--top-module"])
-                .arg(&tb)
-                .arg("--Mdir")
-                .arg(&obj)
-                .args(["-o", "sim"])
-                .args(&files);
-            if let Err(e) = super::run(&mut build, "verilator") {
-                return failed_or(e, sim, &plan);
-            }
+            let obj = work.join("obj");
+            super::run(
+                Command::new(verilator)
+                    .current_dir(work)
+                    .args(["--binary", "--timing", "--timescale", "1ns/1ps", "-O2"])
+                    .args(verilator_flags)
+                    .args(["-j", "2", "--top-module", tb, "--Mdir"])
+                    .arg(&obj)
+                    .args(["-o", "sim"])
+                    .args(files),
+                "verilator",
+            )?;
             Command::new(obj.join("sim"))
         }
     };
-    sim_cmd
-        .current_dir(work.path())
-        .arg(format!("+list={}", plan.list.display()));
-    match super::run(&mut sim_cmd, &format!("{} simulation", sim.name())) {
-        Ok(stdout) => verdicts(sim.name(), &plan, &stdout),
-        Err(e) => failed_or(e, sim, &plan),
-    }
+    c.current_dir(work).arg(format!("+list={}", list.display()));
+    super::run(&mut c, &format!("{} simulation", sim.name()))
 }
 
 /// A tool failure as `Failed` verdicts of every run; any other error as it is.
