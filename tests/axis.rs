@@ -364,6 +364,29 @@ fn tdm_with_the_folded_architecture_is_refused() {
     ]);
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("--channels 0"));
+    // The spec field: out of range, and folded asked in the spec.
+    let text = std::fs::read_to_string(&spec).unwrap();
+    for (target, needle) in [
+        ("[target]\nchannels = 0\n", "target.channels"),
+        (
+            "[target]\nchannels = 4\narchitecture = \"folded\"\n",
+            "target.channels = 4",
+        ),
+    ] {
+        let s = work.path().join("tdm.toml");
+        std::fs::write(&s, format!("{text}\n{target}")).unwrap();
+        let o = qforge(&[
+            "design",
+            s.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--quiet",
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{target}: {err}");
+        assert!(err.contains(needle), "{target}: {err}");
+        assert!(!out.exists());
+    }
 }
 
 /// Yosys synthesizes the wrapper of a parallel and a folded core.
