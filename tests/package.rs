@@ -72,20 +72,27 @@ fn ghdl_standalone(dir: &Path) -> (bool, String) {
         "ghdl -a",
     );
     assert!(ok, "ghdl -a: {text}");
+    // Elaborated and run in the folder, as docs/PACKAGING.md does: GHDL's LLVM and GCC
+    // backends write the bench's executable into the current directory (mcode keeps it in
+    // memory), and `-r` runs it from there.
     let (ok, text) = run(
         Command::new("ghdl")
             .args(["-e", "--std=08", &w, &format!("tb_{NAME}")])
-            .current_dir(work.path()),
+            .current_dir(dir),
         "ghdl -e",
     );
     assert!(ok, "ghdl -e: {text}");
-    run(
+    let result = run(
         Command::new("ghdl")
             .args(["-r", "--std=08", &w, &format!("tb_{NAME}")])
             .args(["-gLIST=vectors/check.list", "-gEXPECT=true"])
             .current_dir(dir),
         "ghdl -r",
-    )
+    );
+    for f in [format!("tb_{NAME}"), format!("e~tb_{NAME}.o")] {
+        let _ = std::fs::remove_file(dir.join(f));
+    }
+    result
 }
 
 fn cocotb(dir: &Path) -> (bool, String) {
