@@ -76,6 +76,14 @@ enum Ovf {
     Wrap,
 }
 
+fn ovf_name(o: Ovf) -> &'static str {
+    match o {
+        Ovf::InRange => "in-range",
+        Ovf::Saturate => "saturate",
+        Ovf::Wrap => "wrap",
+    }
+}
+
 /// Quantization constants of an `i64` sum: `r = (acc + half) >> shift`, then the overflow
 /// kernel with `lo` and `hi` (for [`Ovf::Wrap`], `hi` is the mask `2^word - 1`).
 #[derive(Debug, Clone, Copy)]
@@ -167,11 +175,7 @@ impl<I: Copy> Block<I> {
     }
 
     fn describe(&self) -> String {
-        let ovf = |o: &Ovf| match o {
-            Ovf::InRange => "in-range",
-            Ovf::Saturate => "saturate",
-            Ovf::Wrap => "wrap",
-        };
+        let ovf = |o: &Ovf| ovf_name(*o);
         match self {
             Block::Sparse64 {
                 ovf: o,
@@ -444,15 +448,33 @@ impl Program {
             });
         }
         // One pass over the frame with a running flag (no early exit: the loop stays
-        // branch-free); the slow search for the offending port only on an error.
-        let mut bad = false;
-        for frame in inputs.chunks_exact(row) {
-            for (port, &(lo, hi)) in frame.chunks_exact(channels).zip(&self.in_range) {
-                for &x in port {
-                    bad |= x < lo || x > hi;
-                }
+        // branch-free and vectorizes); the slow search for the offending port only on an
+        // error.
+        let bad = if self.in_range.iter().all(|r| *r == self.in_range[0]) {
+            let (lo, hi) = self.in_range[0];
+            let span = (hi as u64).wrapping_sub(lo as u64);
+            if span & span.wrapping_add(1) == 0 {
+                // A format's range: `x - lo` has no bit above the span's. One OR per code.
+                let any = inputs
+                    .iter()
+                    .fold(0u64, |a, &x| a | (x as u64).wrapping_sub(lo as u64));
+                any & !span != 0
+            } else {
+                inputs.iter().fold(false, |b, &x| b | (x < lo) | (x > hi))
             }
-        }
+        } else if channels == 1 {
+            macro_rules! fixed {
+                ($($n:literal)*) => {
+                    match self.n_in {
+                        $($n => out_of_range::<$n>(inputs, &self.in_range),)*
+                        _ => out_of_range_dyn(inputs, &self.in_range, 1),
+                    }
+                };
+            }
+            fixed!(1 2 3 4 5 6 7 8)
+        } else {
+            out_of_range_dyn(inputs, &self.in_range, channels)
+        };
         if bad {
             for frame in inputs.chunks_exact(row) {
                 for (i, port) in frame.chunks_exact(channels).enumerate() {
@@ -465,6 +487,36 @@ impl Program {
         }
         Ok(n)
     }
+}
+
+/// Whether a frame of `N` inputs per sample (one channel) has a code outside its range.
+fn out_of_range<const N: usize>(inputs: &[i64], range: &[(i64, i64)]) -> bool {
+    let range: &[(i64, i64); N] = range.try_into().expect("N inputs");
+    let spans = range.map(|(lo, hi)| (hi as u64).wrapping_sub(lo as u64));
+    if spans.iter().any(|s| s & s.wrapping_add(1) != 0) {
+        return out_of_range_dyn(inputs, range, 1);
+    }
+    // Format ranges (see `check`): one OR per code, per port.
+    let mut any = [0u64; N];
+    for frame in inputs.chunks_exact(N) {
+        for i in 0..N {
+            any[i] |= (frame[i] as u64).wrapping_sub(range[i].0 as u64);
+        }
+    }
+    (0..N).any(|i| any[i] & !spans[i] != 0)
+}
+
+/// [`out_of_range`] for any count of inputs and channels (channel-minor frames).
+fn out_of_range_dyn(inputs: &[i64], range: &[(i64, i64)], channels: usize) -> bool {
+    let mut bad = false;
+    for frame in inputs.chunks_exact(range.len() * channels) {
+        for (port, &(lo, hi)) in frame.chunks_exact(channels).zip(range) {
+            for &x in port {
+                bad |= (x < lo) | (x > hi);
+            }
+        }
+    }
+    bad
 }
 
 fn post64(p: &Post128) -> Post64 {
@@ -828,59 +880,51 @@ impl<S: Store> Kernel<S> {
 /// Most rows (states plus outputs) of a [`Fused`] program.
 const MAX_FUSED_ROWS: usize = 32;
 
-/// The quantization of one fused row, branch-free for every overflow kernel:
-/// `r = (acc + half) >> shift`, clamped to `[slo, shi]`, then `((r - wlo) & mask) + wlo`.
-/// An in-range row clamps to the whole `i64` range and masks with all ones (both no-ops);
-/// a saturating row does not wrap, a wrapping row does not clamp.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-struct RowPost {
-    half: i64,
-    shift: u32,
-    slo: i64,
-    shi: i64,
-    wlo: i64,
-    mask: i64,
-}
-
-impl RowPost {
-    fn new(ovf: Ovf, p: &Post64) -> RowPost {
-        let (slo, shi, wlo, mask) = match ovf {
-            Ovf::InRange => (i64::MIN, i64::MAX, 0, -1),
-            Ovf::Saturate => (p.lo, p.hi, 0, -1),
-            Ovf::Wrap => (i64::MIN, i64::MAX, p.lo, p.hi),
-        };
-        RowPost {
-            half: p.half,
-            shift: p.shift,
-            slo,
-            shi,
-            wlo,
-            mask,
-        }
-    }
-
-    #[inline(always)]
-    fn apply(&self, acc: i64) -> i64 {
-        let r = ((acc + self.half) >> self.shift).clamp(self.slo, self.shi);
-        (r.wrapping_sub(self.wlo) & self.mask).wrapping_add(self.wlo)
-    }
-}
-
 /// The shape of most filters in state-space form: every sum reads only inputs and states
 /// (no signals), in the `i64` lane, over at most [`MAX_DENSE`] values. The whole sample is
 /// one matrix of dense rows (states first, in state order, then outputs) over the values
 /// `inputs | states`, kept in a fixed-size local array across the samples of a frame: the
 /// loop a hand-written filter has.
+///
+/// Consecutive rows with one overflow kernel (the states of a usual state-space design,
+/// then its outputs) form a run, whose kernel is monomorphized; each row loads its own
+/// quantization constants. With one or two runs the kernels are chosen once per frame;
+/// with more, by one `match` per run and sample.
 #[derive(Debug, Clone)]
 struct Fused {
     n_in: usize,
     n_state: usize,
     width: usize,
+    /// States plus outputs.
+    n_rows: usize,
     /// One row of `MAX_DENSE` coefficients per state, then per output (zeros past `width`).
-    rows: Vec<[i64; MAX_DENSE]>,
-    posts: Vec<RowPost>,
+    rows: Vec<FusedRow>,
+    /// Runs of rows with one overflow kernel: `(end row, kernel)`, in row order.
+    runs: Vec<(usize, Ovf)>,
     /// `inputs | states` (only the states persist between frames).
     vals: [i64; MAX_DENSE],
+}
+
+/// One row of a [`Fused`] program: its coefficients and quantization side by side (one
+/// pointer walks both: no register spilled in the row loop).
+#[derive(Debug, Clone, Copy)]
+struct FusedRow {
+    /// Coefficients over `inputs | states` (zeros past the width).
+    coef: [i64; MAX_DENSE],
+    post: Post64,
+}
+
+/// Fixed-width dot products of a run of fused rows, quantized by one kernel.
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // indexed like the hand-written loop it matches
+fn fused_rows<O: Ovf64, const W: usize>(rows: &[FusedRow], x: &[i64; W], out: &mut [i64]) {
+    for (row, o) in rows.iter().zip(out) {
+        let mut acc = 0i64;
+        for k in 0..W {
+            acc += row.coef[k] * x[k];
+        }
+        *o = O::apply((acc + row.post.half) >> row.post.shift, &row.post);
+    }
 }
 
 impl Fused {
@@ -896,7 +940,7 @@ impl Fused {
             return None;
         }
         let mut rows = vec![[0i64; MAX_DENSE]; n_rows];
-        let mut posts = vec![None; n_rows];
+        let mut posts: Vec<Option<(Ovf, Post64)>> = vec![None; n_rows];
         let mut place =
             |dest: u32, ovf: Ovf, post: &Post64, terms: &mut dyn Iterator<Item = (i64, u32)>| {
                 // States write next-state slots, outputs output slots: row = dest - next_base.
@@ -905,7 +949,7 @@ impl Fused {
                 for (c, s) in terms {
                     *row.get_mut(s as usize).filter(|_| (s as usize) < width)? = c;
                 }
-                posts[r] = Some(RowPost::new(ovf, post));
+                posts[r] = Some((ovf, *post));
                 Some(())
             };
         for b in &p.blocks {
@@ -936,94 +980,152 @@ impl Fused {
                 Block::Wide { .. } | Block::General { .. } => return None,
             }
         }
+        let posts = posts.into_iter().collect::<Option<Vec<_>>>()?;
+        let mut runs: Vec<(usize, Ovf)> = Vec::new();
+        for (r, q) in posts.iter().enumerate() {
+            match runs.last_mut() {
+                Some(last) if last.1 == q.0 => last.0 = r + 1,
+                _ => runs.push((r + 1, q.0)),
+            }
+        }
+        let rows = rows
+            .into_iter()
+            .zip(&posts)
+            .map(|(coef, q)| FusedRow { coef, post: q.1 })
+            .collect();
         Some(Fused {
             n_in: p.n_in,
             n_state: p.n_state,
             width,
+            n_rows,
             rows,
-            posts: posts.into_iter().collect::<Option<Vec<_>>>()?,
+            runs,
             vals: [0; MAX_DENSE],
         })
     }
 
     fn run(&mut self, inputs: &[i64], outputs: &mut [i64]) {
-        // When every row quantizes alike (one accumulator LSB, one target format: the
-        // usual state-space design), the constants live in registers and the overflow
-        // kernel is chosen once, here; otherwise each row reads its own (branch-free).
-        let p0 = self.posts[0];
-        let uniform = self.posts.iter().all(|p| *p == p0);
-        let (full, wrap) = ((i64::MIN, i64::MAX), (0, -1));
+        // One or two runs (the usual design: the states, then the outputs): both kernels
+        // and the split are fixed for the frame, and the sample loop has no dispatch.
+        // More runs: one `match` per run and sample.
         macro_rules! fixed {
-            ($post:expr, $($w:literal)*) => {
-                match self.width {
-                    $($w => self.run_w::<$w>(inputs, outputs, $post),)*
+            ($f:ident $(, $o:ty)*) => {
+                seq_w!(self, $f, inputs, outputs $(, $o)*)
+            };
+        }
+        macro_rules! seq_w {
+            ($s:ident, $f:ident, $i:ident, $out:ident $(, $o:ty)*) => {
+                match $s.width {
+                    1 => $s.$f::<$($o,)* 1>($i, $out),
+                    2 => $s.$f::<$($o,)* 2>($i, $out),
+                    3 => $s.$f::<$($o,)* 3>($i, $out),
+                    4 => $s.$f::<$($o,)* 4>($i, $out),
+                    5 => $s.$f::<$($o,)* 5>($i, $out),
+                    6 => $s.$f::<$($o,)* 6>($i, $out),
+                    7 => $s.$f::<$($o,)* 7>($i, $out),
+                    8 => $s.$f::<$($o,)* 8>($i, $out),
+                    9 => $s.$f::<$($o,)* 9>($i, $out),
+                    10 => $s.$f::<$($o,)* 10>($i, $out),
+                    11 => $s.$f::<$($o,)* 11>($i, $out),
+                    12 => $s.$f::<$($o,)* 12>($i, $out),
+                    13 => $s.$f::<$($o,)* 13>($i, $out),
+                    14 => $s.$f::<$($o,)* 14>($i, $out),
+                    15 => $s.$f::<$($o,)* 15>($i, $out),
+                    16 => $s.$f::<$($o,)* 16>($i, $out),
                     _ => unreachable!("a fused program has 1..=MAX_DENSE values"),
                 }
             };
         }
-        match (uniform, (p0.slo, p0.shi), (p0.wlo, p0.mask)) {
-            (true, s, w) if s == full && w == wrap => fixed!(
-                move |_: &RowPost, acc: i64| (acc + p0.half) >> p0.shift,
-                1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16
-            ),
-            (true, _, w) if w == wrap => fixed!(
-                move |_: &RowPost, acc: i64| ((acc + p0.half) >> p0.shift).clamp(p0.slo, p0.shi),
-                1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16
-            ),
-            (true, s, _) if s == full => fixed!(
-                move |_: &RowPost, acc: i64| {
-                    let r = (acc + p0.half) >> p0.shift;
-                    (r.wrapping_sub(p0.wlo) & p0.mask).wrapping_add(p0.wlo)
-                },
-                1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16
-            ),
-            _ => fixed!(
-                |p: &RowPost, acc: i64| p.apply(acc),
-                1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16
-            ),
+        macro_rules! second {
+            ($o1:ty) => {
+                match self.runs.get(1).map_or(self.runs[0].1, |r| r.1) {
+                    Ovf::InRange => fixed!(run_two, $o1, InRange),
+                    Ovf::Saturate => fixed!(run_two, $o1, Saturate),
+                    Ovf::Wrap => fixed!(run_two, $o1, Wrap),
+                }
+            };
+        }
+        if self.runs.len() <= 2 {
+            match self.runs[0].1 {
+                Ovf::InRange => second!(InRange),
+                Ovf::Saturate => second!(Saturate),
+                Ovf::Wrap => second!(Wrap),
+            }
+        } else {
+            fixed!(run_w)
         }
     }
 
+    /// The sample loop; `rows` runs the rows of one sample over its snapshot of
+    /// `inputs | states` into `out` (row r into `out[r]`).
     #[inline(always)]
-    fn run_w<const W: usize>(
+    fn samples<const W: usize>(
         &mut self,
         inputs: &[i64],
         outputs: &mut [i64],
-        post: impl Fn(&RowPost, i64) -> i64,
+        rows: impl Fn(&[i64; W], &mut [i64]),
     ) {
-        let (n_in, n_state) = (self.n_in, self.n_state);
-        let n_out = self.rows.len() - n_state;
-        let mut x = [0i64; W];
-        x.copy_from_slice(&self.vals[..W]);
-        let mut res = [0i64; MAX_FUSED_ROWS];
-        let rows = &self.rows[..];
-        let posts = &self.posts[..rows.len()];
+        let n_in = self.n_in;
+        let n_out = self.n_rows - self.n_state;
+        // Row r writes buf[n_in + r]: the next states land in buf[n_in..W], where the next
+        // sample reads them, and the outputs in buf[W..]. Each sample reads a snapshot of
+        // buf[..W] (the double buffer), so no row sees a value of its own sample.
+        let mut buf = [0i64; MAX_DENSE + MAX_FUSED_ROWS];
+        buf[..W].copy_from_slice(&self.vals[..W]);
         for (u, y) in inputs
             .chunks_exact(n_in)
             .zip(outputs.chunks_exact_mut(n_out))
         {
             for k in 0..W {
                 if k < n_in {
-                    x[k] = u[k];
+                    buf[k] = u[k];
                 }
             }
-            for ((row, p), r) in rows.iter().zip(posts).zip(res.iter_mut()) {
-                let mut acc = 0i64;
-                for k in 0..W {
-                    acc += row[k] * x[k];
-                }
-                *r = post(p, acc);
-            }
-            for k in 0..W {
-                if k >= n_in {
-                    x[k] = res[k - n_in];
-                }
-            }
+            let x: [i64; W] = buf[..W].try_into().expect("W <= MAX_DENSE");
+            rows(&x, &mut buf[n_in..]);
             for (j, yj) in y.iter_mut().enumerate() {
-                *yj = res[n_state + j];
+                *yj = buf[W + j];
             }
         }
-        self.vals[..W].copy_from_slice(&x);
+        self.vals[..W].copy_from_slice(&buf[..W]);
+    }
+
+    /// At most two runs: kernels `O1` then `O2`.
+    fn run_two<O1: Ovf64, O2: Ovf64, const W: usize>(
+        &mut self,
+        inputs: &[i64],
+        outputs: &mut [i64],
+    ) {
+        let n = self.n_rows;
+        let split = self.runs[0].0;
+        let rows = std::mem::take(&mut self.rows);
+        let (r1, r2) = rows.split_at(split);
+        self.samples::<W>(inputs, outputs, |x, out| {
+            let (o1, o2) = out[..n].split_at_mut(split);
+            fused_rows::<O1, W>(r1, x, o1);
+            fused_rows::<O2, W>(r2, x, o2);
+        });
+        self.rows = rows;
+    }
+
+    /// Any number of runs.
+    fn run_w<const W: usize>(&mut self, inputs: &[i64], outputs: &mut [i64]) {
+        let rows = std::mem::take(&mut self.rows);
+        let runs = std::mem::take(&mut self.runs);
+        self.samples::<W>(inputs, outputs, |x, out| {
+            let mut r0 = 0;
+            for &(end, ovf) in &runs {
+                let (rs, o) = (&rows[r0..end], &mut out[r0..end]);
+                match ovf {
+                    Ovf::InRange => fused_rows::<InRange, W>(rs, x, o),
+                    Ovf::Saturate => fused_rows::<Saturate, W>(rs, x, o),
+                    Ovf::Wrap => fused_rows::<Wrap, W>(rs, x, o),
+                }
+                r0 = end;
+            }
+        });
+        self.rows = rows;
+        self.runs = runs;
     }
 }
 
@@ -1089,7 +1191,14 @@ impl Compiled {
     pub fn describe(&self) -> Vec<String> {
         let mut v: Vec<String> = self.program.blocks.iter().map(Block::describe).collect();
         if let Exec::Fused(f) = &self.exec {
-            v.push(format!("fused {} x {}", f.rows.len(), f.width));
+            let kinds: Vec<&str> = f.runs.iter().map(|r| ovf_name(r.1)).collect();
+            v.push(format!(
+                "fused {} x {} ({} runs: {})",
+                f.rows.len(),
+                f.width,
+                f.runs.len(),
+                kinds.join(", ")
+            ));
         }
         v
     }

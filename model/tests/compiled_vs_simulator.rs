@@ -28,6 +28,22 @@ impl Coverage {
     fn record(&mut self, d: &Design, c: &Compiled, sim: &Simulator) {
         self.add("designs", 1);
         for line in c.describe() {
+            // "fused R x W (N runs: ...)": more than two runs take the per-run dispatch.
+            if let Some(runs) = line
+                .strip_prefix("fused ")
+                .and_then(|l| l.split_once(" ("))
+                .and_then(|(_, r)| r.split_whitespace().next())
+                .and_then(|n| n.parse::<usize>().ok())
+            {
+                self.add(
+                    if runs > 2 {
+                        "fused 3+ runs"
+                    } else {
+                        "fused 1-2 runs"
+                    },
+                    1,
+                );
+            }
             if line.starts_with("i64") && !line.contains("dense") {
                 self.add("i64 sparse", 1);
             }
@@ -185,6 +201,8 @@ fn compiled_matches_simulator_classic_designs() {
         "i128",
         "dense",
         "fused",
+        "fused 1-2 runs",
+        "fused 3+ runs",
         "i64 sparse",
         "in-range",
         "saturate",
@@ -377,4 +395,89 @@ fn huge_left_shift_takes_the_general_kernel() {
         let want = Simulator::new(&d).unwrap().run(&inputs).unwrap();
         assert_eq!(c.run(&inputs).unwrap(), want);
     }
+}
+
+/// The input range check (one pass per frame, specialized by input count and by whether
+/// every input shares one format) refuses exactly the codes outside each input's format,
+/// for one channel and for a bank, with mixed signed, unsigned and 64-bit formats.
+#[test]
+fn input_range_check_is_exact_per_format() {
+    let pool = [
+        Format::s(16, 15),
+        Format::u(8, 0),
+        Format::s(64, 0),
+        Format::s(3, 1),
+        Format::u(63, 2),
+    ];
+    let mut checked = 0;
+    for n_in in [1usize, 2, 3, 5, 9] {
+        for uniform in [false, true] {
+            let mut d = one_sum_design(
+                Format::s(16, 15),
+                (3, Format::s(4, 1)),
+                Format::s(16, 15),
+                Format::s(16, 15),
+                16,
+            );
+            let formats: Vec<Format> = (0..n_in)
+                .map(|i| {
+                    if uniform {
+                        pool[0]
+                    } else {
+                        pool[(i + 1) % pool.len()]
+                    }
+                })
+                .collect();
+            d.inputs = formats
+                .iter()
+                .enumerate()
+                .map(|(i, &f)| Port {
+                    name: format!("u{i}"),
+                    format: f,
+                })
+                .collect();
+            // The one sum reads input 0 only if its format keeps the sum in range.
+            if d.validate().is_err() {
+                continue;
+            }
+            let mid: Vec<i64> = formats.iter().map(|f| f.min_raw() as i64 / 2).collect();
+            for (i, f) in formats.iter().enumerate() {
+                let (lo, hi) = (f.min_raw(), f.max_raw());
+                for (code, ok) in [(lo, true), (hi, true), (lo - 1, false), (hi + 1, false)] {
+                    let Ok(code) = i64::try_from(code) else {
+                        continue;
+                    };
+                    for channels in [1usize, 3] {
+                        // Three samples; the code at sample 1 of the last channel.
+                        let mut frame = Vec::new();
+                        for k in 0..3 {
+                            for (j, &m) in mid.iter().enumerate() {
+                                for ch in 0..channels {
+                                    let hit = k == 1 && j == i && ch == channels - 1;
+                                    frame.push(if hit { code } else { m });
+                                }
+                            }
+                        }
+                        let want = if ok {
+                            Ok(())
+                        } else {
+                            Err(ModelError::InputOutOfRange { input: i })
+                        };
+                        let mut y = vec![0i64; 3 * channels];
+                        let got = if channels == 1 {
+                            d.compile().unwrap().process(&frame, &mut y)
+                        } else {
+                            CompiledBank::new(&d, channels)
+                                .unwrap()
+                                .process(&frame, &mut y)
+                        };
+                        assert_eq!(got, want, "{n_in} inputs {formats:?}: input {i} = {code}");
+                        checked += 1;
+                    }
+                }
+            }
+        }
+    }
+    // Every shape ran (none skipped by validate), out-of-range codes included.
+    assert!(checked >= 150, "only {checked} checks ran");
 }
