@@ -7,12 +7,16 @@
 //! It also writes the design to `target/bench6/design.json`, for
 //! `qforge bench target/bench6 --compare`.
 //!
+//! A second table times [`CompiledBank`], many independent channels of the design processed
+//! together, in channel-samples per second: a different layout from the single-channel
+//! loops above (shown beside the hand loop only as a reference, never as its ratio).
+//!
 //! Targets: simulator >= 0.5x (issue: fixed-point core), compiled >= 0.9x, emitted Rust at
 //! least 1x (issue 14). `emitted/bench6.rs` is `qforge`'s Rust backend output for the design,
 //! kept fresh by the `qforge-gen` test `emit::rust::tests::bench6_emitted_is_fresh`.
 
 use qforge_model::bench6::{design, Hand, M};
-use qforge_model::Simulator;
+use qforge_model::{CompiledBank, Simulator};
 use std::hint::black_box;
 use std::time::Instant;
 
@@ -122,6 +126,48 @@ fn main() {
             t_hand / t_model,
             t_hand / t_comp,
             t_hand / t_rust
+        );
+    }
+    // Many channels of one design: channel-samples/s, the same total work per row.
+    const CHANNELS: usize = 64;
+    println!(
+        "CompiledBank, {CHANNELS} channels (channel-minor frames): channel-samples/s (best of 5)"
+    );
+    println!(
+        "{:>9} {:>16} {:>16}",
+        "samples", "bank ch-samples/s", "hand samples/s"
+    );
+    for log2 in [14u32, 16, 18, 20] {
+        let n = 1usize << log2;
+        let per = n / CHANNELS;
+        let u = inputs(n); // (sample, input, channel) order: `per` samples of each channel
+        let mut bank = CompiledBank::new(&d, CHANNELS).unwrap();
+        let mut y_bank = vec![0i64; n];
+        bank.process(&u, &mut y_bank).unwrap();
+        // Channel 0 against the simulator on its own samples.
+        let u0: Vec<i64> = (0..per)
+            .flat_map(|k| (0..M).map(move |i| (k, i)))
+            .map(|(k, i)| u[(k * M + i) * CHANNELS])
+            .collect();
+        let want = Simulator::new(&d).unwrap().run(&u0).unwrap();
+        let got: Vec<i64> = (0..per).map(|k| y_bank[k * CHANNELS]).collect();
+        assert_eq!(got, want, "the bank's channel 0 and the model disagree");
+        let mut hand = Hand::new();
+        let u_hand = inputs(n);
+        let mut y_hand = vec![0i64; n];
+        let t_bank = best_of(5, || {
+            bank.reset();
+            bank.process(black_box(&u), black_box(&mut y_bank)).unwrap();
+        });
+        let t_hand = best_of(5, || {
+            hand.reset();
+            hand.run(black_box(&u_hand), black_box(&mut y_hand));
+        });
+        println!(
+            "{:>9} {:>16.3e} {:>16.3e}",
+            n,
+            n as f64 / t_bank,
+            n as f64 / t_hand
         );
     }
 }

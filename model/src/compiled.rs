@@ -886,10 +886,10 @@ const MAX_FUSED_ROWS: usize = 32;
 /// `inputs | states`, kept in a fixed-size local array across the samples of a frame: the
 /// loop a hand-written filter has.
 ///
-/// Consecutive rows with one overflow kernel (the states of a usual state-space design,
-/// then its outputs) form a run, whose kernel is monomorphized; each row loads its own
-/// quantization constants. With one or two runs the kernels are chosen once per frame;
-/// with more, by one `match` per run and sample.
+/// The rows are grouped by overflow kernel (each row writes its own place), one run per
+/// kernel, whose kernel is monomorphized; each row loads its own quantization constants.
+/// With one or two runs (the usual design) the kernels are chosen once per frame; with
+/// three, by one `match` per run and sample.
 #[derive(Debug, Clone)]
 struct Fused {
     n_in: usize,
@@ -897,7 +897,7 @@ struct Fused {
     width: usize,
     /// States plus outputs.
     n_rows: usize,
-    /// One row of `MAX_DENSE` coefficients per state, then per output (zeros past `width`).
+    /// The rows (states, then outputs), grouped by overflow kernel.
     rows: Vec<FusedRow>,
     /// Runs of rows with one overflow kernel: `(end row, kernel)`, in row order.
     runs: Vec<(usize, Ovf)>,
@@ -912,18 +912,30 @@ struct FusedRow {
     /// Coefficients over `inputs | states` (zeros past the width).
     coef: [i64; MAX_DENSE],
     post: Post64,
+    /// Where the row writes in the sample buffer: `n_in + r` for the row `r` of the
+    /// states-then-outputs order (below [`FUSED_BUF`]).
+    dest: usize,
 }
+
+/// The sample buffer of a [`Fused`] program: `inputs | states | outputs`.
+const FUSED_BUF: usize = 64;
+const _: () = assert!(MAX_DENSE + MAX_FUSED_ROWS <= FUSED_BUF && FUSED_BUF.is_power_of_two());
 
 /// Fixed-width dot products of a run of fused rows, quantized by one kernel.
 #[inline(always)]
 #[allow(clippy::needless_range_loop)] // indexed like the hand-written loop it matches
-fn fused_rows<O: Ovf64, const W: usize>(rows: &[FusedRow], x: &[i64; W], out: &mut [i64]) {
-    for (row, o) in rows.iter().zip(out) {
+fn fused_rows<O: Ovf64, const W: usize>(
+    rows: &[FusedRow],
+    x: &[i64; W],
+    out: &mut [i64; FUSED_BUF],
+) {
+    for row in rows {
         let mut acc = 0i64;
         for k in 0..W {
             acc += row.coef[k] * x[k];
         }
-        *o = O::apply((acc + row.post.half) >> row.post.shift, &row.post);
+        out[row.dest & (FUSED_BUF - 1)] =
+            O::apply((acc + row.post.half) >> row.post.shift, &row.post);
     }
 }
 
@@ -981,18 +993,33 @@ impl Fused {
             }
         }
         let posts = posts.into_iter().collect::<Option<Vec<_>>>()?;
+        // Rows grouped by overflow kernel (stable: states before outputs within one), each
+        // writing its own place: at most three runs, usually one or two.
+        let mut rows: Vec<(Ovf, FusedRow)> = rows
+            .into_iter()
+            .zip(&posts)
+            .enumerate()
+            .map(|(r, (coef, q))| {
+                let dest = p.n_in + r;
+                (
+                    q.0,
+                    FusedRow {
+                        coef,
+                        post: q.1,
+                        dest,
+                    },
+                )
+            })
+            .collect();
+        rows.sort_by_key(|r| r.0);
         let mut runs: Vec<(usize, Ovf)> = Vec::new();
-        for (r, q) in posts.iter().enumerate() {
+        for (r, q) in rows.iter().enumerate() {
             match runs.last_mut() {
                 Some(last) if last.1 == q.0 => last.0 = r + 1,
                 _ => runs.push((r + 1, q.0)),
             }
         }
-        let rows = rows
-            .into_iter()
-            .zip(&posts)
-            .map(|(coef, q)| FusedRow { coef, post: q.1 })
-            .collect();
+        let rows = rows.into_iter().map(|r| r.1).collect();
         Some(Fused {
             n_in: p.n_in,
             n_state: p.n_state,
@@ -1005,7 +1032,7 @@ impl Fused {
     }
 
     fn run(&mut self, inputs: &[i64], outputs: &mut [i64]) {
-        // One or two runs (the usual design: the states, then the outputs): both kernels
+        // One or two runs (the usual design: the states, then the outputs, or one kernel for all): both kernels
         // and the split are fixed for the frame, and the sample loop has no dispatch.
         // More runs: one `match` per run and sample.
         macro_rules! fixed {
@@ -1063,14 +1090,14 @@ impl Fused {
         &mut self,
         inputs: &[i64],
         outputs: &mut [i64],
-        rows: impl Fn(&[i64; W], &mut [i64]),
+        rows: impl Fn(&[i64; W], &mut [i64; FUSED_BUF]),
     ) {
         let n_in = self.n_in;
         let n_out = self.n_rows - self.n_state;
-        // Row r writes buf[n_in + r]: the next states land in buf[n_in..W], where the next
+        // The row of state or output r writes buf[n_in + r]: the next states land in buf[n_in..W], where the next
         // sample reads them, and the outputs in buf[W..]. Each sample reads a snapshot of
         // buf[..W] (the double buffer), so no row sees a value of its own sample.
-        let mut buf = [0i64; MAX_DENSE + MAX_FUSED_ROWS];
+        let mut buf = [0i64; FUSED_BUF];
         buf[..W].copy_from_slice(&self.vals[..W]);
         for (u, y) in inputs
             .chunks_exact(n_in)
@@ -1082,7 +1109,7 @@ impl Fused {
                 }
             }
             let x: [i64; W] = buf[..W].try_into().expect("W <= MAX_DENSE");
-            rows(&x, &mut buf[n_in..]);
+            rows(&x, &mut buf);
             for (j, yj) in y.iter_mut().enumerate() {
                 *yj = buf[W + j];
             }
@@ -1096,14 +1123,12 @@ impl Fused {
         inputs: &[i64],
         outputs: &mut [i64],
     ) {
-        let n = self.n_rows;
         let split = self.runs[0].0;
         let rows = std::mem::take(&mut self.rows);
         let (r1, r2) = rows.split_at(split);
         self.samples::<W>(inputs, outputs, |x, out| {
-            let (o1, o2) = out[..n].split_at_mut(split);
-            fused_rows::<O1, W>(r1, x, o1);
-            fused_rows::<O2, W>(r2, x, o2);
+            fused_rows::<O1, W>(r1, x, out);
+            fused_rows::<O2, W>(r2, x, out);
         });
         self.rows = rows;
     }
@@ -1115,11 +1140,11 @@ impl Fused {
         self.samples::<W>(inputs, outputs, |x, out| {
             let mut r0 = 0;
             for &(end, ovf) in &runs {
-                let (rs, o) = (&rows[r0..end], &mut out[r0..end]);
+                let rs = &rows[r0..end];
                 match ovf {
-                    Ovf::InRange => fused_rows::<InRange, W>(rs, x, o),
-                    Ovf::Saturate => fused_rows::<Saturate, W>(rs, x, o),
-                    Ovf::Wrap => fused_rows::<Wrap, W>(rs, x, o),
+                    Ovf::InRange => fused_rows::<InRange, W>(rs, x, out),
+                    Ovf::Saturate => fused_rows::<Saturate, W>(rs, x, out),
+                    Ovf::Wrap => fused_rows::<Wrap, W>(rs, x, out),
                 }
                 r0 = end;
             }

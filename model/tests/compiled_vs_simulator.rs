@@ -28,7 +28,8 @@ impl Coverage {
     fn record(&mut self, d: &Design, c: &Compiled, sim: &Simulator) {
         self.add("designs", 1);
         for line in c.describe() {
-            // "fused R x W (N runs: ...)": more than two runs take the per-run dispatch.
+            // "fused R x W (N runs: ...)": three runs (all three overflow kernels) take the
+            // per-run dispatch (`fused_rows_of_three_kernels`: random designs rarely do).
             if let Some(runs) = line
                 .strip_prefix("fused ")
                 .and_then(|l| l.split_once(" ("))
@@ -202,7 +203,6 @@ fn compiled_matches_simulator_classic_designs() {
         "dense",
         "fused",
         "fused 1-2 runs",
-        "fused 3+ runs",
         "i64 sparse",
         "in-range",
         "saturate",
@@ -480,4 +480,82 @@ fn input_range_check_is_exact_per_format() {
     }
     // Every shape ran (none skipped by validate), out-of-range codes included.
     assert!(checked >= 150, "only {checked} checks ran");
+}
+
+/// A fused design whose rows need all three overflow kernels (in range, saturate, wrap),
+/// interleaved in row order: the rows are grouped by kernel (three runs, the per-run
+/// dispatch) and still write their own states and outputs, `==` the simulator.
+#[test]
+fn fused_rows_of_three_kernels() {
+    let mut d = one_sum_design(
+        Format::s(8, 7),
+        (3, Format::s(4, 1)),
+        Format::s(8, 7),
+        Format::s(8, 7),
+        9,
+    );
+    let st = |i: usize| Register {
+        name: format!("x{i}"),
+        format: Format::s(8, 7),
+        note: String::new(),
+    };
+    d.states = (0..4).map(st).collect();
+    d.outputs.push(Port {
+        name: "y1".into(),
+        format: Format::s(8, 7),
+    });
+    d.coefficients.push(Coefficient {
+        name: "q".into(),
+        raw: 1,
+        format: Format::s(4, 2),
+        value: 0.25,
+    });
+    // (target, coefficient, overflow): 1.5 x u overflows s8.7 (saturate or wrap), 0.25 x u
+    // does not (in range).
+    let rows = [
+        (Target::State(0), 0, Overflow::Wrap),
+        (Target::State(1), 1, Overflow::Saturate),
+        (Target::State(2), 0, Overflow::Saturate),
+        (Target::State(3), 1, Overflow::Wrap),
+        (Target::Output(1), 0, Overflow::Wrap),
+    ];
+    let template = d.sums[0].clone();
+    d.sums.truncate(1); // output 0 = 1.5 (u + x0), saturating
+    for (target, coef, overflow) in rows {
+        let prev = match target {
+            Target::State(i) if i > 0 => Operand::State(i - 1),
+            _ => Operand::State(3),
+        };
+        let mut s = Sum {
+            target,
+            terms: vec![
+                Term {
+                    coef: Some(coef),
+                    operand: Operand::Input(0),
+                },
+                Term {
+                    coef: Some(1),
+                    operand: prev,
+                },
+            ],
+            overflow,
+            ..template.clone()
+        };
+        s.acc_width = d.required_acc_width(&s).unwrap();
+        d.sums.push(s);
+    }
+    d.validate().unwrap();
+    let mut c = d.compile().unwrap();
+    let fused = c.describe().into_iter().find(|l| l.starts_with("fused"));
+    assert!(
+        fused.as_deref().is_some_and(|l| l.contains("(3 runs")),
+        "{:?}",
+        c.describe()
+    );
+    let u: Vec<i64> = (0..200).map(|k| ((k * 37 + 11) % 256) - 128).collect();
+    let mut sim = Simulator::new(&d).unwrap();
+    assert_eq!(c.run(&u).unwrap(), sim.run(&u).unwrap());
+    assert_eq!(c.state(), sim.state());
+    let events = &sim.stats().overflow_events;
+    assert!(events.iter().filter(|&&n| n > 0).count() >= 4, "{events:?}");
 }
