@@ -28,9 +28,11 @@
 //!   compiler unrolls like a loop written by hand for the design.
 //! * **Fused.** When every sum reads only inputs and states (no signals) in the `i64` lane,
 //!   over at most [`MAX_DENSE`] values (the usual state-space design), the whole sample is
-//!   one matrix of dense rows over a fixed-size local array kept across the frame; the
-//!   quantization constants are hoisted when all rows share them, with the overflow
-//!   kernel chosen once per frame.
+//!   one matrix of dense rows over a fixed-size local array kept across the frame. Each
+//!   row keeps its quantization constants beside its coefficients; the rows are grouped
+//!   by overflow kernel, and with one or two kernels (the usual design) both are chosen
+//!   once per frame. The next states are written into the sample buffer that the next
+//!   sample snapshots: no copy, no per-row dispatch.
 //! * **Values.** Inputs, states, signals, next states and outputs live in one array of
 //!   256 (or 65536) slots indexed by `u8` (`u16`) slots: no bounds check in the hot loop.
 //!
