@@ -28,6 +28,23 @@ impl Coverage {
     fn record(&mut self, d: &Design, c: &Compiled, sim: &Simulator) {
         self.add("designs", 1);
         for line in c.describe() {
+            // "fused R x W (N runs: ...)": three runs (all three overflow kernels) take the
+            // per-run dispatch (`fused_rows_of_three_kernels`: random designs rarely do).
+            if let Some(runs) = line
+                .strip_prefix("fused ")
+                .and_then(|l| l.split_once(" ("))
+                .and_then(|(_, r)| r.split_whitespace().next())
+                .and_then(|n| n.parse::<usize>().ok())
+            {
+                self.add(
+                    if runs > 2 {
+                        "fused 3+ runs"
+                    } else {
+                        "fused 1-2 runs"
+                    },
+                    1,
+                );
+            }
             if line.starts_with("i64") && !line.contains("dense") {
                 self.add("i64 sparse", 1);
             }
@@ -185,6 +202,7 @@ fn compiled_matches_simulator_classic_designs() {
         "i128",
         "dense",
         "fused",
+        "fused 1-2 runs",
         "i64 sparse",
         "in-range",
         "saturate",
@@ -377,4 +395,167 @@ fn huge_left_shift_takes_the_general_kernel() {
         let want = Simulator::new(&d).unwrap().run(&inputs).unwrap();
         assert_eq!(c.run(&inputs).unwrap(), want);
     }
+}
+
+/// The input range check (one pass per frame, specialized by input count and by whether
+/// every input shares one format) refuses exactly the codes outside each input's format,
+/// for one channel and for a bank, with mixed signed, unsigned and 64-bit formats.
+#[test]
+fn input_range_check_is_exact_per_format() {
+    let pool = [
+        Format::s(16, 15),
+        Format::u(8, 0),
+        Format::s(64, 0),
+        Format::s(3, 1),
+        Format::u(63, 2),
+    ];
+    let mut checked = 0;
+    for n_in in [1usize, 2, 3, 5, 9] {
+        for uniform in [false, true] {
+            let mut d = one_sum_design(
+                Format::s(16, 15),
+                (3, Format::s(4, 1)),
+                Format::s(16, 15),
+                Format::s(16, 15),
+                16,
+            );
+            let formats: Vec<Format> = (0..n_in)
+                .map(|i| {
+                    if uniform {
+                        pool[0]
+                    } else {
+                        pool[(i + 1) % pool.len()]
+                    }
+                })
+                .collect();
+            d.inputs = formats
+                .iter()
+                .enumerate()
+                .map(|(i, &f)| Port {
+                    name: format!("u{i}"),
+                    format: f,
+                })
+                .collect();
+            // The one sum reads input 0 only if its format keeps the sum in range.
+            if d.validate().is_err() {
+                continue;
+            }
+            let mid: Vec<i64> = formats.iter().map(|f| f.min_raw() as i64 / 2).collect();
+            for (i, f) in formats.iter().enumerate() {
+                let (lo, hi) = (f.min_raw(), f.max_raw());
+                for (code, ok) in [(lo, true), (hi, true), (lo - 1, false), (hi + 1, false)] {
+                    let Ok(code) = i64::try_from(code) else {
+                        continue;
+                    };
+                    for channels in [1usize, 3] {
+                        // Three samples; the code at sample 1 of the last channel.
+                        let mut frame = Vec::new();
+                        for k in 0..3 {
+                            for (j, &m) in mid.iter().enumerate() {
+                                for ch in 0..channels {
+                                    let hit = k == 1 && j == i && ch == channels - 1;
+                                    frame.push(if hit { code } else { m });
+                                }
+                            }
+                        }
+                        let want = if ok {
+                            Ok(())
+                        } else {
+                            Err(ModelError::InputOutOfRange { input: i })
+                        };
+                        let mut y = vec![0i64; 3 * channels];
+                        let got = if channels == 1 {
+                            d.compile().unwrap().process(&frame, &mut y)
+                        } else {
+                            CompiledBank::new(&d, channels)
+                                .unwrap()
+                                .process(&frame, &mut y)
+                        };
+                        assert_eq!(got, want, "{n_in} inputs {formats:?}: input {i} = {code}");
+                        checked += 1;
+                    }
+                }
+            }
+        }
+    }
+    // Every shape ran (none skipped by validate), out-of-range codes included.
+    assert!(checked >= 150, "only {checked} checks ran");
+}
+
+/// A fused design whose rows need all three overflow kernels (in range, saturate, wrap),
+/// interleaved in row order: the rows are grouped by kernel (three runs, the per-run
+/// dispatch) and still write their own states and outputs, `==` the simulator.
+#[test]
+fn fused_rows_of_three_kernels() {
+    let mut d = one_sum_design(
+        Format::s(8, 7),
+        (3, Format::s(4, 1)),
+        Format::s(8, 7),
+        Format::s(8, 7),
+        9,
+    );
+    let st = |i: usize| Register {
+        name: format!("x{i}"),
+        format: Format::s(8, 7),
+        note: String::new(),
+    };
+    d.states = (0..4).map(st).collect();
+    d.outputs.push(Port {
+        name: "y1".into(),
+        format: Format::s(8, 7),
+    });
+    d.coefficients.push(Coefficient {
+        name: "q".into(),
+        raw: 1,
+        format: Format::s(4, 2),
+        value: 0.25,
+    });
+    // (target, coefficient, overflow): 1.5 x u overflows s8.7 (saturate or wrap), 0.25 x u
+    // does not (in range).
+    let rows = [
+        (Target::State(0), 0, Overflow::Wrap),
+        (Target::State(1), 1, Overflow::Saturate),
+        (Target::State(2), 0, Overflow::Saturate),
+        (Target::State(3), 1, Overflow::Wrap),
+        (Target::Output(1), 0, Overflow::Wrap),
+    ];
+    let template = d.sums[0].clone();
+    d.sums.truncate(1); // output 0 = 1.5 (u + x0), saturating
+    for (target, coef, overflow) in rows {
+        let prev = match target {
+            Target::State(i) if i > 0 => Operand::State(i - 1),
+            _ => Operand::State(3),
+        };
+        let mut s = Sum {
+            target,
+            terms: vec![
+                Term {
+                    coef: Some(coef),
+                    operand: Operand::Input(0),
+                },
+                Term {
+                    coef: Some(1),
+                    operand: prev,
+                },
+            ],
+            overflow,
+            ..template.clone()
+        };
+        s.acc_width = d.required_acc_width(&s).unwrap();
+        d.sums.push(s);
+    }
+    d.validate().unwrap();
+    let mut c = d.compile().unwrap();
+    let fused = c.describe().into_iter().find(|l| l.starts_with("fused"));
+    assert!(
+        fused.as_deref().is_some_and(|l| l.contains("(3 runs")),
+        "{:?}",
+        c.describe()
+    );
+    let u: Vec<i64> = (0..200).map(|k| ((k * 37 + 11) % 256) - 128).collect();
+    let mut sim = Simulator::new(&d).unwrap();
+    assert_eq!(c.run(&u).unwrap(), sim.run(&u).unwrap());
+    assert_eq!(c.state(), sim.state());
+    let events = &sim.stats().overflow_events;
+    assert!(events.iter().filter(|&&n| n > 0).count() >= 4, "{events:?}");
 }
