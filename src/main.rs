@@ -807,6 +807,9 @@ fn design_once(
             o.name, o.format, e.predicted_rms[i], e.measured_rms[i], e.budget_rms, e.measured_max[i], e.bound_max[i], e.dc_error[i]
         );
     }
+    for why in &e.prediction_unreliable {
+        println!("  prediction unreliable: {why}");
+    }
     println!(
         "  architecture {}: {} ({} clock(s) per sample, latency {})",
         report.architecture,

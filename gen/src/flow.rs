@@ -214,11 +214,29 @@ pub type Progress<'a> = &'a mut dyn FnMut(usize, usize, &str);
 /// checked only there ([`VerificationReport::violations`]).
 fn verify_options(sol: &Solution) -> VerifyOptions {
     let bound = sol.analysis.outputs.iter().map(|o| o.bound_max).collect();
+    // Where the white-noise prediction is unreliable (correlated rounding of slowly moving
+    // states) the bit-true measurement is the figure the budget is checked with: measure it
+    // over a run long enough for the slow error to build up.
+    let unreliable = sol
+        .analysis
+        .outputs
+        .iter()
+        .any(|o| o.prediction_unreliable.is_some());
+    let d = VerifyOptions::default();
     VerifyOptions {
         bound_max: Some(bound),
-        ..VerifyOptions::default()
+        noise_samples: if unreliable {
+            UNRELIABLE_NOISE_SAMPLES.max(d.noise_samples)
+        } else {
+            d.noise_samples
+        },
+        ..d
     }
 }
+
+/// Samples of the bit-true noise run of a design whose RMS prediction is unreliable
+/// (`OutputAnalysis::prediction_unreliable`): one time constant of poles 1e-6 from z = 1.
+pub const UNRELIABLE_NOISE_SAMPLES: usize = 1 << 20;
 
 /// The structure-independent floor of the RMS budget: an output port with a given format
 /// rounds, whatever comes before it. One error, naming it, when that alone reaches the

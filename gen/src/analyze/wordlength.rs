@@ -327,6 +327,12 @@ pub struct OutputAnalysis {
     /// filter settles to a fixed point: `sum_k |DC(e_k -> y)| max|e_k| + sum_i |DC gain
     /// error_i| max|u_i|` (`budget.output_error_dc` is checked against it).
     pub dc_bound: f64,
+    /// `Some(why)` when the white-noise roundoff model behind `predicted_rms` cannot be
+    /// trusted for this output ([`correlated_rounding`]): a quantizer whose rounding is
+    /// barely dithered by the fresh input of each sample feeds a path that amplifies slow
+    /// errors, so its errors are correlated with the slowly moving state, not white.
+    /// Rely on the bit-true measurement there.
+    pub prediction_unreliable: Option<String>,
 }
 
 impl OutputAnalysis {
@@ -601,6 +607,7 @@ pub fn analyze(dp: &FloatDatapath, req: &Requirements, q: &[QSum]) -> Result<Ana
             noise_gain: (0..p).map(|o| h2e[(o, j)]).collect(),
         });
     }
+    let split = RoundingSplit::of(&qdp, &sys, &inputs, q);
     let mut outputs = Vec::with_capacity(p);
     for o in 0..p {
         let so = sys.output_sum[o];
@@ -633,6 +640,17 @@ pub fn analyze(dp: &FloatDatapath, req: &Requirements, q: &[QSum]) -> Result<Ana
             drift,
             dc_gain_error: (0..m).map(|i| ddc[(o, i)]).collect(),
             dc_bound: dc_bound * (1.0 + 1e-9),
+            prediction_unreliable: correlated_rounding(&CorrelationInputs {
+                names: &(0..ns).map(|j| target_name(dp, req, j)).collect::<Vec<_>>(),
+                fresh: &split.fresh,
+                slow_step: &split.slow_step,
+                inputs: &inputs,
+                lsb: &q.iter().map(|s| 2f64.powi(-s.frac)).collect::<Vec<_>>(),
+                errs: &errs,
+                l1: &(0..ns).map(|k| l1[(so, m + k)]).collect::<Vec<_>>(),
+                h2: &(0..ns).map(|k| h2e[(o, k)]).collect::<Vec<_>>(),
+                predicted_rms: mse.sqrt(),
+            }),
         });
     }
     Ok(Analysis {
@@ -641,6 +659,237 @@ pub fn analyze(dp: &FloatDatapath, req: &Requirements, q: &[QSum]) -> Result<Ana
         quantized_max_radius: qr,
         float_max_radius: float_r,
     })
+}
+
+/// Harmonics of the rounding sawtooth summed by [`conditional_mean_bound`].
+const SAWTOOTH_HARMONICS: usize = 256;
+
+/// How far the mean of one rounding error can move with the part of the sum that is not
+/// fresh (the state part, which changes slowly in a heavily oversampled filter), when the
+/// fresh part of each sample is `fresh[i] * u_i` with `u_i` uniform over the codes of
+/// `inputs[i]`: rounding `t` to the LSB `q` errs by the sawtooth
+/// `sum_k (-1)^k q/(pi k) sin(2 pi k t / q)`; averaged over the fresh part each harmonic is
+/// multiplied by the fresh part's characteristic function at `2 pi k / q`, so the conditional
+/// mean is at most `q/pi sum_k |phi(k)|/k` (the first [`SAWTOOTH_HARMONICS`] harmonics,
+/// capped at `max_abs`). A fresh part spread over many LSBs gives almost 0 (the white model
+/// holds); one spread over about an LSB or less gives a few percent of `q` and more.
+pub fn conditional_mean_bound(fresh: &[f64], inputs: &[Format], q: f64, max_abs: f64) -> f64 {
+    let mut sum = 0.0;
+    for k in 1..=SAWTOOTH_HARMONICS {
+        let mut phi = 1.0f64;
+        for (&g, f) in fresh.iter().zip(inputs) {
+            if g == 0.0 {
+                continue;
+            }
+            // uniform over N codes of LSB L: |sin(N th/2) / (N sin(th/2))|, th = 2 pi k g L / q
+            let n = (f.max_raw() - f.min_raw() + 1) as f64;
+            let th = std::f64::consts::TAU * k as f64 * g * f.lsb() / q;
+            let den = n * (th / 2.0).sin();
+            phi *= if den.abs() < 1e-300 {
+                1.0
+            } else {
+                ((n * th / 2.0).sin() / den).abs().min(1.0)
+            };
+        }
+        sum += phi / k as f64;
+    }
+    (q / std::f64::consts::PI * sum).min(max_abs)
+}
+
+/// Samples of the float simulation that measures how far the slow part of each sum moves
+/// per sample ([`RoundingSplit`]).
+const SLOW_STEP_SAMPLES: usize = 4096;
+
+/// The value each sum rounds, split into what rounding can see: terms that are exact
+/// multiples of the sum's LSB (a coefficient of one on a state of the same LSB, ...) drop
+/// out; the rest is a fresh part (this sample's inputs, `fresh[j][i] u_i`) and a slow part
+/// (the states, through signals too). `slow_step[j]` is the standard deviation of the slow
+/// part's change from one sample to the next as the rounding sees it (each operand code
+/// counted by its distance from a whole LSB of the sum), in LSBs, from a float simulation
+/// of the quantized datapath on uniform full-range inputs ([`SLOW_STEP_SAMPLES`], the
+/// second half; a slow filter has not reached its steady state by then, so the figure errs
+/// low, towards declaring a prediction unreliable).
+struct RoundingSplit {
+    fresh: Vec<Vec<f64>>,
+    slow_step: Vec<f64>,
+}
+
+impl RoundingSplit {
+    fn of(
+        qdp: &FloatDatapath,
+        sys: &crate::realize::float_datapath::NodeSystem,
+        inputs: &[Format],
+        q: &[QSum],
+    ) -> RoundingSplit {
+        let (n, m) = (sys.a.nrows(), sys.b.ncols());
+        let fracs: Vec<i32> = q.iter().map(|s| s.frac).collect();
+        let mut fresh = Vec::with_capacity(qdp.sums.len());
+        let mut slow_rows = Vec::with_capacity(qdp.sums.len());
+        for (j, sum) in qdp.sums.iter().enumerate() {
+            let mut ru = vec![0.0; m];
+            let mut rx = vec![0.0; n];
+            for (t, term) in sum.terms.iter().enumerate() {
+                let Some(c) = q[j].coefs[t] else { continue };
+                let of = operand_frac(qdp, inputs, &fracs, term.operand);
+                if c.frac + of <= q[j].frac {
+                    continue; // an exact multiple of the LSB: invisible to the rounding
+                }
+                // The operand moves by whole codes of its LSB; the rounding sees each code as
+                // `c q_op / q` LSB, i.e. only its distance `g` from an integer (a coefficient
+                // near 1 on a state of the same LSB moves the rounded fraction by `(c - 1)`
+                // per code, however far the state moves).
+                let ratio = term.coef * 2f64.powi(q[j].frac - of);
+                let g = (ratio - ratio.round()) * 2f64.powi(of); // LSBs of the sum per unit
+                match term.operand {
+                    Operand::Input(i) => ru[i] += term.coef,
+                    Operand::State(i) => rx[i] += g,
+                    Operand::Signal(k) => {
+                        let w = writer(qdp, qforge_model::Target::Signal(k));
+                        for (i, r) in rx.iter_mut().enumerate() {
+                            *r += g * sys.cn[(w, i)];
+                        }
+                        for (i, r) in ru.iter_mut().enumerate() {
+                            *r += term.coef * sys.dn[(w, i)];
+                        }
+                    }
+                }
+            }
+            fresh.push(ru);
+            slow_rows.push(rx);
+        }
+        // x <- A x + B u on uniform full-range inputs (splitmix64, fixed seed)
+        let mut seed: u64 = 0x5eed_0fc0_1012;
+        let mut next = || {
+            seed = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = seed;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            z ^ (z >> 31)
+        };
+        let mut x = vec![0.0; n];
+        let mut slow_prev: Vec<f64> = vec![0.0; slow_rows.len()];
+        let mut acc = vec![(0.0f64, 0.0f64); slow_rows.len()];
+        let mut count = 0.0;
+        for k in 0..SLOW_STEP_SAMPLES {
+            let slow: Vec<f64> = slow_rows
+                .iter()
+                .map(|r| r.iter().zip(&x).map(|(a, b)| a * b).sum())
+                .collect();
+            if k > SLOW_STEP_SAMPLES / 2 {
+                for (j, (a, b)) in acc.iter_mut().enumerate() {
+                    let d = slow[j] - slow_prev[j];
+                    *a += d;
+                    *b += d * d;
+                }
+                count += 1.0;
+            }
+            slow_prev = slow;
+            let u: Vec<f64> = inputs
+                .iter()
+                .map(|f| {
+                    let span = (f.max_raw() - f.min_raw() + 1) as u128;
+                    let r = ((next() as u128 * span) >> 64) as i128 + f.min_raw();
+                    r as f64 * f.lsb()
+                })
+                .collect();
+            let mut nx = vec![0.0; n];
+            for (i, v) in nx.iter_mut().enumerate() {
+                *v = (0..n).map(|l| sys.a[(i, l)] * x[l]).sum::<f64>()
+                    + (0..m).map(|l| sys.b[(i, l)] * u[l]).sum::<f64>();
+            }
+            x = nx;
+        }
+        let slow_step = acc
+            .iter()
+            .map(|(a, b)| (b / count - (a / count).powi(2)).max(0.0).sqrt())
+            .collect();
+        RoundingSplit { fresh, slow_step }
+    }
+}
+
+/// What [`correlated_rounding`] needs of one output's analysis (per sum `j`).
+pub struct CorrelationInputs<'a> {
+    /// Sum names.
+    pub names: &'a [String],
+    /// Per sum, the gain from every input of the part of its value that changes with this
+    /// sample's inputs (terms that are exact multiples of its LSB left out).
+    pub fresh: &'a [Vec<f64>],
+    /// Per sum, the standard deviation of the per-sample change of the rest (the slowly
+    /// moving state part), in its LSBs.
+    pub slow_step: &'a [f64],
+    /// Input formats.
+    pub inputs: &'a [Format],
+    /// Per sum, its LSB.
+    pub lsb: &'a [f64],
+    /// Per sum, its rounding error.
+    pub errs: &'a [RoundingError],
+    /// Per sum, L1(e_j -> output).
+    pub l1: &'a [f64],
+    /// Per sum, H2(e_j -> output).
+    pub h2: &'a [f64],
+    /// The white-noise prediction of the output.
+    pub predicted_rms: f64,
+}
+
+/// Whether the white-noise roundoff model can be trusted for one output. Each rounding
+/// error is modelled as white with variance `q^2/12`; that holds when the fresh input of
+/// each sample spreads the value being rounded over many LSBs. When it does not, the
+/// error's mean follows the slowly moving state part ([`conditional_mean_bound`]: up to
+/// `mu_j`), and a path that amplifies slow errors more than white ones (`L1 > H2` from the
+/// error to the output) turns it into an output error of up to
+/// `mu_j sqrt(L1_j^2 - H2_j^2)` beyond the white prediction, unless the slow part itself
+/// moves by a good fraction of an LSB per sample (`slow_step`: the factor
+/// `exp(-2 pi^2 step^2)`, the one-step correlation of the first harmonic). When the sum of those over the
+/// sums exceeds the prediction itself, the prediction is unreliable; the reason names the
+/// worst sum. (Measured on the corpus' 10 Hz notch at 1 MSPS: the state whose fresh input
+/// spans 2.9 LSB has 2.7x the white power at low frequency, and the output error over 2^20
+/// samples is 1.8 dB above the white prediction.)
+pub fn correlated_rounding(c: &CorrelationInputs) -> Option<String> {
+    let mut total = 0.0;
+    let mut worst: Option<(usize, f64, f64)> = None;
+    for j in 0..c.errs.len() {
+        let e = &c.errs[j];
+        if e.dropped <= 0 || e.var == 0.0 {
+            continue;
+        }
+        let excess = (c.l1[j].powi(2) - c.h2[j].powi(2)).max(0.0).sqrt();
+        if excess == 0.0 {
+            continue;
+        }
+        let mu = conditional_mean_bound(&c.fresh[j], c.inputs, c.lsb[j], e.max_abs);
+        // A slow part that moves by a good fraction of an LSB per sample decorrelates the
+        // conditional mean from one sample to the next (white again): the first harmonic's
+        // correlation over one step, for a Gaussian step of that deviation.
+        let step = c.slow_step[j];
+        let corr = (-2.0 * std::f64::consts::PI.powi(2) * step * step).exp();
+        let part = mu * excess * corr;
+        total += part;
+        if worst.is_none_or(|(_, p, _)| part > p) {
+            worst = Some((j, part, mu));
+        }
+    }
+    let (j, part, mu) = worst?;
+    if total <= c.predicted_rms {
+        return None;
+    }
+    let spread: f64 = c.fresh[j]
+        .iter()
+        .zip(c.inputs)
+        .map(|(g, f)| (g * f.max_abs() * 2.0 / c.lsb[j]).abs())
+        .sum();
+    Some(format!(
+        "correlated rounding: the fresh input of each sample spreads {}'s rounding over {spread:.3} LSB \
+         and the rest of it moves by {:.3} LSB per sample, so its error's mean follows the slowly moving \
+         state (up to {:.2e} LSB); the path to the output \
+         amplifies slow errors (L1 {:.3e} against H2 {:.3e}): up to {part:.3e} ({total:.3e} over every sum) \
+         beside the white-noise prediction {:.3e}; rely on the bit-true measurement",
+        c.names[j],
+        c.slow_step[j],
+        mu / c.lsb[j],
+        c.l1[j],
+        c.h2[j],
+        c.predicted_rms
+    ))
 }
 
 /// Transfer matrices at one frequency: noise to outputs, inputs to states, inputs to signals.
@@ -1004,6 +1253,57 @@ fn fir_sensitivities(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The conditional-mean bound of a rounding: the corpus notch's state x0 (fresh input
+    /// `-2.2217e-5 u`, `u` in s16.15, LSB 2^-16: a spread of 2.9 LSB) against its x1
+    /// (`-1.447e-3 u`: 190 LSB) and a sum without fresh input (fully correlated).
+    #[test]
+    fn conditional_mean_follows_the_fresh_spread() {
+        let f = [Format::s(16, 15)];
+        let q = 2f64.powi(-16);
+        let x0 = conditional_mean_bound(&[-2.221653647887654e-5], &f, q, q / 2.0) / q;
+        let x1 = conditional_mean_bound(&[-1.4470304562391064e-3], &f, q, q / 2.0) / q;
+        let none = conditional_mean_bound(&[0.0], &f, q, q / 2.0) / q;
+        // independently: numpy, the same sum (0.02451 and 6.81e-4)
+        assert!((x0 - 0.02451).abs() < 2e-4, "{x0}");
+        assert!((x1 - 6.81e-4).abs() < 2e-5, "{x1}");
+        assert_eq!(none, 0.5);
+    }
+
+    /// The notch's state x0 (path L1 440, H2 0.707) makes its white-noise prediction
+    /// unreliable; the same rounding into a memoryless path (L1 = H2), with a slow part
+    /// that moves by 2 LSB per sample, or dithered over
+    /// 35600 LSB by a fresh input, does not.
+    #[test]
+    fn correlated_rounding_is_declared_where_slow_paths_amplify_it() {
+        let f = [Format::s(16, 15)];
+        let q = 2f64.powi(-16);
+        let e = RoundingError::new(54, 16, Rounding::Nearest);
+        let names = vec!["x0".to_string()];
+        let check = |fresh: f64, l1: f64, h2: f64, slow: f64| {
+            correlated_rounding(&CorrelationInputs {
+                names: &names,
+                fresh: &[vec![fresh]],
+                slow_step: &[slow],
+                inputs: &f,
+                lsb: &[q],
+                errs: &[e],
+                l1: &[l1],
+                h2: &[h2],
+                predicted_rms: 4.95e-6,
+            })
+        };
+        // x0 of the notch: its slow part a01 x1 moves by 0.003 LSB per sample
+        let why = check(-2.221653647887654e-5, 440.0, 0.707, 0.003).expect("declared unreliable");
+        assert!(
+            why.starts_with("correlated rounding") && why.contains("x0"),
+            "{why}"
+        );
+        assert_eq!(check(-2.221653647887654e-5, 0.707, 0.707, 0.003), None);
+        assert_eq!(check(0.2718281828, 440.0, 0.707, 0.003), None);
+        // the same rounding with a slow part that moves by 2 LSB per sample: white again
+        assert_eq!(check(-2.221653647887654e-5, 440.0, 0.707, 2.0), None);
+    }
 
     /// The FIR sensitivities in the time domain equal the frequency grid's, on a
     /// pre-adder (signals) and a transposed (noise through states) FIR datapath.

@@ -149,6 +149,11 @@ pub struct ErrorReport {
     /// `budget.overflow_sigma` (with `saturate_internal`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub overflow_sigma: Option<f64>,
+    /// Outputs whose `predicted_rms` the white-noise roundoff model cannot be trusted for,
+    /// each `"<output>: <why>"` (correlated rounding in a heavily oversampled filter; the
+    /// measured RMS is the figure to use). Absent when every prediction holds.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub prediction_unreliable: Vec<String>,
 }
 
 /// Pole radii.
@@ -357,6 +362,15 @@ pub fn build(spec: &Spec, o: &Outcome) -> Report {
             dc_bound: per(&|x| x.dc_bound),
             overflow: spec.budget.overflow.name().to_string(),
             overflow_sigma: spec.budget.overflow_sigma,
+            prediction_unreliable: a
+                .outputs
+                .iter()
+                .filter_map(|x| {
+                    x.prediction_unreliable
+                        .as_ref()
+                        .map(|why| format!("{}: {why}", x.name))
+                })
+                .collect(),
         },
         poles: PolesReport {
             float_max_radius: a.float_max_radius,
