@@ -317,6 +317,7 @@ equivalence_tests! {
     equivalence_delta_modal => "delta_modal",
     equivalence_delta_balanced => "delta_balanced",
     equivalence_sos_cascade => "sos_cascade",
+    equivalence_delta_sos => "delta_sos",
     equivalence_sos_given => "sos_given",
     equivalence_fir_direct => "fir_direct",
     equivalence_fir_transposed => "fir_transposed",
@@ -677,6 +678,7 @@ fn oversampled_zoh_modal_and_delta_forms() {
         "balanced",
         "delta_modal",
         "delta_balanced",
+        "delta_sos",
     ] {
         assert_eq!(
             equivalence_tier_on(name, oversampled_systems()),
@@ -728,5 +730,81 @@ fn oversampled_zoh_modal_and_delta_forms() {
                 }
             }
         }
+    }
+    // delta_sos: the sections of sos_cascade (the same multipliers), every state an
+    // accumulator (one weight-one self term), and the feedback coefficients `-α_j` on the
+    // section output small (the poles' distances from z = 1), where DF2T's are near -2, 1.
+    let dsos = (structure("delta_sos").build)(&c).unwrap();
+    let sos = (structure("sos_cascade").build)(&c).unwrap();
+    assert_eq!(
+        structures::multiplier_count(&dsos),
+        structures::multiplier_count(&sos)
+    );
+    assert_eq!(dsos.n_states(), 5);
+    for sum in &dsos.sums {
+        let Target::State(i) = sum.target else {
+            continue;
+        };
+        let selfs = sum
+            .terms
+            .iter()
+            .filter(|t| t.operand == Operand::State(i))
+            .collect::<Vec<_>>();
+        assert_eq!(selfs.len(), 1, "delta_sos state {i}");
+        assert_eq!(selfs[0].coef, 1.0, "delta_sos state {i}");
+        let fb: Vec<f64> = sum
+            .terms
+            .iter()
+            .filter(|t| matches!(t.operand, Operand::Signal(_)) && t.coef < 0.0)
+            .map(|t| t.coef)
+            .collect();
+        assert!(
+            !fb.is_empty() && fb.iter().all(|a| a.abs() < 1e-4),
+            "delta_sos state {i}: feedback {fb:?}"
+        );
+    }
+}
+
+/// The 10 Hz notch at 1 MSPS (poles 1.05e-6 inside the unit circle): `delta_sos` is
+/// offered and equivalent, and its denominator coefficients are the distances of the
+/// shift-operator ones from their z = 1 values to 1e-12 relative, checked against values
+/// computed exactly from the spec's doubles (`2 + a1` and `(1 + a1) + a2`: each addition
+/// is exact by Sterbenz's lemma), not against the roots the structure is built from. (The
+/// same sums formed from the roots' shift coefficients, `1 - 2 Re p + |p|^2`, can be off by
+/// up to ~5e-8 relative: their rounding of 1e-16 against `α_2 = 3.9e-9`; measured 2e-16 here.)
+#[test]
+fn delta_sos_of_a_notch_keeps_the_distances_from_one() {
+    let notch = || -> System {
+        let (ss, k, st) = from_spec_at(
+            "type = \"transfer_function\"\nnum = [0.9999989528035454, -1.9999979016592533, 0.9999989528035454]\nden = [1.0, -1.9999979016592533, 0.9999979056070909]",
+            1e6,
+        );
+        ("notch10_1msps".into(), ss, k, st)
+    };
+    assert_eq!(
+        equivalence_tier_on("delta_sos", vec![notch()]),
+        ["notch10_1msps"]
+    );
+    let sys = notch();
+    let dp = (structure("delta_sos").build)(&ctx(&sys)).unwrap();
+    let (a1, a2) = (-1.9999979016592533f64, 0.9999979056070909f64);
+    let want = [2.0 + a1, (1.0 + a1) + a2];
+    for (j, w) in want.iter().enumerate() {
+        let got = dp
+            .sums
+            .iter()
+            .find(|s| s.target == Target::State(j))
+            .unwrap()
+            .terms
+            .iter()
+            .find(|t| t.operand == Operand::Signal(0))
+            .map(|t| -t.coef)
+            .unwrap();
+        println!("alpha_{}: {got:.17e} exact {w:.17e}", j + 1);
+        assert!(
+            ((got - w) / w).abs() <= 1e-12,
+            "alpha_{} = {got:e}, exact {w:e}",
+            j + 1
+        );
     }
 }

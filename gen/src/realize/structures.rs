@@ -13,6 +13,10 @@
 //!   `[[σ, ω], [-ω, σ]]`, each state scaled to unit L2 gain from the inputs.
 //! - `sos_cascade`: SISO IIR as a cascade of DF2T second-order sections (and one
 //!   first-order section for odd order), L1-scaled between sections.
+//! - `delta_sos`: SISO IIR with a pole near z = 1: the same sections (pairing, order,
+//!   L1 scaling) as `sos_cascade`, each a delta-operator DF2T section
+//!   ([`delta_cascade_datapath`]): every state an accumulator `s <- s + ...`, the
+//!   coefficients the small distances of the roots from z = 1.
 //! - `sos_given`: an `sos` spec's own sections, in the given order and pairing, as DF2T
 //!   sections L1-scaled between sections.
 //! - `fir_direct`, `fir_transposed`: SISO FIR tapped delay lines.
@@ -94,7 +98,7 @@ pub struct Structure {
     pub build: fn(&Context) -> Result<FloatDatapath, String>,
 }
 
-static STRUCTURES: [Structure; 10] = [
+static STRUCTURES: [Structure; 11] = [
     Structure {
         name: "given",
         doc: "the state space (A, B, C, D) as given",
@@ -142,6 +146,12 @@ static STRUCTURES: [Structure; 10] = [
         build: sos_cascade,
     },
     Structure {
+        name: "delta_sos",
+        doc: "SISO IIR: cascade of delta-operator DF2T sections (Kauraniemi et al.), for poles near z = 1",
+        applies: |c| is_siso(c.ss) && c.ss.n_states() > 0 && !is_fir(c) && oversampled(c),
+        build: delta_sos,
+    },
+    Structure {
         name: "sos_given",
         doc: "an sos spec's own sections as given (DF2T), L1-scaled between sections",
         applies: |c| !is_fir(c) && c.structure.is_some_and(|s| s.sos.is_some()),
@@ -187,10 +197,24 @@ fn modal_state_space(c: &Context) -> Result<StateSpace, String> {
 /// A pole closer than this to z = 1 makes the delta-operator structures applicable.
 pub const DELTA_NEAR_ONE: f64 = 1e-3;
 
+/// Whether the delta-operator structures are offered at all ([`set_delta_forms`]).
+static DELTA_FORMS: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(true);
+
+/// Offers (the default) or leaves out the delta-operator structures (`delta_modal`,
+/// `delta_balanced`, `delta_sos`) for the rest of the process: `qforge design --no-delta`,
+/// to measure what they save.
+pub fn set_delta_forms(on: bool) {
+    DELTA_FORMS.store(on, std::sync::atomic::Ordering::Relaxed);
+}
+
 /// Whether some pole lies within [`DELTA_NEAR_ONE`] of z = 1 (a highly oversampled
 /// filter): there the shift-operator coefficients crowd against 1 and the delta operator
-/// `delta = (z - 1)` keeps their distance from 1 as the coefficient instead.
+/// `delta = (z - 1)` keeps their distance from 1 as the coefficient instead. Always false
+/// when the delta forms are switched off ([`set_delta_forms`]).
 fn oversampled(c: &Context) -> bool {
+    if !DELTA_FORMS.load(std::sync::atomic::Ordering::Relaxed) {
+        return false;
+    }
     let near = |p: &Complex<f64>| (p - Complex::new(1.0, 0.0)).norm() < DELTA_NEAR_ONE;
     match c.structure.and_then(|s| s.poles.as_ref()) {
         Some(poles) => poles.iter().any(near),
@@ -1024,14 +1048,25 @@ pub fn sections_from_roots(
 /// poles and zeros of the (well-conditioned) reference state space when only the poles are
 /// known (ZOH); else from the balanced realization.
 fn context_sections(c: &Context) -> Result<(Vec<Section>, f64), String> {
+    let (poles, zeros, k) = context_roots(c)?;
+    sections_from_roots(&poles, &zeros, k)
+}
+
+/// The poles, zeros and gain of a SISO context, as [`context_sections`] takes them.
+type Roots = (Vec<Complex<f64>>, Vec<Complex<f64>>, f64);
+
+fn context_roots(c: &Context) -> Result<Roots, String> {
     if let Some(z) = c.zpk() {
-        return sections_from_roots(&z.poles, &z.zeros, z.gain);
+        return Ok((z.poles.clone(), z.zeros.clone(), z.gain));
     }
     if let Some(poles) = c.structure.and_then(|s| s.poles.as_ref()) {
         let (zeros, k) = siso_zeros(&c.ss.diagonally_balanced())?;
-        return sections_from_roots(poles, &zeros, k);
+        return Ok((poles.clone(), zeros, k));
     }
-    sos_sections(c.ss)
+    let (base, _) = balanced_realization(c.ss).map_err(|e| format!("sos: {e}"))?;
+    let poles = base.poles().map_err(|e| format!("sos: poles: {e}"))?;
+    let (zeros, k) = siso_zeros(&base)?;
+    Ok((poles, zeros, k))
 }
 
 /// The DF2T cascade: section `i` writes signal `w_i` (`w_i = b0 in + s1`,
@@ -1129,6 +1164,193 @@ fn sos_cascade(c: &Context) -> Result<FloatDatapath, String> {
     let (mut s, k) = context_sections(c)?;
     scale_sections(&mut s, k)?;
     Ok(cascade_datapath(&s, "sos_cascade"))
+}
+
+// ---------------------------------------------------------------------------------------
+// Delta-operator second-order sections.
+
+/// One delta-operator section `g Π(δ + 1 - z_j) / Π(δ + 1 - p_i)` with `δ = z - 1`:
+/// `H = (β_0 δ^m + ... + β_m) / (δ^m + α_1 δ^(m-1) + ... + α_m)`, the gain in `beta`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DeltaSection {
+    /// Numerator, `order + 1` coefficients of `δ^(m-k)` (leading zeros for fewer zeros).
+    pub beta: Vec<f64>,
+    /// Denominator, `order + 1` coefficients, `alpha[0] = 1`: `α_1 = Σ (1 - p_i)`,
+    /// `α_2 = Π (1 - p_i)` for a second-order section.
+    pub alpha: Vec<f64>,
+}
+
+/// Real coefficients of `Π (δ - (r_i - 1))`, descending powers of `δ`, from the roots'
+/// distances to z = 1 (`r - 1` is exact in floating point for `r` near 1), so that a pole
+/// 1e-6 from z = 1 gives `α_2 ~ 1e-12` to full relative precision, never `1 + a_1 + a_2`
+/// (a difference of numbers near 1 and 2 that leaves a handful of correct digits).
+fn poly_delta(roots: &[Complex<f64>]) -> Vec<f64> {
+    let shifted: Vec<Complex<f64>> = roots.iter().map(|r| r - 1.0).collect();
+    poly_z1(&shifted)
+}
+
+/// A conjugate zero pair on the unit circle (`||z|^2 - 1| <= 1e-9`, the tolerance at which
+/// the optimizer ties DF2T's `b0 = b2`), `e^(±iw)`, in delta form: `δ^2 + v δ + v` with
+/// `v = |1 - z|^2 = 4 sin^2(w / 2)` from the angle (full relative precision for a zero
+/// 1e-9 from z = 1), both coefficients exactly equal, so that the optimizer ties them
+/// ([`crate::optimize::ties`]) and the quantized zeros stay on the circle, as DF2T's do.
+fn unit_circle_pair(z: &[Complex<f64>]) -> Option<Vec<f64>> {
+    match z {
+        [a, b] if a.im != 0.0 && *b == a.conj() && (a.norm_sqr() - 1.0).abs() <= 1e-9 => {
+            let h = (2.0 * (0.5 * a.im.atan2(a.re)).sin()).powi(2);
+            Some(vec![1.0, h, h])
+        }
+        _ => None,
+    }
+}
+
+/// The unscaled delta sections of roots and a gain: the pairing and order of
+/// [`sections_from_roots`] (the sections of `sos_cascade`), each section's polynomials in
+/// `δ = z - 1` taken from its roots ([`poly_delta`]).
+pub fn delta_sections_from_roots(
+    poles: &[Complex<f64>],
+    zeros: &[Complex<f64>],
+    k: f64,
+) -> Result<(Vec<DeltaSection>, f64), String> {
+    let poles = crate::math::sections::exact_conjugates(poles, 1e-12)
+        .map_err(|e| format!("delta_sos: poles: {e}"))?;
+    let zeros = crate::math::sections::exact_conjugates(zeros, 1e-12)
+        .map_err(|e| format!("delta_sos: zeros: {e}"))?;
+    let groups = pair_sections(&poles, &zeros)?;
+    let sections = groups
+        .into_iter()
+        .map(|(p, z)| {
+            let mut beta = vec![0.0; p.len() - z.len()];
+            beta.extend(unit_circle_pair(&z).unwrap_or_else(|| poly_delta(&z)));
+            DeltaSection {
+                beta,
+                alpha: poly_delta(&p),
+            }
+        })
+        .collect();
+    Ok((sections, k))
+}
+
+/// The delta-operator DF2T cascade (the δDFIIt of Kauraniemi, Laakso, Hartimo and Ovaska,
+/// IEEE TCAS-II 45(1), 1998; the delta operator of Middleton and Goodwin): section `i`
+/// writes `w_i = β_0 in + s_1`, and each state is an accumulator (`δ^-1`),
+/// `s_j <- s_j + β_j in - α_j w_i + s_(j+1)`, the last `s_m <- s_m + β_m in - α_m w_i`;
+/// the self term and the chained state are exact weights of one (adders). The output
+/// copies the last signal.
+///
+/// Why this form, not a delta state space per section (`x + (A_s - I) x + B_s u`): both
+/// keep the dynamics as the roots' small distances from z = 1, but here the multipliers
+/// read only the section's input and output (5 per biquad, as DF2T), never the states,
+/// so the extra integer and fraction bits an accumulator near z = 1 needs cost adder
+/// bits, not DSP blocks; a delta state space per section reads each state in 4 products
+/// (9 per biquad) and its multiplier operand is the whole state. Against the shift DF2T
+/// the states gain a factor of `1 - p` in roundoff: a rounding error of the last state
+/// reaches the output through `1 / D(δ)` with its dynamics unchanged, but that state now
+/// carries only `α_1 w - β_1 in` (of the size of `1 - p`) where the shift form's carries
+/// the whole signal, so the same noise costs `log2(1 / (1 - p))` bits fewer; and the
+/// coefficients `α_1 ~ 2 (1 - p)`, `α_2 ~ (1 - p)^2` need their relative precision only,
+/// where `a_1 ~ -2`, `a_2 ~ 1` need an absolute precision of `(1 - p)^2`. The delta state
+/// space of the whole filter is the registry's `delta_modal` / `delta_balanced`.
+pub fn delta_cascade_datapath(sections: &[DeltaSection], realization: &str) -> FloatDatapath {
+    let mut sums = Vec::new();
+    let mut state_names = Vec::new();
+    let mut signal_names = Vec::new();
+    let term = |coef: f64, operand: Operand| FTerm { coef, operand };
+    for (i, s) in sections.iter().enumerate() {
+        let input = if i == 0 {
+            Operand::Input(0)
+        } else {
+            Operand::Signal(i - 1)
+        };
+        let w = Operand::Signal(i);
+        let m = s.alpha.len() - 1;
+        let s0 = state_names.len();
+        for j in 0..m {
+            state_names.push(format!("d{i}_{}", j + 1));
+        }
+        signal_names.push(format!("w{i}"));
+        let mut t = Vec::new();
+        if s.beta[0] != 0.0 {
+            t.push(term(s.beta[0], input));
+        }
+        if m > 0 {
+            t.push(term(1.0, Operand::State(s0)));
+        }
+        sums.push(FSum {
+            target: Target::Signal(i),
+            terms: t,
+        });
+        for j in 0..m {
+            let mut t = vec![term(1.0, Operand::State(s0 + j))];
+            if s.beta[j + 1] != 0.0 {
+                t.push(term(s.beta[j + 1], input));
+            }
+            if s.alpha[j + 1] != 0.0 {
+                t.push(term(-s.alpha[j + 1], w));
+            }
+            if j + 1 < m {
+                t.push(term(1.0, Operand::State(s0 + j + 1)));
+            }
+            sums.push(FSum {
+                target: Target::State(s0 + j),
+                terms: t,
+            });
+        }
+    }
+    sums.push(FSum {
+        target: Target::Output(0),
+        terms: vec![FTerm {
+            coef: 1.0,
+            operand: Operand::Signal(sections.len() - 1),
+        }],
+    });
+    FloatDatapath {
+        realization: realization.into(),
+        n_inputs: 1,
+        n_outputs: 1,
+        state_names,
+        signal_names,
+        sums,
+    }
+}
+
+/// [`scale_sections`] for delta sections: the numerators scaled so that the L1 norm from
+/// the input to every section output but the last is 1 (measured on the delta cascade
+/// itself), the last section taking the rest of the gain `k`.
+pub fn scale_delta_sections(sections: &mut [DeltaSection], k: f64) -> Result<(), String> {
+    let mut acc = 1.0;
+    let last = sections.len() - 1;
+    for i in 0..last {
+        let l1 = delta_cascade_datapath(&sections[..=i], "partial")
+            .node_system()?
+            .io_system()
+            .l1_norm();
+        if !l1.converged || l1.norm[(0, 0)].is_nan() || l1.norm[(0, 0)] <= 0.0 {
+            return Err(format!(
+                "delta_sos: L1 norm of the first {} sections did not converge",
+                i + 1
+            ));
+        }
+        let g = 1.0 / l1.norm[(0, 0)];
+        sections[i].beta.iter_mut().for_each(|b| *b *= g);
+        acc *= g;
+    }
+    let g = k / acc;
+    sections[last].beta.iter_mut().for_each(|b| *b *= g);
+    Ok(())
+}
+
+/// The `delta_sos` datapath of a SISO IIR context (the registry's builder), also where the
+/// registry would not offer it (no pole near z = 1): the random co-simulation builds it
+/// on its filters so that every backend runs this structure.
+pub fn delta_sos(c: &Context) -> Result<FloatDatapath, String> {
+    let (poles, zeros, k) = context_roots(c)?;
+    let (mut s, k) = delta_sections_from_roots(&poles, &zeros, k)?;
+    if s.is_empty() {
+        return Err("delta_sos: no sections".into());
+    }
+    scale_delta_sections(&mut s, k)?;
+    Ok(delta_cascade_datapath(&s, "delta_sos"))
 }
 
 /// An `sos` spec's sections as given (normalized to `a0 = 1`; a section with `a2 = b2 = 0`
