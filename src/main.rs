@@ -89,6 +89,10 @@ enum Command {
         /// Worker threads (0: one per core, at most 4); the design does not depend on it.
         #[arg(long, default_value_t = 0)]
         jobs: usize,
+        /// Leave out the delta-operator realizations (delta_modal, delta_balanced,
+        /// delta_sos, offered for poles near z = 1), to measure what they save.
+        #[arg(long)]
+        no_delta: bool,
     },
     /// Sweep the RMS budget: cost against bit-true error, optimized vs uniform (DIR/pareto.csv,
     /// pareto.svg, sensitivity.csv); a folder of specs gives one sub-folder each and a summary.
@@ -318,8 +322,10 @@ fn run(cmd: Command) -> Result<ExitCode> {
             dsp_blocks,
             synth,
             jobs,
+            no_delta,
         } => {
             qforge_gen::flow::set_jobs(jobs);
+            qforge_gen::realize::structures::set_delta_forms(!no_delta);
             design(
                 &spec,
                 &out,
