@@ -11,7 +11,8 @@
 //! output sample must equal the bit-true model's (the folded schedule's register-level
 //! execution as well). A quarter of the cases (by seed) are built in the delta-operator
 //! form instead (`x + (A - I) x + B u`; the registry offers it only for poles near z = 1,
-//! which these random filters do not have). proptest shrinks a mismatch to a small case.
+//! which these random filters do not have), and a SISO IIR filter (tf, zpk, SOS) may also
+//! draw the delta-operator cascade `delta_sos`, built on it for the same reason. proptest shrinks a mismatch to a small case.
 //! Cases: `QFORGE_PROP_CASES` per half (default 100 in CI, two halves with different fixed
 //! seeds that the test harness runs concurrently: 200 in all). `scripts/soak.sh random`
 //! runs more; the counts and times are in README ("Tests and CI").
@@ -303,12 +304,32 @@ fn run_case(c: &Case) -> Result<(), TestCaseError> {
         .map_err(|e| TestCaseError::fail(format!("spec: {e}\n{text}")))?;
     let reference = qforge_gen::reference::float_reference::float_reference(&spec)
         .map_err(|e| TestCaseError::fail(format!("reference: {e}")))?;
-    // A random one of the realizations that apply and built (the registry's order).
-    let built: Vec<FloatDatapath> =
+    // A random one of the realizations that apply and built (the registry's order), and
+    // for a SISO IIR filter also `delta_sos`, which the registry offers only for poles near
+    // z = 1 (these filters have none), built from the same reference and verified as the
+    // registry's candidates are.
+    let mut built: Vec<FloatDatapath> =
         qforge_gen::realize::structures::candidates_for(&reference, Some(&spec.filter.kind))
             .into_iter()
             .filter_map(|c| c.datapath.ok())
             .collect();
+    if (1..=3).contains(&c.form) && !built.iter().any(|d| d.realization == "delta_sos") {
+        use qforge_gen::realize::structures::{self, Context};
+        let ctx = Context {
+            ss: &reference.ss,
+            kind: Some(&spec.filter.kind),
+            structure: Some(&reference.structure),
+        };
+        let dp = structures::delta_sos(&ctx)
+            .map_err(|e| TestCaseError::fail(format!("delta_sos: {e}\n{text}")))?;
+        let err = structures::equivalence_error(&reference.ss, &dp, structures::VERIFY_SAMPLES)
+            .map_err(|e| TestCaseError::fail(format!("delta_sos: {e}")))?;
+        prop_assert!(
+            err <= structures::VERIFY_TOL,
+            "delta_sos differs from the reference by {err:e}\n{text}"
+        );
+        built.push(dp);
+    }
     let dp = if c.seed % 4 == 1 {
         FloatDatapath::from_state_space_delta(&reference.ss, "delta_given")
     } else if built.is_empty() {
