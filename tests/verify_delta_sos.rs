@@ -1,0 +1,39 @@
+//! The delta-operator cascade `delta_sos` (issue 15 item 1) through `qforge design` and
+//! `qforge verify`: on a low-pass whose poles lie 4.4e-4 from z = 1 the optimizer picks it
+//! because it is cheaper than every shift-operator form (`--no-delta` designs the same spec
+//! without the delta forms, for the comparison), and every backend (Icarus, Verilator, GHDL,
+//! gcc, clang, rustc and the sanitizers) matches the bit-true model on every sample of
+//! every vector.
+
+mod common;
+use common::*;
+
+#[test]
+fn delta_sos_is_chosen_where_cheaper_and_bit_exact_on_every_backend() {
+    let spec = root().join("tests/data/highrate/lp100_1msps.toml");
+    let with = design(&spec, &[]);
+    let without = design(&spec, &["--no-delta"]);
+    let (rw, ro) = (with.report(), without.report());
+    assert_eq!(with.design_json()["realization"], "delta_sos");
+    let chosen = ro["realization"].as_str().unwrap();
+    assert!(!chosen.starts_with("delta_"), "--no-delta chose {chosen}");
+    let names = |r: &serde_json::Value| -> Vec<String> {
+        r["candidates"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|c| c["realization"].as_str().unwrap().to_string())
+            .collect()
+    };
+    assert!(names(&rw).iter().any(|n| n == "delta_sos"));
+    assert!(!names(&ro).iter().any(|n| n.starts_with("delta_")));
+    let dsp = |r: &serde_json::Value| r["cost"]["dsp_blocks"].as_u64().unwrap();
+    assert!(
+        dsp(&rw) < dsp(&ro),
+        "delta_sos {} DSP blocks, without the delta forms ({chosen}) {}",
+        dsp(&rw),
+        dsp(&ro)
+    );
+    assert_eq!(rw["verified"], true);
+    assert_verify_passes(&with);
+}
