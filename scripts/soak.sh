@@ -2,8 +2,8 @@
 # qforge soak: the co-simulation runs too long for CI (scripts/test-all.sh), with their counts.
 # Run it before a release or after a change to a backend, a test bench or the arithmetic:
 #
-#   bash scripts/soak.sh                 # random, fir, parallel, fuzz, synth and axis
-#   bash scripts/soak.sh random          # one step (random, fir, parallel, fuzz, synth, axis or backends)
+#   bash scripts/soak.sh                 # random, fir, parallel, fuzz, synth, axis and delta
+#   bash scripts/soak.sh random          # one step (random, fir, parallel, fuzz, synth, axis, delta or backends)
 #
 # 1. random:   tests/random_filters_cosim.rs with QFORGE_PROP_CASES=${QFORGE_PROP_CASES:-5000}
 #              cases per half (2 halves, 2 fixed seeds: 10,000 random designs over the spec
@@ -24,6 +24,9 @@
 # 7. axis:     tests/axis.rs with QFORGE_AXIS_FULL=1: the AXI4-Stream wrappers of the shared
 #              examples (parallel and folded) on every vector in modes 0, 1 and 2, Icarus
 #              and GHDL (CI: 3 runs of 2 vectors in Icarus, 2 in GHDL).
+# 8. delta:    the ignored test of tests/verify_delta_sos.rs: a delta_sos design (100 Hz
+#              low-pass at 1 MSPS) through qforge verify, every backend (35 s of CPU; CI
+#              checks that it is chosen, and the random co-simulation draws delta_sos).
 #
 # Same tools and environment as scripts/test-all.sh (run that once first: it installs them).
 # The measured times are in README ("Tests and CI"). Exit 0 when every step passed.
@@ -67,6 +70,9 @@ if want synth; then
 fi
 if want axis; then
   QFORGE_AXIS_FULL=1 step axis cargo test --locked --test axis
+fi
+if want delta; then
+  step delta cargo test --locked --test verify_delta_sos -- --ignored
 fi
 if want fuzz; then
   cargo build --release --locked -p qforge-fuzz
