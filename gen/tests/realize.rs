@@ -192,6 +192,17 @@ fn systems() -> Vec<System> {
 /// ZOH-discretized at 200 kHz: fs/fc 4.3e5, poles within 1.5e-5 of z = 1.
 const BUTTER5_ZOH: &str = "type = \"zpk\"\ntime = \"continuous\"\ndiscretization = \"zoh\"\nzeros = []\npoles = [[-2.8979187924219993, 0.0], [-2.3444655513879233, 1.703353928526864], [-2.3444655513879233, -1.703353928526864], [-0.8955061551769234, 2.756084551227125], [-0.8955061551769234, -2.756084551227125]]\ngain = 204.3765463448957";
 
+/// A 2nd-order Butterworth low-pass at 100 Hz (scipy `butter(2, 100, fs=1e6, output='zpk')`,
+/// tests/data/highrate/lp100_1msps.toml): poles 6.3e-4 from z = 1, where `delta_sos` is
+/// offered.
+const LP100_1MSPS: &str =
+    "type = \"zpk\"\nzeros = [[-1.0, 0.0], [-1.0, 0.0]]\npoles = [[0.9995557117353978, 0.00044409096018082364], [0.9995557117353978, -0.00044409096018082364]]\ngain = 9.865221074441505e-08";
+
+fn lp100_system() -> System {
+    let (ss, k, st) = from_spec_at(LP100_1MSPS, 1e6);
+    ("lp100_1msps".into(), ss, k, st)
+}
+
 /// Highly oversampled systems: the delta-operator structures apply to these only.
 fn oversampled_systems() -> Vec<System> {
     let (ss, k, st) = from_spec_at(BUTTER5_ZOH, 200000.0);
@@ -287,6 +298,8 @@ fn equivalence_tier_all(name: &str) -> Vec<String> {
             "{name} applies to {ran:?}, poles far from z = 1"
         );
         ran = equivalence_tier_on(name, oversampled_systems());
+        // delta_sos is offered only 1e-4..1e-3 from z = 1: the 100 Hz low-pass at 1 MSPS.
+        ran.extend(equivalence_tier_on(name, vec![lp100_system()]));
     }
     assert!(!ran.is_empty(), "{name}: applies to no test system");
     ran
@@ -555,17 +568,25 @@ fn sabotaged_coefficient_fails_equivalence() {
         let sys = systems()
             .into_iter()
             .chain(oversampled_systems())
+            .chain([lp100_system()])
             .find(|sys| (s.applies)(&ctx(sys)))
             .unwrap();
         let ctx = ctx(&sys);
         let (sys_name, ss) = (sys.0.clone(), &sys.1);
         let dp = (s.build)(&ctx).unwrap();
-        // The first coefficient that is not an exact 1 (a wire), else the first.
+        // The first coefficient that is not an exact 1 (a wire), else the first; for
+        // delta_sos the first feedback `-α` (its `β0` of a low-pass is 1e-7 and moves the
+        // output by 1e-13 when moved by 1e-6).
+        let feedback_only = s.name == "delta_sos";
         let (si, ti) = dp
             .sums
             .iter()
             .enumerate()
-            .flat_map(|(i, x)| x.terms.iter().enumerate().map(move |(j, t)| (i, j, t.coef)))
+            .flat_map(|(i, x)| x.terms.iter().enumerate().map(move |(j, t)| (i, j, *t)))
+            .filter(|(_, _, t)| {
+                !feedback_only || (matches!(t.operand, Operand::Signal(_)) && t.coef < 0.0)
+            })
+            .map(|(i, j, t)| (i, j, t.coef))
             .find(|&(_, _, c)| c != 1.0)
             .map(|(i, j, _)| (i, j))
             .unwrap_or((0, 0));
@@ -678,7 +699,6 @@ fn oversampled_zoh_modal_and_delta_forms() {
         "balanced",
         "delta_modal",
         "delta_balanced",
-        "delta_sos",
     ] {
         assert_eq!(
             equivalence_tier_on(name, oversampled_systems()),
@@ -734,7 +754,11 @@ fn oversampled_zoh_modal_and_delta_forms() {
     // delta_sos: the sections of sos_cascade (the same multipliers), every state an
     // accumulator (one weight-one self term), and the feedback coefficients `-α_j` on the
     // section output small (the poles' distances from z = 1), where DF2T's are near -2, 1.
-    let dsos = (structure("delta_sos").build)(&c).unwrap();
+    // Not offered this close to z = 1 (structures::DELTA_SOS_MIN), but built and equivalent.
+    assert!(!(structure("delta_sos").applies)(&c));
+    let dsos = structures::delta_sos(&c).unwrap();
+    let e = structures::equivalence_error(&sys.1, &dsos, EQ_SAMPLES).unwrap();
+    assert!(e <= EQ_TOL, "delta_sos equivalence error {e:e}");
     let sos = (structure("sos_cascade").build)(&c).unwrap();
     assert_eq!(
         structures::multiplier_count(&dsos),
@@ -781,12 +805,12 @@ fn delta_sos_of_a_notch_keeps_the_distances_from_one() {
         );
         ("notch10_1msps".into(), ss, k, st)
     };
-    assert_eq!(
-        equivalence_tier_on("delta_sos", vec![notch()]),
-        ["notch10_1msps"]
-    );
     let sys = notch();
-    let dp = (structure("delta_sos").build)(&ctx(&sys)).unwrap();
+    // Not offered 6.3e-5 from z = 1 (structures::DELTA_SOS_MIN), but built and equivalent.
+    assert!(!(structure("delta_sos").applies)(&ctx(&sys)));
+    let dp = structures::delta_sos(&ctx(&sys)).unwrap();
+    let e = structures::equivalence_error(&sys.1, &dp, EQ_SAMPLES).unwrap();
+    assert!(e <= EQ_TOL, "delta_sos equivalence error {e:e}");
     let (a1, a2) = (-1.9999979016592533f64, 0.9999979056070909f64);
     let want = [2.0 + a1, (1.0 + a1) + a2];
     for (j, w) in want.iter().enumerate() {

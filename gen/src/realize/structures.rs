@@ -147,8 +147,14 @@ static STRUCTURES: [Structure; 11] = [
     },
     Structure {
         name: "delta_sos",
-        doc: "SISO IIR: cascade of delta-operator DF2T sections (Kauraniemi et al.), for poles near z = 1",
-        applies: |c| is_siso(c.ss) && c.ss.n_states() > 0 && !is_fir(c) && oversampled(c),
+        doc: "SISO IIR: cascade of delta-operator DF2T sections (Kauraniemi et al.), poles 1e-4..1e-3 from z = 1",
+        applies: |c| {
+            is_siso(c.ss)
+                && c.ss.n_states() > 0
+                && !is_fir(c)
+                && oversampled(c)
+                && nearest_to_one(c) >= DELTA_SOS_MIN
+        },
         build: delta_sos,
     },
     Structure {
@@ -219,6 +225,31 @@ fn oversampled(c: &Context) -> bool {
     match c.structure.and_then(|s| s.poles.as_ref()) {
         Some(poles) => poles.iter().any(near),
         None => c.ss.a.complex_eigenvalues().iter().any(near),
+    }
+}
+
+/// `delta_sos` is offered only while the nearest pole is at least this far from z = 1.
+/// Closer, its last accumulator moves by a few LSBs per sample and rounds nearly the same
+/// way for many samples: the white-noise analysis under-predicted the 10 Hz notch at 1 MSPS
+/// (poles 6.3e-5 from z = 1) by 21 dB against the corpus reference over 2^20 samples, and
+/// that design missed its budget by 1.38x where qforge's own shorter stimuli passed it
+/// (tests/corpus.rs). At 6.3e-4 (a 100 Hz low-pass at 1 MSPS) prediction and measurement
+/// agree (1.59e-5 / 1.52e-5). Until the analysis models correlated accumulator rounding the
+/// registry does not offer it closer than this; [`delta_sos`] still builds it.
+pub const DELTA_SOS_MIN: f64 = 1e-4;
+
+/// The smallest distance of a pole from z = 1.
+fn nearest_to_one(c: &Context) -> f64 {
+    let d = |p: &Complex<f64>| (p - Complex::new(1.0, 0.0)).norm();
+    match c.structure.and_then(|s| s.poles.as_ref()) {
+        Some(poles) => poles.iter().map(d).fold(f64::INFINITY, f64::min),
+        None => {
+            c.ss.a
+                .complex_eigenvalues()
+                .iter()
+                .map(d)
+                .fold(f64::INFINITY, f64::min)
+        }
     }
 }
 
