@@ -2,7 +2,7 @@
 //! `qforge verify`, on a low-pass whose poles lie 6.3e-4 from z = 1
 //! (`tests/data/highrate/lp100_1msps.toml`): the optimizer picks it because it is cheaper
 //! than every shift-operator form (`--no-delta` designs the same spec without the delta
-//! forms, for the comparison), about 1 s in CI; and (ignored in CI: 35 s of CPU, run by
+//! forms, for the comparison), two designs, a few seconds in CI; and (ignored in CI: 35 s of CPU, run by
 //! `bash scripts/soak.sh delta`) every backend (Icarus, Verilator, GHDL, gcc, clang, rustc
 //! and the sanitizers) matches the bit-true model on every sample of every vector. In CI the
 //! random co-simulation (`tests/random_filters_cosim.rs`) draws `delta_sos` on every backend.
