@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import re
 import multiprocessing
 import sys
 import time
@@ -406,6 +407,27 @@ def compare(name: str, committed: dict, fresh: dict) -> list[str]:
     return errs
 
 
+NUMBER = re.compile(r"[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?")
+
+
+def spec_text_differs(name: str, committed: str, regenerated) -> list[str]:
+    """The spec text against the recipe's: the same text with every number masked, and the
+    numbers within 1e-14 relative (about 45 ulps). The same numpy and scipy still differ in
+    the last bits between machines: OpenBLAS picks its kernels by CPU (DYNAMIC_ARCH), and
+    the MIMO recipes' matrix products round differently on an AMD EPYC than where the data
+    was generated (m008: one entry of A 3 ulps apart)."""
+    if regenerated is None:
+        return [f"{name}: the recipe does not generate specs/{name}.toml"]
+    if NUMBER.sub("#", committed) != NUMBER.sub("#", regenerated):
+        return [f"{name}: specs/{name}.toml differs from what the recipe generates (text)"]
+    errs = []
+    for a, b in zip(NUMBER.findall(committed), NUMBER.findall(regenerated)):
+        xa, xb = float(a), float(b)
+        if abs(xa - xb) > 1e-14 * max(abs(xa), abs(xb)):
+            errs.append(f"{name}: specs/{name}.toml: committed {a}, the recipe gives {b}")
+    return errs
+
+
 def check(names: list[str], out: Path) -> int:
     index = json.loads((out / "index.json").read_text())
     same_versions = index["versions"].get("scipy") == scipy.__version__ and index["versions"].get(
@@ -435,8 +457,7 @@ def check(names: list[str], out: Path) -> int:
         if same_versions:
             res = siso_job(r) if kind == "siso" else mimo_job(r)
             regen = {n: t for n, t, _, _ in res}
-            if regen.get(name) != text:
-                e.append(f"{name}: specs/{name}.toml differs from what the recipe generates")
+            e += spec_text_differs(name, text, regen.get(name))
         print(f"{name}: {'ok' if not e else 'MISMATCH'}", flush=True)
         errs += e
     print(f"checked {len(names)} filters in {time.process_time() - t0:.1f} s CPU"
