@@ -63,13 +63,23 @@ fn run(cmd: &mut Command, what: &str) -> (bool, String) {
 
 /// Runs the Verilog bench of `dir` on `list` in `work`: (exit success, output).
 fn icarus(dir: &Path, name: &str, list: &Path, work: &Path) -> (bool, String) {
+    icarus_core(dir, name, name, list, work)
+}
+
+/// The Verilog bench of a TDM design (the TDM core `<name>_tdm`, not the single-channel one).
+fn icarus_tdm(dir: &Path, name: &str, list: &Path, work: &Path) -> (bool, String) {
+    icarus_core(dir, name, &format!("{name}_tdm"), list, work)
+}
+
+/// The Verilog bench of `dir` with the core `hdl/<core>.v` under the wrapper.
+fn icarus_core(dir: &Path, name: &str, core: &str, list: &Path, work: &Path) -> (bool, String) {
     let hdl = dir.join("hdl");
-    let exe = work.join("axis.vvp");
+    let exe = work.join(format!("{core}_axis.vvp"));
     let (ok, text) = run(
         Command::new("iverilog")
             .args(["-g2005", "-o"])
             .arg(&exe)
-            .arg(hdl.join(format!("{name}.v")))
+            .arg(hdl.join(format!("{core}.v")))
             .arg(hdl.join(format!("{name}_axis.v")))
             .arg(hdl.join(format!("tb_{name}_axis.v"))),
         "iverilog",
@@ -86,11 +96,21 @@ fn icarus(dir: &Path, name: &str, list: &Path, work: &Path) -> (bool, String) {
 
 /// Runs the VHDL bench of `dir` on `list` in `work`: (exit success, output).
 fn ghdl(dir: &Path, name: &str, list: &Path, work: &Path) -> (bool, String) {
+    ghdl_core(dir, name, name, list, work)
+}
+
+/// The VHDL bench of a TDM design.
+fn ghdl_tdm(dir: &Path, name: &str, list: &Path, work: &Path) -> (bool, String) {
+    ghdl_core(dir, name, &format!("{name}_tdm"), list, work)
+}
+
+/// The VHDL bench of `dir` with the core `hdl/<core>.vhd` under the wrapper.
+fn ghdl_core(dir: &Path, name: &str, core: &str, list: &Path, work: &Path) -> (bool, String) {
     let hdl = dir.join("hdl");
     let (ok, text) = run(
         Command::new("ghdl")
             .args(["-a", "--std=08"])
-            .arg(hdl.join(format!("{name}.vhd")))
+            .arg(hdl.join(format!("{core}.vhd")))
             .arg(hdl.join(format!("{name}_axis.vhd")))
             .arg(hdl.join(format!("tb_{name}_axis.vhd")))
             .current_dir(work),
@@ -267,58 +287,6 @@ fn check_tdm(name: &str, channels: u32, stims: &[&str], limit: usize) {
             "{what}: {hdl} bench passed swapped channels:\n{text}"
         );
     }
-}
-
-/// The Verilog bench of a TDM design (the TDM core, not the single-channel one).
-fn icarus_tdm(dir: &Path, name: &str, list: &Path, work: &Path) -> (bool, String) {
-    let hdl = dir.join("hdl");
-    let exe = work.join("axis_tdm.vvp");
-    let (ok, text) = run(
-        Command::new("iverilog")
-            .args(["-g2005", "-o"])
-            .arg(&exe)
-            .arg(hdl.join(format!("{name}_tdm.v")))
-            .arg(hdl.join(format!("{name}_axis.v")))
-            .arg(hdl.join(format!("tb_{name}_axis.v"))),
-        "iverilog",
-    );
-    assert!(ok, "{name}: iverilog failed:\n{text}");
-    run(
-        Command::new("vvp")
-            .arg(&exe)
-            .arg(format!("+list={}", list.display()))
-            .current_dir(work),
-        "vvp",
-    )
-}
-
-/// The VHDL bench of a TDM design.
-fn ghdl_tdm(dir: &Path, name: &str, list: &Path, work: &Path) -> (bool, String) {
-    let hdl = dir.join("hdl");
-    let (ok, text) = run(
-        Command::new("ghdl")
-            .args(["-a", "--std=08"])
-            .arg(hdl.join(format!("{name}_tdm.vhd")))
-            .arg(hdl.join(format!("{name}_axis.vhd")))
-            .arg(hdl.join(format!("tb_{name}_axis.vhd")))
-            .current_dir(work),
-        "ghdl -a",
-    );
-    assert!(ok, "{name}: ghdl -a failed:\n{text}");
-    let (ok, text) = run(
-        Command::new("ghdl")
-            .args(["-e", "--std=08", &format!("tb_{name}_axis")])
-            .current_dir(work),
-        "ghdl -e",
-    );
-    assert!(ok, "{name}: ghdl -e failed:\n{text}");
-    run(
-        Command::new("ghdl")
-            .args(["-r", "--std=08", &format!("tb_{name}_axis")])
-            .arg(format!("-gLIST={}", list.display()))
-            .current_dir(work),
-        "ghdl -r",
-    )
 }
 
 /// TDM: one parallel core serving C channels, channels interleaved at random, every output
